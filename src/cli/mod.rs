@@ -1,0 +1,127 @@
+//! The command line: clap definitions, the argument types every command
+//! shares (`--set`, `--backlash`, `--transient`, `--window`, `--out`), and
+//! their validation into typed options. Each command lives in its own file.
+
+mod trace;
+
+use crate::model::{Backlash, Params};
+use crate::observe::Horizon;
+use anyhow::{bail, Context, Result};
+use clap::{Args, Parser, Subcommand};
+use std::path::PathBuf;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "slidemap",
+    version,
+    about = "Sliding-bifurcation maps of a Filippov relative rotation system with backlash and dry friction"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// One run with the reference integrator: time history, K1/K2, events.
+    Trace(trace::TraceArgs),
+}
+
+/// Runs the parsed command line.
+pub fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Trace(a) => trace::run(a),
+    }
+}
+
+/// The model: parameters and backlash law.
+#[derive(Debug, Clone, Args)]
+pub struct ModelArgs {
+    /// Set a parameter (repeatable): alpha k1 k2 c1 c2 c3 c4 mu1 mu2 rl v f0 f1 omega fs.
+    #[arg(long = "set", value_name = "NAME=VALUE")]
+    pub set: Vec<String>,
+    /// The backlash law g(x1).
+    #[arg(long, value_enum, default_value_t = Backlash::Cubic)]
+    pub backlash: Backlash,
+}
+
+impl ModelArgs {
+    /// The paper's parameters with every `--set` applied and checked.
+    pub fn params(&self) -> Result<Params> {
+        let mut p = Params::default();
+        for s in &self.set {
+            let (name, value) = parse_assignment(s, "--set")?;
+            p.set(&name, value).with_context(|| format!("--set {s}"))?;
+        }
+        Ok(p)
+    }
+}
+
+/// Parses `NAME=VALUE` with a finite number for VALUE.
+pub fn parse_assignment(s: &str, flag: &str) -> Result<(String, f64)> {
+    let Some((name, value)) = s.split_once('=') else {
+        bail!("{flag} '{s}' must look like NAME=VALUE");
+    };
+    let name = name.trim().to_string();
+    Params::index_of(&name).with_context(|| format!("{flag} '{s}'"))?;
+    let value = parse_number(value.trim(), &format!("{flag} {name}"))?;
+    Ok((name, value))
+}
+
+/// Parses a finite number, naming the flag and the bad text on failure.
+pub fn parse_number(text: &str, what: &str) -> Result<f64> {
+    let v: f64 = text
+        .parse()
+        .map_err(|_| anyhow::anyhow!("{what}: '{text}' is not a number"))?;
+    if !v.is_finite() {
+        bail!("{what}: '{text}' is not a finite number");
+    }
+    Ok(v)
+}
+
+/// The transient and the measuring window.
+#[derive(Debug, Clone, Args)]
+pub struct HorizonArgs {
+    /// Transient time discarded before measuring (rounded to whole periods).
+    #[arg(long, default_value_t = 200.0)]
+    pub transient: f64,
+    /// Measuring window (rounded to whole periods, at least one).
+    #[arg(long, default_value_t = 100.0)]
+    pub window: f64,
+}
+
+impl HorizonArgs {
+    pub fn horizon(&self, params: &Params) -> Result<Horizon> {
+        let period = params.period();
+        if !(self.transient.is_finite() && self.transient >= 0.0) {
+            bail!(
+                "--transient {} must be a finite number >= 0",
+                self.transient
+            );
+        }
+        if !(self.window.is_finite() && self.window >= period * (1.0 - 1e-9)) {
+            bail!(
+                "--window {} is shorter than one forcing period (T = {period:.6})",
+                self.window
+            );
+        }
+        Ok(Horizon::from_times(self.transient, self.window, period))
+    }
+}
+
+/// Where outputs go, and whether to print JSON.
+#[derive(Debug, Clone, Args)]
+pub struct OutputArgs {
+    /// Output folder.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Print a machine-readable summary on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl OutputArgs {
+    pub fn dir(&self, default: &str) -> PathBuf {
+        self.out.clone().unwrap_or_else(|| PathBuf::from(default))
+    }
+}

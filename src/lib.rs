@@ -1,0 +1,12 @@
+//! slidemap: dense sliding-bifurcation maps of a Filippov relative rotation
+//! system with backlash and dry friction, integrated as one GPU thread (or
+//! one CPU SIMD lane) per parameter instance, and checked against an
+//! adaptive, event-located reference integrator.
+
+pub mod cli;
+pub mod export;
+pub mod model;
+pub mod observe;
+pub mod plot;
+pub mod real;
+pub mod reference;

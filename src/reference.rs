@@ -1,0 +1,756 @@
+//! The reference integrator: adaptive Dormand–Prince 5(4) with Hairer's
+//! dense output (f64, nalgebra), event location on the dense output with a
+//! direction filter, and the Filippov driver that applies the model's rules
+//! at every event. It is the ground truth every ensemble result is checked
+//! against.
+
+use crate::model::{self, Backlash, Coeffs, Mode, Params};
+use crate::observe::{Flags, Horizon, Observables, PeriodDetector, Tally, RUNAWAY};
+use nalgebra::Vector3;
+use serde::Serialize;
+
+/// The state vector (x1, x2, x3).
+pub type State = Vector3<f64>;
+
+/// Why the reference integrator could not go on.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ReferenceError {
+    /// The error control drove the step below what f64 can resolve.
+    #[error("step size underflow at t = {t}: h = {h:e}")]
+    StepSizeTooSmall { t: f64, h: f64 },
+    /// The state became non-finite or ran away past the runaway bound.
+    #[error("the state diverged at t = {t}")]
+    Diverged { t: f64 },
+    /// Events kept firing at one instant (a Zeno-like cascade).
+    #[error("{count} events at one instant near t = {t}")]
+    EventCascade { t: f64, count: u32 },
+    /// A tolerance or option that makes no sense.
+    #[error("{name} = {value} is invalid: {why}")]
+    InvalidOption {
+        name: &'static str,
+        value: f64,
+        why: &'static str,
+    },
+}
+
+/// Solver settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SolverConfig {
+    pub rtol: f64,
+    pub atol: f64,
+    /// Largest step; events closer together than about h_max / 8 may merge.
+    pub h_max: f64,
+    /// Take fixed steps of this size instead of adapting (for order tests).
+    pub fixed_step: Option<f64>,
+}
+
+impl SolverConfig {
+    pub fn new(rtol: f64, atol: f64, h_max: f64) -> Result<Self, ReferenceError> {
+        let bad = |name, value: f64| ReferenceError::InvalidOption {
+            name,
+            value,
+            why: "must be a finite number > 0",
+        };
+        if !(rtol.is_finite() && rtol > 0.0) {
+            return Err(bad("rtol", rtol));
+        }
+        if !(atol.is_finite() && atol > 0.0) {
+            return Err(bad("atol", atol));
+        }
+        if !(h_max.is_finite() && h_max > 0.0) {
+            return Err(bad("h_max", h_max));
+        }
+        Ok(Self {
+            rtol,
+            atol,
+            h_max,
+            fixed_step: None,
+        })
+    }
+}
+
+// Dormand–Prince 5(4) tableau.
+const C2: f64 = 1.0 / 5.0;
+const C3: f64 = 3.0 / 10.0;
+const C4: f64 = 4.0 / 5.0;
+const C5: f64 = 8.0 / 9.0;
+const A21: f64 = 1.0 / 5.0;
+const A31: f64 = 3.0 / 40.0;
+const A32: f64 = 9.0 / 40.0;
+const A41: f64 = 44.0 / 45.0;
+const A42: f64 = -56.0 / 15.0;
+const A43: f64 = 32.0 / 9.0;
+const A51: f64 = 19372.0 / 6561.0;
+const A52: f64 = -25360.0 / 2187.0;
+const A53: f64 = 64448.0 / 6561.0;
+const A54: f64 = -212.0 / 729.0;
+const A61: f64 = 9017.0 / 3168.0;
+const A62: f64 = -355.0 / 33.0;
+const A63: f64 = 46732.0 / 5247.0;
+const A64: f64 = 49.0 / 176.0;
+const A65: f64 = -5103.0 / 18656.0;
+const A71: f64 = 35.0 / 384.0;
+const A73: f64 = 500.0 / 1113.0;
+const A74: f64 = 125.0 / 192.0;
+const A75: f64 = -2187.0 / 6784.0;
+const A76: f64 = 11.0 / 84.0;
+const E1: f64 = 71.0 / 57600.0;
+const E3: f64 = -71.0 / 16695.0;
+const E4: f64 = 71.0 / 1920.0;
+const E5: f64 = -17253.0 / 339200.0;
+const E6: f64 = 22.0 / 525.0;
+const E7: f64 = -1.0 / 40.0;
+// Dense output (Hairer, Nørsett & Wanner, dopri5 `contd5`).
+const D1: f64 = -12715105075.0 / 11282082432.0;
+const D3: f64 = 87487479700.0 / 32700410799.0;
+const D4: f64 = -10690763975.0 / 1880347072.0;
+const D5: f64 = 701980252875.0 / 199316789632.0;
+const D6: f64 = -1453857185.0 / 822651844.0;
+const D7: f64 = 69997945.0 / 29380423.0;
+
+/// The dense output of one accepted step, a quartic in theta in [0, 1].
+#[derive(Debug, Clone, Copy)]
+pub struct DenseStep {
+    pub t0: f64,
+    pub h: f64,
+    r: [State; 5],
+}
+
+impl DenseStep {
+    /// The state at t0 + theta h.
+    pub fn at_theta(&self, theta: f64) -> State {
+        let th1 = 1.0 - theta;
+        self.r[0] + (self.r[1] + (self.r[2] + (self.r[3] + self.r[4] * th1) * theta) * th1) * theta
+    }
+
+    /// The state at time t, inside the step.
+    pub fn at(&self, t: f64) -> State {
+        self.at_theta((t - self.t0) / self.h)
+    }
+}
+
+/// Which way an event function must cross zero to fire.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Direction {
+    Rising,
+    Falling,
+    Either,
+}
+
+/// An event function g(x) and its direction filter.
+pub struct EventSpec<'a> {
+    pub g: &'a dyn Fn(&State) -> f64,
+    pub direction: Direction,
+}
+
+/// Per-event arming. An event only fires after its function has been
+/// strictly on the pre-event side: a restart on the zero set of the event
+/// just handled (g = 0 there) can therefore never re-detect it.
+#[derive(Debug, Clone)]
+pub struct Arming {
+    /// The sign of g on the armed side, or 0 while disarmed.
+    side: Vec<f64>,
+}
+
+impl Arming {
+    pub fn new(events: &[EventSpec], x: &State) -> Self {
+        let mut a = Self {
+            side: vec![0.0; events.len()],
+        };
+        for (i, e) in events.iter().enumerate() {
+            a.update(i, e.direction, (e.g)(x));
+        }
+        a
+    }
+
+    fn update(&mut self, i: usize, dir: Direction, g: f64) {
+        let side = match dir {
+            Direction::Rising if g < 0.0 => -1.0,
+            Direction::Falling if g > 0.0 => 1.0,
+            Direction::Either if g != 0.0 => g.signum(),
+            _ => return,
+        };
+        self.side[i] = side;
+    }
+
+    /// Whether g fires given the armed side.
+    fn fires(&self, i: usize, g: f64) -> bool {
+        let s = self.side[i];
+        s != 0.0 && (g * s <= 0.0)
+    }
+}
+
+/// How [`Solver::advance`] stopped.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Stop {
+    /// It reached the requested time.
+    Reached,
+    /// Event `index` fired at the solver's current (t, x).
+    Event { index: usize },
+}
+
+/// The adaptive solver state: time, state, next step size and the
+/// first-same-as-last derivative.
+pub struct Solver {
+    pub cfg: SolverConfig,
+    pub t: f64,
+    pub x: State,
+    h: f64,
+    k1: Option<State>,
+    pub accepted_steps: u64,
+    pub rejected_steps: u64,
+}
+
+/// Sub-samples of the dense output per step used to bracket events.
+const EVENT_SAMPLES: usize = 8;
+
+impl Solver {
+    pub fn new(cfg: SolverConfig, t0: f64, x0: State) -> Self {
+        let h = cfg.fixed_step.unwrap_or(cfg.h_max * 1e-3);
+        Self {
+            cfg,
+            t: t0,
+            x: x0,
+            h,
+            k1: None,
+            accepted_steps: 0,
+            rejected_steps: 0,
+        }
+    }
+
+    /// Restarts from a new state (after an event changed the state or the field).
+    pub fn reset(&mut self, t: f64, x: State) {
+        self.t = t;
+        self.x = x;
+        self.k1 = None;
+    }
+
+    /// One Dormand–Prince step of size h from (t, x); returns the new state,
+    /// the scaled error norm, the FSAL derivative and the dense output.
+    fn try_step(
+        &self,
+        f: &impl Fn(f64, &State) -> State,
+        k1: State,
+        h: f64,
+    ) -> (State, f64, State, DenseStep) {
+        let (t, x) = (self.t, self.x);
+        let k2 = f(t + C2 * h, &(x + k1 * (h * A21)));
+        let k3 = f(t + C3 * h, &(x + (k1 * A31 + k2 * A32) * h));
+        let k4 = f(t + C4 * h, &(x + (k1 * A41 + k2 * A42 + k3 * A43) * h));
+        let k5 = f(
+            t + C5 * h,
+            &(x + (k1 * A51 + k2 * A52 + k3 * A53 + k4 * A54) * h),
+        );
+        let k6 = f(
+            t + h,
+            &(x + (k1 * A61 + k2 * A62 + k3 * A63 + k4 * A64 + k5 * A65) * h),
+        );
+        let y = x + (k1 * A71 + k3 * A73 + k4 * A74 + k5 * A75 + k6 * A76) * h;
+        let k7 = f(t + h, &y);
+        let err = (k1 * E1 + k3 * E3 + k4 * E4 + k5 * E5 + k6 * E6 + k7 * E7) * h;
+        let mut sum = 0.0;
+        for i in 0..3 {
+            let sc = self.cfg.atol + self.cfg.rtol * x[i].abs().max(y[i].abs());
+            sum += (err[i] / sc).powi(2);
+        }
+        let norm = (sum / 3.0).sqrt();
+        let ydiff = y - x;
+        let bspl = k1 * h - ydiff;
+        let dense = DenseStep {
+            t0: t,
+            h,
+            r: [
+                x,
+                ydiff,
+                bspl,
+                ydiff - k7 * h - bspl,
+                (k1 * D1 + k3 * D3 + k4 * D4 + k5 * D5 + k6 * D6 + k7 * D7) * h,
+            ],
+        };
+        (y, norm, k7, dense)
+    }
+
+    /// Integrates the field `f` from the current time to `t_stop`, or to the
+    /// first event that fires, whichever comes first. `on_step` sees the
+    /// dense output of every accepted step, cut at the event if one fired.
+    pub fn advance(
+        &mut self,
+        f: &impl Fn(f64, &State) -> State,
+        t_stop: f64,
+        events: &[EventSpec],
+        arming: &mut Arming,
+        mut on_step: impl FnMut(&DenseStep, f64),
+    ) -> Result<Stop, ReferenceError> {
+        while self.t < t_stop {
+            let k1 = match self.k1 {
+                Some(k) => k,
+                None => f(self.t, &self.x),
+            };
+            let remaining = t_stop - self.t;
+            let mut h = self.h.min(self.cfg.h_max);
+            let last = h >= remaining * (1.0 - 1e-12);
+            if last {
+                h = remaining;
+            }
+            if h <= 1e-14 * self.t.abs().max(1.0) && !last {
+                return Err(ReferenceError::StepSizeTooSmall { t: self.t, h });
+            }
+            let (y, norm, k7, dense) = self.try_step(f, k1, h);
+            let fixed = self.cfg.fixed_step.is_some();
+            if !fixed && !(norm <= 1.0) {
+                self.rejected_steps += 1;
+                let fac = if norm.is_finite() {
+                    (0.9 * norm.powf(-0.2)).max(0.2)
+                } else {
+                    0.1
+                };
+                self.h = h * fac;
+                self.k1 = Some(k1);
+                if self.h <= 1e-14 * self.t.abs().max(1.0) {
+                    return Err(ReferenceError::StepSizeTooSmall {
+                        t: self.t,
+                        h: self.h,
+                    });
+                }
+                continue;
+            }
+            if !y.iter().all(|v| v.is_finite() && v.abs() < RUNAWAY) {
+                return Err(ReferenceError::Diverged { t: self.t + h });
+            }
+            self.accepted_steps += 1;
+            if !fixed {
+                let fac = if norm > 0.0 {
+                    (0.9 * norm.powf(-0.2)).clamp(0.2, 10.0)
+                } else {
+                    10.0
+                };
+                // A step cut short to land on t_stop says nothing about the
+                // natural step size; keep the previous one then.
+                if !last || fac < 1.0 {
+                    self.h = h * fac;
+                }
+            }
+            if let Some(stop) = self.locate(f, k1, &dense, events, arming, &mut on_step) {
+                return Ok(stop);
+            }
+            on_step(&dense, self.t + h);
+            self.t = if last { t_stop } else { self.t + h };
+            self.x = y;
+            self.k1 = Some(k7);
+        }
+        Ok(Stop::Reached)
+    }
+
+    /// Scans an accepted step for the earliest event; on a hit, moves the
+    /// solver to the event with a fresh (5th-order) partial step.
+    fn locate(
+        &mut self,
+        f: &impl Fn(f64, &State) -> State,
+        k1: State,
+        dense: &DenseStep,
+        events: &[EventSpec],
+        arming: &mut Arming,
+        on_step: &mut impl FnMut(&DenseStep, f64),
+    ) -> Option<Stop> {
+        if events.is_empty() {
+            return None;
+        }
+        let mut prev = 0.0;
+        for j in 1..=EVENT_SAMPLES {
+            let theta = j as f64 / EVENT_SAMPLES as f64;
+            let x = dense.at_theta(theta);
+            let mut best: Option<(f64, usize)> = None;
+            for (i, e) in events.iter().enumerate() {
+                let g = (e.g)(&x);
+                if arming.fires(i, g) {
+                    let side = arming.side[i];
+                    let root = bracketed_root(|th| (e.g)(&dense.at_theta(th)) * side, prev, theta);
+                    if best.is_none_or(|(b, _)| root < b) {
+                        best = Some((root, i));
+                    }
+                }
+            }
+            if let Some((theta_ev, index)) = best {
+                let t_ev = dense.t0 + theta_ev * dense.h;
+                on_step(dense, t_ev);
+                // Re-integrate to the event with one partial step: its state
+                // is 5th-order accurate, unlike the quartic interpolant.
+                let (y, _, _, _) = self.try_step(f, k1, theta_ev * dense.h);
+                self.reset(t_ev, y);
+                return Some(Stop::Event { index });
+            }
+            for (i, e) in events.iter().enumerate() {
+                arming.update(i, e.direction, (e.g)(&x));
+            }
+            prev = theta;
+        }
+        None
+    }
+}
+
+/// The first zero of `g` in [a, b], given g(a) > 0 >= g(b) (Illinois
+/// regula falsi, falling back to bisection). Returns the end on the fired
+/// side, to near machine precision in theta.
+fn bracketed_root(g: impl Fn(f64) -> f64, mut a: f64, mut b: f64) -> f64 {
+    let mut ga = g(a);
+    let mut gb = g(b);
+    if ga <= 0.0 {
+        return a;
+    }
+    let mut side = 0;
+    for _ in 0..200 {
+        if b - a <= 4.0 * f64::EPSILON * b.abs().max(1e-3) {
+            break;
+        }
+        let mut m = b - gb * (b - a) / (gb - ga);
+        if !(m > a && m < b) {
+            m = 0.5 * (a + b);
+        }
+        let gm = g(m);
+        if gm > 0.0 {
+            a = m;
+            ga = gm;
+            if side == 1 {
+                gb *= 0.5;
+            }
+            side = 1;
+        } else {
+            b = m;
+            gb = gm;
+            if gm == 0.0 {
+                break;
+            }
+            if side == -1 {
+                ga *= 0.5;
+            }
+            side = -1;
+        }
+    }
+    b
+}
+
+/// What happened at an event.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EventKind {
+    /// The run started here (on Sigma or off it).
+    Start,
+    /// Arrived at Sigma and crossed it (eq. 15).
+    Cross,
+    /// Arrived at Sigma and stuck (eq. 16).
+    StickEntry,
+    /// Touched Sigma tangentially and turned back into the same region.
+    Graze,
+    /// Left the stick into Omega1 (K1 = 0, eq. 19) or Omega2 (K2 = 0, eq. 20).
+    StickExit,
+    /// Passed a dead-zone kink at |x1| = 1.
+    Kink,
+}
+
+impl EventKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            EventKind::Start => "start",
+            EventKind::Cross => "cross",
+            EventKind::StickEntry => "stick_entry",
+            EventKind::Graze => "graze",
+            EventKind::StickExit => "stick_exit",
+            EventKind::Kink => "kink",
+        }
+    }
+}
+
+/// One recorded event.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Event {
+    pub t: f64,
+    pub kind: EventKind,
+    pub from: Mode,
+    pub to: Mode,
+    pub x: [f64; 3],
+    pub k1: f64,
+    pub k2: f64,
+}
+
+/// A sample of the dense output, for time histories.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Sample {
+    pub t: f64,
+    pub x: [f64; 3],
+    pub mode: Mode,
+    pub k1: f64,
+    pub k2: f64,
+}
+
+/// One Filippov run: the problem, the solver settings and what to record.
+#[derive(Debug, Clone, Copy)]
+pub struct Run {
+    pub params: Params,
+    pub backlash: Backlash,
+    pub x0: [f64; 3],
+    pub solver: SolverConfig,
+    pub horizon: Horizon,
+    /// Integrate to this time (at least to the end of the window).
+    pub t_end: f64,
+    /// Sample the dense output every `dt_out` (none if `None`).
+    pub dt_out: Option<f64>,
+}
+
+/// Everything one run produced.
+#[derive(Debug, Clone)]
+pub struct Record {
+    pub events: Vec<Event>,
+    pub samples: Vec<Sample>,
+    /// x(nT) for every n in the window.
+    pub strobe: Vec<[f64; 3]>,
+    pub observables: Observables,
+    pub accepted_steps: u64,
+    pub rejected_steps: u64,
+}
+
+/// |K| below this (relative to the friction scale) counts as a tangency.
+const TANGENCY: f64 = 1e-9;
+/// More than this many events within one instant is a cascade.
+const CASCADE: u32 = 64;
+
+impl Run {
+    /// The default solver settings for the paper's system: tight enough that
+    /// the duty is converged to well below 1e-6.
+    pub fn paper_solver(params: &Params) -> SolverConfig {
+        SolverConfig::new(1e-10, 1e-12, params.period() / 16.0).expect("valid defaults")
+    }
+
+    pub fn integrate(&self) -> Result<Record, ReferenceError> {
+        let p = self.params;
+        let c: Coeffs<f64> = p.coeffs();
+        let bl = self.backlash;
+        let period = p.period();
+        let t_w0 = self.horizon.transient_periods as f64 * period;
+        let t_w1 = self.horizon.total_periods() as f64 * period;
+        let t_end = self.t_end.max(t_w1);
+        let sigma = p.sigma_speed();
+        let tangency = TANGENCY * (1.0 + p.fs);
+        let forcing = |t: f64| (p.omega * t).sin();
+
+        let mut x = State::from(self.x0);
+        let mut mode = if p.rl * x[2] == p.v {
+            model::sigma_rule_tangent(&p, bl, self.x0, forcing(0.0), tangency)
+        } else {
+            Mode::of_side(p.rl, p.v, x[2])
+        };
+        let k_at = |x: &State| model::k_rates_dyn(&c, bl, [x[0], x[1], x[2]]);
+        let (k1, k2) = k_at(&x);
+        let mut events = vec![Event {
+            t: 0.0,
+            kind: EventKind::Start,
+            from: mode,
+            to: mode,
+            x: self.x0,
+            k1,
+            k2,
+        }];
+        let mut samples = Vec::new();
+        let mut strobe = Vec::new();
+        let mut detector = PeriodDetector::<f64>::default();
+        let mut tally = Tally {
+            stick_time: 0.0,
+            stick_entries: 0,
+            crossings: 0,
+            sigma_arrivals: 0,
+            ever_free: false,
+            x1_min: f64::INFINITY,
+            x1_max: f64::NEG_INFINITY,
+            x3_min: f64::INFINITY,
+            x3_max: f64::NEG_INFINITY,
+            period: 0,
+            flags: Flags::default(),
+        };
+        let mut solver = Solver::new(self.solver, 0.0, x);
+        let mut next_sample = 0usize;
+        let mut cascade = (f64::NEG_INFINITY, 0u32);
+
+        let sigma_fn = |x: &State| p.rl * x[2] - p.v;
+        let k1_fn = |x: &State| k_at(x).0;
+        let k2_fn = |x: &State| k_at(x).1;
+        let kink_hi = |x: &State| x[0] - 1.0;
+        let kink_lo = |x: &State| x[0] + 1.0;
+
+        loop {
+            let mut specs: Vec<EventSpec> = match mode {
+                Mode::Omega1 => vec![EventSpec {
+                    g: &sigma_fn,
+                    direction: Direction::Rising,
+                }],
+                Mode::Omega2 => vec![EventSpec {
+                    g: &sigma_fn,
+                    direction: Direction::Falling,
+                }],
+                Mode::Stick => vec![
+                    EventSpec {
+                        g: &k1_fn,
+                        direction: Direction::Falling,
+                    },
+                    EventSpec {
+                        g: &k2_fn,
+                        direction: Direction::Rising,
+                    },
+                ],
+            };
+            if bl == Backlash::Deadzone {
+                specs.push(EventSpec {
+                    g: &kink_hi,
+                    direction: Direction::Either,
+                });
+                specs.push(EventSpec {
+                    g: &kink_lo,
+                    direction: Direction::Either,
+                });
+            }
+            let mut arming = Arming::new(&specs, &x);
+            let f = |t: f64, x: &State| {
+                State::from(model::field_dyn(
+                    &c,
+                    bl,
+                    [x[0], x[1], x[2]],
+                    mode,
+                    forcing(t),
+                ))
+            };
+            let stop = loop {
+                // Land exactly on every stroboscopic time nT.
+                let n_next = (solver.t / period * (1.0 + 1e-14)).floor() as u64 + 1;
+                let t_stop = (n_next as f64 * period).min(t_end);
+                let on_step = |d: &DenseStep, t1: f64| {
+                    let (a, b) = (d.t0.max(t_w0), t1.min(t_w1));
+                    if b > a {
+                        if mode == Mode::Stick {
+                            tally.stick_time += b - a;
+                        } else {
+                            tally.ever_free = true;
+                        }
+                        for j in 0..=EVENT_SAMPLES {
+                            let t = d.t0 + (t1 - d.t0) * j as f64 / EVENT_SAMPLES as f64;
+                            if (t_w0..=t_w1).contains(&t) {
+                                let s = d.at(t);
+                                tally.x1_min = tally.x1_min.min(s[0]);
+                                tally.x1_max = tally.x1_max.max(s[0]);
+                                tally.x3_min = tally.x3_min.min(s[2]);
+                                tally.x3_max = tally.x3_max.max(s[2]);
+                            }
+                        }
+                    }
+                    if let Some(dt) = self.dt_out {
+                        loop {
+                            let ts = next_sample as f64 * dt;
+                            if ts >= t1 || ts > t_end {
+                                break;
+                            }
+                            let s = d.at(ts);
+                            let (k1, k2) = k_at(&s);
+                            samples.push(Sample {
+                                t: ts,
+                                x: [s[0], s[1], s[2]],
+                                mode,
+                                k1,
+                                k2,
+                            });
+                            next_sample += 1;
+                        }
+                    }
+                };
+                match solver.advance(&f, t_stop, &specs, &mut arming, on_step)? {
+                    Stop::Reached => {
+                        let n = (solver.t / period).round();
+                        if (solver.t - n * period).abs() <= 1e-9 * period {
+                            let n = n as u32;
+                            if n >= self.horizon.transient_periods
+                                && n < self.horizon.total_periods()
+                            {
+                                let s = [solver.x[0], solver.x[1], solver.x[2]];
+                                strobe.push(s);
+                                detector.push(s);
+                            }
+                        }
+                        if solver.t >= t_end {
+                            break None;
+                        }
+                    }
+                    Stop::Event { index } => break Some(index),
+                }
+            };
+            let Some(index) = stop else { break };
+
+            // Apply the rules of the model at the event.
+            let t = solver.t;
+            x = solver.x;
+            let from = mode;
+            let in_window = t >= t_w0 && t < t_w1;
+            let kind = if index >= 2 || (index == 1 && mode != Mode::Stick) {
+                // The dead zone's kinks: land on them exactly, keep the mode.
+                x[0] = if x[0] > 0.0 { 1.0 } else { -1.0 };
+                EventKind::Kink
+            } else if mode == Mode::Stick {
+                x[2] = sigma;
+                mode = if index == 0 {
+                    Mode::Omega1
+                } else {
+                    Mode::Omega2
+                };
+                EventKind::StickExit
+            } else {
+                x[2] = sigma;
+                mode = model::sigma_rule_tangent(&p, bl, [x[0], x[1], x[2]], forcing(t), tangency);
+                if in_window {
+                    tally.sigma_arrivals += 1;
+                }
+                match mode {
+                    Mode::Stick => {
+                        if in_window {
+                            tally.stick_entries += 1;
+                        }
+                        EventKind::StickEntry
+                    }
+                    m if m == from => EventKind::Graze,
+                    _ => {
+                        if in_window {
+                            tally.crossings += 1;
+                        }
+                        EventKind::Cross
+                    }
+                }
+            };
+            let (k1, k2) = k_at(&x);
+            events.push(Event {
+                t,
+                kind,
+                from,
+                to: mode,
+                x: [x[0], x[1], x[2]],
+                k1,
+                k2,
+            });
+            if t - cascade.0 <= 1e-12 * t.abs().max(1.0) {
+                cascade.1 += 1;
+                if cascade.1 > CASCADE {
+                    return Err(ReferenceError::EventCascade {
+                        t,
+                        count: cascade.1,
+                    });
+                }
+            } else {
+                cascade = (t, 0);
+            }
+            solver.reset(t, x);
+        }
+        tally.period = detector.period();
+        let observables = tally.finish(t_w1 - t_w0, self.horizon.window_periods);
+        Ok(Record {
+            events,
+            samples,
+            strobe,
+            observables,
+            accepted_steps: solver.accepted_steps,
+            rejected_steps: solver.rejected_steps,
+        })
+    }
+}

@@ -4,6 +4,7 @@
 //! adaptive, event-located reference integrator.
 
 pub mod cli;
+pub mod ensemble;
 pub mod export;
 pub mod model;
 pub mod observe;

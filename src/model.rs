@@ -189,7 +189,7 @@ impl Params {
 }
 
 /// The backlash law g(x1).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum Backlash {
     /// The paper's cubic fit, g = 0.1538 x1^3 - 0.0566 x1.
@@ -443,24 +443,36 @@ pub fn sigma_rule<R: Real>(k1: R, k2: R) -> Mode {
     }
 }
 
-/// dK/dt along the sliding field at a point on Sigma. K1 and K2 differ by a
-/// constant, so one derivative serves both; where K1 = 0 or K2 = 0 the
-/// sliding field equals F1 or F2, so this is also the tangency's derivative
-/// along the field that grazes.
-pub fn k_rate_derivative(p: &Params, backlash: Backlash, x: [f64; 3], t_sin: f64) -> f64 {
+/// dK/dt along the field of `mode` (Fs for [`Mode::Stick`]). K1 and K2
+/// differ by a constant, so one derivative serves both; where K1 = 0 or
+/// K2 = 0 the sliding field equals F1 or F2, so along Fs this is also the
+/// derivative at a tangency.
+pub fn k_rate_derivative(
+    p: &Params,
+    backlash: Backlash,
+    x: [f64; 3],
+    t_sin: f64,
+    mode: Mode,
+) -> f64 {
     let c = p.coeffs::<f64>();
-    let (k1, k2) = k_rates_dyn(&c, backlash, x);
-    let l = lambda(k1, k2);
     let f1 = field_dyn(&c, backlash, x, Mode::Omega1, t_sin);
     let f2 = field_dyn(&c, backlash, x, Mode::Omega2, t_sin);
-    let fsl: [f64; 3] = std::array::from_fn(|i| l * f2[i] + (1.0 - l) * f1[i]);
+    let l = match mode {
+        Mode::Omega1 => 0.0,
+        Mode::Omega2 => 1.0,
+        Mode::Stick => {
+            let (k1, k2) = k_rates_dyn(&c, backlash, x);
+            lambda(k1, k2)
+        }
+    };
+    let f: [f64; 3] = std::array::from_fn(|i| l * f2[i] + (1.0 - l) * f1[i]);
     let r = p.rl * x[2] - p.v;
     let grad = [
         p.k2 * backlash.dg(x[0]),
         p.c3,
         -(p.c3 + p.c4) + p.rl * (p.mu1 - 3.0 * p.mu2 * r * r),
     ];
-    grad[0] * fsl[0] + grad[1] * fsl[1] + grad[2] * fsl[2]
+    grad[0] * f[0] + grad[1] * f[1] + grad[2] * f[2]
 }
 
 /// [`sigma_rule`] made explicit at tangencies: where |K1| or |K2| is below
@@ -476,7 +488,7 @@ pub fn sigma_rule_tangent(
     let c = p.coeffs::<f64>();
     let (mut k1, mut k2) = k_rates_dyn(&c, backlash, x);
     if k1.abs() <= tangency || k2.abs() <= tangency {
-        let dk = k_rate_derivative(p, backlash, x, t_sin);
+        let dk = k_rate_derivative(p, backlash, x, t_sin, Mode::Stick);
         if k1.abs() <= tangency {
             k1 = if dk > 0.0 {
                 tangency.max(f64::MIN_POSITIVE)

@@ -221,6 +221,11 @@ impl<R: Real> PeriodDetector<R> {
         self.count += 1;
     }
 
+    /// The sample count and the mismatch mask, as the GPU kernel stores them.
+    pub fn raw(&self) -> (u32, u32) {
+        (self.count, self.mismatch)
+    }
+
     /// The detected period, 0 if none; a period k needs at least 2k samples.
     pub fn period(&self) -> u32 {
         period_from_mismatch(self.mismatch, self.count)

@@ -218,6 +218,11 @@ impl Solver {
         }
     }
 
+    /// Caps the next step (to resolve a short excursion after an event).
+    pub fn limit_next_step(&mut self, h: f64) {
+        self.h = self.h.min(h);
+    }
+
     /// Restarts from a new state (after an event changed the state or the field).
     pub fn reset(&mut self, t: f64, x: State) {
         self.t = t;
@@ -508,8 +513,10 @@ pub struct Record {
     pub rejected_steps: u64,
 }
 
-/// |K| below this (relative to the friction scale) counts as a tangency.
-const TANGENCY: f64 = 1e-9;
+/// |K| below this (relative to the friction scale) counts as a tangency:
+/// an excursion off Sigma that such a rate would start is shorter than
+/// about 1e-7 time units and shallower than x3 can resolve in f64.
+const TANGENCY: f64 = 1e-5;
 /// More than this many events within one instant is a cascade.
 const CASCADE: u32 = 64;
 
@@ -741,6 +748,16 @@ impl Run {
                 cascade = (t, 0);
             }
             solver.reset(t, x);
+            if kind != EventKind::Kink && mode != Mode::Stick {
+                // Leaving Sigma with a rate that is already turning back: the
+                // excursion lasts about |K / K'|, so the next step must be
+                // short enough for its samples to see it and arm the return.
+                let k = if mode == Mode::Omega1 { k1 } else { k2 };
+                let dk = model::k_rate_derivative(&p, bl, [x[0], x[1], x[2]], forcing(t), mode);
+                if k.abs() > tangency && k * dk < 0.0 {
+                    solver.limit_next_step(0.5 * (k / dk).abs());
+                }
+            }
         }
         tally.period = detector.period();
         let observables = tally.finish(t_w1 - t_w0, self.horizon.window_periods);

@@ -1,0 +1,354 @@
+//! The native CPU backend: the switched scheme of [`super::scheme`] on blocks
+//! of SIMD lanes. A block holds its instances as structure-of-arrays, the
+//! mode as the friction-sign number, and takes every step for all lanes with
+//! branch-free arithmetic the compiler vectorises; the rare lanes whose step
+//! ends in an event are then resolved one by one with the scalar scheme.
+//! Blocks run in parallel with rayon; on x86-64 the block loop is compiled
+//! twice and the AVX2 copy is picked at run time.
+
+use super::scheme::{initial_sign, mode_holds, phase_table, rk4, switched_step, StepPhase};
+use super::{Backend, Job, Precision, Progress, RawTally};
+use crate::model::{Backlash, BacklashLaw, Coeffs, Cubic, Deadzone};
+use crate::observe::{Flags, Observables, PeriodDetector, RUNAWAY};
+use crate::real::Real;
+use anyhow::Result;
+use rayon::prelude::*;
+
+/// Lanes per block.
+pub const LANES: usize = 16;
+
+/// The native backend in one precision.
+#[derive(Debug, Clone, Copy)]
+pub struct CpuBackend {
+    pub precision: Precision,
+}
+
+impl Backend for CpuBackend {
+    fn label(&self) -> String {
+        format!("cpu-{}", self.precision.name())
+    }
+
+    fn device(&self) -> String {
+        format!(
+            "native CPU, {} threads, {}",
+            rayon::current_num_threads(),
+            simd_level()
+        )
+    }
+
+    fn precision(&self) -> Precision {
+        self.precision
+    }
+
+    fn run(&self, job: &Job, progress: Progress) -> Result<Vec<Observables>> {
+        Ok(match self.precision {
+            Precision::F32 => run_typed::<f32>(job, progress),
+            Precision::F64 => run_typed::<f64>(job, progress),
+        })
+    }
+}
+
+/// Which instruction set the block loop runs with.
+pub fn simd_level() -> &'static str {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            return "avx2";
+        }
+    }
+    "baseline"
+}
+
+/// The raw tallies of every instance of a job (the backend's core; tests
+/// compare these with the wgpu backend's).
+pub fn run_typed<R: Real>(job: &Job, progress: Progress) -> Vec<Observables> {
+    match job.backlash {
+        Backlash::Cubic => run_law::<R, Cubic>(job, progress),
+        Backlash::Deadzone => run_law::<R, Deadzone>(job, progress),
+    }
+}
+
+/// What every block shares: the phase table and the step counts.
+struct Shared<R> {
+    sin_k: Vec<R>,
+    cos_k: Vec<R>,
+    dphi: R,
+    n: u64,
+    transient_steps: u64,
+    total_steps: u64,
+    transient_periods: u64,
+    total_periods: u64,
+    event_cap: u32,
+    x0: [R; 3],
+}
+
+fn run_law<R: Real, B: BacklashLaw>(job: &Job, progress: Progress) -> Vec<Observables> {
+    let (sin_k, cos_k) = phase_table(job.steps_per_period);
+    let shared = Shared {
+        sin_k: sin_k.into_iter().map(R::from_f64).collect(),
+        cos_k: cos_k.into_iter().map(R::from_f64).collect(),
+        dphi: R::from_f64(std::f64::consts::TAU / job.steps_per_period as f64),
+        n: job.steps_per_period as u64,
+        transient_steps: job.transient_steps(),
+        total_steps: job.total_steps(),
+        transient_periods: job.horizon.transient_periods as u64,
+        total_periods: job.horizon.total_periods() as u64,
+        event_cap: job.event_cap,
+        x0: job.x0.map(R::from_f64),
+    };
+    let steps = job.total_steps();
+    job.instances
+        .par_chunks(LANES)
+        .flat_map_iter(|chunk| {
+            let mut coeffs = [chunk[0].coeffs::<R>(); LANES];
+            let mut h = [R::ONE; LANES];
+            for l in 0..LANES {
+                let p = &chunk[l.min(chunk.len() - 1)];
+                coeffs[l] = p.coeffs();
+                h[l] = R::from_f64(p.period() / job.steps_per_period as f64);
+            }
+            let tallies = run_block_dispatch::<R, B>(&shared, &coeffs, &h);
+            progress(steps * chunk.len() as u64);
+            tallies
+                .into_iter()
+                .take(chunk.len())
+                .map(|t| t.observables(job))
+                .collect::<Vec<_>>()
+        })
+        .collect()
+}
+
+fn run_block_dispatch<R: Real, B: BacklashLaw>(
+    shared: &Shared<R>,
+    coeffs: &[Coeffs<R>; LANES],
+    h: &[R; LANES],
+) -> [RawTally; LANES] {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            // SAFETY: the CPU has the features the function is compiled for.
+            return unsafe { run_block_avx2::<R, B>(shared, coeffs, h) };
+        }
+    }
+    run_block::<R, B>(shared, coeffs, h)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn run_block_avx2<R: Real, B: BacklashLaw>(
+    shared: &Shared<R>,
+    coeffs: &[Coeffs<R>; LANES],
+    h: &[R; LANES],
+) -> [RawTally; LANES] {
+    run_block::<R, B>(shared, coeffs, h)
+}
+
+/// The coefficients of a block as structure-of-arrays.
+struct CoeffLanes<R> {
+    alpha: [R; LANES],
+    k1: [R; LANES],
+    k2: [R; LANES],
+    c1: [R; LANES],
+    c12: [R; LANES],
+    c3: [R; LANES],
+    c34: [R; LANES],
+    mu1: [R; LANES],
+    mu2: [R; LANES],
+    rl: [R; LANES],
+    v: [R; LANES],
+    f0: [R; LANES],
+    f1: [R; LANES],
+    fs: [R; LANES],
+}
+
+impl<R: Real> CoeffLanes<R> {
+    fn new(c: &[Coeffs<R>; LANES]) -> Self {
+        Self {
+            alpha: c.map(|c| c.alpha),
+            k1: c.map(|c| c.k1),
+            k2: c.map(|c| c.k2),
+            c1: c.map(|c| c.c1),
+            c12: c.map(|c| c.c12),
+            c3: c.map(|c| c.c3),
+            c34: c.map(|c| c.c34),
+            mu1: c.map(|c| c.mu1),
+            mu2: c.map(|c| c.mu2),
+            rl: c.map(|c| c.rl),
+            v: c.map(|c| c.v),
+            f0: c.map(|c| c.f0),
+            f1: c.map(|c| c.f1),
+            fs: c.map(|c| c.fs),
+        }
+    }
+
+    #[inline(always)]
+    fn lane(&self, l: usize) -> Coeffs<R> {
+        Coeffs {
+            alpha: self.alpha[l],
+            k1: self.k1[l],
+            k2: self.k2[l],
+            c1: self.c1[l],
+            c12: self.c12[l],
+            c3: self.c3[l],
+            c34: self.c34[l],
+            mu1: self.mu1[l],
+            mu2: self.mu2[l],
+            rl: self.rl[l],
+            v: self.v[l],
+            f0: self.f0[l],
+            f1: self.f1[l],
+            fs: self.fs[l],
+        }
+    }
+}
+
+#[inline(always)]
+fn run_block<R: Real, B: BacklashLaw>(
+    shared: &Shared<R>,
+    coeffs: &[Coeffs<R>; LANES],
+    h: &[R; LANES],
+) -> [RawTally; LANES] {
+    let c = CoeffLanes::new(coeffs);
+    let mut x = [[R::ZERO; LANES]; 3];
+    let mut s = [R::ZERO; LANES];
+    for l in 0..LANES {
+        for i in 0..3 {
+            x[i][l] = shared.x0[i];
+        }
+        s[l] = initial_sign::<R, B>(&coeffs[l], shared.x0);
+    }
+    let mut stick_steps = [0u32; LANES];
+    let mut stick_frac = [R::ZERO; LANES];
+    let mut free = [false; LANES];
+    let big = R::from_f64(RUNAWAY);
+    let mut x1_min = [big; LANES];
+    let mut x1_max = [-big; LANES];
+    let mut x3_min = [big; LANES];
+    let mut x3_max = [-big; LANES];
+    let mut tally = [RawTally::default(); LANES];
+    let mut strobe = [PeriodDetector::<R>::default(); LANES];
+    if shared.transient_periods == 0 {
+        for d in strobe.iter_mut() {
+            d.push(shared.x0);
+        }
+    }
+
+    for k in 0..shared.total_steps {
+        let kp = (k % shared.n) as usize;
+        let phase = StepPhase {
+            sin_k: shared.sin_k[kp],
+            cos_k: shared.cos_k[kp],
+            dphi: shared.dphi,
+        };
+        let f = [
+            phase.forcing_sin(R::ZERO),
+            phase.forcing_sin(R::HALF),
+            phase.forcing_sin(R::ONE),
+        ];
+        let mut y = [[R::ZERO; LANES]; 3];
+        let mut holds = [true; LANES];
+        for l in 0..LANES {
+            let cl = c.lane(l);
+            let yl = rk4::<R, B>(&cl, [x[0][l], x[1][l], x[2][l]], s[l], h[l], f);
+            y[0][l] = yl[0];
+            y[1][l] = yl[1];
+            y[2][l] = yl[2];
+            holds[l] = mode_holds::<R, B>(&cl, yl, s[l]);
+        }
+        let in_window = k >= shared.transient_steps;
+        if holds.iter().all(|&b| b) {
+            x = y;
+            if in_window {
+                for l in 0..LANES {
+                    let stuck = s[l] == R::ZERO;
+                    stick_steps[l] += stuck as u32;
+                    free[l] |= !stuck;
+                }
+            }
+        } else {
+            for l in 0..LANES {
+                let yl = [y[0][l], y[1][l], y[2][l]];
+                if holds[l] {
+                    for i in 0..3 {
+                        x[i][l] = yl[i];
+                    }
+                    if in_window {
+                        let stuck = s[l] == R::ZERO;
+                        stick_steps[l] += stuck as u32;
+                        free[l] |= !stuck;
+                    }
+                    continue;
+                }
+                let cl = c.lane(l);
+                let out = switched_step::<R, B>(
+                    &cl,
+                    &phase,
+                    h[l],
+                    [x[0][l], x[1][l], x[2][l]],
+                    s[l],
+                    yl,
+                    shared.event_cap,
+                );
+                for i in 0..3 {
+                    x[i][l] = out.x[i];
+                }
+                s[l] = out.s;
+                if out.cap_hit {
+                    tally[l].flags |= Flags::EVENT_CAP;
+                }
+                if in_window {
+                    if out.stick_fraction == R::ONE {
+                        stick_steps[l] += 1;
+                    } else {
+                        stick_frac[l] += out.stick_fraction;
+                    }
+                    free[l] |= out.free;
+                    tally[l].arrivals += out.arrivals;
+                    tally[l].stick_entries += out.stick_entries;
+                    tally[l].crossings += out.crossings;
+                }
+            }
+        }
+        if in_window {
+            for l in 0..LANES {
+                x1_min[l] = x1_min[l].min(x[0][l]);
+                x1_max[l] = x1_max[l].max(x[0][l]);
+                x3_min[l] = x3_min[l].min(x[2][l]);
+                x3_max[l] = x3_max[l].max(x[2][l]);
+            }
+        }
+        if kp + 1 == shared.n as usize {
+            let n = (k + 1) / shared.n;
+            for l in 0..LANES {
+                let xl = [x[0][l], x[1][l], x[2][l]];
+                // Comparisons are false for NaN, so this also catches it.
+                let bounded = xl.iter().all(|v| v.abs() < big);
+                if !bounded {
+                    // Park a diverged lane on a finite state so it stays cheap.
+                    tally[l].flags |= Flags::DIVERGED;
+                    for i in 0..3 {
+                        x[i][l] = shared.x0[i];
+                    }
+                    s[l] = R::ONE;
+                }
+                if n >= shared.transient_periods && n < shared.total_periods {
+                    strobe[l].push(xl);
+                }
+            }
+        }
+    }
+    for l in 0..LANES {
+        let t = &mut tally[l];
+        t.stick_steps = stick_steps[l];
+        t.stick_frac = stick_frac[l].to_f64();
+        t.ever_free = free[l];
+        t.x1_min = x1_min[l].to_f64();
+        t.x1_max = x1_max[l].to_f64();
+        t.x3_min = x3_min[l].to_f64();
+        t.x3_max = x3_max[l].to_f64();
+        let (count, mismatch) = strobe[l].raw();
+        t.strobe_count = count;
+        t.strobe_mismatch = mismatch;
+    }
+    tally
+}

@@ -1,0 +1,409 @@
+//! The wgpu backend: one WGSL thread per instance. A [`GpuContext`] owns the
+//! adapter, device, queue and the compiled pipelines (one per precision and
+//! backlash law, built once and cached). A run uploads each chunk of
+//! instances, encodes many dispatches of `STEPS_PER_DISPATCH` steps each
+//! (llvmpipe silently stops a shader's loops after 65,535 iterations, and
+//! real GPUs have watchdogs), submits them in a few batches for progress,
+//! and reads the tallies back.
+
+use super::layout::{
+    self, counter_field as cf, real_field as rf, Config, COUNTER_FIELDS, PARAM_STRIDE, REAL_FIELDS,
+};
+use super::scheme::{initial_sign, phase_table};
+use super::{Backend, Job, Precision, Progress, RawTally};
+use crate::model::{Backlash, BacklashLaw, Cubic, Deadzone};
+use crate::observe::{Observables, RUNAWAY};
+use crate::real::Real;
+use anyhow::{anyhow, bail, Context, Result};
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use wgpu::util::DeviceExt;
+
+/// Steps each thread takes per dispatch (well under llvmpipe's loop cap,
+/// counting the inner event and strobe loops too).
+pub const STEPS_PER_DISPATCH: u32 = 1024;
+const WORKGROUP: u32 = 64;
+/// Dispatches per submission; each submission ends with a progress report.
+const DISPATCHES_PER_SUBMIT: u32 = 8;
+
+/// The adapter and device, with the pipelines compiled so far.
+pub struct GpuContext {
+    pub info: wgpu::AdapterInfo,
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    limits: wgpu::Limits,
+    pub supports_f64: bool,
+    pipelines: Mutex<HashMap<(Precision, Backlash), Arc<wgpu::ComputePipeline>>>,
+    /// Total time spent creating pipelines (reported apart from throughput).
+    pub pipeline_seconds: Mutex<f64>,
+}
+
+impl GpuContext {
+    /// Opens the best adapter; `Ok(None)` when the machine has none.
+    pub fn new() -> Result<Option<Arc<Self>>> {
+        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+        desc.backends = wgpu::Backends::from_env().unwrap_or(wgpu::Backends::all());
+        let instance = wgpu::Instance::new(desc);
+        let adapter =
+            match pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+                power_preference: wgpu::PowerPreference::HighPerformance,
+                ..Default::default()
+            })) {
+                Ok(a) => a,
+                Err(_) => return Ok(None),
+            };
+        let info = adapter.get_info();
+        let supports_f64 = adapter.features().contains(wgpu::Features::SHADER_F64);
+        let limits = adapter.limits();
+        let features = if supports_f64 {
+            wgpu::Features::SHADER_F64
+        } else {
+            wgpu::Features::empty()
+        };
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("slidemap"),
+            required_features: features,
+            required_limits: limits.clone(),
+            ..Default::default()
+        }))
+        .with_context(|| format!("cannot open a device on adapter {}", info.name))?;
+        Ok(Some(Arc::new(Self {
+            info,
+            device,
+            queue,
+            limits,
+            supports_f64,
+            pipelines: Mutex::new(HashMap::new()),
+            pipeline_seconds: Mutex::new(0.0),
+        })))
+    }
+
+    /// "name (backend)", for reports and run.json.
+    pub fn describe(&self) -> String {
+        format!(
+            "{} ({:?}, {:?})",
+            self.info.name, self.info.backend, self.info.device_type
+        )
+    }
+
+    /// The compiled pipeline for a precision and backlash law (built on first use).
+    pub fn pipeline(
+        &self,
+        precision: Precision,
+        backlash: Backlash,
+    ) -> Result<Arc<wgpu::ComputePipeline>> {
+        if precision == Precision::F64 && !self.supports_f64 {
+            bail!(
+                "adapter {} has no SHADER_F64; use --precision f32",
+                self.info.name
+            );
+        }
+        let mut cache = self
+            .pipelines
+            .lock()
+            .map_err(|_| anyhow!("pipeline cache poisoned"))?;
+        if let Some(p) = cache.get(&(precision, backlash)) {
+            return Ok(p.clone());
+        }
+        let started = Instant::now();
+        let source = layout::shader_source(precision, backlash);
+        let module = self
+            .device
+            .create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some("sweep.wgsl"),
+                source: wgpu::ShaderSource::Wgsl(source.into()),
+            });
+        let pipeline = Arc::new(self.device.create_compute_pipeline(
+            &wgpu::ComputePipelineDescriptor {
+                label: Some("sweep"),
+                layout: None,
+                module: &module,
+                entry_point: Some("sweep"),
+                compilation_options: Default::default(),
+                cache: None,
+            },
+        ));
+        *self
+            .pipeline_seconds
+            .lock()
+            .map_err(|_| anyhow!("poisoned"))? += started.elapsed().as_secs_f64();
+        cache.insert((precision, backlash), pipeline.clone());
+        Ok(pipeline)
+    }
+
+    /// The most instances one chunk may hold under the adapter's limits.
+    pub fn max_chunk(&self, precision: Precision) -> usize {
+        let word = match precision {
+            Precision::F32 => 4,
+            Precision::F64 => 8,
+        } as u64;
+        let binding =
+            (self.limits.max_storage_buffer_binding_size as u64).min(self.limits.max_buffer_size);
+        let by_state = binding / (REAL_FIELDS as u64 * word);
+        let by_params = binding / (PARAM_STRIDE as u64 * word);
+        let by_groups = self.limits.max_compute_workgroups_per_dimension as u64 * WORKGROUP as u64;
+        let n = by_state.min(by_params).min(by_groups).min(1 << 20);
+        ((n / WORKGROUP as u64) * WORKGROUP as u64).max(WORKGROUP as u64) as usize
+    }
+}
+
+/// The wgpu backend in one precision.
+pub struct GpuBackend {
+    pub ctx: Arc<GpuContext>,
+    pub precision: Precision,
+    /// Largest chunk to use (tests lower it to exercise chunking).
+    pub chunk_limit: Option<usize>,
+}
+
+impl Backend for GpuBackend {
+    fn label(&self) -> String {
+        format!("wgpu-{}", self.precision.name())
+    }
+
+    fn device(&self) -> String {
+        self.ctx.describe()
+    }
+
+    fn precision(&self) -> Precision {
+        self.precision
+    }
+
+    fn run(&self, job: &Job, progress: Progress) -> Result<Vec<Observables>> {
+        if job.total_steps() > u32::MAX as u64 {
+            bail!(
+                "{} steps per instance exceed the GPU kernel's u32 step counter",
+                job.total_steps()
+            );
+        }
+        match (self.precision, job.backlash) {
+            (Precision::F32, Backlash::Cubic) => self.run_typed::<f32, Cubic>(job, progress),
+            (Precision::F32, Backlash::Deadzone) => self.run_typed::<f32, Deadzone>(job, progress),
+            (Precision::F64, Backlash::Cubic) => self.run_typed::<f64, Cubic>(job, progress),
+            (Precision::F64, Backlash::Deadzone) => self.run_typed::<f64, Deadzone>(job, progress),
+        }
+    }
+}
+
+fn storage(device: &wgpu::Device, label: &str, contents: &[u8], writable: bool) -> wgpu::Buffer {
+    let usage = if writable {
+        wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC
+    } else {
+        wgpu::BufferUsages::STORAGE
+    };
+    device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: Some(label),
+        contents,
+        usage,
+    })
+}
+
+impl GpuBackend {
+    fn run_typed<R: Real, B: BacklashLaw>(
+        &self,
+        job: &Job,
+        progress: Progress,
+    ) -> Result<Vec<Observables>> {
+        let pipeline = self.ctx.pipeline(self.precision, B::KIND)?;
+        let chunk = self
+            .chunk_limit
+            .unwrap_or(usize::MAX)
+            .min(self.ctx.max_chunk(self.precision))
+            .max(1);
+        let mut out = Vec::with_capacity(job.instances.len());
+        for (ci, part) in job.instances.chunks(chunk).enumerate() {
+            let start = ci * chunk;
+            let tallies = self
+                .run_chunk::<R, B>(job, &pipeline, part, progress)
+                .with_context(|| format!("GPU chunk at instance {start}"))?;
+            out.extend(tallies.iter().map(|t| t.observables(job)));
+        }
+        Ok(out)
+    }
+
+    fn run_chunk<R: Real, B: BacklashLaw>(
+        &self,
+        job: &Job,
+        pipeline: &wgpu::ComputePipeline,
+        part: &[crate::model::Params],
+        progress: Progress,
+    ) -> Result<Vec<RawTally>> {
+        let device = &self.ctx.device;
+        let n = part.len();
+        let n_steps = job.steps_per_period as usize;
+        let x0 = job.x0.map(R::from_f64);
+
+        let mut params = Vec::with_capacity(n * PARAM_STRIDE);
+        let mut st = vec![R::ZERO; n * REAL_FIELDS];
+        let mut counters = vec![0u32; n * COUNTER_FIELDS];
+        let big = R::from_f64(RUNAWAY);
+        for (i, p) in part.iter().enumerate() {
+            let c = p.coeffs::<R>();
+            params.extend_from_slice(&layout::param_words(
+                &c,
+                R::from_f64(p.period() / n_steps as f64),
+            ));
+            st[rf::X1 * n + i] = x0[0];
+            st[rf::X2 * n + i] = x0[1];
+            st[rf::X3 * n + i] = x0[2];
+            st[rf::S * n + i] = initial_sign::<R, B>(&c, x0);
+            st[rf::X1_MIN * n + i] = big;
+            st[rf::X1_MAX * n + i] = -big;
+            st[rf::X3_MIN * n + i] = big;
+            st[rf::X3_MAX * n + i] = -big;
+            if job.horizon.transient_periods == 0 {
+                // The start is the window's first stroboscopic sample.
+                for d in 0..3 {
+                    st[(rf::RING + d) * n + i] = x0[d];
+                }
+                counters[cf::STROBE_COUNT * n + i] = 1;
+            }
+        }
+        let (sin_k, cos_k) = phase_table(job.steps_per_period);
+        let mut table = vec![
+            R::from_f64(std::f64::consts::TAU / n_steps as f64),
+            x0[0],
+            x0[1],
+            x0[2],
+        ];
+        table.extend(sin_k.iter().chain(cos_k.iter()).map(|&v| R::from_f64(v)));
+
+        let total = job.total_steps() as u32;
+        let config = Config {
+            n_instances: n as u32,
+            steps_per_period: job.steps_per_period,
+            total_steps: total,
+            transient_steps: job.transient_steps() as u32,
+            transient_periods: job.horizon.transient_periods,
+            total_periods: job.horizon.total_periods(),
+            steps_per_dispatch: STEPS_PER_DISPATCH,
+            event_cap: job.event_cap,
+        };
+        let config_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("config"),
+            contents: bytemuck::bytes_of(&config),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        let params_buf = storage(device, "params", bytemuck::cast_slice(&params), false);
+        let state_buf = storage(device, "state", bytemuck::cast_slice(&st), true);
+        let counter_buf = storage(device, "counters", bytemuck::cast_slice(&counters), true);
+        let table_buf = storage(device, "table", bytemuck::cast_slice(&table), false);
+        let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("sweep"),
+            layout: &pipeline.get_bind_group_layout(0),
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: config_buf.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: params_buf.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 2,
+                    resource: state_buf.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 3,
+                    resource: counter_buf.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 4,
+                    resource: table_buf.as_entire_binding(),
+                },
+            ],
+        });
+
+        let dispatches = total.div_ceil(STEPS_PER_DISPATCH);
+        let groups = (n as u32).div_ceil(WORKGROUP);
+        let mut done = 0u32;
+        while done < dispatches {
+            let batch = DISPATCHES_PER_SUBMIT.min(dispatches - done);
+            let mut encoder = device.create_command_encoder(&Default::default());
+            {
+                let mut pass = encoder.begin_compute_pass(&Default::default());
+                pass.set_pipeline(pipeline);
+                pass.set_bind_group(0, &bind, &[]);
+                for _ in 0..batch {
+                    pass.dispatch_workgroups(groups, 1, 1);
+                }
+            }
+            self.ctx.queue.submit([encoder.finish()]);
+            self.wait()?;
+            let steps_before = (done * STEPS_PER_DISPATCH).min(total) as u64;
+            done += batch;
+            let steps_after = (done * STEPS_PER_DISPATCH).min(total) as u64;
+            progress((steps_after - steps_before) * n as u64);
+        }
+
+        let st: Vec<R> = self.read_back(&state_buf)?;
+        let counters: Vec<u32> = self.read_back(&counter_buf)?;
+        if let Some(i) = (0..n).find(|&i| counters[cf::STEP * n + i] != total) {
+            bail!(
+                "instance {i} stopped at step {} of {total}: the device did not run every dispatch",
+                counters[cf::STEP * n + i]
+            );
+        }
+        Ok((0..n)
+            .map(|i| {
+                let r = |f: usize| st[f * n + i].to_f64();
+                let u = |f: usize| counters[f * n + i];
+                RawTally {
+                    stick_steps: u(cf::STICK_STEPS),
+                    stick_frac: r(rf::STICK_FRAC),
+                    ever_free: u(cf::EVER_FREE) != 0,
+                    arrivals: u(cf::ARRIVALS),
+                    stick_entries: u(cf::STICK_ENTRIES),
+                    crossings: u(cf::CROSSINGS),
+                    x1_min: r(rf::X1_MIN),
+                    x1_max: r(rf::X1_MAX),
+                    x3_min: r(rf::X3_MIN),
+                    x3_max: r(rf::X3_MAX),
+                    strobe_count: u(cf::STROBE_COUNT),
+                    strobe_mismatch: u(cf::STROBE_MISMATCH),
+                    flags: u(cf::FLAGS),
+                }
+            })
+            .collect())
+    }
+
+    fn wait(&self) -> Result<()> {
+        self.ctx
+            .device
+            .poll(wgpu::PollType::Wait {
+                submission_index: None,
+                timeout: Some(Duration::from_secs(600)),
+            })
+            .map_err(|e| anyhow!("waiting for the GPU failed: {e}"))?;
+        Ok(())
+    }
+
+    fn read_back<T: bytemuck::Pod>(&self, src: &wgpu::Buffer) -> Result<Vec<T>> {
+        let device = &self.ctx.device;
+        let staging = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: src.size(),
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut encoder = device.create_command_encoder(&Default::default());
+        encoder.copy_buffer_to_buffer(src, 0, &staging, 0, src.size());
+        self.ctx.queue.submit([encoder.finish()]);
+        let (tx, rx) = std::sync::mpsc::channel();
+        staging.map_async(wgpu::MapMode::Read, .., move |r| {
+            let _ = tx.send(r);
+        });
+        self.wait()?;
+        rx.recv()
+            .map_err(|_| anyhow!("the GPU never answered the read-back"))?
+            .map_err(|e| anyhow!("mapping the read-back buffer failed: {e}"))?;
+        let data = staging
+            .get_mapped_range(..)
+            .map_err(|e| anyhow!("reading the mapped buffer failed: {e:?}"))?;
+        let out = bytemuck::cast_slice(&data).to_vec();
+        drop(data);
+        staging.unmap();
+        Ok(out)
+    }
+}

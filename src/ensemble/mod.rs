@@ -1,0 +1,151 @@
+//! The ensemble engine: one fixed-step switched integration per parameter
+//! instance, on the native CPU backend (SIMD lanes + rayon) or on wgpu
+//! (one WGSL thread per instance). Both run the algorithm in [`scheme`] and
+//! report the same raw tallies, turned into [`Observables`] here.
+
+pub mod cpu;
+pub mod gpu;
+pub mod layout;
+pub mod scheme;
+
+use crate::model::{Backlash, Params};
+use crate::observe::{period_from_mismatch, Flags, Horizon, Observables, Tally};
+use anyhow::{bail, Result};
+use serde::Serialize;
+
+/// Default fixed steps per forcing period.
+pub const DEFAULT_STEPS_PER_PERIOD: u32 = 64;
+/// Default cap on events inside one step.
+pub const DEFAULT_EVENT_CAP: u32 = 8;
+
+/// The working precision of an ensemble backend.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Precision {
+    F32,
+    F64,
+}
+
+impl Precision {
+    pub fn name(self) -> &'static str {
+        match self {
+            Precision::F32 => "f32",
+            Precision::F64 => "f64",
+        }
+    }
+}
+
+/// A batch of instances to integrate, with the shared settings.
+#[derive(Debug, Clone, Serialize)]
+pub struct Job {
+    /// One parameter set per instance.
+    #[serde(skip)]
+    pub instances: Vec<Params>,
+    /// The initial state of every instance, at t = 0.
+    pub x0: [f64; 3],
+    pub backlash: Backlash,
+    pub steps_per_period: u32,
+    pub horizon: Horizon,
+    pub event_cap: u32,
+}
+
+impl Job {
+    pub fn new(
+        instances: Vec<Params>,
+        backlash: Backlash,
+        horizon: Horizon,
+        steps_per_period: u32,
+    ) -> Result<Self> {
+        if steps_per_period < 4 {
+            bail!("--steps-per-period {steps_per_period} must be at least 4");
+        }
+        if instances.is_empty() {
+            bail!("the job has no instances");
+        }
+        Ok(Self {
+            instances,
+            x0: [0.0; 3],
+            backlash,
+            steps_per_period,
+            horizon,
+            event_cap: DEFAULT_EVENT_CAP,
+        })
+    }
+
+    pub fn total_steps(&self) -> u64 {
+        self.horizon.total_periods() as u64 * self.steps_per_period as u64
+    }
+
+    pub fn transient_steps(&self) -> u64 {
+        self.horizon.transient_periods as u64 * self.steps_per_period as u64
+    }
+
+    pub fn window_steps(&self) -> u64 {
+        self.horizon.window_periods as u64 * self.steps_per_period as u64
+    }
+
+    /// Instance-steps of the whole job (the unit of throughput).
+    pub fn instance_steps(&self) -> u64 {
+        self.total_steps() * self.instances.len() as u64
+    }
+}
+
+/// The raw per-instance tallies both backends produce (keep in sync with the
+/// output fields of `shaders/sweep.wgsl`).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct RawTally {
+    pub stick_steps: u32,
+    pub stick_frac: f64,
+    pub ever_free: bool,
+    pub arrivals: u32,
+    pub stick_entries: u32,
+    pub crossings: u32,
+    pub x1_min: f64,
+    pub x1_max: f64,
+    pub x3_min: f64,
+    pub x3_max: f64,
+    pub strobe_count: u32,
+    pub strobe_mismatch: u32,
+    pub flags: u32,
+}
+
+impl RawTally {
+    pub fn observables(&self, job: &Job) -> Observables {
+        let window_steps = job.window_steps() as f64;
+        let stick_steps = self.stick_steps as f64 + self.stick_frac;
+        let flags = Flags::from_bits(self.flags);
+        let tally = Tally {
+            stick_time: stick_steps,
+            stick_entries: self.stick_entries,
+            crossings: self.crossings,
+            sigma_arrivals: self.arrivals,
+            ever_free: self.ever_free,
+            x1_min: self.x1_min,
+            x1_max: self.x1_max,
+            x3_min: self.x3_min,
+            x3_max: self.x3_max,
+            period: period_from_mismatch(self.strobe_mismatch, self.strobe_count),
+            flags,
+        };
+        let mut o = tally.finish(window_steps, job.horizon.window_periods);
+        if flags.diverged {
+            o.duty = f64::NAN;
+            o.period = 0;
+        }
+        o
+    }
+}
+
+/// Reports progress in instance-steps.
+pub type Progress<'a> = &'a (dyn Fn(u64) + Sync);
+
+/// An ensemble backend.
+pub trait Backend {
+    /// A short label such as `cpu-f32` or `wgpu-f64`.
+    fn label(&self) -> String;
+    /// The device or CPU it runs on, for run.json.
+    fn device(&self) -> String;
+    fn precision(&self) -> Precision;
+    /// Integrates every instance of the job.
+    fn run(&self, job: &Job, progress: Progress) -> Result<Vec<Observables>>;
+}

@@ -1,0 +1,375 @@
+//! The fixed-step switched scheme of DESIGN §2, for one instance, generic
+//! over precision and backlash law. This is the algorithm; the native CPU
+//! backend runs it on SIMD lanes and `shaders/sweep.wgsl` is its line-by-line
+//! WGSL port (same names, same order of operations).
+//!
+//! Each step integrates the instance's mode with RK4. When the step's end
+//! violates the mode, the event is located by regula falsi (Illinois) on
+//! re-integrated partial steps, the Filippov rule is applied at the event,
+//! and the rest of the step is integrated in the new mode, up to an event cap.
+
+use crate::model::{self, BacklashLaw, Coeffs, Mode};
+use crate::real::Real;
+
+/// Iterations of the event locator (Illinois converges in far fewer).
+pub const LOCATE_ITERATIONS: u32 = 24;
+
+/// sin(a) and cos(a) by Taylor polynomials, for |a| <= pi/2 (a partial
+/// step's phase advance). Without libm, so the hot loop and WGSL f64 can use it.
+#[inline(always)]
+pub fn sin_cos_small<R: Real>(a: R) -> (R, R) {
+    let r = R::from_f64;
+    let a2 = a * a;
+    let s = a
+        * (R::ONE
+            + a2 * (r(-1.0 / 6.0)
+                + a2 * (r(1.0 / 120.0)
+                    + a2 * (r(-1.0 / 5040.0)
+                        + a2 * (r(1.0 / 362880.0)
+                            + a2 * (r(-1.0 / 39916800.0)
+                                + a2 * (r(1.0 / 6227020800.0)
+                                    + a2 * r(-1.0 / 1307674368000.0))))))));
+    let c = R::ONE
+        + a2 * (r(-0.5)
+            + a2 * (r(1.0 / 24.0)
+                + a2 * (r(-1.0 / 720.0)
+                    + a2 * (r(1.0 / 40320.0)
+                        + a2 * (r(-1.0 / 3628800.0)
+                            + a2 * (r(1.0 / 479001600.0) + a2 * r(-1.0 / 87178291200.0)))))));
+    (s, c)
+}
+
+/// The forcing phase of one step: sin and cos of omega t_k = 2 pi k / N
+/// (from a table made on the host in f64), and the phase advance of a whole
+/// step, 2 pi / N, which is the same for every instance.
+#[derive(Debug, Clone, Copy)]
+pub struct StepPhase<R> {
+    pub sin_k: R,
+    pub cos_k: R,
+    pub dphi: R,
+}
+
+impl<R: Real> StepPhase<R> {
+    /// sin(omega (t_k + u h)) for a fraction u in [0, 1] of the step.
+    #[inline(always)]
+    pub fn forcing_sin(&self, u: R) -> R {
+        let (s, c) = sin_cos_small(u * self.dphi);
+        self.sin_k * c + self.cos_k * s
+    }
+}
+
+/// The per-period phase table: sin and cos of 2 pi k / N for k in 0..N.
+pub fn phase_table(steps_per_period: u32) -> (Vec<f64>, Vec<f64>) {
+    (0..steps_per_period)
+        .map(|k| {
+            let phi = std::f64::consts::TAU * k as f64 / steps_per_period as f64;
+            (phi.sin(), phi.cos())
+        })
+        .unzip()
+}
+
+/// One RK4 step of length `h` in the mode with friction sign `s`, given the
+/// forcing at the start, middle and end of the step.
+#[inline(always)]
+pub fn rk4<R: Real, B: BacklashLaw>(c: &Coeffs<R>, x: [R; 3], s: R, h: R, f: [R; 3]) -> [R; 3] {
+    let hh = h * R::HALF;
+    let k1 = model::field::<R, B>(c, x, s, f[0]);
+    let k2 = model::field::<R, B>(
+        c,
+        [x[0] + hh * k1[0], x[1] + hh * k1[1], x[2] + hh * k1[2]],
+        s,
+        f[1],
+    );
+    let k3 = model::field::<R, B>(
+        c,
+        [x[0] + hh * k2[0], x[1] + hh * k2[1], x[2] + hh * k2[2]],
+        s,
+        f[1],
+    );
+    let k4 = model::field::<R, B>(
+        c,
+        [x[0] + h * k3[0], x[1] + h * k3[1], x[2] + h * k3[2]],
+        s,
+        f[2],
+    );
+    let h6 = h / R::from_f64(6.0);
+    let mut y = x;
+    for i in 0..3 {
+        y[i] = x[i] + h6 * (k1[i] + R::TWO * (k2[i] + k3[i]) + k4[i]);
+    }
+    y
+}
+
+/// RK4 over the part [u, u + du] of step k (fractions of the step h).
+#[inline(always)]
+pub fn rk4_partial<R: Real, B: BacklashLaw>(
+    c: &Coeffs<R>,
+    phase: &StepPhase<R>,
+    h: R,
+    x: [R; 3],
+    s: R,
+    u: R,
+    du: R,
+) -> [R; 3] {
+    let f = [
+        phase.forcing_sin(u),
+        phase.forcing_sin(u + du * R::HALF),
+        phase.forcing_sin(u + du),
+    ];
+    rk4::<R, B>(c, x, s, du * h, f)
+}
+
+/// Whether the state `y` still belongs to the mode with friction sign `s`:
+/// on its side of Sigma (or on it), or inside the sliding region.
+#[inline(always)]
+pub fn mode_holds<R: Real, B: BacklashLaw>(c: &Coeffs<R>, y: [R; 3], s: R) -> bool {
+    let (k1, k2) = model::k_rates::<R, B>(c, y);
+    let off_sigma = s * model::slip(c, y[2]) <= R::ZERO;
+    let sliding = k1 > R::ZERO && k2 < R::ZERO;
+    if s == R::ZERO {
+        sliding
+    } else {
+        off_sigma
+    }
+}
+
+/// The event functions a step can violate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EventFn {
+    /// r = Rl x3 - v, while in Omega1 or Omega2.
+    Sigma,
+    /// K1, falling to 0 while sticking.
+    K1,
+    /// K2, rising to 0 while sticking.
+    K2,
+}
+
+#[inline(always)]
+pub fn event_value<R: Real, B: BacklashLaw>(c: &Coeffs<R>, x: [R; 3], which: EventFn) -> R {
+    match which {
+        EventFn::Sigma => model::slip(c, x[2]),
+        EventFn::K1 => model::k_rates::<R, B>(c, x).0,
+        EventFn::K2 => model::k_rates::<R, B>(c, x).1,
+    }
+}
+
+/// What one step did, for the observables.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepOutcome<R> {
+    pub x: [R; 3],
+    pub s: R,
+    /// The fraction of the step spent sticking.
+    pub stick_fraction: R,
+    /// Some part of the step was spent off Sigma.
+    pub free: bool,
+    pub arrivals: u32,
+    pub stick_entries: u32,
+    pub crossings: u32,
+    pub cap_hit: bool,
+}
+
+impl<R: Real> StepOutcome<R> {
+    /// A step without events.
+    #[inline(always)]
+    pub fn plain(y: [R; 3], s: R) -> Self {
+        let stick = s == R::ZERO;
+        Self {
+            x: y,
+            s,
+            stick_fraction: if stick { R::ONE } else { R::ZERO },
+            free: !stick,
+            arrivals: 0,
+            stick_entries: 0,
+            crossings: 0,
+            cap_hit: false,
+        }
+    }
+}
+
+/// Locates the event `which` in [u, u + du_rem] by Illinois regula falsi on
+/// re-integrated partial steps from (x, u). `g0` and `g1` are the event
+/// values at the two ends; returns the located fraction and state.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub fn locate_event<R: Real, B: BacklashLaw>(
+    c: &Coeffs<R>,
+    phase: &StepPhase<R>,
+    h: R,
+    x: [R; 3],
+    s: R,
+    u: R,
+    du_rem: R,
+    which: EventFn,
+    g0: R,
+    g1: R,
+) -> (R, [R; 3]) {
+    let tol = R::from_f64(16.0) * R::EPSILON * (R::ONE + c.v.abs() + c.fs);
+    let (mut lo, mut hi) = (R::ZERO, du_rem);
+    let (mut glo, mut ghi) = (g0, g1);
+    let mut theta = du_rem;
+    let mut z = x;
+    let mut last_side = 0i32;
+    for _ in 0..LOCATE_ITERATIONS {
+        let d = ghi - glo;
+        theta = if d != R::ZERO {
+            lo - glo * (hi - lo) / d
+        } else {
+            R::HALF * (lo + hi)
+        };
+        if !(theta >= lo && theta <= hi) {
+            theta = R::HALF * (lo + hi);
+        }
+        z = rk4_partial::<R, B>(c, phase, h, x, s, u, theta);
+        let gz = event_value::<R, B>(c, z, which);
+        if gz.abs() <= tol || hi - lo <= R::from_f64(4.0) * R::EPSILON * du_rem {
+            break;
+        }
+        if (gz < R::ZERO) == (glo < R::ZERO) {
+            lo = theta;
+            glo = gz;
+            if last_side == 1 {
+                ghi = ghi * R::HALF;
+            }
+            last_side = 1;
+        } else {
+            hi = theta;
+            ghi = gz;
+            if last_side == -1 {
+                glo = glo * R::HALF;
+            }
+            last_side = -1;
+        }
+    }
+    (theta, z)
+}
+
+/// One switched step from state `x` in mode `s`, given `y`, the plain RK4
+/// step from x over the whole step (the caller has it already).
+#[allow(clippy::too_many_arguments)]
+pub fn switched_step<R: Real, B: BacklashLaw>(
+    c: &Coeffs<R>,
+    phase: &StepPhase<R>,
+    h: R,
+    x: [R; 3],
+    s: R,
+    y: [R; 3],
+    event_cap: u32,
+) -> StepOutcome<R> {
+    let sigma = c.v / c.rl;
+    let mut out = StepOutcome::plain(y, s);
+    out.stick_fraction = R::ZERO;
+    out.free = false;
+    let mut x = x;
+    let mut s = s;
+    let mut y = y;
+    let mut u = R::ZERO;
+    let mut ev = 0u32;
+    loop {
+        let rem = R::ONE - u;
+        if mode_holds::<R, B>(c, y, s) || ev >= event_cap {
+            out.cap_hit = ev >= event_cap && !mode_holds::<R, B>(c, y, s);
+            if s == R::ZERO {
+                out.stick_fraction += rem;
+            } else {
+                out.free = true;
+            }
+            x = y;
+            break;
+        }
+        let which = if s != R::ZERO {
+            EventFn::Sigma
+        } else if model::k_rates::<R, B>(c, y).0 <= R::ZERO {
+            EventFn::K1
+        } else {
+            EventFn::K2
+        };
+        let g0 = event_value::<R, B>(c, x, which);
+        let g1 = event_value::<R, B>(c, y, which);
+        let (theta, z) = locate_event::<R, B>(c, phase, h, x, s, u, rem, which, g0, g1);
+        if s == R::ZERO {
+            out.stick_fraction += theta;
+        } else {
+            out.free = true;
+        }
+        x = z;
+        u += theta;
+        x[2] = sigma;
+        if s != R::ZERO {
+            let (k1, k2) = model::k_rates::<R, B>(c, x);
+            let mut next = model::sigma_rule(k1, k2).friction_sign::<R>();
+            if next == s {
+                // The rule says "turn back", yet the flow crossed: a tangency
+                // located to rounding. Where the flow was heading decides.
+                let (k1y, k2y) = model::k_rates::<R, B>(c, y);
+                next = model::sigma_rule(k1y, k2y).friction_sign::<R>();
+            }
+            out.arrivals += 1;
+            if next == R::ZERO {
+                out.stick_entries += 1;
+            } else if next != s {
+                out.crossings += 1;
+            }
+            s = next;
+        } else {
+            s = if which == EventFn::K1 {
+                R::ONE
+            } else {
+                -R::ONE
+            };
+        }
+        ev += 1;
+        if R::ONE - u <= R::from_f64(4.0) * R::EPSILON {
+            break;
+        }
+        y = rk4_partial::<R, B>(c, phase, h, x, s, u, R::ONE - u);
+    }
+    out.x = x;
+    out.s = s;
+    out
+}
+
+/// The mode an instance starts in: by side, or by the rule if it starts on Sigma.
+pub fn initial_sign<R: Real, B: BacklashLaw>(c: &Coeffs<R>, x: [R; 3]) -> R {
+    let r = model::slip(c, x[2]);
+    if r == R::ZERO {
+        let (k1, k2) = model::k_rates::<R, B>(c, x);
+        model::sigma_rule(k1, k2).friction_sign()
+    } else if r < R::ZERO {
+        Mode::Omega1.friction_sign()
+    } else {
+        Mode::Omega2.friction_sign()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn small_angle_sin_cos_is_accurate() {
+        for i in 0..=100 {
+            let a = -1.6 + 3.2 * i as f64 / 100.0;
+            let (s, c) = sin_cos_small(a);
+            assert!((s - a.sin()).abs() < 1e-10, "sin {a}");
+            assert!((c - a.cos()).abs() < 1e-10, "cos {a}");
+        }
+        let (s, c) = sin_cos_small(0.05f64);
+        assert!((s - 0.05f64.sin()).abs() < 1e-17 && (c - 0.05f64.cos()).abs() < 1e-17);
+    }
+
+    #[test]
+    fn partial_phase_matches_libm() {
+        let n = 64;
+        let (sin_t, cos_t) = phase_table(n);
+        let k = 17;
+        let phase = StepPhase {
+            sin_k: sin_t[k],
+            cos_k: cos_t[k],
+            dphi: std::f64::consts::TAU / n as f64,
+        };
+        for u in [0.0, 0.25, 0.5, 0.9, 1.0] {
+            let exact = (std::f64::consts::TAU * (k as f64 + u) / n as f64).sin();
+            assert!((phase.forcing_sin(u) - exact).abs() < 1e-15);
+        }
+    }
+}

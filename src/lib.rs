@@ -11,3 +11,5 @@ pub mod observe;
 pub mod plot;
 pub mod real;
 pub mod reference;
+pub mod sweep;
+pub mod validate;

@@ -120,7 +120,7 @@ impl Flags {
     }
 
     pub fn bits(self) -> u32 {
-        (self.diverged as u32) * Self::DIVERGED | (self.event_cap as u32) * Self::EVENT_CAP
+        ((self.diverged as u32) * Self::DIVERGED) | ((self.event_cap as u32) * Self::EVENT_CAP)
     }
 
     pub fn any(self) -> bool {

@@ -6,6 +6,7 @@ use crate::export::write_via_temp;
 use anyhow::{anyhow, Result};
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use plotters::style::colors::colormaps::ViridisRGB;
 use std::path::Path;
 use std::sync::Once;
 
@@ -54,11 +55,14 @@ pub fn padded_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
+/// A named, coloured line of (t, value) points.
+pub type Series<'a> = (&'a str, RGBColor, Vec<(f64, f64)>);
+
 /// One panel of a time history: lines against t, optional shaded intervals
 /// and a horizontal reference level.
 pub struct Panel<'a> {
     pub y_label: &'a str,
-    pub series: Vec<(&'a str, RGBColor, Vec<(f64, f64)>)>,
+    pub series: Vec<Series<'a>>,
     pub level: Option<(&'a str, f64)>,
 }
 
@@ -148,6 +152,144 @@ pub fn time_history(
                 .position(SeriesLabelPosition::UpperRight)
                 .draw()
                 .map_err(err)?;
+        }
+        Ok(())
+    })
+}
+
+/// How a heatmap maps values to colours.
+pub enum HeatScale<'a> {
+    /// Viridis from `lo` to `hi`, with a colour bar labelled `label`.
+    Continuous { label: &'a str, lo: f64, hi: f64 },
+    /// Value k (an integer) is drawn in `categories[k].1`, with a legend.
+    Categories(&'a [(&'a str, RGBColor)]),
+}
+
+/// Colour for values that are NaN (diverged instances).
+const MISSING: RGBColor = RGBColor(200, 200, 200);
+
+/// One axis of a heatmap: its label and the first and last cell centres.
+pub struct HeatAxis<'a> {
+    pub label: &'a str,
+    pub start: f64,
+    pub end: f64,
+    pub count: usize,
+}
+
+impl HeatAxis<'_> {
+    /// The plotted range, half a cell beyond the first and last centres.
+    fn range(&self) -> (f64, f64) {
+        let half = if self.count > 1 {
+            0.5 * (self.end - self.start) / (self.count - 1) as f64
+        } else {
+            0.5 * self.start.abs().max(1.0)
+        };
+        (self.start - half, self.end + half)
+    }
+}
+
+/// A heatmap of `values` (row-major, x fastest) with axes, title and a colour
+/// bar or legend. Each pixel takes the colour of the cell under it, so any
+/// grid size renders crisply.
+pub fn heatmap(
+    target: &Path,
+    title: &str,
+    x: &HeatAxis,
+    y: &HeatAxis,
+    values: &[f64],
+    scale: &HeatScale,
+) -> Result<()> {
+    let colour = |v: f64| -> RGBColor {
+        if !v.is_finite() {
+            return MISSING;
+        }
+        match scale {
+            HeatScale::Continuous { lo, hi, .. } => {
+                let t = if hi > lo {
+                    ((v - lo) / (hi - lo)).clamp(0.0, 1.0)
+                } else {
+                    0.5
+                };
+                ViridisRGB::get_color(t)
+            }
+            HeatScale::Categories(c) => c[(v.max(0.0) as usize).min(c.len() - 1)].1,
+        }
+    };
+    png(target, (1100, 900), |root| {
+        let root = root.titled(title, (FONT, 22)).map_err(err)?;
+        let (main, side) = root.split_horizontally(900);
+        let (x0, x1) = x.range();
+        let (y0, y1) = y.range();
+        let mut chart = ChartBuilder::on(&main)
+            .margin(15)
+            .x_label_area_size(55)
+            .y_label_area_size(75)
+            .build_cartesian_2d(x0..x1, y0..y1)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_desc(x.label)
+            .y_desc(y.label)
+            .label_style((FONT, 16))
+            .axis_desc_style((FONT, 20))
+            .draw()
+            .map_err(err)?;
+        let area = chart.plotting_area();
+        let (xr, yr) = area.get_pixel_range();
+        let (w, h) = (
+            (xr.end - xr.start).max(1) as usize,
+            (yr.end - yr.start).max(1) as usize,
+        );
+        let raw = area.strip_coord_spec();
+        for py in 0..h {
+            // Pixel rows run top-down; y grows upward.
+            let iy = ((h - 1 - py) * y.count / h).min(y.count - 1);
+            for px in 0..w {
+                let ix = (px * x.count / w).min(x.count - 1);
+                raw.draw_pixel((px as i32, py as i32), &colour(values[iy * x.count + ix]))
+                    .map_err(err)?;
+            }
+        }
+        match scale {
+            HeatScale::Continuous { label, lo, hi } => {
+                let (lo, hi) = if hi > lo {
+                    (*lo, *hi)
+                } else {
+                    (*lo - 0.5, *lo + 0.5)
+                };
+                let mut bar = ChartBuilder::on(&side)
+                    .margin_top(40)
+                    .margin_bottom(70)
+                    .margin_right(20)
+                    .y_label_area_size(70)
+                    .caption(*label, (FONT, 18))
+                    .build_cartesian_2d(0.0..1.0, lo..hi)
+                    .map_err(err)?;
+                bar.configure_mesh()
+                    .disable_mesh()
+                    .disable_x_axis()
+                    .label_style((FONT, 15))
+                    .draw()
+                    .map_err(err)?;
+                let bands = 200;
+                bar.draw_series((0..bands).map(|b| {
+                    let a = lo + (hi - lo) * b as f64 / bands as f64;
+                    let c = lo + (hi - lo) * (b + 1) as f64 / bands as f64;
+                    Rectangle::new([(0.0, a), (1.0, c)], colour(0.5 * (a + c)).filled())
+                }))
+                .map_err(err)?;
+            }
+            HeatScale::Categories(cats) => {
+                let style = TextStyle::from((FONT, 18).into_font());
+                for (k, (name, c)) in cats.iter().enumerate() {
+                    let y = 80 + 40 * k as i32;
+                    side.draw(&Rectangle::new([(10, y), (34, y + 24)], c.filled()))
+                        .map_err(err)?;
+                    side.draw(&Text::new(name.to_string(), (42, y + 3), style.clone()))
+                        .map_err(err)?;
+                }
+            }
         }
         Ok(())
     })

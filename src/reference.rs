@@ -302,7 +302,7 @@ impl Solver {
             }
             let (y, norm, k7, dense) = self.try_step(f, k1, h);
             let fixed = self.cfg.fixed_step.is_some();
-            if !fixed && !(norm <= 1.0) {
+            if !fixed && (norm.is_nan() || norm > 1.0) {
                 self.rejected_steps += 1;
                 let fac = if norm.is_finite() {
                     (0.9 * norm.powf(-0.2)).max(0.2)

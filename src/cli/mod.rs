@@ -2,7 +2,10 @@
 //! shares (`--set`, `--backlash`, `--transient`, `--window`, `--out`), and
 //! their validation into typed options. Each command lives in its own file.
 
+mod bench;
+mod sweep;
 mod trace;
+mod validate;
 
 use crate::model::{Backlash, Params};
 use crate::observe::Horizon;
@@ -23,14 +26,23 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// 2-D map over two parameters (default: the paper's fs x f0 map).
+    Sweep(sweep::SweepArgs),
     /// One run with the reference integrator: time history, K1/K2, events.
     Trace(trace::TraceArgs),
+    /// Every ensemble backend against the reference integrator on a grid.
+    Validate(validate::ValidateArgs),
+    /// Throughput of each backend, in instance-steps per second.
+    Bench(bench::BenchArgs),
 }
 
 /// Runs the parsed command line.
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
+        Command::Sweep(a) => sweep::run(a),
         Command::Trace(a) => trace::run(a),
+        Command::Validate(a) => validate::run(a),
+        Command::Bench(a) => bench::run(a),
     }
 }
 
@@ -123,5 +135,34 @@ pub struct OutputArgs {
 impl OutputArgs {
     pub fn dir(&self, default: &str) -> PathBuf {
         self.out.clone().unwrap_or_else(|| PathBuf::from(default))
+    }
+}
+
+/// The fixed-step ensemble scheme's settings.
+#[derive(Debug, Clone, Args)]
+pub struct SchemeArgs {
+    /// Fixed steps per forcing period (at least 4).
+    #[arg(long, default_value_t = crate::ensemble::DEFAULT_STEPS_PER_PERIOD)]
+    pub steps_per_period: u32,
+    /// Most events resolved inside one step (hitting it sets a flag).
+    #[arg(long, default_value_t = crate::ensemble::DEFAULT_EVENT_CAP)]
+    pub event_cap: u32,
+    /// Initial state x1,x2,x3 of every instance at t = 0.
+    #[arg(long, default_value = "0,0,0", value_name = "X1,X2,X3")]
+    pub x0: String,
+}
+
+impl SchemeArgs {
+    pub fn validate(&self) -> Result<[f64; 3]> {
+        if self.steps_per_period < 4 {
+            bail!(
+                "--steps-per-period {} must be at least 4",
+                self.steps_per_period
+            );
+        }
+        if self.event_cap < 1 {
+            bail!("--event-cap {} must be at least 1", self.event_cap);
+        }
+        trace::parse_state(&self.x0)
     }
 }

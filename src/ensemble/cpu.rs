@@ -202,6 +202,8 @@ impl<R: Real> CoeffLanes<R> {
     }
 }
 
+// Lanes are indexed explicitly: that is the structure-of-arrays layout.
+#[allow(clippy::needless_range_loop)]
 #[inline(always)]
 fn run_block<R: Real, B: BacklashLaw>(
     shared: &Shared<R>,

@@ -138,8 +138,10 @@ impl GpuContext {
             Precision::F32 => 4,
             Precision::F64 => 8,
         } as u64;
-        let binding =
-            (self.limits.max_storage_buffer_binding_size as u64).min(self.limits.max_buffer_size);
+        let binding = self
+            .limits
+            .max_storage_buffer_binding_size
+            .min(self.limits.max_buffer_size);
         let by_state = binding / (REAL_FIELDS as u64 * word);
         let by_params = binding / (PARAM_STRIDE as u64 * word);
         let by_groups = self.limits.max_compute_workgroups_per_dimension as u64 * WORKGROUP as u64;

@@ -149,3 +149,68 @@ pub trait Backend {
     /// Integrates every instance of the job.
     fn run(&self, job: &Job, progress: Progress) -> Result<Vec<Observables>>;
 }
+
+/// Which backend the user asked for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum BackendChoice {
+    /// A hardware GPU if there is one, else the native CPU backend.
+    Auto,
+    /// wgpu, on whatever adapter exists (software ones included).
+    Gpu,
+    /// The native CPU backend.
+    Cpu,
+}
+
+/// Opens the backend the user asked for. `auto` takes a hardware GPU when
+/// one exists; a software adapter (llvmpipe) runs our WGSL slower than the
+/// native CPU backend, so `auto` prefers the CPU there. The returned note
+/// says what was chosen and why.
+pub fn select_backend(
+    choice: BackendChoice,
+    precision: Precision,
+) -> Result<(Box<dyn Backend>, String)> {
+    let cpu = || -> Box<dyn Backend> { Box::new(cpu::CpuBackend { precision }) };
+    match choice {
+        BackendChoice::Cpu => Ok((cpu(), "native CPU backend (--backend cpu)".into())),
+        BackendChoice::Gpu => {
+            let ctx = gpu::GpuContext::new()?
+                .ok_or_else(|| anyhow::anyhow!("--backend gpu: no GPU adapter found (install a Vulkan driver, e.g. mesa-vulkan-drivers, or use --backend cpu)"))?;
+            if precision == Precision::F64 && !ctx.supports_f64 {
+                bail!(
+                    "--backend gpu --precision f64: adapter {} has no SHADER_F64",
+                    ctx.describe()
+                );
+            }
+            let note = format!("wgpu on {}", ctx.describe());
+            Ok((
+                Box::new(gpu::GpuBackend {
+                    ctx,
+                    precision,
+                    chunk_limit: None,
+                }),
+                note,
+            ))
+        }
+        BackendChoice::Auto => {
+            let ctx = gpu::GpuContext::new().ok().flatten();
+            match ctx {
+                Some(ctx)
+                    if ctx.info.device_type != wgpu::DeviceType::Cpu
+                        && (precision == Precision::F32 || ctx.supports_f64) =>
+                {
+                    let note = format!("auto: wgpu on {}", ctx.describe());
+                    Ok((Box::new(gpu::GpuBackend { ctx, precision, chunk_limit: None }), note))
+                }
+                Some(ctx) => Ok((
+                    cpu(),
+                    format!(
+                        "auto: only {} found, which is slower than the native CPU backend here; using the native CPU backend",
+                        ctx.describe()
+                    ),
+                )),
+                None => Ok((cpu(), "auto: no GPU adapter found; using the native CPU backend".into())),
+            }
+        }
+    }
+}

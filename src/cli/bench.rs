@@ -1,0 +1,148 @@
+//! `slidemap bench`: instance-steps per second of every available backend
+//! and precision on one workload (the default map unless told otherwise),
+//! including upload and read-back, with pipeline creation timed apart.
+
+use super::{HorizonArgs, ModelArgs, OutputArgs, SchemeArgs};
+use crate::ensemble::gpu::GpuContext;
+use crate::ensemble::Job;
+use crate::export::{prepare_out_dir, RunInfo};
+use crate::sweep::{Axis, Grid};
+use crate::validate::available_backends;
+use anyhow::Result;
+use clap::Args;
+use serde::Serialize;
+use std::time::Instant;
+
+#[derive(Debug, Clone, Args)]
+pub struct BenchArgs {
+    /// The x axis of the workload, NAME=START:END:COUNT.
+    #[arg(long, default_value = "fs=0:3:256")]
+    pub x: String,
+    /// The y axis of the workload, NAME=START:END:COUNT.
+    #[arg(long, default_value = "f0=2:5:256")]
+    pub y: String,
+    /// Skip the wgpu backends even if an adapter exists.
+    #[arg(long)]
+    pub cpu_only: bool,
+    /// Skip the native CPU backend.
+    #[arg(long)]
+    pub gpu_only: bool,
+    #[command(flatten)]
+    pub model: ModelArgs,
+    #[command(flatten)]
+    pub horizon: HorizonArgs,
+    #[command(flatten)]
+    pub scheme: SchemeArgs,
+    #[command(flatten)]
+    pub output: OutputArgs,
+}
+
+#[derive(Debug, Serialize)]
+pub struct BenchRow {
+    pub backend: String,
+    pub device: String,
+    pub instances: usize,
+    pub instance_steps: u64,
+    pub seconds: f64,
+    pub instance_steps_per_second: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct BenchReport {
+    rows: Vec<BenchRow>,
+    pipeline_seconds: Option<f64>,
+}
+
+pub fn run(a: BenchArgs) -> Result<()> {
+    let base = a.model.params()?;
+    let grid = Grid::new(Axis::parse(&a.x, "--x")?, Axis::parse(&a.y, "--y")?, base)?;
+    let horizon = a.horizon.horizon(&base)?;
+    let x0 = a.scheme.validate()?;
+    let dir = a.output.dir("out/bench");
+    prepare_out_dir(&dir)?;
+    let mut job = Job::new(
+        (0..grid.len()).map(|k| grid.instance(k).2).collect(),
+        a.model.backlash,
+        horizon,
+        a.scheme.steps_per_period,
+    )?;
+    job.x0 = x0;
+    job.event_cap = a.scheme.event_cap;
+    let ctx = if a.cpu_only { None } else { GpuContext::new()? };
+    let mut backends = available_backends(ctx.clone());
+    if a.gpu_only {
+        backends.retain(|b| b.label().starts_with("wgpu"));
+    }
+    // Build the pipelines first, so their creation is timed apart.
+    let mut warm = job.clone();
+    warm.instances.truncate(1);
+    warm.horizon = crate::observe::Horizon {
+        transient_periods: 0,
+        window_periods: 1,
+    };
+    for b in backends.iter().filter(|b| b.label().starts_with("wgpu")) {
+        b.run(&warm, &|_| {})?;
+    }
+    let pipeline_seconds = ctx
+        .as_ref()
+        .map(|c| *c.pipeline_seconds.lock().expect("lock"));
+
+    let mut rows = Vec::new();
+    for b in &backends {
+        eprintln!("slidemap bench: {} on {} ...", b.label(), b.device());
+        let started = Instant::now();
+        b.run(&job, &|_| {})?;
+        let seconds = started.elapsed().as_secs_f64();
+        rows.push(BenchRow {
+            backend: b.label(),
+            device: b.device(),
+            instances: job.instances.len(),
+            instance_steps: job.instance_steps(),
+            seconds,
+            instance_steps_per_second: job.instance_steps() as f64 / seconds,
+        });
+    }
+    let report = BenchReport {
+        rows,
+        pipeline_seconds,
+    };
+    RunInfo {
+        command: "bench",
+        version: crate::export::VERSION,
+        config: &report,
+        backend: report
+            .rows
+            .iter()
+            .map(|r| r.backend.clone())
+            .collect::<Vec<_>>()
+            .join(", "),
+        adapter: ctx.as_ref().map(|c| c.describe()),
+        seconds: report.rows.iter().map(|r| r.seconds).sum(),
+    }
+    .save(&dir)?;
+    if a.output.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!(
+            "workload: {} instances x {} steps ({} periods of {} steps)",
+            job.instances.len(),
+            job.total_steps(),
+            horizon.total_periods(),
+            job.steps_per_period
+        );
+        println!(
+            "{:<10} {:>10} {:>16}  device",
+            "backend", "seconds", "inst-steps/s"
+        );
+        for r in &report.rows {
+            println!(
+                "{:<10} {:>10.3} {:>16.3e}  {}",
+                r.backend, r.seconds, r.instance_steps_per_second, r.device
+            );
+        }
+        if let Some(s) = pipeline_seconds {
+            println!("pipeline creation (excluded above): {s:.3} s");
+        }
+    }
+    Ok(())
+}

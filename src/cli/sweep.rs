@@ -1,0 +1,279 @@
+//! `slidemap sweep`: a 2-D map over any two parameters, written as a tidy
+//! CSV, one heatmap per observable and run.json.
+
+use super::{HorizonArgs, ModelArgs, OutputArgs, SchemeArgs};
+use crate::ensemble::{select_backend, BackendChoice, Precision};
+use crate::export::{num, prepare_out_dir, RunInfo, Table};
+use crate::model::PARAM_NAMES;
+use crate::observe::{Observables, Regime};
+use crate::plot::{heatmap, HeatAxis, HeatScale};
+use crate::sweep::{progress_bar, run_instances, Axis, Grid};
+use anyhow::Result;
+use clap::Args;
+use plotters::style::RGBColor;
+use serde::Serialize;
+use std::path::Path;
+use std::time::Instant;
+
+#[derive(Debug, Clone, Args)]
+pub struct SweepArgs {
+    /// The x axis, NAME=START:END:COUNT.
+    #[arg(long, default_value = "fs=0:3:256")]
+    pub x: String,
+    /// The y axis, NAME=START:END:COUNT.
+    #[arg(long, default_value = "f0=2:5:256")]
+    pub y: String,
+    #[command(flatten)]
+    pub model: ModelArgs,
+    #[command(flatten)]
+    pub horizon: HorizonArgs,
+    #[command(flatten)]
+    pub scheme: SchemeArgs,
+    /// auto: a hardware GPU if present, else the native CPU backend.
+    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
+    pub backend: BackendChoice,
+    #[arg(long, value_enum, default_value_t = Precision::F32)]
+    pub precision: Precision,
+    #[command(flatten)]
+    pub output: OutputArgs,
+}
+
+/// The categorical palette of the regime map, in [`Regime::ALL`] order.
+pub const REGIME_COLOURS: [(&str, RGBColor); 4] = [
+    ("no contact", RGBColor(190, 190, 190)),
+    ("slip", RGBColor(70, 130, 200)),
+    ("stick-slip", RGBColor(240, 150, 40)),
+    ("stick", RGBColor(200, 40, 40)),
+];
+
+#[derive(Debug, Serialize)]
+struct SweepConfig<'a> {
+    grid: &'a Grid,
+    backlash: crate::model::Backlash,
+    horizon: crate::observe::Horizon,
+    steps_per_period: u32,
+    event_cap: u32,
+    x0: [f64; 3],
+    precision: Precision,
+}
+
+#[derive(Debug, Serialize)]
+struct SweepSummary {
+    instances: usize,
+    backend: String,
+    device: String,
+    seconds: f64,
+    instance_steps_per_second: f64,
+    regimes: std::collections::BTreeMap<&'static str, usize>,
+    flagged: usize,
+    out: String,
+}
+
+/// The map's CSV header: indices, the 15 parameters, the observables.
+pub fn map_header() -> Vec<&'static str> {
+    let mut h = vec!["ix", "iy"];
+    h.extend(PARAM_NAMES);
+    h.extend([
+        "duty",
+        "stick_per_period",
+        "cross_per_period",
+        "period",
+        "regime",
+        "x1_min",
+        "x1_max",
+        "x3_min",
+        "x3_max",
+        "diverged",
+        "event_cap",
+    ]);
+    h
+}
+
+/// One CSV row of the map.
+pub fn map_row(ix: usize, iy: usize, p: &crate::model::Params, o: &Observables) -> Vec<String> {
+    let mut r = vec![ix.to_string(), iy.to_string()];
+    r.extend(p.to_array().iter().map(|&v| num(v)));
+    r.extend([
+        num(o.duty),
+        num(o.stick_per_period),
+        num(o.cross_per_period),
+        o.period.to_string(),
+        o.regime.name().to_string(),
+        num(o.x1_min),
+        num(o.x1_max),
+        num(o.x3_min),
+        num(o.x3_max),
+        (o.flags.diverged as u8).to_string(),
+        (o.flags.event_cap as u8).to_string(),
+    ]);
+    r
+}
+
+/// A continuous heatmap: file stem, colour-bar label, observable, upper end.
+type MapSpec = (&'static str, &'static str, fn(&Observables) -> f64, f64);
+
+/// Draws the five heatmaps of a map into `dir`.
+pub fn draw_maps(
+    dir: &Path,
+    grid: &Grid,
+    obs: &[Observables],
+    subtitle: &str,
+) -> Result<Vec<String>> {
+    let x = HeatAxis {
+        label: &grid.x.name,
+        start: grid.x.start,
+        end: grid.x.end,
+        count: grid.x.count,
+    };
+    let y = HeatAxis {
+        label: &grid.y.name,
+        start: grid.y.start,
+        end: grid.y.end,
+        count: grid.y.count,
+    };
+    let max_of = |f: fn(&Observables) -> f64| {
+        obs.iter()
+            .map(f)
+            .filter(|v| v.is_finite())
+            .fold(0.0, f64::max)
+    };
+    let maps: [MapSpec; 4] = [
+        ("duty", "duty (fraction of time sticking)", |o| o.duty, 1.0),
+        (
+            "stick_per_period",
+            "stick entries per period",
+            |o| o.stick_per_period,
+            max_of(|o| o.stick_per_period).max(1.0),
+        ),
+        (
+            "cross_per_period",
+            "crossings of Sigma per period",
+            |o| o.cross_per_period,
+            max_of(|o| o.cross_per_period).max(1.0),
+        ),
+        (
+            "period",
+            "period (0 = none found)",
+            |o| o.period as f64,
+            max_of(|o| o.period as f64).max(1.0),
+        ),
+    ];
+    let mut files = Vec::new();
+    for (name, label, f, hi) in maps {
+        let values: Vec<f64> = obs.iter().map(f).collect();
+        let file = format!("{name}.png");
+        heatmap(
+            &dir.join(&file),
+            &format!("{label} — {subtitle}"),
+            &x,
+            &y,
+            &values,
+            &HeatScale::Continuous {
+                label: name,
+                lo: 0.0,
+                hi,
+            },
+        )?;
+        files.push(file);
+    }
+    let regimes: Vec<f64> = obs.iter().map(|o| o.regime.code() as f64).collect();
+    heatmap(
+        &dir.join("regime.png"),
+        &format!("regime — {subtitle}"),
+        &x,
+        &y,
+        &regimes,
+        &HeatScale::Categories(&REGIME_COLOURS),
+    )?;
+    files.push("regime.png".into());
+    Ok(files)
+}
+
+pub fn run(a: SweepArgs) -> Result<()> {
+    let base = a.model.params()?;
+    let grid = Grid::new(Axis::parse(&a.x, "--x")?, Axis::parse(&a.y, "--y")?, base)?;
+    let horizon = a.horizon.horizon(&base)?;
+    let x0 = a.scheme.validate()?;
+    let dir = a.output.dir("out/sweep");
+    prepare_out_dir(&dir)?;
+    let (backend, note) = select_backend(a.backend, a.precision)?;
+    eprintln!("slidemap: {note}");
+
+    let steps = horizon.total_periods() as u64 * a.scheme.steps_per_period as u64;
+    let pb = progress_bar(steps * grid.len() as u64, "sweep");
+    let started = Instant::now();
+    let obs = run_instances(
+        backend.as_ref(),
+        grid.len(),
+        |k| grid.instance(k).2,
+        x0,
+        a.model.backlash,
+        horizon,
+        a.scheme.steps_per_period,
+        a.scheme.event_cap,
+        &pb,
+    )?;
+    let seconds = started.elapsed().as_secs_f64();
+    pb.finish_and_clear();
+
+    let mut table = Table::new(&map_header())?;
+    for (k, o) in obs.iter().enumerate() {
+        let (ix, iy, p) = grid.instance(k);
+        table.row(map_row(ix, iy, &p, o))?;
+    }
+    table.save(&dir.join("map.csv"))?;
+    let fixed: Vec<String> = ["fs", "f0", "f1", "omega"]
+        .iter()
+        .filter(|n| **n != grid.x.name && **n != grid.y.name)
+        .map(|n| format!("{n} = {}", base.get(n).unwrap_or(f64::NAN)))
+        .collect();
+    let subtitle = format!("{} ({} backlash)", fixed.join(", "), a.model.backlash);
+    draw_maps(&dir, &grid, &obs, &subtitle)?;
+
+    let mut regimes = std::collections::BTreeMap::new();
+    for r in Regime::ALL {
+        regimes.insert(r.name(), obs.iter().filter(|o| o.regime == r).count());
+    }
+    let summary = SweepSummary {
+        instances: grid.len(),
+        backend: backend.label(),
+        device: backend.device(),
+        seconds,
+        instance_steps_per_second: (steps * grid.len() as u64) as f64 / seconds,
+        regimes,
+        flagged: obs.iter().filter(|o| o.flags.any()).count(),
+        out: dir.display().to_string(),
+    };
+    RunInfo {
+        command: "sweep",
+        version: crate::export::VERSION,
+        config: SweepConfig {
+            grid: &grid,
+            backlash: a.model.backlash,
+            horizon,
+            steps_per_period: a.scheme.steps_per_period,
+            event_cap: a.scheme.event_cap,
+            x0,
+            precision: a.precision,
+        },
+        backend: backend.label(),
+        adapter: Some(backend.device()),
+        seconds,
+    }
+    .save(&dir)?;
+    if a.output.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        println!(
+            "{} instances on {} in {:.2} s ({:.3e} instance-steps/s); regimes {:?}; {} flagged; wrote {}",
+            summary.instances,
+            summary.backend,
+            seconds,
+            summary.instance_steps_per_second,
+            summary.regimes,
+            summary.flagged,
+            dir.display()
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,218 @@
+//! `slidemap validate`: every available ensemble backend and precision
+//! against the reference integrator on a grid plus the paper's points; a
+//! table of the differences, and a non-zero exit when out of tolerance.
+
+use super::{HorizonArgs, ModelArgs, OutputArgs, SchemeArgs};
+use crate::ensemble::gpu::GpuContext;
+use crate::ensemble::Job;
+use crate::export::{num, prepare_out_dir, RunInfo, Table};
+use crate::reference::SolverConfig;
+use crate::sweep::{Axis, Grid};
+use crate::validate::{
+    available_backends, compare, reference_observables, Comparison, Tolerance, PAPER_POINTS,
+};
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use serde::Serialize;
+use std::time::Instant;
+
+#[derive(Debug, Clone, Args)]
+pub struct ValidateArgs {
+    /// The x axis of the grid, NAME=START:END:COUNT.
+    #[arg(long, default_value = "fs=0:3:12")]
+    pub x: String,
+    /// The y axis of the grid, NAME=START:END:COUNT.
+    #[arg(long, default_value = "f0=2:5:12")]
+    pub y: String,
+    /// Leave out the paper's eight points.
+    #[arg(long)]
+    pub no_paper_points: bool,
+    /// Relative tolerance of the reference integrator.
+    #[arg(long, default_value_t = 1e-10)]
+    pub rtol: f64,
+    /// Skip the wgpu backends even if an adapter exists.
+    #[arg(long)]
+    pub cpu_only: bool,
+    #[command(flatten)]
+    pub model: ModelArgs,
+    #[command(flatten)]
+    pub horizon: HorizonArgs,
+    #[command(flatten)]
+    pub scheme: SchemeArgs,
+    #[command(flatten)]
+    pub output: OutputArgs,
+}
+
+#[derive(Debug, Serialize)]
+struct ValidateReport {
+    comparisons: Vec<Comparison>,
+    tolerances: Vec<(String, Tolerance)>,
+    failures: Vec<String>,
+    passed: bool,
+}
+
+pub fn run(a: ValidateArgs) -> Result<()> {
+    let base = a.model.params()?;
+    let grid = Grid::new(Axis::parse(&a.x, "--x")?, Axis::parse(&a.y, "--y")?, base)?;
+    let horizon = a.horizon.horizon(&base)?;
+    let x0 = a.scheme.validate()?;
+    let solver = SolverConfig::new(a.rtol, a.rtol * 1e-2, base.period() / 16.0)?;
+    let dir = a.output.dir("out/validate");
+    prepare_out_dir(&dir)?;
+
+    let mut instances: Vec<_> = (0..grid.len()).map(|k| grid.instance(k).2).collect();
+    let paper = if a.no_paper_points {
+        0
+    } else {
+        PAPER_POINTS.len()
+    };
+    for &(fs, f0) in PAPER_POINTS.iter().take(paper) {
+        let mut p = base;
+        p.set("fs", fs)?;
+        p.set("f0", f0)?;
+        instances.push(p);
+    }
+    let mut job = Job::new(
+        instances,
+        a.model.backlash,
+        horizon,
+        a.scheme.steps_per_period,
+    )?;
+    job.x0 = x0;
+    job.event_cap = a.scheme.event_cap;
+
+    let started = Instant::now();
+    let reference = reference_observables(&job, |p| SolverConfig {
+        h_max: p.period() / 16.0,
+        ..solver
+    })
+    .context("the reference integrator failed")?;
+    let ref_seconds = started.elapsed().as_secs_f64();
+    let ctx = if a.cpu_only { None } else { GpuContext::new()? };
+    let adapter = ctx.as_ref().map(|c| c.describe());
+    let backends = available_backends(ctx);
+
+    let mut results = Vec::new();
+    let mut comparisons = Vec::new();
+    let mut tolerances = Vec::new();
+    let mut failures = Vec::new();
+    for b in &backends {
+        let obs = b.run(&job, &|_| {})?;
+        let c = compare(&b.label(), "reference", &obs, &reference, paper);
+        let tol = Tolerance::for_precision(b.precision());
+        failures.extend(c.failures(&tol));
+        tolerances.push((b.label(), tol));
+        comparisons.push(c);
+        results.push((b.label(), b.precision(), obs));
+    }
+    // wgpu against the native backend at the same precision: the same
+    // algorithm, so only rounding separates them.
+    for (label, prec, obs) in results.iter().filter(|r| r.0.starts_with("wgpu")) {
+        if let Some((cl, _, cpu)) = results
+            .iter()
+            .find(|r| r.0.starts_with("cpu") && r.1 == *prec)
+        {
+            comparisons.push(compare(label, cl, obs, cpu, paper));
+        }
+    }
+
+    let mut header = vec![
+        "instance",
+        "fs",
+        "f0",
+        "reference_duty",
+        "reference_regime",
+        "reference_period",
+    ];
+    let labels: Vec<String> = results.iter().map(|r| r.0.clone()).collect();
+    let cols: Vec<String> = labels
+        .iter()
+        .flat_map(|l| {
+            [
+                format!("{l}_duty"),
+                format!("{l}_regime"),
+                format!("{l}_period"),
+            ]
+        })
+        .collect();
+    header.extend(cols.iter().map(|s| s.as_str()));
+    let mut table = Table::new(&header)?;
+    for (i, p) in job.instances.iter().enumerate() {
+        let r = &reference[i];
+        let mut row = vec![
+            i.to_string(),
+            num(p.fs),
+            num(p.f0),
+            num(r.duty),
+            r.regime.name().into(),
+            r.period.to_string(),
+        ];
+        for (_, _, obs) in &results {
+            row.extend([
+                num(obs[i].duty),
+                obs[i].regime.name().into(),
+                obs[i].period.to_string(),
+            ]);
+        }
+        table.row(row)?;
+    }
+    table.save(&dir.join("validate.csv"))?;
+
+    let passed = failures.is_empty();
+    let report = ValidateReport {
+        comparisons,
+        tolerances,
+        failures,
+        passed,
+    };
+    RunInfo {
+        command: "validate",
+        version: crate::export::VERSION,
+        config: &report,
+        backend: labels.join(", "),
+        adapter,
+        seconds: started.elapsed().as_secs_f64(),
+    }
+    .save(&dir)?;
+    if a.output.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!(
+            "{} instances ({} grid + {paper} paper points), reference in {:.2} s",
+            job.instances.len(),
+            grid.len(),
+            ref_seconds
+        );
+        println!(
+            "{:<10} {:<10} {:>11} {:>11} {:>11} {:>8} {:>8} {:>11}",
+            "backend",
+            "against",
+            "median|dd|",
+            "p95|dd|",
+            "max|dd|",
+            "regime",
+            "period",
+            "paper|dd|"
+        );
+        for c in &report.comparisons {
+            println!(
+                "{:<10} {:<10} {:>11.3e} {:>11.3e} {:>11.3e} {:>7.1}% {:>7.1}% {:>11.3e}",
+                c.label,
+                c.against,
+                c.median_duty,
+                c.p95_duty,
+                c.max_duty,
+                100.0 * c.regime_agreement,
+                100.0 * c.period_agreement,
+                c.paper_point_duty
+            );
+        }
+    }
+    if !passed {
+        bail!("validation failed: {}", report.failures.join("; "));
+    }
+    if !a.output.json {
+        println!("all backends within tolerance");
+    }
+    Ok(())
+}

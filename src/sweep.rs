@@ -1,0 +1,166 @@
+//! Parameter grids: axes as `NAME=START:END:COUNT` over any of the 15
+//! parameters, the instances of a 2-D grid, and running a backend over them
+//! in bounded chunks with a progress bar.
+
+use crate::ensemble::{Backend, Job};
+use crate::model::{Backlash, Params};
+use crate::observe::{Horizon, Observables};
+use anyhow::{bail, Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use serde::Serialize;
+use std::io::IsTerminal;
+
+/// One axis of a grid.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Axis {
+    pub name: String,
+    pub start: f64,
+    pub end: f64,
+    pub count: usize,
+}
+
+impl Axis {
+    /// Parses `NAME=START:END:COUNT`; `flag` names the option in errors.
+    pub fn parse(text: &str, flag: &str) -> Result<Self> {
+        let Some((name, range)) = text.split_once('=') else {
+            bail!("{flag} '{text}' must look like NAME=START:END:COUNT");
+        };
+        let name = name.trim().to_string();
+        Params::index_of(&name).with_context(|| format!("{flag} '{text}'"))?;
+        let parts: Vec<&str> = range.split(':').collect();
+        if parts.len() != 3 {
+            bail!("{flag} '{text}' must look like NAME=START:END:COUNT");
+        }
+        let start = crate::cli::parse_number(parts[0].trim(), &format!("{flag} {name} start"))?;
+        let end = crate::cli::parse_number(parts[1].trim(), &format!("{flag} {name} end"))?;
+        let count: usize = parts[2].trim().parse().map_err(|_| {
+            anyhow::anyhow!(
+                "{flag} {name}: count '{}' is not a whole number",
+                parts[2].trim()
+            )
+        })?;
+        if count == 0 {
+            bail!("{flag} {name}: count must be at least 1, got 0");
+        }
+        Ok(Self {
+            name,
+            start,
+            end,
+            count,
+        })
+    }
+
+    /// The axis values, evenly spaced and including both ends.
+    pub fn values(&self) -> Vec<f64> {
+        if self.count == 1 {
+            return vec![self.start];
+        }
+        (0..self.count)
+            .map(|i| self.start + (self.end - self.start) * i as f64 / (self.count - 1) as f64)
+            .collect()
+    }
+}
+
+/// A 2-D grid over two distinct parameters around a base parameter set.
+#[derive(Debug, Clone, Serialize)]
+pub struct Grid {
+    pub x: Axis,
+    pub y: Axis,
+    pub base: Params,
+}
+
+impl Grid {
+    pub fn new(x: Axis, y: Axis, base: Params) -> Result<Self> {
+        if x.name == y.name {
+            bail!(
+                "--x and --y both sweep '{}'; choose two different parameters",
+                x.name
+            );
+        }
+        let grid = Self { x, y, base };
+        // Check every value once, so a bad one is named before any work.
+        for (axis, flag) in [(&grid.x, "--x"), (&grid.y, "--y")] {
+            for v in axis.values() {
+                let mut p = grid.base;
+                p.set(&axis.name, v)
+                    .with_context(|| format!("{flag} {}", axis.name))?;
+            }
+        }
+        Ok(grid)
+    }
+
+    pub fn len(&self) -> usize {
+        self.x.count * self.y.count
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Instance `k`, in row-major order (x fastest): its indices and parameters.
+    pub fn instance(&self, k: usize) -> (usize, usize, Params) {
+        let (ix, iy) = (k % self.x.count, k / self.x.count);
+        let xs = |i: usize, a: &Axis| {
+            if a.count == 1 {
+                a.start
+            } else {
+                a.start + (a.end - a.start) * i as f64 / (a.count - 1) as f64
+            }
+        };
+        let mut p = self.base;
+        // Values were validated in `new`.
+        let _ = p.set(&self.x.name, xs(ix, &self.x));
+        let _ = p.set(&self.y.name, xs(iy, &self.y));
+        (ix, iy, p)
+    }
+}
+
+/// Instances per backend call: bounds the host memory of parameters and
+/// device buffers whatever the grid size.
+pub const CHUNK: usize = 1 << 18;
+
+/// A progress bar on stderr, hidden when stderr is not a terminal.
+pub fn progress_bar(total: u64, what: &str) -> ProgressBar {
+    if !std::io::stderr().is_terminal() {
+        return ProgressBar::hidden();
+    }
+    let pb = ProgressBar::new(total);
+    pb.set_style(
+        ProgressStyle::with_template("{msg} [{bar:40}] {percent}% {elapsed_precise} eta {eta}")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    pb.set_message(what.to_string());
+    pb
+}
+
+/// Runs `backend` over every instance of `instances` (by index), chunk by chunk.
+#[allow(clippy::too_many_arguments)]
+pub fn run_instances(
+    backend: &dyn Backend,
+    count: usize,
+    instance: impl Fn(usize) -> Params,
+    x0: [f64; 3],
+    backlash: Backlash,
+    horizon: Horizon,
+    steps_per_period: u32,
+    event_cap: u32,
+    pb: &ProgressBar,
+) -> Result<Vec<Observables>> {
+    let mut out = Vec::with_capacity(count);
+    let mut start = 0;
+    while start < count {
+        let end = (start + CHUNK).min(count);
+        let mut job = Job::new(
+            (start..end).map(&instance).collect(),
+            backlash,
+            horizon,
+            steps_per_period,
+        )?;
+        job.x0 = x0;
+        job.event_cap = event_cap;
+        out.extend(backend.run(&job, &|n| pb.inc(n))?);
+        start = end;
+    }
+    Ok(out)
+}

@@ -173,6 +173,12 @@ impl Arming {
         self.side[i] = side;
     }
 
+    /// Disarms event `i`, e.g. the one just applied, whose function is zero
+    /// (to rounding) at the restart point.
+    pub fn disarm(&mut self, i: usize) {
+        self.side[i] = 0.0;
+    }
+
     /// Whether g fires given the armed side.
     fn fires(&self, i: usize, g: f64) -> bool {
         let s = self.side[i];

@@ -40,19 +40,22 @@ impl Tolerance {
     /// The limits for a precision at the default 64 steps per period.
     pub fn for_precision(p: Precision) -> Self {
         match p {
+            // Measured on the default 12 x 12 grid and a 40 x 40 grid (N = 64):
+            // median 0, p95 3.6e-5 / 4.6e-5, paper points 3.0e-5, 99.9 % regimes.
             Precision::F32 => Self {
-                median_duty: 1e-4,
-                p95_duty: 2e-3,
-                regime_agreement: 0.95,
-                period_agreement: 0.90,
-                paper_point_duty: 2e-4,
-            },
-            Precision::F64 => Self {
-                median_duty: 1e-4,
-                p95_duty: 2e-3,
-                regime_agreement: 0.95,
-                period_agreement: 0.90,
+                median_duty: 5e-5,
+                p95_duty: 5e-4,
+                regime_agreement: 0.97,
+                period_agreement: 0.95,
                 paper_point_duty: 1e-4,
+            },
+            // Measured likewise: median 0, p95 4.3e-6 / 6.4e-6, paper points 8.0e-6.
+            Precision::F64 => Self {
+                median_duty: 1e-5,
+                p95_duty: 1e-4,
+                regime_agreement: 0.97,
+                period_agreement: 0.95,
+                paper_point_duty: 3e-5,
             },
         }
     }

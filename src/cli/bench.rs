@@ -14,6 +14,7 @@ use serde::Serialize;
 use std::time::Instant;
 
 #[derive(Debug, Clone, Args)]
+#[command(allow_negative_numbers = true)]
 pub struct BenchArgs {
     /// The x axis of the workload, NAME=START:END:COUNT.
     #[arg(long, default_value = "fs=0:3:256")]

@@ -16,6 +16,7 @@ use std::path::Path;
 use std::time::Instant;
 
 #[derive(Debug, Clone, Args)]
+#[command(allow_negative_numbers = true)]
 pub struct SweepArgs {
     /// The x axis, NAME=START:END:COUNT.
     #[arg(long, default_value = "fs=0:3:256")]

@@ -13,6 +13,7 @@ use serde::Serialize;
 use std::time::Instant;
 
 #[derive(Debug, Clone, Args)]
+#[command(allow_negative_numbers = true)]
 pub struct TraceArgs {
     #[command(flatten)]
     pub model: ModelArgs,

@@ -17,6 +17,7 @@ use serde::Serialize;
 use std::time::Instant;
 
 #[derive(Debug, Clone, Args)]
+#[command(allow_negative_numbers = true)]
 pub struct ValidateArgs {
     /// The x axis of the grid, NAME=START:END:COUNT.
     #[arg(long, default_value = "fs=0:3:12")]

@@ -1,0 +1,306 @@
+//! The command line as users and scripts drive it: outputs, JSON summaries,
+//! and bad input (a one-line error naming the value, a non-zero exit, and
+//! no output files).
+
+use assert_cmd::Command;
+use std::path::Path;
+
+fn slidemap() -> Command {
+    let mut c = Command::cargo_bin("slidemap").unwrap();
+    c.env("XDG_RUNTIME_DIR", std::env::temp_dir());
+    c
+}
+
+fn files_in(dir: &Path) -> Vec<String> {
+    match std::fs::read_dir(dir) {
+        Ok(rd) => rd
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect(),
+        Err(_) => Vec::new(),
+    }
+}
+
+fn assert_png(path: &Path) {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert!(
+        bytes.starts_with(b"\x89PNG\r\n\x1a\n"),
+        "{} is not a PNG",
+        path.display()
+    );
+    assert!(
+        bytes.len() > 10_000,
+        "{} looks blank ({} bytes)",
+        path.display(),
+        bytes.len()
+    );
+}
+
+/// Runs and expects failure with a one-line message containing `needle`,
+/// and no files in `out`.
+fn rejects(args: &[&str], needle: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let assert = slidemap()
+        .args(args)
+        .arg("--out")
+        .arg(&out)
+        .assert()
+        .failure();
+    let stderr = String::from_utf8_lossy(&assert.get_output().stderr).into_owned();
+    let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(
+        lines.len(),
+        1,
+        "expected one line for {args:?}, got: {stderr}"
+    );
+    assert!(lines[0].contains(needle), "'{needle}' not in: {}", lines[0]);
+    assert!(
+        files_in(&out).is_empty(),
+        "files left behind for {args:?}: {:?}",
+        files_in(&out)
+    );
+}
+
+#[test]
+fn trace_defaults_to_the_paper_point_and_prints_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = slidemap()
+        .args(["trace", "--json", "--out"])
+        .arg(dir.path())
+        .assert()
+        .success();
+    let v: serde_json::Value = serde_json::from_slice(&out.get_output().stdout).unwrap();
+    for key in [
+        "duty",
+        "stick_per_period",
+        "cross_per_period",
+        "period",
+        "regime",
+    ] {
+        assert!(v.get(key).is_some(), "missing {key} in {v}");
+    }
+    assert_eq!(v["regime"], "stick_slip");
+    let duty = v["duty"].as_f64().unwrap();
+    assert!((duty - 0.15533).abs() < 1e-4, "duty {duty}");
+    for f in ["trace.csv", "events.csv", "run.json"] {
+        assert!(dir.path().join(f).is_file(), "{f} missing");
+    }
+    assert_png(&dir.path().join("trace.png"));
+    let csv = std::fs::read_to_string(dir.path().join("trace.csv")).unwrap();
+    assert!(csv.starts_with("t,x1,x2,x3,mode,K1,K2\n"));
+    let run: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("run.json")).unwrap()).unwrap();
+    assert_eq!(run["command"], "trace");
+    assert_eq!(run["config"]["params"]["fs"], 1.5);
+}
+
+#[test]
+fn trace_rejects_bad_input() {
+    rejects(&["trace", "--set", "zeta=1"], "zeta");
+    rejects(&["trace", "--set", "fs=abc"], "abc");
+    rejects(&["trace", "--set", "fs=NaN"], "NaN");
+    rejects(&["trace", "--set", "fs=-0.5"], "-0.5");
+    rejects(&["trace", "--rtol", "0"], "rtol");
+    rejects(&["trace", "--rtol=-1e-3"], "-0.001");
+    rejects(&["trace", "--atol", "-0.5"], "-0.5");
+    rejects(&["trace", "--t-end", "100"], "--t-end 100");
+    rejects(&["trace", "--x0", "1,2"], "1,2");
+}
+
+#[test]
+fn unwritable_out_is_rejected_before_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("plain-file");
+    std::fs::write(&file, b"x").unwrap();
+    let target = file.join("sub");
+    let assert = slidemap()
+        .args(["trace", "--out"])
+        .arg(&target)
+        .assert()
+        .failure();
+    let stderr = String::from_utf8_lossy(&assert.get_output().stderr).into_owned();
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    assert!(stderr.contains("plain-file"), "{stderr}");
+}
+
+#[test]
+fn sweep_writes_a_map_csv_heatmaps_and_run_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = slidemap()
+        .args([
+            "sweep",
+            "--x",
+            "fs=0:3:8",
+            "--y",
+            "f0=2:5:6",
+            "--backend",
+            "cpu",
+        ])
+        .args(["--transient", "30", "--window", "10", "--json", "--out"])
+        .arg(dir.path())
+        .assert()
+        .success();
+    let v: serde_json::Value = serde_json::from_slice(&out.get_output().stdout).unwrap();
+    assert_eq!(v["instances"], 48);
+    assert_eq!(v["backend"], "cpu-f32");
+    let csv = std::fs::read_to_string(dir.path().join("map.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header = lines.next().unwrap();
+    assert!(header.starts_with("ix,iy,alpha,k1"));
+    assert!(header.contains("duty,stick_per_period,cross_per_period,period,regime"));
+    assert_eq!(lines.count(), 48);
+    for png in [
+        "duty",
+        "stick_per_period",
+        "cross_per_period",
+        "period",
+        "regime",
+    ] {
+        assert_png(&dir.path().join(format!("{png}.png")));
+    }
+    let run: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("run.json")).unwrap()).unwrap();
+    assert_eq!(run["command"], "sweep");
+    assert!(run["adapter"].as_str().unwrap().contains("CPU"));
+}
+
+#[test]
+fn sweep_rejects_bad_axes_and_settings() {
+    let small = ["--transient", "1", "--window", "1"];
+    let sweep = |extra: &[&str]| -> Vec<String> {
+        let mut v: Vec<String> = vec!["sweep".into()];
+        v.extend(small.iter().map(|s| s.to_string()));
+        v.extend(extra.iter().map(|s| s.to_string()));
+        v
+    };
+    let check = |extra: &[&str], needle: &str| {
+        let args = sweep(extra);
+        let refs: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
+        rejects(&refs, needle);
+    };
+    check(&["--x", "fs=0:3:0"], "count");
+    check(&["--x", "fs=0:NaN:4"], "NaN");
+    check(&["--x", "zeta=0:3:4"], "zeta");
+    check(&["--x", "fs=0:3:4", "--y", "fs=1:2:4"], "fs");
+    check(&["--x", "fs=-1:3:4"], "-1");
+    check(&["--steps-per-period", "3"], "--steps-per-period 3");
+    rejects(&["sweep", "--window", "0.1"], "--window 0.1");
+    check(&["--x", "fs=0:3"], "fs=0:3");
+}
+
+#[test]
+fn gpu_backend_without_an_adapter_is_a_clear_error() {
+    // No DX12 on this platform, so wgpu finds no adapter at all.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let assert = slidemap()
+        .env("WGPU_BACKEND", "dx12")
+        .args([
+            "sweep",
+            "--x",
+            "fs=1:2:2",
+            "--y",
+            "f0=3:4:2",
+            "--backend",
+            "gpu",
+            "--out",
+        ])
+        .arg(&out)
+        .assert()
+        .failure();
+    let stderr = String::from_utf8_lossy(&assert.get_output().stderr).into_owned();
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    assert!(stderr.contains("no GPU adapter"), "{stderr}");
+    assert!(files_in(&out).is_empty());
+    // auto falls back to the CPU and says so.
+    let assert = slidemap()
+        .env("WGPU_BACKEND", "dx12")
+        .args([
+            "sweep",
+            "--x",
+            "fs=1:2:2",
+            "--y",
+            "f0=3:4:2",
+            "--transient",
+            "5",
+            "--window",
+            "2",
+            "--out",
+        ])
+        .arg(&out)
+        .assert()
+        .success();
+    let stderr = String::from_utf8_lossy(&assert.get_output().stderr).into_owned();
+    assert!(stderr.contains("native CPU backend"), "{stderr}");
+}
+
+#[test]
+fn validate_passes_on_a_small_grid_and_fails_when_too_coarse() {
+    let dir = tempfile::tempdir().unwrap();
+    let ok = slidemap()
+        .args([
+            "validate",
+            "--x",
+            "fs=1:2.5:4",
+            "--y",
+            "f0=2.5:4:4",
+            "--cpu-only",
+            "--out",
+        ])
+        .arg(dir.path())
+        .assert()
+        .success();
+    let stdout = String::from_utf8_lossy(&ok.get_output().stdout).into_owned();
+    assert!(
+        stdout.contains("cpu-f32") && stdout.contains("cpu-f64"),
+        "{stdout}"
+    );
+    assert!(dir.path().join("validate.csv").is_file());
+    // Four steps per period are far too coarse for the stated tolerances.
+    let bad = slidemap()
+        .args([
+            "validate",
+            "--x",
+            "fs=1:2.5:4",
+            "--y",
+            "f0=2.5:4:4",
+            "--cpu-only",
+            "--steps-per-period",
+            "4",
+            "--out",
+        ])
+        .arg(dir.path())
+        .assert()
+        .failure();
+    let stderr = String::from_utf8_lossy(&bad.get_output().stderr).into_owned();
+    assert!(stderr.contains("validation failed"), "{stderr}");
+}
+
+#[test]
+fn bench_reports_throughput_per_backend() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = slidemap()
+        .args([
+            "bench",
+            "--x",
+            "fs=1:2:8",
+            "--y",
+            "f0=3:4:8",
+            "--transient",
+            "5",
+            "--window",
+            "5",
+            "--cpu-only",
+            "--json",
+            "--out",
+        ])
+        .arg(dir.path())
+        .assert()
+        .success();
+    let v: serde_json::Value = serde_json::from_slice(&out.get_output().stdout).unwrap();
+    let rows = v["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 2);
+    for r in rows {
+        assert!(r["instance_steps_per_second"].as_f64().unwrap() > 0.0);
+    }
+}

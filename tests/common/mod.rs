@@ -1,0 +1,59 @@
+//! Shared test helpers: the GPU context (or a skip notice) and small jobs.
+
+#![allow(dead_code)]
+
+use slidemap::ensemble::gpu::GpuContext;
+use slidemap::ensemble::Job;
+use slidemap::model::{Backlash, Params};
+use slidemap::observe::Horizon;
+use std::sync::{Arc, OnceLock};
+
+/// The GPU context, or `None` with a notice when no adapter exists. With
+/// SLIDEMAP_REQUIRE_GPU set (CI sets it), a missing adapter fails instead.
+pub fn gpu() -> Option<Arc<GpuContext>> {
+    static CTX: OnceLock<Option<Arc<GpuContext>>> = OnceLock::new();
+    CTX.get_or_init(|| {
+        let ctx = GpuContext::new().expect("opening the GPU failed");
+        match &ctx {
+            Some(c) => eprintln!("GPU tests run on {}", c.describe()),
+            None if std::env::var_os("SLIDEMAP_REQUIRE_GPU").is_some() => {
+                panic!("SLIDEMAP_REQUIRE_GPU is set but no GPU adapter exists")
+            }
+            None => eprintln!(
+                "skipping GPU tests: no adapter (set SLIDEMAP_REQUIRE_GPU=1 to fail instead)"
+            ),
+        }
+        ctx
+    })
+    .clone()
+}
+
+/// A job over `points` (fs, f0) with the paper's other parameters.
+pub fn job(points: &[(f64, f64)], transient: f64, window: f64) -> Job {
+    let base = Params::default();
+    let instances = points
+        .iter()
+        .map(|&(fs, f0)| Params { fs, f0, ..base })
+        .collect();
+    Job::new(
+        instances,
+        Backlash::Cubic,
+        Horizon::from_times(transient, window, base.period()),
+        64,
+    )
+    .unwrap()
+}
+
+/// An n x n grid over fs in [0, 3] and f0 in [2, 5].
+pub fn grid(n: usize) -> Vec<(f64, f64)> {
+    let mut v = Vec::new();
+    for j in 0..n {
+        for i in 0..n {
+            v.push((
+                3.0 * i as f64 / (n - 1) as f64,
+                2.0 + 3.0 * j as f64 / (n - 1) as f64,
+            ));
+        }
+    }
+    v
+}

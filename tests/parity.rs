@@ -1,0 +1,175 @@
+//! Parity: every ensemble backend and precision against the reference
+//! integrator, and wgpu against the native backend at the same precision.
+//! The scenarios are written once and run for each backend with its own
+//! tolerance; the tolerances come from `slidemap validate` measurements
+//! (see README, "Validation").
+
+mod common;
+
+use slidemap::ensemble::cpu::CpuBackend;
+use slidemap::ensemble::gpu::GpuBackend;
+use slidemap::ensemble::{Backend, Precision};
+use slidemap::observe::{Observables, Regime};
+use slidemap::reference::Run;
+use slidemap::validate::{compare, reference_observables, Tolerance, PAPER_POINTS};
+
+/// The paper's points and a coarse 6 x 6 grid over the default map.
+fn scenario() -> Vec<(f64, f64)> {
+    let mut pts = common::grid(6);
+    pts.extend(PAPER_POINTS);
+    pts
+}
+
+fn against_reference(backend: &dyn Backend) {
+    let pts = scenario();
+    let job = common::job(&pts, 200.0, 100.0);
+    let reference = reference_observables(&job, Run::paper_solver).unwrap();
+    let obs = backend.run(&job, &|_| {}).unwrap();
+    let c = compare(
+        &backend.label(),
+        "reference",
+        &obs,
+        &reference,
+        PAPER_POINTS.len(),
+    );
+    let failures = c.failures(&Tolerance::for_precision(backend.precision()));
+    assert!(failures.is_empty(), "{failures:?}\n{c:?}");
+    // The paper's qualitative results hold on every backend.
+    let at = |fs: f64, f0: f64| -> &Observables {
+        &obs[pts.iter().position(|&p| p == (fs, f0)).unwrap()]
+    };
+    assert_eq!(at(1.2, 3.0).regime, Regime::Slip);
+    assert!(at(1.5, 3.0).duty < at(1.8, 3.0).duty);
+    assert_eq!(at(2.5, 3.0).regime, Regime::Stick);
+    assert!(
+        obs.iter().all(|o| !o.flags.any()),
+        "flagged instances: {:?}",
+        obs.iter().filter(|o| o.flags.any()).count()
+    );
+}
+
+#[test]
+fn cpu_f32_matches_reference() {
+    against_reference(&CpuBackend {
+        precision: Precision::F32,
+    });
+}
+
+#[test]
+fn cpu_f64_matches_reference() {
+    against_reference(&CpuBackend {
+        precision: Precision::F64,
+    });
+}
+
+#[test]
+fn wgpu_f32_matches_reference() {
+    if let Some(ctx) = common::gpu() {
+        against_reference(&GpuBackend {
+            ctx,
+            precision: Precision::F32,
+            chunk_limit: None,
+        });
+    }
+}
+
+#[test]
+fn wgpu_f64_matches_reference() {
+    if let Some(ctx) = common::gpu() {
+        if !ctx.supports_f64 {
+            eprintln!("skipping wgpu f64: {} has no SHADER_F64", ctx.describe());
+            return;
+        }
+        against_reference(&GpuBackend {
+            ctx,
+            precision: Precision::F64,
+            chunk_limit: None,
+        });
+    }
+}
+
+/// Same algorithm, same precision: only rounding (and fused multiply-adds
+/// on the device) separate wgpu from the native backend.
+fn wgpu_against_cpu(precision: Precision, p95: f64) {
+    let Some(ctx) = common::gpu() else { return };
+    if precision == Precision::F64 && !ctx.supports_f64 {
+        return;
+    }
+    let job = common::job(&common::grid(10), 100.0, 50.0);
+    let gpu = GpuBackend {
+        ctx,
+        precision,
+        chunk_limit: None,
+    }
+    .run(&job, &|_| {})
+    .unwrap();
+    let cpu = CpuBackend { precision }.run(&job, &|_| {}).unwrap();
+    let c = compare("wgpu", "cpu", &gpu, &cpu, 0);
+    assert!(c.p95_duty <= p95 && c.regime_agreement >= 0.99, "{c:?}");
+}
+
+#[test]
+fn wgpu_f32_matches_cpu_f32() {
+    wgpu_against_cpu(Precision::F32, 1e-5);
+}
+
+#[test]
+fn wgpu_f64_matches_cpu_f64() {
+    wgpu_against_cpu(Precision::F64, 1e-12);
+}
+
+/// llvmpipe silently stops a shader's loops after 65,535 iterations per
+/// invocation; one instance integrated for more steps than that must still
+/// match the native backend (and report every step done).
+#[test]
+fn wgpu_runs_past_the_llvmpipe_loop_cap() {
+    let Some(ctx) = common::gpu() else { return };
+    let job = common::job(&[(1.5, 3.0)], 700.0, 50.0);
+    assert!(job.total_steps() > 65_535);
+    let gpu = GpuBackend {
+        ctx,
+        precision: Precision::F32,
+        chunk_limit: None,
+    }
+    .run(&job, &|_| {})
+    .unwrap();
+    let cpu = CpuBackend {
+        precision: Precision::F32,
+    }
+    .run(&job, &|_| {})
+    .unwrap();
+    assert_eq!(gpu[0].regime, cpu[0].regime);
+    assert!(
+        (gpu[0].duty - cpu[0].duty).abs() < 1e-5,
+        "{:?} vs {:?}",
+        gpu[0],
+        cpu[0]
+    );
+    assert!((gpu[0].x3_max - cpu[0].x3_max).abs() < 1e-4);
+}
+
+/// Grids larger than a chunk are split, and the pieces line up.
+#[test]
+fn wgpu_chunking_preserves_order() {
+    let Some(ctx) = common::gpu() else { return };
+    let job = common::job(&common::grid(12), 20.0, 10.0);
+    let whole = GpuBackend {
+        ctx: ctx.clone(),
+        precision: Precision::F32,
+        chunk_limit: None,
+    }
+    .run(&job, &|_| {})
+    .unwrap();
+    let chunked = GpuBackend {
+        ctx,
+        precision: Precision::F32,
+        chunk_limit: Some(64),
+    }
+    .run(&job, &|_| {})
+    .unwrap();
+    assert_eq!(whole.len(), chunked.len());
+    for (a, b) in whole.iter().zip(&chunked) {
+        assert_eq!(a.duty.to_bits(), b.duty.to_bits());
+        assert_eq!(a.regime, b.regime);
+    }
+}

@@ -1,0 +1,305 @@
+//! The reference integrator's own accuracy: order on a smooth problem, event
+//! location on an analytic problem, a Filippov problem with an exact
+//! solution, convergence on the paper's system and the paper's results.
+
+use slidemap::model::{Backlash, Mode, Params};
+use slidemap::observe::{Horizon, Observables, Regime};
+use slidemap::reference::{
+    Arming, Direction, EventKind, EventSpec, ReferenceError, Run, Solver, SolverConfig, State, Stop,
+};
+use std::f64::consts::PI;
+
+/// The harmonic oscillator x1' = x2, x2' = -x1 (x3 idle): x1 = cos t from (1, 0).
+fn oscillator(_t: f64, x: &State) -> State {
+    State::new(x[1], -x[0], 0.0)
+}
+
+fn oscillator_error(cfg: SolverConfig, t_end: f64) -> f64 {
+    let mut s = Solver::new(cfg, 0.0, State::new(1.0, 0.0, 0.0));
+    let mut arming = Arming::new(&[], &s.x);
+    assert_eq!(
+        s.advance(&oscillator, t_end, &[], &mut arming, |_, _| {})
+            .unwrap(),
+        Stop::Reached
+    );
+    ((s.x[0] - t_end.cos()).powi(2) + (s.x[1] + t_end.sin()).powi(2)).sqrt()
+}
+
+#[test]
+fn fixed_step_error_falls_at_fifth_order() {
+    let errs: Vec<f64> = [0.2, 0.1, 0.05]
+        .iter()
+        .map(|&h| {
+            let mut cfg = SolverConfig::new(1e-6, 1e-6, h).unwrap();
+            cfg.fixed_step = Some(h);
+            oscillator_error(cfg, 10.0)
+        })
+        .collect();
+    for w in errs.windows(2) {
+        let order = (w[0] / w[1]).log2();
+        assert!(
+            order > 4.6 && order < 5.6,
+            "observed order {order} from errors {errs:?}"
+        );
+    }
+}
+
+#[test]
+fn adaptive_error_tracks_the_tolerance() {
+    let mut last = f64::INFINITY;
+    for rtol in [1e-6, 1e-8, 1e-10, 1e-12] {
+        let err = oscillator_error(SolverConfig::new(rtol, rtol, 1.0).unwrap(), 20.0);
+        assert!(err < last, "error {err} did not fall at rtol {rtol}");
+        assert!(err < 200.0 * rtol, "error {err} far above rtol {rtol}");
+        last = err;
+    }
+}
+
+#[test]
+fn events_are_located_to_1e_10_with_direction_filter() {
+    let cfg = SolverConfig::new(1e-12, 1e-14, 0.5).unwrap();
+    let mut s = Solver::new(cfg, 0.0, State::new(1.0, 0.0, 0.0));
+    let g = |x: &State| x[0];
+    let specs = [EventSpec {
+        g: &g,
+        direction: Direction::Falling,
+    }];
+    // x1 = cos t falls through 0 at pi/2 and 5pi/2; the rising zero at
+    // 3pi/2 must be skipped, and restarting on the zero must not re-fire.
+    let mut arming = Arming::new(&specs, &s.x);
+    for expected in [PI / 2.0, 5.0 * PI / 2.0] {
+        let stop = s
+            .advance(&oscillator, 20.0, &specs, &mut arming, |_, _| {})
+            .unwrap();
+        assert_eq!(stop, Stop::Event { index: 0 });
+        assert!(
+            (s.t - expected).abs() < 1e-10,
+            "event at {} expected {expected}",
+            s.t
+        );
+        assert!(s.x[0].abs() < 1e-10);
+        arming.disarm(0);
+    }
+}
+
+fn paper_run(fs: f64, f0: f64) -> Run {
+    let params = Params {
+        fs,
+        f0,
+        ..Params::default()
+    };
+    Run {
+        params,
+        backlash: Backlash::Cubic,
+        x0: [0.0; 3],
+        solver: Run::paper_solver(&params),
+        horizon: Horizon::from_times(200.0, 100.0, params.period()),
+        t_end: 0.0,
+        dt_out: None,
+    }
+}
+
+fn observe(fs: f64, f0: f64) -> Observables {
+    paper_run(fs, f0).integrate().unwrap().observables
+}
+
+/// A block dragged by a belt through Coulomb friction, written as a special
+/// case of the paper's model: alpha = k1 = k2 = 0 (no backlash), c1 = c2 = 0,
+/// c3 = 1, c4 = mu1 = mu2 = 0, v = 0, f0 = 0, f1 = 1, omega = 1, fs = 1/2.
+/// Then x2 = 1 - cos t is a prescribed drive, and x3' = x2 - x3 -+ fs off
+/// Sigma, so every stick and slip phase has a closed form.
+#[test]
+fn coulomb_block_stick_times_match_the_exact_solution() {
+    let params = Params {
+        alpha: 0.0,
+        k1: 0.0,
+        k2: 0.0,
+        c1: 0.0,
+        c2: 0.0,
+        c3: 1.0,
+        c4: 0.0,
+        mu1: 0.0,
+        mu2: 0.0,
+        rl: 1.0,
+        v: 0.0,
+        f0: 0.0,
+        f1: 1.0,
+        omega: 1.0,
+        fs: 0.5,
+    };
+    let run = Run {
+        params,
+        backlash: Backlash::Cubic,
+        x0: [0.0, 0.0, 0.0],
+        solver: SolverConfig::new(1e-12, 1e-14, params.period() / 16.0).unwrap(),
+        horizon: Horizon {
+            transient_periods: 0,
+            window_periods: 2,
+        },
+        t_end: 0.0,
+        dt_out: None,
+    };
+    let rec = run.integrate().unwrap();
+    // It starts on Sigma with K1 = 1/2 > 0 > K2 = -1/2: stuck.
+    assert_eq!(rec.events[0].to, Mode::Stick);
+    // Stuck until K2 = x2 - fs rises to 0: 1 - cos t = 1/2, t1 = pi/3.
+    let t1 = PI / 3.0;
+    // Then x3 = 1/2 - (cos t + sin t)/2 + D e^-(t - t1) in Omega2, back on
+    // Sigma at its next zero t2, where K1 > 0 > K2 again: stuck until
+    // 2 pi + pi/3.
+    let d = -(0.5 - 0.5 * t1.cos() - 0.5 * t1.sin());
+    let x3 = |t: f64| 0.5 - 0.5 * (t.cos() + t.sin()) + d * (-(t - t1)).exp();
+    let dx3 = |t: f64| 0.5 * (t.sin() - t.cos()) - d * (-(t - t1)).exp();
+    let mut t2 = 2.0 * PI;
+    for _ in 0..50 {
+        t2 -= x3(t2) / dx3(t2);
+    }
+    let t3 = 2.0 * PI + PI / 3.0;
+    let times = |kind: EventKind| -> Vec<f64> {
+        rec.events
+            .iter()
+            .filter(|e| e.kind == kind)
+            .map(|e| e.t)
+            .collect()
+    };
+    let exits = times(EventKind::StickExit);
+    let entries = times(EventKind::StickEntry);
+    assert!((exits[0] - t1).abs() < 1e-8, "exit {} vs {t1}", exits[0]);
+    assert!(
+        (entries[0] - t2).abs() < 1e-8,
+        "entry {} vs {t2}",
+        entries[0]
+    );
+    assert!((exits[1] - t3).abs() < 1e-8, "exit {} vs {t3}", exits[1]);
+    assert_eq!(
+        rec.events
+            .iter()
+            .find(|e| e.kind == EventKind::StickExit)
+            .unwrap()
+            .to,
+        Mode::Omega2
+    );
+}
+
+#[test]
+fn duty_is_converged_in_the_tolerance() {
+    let duty = |rtol: f64| {
+        let mut run = paper_run(1.5, 3.0);
+        run.solver.rtol = rtol;
+        run.solver.atol = rtol * 1e-2;
+        run.integrate().unwrap().observables.duty
+    };
+    let (coarse, fine) = (duty(1e-8), duty(1e-11));
+    assert!(
+        (coarse - fine).abs() < 1e-6,
+        "duty {coarse} at 1e-8 vs {fine} at 1e-11"
+    );
+}
+
+#[test]
+fn paper_results_along_fs() {
+    let low = observe(1.2, 3.0);
+    assert_eq!(low.duty, 0.0);
+    assert_eq!(low.regime, Regime::Slip);
+    assert!(
+        low.cross_per_period >= 1.0,
+        "crossings per period {}",
+        low.cross_per_period
+    );
+    let mid = observe(1.5, 3.0);
+    let high = observe(1.8, 3.0);
+    assert_eq!(mid.regime, Regime::StickSlip);
+    assert_eq!(high.regime, Regime::StickSlip);
+    assert!(0.0 < mid.duty && mid.duty < high.duty && high.duty < 1.0);
+    let stuck = observe(2.5, 3.0);
+    assert_eq!(stuck.regime, Regime::Stick);
+    assert_eq!(stuck.duty, 1.0);
+}
+
+#[test]
+fn paper_results_along_f0() {
+    let stick = observe(1.5, 4.5);
+    assert!(stick.duty > 0.0 && stick.regime == Regime::StickSlip);
+    let none = observe(1.5, 4.6);
+    assert_eq!(none.duty, 0.0);
+    assert_ne!(none.regime, Regime::StickSlip);
+}
+
+#[test]
+fn deadzone_backlash_runs_and_differs() {
+    let mut run = paper_run(1.5, 3.0);
+    let cubic = run.integrate().unwrap();
+    run.backlash = Backlash::Deadzone;
+    let dz = run.integrate().unwrap();
+    let o = dz.observables;
+    assert!(o.duty.is_finite() && o.x1_min.is_finite() && o.x3_max.is_finite());
+    assert!((o.duty - cubic.observables.duty).abs() > 1e-3 || o.x1_max != cubic.observables.x1_max);
+    assert!(
+        dz.events.iter().any(|e| e.kind == EventKind::Kink),
+        "no kink event recorded"
+    );
+}
+
+#[test]
+fn start_on_sigma_uses_the_filippov_rule() {
+    let mut run = paper_run(2.5, 3.0);
+    run.x0 = [1.0, 10.0, 10.0];
+    let rec = run.integrate().unwrap();
+    let start = rec.events[0];
+    assert_eq!(start.kind, EventKind::Start);
+    assert!(start.k1 > 0.0 && start.k2 < 0.0);
+    assert_eq!(start.to, Mode::Stick);
+}
+
+#[test]
+fn events_never_repeat_at_one_instant() {
+    let rec = paper_run(1.5, 3.0).integrate().unwrap();
+    for w in rec.events.windows(2) {
+        assert!(
+            w[1].t > w[0].t,
+            "events at {} and {} out of order",
+            w[0].t,
+            w[1].t
+        );
+        assert!(
+            !(w[1].t - w[0].t < 1e-12 && w[1].kind == w[0].kind),
+            "event {:?} repeated at t = {}",
+            w[1].kind,
+            w[1].t
+        );
+    }
+}
+
+/// A grazing case found in the paper's map: at f0 = 4 the flow crosses into
+/// Omega1 with K1 just below 0 and turning up, so it returns to Sigma within
+/// about 1e-5 time units. Missing that return once left the flow in Omega1
+/// above Sigma; the ensemble scheme (an independent algorithm) agrees with
+/// the fixed reference to 1e-5 in duty.
+#[test]
+fn short_excursions_after_a_crossing_are_resolved() {
+    let o = observe(1.5, 4.0);
+    assert_eq!(o.regime, Regime::StickSlip);
+    assert!(o.x3_max < 11.0, "the flow escaped: x3 max {}", o.x3_max);
+}
+
+#[test]
+fn failures_are_structured_errors() {
+    let mut run = paper_run(1.5, 3.0);
+    run.params.k1 = -10.0; // a repelling cubic spring: finite-time blow-up
+    run.params.k2 = -10.0;
+    assert!(matches!(
+        run.integrate(),
+        Err(ReferenceError::Diverged { .. })
+    ));
+    assert!(matches!(
+        SolverConfig::new(0.0, 1e-12, 0.1),
+        Err(ReferenceError::InvalidOption { name: "rtol", .. })
+    ));
+    let mut run = paper_run(1.5, 3.0);
+    run.solver.rtol = 1e-300;
+    run.solver.atol = 1e-300;
+    assert!(matches!(
+        run.integrate(),
+        Err(ReferenceError::StepSizeTooSmall { .. })
+    ));
+}

@@ -153,12 +153,12 @@ struct Located {
     z: vec3<real>,
 }
 
-fn locate_event(c: Coeffs, phase: StepPhase, h: real, x: vec3<real>, s: real, u: real, du_rem: real,
-                which: u32, g0: real, g1: real) -> Located {
+fn locate_event(c: Coeffs, phase: StepPhase, h: real, x: vec3<real>, s: real, u: real, lo0: real,
+                glo0: real, du_rem: real, g1: real, which: u32) -> Located {
     let tol = real(16.0) * EPS * (real(1.0) + abs(c.v) + c.fs);
-    var lo = real(0.0);
+    var lo = lo0;
     var hi = du_rem;
-    var glo = g0;
+    var glo = glo0;
     var ghi = g1;
     var theta = du_rem;
     var z = x;
@@ -234,9 +234,23 @@ fn switched_step(c: Coeffs, phase: StepPhase, h: real, x_in: vec3<real>, s_in: r
         if (s == real(0.0)) {
             which = select(EV_K2, EV_K1, k_rates(c, y).x <= real(0.0));
         }
-        let g0 = event_value(c, x, which);
+        var lo = real(0.0);
+        var glo = event_value(c, x, which);
         let g1 = event_value(c, y, which);
-        let located = locate_event(c, phase, h, x, s, u, rem, which, g0, g1);
+        if (s != real(0.0) && s * glo >= real(0.0)) {
+            // Starts on Sigma and ends back across it: find the departure first.
+            var p = rem * real(0.5);
+            for (var j = 0u; j < DEPARTURE_PROBES; j = j + 1u) {
+                let gp = slip(c, rk4_partial(c, phase, h, x, s, u, p).z);
+                if (s * gp < real(0.0)) {
+                    lo = p;
+                    glo = gp;
+                    break;
+                }
+                p = p * real(0.5);
+            }
+        }
+        let located = locate_event(c, phase, h, x, s, u, lo, glo, rem, g1, which);
         let theta = located.theta;
         if (s == real(0.0)) {
             out.stick_fraction += theta;
@@ -247,11 +261,15 @@ fn switched_step(c: Coeffs, phase: StepPhase, h: real, x_in: vec3<real>, s_in: r
         u += theta;
         x.z = sigma;
         if (s != real(0.0)) {
-            var next = sigma_rule(k_rates(c, x));
-            if (next == s) {
-                // A tangency located to rounding: where the flow was heading decides.
-                next = sigma_rule(k_rates(c, y));
+            var k = k_rates(c, x);
+            // Arriving from Omega1 the flow rises (K1 > 0), from Omega2 it falls
+            // (K2 < 0); the other sign is a tangency or an unresolvable departure.
+            if (s > real(0.0)) {
+                k.x = max(k.x, EPS);
+            } else {
+                k.y = min(k.y, -EPS);
             }
+            let next = sigma_rule(k);
             out.arrivals += 1u;
             if (next == real(0.0)) {
                 out.stick_entries += 1u;

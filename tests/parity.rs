@@ -173,3 +173,51 @@ fn wgpu_chunking_preserves_order() {
         assert_eq!(a.regime, b.regime);
     }
 }
+
+/// At small fs the sliding region is thin and crossings are nearly tangent:
+/// departures from Sigma too shallow for f32 to resolve once made the scheme
+/// ping-pong between the two sides until the event cap. Nothing there may
+/// hit the cap now, on any backend.
+fn no_event_cap_near_tangency(backend: &dyn Backend) {
+    let mut pts = Vec::new();
+    for j in 0..12 {
+        for i in 0..12 {
+            pts.push((0.3 * i as f64 / 11.0, 2.5 + 0.7 * j as f64 / 11.0));
+        }
+    }
+    let obs = backend
+        .run(&common::job(&pts, 100.0, 50.0), &|_| {})
+        .unwrap();
+    let flagged: Vec<_> = pts
+        .iter()
+        .zip(&obs)
+        .filter(|(_, o)| o.flags.any())
+        .map(|(p, _)| *p)
+        .collect();
+    assert!(
+        flagged.is_empty(),
+        "{}: flagged at {flagged:?}",
+        backend.label()
+    );
+}
+
+#[test]
+fn cpu_never_hits_the_event_cap_near_tangency() {
+    no_event_cap_near_tangency(&CpuBackend {
+        precision: Precision::F32,
+    });
+    no_event_cap_near_tangency(&CpuBackend {
+        precision: Precision::F64,
+    });
+}
+
+#[test]
+fn wgpu_never_hits_the_event_cap_near_tangency() {
+    if let Some(ctx) = common::gpu() {
+        no_event_cap_near_tangency(&GpuBackend {
+            ctx,
+            precision: Precision::F32,
+            chunk_limit: None,
+        });
+    }
+}

@@ -110,6 +110,7 @@ pub fn shader_source(precision: Precision, backlash: Backlash) -> String {
          const RUNAWAY = {RUNAWAY:e};\n\
          const FLAG_DIVERGED: u32 = {}u;\nconst FLAG_EVENT_CAP: u32 = {}u;\n\
          const LOCATE_ITERATIONS: u32 = {}u;\n\
+         const DEPARTURE_PROBES: u32 = {}u;\n\
          const EPS: real = {eps:e};\n\n{}",
         rf::X1,
         rf::X2,
@@ -133,6 +134,7 @@ pub fn shader_source(precision: Precision, backlash: Backlash) -> String {
         Flags::DIVERGED,
         Flags::EVENT_CAP,
         super::scheme::LOCATE_ITERATIONS,
+        super::scheme::DEPARTURE_PROBES,
         include_str!("../../shaders/sweep.wgsl"),
         deadzone = backlash == Backlash::Deadzone,
         eps = match precision {

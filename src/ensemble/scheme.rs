@@ -186,9 +186,12 @@ impl<R: Real> StepOutcome<R> {
     }
 }
 
-/// Locates the event `which` in [u, u + du_rem] by Illinois regula falsi on
-/// re-integrated partial steps from (x, u). `g0` and `g1` are the event
-/// values at the two ends; returns the located fraction and state.
+/// Halvings tried to find where a flow that starts on Sigma has left it.
+pub const DEPARTURE_PROBES: u32 = 12;
+
+/// Locates the event `which` in [u + lo, u + du_rem] by Illinois regula
+/// falsi on re-integrated partial steps from (x, u). `glo` and `g1` are the
+/// event values at the two ends; returns the located fraction and state.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub fn locate_event<R: Real, B: BacklashLaw>(
@@ -198,14 +201,15 @@ pub fn locate_event<R: Real, B: BacklashLaw>(
     x: [R; 3],
     s: R,
     u: R,
+    lo: R,
+    glo: R,
     du_rem: R,
-    which: EventFn,
-    g0: R,
     g1: R,
+    which: EventFn,
 ) -> (R, [R; 3]) {
     let tol = R::from_f64(16.0) * R::EPSILON * (R::ONE + c.v.abs() + c.fs);
-    let (mut lo, mut hi) = (R::ZERO, du_rem);
-    let (mut glo, mut ghi) = (g0, g1);
+    let (mut lo, mut hi) = (lo, du_rem);
+    let (mut glo, mut ghi) = (glo, g1);
     let mut theta = du_rem;
     let mut z = x;
     let mut last_side = 0i32;
@@ -283,9 +287,25 @@ pub fn switched_step<R: Real, B: BacklashLaw>(
         } else {
             EventFn::K2
         };
-        let g0 = event_value::<R, B>(c, x, which);
+        let mut lo = R::ZERO;
+        let mut glo = event_value::<R, B>(c, x, which);
         let g1 = event_value::<R, B>(c, y, which);
-        let (theta, z) = locate_event::<R, B>(c, phase, h, x, s, u, rem, which, g0, g1);
+        if s != R::ZERO && s * glo >= R::ZERO {
+            // The sub-step starts on Sigma (just crossed or left it) and ends
+            // back across it: the zero at its start is the departure, not the
+            // event. Find a point where the flow is on its own side first.
+            let mut p = rem * R::HALF;
+            for _ in 0..DEPARTURE_PROBES {
+                let gp = model::slip(c, rk4_partial::<R, B>(c, phase, h, x, s, u, p)[2]);
+                if s * gp < R::ZERO {
+                    lo = p;
+                    glo = gp;
+                    break;
+                }
+                p = p * R::HALF;
+            }
+        }
+        let (theta, z) = locate_event::<R, B>(c, phase, h, x, s, u, lo, glo, rem, g1, which);
         if s == R::ZERO {
             out.stick_fraction += theta;
         } else {
@@ -295,14 +315,17 @@ pub fn switched_step<R: Real, B: BacklashLaw>(
         u += theta;
         x[2] = sigma;
         if s != R::ZERO {
-            let (k1, k2) = model::k_rates::<R, B>(c, x);
-            let mut next = model::sigma_rule(k1, k2).friction_sign::<R>();
-            if next == s {
-                // The rule says "turn back", yet the flow crossed: a tangency
-                // located to rounding. Where the flow was heading decides.
-                let (k1y, k2y) = model::k_rates::<R, B>(c, y);
-                next = model::sigma_rule(k1y, k2y).friction_sign::<R>();
+            let (mut k1, mut k2) = model::k_rates::<R, B>(c, x);
+            // Arriving from Omega1 the flow rises (K1 > 0), from Omega2 it
+            // falls (K2 < 0). The other sign is a tangency located to
+            // rounding, or a departure too shallow to resolve that returns
+            // at once: either way the flow arrives from side s.
+            if s > R::ZERO {
+                k1 = k1.max(R::EPSILON);
+            } else {
+                k2 = k2.min(-R::EPSILON);
             }
+            let next = model::sigma_rule(k1, k2).friction_sign::<R>();
             out.arrivals += 1;
             if next == R::ZERO {
                 out.stick_entries += 1;

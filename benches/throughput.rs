@@ -3,11 +3,10 @@
 //! short (20 periods of 64 steps) to keep a bench run to minutes.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use slidemap::ensemble::{
-    cpu::CpuBackend, gpu::GpuBackend, gpu::GpuContext, Backend, Job, Precision,
-};
+use slidemap::ensemble::{gpu::GpuContext, Job};
 use slidemap::model::{Backlash, Params};
 use slidemap::observe::Horizon;
+use slidemap::validate::available_backends;
 use std::time::Duration;
 
 fn grid_job(n: usize) -> Job {
@@ -28,28 +27,7 @@ fn grid_job(n: usize) -> Job {
 }
 
 fn throughput(c: &mut Criterion) {
-    let mut backends: Vec<Box<dyn Backend>> = vec![
-        Box::new(CpuBackend {
-            precision: Precision::F32,
-        }),
-        Box::new(CpuBackend {
-            precision: Precision::F64,
-        }),
-    ];
-    if let Ok(Some(ctx)) = GpuContext::new() {
-        backends.push(Box::new(GpuBackend {
-            ctx: ctx.clone(),
-            precision: Precision::F32,
-            chunk_limit: None,
-        }));
-        if ctx.supports_f64 {
-            backends.push(Box::new(GpuBackend {
-                ctx,
-                precision: Precision::F64,
-                chunk_limit: None,
-            }));
-        }
-    }
+    let backends = available_backends(GpuContext::new().ok().flatten());
     let mut group = c.benchmark_group("instance_steps");
     group
         .sample_size(10)

@@ -89,6 +89,11 @@ impl Grid {
         Ok(grid)
     }
 
+    /// Parses the `--x` and `--y` axes around `base`.
+    pub fn parse(x: &str, y: &str, base: Params) -> Result<Self> {
+        Self::new(Axis::parse(x, "--x")?, Axis::parse(y, "--y")?, base)
+    }
+
     pub fn len(&self) -> usize {
         self.x.count * self.y.count
     }

@@ -2,11 +2,10 @@
 //! and precision on one workload (the default map unless told otherwise),
 //! including upload and read-back, with pipeline creation timed apart.
 
-use super::{HorizonArgs, ModelArgs, OutputArgs, SchemeArgs};
+use super::{EnsembleArgs, OutputArgs};
 use crate::ensemble::gpu::GpuContext;
-use crate::ensemble::Job;
 use crate::export::{prepare_out_dir, RunInfo};
-use crate::sweep::{Axis, Grid};
+use crate::sweep::Grid;
 use crate::validate::available_backends;
 use anyhow::Result;
 use clap::Args;
@@ -29,11 +28,7 @@ pub struct BenchArgs {
     #[arg(long)]
     pub gpu_only: bool,
     #[command(flatten)]
-    pub model: ModelArgs,
-    #[command(flatten)]
-    pub horizon: HorizonArgs,
-    #[command(flatten)]
-    pub scheme: SchemeArgs,
+    pub ensemble: EnsembleArgs,
     #[command(flatten)]
     pub output: OutputArgs,
 }
@@ -55,20 +50,15 @@ struct BenchReport {
 }
 
 pub fn run(a: BenchArgs) -> Result<()> {
-    let base = a.model.params()?;
-    let grid = Grid::new(Axis::parse(&a.x, "--x")?, Axis::parse(&a.y, "--y")?, base)?;
-    let horizon = a.horizon.horizon(&base)?;
-    let x0 = a.scheme.validate()?;
+    let setup = a.ensemble.setup()?;
+    let (base, horizon) = (setup.base, setup.horizon);
+    let grid = Grid::parse(&a.x, &a.y, base)?;
     let dir = a.output.dir("out/bench");
     prepare_out_dir(&dir)?;
-    let mut job = Job::new(
+    let job = a.ensemble.job(
+        &setup,
         (0..grid.len()).map(|k| grid.instance(k).2).collect(),
-        a.model.backlash,
-        horizon,
-        a.scheme.steps_per_period,
     )?;
-    job.x0 = x0;
-    job.event_cap = a.scheme.event_cap;
     let ctx = if a.cpu_only { None } else { GpuContext::new()? };
     let mut backends = available_backends(ctx.clone());
     if a.gpu_only {

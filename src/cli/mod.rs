@@ -138,6 +138,50 @@ impl OutputArgs {
     }
 }
 
+/// Everything an ensemble run needs besides its instances.
+#[derive(Debug, Clone, Args)]
+pub struct EnsembleArgs {
+    #[command(flatten)]
+    pub model: ModelArgs,
+    #[command(flatten)]
+    pub horizon: HorizonArgs,
+    #[command(flatten)]
+    pub scheme: SchemeArgs,
+}
+
+/// [`EnsembleArgs`] checked: the base parameters, horizon and initial state.
+pub struct EnsembleSetup {
+    pub base: Params,
+    pub horizon: Horizon,
+    pub x0: [f64; 3],
+}
+
+impl EnsembleArgs {
+    pub fn setup(&self) -> Result<EnsembleSetup> {
+        let base = self.model.params()?;
+        let horizon = self.horizon.horizon(&base)?;
+        let x0 = self.scheme.validate()?;
+        Ok(EnsembleSetup { base, horizon, x0 })
+    }
+
+    /// A job over `instances` with these settings.
+    pub fn job(
+        &self,
+        setup: &EnsembleSetup,
+        instances: Vec<Params>,
+    ) -> Result<crate::ensemble::Job> {
+        let mut job = crate::ensemble::Job::new(
+            instances,
+            self.model.backlash,
+            setup.horizon,
+            self.scheme.steps_per_period,
+        )?;
+        job.x0 = setup.x0;
+        job.event_cap = self.scheme.event_cap;
+        Ok(job)
+    }
+}
+
 /// The fixed-step ensemble scheme's settings.
 #[derive(Debug, Clone, Args)]
 pub struct SchemeArgs {

@@ -1,13 +1,13 @@
 //! `slidemap sweep`: a 2-D map over any two parameters, written as a tidy
 //! CSV, one heatmap per observable and run.json.
 
-use super::{HorizonArgs, ModelArgs, OutputArgs, SchemeArgs};
+use super::{EnsembleArgs, OutputArgs};
 use crate::ensemble::{select_backend, BackendChoice, Precision};
 use crate::export::{num, prepare_out_dir, RunInfo, Table};
 use crate::model::PARAM_NAMES;
 use crate::observe::{Observables, Regime};
 use crate::plot::{heatmap, HeatAxis, HeatScale};
-use crate::sweep::{progress_bar, run_instances, Axis, Grid};
+use crate::sweep::{progress_bar, run_instances, Grid};
 use anyhow::Result;
 use clap::Args;
 use plotters::style::RGBColor;
@@ -25,11 +25,7 @@ pub struct SweepArgs {
     #[arg(long, default_value = "f0=2:5:256")]
     pub y: String,
     #[command(flatten)]
-    pub model: ModelArgs,
-    #[command(flatten)]
-    pub horizon: HorizonArgs,
-    #[command(flatten)]
-    pub scheme: SchemeArgs,
+    pub ensemble: EnsembleArgs,
     /// auto: a hardware GPU if present, else the native CPU backend.
     #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
     pub backend: BackendChoice,
@@ -191,16 +187,15 @@ pub fn draw_maps(
 }
 
 pub fn run(a: SweepArgs) -> Result<()> {
-    let base = a.model.params()?;
-    let grid = Grid::new(Axis::parse(&a.x, "--x")?, Axis::parse(&a.y, "--y")?, base)?;
-    let horizon = a.horizon.horizon(&base)?;
-    let x0 = a.scheme.validate()?;
+    let setup = a.ensemble.setup()?;
+    let (base, horizon, x0) = (setup.base, setup.horizon, setup.x0);
+    let grid = Grid::parse(&a.x, &a.y, base)?;
     let dir = a.output.dir("out/sweep");
     prepare_out_dir(&dir)?;
     let (backend, note) = select_backend(a.backend, a.precision)?;
     eprintln!("slidemap: {note}");
 
-    let steps = horizon.total_periods() as u64 * a.scheme.steps_per_period as u64;
+    let steps = horizon.total_periods() as u64 * a.ensemble.scheme.steps_per_period as u64;
     let pb = progress_bar(steps * grid.len() as u64, "sweep");
     let started = Instant::now();
     let obs = run_instances(
@@ -208,10 +203,10 @@ pub fn run(a: SweepArgs) -> Result<()> {
         grid.len(),
         |k| grid.instance(k).2,
         x0,
-        a.model.backlash,
+        a.ensemble.model.backlash,
         horizon,
-        a.scheme.steps_per_period,
-        a.scheme.event_cap,
+        a.ensemble.scheme.steps_per_period,
+        a.ensemble.scheme.event_cap,
         &pb,
     )?;
     let seconds = started.elapsed().as_secs_f64();
@@ -228,7 +223,11 @@ pub fn run(a: SweepArgs) -> Result<()> {
         .filter(|n| **n != grid.x.name && **n != grid.y.name)
         .map(|n| format!("{n} = {}", base.get(n).unwrap_or(f64::NAN)))
         .collect();
-    let subtitle = format!("{} ({} backlash)", fixed.join(", "), a.model.backlash);
+    let subtitle = format!(
+        "{} ({} backlash)",
+        fixed.join(", "),
+        a.ensemble.model.backlash
+    );
     draw_maps(&dir, &grid, &obs, &subtitle)?;
 
     let mut regimes = std::collections::BTreeMap::new();
@@ -250,10 +249,10 @@ pub fn run(a: SweepArgs) -> Result<()> {
         version: crate::export::VERSION,
         config: SweepConfig {
             grid: &grid,
-            backlash: a.model.backlash,
+            backlash: a.ensemble.model.backlash,
             horizon,
-            steps_per_period: a.scheme.steps_per_period,
-            event_cap: a.scheme.event_cap,
+            steps_per_period: a.ensemble.scheme.steps_per_period,
+            event_cap: a.ensemble.scheme.event_cap,
             x0,
             precision: a.precision,
         },

@@ -2,12 +2,11 @@
 //! against the reference integrator on a grid plus the paper's points; a
 //! table of the differences, and a non-zero exit when out of tolerance.
 
-use super::{HorizonArgs, ModelArgs, OutputArgs, SchemeArgs};
+use super::{EnsembleArgs, OutputArgs};
 use crate::ensemble::gpu::GpuContext;
-use crate::ensemble::Job;
 use crate::export::{num, prepare_out_dir, RunInfo, Table};
 use crate::reference::SolverConfig;
-use crate::sweep::{Axis, Grid};
+use crate::sweep::Grid;
 use crate::validate::{
     available_backends, compare, reference_observables, Comparison, Tolerance, PAPER_POINTS,
 };
@@ -35,11 +34,7 @@ pub struct ValidateArgs {
     #[arg(long)]
     pub cpu_only: bool,
     #[command(flatten)]
-    pub model: ModelArgs,
-    #[command(flatten)]
-    pub horizon: HorizonArgs,
-    #[command(flatten)]
-    pub scheme: SchemeArgs,
+    pub ensemble: EnsembleArgs,
     #[command(flatten)]
     pub output: OutputArgs,
 }
@@ -53,10 +48,9 @@ struct ValidateReport {
 }
 
 pub fn run(a: ValidateArgs) -> Result<()> {
-    let base = a.model.params()?;
-    let grid = Grid::new(Axis::parse(&a.x, "--x")?, Axis::parse(&a.y, "--y")?, base)?;
-    let horizon = a.horizon.horizon(&base)?;
-    let x0 = a.scheme.validate()?;
+    let setup = a.ensemble.setup()?;
+    let base = setup.base;
+    let grid = Grid::parse(&a.x, &a.y, base)?;
     let solver = SolverConfig::new(a.rtol, a.rtol * 1e-2, base.period() / 16.0)?;
     let dir = a.output.dir("out/validate");
     prepare_out_dir(&dir)?;
@@ -73,14 +67,7 @@ pub fn run(a: ValidateArgs) -> Result<()> {
         p.set("f0", f0)?;
         instances.push(p);
     }
-    let mut job = Job::new(
-        instances,
-        a.model.backlash,
-        horizon,
-        a.scheme.steps_per_period,
-    )?;
-    job.x0 = x0;
-    job.event_cap = a.scheme.event_cap;
+    let job = a.ensemble.job(&setup, instances)?;
 
     let started = Instant::now();
     let reference = reference_observables(&job, |p| SolverConfig {

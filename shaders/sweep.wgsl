@@ -23,6 +23,8 @@ struct Config {
 @group(0) @binding(2) var<storage, read_write> state: array<real>;
 @group(0) @binding(3) var<storage, read_write> counters: array<u32>;
 @group(0) @binding(4) var<storage, read> table: array<real>;
+// Only written when RECORD; a one-word placeholder is bound otherwise.
+@group(0) @binding(5) var<storage, read_write> record: array<real>;
 
 // ---- the model (src/model.rs) ----
 
@@ -197,6 +199,40 @@ fn locate_event(c: Coeffs, phase: StepPhase, h: real, x: vec3<real>, s: real, u:
     return Located(theta, z);
 }
 
+// ---- the 1-D diagram record (src/ensemble/record.rs) ----
+
+// The thread's place, set by the kernel before each switched step.
+var<private> rec_i: u32;
+var<private> rec_n: u32;
+var<private> rec_step_in_period: real;
+var<private> rec_steps_per_period: real;
+var<private> rec_in_window: bool;
+var<private> hit_count: u32;
+var<private> stick_count: u32;
+var<private> open_entry: real;
+
+fn record_arrival(u: real, x: vec3<real>, next: real) {
+    if (rec_in_window) {
+        let slot = hit_count % SIGMA_HITS;
+        record[(R_HITS + 2u * slot) * rec_n + rec_i] = x.x;
+        record[(R_HITS + 2u * slot + 1u) * rec_n + rec_i] = x.y;
+        hit_count += 1u;
+    }
+    if (next == real(0.0)) {
+        open_entry = (rec_step_in_period + u) / rec_steps_per_period;
+    }
+}
+
+fn record_stick_exit(u: real) {
+    if (rec_in_window && open_entry >= real(0.0)) {
+        let slot = stick_count % STICK_INTERVALS;
+        record[(R_STICKS + 2u * slot) * rec_n + rec_i] = open_entry;
+        record[(R_STICKS + 2u * slot + 1u) * rec_n + rec_i] = (rec_step_in_period + u) / rec_steps_per_period;
+        stick_count += 1u;
+    }
+    open_entry = real(-1.0);
+}
+
 struct StepOutcome {
     x: vec3<real>,
     s: real,
@@ -270,6 +306,9 @@ fn switched_step(c: Coeffs, phase: StepPhase, h: real, x_in: vec3<real>, s_in: r
                 k.y = min(k.y, -EPS);
             }
             let next = sigma_rule(k);
+            if (RECORD) {
+                record_arrival(u, x, next);
+            }
             out.arrivals += 1u;
             if (next == real(0.0)) {
                 out.stick_entries += 1u;
@@ -278,6 +317,9 @@ fn switched_step(c: Coeffs, phase: StepPhase, h: real, x_in: vec3<real>, s_in: r
             }
             s = next;
         } else {
+            if (RECORD) {
+                record_stick_exit(u);
+            }
             s = select(real(-1.0), real(1.0), which == EV_K1);
         }
         ev += 1u;
@@ -336,6 +378,15 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
     var strobe_count = counters[C_STROBE_COUNT * n + i];
     var strobe_mismatch = counters[C_STROBE_MISMATCH * n + i];
 
+    if (RECORD) {
+        rec_i = i;
+        rec_n = n;
+        rec_steps_per_period = real(cfg.steps_per_period);
+        hit_count = counters[C_HIT_COUNT * n + i];
+        stick_count = counters[C_STICK_COUNT * n + i];
+        open_entry = record[R_OPEN_ENTRY * n + i];
+    }
+
     let k_end = min(k + cfg.steps_per_dispatch, cfg.total_steps);
     for (; k < k_end; k = k + 1u) {
         let kp = k % cfg.steps_per_period;
@@ -353,6 +404,10 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
                 }
             }
         } else {
+            if (RECORD) {
+                rec_step_in_period = real(kp);
+                rec_in_window = in_window;
+            }
             let out = switched_step(c, phase, h, x, s, y, cfg.event_cap);
             x = out.x;
             s = out.s;
@@ -424,4 +479,9 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
     counters[C_FLAGS * n + i] = flags;
     counters[C_STROBE_COUNT * n + i] = strobe_count;
     counters[C_STROBE_MISMATCH * n + i] = strobe_mismatch;
+    if (RECORD) {
+        counters[C_HIT_COUNT * n + i] = hit_count;
+        counters[C_STICK_COUNT * n + i] = stick_count;
+        record[R_OPEN_ENTRY * n + i] = open_entry;
+    }
 }

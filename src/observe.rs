@@ -221,6 +221,13 @@ impl<R: Real> PeriodDetector<R> {
         self.count += 1;
     }
 
+    /// The last (up to PERIOD_MAX) samples, oldest first.
+    pub fn recent(&self) -> Vec<[f64; 3]> {
+        crate::ensemble::record::ring_in_order(&self.ring, self.count)
+            .map(|x| x.map(|v| v.to_f64()))
+            .collect()
+    }
+
     /// The sample count and the mismatch mask, as the GPU kernel stores them.
     pub fn raw(&self) -> (u32, u32) {
         (self.count, self.mismatch)

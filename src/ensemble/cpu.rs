@@ -6,10 +6,11 @@
 //! Blocks run in parallel with rayon; on x86-64 the block loop is compiled
 //! twice and the AVX2 copy is picked at run time.
 
-use super::scheme::{initial_sign, mode_holds, phase_table, rk4, switched_step, StepPhase};
-use super::{Backend, Job, Precision, Progress, RawTally};
+use super::record::{LaneRecord, LaneSink};
+use super::scheme::{initial_sign, mode_holds, phase_table, rk4, switched_step, NoSink, StepPhase};
+use super::{Backend, Job, Outcome, Precision, Progress, RawTally};
 use crate::model::{Backlash, BacklashLaw, Coeffs, Cubic, Deadzone};
-use crate::observe::{Flags, Observables, PeriodDetector, RUNAWAY};
+use crate::observe::{Flags, PeriodDetector, RUNAWAY};
 use crate::real::Real;
 use anyhow::Result;
 use rayon::prelude::*;
@@ -40,10 +41,10 @@ impl Backend for CpuBackend {
         self.precision
     }
 
-    fn run(&self, job: &Job, progress: Progress) -> Result<Vec<Observables>> {
+    fn run_with(&self, job: &Job, record: bool, progress: Progress) -> Result<Vec<Outcome>> {
         Ok(match self.precision {
-            Precision::F32 => run_typed::<f32>(job, progress),
-            Precision::F64 => run_typed::<f64>(job, progress),
+            Precision::F32 => run_typed::<f32>(job, record, progress),
+            Precision::F64 => run_typed::<f64>(job, record, progress),
         })
     }
 }
@@ -59,12 +60,11 @@ pub fn simd_level() -> &'static str {
     "baseline"
 }
 
-/// The raw tallies of every instance of a job (the backend's core; tests
-/// compare these with the wgpu backend's).
-pub fn run_typed<R: Real>(job: &Job, progress: Progress) -> Vec<Observables> {
+/// Every instance of a job in precision R.
+pub fn run_typed<R: Real>(job: &Job, record: bool, progress: Progress) -> Vec<Outcome> {
     match job.backlash {
-        Backlash::Cubic => run_law::<R, Cubic>(job, progress),
-        Backlash::Deadzone => run_law::<R, Deadzone>(job, progress),
+        Backlash::Cubic => run_law::<R, Cubic>(job, record, progress),
+        Backlash::Deadzone => run_law::<R, Deadzone>(job, record, progress),
     }
 }
 
@@ -79,10 +79,9 @@ struct Shared<R> {
     transient_periods: u64,
     total_periods: u64,
     event_cap: u32,
-    x0: [R; 3],
 }
 
-fn run_law<R: Real, B: BacklashLaw>(job: &Job, progress: Progress) -> Vec<Observables> {
+fn run_law<R: Real, B: BacklashLaw>(job: &Job, record: bool, progress: Progress) -> Vec<Outcome> {
     let (sin_k, cos_k) = phase_table(job.steps_per_period);
     let shared = Shared {
         sin_k: sin_k.into_iter().map(R::from_f64).collect(),
@@ -94,53 +93,76 @@ fn run_law<R: Real, B: BacklashLaw>(job: &Job, progress: Progress) -> Vec<Observ
         transient_periods: job.horizon.transient_periods as u64,
         total_periods: job.horizon.total_periods() as u64,
         event_cap: job.event_cap,
-        x0: job.x0.map(R::from_f64),
     };
     let steps = job.total_steps();
     job.instances
         .par_chunks(LANES)
-        .flat_map_iter(|chunk| {
-            let mut coeffs = [chunk[0].coeffs::<R>(); LANES];
-            let mut h = [R::ONE; LANES];
+        .enumerate()
+        .flat_map_iter(|(b, chunk)| {
+            let mut lanes = Lanes {
+                coeffs: [chunk[0].coeffs::<R>(); LANES],
+                h: [R::ONE; LANES],
+                x0: [[R::ZERO; 3]; LANES],
+            };
             for l in 0..LANES {
-                let p = &chunk[l.min(chunk.len() - 1)];
-                coeffs[l] = p.coeffs();
-                h[l] = R::from_f64(p.period() / job.steps_per_period as f64);
+                let i = l.min(chunk.len() - 1);
+                let p = &chunk[i];
+                lanes.coeffs[l] = p.coeffs();
+                lanes.h[l] = R::from_f64(p.period() / job.steps_per_period as f64);
+                lanes.x0[l] = job.x0_of(b * LANES + i).map(R::from_f64);
             }
-            let tallies = run_block_dispatch::<R, B>(&shared, &coeffs, &h);
+            let mut records = record.then(|| {
+                std::array::from_fn(|l| {
+                    LaneRecord::new(initial_sign::<R, B>(&lanes.coeffs[l], lanes.x0[l]) == R::ZERO)
+                })
+            });
+            let (tallies, strobes) = run_block_dispatch::<R, B>(&shared, &lanes, records.as_mut());
             progress(steps * chunk.len() as u64);
-            tallies
-                .into_iter()
-                .take(chunk.len())
-                .map(|t| t.observables(job))
+            (0..chunk.len())
+                .map(|l| {
+                    let rec = records
+                        .as_ref()
+                        .map(|r| r[l].finish(strobes[l].recent(), chunk[l].period()));
+                    (tallies[l].observables(job), rec)
+                })
                 .collect::<Vec<_>>()
         })
         .collect()
 }
 
+/// What differs between the lanes of a block.
+struct Lanes<R> {
+    coeffs: [Coeffs<R>; LANES],
+    h: [R; LANES],
+    x0: [[R; 3]; LANES],
+}
+
+/// A block's tallies and stroboscopic detectors.
+type BlockResult<R> = ([RawTally; LANES], [PeriodDetector<R>; LANES]);
+
 fn run_block_dispatch<R: Real, B: BacklashLaw>(
     shared: &Shared<R>,
-    coeffs: &[Coeffs<R>; LANES],
-    h: &[R; LANES],
-) -> [RawTally; LANES] {
+    lanes: &Lanes<R>,
+    records: Option<&mut [LaneRecord<R>; LANES]>,
+) -> BlockResult<R> {
     #[cfg(target_arch = "x86_64")]
     {
         if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
             // SAFETY: the CPU has the features the function is compiled for.
-            return unsafe { run_block_avx2::<R, B>(shared, coeffs, h) };
+            return unsafe { run_block_avx2::<R, B>(shared, lanes, records) };
         }
     }
-    run_block::<R, B>(shared, coeffs, h)
+    run_block::<R, B>(shared, lanes, records)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn run_block_avx2<R: Real, B: BacklashLaw>(
     shared: &Shared<R>,
-    coeffs: &[Coeffs<R>; LANES],
-    h: &[R; LANES],
-) -> [RawTally; LANES] {
-    run_block::<R, B>(shared, coeffs, h)
+    lanes: &Lanes<R>,
+    records: Option<&mut [LaneRecord<R>; LANES]>,
+) -> BlockResult<R> {
+    run_block::<R, B>(shared, lanes, records)
 }
 
 /// The coefficients of a block as structure-of-arrays.
@@ -207,17 +229,18 @@ impl<R: Real> CoeffLanes<R> {
 #[inline(always)]
 fn run_block<R: Real, B: BacklashLaw>(
     shared: &Shared<R>,
-    coeffs: &[Coeffs<R>; LANES],
-    h: &[R; LANES],
-) -> [RawTally; LANES] {
-    let c = CoeffLanes::new(coeffs);
+    lanes: &Lanes<R>,
+    mut records: Option<&mut [LaneRecord<R>; LANES]>,
+) -> BlockResult<R> {
+    let c = CoeffLanes::new(&lanes.coeffs);
+    let h = &lanes.h;
     let mut x = [[R::ZERO; LANES]; 3];
     let mut s = [R::ZERO; LANES];
     for l in 0..LANES {
         for i in 0..3 {
-            x[i][l] = shared.x0[i];
+            x[i][l] = lanes.x0[l][i];
         }
-        s[l] = initial_sign::<R, B>(&coeffs[l], shared.x0);
+        s[l] = initial_sign::<R, B>(&lanes.coeffs[l], lanes.x0[l]);
     }
     let mut stick_steps = [0u32; LANES];
     let mut stick_frac = [R::ZERO; LANES];
@@ -230,8 +253,8 @@ fn run_block<R: Real, B: BacklashLaw>(
     let mut tally = [RawTally::default(); LANES];
     let mut strobe = [PeriodDetector::<R>::default(); LANES];
     if shared.transient_periods == 0 {
-        for d in strobe.iter_mut() {
-            d.push(shared.x0);
+        for (d, x0) in strobe.iter_mut().zip(&lanes.x0) {
+            d.push(*x0);
         }
     }
 
@@ -282,15 +305,37 @@ fn run_block<R: Real, B: BacklashLaw>(
                     continue;
                 }
                 let cl = c.lane(l);
-                let out = switched_step::<R, B>(
-                    &cl,
-                    &phase,
-                    h[l],
-                    [x[0][l], x[1][l], x[2][l]],
-                    s[l],
-                    yl,
-                    shared.event_cap,
-                );
+                let xl = [x[0][l], x[1][l], x[2][l]];
+                let out = match records.as_deref_mut() {
+                    None => switched_step::<R, B>(
+                        &cl,
+                        &phase,
+                        h[l],
+                        xl,
+                        s[l],
+                        yl,
+                        shared.event_cap,
+                        &mut NoSink,
+                    ),
+                    Some(r) => {
+                        let mut sink = LaneSink {
+                            record: &mut r[l],
+                            step_in_period: R::from_f64(kp as f64),
+                            steps_per_period: R::from_f64(shared.n as f64),
+                            in_window,
+                        };
+                        switched_step::<R, B>(
+                            &cl,
+                            &phase,
+                            h[l],
+                            xl,
+                            s[l],
+                            yl,
+                            shared.event_cap,
+                            &mut sink,
+                        )
+                    }
+                };
                 for i in 0..3 {
                     x[i][l] = out.x[i];
                 }
@@ -329,7 +374,7 @@ fn run_block<R: Real, B: BacklashLaw>(
                     // Park a diverged lane on a finite state so it stays cheap.
                     tally[l].flags |= Flags::DIVERGED;
                     for i in 0..3 {
-                        x[i][l] = shared.x0[i];
+                        x[i][l] = lanes.x0[l][i];
                     }
                     s[l] = R::ONE;
                 }
@@ -352,5 +397,5 @@ fn run_block<R: Real, B: BacklashLaw>(
         t.strobe_count = count;
         t.strobe_mismatch = mismatch;
     }
-    tally
+    (tally, strobe)
 }

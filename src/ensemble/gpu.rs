@@ -8,11 +8,13 @@
 
 use super::layout::{
     self, counter_field as cf, real_field as rf, Config, COUNTER_FIELDS, PARAM_STRIDE, REAL_FIELDS,
+    RECORD_FIELDS,
 };
+use super::record::{ring_in_order, LaneRecord};
 use super::scheme::{initial_sign, phase_table};
-use super::{Backend, Job, Precision, Progress, RawTally};
+use super::{Backend, Job, Outcome, Precision, Progress, RawTally};
 use crate::model::{Backlash, BacklashLaw, Cubic, Deadzone};
-use crate::observe::{Observables, RUNAWAY};
+use crate::observe::{PERIOD_MAX, RUNAWAY};
 use crate::real::Real;
 use anyhow::{anyhow, bail, Context, Result};
 use std::collections::HashMap;
@@ -34,7 +36,7 @@ pub struct GpuContext {
     queue: wgpu::Queue,
     limits: wgpu::Limits,
     pub supports_f64: bool,
-    pipelines: Mutex<HashMap<(Precision, Backlash), Arc<wgpu::ComputePipeline>>>,
+    pipelines: Mutex<HashMap<(Precision, Backlash, bool), Arc<wgpu::ComputePipeline>>>,
     /// Total time spent creating pipelines (reported apart from throughput).
     pub pipeline_seconds: Mutex<f64>,
 }
@@ -92,6 +94,7 @@ impl GpuContext {
         &self,
         precision: Precision,
         backlash: Backlash,
+        record: bool,
     ) -> Result<Arc<wgpu::ComputePipeline>> {
         if precision == Precision::F64 && !self.supports_f64 {
             bail!(
@@ -103,11 +106,11 @@ impl GpuContext {
             .pipelines
             .lock()
             .map_err(|_| anyhow!("pipeline cache poisoned"))?;
-        if let Some(p) = cache.get(&(precision, backlash)) {
+        if let Some(p) = cache.get(&(precision, backlash, record)) {
             return Ok(p.clone());
         }
         let started = Instant::now();
-        let source = layout::shader_source(precision, backlash);
+        let source = layout::shader_source(precision, backlash, record);
         let module = self
             .device
             .create_shader_module(wgpu::ShaderModuleDescriptor {
@@ -128,7 +131,7 @@ impl GpuContext {
             .pipeline_seconds
             .lock()
             .map_err(|_| anyhow!("poisoned"))? += started.elapsed().as_secs_f64();
-        cache.insert((precision, backlash), pipeline.clone());
+        cache.insert((precision, backlash, record), pipeline.clone());
         Ok(pipeline)
     }
 
@@ -171,7 +174,7 @@ impl Backend for GpuBackend {
         self.precision
     }
 
-    fn run(&self, job: &Job, progress: Progress) -> Result<Vec<Observables>> {
+    fn run_with(&self, job: &Job, record: bool, progress: Progress) -> Result<Vec<Outcome>> {
         if job.total_steps() > u32::MAX as u64 {
             bail!(
                 "{} steps per instance exceed the GPU kernel's u32 step counter",
@@ -179,10 +182,18 @@ impl Backend for GpuBackend {
             );
         }
         match (self.precision, job.backlash) {
-            (Precision::F32, Backlash::Cubic) => self.run_typed::<f32, Cubic>(job, progress),
-            (Precision::F32, Backlash::Deadzone) => self.run_typed::<f32, Deadzone>(job, progress),
-            (Precision::F64, Backlash::Cubic) => self.run_typed::<f64, Cubic>(job, progress),
-            (Precision::F64, Backlash::Deadzone) => self.run_typed::<f64, Deadzone>(job, progress),
+            (Precision::F32, Backlash::Cubic) => {
+                self.run_typed::<f32, Cubic>(job, record, progress)
+            }
+            (Precision::F32, Backlash::Deadzone) => {
+                self.run_typed::<f32, Deadzone>(job, record, progress)
+            }
+            (Precision::F64, Backlash::Cubic) => {
+                self.run_typed::<f64, Cubic>(job, record, progress)
+            }
+            (Precision::F64, Backlash::Deadzone) => {
+                self.run_typed::<f64, Deadzone>(job, record, progress)
+            }
         }
     }
 }
@@ -204,9 +215,10 @@ impl GpuBackend {
     fn run_typed<R: Real, B: BacklashLaw>(
         &self,
         job: &Job,
+        record: bool,
         progress: Progress,
-    ) -> Result<Vec<Observables>> {
-        let pipeline = self.ctx.pipeline(self.precision, B::KIND)?;
+    ) -> Result<Vec<Outcome>> {
+        let pipeline = self.ctx.pipeline(self.precision, B::KIND, record)?;
         let chunk = self
             .chunk_limit
             .unwrap_or(usize::MAX)
@@ -215,10 +227,10 @@ impl GpuBackend {
         let mut out = Vec::with_capacity(job.instances.len());
         for (ci, part) in job.instances.chunks(chunk).enumerate() {
             let start = ci * chunk;
-            let tallies = self
-                .run_chunk::<R, B>(job, &pipeline, part, progress)
+            let outcomes = self
+                .run_chunk::<R, B>(job, &pipeline, start, part, record, progress)
                 .with_context(|| format!("GPU chunk at instance {start}"))?;
-            out.extend(tallies.iter().map(|t| t.observables(job)));
+            out.extend(outcomes);
         }
         Ok(out)
     }
@@ -227,13 +239,17 @@ impl GpuBackend {
         &self,
         job: &Job,
         pipeline: &wgpu::ComputePipeline,
+        offset: usize,
         part: &[crate::model::Params],
+        record: bool,
         progress: Progress,
-    ) -> Result<Vec<RawTally>> {
+    ) -> Result<Vec<Outcome>> {
         let device = &self.ctx.device;
         let n = part.len();
         let n_steps = job.steps_per_period as usize;
         let x0 = job.x0.map(R::from_f64);
+        // The record rings, or a placeholder for the unused binding.
+        let mut rec = vec![R::ZERO; if record { n * RECORD_FIELDS } else { 2 }];
 
         let mut params = Vec::with_capacity(n * PARAM_STRIDE);
         let mut st = vec![R::ZERO; n * REAL_FIELDS];
@@ -245,10 +261,16 @@ impl GpuBackend {
                 &c,
                 R::from_f64(p.period() / n_steps as f64),
             ));
+            let x0 = job.x0_of(offset + i).map(R::from_f64);
             st[rf::X1 * n + i] = x0[0];
             st[rf::X2 * n + i] = x0[1];
             st[rf::X3 * n + i] = x0[2];
             st[rf::S * n + i] = initial_sign::<R, B>(&c, x0);
+            if record {
+                let sticking = st[rf::S * n + i] == R::ZERO;
+                rec[layout::record_field::OPEN_ENTRY * n + i] =
+                    LaneRecord::<R>::new(sticking).open_entry;
+            }
             st[rf::X1_MIN * n + i] = big;
             st[rf::X1_MAX * n + i] = -big;
             st[rf::X3_MIN * n + i] = big;
@@ -290,6 +312,7 @@ impl GpuBackend {
         let state_buf = storage(device, "state", bytemuck::cast_slice(&st), true);
         let counter_buf = storage(device, "counters", bytemuck::cast_slice(&counters), true);
         let table_buf = storage(device, "table", bytemuck::cast_slice(&table), false);
+        let record_buf = storage(device, "record", bytemuck::cast_slice(&rec), true);
         let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("sweep"),
             layout: &pipeline.get_bind_group_layout(0),
@@ -313,6 +336,10 @@ impl GpuBackend {
                 wgpu::BindGroupEntry {
                     binding: 4,
                     resource: table_buf.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 5,
+                    resource: record_buf.as_entire_binding(),
                 },
             ],
         });
@@ -347,11 +374,16 @@ impl GpuBackend {
                 counters[cf::STEP * n + i]
             );
         }
+        let rec: Vec<R> = if record {
+            self.read_back(&record_buf)?
+        } else {
+            Vec::new()
+        };
         Ok((0..n)
             .map(|i| {
                 let r = |f: usize| st[f * n + i].to_f64();
                 let u = |f: usize| counters[f * n + i];
-                RawTally {
+                let tally = RawTally {
                     stick_steps: u(cf::STICK_STEPS),
                     stick_frac: r(rf::STICK_FRAC),
                     ever_free: u(cf::EVER_FREE) != 0,
@@ -365,7 +397,30 @@ impl GpuBackend {
                     strobe_count: u(cf::STROBE_COUNT),
                     strobe_mismatch: u(cf::STROBE_MISMATCH),
                     flags: u(cf::FLAGS),
-                }
+                };
+                let record = record.then(|| {
+                    use layout::record_field as qf;
+                    let q = |f: usize| rec[f * n + i];
+                    let ring: Vec<[R; 3]> = (0..PERIOD_MAX)
+                        .map(|j| std::array::from_fn(|d| st[(rf::RING + 3 * j + d) * n + i]))
+                        .collect();
+                    let lane = LaneRecord {
+                        hits: std::array::from_fn(|j| {
+                            [q(qf::HITS + 2 * j), q(qf::HITS + 2 * j + 1)]
+                        }),
+                        hit_count: u(cf::HIT_COUNT),
+                        sticks: std::array::from_fn(|j| {
+                            [q(qf::STICKS + 2 * j), q(qf::STICKS + 2 * j + 1)]
+                        }),
+                        stick_count: u(cf::STICK_COUNT),
+                        open_entry: q(qf::OPEN_ENTRY),
+                    };
+                    let strobe = ring_in_order(&ring, tally.strobe_count)
+                        .map(|x| x.map(|v| v.to_f64()))
+                        .collect();
+                    lane.finish(strobe, part[i].period())
+                });
+                (tally.observables(job), record)
             })
             .collect())
     }

@@ -6,11 +6,13 @@
 pub mod cpu;
 pub mod gpu;
 pub mod layout;
+pub mod record;
 pub mod scheme;
 
 use crate::model::{Backlash, Params};
 use crate::observe::{period_from_mismatch, Flags, Horizon, Observables, Tally};
 use anyhow::{bail, Result};
+use record::InstanceRecord;
 use serde::Serialize;
 
 /// Default fixed steps per forcing period.
@@ -41,8 +43,11 @@ pub struct Job {
     /// One parameter set per instance.
     #[serde(skip)]
     pub instances: Vec<Params>,
-    /// The initial state of every instance, at t = 0.
+    /// The initial state of every instance, at t = 0 ...
     pub x0: [f64; 3],
+    /// ... unless each instance has its own (one per instance).
+    #[serde(skip)]
+    pub x0_each: Option<Vec<[f64; 3]>>,
     pub backlash: Backlash,
     pub steps_per_period: u32,
     pub horizon: Horizon,
@@ -65,11 +70,17 @@ impl Job {
         Ok(Self {
             instances,
             x0: [0.0; 3],
+            x0_each: None,
             backlash,
             steps_per_period,
             horizon,
             event_cap: DEFAULT_EVENT_CAP,
         })
+    }
+
+    /// The initial state of instance `i`.
+    pub fn x0_of(&self, i: usize) -> [f64; 3] {
+        self.x0_each.as_ref().map_or(self.x0, |v| v[i])
     }
 
     pub fn total_steps(&self) -> u64 {
@@ -146,9 +157,35 @@ pub trait Backend {
     /// The device or CPU it runs on, for run.json.
     fn device(&self) -> String;
     fn precision(&self) -> Precision;
+    /// Integrates every instance of the job; with `record`, each instance
+    /// also returns its [`InstanceRecord`].
+    fn run_with(&self, job: &Job, record: bool, progress: Progress) -> Result<Vec<Outcome>>;
+
     /// Integrates every instance of the job.
-    fn run(&self, job: &Job, progress: Progress) -> Result<Vec<Observables>>;
+    fn run(&self, job: &Job, progress: Progress) -> Result<Vec<Observables>> {
+        Ok(self
+            .run_with(job, false, progress)?
+            .into_iter()
+            .map(|o| o.0)
+            .collect())
+    }
+
+    /// Integrates every instance and returns its record too.
+    fn run_recorded(
+        &self,
+        job: &Job,
+        progress: Progress,
+    ) -> Result<Vec<(Observables, InstanceRecord)>> {
+        Ok(self
+            .run_with(job, true, progress)?
+            .into_iter()
+            .map(|(o, r)| (o, r.unwrap_or_default()))
+            .collect())
+    }
 }
+
+/// One instance's observables, and its record when one was asked for.
+pub type Outcome = (Observables, Option<InstanceRecord>);
 
 /// Which backend the user asked for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]

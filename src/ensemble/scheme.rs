@@ -247,6 +247,26 @@ pub fn locate_event<R: Real, B: BacklashLaw>(
     (theta, z)
 }
 
+/// Where [`switched_step`] reports its events, for the 1-D diagrams; sweeps
+/// pass [`NoSink`], which compiles away.
+pub trait EventSink<R> {
+    /// Arrived on Sigma at fraction `u` of the step, at `x`, into the mode
+    /// with friction sign `next`.
+    fn arrival(&mut self, u: R, x: [R; 3], next: R);
+    /// Left the stick at fraction `u` of the step.
+    fn stick_exit(&mut self, u: R);
+}
+
+/// An [`EventSink`] that records nothing.
+pub struct NoSink;
+
+impl<R> EventSink<R> for NoSink {
+    #[inline(always)]
+    fn arrival(&mut self, _: R, _: [R; 3], _: R) {}
+    #[inline(always)]
+    fn stick_exit(&mut self, _: R) {}
+}
+
 /// One switched step from state `x` in mode `s`, given `y`, the plain RK4
 /// step from x over the whole step (the caller has it already).
 #[allow(clippy::too_many_arguments)]
@@ -258,6 +278,7 @@ pub fn switched_step<R: Real, B: BacklashLaw>(
     s: R,
     y: [R; 3],
     event_cap: u32,
+    sink: &mut impl EventSink<R>,
 ) -> StepOutcome<R> {
     let sigma = c.v / c.rl;
     let mut out = StepOutcome::plain(y, s);
@@ -326,6 +347,7 @@ pub fn switched_step<R: Real, B: BacklashLaw>(
                 k2 = k2.min(-R::EPSILON);
             }
             let next = model::sigma_rule(k1, k2).friction_sign::<R>();
+            sink.arrival(u, x, next);
             out.arrivals += 1;
             if next == R::ZERO {
                 out.stick_entries += 1;
@@ -334,6 +356,7 @@ pub fn switched_step<R: Real, B: BacklashLaw>(
             }
             s = next;
         } else {
+            sink.stick_exit(u);
             s = if which == EventFn::K1 {
                 R::ONE
             } else {

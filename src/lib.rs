@@ -3,6 +3,8 @@
 //! one CPU SIMD lane) per parameter instance, and checked against an
 //! adaptive, event-located reference integrator.
 
+pub mod bifurcation;
+pub mod boundary;
 pub mod cli;
 pub mod ensemble;
 pub mod export;

@@ -10,7 +10,8 @@ use plotters::style::colors::colormaps::ViridisRGB;
 use std::path::Path;
 use std::sync::Once;
 
-const FONT: &str = "sans-serif";
+/// The family every figure uses (the embedded DejaVu Sans).
+pub const FONT: &str = "sans-serif";
 
 fn register_font() {
     static ONCE: Once = Once::new();
@@ -21,7 +22,8 @@ fn register_font() {
     });
 }
 
-fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
+/// A plotters error as an anyhow error.
+pub fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
     anyhow!("drawing failed: {e:?}")
 }
 
@@ -189,8 +191,8 @@ impl HeatAxis<'_> {
 }
 
 /// A heatmap of `values` (row-major, x fastest) with axes, title and a colour
-/// bar or legend. Each pixel takes the colour of the cell under it, so any
-/// grid size renders crisply.
+/// bar or legend, and `overlay` points on top. Each pixel takes the colour
+/// of the cell under it, so any grid size renders crisply.
 pub fn heatmap(
     target: &Path,
     title: &str,
@@ -198,6 +200,7 @@ pub fn heatmap(
     y: &HeatAxis,
     values: &[f64],
     scale: &HeatScale,
+    overlay: &[(f64, f64)],
 ) -> Result<()> {
     let colour = |v: f64| -> RGBColor {
         if !v.is_finite() {
@@ -251,6 +254,10 @@ pub fn heatmap(
                     .map_err(err)?;
             }
         }
+        // Overlaid points (located boundaries), in data coordinates.
+        chart
+            .draw_series(overlay.iter().map(|&p| Circle::new(p, 2, BLACK.filled())))
+            .map_err(err)?;
         match scale {
             HeatScale::Continuous { label, lo, hi } => {
                 let (lo, hi) = if hi > lo {

@@ -519,6 +519,29 @@ pub struct Record {
     pub rejected_steps: u64,
 }
 
+impl Record {
+    /// The stick intervals (entry, exit), in time order; one still open at
+    /// the end is closed at `t_end`.
+    pub fn stick_intervals(&self, t_end: f64) -> Vec<(f64, f64)> {
+        let mut out = Vec::new();
+        let mut entry = None;
+        for e in &self.events {
+            if e.to == Mode::Stick && entry.is_none() {
+                entry = Some(e.t);
+            }
+            if e.kind == EventKind::StickExit {
+                if let Some(a) = entry.take() {
+                    out.push((a, e.t));
+                }
+            }
+        }
+        if let Some(a) = entry {
+            out.push((a, t_end));
+        }
+        out
+    }
+}
+
 /// |K| below this (relative to the friction scale) counts as a tangency:
 /// an excursion off Sigma that such a rate would start is shorter than
 /// about 1e-7 time units and shallower than x3 can resolve in f64.

@@ -3,8 +3,10 @@
 //! their validation into typed options. Each command lives in its own file.
 
 mod bench;
-mod sweep;
-mod trace;
+pub mod bifurcation;
+mod boundary;
+pub mod sweep;
+pub mod trace;
 mod validate;
 
 use crate::model::{Backlash, Params};
@@ -26,6 +28,10 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// 1-D sliding bifurcation diagram along one parameter (Figs. 6, 7, 9, 10).
+    Bifurcation(bifurcation::BifurcationArgs),
+    /// Where stick appears or vanishes, refined with the reference integrator.
+    Boundary(boundary::BoundaryArgs),
     /// 2-D map over two parameters (default: the paper's fs x f0 map).
     Sweep(sweep::SweepArgs),
     /// One run with the reference integrator: time history, K1/K2, events.
@@ -39,6 +45,8 @@ pub enum Command {
 /// Runs the parsed command line.
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
+        Command::Bifurcation(a) => bifurcation::run(a),
+        Command::Boundary(a) => boundary::run(a),
         Command::Sweep(a) => sweep::run(a),
         Command::Trace(a) => trace::run(a),
         Command::Validate(a) => validate::run(a),

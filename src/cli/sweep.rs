@@ -109,6 +109,40 @@ pub fn map_row(ix: usize, iy: usize, p: &crate::model::Params, o: &Observables) 
 /// A continuous heatmap: file stem, colour-bar label, observable, upper end.
 type MapSpec = (&'static str, &'static str, fn(&Observables) -> f64, f64);
 
+/// The heatmap axes of a grid.
+fn heat_axes(grid: &Grid) -> (HeatAxis<'_>, HeatAxis<'_>) {
+    fn axis(a: &crate::sweep::Axis) -> HeatAxis<'_> {
+        HeatAxis {
+            label: &a.name,
+            start: a.start,
+            end: a.end,
+            count: a.count,
+        }
+    }
+    (axis(&grid.x), axis(&grid.y))
+}
+
+/// The categorical regime map of a grid, with `overlay` points on top.
+pub fn draw_regime(
+    path: &Path,
+    grid: &Grid,
+    obs: &[Observables],
+    subtitle: &str,
+    overlay: &[(f64, f64)],
+) -> Result<()> {
+    let (x, y) = heat_axes(grid);
+    let regimes: Vec<f64> = obs.iter().map(|o| o.regime.code() as f64).collect();
+    heatmap(
+        path,
+        &format!("regime — {subtitle}"),
+        &x,
+        &y,
+        &regimes,
+        &HeatScale::Categories(&REGIME_COLOURS),
+        overlay,
+    )
+}
+
 /// Draws the five heatmaps of a map into `dir`.
 pub fn draw_maps(
     dir: &Path,
@@ -116,18 +150,7 @@ pub fn draw_maps(
     obs: &[Observables],
     subtitle: &str,
 ) -> Result<Vec<String>> {
-    let x = HeatAxis {
-        label: &grid.x.name,
-        start: grid.x.start,
-        end: grid.x.end,
-        count: grid.x.count,
-    };
-    let y = HeatAxis {
-        label: &grid.y.name,
-        start: grid.y.start,
-        end: grid.y.end,
-        count: grid.y.count,
-    };
+    let (x, y) = heat_axes(grid);
     let max_of = |f: fn(&Observables) -> f64| {
         obs.iter()
             .map(f)
@@ -170,18 +193,11 @@ pub fn draw_maps(
                 lo: 0.0,
                 hi,
             },
+            &[],
         )?;
         files.push(file);
     }
-    let regimes: Vec<f64> = obs.iter().map(|o| o.regime.code() as f64).collect();
-    heatmap(
-        &dir.join("regime.png"),
-        &format!("regime — {subtitle}"),
-        &x,
-        &y,
-        &regimes,
-        &HeatScale::Categories(&REGIME_COLOURS),
-    )?;
+    draw_regime(&dir.join("regime.png"), grid, obs, subtitle, &[])?;
     files.push("regime.png".into());
     Ok(files)
 }

@@ -3,9 +3,8 @@
 
 use super::{parse_number, HorizonArgs, ModelArgs, OutputArgs};
 use crate::export::{num, prepare_out_dir, RunInfo, Table};
-use crate::model::Mode;
 use crate::plot::{time_history, Panel};
-use crate::reference::{EventKind, Record, Run, SolverConfig};
+use crate::reference::{Record, Run, SolverConfig};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use plotters::style::{RGBColor, BLUE, RED};
@@ -82,24 +81,47 @@ struct TraceConfig {
     dt_out: f64,
 }
 
-/// Stick intervals (entry, exit) from an event list, clipped to `t_end`.
-pub fn stick_intervals(record: &Record, t_end: f64) -> Vec<(f64, f64)> {
-    let mut out = Vec::new();
-    let mut entry = None;
-    for e in &record.events {
-        if e.to == Mode::Stick && entry.is_none() {
-            entry = Some(e.t);
-        }
-        if e.kind == EventKind::StickExit {
-            if let Some(a) = entry.take() {
-                out.push((a, e.t));
-            }
-        }
-    }
-    if let Some(a) = entry {
-        out.push((a, t_end));
-    }
-    out
+/// The Fig. 8-style figure of a run: x3 against v/Rl and K1, K2 against 0
+/// over the last `plot_periods` periods before `t_end`, stick shaded.
+pub fn draw_trace(
+    path: &std::path::Path,
+    run: &Run,
+    record: &Record,
+    t_end: f64,
+    plot_periods: u32,
+) -> Result<()> {
+    let params = run.params;
+    let o = record.observables;
+    let t0 = (t_end - plot_periods.max(1) as f64 * params.period()).max(0.0);
+    let shown: Vec<_> = record.samples.iter().filter(|s| s.t >= t0).collect();
+    let line = |f: fn(&crate::reference::Sample) -> f64| -> Vec<(f64, f64)> {
+        shown.iter().map(|s| (s.t, f(s))).collect()
+    };
+    let title = format!(
+        "fs = {}, f0 = {}, f1 = {}, omega = {} ({} backlash): {}, duty {:.4}",
+        params.fs, params.f0, params.f1, params.omega, run.backlash, o.regime, o.duty
+    );
+    time_history(
+        path,
+        &title,
+        (t0, t_end),
+        &record.stick_intervals(t_end),
+        &[
+            Panel {
+                y_label: "x3 (load speed)",
+                series: vec![("x3", BLUE, line(|s| s.x[2]))],
+                level: Some(("v / Rl (Sigma)", params.sigma_speed())),
+            },
+            Panel {
+                y_label: "K1, K2",
+                series: vec![
+                    ("K1 = n.F1", RGBColor(0, 110, 190), line(|s| s.k1)),
+                    ("K2 = n.F2", RED, line(|s| s.k2)),
+                ],
+                level: Some(("0", 0.0)),
+            },
+        ],
+    )
 }
 
 pub fn run(a: TraceArgs) -> Result<()> {
@@ -171,36 +193,7 @@ pub fn run(a: TraceArgs) -> Result<()> {
     }
     events.save(&dir.join("events.csv"))?;
 
-    let t0 = (t_end - a.plot_periods.max(1) as f64 * period).max(0.0);
-    let shown: Vec<_> = record.samples.iter().filter(|s| s.t >= t0).collect();
-    let line = |f: fn(&crate::reference::Sample) -> f64| -> Vec<(f64, f64)> {
-        shown.iter().map(|s| (s.t, f(s))).collect()
-    };
-    let title = format!(
-        "fs = {}, f0 = {}, f1 = {}, omega = {} ({} backlash): {}, duty {:.4}",
-        params.fs, params.f0, params.f1, params.omega, a.model.backlash, o.regime, o.duty
-    );
-    time_history(
-        &dir.join("trace.png"),
-        &title,
-        (t0, t_end),
-        &stick_intervals(&record, t_end),
-        &[
-            Panel {
-                y_label: "x3 (load speed)",
-                series: vec![("x3", BLUE, line(|s| s.x[2]))],
-                level: Some(("v / Rl (Sigma)", params.sigma_speed())),
-            },
-            Panel {
-                y_label: "K1, K2",
-                series: vec![
-                    ("K1 = n.F1", RGBColor(0, 110, 190), line(|s| s.k1)),
-                    ("K2 = n.F2", RED, line(|s| s.k2)),
-                ],
-                level: Some(("0", 0.0)),
-            },
-        ],
-    )?;
+    draw_trace(&dir.join("trace.png"), &run, &record, t_end, a.plot_periods)?;
 
     let summary = TraceSummary {
         duty: o.duty,

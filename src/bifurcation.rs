@@ -1,0 +1,293 @@
+//! 1-D sliding bifurcation diagrams: one ensemble instance per parameter
+//! value (and per initial condition), with each instance's record: stick
+//! phases, duty, stroboscopic points and Sigma-section points. Written as a
+//! long-format CSV and drawn as four stacked panels on one parameter axis.
+
+use crate::ensemble::record::InstanceRecord;
+use crate::ensemble::{Backend, Job};
+use crate::export::{num, Table};
+use crate::model::Params;
+use crate::observe::{Observables, Regime};
+use crate::plot::{err, png, FONT};
+use crate::sweep::Axis;
+use anyhow::{Context, Result};
+use plotters::prelude::*;
+use std::path::Path;
+
+/// One instance of a diagram: its parameter value and initial condition.
+#[derive(Debug, Clone)]
+pub struct Point {
+    pub value: f64,
+    pub ic: usize,
+    pub observables: Observables,
+    pub record: InstanceRecord,
+}
+
+/// `k` deterministic initial states: `base` first, then a Halton sequence
+/// over x1 in [-2, 2] and x2, x3 in [0, 2 v/Rl], to reveal coexisting
+/// attractors.
+pub fn initial_conditions(k: usize, base: [f64; 3], params: &Params) -> Vec<[f64; 3]> {
+    fn halton(mut i: usize, b: usize) -> f64 {
+        let (mut f, mut r) = (1.0, 0.0);
+        while i > 0 {
+            f /= b as f64;
+            r += f * (i % b) as f64;
+            i /= b;
+        }
+        r
+    }
+    let top = 2.0 * params.sigma_speed().abs().max(1.0);
+    (0..k)
+        .map(|j| {
+            if j == 0 {
+                base
+            } else {
+                [
+                    -2.0 + 4.0 * halton(j, 2),
+                    top * halton(j, 3),
+                    top * halton(j, 5),
+                ]
+            }
+        })
+        .collect()
+}
+
+/// Runs the diagram's instances: every value of `axis` times every initial state.
+pub fn compute(
+    backend: &dyn Backend,
+    base: Params,
+    axis: &Axis,
+    ics: &[[f64; 3]],
+    mut job: Job,
+) -> Result<Vec<Point>> {
+    let values = axis.values();
+    let mut instances = Vec::with_capacity(values.len() * ics.len());
+    let mut x0s = Vec::with_capacity(instances.capacity());
+    for &v in &values {
+        let mut p = base;
+        p.set(&axis.name, v)
+            .with_context(|| format!("--param {} = {v}", axis.name))?;
+        for &x0 in ics {
+            instances.push(p);
+            x0s.push(x0);
+        }
+    }
+    job.instances = instances;
+    job.x0_each = Some(x0s);
+    let out = backend.run_recorded(&job, &|_| {})?;
+    Ok(out
+        .into_iter()
+        .enumerate()
+        .map(|(k, (observables, record))| Point {
+            value: values[k / ics.len()],
+            ic: k % ics.len(),
+            observables,
+            record,
+        })
+        .collect())
+}
+
+/// The long-format CSV: one row per duty value, stick interval,
+/// stroboscopic sample and Sigma hit.
+pub fn write_csv(path: &Path, name: &str, points: &[Point]) -> Result<()> {
+    let mut t = Table::new(&[name, "ic", "kind", "a", "b", "c", "regime"])?;
+    for p in points {
+        let head = |kind: &str| vec![num(p.value), p.ic.to_string(), kind.to_string()];
+        let regime = p.observables.regime.name().to_string();
+        let mut row = head("duty");
+        row.extend([
+            num(p.observables.duty),
+            String::new(),
+            String::new(),
+            regime.clone(),
+        ]);
+        t.row(row)?;
+        for s in &p.record.stick {
+            let mut row = head("stick_phase");
+            row.extend([num(s[0]), num(s[1]), String::new(), regime.clone()]);
+            t.row(row)?;
+        }
+        for x in &p.record.strobe {
+            let mut row = head("strobe");
+            row.extend([num(x[0]), num(x[1]), num(x[2]), regime.clone()]);
+            t.row(row)?;
+        }
+        for h in &p.record.sigma_hits {
+            let mut row = head("sigma_hit");
+            row.extend([num(h[0]), num(h[1]), String::new(), regime.clone()]);
+            t.row(row)?;
+        }
+    }
+    t.save(path)
+}
+
+/// Colours for up to eight initial conditions.
+const IC_COLOURS: [RGBColor; 8] = [
+    RGBColor(20, 60, 160),
+    RGBColor(220, 90, 20),
+    RGBColor(30, 150, 60),
+    RGBColor(170, 30, 140),
+    RGBColor(120, 120, 20),
+    RGBColor(20, 150, 170),
+    RGBColor(200, 40, 40),
+    RGBColor(90, 90, 90),
+];
+
+fn ic_colour(ic: usize) -> RGBColor {
+    IC_COLOURS[ic % IC_COLOURS.len()]
+}
+
+/// What panels (c) and (d) show.
+#[derive(Debug, Clone, Copy)]
+pub struct PanelChoice {
+    /// The state component of the stroboscopic points (0, 1, 2 = x1, x2, x3).
+    pub strobe_var: usize,
+    /// The component of the Sigma-section points (0 = x1, 1 = x2).
+    pub section_var: usize,
+}
+
+/// The four-panel figure: (a) stick phases, (b) duty, (c) stroboscopic
+/// points, (d) the Sigma section.
+pub fn draw(
+    path: &Path,
+    title: &str,
+    axis: &Axis,
+    period: f64,
+    points: &[Point],
+    choice: PanelChoice,
+) -> Result<()> {
+    let names = ["x1", "x2", "x3"];
+    let (x0, x1) = if axis.start < axis.end {
+        (axis.start, axis.end)
+    } else {
+        (axis.end, axis.start.max(axis.end + 1e-9))
+    };
+    let pad = ((x1 - x0) * 0.01).max(1e-9);
+    let xr = (x0 - pad)..(x1 + pad);
+    let ics = points.iter().map(|p| p.ic + 1).max().unwrap_or(1);
+    png(path, (1200, 1260), |root| {
+        let root = root.titled(title, (FONT, 22)).map_err(err)?;
+        let panels = root.split_evenly((4, 1));
+        let range_of = |vals: &mut dyn Iterator<Item = f64>| crate::plot::padded_range(vals);
+        let strobe_range = range_of(
+            &mut points
+                .iter()
+                .flat_map(|p| p.record.strobe.iter().map(|x| x[choice.strobe_var])),
+        );
+        let section_range = range_of(
+            &mut points
+                .iter()
+                .flat_map(|p| p.record.sigma_hits.iter().map(|h| h[choice.section_var])),
+        );
+        let specs: [(&str, (f64, f64)); 4] = [
+            ("(a) stick phase in [0, T)", (0.0, period)),
+            ("(b) duty", (-0.02, 1.02)),
+            ("(c) stroboscopic", strobe_range),
+            ("(d) Sigma section", section_range),
+        ];
+        let y_labels = [
+            "phase (t mod T)".to_string(),
+            "duty".to_string(),
+            format!("{}(nT)", names[choice.strobe_var]),
+            format!("{} on Sigma", names[choice.section_var]),
+        ];
+        for (k, (area, (caption, yr))) in panels.iter().zip(specs).enumerate() {
+            let mut chart = ChartBuilder::on(area)
+                .margin(10)
+                .caption(caption, (FONT, 18))
+                .x_label_area_size(40)
+                .y_label_area_size(80)
+                .build_cartesian_2d(xr.clone(), yr.0..yr.1)
+                .map_err(err)?;
+            chart
+                .configure_mesh()
+                .x_desc(axis.name.as_str())
+                .y_desc(y_labels[k].as_str())
+                .label_style((FONT, 15))
+                .axis_desc_style((FONT, 16))
+                .light_line_style(RGBColor(235, 235, 235))
+                .draw()
+                .map_err(err)?;
+            match k {
+                0 => {
+                    let mut segments = Vec::new();
+                    for p in points {
+                        let c = ic_colour(p.ic);
+                        if p.observables.regime == Regime::Stick {
+                            segments.push(PathElement::new(
+                                vec![(p.value, 0.0), (p.value, period)],
+                                c.stroke_width(2),
+                            ));
+                        }
+                        for s in &p.record.stick {
+                            let (a, b) = (s[0], s[1]);
+                            if b >= a {
+                                segments.push(PathElement::new(
+                                    vec![(p.value, a), (p.value, b)],
+                                    c.stroke_width(2),
+                                ));
+                            } else {
+                                segments.push(PathElement::new(
+                                    vec![(p.value, a), (p.value, period)],
+                                    c.stroke_width(2),
+                                ));
+                                segments.push(PathElement::new(
+                                    vec![(p.value, 0.0), (p.value, b)],
+                                    c.stroke_width(2),
+                                ));
+                            }
+                        }
+                    }
+                    chart.draw_series(segments).map_err(err)?;
+                }
+                1 => {
+                    for ic in 0..ics {
+                        let c = ic_colour(ic);
+                        let series: Vec<(f64, f64)> = points
+                            .iter()
+                            .filter(|p| p.ic == ic && p.observables.duty.is_finite())
+                            .map(|p| (p.value, p.observables.duty))
+                            .collect();
+                        let s = chart
+                            .draw_series(series.iter().map(|&q| Circle::new(q, 2, c.filled())))
+                            .map_err(err)?;
+                        if ics > 1 {
+                            s.label(format!("initial state {ic}"))
+                                .legend(move |(x, y)| Circle::new((x + 8, y), 4, c.filled()));
+                        }
+                    }
+                    if ics > 1 {
+                        chart
+                            .configure_series_labels()
+                            .label_font((FONT, 14))
+                            .background_style(WHITE.mix(0.85))
+                            .border_style(BLACK)
+                            .draw()
+                            .map_err(err)?;
+                    }
+                }
+                2 => {
+                    chart
+                        .draw_series(points.iter().flat_map(|p| {
+                            let c = ic_colour(p.ic);
+                            p.record.strobe.iter().map(move |x| {
+                                Circle::new((p.value, x[choice.strobe_var]), 1, c.filled())
+                            })
+                        }))
+                        .map_err(err)?;
+                }
+                _ => {
+                    chart
+                        .draw_series(points.iter().flat_map(|p| {
+                            let c = ic_colour(p.ic);
+                            p.record.sigma_hits.iter().map(move |h| {
+                                Circle::new((p.value, h[choice.section_var]), 1, c.filled())
+                            })
+                        }))
+                        .map_err(err)?;
+                }
+            }
+        }
+        Ok(())
+    })
+}

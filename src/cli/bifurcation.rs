@@ -1,0 +1,152 @@
+//! `slidemap bifurcation`: a 1-D sliding bifurcation diagram along one
+//! parameter (the paper's Figs. 6, 7, 9 and 10), computed by an ensemble
+//! backend, written as a long-format CSV, a four-panel PNG and run.json.
+
+use super::{EnsembleArgs, OutputArgs};
+use crate::bifurcation::{compute, draw, initial_conditions, write_csv, PanelChoice};
+use crate::ensemble::{select_backend, BackendChoice, Precision};
+use crate::export::{prepare_out_dir, RunInfo};
+use crate::model::Params;
+use crate::sweep::Axis;
+use anyhow::{bail, Result};
+use clap::{Args, ValueEnum};
+use serde::Serialize;
+use std::time::Instant;
+
+/// A state component.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ValueEnum)]
+pub enum Var {
+    X1,
+    X2,
+    X3,
+}
+
+#[derive(Debug, Clone, Args)]
+#[command(allow_negative_numbers = true)]
+pub struct BifurcationArgs {
+    /// The parameter axis, NAME=START:END:COUNT.
+    #[arg(long, default_value = "fs=0:3:301")]
+    pub param: String,
+    /// Initial states per parameter value (deterministic), to reveal coexisting attractors.
+    #[arg(long, default_value_t = 1)]
+    pub ics: usize,
+    /// State component of the stroboscopic panel.
+    #[arg(long, value_enum, default_value_t = Var::X1)]
+    pub var: Var,
+    /// Component of the Sigma-section panel (x1 or x2).
+    #[arg(long, value_enum, default_value_t = Var::X1)]
+    pub section: Var,
+    #[command(flatten)]
+    pub ensemble: EnsembleArgs,
+    /// auto: a hardware GPU if present, else the native CPU backend.
+    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
+    pub backend: BackendChoice,
+    #[arg(long, value_enum, default_value_t = Precision::F32)]
+    pub precision: Precision,
+    #[command(flatten)]
+    pub output: OutputArgs,
+}
+
+#[derive(Debug, Serialize)]
+struct BifurcationConfig<'a> {
+    axis: &'a Axis,
+    base: Params,
+    ics: Vec<[f64; 3]>,
+    backlash: crate::model::Backlash,
+    horizon: crate::observe::Horizon,
+    steps_per_period: u32,
+    precision: Precision,
+}
+
+/// The title naming the fixed parameters.
+pub fn diagram_title(axis: &Axis, base: &Params, backlash: crate::model::Backlash) -> String {
+    let fixed: Vec<String> = ["fs", "f0", "f1", "omega"]
+        .iter()
+        .filter(|n| **n != axis.name)
+        .map(|n| format!("{n} = {}", base.get(n).unwrap_or(f64::NAN)))
+        .collect();
+    format!(
+        "sliding bifurcation along {} — {} ({backlash} backlash)",
+        axis.name,
+        fixed.join(", ")
+    )
+}
+
+pub fn run(a: BifurcationArgs) -> Result<()> {
+    let setup = a.ensemble.setup()?;
+    let axis = Axis::parse(&a.param, "--param")?;
+    if a.ics == 0 {
+        bail!("--ics 0 must be at least 1");
+    }
+    if a.section == Var::X3 {
+        bail!("--section x3: x3 is v/Rl on Sigma; use x1 or x2");
+    }
+    // Check every value before any work.
+    for v in axis.values() {
+        let mut p = setup.base;
+        p.set(&axis.name, v)
+            .map_err(|e| anyhow::anyhow!("--param {}: {e}", axis.name))?;
+    }
+    let dir = a.output.dir("out/bifurcation");
+    prepare_out_dir(&dir)?;
+    let (backend, note) = select_backend(a.backend, a.precision)?;
+    eprintln!("slidemap: {note}");
+    let ics = initial_conditions(a.ics, setup.x0, &setup.base);
+    let started = Instant::now();
+    let job = a.ensemble.job(&setup, vec![setup.base])?;
+    let points = compute(backend.as_ref(), setup.base, &axis, &ics, job)?;
+    let seconds = started.elapsed().as_secs_f64();
+    write_csv(&dir.join("bifurcation.csv"), &axis.name, &points)?;
+    let choice = PanelChoice {
+        strobe_var: a.var as usize,
+        section_var: a.section as usize,
+    };
+    draw(
+        &dir.join("bifurcation.png"),
+        &diagram_title(&axis, &setup.base, a.ensemble.model.backlash),
+        &axis,
+        setup.base.period(),
+        &points,
+        choice,
+    )?;
+    RunInfo {
+        command: "bifurcation",
+        version: crate::export::VERSION,
+        config: BifurcationConfig {
+            axis: &axis,
+            base: setup.base,
+            ics: ics.clone(),
+            backlash: a.ensemble.model.backlash,
+            horizon: setup.horizon,
+            steps_per_period: a.ensemble.scheme.steps_per_period,
+            precision: a.precision,
+        },
+        backend: backend.label(),
+        adapter: Some(backend.device()),
+        seconds,
+    }
+    .save(&dir)?;
+    let sticking = points.iter().filter(|p| p.observables.duty > 0.0).count();
+    if a.output.json {
+        let summary = serde_json::json!({
+            "instances": points.len(),
+            "sticking": sticking,
+            "backend": backend.label(),
+            "seconds": seconds,
+            "out": dir.display().to_string(),
+        });
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        println!(
+            "{} instances ({} values x {} initial states) on {} in {:.2} s; {} stick; wrote {}",
+            points.len(),
+            axis.count,
+            ics.len(),
+            backend.label(),
+            seconds,
+            sticking,
+            dir.display()
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,326 @@
+//! `slidemap boundary`: locates where the regime changes, along one
+//! parameter (`--param`) or across a 2-D map (`--x`, `--y`): brackets from an
+//! ensemble sweep, bisected with the reference integrator.
+
+use super::sweep::draw_regime;
+use super::{EnsembleArgs, OutputArgs};
+use crate::boundary::{brackets, Boundary, Refiner};
+use crate::ensemble::{select_backend, BackendChoice, Precision};
+use crate::export::{num, prepare_out_dir, RunInfo, Table};
+use crate::sweep::{progress_bar, run_instances, Axis, Grid};
+use anyhow::{bail, Result};
+use clap::Args;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::time::Instant;
+
+#[derive(Debug, Clone, Args)]
+#[command(allow_negative_numbers = true)]
+pub struct BoundaryArgs {
+    /// 1-D: the parameter range, NAME=START:END (or NAME=START:END:COUNT).
+    #[arg(long, conflicts_with_all = ["x", "y"])]
+    pub param: Option<String>,
+    /// 2-D: the x axis, NAME=START:END:COUNT (with --y).
+    #[arg(long, requires = "y")]
+    pub x: Option<String>,
+    /// 2-D: the y axis, NAME=START:END:COUNT (with --x).
+    #[arg(long, requires = "x")]
+    pub y: Option<String>,
+    /// 1-D: ensemble points along the range, when --param gives no count.
+    #[arg(long, default_value_t = 64)]
+    pub points: usize,
+    /// Bracket width to bisect to (default 1e-6 along --param, 1e-4 on a map).
+    #[arg(long)]
+    pub tol: Option<f64>,
+    /// Relative tolerance of the reference integrator.
+    #[arg(long, default_value_t = 1e-10)]
+    pub rtol: f64,
+    #[command(flatten)]
+    pub ensemble: EnsembleArgs,
+    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
+    pub backend: BackendChoice,
+    #[arg(long, value_enum, default_value_t = Precision::F32)]
+    pub precision: Precision,
+    #[command(flatten)]
+    pub output: OutputArgs,
+}
+
+/// A boundary found on a map, refined along x within a row or along y
+/// within a column; `x` and `y` are its place on the map.
+#[derive(Debug, Clone, Serialize)]
+pub struct CurvePoint {
+    pub x: f64,
+    pub y: f64,
+    pub boundary: Boundary,
+}
+
+#[derive(Debug, Serialize)]
+struct BoundaryReport<'a> {
+    refiner: &'a Refiner,
+    brackets: usize,
+    unconfirmed: usize,
+    boundaries: Vec<&'a Boundary>,
+}
+
+/// The columns of boundary.csv.
+const BOUNDARY_HEADER: [&str; 11] = [
+    "param",
+    "value",
+    "lo",
+    "hi",
+    "regime_lo",
+    "regime_hi",
+    "kind",
+    "duty_lo",
+    "duty_hi",
+    "shortest_stick",
+    "orbit_jump",
+];
+
+fn boundary_row(b: &Boundary) -> Vec<String> {
+    vec![
+        b.param.clone(),
+        num(b.value),
+        num(b.lo),
+        num(b.hi),
+        b.regime_lo.name().to_string(),
+        b.regime_hi.name().to_string(),
+        b.kind.name().to_string(),
+        num(b.duty_lo),
+        num(b.duty_hi),
+        num(b.shortest_stick),
+        num(b.orbit_jump),
+    ]
+}
+
+fn axis_1d(text: &str, points: usize) -> Result<Axis> {
+    let parts = text
+        .split_once('=')
+        .map(|(_, r)| r.split(':').count())
+        .unwrap_or(0);
+    if parts == 2 {
+        if points < 2 {
+            bail!("--points {points} must be at least 2");
+        }
+        Axis::parse(&format!("{text}:{points}"), "--param")
+    } else {
+        Axis::parse(text, "--param")
+    }
+}
+
+pub fn run(a: BoundaryArgs) -> Result<()> {
+    let setup = a.ensemble.setup()?;
+    if !(a.rtol.is_finite() && a.rtol > 0.0) {
+        bail!("--rtol {} must be a finite number > 0", a.rtol);
+    }
+    let two_d = a.x.is_some();
+    let tol = a.tol.unwrap_or(if two_d { 1e-4 } else { 1e-6 });
+    if !(tol.is_finite() && tol > 0.0) {
+        bail!("--tol {tol} must be a finite number > 0");
+    }
+    let (axis, grid) = match (&a.param, &a.x, &a.y) {
+        (Some(p), None, None) => (Some(axis_1d(p, a.points)?), None),
+        (None, Some(x), Some(y)) => (None, Some(Grid::parse(x, y, setup.base)?)),
+        _ => bail!("give either --param NAME=START:END, or --x and --y"),
+    };
+    if let Some(axis) = &axis {
+        if axis.count < 2 {
+            bail!("--param {}: a boundary needs at least 2 points", axis.name);
+        }
+        for v in axis.values() {
+            let mut p = setup.base;
+            p.set(&axis.name, v)
+                .map_err(|e| anyhow::anyhow!("--param {}: {e}", axis.name))?;
+        }
+    }
+    let dir = a.output.dir("out/boundary");
+    prepare_out_dir(&dir)?;
+    let (backend, note) = select_backend(a.backend, a.precision)?;
+    eprintln!("slidemap: {note}");
+    let refiner_for = |base| Refiner {
+        base,
+        backlash: a.ensemble.model.backlash,
+        x0: setup.x0,
+        horizon: setup.horizon,
+        rtol: a.rtol,
+        tol,
+    };
+    let started = Instant::now();
+    let steps = setup.horizon.total_periods() as u64 * a.ensemble.scheme.steps_per_period as u64;
+    let run_ensemble = |count: usize, instance: &dyn Fn(usize) -> crate::model::Params| {
+        let pb = progress_bar(steps * count as u64, "ensemble");
+        let obs = run_instances(
+            backend.as_ref(),
+            count,
+            instance,
+            setup.x0,
+            a.ensemble.model.backlash,
+            setup.horizon,
+            a.ensemble.scheme.steps_per_period,
+            a.ensemble.scheme.event_cap,
+            &pb,
+        );
+        pb.finish_and_clear();
+        obs
+    };
+
+    if let Some(axis) = axis {
+        let values = axis.values();
+        let obs = run_ensemble(values.len(), &|k| {
+            let mut p = setup.base;
+            let _ = p.set(&axis.name, values[k]);
+            p
+        })?;
+        let found = brackets(&values, &obs);
+        let refiner = refiner_for(setup.base);
+        let (boundaries, unconfirmed) = refiner.refine_all(&axis.name, &found)?;
+        let mut table = Table::new(&BOUNDARY_HEADER)?;
+        for b in &boundaries {
+            table.row(boundary_row(b))?;
+        }
+        table.save(&dir.join("boundary.csv"))?;
+        let report = BoundaryReport {
+            refiner: &refiner,
+            brackets: found.len(),
+            unconfirmed,
+            boundaries: boundaries.iter().collect(),
+        };
+        let seconds = started.elapsed().as_secs_f64();
+        RunInfo {
+            command: "boundary",
+            version: crate::export::VERSION,
+            config: &report,
+            backend: backend.label(),
+            adapter: Some(backend.device()),
+            seconds,
+        }
+        .save(&dir)?;
+        if a.output.json {
+            println!("{}", serde_json::to_string_pretty(&report)?);
+        } else {
+            println!(
+                "{} brackets along {} from {} ensemble points; {} confirmed by the reference ({} not), {:.2} s",
+                found.len(),
+                axis.name,
+                values.len(),
+                boundaries.len(),
+                unconfirmed,
+                seconds
+            );
+            for b in &boundaries {
+                println!(
+                    "  {} = {:.7}  {} -> {} as {} grows  ({}; duty {:.3e} at {:.7}, {:.3e} at {:.7}; shortest stick {:.3e})",
+                    b.param,
+                    b.value,
+                    b.regime_lo,
+                    b.regime_hi,
+                    b.param,
+                    b.kind.name(),
+                    b.duty_lo,
+                    b.lo,
+                    b.duty_hi,
+                    b.hi,
+                    b.shortest_stick
+                );
+            }
+        }
+        return Ok(());
+    }
+
+    let grid = grid.expect("2-D");
+    let obs = run_ensemble(grid.len(), &|k| grid.instance(k).2)?;
+    let (xs, ys) = (grid.x.values(), grid.y.values());
+    let (nx, ny) = (grid.x.count, grid.y.count);
+    // Brackets along x in every row, and along y in every column: (the
+    // refined parameter, the instance fixing the other, the bracket).
+    let mut jobs: Vec<(&str, crate::model::Params, (f64, f64))> = Vec::new();
+    for iy in 0..ny {
+        let row: Vec<_> = (0..nx).map(|ix| obs[iy * nx + ix]).collect();
+        let base = grid.instance(iy * nx).2;
+        jobs.extend(
+            brackets(&xs, &row)
+                .into_iter()
+                .map(|br| (grid.x.name.as_str(), base, br)),
+        );
+    }
+    for ix in 0..nx {
+        let col: Vec<_> = (0..ny).map(|iy| obs[iy * nx + ix]).collect();
+        let base = grid.instance(ix).2;
+        jobs.extend(
+            brackets(&ys, &col)
+                .into_iter()
+                .map(|br| (grid.y.name.as_str(), base, br)),
+        );
+    }
+    let pb = progress_bar(jobs.len() as u64, "refine");
+    let refined: Vec<Option<CurvePoint>> = jobs
+        .par_iter()
+        .map(|&(name, base, (lo, hi))| {
+            let r = refiner_for(base).refine(name, lo, hi);
+            pb.inc(1);
+            r.map(|b| {
+                b.map(|boundary| {
+                    let mut p = base;
+                    let _ = p.set(name, boundary.value);
+                    CurvePoint {
+                        x: p.get(&grid.x.name).unwrap_or(f64::NAN),
+                        y: p.get(&grid.y.name).unwrap_or(f64::NAN),
+                        boundary,
+                    }
+                })
+            })
+        })
+        .collect::<Result<_>>()?;
+    pb.finish_and_clear();
+    let unconfirmed = refined.iter().filter(|c| c.is_none()).count();
+    let curve: Vec<CurvePoint> = refined.into_iter().flatten().collect();
+    let mut header = vec![grid.x.name.as_str(), grid.y.name.as_str()];
+    header.extend(BOUNDARY_HEADER);
+    let mut table = Table::new(&header)?;
+    for c in &curve {
+        let mut row = vec![num(c.x), num(c.y)];
+        row.extend(boundary_row(&c.boundary));
+        table.row(row)?;
+    }
+    table.save(&dir.join("boundary.csv"))?;
+    let overlay: Vec<(f64, f64)> = curve.iter().map(|c| (c.x, c.y)).collect();
+    draw_regime(
+        &dir.join("boundary.png"),
+        &grid,
+        &obs,
+        &format!("regime boundaries (black) refined to {tol:e}"),
+        &overlay,
+    )?;
+    let seconds = started.elapsed().as_secs_f64();
+    RunInfo {
+        command: "boundary",
+        version: crate::export::VERSION,
+        config: serde_json::json!({ "grid": &grid, "tol": tol, "rtol": a.rtol, "horizon": setup.horizon }),
+        backend: backend.label(),
+        adapter: Some(backend.device()),
+        seconds,
+    }
+    .save(&dir)?;
+    let summary = serde_json::json!({
+        "brackets": jobs.len(),
+        "confirmed": curve.len(),
+        "unconfirmed": unconfirmed,
+        "seconds": seconds,
+        "out": dir.display().to_string(),
+    });
+    if a.output.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        println!(
+            "{} brackets on a {}x{} map; {} refined to {tol:e} and confirmed ({} not) in {:.1} s; wrote {}",
+            jobs.len(),
+            grid.x.count,
+            grid.y.count,
+            curve.len(),
+            unconfirmed,
+            seconds,
+            dir.display()
+        );
+    }
+    Ok(())
+}

@@ -15,14 +15,20 @@ fn every_shader_variant_validates() {
         ] {
             let src = shader_source(precision, backlash, record);
             let module = naga::front::wgsl::parse_str(&src).unwrap_or_else(|e| {
-                panic!("{precision:?}/{backlash:?}/{record}: {}", e.emit_to_string(&src))
+                panic!(
+                    "{precision:?}/{backlash:?}/{record}: {}",
+                    e.emit_to_string(&src)
+                )
             });
             let mut validator = naga::valid::Validator::new(
                 naga::valid::ValidationFlags::all(),
                 naga::valid::Capabilities::FLOAT64,
             );
             if let Err(e) = validator.validate(&module) {
-                panic!("{precision:?}/{backlash:?}/{record}: {}", e.emit_to_string(&src));
+                panic!(
+                    "{precision:?}/{backlash:?}/{record}: {}",
+                    e.emit_to_string(&src)
+                );
             }
         }
     }

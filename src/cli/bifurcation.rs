@@ -2,9 +2,9 @@
 //! parameter (the paper's Figs. 6, 7, 9 and 10), computed by an ensemble
 //! backend, written as a long-format CSV, a four-panel PNG and run.json.
 
-use super::{EnsembleArgs, OutputArgs};
+use super::{BackendArgs, EnsembleArgs, OutputArgs};
 use crate::bifurcation::{compute, draw, initial_conditions, write_csv, PanelChoice};
-use crate::ensemble::{select_backend, BackendChoice, Precision};
+use crate::ensemble::Precision;
 use crate::export::{prepare_out_dir, RunInfo};
 use crate::model::Params;
 use crate::sweep::Axis;
@@ -38,11 +38,8 @@ pub struct BifurcationArgs {
     pub section: Var,
     #[command(flatten)]
     pub ensemble: EnsembleArgs,
-    /// auto: a hardware GPU if present, else the native CPU backend.
-    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
-    pub backend: BackendChoice,
-    #[arg(long, value_enum, default_value_t = Precision::F32)]
-    pub precision: Precision,
+    #[command(flatten)]
+    pub device: BackendArgs,
     #[command(flatten)]
     pub output: OutputArgs,
 }
@@ -89,8 +86,7 @@ pub fn run(a: BifurcationArgs) -> Result<()> {
     }
     let dir = a.output.dir("out/bifurcation");
     prepare_out_dir(&dir)?;
-    let (backend, note) = select_backend(a.backend, a.precision)?;
-    eprintln!("slidemap: {note}");
+    let backend = a.device.open()?;
     let ics = initial_conditions(a.ics, setup.x0, &setup.base);
     let started = Instant::now();
     let job = a.ensemble.job(&setup, vec![setup.base])?;
@@ -119,7 +115,7 @@ pub fn run(a: BifurcationArgs) -> Result<()> {
             backlash: a.ensemble.model.backlash,
             horizon: setup.horizon,
             steps_per_period: a.ensemble.scheme.steps_per_period,
-            precision: a.precision,
+            precision: a.device.precision,
         },
         backend: backend.label(),
         adapter: Some(backend.device()),

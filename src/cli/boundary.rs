@@ -3,9 +3,8 @@
 //! ensemble sweep, bisected with the reference integrator.
 
 use super::sweep::draw_regime;
-use super::{EnsembleArgs, OutputArgs};
+use super::{BackendArgs, EnsembleArgs, OutputArgs};
 use crate::boundary::{brackets, Boundary, Refiner};
-use crate::ensemble::{select_backend, BackendChoice, Precision};
 use crate::export::{num, prepare_out_dir, RunInfo, Table};
 use crate::sweep::{progress_bar, run_instances, Axis, Grid};
 use anyhow::{bail, Result};
@@ -37,10 +36,8 @@ pub struct BoundaryArgs {
     pub rtol: f64,
     #[command(flatten)]
     pub ensemble: EnsembleArgs,
-    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
-    pub backend: BackendChoice,
-    #[arg(long, value_enum, default_value_t = Precision::F32)]
-    pub precision: Precision,
+    #[command(flatten)]
+    pub device: BackendArgs,
     #[command(flatten)]
     pub output: OutputArgs,
 }
@@ -135,8 +132,7 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
     }
     let dir = a.output.dir("out/boundary");
     prepare_out_dir(&dir)?;
-    let (backend, note) = select_backend(a.backend, a.precision)?;
-    eprintln!("slidemap: {note}");
+    let backend = a.device.open()?;
     let refiner_for = |base| Refiner {
         base,
         backlash: a.ensemble.model.backlash,

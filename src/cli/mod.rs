@@ -190,6 +190,25 @@ impl EnsembleArgs {
     }
 }
 
+/// Which ensemble backend runs, in which precision.
+#[derive(Debug, Clone, Args)]
+pub struct BackendArgs {
+    /// auto: a hardware GPU if present, else the native CPU backend.
+    #[arg(long, value_enum, default_value_t = crate::ensemble::BackendChoice::Auto)]
+    pub backend: crate::ensemble::BackendChoice,
+    #[arg(long, value_enum, default_value_t = crate::ensemble::Precision::F32)]
+    pub precision: crate::ensemble::Precision,
+}
+
+impl BackendArgs {
+    /// Opens the backend and says on stderr which one it is.
+    pub fn open(&self) -> Result<Box<dyn crate::ensemble::Backend>> {
+        let (backend, note) = crate::ensemble::select_backend(self.backend, self.precision)?;
+        eprintln!("slidemap: {note}");
+        Ok(backend)
+    }
+}
+
 /// The fixed-step ensemble scheme's settings.
 #[derive(Debug, Clone, Args)]
 pub struct SchemeArgs {

@@ -1,8 +1,8 @@
 //! `slidemap sweep`: a 2-D map over any two parameters, written as a tidy
 //! CSV, one heatmap per observable and run.json.
 
-use super::{EnsembleArgs, OutputArgs};
-use crate::ensemble::{select_backend, BackendChoice, Precision};
+use super::{BackendArgs, EnsembleArgs, OutputArgs};
+use crate::ensemble::Precision;
 use crate::export::{num, prepare_out_dir, RunInfo, Table};
 use crate::model::PARAM_NAMES;
 use crate::observe::{Observables, Regime};
@@ -26,11 +26,8 @@ pub struct SweepArgs {
     pub y: String,
     #[command(flatten)]
     pub ensemble: EnsembleArgs,
-    /// auto: a hardware GPU if present, else the native CPU backend.
-    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
-    pub backend: BackendChoice,
-    #[arg(long, value_enum, default_value_t = Precision::F32)]
-    pub precision: Precision,
+    #[command(flatten)]
+    pub device: BackendArgs,
     #[command(flatten)]
     pub output: OutputArgs,
 }
@@ -208,8 +205,7 @@ pub fn run(a: SweepArgs) -> Result<()> {
     let grid = Grid::parse(&a.x, &a.y, base)?;
     let dir = a.output.dir("out/sweep");
     prepare_out_dir(&dir)?;
-    let (backend, note) = select_backend(a.backend, a.precision)?;
-    eprintln!("slidemap: {note}");
+    let backend = a.device.open()?;
 
     let steps = horizon.total_periods() as u64 * a.ensemble.scheme.steps_per_period as u64;
     let pb = progress_bar(steps * grid.len() as u64, "sweep");
@@ -270,7 +266,7 @@ pub fn run(a: SweepArgs) -> Result<()> {
             steps_per_period: a.ensemble.scheme.steps_per_period,
             event_cap: a.ensemble.scheme.event_cap,
             x0,
-            precision: a.precision,
+            precision: a.device.precision,
         },
         backend: backend.label(),
         adapter: Some(backend.device()),

@@ -304,3 +304,58 @@ fn bench_reports_throughput_per_backend() {
         assert!(r["instance_steps_per_second"].as_f64().unwrap() > 0.0);
     }
 }
+
+#[test]
+fn bifurcation_and_boundary_reject_bad_input() {
+    rejects(&["bifurcation", "--ics", "0"], "--ics 0");
+    rejects(&["bifurcation", "--section", "x3"], "x3");
+    rejects(&["bifurcation", "--param", "zeta=0:1:5"], "zeta");
+    rejects(&["bifurcation", "--param", "fs=-1:1:5"], "-1");
+    rejects(&["bifurcation", "--param", "fs=0:1:0"], "count");
+    rejects(&["boundary"], "--param");
+    rejects(&["boundary", "--param", "fs=1:2", "--tol", "0"], "--tol 0");
+    rejects(&["boundary", "--param", "fs=1:2:1"], "at least 2");
+    rejects(
+        &["boundary", "--param", "fs=1:2", "--points", "1"],
+        "--points 1",
+    );
+}
+
+#[test]
+fn bifurcation_with_several_initial_states_writes_long_csv() {
+    let dir = tempfile::tempdir().unwrap();
+    slidemap()
+        .args([
+            "bifurcation",
+            "--param",
+            "f0=4:4.2:3",
+            "--set",
+            "fs=1.5",
+            "--ics",
+            "3",
+            "--backend",
+            "cpu",
+        ])
+        .args(["--transient", "50", "--window", "20", "--out"])
+        .arg(dir.path())
+        .assert()
+        .success();
+    let csv = std::fs::read_to_string(dir.path().join("bifurcation.csv")).unwrap();
+    assert!(
+        csv.starts_with("f0,ic,kind,a,b,c,regime\n"),
+        "{}",
+        &csv[..60]
+    );
+    for ic in 0..3 {
+        assert_eq!(
+            csv.lines()
+                .filter(|l| l.contains(&format!(",{ic},duty,")))
+                .count(),
+            3
+        );
+    }
+    for kind in ["stick_phase", "strobe", "sigma_hit"] {
+        assert!(csv.contains(&format!(",{kind},")), "no {kind} rows");
+    }
+    assert_png(&dir.path().join("bifurcation.png"));
+}

@@ -221,3 +221,101 @@ fn wgpu_never_hits_the_event_cap_near_tangency() {
         });
     }
 }
+
+/// The 1-D diagram records (stick phases, Sigma hits, stroboscopic points)
+/// agree between wgpu and the native backend.
+#[test]
+fn wgpu_records_match_cpu() {
+    let Some(ctx) = common::gpu() else { return };
+    let precision = if ctx.supports_f64 {
+        Precision::F64
+    } else {
+        Precision::F32
+    };
+    let tol = if ctx.supports_f64 { 1e-9 } else { 1e-4 };
+    let job = common::job(
+        &[(1.5, 3.0), (1.8, 3.0), (1.2, 3.0), (2.5, 3.0), (1.5, 4.5)],
+        200.0,
+        100.0,
+    );
+    let gpu = GpuBackend {
+        ctx,
+        precision,
+        chunk_limit: None,
+    }
+    .run_recorded(&job, &|_| {})
+    .unwrap();
+    let cpu = CpuBackend { precision }
+        .run_recorded(&job, &|_| {})
+        .unwrap();
+    for ((_, g), (_, c)) in gpu.iter().zip(&cpu) {
+        assert_eq!(g.stick.len(), c.stick.len());
+        assert_eq!(g.sigma_hits.len(), c.sigma_hits.len());
+        assert_eq!(g.strobe.len(), c.strobe.len());
+        let pairs = g
+            .stick
+            .iter()
+            .zip(&c.stick)
+            .map(|(a, b)| (a.to_vec(), b.to_vec()));
+        let hits = g
+            .sigma_hits
+            .iter()
+            .zip(&c.sigma_hits)
+            .map(|(a, b)| (a.to_vec(), b.to_vec()));
+        let strobe = g
+            .strobe
+            .iter()
+            .zip(&c.strobe)
+            .map(|(a, b)| (a.to_vec(), b.to_vec()));
+        for (a, b) in pairs.chain(hits).chain(strobe) {
+            for (u, v) in a.iter().zip(&b) {
+                assert!((u - v).abs() <= tol * (1.0 + v.abs()), "{a:?} vs {b:?}");
+            }
+        }
+    }
+}
+
+/// The recorded stick phases match the reference's stick intervals.
+#[test]
+fn recorded_stick_phases_match_the_reference() {
+    let job = common::job(&[(1.5, 3.0)], 200.0, 100.0);
+    let (_, rec) = CpuBackend {
+        precision: Precision::F64,
+    }
+    .run_recorded(&job, &|_| {})
+    .unwrap()
+    .remove(0);
+    let p = job.instances[0];
+    let period = p.period();
+    let reference = Run {
+        params: p,
+        backlash: job.backlash,
+        x0: job.x0,
+        solver: Run::paper_solver(&p),
+        horizon: job.horizon,
+        t_end: 0.0,
+        dt_out: None,
+    }
+    .integrate()
+    .unwrap();
+    let t_end = job.horizon.total_periods() as f64 * period;
+    // The last interval that ended inside the window (one still open at
+    // the end of the window is not recorded by the ensemble).
+    let last = *reference
+        .stick_intervals(t_end)
+        .iter()
+        .rev()
+        .find(|iv| iv.1 < t_end)
+        .unwrap();
+    let phase = |t: f64| t.rem_euclid(period);
+    let got = *rec.stick.last().unwrap();
+    // At 64 steps per period the event times carry the scheme's error.
+    assert!(
+        (got[0] - phase(last.0)).abs() < 1e-3 * period,
+        "entry {got:?} vs {last:?}"
+    );
+    assert!(
+        (got[1] - phase(last.1)).abs() < 1e-3 * period,
+        "exit {got:?} vs {last:?}"
+    );
+}

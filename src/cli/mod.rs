@@ -5,6 +5,7 @@
 mod bench;
 pub mod bifurcation;
 mod boundary;
+mod reproduce;
 pub mod sweep;
 pub mod trace;
 mod validate;
@@ -38,6 +39,8 @@ pub enum Command {
     Trace(trace::TraceArgs),
     /// Every ensemble backend against the reference integrator on a grid.
     Validate(validate::ValidateArgs),
+    /// Regenerates every figure of the paper into a folder, with an index.
+    Reproduce(reproduce::ReproduceArgs),
     /// Throughput of each backend, in instance-steps per second.
     Bench(bench::BenchArgs),
 }
@@ -51,6 +54,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Trace(a) => trace::run(a),
         Command::Validate(a) => validate::run(a),
         Command::Bench(a) => bench::run(a),
+        Command::Reproduce(a) => reproduce::run(a),
     }
 }
 

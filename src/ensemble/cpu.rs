@@ -53,6 +53,9 @@ impl Backend for CpuBackend {
 pub fn simd_level() -> &'static str {
     #[cfg(target_arch = "x86_64")]
     {
+        if avx512() {
+            return "avx512";
+        }
         if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
             return "avx2";
         }
@@ -147,11 +150,33 @@ fn run_block_dispatch<R: Real, B: BacklashLaw>(
 ) -> BlockResult<R> {
     #[cfg(target_arch = "x86_64")]
     {
+        if avx512() {
+            // SAFETY: the CPU has the features the function is compiled for.
+            return unsafe { run_block_avx512::<R, B>(shared, lanes, records) };
+        }
         if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
             // SAFETY: the CPU has the features the function is compiled for.
             return unsafe { run_block_avx2::<R, B>(shared, lanes, records) };
         }
     }
+    run_block::<R, B>(shared, lanes, records)
+}
+
+#[cfg(target_arch = "x86_64")]
+fn avx512() -> bool {
+    std::is_x86_feature_detected!("avx512f")
+        && std::is_x86_feature_detected!("avx512vl")
+        && std::is_x86_feature_detected!("avx512dq")
+        && std::is_x86_feature_detected!("avx512bw")
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx2,fma")]
+unsafe fn run_block_avx512<R: Real, B: BacklashLaw>(
+    shared: &Shared<R>,
+    lanes: &Lanes<R>,
+    records: Option<&mut [LaneRecord<R>; LANES]>,
+) -> BlockResult<R> {
     run_block::<R, B>(shared, lanes, records)
 }
 

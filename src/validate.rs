@@ -3,7 +3,7 @@
 //! here were chosen from measurement (see README, "Validation").
 
 use crate::ensemble::{cpu::CpuBackend, gpu::GpuBackend, gpu::GpuContext, Backend, Job, Precision};
-use crate::model::Params;
+use crate::model::{Backlash, Params};
 use crate::observe::Observables;
 use crate::reference::{ReferenceError, Run, SolverConfig};
 use rayon::prelude::*;
@@ -37,25 +37,45 @@ pub struct Tolerance {
 }
 
 impl Tolerance {
-    /// The limits for a precision at the default 64 steps per period.
-    pub fn for_precision(p: Precision) -> Self {
-        match p {
-            // Measured on the default 12 x 12 grid and a 40 x 40 grid (N = 64):
-            // median 0, p95 3.6e-5 / 4.6e-5, paper points 3.0e-5, 99.9 % regimes.
-            Precision::F32 => Self {
+    /// The limits for a precision and backlash law at the default 64 steps
+    /// per period, each chosen with a margin over what `validate` measured
+    /// on the default 12 x 12 grid and a 40 x 40 grid (see README).
+    pub fn for_precision(p: Precision, backlash: Backlash) -> Self {
+        match (p, backlash) {
+            // Measured: median 0, p95 3.6e-5 / 4.6e-5, paper points 3.0e-5,
+            // 99.9 % of regimes and periods.
+            (Precision::F32, Backlash::Cubic) => Self {
                 median_duty: 5e-5,
                 p95_duty: 5e-4,
                 regime_agreement: 0.97,
                 period_agreement: 0.95,
                 paper_point_duty: 1e-4,
             },
-            // Measured likewise: median 0, p95 4.3e-6 / 6.4e-6, paper points 8.0e-6.
-            Precision::F64 => Self {
+            // Measured: median 0, p95 4.3e-6 / 6.4e-6, paper points 8.0e-6.
+            (Precision::F64, Backlash::Cubic) => Self {
                 median_duty: 1e-5,
                 p95_duty: 1e-4,
                 regime_agreement: 0.97,
                 period_agreement: 0.95,
                 paper_point_duty: 3e-5,
+            },
+            // The ensemble does not locate the dead zone's kinks (only the
+            // reference does), so its RK4 steps straddle them. Measured on
+            // the 12 x 12 grid: median 1.4e-6, p95 9.6e-5, paper points 1.9e-4.
+            (Precision::F32, Backlash::Deadzone) => Self {
+                median_duty: 5e-5,
+                p95_duty: 5e-4,
+                regime_agreement: 0.97,
+                period_agreement: 0.95,
+                paper_point_duty: 5e-4,
+            },
+            // Measured: median 8.3e-7, p95 6.4e-5, paper points 2.1e-5.
+            (Precision::F64, Backlash::Deadzone) => Self {
+                median_duty: 1e-5,
+                p95_duty: 2e-4,
+                regime_agreement: 0.97,
+                period_agreement: 0.95,
+                paper_point_duty: 1e-4,
             },
         }
     }

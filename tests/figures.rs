@@ -6,6 +6,7 @@
 use assert_cmd::Command;
 use serde_json::Value;
 use slidemap::ensemble::Precision;
+use slidemap::model::Backlash;
 use slidemap::validate::Tolerance;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -89,7 +90,7 @@ fn bifurcation_csv_agrees_with_single_traces() {
     let dir = tempfile::tempdir().unwrap();
     let points = bifurcation("fs=1.4:1.8:5", &[], "f64", dir.path());
     assert_eq!(points.len(), 5);
-    let tol = Tolerance::for_precision(Precision::F64).paper_point_duty;
+    let tol = Tolerance::for_precision(Precision::F64, Backlash::Cubic).paper_point_duty;
     for (fs, duty, regime) in points {
         let (ref_duty, ref_regime) = reference_duty(&[format!("fs={fs}")], &dir.path().join("t"));
         assert_eq!(regime, ref_regime, "regime at fs = {fs}");

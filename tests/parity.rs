@@ -9,6 +9,7 @@ mod common;
 use slidemap::ensemble::cpu::CpuBackend;
 use slidemap::ensemble::gpu::GpuBackend;
 use slidemap::ensemble::{Backend, Precision};
+use slidemap::model::Backlash;
 use slidemap::observe::{Observables, Regime};
 use slidemap::reference::Run;
 use slidemap::validate::{compare, reference_observables, Tolerance, PAPER_POINTS};
@@ -20,9 +21,10 @@ fn scenario() -> Vec<(f64, f64)> {
     pts
 }
 
-fn against_reference(backend: &dyn Backend) {
+fn against_reference(backend: &dyn Backend, backlash: Backlash) {
     let pts = scenario();
-    let job = common::job(&pts, 200.0, 100.0);
+    let mut job = common::job(&pts, 200.0, 100.0);
+    job.backlash = backlash;
     let reference = reference_observables(&job, Run::paper_solver).unwrap();
     let obs = backend.run(&job, &|_| {}).unwrap();
     let c = compare(
@@ -32,15 +34,18 @@ fn against_reference(backend: &dyn Backend) {
         &reference,
         PAPER_POINTS.len(),
     );
-    let failures = c.failures(&Tolerance::for_precision(backend.precision()));
+    let failures = c.failures(&Tolerance::for_precision(backend.precision(), job.backlash));
     assert!(failures.is_empty(), "{failures:?}\n{c:?}");
-    // The paper's qualitative results hold on every backend.
-    let at = |fs: f64, f0: f64| -> &Observables {
-        &obs[pts.iter().position(|&p| p == (fs, f0)).unwrap()]
-    };
-    assert_eq!(at(1.2, 3.0).regime, Regime::Slip);
-    assert!(at(1.5, 3.0).duty < at(1.8, 3.0).duty);
-    assert_eq!(at(2.5, 3.0).regime, Regime::Stick);
+    // The paper's qualitative results (for its cubic backlash) hold on
+    // every backend.
+    if backlash == Backlash::Cubic {
+        let at = |fs: f64, f0: f64| -> &Observables {
+            &obs[pts.iter().position(|&p| p == (fs, f0)).unwrap()]
+        };
+        assert_eq!(at(1.2, 3.0).regime, Regime::Slip);
+        assert!(at(1.5, 3.0).duty < at(1.8, 3.0).duty);
+        assert_eq!(at(2.5, 3.0).regime, Regime::Stick);
+    }
     assert!(
         obs.iter().all(|o| !o.flags.any()),
         "flagged instances: {:?}",
@@ -50,26 +55,65 @@ fn against_reference(backend: &dyn Backend) {
 
 #[test]
 fn cpu_f32_matches_reference() {
-    against_reference(&CpuBackend {
-        precision: Precision::F32,
-    });
+    against_reference(
+        &CpuBackend {
+            precision: Precision::F32,
+        },
+        Backlash::Cubic,
+    );
 }
 
 #[test]
 fn cpu_f64_matches_reference() {
-    against_reference(&CpuBackend {
-        precision: Precision::F64,
-    });
+    against_reference(
+        &CpuBackend {
+            precision: Precision::F64,
+        },
+        Backlash::Cubic,
+    );
+}
+
+#[test]
+fn cpu_matches_reference_with_deadzone_backlash() {
+    against_reference(
+        &CpuBackend {
+            precision: Precision::F32,
+        },
+        Backlash::Deadzone,
+    );
+    against_reference(
+        &CpuBackend {
+            precision: Precision::F64,
+        },
+        Backlash::Deadzone,
+    );
+}
+
+#[test]
+fn wgpu_matches_reference_with_deadzone_backlash() {
+    if let Some(ctx) = common::gpu() {
+        against_reference(
+            &GpuBackend {
+                ctx,
+                precision: Precision::F32,
+                chunk_limit: None,
+            },
+            Backlash::Deadzone,
+        );
+    }
 }
 
 #[test]
 fn wgpu_f32_matches_reference() {
     if let Some(ctx) = common::gpu() {
-        against_reference(&GpuBackend {
-            ctx,
-            precision: Precision::F32,
-            chunk_limit: None,
-        });
+        against_reference(
+            &GpuBackend {
+                ctx,
+                precision: Precision::F32,
+                chunk_limit: None,
+            },
+            Backlash::Cubic,
+        );
     }
 }
 
@@ -80,11 +124,14 @@ fn wgpu_f64_matches_reference() {
             eprintln!("skipping wgpu f64: {} has no SHADER_F64", ctx.describe());
             return;
         }
-        against_reference(&GpuBackend {
-            ctx,
-            precision: Precision::F64,
-            chunk_limit: None,
-        });
+        against_reference(
+            &GpuBackend {
+                ctx,
+                precision: Precision::F64,
+                chunk_limit: None,
+            },
+            Backlash::Cubic,
+        );
     }
 }
 

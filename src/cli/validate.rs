@@ -87,7 +87,7 @@ pub fn run(a: ValidateArgs) -> Result<()> {
     for b in &backends {
         let obs = b.run(&job, &|_| {})?;
         let c = compare(&b.label(), "reference", &obs, &reference, paper);
-        let tol = Tolerance::for_precision(b.precision());
+        let tol = Tolerance::for_precision(b.precision(), job.backlash);
         failures.extend(c.failures(&tol));
         tolerances.push((b.label(), tol));
         comparisons.push(c);

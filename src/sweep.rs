@@ -50,6 +50,17 @@ impl Axis {
         })
     }
 
+    /// Checks every value of the axis as a setting of `base`, so that a bad
+    /// one is named before any work starts.
+    pub fn check(&self, base: &Params, flag: &str) -> Result<()> {
+        for v in self.values() {
+            let mut p = *base;
+            p.set(&self.name, v)
+                .with_context(|| format!("{flag} {}", self.name))?;
+        }
+        Ok(())
+    }
+
     /// The axis values, evenly spaced and including both ends.
     pub fn values(&self) -> Vec<f64> {
         if self.count == 1 {
@@ -78,14 +89,8 @@ impl Grid {
             );
         }
         let grid = Self { x, y, base };
-        // Check every value once, so a bad one is named before any work.
-        for (axis, flag) in [(&grid.x, "--x"), (&grid.y, "--y")] {
-            for v in axis.values() {
-                let mut p = grid.base;
-                p.set(&axis.name, v)
-                    .with_context(|| format!("{flag} {}", axis.name))?;
-            }
-        }
+        grid.x.check(&grid.base, "--x")?;
+        grid.y.check(&grid.base, "--y")?;
         Ok(grid)
     }
 

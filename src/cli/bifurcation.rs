@@ -78,12 +78,7 @@ pub fn run(a: BifurcationArgs) -> Result<()> {
     if a.section == Var::X3 {
         bail!("--section x3: x3 is v/Rl on Sigma; use x1 or x2");
     }
-    // Check every value before any work.
-    for v in axis.values() {
-        let mut p = setup.base;
-        p.set(&axis.name, v)
-            .map_err(|e| anyhow::anyhow!("--param {}: {e}", axis.name))?;
-    }
+    axis.check(&setup.base, "--param")?;
     let dir = a.output.dir("out/bifurcation");
     prepare_out_dir(&dir)?;
     let backend = a.device.open()?;

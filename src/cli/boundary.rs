@@ -124,11 +124,7 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
         if axis.count < 2 {
             bail!("--param {}: a boundary needs at least 2 points", axis.name);
         }
-        for v in axis.values() {
-            let mut p = setup.base;
-            p.set(&axis.name, v)
-                .map_err(|e| anyhow::anyhow!("--param {}: {e}", axis.name))?;
-        }
+        axis.check(&setup.base, "--param")?;
     }
     let dir = a.output.dir("out/boundary");
     prepare_out_dir(&dir)?;

@@ -135,8 +135,9 @@ impl GpuContext {
         Ok(pipeline)
     }
 
-    /// The most instances one chunk may hold under the adapter's limits.
-    pub fn max_chunk(&self, precision: Precision) -> usize {
+    /// The most instances one chunk may hold under the adapter's limits
+    /// (the record buffer, when bound, is the widest).
+    pub fn max_chunk(&self, precision: Precision, record: bool) -> usize {
         let word = match precision {
             Precision::F32 => 4,
             Precision::F64 => 8,
@@ -145,7 +146,12 @@ impl GpuContext {
             .limits
             .max_storage_buffer_binding_size
             .min(self.limits.max_buffer_size);
-        let by_state = binding / (REAL_FIELDS as u64 * word);
+        let widest = if record {
+            REAL_FIELDS.max(RECORD_FIELDS)
+        } else {
+            REAL_FIELDS
+        };
+        let by_state = binding / (widest as u64 * word);
         let by_params = binding / (PARAM_STRIDE as u64 * word);
         let by_groups = self.limits.max_compute_workgroups_per_dimension as u64 * WORKGROUP as u64;
         let n = by_state.min(by_params).min(by_groups).min(1 << 20);
@@ -222,7 +228,7 @@ impl GpuBackend {
         let chunk = self
             .chunk_limit
             .unwrap_or(usize::MAX)
-            .min(self.ctx.max_chunk(self.precision))
+            .min(self.ctx.max_chunk(self.precision, record))
             .max(1);
         let mut out = Vec::with_capacity(job.instances.len());
         for (ci, part) in job.instances.chunks(chunk).enumerate() {

@@ -110,6 +110,7 @@ impl GpuContext {
             return Ok(p.clone());
         }
         let started = Instant::now();
+        let scope = ErrorScopes::push(&self.device);
         let source = layout::shader_source(precision, backlash, record);
         let module = self
             .device
@@ -127,6 +128,7 @@ impl GpuContext {
                 cache: None,
             },
         ));
+        scope.check("compiling the sweep kernel")?;
         *self
             .pipeline_seconds
             .lock()
@@ -156,6 +158,34 @@ impl GpuContext {
         let by_groups = self.limits.max_compute_workgroups_per_dimension as u64 * WORKGROUP as u64;
         let n = by_state.min(by_params).min(by_groups).min(1 << 20);
         ((n / WORKGROUP as u64) * WORKGROUP as u64).max(WORKGROUP as u64) as usize
+    }
+}
+
+/// Validation and out-of-memory error scopes, so that a device error
+/// becomes an error of ours instead of wgpu's default panic.
+struct ErrorScopes {
+    out_of_memory: wgpu::ErrorScopeGuard,
+    validation: wgpu::ErrorScopeGuard,
+}
+
+impl ErrorScopes {
+    fn push(device: &wgpu::Device) -> Self {
+        let validation = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let out_of_memory = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        Self {
+            out_of_memory,
+            validation,
+        }
+    }
+
+    fn check(self, what: &str) -> Result<()> {
+        if let Some(e) = pollster::block_on(self.out_of_memory.pop()) {
+            bail!("{what}: the GPU ran out of memory ({e})");
+        }
+        if let Some(e) = pollster::block_on(self.validation.pop()) {
+            bail!("{what} failed on the GPU: {e}");
+        }
+        Ok(())
     }
 }
 
@@ -309,6 +339,7 @@ impl GpuBackend {
             steps_per_dispatch: STEPS_PER_DISPATCH,
             event_cap: job.event_cap,
         };
+        let scope = ErrorScopes::push(device);
         let config_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("config"),
             contents: bytemuck::bytes_of(&config),
@@ -349,6 +380,8 @@ impl GpuBackend {
                 },
             ],
         });
+
+        scope.check(&format!("allocating the buffers of {n} instances"))?;
 
         let dispatches = total.div_ceil(STEPS_PER_DISPATCH);
         let groups = (n as u32).div_ceil(WORKGROUP);

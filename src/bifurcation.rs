@@ -90,7 +90,7 @@ pub fn compute(
 /// The long-format CSV: one row per duty value, stick interval,
 /// stroboscopic sample and Sigma hit.
 pub fn write_csv(path: &Path, name: &str, points: &[Point]) -> Result<()> {
-    let mut t = Table::new(&[name, "ic", "kind", "a", "b", "c", "regime"])?;
+    let mut t = Table::create(path, &[name, "ic", "kind", "a", "b", "c", "regime"])?;
     for p in points {
         let head = |kind: &str| vec![num(p.value), p.ic.to_string(), kind.to_string()];
         let regime = p.observables.regime.name().to_string();
@@ -118,7 +118,7 @@ pub fn write_csv(path: &Path, name: &str, points: &[Point]) -> Result<()> {
             t.row(row)?;
         }
     }
-    t.save(path)
+    t.save()
 }
 
 /// Colours for up to eight initial conditions.

@@ -66,16 +66,27 @@ pub fn write_bytes(target: &Path, bytes: &[u8]) -> Result<()> {
     })
 }
 
-/// A CSV table built in memory and written atomically.
+/// A CSV table streamed to a temporary file beside its target and renamed
+/// into place by [`Table::save`]; dropped unsaved, it leaves nothing behind.
+/// Memory stays constant however many rows a map has.
 pub struct Table {
-    writer: csv::Writer<Vec<u8>>,
+    writer: Option<csv::Writer<std::io::BufWriter<fs::File>>>,
+    tmp: PathBuf,
+    target: PathBuf,
 }
 
 impl Table {
-    pub fn new(header: &[&str]) -> Result<Self> {
-        let mut writer = csv::Writer::from_writer(Vec::new());
-        writer.write_record(header)?;
-        Ok(Self { writer })
+    pub fn create(target: &Path, header: &[&str]) -> Result<Self> {
+        let tmp = temp_beside(target);
+        let file =
+            fs::File::create(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
+        let mut table = Self {
+            writer: Some(csv::Writer::from_writer(std::io::BufWriter::new(file))),
+            tmp,
+            target: target.to_path_buf(),
+        };
+        table.row(header)?;
+        Ok(table)
     }
 
     pub fn row<I, S>(&mut self, fields: I) -> Result<()>
@@ -83,16 +94,32 @@ impl Table {
         I: IntoIterator<Item = S>,
         S: AsRef<[u8]>,
     {
-        self.writer.write_record(fields)?;
+        if let Some(w) = self.writer.as_mut() {
+            w.write_record(fields)
+                .with_context(|| format!("writing {}", self.target.display()))?;
+        }
         Ok(())
     }
 
-    pub fn save(self, target: &Path) -> Result<()> {
-        let bytes = self
-            .writer
+    /// Flushes the rows and moves the file into place.
+    pub fn save(mut self) -> Result<()> {
+        let writer = self.writer.take().expect("saved once");
+        let file = writer
             .into_inner()
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
-        write_bytes(target, &bytes)
+            .map_err(|e| anyhow::anyhow!("writing {}: {e}", self.target.display()))?
+            .into_inner()
+            .map_err(|e| anyhow::anyhow!("writing {}: {e}", self.target.display()))?;
+        file.sync_all()?;
+        fs::rename(&self.tmp, &self.target)
+            .with_context(|| format!("cannot move {} into place", self.target.display()))
+    }
+}
+
+impl Drop for Table {
+    fn drop(&mut self) {
+        if self.writer.is_some() {
+            let _ = fs::remove_file(&self.tmp);
+        }
     }
 }
 
@@ -120,3 +147,33 @@ impl<C: Serialize> RunInfo<C> {
 }
 
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn entries(dir: &Path) -> Vec<String> {
+        fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect()
+    }
+
+    #[test]
+    fn a_table_appears_whole_or_not_at_all() {
+        let dir = std::env::temp_dir().join(format!("slidemap-table-{}", std::process::id()));
+        prepare_out_dir(&dir).unwrap();
+        let target = dir.join("t.csv");
+        let mut t = Table::create(&target, &["a", "b"]).unwrap();
+        t.row(["1", "2"]).unwrap();
+        assert!(!target.exists(), "visible before save");
+        drop(t);
+        assert!(entries(&dir).is_empty(), "left behind: {:?}", entries(&dir));
+        let mut t = Table::create(&target, &["a", "b"]).unwrap();
+        t.row(["1", "2"]).unwrap();
+        t.save().unwrap();
+        assert_eq!(fs::read_to_string(&target).unwrap(), "a,b\n1,2\n");
+        assert_eq!(entries(&dir), vec!["t.csv".to_string()]);
+        fs::remove_dir_all(&dir).unwrap();
+    }
+}

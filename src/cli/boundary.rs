@@ -166,11 +166,11 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
         let found = brackets(&values, &obs);
         let refiner = refiner_for(setup.base);
         let (boundaries, unconfirmed) = refiner.refine_all(&axis.name, &found)?;
-        let mut table = Table::new(&BOUNDARY_HEADER)?;
+        let mut table = Table::create(&dir.join("boundary.csv"), &BOUNDARY_HEADER)?;
         for b in &boundaries {
             table.row(boundary_row(b))?;
         }
-        table.save(&dir.join("boundary.csv"))?;
+        table.save()?;
         let report = BoundaryReport {
             refiner: &refiner,
             brackets: found.len(),
@@ -268,13 +268,13 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
     let curve: Vec<CurvePoint> = refined.into_iter().flatten().collect();
     let mut header = vec![grid.x.name.as_str(), grid.y.name.as_str()];
     header.extend(BOUNDARY_HEADER);
-    let mut table = Table::new(&header)?;
+    let mut table = Table::create(&dir.join("boundary.csv"), &header)?;
     for c in &curve {
         let mut row = vec![num(c.x), num(c.y)];
         row.extend(boundary_row(&c.boundary));
         table.row(row)?;
     }
-    table.save(&dir.join("boundary.csv"))?;
+    table.save()?;
     let overlay: Vec<(f64, f64)> = curve.iter().map(|c| (c.x, c.y)).collect();
     draw_regime(
         &dir.join("boundary.png"),

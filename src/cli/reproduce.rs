@@ -351,16 +351,19 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
         count(Regime::Stick)
     );
 
-    let mut table = Table::new(&[
-        "param",
-        "value",
-        "kind",
-        "lo",
-        "hi",
-        "regime_lo",
-        "regime_hi",
-        "paper",
-    ])?;
+    let mut table = Table::create(
+        &dir.join("boundaries.csv"),
+        &[
+            "param",
+            "value",
+            "kind",
+            "lo",
+            "hi",
+            "regime_lo",
+            "regime_hi",
+            "paper",
+        ],
+    )?;
     for (b, paper_value) in [(&onset, "-"), (&vanish, "4.532")] {
         if let Some(b) = b {
             table.row([
@@ -375,7 +378,7 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
             ])?;
         }
     }
-    table.save(&dir.join("boundaries.csv"))?;
+    table.save()?;
     write_bytes(&dir.join("index.md"), md.as_bytes())?;
     let seconds = started.elapsed().as_secs_f64();
     RunInfo {

@@ -224,12 +224,12 @@ pub fn run(a: SweepArgs) -> Result<()> {
     let seconds = started.elapsed().as_secs_f64();
     pb.finish_and_clear();
 
-    let mut table = Table::new(&map_header())?;
+    let mut table = Table::create(&dir.join("map.csv"), &map_header())?;
     for (k, o) in obs.iter().enumerate() {
         let (ix, iy, p) = grid.instance(k);
         table.row(map_row(ix, iy, &p, o))?;
     }
-    table.save(&dir.join("map.csv"))?;
+    table.save()?;
     let fixed: Vec<String> = ["fs", "f0", "f1", "omega"]
         .iter()
         .filter(|n| **n != grid.x.name && **n != grid.y.name)

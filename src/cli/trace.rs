@@ -164,7 +164,10 @@ pub fn run(a: TraceArgs) -> Result<()> {
     let seconds = started.elapsed().as_secs_f64();
     let o = record.observables;
 
-    let mut trace = Table::new(&["t", "x1", "x2", "x3", "mode", "K1", "K2"])?;
+    let mut trace = Table::create(
+        &dir.join("trace.csv"),
+        &["t", "x1", "x2", "x3", "mode", "K1", "K2"],
+    )?;
     for s in &record.samples {
         trace.row([
             num(s.t),
@@ -176,8 +179,11 @@ pub fn run(a: TraceArgs) -> Result<()> {
             num(s.k2),
         ])?;
     }
-    trace.save(&dir.join("trace.csv"))?;
-    let mut events = Table::new(&["t", "kind", "from", "to", "x1", "x2", "x3", "K1", "K2"])?;
+    trace.save()?;
+    let mut events = Table::create(
+        &dir.join("events.csv"),
+        &["t", "kind", "from", "to", "x1", "x2", "x3", "K1", "K2"],
+    )?;
     for e in &record.events {
         events.row([
             num(e.t),
@@ -191,7 +197,7 @@ pub fn run(a: TraceArgs) -> Result<()> {
             num(e.k2),
         ])?;
     }
-    events.save(&dir.join("events.csv"))?;
+    events.save()?;
 
     draw_trace(&dir.join("trace.png"), &run, &record, t_end, a.plot_periods)?;
 

@@ -124,7 +124,7 @@ pub fn run(a: ValidateArgs) -> Result<()> {
         })
         .collect();
     header.extend(cols.iter().map(|s| s.as_str()));
-    let mut table = Table::new(&header)?;
+    let mut table = Table::create(&dir.join("validate.csv"), &header)?;
     for (i, p) in job.instances.iter().enumerate() {
         let r = &reference[i];
         let mut row = vec![
@@ -144,7 +144,7 @@ pub fn run(a: ValidateArgs) -> Result<()> {
         }
         table.row(row)?;
     }
-    table.save(&dir.join("validate.csv"))?;
+    table.save()?;
 
     let passed = failures.is_empty();
     let report = ValidateReport {

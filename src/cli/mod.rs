@@ -31,7 +31,7 @@ pub struct Cli {
 pub enum Command {
     /// 1-D sliding bifurcation diagram along one parameter (Figs. 6, 7, 9, 10).
     Bifurcation(bifurcation::BifurcationArgs),
-    /// Where stick appears or vanishes, refined with the reference integrator.
+    /// Where the regime changes (stick appears or vanishes...), refined with the reference.
     Boundary(boundary::BoundaryArgs),
     /// 2-D map over two parameters (default: the paper's fs x f0 map).
     Sweep(sweep::SweepArgs),
@@ -136,7 +136,7 @@ impl HorizonArgs {
 /// Where outputs go, and whether to print JSON.
 #[derive(Debug, Clone, Args)]
 pub struct OutputArgs {
-    /// Output folder.
+    /// Output folder (default: out/<command>).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Print a machine-readable summary on stdout.
@@ -200,6 +200,7 @@ pub struct BackendArgs {
     /// auto: a hardware GPU if present, else the native CPU backend.
     #[arg(long, value_enum, default_value_t = crate::ensemble::BackendChoice::Auto)]
     pub backend: crate::ensemble::BackendChoice,
+    /// Working precision of the ensemble backend.
     #[arg(long, value_enum, default_value_t = crate::ensemble::Precision::F32)]
     pub precision: crate::ensemble::Precision,
 }

@@ -564,6 +564,41 @@ mod tests {
         assert_eq!(sigma_rule(-0.2, -0.2), Mode::Omega1);
     }
 
+    /// At a grazing point (K1 = 0 exactly) the rule cannot read the sign of
+    /// K1; the tangent rule takes it from dK/dt, i.e. from where the flow goes.
+    #[test]
+    fn tangency_is_decided_by_the_k_rate_derivative() {
+        let p = Params::default();
+        let sigma = p.sigma_speed();
+        let mut seen = Vec::new();
+        for (x1, t_sin) in [
+            (0.2, 1.0),
+            (0.2, -1.0),
+            (0.6, 0.5),
+            (-0.6, -1.0),
+            (1.4, -0.8),
+        ] {
+            // Choose x2 so that K1 = 0 on Sigma: k2 g + c3 x2 - (c3 + c4) v + fs = 0.
+            let g = Cubic::g(x1);
+            let x2 = ((p.c3 + p.c4) * sigma - p.fs - p.k2 * g) / p.c3;
+            let x = [x1, x2, sigma];
+            let (k1, _) = k_rates_dyn(&p.coeffs(), Backlash::Cubic, x);
+            assert!(k1.abs() < 1e-12);
+            let dk = k_rate_derivative(&p, Backlash::Cubic, x, t_sin, Mode::Stick);
+            let expected = if dk > 0.0 { Mode::Stick } else { Mode::Omega1 };
+            assert_eq!(
+                sigma_rule_tangent(&p, Backlash::Cubic, x, t_sin, 1e-9),
+                expected,
+                "dK/dt = {dk}"
+            );
+            seen.push(expected);
+        }
+        assert!(
+            seen.contains(&Mode::Stick) && seen.contains(&Mode::Omega1),
+            "{seen:?}"
+        );
+    }
+
     #[test]
     fn deadzone_matches_eq5() {
         for &(x, g) in &[

@@ -303,3 +303,25 @@ fn failures_are_structured_errors() {
         Err(ReferenceError::StepSizeTooSmall { .. })
     ));
 }
+
+/// With steps as long as a whole forcing period, several events (arrival,
+/// stick exit, the next arrival) fall inside one step; each is located and
+/// applied in turn, and the result matches the default step limit.
+#[test]
+fn several_events_inside_one_step_are_all_applied() {
+    let base = paper_run(1.5, 3.0);
+    let mut long = base;
+    long.solver.h_max = base.params.period();
+    let (a, b) = (base.integrate().unwrap(), long.integrate().unwrap());
+    assert_eq!(a.observables.regime, b.observables.regime);
+    assert_eq!(
+        a.observables.stick_per_period,
+        b.observables.stick_per_period
+    );
+    assert!(
+        (a.observables.duty - b.observables.duty).abs() < 1e-6,
+        "{} vs {}",
+        a.observables.duty,
+        b.observables.duty
+    );
+}

@@ -8,7 +8,7 @@
 
 use crate::model::{Backlash, Params};
 use crate::observe::{strobe_close, Horizon, Observables, Regime};
-use crate::reference::{Record, ReferenceError, Run};
+use crate::reference::{Record, ReferenceError, Run, SolverConfig};
 use anyhow::{Context, Result};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -96,9 +96,7 @@ impl Refiner {
     pub fn evaluate(&self, name: &str, value: f64) -> Result<Record> {
         let mut params = self.base;
         params.set(name, value)?;
-        let mut solver = Run::paper_solver(&params);
-        solver.rtol = self.rtol;
-        solver.atol = self.rtol * 1e-2;
+        let solver = SolverConfig::for_params(&params, self.rtol, self.rtol * 1e-2)?;
         let run = Run {
             params,
             backlash: self.backlash,

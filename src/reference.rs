@@ -67,6 +67,13 @@ impl SolverConfig {
             fixed_step: None,
         })
     }
+
+    /// Tolerances for the model with `params`: the step is capped at a
+    /// sixteenth of the forcing period, so that the 8 event samples of a
+    /// step resolve events closer than T/100.
+    pub fn for_params(params: &Params, rtol: f64, atol: f64) -> Result<Self, ReferenceError> {
+        Self::new(rtol, atol, params.period() / 16.0)
+    }
 }
 
 // Dormand–Prince 5(4) tableau.
@@ -553,7 +560,7 @@ impl Run {
     /// The default solver settings for the paper's system: tight enough that
     /// the duty is converged to well below 1e-6.
     pub fn paper_solver(params: &Params) -> SolverConfig {
-        SolverConfig::new(1e-10, 1e-12, params.period() / 16.0).expect("valid defaults")
+        SolverConfig::for_params(params, 1e-10, 1e-12).expect("valid defaults")
     }
 
     pub fn integrate(&self) -> Result<Record, ReferenceError> {

@@ -145,8 +145,7 @@ pub fn run(a: TraceArgs) -> Result<()> {
     if !(a.dt_out.is_finite() && a.dt_out > 0.0) {
         bail!("--dt-out {} must be a finite number > 0", a.dt_out);
     }
-    let mut solver = SolverConfig::new(a.rtol, a.atol, period / 16.0)?;
-    solver.h_max = period / 16.0;
+    let solver = SolverConfig::for_params(&params, a.rtol, a.atol)?;
     let dir = a.output.dir("out/trace");
     prepare_out_dir(&dir)?;
 

@@ -51,7 +51,8 @@ pub fn run(a: ValidateArgs) -> Result<()> {
     let setup = a.ensemble.setup()?;
     let base = setup.base;
     let grid = Grid::parse(&a.x, &a.y, base)?;
-    let solver = SolverConfig::new(a.rtol, a.rtol * 1e-2, base.period() / 16.0)?;
+    // Checks the tolerance before any work.
+    SolverConfig::for_params(&base, a.rtol, a.rtol * 1e-2)?;
     let dir = a.output.dir("out/validate");
     prepare_out_dir(&dir)?;
 
@@ -70,9 +71,8 @@ pub fn run(a: ValidateArgs) -> Result<()> {
     let job = a.ensemble.job(&setup, instances)?;
 
     let started = Instant::now();
-    let reference = reference_observables(&job, |p| SolverConfig {
-        h_max: p.period() / 16.0,
-        ..solver
+    let reference = reference_observables(&job, |p| {
+        SolverConfig::for_params(p, a.rtol, a.rtol * 1e-2).expect("checked above")
     })
     .context("the reference integrator failed")?;
     let ref_seconds = started.elapsed().as_secs_f64();

@@ -359,3 +359,34 @@ fn bifurcation_with_several_initial_states_writes_long_csv() {
     }
     assert_png(&dir.path().join("bifurcation.png"));
 }
+
+/// A grid larger than one backend chunk (2^18 instances) is run in pieces,
+/// not refused, and the pieces line up in the CSV.
+#[test]
+fn a_huge_grid_is_chunked_not_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    slidemap()
+        .args([
+            "sweep",
+            "--x",
+            "fs=0:3:640",
+            "--y",
+            "f0=2:5:420",
+            "--backend",
+            "cpu",
+        ])
+        .args(["--transient", "0", "--window", "0.63", "--out"])
+        .arg(dir.path())
+        .assert()
+        .success();
+    let mut r = csv::Reader::from_path(dir.path().join("map.csv")).unwrap();
+    let mut n = 0usize;
+    for (k, row) in r.records().enumerate() {
+        let row = row.unwrap();
+        assert_eq!(row[0].parse::<usize>().unwrap(), k % 640);
+        assert_eq!(row[1].parse::<usize>().unwrap(), k / 640);
+        n += 1;
+    }
+    assert_eq!(n, 640 * 420);
+    assert!(n > 1 << 18);
+}

@@ -32,6 +32,18 @@ pub struct SweepArgs {
     pub output: OutputArgs,
 }
 
+/// The categorical palette of the period map: none found, 1 to 6, and 7 or more.
+pub const PERIOD_COLOURS: [(&str, RGBColor); 8] = [
+    ("none found", RGBColor(60, 60, 60)),
+    ("period 1", RGBColor(190, 215, 235)),
+    ("period 2", RGBColor(70, 130, 200)),
+    ("period 3", RGBColor(240, 150, 40)),
+    ("period 4", RGBColor(60, 170, 80)),
+    ("period 5", RGBColor(150, 90, 190)),
+    ("period 6", RGBColor(200, 40, 40)),
+    ("period 7-16", RGBColor(240, 220, 60)),
+];
+
 /// The categorical palette of the regime map, in [`Regime::ALL`] order.
 pub const REGIME_COLOURS: [(&str, RGBColor); 4] = [
     ("no contact", RGBColor(190, 190, 190)),
@@ -154,7 +166,7 @@ pub fn draw_maps(
             .filter(|v| v.is_finite())
             .fold(0.0, f64::max)
     };
-    let maps: [MapSpec; 4] = [
+    let maps: [MapSpec; 3] = [
         ("duty", "duty (fraction of time sticking)", |o| o.duty, 1.0),
         (
             "stick_per_period",
@@ -167,12 +179,6 @@ pub fn draw_maps(
             "crossings of Sigma per period",
             |o| o.cross_per_period,
             max_of(|o| o.cross_per_period).max(1.0),
-        ),
-        (
-            "period",
-            "period (0 = none found)",
-            |o| o.period as f64,
-            max_of(|o| o.period as f64).max(1.0),
         ),
     ];
     let mut files = Vec::new();
@@ -194,6 +200,21 @@ pub fn draw_maps(
         )?;
         files.push(file);
     }
+    // Periods are categories: a continuous scale would hide 0 next to 1.
+    let periods: Vec<f64> = obs
+        .iter()
+        .map(|o| (o.period as usize).min(PERIOD_COLOURS.len() - 1) as f64)
+        .collect();
+    heatmap(
+        &dir.join("period.png"),
+        &format!("stroboscopic period — {subtitle}"),
+        &x,
+        &y,
+        &periods,
+        &HeatScale::Categories(&PERIOD_COLOURS),
+        &[],
+    )?;
+    files.push("period.png".into());
     draw_regime(&dir.join("regime.png"), grid, obs, subtitle, &[])?;
     files.push("regime.png".into());
     Ok(files)

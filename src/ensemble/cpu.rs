@@ -3,8 +3,8 @@
 //! mode as the friction-sign number, and takes every step for all lanes with
 //! branch-free arithmetic the compiler vectorises; the rare lanes whose step
 //! ends in an event are then resolved one by one with the scalar scheme.
-//! Blocks run in parallel with rayon; on x86-64 the block loop is compiled
-//! twice and the AVX2 copy is picked at run time.
+//! Blocks run in parallel with rayon; on x86-64 the block loop is also
+//! compiled for AVX2 and for AVX-512, and the best copy is picked at run time.
 
 use super::record::{LaneRecord, LaneSink};
 use super::scheme::{initial_sign, mode_holds, phase_table, rk4, switched_step, NoSink, StepPhase};

@@ -168,24 +168,6 @@ pub struct StepOutcome<R> {
     pub cap_hit: bool,
 }
 
-impl<R: Real> StepOutcome<R> {
-    /// A step without events.
-    #[inline(always)]
-    pub fn plain(y: [R; 3], s: R) -> Self {
-        let stick = s == R::ZERO;
-        Self {
-            x: y,
-            s,
-            stick_fraction: if stick { R::ONE } else { R::ZERO },
-            free: !stick,
-            arrivals: 0,
-            stick_entries: 0,
-            crossings: 0,
-            cap_hit: false,
-        }
-    }
-}
-
 /// Halvings tried to find where a flow that starts on Sigma has left it.
 pub const DEPARTURE_PROBES: u32 = 12;
 
@@ -281,9 +263,16 @@ pub fn switched_step<R: Real, B: BacklashLaw>(
     sink: &mut impl EventSink<R>,
 ) -> StepOutcome<R> {
     let sigma = c.v / c.rl;
-    let mut out = StepOutcome::plain(y, s);
-    out.stick_fraction = R::ZERO;
-    out.free = false;
+    let mut out = StepOutcome {
+        x: y,
+        s,
+        stick_fraction: R::ZERO,
+        free: false,
+        arrivals: 0,
+        stick_entries: 0,
+        crossings: 0,
+        cap_hit: false,
+    };
     let mut x = x;
     let mut s = s;
     let mut y = y;

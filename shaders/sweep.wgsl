@@ -141,13 +141,36 @@ fn mode_holds(c: Coeffs, y: vec3<real>, s: real) -> bool {
 const EV_SIGMA: u32 = 0u;
 const EV_K1: u32 = 1u;
 const EV_K2: u32 = 2u;
+const EV_KINK_HI: u32 = 3u;
+const EV_KINK_LO: u32 = 4u;
+const EV_NONE: u32 = 5u;
 
 fn event_value(c: Coeffs, x: vec3<real>, which: u32) -> real {
     if (which == EV_SIGMA) {
         return slip(c, x.z);
     }
+    if (which == EV_KINK_HI) {
+        return x.x - real(1.0);
+    }
+    if (which == EV_KINK_LO) {
+        return x.x + real(1.0);
+    }
     let k = k_rates(c, x);
     return select(k.y, k.x, which == EV_K1);
+}
+
+// The dead zone's kink a step from x1 = x0 to y0 crosses, or EV_NONE.
+fn kink_crossed(x0: real, y0: real) -> u32 {
+    if (!DEADZONE) {
+        return EV_NONE;
+    }
+    if ((x0 - real(1.0)) * (y0 - real(1.0)) < real(0.0)) {
+        return EV_KINK_HI;
+    }
+    if ((x0 + real(1.0)) * (y0 + real(1.0)) < real(0.0)) {
+        return EV_KINK_LO;
+    }
+    return EV_NONE;
 }
 
 struct Located {
@@ -256,8 +279,9 @@ fn switched_step(c: Coeffs, phase: StepPhase, h: real, x_in: vec3<real>, s_in: r
     loop {
         let rem = real(1.0) - u;
         let holds = mode_holds(c, y, s);
-        if (holds || ev >= event_cap) {
-            out.cap_hit = ev >= event_cap && !holds;
+        let kink = kink_crossed(x.x, y.x);
+        if ((holds && kink == EV_NONE) || ev >= event_cap) {
+            out.cap_hit = ev >= event_cap && !(holds && kink == EV_NONE);
             if (s == real(0.0)) {
                 out.stick_fraction += rem;
             } else {
@@ -266,16 +290,43 @@ fn switched_step(c: Coeffs, phase: StepPhase, h: real, x_in: vec3<real>, s_in: r
             x = y;
             break;
         }
+        // The mode's event is searched up to the end of the sub-step, or up to
+        // a kink of the dead zone that comes first.
+        var y_end = y;
+        var rem_end = rem;
+        if (kink != EV_NONE) {
+            let lk = locate_event(c, phase, h, x, s, u, real(0.0), event_value(c, x, kink), rem,
+                                  event_value(c, y, kink), kink);
+            if (mode_holds(c, lk.z, s)) {
+                // The kink comes first: land on it and go on in the same mode.
+                if (s == real(0.0)) {
+                    out.stick_fraction += lk.theta;
+                } else {
+                    out.free = true;
+                }
+                x = lk.z;
+                x.x = select(real(-1.0), real(1.0), kink == EV_KINK_HI);
+                u += lk.theta;
+                ev += 1u;
+                if (real(1.0) - u <= real(4.0) * EPS) {
+                    break;
+                }
+                y = rk4_partial(c, phase, h, x, s, u, real(1.0) - u);
+                continue;
+            }
+            y_end = lk.z;
+            rem_end = lk.theta;
+        }
         var which = EV_SIGMA;
         if (s == real(0.0)) {
-            which = select(EV_K2, EV_K1, k_rates(c, y).x <= real(0.0));
+            which = select(EV_K2, EV_K1, k_rates(c, y_end).x <= real(0.0));
         }
         var lo = real(0.0);
         var glo = event_value(c, x, which);
-        let g1 = event_value(c, y, which);
+        let g1 = event_value(c, y_end, which);
         if (s != real(0.0) && s * glo >= real(0.0)) {
             // Starts on Sigma and ends back across it: find the departure first.
-            var p = rem * real(0.5);
+            var p = rem_end * real(0.5);
             for (var j = 0u; j < DEPARTURE_PROBES; j = j + 1u) {
                 let gp = slip(c, rk4_partial(c, phase, h, x, s, u, p).z);
                 if (s * gp < real(0.0)) {
@@ -286,7 +337,7 @@ fn switched_step(c: Coeffs, phase: StepPhase, h: real, x_in: vec3<real>, s_in: r
                 p = p * real(0.5);
             }
         }
-        let located = locate_event(c, phase, h, x, s, u, lo, glo, rem, g1, which);
+        let located = locate_event(c, phase, h, x, s, u, lo, glo, rem_end, g1, which);
         let theta = located.theta;
         if (s == real(0.0)) {
             out.stick_fraction += theta;
@@ -394,7 +445,7 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
         let y = rk4(c, x, s, h, forcing_sin(phase, real(0.0)), forcing_sin(phase, real(0.5)),
                     forcing_sin(phase, real(1.0)));
         let in_window = k >= cfg.transient_steps;
-        if (mode_holds(c, y, s)) {
+        if (mode_holds(c, y, s) && kink_crossed(x.x, y.x) == EV_NONE) {
             x = y;
             if (in_window) {
                 if (s == real(0.0)) {

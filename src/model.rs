@@ -243,6 +243,8 @@ const CUBIC_B: f64 = 0.0566;
 /// A backlash law as a type, so that hot loops are monomorphised on it.
 pub trait BacklashLaw: Copy + Send + Sync + 'static {
     const KIND: Backlash;
+    /// Whether g has kinks at |x1| = 1 that integrators must not step over.
+    const KINKS: bool;
     fn g<R: Real>(x1: R) -> R;
 }
 
@@ -255,6 +257,7 @@ pub struct Deadzone;
 
 impl BacklashLaw for Cubic {
     const KIND: Backlash = Backlash::Cubic;
+    const KINKS: bool = false;
     #[inline(always)]
     fn g<R: Real>(x1: R) -> R {
         (R::from_f64(CUBIC_A) * x1 * x1 - R::from_f64(CUBIC_B)) * x1
@@ -263,6 +266,7 @@ impl BacklashLaw for Cubic {
 
 impl BacklashLaw for Deadzone {
     const KIND: Backlash = Backlash::Deadzone;
+    const KINKS: bool = true;
     #[inline(always)]
     fn g<R: Real>(x1: R) -> R {
         (x1 - R::ONE).max(R::ZERO) + (x1 + R::ONE).min(R::ZERO)

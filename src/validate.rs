@@ -59,9 +59,10 @@ impl Tolerance {
                 period_agreement: 0.95,
                 paper_point_duty: 3e-5,
             },
-            // The ensemble does not locate the dead zone's kinks (only the
-            // reference does), so its RK4 steps straddle them. Measured on
-            // the 12 x 12 grid: median 1.4e-6, p95 9.6e-5, paper points 1.9e-4.
+            // Measured with the dead zone (its kinks located as events), on
+            // the 12 x 12 and 40 x 40 grids: median 9.7e-7 / 9.0e-7, p95
+            // 2.9e-5 / 3.2e-5; paper points 1.5e-4, all of it at (fs, f0) =
+            // (2, 3), where f32 rounding moves a stick interval (f64: 2.3e-6).
             (Precision::F32, Backlash::Deadzone) => Self {
                 median_duty: 5e-5,
                 p95_duty: 5e-4,
@@ -69,13 +70,13 @@ impl Tolerance {
                 period_agreement: 0.95,
                 paper_point_duty: 5e-4,
             },
-            // Measured: median 8.3e-7, p95 6.4e-5, paper points 2.1e-5.
+            // Measured: median 1.3e-7, p95 2.3e-6 / 2.5e-6, paper points 2.3e-6.
             (Precision::F64, Backlash::Deadzone) => Self {
                 median_duty: 1e-5,
-                p95_duty: 2e-4,
+                p95_duty: 1e-4,
                 regime_agreement: 0.97,
                 period_agreement: 0.95,
-                paper_point_duty: 1e-4,
+                paper_point_duty: 3e-5,
             },
         }
     }

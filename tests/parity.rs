@@ -366,3 +366,20 @@ fn recorded_stick_phases_match_the_reference() {
         "exit {got:?} vs {last:?}"
     );
 }
+
+/// The dead zone's kinks are located inside steps: in f64 the ensemble then
+/// matches the reference about as closely as with the smooth cubic law
+/// (measured p95 2.3e-6; stepping over the kinks gave 6.4e-5).
+#[test]
+fn deadzone_kinks_are_located_inside_steps() {
+    let mut job = common::job(&scenario(), 200.0, 100.0);
+    job.backlash = Backlash::Deadzone;
+    let reference = reference_observables(&job, Run::paper_solver).unwrap();
+    let obs = CpuBackend {
+        precision: Precision::F64,
+    }
+    .run(&job, &|_| {})
+    .unwrap();
+    let c = compare("cpu-f64", "reference", &obs, &reference, PAPER_POINTS.len());
+    assert!(c.p95_duty < 1e-5 && c.paper_point_duty < 1e-5, "{c:?}");
+}

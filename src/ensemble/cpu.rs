@@ -7,7 +7,9 @@
 //! compiled for AVX2 and for AVX-512, and the best copy is picked at run time.
 
 use super::record::{LaneRecord, LaneSink};
-use super::scheme::{initial_sign, mode_holds, phase_table, rk4, switched_step, NoSink, StepPhase};
+use super::scheme::{
+    initial_sign, kink_free, mode_holds, phase_table, rk4, switched_step, NoSink, StepPhase,
+};
 use super::{Backend, Job, Outcome, Precision, Progress, RawTally};
 use crate::model::{Backlash, BacklashLaw, Coeffs, Cubic, Deadzone};
 use crate::observe::{Flags, PeriodDetector, RUNAWAY};
@@ -303,7 +305,7 @@ fn run_block<R: Real, B: BacklashLaw>(
             y[0][l] = yl[0];
             y[1][l] = yl[1];
             y[2][l] = yl[2];
-            holds[l] = mode_holds::<R, B>(&cl, yl, s[l]);
+            holds[l] = mode_holds::<R, B>(&cl, yl, s[l]) && kink_free::<R, B>(x[0][l], yl[0]);
         }
         let in_window = k >= shared.transient_steps;
         if holds.iter().all(|&b| b) {

@@ -142,6 +142,32 @@ pub enum EventFn {
     K1,
     /// K2, rising to 0 while sticking.
     K2,
+    /// x1 - 1, the dead zone's upper kink (either direction, any mode).
+    KinkHi,
+    /// x1 + 1, the dead zone's lower kink.
+    KinkLo,
+}
+
+/// The kink of the dead zone that a step from x1 = `x0` to `y0` crosses,
+/// if any (never for a smooth backlash law).
+#[inline(always)]
+pub fn kink_crossed<R: Real, B: BacklashLaw>(x0: R, y0: R) -> Option<EventFn> {
+    if !B::KINKS {
+        None
+    } else if (x0 - R::ONE) * (y0 - R::ONE) < R::ZERO {
+        Some(EventFn::KinkHi)
+    } else if (x0 + R::ONE) * (y0 + R::ONE) < R::ZERO {
+        Some(EventFn::KinkLo)
+    } else {
+        None
+    }
+}
+
+/// [`kink_crossed`] as a branch-free test for the lanes of a block.
+#[inline(always)]
+pub fn kink_free<R: Real, B: BacklashLaw>(x0: R, y0: R) -> bool {
+    !B::KINKS
+        || ((x0 - R::ONE) * (y0 - R::ONE) >= R::ZERO && (x0 + R::ONE) * (y0 + R::ONE) >= R::ZERO)
 }
 
 #[inline(always)]
@@ -150,6 +176,8 @@ pub fn event_value<R: Real, B: BacklashLaw>(c: &Coeffs<R>, x: [R; 3], which: Eve
         EventFn::Sigma => model::slip(c, x[2]),
         EventFn::K1 => model::k_rates::<R, B>(c, x).0,
         EventFn::K2 => model::k_rates::<R, B>(c, x).1,
+        EventFn::KinkHi => x[0] - R::ONE,
+        EventFn::KinkLo => x[0] + R::ONE,
     }
 }
 
@@ -280,8 +308,10 @@ pub fn switched_step<R: Real, B: BacklashLaw>(
     let mut ev = 0u32;
     loop {
         let rem = R::ONE - u;
-        if mode_holds::<R, B>(c, y, s) || ev >= event_cap {
-            out.cap_hit = ev >= event_cap && !mode_holds::<R, B>(c, y, s);
+        let holds = mode_holds::<R, B>(c, y, s);
+        let kink = kink_crossed::<R, B>(x[0], y[0]);
+        if (holds && kink.is_none()) || ev >= event_cap {
+            out.cap_hit = ev >= event_cap && !(holds && kink.is_none());
             if s == R::ZERO {
                 out.stick_fraction += rem;
             } else {
@@ -290,21 +320,52 @@ pub fn switched_step<R: Real, B: BacklashLaw>(
             x = y;
             break;
         }
+        // The mode's event is searched up to the end of the sub-step, or up
+        // to a kink of the dead zone that comes first.
+        let (mut y_end, mut rem_end) = (y, rem);
+        if let Some(k) = kink {
+            let gk0 = event_value::<R, B>(c, x, k);
+            let gk1 = event_value::<R, B>(c, y, k);
+            let (theta, z) = locate_event::<R, B>(c, phase, h, x, s, u, R::ZERO, gk0, rem, gk1, k);
+            if mode_holds::<R, B>(c, z, s) {
+                // The kink comes first: land on it and go on in the same mode.
+                if s == R::ZERO {
+                    out.stick_fraction += theta;
+                } else {
+                    out.free = true;
+                }
+                x = z;
+                x[0] = if k == EventFn::KinkHi {
+                    R::ONE
+                } else {
+                    -R::ONE
+                };
+                u += theta;
+                ev += 1;
+                if R::ONE - u <= R::from_f64(4.0) * R::EPSILON {
+                    break;
+                }
+                y = rk4_partial::<R, B>(c, phase, h, x, s, u, R::ONE - u);
+                continue;
+            }
+            y_end = z;
+            rem_end = theta;
+        }
         let which = if s != R::ZERO {
             EventFn::Sigma
-        } else if model::k_rates::<R, B>(c, y).0 <= R::ZERO {
+        } else if model::k_rates::<R, B>(c, y_end).0 <= R::ZERO {
             EventFn::K1
         } else {
             EventFn::K2
         };
         let mut lo = R::ZERO;
         let mut glo = event_value::<R, B>(c, x, which);
-        let g1 = event_value::<R, B>(c, y, which);
+        let g1 = event_value::<R, B>(c, y_end, which);
         if s != R::ZERO && s * glo >= R::ZERO {
             // The sub-step starts on Sigma (just crossed or left it) and ends
             // back across it: the zero at its start is the departure, not the
             // event. Find a point where the flow is on its own side first.
-            let mut p = rem * R::HALF;
+            let mut p = rem_end * R::HALF;
             for _ in 0..DEPARTURE_PROBES {
                 let gp = model::slip(c, rk4_partial::<R, B>(c, phase, h, x, s, u, p)[2]);
                 if s * gp < R::ZERO {
@@ -315,7 +376,7 @@ pub fn switched_step<R: Real, B: BacklashLaw>(
                 p = p * R::HALF;
             }
         }
-        let (theta, z) = locate_event::<R, B>(c, phase, h, x, s, u, lo, glo, rem, g1, which);
+        let (theta, z) = locate_event::<R, B>(c, phase, h, x, s, u, lo, glo, rem_end, g1, which);
         if s == R::ZERO {
             out.stick_fraction += theta;
         } else {

@@ -348,15 +348,6 @@ impl Mode {
             Mode::Stick => "stick",
         }
     }
-
-    /// A small integer code for CSV output (1, 2, 0).
-    pub fn code(self) -> u8 {
-        match self {
-            Mode::Omega1 => 1,
-            Mode::Omega2 => 2,
-            Mode::Stick => 0,
-        }
-    }
 }
 
 /// The relative speed r = Rl x3 - v across the friction contact; Sigma is r = 0.

@@ -83,13 +83,9 @@ impl Regime {
         }
     }
 
-    /// A small integer code (0..=3), as stored by the GPU kernel.
+    /// The index in [`Regime::ALL`] (the regime map's category).
     pub fn code(self) -> u32 {
         self as u32
-    }
-
-    pub fn from_code(code: u32) -> Self {
-        Self::ALL[(code as usize).min(3)]
     }
 }
 

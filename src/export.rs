@@ -144,6 +144,24 @@ impl<C: Serialize> RunInfo<C> {
         let json = serde_json::to_vec_pretty(self)?;
         write_bytes(&dir.join("run.json"), &json)
     }
+
+    /// Saves run.json into `dir`, then prints `summary` as JSON on stdout
+    /// with `--json`, or the human report otherwise.
+    pub fn finish<S: Serialize>(
+        &self,
+        dir: &Path,
+        json: bool,
+        summary: &S,
+        human: impl FnOnce(),
+    ) -> Result<()> {
+        self.save(dir)?;
+        if json {
+            println!("{}", serde_json::to_string_pretty(summary)?);
+        } else {
+            human();
+        }
+        Ok(())
+    }
 }
 
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -235,17 +235,9 @@ pub fn available_backends(ctx: Option<Arc<GpuContext>>) -> Vec<Box<dyn Backend>>
         }),
     ];
     if let Some(ctx) = ctx {
-        v.push(Box::new(GpuBackend {
-            ctx: ctx.clone(),
-            precision: Precision::F32,
-            chunk_limit: None,
-        }));
+        v.push(Box::new(GpuBackend::new(ctx.clone(), Precision::F32)));
         if ctx.supports_f64 {
-            v.push(Box::new(GpuBackend {
-                ctx,
-                precision: Precision::F64,
-                chunk_limit: None,
-            }));
+            v.push(Box::new(GpuBackend::new(ctx, Precision::F64)));
         }
     }
     v

@@ -92,28 +92,14 @@ fn cpu_matches_reference_with_deadzone_backlash() {
 #[test]
 fn wgpu_matches_reference_with_deadzone_backlash() {
     if let Some(ctx) = common::gpu() {
-        against_reference(
-            &GpuBackend {
-                ctx,
-                precision: Precision::F32,
-                chunk_limit: None,
-            },
-            Backlash::Deadzone,
-        );
+        against_reference(&GpuBackend::new(ctx, Precision::F32), Backlash::Deadzone);
     }
 }
 
 #[test]
 fn wgpu_f32_matches_reference() {
     if let Some(ctx) = common::gpu() {
-        against_reference(
-            &GpuBackend {
-                ctx,
-                precision: Precision::F32,
-                chunk_limit: None,
-            },
-            Backlash::Cubic,
-        );
+        against_reference(&GpuBackend::new(ctx, Precision::F32), Backlash::Cubic);
     }
 }
 
@@ -124,14 +110,7 @@ fn wgpu_f64_matches_reference() {
             eprintln!("skipping wgpu f64: {} has no SHADER_F64", ctx.describe());
             return;
         }
-        against_reference(
-            &GpuBackend {
-                ctx,
-                precision: Precision::F64,
-                chunk_limit: None,
-            },
-            Backlash::Cubic,
-        );
+        against_reference(&GpuBackend::new(ctx, Precision::F64), Backlash::Cubic);
     }
 }
 
@@ -143,13 +122,7 @@ fn wgpu_against_cpu(precision: Precision, p95: f64) {
         return;
     }
     let job = common::job(&common::grid(10), 100.0, 50.0);
-    let gpu = GpuBackend {
-        ctx,
-        precision,
-        chunk_limit: None,
-    }
-    .run(&job, &|_| {})
-    .unwrap();
+    let gpu = GpuBackend::new(ctx, precision).run(&job, &|_| {}).unwrap();
     let cpu = CpuBackend { precision }.run(&job, &|_| {}).unwrap();
     let c = compare("wgpu", "cpu", &gpu, &cpu, 0);
     assert!(c.p95_duty <= p95 && c.regime_agreement >= 0.99, "{c:?}");
@@ -173,13 +146,9 @@ fn wgpu_runs_past_the_llvmpipe_loop_cap() {
     let Some(ctx) = common::gpu() else { return };
     let job = common::job(&[(1.5, 3.0)], 700.0, 50.0);
     assert!(job.total_steps() > 65_535);
-    let gpu = GpuBackend {
-        ctx,
-        precision: Precision::F32,
-        chunk_limit: None,
-    }
-    .run(&job, &|_| {})
-    .unwrap();
+    let gpu = GpuBackend::new(ctx, Precision::F32)
+        .run(&job, &|_| {})
+        .unwrap();
     let cpu = CpuBackend {
         precision: Precision::F32,
     }
@@ -200,13 +169,9 @@ fn wgpu_runs_past_the_llvmpipe_loop_cap() {
 fn wgpu_chunking_preserves_order() {
     let Some(ctx) = common::gpu() else { return };
     let job = common::job(&common::grid(12), 20.0, 10.0);
-    let whole = GpuBackend {
-        ctx: ctx.clone(),
-        precision: Precision::F32,
-        chunk_limit: None,
-    }
-    .run(&job, &|_| {})
-    .unwrap();
+    let whole = GpuBackend::new(ctx.clone(), Precision::F32)
+        .run(&job, &|_| {})
+        .unwrap();
     let chunked = GpuBackend {
         ctx,
         precision: Precision::F32,
@@ -261,11 +226,7 @@ fn cpu_never_hits_the_event_cap_near_tangency() {
 #[test]
 fn wgpu_never_hits_the_event_cap_near_tangency() {
     if let Some(ctx) = common::gpu() {
-        no_event_cap_near_tangency(&GpuBackend {
-            ctx,
-            precision: Precision::F32,
-            chunk_limit: None,
-        });
+        no_event_cap_near_tangency(&GpuBackend::new(ctx, Precision::F32));
     }
 }
 
@@ -285,13 +246,9 @@ fn wgpu_records_match_cpu() {
         200.0,
         100.0,
     );
-    let gpu = GpuBackend {
-        ctx,
-        precision,
-        chunk_limit: None,
-    }
-    .run_recorded(&job, &|_| {})
-    .unwrap();
+    let gpu = GpuBackend::new(ctx, precision)
+        .run_recorded(&job, &|_| {})
+        .unwrap();
     let cpu = CpuBackend { precision }
         .run_recorded(&job, &|_| {})
         .unwrap();

@@ -110,10 +110,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
         adapter: ctx.as_ref().map(|c| c.describe()),
         seconds: report.rows.iter().map(|r| r.seconds).sum(),
     }
-    .save(&dir)?;
-    if a.output.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
-    } else {
+    .finish(&dir, a.output.json, &report, || {
         println!(
             "workload: {} instances x {} steps ({} periods of {} steps)",
             job.instances.len(),
@@ -134,6 +131,6 @@ pub fn run(a: BenchArgs) -> Result<()> {
         if let Some(s) = pipeline_seconds {
             println!("pipeline creation (excluded above): {s:.3} s");
         }
-    }
+    })?;
     Ok(())
 }

@@ -100,6 +100,14 @@ pub fn run(a: BifurcationArgs) -> Result<()> {
         &points,
         choice,
     )?;
+    let sticking = points.iter().filter(|p| p.observables.duty > 0.0).count();
+    let summary = serde_json::json!({
+        "instances": points.len(),
+        "sticking": sticking,
+        "backend": backend.label(),
+        "seconds": seconds,
+        "out": dir.display().to_string(),
+    });
     RunInfo {
         command: "bifurcation",
         version: crate::export::VERSION,
@@ -116,18 +124,7 @@ pub fn run(a: BifurcationArgs) -> Result<()> {
         adapter: Some(backend.device()),
         seconds,
     }
-    .save(&dir)?;
-    let sticking = points.iter().filter(|p| p.observables.duty > 0.0).count();
-    if a.output.json {
-        let summary = serde_json::json!({
-            "instances": points.len(),
-            "sticking": sticking,
-            "backend": backend.label(),
-            "seconds": seconds,
-            "out": dir.display().to_string(),
-        });
-        println!("{}", serde_json::to_string_pretty(&summary)?);
-    } else {
+    .finish(&dir, a.output.json, &summary, || {
         println!(
             "{} instances ({} values x {} initial states) on {} in {:.2} s; {} stick; wrote {}",
             points.len(),
@@ -138,6 +135,5 @@ pub fn run(a: BifurcationArgs) -> Result<()> {
             sticking,
             dir.display()
         );
-    }
-    Ok(())
+    })
 }

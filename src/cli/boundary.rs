@@ -186,10 +186,7 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
             adapter: Some(backend.device()),
             seconds,
         }
-        .save(&dir)?;
-        if a.output.json {
-            println!("{}", serde_json::to_string_pretty(&report)?);
-        } else {
+        .finish(&dir, a.output.json, &report, || {
             println!(
                 "{} brackets along {} from {} ensemble points; {} confirmed by the reference ({} not), {:.2} s",
                 found.len(),
@@ -215,7 +212,7 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
                     b.shortest_stick
                 );
             }
-        }
+        })?;
         return Ok(());
     }
 
@@ -284,6 +281,13 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
         &overlay,
     )?;
     let seconds = started.elapsed().as_secs_f64();
+    let summary = serde_json::json!({
+        "brackets": jobs.len(),
+        "confirmed": curve.len(),
+        "unconfirmed": unconfirmed,
+        "seconds": seconds,
+        "out": dir.display().to_string(),
+    });
     RunInfo {
         command: "boundary",
         version: crate::export::VERSION,
@@ -292,17 +296,7 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
         adapter: Some(backend.device()),
         seconds,
     }
-    .save(&dir)?;
-    let summary = serde_json::json!({
-        "brackets": jobs.len(),
-        "confirmed": curve.len(),
-        "unconfirmed": unconfirmed,
-        "seconds": seconds,
-        "out": dir.display().to_string(),
-    });
-    if a.output.json {
-        println!("{}", serde_json::to_string_pretty(&summary)?);
-    } else {
+    .finish(&dir, a.output.json, &summary, || {
         println!(
             "{} brackets on a {}x{} map; {} refined to {tol:e} and confirmed ({} not) in {:.1} s; wrote {}",
             jobs.len(),
@@ -313,6 +307,5 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
             seconds,
             dir.display()
         );
-    }
-    Ok(())
+    })
 }

@@ -293,10 +293,7 @@ pub fn run(a: SweepArgs) -> Result<()> {
         adapter: Some(backend.device()),
         seconds,
     }
-    .save(&dir)?;
-    if a.output.json {
-        println!("{}", serde_json::to_string_pretty(&summary)?);
-    } else {
+    .finish(&dir, a.output.json, &summary, || {
         println!(
             "{} instances on {} in {:.2} s ({:.3e} instance-steps/s); regimes {:?}; {} flagged; wrote {}",
             summary.instances,
@@ -307,6 +304,6 @@ pub fn run(a: SweepArgs) -> Result<()> {
             summary.flagged,
             dir.display()
         );
-    }
+    })?;
     Ok(())
 }

@@ -230,10 +230,7 @@ pub fn run(a: TraceArgs) -> Result<()> {
         adapter: None,
         seconds,
     }
-    .save(&dir)?;
-    if a.output.json {
-        println!("{}", serde_json::to_string_pretty(&summary)?);
-    } else {
+    .finish(&dir, a.output.json, &summary, || {
         println!(
             "regime {}  duty {:.6}  stick/period {:.3}  cross/period {:.3}  period {}",
             o.regime, o.duty, o.stick_per_period, o.cross_per_period, o.period
@@ -246,6 +243,6 @@ pub fn run(a: TraceArgs) -> Result<()> {
             seconds,
             dir.display()
         );
-    }
+    })?;
     Ok(())
 }

@@ -161,10 +161,7 @@ pub fn run(a: ValidateArgs) -> Result<()> {
         adapter,
         seconds: started.elapsed().as_secs_f64(),
     }
-    .save(&dir)?;
-    if a.output.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
-    } else {
+    .finish(&dir, a.output.json, &report, || {
         println!(
             "{} instances ({} grid + {paper} paper points), reference in {:.2} s",
             job.instances.len(),
@@ -195,7 +192,7 @@ pub fn run(a: ValidateArgs) -> Result<()> {
                 c.paper_point_duty
             );
         }
-    }
+    })?;
     if !passed {
         bail!("validation failed: {}", report.failures.join("; "));
     }

@@ -51,18 +51,36 @@ impl Backend for CpuBackend {
     }
 }
 
-/// Which instruction set the block loop runs with.
-pub fn simd_level() -> &'static str {
+/// The instruction sets the block loop has a copy for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Simd {
+    Avx512,
+    Avx2,
+    Baseline,
+}
+
+/// The best copy this CPU can run.
+fn simd() -> Simd {
     #[cfg(target_arch = "x86_64")]
     {
-        if avx512() {
-            return "avx512";
+        use std::is_x86_feature_detected as has;
+        if has!("avx512f") && has!("avx512vl") && has!("avx512dq") && has!("avx512bw") {
+            return Simd::Avx512;
         }
-        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-            return "avx2";
+        if has!("avx2") && has!("fma") {
+            return Simd::Avx2;
         }
     }
-    "baseline"
+    Simd::Baseline
+}
+
+/// Which instruction set the block loop runs with.
+pub fn simd_level() -> &'static str {
+    match simd() {
+        Simd::Avx512 => "avx512",
+        Simd::Avx2 => "avx2",
+        Simd::Baseline => "baseline",
+    }
 }
 
 /// Every instance of a job in precision R.
@@ -150,47 +168,37 @@ fn run_block_dispatch<R: Real, B: BacklashLaw>(
     lanes: &Lanes<R>,
     records: Option<&mut [LaneRecord<R>; LANES]>,
 ) -> BlockResult<R> {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if avx512() {
-            // SAFETY: the CPU has the features the function is compiled for.
-            return unsafe { run_block_avx512::<R, B>(shared, lanes, records) };
-        }
-        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-            // SAFETY: the CPU has the features the function is compiled for.
-            return unsafe { run_block_avx2::<R, B>(shared, lanes, records) };
-        }
+    // SAFETY: each copy runs only where the CPU has the features it is
+    // compiled for.
+    match simd() {
+        #[cfg(target_arch = "x86_64")]
+        Simd::Avx512 => unsafe { run_block_avx512::<R, B>(shared, lanes, records) },
+        #[cfg(target_arch = "x86_64")]
+        Simd::Avx2 => unsafe { run_block_avx2::<R, B>(shared, lanes, records) },
+        _ => run_block::<R, B>(shared, lanes, records),
     }
-    run_block::<R, B>(shared, lanes, records)
 }
 
-#[cfg(target_arch = "x86_64")]
-fn avx512() -> bool {
-    std::is_x86_feature_detected!("avx512f")
-        && std::is_x86_feature_detected!("avx512vl")
-        && std::is_x86_feature_detected!("avx512dq")
-        && std::is_x86_feature_detected!("avx512bw")
+/// A copy of [`run_block`] compiled for more instruction-set features.
+macro_rules! run_block_with {
+    ($name:ident, $features:literal) => {
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = $features)]
+        unsafe fn $name<R: Real, B: BacklashLaw>(
+            shared: &Shared<R>,
+            lanes: &Lanes<R>,
+            records: Option<&mut [LaneRecord<R>; LANES]>,
+        ) -> BlockResult<R> {
+            run_block::<R, B>(shared, lanes, records)
+        }
+    };
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx2,fma")]
-unsafe fn run_block_avx512<R: Real, B: BacklashLaw>(
-    shared: &Shared<R>,
-    lanes: &Lanes<R>,
-    records: Option<&mut [LaneRecord<R>; LANES]>,
-) -> BlockResult<R> {
-    run_block::<R, B>(shared, lanes, records)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn run_block_avx2<R: Real, B: BacklashLaw>(
-    shared: &Shared<R>,
-    lanes: &Lanes<R>,
-    records: Option<&mut [LaneRecord<R>; LANES]>,
-) -> BlockResult<R> {
-    run_block::<R, B>(shared, lanes, records)
-}
+run_block_with!(
+    run_block_avx512,
+    "avx512f,avx512vl,avx512dq,avx512bw,avx2,fma"
+);
+run_block_with!(run_block_avx2, "avx2,fma");
 
 /// The coefficients of a block as structure-of-arrays.
 struct CoeffLanes<R> {

@@ -248,6 +248,15 @@ fn storage(device: &wgpu::Device, label: &str, contents: &[u8], writable: bool) 
 }
 
 impl GpuBackend {
+    /// The backend on `ctx` in `precision`, chunked to the adapter's limits.
+    pub fn new(ctx: Arc<GpuContext>, precision: Precision) -> Self {
+        Self {
+            ctx,
+            precision,
+            chunk_limit: None,
+        }
+    }
+
     fn run_typed<R: Real, B: BacklashLaw>(
         &self,
         job: &Job,

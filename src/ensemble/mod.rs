@@ -220,14 +220,7 @@ pub fn select_backend(
                 );
             }
             let note = format!("wgpu on {}", ctx.describe());
-            Ok((
-                Box::new(gpu::GpuBackend {
-                    ctx,
-                    precision,
-                    chunk_limit: None,
-                }),
-                note,
-            ))
+            Ok((Box::new(gpu::GpuBackend::new(ctx, precision)), note))
         }
         BackendChoice::Auto => {
             let ctx = gpu::GpuContext::new().ok().flatten();
@@ -237,7 +230,7 @@ pub fn select_backend(
                         && (precision == Precision::F32 || ctx.supports_f64) =>
                 {
                     let note = format!("auto: wgpu on {}", ctx.describe());
-                    Ok((Box::new(gpu::GpuBackend { ctx, precision, chunk_limit: None }), note))
+                    Ok((Box::new(gpu::GpuBackend::new(ctx, precision)), note))
                 }
                 Some(ctx) => Ok((
                     cpu(),

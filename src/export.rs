@@ -140,6 +140,23 @@ pub struct RunInfo<C: Serialize> {
 }
 
 impl<C: Serialize> RunInfo<C> {
+    /// The record of a command that ran on an ensemble backend.
+    pub fn on_backend(
+        command: &'static str,
+        config: C,
+        backend: &dyn crate::ensemble::Backend,
+        seconds: f64,
+    ) -> Self {
+        Self {
+            command,
+            version: VERSION,
+            config,
+            backend: backend.label(),
+            adapter: Some(backend.device()),
+            seconds,
+        }
+    }
+
     pub fn save(&self, dir: &Path) -> Result<()> {
         let json = serde_json::to_vec_pretty(self)?;
         write_bytes(&dir.join("run.json"), &json)

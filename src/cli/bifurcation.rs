@@ -108,10 +108,9 @@ pub fn run(a: BifurcationArgs) -> Result<()> {
         "seconds": seconds,
         "out": dir.display().to_string(),
     });
-    RunInfo {
-        command: "bifurcation",
-        version: crate::export::VERSION,
-        config: BifurcationConfig {
+    RunInfo::on_backend(
+        "bifurcation",
+        BifurcationConfig {
             axis: &axis,
             base: setup.base,
             ics: ics.clone(),
@@ -120,10 +119,9 @@ pub fn run(a: BifurcationArgs) -> Result<()> {
             steps_per_period: a.ensemble.scheme.steps_per_period,
             precision: a.device.precision,
         },
-        backend: backend.label(),
-        adapter: Some(backend.device()),
+        backend.as_ref(),
         seconds,
-    }
+    )
     .finish(&dir, a.output.json, &summary, || {
         println!(
             "{} instances ({} values x {} initial states) on {} in {:.2} s; {} stick; wrote {}",

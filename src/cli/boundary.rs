@@ -178,14 +178,7 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
             boundaries: boundaries.iter().collect(),
         };
         let seconds = started.elapsed().as_secs_f64();
-        RunInfo {
-            command: "boundary",
-            version: crate::export::VERSION,
-            config: &report,
-            backend: backend.label(),
-            adapter: Some(backend.device()),
-            seconds,
-        }
+        RunInfo::on_backend("boundary", &report, backend.as_ref(), seconds)
         .finish(&dir, a.output.json, &report, || {
             println!(
                 "{} brackets along {} from {} ensemble points; {} confirmed by the reference ({} not), {:.2} s",
@@ -288,14 +281,7 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
         "seconds": seconds,
         "out": dir.display().to_string(),
     });
-    RunInfo {
-        command: "boundary",
-        version: crate::export::VERSION,
-        config: serde_json::json!({ "grid": &grid, "tol": tol, "rtol": a.rtol, "horizon": setup.horizon }),
-        backend: backend.label(),
-        adapter: Some(backend.device()),
-        seconds,
-    }
+    RunInfo::on_backend("boundary", serde_json::json!({ "grid": &grid, "tol": tol, "rtol": a.rtol, "horizon": setup.horizon }), backend.as_ref(), seconds)
     .finish(&dir, a.output.json, &summary, || {
         println!(
             "{} brackets on a {}x{} map; {} refined to {tol:e} and confirmed ({} not) in {:.1} s; wrote {}",

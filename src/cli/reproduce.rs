@@ -381,14 +381,12 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
     table.save()?;
     write_bytes(&dir.join("index.md"), md.as_bytes())?;
     let seconds = started.elapsed().as_secs_f64();
-    RunInfo {
-        command: "reproduce",
-        version: crate::export::VERSION,
-        config: serde_json::json!({ "quick": a.quick, "diagram_points": n1, "map": nmap }),
-        backend: backend.label(),
-        adapter: Some(backend.device()),
+    RunInfo::on_backend(
+        "reproduce",
+        serde_json::json!({ "quick": a.quick, "diagram_points": n1, "map": nmap }),
+        backend.as_ref(),
         seconds,
-    }
+    )
     .save(&dir)?;
     println!(
         "reproduced the paper's figures in {:.1} s; see {}",

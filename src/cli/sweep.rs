@@ -277,10 +277,7 @@ pub fn run(a: SweepArgs) -> Result<()> {
         flagged: obs.iter().filter(|o| o.flags.any()).count(),
         out: dir.display().to_string(),
     };
-    RunInfo {
-        command: "sweep",
-        version: crate::export::VERSION,
-        config: SweepConfig {
+    RunInfo::on_backend("sweep", SweepConfig {
             grid: &grid,
             backlash: a.ensemble.model.backlash,
             horizon,
@@ -288,11 +285,7 @@ pub fn run(a: SweepArgs) -> Result<()> {
             event_cap: a.ensemble.scheme.event_cap,
             x0,
             precision: a.device.precision,
-        },
-        backend: backend.label(),
-        adapter: Some(backend.device()),
-        seconds,
-    }
+        }, backend.as_ref(), seconds)
     .finish(&dir, a.output.json, &summary, || {
         println!(
             "{} instances on {} in {:.2} s ({:.3e} instance-steps/s); regimes {:?}; {} flagged; wrote {}",

@@ -1,62 +1,20 @@
 // The sweep kernel: one thread per parameter instance runs the fixed-step
 // switched scheme for `cfg.steps_per_dispatch` steps, keeping its state in
-// storage between dispatches. This is the WGSL port of
-// src/ensemble/scheme.rs (the algorithm) and of the lane loop in
-// src/ensemble/cpu.rs (the tallies); keep the three in sync, name for name.
-// The prelude with `real`, DEADZONE and the layout constants is generated
-// by src/ensemble/layout.rs.
-
-// Keep in sync with `Config` in src/ensemble/layout.rs.
-struct Config {
-    n_instances: u32,
-    steps_per_period: u32,
-    total_steps: u32,
-    transient_steps: u32,
-    transient_periods: u32,
-    total_periods: u32,
-    steps_per_dispatch: u32,
-    event_cap: u32,
-}
-
-@group(0) @binding(0) var<uniform> cfg: Config;
-@group(0) @binding(1) var<storage, read> params: array<real>;
-@group(0) @binding(2) var<storage, read_write> state: array<real>;
-@group(0) @binding(3) var<storage, read_write> counters: array<u32>;
-@group(0) @binding(4) var<storage, read> table: array<real>;
-// Only written when RECORD; a one-word placeholder is bound otherwise.
-@group(0) @binding(5) var<storage, read_write> record: array<real>;
+// storage between dispatches. This file is the algorithm only: the WGSL
+// port of src/model.rs (the fields), of src/ensemble/scheme.rs (the scheme,
+// name for name) and of the CPU lane loop with the `Tally` methods of
+// src/observe.rs. Everything with a layout (`Config`, the bindings, the
+// structs `Coeffs`, `Instance`, `Lane` and `Record` with their load and
+// store functions, and every constant) comes from the prelude that
+// src/ensemble/layout.rs generates from the field table.
 
 // ---- the model (src/model.rs) ----
-
-struct Coeffs {
-    alpha: real,
-    k1: real,
-    k2: real,
-    c1: real,
-    c12: real,
-    c3: real,
-    c34: real,
-    mu1: real,
-    mu2: real,
-    rl: real,
-    v: real,
-    f0: real,
-    f1: real,
-    fs: real,
-}
-
-fn load_coeffs(i: u32) -> Coeffs {
-    let b = i * PARAM_STRIDE;
-    return Coeffs(params[b], params[b + 1u], params[b + 2u], params[b + 3u], params[b + 4u],
-                  params[b + 5u], params[b + 6u], params[b + 7u], params[b + 8u], params[b + 9u],
-                  params[b + 10u], params[b + 11u], params[b + 12u], params[b + 13u]);
-}
 
 fn backlash_g(x1: real) -> real {
     if (DEADZONE) {
         return max(x1 - real(1.0), real(0.0)) + min(x1 + real(1.0), real(0.0));
     }
-    return (real(0.1538) * x1 * x1 - real(0.0566)) * x1;
+    return (real(CUBIC_A) * x1 * x1 - real(CUBIC_B)) * x1;
 }
 
 fn slip(c: Coeffs, x3: real) -> real {
@@ -70,8 +28,8 @@ fn load_rate(c: Coeffs, gx: real, x2: real, x3: real) -> real {
 
 // (K1, K2)
 fn k_rates(c: Coeffs, x: vec3<real>) -> vec2<real> {
-    let h = load_rate(c, backlash_g(x.x), x.y, x.z);
-    return vec2<real>(h + c.fs, h - c.fs);
+    let rate = load_rate(c, backlash_g(x.x), x.y, x.z);
+    return vec2<real>(rate + c.fs, rate - c.fs);
 }
 
 fn field(c: Coeffs, x: vec3<real>, s: real, forcing_sin: real) -> vec3<real> {
@@ -137,13 +95,6 @@ fn mode_holds(c: Coeffs, y: vec3<real>, s: real) -> bool {
     let sliding = k.x > real(0.0) && k.y < real(0.0);
     return select(off_sigma, sliding, s == real(0.0));
 }
-
-const EV_SIGMA: u32 = 0u;
-const EV_K1: u32 = 1u;
-const EV_K2: u32 = 2u;
-const EV_KINK_HI: u32 = 3u;
-const EV_KINK_LO: u32 = 4u;
-const EV_NONE: u32 = 5u;
 
 fn event_value(c: Coeffs, x: vec3<real>, which: u32) -> real {
     if (which == EV_SIGMA) {
@@ -222,38 +173,35 @@ fn locate_event(c: Coeffs, phase: StepPhase, h: real, x: vec3<real>, s: real, u:
     return Located(theta, z);
 }
 
-// ---- the 1-D diagram record (src/ensemble/record.rs) ----
+// ---- the 1-D diagram record (LaneSink in src/ensemble/record.rs) ----
 
 // The thread's place, set by the kernel before each switched step.
 var<private> rec_i: u32;
-var<private> rec_n: u32;
 var<private> rec_step_in_period: real;
 var<private> rec_steps_per_period: real;
 var<private> rec_in_window: bool;
-var<private> hit_count: u32;
-var<private> stick_count: u32;
-var<private> open_entry: real;
+var<private> rec: Record;
 
 fn record_arrival(u: real, x: vec3<real>, next: real) {
     if (rec_in_window) {
-        let slot = hit_count % SIGMA_HITS;
-        record[(R_HITS + 2u * slot) * rec_n + rec_i] = x.x;
-        record[(R_HITS + 2u * slot + 1u) * rec_n + rec_i] = x.y;
-        hit_count += 1u;
+        let slot = rec.hit_count % SIGMA_HITS;
+        set_record_hits(rec_i, 2u * slot, x.x);
+        set_record_hits(rec_i, 2u * slot + 1u, x.y);
+        rec.hit_count += 1u;
     }
     if (next == real(0.0)) {
-        open_entry = (rec_step_in_period + u) / rec_steps_per_period;
+        rec.open_entry = (rec_step_in_period + u) / rec_steps_per_period;
     }
 }
 
 fn record_stick_exit(u: real) {
-    if (rec_in_window && open_entry >= real(0.0)) {
-        let slot = stick_count % STICK_INTERVALS;
-        record[(R_STICKS + 2u * slot) * rec_n + rec_i] = open_entry;
-        record[(R_STICKS + 2u * slot + 1u) * rec_n + rec_i] = (rec_step_in_period + u) / rec_steps_per_period;
-        stick_count += 1u;
+    if (rec_in_window && rec.open_entry >= real(0.0)) {
+        let slot = rec.stick_count % STICK_INTERVALS;
+        set_record_sticks(rec_i, 2u * slot, rec.open_entry);
+        set_record_sticks(rec_i, 2u * slot + 1u, (rec_step_in_period + u) / rec_steps_per_period);
+        rec.stick_count += 1u;
     }
-    open_entry = real(-1.0);
+    rec.open_entry = real(-1.0);
 }
 
 struct StepOutcome {
@@ -384,15 +332,59 @@ fn switched_step(c: Coeffs, phase: StepPhase, h: real, x_in: vec3<real>, s_in: r
     return out;
 }
 
-// ---- the stroboscopic period detector (src/observe.rs) ----
+// ---- the tally (Tally in src/observe.rs, StepOutcome::tally) ----
+
+fn tally_whole_step(t: ptr<function, Lane>, stuck: bool) {
+    if (stuck) {
+        (*t).stick_steps += 1u;
+    } else {
+        (*t).ever_free = true;
+    }
+}
+
+fn tally_switched(t: ptr<function, Lane>, out: StepOutcome) {
+    if (out.stick_fraction == real(1.0)) {
+        (*t).stick_steps += 1u;
+    } else {
+        (*t).stick_time += out.stick_fraction;
+    }
+    if (out.free) {
+        (*t).ever_free = true;
+    }
+    (*t).arrivals += out.arrivals;
+    (*t).stick_entries += out.stick_entries;
+    (*t).crossings += out.crossings;
+}
+
+fn tally_extrema(t: ptr<function, Lane>, x: vec3<real>) {
+    (*t).x1_min = min((*t).x1_min, x.x);
+    (*t).x1_max = max((*t).x1_max, x.x);
+    (*t).x3_min = min((*t).x3_min, x.z);
+    (*t).x3_max = max((*t).x3_max, x.z);
+}
+
+// ---- the stroboscopic period detector (PeriodDetector in src/observe.rs) ----
 
 fn strobe_close(a: vec3<real>, b: vec3<real>) -> bool {
     let tol = real(PERIOD_TOL);
     return all(abs(a - b) <= tol * (real(1.0) + abs(b)));
 }
 
-fn ring_index(n: u32, i: u32, slot: u32, d: u32) -> u32 {
-    return (F_RING + 3u * slot + d) * n + i;
+fn strobe_push(i: u32, t: ptr<function, Lane>, x: vec3<real>) {
+    let count = (*t).strobe_count;
+    for (var kk = 1u; kk <= min(PERIOD_MAX, count); kk = kk + 1u) {
+        let slot = (count - kk) % PERIOD_MAX;
+        let prev = vec3<real>(lane_strobe_ring(i, 3u * slot), lane_strobe_ring(i, 3u * slot + 1u),
+                              lane_strobe_ring(i, 3u * slot + 2u));
+        if (!strobe_close(x, prev)) {
+            (*t).strobe_mismatch |= 1u << kk;
+        }
+    }
+    let slot = count % PERIOD_MAX;
+    set_lane_strobe_ring(i, 3u * slot, x.x);
+    set_lane_strobe_ring(i, 3u * slot + 1u, x.y);
+    set_lane_strobe_ring(i, 3u * slot + 2u, x.z);
+    (*t).strobe_count = count + 1u;
 }
 
 // ---- the kernel (the lane loop of src/ensemble/cpu.rs) ----
@@ -400,44 +392,27 @@ fn ring_index(n: u32, i: u32, slot: u32, d: u32) -> u32 {
 @compute @workgroup_size(64)
 fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
     let i = gid.x;
-    let n = cfg.n_instances;
-    if (i >= n) {
+    if (i >= cfg.n_instances) {
         return;
     }
     let c = load_coeffs(i);
-    let h = params[i * PARAM_STRIDE + 14u];
-    let dphi = table[0];
-    let x0 = vec3<real>(table[1], table[2], table[3]);
+    let inst = load_instance(i);
+    let h = inst.h;
+    let dphi = table[TABLE_DPHI];
     let big = real(RUNAWAY);
     let np_sin = TABLE_SIN;
     let np_cos = TABLE_SIN + cfg.steps_per_period;
 
-    var x = vec3<real>(state[F_X1 * n + i], state[F_X2 * n + i], state[F_X3 * n + i]);
-    var s = state[F_S * n + i];
-    var stick_frac = state[F_STICK_FRAC * n + i];
-    var x1_min = state[F_X1_MIN * n + i];
-    var x1_max = state[F_X1_MAX * n + i];
-    var x3_min = state[F_X3_MIN * n + i];
-    var x3_max = state[F_X3_MAX * n + i];
-    var k = counters[C_STEP * n + i];
-    var stick_steps = counters[C_STICK_STEPS * n + i];
-    var ever_free = counters[C_EVER_FREE * n + i];
-    var arrivals = counters[C_ARRIVALS * n + i];
-    var stick_entries = counters[C_STICK_ENTRIES * n + i];
-    var crossings = counters[C_CROSSINGS * n + i];
-    var flags = counters[C_FLAGS * n + i];
-    var strobe_count = counters[C_STROBE_COUNT * n + i];
-    var strobe_mismatch = counters[C_STROBE_MISMATCH * n + i];
-
+    var lane = load_lane(i);
+    var x = lane.x;
+    var s = lane.s;
     if (RECORD) {
         rec_i = i;
-        rec_n = n;
         rec_steps_per_period = real(cfg.steps_per_period);
-        hit_count = counters[C_HIT_COUNT * n + i];
-        stick_count = counters[C_STICK_COUNT * n + i];
-        open_entry = record[R_OPEN_ENTRY * n + i];
+        rec = load_record(i);
     }
 
+    var k = lane.step;
     let k_end = min(k + cfg.steps_per_dispatch, cfg.total_steps);
     for (; k < k_end; k = k + 1u) {
         let kp = k % cfg.steps_per_period;
@@ -448,11 +423,7 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
         if (mode_holds(c, y, s) && kink_crossed(x.x, y.x) == EV_NONE) {
             x = y;
             if (in_window) {
-                if (s == real(0.0)) {
-                    stick_steps += 1u;
-                } else {
-                    ever_free = 1u;
-                }
+                tally_whole_step(&lane, s == real(0.0));
             }
         } else {
             if (RECORD) {
@@ -463,76 +434,35 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
             x = out.x;
             s = out.s;
             if (out.cap_hit) {
-                flags |= FLAG_EVENT_CAP;
+                lane.flags |= FLAG_EVENT_CAP;
             }
             if (in_window) {
-                if (out.stick_fraction == real(1.0)) {
-                    stick_steps += 1u;
-                } else {
-                    stick_frac += out.stick_fraction;
-                }
-                if (out.free) {
-                    ever_free = 1u;
-                }
-                arrivals += out.arrivals;
-                stick_entries += out.stick_entries;
-                crossings += out.crossings;
+                tally_switched(&lane, out);
             }
         }
         if (in_window) {
-            x1_min = min(x1_min, x.x);
-            x1_max = max(x1_max, x.x);
-            x3_min = min(x3_min, x.z);
-            x3_max = max(x3_max, x.z);
+            tally_extrema(&lane, x);
         }
         if (kp + 1u == cfg.steps_per_period) {
             let np = (k + 1u) / cfg.steps_per_period;
             let xl = x;
             if (!(abs(xl.x) < big && abs(xl.y) < big && abs(xl.z) < big)) {
-                // Park a diverged instance on a finite state so it stays cheap.
-                flags |= FLAG_DIVERGED;
-                x = x0;
+                // Park a diverged instance on its own start so it stays cheap.
+                lane.flags |= FLAG_DIVERGED;
+                x = inst.x0;
                 s = real(1.0);
             }
             if (np >= cfg.transient_periods && np < cfg.total_periods) {
-                for (var kk = 1u; kk <= min(PERIOD_MAX, strobe_count); kk = kk + 1u) {
-                    let slot = (strobe_count - kk) % PERIOD_MAX;
-                    let prev = vec3<real>(state[ring_index(n, i, slot, 0u)], state[ring_index(n, i, slot, 1u)],
-                                          state[ring_index(n, i, slot, 2u)]);
-                    if (!strobe_close(xl, prev)) {
-                        strobe_mismatch |= 1u << kk;
-                    }
-                }
-                let slot = strobe_count % PERIOD_MAX;
-                state[ring_index(n, i, slot, 0u)] = xl.x;
-                state[ring_index(n, i, slot, 1u)] = xl.y;
-                state[ring_index(n, i, slot, 2u)] = xl.z;
-                strobe_count += 1u;
+                strobe_push(i, &lane, xl);
             }
         }
     }
 
-    state[F_X1 * n + i] = x.x;
-    state[F_X2 * n + i] = x.y;
-    state[F_X3 * n + i] = x.z;
-    state[F_S * n + i] = s;
-    state[F_STICK_FRAC * n + i] = stick_frac;
-    state[F_X1_MIN * n + i] = x1_min;
-    state[F_X1_MAX * n + i] = x1_max;
-    state[F_X3_MIN * n + i] = x3_min;
-    state[F_X3_MAX * n + i] = x3_max;
-    counters[C_STEP * n + i] = k;
-    counters[C_STICK_STEPS * n + i] = stick_steps;
-    counters[C_EVER_FREE * n + i] = ever_free;
-    counters[C_ARRIVALS * n + i] = arrivals;
-    counters[C_STICK_ENTRIES * n + i] = stick_entries;
-    counters[C_CROSSINGS * n + i] = crossings;
-    counters[C_FLAGS * n + i] = flags;
-    counters[C_STROBE_COUNT * n + i] = strobe_count;
-    counters[C_STROBE_MISMATCH * n + i] = strobe_mismatch;
+    lane.x = x;
+    lane.s = s;
+    lane.step = k;
+    store_lane(i, lane);
     if (RECORD) {
-        counters[C_HIT_COUNT * n + i] = hit_count;
-        counters[C_STICK_COUNT * n + i] = stick_count;
-        record[R_OPEN_ENTRY * n + i] = open_entry;
+        store_record(i, rec);
     }
 }

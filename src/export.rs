@@ -123,6 +123,17 @@ impl Drop for Table {
     }
 }
 
+/// One observable cell as CSV text.
+pub fn cell_text(c: crate::observe::Cell) -> String {
+    use crate::observe::Cell;
+    match c {
+        Cell::Real(v) => num(v),
+        Cell::Count(v) => v.to_string(),
+        Cell::Text(v) => v.to_string(),
+        Cell::Flag(v) => (v as u8).to_string(),
+    }
+}
+
 /// Formats a float for CSV with full round-trip precision.
 pub fn num(v: f64) -> String {
     format!("{v}")

@@ -8,6 +8,7 @@ pub mod boundary;
 pub mod cli;
 pub mod ensemble;
 pub mod export;
+pub mod fields;
 pub mod model;
 pub mod observe;
 pub mod plot;

@@ -2,17 +2,12 @@
 //! eq. 7): its 15 parameters, the fields F1, F2 and the sliding field Fs,
 //! the rates K1 and K2 across Sigma, and the Filippov rules (eqs. 13–20).
 //! Everything here is generic over [`Real`], so the reference integrator and
-//! the ensemble backends share one definition (the WGSL port sits in
-//! `shaders/model.wgsl`).
+//! the ensemble backends share one definition (the WGSL port of the fields
+//! sits in `shaders/sweep.wgsl`).
 
 use crate::real::Real;
 use serde::Serialize;
 use std::fmt;
-
-/// The parameter names, in the paper's vocabulary and in storage order.
-pub const PARAM_NAMES: [&str; 15] = [
-    "alpha", "k1", "k2", "c1", "c2", "c3", "c4", "mu1", "mu2", "rl", "v", "f0", "f1", "omega", "fs",
-];
 
 /// An error in the model's input.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -32,80 +27,63 @@ pub enum ModelError {
     },
 }
 
-/// The 15 parameters of eq. (7), with the paper's defaults (eq. 21, and
-/// fs = 1.5 from eq. 22).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Params {
-    pub alpha: f64,
-    pub k1: f64,
-    pub k2: f64,
-    pub c1: f64,
-    pub c2: f64,
-    pub c3: f64,
-    pub c4: f64,
-    pub mu1: f64,
-    pub mu2: f64,
-    pub rl: f64,
-    pub v: f64,
-    pub f0: f64,
-    pub f1: f64,
-    pub omega: f64,
-    pub fs: f64,
+/// Declares the parameters once: the struct, its defaults, the names in
+/// storage order and the conversions to and from an array.
+macro_rules! parameters {
+    ($( $(#[$m:meta])* $name:ident = $default:expr ),* $(,)?) => {
+        /// The 15 parameters of eq. (7), with the paper's defaults (eq. 21,
+        /// and fs = 1.5 from eq. 22).
+        #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+        pub struct Params {
+            $( $(#[$m])* pub $name: f64, )*
+        }
+
+        impl Default for Params {
+            fn default() -> Self {
+                Self { $( $name: $default, )* }
+            }
+        }
+
+        /// The parameter names, in the paper's vocabulary and in storage order.
+        pub const PARAM_NAMES: [&str; PARAM_COUNT] = [$( stringify!($name), )*];
+
+        impl Params {
+            /// The parameters in [`PARAM_NAMES`] order.
+            pub fn to_array(&self) -> [f64; PARAM_COUNT] {
+                [$( self.$name, )*]
+            }
+
+            /// The inverse of [`Params::to_array`].
+            pub fn from_array(a: [f64; PARAM_COUNT]) -> Self {
+                let [$( $name, )*] = a;
+                Self { $( $name, )* }
+            }
+        }
+    };
 }
 
-impl Default for Params {
-    fn default() -> Self {
-        Self {
-            alpha: 10.0,
-            k1: 10.0,
-            k2: 10.0,
-            c1: 0.2,
-            c2: 0.1,
-            c3: 0.2,
-            c4: 0.2,
-            mu1: 0.1,
-            mu2: 0.0005,
-            rl: 1.0,
-            v: 10.0,
-            f0: 3.0,
-            f1: 1.5,
-            omega: 10.0,
-            fs: 1.5,
-        }
-    }
+/// How many parameters the model has.
+pub const PARAM_COUNT: usize = 15;
+
+parameters! {
+    alpha = 10.0,
+    k1 = 10.0,
+    k2 = 10.0,
+    c1 = 0.2,
+    c2 = 0.1,
+    c3 = 0.2,
+    c4 = 0.2,
+    mu1 = 0.1,
+    mu2 = 0.0005,
+    rl = 1.0,
+    v = 10.0,
+    f0 = 3.0,
+    f1 = 1.5,
+    omega = 10.0,
+    fs = 1.5,
 }
 
 impl Params {
-    /// The parameters in [`PARAM_NAMES`] order.
-    pub fn to_array(&self) -> [f64; 15] {
-        [
-            self.alpha, self.k1, self.k2, self.c1, self.c2, self.c3, self.c4, self.mu1, self.mu2,
-            self.rl, self.v, self.f0, self.f1, self.omega, self.fs,
-        ]
-    }
-
-    /// The inverse of [`Params::to_array`].
-    pub fn from_array(a: [f64; 15]) -> Self {
-        let [alpha, k1, k2, c1, c2, c3, c4, mu1, mu2, rl, v, f0, f1, omega, fs] = a;
-        Self {
-            alpha,
-            k1,
-            k2,
-            c1,
-            c2,
-            c3,
-            c4,
-            mu1,
-            mu2,
-            rl,
-            v,
-            f0,
-            f1,
-            omega,
-            fs,
-        }
-    }
-
     /// The storage index of a parameter name.
     pub fn index_of(name: &str) -> Result<usize, ModelError> {
         PARAM_NAMES
@@ -168,23 +146,7 @@ impl Params {
 
     /// The coefficients in the working precision.
     pub fn coeffs<R: Real>(&self) -> Coeffs<R> {
-        let r = R::from_f64;
-        Coeffs {
-            alpha: r(self.alpha),
-            k1: r(self.k1),
-            k2: r(self.k2),
-            c1: r(self.c1),
-            c12: r(self.c1 + self.c2),
-            c3: r(self.c3),
-            c34: r(self.c3 + self.c4),
-            mu1: r(self.mu1),
-            mu2: r(self.mu2),
-            rl: r(self.rl),
-            v: r(self.v),
-            f0: r(self.f0),
-            f1: r(self.f1),
-            fs: r(self.fs),
-        }
+        Coeffs::new(self)
     }
 }
 
@@ -237,8 +199,9 @@ impl fmt::Display for Backlash {
     }
 }
 
-const CUBIC_A: f64 = 0.1538;
-const CUBIC_B: f64 = 0.0566;
+/// The cubic fit g = CUBIC_A x1^3 - CUBIC_B x1 (the shader gets these by name).
+pub const CUBIC_A: f64 = 0.1538;
+pub const CUBIC_B: f64 = 0.0566;
 
 /// A backlash law as a type, so that hot loops are monomorphised on it.
 pub trait BacklashLaw: Copy + Send + Sync + 'static {
@@ -273,26 +236,27 @@ impl BacklashLaw for Deadzone {
     }
 }
 
-/// The model's coefficients in the working precision, with the sums the
-/// fields use precomputed. Keep in sync with `Coeffs` in `shaders/model.wgsl`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Coeffs<R> {
-    pub alpha: R,
-    pub k1: R,
-    pub k2: R,
-    pub c1: R,
-    /// c1 + c2
-    pub c12: R,
-    pub c3: R,
-    /// c3 + c4
-    pub c34: R,
-    pub mu1: R,
-    pub mu2: R,
-    pub rl: R,
-    pub v: R,
-    pub f0: R,
-    pub f1: R,
-    pub fs: R,
+crate::real_fields! {
+    /// The model's coefficients in the working precision, with the sums the
+    /// fields use precomputed; the shader's `Coeffs` is generated from it.
+    pub struct Coeffs from p: Params, lanes CoeffLanes {
+        alpha = p.alpha,
+        k1 = p.k1,
+        k2 = p.k2,
+        c1 = p.c1,
+        /// c1 + c2
+        c12 = p.c1 + p.c2,
+        c3 = p.c3,
+        /// c3 + c4
+        c34 = p.c3 + p.c4,
+        mu1 = p.mu1,
+        mu2 = p.mu2,
+        rl = p.rl,
+        v = p.v,
+        f0 = p.f0,
+        f1 = p.f1,
+        fs = p.fs,
+    }
 }
 
 /// Which of the three Filippov pieces an instance is in.

@@ -1,5 +1,5 @@
-//! The per-instance observables of DESIGN §3 and the pieces that every
-//! integrator shares to measure them: the transient/window horizon, the
+//! The per-instance observables and the pieces that every integrator shares
+//! to measure them: the transient/window horizon, the one tally, the
 //! stroboscopic period detector and the regime classification.
 
 use crate::real::Real;
@@ -127,8 +127,10 @@ impl Flags {
 /// A state is taken as run away beyond this magnitude.
 pub const RUNAWAY: f64 = 1e6;
 
-/// The observables of one instance over the window.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+/// The observables of one instance over the window. Its table of columns,
+/// [`Observables::COLUMNS`], is the one place that names them for map.csv,
+/// the JSON summaries and run.json.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Observables {
     pub duty: f64,
     pub stick_per_period: f64,
@@ -142,37 +144,158 @@ pub struct Observables {
     pub flags: Flags,
 }
 
-/// The raw per-window tallies every integrator keeps; [`Tally::finish`]
-/// turns them into [`Observables`].
+/// One value of an observable column.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Tally {
-    pub stick_time: f64,
-    pub stick_entries: u32,
-    pub crossings: u32,
-    pub sigma_arrivals: u32,
-    pub ever_free: bool,
-    pub x1_min: f64,
-    pub x1_max: f64,
-    pub x3_min: f64,
-    pub x3_max: f64,
-    pub period: u32,
-    pub flags: Flags,
+pub enum Cell {
+    Real(f64),
+    Count(u32),
+    Text(&'static str),
+    Flag(bool),
 }
 
-impl Tally {
-    pub fn finish(&self, window_time: f64, window_periods: u32) -> Observables {
+/// A named column of [`Observables`].
+pub type Column = (&'static str, fn(&Observables) -> Cell);
+
+impl Observables {
+    /// The observable columns, in output order.
+    pub const COLUMNS: [Column; 11] = [
+        ("duty", |o| Cell::Real(o.duty)),
+        ("stick_per_period", |o| Cell::Real(o.stick_per_period)),
+        ("cross_per_period", |o| Cell::Real(o.cross_per_period)),
+        ("period", |o| Cell::Count(o.period)),
+        ("regime", |o| Cell::Text(o.regime.name())),
+        ("x1_min", |o| Cell::Real(o.x1_min)),
+        ("x1_max", |o| Cell::Real(o.x1_max)),
+        ("x3_min", |o| Cell::Real(o.x3_min)),
+        ("x3_max", |o| Cell::Real(o.x3_max)),
+        ("diverged", |o| Cell::Flag(o.flags.diverged)),
+        ("event_cap", |o| Cell::Flag(o.flags.event_cap)),
+    ];
+
+    /// The column names.
+    pub fn column_names() -> impl Iterator<Item = &'static str> {
+        Self::COLUMNS.iter().map(|c| c.0)
+    }
+
+    /// The values, in column order.
+    pub fn cells(&self) -> impl Iterator<Item = Cell> + '_ {
+        Self::COLUMNS.iter().map(move |c| (c.1)(self))
+    }
+}
+
+impl Serialize for Observables {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let mut m = s.serialize_map(Some(Self::COLUMNS.len()))?;
+        for ((name, _), cell) in Self::COLUMNS.iter().zip(self.cells()) {
+            match cell {
+                Cell::Real(v) => m.serialize_entry(name, &v)?,
+                Cell::Count(v) => m.serialize_entry(name, &v)?,
+                Cell::Text(v) => m.serialize_entry(name, v)?,
+                Cell::Flag(v) => m.serialize_entry(name, &v)?,
+            }
+        }
+        m.end()
+    }
+}
+
+crate::lane_fields! {
+    /// The per-window tallies of every integrator: the ensemble's lanes
+    /// (a block of `L` of them), its GPU threads (through the generated
+    /// `Tally` of the shader) and the reference integrator (one lane) all
+    /// keep these and turn them into [`Observables`] with
+    /// [`Tally::observables`].
+    pub struct Tally {
+        /// Whole steps spent sticking (the ensemble's clock).
+        stick_steps: count = 0,
+        /// Stick time beyond whole steps, in the caller's clock: fractions
+        /// of a step for the ensemble, time for the reference.
+        stick_time: real = R::ZERO,
+        /// Some part of the window was spent off Sigma.
+        ever_free: flag = false,
+        /// Arrivals at Sigma from Omega1 or Omega2.
+        arrivals: count = 0,
+        stick_entries: count = 0,
+        crossings: count = 0,
+        x1_min: real = R::from_f64(RUNAWAY),
+        x1_max: real = R::from_f64(-RUNAWAY),
+        x3_min: real = R::from_f64(RUNAWAY),
+        x3_max: real = R::from_f64(-RUNAWAY),
+        /// [`Flags`] bits.
+        flags: count = 0,
+    }
+}
+
+impl<R: Real, const L: usize> Tally<R, L> {
+    /// Lane `l` spent a whole step in one mode (stuck or not).
+    #[inline(always)]
+    pub fn whole_step(&mut self, l: usize, stuck: bool) {
+        self.stick_steps[l] += stuck as u32;
+        self.ever_free[l] |= !stuck;
+    }
+
+    /// Lane `l` spent `part` of its clock sticking.
+    #[inline(always)]
+    pub fn stuck_for(&mut self, l: usize, part: R) {
+        self.stick_time[l] += part;
+    }
+
+    /// Lane `l` spent some time off Sigma.
+    #[inline(always)]
+    pub fn free(&mut self, l: usize) {
+        self.ever_free[l] = true;
+    }
+
+    /// Lane `l` arrived at Sigma and stuck, crossed, or turned back.
+    #[inline(always)]
+    pub fn arrival(&mut self, l: usize, stuck: bool, crossed: bool) {
+        self.arrivals[l] += 1;
+        self.stick_entries[l] += stuck as u32;
+        self.crossings[l] += (crossed && !stuck) as u32;
+    }
+
+    /// Sets [`Flags`] bits on lane `l`.
+    #[inline(always)]
+    pub fn flag(&mut self, l: usize, bits: u32) {
+        self.flags[l] |= bits;
+    }
+
+    /// Widens lane `l`'s extrema to take in the state `x`.
+    #[inline(always)]
+    pub fn extrema(&mut self, l: usize, x: [R; 3]) {
+        self.x1_min[l] = self.x1_min[l].min(x[0]);
+        self.x1_max[l] = self.x1_max[l].max(x[0]);
+        self.x3_min[l] = self.x3_min[l].min(x[2]);
+        self.x3_max[l] = self.x3_max[l].max(x[2]);
+    }
+
+    /// Lane `l`'s observables over a window of `window` clock units and
+    /// `window_periods` periods, with the detected `period`.
+    pub fn observables(
+        &self,
+        l: usize,
+        window: f64,
+        window_periods: u32,
+        period: u32,
+    ) -> Observables {
         let periods = window_periods.max(1) as f64;
+        let stick_time = self.stick_steps[l] as f64 + self.stick_time[l].to_f64();
+        let flags = Flags::from_bits(self.flags[l]);
         Observables {
-            duty: (self.stick_time / window_time).clamp(0.0, 1.0),
-            stick_per_period: self.stick_entries as f64 / periods,
-            cross_per_period: self.crossings as f64 / periods,
-            period: self.period,
-            regime: Regime::classify(self.ever_free, self.stick_time, self.sigma_arrivals),
-            x1_min: self.x1_min,
-            x1_max: self.x1_max,
-            x3_min: self.x3_min,
-            x3_max: self.x3_max,
-            flags: self.flags,
+            duty: if flags.diverged {
+                f64::NAN
+            } else {
+                (stick_time / window).clamp(0.0, 1.0)
+            },
+            stick_per_period: self.stick_entries[l] as f64 / periods,
+            cross_per_period: self.crossings[l] as f64 / periods,
+            period: if flags.diverged { 0 } else { period },
+            regime: Regime::classify(self.ever_free[l], stick_time, self.arrivals[l]),
+            x1_min: self.x1_min[l].to_f64(),
+            x1_max: self.x1_max[l].to_f64(),
+            x3_min: self.x3_min[l].to_f64(),
+            x3_max: self.x3_max[l].to_f64(),
+            flags,
         }
     }
 }
@@ -180,8 +303,8 @@ impl Tally {
 /// Finds the smallest k in 1..=PERIOD_MAX such that the stroboscopic
 /// samples x(nT) of the window repeat with period k. It keeps a ring of the
 /// last PERIOD_MAX samples and one mismatch bit per k, so memory is fixed.
-/// Keep in sync with `strobe_push` in `shaders/sweep.wgsl`.
-#[derive(Debug, Clone, Copy)]
+/// The shader's port of `push` is the strobe block of its kernel loop.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PeriodDetector<R> {
     ring: [[R; 3]; PERIOD_MAX],
     count: u32,
@@ -224,14 +347,17 @@ impl<R: Real> PeriodDetector<R> {
             .collect()
     }
 
-    /// The sample count and the mismatch mask, as the GPU kernel stores them.
-    pub fn raw(&self) -> (u32, u32) {
-        (self.count, self.mismatch)
-    }
-
     /// The detected period, 0 if none; a period k needs at least 2k samples.
     pub fn period(&self) -> u32 {
         period_from_mismatch(self.mismatch, self.count)
+    }
+}
+
+impl<R: Real> crate::fields::Fields<R> for PeriodDetector<R> {
+    fn visit(&mut self, _: usize, v: &mut impl crate::fields::Visit<R>) {
+        v.count("strobe_count", &mut self.count);
+        v.count("strobe_mismatch", &mut self.mismatch);
+        v.ring("strobe_ring", self.ring.as_flattened_mut());
     }
 }
 

@@ -5,7 +5,7 @@
 //! against.
 
 use crate::model::{self, Backlash, Coeffs, Mode, Params};
-use crate::observe::{Flags, Horizon, Observables, PeriodDetector, Tally, RUNAWAY};
+use crate::observe::{Horizon, Observables, PeriodDetector, Tally, RUNAWAY};
 use nalgebra::Vector3;
 use serde::Serialize;
 
@@ -595,19 +595,7 @@ impl Run {
         let mut samples = Vec::new();
         let mut strobe = Vec::new();
         let mut detector = PeriodDetector::<f64>::default();
-        let mut tally = Tally {
-            stick_time: 0.0,
-            stick_entries: 0,
-            crossings: 0,
-            sigma_arrivals: 0,
-            ever_free: false,
-            x1_min: f64::INFINITY,
-            x1_max: f64::NEG_INFINITY,
-            x3_min: f64::INFINITY,
-            x3_max: f64::NEG_INFINITY,
-            period: 0,
-            flags: Flags::default(),
-        };
+        let mut tally = Tally::<f64>::default();
         let mut solver = Solver::new(self.solver, 0.0, x);
         let mut next_sample = 0usize;
         let mut cascade = (f64::NEG_INFINITY, 0u32);
@@ -667,18 +655,15 @@ impl Run {
                     let (a, b) = (d.t0.max(t_w0), t1.min(t_w1));
                     if b > a {
                         if mode == Mode::Stick {
-                            tally.stick_time += b - a;
+                            tally.stuck_for(0, b - a);
                         } else {
-                            tally.ever_free = true;
+                            tally.free(0);
                         }
                         for j in 0..=EVENT_SAMPLES {
                             let t = d.t0 + (t1 - d.t0) * j as f64 / EVENT_SAMPLES as f64;
                             if (t_w0..=t_w1).contains(&t) {
                                 let s = d.at(t);
-                                tally.x1_min = tally.x1_min.min(s[0]);
-                                tally.x1_max = tally.x1_max.max(s[0]);
-                                tally.x3_min = tally.x3_min.min(s[2]);
-                                tally.x3_max = tally.x3_max.max(s[2]);
+                                tally.extrema(0, [s[0], s[1], s[2]]);
                             }
                         }
                     }
@@ -744,22 +729,12 @@ impl Run {
                 x[2] = sigma;
                 mode = model::sigma_rule_tangent(&p, bl, [x[0], x[1], x[2]], forcing(t), tangency);
                 if in_window {
-                    tally.sigma_arrivals += 1;
+                    tally.arrival(0, mode == Mode::Stick, mode != from);
                 }
                 match mode {
-                    Mode::Stick => {
-                        if in_window {
-                            tally.stick_entries += 1;
-                        }
-                        EventKind::StickEntry
-                    }
+                    Mode::Stick => EventKind::StickEntry,
                     m if m == from => EventKind::Graze,
-                    _ => {
-                        if in_window {
-                            tally.crossings += 1;
-                        }
-                        EventKind::Cross
-                    }
+                    _ => EventKind::Cross,
                 }
             };
             let (k1, k2) = k_at(&x);
@@ -795,8 +770,12 @@ impl Run {
                 }
             }
         }
-        tally.period = detector.period();
-        let observables = tally.finish(t_w1 - t_w0, self.horizon.window_periods);
+        let observables = tally.observables(
+            0,
+            t_w1 - t_w0,
+            self.horizon.window_periods,
+            detector.period(),
+        );
         Ok(Record {
             events,
             samples,

@@ -3,7 +3,7 @@
 
 use super::{BackendArgs, EnsembleArgs, OutputArgs};
 use crate::ensemble::Precision;
-use crate::export::{num, prepare_out_dir, RunInfo, Table};
+use crate::export::{cell_text, num, prepare_out_dir, RunInfo, Table};
 use crate::model::PARAM_NAMES;
 use crate::observe::{Observables, Regime};
 use crate::plot::{heatmap, HeatAxis, HeatScale};
@@ -75,23 +75,11 @@ struct SweepSummary {
     out: String,
 }
 
-/// The map's CSV header: indices, the 15 parameters, the observables.
+/// The map's CSV header: indices, the parameters, the observable columns.
 pub fn map_header() -> Vec<&'static str> {
     let mut h = vec!["ix", "iy"];
     h.extend(PARAM_NAMES);
-    h.extend([
-        "duty",
-        "stick_per_period",
-        "cross_per_period",
-        "period",
-        "regime",
-        "x1_min",
-        "x1_max",
-        "x3_min",
-        "x3_max",
-        "diverged",
-        "event_cap",
-    ]);
+    h.extend(Observables::column_names());
     h
 }
 
@@ -99,19 +87,7 @@ pub fn map_header() -> Vec<&'static str> {
 pub fn map_row(ix: usize, iy: usize, p: &crate::model::Params, o: &Observables) -> Vec<String> {
     let mut r = vec![ix.to_string(), iy.to_string()];
     r.extend(p.to_array().iter().map(|&v| num(v)));
-    r.extend([
-        num(o.duty),
-        num(o.stick_per_period),
-        num(o.cross_per_period),
-        o.period.to_string(),
-        o.regime.name().to_string(),
-        num(o.x1_min),
-        num(o.x1_max),
-        num(o.x3_min),
-        num(o.x3_max),
-        (o.flags.diverged as u8).to_string(),
-        (o.flags.event_cap as u8).to_string(),
-    ]);
+    r.extend(o.cells().map(cell_text));
     r
 }
 

@@ -56,15 +56,8 @@ pub fn parse_state(text: &str) -> Result<[f64; 3]> {
 /// The summary printed with `--json`, and stored in run.json.
 #[derive(Debug, Serialize)]
 struct TraceSummary {
-    duty: f64,
-    stick_per_period: f64,
-    cross_per_period: f64,
-    period: u32,
-    regime: &'static str,
-    x1_min: f64,
-    x1_max: f64,
-    x3_min: f64,
-    x3_max: f64,
+    #[serde(flatten)]
+    observables: crate::observe::Observables,
     events: usize,
     accepted_steps: u64,
     rejected_steps: u64,
@@ -201,15 +194,7 @@ pub fn run(a: TraceArgs) -> Result<()> {
     draw_trace(&dir.join("trace.png"), &run, &record, t_end, a.plot_periods)?;
 
     let summary = TraceSummary {
-        duty: o.duty,
-        stick_per_period: o.stick_per_period,
-        cross_per_period: o.cross_per_period,
-        period: o.period,
-        regime: o.regime.name(),
-        x1_min: o.x1_min,
-        x1_max: o.x1_max,
-        x3_min: o.x3_min,
-        x3_max: o.x3_max,
+        observables: o,
         events: record.events.len(),
         accepted_steps: record.accepted_steps,
         rejected_steps: record.rejected_steps,

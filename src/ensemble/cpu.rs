@@ -4,15 +4,16 @@
 //! branch-free arithmetic the compiler vectorises; the rare lanes whose step
 //! ends in an event are then resolved one by one with the scalar scheme.
 //! Blocks run in parallel with rayon; on x86-64 the block loop is also
-//! compiled for AVX2 and for AVX-512, and the best copy is picked at run time.
+//! compiled for AVX2 and for AVX-512, and the best copy is picked at run
+//! time (or the one `SLIDEMAP_SIMD` names, where the CPU has it).
 
 use super::record::{LaneRecord, LaneSink};
 use super::scheme::{
     initial_sign, kink_free, mode_holds, phase_table, rk4, switched_step, NoSink, StepPhase,
 };
-use super::{Backend, Job, Outcome, Precision, Progress, RawTally};
-use crate::model::{Backlash, BacklashLaw, Coeffs, Cubic, Deadzone};
-use crate::observe::{Flags, PeriodDetector, RUNAWAY};
+use super::{Backend, Job, Outcome, Precision, Progress};
+use crate::model::{Backlash, BacklashLaw, CoeffLanes, Coeffs, Cubic, Deadzone};
+use crate::observe::{Flags, PeriodDetector, Tally, RUNAWAY};
 use crate::real::Real;
 use anyhow::Result;
 use rayon::prelude::*;
@@ -59,28 +60,67 @@ enum Simd {
     Baseline,
 }
 
-/// The best copy this CPU can run.
-fn simd() -> Simd {
-    #[cfg(target_arch = "x86_64")]
-    {
-        use std::is_x86_feature_detected as has;
-        if has!("avx512f") && has!("avx512vl") && has!("avx512dq") && has!("avx512bw") {
-            return Simd::Avx512;
+impl Simd {
+    const ALL: [(Simd, &'static str); 3] = [
+        (Simd::Avx512, "avx512"),
+        (Simd::Avx2, "avx2"),
+        (Simd::Baseline, "baseline"),
+    ];
+
+    fn name(self) -> &'static str {
+        Self::ALL
+            .iter()
+            .find(|(s, _)| *s == self)
+            .map_or("?", |p| p.1)
+    }
+
+    /// Whether this CPU can run the copy.
+    fn available(self) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::is_x86_feature_detected as has;
+            match self {
+                Simd::Avx512 => {
+                    has!("avx512f") && has!("avx512vl") && has!("avx512dq") && has!("avx512bw")
+                }
+                Simd::Avx2 => has!("avx2") && has!("fma"),
+                Simd::Baseline => true,
+            }
         }
-        if has!("avx2") && has!("fma") {
-            return Simd::Avx2;
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            self == Simd::Baseline
         }
     }
-    Simd::Baseline
+}
+
+/// The copy the block loop runs: the one `SLIDEMAP_SIMD` names if this CPU
+/// has it (tests force each copy this way), else the best one it has.
+fn simd() -> Simd {
+    static CHOICE: std::sync::OnceLock<Simd> = std::sync::OnceLock::new();
+    *CHOICE.get_or_init(|| {
+        let asked = std::env::var("SLIDEMAP_SIMD").ok();
+        Simd::ALL
+            .iter()
+            .map(|p| p.0)
+            .find(|s| s.available() && asked.as_deref().is_none_or(|a| a == s.name()))
+            .unwrap_or(Simd::Baseline)
+    })
 }
 
 /// Which instruction set the block loop runs with.
 pub fn simd_level() -> &'static str {
-    match simd() {
-        Simd::Avx512 => "avx512",
-        Simd::Avx2 => "avx2",
-        Simd::Baseline => "baseline",
-    }
+    simd().name()
+}
+
+/// The copies this CPU can run, best first (each can be forced with
+/// `SLIDEMAP_SIMD`).
+pub fn simd_levels() -> Vec<&'static str> {
+    Simd::ALL
+        .iter()
+        .filter(|p| p.0.available())
+        .map(|p| p.1)
+        .collect()
 }
 
 /// Every instance of a job in precision R.
@@ -139,14 +179,14 @@ fn run_law<R: Real, B: BacklashLaw>(job: &Job, record: bool, progress: Progress)
                     LaneRecord::new(initial_sign::<R, B>(&lanes.coeffs[l], lanes.x0[l]) == R::ZERO)
                 })
             });
-            let (tallies, strobes) = run_block_dispatch::<R, B>(&shared, &lanes, records.as_mut());
+            let (tally, strobes) = run_block_dispatch::<R, B>(&shared, &lanes, records.as_mut());
             progress(steps * chunk.len() as u64);
             (0..chunk.len())
                 .map(|l| {
                     let rec = records
                         .as_ref()
                         .map(|r| r[l].finish(strobes[l].recent(), chunk[l].period()));
-                    (tallies[l].observables(job), rec)
+                    (job.observables(&tally, l, strobes[l].period()), rec)
                 })
                 .collect::<Vec<_>>()
         })
@@ -161,7 +201,7 @@ struct Lanes<R> {
 }
 
 /// A block's tallies and stroboscopic detectors.
-type BlockResult<R> = ([RawTally; LANES], [PeriodDetector<R>; LANES]);
+type BlockResult<R> = (Tally<R, LANES>, [PeriodDetector<R>; LANES]);
 
 fn run_block_dispatch<R: Real, B: BacklashLaw>(
     shared: &Shared<R>,
@@ -200,65 +240,6 @@ run_block_with!(
 );
 run_block_with!(run_block_avx2, "avx2,fma");
 
-/// The coefficients of a block as structure-of-arrays.
-struct CoeffLanes<R> {
-    alpha: [R; LANES],
-    k1: [R; LANES],
-    k2: [R; LANES],
-    c1: [R; LANES],
-    c12: [R; LANES],
-    c3: [R; LANES],
-    c34: [R; LANES],
-    mu1: [R; LANES],
-    mu2: [R; LANES],
-    rl: [R; LANES],
-    v: [R; LANES],
-    f0: [R; LANES],
-    f1: [R; LANES],
-    fs: [R; LANES],
-}
-
-impl<R: Real> CoeffLanes<R> {
-    fn new(c: &[Coeffs<R>; LANES]) -> Self {
-        Self {
-            alpha: c.map(|c| c.alpha),
-            k1: c.map(|c| c.k1),
-            k2: c.map(|c| c.k2),
-            c1: c.map(|c| c.c1),
-            c12: c.map(|c| c.c12),
-            c3: c.map(|c| c.c3),
-            c34: c.map(|c| c.c34),
-            mu1: c.map(|c| c.mu1),
-            mu2: c.map(|c| c.mu2),
-            rl: c.map(|c| c.rl),
-            v: c.map(|c| c.v),
-            f0: c.map(|c| c.f0),
-            f1: c.map(|c| c.f1),
-            fs: c.map(|c| c.fs),
-        }
-    }
-
-    #[inline(always)]
-    fn lane(&self, l: usize) -> Coeffs<R> {
-        Coeffs {
-            alpha: self.alpha[l],
-            k1: self.k1[l],
-            k2: self.k2[l],
-            c1: self.c1[l],
-            c12: self.c12[l],
-            c3: self.c3[l],
-            c34: self.c34[l],
-            mu1: self.mu1[l],
-            mu2: self.mu2[l],
-            rl: self.rl[l],
-            v: self.v[l],
-            f0: self.f0[l],
-            f1: self.f1[l],
-            fs: self.fs[l],
-        }
-    }
-}
-
 // Lanes are indexed explicitly: that is the structure-of-arrays layout.
 #[allow(clippy::needless_range_loop)]
 #[inline(always)]
@@ -277,15 +258,8 @@ fn run_block<R: Real, B: BacklashLaw>(
         }
         s[l] = initial_sign::<R, B>(&lanes.coeffs[l], lanes.x0[l]);
     }
-    let mut stick_steps = [0u32; LANES];
-    let mut stick_frac = [R::ZERO; LANES];
-    let mut free = [false; LANES];
     let big = R::from_f64(RUNAWAY);
-    let mut x1_min = [big; LANES];
-    let mut x1_max = [-big; LANES];
-    let mut x3_min = [big; LANES];
-    let mut x3_max = [-big; LANES];
-    let mut tally = [RawTally::default(); LANES];
+    let mut tally = Tally::<R, LANES>::default();
     let mut strobe = [PeriodDetector::<R>::default(); LANES];
     if shared.transient_periods == 0 {
         for (d, x0) in strobe.iter_mut().zip(&lanes.x0) {
@@ -320,9 +294,7 @@ fn run_block<R: Real, B: BacklashLaw>(
             x = y;
             if in_window {
                 for l in 0..LANES {
-                    let stuck = s[l] == R::ZERO;
-                    stick_steps[l] += stuck as u32;
-                    free[l] |= !stuck;
+                    tally.whole_step(l, s[l] == R::ZERO);
                 }
             }
         } else {
@@ -333,9 +305,7 @@ fn run_block<R: Real, B: BacklashLaw>(
                         x[i][l] = yl[i];
                     }
                     if in_window {
-                        let stuck = s[l] == R::ZERO;
-                        stick_steps[l] += stuck as u32;
-                        free[l] |= !stuck;
+                        tally.whole_step(l, s[l] == R::ZERO);
                     }
                     continue;
                 }
@@ -376,27 +346,16 @@ fn run_block<R: Real, B: BacklashLaw>(
                 }
                 s[l] = out.s;
                 if out.cap_hit {
-                    tally[l].flags |= Flags::EVENT_CAP;
+                    tally.flag(l, Flags::EVENT_CAP);
                 }
                 if in_window {
-                    if out.stick_fraction == R::ONE {
-                        stick_steps[l] += 1;
-                    } else {
-                        stick_frac[l] += out.stick_fraction;
-                    }
-                    free[l] |= out.free;
-                    tally[l].arrivals += out.arrivals;
-                    tally[l].stick_entries += out.stick_entries;
-                    tally[l].crossings += out.crossings;
+                    out.tally(&mut tally, l);
                 }
             }
         }
         if in_window {
             for l in 0..LANES {
-                x1_min[l] = x1_min[l].min(x[0][l]);
-                x1_max[l] = x1_max[l].max(x[0][l]);
-                x3_min[l] = x3_min[l].min(x[2][l]);
-                x3_max[l] = x3_max[l].max(x[2][l]);
+                tally.extrema(l, [x[0][l], x[1][l], x[2][l]]);
             }
         }
         if kp + 1 == shared.n as usize {
@@ -406,8 +365,8 @@ fn run_block<R: Real, B: BacklashLaw>(
                 // Comparisons are false for NaN, so this also catches it.
                 let bounded = xl.iter().all(|v| v.abs() < big);
                 if !bounded {
-                    // Park a diverged lane on a finite state so it stays cheap.
-                    tally[l].flags |= Flags::DIVERGED;
+                    // Park a diverged lane on its own start so it stays cheap.
+                    tally.flag(l, Flags::DIVERGED);
                     for i in 0..3 {
                         x[i][l] = lanes.x0[l][i];
                     }
@@ -418,19 +377,6 @@ fn run_block<R: Real, B: BacklashLaw>(
                 }
             }
         }
-    }
-    for l in 0..LANES {
-        let t = &mut tally[l];
-        t.stick_steps = stick_steps[l];
-        t.stick_frac = stick_frac[l].to_f64();
-        t.ever_free = free[l];
-        t.x1_min = x1_min[l].to_f64();
-        t.x1_max = x1_max[l].to_f64();
-        t.x3_min = x3_min[l].to_f64();
-        t.x3_max = x3_max[l].to_f64();
-        let (count, mismatch) = strobe[l].raw();
-        t.strobe_count = count;
-        t.strobe_mismatch = mismatch;
     }
     (tally, strobe)
 }

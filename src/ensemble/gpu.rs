@@ -6,15 +6,12 @@
 //! real GPUs have watchdogs), submits them in a few batches for progress,
 //! and reads the tallies back.
 
-use super::layout::{
-    self, counter_field as cf, real_field as rf, Config, COUNTER_FIELDS, PARAM_STRIDE, REAL_FIELDS,
-    RECORD_FIELDS,
-};
-use super::record::{ring_in_order, LaneRecord};
+use super::layout::{self, Config, Instance, Lane, Layout, BINDINGS, TABLE_DPHI, TABLE_SIN};
+use super::record::LaneRecord;
 use super::scheme::{initial_sign, phase_table};
-use super::{Backend, Job, Outcome, Precision, Progress, RawTally};
+use super::{Backend, Job, Outcome, Precision, Progress};
+use crate::fields::FieldMajor;
 use crate::model::{Backlash, BacklashLaw, Cubic, Deadzone};
-use crate::observe::{PERIOD_MAX, RUNAWAY};
 use crate::real::Real;
 use anyhow::{anyhow, bail, Context, Result};
 use std::collections::HashMap;
@@ -148,15 +145,17 @@ impl GpuContext {
             .limits
             .max_storage_buffer_binding_size
             .min(self.limits.max_buffer_size);
-        let widest = if record {
-            REAL_FIELDS.max(RECORD_FIELDS)
-        } else {
-            REAL_FIELDS
-        };
+        let layout = Layout::new();
+        let widest = BINDINGS
+            .iter()
+            .filter(|(name, _)| record || !name.starts_with("record"))
+            .map(|(name, _)| layout.words_per_instance(name))
+            .max()
+            .unwrap_or(1)
+            .max(1);
         let by_state = binding / (widest as u64 * word);
-        let by_params = binding / (PARAM_STRIDE as u64 * word);
         let by_groups = self.limits.max_compute_workgroups_per_dimension as u64 * WORKGROUP as u64;
-        let n = by_state.min(by_params).min(by_groups).min(1 << 20);
+        let n = by_state.min(by_groups).min(1 << 20);
         ((n / WORKGROUP as u64) * WORKGROUP as u64).max(WORKGROUP as u64) as usize
     }
 }
@@ -292,49 +291,51 @@ impl GpuBackend {
         let device = &self.ctx.device;
         let n = part.len();
         let n_steps = job.steps_per_period as usize;
-        let x0 = job.x0.map(R::from_f64);
-        // The record rings, or a placeholder for the unused binding.
-        let mut rec = vec![R::ZERO; if record { n * RECORD_FIELDS } else { 2 }];
-
-        let mut params = Vec::with_capacity(n * PARAM_STRIDE);
-        let mut st = vec![R::ZERO; n * REAL_FIELDS];
-        let mut counters = vec![0u32; n * COUNTER_FIELDS];
-        let big = R::from_f64(RUNAWAY);
+        let layout = Layout::new();
+        let sized = |name: &str| (layout.words_per_instance(name), 0);
+        let mut params = FieldMajor::<R>::new(n, sized("params"));
+        let mut lanes = FieldMajor::<R>::new(
+            n,
+            (
+                layout.words_per_instance("state"),
+                layout.words_per_instance("counters"),
+            ),
+        );
+        // The record rings, or a placeholder for the unused bindings.
+        let mut records = FieldMajor::<R>::new(
+            if record { n } else { 1 },
+            (
+                layout.words_per_instance("record").max(1),
+                layout.words_per_instance("record_counts").max(1),
+            ),
+        );
         for (i, p) in part.iter().enumerate() {
-            let c = p.coeffs::<R>();
-            params.extend_from_slice(&layout::param_words(
-                &c,
-                R::from_f64(p.period() / n_steps as f64),
-            ));
+            let mut c = p.coeffs::<R>();
             let x0 = job.x0_of(offset + i).map(R::from_f64);
-            st[rf::X1 * n + i] = x0[0];
-            st[rf::X2 * n + i] = x0[1];
-            st[rf::X3 * n + i] = x0[2];
-            st[rf::S * n + i] = initial_sign::<R, B>(&c, x0);
-            if record {
-                let sticking = st[rf::S * n + i] == R::ZERO;
-                rec[layout::record_field::OPEN_ENTRY * n + i] =
-                    LaneRecord::<R>::new(sticking).open_entry;
-            }
-            st[rf::X1_MIN * n + i] = big;
-            st[rf::X1_MAX * n + i] = -big;
-            st[rf::X3_MIN * n + i] = big;
-            st[rf::X3_MAX * n + i] = -big;
+            let mut inst = Instance {
+                h: R::from_f64(p.period() / n_steps as f64),
+                x0,
+            };
+            params.store(i, &mut c, 0, layout.coeffs.start);
+            params.store(i, &mut inst, 0, layout.instance.start);
+            let mut lane = Lane::<R> {
+                x: x0,
+                s: initial_sign::<R, B>(&c, x0),
+                ..Default::default()
+            };
             if job.horizon.transient_periods == 0 {
                 // The start is the window's first stroboscopic sample.
-                for d in 0..3 {
-                    st[(rf::RING + d) * n + i] = x0[d];
-                }
-                counters[cf::STROBE_COUNT * n + i] = 1;
+                lane.strobe.push(x0);
+            }
+            lanes.store(i, &mut lane, 0, layout.lane.start);
+            if record {
+                let mut r = LaneRecord::<R>::new(lane.s == R::ZERO);
+                records.store(i, &mut r, 0, layout.record.start);
             }
         }
         let (sin_k, cos_k) = phase_table(job.steps_per_period);
-        let mut table = vec![
-            R::from_f64(std::f64::consts::TAU / n_steps as f64),
-            x0[0],
-            x0[1],
-            x0[2],
-        ];
+        let mut table = vec![R::ZERO; TABLE_SIN];
+        table[TABLE_DPHI] = R::from_f64(std::f64::consts::TAU / n_steps as f64);
         table.extend(sin_k.iter().chain(cos_k.iter()).map(|&v| R::from_f64(v)));
 
         let total = job.total_steps() as u32;
@@ -354,41 +355,38 @@ impl GpuBackend {
             contents: bytemuck::bytes_of(&config),
             usage: wgpu::BufferUsages::UNIFORM,
         });
-        let params_buf = storage(device, "params", bytemuck::cast_slice(&params), false);
-        let state_buf = storage(device, "state", bytemuck::cast_slice(&st), true);
-        let counter_buf = storage(device, "counters", bytemuck::cast_slice(&counters), true);
-        let table_buf = storage(device, "table", bytemuck::cast_slice(&table), false);
-        let record_buf = storage(device, "record", bytemuck::cast_slice(&rec), true);
+        let buffers: Vec<wgpu::Buffer> = BINDINGS
+            .iter()
+            .map(|&(name, space)| {
+                let writable = matches!(space, layout::Space::Storage { writable: true, .. });
+                let bytes: &[u8] = match name {
+                    "cfg" => return config_buf.clone(),
+                    "params" => bytemuck::cast_slice(&params.reals),
+                    "state" => bytemuck::cast_slice(&lanes.reals),
+                    "counters" => bytemuck::cast_slice(&lanes.words),
+                    "table" => bytemuck::cast_slice(&table),
+                    "record" => bytemuck::cast_slice(&records.reals),
+                    "record_counts" => bytemuck::cast_slice(&records.words),
+                    other => unreachable!("binding {other} has no buffer"),
+                };
+                storage(device, name, bytes, writable)
+            })
+            .collect();
+        let entries: Vec<wgpu::BindGroupEntry> = buffers
+            .iter()
+            .enumerate()
+            .map(|(k, b)| wgpu::BindGroupEntry {
+                binding: k as u32,
+                resource: b.as_entire_binding(),
+            })
+            .collect();
         let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("sweep"),
             layout: &pipeline.get_bind_group_layout(0),
-            entries: &[
-                wgpu::BindGroupEntry {
-                    binding: 0,
-                    resource: config_buf.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 1,
-                    resource: params_buf.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 2,
-                    resource: state_buf.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 3,
-                    resource: counter_buf.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 4,
-                    resource: table_buf.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 5,
-                    resource: record_buf.as_entire_binding(),
-                },
-            ],
+            entries: &entries,
         });
+        let buffer =
+            |name: &str| &buffers[BINDINGS.iter().position(|b| b.0 == name).expect("bound")];
 
         scope.check(&format!("allocating the buffers of {n} instances"))?;
 
@@ -414,63 +412,30 @@ impl GpuBackend {
             progress((steps_after - steps_before) * n as u64);
         }
 
-        let st: Vec<R> = self.read_back(&state_buf)?;
-        let counters: Vec<u32> = self.read_back(&counter_buf)?;
-        if let Some(i) = (0..n).find(|&i| counters[cf::STEP * n + i] != total) {
-            bail!(
-                "instance {i} stopped at step {} of {total}: the device did not run every dispatch",
-                counters[cf::STEP * n + i]
-            );
+        lanes.reals = self.read_back(buffer("state"))?;
+        lanes.words = self.read_back(buffer("counters"))?;
+        if record {
+            records.reals = self.read_back(buffer("record"))?;
+            records.words = self.read_back(buffer("record_counts"))?;
         }
-        let rec: Vec<R> = if record {
-            self.read_back(&record_buf)?
-        } else {
-            Vec::new()
-        };
-        Ok((0..n)
-            .map(|i| {
-                let r = |f: usize| st[f * n + i].to_f64();
-                let u = |f: usize| counters[f * n + i];
-                let tally = RawTally {
-                    stick_steps: u(cf::STICK_STEPS),
-                    stick_frac: r(rf::STICK_FRAC),
-                    ever_free: u(cf::EVER_FREE) != 0,
-                    arrivals: u(cf::ARRIVALS),
-                    stick_entries: u(cf::STICK_ENTRIES),
-                    crossings: u(cf::CROSSINGS),
-                    x1_min: r(rf::X1_MIN),
-                    x1_max: r(rf::X1_MAX),
-                    x3_min: r(rf::X3_MIN),
-                    x3_max: r(rf::X3_MAX),
-                    strobe_count: u(cf::STROBE_COUNT),
-                    strobe_mismatch: u(cf::STROBE_MISMATCH),
-                    flags: u(cf::FLAGS),
-                };
-                let record = record.then(|| {
-                    use layout::record_field as qf;
-                    let q = |f: usize| rec[f * n + i];
-                    let ring: Vec<[R; 3]> = (0..PERIOD_MAX)
-                        .map(|j| std::array::from_fn(|d| st[(rf::RING + 3 * j + d) * n + i]))
-                        .collect();
-                    let lane = LaneRecord {
-                        hits: std::array::from_fn(|j| {
-                            [q(qf::HITS + 2 * j), q(qf::HITS + 2 * j + 1)]
-                        }),
-                        hit_count: u(cf::HIT_COUNT),
-                        sticks: std::array::from_fn(|j| {
-                            [q(qf::STICKS + 2 * j), q(qf::STICKS + 2 * j + 1)]
-                        }),
-                        stick_count: u(cf::STICK_COUNT),
-                        open_entry: q(qf::OPEN_ENTRY),
-                    };
-                    let strobe = ring_in_order(&ring, tally.strobe_count)
-                        .map(|x| x.map(|v| v.to_f64()))
-                        .collect();
-                    lane.finish(strobe, part[i].period())
-                });
-                (tally.observables(job), record)
-            })
-            .collect())
+        let mut out = Vec::with_capacity(n);
+        for (i, p) in part.iter().enumerate() {
+            let mut lane = Lane::<R>::default();
+            lanes.load(i, &mut lane, 0, layout.lane.start);
+            if lane.step != total {
+                bail!(
+                    "instance {i} stopped at step {} of {total}: the device did not run every dispatch",
+                    lane.step
+                );
+            }
+            let rec = record.then(|| {
+                let mut r = LaneRecord::<R>::new(false);
+                records.load(i, &mut r, 0, layout.record.start);
+                r.finish(lane.strobe.recent(), p.period())
+            });
+            out.push((job.observables(&lane.tally, 0, lane.strobe.period()), rec));
+        }
+        Ok(out)
     }
 
     fn wait(&self) -> Result<()> {

@@ -1,171 +1,547 @@
-//! The data shared between the host and `shaders/sweep.wgsl`: the uniform
-//! `Config` block, the storage layouts (field-major arrays, so neighbouring
-//! threads read neighbouring words) and the WGSL prelude that carries these
-//! constants into the shader, so they are defined once, here.
+//! Everything the host and `shaders/sweep.wgsl` share, generated from one
+//! place: the uniform [`Config`], the bindings, the per-instance records of
+//! the field table ([`Coeffs`], [`Instance`], [`Lane`], [`LaneRecord`]) as
+//! WGSL structs with load and store functions over field-major storage, and
+//! the constants. The shader file holds only the algorithm; this module
+//! writes the prelude it is compiled with.
 
+use super::record::{LaneRecord, SIGMA_HITS, STICK_INTERVALS};
+use super::scheme::{EventFn, DEPARTURE_PROBES, LOCATE_ITERATIONS};
 use super::Precision;
-use crate::model::{Backlash, Coeffs};
-use crate::observe::{Flags, PERIOD_MAX, PERIOD_TOL, RUNAWAY};
+use crate::fields::{self, Field, Fields, Kind, Visit};
+use crate::model::{Backlash, Coeffs, Params, CUBIC_A, CUBIC_B};
+use crate::observe::{Flags, PeriodDetector, Tally, PERIOD_MAX, PERIOD_TOL, RUNAWAY};
 use crate::real::Real;
+use std::fmt::Write as _;
 
-/// The uniform block of one chunk. Keep in sync with `Config` in `shaders/sweep.wgsl`.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, bytemuck::Pod, bytemuck::Zeroable)]
-pub struct Config {
-    pub n_instances: u32,
-    pub steps_per_period: u32,
-    pub total_steps: u32,
-    pub transient_steps: u32,
-    pub transient_periods: u32,
-    pub total_periods: u32,
-    pub steps_per_dispatch: u32,
-    pub event_cap: u32,
+/// Declares the uniform block: u32 fields only, so its WGSL struct has the
+/// same offsets as the `repr(C)` one (the naga layout test checks it).
+macro_rules! uniform {
+    ($(#[$m:meta])* pub struct $name:ident { $( $(#[$fm:meta])* $field:ident ),* $(,)? }) => {
+        $(#[$m])*
+        #[repr(C)]
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, bytemuck::Pod, bytemuck::Zeroable)]
+        pub struct $name {
+            $( $(#[$fm])* pub $field: u32, )*
+        }
+
+        impl $name {
+            /// Each field's name and byte offset.
+            pub const FIELDS: &'static [(&'static str, usize)] =
+                &[$( (stringify!($field), std::mem::offset_of!($name, $field)), )*];
+        }
+    };
 }
 
-const _: () = assert!(std::mem::size_of::<Config>() == 32);
-
-/// Words per instance in the parameter buffer: the 14 coefficients, h, padding.
-pub const PARAM_STRIDE: usize = 16;
-
-/// Fields of the real-valued state buffer, each an array over instances.
-pub mod real_field {
-    pub const X1: usize = 0;
-    pub const X2: usize = 1;
-    pub const X3: usize = 2;
-    pub const S: usize = 3;
-    pub const STICK_FRAC: usize = 4;
-    pub const X1_MIN: usize = 5;
-    pub const X1_MAX: usize = 6;
-    pub const X3_MIN: usize = 7;
-    pub const X3_MAX: usize = 8;
-    /// The stroboscopic ring: slot j, component d at RING + 3 j + d.
-    pub const RING: usize = 9;
-}
-/// Number of real fields per instance.
-pub const REAL_FIELDS: usize = real_field::RING + 3 * PERIOD_MAX;
-
-/// Fields of the u32 counter buffer, each an array over instances.
-pub mod counter_field {
-    pub const STEP: usize = 0;
-    pub const STICK_STEPS: usize = 1;
-    pub const EVER_FREE: usize = 2;
-    pub const ARRIVALS: usize = 3;
-    pub const STICK_ENTRIES: usize = 4;
-    pub const CROSSINGS: usize = 5;
-    pub const FLAGS: usize = 6;
-    pub const STROBE_COUNT: usize = 7;
-    pub const STROBE_MISMATCH: usize = 8;
-    pub const HIT_COUNT: usize = 9;
-    pub const STICK_COUNT: usize = 10;
-}
-/// Number of counter fields per instance.
-pub const COUNTER_FIELDS: usize = 11;
-
-/// Fields of the record buffer (bound only for 1-D diagrams), each an
-/// array over instances: the Sigma-hit ring (x1, x2), the stick-interval
-/// ring (entry, exit phase) and the open entry phase.
-pub mod record_field {
-    use crate::ensemble::record::{SIGMA_HITS, STICK_INTERVALS};
-    pub const HITS: usize = 0;
-    pub const STICKS: usize = 2 * SIGMA_HITS;
-    pub const OPEN_ENTRY: usize = STICKS + 2 * STICK_INTERVALS;
-}
-/// Number of record fields per instance.
-pub const RECORD_FIELDS: usize = record_field::OPEN_ENTRY + 1;
-
-/// The table buffer: dphi, x0 (3 words), then sin and cos of 2 pi k / N.
-pub const TABLE_SIN: usize = 4;
-
-/// One instance's parameter words, in the order `load_coeffs` reads them.
-pub fn param_words<R: Real>(c: &Coeffs<R>, h: R) -> [R; PARAM_STRIDE] {
-    [
-        c.alpha,
-        c.k1,
-        c.k2,
-        c.c1,
-        c.c12,
-        c.c3,
-        c.c34,
-        c.mu1,
-        c.mu2,
-        c.rl,
-        c.v,
-        c.f0,
-        c.f1,
-        c.fs,
-        h,
-        R::ZERO,
-    ]
+uniform! {
+    /// The uniform block of one chunk.
+    pub struct Config {
+        n_instances,
+        steps_per_period,
+        total_steps,
+        transient_steps,
+        transient_periods,
+        total_periods,
+        steps_per_dispatch,
+        event_cap,
+    }
 }
 
-/// The shader's source for one precision and backlash law: a generated
-/// prelude with the constants above, then `shaders/sweep.wgsl`.
-pub fn shader_source(precision: Precision, backlash: Backlash, record: bool) -> String {
+/// What an instance needs besides its coefficients: the step h = T / N and
+/// its initial state (a diverged instance restarts from it).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Instance<R> {
+    pub h: R,
+    pub x0: [R; 3],
+}
+
+impl<R: Real> Fields<R> for Instance<R> {
+    fn visit(&mut self, _: usize, v: &mut impl Visit<R>) {
+        v.real("h", &mut self.h);
+        v.vec3("x0", &mut self.x0);
+    }
+}
+
+/// The state a GPU thread keeps between dispatches.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Lane<R: Real> {
+    pub x: [R; 3],
+    /// The mode as a friction sign.
+    pub s: R,
+    /// Steps taken so far.
+    pub step: u32,
+    pub tally: Tally<R>,
+    pub strobe: PeriodDetector<R>,
+}
+
+impl<R: Real> Fields<R> for Lane<R> {
+    fn visit(&mut self, l: usize, v: &mut impl Visit<R>) {
+        v.vec3("x", &mut self.x);
+        v.real("s", &mut self.s);
+        v.count("step", &mut self.step);
+        self.tally.visit(l, v);
+        self.strobe.visit(l, v);
+    }
+}
+
+/// One record kind in storage: its WGSL struct, the buffers of its reals
+/// and u32 words, and its fields with their indices there.
+#[derive(Debug, Clone)]
+pub struct Block {
+    /// The WGSL struct.
+    pub name: &'static str,
+    /// The stem of its functions and constants (`load_lane`, `LANE_X`).
+    pub stem: &'static str,
+    pub reals: &'static str,
+    pub words: &'static str,
+    pub writable: bool,
+    pub fields: Vec<Field>,
+    /// First real and u32 word in the buffers.
+    pub start: (usize, usize),
+}
+
+impl Block {
+    fn new<T: Fields<f32>>(
+        name: &'static str,
+        stem: &'static str,
+        (reals, words): (&'static str, &'static str),
+        writable: bool,
+        value: T,
+        start: (usize, usize),
+    ) -> Self {
+        Self {
+            name,
+            stem,
+            reals,
+            words,
+            writable,
+            fields: fields::table(value, start.0, start.1),
+            start,
+        }
+    }
+
+    /// Where the block ends in its buffers: (reals, u32 words).
+    pub fn end(&self) -> (usize, usize) {
+        let (r, w) = fields::words(&self.fields);
+        (self.start.0 + r, self.start.1 + w)
+    }
+
+    /// The field named `name`.
+    pub fn field(&self, name: &str) -> Option<&Field> {
+        self.fields.iter().find(|f| f.name == name)
+    }
+}
+
+/// The storage layout of every record kind.
+#[derive(Debug, Clone)]
+pub struct Layout {
+    /// The model coefficients, then [`Instance`], in `params`.
+    pub coeffs: Block,
+    pub instance: Block,
+    /// [`Lane`] in `state` and `counters`.
+    pub lane: Block,
+    /// [`LaneRecord`] in `record` and `record_counts`.
+    pub record: Block,
+}
+
+impl Layout {
+    pub fn new() -> Self {
+        let coeffs = Block::new(
+            "Coeffs",
+            "coeffs",
+            ("params", "params"),
+            false,
+            Coeffs::<f32>::new(&Params::default()),
+            (0, 0),
+        );
+        let instance = Block::new(
+            "Instance",
+            "instance",
+            ("params", "params"),
+            false,
+            Instance::<f32>::default(),
+            coeffs.end(),
+        );
+        let lane = Block::new(
+            "Lane",
+            "lane",
+            ("state", "counters"),
+            true,
+            Lane::<f32>::default(),
+            (0, 0),
+        );
+        let record = Block::new(
+            "Record",
+            "record",
+            ("record", "record_counts"),
+            true,
+            LaneRecord::<f32>::new(false),
+            (0, 0),
+        );
+        Self {
+            coeffs,
+            instance,
+            lane,
+            record,
+        }
+    }
+
+    pub fn blocks(&self) -> [&Block; 4] {
+        [&self.coeffs, &self.instance, &self.lane, &self.record]
+    }
+
+    /// Words per instance in each storage buffer, by binding name.
+    pub fn words_per_instance(&self, buffer: &str) -> usize {
+        self.blocks()
+            .iter()
+            .map(|b| {
+                let (r, w) = fields::words(&b.fields);
+                (b.reals == buffer) as usize * r + (b.words == buffer) as usize * w
+            })
+            .sum()
+    }
+}
+
+impl Default for Layout {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// The element type of a storage binding.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Elem {
+    Real,
+    U32,
+}
+
+/// How a binding is declared.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Space {
+    Uniform,
+    Storage { elem: Elem, writable: bool },
+}
+
+/// The bindings of group 0, in binding order. The shader's declarations are
+/// generated from this table and the host binds its buffers through it.
+pub const BINDINGS: [(&str, Space); 7] = [
+    ("cfg", Space::Uniform),
+    (
+        "params",
+        Space::Storage {
+            elem: Elem::Real,
+            writable: false,
+        },
+    ),
+    (
+        "state",
+        Space::Storage {
+            elem: Elem::Real,
+            writable: true,
+        },
+    ),
+    (
+        "counters",
+        Space::Storage {
+            elem: Elem::U32,
+            writable: true,
+        },
+    ),
+    (
+        "table",
+        Space::Storage {
+            elem: Elem::Real,
+            writable: false,
+        },
+    ),
+    (
+        "record",
+        Space::Storage {
+            elem: Elem::Real,
+            writable: true,
+        },
+    ),
+    (
+        "record_counts",
+        Space::Storage {
+            elem: Elem::U32,
+            writable: true,
+        },
+    ),
+];
+
+/// The phase table: dphi, then sin and cos of 2 pi k / N.
+pub const TABLE_DPHI: usize = 0;
+pub const TABLE_SIN: usize = 1;
+
+/// The constants of the prelude, as (name, WGSL type or "" for an abstract
+/// number, value).
+pub fn constants(
+    precision: Precision,
+    backlash: Backlash,
+    record: bool,
+) -> Vec<(String, &'static str, String)> {
+    let eps = match precision {
+        Precision::F32 => f32::EPSILON as f64,
+        Precision::F64 => f64::EPSILON,
+    };
+    let u = |v: usize| format!("{v}u");
+    let mut c: Vec<(String, &'static str, String)> = vec![
+        (
+            "DEADZONE".into(),
+            "bool",
+            (backlash == Backlash::Deadzone).to_string(),
+        ),
+        ("RECORD".into(), "bool", record.to_string()),
+        ("SIGMA_HITS".into(), "u32", u(SIGMA_HITS)),
+        ("STICK_INTERVALS".into(), "u32", u(STICK_INTERVALS)),
+        ("TABLE_DPHI".into(), "u32", u(TABLE_DPHI)),
+        ("TABLE_SIN".into(), "u32", u(TABLE_SIN)),
+        ("PERIOD_MAX".into(), "u32", u(PERIOD_MAX)),
+        ("PERIOD_TOL".into(), "", format!("{PERIOD_TOL:e}")),
+        ("RUNAWAY".into(), "", format!("{RUNAWAY:e}")),
+        ("CUBIC_A".into(), "", format!("{CUBIC_A:e}")),
+        ("CUBIC_B".into(), "", format!("{CUBIC_B:e}")),
+        (
+            "FLAG_DIVERGED".into(),
+            "u32",
+            format!("{}u", Flags::DIVERGED),
+        ),
+        (
+            "FLAG_EVENT_CAP".into(),
+            "u32",
+            format!("{}u", Flags::EVENT_CAP),
+        ),
+        (
+            "LOCATE_ITERATIONS".into(),
+            "u32",
+            format!("{LOCATE_ITERATIONS}u"),
+        ),
+        (
+            "DEPARTURE_PROBES".into(),
+            "u32",
+            format!("{DEPARTURE_PROBES}u"),
+        ),
+        ("EPS".into(), "real", format!("{eps:e}")),
+    ];
+    for (code, (_, name)) in EventFn::ALL.iter().enumerate() {
+        c.push((format!("EV_{name}"), "u32", u(code)));
+    }
+    c.push(("EV_NONE".into(), "u32", u(EventFn::ALL.len())));
+    c
+}
+
+fn wgsl_type(kind: Kind) -> &'static str {
+    match kind {
+        Kind::Real => "real",
+        Kind::Count => "u32",
+        Kind::Flag => "bool",
+        Kind::Vec3 => "vec3<real>",
+        Kind::Ring(_) => unreachable!("rings stay in storage"),
+    }
+}
+
+/// The constant that holds a field's first word, e.g. `LANE_X1_MIN`.
+pub fn index_constant(block: &Block, field: &Field) -> String {
+    format!("{}_{}", block.stem, field.name).to_uppercase()
+}
+
+/// Writes a block's struct, index constants, load/store functions and ring
+/// accessors.
+fn write_block(out: &mut String, b: &Block) {
+    let scalars: Vec<&Field> = b
+        .fields
+        .iter()
+        .filter(|f| !matches!(f.kind, Kind::Ring(_)))
+        .collect();
+    for f in &b.fields {
+        let _ = writeln!(out, "const {}: u32 = {}u;", index_constant(b, f), f.index);
+    }
+    let _ = writeln!(out, "struct {} {{", b.name);
+    for f in &scalars {
+        let _ = writeln!(out, "    {}: {},", f.name, wgsl_type(f.kind));
+    }
+    let _ = writeln!(out, "}}");
+    let at = |buffer: &str, f: &Field, d: usize| {
+        format!(
+            "{buffer}[({} + {d}u) * cfg.n_instances + i]",
+            index_constant(b, f)
+        )
+    };
+    let buffer = |f: &Field| if f.kind.is_real() { b.reals } else { b.words };
+    let _ = writeln!(
+        out,
+        "fn load_{}(i: u32) -> {} {{\n    var v: {};",
+        b.stem, b.name, b.name
+    );
+    for f in &scalars {
+        let src = buffer(f);
+        let value = match f.kind {
+            Kind::Vec3 => format!(
+                "vec3<real>({}, {}, {})",
+                at(src, f, 0),
+                at(src, f, 1),
+                at(src, f, 2)
+            ),
+            Kind::Flag => format!("{} != 0u", at(src, f, 0)),
+            _ => at(src, f, 0),
+        };
+        let _ = writeln!(out, "    v.{} = {value};", f.name);
+    }
+    let _ = writeln!(out, "    return v;\n}}");
+    if b.writable {
+        let _ = writeln!(out, "fn store_{}(i: u32, v: {}) {{", b.stem, b.name);
+        for f in &scalars {
+            let dst = buffer(f);
+            match f.kind {
+                Kind::Vec3 => {
+                    for (d, c) in ["x", "y", "z"].iter().enumerate() {
+                        let _ = writeln!(out, "    {} = v.{}.{c};", at(dst, f, d), f.name);
+                    }
+                }
+                Kind::Flag => {
+                    let _ = writeln!(out, "    {} = select(0u, 1u, v.{});", at(dst, f, 0), f.name);
+                }
+                _ => {
+                    let _ = writeln!(out, "    {} = v.{};", at(dst, f, 0), f.name);
+                }
+            }
+        }
+        let _ = writeln!(out, "}}");
+    }
+    for f in b.fields.iter().filter(|f| matches!(f.kind, Kind::Ring(_))) {
+        let k = index_constant(b, f);
+        let _ = writeln!(
+            out,
+            "fn {}_{}(i: u32, k: u32) -> real {{\n    return {}[({k} + k) * cfg.n_instances + i];\n}}",
+            b.stem, f.name, b.reals
+        );
+        if b.writable {
+            let _ = writeln!(
+                out,
+                "fn set_{}_{}(i: u32, k: u32, value: real) {{\n    {}[({k} + k) * cfg.n_instances + i] = value;\n}}",
+                b.stem, f.name, b.reals
+            );
+        }
+    }
+}
+
+/// The generated prelude for one precision, backlash law and record choice.
+pub fn prelude(precision: Precision, backlash: Backlash, record: bool) -> String {
     let real = match precision {
         Precision::F32 => f32::WGSL,
         Precision::F64 => f64::WGSL,
     };
-    use counter_field as cf;
-    use real_field as rf;
+    let mut out = format!(
+        "// Generated by src/ensemble/layout.rs from the field table.\nalias real = {real};\n"
+    );
+    for (name, ty, value) in constants(precision, backlash, record) {
+        let ty = if ty.is_empty() {
+            String::new()
+        } else {
+            format!(": {ty}")
+        };
+        let _ = writeln!(out, "const {name}{ty} = {value};");
+    }
+    let _ = writeln!(out, "struct Config {{");
+    for (name, _) in Config::FIELDS {
+        let _ = writeln!(out, "    {name}: u32,");
+    }
+    let _ = writeln!(out, "}}");
+    for (k, (name, space)) in BINDINGS.iter().enumerate() {
+        let decl = match space {
+            Space::Uniform => "var<uniform>".to_string(),
+            Space::Storage { writable, .. } => format!(
+                "var<storage, {}>",
+                if *writable { "read_write" } else { "read" }
+            ),
+        };
+        let ty = match space {
+            Space::Uniform => "Config",
+            Space::Storage {
+                elem: Elem::Real, ..
+            } => "array<real>",
+            Space::Storage {
+                elem: Elem::U32, ..
+            } => "array<u32>",
+        };
+        let _ = writeln!(out, "@group(0) @binding({k}) {decl} {name}: {ty};");
+    }
+    for b in Layout::new().blocks() {
+        write_block(&mut out, b);
+    }
+    out
+}
+
+/// The shader's source: the generated prelude, then `shaders/sweep.wgsl`.
+pub fn shader_source(precision: Precision, backlash: Backlash, record: bool) -> String {
     format!(
-        "// Generated by src/ensemble/layout.rs.\n\
-         alias real = {real};\n\
-         const DEADZONE: bool = {deadzone};\n\
-         const RECORD: bool = {record};\n\
-         const SIGMA_HITS: u32 = {}u;\nconst STICK_INTERVALS: u32 = {}u;\n\
-         const R_HITS: u32 = {}u;\nconst R_STICKS: u32 = {}u;\nconst R_OPEN_ENTRY: u32 = {}u;\n\
-         const C_HIT_COUNT: u32 = {}u;\nconst C_STICK_COUNT: u32 = {}u;\n\
-         const PARAM_STRIDE: u32 = {PARAM_STRIDE}u;\n\
-         const F_X1: u32 = {}u;\nconst F_X2: u32 = {}u;\nconst F_X3: u32 = {}u;\nconst F_S: u32 = {}u;\n\
-         const F_STICK_FRAC: u32 = {}u;\nconst F_X1_MIN: u32 = {}u;\nconst F_X1_MAX: u32 = {}u;\n\
-         const F_X3_MIN: u32 = {}u;\nconst F_X3_MAX: u32 = {}u;\nconst F_RING: u32 = {}u;\n\
-         const C_STEP: u32 = {}u;\nconst C_STICK_STEPS: u32 = {}u;\nconst C_EVER_FREE: u32 = {}u;\n\
-         const C_ARRIVALS: u32 = {}u;\nconst C_STICK_ENTRIES: u32 = {}u;\nconst C_CROSSINGS: u32 = {}u;\n\
-         const C_FLAGS: u32 = {}u;\nconst C_STROBE_COUNT: u32 = {}u;\nconst C_STROBE_MISMATCH: u32 = {}u;\n\
-         const TABLE_SIN: u32 = {TABLE_SIN}u;\n\
-         const PERIOD_MAX: u32 = {PERIOD_MAX}u;\n\
-         const PERIOD_TOL = {PERIOD_TOL:e};\n\
-         const RUNAWAY = {RUNAWAY:e};\n\
-         const FLAG_DIVERGED: u32 = {}u;\nconst FLAG_EVENT_CAP: u32 = {}u;\n\
-         const LOCATE_ITERATIONS: u32 = {}u;\n\
-         const DEPARTURE_PROBES: u32 = {}u;\n\
-         const EPS: real = {eps:e};\n\n{}",
-        crate::ensemble::record::SIGMA_HITS,
-        crate::ensemble::record::STICK_INTERVALS,
-        record_field::HITS,
-        record_field::STICKS,
-        record_field::OPEN_ENTRY,
-        cf::HIT_COUNT,
-        cf::STICK_COUNT,
-        rf::X1,
-        rf::X2,
-        rf::X3,
-        rf::S,
-        rf::STICK_FRAC,
-        rf::X1_MIN,
-        rf::X1_MAX,
-        rf::X3_MIN,
-        rf::X3_MAX,
-        rf::RING,
-        cf::STEP,
-        cf::STICK_STEPS,
-        cf::EVER_FREE,
-        cf::ARRIVALS,
-        cf::STICK_ENTRIES,
-        cf::CROSSINGS,
-        cf::FLAGS,
-        cf::STROBE_COUNT,
-        cf::STROBE_MISMATCH,
-        Flags::DIVERGED,
-        Flags::EVENT_CAP,
-        super::scheme::LOCATE_ITERATIONS,
-        super::scheme::DEPARTURE_PROBES,
-        include_str!("../../shaders/sweep.wgsl"),
-        deadzone = backlash == Backlash::Deadzone,
-        record = record,
-        eps = match precision {
-            Precision::F32 => f32::EPSILON as f64,
-            Precision::F64 => f64::EPSILON,
-        },
+        "{}\n{}",
+        prelude(precision, backlash, record),
+        include_str!("../../shaders/sweep.wgsl")
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fields::FieldMajor;
+
+    #[test]
+    fn blocks_do_not_overlap_in_their_buffers() {
+        let layout = Layout::new();
+        for buffer in ["params", "state", "counters", "record", "record_counts"] {
+            let mut taken = vec![false; layout.words_per_instance(buffer)];
+            for b in layout.blocks() {
+                for f in &b.fields {
+                    let here = if f.kind.is_real() { b.reals } else { b.words };
+                    if here != buffer {
+                        continue;
+                    }
+                    for (w, t) in taken
+                        .iter_mut()
+                        .enumerate()
+                        .skip(f.index)
+                        .take(f.kind.words())
+                    {
+                        assert!(!*t, "{buffer} word {w} taken twice ({})", f.name);
+                        *t = true;
+                    }
+                }
+            }
+            assert!(taken.iter().all(|&t| t), "{buffer} has a gap");
+        }
+    }
+
+    #[test]
+    fn a_lane_survives_field_major_storage() {
+        let layout = Layout::new();
+        let mut lane = Lane::<f64> {
+            x: [1.0, 2.0, 3.0],
+            s: -1.0,
+            step: 7,
+            ..Default::default()
+        };
+        lane.tally.x1_min[0] = -4.5;
+        lane.tally.ever_free[0] = true;
+        lane.tally.crossings[0] = 11;
+        for k in 0..60 {
+            lane.strobe.push([k as f64, 0.5 * k as f64, 9.0]);
+        }
+        let n = 5;
+        let mut store = FieldMajor::<f64>::new(
+            n,
+            (
+                layout.words_per_instance("state"),
+                layout.words_per_instance("counters"),
+            ),
+        );
+        store.store(3, &mut lane.clone(), 0, layout.lane.start);
+        let mut back = Lane::<f64>::default();
+        store.load(3, &mut back, 0, layout.lane.start);
+        assert_eq!(back, lane);
+        // Field-major: the x1_min word of instance 3 is at index * n + 3.
+        let f = layout.lane.field("x1_min").unwrap();
+        assert_eq!(store.reals[f.index * n + 3], -4.5);
+    }
 }

@@ -1,7 +1,7 @@
 //! The ensemble engine: one fixed-step switched integration per parameter
 //! instance, on the native CPU backend (SIMD lanes + rayon) or on wgpu
 //! (one WGSL thread per instance). Both run the algorithm in [`scheme`] and
-//! report the same raw tallies, turned into [`Observables`] here.
+//! keep the same [`Tally`], turned into [`Observables`] by [`Job::observables`].
 
 pub mod cpu;
 pub mod gpu;
@@ -10,7 +10,8 @@ pub mod record;
 pub mod scheme;
 
 use crate::model::{Backlash, Params};
-use crate::observe::{period_from_mismatch, Flags, Horizon, Observables, Tally};
+use crate::observe::{Horizon, Observables, Tally};
+use crate::real::Real;
 use anyhow::{bail, Result};
 use record::InstanceRecord;
 use serde::Serialize;
@@ -95,55 +96,25 @@ impl Job {
         self.horizon.window_periods as u64 * self.steps_per_period as u64
     }
 
+    /// Lane `l`'s observables from its tally and detected period (the
+    /// window is measured in steps).
+    pub fn observables<R: Real, const L: usize>(
+        &self,
+        tally: &Tally<R, L>,
+        l: usize,
+        period: u32,
+    ) -> Observables {
+        tally.observables(
+            l,
+            self.window_steps() as f64,
+            self.horizon.window_periods,
+            period,
+        )
+    }
+
     /// Instance-steps of the whole job (the unit of throughput).
     pub fn instance_steps(&self) -> u64 {
         self.total_steps() * self.instances.len() as u64
-    }
-}
-
-/// The raw per-instance tallies both backends produce (keep in sync with the
-/// output fields of `shaders/sweep.wgsl`).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct RawTally {
-    pub stick_steps: u32,
-    pub stick_frac: f64,
-    pub ever_free: bool,
-    pub arrivals: u32,
-    pub stick_entries: u32,
-    pub crossings: u32,
-    pub x1_min: f64,
-    pub x1_max: f64,
-    pub x3_min: f64,
-    pub x3_max: f64,
-    pub strobe_count: u32,
-    pub strobe_mismatch: u32,
-    pub flags: u32,
-}
-
-impl RawTally {
-    pub fn observables(&self, job: &Job) -> Observables {
-        let window_steps = job.window_steps() as f64;
-        let stick_steps = self.stick_steps as f64 + self.stick_frac;
-        let flags = Flags::from_bits(self.flags);
-        let tally = Tally {
-            stick_time: stick_steps,
-            stick_entries: self.stick_entries,
-            crossings: self.crossings,
-            sigma_arrivals: self.arrivals,
-            ever_free: self.ever_free,
-            x1_min: self.x1_min,
-            x1_max: self.x1_max,
-            x3_min: self.x3_min,
-            x3_max: self.x3_max,
-            period: period_from_mismatch(self.strobe_mismatch, self.strobe_count),
-            flags,
-        };
-        let mut o = tally.finish(window_steps, job.horizon.window_periods);
-        if flags.diverged {
-            o.duty = f64::NAN;
-            o.period = 0;
-        }
-        o
     }
 }
 

@@ -1,8 +1,9 @@
 //! What an instance records for 1-D diagrams, in fixed-size rings so memory
 //! stays bounded: its last stroboscopic samples (the period detector's
 //! ring), its last arrivals on Sigma (x1, x2: the paper's section Pi) and its
-//! last stick intervals as entry and exit phases. Keep the capacities and
-//! the ring logic in sync with `record_*` in `shaders/sweep.wgsl`.
+//! last stick intervals as entry and exit phases. The shader's `Record` and
+//! its ring accessors are generated from [`LaneRecord`]'s fields; its
+//! `record_*` functions port [`LaneSink`].
 
 use super::scheme::EventSink;
 use crate::real::Real;
@@ -59,6 +60,16 @@ impl<R: Real> LaneRecord<R> {
                 .map(|s| s.map(|v| v.to_f64() * period))
                 .collect(),
         }
+    }
+}
+
+impl<R: Real> crate::fields::Fields<R> for LaneRecord<R> {
+    fn visit(&mut self, _: usize, v: &mut impl crate::fields::Visit<R>) {
+        v.count("hit_count", &mut self.hit_count);
+        v.count("stick_count", &mut self.stick_count);
+        v.real("open_entry", &mut self.open_entry);
+        v.ring("hits", self.hits.as_flattened_mut());
+        v.ring("sticks", self.sticks.as_flattened_mut());
     }
 }
 

@@ -1,4 +1,4 @@
-//! The fixed-step switched scheme of DESIGN §2, for one instance, generic
+//! The fixed-step switched scheme, for one instance, generic
 //! over precision and backlash law. This is the algorithm; the native CPU
 //! backend runs it on SIMD lanes and `shaders/sweep.wgsl` is its line-by-line
 //! WGSL port (same names, same order of operations).
@@ -9,6 +9,7 @@
 //! and the rest of the step is integrated in the new mode, up to an event cap.
 
 use crate::model::{self, BacklashLaw, Coeffs, Mode};
+use crate::observe::Tally;
 use crate::real::Real;
 
 /// Iterations of the event locator (Illinois converges in far fewer).
@@ -133,7 +134,8 @@ pub fn mode_holds<R: Real, B: BacklashLaw>(c: &Coeffs<R>, y: [R; 3], s: R) -> bo
     }
 }
 
-/// The event functions a step can violate.
+/// The event functions a step can violate; the shader's `EV_*` codes are
+/// generated from [`EventFn::ALL`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum EventFn {
     /// r = Rl x3 - v, while in Omega1 or Omega2.
@@ -146,6 +148,17 @@ pub enum EventFn {
     KinkHi,
     /// x1 + 1, the dead zone's lower kink.
     KinkLo,
+}
+
+impl EventFn {
+    /// Every event function with its shader name, in code order.
+    pub const ALL: [(EventFn, &'static str); 5] = [
+        (EventFn::Sigma, "SIGMA"),
+        (EventFn::K1, "K1"),
+        (EventFn::K2, "K2"),
+        (EventFn::KinkHi, "KINK_HI"),
+        (EventFn::KinkLo, "KINK_LO"),
+    ];
 }
 
 /// The kink of the dead zone that a step from x1 = `x0` to `y0` crosses,
@@ -194,6 +207,24 @@ pub struct StepOutcome<R> {
     pub stick_entries: u32,
     pub crossings: u32,
     pub cap_hit: bool,
+}
+
+impl<R: Real> StepOutcome<R> {
+    /// Adds a step of the window to lane `l` of a tally.
+    #[inline(always)]
+    pub fn tally<const L: usize>(&self, t: &mut Tally<R, L>, l: usize) {
+        if self.stick_fraction == R::ONE {
+            t.whole_step(l, true);
+        } else {
+            t.stuck_for(l, self.stick_fraction);
+        }
+        if self.free {
+            t.free(l);
+        }
+        t.arrivals[l] += self.arrivals;
+        t.stick_entries[l] += self.stick_entries;
+        t.crossings[l] += self.crossings;
+    }
 }
 
 /// Halvings tried to find where a flow that starts on Sigma has left it.

@@ -359,6 +359,8 @@ fn tally_switched(t: ptr<function, Lane>, out: StepOutcome) {
 fn tally_extrema(t: ptr<function, Lane>, x: vec3<real>) {
     (*t).x1_min = min((*t).x1_min, x.x);
     (*t).x1_max = max((*t).x1_max, x.x);
+    (*t).x2_min = min((*t).x2_min, x.y);
+    (*t).x2_max = max((*t).x2_max, x.y);
     (*t).x3_min = min((*t).x3_min, x.z);
     (*t).x3_max = max((*t).x3_max, x.z);
 }

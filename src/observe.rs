@@ -139,6 +139,8 @@ pub struct Observables {
     pub regime: Regime,
     pub x1_min: f64,
     pub x1_max: f64,
+    pub x2_min: f64,
+    pub x2_max: f64,
     pub x3_min: f64,
     pub x3_max: f64,
     pub flags: Flags,
@@ -158,7 +160,7 @@ pub type Column = (&'static str, fn(&Observables) -> Cell);
 
 impl Observables {
     /// The observable columns, in output order.
-    pub const COLUMNS: [Column; 11] = [
+    pub const COLUMNS: [Column; 13] = [
         ("duty", |o| Cell::Real(o.duty)),
         ("stick_per_period", |o| Cell::Real(o.stick_per_period)),
         ("cross_per_period", |o| Cell::Real(o.cross_per_period)),
@@ -166,6 +168,8 @@ impl Observables {
         ("regime", |o| Cell::Text(o.regime.name())),
         ("x1_min", |o| Cell::Real(o.x1_min)),
         ("x1_max", |o| Cell::Real(o.x1_max)),
+        ("x2_min", |o| Cell::Real(o.x2_min)),
+        ("x2_max", |o| Cell::Real(o.x2_max)),
         ("x3_min", |o| Cell::Real(o.x3_min)),
         ("x3_max", |o| Cell::Real(o.x3_max)),
         ("diverged", |o| Cell::Flag(o.flags.diverged)),
@@ -219,6 +223,8 @@ crate::lane_fields! {
         crossings: count = 0,
         x1_min: real = R::from_f64(RUNAWAY),
         x1_max: real = R::from_f64(-RUNAWAY),
+        x2_min: real = R::from_f64(RUNAWAY),
+        x2_max: real = R::from_f64(-RUNAWAY),
         x3_min: real = R::from_f64(RUNAWAY),
         x3_max: real = R::from_f64(-RUNAWAY),
         /// [`Flags`] bits.
@@ -265,6 +271,8 @@ impl<R: Real, const L: usize> Tally<R, L> {
     pub fn extrema(&mut self, l: usize, x: [R; 3]) {
         self.x1_min[l] = self.x1_min[l].min(x[0]);
         self.x1_max[l] = self.x1_max[l].max(x[0]);
+        self.x2_min[l] = self.x2_min[l].min(x[1]);
+        self.x2_max[l] = self.x2_max[l].max(x[1]);
         self.x3_min[l] = self.x3_min[l].min(x[2]);
         self.x3_max[l] = self.x3_max[l].max(x[2]);
     }
@@ -293,6 +301,8 @@ impl<R: Real, const L: usize> Tally<R, L> {
             regime: Regime::classify(self.ever_free[l], stick_time, self.arrivals[l]),
             x1_min: self.x1_min[l].to_f64(),
             x1_max: self.x1_max[l].to_f64(),
+            x2_min: self.x2_min[l].to_f64(),
+            x2_max: self.x2_max[l].to_f64(),
             x3_min: self.x3_min[l].to_f64(),
             x3_max: self.x3_max[l].to_f64(),
             flags,

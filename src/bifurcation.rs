@@ -66,7 +66,7 @@ pub fn compute(
     for &v in &values {
         let mut p = base;
         p.set(&axis.name, v)
-            .with_context(|| format!("--param {} = {v}", axis.name))?;
+            .with_context(|| format!("parameter {} = {v}", axis.name))?;
         for &x0 in ics {
             instances.push(p);
             x0s.push(x0);
@@ -290,4 +290,18 @@ pub fn draw(
         }
         Ok(())
     })
+}
+
+/// The title naming the fixed parameters.
+pub fn diagram_title(axis: &Axis, base: &Params, backlash: crate::model::Backlash) -> String {
+    let fixed: Vec<String> = ["fs", "f0", "f1", "omega"]
+        .iter()
+        .filter(|n| **n != axis.name)
+        .map(|n| format!("{n} = {}", base.get(n).unwrap_or(f64::NAN)))
+        .collect();
+    format!(
+        "sliding bifurcation along {} — {} ({backlash} backlash)",
+        axis.name,
+        fixed.join(", ")
+    )
 }

@@ -6,9 +6,11 @@
 //! grazing-sliding: the stick segment shrinks to nothing on an orbit that
 //! moves continuously) from a sudden change of attractor (the orbit jumps).
 
+use crate::export::num;
 use crate::model::{Backlash, Params};
 use crate::observe::{strobe_close, Horizon, Observables, Regime};
 use crate::reference::{Record, ReferenceError, Run, SolverConfig};
+use crate::sweep::Grid;
 use anyhow::{Context, Result};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -205,4 +207,103 @@ impl Refiner {
         let unconfirmed = found.iter().filter(|b| b.is_none()).count();
         Ok((found.into_iter().flatten().collect(), unconfirmed))
     }
+}
+
+/// A boundary found on a map, refined along x within a row or along y
+/// within a column; `x` and `y` are its place on the map.
+#[derive(Debug, Clone, Serialize)]
+pub struct CurvePoint {
+    pub x: f64,
+    pub y: f64,
+    pub boundary: Boundary,
+}
+
+/// The columns of boundary.csv.
+pub const BOUNDARY_HEADER: [&str; 11] = [
+    "param",
+    "value",
+    "lo",
+    "hi",
+    "regime_lo",
+    "regime_hi",
+    "kind",
+    "duty_lo",
+    "duty_hi",
+    "shortest_stick",
+    "orbit_jump",
+];
+
+/// One row of boundary.csv.
+pub fn boundary_row(b: &Boundary) -> Vec<String> {
+    vec![
+        b.param.clone(),
+        num(b.value),
+        num(b.lo),
+        num(b.hi),
+        b.regime_lo.name().to_string(),
+        b.regime_hi.name().to_string(),
+        b.kind.name().to_string(),
+        num(b.duty_lo),
+        num(b.duty_hi),
+        num(b.shortest_stick),
+        num(b.orbit_jump),
+    ]
+}
+
+/// Every regime boundary of a map: the brackets along x in each row and
+/// along y in each column, each refined with the reference from the
+/// instance that fixes the other parameter. `progress` hears the total
+/// once per refined bracket. Returns the confirmed points, the number of
+/// brackets and how many the reference did not confirm.
+pub fn map_boundaries(
+    grid: &Grid,
+    obs: &[Observables],
+    refiner: &(dyn Fn(Params) -> Refiner + Sync),
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<(Vec<CurvePoint>, usize, usize)> {
+    let (xs, ys) = (grid.x.values(), grid.y.values());
+    let (nx, ny) = (grid.x.count, grid.y.count);
+    // Brackets along x in every row, and along y in every column: (the
+    // refined parameter, the instance fixing the other, the bracket).
+    let mut jobs: Vec<(&str, crate::model::Params, (f64, f64))> = Vec::new();
+    for iy in 0..ny {
+        let row: Vec<_> = (0..nx).map(|ix| obs[iy * nx + ix]).collect();
+        let base = grid.instance(iy * nx).2;
+        jobs.extend(
+            brackets(&xs, &row)
+                .into_iter()
+                .map(|br| (grid.x.name.as_str(), base, br)),
+        );
+    }
+    for ix in 0..nx {
+        let col: Vec<_> = (0..ny).map(|iy| obs[iy * nx + ix]).collect();
+        let base = grid.instance(ix).2;
+        jobs.extend(
+            brackets(&ys, &col)
+                .into_iter()
+                .map(|br| (grid.y.name.as_str(), base, br)),
+        );
+    }
+    let total = jobs.len() as u64;
+    let refined: Vec<Option<CurvePoint>> = jobs
+        .par_iter()
+        .map(|&(name, base, (lo, hi))| {
+            let r = refiner(base).refine(name, lo, hi);
+            progress(total);
+            r.map(|b| {
+                b.map(|boundary| {
+                    let mut p = base;
+                    let _ = p.set(name, boundary.value);
+                    CurvePoint {
+                        x: p.get(&grid.x.name).unwrap_or(f64::NAN),
+                        y: p.get(&grid.y.name).unwrap_or(f64::NAN),
+                        boundary,
+                    }
+                })
+            })
+        })
+        .collect::<Result<_>>()?;
+    let unconfirmed = refined.iter().filter(|c| c.is_none()).count();
+    let found = refined.len();
+    Ok((refined.into_iter().flatten().collect(), found, unconfirmed))
 }

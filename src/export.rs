@@ -11,10 +11,10 @@ use std::path::{Path, PathBuf};
 /// Creates the output folder and proves it is writable, before any long work.
 pub fn prepare_out_dir(dir: &Path) -> Result<()> {
     fs::create_dir_all(dir)
-        .with_context(|| format!("cannot create --out folder {}", dir.display()))?;
+        .with_context(|| format!("cannot create the output folder {}", dir.display()))?;
     let probe = dir.join(format!(".slidemap-probe-{}", std::process::id()));
     fs::write(&probe, b"")
-        .with_context(|| format!("cannot write to --out folder {}", dir.display()))?;
+        .with_context(|| format!("cannot write to the output folder {}", dir.display()))?;
     let _ = fs::remove_file(probe);
     Ok(())
 }

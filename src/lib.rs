@@ -5,14 +5,17 @@
 
 pub mod bifurcation;
 pub mod boundary;
-pub mod cli;
 pub mod ensemble;
 pub mod export;
 pub mod fields;
+pub mod map;
 pub mod model;
 pub mod observe;
+pub mod paper;
+pub mod parse;
 pub mod plot;
 pub mod real;
 pub mod reference;
 pub mod sweep;
+pub mod trace;
 pub mod validate;

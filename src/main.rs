@@ -2,12 +2,14 @@
 
 use clap::Parser;
 
+mod cli;
+
 fn main() {
     if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
         // wgpu's loaders warn without it; a temporary folder silences that.
         std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
     }
-    let cli = match slidemap::cli::Cli::try_parse() {
+    let cli = match cli::Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) if !e.use_stderr() => e.exit(),
         Err(e) => {
@@ -20,7 +22,7 @@ fn main() {
             std::process::exit(2);
         }
     };
-    if let Err(e) = slidemap::cli::run(cli) {
+    if let Err(e) = cli::run(cli) {
         let chain: Vec<String> = e.chain().map(|c| c.to_string()).collect();
         eprintln!("error: {}", chain.join(": "));
         std::process::exit(1);

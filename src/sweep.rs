@@ -3,9 +3,10 @@
 //! in bounded chunks with a progress bar.
 
 use crate::ensemble::{Backend, Job};
-use crate::model::{Backlash, Params};
+use crate::model::{Backlash, ModelError, Params};
 use crate::observe::{Horizon, Observables};
-use anyhow::{bail, Context, Result};
+use crate::parse::{self, ParseError};
+use anyhow::Result;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 use std::io::IsTerminal;
@@ -20,43 +21,33 @@ pub struct Axis {
 }
 
 impl Axis {
-    /// Parses `NAME=START:END:COUNT`; `flag` names the option in errors.
-    pub fn parse(text: &str, flag: &str) -> Result<Self> {
-        let Some((name, range)) = text.split_once('=') else {
-            bail!("{flag} '{text}' must look like NAME=START:END:COUNT");
+    /// Parses `NAME=START:END:COUNT`.
+    pub fn parse(text: &str) -> Result<Self, ParseError> {
+        let form = || ParseError::Form {
+            text: text.to_string(),
+            form: "NAME=START:END:COUNT",
         };
+        let (name, range) = text.split_once('=').ok_or_else(form)?;
         let name = name.trim().to_string();
-        Params::index_of(&name).with_context(|| format!("{flag} '{text}'"))?;
+        Params::index_of(&name)?;
         let parts: Vec<&str> = range.split(':').collect();
-        if parts.len() != 3 {
-            bail!("{flag} '{text}' must look like NAME=START:END:COUNT");
-        }
-        let start = crate::cli::parse_number(parts[0].trim(), &format!("{flag} {name} start"))?;
-        let end = crate::cli::parse_number(parts[1].trim(), &format!("{flag} {name} end"))?;
-        let count: usize = parts[2].trim().parse().map_err(|_| {
-            anyhow::anyhow!(
-                "{flag} {name}: count '{}' is not a whole number",
-                parts[2].trim()
-            )
-        })?;
-        if count == 0 {
-            bail!("{flag} {name}: count must be at least 1, got 0");
-        }
+        let [start, end, count] = parts[..] else {
+            return Err(form());
+        };
         Ok(Self {
+            start: parse::number(start)?,
+            end: parse::number(end)?,
+            count: parse::count(count, &name)?,
             name,
-            start,
-            end,
-            count,
         })
     }
 
     /// Checks every value of the axis as a setting of `base`, so that a bad
     /// one is named before any work starts.
-    pub fn check(&self, base: &Params, flag: &str) -> Result<()> {
+    pub fn check(&self, base: &Params) -> Result<(), ModelError> {
         for v in self.values() {
             let mut p = *base;
-            p.set(&self.name, v)
-                .with_context(|| format!("{flag} {}", self.name))?;
+            p.set(&self.name, v)?;
         }
         Ok(())
     }
@@ -80,23 +71,28 @@ pub struct Grid {
     pub base: Params,
 }
 
+/// A grid the model cannot run.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GridError {
+    /// Both axes sweep the same parameter.
+    #[error("both axes sweep '{0}'; choose two different parameters")]
+    SameParameter(String),
+    /// A value on the x (`axis` 0) or y (1) axis is out of the model's range.
+    #[error("{}: {error}", ["x axis", "y axis"][*axis])]
+    Value { axis: usize, error: ModelError },
+}
+
 impl Grid {
-    pub fn new(x: Axis, y: Axis, base: Params) -> Result<Self> {
+    pub fn new(x: Axis, y: Axis, base: Params) -> Result<Self, GridError> {
         if x.name == y.name {
-            bail!(
-                "--x and --y both sweep '{}'; choose two different parameters",
-                x.name
-            );
+            return Err(GridError::SameParameter(x.name));
         }
         let grid = Self { x, y, base };
-        grid.x.check(&grid.base, "--x")?;
-        grid.y.check(&grid.base, "--y")?;
+        for (axis, a) in [&grid.x, &grid.y].into_iter().enumerate() {
+            a.check(&grid.base)
+                .map_err(|error| GridError::Value { axis, error })?;
+        }
         Ok(grid)
-    }
-
-    /// Parses the `--x` and `--y` axes around `base`.
-    pub fn parse(x: &str, y: &str, base: Params) -> Result<Self> {
-        Self::new(Axis::parse(x, "--x")?, Axis::parse(y, "--y")?, base)
     }
 
     pub fn len(&self) -> usize {

@@ -3,13 +3,12 @@
 //! including upload and read-back, with pipeline creation timed apart.
 
 use super::{EnsembleArgs, OutputArgs};
-use crate::ensemble::gpu::GpuContext;
-use crate::export::{prepare_out_dir, RunInfo};
-use crate::sweep::Grid;
-use crate::validate::available_backends;
 use anyhow::Result;
 use clap::Args;
 use serde::Serialize;
+use slidemap::ensemble::gpu::GpuContext;
+use slidemap::export::{prepare_out_dir, RunInfo};
+use slidemap::validate::available_backends;
 use std::time::Instant;
 
 #[derive(Debug, Clone, Args)]
@@ -52,7 +51,7 @@ struct BenchReport {
 pub fn run(a: BenchArgs) -> Result<()> {
     let setup = a.ensemble.setup()?;
     let (base, horizon) = (setup.base, setup.horizon);
-    let grid = Grid::parse(&a.x, &a.y, base)?;
+    let grid = super::grid_arg(&a.x, &a.y, base)?;
     let dir = a.output.dir("out/bench");
     prepare_out_dir(&dir)?;
     let job = a.ensemble.job(
@@ -67,7 +66,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
     // Build the pipelines first, so their creation is timed apart.
     let mut warm = job.clone();
     warm.instances.truncate(1);
-    warm.horizon = crate::observe::Horizon {
+    warm.horizon = slidemap::observe::Horizon {
         transient_periods: 0,
         window_periods: 1,
     };
@@ -99,7 +98,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
     };
     RunInfo {
         command: "bench",
-        version: crate::export::VERSION,
+        version: slidemap::export::VERSION,
         config: &report,
         backend: report
             .rows

@@ -3,14 +3,16 @@
 //! backend, written as a long-format CSV, a four-panel PNG and run.json.
 
 use super::{BackendArgs, EnsembleArgs, OutputArgs};
-use crate::bifurcation::{compute, draw, initial_conditions, write_csv, PanelChoice};
-use crate::ensemble::Precision;
-use crate::export::{prepare_out_dir, RunInfo};
-use crate::model::Params;
-use crate::sweep::Axis;
 use anyhow::{bail, Result};
 use clap::{Args, ValueEnum};
 use serde::Serialize;
+use slidemap::bifurcation::{
+    compute, diagram_title, draw, initial_conditions, write_csv, PanelChoice,
+};
+use slidemap::ensemble::Precision;
+use slidemap::export::{prepare_out_dir, RunInfo};
+use slidemap::model::Params;
+use slidemap::sweep::Axis;
 use std::time::Instant;
 
 /// A state component.
@@ -49,36 +51,21 @@ struct BifurcationConfig<'a> {
     axis: &'a Axis,
     base: Params,
     ics: Vec<[f64; 3]>,
-    backlash: crate::model::Backlash,
-    horizon: crate::observe::Horizon,
+    backlash: slidemap::model::Backlash,
+    horizon: slidemap::observe::Horizon,
     steps_per_period: u32,
     precision: Precision,
 }
 
-/// The title naming the fixed parameters.
-pub fn diagram_title(axis: &Axis, base: &Params, backlash: crate::model::Backlash) -> String {
-    let fixed: Vec<String> = ["fs", "f0", "f1", "omega"]
-        .iter()
-        .filter(|n| **n != axis.name)
-        .map(|n| format!("{n} = {}", base.get(n).unwrap_or(f64::NAN)))
-        .collect();
-    format!(
-        "sliding bifurcation along {} — {} ({backlash} backlash)",
-        axis.name,
-        fixed.join(", ")
-    )
-}
-
 pub fn run(a: BifurcationArgs) -> Result<()> {
     let setup = a.ensemble.setup()?;
-    let axis = Axis::parse(&a.param, "--param")?;
+    let axis = super::axis_arg(&a.param, "--param", &setup.base)?;
     if a.ics == 0 {
         bail!("--ics 0 must be at least 1");
     }
     if a.section == Var::X3 {
         bail!("--section x3: x3 is v/Rl on Sigma; use x1 or x2");
     }
-    axis.check(&setup.base, "--param")?;
     let dir = a.output.dir("out/bifurcation");
     prepare_out_dir(&dir)?;
     let backend = a.device.open()?;

@@ -2,15 +2,16 @@
 //! parameter (`--param`) or across a 2-D map (`--x`, `--y`): brackets from an
 //! ensemble sweep, bisected with the reference integrator.
 
-use super::sweep::draw_regime;
 use super::{BackendArgs, EnsembleArgs, OutputArgs};
-use crate::boundary::{brackets, Boundary, Refiner};
-use crate::export::{num, prepare_out_dir, RunInfo, Table};
-use crate::sweep::{progress_bar, run_instances, Axis, Grid};
 use anyhow::{bail, Result};
 use clap::Args;
-use rayon::prelude::*;
 use serde::Serialize;
+use slidemap::boundary::{
+    boundary_row, brackets, map_boundaries, Boundary, Refiner, BOUNDARY_HEADER,
+};
+use slidemap::export::{num, prepare_out_dir, RunInfo, Table};
+use slidemap::map::draw_regime;
+use slidemap::sweep::{progress_bar, run_instances, Axis};
 use std::time::Instant;
 
 #[derive(Debug, Clone, Args)]
@@ -42,15 +43,6 @@ pub struct BoundaryArgs {
     pub output: OutputArgs,
 }
 
-/// A boundary found on a map, refined along x within a row or along y
-/// within a column; `x` and `y` are its place on the map.
-#[derive(Debug, Clone, Serialize)]
-pub struct CurvePoint {
-    pub x: f64,
-    pub y: f64,
-    pub boundary: Boundary,
-}
-
 #[derive(Debug, Serialize)]
 struct BoundaryReport<'a> {
     refiner: &'a Refiner,
@@ -59,38 +51,7 @@ struct BoundaryReport<'a> {
     boundaries: Vec<&'a Boundary>,
 }
 
-/// The columns of boundary.csv.
-const BOUNDARY_HEADER: [&str; 11] = [
-    "param",
-    "value",
-    "lo",
-    "hi",
-    "regime_lo",
-    "regime_hi",
-    "kind",
-    "duty_lo",
-    "duty_hi",
-    "shortest_stick",
-    "orbit_jump",
-];
-
-fn boundary_row(b: &Boundary) -> Vec<String> {
-    vec![
-        b.param.clone(),
-        num(b.value),
-        num(b.lo),
-        num(b.hi),
-        b.regime_lo.name().to_string(),
-        b.regime_hi.name().to_string(),
-        b.kind.name().to_string(),
-        num(b.duty_lo),
-        num(b.duty_hi),
-        num(b.shortest_stick),
-        num(b.orbit_jump),
-    ]
-}
-
-fn axis_1d(text: &str, points: usize) -> Result<Axis> {
+fn axis_1d(text: &str, points: usize, base: &slidemap::model::Params) -> Result<Axis> {
     let parts = text
         .split_once('=')
         .map(|(_, r)| r.split(':').count())
@@ -99,9 +60,9 @@ fn axis_1d(text: &str, points: usize) -> Result<Axis> {
         if points < 2 {
             bail!("--points {points} must be at least 2");
         }
-        Axis::parse(&format!("{text}:{points}"), "--param")
+        super::axis_arg(&format!("{text}:{points}"), "--param", base)
     } else {
-        Axis::parse(text, "--param")
+        super::axis_arg(text, "--param", base)
     }
 }
 
@@ -116,15 +77,14 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
         bail!("--tol {tol} must be a finite number > 0");
     }
     let (axis, grid) = match (&a.param, &a.x, &a.y) {
-        (Some(p), None, None) => (Some(axis_1d(p, a.points)?), None),
-        (None, Some(x), Some(y)) => (None, Some(Grid::parse(x, y, setup.base)?)),
+        (Some(p), None, None) => (Some(axis_1d(p, a.points, &setup.base)?), None),
+        (None, Some(x), Some(y)) => (None, Some(super::grid_arg(x, y, setup.base)?)),
         _ => bail!("give either --param NAME=START:END, or --x and --y"),
     };
     if let Some(axis) = &axis {
         if axis.count < 2 {
             bail!("--param {}: a boundary needs at least 2 points", axis.name);
         }
-        axis.check(&setup.base, "--param")?;
     }
     let dir = a.output.dir("out/boundary");
     prepare_out_dir(&dir)?;
@@ -139,7 +99,7 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
     };
     let started = Instant::now();
     let steps = setup.horizon.total_periods() as u64 * a.ensemble.scheme.steps_per_period as u64;
-    let run_ensemble = |count: usize, instance: &dyn Fn(usize) -> crate::model::Params| {
+    let run_ensemble = |count: usize, instance: &dyn Fn(usize) -> slidemap::model::Params| {
         let pb = progress_bar(steps * count as u64, "ensemble");
         let obs = run_instances(
             backend.as_ref(),
@@ -211,51 +171,13 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
 
     let grid = grid.expect("2-D");
     let obs = run_ensemble(grid.len(), &|k| grid.instance(k).2)?;
-    let (xs, ys) = (grid.x.values(), grid.y.values());
-    let (nx, ny) = (grid.x.count, grid.y.count);
-    // Brackets along x in every row, and along y in every column: (the
-    // refined parameter, the instance fixing the other, the bracket).
-    let mut jobs: Vec<(&str, crate::model::Params, (f64, f64))> = Vec::new();
-    for iy in 0..ny {
-        let row: Vec<_> = (0..nx).map(|ix| obs[iy * nx + ix]).collect();
-        let base = grid.instance(iy * nx).2;
-        jobs.extend(
-            brackets(&xs, &row)
-                .into_iter()
-                .map(|br| (grid.x.name.as_str(), base, br)),
-        );
-    }
-    for ix in 0..nx {
-        let col: Vec<_> = (0..ny).map(|iy| obs[iy * nx + ix]).collect();
-        let base = grid.instance(ix).2;
-        jobs.extend(
-            brackets(&ys, &col)
-                .into_iter()
-                .map(|br| (grid.y.name.as_str(), base, br)),
-        );
-    }
-    let pb = progress_bar(jobs.len() as u64, "refine");
-    let refined: Vec<Option<CurvePoint>> = jobs
-        .par_iter()
-        .map(|&(name, base, (lo, hi))| {
-            let r = refiner_for(base).refine(name, lo, hi);
-            pb.inc(1);
-            r.map(|b| {
-                b.map(|boundary| {
-                    let mut p = base;
-                    let _ = p.set(name, boundary.value);
-                    CurvePoint {
-                        x: p.get(&grid.x.name).unwrap_or(f64::NAN),
-                        y: p.get(&grid.y.name).unwrap_or(f64::NAN),
-                        boundary,
-                    }
-                })
-            })
-        })
-        .collect::<Result<_>>()?;
+    let pb = progress_bar(0, "refine");
+    let (curve, brackets_found, unconfirmed) =
+        map_boundaries(&grid, &obs, &refiner_for, &|total| {
+            pb.set_length(total);
+            pb.inc(1)
+        })?;
     pb.finish_and_clear();
-    let unconfirmed = refined.iter().filter(|c| c.is_none()).count();
-    let curve: Vec<CurvePoint> = refined.into_iter().flatten().collect();
     let mut header = vec![grid.x.name.as_str(), grid.y.name.as_str()];
     header.extend(BOUNDARY_HEADER);
     let mut table = Table::create(&dir.join("boundary.csv"), &header)?;
@@ -275,7 +197,7 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
     )?;
     let seconds = started.elapsed().as_secs_f64();
     let summary = serde_json::json!({
-        "brackets": jobs.len(),
+        "brackets": brackets_found,
         "confirmed": curve.len(),
         "unconfirmed": unconfirmed,
         "seconds": seconds,
@@ -285,7 +207,7 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
     .finish(&dir, a.output.json, &summary, || {
         println!(
             "{} brackets on a {}x{} map; {} refined to {tol:e} and confirmed ({} not) in {:.1} s; wrote {}",
-            jobs.len(),
+            brackets_found,
             grid.x.count,
             grid.y.count,
             curve.len(),

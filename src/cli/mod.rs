@@ -1,19 +1,24 @@
 //! The command line: clap definitions, the argument types every command
 //! shares (`--set`, `--backlash`, `--transient`, `--window`, `--out`), and
-//! their validation into typed options. Each command lives in its own file.
+//! their validation into typed options, naming the flag of any bad value.
+//! Each command lives in its own file as parse → call the library → report,
+//! and imports nothing from another command's file.
 
 mod bench;
-pub mod bifurcation;
+mod bifurcation;
 mod boundary;
 mod reproduce;
-pub mod sweep;
-pub mod trace;
+mod sweep;
+mod trace;
 mod validate;
 
-use crate::model::{Backlash, Params};
-use crate::observe::Horizon;
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
+use slidemap::ensemble::{BackendChoice, Precision};
+use slidemap::model::{Backlash, Params};
+use slidemap::observe::Horizon;
+use slidemap::parse;
+use slidemap::sweep::{Axis, Grid, GridError};
 use std::path::PathBuf;
 
 #[derive(Debug, Parser)]
@@ -74,33 +79,35 @@ impl ModelArgs {
     pub fn params(&self) -> Result<Params> {
         let mut p = Params::default();
         for s in &self.set {
-            let (name, value) = parse_assignment(s, "--set")?;
+            let (name, value) = parse::assignment(s).with_context(|| format!("--set '{s}'"))?;
             p.set(&name, value).with_context(|| format!("--set {s}"))?;
         }
         Ok(p)
     }
 }
 
-/// Parses `NAME=VALUE` with a finite number for VALUE.
-pub fn parse_assignment(s: &str, flag: &str) -> Result<(String, f64)> {
-    let Some((name, value)) = s.split_once('=') else {
-        bail!("{flag} '{s}' must look like NAME=VALUE");
-    };
-    let name = name.trim().to_string();
-    Params::index_of(&name).with_context(|| format!("{flag} '{s}'"))?;
-    let value = parse_number(value.trim(), &format!("{flag} {name}"))?;
-    Ok((name, value))
+/// Parses the state given to `flag`.
+pub fn state_arg(text: &str, flag: &str) -> Result<[f64; 3]> {
+    parse::state(text).with_context(|| flag.to_string())
 }
 
-/// Parses a finite number, naming the flag and the bad text on failure.
-pub fn parse_number(text: &str, what: &str) -> Result<f64> {
-    let v: f64 = text
-        .parse()
-        .map_err(|_| anyhow::anyhow!("{what}: '{text}' is not a number"))?;
-    if !v.is_finite() {
-        bail!("{what}: '{text}' is not a finite number");
-    }
-    Ok(v)
+/// Parses the axis given to `flag` and checks its values around `base`.
+pub fn axis_arg(text: &str, flag: &str, base: &Params) -> Result<Axis> {
+    let axis = Axis::parse(text).with_context(|| format!("{flag} '{text}'"))?;
+    axis.check(base)
+        .with_context(|| format!("{flag} {}", axis.name))?;
+    Ok(axis)
+}
+
+/// The `--x` by `--y` grid around `base`.
+pub fn grid_arg(x: &str, y: &str, base: Params) -> Result<Grid> {
+    let (x, y) = (axis_arg(x, "--x", &base)?, axis_arg(y, "--y", &base)?);
+    Grid::new(x, y, base).map_err(|e| match e {
+        GridError::SameParameter(name) => {
+            anyhow::anyhow!("--x and --y both sweep '{name}'; choose two different parameters")
+        }
+        other => other.into(),
+    })
 }
 
 /// The transient and the measuring window.
@@ -181,8 +188,8 @@ impl EnsembleArgs {
         &self,
         setup: &EnsembleSetup,
         instances: Vec<Params>,
-    ) -> Result<crate::ensemble::Job> {
-        let mut job = crate::ensemble::Job::new(
+    ) -> Result<slidemap::ensemble::Job> {
+        let mut job = slidemap::ensemble::Job::new(
             instances,
             self.model.backlash,
             setup.horizon,
@@ -198,17 +205,22 @@ impl EnsembleArgs {
 #[derive(Debug, Clone, Args)]
 pub struct BackendArgs {
     /// auto: a hardware GPU if present, else the native CPU backend.
-    #[arg(long, value_enum, default_value_t = crate::ensemble::BackendChoice::Auto)]
-    pub backend: crate::ensemble::BackendChoice,
+    #[arg(long, value_enum, default_value_t = slidemap::ensemble::BackendChoice::Auto)]
+    pub backend: slidemap::ensemble::BackendChoice,
     /// Working precision of the ensemble backend.
-    #[arg(long, value_enum, default_value_t = crate::ensemble::Precision::F32)]
-    pub precision: crate::ensemble::Precision,
+    #[arg(long, value_enum, default_value_t = slidemap::ensemble::Precision::F32)]
+    pub precision: slidemap::ensemble::Precision,
 }
 
 impl BackendArgs {
     /// Opens the backend and says on stderr which one it is.
-    pub fn open(&self) -> Result<Box<dyn crate::ensemble::Backend>> {
-        let (backend, note) = crate::ensemble::select_backend(self.backend, self.precision)?;
+    pub fn open(&self) -> Result<Box<dyn slidemap::ensemble::Backend>> {
+        let (backend, note) = slidemap::ensemble::select_backend(self.backend, self.precision)
+            .with_context(|| match (self.backend, self.precision) {
+                (BackendChoice::Gpu, Precision::F64) => "--backend gpu --precision f64",
+                (BackendChoice::Gpu, _) => "--backend gpu",
+                _ => "--backend",
+            })?;
         eprintln!("slidemap: {note}");
         Ok(backend)
     }
@@ -218,10 +230,10 @@ impl BackendArgs {
 #[derive(Debug, Clone, Args)]
 pub struct SchemeArgs {
     /// Fixed steps per forcing period (at least 4).
-    #[arg(long, default_value_t = crate::ensemble::DEFAULT_STEPS_PER_PERIOD)]
+    #[arg(long, default_value_t = slidemap::ensemble::DEFAULT_STEPS_PER_PERIOD)]
     pub steps_per_period: u32,
     /// Most events resolved inside one step (hitting it sets a flag).
-    #[arg(long, default_value_t = crate::ensemble::DEFAULT_EVENT_CAP)]
+    #[arg(long, default_value_t = slidemap::ensemble::DEFAULT_EVENT_CAP)]
     pub event_cap: u32,
     /// Initial state x1,x2,x3 of every instance at t = 0.
     #[arg(long, default_value = "0,0,0", value_name = "X1,X2,X3")]
@@ -239,6 +251,6 @@ impl SchemeArgs {
         if self.event_cap < 1 {
             bail!("--event-cap {} must be at least 1", self.event_cap);
         }
-        trace::parse_state(&self.x0)
+        state_arg(&self.x0, "--x0")
     }
 }

@@ -1,14 +1,13 @@
 //! `slidemap trace`: one run of the reference integrator, written as a
 //! sampled time history, an event list, a Fig. 8-style figure and run.json.
 
-use super::{parse_number, HorizonArgs, ModelArgs, OutputArgs};
-use crate::export::{num, prepare_out_dir, RunInfo, Table};
-use crate::plot::{time_history, Panel};
-use crate::reference::{Record, Run, SolverConfig};
+use super::{HorizonArgs, ModelArgs, OutputArgs};
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use plotters::style::{RGBColor, BLUE, RED};
 use serde::Serialize;
+use slidemap::export::{prepare_out_dir, RunInfo};
+use slidemap::reference::{Run, SolverConfig};
+use slidemap::trace::{draw_trace, write_events, write_samples};
 use std::time::Instant;
 
 #[derive(Debug, Clone, Args)]
@@ -40,24 +39,11 @@ pub struct TraceArgs {
     pub output: OutputArgs,
 }
 
-/// Parses `a,b,c` into a state.
-pub fn parse_state(text: &str) -> Result<[f64; 3]> {
-    let parts: Vec<&str> = text.split(',').collect();
-    if parts.len() != 3 {
-        bail!("--x0 '{text}' must be three numbers X1,X2,X3");
-    }
-    let mut x = [0.0; 3];
-    for (i, p) in parts.iter().enumerate() {
-        x[i] = parse_number(p.trim(), "--x0")?;
-    }
-    Ok(x)
-}
-
 /// The summary printed with `--json`, and stored in run.json.
 #[derive(Debug, Serialize)]
 struct TraceSummary {
     #[serde(flatten)]
-    observables: crate::observe::Observables,
+    observables: slidemap::observe::Observables,
     events: usize,
     accepted_steps: u64,
     rejected_steps: u64,
@@ -65,56 +51,13 @@ struct TraceSummary {
 
 #[derive(Debug, Serialize)]
 struct TraceConfig {
-    params: crate::model::Params,
-    backlash: crate::model::Backlash,
+    params: slidemap::model::Params,
+    backlash: slidemap::model::Backlash,
     x0: [f64; 3],
-    horizon: crate::observe::Horizon,
+    horizon: slidemap::observe::Horizon,
     t_end: f64,
     solver: SolverConfig,
     dt_out: f64,
-}
-
-/// The Fig. 8-style figure of a run: x3 against v/Rl and K1, K2 against 0
-/// over the last `plot_periods` periods before `t_end`, stick shaded.
-pub fn draw_trace(
-    path: &std::path::Path,
-    run: &Run,
-    record: &Record,
-    t_end: f64,
-    plot_periods: u32,
-) -> Result<()> {
-    let params = run.params;
-    let o = record.observables;
-    let t0 = (t_end - plot_periods.max(1) as f64 * params.period()).max(0.0);
-    let shown: Vec<_> = record.samples.iter().filter(|s| s.t >= t0).collect();
-    let line = |f: fn(&crate::reference::Sample) -> f64| -> Vec<(f64, f64)> {
-        shown.iter().map(|s| (s.t, f(s))).collect()
-    };
-    let title = format!(
-        "fs = {}, f0 = {}, f1 = {}, omega = {} ({} backlash): {}, duty {:.4}",
-        params.fs, params.f0, params.f1, params.omega, run.backlash, o.regime, o.duty
-    );
-    time_history(
-        path,
-        &title,
-        (t0, t_end),
-        &record.stick_intervals(t_end),
-        &[
-            Panel {
-                y_label: "x3 (load speed)",
-                series: vec![("x3", BLUE, line(|s| s.x[2]))],
-                level: Some(("v / Rl (Sigma)", params.sigma_speed())),
-            },
-            Panel {
-                y_label: "K1, K2",
-                series: vec![
-                    ("K1 = n.F1", RGBColor(0, 110, 190), line(|s| s.k1)),
-                    ("K2 = n.F2", RED, line(|s| s.k2)),
-                ],
-                level: Some(("0", 0.0)),
-            },
-        ],
-    )
 }
 
 pub fn run(a: TraceArgs) -> Result<()> {
@@ -134,7 +77,7 @@ pub fn run(a: TraceArgs) -> Result<()> {
         }
         None => t_window_end,
     };
-    let x0 = parse_state(&a.x0)?;
+    let x0 = super::state_arg(&a.x0, "--x0")?;
     if !(a.dt_out.is_finite() && a.dt_out > 0.0) {
         bail!("--dt-out {} must be a finite number > 0", a.dt_out);
     }
@@ -156,41 +99,8 @@ pub fn run(a: TraceArgs) -> Result<()> {
     let seconds = started.elapsed().as_secs_f64();
     let o = record.observables;
 
-    let mut trace = Table::create(
-        &dir.join("trace.csv"),
-        &["t", "x1", "x2", "x3", "mode", "K1", "K2"],
-    )?;
-    for s in &record.samples {
-        trace.row([
-            num(s.t),
-            num(s.x[0]),
-            num(s.x[1]),
-            num(s.x[2]),
-            s.mode.name().to_string(),
-            num(s.k1),
-            num(s.k2),
-        ])?;
-    }
-    trace.save()?;
-    let mut events = Table::create(
-        &dir.join("events.csv"),
-        &["t", "kind", "from", "to", "x1", "x2", "x3", "K1", "K2"],
-    )?;
-    for e in &record.events {
-        events.row([
-            num(e.t),
-            e.kind.name().to_string(),
-            e.from.name().to_string(),
-            e.to.name().to_string(),
-            num(e.x[0]),
-            num(e.x[1]),
-            num(e.x[2]),
-            num(e.k1),
-            num(e.k2),
-        ])?;
-    }
-    events.save()?;
-
+    write_samples(&dir.join("trace.csv"), &record)?;
+    write_events(&dir.join("events.csv"), &record)?;
     draw_trace(&dir.join("trace.png"), &run, &record, t_end, a.plot_periods)?;
 
     let summary = TraceSummary {
@@ -201,7 +111,7 @@ pub fn run(a: TraceArgs) -> Result<()> {
     };
     RunInfo {
         command: "trace",
-        version: crate::export::VERSION,
+        version: slidemap::export::VERSION,
         config: TraceConfig {
             params,
             backlash: a.model.backlash,

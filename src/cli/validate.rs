@@ -3,16 +3,15 @@
 //! table of the differences, and a non-zero exit when out of tolerance.
 
 use super::{EnsembleArgs, OutputArgs};
-use crate::ensemble::gpu::GpuContext;
-use crate::export::{num, prepare_out_dir, RunInfo, Table};
-use crate::reference::SolverConfig;
-use crate::sweep::Grid;
-use crate::validate::{
-    available_backends, compare, reference_observables, Comparison, Tolerance, PAPER_POINTS,
-};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use serde::Serialize;
+use slidemap::ensemble::gpu::GpuContext;
+use slidemap::export::{num, prepare_out_dir, RunInfo, Table};
+use slidemap::reference::SolverConfig;
+use slidemap::validate::{
+    available_backends, compare, reference_observables, Comparison, Tolerance, PAPER_POINTS,
+};
 use std::time::Instant;
 
 #[derive(Debug, Clone, Args)]
@@ -50,7 +49,7 @@ struct ValidateReport {
 pub fn run(a: ValidateArgs) -> Result<()> {
     let setup = a.ensemble.setup()?;
     let base = setup.base;
-    let grid = Grid::parse(&a.x, &a.y, base)?;
+    let grid = super::grid_arg(&a.x, &a.y, base)?;
     // Checks the tolerance before any work.
     SolverConfig::for_params(&base, a.rtol, a.rtol * 1e-2)?;
     let dir = a.output.dir("out/validate");
@@ -155,7 +154,7 @@ pub fn run(a: ValidateArgs) -> Result<()> {
     };
     RunInfo {
         command: "validate",
-        version: crate::export::VERSION,
+        version: slidemap::export::VERSION,
         config: &report,
         backend: labels.join(", "),
         adapter,

@@ -94,10 +94,7 @@ impl GpuContext {
         record: bool,
     ) -> Result<Arc<wgpu::ComputePipeline>> {
         if precision == Precision::F64 && !self.supports_f64 {
-            bail!(
-                "adapter {} has no SHADER_F64; use --precision f32",
-                self.info.name
-            );
+            return Err(super::BackendError::NoF64(self.info.name.clone()).into());
         }
         let mut cache = self
             .pipelines

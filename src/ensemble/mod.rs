@@ -63,7 +63,7 @@ impl Job {
         steps_per_period: u32,
     ) -> Result<Self> {
         if steps_per_period < 4 {
-            bail!("--steps-per-period {steps_per_period} must be at least 4");
+            bail!("{steps_per_period} steps per period are too few (at least 4)");
         }
         if instances.is_empty() {
             bail!("the job has no instances");
@@ -170,6 +170,17 @@ pub enum BackendChoice {
     Cpu,
 }
 
+/// Why the backend asked for cannot run.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum BackendError {
+    /// No wgpu adapter exists on this machine.
+    #[error("no GPU adapter found (install a Vulkan driver, e.g. mesa-vulkan-drivers, or run on the CPU)")]
+    NoAdapter,
+    /// The adapter cannot run f64 shaders.
+    #[error("adapter {0} has no SHADER_F64 (run in f32, or on the CPU)")]
+    NoF64(String),
+}
+
 /// Opens the backend the user asked for. `auto` takes a hardware GPU when
 /// one exists; a software adapter (llvmpipe) runs our WGSL slower than the
 /// native CPU backend, so `auto` prefers the CPU there. The returned note
@@ -180,15 +191,11 @@ pub fn select_backend(
 ) -> Result<(Box<dyn Backend>, String)> {
     let cpu = || -> Box<dyn Backend> { Box::new(cpu::CpuBackend { precision }) };
     match choice {
-        BackendChoice::Cpu => Ok((cpu(), "native CPU backend (--backend cpu)".into())),
+        BackendChoice::Cpu => Ok((cpu(), "native CPU backend (asked for)".into())),
         BackendChoice::Gpu => {
-            let ctx = gpu::GpuContext::new()?
-                .ok_or_else(|| anyhow::anyhow!("--backend gpu: no GPU adapter found (install a Vulkan driver, e.g. mesa-vulkan-drivers, or use --backend cpu)"))?;
+            let ctx = gpu::GpuContext::new()?.ok_or(BackendError::NoAdapter)?;
             if precision == Precision::F64 && !ctx.supports_f64 {
-                bail!(
-                    "--backend gpu --precision f64: adapter {} has no SHADER_F64",
-                    ctx.describe()
-                );
+                return Err(BackendError::NoF64(ctx.describe()).into());
             }
             let note = format!("wgpu on {}", ctx.describe());
             Ok((Box::new(gpu::GpuBackend::new(ctx, precision)), note))

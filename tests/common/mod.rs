@@ -19,9 +19,7 @@ pub fn gpu() -> Option<Arc<GpuContext>> {
             None if std::env::var_os("SLIDEMAP_REQUIRE_GPU").is_some() => {
                 panic!("SLIDEMAP_REQUIRE_GPU is set but no GPU adapter exists")
             }
-            None => eprintln!(
-                "skipping GPU tests: no adapter (set SLIDEMAP_REQUIRE_GPU=1 to fail instead)"
-            ),
+            None => skipped("GPU tests: no adapter (set SLIDEMAP_REQUIRE_GPU=1 to fail instead)"),
         }
         ctx
     })
@@ -56,4 +54,12 @@ pub fn grid(n: usize) -> Vec<(f64, f64)> {
         }
     }
     v
+}
+
+/// Says on the terminal that a test part was skipped and why. It writes to
+/// the process's stderr directly, which the test harness does not capture,
+/// so a skip is seen even when the test passes.
+pub fn skipped(what: &str) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr(), "SKIPPED: {what}");
 }

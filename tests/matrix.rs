@@ -1,0 +1,201 @@
+//! The parity matrix, written once: every available backend and precision,
+//! with both backlash laws, plain and recorded, on one scenario. Every
+//! observable (duty, both counters, all extrema, flags, period, regime)
+//! and every record (strobe, Sigma hits, stick phases) of wgpu is compared
+//! with the native backend at the same precision, with max-based bounds in
+//! f64; recorded runs must give the plain run's observables exactly. A
+//! backend that cannot run here is reported as SKIPPED on stderr.
+
+mod common;
+
+use slidemap::ensemble::{cpu::CpuBackend, gpu::GpuBackend, Backend, Outcome, Precision};
+use slidemap::model::{Backlash, Params};
+use slidemap::observe::{Cell, Observables};
+use slidemap::validate::PAPER_POINTS;
+
+/// A 6 x 6 grid over the default map and the paper's points.
+fn scenario(backlash: Backlash) -> slidemap::ensemble::Job {
+    let mut pts = common::grid(6);
+    pts.extend(PAPER_POINTS);
+    let mut job = common::job(&pts, 60.0, 30.0);
+    job.backlash = backlash;
+    job
+}
+
+/// The largest difference of the real observables, and how many instances
+/// differ in a discrete one (period, regime or a flag).
+fn differences(a: &[Observables], b: &[Observables]) -> (f64, usize) {
+    let mut worst = 0.0f64;
+    let mut discrete = 0;
+    for (x, y) in a.iter().zip(b) {
+        let mut differs = false;
+        for (p, q) in x.cells().zip(y.cells()) {
+            match (p, q) {
+                (Cell::Real(p), Cell::Real(q)) => {
+                    if p.is_nan() != q.is_nan() {
+                        worst = f64::INFINITY;
+                    } else if !p.is_nan() {
+                        worst = worst.max((p - q).abs() / (1.0 + q.abs()));
+                    }
+                }
+                (p, q) => differs |= p != q,
+            }
+        }
+        discrete += differs as usize;
+    }
+    (worst, discrete)
+}
+
+/// The largest difference between two sets of records.
+fn record_difference(a: &[Outcome], b: &[Outcome]) -> f64 {
+    let mut worst = 0.0f64;
+    for ((_, ra), (_, rb)) in a.iter().zip(b) {
+        let (ra, rb) = (ra.as_ref().unwrap(), rb.as_ref().unwrap());
+        if ra.strobe.len() != rb.strobe.len()
+            || ra.sigma_hits.len() != rb.sigma_hits.len()
+            || ra.stick.len() != rb.stick.len()
+        {
+            return f64::INFINITY;
+        }
+        let flat = |r: &slidemap::ensemble::record::InstanceRecord| -> Vec<f64> {
+            r.strobe
+                .iter()
+                .flatten()
+                .chain(r.sigma_hits.iter().flatten())
+                .chain(r.stick.iter().flatten())
+                .copied()
+                .collect()
+        };
+        for (p, q) in flat(ra).iter().zip(flat(rb)) {
+            worst = worst.max((p - q).abs() / (1.0 + q.abs()));
+        }
+    }
+    worst
+}
+
+/// The backends of the matrix: the native one in both precisions and wgpu
+/// in each precision the adapter offers.
+fn backends() -> Vec<Box<dyn Backend>> {
+    let mut v: Vec<Box<dyn Backend>> = vec![
+        Box::new(CpuBackend {
+            precision: Precision::F32,
+        }),
+        Box::new(CpuBackend {
+            precision: Precision::F64,
+        }),
+    ];
+    match common::gpu() {
+        None => common::skipped("wgpu-f32 and wgpu-f64 in the parity matrix: no adapter"),
+        Some(ctx) => {
+            v.push(Box::new(GpuBackend::new(ctx.clone(), Precision::F32)));
+            if ctx.supports_f64 {
+                v.push(Box::new(GpuBackend::new(ctx, Precision::F64)));
+            } else {
+                common::skipped("wgpu-f64 in the parity matrix: the adapter has no SHADER_F64");
+            }
+        }
+    }
+    v
+}
+
+#[test]
+fn every_backend_precision_law_and_record_choice_agrees() {
+    let backends = backends();
+    for backlash in [Backlash::Cubic, Backlash::Deadzone] {
+        let job = scenario(backlash);
+        let plain: Vec<Vec<Outcome>> = backends
+            .iter()
+            .map(|b| b.run_with(&job, false, &|_| {}).unwrap())
+            .collect();
+        let recorded: Vec<Vec<Outcome>> = backends
+            .iter()
+            .map(|b| b.run_with(&job, true, &|_| {}).unwrap())
+            .collect();
+        for (k, b) in backends.iter().enumerate() {
+            let what = format!("{} {backlash}", b.label());
+            let obs = |o: &[Outcome]| o.iter().map(|o| o.0).collect::<Vec<_>>();
+            // Recording changes nothing the sweep measures.
+            assert_eq!(
+                obs(&plain[k]),
+                obs(&recorded[k]),
+                "{what}: recorded vs plain"
+            );
+            if !b.label().starts_with("wgpu") {
+                continue;
+            }
+            let cpu = backends
+                .iter()
+                .position(|c| c.label() == format!("cpu-{}", b.precision().name()))
+                .unwrap();
+            let (worst, discrete) = differences(&obs(&plain[k]), &obs(&plain[cpu]));
+            let records = record_difference(&recorded[k], &recorded[cpu]);
+            eprintln!(
+                "{what} vs cpu: max rel. observable difference {worst:.2e}, {discrete} discrete, records {records:.2e}"
+            );
+            match b.precision() {
+                // f64: the same scheme in the same order of operations.
+                Precision::F64 => {
+                    assert!(worst <= 1e-11, "{what}: observables differ by {worst:e}");
+                    assert_eq!(discrete, 0, "{what}: a period, regime or flag differs");
+                    assert!(records <= 1e-11, "{what}: records differ by {records:e}");
+                }
+                // f32: rounding may move an event by a few ulp.
+                Precision::F32 => {
+                    assert!(worst <= 1e-3, "{what}: observables differ by {worst:e}");
+                    assert!(
+                        discrete <= 1,
+                        "{what}: {discrete} periods, regimes or flags differ"
+                    );
+                    assert!(records <= 1e-3, "{what}: records differ by {records:e}");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn diverged_instances_restart_from_their_own_start() {
+    // mu2 = -1000 makes the load's damping explode; each instance has its
+    // own start, and after diverging it must be parked there on every
+    // backend: the extrema of the window then agree between backends.
+    let base = Params {
+        mu2: -1000.0,
+        ..Params::default()
+    };
+    let mut job = common::job(&[(1.5, 3.0), (1.5, 3.0), (1.5, 3.0)], 6.0, 3.0);
+    for p in &mut job.instances {
+        *p = Params { ..base };
+    }
+    job.x0_each = Some(vec![[0.0, 0.0, 0.0], [0.5, 1.0, 2.0], [-1.0, 3.0, 9.0]]);
+    // A non-finite state fails every step, and llvmpipe stops a thread
+    // after 65,535 loop iterations: one event per step keeps a dispatch of
+    // such steps under that (issue: hardening against diverging instances).
+    job.event_cap = 1;
+    let backends = backends();
+    let runs: Vec<Vec<Observables>> = backends
+        .iter()
+        .map(|b| b.run(&job, &|_| {}).unwrap())
+        .collect();
+    for (b, obs) in backends.iter().zip(&runs) {
+        for o in obs {
+            assert!(o.flags.diverged, "{}: not flagged", b.label());
+            assert!(o.duty.is_nan(), "{}: duty {}", b.label(), o.duty);
+        }
+    }
+    for p in [Precision::F32, Precision::F64] {
+        let of = |label: String| {
+            runs[backends.iter().position(|b| b.label() == label)?]
+                .clone()
+                .into()
+        };
+        let cpu: Option<Vec<Observables>> = of(format!("cpu-{}", p.name()));
+        let gpu: Option<Vec<Observables>> = of(format!("wgpu-{}", p.name()));
+        if let (Some(cpu), Some(gpu)) = (cpu, gpu) {
+            let (worst, discrete) = differences(&gpu, &cpu);
+            assert!(
+                worst <= 1e-3 && discrete == 0,
+                "{p:?}: {worst:e}, {discrete}\n{gpu:?}\n{cpu:?}"
+            );
+        }
+    }
+}

@@ -313,7 +313,7 @@ impl<R: Real, const L: usize> Tally<R, L> {
 /// Finds the smallest k in 1..=PERIOD_MAX such that the stroboscopic
 /// samples x(nT) of the window repeat with period k. It keeps a ring of the
 /// last PERIOD_MAX samples and one mismatch bit per k, so memory is fixed.
-/// The shader's port of `push` is the strobe block of its kernel loop.
+/// `strobe_push` in `shaders/sweep.wgsl` ports `push`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PeriodDetector<R> {
     ring: [[R; 3]; PERIOD_MAX],

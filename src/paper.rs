@@ -510,3 +510,54 @@ pub fn reproduce(backend: &dyn Backend, dir: &Path, quick: bool) -> Result<Repro
         vanish,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::observe::Flags;
+
+    fn obs(duty: f64, cross_per_period: f64) -> Observables {
+        Observables {
+            duty,
+            stick_per_period: 0.0,
+            cross_per_period,
+            period: 1,
+            regime: Regime::Slip,
+            x1_min: 0.0,
+            x1_max: 0.0,
+            x2_min: 0.0,
+            x2_max: 0.0,
+            x3_min: 0.0,
+            x3_max: 0.0,
+            flags: Flags::default(),
+        }
+    }
+
+    #[test]
+    fn each_claim_can_fail() {
+        let fig8 = |d: [f64; 5]| d.map(|d| obs(d, 2.0)).to_vec();
+        assert!(fig_8_agrees(&fig8([0.0, 0.1, 0.5, 0.7, 1.0])));
+        assert!(
+            !fig_8_agrees(&fig8([0.0, 0.1, 0.5, 0.4, 1.0])),
+            "duty falls"
+        );
+        assert!(
+            !fig_8_agrees(&fig8([0.05, 0.1, 0.5, 0.7, 1.0])),
+            "sticks at 1.2"
+        );
+        assert!(figs_9_10_agree(&[0.15, 0.1, 0.2], Some(4.53)));
+        assert!(
+            !figs_9_10_agree(&[0.15, 0.2, 0.3], Some(4.53)),
+            "never shrinks"
+        );
+        assert!(
+            !figs_9_10_agree(&[0.15, 0.1, 0.2], Some(4.7)),
+            "vanishes late"
+        );
+        assert!(!figs_9_10_agree(&[0.15, 0.1, 0.2], None), "never located");
+        let fig12 = |d: [f64; 3]| d.map(|d| obs(d, 1.0)).to_vec();
+        assert!(fig_12_agrees(&fig12([0.01, 0.001, 0.0]), Some(4.535)));
+        assert!(!fig_12_agrees(&fig12([0.01, 0.0, 0.0]), Some(4.535)));
+        assert!(!fig_12_agrees(&fig12([0.01, 0.001, 0.0]), Some(4.55)));
+    }
+}

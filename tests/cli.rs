@@ -390,3 +390,46 @@ fn a_huge_grid_is_chunked_not_refused() {
     assert_eq!(n, 640 * 420);
     assert!(n > 1 << 18);
 }
+
+#[test]
+fn every_simd_copy_this_cpu_has_gives_the_same_map() {
+    // Each copy of the block loop is forced in turn; Rust never fuses or
+    // reorders float operations, so the maps must agree to the bit.
+    let levels = slidemap::ensemble::cpu::simd_levels();
+    assert!(levels.contains(&"baseline"));
+    let mut maps = Vec::new();
+    for level in &levels {
+        let dir = tempfile::tempdir().unwrap();
+        slidemap()
+            .env("SLIDEMAP_SIMD", level)
+            .args([
+                "sweep",
+                "--x",
+                "fs=0:3:12",
+                "--y",
+                "f0=2:5:12",
+                "--transient",
+                "30",
+                "--window",
+                "10",
+                "--backend",
+                "cpu",
+                "--backlash",
+                "deadzone",
+                "--out",
+            ])
+            .arg(dir.path())
+            .assert()
+            .success();
+        let info = std::fs::read_to_string(dir.path().join("run.json")).unwrap();
+        assert!(
+            info.contains(&format!("threads, {level}")),
+            "{level}: {info}"
+        );
+        maps.push(std::fs::read_to_string(dir.path().join("map.csv")).unwrap());
+    }
+    eprintln!("SIMD copies run here: {levels:?}");
+    for (level, map) in levels.iter().zip(&maps) {
+        assert_eq!(map, &maps[0], "{level} differs from {}", levels[0]);
+    }
+}

@@ -188,11 +188,30 @@ fn boundary_finds_where_stick_appears_along_fs() {
 #[test]
 fn reproduce_quick_writes_every_figure() {
     let dir = tempfile::tempdir().unwrap();
-    slidemap()
-        .args(["reproduce", "--quick", "--backend", "cpu", "--out"])
+    let out = slidemap()
+        .args([
+            "reproduce",
+            "--quick",
+            "--backend",
+            "cpu",
+            "--json",
+            "--out",
+        ])
         .arg(dir.path())
         .assert()
         .success();
+    // Every claim of the paper holds on the recomputed figures.
+    let report: Value = serde_json::from_slice(&out.get_output().stdout).unwrap();
+    let verdicts = report["verdicts"].as_array().unwrap();
+    assert_eq!(verdicts.len(), 4, "{verdicts:?}");
+    for v in verdicts {
+        assert_eq!(v["agrees"], true, "{} differs from the paper", v["figure"]);
+    }
+    let vanish = report["vanish"]["value"].as_f64().unwrap();
+    assert!(
+        (vanish - 4.532).abs() < 0.01,
+        "stick vanishes at f0 = {vanish}"
+    );
     let index = std::fs::read_to_string(dir.path().join("index.md")).unwrap();
     let figures: Vec<&str> = index
         .lines()
@@ -228,4 +247,44 @@ fn reproduce_quick_writes_every_figure() {
         );
     }
     assert!(index.matches("**agrees**").count() + index.matches("**differs**").count() >= 4);
+}
+
+#[test]
+fn boundary_on_a_map_agrees_with_the_one_dimensional_search() {
+    // The 2-D search refines the column fs = 1.5 of a small map; the 1-D
+    // search along f0 at fs = 1.5 (a different path through the code) and
+    // the reference on both sides of its bracket must agree with it.
+    let one_d = confirmed_boundary("f0=4.4:4.7", &["fs=1.5"], "stick_slip", "no_contact");
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path().display().to_string();
+    slidemap()
+        .args([
+            "boundary",
+            "--x",
+            "fs=1.4:1.6:3",
+            "--y",
+            "f0=4.4:4.7:4",
+            "--tol",
+            "1e-6",
+            "--backend",
+            "cpu",
+            "--out",
+            &d,
+        ])
+        .assert()
+        .success();
+    let mut rows = csv::Reader::from_path(dir.path().join("boundary.csv")).unwrap();
+    let headers = rows.headers().unwrap().clone();
+    assert_eq!(&headers[0], "fs");
+    assert_eq!(&headers[1], "f0");
+    let column: Vec<csv::StringRecord> = rows
+        .records()
+        .map(|r| r.unwrap())
+        .filter(|r| r[0].parse::<f64>().unwrap() == 1.5 && &r[2] == "f0")
+        .collect();
+    assert_eq!(column.len(), 1, "{column:?}");
+    let two_d: f64 = column[0][1].parse().unwrap();
+    assert!((two_d - one_d).abs() <= 2e-6, "2-D {two_d}, 1-D {one_d}");
+    let png = std::fs::read(dir.path().join("boundary.png")).unwrap();
+    assert!(png.starts_with(b"\x89PNG"));
 }

@@ -484,6 +484,85 @@ mod tests {
         assert!((s - 0.05f64.sin()).abs() < 1e-17 && (c - 0.05f64.cos()).abs() < 1e-17);
     }
 
+    /// A model whose fields are linear in time: x2 grows at f0, and x3 at
+    /// s fs off Sigma (every other coefficient is zero, c3 = 1, c4 = -1 so
+    /// that the load rate is x2 alone); RK4 integrates it exactly.
+    fn linear_model() -> (Coeffs<f64>, StepPhase<f64>) {
+        let p = crate::model::Params {
+            alpha: 0.0,
+            k1: 0.0,
+            k2: 0.0,
+            c1: 0.0,
+            c2: 0.0,
+            c3: 1.0,
+            c4: -1.0,
+            mu1: 0.0,
+            mu2: 0.0,
+            rl: 1.0,
+            v: 10.0,
+            f0: 0.5,
+            f1: 0.0,
+            omega: 10.0,
+            fs: 1.0,
+        };
+        let phase = StepPhase {
+            sin_k: 0.0,
+            cos_k: 1.0,
+            dphi: 0.1,
+        };
+        (p.coeffs(), phase)
+    }
+
+    #[test]
+    fn switched_step_arrives_on_sigma_at_the_known_fraction() {
+        use crate::model::Cubic;
+        let (c, phase) = linear_model();
+        let h = 0.1;
+        // In Omega1 (s = 1) x3 rises at fs + x2 = 1.0 (x2 = 0 here, rising
+        // by f0 h = 0.05 over the step, so the rate is 1 + 0.5 t): from
+        // x3 = 10 - d it meets Sigma where t + t^2 / 4 = d.
+        let theta: f64 = 0.3;
+        let t = theta * h;
+        let x = [0.0, 0.0, 10.0 - (t + 0.25 * t * t)];
+        let y = rk4::<f64, Cubic>(&c, x, 1.0, h, [0.0; 3]);
+        assert!(y[2] > 10.0, "the plain step crosses Sigma");
+        let out = switched_step::<f64, Cubic>(&c, &phase, h, x, 1.0, y, 8, &mut NoSink);
+        // On Sigma K1 = x2 + fs > 0 and K2 = x2 - fs < 0: it sticks.
+        assert_eq!((out.arrivals, out.stick_entries, out.crossings), (1, 1, 0));
+        assert_eq!(out.s, 0.0);
+        assert!(
+            (out.stick_fraction - (1.0 - theta)).abs() < 1e-12,
+            "{}",
+            out.stick_fraction
+        );
+        assert_eq!(out.x[2], 10.0);
+        assert!(out.free && !out.cap_hit);
+        // x2 = f0 t over the whole step, stuck or not.
+        assert!((out.x[1] - 0.5 * h).abs() < 1e-15);
+    }
+
+    #[test]
+    fn switched_step_leaves_the_stick_when_k2_reaches_zero() {
+        use crate::model::Cubic;
+        let (c, phase) = linear_model();
+        let h = 0.1;
+        // Stuck on Sigma, K2 = x2 - fs rises at f0 = 0.5: from x2 = 1 - 0.5 t
+        // it reaches zero at t, and the flow leaves into Omega2.
+        let theta = 0.4;
+        let x = [0.0, 1.0 - 0.5 * theta * h, 10.0];
+        let y = rk4::<f64, Cubic>(&c, x, 0.0, h, [0.0; 3]);
+        assert!(!mode_holds::<f64, Cubic>(&c, y, 0.0));
+        let out = switched_step::<f64, Cubic>(&c, &phase, h, x, 0.0, y, 8, &mut NoSink);
+        assert_eq!(out.s, -1.0);
+        assert_eq!((out.arrivals, out.stick_entries, out.crossings), (0, 0, 0));
+        assert!(
+            (out.stick_fraction - theta).abs() < 1e-12,
+            "{}",
+            out.stick_fraction
+        );
+        assert!(out.x[2] > 10.0 && out.free);
+    }
+
     #[test]
     fn partial_phase_matches_libm() {
         let n = 64;

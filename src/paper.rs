@@ -71,36 +71,6 @@ fn trace_figure(dir: &Path, file: &str, p: Params) -> Result<Observables> {
     Ok(record.observables)
 }
 
-/// A bifurcation diagram along `axis` around `base`.
-fn diagram(
-    backend: &dyn Backend,
-    dir: &Path,
-    stem: &str,
-    base: Params,
-    axis: &Axis,
-) -> Result<Vec<Point>> {
-    let job = Job::new(
-        vec![base],
-        Backlash::Cubic,
-        horizon(&base),
-        DEFAULT_STEPS_PER_PERIOD,
-    )?;
-    let points = compute(backend, base, axis, &[[0.0; 3]], job)?;
-    write_csv(&dir.join(format!("{stem}.csv")), &axis.name, &points)?;
-    draw(
-        &dir.join(format!("{stem}.png")),
-        &diagram_title(axis, &base, Backlash::Cubic),
-        axis,
-        base.period(),
-        &points,
-        PanelChoice {
-            strobe_var: 0,
-            section_var: 0,
-        },
-    )?;
-    Ok(points)
-}
-
 /// The duty of the diagram point nearest `v`.
 fn duty_near(points: &[Point], v: f64) -> f64 {
     points
@@ -121,13 +91,23 @@ fn locate(name: &str, base: Params, lo: f64, hi: f64) -> Result<Option<Boundary>
     .refine(name, lo, hi)
 }
 
+/// What Figs. 6 and 7 show along fs, and whether it is the paper's claim.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FsTrend {
+    pub agrees: bool,
+    /// The first fs with stick, and the first with permanent stick.
+    pub first_stick: Option<f64>,
+    pub first_permanent: Option<f64>,
+    /// Of the `steps` between neighbouring sticking points, how many keep
+    /// the duty from falling.
+    pub rising: usize,
+    pub steps: usize,
+}
+
 /// The claim of Figs. 6 and 7 along fs: no stick at first, then stick
 /// that grows (duty non-decreasing over 95 % of the sticking steps), then
 /// permanent stick, with the onset confirmed by the reference.
-pub fn figs_6_7_agree(
-    points: &[Point],
-    onset_found: bool,
-) -> (bool, Option<f64>, Option<f64>, usize, usize) {
+pub fn figs_6_7_agree(points: &[Point], onset_found: bool) -> FsTrend {
     let first_stick = points
         .iter()
         .find(|p| p.observables.duty > 0.0)
@@ -144,8 +124,8 @@ pub fn figs_6_7_agree(
     let steps = sticking.len().saturating_sub(1);
     let grows = rising as f64 >= 0.95 * steps as f64;
     let no_stick_first = points.first().is_some_and(|p| p.observables.duty == 0.0);
-    (
-        no_stick_first
+    FsTrend {
+        agrees: no_stick_first
             && first_stick.is_some()
             && first_permanent.is_some()
             && grows
@@ -154,7 +134,7 @@ pub fn figs_6_7_agree(
         first_permanent,
         rising,
         steps,
-    )
+    }
 }
 
 /// The claim of Fig. 8: no stick with periodic crossings at the first fs,
@@ -192,6 +172,38 @@ struct Doc<'a> {
 }
 
 impl Doc<'_> {
+    /// The diagram along `name` from `start` to `end` around the paper's
+    /// point (fs, f0) = (1.5, 3), written as `stem`.csv and `stem`.png.
+    fn diagram(&self, stem: &str, name: &str, start: f64, end: f64) -> Result<Vec<Point>> {
+        let base = paper(1.5, 3.0);
+        let axis = Axis {
+            name: name.into(),
+            start,
+            end,
+            count: self.n1,
+        };
+        let job = Job::new(
+            vec![base],
+            Backlash::Cubic,
+            horizon(&base),
+            DEFAULT_STEPS_PER_PERIOD,
+        )?;
+        let points = compute(self.backend, base, &axis, &[[0.0; 3]], job)?;
+        write_csv(&self.dir.join(format!("{stem}.csv")), name, &points)?;
+        draw(
+            &self.dir.join(format!("{stem}.png")),
+            &diagram_title(&axis, &base, Backlash::Cubic),
+            &axis,
+            base.period(),
+            &points,
+            PanelChoice {
+                strobe_var: 0,
+                section_var: 0,
+            },
+        )?;
+        Ok(points)
+    }
+
     fn verdict(&mut self, figure: &'static str, agrees: bool) -> &'static str {
         self.verdicts.push(Verdict { figure, agrees });
         if agrees {
@@ -204,23 +216,15 @@ impl Doc<'_> {
     /// Figs. 6 and 7: the sliding bifurcation and duty along fs (f0 = 3).
     fn figs_6_7(&mut self) -> Result<Option<Boundary>> {
         const FIGURE: &str = "Figs. 6 and 7";
-        // Figs. 6 and 7: against fs at f0 = 3.
-        let fs_axis = Axis {
-            name: "fs".into(),
-            start: 0.0,
-            end: 3.0,
-            count: self.n1,
-        };
-        let fs_points = diagram(
-            self.backend,
-            self.dir,
-            "fig6_7_fs",
-            paper(1.5, 3.0),
-            &fs_axis,
-        )?;
+        let fs_points = self.diagram("fig6_7_fs", "fs", 0.0, 3.0)?;
         let onset = locate("fs", paper(1.5, 3.0), 1.2, 1.5)?;
-        let (agrees, first_stick, first_permanent, rising, steps) =
-            figs_6_7_agree(&fs_points, onset.is_some());
+        let FsTrend {
+            agrees,
+            first_stick,
+            first_permanent,
+            rising,
+            steps,
+        } = figs_6_7_agree(&fs_points, onset.is_some());
         let verdict = self.verdict(FIGURE, agrees);
         let _ = writeln!(
         self.md,
@@ -283,20 +287,7 @@ impl Doc<'_> {
     /// Figs. 9 and 10: the sliding bifurcation and duty along f0 (fs = 1.5).
     fn figs_9_10(&mut self) -> Result<Option<Boundary>> {
         const FIGURE: &str = "Figs. 9 and 10";
-        // Figs. 9 and 10: against f0 at fs = 1.5.
-        let f0_axis = Axis {
-            name: "f0".into(),
-            start: 2.0,
-            end: 5.0,
-            count: self.n1,
-        };
-        let f0_points = diagram(
-            self.backend,
-            self.dir,
-            "fig9_10_f0",
-            paper(1.5, 3.0),
-            &f0_axis,
-        )?;
+        let f0_points = self.diagram("fig9_10_f0", "f0", 2.0, 5.0)?;
         let d: Vec<f64> = [3.0, 3.5, 4.0, 4.5]
             .iter()
             .map(|&v| duty_near(&f0_points, v))

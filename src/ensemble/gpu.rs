@@ -289,8 +289,7 @@ impl GpuBackend {
         let n = part.len();
         let n_steps = job.steps_per_period as usize;
         let layout = Layout::new();
-        let sized = |name: &str| (layout.words_per_instance(name), 0);
-        let mut params = FieldMajor::<R>::new(n, sized("params"));
+        let mut params = FieldMajor::<R>::new(n, (layout.words_per_instance("params"), 0));
         let mut lanes = FieldMajor::<R>::new(
             n,
             (

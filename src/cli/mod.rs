@@ -91,9 +91,14 @@ pub fn state_arg(text: &str, flag: &str) -> Result<[f64; 3]> {
     parse::state(text).with_context(|| flag.to_string())
 }
 
+/// Parses the axis given to `flag`.
+fn parse_axis(text: &str, flag: &str) -> Result<Axis> {
+    Axis::parse(text).with_context(|| format!("{flag} '{text}'"))
+}
+
 /// Parses the axis given to `flag` and checks its values around `base`.
 pub fn axis_arg(text: &str, flag: &str, base: &Params) -> Result<Axis> {
-    let axis = Axis::parse(text).with_context(|| format!("{flag} '{text}'"))?;
+    let axis = parse_axis(text, flag)?;
     axis.check(base)
         .with_context(|| format!("{flag} {}", axis.name))?;
     Ok(axis)
@@ -101,12 +106,16 @@ pub fn axis_arg(text: &str, flag: &str, base: &Params) -> Result<Axis> {
 
 /// The `--x` by `--y` grid around `base`.
 pub fn grid_arg(x: &str, y: &str, base: Params) -> Result<Grid> {
-    let (x, y) = (axis_arg(x, "--x", &base)?, axis_arg(y, "--y", &base)?);
+    let axes = [parse_axis(x, "--x")?, parse_axis(y, "--y")?];
+    let names = axes.clone().map(|a| a.name);
+    let [x, y] = axes;
     Grid::new(x, y, base).map_err(|e| match e {
         GridError::SameParameter(name) => {
             anyhow::anyhow!("--x and --y both sweep '{name}'; choose two different parameters")
         }
-        other => other.into(),
+        GridError::Value { axis, error } => {
+            anyhow::Error::new(error).context(format!("{} {}", ["--x", "--y"][axis], names[axis]))
+        }
     })
 }
 

@@ -1,29 +1,55 @@
-//! Criterion benches: instance-steps per second of each backend and
-//! precision at three grid sizes, so that scaling is visible. The horizon is
-//! short (20 periods of 64 steps) to keep a bench run to minutes.
+//! Criterion benches.
+//!
+//! - `instance_steps`: instance-steps per second of each backend and
+//!   precision at three grid sizes, so that scaling is visible.
+//! - `regions`: the same for an event-free region of the map and for the
+//!   default map, side by side, on every backend.
+//! - `step_cost`: one scalar step (`lane_step`) from states where it meets
+//!   an event and from states where it does not; their difference is the
+//!   cost of one event.
+//!
+//! Horizons are short (20 periods of 64 steps) to keep a bench run to minutes.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use slidemap::ensemble::{gpu::GpuContext, Job};
-use slidemap::model::{Backlash, Params};
+use slidemap::ensemble::scheme::{initial_sign, lane_step, phase_table, EventSink, StepPhase};
+use slidemap::ensemble::{gpu::GpuContext, GridRows, Job};
+use slidemap::model::{Backlash, Coeffs, Cubic, Params};
 use slidemap::observe::Horizon;
 use slidemap::validate::available_backends;
+use std::hint::black_box;
 use std::time::Duration;
 
-fn grid_job(n: usize) -> Job {
+/// An n x n grid over fs in `fs` and f0 in `f0`.
+fn region_job(n: usize, fs: (f64, f64), f0: (f64, f64)) -> Job {
     let base = Params::default();
     let mut instances = Vec::with_capacity(n * n);
     for j in 0..n {
         for i in 0..n {
-            let fs = 3.0 * i as f64 / (n - 1) as f64;
-            let f0 = 2.0 + 3.0 * j as f64 / (n - 1) as f64;
-            instances.push(Params { fs, f0, ..base });
+            let t = |k: usize, r: (f64, f64)| r.0 + (r.1 - r.0) * k as f64 / (n - 1) as f64;
+            instances.push(Params {
+                fs: t(i, fs),
+                f0: t(j, f0),
+                ..base
+            });
         }
     }
     let horizon = Horizon {
         transient_periods: 10,
         window_periods: 10,
     };
-    Job::new(instances, Backlash::Cubic, horizon, 64).expect("valid job")
+    let mut job = Job::new(instances, Backlash::Cubic, horizon, 64).expect("valid job");
+    job.grid = Some(GridRows { nx: n, first: 0 });
+    job
+}
+
+/// The default map's region.
+fn grid_job(n: usize) -> Job {
+    region_job(n, (0.0, 3.0), (2.0, 5.0))
+}
+
+/// A region of the default map where no instance ever reaches Sigma.
+fn event_free_job(n: usize) -> Job {
+    region_job(n, (0.0, 0.3), (2.0, 2.5))
 }
 
 fn throughput(c: &mut Criterion) {
@@ -48,5 +74,104 @@ fn throughput(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, throughput);
+fn regions(c: &mut Criterion) {
+    let backends = available_backends(GpuContext::new().ok().flatten());
+    let mut group = c.benchmark_group("regions");
+    group
+        .sample_size(10)
+        .measurement_time(Duration::from_secs(5))
+        .warm_up_time(Duration::from_secs(1));
+    for (name, job) in [
+        ("event_free", event_free_job(64)),
+        ("default_map", grid_job(64)),
+    ] {
+        group.throughput(Throughput::Elements(job.instance_steps()));
+        for b in &backends {
+            b.run(&job, &|_| {}).expect("warm-up run");
+            group.bench_with_input(BenchmarkId::new(b.label(), name), &job, |bench, job| {
+                bench.iter(|| b.run(job, &|_| {}).expect("run"))
+            });
+        }
+    }
+    group.finish();
+}
+
+/// Whether a step met an event.
+#[derive(Default)]
+struct Met(bool);
+
+impl EventSink<f32> for Met {
+    fn arrival(&mut self, _: f32, _: [f32; 3], _: f32) {}
+    fn stick_exit(&mut self, _: f32) {}
+    fn event(&mut self) {
+        self.0 = true;
+    }
+}
+
+/// A step's starting point: coefficients, phase, step, state and mode.
+type StepStart = (Coeffs<f32>, StepPhase<f32>, f32, [f32; 3], f32);
+
+/// Starting points of steps of a 16 x 16 default map, split by whether
+/// the step meets an event, `count` of each at most.
+fn step_starts(count: usize) -> (Vec<StepStart>, Vec<StepStart>) {
+    let job = grid_job(16);
+    let n = job.steps_per_period;
+    let (sin_k, cos_k) = phase_table(n);
+    let (mut with, mut without) = (Vec::new(), Vec::new());
+    for p in &job.instances {
+        let c = p.coeffs::<f32>();
+        let h = (p.period() / n as f64) as f32;
+        let mut x = [0.0f32; 3];
+        let mut s = initial_sign::<f32, Cubic>(&c, x);
+        for k in 0..job.total_steps() as usize {
+            let kp = k % n as usize;
+            let phase = StepPhase {
+                sin_k: sin_k[kp] as f32,
+                cos_k: cos_k[kp] as f32,
+                dphi: (std::f64::consts::TAU / n as f64) as f32,
+            };
+            let mut met = Met::default();
+            let out = lane_step::<f32, Cubic>(&c, &phase, h, x, s, 8, &mut met);
+            if met.0 {
+                if with.len() < count {
+                    with.push((c, phase, h, x, s));
+                }
+            } else if k % 7 == 0 && without.len() < count {
+                without.push((c, phase, h, x, s));
+            }
+            (x, s) = (out.x, out.s);
+        }
+    }
+    (with, without)
+}
+
+fn step_cost(c: &mut Criterion) {
+    let (with, without) = step_starts(4096);
+    let mut group = c.benchmark_group("step_cost");
+    group
+        .sample_size(20)
+        .measurement_time(Duration::from_secs(3))
+        .warm_up_time(Duration::from_secs(1));
+    for (name, starts) in [("with_event", &with), ("without_event", &without)] {
+        group.throughput(Throughput::Elements(starts.len() as u64));
+        group.bench_function(BenchmarkId::new("cpu-f32-scalar", name), |bench| {
+            bench.iter(|| {
+                for (c, phase, h, x, s) in starts.iter() {
+                    black_box(lane_step::<f32, Cubic>(
+                        c,
+                        phase,
+                        *h,
+                        black_box(*x),
+                        *s,
+                        8,
+                        &mut slidemap::ensemble::scheme::NoSink,
+                    ));
+                }
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, throughput, regions, step_cost);
 criterion_main!(benches);

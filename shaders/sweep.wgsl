@@ -17,6 +17,13 @@ fn backlash_g(x1: real) -> real {
     return (real(CUBIC_A) * x1 * x1 - real(CUBIC_B)) * x1;
 }
 
+fn backlash_dg(x1: real) -> real {
+    if (DEADZONE) {
+        return select(real(0.0), real(1.0), abs(x1) >= real(1.0));
+    }
+    return real(3.0 * CUBIC_A) * x1 * x1 - real(CUBIC_B);
+}
+
 fn slip(c: Coeffs, x3: real) -> real {
     return c.rl * x3 - c.v;
 }
@@ -30,6 +37,11 @@ fn load_rate(c: Coeffs, gx: real, x2: real, x3: real) -> real {
 fn k_rates(c: Coeffs, x: vec3<real>) -> vec2<real> {
     let rate = load_rate(c, backlash_g(x.x), x.y, x.z);
     return vec2<real>(rate + c.fs, rate - c.fs);
+}
+
+fn load_rate_gradient(c: Coeffs, x: vec3<real>) -> vec3<real> {
+    let r = slip(c, x.z);
+    return vec3<real>(c.k2 * backlash_dg(x.x), c.c3, c.rl * (c.mu1 - real(3.0) * c.mu2 * r * r) - c.c34);
 }
 
 fn field(c: Coeffs, x: vec3<real>, s: real, forcing_sin: real) -> vec3<real> {
@@ -74,17 +86,34 @@ fn forcing_sin(phase: StepPhase, u: real) -> real {
     return phase.sin_k * sc.y + phase.cos_k * sc.x;
 }
 
-fn rk4(c: Coeffs, x: vec3<real>, s: real, h: real, f0: real, f1: real, f2: real) -> vec3<real> {
+// The dense output of one RK4 step (Dense in scheme.rs): its start, the
+// stages k1, k2 + k3 and k4, and its length.
+struct Dense {
+    x: vec3<real>,
+    k1: vec3<real>,
+    k23: vec3<real>,
+    k4: vec3<real>,
+    dt: real,
+}
+
+// The end state and the dense output.
+struct Rk4 {
+    y: vec3<real>,
+    dense: Dense,
+}
+
+fn rk4(c: Coeffs, x: vec3<real>, s: real, h: real, f0: real, f1: real, f2: real) -> Rk4 {
     let hh = h * real(0.5);
     let k1 = field(c, x, s, f0);
     let k2 = field(c, x + hh * k1, s, f1);
     let k3 = field(c, x + hh * k2, s, f1);
     let k4 = field(c, x + h * k3, s, f2);
     let h6 = h / real(6.0);
-    return x + h6 * (k1 + real(2.0) * (k2 + k3) + k4);
+    let k23 = k2 + k3;
+    return Rk4(x + h6 * (k1 + real(2.0) * k23 + k4), Dense(x, k1, k23, k4, h));
 }
 
-fn rk4_partial(c: Coeffs, phase: StepPhase, h: real, x: vec3<real>, s: real, u: real, du: real) -> vec3<real> {
+fn rk4_partial(c: Coeffs, phase: StepPhase, h: real, x: vec3<real>, s: real, u: real, du: real) -> Rk4 {
     return rk4(c, x, s, du * h, forcing_sin(phase, u), forcing_sin(phase, u + du * real(0.5)),
                forcing_sin(phase, u + du));
 }
@@ -110,6 +139,16 @@ fn event_value(c: Coeffs, x: vec3<real>, which: u32) -> real {
     return select(k.y, k.x, which == EV_K1);
 }
 
+fn event_slope(c: Coeffs, x: vec3<real>, v: vec3<real>, which: u32) -> real {
+    if (which == EV_SIGMA) {
+        return c.rl * v.z;
+    }
+    if (which == EV_KINK_HI || which == EV_KINK_LO) {
+        return v.x;
+    }
+    return dot(load_rate_gradient(c, x), v);
+}
+
 // The dead zone's kink a step from x1 = x0 to y0 crosses, or EV_NONE.
 fn kink_crossed(x0: real, y0: real) -> u32 {
     if (!DEADZONE) {
@@ -124,53 +163,51 @@ fn kink_crossed(x0: real, y0: real) -> u32 {
     return EV_NONE;
 }
 
-struct Located {
-    theta: real,
-    z: vec3<real>,
+fn dense_state(d: Dense, tau: real) -> vec3<real> {
+    let t2 = tau * tau;
+    let b1 = tau - real(1.5) * t2 + real(2.0 / 3.0) * t2 * tau;
+    let b23 = t2 - real(2.0 / 3.0) * t2 * tau;
+    let b4 = t2 * tau * real(2.0 / 3.0) - real(0.5) * t2;
+    return d.x + d.dt * (b1 * d.k1 + b23 * d.k23 + b4 * d.k4);
 }
 
-fn locate_event(c: Coeffs, phase: StepPhase, h: real, x: vec3<real>, s: real, u: real, lo0: real,
-                glo0: real, du_rem: real, g1: real, which: u32) -> Located {
-    let tol = real(16.0) * EPS * (real(1.0) + abs(c.v) + c.fs);
-    var lo = lo0;
-    var hi = du_rem;
-    var glo = glo0;
-    var ghi = g1;
-    var theta = du_rem;
-    var z = x;
-    var last_side = 0;
-    for (var it = 0u; it < LOCATE_ITERATIONS; it = it + 1u) {
-        let d = ghi - glo;
-        if (d != real(0.0)) {
-            theta = lo - glo * (hi - lo) / d;
+fn dense_velocity(d: Dense, tau: real) -> vec3<real> {
+    let t2 = tau * tau;
+    return (real(1.0) - real(3.0) * tau + real(2.0) * t2) * d.k1 + real(2.0) * (tau - t2) * d.k23
+        + (real(2.0) * t2 - tau) * d.k4;
+}
+
+fn dense_root(c: Coeffs, d: Dense, which: u32, lo: real, glo: real, g1: real) -> real {
+    var a = lo;
+    var b = real(1.0);
+    var ga = glo;
+    let span = g1 - glo;
+    var tau = real(0.5) * (lo + real(1.0));
+    if (span != real(0.0)) {
+        tau = lo - glo * (real(1.0) - lo) / span;
+    }
+    if (!(tau >= a && tau <= b)) {
+        tau = real(0.5) * (a + b);
+    }
+    for (var it = 0u; it < DENSE_ITERATIONS; it = it + 1u) {
+        let p = dense_state(d, tau);
+        let v = dense_velocity(d, tau);
+        let g = event_value(c, p, which);
+        let dg = event_slope(c, p, v, which) * d.dt;
+        if ((g < real(0.0)) == (ga < real(0.0))) {
+            a = tau;
+            ga = g;
         } else {
-            theta = real(0.5) * (lo + hi);
+            b = tau;
         }
-        if (!(theta >= lo && theta <= hi)) {
-            theta = real(0.5) * (lo + hi);
-        }
-        z = rk4_partial(c, phase, h, x, s, u, theta);
-        let gz = event_value(c, z, which);
-        if (abs(gz) <= tol || hi - lo <= real(4.0) * EPS * du_rem) {
-            break;
-        }
-        if ((gz < real(0.0)) == (glo < real(0.0))) {
-            lo = theta;
-            glo = gz;
-            if (last_side == 1) {
-                ghi = ghi * real(0.5);
-            }
-            last_side = 1;
+        let newton = tau - g / dg;
+        if (newton >= a && newton <= b) {
+            tau = newton;
         } else {
-            hi = theta;
-            ghi = gz;
-            if (last_side == -1) {
-                glo = glo * real(0.5);
-            }
-            last_side = -1;
+            tau = real(0.5) * (a + b);
         }
     }
-    return Located(theta, z);
+    return tau;
 }
 
 // ---- the 1-D diagram record (LaneSink in src/ensemble/record.rs) ----
@@ -216,12 +253,13 @@ struct StepOutcome {
 }
 
 fn switched_step(c: Coeffs, phase: StepPhase, h: real, x_in: vec3<real>, s_in: real, y_in: vec3<real>,
-                 event_cap: u32) -> StepOutcome {
+                 dense_in: Dense, event_cap: u32) -> StepOutcome {
     let sigma = c.v / c.rl;
     var out = StepOutcome(y_in, s_in, real(0.0), false, 0u, 0u, 0u, false);
     var x = x_in;
     var s = s_in;
     var y = y_in;
+    var dense = dense_in;
     var u = real(0.0);
     var ev = 0u;
     loop {
@@ -238,64 +276,64 @@ fn switched_step(c: Coeffs, phase: StepPhase, h: real, x_in: vec3<real>, s_in: r
             x = y;
             break;
         }
-        // The mode's event is searched up to the end of the sub-step, or up to
-        // a kink of the dead zone that comes first.
-        var y_end = y;
-        var rem_end = rem;
-        if (kink != EV_NONE) {
-            let lk = locate_event(c, phase, h, x, s, u, real(0.0), event_value(c, x, kink), rem,
-                                  event_value(c, y, kink), kink);
-            if (mode_holds(c, lk.z, s)) {
-                // The kink comes first: land on it and go on in the same mode.
-                if (s == real(0.0)) {
-                    out.stick_fraction += lk.theta;
-                } else {
-                    out.free = true;
-                }
-                x = lk.z;
-                x.x = select(real(-1.0), real(1.0), kink == EV_KINK_HI);
-                u += lk.theta;
-                ev += 1u;
-                if (real(1.0) - u <= real(4.0) * EPS) {
-                    break;
-                }
-                y = rk4_partial(c, phase, h, x, s, u, real(1.0) - u);
-                continue;
-            }
-            y_end = lk.z;
-            rem_end = lk.theta;
-        }
+        // The first event on the dense output: the mode's, or a kink of the
+        // dead zone that comes before it.
         var which = EV_SIGMA;
-        if (s == real(0.0)) {
-            which = select(EV_K2, EV_K1, k_rates(c, y_end).x <= real(0.0));
-        }
-        var lo = real(0.0);
-        var glo = event_value(c, x, which);
-        let g1 = event_value(c, y_end, which);
-        if (s != real(0.0) && s * glo >= real(0.0)) {
-            // Starts on Sigma and ends back across it: find the departure first.
-            var p = rem_end * real(0.5);
-            for (var j = 0u; j < DEPARTURE_PROBES; j = j + 1u) {
-                let gp = slip(c, rk4_partial(c, phase, h, x, s, u, p).z);
-                if (s * gp < real(0.0)) {
-                    lo = p;
-                    glo = gp;
-                    break;
+        var tau = real(1.0);
+        if (!holds) {
+            if (s == real(0.0)) {
+                which = select(EV_K2, EV_K1, k_rates(c, y).x <= real(0.0));
+            }
+            var lo = real(0.0);
+            var glo = event_value(c, x, which);
+            if (s != real(0.0) && s * glo >= real(0.0)) {
+                // Starts on Sigma and ends back across it: find the departure first.
+                var p = real(0.5);
+                for (var j = 0u; j < DEPARTURE_PROBES; j = j + 1u) {
+                    let gp = slip(c, dense_state(dense, p).z);
+                    if (s * gp < real(0.0)) {
+                        lo = p;
+                        glo = gp;
+                        break;
+                    }
+                    p = p * real(0.5);
                 }
-                p = p * real(0.5);
+            }
+            tau = dense_root(c, dense, which, lo, glo, event_value(c, y, which));
+        }
+        if (kink != EV_NONE) {
+            let tk = dense_root(c, dense, kink, real(0.0), event_value(c, x, kink), event_value(c, y, kink));
+            if (holds || tk < tau) {
+                which = kink;
+                tau = tk;
             }
         }
-        let located = locate_event(c, phase, h, x, s, u, lo, glo, rem_end, g1, which);
-        let theta = located.theta;
+        var theta = tau * rem;
+        var z = dense_state(dense, tau);
+        if (kink != EV_NONE) {
+            // Across a kink the dense output is only second order: a partial
+            // RK4 step on the near side, then one Newton step along the field.
+            z = rk4_partial(c, phase, h, x, s, u, theta).y;
+            let fz = field(c, z, s, forcing_sin(phase, u + theta));
+            let dt = -event_value(c, z, which) / event_slope(c, z, fz, which);
+            let moved = min(max(theta + dt / h, real(0.0)), rem);
+            if (abs(moved) <= rem) {
+                z = z + (moved - theta) * h * fz;
+                theta = moved;
+            }
+        }
         if (s == real(0.0)) {
             out.stick_fraction += theta;
         } else {
             out.free = true;
         }
-        x = located.z;
+        x = z;
         u += theta;
-        x.z = sigma;
-        if (s != real(0.0)) {
+        if (which == EV_KINK_HI || which == EV_KINK_LO) {
+            // Land on the kink and go on in the same mode.
+            x.x = select(real(-1.0), real(1.0), which == EV_KINK_HI);
+        } else if (which == EV_SIGMA) {
+            x.z = sigma;
             var k = k_rates(c, x);
             // Arriving from Omega1 the flow rises (K1 > 0), from Omega2 it falls
             // (K2 < 0); the other sign is a tangency or an unresolvable departure.
@@ -316,6 +354,7 @@ fn switched_step(c: Coeffs, phase: StepPhase, h: real, x_in: vec3<real>, s_in: r
             }
             s = next;
         } else {
+            x.z = sigma;
             if (RECORD) {
                 record_stick_exit(u);
             }
@@ -325,24 +364,28 @@ fn switched_step(c: Coeffs, phase: StepPhase, h: real, x_in: vec3<real>, s_in: r
         if (real(1.0) - u <= real(4.0) * EPS) {
             break;
         }
-        y = rk4_partial(c, phase, h, x, s, u, real(1.0) - u);
+        let rest = rk4_partial(c, phase, h, x, s, u, real(1.0) - u);
+        y = rest.y;
+        dense = rest.dense;
     }
     out.x = x;
     out.s = s;
     return out;
 }
 
-// ---- the tally (Tally in src/observe.rs, StepOutcome::tally) ----
-
-fn tally_whole_step(t: ptr<function, Lane>, stuck: bool) {
-    if (stuck) {
-        (*t).stick_steps += 1u;
-    } else {
-        (*t).ever_free = true;
+// One whole step: the plain RK4 step, and the switched step where it ends in an event.
+fn lane_step(c: Coeffs, phase: StepPhase, h: real, x: vec3<real>, s: real, event_cap: u32) -> StepOutcome {
+    let plain = rk4_partial(c, phase, h, x, s, real(0.0), real(1.0));
+    if (mode_holds(c, plain.y, s) && kink_crossed(x.x, plain.y.x) == EV_NONE) {
+        let stuck = s == real(0.0);
+        return StepOutcome(plain.y, s, select(real(0.0), real(1.0), stuck), !stuck, 0u, 0u, 0u, false);
     }
+    return switched_step(c, phase, h, x, s, plain.y, plain.dense, event_cap);
 }
 
-fn tally_switched(t: ptr<function, Lane>, out: StepOutcome) {
+// ---- the tally (Tally in src/observe.rs, StepOutcome::tally) ----
+
+fn tally_step(t: ptr<function, Lane>, out: StepOutcome) {
     if (out.stick_fraction == real(1.0)) {
         (*t).stick_steps += 1u;
     } else {
@@ -419,30 +462,19 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
     for (; k < k_end; k = k + 1u) {
         let kp = k % cfg.steps_per_period;
         let phase = StepPhase(table[np_sin + kp], table[np_cos + kp], dphi);
-        let y = rk4(c, x, s, h, forcing_sin(phase, real(0.0)), forcing_sin(phase, real(0.5)),
-                    forcing_sin(phase, real(1.0)));
         let in_window = k >= cfg.transient_steps;
-        if (mode_holds(c, y, s) && kink_crossed(x.x, y.x) == EV_NONE) {
-            x = y;
-            if (in_window) {
-                tally_whole_step(&lane, s == real(0.0));
-            }
-        } else {
-            if (RECORD) {
-                rec_step_in_period = real(kp);
-                rec_in_window = in_window;
-            }
-            let out = switched_step(c, phase, h, x, s, y, cfg.event_cap);
-            x = out.x;
-            s = out.s;
-            if (out.cap_hit) {
-                lane.flags |= FLAG_EVENT_CAP;
-            }
-            if (in_window) {
-                tally_switched(&lane, out);
-            }
+        if (RECORD) {
+            rec_step_in_period = real(kp);
+            rec_in_window = in_window;
+        }
+        let out = lane_step(c, phase, h, x, s, cfg.event_cap);
+        x = out.x;
+        s = out.s;
+        if (out.cap_hit) {
+            lane.flags |= FLAG_EVENT_CAP;
         }
         if (in_window) {
+            tally_step(&lane, out);
             tally_extrema(&lane, x);
         }
         if (kp + 1u == cfg.steps_per_period) {

@@ -1,8 +1,9 @@
 //! Located bifurcation boundaries: where the regime changes along a
 //! parameter (stick appears or vanishes, contact with Sigma begins, the
-//! free phase closes). An ensemble sweep brackets each change; the reference
-//! integrator then bisects the bracket to a tolerance, confirms the two
-//! regimes on its two sides, and tells a continuous bifurcation (such as
+//! free phase closes). An ensemble sweep brackets each change and narrows
+//! all brackets at once in batched rounds; the reference integrator then
+//! confirms the two regimes on the two sides of each, bisects it to the
+//! tolerance, and tells a continuous bifurcation (such as
 //! grazing-sliding: the stick segment shrinks to nothing on an orbit that
 //! moves continuously) from a sudden change of attractor (the orbit jumps).
 
@@ -116,16 +117,54 @@ impl Refiner {
     /// Refines the bracket [a, b]; `None` if the reference sees the same
     /// regime at both ends.
     pub fn refine(&self, name: &str, a: f64, b: f64) -> Result<Option<Boundary>> {
-        let (mut lo, mut hi) = (a.min(b), a.max(b));
+        self.refine_within(name, (a, b), (a, b), None)
+    }
+
+    /// Refines a boundary that lies in `outer`, starting from the narrower
+    /// bracket `inner` (which an ensemble has found). The reference runs
+    /// both ends of `inner`; where it sees one regime on both, the boundary
+    /// lies outside, and the bracket walks outward in doubling steps within
+    /// `outer`, upward when that regime is `below` (the regime expected on
+    /// the low side) and downward otherwise. Then it bisects to the
+    /// tolerance. `None` if the walk reaches an end of `outer` first.
+    pub fn refine_within(
+        &self,
+        name: &str,
+        inner: (f64, f64),
+        outer: (f64, f64),
+        below: Option<Regime>,
+    ) -> Result<Option<Boundary>> {
+        let (a, b) = (outer.0.min(outer.1), outer.0.max(outer.1));
+        let (mut lo, mut hi) = (inner.0.min(inner.1).max(a), inner.0.max(inner.1).min(b));
         let mut rec_lo = self.evaluate(name, lo)?;
         let mut rec_hi = self.evaluate(name, hi)?;
         let mut runs = 2;
-        let regime_lo = rec_lo.observables.regime;
-        if regime_lo == rec_hi.observables.regime {
-            return Ok(None);
+        let mut step = hi - lo;
+        while rec_lo.observables.regime == rec_hi.observables.regime {
+            let up = below.is_none_or(|r| r == rec_lo.observables.regime);
+            step *= 2.0;
+            if up && hi < b {
+                let next = (hi + step).min(b);
+                let rec = self.evaluate(name, next)?;
+                (lo, rec_lo) = (hi, std::mem::replace(&mut rec_hi, rec));
+                hi = next;
+            } else if !up && lo > a {
+                let next = (lo - step).max(a);
+                let rec = self.evaluate(name, next)?;
+                (hi, rec_hi) = (lo, std::mem::replace(&mut rec_lo, rec));
+                lo = next;
+            } else {
+                return Ok(None);
+            }
+            runs += 1;
         }
+        let regime_lo = rec_lo.observables.regime;
         while hi - lo > self.tol {
             let mid = 0.5 * (lo + hi);
+            if mid <= lo || mid >= hi {
+                // The bracket is as narrow as f64 can make it.
+                break;
+            }
             let rec = self.evaluate(name, mid)?;
             runs += 1;
             if rec.observables.regime == regime_lo {
@@ -193,20 +232,122 @@ impl Refiner {
         }))
     }
 
-    /// Refines many brackets in parallel; returns the located boundaries
-    /// and the number of brackets the reference did not confirm.
+    /// Refines many brackets along `name` (see [`refine_batched`]);
+    /// returns the located boundaries and the number of brackets the
+    /// reference did not confirm.
     pub fn refine_all(
         &self,
         name: &str,
         brackets: &[(f64, f64)],
+        ensemble: &Ensemble,
     ) -> Result<(Vec<Boundary>, usize)> {
-        let found: Vec<Option<Boundary>> = brackets
-            .par_iter()
-            .map(|&(a, b)| self.refine(name, a, b))
-            .collect::<Result<_>>()?;
+        let open: Vec<Bracket> = brackets
+            .iter()
+            .map(|&(lo, hi)| Bracket::new(name, self.base, lo, hi))
+            .collect();
+        let found = refine_batched(open, ensemble, &|_| self.clone(), &|_| {})?;
         let unconfirmed = found.iter().filter(|b| b.is_none()).count();
         Ok((found.into_iter().flatten().collect(), unconfirmed))
     }
+}
+
+/// Runs the ensemble backend on a batch of instances (one job).
+pub type Ensemble<'a> = dyn Fn(&[Params]) -> Result<Vec<Observables>> + 'a;
+
+/// A regime change bracketed along one parameter, with the instance that
+/// fixes the others.
+#[derive(Debug, Clone)]
+pub struct Bracket<'a> {
+    pub name: &'a str,
+    pub base: Params,
+    /// Where the ensemble first saw the change (the grid's neighbours).
+    pub outer: (f64, f64),
+    /// The bracket the ensemble has narrowed it to.
+    pub lo: f64,
+    pub hi: f64,
+    /// The ensemble's regime at `lo` (once a round has run there).
+    pub regime_lo: Option<Regime>,
+}
+
+impl<'a> Bracket<'a> {
+    pub fn new(name: &'a str, base: Params, lo: f64, hi: f64) -> Self {
+        let (lo, hi) = (lo.min(hi), lo.max(hi));
+        Self {
+            name,
+            base,
+            outer: (lo, hi),
+            lo,
+            hi,
+            regime_lo: None,
+        }
+    }
+
+    fn at(&self, value: f64) -> Params {
+        let mut p = self.base;
+        // The value lies between two valid ones, so it is valid too.
+        let _ = p.set(self.name, value);
+        p
+    }
+}
+
+/// Most rounds of ensemble bisection (each halves every open bracket).
+pub const ENSEMBLE_ROUNDS: usize = 60;
+
+/// Refines brackets in batched rounds: one ensemble job gives the regime
+/// at each bracket's low end, then each round runs the midpoints of all
+/// open brackets as one ensemble job and halves each bracket, until each
+/// is no wider than the refiner's tolerance. The reference then confirms both sides of each
+/// final bracket, walks outward where it places the boundary elsewhere,
+/// and bisects further where the tolerance asks for more than the
+/// ensemble resolves ([`Refiner::refine_within`]). `progress` hears the
+/// number of brackets once per confirmed one. `None` for a bracket the
+/// reference does not confirm.
+pub fn refine_batched(
+    mut brackets: Vec<Bracket>,
+    ensemble: &Ensemble,
+    refiner: &(dyn Fn(Params) -> Refiner + Sync),
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<Vec<Option<Boundary>>> {
+    let tol: Vec<f64> = brackets.iter().map(|b| refiner(b.base).tol).collect();
+    // The ensemble's regime at the low end of every bracket.
+    let lows: Vec<Params> = brackets.iter().map(|b| b.at(b.lo)).collect();
+    for (b, o) in brackets.iter_mut().zip(ensemble(&lows)?) {
+        b.regime_lo = Some(o.regime);
+    }
+    for _ in 0..ENSEMBLE_ROUNDS {
+        let open: Vec<usize> = (0..brackets.len())
+            .filter(|&i| {
+                let b = &brackets[i];
+                let mid = 0.5 * (b.lo + b.hi);
+                b.hi - b.lo > tol[i] && mid > b.lo && mid < b.hi
+            })
+            .collect();
+        if open.is_empty() {
+            break;
+        }
+        let mids: Vec<Params> = open
+            .iter()
+            .map(|&i| brackets[i].at(0.5 * (brackets[i].lo + brackets[i].hi)))
+            .collect();
+        for (&i, o) in open.iter().zip(ensemble(&mids)?) {
+            let b = &mut brackets[i];
+            let mid = 0.5 * (b.lo + b.hi);
+            if Some(o.regime) == b.regime_lo {
+                b.lo = mid;
+            } else {
+                b.hi = mid;
+            }
+        }
+    }
+    let total = brackets.len() as u64;
+    brackets
+        .par_iter()
+        .map(|b| {
+            let r = refiner(b.base).refine_within(b.name, (b.lo, b.hi), b.outer, b.regime_lo);
+            progress(total);
+            r
+        })
+        .collect()
 }
 
 /// A boundary found on a map, refined along x within a row or along y
@@ -251,13 +392,15 @@ pub fn boundary_row(b: &Boundary) -> Vec<String> {
 }
 
 /// Every regime boundary of a map: the brackets along x in each row and
-/// along y in each column, each refined with the reference from the
-/// instance that fixes the other parameter. `progress` hears the total
-/// once per refined bracket. Returns the confirmed points, the number of
+/// along y in each column, from the instance that fixes the other
+/// parameter, refined in batched ensemble rounds and then by the reference
+/// ([`refine_batched`]). `progress` hears the total once per refined
+/// bracket. Returns the confirmed points, the number of
 /// brackets and how many the reference did not confirm.
 pub fn map_boundaries(
     grid: &Grid,
     obs: &[Observables],
+    ensemble: &Ensemble,
     refiner: &(dyn Fn(Params) -> Refiner + Sync),
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<(Vec<CurvePoint>, usize, usize)> {
@@ -284,25 +427,25 @@ pub fn map_boundaries(
                 .map(|br| (grid.y.name.as_str(), base, br)),
         );
     }
-    let total = jobs.len() as u64;
-    let refined: Vec<Option<CurvePoint>> = jobs
-        .par_iter()
-        .map(|&(name, base, (lo, hi))| {
-            let r = refiner(base).refine(name, lo, hi);
-            progress(total);
-            r.map(|b| {
-                b.map(|boundary| {
-                    let mut p = base;
-                    let _ = p.set(name, boundary.value);
-                    CurvePoint {
-                        x: p.get(&grid.x.name).unwrap_or(f64::NAN),
-                        y: p.get(&grid.y.name).unwrap_or(f64::NAN),
-                        boundary,
-                    }
-                })
+    let brackets = jobs
+        .iter()
+        .map(|&(name, base, (lo, hi))| Bracket::new(name, base, lo, hi))
+        .collect();
+    let refined: Vec<Option<CurvePoint>> = refine_batched(brackets, ensemble, refiner, progress)?
+        .into_iter()
+        .zip(&jobs)
+        .map(|(b, &(name, base, _))| {
+            b.map(|boundary| {
+                let mut p = base;
+                let _ = p.set(name, boundary.value);
+                CurvePoint {
+                    x: p.get(&grid.x.name).unwrap_or(f64::NAN),
+                    y: p.get(&grid.y.name).unwrap_or(f64::NAN),
+                    boundary,
+                }
             })
         })
-        .collect::<Result<_>>()?;
+        .collect();
     let unconfirmed = refined.iter().filter(|c| c.is_none()).count();
     let found = refined.len();
     Ok((refined.into_iter().flatten().collect(), found, unconfirmed))

@@ -134,6 +134,24 @@ impl Params {
         Ok(())
     }
 
+    /// A special case whose solution is linear in time, for tests with an
+    /// exact answer: every coefficient is zero but c3 = 1 and c4 = -1 (so
+    /// the load rate is x2 alone), rl = 1, v = 10, f0 = 0.5, f1 = 0,
+    /// omega = 10 and fs = 1. Then x2 grows at f0, off Sigma x3 grows at
+    /// x2 + s fs, and on Sigma K1 = x2 + fs and K2 = x2 - fs.
+    pub fn linear_ramp() -> Self {
+        Self::from_array(std::array::from_fn(|i| match PARAM_NAMES[i] {
+            "c3" => 1.0,
+            "c4" => -1.0,
+            "rl" => 1.0,
+            "v" => 10.0,
+            "f0" => 0.5,
+            "omega" => 10.0,
+            "fs" => 1.0,
+            _ => 0.0,
+        }))
+    }
+
     /// The forcing period T = 2 pi / omega.
     pub fn period(&self) -> f64 {
         std::f64::consts::TAU / self.omega
@@ -177,20 +195,6 @@ impl Backlash {
             Backlash::Deadzone => Deadzone::g(x1),
         }
     }
-
-    /// g'(x1) for this law (one-sided at the dead zone's kinks).
-    pub fn dg(self, x1: f64) -> f64 {
-        match self {
-            Backlash::Cubic => 3.0 * CUBIC_A * x1 * x1 - CUBIC_B,
-            Backlash::Deadzone => {
-                if x1.abs() >= 1.0 {
-                    1.0
-                } else {
-                    0.0
-                }
-            }
-        }
-    }
 }
 
 impl fmt::Display for Backlash {
@@ -209,6 +213,8 @@ pub trait BacklashLaw: Copy + Send + Sync + 'static {
     /// Whether g has kinks at |x1| = 1 that integrators must not step over.
     const KINKS: bool;
     fn g<R: Real>(x1: R) -> R;
+    /// g'(x1) (at the dead zone's kinks, the outer side's slope).
+    fn dg<R: Real>(x1: R) -> R;
 }
 
 /// The paper's cubic approximation of the dead zone.
@@ -225,6 +231,10 @@ impl BacklashLaw for Cubic {
     fn g<R: Real>(x1: R) -> R {
         (R::from_f64(CUBIC_A) * x1 * x1 - R::from_f64(CUBIC_B)) * x1
     }
+    #[inline(always)]
+    fn dg<R: Real>(x1: R) -> R {
+        R::from_f64(3.0 * CUBIC_A) * x1 * x1 - R::from_f64(CUBIC_B)
+    }
 }
 
 impl BacklashLaw for Deadzone {
@@ -233,6 +243,14 @@ impl BacklashLaw for Deadzone {
     #[inline(always)]
     fn g<R: Real>(x1: R) -> R {
         (x1 - R::ONE).max(R::ZERO) + (x1 + R::ONE).min(R::ZERO)
+    }
+    #[inline(always)]
+    fn dg<R: Real>(x1: R) -> R {
+        if x1.abs() >= R::ONE {
+            R::ONE
+        } else {
+            R::ZERO
+        }
     }
 }
 
@@ -336,6 +354,18 @@ pub fn k_rates<R: Real, B: BacklashLaw>(c: &Coeffs<R>, x: [R; 3]) -> (R, R) {
     (h + c.fs, h - c.fs)
 }
 
+/// The gradient of the load rate (so of K1 and K2) in x: how fast the
+/// K-rates change along a velocity, for events located on K1 or K2 = 0.
+#[inline(always)]
+pub fn load_rate_gradient<R: Real, B: BacklashLaw>(c: &Coeffs<R>, x: [R; 3]) -> [R; 3] {
+    let r = slip(c, x[2]);
+    [
+        c.k2 * B::dg(x[0]),
+        c.c3,
+        c.rl * (c.mu1 - R::from_f64(3.0) * c.mu2 * r * r) - c.c34,
+    ]
+}
+
 /// The field of the mode whose friction sign is `s` (see
 /// [`Mode::friction_sign`]): F1 for s = 1, F2 for s = -1 and the sliding
 /// field Fs of eq. (14) for s = 0. `forcing_sin` is sin(omega t).
@@ -425,12 +455,10 @@ pub fn k_rate_derivative(
         }
     };
     let f: [f64; 3] = std::array::from_fn(|i| l * f2[i] + (1.0 - l) * f1[i]);
-    let r = p.rl * x[2] - p.v;
-    let grad = [
-        p.k2 * backlash.dg(x[0]),
-        p.c3,
-        -(p.c3 + p.c4) + p.rl * (p.mu1 - 3.0 * p.mu2 * r * r),
-    ];
+    let grad = match backlash {
+        Backlash::Cubic => load_rate_gradient::<f64, Cubic>(&c, x),
+        Backlash::Deadzone => load_rate_gradient::<f64, Deadzone>(&c, x),
+    };
     grad[0] * f[0] + grad[1] * f[1] + grad[2] * f[2]
 }
 

@@ -405,6 +405,7 @@ impl Doc<'_> {
             h,
             DEFAULT_STEPS_PER_PERIOD,
             DEFAULT_EVENT_CAP,
+            Some(grid.x.count),
             &pb,
         )?;
         pb.finish_and_clear();

@@ -2,7 +2,7 @@
 //! parameters, the instances of a 2-D grid, and running a backend over them
 //! in bounded chunks with a progress bar.
 
-use crate::ensemble::{Backend, Job};
+use crate::ensemble::{Backend, GridRows, Job};
 use crate::model::{Backlash, ModelError, Params};
 use crate::observe::{Horizon, Observables};
 use crate::parse::{self, ParseError};
@@ -140,7 +140,9 @@ pub fn progress_bar(total: u64, what: &str) -> ProgressBar {
     pb
 }
 
-/// Runs `backend` over every instance of `instances` (by index), chunk by chunk.
+/// Runs `backend` over every instance of `instances` (by index), chunk by
+/// chunk; `grid_width` says, for a grid stored row by row, how many cells
+/// a row has (the backends then run it in tiles).
 #[allow(clippy::too_many_arguments)]
 pub fn run_instances(
     backend: &dyn Backend,
@@ -151,6 +153,7 @@ pub fn run_instances(
     horizon: Horizon,
     steps_per_period: u32,
     event_cap: u32,
+    grid_width: Option<usize>,
     pb: &ProgressBar,
 ) -> Result<Vec<Observables>> {
     let mut out = Vec::with_capacity(count);
@@ -165,6 +168,7 @@ pub fn run_instances(
         )?;
         job.x0 = x0;
         job.event_cap = event_cap;
+        job.grid = grid_width.map(|nx| GridRows { nx, first: start });
         out.extend(backend.run(&job, &|n| pb.inc(n))?);
         start = end;
     }

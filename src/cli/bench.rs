@@ -7,6 +7,8 @@ use anyhow::Result;
 use clap::Args;
 use serde::Serialize;
 use slidemap::ensemble::gpu::GpuContext;
+use slidemap::ensemble::simt::{self, SimtReport};
+use slidemap::ensemble::Precision;
 use slidemap::export::{prepare_out_dir, RunInfo};
 use slidemap::validate::available_backends;
 use std::time::Instant;
@@ -26,6 +28,12 @@ pub struct BenchArgs {
     /// Skip the native CPU backend.
     #[arg(long)]
     pub gpu_only: bool,
+    /// Lanes per warp in the SIMT cost model.
+    #[arg(long, default_value_t = slidemap::ensemble::simt::DEFAULT_WARP, value_parser = clap::value_parser!(usize))]
+    pub warp: usize,
+    /// Skip the SIMT cost model (it reruns the workload on the CPU).
+    #[arg(long)]
+    pub no_simt: bool,
     #[command(flatten)]
     pub ensemble: EnsembleArgs,
     #[command(flatten)]
@@ -46,6 +54,9 @@ pub struct BenchRow {
 struct BenchReport {
     rows: Vec<BenchRow>,
     pipeline_seconds: Option<f64>,
+    /// The SIMT cost model of the workload in f32, warps in the wgpu
+    /// backend's thread order.
+    simt: Option<SimtReport>,
 }
 
 pub fn run(a: BenchArgs) -> Result<()> {
@@ -54,10 +65,14 @@ pub fn run(a: BenchArgs) -> Result<()> {
     let grid = super::grid_arg(&a.x, &a.y, base)?;
     let dir = a.output.dir("out/bench");
     prepare_out_dir(&dir)?;
-    let job = a.ensemble.job(
+    let mut job = a.ensemble.job(
         &setup,
         (0..grid.len()).map(|k| grid.instance(k).2).collect(),
     )?;
+    job.grid = Some(slidemap::ensemble::GridRows {
+        nx: grid.x.count,
+        first: 0,
+    });
     let ctx = if a.cpu_only { None } else { GpuContext::new()? };
     let mut backends = available_backends(ctx.clone());
     if a.gpu_only {
@@ -92,9 +107,14 @@ pub fn run(a: BenchArgs) -> Result<()> {
             instance_steps_per_second: job.instance_steps() as f64 / seconds,
         });
     }
+    let simt = (!a.no_simt).then(|| {
+        eprintln!("slidemap bench: SIMT cost model, warps of {} ...", a.warp);
+        simt::simulate(&job, Precision::F32, a.warp)
+    });
     let report = BenchReport {
         rows,
         pipeline_seconds,
+        simt,
     };
     RunInfo {
         command: "bench",
@@ -129,6 +149,17 @@ pub fn run(a: BenchArgs) -> Result<()> {
         }
         if let Some(s) = pipeline_seconds {
             println!("pipeline creation (excluded above): {s:.3} s");
+        }
+        if let Some(m) = &report.simt {
+            println!(
+                "SIMT model (f32, warps of {}): {:.3} field evaluations per lane-step, {:.4} events per lane-step at {:.2} evaluations each; lane efficiency {:.3}; {:.1}% of warp-steps divergent",
+                m.cost.warp,
+                m.evals_per_lane_step,
+                m.events_per_lane_step,
+                m.evals_per_event,
+                m.lane_efficiency,
+                100.0 * m.divergent_share
+            );
         }
     })?;
     Ok(())

@@ -99,7 +99,9 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
     };
     let started = Instant::now();
     let steps = setup.horizon.total_periods() as u64 * a.ensemble.scheme.steps_per_period as u64;
-    let run_ensemble = |count: usize, instance: &dyn Fn(usize) -> slidemap::model::Params| {
+    let run_ensemble = |count: usize,
+                        instance: &dyn Fn(usize) -> slidemap::model::Params,
+                        grid_width: Option<usize>| {
         let pb = progress_bar(steps * count as u64, "ensemble");
         let obs = run_instances(
             backend.as_ref(),
@@ -110,22 +112,32 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
             setup.horizon,
             a.ensemble.scheme.steps_per_period,
             a.ensemble.scheme.event_cap,
+            grid_width,
             &pb,
         );
         pb.finish_and_clear();
         obs
     };
 
+    // One ensemble job per round of the batched refinement.
+    let batch = |instances: &[slidemap::model::Params]| {
+        run_ensemble(instances.len(), &|k| instances[k], None)
+    };
+
     if let Some(axis) = axis {
         let values = axis.values();
-        let obs = run_ensemble(values.len(), &|k| {
-            let mut p = setup.base;
-            let _ = p.set(&axis.name, values[k]);
-            p
-        })?;
+        let obs = run_ensemble(
+            values.len(),
+            &|k| {
+                let mut p = setup.base;
+                let _ = p.set(&axis.name, values[k]);
+                p
+            },
+            None,
+        )?;
         let found = brackets(&values, &obs);
         let refiner = refiner_for(setup.base);
-        let (boundaries, unconfirmed) = refiner.refine_all(&axis.name, &found)?;
+        let (boundaries, unconfirmed) = refiner.refine_all(&axis.name, &found, &batch)?;
         let mut table = Table::create(&dir.join("boundary.csv"), &BOUNDARY_HEADER)?;
         for b in &boundaries {
             table.row(boundary_row(b))?;
@@ -170,10 +182,10 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
     }
 
     let grid = grid.expect("2-D");
-    let obs = run_ensemble(grid.len(), &|k| grid.instance(k).2)?;
+    let obs = run_ensemble(grid.len(), &|k| grid.instance(k).2, Some(grid.x.count))?;
     let pb = progress_bar(0, "refine");
     let (curve, brackets_found, unconfirmed) =
-        map_boundaries(&grid, &obs, &refiner_for, &|total| {
+        map_boundaries(&grid, &obs, &batch, &refiner_for, &|total| {
             pb.set_length(total);
             pb.inc(1)
         })?;

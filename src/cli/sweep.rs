@@ -72,6 +72,7 @@ pub fn run(a: SweepArgs) -> Result<()> {
         horizon,
         a.ensemble.scheme.steps_per_period,
         a.ensemble.scheme.event_cap,
+        Some(grid.x.count),
         &pb,
     )?;
     let seconds = started.elapsed().as_secs_f64();

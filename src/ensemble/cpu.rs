@@ -9,17 +9,20 @@
 
 use super::record::{LaneRecord, LaneSink};
 use super::scheme::{
-    initial_sign, kink_free, mode_holds, phase_table, rk4, switched_step, NoSink, StepPhase,
+    initial_sign, kink_free, mode_holds, phase_table, rk4, runaway, switched_step, Dense, NoSink,
+    StepPhase,
 };
-use super::{Backend, Job, Outcome, Precision, Progress};
+use super::{Backend, Job, Outcome, Precision, Progress, Tile};
 use crate::model::{Backlash, BacklashLaw, CoeffLanes, Coeffs, Cubic, Deadzone};
-use crate::observe::{Flags, PeriodDetector, Tally, RUNAWAY};
+use crate::observe::{Flags, PeriodDetector, Tally};
 use crate::real::Real;
 use anyhow::Result;
 use rayon::prelude::*;
 
 /// Lanes per block.
 pub const LANES: usize = 16;
+/// The tile of the grid one block runs: 4 x 4 cells.
+pub const LANE_TILE: Tile = Tile { w: 4, h: 4 };
 
 /// The native backend in one precision.
 #[derive(Debug, Clone, Copy)]
@@ -45,9 +48,11 @@ impl Backend for CpuBackend {
     }
 
     fn run_with(&self, job: &Job, record: bool, progress: Progress) -> Result<Vec<Outcome>> {
-        Ok(match self.precision {
-            Precision::F32 => run_typed::<f32>(job, record, progress),
-            Precision::F64 => run_typed::<f64>(job, record, progress),
+        job.in_tiles(LANE_TILE, |job| {
+            Ok(match self.precision {
+                Precision::F32 => run_typed::<f32>(job, record, progress),
+                Precision::F64 => run_typed::<f64>(job, record, progress),
+            })
         })
     }
 }
@@ -258,7 +263,6 @@ fn run_block<R: Real, B: BacklashLaw>(
         }
         s[l] = initial_sign::<R, B>(&lanes.coeffs[l], lanes.x0[l]);
     }
-    let big = R::from_f64(RUNAWAY);
     let mut tally = Tally::<R, LANES>::default();
     let mut strobe = [PeriodDetector::<R>::default(); LANES];
     if shared.transient_periods == 0 {
@@ -267,8 +271,8 @@ fn run_block<R: Real, B: BacklashLaw>(
         }
     }
 
-    for k in 0..shared.total_steps {
-        let kp = (k % shared.n) as usize;
+    for step in 0..shared.total_steps {
+        let kp = (step % shared.n) as usize;
         let phase = StepPhase {
             sin_k: shared.sin_k[kp],
             cos_k: shared.cos_k[kp],
@@ -280,16 +284,21 @@ fn run_block<R: Real, B: BacklashLaw>(
             phase.forcing_sin(R::ONE),
         ];
         let mut y = [[R::ZERO; LANES]; 3];
+        // The stages k1, k2 + k3 and k4 of each lane, for its dense output.
+        let mut stages = [[[R::ZERO; LANES]; 3]; 3];
         let mut holds = [true; LANES];
         for l in 0..LANES {
             let cl = c.lane(l);
-            let yl = rk4::<R, B>(&cl, [x[0][l], x[1][l], x[2][l]], s[l], h[l], f);
-            y[0][l] = yl[0];
-            y[1][l] = yl[1];
-            y[2][l] = yl[2];
+            let (yl, dl) = rk4::<R, B>(&cl, [x[0][l], x[1][l], x[2][l]], s[l], h[l], f);
+            for i in 0..3 {
+                y[i][l] = yl[i];
+                stages[0][i][l] = dl.k1[i];
+                stages[1][i][l] = dl.k23[i];
+                stages[2][i][l] = dl.k4[i];
+            }
             holds[l] = mode_holds::<R, B>(&cl, yl, s[l]) && kink_free::<R, B>(x[0][l], yl[0]);
         }
-        let in_window = k >= shared.transient_steps;
+        let in_window = step >= shared.transient_steps;
         if holds.iter().all(|&b| b) {
             x = y;
             if in_window {
@@ -311,6 +320,14 @@ fn run_block<R: Real, B: BacklashLaw>(
                 }
                 let cl = c.lane(l);
                 let xl = [x[0][l], x[1][l], x[2][l]];
+                let stage = |j: usize| [stages[j][0][l], stages[j][1][l], stages[j][2][l]];
+                let dense = Dense {
+                    x: xl,
+                    k1: stage(0),
+                    k23: stage(1),
+                    k4: stage(2),
+                    dt: h[l],
+                };
                 let out = match records.as_deref_mut() {
                     None => switched_step::<R, B>(
                         &cl,
@@ -319,6 +336,7 @@ fn run_block<R: Real, B: BacklashLaw>(
                         xl,
                         s[l],
                         yl,
+                        dense,
                         shared.event_cap,
                         &mut NoSink,
                     ),
@@ -336,6 +354,7 @@ fn run_block<R: Real, B: BacklashLaw>(
                             xl,
                             s[l],
                             yl,
+                            dense,
                             shared.event_cap,
                             &mut sink,
                         )
@@ -359,12 +378,10 @@ fn run_block<R: Real, B: BacklashLaw>(
             }
         }
         if kp + 1 == shared.n as usize {
-            let n = (k + 1) / shared.n;
+            let n = (step + 1) / shared.n;
             for l in 0..LANES {
                 let xl = [x[0][l], x[1][l], x[2][l]];
-                // Comparisons are false for NaN, so this also catches it.
-                let bounded = xl.iter().all(|v| v.abs() < big);
-                if !bounded {
+                if runaway(xl) {
                     // Park a diverged lane on its own start so it stays cheap.
                     tally.flag(l, Flags::DIVERGED);
                     for i in 0..3 {

@@ -9,7 +9,7 @@
 use super::layout::{self, Config, Instance, Lane, Layout, BINDINGS, TABLE_DPHI, TABLE_SIN};
 use super::record::LaneRecord;
 use super::scheme::{initial_sign, phase_table};
-use super::{Backend, Job, Outcome, Precision, Progress};
+use super::{Backend, Job, Outcome, Precision, Progress, Tile};
 use crate::fields::FieldMajor;
 use crate::model::{Backlash, BacklashLaw, Cubic, Deadzone};
 use crate::real::Real;
@@ -23,6 +23,9 @@ use wgpu::util::DeviceExt;
 /// counting the inner event and strobe loops too).
 pub const STEPS_PER_DISPATCH: u32 = 1024;
 const WORKGROUP: u32 = 64;
+/// The tile of the grid one workgroup runs: 8 x 8 cells, so each of its two
+/// 32-lane warps holds an 8 x 4 half (the shader's workgroup is 64 threads).
+pub const LANE_TILE: Tile = Tile { w: 8, h: 8 };
 /// Dispatches per submission; each submission ends with a progress report.
 const DISPATCHES_PER_SUBMIT: u32 = 8;
 
@@ -213,7 +216,7 @@ impl Backend for GpuBackend {
                 job.total_steps()
             );
         }
-        match (self.precision, job.backlash) {
+        job.in_tiles(LANE_TILE, |job| match (self.precision, job.backlash) {
             (Precision::F32, Backlash::Cubic) => {
                 self.run_typed::<f32, Cubic>(job, record, progress)
             }
@@ -226,7 +229,7 @@ impl Backend for GpuBackend {
             (Precision::F64, Backlash::Deadzone) => {
                 self.run_typed::<f64, Deadzone>(job, record, progress)
             }
-        }
+        })
     }
 }
 

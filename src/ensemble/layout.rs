@@ -6,7 +6,7 @@
 //! writes the prelude it is compiled with.
 
 use super::record::{LaneRecord, SIGMA_HITS, STICK_INTERVALS};
-use super::scheme::{EventFn, DEPARTURE_PROBES, LOCATE_ITERATIONS};
+use super::scheme::{EventFn, DENSE_ITERATIONS, DEPARTURE_PROBES};
 use super::Precision;
 use crate::fields::{self, Field, Fields, Kind, Visit};
 use crate::model::{Backlash, Coeffs, Params, CUBIC_A, CUBIC_B};
@@ -313,9 +313,9 @@ pub fn constants(
             format!("{}u", Flags::EVENT_CAP),
         ),
         (
-            "LOCATE_ITERATIONS".into(),
+            "DENSE_ITERATIONS".into(),
             "u32",
-            format!("{LOCATE_ITERATIONS}u"),
+            format!("{DENSE_ITERATIONS}u"),
         ),
         (
             "DEPARTURE_PROBES".into(),

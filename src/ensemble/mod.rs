@@ -8,6 +8,7 @@ pub mod gpu;
 pub mod layout;
 pub mod record;
 pub mod scheme;
+pub mod simt;
 
 use crate::model::{Backlash, Params};
 use crate::observe::{Horizon, Observables, Tally};
@@ -53,6 +54,27 @@ pub struct Job {
     pub steps_per_period: u32,
     pub horizon: Horizon,
     pub event_cap: u32,
+    /// Where the instances sit in a 2-D grid, if they come from one; the
+    /// backends then give their lanes in tiles of it.
+    #[serde(skip)]
+    pub grid: Option<GridRows>,
+}
+
+/// Where a job's instances sit in a grid stored row by row (x fastest):
+/// instance k is cell `first + k` of a grid `nx` cells wide.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GridRows {
+    pub nx: usize,
+    pub first: usize,
+}
+
+/// A 2-D tile of the grid, `w` cells along x by `h` along y: the lanes of
+/// one CPU block or one GPU warp come from one tile, so they have
+/// neighbouring parameters and tend to meet their events in the same steps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Tile {
+    pub w: usize,
+    pub h: usize,
 }
 
 impl Job {
@@ -76,7 +98,55 @@ impl Job {
             steps_per_period,
             horizon,
             event_cap: DEFAULT_EVENT_CAP,
+            grid: None,
         })
+    }
+
+    /// The order in which a backend with tiles `tile` gives the instances
+    /// to its lanes: tile after tile along x then y, each tile row by row.
+    /// Lane j runs instance `order[j]`. Without a grid, the job's order.
+    pub fn lane_order(&self, tile: Tile) -> Vec<usize> {
+        let mut order: Vec<usize> = (0..self.instances.len()).collect();
+        if let Some(g) = self.grid {
+            order.sort_by_key(|&k| {
+                let (ix, iy) = ((g.first + k) % g.nx, (g.first + k) / g.nx);
+                (iy / tile.h, ix / tile.w, iy % tile.h, ix % tile.w)
+            });
+        }
+        order
+    }
+
+    /// The job with its instances in `order` (see [`Job::lane_order`]).
+    pub fn reordered(&self, order: &[usize]) -> Job {
+        Job {
+            instances: order.iter().map(|&k| self.instances[k]).collect(),
+            x0_each: self
+                .x0_each
+                .as_ref()
+                .map(|v| order.iter().map(|&k| v[k]).collect()),
+            grid: None,
+            ..self.clone()
+        }
+    }
+
+    /// Runs `run` on the job in tile order and gives its results back in
+    /// the job's order.
+    pub fn in_tiles<T>(
+        &self,
+        tile: Tile,
+        run: impl FnOnce(&Job) -> Result<Vec<T>>,
+    ) -> Result<Vec<T>> {
+        if self.grid.is_none() {
+            return run(self);
+        }
+        let order = self.lane_order(tile);
+        let mut lanes: Vec<(usize, T)> = order
+            .iter()
+            .copied()
+            .zip(run(&self.reordered(&order))?)
+            .collect();
+        lanes.sort_by_key(|p| p.0);
+        Ok(lanes.into_iter().map(|p| p.1).collect())
     }
 
     /// The initial state of instance `i`.

@@ -4,12 +4,16 @@
 //! WGSL port (same names, same order of operations).
 //!
 //! Each step integrates the instance's mode with RK4. When the step's end
-//! violates the mode, the event is located by regula falsi (Illinois) on
-//! re-integrated partial steps, the Filippov rule is applied at the event,
-//! and the rest of the step is integrated in the new mode, up to an event cap.
+//! violates the mode, the event is located on the step's dense output (a
+//! cubic built from the RK4 stages), the Filippov rule is applied there,
+//! and the rest of the step is integrated in the new mode, up to an event
+//! cap. Every event costs the same one partial RK4 step (four field
+//! evaluations; nine in a step that crosses a kink of the dead zone), so
+//! the lanes of a warp that meet events in the same step wait for each
+//! other no longer than that.
 
 use crate::model::{self, BacklashLaw, Coeffs, Mode};
-use crate::observe::Tally;
+use crate::observe::{Tally, RUNAWAY};
 use crate::real::Real;
 
 /// Iterations of the event locator (Illinois converges in far fewer).
@@ -70,9 +74,16 @@ pub fn phase_table(steps_per_period: u32) -> (Vec<f64>, Vec<f64>) {
 }
 
 /// One RK4 step of length `h` in the mode with friction sign `s`, given the
-/// forcing at the start, middle and end of the step.
+/// forcing at the start, middle and end of the step. Returns the end state
+/// and the step's dense output, on which events are located.
 #[inline(always)]
-pub fn rk4<R: Real, B: BacklashLaw>(c: &Coeffs<R>, x: [R; 3], s: R, h: R, f: [R; 3]) -> [R; 3] {
+pub fn rk4<R: Real, B: BacklashLaw>(
+    c: &Coeffs<R>,
+    x: [R; 3],
+    s: R,
+    h: R,
+    f: [R; 3],
+) -> ([R; 3], Dense<R>) {
     let hh = h * R::HALF;
     let k1 = model::field::<R, B>(c, x, s, f[0]);
     let k2 = model::field::<R, B>(
@@ -95,10 +106,21 @@ pub fn rk4<R: Real, B: BacklashLaw>(c: &Coeffs<R>, x: [R; 3], s: R, h: R, f: [R;
     );
     let h6 = h / R::from_f64(6.0);
     let mut y = x;
+    let mut k23 = k2;
     for i in 0..3 {
-        y[i] = x[i] + h6 * (k1[i] + R::TWO * (k2[i] + k3[i]) + k4[i]);
+        k23[i] = k2[i] + k3[i];
+        y[i] = x[i] + h6 * (k1[i] + R::TWO * k23[i] + k4[i]);
     }
-    y
+    (
+        y,
+        Dense {
+            x,
+            k1,
+            k23,
+            k4,
+            dt: h,
+        },
+    )
 }
 
 /// RK4 over the part [u, u + du] of step k (fractions of the step h).
@@ -111,13 +133,100 @@ pub fn rk4_partial<R: Real, B: BacklashLaw>(
     s: R,
     u: R,
     du: R,
-) -> [R; 3] {
+) -> ([R; 3], Dense<R>) {
     let f = [
         phase.forcing_sin(u),
         phase.forcing_sin(u + du * R::HALF),
         phase.forcing_sin(u + du),
     ];
     rk4::<R, B>(c, x, s, du * h, f)
+}
+
+/// Field evaluations of one RK4 step (the unit of the SIMT cost model).
+pub const RK4_EVALS: u32 = 4;
+
+/// The dense output of one RK4 step: the cubic in `tau` in [0, 1] that
+/// runs from the step's start to its end, with the field there as its
+/// start slope and the last stage as its end slope (third order, exact for
+/// cubics). Built from the stages the step evaluated anyway, so locating an
+/// event on it, and taking the state there, costs no field evaluation.
+#[derive(Debug, Clone, Copy)]
+pub struct Dense<R> {
+    /// The step's start.
+    pub x: [R; 3],
+    /// The stages: k1, k2 + k3 and k4.
+    pub k1: [R; 3],
+    pub k23: [R; 3],
+    pub k4: [R; 3],
+    /// The step's length in time.
+    pub dt: R,
+}
+
+impl<R: Real> Dense<R> {
+    /// The state at `tau` and its velocity (per unit time).
+    #[inline(always)]
+    pub fn state(&self, tau: R) -> ([R; 3], [R; 3]) {
+        let (two, three) = (R::TWO, R::from_f64(3.0));
+        let t2 = tau * tau;
+        let b1 = tau - R::from_f64(1.5) * t2 + R::from_f64(2.0 / 3.0) * t2 * tau;
+        let b23 = t2 - R::from_f64(2.0 / 3.0) * t2 * tau;
+        let b4 = t2 * tau * R::from_f64(2.0 / 3.0) - R::HALF * t2;
+        let d1 = R::ONE - three * tau + two * t2;
+        let d23 = two * (tau - t2);
+        let d4 = two * t2 - tau;
+        let mut p = [R::ZERO; 3];
+        let mut v = [R::ZERO; 3];
+        for i in 0..3 {
+            p[i] = self.x[i] + self.dt * (b1 * self.k1[i] + b23 * self.k23[i] + b4 * self.k4[i]);
+            v[i] = d1 * self.k1[i] + d23 * self.k23[i] + d4 * self.k4[i];
+        }
+        (p, v)
+    }
+}
+
+/// Safeguarded Newton steps on the dense output that locate an event: the
+/// same number for every event and every lane.
+pub const DENSE_ITERATIONS: u32 = 6;
+
+/// The root in [lo, 1] of the event function `which` on the dense output,
+/// given its values `glo` and `g1` at the ends of the bracket.
+#[inline(always)]
+pub fn dense_root<R: Real, B: BacklashLaw>(
+    c: &Coeffs<R>,
+    dense: &Dense<R>,
+    which: EventFn,
+    lo: R,
+    glo: R,
+    g1: R,
+) -> R {
+    let (mut a, mut b, mut ga) = (lo, R::ONE, glo);
+    let d = g1 - glo;
+    let mut tau = if d != R::ZERO {
+        lo - glo * (R::ONE - lo) / d
+    } else {
+        R::HALF * (lo + R::ONE)
+    };
+    if !(tau >= a && tau <= b) {
+        tau = R::HALF * (a + b);
+    }
+    for _ in 0..DENSE_ITERATIONS {
+        let (p, v) = dense.state(tau);
+        let g = event_value::<R, B>(c, p, which);
+        let dg = event_slope::<R, B>(c, p, v, which) * dense.dt;
+        if (g < R::ZERO) == (ga < R::ZERO) {
+            a = tau;
+            ga = g;
+        } else {
+            b = tau;
+        }
+        let newton = tau - g / dg;
+        tau = if newton >= a && newton <= b {
+            newton
+        } else {
+            R::HALF * (a + b)
+        };
+    }
+    tau
 }
 
 /// Whether the state `y` still belongs to the mode with friction sign `s`:
@@ -183,6 +292,7 @@ pub fn kink_free<R: Real, B: BacklashLaw>(x0: R, y0: R) -> bool {
         || ((x0 - R::ONE) * (y0 - R::ONE) >= R::ZERO && (x0 + R::ONE) * (y0 + R::ONE) >= R::ZERO)
 }
 
+/// The value of an event function at `x`.
 #[inline(always)]
 pub fn event_value<R: Real, B: BacklashLaw>(c: &Coeffs<R>, x: [R; 3], which: EventFn) -> R {
     match which {
@@ -191,6 +301,24 @@ pub fn event_value<R: Real, B: BacklashLaw>(c: &Coeffs<R>, x: [R; 3], which: Eve
         EventFn::K2 => model::k_rates::<R, B>(c, x).1,
         EventFn::KinkHi => x[0] - R::ONE,
         EventFn::KinkLo => x[0] + R::ONE,
+    }
+}
+
+/// The rate of change of an event function at `x` along the velocity `v`.
+#[inline(always)]
+pub fn event_slope<R: Real, B: BacklashLaw>(
+    c: &Coeffs<R>,
+    x: [R; 3],
+    v: [R; 3],
+    which: EventFn,
+) -> R {
+    match which {
+        EventFn::Sigma => c.rl * v[2],
+        EventFn::K1 | EventFn::K2 => {
+            let g = model::load_rate_gradient::<R, B>(c, x);
+            g[0] * v[0] + g[1] * v[1] + g[2] * v[2]
+        }
+        EventFn::KinkHi | EventFn::KinkLo => v[0],
     }
 }
 
@@ -227,75 +355,25 @@ impl<R: Real> StepOutcome<R> {
     }
 }
 
-/// Halvings tried to find where a flow that starts on Sigma has left it.
+/// Halvings tried, on the dense output, to find where a flow that starts
+/// on Sigma has left it.
 pub const DEPARTURE_PROBES: u32 = 12;
 
-/// Locates the event `which` in [u + lo, u + du_rem] by Illinois regula
-/// falsi on re-integrated partial steps from (x, u). `glo` and `g1` are the
-/// event values at the two ends; returns the located fraction and state.
-#[allow(clippy::too_many_arguments)]
-#[inline(always)]
-pub fn locate_event<R: Real, B: BacklashLaw>(
-    c: &Coeffs<R>,
-    phase: &StepPhase<R>,
-    h: R,
-    x: [R; 3],
-    s: R,
-    u: R,
-    lo: R,
-    glo: R,
-    du_rem: R,
-    g1: R,
-    which: EventFn,
-) -> (R, [R; 3]) {
-    let tol = R::from_f64(16.0) * R::EPSILON * (R::ONE + c.v.abs() + c.fs);
-    let (mut lo, mut hi) = (lo, du_rem);
-    let (mut glo, mut ghi) = (glo, g1);
-    let mut theta = du_rem;
-    let mut z = x;
-    let mut last_side = 0i32;
-    for _ in 0..LOCATE_ITERATIONS {
-        let d = ghi - glo;
-        theta = if d != R::ZERO {
-            lo - glo * (hi - lo) / d
-        } else {
-            R::HALF * (lo + hi)
-        };
-        if !(theta >= lo && theta <= hi) {
-            theta = R::HALF * (lo + hi);
-        }
-        z = rk4_partial::<R, B>(c, phase, h, x, s, u, theta);
-        let gz = event_value::<R, B>(c, z, which);
-        if gz.abs() <= tol || hi - lo <= R::from_f64(4.0) * R::EPSILON * du_rem {
-            break;
-        }
-        if (gz < R::ZERO) == (glo < R::ZERO) {
-            lo = theta;
-            glo = gz;
-            if last_side == 1 {
-                ghi = ghi * R::HALF;
-            }
-            last_side = 1;
-        } else {
-            hi = theta;
-            ghi = gz;
-            if last_side == -1 {
-                glo = glo * R::HALF;
-            }
-            last_side = -1;
-        }
-    }
-    (theta, z)
-}
-
-/// Where [`switched_step`] reports its events, for the 1-D diagrams; sweeps
-/// pass [`NoSink`], which compiles away.
+/// Where [`switched_step`] reports its events, for the 1-D diagrams, and
+/// what it costs, for the SIMT cost model; sweeps pass [`NoSink`], which
+/// compiles away.
 pub trait EventSink<R> {
     /// Arrived on Sigma at fraction `u` of the step, at `x`, into the mode
     /// with friction sign `next`.
     fn arrival(&mut self, u: R, x: [R; 3], next: R);
     /// Left the stick at fraction `u` of the step.
     fn stick_exit(&mut self, u: R);
+    /// The step evaluated the field `n` more times.
+    #[inline(always)]
+    fn field_evals(&mut self, _n: u32) {}
+    /// The step met one more event (of any kind).
+    #[inline(always)]
+    fn event(&mut self) {}
 }
 
 /// An [`EventSink`] that records nothing.
@@ -308,8 +386,16 @@ impl<R> EventSink<R> for NoSink {
     fn stick_exit(&mut self, _: R) {}
 }
 
-/// One switched step from state `x` in mode `s`, given `y`, the plain RK4
-/// step from x over the whole step (the caller has it already).
+/// One switched step from state `x` in mode `s`, given `y` and `dense`, the
+/// plain RK4 step from x over the whole step and its dense output (the
+/// caller has both already).
+///
+/// Every event costs the same: it is located on the sub-step's dense
+/// output by [`dense_root`], the state there is taken from it, and one
+/// partial RK4 step (4 field evaluations) goes on to the end of the step in
+/// the new mode. Where the sub-step crosses a kink of the dead zone, the
+/// state at the event comes from a partial RK4 step and a Newton correction
+/// instead (5 more).
 #[allow(clippy::too_many_arguments)]
 pub fn switched_step<R: Real, B: BacklashLaw>(
     c: &Coeffs<R>,
@@ -318,6 +404,7 @@ pub fn switched_step<R: Real, B: BacklashLaw>(
     x: [R; 3],
     s: R,
     y: [R; 3],
+    dense: Dense<R>,
     event_cap: u32,
     sink: &mut impl EventSink<R>,
 ) -> StepOutcome<R> {
@@ -335,6 +422,7 @@ pub fn switched_step<R: Real, B: BacklashLaw>(
     let mut x = x;
     let mut s = s;
     let mut y = y;
+    let mut dense = dense;
     let mut u = R::ZERO;
     let mut ev = 0u32;
     loop {
@@ -351,63 +439,69 @@ pub fn switched_step<R: Real, B: BacklashLaw>(
             x = y;
             break;
         }
-        // The mode's event is searched up to the end of the sub-step, or up
-        // to a kink of the dead zone that comes first.
-        let (mut y_end, mut rem_end) = (y, rem);
+        sink.event();
+        // The first event on the dense output: the mode's, or a kink of the
+        // dead zone that comes before it.
+        let mut which = EventFn::Sigma;
+        let mut tau = R::ONE;
+        if !holds {
+            which = if s != R::ZERO {
+                EventFn::Sigma
+            } else if model::k_rates::<R, B>(c, y).0 <= R::ZERO {
+                EventFn::K1
+            } else {
+                EventFn::K2
+            };
+            let mut lo = R::ZERO;
+            let mut glo = event_value::<R, B>(c, x, which);
+            if s != R::ZERO && s * glo >= R::ZERO {
+                // The sub-step starts on Sigma (just crossed or left it) and
+                // ends back across it: the zero at its start is the
+                // departure, not the event. Find where the flow is on its
+                // own side first.
+                let mut p = R::HALF;
+                for _ in 0..DEPARTURE_PROBES {
+                    let gp = model::slip(c, dense.state(p).0[2]);
+                    if s * gp < R::ZERO {
+                        lo = p;
+                        glo = gp;
+                        break;
+                    }
+                    p = p * R::HALF;
+                }
+            }
+            let g1 = event_value::<R, B>(c, y, which);
+            tau = dense_root::<R, B>(c, &dense, which, lo, glo, g1);
+        }
         if let Some(k) = kink {
             let gk0 = event_value::<R, B>(c, x, k);
             let gk1 = event_value::<R, B>(c, y, k);
-            let (theta, z) = locate_event::<R, B>(c, phase, h, x, s, u, R::ZERO, gk0, rem, gk1, k);
-            if mode_holds::<R, B>(c, z, s) {
-                // The kink comes first: land on it and go on in the same mode.
-                if s == R::ZERO {
-                    out.stick_fraction += theta;
-                } else {
-                    out.free = true;
-                }
-                x = z;
-                x[0] = if k == EventFn::KinkHi {
-                    R::ONE
-                } else {
-                    -R::ONE
-                };
-                u += theta;
-                ev += 1;
-                if R::ONE - u <= R::from_f64(4.0) * R::EPSILON {
-                    break;
-                }
-                y = rk4_partial::<R, B>(c, phase, h, x, s, u, R::ONE - u);
-                continue;
-            }
-            y_end = z;
-            rem_end = theta;
-        }
-        let which = if s != R::ZERO {
-            EventFn::Sigma
-        } else if model::k_rates::<R, B>(c, y_end).0 <= R::ZERO {
-            EventFn::K1
-        } else {
-            EventFn::K2
-        };
-        let mut lo = R::ZERO;
-        let mut glo = event_value::<R, B>(c, x, which);
-        let g1 = event_value::<R, B>(c, y_end, which);
-        if s != R::ZERO && s * glo >= R::ZERO {
-            // The sub-step starts on Sigma (just crossed or left it) and ends
-            // back across it: the zero at its start is the departure, not the
-            // event. Find a point where the flow is on its own side first.
-            let mut p = rem_end * R::HALF;
-            for _ in 0..DEPARTURE_PROBES {
-                let gp = model::slip(c, rk4_partial::<R, B>(c, phase, h, x, s, u, p)[2]);
-                if s * gp < R::ZERO {
-                    lo = p;
-                    glo = gp;
-                    break;
-                }
-                p = p * R::HALF;
+            let tk = dense_root::<R, B>(c, &dense, k, R::ZERO, gk0, gk1);
+            if holds || tk < tau {
+                which = k;
+                tau = tk;
             }
         }
-        let (theta, z) = locate_event::<R, B>(c, phase, h, x, s, u, lo, glo, rem_end, g1, which);
+        let mut theta = tau * rem;
+        let mut z = dense.state(tau).0;
+        if kink.is_some() {
+            // Across a kink of the dead zone the field is not smooth, and
+            // the dense output is only second order: reach the event by a
+            // partial RK4 step on its near side instead, then one Newton
+            // step along the field there.
+            z = rk4_partial::<R, B>(c, phase, h, x, s, u, theta).0;
+            let fz = model::field::<R, B>(c, z, s, phase.forcing_sin(u + theta));
+            sink.field_evals(RK4_EVALS + 1);
+            let dt = -event_value::<R, B>(c, z, which) / event_slope::<R, B>(c, z, fz, which);
+            let moved = (theta + dt / h).max(R::ZERO).min(rem);
+            if moved.abs() <= rem {
+                let dt = (moved - theta) * h;
+                for i in 0..3 {
+                    z[i] += dt * fz[i];
+                }
+                theta = moved;
+            }
+        }
         if s == R::ZERO {
             out.stick_fraction += theta;
         } else {
@@ -415,44 +509,99 @@ pub fn switched_step<R: Real, B: BacklashLaw>(
         }
         x = z;
         u += theta;
-        x[2] = sigma;
-        if s != R::ZERO {
-            let (mut k1, mut k2) = model::k_rates::<R, B>(c, x);
-            // Arriving from Omega1 the flow rises (K1 > 0), from Omega2 it
-            // falls (K2 < 0). The other sign is a tangency located to
-            // rounding, or a departure too shallow to resolve that returns
-            // at once: either way the flow arrives from side s.
-            if s > R::ZERO {
-                k1 = k1.max(R::EPSILON);
-            } else {
-                k2 = k2.min(-R::EPSILON);
+        match which {
+            EventFn::KinkHi | EventFn::KinkLo => {
+                // Land on the kink and go on in the same mode.
+                x[0] = if which == EventFn::KinkHi {
+                    R::ONE
+                } else {
+                    -R::ONE
+                };
             }
-            let next = model::sigma_rule(k1, k2).friction_sign::<R>();
-            sink.arrival(u, x, next);
-            out.arrivals += 1;
-            if next == R::ZERO {
-                out.stick_entries += 1;
-            } else if next != s {
-                out.crossings += 1;
+            EventFn::Sigma => {
+                x[2] = sigma;
+                let (mut k1, mut k2) = model::k_rates::<R, B>(c, x);
+                // Arriving from Omega1 the flow rises (K1 > 0), from Omega2
+                // it falls (K2 < 0). The other sign is a tangency located to
+                // rounding, or a departure too shallow to resolve that
+                // returns at once: either way the flow arrives from side s.
+                if s > R::ZERO {
+                    k1 = k1.max(R::EPSILON);
+                } else {
+                    k2 = k2.min(-R::EPSILON);
+                }
+                let next = model::sigma_rule(k1, k2).friction_sign::<R>();
+                sink.arrival(u, x, next);
+                out.arrivals += 1;
+                if next == R::ZERO {
+                    out.stick_entries += 1;
+                } else if next != s {
+                    out.crossings += 1;
+                }
+                s = next;
             }
-            s = next;
-        } else {
-            sink.stick_exit(u);
-            s = if which == EventFn::K1 {
-                R::ONE
-            } else {
-                -R::ONE
-            };
+            EventFn::K1 | EventFn::K2 => {
+                x[2] = sigma;
+                sink.stick_exit(u);
+                s = if which == EventFn::K1 {
+                    R::ONE
+                } else {
+                    -R::ONE
+                };
+            }
         }
         ev += 1;
         if R::ONE - u <= R::from_f64(4.0) * R::EPSILON {
             break;
         }
-        y = rk4_partial::<R, B>(c, phase, h, x, s, u, R::ONE - u);
+        (y, dense) = rk4_partial::<R, B>(c, phase, h, x, s, u, R::ONE - u);
+        sink.field_evals(RK4_EVALS);
     }
     out.x = x;
     out.s = s;
     out
+}
+
+/// One whole step of one instance: the plain RK4 step, and the switched
+/// step where it ends in an event. The GPU kernel takes its steps this way;
+/// the CPU block loop does the plain part for all its lanes at once.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub fn lane_step<R: Real, B: BacklashLaw>(
+    c: &Coeffs<R>,
+    phase: &StepPhase<R>,
+    h: R,
+    x: [R; 3],
+    s: R,
+    event_cap: u32,
+    sink: &mut impl EventSink<R>,
+) -> StepOutcome<R> {
+    let (y, dense) = rk4_partial::<R, B>(c, phase, h, x, s, R::ZERO, R::ONE);
+    sink.field_evals(RK4_EVALS);
+    if mode_holds::<R, B>(c, y, s) && kink_free::<R, B>(x[0], y[0]) {
+        let stuck = s == R::ZERO;
+        StepOutcome {
+            x: y,
+            s,
+            stick_fraction: if stuck { R::ONE } else { R::ZERO },
+            free: !stuck,
+            arrivals: 0,
+            stick_entries: 0,
+            crossings: 0,
+            cap_hit: false,
+        }
+    } else {
+        switched_step::<R, B>(c, phase, h, x, s, y, dense, event_cap, sink)
+    }
+}
+
+/// Whether a state has run away (or is NaN): such an instance is flagged
+/// diverged at the end of the period and parked on its own start.
+#[inline(always)]
+pub fn runaway<R: Real>(x: [R; 3]) -> bool {
+    let big = R::from_f64(RUNAWAY);
+    // Comparisons are false for NaN, so this also catches it.
+    !x.iter().all(|v| v.abs() < big)
 }
 
 /// The mode an instance starts in: by side, or by the rule if it starts on Sigma.
@@ -488,23 +637,7 @@ mod tests {
     /// s fs off Sigma (every other coefficient is zero, c3 = 1, c4 = -1 so
     /// that the load rate is x2 alone); RK4 integrates it exactly.
     fn linear_model() -> (Coeffs<f64>, StepPhase<f64>) {
-        let p = crate::model::Params {
-            alpha: 0.0,
-            k1: 0.0,
-            k2: 0.0,
-            c1: 0.0,
-            c2: 0.0,
-            c3: 1.0,
-            c4: -1.0,
-            mu1: 0.0,
-            mu2: 0.0,
-            rl: 1.0,
-            v: 10.0,
-            f0: 0.5,
-            f1: 0.0,
-            omega: 10.0,
-            fs: 1.0,
-        };
+        let p = crate::model::Params::linear_ramp();
         let phase = StepPhase {
             sin_k: 0.0,
             cos_k: 1.0,
@@ -524,9 +657,9 @@ mod tests {
         let theta: f64 = 0.3;
         let t = theta * h;
         let x = [0.0, 0.0, 10.0 - (t + 0.25 * t * t)];
-        let y = rk4::<f64, Cubic>(&c, x, 1.0, h, [0.0; 3]);
+        let (y, dense) = rk4::<f64, Cubic>(&c, x, 1.0, h, [0.0; 3]);
         assert!(y[2] > 10.0, "the plain step crosses Sigma");
-        let out = switched_step::<f64, Cubic>(&c, &phase, h, x, 1.0, y, 8, &mut NoSink);
+        let out = switched_step::<f64, Cubic>(&c, &phase, h, x, 1.0, y, dense, 8, &mut NoSink);
         // On Sigma K1 = x2 + fs > 0 and K2 = x2 - fs < 0: it sticks.
         assert_eq!((out.arrivals, out.stick_entries, out.crossings), (1, 1, 0));
         assert_eq!(out.s, 0.0);
@@ -550,9 +683,9 @@ mod tests {
         // it reaches zero at t, and the flow leaves into Omega2.
         let theta = 0.4;
         let x = [0.0, 1.0 - 0.5 * theta * h, 10.0];
-        let y = rk4::<f64, Cubic>(&c, x, 0.0, h, [0.0; 3]);
+        let (y, dense) = rk4::<f64, Cubic>(&c, x, 0.0, h, [0.0; 3]);
         assert!(!mode_holds::<f64, Cubic>(&c, y, 0.0));
-        let out = switched_step::<f64, Cubic>(&c, &phase, h, x, 0.0, y, 8, &mut NoSink);
+        let out = switched_step::<f64, Cubic>(&c, &phase, h, x, 0.0, y, dense, 8, &mut NoSink);
         assert_eq!(out.s, -1.0);
         assert_eq!((out.arrivals, out.stick_entries, out.crossings), (0, 0, 0));
         assert!(
@@ -561,6 +694,27 @@ mod tests {
             out.stick_fraction
         );
         assert!(out.x[2] > 10.0 && out.free);
+    }
+
+    #[test]
+    fn dense_output_is_exact_for_a_cubic_and_ends_on_the_step() {
+        use crate::model::Cubic;
+        let (c, phase) = linear_model();
+        // x2 = x2(0) + f0 t is linear and x3 quadratic in Omega1: the dense
+        // output reproduces them everywhere in the step, with their rates.
+        let h = 0.1;
+        let x = [0.0, 0.2, 3.0];
+        let (y, dense) = rk4::<f64, Cubic>(&c, x, 1.0, h, [0.0; 3]);
+        for tau in [0.0, 0.25, 0.5, 0.9, 1.0] {
+            let t = tau * h;
+            let (p, v) = dense.state(tau);
+            assert!((p[1] - (0.2 + 0.5 * t)).abs() < 1e-15);
+            assert!((p[2] - (3.0 + 1.2 * t + 0.25 * t * t)).abs() < 1e-14);
+            assert!((v[2] - (1.2 + 0.5 * t)).abs() < 1e-13);
+        }
+        let end = dense.state(1.0).0;
+        assert!((0..3).all(|i| (end[i] - y[i]).abs() < 1e-15));
+        let _ = phase;
     }
 
     #[test]

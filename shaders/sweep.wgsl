@@ -39,11 +39,6 @@ fn k_rates(c: Coeffs, x: vec3<real>) -> vec2<real> {
     return vec2<real>(rate + c.fs, rate - c.fs);
 }
 
-fn load_rate_gradient(c: Coeffs, x: vec3<real>) -> vec3<real> {
-    let r = slip(c, x.z);
-    return vec3<real>(c.k2 * backlash_dg(x.x), c.c3, c.rl * (c.mu1 - real(3.0) * c.mu2 * r * r) - c.c34);
-}
-
 fn field(c: Coeffs, x: vec3<real>, s: real, forcing_sin: real) -> vec3<real> {
     let gx = backlash_g(x.x);
     let dx1 = c.alpha * (x.y - x.z);
@@ -125,28 +120,32 @@ fn mode_holds(c: Coeffs, y: vec3<real>, s: real) -> bool {
     return select(off_sigma, sliding, s == real(0.0));
 }
 
-fn event_value(c: Coeffs, x: vec3<real>, which: u32) -> real {
-    if (which == EV_SIGMA) {
-        return slip(c, x.z);
-    }
-    if (which == EV_KINK_HI) {
-        return x.x - real(1.0);
-    }
-    if (which == EV_KINK_LO) {
-        return x.x + real(1.0);
-    }
-    let k = k_rates(c, x);
-    return select(k.y, k.x, which == EV_K1);
+// An event function as w . x + wg g(x1) + d (EventForm in scheme.rs).
+struct EventForm {
+    w: vec3<real>,
+    wg: real,
+    d: real,
 }
 
-fn event_slope(c: Coeffs, x: vec3<real>, v: vec3<real>, which: u32) -> real {
+fn event_form(c: Coeffs, which: u32, x: vec3<real>) -> EventForm {
     if (which == EV_SIGMA) {
-        return c.rl * v.z;
+        return EventForm(vec3<real>(real(0.0), real(0.0), c.rl), real(0.0), -c.v);
     }
     if (which == EV_KINK_HI || which == EV_KINK_LO) {
-        return v.x;
+        return EventForm(vec3<real>(real(1.0), real(0.0), real(0.0)), real(0.0),
+                         select(real(1.0), real(-1.0), which == EV_KINK_HI));
     }
-    return dot(load_rate_gradient(c, x), v);
+    let rest = load_rate(c, real(0.0), real(0.0), x.z);
+    return EventForm(vec3<real>(real(0.0), c.c3, real(0.0)), c.k2,
+                     rest + select(-c.fs, c.fs, which == EV_K1));
+}
+
+fn form_value(f: EventForm, x: vec3<real>) -> real {
+    return dot(f.w, x) + f.wg * backlash_g(x.x) + f.d;
+}
+
+fn form_slope(f: EventForm, x: vec3<real>, v: vec3<real>) -> real {
+    return dot(f.w, v) + f.wg * backlash_dg(x.x) * v.x;
 }
 
 // The dead zone's kink a step from x1 = x0 to y0 crosses, or EV_NONE.
@@ -171,40 +170,46 @@ fn dense_state(d: Dense, tau: real) -> vec3<real> {
     return d.x + d.dt * (b1 * d.k1 + b23 * d.k23 + b4 * d.k4);
 }
 
-fn dense_velocity(d: Dense, tau: real) -> vec3<real> {
-    let t2 = tau * tau;
-    return (real(1.0) - real(3.0) * tau + real(2.0) * t2) * d.k1 + real(2.0) * (tau - t2) * d.k23
-        + (real(2.0) * t2 - tau) * d.k4;
+// A cubic's value and derivative at t (coefficients of 1, t, t^2, t^3).
+fn horner(a: vec4<real>, t: real) -> vec2<real> {
+    return vec2<real>(a.x + t * (a.y + t * (a.z + t * a.w)), a.y + t * (real(2.0) * a.z + real(3.0) * t * a.w));
 }
 
-fn dense_root(c: Coeffs, d: Dense, which: u32, lo: real, glo: real, g1: real) -> real {
-    var a = lo;
-    var b = real(1.0);
-    var ga = glo;
+fn dense_root(f: EventForm, d: Dense, lo_in: real, glo_in: real, g1: real) -> real {
+    // Per component, the dense output's coefficients of 1, tau, tau^2, tau^3.
+    let a1 = d.dt * d.k1;
+    let a2 = d.dt * (d.k23 - real(1.5) * d.k1 - real(0.5) * d.k4);
+    let a3 = d.dt * real(2.0 / 3.0) * (d.k1 - d.k23 + d.k4);
+    // The linear part of the event function is a cubic in tau itself.
+    let q = vec4<real>(dot(f.w, d.x) + f.d, dot(f.w, a1), dot(f.w, a2), dot(f.w, a3));
+    let p1 = vec4<real>(d.x.x, a1.x, a2.x, a3.x);
+    var lo = lo_in;
+    var hi = real(1.0);
+    var glo = glo_in;
     let span = g1 - glo;
     var tau = real(0.5) * (lo + real(1.0));
     if (span != real(0.0)) {
         tau = lo - glo * (real(1.0) - lo) / span;
     }
-    if (!(tau >= a && tau <= b)) {
-        tau = real(0.5) * (a + b);
+    if (!(tau >= lo && tau <= hi)) {
+        tau = real(0.5) * (lo + hi);
     }
     for (var it = 0u; it < DENSE_ITERATIONS; it = it + 1u) {
-        let p = dense_state(d, tau);
-        let v = dense_velocity(d, tau);
-        let g = event_value(c, p, which);
-        let dg = event_slope(c, p, v, which) * d.dt;
-        if ((g < real(0.0)) == (ga < real(0.0))) {
-            a = tau;
-            ga = g;
+        let lin = horner(q, tau);
+        let x1 = horner(p1, tau);
+        let g = lin.x + f.wg * backlash_g(x1.x);
+        let dg = lin.y + f.wg * backlash_dg(x1.x) * x1.y;
+        if ((g < real(0.0)) == (glo < real(0.0))) {
+            lo = tau;
+            glo = g;
         } else {
-            b = tau;
+            hi = tau;
         }
         let newton = tau - g / dg;
-        if (newton >= a && newton <= b) {
+        if (newton >= lo && newton <= hi) {
             tau = newton;
         } else {
-            tau = real(0.5) * (a + b);
+            tau = real(0.5) * (lo + hi);
         }
     }
     return tau;
@@ -285,12 +290,13 @@ fn switched_step(c: Coeffs, phase: StepPhase, h: real, x_in: vec3<real>, s_in: r
                 which = select(EV_K2, EV_K1, k_rates(c, y).x <= real(0.0));
             }
             var lo = real(0.0);
-            var glo = event_value(c, x, which);
+            let form = event_form(c, which, x);
+            var glo = form_value(form, x);
             if (s != real(0.0) && s * glo >= real(0.0)) {
                 // Starts on Sigma and ends back across it: find the departure first.
                 var p = real(0.5);
                 for (var j = 0u; j < DEPARTURE_PROBES; j = j + 1u) {
-                    let gp = slip(c, dense_state(dense, p).z);
+                    let gp = form_value(form, dense_state(dense, p));
                     if (s * gp < real(0.0)) {
                         lo = p;
                         glo = gp;
@@ -299,10 +305,11 @@ fn switched_step(c: Coeffs, phase: StepPhase, h: real, x_in: vec3<real>, s_in: r
                     p = p * real(0.5);
                 }
             }
-            tau = dense_root(c, dense, which, lo, glo, event_value(c, y, which));
+            tau = dense_root(form, dense, lo, glo, form_value(form, y));
         }
         if (kink != EV_NONE) {
-            let tk = dense_root(c, dense, kink, real(0.0), event_value(c, x, kink), event_value(c, y, kink));
+            let kf = event_form(c, kink, x);
+            let tk = dense_root(kf, dense, real(0.0), form_value(kf, x), form_value(kf, y));
             if (holds || tk < tau) {
                 which = kink;
                 tau = tk;
@@ -315,7 +322,8 @@ fn switched_step(c: Coeffs, phase: StepPhase, h: real, x_in: vec3<real>, s_in: r
             // RK4 step on the near side, then one Newton step along the field.
             z = rk4_partial(c, phase, h, x, s, u, theta).y;
             let fz = field(c, z, s, forcing_sin(phase, u + theta));
-            let dt = -event_value(c, z, which) / event_slope(c, z, fz, which);
+            let form = event_form(c, which, x);
+            let dt = -form_value(form, z) / form_slope(form, z, fz);
             let moved = min(max(theta + dt / h, real(0.0)), rem);
             if (abs(moved) <= rem) {
                 z = z + (moved - theta) * h * fz;
@@ -384,6 +392,14 @@ fn lane_step(c: Coeffs, phase: StepPhase, h: real, x: vec3<real>, s: real, event
 }
 
 // ---- the tally (Tally in src/observe.rs, StepOutcome::tally) ----
+
+fn tally_whole_step(t: ptr<function, Lane>, stuck: bool) {
+    if (stuck) {
+        (*t).stick_steps += 1u;
+    } else {
+        (*t).ever_free = true;
+    }
+}
 
 fn tally_step(t: ptr<function, Lane>, out: StepOutcome) {
     if (out.stick_fraction == real(1.0)) {
@@ -459,26 +475,42 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
 
     var k = lane.step;
     let k_end = min(k + cfg.steps_per_dispatch, cfg.total_steps);
+    // The step within its period and the periods done, kept by counting:
+    // an integer division per step costs a vector lane-by-lane loop on
+    // SIMD software adapters.
+    var kp = k % cfg.steps_per_period;
+    var np = k / cfg.steps_per_period;
     for (; k < k_end; k = k + 1u) {
-        let kp = k % cfg.steps_per_period;
         let phase = StepPhase(table[np_sin + kp], table[np_cos + kp], dphi);
         let in_window = k >= cfg.transient_steps;
         if (RECORD) {
             rec_step_in_period = real(kp);
             rec_in_window = in_window;
         }
-        let out = lane_step(c, phase, h, x, s, cfg.event_cap);
-        x = out.x;
-        s = out.s;
-        if (out.cap_hit) {
-            lane.flags |= FLAG_EVENT_CAP;
+        let plain = rk4_partial(c, phase, h, x, s, real(0.0), real(1.0));
+        if (mode_holds(c, plain.y, s) && kink_crossed(x.x, plain.y.x) == EV_NONE) {
+            x = plain.y;
+            if (in_window) {
+                tally_whole_step(&lane, s == real(0.0));
+            }
+        } else {
+            let out = switched_step(c, phase, h, x, s, plain.y, plain.dense, cfg.event_cap);
+            x = out.x;
+            s = out.s;
+            if (out.cap_hit) {
+                lane.flags |= FLAG_EVENT_CAP;
+            }
+            if (in_window) {
+                tally_step(&lane, out);
+            }
         }
         if (in_window) {
-            tally_step(&lane, out);
             tally_extrema(&lane, x);
         }
-        if (kp + 1u == cfg.steps_per_period) {
-            let np = (k + 1u) / cfg.steps_per_period;
+        kp = kp + 1u;
+        if (kp == cfg.steps_per_period) {
+            kp = 0u;
+            np = np + 1u;
             let xl = x;
             if (!(abs(xl.x) < big && abs(xl.y) < big && abs(xl.z) < big)) {
                 // Park a diverged instance on its own start so it stays cheap.

@@ -236,8 +236,14 @@ impl<R: Real, const L: usize> Tally<R, L> {
     /// Lane `l` spent a whole step in one mode (stuck or not).
     #[inline(always)]
     pub fn whole_step(&mut self, l: usize, stuck: bool) {
-        self.stick_steps[l] += stuck as u32;
-        self.ever_free[l] |= !stuck;
+        self.whole_step_if(l, true, stuck);
+    }
+
+    /// [`Tally::whole_step`] where `taken` (branch-free, for masked lanes).
+    #[inline(always)]
+    pub fn whole_step_if(&mut self, l: usize, taken: bool, stuck: bool) {
+        self.stick_steps[l] += (taken && stuck) as u32;
+        self.ever_free[l] |= taken && !stuck;
     }
 
     /// Lane `l` spent `part` of its clock sticking.

@@ -9,8 +9,8 @@
 
 use super::record::{LaneRecord, LaneSink};
 use super::scheme::{
-    initial_sign, kink_free, mode_holds, phase_table, rk4, runaway, switched_step, Dense, NoSink,
-    StepPhase,
+    initial_sign, kink_free, mode_holds, phase_table, rk4, runaway, switched_lanes, NoSink,
+    StepPhase, SwitchLanes,
 };
 use super::{Backend, Job, Outcome, Precision, Progress, Tile};
 use crate::model::{Backlash, BacklashLaw, CoeffLanes, Coeffs, Cubic, Deadzone};
@@ -307,59 +307,57 @@ fn run_block<R: Real, B: BacklashLaw>(
                 }
             }
         } else {
+            // The lanes whose step holds take it together, masked; the
+            // others start their switched step from where they are.
             for l in 0..LANES {
-                let yl = [y[0][l], y[1][l], y[2][l]];
-                if holds[l] {
-                    for i in 0..3 {
-                        x[i][l] = yl[i];
-                    }
-                    if in_window {
-                        tally.whole_step(l, s[l] == R::ZERO);
-                    }
-                    continue;
+                for i in 0..3 {
+                    x[i][l] = if holds[l] { y[i][l] } else { x[i][l] };
                 }
-                let cl = c.lane(l);
-                let xl = [x[0][l], x[1][l], x[2][l]];
-                let stage = |j: usize| [stages[j][0][l], stages[j][1][l], stages[j][2][l]];
-                let dense = Dense {
-                    x: xl,
-                    k1: stage(0),
-                    k23: stage(1),
-                    k4: stage(2),
-                    dt: h[l],
-                };
-                let out = match records.as_deref_mut() {
-                    None => switched_step::<R, B>(
-                        &cl,
+            }
+            if in_window {
+                for l in 0..LANES {
+                    tally.whole_step_if(l, holds[l], s[l] == R::ZERO);
+                }
+            }
+            let mut sw = SwitchLanes {
+                x,
+                s,
+                y,
+                k1: stages[0],
+                k23: stages[1],
+                k4: stages[2],
+                dt: *h,
+                active: holds.map(|b| !b),
+                ..SwitchLanes::default()
+            };
+            match records.as_deref_mut() {
+                None => switched_lanes::<R, B, LANES>(
+                    &c,
+                    &phase,
+                    h,
+                    &mut sw,
+                    shared.event_cap,
+                    &mut [NoSink; LANES],
+                ),
+                Some(r) => {
+                    let mut sinks = r.each_mut().map(|record| LaneSink {
+                        record,
+                        step_in_period: R::from_f64(kp as f64),
+                        steps_per_period: R::from_f64(shared.n as f64),
+                        in_window,
+                    });
+                    switched_lanes::<R, B, LANES>(
+                        &c,
                         &phase,
-                        h[l],
-                        xl,
-                        s[l],
-                        yl,
-                        dense,
+                        h,
+                        &mut sw,
                         shared.event_cap,
-                        &mut NoSink,
-                    ),
-                    Some(r) => {
-                        let mut sink = LaneSink {
-                            record: &mut r[l],
-                            step_in_period: R::from_f64(kp as f64),
-                            steps_per_period: R::from_f64(shared.n as f64),
-                            in_window,
-                        };
-                        switched_step::<R, B>(
-                            &cl,
-                            &phase,
-                            h[l],
-                            xl,
-                            s[l],
-                            yl,
-                            dense,
-                            shared.event_cap,
-                            &mut sink,
-                        )
-                    }
-                };
+                        &mut sinks,
+                    )
+                }
+            }
+            for l in (0..LANES).filter(|&l| !holds[l]) {
+                let out = sw.outcome(l);
                 for i in 0..3 {
                     x[i][l] = out.x[i];
                 }

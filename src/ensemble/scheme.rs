@@ -12,7 +12,7 @@
 //! the lanes of a warp that meet events in the same step wait for each
 //! other no longer than that.
 
-use crate::model::{self, BacklashLaw, Coeffs, Mode};
+use crate::model::{self, BacklashLaw, CoeffLanes, Coeffs, Mode};
 use crate::observe::{Tally, RUNAWAY};
 use crate::real::Real;
 
@@ -163,6 +163,21 @@ pub struct Dense<R> {
 }
 
 impl<R: Real> Dense<R> {
+    /// Per component, the coefficients of 1, tau, tau^2 and tau^3.
+    #[inline(always)]
+    pub fn coefficients(&self) -> [[R; 4]; 3] {
+        let third2 = R::from_f64(2.0 / 3.0);
+        std::array::from_fn(|i| {
+            let (k1, k23, k4) = (self.k1[i], self.k23[i], self.k4[i]);
+            [
+                self.x[i],
+                self.dt * k1,
+                self.dt * (k23 - R::from_f64(1.5) * k1 - R::HALF * k4),
+                self.dt * third2 * (k1 - k23 + k4),
+            ]
+        })
+    }
+
     /// The state at `tau` and its velocity (per unit time).
     #[inline(always)]
     pub fn state(&self, tau: R) -> ([R; 3], [R; 3]) {
@@ -186,44 +201,104 @@ impl<R: Real> Dense<R> {
 
 /// Safeguarded Newton steps on the dense output that locate an event: the
 /// same number for every event and every lane.
-pub const DENSE_ITERATIONS: u32 = 6;
+pub const DENSE_ITERATIONS: u32 = 4;
 
-/// The root in [lo, 1] of the event function `which` on the dense output,
-/// given its values `glo` and `g1` at the ends of the bracket.
+/// An event function in the form each of this model's takes on a sub-step,
+/// w . x + wg g(x1) + d: Sigma is Rl x3 - v, a kink x1 -+ 1, and K1 or K2
+/// in stick, where x3 stays where it is, k2 g(x1) + c3 x2 plus a constant.
+/// Evaluating it needs no branch on the kind of event, so the lanes of a
+/// warp that meet different kinds still run one instruction stream.
+#[derive(Debug, Clone, Copy)]
+pub struct EventForm<R> {
+    pub w: [R; 3],
+    pub wg: R,
+    pub d: R,
+}
+
+impl<R: Real> EventForm<R> {
+    /// The form of `which` on a sub-step that starts at `x` (branch-free,
+    /// so that lanes with different events vectorise).
+    #[inline(always)]
+    pub fn of(c: &Coeffs<R>, which: EventFn, x: [R; 3]) -> Self {
+        let is = |w: EventFn| if which == w { R::ONE } else { R::ZERO };
+        let (sigma, hi, lo) = (is(EventFn::Sigma), is(EventFn::KinkHi), is(EventFn::KinkLo));
+        let (k1, k2) = (is(EventFn::K1), is(EventFn::K2));
+        let k = k1 + k2;
+        // In stick the load rate is k2 g(x1) + c3 x2 plus what x3 gives.
+        let rest = model::load_rate(c, R::ZERO, R::ZERO, x[2]);
+        Self {
+            w: [hi + lo, k * c.c3, sigma * c.rl],
+            wg: k * c.k2,
+            d: lo - hi - sigma * c.v + k * rest + (k1 - k2) * c.fs,
+        }
+    }
+
+    /// The event function at `x`.
+    #[inline(always)]
+    pub fn value<B: BacklashLaw>(&self, x: [R; 3]) -> R {
+        self.w[0] * x[0] + self.w[1] * x[1] + self.w[2] * x[2] + self.wg * B::g(x[0]) + self.d
+    }
+
+    /// Its rate of change at `x` along the velocity `v`.
+    #[inline(always)]
+    pub fn slope<B: BacklashLaw>(&self, x: [R; 3], v: [R; 3]) -> R {
+        self.w[0] * v[0] + self.w[1] * v[1] + self.w[2] * v[2] + self.wg * B::dg(x[0]) * v[0]
+    }
+}
+
+/// A cubic's value and derivative at `t`, by Horner's rule.
+#[inline(always)]
+fn horner<R: Real>(a: [R; 4], t: R) -> (R, R) {
+    let three = R::from_f64(3.0);
+    (
+        a[0] + t * (a[1] + t * (a[2] + t * a[3])),
+        a[1] + t * (R::TWO * a[2] + three * t * a[3]),
+    )
+}
+
+/// The root in [lo, 1] of the event function `form` on the dense output,
+/// given its values `glo` and `g1` at the ends of the bracket: a secant
+/// start, then [`DENSE_ITERATIONS`] Newton steps on the cubic, each kept
+/// inside the shrinking bracket.
 #[inline(always)]
 pub fn dense_root<R: Real, B: BacklashLaw>(
-    c: &Coeffs<R>,
+    form: &EventForm<R>,
     dense: &Dense<R>,
-    which: EventFn,
     lo: R,
     glo: R,
     g1: R,
 ) -> R {
-    let (mut a, mut b, mut ga) = (lo, R::ONE, glo);
-    let d = g1 - glo;
-    let mut tau = if d != R::ZERO {
-        lo - glo * (R::ONE - lo) / d
+    let a = dense.coefficients();
+    // The linear part of the event function is a cubic in tau itself.
+    let mut q: [R; 4] =
+        std::array::from_fn(|j| form.w[0] * a[0][j] + form.w[1] * a[1][j] + form.w[2] * a[2][j]);
+    q[0] += form.d;
+    let (mut lo, mut hi, mut glo) = (lo, R::ONE, glo);
+    let span = g1 - glo;
+    let mut tau = if span != R::ZERO {
+        lo - glo * (R::ONE - lo) / span
     } else {
         R::HALF * (lo + R::ONE)
     };
-    if !(tau >= a && tau <= b) {
-        tau = R::HALF * (a + b);
+    if !(tau >= lo && tau <= hi) {
+        tau = R::HALF * (lo + hi);
     }
     for _ in 0..DENSE_ITERATIONS {
-        let (p, v) = dense.state(tau);
-        let g = event_value::<R, B>(c, p, which);
-        let dg = event_slope::<R, B>(c, p, v, which) * dense.dt;
-        if (g < R::ZERO) == (ga < R::ZERO) {
-            a = tau;
-            ga = g;
+        let (lin, dlin) = horner(q, tau);
+        let (x1, dx1) = horner(a[0], tau);
+        let g = lin + form.wg * B::g(x1);
+        let dg = dlin + form.wg * B::dg(x1) * dx1;
+        if (g < R::ZERO) == (glo < R::ZERO) {
+            lo = tau;
+            glo = g;
         } else {
-            b = tau;
+            hi = tau;
         }
         let newton = tau - g / dg;
-        tau = if newton >= a && newton <= b {
+        tau = if newton >= lo && newton <= hi {
             newton
         } else {
-            R::HALF * (a + b)
+            R::HALF * (lo + hi)
         };
     }
     tau
@@ -292,36 +367,6 @@ pub fn kink_free<R: Real, B: BacklashLaw>(x0: R, y0: R) -> bool {
         || ((x0 - R::ONE) * (y0 - R::ONE) >= R::ZERO && (x0 + R::ONE) * (y0 + R::ONE) >= R::ZERO)
 }
 
-/// The value of an event function at `x`.
-#[inline(always)]
-pub fn event_value<R: Real, B: BacklashLaw>(c: &Coeffs<R>, x: [R; 3], which: EventFn) -> R {
-    match which {
-        EventFn::Sigma => model::slip(c, x[2]),
-        EventFn::K1 => model::k_rates::<R, B>(c, x).0,
-        EventFn::K2 => model::k_rates::<R, B>(c, x).1,
-        EventFn::KinkHi => x[0] - R::ONE,
-        EventFn::KinkLo => x[0] + R::ONE,
-    }
-}
-
-/// The rate of change of an event function at `x` along the velocity `v`.
-#[inline(always)]
-pub fn event_slope<R: Real, B: BacklashLaw>(
-    c: &Coeffs<R>,
-    x: [R; 3],
-    v: [R; 3],
-    which: EventFn,
-) -> R {
-    match which {
-        EventFn::Sigma => c.rl * v[2],
-        EventFn::K1 | EventFn::K2 => {
-            let g = model::load_rate_gradient::<R, B>(c, x);
-            g[0] * v[0] + g[1] * v[1] + g[2] * v[2]
-        }
-        EventFn::KinkHi | EventFn::KinkLo => v[0],
-    }
-}
-
 /// What one step did, for the observables.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepOutcome<R> {
@@ -377,6 +422,7 @@ pub trait EventSink<R> {
 }
 
 /// An [`EventSink`] that records nothing.
+#[derive(Debug, Clone, Copy)]
 pub struct NoSink;
 
 impl<R> EventSink<R> for NoSink {
@@ -386,17 +432,30 @@ impl<R> EventSink<R> for NoSink {
     fn stick_exit(&mut self, _: R) {}
 }
 
+impl<R, S: EventSink<R>> EventSink<R> for &mut S {
+    #[inline(always)]
+    fn arrival(&mut self, u: R, x: [R; 3], next: R) {
+        (**self).arrival(u, x, next)
+    }
+    #[inline(always)]
+    fn stick_exit(&mut self, u: R) {
+        (**self).stick_exit(u)
+    }
+    #[inline(always)]
+    fn field_evals(&mut self, n: u32) {
+        (**self).field_evals(n)
+    }
+    #[inline(always)]
+    fn event(&mut self) {
+        (**self).event()
+    }
+}
+
 /// One switched step from state `x` in mode `s`, given `y` and `dense`, the
 /// plain RK4 step from x over the whole step and its dense output (the
-/// caller has both already).
-///
-/// Every event costs the same: it is located on the sub-step's dense
-/// output by [`dense_root`], the state there is taken from it, and one
-/// partial RK4 step (4 field evaluations) goes on to the end of the step in
-/// the new mode. Where the sub-step crosses a kink of the dead zone, the
-/// state at the event comes from a partial RK4 step and a Newton correction
-/// instead (5 more).
+/// caller has both already): [`switched_lanes`] on one lane.
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 pub fn switched_step<R: Real, B: BacklashLaw>(
     c: &Coeffs<R>,
     phase: &StepPhase<R>,
@@ -408,158 +467,348 @@ pub fn switched_step<R: Real, B: BacklashLaw>(
     event_cap: u32,
     sink: &mut impl EventSink<R>,
 ) -> StepOutcome<R> {
-    let sigma = c.v / c.rl;
-    let mut out = StepOutcome {
-        x: y,
-        s,
-        stick_fraction: R::ZERO,
-        free: false,
-        arrivals: 0,
-        stick_entries: 0,
-        crossings: 0,
-        cap_hit: false,
-    };
-    let mut x = x;
-    let mut s = s;
-    let mut y = y;
-    let mut dense = dense;
-    let mut u = R::ZERO;
-    let mut ev = 0u32;
+    let mut lanes = SwitchLanes::<R, 1>::default();
+    lanes.start(0, x, s, y, &dense);
+    switched_lanes::<R, B, 1>(
+        &CoeffLanes::new(&[*c]),
+        phase,
+        &[h],
+        &mut lanes,
+        event_cap,
+        &mut [sink],
+    );
+    lanes.outcome(0)
+}
+
+/// The switched steps of `L` lanes as structure-of-arrays: each lane's
+/// state, mode, end of its current sub-step with the sub-step's dense
+/// output, where in the step it is, and what it has done so far.
+#[derive(Debug, Clone, Copy)]
+pub struct SwitchLanes<R, const L: usize> {
+    pub x: [[R; L]; 3],
+    pub s: [R; L],
+    /// The end of the current sub-step, and its dense output's stages
+    /// and length (the sub-step starts at x).
+    pub y: [[R; L]; 3],
+    pub k1: [[R; L]; 3],
+    pub k23: [[R; L]; 3],
+    pub k4: [[R; L]; 3],
+    pub dt: [R; L],
+    /// The fraction of the step done.
+    pub u: [R; L],
+    pub events: [u32; L],
+    /// Lanes still inside their switched step.
+    pub active: [bool; L],
+    pub stick_fraction: [R; L],
+    pub free: [bool; L],
+    pub arrivals: [u32; L],
+    pub stick_entries: [u32; L],
+    pub crossings: [u32; L],
+    pub cap_hit: [bool; L],
+}
+
+impl<R: Real, const L: usize> Default for SwitchLanes<R, L> {
+    fn default() -> Self {
+        let z = [R::ZERO; L];
+        Self {
+            x: [z; 3],
+            s: z,
+            y: [z; 3],
+            k1: [z; 3],
+            k23: [z; 3],
+            k4: [z; 3],
+            dt: z,
+            u: z,
+            events: [0; L],
+            active: [false; L],
+            stick_fraction: z,
+            free: [false; L],
+            arrivals: [0; L],
+            stick_entries: [0; L],
+            crossings: [0; L],
+            cap_hit: [false; L],
+        }
+    }
+}
+
+impl<R: Real, const L: usize> SwitchLanes<R, L> {
+    /// Starts lane `l`'s switched step from `x` in mode `s`, given the
+    /// plain step's end `y` and dense output.
+    #[inline(always)]
+    pub fn start(&mut self, l: usize, x: [R; 3], s: R, y: [R; 3], dense: &Dense<R>) {
+        for i in 0..3 {
+            self.x[i][l] = x[i];
+            self.y[i][l] = y[i];
+            self.k1[i][l] = dense.k1[i];
+            self.k23[i][l] = dense.k23[i];
+            self.k4[i][l] = dense.k4[i];
+        }
+        self.s[l] = s;
+        self.dt[l] = dense.dt;
+        self.active[l] = true;
+    }
+
+    #[inline(always)]
+    fn lane(a: &[[R; L]; 3], l: usize) -> [R; 3] {
+        [a[0][l], a[1][l], a[2][l]]
+    }
+
+    /// Lane `l`'s current sub-step's dense output.
+    #[inline(always)]
+    fn dense(&self, l: usize) -> Dense<R> {
+        Dense {
+            x: Self::lane(&self.x, l),
+            k1: Self::lane(&self.k1, l),
+            k23: Self::lane(&self.k23, l),
+            k4: Self::lane(&self.k4, l),
+            dt: self.dt[l],
+        }
+    }
+
+    /// What lane `l`'s step did.
+    pub fn outcome(&self, l: usize) -> StepOutcome<R> {
+        StepOutcome {
+            x: Self::lane(&self.x, l),
+            s: self.s[l],
+            stick_fraction: self.stick_fraction[l],
+            free: self.free[l],
+            arrivals: self.arrivals[l],
+            stick_entries: self.stick_entries[l],
+            crossings: self.crossings[l],
+            cap_hit: self.cap_hit[l],
+        }
+    }
+}
+
+/// The switched steps of the active lanes of `lanes`, all at once: each
+/// stage is a loop over the lanes with branch-free arithmetic, masked, so
+/// that a CPU block resolves its events in SIMD and a lane that meets no
+/// event only waits.
+///
+/// Every event costs the same: it is located on the sub-step's dense
+/// output by [`dense_root`], the state there is taken from it, and one
+/// partial RK4 step (4 field evaluations) goes on to the end of the step in
+/// the new mode. Where the sub-step crosses a kink of the dead zone, the
+/// state at the event comes from a partial RK4 step and a Newton correction
+/// instead (5 more).
+// Lanes are indexed explicitly: that is the structure-of-arrays layout.
+#[allow(clippy::needless_range_loop)]
+#[inline(always)]
+pub fn switched_lanes<R: Real, B: BacklashLaw, const L: usize>(
+    c: &CoeffLanes<R, L>,
+    phase: &StepPhase<R>,
+    h: &[R; L],
+    st: &mut SwitchLanes<R, L>,
+    event_cap: u32,
+    sinks: &mut [impl EventSink<R>; L],
+) {
+    let lane = SwitchLanes::<R, L>::lane;
+    let end = R::from_f64(4.0) * R::EPSILON;
     loop {
-        let rem = R::ONE - u;
-        let holds = mode_holds::<R, B>(c, y, s);
-        let kink = kink_crossed::<R, B>(x[0], y[0]);
-        if (holds && kink.is_none()) || ev >= event_cap {
-            out.cap_hit = ev >= event_cap && !(holds && kink.is_none());
-            if s == R::ZERO {
-                out.stick_fraction += rem;
+        // Lanes whose sub-step holds its mode (or that hit the cap) end
+        // their step with it; the others meet an event.
+        let mut meets = [false; L];
+        let mut holds = [false; L];
+        let mut kink = [None; L];
+        for l in 0..L {
+            let cl = c.lane(l);
+            let (x, y, s) = (lane(&st.x, l), lane(&st.y, l), st.s[l]);
+            holds[l] = mode_holds::<R, B>(&cl, y, s);
+            kink[l] = kink_crossed::<R, B>(x[0], y[0]);
+            let calm = holds[l] && kink[l].is_none();
+            let done = st.active[l] && (calm || st.events[l] >= event_cap);
+            st.cap_hit[l] |= done && !calm;
+            let stuck = s == R::ZERO;
+            st.stick_fraction[l] += if done && stuck {
+                R::ONE - st.u[l]
             } else {
-                out.free = true;
+                R::ZERO
+            };
+            st.free[l] |= done && !stuck;
+            for i in 0..3 {
+                st.x[i][l] = if done { y[i] } else { x[i] };
             }
-            x = y;
+            meets[l] = st.active[l] && !done;
+            st.active[l] = meets[l];
+        }
+        if !meets.iter().any(|&m| m) {
             break;
         }
-        sink.event();
-        // The first event on the dense output: the mode's, or a kink of the
-        // dead zone that comes before it.
-        let mut which = EventFn::Sigma;
-        let mut tau = R::ONE;
-        if !holds {
-            which = if s != R::ZERO {
+        // The first event on each lane's dense output: its mode's, or a
+        // kink of the dead zone that comes before it.
+        let mut which = [EventFn::Sigma; L];
+        let mut form = [EventForm {
+            w: [R::ZERO; 3],
+            wg: R::ZERO,
+            d: R::ZERO,
+        }; L];
+        let mut lo = [R::ZERO; L];
+        let mut glo = [R::ZERO; L];
+        let mut departs = [false; L];
+        for l in 0..L {
+            let cl = c.lane(l);
+            let (x, y, s) = (lane(&st.x, l), lane(&st.y, l), st.s[l]);
+            which[l] = if s != R::ZERO {
                 EventFn::Sigma
-            } else if model::k_rates::<R, B>(c, y).0 <= R::ZERO {
+            } else if model::k_rates::<R, B>(&cl, y).0 <= R::ZERO {
                 EventFn::K1
             } else {
                 EventFn::K2
             };
-            let mut lo = R::ZERO;
-            let mut glo = event_value::<R, B>(c, x, which);
-            if s != R::ZERO && s * glo >= R::ZERO {
-                // The sub-step starts on Sigma (just crossed or left it) and
-                // ends back across it: the zero at its start is the
-                // departure, not the event. Find where the flow is on its
-                // own side first.
-                let mut p = R::HALF;
-                for _ in 0..DEPARTURE_PROBES {
-                    let gp = model::slip(c, dense.state(p).0[2]);
-                    if s * gp < R::ZERO {
-                        lo = p;
-                        glo = gp;
-                        break;
+            form[l] = EventForm::of(&cl, which[l], x);
+            glo[l] = form[l].value::<B>(x);
+            // A sub-step that starts on Sigma (just crossed or left it) and
+            // ends back across it: the zero at its start is the departure,
+            // not the event.
+            departs[l] = meets[l] && !holds[l] && s != R::ZERO && s * glo[l] >= R::ZERO;
+        }
+        if departs.iter().any(|&d| d) {
+            // Find where the flow is on its own side first.
+            let mut p = R::HALF;
+            let mut found = [false; L];
+            for _ in 0..DEPARTURE_PROBES {
+                for l in 0..L {
+                    let gp = form[l].value::<B>(st.dense(l).state(p).0);
+                    let here = departs[l] && !found[l] && st.s[l] * gp < R::ZERO;
+                    lo[l] = if here { p } else { lo[l] };
+                    glo[l] = if here { gp } else { glo[l] };
+                    found[l] |= here;
+                }
+                p = p * R::HALF;
+            }
+        }
+        let mut tau = [R::ONE; L];
+        for l in 0..L {
+            let g1 = form[l].value::<B>(lane(&st.y, l));
+            let root = dense_root::<R, B>(&form[l], &st.dense(l), lo[l], glo[l], g1);
+            tau[l] = if holds[l] { R::ONE } else { root };
+        }
+        let crosses_kink = B::KINKS && kink.iter().zip(&meets).any(|(k, &m)| m && k.is_some());
+        if crosses_kink {
+            for l in 0..L {
+                if let Some(k) = kink[l] {
+                    let (x, y) = (lane(&st.x, l), lane(&st.y, l));
+                    let kf = EventForm::of(&c.lane(l), k, x);
+                    let (gk0, gk1) = (kf.value::<B>(x), kf.value::<B>(y));
+                    let tk = dense_root::<R, B>(&kf, &st.dense(l), R::ZERO, gk0, gk1);
+                    if holds[l] || tk < tau[l] {
+                        which[l] = k;
+                        form[l] = kf;
+                        tau[l] = tk;
                     }
-                    p = p * R::HALF;
                 }
             }
-            let g1 = event_value::<R, B>(c, y, which);
-            tau = dense_root::<R, B>(c, &dense, which, lo, glo, g1);
         }
-        if let Some(k) = kink {
-            let gk0 = event_value::<R, B>(c, x, k);
-            let gk1 = event_value::<R, B>(c, y, k);
-            let tk = dense_root::<R, B>(c, &dense, k, R::ZERO, gk0, gk1);
-            if holds || tk < tau {
-                which = k;
-                tau = tk;
+        let mut theta = [R::ZERO; L];
+        let mut z = [[R::ZERO; L]; 3];
+        for l in 0..L {
+            let rem = R::ONE - st.u[l];
+            theta[l] = tau[l] * rem;
+            let p = st.dense(l).state(tau[l]).0;
+            for i in 0..3 {
+                z[i][l] = p[i];
             }
         }
-        let mut theta = tau * rem;
-        let mut z = dense.state(tau).0;
-        if kink.is_some() {
+        if crosses_kink {
             // Across a kink of the dead zone the field is not smooth, and
             // the dense output is only second order: reach the event by a
             // partial RK4 step on its near side instead, then one Newton
             // step along the field there.
-            z = rk4_partial::<R, B>(c, phase, h, x, s, u, theta).0;
-            let fz = model::field::<R, B>(c, z, s, phase.forcing_sin(u + theta));
-            sink.field_evals(RK4_EVALS + 1);
-            let dt = -event_value::<R, B>(c, z, which) / event_slope::<R, B>(c, z, fz, which);
-            let moved = (theta + dt / h).max(R::ZERO).min(rem);
-            if moved.abs() <= rem {
-                let dt = (moved - theta) * h;
-                for i in 0..3 {
-                    z[i] += dt * fz[i];
+            for l in 0..L {
+                if meets[l] && kink[l].is_some() {
+                    let cl = c.lane(l);
+                    let (x, s, u) = (lane(&st.x, l), st.s[l], st.u[l]);
+                    let rem = R::ONE - u;
+                    let mut zl = rk4_partial::<R, B>(&cl, phase, h[l], x, s, u, theta[l]).0;
+                    let fz = model::field::<R, B>(&cl, zl, s, phase.forcing_sin(u + theta[l]));
+                    sinks[l].field_evals(RK4_EVALS + 1);
+                    let dt = -form[l].value::<B>(zl) / form[l].slope::<B>(zl, fz);
+                    let moved = (theta[l] + dt / h[l]).max(R::ZERO).min(rem);
+                    if moved.abs() <= rem {
+                        let dt = (moved - theta[l]) * h[l];
+                        for i in 0..3 {
+                            zl[i] += dt * fz[i];
+                        }
+                        theta[l] = moved;
+                    }
+                    for i in 0..3 {
+                        z[i][l] = zl[i];
+                    }
                 }
-                theta = moved;
             }
         }
-        if s == R::ZERO {
-            out.stick_fraction += theta;
-        } else {
-            out.free = true;
-        }
-        x = z;
-        u += theta;
-        match which {
-            EventFn::KinkHi | EventFn::KinkLo => {
-                // Land on the kink and go on in the same mode.
-                x[0] = if which == EventFn::KinkHi {
-                    R::ONE
-                } else {
-                    -R::ONE
-                };
+        // The Filippov rule at the event, and on to the end of the step.
+        for l in 0..L {
+            if !meets[l] {
+                continue;
             }
-            EventFn::Sigma => {
-                x[2] = sigma;
-                let (mut k1, mut k2) = model::k_rates::<R, B>(c, x);
-                // Arriving from Omega1 the flow rises (K1 > 0), from Omega2
-                // it falls (K2 < 0). The other sign is a tangency located to
-                // rounding, or a departure too shallow to resolve that
-                // returns at once: either way the flow arrives from side s.
-                if s > R::ZERO {
-                    k1 = k1.max(R::EPSILON);
-                } else {
-                    k2 = k2.min(-R::EPSILON);
-                }
-                let next = model::sigma_rule(k1, k2).friction_sign::<R>();
-                sink.arrival(u, x, next);
-                out.arrivals += 1;
-                if next == R::ZERO {
-                    out.stick_entries += 1;
-                } else if next != s {
-                    out.crossings += 1;
-                }
-                s = next;
+            let cl = c.lane(l);
+            let s = st.s[l];
+            let mut x = lane(&z, l);
+            let u = st.u[l] + theta[l];
+            let stuck = s == R::ZERO;
+            st.stick_fraction[l] += if stuck { theta[l] } else { R::ZERO };
+            st.free[l] |= !stuck;
+            let on_kink = matches!(which[l], EventFn::KinkHi | EventFn::KinkLo);
+            x[0] = match which[l] {
+                EventFn::KinkHi => R::ONE,
+                EventFn::KinkLo => -R::ONE,
+                _ => x[0],
+            };
+            x[2] = if on_kink { x[2] } else { cl.v / cl.rl };
+            let (mut k1, mut k2) = model::k_rates::<R, B>(&cl, x);
+            // Arriving from Omega1 the flow rises (K1 > 0), from Omega2 it
+            // falls (K2 < 0). The other sign is a tangency located to
+            // rounding, or a departure too shallow to resolve that returns
+            // at once: either way the flow arrives from side s.
+            k1 = if s > R::ZERO { k1.max(R::EPSILON) } else { k1 };
+            k2 = if s < R::ZERO { k2.min(-R::EPSILON) } else { k2 };
+            let arrival_sign = model::sigma_rule(k1, k2).friction_sign::<R>();
+            let arrives = which[l] == EventFn::Sigma;
+            let exit_sign = if which[l] == EventFn::K1 {
+                R::ONE
+            } else {
+                -R::ONE
+            };
+            let next = if arrives {
+                arrival_sign
+            } else if on_kink {
+                s
+            } else {
+                exit_sign
+            };
+            st.arrivals[l] += arrives as u32;
+            st.stick_entries[l] += (arrives && next == R::ZERO) as u32;
+            st.crossings[l] += (arrives && next != R::ZERO && next != s) as u32;
+            sinks[l].event();
+            if arrives {
+                sinks[l].arrival(u, x, next);
+            } else if !on_kink {
+                sinks[l].stick_exit(u);
             }
-            EventFn::K1 | EventFn::K2 => {
-                x[2] = sigma;
-                sink.stick_exit(u);
-                s = if which == EventFn::K1 {
-                    R::ONE
-                } else {
-                    -R::ONE
-                };
+            for i in 0..3 {
+                st.x[i][l] = x[i];
+            }
+            st.s[l] = next;
+            st.u[l] = u;
+            st.events[l] += 1;
+            st.active[l] = R::ONE - u > end;
+        }
+        for l in 0..L {
+            let (x, s, u) = (lane(&st.x, l), st.s[l], st.u[l]);
+            let (y, dense) = rk4_partial::<R, B>(&c.lane(l), phase, h[l], x, s, u, R::ONE - u);
+            for i in 0..3 {
+                st.y[i][l] = y[i];
+                st.k1[i][l] = dense.k1[i];
+                st.k23[i][l] = dense.k23[i];
+                st.k4[i][l] = dense.k4[i];
+            }
+            st.dt[l] = dense.dt;
+            if st.active[l] {
+                sinks[l].field_evals(RK4_EVALS);
             }
         }
-        ev += 1;
-        if R::ONE - u <= R::from_f64(4.0) * R::EPSILON {
-            break;
-        }
-        (y, dense) = rk4_partial::<R, B>(c, phase, h, x, s, u, R::ONE - u);
-        sink.field_evals(RK4_EVALS);
     }
-    out.x = x;
-    out.s = s;
-    out
 }
 
 /// One whole step of one instance: the plain RK4 step, and the switched

@@ -216,6 +216,8 @@ pub struct Solver {
 
 /// Sub-samples of the dense output per step used to bracket events.
 const EVENT_SAMPLES: usize = 8;
+/// Most event functions watched at once (K1, K2 and the two kinks).
+const MAX_EVENTS: usize = 4;
 
 impl Solver {
     pub fn new(cfg: SolverConfig, t0: f64, x0: State) -> Self {
@@ -373,14 +375,16 @@ impl Solver {
         if events.is_empty() {
             return None;
         }
+        assert!(events.len() <= MAX_EVENTS, "{} event functions", events.len());
         let mut prev = 0.0;
+        let mut g = [0.0; MAX_EVENTS];
         for j in 1..=EVENT_SAMPLES {
             let theta = j as f64 / EVENT_SAMPLES as f64;
             let x = dense.at_theta(theta);
             let mut best: Option<(f64, usize)> = None;
             for (i, e) in events.iter().enumerate() {
-                let g = (e.g)(&x);
-                if arming.fires(i, g) {
+                g[i] = (e.g)(&x);
+                if arming.fires(i, g[i]) {
                     let side = arming.side[i];
                     let root = bracketed_root(|th| (e.g)(&dense.at_theta(th)) * side, prev, theta);
                     if best.is_none_or(|(b, _)| root < b) {
@@ -398,7 +402,7 @@ impl Solver {
                 return Some(Stop::Event { index });
             }
             for (i, e) in events.iter().enumerate() {
-                arming.update(i, e.direction, (e.g)(&x));
+                arming.update(i, e.direction, g[i]);
             }
             prev = theta;
         }

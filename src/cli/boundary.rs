@@ -208,22 +208,25 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
         &overlay,
     )?;
     let seconds = started.elapsed().as_secs_f64();
+    let reference_runs: usize = curve.iter().map(|c| c.boundary.reference_runs).sum();
     let summary = serde_json::json!({
         "brackets": brackets_found,
         "confirmed": curve.len(),
         "unconfirmed": unconfirmed,
+        "reference_runs_confirmed": reference_runs,
         "seconds": seconds,
         "out": dir.display().to_string(),
     });
     RunInfo::on_backend("boundary", serde_json::json!({ "grid": &grid, "tol": tol, "rtol": a.rtol, "horizon": setup.horizon }), backend.as_ref(), seconds)
     .finish(&dir, a.output.json, &summary, || {
         println!(
-            "{} brackets on a {}x{} map; {} refined to {tol:e} and confirmed ({} not) in {:.1} s; wrote {}",
+            "{} brackets on a {}x{} map; {} refined to {tol:e} and confirmed ({} not) with {} reference runs, in {:.1} s; wrote {}",
             brackets_found,
             grid.x.count,
             grid.y.count,
             curve.len(),
             unconfirmed,
+            reference_runs,
             seconds,
             dir.display()
         );

@@ -375,7 +375,11 @@ impl Solver {
         if events.is_empty() {
             return None;
         }
-        assert!(events.len() <= MAX_EVENTS, "{} event functions", events.len());
+        assert!(
+            events.len() <= MAX_EVENTS,
+            "{} event functions",
+            events.len()
+        );
         let mut prev = 0.0;
         let mut g = [0.0; MAX_EVENTS];
         for j in 1..=EVENT_SAMPLES {

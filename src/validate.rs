@@ -42,8 +42,9 @@ impl Tolerance {
     /// on the default 12 x 12 grid and a 40 x 40 grid (see README).
     pub fn for_precision(p: Precision, backlash: Backlash) -> Self {
         match (p, backlash) {
-            // Measured: median 0, p95 3.6e-5 / 4.6e-5, paper points 3.0e-5,
-            // 99.9 % of regimes and periods.
+            // Measured on the 12 x 12 and 40 x 40 grids: median 0, p95
+            // 8.6e-6 / 7.1e-6, paper points 1.6e-5, 100 % of regimes and
+            // periods (3.6e-5 / 4.6e-5 and 3.0e-5 when the bounds were set).
             (Precision::F32, Backlash::Cubic) => Self {
                 median_duty: 5e-5,
                 p95_duty: 5e-4,
@@ -51,7 +52,8 @@ impl Tolerance {
                 period_agreement: 0.95,
                 paper_point_duty: 1e-4,
             },
-            // Measured: median 0, p95 4.3e-6 / 6.4e-6, paper points 8.0e-6.
+            // Measured: median 0, p95 6.9e-6 / 5.1e-6, paper points 1.05e-5
+            // (4.3e-6 / 6.4e-6 and 8.0e-6 when the bounds were set).
             (Precision::F64, Backlash::Cubic) => Self {
                 median_duty: 1e-5,
                 p95_duty: 1e-4,
@@ -60,9 +62,11 @@ impl Tolerance {
                 paper_point_duty: 3e-5,
             },
             // Measured with the dead zone (its kinks located as events), on
-            // the 12 x 12 and 40 x 40 grids: median 9.7e-7 / 9.0e-7, p95
-            // 2.9e-5 / 3.2e-5; paper points 1.5e-4, all of it at (fs, f0) =
-            // (2, 3), where f32 rounding moves a stick interval (f64: 2.3e-6).
+            // the 12 x 12 and 40 x 40 grids: median 1.3e-7 / 2.7e-7, p95
+            // 6.3e-6 / 5.4e-6; paper points 7.8e-6. When the bounds were
+            // set, with the previous locator: p95 2.9e-5 / 3.2e-5 and paper
+            // points 1.5e-4, all at (fs, f0) = (2, 3), where f32 rounding
+            // moved a stick interval.
             (Precision::F32, Backlash::Deadzone) => Self {
                 median_duty: 5e-5,
                 p95_duty: 5e-4,
@@ -70,7 +74,8 @@ impl Tolerance {
                 period_agreement: 0.95,
                 paper_point_duty: 5e-4,
             },
-            // Measured: median 1.3e-7, p95 2.3e-6 / 2.5e-6, paper points 2.3e-6.
+            // Measured: median 3.0e-7 / 3.2e-7, p95 3.3e-6 / 3.0e-6, paper
+            // points 2.2e-6 (1.3e-7, 2.3e-6 / 2.5e-6 and 2.3e-6 when set).
             (Precision::F64, Backlash::Deadzone) => Self {
                 median_duty: 1e-5,
                 p95_duty: 1e-4,

@@ -1,8 +1,10 @@
 //! The native CPU backend: the switched scheme of [`super::scheme`] on blocks
-//! of SIMD lanes. A block holds its instances as structure-of-arrays, the
-//! mode as the friction-sign number, and takes every step for all lanes with
-//! branch-free arithmetic the compiler vectorises; the rare lanes whose step
-//! ends in an event are then resolved one by one with the scalar scheme.
+//! of SIMD lanes, each block a 4 x 4 tile of the grid. A block holds its
+//! instances as structure-of-arrays, the mode as the friction-sign number,
+//! and takes every step for all lanes with branch-free arithmetic the
+//! compiler vectorises; when some lanes' steps end in an event, the others
+//! take theirs masked and the events are resolved together, masked, by
+//! [`switched_lanes`].
 //! Blocks run in parallel with rayon; on x86-64 the block loop is also
 //! compiled for AVX2 and for AVX-512, and the best copy is picked at run
 //! time (or the one `SLIDEMAP_SIMD` names, where the CPU has it).

@@ -1,7 +1,8 @@
-//! The fixed-step switched scheme, for one instance, generic
-//! over precision and backlash law. This is the algorithm; the native CPU
-//! backend runs it on SIMD lanes and `shaders/sweep.wgsl` is its line-by-line
-//! WGSL port (same names, same order of operations).
+//! The fixed-step switched scheme, generic over precision and backlash law,
+//! for one instance or (the switched step, [`switched_lanes`]) for a block
+//! of lanes at once. This is the algorithm; the native CPU backend runs it
+//! on SIMD lanes and `shaders/sweep.wgsl` is its line-by-line WGSL port of
+//! the one-lane case (same names, same order of operations).
 //!
 //! Each step integrates the instance's mode with RK4. When the step's end
 //! violates the mode, the event is located on the step's dense output (a
@@ -15,9 +16,6 @@
 use crate::model::{self, BacklashLaw, CoeffLanes, Coeffs, Mode};
 use crate::observe::{Tally, RUNAWAY};
 use crate::real::Real;
-
-/// Iterations of the event locator (Illinois converges in far fewer).
-pub const LOCATE_ITERATIONS: u32 = 24;
 
 /// sin(a) and cos(a) by Taylor polynomials, for |a| <= pi/2 (a partial
 /// step's phase advance). Without libm, so the hot loop and WGSL f64 can use it.

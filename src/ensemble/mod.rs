@@ -292,3 +292,67 @@ pub fn select_backend(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn grid_job(nx: usize, ny: usize, first: usize) -> Job {
+        let mut job = Job::new(
+            vec![Params::default(); nx * ny - first],
+            Backlash::Cubic,
+            Horizon {
+                transient_periods: 0,
+                window_periods: 1,
+            },
+            8,
+        )
+        .unwrap();
+        job.grid = Some(GridRows { nx, first });
+        job
+    }
+
+    #[test]
+    fn lane_order_is_a_permutation_in_whole_tiles() {
+        // A 10 x 7 grid starting mid-row, in 4 x 4 tiles.
+        let job = grid_job(10, 7, 3);
+        let tile = Tile { w: 4, h: 4 };
+        let order = job.lane_order(tile);
+        let mut sorted = order.clone();
+        sorted.sort();
+        assert_eq!(sorted, (0..job.instances.len()).collect::<Vec<_>>());
+        // Cells of one tile are consecutive, and tiles come in row order.
+        let tile_of = |k: usize| {
+            let g = k + 3;
+            ((g / 10) / 4, (g % 10) / 4)
+        };
+        let tiles: Vec<_> = order.iter().map(|&k| tile_of(k)).collect();
+        let mut runs = tiles.clone();
+        runs.dedup();
+        let mut sorted_runs = runs.clone();
+        sorted_runs.sort();
+        assert_eq!(runs, sorted_runs, "each tile appears as one run, in order");
+        assert_eq!(tiles[0], (0, 0));
+    }
+
+    #[test]
+    fn in_tiles_gives_results_back_in_the_jobs_order() {
+        let mut job = grid_job(9, 5, 0);
+        // Each instance carries its index in its start, and each lane
+        // reports the start it ran from.
+        job.x0_each = Some(
+            (0..job.instances.len())
+                .map(|k| [k as f64, 0.0, 0.0])
+                .collect(),
+        );
+        let out = job
+            .in_tiles(Tile { w: 8, h: 8 }, |tiled| {
+                assert_ne!(tiled.x0_of(8)[0], 8.0, "the lanes run in tile order");
+                Ok((0..tiled.instances.len())
+                    .map(|j| tiled.x0_of(j)[0] as usize)
+                    .collect::<Vec<_>>())
+            })
+            .unwrap();
+        assert_eq!(out, (0..job.instances.len()).collect::<Vec<_>>());
+    }
+}

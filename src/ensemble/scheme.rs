@@ -964,6 +964,97 @@ mod tests {
         let _ = phase;
     }
 
+    /// A step's coefficients, phase, length, state and mode, with the plain
+    /// step's end and dense output.
+    type EventStart<R> = (Coeffs<R>, StepPhase<R>, R, [R; 3], R, [R; 3], Dense<R>);
+
+    /// Starts of steps that meet an event, one per instance along fs.
+    fn event_starts<R: Real, B: BacklashLaw>(lanes: usize) -> Vec<EventStart<R>> {
+        let n = 64;
+        let (sin_k, cos_k) = phase_table(n);
+        (0..lanes)
+            .map(|l| {
+                // Along fs at f0 = 3, from slip through stick-slip: every
+                // instance meets Sigma in every period.
+                let p = crate::model::Params {
+                    fs: 1.2 + 0.07 * l as f64,
+                    f0: 3.0,
+                    ..Default::default()
+                };
+                let c = p.coeffs::<R>();
+                let h = R::from_f64(p.period() / n as f64);
+                let mut x = [R::ZERO; 3];
+                let mut s = initial_sign::<R, B>(&c, x);
+                // The first event after some settling, skipping l of them.
+                let mut skip = l;
+                for k in 0..100 * n as usize {
+                    let kp = k % n as usize;
+                    let phase = StepPhase {
+                        sin_k: R::from_f64(sin_k[kp]),
+                        cos_k: R::from_f64(cos_k[kp]),
+                        dphi: R::from_f64(std::f64::consts::TAU / n as f64),
+                    };
+                    let (y, dense) = rk4_partial::<R, B>(&c, &phase, h, x, s, R::ZERO, R::ONE);
+                    let calm = mode_holds::<R, B>(&c, y, s) && kink_free::<R, B>(x[0], y[0]);
+                    if !calm && k > 640 {
+                        if skip == 0 {
+                            return (c, phase, h, x, s, y, dense);
+                        }
+                        skip -= 1;
+                    }
+                    let out = lane_step::<R, B>(&c, &phase, h, x, s, 8, &mut NoSink);
+                    (x, s) = (out.x, out.s);
+                }
+                panic!("lane {l} met too few events")
+            })
+            .collect()
+    }
+
+    /// The block's switched step equals the one-lane step on every lane,
+    /// to the bit, whatever the other lanes do (lanes with an odd index
+    /// are left out of the block's step and must not change).
+    fn block_matches_lanes<R: Real, B: BacklashLaw>() {
+        const L: usize = 16;
+        let starts = event_starts::<R, B>(L);
+        for (l, st) in starts.iter().enumerate() {
+            let (c, phase, h, x, s, y, dense) = *st;
+            // Every lane of the block runs its own parameters, but a
+            // block shares its step's phase: give all lanes lane l's.
+            let mut sw = SwitchLanes::<R, L>::default();
+            let mut coeffs = [c; L];
+            let mut hs = [h; L];
+            for (m, other) in starts.iter().enumerate() {
+                coeffs[m] = other.0;
+                hs[m] = other.2;
+                sw.start(m, other.3, other.4, other.5, &other.6);
+                sw.active[m] = m % 2 == 0 || m == l;
+            }
+            let before = sw;
+            switched_lanes::<R, B, L>(
+                &CoeffLanes::new(&coeffs),
+                &phase,
+                &hs,
+                &mut sw,
+                8,
+                &mut [NoSink; L],
+            );
+            let one = switched_step::<R, B>(&c, &phase, h, x, s, y, dense, 8, &mut NoSink);
+            assert_eq!(sw.outcome(l), one, "lane {l}");
+            for m in (1..L).step_by(2).filter(|&m| m != l) {
+                assert_eq!(sw.outcome(m), before.outcome(m), "idle lane {m}");
+            }
+        }
+    }
+
+    #[test]
+    fn block_switched_step_matches_the_one_lane_step() {
+        use crate::model::{Cubic, Deadzone};
+        block_matches_lanes::<f64, Cubic>();
+        block_matches_lanes::<f32, Cubic>();
+        block_matches_lanes::<f64, Deadzone>();
+        block_matches_lanes::<f32, Deadzone>();
+    }
+
     #[test]
     fn partial_phase_matches_libm() {
         let n = 64;

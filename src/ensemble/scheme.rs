@@ -254,66 +254,50 @@ fn horner<R: Real>(a: [R; 4], t: R) -> (R, R) {
     )
 }
 
-/// The roots in [lo, 1] of `L` lanes' event functions `forms` on their
-/// dense outputs, given their values `glo` and `g1` at the ends of each
-/// bracket: a secant start, then [`DENSE_ITERATIONS`] Newton steps on each
-/// cubic, each kept inside its shrinking bracket. Iterations run outside
-/// and lanes inside, so every step is one vector operation over the lanes.
-// Lanes are indexed explicitly: that is the structure-of-arrays layout.
-#[allow(clippy::needless_range_loop)]
+/// The root in [lo, 1] of the event function `form` on the dense output,
+/// given its values `glo` and `g1` at the ends of the bracket: a secant
+/// start, then [`DENSE_ITERATIONS`] Newton steps on the cubic, each kept
+/// inside the shrinking bracket.
 #[inline(always)]
-pub fn dense_roots<R: Real, B: BacklashLaw, const L: usize>(
-    forms: &[EventForm<R>; L],
-    dense: impl Fn(usize) -> Dense<R>,
-    lo: [R; L],
-    glo: [R; L],
-    g1: [R; L],
-) -> [R; L] {
-    // Per lane, the linear part of the event function (itself a cubic in
-    // tau) and x1, as coefficients of 1, tau, tau^2 and tau^3.
-    let mut q = [[R::ZERO; L]; 4];
-    let mut x1 = [[R::ZERO; L]; 4];
-    let (mut lo, mut hi, mut glo) = (lo, [R::ONE; L], glo);
-    let mut tau = [R::ZERO; L];
-    for l in 0..L {
-        let a = dense(l).coefficients();
-        let f = &forms[l];
-        for j in 0..4 {
-            q[j][l] = f.w[0] * a[0][j] + f.w[1] * a[1][j] + f.w[2] * a[2][j];
-            x1[j][l] = a[0][j];
-        }
-        q[0][l] += f.d;
-        let span = g1[l] - glo[l];
-        let t = if span != R::ZERO {
-            lo[l] - glo[l] * (R::ONE - lo[l]) / span
-        } else {
-            R::HALF * (lo[l] + R::ONE)
-        };
-        tau[l] = if t >= lo[l] && t <= hi[l] {
-            t
-        } else {
-            R::HALF * (lo[l] + hi[l])
-        };
+pub fn dense_root<R: Real, B: BacklashLaw>(
+    form: &EventForm<R>,
+    dense: &Dense<R>,
+    lo: R,
+    glo: R,
+    g1: R,
+) -> R {
+    let a = dense.coefficients();
+    // The linear part of the event function is a cubic in tau itself.
+    let mut q: [R; 4] =
+        std::array::from_fn(|j| form.w[0] * a[0][j] + form.w[1] * a[1][j] + form.w[2] * a[2][j]);
+    q[0] += form.d;
+    let (mut lo, mut hi, mut glo) = (lo, R::ONE, glo);
+    let span = g1 - glo;
+    let mut tau = if span != R::ZERO {
+        lo - glo * (R::ONE - lo) / span
+    } else {
+        R::HALF * (lo + R::ONE)
+    };
+    if !(tau >= lo && tau <= hi) {
+        tau = R::HALF * (lo + hi);
     }
     for _ in 0..DENSE_ITERATIONS {
-        for l in 0..L {
-            let t = tau[l];
-            let (lin, dlin) = horner([q[0][l], q[1][l], q[2][l], q[3][l]], t);
-            let (p, dp) = horner([x1[0][l], x1[1][l], x1[2][l], x1[3][l]], t);
-            let wg = forms[l].wg;
-            let g = lin + wg * B::g(p);
-            let dg = dlin + wg * B::dg(p) * dp;
-            let same = (g < R::ZERO) == (glo[l] < R::ZERO);
-            lo[l] = if same { t } else { lo[l] };
-            glo[l] = if same { g } else { glo[l] };
-            hi[l] = if same { hi[l] } else { t };
-            let newton = t - g / dg;
-            tau[l] = if newton >= lo[l] && newton <= hi[l] {
-                newton
-            } else {
-                R::HALF * (lo[l] + hi[l])
-            };
+        let (lin, dlin) = horner(q, tau);
+        let (x1, dx1) = horner(a[0], tau);
+        let g = lin + form.wg * B::g(x1);
+        let dg = dlin + form.wg * B::dg(x1) * dx1;
+        if (g < R::ZERO) == (glo < R::ZERO) {
+            lo = tau;
+            glo = g;
+        } else {
+            hi = tau;
         }
+        let newton = tau - g / dg;
+        tau = if newton >= lo && newton <= hi {
+            newton
+        } else {
+            R::HALF * (lo + hi)
+        };
     }
     tau
 }
@@ -600,7 +584,7 @@ impl<R: Real, const L: usize> SwitchLanes<R, L> {
 /// event only waits.
 ///
 /// Every event costs the same: it is located on the sub-step's dense
-/// output by [`dense_roots`], the state there is taken from it, and one
+/// output by [`dense_root`], the state there is taken from it, and one
 /// partial RK4 step (4 field evaluations) goes on to the end of the step in
 /// the new mode. Where the sub-step crosses a kink of the dead zone, the
 /// state at the event comes from a partial RK4 step and a Newton correction
@@ -691,22 +675,25 @@ pub fn switched_lanes<R: Real, B: BacklashLaw, const L: usize>(
                 p = p * R::HALF;
             }
         }
-        let g1 = std::array::from_fn(|l| form[l].value::<B>(lane(&st.y, l)));
-        let roots = dense_roots::<R, B, L>(&form, |l| st.dense(l), lo, glo, g1);
-        let mut tau: [R; L] = std::array::from_fn(|l| if holds[l] { R::ONE } else { roots[l] });
+        let mut tau = [R::ONE; L];
+        for l in 0..L {
+            let g1 = form[l].value::<B>(lane(&st.y, l));
+            let root = dense_root::<R, B>(&form[l], &st.dense(l), lo[l], glo[l], g1);
+            tau[l] = if holds[l] { R::ONE } else { root };
+        }
         let crosses_kink = B::KINKS && kink.iter().zip(&meets).any(|(k, &m)| m && k.is_some());
         if crosses_kink {
-            let kinks: [EventFn; L] = std::array::from_fn(|l| kink[l].unwrap_or(EventFn::KinkHi));
-            let kf: [EventForm<R>; L] =
-                std::array::from_fn(|l| EventForm::of(&c.lane(l), kinks[l], lane(&st.x, l)));
-            let gk0 = std::array::from_fn(|l| kf[l].value::<B>(lane(&st.x, l)));
-            let gk1 = std::array::from_fn(|l| kf[l].value::<B>(lane(&st.y, l)));
-            let tk = dense_roots::<R, B, L>(&kf, |l| st.dense(l), [R::ZERO; L], gk0, gk1);
             for l in 0..L {
-                if kink[l].is_some() && (holds[l] || tk[l] < tau[l]) {
-                    which[l] = kinks[l];
-                    form[l] = kf[l];
-                    tau[l] = tk[l];
+                if let Some(k) = kink[l] {
+                    let (x, y) = (lane(&st.x, l), lane(&st.y, l));
+                    let kf = EventForm::of(&c.lane(l), k, x);
+                    let (gk0, gk1) = (kf.value::<B>(x), kf.value::<B>(y));
+                    let tk = dense_root::<R, B>(&kf, &st.dense(l), R::ZERO, gk0, gk1);
+                    if holds[l] || tk < tau[l] {
+                        which[l] = k;
+                        form[l] = kf;
+                        tau[l] = tk;
+                    }
                 }
             }
         }

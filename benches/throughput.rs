@@ -6,7 +6,11 @@
 //!   default map, side by side, on every backend.
 //! - `step_cost`: one scalar step (`lane_step`) from states where it meets
 //!   an event and from states where it does not; their difference is the
-//!   cost of one event.
+//!   cost of one event on one lane.
+//! - `block_event_pass`: one SIMD event pass of a 16-lane block with 4
+//!   lanes meeting an event, next to one plain RK4 step of the block
+//!   (compiled for the baseline instruction set, not for the AVX2 and
+//!   AVX-512 copies the backend picks at run time).
 //!
 //! Horizons are short (20 periods of 64 steps) to keep a bench run to minutes.
 
@@ -173,5 +177,65 @@ fn step_cost(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, throughput, regions, step_cost);
+/// One SIMD event pass of a 16-lane block with 4 lanes meeting an event,
+/// against one plain RK4 step of the block: the CPU's cost of an event.
+fn block_event_pass(c: &mut Criterion) {
+    use slidemap::ensemble::scheme::{rk4_partial, switched_lanes, SwitchLanes};
+    use slidemap::model::CoeffLanes;
+    const L: usize = 16;
+    let (with, _) = step_starts(L);
+    let phase = with[0].1;
+    let coeffs = CoeffLanes::<f32, L>::new(&std::array::from_fn(|l| with[l].0));
+    let h: [f32; L] = std::array::from_fn(|l| with[l].2);
+    let mut block = SwitchLanes::<f32, L>::default();
+    for (l, &(c, _, h, x, s)) in with.iter().enumerate() {
+        let (y, dense) = rk4_partial::<f32, Cubic>(&c, &phase, h, x, s, 0.0, 1.0);
+        block.start(l, x, s, y, &dense);
+        block.active[l] = l % 4 == 0;
+    }
+    let mut group = c.benchmark_group("block_event_pass");
+    group
+        .sample_size(20)
+        .measurement_time(Duration::from_secs(3))
+        .warm_up_time(Duration::from_secs(1));
+    group.bench_function("cpu-f32-4-of-16-lanes", |bench| {
+        bench.iter(|| {
+            let mut sw = black_box(block);
+            switched_lanes::<f32, Cubic, L>(
+                &coeffs,
+                &phase,
+                &h,
+                &mut sw,
+                8,
+                &mut [slidemap::ensemble::scheme::NoSink; L],
+            );
+            black_box(sw)
+        })
+    });
+    group.bench_function("cpu-f32-plain-block-step", |bench| {
+        bench.iter(|| {
+            let x = black_box(block.x);
+            let mut y = [[0.0f32; L]; 3];
+            for l in 0..L {
+                let xl = [x[0][l], x[1][l], x[2][l]];
+                let (yl, _) = rk4_partial::<f32, Cubic>(
+                    &coeffs.lane(l),
+                    &phase,
+                    h[l],
+                    xl,
+                    block.s[l],
+                    0.0,
+                    1.0,
+                );
+                for i in 0..3 {
+                    y[i][l] = yl[i];
+                }
+            }
+            black_box(y)
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, throughput, regions, step_cost, block_event_pass);
 criterion_main!(benches);

@@ -735,25 +735,29 @@ pub fn switched_lanes<R: Real, B: BacklashLaw, const L: usize>(
                 }
             }
         }
-        // The Filippov rule at the event, and on to the end of the step.
+        // The Filippov rule at the event, branch-free over the lanes: the
+        // lanes that met no event keep what they have.
+        let mut arrives = [false; L];
+        let mut on_kink = [false; L];
         for l in 0..L {
-            if !meets[l] {
-                continue;
-            }
+            let m = meets[l];
             let cl = c.lane(l);
             let s = st.s[l];
             let mut x = lane(&z, l);
             let u = st.u[l] + theta[l];
             let stuck = s == R::ZERO;
-            st.stick_fraction[l] += if stuck { theta[l] } else { R::ZERO };
-            st.free[l] |= !stuck;
-            let on_kink = matches!(which[l], EventFn::KinkHi | EventFn::KinkLo);
-            x[0] = match which[l] {
-                EventFn::KinkHi => R::ONE,
-                EventFn::KinkLo => -R::ONE,
-                _ => x[0],
+            st.stick_fraction[l] += if m && stuck { theta[l] } else { R::ZERO };
+            st.free[l] |= m && !stuck;
+            let (hi, lo) = (which[l] == EventFn::KinkHi, which[l] == EventFn::KinkLo);
+            on_kink[l] = hi || lo;
+            x[0] = if hi {
+                R::ONE
+            } else if lo {
+                -R::ONE
+            } else {
+                x[0]
             };
-            x[2] = if on_kink { x[2] } else { cl.v / cl.rl };
+            x[2] = if on_kink[l] { x[2] } else { cl.v / cl.rl };
             let (mut k1, mut k2) = model::k_rates::<R, B>(&cl, x);
             // Arriving from Omega1 the flow rises (K1 > 0), from Omega2 it
             // falls (K2 < 0). The other sign is a tangency located to
@@ -762,35 +766,38 @@ pub fn switched_lanes<R: Real, B: BacklashLaw, const L: usize>(
             k1 = if s > R::ZERO { k1.max(R::EPSILON) } else { k1 };
             k2 = if s < R::ZERO { k2.min(-R::EPSILON) } else { k2 };
             let arrival_sign = model::sigma_rule(k1, k2).friction_sign::<R>();
-            let arrives = which[l] == EventFn::Sigma;
+            arrives[l] = which[l] == EventFn::Sigma;
             let exit_sign = if which[l] == EventFn::K1 {
                 R::ONE
             } else {
                 -R::ONE
             };
-            let next = if arrives {
+            let next = if arrives[l] {
                 arrival_sign
-            } else if on_kink {
+            } else if on_kink[l] {
                 s
             } else {
                 exit_sign
             };
-            st.arrivals[l] += arrives as u32;
-            st.stick_entries[l] += (arrives && next == R::ZERO) as u32;
-            st.crossings[l] += (arrives && next != R::ZERO && next != s) as u32;
-            sinks[l].event();
-            if arrives {
-                sinks[l].arrival(u, x, next);
-            } else if !on_kink {
-                sinks[l].stick_exit(u);
-            }
+            let arrived = m && arrives[l];
+            st.arrivals[l] += arrived as u32;
+            st.stick_entries[l] += (arrived && next == R::ZERO) as u32;
+            st.crossings[l] += (arrived && next != R::ZERO && next != s) as u32;
             for i in 0..3 {
-                st.x[i][l] = x[i];
+                st.x[i][l] = if m { x[i] } else { st.x[i][l] };
             }
-            st.s[l] = next;
-            st.u[l] = u;
-            st.events[l] += 1;
-            st.active[l] = R::ONE - u > end;
+            st.s[l] = if m { next } else { s };
+            st.u[l] = if m { u } else { st.u[l] };
+            st.events[l] += m as u32;
+            st.active[l] = if m { R::ONE - u > end } else { st.active[l] };
+        }
+        for l in (0..L).filter(|&l| meets[l]) {
+            sinks[l].event();
+            if arrives[l] {
+                sinks[l].arrival(st.u[l], lane(&st.x, l), st.s[l]);
+            } else if !on_kink[l] {
+                sinks[l].stick_exit(st.u[l]);
+            }
         }
         for l in 0..L {
             let (x, s, u) = (lane(&st.x, l), st.s[l], st.u[l]);

@@ -393,14 +393,6 @@ fn lane_step(c: Coeffs, phase: StepPhase, h: real, x: vec3<real>, s: real, event
 
 // ---- the tally (Tally in src/observe.rs, StepOutcome::tally) ----
 
-fn tally_whole_step(t: ptr<function, Lane>, stuck: bool) {
-    if (stuck) {
-        (*t).stick_steps += 1u;
-    } else {
-        (*t).ever_free = true;
-    }
-}
-
 fn tally_step(t: ptr<function, Lane>, out: StepOutcome) {
     if (out.stick_fraction == real(1.0)) {
         (*t).stick_steps += 1u;
@@ -487,24 +479,14 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
             rec_step_in_period = real(kp);
             rec_in_window = in_window;
         }
-        let plain = rk4_partial(c, phase, h, x, s, real(0.0), real(1.0));
-        if (mode_holds(c, plain.y, s) && kink_crossed(x.x, plain.y.x) == EV_NONE) {
-            x = plain.y;
-            if (in_window) {
-                tally_whole_step(&lane, s == real(0.0));
-            }
-        } else {
-            let out = switched_step(c, phase, h, x, s, plain.y, plain.dense, cfg.event_cap);
-            x = out.x;
-            s = out.s;
-            if (out.cap_hit) {
-                lane.flags |= FLAG_EVENT_CAP;
-            }
-            if (in_window) {
-                tally_step(&lane, out);
-            }
+        let out = lane_step(c, phase, h, x, s, cfg.event_cap);
+        x = out.x;
+        s = out.s;
+        if (out.cap_hit) {
+            lane.flags |= FLAG_EVENT_CAP;
         }
         if (in_window) {
+            tally_step(&lane, out);
             tally_extrema(&lane, x);
         }
         kp = kp + 1u;

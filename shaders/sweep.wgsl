@@ -162,12 +162,22 @@ fn kink_crossed(x0: real, y0: real) -> u32 {
     return EV_NONE;
 }
 
+// The dense output's coefficients of 1, tau, tau^2 and tau^3, per component.
+struct DenseCubic {
+    a0: vec3<real>,
+    a1: vec3<real>,
+    a2: vec3<real>,
+    a3: vec3<real>,
+}
+
+fn dense_coefficients(d: Dense) -> DenseCubic {
+    return DenseCubic(d.x, d.dt * d.k1, d.dt * (d.k23 - real(1.5) * d.k1 - real(0.5) * d.k4),
+                      d.dt * real(2.0 / 3.0) * (d.k1 - d.k23 + d.k4));
+}
+
 fn dense_state(d: Dense, tau: real) -> vec3<real> {
-    let t2 = tau * tau;
-    let b1 = tau - real(1.5) * t2 + real(2.0 / 3.0) * t2 * tau;
-    let b23 = t2 - real(2.0 / 3.0) * t2 * tau;
-    let b4 = t2 * tau * real(2.0 / 3.0) - real(0.5) * t2;
-    return d.x + d.dt * (b1 * d.k1 + b23 * d.k23 + b4 * d.k4);
+    let a = dense_coefficients(d);
+    return a.a0 + tau * (a.a1 + tau * (a.a2 + tau * a.a3));
 }
 
 // A cubic's value and derivative at t (coefficients of 1, t, t^2, t^3).
@@ -176,13 +186,10 @@ fn horner(a: vec4<real>, t: real) -> vec2<real> {
 }
 
 fn dense_root(f: EventForm, d: Dense, lo_in: real, glo_in: real, g1: real) -> real {
-    // Per component, the dense output's coefficients of 1, tau, tau^2, tau^3.
-    let a1 = d.dt * d.k1;
-    let a2 = d.dt * (d.k23 - real(1.5) * d.k1 - real(0.5) * d.k4);
-    let a3 = d.dt * real(2.0 / 3.0) * (d.k1 - d.k23 + d.k4);
+    let a = dense_coefficients(d);
     // The linear part of the event function is a cubic in tau itself.
-    let q = vec4<real>(dot(f.w, d.x) + f.d, dot(f.w, a1), dot(f.w, a2), dot(f.w, a3));
-    let p1 = vec4<real>(d.x.x, a1.x, a2.x, a3.x);
+    let q = vec4<real>(dot(f.w, a.a0) + f.d, dot(f.w, a.a1), dot(f.w, a.a2), dot(f.w, a.a3));
+    let p1 = vec4<real>(a.a0.x, a.a1.x, a.a2.x, a.a3.x);
     var lo = lo_in;
     var hi = real(1.0);
     var glo = glo_in;

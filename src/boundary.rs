@@ -68,12 +68,19 @@ pub struct Boundary {
 }
 
 /// Adjacent pairs of `values` where the regime changes.
-pub fn brackets(values: &[f64], obs: &[Observables]) -> Vec<(f64, f64)> {
+/// Each comes low end first, with the regime seen there.
+pub fn brackets(values: &[f64], obs: &[Observables]) -> Vec<(f64, f64, Regime)> {
     values
         .windows(2)
         .zip(obs.windows(2))
         .filter(|(_, o)| o[0].regime != o[1].regime)
-        .map(|(v, _)| (v[0], v[1]))
+        .map(|(v, o)| {
+            if v[0] <= v[1] {
+                (v[0], v[1], o[0].regime)
+            } else {
+                (v[1], v[0], o[1].regime)
+            }
+        })
         .collect()
 }
 
@@ -238,12 +245,12 @@ impl Refiner {
     pub fn refine_all(
         &self,
         name: &str,
-        brackets: &[(f64, f64)],
+        brackets: &[(f64, f64, Regime)],
         ensemble: &Ensemble,
     ) -> Result<(Vec<Boundary>, usize)> {
         let open: Vec<Bracket> = brackets
             .iter()
-            .map(|&(lo, hi)| Bracket::new(name, self.base, lo, hi))
+            .map(|&(lo, hi, regime)| Bracket::new(name, self.base, lo, hi).knowing_low(regime))
             .collect();
         let found = refine_batched(open, ensemble, &|_| self.clone(), &|_| {})?;
         let unconfirmed = found.iter().filter(|b| b.is_none()).count();
@@ -265,7 +272,8 @@ pub struct Bracket<'a> {
     /// The bracket the ensemble has narrowed it to.
     pub lo: f64,
     pub hi: f64,
-    /// The ensemble's regime at `lo` (once a round has run there).
+    /// The ensemble's regime at `lo`, once known (from the sweep that
+    /// found the bracket, or from the first round).
     pub regime_lo: Option<Regime>,
 }
 
@@ -282,6 +290,14 @@ impl<'a> Bracket<'a> {
         }
     }
 
+    /// The bracket, with the ensemble's regime at its low end already known.
+    pub fn knowing_low(self, regime: Regime) -> Self {
+        Self {
+            regime_lo: Some(regime),
+            ..self
+        }
+    }
+
     fn at(&self, value: f64) -> Params {
         let mut p = self.base;
         // The value lies between two valid ones, so it is valid too.
@@ -294,7 +310,7 @@ impl<'a> Bracket<'a> {
 pub const ENSEMBLE_ROUNDS: usize = 60;
 
 /// Refines brackets in batched rounds: one ensemble job gives the regime
-/// at each bracket's low end, then each round runs the midpoints of all
+/// at each bracket's low end where the caller does not know it, then each round runs the midpoints of all
 /// open brackets as one ensemble job and halves each bracket, until each
 /// is no wider than the refiner's tolerance. The reference then confirms both sides of each
 /// final bracket, walks outward where it places the boundary elsewhere,
@@ -309,10 +325,18 @@ pub fn refine_batched(
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<Vec<Option<Boundary>>> {
     let tol: Vec<f64> = brackets.iter().map(|b| refiner(b.base).tol).collect();
-    // The ensemble's regime at the low end of every bracket.
-    let lows: Vec<Params> = brackets.iter().map(|b| b.at(b.lo)).collect();
-    for (b, o) in brackets.iter_mut().zip(ensemble(&lows)?) {
-        b.regime_lo = Some(o.regime);
+    // The ensemble's regime at the low end of every bracket not known yet.
+    let unknown: Vec<usize> = (0..brackets.len())
+        .filter(|&i| brackets[i].regime_lo.is_none())
+        .collect();
+    if !unknown.is_empty() {
+        let lows: Vec<Params> = unknown
+            .iter()
+            .map(|&i| brackets[i].at(brackets[i].lo))
+            .collect();
+        for (&i, o) in unknown.iter().zip(ensemble(&lows)?) {
+            brackets[i].regime_lo = Some(o.regime);
+        }
     }
     for _ in 0..ENSEMBLE_ROUNDS {
         let open: Vec<usize> = (0..brackets.len())
@@ -408,7 +432,7 @@ pub fn map_boundaries(
     let (nx, ny) = (grid.x.count, grid.y.count);
     // Brackets along x in every row, and along y in every column: (the
     // refined parameter, the instance fixing the other, the bracket).
-    let mut jobs: Vec<(&str, crate::model::Params, (f64, f64))> = Vec::new();
+    let mut jobs: Vec<(&str, crate::model::Params, (f64, f64, Regime))> = Vec::new();
     for iy in 0..ny {
         let row: Vec<_> = (0..nx).map(|ix| obs[iy * nx + ix]).collect();
         let base = grid.instance(iy * nx).2;
@@ -429,7 +453,7 @@ pub fn map_boundaries(
     }
     let brackets = jobs
         .iter()
-        .map(|&(name, base, (lo, hi))| Bracket::new(name, base, lo, hi))
+        .map(|&(name, base, (lo, hi, regime))| Bracket::new(name, base, lo, hi).knowing_low(regime))
         .collect();
     let refined: Vec<Option<CurvePoint>> = refine_batched(brackets, ensemble, refiner, progress)?
         .into_iter()

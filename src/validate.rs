@@ -43,8 +43,9 @@ impl Tolerance {
     pub fn for_precision(p: Precision, backlash: Backlash) -> Self {
         match (p, backlash) {
             // Measured on the 12 x 12 and 40 x 40 grids: median 0, p95
-            // 8.6e-6 / 7.1e-6, paper points 1.6e-5, 100 % of regimes and
-            // periods (3.6e-5 / 4.6e-5 and 3.0e-5 when the bounds were set).
+            // 8.2e-6 / 6.9e-6, paper points 2.0e-5, 100 % of regimes and
+            // 99.9 % of periods (3.6e-5 / 4.6e-5 and 3.0e-5 when the bounds
+            // were set).
             (Precision::F32, Backlash::Cubic) => Self {
                 median_duty: 5e-5,
                 p95_duty: 5e-4,
@@ -62,8 +63,8 @@ impl Tolerance {
                 paper_point_duty: 3e-5,
             },
             // Measured with the dead zone (its kinks located as events), on
-            // the 12 x 12 and 40 x 40 grids: median 1.3e-7 / 2.7e-7, p95
-            // 6.3e-6 / 5.4e-6; paper points 7.8e-6. When the bounds were
+            // the 12 x 12 and 40 x 40 grids: median 1.2e-7 / 2.1e-7, p95
+            // 6.3e-6 / 5.3e-6; paper points 7.8e-6. When the bounds were
             // set, with the previous locator: p95 2.9e-5 / 3.2e-5 and paper
             // points 1.5e-4, all at (fs, f0) = (2, 3), where f32 rounding
             // moved a stick interval.

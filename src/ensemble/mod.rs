@@ -120,12 +120,16 @@ impl Job {
     pub fn reordered(&self, order: &[usize]) -> Job {
         Job {
             instances: order.iter().map(|&k| self.instances[k]).collect(),
+            x0: self.x0,
             x0_each: self
                 .x0_each
                 .as_ref()
                 .map(|v| order.iter().map(|&k| v[k]).collect()),
+            backlash: self.backlash,
+            steps_per_period: self.steps_per_period,
+            horizon: self.horizon,
+            event_cap: self.event_cap,
             grid: None,
-            ..self.clone()
         }
     }
 

@@ -179,19 +179,13 @@ impl<R: Real> Dense<R> {
     /// The state at `tau` and its velocity (per unit time).
     #[inline(always)]
     pub fn state(&self, tau: R) -> ([R; 3], [R; 3]) {
-        let (two, three) = (R::TWO, R::from_f64(3.0));
-        let t2 = tau * tau;
-        let b1 = tau - R::from_f64(1.5) * t2 + R::from_f64(2.0 / 3.0) * t2 * tau;
-        let b23 = t2 - R::from_f64(2.0 / 3.0) * t2 * tau;
-        let b4 = t2 * tau * R::from_f64(2.0 / 3.0) - R::HALF * t2;
-        let d1 = R::ONE - three * tau + two * t2;
-        let d23 = two * (tau - t2);
-        let d4 = two * t2 - tau;
+        let a = self.coefficients();
         let mut p = [R::ZERO; 3];
         let mut v = [R::ZERO; 3];
         for i in 0..3 {
-            p[i] = self.x[i] + self.dt * (b1 * self.k1[i] + b23 * self.k23[i] + b4 * self.k4[i]);
-            v[i] = d1 * self.k1[i] + d23 * self.k23[i] + d4 * self.k4[i];
+            let (value, rate) = horner(a[i], tau);
+            p[i] = value;
+            v[i] = rate / self.dt;
         }
         (p, v)
     }

@@ -156,6 +156,8 @@ fn simulate_law<R: Real, B: BacklashLaw>(job: &Job, warp: usize) -> WarpCost {
     let order = job.lane_order(gpu::LANE_TILE);
     let n = job.steps_per_period as u64;
     let (sin_k, cos_k) = phase_table(job.steps_per_period);
+    let sin_k: Vec<R> = sin_k.into_iter().map(R::from_f64).collect();
+    let cos_k: Vec<R> = cos_k.into_iter().map(R::from_f64).collect();
     let dphi = R::from_f64(std::f64::consts::TAU / job.steps_per_period as f64);
     order
         .par_chunks(warp)
@@ -181,8 +183,8 @@ fn simulate_law<R: Real, B: BacklashLaw>(job: &Job, warp: usize) -> WarpCost {
             for k in 0..job.total_steps() {
                 let kp = (k % n) as usize;
                 let phase = StepPhase {
-                    sin_k: R::from_f64(sin_k[kp]),
-                    cos_k: R::from_f64(cos_k[kp]),
+                    sin_k: sin_k[kp],
+                    cos_k: cos_k[kp],
                     dphi,
                 };
                 for l in 0..lanes.len() {

@@ -16,6 +16,7 @@ pub mod parse;
 pub mod plot;
 pub mod real;
 pub mod reference;
+pub mod spectrum;
 pub mod sweep;
 pub mod trace;
 pub mod validate;

@@ -1,10 +1,11 @@
 //! A 2-D map's presentation: its table (map.csv: indices, the parameters
 //! and the observable columns) and its figures (three continuous heatmaps,
-//! and the period and regime maps with categorical palettes).
+//! the period and regime maps with categorical palettes, and with the
+//! Lyapunov spectrum the lambda1 and dynamics maps).
 
 use crate::export::{cell_text, num, Table};
 use crate::model::{Params, PARAM_NAMES};
-use crate::observe::Observables;
+use crate::observe::{Observables, LAMBDA_ZERO};
 use crate::plot::{heatmap, HeatAxis, HeatScale};
 use crate::sweep::{Axis, Grid};
 use anyhow::Result;
@@ -31,11 +32,12 @@ pub const REGIME_COLOURS: [(&str, RGBColor); 4] = [
     ("stick", RGBColor(200, 40, 40)),
 ];
 
-/// The map's CSV header: indices, the parameters, the observable columns.
-pub fn map_header() -> Vec<&'static str> {
+/// The map's CSV header: indices, the parameters, the observable columns
+/// (with the Lyapunov spectrum's if `lyapunov`).
+pub fn map_header(lyapunov: bool) -> Vec<&'static str> {
     let mut h = vec!["ix", "iy"];
     h.extend(PARAM_NAMES);
-    h.extend(Observables::column_names());
+    h.extend(Observables::column_names(lyapunov));
     h
 }
 
@@ -149,12 +151,68 @@ pub fn draw_maps(
     files.push("period.png".into());
     draw_regime(&dir.join("regime.png"), grid, obs, subtitle, &[])?;
     files.push("regime.png".into());
+    if obs.first().is_some_and(|o| o.lyapunov.is_some()) {
+        files.extend(draw_lyapunov(dir, grid, obs, subtitle)?);
+    }
     Ok(files)
+}
+
+/// The categorical palette of the dynamics map, in [`Dynamics::NAMES`] order.
+pub const DYNAMICS_COLOURS: [(&str, RGBColor); 5] = [
+    ("periodic (k <= 16)", RGBColor(70, 130, 200)),
+    ("longer period", RGBColor(150, 200, 230)),
+    ("quasi-periodic", RGBColor(60, 170, 80)),
+    ("chaotic", RGBColor(200, 40, 40)),
+    ("diverged", RGBColor(60, 60, 60)),
+];
+
+/// The lambda1 map (diverging palette centred at 0, saturating at the
+/// largest |lambda1| of the map) and the dynamics map.
+fn draw_lyapunov(
+    dir: &Path,
+    grid: &Grid,
+    obs: &[Observables],
+    subtitle: &str,
+) -> Result<Vec<String>> {
+    let (x, y) = heat_axes(grid);
+    let lambda1: Vec<f64> = obs.iter().map(|o| o.exponent(0)).collect();
+    let limit = lambda1
+        .iter()
+        .filter(|v| v.is_finite())
+        .fold(0.0, |m: f64, v| m.max(v.abs()))
+        .max(LAMBDA_ZERO);
+    heatmap(
+        &dir.join("lyapunov.png"),
+        &format!("largest Lyapunov exponent λ1 (1/time) — {subtitle}"),
+        &x,
+        &y,
+        &lambda1,
+        &HeatScale::Diverging {
+            label: "lambda1",
+            limit,
+        },
+        &[],
+    )?;
+    let kinds: Vec<f64> = obs
+        .iter()
+        .map(|o| o.dynamics().map_or(f64::NAN, |d| d.code() as f64))
+        .collect();
+    heatmap(
+        &dir.join("dynamics.png"),
+        &format!("dynamics (period detector and λ1) — {subtitle}"),
+        &x,
+        &y,
+        &kinds,
+        &HeatScale::Categories(&DYNAMICS_COLOURS),
+        &[],
+    )?;
+    Ok(vec!["lyapunov.png".into(), "dynamics.png".into()])
 }
 
 /// Writes map.csv for a grid, row by row in instance order.
 pub fn write_map_csv(path: &Path, grid: &Grid, obs: &[Observables]) -> Result<()> {
-    let mut table = Table::create(path, &map_header())?;
+    let lyapunov = obs.first().is_some_and(|o| o.lyapunov.is_some());
+    let mut table = Table::create(path, &map_header(lyapunov))?;
     for (k, o) in obs.iter().enumerate() {
         let (ix, iy, p) = grid.instance(k);
         table.row(map_row(ix, iy, &p, o))?;

@@ -358,12 +358,70 @@ pub fn k_rates<R: Real, B: BacklashLaw>(c: &Coeffs<R>, x: [R; 3]) -> (R, R) {
 /// K-rates change along a velocity, for events located on K1 or K2 = 0.
 #[inline(always)]
 pub fn load_rate_gradient<R: Real, B: BacklashLaw>(c: &Coeffs<R>, x: [R; 3]) -> [R; 3] {
+    load_rate_gradient_at(c, x, B::dg(x[0]))
+}
+
+/// [`load_rate_gradient`] given g'(x1) = `dg`.
+#[inline(always)]
+pub fn load_rate_gradient_at<R: Real>(c: &Coeffs<R>, x: [R; 3], dg: R) -> [R; 3] {
     let r = slip(c, x[2]);
     [
-        c.k2 * B::dg(x[0]),
+        c.k2 * dg,
         c.c3,
         c.rl * (c.mu1 - R::from_f64(3.0) * c.mu2 * r * r) - c.c34,
     ]
+}
+
+/// The Jacobian of [`field`] in x, in the mode with friction sign `s` and
+/// given g'(x1) = `dg` (so that a caller on a kink of the dead zone picks
+/// the side it moves on), by the entries that vary: its rows are
+/// (0, alpha, -alpha), (-k1 g', -(c1 + c2), c1) and s^2 times the
+/// load-rate gradient (k2 g', c3, j33). In stick (s = 0) the last row is
+/// zero: the sliding field keeps x3 on Sigma, and its Jacobian's extra
+/// term (F2 - F1) grad(lambda) only touches that row.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Jacobian<R> {
+    pub dg: R,
+    pub s2: R,
+    /// d(load rate)/dx3 = Rl (mu1 - 3 mu2 r^2) - (c3 + c4).
+    pub j33: R,
+}
+
+impl<R: Real> Jacobian<R> {
+    #[inline(always)]
+    pub fn at(c: &Coeffs<R>, x: [R; 3], s: R, dg: R) -> Self {
+        Self {
+            dg,
+            s2: s * s,
+            j33: load_rate_gradient_at(c, x, dg)[2],
+        }
+    }
+
+    /// J w.
+    #[inline(always)]
+    pub fn apply(&self, c: &Coeffs<R>, w: [R; 3]) -> [R; 3] {
+        [
+            c.alpha * (w[1] - w[2]),
+            -c.k1 * self.dg * w[0] - c.c12 * w[1] + c.c1 * w[2],
+            self.s2 * (c.k2 * self.dg * w[0] + c.c3 * w[1] + self.j33 * w[2]),
+        ]
+    }
+
+    /// The matrix, row by row.
+    pub fn matrix(&self, c: &Coeffs<R>) -> [[R; 3]; 3] {
+        let e = |i: usize| {
+            let mut w = [R::ZERO; 3];
+            w[i] = R::ONE;
+            self.apply(c, w)
+        };
+        let cols = [e(0), e(1), e(2)];
+        std::array::from_fn(|i| std::array::from_fn(|j| cols[j][i]))
+    }
+
+    /// Its trace, -(c1 + c2) + s^2 j33.
+    pub fn trace(&self, c: &Coeffs<R>) -> R {
+        -c.c12 + self.s2 * self.j33
+    }
 }
 
 /// The field of the mode whose friction sign is `s` (see
@@ -390,6 +448,14 @@ pub fn field_dyn(
     match backlash {
         Backlash::Cubic => field::<f64, Cubic>(c, x, s, t_sin),
         Backlash::Deadzone => field::<f64, Deadzone>(c, x, s, t_sin),
+    }
+}
+
+/// g'(x1) with the backlash law chosen at run time.
+pub fn dg_dyn(backlash: Backlash, x1: f64) -> f64 {
+    match backlash {
+        Backlash::Cubic => Cubic::dg(x1),
+        Backlash::Deadzone => Deadzone::dg(x1),
     }
 }
 

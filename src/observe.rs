@@ -3,6 +3,7 @@
 //! stroboscopic period detector and the regime classification.
 
 use crate::real::Real;
+pub use crate::spectrum::{Dynamics, Lyapunov, LAMBDA_ZERO};
 use serde::Serialize;
 use std::fmt;
 
@@ -144,6 +145,8 @@ pub struct Observables {
     pub x3_min: f64,
     pub x3_max: f64,
     pub flags: Flags,
+    /// The Lyapunov spectrum, where it was asked for.
+    pub lyapunov: Option<Lyapunov>,
 }
 
 /// One value of an observable column.
@@ -176,23 +179,67 @@ impl Observables {
         ("event_cap", |o| Cell::Flag(o.flags.event_cap)),
     ];
 
-    /// The column names.
-    pub fn column_names() -> impl Iterator<Item = &'static str> {
-        Self::COLUMNS.iter().map(|c| c.0)
+    /// The columns of the Lyapunov spectrum, after [`Observables::COLUMNS`]
+    /// where it was asked for (NaN where an instance has none).
+    pub const LYAPUNOV_COLUMNS: [Column; 6] = [
+        ("lyap1", |o| Cell::Real(o.exponent(0))),
+        ("lyap2", |o| Cell::Real(o.exponent(1))),
+        ("lyap3", |o| Cell::Real(o.exponent(2))),
+        ("dynamics", |o| {
+            Cell::Text(o.dynamics().map_or("", Dynamics::name))
+        }),
+        ("stuck_direction", |o| {
+            Cell::Count(o.lyapunov.map_or(0, |l| l.stuck_direction))
+        }),
+        ("grazings", |o| {
+            Cell::Count(o.lyapunov.map_or(0, |l| l.grazings))
+        }),
+    ];
+
+    /// Exponent k (0-based), NaN without a spectrum or for a diverged instance.
+    pub fn exponent(&self, k: usize) -> f64 {
+        match self.lyapunov {
+            Some(l) if !self.flags.diverged => l.exponents[k],
+            _ => f64::NAN,
+        }
     }
 
-    /// The values, in column order.
+    /// The kind of motion, where the spectrum was computed.
+    pub fn dynamics(&self) -> Option<Dynamics> {
+        self.lyapunov
+            .map(|_| Dynamics::classify(self.period, self.exponent(0), self.flags.diverged))
+    }
+
+    /// The columns of a set of instances: with the spectrum's if `lyapunov`.
+    pub fn columns(lyapunov: bool) -> impl Iterator<Item = &'static Column> {
+        let extra: &'static [Column] = if lyapunov {
+            &Self::LYAPUNOV_COLUMNS
+        } else {
+            &[]
+        };
+        Self::COLUMNS.iter().chain(extra)
+    }
+
+    /// The column names (with the spectrum's if `lyapunov`).
+    pub fn column_names(lyapunov: bool) -> impl Iterator<Item = &'static str> {
+        Self::columns(lyapunov).map(|c| c.0)
+    }
+
+    /// The values, in column order (with the spectrum's where there is one).
     pub fn cells(&self) -> impl Iterator<Item = Cell> + '_ {
-        Self::COLUMNS.iter().map(move |c| (c.1)(self))
+        Self::columns(self.lyapunov.is_some()).map(move |c| (c.1)(self))
     }
 }
 
 impl Serialize for Observables {
     fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         use serde::ser::SerializeMap;
-        let mut m = s.serialize_map(Some(Self::COLUMNS.len()))?;
-        for ((name, _), cell) in Self::COLUMNS.iter().zip(self.cells()) {
+        let columns = Self::columns(self.lyapunov.is_some());
+        let mut m = s.serialize_map(None)?;
+        for ((name, _), cell) in columns.zip(self.cells()) {
             match cell {
+                // JSON has no infinities: lambda3 = -inf is written as "-inf".
+                Cell::Real(v) if v.is_infinite() => m.serialize_entry(name, &format!("{v}"))?,
                 Cell::Real(v) => m.serialize_entry(name, &v)?,
                 Cell::Count(v) => m.serialize_entry(name, &v)?,
                 Cell::Text(v) => m.serialize_entry(name, v)?,
@@ -312,6 +359,7 @@ impl<R: Real, const L: usize> Tally<R, L> {
             x3_min: self.x3_min[l].to_f64(),
             x3_max: self.x3_max[l].to_f64(),
             flags,
+            lyapunov: None,
         }
     }
 }

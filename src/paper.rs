@@ -405,6 +405,7 @@ impl Doc<'_> {
             h,
             DEFAULT_STEPS_PER_PERIOD,
             DEFAULT_EVENT_CAP,
+            true,
             Some(grid.x.count),
             &pb,
         )?;
@@ -522,6 +523,7 @@ mod tests {
             x3_min: 0.0,
             x3_max: 0.0,
             flags: Flags::default(),
+            lyapunov: None,
         }
     }
 

@@ -163,6 +163,9 @@ pub fn time_history(
 pub enum HeatScale<'a> {
     /// Viridis from `lo` to `hi`, with a colour bar labelled `label`.
     Continuous { label: &'a str, lo: f64, hi: f64 },
+    /// Blue below zero, white at zero, red above, saturating at -`limit`
+    /// and `limit` (for signed quantities such as lambda1).
+    Diverging { label: &'a str, limit: f64 },
     /// Value k (an integer) is drawn in `categories[k].1`, with a legend.
     Categories(&'a [(&'a str, RGBColor)]),
 }
@@ -215,6 +218,16 @@ pub fn heatmap(
                 };
                 ViridisRGB::get_color(t)
             }
+            HeatScale::Diverging { limit, .. } => {
+                let t = (v / limit.max(f64::MIN_POSITIVE)).clamp(-1.0, 1.0);
+                let (end, a) = if t < 0.0 {
+                    ((33.0, 102.0, 172.0), -t)
+                } else {
+                    ((178.0, 24.0, 43.0), t)
+                };
+                let mix = |e: f64| (255.0 + (e - 255.0) * a).round() as u8;
+                RGBColor(mix(end.0), mix(end.1), mix(end.2))
+            }
             HeatScale::Categories(c) => c[(v.max(0.0) as usize).min(c.len() - 1)].1,
         }
     };
@@ -258,19 +271,24 @@ pub fn heatmap(
         chart
             .draw_series(overlay.iter().map(|&p| Circle::new(p, 2, BLACK.filled())))
             .map_err(err)?;
-        match scale {
-            HeatScale::Continuous { label, lo, hi } => {
+        let bar_scale = match *scale {
+            HeatScale::Diverging { label, limit } => Some((label, -limit, limit)),
+            HeatScale::Continuous { label, lo, hi } => Some((label, lo, hi)),
+            HeatScale::Categories(_) => None,
+        };
+        match (bar_scale, scale) {
+            (Some((label, lo, hi)), _) => {
                 let (lo, hi) = if hi > lo {
-                    (*lo, *hi)
+                    (lo, hi)
                 } else {
-                    (*lo - 0.5, *lo + 0.5)
+                    (lo - 0.5, lo + 0.5)
                 };
                 let mut bar = ChartBuilder::on(&side)
                     .margin_top(40)
                     .margin_bottom(70)
                     .margin_right(20)
                     .y_label_area_size(70)
-                    .caption(*label, (FONT, 18))
+                    .caption(label, (FONT, 18))
                     .build_cartesian_2d(0.0..1.0, lo..hi)
                     .map_err(err)?;
                 bar.configure_mesh()
@@ -287,7 +305,7 @@ pub fn heatmap(
                 }))
                 .map_err(err)?;
             }
-            HeatScale::Categories(cats) => {
+            (None, HeatScale::Categories(cats)) => {
                 let style = TextStyle::from((FONT, 18).into_font());
                 for (k, (name, c)) in cats.iter().enumerate() {
                     let y = 80 + 40 * k as i32;
@@ -297,6 +315,7 @@ pub fn heatmap(
                         .map_err(err)?;
                 }
             }
+            (None, _) => {}
         }
         Ok(())
     })

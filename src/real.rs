@@ -39,6 +39,7 @@ pub trait Real:
     fn to_f64(self) -> f64;
     fn abs(self) -> Self;
     fn is_finite(self) -> bool;
+    fn sqrt(self) -> Self;
 
     #[inline(always)]
     fn min(self, other: Self) -> Self {
@@ -84,6 +85,10 @@ macro_rules! impl_real {
             #[inline(always)]
             fn is_finite(self) -> bool {
                 <$t>::is_finite(self)
+            }
+            #[inline(always)]
+            fn sqrt(self) -> Self {
+                <$t>::sqrt(self)
             }
         }
     };

@@ -6,11 +6,16 @@
 
 use crate::model::{self, Backlash, Coeffs, Mode, Params};
 use crate::observe::{Horizon, Observables, PeriodDetector, Tally, RUNAWAY};
-use nalgebra::Vector3;
+use crate::spectrum::{sigma_saltation_dyn, Lyapunov, Tangent};
+use nalgebra::{SVector, Vector3};
 use serde::Serialize;
 
 /// The state vector (x1, x2, x3).
 pub type State = Vector3<f64>;
+
+/// A vector the solver integrates: the state, or the state followed by a
+/// tangent basis (`N` = 12) for the variational equations.
+pub type Vector<const N: usize> = SVector<f64, N>;
 
 /// Why the reference integrator could not go on.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -117,21 +122,21 @@ const D7: f64 = 69997945.0 / 29380423.0;
 
 /// The dense output of one accepted step, a quartic in theta in [0, 1].
 #[derive(Debug, Clone, Copy)]
-pub struct DenseStep {
+pub struct DenseStep<const N: usize = 3> {
     pub t0: f64,
     pub h: f64,
-    r: [State; 5],
+    r: [Vector<N>; 5],
 }
 
-impl DenseStep {
+impl<const N: usize> DenseStep<N> {
     /// The state at t0 + theta h.
-    pub fn at_theta(&self, theta: f64) -> State {
+    pub fn at_theta(&self, theta: f64) -> Vector<N> {
         let th1 = 1.0 - theta;
         self.r[0] + (self.r[1] + (self.r[2] + (self.r[3] + self.r[4] * th1) * theta) * th1) * theta
     }
 
     /// The state at time t, inside the step.
-    pub fn at(&self, t: f64) -> State {
+    pub fn at(&self, t: f64) -> Vector<N> {
         self.at_theta((t - self.t0) / self.h)
     }
 }
@@ -145,8 +150,8 @@ pub enum Direction {
 }
 
 /// An event function g(x) and its direction filter.
-pub struct EventSpec<'a> {
-    pub g: &'a dyn Fn(&State) -> f64,
+pub struct EventSpec<'a, const N: usize = 3> {
+    pub g: &'a dyn Fn(&Vector<N>) -> f64,
     pub direction: Direction,
 }
 
@@ -160,7 +165,7 @@ pub struct Arming {
 }
 
 impl Arming {
-    pub fn new(events: &[EventSpec], x: &State) -> Self {
+    pub fn new<const N: usize>(events: &[EventSpec<N>], x: &Vector<N>) -> Self {
         let mut a = Self {
             side: vec![0.0; events.len()],
         };
@@ -204,12 +209,12 @@ pub enum Stop {
 
 /// The adaptive solver state: time, state, next step size and the
 /// first-same-as-last derivative.
-pub struct Solver {
+pub struct Solver<const N: usize = 3> {
     pub cfg: SolverConfig,
     pub t: f64,
-    pub x: State,
+    pub x: Vector<N>,
     h: f64,
-    k1: Option<State>,
+    k1: Option<Vector<N>>,
     pub accepted_steps: u64,
     pub rejected_steps: u64,
 }
@@ -219,8 +224,8 @@ const EVENT_SAMPLES: usize = 8;
 /// Most event functions watched at once (K1, K2 and the two kinks).
 const MAX_EVENTS: usize = 4;
 
-impl Solver {
-    pub fn new(cfg: SolverConfig, t0: f64, x0: State) -> Self {
+impl<const N: usize> Solver<N> {
+    pub fn new(cfg: SolverConfig, t0: f64, x0: Vector<N>) -> Self {
         let h = cfg.fixed_step.unwrap_or(cfg.h_max * 1e-3);
         Self {
             cfg,
@@ -239,7 +244,7 @@ impl Solver {
     }
 
     /// Restarts from a new state (after an event changed the state or the field).
-    pub fn reset(&mut self, t: f64, x: State) {
+    pub fn reset(&mut self, t: f64, x: Vector<N>) {
         self.t = t;
         self.x = x;
         self.k1 = None;
@@ -249,10 +254,10 @@ impl Solver {
     /// the scaled error norm, the FSAL derivative and the dense output.
     fn try_step(
         &self,
-        f: &impl Fn(f64, &State) -> State,
-        k1: State,
+        f: &impl Fn(f64, &Vector<N>) -> Vector<N>,
+        k1: Vector<N>,
         h: f64,
-    ) -> (State, f64, State, DenseStep) {
+    ) -> (Vector<N>, f64, Vector<N>, DenseStep<N>) {
         let (t, x) = (self.t, self.x);
         let k2 = f(t + C2 * h, &(x + k1 * (h * A21)));
         let k3 = f(t + C3 * h, &(x + (k1 * A31 + k2 * A32) * h));
@@ -269,11 +274,11 @@ impl Solver {
         let k7 = f(t + h, &y);
         let err = (k1 * E1 + k3 * E3 + k4 * E4 + k5 * E5 + k6 * E6 + k7 * E7) * h;
         let mut sum = 0.0;
-        for i in 0..3 {
+        for i in 0..N {
             let sc = self.cfg.atol + self.cfg.rtol * x[i].abs().max(y[i].abs());
             sum += (err[i] / sc).powi(2);
         }
-        let norm = (sum / 3.0).sqrt();
+        let norm = (sum / N as f64).sqrt();
         let ydiff = y - x;
         let bspl = k1 * h - ydiff;
         let dense = DenseStep {
@@ -295,11 +300,11 @@ impl Solver {
     /// dense output of every accepted step, cut at the event if one fired.
     pub fn advance(
         &mut self,
-        f: &impl Fn(f64, &State) -> State,
+        f: &impl Fn(f64, &Vector<N>) -> Vector<N>,
         t_stop: f64,
-        events: &[EventSpec],
+        events: &[EventSpec<N>],
         arming: &mut Arming,
-        mut on_step: impl FnMut(&DenseStep, f64),
+        mut on_step: impl FnMut(&DenseStep<N>, f64),
     ) -> Result<Stop, ReferenceError> {
         while self.t < t_stop {
             let k1 = match self.k1 {
@@ -334,7 +339,9 @@ impl Solver {
                 }
                 continue;
             }
-            if !y.iter().all(|v| v.is_finite() && v.abs() < RUNAWAY) {
+            // The state runs away; a tangent basis is only finite.
+            let runs_away = |(i, v): (usize, &f64)| !v.is_finite() || (i < 3 && v.abs() >= RUNAWAY);
+            if y.iter().enumerate().any(runs_away) {
                 return Err(ReferenceError::Diverged { t: self.t + h });
             }
             self.accepted_steps += 1;
@@ -365,12 +372,12 @@ impl Solver {
     /// solver to the event with a fresh (5th-order) partial step.
     fn locate(
         &mut self,
-        f: &impl Fn(f64, &State) -> State,
-        k1: State,
-        dense: &DenseStep,
-        events: &[EventSpec],
+        f: &impl Fn(f64, &Vector<N>) -> Vector<N>,
+        k1: Vector<N>,
+        dense: &DenseStep<N>,
+        events: &[EventSpec<N>],
         arming: &mut Arming,
-        on_step: &mut impl FnMut(&DenseStep, f64),
+        on_step: &mut impl FnMut(&DenseStep<N>, f64),
     ) -> Option<Stop> {
         if events.is_empty() {
             return None;
@@ -572,6 +579,22 @@ impl Run {
     }
 
     pub fn integrate(&self) -> Result<Record, ReferenceError> {
+        self.integrate_n::<3>()
+    }
+
+    /// [`Run::integrate`] with the variational equations integrated beside
+    /// the state (a basis of three deviation vectors, moved in the current
+    /// mode's Jacobian by the same DOPRI steps), the saltation matrices of
+    /// [`crate::spectrum`] applied at every located event, and the basis
+    /// re-orthonormalised at every stroboscopic time: the record's
+    /// observables then carry the Lyapunov spectrum.
+    pub fn integrate_with_spectrum(&self) -> Result<Record, ReferenceError> {
+        self.integrate_n::<12>()
+    }
+
+    /// The driver, for the state alone (N = 3) or with a tangent basis (N = 12).
+    fn integrate_n<const N: usize>(&self) -> Result<Record, ReferenceError> {
+        let spectrum = N == 12;
         let p = self.params;
         let c: Coeffs<f64> = p.coeffs();
         let bl = self.backlash;
@@ -583,13 +606,30 @@ impl Run {
         let tangency = TANGENCY * (1.0 + p.fs);
         let forcing = |t: f64| (p.omega * t).sin();
 
-        let mut x = State::from(self.x0);
+        let mut x = Vector::<N>::zeros();
+        for i in 0..3 {
+            x[i] = self.x0[i];
+        }
         let mut mode = if p.rl * x[2] == p.v {
             model::sigma_rule_tangent(&p, bl, self.x0, forcing(0.0), tangency)
         } else {
             Mode::of_side(p.rl, p.v, x[2])
         };
-        let k_at = |x: &State| model::k_rates_dyn(&c, bl, [x[0], x[1], x[2]]);
+        let mut tangent = Tangent::<f64>::default();
+        if spectrum {
+            // The unit basis; a start in stick has no Sigma-normal deviation.
+            for j in 0..3 {
+                x[3 + 4 * j] = 1.0;
+            }
+            if mode == Mode::Stick {
+                x[11] = 0.0;
+                tangent.collapses = (self.horizon.transient_periods == 0) as u32;
+            }
+        }
+        // g' where x1 sits exactly on a kink of the dead zone (after a kink
+        // event): the slope of the side the flow moves into.
+        let mut kink_slope = 1.0;
+        let k_at = |x: &Vector<N>| model::k_rates_dyn(&c, bl, [x[0], x[1], x[2]]);
         let (k1, k2) = k_at(&x);
         let mut events = vec![Event {
             t: 0.0,
@@ -608,14 +648,14 @@ impl Run {
         let mut next_sample = 0usize;
         let mut cascade = (f64::NEG_INFINITY, 0u32);
 
-        let sigma_fn = |x: &State| p.rl * x[2] - p.v;
-        let k1_fn = |x: &State| k_at(x).0;
-        let k2_fn = |x: &State| k_at(x).1;
-        let kink_hi = |x: &State| x[0] - 1.0;
-        let kink_lo = |x: &State| x[0] + 1.0;
+        let sigma_fn = |x: &Vector<N>| p.rl * x[2] - p.v;
+        let k1_fn = |x: &Vector<N>| k_at(x).0;
+        let k2_fn = |x: &Vector<N>| k_at(x).1;
+        let kink_hi = |x: &Vector<N>| x[0] - 1.0;
+        let kink_lo = |x: &Vector<N>| x[0] + 1.0;
 
         loop {
-            let mut specs: Vec<EventSpec> = match mode {
+            let mut specs: Vec<EventSpec<N>> = match mode {
                 Mode::Omega1 => vec![EventSpec {
                     g: &sigma_fn,
                     direction: Direction::Rising,
@@ -646,20 +686,35 @@ impl Run {
                 });
             }
             let mut arming = Arming::new(&specs, &x);
-            let f = |t: f64, x: &State| {
-                State::from(model::field_dyn(
-                    &c,
-                    bl,
-                    [x[0], x[1], x[2]],
-                    mode,
-                    forcing(t),
-                ))
+            let s = mode.friction_sign::<f64>();
+            let f = |t: f64, v: &Vector<N>| {
+                let x = [v[0], v[1], v[2]];
+                let mut out = Vector::<N>::zeros();
+                let fx = model::field_dyn(&c, bl, x, mode, forcing(t));
+                for i in 0..3 {
+                    out[i] = fx[i];
+                }
+                if spectrum {
+                    let dg = match bl {
+                        Backlash::Deadzone if x[0].abs() == 1.0 => kink_slope,
+                        _ => model::dg_dyn(bl, x[0]),
+                    };
+                    let jac = model::Jacobian::at(&c, x, s, dg);
+                    for j in 0..3 {
+                        let w = [v[3 + 3 * j], v[4 + 3 * j], v[5 + 3 * j]];
+                        let jw = jac.apply(&c, w);
+                        for i in 0..3 {
+                            out[3 + 3 * j + i] = jw[i];
+                        }
+                    }
+                }
+                out
             };
             let stop = loop {
                 // Land exactly on every stroboscopic time nT.
                 let n_next = (solver.t / period * (1.0 + 1e-14)).floor() as u64 + 1;
                 let t_stop = (n_next as f64 * period).min(t_end);
-                let on_step = |d: &DenseStep, t1: f64| {
+                let on_step = |d: &DenseStep<N>, t1: f64| {
                     let (a, b) = (d.t0.max(t_w0), t1.min(t_w1));
                     if b > a {
                         if mode == Mode::Stick {
@@ -706,6 +761,24 @@ impl Run {
                                 strobe.push(s);
                                 detector.push(s);
                             }
+                            if spectrum && n > 0 && n <= self.horizon.total_periods() {
+                                let starts = n == self.horizon.transient_periods;
+                                let stuck = mode == Mode::Stick;
+                                let v = &mut solver.x;
+                                tangent.basis = std::array::from_fn(|j| {
+                                    std::array::from_fn(|i| v[3 + 3 * j + i])
+                                });
+                                let in_window = n > self.horizon.transient_periods;
+                                tangent.reorthonormalise(in_window, starts && !stuck);
+                                tangent.collapses += (starts && stuck) as u32;
+                                for (j, b) in tangent.basis.iter().enumerate() {
+                                    for i in 0..3 {
+                                        v[3 + 3 * j + i] = b[i];
+                                    }
+                                }
+                                let x = solver.x;
+                                solver.reset(solver.t, x);
+                            }
                         }
                         if solver.t >= t_end {
                             break None;
@@ -724,6 +797,8 @@ impl Run {
             let kind = if index >= 2 || (index == 1 && mode != Mode::Stick) {
                 // The dead zone's kinks: land on them exactly, keep the mode.
                 x[0] = if x[0] > 0.0 { 1.0 } else { -1.0 };
+                let outward = x[0] * p.alpha * (x[1] - x[2]) > 0.0;
+                kink_slope = if outward { 1.0 } else { 0.0 };
                 EventKind::Kink
             } else if mode == Mode::Stick {
                 x[2] = sigma;
@@ -745,6 +820,17 @@ impl Run {
                     _ => EventKind::Cross,
                 }
             };
+            if spectrum && matches!(kind, EventKind::Cross | EventKind::StickEntry) {
+                let (s_from, s_to) = (from.friction_sign(), mode.friction_sign());
+                let (s33, grazes) = sigma_saltation_dyn(&c, bl, [x[0], x[1], x[2]], s_from, s_to);
+                for j in 0..3 {
+                    x[5 + 3 * j] *= s33;
+                }
+                if in_window {
+                    tangent.collapses += (mode == Mode::Stick) as u32;
+                    tangent.grazings += grazes as u32;
+                }
+            }
             let (k1, k2) = k_at(&x);
             events.push(Event {
                 t,
@@ -778,12 +864,19 @@ impl Run {
                 }
             }
         }
-        let observables = tally.observables(
+        let mut observables = tally.observables(
             0,
             t_w1 - t_w0,
             self.horizon.window_periods,
             detector.period(),
         );
+        if spectrum {
+            observables.lyapunov = Some(Lyapunov::new(
+                tangent.exponents(t_w1 - t_w0),
+                tangent.collapses,
+                tangent.grazings,
+            ));
+        }
         Ok(Record {
             events,
             samples,

@@ -142,7 +142,8 @@ pub fn progress_bar(total: u64, what: &str) -> ProgressBar {
 
 /// Runs `backend` over every instance of `instances` (by index), chunk by
 /// chunk; `grid_width` says, for a grid stored row by row, how many cells
-/// a row has (the backends then run it in tiles).
+/// a row has (the backends then run it in tiles); with `lyapunov` every
+/// instance also gets its Lyapunov spectrum.
 #[allow(clippy::too_many_arguments)]
 pub fn run_instances(
     backend: &dyn Backend,
@@ -153,6 +154,7 @@ pub fn run_instances(
     horizon: Horizon,
     steps_per_period: u32,
     event_cap: u32,
+    lyapunov: bool,
     grid_width: Option<usize>,
     pb: &ProgressBar,
 ) -> Result<Vec<Observables>> {
@@ -168,6 +170,7 @@ pub fn run_instances(
         )?;
         job.x0 = x0;
         job.event_cap = event_cap;
+        job.lyapunov = lyapunov;
         job.grid = grid_width.map(|nx| GridRows { nx, first: start });
         out.extend(backend.run(&job, &|n| pb.inc(n))?);
         start = end;

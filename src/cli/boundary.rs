@@ -112,6 +112,7 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
             setup.horizon,
             a.ensemble.scheme.steps_per_period,
             a.ensemble.scheme.event_cap,
+            false,
             grid_width,
             &pb,
         );

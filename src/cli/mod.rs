@@ -206,6 +206,7 @@ impl EnsembleArgs {
         )?;
         job.x0 = setup.x0;
         job.event_cap = self.scheme.event_cap;
+        job.lyapunov = self.scheme.lyapunov;
         Ok(job)
     }
 }
@@ -247,6 +248,10 @@ pub struct SchemeArgs {
     /// Initial state x1,x2,x3 of every instance at t = 0.
     #[arg(long, default_value = "0,0,0", value_name = "X1,X2,X3")]
     pub x0: String,
+    /// Also carry a tangent basis through every step and event (saltation
+    /// matrices) and report the Lyapunov spectrum; about twice the work.
+    #[arg(long)]
+    pub lyapunov: bool,
 }
 
 impl SchemeArgs {

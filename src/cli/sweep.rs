@@ -36,6 +36,7 @@ struct SweepConfig<'a> {
     horizon: slidemap::observe::Horizon,
     steps_per_period: u32,
     event_cap: u32,
+    lyapunov: bool,
     x0: [f64; 3],
     precision: Precision,
 }
@@ -72,6 +73,7 @@ pub fn run(a: SweepArgs) -> Result<()> {
         horizon,
         a.ensemble.scheme.steps_per_period,
         a.ensemble.scheme.event_cap,
+        a.ensemble.scheme.lyapunov,
         Some(grid.x.count),
         &pb,
     )?;
@@ -111,6 +113,7 @@ pub fn run(a: SweepArgs) -> Result<()> {
             horizon,
             steps_per_period: a.ensemble.scheme.steps_per_period,
             event_cap: a.ensemble.scheme.event_cap,
+            lyapunov: a.ensemble.scheme.lyapunov,
             x0,
             precision: a.device.precision,
         }, backend.as_ref(), seconds)

@@ -1,5 +1,6 @@
-//! `slidemap trace`: one run of the reference integrator, written as a
-//! sampled time history, an event list, a Fig. 8-style figure and run.json.
+//! `slidemap trace`: one run of the reference integrator (with its
+//! variational equations, for the Lyapunov spectrum), written as a sampled
+//! time history, an event list, a Fig. 8-style figure and run.json.
 
 use super::{HorizonArgs, ModelArgs, OutputArgs};
 use anyhow::{bail, Context, Result};
@@ -95,7 +96,9 @@ pub fn run(a: TraceArgs) -> Result<()> {
         t_end,
         dt_out: Some(a.dt_out),
     };
-    let record = run.integrate().context("reference integration failed")?;
+    let record = run
+        .integrate_with_spectrum()
+        .context("reference integration failed")?;
     let seconds = started.elapsed().as_secs_f64();
     let o = record.observables;
 
@@ -130,6 +133,16 @@ pub fn run(a: TraceArgs) -> Result<()> {
             "regime {}  duty {:.6}  stick/period {:.3}  cross/period {:.3}  period {}",
             o.regime, o.duty, o.stick_per_period, o.cross_per_period, o.period
         );
+        if let (Some(l), Some(d)) = (o.lyapunov, o.dynamics()) {
+            println!(
+                "Lyapunov spectrum {:.6} {:.6} {:.6} (1/time)  {}  stuck direction {}",
+                l.exponents[0],
+                l.exponents[1],
+                l.exponents[2],
+                d.name(),
+                l.stuck_direction
+            );
+        }
         println!(
             "{} events, {} steps ({} rejected) in {:.3} s; wrote {}",
             record.events.len(),

@@ -14,10 +14,12 @@ use super::scheme::{
     initial_sign, kink_free, mode_holds, phase_table, rk4, runaway, switched_lanes, NoSink,
     StepPhase, SwitchLanes,
 };
+use super::tangent::{segment_lanes, TangentSink};
 use super::{Backend, Job, Outcome, Precision, Progress, Tile};
 use crate::model::{Backlash, BacklashLaw, CoeffLanes, Coeffs, Cubic, Deadzone};
 use crate::observe::{Flags, PeriodDetector, Tally};
 use crate::real::Real;
+use crate::spectrum::Tangent;
 use anyhow::Result;
 use rayon::prelude::*;
 
@@ -152,6 +154,19 @@ struct Shared<R> {
 }
 
 fn run_law<R: Real, B: BacklashLaw>(job: &Job, record: bool, progress: Progress) -> Vec<Outcome> {
+    if job.lyapunov {
+        run_tangent::<R, B, true>(job, record, progress)
+    } else {
+        run_tangent::<R, B, false>(job, record, progress)
+    }
+}
+
+/// [`run_law`] with (`LYAP`) or without the tangent basis.
+fn run_tangent<R: Real, B: BacklashLaw, const LYAP: bool>(
+    job: &Job,
+    record: bool,
+    progress: Progress,
+) -> Vec<Outcome> {
     let (sin_k, cos_k) = phase_table(job.steps_per_period);
     let shared = Shared {
         sin_k: sin_k.into_iter().map(R::from_f64).collect(),
@@ -186,14 +201,20 @@ fn run_law<R: Real, B: BacklashLaw>(job: &Job, record: bool, progress: Progress)
                     LaneRecord::new(initial_sign::<R, B>(&lanes.coeffs[l], lanes.x0[l]) == R::ZERO)
                 })
             });
-            let (tally, strobes) = run_block_dispatch::<R, B>(&shared, &lanes, records.as_mut());
+            let (tally, strobes, tangents) =
+                run_block_dispatch::<R, B, LYAP>(&shared, &lanes, records.as_mut());
             progress(steps * chunk.len() as u64);
             (0..chunk.len())
                 .map(|l| {
                     let rec = records
                         .as_ref()
                         .map(|r| r[l].finish(strobes[l].recent(), chunk[l].period()));
-                    (job.observables(&tally, l, strobes[l].period()), rec)
+                    let period = strobes[l].period();
+                    let t = Some(&tangents[l]);
+                    (
+                        job.observables_with(&tally, l, period, t, b * LANES + l),
+                        rec,
+                    )
                 })
                 .collect::<Vec<_>>()
         })
@@ -216,10 +237,14 @@ struct Lanes<R> {
     x0: [[R; 3]; LANES],
 }
 
-/// A block's tallies and stroboscopic detectors.
-type BlockResult<R> = (Tally<R, LANES>, [PeriodDetector<R>; LANES]);
+/// A block's tallies, stroboscopic detectors and tangent states.
+type BlockResult<R> = (
+    Tally<R, LANES>,
+    [PeriodDetector<R>; LANES],
+    [Tangent<R>; LANES],
+);
 
-fn run_block_dispatch<R: Real, B: BacklashLaw>(
+fn run_block_dispatch<R: Real, B: BacklashLaw, const LYAP: bool>(
     shared: &Shared<R>,
     lanes: &Lanes<R>,
     records: Option<&mut [LaneRecord<R>; LANES]>,
@@ -228,10 +253,10 @@ fn run_block_dispatch<R: Real, B: BacklashLaw>(
     // compiled for.
     match simd() {
         #[cfg(target_arch = "x86_64")]
-        Simd::Avx512 => unsafe { run_block_avx512::<R, B>(shared, lanes, records) },
+        Simd::Avx512 => unsafe { run_block_avx512::<R, B, LYAP>(shared, lanes, records) },
         #[cfg(target_arch = "x86_64")]
-        Simd::Avx2 => unsafe { run_block_avx2::<R, B>(shared, lanes, records) },
-        _ => run_block::<R, B>(shared, lanes, records),
+        Simd::Avx2 => unsafe { run_block_avx2::<R, B, LYAP>(shared, lanes, records) },
+        _ => run_block::<R, B, LYAP>(shared, lanes, records),
     }
 }
 
@@ -240,12 +265,12 @@ macro_rules! run_block_with {
     ($name:ident, $features:literal) => {
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = $features)]
-        unsafe fn $name<R: Real, B: BacklashLaw>(
+        unsafe fn $name<R: Real, B: BacklashLaw, const LYAP: bool>(
             shared: &Shared<R>,
             lanes: &Lanes<R>,
             records: Option<&mut [LaneRecord<R>; LANES]>,
         ) -> BlockResult<R> {
-            run_block::<R, B>(shared, lanes, records)
+            run_block::<R, B, LYAP>(shared, lanes, records)
         }
     };
 }
@@ -259,7 +284,7 @@ run_block_with!(run_block_avx2, "avx2,fma");
 // Lanes are indexed explicitly: that is the structure-of-arrays layout.
 #[allow(clippy::needless_range_loop)]
 #[inline(always)]
-fn run_block<R: Real, B: BacklashLaw>(
+fn run_block<R: Real, B: BacklashLaw, const LYAP: bool>(
     shared: &Shared<R>,
     lanes: &Lanes<R>,
     mut records: Option<&mut [LaneRecord<R>; LANES]>,
@@ -276,9 +301,21 @@ fn run_block<R: Real, B: BacklashLaw>(
     }
     let mut tally = Tally::<R, LANES>::default();
     let mut strobe = [PeriodDetector::<R>::default(); LANES];
+    let mut tangent = [Tangent::<R>::default(); LANES];
+    // The lanes' tangent bases as structure-of-arrays: vector j, component i.
+    let mut basis = [[[R::ZERO; LANES]; 3]; 3];
+    for (j, v) in basis.iter_mut().enumerate() {
+        v[j] = [R::ONE; LANES];
+    }
+    for l in 0..LANES {
+        // A start in stick has no Sigma-normal deviation.
+        basis[2][2][l] = if s[l] == R::ZERO { R::ZERO } else { R::ONE };
+    }
     if shared.transient_periods == 0 {
-        for (d, x0) in strobe.iter_mut().zip(&lanes.x0) {
-            d.push(*x0);
+        for l in 0..LANES {
+            strobe[l].push(lanes.x0[l]);
+            // A window that starts in stick starts with a rank-2 basis.
+            tangent[l].collapses = (s[l] == R::ZERO) as u32;
         }
     }
 
@@ -298,9 +335,17 @@ fn run_block<R: Real, B: BacklashLaw>(
         // The stages k1, k2 + k3 and k4 of each lane, for its dense output.
         let mut stages = [[[R::ZERO; LANES]; 3]; 3];
         let mut holds = [true; LANES];
+        // The middle of each lane's step, for its tangent basis.
+        let mut mid = [[R::ZERO; LANES]; 3];
         for l in 0..LANES {
             let cl = c.lane(l);
             let (yl, dl) = rk4::<R, B>(&cl, [x[0][l], x[1][l], x[2][l]], s[l], h[l], f);
+            if LYAP {
+                let m = dl.state(R::HALF).0;
+                for i in 0..3 {
+                    mid[i][l] = m[i];
+                }
+            }
             for i in 0..3 {
                 y[i][l] = yl[i];
                 if keeps_stages::<R>() {
@@ -310,6 +355,11 @@ fn run_block<R: Real, B: BacklashLaw>(
                 }
             }
             holds[l] = mode_holds::<R, B>(&cl, yl, s[l]) && kink_free::<R, B>(x[0][l], yl[0]);
+        }
+        if LYAP {
+            // Every lane's basis along its plain step, where the step holds.
+            let xs = [x, mid, y];
+            segment_lanes::<R, B, LANES>(&c, &s, &xs, h, &mut basis, &holds);
         }
         let in_window = step >= shared.transient_steps;
         if holds.iter().all(|&b| b) {
@@ -358,7 +408,7 @@ fn run_block<R: Real, B: BacklashLaw>(
                 }
             }
             match records.as_deref_mut() {
-                None => switched_lanes::<R, B, LANES>(
+                None if !LYAP => switched_lanes::<R, B, LANES>(
                     &c,
                     &phase,
                     h,
@@ -366,12 +416,22 @@ fn run_block<R: Real, B: BacklashLaw>(
                     shared.event_cap,
                     &mut [NoSink; LANES],
                 ),
-                Some(r) => {
-                    let mut sinks = r.each_mut().map(|record| LaneSink {
-                        record,
-                        step_in_period: R::from_f64(kp as f64),
-                        steps_per_period: R::from_f64(shared.n as f64),
-                        in_window,
+                r => {
+                    let mut recs: [Option<LaneSink<R>>; LANES] = match r {
+                        Some(r) => r.each_mut().map(|record| {
+                            Some(LaneSink {
+                                record,
+                                step_in_period: R::from_f64(kp as f64),
+                                steps_per_period: R::from_f64(shared.n as f64),
+                                in_window,
+                            })
+                        }),
+                        None => std::array::from_fn(|_| None),
+                    };
+                    let mut sinks: [_; LANES] = std::array::from_fn(|l| {
+                        let b = std::array::from_fn(|j| std::array::from_fn(|i| basis[j][i][l]));
+                        let tangent = LYAP.then(|| TangentSink::new(b, in_window));
+                        (recs[l].take(), tangent)
                     });
                     switched_lanes::<R, B, LANES>(
                         &c,
@@ -380,7 +440,17 @@ fn run_block<R: Real, B: BacklashLaw>(
                         &mut sw,
                         shared.event_cap,
                         &mut sinks,
-                    )
+                    );
+                    for l in (0..LANES).filter(|&l| !holds[l]) {
+                        if let Some(t) = &sinks[l].1 {
+                            t.finish(&mut tangent[l]);
+                            for (j, v) in t.basis.iter().enumerate() {
+                                for i in 0..3 {
+                                    basis[j][i][l] = v[i];
+                                }
+                            }
+                        }
+                    }
                 }
             }
             for l in (0..LANES).filter(|&l| !holds[l]) {
@@ -417,8 +487,24 @@ fn run_block<R: Real, B: BacklashLaw>(
                 if n >= shared.transient_periods && n < shared.total_periods {
                     strobe[l].push(xl);
                 }
+                if LYAP {
+                    let t = &mut tangent[l];
+                    t.basis = std::array::from_fn(|j| std::array::from_fn(|i| basis[j][i][l]));
+                    if runaway(xl) {
+                        *t = Tangent::default();
+                    }
+                    let starts = n == shared.transient_periods;
+                    t.reorthonormalise(n > shared.transient_periods, starts && s[l] != R::ZERO);
+                    for (j, v) in t.basis.iter().enumerate() {
+                        for i in 0..3 {
+                            basis[j][i][l] = v[i];
+                        }
+                    }
+                    // A window that starts in stick starts with a rank-2 basis.
+                    t.collapses += (starts && s[l] == R::ZERO) as u32;
+                }
             }
         }
     }
-    (tally, strobe)
+    (tally, strobe, tangent)
 }

@@ -9,10 +9,12 @@ pub mod layout;
 pub mod record;
 pub mod scheme;
 pub mod simt;
+pub mod tangent;
 
 use crate::model::{Backlash, Params};
-use crate::observe::{Horizon, Observables, Tally};
+use crate::observe::{Horizon, Lyapunov, Observables, Tally};
 use crate::real::Real;
+use crate::spectrum::Tangent;
 use anyhow::{bail, Result};
 use record::InstanceRecord;
 use serde::Serialize;
@@ -58,6 +60,8 @@ pub struct Job {
     /// backends then give their lanes in tiles of it.
     #[serde(skip)]
     pub grid: Option<GridRows>,
+    /// Whether to carry the tangent basis and measure the Lyapunov spectrum.
+    pub lyapunov: bool,
 }
 
 /// Where a job's instances sit in a grid stored row by row (x fastest):
@@ -99,6 +103,7 @@ impl Job {
             horizon,
             event_cap: DEFAULT_EVENT_CAP,
             grid: None,
+            lyapunov: false,
         })
     }
 
@@ -130,6 +135,7 @@ impl Job {
             horizon: self.horizon,
             event_cap: self.event_cap,
             grid: None,
+            lyapunov: self.lyapunov,
         }
     }
 
@@ -184,6 +190,24 @@ impl Job {
             self.horizon.window_periods,
             period,
         )
+    }
+
+    /// [`Job::observables`] with instance `i`'s Lyapunov spectrum from its
+    /// tangent state, where the job measures one.
+    pub fn observables_with<R: Real, const L: usize>(
+        &self,
+        tally: &Tally<R, L>,
+        l: usize,
+        period: u32,
+        tangent: Option<&Tangent<R>>,
+        i: usize,
+    ) -> Observables {
+        let mut o = self.observables(tally, l, period);
+        if let Some(t) = tangent.filter(|_| self.lyapunov) {
+            let window = self.horizon.window_periods as f64 * self.instances[i].period();
+            o.lyapunov = Some(Lyapunov::new(t.exponents(window), t.collapses, t.grazings));
+        }
+        o
     }
 
     /// Instance-steps of the whole job (the unit of throughput).

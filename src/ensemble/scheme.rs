@@ -164,8 +164,9 @@ impl<R: Real> Dense<R> {
     /// Per component, the coefficients of 1, tau, tau^2 and tau^3.
     #[inline(always)]
     pub fn coefficients(&self) -> [[R; 4]; 3] {
+        // Without closures, so that lane loops over it vectorise.
         let third2 = R::from_f64(2.0 / 3.0);
-        std::array::from_fn(|i| {
+        let component = |i: usize| {
             let (k1, k23, k4) = (self.k1[i], self.k23[i], self.k4[i]);
             [
                 self.x[i],
@@ -173,7 +174,8 @@ impl<R: Real> Dense<R> {
                 self.dt * (k23 - R::from_f64(1.5) * k1 - R::HALF * k4),
                 self.dt * third2 * (k1 - k23 + k4),
             ]
-        })
+        };
+        [component(0), component(1), component(2)]
     }
 
     /// The state at `tau` and its velocity (per unit time).
@@ -411,6 +413,21 @@ pub trait EventSink<R> {
     /// The step met one more event (of any kind).
     #[inline(always)]
     fn event(&mut self) {}
+    /// The lane moved along one piece of its step in the mode with friction
+    /// sign `s`: through `xs` (start, middle, end) over `dt`.
+    #[inline(always)]
+    fn piece<B: BacklashLaw>(&mut self, _c: &Coeffs<R>, _s: R, _xs: [[R; 3]; 3], _dt: R) {}
+    /// The event `which` at `x` took the lane from mode `s` into `next`.
+    #[inline(always)]
+    fn jump<B: BacklashLaw>(
+        &mut self,
+        _c: &Coeffs<R>,
+        _which: EventFn,
+        _x: [R; 3],
+        _s: R,
+        _next: R,
+    ) {
+    }
 }
 
 /// An [`EventSink`] that records nothing.
@@ -440,6 +457,88 @@ impl<R, S: EventSink<R>> EventSink<R> for &mut S {
     #[inline(always)]
     fn event(&mut self) {
         (**self).event()
+    }
+    #[inline(always)]
+    fn piece<B: BacklashLaw>(&mut self, c: &Coeffs<R>, s: R, xs: [[R; 3]; 3], dt: R) {
+        (**self).piece::<B>(c, s, xs, dt)
+    }
+    #[inline(always)]
+    fn jump<B: BacklashLaw>(&mut self, c: &Coeffs<R>, which: EventFn, x: [R; 3], s: R, next: R) {
+        (**self).jump::<B>(c, which, x, s, next)
+    }
+}
+
+/// A sink that may be absent (a lane with no record or no tangent basis).
+impl<R, S: EventSink<R>> EventSink<R> for Option<S> {
+    #[inline(always)]
+    fn arrival(&mut self, u: R, x: [R; 3], next: R) {
+        if let Some(s) = self {
+            s.arrival(u, x, next)
+        }
+    }
+    #[inline(always)]
+    fn stick_exit(&mut self, u: R) {
+        if let Some(s) = self {
+            s.stick_exit(u)
+        }
+    }
+    #[inline(always)]
+    fn field_evals(&mut self, n: u32) {
+        if let Some(s) = self {
+            s.field_evals(n)
+        }
+    }
+    #[inline(always)]
+    fn event(&mut self) {
+        if let Some(s) = self {
+            s.event()
+        }
+    }
+    #[inline(always)]
+    fn piece<B: BacklashLaw>(&mut self, c: &Coeffs<R>, s: R, xs: [[R; 3]; 3], dt: R) {
+        if let Some(k) = self {
+            k.piece::<B>(c, s, xs, dt)
+        }
+    }
+    #[inline(always)]
+    fn jump<B: BacklashLaw>(&mut self, c: &Coeffs<R>, which: EventFn, x: [R; 3], s: R, next: R) {
+        if let Some(k) = self {
+            k.jump::<B>(c, which, x, s, next)
+        }
+    }
+}
+
+/// Two sinks that see the same step (a record and a tangent basis).
+impl<R: Copy, S: EventSink<R>, T: EventSink<R>> EventSink<R> for (S, T) {
+    #[inline(always)]
+    fn arrival(&mut self, u: R, x: [R; 3], next: R) {
+        self.0.arrival(u, x, next);
+        self.1.arrival(u, x, next);
+    }
+    #[inline(always)]
+    fn stick_exit(&mut self, u: R) {
+        self.0.stick_exit(u);
+        self.1.stick_exit(u);
+    }
+    #[inline(always)]
+    fn field_evals(&mut self, n: u32) {
+        self.0.field_evals(n);
+        self.1.field_evals(n);
+    }
+    #[inline(always)]
+    fn event(&mut self) {
+        self.0.event();
+        self.1.event();
+    }
+    #[inline(always)]
+    fn piece<B: BacklashLaw>(&mut self, c: &Coeffs<R>, s: R, xs: [[R; 3]; 3], dt: R) {
+        self.0.piece::<B>(c, s, xs, dt);
+        self.1.piece::<B>(c, s, xs, dt);
+    }
+    #[inline(always)]
+    fn jump<B: BacklashLaw>(&mut self, c: &Coeffs<R>, which: EventFn, x: [R; 3], s: R, next: R) {
+        self.0.jump::<B>(c, which, x, s, next);
+        self.1.jump::<B>(c, which, x, s, next);
     }
 }
 
@@ -600,6 +699,7 @@ pub fn switched_lanes<R: Real, B: BacklashLaw, const L: usize>(
         // Lanes whose sub-step holds its mode (or that hit the cap) end
         // their step with it; the others meet an event.
         let mut meets = [false; L];
+        let mut ends = [false; L];
         let mut holds = [false; L];
         let mut kink = [None; L];
         for l in 0..L {
@@ -609,6 +709,7 @@ pub fn switched_lanes<R: Real, B: BacklashLaw, const L: usize>(
             kink[l] = kink_crossed::<R, B>(x[0], y[0]);
             let calm = holds[l] && kink[l].is_none();
             let done = st.active[l] && (calm || st.events[l] >= event_cap);
+            ends[l] = done;
             st.cap_hit[l] |= done && !calm;
             let stuck = s == R::ZERO;
             st.stick_fraction[l] += if done && stuck {
@@ -617,11 +718,19 @@ pub fn switched_lanes<R: Real, B: BacklashLaw, const L: usize>(
                 R::ZERO
             };
             st.free[l] |= done && !stuck;
-            for i in 0..3 {
-                st.x[i][l] = if done { y[i] } else { x[i] };
-            }
             meets[l] = st.active[l] && !done;
             st.active[l] = meets[l];
+        }
+        for l in (0..L).filter(|&l| ends[l]) {
+            // The last piece of the step: the whole sub-step.
+            let d = st.dense(l);
+            let xs = [d.x, d.state(R::HALF).0, lane(&st.y, l)];
+            sinks[l].piece::<B>(&c.lane(l), st.s[l], xs, d.dt);
+        }
+        for l in 0..L {
+            for i in 0..3 {
+                st.x[i][l] = if ends[l] { st.y[i][l] } else { st.x[i][l] };
+            }
         }
         if !meets.iter().any(|&m| m) {
             break;
@@ -729,8 +838,16 @@ pub fn switched_lanes<R: Real, B: BacklashLaw, const L: usize>(
                 }
             }
         }
+        for l in (0..L).filter(|&l| meets[l]) {
+            // The piece up to the event.
+            let d = st.dense(l);
+            let part = theta[l] / (R::ONE - st.u[l]);
+            let xs = [d.x, d.state(part * R::HALF).0, lane(&z, l)];
+            sinks[l].piece::<B>(&c.lane(l), st.s[l], xs, theta[l] * h[l]);
+        }
         // The Filippov rule at the event, branch-free over the lanes: the
         // lanes that met no event keep what they have.
+        let before = st.s;
         let mut arrives = [false; L];
         let mut on_kink = [false; L];
         for l in 0..L {
@@ -787,8 +904,10 @@ pub fn switched_lanes<R: Real, B: BacklashLaw, const L: usize>(
         }
         for l in (0..L).filter(|&l| meets[l]) {
             sinks[l].event();
+            let x = lane(&st.x, l);
+            sinks[l].jump::<B>(&c.lane(l), which[l], x, before[l], st.s[l]);
             if arrives[l] {
-                sinks[l].arrival(st.u[l], lane(&st.x, l), st.s[l]);
+                sinks[l].arrival(st.u[l], x, st.s[l]);
             } else if !on_kink[l] {
                 sinks[l].stick_exit(st.u[l]);
             }
@@ -827,6 +946,7 @@ pub fn lane_step<R: Real, B: BacklashLaw>(
     let (y, dense) = rk4_partial::<R, B>(c, phase, h, x, s, R::ZERO, R::ONE);
     sink.field_evals(RK4_EVALS);
     if mode_holds::<R, B>(c, y, s) && kink_free::<R, B>(x[0], y[0]) {
+        sink.piece::<B>(c, s, [x, dense.state(R::HALF).0, y], h);
         let stuck = s == R::ZERO;
         StepOutcome {
             x: y,

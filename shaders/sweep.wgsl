@@ -2,7 +2,8 @@
 // switched scheme for `cfg.steps_per_dispatch` steps, keeping its state in
 // storage between dispatches. This file is the algorithm only: the WGSL
 // port of src/model.rs (the fields), of src/ensemble/scheme.rs (the scheme,
-// name for name) and of the CPU lane loop with the `Tally` methods of
+// name for name), of the tangent basis (src/ensemble/tangent.rs and
+// src/spectrum.rs) and of the CPU lane loop with the `Tally` methods of
 // src/observe.rs. Everything with a layout (`Config`, the bindings, the
 // structs `Coeffs`, `Instance`, `Lane` and `Record` with their load and
 // store functions, and every constant) comes from the prelude that
@@ -222,6 +223,112 @@ fn dense_root(f: EventForm, d: Dense, lo_in: real, glo_in: real, g1: real) -> re
     return tau;
 }
 
+// ---- the tangent basis (src/ensemble/tangent.rs, Tangent in src/spectrum.rs) ----
+
+// The thread's tangent basis and its counts, kept in the lane between dispatches.
+var<private> tan_a: vec3<real>;
+var<private> tan_b: vec3<real>;
+var<private> tan_c: vec3<real>;
+var<private> tan_collapses: u32;
+var<private> tan_grazings: u32;
+var<private> tan_in_window: bool;
+
+// The Jacobian of the field by its entries that vary (Jacobian in src/model.rs).
+struct Jacobian {
+    dg: real,
+    s2: real,
+    j33: real,
+}
+
+fn jacobian_at(c: Coeffs, x: vec3<real>, s: real, dg: real) -> Jacobian {
+    let r = slip(c, x.z);
+    return Jacobian(dg, s * s, c.rl * (c.mu1 - real(3.0) * c.mu2 * r * r) - c.c34);
+}
+
+fn jacobian_apply(c: Coeffs, j: Jacobian, w: vec3<real>) -> vec3<real> {
+    return vec3<real>(c.alpha * (w.y - w.z), -c.k1 * j.dg * w.x - c.c12 * w.y + c.c1 * w.z,
+                      j.s2 * (c.k2 * j.dg * w.x + c.c3 * w.y + j.j33 * w.z));
+}
+
+// One vector over one piece: the RK4 step of the variational equation.
+fn tangent_vector(c: Coeffs, j0: Jacobian, jm: Jacobian, j1: Jacobian, dt: real, v: vec3<real>) -> vec3<real> {
+    let hh = dt * real(0.5);
+    let k1 = jacobian_apply(c, j0, v);
+    let k2 = jacobian_apply(c, jm, v + hh * k1);
+    let k3 = jacobian_apply(c, jm, v + hh * k2);
+    let k4 = jacobian_apply(c, j1, v + dt * k3);
+    return v + dt / real(6.0) * (k1 + real(2.0) * (k2 + k3) + k4);
+}
+
+// segment: the basis along one piece of a step, through x0, xm (its middle) and x1.
+fn tangent_piece(c: Coeffs, s: real, x0: vec3<real>, xm: vec3<real>, x1: vec3<real>, dt: real) {
+    let dm = backlash_dg(xm.x);
+    var d0 = dm;
+    var d1 = dm;
+    if (!DEADZONE) {
+        d0 = backlash_dg(x0.x);
+        d1 = backlash_dg(x1.x);
+    }
+    let j0 = jacobian_at(c, x0, s, d0);
+    let jm = jacobian_at(c, xm, s, dm);
+    let j1 = jacobian_at(c, x1, s, d1);
+    tan_a = tangent_vector(c, j0, jm, j1, dt, tan_a);
+    tan_b = tangent_vector(c, j0, jm, j1, dt, tan_b);
+    tan_c = tangent_vector(c, j0, jm, j1, dt, tan_c);
+}
+
+// TangentSink::jump: the saltation matrix diag(1, 1, f_a3 / f_b3) of an arrival on Sigma.
+fn tangent_jump(c: Coeffs, which: u32, x: vec3<real>, s: real, next: real) {
+    if (which == EV_SIGMA) {
+        let rate = load_rate(c, backlash_g(x.x), x.y, x.z);
+        let before = rate + s * c.fs;
+        let after = select(rate + next * c.fs, real(0.0), next == real(0.0));
+        let grazes = abs(before) <= GRAZING * (real(1.0) + abs(rate) + c.fs);
+        let ratio = select(after / before, real(1.0), grazes);
+        let s33 = min(max(ratio, real(0.0)), real(1.0));
+        tan_a.z = tan_a.z * s33;
+        tan_b.z = tan_b.z * s33;
+        tan_c.z = tan_c.z * s33;
+        if (tan_in_window) {
+            tan_collapses += select(0u, 1u, next == real(0.0));
+            tan_grazings += select(0u, 1u, grazes);
+        }
+    }
+}
+
+// Tangent::reorthonormalise: modified Gram-Schmidt, and each direction's growth kept.
+fn reorthonormalise(t: ptr<function, Lane>, in_window: bool, reseed: bool) {
+    var a = tan_a;
+    var b = tan_b;
+    var c = tan_c;
+    let na = sqrt(dot(a, a));
+    a = a / na;
+    b = b - dot(a, b) * a;
+    let nb = sqrt(dot(b, b));
+    b = b / nb;
+    let before = sqrt(dot(c, c));
+    c = c - dot(a, c) * a;
+    c = c - dot(b, c) * b;
+    let nc = sqrt(dot(c, c));
+    let collapsed = nc <= COLLAPSE * before;
+    tan_a = a;
+    tan_b = b;
+    tan_c = select(select(vec3<real>(real(0.0)), cross(a, b), reseed), c / nc, !collapsed);
+    if (in_window) {
+        var g = (*t).growth * vec3<real>(na, nb, select(nc, COLLAPSE, collapsed));
+        var o = (*t).octaves;
+        for (var r = 0u; r < RESCALES; r = r + 1u) {
+            let high = g > vec3<real>(OCTAVE_UP);
+            let low = g < vec3<real>(OCTAVE_DOWN);
+            g = select(select(g, g * OCTAVE_UP, low), g * OCTAVE_DOWN, high);
+            o = o + select(select(vec3<real>(real(0.0)), vec3<real>(real(-1.0)), low), vec3<real>(real(1.0)), high);
+        }
+        (*t).growth = g;
+        (*t).octaves = o;
+    }
+}
+
+
 // ---- the 1-D diagram record (LaneSink in src/ensemble/record.rs) ----
 
 // The thread's place, set by the kernel before each switched step.
@@ -285,6 +392,9 @@ fn switched_step(c: Coeffs, phase: StepPhase, h: real, x_in: vec3<real>, s_in: r
             } else {
                 out.free = true;
             }
+            if (LYAPUNOV) {
+                tangent_piece(c, s, x, dense_state(dense, real(0.5)), y, dense.dt);
+            }
             x = y;
             break;
         }
@@ -337,6 +447,10 @@ fn switched_step(c: Coeffs, phase: StepPhase, h: real, x_in: vec3<real>, s_in: r
                 theta = moved;
             }
         }
+        if (LYAPUNOV) {
+            // The piece up to the event.
+            tangent_piece(c, s, x, dense_state(dense, theta / rem * real(0.5)), z, theta * h);
+        }
         if (s == real(0.0)) {
             out.stick_fraction += theta;
         } else {
@@ -344,6 +458,7 @@ fn switched_step(c: Coeffs, phase: StepPhase, h: real, x_in: vec3<real>, s_in: r
         }
         x = z;
         u += theta;
+        let s_before = s;
         if (which == EV_KINK_HI || which == EV_KINK_LO) {
             // Land on the kink and go on in the same mode.
             x.x = select(real(-1.0), real(1.0), which == EV_KINK_HI);
@@ -375,6 +490,9 @@ fn switched_step(c: Coeffs, phase: StepPhase, h: real, x_in: vec3<real>, s_in: r
             }
             s = select(real(-1.0), real(1.0), which == EV_K1);
         }
+        if (LYAPUNOV) {
+            tangent_jump(c, which, x, s_before, s);
+        }
         ev += 1u;
         if (real(1.0) - u <= real(4.0) * EPS) {
             break;
@@ -392,6 +510,9 @@ fn switched_step(c: Coeffs, phase: StepPhase, h: real, x_in: vec3<real>, s_in: r
 fn lane_step(c: Coeffs, phase: StepPhase, h: real, x: vec3<real>, s: real, event_cap: u32) -> StepOutcome {
     let plain = rk4_partial(c, phase, h, x, s, real(0.0), real(1.0));
     if (mode_holds(c, plain.y, s) && kink_crossed(x.x, plain.y.x) == EV_NONE) {
+        if (LYAPUNOV) {
+            tangent_piece(c, s, x, dense_state(plain.dense, real(0.5)), plain.y, h);
+        }
         let stuck = s == real(0.0);
         return StepOutcome(plain.y, s, select(real(0.0), real(1.0), stuck), !stuck, 0u, 0u, 0u, false);
     }
@@ -466,6 +587,13 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
     var lane = load_lane(i);
     var x = lane.x;
     var s = lane.s;
+    if (LYAPUNOV) {
+        tan_a = lane.tangent_a;
+        tan_b = lane.tangent_b;
+        tan_c = lane.tangent_c;
+        tan_collapses = lane.collapses;
+        tan_grazings = lane.grazings;
+    }
     if (RECORD) {
         rec_i = i;
         rec_steps_per_period = real(cfg.steps_per_period);
@@ -486,6 +614,7 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
             rec_step_in_period = real(kp);
             rec_in_window = in_window;
         }
+        tan_in_window = in_window;
         let out = lane_step(c, phase, h, x, s, cfg.event_cap);
         x = out.x;
         s = out.s;
@@ -510,12 +639,34 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
             if (np >= cfg.transient_periods && np < cfg.total_periods) {
                 strobe_push(i, &lane, xl);
             }
+            if (LYAPUNOV) {
+                if (!(abs(xl.x) < big && abs(xl.y) < big && abs(xl.z) < big)) {
+                    tan_a = vec3<real>(real(1.0), real(0.0), real(0.0));
+                    tan_b = vec3<real>(real(0.0), real(1.0), real(0.0));
+                    tan_c = vec3<real>(real(0.0), real(0.0), real(1.0));
+                    lane.growth = vec3<real>(real(1.0));
+                    lane.octaves = vec3<real>(real(0.0));
+                    tan_collapses = 0u;
+                    tan_grazings = 0u;
+                }
+                let starts = np == cfg.transient_periods;
+                reorthonormalise(&lane, np > cfg.transient_periods, starts && s != real(0.0));
+                // A window that starts in stick starts with a rank-2 basis.
+                tan_collapses += select(0u, 1u, starts && s == real(0.0));
+            }
         }
     }
 
     lane.x = x;
     lane.s = s;
     lane.step = k;
+    if (LYAPUNOV) {
+        lane.tangent_a = tan_a;
+        lane.tangent_b = tan_b;
+        lane.tangent_c = tan_c;
+        lane.collapses = tan_collapses;
+        lane.grazings = tan_grazings;
+    }
     store_lane(i, lane);
     if (RECORD) {
         store_record(i, rec);

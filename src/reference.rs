@@ -615,15 +615,13 @@ impl Run {
         } else {
             Mode::of_side(p.rl, p.v, x[2])
         };
-        let mut tangent = Tangent::<f64>::default();
+        let window_starts = self.horizon.transient_periods == 0;
+        let mut tangent = Tangent::<f64>::start(mode == Mode::Stick, window_starts);
         if spectrum {
-            // The unit basis; a start in stick has no Sigma-normal deviation.
-            for j in 0..3 {
-                x[3 + 4 * j] = 1.0;
-            }
-            if mode == Mode::Stick {
-                x[11] = 0.0;
-                tangent.collapses = (self.horizon.transient_periods == 0) as u32;
+            for (j, b) in tangent.basis.iter().enumerate() {
+                for i in 0..3 {
+                    x[3 + 3 * j + i] = b[i];
+                }
             }
         }
         // g' where x1 sits exactly on a kink of the dead zone (after a kink

@@ -62,18 +62,23 @@ pub fn sigma_saltation_dyn(
     }
 }
 
-/// Below this (relative to the rates at the event) n . f_b counts as zero.
+/// Below this many machine epsilons (relative to the rates at the event)
+/// n . f_b counts as zero.
+pub const GRAZING_ULPS: f64 = 64.0;
+
 #[inline(always)]
 fn grazing_rate<R: Real>() -> R {
-    R::from_f64(64.0) * R::EPSILON
+    R::from_f64(GRAZING_ULPS) * R::EPSILON
 }
 
 /// A third vector whose part outside the span of the first two is below
-/// this share of its length has collapsed onto that plane: rounding left
-/// after a stick entry, never a growth over one period.
+/// this many machine epsilons of its length has collapsed onto that plane:
+/// rounding left after a stick entry, never a growth over one period.
+pub const COLLAPSE_ULPS: f64 = 256.0;
+
 #[inline(always)]
 fn collapse<R: Real>() -> R {
-    R::from_f64(256.0) * R::EPSILON
+    R::from_f64(COLLAPSE_ULPS) * R::EPSILON
 }
 
 /// A factor of each kept growth is 2^OCTAVE; growths are kept in
@@ -131,6 +136,18 @@ fn dot<R: Real>(a: [R; 3], b: [R; 3]) -> R {
 }
 
 impl<R: Real> Tangent<R> {
+    /// The tangent state at the start: the unit basis, without its
+    /// Sigma-normal vector for a start in stick (which, where the window
+    /// starts at once, counts as a collapse in the window).
+    pub fn start(in_stick: bool, window_starts: bool) -> Self {
+        let mut t = Self::default();
+        if in_stick {
+            t.basis[2] = [R::ZERO; 3];
+            t.collapses = window_starts as u32;
+        }
+        t
+    }
+
     /// The end of a forcing period: modified Gram–Schmidt on the basis, and
     /// (in the window) each direction's growth over the period kept. A
     /// third direction that has collapsed onto the plane of the other two
@@ -154,7 +171,7 @@ impl<R: Real> Tangent<R> {
         let bc = dot(b, c);
         c = std::array::from_fn(|i| c[i] - bc * b[i]);
         let nc = dot(c, c).sqrt();
-        let collapsed = nc <= collapse::<R>() * before || !nc.is_finite();
+        let collapsed = nc <= collapse::<R>() * before;
         let normal = [
             a[1] * b[2] - a[2] * b[1],
             a[2] * b[0] - a[0] * b[2],

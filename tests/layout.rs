@@ -5,27 +5,14 @@
 //! constant (every field index of the field table).
 
 use slidemap::ensemble::layout::{
-    constants, index_constant, shader_source, Config, Elem, Layout, Space, BINDINGS,
+    constants, index_constant, shader_source, Config, Elem, Kernel, Layout, Space, BINDINGS,
 };
 use slidemap::ensemble::Precision;
 use slidemap::fields::Kind;
-use slidemap::model::Backlash;
 use wgpu::naga;
 
-fn variants() -> Vec<(Precision, Backlash, bool)> {
-    let mut v = Vec::new();
-    for p in [Precision::F32, Precision::F64] {
-        for b in [Backlash::Cubic, Backlash::Deadzone] {
-            for r in [false, true] {
-                v.push((p, b, r));
-            }
-        }
-    }
-    v
-}
-
-fn module(p: Precision, b: Backlash, r: bool) -> naga::Module {
-    let src = shader_source(p, b, r);
+fn module(k: Kernel) -> naga::Module {
+    let src = shader_source(k);
     naga::front::wgsl::parse_str(&src).unwrap_or_else(|e| panic!("{}", e.emit_to_string(&src)))
 }
 
@@ -73,8 +60,8 @@ fn expected(kind: Kind, p: Precision) -> (naga::TypeInner, u32, u32) {
 
 #[test]
 fn config_matches_the_repr_c_struct() {
-    for (p, b, r) in variants() {
-        let m = module(p, b, r);
+    for k in Kernel::all() {
+        let m = module(k);
         let (members, span) = named_struct(&m, "Config");
         let names: Vec<_> = members.iter().map(|x| x.name.clone().unwrap()).collect();
         let want: Vec<_> = Config::FIELDS.iter().map(|f| f.0.to_string()).collect();
@@ -94,8 +81,8 @@ fn config_matches_the_repr_c_struct() {
 #[test]
 fn record_structs_match_the_field_table() {
     let layout = Layout::new();
-    for (p, b, r) in variants() {
-        let m = module(p, b, r);
+    for k in Kernel::all() {
+        let (p, m) = (k.precision, module(k));
         for block in layout.blocks() {
             let (members, span) = named_struct(&m, block.name);
             let scalars: Vec<_> = block
@@ -123,8 +110,8 @@ fn record_structs_match_the_field_table() {
 
 #[test]
 fn bindings_match_the_host_table() {
-    for (p, b, r) in variants() {
-        let m = module(p, b, r);
+    for k in Kernel::all() {
+        let (p, m) = (k.precision, module(k));
         let mut seen = 0;
         for (_, g) in m.global_variables.iter() {
             let Some(rb) = &g.binding else { continue };
@@ -180,15 +167,15 @@ fn u32_constant(m: &naga::Module, name: &str) -> u32 {
 #[test]
 fn every_field_index_and_constant_matches() {
     let layout = Layout::new();
-    for (p, b, r) in variants() {
-        let m = module(p, b, r);
+    for k in Kernel::all() {
+        let m = module(k);
         for block in layout.blocks() {
             for f in &block.fields {
                 let name = index_constant(block, f);
                 assert_eq!(u32_constant(&m, &name) as usize, f.index, "{name}");
             }
         }
-        for (name, ty, value) in constants(p, b, r) {
+        for (name, ty, value) in constants(k) {
             if ty == "u32" {
                 let want: u32 = value.trim_end_matches('u').parse().unwrap();
                 assert_eq!(u32_constant(&m, &name), want, "{name}");

@@ -32,7 +32,9 @@ fn differences(a: &[Observables], b: &[Observables]) -> (f64, usize) {
         for (p, q) in x.cells().zip(y.cells()) {
             match (p, q) {
                 (Cell::Real(p), Cell::Real(q)) => {
-                    if p.is_nan() != q.is_nan() {
+                    if p == q {
+                        // Equal, infinities (lambda3 = -inf) included.
+                    } else if p.is_nan() != q.is_nan() || p.is_infinite() || q.is_infinite() {
                         worst = f64::INFINITY;
                     } else if !p.is_nan() {
                         worst = worst.max((p - q).abs() / (1.0 + q.abs()));
@@ -102,24 +104,45 @@ fn backends() -> Vec<Box<dyn Backend>> {
 fn every_backend_precision_law_and_record_choice_agrees() {
     let backends = backends();
     for backlash in [Backlash::Cubic, Backlash::Deadzone] {
-        let job = scenario(backlash);
-        let plain: Vec<Vec<Outcome>> = backends
-            .iter()
-            .map(|b| b.run_with(&job, false, &|_| {}).unwrap())
-            .collect();
-        let recorded: Vec<Vec<Outcome>> = backends
-            .iter()
-            .map(|b| b.run_with(&job, true, &|_| {}).unwrap())
-            .collect();
+        let mut job = scenario(backlash);
+        let run_all = |job: &slidemap::ensemble::Job, record: bool| -> Vec<Vec<Outcome>> {
+            backends
+                .iter()
+                .map(|b| b.run_with(job, record, &|_| {}).unwrap())
+                .collect()
+        };
+        let (plain, recorded) = (run_all(&job, false), run_all(&job, true));
+        job.lyapunov = true;
+        let (spectrum, both) = (run_all(&job, false), run_all(&job, true));
         for (k, b) in backends.iter().enumerate() {
             let what = format!("{} {backlash}", b.label());
             let obs = |o: &[Outcome]| o.iter().map(|o| o.0).collect::<Vec<_>>();
-            // Recording changes nothing the sweep measures.
+            // Recording changes nothing the sweep measures, and neither
+            // does the tangent basis, which only adds the spectrum.
             assert_eq!(
                 obs(&plain[k]),
                 obs(&recorded[k]),
                 "{what}: recorded vs plain"
             );
+            assert_eq!(
+                obs(&spectrum[k]),
+                obs(&both[k]),
+                "{what}: spectrum, recorded"
+            );
+            let without = |o: &[Outcome]| {
+                o.iter()
+                    .map(|o| Observables {
+                        lyapunov: None,
+                        ..o.0
+                    })
+                    .collect::<Vec<_>>()
+            };
+            assert_eq!(
+                obs(&plain[k]),
+                without(&spectrum[k]),
+                "{what}: spectrum vs plain"
+            );
+            assert!(spectrum[k].iter().all(|o| o.0.lyapunov.is_some()));
             if !b.label().starts_with("wgpu") {
                 continue;
             }
@@ -128,9 +151,10 @@ fn every_backend_precision_law_and_record_choice_agrees() {
                 .position(|c| c.label() == format!("cpu-{}", b.precision().name()))
                 .unwrap();
             let (worst, discrete) = differences(&obs(&plain[k]), &obs(&plain[cpu]));
+            let (lyap, lyap_discrete) = differences(&obs(&spectrum[k]), &obs(&spectrum[cpu]));
             let records = record_difference(&recorded[k], &recorded[cpu]);
             eprintln!(
-                "{what} vs cpu: max rel. observable difference {worst:.2e}, {discrete} discrete, records {records:.2e}"
+                "{what} vs cpu: max rel. observable difference {worst:.2e}, {discrete} discrete, records {records:.2e}; with the spectrum {lyap:.2e}, {lyap_discrete} discrete"
             );
             match b.precision() {
                 // f64: the same scheme in the same order of operations.
@@ -138,6 +162,8 @@ fn every_backend_precision_law_and_record_choice_agrees() {
                     assert!(worst <= 1e-11, "{what}: observables differ by {worst:e}");
                     assert_eq!(discrete, 0, "{what}: a period, regime or flag differs");
                     assert!(records <= 1e-11, "{what}: records differ by {records:e}");
+                    assert!(lyap <= 1e-11, "{what}: spectra differ by {lyap:e}");
+                    assert_eq!(lyap_discrete, 0, "{what}: a dynamics class differs");
                 }
                 // f32: rounding may move an event by a few ulp.
                 Precision::F32 => {
@@ -147,6 +173,8 @@ fn every_backend_precision_law_and_record_choice_agrees() {
                         "{what}: {discrete} periods, regimes or flags differ"
                     );
                     assert!(records <= 1e-3, "{what}: records differ by {records:e}");
+                    assert!(lyap <= 1e-3, "{what}: spectra differ by {lyap:e}");
+                    assert!(lyap_discrete <= 1, "{what}: {lyap_discrete} classes differ");
                 }
             }
         }

@@ -301,21 +301,20 @@ fn run_block<R: Real, B: BacklashLaw, const LYAP: bool>(
     }
     let mut tally = Tally::<R, LANES>::default();
     let mut strobe = [PeriodDetector::<R>::default(); LANES];
-    let mut tangent = [Tangent::<R>::default(); LANES];
+    let tangent0 = |l: usize| Tangent::<R>::start(s[l] == R::ZERO, shared.transient_periods == 0);
+    let mut tangent: [Tangent<R>; LANES] = std::array::from_fn(tangent0);
     // The lanes' tangent bases as structure-of-arrays: vector j, component i.
     let mut basis = [[[R::ZERO; LANES]; 3]; 3];
-    for (j, v) in basis.iter_mut().enumerate() {
-        v[j] = [R::ONE; LANES];
-    }
-    for l in 0..LANES {
-        // A start in stick has no Sigma-normal deviation.
-        basis[2][2][l] = if s[l] == R::ZERO { R::ZERO } else { R::ONE };
+    for (l, t) in tangent.iter().enumerate() {
+        for (j, v) in t.basis.iter().enumerate() {
+            for i in 0..3 {
+                basis[j][i][l] = v[i];
+            }
+        }
     }
     if shared.transient_periods == 0 {
-        for l in 0..LANES {
-            strobe[l].push(lanes.x0[l]);
-            // A window that starts in stick starts with a rank-2 basis.
-            tangent[l].collapses = (s[l] == R::ZERO) as u32;
+        for (d, x0) in strobe.iter_mut().zip(&lanes.x0) {
+            d.push(*x0);
         }
     }
 

@@ -6,13 +6,16 @@
 //! real GPUs have watchdogs), submits them in a few batches for progress,
 //! and reads the tallies back.
 
-use super::layout::{self, Config, Instance, Lane, Layout, BINDINGS, TABLE_DPHI, TABLE_SIN};
+use super::layout::{
+    self, Config, Instance, Kernel, Lane, Layout, BINDINGS, TABLE_DPHI, TABLE_SIN,
+};
 use super::record::LaneRecord;
 use super::scheme::{initial_sign, phase_table};
 use super::{Backend, Job, Outcome, Precision, Progress, Tile};
 use crate::fields::FieldMajor;
 use crate::model::{Backlash, BacklashLaw, Cubic, Deadzone};
 use crate::real::Real;
+use crate::spectrum::Tangent;
 use anyhow::{anyhow, bail, Context, Result};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
@@ -36,7 +39,7 @@ pub struct GpuContext {
     queue: wgpu::Queue,
     limits: wgpu::Limits,
     pub supports_f64: bool,
-    pipelines: Mutex<HashMap<(Precision, Backlash, bool), Arc<wgpu::ComputePipeline>>>,
+    pipelines: Mutex<HashMap<Kernel, Arc<wgpu::ComputePipeline>>>,
     /// Total time spent creating pipelines (reported apart from throughput).
     pub pipeline_seconds: Mutex<f64>,
 }
@@ -89,26 +92,21 @@ impl GpuContext {
         )
     }
 
-    /// The compiled pipeline for a precision and backlash law (built on first use).
-    pub fn pipeline(
-        &self,
-        precision: Precision,
-        backlash: Backlash,
-        record: bool,
-    ) -> Result<Arc<wgpu::ComputePipeline>> {
-        if precision == Precision::F64 && !self.supports_f64 {
+    /// The compiled pipeline of a kernel (built on first use).
+    pub fn pipeline(&self, kernel: Kernel) -> Result<Arc<wgpu::ComputePipeline>> {
+        if kernel.precision == Precision::F64 && !self.supports_f64 {
             return Err(super::BackendError::NoF64(self.info.name.clone()).into());
         }
         let mut cache = self
             .pipelines
             .lock()
             .map_err(|_| anyhow!("pipeline cache poisoned"))?;
-        if let Some(p) = cache.get(&(precision, backlash, record)) {
+        if let Some(p) = cache.get(&kernel) {
             return Ok(p.clone());
         }
         let started = Instant::now();
         let scope = ErrorScopes::push(&self.device);
-        let source = layout::shader_source(precision, backlash, record);
+        let source = layout::shader_source(kernel);
         let module = self
             .device
             .create_shader_module(wgpu::ShaderModuleDescriptor {
@@ -130,7 +128,7 @@ impl GpuContext {
             .pipeline_seconds
             .lock()
             .map_err(|_| anyhow!("poisoned"))? += started.elapsed().as_secs_f64();
-        cache.insert((precision, backlash, record), pipeline.clone());
+        cache.insert(kernel, pipeline.clone());
         Ok(pipeline)
     }
 
@@ -262,7 +260,12 @@ impl GpuBackend {
         record: bool,
         progress: Progress,
     ) -> Result<Vec<Outcome>> {
-        let pipeline = self.ctx.pipeline(self.precision, B::KIND, record)?;
+        let pipeline = self.ctx.pipeline(Kernel {
+            precision: self.precision,
+            backlash: B::KIND,
+            record,
+            lyapunov: job.lyapunov,
+        })?;
         let chunk = self
             .chunk_limit
             .unwrap_or(usize::MAX)
@@ -317,9 +320,12 @@ impl GpuBackend {
             };
             params.store(i, &mut c, 0, layout.coeffs.start);
             params.store(i, &mut inst, 0, layout.instance.start);
+            let s = initial_sign::<R, B>(&c, x0);
+            let window_starts = job.horizon.transient_periods == 0;
             let mut lane = Lane::<R> {
                 x: x0,
-                s: initial_sign::<R, B>(&c, x0),
+                s,
+                tangent: Tangent::start(s == R::ZERO, window_starts),
                 ..Default::default()
             };
             if job.horizon.transient_periods == 0 {
@@ -432,7 +438,12 @@ impl GpuBackend {
                 records.load(i, &mut r, 0, layout.record.start);
                 r.finish(lane.strobe.recent(), p.period())
             });
-            out.push((job.observables(&lane.tally, 0, lane.strobe.period()), rec));
+            let period = lane.strobe.period();
+            let t = Some(&lane.tangent);
+            out.push((
+                job.observables_with(&lane.tally, 0, period, t, offset + i),
+                rec,
+            ));
         }
         Ok(out)
     }

@@ -111,6 +111,7 @@ impl Refiner {
             params,
             backlash: self.backlash,
             x0: self.x0,
+            t0: 0.0,
             solver,
             horizon: self.horizon,
             t_end: 0.0,

@@ -59,6 +59,7 @@ fn trace_figure(dir: &Path, file: &str, p: Params) -> Result<Observables> {
         params: p,
         backlash: Backlash::Cubic,
         x0: [0.0; 3],
+        t0: 0.0,
         solver: Run::paper_solver(&p),
         horizon: h,
         t_end,

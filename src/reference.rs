@@ -521,6 +521,9 @@ pub struct Run {
     pub params: Params,
     pub backlash: Backlash,
     pub x0: [f64; 3],
+    /// The start time (the forcing starts at phase omega t0); the horizon
+    /// still counts periods from t = 0.
+    pub t0: f64,
     pub solver: SolverConfig,
     pub horizon: Horizon,
     /// Integrate to this time (at least to the end of the window).
@@ -537,6 +540,8 @@ pub struct Record {
     /// x(nT) for every n in the window.
     pub strobe: Vec<[f64; 3]>,
     pub observables: Observables,
+    /// The state at the end of the run.
+    pub end: [f64; 3],
     pub accepted_steps: u64,
     pub rejected_steps: u64,
 }
@@ -611,7 +616,7 @@ impl Run {
             x[i] = self.x0[i];
         }
         let mut mode = if p.rl * x[2] == p.v {
-            model::sigma_rule_tangent(&p, bl, self.x0, forcing(0.0), tangency)
+            model::sigma_rule_tangent(&p, bl, self.x0, forcing(self.t0), tangency)
         } else {
             Mode::of_side(p.rl, p.v, x[2])
         };
@@ -630,7 +635,7 @@ impl Run {
         let k_at = |x: &Vector<N>| model::k_rates_dyn(&c, bl, [x[0], x[1], x[2]]);
         let (k1, k2) = k_at(&x);
         let mut events = vec![Event {
-            t: 0.0,
+            t: self.t0,
             kind: EventKind::Start,
             from: mode,
             to: mode,
@@ -642,8 +647,8 @@ impl Run {
         let mut strobe = Vec::new();
         let mut detector = PeriodDetector::<f64>::default();
         let mut tally = Tally::<f64>::default();
-        let mut solver = Solver::new(self.solver, 0.0, x);
-        let mut next_sample = 0usize;
+        let mut solver = Solver::new(self.solver, self.t0, x);
+        let mut next_sample = self.dt_out.map_or(0, |dt| (self.t0 / dt).ceil() as usize);
         let mut cascade = (f64::NEG_INFINITY, 0u32);
 
         let sigma_fn = |x: &Vector<N>| p.rl * x[2] - p.v;
@@ -880,6 +885,7 @@ impl Run {
             samples,
             strobe,
             observables,
+            end: [solver.x[0], solver.x[1], solver.x[2]],
             accepted_steps: solver.accepted_steps,
             rejected_steps: solver.rejected_steps,
         })

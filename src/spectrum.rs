@@ -324,3 +324,84 @@ impl Dynamics {
         Self::NAMES[self.code() as usize]
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Iterating P = Q U Q^T, with U upper triangular and Q a rotation, the
+    /// exponents are ln |U_ii| per iteration, whatever the mixing above the
+    /// diagonal; e^(3 n) overflows both precisions long before n = 300, so
+    /// this also checks the octaves.
+    fn exponents_of_a_known_map<R: Real>() -> [f64; 3] {
+        let u = [
+            [3f64.exp(), 0.7, -0.4],
+            [0.0, 1.0, 2.0],
+            [0.0, 0.0, (-5f64).exp()],
+        ];
+        let (c, s) = (0.6f64, 0.8f64);
+        let q = [
+            [c, -s, 0.0],
+            [s * 0.6, c * 0.6, -0.8],
+            [s * 0.8, c * 0.8, 0.6],
+        ];
+        let mul = |a: &[[f64; 3]; 3], b: &[[f64; 3]; 3]| -> [[f64; 3]; 3] {
+            std::array::from_fn(|i| {
+                std::array::from_fn(|j| (0..3).map(|k| a[i][k] * b[k][j]).sum())
+            })
+        };
+        let qt: [[f64; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|j| q[j][i]));
+        let p = mul(&mul(&q, &u), &qt);
+        let mut t = Tangent::<R>::default();
+        // A transient aligns the basis, then the growth is kept.
+        let (transient, n) = (30, 300);
+        for step in 0..transient + n {
+            t.basis = t.basis.map(|v| {
+                std::array::from_fn(|i| {
+                    R::from_f64((0..3).map(|k| p[i][k] * v[k].to_f64()).sum::<f64>())
+                })
+            });
+            t.reorthonormalise(step >= transient, false);
+        }
+        t.exponents(n as f64)
+    }
+
+    #[test]
+    fn qr_recovers_the_exponents_of_a_known_linear_map() {
+        let want = [3.0, 0.0, -5.0];
+        for (got, bound) in [
+            (exponents_of_a_known_map::<f64>(), 1e-12),
+            (exponents_of_a_known_map::<f32>(), 1e-5),
+        ] {
+            for k in 0..3 {
+                assert!((got[k] - want[k]).abs() <= bound, "{got:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn saltation_of_a_crossing_is_the_ratio_of_the_k_rates() {
+        let p = crate::model::Params::default();
+        let c = p.coeffs::<f64>();
+        // On Sigma, x2 such that the load rate is 3 fs: K1 = 4 fs, K2 = 2 fs.
+        let x1 = 0.4;
+        let rate = |x2: f64| model::load_rate(&c, Cubic::g(x1), x2, p.sigma_speed());
+        let x2 = (3.0 * p.fs - rate(0.0)) / p.c3;
+        let x = [x1, x2, p.sigma_speed()];
+        assert!((rate(x2) - 3.0 * p.fs).abs() < 1e-12);
+        let (s33, grazes) = sigma_saltation::<f64, Cubic>(&c, x, 1.0, -1.0);
+        assert!((s33 - 0.5).abs() < 1e-12 && !grazes, "{s33}");
+        // Into stick the normal deviation is removed; staying, it is kept.
+        assert_eq!(sigma_saltation::<f64, Cubic>(&c, x, 1.0, 0.0).0, 0.0);
+        assert_eq!(sigma_saltation::<f64, Cubic>(&c, x, 1.0, 1.0).0, 1.0);
+    }
+
+    #[test]
+    fn dynamics_classes() {
+        assert_eq!(Dynamics::classify(2, -0.5, false), Dynamics::Periodic(2));
+        assert_eq!(Dynamics::classify(0, -0.5, false), Dynamics::LongPeriod);
+        assert_eq!(Dynamics::classify(0, 0.001, false), Dynamics::QuasiPeriodic);
+        assert_eq!(Dynamics::classify(3, 0.2, false), Dynamics::Chaotic);
+        assert_eq!(Dynamics::classify(1, -0.5, true), Dynamics::Diverged);
+    }
+}

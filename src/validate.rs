@@ -218,6 +218,7 @@ pub fn reference_observables(
                 params: *p,
                 backlash: job.backlash,
                 x0: job.x0,
+                t0: 0.0,
                 solver: solver(p),
                 horizon: job.horizon,
                 t_end: 0.0,

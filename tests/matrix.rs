@@ -8,7 +8,7 @@
 
 mod common;
 
-use slidemap::ensemble::{cpu::CpuBackend, gpu::GpuBackend, Backend, Outcome, Precision};
+use slidemap::ensemble::{Backend, Outcome, Precision};
 use slidemap::model::{Backlash, Params};
 use slidemap::observe::{Cell, Observables};
 use slidemap::validate::PAPER_POINTS;
@@ -75,29 +75,8 @@ fn record_difference(a: &[Outcome], b: &[Outcome]) -> f64 {
     worst
 }
 
-/// The backends of the matrix: the native one in both precisions and wgpu
-/// in each precision the adapter offers.
 fn backends() -> Vec<Box<dyn Backend>> {
-    let mut v: Vec<Box<dyn Backend>> = vec![
-        Box::new(CpuBackend {
-            precision: Precision::F32,
-        }),
-        Box::new(CpuBackend {
-            precision: Precision::F64,
-        }),
-    ];
-    match common::gpu() {
-        None => common::skipped("wgpu-f32 and wgpu-f64 in the parity matrix: no adapter"),
-        Some(ctx) => {
-            v.push(Box::new(GpuBackend::new(ctx.clone(), Precision::F32)));
-            if ctx.supports_f64 {
-                v.push(Box::new(GpuBackend::new(ctx, Precision::F64)));
-            } else {
-                common::skipped("wgpu-f64 in the parity matrix: the adapter has no SHADER_F64");
-            }
-        }
-    }
-    v
+    common::backends("the parity matrix")
 }
 
 #[test]

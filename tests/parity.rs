@@ -295,6 +295,7 @@ fn recorded_stick_phases_match_the_reference() {
         params: p,
         backlash: job.backlash,
         x0: job.x0,
+        t0: 0.0,
         solver: Run::paper_solver(&p),
         horizon: job.horizon,
         t_end: 0.0,

@@ -92,6 +92,7 @@ fn paper_run(fs: f64, f0: f64) -> Run {
         params,
         backlash: Backlash::Cubic,
         x0: [0.0; 3],
+        t0: 0.0,
         solver: Run::paper_solver(&params),
         horizon: Horizon::from_times(200.0, 100.0, params.period()),
         t_end: 0.0,
@@ -131,6 +132,7 @@ fn coulomb_block_stick_times_match_the_exact_solution() {
         params,
         backlash: Backlash::Cubic,
         x0: [0.0, 0.0, 0.0],
+        t0: 0.0,
         solver: SolverConfig::new(1e-12, 1e-14, params.period() / 16.0).unwrap(),
         horizon: Horizon {
             transient_periods: 0,

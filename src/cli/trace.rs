@@ -91,6 +91,7 @@ pub fn run(a: TraceArgs) -> Result<()> {
         params,
         backlash: a.model.backlash,
         x0,
+        t0: 0.0,
         solver,
         horizon,
         t_end,

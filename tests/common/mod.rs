@@ -2,8 +2,8 @@
 
 #![allow(dead_code)]
 
-use slidemap::ensemble::gpu::GpuContext;
-use slidemap::ensemble::Job;
+use slidemap::ensemble::gpu::{GpuBackend, GpuContext};
+use slidemap::ensemble::{cpu::CpuBackend, Backend, Job, Precision};
 use slidemap::model::{Backlash, Params};
 use slidemap::observe::Horizon;
 use std::sync::{Arc, OnceLock};
@@ -62,4 +62,31 @@ pub fn grid(n: usize) -> Vec<(f64, f64)> {
 pub fn skipped(what: &str) {
     use std::io::Write;
     let _ = writeln!(std::io::stderr(), "SKIPPED: {what}");
+}
+
+/// The native backend in both precisions and wgpu in each precision the
+/// adapter offers; what cannot run is reported as SKIPPED for `what`.
+pub fn backends(what: &str) -> Vec<Box<dyn Backend>> {
+    let mut v: Vec<Box<dyn Backend>> = vec![
+        Box::new(CpuBackend {
+            precision: Precision::F32,
+        }),
+        Box::new(CpuBackend {
+            precision: Precision::F64,
+        }),
+    ];
+    match gpu() {
+        None => skipped(&format!("wgpu-f32 and wgpu-f64 in {what}: no adapter")),
+        Some(ctx) => {
+            v.push(Box::new(GpuBackend::new(ctx.clone(), Precision::F32)));
+            if ctx.supports_f64 {
+                v.push(Box::new(GpuBackend::new(ctx, Precision::F64)));
+            } else {
+                skipped(&format!(
+                    "wgpu-f64 in {what}: the adapter has no SHADER_F64"
+                ));
+            }
+        }
+    }
+    v
 }

@@ -282,15 +282,16 @@ fn tangent_jump(c: Coeffs, which: u32, x: vec3<real>, s: real, next: real) {
     if (which == EV_SIGMA) {
         let rate = load_rate(c, backlash_g(x.x), x.y, x.z);
         let before = rate + s * c.fs;
-        let after = select(rate + next * c.fs, real(0.0), next == real(0.0));
-        let grazes = abs(before) <= GRAZING * (real(1.0) + abs(rate) + c.fs);
+        let sticks = next == real(0.0);
+        let after = select(rate + next * c.fs, real(0.0), sticks);
+        let grazes = !sticks && abs(before) <= GRAZING * (real(1.0) + abs(rate) + c.fs);
         let ratio = select(after / before, real(1.0), grazes);
-        let s33 = min(max(ratio, real(0.0)), real(1.0));
+        let s33 = select(min(max(ratio, real(0.0)), real(1.0)), real(0.0), sticks);
         tan_a.z = tan_a.z * s33;
         tan_b.z = tan_b.z * s33;
         tan_c.z = tan_c.z * s33;
         if (tan_in_window) {
-            tan_collapses += select(0u, 1u, next == real(0.0));
+            tan_collapses += select(0u, 1u, sticks);
             tan_grazings += select(0u, 1u, grazes);
         }
     }

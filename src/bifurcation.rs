@@ -1,7 +1,8 @@
 //! 1-D sliding bifurcation diagrams: one ensemble instance per parameter
 //! value (and per initial condition), with each instance's record: stick
 //! phases, duty, stroboscopic points and Sigma-section points. Written as a
-//! long-format CSV and drawn as four stacked panels on one parameter axis.
+//! long-format CSV and drawn as four stacked panels on one parameter axis
+//! (five with the Lyapunov spectrum: lambda1 along the axis).
 
 use crate::ensemble::record::InstanceRecord;
 use crate::ensemble::{Backend, Job};
@@ -117,6 +118,12 @@ pub fn write_csv(path: &Path, name: &str, points: &[Point]) -> Result<()> {
             row.extend([num(h[0]), num(h[1]), String::new(), regime.clone()]);
             t.row(row)?;
         }
+        if p.observables.lyapunov.is_some() {
+            let mut row = head("lyapunov");
+            row.extend((0..3).map(|k| num(p.observables.exponent(k))));
+            row.push(regime.clone());
+            t.row(row)?;
+        }
     }
     t.save()
 }
@@ -147,7 +154,7 @@ pub struct PanelChoice {
 }
 
 /// The four-panel figure: (a) stick phases, (b) duty, (c) stroboscopic
-/// points, (d) the Sigma section.
+/// points, (d) the Sigma section; with the Lyapunov spectrum, (e) lambda1.
 pub fn draw(
     path: &Path,
     title: &str,
@@ -165,9 +172,11 @@ pub fn draw(
     let pad = ((x1 - x0) * 0.01).max(1e-9);
     let xr = (x0 - pad)..(x1 + pad);
     let ics = points.iter().map(|p| p.ic + 1).max().unwrap_or(1);
-    png(path, (1200, 1260), |root| {
+    let lyapunov = points.iter().any(|p| p.observables.lyapunov.is_some());
+    let rows = 4 + lyapunov as usize;
+    png(path, (1200, 315 * rows as u32), |root| {
         let root = root.titled(title, (FONT, 22)).map_err(err)?;
-        let panels = root.split_evenly((4, 1));
+        let panels = root.split_evenly((rows, 1));
         let range_of = |vals: &mut dyn Iterator<Item = f64>| crate::plot::padded_range(vals);
         let strobe_range = range_of(
             &mut points
@@ -179,17 +188,26 @@ pub fn draw(
                 .iter()
                 .flat_map(|p| p.record.sigma_hits.iter().map(|h| h[choice.section_var])),
         );
-        let specs: [(&str, (f64, f64)); 4] = [
+        let lambda_range = range_of(
+            &mut points
+                .iter()
+                .map(|p| p.observables.exponent(0))
+                .chain([0.0])
+                .filter(|v| v.is_finite()),
+        );
+        let specs: [(&str, (f64, f64)); 5] = [
             ("(a) stick phase in [0, T)", (0.0, period)),
             ("(b) duty", (-0.02, 1.02)),
             ("(c) stroboscopic", strobe_range),
             ("(d) Sigma section", section_range),
+            ("(e) largest Lyapunov exponent", lambda_range),
         ];
         let y_labels = [
             "phase (t mod T)".to_string(),
             "duty".to_string(),
             format!("{}(nT)", names[choice.strobe_var]),
             format!("{} on Sigma", names[choice.section_var]),
+            "λ1 (1/time)".to_string(),
         ];
         for (k, (area, (caption, yr))) in panels.iter().zip(specs).enumerate() {
             let mut chart = ChartBuilder::on(area)
@@ -276,7 +294,7 @@ pub fn draw(
                         }))
                         .map_err(err)?;
                 }
-                _ => {
+                3 => {
                     chart
                         .draw_series(points.iter().flat_map(|p| {
                             let c = ic_colour(p.ic);
@@ -284,6 +302,25 @@ pub fn draw(
                                 Circle::new((p.value, h[choice.section_var]), 1, c.filled())
                             })
                         }))
+                        .map_err(err)?;
+                }
+                _ => {
+                    chart
+                        .draw_series(LineSeries::new(
+                            [(xr.start, 0.0), (xr.end, 0.0)],
+                            BLACK.mix(0.5),
+                        ))
+                        .map_err(err)?;
+                    chart
+                        .draw_series(
+                            points
+                                .iter()
+                                .filter(|p| p.observables.exponent(0).is_finite())
+                                .map(|p| {
+                                    let q = (p.value, p.observables.exponent(0));
+                                    Circle::new(q, 2, ic_colour(p.ic).filled())
+                                }),
+                        )
                         .map_err(err)?;
                 }
             }

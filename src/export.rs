@@ -168,13 +168,9 @@ impl<C: Serialize> RunInfo<C> {
         }
     }
 
-    pub fn save(&self, dir: &Path) -> Result<()> {
-        let json = serde_json::to_vec_pretty(self)?;
-        write_bytes(&dir.join("run.json"), &json)
-    }
-
-    /// Saves run.json into `dir`, then prints `summary` as JSON on stdout
-    /// with `--json`, or the human report otherwise.
+    /// Saves run.json into `dir`, with `summary` as its `summary`, then
+    /// prints `summary` as JSON on stdout with `--json`, or the human
+    /// report otherwise.
     pub fn finish<S: Serialize>(
         &self,
         dir: &Path,
@@ -182,7 +178,9 @@ impl<C: Serialize> RunInfo<C> {
         summary: &S,
         human: impl FnOnce(),
     ) -> Result<()> {
-        self.save(dir)?;
+        let mut record = serde_json::to_value(self)?;
+        record["summary"] = serde_json::to_value(summary)?;
+        write_bytes(&dir.join("run.json"), &serde_json::to_vec_pretty(&record)?)?;
         if json {
             println!("{}", serde_json::to_string_pretty(summary)?);
         } else {

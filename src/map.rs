@@ -166,8 +166,8 @@ pub const DYNAMICS_COLOURS: [(&str, RGBColor); 5] = [
     ("diverged", RGBColor(60, 60, 60)),
 ];
 
-/// The lambda1 map (diverging palette centred at 0, saturating at the
-/// largest |lambda1| of the map) and the dynamics map.
+/// The lambda1 map (diverging palette centred at 0, each side saturating
+/// at the map's extreme) and the dynamics map.
 fn draw_lyapunov(
     dir: &Path,
     grid: &Grid,
@@ -176,11 +176,12 @@ fn draw_lyapunov(
 ) -> Result<Vec<String>> {
     let (x, y) = heat_axes(grid);
     let lambda1: Vec<f64> = obs.iter().map(|o| o.exponent(0)).collect();
-    let limit = lambda1
+    let (lo, hi) = lambda1
         .iter()
         .filter(|v| v.is_finite())
-        .fold(0.0, |m: f64, v| m.max(v.abs()))
-        .max(LAMBDA_ZERO);
+        .fold((-LAMBDA_ZERO, LAMBDA_ZERO), |(a, b): (f64, f64), &v| {
+            (a.min(v), b.max(v))
+        });
     heatmap(
         &dir.join("lyapunov.png"),
         &format!("largest Lyapunov exponent λ1 (1/time) — {subtitle}"),
@@ -189,7 +190,8 @@ fn draw_lyapunov(
         &lambda1,
         &HeatScale::Diverging {
             label: "lambda1",
-            limit,
+            lo,
+            hi,
         },
         &[],
     )?;

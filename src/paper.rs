@@ -12,6 +12,7 @@ use crate::map::draw_maps;
 use crate::model::{Backlash, Params};
 use crate::observe::{Horizon, Observables, Regime};
 use crate::reference::Run;
+use crate::spectrum::{Dynamics, LAMBDA_ZERO};
 use crate::sweep::{progress_bar, run_instances, Axis, Grid};
 use crate::trace::draw_trace;
 use anyhow::{Context, Result};
@@ -432,8 +433,66 @@ impl Doc<'_> {
             count(Regime::Stick),
             n = self.nmap
         );
-
+        self.lyapunov_map(&grid, &obs);
         Ok(())
+    }
+
+    /// What the lambda1 map says about the instances without a period.
+    fn lyapunov_map(&mut self, grid: &Grid, obs: &[Observables]) {
+        let aperiodic: Vec<(Params, &Observables)> = obs
+            .iter()
+            .enumerate()
+            .filter(|(_, o)| o.period == 0 && !o.flags.diverged)
+            .map(|(k, o)| (grid.instance(k).2, o))
+            .collect();
+        let of = |d: Dynamics| {
+            aperiodic
+                .iter()
+                .filter(|(_, o)| o.dynamics() == Some(d))
+                .count()
+        };
+        let (chaotic, quasi, long) = (
+            of(Dynamics::Chaotic),
+            of(Dynamics::QuasiPeriodic),
+            of(Dynamics::LongPeriod),
+        );
+        let span = |f: fn(&Params) -> f64| {
+            aperiodic
+                .iter()
+                .map(|(p, _)| f(p))
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                    (a.min(v), b.max(v))
+                })
+        };
+        let (fs, f0) = (span(|p| p.fs), span(|p| p.f0));
+        let top = aperiodic
+            .iter()
+            .map(|(_, o)| o.exponent(0))
+            .fold(f64::NEG_INFINITY, f64::max);
+        let verdict = if chaotic * 2 > aperiodic.len() {
+            "Most of them have a positive largest exponent: that region is chaotic, not a set of \
+             coexisting periodic attractors."
+        } else {
+            "Most of them do not have a positive largest exponent: there the map shows long \
+             periods or quasi-periodic motion rather than chaos."
+        };
+        let _ = writeln!(
+            self.md,
+            "## The largest Lyapunov exponent over the same plane\n\n\
+         ![lambda1 map](map/lyapunov.png)\n\n![dynamics map](map/dynamics.png)\n\n\
+         The tangent basis goes through every crossing and stick entry with its saltation \
+         matrix. Of the {} instances where the stroboscopic detector finds no period up to {}, \
+         all with fs in [{:.3}, {:.3}] and f0 in [{:.3}, {:.3}], {chaotic} have \
+         lambda1 > {LAMBDA_ZERO} (chaotic; the largest is {top:.3}), {quasi} have \
+         |lambda1| <= {LAMBDA_ZERO} (quasi-periodic) and {long} have lambda1 < -{LAMBDA_ZERO} \
+         (an attracting orbit of a longer period). {verdict}\n",
+            aperiodic.len(),
+            crate::observe::PERIOD_MAX,
+            fs.0,
+            fs.1,
+            f0.0,
+            f0.1,
+        );
     }
 }
 

@@ -163,9 +163,11 @@ pub fn time_history(
 pub enum HeatScale<'a> {
     /// Viridis from `lo` to `hi`, with a colour bar labelled `label`.
     Continuous { label: &'a str, lo: f64, hi: f64 },
-    /// Blue below zero, white at zero, red above, saturating at -`limit`
-    /// and `limit` (for signed quantities such as lambda1).
-    Diverging { label: &'a str, limit: f64 },
+    /// Blue below zero, white at zero, red above, saturating at `lo` < 0
+    /// and `hi` > 0, each side on its own scale (for signed quantities such
+    /// as lambda1, whose positive values are much smaller than its negative
+    /// ones).
+    Diverging { label: &'a str, lo: f64, hi: f64 },
     /// Value k (an integer) is drawn in `categories[k].1`, with a legend.
     Categories(&'a [(&'a str, RGBColor)]),
 }
@@ -218,8 +220,9 @@ pub fn heatmap(
                 };
                 ViridisRGB::get_color(t)
             }
-            HeatScale::Diverging { limit, .. } => {
-                let t = (v / limit.max(f64::MIN_POSITIVE)).clamp(-1.0, 1.0);
+            HeatScale::Diverging { lo, hi, .. } => {
+                let side = if v < 0.0 { -lo } else { *hi };
+                let t = (v / side.max(f64::MIN_POSITIVE)).clamp(-1.0, 1.0);
                 let (end, a) = if t < 0.0 {
                     ((33.0, 102.0, 172.0), -t)
                 } else {
@@ -272,7 +275,7 @@ pub fn heatmap(
             .draw_series(overlay.iter().map(|&p| Circle::new(p, 2, BLACK.filled())))
             .map_err(err)?;
         let bar_scale = match *scale {
-            HeatScale::Diverging { label, limit } => Some((label, -limit, limit)),
+            HeatScale::Diverging { label, lo, hi } => Some((label, lo, hi)),
             HeatScale::Continuous { label, lo, hi } => Some((label, lo, hi)),
             HeatScale::Categories(_) => None,
         };

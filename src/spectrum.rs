@@ -26,8 +26,9 @@ pub fn identity<R: Real>() -> Basis<R> {
 
 /// The Sigma-normal entry f_a3 / f_b3 of the saltation matrix of an arrival
 /// on Sigma at `x`, from the mode with friction sign `s` into `next` (0 for
-/// a stick entry), and whether the arrival grazes: |f_b3| too small to
-/// divide by. A grazing arrival is taken as continuous (S = I).
+/// a stick entry, which always gives 0), and whether a crossing grazes:
+/// |f_b3| too small to divide by. A grazing crossing is taken as
+/// continuous (S = I).
 #[inline(always)]
 pub fn sigma_saltation<R: Real, B: BacklashLaw>(
     c: &Coeffs<R>,
@@ -42,10 +43,18 @@ pub fn sigma_saltation<R: Real, B: BacklashLaw>(
     } else {
         rate + next * c.fs
     };
-    let grazes = before.abs() <= grazing_rate::<R>() * (R::ONE + rate.abs() + c.fs);
+    // A stick entry removes the normal deviation whatever n . f_b is
+    // (S33 = 1 - f_b3 / f_b3); only a crossing divides by it.
+    let sticks = next == R::ZERO;
+    let grazes = !sticks && before.abs() <= grazing_rate::<R>() * (R::ONE + rate.abs() + c.fs);
     let ratio = if grazes { R::ONE } else { after / before };
     // A Filippov crossing contracts: the ratio is in [0, 1).
-    (ratio.max(R::ZERO).min(R::ONE), grazes)
+    let s33 = if sticks {
+        R::ZERO
+    } else {
+        ratio.max(R::ZERO).min(R::ONE)
+    };
+    (s33, grazes)
 }
 
 /// [`sigma_saltation`] with the backlash law chosen at run time.
@@ -322,6 +331,44 @@ impl Dynamics {
 
     pub fn name(self) -> &'static str {
         Self::NAMES[self.code() as usize]
+    }
+}
+
+/// What a set of instances' spectra say, for run.json and the summaries:
+/// how many instances of each dynamics class, and the range of lambda1.
+#[derive(Debug, Clone, Serialize)]
+pub struct SpectrumSummary {
+    pub dynamics: std::collections::BTreeMap<&'static str, usize>,
+    pub lambda1_min: f64,
+    pub lambda1_max: f64,
+    /// Instances whose Sigma-normal direction collapsed (lambda3 = -inf).
+    pub stuck_direction: usize,
+    pub grazings: u64,
+}
+
+impl SpectrumSummary {
+    /// The summary, or `None` where no instance has a spectrum.
+    pub fn of(obs: &[crate::observe::Observables]) -> Option<Self> {
+        obs.first()?.lyapunov?;
+        let mut dynamics = std::collections::BTreeMap::new();
+        for name in Dynamics::NAMES {
+            dynamics.insert(name, 0);
+        }
+        for d in obs.iter().filter_map(|o| o.dynamics()) {
+            *dynamics.entry(d.name()).or_default() += 1;
+        }
+        let l1 = obs.iter().map(|o| o.exponent(0)).filter(|v| v.is_finite());
+        let (lo, hi) = l1.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+        let spectra = obs.iter().filter_map(|o| o.lyapunov);
+        Some(Self {
+            dynamics,
+            lambda1_min: lo,
+            lambda1_max: hi,
+            stuck_direction: spectra.clone().filter(|l| l.stuck_direction > 0).count(),
+            grazings: spectra.map(|l| l.grazings as u64).sum(),
+        })
     }
 }
 

@@ -111,6 +111,41 @@ fn permanent_stick_contracts_area_at_the_damping_rate() {
     }
 }
 
+/// The same rule over every instance of a grid that sticks throughout,
+/// among them stick entries so tangential that f32 sees n . f_b as zero
+/// (as at (fs, f0) = (1.976, 2.482)): a stick entry removes the normal
+/// deviation however it arrives.
+#[test]
+fn every_permanent_stick_of_a_grid_contracts_area_at_the_damping_rate() {
+    let mut pts: Vec<(f64, f64)> = (0..16)
+        .flat_map(|j| (0..16).map(move |i| (1.5 + 0.1 * i as f64, 2.0 + 0.08 * j as f64)))
+        .collect();
+    pts.push((1.9764705882352942, 2.4823529411764707));
+    let mut job = common::job(&pts, 200.0, 100.0);
+    job.lyapunov = true;
+    for b in backends() {
+        let obs = b.run(&job, &|_| {}).unwrap();
+        let stuck: Vec<_> = obs.iter().filter(|o| o.duty == 1.0).collect();
+        let worst = stuck
+            .iter()
+            .map(|o| (o.exponent(0) + o.exponent(1) + 0.3).abs())
+            .fold(0.0, f64::max);
+        eprintln!(
+            "{}: {} instances in permanent stick, worst |lambda1 + lambda2 + (c1 + c2)| {worst:.2e}",
+            b.label(),
+            stuck.len()
+        );
+        assert!(stuck.len() >= 50, "{}", stuck.len());
+        assert!(obs.last().unwrap().duty == 1.0);
+        let bound = match b.precision() {
+            Precision::F32 => 2e-5,
+            Precision::F64 => 2e-7,
+        };
+        assert!(worst <= bound, "{}: {worst:e}", b.label());
+        assert!(stuck.iter().all(|o| o.exponent(2) == f64::NEG_INFINITY));
+    }
+}
+
 /// The reference's trajectory of `p` over the window, sampled finely, with
 /// its events.
 fn reference(p: Params, h: Horizon, dt_out: Option<f64>) -> slidemap::reference::Record {

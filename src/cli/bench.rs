@@ -43,6 +43,8 @@ pub struct BenchArgs {
 #[derive(Debug, Serialize)]
 pub struct BenchRow {
     pub backend: String,
+    /// Whether the run carried the tangent basis (`--lyapunov`).
+    pub lyapunov: bool,
     pub device: String,
     pub instances: usize,
     pub instance_steps: u64,
@@ -86,26 +88,49 @@ pub fn run(a: BenchArgs) -> Result<()> {
         window_periods: 1,
     };
     for b in backends.iter().filter(|b| b.label().starts_with("wgpu")) {
-        b.run(&warm, &|_| {})?;
+        for lyapunov in [false, job.lyapunov] {
+            b.run(
+                &slidemap::ensemble::Job {
+                    lyapunov,
+                    ..warm.clone()
+                },
+                &|_| {},
+            )?;
+        }
     }
     let pipeline_seconds = ctx
         .as_ref()
         .map(|c| *c.pipeline_seconds.lock().expect("lock"));
 
+    // With --lyapunov every backend runs the map twice, without and with
+    // the tangent basis, so that the spectrum's cost is measured.
+    let spectra: &[bool] = if job.lyapunov {
+        &[false, true]
+    } else {
+        &[false]
+    };
     let mut rows = Vec::new();
     for b in &backends {
-        eprintln!("slidemap bench: {} on {} ...", b.label(), b.device());
-        let started = Instant::now();
-        b.run(&job, &|_| {})?;
-        let seconds = started.elapsed().as_secs_f64();
-        rows.push(BenchRow {
-            backend: b.label(),
-            device: b.device(),
-            instances: job.instances.len(),
-            instance_steps: job.instance_steps(),
-            seconds,
-            instance_steps_per_second: job.instance_steps() as f64 / seconds,
-        });
+        for &lyapunov in spectra {
+            let job = slidemap::ensemble::Job {
+                lyapunov,
+                ..job.clone()
+            };
+            let what = if lyapunov { " with the spectrum" } else { "" };
+            eprintln!("slidemap bench: {} on {}{what} ...", b.label(), b.device());
+            let started = Instant::now();
+            b.run(&job, &|_| {})?;
+            let seconds = started.elapsed().as_secs_f64();
+            rows.push(BenchRow {
+                backend: b.label(),
+                lyapunov,
+                device: b.device(),
+                instances: job.instances.len(),
+                instance_steps: job.instance_steps(),
+                seconds,
+                instance_steps_per_second: job.instance_steps() as f64 / seconds,
+            });
+        }
     }
     let simt = (!a.no_simt).then(|| {
         eprintln!("slidemap bench: SIMT cost model, warps of {} ...", a.warp);
@@ -138,13 +163,22 @@ pub fn run(a: BenchArgs) -> Result<()> {
             job.steps_per_period
         );
         println!(
-            "{:<10} {:>10} {:>16}  device",
+            "{:<15} {:>10} {:>16}  device",
             "backend", "seconds", "inst-steps/s"
         );
         for r in &report.rows {
+            let plain = report
+                .rows
+                .iter()
+                .find(|p| p.backend == r.backend && !p.lyapunov);
+            let cost = match plain {
+                Some(p) if r.lyapunov => format!(" (spectrum: {:.2}x the time)", r.seconds / p.seconds),
+                _ => String::new(),
+            };
+            let label = format!("{}{}", r.backend, if r.lyapunov { "+lyap" } else { "" });
             println!(
-                "{:<10} {:>10.3} {:>16.3e}  {}",
-                r.backend, r.seconds, r.instance_steps_per_second, r.device
+                "{:<15} {:>10.3} {:>16.3e}  {}{cost}",
+                label, r.seconds, r.instance_steps_per_second, r.device
             );
         }
         if let Some(s) = pipeline_seconds {

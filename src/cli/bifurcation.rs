@@ -1,6 +1,7 @@
 //! `slidemap bifurcation`: a 1-D sliding bifurcation diagram along one
 //! parameter (the paper's Figs. 6, 7, 9 and 10), computed by an ensemble
-//! backend, written as a long-format CSV, a four-panel PNG and run.json.
+//! backend, written as a long-format CSV, a four-panel PNG (five with
+//! `--lyapunov`) and run.json.
 
 use super::{BackendArgs, EnsembleArgs, OutputArgs};
 use anyhow::{bail, Result};
@@ -54,6 +55,7 @@ struct BifurcationConfig<'a> {
     backlash: slidemap::model::Backlash,
     horizon: slidemap::observe::Horizon,
     steps_per_period: u32,
+    lyapunov: bool,
     precision: Precision,
 }
 
@@ -88,9 +90,11 @@ pub fn run(a: BifurcationArgs) -> Result<()> {
         choice,
     )?;
     let sticking = points.iter().filter(|p| p.observables.duty > 0.0).count();
+    let obs: Vec<_> = points.iter().map(|p| p.observables).collect();
     let summary = serde_json::json!({
         "instances": points.len(),
         "sticking": sticking,
+        "lyapunov": slidemap::spectrum::SpectrumSummary::of(&obs),
         "backend": backend.label(),
         "seconds": seconds,
         "out": dir.display().to_string(),
@@ -104,6 +108,7 @@ pub fn run(a: BifurcationArgs) -> Result<()> {
             backlash: a.ensemble.model.backlash,
             horizon: setup.horizon,
             steps_per_period: a.ensemble.scheme.steps_per_period,
+            lyapunov: a.ensemble.scheme.lyapunov,
             precision: a.device.precision,
         },
         backend.as_ref(),

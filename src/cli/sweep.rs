@@ -50,6 +50,8 @@ struct SweepSummary {
     instance_steps_per_second: f64,
     regimes: std::collections::BTreeMap<&'static str, usize>,
     flagged: usize,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    lyapunov: Option<slidemap::spectrum::SpectrumSummary>,
     out: String,
 }
 
@@ -105,6 +107,7 @@ pub fn run(a: SweepArgs) -> Result<()> {
         instance_steps_per_second: (steps * grid.len() as u64) as f64 / seconds,
         regimes,
         flagged: obs.iter().filter(|o| o.flags.any()).count(),
+        lyapunov: slidemap::spectrum::SpectrumSummary::of(&obs),
         out: dir.display().to_string(),
     };
     RunInfo::on_backend("sweep", SweepConfig {
@@ -128,6 +131,12 @@ pub fn run(a: SweepArgs) -> Result<()> {
             summary.flagged,
             dir.display()
         );
+        if let Some(l) = &summary.lyapunov {
+            println!(
+                "Lyapunov: lambda1 in [{:.4}, {:.4}]; dynamics {:?}",
+                l.lambda1_min, l.lambda1_max, l.dynamics
+            );
+        }
     })?;
     Ok(())
 }

@@ -433,3 +433,105 @@ fn every_simd_copy_this_cpu_has_gives_the_same_map() {
         assert_eq!(map, &maps[0], "{level} differs from {}", levels[0]);
     }
 }
+
+#[test]
+fn lyapunov_adds_the_spectrum_to_every_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let small = ["--transient", "30", "--window", "20", "--backend", "cpu"];
+    let out = slidemap()
+        .args(["sweep", "--x", "fs=1:3:6", "--y", "f0=2:3:4", "--lyapunov"])
+        .args(small)
+        .args(["--json", "--out"])
+        .arg(dir.path())
+        .assert()
+        .success();
+    let v: serde_json::Value = serde_json::from_slice(&out.get_output().stdout).unwrap();
+    let classes = v["lyapunov"]["dynamics"].as_object().unwrap();
+    let total: u64 = classes.values().map(|c| c.as_u64().unwrap()).sum();
+    assert_eq!(total, 24, "{v}");
+    let csv = std::fs::read_to_string(dir.path().join("map.csv")).unwrap();
+    let header = csv.lines().next().unwrap();
+    assert!(
+        header.ends_with("event_cap,lyap1,lyap2,lyap3,dynamics,stuck_direction,grazings"),
+        "{header}"
+    );
+    // Every instance that sticks has lambda3 = -inf, written as such.
+    let names: Vec<&str> = header.split(',').collect();
+    let col = |n: &str| names.iter().position(|h| *h == n).unwrap();
+    for line in csv.lines().skip(1) {
+        let cells: Vec<&str> = line.split(',').collect();
+        let sticks = cells[col("duty")].parse::<f64>().unwrap() > 0.0;
+        assert_eq!(cells[col("lyap3")] == "-inf", sticks, "{line}");
+    }
+    for png in ["lyapunov", "dynamics"] {
+        assert_png(&dir.path().join(format!("{png}.png")));
+    }
+    let run: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("run.json")).unwrap()).unwrap();
+    assert_eq!(run["config"]["lyapunov"], true);
+    assert_eq!(run["summary"]["lyapunov"], v["lyapunov"]);
+
+    // Without the flag, none of it.
+    let plain = tempfile::tempdir().unwrap();
+    slidemap()
+        .args(["sweep", "--x", "fs=1:3:6", "--y", "f0=2:3:4"])
+        .args(small)
+        .arg("--out")
+        .arg(plain.path())
+        .assert()
+        .success();
+    let csv = std::fs::read_to_string(plain.path().join("map.csv")).unwrap();
+    assert!(csv.lines().next().unwrap().ends_with("event_cap"));
+    assert!(!plain.path().join("lyapunov.png").exists());
+
+    // trace always reports the reference's spectrum.
+    let trace = tempfile::tempdir().unwrap();
+    let out = slidemap()
+        .args(["trace", "--json", "--out"])
+        .arg(trace.path())
+        .assert()
+        .success();
+    let t: serde_json::Value = serde_json::from_slice(&out.get_output().stdout).unwrap();
+    assert!(t["lyap1"].as_f64().unwrap() < 0.0, "{t}");
+    assert_eq!(t["lyap3"], "-inf");
+    assert_eq!(t["dynamics"], "periodic");
+
+    // The diagram gets its lambda1 rows and panel.
+    let bif = tempfile::tempdir().unwrap();
+    slidemap()
+        .args(["bifurcation", "--param", "fs=1:3:5", "--lyapunov"])
+        .args(small)
+        .arg("--out")
+        .arg(bif.path())
+        .assert()
+        .success();
+    let csv = std::fs::read_to_string(bif.path().join("bifurcation.csv")).unwrap();
+    assert_eq!(csv.lines().filter(|l| l.contains(",lyapunov,")).count(), 5);
+    assert_png(&bif.path().join("bifurcation.png"));
+}
+
+#[test]
+fn bench_with_lyapunov_times_each_backend_both_ways() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = slidemap()
+        .args(["bench", "--x", "fs=1:2:8", "--y", "f0=3:4:8"])
+        .args([
+            "--transient",
+            "5",
+            "--window",
+            "5",
+            "--cpu-only",
+            "--no-simt",
+        ])
+        .args(["--lyapunov", "--json", "--out"])
+        .arg(dir.path())
+        .assert()
+        .success();
+    let v: serde_json::Value = serde_json::from_slice(&out.get_output().stdout).unwrap();
+    let rows = v["rows"].as_array().unwrap();
+    let with: Vec<bool> = rows
+        .iter()
+        .map(|r| r["lyapunov"].as_bool().unwrap())
+        .collect();
+    assert_eq!(with, [false, true, false, true]);
+}

@@ -228,11 +228,17 @@ fn reproduce_quick_writes_every_figure() {
         "fig11_f0_4.png",
         "fig12_f0_4.531.png",
         "map/regime.png",
+        "map/lyapunov.png",
+        "map/dynamics.png",
     ] {
         assert!(figures.contains(&fig), "{fig} not in index.md");
     }
-    // Two diagrams, 5 + 3 + 3 time histories and two maps.
-    assert_eq!(figures.len(), 15, "{figures:?}");
+    // Two diagrams, 5 + 3 + 3 time histories and four maps.
+    assert_eq!(figures.len(), 17, "{figures:?}");
+    assert!(
+        index.contains("## The largest Lyapunov exponent"),
+        "{index}"
+    );
     for fig in figures {
         let bytes = std::fs::read(dir.path().join(fig)).unwrap_or_else(|e| panic!("{fig}: {e}"));
         assert!(

@@ -21,5 +21,7 @@ $bin validate --x fs=0:3:40 --y f0=2:5:40 --out "$out/validate" 2>&1 | tee "$out
 # 2. Throughput on the default map and on a 1024 x 1024 map, GPU only for the big one.
 $bin bench --out "$out/bench-default" 2>&1 | tee "$out/bench-default.txt"
 $bin bench --gpu-only --no-simt --x fs=0:3:1024 --y f0=2:5:1024 --out "$out/bench-1024" 2>&1 | tee "$out/bench-1024.txt"
-# 3. The default map end to end on the GPU.
+# 3. The Lyapunov spectrum's cost on the GPU: the default map without and with it.
+$bin bench --gpu-only --no-simt --lyapunov --out "$out/bench-lyapunov" 2>&1 | tee "$out/bench-lyapunov.txt"
+# 4. The default map end to end on the GPU.
 /usr/bin/time -v $bin sweep --backend gpu --out "$out/sweep" 2>&1 | tail -25 | tee "$out/sweep.txt"

@@ -24,7 +24,7 @@ pub const PERIOD_COLOURS: [(&str, RGBColor); 8] = [
     ("period 7-16", RGBColor(240, 220, 60)),
 ];
 
-/// The categorical palette of the regime map, in [`Regime::ALL`] order.
+/// The categorical palette of the regime map, in [`crate::observe::Regime::ALL`] order.
 pub const REGIME_COLOURS: [(&str, RGBColor); 4] = [
     ("no contact", RGBColor(190, 190, 190)),
     ("slip", RGBColor(70, 130, 200)),
@@ -157,7 +157,7 @@ pub fn draw_maps(
     Ok(files)
 }
 
-/// The categorical palette of the dynamics map, in [`Dynamics::NAMES`] order.
+/// The categorical palette of the dynamics map, in [`crate::spectrum::Dynamics::NAMES`] order.
 pub const DYNAMICS_COLOURS: [(&str, RGBColor); 5] = [
     ("periodic (k <= 16)", RGBColor(70, 130, 200)),
     ("longer period", RGBColor(150, 200, 230)),

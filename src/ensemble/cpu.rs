@@ -4,7 +4,10 @@
 //! and takes every step for all lanes with branch-free arithmetic the
 //! compiler vectorises; when some lanes' steps end in an event, the others
 //! take theirs masked and the events are resolved together, masked, by
-//! [`switched_lanes`].
+//! [`switched_lanes`]. With the Lyapunov spectrum (a compile-time choice,
+//! so plain runs carry none of it) the block also keeps its lanes' tangent
+//! bases as structure-of-arrays, moved along the plain steps by
+//! [`segment_lanes`] and along the switched steps by a [`TangentSink`].
 //! Blocks run in parallel with rayon; on x86-64 the block loop is also
 //! compiled for AVX2 and for AVX-512, and the best copy is picked at run
 //! time (or the one `SLIDEMAP_SIMD` names, where the CPU has it).

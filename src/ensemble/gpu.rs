@@ -1,6 +1,6 @@
 //! The wgpu backend: one WGSL thread per instance. A [`GpuContext`] owns the
-//! adapter, device, queue and the compiled pipelines (one per precision and
-//! backlash law, built once and cached). A run uploads each chunk of
+//! adapter, device, queue and the compiled pipelines (one per [`Kernel`]:
+//! precision, backlash law, record and spectrum, built once and cached). A run uploads each chunk of
 //! instances, encodes many dispatches of `STEPS_PER_DISPATCH` steps each
 //! (llvmpipe silently stops a shader's loops after 65,535 iterations, and
 //! real GPUs have watchdogs), submits them in a few batches for progress,

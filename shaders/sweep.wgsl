@@ -622,6 +622,22 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
         if (out.cap_hit) {
             lane.flags |= FLAG_EVENT_CAP;
         }
+        if (!(abs(x.x) < big && abs(x.y) < big && abs(x.z) < big)) {
+            // Park a diverged instance on its own start at once, so that a
+            // non-finite state never costs an event cascade in every step.
+            lane.flags |= FLAG_DIVERGED;
+            x = inst.x0;
+            s = real(1.0);
+            if (LYAPUNOV) {
+                tan_a = vec3<real>(real(1.0), real(0.0), real(0.0));
+                tan_b = vec3<real>(real(0.0), real(1.0), real(0.0));
+                tan_c = vec3<real>(real(0.0), real(0.0), real(1.0));
+                lane.growth = vec3<real>(real(1.0));
+                lane.octaves = vec3<real>(real(0.0));
+                tan_collapses = 0u;
+                tan_grazings = 0u;
+            }
+        }
         if (in_window) {
             tally_step(&lane, out);
             tally_extrema(&lane, x);
@@ -630,26 +646,10 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
         if (kp == cfg.steps_per_period) {
             kp = 0u;
             np = np + 1u;
-            let xl = x;
-            if (!(abs(xl.x) < big && abs(xl.y) < big && abs(xl.z) < big)) {
-                // Park a diverged instance on its own start so it stays cheap.
-                lane.flags |= FLAG_DIVERGED;
-                x = inst.x0;
-                s = real(1.0);
-            }
             if (np >= cfg.transient_periods && np < cfg.total_periods) {
-                strobe_push(i, &lane, xl);
+                strobe_push(i, &lane, x);
             }
             if (LYAPUNOV) {
-                if (!(abs(xl.x) < big && abs(xl.y) < big && abs(xl.z) < big)) {
-                    tan_a = vec3<real>(real(1.0), real(0.0), real(0.0));
-                    tan_b = vec3<real>(real(0.0), real(1.0), real(0.0));
-                    tan_c = vec3<real>(real(0.0), real(0.0), real(1.0));
-                    lane.growth = vec3<real>(real(1.0));
-                    lane.octaves = vec3<real>(real(0.0));
-                    tan_collapses = 0u;
-                    tan_grazings = 0u;
-                }
                 let starts = np == cfg.transient_periods;
                 reorthonormalise(&lane, np > cfg.transient_periods, starts && s != real(0.0));
                 // A window that starts in stick starts with a rank-2 basis.

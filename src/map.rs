@@ -25,11 +25,12 @@ pub const PERIOD_COLOURS: [(&str, RGBColor); 8] = [
 ];
 
 /// The categorical palette of the regime map, in [`crate::observe::Regime::ALL`] order.
-pub const REGIME_COLOURS: [(&str, RGBColor); 4] = [
+pub const REGIME_COLOURS: [(&str, RGBColor); 5] = [
     ("no contact", RGBColor(190, 190, 190)),
     ("slip", RGBColor(70, 130, 200)),
     ("stick-slip", RGBColor(240, 150, 40)),
     ("stick", RGBColor(200, 40, 40)),
+    ("diverged", RGBColor(30, 30, 30)),
 ];
 
 /// The map's CSV header: indices, the parameters, the observable columns

@@ -48,14 +48,17 @@ pub enum Regime {
     StickSlip,
     /// Sticks for the whole window (duty = 1).
     Stick,
+    /// The state ran away or became non-finite (flagged `diverged`).
+    Diverged,
 }
 
 impl Regime {
-    pub const ALL: [Regime; 4] = [
+    pub const ALL: [Regime; 5] = [
         Regime::NoContact,
         Regime::Slip,
         Regime::StickSlip,
         Regime::Stick,
+        Regime::Diverged,
     ];
 
     /// The one classification rule every integrator uses.
@@ -81,6 +84,7 @@ impl Regime {
             Regime::Slip => "slip",
             Regime::StickSlip => "stick_slip",
             Regime::Stick => "stick",
+            Regime::Diverged => "diverged",
         }
     }
 
@@ -351,7 +355,11 @@ impl<R: Real, const L: usize> Tally<R, L> {
             stick_per_period: self.stick_entries[l] as f64 / periods,
             cross_per_period: self.crossings[l] as f64 / periods,
             period: if flags.diverged { 0 } else { period },
-            regime: Regime::classify(self.ever_free[l], stick_time, self.arrivals[l]),
+            regime: if flags.diverged {
+                Regime::Diverged
+            } else {
+                Regime::classify(self.ever_free[l], stick_time, self.arrivals[l])
+            },
             x1_min: self.x1_min[l].to_f64(),
             x1_max: self.x1_max[l].to_f64(),
             x2_min: self.x2_min[l].to_f64(),

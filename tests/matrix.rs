@@ -174,10 +174,9 @@ fn diverged_instances_restart_from_their_own_start() {
         *p = Params { ..base };
     }
     job.x0_each = Some(vec![[0.0, 0.0, 0.0], [0.5, 1.0, 2.0], [-1.0, 3.0, 9.0]]);
-    // A non-finite state fails every step, and llvmpipe stops a thread
-    // after 65,535 loop iterations: one event per step keeps a dispatch of
-    // such steps under that (issue: hardening against diverging instances).
-    job.event_cap = 1;
+    // At the default event cap: a lane is parked in the step it diverges,
+    // so no non-finite state ever runs into llvmpipe's limit of 65,535
+    // loop iterations per thread (which f64 once did).
     let backends = backends();
     let runs: Vec<Vec<Observables>> = backends
         .iter()
@@ -187,6 +186,12 @@ fn diverged_instances_restart_from_their_own_start() {
         for o in obs {
             assert!(o.flags.diverged, "{}: not flagged", b.label());
             assert!(o.duty.is_nan(), "{}: duty {}", b.label(), o.duty);
+            assert_eq!(
+                o.regime,
+                slidemap::observe::Regime::Diverged,
+                "{}",
+                b.label()
+            );
         }
     }
     for p in [Precision::F32, Precision::F64] {

@@ -469,6 +469,26 @@ fn run_block<R: Real, B: BacklashLaw, const LYAP: bool>(
                 }
             }
         }
+        for l in 0..LANES {
+            if runaway([x[0][l], x[1][l], x[2][l]]) {
+                // Park a diverged lane on its own start at once, so that a
+                // non-finite state never costs its block (or a GPU thread)
+                // an event cascade in every step.
+                tally.flag(l, Flags::DIVERGED);
+                for i in 0..3 {
+                    x[i][l] = lanes.x0[l][i];
+                }
+                s[l] = R::ONE;
+                if LYAP {
+                    tangent[l] = Tangent::default();
+                    for (j, v) in tangent[l].basis.iter().enumerate() {
+                        for i in 0..3 {
+                            basis[j][i][l] = v[i];
+                        }
+                    }
+                }
+            }
+        }
         if in_window {
             for l in 0..LANES {
                 tally.extrema(l, [x[0][l], x[1][l], x[2][l]]);
@@ -478,23 +498,12 @@ fn run_block<R: Real, B: BacklashLaw, const LYAP: bool>(
             let n = (step + 1) / shared.n;
             for l in 0..LANES {
                 let xl = [x[0][l], x[1][l], x[2][l]];
-                if runaway(xl) {
-                    // Park a diverged lane on its own start so it stays cheap.
-                    tally.flag(l, Flags::DIVERGED);
-                    for i in 0..3 {
-                        x[i][l] = lanes.x0[l][i];
-                    }
-                    s[l] = R::ONE;
-                }
                 if n >= shared.transient_periods && n < shared.total_periods {
                     strobe[l].push(xl);
                 }
                 if LYAP {
                     let t = &mut tangent[l];
                     t.basis = std::array::from_fn(|j| std::array::from_fn(|i| basis[j][i][l]));
-                    if runaway(xl) {
-                        *t = Tangent::default();
-                    }
                     let starts = n == shared.transient_periods;
                     t.reorthonormalise(n > shared.transient_periods, starts && s[l] != R::ZERO);
                     for (j, v) in t.basis.iter().enumerate() {

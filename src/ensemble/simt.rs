@@ -200,7 +200,7 @@ fn simulate_law<R: Real, B: BacklashLaw>(job: &Job, warp: usize) -> WarpCost {
                     );
                     (x[l], s[l]) = (out.x, out.s);
                     step[l] = (count.evals, count.events);
-                    if kp + 1 == n as usize && runaway(x[l]) {
+                    if runaway(x[l]) {
                         (x[l], s[l]) = (x0[l], R::ONE);
                     }
                 }

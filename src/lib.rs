@@ -16,6 +16,7 @@ pub mod parse;
 pub mod plot;
 pub mod real;
 pub mod reference;
+pub mod size;
 pub mod spectrum;
 pub mod sweep;
 pub mod trace;

@@ -31,8 +31,10 @@ impl Horizon {
         }
     }
 
+    /// Transient and window together (saturating: [`crate::size`] refuses
+    /// a horizon whose sum does not fit).
     pub fn total_periods(&self) -> u32 {
-        self.transient_periods + self.window_periods
+        self.transient_periods.saturating_add(self.window_periods)
     }
 }
 

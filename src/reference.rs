@@ -584,7 +584,7 @@ impl Run {
     }
 
     pub fn integrate(&self) -> Result<Record, ReferenceError> {
-        self.integrate_n::<3>()
+        self.integrate_n::<3>(None)
     }
 
     /// [`Run::integrate`] with the variational equations integrated beside
@@ -594,11 +594,25 @@ impl Run {
     /// re-orthonormalised at every stroboscopic time: the record's
     /// observables then carry the Lyapunov spectrum.
     pub fn integrate_with_spectrum(&self) -> Result<Record, ReferenceError> {
-        self.integrate_n::<12>()
+        self.integrate_n::<12>(None)
     }
 
-    /// The driver, for the state alone (N = 3) or with a tangent basis (N = 12).
-    fn integrate_n<const N: usize>(&self) -> Result<Record, ReferenceError> {
+    /// [`Run::integrate_with_spectrum`], with every sample handed to
+    /// `on_sample` as it is taken instead of kept in the record, so that a
+    /// long time history streams in constant memory.
+    pub fn integrate_streaming(
+        &self,
+        on_sample: &mut dyn FnMut(&Sample),
+    ) -> Result<Record, ReferenceError> {
+        self.integrate_n::<12>(Some(on_sample))
+    }
+
+    /// The driver, for the state alone (N = 3) or with a tangent basis
+    /// (N = 12); samples go to `on_sample` where given, else to the record.
+    fn integrate_n<const N: usize>(
+        &self,
+        mut on_sample: Option<&mut dyn FnMut(&Sample)>,
+    ) -> Result<Record, ReferenceError> {
         let spectrum = N == 12;
         let p = self.params;
         let c: Coeffs<f64> = p.coeffs();
@@ -741,13 +755,17 @@ impl Run {
                             }
                             let s = d.at(ts);
                             let (k1, k2) = k_at(&s);
-                            samples.push(Sample {
+                            let sample = Sample {
                                 t: ts,
                                 x: [s[0], s[1], s[2]],
                                 mode,
                                 k1,
                                 k2,
-                            });
+                            };
+                            match on_sample.as_mut() {
+                                Some(f) => f(&sample),
+                                None => samples.push(sample),
+                            }
                             next_sample += 1;
                         }
                     }

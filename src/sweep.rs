@@ -42,10 +42,11 @@ impl Axis {
         })
     }
 
-    /// Checks every value of the axis as a setting of `base`, so that a bad
-    /// one is named before any work starts.
+    /// Checks the axis's values as settings of `base`, so that a bad one is
+    /// named before any work starts. Every parameter's valid set is an
+    /// interval, so the two ends decide for all the values between.
     pub fn check(&self, base: &Params) -> Result<(), ModelError> {
-        for v in self.values() {
+        for v in [self.start, self.end] {
             let mut p = *base;
             p.set(&self.name, v)?;
         }

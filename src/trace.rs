@@ -1,5 +1,6 @@
-//! A reference run's presentation: its sampled time history (trace.csv),
-//! its event list (events.csv) and the Fig. 8-style figure.
+//! A reference run's presentation: its sampled time history (trace.csv,
+//! streamed as the run goes), its event list (events.csv) and the Fig.
+//! 8-style figure.
 
 use crate::export::{num, Table};
 use crate::plot::{time_history, Panel};
@@ -19,7 +20,7 @@ pub fn draw_trace(
 ) -> Result<()> {
     let params = run.params;
     let o = record.observables;
-    let t0 = (t_end - plot_periods.max(1) as f64 * params.period()).max(0.0);
+    let t0 = shown_from(run, t_end, plot_periods);
     let shown: Vec<_> = record.samples.iter().filter(|s| s.t >= t0).collect();
     let line =
         |f: fn(&Sample) -> f64| -> Vec<(f64, f64)> { shown.iter().map(|s| (s.t, f(s))).collect() };
@@ -50,11 +51,35 @@ pub fn draw_trace(
     )
 }
 
-/// Writes the sampled time history (trace.csv).
-pub fn write_samples(path: &Path, record: &Record) -> Result<()> {
-    let mut trace = Table::create(path, &["t", "x1", "x2", "x3", "mode", "K1", "K2"])?;
-    for s in &record.samples {
-        trace.row([
+/// The sampled time history as it streams from the reference: every
+/// sample goes to trace.csv at once, and only those the figure shows (from
+/// `shown_from` on) are kept.
+pub struct SampleStream {
+    table: Table,
+    shown_from: f64,
+    pub shown: Vec<Sample>,
+    error: Option<anyhow::Error>,
+}
+
+impl SampleStream {
+    pub fn create(path: &Path, shown_from: f64) -> Result<Self> {
+        Ok(Self {
+            table: Table::create(path, &["t", "x1", "x2", "x3", "mode", "K1", "K2"])?,
+            shown_from,
+            shown: Vec::new(),
+            error: None,
+        })
+    }
+
+    /// Takes one sample (a write error is kept and reported by `save`).
+    pub fn push(&mut self, s: &Sample) {
+        if self.error.is_some() {
+            return;
+        }
+        if s.t >= self.shown_from {
+            self.shown.push(*s);
+        }
+        let row = [
             num(s.t),
             num(s.x[0]),
             num(s.x[1]),
@@ -62,9 +87,25 @@ pub fn write_samples(path: &Path, record: &Record) -> Result<()> {
             s.mode.name().to_string(),
             num(s.k1),
             num(s.k2),
-        ])?;
+        ];
+        if let Err(e) = self.table.row(row) {
+            self.error = Some(e);
+        }
     }
-    trace.save()
+
+    /// Moves trace.csv into place, and gives back the samples shown.
+    pub fn save(self) -> Result<Vec<Sample>> {
+        if let Some(e) = self.error {
+            return Err(e);
+        }
+        self.table.save()?;
+        Ok(self.shown)
+    }
+}
+
+/// The first time the figure of a run ending at `t_end` shows.
+pub fn shown_from(run: &Run, t_end: f64, plot_periods: u32) -> f64 {
+    (t_end - plot_periods.max(1) as f64 * run.params.period()).max(0.0)
 }
 
 /// Writes the event list (events.csv).

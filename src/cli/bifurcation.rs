@@ -68,6 +68,9 @@ pub fn run(a: BifurcationArgs) -> Result<()> {
     if a.section == Var::X3 {
         bail!("--section x3: x3 is v/Rl on Sigma; use x1 or x2");
     }
+    let count = slidemap::size::instances("--param by --ics", &[axis.count, a.ics])?;
+    // Each instance keeps its record too (about 1.2 KB in f64).
+    slidemap::size::results_fit("--param by --ics", count, 1280)?;
     let dir = a.output.dir("out/bifurcation");
     prepare_out_dir(&dir)?;
     let backend = a.device.open()?;

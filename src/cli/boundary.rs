@@ -60,6 +60,7 @@ fn axis_1d(text: &str, points: usize, base: &slidemap::model::Params) -> Result<
         if points < 2 {
             bail!("--points {points} must be at least 2");
         }
+
         super::axis_arg(&format!("{text}:{points}"), "--param", base)
     } else {
         super::axis_arg(text, "--param", base)
@@ -82,6 +83,8 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
         _ => bail!("give either --param NAME=START:END, or --x and --y"),
     };
     if let Some(axis) = &axis {
+        let results = std::mem::size_of::<slidemap::observe::Observables>();
+        slidemap::size::results_fit("--param", axis.count as u64, results)?;
         if axis.count < 2 {
             bail!("--param {}: a boundary needs at least 2 points", axis.name);
         }

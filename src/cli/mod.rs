@@ -104,9 +104,15 @@ pub fn axis_arg(text: &str, flag: &str, base: &Params) -> Result<Axis> {
     Ok(axis)
 }
 
-/// The `--x` by `--y` grid around `base`.
+/// The `--x` by `--y` grid around `base`, sized before anything is made.
 pub fn grid_arg(x: &str, y: &str, base: Params) -> Result<Grid> {
     let axes = [parse_axis(x, "--x")?, parse_axis(y, "--y")?];
+    let count = slidemap::size::instances("--x by --y", &[axes[0].count, axes[1].count])?;
+    slidemap::size::results_fit(
+        "--x by --y",
+        count,
+        std::mem::size_of::<slidemap::observe::Observables>(),
+    )?;
     let names = axes.clone().map(|a| a.name);
     let [x, y] = axes;
     Grid::new(x, y, base).map_err(|e| match e {
@@ -125,7 +131,7 @@ pub struct HorizonArgs {
     /// Transient time discarded before measuring (rounded to whole periods).
     #[arg(long, default_value_t = 200.0)]
     pub transient: f64,
-    /// Measuring window (rounded to whole periods, at least one).
+    /// Measuring window (rounded to whole periods; at least one period long).
     #[arg(long, default_value_t = 100.0)]
     pub window: f64,
 }
@@ -139,13 +145,23 @@ impl HorizonArgs {
                 self.transient
             );
         }
-        if !(self.window.is_finite() && self.window >= period * (1.0 - 1e-9)) {
+        if !self.window.is_finite() {
+            bail!("--window {} must be a finite number", self.window);
+        }
+        if self.window < period * (1.0 - 1e-9) {
             bail!(
                 "--window {} is shorter than one forcing period (T = {period:.6})",
                 self.window
             );
         }
-        Ok(Horizon::from_times(self.transient, self.window, period))
+        let transient = slidemap::size::periods(self.transient, period, "--transient")?;
+        let window = slidemap::size::periods(self.window, period, "--window")?;
+        slidemap::size::steps(transient + window, 1)
+            .context("--transient and --window together")?;
+        Ok(Horizon {
+            transient_periods: transient as u32,
+            window_periods: (window as u32).max(1),
+        })
     }
 }
 
@@ -265,6 +281,7 @@ impl SchemeArgs {
         if self.event_cap < 1 {
             bail!("--event-cap {} must be at least 1", self.event_cap);
         }
+        slidemap::size::steps(1, self.steps_per_period as u64).context("--steps-per-period")?;
         state_arg(&self.x0, "--x0")
     }
 }

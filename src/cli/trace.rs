@@ -8,7 +8,7 @@ use clap::Args;
 use serde::Serialize;
 use slidemap::export::{prepare_out_dir, RunInfo};
 use slidemap::reference::{Run, SolverConfig};
-use slidemap::trace::{draw_trace, write_events, write_samples};
+use slidemap::trace::{draw_trace, shown_from, write_events, SampleStream};
 use std::time::Instant;
 
 #[derive(Debug, Clone, Args)]
@@ -82,6 +82,7 @@ pub fn run(a: TraceArgs) -> Result<()> {
     if !(a.dt_out.is_finite() && a.dt_out > 0.0) {
         bail!("--dt-out {} must be a finite number > 0", a.dt_out);
     }
+    slidemap::size::samples(t_end, a.dt_out)?;
     let solver = SolverConfig::for_params(&params, a.rtol, a.atol)?;
     let dir = a.output.dir("out/trace");
     prepare_out_dir(&dir)?;
@@ -97,13 +98,17 @@ pub fn run(a: TraceArgs) -> Result<()> {
         t_end,
         dt_out: Some(a.dt_out),
     };
-    let record = run
-        .integrate_with_spectrum()
+    let mut stream = SampleStream::create(
+        &dir.join("trace.csv"),
+        shown_from(&run, t_end, a.plot_periods),
+    )?;
+    let mut record = run
+        .integrate_streaming(&mut |s| stream.push(s))
         .context("reference integration failed")?;
+    record.samples = stream.save()?;
     let seconds = started.elapsed().as_secs_f64();
     let o = record.observables;
 
-    write_samples(&dir.join("trace.csv"), &record)?;
     write_events(&dir.join("events.csv"), &record)?;
     draw_trace(&dir.join("trace.png"), &run, &record, t_end, a.plot_periods)?;
 

@@ -91,6 +91,8 @@ impl Job {
         if steps_per_period < 4 {
             bail!("{steps_per_period} steps per period are too few (at least 4)");
         }
+        let periods = horizon.transient_periods as u64 + horizon.window_periods as u64;
+        crate::size::steps(periods, steps_per_period as u64)?;
         if instances.is_empty() {
             bail!("the job has no instances");
         }

@@ -85,7 +85,7 @@ pub fn steps(periods: u64, steps_per_period: u64) -> Result<u64, SizeError> {
             why: "periods are counted in 32 bits",
         });
     }
-    let total = periods.checked_mul(steps_per_period).unwrap_or(u64::MAX);
+    let total = periods.saturating_mul(steps_per_period);
     if total > MAX_STEPS {
         return Err(SizeError::TooMany {
             what: format!("{periods} periods of {steps_per_period} steps"),
@@ -139,7 +139,7 @@ pub fn results_fit(what: &str, count: u64, bytes: usize) -> Result<(), SizeError
 /// Checks the rows a sampled time history would have.
 pub fn samples(t_end: f64, dt_out: f64) -> Result<u64, SizeError> {
     let n = (t_end / dt_out).ceil() + 1.0;
-    if !(n <= MAX_SAMPLES) {
+    if n.is_nan() || n > MAX_SAMPLES {
         return Err(SizeError::TooMany {
             what: "--dt-out".into(),
             value: shown(dt_out),

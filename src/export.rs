@@ -1,6 +1,8 @@
-//! Output files: every file is written to a temporary name beside its
-//! target and renamed into place only when complete, so an output either
-//! appears whole or not at all. Also the `run.json` record of each command.
+//! Output files and folders: every file is written to a temporary name
+//! beside its target and renamed into place only when complete, and every
+//! command writes into a staging folder that replaces its output folder
+//! only when the whole result is there ([`OutDir`], with a lock against
+//! concurrent runs). Also the `run.json` record of each command.
 
 use anyhow::{Context, Result};
 use serde::Serialize;
@@ -8,7 +10,155 @@ use std::fs;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-/// Creates the output folder and proves it is writable, before any long work.
+/// Why an output folder cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum OutputError {
+    /// Another live process is writing the same folder.
+    #[error("{dir} is being written by another slidemap (pid {pid}); wait for it or choose another --out")]
+    Busy { dir: String, pid: u32 },
+    /// The folder holds other files than a slidemap result.
+    #[error("{dir} exists and is not a slidemap output folder (it has no run.json); choose another --out")]
+    Foreign { dir: String },
+}
+
+/// An output folder being written. The files go into a staging folder
+/// beside it (`.NAME.staging-PID`), which [`OutDir::commit`] renames into
+/// place, so the folder always holds one run's whole result: the old one
+/// until the new one is complete. A lock file (`.NAME.lock`, holding the
+/// PID) refuses a concurrent run into the same folder; the staging folders
+/// and locks of dead processes are removed. Dropped uncommitted (an error),
+/// it removes its staging folder and leaves the old result as it was.
+#[derive(Debug)]
+pub struct OutDir {
+    target: PathBuf,
+    staging: PathBuf,
+    lock: PathBuf,
+    done: bool,
+}
+
+/// Whether process `pid` is alive (Linux: it has a /proc entry; elsewhere
+/// every process is taken as alive, so nothing is removed by mistake).
+fn alive(pid: u32) -> bool {
+    if cfg!(target_os = "linux") {
+        Path::new("/proc").join(pid.to_string()).exists()
+    } else {
+        true
+    }
+}
+
+impl OutDir {
+    pub fn create(target: &Path) -> Result<Self> {
+        let shown = target.display().to_string();
+        let name = target
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .filter(|n| n != "." && n != "..")
+            .ok_or_else(|| anyhow::anyhow!("--out {shown} must name a folder"))?;
+        let parent = match target.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        fs::create_dir_all(&parent)
+            .with_context(|| format!("cannot create the output folder {}", parent.display()))?;
+        if target.is_dir() && !target.join("run.json").is_file() {
+            let empty = fs::read_dir(target).is_ok_and(|mut d| d.next().is_none());
+            if !empty {
+                return Err(OutputError::Foreign { dir: shown }.into());
+            }
+        }
+        // What dead processes left: staging folders, moved-aside results, locks.
+        for entry in fs::read_dir(&parent).into_iter().flatten().flatten() {
+            let file = entry.file_name().to_string_lossy().into_owned();
+            for kind in ["staging", "old"] {
+                let prefix = format!(".{name}.{kind}-");
+                if let Some(pid) = file.strip_prefix(&prefix).and_then(|p| p.parse().ok()) {
+                    if !alive(pid) {
+                        let _ = fs::remove_dir_all(entry.path());
+                    }
+                }
+            }
+        }
+        let lock = parent.join(format!(".{name}.lock"));
+        let me = std::process::id();
+        for _ in 0..2 {
+            match fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(&lock)
+            {
+                Ok(mut f) => {
+                    f.write_all(me.to_string().as_bytes())
+                        .with_context(|| format!("cannot write {}", lock.display()))?;
+                    break;
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    let holder = fs::read_to_string(&lock)
+                        .ok()
+                        .and_then(|t| t.trim().parse().ok());
+                    match holder {
+                        Some(pid) if alive(pid) => {
+                            return Err(OutputError::Busy { dir: shown, pid }.into())
+                        }
+                        _ => {
+                            let _ = fs::remove_file(&lock);
+                        }
+                    }
+                }
+                Err(e) => {
+                    return Err(anyhow::Error::new(e)
+                        .context(format!("cannot create the output folder {shown}")))
+                }
+            }
+        }
+        let staging = parent.join(format!(".{name}.staging-{me}"));
+        let out = Self {
+            target: target.to_path_buf(),
+            staging,
+            lock,
+            done: false,
+        };
+        let _ = fs::remove_dir_all(&out.staging);
+        prepare_out_dir(&out.staging).with_context(|| format!("--out {shown}"))?;
+        Ok(out)
+    }
+
+    /// Where the files go until [`OutDir::commit`].
+    pub fn path(&self) -> &Path {
+        &self.staging
+    }
+
+    /// Puts the staging folder in place of the old result.
+    pub fn commit(mut self) -> Result<()> {
+        let shown = self.target.display().to_string();
+        let aside = self.staging.with_file_name(
+            self.staging
+                .file_name()
+                .map(|n| n.to_string_lossy().replace(".staging-", ".old-"))
+                .unwrap_or_default(),
+        );
+        if self.target.exists() {
+            fs::rename(&self.target, &aside)
+                .with_context(|| format!("cannot replace the old result in {shown}"))?;
+        }
+        fs::rename(&self.staging, &self.target)
+            .with_context(|| format!("cannot move the new result into {shown}"))?;
+        let _ = fs::remove_dir_all(&aside);
+        self.done = true;
+        let _ = fs::remove_file(&self.lock);
+        Ok(())
+    }
+}
+
+impl Drop for OutDir {
+    fn drop(&mut self) {
+        if !self.done {
+            let _ = fs::remove_dir_all(&self.staging);
+            let _ = fs::remove_file(&self.lock);
+        }
+    }
+}
+
+/// Creates a folder and proves it is writable, before any long work.
 pub fn prepare_out_dir(dir: &Path) -> Result<()> {
     fs::create_dir_all(dir)
         .with_context(|| format!("cannot create the output folder {}", dir.display()))?;
@@ -168,19 +318,23 @@ impl<C: Serialize> RunInfo<C> {
         }
     }
 
-    /// Saves run.json into `dir`, with `summary` as its `summary`, then
-    /// prints `summary` as JSON on stdout with `--json`, or the human
-    /// report otherwise.
+    /// Saves run.json into `out`, with `summary` as its `summary`, puts
+    /// the folder in place, then prints `summary` as JSON on stdout with
+    /// `--json`, or the human report otherwise.
     pub fn finish<S: Serialize>(
         &self,
-        dir: &Path,
+        out: OutDir,
         json: bool,
         summary: &S,
         human: impl FnOnce(),
     ) -> Result<()> {
         let mut record = serde_json::to_value(self)?;
         record["summary"] = serde_json::to_value(summary)?;
-        write_bytes(&dir.join("run.json"), &serde_json::to_vec_pretty(&record)?)?;
+        write_bytes(
+            &out.path().join("run.json"),
+            &serde_json::to_vec_pretty(&record)?,
+        )?;
+        out.commit()?;
         if json {
             println!("{}", serde_json::to_string_pretty(summary)?);
         } else {

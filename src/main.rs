@@ -1,4 +1,5 @@
-//! The slidemap binary: parse, run, and print any error as one line.
+//! The slidemap binary: parse, run, and print any error as one line (or,
+//! with `--json`, as one JSON object with the message and its kind).
 
 use clap::Parser;
 
@@ -9,22 +10,32 @@ fn main() {
         // wgpu's loaders warn without it; a temporary folder silences that.
         std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
     }
+    let json = std::env::args().skip(1).any(|a| a == "--json");
     let cli = match cli::Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) if !e.use_stderr() => e.exit(),
-        Err(e) => {
-            // One line: clap's own message, without the usage block.
-            let text = e.to_string();
-            eprintln!(
-                "{}",
-                text.lines().next().unwrap_or("error: invalid arguments")
-            );
-            std::process::exit(2);
+        Err(e) if e.kind() == clap::error::ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
+            e.exit()
         }
+        Err(e) => fail(json, "usage", &cli::usage_message(&e.to_string()), 2),
     };
     if let Err(e) = cli::run(cli) {
         let chain: Vec<String> = e.chain().map(|c| c.to_string()).collect();
-        eprintln!("error: {}", chain.join(": "));
-        std::process::exit(1);
+        fail(
+            json,
+            cli::error_kind(&e),
+            &format!("error: {}", chain.join(": ")),
+            1,
+        );
     }
+}
+
+/// Reports an error on stderr (as JSON on stdout with `--json`) and exits.
+fn fail(json: bool, kind: &str, message: &str, code: i32) -> ! {
+    if json {
+        let text = message.strip_prefix("error: ").unwrap_or(message);
+        println!("{}", serde_json::json!({ "error": text, "kind": kind }));
+    }
+    eprintln!("{message}");
+    std::process::exit(code);
 }

@@ -5,7 +5,7 @@
 //! against.
 
 use crate::model::{self, Backlash, Coeffs, Mode, Params};
-use crate::observe::{Horizon, Observables, PeriodDetector, Tally, RUNAWAY};
+use crate::observe::{Flags, Horizon, Observables, PeriodDetector, Tally, RUNAWAY};
 use crate::spectrum::{sigma_saltation_dyn, Lyapunov, Tangent};
 use nalgebra::{SVector, Vector3};
 use serde::Serialize;
@@ -770,7 +770,27 @@ impl Run {
                         }
                     }
                 };
-                match solver.advance(&f, t_stop, &specs, &mut arming, on_step)? {
+                let advanced = match solver.advance(&f, t_stop, &specs, &mut arming, on_step) {
+                    // A run that diverges is flagged and ends there, as
+                    // an ensemble instance is.
+                    Err(ReferenceError::Diverged { .. }) => {
+                        tally.flag(0, Flags::DIVERGED);
+                        break None;
+                    }
+                    // A step that underflows where the state moves faster
+                    // than RUNAWAY per unit time is a blow-up in finite time.
+                    Err(ReferenceError::StepSizeTooSmall { .. })
+                        if f(solver.t, &solver.x)
+                            .iter()
+                            .take(3)
+                            .any(|v| v.is_nan() || v.abs() >= RUNAWAY) =>
+                    {
+                        tally.flag(0, Flags::DIVERGED);
+                        break None;
+                    }
+                    other => other?,
+                };
+                match advanced {
                     Stop::Reached => {
                         let n = (solver.t / period).round();
                         if (solver.t - n * period).abs() <= 1e-9 * period {

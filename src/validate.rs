@@ -125,7 +125,10 @@ pub fn compare(
         .zip(b)
         .map(|(x, y)| {
             let v = (x.duty - y.duty).abs();
-            if v.is_nan() {
+            if x.flags.diverged && y.flags.diverged {
+                // Both flag the instance diverged: they agree.
+                0.0
+            } else if v.is_nan() {
                 f64::INFINITY
             } else {
                 v

@@ -289,10 +289,12 @@ fn failures_are_structured_errors() {
     let mut run = paper_run(1.5, 3.0);
     run.params.k1 = -10.0; // a repelling cubic spring: finite-time blow-up
     run.params.k2 = -10.0;
-    assert!(matches!(
-        run.integrate(),
-        Err(ReferenceError::Diverged { .. })
-    ));
+    // A blow-up is flagged, as the ensemble flags it, not an error.
+    let o = run.integrate().unwrap().observables;
+    assert!(o.flags.diverged && o.duty.is_nan(), "{o:?}");
+    assert_eq!(o.regime, Regime::Diverged);
+    run.params.mu2 = -1000.0; // so fast that the steps underflow first
+    assert!(run.integrate().unwrap().observables.flags.diverged);
     assert!(matches!(
         SolverConfig::new(0.0, 1e-12, 0.1),
         Err(ReferenceError::InvalidOption { name: "rtol", .. })

@@ -9,7 +9,7 @@ use serde::Serialize;
 use slidemap::ensemble::gpu::GpuContext;
 use slidemap::ensemble::simt::{self, SimtReport};
 use slidemap::ensemble::Precision;
-use slidemap::export::{prepare_out_dir, RunInfo};
+use slidemap::export::{OutDir, RunInfo};
 use slidemap::validate::available_backends;
 use std::time::Instant;
 
@@ -23,7 +23,7 @@ pub struct BenchArgs {
     #[arg(long, default_value = "f0=2:5:256")]
     pub y: String,
     /// Skip the wgpu backends even if an adapter exists.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "gpu_only")]
     pub cpu_only: bool,
     /// Skip the native CPU backend.
     #[arg(long)]
@@ -65,8 +65,9 @@ pub fn run(a: BenchArgs) -> Result<()> {
     let setup = a.ensemble.setup()?;
     let (base, horizon) = (setup.base, setup.horizon);
     let grid = super::grid_arg(&a.x, &a.y, base)?;
+    super::not_swept(&a.ensemble.model, &[&grid.x.name, &grid.y.name])?;
     let dir = a.output.dir("out/bench");
-    prepare_out_dir(&dir)?;
+    let out = OutDir::create(&dir)?;
     let mut job = a.ensemble.job(
         &setup,
         (0..grid.len()).map(|k| grid.instance(k).2).collect(),
@@ -79,6 +80,9 @@ pub fn run(a: BenchArgs) -> Result<()> {
     let mut backends = available_backends(ctx.clone());
     if a.gpu_only {
         backends.retain(|b| b.label().starts_with("wgpu"));
+        if backends.is_empty() {
+            anyhow::bail!("--gpu-only: no GPU adapter found, so there is nothing to run");
+        }
     }
     // Build the pipelines first, so their creation is timed apart.
     let mut warm = job.clone();
@@ -154,7 +158,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
         adapter: ctx.as_ref().map(|c| c.describe()),
         seconds: report.rows.iter().map(|r| r.seconds).sum(),
     }
-    .finish(&dir, a.output.json, &report, || {
+    .finish(out, a.output.json, &report, || {
         println!(
             "workload: {} instances x {} steps ({} periods of {} steps)",
             job.instances.len(),

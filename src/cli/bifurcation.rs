@@ -11,7 +11,7 @@ use slidemap::bifurcation::{
     compute, diagram_title, draw, initial_conditions, write_csv, PanelChoice,
 };
 use slidemap::ensemble::Precision;
-use slidemap::export::{prepare_out_dir, RunInfo};
+use slidemap::export::{OutDir, RunInfo};
 use slidemap::model::Params;
 use slidemap::sweep::Axis;
 use std::time::Instant;
@@ -22,6 +22,13 @@ pub enum Var {
     X1,
     X2,
     X3,
+}
+
+/// A component of a point on Sigma (where x3 = v/Rl is fixed).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ValueEnum)]
+pub enum SectionVar {
+    X1,
+    X2,
 }
 
 #[derive(Debug, Clone, Args)]
@@ -36,9 +43,9 @@ pub struct BifurcationArgs {
     /// State component of the stroboscopic panel.
     #[arg(long, value_enum, default_value_t = Var::X1)]
     pub var: Var,
-    /// Component of the Sigma-section panel (x1 or x2).
-    #[arg(long, value_enum, default_value_t = Var::X1)]
-    pub section: Var,
+    /// Component of the Sigma-section panel (on Sigma x3 is v/Rl).
+    #[arg(long, value_enum, default_value_t = SectionVar::X1)]
+    pub section: SectionVar,
     #[command(flatten)]
     pub ensemble: EnsembleArgs,
     #[command(flatten)]
@@ -62,30 +69,29 @@ struct BifurcationConfig<'a> {
 pub fn run(a: BifurcationArgs) -> Result<()> {
     let setup = a.ensemble.setup()?;
     let axis = super::axis_arg(&a.param, "--param", &setup.base)?;
+    super::not_swept(&a.ensemble.model, &[&axis.name])?;
     if a.ics == 0 {
         bail!("--ics 0 must be at least 1");
-    }
-    if a.section == Var::X3 {
-        bail!("--section x3: x3 is v/Rl on Sigma; use x1 or x2");
     }
     let count = slidemap::size::instances("--param by --ics", &[axis.count, a.ics])?;
     // Each instance keeps its record too (about 1.2 KB in f64).
     slidemap::size::results_fit("--param by --ics", count, 1280)?;
     let dir = a.output.dir("out/bifurcation");
-    prepare_out_dir(&dir)?;
+    let out = OutDir::create(&dir)?;
+    let work = out.path().to_path_buf();
     let backend = a.device.open()?;
     let ics = initial_conditions(a.ics, setup.x0, &setup.base);
     let started = Instant::now();
     let job = a.ensemble.job(&setup, vec![setup.base])?;
     let points = compute(backend.as_ref(), setup.base, &axis, &ics, job)?;
     let seconds = started.elapsed().as_secs_f64();
-    write_csv(&dir.join("bifurcation.csv"), &axis.name, &points)?;
+    write_csv(&work.join("bifurcation.csv"), &axis.name, &points)?;
     let choice = PanelChoice {
         strobe_var: a.var as usize,
         section_var: a.section as usize,
     };
     draw(
-        &dir.join("bifurcation.png"),
+        &work.join("bifurcation.png"),
         &diagram_title(&axis, &setup.base, a.ensemble.model.backlash),
         &axis,
         setup.base.period(),
@@ -117,7 +123,7 @@ pub fn run(a: BifurcationArgs) -> Result<()> {
         backend.as_ref(),
         seconds,
     )
-    .finish(&dir, a.output.json, &summary, || {
+    .finish(out, a.output.json, &summary, || {
         println!(
             "{} instances ({} values x {} initial states) on {} in {:.2} s; {} stick; wrote {}",
             points.len(),

@@ -9,7 +9,7 @@ use serde::Serialize;
 use slidemap::boundary::{
     boundary_row, brackets, map_boundaries, Boundary, Refiner, BOUNDARY_HEADER,
 };
-use slidemap::export::{num, prepare_out_dir, RunInfo, Table};
+use slidemap::export::{num, OutDir, RunInfo, Table};
 use slidemap::map::draw_regime;
 use slidemap::sweep::{progress_bar, run_instances, Axis};
 use std::time::Instant;
@@ -82,6 +82,12 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
         (None, Some(x), Some(y)) => (None, Some(super::grid_arg(x, y, setup.base)?)),
         _ => bail!("give either --param NAME=START:END, or --x and --y"),
     };
+    let swept: Vec<&str> = match (&axis, &grid) {
+        (Some(a), _) => vec![&a.name],
+        (_, Some(g)) => vec![&g.x.name, &g.y.name],
+        _ => vec![],
+    };
+    super::not_swept(&a.ensemble.model, &swept)?;
     if let Some(axis) = &axis {
         let results = std::mem::size_of::<slidemap::observe::Observables>();
         slidemap::size::results_fit("--param", axis.count as u64, results)?;
@@ -90,7 +96,8 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
         }
     }
     let dir = a.output.dir("out/boundary");
-    prepare_out_dir(&dir)?;
+    let out = OutDir::create(&dir)?;
+    let work = out.path().to_path_buf();
     let backend = a.device.open()?;
     let refiner_for = |base| Refiner {
         base,
@@ -142,7 +149,7 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
         let found = brackets(&values, &obs);
         let refiner = refiner_for(setup.base);
         let (boundaries, unconfirmed) = refiner.refine_all(&axis.name, &found, &batch)?;
-        let mut table = Table::create(&dir.join("boundary.csv"), &BOUNDARY_HEADER)?;
+        let mut table = Table::create(&work.join("boundary.csv"), &BOUNDARY_HEADER)?;
         for b in &boundaries {
             table.row(boundary_row(b))?;
         }
@@ -155,7 +162,7 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
         };
         let seconds = started.elapsed().as_secs_f64();
         RunInfo::on_backend("boundary", &report, backend.as_ref(), seconds)
-        .finish(&dir, a.output.json, &report, || {
+        .finish(out, a.output.json, &report, || {
             println!(
                 "{} brackets along {} from {} ensemble points; {} confirmed by the reference ({} not), {:.2} s",
                 found.len(),
@@ -196,7 +203,7 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
     pb.finish_and_clear();
     let mut header = vec![grid.x.name.as_str(), grid.y.name.as_str()];
     header.extend(BOUNDARY_HEADER);
-    let mut table = Table::create(&dir.join("boundary.csv"), &header)?;
+    let mut table = Table::create(&work.join("boundary.csv"), &header)?;
     for c in &curve {
         let mut row = vec![num(c.x), num(c.y)];
         row.extend(boundary_row(&c.boundary));
@@ -205,7 +212,7 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
     table.save()?;
     let overlay: Vec<(f64, f64)> = curve.iter().map(|c| (c.x, c.y)).collect();
     draw_regime(
-        &dir.join("boundary.png"),
+        &work.join("boundary.png"),
         &grid,
         &obs,
         &format!("regime boundaries (black) refined to {tol:e}"),
@@ -222,7 +229,7 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
         "out": dir.display().to_string(),
     });
     RunInfo::on_backend("boundary", serde_json::json!({ "grid": &grid, "tol": tol, "rtol": a.rtol, "horizon": setup.horizon }), backend.as_ref(), seconds)
-    .finish(&dir, a.output.json, &summary, || {
+    .finish(out, a.output.json, &summary, || {
         println!(
             "{} brackets on a {}x{} map; {} refined to {tol:e} and confirmed ({} not) with {} reference runs, in {:.1} s; wrote {}",
             brackets_found,

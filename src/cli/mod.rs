@@ -25,6 +25,7 @@ use std::path::PathBuf;
 #[command(
     name = "slidemap",
     version,
+    arg_required_else_help = true,
     about = "Sliding-bifurcation maps of a Filippov relative rotation system with backlash and dry friction"
 )]
 pub struct Cli {
@@ -48,6 +49,51 @@ pub enum Command {
     Reproduce(reproduce::ReproduceArgs),
     /// Throughput of each backend, in instance-steps per second.
     Bench(bench::BenchArgs),
+}
+
+/// clap's whole message on one line: every line before its usage block,
+/// joined (so "cannot be used with: ..." and the names of missing
+/// arguments stay).
+pub fn usage_message(text: &str) -> String {
+    text.lines()
+        .take_while(|l| !l.starts_with("Usage:"))
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// The kind of an error, for `--json`: `size` (work too large to run),
+/// `backend` (no adapter, no f64), `reference` (the reference integrator
+/// gave up), `output` (a file or folder could not be written) or `input`.
+pub fn error_kind(e: &anyhow::Error) -> &'static str {
+    for cause in e.chain() {
+        if cause.is::<slidemap::size::SizeError>() {
+            return "size";
+        }
+        if cause.is::<slidemap::ensemble::BackendError>() {
+            return "backend";
+        }
+        if cause.is::<slidemap::reference::ReferenceError>() {
+            return "reference";
+        }
+        if cause.is::<std::io::Error>() || cause.is::<slidemap::export::OutputError>() {
+            return "output";
+        }
+    }
+    "input"
+}
+
+/// Refuses `--set` on a parameter that an axis sweeps, which would be ignored.
+pub fn not_swept(model: &ModelArgs, axes: &[&str]) -> Result<()> {
+    for s in &model.set {
+        if let Ok((name, _)) = parse::assignment(s) {
+            if axes.contains(&name.as_str()) {
+                bail!("--set {s}: {name} is swept by an axis, which gives its values; drop the --set or sweep another parameter");
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Runs the parsed command line.
@@ -262,7 +308,12 @@ pub struct SchemeArgs {
     #[arg(long, default_value_t = slidemap::ensemble::DEFAULT_EVENT_CAP)]
     pub event_cap: u32,
     /// Initial state x1,x2,x3 of every instance at t = 0.
-    #[arg(long, default_value = "0,0,0", value_name = "X1,X2,X3")]
+    #[arg(
+        long,
+        default_value = "0,0,0",
+        value_name = "X1,X2,X3",
+        allow_hyphen_values = true
+    )]
     pub x0: String,
     /// Also carry a tangent basis through every step and event (saltation
     /// matrices) and report the Lyapunov spectrum; about twice the work.

@@ -5,7 +5,7 @@
 use super::{BackendArgs, OutputArgs};
 use anyhow::Result;
 use clap::Args;
-use slidemap::export::{prepare_out_dir, write_bytes, RunInfo};
+use slidemap::export::{write_bytes, OutDir, RunInfo};
 use std::time::Instant;
 
 #[derive(Debug, Clone, Args)]
@@ -21,11 +21,12 @@ pub struct ReproduceArgs {
 
 pub fn run(a: ReproduceArgs) -> Result<()> {
     let dir = a.output.dir("out/reproduce");
-    prepare_out_dir(&dir)?;
+    let out = OutDir::create(&dir)?;
+    let work = out.path().to_path_buf();
     let backend = a.device.open()?;
     let started = Instant::now();
-    let done = slidemap::paper::reproduce(backend.as_ref(), &dir, a.quick)?;
-    write_bytes(&dir.join("index.md"), done.markdown.as_bytes())?;
+    let done = slidemap::paper::reproduce(backend.as_ref(), &work, a.quick)?;
+    write_bytes(&work.join("index.md"), done.markdown.as_bytes())?;
     let seconds = started.elapsed().as_secs_f64();
     let agreeing = done.verdicts.iter().filter(|v| v.agrees).count();
     RunInfo::on_backend(
@@ -34,7 +35,7 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
         backend.as_ref(),
         seconds,
     )
-    .finish(&dir, a.output.json, &done, || {
+    .finish(out, a.output.json, &done, || {
         println!(
             "reproduced the paper's figures in {:.1} s: {agreeing} of {} claims agree; see {}",
             seconds,

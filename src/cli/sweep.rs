@@ -6,7 +6,7 @@ use anyhow::Result;
 use clap::Args;
 use serde::Serialize;
 use slidemap::ensemble::Precision;
-use slidemap::export::{prepare_out_dir, RunInfo};
+use slidemap::export::{OutDir, RunInfo};
 use slidemap::map::{draw_maps, write_map_csv};
 use slidemap::observe::Regime;
 use slidemap::sweep::{progress_bar, run_instances, Grid};
@@ -59,8 +59,10 @@ pub fn run(a: SweepArgs) -> Result<()> {
     let setup = a.ensemble.setup()?;
     let (base, horizon, x0) = (setup.base, setup.horizon, setup.x0);
     let grid = super::grid_arg(&a.x, &a.y, base)?;
+    super::not_swept(&a.ensemble.model, &[&grid.x.name, &grid.y.name])?;
     let dir = a.output.dir("out/sweep");
-    prepare_out_dir(&dir)?;
+    let out = OutDir::create(&dir)?;
+    let work = out.path().to_path_buf();
     let backend = a.device.open()?;
 
     let steps = horizon.total_periods() as u64 * a.ensemble.scheme.steps_per_period as u64;
@@ -82,7 +84,7 @@ pub fn run(a: SweepArgs) -> Result<()> {
     let seconds = started.elapsed().as_secs_f64();
     pb.finish_and_clear();
 
-    write_map_csv(&dir.join("map.csv"), &grid, &obs)?;
+    write_map_csv(&work.join("map.csv"), &grid, &obs)?;
     let fixed: Vec<String> = ["fs", "f0", "f1", "omega"]
         .iter()
         .filter(|n| **n != grid.x.name && **n != grid.y.name)
@@ -93,7 +95,7 @@ pub fn run(a: SweepArgs) -> Result<()> {
         fixed.join(", "),
         a.ensemble.model.backlash
     );
-    draw_maps(&dir, &grid, &obs, &subtitle)?;
+    draw_maps(&work, &grid, &obs, &subtitle)?;
 
     let mut regimes = std::collections::BTreeMap::new();
     for r in Regime::ALL {
@@ -120,7 +122,7 @@ pub fn run(a: SweepArgs) -> Result<()> {
             x0,
             precision: a.device.precision,
         }, backend.as_ref(), seconds)
-    .finish(&dir, a.output.json, &summary, || {
+    .finish(out, a.output.json, &summary, || {
         println!(
             "{} instances on {} in {:.2} s ({:.3e} instance-steps/s); regimes {:?}; {} flagged; wrote {}",
             summary.instances,

@@ -6,7 +6,7 @@ use super::{HorizonArgs, ModelArgs, OutputArgs};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use serde::Serialize;
-use slidemap::export::{prepare_out_dir, RunInfo};
+use slidemap::export::{OutDir, RunInfo};
 use slidemap::reference::{Run, SolverConfig};
 use slidemap::trace::{draw_trace, shown_from, write_events, SampleStream};
 use std::time::Instant;
@@ -28,7 +28,12 @@ pub struct TraceArgs {
     #[arg(long, default_value_t = 1e-12)]
     pub atol: f64,
     /// Initial state x1,x2,x3 at t = 0.
-    #[arg(long, default_value = "0,0,0", value_name = "X1,X2,X3")]
+    #[arg(
+        long,
+        default_value = "0,0,0",
+        value_name = "X1,X2,X3",
+        allow_hyphen_values = true
+    )]
     pub x0: String,
     /// Sampling interval of trace.csv.
     #[arg(long, default_value_t = 0.01)]
@@ -85,7 +90,8 @@ pub fn run(a: TraceArgs) -> Result<()> {
     slidemap::size::samples(t_end, a.dt_out)?;
     let solver = SolverConfig::for_params(&params, a.rtol, a.atol)?;
     let dir = a.output.dir("out/trace");
-    prepare_out_dir(&dir)?;
+    let out = OutDir::create(&dir)?;
+    let work = out.path().to_path_buf();
 
     let started = Instant::now();
     let run = Run {
@@ -99,7 +105,7 @@ pub fn run(a: TraceArgs) -> Result<()> {
         dt_out: Some(a.dt_out),
     };
     let mut stream = SampleStream::create(
-        &dir.join("trace.csv"),
+        &work.join("trace.csv"),
         shown_from(&run, t_end, a.plot_periods),
     )?;
     let mut record = run
@@ -109,8 +115,14 @@ pub fn run(a: TraceArgs) -> Result<()> {
     let seconds = started.elapsed().as_secs_f64();
     let o = record.observables;
 
-    write_events(&dir.join("events.csv"), &record)?;
-    draw_trace(&dir.join("trace.png"), &run, &record, t_end, a.plot_periods)?;
+    write_events(&work.join("events.csv"), &record)?;
+    draw_trace(
+        &work.join("trace.png"),
+        &run,
+        &record,
+        t_end,
+        a.plot_periods,
+    )?;
 
     let summary = TraceSummary {
         observables: o,
@@ -134,7 +146,7 @@ pub fn run(a: TraceArgs) -> Result<()> {
         adapter: None,
         seconds,
     }
-    .finish(&dir, a.output.json, &summary, || {
+    .finish(out, a.output.json, &summary, || {
         println!(
             "regime {}  duty {:.6}  stick/period {:.3}  cross/period {:.3}  period {}",
             o.regime, o.duty, o.stick_per_period, o.cross_per_period, o.period
@@ -142,9 +154,9 @@ pub fn run(a: TraceArgs) -> Result<()> {
         if let (Some(l), Some(d)) = (o.lyapunov, o.dynamics()) {
             println!(
                 "Lyapunov spectrum {:.6} {:.6} {:.6} (1/time)  {}  stuck direction {}",
-                l.exponents[0],
-                l.exponents[1],
-                l.exponents[2],
+                o.exponent(0),
+                o.exponent(1),
+                o.exponent(2),
                 d.name(),
                 l.stuck_direction
             );

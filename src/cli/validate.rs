@@ -7,7 +7,7 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use serde::Serialize;
 use slidemap::ensemble::gpu::GpuContext;
-use slidemap::export::{num, prepare_out_dir, RunInfo, Table};
+use slidemap::export::{num, OutDir, RunInfo, Table};
 use slidemap::reference::SolverConfig;
 use slidemap::validate::{
     available_backends, compare, reference_observables, Comparison, Tolerance, PAPER_POINTS,
@@ -50,10 +50,12 @@ pub fn run(a: ValidateArgs) -> Result<()> {
     let setup = a.ensemble.setup()?;
     let base = setup.base;
     let grid = super::grid_arg(&a.x, &a.y, base)?;
+    super::not_swept(&a.ensemble.model, &[&grid.x.name, &grid.y.name])?;
     // Checks the tolerance before any work.
     SolverConfig::for_params(&base, a.rtol, a.rtol * 1e-2)?;
     let dir = a.output.dir("out/validate");
-    prepare_out_dir(&dir)?;
+    let out = OutDir::create(&dir)?;
+    let work = out.path().to_path_buf();
 
     let mut instances: Vec<_> = (0..grid.len()).map(|k| grid.instance(k).2).collect();
     let paper = if a.no_paper_points {
@@ -123,7 +125,7 @@ pub fn run(a: ValidateArgs) -> Result<()> {
         })
         .collect();
     header.extend(cols.iter().map(|s| s.as_str()));
-    let mut table = Table::create(&dir.join("validate.csv"), &header)?;
+    let mut table = Table::create(&work.join("validate.csv"), &header)?;
     for (i, p) in job.instances.iter().enumerate() {
         let r = &reference[i];
         let mut row = vec![
@@ -160,7 +162,7 @@ pub fn run(a: ValidateArgs) -> Result<()> {
         adapter,
         seconds: started.elapsed().as_secs_f64(),
     }
-    .finish(&dir, a.output.json, &report, || {
+    .finish(out, a.output.json, &report, || {
         println!(
             "{} instances ({} grid + {paper} paper points), reference in {:.2} s",
             job.instances.len(),

@@ -147,7 +147,10 @@ impl Refiner {
         let mut rec_lo = self.evaluate(name, lo)?;
         let mut rec_hi = self.evaluate(name, hi)?;
         let mut runs = 2;
-        let mut step = hi - lo;
+        // A bracket of zero width still walks (by at least the tolerance).
+        let mut step = (hi - lo)
+            .max(self.tol)
+            .max(f64::EPSILON * hi.abs().max(1.0));
         while rec_lo.observables.regime == rec_hi.observables.regime {
             let up = below.is_none_or(|r| r == rec_lo.observables.regime);
             step *= 2.0;

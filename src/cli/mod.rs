@@ -336,3 +336,175 @@ impl SchemeArgs {
         state_arg(&self.x0, "--x0")
     }
 }
+
+/// The fuzz test of the argument and axis parsers: generated command lines
+/// and texts, none of which may panic or take long.
+#[cfg(test)]
+mod fuzz {
+    use super::*;
+    use proptest::prelude::*;
+    use proptest::test_runner::{Config, TestRunner};
+    use std::time::{Duration, Instant};
+
+    /// Pieces that hostile input is made of.
+    const PIECES: &[&str] = &[
+        "fs",
+        "f0",
+        "omega",
+        "rl",
+        "zeta",
+        "=",
+        ":",
+        ",",
+        "-",
+        "+",
+        "0",
+        "1",
+        "3.5",
+        "-2",
+        "1e300",
+        "-1e-300",
+        "inf",
+        "-inf",
+        "NaN",
+        "18446744073709551615",
+        "4294967296",
+        "",
+        " ",
+        "x",
+        "é",
+        "0x10",
+        "1e",
+        ".",
+        "--",
+        "1_000",
+    ];
+    const FLAGS: &[&str] = &[
+        "--x",
+        "--y",
+        "--set",
+        "--transient",
+        "--window",
+        "--steps-per-period",
+        "--event-cap",
+        "--x0",
+        "--param",
+        "--points",
+        "--tol",
+        "--ics",
+        "--dt-out",
+        "--t-end",
+        "--backend",
+        "--precision",
+        "--backlash",
+        "--lyapunov",
+        "--json",
+        "--quick",
+        "--rtol",
+        "--atol",
+        "--var",
+        "--section",
+        "--warp",
+        "--cpu-only",
+        "--gpu-only",
+        "--no-simt",
+        "--plot-periods",
+    ];
+    const COMMANDS: &[&str] = &[
+        "sweep",
+        "trace",
+        "bifurcation",
+        "boundary",
+        "validate",
+        "bench",
+        "reproduce",
+        "nope",
+    ];
+
+    fn text() -> impl Strategy<Value = String> {
+        prop::collection::vec(prop::sample::select(PIECES), 0..6).prop_map(|p| p.concat())
+    }
+
+    fn argv() -> impl Strategy<Value = Vec<String>> {
+        let token = prop_oneof![prop::sample::select(FLAGS).prop_map(str::to_string), text(),];
+        (
+            prop::sample::select(COMMANDS),
+            prop::collection::vec(token, 0..8),
+        )
+            .prop_map(|(c, rest)| {
+                let mut v = vec!["slidemap".to_string(), c.to_string()];
+                v.extend(rest);
+                v
+            })
+    }
+
+    /// Everything that checks a command line before any work starts.
+    fn check(cli: Cli) {
+        let ensemble = |e: &EnsembleArgs| e.setup().map(|s| s.base);
+        let _ = match cli.command {
+            Command::Sweep(a) => {
+                ensemble(&a.ensemble).and_then(|base| grid_arg(&a.x, &a.y, base).map(|_| ()))
+            }
+            Command::Bench(a) => {
+                ensemble(&a.ensemble).and_then(|base| grid_arg(&a.x, &a.y, base).map(|_| ()))
+            }
+            Command::Validate(a) => {
+                ensemble(&a.ensemble).and_then(|base| grid_arg(&a.x, &a.y, base).map(|_| ()))
+            }
+            Command::Bifurcation(a) => ensemble(&a.ensemble)
+                .and_then(|base| axis_arg(&a.param, "--param", &base).map(|_| ())),
+            Command::Boundary(a) => ensemble(&a.ensemble).map(|_| ()),
+            Command::Trace(a) => a.model.params().and_then(|p| {
+                a.horizon.horizon(&p)?;
+                state_arg(&a.x0, "--x0").map(|_| ())
+            }),
+            Command::Reproduce(_) => Ok(()),
+        };
+    }
+
+    #[test]
+    fn generated_command_lines_and_texts_never_panic_or_hang() {
+        let slowest = std::cell::Cell::new(Duration::ZERO);
+        let timed = |f: &mut dyn FnMut()| {
+            let t = Instant::now();
+            f();
+            slowest.set(slowest.get().max(t.elapsed()));
+        };
+        let cases = |n: u32| Config {
+            cases: n,
+            failure_persistence: None,
+            ..Config::default()
+        };
+        TestRunner::new(cases(60_000))
+            .run(&argv(), |args| {
+                timed(&mut || {
+                    if let Ok(cli) = Cli::try_parse_from(&args) {
+                        check(cli);
+                    }
+                });
+                Ok(())
+            })
+            .unwrap();
+        TestRunner::new(cases(40_000))
+            .run(&text(), |t| {
+                timed(&mut || {
+                    let _ = parse::number(&t);
+                    let _ = parse::assignment(&t);
+                    let _ = parse::state(&t);
+                    let _ = parse::count(&t, "fs");
+                    if let Ok(axis) = Axis::parse(&t) {
+                        let _ = axis.check(&Params::default());
+                        let _ = slidemap::size::instances("axis", &[axis.count, axis.count]);
+                    }
+                });
+                Ok(())
+            })
+            .unwrap();
+        // 100,000 inputs in all; none may take long (a run would).
+        assert!(
+            slowest.get() < Duration::from_millis(200),
+            "{:?}",
+            slowest.get()
+        );
+    }
+}

@@ -1,0 +1,343 @@
+//! Hostile input and faults, class by class: sizes that wrap or cannot be
+//! allocated, loops that must end, a diverging instance on every backend,
+//! flags that must do something, errors that say what is wrong, and an
+//! output folder that always holds one run's whole result.
+
+mod common;
+
+use assert_cmd::Command;
+use std::path::Path;
+use std::time::Duration;
+
+fn slidemap() -> Command {
+    let mut c = Command::cargo_bin("slidemap").unwrap();
+    c.env("XDG_RUNTIME_DIR", std::env::temp_dir());
+    c.timeout(Duration::from_secs(120));
+    c
+}
+
+/// Runs `args` (into a fresh --out) and expects failure with one line on
+/// stderr that contains every needle, within a few seconds and with no
+/// output folder left behind.
+fn refused(args: &[&str], needles: &[&str]) {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let started = std::time::Instant::now();
+    let run = slidemap()
+        .args(args)
+        .arg("--out")
+        .arg(&out)
+        .timeout(Duration::from_secs(30))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&run.stderr).into_owned();
+    let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(run.status.code(), Some(1), "{args:?}: {stderr}");
+    assert!(
+        started.elapsed() < Duration::from_secs(20),
+        "{args:?} took long"
+    );
+    // Some commands say on stderr which backend they chose first.
+    let last = lines.last().copied().unwrap_or("");
+    assert!(
+        lines
+            .iter()
+            .filter(|l| !l.starts_with("slidemap: "))
+            .count()
+            == 1,
+        "{args:?}: {stderr}"
+    );
+    for n in needles {
+        assert!(last.contains(n), "{args:?}: '{n}' not in {last}");
+    }
+    assert!(!out.exists(), "{args:?} left {}", out.display());
+}
+
+#[test]
+fn counts_that_would_wrap_are_refused_with_the_size_and_the_limit() {
+    let one = ["--x", "fs=1:1:1", "--y", "f0=3:3:1", "--backend", "cpu"];
+    let mut args = vec!["sweep"];
+    args.extend(one);
+    args.extend(["--transient", "1e300", "--window", "3"]);
+    refused(&args, &["1e300", "4294967295"]);
+    refused(&["trace", "--window", "1e300"], &["--window", "4294967295"]);
+    let mut args = vec!["sweep"];
+    args.extend(one);
+    args.extend(["--window", "2000000000", "--transient", "2000000000"]);
+    refused(&args, &["--transient and --window"]);
+}
+
+#[test]
+fn sizes_that_cannot_be_allocated_are_refused_not_aborted() {
+    refused(
+        &["sweep", "--x", "fs=0:3:100000", "--y", "f0=2:5:100000"],
+        &["10000000000 instances", "GiB"],
+    );
+    refused(
+        &["sweep", "--x", "fs=0:3:18446744073709551615"],
+        &["18446744073709551615"],
+    );
+    refused(
+        &["sweep", "--steps-per-period", "2147483648"],
+        &["2147483648", "1048576"],
+    );
+    refused(
+        &["bifurcation", "--ics", "18446744073709551615"],
+        &["--ics"],
+    );
+    refused(
+        &[
+            "boundary",
+            "--param",
+            "fs=0:3",
+            "--points",
+            "18446744073709551615",
+        ],
+        &["--param", "GiB"],
+    );
+    refused(&["trace", "--dt-out", "1e-300"], &["--dt-out", "samples"]);
+}
+
+#[test]
+fn a_bracket_that_cannot_shrink_ends() {
+    let dir = tempfile::tempdir().unwrap();
+    slidemap()
+        .args([
+            "boundary", "--param", "fs=0:3", "--points", "6", "--tol", "1e-16",
+        ])
+        .args([
+            "--transient",
+            "60",
+            "--window",
+            "30",
+            "--backend",
+            "cpu",
+            "--out",
+        ])
+        .arg(dir.path().join("b"))
+        .timeout(Duration::from_secs(100))
+        .assert()
+        .success();
+}
+
+#[test]
+fn a_diverging_instance_is_flagged_on_every_backend() {
+    let mut backends = vec![("cpu", "f32"), ("cpu", "f64")];
+    match common::gpu() {
+        Some(ctx) => {
+            backends.push(("gpu", "f32"));
+            if ctx.supports_f64 {
+                backends.push(("gpu", "f64"));
+            }
+        }
+        None => common::skipped("wgpu in the hardening tests: no adapter"),
+    }
+    for (backend, precision) in backends {
+        let dir = tempfile::tempdir().unwrap();
+        slidemap()
+            .args(["sweep", "--x", "fs=1.5:1.5:1", "--y", "f0=3:3:1"])
+            .args(["--transient", "6", "--window", "3", "--set", "mu2=-1000"])
+            .args(["--backend", backend, "--precision", precision, "--out"])
+            .arg(dir.path().join("m"))
+            .assert()
+            .success();
+        let csv = std::fs::read_to_string(dir.path().join("m/map.csv")).unwrap();
+        let row = csv.lines().nth(1).unwrap();
+        assert!(row.contains(",diverged,"), "{backend}-{precision}: {row}");
+    }
+    // The reference flags it too, so trace and validate go on.
+    let dir = tempfile::tempdir().unwrap();
+    let out = slidemap()
+        .args([
+            "trace",
+            "--set",
+            "mu2=-1000",
+            "--transient",
+            "6",
+            "--window",
+            "3",
+        ])
+        .args(["--json", "--out"])
+        .arg(dir.path().join("t"))
+        .assert()
+        .success();
+    let v: serde_json::Value = serde_json::from_slice(&out.get_output().stdout).unwrap();
+    assert_eq!(v["regime"], "diverged");
+    assert_eq!(v["diverged"], true);
+}
+
+#[test]
+fn flags_do_something_or_are_refused() {
+    let run = slidemap()
+        .args(["bench", "--cpu-only", "--gpu-only"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(run.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("cannot be used with"), "{stderr}");
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    refused(
+        &[
+            "sweep", "--x", "fs=0:3:4", "--y", "f0=2:5:4", "--set", "fs=2",
+        ],
+        &["--set fs=2", "swept"],
+    );
+    refused(&["bifurcation", "--set", "fs=2"], &["--set fs=2", "swept"]);
+    // reproduce --json prints its report as JSON: tests/figures.rs reads it.
+}
+
+#[test]
+fn errors_say_what_is_wrong_in_full() {
+    // Negative numbers in a state.
+    let dir = tempfile::tempdir().unwrap();
+    slidemap()
+        .args([
+            "trace",
+            "--x0",
+            "-1,0,0",
+            "--transient",
+            "6",
+            "--window",
+            "3",
+            "--out",
+        ])
+        .arg(dir.path().join("t"))
+        .assert()
+        .success();
+    // A missing argument is named.
+    let run = slidemap().args(["sweep", "--precision"]).output().unwrap();
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(stderr.contains("--precision"), "{stderr}");
+    assert!(stderr.contains("value is required") || stderr.contains("possible values"));
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    // slidemap alone gives the help, with every command.
+    let run = slidemap().output().unwrap();
+    let text =
+        String::from_utf8_lossy(&run.stderr).into_owned() + &String::from_utf8_lossy(&run.stdout);
+    assert_ne!(run.status.code(), Some(0));
+    for c in [
+        "sweep",
+        "trace",
+        "boundary",
+        "validate",
+        "bench",
+        "reproduce",
+    ] {
+        assert!(text.contains(c), "{c} not in: {text}");
+    }
+    refused(&["sweep", "--window", "inf"], &["--window inf", "finite"]);
+    // With --json an error is a JSON object with its kind.
+    let run = slidemap()
+        .args([
+            "sweep",
+            "--x",
+            "fs=0:3:100000",
+            "--y",
+            "f0=2:5:100000",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(run.status.code(), Some(1));
+    let v: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+    assert_eq!(v["kind"], "size");
+    assert!(v["error"].as_str().unwrap().contains("GiB"), "{v}");
+    let run = slidemap()
+        .args(["trace", "--rtol", "x", "--json"])
+        .output()
+        .unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+    assert_eq!(v["kind"], "usage");
+}
+
+fn sweep_into(dir: &Path, extra: &[&str]) -> std::process::Output {
+    slidemap()
+        .args([
+            "sweep",
+            "--x",
+            "fs=1:2:4",
+            "--y",
+            "f0=2:3:3",
+            "--backend",
+            "cpu",
+        ])
+        .args(["--transient", "6", "--window", "3"])
+        .args(extra)
+        .arg("--out")
+        .arg(dir)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn an_output_folder_holds_one_runs_whole_result() {
+    let root = tempfile::tempdir().unwrap();
+    let out = root.path().join("map");
+    assert!(sweep_into(&out, &[]).status.success());
+    let old = std::fs::read(out.join("run.json")).unwrap();
+    // A run that fails after it started writing leaves the old result
+    // whole, and nothing of its own.
+    let failed = slidemap()
+        .args([
+            "sweep",
+            "--x",
+            "fs=1:2:4",
+            "--y",
+            "f0=2:3:3",
+            "--backend",
+            "gpu",
+        ])
+        .args(["--transient", "6", "--window", "3", "--out"])
+        .arg(&out)
+        .env("WGPU_BACKEND", "vulkan")
+        .env("VK_ICD_FILENAMES", "/nonexistent")
+        .env("VK_DRIVER_FILES", "/nonexistent")
+        .output()
+        .unwrap();
+    assert!(!failed.status.success());
+    assert_eq!(std::fs::read(out.join("run.json")).unwrap(), old);
+    let leftovers: Vec<String> = std::fs::read_dir(root.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(leftovers, ["map"], "{leftovers:?}");
+    // What a killed run leaves (a staging folder and a lock of a dead
+    // process) is cleaned up by the next run.
+    let dead = "4194303";
+    std::fs::create_dir(root.path().join(format!(".map.staging-{dead}"))).unwrap();
+    std::fs::write(
+        root.path().join(format!(".map.staging-{dead}/map.csv")),
+        "x",
+    )
+    .unwrap();
+    std::fs::write(root.path().join(".map.lock"), dead).unwrap();
+    assert!(sweep_into(&out, &[]).status.success());
+    let mut names: Vec<String> = std::fs::read_dir(root.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(names, ["map"]);
+    // A live process's lock refuses a concurrent run, by name.
+    std::fs::write(
+        root.path().join(".map.lock"),
+        std::process::id().to_string(),
+    )
+    .unwrap();
+    let busy = sweep_into(&out, &[]);
+    let stderr = String::from_utf8_lossy(&busy.stderr);
+    assert!(!busy.status.success());
+    assert!(
+        stderr.contains("being written by another slidemap"),
+        "{stderr}"
+    );
+    std::fs::remove_file(root.path().join(".map.lock")).unwrap();
+    // A folder with other files in it is not taken over.
+    let foreign = root.path().join("notes");
+    std::fs::create_dir(&foreign).unwrap();
+    std::fs::write(foreign.join("thesis.tex"), "x").unwrap();
+    let refused = sweep_into(&foreign, &[]);
+    assert!(!refused.status.success());
+    assert!(foreign.join("thesis.tex").is_file());
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("not a slidemap output folder"));
+}

@@ -23,8 +23,9 @@ fn register_font() {
 }
 
 /// A plotters error as an anyhow error.
-pub fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
-    anyhow!("drawing failed: {e:?}")
+pub fn err<E: std::fmt::Display>(e: E) -> anyhow::Error {
+    // Display, not Debug: a full disk reads "No space left on device".
+    anyhow!("drawing failed: {e}")
 }
 
 /// Draws a PNG of `size` pixels atomically with `draw`.

@@ -23,6 +23,9 @@ pub enum ReferenceError {
     /// The error control drove the step below what f64 can resolve.
     #[error("step size underflow at t = {t}: h = {h:e}")]
     StepSizeTooSmall { t: f64, h: f64 },
+    /// More steps than the run's budget (a flow that chatters).
+    #[error("more than {steps} steps by t = {t} (at most {per_period} per forcing period)")]
+    StepBudget { t: f64, steps: u64, per_period: u64 },
     /// The state became non-finite or ran away past the runaway bound.
     #[error("the state diverged at t = {t}")]
     Diverged { t: f64 },
@@ -217,7 +220,13 @@ pub struct Solver<const N: usize = 3> {
     k1: Option<Vector<N>>,
     pub accepted_steps: u64,
     pub rejected_steps: u64,
+    /// Steps (accepted and rejected) it may take before giving up.
+    pub budget: u64,
 }
+
+/// Steps per forcing period a run may take: about 200 are usual, so a run
+/// that needs this many chatters on an event and would never end.
+pub const STEPS_PER_PERIOD_BUDGET: u64 = 100_000;
 
 /// Sub-samples of the dense output per step used to bracket events.
 const EVENT_SAMPLES: usize = 8;
@@ -235,6 +244,7 @@ impl<const N: usize> Solver<N> {
             k1: None,
             accepted_steps: 0,
             rejected_steps: 0,
+            budget: u64::MAX,
         }
     }
 
@@ -307,6 +317,13 @@ impl<const N: usize> Solver<N> {
         mut on_step: impl FnMut(&DenseStep<N>, f64),
     ) -> Result<Stop, ReferenceError> {
         while self.t < t_stop {
+            if self.accepted_steps + self.rejected_steps > self.budget {
+                return Err(ReferenceError::StepBudget {
+                    t: self.t,
+                    steps: self.budget,
+                    per_period: STEPS_PER_PERIOD_BUDGET,
+                });
+            }
             let k1 = match self.k1 {
                 Some(k) => k,
                 None => f(self.t, &self.x),
@@ -662,6 +679,8 @@ impl Run {
         let mut detector = PeriodDetector::<f64>::default();
         let mut tally = Tally::<f64>::default();
         let mut solver = Solver::new(self.solver, self.t0, x);
+        let periods = ((t_end - self.t0) / period).ceil().max(0.0) + 1.0;
+        solver.budget = (periods * STEPS_PER_PERIOD_BUDGET as f64).min(u64::MAX as f64) as u64;
         let mut next_sample = self.dt_out.map_or(0, |dt| (self.t0 / dt).ceil() as usize);
         let mut cascade = (f64::NEG_INFINITY, 0u32);
 

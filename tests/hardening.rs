@@ -341,3 +341,45 @@ fn an_output_folder_holds_one_runs_whole_result() {
     assert!(foreign.join("thesis.tex").is_file());
     assert!(String::from_utf8_lossy(&refused.stderr).contains("not a slidemap output folder"));
 }
+
+/// A full disk: a 64 KiB tmpfs where the process may mount one (root on
+/// Linux), else the test says it skipped.
+#[test]
+fn a_full_disk_is_one_line_naming_the_file_and_leaves_nothing() {
+    let root = tempfile::tempdir().unwrap();
+    let tiny = root.path().join("tiny");
+    std::fs::create_dir(&tiny).unwrap();
+    let mounted = std::process::Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=64k", "tmpfs"])
+        .arg(&tiny)
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !mounted {
+        common::skipped("full-disk test: cannot mount a small tmpfs here");
+        return;
+    }
+    let run = slidemap()
+        .args([
+            "sweep",
+            "--x",
+            "fs=0:3:40",
+            "--y",
+            "f0=2:5:40",
+            "--backend",
+            "cpu",
+        ])
+        .args(["--transient", "6", "--window", "3", "--out"])
+        .arg(tiny.join("map"))
+        .output()
+        .unwrap();
+    let left: Vec<_> = std::fs::read_dir(&tiny).unwrap().collect();
+    let _ = std::process::Command::new("umount").arg(&tiny).status();
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(run.status.code(), Some(1), "{stderr}");
+    let last = stderr.trim().lines().last().unwrap();
+    assert!(
+        last.contains("map.csv") && last.contains("No space left"),
+        "{stderr}"
+    );
+    assert!(left.is_empty(), "{left:?}");
+}

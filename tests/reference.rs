@@ -306,6 +306,17 @@ fn failures_are_structured_errors() {
         run.integrate(),
         Err(ReferenceError::StepSizeTooSmall { .. })
     ));
+    // Steps forced far below what the flow needs run out of budget.
+    let mut run = paper_run(1.5, 3.0);
+    run.horizon = Horizon {
+        transient_periods: 0,
+        window_periods: 2,
+    };
+    run.solver.h_max = run.params.period() / 200_000.0;
+    assert!(matches!(
+        run.integrate(),
+        Err(ReferenceError::StepBudget { .. })
+    ));
 }
 
 /// With steps as long as a whole forcing period, several events (arrival,

@@ -383,3 +383,59 @@ fn a_full_disk_is_one_line_naming_the_file_and_leaves_nothing() {
     );
     assert!(left.is_empty(), "{left:?}");
 }
+
+#[test]
+fn adapters_are_listed_and_chosen_by_index_name_or_slurm() {
+    let run = slidemap().args(["devices", "--json"]).output().unwrap();
+    assert!(run.status.success());
+    let list: Vec<serde_json::Value> = serde_json::from_slice(&run.stdout).unwrap();
+    let small = [
+        "--x",
+        "fs=1:2:4",
+        "--y",
+        "f0=2:3:3",
+        "--transient",
+        "6",
+        "--window",
+        "3",
+    ];
+    refused(
+        &[&["sweep", "--adapter", "99"][..], &small].concat(),
+        &["--adapter", "'99'"],
+    );
+    refused(
+        &[&["sweep", "--adapter", "no-such-gpu"][..], &small].concat(),
+        &["no-such-gpu", "slidemap devices"],
+    );
+    refused(
+        &[&["sweep", "--adapter", "0", "--backend", "cpu"][..], &small].concat(),
+        &["--backend cpu"],
+    );
+    let local = slidemap()
+        .args(["sweep", "--adapter", "local"])
+        .args(small)
+        .env_remove("SLURM_LOCALID")
+        .arg("--out")
+        .arg(tempfile::tempdir().unwrap().path().join("l"))
+        .output()
+        .unwrap();
+    if list.is_empty() {
+        common::skipped("choosing an adapter: this machine has none");
+        return;
+    }
+    assert!(String::from_utf8_lossy(&local.stderr).contains("SLURM_LOCALID"));
+    assert!(list[0]["name"].is_string() && list[0]["f64"].is_boolean());
+    let name = list[0]["name"].as_str().unwrap().to_string();
+    for (adapter, env) in [("0", None), (&name[..4], None), ("local", Some("0"))] {
+        let dir = tempfile::tempdir().unwrap();
+        let mut c = slidemap();
+        c.args(["sweep", "--adapter", adapter]).args(small);
+        if let Some(id) = env {
+            c.env("SLURM_LOCALID", id);
+        }
+        let run = c.arg("--out").arg(dir.path().join("m")).output().unwrap();
+        let stderr = String::from_utf8_lossy(&run.stderr);
+        assert!(run.status.success(), "--adapter {adapter}: {stderr}");
+        assert!(stderr.contains(&name), "--adapter {adapter}: {stderr}");
+    }
+}

@@ -25,6 +25,10 @@ pub struct BenchArgs {
     /// Skip the wgpu backends even if an adapter exists.
     #[arg(long, conflicts_with = "gpu_only")]
     pub cpu_only: bool,
+    /// The GPU adapter: an index or part of a name from `slidemap devices`,
+    /// or `local` for the one SLURM_LOCALID gives.
+    #[arg(long, value_name = "INDEX|NAME|local", conflicts_with = "cpu_only")]
+    pub adapter: Option<slidemap::ensemble::gpu::AdapterChoice>,
     /// Skip the native CPU backend.
     #[arg(long)]
     pub gpu_only: bool,
@@ -76,7 +80,12 @@ pub fn run(a: BenchArgs) -> Result<()> {
         nx: grid.x.count,
         first: 0,
     });
-    let ctx = if a.cpu_only { None } else { GpuContext::new()? };
+    let adapter = a.adapter.clone().unwrap_or_default();
+    let ctx = if a.cpu_only {
+        None
+    } else {
+        GpuContext::open(&adapter)?
+    };
     let mut backends = available_backends(ctx.clone());
     if a.gpu_only {
         backends.retain(|b| b.label().starts_with("wgpu"));

@@ -7,6 +7,7 @@
 mod bench;
 mod bifurcation;
 mod boundary;
+mod devices;
 mod reproduce;
 mod sweep;
 mod trace;
@@ -49,6 +50,8 @@ pub enum Command {
     Reproduce(reproduce::ReproduceArgs),
     /// Throughput of each backend, in instance-steps per second.
     Bench(bench::BenchArgs),
+    /// The GPU adapters there are, for --adapter.
+    Devices(devices::DevicesArgs),
 }
 
 /// clap's whole message on one line: every line before its usage block,
@@ -106,6 +109,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Validate(a) => validate::run(a),
         Command::Bench(a) => bench::run(a),
         Command::Reproduce(a) => reproduce::run(a),
+        Command::Devices(a) => devices::run(a),
     }
 }
 
@@ -282,17 +286,24 @@ pub struct BackendArgs {
     /// Working precision of the ensemble backend.
     #[arg(long, value_enum, default_value_t = slidemap::ensemble::Precision::F32)]
     pub precision: slidemap::ensemble::Precision,
+    /// The GPU adapter: an index or part of a name from `slidemap devices`,
+    /// or `local` for the one SLURM_LOCALID gives.
+    #[arg(long, value_name = "INDEX|NAME|local")]
+    pub adapter: Option<slidemap::ensemble::gpu::AdapterChoice>,
 }
 
 impl BackendArgs {
     /// Opens the backend and says on stderr which one it is.
     pub fn open(&self) -> Result<Box<dyn slidemap::ensemble::Backend>> {
-        let (backend, note) = slidemap::ensemble::select_backend(self.backend, self.precision)
-            .with_context(|| match (self.backend, self.precision) {
-                (BackendChoice::Gpu, Precision::F64) => "--backend gpu --precision f64",
-                (BackendChoice::Gpu, _) => "--backend gpu",
-                _ => "--backend",
-            })?;
+        let adapter = self.adapter.clone().unwrap_or_default();
+        let (backend, note) =
+            slidemap::ensemble::select_backend(self.backend, self.precision, &adapter)
+                .with_context(|| match (self.backend, self.precision, &self.adapter) {
+                    (_, _, Some(_)) => "--adapter",
+                    (BackendChoice::Gpu, Precision::F64, _) => "--backend gpu --precision f64",
+                    (BackendChoice::Gpu, _, _) => "--backend gpu",
+                    _ => "--backend",
+                })?;
         eprintln!("slidemap: {note}");
         Ok(backend)
     }
@@ -458,7 +469,7 @@ mod fuzz {
                 a.horizon.horizon(&p)?;
                 state_arg(&a.x0, "--x0").map(|_| ())
             }),
-            Command::Reproduce(_) => Ok(()),
+            Command::Reproduce(_) | Command::Devices(_) => Ok(()),
         };
     }
 

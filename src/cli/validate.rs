@@ -32,6 +32,10 @@ pub struct ValidateArgs {
     /// Skip the wgpu backends even if an adapter exists.
     #[arg(long)]
     pub cpu_only: bool,
+    /// The GPU adapter: an index or part of a name from `slidemap devices`,
+    /// or `local` for the one SLURM_LOCALID gives.
+    #[arg(long, value_name = "INDEX|NAME|local", conflicts_with = "cpu_only")]
+    pub adapter: Option<slidemap::ensemble::gpu::AdapterChoice>,
     #[command(flatten)]
     pub ensemble: EnsembleArgs,
     #[command(flatten)]
@@ -77,7 +81,12 @@ pub fn run(a: ValidateArgs) -> Result<()> {
     })
     .context("the reference integrator failed")?;
     let ref_seconds = started.elapsed().as_secs_f64();
-    let ctx = if a.cpu_only { None } else { GpuContext::new()? };
+    let adapter = a.adapter.clone().unwrap_or_default();
+    let ctx = if a.cpu_only {
+        None
+    } else {
+        GpuContext::open(&adapter)?
+    };
     let adapter = ctx.as_ref().map(|c| c.describe());
     let backends = available_backends(ctx);
 

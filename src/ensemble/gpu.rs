@@ -17,6 +17,7 @@ use crate::model::{Backlash, BacklashLaw, Cubic, Deadzone};
 use crate::real::Real;
 use crate::spectrum::Tangent;
 use anyhow::{anyhow, bail, Context, Result};
+use serde::Serialize;
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -44,20 +45,139 @@ pub struct GpuContext {
     pub pipeline_seconds: Mutex<f64>,
 }
 
+/// Which adapter to open (`--adapter`).
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize)]
+pub enum AdapterChoice {
+    /// The best one (a high-performance adapter first).
+    #[default]
+    Best,
+    /// The one at this index of [`adapters`].
+    Index(usize),
+    /// The first whose name contains this (case-insensitive).
+    Name(String),
+    /// The index Slurm gives the task on its node (`SLURM_LOCALID`).
+    Local,
+}
+
+impl std::str::FromStr for AdapterChoice {
+    type Err = std::convert::Infallible;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let s = s.trim();
+        Ok(if s.eq_ignore_ascii_case("local") {
+            AdapterChoice::Local
+        } else if let Ok(i) = s.parse() {
+            AdapterChoice::Index(i)
+        } else {
+            AdapterChoice::Name(s.to_string())
+        })
+    }
+}
+
+/// One adapter, as `slidemap devices` lists it.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct AdapterSummary {
+    pub index: usize,
+    pub name: String,
+    pub backend: String,
+    pub device_type: String,
+    pub f64: bool,
+    pub driver: String,
+}
+
+/// The wgpu backends to look on (`WGPU_BACKEND` narrows them).
+fn backends() -> wgpu::Backends {
+    wgpu::Backends::from_env().unwrap_or(wgpu::Backends::all())
+}
+
+fn instance() -> wgpu::Instance {
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+    desc.backends = backends();
+    wgpu::Instance::new(desc)
+}
+
+/// Every adapter this machine has, in the order `--adapter INDEX` counts.
+pub fn adapters() -> Vec<AdapterSummary> {
+    let all = pollster::block_on(instance().enumerate_adapters(backends()));
+    all.iter()
+        .enumerate()
+        .map(|(index, a)| {
+            let info = a.get_info();
+            AdapterSummary {
+                index,
+                name: info.name,
+                backend: format!("{:?}", info.backend),
+                device_type: format!("{:?}", info.device_type),
+                f64: a.features().contains(wgpu::Features::SHADER_F64),
+                driver: format!("{} {}", info.driver, info.driver_info)
+                    .trim()
+                    .to_string(),
+            }
+        })
+        .collect()
+}
+
 impl GpuContext {
     /// Opens the best adapter; `Ok(None)` when the machine has none.
     pub fn new() -> Result<Option<Arc<Self>>> {
-        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
-        desc.backends = wgpu::Backends::from_env().unwrap_or(wgpu::Backends::all());
-        let instance = wgpu::Instance::new(desc);
-        let adapter =
-            match pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
-                power_preference: wgpu::PowerPreference::HighPerformance,
-                ..Default::default()
-            })) {
-                Ok(a) => a,
-                Err(_) => return Ok(None),
-            };
+        Self::open(&AdapterChoice::Best)
+    }
+
+    /// Opens the adapter `choice` names; `Ok(None)` when the machine has
+    /// none at all, an error when it has some but not the one named.
+    pub fn open(choice: &AdapterChoice) -> Result<Option<Arc<Self>>> {
+        let instance = instance();
+        let adapter = match choice {
+            AdapterChoice::Best => {
+                match pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+                    power_preference: wgpu::PowerPreference::HighPerformance,
+                    ..Default::default()
+                })) {
+                    Ok(a) => a,
+                    Err(_) => return Ok(None),
+                }
+            }
+            named => {
+                let all = pollster::block_on(instance.enumerate_adapters(backends()));
+                if all.is_empty() {
+                    return Ok(None);
+                }
+                let index = match named {
+                    AdapterChoice::Local => {
+                        let id = std::env::var("SLURM_LOCALID")
+                            .map_err(|_| super::BackendError::NoLocalId)?;
+                        Some(
+                            id.trim()
+                                .parse()
+                                .map_err(|_| super::BackendError::NoLocalId)?,
+                        )
+                    }
+                    AdapterChoice::Index(i) => Some(*i),
+                    AdapterChoice::Name(n) => all
+                        .iter()
+                        .position(|a| a.get_info().name.to_lowercase().contains(&n.to_lowercase())),
+                    AdapterChoice::Best => unreachable!(),
+                };
+                let names: Vec<String> = all
+                    .iter()
+                    .enumerate()
+                    .map(|(i, a)| format!("{i}: {}", a.get_info().name))
+                    .collect();
+                match index.filter(|&i| i < all.len()) {
+                    Some(i) => all.into_iter().nth(i).expect("in range"),
+                    None => {
+                        return Err(super::BackendError::UnknownAdapter {
+                            asked: match named {
+                                AdapterChoice::Name(n) => n.clone(),
+                                AdapterChoice::Index(i) => i.to_string(),
+                                _ => format!("local ({})", index.unwrap_or(0)),
+                            },
+                            available: names.join(", "),
+                        }
+                        .into())
+                    }
+                }
+            }
+        };
         let info = adapter.get_info();
         let supports_f64 = adapter.features().contains(wgpu::Features::SHADER_F64);
         let limits = adapter.limits();

@@ -279,6 +279,30 @@ pub enum BackendError {
     /// The adapter cannot run f64 shaders.
     #[error("adapter {0} has no SHADER_F64 (run in f32, or on the CPU)")]
     NoF64(String),
+    /// `--adapter` names none of the adapters there are.
+    #[error("no adapter '{asked}' here; there are: {available} (see slidemap devices)")]
+    UnknownAdapter { asked: String, available: String },
+    /// `--adapter local` outside a Slurm task.
+    #[error(
+        "--adapter local takes the adapter from SLURM_LOCALID, which is not set to a number here"
+    )]
+    NoLocalId,
+    /// An adapter named for the CPU backend, which has none.
+    #[error("--adapter chooses a GPU adapter; it does nothing with --backend cpu")]
+    AdapterWithCpu,
+}
+
+/// The wgpu backend on `adapter`.
+fn gpu_backend(
+    precision: Precision,
+    adapter: &gpu::AdapterChoice,
+) -> Result<(Box<dyn Backend>, String)> {
+    let ctx = gpu::GpuContext::open(adapter)?.ok_or(BackendError::NoAdapter)?;
+    if precision == Precision::F64 && !ctx.supports_f64 {
+        return Err(BackendError::NoF64(ctx.describe()).into());
+    }
+    let note = format!("wgpu on {}", ctx.describe());
+    Ok((Box::new(gpu::GpuBackend::new(ctx, precision)), note))
 }
 
 /// Opens the backend the user asked for. `auto` takes a hardware GPU when
@@ -288,18 +312,16 @@ pub enum BackendError {
 pub fn select_backend(
     choice: BackendChoice,
     precision: Precision,
+    adapter: &gpu::AdapterChoice,
 ) -> Result<(Box<dyn Backend>, String)> {
     let cpu = || -> Box<dyn Backend> { Box::new(cpu::CpuBackend { precision }) };
+    let named = *adapter != gpu::AdapterChoice::Best;
     match choice {
+        BackendChoice::Cpu if named => Err(BackendError::AdapterWithCpu.into()),
         BackendChoice::Cpu => Ok((cpu(), "native CPU backend (asked for)".into())),
-        BackendChoice::Gpu => {
-            let ctx = gpu::GpuContext::new()?.ok_or(BackendError::NoAdapter)?;
-            if precision == Precision::F64 && !ctx.supports_f64 {
-                return Err(BackendError::NoF64(ctx.describe()).into());
-            }
-            let note = format!("wgpu on {}", ctx.describe());
-            Ok((Box::new(gpu::GpuBackend::new(ctx, precision)), note))
-        }
+        // A named adapter is used as asked, software or not.
+        BackendChoice::Gpu => gpu_backend(precision, adapter),
+        BackendChoice::Auto if named => gpu_backend(precision, adapter),
         BackendChoice::Auto => {
             let ctx = gpu::GpuContext::new().ok().flatten();
             match ctx {

@@ -1,13 +1,14 @@
 //! A 2-D map's presentation: its table (map.csv: indices, the parameters
 //! and the observable columns) and its figures (three continuous heatmaps,
-//! the period and regime maps with categorical palettes, and with the
-//! Lyapunov spectrum the lambda1 and dynamics maps).
+//! the period and regime maps with categorical palettes, with the
+//! Lyapunov spectrum the lambda1 and dynamics maps, and for a basin map
+//! the attractor labels).
 
 use crate::export::{cell_text, num, Table};
 use crate::model::{Params, PARAM_NAMES};
 use crate::observe::{Observables, LAMBDA_ZERO};
 use crate::plot::{heatmap, HeatAxis, HeatScale};
-use crate::sweep::{Axis, Grid};
+use crate::sweep::{Axis, Grid, STATE_AXES};
 use anyhow::Result;
 use plotters::style::RGBColor;
 use std::path::Path;
@@ -33,21 +34,133 @@ pub const REGIME_COLOURS: [(&str, RGBColor); 5] = [
     ("diverged", RGBColor(30, 30, 30)),
 ];
 
-/// The map's CSV header: indices, the parameters, the observable columns
-/// (with the Lyapunov spectrum's if `lyapunov`).
-pub fn map_header(lyapunov: bool) -> Vec<&'static str> {
+/// The map's CSV header: indices, the parameters, the initial state, the
+/// observable columns (with the Lyapunov spectrum's if `lyapunov`), and
+/// the attractor label of a basin map if `attractors`.
+pub fn map_header(lyapunov: bool, attractors: bool) -> Vec<&'static str> {
     let mut h = vec!["ix", "iy"];
     h.extend(PARAM_NAMES);
+    h.extend(STATE_AXES);
     h.extend(Observables::column_names(lyapunov));
+    if attractors {
+        h.push("attractor");
+    }
     h
 }
 
 /// One CSV row of the map.
-pub fn map_row(ix: usize, iy: usize, p: &Params, o: &Observables) -> Vec<String> {
+pub fn map_row(
+    (ix, iy): (usize, usize),
+    p: &Params,
+    x0: [f64; 3],
+    o: &Observables,
+    attractor: Option<&Attractor>,
+) -> Vec<String> {
     let mut r = vec![ix.to_string(), iy.to_string()];
     r.extend(p.to_array().iter().map(|&v| num(v)));
+    r.extend(x0.iter().map(|&v| num(v)));
     r.extend(o.cells().map(cell_text));
+    if let Some(a) = attractor {
+        r.push(a.name());
+    }
     r
+}
+
+/// The attractor an instance of a basin map lands on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Attractor {
+    /// The k-th distinct attractor, in the order the map first meets them.
+    Label(u32),
+    /// More distinct attractors than labels were asked for.
+    Other,
+    Diverged,
+}
+
+impl Attractor {
+    pub fn name(&self) -> String {
+        match self {
+            Attractor::Label(k) => k.to_string(),
+            Attractor::Other => "other".into(),
+            Attractor::Diverged => "diverged".into(),
+        }
+    }
+}
+
+/// Labels the attractors of a basin map. An attractor is told by its
+/// stroboscopic period (all non-periodic motion counts as one kind) and the
+/// box its orbit fills over the window (the extrema of x1, x2 and x3),
+/// which does not depend on where on the orbit an instance sits when the
+/// window starts: two instances land on the same attractor when their
+/// periods agree and every extremum agrees to `tol` (1 + |value|). At most
+/// `max` labels are handed out; later attractors are [`Attractor::Other`].
+pub fn attractor_labels(obs: &[Observables], tol: f64, max: usize) -> Vec<Attractor> {
+    let key = |o: &Observables| [o.x1_min, o.x1_max, o.x2_min, o.x2_max, o.x3_min, o.x3_max];
+    let mut seen: Vec<(u32, [f64; 6])> = Vec::new();
+    obs.iter()
+        .map(|o| {
+            if o.flags.diverged {
+                return Attractor::Diverged;
+            }
+            let k = key(o);
+            let same = |(period, b): &(u32, [f64; 6])| {
+                *period == o.period
+                    && (0..6).all(|i| (k[i] - b[i]).abs() <= tol * (1.0 + b[i].abs()))
+            };
+            match seen.iter().position(same) {
+                Some(i) => Attractor::Label(i as u32),
+                None if seen.len() < max => {
+                    seen.push((o.period, k));
+                    Attractor::Label(seen.len() as u32 - 1)
+                }
+                None => Attractor::Other,
+            }
+        })
+        .collect()
+}
+
+/// The attractor map's palette: up to eight labels, then other and diverged.
+pub const ATTRACTOR_COLOURS: [(&str, RGBColor); 10] = [
+    ("attractor 0", RGBColor(70, 130, 200)),
+    ("attractor 1", RGBColor(240, 150, 40)),
+    ("attractor 2", RGBColor(60, 170, 80)),
+    ("attractor 3", RGBColor(200, 40, 40)),
+    ("attractor 4", RGBColor(150, 90, 190)),
+    ("attractor 5", RGBColor(140, 90, 60)),
+    ("attractor 6", RGBColor(230, 120, 190)),
+    ("attractor 7", RGBColor(240, 220, 60)),
+    ("other", RGBColor(190, 190, 190)),
+    ("diverged", RGBColor(30, 30, 30)),
+];
+
+/// The most labels an attractor map can draw.
+pub const MAX_ATTRACTORS: usize = 8;
+
+/// Draws attractor.png, the basin map's attractor labels.
+pub fn draw_attractors(
+    dir: &Path,
+    grid: &Grid,
+    labels: &[Attractor],
+    subtitle: &str,
+) -> Result<String> {
+    let (x, y) = heat_axes(grid);
+    let codes: Vec<f64> = labels
+        .iter()
+        .map(|a| match a {
+            Attractor::Label(k) => *k as f64,
+            Attractor::Other => MAX_ATTRACTORS as f64,
+            Attractor::Diverged => MAX_ATTRACTORS as f64 + 1.0,
+        })
+        .collect();
+    heatmap(
+        &dir.join("attractor.png"),
+        &format!("attractors — {subtitle}"),
+        &x,
+        &y,
+        &codes,
+        &HeatScale::Categories(&ATTRACTOR_COLOURS),
+        &[],
+    )?;
+    Ok("attractor.png".into())
 }
 
 /// A continuous heatmap: file stem, colour-bar label, observable, upper end.
@@ -212,13 +325,67 @@ fn draw_lyapunov(
     Ok(vec!["lyapunov.png".into(), "dynamics.png".into()])
 }
 
-/// Writes map.csv for a grid, row by row in instance order.
-pub fn write_map_csv(path: &Path, grid: &Grid, obs: &[Observables]) -> Result<()> {
+/// Writes map.csv for a grid, row by row in instance order, from the
+/// base initial state `x0`, with the attractor labels of a basin map.
+pub fn write_map_csv(
+    path: &Path,
+    grid: &Grid,
+    x0: [f64; 3],
+    obs: &[Observables],
+    attractors: Option<&[Attractor]>,
+) -> Result<()> {
     let lyapunov = obs.first().is_some_and(|o| o.lyapunov.is_some());
-    let mut table = Table::create(path, &map_header(lyapunov))?;
+    let mut table = Table::create(path, &map_header(lyapunov, attractors.is_some()))?;
     for (k, o) in obs.iter().enumerate() {
         let (ix, iy, p) = grid.instance(k);
-        table.row(map_row(ix, iy, &p, o))?;
+        let label = attractors.map(|a| &a[k]);
+        table.row(map_row((ix, iy), &p, grid.x0_of(k, x0), o, label))?;
     }
     table.save()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::observe::{Flags, Regime};
+
+    fn orbit(period: u32, x1_max: f64) -> Observables {
+        Observables {
+            duty: 0.5,
+            stick_per_period: 1.0,
+            cross_per_period: 0.0,
+            period,
+            regime: Regime::StickSlip,
+            x1_min: -1.0,
+            x1_max,
+            x2_min: 9.0,
+            x2_max: 10.0,
+            x3_min: 8.0,
+            x3_max: 10.0,
+            flags: Flags::default(),
+            lyapunov: None,
+        }
+    }
+
+    #[test]
+    fn attractors_are_told_by_period_and_extrema() {
+        let mut diverged = orbit(0, 1.0);
+        diverged.flags.diverged = true;
+        let obs = [
+            orbit(1, 1.0),
+            orbit(1, 1.0 + 1e-4), // the same orbit, seen from another start
+            orbit(2, 1.0),        // same box, another period
+            orbit(1, 1.5),        // another box
+            diverged,
+            orbit(0, 3.0),
+        ];
+        let labels = attractor_labels(&obs, 1e-3, 3);
+        use Attractor::*;
+        assert_eq!(
+            labels,
+            [Label(0), Label(0), Label(1), Label(2), Diverged, Other]
+        );
+        // A looser tolerance merges the two boxes of period 1.
+        assert_eq!(attractor_labels(&obs, 0.5, 8)[3], Label(0));
+    }
 }

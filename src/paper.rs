@@ -402,7 +402,7 @@ impl Doc<'_> {
             self.backend,
             grid.len(),
             |k| grid.instance(k).2,
-            [0.0; 3],
+            &|_| [0.0; 3],
             Backlash::Cubic,
             h,
             DEFAULT_STEPS_PER_PERIOD,
@@ -470,11 +470,11 @@ impl Doc<'_> {
             .map(|(_, o)| o.exponent(0))
             .fold(f64::NEG_INFINITY, f64::max);
         let verdict = if chaotic * 2 > aperiodic.len() {
-            "Most of them have a positive largest exponent: that region is chaotic, not a set of \
-             coexisting periodic attractors."
+            "Most of them have a positive largest exponent: they are chaotic, not orbits of a \
+             longer period."
         } else {
-            "Most of them do not have a positive largest exponent: there the map shows long \
-             periods or quasi-periodic motion rather than chaos."
+            "Most of them do not have a positive largest exponent: they are long periods or \
+             quasi-periodic motion rather than chaos."
         };
         let _ = writeln!(
             self.md,

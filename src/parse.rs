@@ -22,6 +22,9 @@ pub enum ParseError {
     /// A count of zero.
     #[error("{0}: count must be at least 1, got 0")]
     ZeroCount(String),
+    /// An axis name that is neither a parameter nor an initial state.
+    #[error("unknown axis '{0}' (expected a parameter, {names}, or an initial state, x1_0, x2_0, x3_0)", names = crate::model::PARAM_NAMES.join(", "))]
+    UnknownAxis(String),
     /// A name or value the model rejects.
     #[error(transparent)]
     Model(#[from] ModelError),

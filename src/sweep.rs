@@ -1,6 +1,7 @@
 //! Parameter grids: axes as `NAME=START:END:COUNT` over any of the 15
-//! parameters, the instances of a 2-D grid, and running a backend over them
-//! in bounded chunks with a progress bar.
+//! parameters or a component of the initial state (`x1_0`, `x2_0`, `x3_0`:
+//! basin maps), the instances of a 2-D grid, and running a backend over
+//! them in bounded chunks with a progress bar.
 
 use crate::ensemble::{Backend, GridRows, Job};
 use crate::model::{Backlash, ModelError, Params};
@@ -10,6 +11,14 @@ use anyhow::Result;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 use std::io::IsTerminal;
+
+/// Axes over the initial state rather than a parameter (basin maps).
+pub const STATE_AXES: [&str; 3] = ["x1_0", "x2_0", "x3_0"];
+
+/// Which component of the initial state an axis sweeps, if it is one.
+pub fn state_axis(name: &str) -> Option<usize> {
+    STATE_AXES.iter().position(|n| *n == name)
+}
 
 /// One axis of a grid.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -29,7 +38,9 @@ impl Axis {
         };
         let (name, range) = text.split_once('=').ok_or_else(form)?;
         let name = name.trim().to_string();
-        Params::index_of(&name)?;
+        if state_axis(&name).is_none() {
+            Params::index_of(&name).map_err(|_| ParseError::UnknownAxis(name.clone()))?;
+        }
         let parts: Vec<&str> = range.split(':').collect();
         let [start, end, count] = parts[..] else {
             return Err(form());
@@ -46,11 +57,24 @@ impl Axis {
     /// named before any work starts. Every parameter's valid set is an
     /// interval, so the two ends decide for all the values between.
     pub fn check(&self, base: &Params) -> Result<(), ModelError> {
+        if state_axis(&self.name).is_some() {
+            // Any finite start is a start.
+            return Ok(());
+        }
         for v in [self.start, self.end] {
             let mut p = *base;
             p.set(&self.name, v)?;
         }
         Ok(())
+    }
+
+    /// Value `i` of the axis.
+    pub fn value(&self, i: usize) -> f64 {
+        if self.count == 1 {
+            self.start
+        } else {
+            self.start + (self.end - self.start) * i as f64 / (self.count - 1) as f64
+        }
     }
 
     /// The axis values, evenly spaced and including both ends.
@@ -107,18 +131,32 @@ impl Grid {
     /// Instance `k`, in row-major order (x fastest): its indices and parameters.
     pub fn instance(&self, k: usize) -> (usize, usize, Params) {
         let (ix, iy) = (k % self.x.count, k / self.x.count);
-        let xs = |i: usize, a: &Axis| {
-            if a.count == 1 {
-                a.start
-            } else {
-                a.start + (a.end - a.start) * i as f64 / (a.count - 1) as f64
-            }
-        };
         let mut p = self.base;
-        // Values were validated in `new`.
-        let _ = p.set(&self.x.name, xs(ix, &self.x));
-        let _ = p.set(&self.y.name, xs(iy, &self.y));
+        for (a, i) in [(&self.x, ix), (&self.y, iy)] {
+            if state_axis(&a.name).is_none() {
+                // Values were validated in `new`.
+                let _ = p.set(&a.name, a.value(i));
+            }
+        }
         (ix, iy, p)
+    }
+
+    /// Instance `k`'s initial state: `x0` with the state axes applied.
+    pub fn x0_of(&self, k: usize, mut x0: [f64; 3]) -> [f64; 3] {
+        let (ix, iy) = (k % self.x.count, k / self.x.count);
+        for (a, i) in [(&self.x, ix), (&self.y, iy)] {
+            if let Some(c) = state_axis(&a.name) {
+                x0[c] = a.value(i);
+            }
+        }
+        x0
+    }
+
+    /// Whether an axis sweeps the initial state (a basin map).
+    pub fn has_state_axis(&self) -> bool {
+        [&self.x, &self.y]
+            .iter()
+            .any(|a| state_axis(&a.name).is_some())
     }
 }
 
@@ -150,7 +188,7 @@ pub fn run_instances(
     backend: &dyn Backend,
     count: usize,
     instance: impl Fn(usize) -> Params,
-    x0: [f64; 3],
+    x0: &(dyn Fn(usize) -> [f64; 3] + Sync),
     backlash: Backlash,
     horizon: Horizon,
     steps_per_period: u32,
@@ -169,7 +207,7 @@ pub fn run_instances(
             horizon,
             steps_per_period,
         )?;
-        job.x0 = x0;
+        job.x0_each = Some((start..end).map(x0).collect());
         job.event_cap = event_cap;
         job.lyapunov = lyapunov;
         job.grid = grid_width.map(|nx| GridRows { nx, first: start });

@@ -434,6 +434,18 @@ fn every_simd_copy_this_cpu_has_gives_the_same_map() {
     }
 }
 
+/// Runs `args` with `--json --out dir`, expects success, and parses what
+/// it prints.
+fn json_of(args: &[&str], dir: &Path) -> serde_json::Value {
+    let out = slidemap()
+        .args(args)
+        .args(["--json", "--out"])
+        .arg(dir)
+        .assert()
+        .success();
+    serde_json::from_slice(&out.get_output().stdout).unwrap()
+}
+
 #[test]
 fn lyapunov_adds_the_spectrum_to_every_output() {
     let dir = tempfile::tempdir().unwrap();
@@ -513,25 +525,71 @@ fn lyapunov_adds_the_spectrum_to_every_output() {
 #[test]
 fn bench_with_lyapunov_times_each_backend_both_ways() {
     let dir = tempfile::tempdir().unwrap();
-    let out = slidemap()
-        .args(["bench", "--x", "fs=1:2:8", "--y", "f0=3:4:8"])
-        .args([
+    let v = json_of(
+        &[
+            "bench",
+            "--x",
+            "fs=1:2:8",
+            "--y",
+            "f0=3:4:8",
             "--transient",
             "5",
             "--window",
             "5",
             "--cpu-only",
             "--no-simt",
-        ])
-        .args(["--lyapunov", "--json", "--out"])
-        .arg(dir.path())
-        .assert()
-        .success();
-    let v: serde_json::Value = serde_json::from_slice(&out.get_output().stdout).unwrap();
+            "--lyapunov",
+        ],
+        dir.path(),
+    );
     let rows = v["rows"].as_array().unwrap();
     let with: Vec<bool> = rows
         .iter()
         .map(|r| r["lyapunov"].as_bool().unwrap())
         .collect();
     assert_eq!(with, [false, true, false, true]);
+}
+
+/// A basin map over the initial state at a checkerboard point of the
+/// default map: the ensemble labels two attractors, and the reference,
+/// started from one instance of each, lands on two different ones.
+#[test]
+fn a_basin_map_labels_the_attractors_the_reference_confirms() {
+    let dir = tempfile::tempdir().unwrap();
+    let point = ["--set", "fs=2.55", "--set", "f0=2"];
+    let sweep = [
+        "sweep",
+        "--x",
+        "x1_0=-2:2:12",
+        "--y",
+        "x2_0=0:6:8",
+        "--backend",
+        "cpu",
+    ];
+    let v = json_of(&[&sweep[..], &point].concat(), dir.path());
+    assert!(v["attractors"].as_u64().unwrap() >= 2, "{v}");
+    assert_png(&dir.path().join("attractor.png"));
+    let csv = std::fs::read_to_string(dir.path().join("map.csv")).unwrap();
+    let mut lines = csv.lines();
+    let names: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(*names.last().unwrap(), "attractor");
+    let col = |n: &str| names.iter().position(|h| *h == n).unwrap();
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    let first = |label: &str| rows.iter().find(|r| r[col("attractor")] == label).unwrap();
+    let mut regimes = Vec::new();
+    for label in ["0", "1"] {
+        let r = first(label);
+        let x0 = format!("{},{},{}", r[col("x1_0")], r[col("x2_0")], r[col("x3_0")]);
+        let t = tempfile::tempdir().unwrap();
+        let tv = json_of(&[&["trace", "--x0", &x0][..], &point].concat(), t.path());
+        assert_eq!(tv["regime"], r[col("regime")], "label {label} from {x0}");
+        regimes.push(tv["regime"].as_str().unwrap().to_string());
+    }
+    assert_ne!(regimes[0], regimes[1], "{regimes:?}");
+
+    // Basin flags without an initial-state axis do nothing, so are refused;
+    // an initial-state axis must have finite ends.
+    rejects(&["sweep", "--attractors", "3"], "x1_0");
+    rejects(&["sweep", "--x", "x1_0=NaN:1:4"], "NaN");
+    rejects(&["sweep", "--x", "x4_0=0:1:4"], "x4_0");
 }

@@ -117,7 +117,7 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
             backend.as_ref(),
             count,
             instance,
-            setup.x0,
+            &|_| setup.x0,
             a.ensemble.model.backlash,
             setup.horizon,
             a.ensemble.scheme.steps_per_period,

@@ -36,14 +36,22 @@ pub struct OutDir {
     done: bool,
 }
 
-/// Whether process `pid` is alive (Linux: it has a /proc entry; elsewhere
-/// every process is taken as alive, so nothing is removed by mistake).
+/// Whether process `pid` is alive (Linux: it has a /proc entry and is not
+/// a zombie, as a killed process is until it is reaped; elsewhere every
+/// process is taken as alive, so nothing is removed by mistake).
 fn alive(pid: u32) -> bool {
-    if cfg!(target_os = "linux") {
-        Path::new("/proc").join(pid.to_string()).exists()
-    } else {
-        true
+    if !cfg!(target_os = "linux") {
+        return true;
     }
+    let Ok(stat) = fs::read_to_string(format!("/proc/{pid}/stat")) else {
+        return false;
+    };
+    // The state follows the command name, which is in parentheses.
+    let state = stat
+        .rsplit(')')
+        .next()
+        .and_then(|r| r.split_whitespace().next());
+    !matches!(state, Some("Z") | Some("X"))
 }
 
 impl OutDir {

@@ -439,3 +439,52 @@ fn adapters_are_listed_and_chosen_by_index_name_or_slurm() {
         assert!(stderr.contains(&name), "--adapter {adapter}: {stderr}");
     }
 }
+
+/// A run killed with SIGKILL part-way (and not yet reaped: a zombie still
+/// has its /proc entry) leaves the old result, and the next run takes over.
+#[test]
+fn a_killed_run_leaves_the_old_result_and_the_next_run_takes_over() {
+    let root = tempfile::tempdir().unwrap();
+    let out = root.path().join("map");
+    assert!(sweep_into(&out, &[]).status.success());
+    let old = std::fs::read(out.join("map.csv")).unwrap();
+    let bin = assert_cmd::cargo::cargo_bin("slidemap");
+    let mut long = std::process::Command::new(bin)
+        .args([
+            "sweep",
+            "--x",
+            "fs=0:3:96",
+            "--y",
+            "f0=2:5:96",
+            "--backend",
+            "cpu",
+        ])
+        .args(["--lyapunov", "--out"])
+        .arg(&out)
+        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let staging = root.path().join(format!(".map.staging-{}", long.id()));
+    let started = std::time::Instant::now();
+    while !staging.exists() && started.elapsed() < Duration::from_secs(20) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(staging.exists(), "the run never started writing");
+    long.kill().unwrap();
+    std::thread::sleep(Duration::from_millis(200));
+    assert_eq!(std::fs::read(out.join("map.csv")).unwrap(), old);
+    let next = sweep_into(&out, &["--steps-per-period", "32"]);
+    assert!(
+        next.status.success(),
+        "{}",
+        String::from_utf8_lossy(&next.stderr)
+    );
+    let _ = long.wait();
+    let names: Vec<String> = std::fs::read_dir(root.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(names, ["map"]);
+    assert_ne!(std::fs::read(out.join("map.csv")).unwrap(), old);
+}

@@ -47,55 +47,84 @@ pub enum SizeError {
     },
 }
 
+/// `size` against `limit`, as a [`SizeError::TooMany`] when it exceeds it
+/// (or is not a number).
+fn within(
+    what: &str,
+    value: String,
+    size: f64,
+    unit: &'static str,
+    limit: f64,
+    why: &'static str,
+) -> Result<(), SizeError> {
+    if size.is_nan() || size > limit {
+        return Err(SizeError::TooMany {
+            what: what.to_string(),
+            value,
+            size,
+            unit,
+            limit,
+            why,
+        });
+    }
+    Ok(())
+}
+
+/// Why periods are limited.
+const PERIODS_WHY: &str = "periods are counted in 32 bits";
+
 /// Whole forcing periods in `time` (rounded), or an error naming `what`.
 pub fn periods(time: f64, period: f64, what: &str) -> Result<u64, SizeError> {
     let n = (time / period).round().max(0.0);
-    if n > MAX_PERIODS as f64 || !n.is_finite() {
-        return Err(SizeError::TooMany {
-            what: what.to_string(),
-            value: shown(time),
-            size: n,
-            unit: "forcing periods",
-            limit: MAX_PERIODS as f64,
-            why: "periods are counted in 32 bits",
-        });
-    }
+    let limit = MAX_PERIODS as f64;
+    within(what, shown(time), n, "forcing periods", limit, PERIODS_WHY)?;
     Ok(n as u64)
+}
+
+/// A transient and a window of whole periods, together.
+pub fn horizon(transient: u64, window: u64) -> Result<u64, SizeError> {
+    let total = transient.saturating_add(window);
+    let value = format!("{transient} + {window} periods");
+    let what = "--transient and --window together";
+    within(
+        what,
+        value,
+        total as f64,
+        "forcing periods",
+        MAX_PERIODS as f64,
+        PERIODS_WHY,
+    )?;
+    Ok(total)
 }
 
 /// Checks the steps of one instance: `periods` periods of `steps_per_period`.
 pub fn steps(periods: u64, steps_per_period: u64) -> Result<u64, SizeError> {
-    if steps_per_period > MAX_STEPS_PER_PERIOD {
-        return Err(SizeError::TooMany {
-            what: "steps per period".into(),
-            value: steps_per_period.to_string(),
-            size: steps_per_period as f64,
-            unit: "steps per period",
-            limit: MAX_STEPS_PER_PERIOD as f64,
-            why: "the phase table holds every step of a period",
-        });
-    }
-    if periods > MAX_PERIODS {
-        return Err(SizeError::TooMany {
-            what: "periods".into(),
-            value: periods.to_string(),
-            size: periods as f64,
-            unit: "forcing periods",
-            limit: MAX_PERIODS as f64,
-            why: "periods are counted in 32 bits",
-        });
-    }
+    within(
+        "steps per period",
+        steps_per_period.to_string(),
+        steps_per_period as f64,
+        "steps per period",
+        MAX_STEPS_PER_PERIOD as f64,
+        "the phase table holds every step of a period",
+    )?;
+    let (p, limit) = (periods as f64, MAX_PERIODS as f64);
+    within(
+        "periods",
+        periods.to_string(),
+        p,
+        "forcing periods",
+        limit,
+        PERIODS_WHY,
+    )?;
     let total = periods.saturating_mul(steps_per_period);
-    if total > MAX_STEPS {
-        return Err(SizeError::TooMany {
-            what: format!("{periods} periods of {steps_per_period} steps"),
-            value: total.to_string(),
-            size: total as f64,
-            unit: "steps per instance",
-            limit: MAX_STEPS as f64,
-            why: "the GPU counts an instance's steps in 32 bits",
-        });
-    }
+    within(
+        &format!("{periods} periods of {steps_per_period} steps"),
+        total.to_string(),
+        total as f64,
+        "steps per instance",
+        MAX_STEPS as f64,
+        "the GPU counts an instance's steps in 32 bits",
+    )?;
     Ok(total)
 }
 
@@ -139,16 +168,8 @@ pub fn results_fit(what: &str, count: u64, bytes: usize) -> Result<(), SizeError
 /// Checks the rows a sampled time history would have.
 pub fn samples(t_end: f64, dt_out: f64) -> Result<u64, SizeError> {
     let n = (t_end / dt_out).ceil() + 1.0;
-    if n.is_nan() || n > MAX_SAMPLES {
-        return Err(SizeError::TooMany {
-            what: "--dt-out".into(),
-            value: shown(dt_out),
-            size: n,
-            unit: "samples",
-            limit: MAX_SAMPLES,
-            why: "trace.csv would pass a terabyte",
-        });
-    }
+    let why = "trace.csv would pass a terabyte";
+    within("--dt-out", shown(dt_out), n, "samples", MAX_SAMPLES, why)?;
     Ok(n as u64)
 }
 

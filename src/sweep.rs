@@ -79,12 +79,7 @@ impl Axis {
 
     /// The axis values, evenly spaced and including both ends.
     pub fn values(&self) -> Vec<f64> {
-        if self.count == 1 {
-            return vec![self.start];
-        }
-        (0..self.count)
-            .map(|i| self.start + (self.end - self.start) * i as f64 / (self.count - 1) as f64)
-            .collect()
+        (0..self.count).map(|i| self.value(i)).collect()
     }
 }
 

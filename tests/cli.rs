@@ -276,28 +276,24 @@ fn validate_passes_on_a_small_grid_and_fails_when_too_coarse() {
     assert!(stderr.contains("validation failed"), "{stderr}");
 }
 
+/// A small bench workload on the CPU backend only.
+const BENCH_SMALL: [&str; 10] = [
+    "bench",
+    "--x",
+    "fs=1:2:8",
+    "--y",
+    "f0=3:4:8",
+    "--transient",
+    "5",
+    "--window",
+    "5",
+    "--cpu-only",
+];
+
 #[test]
 fn bench_reports_throughput_per_backend() {
     let dir = tempfile::tempdir().unwrap();
-    let out = slidemap()
-        .args([
-            "bench",
-            "--x",
-            "fs=1:2:8",
-            "--y",
-            "f0=3:4:8",
-            "--transient",
-            "5",
-            "--window",
-            "5",
-            "--cpu-only",
-            "--json",
-            "--out",
-        ])
-        .arg(dir.path())
-        .assert()
-        .success();
-    let v: serde_json::Value = serde_json::from_slice(&out.get_output().stdout).unwrap();
+    let v = json_of(&BENCH_SMALL, dir.path());
     let rows = v["rows"].as_array().unwrap();
     assert_eq!(rows.len(), 2);
     for r in rows {
@@ -526,20 +522,7 @@ fn lyapunov_adds_the_spectrum_to_every_output() {
 fn bench_with_lyapunov_times_each_backend_both_ways() {
     let dir = tempfile::tempdir().unwrap();
     let v = json_of(
-        &[
-            "bench",
-            "--x",
-            "fs=1:2:8",
-            "--y",
-            "f0=3:4:8",
-            "--transient",
-            "5",
-            "--window",
-            "5",
-            "--cpu-only",
-            "--no-simt",
-            "--lyapunov",
-        ],
+        &[&BENCH_SMALL[..], &["--no-simt", "--lyapunov"]].concat(),
         dir.path(),
     );
     let rows = v["rows"].as_array().unwrap();

@@ -100,8 +100,15 @@ pub fn run(a: BenchArgs) -> Result<()> {
         transient_periods: 0,
         window_periods: 1,
     };
+    // With --lyapunov every backend runs the map twice, without and with
+    // the tangent basis, so that the spectrum's cost is measured.
+    let spectra: &[bool] = if job.lyapunov {
+        &[false, true]
+    } else {
+        &[false]
+    };
     for b in backends.iter().filter(|b| b.label().starts_with("wgpu")) {
-        for lyapunov in [false, job.lyapunov] {
+        for &lyapunov in spectra {
             b.run(
                 &slidemap::ensemble::Job {
                     lyapunov,
@@ -115,13 +122,6 @@ pub fn run(a: BenchArgs) -> Result<()> {
         .as_ref()
         .map(|c| *c.pipeline_seconds.lock().expect("lock"));
 
-    // With --lyapunov every backend runs the map twice, without and with
-    // the tangent basis, so that the spectrum's cost is measured.
-    let spectra: &[bool] = if job.lyapunov {
-        &[false, true]
-    } else {
-        &[false]
-    };
     let mut rows = Vec::new();
     for b in &backends {
         for &lyapunov in spectra {

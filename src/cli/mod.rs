@@ -206,8 +206,7 @@ impl HorizonArgs {
         }
         let transient = slidemap::size::periods(self.transient, period, "--transient")?;
         let window = slidemap::size::periods(self.window, period, "--window")?;
-        slidemap::size::steps(transient + window, 1)
-            .context("--transient and --window together")?;
+        slidemap::size::horizon(transient, window)?;
         Ok(Horizon {
             transient_periods: transient as u32,
             window_periods: (window as u32).max(1),

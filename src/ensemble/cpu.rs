@@ -17,7 +17,7 @@ use super::scheme::{
     initial_sign, kink_free, mode_holds, phase_table, rk4, runaway, switched_lanes, NoSink,
     StepPhase, SwitchLanes,
 };
-use super::tangent::{segment_lanes, TangentSink};
+use super::tangent::{lane_basis, segment_lanes, set_lane_basis, TangentSink};
 use super::{Backend, Job, Outcome, Precision, Progress, Tile};
 use crate::model::{Backlash, BacklashLaw, CoeffLanes, Coeffs, Cubic, Deadzone};
 use crate::observe::{Flags, PeriodDetector, Tally};
@@ -213,9 +213,8 @@ fn run_tangent<R: Real, B: BacklashLaw, const LYAP: bool>(
                         .as_ref()
                         .map(|r| r[l].finish(strobes[l].recent(), chunk[l].period()));
                     let period = strobes[l].period();
-                    let t = Some(&tangents[l]);
                     (
-                        job.observables_with(&tally, l, period, t, b * LANES + l),
+                        job.observables_with(&tally, l, period, &tangents[l], &chunk[l]),
                         rec,
                     )
                 })
@@ -309,11 +308,7 @@ fn run_block<R: Real, B: BacklashLaw, const LYAP: bool>(
     // The lanes' tangent bases as structure-of-arrays: vector j, component i.
     let mut basis = [[[R::ZERO; LANES]; 3]; 3];
     for (l, t) in tangent.iter().enumerate() {
-        for (j, v) in t.basis.iter().enumerate() {
-            for i in 0..3 {
-                basis[j][i][l] = v[i];
-            }
-        }
+        set_lane_basis(&mut basis, l, &t.basis);
     }
     if shared.transient_periods == 0 {
         for (d, x0) in strobe.iter_mut().zip(&lanes.x0) {
@@ -431,7 +426,7 @@ fn run_block<R: Real, B: BacklashLaw, const LYAP: bool>(
                         None => std::array::from_fn(|_| None),
                     };
                     let mut sinks: [_; LANES] = std::array::from_fn(|l| {
-                        let b = std::array::from_fn(|j| std::array::from_fn(|i| basis[j][i][l]));
+                        let b = lane_basis(&basis, l);
                         let tangent = LYAP.then(|| TangentSink::new(b, in_window));
                         (recs[l].take(), tangent)
                     });
@@ -446,11 +441,7 @@ fn run_block<R: Real, B: BacklashLaw, const LYAP: bool>(
                     for l in (0..LANES).filter(|&l| !holds[l]) {
                         if let Some(t) = &sinks[l].1 {
                             t.finish(&mut tangent[l]);
-                            for (j, v) in t.basis.iter().enumerate() {
-                                for i in 0..3 {
-                                    basis[j][i][l] = v[i];
-                                }
-                            }
+                            set_lane_basis(&mut basis, l, &t.basis);
                         }
                     }
                 }
@@ -481,11 +472,7 @@ fn run_block<R: Real, B: BacklashLaw, const LYAP: bool>(
                 s[l] = R::ONE;
                 if LYAP {
                     tangent[l] = Tangent::default();
-                    for (j, v) in tangent[l].basis.iter().enumerate() {
-                        for i in 0..3 {
-                            basis[j][i][l] = v[i];
-                        }
-                    }
+                    set_lane_basis(&mut basis, l, &tangent[l].basis);
                 }
             }
         }
@@ -503,14 +490,10 @@ fn run_block<R: Real, B: BacklashLaw, const LYAP: bool>(
                 }
                 if LYAP {
                     let t = &mut tangent[l];
-                    t.basis = std::array::from_fn(|j| std::array::from_fn(|i| basis[j][i][l]));
+                    t.basis = lane_basis(&basis, l);
                     let starts = n == shared.transient_periods;
                     t.reorthonormalise(n > shared.transient_periods, starts && s[l] != R::ZERO);
-                    for (j, v) in t.basis.iter().enumerate() {
-                        for i in 0..3 {
-                            basis[j][i][l] = v[i];
-                        }
-                    }
+                    set_lane_basis(&mut basis, l, &t.basis);
                     // A window that starts in stick starts with a rank-2 basis.
                     t.collapses += (starts && s[l] == R::ZERO) as u32;
                 }

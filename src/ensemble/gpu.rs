@@ -73,6 +73,41 @@ impl std::str::FromStr for AdapterChoice {
     }
 }
 
+impl AdapterChoice {
+    /// The index, among adapters named `names`, that this choice names.
+    /// (`Best` is the first, where the caller has not asked wgpu for one.)
+    pub fn pick(&self, names: &[String]) -> Result<usize, super::BackendError> {
+        let index = match self {
+            AdapterChoice::Best => Some(0),
+            AdapterChoice::Index(i) => Some(*i),
+            AdapterChoice::Name(n) => names
+                .iter()
+                .position(|a| a.to_lowercase().contains(&n.to_lowercase())),
+            AdapterChoice::Local => Some(
+                std::env::var("SLURM_LOCALID")
+                    .ok()
+                    .and_then(|v| v.trim().parse().ok())
+                    .ok_or(super::BackendError::NoLocalId)?,
+            ),
+        };
+        index
+            .filter(|&i| i < names.len())
+            .ok_or_else(|| super::BackendError::UnknownAdapter {
+                asked: match self {
+                    AdapterChoice::Name(n) => n.clone(),
+                    AdapterChoice::Index(i) => i.to_string(),
+                    _ => format!("local ({})", index.unwrap_or(0)),
+                },
+                available: names
+                    .iter()
+                    .enumerate()
+                    .map(|(i, n)| format!("{i}: {n}"))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            })
+    }
+}
+
 /// One adapter, as `slidemap devices` lists it.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
 pub struct AdapterSummary {
@@ -141,41 +176,9 @@ impl GpuContext {
                 if all.is_empty() {
                     return Ok(None);
                 }
-                let index = match named {
-                    AdapterChoice::Local => {
-                        let id = std::env::var("SLURM_LOCALID")
-                            .map_err(|_| super::BackendError::NoLocalId)?;
-                        Some(
-                            id.trim()
-                                .parse()
-                                .map_err(|_| super::BackendError::NoLocalId)?,
-                        )
-                    }
-                    AdapterChoice::Index(i) => Some(*i),
-                    AdapterChoice::Name(n) => all
-                        .iter()
-                        .position(|a| a.get_info().name.to_lowercase().contains(&n.to_lowercase())),
-                    AdapterChoice::Best => unreachable!(),
-                };
-                let names: Vec<String> = all
-                    .iter()
-                    .enumerate()
-                    .map(|(i, a)| format!("{i}: {}", a.get_info().name))
-                    .collect();
-                match index.filter(|&i| i < all.len()) {
-                    Some(i) => all.into_iter().nth(i).expect("in range"),
-                    None => {
-                        return Err(super::BackendError::UnknownAdapter {
-                            asked: match named {
-                                AdapterChoice::Name(n) => n.clone(),
-                                AdapterChoice::Index(i) => i.to_string(),
-                                _ => format!("local ({})", index.unwrap_or(0)),
-                            },
-                            available: names.join(", "),
-                        }
-                        .into())
-                    }
-                }
+                let names: Vec<String> = all.iter().map(|a| a.get_info().name).collect();
+                let i = named.pick(&names)?;
+                all.into_iter().nth(i).expect("picked in range")
             }
         };
         let info = adapter.get_info();
@@ -559,9 +562,8 @@ impl GpuBackend {
                 r.finish(lane.strobe.recent(), p.period())
             });
             let period = lane.strobe.period();
-            let t = Some(&lane.tangent);
             out.push((
-                job.observables_with(&lane.tally, 0, period, t, offset + i),
+                job.observables_with(&lane.tally, 0, period, &lane.tangent, p),
                 rec,
             ));
         }

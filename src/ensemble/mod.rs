@@ -194,19 +194,20 @@ impl Job {
         )
     }
 
-    /// [`Job::observables`] with instance `i`'s Lyapunov spectrum from its
-    /// tangent state, where the job measures one.
+    /// [`Job::observables`] with the Lyapunov spectrum from the instance's
+    /// tangent state, where the job measures one (`params` gives its period).
     pub fn observables_with<R: Real, const L: usize>(
         &self,
         tally: &Tally<R, L>,
         l: usize,
         period: u32,
-        tangent: Option<&Tangent<R>>,
-        i: usize,
+        tangent: &Tangent<R>,
+        params: &Params,
     ) -> Observables {
         let mut o = self.observables(tally, l, period);
-        if let Some(t) = tangent.filter(|_| self.lyapunov) {
-            let window = self.horizon.window_periods as f64 * self.instances[i].period();
+        if self.lyapunov {
+            let window = self.horizon.window_periods as f64 * params.period();
+            let t = tangent;
             o.lyapunov = Some(Lyapunov::new(t.exponents(window), t.collapses, t.grazings));
         }
         o

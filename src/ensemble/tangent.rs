@@ -85,6 +85,22 @@ pub fn segment_lanes<R: Real, B: BacklashLaw, const L: usize>(
     }
 }
 
+/// Lane `l`'s vectors of a block's bases.
+#[inline(always)]
+pub fn lane_basis<R: Real, const L: usize>(b: &BasisLanes<R, L>, l: usize) -> Basis<R> {
+    std::array::from_fn(|j| std::array::from_fn(|i| b[j][i][l]))
+}
+
+/// Sets lane `l`'s vectors of a block's bases.
+#[inline(always)]
+pub fn set_lane_basis<R: Real, const L: usize>(b: &mut BasisLanes<R, L>, l: usize, v: &Basis<R>) {
+    for j in 0..3 {
+        for i in 0..3 {
+            b[j][i][l] = v[j][i];
+        }
+    }
+}
+
 /// [`segment_lanes`] for one instance.
 #[inline(always)]
 pub fn segment<R: Real, B: BacklashLaw>(

@@ -32,7 +32,9 @@ pub enum OutputError {
 pub struct OutDir {
     target: PathBuf,
     staging: PathBuf,
-    lock: PathBuf,
+    lock: Option<PathBuf>,
+    /// Written in place ([`OutDir::in_place`]): nothing to move or remove.
+    in_place: bool,
     done: bool,
 }
 
@@ -55,7 +57,36 @@ fn alive(pid: u32) -> bool {
 }
 
 impl OutDir {
+    /// An output folder written through a staging folder.
     pub fn create(target: &Path) -> Result<Self> {
+        let mut out = Self::open(target, true)?;
+        out.staging = out.target.with_file_name(format!(
+            ".{}.staging-{}",
+            out.target
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default(),
+            std::process::id()
+        ));
+        out.in_place = false;
+        let _ = fs::remove_dir_all(&out.staging);
+        prepare_out_dir(&out.staging).with_context(|| format!("--out {}", target.display()))?;
+        Ok(out)
+    }
+
+    /// An output folder whose files are written into it directly, each
+    /// one atomically (a tiled sweep's, which must keep its finished tiles
+    /// across runs); with `lock`, under the same lock against concurrent
+    /// runs as [`OutDir::create`]. Nothing in it is removed.
+    pub fn in_place(target: &Path, lock: bool) -> Result<Self> {
+        let out = Self::open(target, lock)?;
+        prepare_out_dir(target).with_context(|| format!("--out {}", target.display()))?;
+        Ok(out)
+    }
+
+    /// Checks the folder, clears what dead processes left beside it and,
+    /// with `lock`, takes its lock.
+    fn open(target: &Path, lock: bool) -> Result<Self> {
         let shown = target.display().to_string();
         let name = target
             .file_name()
@@ -68,8 +99,18 @@ impl OutDir {
         };
         fs::create_dir_all(&parent)
             .with_context(|| format!("cannot create the output folder {}", parent.display()))?;
-        if target.is_dir() && !target.join("run.json").is_file() {
-            let empty = fs::read_dir(target).is_ok_and(|mut d| d.next().is_none());
+        let ours = ["run.json", "manifest.json"]
+            .iter()
+            .any(|f| target.join(f).is_file());
+        if target.is_dir() && !ours {
+            // Empty but for what a tiled sweep starting in it this moment
+            // makes before its manifest appears.
+            let empty = fs::read_dir(target).is_ok_and(|d| {
+                d.flatten().all(|e| {
+                    let name = e.file_name().to_string_lossy().into_owned();
+                    name == "parts" || name.contains(".partial-")
+                })
+            });
             if !empty {
                 return Err(OutputError::Foreign { dir: shown }.into());
             }
@@ -86,6 +127,16 @@ impl OutDir {
                 }
             }
         }
+        let mut out = Self {
+            target: target.to_path_buf(),
+            staging: target.to_path_buf(),
+            lock: None,
+            in_place: true,
+            done: false,
+        };
+        if !lock {
+            return Ok(out);
+        }
         let lock = parent.join(format!(".{name}.lock"));
         let me = std::process::id();
         for _ in 0..2 {
@@ -95,6 +146,7 @@ impl OutDir {
                 .open(&lock)
             {
                 Ok(mut f) => {
+                    out.lock = Some(lock.clone());
                     f.write_all(me.to_string().as_bytes())
                         .with_context(|| format!("cannot write {}", lock.display()))?;
                     break;
@@ -118,15 +170,6 @@ impl OutDir {
                 }
             }
         }
-        let staging = parent.join(format!(".{name}.staging-{me}"));
-        let out = Self {
-            target: target.to_path_buf(),
-            staging,
-            lock,
-            done: false,
-        };
-        let _ = fs::remove_dir_all(&out.staging);
-        prepare_out_dir(&out.staging).with_context(|| format!("--out {shown}"))?;
         Ok(out)
     }
 
@@ -137,6 +180,11 @@ impl OutDir {
 
     /// Puts the staging folder in place of the old result.
     pub fn commit(mut self) -> Result<()> {
+        if self.in_place {
+            self.done = true;
+            self.unlock();
+            return Ok(());
+        }
         let shown = self.target.display().to_string();
         let aside = self.staging.with_file_name(
             self.staging
@@ -152,17 +200,23 @@ impl OutDir {
             .with_context(|| format!("cannot move the new result into {shown}"))?;
         let _ = fs::remove_dir_all(&aside);
         self.done = true;
-        let _ = fs::remove_file(&self.lock);
+        self.unlock();
         Ok(())
+    }
+
+    fn unlock(&mut self) {
+        if let Some(lock) = self.lock.take() {
+            let _ = fs::remove_file(lock);
+        }
     }
 }
 
 impl Drop for OutDir {
     fn drop(&mut self) {
-        if !self.done {
+        if !self.done && !self.in_place {
             let _ = fs::remove_dir_all(&self.staging);
-            let _ = fs::remove_file(&self.lock);
         }
+        self.unlock();
     }
 }
 
@@ -177,25 +231,21 @@ pub fn prepare_out_dir(dir: &Path) -> Result<()> {
     Ok(())
 }
 
-/// A temporary path beside `target` with the same extension (plotters picks
-/// the image format from it).
-fn temp_beside(target: &Path) -> PathBuf {
+/// A temporary path beside `target`: hidden, and with an image's own
+/// extension (plotters picks the image format from it) or else `.partial`,
+/// so that no glob of the finished files (`*.parquet`, `*.csv`) matches a
+/// file still being written.
+pub fn temp_beside(target: &Path) -> PathBuf {
     let name = target
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    target.with_file_name(format!(
-        ".{}.partial-{}.{}",
-        name,
-        std::process::id(),
-        extension(target)
-    ))
-}
-
-fn extension(p: &Path) -> String {
-    p.extension()
-        .map(|e| e.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "tmp".into())
+    let ext = target
+        .extension()
+        .and_then(|e| e.to_str())
+        .filter(|e| ["png", "svg"].contains(e))
+        .unwrap_or("partial");
+    target.with_file_name(format!(".{}.partial-{}.{ext}", name, std::process::id()))
 }
 
 /// Writes a file by letting `fill` produce it at a temporary path, then
@@ -224,24 +274,65 @@ pub fn write_bytes(target: &Path, bytes: &[u8]) -> Result<()> {
     })
 }
 
+/// A file being written at a temporary path beside its target (see
+/// [`temp_beside`]): [`TempFile::persist`] syncs it and renames it into
+/// place; dropped before that, it is removed.
+pub struct TempFile {
+    tmp: PathBuf,
+    target: PathBuf,
+    saved: bool,
+}
+
+impl TempFile {
+    pub fn create(target: &Path) -> Result<(Self, fs::File)> {
+        let tmp = temp_beside(target);
+        let file =
+            fs::File::create(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
+        let me = Self {
+            tmp,
+            target: target.to_path_buf(),
+            saved: false,
+        };
+        Ok((me, file))
+    }
+
+    pub fn target(&self) -> &Path {
+        &self.target
+    }
+
+    /// Syncs the written `file` and moves it into place.
+    pub fn persist(mut self, file: fs::File) -> Result<()> {
+        file.sync_all()
+            .with_context(|| format!("writing {}", self.target.display()))?;
+        fs::rename(&self.tmp, &self.target)
+            .with_context(|| format!("cannot move {} into place", self.target.display()))?;
+        self.saved = true;
+        Ok(())
+    }
+}
+
+impl Drop for TempFile {
+    fn drop(&mut self) {
+        if !self.saved {
+            let _ = fs::remove_file(&self.tmp);
+        }
+    }
+}
+
 /// A CSV table streamed to a temporary file beside its target and renamed
 /// into place by [`Table::save`]; dropped unsaved, it leaves nothing behind.
 /// Memory stays constant however many rows a map has.
 pub struct Table {
-    writer: Option<csv::Writer<std::io::BufWriter<fs::File>>>,
-    tmp: PathBuf,
-    target: PathBuf,
+    writer: csv::Writer<std::io::BufWriter<fs::File>>,
+    file: TempFile,
 }
 
 impl Table {
     pub fn create(target: &Path, header: &[&str]) -> Result<Self> {
-        let tmp = temp_beside(target);
-        let file =
-            fs::File::create(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
+        let (file, f) = TempFile::create(target)?;
         let mut table = Self {
-            writer: Some(csv::Writer::from_writer(std::io::BufWriter::new(file))),
-            tmp,
-            target: target.to_path_buf(),
+            writer: csv::Writer::from_writer(std::io::BufWriter::new(f)),
+            file,
         };
         table.row(header)?;
         Ok(table)
@@ -252,32 +343,21 @@ impl Table {
         I: IntoIterator<Item = S>,
         S: AsRef<[u8]>,
     {
-        if let Some(w) = self.writer.as_mut() {
-            w.write_record(fields)
-                .with_context(|| format!("writing {}", self.target.display()))?;
-        }
-        Ok(())
+        self.writer
+            .write_record(fields)
+            .with_context(|| format!("writing {}", self.file.target().display()))
     }
 
     /// Flushes the rows and moves the file into place.
-    pub fn save(mut self) -> Result<()> {
-        let writer = self.writer.take().expect("saved once");
-        let file = writer
+    pub fn save(self) -> Result<()> {
+        let shown = self.file.target().display().to_string();
+        let f = self
+            .writer
             .into_inner()
-            .map_err(|e| anyhow::anyhow!("writing {}: {e}", self.target.display()))?
+            .map_err(|e| anyhow::anyhow!("writing {shown}: {e}"))?
             .into_inner()
-            .map_err(|e| anyhow::anyhow!("writing {}: {e}", self.target.display()))?;
-        file.sync_all()?;
-        fs::rename(&self.tmp, &self.target)
-            .with_context(|| format!("cannot move {} into place", self.target.display()))
-    }
-}
-
-impl Drop for Table {
-    fn drop(&mut self) {
-        if self.writer.is_some() {
-            let _ = fs::remove_file(&self.tmp);
-        }
+            .map_err(|e| anyhow::anyhow!("writing {shown}: {e}"))?;
+        self.file.persist(f)
     }
 }
 

@@ -5,6 +5,7 @@
 
 pub mod bifurcation;
 pub mod boundary;
+pub mod dataset;
 pub mod ensemble;
 pub mod export;
 pub mod fields;
@@ -19,5 +20,6 @@ pub mod reference;
 pub mod size;
 pub mod spectrum;
 pub mod sweep;
+pub mod tiles;
 pub mod trace;
 pub mod validate;

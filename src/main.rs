@@ -20,12 +20,20 @@ fn main() {
         Err(e) => fail(json, "usage", &cli::usage_message(&e.to_string()), 2),
     };
     if let Err(e) = cli::run(cli) {
-        let chain: Vec<String> = e.chain().map(|c| c.to_string()).collect();
+        // A cause that its context already quotes (as some libraries'
+        // errors quote their source) is said once.
+        let mut chain: Vec<String> = Vec::new();
+        for cause in e.chain().map(|c| c.to_string()) {
+            if !chain.last().is_some_and(|l| l.contains(&cause)) {
+                chain.push(cause);
+            }
+        }
+        let kind = cli::error_kind(&e);
         fail(
             json,
-            cli::error_kind(&e),
+            kind,
             &format!("error: {}", chain.join(": ")),
-            1,
+            cli::exit_code(kind),
         );
     }
 }

@@ -4,9 +4,10 @@
 //! Lyapunov spectrum the lambda1 and dynamics maps, and for a basin map
 //! the attractor labels).
 
-use crate::export::{cell_text, num, Table};
+use crate::dataset::ParquetTable;
+use crate::export::{cell_text, Table};
 use crate::model::{Params, PARAM_NAMES};
-use crate::observe::{Observables, LAMBDA_ZERO};
+use crate::observe::{Cell, Kind, Observables, LAMBDA_ZERO};
 use crate::plot::{heatmap, HeatAxis, HeatScale};
 use crate::sweep::{Axis, Grid, STATE_AXES};
 use anyhow::Result;
@@ -34,36 +35,67 @@ pub const REGIME_COLOURS: [(&str, RGBColor); 5] = [
     ("diverged", RGBColor(30, 30, 30)),
 ];
 
-/// The map's CSV header: indices, the parameters, the initial state, the
-/// observable columns (with the Lyapunov spectrum's if `lyapunov`), and
-/// the attractor label of a basin map if `attractors`.
-pub fn map_header(lyapunov: bool, attractors: bool) -> Vec<&'static str> {
-    let mut h = vec!["ix", "iy"];
-    h.extend(PARAM_NAMES);
-    h.extend(STATE_AXES);
-    h.extend(Observables::column_names(lyapunov));
+/// The map table's columns, name and kind: indices, the parameters, the
+/// initial state, the observable columns (with the Lyapunov spectrum's if
+/// `lyapunov`), and the attractor label of a basin map if `attractors`.
+pub fn map_columns(lyapunov: bool, attractors: bool) -> Vec<(&'static str, Kind)> {
+    let mut c = vec![("ix", Kind::Count), ("iy", Kind::Count)];
+    c.extend(PARAM_NAMES.iter().map(|&n| (n, Kind::Real)));
+    c.extend(STATE_AXES.iter().map(|&n| (n, Kind::Real)));
+    c.extend(Observables::columns(lyapunov).map(|col| (col.name, col.kind())));
     if attractors {
-        h.push("attractor");
+        c.push(("attractor", Kind::Text));
     }
-    h
+    c
 }
 
-/// One CSV row of the map.
-pub fn map_row(
+/// One row of the map, in [`map_columns`] order.
+pub fn map_cells<'a>(
     (ix, iy): (usize, usize),
     p: &Params,
     x0: [f64; 3],
     o: &Observables,
-    attractor: Option<&Attractor>,
-) -> Vec<String> {
-    let mut r = vec![ix.to_string(), iy.to_string()];
-    r.extend(p.to_array().iter().map(|&v| num(v)));
-    r.extend(x0.iter().map(|&v| num(v)));
-    r.extend(o.cells().map(cell_text));
-    if let Some(a) = attractor {
-        r.push(a.name());
+    attractor: Option<&'a str>,
+) -> Vec<Cell<'a>> {
+    let mut r = vec![Cell::Count(ix as u32), Cell::Count(iy as u32)];
+    r.extend(p.to_array().iter().map(|&v| Cell::Real(v)));
+    r.extend(x0.iter().map(|&v| Cell::Real(v)));
+    for c in o.cells() {
+        r.push(c);
     }
+    r.extend(attractor.map(Cell::Text));
     r
+}
+
+/// The file format of a map's table.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum TableFormat {
+    /// map.parquet: typed columns, the configuration in its metadata.
+    #[default]
+    Parquet,
+    /// map.csv: one text row per instance.
+    Csv,
+}
+
+impl TableFormat {
+    pub fn file_name(self) -> &'static str {
+        match self {
+            TableFormat::Parquet => "map.parquet",
+            TableFormat::Csv => "map.csv",
+        }
+    }
+}
+
+/// A map's subtitle: the parameters neither axis sweeps among fs, f0, f1
+/// and omega, and the backlash law.
+pub fn subtitle(grid: &Grid, backlash: crate::model::Backlash) -> String {
+    let fixed: Vec<String> = ["fs", "f0", "f1", "omega"]
+        .iter()
+        .filter(|n| **n != grid.x.name && **n != grid.y.name)
+        .map(|n| format!("{n} = {}", grid.base.get(n).unwrap_or(f64::NAN)))
+        .collect();
+    format!("{} ({backlash} backlash)", fixed.join(", "))
 }
 
 /// The attractor an instance of a basin map lands on.
@@ -325,23 +357,46 @@ fn draw_lyapunov(
     Ok(vec!["lyapunov.png".into(), "dynamics.png".into()])
 }
 
-/// Writes map.csv for a grid, row by row in instance order, from the
-/// base initial state `x0`, with the attractor labels of a basin map.
-pub fn write_map_csv(
-    path: &Path,
+/// Writes the map's table into `dir` (map.parquet or map.csv), row by
+/// row in instance order, from the base initial state `x0`, with the
+/// attractor labels of a basin map; a Parquet table carries `metadata`.
+/// Returns the file's name.
+pub fn write_map_table(
+    dir: &Path,
+    format: TableFormat,
     grid: &Grid,
     x0: [f64; 3],
     obs: &[Observables],
     attractors: Option<&[Attractor]>,
-) -> Result<()> {
+    metadata: &[(String, String)],
+) -> Result<&'static str> {
     let lyapunov = obs.first().is_some_and(|o| o.lyapunov.is_some());
-    let mut table = Table::create(path, &map_header(lyapunov, attractors.is_some()))?;
-    for (k, o) in obs.iter().enumerate() {
+    let columns = map_columns(lyapunov, attractors.is_some());
+    let path = dir.join(format.file_name());
+    let names: Option<Vec<String>> = attractors.map(|a| a.iter().map(Attractor::name).collect());
+    let rows = obs.iter().enumerate().map(|(k, o)| {
         let (ix, iy, p) = grid.instance(k);
-        let label = attractors.map(|a| &a[k]);
-        table.row(map_row((ix, iy), &p, grid.x0_of(k, x0), o, label))?;
+        let label = names.as_ref().map(|n| n[k].as_str());
+        map_cells((ix, iy), &p, grid.x0_of(k, x0), o, label)
+    });
+    match format {
+        TableFormat::Csv => {
+            let header: Vec<&str> = columns.iter().map(|c| c.0).collect();
+            let mut table = Table::create(&path, &header)?;
+            for row in rows {
+                table.row(row.into_iter().map(cell_text))?;
+            }
+            table.save()?;
+        }
+        TableFormat::Parquet => {
+            let mut table = ParquetTable::create(&path, &columns, metadata)?;
+            for row in rows {
+                table.row(&row)?;
+            }
+            table.save()?;
+        }
     }
-    table.save()
+    Ok(format.file_name())
 }
 
 #[cfg(test)]

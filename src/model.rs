@@ -33,7 +33,7 @@ macro_rules! parameters {
     ($( $(#[$m:meta])* $name:ident = $default:expr ),* $(,)?) => {
         /// The 15 parameters of eq. (7), with the paper's defaults (eq. 21,
         /// and fs = 1.5 from eq. 22).
-        #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+        #[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
         pub struct Params {
             $( $(#[$m])* pub $name: f64, )*
         }
@@ -169,7 +169,9 @@ impl Params {
 }
 
 /// The backlash law g(x1).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, clap::ValueEnum)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, serde::Deserialize, clap::ValueEnum,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum Backlash {
     /// The paper's cubic fit, g = 0.1538 x1^3 - 0.0566 x1.

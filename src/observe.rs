@@ -15,7 +15,7 @@ pub const PERIOD_MAX: usize = 16;
 pub const PERIOD_TOL: f64 = 1e-4;
 
 /// The transient and the measuring window, as whole forcing periods.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
 pub struct Horizon {
     pub transient_periods: u32,
     pub window_periods: u32,
@@ -157,49 +157,202 @@ pub struct Observables {
 
 /// One value of an observable column.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Cell {
+pub enum Cell<'a> {
     Real(f64),
     Count(u32),
-    Text(&'static str),
+    Text(&'a str),
     Flag(bool),
 }
 
-/// A named column of [`Observables`].
-pub type Column = (&'static str, fn(&Observables) -> Cell);
+/// The type of a column's values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    Real,
+    Count,
+    Text,
+    Flag,
+}
+
+impl Cell<'_> {
+    pub fn kind(&self) -> Kind {
+        match self {
+            Cell::Real(_) => Kind::Real,
+            Cell::Count(_) => Kind::Count,
+            Cell::Text(_) => Kind::Text,
+            Cell::Flag(_) => Kind::Flag,
+        }
+    }
+
+    fn real(self) -> Option<f64> {
+        match self {
+            Cell::Real(v) => Some(v),
+            _ => None,
+        }
+    }
+
+    fn count(self) -> Option<u32> {
+        match self {
+            Cell::Count(v) => Some(v),
+            _ => None,
+        }
+    }
+
+    fn flag(self) -> Option<bool> {
+        match self {
+            Cell::Flag(v) => Some(v),
+            _ => None,
+        }
+    }
+}
+
+/// A named column of [`Observables`]: how to read its cell, and how to put
+/// a cell read back from a table into place (`None`: the cell has the
+/// wrong kind or an unknown name).
+pub struct Column {
+    pub name: &'static str,
+    pub get: fn(&Observables) -> Cell<'static>,
+    pub set: fn(&mut Observables, Cell<'_>) -> Option<()>,
+}
+
+impl Column {
+    /// The kind of the column's values.
+    pub fn kind(&self) -> Kind {
+        (self.get)(&Observables::BLANK).kind()
+    }
+}
+
+/// A column of a real field of [`Observables`].
+macro_rules! real_column {
+    ($name:literal, $($field:ident).+) => {
+        Column {
+            name: $name,
+            get: |o| Cell::Real(o.$($field).+),
+            set: |o, c| {
+                o.$($field).+ = c.real()?;
+                Some(())
+            },
+        }
+    };
+}
+
+/// A column of Lyapunov exponent `k` (see [`Observables::exponent`]).
+macro_rules! exponent_column {
+    ($name:literal, $k:literal) => {
+        Column {
+            name: $name,
+            get: |o| Cell::Real(o.exponent($k)),
+            set: |o, c| {
+                spectrum_mut(o).exponents[$k] = c.real()?;
+                Some(())
+            },
+        }
+    };
+}
+
+/// The spectrum of an instance being read back, made on first use.
+fn spectrum_mut(o: &mut Observables) -> &mut Lyapunov {
+    o.lyapunov.get_or_insert(Lyapunov::new([f64::NAN; 3], 0, 0))
+}
 
 impl Observables {
+    /// An instance with nothing measured (the start of one read back).
+    pub const BLANK: Observables = Observables {
+        duty: f64::NAN,
+        stick_per_period: f64::NAN,
+        cross_per_period: f64::NAN,
+        period: 0,
+        regime: Regime::NoContact,
+        x1_min: f64::NAN,
+        x1_max: f64::NAN,
+        x2_min: f64::NAN,
+        x2_max: f64::NAN,
+        x3_min: f64::NAN,
+        x3_max: f64::NAN,
+        flags: Flags {
+            diverged: false,
+            event_cap: false,
+        },
+        lyapunov: None,
+    };
+
     /// The observable columns, in output order.
     pub const COLUMNS: [Column; 13] = [
-        ("duty", |o| Cell::Real(o.duty)),
-        ("stick_per_period", |o| Cell::Real(o.stick_per_period)),
-        ("cross_per_period", |o| Cell::Real(o.cross_per_period)),
-        ("period", |o| Cell::Count(o.period)),
-        ("regime", |o| Cell::Text(o.regime.name())),
-        ("x1_min", |o| Cell::Real(o.x1_min)),
-        ("x1_max", |o| Cell::Real(o.x1_max)),
-        ("x2_min", |o| Cell::Real(o.x2_min)),
-        ("x2_max", |o| Cell::Real(o.x2_max)),
-        ("x3_min", |o| Cell::Real(o.x3_min)),
-        ("x3_max", |o| Cell::Real(o.x3_max)),
-        ("diverged", |o| Cell::Flag(o.flags.diverged)),
-        ("event_cap", |o| Cell::Flag(o.flags.event_cap)),
+        real_column!("duty", duty),
+        real_column!("stick_per_period", stick_per_period),
+        real_column!("cross_per_period", cross_per_period),
+        Column {
+            name: "period",
+            get: |o| Cell::Count(o.period),
+            set: |o, c| {
+                o.period = c.count()?;
+                Some(())
+            },
+        },
+        Column {
+            name: "regime",
+            get: |o| Cell::Text(o.regime.name()),
+            set: |o, c| {
+                let Cell::Text(name) = c else { return None };
+                o.regime = Regime::ALL.into_iter().find(|r| r.name() == name)?;
+                Some(())
+            },
+        },
+        real_column!("x1_min", x1_min),
+        real_column!("x1_max", x1_max),
+        real_column!("x2_min", x2_min),
+        real_column!("x2_max", x2_max),
+        real_column!("x3_min", x3_min),
+        real_column!("x3_max", x3_max),
+        Column {
+            name: "diverged",
+            get: |o| Cell::Flag(o.flags.diverged),
+            set: |o, c| {
+                o.flags.diverged = c.flag()?;
+                Some(())
+            },
+        },
+        Column {
+            name: "event_cap",
+            get: |o| Cell::Flag(o.flags.event_cap),
+            set: |o, c| {
+                o.flags.event_cap = c.flag()?;
+                Some(())
+            },
+        },
     ];
 
     /// The columns of the Lyapunov spectrum, after [`Observables::COLUMNS`]
-    /// where it was asked for (NaN where an instance has none).
+    /// where it was asked for (NaN where an instance has none). `dynamics`
+    /// is derived from the period and lambda1, so reading it back only
+    /// checks its name.
     pub const LYAPUNOV_COLUMNS: [Column; 6] = [
-        ("lyap1", |o| Cell::Real(o.exponent(0))),
-        ("lyap2", |o| Cell::Real(o.exponent(1))),
-        ("lyap3", |o| Cell::Real(o.exponent(2))),
-        ("dynamics", |o| {
-            Cell::Text(o.dynamics().map_or("", Dynamics::name))
-        }),
-        ("stuck_direction", |o| {
-            Cell::Count(o.lyapunov.map_or(0, |l| l.stuck_direction))
-        }),
-        ("grazings", |o| {
-            Cell::Count(o.lyapunov.map_or(0, |l| l.grazings))
-        }),
+        exponent_column!("lyap1", 0),
+        exponent_column!("lyap2", 1),
+        exponent_column!("lyap3", 2),
+        Column {
+            name: "dynamics",
+            get: |o| Cell::Text(o.dynamics().map_or("", Dynamics::name)),
+            set: |_, c| {
+                let Cell::Text(name) = c else { return None };
+                Dynamics::NAMES.contains(&name).then_some(())
+            },
+        },
+        Column {
+            name: "stuck_direction",
+            get: |o| Cell::Count(o.lyapunov.map_or(0, |l| l.stuck_direction)),
+            set: |o, c| {
+                spectrum_mut(o).stuck_direction = c.count()?;
+                Some(())
+            },
+        },
+        Column {
+            name: "grazings",
+            get: |o| Cell::Count(o.lyapunov.map_or(0, |l| l.grazings)),
+            set: |o, c| {
+                spectrum_mut(o).grazings = c.count()?;
+                Some(())
+            },
+        },
     ];
 
     /// Exponent k (0-based), NaN without a spectrum or for a diverged instance.
@@ -228,12 +381,12 @@ impl Observables {
 
     /// The column names (with the spectrum's if `lyapunov`).
     pub fn column_names(lyapunov: bool) -> impl Iterator<Item = &'static str> {
-        Self::columns(lyapunov).map(|c| c.0)
+        Self::columns(lyapunov).map(|c| c.name)
     }
 
     /// The values, in column order (with the spectrum's where there is one).
-    pub fn cells(&self) -> impl Iterator<Item = Cell> + '_ {
-        Self::columns(self.lyapunov.is_some()).map(move |c| (c.1)(self))
+    pub fn cells(&self) -> impl Iterator<Item = Cell<'static>> + '_ {
+        Self::columns(self.lyapunov.is_some()).map(move |c| (c.get)(self))
     }
 }
 
@@ -242,7 +395,7 @@ impl Serialize for Observables {
         use serde::ser::SerializeMap;
         let columns = Self::columns(self.lyapunov.is_some());
         let mut m = s.serialize_map(None)?;
-        for ((name, _), cell) in columns.zip(self.cells()) {
+        for (Column { name, .. }, cell) in columns.zip(self.cells()) {
             match cell {
                 // JSON has no infinities: lambda3 = -inf is written as "-inf".
                 Cell::Real(v) if v.is_infinite() => m.serialize_entry(name, &format!("{v}"))?,

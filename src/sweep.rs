@@ -21,7 +21,7 @@ pub fn state_axis(name: &str) -> Option<usize> {
 }
 
 /// One axis of a grid.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct Axis {
     pub name: String,
     pub start: f64,
@@ -84,7 +84,7 @@ impl Axis {
 }
 
 /// A 2-D grid over two distinct parameters around a base parameter set.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct Grid {
     pub x: Axis,
     pub y: Axis,

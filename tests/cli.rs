@@ -129,6 +129,8 @@ fn sweep_writes_a_map_csv_heatmaps_and_run_json() {
     let out = slidemap()
         .args([
             "sweep",
+            "--format",
+            "csv",
             "--x",
             "fs=0:3:8",
             "--y",
@@ -364,6 +366,8 @@ fn a_huge_grid_is_chunked_not_refused() {
     slidemap()
         .args([
             "sweep",
+            "--format",
+            "csv",
             "--x",
             "fs=0:3:640",
             "--y",
@@ -400,6 +404,8 @@ fn every_simd_copy_this_cpu_has_gives_the_same_map() {
             .env("SLIDEMAP_SIMD", level)
             .args([
                 "sweep",
+                "--format",
+                "csv",
                 "--x",
                 "fs=0:3:12",
                 "--y",
@@ -447,7 +453,10 @@ fn lyapunov_adds_the_spectrum_to_every_output() {
     let dir = tempfile::tempdir().unwrap();
     let small = ["--transient", "30", "--window", "20", "--backend", "cpu"];
     let out = slidemap()
-        .args(["sweep", "--x", "fs=1:3:6", "--y", "f0=2:3:4", "--lyapunov"])
+        .args([
+            "sweep", "--format", "csv", "--x", "fs=1:3:6", "--y", "f0=2:3:4",
+        ])
+        .arg("--lyapunov")
         .args(small)
         .args(["--json", "--out"])
         .arg(dir.path())
@@ -482,7 +491,9 @@ fn lyapunov_adds_the_spectrum_to_every_output() {
     // Without the flag, none of it.
     let plain = tempfile::tempdir().unwrap();
     slidemap()
-        .args(["sweep", "--x", "fs=1:3:6", "--y", "f0=2:3:4"])
+        .args([
+            "sweep", "--format", "csv", "--x", "fs=1:3:6", "--y", "f0=2:3:4",
+        ])
         .args(small)
         .arg("--out")
         .arg(plain.path())
@@ -542,6 +553,8 @@ fn a_basin_map_labels_the_attractors_the_reference_confirms() {
     let point = ["--set", "fs=2.55", "--set", "f0=2"];
     let sweep = [
         "sweep",
+        "--format",
+        "csv",
         "--x",
         "x1_0=-2:2:12",
         "--y",

@@ -135,7 +135,15 @@ fn a_diverging_instance_is_flagged_on_every_backend() {
     for (backend, precision) in backends {
         let dir = tempfile::tempdir().unwrap();
         slidemap()
-            .args(["sweep", "--x", "fs=1.5:1.5:1", "--y", "f0=3:3:1"])
+            .args([
+                "sweep",
+                "--format",
+                "csv",
+                "--x",
+                "fs=1.5:1.5:1",
+                "--y",
+                "f0=3:3:1",
+            ])
             .args(["--transient", "6", "--window", "3", "--set", "mu2=-1000"])
             .args(["--backend", backend, "--precision", precision, "--out"])
             .arg(dir.path().join("m"))
@@ -342,47 +350,7 @@ fn an_output_folder_holds_one_runs_whole_result() {
     assert!(String::from_utf8_lossy(&refused.stderr).contains("not a slidemap output folder"));
 }
 
-/// A full disk: a 64 KiB tmpfs where the process may mount one (root on
-/// Linux), else the test says it skipped.
-#[test]
-fn a_full_disk_is_one_line_naming_the_file_and_leaves_nothing() {
-    let root = tempfile::tempdir().unwrap();
-    let tiny = root.path().join("tiny");
-    std::fs::create_dir(&tiny).unwrap();
-    let mounted = std::process::Command::new("mount")
-        .args(["-t", "tmpfs", "-o", "size=64k", "tmpfs"])
-        .arg(&tiny)
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !mounted {
-        common::skipped("full-disk test: cannot mount a small tmpfs here");
-        return;
-    }
-    let run = slidemap()
-        .args([
-            "sweep",
-            "--x",
-            "fs=0:3:40",
-            "--y",
-            "f0=2:5:40",
-            "--backend",
-            "cpu",
-        ])
-        .args(["--transient", "6", "--window", "3", "--out"])
-        .arg(tiny.join("map"))
-        .output()
-        .unwrap();
-    let left: Vec<_> = std::fs::read_dir(&tiny).unwrap().collect();
-    let _ = std::process::Command::new("umount").arg(&tiny).status();
-    let stderr = String::from_utf8_lossy(&run.stderr);
-    assert_eq!(run.status.code(), Some(1), "{stderr}");
-    let last = stderr.trim().lines().last().unwrap();
-    assert!(
-        last.contains("map.csv") && last.contains("No space left"),
-        "{stderr}"
-    );
-    assert!(left.is_empty(), "{left:?}");
-}
+// A full or read-only disk under a tiled sweep: tests/tiles.rs.
 
 #[test]
 fn adapters_are_listed_and_chosen_by_index_name_or_slurm() {
@@ -440,26 +408,30 @@ fn adapters_are_listed_and_chosen_by_index_name_or_slurm() {
     }
 }
 
-/// A run killed with SIGKILL part-way (and not yet reaped: a zombie still
-/// has its /proc entry) leaves the old result, and the next run takes over.
+/// A run of a command that writes through a staging folder (here
+/// `bifurcation`; a tiled sweep resumes instead, tests/tiles.rs), killed
+/// with SIGKILL part-way and not yet reaped (a zombie still has its /proc
+/// entry), leaves the old result, and the next run takes over.
 #[test]
 fn a_killed_run_leaves_the_old_result_and_the_next_run_takes_over() {
     let root = tempfile::tempdir().unwrap();
     let out = root.path().join("map");
-    assert!(sweep_into(&out, &[]).status.success());
-    let old = std::fs::read(out.join("map.csv")).unwrap();
+    let diagram = |extra: &[&str]| {
+        slidemap()
+            .args(["bifurcation", "--param", "fs=1:2:4", "--backend", "cpu"])
+            .args(["--transient", "6", "--window", "3"])
+            .args(extra)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap()
+    };
+    assert!(diagram(&[]).status.success());
+    let old = std::fs::read(out.join("bifurcation.csv")).unwrap();
     let bin = assert_cmd::cargo::cargo_bin("slidemap");
     let mut long = std::process::Command::new(bin)
-        .args([
-            "sweep",
-            "--x",
-            "fs=0:3:96",
-            "--y",
-            "f0=2:5:96",
-            "--backend",
-            "cpu",
-        ])
-        .args(["--lyapunov", "--out"])
+        .args(["bifurcation", "--param", "fs=0:3:20000", "--backend", "cpu"])
+        .args(["--lyapunov", "--transient", "2000", "--out"])
         .arg(&out)
         .env("XDG_RUNTIME_DIR", std::env::temp_dir())
         .stderr(std::process::Stdio::null())
@@ -473,8 +445,8 @@ fn a_killed_run_leaves_the_old_result_and_the_next_run_takes_over() {
     assert!(staging.exists(), "the run never started writing");
     long.kill().unwrap();
     std::thread::sleep(Duration::from_millis(200));
-    assert_eq!(std::fs::read(out.join("map.csv")).unwrap(), old);
-    let next = sweep_into(&out, &["--steps-per-period", "32"]);
+    assert_eq!(std::fs::read(out.join("bifurcation.csv")).unwrap(), old);
+    let next = diagram(&["--steps-per-period", "32"]);
     assert!(
         next.status.success(),
         "{}",
@@ -486,5 +458,5 @@ fn a_killed_run_leaves_the_old_result_and_the_next_run_takes_over() {
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .collect();
     assert_eq!(names, ["map"]);
-    assert_ne!(std::fs::read(out.join("map.csv")).unwrap(), old);
+    assert_ne!(std::fs::read(out.join("bifurcation.csv")).unwrap(), old);
 }

@@ -8,6 +8,7 @@ mod bench;
 mod bifurcation;
 mod boundary;
 mod devices;
+mod merge;
 mod reproduce;
 mod sweep;
 mod trace;
@@ -52,6 +53,8 @@ pub enum Command {
     Bench(bench::BenchArgs),
     /// The GPU adapters there are, for --adapter.
     Devices(devices::DevicesArgs),
+    /// Gathers a sharded sweep's tiles into its map, once every tile is there.
+    Merge(merge::MergeArgs),
 }
 
 /// clap's whole message on one line: every line before its usage block,
@@ -68,9 +71,20 @@ pub fn usage_message(text: &str) -> String {
 
 /// The kind of an error, for `--json`: `size` (work too large to run),
 /// `backend` (no adapter, no f64), `reference` (the reference integrator
-/// gave up), `output` (a file or folder could not be written) or `input`.
+/// gave up), `output` (a file or folder could not be written), for a tiled
+/// folder `incomplete` (tiles missing), `corrupt` (a part of another
+/// configuration, or unreadable) or `config` (another configuration's
+/// folder), or `input`.
 pub fn error_kind(e: &anyhow::Error) -> &'static str {
+    use slidemap::tiles::TileError;
     for cause in e.chain() {
+        match cause.downcast_ref::<TileError>() {
+            Some(TileError::Missing { .. }) => return "incomplete",
+            Some(TileError::OtherHash { .. } | TileError::Corrupt { .. }) => return "corrupt",
+            Some(TileError::OtherConfig { .. }) => return "config",
+            Some(TileError::NoManifest { .. }) => return "input",
+            None => {}
+        }
         if cause.is::<slidemap::size::SizeError>() {
             return "size";
         }
@@ -85,6 +99,17 @@ pub fn error_kind(e: &anyhow::Error) -> &'static str {
         }
     }
     "input"
+}
+
+/// The exit status of an error of `kind`: 3 for a folder with tiles
+/// missing (merge again later), 4 for a corrupt one, 1 otherwise (2 is a
+/// usage error, from clap).
+pub fn exit_code(kind: &str) -> i32 {
+    match kind {
+        "incomplete" => 3,
+        "corrupt" => 4,
+        _ => 1,
+    }
 }
 
 /// Refuses `--set` on a parameter that an axis sweeps, which would be ignored.
@@ -110,6 +135,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Bench(a) => bench::run(a),
         Command::Reproduce(a) => reproduce::run(a),
         Command::Devices(a) => devices::run(a),
+        Command::Merge(a) => merge::run(a),
     }
 }
 
@@ -388,6 +414,7 @@ mod fuzz {
         ".",
         "--",
         "1_000",
+        "/",
     ];
     const FLAGS: &[&str] = &[
         "--x",
@@ -419,6 +446,11 @@ mod fuzz {
         "--gpu-only",
         "--no-simt",
         "--plot-periods",
+        "--tile",
+        "--shard",
+        "--shards",
+        "--overwrite",
+        "--format",
     ];
     const COMMANDS: &[&str] = &[
         "sweep",
@@ -428,8 +460,11 @@ mod fuzz {
         "validate",
         "bench",
         "reproduce",
+        "merge",
         "nope",
     ];
+
+    use slidemap::tiles::Shard;
 
     fn text() -> impl Strategy<Value = String> {
         prop::collection::vec(prop::sample::select(PIECES), 0..6).prop_map(|p| p.concat())
@@ -452,9 +487,12 @@ mod fuzz {
     fn check(cli: Cli) {
         let ensemble = |e: &EnsembleArgs| e.setup().map(|s| s.base);
         let _ = match cli.command {
-            Command::Sweep(a) => {
-                ensemble(&a.ensemble).and_then(|base| grid_arg(&a.x, &a.y, base).map(|_| ()))
-            }
+            Command::Sweep(a) => ensemble(&a.ensemble).and_then(|base| {
+                grid_arg(&a.x, &a.y, base)?;
+                a.tile.as_deref().map(sweep::tile_arg).transpose()?;
+                a.shard.as_deref().map(Shard::parse).transpose()?;
+                Ok(())
+            }),
             Command::Bench(a) => {
                 ensemble(&a.ensemble).and_then(|base| grid_arg(&a.x, &a.y, base).map(|_| ()))
             }
@@ -468,7 +506,7 @@ mod fuzz {
                 a.horizon.horizon(&p)?;
                 state_arg(&a.x0, "--x0").map(|_| ())
             }),
-            Command::Reproduce(_) | Command::Devices(_) => Ok(()),
+            Command::Reproduce(_) | Command::Devices(_) | Command::Merge(_) => Ok(()),
         };
     }
 

@@ -1,15 +1,15 @@
-//! `slidemap sweep`: a 2-D map over any two parameters, written as a tidy
-//! CSV, one heatmap per observable and run.json.
+//! `slidemap sweep`: a 2-D map over any two parameters, computed tile by
+//! tile into the output folder (resumable, shardable), then written as one
+//! table (Parquet or CSV), one heatmap per observable and run.json.
 
 use super::{BackendArgs, EnsembleArgs, OutputArgs};
 use anyhow::{bail, Result};
 use clap::Args;
 use serde::Serialize;
-use slidemap::ensemble::Precision;
 use slidemap::export::{OutDir, RunInfo};
-use slidemap::map::{attractor_labels, draw_attractors, draw_maps, write_map_csv, MAX_ATTRACTORS};
-use slidemap::observe::Regime;
-use slidemap::sweep::{progress_bar, run_instances, Grid};
+use slidemap::map::{TableFormat, MAX_ATTRACTORS};
+use slidemap::sweep::{progress_bar, run_instances};
+use slidemap::tiles::{default_tile, finish_map, Basin, MapConfig, MapSummary, Shard, TileStore};
 use std::time::Instant;
 
 #[derive(Debug, Clone, Args)]
@@ -29,6 +29,25 @@ pub struct SweepArgs {
     /// Basin maps: the most attractors labelled (1 to 8); later ones are "other".
     #[arg(long)]
     pub attractors: Option<usize>,
+    /// Tile size, N or WxH cells (default: about 2^30 instance-steps a
+    /// tile, a few seconds on a CPU; at least 512 on a GPU). Finished tiles
+    /// are kept, so a rerun of the same command resumes.
+    #[arg(long, value_name = "N|WxH")]
+    pub tile: Option<String>,
+    /// Run only shard K of N (0 <= K < N): tiles t with t mod N = K. Without
+    /// it, SLURM_ARRAY_TASK_ID or JOB_COMPLETION_INDEX give the shard.
+    /// Shards write their tiles only; `slidemap merge` makes the map.
+    #[arg(long, value_name = "K/N")]
+    pub shard: Option<String>,
+    /// The shard count for JOB_COMPLETION_INDEX (else SLIDEMAP_SHARDS).
+    #[arg(long, value_name = "N")]
+    pub shards: Option<usize>,
+    /// Replace a sweep of another configuration in --out.
+    #[arg(long)]
+    pub overwrite: bool,
+    /// The map's table: map.parquet or map.csv.
+    #[arg(long, value_enum, default_value_t = TableFormat::Parquet)]
+    pub format: TableFormat,
     #[command(flatten)]
     pub ensemble: EnsembleArgs,
     #[command(flatten)]
@@ -37,33 +56,48 @@ pub struct SweepArgs {
     pub output: OutputArgs,
 }
 
-#[derive(Debug, Serialize)]
-struct SweepConfig<'a> {
-    grid: &'a Grid,
-    backlash: slidemap::model::Backlash,
-    horizon: slidemap::observe::Horizon,
-    steps_per_period: u32,
-    event_cap: u32,
-    lyapunov: bool,
-    x0: [f64; 3],
-    precision: Precision,
-}
-
+/// What a sweep reports: the map and how this run went.
 #[derive(Debug, Serialize)]
 struct SweepSummary {
-    instances: usize,
+    #[serde(flatten)]
+    map: Option<MapSummary>,
     backend: String,
     device: String,
+    hash: String,
+    tile: [usize; 2],
+    /// The tiles this run computed, and those it found done.
+    computed: usize,
+    skipped: usize,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    shard: Option<Shard>,
     seconds: f64,
     instance_steps_per_second: f64,
-    regimes: std::collections::BTreeMap<&'static str, usize>,
-    flagged: usize,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    lyapunov: Option<slidemap::spectrum::SpectrumSummary>,
-    /// A basin map's distinct attractors (labelled ones; "other" not counted).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    attractors: Option<usize>,
     out: String,
+}
+
+/// Parses `--tile N` or `--tile WxH`.
+pub fn tile_arg(text: &str) -> Result<[usize; 2]> {
+    let side = |t: &str| -> Option<usize> { t.trim().parse().ok().filter(|&n| n > 0) };
+    let tile = match text.split_once(['x', 'X']) {
+        Some((w, h)) => side(w).zip(side(h)).map(|(w, h)| [w, h]),
+        None => side(text).map(|n| [n, n]),
+    };
+    tile.ok_or_else(|| {
+        anyhow::anyhow!(
+            "--tile '{text}' must be N or WxH with whole numbers > 0, such as 64 or 128x32"
+        )
+    })
+}
+
+/// The shard this process runs: `--shard`, else the job array's environment.
+fn shard_arg(a: &SweepArgs) -> Result<Option<Shard>> {
+    if let Some(text) = &a.shard {
+        return Ok(Some(Shard::parse(text)?));
+    }
+    if a.shards == Some(0) {
+        bail!("--shards 0 must be at least 1");
+    }
+    Ok(Shard::from_env(|k| std::env::var(k).ok(), a.shards)?)
 }
 
 pub fn run(a: SweepArgs) -> Result<()> {
@@ -80,107 +114,154 @@ pub fn run(a: SweepArgs) -> Result<()> {
         if !(1..=MAX_ATTRACTORS).contains(&max) {
             bail!("--attractors {max} must be 1 to {MAX_ATTRACTORS}");
         }
-        Some((tol, max))
+        Some(Basin { tol, max })
     } else if a.attractor_tol.is_some() || a.attractors.is_some() {
         bail!("--attractor-tol and --attractors label a basin map: sweep x1_0, x2_0 or x3_0 on an axis");
     } else {
         None
     };
+    let tile = a.tile.as_deref().map(tile_arg).transpose()?;
+    let shard = shard_arg(&a)?.filter(|s| s.count > 1);
     let dir = a.output.dir("out/sweep");
-    let out = OutDir::create(&dir)?;
-    let work = out.path().to_path_buf();
     let backend = a.device.open()?;
-
-    let steps = horizon.total_periods() as u64 * a.ensemble.scheme.steps_per_period as u64;
-    let pb = progress_bar(steps * grid.len() as u64, "sweep");
-    let started = Instant::now();
-    let obs = run_instances(
-        backend.as_ref(),
-        grid.len(),
-        |k| grid.instance(k).2,
-        &|k| grid.x0_of(k, x0),
-        a.ensemble.model.backlash,
+    let kind = backend
+        .label()
+        .split('-')
+        .next()
+        .unwrap_or_default()
+        .to_string();
+    let scheme = &a.ensemble.scheme;
+    let steps = horizon.total_periods() as u64 * scheme.steps_per_period as u64;
+    let tile = tile.unwrap_or(default_tile(
+        grid.x.count,
+        grid.y.count,
+        steps,
+        kind != "cpu",
+    ));
+    let config = MapConfig {
+        tile,
+        grid,
+        backlash: a.ensemble.model.backlash,
         horizon,
-        a.ensemble.scheme.steps_per_period,
-        a.ensemble.scheme.event_cap,
-        a.ensemble.scheme.lyapunov,
-        Some(grid.x.count),
-        &pb,
-    )?;
+        steps_per_period: scheme.steps_per_period,
+        event_cap: scheme.event_cap,
+        lyapunov: scheme.lyapunov,
+        x0,
+        precision: a.device.precision,
+        backend: kind,
+        version: slidemap::export::VERSION.into(),
+        basin,
+    };
+    // Shards write one folder together: their tiles are disjoint and
+    // every file appears atomically, so only a whole-map run takes the lock.
+    let out = OutDir::in_place(&dir, shard.is_none())?;
+    let store = TileStore::open(&dir, &config, a.overwrite)?;
+    if shard.is_none() {
+        store.clear_partials();
+    }
+    let tiling = store.tiling();
+    let todo: Vec<usize> = (0..tiling.count())
+        .filter(|&t| shard.is_none_or(|s| s.owns(t)) && !store.is_done(t))
+        .collect();
+    let skipped = (0..tiling.count())
+        .filter(|&t| shard.is_none_or(|s| s.owns(t)))
+        .count()
+        - todo.len();
+    let cells: usize = todo.iter().map(|&t| tiling.cells(t).len()).sum();
+    let pb = progress_bar(steps * cells as u64, "sweep");
+    let started = Instant::now();
+    let grid = &config.grid;
+    for &t in &todo {
+        let (_, _, w, _) = tiling.rect(t);
+        let cells = tiling.cells(t);
+        let obs = run_instances(
+            backend.as_ref(),
+            cells.len(),
+            |i| grid.instance(cells[i]).2,
+            &|i| grid.x0_of(cells[i], x0),
+            config.backlash,
+            horizon,
+            config.steps_per_period,
+            config.event_cap,
+            config.lyapunov,
+            Some(w),
+            &pb,
+        )?;
+        store.write(t, &obs)?;
+    }
     let seconds = started.elapsed().as_secs_f64();
     pb.finish_and_clear();
 
-    let labels = basin.map(|(tol, max)| attractor_labels(&obs, tol, max));
-    write_map_csv(&work.join("map.csv"), &grid, x0, &obs, labels.as_deref())?;
-    let fixed: Vec<String> = ["fs", "f0", "f1", "omega"]
-        .iter()
-        .filter(|n| **n != grid.x.name && **n != grid.y.name)
-        .map(|n| format!("{n} = {}", base.get(n).unwrap_or(f64::NAN)))
-        .collect();
-    let subtitle = format!(
-        "{} ({} backlash)",
-        fixed.join(", "),
-        a.ensemble.model.backlash
-    );
-    draw_maps(&work, &grid, &obs, &subtitle)?;
-    if let Some(labels) = &labels {
-        draw_attractors(&work, &grid, labels, &subtitle)?;
-    }
-
-    let mut regimes = std::collections::BTreeMap::new();
-    for r in Regime::ALL {
-        regimes.insert(r.name(), obs.iter().filter(|o| o.regime == r).count());
-    }
+    let map = match shard {
+        None => Some(finish_map(&store, a.format)?),
+        Some(_) => None,
+    };
     let summary = SweepSummary {
-        instances: grid.len(),
+        map,
         backend: backend.label(),
         device: backend.device(),
+        hash: store.manifest.hash.clone(),
+        tile: config.tile,
+        computed: todo.len(),
+        skipped,
+        shard,
         seconds,
-        instance_steps_per_second: (steps * grid.len() as u64) as f64 / seconds,
-        regimes,
-        flagged: obs.iter().filter(|o| o.flags.any()).count(),
-        lyapunov: slidemap::spectrum::SpectrumSummary::of(&obs),
-        attractors: labels.as_ref().map(|l| {
-            l.iter()
-                .filter_map(|a| match a {
-                    slidemap::map::Attractor::Label(k) => Some(*k),
-                    _ => None,
-                })
-                .max()
-                .map_or(0, |k| k as usize + 1)
-        }),
+        instance_steps_per_second: (steps * cells as u64) as f64 / seconds,
         out: dir.display().to_string(),
     };
-    RunInfo::on_backend("sweep", SweepConfig {
-            grid: &grid,
-            backlash: a.ensemble.model.backlash,
-            horizon,
-            steps_per_period: a.ensemble.scheme.steps_per_period,
-            event_cap: a.ensemble.scheme.event_cap,
-            lyapunov: a.ensemble.scheme.lyapunov,
-            x0,
-            precision: a.device.precision,
-        }, backend.as_ref(), seconds)
-    .finish(out, a.output.json, &summary, || {
+    let report = || {
         println!(
-            "{} instances on {} in {:.2} s ({:.3e} instance-steps/s); regimes {:?}; {} flagged; wrote {}",
-            summary.instances,
+            "{} tiles of {}x{} computed, {} already done, on {} in {:.2} s ({:.3e} instance-steps/s)",
+            summary.computed,
+            config.tile[0],
+            config.tile[1],
+            summary.skipped,
             summary.backend,
             seconds,
             summary.instance_steps_per_second,
-            summary.regimes,
-            summary.flagged,
+        );
+        let Some(map) = &summary.map else {
+            if let Some(s) = shard {
+                println!(
+                    "shard {}/{} of {} tiles done; when every shard is, run: slidemap merge {}",
+                    s.index,
+                    s.count,
+                    tiling.count(),
+                    dir.display()
+                );
+            }
+            return;
+        };
+        println!(
+            "{} instances; regimes {:?}; {} flagged; wrote {}",
+            map.instances,
+            map.regimes,
+            map.flagged,
             dir.display()
         );
-        if let Some(n) = summary.attractors {
+        if let Some(n) = map.attractors {
             println!("{n} attractors found (--attractor-tol, --attractors)");
         }
-        if let Some(l) = &summary.lyapunov {
+        if let Some(l) = &map.lyapunov {
             println!(
                 "Lyapunov: lambda1 in [{:.4}, {:.4}]; dynamics {:?}",
                 l.lambda1_min, l.lambda1_max, l.dynamics
             );
         }
-    })?;
-    Ok(())
+    };
+    if shard.is_some() {
+        // A shard's part of the map is its tiles; merge writes the rest.
+        if a.output.json {
+            println!("{}", serde_json::to_string_pretty(&summary)?);
+        } else {
+            report();
+        }
+        return Ok(());
+    }
+    RunInfo::on_backend("sweep", &config, backend.as_ref(), seconds).finish(
+        out,
+        a.output.json,
+        &summary,
+        report,
+    )
 }

@@ -25,7 +25,9 @@ pub const DEFAULT_STEPS_PER_PERIOD: u32 = 64;
 pub const DEFAULT_EVENT_CAP: u32 = 8;
 
 /// The working precision of an ensemble backend.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, clap::ValueEnum)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, serde::Deserialize, clap::ValueEnum,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum Precision {
     F32,

@@ -1,0 +1,604 @@
+//! Tiled sweeps as a task of a cluster: resume after SIGKILL, shards from a
+//! Slurm job array's and a Kubernetes Indexed Job's environment merged into
+//! the single-process map, merge's refusals (a missing tile, two
+//! configurations, a corrupt part) that leave the folder untouched, Parquet
+//! read back equal to the in-memory results, and bad input and full or
+//! read-only disks that lose no finished tile.
+
+mod common;
+
+use assert_cmd::Command;
+use slidemap::dataset;
+use slidemap::ensemble::{cpu::CpuBackend, Backend, Job, Precision};
+use slidemap::map::{map_columns, write_map_table, TableFormat};
+use slidemap::observe::{Cell, Observables};
+use slidemap::tiles::TileStore;
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::process::Output;
+use std::time::Duration;
+
+fn slidemap() -> Command {
+    let mut c = Command::cargo_bin("slidemap").unwrap();
+    c.env("XDG_RUNTIME_DIR", std::env::temp_dir());
+    for var in [
+        "SLURM_ARRAY_TASK_ID",
+        "SLURM_ARRAY_TASK_MIN",
+        "SLURM_ARRAY_TASK_MAX",
+        "SLURM_ARRAY_TASK_COUNT",
+        "SLURM_ARRAY_TASK_STEP",
+        "JOB_COMPLETION_INDEX",
+        "SLIDEMAP_SHARDS",
+    ] {
+        c.env_remove(var);
+    }
+    c.timeout(Duration::from_secs(300));
+    c
+}
+
+/// A 22 x 20 map in 6 x 6 tiles (16 tiles, those of the last column and
+/// row narrower).
+const SMALL: [&str; 7] = [
+    "sweep",
+    "--x",
+    "fs=0.5:3:22",
+    "--y",
+    "f0=2:5:20",
+    "--backend",
+    "cpu",
+];
+/// The short horizon and the tiles, unless a test gives its own.
+const DEFAULTS: [(&str, &str); 3] = [("--transient", "20"), ("--window", "10"), ("--tile", "6")];
+
+fn sweep_args(extra: &[&str]) -> Vec<String> {
+    let mut v: Vec<String> = SMALL.iter().map(|s| s.to_string()).collect();
+    for (flag, value) in DEFAULTS {
+        if !extra.contains(&flag) {
+            v.extend([flag.to_string(), value.to_string()]);
+        }
+    }
+    v.extend(extra.iter().map(|s| s.to_string()));
+    v
+}
+
+fn sweep(out: &Path, extra: &[&str]) -> Output {
+    slidemap()
+        .args(sweep_args(extra))
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Every file under `dir` with its bytes.
+fn snapshot(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    let mut files = BTreeMap::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                let name = p.strip_prefix(dir).unwrap().display().to_string();
+                files.insert(name, std::fs::read(&p).unwrap());
+            }
+        }
+    }
+    files
+}
+
+/// Every cell of a Parquet table's rows, NaN compared by its bits.
+fn table_cells(path: &Path) -> Vec<Vec<String>> {
+    let table = dataset::read(path).unwrap();
+    let columns = map_columns(table.has("lyap1"), table.has("attractor"));
+    let mut rows = Vec::new();
+    table
+        .for_each_row(&columns, |r| {
+            rows.push(r.iter().map(|c| format!("{c:?}")).collect());
+            Ok(())
+        })
+        .unwrap();
+    rows
+}
+
+fn json(o: &Output) -> serde_json::Value {
+    serde_json::from_slice(&o.stdout).unwrap_or_else(|_| panic!("{}", stderr(o)))
+}
+
+#[test]
+fn a_killed_sweep_resumes_and_equals_an_uninterrupted_run() {
+    let root = tempfile::tempdir().unwrap();
+    let (whole, killed) = (root.path().join("whole"), root.path().join("killed"));
+    let long = ["--lyapunov", "--transient", "600"];
+    let done = sweep(&whole, &long);
+    assert!(done.status.success(), "{}", stderr(&done));
+
+    let bin = assert_cmd::cargo::cargo_bin("slidemap");
+    let mut run = std::process::Command::new(bin)
+        .args(sweep_args(&long))
+        .arg("--out")
+        .arg(&killed)
+        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
+        .stderr(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let parts = killed.join("parts");
+    // Finished parts only, not a temporary file being written.
+    let count = || {
+        std::fs::read_dir(&parts).map_or(0, |d| {
+            d.filter(|e| {
+                let name = e.as_ref().unwrap().file_name();
+                let name = name.to_string_lossy();
+                name.starts_with("tile-") && name.ends_with(".parquet")
+            })
+            .count()
+        })
+    };
+    let started = std::time::Instant::now();
+    while count() == 0 && started.elapsed() < Duration::from_secs(60) {
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    run.kill().unwrap();
+    std::thread::sleep(Duration::from_millis(100));
+    let finished = count();
+    eprintln!("killed with {finished} of 16 tiles finished");
+    assert!(
+        (1..16).contains(&finished),
+        "killed part-way: {finished} of 16 tiles"
+    );
+    assert!(!killed.join("map.parquet").exists());
+    // Rerun before the killed process is reaped (a zombie holds no lock).
+    let next = sweep(&killed, &[&long[..], &["--json"]].concat());
+    let _ = run.wait();
+    let v = json(&next);
+    assert_eq!(v["skipped"], finished as u64, "{v}");
+    assert_eq!(v["computed"], 16 - finished as u64, "{v}");
+
+    // Tile by tile and value by value, then the map.
+    let (a, b) = (
+        TileStore::load(&whole).unwrap(),
+        TileStore::load(&killed).unwrap(),
+    );
+    assert_eq!(a.manifest.hash, b.manifest.hash);
+    for t in 0..16 {
+        let (x, y) = (a.read(t).unwrap(), b.read(t).unwrap());
+        for (k, (p, q)) in x.iter().zip(&y).enumerate() {
+            let cells = |o: &Observables| o.cells().map(|c| format!("{c:?}")).collect::<Vec<_>>();
+            assert_eq!(cells(p), cells(q), "tile {t}, cell {k}");
+        }
+    }
+    assert_eq!(
+        table_cells(&whole.join("map.parquet")),
+        table_cells(&killed.join("map.parquet"))
+    );
+    // The tiled map equals one run of the whole grid as a single tile.
+    let one = root.path().join("one");
+    assert!(sweep(&one, &[&long[..], &["--tile", "64"]].concat())
+        .status
+        .success());
+    assert_eq!(
+        table_cells(&whole.join("map.parquet")),
+        table_cells(&one.join("map.parquet"))
+    );
+}
+
+#[test]
+fn shards_from_slurm_and_kubernetes_merge_into_the_single_process_map() {
+    let root = tempfile::tempdir().unwrap();
+    let single = root.path().join("single");
+    assert!(sweep(&single, &[]).status.success());
+    let out = root.path().join("sharded");
+    // A Slurm array --array=1-4, run as four processes at once.
+    let bin = assert_cmd::cargo::cargo_bin("slidemap");
+    let mut children: Vec<_> = Vec::new();
+    for id in 1..=4 {
+        children.push(
+            std::process::Command::new(&bin)
+                .args(sweep_args(&["--json"]))
+                .arg("--out")
+                .arg(&out)
+                .env("XDG_RUNTIME_DIR", std::env::temp_dir())
+                .env("SLURM_ARRAY_TASK_ID", id.to_string())
+                .env("SLURM_ARRAY_TASK_MIN", "1")
+                .env("SLURM_ARRAY_TASK_MAX", "4")
+                .stdout(std::process::Stdio::piped())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap(),
+        );
+    }
+    for (k, child) in children.into_iter().enumerate() {
+        let o = child.wait_with_output().unwrap();
+        let v = json(&o);
+        assert_eq!(v["shard"]["index"], k as u64, "{v}");
+        assert_eq!(v["computed"], 4, "shard {k}: {v}");
+    }
+    assert!(!out.join("map.parquet").exists(), "a shard wrote the map");
+    // A requeued shard (Kubernetes Indexed Job, index 2 of 4) redoes only
+    // its own missing tile: tiles 2, 6, 10, 14 are its.
+    std::fs::remove_file(out.join("parts/tile-000010.parquet")).unwrap();
+    let kept = std::fs::read(out.join("parts/tile-000006.parquet")).unwrap();
+    let requeued = slidemap()
+        .args(sweep_args(&["--json"]))
+        .arg("--out")
+        .arg(&out)
+        .env("JOB_COMPLETION_INDEX", "2")
+        .env("SLIDEMAP_SHARDS", "4")
+        .output()
+        .unwrap();
+    let v = json(&requeued);
+    assert_eq!(
+        (v["computed"].as_u64(), v["skipped"].as_u64()),
+        (Some(1), Some(3)),
+        "{v}"
+    );
+    assert_eq!(
+        std::fs::read(out.join("parts/tile-000006.parquet")).unwrap(),
+        kept
+    );
+
+    let merged = slidemap()
+        .args(["merge", "--json"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(merged.status.success(), "{}", stderr(&merged));
+    assert_eq!(json(&merged)["instances"], 22 * 20);
+    assert_eq!(
+        table_cells(&single.join("map.parquet")),
+        table_cells(&out.join("map.parquet"))
+    );
+    assert!(out.join("regime.png").is_file() && out.join("run.json").is_file());
+}
+
+#[test]
+fn merge_refuses_missing_foreign_and_corrupt_tiles_and_touches_nothing() {
+    let root = tempfile::tempdir().unwrap();
+    let other = root.path().join("other");
+    assert!(sweep(&other, &["--steps-per-period", "32"])
+        .status
+        .success());
+    let out = root.path().join("map");
+    // Shards 0 and 1 of 2 done but for one tile: tile 5 (shard 1's) is lost.
+    for k in ["0/2", "1/2"] {
+        assert!(sweep(&out, &["--shard", k]).status.success());
+    }
+    std::fs::remove_file(out.join("parts/tile-000005.parquet")).unwrap();
+    std::fs::remove_file(out.join("parts/tile-000009.parquet")).unwrap();
+    let refused = |code: i32, needles: &[&str]| {
+        let before = snapshot(&out);
+        let o = slidemap()
+            .args(["merge", "--json"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        let text = stderr(&o);
+        assert_eq!(o.status.code(), Some(code), "{text}");
+        assert_eq!(text.trim().lines().count(), 1, "{text}");
+        for n in needles {
+            assert!(text.contains(n), "{n:?} not in {text}");
+        }
+        assert!(json(&o)["error"].is_string());
+        assert_eq!(snapshot(&out), before, "merge touched the folder");
+    };
+    refused(3, &["2 of 16 tiles are missing", "tiles 5, 9"]);
+    // Two configurations: a part of another run put in place of a lost one.
+    for t in ["5", "9"] {
+        std::fs::copy(
+            other.join(format!("parts/tile-00000{t}.parquet")),
+            out.join(format!("parts/tile-00000{t}.parquet")),
+        )
+        .unwrap();
+    }
+    refused(4, &["tile-000005.parquet", "another configuration"]);
+    // A truncated part (the foreign ones removed and redone first).
+    for t in ["5", "9"] {
+        std::fs::remove_file(out.join(format!("parts/tile-00000{t}.parquet"))).unwrap();
+    }
+    assert!(sweep(&out, &["--shard", "1/2"]).status.success());
+    let part = out.join("parts/tile-000003.parquet");
+    let bytes = std::fs::read(&part).unwrap();
+    std::fs::write(&part, &bytes[..bytes.len() / 2]).unwrap();
+    refused(4, &["tile-000003.parquet", "corrupt or truncated"]);
+    // Mended, it merges.
+    std::fs::write(&part, &bytes).unwrap();
+    let o = slidemap().arg("merge").arg(&out).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    // A folder that is not a tiled sweep's.
+    let o = slidemap().arg("merge").arg(root.path()).output().unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("no manifest.json"), "{}", stderr(&o));
+}
+
+#[test]
+fn another_configuration_is_refused_unless_overwrite() {
+    let root = tempfile::tempdir().unwrap();
+    let out = root.path().join("map");
+    assert!(sweep(&out, &[]).status.success());
+    let before = snapshot(&out);
+    let o = sweep(&out, &["--steps-per-period", "32"]);
+    let text = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{text}");
+    assert_eq!(
+        text.lines().filter(|l| l.starts_with("error")).count(),
+        1,
+        "{text}"
+    );
+    assert!(
+        text.contains("another configuration")
+            && text.contains("steps_per_period: 64 there, 32 here"),
+        "{text}"
+    );
+    assert!(text.contains("--overwrite"), "{text}");
+    assert_eq!(snapshot(&out), before);
+    // The same command again finds every tile done.
+    let again = json(&sweep(&out, &["--json"]));
+    assert_eq!(
+        (again["computed"].as_u64(), again["skipped"].as_u64()),
+        (Some(0), Some(16))
+    );
+    let o = sweep(&out, &["--steps-per-period", "32", "--overwrite", "--json"]);
+    assert_eq!(json(&o)["computed"], 16);
+    let store = TileStore::load(&out).unwrap();
+    assert_eq!(store.config().steps_per_period, 32);
+}
+
+#[test]
+fn parquet_reads_back_the_in_memory_results() {
+    let backend = CpuBackend {
+        precision: Precision::F64,
+    };
+    let points = common::grid(5);
+    let mut job: Job = common::job(&points, 20.0, 20.0);
+    job.lyapunov = true;
+    // One instance diverges (NaN exponents, -inf lambda3 for the stuck ones).
+    job.instances[3].mu2 = -1000.0;
+    let obs = backend.run(&job, &|_| {}).unwrap();
+    let grid = slidemap::sweep::Grid::new(
+        slidemap::sweep::Axis::parse("fs=0:3:5").unwrap(),
+        slidemap::sweep::Axis::parse("f0=2:5:5").unwrap(),
+        job.instances[0],
+    )
+    .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let meta = [("slidemap.hash".to_string(), "abc".to_string())];
+    write_map_table(
+        dir.path(),
+        TableFormat::Parquet,
+        &grid,
+        [0.0; 3],
+        &obs,
+        None,
+        &meta,
+    )
+    .unwrap();
+    let table = dataset::read(&dir.path().join("map.parquet")).unwrap();
+    assert_eq!(table.metadata["slidemap.hash"], "abc");
+    assert_eq!(table.rows(), obs.len());
+    let columns = map_columns(true, false);
+    let mut k = 0;
+    table
+        .for_each_row(&columns, |row| {
+            let o = &obs[k];
+            let want: Vec<Cell> = o.cells().collect();
+            for ((name, _), (got, want)) in columns[20..].iter().zip(row[20..].iter().zip(&want)) {
+                let same = match (got, want) {
+                    (Cell::Real(a), Cell::Real(b)) => a.to_bits() == b.to_bits(),
+                    (a, b) => a == b,
+                };
+                assert!(same, "instance {k}, {name}: {got:?} read, {want:?} held");
+            }
+            assert_eq!(row[0], Cell::Count((k % 5) as u32));
+            k += 1;
+            Ok(())
+        })
+        .unwrap();
+    assert_eq!(k, obs.len());
+    assert!(obs.iter().any(|o| o.flags.diverged), "no diverged instance");
+    assert!(obs.iter().any(|o| o.exponent(2) == f64::NEG_INFINITY));
+}
+
+#[test]
+fn bad_shards_tiles_and_folders_are_one_line_and_lose_no_tile() {
+    let root = tempfile::tempdir().unwrap();
+    let out = root.path().join("map");
+    assert!(sweep(&out, &["--shard", "0/4"]).status.success());
+    let before = snapshot(&out);
+    let expect = |o: Output, needles: &[&str]| {
+        let text = stderr(&o);
+        assert_eq!(o.status.code(), Some(1), "{text}");
+        assert_eq!(
+            text.trim()
+                .lines()
+                .filter(|l| l.starts_with("error"))
+                .count(),
+            1,
+            "{text}"
+        );
+        for n in needles {
+            assert!(text.contains(n), "{n:?} not in {text}");
+        }
+    };
+    expect(sweep(&out, &["--shard", "5/4"]), &["shard 5 of 4"]);
+    expect(sweep(&out, &["--shard", "0/0"]), &["shard 0 of 0"]);
+    expect(sweep(&out, &["--shard", "one/4"]), &["--shard 'one/4'"]);
+    expect(sweep(&out, &["--shard", "1/x"]), &["--shard '1/x'"]);
+    expect(sweep(&out, &["--tile", "0"]), &["--tile '0'"]);
+    expect(sweep(&out, &["--tile", "8x"]), &["--tile '8x'"]);
+    let k8s = slidemap()
+        .args(sweep_args(&[]))
+        .arg("--out")
+        .arg(&out)
+        .env("JOB_COMPLETION_INDEX", "1")
+        .output()
+        .unwrap();
+    expect(k8s, &["JOB_COMPLETION_INDEX=1", "SLIDEMAP_SHARDS"]);
+    let slurm = slidemap()
+        .args(sweep_args(&[]))
+        .arg("--out")
+        .arg(&out)
+        .env("SLURM_ARRAY_TASK_ID", "x")
+        .output()
+        .unwrap();
+    expect(slurm, &["SLURM_ARRAY_TASK_ID", "'x'"]);
+    expect(sweep(&out, &["--adapter", "no-such-gpu"]), &["--adapter"]);
+    assert_eq!(snapshot(&out), before, "a refused run changed the folder");
+}
+
+/// A full disk part-way through the tiles, then the same folder read-only:
+/// one line each, the finished tiles kept; with room again the run resumes
+/// to the map of a clean run. Needs a small tmpfs (root on Linux), else the
+/// test says it skipped.
+#[test]
+fn a_full_or_read_only_disk_is_one_line_and_loses_no_finished_tile() {
+    let root = tempfile::tempdir().unwrap();
+    let tiny = root.path().join("tiny");
+    std::fs::create_dir(&tiny).unwrap();
+    let mount = |opts: &str| {
+        let mut c = std::process::Command::new("mount");
+        if opts.starts_with("remount") {
+            c.args(["-o", opts]).arg(&tiny);
+        } else {
+            c.args(["-t", "tmpfs", "-o", opts, "tmpfs"]).arg(&tiny);
+        }
+        c.output().is_ok_and(|o| o.status.success())
+    };
+    if !mount("size=96k") {
+        common::skipped("full-disk test: cannot mount a small tmpfs here");
+        return;
+    }
+    let out = tiny.join("map");
+    let full = sweep(&out, &[]);
+    let parts = || -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(out.join("parts"))
+            .map(|d| {
+                d.map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+                    .collect()
+            })
+            .unwrap_or_default();
+        v.sort();
+        v
+    };
+    let kept = parts();
+    eprintln!("the full disk kept {} of 16 tiles", kept.len());
+    let ro = mount("remount,ro").then(|| sweep(&out, &[]));
+    let after_ro = parts();
+    let resumed = mount("remount,rw,size=64m").then(|| sweep(&out, &["--json"]));
+    let result = resumed
+        .as_ref()
+        .map(|_| table_cells(&out.join("map.parquet")));
+    let _ = std::process::Command::new("umount").arg(&tiny).status();
+
+    let text = stderr(&full);
+    assert_eq!(full.status.code(), Some(1), "{text}");
+    let last = text.trim().lines().last().unwrap();
+    assert!(last.contains("No space left"), "{text}");
+    assert!(!kept.is_empty() && kept.len() < 16, "{kept:?}");
+    assert!(
+        kept.iter()
+            .all(|p| p.ends_with(".parquet") && p.starts_with("tile-")),
+        "{kept:?}"
+    );
+    let ro = ro.expect("remount read-only");
+    let text = stderr(&ro);
+    assert_eq!(ro.status.code(), Some(1), "{text}");
+    assert!(
+        text.trim()
+            .lines()
+            .last()
+            .unwrap()
+            .contains("Read-only file system"),
+        "{text}"
+    );
+    assert_eq!(after_ro, kept);
+    let v = json(&resumed.expect("remount with room"));
+    assert_eq!(v["skipped"], kept.len() as u64, "{v}");
+    let clean = root.path().join("clean");
+    assert!(sweep(&clean, &[]).status.success());
+    assert_eq!(result.unwrap(), table_cells(&clean.join("map.parquet")));
+}
+
+/// examples/slurm/sweep.sbatch as it runs: on the login node it submits the
+/// array and a merge that depends on it (a stand-in `sbatch` records the
+/// calls); as the array's tasks (the environment Slurm gives them, for the
+/// script's own `--array`) it makes every tile; the merge it submitted
+/// then writes the map.
+#[test]
+fn the_slurm_example_submits_an_array_and_a_merge_that_make_the_map() {
+    use std::os::unix::fs::PermissionsExt;
+    let root = tempfile::tempdir().unwrap();
+    let bin = root.path().join("bin");
+    std::fs::create_dir(&bin).unwrap();
+    std::os::unix::fs::symlink(
+        assert_cmd::cargo::cargo_bin("slidemap"),
+        bin.join("slidemap"),
+    )
+    .unwrap();
+    let log = root.path().join("sbatch.log");
+    std::fs::write(
+        bin.join("sbatch"),
+        "#!/bin/sh\nfor a in \"$@\"; do printf '%s\\n' \"$a\"; done >> \"$SBATCH_LOG\"\necho '4242;cluster'\n",
+    )
+    .unwrap();
+    std::fs::set_permissions(bin.join("sbatch"), std::fs::Permissions::from_mode(0o755)).unwrap();
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/slurm/sweep.sbatch");
+    let out = root.path().join("map");
+    let path = format!(
+        "{}:{}",
+        bin.display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    let small = "--x fs=1:2:10 --y f0=2:3:8 --tile 3 --transient 6 --window 3 --backend cpu";
+    let run = |env: &[(&str, String)]| {
+        let mut c = std::process::Command::new("bash");
+        c.arg(&script)
+            .env("PATH", &path)
+            .env("OUT", &out)
+            .env("SLIDEMAP_ARGS", small)
+            .env("SBATCH_LOG", &log)
+            .env("XDG_RUNTIME_DIR", std::env::temp_dir())
+            .env_remove("SLURM_JOB_ID");
+        for (k, v) in env {
+            c.env(k, v);
+        }
+        let o = c.output().unwrap();
+        assert!(o.status.success(), "{env:?}: {}", stderr(&o));
+    };
+    run(&[]);
+    let calls = std::fs::read_to_string(&log).unwrap();
+    let args: Vec<&str> = calls.lines().collect();
+    assert!(args.contains(&"--dependency=afterok:4242"), "{calls}");
+    let merge = args[args.iter().position(|a| *a == "--wrap").unwrap() + 1];
+    assert!(merge.starts_with("slidemap merge"), "{merge}");
+
+    let text = std::fs::read_to_string(&script).unwrap();
+    let range = text
+        .lines()
+        .find_map(|l| l.strip_prefix("#SBATCH --array="))
+        .unwrap();
+    let (min, max) = range.split_once('-').unwrap();
+    let (min, max): (usize, usize) = (min.parse().unwrap(), max.parse().unwrap());
+    for id in min..=max {
+        run(&[
+            ("SLURM_JOB_ID", "1".into()),
+            ("SLURM_ARRAY_TASK_ID", id.to_string()),
+            ("SLURM_ARRAY_TASK_MIN", min.to_string()),
+            ("SLURM_ARRAY_TASK_MAX", max.to_string()),
+        ]);
+    }
+    assert!(!out.join("map.parquet").exists(), "a task wrote the map");
+    let o = std::process::Command::new("sh")
+        .args(["-c", merge])
+        .env("PATH", &path)
+        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(dataset::read(&out.join("map.parquet")).unwrap().rows(), 80);
+}

@@ -602,3 +602,45 @@ fn the_slurm_example_submits_an_array_and_a_merge_that_make_the_map() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(dataset::read(&out.join("map.parquet")).unwrap().rows(), 80);
 }
+
+/// On wgpu too, tiles do not change the numbers: a map in 4 x 4 tiles
+/// equals the one-tile map, cell for cell.
+#[test]
+fn tiles_do_not_change_the_gpu_map() {
+    if common::gpu().is_none() {
+        common::skipped("tiles on wgpu: no adapter");
+        return;
+    }
+    let root = tempfile::tempdir().unwrap();
+    let maps: Vec<_> = ["4", "64"]
+        .iter()
+        .map(|tile| {
+            let out = root.path().join(tile);
+            let o = slidemap()
+                .args([
+                    "sweep",
+                    "--x",
+                    "fs=0.5:3:12",
+                    "--y",
+                    "f0=2:5:10",
+                    "--backend",
+                    "gpu",
+                ])
+                .args([
+                    "--transient",
+                    "20",
+                    "--window",
+                    "10",
+                    "--tile",
+                    tile,
+                    "--out",
+                ])
+                .arg(&out)
+                .output()
+                .unwrap();
+            assert!(o.status.success(), "{}", stderr(&o));
+            table_cells(&out.join("map.parquet"))
+        })
+        .collect();
+    assert_eq!(maps[0], maps[1]);
+}

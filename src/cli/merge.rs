@@ -35,7 +35,9 @@ struct MergeSummary {
 pub fn run(a: MergeArgs) -> Result<()> {
     let started = Instant::now();
     let store = TileStore::load(&a.dir)?;
-    let out = OutDir::in_place(&a.dir, true)?;
+    // The lock sits beside the folder, which `.` or `..` do not name.
+    let dir = std::fs::canonicalize(&a.dir).unwrap_or_else(|_| a.dir.clone());
+    let out = OutDir::in_place(&dir, true)?;
     let map = finish_map(&store, a.format)?;
     let seconds = started.elapsed().as_secs_f64();
     let summary = MergeSummary {

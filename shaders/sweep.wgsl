@@ -507,17 +507,23 @@ fn switched_step(c: Coeffs, phase: StepPhase, h: real, x_in: vec3<real>, s_in: r
     return out;
 }
 
-// One whole step: the plain RK4 step, and the switched step where it ends in an event.
-fn lane_step(c: Coeffs, phase: StepPhase, h: real, x: vec3<real>, s: real, event_cap: u32) -> StepOutcome {
-    let plain = rk4_partial(c, phase, h, x, s, real(0.0), real(1.0));
-    if (mode_holds(c, plain.y, s) && kink_crossed(x.x, plain.y.x) == EV_NONE) {
-        if (LYAPUNOV) {
-            tangent_piece(c, s, x, dense_state(plain.dense, real(0.5)), plain.y, h);
-        }
-        let stuck = s == real(0.0);
-        return StepOutcome(plain.y, s, select(real(0.0), real(1.0), stuck), !stuck, 0u, 0u, 0u, false);
+// `lane_step` of scheme.rs in three parts, so that the kernel can keep the
+// switched step out of its loop of plain steps: the plain RK4 step, whether
+// it ends in an event, and the outcome of a plain step that stands.
+fn plain_step(c: Coeffs, phase: StepPhase, h: real, x: vec3<real>, s: real) -> Rk4 {
+    return rk4_partial(c, phase, h, x, s, real(0.0), real(1.0));
+}
+
+fn meets_event(c: Coeffs, x: vec3<real>, s: real, plain: Rk4) -> bool {
+    return !(mode_holds(c, plain.y, s) && kink_crossed(x.x, plain.y.x) == EV_NONE);
+}
+
+fn kept_step(c: Coeffs, h: real, x: vec3<real>, s: real, plain: Rk4) -> StepOutcome {
+    if (LYAPUNOV) {
+        tangent_piece(c, s, x, dense_state(plain.dense, real(0.5)), plain.y, h);
     }
-    return switched_step(c, phase, h, x, s, plain.y, plain.dense, event_cap);
+    let stuck = s == real(0.0);
+    return StepOutcome(plain.y, s, select(real(0.0), real(1.0), stuck), !stuck, 0u, 0u, 0u, false);
 }
 
 // ---- the tally (Tally in src/observe.rs, StepOutcome::tally) ----
@@ -569,6 +575,54 @@ fn strobe_push(i: u32, t: ptr<function, Lane>, x: vec3<real>) {
     (*t).strobe_count = count + 1u;
 }
 
+// The end of a step: its outcome taken into the lane (a diverged instance
+// parked on its own start, the tally in the window), and the period's end
+// (a stroboscopic sample; with the spectrum, the basis reorthonormalised).
+fn end_step(i: u32, inst: Instance, lane: ptr<function, Lane>, out: StepOutcome, in_window: bool,
+            x: ptr<function, vec3<real>>, s: ptr<function, real>, kp: ptr<function, u32>,
+            np: ptr<function, u32>) {
+    let big = real(RUNAWAY);
+    *x = out.x;
+    *s = out.s;
+    if (out.cap_hit) {
+        (*lane).flags |= FLAG_EVENT_CAP;
+    }
+    if (!(abs((*x).x) < big && abs((*x).y) < big && abs((*x).z) < big)) {
+        // Park a diverged instance on its own start at once, so that a
+        // non-finite state never costs an event cascade in every step.
+        (*lane).flags |= FLAG_DIVERGED;
+        *x = inst.x0;
+        *s = real(1.0);
+        if (LYAPUNOV) {
+            tan_a = vec3<real>(real(1.0), real(0.0), real(0.0));
+            tan_b = vec3<real>(real(0.0), real(1.0), real(0.0));
+            tan_c = vec3<real>(real(0.0), real(0.0), real(1.0));
+            (*lane).growth = vec3<real>(real(1.0));
+            (*lane).octaves = vec3<real>(real(0.0));
+            tan_collapses = 0u;
+            tan_grazings = 0u;
+        }
+    }
+    if (in_window) {
+        tally_step(lane, out);
+        tally_extrema(lane, *x);
+    }
+    *kp = *kp + 1u;
+    if (*kp == cfg.steps_per_period) {
+        *kp = 0u;
+        *np = *np + 1u;
+        if (*np >= cfg.transient_periods && *np < cfg.total_periods) {
+            strobe_push(i, lane, *x);
+        }
+        if (LYAPUNOV) {
+            let starts = *np == cfg.transient_periods;
+            reorthonormalise(lane, *np > cfg.transient_periods, starts && *s != real(0.0));
+            // A window that starts in stick starts with a rank-2 basis.
+            tan_collapses += select(0u, 1u, starts && *s == real(0.0));
+        }
+    }
+}
+
 // ---- the kernel (the lane loop of src/ensemble/cpu.rs) ----
 
 @compute @workgroup_size(64)
@@ -581,7 +635,6 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
     let inst = load_instance(i);
     let h = inst.h;
     let dphi = table[TABLE_DPHI];
-    let big = real(RUNAWAY);
     let np_sin = TABLE_SIN;
     let np_cos = TABLE_SIN + cfg.steps_per_period;
 
@@ -608,54 +661,49 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
     // SIMD software adapters.
     var kp = k % cfg.steps_per_period;
     var np = k / cfg.steps_per_period;
-    for (; k < k_end; k = k + 1u) {
-        let phase = StepPhase(table[np_sin + kp], table[np_cos + kp], dphi);
-        let in_window = k >= cfg.transient_steps;
-        if (RECORD) {
-            rec_step_in_period = real(kp);
-            rec_in_window = in_window;
+    loop {
+        if (k >= k_end) {
+            break;
         }
-        tan_in_window = in_window;
-        let out = lane_step(c, phase, h, x, s, cfg.event_cap);
-        x = out.x;
-        s = out.s;
-        if (out.cap_hit) {
-            lane.flags |= FLAG_EVENT_CAP;
-        }
-        if (!(abs(x.x) < big && abs(x.y) < big && abs(x.z) < big)) {
-            // Park a diverged instance on its own start at once, so that a
-            // non-finite state never costs an event cascade in every step.
-            lane.flags |= FLAG_DIVERGED;
-            x = inst.x0;
-            s = real(1.0);
-            if (LYAPUNOV) {
-                tan_a = vec3<real>(real(1.0), real(0.0), real(0.0));
-                tan_b = vec3<real>(real(0.0), real(1.0), real(0.0));
-                tan_c = vec3<real>(real(0.0), real(0.0), real(1.0));
-                lane.growth = vec3<real>(real(1.0));
-                lane.octaves = vec3<real>(real(0.0));
-                tan_collapses = 0u;
-                tan_grazings = 0u;
+        // Plain steps, while no lane of the subgroup meets an event: the
+        // switched step is out of this loop, so that software adapters,
+        // which run both sides of every branch, pay for it only in the
+        // steps where some lane needs it.
+        var phase: StepPhase;
+        var plain: Rk4;
+        var in_window = false;
+        var event = false;
+        loop {
+            if (k >= k_end) {
+                break;
             }
-        }
-        if (in_window) {
-            tally_step(&lane, out);
-            tally_extrema(&lane, x);
-        }
-        kp = kp + 1u;
-        if (kp == cfg.steps_per_period) {
-            kp = 0u;
-            np = np + 1u;
-            if (np >= cfg.transient_periods && np < cfg.total_periods) {
-                strobe_push(i, &lane, x);
+            phase = StepPhase(table[np_sin + kp], table[np_cos + kp], dphi);
+            in_window = k >= cfg.transient_steps;
+            if (RECORD) {
+                rec_step_in_period = real(kp);
+                rec_in_window = in_window;
             }
-            if (LYAPUNOV) {
-                let starts = np == cfg.transient_periods;
-                reorthonormalise(&lane, np > cfg.transient_periods, starts && s != real(0.0));
-                // A window that starts in stick starts with a rank-2 basis.
-                tan_collapses += select(0u, 1u, starts && s == real(0.0));
+            tan_in_window = in_window;
+            plain = plain_step(c, phase, h, x, s);
+            event = meets_event(c, x, s, plain);
+            if (any_lane(event)) {
+                break;
             }
+            end_step(i, inst, &lane, kept_step(c, h, x, s, plain), in_window, &x, &s, &kp, &np);
+            k = k + 1u;
         }
+        if (k >= k_end) {
+            break;
+        }
+        // The step where some lane of the subgroup meets an event.
+        var out: StepOutcome;
+        if (event) {
+            out = switched_step(c, phase, h, x, s, plain.y, plain.dense, cfg.event_cap);
+        } else {
+            out = kept_step(c, h, x, s, plain);
+        }
+        end_step(i, inst, &lane, out, in_window, &x, &s, &kp, &np);
+        k = k + 1u;
     }
 
     lane.x = x;

@@ -176,6 +176,7 @@ fn wgpu_chunking_preserves_order() {
         ctx,
         precision: Precision::F32,
         chunk_limit: Some(64),
+        subgroups: true,
     }
     .run(&job, &|_| {})
     .unwrap();
@@ -340,4 +341,59 @@ fn deadzone_kinks_are_located_inside_steps() {
     .unwrap();
     let c = compare("cpu-f64", "reference", &obs, &reference, PAPER_POINTS.len());
     assert!(c.p95_duty < 1e-5 && c.paper_point_duty < 1e-5, "{c:?}");
+}
+
+/// The kernel with subgroup operations (the lanes of a subgroup leave the
+/// loop of plain steps together when one meets an event) and without (each
+/// lane leaves alone) do the same arithmetic for every lane, so they agree
+/// to the bit: both laws, both precisions the adapter has, with the
+/// spectrum and with records.
+#[test]
+fn subgroups_do_not_change_any_result() {
+    let Some(ctx) = common::gpu() else {
+        common::skipped("subgroups on and off: no adapter");
+        return;
+    };
+    if !ctx.subgroups {
+        common::skipped("subgroups on and off: the adapter has no subgroup operations");
+        return;
+    }
+    let mut precisions = vec![Precision::F32];
+    if ctx.supports_f64 {
+        precisions.push(Precision::F64);
+    }
+    let cells = |o: &Observables| -> Vec<String> { o.cells().map(|c| format!("{c:?}")).collect() };
+    for precision in precisions {
+        for backlash in [Backlash::Cubic, Backlash::Deadzone] {
+            let mut job = common::job(&scenario(), 30.0, 20.0);
+            job.backlash = backlash;
+            job.lyapunov = true;
+            let run = |subgroups: bool| {
+                let backend = GpuBackend {
+                    subgroups,
+                    ..GpuBackend::new(ctx.clone(), precision)
+                };
+                (
+                    backend.run(&job, &|_| {}).unwrap(),
+                    backend.run_recorded(&job, &|_| {}).unwrap(),
+                )
+            };
+            let (on, on_rec) = run(true);
+            let (off, off_rec) = run(false);
+            for (k, (a, b)) in on.iter().zip(&off).enumerate() {
+                assert_eq!(
+                    cells(a),
+                    cells(b),
+                    "{precision:?} {backlash:?}, instance {k}"
+                );
+            }
+            for (k, (a, b)) in on_rec.iter().zip(&off_rec).enumerate() {
+                assert_eq!(
+                    format!("{:?}", a.1),
+                    format!("{:?}", b.1),
+                    "{precision:?} {backlash:?}, record {k}"
+                );
+            }
+        }
+    }
 }

@@ -11,8 +11,11 @@ fn every_shader_variant_validates() {
             .unwrap_or_else(|e| panic!("{k:?}: {}", e.emit_to_string(&src)));
         let mut validator = naga::valid::Validator::new(
             naga::valid::ValidationFlags::all(),
-            naga::valid::Capabilities::FLOAT64,
+            naga::valid::Capabilities::FLOAT64 | naga::valid::Capabilities::SUBGROUP,
         );
+        validator
+            .subgroup_stages(naga::valid::ShaderStages::COMPUTE)
+            .subgroup_operations(naga::valid::SubgroupOperationSet::VOTE);
         if let Err(e) = validator.validate(&module) {
             panic!("{k:?}: {}", e.emit_to_string(&src));
         }

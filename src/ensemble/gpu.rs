@@ -40,6 +40,8 @@ pub struct GpuContext {
     queue: wgpu::Queue,
     limits: wgpu::Limits,
     pub supports_f64: bool,
+    /// The device has subgroup operations (and they are enabled).
+    pub subgroups: bool,
     pipelines: Mutex<HashMap<Kernel, Arc<wgpu::ComputePipeline>>>,
     /// Total time spent creating pipelines (reported apart from throughput).
     pub pipeline_seconds: Mutex<f64>,
@@ -183,12 +185,9 @@ impl GpuContext {
         };
         let info = adapter.get_info();
         let supports_f64 = adapter.features().contains(wgpu::Features::SHADER_F64);
+        let subgroups = adapter.features().contains(wgpu::Features::SUBGROUP);
         let limits = adapter.limits();
-        let features = if supports_f64 {
-            wgpu::Features::SHADER_F64
-        } else {
-            wgpu::Features::empty()
-        };
+        let features = adapter.features() & (wgpu::Features::SHADER_F64 | wgpu::Features::SUBGROUP);
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("slidemap"),
             required_features: features,
@@ -202,6 +201,7 @@ impl GpuContext {
             queue,
             limits,
             supports_f64,
+            subgroups,
             pipelines: Mutex::new(HashMap::new()),
             pipeline_seconds: Mutex::new(0.0),
         })))
@@ -315,6 +315,9 @@ pub struct GpuBackend {
     pub precision: Precision,
     /// Largest chunk to use (tests lower it to exercise chunking).
     pub chunk_limit: Option<usize>,
+    /// Use subgroup operations where the device has them (tests turn
+    /// them off to run the kernel without).
+    pub subgroups: bool,
 }
 
 impl Backend for GpuBackend {
@@ -374,6 +377,7 @@ impl GpuBackend {
             ctx,
             precision,
             chunk_limit: None,
+            subgroups: true,
         }
     }
 
@@ -388,6 +392,7 @@ impl GpuBackend {
             backlash: B::KIND,
             record,
             lyapunov: job.lyapunov,
+            subgroups: self.subgroups && self.ctx.subgroups,
         })?;
         let chunk = self
             .chunk_limit

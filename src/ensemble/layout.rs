@@ -88,14 +88,18 @@ impl<R: Real> Fields<R> for Lane<R> {
     }
 }
 
-/// Which kernel to build: its precision, backlash law, and whether it keeps
-/// the 1-D diagram record and the tangent basis.
+/// Which kernel to build: its precision, backlash law, whether it keeps
+/// the 1-D diagram record and the tangent basis, and whether the device has
+/// subgroup operations (then the lanes of a subgroup leave their loop of
+/// plain steps together when one of them meets an event; without them each
+/// lane leaves on its own and waits for the others).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct Kernel {
     pub precision: Precision,
     pub backlash: Backlash,
     pub record: bool,
     pub lyapunov: bool,
+    pub subgroups: bool,
 }
 
 impl Kernel {
@@ -106,12 +110,15 @@ impl Kernel {
             for backlash in [Backlash::Cubic, Backlash::Deadzone] {
                 for record in [false, true] {
                     for lyapunov in [false, true] {
-                        v.push(Kernel {
-                            precision,
-                            backlash,
-                            record,
-                            lyapunov,
-                        });
+                        for subgroups in [false, true] {
+                            v.push(Kernel {
+                                precision,
+                                backlash,
+                                record,
+                                lyapunov,
+                                subgroups,
+                            });
+                        }
                     }
                 }
             }
@@ -318,6 +325,7 @@ pub fn constants(kernel: Kernel) -> Vec<(String, &'static str, String)> {
         backlash,
         record,
         lyapunov,
+        ..
     } = kernel;
     let eps = match precision {
         Precision::F32 => f32::EPSILON as f64,
@@ -503,6 +511,17 @@ pub fn prelude(kernel: Kernel) -> String {
         };
         let _ = writeln!(out, "const {name}{ty} = {value};");
     }
+    // Whether any lane of the subgroup holds `b` (each lane alone without
+    // subgroup operations).
+    let any = if kernel.subgroups {
+        "subgroupAny(b)"
+    } else {
+        "b"
+    };
+    let _ = writeln!(
+        out,
+        "fn any_lane(b: bool) -> bool {{\n    return {any};\n}}"
+    );
     let _ = writeln!(out, "struct Config {{");
     for (name, _) in Config::FIELDS {
         let _ = writeln!(out, "    {name}: u32,");

@@ -15,7 +15,7 @@ use crate::map::{
 };
 use crate::model::Backlash;
 use crate::observe::{Cell, Horizon, Kind, Observables, Regime};
-use crate::sweep::Grid;
+use crate::sweep::{progress_bar, Grid};
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 use std::fs;
@@ -579,8 +579,9 @@ impl TileStore {
 
     /// Every tile's observables, in grid order: refuses a folder with a
     /// missing tile (naming them all), a part of another configuration, or
-    /// a corrupt one, before anything is written.
-    pub fn gather(&self) -> Result<Vec<Observables>, TileError> {
+    /// a corrupt one, before anything is written. `progress` hears each
+    /// tile's cells as it is read.
+    pub fn gather(&self, progress: &dyn Fn(u64)) -> Result<Vec<Observables>, TileError> {
         let missing = self.missing();
         if !missing.is_empty() {
             return Err(TileError::Missing {
@@ -592,7 +593,9 @@ impl TileStore {
         }
         let mut obs = vec![Observables::BLANK; self.tiling.nx * self.tiling.ny];
         for t in 0..self.tiling.count() {
-            for (k, o) in self.tiling.cells(t).into_iter().zip(self.read(t)?) {
+            let cells = self.tiling.cells(t);
+            progress(cells.len() as u64);
+            for (k, o) in cells.into_iter().zip(self.read(t)?) {
                 obs[k] = o;
             }
         }
@@ -620,8 +623,11 @@ pub struct MapSummary {
 /// table (with the configuration in a Parquet table's metadata), the
 /// heatmaps, and for a basin map the attractor labels. Refuses, before
 /// writing anything, a folder whose tiles are not all there and whole.
+/// A progress bar (on a terminal) follows the reading of the parts.
 pub fn finish_map(store: &TileStore, format: TableFormat) -> Result<MapSummary> {
-    let obs = store.gather()?;
+    let pb = progress_bar((store.tiling.nx * store.tiling.ny) as u64, "reading tiles");
+    let obs = store.gather(&|n| pb.inc(n))?;
+    pb.finish_and_clear();
     store.clear_partials();
     let config = store.config();
     let labels = config.basin.map(|b| attractor_labels(&obs, b.tol, b.max));

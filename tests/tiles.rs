@@ -644,3 +644,60 @@ fn tiles_do_not_change_the_gpu_map() {
         .collect();
     assert_eq!(maps[0], maps[1]);
 }
+
+/// examples/kubernetes: the pods' commands are slidemap command lines that
+/// parse (each is run with a bad --transient, or a folder that is not
+/// there, so that it stops at validation instead of computing a map: exit
+/// 1 with that message, where an unknown flag would be a usage error, exit
+/// 2), and the shard count the pods are given is the Job's completions.
+#[test]
+fn the_kubernetes_example_runs_commands_that_parse_with_its_shard_count() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/kubernetes");
+    let job = std::fs::read_to_string(dir.join("indexed-job.yaml")).unwrap();
+    let merge = std::fs::read_to_string(dir.join("merge-job.yaml")).unwrap();
+    let field = |text: &str, key: &str| -> String {
+        text.lines()
+            .find_map(|l| l.trim().strip_prefix(key))
+            .unwrap_or_else(|| panic!("no {key}"))
+            .trim()
+            .trim_matches('"')
+            .to_string()
+    };
+    let completions = field(&job, "completions:");
+    assert_eq!(field(&job, "parallelism:"), completions);
+    assert_eq!(field(&job, "completionMode:"), "Indexed");
+    let shards_at = job.find("name: SLIDEMAP_SHARDS").expect("SLIDEMAP_SHARDS");
+    assert_eq!(field(&job[shards_at..], "value:"), completions);
+    // The sweep's command: the list items after `command:`.
+    let command: Vec<String> = job
+        .lines()
+        .skip_while(|l| l.trim() != "command:")
+        .skip(1)
+        .take_while(|l| l.trim().starts_with("- "))
+        .map(|l| l.trim()[2..].to_string())
+        .collect();
+    assert_eq!(command[..2], ["slidemap", "sweep"]);
+    let o = slidemap()
+        .args(&command[1..])
+        .arg("--transient=-1")
+        .env("JOB_COMPLETION_INDEX", "0")
+        .env("SLIDEMAP_SHARDS", &completions)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--transient -1"), "{}", stderr(&o));
+    let inline = field(&merge, "command:");
+    let words: Vec<&str> = inline
+        .trim_matches(|c| c == '[' || c == ']')
+        .split(',')
+        .map(str::trim)
+        .collect();
+    assert_eq!(words[..2], ["slidemap", "merge"]);
+    let o = slidemap()
+        .arg(words[1])
+        .arg(std::env::temp_dir().join("slidemap-no-such-map"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("no manifest.json"), "{}", stderr(&o));
+}

@@ -372,6 +372,12 @@ struct StepOutcome {
     cap_hit: bool,
 }
 
+// The switched step of scheme.rs, for a step whose plain RK4 step (y_in,
+// dense_in) meets an event (`meets_event`; the kernel calls it for no
+// other). Its loop checks each piece's end at the bottom of a turn rather
+// than at the top, the same checks in the same order, so that a step with
+// one event takes one turn: on SIMD software adapters every turn runs the
+// whole body.
 fn switched_step(c: Coeffs, phase: StepPhase, h: real, x_in: vec3<real>, s_in: real, y_in: vec3<real>,
                  dense_in: Dense, event_cap: u32) -> StepOutcome {
     let sigma = c.v / c.rl;
@@ -382,23 +388,10 @@ fn switched_step(c: Coeffs, phase: StepPhase, h: real, x_in: vec3<real>, s_in: r
     var dense = dense_in;
     var u = real(0.0);
     var ev = 0u;
+    var holds = mode_holds(c, y, s);
+    var kink = kink_crossed(x.x, y.x);
     loop {
         let rem = real(1.0) - u;
-        let holds = mode_holds(c, y, s);
-        let kink = kink_crossed(x.x, y.x);
-        if ((holds && kink == EV_NONE) || ev >= event_cap) {
-            out.cap_hit = ev >= event_cap && !(holds && kink == EV_NONE);
-            if (s == real(0.0)) {
-                out.stick_fraction += rem;
-            } else {
-                out.free = true;
-            }
-            if (LYAPUNOV) {
-                tangent_piece(c, s, x, dense_state(dense, real(0.5)), y, dense.dt);
-            }
-            x = y;
-            break;
-        }
         // The first event on the dense output: the mode's, or a kink of the
         // dead zone that comes before it.
         var which = EV_SIGMA;
@@ -501,6 +494,21 @@ fn switched_step(c: Coeffs, phase: StepPhase, h: real, x_in: vec3<real>, s_in: r
         let rest = rk4_partial(c, phase, h, x, s, u, real(1.0) - u);
         y = rest.y;
         dense = rest.dense;
+        holds = mode_holds(c, y, s);
+        kink = kink_crossed(x.x, y.x);
+        if ((holds && kink == EV_NONE) || ev >= event_cap) {
+            out.cap_hit = ev >= event_cap && !(holds && kink == EV_NONE);
+            if (s == real(0.0)) {
+                out.stick_fraction += real(1.0) - u;
+            } else {
+                out.free = true;
+            }
+            if (LYAPUNOV) {
+                tangent_piece(c, s, x, dense_state(dense, real(0.5)), y, dense.dt);
+            }
+            x = y;
+            break;
+        }
     }
     out.x = x;
     out.s = s;

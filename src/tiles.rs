@@ -1,7 +1,7 @@
 //! Tiled sweeps: the grid cut into fixed tiles, each finished tile written
 //! atomically as a Parquet part of the output folder (`parts/`), under a
 //! manifest that holds a hash of everything that determines the numbers.
-//! On these rest resume (a rerun skips the finished tiles), shards (a
+//! Built on them: resume (a rerun skips the finished tiles), shards (a
 //! deterministic subset of the tiles, from `--shard` or a Slurm job array's
 //! or Kubernetes Indexed Job's environment) and merge (every tile present
 //! under one hash, gathered into the map in grid order).

@@ -108,14 +108,8 @@ impl Refiner {
         params.set(name, value)?;
         let solver = SolverConfig::for_params(&params, self.rtol, self.rtol * 1e-2)?;
         let run = Run {
-            params,
-            backlash: self.backlash,
-            x0: self.x0,
-            t0: 0.0,
             solver,
-            horizon: self.horizon,
-            t_end: 0.0,
-            dt_out: None,
+            ..Run::new(params, self.backlash, self.x0, self.horizon)
         };
         run.integrate()
             .map_err(|e: ReferenceError| anyhow::anyhow!(e))

@@ -59,16 +59,7 @@ fn alive(pid: u32) -> bool {
 impl OutDir {
     /// An output folder written through a staging folder.
     pub fn create(target: &Path) -> Result<Self> {
-        let mut out = Self::open(target, true)?;
-        out.staging = out.target.with_file_name(format!(
-            ".{}.staging-{}",
-            out.target
-                .file_name()
-                .map(|n| n.to_string_lossy().into_owned())
-                .unwrap_or_default(),
-            std::process::id()
-        ));
-        out.in_place = false;
+        let out = Self::open(target, true, false)?;
         let _ = fs::remove_dir_all(&out.staging);
         prepare_out_dir(&out.staging).with_context(|| format!("--out {}", target.display()))?;
         Ok(out)
@@ -79,14 +70,15 @@ impl OutDir {
     /// across runs); with `lock`, under the same lock against concurrent
     /// runs as [`OutDir::create`]. Nothing in it is removed.
     pub fn in_place(target: &Path, lock: bool) -> Result<Self> {
-        let out = Self::open(target, lock)?;
+        let out = Self::open(target, lock, true)?;
         prepare_out_dir(target).with_context(|| format!("--out {}", target.display()))?;
         Ok(out)
     }
 
     /// Checks the folder, clears what dead processes left beside it and,
-    /// with `lock`, takes its lock.
-    fn open(target: &Path, lock: bool) -> Result<Self> {
+    /// with `lock`, takes its lock; the files go into the folder itself
+    /// when `in_place`, else into this process's staging folder beside it.
+    fn open(target: &Path, lock: bool, in_place: bool) -> Result<Self> {
         let shown = target.display().to_string();
         let name = target
             .file_name()
@@ -127,18 +119,22 @@ impl OutDir {
                 }
             }
         }
+        let me = std::process::id();
         let mut out = Self {
             target: target.to_path_buf(),
-            staging: target.to_path_buf(),
+            staging: if in_place {
+                target.to_path_buf()
+            } else {
+                parent.join(format!(".{name}.staging-{me}"))
+            },
             lock: None,
-            in_place: true,
+            in_place,
             done: false,
         };
         if !lock {
             return Ok(out);
         }
         let lock = parent.join(format!(".{name}.lock"));
-        let me = std::process::id();
         for _ in 0..2 {
             match fs::OpenOptions::new()
                 .write(true)

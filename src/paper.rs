@@ -57,14 +57,9 @@ fn trace_figure(dir: &Path, file: &str, p: Params) -> Result<Observables> {
     let h = horizon(&p);
     let t_end = h.total_periods() as f64 * p.period();
     let run = Run {
-        params: p,
-        backlash: Backlash::Cubic,
-        x0: [0.0; 3],
-        t0: 0.0,
-        solver: Run::paper_solver(&p),
-        horizon: h,
         t_end,
         dt_out: Some(0.005),
+        ..Run::new(p, Backlash::Cubic, [0.0; 3], h)
     };
     let record = run
         .integrate()

@@ -594,6 +594,22 @@ const TANGENCY: f64 = 1e-5;
 const CASCADE: u32 = 64;
 
 impl Run {
+    /// A run of `params` under `backlash` from `x0` at t = 0 over `horizon`,
+    /// with the paper's solver and no samples (set the other fields with
+    /// struct update syntax).
+    pub fn new(params: Params, backlash: Backlash, x0: [f64; 3], horizon: Horizon) -> Self {
+        Self {
+            params,
+            backlash,
+            x0,
+            t0: 0.0,
+            solver: Self::paper_solver(&params),
+            horizon,
+            t_end: 0.0,
+            dt_out: None,
+        }
+    }
+
     /// The default solver settings for the paper's system: tight enough that
     /// the duty is converged to well below 1e-6.
     pub fn paper_solver(params: &Params) -> SolverConfig {

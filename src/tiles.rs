@@ -69,11 +69,6 @@ impl MapConfig {
             self.tile[1],
         )
     }
-
-    /// The integration steps of one instance.
-    pub fn steps_per_instance(&self) -> u64 {
-        self.horizon.total_periods() as u64 * self.steps_per_period as u64
-    }
 }
 
 /// Instance-steps a default tile aims at: about three seconds of the CPU
@@ -262,21 +257,13 @@ pub const HASH_KEY: &str = "slidemap.hash";
 pub const CONFIG_KEY: &str = "slidemap.config";
 const TILE_KEY: &str = "slidemap.tile";
 
-/// The files a sweep writes into its folder besides the parts; `--overwrite`
-/// removes these and nothing else.
-const RESULT_FILES: [&str; 13] = [
+/// What a sweep writes into its folder: these files and `parts/`, and its
+/// figures (every `.png`). `--overwrite` removes these and nothing else.
+const RESULT_FILES: [&str; 5] = [
     "manifest.json",
     "run.json",
     "map.parquet",
     "map.csv",
-    "duty.png",
-    "stick_per_period.png",
-    "cross_per_period.png",
-    "period.png",
-    "regime.png",
-    "lyapunov.png",
-    "dynamics.png",
-    "attractor.png",
     "parts",
 ];
 
@@ -375,8 +362,13 @@ impl TileStore {
             if !overwrite {
                 return Err(TileError::OtherConfig { dir: shown, diff }.into());
             }
-            for name in RESULT_FILES {
-                let p = dir.join(name);
+            let figures = fs::read_dir(dir)
+                .into_iter()
+                .flatten()
+                .flatten()
+                .map(|e| e.path())
+                .filter(|p| p.extension().is_some_and(|e| e == "png"));
+            for p in RESULT_FILES.iter().map(|n| dir.join(n)).chain(figures) {
                 let removed = if p.is_dir() {
                     fs::remove_dir_all(&p)
                 } else {

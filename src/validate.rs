@@ -218,14 +218,8 @@ pub fn reference_observables(
         .par_iter()
         .map(|p| {
             Run {
-                params: *p,
-                backlash: job.backlash,
-                x0: job.x0,
-                t0: 0.0,
                 solver: solver(p),
-                horizon: job.horizon,
-                t_end: 0.0,
-                dt_out: None,
+                ..Run::new(*p, job.backlash, job.x0, job.horizon)
             }
             .integrate()
             .map(|r| r.observables)

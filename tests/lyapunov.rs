@@ -150,14 +150,8 @@ fn every_permanent_stick_of_a_grid_contracts_area_at_the_damping_rate() {
 /// its events.
 fn reference(p: Params, h: Horizon, dt_out: Option<f64>) -> slidemap::reference::Record {
     Run {
-        params: p,
-        backlash: Backlash::Cubic,
-        x0: [0.0; 3],
-        t0: 0.0,
-        solver: Run::paper_solver(&p),
-        horizon: h,
-        t_end: 0.0,
         dt_out,
+        ..Run::new(p, Backlash::Cubic, [0.0; 3], h)
     }
     .integrate()
     .unwrap()
@@ -284,18 +278,15 @@ fn deviations_stay_on_sigma_while_sticking() {
 /// The map over `k` periods of the reference integrator from `x` at time
 /// `t0` (a forcing phase of omega t0).
 fn period_map(p: Params, x: [f64; 3], t0: f64, k: u32) -> [f64; 3] {
+    let window = Horizon {
+        transient_periods: 0,
+        window_periods: k,
+    };
     Run {
-        params: p,
-        backlash: Backlash::Cubic,
-        x0: x,
         t0,
         solver: slidemap::reference::SolverConfig::for_params(&p, 1e-13, 1e-13).unwrap(),
-        horizon: Horizon {
-            transient_periods: 0,
-            window_periods: k,
-        },
         t_end: t0 + k as f64 * p.period(),
-        dt_out: None,
+        ..Run::new(p, Backlash::Cubic, x, window)
     }
     .integrate()
     .unwrap()

@@ -292,18 +292,9 @@ fn recorded_stick_phases_match_the_reference() {
     .remove(0);
     let p = job.instances[0];
     let period = p.period();
-    let reference = Run {
-        params: p,
-        backlash: job.backlash,
-        x0: job.x0,
-        t0: 0.0,
-        solver: Run::paper_solver(&p),
-        horizon: job.horizon,
-        t_end: 0.0,
-        dt_out: None,
-    }
-    .integrate()
-    .unwrap();
+    let reference = Run::new(p, job.backlash, job.x0, job.horizon)
+        .integrate()
+        .unwrap();
     let t_end = job.horizon.total_periods() as f64 * period;
     // The last interval that ended inside the window (one still open at
     // the end of the window is not recorded by the ensemble).

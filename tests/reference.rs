@@ -88,16 +88,12 @@ fn paper_run(fs: f64, f0: f64) -> Run {
         f0,
         ..Params::default()
     };
-    Run {
+    Run::new(
         params,
-        backlash: Backlash::Cubic,
-        x0: [0.0; 3],
-        t0: 0.0,
-        solver: Run::paper_solver(&params),
-        horizon: Horizon::from_times(200.0, 100.0, params.period()),
-        t_end: 0.0,
-        dt_out: None,
-    }
+        Backlash::Cubic,
+        [0.0; 3],
+        Horizon::from_times(200.0, 100.0, params.period()),
+    )
 }
 
 fn observe(fs: f64, f0: f64) -> Observables {
@@ -128,18 +124,13 @@ fn coulomb_block_stick_times_match_the_exact_solution() {
         omega: 1.0,
         fs: 0.5,
     };
+    let horizon = Horizon {
+        transient_periods: 0,
+        window_periods: 2,
+    };
     let run = Run {
-        params,
-        backlash: Backlash::Cubic,
-        x0: [0.0, 0.0, 0.0],
-        t0: 0.0,
         solver: SolverConfig::new(1e-12, 1e-14, params.period() / 16.0).unwrap(),
-        horizon: Horizon {
-            transient_periods: 0,
-            window_periods: 2,
-        },
-        t_end: 0.0,
-        dt_out: None,
+        ..Run::new(params, Backlash::Cubic, [0.0; 3], horizon)
     };
     let rec = run.integrate().unwrap();
     // It starts on Sigma with K1 = 1/2 > 0 > K2 = -1/2: stuck.

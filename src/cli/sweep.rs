@@ -160,14 +160,22 @@ pub fn run(a: SweepArgs) -> Result<()> {
         store.clear_partials();
     }
     let tiling = store.tiling();
-    let todo: Vec<usize> = (0..tiling.count())
-        .filter(|&t| shard.is_none_or(|s| s.owns(t)) && !store.is_done(t))
-        .collect();
-    let skipped = (0..tiling.count())
+    let owned: Vec<usize> = (0..tiling.count())
         .filter(|&t| shard.is_none_or(|s| s.owns(t)))
-        .count()
-        - todo.len();
-    let cells: usize = todo.iter().map(|&t| tiling.cells(t).len()).sum();
+        .collect();
+    let todo: Vec<usize> = owned
+        .iter()
+        .copied()
+        .filter(|&t| !store.is_done(t))
+        .collect();
+    let skipped = owned.len() - todo.len();
+    let cells: usize = todo
+        .iter()
+        .map(|&t| {
+            let (_, _, w, h) = tiling.rect(t);
+            w * h
+        })
+        .sum();
     let pb = progress_bar(steps * cells as u64, "sweep");
     let started = Instant::now();
     let grid = &config.grid;

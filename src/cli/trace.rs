@@ -95,14 +95,10 @@ pub fn run(a: TraceArgs) -> Result<()> {
 
     let started = Instant::now();
     let run = Run {
-        params,
-        backlash: a.model.backlash,
-        x0,
-        t0: 0.0,
         solver,
-        horizon,
         t_end,
         dt_out: Some(a.dt_out),
+        ..Run::new(params, a.model.backlash, x0, horizon)
     };
     let mut stream = SampleStream::create(
         &work.join("trace.csv"),

@@ -11,6 +11,9 @@
 //!   lanes meeting an event, next to one plain RK4 step of the block
 //!   (compiled for the baseline instruction set, not for the AVX2 and
 //!   AVX-512 copies the backend picks at run time).
+//! - `reference`: one reference run (the paper's point, 40 + 20 periods,
+//!   rtol 1e-10) with each way the reference steps, Dormand–Prince and
+//!   the Taylor series: the cost `boundary` pays per bracket end.
 //!
 //! Horizons are short (20 periods of 64 steps) to keep a bench run to minutes.
 
@@ -237,5 +240,35 @@ fn block_event_pass(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, throughput, regions, step_cost, block_event_pass);
+/// One reference run with each method.
+fn reference(c: &mut Criterion) {
+    use slidemap::reference::{Method, Run};
+    let params = Params::default();
+    let horizon = Horizon {
+        transient_periods: 40,
+        window_periods: 20,
+    };
+    let mut group = c.benchmark_group("reference");
+    group
+        .sample_size(10)
+        .measurement_time(Duration::from_secs(3))
+        .warm_up_time(Duration::from_secs(1));
+    for method in [Method::Dopri5, Method::Taylor] {
+        let mut run = Run::new(params, Backlash::Cubic, [0.0; 3], horizon);
+        run.solver.method = method;
+        group.bench_function(method.name(), |bench| {
+            bench.iter(|| black_box(run.integrate().expect("a reference run")))
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(
+    benches,
+    throughput,
+    regions,
+    step_cost,
+    block_event_pass,
+    reference
+);
 criterion_main!(benches);

@@ -10,7 +10,7 @@
 use crate::export::num;
 use crate::model::{Backlash, Params};
 use crate::observe::{strobe_close, Horizon, Observables, Regime};
-use crate::reference::{Record, ReferenceError, Run, SolverConfig};
+use crate::reference::{Method, Record, ReferenceError, Run, SolverConfig};
 use crate::sweep::Grid;
 use anyhow::{Context, Result};
 use rayon::prelude::*;
@@ -92,6 +92,8 @@ pub struct Refiner {
     pub x0: [f64; 3],
     pub horizon: Horizon,
     pub rtol: f64,
+    /// How the reference steps.
+    pub method: Method,
     /// Bisect until the bracket is at most this wide.
     pub tol: f64,
 }
@@ -106,7 +108,10 @@ impl Refiner {
     pub fn evaluate(&self, name: &str, value: f64) -> Result<Record> {
         let mut params = self.base;
         params.set(name, value)?;
-        let solver = SolverConfig::for_params(&params, self.rtol, self.rtol * 1e-2)?;
+        let solver = SolverConfig {
+            method: self.method,
+            ..SolverConfig::for_params(&params, self.rtol, self.rtol * 1e-2)?
+        };
         let run = Run {
             solver,
             ..Run::new(params, self.backlash, self.x0, self.horizon)

@@ -20,6 +20,7 @@ pub mod reference;
 pub mod size;
 pub mod spectrum;
 pub mod sweep;
+pub mod taylor;
 pub mod tiles;
 pub mod trace;
 pub mod validate;

@@ -11,7 +11,7 @@ use crate::export::{num, prepare_out_dir, Table};
 use crate::map::draw_maps;
 use crate::model::{Backlash, Params};
 use crate::observe::{Horizon, Observables, Regime};
-use crate::reference::Run;
+use crate::reference::{Method, Run};
 use crate::spectrum::{Dynamics, LAMBDA_ZERO};
 use crate::sweep::{progress_bar, run_instances, Axis, Grid};
 use crate::trace::draw_trace;
@@ -83,6 +83,7 @@ fn locate(name: &str, base: Params, lo: f64, hi: f64) -> Result<Option<Boundary>
         x0: [0.0; 3],
         horizon: horizon(&base),
         rtol: 1e-10,
+        method: Method::Taylor,
         tol: 1e-6,
     }
     .refine(name, lo, hi)

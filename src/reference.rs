@@ -7,6 +7,7 @@
 use crate::model::{self, Backlash, Coeffs, Mode, Params};
 use crate::observe::{Flags, Horizon, Observables, PeriodDetector, Tally, RUNAWAY};
 use crate::spectrum::{sigma_saltation_dyn, Lyapunov, Tangent};
+use crate::taylor;
 use nalgebra::{SVector, Vector3};
 use serde::Serialize;
 
@@ -41,9 +42,32 @@ pub enum ReferenceError {
     },
 }
 
+/// How the solver steps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// Dormand–Prince 5(4) with Hairer's quartic dense output, for any field.
+    #[default]
+    Dopri5,
+    /// The Taylor series of the solution to order [`taylor::ORDER`], for
+    /// the model's state (not its variational equations); several times
+    /// faster at the reference's tolerance.
+    Taylor,
+}
+
+impl Method {
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Dopri5 => "dopri5",
+            Method::Taylor => "taylor",
+        }
+    }
+}
+
 /// Solver settings.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct SolverConfig {
+    pub method: Method,
     pub rtol: f64,
     pub atol: f64,
     /// Largest step; events closer together than about h_max / 8 may merge.
@@ -69,6 +93,7 @@ impl SolverConfig {
             return Err(bad("h_max", h_max));
         }
         Ok(Self {
+            method: Method::Dopri5,
             rtol,
             atol,
             h_max,
@@ -123,19 +148,37 @@ const D5: f64 = 701980252875.0 / 199316789632.0;
 const D6: f64 = -1453857185.0 / 822651844.0;
 const D7: f64 = 69997945.0 / 29380423.0;
 
-/// The dense output of one accepted step, a quartic in theta in [0, 1].
+/// The dense output of one accepted step, for theta in [0, 1].
 #[derive(Debug, Clone, Copy)]
 pub struct DenseStep<const N: usize = 3> {
     pub t0: f64,
     pub h: f64,
-    r: [Vector<N>; 5],
+    interpolant: Interpolant<N>,
+}
+
+// One lives on the stack per step; a boxed series would allocate per step.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone, Copy)]
+enum Interpolant<const N: usize> {
+    /// Hairer's quartic in theta (Dormand–Prince).
+    Quartic([Vector<N>; 5]),
+    /// The solution's Taylor series in tau = theta h (the state only).
+    Series(taylor::Series),
 }
 
 impl<const N: usize> DenseStep<N> {
     /// The state at t0 + theta h.
     pub fn at_theta(&self, theta: f64) -> Vector<N> {
-        let th1 = 1.0 - theta;
-        self.r[0] + (self.r[1] + (self.r[2] + (self.r[3] + self.r[4] * th1) * theta) * th1) * theta
+        match &self.interpolant {
+            Interpolant::Quartic(r) => {
+                let th1 = 1.0 - theta;
+                r[0] + (r[1] + (r[2] + (r[3] + r[4] * th1) * theta) * th1) * theta
+            }
+            Interpolant::Series(series) => {
+                let x = taylor::eval(&series.state, theta * self.h);
+                Vector::from_fn(|i, _| x[i])
+            }
+        }
     }
 
     /// The state at time t, inside the step.
@@ -152,10 +195,33 @@ pub enum Direction {
     Either,
 }
 
+/// A field the solver integrates: its value at a stage, given the time and
+/// the forcing sin(omega t) there, and where it has one the recurrence of
+/// its solution's Taylor series (which [`Method::Taylor`] needs). Every
+/// closure `(t, sin omega t, x) -> x'` is a field without one.
+pub trait Field<const N: usize> {
+    fn at(&self, t: f64, forcing_sin: f64, x: &Vector<N>) -> Vector<N>;
+
+    /// The solution's Taylor coefficients from `x`, given sin and cos of
+    /// omega t there.
+    fn series(&self, _x: &Vector<N>, _sin0: f64, _cos0: f64) -> Option<taylor::Series> {
+        None
+    }
+}
+
+impl<F: Fn(f64, f64, &Vector<N>) -> Vector<N>, const N: usize> Field<N> for F {
+    fn at(&self, t: f64, forcing_sin: f64, x: &Vector<N>) -> Vector<N> {
+        self(t, forcing_sin, x)
+    }
+}
+
 /// An event function g(x) and its direction filter.
 pub struct EventSpec<'a, const N: usize = 3> {
     pub g: &'a dyn Fn(&Vector<N>) -> f64,
     pub direction: Direction,
+    /// Which of the model's functions g is, where it is one: a Taylor step
+    /// then samples g's own series, densely ([`TAYLOR_EVENT_SAMPLES`]).
+    pub model: Option<taylor::ModelEvent>,
 }
 
 /// Per-event arming. An event only fires after its function has been
@@ -214,6 +280,9 @@ pub enum Stop {
 /// first-same-as-last derivative.
 pub struct Solver<const N: usize = 3> {
     pub cfg: SolverConfig,
+    /// The angular frequency of the forcing: the field is handed
+    /// sin(omega t) at each stage (0 without forcing).
+    pub omega: f64,
     pub t: f64,
     pub x: Vector<N>,
     h: f64,
@@ -230,14 +299,26 @@ pub const STEPS_PER_PERIOD_BUDGET: u64 = 100_000;
 
 /// Sub-samples of the dense output per step used to bracket events.
 const EVENT_SAMPLES: usize = 8;
+/// Samples of each event function's series per Taylor step: its steps are
+/// about seven times longer than Dormand–Prince's at the reference's
+/// tolerance, so this keeps the samples at least as close (about T / 1000
+/// at the step cap), which a free phase closing to a few thousandths of a
+/// period needs.
+pub const TAYLOR_EVENT_SAMPLES: usize = 64;
 /// Most event functions watched at once (K1, K2 and the two kinks).
 const MAX_EVENTS: usize = 4;
 
 impl<const N: usize> Solver<N> {
     pub fn new(cfg: SolverConfig, t0: f64, x0: Vector<N>) -> Self {
-        let h = cfg.fixed_step.unwrap_or(cfg.h_max * 1e-3);
+        // Dormand–Prince starts small and grows; a Taylor step takes its
+        // size from its series.
+        let h = match cfg.method {
+            Method::Dopri5 => cfg.fixed_step.unwrap_or(cfg.h_max * 1e-3),
+            Method::Taylor => f64::INFINITY,
+        };
         Self {
             cfg,
+            omega: 0.0,
             t: t0,
             x: x0,
             h,
@@ -260,28 +341,39 @@ impl<const N: usize> Solver<N> {
         self.k1 = None;
     }
 
+    /// The forcing sin(omega t) at the current time.
+    fn forcing(&self) -> f64 {
+        (self.omega * self.t).sin()
+    }
+
+    /// The field at the current (t, x).
+    fn field_here(&self, f: &impl Field<N>) -> Vector<N> {
+        f.at(self.t, self.forcing(), &self.x)
+    }
+
     /// One Dormand–Prince step of size h from (t, x); returns the new state,
     /// the scaled error norm, the FSAL derivative and the dense output.
     fn try_step(
         &self,
-        f: &impl Fn(f64, &Vector<N>) -> Vector<N>,
+        f: &impl Field<N>,
         k1: Vector<N>,
         h: f64,
     ) -> (Vector<N>, f64, Vector<N>, DenseStep<N>) {
         let (t, x) = (self.t, self.x);
-        let k2 = f(t + C2 * h, &(x + k1 * (h * A21)));
-        let k3 = f(t + C3 * h, &(x + (k1 * A31 + k2 * A32) * h));
-        let k4 = f(t + C4 * h, &(x + (k1 * A41 + k2 * A42 + k3 * A43) * h));
-        let k5 = f(
+        let stage = |t: f64, y: &Vector<N>| f.at(t, (self.omega * t).sin(), y);
+        let k2 = stage(t + C2 * h, &(x + k1 * (h * A21)));
+        let k3 = stage(t + C3 * h, &(x + (k1 * A31 + k2 * A32) * h));
+        let k4 = stage(t + C4 * h, &(x + (k1 * A41 + k2 * A42 + k3 * A43) * h));
+        let k5 = stage(
             t + C5 * h,
             &(x + (k1 * A51 + k2 * A52 + k3 * A53 + k4 * A54) * h),
         );
-        let k6 = f(
+        let k6 = stage(
             t + h,
             &(x + (k1 * A61 + k2 * A62 + k3 * A63 + k4 * A64 + k5 * A65) * h),
         );
         let y = x + (k1 * A71 + k3 * A73 + k4 * A74 + k5 * A75 + k6 * A76) * h;
-        let k7 = f(t + h, &y);
+        let k7 = stage(t + h, &y);
         let err = (k1 * E1 + k3 * E3 + k4 * E4 + k5 * E5 + k6 * E6 + k7 * E7) * h;
         let mut sum = 0.0;
         for i in 0..N {
@@ -294,13 +386,13 @@ impl<const N: usize> Solver<N> {
         let dense = DenseStep {
             t0: t,
             h,
-            r: [
+            interpolant: Interpolant::Quartic([
                 x,
                 ydiff,
                 bspl,
                 ydiff - k7 * h - bspl,
                 (k1 * D1 + k3 * D3 + k4 * D4 + k5 * D5 + k6 * D6 + k7 * D7) * h,
-            ],
+            ]),
         };
         (y, norm, k7, dense)
     }
@@ -310,7 +402,7 @@ impl<const N: usize> Solver<N> {
     /// dense output of every accepted step, cut at the event if one fired.
     pub fn advance(
         &mut self,
-        f: &impl Fn(f64, &Vector<N>) -> Vector<N>,
+        f: &impl Field<N>,
         t_stop: f64,
         events: &[EventSpec<N>],
         arming: &mut Arming,
@@ -324,74 +416,132 @@ impl<const N: usize> Solver<N> {
                     per_period: STEPS_PER_PERIOD_BUDGET,
                 });
             }
-            let k1 = match self.k1 {
-                Some(k) => k,
-                None => f(self.t, &self.x),
+            let step = match self.cfg.method {
+                Method::Dopri5 => self.dopri_step(f, t_stop)?,
+                Method::Taylor => Some(self.taylor_step(f, t_stop)?),
             };
-            let remaining = t_stop - self.t;
-            let mut h = self.h.min(self.cfg.h_max);
-            let last = h >= remaining * (1.0 - 1e-12);
-            if last {
-                h = remaining;
-            }
-            if h <= 1e-14 * self.t.abs().max(1.0) && !last {
-                return Err(ReferenceError::StepSizeTooSmall { t: self.t, h });
-            }
-            let (y, norm, k7, dense) = self.try_step(f, k1, h);
-            let fixed = self.cfg.fixed_step.is_some();
-            if !fixed && (norm.is_nan() || norm > 1.0) {
-                self.rejected_steps += 1;
-                let fac = if norm.is_finite() {
-                    (0.9 * norm.powf(-0.2)).max(0.2)
-                } else {
-                    0.1
-                };
-                self.h = h * fac;
-                self.k1 = Some(k1);
-                if self.h <= 1e-14 * self.t.abs().max(1.0) {
-                    return Err(ReferenceError::StepSizeTooSmall {
-                        t: self.t,
-                        h: self.h,
-                    });
-                }
-                continue;
-            }
+            let Some(step) = step else { continue };
             // The state runs away; a tangent basis is only finite.
             let runs_away = |(i, v): (usize, &f64)| !v.is_finite() || (i < 3 && v.abs() >= RUNAWAY);
-            if y.iter().enumerate().any(runs_away) {
-                return Err(ReferenceError::Diverged { t: self.t + h });
+            if step.y.iter().enumerate().any(runs_away) {
+                return Err(ReferenceError::Diverged { t: self.t + step.h });
             }
             self.accepted_steps += 1;
-            if !fixed {
-                let fac = if norm > 0.0 {
-                    (0.9 * norm.powf(-0.2)).clamp(0.2, 10.0)
-                } else {
-                    10.0
-                };
-                // A step cut short to land on t_stop says nothing about the
-                // natural step size; keep the previous one then.
-                if !last || fac < 1.0 {
-                    self.h = h * fac;
-                }
-            }
-            if let Some(stop) = self.locate(f, k1, &dense, events, arming, &mut on_step) {
+            if let Some(stop) = self.locate(f, &step, events, arming, &mut on_step) {
                 return Ok(stop);
             }
-            on_step(&dense, self.t + h);
-            self.t = if last { t_stop } else { self.t + h };
-            self.x = y;
-            self.k1 = Some(k7);
+            on_step(&step.dense, self.t + step.h);
+            self.t = if step.last { t_stop } else { self.t + step.h };
+            self.x = step.y;
+            self.k1 = step.fsal.map(|(_, k7)| k7);
         }
         Ok(Stop::Reached)
     }
 
+    /// The step toward `t_stop` from a proposed size: the proposal capped
+    /// at h_max, stretched to land on `t_stop` when it nearly reaches it.
+    /// Returns it and whether it lands there.
+    fn step_toward(&self, proposed: f64, t_stop: f64) -> Result<(f64, bool), ReferenceError> {
+        let remaining = t_stop - self.t;
+        let h = proposed.min(self.cfg.h_max);
+        let last = h >= remaining * (1.0 - 1e-12);
+        if h <= 1e-14 * self.t.abs().max(1.0) && !last {
+            return Err(ReferenceError::StepSizeTooSmall { t: self.t, h });
+        }
+        Ok(if last { (remaining, true) } else { (h, false) })
+    }
+
+    /// One Dormand–Prince step with error control: the accepted step, or
+    /// `None` after a rejected one (which shrank the next proposal).
+    fn dopri_step(
+        &mut self,
+        f: &impl Field<N>,
+        t_stop: f64,
+    ) -> Result<Option<Accepted<N>>, ReferenceError> {
+        let k1 = match self.k1 {
+            Some(k) => k,
+            None => self.field_here(f),
+        };
+        let (h, last) = self.step_toward(self.h, t_stop)?;
+        let (y, norm, k7, dense) = self.try_step(f, k1, h);
+        let fixed = self.cfg.fixed_step.is_some();
+        if !fixed && (norm.is_nan() || norm > 1.0) {
+            self.rejected_steps += 1;
+            let fac = if norm.is_finite() {
+                (0.9 * norm.powf(-0.2)).max(0.2)
+            } else {
+                0.1
+            };
+            self.h = h * fac;
+            self.k1 = Some(k1);
+            if self.h <= 1e-14 * self.t.abs().max(1.0) {
+                return Err(ReferenceError::StepSizeTooSmall {
+                    t: self.t,
+                    h: self.h,
+                });
+            }
+            return Ok(None);
+        }
+        if !fixed {
+            let fac = if norm > 0.0 {
+                (0.9 * norm.powf(-0.2)).clamp(0.2, 10.0)
+            } else {
+                10.0
+            };
+            // A step cut short to land on t_stop says nothing about the
+            // natural step size; keep the previous one then.
+            if !last || fac < 1.0 {
+                self.h = h * fac;
+            }
+        }
+        Ok(Some(Accepted {
+            y,
+            h,
+            last,
+            dense,
+            fsal: Some((k1, k7)),
+        }))
+    }
+
+    /// One step of the solution's Taylor series, as long as its last two
+    /// terms allow at the tolerance (scaled per component as Dormand–Prince
+    /// scales its error); a cap from [`Solver::limit_next_step`] holds for
+    /// this step only.
+    fn taylor_step(
+        &mut self,
+        f: &impl Field<N>,
+        t_stop: f64,
+    ) -> Result<Accepted<N>, ReferenceError> {
+        let (sin0, cos0) = (self.omega * self.t).sin_cos();
+        let series = f
+            .series(&self.x, sin0, cos0)
+            .expect("the Taylor method needs a field with a Taylor series");
+        let scale = std::array::from_fn(|i| self.cfg.atol + self.cfg.rtol * self.x[i].abs());
+        let natural = taylor::natural_step(&series.state, scale);
+        let (h, last) = self.step_toward(natural.min(self.h), t_stop)?;
+        self.h = f64::INFINITY;
+        let dense = DenseStep {
+            t0: self.t,
+            h,
+            interpolant: Interpolant::Series(series),
+        };
+        Ok(Accepted {
+            y: dense.at_theta(1.0),
+            h,
+            last,
+            dense,
+            fsal: None,
+        })
+    }
+
     /// Scans an accepted step for the earliest event; on a hit, moves the
-    /// solver to the event with a fresh (5th-order) partial step.
+    /// solver to the event: with a fresh (5th-order) partial Dormand–Prince
+    /// step, or on the Taylor series, which is the solution to the
+    /// tolerance throughout its step.
     fn locate(
         &mut self,
-        f: &impl Fn(f64, &Vector<N>) -> Vector<N>,
-        k1: Vector<N>,
-        dense: &DenseStep<N>,
+        f: &impl Field<N>,
+        step: &Accepted<N>,
         events: &[EventSpec<N>],
         arming: &mut Arming,
         on_step: &mut impl FnMut(&DenseStep<N>, f64),
@@ -404,38 +554,142 @@ impl<const N: usize> Solver<N> {
             "{} event functions",
             events.len()
         );
-        let mut prev = 0.0;
-        let mut g = [0.0; MAX_EVENTS];
-        for j in 1..=EVENT_SAMPLES {
-            let theta = j as f64 / EVENT_SAMPLES as f64;
-            let x = dense.at_theta(theta);
-            let mut best: Option<(f64, usize)> = None;
-            for (i, e) in events.iter().enumerate() {
-                g[i] = (e.g)(&x);
-                if arming.fires(i, g[i]) {
-                    let side = arming.side[i];
-                    let root = bracketed_root(|th| (e.g)(&dense.at_theta(th)) * side, prev, theta);
-                    if best.is_none_or(|(b, _)| root < b) {
-                        best = Some((root, i));
-                    }
+        let dense = &step.dense;
+        // On a Taylor step every model event function is sampled on its own
+        // series.
+        let mut own = [[0.0; taylor::ORDER + 1]; MAX_EVENTS];
+        let on_series = match &dense.interpolant {
+            Interpolant::Series(s) => events
+                .iter()
+                .zip(&mut own)
+                .all(|(e, o)| e.model.map(|m| *o = s.of(m)).is_some()),
+            Interpolant::Quartic(_) => false,
+        };
+        let found = if on_series {
+            first_on_series(&own[..events.len()], dense.h, events, arming)
+        } else {
+            let thetas = (1..=EVENT_SAMPLES).map(|j| j as f64 / EVENT_SAMPLES as f64);
+            let sample = |theta: f64, g: &mut [f64; MAX_EVENTS]| {
+                let x = dense.at_theta(theta);
+                for (gi, e) in g.iter_mut().zip(events) {
+                    *gi = (e.g)(&x);
+                }
+            };
+            let value = |i: usize, theta: f64| (events[i].g)(&dense.at_theta(theta));
+            first_firing(events, arming, &mut 0.0, thetas, sample, value)
+        };
+        let (theta_ev, index) = found?;
+        let t_ev = dense.t0 + theta_ev * dense.h;
+        on_step(dense, t_ev);
+        let y = match step.fsal {
+            // Its state is 5th-order accurate, unlike the quartic.
+            Some((k1, _)) => self.try_step(f, k1, theta_ev * dense.h).0,
+            None => dense.at_theta(theta_ev),
+        };
+        self.reset(t_ev, y);
+        Some(Stop::Event { index })
+    }
+}
+
+/// Scans the samples `thetas` of a step, after `prev`, for the first at
+/// which an armed event fires, and returns where it fired (the earliest
+/// root at that sample) and which. `sample` writes every event function's
+/// value at a theta; `value` gives one function's anywhere (for its root).
+fn first_firing<const N: usize>(
+    events: &[EventSpec<N>],
+    arming: &mut Arming,
+    prev: &mut f64,
+    thetas: impl Iterator<Item = f64>,
+    mut sample: impl FnMut(f64, &mut [f64; MAX_EVENTS]),
+    value: impl Fn(usize, f64) -> f64,
+) -> Option<(f64, usize)> {
+    let mut g = [0.0; MAX_EVENTS];
+    for theta in thetas {
+        sample(theta, &mut g);
+        let mut best: Option<(f64, usize)> = None;
+        for (i, &gi) in g.iter().enumerate().take(events.len()) {
+            if arming.fires(i, gi) {
+                let side = arming.side[i];
+                let root = bracketed_root(|th| value(i, th) * side, *prev, theta);
+                if best.is_none_or(|(b, _)| root < b) {
+                    best = Some((root, i));
                 }
             }
-            if let Some((theta_ev, index)) = best {
-                let t_ev = dense.t0 + theta_ev * dense.h;
-                on_step(dense, t_ev);
-                // Re-integrate to the event with one partial step: its state
-                // is 5th-order accurate, unlike the quartic interpolant.
-                let (y, _, _, _) = self.try_step(f, k1, theta_ev * dense.h);
-                self.reset(t_ev, y);
-                return Some(Stop::Event { index });
-            }
-            for (i, e) in events.iter().enumerate() {
-                arming.update(i, e.direction, g[i]);
-            }
-            prev = theta;
         }
-        None
+        if best.is_some() {
+            return best;
+        }
+        for (i, e) in events.iter().enumerate() {
+            arming.update(i, e.direction, g[i]);
+        }
+        *prev = theta;
     }
+    None
+}
+
+/// [`first_firing`] on the series of the event functions over a Taylor
+/// step of length `h`, with the samples [`TAYLOR_EVENT_SAMPLES`] apart.
+/// Only the stretches where some function may reach zero are sampled: a
+/// step, or an eighth of one, whose ends have the same sign and are
+/// farther from zero than the function's largest slope can bridge keeps
+/// that sign at every sample, which arming then sees once.
+fn first_on_series<const N: usize>(
+    series: &[taylor::Scalar],
+    h: f64,
+    events: &[EventSpec<N>],
+    arming: &mut Arming,
+) -> Option<(f64, usize)> {
+    let keep = |i: usize, g: f64, arming: &mut Arming| arming.update(i, events[i].direction, g);
+    if series.iter().all(|c| taylor::keeps_sign(c, h)) {
+        for (i, c) in series.iter().enumerate() {
+            keep(i, c[0], arming);
+        }
+        return None;
+    }
+    const PARTS: usize = EVENT_SAMPLES;
+    const FINE: usize = TAYLOR_EVENT_SAMPLES / PARTS;
+    let value = |i: usize, theta: f64| taylor::eval_scalar(&series[i], theta * h);
+    let mut ends = [[0.0; PARTS + 1]; MAX_EVENTS];
+    let mut reach = [0.0; MAX_EVENTS];
+    for (i, c) in series.iter().enumerate() {
+        ends[i] = std::array::from_fn(|m| value(i, m as f64 / PARTS as f64));
+        reach[i] = taylor::slope_bound(c, h) * h / PARTS as f64;
+    }
+    let mut prev = 0.0;
+    for m in 0..PARTS {
+        let clear = (0..series.len()).all(|i| {
+            let (a, b) = (ends[i][m], ends[i][m + 1]);
+            a * b > 0.0 && a.abs() + b.abs() > reach[i]
+        });
+        if clear {
+            for (i, end) in ends.iter().enumerate().take(series.len()) {
+                keep(i, end[m + 1], arming);
+            }
+            prev = (m + 1) as f64 / PARTS as f64;
+            continue;
+        }
+        let thetas = (1..=FINE).map(|s| (m * FINE + s) as f64 / TAYLOR_EVENT_SAMPLES as f64);
+        let sample = |theta: f64, g: &mut [f64; MAX_EVENTS]| {
+            for (i, gi) in g.iter_mut().enumerate().take(series.len()) {
+                *gi = value(i, theta);
+            }
+        };
+        if let Some(found) = first_firing(events, arming, &mut prev, thetas, sample, value) {
+            return Some(found);
+        }
+    }
+    None
+}
+
+/// An accepted step: the end state, the step's size, whether it lands on
+/// the stop time, its dense output, and for Dormand–Prince its first and
+/// last stage derivatives (k1 for a partial step to an event, k7 for FSAL).
+struct Accepted<const N: usize> {
+    y: Vector<N>,
+    h: f64,
+    last: bool,
+    dense: DenseStep<N>,
+    fsal: Option<(Vector<N>, Vector<N>)>,
 }
 
 /// The first zero of `g` in [a, b], given g(a) > 0 >= g(b) (Illinois
@@ -586,10 +840,58 @@ impl Record {
     }
 }
 
+/// The field of one mode, as the Filippov driver hands it to the solver:
+/// the state's, and with N = 12 the tangent basis moved by the mode's
+/// Jacobian; the state's Taylor series for [`Method::Taylor`].
+struct ModeField<'a> {
+    c: &'a Coeffs<f64>,
+    backlash: Backlash,
+    mode: Mode,
+    omega: f64,
+    /// g' where x1 sits exactly on a kink of the dead zone.
+    kink_slope: f64,
+}
+
+impl<const N: usize> Field<N> for ModeField<'_> {
+    fn at(&self, _t: f64, forcing_sin: f64, v: &Vector<N>) -> Vector<N> {
+        let (c, bl) = (self.c, self.backlash);
+        let x = [v[0], v[1], v[2]];
+        let mut out = Vector::<N>::zeros();
+        let fx = model::field_dyn(c, bl, x, self.mode, forcing_sin);
+        for i in 0..3 {
+            out[i] = fx[i];
+        }
+        if N == 12 {
+            let dg = match bl {
+                Backlash::Deadzone if x[0].abs() == 1.0 => self.kink_slope,
+                _ => model::dg_dyn(bl, x[0]),
+            };
+            let jac = model::Jacobian::at(c, x, self.mode.friction_sign(), dg);
+            for j in 0..3 {
+                let w = [v[3 + 3 * j], v[4 + 3 * j], v[5 + 3 * j]];
+                let jw = jac.apply(c, w);
+                for i in 0..3 {
+                    out[3 + 3 * j + i] = jw[i];
+                }
+            }
+        }
+        out
+    }
+
+    fn series(&self, v: &Vector<N>, sin0: f64, cos0: f64) -> Option<taylor::Series> {
+        (N == 3).then(|| {
+            let x = [v[0], v[1], v[2]];
+            taylor::series(self.c, self.backlash, self.mode, x, sin0, cos0, self.omega)
+        })
+    }
+}
+
 /// |K| below this (relative to the friction scale) counts as a tangency:
 /// an excursion off Sigma that such a rate would start is shorter than
 /// about 1e-7 time units and shallower than x3 can resolve in f64.
 const TANGENCY: f64 = 1e-5;
+/// The step after a stick exit is at most h_max / this.
+const STICK_EXIT_STEPS: f64 = 8.0;
 /// More than this many events within one instant is a cascade.
 const CASCADE: u32 = 64;
 
@@ -694,7 +996,13 @@ impl Run {
         let mut strobe = Vec::new();
         let mut detector = PeriodDetector::<f64>::default();
         let mut tally = Tally::<f64>::default();
-        let mut solver = Solver::new(self.solver, self.t0, x);
+        // The Taylor series covers the state, not its variational equations.
+        let mut cfg = self.solver;
+        if spectrum {
+            cfg.method = Method::Dopri5;
+        }
+        let mut solver = Solver::new(cfg, self.t0, x);
+        solver.omega = p.omega;
         let periods = ((t_end - self.t0) / period).ceil().max(0.0) + 1.0;
         solver.budget = (periods * STEPS_PER_PERIOD_BUDGET as f64).min(u64::MAX as f64) as u64;
         let mut next_sample = self.dt_out.map_or(0, |dt| (self.t0 / dt).ceil() as usize);
@@ -711,19 +1019,23 @@ impl Run {
                 Mode::Omega1 => vec![EventSpec {
                     g: &sigma_fn,
                     direction: Direction::Rising,
+                    model: Some(taylor::ModelEvent::Slip),
                 }],
                 Mode::Omega2 => vec![EventSpec {
                     g: &sigma_fn,
                     direction: Direction::Falling,
+                    model: Some(taylor::ModelEvent::Slip),
                 }],
                 Mode::Stick => vec![
                     EventSpec {
                         g: &k1_fn,
                         direction: Direction::Falling,
+                        model: Some(taylor::ModelEvent::K1),
                     },
                     EventSpec {
                         g: &k2_fn,
                         direction: Direction::Rising,
+                        model: Some(taylor::ModelEvent::K2),
                     },
                 ],
             };
@@ -731,36 +1043,21 @@ impl Run {
                 specs.push(EventSpec {
                     g: &kink_hi,
                     direction: Direction::Either,
+                    model: Some(taylor::ModelEvent::KinkHi),
                 });
                 specs.push(EventSpec {
                     g: &kink_lo,
                     direction: Direction::Either,
+                    model: Some(taylor::ModelEvent::KinkLo),
                 });
             }
             let mut arming = Arming::new(&specs, &x);
-            let s = mode.friction_sign::<f64>();
-            let f = |t: f64, v: &Vector<N>| {
-                let x = [v[0], v[1], v[2]];
-                let mut out = Vector::<N>::zeros();
-                let fx = model::field_dyn(&c, bl, x, mode, forcing(t));
-                for i in 0..3 {
-                    out[i] = fx[i];
-                }
-                if spectrum {
-                    let dg = match bl {
-                        Backlash::Deadzone if x[0].abs() == 1.0 => kink_slope,
-                        _ => model::dg_dyn(bl, x[0]),
-                    };
-                    let jac = model::Jacobian::at(&c, x, s, dg);
-                    for j in 0..3 {
-                        let w = [v[3 + 3 * j], v[4 + 3 * j], v[5 + 3 * j]];
-                        let jw = jac.apply(&c, w);
-                        for i in 0..3 {
-                            out[3 + 3 * j + i] = jw[i];
-                        }
-                    }
-                }
-                out
+            let f = ModeField {
+                c: &c,
+                backlash: bl,
+                mode,
+                omega: p.omega,
+                kink_slope,
             };
             let stop = loop {
                 // Land exactly on every stroboscopic time nT.
@@ -815,7 +1112,8 @@ impl Run {
                     // A step that underflows where the state moves faster
                     // than RUNAWAY per unit time is a blow-up in finite time.
                     Err(ReferenceError::StepSizeTooSmall { .. })
-                        if f(solver.t, &solver.x)
+                        if solver
+                            .field_here(&f)
                             .iter()
                             .take(3)
                             .any(|v| v.is_nan() || v.abs() >= RUNAWAY) =>
@@ -937,6 +1235,13 @@ impl Run {
                 let dk = model::k_rate_derivative(&p, bl, [x[0], x[1], x[2]], forcing(t), mode);
                 if k.abs() > tangency && k * dk < 0.0 {
                     solver.limit_next_step(0.5 * (k / dk).abs());
+                }
+                // A stick ends where its K is zero, and the free phase can
+                // close again within a small part of a long step (where
+                // stick-slip turns into permanent stick); the step after the
+                // exit is short, so that its samples see the return.
+                if kind == EventKind::StickExit {
+                    solver.limit_next_step(self.solver.h_max / STICK_EXIT_STEPS);
                 }
             }
         }

@@ -8,6 +8,7 @@ use slidemap::ensemble::cpu::CpuBackend;
 use slidemap::ensemble::{Backend, Job, Precision};
 use slidemap::model::{Backlash, Params};
 use slidemap::observe::{Horizon, Observables};
+use slidemap::reference::Method;
 
 fn horizon() -> Horizon {
     Horizon::from_times(60.0, 30.0, Params::default().period())
@@ -20,6 +21,7 @@ fn refiner() -> Refiner {
         x0: [0.0; 3],
         horizon: horizon(),
         rtol: 1e-10,
+        method: Method::Taylor,
         tol: 1e-6,
     }
 }

@@ -1,16 +1,19 @@
 //! The reference integrator's own accuracy: order on a smooth problem, event
 //! location on an analytic problem, a Filippov problem with an exact
-//! solution, convergence on the paper's system and the paper's results.
+//! solution, convergence on the paper's system and the paper's results,
+//! for both ways it steps (Dormand–Prince and the Taylor series), and the
+//! two against each other.
 
 use slidemap::model::{Backlash, Mode, Params};
 use slidemap::observe::{Horizon, Observables, Regime};
 use slidemap::reference::{
-    Arming, Direction, EventKind, EventSpec, ReferenceError, Run, Solver, SolverConfig, State, Stop,
+    Arming, Direction, EventKind, EventSpec, Method, ReferenceError, Run, Solver, SolverConfig,
+    State, Stop,
 };
 use std::f64::consts::PI;
 
 /// The harmonic oscillator x1' = x2, x2' = -x1 (x3 idle): x1 = cos t from (1, 0).
-fn oscillator(_t: f64, x: &State) -> State {
+fn oscillator(_t: f64, _forcing: f64, x: &State) -> State {
     State::new(x[1], -x[0], 0.0)
 }
 
@@ -63,6 +66,7 @@ fn events_are_located_to_1e_10_with_direction_filter() {
     let specs = [EventSpec {
         g: &g,
         direction: Direction::Falling,
+        model: None,
     }];
     // x1 = cos t falls through 0 at pi/2 and 5pi/2; the rising zero at
     // 3pi/2 must be skipped, and restarting on the zero must not re-fire.
@@ -82,22 +86,34 @@ fn events_are_located_to_1e_10_with_direction_filter() {
     }
 }
 
-fn paper_run(fs: f64, f0: f64) -> Run {
+/// Both ways the reference steps.
+const METHODS: [Method; 2] = [Method::Dopri5, Method::Taylor];
+
+fn paper_run_with(fs: f64, f0: f64, method: Method) -> Run {
     let params = Params {
         fs,
         f0,
         ..Params::default()
     };
-    Run::new(
+    let mut run = Run::new(
         params,
         Backlash::Cubic,
         [0.0; 3],
         Horizon::from_times(200.0, 100.0, params.period()),
-    )
+    );
+    run.solver.method = method;
+    run
 }
 
-fn observe(fs: f64, f0: f64) -> Observables {
-    paper_run(fs, f0).integrate().unwrap().observables
+fn paper_run(fs: f64, f0: f64) -> Run {
+    paper_run_with(fs, f0, Method::Dopri5)
+}
+
+fn observe_with(fs: f64, f0: f64, method: Method) -> Observables {
+    paper_run_with(fs, f0, method)
+        .integrate()
+        .unwrap()
+        .observables
 }
 
 /// A block dragged by a belt through Coulomb friction, written as a special
@@ -128,11 +144,19 @@ fn coulomb_block_stick_times_match_the_exact_solution() {
         transient_periods: 0,
         window_periods: 2,
     };
-    let run = Run {
-        solver: SolverConfig::new(1e-12, 1e-14, params.period() / 16.0).unwrap(),
-        ..Run::new(params, Backlash::Cubic, [0.0; 3], horizon)
-    };
-    let rec = run.integrate().unwrap();
+    for method in METHODS {
+        let run = Run {
+            solver: SolverConfig {
+                method,
+                ..SolverConfig::new(1e-12, 1e-14, params.period() / 16.0).unwrap()
+            },
+            ..Run::new(params, Backlash::Cubic, [0.0; 3], horizon)
+        };
+        coulomb_block_matches(&run.integrate().unwrap(), method);
+    }
+}
+
+fn coulomb_block_matches(rec: &slidemap::reference::Record, method: Method) {
     // It starts on Sigma with K1 = 1/2 > 0 > K2 = -1/2: stuck.
     assert_eq!(rec.events[0].to, Mode::Stick);
     // Stuck until K2 = x2 - fs rises to 0: 1 - cos t = 1/2, t1 = pi/3.
@@ -157,13 +181,21 @@ fn coulomb_block_stick_times_match_the_exact_solution() {
     };
     let exits = times(EventKind::StickExit);
     let entries = times(EventKind::StickEntry);
-    assert!((exits[0] - t1).abs() < 1e-8, "exit {} vs {t1}", exits[0]);
+    assert!(
+        (exits[0] - t1).abs() < 1e-8,
+        "{method:?}: exit {} vs {t1}",
+        exits[0]
+    );
     assert!(
         (entries[0] - t2).abs() < 1e-8,
-        "entry {} vs {t2}",
+        "{method:?}: entry {} vs {t2}",
         entries[0]
     );
-    assert!((exits[1] - t3).abs() < 1e-8, "exit {} vs {t3}", exits[1]);
+    assert!(
+        (exits[1] - t3).abs() < 1e-8,
+        "{method:?}: exit {} vs {t3}",
+        exits[1]
+    );
     assert_eq!(
         rec.events
             .iter()
@@ -176,21 +208,30 @@ fn coulomb_block_stick_times_match_the_exact_solution() {
 
 #[test]
 fn duty_is_converged_in_the_tolerance() {
-    let duty = |rtol: f64| {
-        let mut run = paper_run(1.5, 3.0);
-        run.solver.rtol = rtol;
-        run.solver.atol = rtol * 1e-2;
-        run.integrate().unwrap().observables.duty
-    };
-    let (coarse, fine) = (duty(1e-8), duty(1e-11));
-    assert!(
-        (coarse - fine).abs() < 1e-6,
-        "duty {coarse} at 1e-8 vs {fine} at 1e-11"
-    );
+    for method in METHODS {
+        let duty = |rtol: f64| {
+            let mut run = paper_run_with(1.5, 3.0, method);
+            run.solver.rtol = rtol;
+            run.solver.atol = rtol * 1e-2;
+            run.integrate().unwrap().observables.duty
+        };
+        let (coarse, fine) = (duty(1e-8), duty(1e-11));
+        assert!(
+            (coarse - fine).abs() < 1e-6,
+            "{method:?}: duty {coarse} at 1e-8 vs {fine} at 1e-11"
+        );
+    }
 }
 
 #[test]
 fn paper_results_along_fs() {
+    for method in METHODS {
+        paper_results_along_fs_with(method);
+    }
+}
+
+fn paper_results_along_fs_with(method: Method) {
+    let observe = |fs, f0| observe_with(fs, f0, method);
     let low = observe(1.2, 3.0);
     assert_eq!(low.duty, 0.0);
     assert_eq!(low.regime, Regime::Slip);
@@ -211,55 +252,65 @@ fn paper_results_along_fs() {
 
 #[test]
 fn paper_results_along_f0() {
-    let stick = observe(1.5, 4.5);
-    assert!(stick.duty > 0.0 && stick.regime == Regime::StickSlip);
-    let none = observe(1.5, 4.6);
-    assert_eq!(none.duty, 0.0);
-    assert_ne!(none.regime, Regime::StickSlip);
+    for method in METHODS {
+        let stick = observe_with(1.5, 4.5, method);
+        assert!(stick.duty > 0.0 && stick.regime == Regime::StickSlip);
+        let none = observe_with(1.5, 4.6, method);
+        assert_eq!(none.duty, 0.0);
+        assert_ne!(none.regime, Regime::StickSlip);
+    }
 }
 
 #[test]
 fn deadzone_backlash_runs_and_differs() {
-    let mut run = paper_run(1.5, 3.0);
-    let cubic = run.integrate().unwrap();
-    run.backlash = Backlash::Deadzone;
-    let dz = run.integrate().unwrap();
-    let o = dz.observables;
-    assert!(o.duty.is_finite() && o.x1_min.is_finite() && o.x3_max.is_finite());
-    assert!((o.duty - cubic.observables.duty).abs() > 1e-3 || o.x1_max != cubic.observables.x1_max);
-    assert!(
-        dz.events.iter().any(|e| e.kind == EventKind::Kink),
-        "no kink event recorded"
-    );
+    for method in METHODS {
+        let mut run = paper_run_with(1.5, 3.0, method);
+        let cubic = run.integrate().unwrap();
+        run.backlash = Backlash::Deadzone;
+        let dz = run.integrate().unwrap();
+        let o = dz.observables;
+        assert!(o.duty.is_finite() && o.x1_min.is_finite() && o.x3_max.is_finite());
+        assert!(
+            (o.duty - cubic.observables.duty).abs() > 1e-3 || o.x1_max != cubic.observables.x1_max
+        );
+        assert!(
+            dz.events.iter().any(|e| e.kind == EventKind::Kink),
+            "{method:?}: no kink event recorded"
+        );
+    }
 }
 
 #[test]
 fn start_on_sigma_uses_the_filippov_rule() {
-    let mut run = paper_run(2.5, 3.0);
-    run.x0 = [1.0, 10.0, 10.0];
-    let rec = run.integrate().unwrap();
-    let start = rec.events[0];
-    assert_eq!(start.kind, EventKind::Start);
-    assert!(start.k1 > 0.0 && start.k2 < 0.0);
-    assert_eq!(start.to, Mode::Stick);
+    for method in METHODS {
+        let mut run = paper_run_with(2.5, 3.0, method);
+        run.x0 = [1.0, 10.0, 10.0];
+        let rec = run.integrate().unwrap();
+        let start = rec.events[0];
+        assert_eq!(start.kind, EventKind::Start);
+        assert!(start.k1 > 0.0 && start.k2 < 0.0);
+        assert_eq!(start.to, Mode::Stick);
+    }
 }
 
 #[test]
 fn events_never_repeat_at_one_instant() {
-    let rec = paper_run(1.5, 3.0).integrate().unwrap();
-    for w in rec.events.windows(2) {
-        assert!(
-            w[1].t > w[0].t,
-            "events at {} and {} out of order",
-            w[0].t,
-            w[1].t
-        );
-        assert!(
-            !(w[1].t - w[0].t < 1e-12 && w[1].kind == w[0].kind),
-            "event {:?} repeated at t = {}",
-            w[1].kind,
-            w[1].t
-        );
+    for method in METHODS {
+        let rec = paper_run_with(1.5, 3.0, method).integrate().unwrap();
+        for w in rec.events.windows(2) {
+            assert!(
+                w[1].t > w[0].t,
+                "{method:?}: events at {} and {} out of order",
+                w[0].t,
+                w[1].t
+            );
+            assert!(
+                !(w[1].t - w[0].t < 1e-12 && w[1].kind == w[0].kind),
+                "{method:?}: event {:?} repeated at t = {}",
+                w[1].kind,
+                w[1].t
+            );
+        }
     }
 }
 
@@ -270,14 +321,106 @@ fn events_never_repeat_at_one_instant() {
 /// the fixed reference to 1e-5 in duty.
 #[test]
 fn short_excursions_after_a_crossing_are_resolved() {
-    let o = observe(1.5, 4.0);
-    assert_eq!(o.regime, Regime::StickSlip);
-    assert!(o.x3_max < 11.0, "the flow escaped: x3 max {}", o.x3_max);
+    for method in METHODS {
+        let o = observe_with(1.5, 4.0, method);
+        assert_eq!(o.regime, Regime::StickSlip);
+        assert!(
+            o.x3_max < 11.0,
+            "{method:?}: the flow escaped: x3 max {}",
+            o.x3_max
+        );
+    }
+}
+
+/// Where stick-slip turns into permanent stick (fs = 1.95885, f0 = 2.8268,
+/// on the default map's boundary), some free phases last a few
+/// thousandths of a period, a fraction of one Taylor step. The Taylor
+/// method at rtol 1e-10 and 1e-12 must see them (the duty of Dormand–Prince
+/// at 1e-12 to 1e-8); missing the return to Sigma once left the flow in
+/// Omega2 below Sigma for good.
+#[test]
+fn free_phases_shorter_than_a_step_are_resolved() {
+    let mut tight = paper_run_with(1.95885, 2.826771653543307, Method::Dopri5);
+    tight.solver.rtol = 1e-12;
+    tight.solver.atol = 1e-14;
+    let want = tight.integrate().unwrap();
+    assert_eq!(want.observables.regime, Regime::StickSlip);
+    for rtol in [1e-10, 1e-12] {
+        let mut run = tight;
+        run.solver.method = Method::Taylor;
+        run.solver.rtol = rtol;
+        run.solver.atol = rtol * 1e-2;
+        let got = run.integrate().unwrap();
+        assert_eq!(got.observables.regime, Regime::StickSlip, "rtol {rtol}");
+        assert!(
+            (got.observables.duty - want.observables.duty).abs() < 1e-8,
+            "rtol {rtol}: duty {} vs {}",
+            got.observables.duty,
+            want.observables.duty
+        );
+        let o = got.observables;
+        assert!(
+            o.x3_max < 11.0,
+            "rtol {rtol}: the flow escaped: x3 max {}",
+            o.x3_max
+        );
+    }
+}
+
+/// The Taylor method against Dormand–Prince at a far tighter tolerance, on
+/// the paper's system with both backlash laws across the regimes: the same
+/// events in the same order at the same times, the stroboscopic samples
+/// and the duty to well within the tolerance they were asked for.
+#[test]
+fn taylor_agrees_with_a_tight_dormand_prince() {
+    for backlash in [Backlash::Cubic, Backlash::Deadzone] {
+        for (fs, f0) in [(0.1, 2.1), (1.0, 3.0), (1.5, 3.5), (2.0, 4.0), (2.8, 4.8)] {
+            let mut run = paper_run_with(fs, f0, Method::Dopri5);
+            run.backlash = backlash;
+            run.horizon = Horizon::from_times(40.0, 20.0, run.params.period());
+            let mut tight = run;
+            tight.solver.rtol = 1e-13;
+            tight.solver.atol = 1e-15;
+            let want = tight.integrate().unwrap();
+            run.solver.method = Method::Taylor;
+            let got = run.integrate().unwrap();
+            let at = format!("{backlash:?} fs {fs} f0 {f0}");
+            assert_eq!(got.events.len(), want.events.len(), "{at}");
+            for (a, b) in got.events.iter().zip(&want.events) {
+                assert_eq!((a.kind, a.to), (b.kind, b.to), "{at}: at t = {}", b.t);
+                assert!(
+                    (a.t - b.t).abs() < 1e-8,
+                    "{at}: event at {} vs {}",
+                    a.t,
+                    b.t
+                );
+            }
+            for (p, q) in got.strobe.iter().zip(&want.strobe) {
+                for i in 0..3 {
+                    assert!((p[i] - q[i]).abs() < 1e-8, "{at}: strobe {p:?} vs {q:?}");
+                }
+            }
+            let (a, b) = (got.observables, want.observables);
+            assert_eq!(a.regime, b.regime, "{at}");
+            assert!(
+                (a.duty - b.duty).abs() < 1e-8,
+                "{at}: duty {} vs {}",
+                a.duty,
+                b.duty
+            );
+        }
+    }
 }
 
 #[test]
 fn failures_are_structured_errors() {
-    let mut run = paper_run(1.5, 3.0);
+    for method in METHODS {
+        failures_are_structured_errors_with(method);
+    }
+}
+
+fn failures_are_structured_errors_with(method: Method) {
+    let mut run = paper_run_with(1.5, 3.0, method);
     run.params.k1 = -10.0; // a repelling cubic spring: finite-time blow-up
     run.params.k2 = -10.0;
     // A blow-up is flagged, as the ensemble flags it, not an error.
@@ -290,7 +433,7 @@ fn failures_are_structured_errors() {
         SolverConfig::new(0.0, 1e-12, 0.1),
         Err(ReferenceError::InvalidOption { name: "rtol", .. })
     ));
-    let mut run = paper_run(1.5, 3.0);
+    let mut run = paper_run_with(1.5, 3.0, method);
     run.solver.rtol = 1e-300;
     run.solver.atol = 1e-300;
     assert!(matches!(
@@ -298,7 +441,7 @@ fn failures_are_structured_errors() {
         Err(ReferenceError::StepSizeTooSmall { .. })
     ));
     // Steps forced far below what the flow needs run out of budget.
-    let mut run = paper_run(1.5, 3.0);
+    let mut run = paper_run_with(1.5, 3.0, method);
     run.horizon = Horizon {
         transient_periods: 0,
         window_periods: 2,
@@ -316,6 +459,19 @@ fn failures_are_structured_errors() {
 #[test]
 fn several_events_inside_one_step_are_all_applied() {
     let base = paper_run(1.5, 3.0);
+    several_events_inside_one_step_with(base);
+    // The Taylor method's steps are long already: one period makes them
+    // longer still.
+    several_events_inside_one_step_with(Run {
+        solver: SolverConfig {
+            method: Method::Taylor,
+            ..base.solver
+        },
+        ..base
+    });
+}
+
+fn several_events_inside_one_step_with(base: Run) {
     let mut long = base;
     long.solver.h_max = base.params.period();
     let (a, b) = (base.integrate().unwrap(), long.integrate().unwrap());

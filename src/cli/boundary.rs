@@ -11,6 +11,7 @@ use slidemap::boundary::{
 };
 use slidemap::export::{num, OutDir, RunInfo, Table};
 use slidemap::map::draw_regime;
+use slidemap::reference::Method;
 use slidemap::sweep::{progress_bar, run_instances, Axis};
 use std::time::Instant;
 
@@ -35,6 +36,10 @@ pub struct BoundaryArgs {
     /// Relative tolerance of the reference integrator.
     #[arg(long, default_value_t = 1e-10)]
     pub rtol: f64,
+    /// How the reference integrator steps: the solution's Taylor series, or
+    /// Dormand–Prince 5(4) (several times slower at --rtol 1e-10).
+    #[arg(long, value_enum, default_value_t = Method::Taylor)]
+    pub reference: Method,
     #[command(flatten)]
     pub ensemble: EnsembleArgs,
     #[command(flatten)]
@@ -105,6 +110,7 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
         x0: setup.x0,
         horizon: setup.horizon,
         rtol: a.rtol,
+        method: a.reference,
         tol,
     };
     let started = Instant::now();
@@ -228,7 +234,7 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
         "seconds": seconds,
         "out": dir.display().to_string(),
     });
-    RunInfo::on_backend("boundary", serde_json::json!({ "grid": &grid, "tol": tol, "rtol": a.rtol, "horizon": setup.horizon }), backend.as_ref(), seconds)
+    RunInfo::on_backend("boundary", serde_json::json!({ "grid": &grid, "tol": tol, "rtol": a.rtol, "reference": a.reference.name(), "horizon": setup.horizon }), backend.as_ref(), seconds)
     .finish(out, a.output.json, &summary, || {
         println!(
             "{} brackets on a {}x{} map; {} refined to {tol:e} and confirmed ({} not) with {} reference runs, in {:.1} s; wrote {}",

@@ -108,10 +108,7 @@ impl Refiner {
     pub fn evaluate(&self, name: &str, value: f64) -> Result<Record> {
         let mut params = self.base;
         params.set(name, value)?;
-        let solver = SolverConfig {
-            method: self.method,
-            ..SolverConfig::for_params(&params, self.rtol, self.rtol * 1e-2)?
-        };
+        let solver = SolverConfig::for_method(&params, self.rtol, self.rtol * 1e-2, self.method)?;
         let run = Run {
             solver,
             ..Run::new(params, self.backlash, self.x0, self.horizon)

@@ -105,7 +105,28 @@ impl SolverConfig {
     /// sixteenth of the forcing period, so that the 8 event samples of a
     /// step resolve events closer than T/100.
     pub fn for_params(params: &Params, rtol: f64, atol: f64) -> Result<Self, ReferenceError> {
-        Self::new(rtol, atol, params.period() / 16.0)
+        Self::for_method(params, rtol, atol, Method::Dopri5)
+    }
+
+    /// [`SolverConfig::for_params`] stepping by `method`. A Taylor step's
+    /// events are scanned to 1/4096 of the step whatever its length
+    /// ([`TAYLOR_EVENT_DEPTH`]), so its cap is an eighth of the period: it
+    /// only bounds how far one series reaches (at rtol 1e-10 the series
+    /// rarely reach further).
+    pub fn for_method(
+        params: &Params,
+        rtol: f64,
+        atol: f64,
+        method: Method,
+    ) -> Result<Self, ReferenceError> {
+        let h_max = match method {
+            Method::Dopri5 => params.period() / 16.0,
+            Method::Taylor => params.period() / 8.0,
+        };
+        Ok(Self {
+            method,
+            ..Self::new(rtol, atol, h_max)?
+        })
     }
 }
 
@@ -185,6 +206,53 @@ impl<const N: usize> DenseStep<N> {
     pub fn at(&self, t: f64) -> Vector<N> {
         self.at_theta((t - self.t0) / self.h)
     }
+
+    /// Visits points of the step (cut at `t1`) whose componentwise extremes
+    /// are the state's over the part of it in [lo, hi]: for the quartic its
+    /// nine samples there, for a series the two ends and each component's
+    /// turning points between them, where its rate changes sign between
+    /// [`TURNING_PARTS`] + 1 points (two turning points closer than that, a
+    /// bump that small, may go unseen).
+    pub fn extremes(&self, t1: f64, lo: f64, hi: f64, mut visit: impl FnMut(Vector<N>)) {
+        match &self.interpolant {
+            Interpolant::Quartic(_) => {
+                for j in 0..=EVENT_SAMPLES {
+                    let t = self.t0 + (t1 - self.t0) * j as f64 / EVENT_SAMPLES as f64;
+                    if (lo..=hi).contains(&t) {
+                        visit(self.at(t));
+                    }
+                }
+            }
+            Interpolant::Series(series) => {
+                let (ta, tb) = (self.t0.max(lo), t1.min(hi));
+                if tb < ta {
+                    return;
+                }
+                visit(self.at(ta));
+                visit(self.at(tb));
+                // The state's rate, and its sign at TURNING_PARTS + 1 points.
+                let rate: taylor::Coefficients = std::array::from_fn(|k| {
+                    let c = series.state.get(k + 1).copied().unwrap_or_default();
+                    c.map(|v| (k + 1) as f64 * v)
+                });
+                let (ua, ub) = (ta - self.t0, tb - self.t0);
+                let taus: [f64; TURNING_PARTS + 1] =
+                    std::array::from_fn(|j| ua + (ub - ua) * j as f64 / TURNING_PARTS as f64);
+                let rates = taus.map(|tau| taylor::eval(&rate, tau));
+                for j in 0..TURNING_PARTS {
+                    for i in 0..3 {
+                        let (r0, r1) = (rates[j][i], rates[j + 1][i]);
+                        if r0 != 0.0 && r0 * r1 <= 0.0 {
+                            let ri: taylor::Scalar = std::array::from_fn(|k| rate[k][i]);
+                            let side = r0.signum();
+                            let at = |tau: f64| taylor::eval_scalar(&ri, tau) * side;
+                            visit(self.at(self.t0 + bracketed_root(at, taus[j], taus[j + 1])));
+                        }
+                    }
+                }
+            }
+        }
+    }
 }
 
 /// Which way an event function must cross zero to fire.
@@ -220,7 +288,7 @@ pub struct EventSpec<'a, const N: usize = 3> {
     pub g: &'a dyn Fn(&Vector<N>) -> f64,
     pub direction: Direction,
     /// Which of the model's functions g is, where it is one: a Taylor step
-    /// then samples g's own series, densely ([`TAYLOR_EVENT_SAMPLES`]).
+    /// then scans g's own series ([`TAYLOR_EVENT_DEPTH`]).
     pub model: Option<taylor::ModelEvent>,
 }
 
@@ -299,12 +367,13 @@ pub const STEPS_PER_PERIOD_BUDGET: u64 = 100_000;
 
 /// Sub-samples of the dense output per step used to bracket events.
 const EVENT_SAMPLES: usize = 8;
-/// Samples of each event function's series per Taylor step: its steps are
-/// about seven times longer than Dormand–Prince's at the reference's
-/// tolerance, so this keeps the samples at least as close (about T / 1000
-/// at the step cap), which a free phase closing to a few thousandths of a
-/// period needs.
-pub const TAYLOR_EVENT_SAMPLES: usize = 64;
+/// Parts of a Taylor step in which the state's turning points are looked
+/// for (for its extremes).
+const TURNING_PARTS: usize = 4;
+/// How often a Taylor step is halved, at most, to look for an event
+/// function's zero: down to 1/4096 of the step (about T / 65,000 at the
+/// step cap), where a free phase closing to nothing still shows.
+pub const TAYLOR_EVENT_DEPTH: u32 = 12;
 /// Most event functions watched at once (K1, K2 and the two kinks).
 const MAX_EVENTS: usize = 4;
 
@@ -628,57 +697,79 @@ fn first_firing<const N: usize>(
 }
 
 /// [`first_firing`] on the series of the event functions over a Taylor
-/// step of length `h`, with the samples [`TAYLOR_EVENT_SAMPLES`] apart.
-/// Only the stretches where some function may reach zero are sampled: a
-/// step, or an eighth of one, whose ends have the same sign and are
-/// farther from zero than the function's largest slope can bridge keeps
-/// that sign at every sample, which arming then sees once.
+/// step of length `h`. The step is halved, depth first, down to
+/// 2^-[`TAYLOR_EVENT_DEPTH`] of its length, wherever some function may
+/// reach zero; a stretch whose ends have the same sign and are farther
+/// from zero than the function's largest slope up to its end can bridge
+/// keeps that sign throughout, which arming then sees once.
 fn first_on_series<const N: usize>(
     series: &[taylor::Scalar],
     h: f64,
     events: &[EventSpec<N>],
     arming: &mut Arming,
 ) -> Option<(f64, usize)> {
-    let keep = |i: usize, g: f64, arming: &mut Arming| arming.update(i, events[i].direction, g);
-    if series.iter().all(|c| taylor::keeps_sign(c, h)) {
-        for (i, c) in series.iter().enumerate() {
-            keep(i, c[0], arming);
+    let scan = SeriesScan { series, h, events };
+    let (g0, g1) = (scan.values(0.0), scan.values(1.0));
+    scan.first(0.0, 1.0, &g0, &g1, 0, arming, &mut 0.0)
+}
+
+/// The event functions' series over one Taylor step.
+struct SeriesScan<'a, 'e, const N: usize> {
+    series: &'a [taylor::Scalar],
+    h: f64,
+    events: &'a [EventSpec<'e, N>],
+}
+
+impl<const N: usize> SeriesScan<'_, '_, N> {
+    fn value(&self, i: usize, theta: f64) -> f64 {
+        taylor::eval_scalar(&self.series[i], theta * self.h)
+    }
+
+    fn values(&self, theta: f64) -> [f64; MAX_EVENTS] {
+        let mut g = [0.0; MAX_EVENTS];
+        for (gi, c) in g.iter_mut().zip(self.series) {
+            *gi = taylor::eval_scalar(c, theta * self.h);
         }
-        return None;
+        g
     }
-    const PARTS: usize = EVENT_SAMPLES;
-    const FINE: usize = TAYLOR_EVENT_SAMPLES / PARTS;
-    let value = |i: usize, theta: f64| taylor::eval_scalar(&series[i], theta * h);
-    let mut ends = [[0.0; PARTS + 1]; MAX_EVENTS];
-    let mut reach = [0.0; MAX_EVENTS];
-    for (i, c) in series.iter().enumerate() {
-        ends[i] = std::array::from_fn(|m| value(i, m as f64 / PARTS as f64));
-        reach[i] = taylor::slope_bound(c, h) * h / PARTS as f64;
-    }
-    let mut prev = 0.0;
-    for m in 0..PARTS {
-        let clear = (0..series.len()).all(|i| {
-            let (a, b) = (ends[i][m], ends[i][m + 1]);
-            a * b > 0.0 && a.abs() + b.abs() > reach[i]
-        });
+
+    /// The first firing in [a, b] (everything before a is scanned: `prev`
+    /// is a), given the functions' values at its ends.
+    #[allow(clippy::too_many_arguments)]
+    fn first(
+        &self,
+        a: f64,
+        b: f64,
+        ga: &[f64; MAX_EVENTS],
+        gb: &[f64; MAX_EVENTS],
+        depth: u32,
+        arming: &mut Arming,
+        prev: &mut f64,
+    ) -> Option<(f64, usize)> {
+        // The slope bound up to b, in theta.
+        let reach = |c: &taylor::Scalar| taylor::slope_bound(c, b * self.h) * self.h * (b - a);
+        let clear = self
+            .series
+            .iter()
+            .enumerate()
+            .all(|(i, c)| ga[i] * gb[i] > 0.0 && ga[i].abs() + gb[i].abs() > reach(c));
         if clear {
-            for (i, end) in ends.iter().enumerate().take(series.len()) {
-                keep(i, end[m + 1], arming);
+            for (i, e) in self.events.iter().enumerate() {
+                arming.update(i, e.direction, gb[i]);
             }
-            prev = (m + 1) as f64 / PARTS as f64;
-            continue;
+            *prev = b;
+            return None;
         }
-        let thetas = (1..=FINE).map(|s| (m * FINE + s) as f64 / TAYLOR_EVENT_SAMPLES as f64);
-        let sample = |theta: f64, g: &mut [f64; MAX_EVENTS]| {
-            for (i, gi) in g.iter_mut().enumerate().take(series.len()) {
-                *gi = value(i, theta);
-            }
-        };
-        if let Some(found) = first_firing(events, arming, &mut prev, thetas, sample, value) {
-            return Some(found);
+        if depth == TAYLOR_EVENT_DEPTH {
+            let sample = |_: f64, g: &mut [f64; MAX_EVENTS]| *g = *gb;
+            let value = |i: usize, theta: f64| self.value(i, theta);
+            return first_firing(self.events, arming, prev, std::iter::once(b), sample, value);
         }
+        let m = 0.5 * (a + b);
+        let gm = self.values(m);
+        self.first(a, m, ga, &gm, depth + 1, arming, prev)
+            .or_else(|| self.first(m, b, &gm, gb, depth + 1, arming, prev))
     }
-    None
 }
 
 /// An accepted step: the end state, the step's size, whether it lands on
@@ -1071,13 +1162,7 @@ impl Run {
                         } else {
                             tally.free(0);
                         }
-                        for j in 0..=EVENT_SAMPLES {
-                            let t = d.t0 + (t1 - d.t0) * j as f64 / EVENT_SAMPLES as f64;
-                            if (t_w0..=t_w1).contains(&t) {
-                                let s = d.at(t);
-                                tally.extrema(0, [s[0], s[1], s[2]]);
-                            }
-                        }
+                        d.extremes(t1, t_w0, t_w1, |s| tally.extrema(0, [s[0], s[1], s[2]]));
                     }
                     if let Some(dt) = self.dt_out {
                         loop {

@@ -149,6 +149,8 @@ pub fn series(
     // sin and cos of omega (t0 + tau).
     let (mut sn, mut cs) = (sin0, cos0);
     (x1[0], x2[0], x3[0]) = (x[0], x[1], x[2]);
+    // In stick x3 stays where it is, and so do the slip's powers.
+    let still = s == 0.0;
     // The last turn only completes the slip and the load rate.
     for k in 0..=ORDER {
         r[k] = c.rl * x3[k] - if k == 0 { c.v } else { 0.0 };
@@ -159,8 +161,17 @@ pub fn series(
             }
             Piece::Linear { a, b } => b * x1[k] + if k == 0 { b * a } else { 0.0 },
         };
-        r2[k] = square(&r, k);
-        let r3 = cauchy(&r, &r2, k);
+        let r3 = if still {
+            r2[k] = if k == 0 { r[0] * r[0] } else { 0.0 };
+            if k == 0 {
+                r[0] * r2[0]
+            } else {
+                0.0
+            }
+        } else {
+            r2[k] = square(&r, k);
+            cauchy(&r, &r2, k)
+        };
         let constant = |v: f64| if k == 0 { v } else { 0.0 };
         let f1 = c.alpha * (x2[k] - x3[k]);
         let f2 = -c.k1 * g - c.c12 * x2[k] + c.c1 * x3[k] + constant(c.f0) + c.f1 * sn;
@@ -186,17 +197,15 @@ pub fn series(
 /// The natural step of a series: the largest h at which each of its last
 /// two terms, |x_k| h^k, stays below `scale` in every component.
 pub fn natural_step(coef: &Coefficients, scale: [f64; 3]) -> f64 {
+    // The smaller of size_k^(-1/k), taken in logarithms (one exp).
     [ORDER - 1, ORDER]
         .iter()
         .map(|&k| {
             let size = (0..3).fold(0.0f64, |m, i| m.max(coef[k][i].abs() / scale[i]));
-            if size > 0.0 {
-                size.powf(-1.0 / k as f64)
-            } else {
-                f64::INFINITY
-            }
+            -size.ln() / k as f64
         })
         .fold(f64::INFINITY, f64::min)
+        .exp()
 }
 
 /// A scalar series at tau (Horner).
@@ -205,21 +214,8 @@ pub fn eval_scalar(coef: &Scalar, tau: f64) -> f64 {
     coef.iter().rev().fold(0.0, |acc, c| acc * tau + c)
 }
 
-/// Whether a scalar series is sure to keep the sign of its value at 0 (a
-/// nonzero one) for tau in [0, h]: the rest of the series is bounded by
-/// the sum of |c_k| h^k.
-pub fn keeps_sign(coef: &Scalar, h: f64) -> bool {
-    let mut power = 1.0;
-    let mut bound = 0.0;
-    for c in &coef[1..] {
-        power *= h;
-        bound += c.abs() * power;
-    }
-    coef[0].abs() > bound
-}
-
-/// A bound on |d/dtau| of a scalar series over tau in [0, h]: the sum of
-/// k |c_k| h^(k-1).
+/// A bound on |d/dtau| of a scalar series over tau in [0, h] (h >= 0): the
+/// sum of k |c_k| h^(k-1).
 pub fn slope_bound(coef: &Scalar, h: f64) -> f64 {
     let mut power = 1.0;
     let mut bound = 0.0;

@@ -369,8 +369,9 @@ fn free_phases_shorter_than_a_step_are_resolved() {
 
 /// The Taylor method against Dormand–Prince at a far tighter tolerance, on
 /// the paper's system with both backlash laws across the regimes: the same
-/// events in the same order at the same times, the stroboscopic samples
-/// and the duty to well within the tolerance they were asked for.
+/// events in the same order at the same times, the stroboscopic samples,
+/// the duty and the extremes to well within the tolerance they were asked
+/// for.
 #[test]
 fn taylor_agrees_with_a_tight_dormand_prince() {
     for backlash in [Backlash::Cubic, Backlash::Deadzone] {
@@ -408,6 +409,19 @@ fn taylor_agrees_with_a_tight_dormand_prince() {
                 a.duty,
                 b.duty
             );
+            // The series' extremes are its turning points; Dormand–Prince
+            // samples its quartic 8 times a step (within about 1e-7 here,
+            // 3e-6 at rtol 1e-10).
+            let extremes =
+                |o: &Observables| [o.x1_min, o.x1_max, o.x2_min, o.x2_max, o.x3_min, o.x3_max];
+            for (p, q) in extremes(&a).iter().zip(extremes(&b)) {
+                assert!(
+                    (p - q).abs() < 1e-6,
+                    "{at}: extremes {:?} vs {:?}",
+                    extremes(&a),
+                    extremes(&b)
+                );
+            }
         }
     }
 }

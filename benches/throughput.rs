@@ -12,8 +12,9 @@
 //!   (compiled for the baseline instruction set, not for the AVX2 and
 //!   AVX-512 copies the backend picks at run time).
 //! - `reference`: one reference run (the paper's point, 40 + 20 periods,
-//!   rtol 1e-10) with each way the reference steps, Dormand–Prince and
-//!   the Taylor series: the cost `boundary` pays per bracket end.
+//!   rtol 1e-10, each method's step cap) with each way the reference
+//!   steps, Dormand–Prince and the Taylor series: the cost `boundary` pays
+//!   per bracket end.
 //!
 //! Horizons are short (20 periods of 64 steps) to keep a bench run to minutes.
 
@@ -242,7 +243,7 @@ fn block_event_pass(c: &mut Criterion) {
 
 /// One reference run with each method.
 fn reference(c: &mut Criterion) {
-    use slidemap::reference::{Method, Run};
+    use slidemap::reference::{Method, Run, SolverConfig};
     let params = Params::default();
     let horizon = Horizon {
         transient_periods: 40,
@@ -254,8 +255,10 @@ fn reference(c: &mut Criterion) {
         .measurement_time(Duration::from_secs(3))
         .warm_up_time(Duration::from_secs(1));
     for method in [Method::Dopri5, Method::Taylor] {
-        let mut run = Run::new(params, Backlash::Cubic, [0.0; 3], horizon);
-        run.solver.method = method;
+        let run = Run {
+            solver: SolverConfig::for_method(&params, 1e-10, 1e-12, method).expect("valid"),
+            ..Run::new(params, Backlash::Cubic, [0.0; 3], horizon)
+        };
         group.bench_function(method.name(), |bench| {
             bench.iter(|| black_box(run.integrate().expect("a reference run")))
         });

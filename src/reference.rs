@@ -70,7 +70,9 @@ pub struct SolverConfig {
     pub method: Method,
     pub rtol: f64,
     pub atol: f64,
-    /// Largest step; events closer together than about h_max / 8 may merge.
+    /// Largest step. Dormand–Prince brackets events on 8 samples a step, so
+    /// events closer together than about h_max / 8 may merge; a Taylor step
+    /// is scanned to 1/4096 of its length.
     pub h_max: f64,
     /// Take fixed steps of this size instead of adapting (for order tests).
     pub fixed_step: Option<f64>,
@@ -624,7 +626,7 @@ impl<const N: usize> Solver<N> {
             events.len()
         );
         let dense = &step.dense;
-        // On a Taylor step every model event function is sampled on its own
+        // On a Taylor step every model event function is scanned on its own
         // series.
         let mut own = [[0.0; taylor::ORDER + 1]; MAX_EVENTS];
         let on_series = match &dense.interpolant {

@@ -4,18 +4,18 @@
 //! forcing f1 sin(omega t), so the Taylor coefficients of the solution
 //! follow from those of the field by the recurrences of automatic
 //! differentiation: Cauchy products for the powers, and the sine's own
-//! two-term recurrence. One step costs about as much as three
-//! Dormand–Prince steps and spans about seven of them at the reference's
-//! tolerance, and its polynomial is the solution to that tolerance
-//! everywhere in the step, so events are located on it directly.
+//! two-term recurrence. At the reference's tolerance (rtol 1e-10) one step
+//! costs about two Dormand–Prince steps and spans six to nine of them, and
+//! its polynomial is the solution to that tolerance everywhere in the
+//! step, so events are located on it directly.
 
 use crate::model::{Backlash, Coeffs, Mode, CUBIC_A, CUBIC_B};
 
 /// The order of the series: the error of a step of length h is about
 /// |x_k| h^k for the last two coefficients, which the step size holds to
-/// the tolerance. At the reference's rtol (1e-10) this order lets the steps
-/// reach the solver's cap (a sixteenth of a forcing period) on the paper's
-/// system, so a higher one would only cost more.
+/// the tolerance. Measured at rtol 1e-10 on the paper's system with the
+/// step cap at T/8: orders 12 and 14 run equally fast, 10 takes too many
+/// steps and 16 too costly ones.
 pub const ORDER: usize = 12;
 
 /// The solution's Taylor coefficients about a point: x(t0 + tau) =

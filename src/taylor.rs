@@ -100,10 +100,11 @@ impl Piece {
 }
 
 /// The k-th coefficient of the product of two series, from their first
-/// k + 1 coefficients.
+/// k + 1 coefficients. The term with w's k-th, which is usually the one
+/// just computed, is added last, so that the rest need not wait for it.
 #[inline(always)]
 fn cauchy(u: &[f64; ORDER + 1], w: &[f64; ORDER + 1], k: usize) -> f64 {
-    dot(&u[..k + 1], &w[..k + 1])
+    dot(&u[1..k + 1], &w[..k]) + u[0] * w[k]
 }
 
 /// The k-th coefficient of the square of a series (each pair once).
@@ -115,7 +116,13 @@ fn square(u: &[f64; ORDER + 1], k: usize) -> f64 {
     } else {
         0.0
     };
-    2.0 * dot(&u[..half], &u[k + 1 - half..k + 1]) + middle
+    // As in `cauchy`, the term with u[k] last.
+    let rest = if half > 0 {
+        dot(&u[1..half], &u[k + 1 - half..k]) + u[0] * u[k]
+    } else {
+        0.0
+    };
+    2.0 * rest + middle
 }
 
 /// The sum of a[j] b[n - 1 - j] (b read backwards).

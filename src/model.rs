@@ -453,6 +453,12 @@ pub fn field_dyn(
     }
 }
 
+/// Whether the flow at x moves x1 away from 0 (x1 x1' > 0): at a kink of
+/// the dead zone, whether it moves onto the outer piece.
+pub fn moves_outward(alpha: f64, x: [f64; 3]) -> bool {
+    x[0] * alpha * (x[1] - x[2]) > 0.0
+}
+
 /// g'(x1) with the backlash law chosen at run time.
 pub fn dg_dyn(backlash: Backlash, x1: f64) -> f64 {
     match backlash {

@@ -1258,7 +1258,7 @@ impl Run {
             let kind = if index >= 2 || (index == 1 && mode != Mode::Stick) {
                 // The dead zone's kinks: land on them exactly, keep the mode.
                 x[0] = if x[0] > 0.0 { 1.0 } else { -1.0 };
-                let outward = x[0] * p.alpha * (x[1] - x[2]) > 0.0;
+                let outward = model::moves_outward(p.alpha, [x[0], x[1], x[2]]);
                 kink_slope = if outward { 1.0 } else { 0.0 };
                 EventKind::Kink
             } else if mode == Mode::Stick {

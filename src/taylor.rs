@@ -9,7 +9,7 @@
 //! its polynomial is the solution to that tolerance everywhere in the
 //! step, so events are located on it directly.
 
-use crate::model::{Backlash, Coeffs, Mode, CUBIC_A, CUBIC_B};
+use crate::model::{moves_outward, Backlash, Coeffs, Mode, CUBIC_A, CUBIC_B};
 
 /// The order of the series: the error of a step of length h is about
 /// |x_k| h^k for the last two coefficients, which the step size holds to
@@ -84,8 +84,7 @@ impl Piece {
         match backlash {
             Backlash::Cubic => Piece::Cubic,
             Backlash::Deadzone => {
-                let outer =
-                    x[0].abs() > 1.0 || (x[0].abs() == 1.0 && x[0] * c.alpha * (x[1] - x[2]) > 0.0);
+                let outer = x[0].abs() > 1.0 || (x[0].abs() == 1.0 && moves_outward(c.alpha, x));
                 if outer {
                     Piece::Linear {
                         a: -x[0].signum(),

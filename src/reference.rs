@@ -272,9 +272,15 @@ pub enum Direction {
 pub trait Field<const N: usize> {
     fn at(&self, t: f64, forcing_sin: f64, x: &Vector<N>) -> Vector<N>;
 
-    /// The solution's Taylor coefficients from `x`, given sin and cos of
-    /// omega t there.
-    fn series(&self, _x: &Vector<N>, _sin0: f64, _cos0: f64) -> Option<taylor::Series> {
+    /// The solution's Taylor coefficients from `x`, given the forcing's
+    /// angular frequency and sin and cos of omega t there.
+    fn series(
+        &self,
+        _x: &Vector<N>,
+        _omega: f64,
+        _sin0: f64,
+        _cos0: f64,
+    ) -> Option<taylor::Series> {
         None
     }
 }
@@ -412,14 +418,9 @@ impl<const N: usize> Solver<N> {
         self.k1 = None;
     }
 
-    /// The forcing sin(omega t) at the current time.
-    fn forcing(&self) -> f64 {
-        (self.omega * self.t).sin()
-    }
-
     /// The field at the current (t, x).
     fn field_here(&self, f: &impl Field<N>) -> Vector<N> {
-        f.at(self.t, self.forcing(), &self.x)
+        f.at(self.t, (self.omega * self.t).sin(), &self.x)
     }
 
     /// One Dormand–Prince step of size h from (t, x); returns the new state,
@@ -585,7 +586,7 @@ impl<const N: usize> Solver<N> {
     ) -> Result<Accepted<N>, ReferenceError> {
         let (sin0, cos0) = (self.omega * self.t).sin_cos();
         let series = f
-            .series(&self.x, sin0, cos0)
+            .series(&self.x, self.omega, sin0, cos0)
             .expect("the Taylor method needs a field with a Taylor series");
         let scale = std::array::from_fn(|i| self.cfg.atol + self.cfg.rtol * self.x[i].abs());
         let natural = taylor::natural_step(&series.state, scale);
@@ -729,8 +730,8 @@ impl<const N: usize> SeriesScan<'_, '_, N> {
 
     fn values(&self, theta: f64) -> [f64; MAX_EVENTS] {
         let mut g = [0.0; MAX_EVENTS];
-        for (gi, c) in g.iter_mut().zip(self.series) {
-            *gi = taylor::eval_scalar(c, theta * self.h);
+        for (i, gi) in g.iter_mut().enumerate().take(self.series.len()) {
+            *gi = self.value(i, theta);
         }
         g
     }
@@ -940,7 +941,6 @@ struct ModeField<'a> {
     c: &'a Coeffs<f64>,
     backlash: Backlash,
     mode: Mode,
-    omega: f64,
     /// g' where x1 sits exactly on a kink of the dead zone.
     kink_slope: f64,
 }
@@ -971,10 +971,10 @@ impl<const N: usize> Field<N> for ModeField<'_> {
         out
     }
 
-    fn series(&self, v: &Vector<N>, sin0: f64, cos0: f64) -> Option<taylor::Series> {
+    fn series(&self, v: &Vector<N>, omega: f64, sin0: f64, cos0: f64) -> Option<taylor::Series> {
         (N == 3).then(|| {
             let x = [v[0], v[1], v[2]];
-            taylor::series(self.c, self.backlash, self.mode, x, sin0, cos0, self.omega)
+            taylor::series(self.c, self.backlash, self.mode, x, sin0, cos0, omega)
         })
     }
 }
@@ -1149,7 +1149,6 @@ impl Run {
                 c: &c,
                 backlash: bl,
                 mode,
-                omega: p.omega,
                 kink_slope,
             };
             let stop = loop {

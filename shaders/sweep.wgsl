@@ -15,14 +15,14 @@ fn backlash_g(x1: real) -> real {
     if (DEADZONE) {
         return max(x1 - real(1.0), real(0.0)) + min(x1 + real(1.0), real(0.0));
     }
-    return (real(CUBIC_A) * x1 * x1 - real(CUBIC_B)) * x1;
+    return fma(real(CUBIC_A) * x1, x1, -real(CUBIC_B)) * x1;
 }
 
 fn backlash_dg(x1: real) -> real {
     if (DEADZONE) {
         return select(real(0.0), real(1.0), abs(x1) >= real(1.0));
     }
-    return real(3.0 * CUBIC_A) * x1 * x1 - real(CUBIC_B);
+    return fma(real(3.0 * CUBIC_A) * x1, x1, -real(CUBIC_B));
 }
 
 fn slip(c: Coeffs, x3: real) -> real {
@@ -43,8 +43,8 @@ fn k_rates(c: Coeffs, x: vec3<real>) -> vec2<real> {
 fn field(c: Coeffs, x: vec3<real>, s: real, forcing_sin: real) -> vec3<real> {
     let gx = backlash_g(x.x);
     let dx1 = c.alpha * (x.y - x.z);
-    let dx2 = -c.k1 * gx - c.c12 * x.y + c.c1 * x.z + c.f0 + c.f1 * forcing_sin;
-    let dx3 = s * s * load_rate(c, gx, x.y, x.z) + s * c.fs;
+    let dx2 = fma(c.f1, forcing_sin, fma(c.c1, x.z, fma(-c.k1, gx, c.f0) - c.c12 * x.y));
+    let dx3 = fma(s * s, load_rate(c, gx, x.y, x.z), s * c.fs);
     return vec3<real>(dx1, dx2, dx3);
 }
 
@@ -101,12 +101,13 @@ struct Rk4 {
 fn rk4(c: Coeffs, x: vec3<real>, s: real, h: real, f0: real, f1: real, f2: real) -> Rk4 {
     let hh = h * real(0.5);
     let k1 = field(c, x, s, f0);
-    let k2 = field(c, x + hh * k1, s, f1);
-    let k3 = field(c, x + hh * k2, s, f1);
-    let k4 = field(c, x + h * k3, s, f2);
+    let k2 = field(c, fma(vec3<real>(hh), k1, x), s, f1);
+    let k3 = field(c, fma(vec3<real>(hh), k2, x), s, f1);
+    let k4 = field(c, fma(vec3<real>(h), k3, x), s, f2);
     let h6 = h / real(6.0);
     let k23 = k2 + k3;
-    return Rk4(x + h6 * (k1 + real(2.0) * k23 + k4), Dense(x, k1, k23, k4, h));
+    let y = fma(vec3<real>(h6), fma(vec3<real>(real(2.0)), k23, k1) + k4, x);
+    return Rk4(y, Dense(x, k1, k23, k4, h));
 }
 
 fn rk4_partial(c: Coeffs, phase: StepPhase, h: real, x: vec3<real>, s: real, u: real, du: real) -> Rk4 {
@@ -172,18 +173,21 @@ struct DenseCubic {
 }
 
 fn dense_coefficients(d: Dense) -> DenseCubic {
-    return DenseCubic(d.x, d.dt * d.k1, d.dt * (d.k23 - real(1.5) * d.k1 - real(0.5) * d.k4),
+    let a2 = fma(vec3<real>(real(-0.5)), d.k4, fma(vec3<real>(real(-1.5)), d.k1, d.k23));
+    return DenseCubic(d.x, d.dt * d.k1, d.dt * a2,
                       d.dt * real(2.0 / 3.0) * (d.k1 - d.k23 + d.k4));
 }
 
 fn dense_state(d: Dense, tau: real) -> vec3<real> {
     let a = dense_coefficients(d);
-    return a.a0 + tau * (a.a1 + tau * (a.a2 + tau * a.a3));
+    let t = vec3<real>(tau);
+    return fma(t, fma(t, fma(t, a.a3, a.a2), a.a1), a.a0);
 }
 
 // A cubic's value and derivative at t (coefficients of 1, t, t^2, t^3).
 fn horner(a: vec4<real>, t: real) -> vec2<real> {
-    return vec2<real>(a.x + t * (a.y + t * (a.z + t * a.w)), a.y + t * (real(2.0) * a.z + real(3.0) * t * a.w));
+    return vec2<real>(fma(t, fma(t, fma(t, a.w, a.z), a.y), a.x),
+                      fma(t, fma(real(3.0) * t, a.w, real(2.0) * a.z), a.y));
 }
 
 fn dense_root(f: EventForm, d: Dense, lo_in: real, glo_in: real, g1: real) -> real {

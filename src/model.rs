@@ -231,11 +231,11 @@ impl BacklashLaw for Cubic {
     const KINKS: bool = false;
     #[inline(always)]
     fn g<R: Real>(x1: R) -> R {
-        (R::from_f64(CUBIC_A) * x1 * x1 - R::from_f64(CUBIC_B)) * x1
+        (R::from_f64(CUBIC_A) * x1).mul_add(x1, -R::from_f64(CUBIC_B)) * x1
     }
     #[inline(always)]
     fn dg<R: Real>(x1: R) -> R {
-        R::from_f64(3.0 * CUBIC_A) * x1 * x1 - R::from_f64(CUBIC_B)
+        (R::from_f64(3.0 * CUBIC_A) * x1).mul_add(x1, -R::from_f64(CUBIC_B))
     }
 }
 
@@ -433,8 +433,11 @@ impl<R: Real> Jacobian<R> {
 pub fn field<R: Real, B: BacklashLaw>(c: &Coeffs<R>, x: [R; 3], s: R, forcing_sin: R) -> [R; 3] {
     let gx = B::g(x[0]);
     let dx1 = c.alpha * (x[1] - x[2]);
-    let dx2 = -c.k1 * gx - c.c12 * x[1] + c.c1 * x[2] + c.f0 + c.f1 * forcing_sin;
-    let dx3 = s * s * load_rate(c, gx, x[1], x[2]) + s * c.fs;
+    let dx2 = c.f1.mul_add(
+        forcing_sin,
+        c.c1.mul_add(x[2], (-c.k1).mul_add(gx, c.f0) - c.c12 * x[1]),
+    );
+    let dx3 = (s * s).mul_add(load_rate(c, gx, x[1], x[2]), s * c.fs);
     [dx1, dx2, dx3]
 }
 

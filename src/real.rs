@@ -40,6 +40,10 @@ pub trait Real:
     fn abs(self) -> Self;
     fn is_finite(self) -> bool;
     fn sqrt(self) -> Self;
+    /// self * a + b with one rounding. Inside the CPU backend's copies for
+    /// AVX2 and AVX-512 this is one FMA instruction; elsewhere on x86-64
+    /// it is libm's `fma`, so every copy gives the same numbers.
+    fn mul_add(self, a: Self, b: Self) -> Self;
 
     #[inline(always)]
     fn min(self, other: Self) -> Self {
@@ -89,6 +93,10 @@ macro_rules! impl_real {
             #[inline(always)]
             fn sqrt(self) -> Self {
                 <$t>::sqrt(self)
+            }
+            #[inline(always)]
+            fn mul_add(self, a: Self, b: Self) -> Self {
+                <$t>::mul_add(self, a, b)
             }
         }
     };

@@ -394,7 +394,10 @@ fn a_huge_grid_is_chunked_not_refused() {
 #[test]
 fn every_simd_copy_this_cpu_has_gives_the_same_map() {
     // Each copy of the block loop is forced in turn; Rust never fuses or
-    // reorders float operations, so the maps must agree to the bit.
+    // reorders float operations on its own, and the multiply-adds the
+    // scheme asks to fuse round once in every copy (one FMA instruction in
+    // AVX2 and AVX-512, libm's fma in the baseline copy), so the maps must
+    // agree to the bit.
     let levels = slidemap::ensemble::cpu::simd_levels();
     assert!(levels.contains(&"baseline"));
     let mut maps = Vec::new();

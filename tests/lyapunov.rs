@@ -372,9 +372,9 @@ fn periodic_orbits_match_their_monodromy_matrices() {
 /// period beside the orbit, its distance's growth kept and the distance
 /// set back to `d0` along the same direction. No tangent basis, no
 /// saltation matrix: the nonsmooth flow itself separates the two.
-fn benettin(p: Params, transient: u32, window: u32) -> f64 {
+fn benettin(p: Params, x0: [f64; 3], transient: u32, window: u32) -> f64 {
     let d0 = 1e-8;
-    let mut x = [0.0; 3];
+    let mut x = x0;
     for _ in 0..transient {
         x = period_map(p, x, 0.0, 1);
     }
@@ -393,46 +393,65 @@ fn benettin(p: Params, transient: u32, window: u32) -> f64 {
 
 /// Chaotic instances of the checkerboard at large fs and small f0: the
 /// ensemble's lambda1 against the two-trajectory estimate, over 3000
-/// periods. The two follow different trajectories once chaos has
-/// separated them, so they agree only as far as finite-time exponents do:
-/// the reference's own spectrum moves by 0.01 between windows of 1000 and
-/// 3000 periods at (2.55, 2). Measured here: 2.2e-3 and 2.3e-3 (f64),
-/// 1.1e-2 and 6.7e-3 (f32).
+/// periods, each the mean over `CHAOTIC_STARTS` starts 1e-4 apart in x1
+/// (all on the same chaotic attractor). The ensemble and the reference
+/// follow different trajectories once chaos has separated them, so they
+/// agree only as far as finite-time exponents do: over 3000 periods one
+/// trajectory's lambda1 scatters by 0.006 (standard deviation of the
+/// reference's 8 here), which put a single-trajectory comparison within
+/// 1.5 sigma of these bounds; the mean of 8 scatters by 0.002. Measured
+/// here, at (2.55, 2) and (2.6, 2): cpu-f64 1.6e-4 and 6.0e-3, wgpu-f64
+/// 1.3e-3 and 1.3e-3, cpu-f32 1.9e-3 and 1.3e-2, wgpu-f32 2.1e-3 and
+/// 8.1e-3.
 #[test]
 fn chaotic_lambda1_matches_two_trajectories() {
+    use rayon::prelude::*;
+    let starts: Vec<[f64; 3]> = (0..CHAOTIC_STARTS)
+        .map(|j| [1e-4 * j as f64, 0.0, 0.0])
+        .collect();
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
     for (fs, f0) in [(2.55, 2.0), (2.6, 2.0)] {
         let p = paper(fs, f0);
         let (transient, window) = (300, 3000);
-        let expected = benettin(p, transient, window);
-        assert!(expected > 0.1, "({fs}, {f0}) is chaotic: {expected}");
+        let each: Vec<f64> = starts
+            .par_iter()
+            .map(|&x0| benettin(p, x0, transient, window))
+            .collect();
+        let expected = mean(&each);
+        assert!(expected > 0.1, "({fs}, {f0}) is chaotic: {each:?}");
         let h = Horizon {
             transient_periods: transient,
             window_periods: window,
         };
         for b in backends() {
             // The default 64 steps per period shift a chaotic attractor's
-            // statistics a little (at (2.6, 2) lambda1 is 0.258 at 64 steps,
-            // 0.283 at 512): f64 runs at 512, f32 at 64.
+            // statistics a little: f64 runs at 512, f32 at 64.
             let (steps, bound) = match b.precision() {
                 Precision::F32 => (64, 0.02),
                 Precision::F64 => (512, 0.01),
             };
-            let o = spectrum_at(b.as_ref(), p, Backlash::Cubic, h, steps);
-            let l = o.lyapunov.unwrap();
-            let err = (l.exponents[0] - expected).abs();
+            let mut job = Job::new(vec![p; starts.len()], Backlash::Cubic, h, steps).unwrap();
+            job.x0_each = Some(starts.clone());
+            job.lyapunov = true;
+            let obs = b.run(&job, &|_| {}).unwrap();
+            let lambda1: Vec<f64> = obs
+                .iter()
+                .map(|o| o.lyapunov.unwrap().exponents[0])
+                .collect();
+            let err = (mean(&lambda1) - expected).abs();
             eprintln!(
-                "{} ({fs}, {f0}) at {steps} steps: lambda1 {:.5}, two trajectories {expected:.5}, error {err:.2e}",
+                "{} ({fs}, {f0}) at {steps} steps: mean lambda1 {:.5}, two trajectories {expected:.5}, error {err:.2e}",
                 b.label(),
-                l.exponents[0],
+                mean(&lambda1),
             );
-            assert!(
-                err <= bound,
-                "{}: {} vs {expected}",
-                b.label(),
-                l.exponents[0]
-            );
-            assert_eq!(o.period, 0, "no period is found");
-            assert_eq!(o.dynamics(), Some(slidemap::observe::Dynamics::Chaotic));
+            assert!(err <= bound, "{}: {lambda1:?} vs {each:?}", b.label());
+            for o in &obs {
+                assert_eq!(o.period, 0, "no period is found");
+                assert_eq!(o.dynamics(), Some(slidemap::observe::Dynamics::Chaotic));
+            }
         }
     }
 }
+
+/// Starts averaged over in [`chaotic_lambda1_matches_two_trajectories`].
+const CHAOTIC_STARTS: usize = 8;

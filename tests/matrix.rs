@@ -48,6 +48,25 @@ fn differences(a: &[Observables], b: &[Observables]) -> (f64, usize) {
     (worst, discrete)
 }
 
+/// The largest difference of the spectra's growth rates of areas
+/// (lambda1 + lambda2) and of lambda3. Over a finite window the QR splits
+/// the growth of two nearly equal exponents between them in a way one
+/// rounding can move (a period-2 orbit of the dead zone here: lambda1
+/// -0.5335 on one backend, -0.5360 on the other, the sums equal to 1e-6);
+/// their sum is well defined.
+fn spectrum_difference(a: &[Observables], b: &[Observables]) -> f64 {
+    let mut worst = 0.0f64;
+    for (x, y) in a.iter().zip(b) {
+        let (p, q) = (x.lyapunov.unwrap().exponents, y.lyapunov.unwrap().exponents);
+        for (u, v) in [(p[0] + p[1], q[0] + q[1]), (p[2], q[2])] {
+            if u != v {
+                worst = worst.max((u - v).abs() / (1.0 + v.abs()));
+            }
+        }
+    }
+    worst
+}
+
 /// The largest difference between two sets of records.
 fn record_difference(a: &[Outcome], b: &[Outcome]) -> f64 {
     let mut worst = 0.0f64;
@@ -131,20 +150,27 @@ fn every_backend_precision_law_and_record_choice_agrees() {
                 .unwrap();
             let (worst, discrete) = differences(&obs(&plain[k]), &obs(&plain[cpu]));
             let (lyap, lyap_discrete) = differences(&obs(&spectrum[k]), &obs(&spectrum[cpu]));
+            let areas = spectrum_difference(&obs(&spectrum[k]), &obs(&spectrum[cpu]));
             let records = record_difference(&recorded[k], &recorded[cpu]);
             eprintln!(
-                "{what} vs cpu: max rel. observable difference {worst:.2e}, {discrete} discrete, records {records:.2e}; with the spectrum {lyap:.2e}, {lyap_discrete} discrete"
+                "{what} vs cpu: max rel. observable difference {worst:.2e}, {discrete} discrete, records {records:.2e}; with the spectrum {lyap:.2e} (areas {areas:.2e}), {lyap_discrete} discrete"
             );
             match b.precision() {
-                // f64: the same scheme in the same order of operations.
+                // f64: the same scheme in the same order of operations,
+                // but the CPU rounds each multiply-add once (`Real::mul_add`)
+                // where lavapipe rounds twice (Mesa's gallivm lowers every
+                // fma to a multiply and an add): one rounding's difference,
+                // carried through the events of the window, reaches 3e-11
+                // here (1e-13 when neither side fused).
                 Precision::F64 => {
-                    assert!(worst <= 1e-11, "{what}: observables differ by {worst:e}");
+                    assert!(worst <= 1e-9, "{what}: observables differ by {worst:e}");
                     assert_eq!(discrete, 0, "{what}: a period, regime or flag differs");
-                    assert!(records <= 1e-11, "{what}: records differ by {records:e}");
-                    assert!(lyap <= 1e-11, "{what}: spectra differ by {lyap:e}");
+                    assert!(records <= 1e-9, "{what}: records differ by {records:e}");
+                    assert!(lyap <= 1e-9, "{what}: spectra differ by {lyap:e}");
                     assert_eq!(lyap_discrete, 0, "{what}: a dynamics class differs");
                 }
-                // f32: rounding may move an event by a few ulp.
+                // f32: rounding (and the multiply-adds the CPU fuses and
+                // lavapipe does not) may move an event by a few ulp.
                 Precision::F32 => {
                     assert!(worst <= 1e-3, "{what}: observables differ by {worst:e}");
                     assert!(
@@ -152,7 +178,7 @@ fn every_backend_precision_law_and_record_choice_agrees() {
                         "{what}: {discrete} periods, regimes or flags differ"
                     );
                     assert!(records <= 1e-3, "{what}: records differ by {records:e}");
-                    assert!(lyap <= 1e-3, "{what}: spectra differ by {lyap:e}");
+                    assert!(areas <= 1e-3, "{what}: spectra differ by {areas:e}");
                     assert!(lyap_discrete <= 1, "{what}: {lyap_discrete} classes differ");
                 }
             }

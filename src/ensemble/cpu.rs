@@ -120,6 +120,13 @@ fn simd() -> Simd {
     })
 }
 
+/// Whether this CPU has the FMA instructions that make `Real::mul_add` one
+/// instruction (in the AVX2 and AVX-512 copies, or any code compiled for
+/// them); elsewhere it calls libm's `fma`, which rounds the same.
+pub fn has_fma() -> bool {
+    Simd::Avx2.available()
+}
+
 /// Which instruction set the block loop runs with.
 pub fn simd_level() -> &'static str {
     simd().name()
@@ -143,17 +150,31 @@ pub fn run_typed<R: Real>(job: &Job, record: bool, progress: Progress) -> Vec<Ou
     }
 }
 
-/// What every block shares: the phase table and the step counts.
+/// What every block shares: the phase table, the forcing at the start,
+/// middle and end of each step of a period, and the step counts.
 struct Shared<R> {
     sin_k: Vec<R>,
     cos_k: Vec<R>,
     dphi: R,
+    forcing: Vec<[R; 3]>,
     n: u64,
     transient_steps: u64,
     total_steps: u64,
     transient_periods: u64,
     total_periods: u64,
     event_cap: u32,
+}
+
+impl<R: Real> Shared<R> {
+    /// The phase of step `k` of a period.
+    #[inline(always)]
+    fn phase(&self, k: usize) -> StepPhase<R> {
+        StepPhase {
+            sin_k: self.sin_k[k],
+            cos_k: self.cos_k[k],
+            dphi: self.dphi,
+        }
+    }
 }
 
 fn run_law<R: Real, B: BacklashLaw>(job: &Job, record: bool, progress: Progress) -> Vec<Outcome> {
@@ -171,10 +192,11 @@ fn run_tangent<R: Real, B: BacklashLaw, const LYAP: bool>(
     progress: Progress,
 ) -> Vec<Outcome> {
     let (sin_k, cos_k) = phase_table(job.steps_per_period);
-    let shared = Shared {
+    let mut shared = Shared {
         sin_k: sin_k.into_iter().map(R::from_f64).collect(),
         cos_k: cos_k.into_iter().map(R::from_f64).collect(),
         dphi: R::from_f64(std::f64::consts::TAU / job.steps_per_period as f64),
+        forcing: Vec::new(),
         n: job.steps_per_period as u64,
         transient_steps: job.transient_steps(),
         total_steps: job.total_steps(),
@@ -182,6 +204,12 @@ fn run_tangent<R: Real, B: BacklashLaw, const LYAP: bool>(
         total_periods: job.horizon.total_periods() as u64,
         event_cap: job.event_cap,
     };
+    shared.forcing = (0..shared.n as usize)
+        .map(|k| {
+            let phase = shared.phase(k);
+            [R::ZERO, R::HALF, R::ONE].map(|u| phase.forcing_sin(u))
+        })
+        .collect();
     let steps = job.total_steps();
     job.instances
         .par_chunks(LANES)
@@ -316,24 +344,20 @@ fn run_block<R: Real, B: BacklashLaw, const LYAP: bool>(
         }
     }
 
+    // Every lane's step end, its stages k1, k2 + k3 and k4 (for its dense
+    // output) and its middle (for its tangent basis): written for every
+    // lane in every step, so made once.
+    let mut y = [[R::ZERO; LANES]; 3];
+    let mut stages = [[[R::ZERO; LANES]; 3]; 3];
+    let mut mid = [[R::ZERO; LANES]; 3];
+    let mut kp = 0;
     for step in 0..shared.total_steps {
-        let kp = (step % shared.n) as usize;
-        let phase = StepPhase {
-            sin_k: shared.sin_k[kp],
-            cos_k: shared.cos_k[kp],
-            dphi: shared.dphi,
-        };
-        let f = [
-            phase.forcing_sin(R::ZERO),
-            phase.forcing_sin(R::HALF),
-            phase.forcing_sin(R::ONE),
-        ];
-        let mut y = [[R::ZERO; LANES]; 3];
-        // The stages k1, k2 + k3 and k4 of each lane, for its dense output.
-        let mut stages = [[[R::ZERO; LANES]; 3]; 3];
+        let phase = shared.phase(kp);
+        let f = shared.forcing[kp];
         let mut holds = [true; LANES];
-        // The middle of each lane's step, for its tangent basis.
-        let mut mid = [[R::ZERO; LANES]; 3];
+        // Whether every lane's step holds, reduced in the lane loop (a
+        // reduction over the bool array after it costs a store and reloads).
+        let mut all_hold = true;
         for l in 0..LANES {
             let cl = c.lane(l);
             let (yl, dl) = rk4::<R, B>(&cl, [x[0][l], x[1][l], x[2][l]], s[l], h[l], f);
@@ -352,6 +376,7 @@ fn run_block<R: Real, B: BacklashLaw, const LYAP: bool>(
                 }
             }
             holds[l] = mode_holds::<R, B>(&cl, yl, s[l]) && kink_free::<R, B>(x[0][l], yl[0]);
+            all_hold &= holds[l];
         }
         if LYAP {
             // Every lane's basis along its plain step, where the step holds.
@@ -359,7 +384,7 @@ fn run_block<R: Real, B: BacklashLaw, const LYAP: bool>(
             segment_lanes::<R, B, LANES>(&c, &s, &xs, h, &mut basis, &holds);
         }
         let in_window = step >= shared.transient_steps;
-        if holds.iter().all(|&b| b) {
+        if all_hold {
             x = y;
             if in_window {
                 for l in 0..LANES {
@@ -481,7 +506,9 @@ fn run_block<R: Real, B: BacklashLaw, const LYAP: bool>(
                 tally.extrema(l, [x[0][l], x[1][l], x[2][l]]);
             }
         }
-        if kp + 1 == shared.n as usize {
+        kp += 1;
+        if kp == shared.n as usize {
+            kp = 0;
             let n = (step + 1) / shared.n;
             for l in 0..LANES {
                 let xl = [x[0][l], x[1][l], x[2][l]];

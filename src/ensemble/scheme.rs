@@ -12,6 +12,11 @@
 //! evaluations; nine in a step that crosses a kink of the dead zone), so
 //! the lanes of a warp that meet events in the same step wait for each
 //! other no longer than that.
+//!
+//! The field, the RK4 stages and the dense output's cubic are written with
+//! [`Real::mul_add`] (WGSL `fma`) where a product feeds a sum: one rounding
+//! instead of two, and one instruction on CPUs with FMA. Slips and event
+//! functions, whose signs decide modes on Sigma, keep a product and a sum.
 
 use crate::model::{self, BacklashLaw, CoeffLanes, Coeffs, Mode};
 use crate::observe::{Tally, RUNAWAY};
@@ -86,19 +91,31 @@ pub fn rk4<R: Real, B: BacklashLaw>(
     let k1 = model::field::<R, B>(c, x, s, f[0]);
     let k2 = model::field::<R, B>(
         c,
-        [x[0] + hh * k1[0], x[1] + hh * k1[1], x[2] + hh * k1[2]],
+        [
+            hh.mul_add(k1[0], x[0]),
+            hh.mul_add(k1[1], x[1]),
+            hh.mul_add(k1[2], x[2]),
+        ],
         s,
         f[1],
     );
     let k3 = model::field::<R, B>(
         c,
-        [x[0] + hh * k2[0], x[1] + hh * k2[1], x[2] + hh * k2[2]],
+        [
+            hh.mul_add(k2[0], x[0]),
+            hh.mul_add(k2[1], x[1]),
+            hh.mul_add(k2[2], x[2]),
+        ],
         s,
         f[1],
     );
     let k4 = model::field::<R, B>(
         c,
-        [x[0] + h * k3[0], x[1] + h * k3[1], x[2] + h * k3[2]],
+        [
+            h.mul_add(k3[0], x[0]),
+            h.mul_add(k3[1], x[1]),
+            h.mul_add(k3[2], x[2]),
+        ],
         s,
         f[2],
     );
@@ -107,7 +124,7 @@ pub fn rk4<R: Real, B: BacklashLaw>(
     let mut k23 = k2;
     for i in 0..3 {
         k23[i] = k2[i] + k3[i];
-        y[i] = x[i] + h6 * (k1[i] + R::TWO * k23[i] + k4[i]);
+        y[i] = h6.mul_add(R::TWO.mul_add(k23[i], k1[i]) + k4[i], x[i]);
     }
     (
         y,
@@ -171,7 +188,7 @@ impl<R: Real> Dense<R> {
             [
                 self.x[i],
                 self.dt * k1,
-                self.dt * (k23 - R::from_f64(1.5) * k1 - R::HALF * k4),
+                self.dt * (-R::HALF).mul_add(k4, R::from_f64(-1.5).mul_add(k1, k23)),
                 self.dt * third2 * (k1 - k23 + k4),
             ]
         };
@@ -245,8 +262,8 @@ impl<R: Real> EventForm<R> {
 fn horner<R: Real>(a: [R; 4], t: R) -> (R, R) {
     let three = R::from_f64(3.0);
     (
-        a[0] + t * (a[1] + t * (a[2] + t * a[3])),
-        a[1] + t * (R::TWO * a[2] + three * t * a[3]),
+        t.mul_add(t.mul_add(t.mul_add(a[3], a[2]), a[1]), a[0]),
+        t.mul_add((three * t).mul_add(a[3], R::TWO * a[2]), a[1]),
     )
 }
 

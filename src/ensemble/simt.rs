@@ -13,7 +13,7 @@
 use super::scheme::{
     initial_sign, lane_step, phase_table, runaway, EventSink, StepPhase, RK4_EVALS,
 };
-use super::{gpu, Job, Precision};
+use super::{cpu, gpu, Job, Precision};
 use crate::model::{Backlash, BacklashLaw, Cubic, Deadzone};
 use crate::real::Real;
 use rayon::prelude::*;
@@ -154,61 +154,100 @@ pub fn simulate(job: &Job, precision: Precision, warp: usize) -> SimtReport {
 
 fn simulate_law<R: Real, B: BacklashLaw>(job: &Job, warp: usize) -> WarpCost {
     let order = job.lane_order(gpu::LANE_TILE);
-    let n = job.steps_per_period as u64;
     let (sin_k, cos_k) = phase_table(job.steps_per_period);
     let sin_k: Vec<R> = sin_k.into_iter().map(R::from_f64).collect();
     let cos_k: Vec<R> = cos_k.into_iter().map(R::from_f64).collect();
     let dphi = R::from_f64(std::f64::consts::TAU / job.steps_per_period as f64);
+    let phases = Phases { sin_k, cos_k, dphi };
     order
         .par_chunks(warp)
         .map(|lanes| {
-            let coeffs: Vec<_> = lanes
-                .iter()
-                .map(|&k| job.instances[k].coeffs::<R>())
-                .collect();
-            let h: Vec<R> = lanes
-                .iter()
-                .map(|&k| R::from_f64(job.instances[k].period() / n as f64))
-                .collect();
-            let x0: Vec<[R; 3]> = lanes
-                .iter()
-                .map(|&k| job.x0_of(k).map(R::from_f64))
-                .collect();
-            let mut x = x0.clone();
-            let mut s: Vec<R> = (0..lanes.len())
-                .map(|l| initial_sign::<R, B>(&coeffs[l], x0[l]))
-                .collect();
-            let mut cost = WarpCost::new(warp);
-            let mut step = vec![(0, 0); lanes.len()];
-            for k in 0..job.total_steps() {
-                let kp = (k % n) as usize;
-                let phase = StepPhase {
-                    sin_k: sin_k[kp],
-                    cos_k: cos_k[kp],
-                    dphi,
-                };
-                for l in 0..lanes.len() {
-                    let mut count = Counter::default();
-                    let out = lane_step::<R, B>(
-                        &coeffs[l],
-                        &phase,
-                        h[l],
-                        x[l],
-                        s[l],
-                        job.event_cap,
-                        &mut count,
-                    );
-                    (x[l], s[l]) = (out.x, out.s);
-                    step[l] = (count.evals, count.events);
-                    if runaway(x[l]) {
-                        (x[l], s[l]) = (x0[l], R::ONE);
-                    }
-                }
-                cost.add_step(&step);
+            if cpu::has_fma() {
+                // SAFETY: the CPU has the features the copy is compiled for.
+                #[cfg(target_arch = "x86_64")]
+                return unsafe { warp_cost_fma::<R, B>(job, lanes, &phases, warp) };
             }
-            cost
+            warp_cost::<R, B>(job, lanes, &phases, warp)
         })
         .reduce(|| WarpCost::new(warp), WarpCost::merge)
+}
+
+/// The per-period phase table in the working precision.
+struct Phases<R> {
+    sin_k: Vec<R>,
+    cos_k: Vec<R>,
+    dphi: R,
+}
+
+/// [`warp_cost`] compiled with FMA, so that `Real::mul_add` is one
+/// instruction rather than a call to libm's `fma` (the same numbers).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn warp_cost_fma<R: Real, B: BacklashLaw>(
+    job: &Job,
+    lanes: &[usize],
+    phases: &Phases<R>,
+    warp: usize,
+) -> WarpCost {
+    warp_cost::<R, B>(job, lanes, phases, warp)
+}
+
+/// The cost of one warp: its lanes' scalar steps, counted.
+#[inline(always)]
+fn warp_cost<R: Real, B: BacklashLaw>(
+    job: &Job,
+    lanes: &[usize],
+    phases: &Phases<R>,
+    warp: usize,
+) -> WarpCost {
+    let n = job.steps_per_period as u64;
+    let Phases { sin_k, cos_k, dphi } = phases;
+    let dphi = *dphi;
+    let coeffs: Vec<_> = lanes
+        .iter()
+        .map(|&k| job.instances[k].coeffs::<R>())
+        .collect();
+    let h: Vec<R> = lanes
+        .iter()
+        .map(|&k| R::from_f64(job.instances[k].period() / n as f64))
+        .collect();
+    let x0: Vec<[R; 3]> = lanes
+        .iter()
+        .map(|&k| job.x0_of(k).map(R::from_f64))
+        .collect();
+    let mut x = x0.clone();
+    let mut s: Vec<R> = (0..lanes.len())
+        .map(|l| initial_sign::<R, B>(&coeffs[l], x0[l]))
+        .collect();
+    let mut cost = WarpCost::new(warp);
+    let mut step = vec![(0, 0); lanes.len()];
+    for k in 0..job.total_steps() {
+        let kp = (k % n) as usize;
+        let phase = StepPhase {
+            sin_k: sin_k[kp],
+            cos_k: cos_k[kp],
+            dphi,
+        };
+        for l in 0..lanes.len() {
+            let mut count = Counter::default();
+            let out = lane_step::<R, B>(
+                &coeffs[l],
+                &phase,
+                h[l],
+                x[l],
+                s[l],
+                job.event_cap,
+                &mut count,
+            );
+            (x[l], s[l]) = (out.x, out.s);
+            step[l] = (count.evals, count.events);
+            if runaway(x[l]) {
+                (x[l], s[l]) = (x0[l], R::ONE);
+            }
+        }
+        cost.add_step(&step);
+    }
+    cost
 }
 
 #[cfg(test)]

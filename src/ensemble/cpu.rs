@@ -251,15 +251,6 @@ fn run_tangent<R: Real, B: BacklashLaw, const LYAP: bool>(
         .collect()
 }
 
-/// Whether a block keeps every step's RK4 stages for the dense output of
-/// the steps that meet an event, or takes such a step again: in f32 (one
-/// AVX-512 register per stage component) keeping them was 5 % faster on
-/// the default map, in f64 recomputing was 12 % faster (measured here).
-#[inline(always)]
-const fn keeps_stages<R>() -> bool {
-    std::mem::size_of::<R>() == 4
-}
-
 /// What differs between the lanes of a block.
 struct Lanes<R> {
     coeffs: [Coeffs<R>; LANES],
@@ -369,11 +360,9 @@ fn run_block<R: Real, B: BacklashLaw, const LYAP: bool>(
             }
             for i in 0..3 {
                 y[i][l] = yl[i];
-                if keeps_stages::<R>() {
-                    stages[0][i][l] = dl.k1[i];
-                    stages[1][i][l] = dl.k23[i];
-                    stages[2][i][l] = dl.k4[i];
-                }
+                stages[0][i][l] = dl.k1[i];
+                stages[1][i][l] = dl.k23[i];
+                stages[2][i][l] = dl.k4[i];
             }
             holds[l] = mode_holds::<R, B>(&cl, yl, s[l]) && kink_free::<R, B>(x[0][l], yl[0]);
             all_hold &= holds[l];
@@ -415,20 +404,6 @@ fn run_block<R: Real, B: BacklashLaw, const LYAP: bool>(
                 active: holds.map(|b| !b),
                 ..SwitchLanes::default()
             };
-            if !keeps_stages::<R>() {
-                // The plain step again, for its dense output (the same
-                // arithmetic, so the same numbers for the lanes that need
-                // it; the others are idle in the switched step).
-                for l in 0..LANES {
-                    let xl = [x[0][l], x[1][l], x[2][l]];
-                    let (_, dense) = rk4::<R, B>(&c.lane(l), xl, s[l], h[l], f);
-                    for i in 0..3 {
-                        sw.k1[i][l] = dense.k1[i];
-                        sw.k23[i][l] = dense.k23[i];
-                        sw.k4[i][l] = dense.k4[i];
-                    }
-                }
-            }
             match records.as_deref_mut() {
                 None if !LYAP => switched_lanes::<R, B, LANES>(
                     &c,

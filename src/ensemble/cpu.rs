@@ -14,8 +14,8 @@
 
 use super::record::{LaneRecord, LaneSink};
 use super::scheme::{
-    initial_sign, kink_free, mode_holds, phase_table, rk4, runaway, switched_lanes, NoSink,
-    StepPhase, SwitchLanes,
+    initial_sign, kink_free, mode_holds, rk4, runaway, switched_lanes, NoSink, PhaseTable,
+    SwitchLanes,
 };
 use super::tangent::{lane_basis, segment_lanes, set_lane_basis, TangentSink};
 use super::{Backend, Job, Outcome, Precision, Progress, Tile};
@@ -153,9 +153,7 @@ pub fn run_typed<R: Real>(job: &Job, record: bool, progress: Progress) -> Vec<Ou
 /// What every block shares: the phase table, the forcing at the start,
 /// middle and end of each step of a period, and the step counts.
 struct Shared<R> {
-    sin_k: Vec<R>,
-    cos_k: Vec<R>,
-    dphi: R,
+    phases: PhaseTable<R>,
     forcing: Vec<[R; 3]>,
     n: u64,
     transient_steps: u64,
@@ -163,18 +161,6 @@ struct Shared<R> {
     transient_periods: u64,
     total_periods: u64,
     event_cap: u32,
-}
-
-impl<R: Real> Shared<R> {
-    /// The phase of step `k` of a period.
-    #[inline(always)]
-    fn phase(&self, k: usize) -> StepPhase<R> {
-        StepPhase {
-            sin_k: self.sin_k[k],
-            cos_k: self.cos_k[k],
-            dphi: self.dphi,
-        }
-    }
 }
 
 fn run_law<R: Real, B: BacklashLaw>(job: &Job, record: bool, progress: Progress) -> Vec<Outcome> {
@@ -191,12 +177,16 @@ fn run_tangent<R: Real, B: BacklashLaw, const LYAP: bool>(
     record: bool,
     progress: Progress,
 ) -> Vec<Outcome> {
-    let (sin_k, cos_k) = phase_table(job.steps_per_period);
-    let mut shared = Shared {
-        sin_k: sin_k.into_iter().map(R::from_f64).collect(),
-        cos_k: cos_k.into_iter().map(R::from_f64).collect(),
-        dphi: R::from_f64(std::f64::consts::TAU / job.steps_per_period as f64),
-        forcing: Vec::new(),
+    let phases = PhaseTable::<R>::new(job.steps_per_period);
+    let forcing = (0..phases.steps_per_period())
+        .map(|k| {
+            let phase = phases.phase(k);
+            [R::ZERO, R::HALF, R::ONE].map(|u| phase.forcing_sin(u))
+        })
+        .collect();
+    let shared = Shared {
+        phases,
+        forcing,
         n: job.steps_per_period as u64,
         transient_steps: job.transient_steps(),
         total_steps: job.total_steps(),
@@ -204,12 +194,6 @@ fn run_tangent<R: Real, B: BacklashLaw, const LYAP: bool>(
         total_periods: job.horizon.total_periods() as u64,
         event_cap: job.event_cap,
     };
-    shared.forcing = (0..shared.n as usize)
-        .map(|k| {
-            let phase = shared.phase(k);
-            [R::ZERO, R::HALF, R::ONE].map(|u| phase.forcing_sin(u))
-        })
-        .collect();
     let steps = job.total_steps();
     job.instances
         .par_chunks(LANES)
@@ -343,7 +327,7 @@ fn run_block<R: Real, B: BacklashLaw, const LYAP: bool>(
     let mut mid = [[R::ZERO; LANES]; 3];
     let mut kp = 0;
     for step in 0..shared.total_steps {
-        let phase = shared.phase(kp);
+        let phase = shared.phases.phase(kp);
         let f = shared.forcing[kp];
         let mut holds = [true; LANES];
         // Whether every lane's step holds, reduced in the lane loop (a

@@ -66,6 +66,41 @@ impl<R: Real> StepPhase<R> {
     }
 }
 
+/// The phase of every step of a period in the working precision, from
+/// [`phase_table`]: what the CPU blocks and the SIMT model step with.
+#[derive(Debug, Clone)]
+pub struct PhaseTable<R> {
+    sin_k: Vec<R>,
+    cos_k: Vec<R>,
+    dphi: R,
+}
+
+impl<R: Real> PhaseTable<R> {
+    pub fn new(steps_per_period: u32) -> Self {
+        let (sin_k, cos_k) = phase_table(steps_per_period);
+        Self {
+            sin_k: sin_k.into_iter().map(R::from_f64).collect(),
+            cos_k: cos_k.into_iter().map(R::from_f64).collect(),
+            dphi: R::from_f64(std::f64::consts::TAU / steps_per_period as f64),
+        }
+    }
+
+    /// Steps per period.
+    pub fn steps_per_period(&self) -> usize {
+        self.sin_k.len()
+    }
+
+    /// The phase of step `k` of a period.
+    #[inline(always)]
+    pub fn phase(&self, k: usize) -> StepPhase<R> {
+        StepPhase {
+            sin_k: self.sin_k[k],
+            cos_k: self.cos_k[k],
+            dphi: self.dphi,
+        }
+    }
+}
+
 /// The per-period phase table: sin and cos of 2 pi k / N for k in 0..N.
 pub fn phase_table(steps_per_period: u32) -> (Vec<f64>, Vec<f64>) {
     (0..steps_per_period)

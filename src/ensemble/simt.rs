@@ -10,9 +10,7 @@
 //! branches themselves. It predicts how much of a warp's work is useful,
 //! not how fast a particular GPU runs.
 
-use super::scheme::{
-    initial_sign, lane_step, phase_table, runaway, EventSink, StepPhase, RK4_EVALS,
-};
+use super::scheme::{initial_sign, lane_step, runaway, EventSink, PhaseTable, RK4_EVALS};
 use super::{cpu, gpu, Job, Precision};
 use crate::model::{Backlash, BacklashLaw, Cubic, Deadzone};
 use crate::real::Real;
@@ -154,11 +152,7 @@ pub fn simulate(job: &Job, precision: Precision, warp: usize) -> SimtReport {
 
 fn simulate_law<R: Real, B: BacklashLaw>(job: &Job, warp: usize) -> WarpCost {
     let order = job.lane_order(gpu::LANE_TILE);
-    let (sin_k, cos_k) = phase_table(job.steps_per_period);
-    let sin_k: Vec<R> = sin_k.into_iter().map(R::from_f64).collect();
-    let cos_k: Vec<R> = cos_k.into_iter().map(R::from_f64).collect();
-    let dphi = R::from_f64(std::f64::consts::TAU / job.steps_per_period as f64);
-    let phases = Phases { sin_k, cos_k, dphi };
+    let phases = PhaseTable::<R>::new(job.steps_per_period);
     order
         .par_chunks(warp)
         .map(|lanes| {
@@ -172,13 +166,6 @@ fn simulate_law<R: Real, B: BacklashLaw>(job: &Job, warp: usize) -> WarpCost {
         .reduce(|| WarpCost::new(warp), WarpCost::merge)
 }
 
-/// The per-period phase table in the working precision.
-struct Phases<R> {
-    sin_k: Vec<R>,
-    cos_k: Vec<R>,
-    dphi: R,
-}
-
 /// [`warp_cost`] compiled with FMA, so that `Real::mul_add` is one
 /// instruction rather than a call to libm's `fma` (the same numbers).
 #[cfg(target_arch = "x86_64")]
@@ -186,7 +173,7 @@ struct Phases<R> {
 unsafe fn warp_cost_fma<R: Real, B: BacklashLaw>(
     job: &Job,
     lanes: &[usize],
-    phases: &Phases<R>,
+    phases: &PhaseTable<R>,
     warp: usize,
 ) -> WarpCost {
     warp_cost::<R, B>(job, lanes, phases, warp)
@@ -197,12 +184,10 @@ unsafe fn warp_cost_fma<R: Real, B: BacklashLaw>(
 fn warp_cost<R: Real, B: BacklashLaw>(
     job: &Job,
     lanes: &[usize],
-    phases: &Phases<R>,
+    phases: &PhaseTable<R>,
     warp: usize,
 ) -> WarpCost {
     let n = job.steps_per_period as u64;
-    let Phases { sin_k, cos_k, dphi } = phases;
-    let dphi = *dphi;
     let coeffs: Vec<_> = lanes
         .iter()
         .map(|&k| job.instances[k].coeffs::<R>())
@@ -222,12 +207,7 @@ fn warp_cost<R: Real, B: BacklashLaw>(
     let mut cost = WarpCost::new(warp);
     let mut step = vec![(0, 0); lanes.len()];
     for k in 0..job.total_steps() {
-        let kp = (k % n) as usize;
-        let phase = StepPhase {
-            sin_k: sin_k[kp],
-            cos_k: cos_k[kp],
-            dphi,
-        };
+        let phase = phases.phase((k % n) as usize);
         for l in 0..lanes.len() {
             let mut count = Counter::default();
             let out = lane_step::<R, B>(

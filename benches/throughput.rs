@@ -164,17 +164,19 @@ fn step_cost(c: &mut Criterion) {
         group.throughput(Throughput::Elements(starts.len() as u64));
         group.bench_function(BenchmarkId::new("cpu-f32-scalar", name), |bench| {
             bench.iter(|| {
-                for (c, phase, h, x, s) in starts.iter() {
-                    black_box(lane_step::<f32, Cubic>(
-                        c,
-                        phase,
-                        *h,
-                        black_box(*x),
-                        *s,
-                        8,
-                        &mut slidemap::ensemble::scheme::NoSink,
-                    ));
-                }
+                slidemap::ensemble::cpu::with_fma(|| {
+                    for (c, phase, h, x, s) in starts.iter() {
+                        black_box(lane_step::<f32, Cubic>(
+                            c,
+                            phase,
+                            *h,
+                            black_box(*x),
+                            *s,
+                            8,
+                            &mut slidemap::ensemble::scheme::NoSink,
+                        ));
+                    }
+                })
             })
         });
     }
@@ -204,38 +206,42 @@ fn block_event_pass(c: &mut Criterion) {
         .warm_up_time(Duration::from_secs(1));
     group.bench_function("cpu-f32-4-of-16-lanes", |bench| {
         bench.iter(|| {
-            let mut sw = black_box(block);
-            switched_lanes::<f32, Cubic, L>(
-                &coeffs,
-                &phase,
-                &h,
-                &mut sw,
-                8,
-                &mut [slidemap::ensemble::scheme::NoSink; L],
-            );
-            black_box(sw)
+            slidemap::ensemble::cpu::with_fma(|| {
+                let mut sw = black_box(block);
+                switched_lanes::<f32, Cubic, L>(
+                    &coeffs,
+                    &phase,
+                    &h,
+                    &mut sw,
+                    8,
+                    &mut [slidemap::ensemble::scheme::NoSink; L],
+                );
+                black_box(sw)
+            })
         })
     });
     group.bench_function("cpu-f32-plain-block-step", |bench| {
         bench.iter(|| {
-            let x = black_box(block.x);
-            let mut y = [[0.0f32; L]; 3];
-            for l in 0..L {
-                let xl = [x[0][l], x[1][l], x[2][l]];
-                let (yl, _) = rk4_partial::<f32, Cubic>(
-                    &coeffs.lane(l),
-                    &phase,
-                    h[l],
-                    xl,
-                    block.s[l],
-                    0.0,
-                    1.0,
-                );
-                for i in 0..3 {
-                    y[i][l] = yl[i];
+            slidemap::ensemble::cpu::with_fma(|| {
+                let x = black_box(block.x);
+                let mut y = [[0.0f32; L]; 3];
+                for l in 0..L {
+                    let xl = [x[0][l], x[1][l], x[2][l]];
+                    let (yl, _) = rk4_partial::<f32, Cubic>(
+                        &coeffs.lane(l),
+                        &phase,
+                        h[l],
+                        xl,
+                        block.s[l],
+                        0.0,
+                        1.0,
+                    );
+                    for i in 0..3 {
+                        y[i][l] = yl[i];
+                    }
                 }
-            }
-            black_box(y)
+                black_box(y)
+            })
         })
     });
     group.finish();

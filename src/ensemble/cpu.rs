@@ -127,6 +127,25 @@ pub fn has_fma() -> bool {
     Simd::Avx2.available()
 }
 
+/// Runs `f` compiled with AVX2 and FMA where the CPU has them, so that the
+/// scheme's `Real::mul_add` inlined into `f` is one instruction there, as
+/// in the block loop's copies (the scalar runs of the SIMT model, the
+/// benches). The numbers are the same either way.
+#[inline(always)]
+pub fn with_fma<T>(f: impl FnOnce() -> T) -> T {
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn compiled_with_fma<T>(f: impl FnOnce() -> T) -> T {
+        f()
+    }
+    #[cfg(target_arch = "x86_64")]
+    if has_fma() {
+        // SAFETY: the CPU has the features the copy is compiled for.
+        return unsafe { compiled_with_fma(f) };
+    }
+    f()
+}
+
 /// Which instruction set the block loop runs with.
 pub fn simd_level() -> &'static str {
     simd().name()

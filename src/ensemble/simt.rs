@@ -155,28 +155,8 @@ fn simulate_law<R: Real, B: BacklashLaw>(job: &Job, warp: usize) -> WarpCost {
     let phases = PhaseTable::<R>::new(job.steps_per_period);
     order
         .par_chunks(warp)
-        .map(|lanes| {
-            if cpu::has_fma() {
-                // SAFETY: the CPU has the features the copy is compiled for.
-                #[cfg(target_arch = "x86_64")]
-                return unsafe { warp_cost_fma::<R, B>(job, lanes, &phases, warp) };
-            }
-            warp_cost::<R, B>(job, lanes, &phases, warp)
-        })
+        .map(|lanes| cpu::with_fma(|| warp_cost::<R, B>(job, lanes, &phases, warp)))
         .reduce(|| WarpCost::new(warp), WarpCost::merge)
-}
-
-/// [`warp_cost`] compiled with FMA, so that `Real::mul_add` is one
-/// instruction rather than a call to libm's `fma` (the same numbers).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn warp_cost_fma<R: Real, B: BacklashLaw>(
-    job: &Job,
-    lanes: &[usize],
-    phases: &PhaseTable<R>,
-    warp: usize,
-) -> WarpCost {
-    warp_cost::<R, B>(job, lanes, phases, warp)
 }
 
 /// The cost of one warp: its lanes' scalar steps, counted.

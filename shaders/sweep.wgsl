@@ -7,7 +7,10 @@
 // src/observe.rs. Everything with a layout (`Config`, the bindings, the
 // structs `Coeffs`, `Instance`, `Lane` and `Record` with their load and
 // store functions, and every constant) comes from the prelude that
-// src/ensemble/layout.rs generates from the field table.
+// src/ensemble/layout.rs generates from the field table. Where scheme.rs
+// and model.rs fuse a multiply-add (`Real::mul_add`) this port writes
+// `fma`; WGSL lets an implementation round it once or twice (lavapipe
+// rounds twice).
 
 // ---- the model (src/model.rs) ----
 

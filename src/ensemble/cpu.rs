@@ -169,11 +169,9 @@ pub fn run_typed<R: Real>(job: &Job, record: bool, progress: Progress) -> Vec<Ou
     }
 }
 
-/// What every block shares: the phase table, the forcing at the start,
-/// middle and end of each step of a period, and the step counts.
+/// What every block shares: the phase table and the step counts.
 struct Shared<R> {
     phases: PhaseTable<R>,
-    forcing: Vec<[R; 3]>,
     n: u64,
     transient_steps: u64,
     total_steps: u64,
@@ -196,16 +194,8 @@ fn run_tangent<R: Real, B: BacklashLaw, const LYAP: bool>(
     record: bool,
     progress: Progress,
 ) -> Vec<Outcome> {
-    let phases = PhaseTable::<R>::new(job.steps_per_period);
-    let forcing = (0..phases.steps_per_period())
-        .map(|k| {
-            let phase = phases.phase(k);
-            [R::ZERO, R::HALF, R::ONE].map(|u| phase.forcing_sin(u))
-        })
-        .collect();
     let shared = Shared {
-        phases,
-        forcing,
+        phases: PhaseTable::new(job.steps_per_period),
         n: job.steps_per_period as u64,
         transient_steps: job.transient_steps(),
         total_steps: job.total_steps(),
@@ -347,7 +337,7 @@ fn run_block<R: Real, B: BacklashLaw, const LYAP: bool>(
     let mut kp = 0;
     for step in 0..shared.total_steps {
         let phase = shared.phases.phase(kp);
-        let f = shared.forcing[kp];
+        let f = shared.phases.forcing(kp);
         let mut holds = [true; LANES];
         // Whether every lane's step holds, reduced in the lane loop (a
         // reduction over the bool array after it costs a store and reloads).

@@ -67,27 +67,36 @@ impl<R: Real> StepPhase<R> {
 }
 
 /// The phase of every step of a period in the working precision, from
-/// [`phase_table`]: what the CPU blocks and the SIMT model step with.
+/// [`phase_table`], with the forcing at each step's start, middle and end
+/// (the plain RK4 step's three): what the CPU blocks and the SIMT model
+/// step with.
 #[derive(Debug, Clone)]
 pub struct PhaseTable<R> {
     sin_k: Vec<R>,
     cos_k: Vec<R>,
     dphi: R,
+    forcing: Vec<[R; 3]>,
 }
 
 impl<R: Real> PhaseTable<R> {
     pub fn new(steps_per_period: u32) -> Self {
         let (sin_k, cos_k) = phase_table(steps_per_period);
-        Self {
+        let mut table = Self {
             sin_k: sin_k.into_iter().map(R::from_f64).collect(),
             cos_k: cos_k.into_iter().map(R::from_f64).collect(),
             dphi: R::from_f64(std::f64::consts::TAU / steps_per_period as f64),
-        }
+            forcing: Vec::new(),
+        };
+        table.forcing = (0..table.sin_k.len())
+            .map(|k| [R::ZERO, R::HALF, R::ONE].map(|u| table.phase(k).forcing_sin(u)))
+            .collect();
+        table
     }
 
-    /// Steps per period.
-    pub fn steps_per_period(&self) -> usize {
-        self.sin_k.len()
+    /// The forcing at the start, middle and end of step `k` of a period.
+    #[inline(always)]
+    pub fn forcing(&self, k: usize) -> [R; 3] {
+        self.forcing[k]
     }
 
     /// The phase of step `k` of a period.

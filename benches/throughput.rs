@@ -9,8 +9,8 @@
 //!   cost of one event on one lane.
 //! - `block_event_pass`: one SIMD event pass of a 16-lane block with 4
 //!   lanes meeting an event, next to one plain RK4 step of the block
-//!   (compiled for the baseline instruction set, not for the AVX2 and
-//!   AVX-512 copies the backend picks at run time).
+//!   (compiled with AVX2 and FMA where the CPU has them, by
+//!   `cpu::with_fma`, not as the AVX-512 copy the backend may pick).
 //! - `reference`: one reference run (the paper's point, 40 + 20 periods,
 //!   rtol 1e-10, each method's step cap) with each way the reference
 //!   steps, Dormand–Prince and the Taylor series: the cost `boundary` pays
@@ -19,7 +19,7 @@
 //! Horizons are short (20 periods of 64 steps) to keep a bench run to minutes.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use slidemap::ensemble::scheme::{initial_sign, lane_step, phase_table, EventSink, StepPhase};
+use slidemap::ensemble::scheme::{initial_sign, lane_step, EventSink, PhaseTable, StepPhase};
 use slidemap::ensemble::{gpu::GpuContext, GridRows, Job};
 use slidemap::model::{Backlash, Coeffs, Cubic, Params};
 use slidemap::observe::Horizon;
@@ -124,7 +124,7 @@ type StepStart = (Coeffs<f32>, StepPhase<f32>, f32, [f32; 3], f32);
 fn step_starts(count: usize) -> (Vec<StepStart>, Vec<StepStart>) {
     let job = grid_job(16);
     let n = job.steps_per_period;
-    let (sin_k, cos_k) = phase_table(n);
+    let phases = PhaseTable::<f32>::new(n);
     let (mut with, mut without) = (Vec::new(), Vec::new());
     for p in &job.instances {
         let c = p.coeffs::<f32>();
@@ -133,11 +133,7 @@ fn step_starts(count: usize) -> (Vec<StepStart>, Vec<StepStart>) {
         let mut s = initial_sign::<f32, Cubic>(&c, x);
         for k in 0..job.total_steps() as usize {
             let kp = k % n as usize;
-            let phase = StepPhase {
-                sin_k: sin_k[kp] as f32,
-                cos_k: cos_k[kp] as f32,
-                dphi: (std::f64::consts::TAU / n as f64) as f32,
-            };
+            let phase = phases.phase(kp);
             let mut met = Met::default();
             let out = lane_step::<f32, Cubic>(&c, &phase, h, x, s, 8, &mut met);
             if met.0 {
@@ -186,7 +182,7 @@ fn step_cost(c: &mut Criterion) {
 /// One SIMD event pass of a 16-lane block with 4 lanes meeting an event,
 /// against one plain RK4 step of the block: the CPU's cost of an event.
 fn block_event_pass(c: &mut Criterion) {
-    use slidemap::ensemble::scheme::{rk4_partial, switched_lanes, SwitchLanes};
+    use slidemap::ensemble::scheme::{rk4, switched_lanes, SwitchLanes};
     use slidemap::model::CoeffLanes;
     const L: usize = 16;
     let (with, _) = step_starts(L);
@@ -195,7 +191,7 @@ fn block_event_pass(c: &mut Criterion) {
     let h: [f32; L] = std::array::from_fn(|l| with[l].2);
     let mut block = SwitchLanes::<f32, L>::default();
     for (l, &(c, _, h, x, s)) in with.iter().enumerate() {
-        let (y, dense) = rk4_partial::<f32, Cubic>(&c, &phase, h, x, s, 0.0, 1.0);
+        let (y, dense) = rk4::<f32, Cubic>(&c, x, s, h, phase.forcing);
         block.start(l, x, s, y, &dense);
         block.active[l] = l % 4 == 0;
     }
@@ -227,15 +223,8 @@ fn block_event_pass(c: &mut Criterion) {
                 let mut y = [[0.0f32; L]; 3];
                 for l in 0..L {
                     let xl = [x[0][l], x[1][l], x[2][l]];
-                    let (yl, _) = rk4_partial::<f32, Cubic>(
-                        &coeffs.lane(l),
-                        &phase,
-                        h[l],
-                        xl,
-                        block.s[l],
-                        0.0,
-                        1.0,
-                    );
+                    let (yl, _) =
+                        rk4::<f32, Cubic>(&coeffs.lane(l), xl, block.s[l], h[l], phase.forcing);
                     for i in 0..3 {
                         y[i][l] = yl[i];
                     }

@@ -74,6 +74,8 @@ fn sin_cos_small(a: real) -> vec2<real> {
     return vec2<real>(s, c);
 }
 
+// A step's phase without its plain-step forcing, which the kernel loop
+// reads from the table by itself.
 struct StepPhase {
     sin_k: real,
     cos_k: real,
@@ -525,8 +527,8 @@ fn switched_step(c: Coeffs, phase: StepPhase, h: real, x_in: vec3<real>, s_in: r
 // `lane_step` of scheme.rs in three parts, so that the kernel can keep the
 // switched step out of its loop of plain steps: the plain RK4 step, whether
 // it ends in an event, and the outcome of a plain step that stands.
-fn plain_step(c: Coeffs, phase: StepPhase, h: real, x: vec3<real>, s: real) -> Rk4 {
-    return rk4_partial(c, phase, h, x, s, real(0.0), real(1.0));
+fn plain_step(c: Coeffs, forcing: vec3<real>, h: real, x: vec3<real>, s: real) -> Rk4 {
+    return rk4(c, x, s, h, forcing.x, forcing.y, forcing.z);
 }
 
 fn meets_event(c: Coeffs, x: vec3<real>, s: real, plain: Rk4) -> bool {
@@ -591,11 +593,9 @@ fn strobe_push(i: u32, t: ptr<function, Lane>, x: vec3<real>) {
 }
 
 // The end of a step: its outcome taken into the lane (a diverged instance
-// parked on its own start, the tally in the window), and the period's end
-// (a stroboscopic sample; with the spectrum, the basis reorthonormalised).
-fn end_step(i: u32, inst: Instance, lane: ptr<function, Lane>, out: StepOutcome, in_window: bool,
-            x: ptr<function, vec3<real>>, s: ptr<function, real>, kp: ptr<function, u32>,
-            np: ptr<function, u32>) {
+// parked on its own start, the tally in the window).
+fn end_step(inst: Instance, lane: ptr<function, Lane>, out: StepOutcome, in_window: bool,
+            x: ptr<function, vec3<real>>, s: ptr<function, real>) {
     let big = real(RUNAWAY);
     *x = out.x;
     *s = out.s;
@@ -622,19 +622,19 @@ fn end_step(i: u32, inst: Instance, lane: ptr<function, Lane>, out: StepOutcome,
         tally_step(lane, out);
         tally_extrema(lane, *x);
     }
-    *kp = *kp + 1u;
-    if (*kp == cfg.steps_per_period) {
-        *kp = 0u;
-        *np = *np + 1u;
-        if (*np >= cfg.transient_periods && *np < cfg.total_periods) {
-            strobe_push(i, lane, *x);
-        }
-        if (LYAPUNOV) {
-            let starts = *np == cfg.transient_periods;
-            reorthonormalise(lane, *np > cfg.transient_periods, starts && *s != real(0.0));
-            // A window that starts in stick starts with a rank-2 basis.
-            tan_collapses += select(0u, 1u, starts && *s == real(0.0));
-        }
+}
+
+// The end of a period (the kernel calls it only there): a stroboscopic
+// sample, and with the spectrum the basis reorthonormalised.
+fn end_period(i: u32, lane: ptr<function, Lane>, x: vec3<real>, s: real, np: u32) {
+    if (np >= cfg.transient_periods && np < cfg.total_periods) {
+        strobe_push(i, lane, x);
+    }
+    if (LYAPUNOV) {
+        let starts = np == cfg.transient_periods;
+        reorthonormalise(lane, np > cfg.transient_periods, starts && s != real(0.0));
+        // A window that starts in stick starts with a rank-2 basis.
+        tan_collapses += select(0u, 1u, starts && s == real(0.0));
     }
 }
 
@@ -649,9 +649,9 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
     let c = load_coeffs(i);
     let inst = load_instance(i);
     let h = inst.h;
-    let dphi = table[TABLE_DPHI];
-    let np_sin = TABLE_SIN;
-    let np_cos = TABLE_SIN + cfg.steps_per_period;
+    // The phase table (PhaseTable in scheme.rs, in rows laid out by
+    // layout.rs): a step reads its row, one load of four values.
+    let dphi = table[TABLE_DPHI].x;
 
     var lane = load_lane(i);
     var x = lane.x;
@@ -669,7 +669,12 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
         rec = load_record(i);
     }
 
-    var k = lane.step;
+    // Every lane takes the same steps, counted from the uniform config so
+    // that the loop and the table's row are uniform, which GPUs can serve
+    // with one load per subgroup (lavapipe still reads storage lane by
+    // lane, one pass per load); the lane counts the steps it took, which
+    // the host checks.
+    var k = cfg.first_step;
     let k_end = min(k + cfg.steps_per_dispatch, cfg.total_steps);
     // The step within its period and the periods done, kept by counting:
     // an integer division per step costs a vector lane-by-lane loop on
@@ -680,50 +685,60 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
         if (k >= k_end) {
             break;
         }
-        // Plain steps, while no lane of the subgroup meets an event: the
-        // switched step is out of this loop, so that software adapters,
-        // which run both sides of every branch, pay for it only in the
-        // steps where some lane needs it.
-        var phase: StepPhase;
+        // Plain steps up to the period's end, while no lane of the
+        // subgroup meets an event. The switched step and the period's end
+        // are out of this loop: software adapters run both sides of every
+        // branch, and pay for them this way only in the steps where some
+        // lane meets an event and once a period.
+        let k_stop = min(k_end, k + cfg.steps_per_period - kp);
+        var row: vec4<real>;
         var plain: Rk4;
         var in_window = false;
         var event = false;
         loop {
-            if (k >= k_end) {
+            if (k >= k_stop) {
                 break;
             }
-            phase = StepPhase(table[np_sin + kp], table[np_cos + kp], dphi);
+            row = table[TABLE_STEPS + kp];
+            let forcing = vec3<real>(row.x, row.z, row.w);
             in_window = k >= cfg.transient_steps;
             if (RECORD) {
                 rec_step_in_period = real(kp);
                 rec_in_window = in_window;
             }
             tan_in_window = in_window;
-            plain = plain_step(c, phase, h, x, s);
+            plain = plain_step(c, forcing, h, x, s);
             event = meets_event(c, x, s, plain);
             if (any_lane(event)) {
                 break;
             }
-            end_step(i, inst, &lane, kept_step(c, h, x, s, plain), in_window, &x, &s, &kp, &np);
+            end_step(inst, &lane, kept_step(c, h, x, s, plain), in_window, &x, &s);
             k = k + 1u;
+            kp = kp + 1u;
         }
-        if (k >= k_end) {
-            break;
+        if (k < k_stop) {
+            // The step where some lane of the subgroup meets an event.
+            var out: StepOutcome;
+            if (event) {
+                let phase = StepPhase(row.x, row.y, dphi);
+                out = switched_step(c, phase, h, x, s, plain.y, plain.dense, cfg.event_cap);
+            } else {
+                out = kept_step(c, h, x, s, plain);
+            }
+            end_step(inst, &lane, out, in_window, &x, &s);
+            k = k + 1u;
+            kp = kp + 1u;
         }
-        // The step where some lane of the subgroup meets an event.
-        var out: StepOutcome;
-        if (event) {
-            out = switched_step(c, phase, h, x, s, plain.y, plain.dense, cfg.event_cap);
-        } else {
-            out = kept_step(c, h, x, s, plain);
+        if (kp == cfg.steps_per_period) {
+            kp = 0u;
+            np = np + 1u;
+            end_period(i, &lane, x, s, np);
         }
-        end_step(i, inst, &lane, out, in_window, &x, &s, &kp, &np);
-        k = k + 1u;
     }
 
     lane.x = x;
     lane.s = s;
-    lane.step = k;
+    lane.step += k - cfg.first_step;
     if (LYAPUNOV) {
         lane.tangent_a = tan_a;
         lane.tangent_b = tan_b;

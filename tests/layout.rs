@@ -135,15 +135,15 @@ fn bindings_match_the_host_table() {
                     let naga::TypeInner::Array { base, .. } = inner else {
                         panic!("{name} is not an array");
                     };
-                    let scalar = match elem {
-                        Elem::Real => real_scalar(p),
-                        Elem::U32 => naga::Scalar::U32,
+                    let want = match elem {
+                        Elem::Real => naga::TypeInner::Scalar(real_scalar(p)),
+                        Elem::U32 => naga::TypeInner::Scalar(naga::Scalar::U32),
+                        Elem::Real4 => naga::TypeInner::Vector {
+                            size: naga::VectorSize::Quad,
+                            scalar: real_scalar(p),
+                        },
                     };
-                    assert_eq!(
-                        m.types[*base].inner,
-                        naga::TypeInner::Scalar(scalar),
-                        "{name}"
-                    );
+                    assert_eq!(m.types[*base].inner, want, "{name}");
                 }
             }
         }

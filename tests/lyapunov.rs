@@ -238,13 +238,13 @@ fn slip_orbits_obey_liouville_with_saltations() {
 /// Jacobian's last row is zero there) keeps it at 0 to the bit.
 #[test]
 fn deviations_stay_on_sigma_while_sticking() {
-    use slidemap::ensemble::scheme::{initial_sign, lane_step, phase_table, StepPhase};
+    use slidemap::ensemble::scheme::{initial_sign, lane_step, PhaseTable};
     use slidemap::ensemble::tangent::TangentSink;
     use slidemap::model::Cubic;
     let p = paper(1.5, 3.0);
     let c = p.coeffs::<f64>();
     let n = 64;
-    let (sin_k, cos_k) = phase_table(n);
+    let phases = PhaseTable::<f64>::new(n);
     let h = p.period() / n as f64;
     let (mut x, mut sink) = (
         [0.0; 3],
@@ -253,11 +253,7 @@ fn deviations_stay_on_sigma_while_sticking() {
     let mut s = initial_sign::<f64, Cubic>(&c, x);
     let (mut stuck_steps, mut entries) = (0, 0);
     for k in 0..100 * n as usize {
-        let phase = StepPhase {
-            sin_k: sin_k[k % n as usize],
-            cos_k: cos_k[k % n as usize],
-            dphi: std::f64::consts::TAU / n as f64,
-        };
+        let phase = phases.phase(k % n as usize);
         let out = lane_step::<f64, Cubic>(&c, &phase, h, x, s, 8, &mut sink);
         (x, s) = (out.x, out.s);
         entries += out.stick_entries;

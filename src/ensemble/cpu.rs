@@ -337,7 +337,7 @@ fn run_block<R: Real, B: BacklashLaw, const LYAP: bool>(
     let mut kp = 0;
     for step in 0..shared.total_steps {
         let phase = shared.phases.phase(kp);
-        let f = shared.phases.forcing(kp);
+        let f = phase.forcing;
         let mut holds = [true; LANES];
         // Whether every lane's step holds, reduced in the lane loop (a
         // reduction over the bool array after it costs a store and reloads).

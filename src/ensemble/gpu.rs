@@ -3,14 +3,13 @@
 //! precision, backlash law, record and spectrum, built once and cached). A run uploads each chunk of
 //! instances, encodes many dispatches of `STEPS_PER_DISPATCH` steps each
 //! (llvmpipe silently stops a shader's loops after 65,535 iterations, and
-//! real GPUs have watchdogs), submits them in a few batches for progress,
-//! and reads the tallies back.
+//! real GPUs have watchdogs), each after a copy of its first step into the
+//! uniform config, submits them in a few batches for progress, and reads
+//! the tallies back.
 
-use super::layout::{
-    self, Config, Instance, Kernel, Lane, Layout, BINDINGS, TABLE_DPHI, TABLE_SIN,
-};
+use super::layout::{self, Config, Instance, Kernel, Lane, Layout, BINDINGS};
 use super::record::LaneRecord;
-use super::scheme::{initial_sign, phase_table};
+use super::scheme::{initial_sign, PhaseTable};
 use super::{Backend, Job, Outcome, Precision, Progress, Tile};
 use crate::fields::FieldMajor;
 use crate::model::{Backlash, BacklashLaw, Cubic, Deadzone};
@@ -466,10 +465,7 @@ impl GpuBackend {
                 records.store(i, &mut r, 0, layout.record.start);
             }
         }
-        let (sin_k, cos_k) = phase_table(job.steps_per_period);
-        let mut table = vec![R::ZERO; TABLE_SIN];
-        table[TABLE_DPHI] = R::from_f64(std::f64::consts::TAU / n_steps as f64);
-        table.extend(sin_k.iter().chain(cos_k.iter()).map(|&v| R::from_f64(v)));
+        let table = layout::phase_buffer(&PhaseTable::<R>::new(job.steps_per_period));
 
         let total = job.total_steps() as u32;
         let config = Config {
@@ -481,13 +477,23 @@ impl GpuBackend {
             total_periods: job.horizon.total_periods(),
             steps_per_dispatch: STEPS_PER_DISPATCH,
             event_cap: job.event_cap,
+            first_step: 0,
         };
         let scope = ErrorScopes::push(device);
         let config_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("config"),
             contents: bytemuck::bytes_of(&config),
-            usage: wgpu::BufferUsages::UNIFORM,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
         });
+        let dispatches = total.div_ceil(STEPS_PER_DISPATCH);
+        // Each dispatch's first step, copied into the config before it.
+        let first_steps: Vec<u32> = (0..dispatches).map(|d| d * STEPS_PER_DISPATCH).collect();
+        let first_steps_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("first steps"),
+            contents: bytemuck::cast_slice(&first_steps),
+            usage: wgpu::BufferUsages::COPY_SRC,
+        });
+        let first_step_at = std::mem::offset_of!(Config, first_step) as u64;
         let buffers: Vec<wgpu::Buffer> = BINDINGS
             .iter()
             .map(|&(name, space)| {
@@ -497,7 +503,7 @@ impl GpuBackend {
                     "params" => bytemuck::cast_slice(&params.reals),
                     "state" => bytemuck::cast_slice(&lanes.reals),
                     "counters" => bytemuck::cast_slice(&lanes.words),
-                    "table" => bytemuck::cast_slice(&table),
+                    "table" => bytemuck::cast_slice(table.as_flattened()),
                     "record" => bytemuck::cast_slice(&records.reals),
                     "record_counts" => bytemuck::cast_slice(&records.words),
                     other => unreachable!("binding {other} has no buffer"),
@@ -523,19 +529,23 @@ impl GpuBackend {
 
         scope.check(&format!("allocating the buffers of {n} instances"))?;
 
-        let dispatches = total.div_ceil(STEPS_PER_DISPATCH);
         let groups = (n as u32).div_ceil(WORKGROUP);
         let mut done = 0u32;
         while done < dispatches {
             let batch = DISPATCHES_PER_SUBMIT.min(dispatches - done);
             let mut encoder = device.create_command_encoder(&Default::default());
-            {
+            for d in done..done + batch {
+                encoder.copy_buffer_to_buffer(
+                    &first_steps_buf,
+                    4 * d as u64,
+                    &config_buf,
+                    first_step_at,
+                    4,
+                );
                 let mut pass = encoder.begin_compute_pass(&Default::default());
                 pass.set_pipeline(pipeline);
                 pass.set_bind_group(0, &bind, &[]);
-                for _ in 0..batch {
-                    pass.dispatch_workgroups(groups, 1, 1);
-                }
+                pass.dispatch_workgroups(groups, 1, 1);
             }
             self.ctx.queue.submit([encoder.finish()]);
             self.wait()?;

@@ -6,7 +6,7 @@
 //! writes the prelude it is compiled with.
 
 use super::record::{LaneRecord, SIGMA_HITS, STICK_INTERVALS};
-use super::scheme::{EventFn, DENSE_ITERATIONS, DEPARTURE_PROBES};
+use super::scheme::{EventFn, PhaseTable, DENSE_ITERATIONS, DEPARTURE_PROBES};
 use super::Precision;
 use crate::fields::{self, Field, Fields, Kind, Visit};
 use crate::model::{Backlash, Coeffs, Params, CUBIC_A, CUBIC_B};
@@ -45,6 +45,11 @@ uniform! {
         total_periods,
         steps_per_dispatch,
         event_cap,
+        /// The step the current dispatch starts at (the host copies it in
+        /// before each dispatch): every lane of a chunk takes the same
+        /// steps, so the step loop and the phase table's indices are
+        /// uniform, and adapters read the table once for all lanes.
+        first_step,
     }
 }
 
@@ -256,6 +261,9 @@ impl Default for Layout {
 pub enum Elem {
     Real,
     U32,
+    /// vec4<real>: four values a lane reads at once (SIMD software adapters
+    /// read storage lane by lane, all of a load's components in one pass).
+    Real4,
 }
 
 /// How a binding is declared.
@@ -293,7 +301,7 @@ pub const BINDINGS: [(&str, Space); 7] = [
     (
         "table",
         Space::Storage {
-            elem: Elem::Real,
+            elem: Elem::Real4,
             writable: false,
         },
     ),
@@ -313,9 +321,25 @@ pub const BINDINGS: [(&str, Space); 7] = [
     ),
 ];
 
-/// The phase table: dphi, then sin and cos of 2 pi k / N.
+/// The phase table, in rows of four: row `TABLE_DPHI` holds dphi, and row
+/// `TABLE_STEPS + k` step k's sin_k, cos_k and forcing at its middle and
+/// end (the forcing at its start is sin_k, to the bit). One row is what a
+/// step reads.
 pub const TABLE_DPHI: usize = 0;
-pub const TABLE_SIN: usize = 1;
+pub const TABLE_STEPS: usize = 1;
+
+/// A period's [`PhaseTable`] laid out as the kernel reads it (see
+/// [`TABLE_STEPS`]).
+pub fn phase_buffer<R: Real>(table: &PhaseTable<R>) -> Vec<[R; 4]> {
+    let phases = table.phases();
+    let mut rows = vec![[R::ZERO; 4]; TABLE_STEPS];
+    rows[TABLE_DPHI][0] = phases[0].dphi;
+    rows.extend(phases.iter().map(|p| {
+        assert!(p.forcing[0] == p.sin_k, "the start forcing is sin_k");
+        [p.sin_k, p.cos_k, p.forcing[1], p.forcing[2]]
+    }));
+    rows
+}
 
 /// The constants of the prelude, as (name, WGSL type or "" for an abstract
 /// number, value).
@@ -364,7 +388,7 @@ pub fn constants(kernel: Kernel) -> Vec<(String, &'static str, String)> {
         ("SIGMA_HITS".into(), "u32", u(SIGMA_HITS)),
         ("STICK_INTERVALS".into(), "u32", u(STICK_INTERVALS)),
         ("TABLE_DPHI".into(), "u32", u(TABLE_DPHI)),
-        ("TABLE_SIN".into(), "u32", u(TABLE_SIN)),
+        ("TABLE_STEPS".into(), "u32", u(TABLE_STEPS)),
         ("PERIOD_MAX".into(), "u32", u(PERIOD_MAX)),
         ("PERIOD_TOL".into(), "", format!("{PERIOD_TOL:e}")),
         ("RUNAWAY".into(), "", format!("{RUNAWAY:e}")),
@@ -543,6 +567,9 @@ pub fn prelude(kernel: Kernel) -> String {
             Space::Storage {
                 elem: Elem::U32, ..
             } => "array<u32>",
+            Space::Storage {
+                elem: Elem::Real4, ..
+            } => "array<vec4<real>>",
         };
         let _ = writeln!(out, "@group(0) @binding({k}) {decl} {name}: {ty};");
     }

@@ -48,16 +48,30 @@ pub fn sin_cos_small<R: Real>(a: R) -> (R, R) {
 }
 
 /// The forcing phase of one step: sin and cos of omega t_k = 2 pi k / N
-/// (from a table made on the host in f64), and the phase advance of a whole
-/// step, 2 pi / N, which is the same for every instance.
+/// (from a table made on the host in f64), the phase advance of a whole
+/// step, 2 pi / N, which is the same for every instance, and the forcing
+/// at the step's start, middle and end (the plain RK4 step's three, so
+/// that a plain step evaluates no polynomial of the phase).
 #[derive(Debug, Clone, Copy)]
 pub struct StepPhase<R> {
     pub sin_k: R,
     pub cos_k: R,
     pub dphi: R,
+    pub forcing: [R; 3],
 }
 
 impl<R: Real> StepPhase<R> {
+    pub fn new(sin_k: R, cos_k: R, dphi: R) -> Self {
+        let mut phase = Self {
+            sin_k,
+            cos_k,
+            dphi,
+            forcing: [R::ZERO; 3],
+        };
+        phase.forcing = [R::ZERO, R::HALF, R::ONE].map(|u| phase.forcing_sin(u));
+        phase
+    }
+
     /// sin(omega (t_k + u h)) for a fraction u in [0, 1] of the step.
     #[inline(always)]
     pub fn forcing_sin(&self, u: R) -> R {
@@ -66,58 +80,37 @@ impl<R: Real> StepPhase<R> {
     }
 }
 
-/// The phase of every step of a period in the working precision, from
-/// [`phase_table`], with the forcing at each step's start, middle and end
-/// (the plain RK4 step's three): what the CPU blocks and the SIMT model
-/// step with.
+/// The phase of every step of a period in the working precision (sin and
+/// cos of 2 pi k / N made in f64): what the CPU blocks, the SIMT model and (flattened by
+/// `layout::phase_buffer`) the GPU kernel step with.
 #[derive(Debug, Clone)]
 pub struct PhaseTable<R> {
-    sin_k: Vec<R>,
-    cos_k: Vec<R>,
-    dphi: R,
-    forcing: Vec<[R; 3]>,
+    phases: Vec<StepPhase<R>>,
 }
 
 impl<R: Real> PhaseTable<R> {
     pub fn new(steps_per_period: u32) -> Self {
-        let (sin_k, cos_k) = phase_table(steps_per_period);
-        let mut table = Self {
-            sin_k: sin_k.into_iter().map(R::from_f64).collect(),
-            cos_k: cos_k.into_iter().map(R::from_f64).collect(),
-            dphi: R::from_f64(std::f64::consts::TAU / steps_per_period as f64),
-            forcing: Vec::new(),
-        };
-        table.forcing = (0..table.sin_k.len())
-            .map(|k| [R::ZERO, R::HALF, R::ONE].map(|u| table.phase(k).forcing_sin(u)))
+        let n = steps_per_period as f64;
+        let dphi = R::from_f64(std::f64::consts::TAU / n);
+        let phases = (0..steps_per_period)
+            .map(|k| {
+                let phi = std::f64::consts::TAU * k as f64 / n;
+                StepPhase::new(R::from_f64(phi.sin()), R::from_f64(phi.cos()), dphi)
+            })
             .collect();
-        table
-    }
-
-    /// The forcing at the start, middle and end of step `k` of a period.
-    #[inline(always)]
-    pub fn forcing(&self, k: usize) -> [R; 3] {
-        self.forcing[k]
+        Self { phases }
     }
 
     /// The phase of step `k` of a period.
     #[inline(always)]
     pub fn phase(&self, k: usize) -> StepPhase<R> {
-        StepPhase {
-            sin_k: self.sin_k[k],
-            cos_k: self.cos_k[k],
-            dphi: self.dphi,
-        }
+        self.phases[k]
     }
-}
 
-/// The per-period phase table: sin and cos of 2 pi k / N for k in 0..N.
-pub fn phase_table(steps_per_period: u32) -> (Vec<f64>, Vec<f64>) {
-    (0..steps_per_period)
-        .map(|k| {
-            let phi = std::f64::consts::TAU * k as f64 / steps_per_period as f64;
-            (phi.sin(), phi.cos())
-        })
-        .unzip()
+    /// Every step's phase, in order.
+    pub fn phases(&self) -> &[StepPhase<R>] {
+        &self.phases
+    }
 }
 
 /// One RK4 step of length `h` in the mode with friction sign `s`, given the
@@ -1004,7 +997,7 @@ pub fn lane_step<R: Real, B: BacklashLaw>(
     event_cap: u32,
     sink: &mut impl EventSink<R>,
 ) -> StepOutcome<R> {
-    let (y, dense) = rk4_partial::<R, B>(c, phase, h, x, s, R::ZERO, R::ONE);
+    let (y, dense) = rk4::<R, B>(c, x, s, h, phase.forcing);
     sink.field_evals(RK4_EVALS);
     if mode_holds::<R, B>(c, y, s) && kink_free::<R, B>(x[0], y[0]) {
         sink.piece::<B>(c, s, [x, dense.state(R::HALF).0, y], h);
@@ -1067,12 +1060,7 @@ mod tests {
     /// that the load rate is x2 alone); RK4 integrates it exactly.
     fn linear_model() -> (Coeffs<f64>, StepPhase<f64>) {
         let p = crate::model::Params::linear_ramp();
-        let phase = StepPhase {
-            sin_k: 0.0,
-            cos_k: 1.0,
-            dphi: 0.1,
-        };
-        (p.coeffs(), phase)
+        (p.coeffs(), StepPhase::new(0.0, 1.0, 0.1))
     }
 
     #[test]
@@ -1153,7 +1141,7 @@ mod tests {
     /// Starts of steps that meet an event, one per instance along fs.
     fn event_starts<R: Real, B: BacklashLaw>(lanes: usize) -> Vec<EventStart<R>> {
         let n = 64;
-        let (sin_k, cos_k) = phase_table(n);
+        let phases = PhaseTable::<R>::new(n);
         (0..lanes)
             .map(|l| {
                 // Along fs at f0 = 3, from slip through stick-slip: every
@@ -1171,12 +1159,8 @@ mod tests {
                 let mut skip = l;
                 for k in 0..100 * n as usize {
                     let kp = k % n as usize;
-                    let phase = StepPhase {
-                        sin_k: R::from_f64(sin_k[kp]),
-                        cos_k: R::from_f64(cos_k[kp]),
-                        dphi: R::from_f64(std::f64::consts::TAU / n as f64),
-                    };
-                    let (y, dense) = rk4_partial::<R, B>(&c, &phase, h, x, s, R::ZERO, R::ONE);
+                    let phase = phases.phase(kp);
+                    let (y, dense) = rk4::<R, B>(&c, x, s, h, phase.forcing);
                     let calm = mode_holds::<R, B>(&c, y, s) && kink_free::<R, B>(x[0], y[0]);
                     if !calm && k > 640 {
                         if skip == 0 {
@@ -1240,16 +1224,15 @@ mod tests {
     #[test]
     fn partial_phase_matches_libm() {
         let n = 64;
-        let (sin_t, cos_t) = phase_table(n);
         let k = 17;
-        let phase = StepPhase {
-            sin_k: sin_t[k],
-            cos_k: cos_t[k],
-            dphi: std::f64::consts::TAU / n as f64,
-        };
+        let phase = PhaseTable::<f64>::new(n).phase(k);
+        let exact = |u: f64| (std::f64::consts::TAU * (k as f64 + u) / n as f64).sin();
         for u in [0.0, 0.25, 0.5, 0.9, 1.0] {
-            let exact = (std::f64::consts::TAU * (k as f64 + u) / n as f64).sin();
-            assert!((phase.forcing_sin(u) - exact).abs() < 1e-15);
+            assert!((phase.forcing_sin(u) - exact(u)).abs() < 1e-15);
+        }
+        // The tabled forcing of a plain step is the same polynomial's.
+        for (f, u) in phase.forcing.iter().zip([0.0, 0.5, 1.0]) {
+            assert_eq!(*f, phase.forcing_sin(u));
         }
     }
 }

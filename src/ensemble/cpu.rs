@@ -1,5 +1,6 @@
 //! The native CPU backend: the switched scheme of [`super::scheme`] on blocks
-//! of SIMD lanes, each block a 4 x 4 tile of the grid. A block holds its
+//! of SIMD lanes, each block a tile of the grid four rows high (16 lanes, or
+//! 32 in f32 with AVX-512, two vectors per operation). A block holds its
 //! instances as structure-of-arrays, the mode as the friction-sign number,
 //! and takes every step for all lanes with branch-free arithmetic the
 //! compiler vectorises; when some lanes' steps end in an event, the others
@@ -26,10 +27,17 @@ use crate::spectrum::Tangent;
 use anyhow::Result;
 use rayon::prelude::*;
 
-/// Lanes per block.
+/// Lanes per block where the block loop runs with AVX-512 in f32: two
+/// vectors in each operation, so that a plain step's chain of dependent
+/// RK4 stages runs as two chains at once (one alone waits on latency).
+pub const WIDE_LANES: usize = 32;
+/// Lanes per block otherwise (more only spill registers).
 pub const LANES: usize = 16;
-/// The tile of the grid one block runs: 4 x 4 cells.
-pub const LANE_TILE: Tile = Tile { w: 4, h: 4 };
+
+/// The tile of the grid a block of `lanes` runs: 4 rows (4 x 4, or 8 x 4).
+pub const fn lane_tile(lanes: usize) -> Tile {
+    Tile { w: lanes / 4, h: 4 }
+}
 
 /// The native backend in one precision.
 #[derive(Debug, Clone, Copy)]
@@ -55,12 +63,18 @@ impl Backend for CpuBackend {
     }
 
     fn run_with(&self, job: &Job, record: bool, progress: Progress) -> Result<Vec<Outcome>> {
-        job.in_tiles(LANE_TILE, |job| {
-            Ok(match self.precision {
-                Precision::F32 => run_typed::<f32>(job, record, progress),
-                Precision::F64 => run_typed::<f64>(job, record, progress),
-            })
-        })
+        let wide = simd() == Simd::Avx512;
+        match self.precision {
+            Precision::F32 if wide => job.in_tiles(lane_tile(WIDE_LANES), |job| {
+                Ok(run_typed::<f32, WIDE_LANES>(job, record, progress))
+            }),
+            Precision::F32 => job.in_tiles(lane_tile(LANES), |job| {
+                Ok(run_typed::<f32, LANES>(job, record, progress))
+            }),
+            Precision::F64 => job.in_tiles(lane_tile(LANES), |job| {
+                Ok(run_typed::<f64, LANES>(job, record, progress))
+            }),
+        }
     }
 }
 
@@ -161,11 +175,15 @@ pub fn simd_levels() -> Vec<&'static str> {
         .collect()
 }
 
-/// Every instance of a job in precision R.
-pub fn run_typed<R: Real>(job: &Job, record: bool, progress: Progress) -> Vec<Outcome> {
+/// Every instance of a job in precision R, in blocks of L lanes.
+pub fn run_typed<R: Real, const L: usize>(
+    job: &Job,
+    record: bool,
+    progress: Progress,
+) -> Vec<Outcome> {
     match job.backlash {
-        Backlash::Cubic => run_law::<R, Cubic>(job, record, progress),
-        Backlash::Deadzone => run_law::<R, Deadzone>(job, record, progress),
+        Backlash::Cubic => run_law::<R, Cubic, L>(job, record, progress),
+        Backlash::Deadzone => run_law::<R, Deadzone, L>(job, record, progress),
     }
 }
 
@@ -180,16 +198,20 @@ struct Shared<R> {
     event_cap: u32,
 }
 
-fn run_law<R: Real, B: BacklashLaw>(job: &Job, record: bool, progress: Progress) -> Vec<Outcome> {
+fn run_law<R: Real, B: BacklashLaw, const L: usize>(
+    job: &Job,
+    record: bool,
+    progress: Progress,
+) -> Vec<Outcome> {
     if job.lyapunov {
-        run_tangent::<R, B, true>(job, record, progress)
+        run_tangent::<R, B, true, L>(job, record, progress)
     } else {
-        run_tangent::<R, B, false>(job, record, progress)
+        run_tangent::<R, B, false, L>(job, record, progress)
     }
 }
 
 /// [`run_law`] with (`LYAP`) or without the tangent basis.
-fn run_tangent<R: Real, B: BacklashLaw, const LYAP: bool>(
+fn run_tangent<R: Real, B: BacklashLaw, const LYAP: bool, const L: usize>(
     job: &Job,
     record: bool,
     progress: Progress,
@@ -205,20 +227,20 @@ fn run_tangent<R: Real, B: BacklashLaw, const LYAP: bool>(
     };
     let steps = job.total_steps();
     job.instances
-        .par_chunks(LANES)
+        .par_chunks(L)
         .enumerate()
         .flat_map_iter(|(b, chunk)| {
             let mut lanes = Lanes {
-                coeffs: [chunk[0].coeffs::<R>(); LANES],
-                h: [R::ONE; LANES],
-                x0: [[R::ZERO; 3]; LANES],
+                coeffs: [chunk[0].coeffs::<R>(); L],
+                h: [R::ONE; L],
+                x0: [[R::ZERO; 3]; L],
             };
-            for l in 0..LANES {
+            for l in 0..L {
                 let i = l.min(chunk.len() - 1);
                 let p = &chunk[i];
                 lanes.coeffs[l] = p.coeffs();
                 lanes.h[l] = R::from_f64(p.period() / job.steps_per_period as f64);
-                lanes.x0[l] = job.x0_of(b * LANES + i).map(R::from_f64);
+                lanes.x0[l] = job.x0_of(b * L + i).map(R::from_f64);
             }
             let mut records = record.then(|| {
                 std::array::from_fn(|l| {
@@ -226,7 +248,7 @@ fn run_tangent<R: Real, B: BacklashLaw, const LYAP: bool>(
                 })
             });
             let (tally, strobes, tangents) =
-                run_block_dispatch::<R, B, LYAP>(&shared, &lanes, records.as_mut());
+                run_block_dispatch::<R, B, LYAP, L>(&shared, &lanes, records.as_mut());
             progress(steps * chunk.len() as u64);
             (0..chunk.len())
                 .map(|l| {
@@ -245,32 +267,28 @@ fn run_tangent<R: Real, B: BacklashLaw, const LYAP: bool>(
 }
 
 /// What differs between the lanes of a block.
-struct Lanes<R> {
-    coeffs: [Coeffs<R>; LANES],
-    h: [R; LANES],
-    x0: [[R; 3]; LANES],
+struct Lanes<R, const L: usize> {
+    coeffs: [Coeffs<R>; L],
+    h: [R; L],
+    x0: [[R; 3]; L],
 }
 
 /// A block's tallies, stroboscopic detectors and tangent states.
-type BlockResult<R> = (
-    Tally<R, LANES>,
-    [PeriodDetector<R>; LANES],
-    [Tangent<R>; LANES],
-);
+type BlockResult<R, const L: usize> = (Tally<R, L>, [PeriodDetector<R>; L], [Tangent<R>; L]);
 
-fn run_block_dispatch<R: Real, B: BacklashLaw, const LYAP: bool>(
+fn run_block_dispatch<R: Real, B: BacklashLaw, const LYAP: bool, const L: usize>(
     shared: &Shared<R>,
-    lanes: &Lanes<R>,
-    records: Option<&mut [LaneRecord<R>; LANES]>,
-) -> BlockResult<R> {
+    lanes: &Lanes<R, L>,
+    records: Option<&mut [LaneRecord<R>; L]>,
+) -> BlockResult<R, L> {
     // SAFETY: each copy runs only where the CPU has the features it is
     // compiled for.
     match simd() {
         #[cfg(target_arch = "x86_64")]
-        Simd::Avx512 => unsafe { run_block_avx512::<R, B, LYAP>(shared, lanes, records) },
+        Simd::Avx512 => unsafe { run_block_avx512::<R, B, LYAP, L>(shared, lanes, records) },
         #[cfg(target_arch = "x86_64")]
-        Simd::Avx2 => unsafe { run_block_avx2::<R, B, LYAP>(shared, lanes, records) },
-        _ => run_block::<R, B, LYAP>(shared, lanes, records),
+        Simd::Avx2 => unsafe { run_block_avx2::<R, B, LYAP, L>(shared, lanes, records) },
+        _ => run_block::<R, B, LYAP, L>(shared, lanes, records),
     }
 }
 
@@ -279,12 +297,12 @@ macro_rules! run_block_with {
     ($name:ident, $features:literal) => {
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = $features)]
-        unsafe fn $name<R: Real, B: BacklashLaw, const LYAP: bool>(
+        unsafe fn $name<R: Real, B: BacklashLaw, const LYAP: bool, const L: usize>(
             shared: &Shared<R>,
-            lanes: &Lanes<R>,
-            records: Option<&mut [LaneRecord<R>; LANES]>,
-        ) -> BlockResult<R> {
-            run_block::<R, B, LYAP>(shared, lanes, records)
+            lanes: &Lanes<R, L>,
+            records: Option<&mut [LaneRecord<R>; L]>,
+        ) -> BlockResult<R, L> {
+            run_block::<R, B, LYAP, L>(shared, lanes, records)
         }
     };
 }
@@ -298,27 +316,27 @@ run_block_with!(run_block_avx2, "avx2,fma");
 // Lanes are indexed explicitly: that is the structure-of-arrays layout.
 #[allow(clippy::needless_range_loop)]
 #[inline(always)]
-fn run_block<R: Real, B: BacklashLaw, const LYAP: bool>(
+fn run_block<R: Real, B: BacklashLaw, const LYAP: bool, const L: usize>(
     shared: &Shared<R>,
-    lanes: &Lanes<R>,
-    mut records: Option<&mut [LaneRecord<R>; LANES]>,
-) -> BlockResult<R> {
+    lanes: &Lanes<R, L>,
+    mut records: Option<&mut [LaneRecord<R>; L]>,
+) -> BlockResult<R, L> {
     let c = CoeffLanes::new(&lanes.coeffs);
     let h = &lanes.h;
-    let mut x = [[R::ZERO; LANES]; 3];
-    let mut s = [R::ZERO; LANES];
-    for l in 0..LANES {
+    let mut x = [[R::ZERO; L]; 3];
+    let mut s = [R::ZERO; L];
+    for l in 0..L {
         for i in 0..3 {
             x[i][l] = lanes.x0[l][i];
         }
         s[l] = initial_sign::<R, B>(&lanes.coeffs[l], lanes.x0[l]);
     }
-    let mut tally = Tally::<R, LANES>::default();
-    let mut strobe = [PeriodDetector::<R>::default(); LANES];
+    let mut tally = Tally::<R, L>::default();
+    let mut strobe = [PeriodDetector::<R>::default(); L];
     let tangent0 = |l: usize| Tangent::<R>::start(s[l] == R::ZERO, shared.transient_periods == 0);
-    let mut tangent: [Tangent<R>; LANES] = std::array::from_fn(tangent0);
+    let mut tangent: [Tangent<R>; L] = std::array::from_fn(tangent0);
     // The lanes' tangent bases as structure-of-arrays: vector j, component i.
-    let mut basis = [[[R::ZERO; LANES]; 3]; 3];
+    let mut basis = [[[R::ZERO; L]; 3]; 3];
     for (l, t) in tangent.iter().enumerate() {
         set_lane_basis(&mut basis, l, &t.basis);
     }
@@ -331,18 +349,18 @@ fn run_block<R: Real, B: BacklashLaw, const LYAP: bool>(
     // Every lane's step end, its stages k1, k2 + k3 and k4 (for its dense
     // output) and its middle (for its tangent basis): written for every
     // lane in every step, so made once.
-    let mut y = [[R::ZERO; LANES]; 3];
-    let mut stages = [[[R::ZERO; LANES]; 3]; 3];
-    let mut mid = [[R::ZERO; LANES]; 3];
+    let mut y = [[R::ZERO; L]; 3];
+    let mut stages = [[[R::ZERO; L]; 3]; 3];
+    let mut mid = [[R::ZERO; L]; 3];
     let mut kp = 0;
     for step in 0..shared.total_steps {
         let phase = shared.phases.phase(kp);
         let f = phase.forcing;
-        let mut holds = [true; LANES];
+        let mut holds = [true; L];
         // Whether every lane's step holds, reduced in the lane loop (a
         // reduction over the bool array after it costs a store and reloads).
         let mut all_hold = true;
-        for l in 0..LANES {
+        for l in 0..L {
             let cl = c.lane(l);
             let (yl, dl) = rk4::<R, B>(&cl, [x[0][l], x[1][l], x[2][l]], s[l], h[l], f);
             if LYAP {
@@ -363,26 +381,26 @@ fn run_block<R: Real, B: BacklashLaw, const LYAP: bool>(
         if LYAP {
             // Every lane's basis along its plain step, where the step holds.
             let xs = [x, mid, y];
-            segment_lanes::<R, B, LANES>(&c, &s, &xs, h, &mut basis, &holds);
+            segment_lanes::<R, B, L>(&c, &s, &xs, h, &mut basis, &holds);
         }
         let in_window = step >= shared.transient_steps;
         if all_hold {
             x = y;
             if in_window {
-                for l in 0..LANES {
+                for l in 0..L {
                     tally.whole_step(l, s[l] == R::ZERO);
                 }
             }
         } else {
             // The lanes whose step holds take it together, masked; the
             // others start their switched step from where they are.
-            for l in 0..LANES {
+            for l in 0..L {
                 for i in 0..3 {
                     x[i][l] = if holds[l] { y[i][l] } else { x[i][l] };
                 }
             }
             if in_window {
-                for l in 0..LANES {
+                for l in 0..L {
                     tally.whole_step_if(l, holds[l], s[l] == R::ZERO);
                 }
             }
@@ -398,16 +416,16 @@ fn run_block<R: Real, B: BacklashLaw, const LYAP: bool>(
                 ..SwitchLanes::default()
             };
             match records.as_deref_mut() {
-                None if !LYAP => switched_lanes::<R, B, LANES>(
+                None if !LYAP => switched_lanes::<R, B, L>(
                     &c,
                     &phase,
                     h,
                     &mut sw,
                     shared.event_cap,
-                    &mut [NoSink; LANES],
+                    &mut [NoSink; L],
                 ),
                 r => {
-                    let mut recs: [Option<LaneSink<R>>; LANES] = match r {
+                    let mut recs: [Option<LaneSink<R>>; L] = match r {
                         Some(r) => r.each_mut().map(|record| {
                             Some(LaneSink {
                                 record,
@@ -418,20 +436,13 @@ fn run_block<R: Real, B: BacklashLaw, const LYAP: bool>(
                         }),
                         None => std::array::from_fn(|_| None),
                     };
-                    let mut sinks: [_; LANES] = std::array::from_fn(|l| {
+                    let mut sinks: [_; L] = std::array::from_fn(|l| {
                         let b = lane_basis(&basis, l);
                         let tangent = LYAP.then(|| TangentSink::new(b, in_window));
                         (recs[l].take(), tangent)
                     });
-                    switched_lanes::<R, B, LANES>(
-                        &c,
-                        &phase,
-                        h,
-                        &mut sw,
-                        shared.event_cap,
-                        &mut sinks,
-                    );
-                    for l in (0..LANES).filter(|&l| !holds[l]) {
+                    switched_lanes::<R, B, L>(&c, &phase, h, &mut sw, shared.event_cap, &mut sinks);
+                    for l in (0..L).filter(|&l| !holds[l]) {
                         if let Some(t) = &sinks[l].1 {
                             t.finish(&mut tangent[l]);
                             set_lane_basis(&mut basis, l, &t.basis);
@@ -439,7 +450,7 @@ fn run_block<R: Real, B: BacklashLaw, const LYAP: bool>(
                     }
                 }
             }
-            for l in (0..LANES).filter(|&l| !holds[l]) {
+            for l in (0..L).filter(|&l| !holds[l]) {
                 let out = sw.outcome(l);
                 for i in 0..3 {
                     x[i][l] = out.x[i];
@@ -453,7 +464,7 @@ fn run_block<R: Real, B: BacklashLaw, const LYAP: bool>(
                 }
             }
         }
-        for l in 0..LANES {
+        for l in 0..L {
             if runaway([x[0][l], x[1][l], x[2][l]]) {
                 // Park a diverged lane on its own start at once, so that a
                 // non-finite state never costs its block (or a GPU thread)
@@ -470,7 +481,7 @@ fn run_block<R: Real, B: BacklashLaw, const LYAP: bool>(
             }
         }
         if in_window {
-            for l in 0..LANES {
+            for l in 0..L {
                 tally.extrema(l, [x[0][l], x[1][l], x[2][l]]);
             }
         }
@@ -478,7 +489,7 @@ fn run_block<R: Real, B: BacklashLaw, const LYAP: bool>(
         if kp == shared.n as usize {
             kp = 0;
             let n = (step + 1) / shared.n;
-            for l in 0..LANES {
+            for l in 0..L {
                 let xl = [x[0][l], x[1][l], x[2][l]];
                 if n >= shared.transient_periods && n < shared.total_periods {
                     strobe[l].push(xl);

@@ -47,8 +47,8 @@ uniform! {
         event_cap,
         /// The step the current dispatch starts at (the host copies it in
         /// before each dispatch): every lane of a chunk takes the same
-        /// steps, so the step loop and the phase table's indices are
-        /// uniform, and adapters read the table once for all lanes.
+        /// steps, so the step loop and the phase row's index are uniform,
+        /// which lets a GPU read the row once for a subgroup.
         first_step,
     }
 }

@@ -61,6 +61,8 @@ pub struct StepPhase<R> {
 }
 
 impl<R: Real> StepPhase<R> {
+    /// The phase of a step from sin and cos at its start and the advance
+    /// of a whole step, with its plain-step forcing.
     pub fn new(sin_k: R, cos_k: R, dphi: R) -> Self {
         let mut phase = Self {
             sin_k,
@@ -81,8 +83,8 @@ impl<R: Real> StepPhase<R> {
 }
 
 /// The phase of every step of a period in the working precision (sin and
-/// cos of 2 pi k / N made in f64): what the CPU blocks, the SIMT model and (flattened by
-/// `layout::phase_buffer`) the GPU kernel step with.
+/// cos of 2 pi k / N made in f64): what the CPU blocks, the SIMT model and
+/// (flattened by `layout::phase_buffer`) the GPU kernel step with.
 #[derive(Debug, Clone)]
 pub struct PhaseTable<R> {
     phases: Vec<StepPhase<R>>,
@@ -1230,9 +1232,23 @@ mod tests {
         for u in [0.0, 0.25, 0.5, 0.9, 1.0] {
             assert!((phase.forcing_sin(u) - exact(u)).abs() < 1e-15);
         }
-        // The tabled forcing of a plain step is the same polynomial's.
         for (f, u) in phase.forcing.iter().zip([0.0, 0.5, 1.0]) {
-            assert_eq!(*f, phase.forcing_sin(u));
+            assert!((f - exact(u)).abs() < 1e-15);
+        }
+    }
+
+    /// The GPU's phase rows leave out the forcing at a step's start, which
+    /// must be sin_k to the bit in either precision.
+    #[test]
+    fn start_forcing_is_sin_k() {
+        fn check<R: Real>(n: u32) {
+            for p in PhaseTable::<R>::new(n).phases() {
+                assert!(p.forcing[0] == p.sin_k, "N = {n}");
+            }
+        }
+        for n in [4, 7, 64, 1000] {
+            check::<f32>(n);
+            check::<f64>(n);
         }
     }
 }

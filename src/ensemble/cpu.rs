@@ -1,11 +1,11 @@
 //! The native CPU backend: the switched scheme of [`super::scheme`] on blocks
 //! of SIMD lanes, each block a tile of the grid four rows high (16 lanes, or
-//! 32 in f32 with AVX-512, two vectors per operation). A block holds its
-//! instances as structure-of-arrays, the mode as the friction-sign number,
-//! and takes every step for all lanes with branch-free arithmetic the
-//! compiler vectorises; when some lanes' steps end in an event, the others
-//! take theirs masked and the events are resolved together, masked, by
-//! [`switched_lanes`]. With the Lyapunov spectrum (a compile-time choice,
+//! 32 in f32 with AVX-512 without the spectrum, two vectors per operation).
+//! A block holds its instances as structure-of-arrays, the mode as the
+//! friction-sign number, and takes every step for all lanes with
+//! branch-free arithmetic the compiler vectorises; when some lanes' steps
+//! end in an event, the others take theirs masked and the events are
+//! resolved together, masked, by [`switched_lanes`]. With the Lyapunov spectrum (a compile-time choice,
 //! so plain runs carry none of it) the block also keeps its lanes' tangent
 //! bases as structure-of-arrays, moved along the plain steps by
 //! [`segment_lanes`] and along the switched steps by a [`TangentSink`].
@@ -27,9 +27,10 @@ use crate::spectrum::Tangent;
 use anyhow::Result;
 use rayon::prelude::*;
 
-/// Lanes per block where the block loop runs with AVX-512 in f32: two
-/// vectors in each operation, so that a plain step's chain of dependent
-/// RK4 stages runs as two chains at once (one alone waits on latency).
+/// Lanes per block where the block loop runs with AVX-512 in f32, without
+/// the spectrum: two vectors in each operation, so that a plain step's
+/// chain of dependent RK4 stages runs as two chains at once (one alone
+/// waits on latency).
 pub const WIDE_LANES: usize = 32;
 /// Lanes per block otherwise (more only spill registers).
 pub const LANES: usize = 16;
@@ -63,7 +64,9 @@ impl Backend for CpuBackend {
     }
 
     fn run_with(&self, job: &Job, record: bool, progress: Progress) -> Result<Vec<Outcome>> {
-        let wide = simd() == Simd::Avx512;
+        // With the spectrum a block also carries its tangent bases, and 32
+        // lanes of those spill (f32 with the spectrum ran 25 % slower).
+        let wide = simd() == Simd::Avx512 && !job.lyapunov;
         match self.precision {
             Precision::F32 if wide => job.in_tiles(lane_tile(WIDE_LANES), |job| {
                 Ok(run_typed::<f32, WIDE_LANES>(job, record, progress))

@@ -68,17 +68,22 @@ impl Backend for CpuBackend {
         // lanes of those spill (f32 with the spectrum ran 25 % slower).
         let wide = simd() == Simd::Avx512 && !job.lyapunov;
         match self.precision {
-            Precision::F32 if wide => job.in_tiles(lane_tile(WIDE_LANES), |job| {
-                Ok(run_typed::<f32, WIDE_LANES>(job, record, progress))
-            }),
-            Precision::F32 => job.in_tiles(lane_tile(LANES), |job| {
-                Ok(run_typed::<f32, LANES>(job, record, progress))
-            }),
-            Precision::F64 => job.in_tiles(lane_tile(LANES), |job| {
-                Ok(run_typed::<f64, LANES>(job, record, progress))
-            }),
+            Precision::F32 if wide => run_in_tiles::<f32, WIDE_LANES>(job, record, progress),
+            Precision::F32 => run_in_tiles::<f32, LANES>(job, record, progress),
+            Precision::F64 => run_in_tiles::<f64, LANES>(job, record, progress),
         }
     }
+}
+
+/// [`run_typed`] on the job in the tile order of blocks of L lanes.
+fn run_in_tiles<R: Real, const L: usize>(
+    job: &Job,
+    record: bool,
+    progress: Progress,
+) -> Result<Vec<Outcome>> {
+    job.in_tiles(lane_tile(L), |job| {
+        Ok(run_typed::<R, L>(job, record, progress))
+    })
 }
 
 /// The instruction sets the block loop has a copy for.

@@ -155,6 +155,7 @@ pub struct PanelChoice {
 
 /// The four-panel figure: (a) stick phases, (b) duty, (c) stroboscopic
 /// points, (d) the Sigma section; with the Lyapunov spectrum, (e) lambda1.
+/// Returns whether it was drawn within its budget.
 pub fn draw(
     path: &Path,
     title: &str,
@@ -162,20 +163,16 @@ pub fn draw(
     period: f64,
     points: &[Point],
     choice: PanelChoice,
-) -> Result<()> {
+) -> Result<bool> {
     let names = ["x1", "x2", "x3"];
-    let (x0, x1) = if axis.start < axis.end {
-        (axis.start, axis.end)
-    } else {
-        (axis.end, axis.start.max(axis.end + 1e-9))
-    };
-    let pad = ((x1 - x0) * 0.01).max(1e-9);
-    let xr = (x0 - pad)..(x1 + pad);
+    let (x0, x1) = crate::plot::pad_range(axis.start, axis.end, 0.01);
+    let xr = x0..x1;
     let ics = points.iter().map(|p| p.ic + 1).max().unwrap_or(1);
     let lyapunov = points.iter().any(|p| p.observables.lyapunov.is_some());
     let rows = 4 + lyapunov as usize;
-    png(path, (1200, 315 * rows as u32), |root| {
-        let root = root.titled(title, (FONT, 22)).map_err(err)?;
+    let (title, axis, points) = (title.to_string(), axis.clone(), points.to_vec());
+    png(path, (1200, 315 * rows as u32), move |root| {
+        let root = root.titled(&title, (FONT, 22)).map_err(err)?;
         let panels = root.split_evenly((rows, 1));
         let range_of = |vals: &mut dyn Iterator<Item = f64>| crate::plot::padded_range(vals);
         let strobe_range = range_of(
@@ -209,6 +206,7 @@ pub fn draw(
             format!("{} on Sigma", names[choice.section_var]),
             "λ1 (1/time)".to_string(),
         ];
+        let points = &points;
         for (k, (area, (caption, yr))) in panels.iter().zip(specs).enumerate() {
             let mut chart = ChartBuilder::on(area)
                 .margin(10)

@@ -177,8 +177,12 @@ pub struct ReadTable {
 /// Reads a Parquet file written by [`ParquetTable`] (or any file whose
 /// columns have the kinds it writes).
 pub fn read(path: &Path) -> Result<ReadTable, ReadError> {
+    read_file(fs::File::open(path).map_err(|e| ReadError(e.to_string()))?)
+}
+
+/// Reads an opened Parquet file, as [`read`].
+pub fn read_file(file: fs::File) -> Result<ReadTable, ReadError> {
     let bad = |e: &dyn std::fmt::Display| ReadError(e.to_string());
-    let file = fs::File::open(path).map_err(|e| bad(&e))?;
     let builder = ParquetRecordBatchReaderBuilder::try_new(file).map_err(|e| bad(&e))?;
     let metadata = builder
         .metadata()
@@ -245,6 +249,45 @@ impl<'a> Values<'a> {
 impl ReadTable {
     pub fn rows(&self) -> usize {
         self.batches.iter().map(|b| b.num_rows()).sum()
+    }
+
+    /// Checks that the table has exactly `columns`, in order and with the
+    /// types [`ParquetTable`] gives them, and no null anywhere (the writer
+    /// never writes one).
+    pub fn exactly(&self, columns: &[(&str, Kind)]) -> Result<(), ReadError> {
+        let names: Vec<&str> = self
+            .schema
+            .fields()
+            .iter()
+            .map(|f| f.name().as_str())
+            .collect();
+        let wanted: Vec<&str> = columns.iter().map(|c| c.0).collect();
+        if let Some(c) = wanted.iter().find(|c| !names.contains(c)) {
+            return Err(ReadError(format!("it has no column {c}")));
+        }
+        if let Some(c) = names.iter().find(|c| !wanted.contains(c)) {
+            return Err(ReadError(format!("it has a column {c} that no part has")));
+        }
+        if names != wanted {
+            return Err(ReadError("its columns are out of order".into()));
+        }
+        for (field, &(name, kind)) in self.schema.fields().iter().zip(columns) {
+            if *field.data_type() != data_type(kind) {
+                return Err(ReadError(format!(
+                    "its column {name} is {}, not {}",
+                    field.data_type(),
+                    data_type(kind)
+                )));
+            }
+        }
+        for batch in &self.batches {
+            for (array, &(name, _)) in batch.columns().iter().zip(columns) {
+                if array.null_count() > 0 {
+                    return Err(ReadError(format!("its column {name} has nulls")));
+                }
+            }
+        }
+        Ok(())
     }
 
     /// Whether the table has a column of this name.

@@ -6,12 +6,14 @@
 pub mod bifurcation;
 pub mod boundary;
 pub mod dataset;
+pub mod disk;
 pub mod ensemble;
 pub mod export;
 pub mod fields;
 pub mod map;
 pub mod model;
 pub mod observe;
+pub mod output;
 pub mod paper;
 pub mod parse;
 pub mod plot;

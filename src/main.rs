@@ -10,7 +10,8 @@ fn main() {
         // wgpu's loaders warn without it; a temporary folder silences that.
         std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
     }
-    let json = std::env::args().skip(1).any(|a| a == "--json");
+    // Arguments need not be UTF-8 (paths): clap names a bad one.
+    let json = std::env::args_os().skip(1).any(|a| a == "--json");
     let cli = match cli::Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) if !e.use_stderr() => e.exit(),

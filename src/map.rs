@@ -167,14 +167,14 @@ pub const ATTRACTOR_COLOURS: [(&str, RGBColor); 10] = [
 /// The most labels an attractor map can draw.
 pub const MAX_ATTRACTORS: usize = 8;
 
-/// Draws attractor.png, the basin map's attractor labels.
+/// Draws attractor.png, the basin map's attractor labels; returns its
+/// name if it was drawn within its budget.
 pub fn draw_attractors(
     dir: &Path,
     grid: &Grid,
     labels: &[Attractor],
     subtitle: &str,
-) -> Result<String> {
-    let (x, y) = heat_axes(grid);
+) -> Result<Option<String>> {
     let codes: Vec<f64> = labels
         .iter()
         .map(|a| match a {
@@ -183,26 +183,39 @@ pub fn draw_attractors(
             Attractor::Diverged => MAX_ATTRACTORS as f64 + 1.0,
         })
         .collect();
-    heatmap(
-        &dir.join("attractor.png"),
-        &format!("attractors — {subtitle}"),
-        &x,
-        &y,
-        &codes,
-        &HeatScale::Categories(&ATTRACTOR_COLOURS),
-        &[],
-    )?;
-    Ok("attractor.png".into())
+    grid_figure(
+        dir,
+        "attractor.png",
+        format!("attractors — {subtitle}"),
+        grid,
+        codes,
+        HeatScale::Categories(&ATTRACTOR_COLOURS),
+    )
+}
+
+/// Draws `values` over `grid` as `dir/name` with `title` and `scale`;
+/// the name if it was drawn within its budget.
+fn grid_figure(
+    dir: &Path,
+    name: &str,
+    title: String,
+    grid: &Grid,
+    values: Vec<f64>,
+    scale: HeatScale,
+) -> Result<Option<String>> {
+    let (x, y) = heat_axes(grid);
+    let drawn = heatmap(&dir.join(name), title, x, y, values, scale, Vec::new())?;
+    Ok(drawn.then(|| name.to_string()))
 }
 
 /// A continuous heatmap: file stem, colour-bar label, observable, upper end.
 type MapSpec = (&'static str, &'static str, fn(&Observables) -> f64, f64);
 
 /// The heatmap axes of a grid.
-fn heat_axes(grid: &Grid) -> (HeatAxis<'_>, HeatAxis<'_>) {
-    fn axis(a: &Axis) -> HeatAxis<'_> {
+fn heat_axes(grid: &Grid) -> (HeatAxis, HeatAxis) {
+    fn axis(a: &Axis) -> HeatAxis {
         HeatAxis {
-            label: &a.name,
+            label: a.name.clone(),
             start: a.start,
             end: a.end,
             count: a.count,
@@ -211,35 +224,36 @@ fn heat_axes(grid: &Grid) -> (HeatAxis<'_>, HeatAxis<'_>) {
     (axis(&grid.x), axis(&grid.y))
 }
 
-/// The categorical regime map of a grid, with `overlay` points on top.
+/// The categorical regime map of a grid, with `overlay` points on top;
+/// whether it was drawn within its budget.
 pub fn draw_regime(
     path: &Path,
     grid: &Grid,
     obs: &[Observables],
     subtitle: &str,
     overlay: &[(f64, f64)],
-) -> Result<()> {
+) -> Result<bool> {
     let (x, y) = heat_axes(grid);
     let regimes: Vec<f64> = obs.iter().map(|o| o.regime.code() as f64).collect();
     heatmap(
         path,
-        &format!("regime — {subtitle}"),
-        &x,
-        &y,
-        &regimes,
-        &HeatScale::Categories(&REGIME_COLOURS),
-        overlay,
+        format!("regime — {subtitle}"),
+        x,
+        y,
+        regimes,
+        HeatScale::Categories(&REGIME_COLOURS),
+        overlay.to_vec(),
     )
 }
 
-/// Draws the five heatmaps of a map into `dir`.
+/// Draws the five heatmaps of a map into `dir` (seven with the Lyapunov
+/// spectrum); returns the names of those drawn within their budget.
 pub fn draw_maps(
     dir: &Path,
     grid: &Grid,
     obs: &[Observables],
     subtitle: &str,
 ) -> Result<Vec<String>> {
-    let (x, y) = heat_axes(grid);
     let max_of = |f: fn(&Observables) -> f64| {
         obs.iter()
             .map(f)
@@ -264,39 +278,35 @@ pub fn draw_maps(
     let mut files = Vec::new();
     for (name, label, f, hi) in maps {
         let values: Vec<f64> = obs.iter().map(f).collect();
-        let file = format!("{name}.png");
-        heatmap(
-            &dir.join(&file),
-            &format!("{label} — {subtitle}"),
-            &x,
-            &y,
-            &values,
-            &HeatScale::Continuous {
-                label: name,
+        files.extend(grid_figure(
+            dir,
+            &format!("{name}.png"),
+            format!("{label} — {subtitle}"),
+            grid,
+            values,
+            HeatScale::Continuous {
+                label: name.into(),
                 lo: 0.0,
                 hi,
             },
-            &[],
-        )?;
-        files.push(file);
+        )?);
     }
     // Periods are categories: a continuous scale would hide 0 next to 1.
     let periods: Vec<f64> = obs
         .iter()
         .map(|o| (o.period as usize).min(PERIOD_COLOURS.len() - 1) as f64)
         .collect();
-    heatmap(
-        &dir.join("period.png"),
-        &format!("stroboscopic period — {subtitle}"),
-        &x,
-        &y,
-        &periods,
-        &HeatScale::Categories(&PERIOD_COLOURS),
-        &[],
-    )?;
-    files.push("period.png".into());
-    draw_regime(&dir.join("regime.png"), grid, obs, subtitle, &[])?;
-    files.push("regime.png".into());
+    files.extend(grid_figure(
+        dir,
+        "period.png",
+        format!("stroboscopic period — {subtitle}"),
+        grid,
+        periods,
+        HeatScale::Categories(&PERIOD_COLOURS),
+    )?);
+    if draw_regime(&dir.join("regime.png"), grid, obs, subtitle, &[])? {
+        files.push("regime.png".into());
+    }
     if obs.first().is_some_and(|o| o.lyapunov.is_some()) {
         files.extend(draw_lyapunov(dir, grid, obs, subtitle)?);
     }
@@ -313,14 +323,13 @@ pub const DYNAMICS_COLOURS: [(&str, RGBColor); 5] = [
 ];
 
 /// The lambda1 map (diverging palette centred at 0, each side saturating
-/// at the map's extreme) and the dynamics map.
+/// at the map's extreme) and the dynamics map; the names of those drawn.
 fn draw_lyapunov(
     dir: &Path,
     grid: &Grid,
     obs: &[Observables],
     subtitle: &str,
 ) -> Result<Vec<String>> {
-    let (x, y) = heat_axes(grid);
     let lambda1: Vec<f64> = obs.iter().map(|o| o.exponent(0)).collect();
     let (lo, hi) = lambda1
         .iter()
@@ -328,33 +337,33 @@ fn draw_lyapunov(
         .fold((-LAMBDA_ZERO, LAMBDA_ZERO), |(a, b): (f64, f64), &v| {
             (a.min(v), b.max(v))
         });
-    heatmap(
-        &dir.join("lyapunov.png"),
-        &format!("largest Lyapunov exponent λ1 (1/time) — {subtitle}"),
-        &x,
-        &y,
-        &lambda1,
-        &HeatScale::Diverging {
-            label: "lambda1",
+    let mut files: Vec<String> = grid_figure(
+        dir,
+        "lyapunov.png",
+        format!("largest Lyapunov exponent λ1 (1/time) — {subtitle}"),
+        grid,
+        lambda1,
+        HeatScale::Diverging {
+            label: "lambda1".into(),
             lo,
             hi,
         },
-        &[],
-    )?;
+    )?
+    .into_iter()
+    .collect();
     let kinds: Vec<f64> = obs
         .iter()
         .map(|o| o.dynamics().map_or(f64::NAN, |d| d.code() as f64))
         .collect();
-    heatmap(
-        &dir.join("dynamics.png"),
-        &format!("dynamics (period detector and λ1) — {subtitle}"),
-        &x,
-        &y,
-        &kinds,
-        &HeatScale::Categories(&DYNAMICS_COLOURS),
-        &[],
-    )?;
-    Ok(vec!["lyapunov.png".into(), "dynamics.png".into()])
+    files.extend(grid_figure(
+        dir,
+        "dynamics.png",
+        format!("dynamics (period detector and λ1) — {subtitle}"),
+        grid,
+        kinds,
+        HeatScale::Categories(&DYNAMICS_COLOURS),
+    )?);
+    Ok(files)
 }
 
 /// Writes the map's table into `dir` (map.parquet or map.csv), row by

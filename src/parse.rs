@@ -30,6 +30,17 @@ pub enum ParseError {
     Model(#[from] ModelError),
 }
 
+/// A number as a user reads it: as typed where that is short, else in
+/// scientific notation (1.7e308, not 309 digits).
+pub fn short(v: f64) -> String {
+    let plain = format!("{v}");
+    if plain.len() <= 16 || !v.is_finite() {
+        plain
+    } else {
+        format!("{v:e}")
+    }
+}
+
 /// A finite number.
 pub fn number(text: &str) -> Result<f64, ParseError> {
     let v: f64 = text

@@ -1,6 +1,10 @@
 //! PNG figures drawn with plotters: the time history and K-functions of a
 //! trace (the paper's Fig. 8) and the heatmaps of a sweep. A font is
 //! embedded so that figures render the same on machines without fonts.
+//! Figures come after the data and can never hold it hostage: each is
+//! drawn in memory on a worker thread within a time budget, and written
+//! only if it finished in time; ranges that plotters cannot put ticks on
+//! in bounded time are never handed to it.
 
 use crate::export::write_via_temp;
 use anyhow::{anyhow, Result};
@@ -9,6 +13,7 @@ use plotters::prelude::*;
 use plotters::style::colors::colormaps::ViridisRGB;
 use std::path::Path;
 use std::sync::Once;
+use std::time::Duration;
 
 /// The family every figure uses (the embedded DejaVu Sans).
 pub const FONT: &str = "sans-serif";
@@ -28,23 +33,92 @@ pub fn err<E: std::fmt::Display>(e: E) -> anyhow::Error {
     anyhow!("drawing failed: {e}")
 }
 
-/// Draws a PNG of `size` pixels atomically with `draw`.
+/// How long one figure may take to draw: 30 s, or `SLIDEMAP_FIGURE_SECONDS`.
+/// The default map's figures take a fraction of a second each.
+pub fn figure_budget() -> Duration {
+    std::env::var("SLIDEMAP_FIGURE_SECONDS")
+        .ok()
+        .and_then(|s| s.trim().parse::<f64>().ok())
+        .filter(|s| s.is_finite() && *s >= 0.0)
+        .map_or(Duration::from_secs(30), Duration::from_secs_f64)
+}
+
+/// Draws a PNG of `size` pixels with `draw`, in memory on a worker thread,
+/// and writes it atomically if it finished within [`figure_budget`].
+/// Returns whether it was written: a figure over its budget is skipped
+/// with a line on stderr, and its thread is left to finish on its own
+/// (it touches no file).
 pub fn png(
     target: &Path,
     size: (u32, u32),
-    draw: impl FnOnce(&DrawingArea<BitMapBackend, Shift>) -> Result<()>,
-) -> Result<()> {
+    draw: impl FnOnce(&DrawingArea<BitMapBackend, Shift>) -> Result<()> + Send + 'static,
+) -> Result<bool> {
     register_font();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::Builder::new()
+        .name("figure".into())
+        .spawn(move || {
+            let mut pixels = vec![0u8; size.0 as usize * size.1 as usize * 3];
+            let drawn = (|| {
+                let root = BitMapBackend::with_buffer(&mut pixels, size).into_drawing_area();
+                root.fill(&WHITE).map_err(err)?;
+                draw(&root)?;
+                root.present().map_err(err)
+            })();
+            let _ = tx.send(drawn.map(|()| pixels));
+        })
+        .map_err(|e| anyhow!("cannot start drawing {}: {e}", target.display()))?;
+    let budget = figure_budget();
+    let pixels = match rx.recv_timeout(budget) {
+        Ok(drawn) => drawn?,
+        Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+            eprintln!(
+                "slidemap: skipped {}: drawing it took more than {:.1} s (SLIDEMAP_FIGURE_SECONDS); the data is written",
+                target.display(),
+                budget.as_secs_f64()
+            );
+            return Ok(false);
+        }
+        Err(e) => return Err(anyhow!("drawing {} failed: {e}", target.display())),
+    };
     write_via_temp(target, |tmp| {
-        let root = BitMapBackend::new(tmp, size).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
-        draw(&root)?;
-        root.present().map_err(err)?;
-        Ok(())
-    })
+        let image = image::RgbImage::from_raw(size.0, size.1, pixels)
+            .ok_or_else(|| anyhow!("a figure of the wrong size"))?;
+        image
+            .save_with_format(tmp, image::ImageFormat::Png)
+            .map_err(|e| anyhow!("{e}"))
+    })?;
+    Ok(true)
 }
 
-/// The range of finite values, padded a little, never empty.
+/// Whether plotters can put ticks on the range `lo..hi` in bounded time:
+/// finite ends, and a finite width well above the ends' rounding (its tick
+/// search loops for ever on an infinite width, or on one that vanishes in
+/// the ends' last digits).
+pub fn markable(lo: f64, hi: f64) -> bool {
+    let width = (hi - lo).abs();
+    lo.is_finite()
+        && hi.is_finite()
+        && width.is_finite()
+        && width > 0.0
+        && width >= 1e-9 * lo.abs().max(hi.abs())
+}
+
+/// `lo..hi` widened by `frac` of its width on each side (at least a
+/// millionth of its size), always [`markable`]: ends beyond a quarter of
+/// the largest double are pulled in, so no width overflows.
+pub fn pad_range(lo: f64, hi: f64, frac: f64) -> (f64, f64) {
+    let limit = f64::MAX / 4.0;
+    let (lo, hi) = (
+        lo.min(hi).clamp(-limit, limit),
+        hi.max(lo).clamp(-limit, limit),
+    );
+    let pad = ((hi - lo) * frac).max(1e-6 * (1.0 + lo.abs().max(hi.abs())));
+    (lo - pad, hi + pad)
+}
+
+/// The range of finite values, padded a little, never empty and always
+/// [`markable`].
 pub fn padded_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for v in values.filter(|v| v.is_finite()) {
@@ -54,40 +128,45 @@ pub fn padded_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     if !lo.is_finite() {
         return (0.0, 1.0);
     }
-    let pad = ((hi - lo) * 0.05).max(1e-6 * (1.0 + hi.abs()));
-    (lo - pad, hi + pad)
+    pad_range(lo, hi, 0.05)
 }
 
 /// A named, coloured line of (t, value) points.
-pub type Series<'a> = (&'a str, RGBColor, Vec<(f64, f64)>);
+pub type Series = (String, RGBColor, Vec<(f64, f64)>);
 
 /// One panel of a time history: lines against t, optional shaded intervals
 /// and a horizontal reference level.
-pub struct Panel<'a> {
-    pub y_label: &'a str,
-    pub series: Vec<Series<'a>>,
-    pub level: Option<(&'a str, f64)>,
+pub struct Panel {
+    pub y_label: String,
+    pub series: Vec<Series>,
+    pub level: Option<(String, f64)>,
 }
 
 /// Stacked time-history panels sharing the t axis, with `shaded` intervals
-/// (the stick phases) drawn behind every panel.
+/// (the stick phases) drawn behind every panel. Returns whether it was
+/// drawn within its budget (see [`png`]).
 pub fn time_history(
     target: &Path,
-    title: &str,
+    title: String,
     t_range: (f64, f64),
-    shaded: &[(f64, f64)],
-    panels: &[Panel],
-) -> Result<()> {
+    shaded: Vec<(f64, f64)>,
+    panels: Vec<Panel>,
+) -> Result<bool> {
     let height = 60 + 330 * panels.len() as u32;
-    png(target, (1200, height), |root| {
-        let root = root.titled(title, (FONT, 24)).map_err(err)?;
+    let t_range = if markable(t_range.0, t_range.1) {
+        t_range
+    } else {
+        pad_range(t_range.0, t_range.1, 0.0)
+    };
+    png(target, (1200, height), move |root| {
+        let root = root.titled(&title, (FONT, 24)).map_err(err)?;
         let areas = root.split_evenly((panels.len(), 1));
-        for (area, panel) in areas.iter().zip(panels) {
+        for (area, panel) in areas.iter().zip(&panels) {
             let all_y = panel
                 .series
                 .iter()
                 .flat_map(|s| s.2.iter().map(|p| p.1))
-                .chain(panel.level.map(|l| l.1));
+                .chain(panel.level.as_ref().map(|l| l.1));
             let (y0, y1) = padded_range(all_y);
             let mut chart = ChartBuilder::on(area)
                 .margin(12)
@@ -98,7 +177,7 @@ pub fn time_history(
             chart
                 .configure_mesh()
                 .x_desc("t")
-                .y_desc(panel.y_label)
+                .y_desc(panel.y_label.as_str())
                 .label_style((FONT, 16))
                 .axis_desc_style((FONT, 18))
                 .light_line_style(RGBColor(235, 235, 235))
@@ -106,7 +185,7 @@ pub fn time_history(
                 .map_err(err)?;
             let shade = RGBColor(255, 200, 120).mix(0.45);
             let mut first = true;
-            for &(a, b) in shaded {
+            for &(a, b) in &shaded {
                 let (a, b) = (a.max(t_range.0), b.min(t_range.1));
                 if b <= a {
                     continue;
@@ -124,14 +203,15 @@ pub fn time_history(
                     first = false;
                 }
             }
-            if let Some((name, level)) = panel.level {
+            if let Some((name, level)) = &panel.level {
+                let level = *level;
                 chart
                     .draw_series(LineSeries::new(
                         [(t_range.0, level), (t_range.1, level)],
                         BLACK.stroke_width(1),
                     ))
                     .map_err(err)?
-                    .label(name)
+                    .label(name.as_str())
                     .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], BLACK));
             }
             for (name, color, points) in &panel.series {
@@ -142,7 +222,7 @@ pub fn time_history(
                         color.stroke_width(2),
                     ))
                     .map_err(err)?
-                    .label(*name)
+                    .label(name.as_str())
                     .legend(move |(x, y)| {
                         PathElement::new([(x, y), (x + 16, y)], color.stroke_width(2))
                     });
@@ -161,58 +241,82 @@ pub fn time_history(
 }
 
 /// How a heatmap maps values to colours.
-pub enum HeatScale<'a> {
+pub enum HeatScale {
     /// Viridis from `lo` to `hi`, with a colour bar labelled `label`.
-    Continuous { label: &'a str, lo: f64, hi: f64 },
+    Continuous { label: String, lo: f64, hi: f64 },
     /// Blue below zero, white at zero, red above, saturating at `lo` < 0
     /// and `hi` > 0, each side on its own scale (for signed quantities such
     /// as lambda1, whose positive values are much smaller than its negative
     /// ones).
-    Diverging { label: &'a str, lo: f64, hi: f64 },
+    Diverging { label: String, lo: f64, hi: f64 },
     /// Value k (an integer) is drawn in `categories[k].1`, with a legend.
-    Categories(&'a [(&'a str, RGBColor)]),
+    Categories(&'static [(&'static str, RGBColor)]),
 }
 
 /// Colour for values that are NaN (diverged instances).
 const MISSING: RGBColor = RGBColor(200, 200, 200);
 
 /// One axis of a heatmap: its label and the first and last cell centres.
-pub struct HeatAxis<'a> {
-    pub label: &'a str,
+pub struct HeatAxis {
+    pub label: String,
     pub start: f64,
     pub end: f64,
     pub count: usize,
 }
 
-impl HeatAxis<'_> {
-    /// The plotted range, half a cell beyond the first and last centres.
-    fn range(&self) -> (f64, f64) {
+impl HeatAxis {
+    /// The plotted range, half a cell beyond the first and last centres,
+    /// and the axis label. A range that cannot be marked (its width
+    /// overflows, or is lost in its ends' rounding) is drawn in cell
+    /// indices, and the label says so.
+    fn range(&self) -> ((f64, f64), String) {
         let half = if self.count > 1 {
             0.5 * (self.end - self.start) / (self.count - 1) as f64
         } else {
             0.5 * self.start.abs().max(1.0)
         };
-        (self.start - half, self.end + half)
+        let (lo, hi) = (self.start - half, self.end + half);
+        if markable(lo, hi) {
+            return ((lo, hi), self.label.clone());
+        }
+        let label = format!(
+            "{}: cell index ({} to {} cannot be marked)",
+            self.label,
+            crate::parse::short(self.start),
+            crate::parse::short(self.end)
+        );
+        ((-0.5, self.count as f64 - 0.5), label)
     }
 }
 
 /// A heatmap of `values` (row-major, x fastest) with axes, title and a colour
 /// bar or legend, and `overlay` points on top. Each pixel takes the colour
-/// of the cell under it, so any grid size renders crisply.
+/// of the cell under it, so any grid size renders crisply. Returns whether
+/// it was drawn within its budget (see [`png`]).
 pub fn heatmap(
     target: &Path,
-    title: &str,
-    x: &HeatAxis,
-    y: &HeatAxis,
-    values: &[f64],
-    scale: &HeatScale,
-    overlay: &[(f64, f64)],
-) -> Result<()> {
-    let colour = |v: f64| -> RGBColor {
+    title: String,
+    x: HeatAxis,
+    y: HeatAxis,
+    values: Vec<f64>,
+    scale: HeatScale,
+    overlay: Vec<(f64, f64)>,
+) -> Result<bool> {
+    let bar = match &scale {
+        HeatScale::Diverging { label, lo, hi } | HeatScale::Continuous { label, lo, hi } => {
+            Some((label.clone(), *lo, *hi))
+        }
+        HeatScale::Categories(_) => None,
+    };
+    let categories = match &scale {
+        HeatScale::Categories(c) => Some(*c),
+        _ => None,
+    };
+    let colour = move |v: f64| -> RGBColor {
         if !v.is_finite() {
             return MISSING;
         }
-        match scale {
+        match &scale {
             HeatScale::Continuous { lo, hi, .. } => {
                 let t = if hi > lo {
                     ((v - lo) / (hi - lo)).clamp(0.0, 1.0)
@@ -235,11 +339,19 @@ pub fn heatmap(
             HeatScale::Categories(c) => c[(v.max(0.0) as usize).min(c.len() - 1)].1,
         }
     };
-    png(target, (1100, 900), |root| {
-        let root = root.titled(title, (FONT, 22)).map_err(err)?;
+    png(target, (1100, 900), move |root| {
+        let root = root.titled(&title, (FONT, 22)).map_err(err)?;
         let (main, side) = root.split_horizontally(900);
-        let (x0, x1) = x.range();
-        let (y0, y1) = y.range();
+        let ((x0, x1), x_label) = x.range();
+        let ((y0, y1), y_label) = y.range();
+        // Overlaid points are in data coordinates: drawn only where the
+        // axes are.
+        // The overlaid points (located boundaries) are in data coordinates.
+        let overlay = if x_label == x.label && y_label == y.label {
+            overlay
+        } else {
+            Vec::new()
+        };
         let mut chart = ChartBuilder::on(&main)
             .margin(15)
             .x_label_area_size(55)
@@ -249,8 +361,8 @@ pub fn heatmap(
         chart
             .configure_mesh()
             .disable_mesh()
-            .x_desc(x.label)
-            .y_desc(y.label)
+            .x_desc(x_label)
+            .y_desc(y_label)
             .label_style((FONT, 16))
             .axis_desc_style((FONT, 20))
             .draw()
@@ -271,55 +383,46 @@ pub fn heatmap(
                     .map_err(err)?;
             }
         }
-        // Overlaid points (located boundaries), in data coordinates.
         chart
             .draw_series(overlay.iter().map(|&p| Circle::new(p, 2, BLACK.filled())))
             .map_err(err)?;
-        let bar_scale = match *scale {
-            HeatScale::Diverging { label, lo, hi } => Some((label, lo, hi)),
-            HeatScale::Continuous { label, lo, hi } => Some((label, lo, hi)),
-            HeatScale::Categories(_) => None,
-        };
-        match (bar_scale, scale) {
-            (Some((label, lo, hi)), _) => {
-                let (lo, hi) = if hi > lo {
-                    (lo, hi)
-                } else {
-                    (lo - 0.5, lo + 0.5)
-                };
-                let mut bar = ChartBuilder::on(&side)
-                    .margin_top(40)
-                    .margin_bottom(70)
-                    .margin_right(20)
-                    .y_label_area_size(70)
-                    .caption(label, (FONT, 18))
-                    .build_cartesian_2d(0.0..1.0, lo..hi)
-                    .map_err(err)?;
-                bar.configure_mesh()
-                    .disable_mesh()
-                    .disable_x_axis()
-                    .label_style((FONT, 15))
-                    .draw()
-                    .map_err(err)?;
-                let bands = 200;
-                bar.draw_series((0..bands).map(|b| {
-                    let a = lo + (hi - lo) * b as f64 / bands as f64;
-                    let c = lo + (hi - lo) * (b + 1) as f64 / bands as f64;
-                    Rectangle::new([(0.0, a), (1.0, c)], colour(0.5 * (a + c)).filled())
-                }))
+        if let Some((label, lo, hi)) = bar {
+            let (lo, hi) = match (hi > lo, markable(lo, hi)) {
+                (true, true) => (lo, hi),
+                (true, false) => pad_range(lo, hi, 0.0),
+                (false, _) => pad_range(lo - 0.5, lo + 0.5, 0.0),
+            };
+            let mut bar = ChartBuilder::on(&side)
+                .margin_top(40)
+                .margin_bottom(70)
+                .margin_right(20)
+                .y_label_area_size(70)
+                .caption(label, (FONT, 18))
+                .build_cartesian_2d(0.0..1.0, lo..hi)
                 .map_err(err)?;
+            bar.configure_mesh()
+                .disable_mesh()
+                .disable_x_axis()
+                .label_style((FONT, 15))
+                .draw()
+                .map_err(err)?;
+            let bands = 200;
+            bar.draw_series((0..bands).map(|b| {
+                let a = lo + (hi - lo) * b as f64 / bands as f64;
+                let c = lo + (hi - lo) * (b + 1) as f64 / bands as f64;
+                Rectangle::new([(0.0, a), (1.0, c)], colour(0.5 * (a + c)).filled())
+            }))
+            .map_err(err)?;
+        }
+        if let Some(cats) = categories {
+            let style = TextStyle::from((FONT, 18).into_font());
+            for (k, (name, c)) in cats.iter().enumerate() {
+                let y = 80 + 40 * k as i32;
+                side.draw(&Rectangle::new([(10, y), (34, y + 24)], c.filled()))
+                    .map_err(err)?;
+                side.draw(&Text::new(name.to_string(), (42, y + 3), style.clone()))
+                    .map_err(err)?;
             }
-            (None, HeatScale::Categories(cats)) => {
-                let style = TextStyle::from((FONT, 18).into_font());
-                for (k, (name, c)) in cats.iter().enumerate() {
-                    let y = 80 + 40 * k as i32;
-                    side.draw(&Rectangle::new([(10, y), (34, y + 24)], c.filled()))
-                        .map_err(err)?;
-                    side.draw(&Text::new(name.to_string(), (42, y + 3), style.clone()))
-                        .map_err(err)?;
-                }
-            }
-            (None, _) => {}
         }
         Ok(())
     })

@@ -1025,14 +1025,19 @@ impl Run {
         self.integrate_n::<12>(None)
     }
 
-    /// [`Run::integrate_with_spectrum`], with every sample handed to
-    /// `on_sample` as it is taken instead of kept in the record, so that a
-    /// long time history streams in constant memory.
+    /// [`Run::integrate`], or with `spectrum` [`Run::integrate_with_spectrum`],
+    /// with every sample handed to `on_sample` as it is taken instead of
+    /// kept in the record, so that a long time history streams in constant
+    /// memory.
     pub fn integrate_streaming(
         &self,
+        spectrum: bool,
         on_sample: &mut dyn FnMut(&Sample),
     ) -> Result<Record, ReferenceError> {
-        self.integrate_n::<12>(Some(on_sample))
+        match spectrum {
+            true => self.integrate_n::<12>(Some(on_sample)),
+            false => self.integrate_n::<3>(Some(on_sample)),
+        }
     }
 
     /// The driver, for the state alone (N = 3) or with a tangent basis
@@ -1221,14 +1226,19 @@ impl Run {
                                 strobe.push(s);
                                 detector.push(s);
                             }
-                            if spectrum && n > 0 && n <= self.horizon.total_periods() {
+                            // Past the window too, where nothing is
+                            // measured: a basis left to grow or shrink for
+                            // thousands of periods overflows, or underflows
+                            // into subnormals that cost every step dearly.
+                            if spectrum && n > 0 {
                                 let starts = n == self.horizon.transient_periods;
                                 let stuck = mode == Mode::Stick;
                                 let v = &mut solver.x;
                                 tangent.basis = std::array::from_fn(|j| {
                                     std::array::from_fn(|i| v[3 + 3 * j + i])
                                 });
-                                let in_window = n > self.horizon.transient_periods;
+                                let in_window = n > self.horizon.transient_periods
+                                    && n <= self.horizon.total_periods();
                                 tangent.reorthonormalise(in_window, starts && !stuck);
                                 tangent.collapses += (starts && stuck) as u32;
                                 for (j, b) in tangent.basis.iter().enumerate() {

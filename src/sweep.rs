@@ -71,9 +71,16 @@ impl Axis {
     /// Value `i` of the axis.
     pub fn value(&self, i: usize) -> f64 {
         if self.count == 1 {
-            self.start
+            return self.start;
+        }
+        let t = i as f64 / (self.count - 1) as f64;
+        let width = self.end - self.start;
+        if width.is_finite() {
+            self.start + width * t
         } else {
-            self.start + (self.end - self.start) * i as f64 / (self.count - 1) as f64
+            // Ends so far apart that their distance overflows: weighted
+            // instead, which stays between them.
+            self.start * (1.0 - t) + self.end * t
         }
     }
 

@@ -7,15 +7,16 @@
 //! under one hash, gathered into the map in grid order).
 
 use crate::dataset::{self, ParquetTable};
+use crate::disk::Entry;
 use crate::ensemble::Precision;
 use crate::export::{prepare_out_dir, write_bytes, VERSION};
 use crate::map::{
     attractor_labels, draw_attractors, draw_maps, map_cells, map_columns, subtitle,
-    write_map_table, Attractor, TableFormat,
+    write_map_table, Attractor, TableFormat, MAX_ATTRACTORS,
 };
 use crate::model::Backlash;
 use crate::observe::{Cell, Horizon, Kind, Observables, Regime};
-use crate::sweep::{progress_bar, Grid};
+use crate::sweep::{progress_bar, Axis, Grid};
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 use std::fs;
@@ -23,6 +24,7 @@ use std::path::{Path, PathBuf};
 
 /// A basin map's attractor labelling: tolerance and most labels.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Basin {
     pub tol: f64,
     pub max: usize,
@@ -31,6 +33,7 @@ pub struct Basin {
 /// Everything that determines a sweep's numbers. Its hash names the
 /// configuration of a tiled output folder.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct MapConfig {
     pub grid: Grid,
     pub backlash: Backlash,
@@ -149,8 +152,21 @@ pub enum ShardError {
     },
     #[error("{var} is '{text}', not a whole number")]
     Env { var: &'static str, text: String },
+    #[error("{var} is not valid UTF-8 text")]
+    NotText { var: &'static str },
+    /// Job-array variables that contradict one another.
+    #[error("{what}; a job array's variables must agree")]
+    Array { what: String },
+    /// A job array's variable that the shard needs is not set.
+    #[error("{set} is set but {missing} is not, so the shard count is unknown")]
+    Unset {
+        set: &'static str,
+        missing: &'static str,
+    },
     #[error("JOB_COMPLETION_INDEX={index} needs the shard count: give --shards N or set SLIDEMAP_SHARDS")]
     NoCount { index: usize },
+    #[error("{from} {count} must be at least 1")]
+    NoShards { from: &'static str, count: usize },
 }
 
 impl Shard {
@@ -174,41 +190,94 @@ impl Shard {
     }
 
     /// The shard a job array's task is: `SLURM_ARRAY_TASK_ID` counted from
-    /// `SLURM_ARRAY_TASK_MIN` in steps of `SLURM_ARRAY_TASK_STEP`, of
-    /// `SLURM_ARRAY_TASK_COUNT` (or MIN to MAX) tasks; else a Kubernetes
-    /// Indexed Job's `JOB_COMPLETION_INDEX`, of `shards` (or
+    /// `SLURM_ARRAY_TASK_MIN` in steps of `SLURM_ARRAY_TASK_STEP` (1 if
+    /// unset), of `SLURM_ARRAY_TASK_COUNT` (or MIN to MAX) tasks; else a
+    /// Kubernetes Indexed Job's `JOB_COMPLETION_INDEX`, of `shards` (or
     /// `SLIDEMAP_SHARDS`). `None` outside both. `env` looks a variable up.
+    /// Variables that contradict one another (an ID off the MIN..MAX grid,
+    /// a COUNT that MIN..MAX does not give, STEP 0) are refused by name.
     pub fn from_env(
-        env: impl Fn(&str) -> Option<String>,
+        env: impl Fn(&str) -> Option<std::ffi::OsString>,
         shards: Option<usize>,
     ) -> Result<Option<Self>, ShardError> {
         let number = |var: &'static str| -> Result<Option<usize>, ShardError> {
-            env(var)
-                .map(|text| {
-                    text.trim()
-                        .parse()
-                        .map_err(|_| ShardError::Env { var, text })
-                })
-                .transpose()
-        };
-        if let Some(id) = number("SLURM_ARRAY_TASK_ID")? {
-            let min = number("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
-            let step = number("SLURM_ARRAY_TASK_STEP")?.unwrap_or(1).max(1);
-            let count = match number("SLURM_ARRAY_TASK_COUNT")? {
-                Some(n) => n,
-                None => match number("SLURM_ARRAY_TASK_MAX")? {
-                    Some(max) => max.saturating_sub(min) / step + 1,
-                    None => 1,
-                },
+            let Some(value) = env(var) else {
+                return Ok(None);
             };
-            let index = id.saturating_sub(min) / step;
-            return Self::new(index, count, "SLURM_ARRAY_TASK_ID").map(Some);
+            let text = value
+                .into_string()
+                .map_err(|_| ShardError::NotText { var })?;
+            let n = text.trim().parse().map_err(|_| ShardError::Env {
+                var,
+                text: text.clone(),
+            })?;
+            Ok(Some(n))
+        };
+        let array = |what: String| ShardError::Array { what };
+        if let Some(id) = number("SLURM_ARRAY_TASK_ID")? {
+            const ID: &str = "SLURM_ARRAY_TASK_ID";
+            let min = number("SLURM_ARRAY_TASK_MIN")?.ok_or(ShardError::Unset {
+                set: ID,
+                missing: "SLURM_ARRAY_TASK_MIN",
+            })?;
+            let step = number("SLURM_ARRAY_TASK_STEP")?.unwrap_or(1);
+            if step == 0 {
+                return Err(array("SLURM_ARRAY_TASK_STEP is 0".into()));
+            }
+            if id < min {
+                return Err(array(format!(
+                    "SLURM_ARRAY_TASK_ID={id} is below SLURM_ARRAY_TASK_MIN={min}"
+                )));
+            }
+            if (id - min) % step != 0 {
+                return Err(array(format!(
+                    "SLURM_ARRAY_TASK_ID={id} is not on the grid SLURM_ARRAY_TASK_MIN={min} + k * SLURM_ARRAY_TASK_STEP={step}"
+                )));
+            }
+            let from_max = match number("SLURM_ARRAY_TASK_MAX")? {
+                Some(max) if max < min => {
+                    return Err(array(format!(
+                        "SLURM_ARRAY_TASK_MAX={max} is below SLURM_ARRAY_TASK_MIN={min}"
+                    )))
+                }
+                Some(max) if id > max => {
+                    return Err(array(format!(
+                        "SLURM_ARRAY_TASK_ID={id} is above SLURM_ARRAY_TASK_MAX={max}"
+                    )))
+                }
+                Some(max) => Some((max - min) / step + 1),
+                None => None,
+            };
+            let count = match (number("SLURM_ARRAY_TASK_COUNT")?, from_max) {
+                (Some(n), Some(m)) if n != m => {
+                    return Err(array(format!(
+                    "SLURM_ARRAY_TASK_COUNT={n}, but MIN to MAX in steps of {step} makes {m} tasks"
+                )))
+                }
+                (Some(n), _) => n,
+                (None, Some(m)) => m,
+                (None, None) => {
+                    return Err(ShardError::Unset {
+                        set: ID,
+                        missing: "SLURM_ARRAY_TASK_COUNT (or SLURM_ARRAY_TASK_MAX)",
+                    })
+                }
+            };
+            return Self::new((id - min) / step, count, ID).map(Some);
         }
         if let Some(index) = number("JOB_COMPLETION_INDEX")? {
             let count = match shards {
                 Some(n) => n,
                 None => number("SLIDEMAP_SHARDS")?.ok_or(ShardError::NoCount { index })?,
             };
+            if count == 0 {
+                let from = if shards.is_some() {
+                    "--shards"
+                } else {
+                    "SLIDEMAP_SHARDS"
+                };
+                return Err(ShardError::NoShards { from, count });
+            }
             return Self::new(index, count, "JOB_COMPLETION_INDEX").map(Some);
         }
         Ok(None)
@@ -237,19 +306,93 @@ pub enum TileError {
     },
     #[error("{part} is corrupt or truncated ({why}); remove it and rerun the shard that owns it")]
     Corrupt { part: String, why: String },
+    /// Something other than a part is where a part (or parts/, or the
+    /// manifest) goes, or it cannot be read.
+    #[error("{what}; nothing was written")]
+    NotAPart { what: String },
     #[error("{dir} holds a sweep of another configuration ({diff}); rerun with --overwrite to replace it, or choose another --out")]
     OtherConfig { dir: String, diff: String },
     #[error("{dir} has no manifest.json, so it is not a tiled sweep's folder")]
     NoManifest { dir: String },
+    /// A manifest that is not a true record of a sweep.
+    #[error("{path} is not a slidemap manifest: {why}")]
+    BadManifest { path: String, why: String },
 }
 
-/// The manifest of a tiled folder (manifest.json).
+/// The manifest of a tiled folder (manifest.json): the configuration and
+/// its hash, written before any tile; the files that finishing the map
+/// wrote beside the parts; and which of this configuration's settings
+/// were the command line's defaults, for the error that compares two.
 #[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Manifest {
     pub slidemap: String,
     pub hash: String,
     pub tiles: usize,
     pub config: MapConfig,
+    #[serde(default)]
+    pub files: Vec<String>,
+    #[serde(default)]
+    pub defaults: Vec<String>,
+}
+
+/// The largest manifest read back (a real one is about 2 KB).
+const MANIFEST_CAP: u64 = 1 << 20;
+
+impl Manifest {
+    /// The manifest in `dir`, trusted for nothing: a regular file of at
+    /// most [`MANIFEST_CAP`] bytes, of exactly this form, whose hash is its
+    /// configuration's and whose configuration passes every check a
+    /// command line's does.
+    pub fn read(dir: &Path) -> Result<Self, TileError> {
+        let path = dir.join("manifest.json");
+        let shown = path.display().to_string();
+        let bytes = match crate::disk::read_capped(&path, MANIFEST_CAP) {
+            Err(crate::disk::DiskError::Missing { .. }) => {
+                return Err(TileError::NoManifest {
+                    dir: dir.display().to_string(),
+                })
+            }
+            other => other.map_err(|e| TileError::NotAPart {
+                what: e.to_string(),
+            })?,
+        };
+        let bad = |why: String| TileError::BadManifest {
+            path: shown.clone(),
+            why,
+        };
+        let m: Self = serde_json::from_slice(&bytes).map_err(|e| bad(e.to_string()))?;
+        if m.config.hash() != m.hash {
+            return Err(bad(format!(
+                "its hash {} is not its configuration's ({})",
+                m.hash,
+                m.config.hash()
+            )));
+        }
+        m.config.check().map_err(bad)?;
+        let tiles = m.config.tiling().count();
+        if m.tiles != tiles {
+            return Err(bad(format!(
+                "it counts {} tiles, its configuration makes {tiles}",
+                m.tiles
+            )));
+        }
+        if let Some(f) = m
+            .files
+            .iter()
+            .find(|f| !RESULT_NAMES.contains(&f.as_str()) && !is_figure(f))
+        {
+            return Err(bad(format!("it lists '{f}', which no sweep writes")));
+        }
+        Ok(m)
+    }
+}
+
+/// Whether a name is one of a sweep's figures (a plain `NAME.png`).
+fn is_figure(name: &str) -> bool {
+    name.strip_suffix(".png").is_some_and(|stem| {
+        !stem.is_empty() && stem.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
+    })
 }
 
 /// Key-value metadata keys of the parts and the map table.
@@ -257,51 +400,181 @@ pub const HASH_KEY: &str = "slidemap.hash";
 pub const CONFIG_KEY: &str = "slidemap.config";
 const TILE_KEY: &str = "slidemap.tile";
 
-/// What a sweep writes into its folder: these files and `parts/`, and its
-/// figures (every `.png`). `--overwrite` removes these and nothing else.
-const RESULT_FILES: [&str; 5] = [
-    "manifest.json",
-    "run.json",
-    "map.parquet",
-    "map.csv",
-    "parts",
-];
+/// What finishing a map writes beside its figures.
+const RESULT_NAMES: [&str; 3] = ["run.json", "map.parquet", "map.csv"];
 
-/// Where a configuration's differences from another's are, as
-/// `path: there vs here` for the first few leaves that differ.
-fn differences(there: &serde_json::Value, here: &serde_json::Value) -> String {
-    fn walk(path: &str, a: &serde_json::Value, b: &serde_json::Value, out: &mut Vec<String>) {
-        use serde_json::Value::Object;
-        match (a, b) {
-            (Object(x), Object(y)) => {
-                let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
-                let null = serde_json::Value::Null;
-                for k in keys {
-                    let p = if path.is_empty() {
-                        k.clone()
-                    } else {
-                        format!("{path}.{k}")
-                    };
-                    walk(
-                        &p,
-                        x.get(k).unwrap_or(&null),
-                        y.get(k).unwrap_or(&null),
-                        out,
-                    );
-                }
+impl MapConfig {
+    /// Checks a configuration read from disk as a command line's is
+    /// checked: every size through [`crate::size`], every value as the
+    /// model takes it. Says what is wrong.
+    pub fn check(&self) -> Result<(), String> {
+        let grid = &self.grid;
+        for a in [&grid.x, &grid.y] {
+            Axis::parse(&format!("{}={}:{}:{}", a.name, a.start, a.end, a.count))
+                .map_err(|e| format!("axis {}: {e}", a.name))?;
+        }
+        grid.base.validate().map_err(|e| e.to_string())?;
+        Grid::new(grid.x.clone(), grid.y.clone(), grid.base).map_err(|e| e.to_string())?;
+        let count = crate::size::instances("the grid", &[grid.x.count, grid.y.count])
+            .map_err(|e| e.to_string())?;
+        crate::size::results_fit("the grid", count, std::mem::size_of::<Observables>())
+            .map_err(|e| e.to_string())?;
+        let h = self.horizon;
+        let total = crate::size::horizon(h.transient_periods as u64, h.window_periods as u64)
+            .map_err(|e| e.to_string())?;
+        if h.window_periods == 0 {
+            return Err("its window has no period".into());
+        }
+        if self.steps_per_period < 4 {
+            return Err(format!(
+                "{} steps per period, fewer than 4",
+                self.steps_per_period
+            ));
+        }
+        crate::size::steps(total, self.steps_per_period as u64).map_err(|e| e.to_string())?;
+        if self.event_cap < 1 {
+            return Err("an event cap of 0".into());
+        }
+        if self.x0.iter().any(|v| !v.is_finite()) {
+            return Err("an initial state that is not finite".into());
+        }
+        if self.tile.contains(&0) {
+            return Err("a tile side of 0".into());
+        }
+        if !["cpu", "wgpu"].contains(&self.backend.as_str()) {
+            return Err(format!("a backend '{}'", self.backend));
+        }
+        match (&self.basin, grid.has_state_axis()) {
+            (Some(b), true)
+                if b.tol.is_finite() && b.tol > 0.0 && (1..=MAX_ATTRACTORS).contains(&b.max) =>
+            {
+                Ok(())
             }
-            _ if a != b => out.push(format!("{path}: {a} there, {b} here")),
-            _ => {}
+            (Some(b), true) => Err(format!(
+                "attractor labels of tolerance {} and at most {}",
+                b.tol, b.max
+            )),
+            (None, false) => Ok(()),
+            (Some(_), false) => Err("attractor labels without an initial-state axis".into()),
+            (None, true) => Err("an initial-state axis without attractor labels".into()),
         }
     }
-    let mut out = Vec::new();
-    walk("", there, here, &mut out);
-    let more = out.len().saturating_sub(3);
-    out.truncate(3);
-    if more > 0 {
-        out.push(format!("{more} more"));
+
+    /// What a run of this configuration does, in one line: the axes with
+    /// their ranges and counts, the instances, the tiles, and `backend`
+    /// (its label, which names the precision).
+    pub fn plan(&self, backend: &str) -> String {
+        let short = crate::parse::short;
+        let axis = |a: &Axis| {
+            format!(
+                "{} from {} to {} ({} values)",
+                a.name,
+                short(a.start),
+                short(a.end),
+                a.count
+            )
+        };
+        let tiles = self.tiling().count();
+        format!(
+            "sweep of {} by {}: {} instances in {tiles} tile{} of {}x{}, on {backend}",
+            axis(&self.grid.x),
+            axis(&self.grid.y),
+            self.grid.len(),
+            if tiles == 1 { "" } else { "s" },
+            self.tiling().w,
+            self.tiling().h,
+        )
     }
-    out.join("; ")
+
+    /// Each setting as the command line gives it: the flag, and the value
+    /// as one would type it.
+    fn settings(&self) -> Vec<(String, String)> {
+        let short = crate::parse::short;
+        let axis = |a: &Axis| format!("{}={}:{}:{}", a.name, short(a.start), short(a.end), a.count);
+        let mut s = vec![
+            ("--x".to_string(), axis(&self.grid.x)),
+            ("--y".to_string(), axis(&self.grid.y)),
+        ];
+        for (name, value) in crate::model::PARAM_NAMES
+            .iter()
+            .zip(self.grid.base.to_array())
+        {
+            s.push((format!("--set {name}"), short(value)));
+        }
+        let periods = |n: u32| format!("{n} periods");
+        let basin = self.basin.as_ref();
+        s.extend([
+            ("--backlash".to_string(), self.backlash.to_string()),
+            (
+                "--transient".into(),
+                periods(self.horizon.transient_periods),
+            ),
+            ("--window".into(), periods(self.horizon.window_periods)),
+            (
+                "--steps-per-period".into(),
+                self.steps_per_period.to_string(),
+            ),
+            ("--event-cap".into(), self.event_cap.to_string()),
+            (
+                "--lyapunov".into(),
+                if self.lyapunov { "on" } else { "off" }.into(),
+            ),
+            ("--x0".into(), self.x0.map(|v| v.to_string()).join(",")),
+            ("--precision".into(), self.precision.name().into()),
+            ("--backend".into(), self.backend.clone()),
+            ("the slidemap version".into(), self.version.clone()),
+            (
+                "--tile".into(),
+                format!("{}x{}", self.tile[0], self.tile[1]),
+            ),
+            (
+                "--attractor-tol".into(),
+                basin.map_or("none".into(), |b| b.tol.to_string()),
+            ),
+            (
+                "--attractors".into(),
+                basin.map_or("none".into(), |b| b.max.to_string()),
+            ),
+        ]);
+        s
+    }
+}
+
+/// Where two configurations differ, by flag: `--tile 128x128 there, 64x64
+/// here (the default)`, for the first few settings that differ; a value
+/// that was the command line's default says so.
+fn differences(there: &Manifest, here: &Manifest) -> String {
+    let mark = |m: &Manifest, flag: &str| {
+        let default = m
+            .defaults
+            .iter()
+            .any(|d| flag == d || flag.starts_with(&format!("{d} ")));
+        if default {
+            " (the default)"
+        } else {
+            ""
+        }
+    };
+    let out: Vec<String> = there
+        .config
+        .settings()
+        .into_iter()
+        .zip(here.config.settings())
+        .filter(|(a, b)| a.1 != b.1)
+        .map(|((flag, a), (_, b))| {
+            format!(
+                "{flag} {a}{} there, {b}{} here",
+                mark(there, &flag),
+                mark(here, &flag)
+            )
+        })
+        .collect();
+    let more = out.len().saturating_sub(4);
+    let mut shown: Vec<String> = out.into_iter().take(4).collect();
+    if more > 0 {
+        shown.push(format!("{more} more"));
+    }
+    shown.join("; ")
 }
 
 /// Tile numbers as ranges: `0, 3-5, 9`.
@@ -323,6 +596,13 @@ fn ranges(tiles: &[usize]) -> String {
     parts.join(", ")
 }
 
+/// The process that a temporary file's name (`.NAME.partial-PID.EXT`)
+/// says is writing it.
+fn partial_pid(name: &str) -> Option<u32> {
+    let rest = &name[name.find(".partial-")? + ".partial-".len()..];
+    rest.split('.').next()?.parse().ok()
+}
+
 /// A tiled output folder: manifest.json and the parts of finished tiles.
 #[derive(Debug)]
 pub struct TileStore {
@@ -332,110 +612,131 @@ pub struct TileStore {
 }
 
 impl TileStore {
-    /// Opens `dir` for `config`: writes its manifest if it has none (without
-    /// replacing one another process wrote meanwhile), or checks that the
-    /// one there has the same hash. A folder of another configuration is
-    /// refused unless `overwrite`, which removes that sweep's files first.
-    pub fn open(dir: &Path, config: &MapConfig, overwrite: bool) -> Result<Self> {
+    /// Opens `dir` for `config` (with `defaults`, the settings that were
+    /// the command line's defaults), given the manifest found there (see
+    /// [`crate::output::OutDir::in_place`]): writes the manifest if there
+    /// is none (without replacing one another process wrote meanwhile), or
+    /// checks that the one there has the same hash. A folder of another
+    /// configuration is refused unless `overwrite`, which first removes
+    /// what that sweep wrote, as its manifest lists it, and nothing else.
+    pub fn open(
+        dir: &Path,
+        config: &MapConfig,
+        defaults: Vec<String>,
+        found: Option<Manifest>,
+        overwrite: bool,
+    ) -> Result<Self> {
         let shown = dir.display().to_string();
         let manifest = Manifest {
             slidemap: VERSION.to_string(),
             hash: config.hash(),
             tiles: config.tiling().count(),
             config: config.clone(),
+            files: Vec::new(),
+            defaults,
         };
-        let path = dir.join("manifest.json");
-        let existing = Self::read_manifest(dir);
-        let other = match &existing {
-            Ok(m) if m.hash == manifest.hash => None,
-            Ok(m) => Some(differences(
-                &serde_json::to_value(&m.config)?,
-                &serde_json::to_value(config)?,
-            )),
-            // A finished result of an untiled run, or an unreadable manifest.
-            Err(_) if path.exists() || dir.join("run.json").exists() => {
-                Some("a result without a readable manifest".into())
-            }
-            Err(_) => None,
-        };
-        if let Some(diff) = other {
-            if !overwrite {
-                return Err(TileError::OtherConfig { dir: shown, diff }.into());
-            }
-            let figures = fs::read_dir(dir)
-                .into_iter()
-                .flatten()
-                .flatten()
-                .map(|e| e.path())
-                .filter(|p| p.extension().is_some_and(|e| e == "png"));
-            for p in RESULT_FILES.iter().map(|n| dir.join(n)).chain(figures) {
-                let removed = if p.is_dir() {
-                    fs::remove_dir_all(&p)
-                } else {
-                    fs::remove_file(&p)
-                };
-                match removed {
-                    Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
-                        return Err(anyhow::Error::new(e)
-                            .context(format!("--overwrite: cannot remove {}", p.display())));
-                    }
-                    _ => {}
-                }
-            }
-        }
-        if !path.exists() {
-            let text = serde_json::to_vec_pretty(&manifest)?;
-            let tmp = dir.join(format!(".manifest.json.partial-{}", std::process::id()));
-            write_bytes(&tmp, &text)?;
-            // A hard link does not replace: of shards starting together, one
-            // manifest wins, and the others check theirs against it.
-            let linked = fs::hard_link(&tmp, &path);
-            let _ = fs::remove_file(&tmp);
-            match linked {
-                Err(e) if e.kind() != std::io::ErrorKind::AlreadyExists => {
-                    return Err(
-                        anyhow::Error::new(e).context(format!("cannot write {}", path.display()))
-                    );
-                }
-                _ => {}
-            }
-            let written = Self::read_manifest(dir)?;
-            if written.hash != manifest.hash {
-                let diff = differences(
-                    &serde_json::to_value(&written.config)?,
-                    &serde_json::to_value(config)?,
-                );
-                return Err(TileError::OtherConfig { dir: shown, diff }.into());
-            }
-        }
-        // After the manifest: a folder with parts/ always has one.
-        prepare_out_dir(&dir.join("parts")).with_context(|| format!("--out {shown}"))?;
-        Ok(Self {
+        let mut store = Self {
             dir: dir.to_path_buf(),
             tiling: config.tiling(),
             manifest,
-        })
-    }
-
-    fn read_manifest(dir: &Path) -> Result<Manifest> {
-        let path = dir.join("manifest.json");
-        let text = fs::read(&path).map_err(|_| TileError::NoManifest {
-            dir: dir.display().to_string(),
-        })?;
-        serde_json::from_slice(&text)
-            .with_context(|| format!("{} is not a slidemap manifest", path.display()))
-    }
-
-    /// Opens a tiled folder as it is, for merging.
-    pub fn load(dir: &Path) -> Result<Self> {
-        let manifest = Self::read_manifest(dir)?;
-        if manifest.config.hash() != manifest.hash {
-            return Err(TileError::Corrupt {
-                part: dir.join("manifest.json").display().to_string(),
-                why: "its hash does not match its configuration".into(),
+        };
+        let found = match found {
+            Some(m) if m.hash != store.manifest.hash => {
+                if !overwrite {
+                    let diff = differences(&m, &store.manifest);
+                    return Err(TileError::OtherConfig { dir: shown, diff }.into());
+                }
+                store.remove_sweep(&m)?;
+                None
             }
-            .into());
+            other => other,
+        };
+        match found {
+            Some(m) => store.manifest = m,
+            None => store.link_manifest()?,
         }
+        // After the manifest: a folder with parts/ always has one.
+        match Entry::at(&dir.join("parts")) {
+            Entry::Missing | Entry::Folder => {}
+            other => {
+                return Err(TileError::NotAPart {
+                    what: format!("{}/parts is {}, not a folder", shown, other.describe()),
+                }
+                .into())
+            }
+        }
+        prepare_out_dir(&dir.join("parts")).with_context(|| format!("--out {shown}"))?;
+        Ok(store)
+    }
+
+    /// Writes the manifest into the folder, unless another process's
+    /// appeared first (shards start together), which must then agree. It
+    /// is made beside the folder and linked in, so the folder never holds
+    /// a partial one.
+    fn link_manifest(&mut self) -> Result<()> {
+        let path = self.dir.join("manifest.json");
+        let name = self
+            .dir
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let tmp = self
+            .dir
+            .with_file_name(format!(".{name}.manifest.partial-{}", std::process::id()));
+        write_bytes(&tmp, &serde_json::to_vec_pretty(&self.manifest)?)?;
+        let linked = fs::hard_link(&tmp, &path);
+        let _ = fs::remove_file(&tmp);
+        match linked {
+            Ok(()) => Ok(()),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                let written = Manifest::read(&self.dir)?;
+                if written.hash != self.manifest.hash {
+                    let diff = differences(&written, &self.manifest);
+                    let dir = self.dir.display().to_string();
+                    return Err(TileError::OtherConfig { dir, diff }.into());
+                }
+                self.manifest = written;
+                Ok(())
+            }
+            Err(e) => {
+                Err(anyhow::Error::new(e).context(format!("cannot write {}", path.display())))
+            }
+        }
+    }
+
+    /// Removes what the sweep of manifest `m` wrote into the folder: the
+    /// files its manifest lists, its parts, its manifest; the user's own
+    /// files stay.
+    fn remove_sweep(&self, m: &Manifest) -> Result<()> {
+        let parts = self.dir.join("parts");
+        let tiling = m.config.tiling();
+        let mut doomed: Vec<PathBuf> = (0..tiling.count())
+            .map(|t| parts.join(format!("tile-{t:06}.parquet")))
+            .collect();
+        doomed.extend(
+            m.files
+                .iter()
+                .chain(&["run.json".to_string()])
+                .map(|f| self.dir.join(f)),
+        );
+        doomed.push(self.dir.join("manifest.json"));
+        for p in doomed {
+            if !matches!(Entry::at(&p), Entry::File { .. }) {
+                continue;
+            }
+            fs::remove_file(&p)
+                .with_context(|| format!("--overwrite: cannot remove {}", p.display()))?;
+        }
+        self.clear_partials();
+        // Only if nothing else is in it.
+        let _ = fs::remove_dir(parts);
+        Ok(())
+    }
+
+    /// Opens a tiled folder as it is, for merging: its manifest must pass
+    /// every check of [`Manifest::read`].
+    pub fn load(dir: &Path) -> Result<Self, TileError> {
+        let manifest = Manifest::read(dir)?;
         Ok(Self {
             dir: dir.to_path_buf(),
             tiling: manifest.config.tiling(),
@@ -460,28 +761,59 @@ impl TileStore {
         self.dir.join("parts").join(format!("tile-{t:06}.parquet"))
     }
 
-    /// Whether tile `t` is finished (parts appear only whole).
-    pub fn is_done(&self, t: usize) -> bool {
-        self.part(t).is_file()
+    /// Whether tile `t` is finished (parts appear only whole); anything
+    /// but a regular file or nothing at its place is an error that says
+    /// what is there.
+    pub fn is_done(&self, t: usize) -> Result<bool, TileError> {
+        let parts = self.dir.join("parts");
+        match Entry::at(&parts) {
+            Entry::Folder => {}
+            Entry::Missing => return Ok(false),
+            other => {
+                return Err(TileError::NotAPart {
+                    what: format!("{} is {}, not a folder", parts.display(), other.describe()),
+                })
+            }
+        }
+        match Entry::at(&self.part(t)) {
+            Entry::File { .. } => Ok(true),
+            Entry::Missing => Ok(false),
+            other => Err(TileError::NotAPart {
+                what: format!(
+                    "tile {t} ({}) is {}: remove it and rerun the shard that owns it",
+                    self.part(t).display(),
+                    other.describe()
+                ),
+            }),
+        }
     }
 
-    /// Removes the temporary files of parts that killed runs left (for a
+    /// Removes the temporary files of parts that dead runs left (for a
     /// process that is the folder's only writer: the locked whole-map run,
-    /// or merge once every tile is there).
+    /// or merge once every tile is there); a live process's stay.
     pub fn clear_partials(&self) {
         let parts = self.dir.join("parts");
         for entry in fs::read_dir(parts).into_iter().flatten().flatten() {
-            if entry.file_name().to_string_lossy().contains(".partial-") {
+            let name = entry.file_name().to_string_lossy().into_owned();
+            let dead = partial_pid(&name).is_some_and(|pid| !crate::output::alive(pid));
+            if name.starts_with('.')
+                && dead
+                && matches!(Entry::at(&entry.path()), Entry::File { .. })
+            {
                 let _ = fs::remove_file(entry.path());
             }
         }
     }
 
     /// The tiles without a part.
-    pub fn missing(&self) -> Vec<usize> {
-        (0..self.tiling.count())
-            .filter(|&t| !self.is_done(t))
-            .collect()
+    pub fn missing(&self) -> Result<Vec<usize>, TileError> {
+        let mut missing = Vec::new();
+        for t in 0..self.tiling.count() {
+            if !self.is_done(t)? {
+                missing.push(t);
+            }
+        }
+        Ok(missing)
     }
 
     /// The metadata every part and the map table carry.
@@ -495,13 +827,32 @@ impl TileStore {
         ]
     }
 
+    /// Adds `files` to what the manifest says finishing the map wrote.
+    pub fn note_files(&mut self, files: &[String]) -> Result<()> {
+        let mut all: Vec<String> = self.manifest.files.iter().chain(files).cloned().collect();
+        all.sort();
+        all.dedup();
+        if all != self.manifest.files {
+            self.manifest.files = all;
+            write_bytes(
+                &self.dir.join("manifest.json"),
+                &serde_json::to_vec_pretty(&self.manifest)?,
+            )?;
+        }
+        Ok(())
+    }
+
+    /// The columns of tile `t`'s part.
+    fn part_columns(&self) -> Vec<(&'static str, Kind)> {
+        map_columns(self.config().lyapunov, false)
+    }
+
     /// Writes tile `t`'s observables (in [`Tiling::cells`] order) as its part.
     pub fn write(&self, t: usize, obs: &[Observables]) -> Result<()> {
         let config = self.config();
         let mut meta = self.metadata();
         meta.push((TILE_KEY.into(), t.to_string()));
-        let mut table =
-            ParquetTable::create(&self.part(t), &map_columns(config.lyapunov, false), &meta)?;
+        let mut table = ParquetTable::create(&self.part(t), &self.part_columns(), &meta)?;
         for (&k, o) in self.tiling.cells(t).iter().zip(obs) {
             let (ix, iy, p) = config.grid.instance(k);
             table.row(&map_cells(
@@ -515,14 +866,28 @@ impl TileStore {
         table.save()
     }
 
-    /// Reads tile `t`'s part back, checking its hash and its cells.
+    /// Reads tile `t`'s part back, trusting nothing in it: a regular file
+    /// of a size a part of its cells can have, its hash and tile number,
+    /// exactly the columns the writer writes with their types and no
+    /// nulls, and its cells in order.
     pub fn read(&self, t: usize) -> Result<Vec<Observables>, TileError> {
-        let part = self.part(t).display().to_string();
+        let path = self.part(t);
+        let part = path.display().to_string();
         let corrupt = |why: String| TileError::Corrupt {
             part: part.clone(),
             why,
         };
-        let table = dataset::read(&self.part(t)).map_err(|e| corrupt(e.0))?;
+        let cells = self.tiling.cells(t);
+        let columns = self.part_columns();
+        // Every value at most 8 bytes, and room for the footer.
+        let cap = (cells.len() * columns.len() * 16 + (1 << 20)) as u64;
+        let file = crate::disk::open_regular(&path, cap).map_err(|e| match e {
+            crate::disk::DiskError::TooLarge { .. } => corrupt(e.to_string()),
+            e => TileError::NotAPart {
+                what: format!("tile {t}: {e}: remove it and rerun the shard that owns it"),
+            },
+        })?;
+        let table = dataset::read_file(file).map_err(|e| corrupt(e.0))?;
         let found = table.metadata.get(HASH_KEY).cloned().unwrap_or_default();
         if found != self.manifest.hash {
             return Err(TileError::OtherHash {
@@ -531,7 +896,13 @@ impl TileStore {
                 expected: self.manifest.hash.clone(),
             });
         }
-        let cells = self.tiling.cells(t);
+        if table.metadata.get(TILE_KEY).map(String::as_str) != Some(t.to_string().as_str()) {
+            return Err(corrupt(format!(
+                "its metadata names tile {:?}, not {t}",
+                table.metadata.get(TILE_KEY)
+            )));
+        }
+        table.exactly(&columns).map_err(|e| corrupt(e.0))?;
         if table.rows() != cells.len() {
             return Err(corrupt(format!(
                 "{} rows, the tile has {} cells",
@@ -541,12 +912,12 @@ impl TileStore {
         }
         let lyapunov = self.config().lyapunov;
         let observed: Vec<_> = Observables::columns(lyapunov).collect();
-        let mut columns = vec![("ix", Kind::Count), ("iy", Kind::Count)];
-        columns.extend(observed.iter().map(|c| (c.name, c.kind())));
+        let mut wanted = vec![("ix", Kind::Count), ("iy", Kind::Count)];
+        wanted.extend(observed.iter().map(|c| (c.name, c.kind())));
         let nx = self.tiling.nx;
         let mut out = Vec::with_capacity(cells.len());
         table
-            .for_each_row(&columns, |row| {
+            .for_each_row(&wanted, |row| {
                 let k = cells[out.len()];
                 if row[..2] != [Cell::Count((k % nx) as u32), Cell::Count((k / nx) as u32)] {
                     return Err(dataset::ReadError(format!(
@@ -574,7 +945,7 @@ impl TileStore {
     /// a corrupt one, before anything is written. `progress` hears each
     /// tile's cells as it is read.
     pub fn gather(&self, progress: &dyn Fn(u64)) -> Result<Vec<Observables>, TileError> {
-        let missing = self.missing();
+        let missing = self.missing()?;
         if !missing.is_empty() {
             return Err(TileError::Missing {
                 dir: self.dir.display().to_string(),
@@ -616,11 +987,14 @@ pub struct MapSummary {
 /// heatmaps, and for a basin map the attractor labels. Refuses, before
 /// writing anything, a folder whose tiles are not all there and whole.
 /// A progress bar (on a terminal) follows the reading of the parts.
-pub fn finish_map(store: &TileStore, format: TableFormat) -> Result<MapSummary> {
+pub fn finish_map(store: &mut TileStore, format: TableFormat) -> Result<MapSummary> {
     let pb = progress_bar((store.tiling.nx * store.tiling.ny) as u64, "reading tiles");
     let obs = store.gather(&|n| pb.inc(n))?;
     pb.finish_and_clear();
     store.clear_partials();
+    // Listed before they are written, so that --overwrite finds them
+    // whenever they exist.
+    store.note_files(&[format.file_name().into(), "run.json".into()])?;
     let config = store.config();
     let labels = config.basin.map(|b| attractor_labels(&obs, b.tol, b.max));
     let dir = store.dir();
@@ -637,8 +1011,18 @@ pub fn finish_map(store: &TileStore, format: TableFormat) -> Result<MapSummary> 
     let subtitle = subtitle(&config.grid, config.backlash);
     files.extend(draw_maps(dir, &config.grid, &obs, &subtitle)?);
     if let Some(labels) = &labels {
-        files.push(draw_attractors(dir, &config.grid, labels, &subtitle)?);
+        files.extend(draw_attractors(dir, &config.grid, labels, &subtitle)?);
     }
+    let attractors = labels.as_ref().map(|l| {
+        l.iter()
+            .filter_map(|a| match a {
+                Attractor::Label(k) => Some(*k as usize + 1),
+                _ => None,
+            })
+            .max()
+            .unwrap_or(0)
+    });
+    store.note_files(&files)?;
     let mut regimes = std::collections::BTreeMap::new();
     for r in Regime::ALL {
         regimes.insert(r.name(), obs.iter().filter(|o| o.regime == r).count());
@@ -649,15 +1033,7 @@ pub fn finish_map(store: &TileStore, format: TableFormat) -> Result<MapSummary> 
         regimes,
         flagged: obs.iter().filter(|o| o.flags.any()).count(),
         lyapunov: crate::spectrum::SpectrumSummary::of(&obs),
-        attractors: labels.as_ref().map(|l| {
-            l.iter()
-                .filter_map(|a| match a {
-                    Attractor::Label(k) => Some(*k as usize + 1),
-                    _ => None,
-                })
-                .max()
-                .unwrap_or(0)
-        }),
+        attractors,
         files,
     })
 }
@@ -696,7 +1072,7 @@ mod tests {
             move |k: &str| {
                 vars.iter()
                     .find(|(n, _)| *n == k)
-                    .map(|(_, v)| v.to_string())
+                    .map(|(_, v)| std::ffi::OsString::from(v))
             }
         };
         let slurm = env(&[

@@ -10,14 +10,15 @@ use plotters::style::{RGBColor, BLUE, RED};
 use std::path::Path;
 
 /// The Fig. 8-style figure of a run: x3 against v/Rl and K1, K2 against 0
-/// over the last `plot_periods` periods before `t_end`, stick shaded.
+/// over the last `plot_periods` periods before `t_end`, stick shaded;
+/// whether it was drawn within its budget.
 pub fn draw_trace(
     path: &Path,
     run: &Run,
     record: &Record,
     t_end: f64,
     plot_periods: u32,
-) -> Result<()> {
+) -> Result<bool> {
     let params = run.params;
     let o = record.observables;
     let t0 = shown_from(run, t_end, plot_periods);
@@ -30,22 +31,22 @@ pub fn draw_trace(
     );
     time_history(
         path,
-        &title,
+        title,
         (t0, t_end),
-        &record.stick_intervals(t_end),
-        &[
+        record.stick_intervals(t_end),
+        vec![
             Panel {
-                y_label: "x3 (load speed)",
-                series: vec![("x3", BLUE, line(|s| s.x[2]))],
-                level: Some(("v / Rl (Sigma)", params.sigma_speed())),
+                y_label: "x3 (load speed)".into(),
+                series: vec![("x3".into(), BLUE, line(|s| s.x[2]))],
+                level: Some(("v / Rl (Sigma)".into(), params.sigma_speed())),
             },
             Panel {
-                y_label: "K1, K2",
+                y_label: "K1, K2".into(),
                 series: vec![
-                    ("K1 = n.F1", RGBColor(0, 110, 190), line(|s| s.k1)),
-                    ("K2 = n.F2", RED, line(|s| s.k2)),
+                    ("K1 = n.F1".into(), RGBColor(0, 110, 190), line(|s| s.k1)),
+                    ("K2 = n.F2".into(), RED, line(|s| s.k2)),
                 ],
-                level: Some(("0", 0.0)),
+                level: Some(("0".into(), 0.0)),
             },
         ],
     )

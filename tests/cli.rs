@@ -506,17 +506,30 @@ fn lyapunov_adds_the_spectrum_to_every_output() {
     assert!(csv.lines().next().unwrap().ends_with("event_cap"));
     assert!(!plain.path().join("lyapunov.png").exists());
 
-    // trace always reports the reference's spectrum.
+    // trace reports the reference's spectrum with --lyapunov, and says
+    // it is absent without.
     let trace = tempfile::tempdir().unwrap();
     let out = slidemap()
-        .args(["trace", "--json", "--out"])
-        .arg(trace.path())
+        .args(["trace", "--lyapunov", "--json", "--out"])
+        .arg(trace.path().join("with"))
         .assert()
         .success();
     let t: serde_json::Value = serde_json::from_slice(&out.get_output().stdout).unwrap();
     assert!(t["lyap1"].as_f64().unwrap() < 0.0, "{t}");
     assert_eq!(t["lyap3"], "-inf");
     assert_eq!(t["dynamics"], "periodic");
+    assert_eq!(t["spectrum"], "computed");
+    let out = slidemap()
+        .args(["trace", "--json", "--out"])
+        .arg(trace.path().join("without"))
+        .assert()
+        .success();
+    let t: serde_json::Value = serde_json::from_slice(&out.get_output().stdout).unwrap();
+    assert!(t.get("lyap1").is_none(), "{t}");
+    assert!(
+        t["spectrum"].as_str().unwrap().contains("--lyapunov"),
+        "{t}"
+    );
 
     // The diagram gets its lambda1 rows and panel.
     let bif = tempfile::tempdir().unwrap();

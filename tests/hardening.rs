@@ -309,37 +309,59 @@ fn an_output_folder_holds_one_runs_whole_result() {
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .collect();
     assert_eq!(leftovers, ["map"], "{leftovers:?}");
-    // What a killed run leaves (a staging folder and a lock of a dead
-    // process) is cleaned up by the next run.
+    // What a killed run leaves (a marked staging folder of a dead
+    // process, a lock no process holds) is cleaned up by the next run;
+    // what merely looks like it (no marker) stays.
     let dead = "4194303";
-    std::fs::create_dir(root.path().join(format!(".map.staging-{dead}"))).unwrap();
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname").unwrap_or_default();
+    let staging = root.path().join(format!(".map.slidemap-staging-{dead}"));
+    std::fs::create_dir(&staging).unwrap();
+    std::fs::write(staging.join("map.csv"), "x").unwrap();
     std::fs::write(
-        root.path().join(format!(".map.staging-{dead}/map.csv")),
-        "x",
+        staging.join(".slidemap-staging"),
+        format!("slidemap pid={dead} host={}", host.trim()),
     )
     .unwrap();
-    std::fs::write(root.path().join(".map.lock"), dead).unwrap();
+    let lookalike = root
+        .path()
+        .join(format!(".map.slidemap-staging-{}", dead.len()));
+    std::fs::create_dir(&lookalike).unwrap();
+    std::fs::write(lookalike.join("thesis.tex"), "x").unwrap();
+    std::fs::write(root.path().join(".map.slidemap-lock"), dead).unwrap();
     assert!(sweep_into(&out, &[]).status.success());
     let mut names: Vec<String> = std::fs::read_dir(root.path())
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .collect();
     names.sort();
-    assert_eq!(names, ["map"]);
-    // A live process's lock refuses a concurrent run, by name.
-    std::fs::write(
-        root.path().join(".map.lock"),
-        std::process::id().to_string(),
-    )
-    .unwrap();
+    assert_eq!(names, [".map.slidemap-staging-7", "map"]);
+    std::fs::remove_dir_all(&lookalike).unwrap();
+    // A lock held by a live process refuses a concurrent run, naming the
+    // process and the lock file.
+    let lock_path = root.path().join(".map.slidemap-lock");
+    let lock = std::fs::File::create(&lock_path).unwrap();
+    lock.lock().unwrap();
+    std::fs::write(&lock_path, format!("slidemap pid={}", std::process::id())).unwrap();
     let busy = sweep_into(&out, &[]);
     let stderr = String::from_utf8_lossy(&busy.stderr);
     assert!(!busy.status.success());
     assert!(
-        stderr.contains("being written by another slidemap"),
+        stderr.contains("being written by another slidemap")
+            && stderr.contains(&format!("pid {}", std::process::id()))
+            && stderr.contains(".map.slidemap-lock"),
         "{stderr}"
     );
-    std::fs::remove_file(root.path().join(".map.lock")).unwrap();
+    drop(lock);
+    // A lock file naming a live process that holds no lock (PID 1 is not
+    // a slidemap) does not refuse anything.
+    std::fs::write(&lock_path, "slidemap pid=1").unwrap();
+    let free = sweep_into(&out, &[]);
+    assert!(
+        free.status.success(),
+        "{}",
+        String::from_utf8_lossy(&free.stderr)
+    );
+    assert!(!lock_path.exists());
     // A folder with other files in it is not taken over.
     let foreign = root.path().join("notes");
     std::fs::create_dir(&foreign).unwrap();
@@ -347,7 +369,9 @@ fn an_output_folder_holds_one_runs_whole_result() {
     let refused = sweep_into(&foreign, &[]);
     assert!(!refused.status.success());
     assert!(foreign.join("thesis.tex").is_file());
-    assert!(String::from_utf8_lossy(&refused.stderr).contains("not a slidemap output folder"));
+    assert!(
+        String::from_utf8_lossy(&refused.stderr).contains("a folder that slidemap did not write")
+    );
 }
 
 // A full or read-only disk under a tiled sweep: tests/tiles.rs.
@@ -437,7 +461,9 @@ fn a_killed_run_leaves_the_old_result_and_the_next_run_takes_over() {
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
-    let staging = root.path().join(format!(".map.staging-{}", long.id()));
+    let staging = root
+        .path()
+        .join(format!(".map.slidemap-staging-{}", long.id()));
     let started = std::time::Instant::now();
     while !staging.exists() && started.elapsed() < Duration::from_secs(20) {
         std::thread::sleep(Duration::from_millis(20));

@@ -332,7 +332,7 @@ fn another_configuration_is_refused_unless_overwrite() {
     );
     assert!(
         text.contains("another configuration")
-            && text.contains("steps_per_period: 64 there, 32 here"),
+            && text.contains("--steps-per-period 64 (the default) there, 32 here"),
         "{text}"
     );
     assert!(text.contains("--overwrite"), "{text}");

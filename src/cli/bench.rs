@@ -9,7 +9,7 @@ use serde::Serialize;
 use slidemap::ensemble::gpu::GpuContext;
 use slidemap::ensemble::simt::{self, SimtReport};
 use slidemap::ensemble::Precision;
-use slidemap::export::{OutDir, RunInfo};
+use slidemap::output::{Command, OutDir, RunInfo};
 use slidemap::validate::available_backends;
 use std::time::Instant;
 
@@ -65,13 +65,19 @@ struct BenchReport {
     simt: Option<SimtReport>,
 }
 
+/// The widest warp the SIMT model takes (GPUs have 32 or 64 lanes).
+const MAX_WARP: usize = 1024;
+
 pub fn run(a: BenchArgs) -> Result<()> {
+    if !(1..=MAX_WARP).contains(&a.warp) {
+        anyhow::bail!("--warp {} must be 1 to {MAX_WARP} lanes", a.warp);
+    }
     let setup = a.ensemble.setup()?;
     let (base, horizon) = (setup.base, setup.horizon);
     let grid = super::grid_arg(&a.x, &a.y, base)?;
     super::not_swept(&a.ensemble.model, &[&grid.x.name, &grid.y.name])?;
     let dir = a.output.dir("out/bench");
-    let out = OutDir::create(&dir)?;
+    let out = OutDir::create(&dir, Command::Bench)?;
     let mut job = a.ensemble.job(
         &setup,
         (0..grid.len()).map(|k| grid.instance(k).2).collect(),
@@ -155,7 +161,6 @@ pub fn run(a: BenchArgs) -> Result<()> {
         simt,
     };
     RunInfo {
-        command: "bench",
         version: slidemap::export::VERSION,
         config: &report,
         backend: report

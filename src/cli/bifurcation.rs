@@ -11,8 +11,8 @@ use slidemap::bifurcation::{
     compute, diagram_title, draw, initial_conditions, write_csv, PanelChoice,
 };
 use slidemap::ensemble::Precision;
-use slidemap::export::{OutDir, RunInfo};
 use slidemap::model::Params;
+use slidemap::output::{Command, OutDir, RunInfo};
 use slidemap::sweep::Axis;
 use std::time::Instant;
 
@@ -77,7 +77,7 @@ pub fn run(a: BifurcationArgs) -> Result<()> {
     // Each instance keeps its record too (about 1.2 KB in f64).
     slidemap::size::results_fit("--param by --ics", count, 1280)?;
     let dir = a.output.dir("out/bifurcation");
-    let out = OutDir::create(&dir)?;
+    let out = OutDir::create(&dir, Command::Bifurcation)?;
     let work = out.path().to_path_buf();
     let backend = a.device.open()?;
     let ics = initial_conditions(a.ics, setup.x0, &setup.base);
@@ -109,7 +109,6 @@ pub fn run(a: BifurcationArgs) -> Result<()> {
         "out": dir.display().to_string(),
     });
     RunInfo::on_backend(
-        "bifurcation",
         BifurcationConfig {
             axis: &axis,
             base: setup.base,

@@ -9,8 +9,9 @@ use serde::Serialize;
 use slidemap::boundary::{
     boundary_row, brackets, map_boundaries, Boundary, Refiner, BOUNDARY_HEADER,
 };
-use slidemap::export::{num, OutDir, RunInfo, Table};
+use slidemap::export::{num, Table};
 use slidemap::map::draw_regime;
+use slidemap::output::{Command, OutDir, RunInfo};
 use slidemap::reference::Method;
 use slidemap::sweep::{progress_bar, run_instances, Axis};
 use std::time::Instant;
@@ -101,7 +102,7 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
         }
     }
     let dir = a.output.dir("out/boundary");
-    let out = OutDir::create(&dir)?;
+    let out = OutDir::create(&dir, Command::Boundary)?;
     let work = out.path().to_path_buf();
     let backend = a.device.open()?;
     let refiner_for = |base| Refiner {
@@ -167,7 +168,7 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
             boundaries: boundaries.iter().collect(),
         };
         let seconds = started.elapsed().as_secs_f64();
-        RunInfo::on_backend("boundary", &report, backend.as_ref(), seconds)
+        RunInfo::on_backend(&report, backend.as_ref(), seconds)
         .finish(out, a.output.json, &report, || {
             println!(
                 "{} brackets along {} from {} ensemble points; {} confirmed by the reference ({} not), {:.2} s",
@@ -234,7 +235,7 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
         "seconds": seconds,
         "out": dir.display().to_string(),
     });
-    RunInfo::on_backend("boundary", serde_json::json!({ "grid": &grid, "tol": tol, "rtol": a.rtol, "reference": a.reference.name(), "horizon": setup.horizon }), backend.as_ref(), seconds)
+    RunInfo::on_backend(serde_json::json!({ "grid": &grid, "tol": tol, "rtol": a.rtol, "reference": a.reference.name(), "horizon": setup.horizon }), backend.as_ref(), seconds)
     .finish(out, a.output.json, &summary, || {
         println!(
             "{} brackets on a {}x{} map; {} refined to {tol:e} and confirmed ({} not) with {} reference runs, in {:.1} s; wrote {}",

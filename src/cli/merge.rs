@@ -5,9 +5,9 @@
 use anyhow::Result;
 use clap::Args;
 use serde::Serialize;
-use slidemap::export::{OutDir, RunInfo};
 use slidemap::map::TableFormat;
-use slidemap::tiles::{finish_map, MapSummary, TileStore};
+use slidemap::output::{Command, OutDir, RunInfo};
+use slidemap::tiles::{finish_map, MapSummary, TileError, TileStore};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -34,11 +34,25 @@ struct MergeSummary {
 
 pub fn run(a: MergeArgs) -> Result<()> {
     let started = Instant::now();
-    let store = TileStore::load(&a.dir)?;
-    // The lock sits beside the folder, which `.` or `..` do not name.
-    let dir = std::fs::canonicalize(&a.dir).unwrap_or_else(|_| a.dir.clone());
-    let out = OutDir::in_place(&dir, true)?;
-    let map = finish_map(&store, a.format)?;
+    // What is there, then its manifest, then every part, all before
+    // anything is written.
+    let mut store = match TileStore::load(&a.dir) {
+        Ok(store) => store,
+        // Not a folder, or another command's: said as such.
+        Err(e @ TileError::NoManifest { .. }) => {
+            use slidemap::output::OutputError;
+            return Err(match slidemap::output::survey(&a.dir, Command::Merge) {
+                Err(o @ (OutputError::NotAFolder { .. } | OutputError::OtherCommand { .. })) => {
+                    o.into()
+                }
+                _ => e.into(),
+            });
+        }
+        Err(e) => return Err(e.into()),
+    };
+    let (mut out, _) = OutDir::in_place(&a.dir, Command::Merge, true)?;
+    let map = finish_map(&mut store, a.format)?;
+    out.wrote(map.files.iter().cloned());
     let seconds = started.elapsed().as_secs_f64();
     let summary = MergeSummary {
         map,
@@ -47,7 +61,6 @@ pub fn run(a: MergeArgs) -> Result<()> {
         out: a.dir.display().to_string(),
     };
     let info = RunInfo {
-        command: "merge",
         version: slidemap::export::VERSION,
         config: store.config(),
         backend: store.config().backend.clone(),

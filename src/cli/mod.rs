@@ -80,7 +80,12 @@ pub fn error_kind(e: &anyhow::Error) -> &'static str {
     for cause in e.chain() {
         match cause.downcast_ref::<TileError>() {
             Some(TileError::Missing { .. }) => return "incomplete",
-            Some(TileError::OtherHash { .. } | TileError::Corrupt { .. }) => return "corrupt",
+            Some(
+                TileError::OtherHash { .. }
+                | TileError::Corrupt { .. }
+                | TileError::NotAPart { .. }
+                | TileError::BadManifest { .. },
+            ) => return "corrupt",
             Some(TileError::OtherConfig { .. }) => return "config",
             Some(TileError::NoManifest { .. }) => return "input",
             None => {}
@@ -94,7 +99,7 @@ pub fn error_kind(e: &anyhow::Error) -> &'static str {
         if cause.is::<slidemap::reference::ReferenceError>() {
             return "reference";
         }
-        if cause.is::<std::io::Error>() || cause.is::<slidemap::export::OutputError>() {
+        if cause.is::<std::io::Error>() || cause.is::<slidemap::output::OutputError>() {
             return "output";
         }
     }
@@ -320,17 +325,22 @@ pub struct BackendArgs {
 impl BackendArgs {
     /// Opens the backend and says on stderr which one it is.
     pub fn open(&self) -> Result<Box<dyn slidemap::ensemble::Backend>> {
-        let adapter = self.adapter.clone().unwrap_or_default();
-        let (backend, note) =
-            slidemap::ensemble::select_backend(self.backend, self.precision, &adapter)
-                .with_context(|| match (self.backend, self.precision, &self.adapter) {
-                    (_, _, Some(_)) => "--adapter",
-                    (BackendChoice::Gpu, Precision::F64, _) => "--backend gpu --precision f64",
-                    (BackendChoice::Gpu, _, _) => "--backend gpu",
-                    _ => "--backend",
-                })?;
+        let (backend, note) = self.open_quiet()?;
         eprintln!("slidemap: {note}");
         Ok(backend)
+    }
+
+    /// Opens the backend, and gives back the note that says which it is.
+    pub fn open_quiet(&self) -> Result<(Box<dyn slidemap::ensemble::Backend>, String)> {
+        let adapter = self.adapter.clone().unwrap_or_default();
+        slidemap::ensemble::select_backend(self.backend, self.precision, &adapter).with_context(
+            || match (self.backend, self.precision, &self.adapter) {
+                (_, _, Some(_)) => "--adapter",
+                (BackendChoice::Gpu, Precision::F64, _) => "--backend gpu --precision f64",
+                (BackendChoice::Gpu, _, _) => "--backend gpu",
+                _ => "--backend",
+            },
+        )
     }
 }
 

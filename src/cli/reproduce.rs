@@ -5,7 +5,8 @@
 use super::{BackendArgs, OutputArgs};
 use anyhow::Result;
 use clap::Args;
-use slidemap::export::{write_bytes, OutDir, RunInfo};
+use slidemap::export::write_bytes;
+use slidemap::output::{Command, OutDir, RunInfo};
 use std::time::Instant;
 
 #[derive(Debug, Clone, Args)]
@@ -21,7 +22,7 @@ pub struct ReproduceArgs {
 
 pub fn run(a: ReproduceArgs) -> Result<()> {
     let dir = a.output.dir("out/reproduce");
-    let out = OutDir::create(&dir)?;
+    let out = OutDir::create(&dir, Command::Reproduce)?;
     let work = out.path().to_path_buf();
     let backend = a.device.open()?;
     let started = Instant::now();
@@ -30,7 +31,6 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
     let seconds = started.elapsed().as_secs_f64();
     let agreeing = done.verdicts.iter().filter(|v| v.agrees).count();
     RunInfo::on_backend(
-        "reproduce",
         serde_json::json!({ "quick": a.quick }),
         backend.as_ref(),
         seconds,

@@ -6,8 +6,8 @@ use super::{BackendArgs, EnsembleArgs, OutputArgs};
 use anyhow::{bail, Result};
 use clap::Args;
 use serde::Serialize;
-use slidemap::export::{OutDir, RunInfo};
 use slidemap::map::{TableFormat, MAX_ATTRACTORS};
+use slidemap::output::{Command, Found, OutDir, RunInfo};
 use slidemap::sweep::{progress_bar, run_instances};
 use slidemap::tiles::{default_tile, finish_map, Basin, MapConfig, MapSummary, Shard, TileStore};
 use std::time::Instant;
@@ -37,10 +37,10 @@ pub struct SweepArgs {
     /// Run only shard K of N (0 <= K < N): tiles t with t mod N = K. Without
     /// it, SLURM_ARRAY_TASK_ID or JOB_COMPLETION_INDEX give the shard.
     /// Shards write their tiles only; `slidemap merge` makes the map.
-    #[arg(long, value_name = "K/N")]
+    #[arg(long, value_name = "K/N", allow_hyphen_values = true)]
     pub shard: Option<String>,
     /// The shard count for JOB_COMPLETION_INDEX (else SLIDEMAP_SHARDS).
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", conflicts_with = "shard")]
     pub shards: Option<usize>,
     /// Replace a sweep of another configuration in --out.
     #[arg(long)]
@@ -59,6 +59,8 @@ pub struct SweepArgs {
 /// What a sweep reports: the map and how this run went.
 #[derive(Debug, Serialize)]
 struct SweepSummary {
+    /// What the run does (its first line on stderr).
+    plan: String,
     #[serde(flatten)]
     map: Option<MapSummary>,
     backend: String,
@@ -94,10 +96,68 @@ fn shard_arg(a: &SweepArgs) -> Result<Option<Shard>> {
     if let Some(text) = &a.shard {
         return Ok(Some(Shard::parse(text)?));
     }
-    if a.shards == Some(0) {
-        bail!("--shards 0 must be at least 1");
+    if let Some(n) = a.shards {
+        if n == 0 {
+            bail!("--shards 0 must be at least 1");
+        }
+        if std::env::var_os("JOB_COMPLETION_INDEX").is_none() {
+            bail!("--shards {n} counts the shards of a Kubernetes Indexed Job, but JOB_COMPLETION_INDEX is not set; to run one shard by hand, give --shard K/{n}");
+        }
     }
-    Ok(Shard::from_env(|k| std::env::var(k).ok(), a.shards)?)
+    Ok(Shard::from_env(|k| std::env::var_os(k), a.shards)?)
+}
+
+/// The settings of `a` that are the command line's defaults, by flag
+/// (as [`MapConfig`] names them in a mismatch).
+fn defaults(a: &SweepArgs) -> Vec<String> {
+    let e = &a.ensemble;
+    let defaulted = [
+        ("--x", a.x == "fs=0:3:256"),
+        ("--y", a.y == "f0=2:5:256"),
+        ("--tile", a.tile.is_none()),
+        ("--transient", e.horizon.transient == 200.0),
+        ("--window", e.horizon.window == 100.0),
+        (
+            "--steps-per-period",
+            e.scheme.steps_per_period == slidemap::ensemble::DEFAULT_STEPS_PER_PERIOD,
+        ),
+        (
+            "--event-cap",
+            e.scheme.event_cap == slidemap::ensemble::DEFAULT_EVENT_CAP,
+        ),
+        ("--x0", e.scheme.x0 == "0,0,0"),
+        ("--lyapunov", !e.scheme.lyapunov),
+        (
+            "--backlash",
+            e.model.backlash == slidemap::model::Backlash::Cubic,
+        ),
+        (
+            "--precision",
+            a.device.precision == slidemap::ensemble::Precision::F32,
+        ),
+        (
+            "--backend",
+            a.device.backend == slidemap::ensemble::BackendChoice::Auto,
+        ),
+        ("--attractor-tol", a.attractor_tol.is_none()),
+        ("--attractors", a.attractors.is_none()),
+    ];
+    let set: Vec<String> = e
+        .model
+        .set
+        .iter()
+        .filter_map(|s| slidemap::parse::assignment(s).ok().map(|(n, _)| n))
+        .collect();
+    let params = slidemap::model::PARAM_NAMES
+        .iter()
+        .filter(|n| !set.iter().any(|s| s == *n))
+        .map(|n| format!("--set {n}"));
+    defaulted
+        .iter()
+        .filter(|d| d.1)
+        .map(|d| d.0.to_string())
+        .chain(params)
+        .collect()
 }
 
 pub fn run(a: SweepArgs) -> Result<()> {
@@ -123,7 +183,9 @@ pub fn run(a: SweepArgs) -> Result<()> {
     let tile = a.tile.as_deref().map(tile_arg).transpose()?;
     let shard = shard_arg(&a)?.filter(|s| s.count > 1);
     let dir = a.output.dir("out/sweep");
-    let backend = a.device.open()?;
+    // Before the backend opens (seconds on a software GPU).
+    OutDir::check(&dir, Command::Sweep)?;
+    let (backend, note) = a.device.open_quiet()?;
     let kind = backend
         .label()
         .split('-')
@@ -152,22 +214,50 @@ pub fn run(a: SweepArgs) -> Result<()> {
         version: slidemap::export::VERSION.into(),
         basin,
     };
+    let tiling = config.tiling();
+    let mut plan = config.plan(&backend.label());
+    if let Some(s) = shard {
+        let owned = (0..tiling.count()).filter(|&t| s.owns(t)).count();
+        plan += &format!("; shard {}/{} owns {owned} of the tiles", s.index, s.count);
+    }
+    eprintln!("slidemap: {plan}");
+    eprintln!("slidemap: {note}");
+    if let Some(s) = shard.filter(|s| s.index >= tiling.count()) {
+        eprintln!(
+            "slidemap: shard {}/{} owns no tile of this map's {} (tile t belongs to shard t mod {}); nothing to do",
+            s.index,
+            s.count,
+            tiling.count(),
+            s.count
+        );
+        if a.output.json {
+            println!(
+                "{}",
+                serde_json::json!({ "plan": plan, "computed": 0, "shard": s })
+            );
+        }
+        return Ok(());
+    }
     // Shards write one folder together: their tiles are disjoint and
     // every file appears atomically, so only a whole-map run takes the lock.
-    let out = OutDir::in_place(&dir, shard.is_none())?;
-    let store = TileStore::open(&dir, &config, a.overwrite)?;
+    let (mut out, found) = OutDir::in_place(&dir, Command::Sweep, shard.is_none())?;
+    let manifest = match found {
+        Found::Own { manifest, .. } => manifest.map(|m| *m),
+        Found::Free => None,
+    };
+    let mut store = TileStore::open(out.path(), &config, defaults(&a), manifest, a.overwrite)?;
     if shard.is_none() {
         store.clear_partials();
     }
-    let tiling = store.tiling();
     let owned: Vec<usize> = (0..tiling.count())
         .filter(|&t| shard.is_none_or(|s| s.owns(t)))
         .collect();
-    let todo: Vec<usize> = owned
-        .iter()
-        .copied()
-        .filter(|&t| !store.is_done(t))
-        .collect();
+    let mut todo = Vec::new();
+    for &t in &owned {
+        if !store.is_done(t)? {
+            todo.push(t);
+        }
+    }
     let skipped = owned.len() - todo.len();
     let cells: usize = todo
         .iter()
@@ -201,10 +291,14 @@ pub fn run(a: SweepArgs) -> Result<()> {
     pb.finish_and_clear();
 
     let map = match shard {
-        None => Some(finish_map(&store, a.format)?),
+        None => Some(finish_map(&mut store, a.format)?),
         Some(_) => None,
     };
+    if let Some(map) = &map {
+        out.wrote(map.files.iter().cloned());
+    }
     let summary = SweepSummary {
+        plan,
         map,
         backend: backend.label(),
         device: backend.device(),
@@ -266,7 +360,7 @@ pub fn run(a: SweepArgs) -> Result<()> {
         }
         return Ok(());
     }
-    RunInfo::on_backend("sweep", &config, backend.as_ref(), seconds).finish(
+    RunInfo::on_backend(&config, backend.as_ref(), seconds).finish(
         out,
         a.output.json,
         &summary,

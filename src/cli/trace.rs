@@ -1,12 +1,13 @@
 //! `slidemap trace`: one run of the reference integrator (with its
-//! variational equations, for the Lyapunov spectrum), written as a sampled
-//! time history, an event list, a Fig. 8-style figure and run.json.
+//! variational equations for the Lyapunov spectrum, with `--lyapunov`),
+//! written as a sampled time history, an event list, a Fig. 8-style
+//! figure and run.json.
 
 use super::{HorizonArgs, ModelArgs, OutputArgs};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use serde::Serialize;
-use slidemap::export::{OutDir, RunInfo};
+use slidemap::output::{Command, OutDir, RunInfo};
 use slidemap::reference::{Run, SolverConfig};
 use slidemap::trace::{draw_trace, shown_from, write_events, SampleStream};
 use std::time::Instant;
@@ -41,6 +42,10 @@ pub struct TraceArgs {
     /// Periods shown at the end of trace.png.
     #[arg(long, default_value_t = 5)]
     pub plot_periods: u32,
+    /// Also integrate the variational equations through every event and
+    /// report the Lyapunov spectrum (about three times the work).
+    #[arg(long)]
+    pub lyapunov: bool,
     #[command(flatten)]
     pub output: OutputArgs,
 }
@@ -50,6 +55,8 @@ pub struct TraceArgs {
 struct TraceSummary {
     #[serde(flatten)]
     observables: slidemap::observe::Observables,
+    /// Whether the Lyapunov spectrum was computed, and how to get it.
+    spectrum: &'static str,
     events: usize,
     accepted_steps: u64,
     rejected_steps: u64,
@@ -64,6 +71,7 @@ struct TraceConfig {
     t_end: f64,
     solver: SolverConfig,
     dt_out: f64,
+    lyapunov: bool,
 }
 
 pub fn run(a: TraceArgs) -> Result<()> {
@@ -79,6 +87,7 @@ pub fn run(a: TraceArgs) -> Result<()> {
                     a.horizon.transient
                 );
             }
+            slidemap::size::periods(t, period, "--t-end")?;
             t
         }
         None => t_window_end,
@@ -90,7 +99,7 @@ pub fn run(a: TraceArgs) -> Result<()> {
     slidemap::size::samples(t_end, a.dt_out)?;
     let solver = SolverConfig::for_params(&params, a.rtol, a.atol)?;
     let dir = a.output.dir("out/trace");
-    let out = OutDir::create(&dir)?;
+    let out = OutDir::create(&dir, Command::Trace)?;
     let work = out.path().to_path_buf();
 
     let started = Instant::now();
@@ -105,7 +114,7 @@ pub fn run(a: TraceArgs) -> Result<()> {
         shown_from(&run, t_end, a.plot_periods),
     )?;
     let mut record = run
-        .integrate_streaming(&mut |s| stream.push(s))
+        .integrate_streaming(a.lyapunov, &mut |s| stream.push(s))
         .context("reference integration failed")?;
     record.samples = stream.save()?;
     let seconds = started.elapsed().as_secs_f64();
@@ -122,12 +131,16 @@ pub fn run(a: TraceArgs) -> Result<()> {
 
     let summary = TraceSummary {
         observables: o,
+        spectrum: if a.lyapunov {
+            "computed"
+        } else {
+            "not computed: give --lyapunov to compute it"
+        },
         events: record.events.len(),
         accepted_steps: record.accepted_steps,
         rejected_steps: record.rejected_steps,
     };
     RunInfo {
-        command: "trace",
         version: slidemap::export::VERSION,
         config: TraceConfig {
             params,
@@ -137,6 +150,7 @@ pub fn run(a: TraceArgs) -> Result<()> {
             t_end,
             solver,
             dt_out: a.dt_out,
+            lyapunov: a.lyapunov,
         },
         backend: "reference (f64 Dormand-Prince 5(4), event-located)".into(),
         adapter: None,

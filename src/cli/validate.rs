@@ -7,7 +7,8 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use serde::Serialize;
 use slidemap::ensemble::gpu::GpuContext;
-use slidemap::export::{num, OutDir, RunInfo, Table};
+use slidemap::export::{num, Table};
+use slidemap::output::{Command, OutDir, RunInfo};
 use slidemap::reference::SolverConfig;
 use slidemap::validate::{
     available_backends, compare, reference_observables, Comparison, Tolerance, PAPER_POINTS,
@@ -58,7 +59,7 @@ pub fn run(a: ValidateArgs) -> Result<()> {
     // Checks the tolerance before any work.
     SolverConfig::for_params(&base, a.rtol, a.rtol * 1e-2)?;
     let dir = a.output.dir("out/validate");
-    let out = OutDir::create(&dir)?;
+    let out = OutDir::create(&dir, Command::Validate)?;
     let work = out.path().to_path_buf();
 
     let mut instances: Vec<_> = (0..grid.len()).map(|k| grid.instance(k).2).collect();
@@ -164,7 +165,6 @@ pub fn run(a: ValidateArgs) -> Result<()> {
         passed,
     };
     RunInfo {
-        command: "validate",
         version: slidemap::export::VERSION,
         config: &report,
         backend: labels.join(", "),

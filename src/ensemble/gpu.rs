@@ -60,10 +60,21 @@ pub enum AdapterChoice {
     Local,
 }
 
+/// An adapter choice that names nothing (empty, or only blanks), which
+/// would match every adapter's name.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error(
+    "'{0}' names no adapter: give an index or part of a name from `slidemap devices`, or local"
+)]
+pub struct EmptyAdapterChoice(pub String);
+
 impl std::str::FromStr for AdapterChoice {
-    type Err = std::convert::Infallible;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let s = s.trim();
+    type Err = EmptyAdapterChoice;
+    fn from_str(text: &str) -> Result<Self, Self::Err> {
+        let s = text.trim();
+        if s.is_empty() {
+            return Err(EmptyAdapterChoice(text.to_string()));
+        }
         Ok(if s.eq_ignore_ascii_case("local") {
             AdapterChoice::Local
         } else if let Ok(i) = s.parse() {

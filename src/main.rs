@@ -18,6 +18,10 @@ fn main() {
         Err(e) if e.kind() == clap::error::ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
             e.exit()
         }
+        Err(e) if e.kind() == clap::error::ErrorKind::InvalidUtf8 => {
+            let args: Vec<_> = std::env::args_os().collect();
+            fail(json, "usage", &cli::not_text(&args), 2)
+        }
         Err(e) => fail(json, "usage", &cli::usage_message(&e.to_string()), 2),
     };
     if let Err(e) = cli::run(cli) {

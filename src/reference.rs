@@ -1226,24 +1226,26 @@ impl Run {
                                 strobe.push(s);
                                 detector.push(s);
                             }
-                            // Past the window too, where nothing is
-                            // measured: a basis left to grow or shrink for
-                            // thousands of periods overflows, or underflows
-                            // into subnormals that cost every step dearly.
-                            if spectrum && n > 0 {
+                            if spectrum && n > 0 && n <= self.horizon.total_periods() {
                                 let starts = n == self.horizon.transient_periods;
                                 let stuck = mode == Mode::Stick;
                                 let v = &mut solver.x;
                                 tangent.basis = std::array::from_fn(|j| {
                                     std::array::from_fn(|i| v[3 + 3 * j + i])
                                 });
-                                let in_window = n > self.horizon.transient_periods
-                                    && n <= self.horizon.total_periods();
+                                let in_window = n > self.horizon.transient_periods;
                                 tangent.reorthonormalise(in_window, starts && !stuck);
                                 tangent.collapses += (starts && stuck) as u32;
+                                // Past the window nothing is measured: a
+                                // basis left to grow or shrink for thousands
+                                // of periods would overflow, or underflow
+                                // into subnormals that cost every step
+                                // dearly. Zero, it stays zero (J 0 = 0) and
+                                // leaves the steps to the state.
+                                let ended = n == self.horizon.total_periods();
                                 for (j, b) in tangent.basis.iter().enumerate() {
                                     for i in 0..3 {
-                                        v[3 + 3 * j + i] = b[i];
+                                        v[3 + 3 * j + i] = if ended { 0.0 } else { b[i] };
                                     }
                                 }
                                 let x = solver.x;

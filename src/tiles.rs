@@ -1114,6 +1114,76 @@ mod tests {
     }
 
     #[test]
+    fn job_array_variables_that_contradict_are_refused_by_name() {
+        let refused = |vars: &[(&str, &[u8])], needles: &[&str]| {
+            let vars: Vec<(String, std::ffi::OsString)> = vars
+                .iter()
+                .map(|(k, v)| {
+                    use std::os::unix::ffi::OsStringExt;
+                    (k.to_string(), std::ffi::OsString::from_vec(v.to_vec()))
+                })
+                .collect();
+            let env = |k: &str| vars.iter().find(|(n, _)| n == k).map(|(_, v)| v.clone());
+            let e = Shard::from_env(env, None).expect_err("refused").to_string();
+            for n in needles {
+                assert!(e.contains(n), "{n:?} not in {e}");
+            }
+        };
+        let id = "SLURM_ARRAY_TASK_ID";
+        let (min, max, step, count) = (
+            "SLURM_ARRAY_TASK_MIN",
+            "SLURM_ARRAY_TASK_MAX",
+            "SLURM_ARRAY_TASK_STEP",
+            "SLURM_ARRAY_TASK_COUNT",
+        );
+        refused(
+            &[(id, b"2"), (min, b"4"), (max, b"8")],
+            &["ID=2 is below", "MIN=4"],
+        );
+        refused(
+            &[(id, b"5"), (min, b"4"), (max, b"8"), (step, b"2")],
+            &["ID=5 is not on the grid"],
+        );
+        refused(
+            &[(id, b"4"), (min, b"4"), (max, b"8"), (step, b"0")],
+            &["STEP is 0"],
+        );
+        refused(&[(id, b"4"), (min, b"4"), (max, b"2")], &["MAX=2 is below"]);
+        refused(&[(id, b"9"), (min, b"4"), (max, b"8")], &["ID=9 is above"]);
+        refused(
+            &[(id, b"4"), (min, b"4"), (max, b"8"), (count, b"3")],
+            &["COUNT=3", "makes 5"],
+        );
+        refused(
+            &[(id, b"\xff")],
+            &["SLURM_ARRAY_TASK_ID is not valid UTF-8"],
+        );
+        refused(
+            &[(id, b"1"), (min, b"\xfe")],
+            &["SLURM_ARRAY_TASK_MIN is not valid UTF-8"],
+        );
+        refused(&[(id, b"1")], &["SLURM_ARRAY_TASK_MIN is not"]);
+        refused(
+            &[(id, b"1"), (min, b"0")],
+            &["SLURM_ARRAY_TASK_COUNT (or SLURM_ARRAY_TASK_MAX) is not"],
+        );
+        let job = "JOB_COMPLETION_INDEX";
+        refused(
+            &[(job, b"\xff"), ("SLIDEMAP_SHARDS", b"4")],
+            &["JOB_COMPLETION_INDEX is not valid UTF-8"],
+        );
+        refused(
+            &[(job, b"1"), ("SLIDEMAP_SHARDS", b"0")],
+            &["SLIDEMAP_SHARDS 0"],
+        );
+        refused(
+            &[(job, b"1"), ("SLIDEMAP_SHARDS", b"x")],
+            &["SLIDEMAP_SHARDS is 'x'"],
+        );
+        refused(&[(job, b"4"), ("SLIDEMAP_SHARDS", b"4")], &["shard 4 of 4"]);
+    }
+
+    #[test]
     fn missing_tiles_read_as_ranges() {
         assert_eq!(ranges(&[0, 3, 4, 5, 9]), "0, 3-5, 9");
         assert_eq!(ranges(&[]), "");

@@ -486,3 +486,268 @@ fn a_killed_run_leaves_the_old_result_and_the_next_run_takes_over() {
     assert_eq!(names, ["map"]);
     assert_ne!(std::fs::read(out.join("bifurcation.csv")).unwrap(), old);
 }
+
+/// Runs `args` and gives back (exit code, stderr).
+fn status_of(args: &[std::ffi::OsString], env: &[(&str, &str)]) -> (Option<i32>, String) {
+    let mut c = slidemap();
+    c.args(args).timeout(Duration::from_secs(60));
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    let o = c.output().unwrap();
+    (
+        o.status.code(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+fn os(args: &[&str]) -> Vec<std::ffi::OsString> {
+    args.iter().map(Into::into).collect()
+}
+
+/// Every argument and flag: text that is not UTF-8 (a panic before), a
+/// warp of 0, an adapter that names nothing, a shard that clap took for a
+/// flag, --shards where it cannot apply; each one line naming the flag.
+#[test]
+fn every_argument_is_checked_and_named() {
+    use std::os::unix::ffi::OsStringExt;
+    let bytes = |b: &[u8]| std::ffi::OsString::from_vec(b.to_vec());
+    let one_line = |(code, text): (Option<i32>, String), needles: &[&str]| {
+        assert!(matches!(code, Some(1) | Some(2)), "{text}");
+        common::one_error(&text, needles);
+    };
+    let mut set = os(&["trace", "--set"]);
+    set.push(bytes(b"fs\xff=1"));
+    one_line(status_of(&set, &[]), &["--set", "not valid UTF-8"]);
+    let mut x = os(&["sweep"]);
+    x.push(bytes(b"--x=fs\xfe=0:1:2"));
+    one_line(status_of(&x, &[]), &["--x", "not valid UTF-8"]);
+    // A path need not be text: a folder of that name is written.
+    let dir = tempfile::tempdir().unwrap();
+    let mut name = dir.path().as_os_str().to_owned();
+    name.push("/");
+    name.push(bytes(b"map\xff"));
+    let mut trace = os(&["trace", "--transient", "3", "--window", "1.3", "--out"]);
+    trace.push(name.clone());
+    let (code, text) = status_of(&trace, &[]);
+    assert_eq!(code, Some(0), "{text}");
+    assert!(std::path::Path::new(&name).join("run.json").is_file());
+    one_line(
+        status_of(&os(&["bench", "--warp", "0"]), &[]),
+        &["--warp 0"],
+    );
+    for blank in ["", " "] {
+        one_line(
+            status_of(&os(&["sweep", "--adapter", blank]), &[]),
+            &["--adapter", "names no adapter"],
+        );
+    }
+    one_line(
+        status_of(&os(&["sweep", "--shard", "-1/4"]), &[]),
+        &["--shard '-1/4'"],
+    );
+    one_line(
+        status_of(&os(&["sweep", "--shards", "4", "--shard", "1/4"]), &[]),
+        &["--shards", "--shard"],
+    );
+    one_line(
+        status_of(&os(&["sweep", "--shards", "4"]), &[]),
+        &["--shards 4", "JOB_COMPLETION_INDEX is not set"],
+    );
+    one_line(
+        status_of(
+            &os(&["trace", "--t-end", "1e300", "--dt-out", "1e299"]),
+            &[],
+        ),
+        &["--t-end", "4294967295"],
+    );
+}
+
+/// The first line of a sweep says what it will do: both axes (the one
+/// the user did not give too), counts, ranges, backend and tiles; run.json
+/// holds the same line. A shard that owns no tile says so and exits 0.
+#[test]
+fn a_sweep_says_what_it_will_do() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("m");
+    let o = slidemap()
+        .args([
+            "sweep",
+            "--x",
+            "mu1=0:0.2:4",
+            "--backend",
+            "cpu",
+            "--transient",
+            "3",
+            "--window",
+            "1.3",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{text}");
+    let first = text.lines().next().unwrap();
+    for n in [
+        "mu1 from 0 to 0.2 (4 values)",
+        "f0 from 2 to 5 (256 values)",
+        "1024 instances",
+        "tile",
+        "cpu-f32",
+    ] {
+        assert!(first.contains(n), "{n:?} not in {first}");
+    }
+    let record: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("run.json")).unwrap()).unwrap();
+    assert_eq!(
+        record["summary"]["plan"],
+        first.trim_start_matches("slidemap: ")
+    );
+    // Four shards of a one-tile map: three own nothing, and say so.
+    for k in 0..4 {
+        let o = slidemap()
+            .args([
+                "sweep",
+                "--x",
+                "fs=1:2:2",
+                "--y",
+                "f0=2:3:2",
+                "--backend",
+                "cpu",
+            ])
+            .args([
+                "--transient",
+                "3",
+                "--window",
+                "1.3",
+                "--shard",
+                &format!("{k}/4"),
+                "--out",
+            ])
+            .arg(dir.path().join("shards"))
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{text}");
+        assert_eq!(text.contains("owns no tile"), k > 0, "shard {k}: {text}");
+    }
+}
+
+/// Figures never hang and never hold the data hostage: axes whose width
+/// overflows, ranges near the largest double and subnormal widths are
+/// drawn in bounded time; and a figure over its time budget is skipped
+/// with a line, the data written and run.json listing only what exists.
+#[test]
+fn figures_never_hold_the_data_hostage() {
+    let dir = tempfile::tempdir().unwrap();
+    let short = ["--transient", "3", "--window", "1.3", "--backend", "cpu"];
+    for (k, (x, y)) in [
+        ("fs=0:3:4", "f0=1.7e308:-1.7e308:3"),
+        ("fs=1:1.0000000000000002:3", "f0=2:5:3"),
+        ("fs=0:5e-324:3", "f0=1.7e308:1.79e308:3"),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let started = std::time::Instant::now();
+        let out = dir.path().join(format!("m{k}"));
+        let o = slidemap()
+            .args(["sweep", "--x", x, "--y", y])
+            .args(short)
+            .arg("--out")
+            .arg(&out)
+            .timeout(Duration::from_secs(60))
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "{x} {y}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(started.elapsed() < Duration::from_secs(30), "{x} {y}");
+        assert!(out.join("regime.png").is_file() && out.join("map.parquet").is_file());
+    }
+    let o = slidemap()
+        .args(["bifurcation", "--param", "f0=1.7e308:-1.7e308:3"])
+        .args(short)
+        .arg("--out")
+        .arg(dir.path().join("b"))
+        .timeout(Duration::from_secs(60))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // No time at all for figures: the data and the record, no figure.
+    let out = dir.path().join("budget");
+    let o = slidemap()
+        .args(["sweep", "--x", "fs=1:2:2", "--y", "f0=2:3:2"])
+        .args(short)
+        .arg("--out")
+        .arg(&out)
+        .env("SLIDEMAP_FIGURE_SECONDS", "0")
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{text}");
+    assert!(
+        text.contains("skipped") && text.contains("regime.png"),
+        "{text}"
+    );
+    assert!(out.join("map.parquet").is_file());
+    let record: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("run.json")).unwrap()).unwrap();
+    let files: Vec<&str> = record["files"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f.as_str().unwrap())
+        .collect();
+    assert_eq!(files, ["map.parquet"], "{record}");
+    let left: Vec<_> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert!(
+        !left.iter().any(|n| n.to_string_lossy().ends_with(".png")),
+        "{left:?}"
+    );
+}
+
+/// trace pays for the spectrum only when asked, and a long trace costs
+/// what it computes: past the window the tangent basis no longer grows
+/// or shrinks (before, a chaotic orbit overflowed it and the step size
+/// underflowed at t = 3239), and the spectrum of the window is the same
+/// to the bit whatever the run's end.
+#[test]
+fn a_long_trace_costs_what_it_computes() {
+    let dir = tempfile::tempdir().unwrap();
+    let trace = |extra: &[&str], name: &str| -> serde_json::Value {
+        let o = slidemap()
+            .args([
+                "trace", "--json", "--dt-out", "100", "--set", "fs=2.55", "--set", "f0=2",
+            ])
+            .args(extra)
+            .arg("--out")
+            .arg(dir.path().join(name))
+            .timeout(Duration::from_secs(120))
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "{extra:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    let window = trace(&["--lyapunov"], "window");
+    let long = trace(&["--lyapunov", "--t-end", "4000"], "long");
+    for k in ["lyap1", "lyap2", "lyap3", "duty", "period"] {
+        assert_eq!(window[k], long[k], "{k}");
+    }
+    assert!(
+        window["lyap1"].as_f64().unwrap() > 0.01,
+        "not chaotic: {window}"
+    );
+    let plain = trace(&["--t-end", "4000"], "plain");
+    assert!(plain.get("lyap1").is_none());
+}

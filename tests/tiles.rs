@@ -7,7 +7,7 @@
 
 mod common;
 
-use assert_cmd::Command;
+use common::slidemap;
 use slidemap::dataset;
 use slidemap::ensemble::{cpu::CpuBackend, Backend, Job, Precision};
 use slidemap::map::{map_columns, write_map_table, TableFormat};
@@ -17,24 +17,6 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::process::Output;
 use std::time::Duration;
-
-fn slidemap() -> Command {
-    let mut c = Command::cargo_bin("slidemap").unwrap();
-    c.env("XDG_RUNTIME_DIR", std::env::temp_dir());
-    for var in [
-        "SLURM_ARRAY_TASK_ID",
-        "SLURM_ARRAY_TASK_MIN",
-        "SLURM_ARRAY_TASK_MAX",
-        "SLURM_ARRAY_TASK_COUNT",
-        "SLURM_ARRAY_TASK_STEP",
-        "JOB_COMPLETION_INDEX",
-        "SLIDEMAP_SHARDS",
-    ] {
-        c.env_remove(var);
-    }
-    c.timeout(Duration::from_secs(300));
-    c
-}
 
 /// A 22 x 20 map in 6 x 6 tiles (16 tiles, those of the last column and
 /// row narrower).
@@ -411,19 +393,8 @@ fn bad_shards_tiles_and_folders_are_one_line_and_lose_no_tile() {
     assert!(sweep(&out, &["--shard", "0/4"]).status.success());
     let before = snapshot(&out);
     let expect = |o: Output, needles: &[&str]| {
-        let text = stderr(&o);
-        assert_eq!(o.status.code(), Some(1), "{text}");
-        assert_eq!(
-            text.trim()
-                .lines()
-                .filter(|l| l.starts_with("error"))
-                .count(),
-            1,
-            "{text}"
-        );
-        for n in needles {
-            assert!(text.contains(n), "{n:?} not in {text}");
-        }
+        assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+        common::one_error(&stderr(&o), needles);
     };
     expect(sweep(&out, &["--shard", "5/4"]), &["shard 5 of 4"]);
     expect(sweep(&out, &["--shard", "0/0"]), &["shard 0 of 0"]);
@@ -700,4 +671,263 @@ fn the_kubernetes_example_runs_commands_that_parse_with_its_shard_count() {
         .unwrap();
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(stderr(&o).contains("no manifest.json"), "{}", stderr(&o));
+}
+
+/// Rewrites tile `t`'s part with `edit` applied to its columns (name and
+/// array), keeping its metadata: a part as a forger would make it.
+fn forge_part(
+    out: &Path,
+    t: usize,
+    edit: impl Fn(Vec<(String, arrow_array::ArrayRef)>) -> Vec<(String, arrow_array::ArrayRef)>,
+) {
+    use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+    let path = out.join(format!("parts/tile-{t:06}.parquet"));
+    let builder =
+        ParquetRecordBatchReaderBuilder::try_new(std::fs::File::open(&path).unwrap()).unwrap();
+    let meta = builder
+        .metadata()
+        .file_metadata()
+        .key_value_metadata()
+        .cloned();
+    let batch = builder.build().unwrap().next().unwrap().unwrap();
+    let columns = batch
+        .schema()
+        .fields()
+        .iter()
+        .zip(batch.columns())
+        .map(|(f, c)| (f.name().clone(), c.clone()))
+        .collect();
+    let edited = arrow_array::RecordBatch::try_from_iter_with_nullable(
+        edit(columns).into_iter().map(|(n, c)| (n, c, true)),
+    )
+    .unwrap();
+    let props = parquet::file::properties::WriterProperties::builder()
+        .set_key_value_metadata(meta)
+        .build();
+    let file = std::fs::File::create(&path).unwrap();
+    let mut w = parquet::arrow::ArrowWriter::try_new(file, edited.schema(), Some(props)).unwrap();
+    w.write(&edited).unwrap();
+    w.close().unwrap();
+}
+
+/// Merge reads the manifest and every part as data from disk that may be
+/// forged or damaged: sizes through the same checks as a command line's
+/// (a hash recomputed after the edit proves nothing), a size cap, regular
+/// files only (a FIFO does not hang it, /dev/zero is not read), every
+/// part's schema exactly, no nulls; each refusal says what is wrong, and
+/// nothing is written before every check has passed.
+#[test]
+fn merge_trusts_nothing_it_reads() {
+    use arrow_array::{Array, ArrayRef, Float64Array};
+    use std::sync::Arc;
+    let root = tempfile::tempdir().unwrap();
+    let good = root.path().join("good");
+    assert!(sweep(&good, &[]).status.success());
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(good.join("manifest.json")).unwrap()).unwrap();
+    // A manifest edited and its hash recomputed, as a forger would.
+    let forged = |edit: &dyn Fn(&mut serde_json::Value)| -> Vec<u8> {
+        let mut m = manifest.clone();
+        edit(&mut m);
+        if let Ok(config) =
+            serde_json::from_value::<slidemap::tiles::MapConfig>(m["config"].clone())
+        {
+            m["hash"] = config.hash().into();
+        }
+        serde_json::to_vec(&m).unwrap()
+    };
+    type Damage = Box<dyn Fn(&Path)>;
+    let manifest_is = |bytes: Vec<u8>| -> Damage {
+        Box::new(move |d: &Path| std::fs::write(d.join("manifest.json"), &bytes).unwrap())
+    };
+    let replace = |name: &'static str, with: fn(&Path)| -> Damage {
+        Box::new(move |d: &Path| {
+            let p = d.join(name);
+            if p.is_dir() {
+                std::fs::remove_dir_all(&p).unwrap();
+            } else {
+                std::fs::remove_file(&p).unwrap();
+            }
+            with(&p);
+        })
+    };
+    let huge = usize::MAX;
+    let cases: Vec<(&str, Damage, &[&str])> = vec![
+        (
+            "a grid count of 2^64-1",
+            manifest_is(forged(&|m| m["config"]["grid"]["x"]["count"] = huge.into())),
+            &["not a slidemap manifest", "18446744073709551615"],
+        ),
+        (
+            "a tile count that contradicts the grid",
+            manifest_is(forged(&|m| m["tiles"] = 0.into())),
+            &["counts 0 tiles", "makes 16"],
+        ),
+        (
+            "tiles of 0 cells",
+            manifest_is(forged(&|m| m["config"]["tile"] = serde_json::json!([0, 0]))),
+            &["a tile side of 0"],
+        ),
+        (
+            "no steps",
+            manifest_is(forged(&|m| m["config"]["steps_per_period"] = 0.into())),
+            &["fewer than 4"],
+        ),
+        (
+            "a field no manifest has",
+            manifest_is(forged(&|m| m["colour"] = "red".into())),
+            &["unknown field `colour`"],
+        ),
+        (
+            "a hash left as it was",
+            manifest_is({
+                let mut m = manifest.clone();
+                m["config"]["event_cap"] = 9.into();
+                serde_json::to_vec(&m).unwrap()
+            }),
+            &["its hash"],
+        ),
+        (
+            "a manifest larger than one can be",
+            manifest_is(vec![b' '; 2 << 20]),
+            &["bytes, more than"],
+        ),
+        (
+            "a FIFO as manifest.json",
+            replace("manifest.json", |p| {
+                assert!(std::process::Command::new("mkfifo")
+                    .arg(p)
+                    .status()
+                    .unwrap()
+                    .success())
+            }),
+            &["manifest.json is a FIFO"],
+        ),
+        (
+            "manifest.json a link to /dev/zero",
+            replace("manifest.json", |p| {
+                std::os::unix::fs::symlink("/dev/zero", p).unwrap()
+            }),
+            &["manifest.json is a symbolic link to /dev/zero"],
+        ),
+        (
+            "manifest.json a link loop",
+            replace("manifest.json", |p| {
+                std::os::unix::fs::symlink(p, p).unwrap()
+            }),
+            &["manifest.json is a symbolic link loop"],
+        ),
+        (
+            "parts a file",
+            replace("parts", |p| std::fs::write(p, b"x").unwrap()),
+            &["parts is a regular file, not a folder"],
+        ),
+        (
+            "tile 3 a folder",
+            replace("parts/tile-000003.parquet", |p| {
+                std::fs::create_dir(p).unwrap()
+            }),
+            &["tile 3", "is a folder"],
+        ),
+        (
+            "tile 3 a link to /dev/zero",
+            replace("parts/tile-000003.parquet", |p| {
+                std::os::unix::fs::symlink("/dev/zero", p).unwrap()
+            }),
+            &["tile 3", "symbolic link to /dev/zero"],
+        ),
+        (
+            "a null duty",
+            Box::new(|d: &Path| {
+                forge_part(d, 2, |cols| {
+                    cols.into_iter()
+                        .map(|(n, c)| {
+                            if n != "duty" {
+                                return (n, c);
+                            }
+                            let mut v: Vec<Option<f64>> = c
+                                .as_any()
+                                .downcast_ref::<Float64Array>()
+                                .unwrap()
+                                .iter()
+                                .collect();
+                            v[0] = None;
+                            (n, Arc::new(Float64Array::from(v)) as ArrayRef)
+                        })
+                        .collect()
+                })
+            }),
+            &["tile-000002.parquet", "column duty has nulls"],
+        ),
+        (
+            "alpha dropped",
+            Box::new(|d: &Path| {
+                forge_part(d, 1, |cols| {
+                    cols.into_iter().filter(|c| c.0 != "alpha").collect()
+                })
+            }),
+            &["tile-000001.parquet", "no column alpha"],
+        ),
+        (
+            "x1_0 dropped",
+            Box::new(|d: &Path| {
+                forge_part(d, 1, |cols| {
+                    cols.into_iter().filter(|c| c.0 != "x1_0").collect()
+                })
+            }),
+            &["no column x1_0"],
+        ),
+        (
+            "a column no part has",
+            Box::new(|d: &Path| {
+                forge_part(d, 4, |mut cols| {
+                    let extra = cols[3].1.clone();
+                    cols.push(("colour".into(), extra));
+                    cols
+                })
+            }),
+            &["column colour that no part has"],
+        ),
+    ];
+    for (what, damage, needles) in cases {
+        let dir = root.path().join("case");
+        let _ = std::fs::remove_dir_all(&dir);
+        copy_dir(&good, &dir);
+        damage(&dir);
+        let before = common::hash_tree(&dir);
+        let started = std::time::Instant::now();
+        let o = slidemap()
+            .args(["merge"])
+            .arg(&dir)
+            .timeout(Duration::from_secs(30))
+            .output()
+            .unwrap();
+        let text = stderr(&o);
+        assert!(
+            started.elapsed() < Duration::from_secs(20),
+            "{what}: took long"
+        );
+        assert!(
+            matches!(o.status.code(), Some(1) | Some(4)),
+            "{what}: {text}"
+        );
+        assert_eq!(text.trim().lines().count(), 1, "{what}: {text}");
+        for n in needles {
+            assert!(text.contains(n), "{what}: {n:?} not in {text}");
+        }
+        assert_eq!(common::hash_tree(&dir), before, "{what}: merge wrote");
+        eprintln!("merge of a folder with {what}: {}", text.trim());
+    }
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        if e.file_type().unwrap().is_dir() {
+            copy_dir(&e.path(), &to.join(e.file_name()));
+        } else {
+            std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+        }
+    }
 }

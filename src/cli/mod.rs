@@ -69,6 +69,34 @@ pub fn usage_message(text: &str) -> String {
         .join(" ")
 }
 
+/// The error for an argument that is not UTF-8 where text is wanted (a
+/// path may be anything): names the flag it was given to, as clap does not.
+pub fn not_text(args: &[std::ffi::OsString]) -> String {
+    let Some(i) = args
+        .iter()
+        .skip(1)
+        .position(|a| a.to_str().is_none())
+        .map(|i| i + 1)
+    else {
+        return "error: an argument is not valid UTF-8 text".into();
+    };
+    let mut bad = args[i].to_string_lossy().into_owned();
+    let flag = match bad.clone().split_once('=') {
+        Some((flag, value)) if flag.starts_with("--") => {
+            bad = value.to_string();
+            Some(flag.to_string())
+        }
+        _ => args[i - 1]
+            .to_str()
+            .filter(|a| a.starts_with("--") && i > 1)
+            .map(str::to_string),
+    };
+    match flag {
+        Some(flag) => format!("error: {flag} '{bad}' is not valid UTF-8 text"),
+        None => format!("error: the argument '{bad}' is not valid UTF-8 text"),
+    }
+}
+
 /// The kind of an error, for `--json`: `size` (work too large to run),
 /// `backend` (no adapter, no f64), `reference` (the reference integrator
 /// gave up), `output` (a file or folder could not be written), for a tiled

@@ -90,3 +90,65 @@ pub fn backends(what: &str) -> Vec<Box<dyn Backend>> {
     }
     v
 }
+
+/// Everything under `root`, without following links or opening anything
+/// but regular files: each path with its kind, mode and bytes (or link
+/// target), to compare a tree before and after a run byte for byte.
+pub fn hash_tree(root: &std::path::Path) -> std::collections::BTreeMap<std::path::PathBuf, String> {
+    use std::os::unix::fs::PermissionsExt;
+    let mut out = std::collections::BTreeMap::new();
+    let mut stack = vec![root.to_path_buf()];
+    while let Some(dir) = stack.pop() {
+        for e in std::fs::read_dir(&dir).unwrap() {
+            let p = e.unwrap().path();
+            let meta = std::fs::symlink_metadata(&p).unwrap();
+            let mode = meta.permissions().mode();
+            let t = meta.file_type();
+            let what = if t.is_symlink() {
+                format!(
+                    "link {mode:o} -> {}",
+                    std::fs::read_link(&p).unwrap().display()
+                )
+            } else if t.is_dir() {
+                stack.push(p.clone());
+                format!("folder {mode:o}")
+            } else if t.is_file() {
+                format!("file {mode:o} {:?}", std::fs::read(&p).unwrap())
+            } else {
+                format!("special {mode:o} {t:?}")
+            };
+            out.insert(p.strip_prefix(root).unwrap().to_path_buf(), what);
+        }
+    }
+    out
+}
+
+/// The binary, with a temporary XDG_RUNTIME_DIR and none of the job
+/// arrays' variables (which would make a sweep a shard), under a time limit.
+pub fn slidemap() -> assert_cmd::Command {
+    let mut c = assert_cmd::Command::cargo_bin("slidemap").unwrap();
+    c.env("XDG_RUNTIME_DIR", std::env::temp_dir());
+    for var in [
+        "SLURM_ARRAY_TASK_ID",
+        "SLURM_ARRAY_TASK_MIN",
+        "SLURM_ARRAY_TASK_MAX",
+        "SLURM_ARRAY_TASK_COUNT",
+        "SLURM_ARRAY_TASK_STEP",
+        "JOB_COMPLETION_INDEX",
+        "SLIDEMAP_SHARDS",
+    ] {
+        c.env_remove(var);
+    }
+    c.timeout(std::time::Duration::from_secs(300));
+    c
+}
+
+/// Asserts that `text` (a run's stderr) holds exactly one error line, and
+/// that it names every needle.
+pub fn one_error(text: &str, needles: &[&str]) {
+    let errors: Vec<&str> = text.lines().filter(|l| l.starts_with("error")).collect();
+    assert_eq!(errors.len(), 1, "{text}");
+    for n in needles {
+        assert!(errors[0].contains(n), "{n:?} not in {text}");
+    }
+}

@@ -751,3 +751,338 @@ fn a_long_trace_costs_what_it_computes() {
     let plain = trace(&["--t-end", "4000"], "plain");
     assert!(plain.get("lyap1").is_none());
 }
+
+/// A replay of every bad-input class found so far, one command line
+/// each (sizes that wrap or cannot be allocated, values the model
+/// rejects, flags that contradict, output paths of every kind, shard
+/// environments, tiles, basin axes, adapters, locks, ranges that figures
+/// cannot mark): none panics, aborts, hangs or exits 0 where it should
+/// refuse; each refusal is one line that names the bad value.
+#[test]
+fn a_replay_of_every_bad_input_class_is_clean() {
+    let root = tempfile::tempdir().unwrap();
+    let r = root.path();
+    std::fs::write(r.join("notes.txt"), "mine").unwrap();
+    std::os::unix::fs::symlink(r.join("notes.txt"), r.join("link")).unwrap();
+    assert!(std::process::Command::new("mkfifo")
+        .arg(r.join("fifo"))
+        .status()
+        .unwrap()
+        .success());
+    std::fs::write(r.join(".locked.slidemap-lock"), "slidemap pid=1").unwrap();
+    let grid = "--x fs=1:2:2 --y f0=2:3:2 --backend cpu";
+    let small = format!("{grid} --transient 3 --window 1.3");
+    // (class, command line, environment, what a refusal names, or "" for success)
+    type Case<'a> = (&'a str, String, &'a [(&'a str, &'a str)], &'a str);
+    let cases: Vec<Case> = vec![
+        (
+            "wrap",
+            format!("sweep {grid} --transient 1e300 --window 3"),
+            &[],
+            "1e300",
+        ),
+        ("wrap", "trace --window 1e300".into(), &[], "--window"),
+        (
+            "wrap",
+            format!("sweep {grid} --window 2000000000 --transient 2000000000"),
+            &[],
+            "--transient and --window",
+        ),
+        (
+            "wrap",
+            "trace --t-end 1e300 --dt-out 1e299".into(),
+            &[],
+            "--t-end",
+        ),
+        (
+            "size",
+            "sweep --x fs=0:3:100000 --y f0=2:5:100000".into(),
+            &[],
+            "GiB",
+        ),
+        (
+            "size",
+            "sweep --x fs=0:3:18446744073709551615".into(),
+            &[],
+            "18446744073709551615",
+        ),
+        (
+            "size",
+            "sweep --steps-per-period 2147483648".into(),
+            &[],
+            "2147483648",
+        ),
+        (
+            "size",
+            "bifurcation --ics 18446744073709551615".into(),
+            &[],
+            "--ics",
+        ),
+        (
+            "size",
+            "boundary --param fs=0:3 --points 18446744073709551615".into(),
+            &[],
+            "--param",
+        ),
+        ("size", "trace --dt-out 1e-300".into(), &[], "--dt-out"),
+        ("value", "trace --set fs=nan".into(), &[], "fs"),
+        ("value", "trace --set zeta=1".into(), &[], "zeta"),
+        ("value", "trace --set =3".into(), &[], "--set"),
+        ("value", "trace --x0 1,2".into(), &[], "--x0"),
+        ("value", "trace --x0 nan,0,0".into(), &[], "--x0"),
+        (
+            "value",
+            "sweep --steps-per-period 3".into(),
+            &[],
+            "--steps-per-period 3",
+        ),
+        ("value", "sweep --event-cap 0".into(), &[], "--event-cap 0"),
+        ("value", "sweep --window 0.1".into(), &[], "--window 0.1"),
+        ("value", "sweep --window inf".into(), &[], "--window inf"),
+        (
+            "value",
+            "trace --transient -1".into(),
+            &[],
+            "--transient -1",
+        ),
+        ("axis", "sweep --x fs=-1:3:4".into(), &[], "fs"),
+        ("axis", "sweep --x omega=0:1:3".into(), &[], "omega"),
+        ("axis", "sweep --x fs=0:3:0".into(), &[], "count"),
+        ("axis", "sweep --x fs=0:3 --y f0=2:5:4".into(), &[], "--x"),
+        (
+            "axis",
+            "sweep --x fs=0:3:4 --y fs=0:1:4".into(),
+            &[],
+            "both sweep 'fs'",
+        ),
+        (
+            "axis",
+            "sweep --x fs=3:0:2 --y f0=2:3:2 --transient 3 --window 1.3 --backend cpu".into(),
+            &[],
+            "",
+        ),
+        (
+            "axis",
+            "sweep --x fs=1:1:1 --y f0=2:3:2 --transient 3 --window 1.3 --backend cpu".into(),
+            &[],
+            "",
+        ),
+        (
+            "figure",
+            "sweep --x fs=1:2:2 --y f0=1.7e308:-1.7e308:3 --transient 3 --window 1.3 --backend cpu"
+                .into(),
+            &[],
+            "",
+        ),
+        (
+            "figure",
+            "sweep --x fs=0:5e-324:3 --y f0=2:3:2 --transient 3 --window 1.3 --backend cpu".into(),
+            &[],
+            "",
+        ),
+        (
+            "flags",
+            "bench --cpu-only --gpu-only".into(),
+            &[],
+            "cannot be used with",
+        ),
+        (
+            "flags",
+            "sweep --x fs=0:3:4 --y f0=2:5:4 --set fs=2".into(),
+            &[],
+            "--set fs=2",
+        ),
+        (
+            "flags",
+            "sweep --shards 4 --shard 1/4".into(),
+            &[],
+            "--shards",
+        ),
+        (
+            "flags",
+            "sweep --shards 4".into(),
+            &[],
+            "JOB_COMPLETION_INDEX",
+        ),
+        ("flags", "bench --warp 0".into(), &[], "--warp 0"),
+        ("flags", "sweep --precision".into(), &[], "--precision"),
+        (
+            "basin",
+            format!("sweep {small} --attractors 3"),
+            &[],
+            "--attractor-tol and --attractors",
+        ),
+        (
+            "basin",
+            "sweep --x x1_0=-1:1:3 --y x2_0=0:1:3 --attractors 0".into(),
+            &[],
+            "--attractors 0",
+        ),
+        (
+            "basin",
+            "sweep --x x1_0=-1:1:3 --y x2_0=0:1:3 --attractor-tol nan".into(),
+            &[],
+            "--attractor-tol",
+        ),
+        (
+            "tiles",
+            format!("sweep {small} --tile 0"),
+            &[],
+            "--tile '0'",
+        ),
+        (
+            "tiles",
+            format!("sweep {small} --tile 8x"),
+            &[],
+            "--tile '8x'",
+        ),
+        (
+            "tiles",
+            format!("sweep {small} --tile 99999999999999999999"),
+            &[],
+            "--tile",
+        ),
+        (
+            "shard",
+            format!("sweep {small} --shard -1/4"),
+            &[],
+            "--shard '-1/4'",
+        ),
+        (
+            "shard",
+            format!("sweep {small} --shard 4/4"),
+            &[],
+            "shard 4 of 4",
+        ),
+        (
+            "shard",
+            format!("sweep {small}"),
+            &[
+                ("SLURM_ARRAY_TASK_ID", "1"),
+                ("SLURM_ARRAY_TASK_MIN", "2"),
+                ("SLURM_ARRAY_TASK_MAX", "5"),
+            ],
+            "below",
+        ),
+        (
+            "shard",
+            format!("sweep {small}"),
+            &[
+                ("SLURM_ARRAY_TASK_ID", "2"),
+                ("SLURM_ARRAY_TASK_MIN", "2"),
+                ("SLURM_ARRAY_TASK_MAX", "5"),
+                ("SLURM_ARRAY_TASK_STEP", "0"),
+            ],
+            "STEP is 0",
+        ),
+        (
+            "shard",
+            format!("sweep {small}"),
+            &[
+                ("SLURM_ARRAY_TASK_ID", "2"),
+                ("SLURM_ARRAY_TASK_MIN", "0"),
+                ("SLURM_ARRAY_TASK_COUNT", "9"),
+                ("SLURM_ARRAY_TASK_MAX", "3"),
+            ],
+            "COUNT=9",
+        ),
+        (
+            "shard",
+            format!("sweep {small}"),
+            &[("JOB_COMPLETION_INDEX", "x"), ("SLIDEMAP_SHARDS", "2")],
+            "JOB_COMPLETION_INDEX",
+        ),
+        (
+            "adapter",
+            format!("sweep {small} --adapter 99"),
+            &[],
+            "--adapter",
+        ),
+        ("adapter", "sweep --adapter ''".into(), &[], "--adapter"),
+        (
+            "output",
+            format!("trace --out {}", r.join("notes.txt").display()),
+            &[],
+            "a regular file",
+        ),
+        (
+            "output",
+            format!("sweep {small} --out {}", r.join("link").display()),
+            &[],
+            "a symbolic link",
+        ),
+        (
+            "output",
+            format!("bifurcation --out {}", r.join("fifo").display()),
+            &[],
+            "a FIFO",
+        ),
+        (
+            "output",
+            format!("trace --out {}", r.display()),
+            &[],
+            "did not write",
+        ),
+        (
+            "output",
+            format!("merge {}", r.join("notes.txt").display()),
+            &[],
+            "a regular file",
+        ),
+        (
+            "output",
+            format!("merge {}", r.join("nothing").display()),
+            &[],
+            "no manifest.json",
+        ),
+        (
+            "lock",
+            format!(
+                "trace --transient 3 --window 1.3 --out {}",
+                r.join("locked").display()
+            ),
+            &[],
+            "",
+        ),
+    ];
+    let mut refused = 0;
+    for (k, (class, line, env, needle)) in cases.iter().enumerate() {
+        let mut args: Vec<String> = line.split(' ').map(str::to_string).collect();
+        // `--adapter ''` is the empty argument.
+        for a in args.iter_mut().filter(|a| *a == "''") {
+            a.clear();
+        }
+        if args[0] != "merge" && !line.contains("--out") {
+            args.extend([
+                "--out".into(),
+                r.join(format!("out-{k}")).display().to_string(),
+            ]);
+        }
+        let mut c = slidemap();
+        c.args(&args).timeout(Duration::from_secs(60));
+        for (k, v) in env.iter() {
+            c.env(k, v);
+        }
+        let started = std::time::Instant::now();
+        let o = c.output().unwrap();
+        let text = String::from_utf8_lossy(&o.stderr);
+        let what = format!("[{class}] slidemap {line}: {text}");
+        assert!(started.elapsed() < Duration::from_secs(30), "slow: {what}");
+        assert!(o.status.code().is_some(), "killed by a signal: {what}");
+        assert_ne!(o.status.code(), Some(101), "panic: {what}");
+        if needle.is_empty() {
+            assert_eq!(o.status.code(), Some(0), "{what}");
+            continue;
+        }
+        refused += 1;
+        assert_ne!(o.status.code(), Some(0), "exit 0: {what}");
+        common::one_error(&text, &[needle]);
+    }
+    assert_eq!(std::fs::read(r.join("notes.txt")).unwrap(), b"mine");
+    let classes: std::collections::BTreeSet<&str> = cases.iter().map(|c| c.0).collect();
+    eprintln!(
+        "replay: {} command lines in {} classes, {refused} refused",
+        cases.len(),
+        classes.len()
+    );
+}

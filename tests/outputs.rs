@@ -533,3 +533,36 @@ fn a_foreign_file_where_the_lock_goes_is_left_alone() {
     );
     assert!(!out.exists());
 }
+
+/// The result is exchanged with the old one in one rename: a reader that
+/// looks while run after run replaces a folder always finds a whole
+/// result there, never none.
+#[test]
+fn there_is_never_a_moment_without_a_result() {
+    use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+    let root = tempfile::tempdir().unwrap();
+    let out = root.path().join("out");
+    let (_, trace) = commands().into_iter().nth(1).unwrap();
+    assert!(run("trace", &trace, &out, &[]).status.success());
+    let (stop, looks, gaps) = (
+        AtomicBool::new(false),
+        AtomicUsize::new(0),
+        AtomicUsize::new(0),
+    );
+    std::thread::scope(|s| {
+        s.spawn(|| {
+            while !stop.load(Ordering::Relaxed) {
+                looks.fetch_add(1, Ordering::Relaxed);
+                if !out.join("run.json").is_file() || !out.join("trace.csv").is_file() {
+                    gaps.fetch_add(1, Ordering::Relaxed);
+                }
+            }
+        });
+        for _ in 0..8 {
+            assert!(run("trace", &trace, &out, &[]).status.success());
+        }
+        stop.store(true, Ordering::Relaxed);
+    });
+    assert!(looks.load(Ordering::Relaxed) > 1000);
+    assert_eq!(gaps.load(Ordering::Relaxed), 0, "a reader found no result");
+}

@@ -931,3 +931,54 @@ fn copy_dir(from: &Path, to: &Path) {
         }
     }
 }
+
+/// A part the merging user may not read is named as such ("permission
+/// denied"), not as missing. Root reads everything, so as root the merge
+/// runs as nobody (setpriv); where neither works, the test says it skipped.
+#[test]
+fn an_unreadable_part_is_named_as_one() {
+    use std::os::unix::fs::PermissionsExt;
+    let root = tempfile::tempdir().unwrap();
+    let open =
+        |p: &Path| std::fs::set_permissions(p, std::fs::Permissions::from_mode(0o777)).unwrap();
+    open(root.path());
+    let out = root.path().join("map");
+    assert!(sweep(&out, &[]).status.success());
+    let mut stack = vec![out.clone()];
+    while let Some(d) = stack.pop() {
+        open(&d);
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o666)).unwrap();
+            }
+        }
+    }
+    let part = out.join("parts/tile-000003.parquet");
+    std::fs::set_permissions(&part, std::fs::Permissions::from_mode(0o000)).unwrap();
+    let bin = assert_cmd::cargo::cargo_bin("slidemap");
+    let is_root = std::fs::read_to_string("/proc/self/status").is_ok_and(|s| {
+        s.lines()
+            .any(|l| l.starts_with("Uid:") && l.split_whitespace().nth(1) == Some("0"))
+    });
+    let mut c = if is_root {
+        let mut c = std::process::Command::new("setpriv");
+        c.args(["--reuid=65534", "--regid=65534", "--clear-groups"])
+            .arg(&bin);
+        c
+    } else {
+        std::process::Command::new(&bin)
+    };
+    c.arg("merge").arg(&out).env("XDG_RUNTIME_DIR", root.path());
+    let o = c.output().unwrap();
+    let text = String::from_utf8_lossy(&o.stderr);
+    if is_root && text.contains("setpriv") {
+        eprintln!("SKIPPED: a part nobody may read: setpriv cannot drop to nobody here ({text})");
+        return;
+    }
+    assert_eq!(o.status.code(), Some(4), "{text}");
+    common::one_error(&text, &["tile 3", "permission denied"]);
+    assert!(!out.join("map.parquet").exists() || std::fs::read(out.join("map.parquet")).is_ok());
+}

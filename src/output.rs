@@ -187,7 +187,16 @@ impl RunRecord {
             files: Vec<String>,
         }
         let not = |why: String| format!("its run.json is not a slidemap record: {why}");
-        let head: Head = serde_json::from_slice(&bytes).map_err(|e| not(e.to_string()))?;
+        let head: Head = serde_json::from_slice(&bytes).map_err(|e| {
+            // slidemap 0.1's records named no files.
+            let old: Option<serde_json::Value> = serde_json::from_slice(&bytes).ok();
+            match old.as_ref().and_then(|v| Some((v.get("command")?.as_str()?, v.get("format")))) {
+                Some((command, None)) => format!(
+                    "its run.json, a {command}'s, is from a slidemap that did not yet record which files it wrote, so they cannot be told from yours: remove the folder yourself"
+                ),
+                _ => not(e.to_string()),
+            }
+        })?;
         if head.format != RECORD_FORMAT {
             return Err(not(format!("its format is '{}'", head.format)));
         }

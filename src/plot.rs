@@ -45,9 +45,10 @@ pub fn figure_budget() -> Duration {
 
 /// Draws a PNG of `size` pixels with `draw`, in memory on a worker thread,
 /// and writes it atomically if it finished within [`figure_budget`].
-/// Returns whether it was written: a figure over its budget is skipped
-/// with a line on stderr, and its thread is left to finish on its own
-/// (it touches no file).
+/// Returns whether it was written: a figure over its budget, or one the
+/// plotting library fails on, is skipped with a line on stderr (its thread
+/// is left to finish on its own; it touches no file). Only writing the
+/// file can fail the command.
 pub fn png(
     target: &Path,
     size: (u32, u32),
@@ -69,17 +70,25 @@ pub fn png(
         })
         .map_err(|e| anyhow!("cannot start drawing {}: {e}", target.display()))?;
     let budget = figure_budget();
+    let skipped = |why: String| {
+        eprintln!(
+            "slidemap: skipped {}: {why}; the data is written",
+            target.display()
+        );
+        Ok(false)
+    };
     let pixels = match rx.recv_timeout(budget) {
-        Ok(drawn) => drawn?,
+        Ok(Ok(pixels)) => pixels,
+        Ok(Err(e)) => return skipped(e.to_string()),
         Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
-            eprintln!(
-                "slidemap: skipped {}: drawing it took more than {:.1} s (SLIDEMAP_FIGURE_SECONDS); the data is written",
-                target.display(),
+            return skipped(format!(
+                "drawing it took more than {:.1} s (SLIDEMAP_FIGURE_SECONDS)",
                 budget.as_secs_f64()
-            );
-            return Ok(false);
+            ))
         }
-        Err(e) => return Err(anyhow!("drawing {} failed: {e}", target.display())),
+        Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+            return skipped("the plotting library failed".into())
+        }
     };
     write_via_temp(target, |tmp| {
         let image = image::RgbImage::from_raw(size.0, size.1, pixels)

@@ -73,13 +73,13 @@ impl Axis {
         if self.count == 1 {
             return self.start;
         }
-        let t = i as f64 / (self.count - 1) as f64;
         let width = self.end - self.start;
         if width.is_finite() {
-            self.start + width * t
+            self.start + width * i as f64 / (self.count - 1) as f64
         } else {
             // Ends so far apart that their distance overflows: weighted
             // instead, which stays between them.
+            let t = i as f64 / (self.count - 1) as f64;
             self.start * (1.0 - t) + self.end * t
         }
     }

@@ -341,7 +341,7 @@ const MANIFEST_CAP: u64 = 1 << 20;
 
 impl Manifest {
     /// The manifest in `dir`, trusted for nothing: a regular file of at
-    /// most [`MANIFEST_CAP`] bytes, of exactly this form, whose hash is its
+    /// most `MANIFEST_CAP` bytes, of exactly this form, whose hash is its
     /// configuration's and whose configuration passes every check a
     /// command line's does.
     pub fn read(dir: &Path) -> Result<Self, TileError> {

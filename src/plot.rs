@@ -6,7 +6,7 @@
 //! only if it finished in time; ranges that plotters cannot put ticks on
 //! in bounded time are never handed to it.
 
-use crate::export::write_via_temp;
+use crate::export::write_bytes;
 use anyhow::{anyhow, Result};
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -90,13 +90,21 @@ pub fn png(
             return skipped("the plotting library failed".into())
         }
     };
-    write_via_temp(target, |tmp| {
-        let image = image::RgbImage::from_raw(size.0, size.1, pixels)
-            .ok_or_else(|| anyhow!("a figure of the wrong size"))?;
-        image
-            .save_with_format(tmp, image::ImageFormat::Png)
-            .map_err(|e| anyhow!("{e}"))
-    })?;
+    let mut bytes = Vec::new();
+    // The settings of plotters' own encoder (the image crate's).
+    let mut encoder = png::Encoder::new(&mut bytes, size.0, size.1);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    encoder.set_compression(png::Compression::Fast);
+    encoder.set_filter(png::FilterType::Sub);
+    encoder.set_adaptive_filter(png::AdaptiveFilterType::Adaptive);
+    let encoded = (|| {
+        let mut writer = encoder.write_header()?;
+        writer.write_image_data(&pixels)?;
+        writer.finish()
+    })();
+    encoded.map_err(|e| anyhow!("encoding {}: {e}", target.display()))?;
+    write_bytes(target, &bytes)?;
     Ok(true)
 }
 

@@ -3,7 +3,7 @@
 //! flags that must do something, errors that say what is wrong, and an
 //! output folder that always holds one run's whole result.
 
-mod common;
+use crate::common;
 
 use assert_cmd::Command;
 use std::path::Path;

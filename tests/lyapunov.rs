@@ -5,7 +5,7 @@
 //! two-trajectory (Benettin) estimate of a chaotic orbit that uses no
 //! saltation matrix at all. Each runs on every backend this machine has.
 
-mod common;
+use crate::common;
 
 use slidemap::ensemble::{Backend, Job, Precision};
 use slidemap::model::{Backlash, Jacobian, Params};

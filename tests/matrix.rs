@@ -6,7 +6,7 @@
 //! f64; recorded runs must give the plain run's observables exactly. A
 //! backend that cannot run here is reported as SKIPPED on stderr.
 
-mod common;
+use crate::common;
 
 use slidemap::ensemble::{Backend, Outcome, Precision};
 use slidemap::model::{Backlash, Params};

@@ -7,7 +7,7 @@
 //! change, byte for byte (the tree is hashed before and after); its own
 //! earlier output is replaced only as the rule says.
 
-mod common;
+use crate::common;
 
 use common::{hash_tree, slidemap};
 use std::collections::BTreeMap;

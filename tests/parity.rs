@@ -4,7 +4,7 @@
 //! tolerance; the tolerances come from `slidemap validate` measurements
 //! (see README, "Validation").
 
-mod common;
+use crate::common;
 
 use slidemap::ensemble::cpu::CpuBackend;
 use slidemap::ensemble::gpu::GpuBackend;

@@ -5,7 +5,7 @@
 //! read back equal to the in-memory results, and bad input and full or
 //! read-only disks that lose no finished tile.
 
-mod common;
+use crate::common;
 
 use common::slidemap;
 use slidemap::dataset;

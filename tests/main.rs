@@ -1,0 +1,20 @@
+//! The integration tests, as one binary so that the heavy crates (wgpu,
+//! parquet, plotters) link once: one module per area, as ripgrep's
+//! `tests/tests.rs` does. `common` holds the shared helpers.
+
+mod common;
+
+mod boundary;
+mod cli;
+mod docs;
+mod figures;
+mod hardening;
+mod layout;
+mod lyapunov;
+mod matrix;
+mod outputs;
+mod parity;
+mod reference;
+mod shaders;
+mod simt;
+mod tiles;

@@ -19,11 +19,11 @@
 //! Horizons are short (20 periods of 64 steps) to keep a bench run to minutes.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use slidemap::core::model::{Backlash, Coeffs, Cubic, Params};
+use slidemap::core::observe::Horizon;
 use slidemap::ensemble::scheme::{initial_sign, lane_step, EventSink, PhaseTable, StepPhase};
 use slidemap::ensemble::{gpu::GpuContext, GridRows, Job};
-use slidemap::model::{Backlash, Coeffs, Cubic, Params};
-use slidemap::observe::Horizon;
-use slidemap::validate::available_backends;
+use slidemap::study::validate::available_backends;
 use std::hint::black_box;
 use std::time::Duration;
 
@@ -182,8 +182,8 @@ fn step_cost(c: &mut Criterion) {
 /// One SIMD event pass of a 16-lane block with 4 lanes meeting an event,
 /// against one plain RK4 step of the block: the CPU's cost of an event.
 fn block_event_pass(c: &mut Criterion) {
+    use slidemap::core::model::CoeffLanes;
     use slidemap::ensemble::scheme::{rk4, switched_lanes, SwitchLanes};
-    use slidemap::model::CoeffLanes;
     const L: usize = 16;
     let (with, _) = step_starts(L);
     let phase = with[0].1;

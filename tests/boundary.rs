@@ -3,12 +3,12 @@
 //! reference's, within the tolerance, even when the ensemble puts the
 //! change in the wrong place.
 
-use slidemap::boundary::{refine_batched, Bracket, Refiner};
+use slidemap::core::model::{Backlash, Params};
+use slidemap::core::observe::{Horizon, Observables};
 use slidemap::ensemble::cpu::CpuBackend;
 use slidemap::ensemble::{Backend, Job, Precision};
-use slidemap::model::{Backlash, Params};
-use slidemap::observe::{Horizon, Observables};
 use slidemap::reference::Method;
+use slidemap::study::boundary::{refine_batched, Bracket, Refiner};
 
 fn horizon() -> Horizon {
     Horizon::from_times(60.0, 30.0, Params::default().period())

@@ -13,18 +13,7 @@ fn root() -> PathBuf {
 /// Every Markdown file of the manual.
 fn pages() -> Vec<PathBuf> {
     let mut out = vec![root().join("README.md"), root().join("CHANGELOG.md")];
-    let mut stack = vec![root().join("docs")];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-            } else if p.extension().is_some_and(|x| x == "md") {
-                out.push(p);
-            }
-        }
-    }
-    out.sort();
+    out.extend(common::files_under(&root().join("docs"), "md"));
     out
 }
 

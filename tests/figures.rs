@@ -5,9 +5,9 @@
 
 use assert_cmd::Command;
 use serde_json::Value;
+use slidemap::core::model::Backlash;
 use slidemap::ensemble::Precision;
-use slidemap::model::Backlash;
-use slidemap::validate::Tolerance;
+use slidemap::study::validate::Tolerance;
 use std::collections::BTreeMap;
 use std::path::Path;
 

@@ -4,11 +4,11 @@
 //! (group, index, address space, access, element type) and constant by
 //! constant (every field index of the field table).
 
-use slidemap::ensemble::layout::{
+use slidemap::core::fields::Kind;
+use slidemap::ensemble::gpu::layout::{
     constants, index_constant, shader_source, Config, Elem, Kernel, Layout, Space, BINDINGS,
 };
 use slidemap::ensemble::Precision;
-use slidemap::fields::Kind;
 use wgpu::naga;
 
 fn module(k: Kernel) -> naga::Module {

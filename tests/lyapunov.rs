@@ -7,9 +7,9 @@
 
 use crate::common;
 
+use slidemap::core::model::{Backlash, Jacobian, Params};
+use slidemap::core::observe::{Horizon, Observables};
 use slidemap::ensemble::{Backend, Job, Precision};
-use slidemap::model::{Backlash, Jacobian, Params};
-use slidemap::observe::{Horizon, Observables};
 use slidemap::reference::{EventKind, Run};
 
 fn backends() -> Vec<Box<dyn Backend>> {
@@ -188,7 +188,7 @@ fn slip_orbits_obey_liouville_with_saltations() {
         let mut integral = 0.0;
         for w in inside.windows(2) {
             let g = |x: [f64; 3]| {
-                let dg = slidemap::model::dg_dyn(Backlash::Cubic, x[0]);
+                let dg = slidemap::core::model::dg_dyn(Backlash::Cubic, x[0]);
                 Jacobian::at(&c, x, 1.0, dg).trace(&c)
             };
             integral += 0.5 * (w[1].t - w[0].t) * (g(w[0].x) + g(w[1].x));
@@ -199,7 +199,7 @@ fn slip_orbits_obey_liouville_with_saltations() {
             .filter(|e| e.kind == EventKind::Cross && e.t >= t0 && e.t < t1)
             .map(|e| {
                 let (before, after) = match e.from {
-                    slidemap::model::Mode::Omega1 => (e.k1, e.k2),
+                    slidemap::core::model::Mode::Omega1 => (e.k1, e.k2),
                     _ => (e.k2, e.k1),
                 };
                 (after / before).abs().ln()
@@ -238,9 +238,9 @@ fn slip_orbits_obey_liouville_with_saltations() {
 /// Jacobian's last row is zero there) keeps it at 0 to the bit.
 #[test]
 fn deviations_stay_on_sigma_while_sticking() {
+    use slidemap::core::model::Cubic;
     use slidemap::ensemble::scheme::{initial_sign, lane_step, PhaseTable};
     use slidemap::ensemble::tangent::TangentSink;
-    use slidemap::model::Cubic;
     let p = paper(1.5, 3.0);
     let c = p.coeffs::<f64>();
     let n = 64;
@@ -248,7 +248,7 @@ fn deviations_stay_on_sigma_while_sticking() {
     let h = p.period() / n as f64;
     let (mut x, mut sink) = (
         [0.0; 3],
-        TangentSink::new(slidemap::spectrum::identity(), true),
+        TangentSink::new(slidemap::core::spectrum::identity(), true),
     );
     let mut s = initial_sign::<f64, Cubic>(&c, x);
     let (mut stuck_steps, mut entries) = (0, 0);
@@ -443,7 +443,10 @@ fn chaotic_lambda1_matches_two_trajectories() {
             assert!(err <= bound, "{}: {lambda1:?} vs {each:?}", b.label());
             for o in &obs {
                 assert_eq!(o.period, 0, "no period is found");
-                assert_eq!(o.dynamics(), Some(slidemap::observe::Dynamics::Chaotic));
+                assert_eq!(
+                    o.dynamics(),
+                    Some(slidemap::core::observe::Dynamics::Chaotic)
+                );
             }
         }
     }

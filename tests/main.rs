@@ -9,6 +9,7 @@ mod cli;
 mod docs;
 mod figures;
 mod hardening;
+mod layers;
 mod layout;
 mod lyapunov;
 mod matrix;

@@ -8,10 +8,10 @@
 
 use crate::common;
 
+use slidemap::core::model::{Backlash, Params};
+use slidemap::core::observe::{Cell, Observables};
 use slidemap::ensemble::{Backend, Outcome, Precision};
-use slidemap::model::{Backlash, Params};
-use slidemap::observe::{Cell, Observables};
-use slidemap::validate::PAPER_POINTS;
+use slidemap::study::validate::PAPER_POINTS;
 
 /// A 6 x 6 grid over the default map and the paper's points.
 fn scenario(backlash: Backlash) -> slidemap::ensemble::Job {
@@ -214,7 +214,7 @@ fn diverged_instances_restart_from_their_own_start() {
             assert!(o.duty.is_nan(), "{}: duty {}", b.label(), o.duty);
             assert_eq!(
                 o.regime,
-                slidemap::observe::Regime::Diverged,
+                slidemap::core::observe::Regime::Diverged,
                 "{}",
                 b.label()
             );

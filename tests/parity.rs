@@ -6,13 +6,13 @@
 
 use crate::common;
 
+use slidemap::core::model::Backlash;
+use slidemap::core::observe::{Observables, Regime};
 use slidemap::ensemble::cpu::CpuBackend;
 use slidemap::ensemble::gpu::GpuBackend;
 use slidemap::ensemble::{Backend, Precision};
-use slidemap::model::Backlash;
-use slidemap::observe::{Observables, Regime};
 use slidemap::reference::Run;
-use slidemap::validate::{compare, reference_observables, Tolerance, PAPER_POINTS};
+use slidemap::study::validate::{compare, reference_observables, Tolerance, PAPER_POINTS};
 
 /// The paper's points and a coarse 6 x 6 grid over the default map.
 fn scenario() -> Vec<(f64, f64)> {

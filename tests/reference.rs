@@ -4,8 +4,8 @@
 //! for both ways it steps (Dormand–Prince and the Taylor series), and the
 //! two against each other.
 
-use slidemap::model::{Backlash, Mode, Params};
-use slidemap::observe::{Horizon, Observables, Regime};
+use slidemap::core::model::{Backlash, Mode, Params};
+use slidemap::core::observe::{Horizon, Observables, Regime};
 use slidemap::reference::{
     Arming, Direction, EventKind, EventSpec, Method, ReferenceError, Run, Solver, SolverConfig,
     State, Stop,

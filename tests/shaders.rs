@@ -1,6 +1,6 @@
 //! Every generated shader variant parses and validates with naga (no GPU needed).
 
-use slidemap::ensemble::layout::{shader_source, Kernel};
+use slidemap::ensemble::gpu::layout::{shader_source, Kernel};
 use wgpu::naga;
 
 #[test]

@@ -1,10 +1,10 @@
 //! The SIMT cost model on a hand-made warp: one lane meets one known event
 //! and 31 meet none, in a model whose solution is known in closed form.
 
+use slidemap::core::model::{Backlash, Params};
+use slidemap::core::observe::Horizon;
 use slidemap::ensemble::simt::{simulate, DEFAULT_WARP};
 use slidemap::ensemble::{Backend, GridRows, Job, Precision};
-use slidemap::model::{Backlash, Params};
-use slidemap::observe::Horizon;
 
 /// In [`Params::linear_ramp`], x2 grows at f0 = 0.5 from 0 and, off Sigma
 /// in Omega1, x3 at fs + x2. From x3 = 10 - d the lane meets Sigma (x3 = 10) after

@@ -8,12 +8,11 @@
 use crate::common;
 
 use common::slidemap;
-use slidemap::dataset;
+use slidemap::core::observe::{Cell, Observables};
 use slidemap::ensemble::{cpu::CpuBackend, Backend, Job, Precision};
-use slidemap::map::{map_columns, write_map_table, TableFormat};
-use slidemap::observe::{Cell, Observables};
-use slidemap::tiles::TileStore;
-use std::collections::BTreeMap;
+use slidemap::io::dataset;
+use slidemap::io::table::{map_columns, write_map_table, TableFormat};
+use slidemap::io::tiles::TileStore;
 use std::path::Path;
 use std::process::Output;
 use std::time::Duration;
@@ -54,24 +53,6 @@ fn sweep(out: &Path, extra: &[&str]) -> Output {
 
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-/// Every file under `dir` with its bytes.
-fn snapshot(dir: &Path) -> BTreeMap<String, Vec<u8>> {
-    let mut files = BTreeMap::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                stack.push(p);
-            } else {
-                let name = p.strip_prefix(dir).unwrap().display().to_string();
-                files.insert(name, std::fs::read(&p).unwrap());
-            }
-        }
-    }
-    files
 }
 
 /// Every cell of a Parquet table's rows, NaN compared by its bits.
@@ -254,7 +235,7 @@ fn merge_refuses_missing_foreign_and_corrupt_tiles_and_touches_nothing() {
     std::fs::remove_file(out.join("parts/tile-000005.parquet")).unwrap();
     std::fs::remove_file(out.join("parts/tile-000009.parquet")).unwrap();
     let refused = |code: i32, needles: &[&str]| {
-        let before = snapshot(&out);
+        let before = common::hash_tree(&out);
         let o = slidemap()
             .args(["merge", "--json"])
             .arg(&out)
@@ -267,7 +248,7 @@ fn merge_refuses_missing_foreign_and_corrupt_tiles_and_touches_nothing() {
             assert!(text.contains(n), "{n:?} not in {text}");
         }
         assert!(json(&o)["error"].is_string());
-        assert_eq!(snapshot(&out), before, "merge touched the folder");
+        assert_eq!(common::hash_tree(&out), before, "merge touched the folder");
     };
     refused(3, &["2 of 16 tiles are missing", "tiles 5, 9"]);
     // Two configurations: a part of another run put in place of a lost one.
@@ -303,7 +284,7 @@ fn another_configuration_is_refused_unless_overwrite() {
     let root = tempfile::tempdir().unwrap();
     let out = root.path().join("map");
     assert!(sweep(&out, &[]).status.success());
-    let before = snapshot(&out);
+    let before = common::hash_tree(&out);
     let o = sweep(&out, &["--steps-per-period", "32"]);
     let text = stderr(&o);
     assert_eq!(o.status.code(), Some(1), "{text}");
@@ -318,7 +299,7 @@ fn another_configuration_is_refused_unless_overwrite() {
         "{text}"
     );
     assert!(text.contains("--overwrite"), "{text}");
-    assert_eq!(snapshot(&out), before);
+    assert_eq!(common::hash_tree(&out), before);
     // The same command again finds every tile done.
     let again = json(&sweep(&out, &["--json"]));
     assert_eq!(
@@ -342,9 +323,9 @@ fn parquet_reads_back_the_in_memory_results() {
     // One instance diverges (NaN exponents, -inf lambda3 for the stuck ones).
     job.instances[3].mu2 = -1000.0;
     let obs = backend.run(&job, &|_| {}).unwrap();
-    let grid = slidemap::sweep::Grid::new(
-        slidemap::sweep::Axis::parse("fs=0:3:5").unwrap(),
-        slidemap::sweep::Axis::parse("f0=2:5:5").unwrap(),
+    let grid = slidemap::core::grid::Grid::new(
+        slidemap::core::grid::Axis::parse("fs=0:3:5").unwrap(),
+        slidemap::core::grid::Axis::parse("f0=2:5:5").unwrap(),
         job.instances[0],
     )
     .unwrap();
@@ -391,7 +372,7 @@ fn bad_shards_tiles_and_folders_are_one_line_and_lose_no_tile() {
     let root = tempfile::tempdir().unwrap();
     let out = root.path().join("map");
     assert!(sweep(&out, &["--shard", "0/4"]).status.success());
-    let before = snapshot(&out);
+    let before = common::hash_tree(&out);
     let expect = |o: Output, needles: &[&str]| {
         assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
         common::one_error(&stderr(&o), needles);
@@ -419,7 +400,11 @@ fn bad_shards_tiles_and_folders_are_one_line_and_lose_no_tile() {
         .unwrap();
     expect(slurm, &["SLURM_ARRAY_TASK_ID", "'x'"]);
     expect(sweep(&out, &["--adapter", "no-such-gpu"]), &["--adapter"]);
-    assert_eq!(snapshot(&out), before, "a refused run changed the folder");
+    assert_eq!(
+        common::hash_tree(&out),
+        before,
+        "a refused run changed the folder"
+    );
 }
 
 /// A full disk part-way through the tiles, then the same folder read-only:
@@ -730,7 +715,7 @@ fn merge_trusts_nothing_it_reads() {
         let mut m = manifest.clone();
         edit(&mut m);
         if let Ok(config) =
-            serde_json::from_value::<slidemap::tiles::MapConfig>(m["config"].clone())
+            serde_json::from_value::<slidemap::io::tiles::MapConfig>(m["config"].clone())
         {
             m["hash"] = config.hash().into();
         }

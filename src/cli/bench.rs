@@ -9,8 +9,8 @@ use serde::Serialize;
 use slidemap::ensemble::gpu::GpuContext;
 use slidemap::ensemble::simt::{self, SimtReport};
 use slidemap::ensemble::Precision;
-use slidemap::output::{Command, OutDir, RunInfo};
-use slidemap::validate::available_backends;
+use slidemap::io::output::{Command, OutDir, RunInfo};
+use slidemap::study::validate::available_backends;
 use std::time::Instant;
 
 #[derive(Debug, Clone, Args)]
@@ -102,7 +102,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
     // Build the pipelines first, so their creation is timed apart.
     let mut warm = job.clone();
     warm.instances.truncate(1);
-    warm.horizon = slidemap::observe::Horizon {
+    warm.horizon = slidemap::core::observe::Horizon {
         transient_periods: 0,
         window_periods: 1,
     };
@@ -161,7 +161,7 @@ pub fn run(a: BenchArgs) -> Result<()> {
         simt,
     };
     RunInfo {
-        version: slidemap::export::VERSION,
+        version: slidemap::io::export::VERSION,
         config: &report,
         backend: report
             .rows

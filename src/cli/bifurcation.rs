@@ -7,13 +7,13 @@ use super::{BackendArgs, EnsembleArgs, OutputArgs};
 use anyhow::{bail, Result};
 use clap::{Args, ValueEnum};
 use serde::Serialize;
-use slidemap::bifurcation::{
+use slidemap::core::grid::Axis;
+use slidemap::core::model::Params;
+use slidemap::ensemble::Precision;
+use slidemap::io::output::{Command, OutDir, RunInfo};
+use slidemap::study::bifurcation::{
     compute, diagram_title, draw, initial_conditions, write_csv, PanelChoice,
 };
-use slidemap::ensemble::Precision;
-use slidemap::model::Params;
-use slidemap::output::{Command, OutDir, RunInfo};
-use slidemap::sweep::Axis;
 use std::time::Instant;
 
 /// A state component.
@@ -59,8 +59,8 @@ struct BifurcationConfig<'a> {
     axis: &'a Axis,
     base: Params,
     ics: Vec<[f64; 3]>,
-    backlash: slidemap::model::Backlash,
-    horizon: slidemap::observe::Horizon,
+    backlash: slidemap::core::model::Backlash,
+    horizon: slidemap::core::observe::Horizon,
     steps_per_period: u32,
     lyapunov: bool,
     precision: Precision,
@@ -73,9 +73,9 @@ pub fn run(a: BifurcationArgs) -> Result<()> {
     if a.ics == 0 {
         bail!("--ics 0 must be at least 1");
     }
-    let count = slidemap::size::instances("--param by --ics", &[axis.count, a.ics])?;
+    let count = slidemap::core::size::instances("--param by --ics", &[axis.count, a.ics])?;
     // Each instance keeps its record too (about 1.2 KB in f64).
-    slidemap::size::results_fit("--param by --ics", count, 1280)?;
+    slidemap::core::size::results_fit("--param by --ics", count, 1280)?;
     let dir = a.output.dir("out/bifurcation");
     let out = OutDir::create(&dir, Command::Bifurcation)?;
     let work = out.path().to_path_buf();
@@ -103,7 +103,7 @@ pub fn run(a: BifurcationArgs) -> Result<()> {
     let summary = serde_json::json!({
         "instances": points.len(),
         "sticking": sticking,
-        "lyapunov": slidemap::spectrum::SpectrumSummary::of(&obs),
+        "lyapunov": slidemap::study::summary::SpectrumSummary::of(&obs),
         "backend": backend.label(),
         "seconds": seconds,
         "out": dir.display().to_string(),

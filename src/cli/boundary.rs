@@ -6,14 +6,15 @@ use super::{BackendArgs, EnsembleArgs, OutputArgs};
 use anyhow::{bail, Result};
 use clap::Args;
 use serde::Serialize;
-use slidemap::boundary::{
+use slidemap::core::grid::Axis;
+use slidemap::io::export::{num, Table};
+use slidemap::io::output::{Command, OutDir, RunInfo};
+use slidemap::reference::Method;
+use slidemap::study::boundary::{
     boundary_row, brackets, map_boundaries, Boundary, Refiner, BOUNDARY_HEADER,
 };
-use slidemap::export::{num, Table};
-use slidemap::map::draw_regime;
-use slidemap::output::{Command, OutDir, RunInfo};
-use slidemap::reference::Method;
-use slidemap::sweep::{progress_bar, run_instances, Axis};
+use slidemap::study::map::draw_regime;
+use slidemap::study::run::{progress_bar, run_instances};
 use std::time::Instant;
 
 #[derive(Debug, Clone, Args)]
@@ -57,7 +58,7 @@ struct BoundaryReport<'a> {
     boundaries: Vec<&'a Boundary>,
 }
 
-fn axis_1d(text: &str, points: usize, base: &slidemap::model::Params) -> Result<Axis> {
+fn axis_1d(text: &str, points: usize, base: &slidemap::core::model::Params) -> Result<Axis> {
     let parts = text
         .split_once('=')
         .map(|(_, r)| r.split(':').count())
@@ -95,8 +96,8 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
     };
     super::not_swept(&a.ensemble.model, &swept)?;
     if let Some(axis) = &axis {
-        let results = std::mem::size_of::<slidemap::observe::Observables>();
-        slidemap::size::results_fit("--param", axis.count as u64, results)?;
+        let results = std::mem::size_of::<slidemap::core::observe::Observables>();
+        slidemap::core::size::results_fit("--param", axis.count as u64, results)?;
         if axis.count < 2 {
             bail!("--param {}: a boundary needs at least 2 points", axis.name);
         }
@@ -117,7 +118,7 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
     let started = Instant::now();
     let steps = setup.horizon.total_periods() as u64 * a.ensemble.scheme.steps_per_period as u64;
     let run_ensemble = |count: usize,
-                        instance: &dyn Fn(usize) -> slidemap::model::Params,
+                        instance: &dyn Fn(usize) -> slidemap::core::model::Params,
                         grid_width: Option<usize>| {
         let pb = progress_bar(steps * count as u64, "ensemble");
         let obs = run_instances(
@@ -138,7 +139,7 @@ pub fn run(a: BoundaryArgs) -> Result<()> {
     };
 
     // One ensemble job per round of the batched refinement.
-    let batch = |instances: &[slidemap::model::Params]| {
+    let batch = |instances: &[slidemap::core::model::Params]| {
         run_ensemble(instances.len(), &|k| instances[k], None)
     };
 

@@ -5,9 +5,10 @@
 use anyhow::Result;
 use clap::Args;
 use serde::Serialize;
-use slidemap::map::TableFormat;
-use slidemap::output::{Command, OutDir, RunInfo};
-use slidemap::tiles::{finish_map, MapSummary, TileError, TileStore};
+use slidemap::io::output::{Command, OutDir, RunInfo};
+use slidemap::io::table::TableFormat;
+use slidemap::io::tiles::{TileError, TileStore};
+use slidemap::study::sweep::{finish_map, MapSummary};
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -40,8 +41,8 @@ pub fn run(a: MergeArgs) -> Result<()> {
         Ok(store) => store,
         // Not a folder, or another command's: said as such.
         Err(e @ TileError::NoManifest { .. }) => {
-            use slidemap::output::OutputError;
-            return Err(match slidemap::output::survey(&a.dir, Command::Merge) {
+            use slidemap::io::output::OutputError;
+            return Err(match slidemap::io::output::survey(&a.dir, Command::Merge) {
                 Err(o @ (OutputError::NotAFolder { .. } | OutputError::OtherCommand { .. })) => {
                     o.into()
                 }
@@ -61,7 +62,7 @@ pub fn run(a: MergeArgs) -> Result<()> {
         out: a.dir.display().to_string(),
     };
     let info = RunInfo {
-        version: slidemap::export::VERSION,
+        version: slidemap::io::export::VERSION,
         config: store.config(),
         backend: store.config().backend.clone(),
         adapter: None,

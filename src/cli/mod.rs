@@ -16,11 +16,11 @@ mod validate;
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
+use slidemap::core::grid::{Axis, Grid, GridError};
+use slidemap::core::model::{Backlash, Params};
+use slidemap::core::observe::Horizon;
+use slidemap::core::parse;
 use slidemap::ensemble::{BackendChoice, Precision};
-use slidemap::model::{Backlash, Params};
-use slidemap::observe::Horizon;
-use slidemap::parse;
-use slidemap::sweep::{Axis, Grid, GridError};
 use std::path::PathBuf;
 
 #[derive(Debug, Parser)]
@@ -104,7 +104,7 @@ pub fn not_text(args: &[std::ffi::OsString]) -> String {
 /// configuration, or unreadable) or `config` (another configuration's
 /// folder), or `input`.
 pub fn error_kind(e: &anyhow::Error) -> &'static str {
-    use slidemap::tiles::TileError;
+    use slidemap::io::tiles::TileError;
     for cause in e.chain() {
         match cause.downcast_ref::<TileError>() {
             Some(TileError::Missing { .. }) => return "incomplete",
@@ -118,7 +118,7 @@ pub fn error_kind(e: &anyhow::Error) -> &'static str {
             Some(TileError::NoManifest { .. }) => return "input",
             None => {}
         }
-        if cause.is::<slidemap::size::SizeError>() {
+        if cause.is::<slidemap::core::size::SizeError>() {
             return "size";
         }
         if cause.is::<slidemap::ensemble::BackendError>() {
@@ -127,7 +127,7 @@ pub fn error_kind(e: &anyhow::Error) -> &'static str {
         if cause.is::<slidemap::reference::ReferenceError>() {
             return "reference";
         }
-        if cause.is::<std::io::Error>() || cause.is::<slidemap::output::OutputError>() {
+        if cause.is::<std::io::Error>() || cause.is::<slidemap::io::output::OutputError>() {
             return "output";
         }
     }
@@ -216,11 +216,11 @@ pub fn axis_arg(text: &str, flag: &str, base: &Params) -> Result<Axis> {
 /// The `--x` by `--y` grid around `base`, sized before anything is made.
 pub fn grid_arg(x: &str, y: &str, base: Params) -> Result<Grid> {
     let axes = [parse_axis(x, "--x")?, parse_axis(y, "--y")?];
-    let count = slidemap::size::instances("--x by --y", &[axes[0].count, axes[1].count])?;
-    slidemap::size::results_fit(
+    let count = slidemap::core::size::instances("--x by --y", &[axes[0].count, axes[1].count])?;
+    slidemap::core::size::results_fit(
         "--x by --y",
         count,
-        std::mem::size_of::<slidemap::observe::Observables>(),
+        std::mem::size_of::<slidemap::core::observe::Observables>(),
     )?;
     let names = axes.clone().map(|a| a.name);
     let [x, y] = axes;
@@ -263,9 +263,9 @@ impl HorizonArgs {
                 self.window
             );
         }
-        let transient = slidemap::size::periods(self.transient, period, "--transient")?;
-        let window = slidemap::size::periods(self.window, period, "--window")?;
-        slidemap::size::horizon(transient, window)?;
+        let transient = slidemap::core::size::periods(self.transient, period, "--transient")?;
+        let window = slidemap::core::size::periods(self.window, period, "--window")?;
+        slidemap::core::size::horizon(transient, window)?;
         Ok(Horizon {
             transient_periods: transient as u32,
             window_periods: (window as u32).max(1),
@@ -406,7 +406,8 @@ impl SchemeArgs {
         if self.event_cap < 1 {
             bail!("--event-cap {} must be at least 1", self.event_cap);
         }
-        slidemap::size::steps(1, self.steps_per_period as u64).context("--steps-per-period")?;
+        slidemap::core::size::steps(1, self.steps_per_period as u64)
+            .context("--steps-per-period")?;
         state_arg(&self.x0, "--x0")
     }
 }
@@ -502,7 +503,7 @@ mod fuzz {
         "nope",
     ];
 
-    use slidemap::tiles::Shard;
+    use slidemap::io::tiles::Shard;
 
     fn text() -> impl Strategy<Value = String> {
         prop::collection::vec(prop::sample::select(PIECES), 0..6).prop_map(|p| p.concat())
@@ -580,7 +581,7 @@ mod fuzz {
                     let _ = parse::count(&t, "fs");
                     if let Ok(axis) = Axis::parse(&t) {
                         let _ = axis.check(&Params::default());
-                        let _ = slidemap::size::instances("axis", &[axis.count, axis.count]);
+                        let _ = slidemap::core::size::instances("axis", &[axis.count, axis.count]);
                     }
                 });
                 Ok(())

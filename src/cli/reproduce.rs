@@ -1,12 +1,12 @@
 //! `slidemap reproduce`: regenerates every figure of the paper (Figs. 6–12)
-//! and the default map into one folder with [`slidemap::paper::reproduce`],
+//! and the default map into one folder with [`slidemap::study::paper::reproduce`],
 //! and writes index.md, boundaries.csv and run.json.
 
 use super::{BackendArgs, OutputArgs};
 use anyhow::Result;
 use clap::Args;
-use slidemap::export::write_bytes;
-use slidemap::output::{Command, OutDir, RunInfo};
+use slidemap::io::export::write_bytes;
+use slidemap::io::output::{Command, OutDir, RunInfo};
 use std::time::Instant;
 
 #[derive(Debug, Clone, Args)]
@@ -26,7 +26,7 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
     let work = out.path().to_path_buf();
     let backend = a.device.open()?;
     let started = Instant::now();
-    let done = slidemap::paper::reproduce(backend.as_ref(), &work, a.quick)?;
+    let done = slidemap::study::paper::reproduce(backend.as_ref(), &work, a.quick)?;
     write_bytes(&work.join("index.md"), done.markdown.as_bytes())?;
     let seconds = started.elapsed().as_secs_f64();
     let agreeing = done.verdicts.iter().filter(|v| v.agrees).count();

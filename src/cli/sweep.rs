@@ -6,10 +6,12 @@ use super::{BackendArgs, EnsembleArgs, OutputArgs};
 use anyhow::{bail, Result};
 use clap::Args;
 use serde::Serialize;
-use slidemap::map::{TableFormat, MAX_ATTRACTORS};
-use slidemap::output::{Command, Found, OutDir, RunInfo};
-use slidemap::sweep::{progress_bar, run_instances};
-use slidemap::tiles::{default_tile, finish_map, Basin, MapConfig, MapSummary, Shard, TileStore};
+use slidemap::io::output::{Command, Found, OutDir, RunInfo};
+use slidemap::io::table::TableFormat;
+use slidemap::io::tiles::MAX_ATTRACTORS;
+use slidemap::io::tiles::{default_tile, Basin, MapConfig, Shard, TileStore};
+use slidemap::study::run::{progress_bar, run_instances};
+use slidemap::study::sweep::{finish_map, MapSummary};
 use std::time::Instant;
 
 #[derive(Debug, Clone, Args)]
@@ -129,7 +131,7 @@ fn defaults(a: &SweepArgs) -> Vec<String> {
         ("--lyapunov", !e.scheme.lyapunov),
         (
             "--backlash",
-            e.model.backlash == slidemap::model::Backlash::Cubic,
+            e.model.backlash == slidemap::core::model::Backlash::Cubic,
         ),
         (
             "--precision",
@@ -146,9 +148,9 @@ fn defaults(a: &SweepArgs) -> Vec<String> {
         .model
         .set
         .iter()
-        .filter_map(|s| slidemap::parse::assignment(s).ok().map(|(n, _)| n))
+        .filter_map(|s| slidemap::core::parse::assignment(s).ok().map(|(n, _)| n))
         .collect();
-    let params = slidemap::model::PARAM_NAMES
+    let params = slidemap::core::model::PARAM_NAMES
         .iter()
         .filter(|n| !set.iter().any(|s| s == *n))
         .map(|n| format!("--set {n}"));
@@ -211,7 +213,7 @@ pub fn run(a: SweepArgs) -> Result<()> {
         x0,
         precision: a.device.precision,
         backend: kind,
-        version: slidemap::export::VERSION.into(),
+        version: slidemap::io::export::VERSION.into(),
         basin,
     };
     let tiling = config.tiling();

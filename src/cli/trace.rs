@@ -7,9 +7,9 @@ use super::{HorizonArgs, ModelArgs, OutputArgs};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use serde::Serialize;
-use slidemap::output::{Command, OutDir, RunInfo};
+use slidemap::io::output::{Command, OutDir, RunInfo};
 use slidemap::reference::{Run, SolverConfig};
-use slidemap::trace::{draw_trace, shown_from, write_events, SampleStream};
+use slidemap::study::trace::{draw_trace, shown_from, write_events, SampleStream};
 use std::time::Instant;
 
 #[derive(Debug, Clone, Args)]
@@ -54,7 +54,7 @@ pub struct TraceArgs {
 #[derive(Debug, Serialize)]
 struct TraceSummary {
     #[serde(flatten)]
-    observables: slidemap::observe::Observables,
+    observables: slidemap::core::observe::Observables,
     /// Whether the Lyapunov spectrum was computed, and how to get it.
     spectrum: &'static str,
     events: usize,
@@ -64,10 +64,10 @@ struct TraceSummary {
 
 #[derive(Debug, Serialize)]
 struct TraceConfig {
-    params: slidemap::model::Params,
-    backlash: slidemap::model::Backlash,
+    params: slidemap::core::model::Params,
+    backlash: slidemap::core::model::Backlash,
     x0: [f64; 3],
-    horizon: slidemap::observe::Horizon,
+    horizon: slidemap::core::observe::Horizon,
     t_end: f64,
     solver: SolverConfig,
     dt_out: f64,
@@ -87,7 +87,7 @@ pub fn run(a: TraceArgs) -> Result<()> {
                     a.horizon.transient
                 );
             }
-            slidemap::size::periods(t, period, "--t-end")?;
+            slidemap::core::size::periods(t, period, "--t-end")?;
             t
         }
         None => t_window_end,
@@ -96,7 +96,7 @@ pub fn run(a: TraceArgs) -> Result<()> {
     if !(a.dt_out.is_finite() && a.dt_out > 0.0) {
         bail!("--dt-out {} must be a finite number > 0", a.dt_out);
     }
-    slidemap::size::samples(t_end, a.dt_out)?;
+    slidemap::core::size::samples(t_end, a.dt_out)?;
     let solver = SolverConfig::for_params(&params, a.rtol, a.atol)?;
     let dir = a.output.dir("out/trace");
     let out = OutDir::create(&dir, Command::Trace)?;
@@ -141,7 +141,7 @@ pub fn run(a: TraceArgs) -> Result<()> {
         rejected_steps: record.rejected_steps,
     };
     RunInfo {
-        version: slidemap::export::VERSION,
+        version: slidemap::io::export::VERSION,
         config: TraceConfig {
             params,
             backlash: a.model.backlash,

@@ -7,10 +7,10 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use serde::Serialize;
 use slidemap::ensemble::gpu::GpuContext;
-use slidemap::export::{num, Table};
-use slidemap::output::{Command, OutDir, RunInfo};
+use slidemap::io::export::{num, Table};
+use slidemap::io::output::{Command, OutDir, RunInfo};
 use slidemap::reference::SolverConfig;
-use slidemap::validate::{
+use slidemap::study::validate::{
     available_backends, compare, reference_observables, Comparison, Tolerance, PAPER_POINTS,
 };
 use std::time::Instant;
@@ -165,7 +165,7 @@ pub fn run(a: ValidateArgs) -> Result<()> {
         passed,
     };
     RunInfo {
-        version: slidemap::export::VERSION,
+        version: slidemap::io::export::VERSION,
         config: &report,
         backend: labels.join(", "),
         adapter,

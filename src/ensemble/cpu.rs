@@ -20,10 +20,10 @@ use super::scheme::{
 };
 use super::tangent::{lane_basis, segment_lanes, set_lane_basis, TangentSink};
 use super::{Backend, Job, Outcome, Precision, Progress, Tile};
-use crate::model::{Backlash, BacklashLaw, CoeffLanes, Coeffs, Cubic, Deadzone};
-use crate::observe::{Flags, PeriodDetector, Tally};
-use crate::real::Real;
-use crate::spectrum::Tangent;
+use crate::core::model::{Backlash, BacklashLaw, CoeffLanes, Coeffs, Cubic, Deadzone};
+use crate::core::observe::{Flags, PeriodDetector, Tally};
+use crate::core::real::Real;
+use crate::core::spectrum::Tangent;
 use anyhow::Result;
 use rayon::prelude::*;
 

@@ -5,16 +5,15 @@
 
 pub mod cpu;
 pub mod gpu;
-pub mod layout;
 pub mod record;
 pub mod scheme;
 pub mod simt;
 pub mod tangent;
 
-use crate::model::{Backlash, Params};
-use crate::observe::{Horizon, Lyapunov, Observables, Tally};
-use crate::real::Real;
-use crate::spectrum::Tangent;
+use crate::core::model::{Backlash, Params};
+use crate::core::observe::{Horizon, Lyapunov, Observables, Tally};
+use crate::core::real::Real;
+use crate::core::spectrum::Tangent;
 use anyhow::{bail, Result};
 use record::InstanceRecord;
 use serde::Serialize;
@@ -94,7 +93,7 @@ impl Job {
             bail!("{steps_per_period} steps per period are too few (at least 4)");
         }
         let periods = horizon.transient_periods as u64 + horizon.window_periods as u64;
-        crate::size::steps(periods, steps_per_period as u64)?;
+        crate::core::size::steps(periods, steps_per_period as u64)?;
         if instances.is_empty() {
             bail!("the job has no instances");
         }

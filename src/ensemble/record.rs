@@ -6,7 +6,8 @@
 //! `record_*` functions port [`LaneSink`].
 
 use super::scheme::EventSink;
-use crate::real::Real;
+use crate::core::fields::ring_in_order;
+use crate::core::real::Real;
 use serde::Serialize;
 
 /// Arrivals on Sigma kept per instance.
@@ -63,22 +64,14 @@ impl<R: Real> LaneRecord<R> {
     }
 }
 
-impl<R: Real> crate::fields::Fields<R> for LaneRecord<R> {
-    fn visit(&mut self, _: usize, v: &mut impl crate::fields::Visit<R>) {
+impl<R: Real> crate::core::fields::Fields<R> for LaneRecord<R> {
+    fn visit(&mut self, _: usize, v: &mut impl crate::core::fields::Visit<R>) {
         v.count("hit_count", &mut self.hit_count);
         v.count("stick_count", &mut self.stick_count);
         v.real("open_entry", &mut self.open_entry);
         v.ring("hits", self.hits.as_flattened_mut());
         v.ring("sticks", self.sticks.as_flattened_mut());
     }
-}
-
-/// The filled slots of a ring written `count` times, oldest first.
-pub fn ring_in_order<T: Copy>(ring: &[T], count: u32) -> impl Iterator<Item = T> + '_ {
-    let cap = ring.len();
-    let n = (count as usize).min(cap);
-    let first = count as usize - n;
-    (first..count as usize).map(move |j| ring[j % cap])
 }
 
 /// The [`EventSink`] of one lane during one step.

@@ -18,9 +18,9 @@
 //! instead of two, and one instruction on CPUs with FMA. Slips and event
 //! functions, whose signs decide modes on Sigma, keep a product and a sum.
 
-use crate::model::{self, BacklashLaw, CoeffLanes, Coeffs, Mode};
-use crate::observe::{Tally, RUNAWAY};
-use crate::real::Real;
+use crate::core::model::{self, BacklashLaw, CoeffLanes, Coeffs, Mode};
+use crate::core::observe::{Tally, RUNAWAY};
+use crate::core::real::Real;
 
 /// sin(a) and cos(a) by Taylor polynomials, for |a| <= pi/2 (a partial
 /// step's phase advance). Without libm, so the hot loop and WGSL f64 can use it.
@@ -1061,13 +1061,13 @@ mod tests {
     /// s fs off Sigma (every other coefficient is zero, c3 = 1, c4 = -1 so
     /// that the load rate is x2 alone); RK4 integrates it exactly.
     fn linear_model() -> (Coeffs<f64>, StepPhase<f64>) {
-        let p = crate::model::Params::linear_ramp();
+        let p = crate::core::model::Params::linear_ramp();
         (p.coeffs(), StepPhase::new(0.0, 1.0, 0.1))
     }
 
     #[test]
     fn switched_step_arrives_on_sigma_at_the_known_fraction() {
-        use crate::model::Cubic;
+        use crate::core::model::Cubic;
         let (c, phase) = linear_model();
         let h = 0.1;
         // In Omega1 (s = 1) x3 rises at fs + x2 = 1.0 (x2 = 0 here, rising
@@ -1095,7 +1095,7 @@ mod tests {
 
     #[test]
     fn switched_step_leaves_the_stick_when_k2_reaches_zero() {
-        use crate::model::Cubic;
+        use crate::core::model::Cubic;
         let (c, phase) = linear_model();
         let h = 0.1;
         // Stuck on Sigma, K2 = x2 - fs rises at f0 = 0.5: from x2 = 1 - 0.5 t
@@ -1117,7 +1117,7 @@ mod tests {
 
     #[test]
     fn dense_output_is_exact_for_a_cubic_and_ends_on_the_step() {
-        use crate::model::Cubic;
+        use crate::core::model::Cubic;
         let (c, phase) = linear_model();
         // x2 = x2(0) + f0 t is linear and x3 quadratic in Omega1: the dense
         // output reproduces them everywhere in the step, with their rates.
@@ -1148,7 +1148,7 @@ mod tests {
             .map(|l| {
                 // Along fs at f0 = 3, from slip through stick-slip: every
                 // instance meets Sigma in every period.
-                let p = crate::model::Params {
+                let p = crate::core::model::Params {
                     fs: 1.2 + 0.07 * l as f64,
                     f0: 3.0,
                     ..Default::default()
@@ -1216,7 +1216,7 @@ mod tests {
 
     #[test]
     fn block_switched_step_matches_the_one_lane_step() {
-        use crate::model::{Cubic, Deadzone};
+        use crate::core::model::{Cubic, Deadzone};
         block_matches_lanes::<f64, Cubic>();
         block_matches_lanes::<f32, Cubic>();
         block_matches_lanes::<f64, Deadzone>();

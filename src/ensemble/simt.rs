@@ -12,8 +12,8 @@
 
 use super::scheme::{initial_sign, lane_step, runaway, EventSink, PhaseTable, RK4_EVALS};
 use super::{cpu, gpu, Job, Precision};
-use crate::model::{Backlash, BacklashLaw, Cubic, Deadzone};
-use crate::real::Real;
+use crate::core::model::{Backlash, BacklashLaw, Cubic, Deadzone};
+use crate::core::real::Real;
 use rayon::prelude::*;
 use serde::Serialize;
 

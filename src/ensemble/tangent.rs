@@ -3,14 +3,14 @@
 //! moved by the variational equation along every piece of every step
 //! (with the RK4 stages of a linear equation, on the states the scheme's
 //! dense output gives), and jumped by the saltation matrix at every event
-//! ([`crate::spectrum`] has the matrices, the per-period
+//! ([`crate::core::spectrum`] has the matrices, the per-period
 //! re-orthonormalisation and the growth kept over the window).
 //! `shaders/sweep.wgsl` ports it name for name.
 
 use super::scheme::{EventFn, EventSink};
-use crate::model::{self, BacklashLaw, CoeffLanes, Coeffs};
-use crate::real::Real;
-use crate::spectrum::{sigma_saltation, Basis, Tangent};
+use crate::core::model::{self, BacklashLaw, CoeffLanes, Coeffs};
+use crate::core::real::Real;
+use crate::core::spectrum::{sigma_saltation, Basis, Tangent};
 
 /// Three vectors of `L` lanes each, as structure-of-arrays: vector j,
 /// component i, lane l.

@@ -2,10 +2,10 @@
 
 #![allow(dead_code)]
 
+use slidemap::core::model::{Backlash, Params};
+use slidemap::core::observe::Horizon;
 use slidemap::ensemble::gpu::{GpuBackend, GpuContext};
 use slidemap::ensemble::{cpu::CpuBackend, Backend, Job, Precision};
-use slidemap::model::{Backlash, Params};
-use slidemap::observe::Horizon;
 use std::sync::{Arc, OnceLock};
 
 /// The GPU context, or `None` with a notice when no adapter exists. With
@@ -151,4 +151,22 @@ pub fn one_error(text: &str, needles: &[&str]) {
     for n in needles {
         assert!(errors[0].contains(n), "{n:?} not in {text}");
     }
+}
+
+/// Every file under `dir` whose name ends in `.ext`, sorted.
+pub fn files_under(dir: &std::path::Path, ext: &str) -> Vec<std::path::PathBuf> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if p.extension().is_some_and(|x| x == ext) {
+                out.push(p);
+            }
+        }
+    }
+    out.sort();
+    out
 }

@@ -4,13 +4,13 @@
 //! long-format CSV and drawn as four stacked panels on one parameter axis
 //! (five with the Lyapunov spectrum: lambda1 along the axis).
 
+use crate::core::grid::Axis;
+use crate::core::model::Params;
+use crate::core::observe::{Observables, Regime};
 use crate::ensemble::record::InstanceRecord;
 use crate::ensemble::{Backend, Job};
-use crate::export::{num, Table};
-use crate::model::Params;
-use crate::observe::{Observables, Regime};
-use crate::plot::{err, png, FONT};
-use crate::sweep::Axis;
+use crate::io::export::{num, Table};
+use crate::io::plot::{err, png, FONT};
 use anyhow::{Context, Result};
 use plotters::prelude::*;
 use std::path::Path;
@@ -165,7 +165,7 @@ pub fn draw(
     choice: PanelChoice,
 ) -> Result<bool> {
     let names = ["x1", "x2", "x3"];
-    let (x0, x1) = crate::plot::pad_range(axis.start, axis.end, 0.01);
+    let (x0, x1) = crate::io::plot::pad_range(axis.start, axis.end, 0.01);
     let xr = x0..x1;
     let ics = points.iter().map(|p| p.ic + 1).max().unwrap_or(1);
     let lyapunov = points.iter().any(|p| p.observables.lyapunov.is_some());
@@ -174,7 +174,7 @@ pub fn draw(
     png(path, (1200, 315 * rows as u32), move |root| {
         let root = root.titled(&title, (FONT, 22)).map_err(err)?;
         let panels = root.split_evenly((rows, 1));
-        let range_of = |vals: &mut dyn Iterator<Item = f64>| crate::plot::padded_range(vals);
+        let range_of = |vals: &mut dyn Iterator<Item = f64>| crate::io::plot::padded_range(vals);
         let strobe_range = range_of(
             &mut points
                 .iter()
@@ -328,7 +328,7 @@ pub fn draw(
 }
 
 /// The title naming the fixed parameters.
-pub fn diagram_title(axis: &Axis, base: &Params, backlash: crate::model::Backlash) -> String {
+pub fn diagram_title(axis: &Axis, base: &Params, backlash: crate::core::model::Backlash) -> String {
     let fixed: Vec<String> = ["fs", "f0", "f1", "omega"]
         .iter()
         .filter(|n| **n != axis.name)

@@ -4,12 +4,10 @@
 //! Lyapunov spectrum the lambda1 and dynamics maps, and for a basin map
 //! the attractor labels).
 
-use crate::dataset::ParquetTable;
-use crate::export::{cell_text, Table};
-use crate::model::{Params, PARAM_NAMES};
-use crate::observe::{Cell, Kind, Observables, LAMBDA_ZERO};
-use crate::plot::{heatmap, HeatAxis, HeatScale};
-use crate::sweep::{Axis, Grid, STATE_AXES};
+use crate::core::grid::{Axis, Grid};
+use crate::core::observe::{Observables, LAMBDA_ZERO};
+use crate::io::plot::{heatmap, HeatAxis, HeatScale};
+use crate::io::tiles::MAX_ATTRACTORS;
 use anyhow::Result;
 use plotters::style::RGBColor;
 use std::path::Path;
@@ -26,7 +24,7 @@ pub const PERIOD_COLOURS: [(&str, RGBColor); 8] = [
     ("period 7-16", RGBColor(240, 220, 60)),
 ];
 
-/// The categorical palette of the regime map, in [`crate::observe::Regime::ALL`] order.
+/// The categorical palette of the regime map, in [`crate::core::observe::Regime::ALL`] order.
 pub const REGIME_COLOURS: [(&str, RGBColor); 5] = [
     ("no contact", RGBColor(190, 190, 190)),
     ("slip", RGBColor(70, 130, 200)),
@@ -35,61 +33,9 @@ pub const REGIME_COLOURS: [(&str, RGBColor); 5] = [
     ("diverged", RGBColor(30, 30, 30)),
 ];
 
-/// The map table's columns, name and kind: indices, the parameters, the
-/// initial state, the observable columns (with the Lyapunov spectrum's if
-/// `lyapunov`), and the attractor label of a basin map if `attractors`.
-pub fn map_columns(lyapunov: bool, attractors: bool) -> Vec<(&'static str, Kind)> {
-    let mut c = vec![("ix", Kind::Count), ("iy", Kind::Count)];
-    c.extend(PARAM_NAMES.iter().map(|&n| (n, Kind::Real)));
-    c.extend(STATE_AXES.iter().map(|&n| (n, Kind::Real)));
-    c.extend(Observables::columns(lyapunov).map(|col| (col.name, col.kind())));
-    if attractors {
-        c.push(("attractor", Kind::Text));
-    }
-    c
-}
-
-/// One row of the map, in [`map_columns`] order.
-pub fn map_cells<'a>(
-    (ix, iy): (usize, usize),
-    p: &Params,
-    x0: [f64; 3],
-    o: &Observables,
-    attractor: Option<&'a str>,
-) -> Vec<Cell<'a>> {
-    let mut r = vec![Cell::Count(ix as u32), Cell::Count(iy as u32)];
-    r.extend(p.to_array().iter().map(|&v| Cell::Real(v)));
-    r.extend(x0.iter().map(|&v| Cell::Real(v)));
-    for c in o.cells() {
-        r.push(c);
-    }
-    r.extend(attractor.map(Cell::Text));
-    r
-}
-
-/// The file format of a map's table.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, clap::ValueEnum)]
-#[serde(rename_all = "lowercase")]
-pub enum TableFormat {
-    /// map.parquet: typed columns, the configuration in its metadata.
-    #[default]
-    Parquet,
-    /// map.csv: one text row per instance.
-    Csv,
-}
-
-impl TableFormat {
-    pub fn file_name(self) -> &'static str {
-        match self {
-            TableFormat::Parquet => "map.parquet",
-            TableFormat::Csv => "map.csv",
-        }
-    }
-}
-
 /// A map's subtitle: the parameters neither axis sweeps among fs, f0, f1
 /// and omega, and the backlash law.
-pub fn subtitle(grid: &Grid, backlash: crate::model::Backlash) -> String {
+pub fn subtitle(grid: &Grid, backlash: crate::core::model::Backlash) -> String {
     let fixed: Vec<String> = ["fs", "f0", "f1", "omega"]
         .iter()
         .filter(|n| **n != grid.x.name && **n != grid.y.name)
@@ -163,9 +109,6 @@ pub const ATTRACTOR_COLOURS: [(&str, RGBColor); 10] = [
     ("other", RGBColor(190, 190, 190)),
     ("diverged", RGBColor(30, 30, 30)),
 ];
-
-/// The most labels an attractor map can draw.
-pub const MAX_ATTRACTORS: usize = 8;
 
 /// Draws attractor.png, the basin map's attractor labels; returns its
 /// name if it was drawn within its budget.
@@ -313,7 +256,7 @@ pub fn draw_maps(
     Ok(files)
 }
 
-/// The categorical palette of the dynamics map, in [`crate::spectrum::Dynamics::NAMES`] order.
+/// The categorical palette of the dynamics map, in [`crate::core::spectrum::Dynamics::NAMES`] order.
 pub const DYNAMICS_COLOURS: [(&str, RGBColor); 5] = [
     ("periodic (k <= 16)", RGBColor(70, 130, 200)),
     ("longer period", RGBColor(150, 200, 230)),
@@ -366,52 +309,10 @@ fn draw_lyapunov(
     Ok(files)
 }
 
-/// Writes the map's table into `dir` (map.parquet or map.csv), row by
-/// row in instance order, from the base initial state `x0`, with the
-/// attractor labels of a basin map; a Parquet table carries `metadata`.
-/// Returns the file's name.
-pub fn write_map_table(
-    dir: &Path,
-    format: TableFormat,
-    grid: &Grid,
-    x0: [f64; 3],
-    obs: &[Observables],
-    attractors: Option<&[Attractor]>,
-    metadata: &[(String, String)],
-) -> Result<&'static str> {
-    let lyapunov = obs.first().is_some_and(|o| o.lyapunov.is_some());
-    let columns = map_columns(lyapunov, attractors.is_some());
-    let path = dir.join(format.file_name());
-    let names: Option<Vec<String>> = attractors.map(|a| a.iter().map(Attractor::name).collect());
-    let rows = obs.iter().enumerate().map(|(k, o)| {
-        let (ix, iy, p) = grid.instance(k);
-        let label = names.as_ref().map(|n| n[k].as_str());
-        map_cells((ix, iy), &p, grid.x0_of(k, x0), o, label)
-    });
-    match format {
-        TableFormat::Csv => {
-            let header: Vec<&str> = columns.iter().map(|c| c.0).collect();
-            let mut table = Table::create(&path, &header)?;
-            for row in rows {
-                table.row(row.into_iter().map(cell_text))?;
-            }
-            table.save()?;
-        }
-        TableFormat::Parquet => {
-            let mut table = ParquetTable::create(&path, &columns, metadata)?;
-            for row in rows {
-                table.row(&row)?;
-            }
-            table.save()?;
-        }
-    }
-    Ok(format.file_name())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::observe::{Flags, Regime};
+    use crate::core::observe::{Flags, Regime};
 
     fn orbit(period: u32, x1_max: f64) -> Observables {
         Observables {

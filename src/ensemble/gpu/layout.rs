@@ -5,14 +5,14 @@
 //! the constants. The shader file holds only the algorithm; this module
 //! writes the prelude it is compiled with.
 
-use super::record::{LaneRecord, SIGMA_HITS, STICK_INTERVALS};
-use super::scheme::{EventFn, PhaseTable, DENSE_ITERATIONS, DEPARTURE_PROBES};
-use super::Precision;
-use crate::fields::{self, Field, Fields, Kind, Visit};
-use crate::model::{Backlash, Coeffs, Params, CUBIC_A, CUBIC_B};
-use crate::observe::{Flags, PeriodDetector, Tally, PERIOD_MAX, PERIOD_TOL, RUNAWAY};
-use crate::real::Real;
-use crate::spectrum::{Tangent, COLLAPSE_ULPS, GRAZING_ULPS, OCTAVE, RESCALES};
+use crate::core::fields::{self, Field, Fields, Kind, Visit};
+use crate::core::model::{Backlash, Coeffs, Params, CUBIC_A, CUBIC_B};
+use crate::core::observe::{Flags, PeriodDetector, Tally, PERIOD_MAX, PERIOD_TOL, RUNAWAY};
+use crate::core::real::Real;
+use crate::core::spectrum::{Tangent, COLLAPSE_ULPS, GRAZING_ULPS, OCTAVE, RESCALES};
+use crate::ensemble::record::{LaneRecord, SIGMA_HITS, STICK_INTERVALS};
+use crate::ensemble::scheme::{EventFn, PhaseTable, DENSE_ITERATIONS, DEPARTURE_PROBES};
+use crate::ensemble::Precision;
 use std::fmt::Write as _;
 
 /// Declares the uniform block: u32 fields only, so its WGSL struct has the
@@ -261,7 +261,7 @@ impl Default for Layout {
 pub enum Elem {
     Real,
     U32,
-    /// vec4<real>: four values a lane reads at once (SIMD software adapters
+    /// `vec4<real>`: four values a lane reads at once (SIMD software adapters
     /// read storage lane by lane, all of a load's components in one pass).
     Real4,
 }
@@ -584,14 +584,14 @@ pub fn shader_source(kernel: Kernel) -> String {
     format!(
         "{}\n{}",
         prelude(kernel),
-        include_str!("../../shaders/sweep.wgsl")
+        include_str!("../../../shaders/sweep.wgsl")
     )
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::fields::FieldMajor;
+    use crate::core::fields::FieldMajor;
 
     #[test]
     fn blocks_do_not_overlap_in_their_buffers() {

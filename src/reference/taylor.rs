@@ -9,7 +9,7 @@
 //! its polynomial is the solution to that tolerance everywhere in the
 //! step, so events are located on it directly.
 
-use crate::model::{moves_outward, Backlash, Coeffs, Mode, CUBIC_A, CUBIC_B};
+use crate::core::model::{moves_outward, Backlash, Coeffs, Mode, CUBIC_A, CUBIC_B};
 
 /// The order of the series: the error of a step of length h is about
 /// |x_k| h^k for the last two coefficients, which the step size holds to
@@ -19,7 +19,7 @@ use crate::model::{moves_outward, Backlash, Coeffs, Mode, CUBIC_A, CUBIC_B};
 pub const ORDER: usize = 12;
 
 /// The solution's Taylor coefficients about a point: x(t0 + tau) =
-/// sum over k of coef[k] tau^k.
+/// sum over k of `coef[k] tau^k`.
 pub type Coefficients = [[f64; 3]; ORDER + 1];
 
 /// The Taylor coefficients of one scalar along the solution.
@@ -247,7 +247,7 @@ pub fn eval(coef: &Coefficients, tau: f64) -> [f64; 3] {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::{field_dyn, Params};
+    use crate::core::model::{field_dyn, Params};
 
     /// The first coefficient is the state and the second the field there.
     #[test]

@@ -5,7 +5,7 @@
 //! `ensemble::layout` generates the WGSL structs and their load and store
 //! functions from the same walk, so no layout is ever written twice.
 
-use crate::real::Real;
+use crate::core::real::Real;
 
 /// One visit per field, in table order.
 pub trait Visit<R> {
@@ -65,26 +65,26 @@ macro_rules! lane_fields {
         }
     ) => {
         $(#[$meta])*
-        pub struct $name<R: $crate::real::Real, const L: usize = 1> {
+        pub struct $name<R: $crate::core::real::Real, const L: usize = 1> {
             $( $(#[$fmeta])* pub $field: [$crate::lane_type!($kind, R); L], )*
         }
 
         // Written out because derives do not take type macros.
-        impl<R: $crate::real::Real, const L: usize> Clone for $name<R, L> {
+        impl<R: $crate::core::real::Real, const L: usize> Clone for $name<R, L> {
             fn clone(&self) -> Self {
                 *self
             }
         }
 
-        impl<R: $crate::real::Real, const L: usize> Copy for $name<R, L> {}
+        impl<R: $crate::core::real::Real, const L: usize> Copy for $name<R, L> {}
 
-        impl<R: $crate::real::Real, const L: usize> PartialEq for $name<R, L> {
+        impl<R: $crate::core::real::Real, const L: usize> PartialEq for $name<R, L> {
             fn eq(&self, other: &Self) -> bool {
                 true $( && self.$field == other.$field )*
             }
         }
 
-        impl<R: $crate::real::Real, const L: usize> std::fmt::Debug for $name<R, L> {
+        impl<R: $crate::core::real::Real, const L: usize> std::fmt::Debug for $name<R, L> {
             fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
                 f.debug_struct(stringify!($name))
                     $( .field(stringify!($field), &self.$field) )*
@@ -92,14 +92,14 @@ macro_rules! lane_fields {
             }
         }
 
-        impl<R: $crate::real::Real, const L: usize> Default for $name<R, L> {
+        impl<R: $crate::core::real::Real, const L: usize> Default for $name<R, L> {
             fn default() -> Self {
                 Self { $( $field: [$init; L], )* }
             }
         }
 
-        impl<R: $crate::real::Real, const L: usize> $crate::fields::Fields<R> for $name<R, L> {
-            fn visit(&mut self, l: usize, v: &mut impl $crate::fields::Visit<R>) {
+        impl<R: $crate::core::real::Real, const L: usize> $crate::core::fields::Fields<R> for $name<R, L> {
+            fn visit(&mut self, l: usize, v: &mut impl $crate::core::fields::Visit<R>) {
                 $( $crate::visit_field!($kind, v, stringify!($field), &mut self.$field[l]); )*
             }
         }
@@ -123,15 +123,15 @@ macro_rules! real_fields {
             $( $(#[$fmeta])* pub $field: R, )*
         }
 
-        impl<R: $crate::real::Real> $name<R> {
+        impl<R: $crate::core::real::Real> $name<R> {
             /// The record in the working precision.
             pub fn new($src: &$srcty) -> Self {
                 Self { $( $field: R::from_f64($formula), )* }
             }
         }
 
-        impl<R: $crate::real::Real> $crate::fields::Fields<R> for $name<R> {
-            fn visit(&mut self, _: usize, v: &mut impl $crate::fields::Visit<R>) {
+        impl<R: $crate::core::real::Real> $crate::core::fields::Fields<R> for $name<R> {
+            fn visit(&mut self, _: usize, v: &mut impl $crate::core::fields::Visit<R>) {
                 $( v.real(stringify!($field), &mut self.$field); )*
             }
         }
@@ -142,7 +142,7 @@ macro_rules! real_fields {
             $( pub $field: [R; L], )*
         }
 
-        impl<R: $crate::real::Real, const L: usize> $lanes<R, L> {
+        impl<R: $crate::core::real::Real, const L: usize> $lanes<R, L> {
             pub fn new(c: &[$name<R>; L]) -> Self {
                 Self { $( $field: c.map(|c| c.$field), )* }
             }
@@ -359,4 +359,12 @@ impl<R: Real, const STORE: bool> Visit<R> for Walk<'_, R, STORE> {
             self.real_at(x);
         }
     }
+}
+
+/// The filled slots of a ring written `count` times, oldest first.
+pub fn ring_in_order<T: Copy>(ring: &[T], count: u32) -> impl Iterator<Item = T> + '_ {
+    let cap = ring.len();
+    let n = (count as usize).min(cap);
+    let first = count as usize - n;
+    (first..count as usize).map(move |j| ring[j % cap])
 }

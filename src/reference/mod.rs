@@ -4,10 +4,11 @@
 //! at every event. It is the ground truth every ensemble result is checked
 //! against.
 
-use crate::model::{self, Backlash, Coeffs, Mode, Params};
-use crate::observe::{Flags, Horizon, Observables, PeriodDetector, Tally, RUNAWAY};
-use crate::spectrum::{sigma_saltation_dyn, Lyapunov, Tangent};
-use crate::taylor;
+pub mod taylor;
+
+use crate::core::model::{self, Backlash, Coeffs, Mode, Params};
+use crate::core::observe::{Flags, Horizon, Observables, PeriodDetector, Tally, RUNAWAY};
+use crate::core::spectrum::{sigma_saltation_dyn, Lyapunov, Tangent};
 use nalgebra::{SVector, Vector3};
 use serde::Serialize;
 
@@ -213,7 +214,7 @@ impl<const N: usize> DenseStep<N> {
     /// are the state's over the part of it in [lo, hi]: for the quartic its
     /// nine samples there, for a series the two ends and each component's
     /// turning points between them, where its rate changes sign between
-    /// [`TURNING_PARTS`] + 1 points (two turning points closer than that, a
+    /// `TURNING_PARTS` + 1 points (two turning points closer than that, a
     /// bump that small, may go unseen).
     pub fn extremes(&self, t1: f64, lo: f64, hi: f64, mut visit: impl FnMut(Vector<N>)) {
         match &self.interpolant {
@@ -1018,7 +1019,7 @@ impl Run {
     /// [`Run::integrate`] with the variational equations integrated beside
     /// the state (a basis of three deviation vectors, moved in the current
     /// mode's Jacobian by the same DOPRI steps), the saltation matrices of
-    /// [`crate::spectrum`] applied at every located event, and the basis
+    /// [`crate::core::spectrum`] applied at every located event, and the basis
     /// re-orthonormalised at every stroboscopic time: the record's
     /// observables then carry the Lyapunov spectrum.
     pub fn integrate_with_spectrum(&self) -> Result<Record, ReferenceError> {

@@ -6,21 +6,21 @@
 //! or Kubernetes Indexed Job's environment) and merge (every tile present
 //! under one hash, gathered into the map in grid order).
 
-use crate::dataset::{self, ParquetTable};
-use crate::disk::Entry;
+use crate::core::grid::{Axis, Grid};
+use crate::core::model::Backlash;
+use crate::core::observe::{Cell, Horizon, Kind, Observables};
 use crate::ensemble::Precision;
-use crate::export::{prepare_out_dir, write_bytes, VERSION};
-use crate::map::{
-    attractor_labels, draw_attractors, draw_maps, map_cells, map_columns, subtitle,
-    write_map_table, Attractor, TableFormat, MAX_ATTRACTORS,
-};
-use crate::model::Backlash;
-use crate::observe::{Cell, Horizon, Kind, Observables, Regime};
-use crate::sweep::{progress_bar, Axis, Grid};
+use crate::io::dataset::{self, ParquetTable};
+use crate::io::disk::Entry;
+use crate::io::export::{prepare_out_dir, write_bytes, VERSION};
+use crate::io::table::{map_cells, map_columns};
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 use std::fs;
 use std::path::{Path, PathBuf};
+
+/// The most labels an attractor map can draw.
+pub const MAX_ATTRACTORS: usize = 8;
 
 /// A basin map's attractor labelling: tolerance and most labels.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -347,8 +347,8 @@ impl Manifest {
     pub fn read(dir: &Path) -> Result<Self, TileError> {
         let path = dir.join("manifest.json");
         let shown = path.display().to_string();
-        let bytes = match crate::disk::read_capped(&path, MANIFEST_CAP) {
-            Err(crate::disk::DiskError::Missing { .. }) => {
+        let bytes = match crate::io::disk::read_capped(&path, MANIFEST_CAP) {
+            Err(crate::io::disk::DiskError::Missing { .. }) => {
                 return Err(TileError::NoManifest {
                     dir: dir.display().to_string(),
                 })
@@ -405,7 +405,7 @@ const RESULT_NAMES: [&str; 3] = ["run.json", "map.parquet", "map.csv"];
 
 impl MapConfig {
     /// Checks a configuration read from disk as a command line's is
-    /// checked: every size through [`crate::size`], every value as the
+    /// checked: every size through [`crate::core::size`], every value as the
     /// model takes it. Says what is wrong.
     pub fn check(&self) -> Result<(), String> {
         let grid = &self.grid;
@@ -415,12 +415,12 @@ impl MapConfig {
         }
         grid.base.validate().map_err(|e| e.to_string())?;
         Grid::new(grid.x.clone(), grid.y.clone(), grid.base).map_err(|e| e.to_string())?;
-        let count = crate::size::instances("the grid", &[grid.x.count, grid.y.count])
+        let count = crate::core::size::instances("the grid", &[grid.x.count, grid.y.count])
             .map_err(|e| e.to_string())?;
-        crate::size::results_fit("the grid", count, std::mem::size_of::<Observables>())
+        crate::core::size::results_fit("the grid", count, std::mem::size_of::<Observables>())
             .map_err(|e| e.to_string())?;
         let h = self.horizon;
-        let total = crate::size::horizon(h.transient_periods as u64, h.window_periods as u64)
+        let total = crate::core::size::horizon(h.transient_periods as u64, h.window_periods as u64)
             .map_err(|e| e.to_string())?;
         if h.window_periods == 0 {
             return Err("its window has no period".into());
@@ -431,7 +431,7 @@ impl MapConfig {
                 self.steps_per_period
             ));
         }
-        crate::size::steps(total, self.steps_per_period as u64).map_err(|e| e.to_string())?;
+        crate::core::size::steps(total, self.steps_per_period as u64).map_err(|e| e.to_string())?;
         if self.event_cap < 1 {
             return Err("an event cap of 0".into());
         }
@@ -464,7 +464,7 @@ impl MapConfig {
     /// their ranges and counts, the instances, the tiles, and `backend`
     /// (its label, which names the precision).
     pub fn plan(&self, backend: &str) -> String {
-        let short = crate::parse::short;
+        let short = crate::core::parse::short;
         let axis = |a: &Axis| {
             format!(
                 "{} from {} to {} ({} values)",
@@ -489,13 +489,13 @@ impl MapConfig {
     /// Each setting as the command line gives it: the flag, and the value
     /// as one would type it.
     fn settings(&self) -> Vec<(String, String)> {
-        let short = crate::parse::short;
+        let short = crate::core::parse::short;
         let axis = |a: &Axis| format!("{}={}:{}:{}", a.name, short(a.start), short(a.end), a.count);
         let mut s = vec![
             ("--x".to_string(), axis(&self.grid.x)),
             ("--y".to_string(), axis(&self.grid.y)),
         ];
-        for (name, value) in crate::model::PARAM_NAMES
+        for (name, value) in crate::core::model::PARAM_NAMES
             .iter()
             .zip(self.grid.base.to_array())
         {
@@ -614,7 +614,7 @@ pub struct TileStore {
 impl TileStore {
     /// Opens `dir` for `config` (with `defaults`, the settings that were
     /// the command line's defaults), given the manifest found there (see
-    /// [`crate::output::OutDir::in_place`]): writes the manifest if there
+    /// [`crate::io::output::OutDir::in_place`]): writes the manifest if there
     /// is none (without replacing one another process wrote meanwhile), or
     /// checks that the one there has the same hash. A folder of another
     /// configuration is refused unless `overwrite`, which first removes
@@ -795,7 +795,7 @@ impl TileStore {
         let parts = self.dir.join("parts");
         for entry in fs::read_dir(parts).into_iter().flatten().flatten() {
             let name = entry.file_name().to_string_lossy().into_owned();
-            let dead = partial_pid(&name).is_some_and(|pid| !crate::output::alive(pid));
+            let dead = partial_pid(&name).is_some_and(|pid| !crate::io::process::alive(pid));
             if name.starts_with('.')
                 && dead
                 && matches!(Entry::at(&entry.path()), Entry::File { .. })
@@ -881,8 +881,8 @@ impl TileStore {
         let columns = self.part_columns();
         // Every value at most 8 bytes, and room for the footer.
         let cap = (cells.len() * columns.len() * 16 + (1 << 20)) as u64;
-        let file = crate::disk::open_regular(&path, cap).map_err(|e| match e {
-            crate::disk::DiskError::TooLarge { .. } => corrupt(e.to_string()),
+        let file = crate::io::disk::open_regular(&path, cap).map_err(|e| match e {
+            crate::io::disk::DiskError::TooLarge { .. } => corrupt(e.to_string()),
             e => TileError::NotAPart {
                 what: format!("tile {t}: {e}: remove it and rerun the shard that owns it"),
             },
@@ -964,78 +964,6 @@ impl TileStore {
         }
         Ok(obs)
     }
-}
-
-/// What a finished map holds, for run.json and the reports.
-#[derive(Debug, Serialize)]
-pub struct MapSummary {
-    pub instances: usize,
-    pub tiles: usize,
-    pub regimes: std::collections::BTreeMap<&'static str, usize>,
-    pub flagged: usize,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub lyapunov: Option<crate::spectrum::SpectrumSummary>,
-    /// A basin map's distinct attractors (labelled ones; "other" not counted).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub attractors: Option<usize>,
-    /// The table's file and the figures, in the folder.
-    pub files: Vec<String>,
-}
-
-/// Writes the finished map into the store's folder from its parts: the
-/// table (with the configuration in a Parquet table's metadata), the
-/// heatmaps, and for a basin map the attractor labels. Refuses, before
-/// writing anything, a folder whose tiles are not all there and whole.
-/// A progress bar (on a terminal) follows the reading of the parts.
-pub fn finish_map(store: &mut TileStore, format: TableFormat) -> Result<MapSummary> {
-    let pb = progress_bar((store.tiling.nx * store.tiling.ny) as u64, "reading tiles");
-    let obs = store.gather(&|n| pb.inc(n))?;
-    pb.finish_and_clear();
-    store.clear_partials();
-    // Listed before they are written, so that --overwrite finds them
-    // whenever they exist.
-    store.note_files(&[format.file_name().into(), "run.json".into()])?;
-    let config = store.config();
-    let labels = config.basin.map(|b| attractor_labels(&obs, b.tol, b.max));
-    let dir = store.dir();
-    let mut files = vec![write_map_table(
-        dir,
-        format,
-        &config.grid,
-        config.x0,
-        &obs,
-        labels.as_deref(),
-        &store.metadata(),
-    )?
-    .to_string()];
-    let subtitle = subtitle(&config.grid, config.backlash);
-    files.extend(draw_maps(dir, &config.grid, &obs, &subtitle)?);
-    if let Some(labels) = &labels {
-        files.extend(draw_attractors(dir, &config.grid, labels, &subtitle)?);
-    }
-    let attractors = labels.as_ref().map(|l| {
-        l.iter()
-            .filter_map(|a| match a {
-                Attractor::Label(k) => Some(*k as usize + 1),
-                _ => None,
-            })
-            .max()
-            .unwrap_or(0)
-    });
-    store.note_files(&files)?;
-    let mut regimes = std::collections::BTreeMap::new();
-    for r in Regime::ALL {
-        regimes.insert(r.name(), obs.iter().filter(|o| o.regime == r).count());
-    }
-    Ok(MapSummary {
-        instances: obs.len(),
-        tiles: store.tiling().count(),
-        regimes,
-        flagged: obs.iter().filter(|o| o.flags.any()).count(),
-        lyapunov: crate::spectrum::SpectrumSummary::of(&obs),
-        attractors,
-        files,
-    })
 }
 
 #[cfg(test)]

@@ -6,7 +6,7 @@
 //! only if it finished in time; ranges that plotters cannot put ticks on
 //! in bounded time are never handed to it.
 
-use crate::export::write_bytes;
+use crate::io::export::write_bytes;
 use anyhow::{anyhow, Result};
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -21,7 +21,7 @@ pub const FONT: &str = "sans-serif";
 fn register_font() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
-        let bytes: &'static [u8] = include_bytes!("../assets/DejaVuSans.ttf");
+        let bytes: &'static [u8] = include_bytes!("../../assets/DejaVuSans.ttf");
         // A failure here only loses the text, never the figure.
         let _ = plotters::style::register_font(FONT, FontStyle::Normal, bytes);
     });
@@ -161,7 +161,7 @@ pub struct Panel {
 
 /// Stacked time-history panels sharing the t axis, with `shaded` intervals
 /// (the stick phases) drawn behind every panel. Returns whether it was
-/// drawn within its budget (see [`png`]).
+/// drawn within its budget (see [`png()`]).
 pub fn time_history(
     target: &Path,
     title: String,
@@ -299,8 +299,8 @@ impl HeatAxis {
         let label = format!(
             "{}: cell index ({} to {} cannot be marked)",
             self.label,
-            crate::parse::short(self.start),
-            crate::parse::short(self.end)
+            crate::core::parse::short(self.start),
+            crate::core::parse::short(self.end)
         );
         ((-0.5, self.count as f64 - 0.5), label)
     }
@@ -309,7 +309,7 @@ impl HeatAxis {
 /// A heatmap of `values` (row-major, x fastest) with axes, title and a colour
 /// bar or legend, and `overlay` points on top. Each pixel takes the colour
 /// of the cell under it, so any grid size renders crisply. Returns whether
-/// it was drawn within its budget (see [`png`]).
+/// it was drawn within its budget (see [`png()`]).
 pub fn heatmap(
     target: &Path,
     title: String,

@@ -1,6 +1,6 @@
 //! Output files: every file is written to a temporary name beside its
 //! target and renamed into place only when complete (the folders they go
-//! into, and who owns them, are [`crate::output`]'s), and CSV tables
+//! into, and who owns them, are [`crate::io::output`]'s), and CSV tables
 //! streamed row by row.
 
 use anyhow::{Context, Result};
@@ -150,8 +150,8 @@ impl Table {
 }
 
 /// One observable cell as CSV text.
-pub fn cell_text(c: crate::observe::Cell) -> String {
-    use crate::observe::Cell;
+pub fn cell_text(c: crate::core::observe::Cell) -> String {
+    use crate::core::observe::Cell;
     match c {
         Cell::Real(v) => num(v),
         Cell::Count(v) => v.to_string(),

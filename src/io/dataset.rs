@@ -4,8 +4,8 @@
 //! written to a temporary name beside the target and renamed into place
 //! when complete; and the reader that turns such a file back into cells.
 
-use crate::export::TempFile;
-use crate::observe::{Cell, Kind};
+use crate::core::observe::{Cell, Kind};
+use crate::io::export::TempFile;
 use anyhow::{Context, Result};
 use arrow_array::builder::{
     BooleanBuilder, Float64Builder, StringDictionaryBuilder, UInt32Builder,

@@ -4,17 +4,18 @@
 //! stated rule and writes a section of index.md. `slidemap reproduce` is
 //! [`reproduce`] plus the report.
 
-use crate::bifurcation::{compute, diagram_title, draw, write_csv, PanelChoice, Point};
-use crate::boundary::{Boundary, Refiner};
+use crate::core::grid::{Axis, Grid};
+use crate::core::model::{Backlash, Params};
+use crate::core::observe::{Horizon, Observables, Regime};
+use crate::core::spectrum::{Dynamics, LAMBDA_ZERO};
 use crate::ensemble::{Backend, Job, DEFAULT_EVENT_CAP, DEFAULT_STEPS_PER_PERIOD};
-use crate::export::{num, prepare_out_dir, Table};
-use crate::map::draw_maps;
-use crate::model::{Backlash, Params};
-use crate::observe::{Horizon, Observables, Regime};
+use crate::io::export::{num, prepare_out_dir, Table};
 use crate::reference::{Method, Run};
-use crate::spectrum::{Dynamics, LAMBDA_ZERO};
-use crate::sweep::{progress_bar, run_instances, Axis, Grid};
-use crate::trace::draw_trace;
+use crate::study::bifurcation::{compute, diagram_title, draw, write_csv, PanelChoice, Point};
+use crate::study::boundary::{Boundary, Refiner};
+use crate::study::map::draw_maps;
+use crate::study::run::{progress_bar, run_instances};
+use crate::study::trace::draw_trace;
 use anyhow::{Context, Result};
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -483,7 +484,7 @@ impl Doc<'_> {
          |lambda1| <= {LAMBDA_ZERO} (quasi-periodic) and {long} have lambda1 < -{LAMBDA_ZERO} \
          (an attracting orbit of a longer period). {verdict}\n",
             aperiodic.len(),
-            crate::observe::PERIOD_MAX,
+            crate::core::observe::PERIOD_MAX,
             fs.0,
             fs.1,
             f0.0,
@@ -504,7 +505,7 @@ pub fn reproduce(backend: &dyn Backend, dir: &Path, quick: bool) -> Result<Repro
          Parameters of eq. (21) unless named; transient 200 and window 100 (whole periods), \
          initial state (0, 0, 0), cubic backlash. Diagrams and the map: the {} ensemble backend at \
          {} steps per period; time histories and located boundaries: the f64 reference integrator.{}\n",
-        crate::export::VERSION,
+        crate::io::export::VERSION,
         backend.label(),
         DEFAULT_STEPS_PER_PERIOD,
         if quick { " Reduced resolution (`--quick`)." } else { "" }
@@ -563,7 +564,7 @@ pub fn reproduce(backend: &dyn Backend, dir: &Path, quick: bool) -> Result<Repro
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::observe::Flags;
+    use crate::core::observe::Flags;
 
     fn obs(duty: f64, cross_per_period: f64) -> Observables {
         Observables {

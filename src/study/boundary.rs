@@ -7,11 +7,11 @@
 //! grazing-sliding: the stick segment shrinks to nothing on an orbit that
 //! moves continuously) from a sudden change of attractor (the orbit jumps).
 
-use crate::export::num;
-use crate::model::{Backlash, Params};
-use crate::observe::{strobe_close, Horizon, Observables, Regime};
+use crate::core::grid::Grid;
+use crate::core::model::{Backlash, Params};
+use crate::core::observe::{strobe_close, Horizon, Observables, Regime};
+use crate::io::export::num;
 use crate::reference::{Method, Record, ReferenceError, Run, SolverConfig};
-use crate::sweep::Grid;
 use anyhow::{Context, Result};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -432,7 +432,7 @@ pub fn map_boundaries(
     let (nx, ny) = (grid.x.count, grid.y.count);
     // Brackets along x in every row, and along y in every column: (the
     // refined parameter, the instance fixing the other, the bracket).
-    let mut jobs: Vec<(&str, crate::model::Params, (f64, f64, Regime))> = Vec::new();
+    let mut jobs: Vec<(&str, crate::core::model::Params, (f64, f64, Regime))> = Vec::new();
     for iy in 0..ny {
         let row: Vec<_> = (0..nx).map(|ix| obs[iy * nx + ix]).collect();
         let base = grid.instance(iy * nx).2;

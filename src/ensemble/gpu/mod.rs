@@ -7,14 +7,16 @@
 //! uniform config, submits them in a few batches for progress, and reads
 //! the tallies back.
 
-use super::layout::{self, Config, Instance, Kernel, Lane, Layout, BINDINGS};
+pub mod layout;
+
+use self::layout::{Config, Instance, Kernel, Lane, Layout, BINDINGS};
 use super::record::LaneRecord;
 use super::scheme::{initial_sign, PhaseTable};
 use super::{Backend, Job, Outcome, Precision, Progress, Tile};
-use crate::fields::FieldMajor;
-use crate::model::{Backlash, BacklashLaw, Cubic, Deadzone};
-use crate::real::Real;
-use crate::spectrum::Tangent;
+use crate::core::fields::FieldMajor;
+use crate::core::model::{Backlash, BacklashLaw, Cubic, Deadzone};
+use crate::core::real::Real;
+use crate::core::spectrum::Tangent;
 use anyhow::{anyhow, bail, Context, Result};
 use serde::Serialize;
 use std::collections::HashMap;
@@ -425,7 +427,7 @@ impl GpuBackend {
         job: &Job,
         pipeline: &wgpu::ComputePipeline,
         offset: usize,
-        part: &[crate::model::Params],
+        part: &[crate::core::model::Params],
         record: bool,
         progress: Progress,
     ) -> Result<Vec<Outcome>> {

@@ -5,7 +5,7 @@
 //! the ensemble backends share one definition (the WGSL port of the fields
 //! sits in `shaders/sweep.wgsl`).
 
-use crate::real::Real;
+use crate::core::real::Real;
 use serde::Serialize;
 use std::fmt;
 

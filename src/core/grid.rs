@@ -1,16 +1,10 @@
 //! Parameter grids: axes as `NAME=START:END:COUNT` over any of the 15
 //! parameters or a component of the initial state (`x1_0`, `x2_0`, `x3_0`:
-//! basin maps), the instances of a 2-D grid, and running a backend over
-//! them in bounded chunks with a progress bar.
+//! basin maps), and the instances of a 2-D grid.
 
-use crate::ensemble::{Backend, GridRows, Job};
-use crate::model::{Backlash, ModelError, Params};
-use crate::observe::{Horizon, Observables};
-use crate::parse::{self, ParseError};
-use anyhow::Result;
-use indicatif::{ProgressBar, ProgressStyle};
+use crate::core::model::{ModelError, Params};
+use crate::core::parse::{self, ParseError};
 use serde::Serialize;
-use std::io::IsTerminal;
 
 /// Axes over the initial state rather than a parameter (basin maps).
 pub const STATE_AXES: [&str; 3] = ["x1_0", "x2_0", "x3_0"];
@@ -160,61 +154,4 @@ impl Grid {
             .iter()
             .any(|a| state_axis(&a.name).is_some())
     }
-}
-
-/// Instances per backend call: bounds the host memory of parameters and
-/// device buffers whatever the grid size.
-pub const CHUNK: usize = 1 << 18;
-
-/// A progress bar on stderr, hidden when stderr is not a terminal.
-pub fn progress_bar(total: u64, what: &str) -> ProgressBar {
-    if !std::io::stderr().is_terminal() {
-        return ProgressBar::hidden();
-    }
-    let pb = ProgressBar::new(total);
-    pb.set_style(
-        ProgressStyle::with_template("{msg} [{bar:40}] {percent}% {elapsed_precise} eta {eta}")
-            .expect("valid template")
-            .progress_chars("=> "),
-    );
-    pb.set_message(what.to_string());
-    pb
-}
-
-/// Runs `backend` over every instance of `instances` (by index), chunk by
-/// chunk; `grid_width` says, for a grid stored row by row, how many cells
-/// a row has (the backends then run it in tiles); with `lyapunov` every
-/// instance also gets its Lyapunov spectrum.
-#[allow(clippy::too_many_arguments)]
-pub fn run_instances(
-    backend: &dyn Backend,
-    count: usize,
-    instance: impl Fn(usize) -> Params,
-    x0: &(dyn Fn(usize) -> [f64; 3] + Sync),
-    backlash: Backlash,
-    horizon: Horizon,
-    steps_per_period: u32,
-    event_cap: u32,
-    lyapunov: bool,
-    grid_width: Option<usize>,
-    pb: &ProgressBar,
-) -> Result<Vec<Observables>> {
-    let mut out = Vec::with_capacity(count);
-    let mut start = 0;
-    while start < count {
-        let end = (start + CHUNK).min(count);
-        let mut job = Job::new(
-            (start..end).map(&instance).collect(),
-            backlash,
-            horizon,
-            steps_per_period,
-        )?;
-        job.x0_each = Some((start..end).map(x0).collect());
-        job.event_cap = event_cap;
-        job.lyapunov = lyapunov;
-        job.grid = grid_width.map(|nx| GridRows { nx, first: start });
-        out.extend(backend.run(&job, &|n| pb.inc(n))?);
-        start = end;
-    }
-    Ok(out)
 }

@@ -12,8 +12,8 @@
 //! keeps rank 2 and lambda3 = -inf for an orbit that sticks; a stick exit
 //! and a kink of the dead zone (where the field is continuous) have S = I.
 
-use crate::model::{self, Backlash, BacklashLaw, Coeffs, Cubic, Deadzone};
-use crate::real::Real;
+use crate::core::model::{self, Backlash, BacklashLaw, Coeffs, Cubic, Deadzone};
+use crate::core::real::Real;
 use serde::Serialize;
 
 /// Three deviation vectors, one per entry.
@@ -126,8 +126,8 @@ impl<R: Real> Default for Tangent<R> {
     }
 }
 
-impl<R: Real> crate::fields::Fields<R> for Tangent<R> {
-    fn visit(&mut self, _: usize, v: &mut impl crate::fields::Visit<R>) {
+impl<R: Real> crate::core::fields::Fields<R> for Tangent<R> {
+    fn visit(&mut self, _: usize, v: &mut impl crate::core::fields::Visit<R>) {
         let [a, b, c] = &mut self.basis;
         v.vec3("tangent_a", a);
         v.vec3("tangent_b", b);
@@ -278,9 +278,9 @@ pub const LAMBDA_ZERO: f64 = 0.01;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Dynamics {
-    /// A period k <= [`crate::observe::PERIOD_MAX`] found.
+    /// A period k <= [`crate::core::observe::PERIOD_MAX`] found.
     Periodic(u32),
-    /// No period up to [`crate::observe::PERIOD_MAX`], lambda1 < -[`LAMBDA_ZERO`]: an
+    /// No period up to [`crate::core::observe::PERIOD_MAX`], lambda1 < -[`LAMBDA_ZERO`]: an
     /// attracting orbit of a longer period (or not yet settled).
     LongPeriod,
     /// No period, |lambda1| <= [`LAMBDA_ZERO`].
@@ -331,44 +331,6 @@ impl Dynamics {
 
     pub fn name(self) -> &'static str {
         Self::NAMES[self.code() as usize]
-    }
-}
-
-/// What a set of instances' spectra say, for run.json and the summaries:
-/// how many instances of each dynamics class, and the range of lambda1.
-#[derive(Debug, Clone, Serialize)]
-pub struct SpectrumSummary {
-    pub dynamics: std::collections::BTreeMap<&'static str, usize>,
-    pub lambda1_min: f64,
-    pub lambda1_max: f64,
-    /// Instances whose Sigma-normal direction collapsed (lambda3 = -inf).
-    pub stuck_direction: usize,
-    pub grazings: u64,
-}
-
-impl SpectrumSummary {
-    /// The summary, or `None` where no instance has a spectrum.
-    pub fn of(obs: &[crate::observe::Observables]) -> Option<Self> {
-        obs.first()?.lyapunov?;
-        let mut dynamics = std::collections::BTreeMap::new();
-        for name in Dynamics::NAMES {
-            dynamics.insert(name, 0);
-        }
-        for d in obs.iter().filter_map(|o| o.dynamics()) {
-            *dynamics.entry(d.name()).or_default() += 1;
-        }
-        let l1 = obs.iter().map(|o| o.exponent(0)).filter(|v| v.is_finite());
-        let (lo, hi) = l1.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-            (a.min(v), b.max(v))
-        });
-        let spectra = obs.iter().filter_map(|o| o.lyapunov);
-        Some(Self {
-            dynamics,
-            lambda1_min: lo,
-            lambda1_max: hi,
-            stuck_direction: spectra.clone().filter(|l| l.stuck_direction > 0).count(),
-            grazings: spectra.map(|l| l.grazings as u64).sum(),
-        })
     }
 }
 
@@ -428,7 +390,7 @@ mod tests {
 
     #[test]
     fn saltation_of_a_crossing_is_the_ratio_of_the_k_rates() {
-        let p = crate::model::Params::default();
+        let p = crate::core::model::Params::default();
         let c = p.coeffs::<f64>();
         // On Sigma, x2 such that the load rate is 3 fs: K1 = 4 fs, K2 = 2 fs.
         let x1 = 0.4;

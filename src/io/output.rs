@@ -13,9 +13,10 @@
 //! results moved aside) is removed only when it carries this module's
 //! marker and its process is gone.
 
-use crate::disk::{self, Entry};
-use crate::export::{write_bytes, VERSION};
-use crate::tiles::Manifest;
+use crate::io::disk::{self, Entry};
+use crate::io::export::{write_bytes, VERSION};
+use crate::io::process::{alive, started};
+use crate::io::tiles::Manifest;
 use serde::Serialize;
 use std::collections::BTreeSet;
 use std::ffi::OsString;
@@ -383,37 +384,6 @@ fn host() -> String {
     fs::read_to_string("/proc/sys/kernel/hostname")
         .map(|h| h.trim().to_string())
         .unwrap_or_default()
-}
-
-/// When process `pid` started (clock ticks since boot, /proc/PID/stat's
-/// 22nd field), which tells it from a later process given the same PID.
-fn started(pid: u32) -> Option<u64> {
-    let stat = fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    // The fields after the command name, which is in parentheses; the
-    // state is the first of them, the start time the 20th.
-    stat.rsplit(')')
-        .next()?
-        .split_whitespace()
-        .nth(19)?
-        .parse()
-        .ok()
-}
-
-/// Whether process `pid` is alive (Linux: it has a /proc entry and is not
-/// a zombie, as a killed process is until it is reaped; elsewhere every
-/// process is taken as alive, so nothing is removed by mistake).
-pub fn alive(pid: u32) -> bool {
-    if !cfg!(target_os = "linux") {
-        return true;
-    }
-    let Ok(stat) = fs::read_to_string(format!("/proc/{pid}/stat")) else {
-        return false;
-    };
-    let state = stat
-        .rsplit(')')
-        .next()
-        .and_then(|r| r.split_whitespace().next());
-    !matches!(state, Some("Z") | Some("X"))
 }
 
 /// Who holds (or held) a lock or a staging folder, as its file says:

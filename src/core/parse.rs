@@ -2,7 +2,7 @@
 //! `X1,X2,X3` and axes `NAME=START:END:COUNT`. Errors are typed and name the
 //! bad text, never a flag: the command line adds which flag it came from.
 
-use crate::model::{ModelError, Params};
+use crate::core::model::{ModelError, Params};
 
 /// Text that is not of the expected form.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -23,7 +23,7 @@ pub enum ParseError {
     #[error("{0}: count must be at least 1, got 0")]
     ZeroCount(String),
     /// An axis name that is neither a parameter nor an initial state.
-    #[error("unknown axis '{0}' (expected a parameter, {names}, or an initial state, x1_0, x2_0, x3_0)", names = crate::model::PARAM_NAMES.join(", "))]
+    #[error("unknown axis '{0}' (expected a parameter, {names}, or an initial state, x1_0, x2_0, x3_0)", names = crate::core::model::PARAM_NAMES.join(", "))]
     UnknownAxis(String),
     /// A name or value the model rejects.
     #[error(transparent)]

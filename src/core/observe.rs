@@ -2,8 +2,8 @@
 //! to measure them: the transient/window horizon, the one tally, the
 //! stroboscopic period detector and the regime classification.
 
-use crate::real::Real;
-pub use crate::spectrum::{Dynamics, Lyapunov, LAMBDA_ZERO};
+use crate::core::real::Real;
+pub use crate::core::spectrum::{Dynamics, Lyapunov, LAMBDA_ZERO};
 use serde::Serialize;
 use std::fmt;
 
@@ -31,7 +31,7 @@ impl Horizon {
         }
     }
 
-    /// Transient and window together (saturating: [`crate::size`] refuses
+    /// Transient and window together (saturating: [`crate::core::size`] refuses
     /// a horizon whose sum does not fit).
     pub fn total_periods(&self) -> u32 {
         self.transient_periods.saturating_add(self.window_periods)
@@ -569,7 +569,7 @@ impl<R: Real> PeriodDetector<R> {
 
     /// The last (up to PERIOD_MAX) samples, oldest first.
     pub fn recent(&self) -> Vec<[f64; 3]> {
-        crate::ensemble::record::ring_in_order(&self.ring, self.count)
+        crate::core::fields::ring_in_order(&self.ring, self.count)
             .map(|x| x.map(|v| v.to_f64()))
             .collect()
     }
@@ -580,8 +580,8 @@ impl<R: Real> PeriodDetector<R> {
     }
 }
 
-impl<R: Real> crate::fields::Fields<R> for PeriodDetector<R> {
-    fn visit(&mut self, _: usize, v: &mut impl crate::fields::Visit<R>) {
+impl<R: Real> crate::core::fields::Fields<R> for PeriodDetector<R> {
+    fn visit(&mut self, _: usize, v: &mut impl crate::core::fields::Visit<R>) {
         v.count("strobe_count", &mut self.count);
         v.count("strobe_mismatch", &mut self.mismatch);
         v.ring("strobe_ring", self.ring.as_flattened_mut());

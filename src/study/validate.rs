@@ -2,9 +2,9 @@
 //! the same instances and summarises how far apart they are. The tolerances
 //! here were chosen from measurement (see README, "Validation").
 
+use crate::core::model::{Backlash, Params};
+use crate::core::observe::Observables;
 use crate::ensemble::{cpu::CpuBackend, gpu::GpuBackend, gpu::GpuContext, Backend, Job, Precision};
-use crate::model::{Backlash, Params};
-use crate::observe::Observables;
 use crate::reference::{ReferenceError, Run, SolverConfig};
 use rayon::prelude::*;
 use serde::Serialize;

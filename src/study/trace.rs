@@ -2,8 +2,8 @@
 //! streamed as the run goes), its event list (events.csv) and the Fig.
 //! 8-style figure.
 
-use crate::export::{num, Table};
-use crate::plot::{time_history, Panel};
+use crate::io::export::{num, Table};
+use crate::io::plot::{time_history, Panel};
 use crate::reference::{Record, Run, Sample};
 use anyhow::Result;
 use plotters::style::{RGBColor, BLUE, RED};

@@ -1,0 +1,14 @@
+//! The lowest layer: the model and everything every integrator shares,
+//! knowing nothing of integrators, files or front ends. The precision
+//! trait, the field table, the paper's model and its Filippov rules, axes
+//! and grids, the one place that sizes work, the text forms users type,
+//! the observables with their tally, and the Lyapunov spectrum's pieces.
+
+pub mod fields;
+pub mod grid;
+pub mod model;
+pub mod observe;
+pub mod parse;
+pub mod real;
+pub mod size;
+pub mod spectrum;

@@ -1,0 +1,13 @@
+//! The studies, one per command: what runs, on which integrator, and
+//! what it writes. The top layer of the library; the front ends (the CLI,
+//! later Python) call it and add nothing of their own.
+
+pub mod bifurcation;
+pub mod boundary;
+pub mod map;
+pub mod paper;
+pub mod run;
+pub mod summary;
+pub mod sweep;
+pub mod trace;
+pub mod validate;

@@ -5,6 +5,9 @@
 
 pub mod core;
 pub mod ensemble;
+pub mod error;
 pub mod io;
 pub mod reference;
 pub mod study;
+
+pub use error::{Error, Result};

@@ -34,12 +34,9 @@ fn main() {
             }
         }
         let kind = cli::error_kind(&e);
-        fail(
-            json,
-            kind,
-            &format!("error: {}", chain.join(": ")),
-            cli::exit_code(kind),
-        );
+        // The library names settings in backticks; here they are flags.
+        let message = cli::flags(&format!("error: {}", chain.join(": ")));
+        fail(json, kind, &message, cli::exit_code(kind));
     }
 }
 

@@ -27,12 +27,12 @@ fn refiner() -> Refiner {
 }
 
 /// The CPU backend on a batch, as `boundary` runs its rounds.
-fn ensemble(instances: &[Params]) -> anyhow::Result<Vec<Observables>> {
+fn ensemble(instances: &[Params]) -> slidemap::Result<Vec<Observables>> {
     let job = Job::new(instances.to_vec(), Backlash::Cubic, horizon(), 64)?;
-    CpuBackend {
+    Ok(CpuBackend {
         precision: Precision::F32,
     }
-    .run(&job, &|_| {})
+    .run(&job, &|_| {})?)
 }
 
 #[test]
@@ -88,7 +88,7 @@ fn a_misplaced_ensemble_boundary_is_walked_back_to_the_references() {
     .unwrap();
     assert_ne!(sides[0].regime, sides[1].regime);
     for shift in [alone.value + 0.01, alone.value - 0.01] {
-        let liar = |instances: &[Params]| -> anyhow::Result<Vec<Observables>> {
+        let liar = |instances: &[Params]| -> slidemap::Result<Vec<Observables>> {
             Ok(instances
                 .iter()
                 .map(|p| sides[(p.f0 >= shift) as usize])

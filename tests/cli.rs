@@ -526,10 +526,7 @@ fn lyapunov_adds_the_spectrum_to_every_output() {
         .success();
     let t: serde_json::Value = serde_json::from_slice(&out.get_output().stdout).unwrap();
     assert!(t.get("lyap1").is_none(), "{t}");
-    assert!(
-        t["spectrum"].as_str().unwrap().contains("--lyapunov"),
-        "{t}"
-    );
+    assert_eq!(t["spectrum"], "not computed", "{t}");
 
     // The diagram gets its lambda1 rows and panel.
     let bif = tempfile::tempdir().unwrap();

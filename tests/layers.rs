@@ -1,18 +1,25 @@
 //! The library's folders are its layers, and they depend one way: read
 //! from the code itself (every `crate::…` path outside comments), each
 //! layer names only the layers below it, no module depends on itself
-//! through others, and the library never names its command line.
+//! through others, and the library never names its command line or the
+//! crates only the command line uses (clap, indicatif, anyhow).
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
-/// The layers, lowest first, with the layers each may name.
-const LAYERS: [(&str, &[&str]); 5] = [
+/// The layers, lowest first, with the layers each may name. The crate's
+/// one error type gathers every layer's errors, and only the studies (and
+/// the front ends) name it.
+const LAYERS: [(&str, &[&str]); 6] = [
     ("core", &["core"]),
     ("reference", &["core", "reference"]),
     ("ensemble", &["core", "ensemble"]),
     ("io", &["core", "ensemble", "io"]),
-    ("study", &["core", "reference", "ensemble", "io", "study"]),
+    (
+        "study",
+        &["core", "reference", "ensemble", "io", "study", "error"],
+    ),
+    ("error", &["core", "reference", "ensemble", "io", "error"]),
 ];
 
 fn src() -> PathBuf {
@@ -103,7 +110,7 @@ fn each_layer_names_only_the_layers_below_it() {
         let module = module_of(file);
         let layer = module.split("::").next().unwrap();
         let Some((_, allowed)) = LAYERS.iter().find(|(l, _)| *l == layer) else {
-            // lib.rs and the crate-level error type sit above every layer.
+            // lib.rs declares the layers and re-exports their API.
             continue;
         };
         for dep in named(&code(file), &module, &modules) {

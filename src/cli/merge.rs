@@ -1,16 +1,13 @@
 //! `slidemap merge DIR`: checks that every tile of a tiled sweep's folder
 //! is there under one configuration hash, then writes the map's table and
-//! figures from the parts (what a sharded run's last step does).
+//! figures from the parts (what a sharded run's last step does;
+//! [`slidemap::study::sweep::merge`]).
 
+use super::{report, Bar};
 use anyhow::Result;
 use clap::Args;
-use serde::Serialize;
-use slidemap::io::output::{Command, OutDir, RunInfo};
 use slidemap::io::table::TableFormat;
-use slidemap::io::tiles::{TileError, TileStore};
-use slidemap::study::sweep::{finish_map, MapSummary};
 use std::path::PathBuf;
-use std::time::Instant;
 
 #[derive(Debug, Clone, Args)]
 pub struct MergeArgs {
@@ -24,58 +21,12 @@ pub struct MergeArgs {
     pub json: bool,
 }
 
-#[derive(Debug, Serialize)]
-struct MergeSummary {
-    #[serde(flatten)]
-    map: MapSummary,
-    hash: String,
-    seconds: f64,
-    out: String,
-}
-
 pub fn run(a: MergeArgs) -> Result<()> {
-    let started = Instant::now();
-    // What is there, then its manifest, then every part, all before
-    // anything is written.
-    let mut store = match TileStore::load(&a.dir) {
-        Ok(store) => store,
-        // Not a folder, or another command's: said as such.
-        Err(e @ TileError::NoManifest { .. }) => {
-            use slidemap::io::output::OutputError;
-            return Err(match slidemap::io::output::survey(&a.dir, Command::Merge) {
-                Err(o @ (OutputError::NotAFolder { .. } | OutputError::OtherCommand { .. })) => {
-                    o.into()
-                }
-                _ => e.into(),
-            });
-        }
-        Err(e) => return Err(e.into()),
-    };
-    let (mut out, _) = OutDir::in_place(&a.dir, Command::Merge, true)?;
-    let map = finish_map(&mut store, a.format)?;
-    out.wrote(map.files.iter().cloned());
-    let seconds = started.elapsed().as_secs_f64();
-    let summary = MergeSummary {
-        map,
-        hash: store.manifest.hash.clone(),
-        seconds,
-        out: a.dir.display().to_string(),
-    };
-    let info = RunInfo {
-        version: slidemap::io::export::VERSION,
-        config: store.config(),
-        backend: store.config().backend.clone(),
-        adapter: None,
-        seconds,
-    };
-    info.finish(out, a.json, &summary, || {
+    let r = slidemap::study::sweep::merge(&a.dir, a.format, &Bar::default())?;
+    report(a.json, &r, || {
         println!(
             "merged {} tiles ({} instances) in {:.2} s; regimes {:?}; wrote {}",
-            summary.map.tiles,
-            summary.map.instances,
-            seconds,
-            summary.map.regimes,
-            a.dir.display()
+            r.map.tiles, r.map.instances, r.seconds, r.map.regimes, r.out
         );
     })
 }

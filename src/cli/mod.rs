@@ -1,8 +1,10 @@
 //! The command line: clap definitions, the argument types every command
-//! shares (`--set`, `--backlash`, `--transient`, `--window`, `--out`), and
-//! their validation into typed options, naming the flag of any bad value.
-//! Each command lives in its own file as parse → call the library → report,
-//! and imports nothing from another command's file.
+//! shares (`--set`, `--backlash`, `--transient`, `--window`, `--out`) and
+//! their parsing into the library's settings, the progress bar, and the
+//! errors' flags (the library names a setting in backticks, `window`; the
+//! command line says `--window`). Each command lives in its own file as
+//! parse → call the library's study → report, and imports nothing from
+//! another command's file.
 
 mod bench;
 mod bifurcation;
@@ -14,14 +16,17 @@ mod sweep;
 mod trace;
 mod validate;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
-use slidemap::core::grid::{Axis, Grid, GridError};
-use slidemap::core::model::{Backlash, Params};
-use slidemap::core::observe::Horizon;
+use slidemap::core::grid::Axis;
+use slidemap::core::model::Backlash;
 use slidemap::core::parse;
+use slidemap::core::progress::Progress;
+use slidemap::ensemble::gpu::AdapterChoice;
 use slidemap::ensemble::{BackendChoice, Precision};
-use std::path::PathBuf;
+use slidemap::study::setup::{Device, Ensemble, Model, Scheme, Times};
+use std::io::IsTerminal;
+use std::sync::Mutex;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -97,41 +102,110 @@ pub fn not_text(args: &[std::ffi::OsString]) -> String {
     }
 }
 
+/// The settings the library names in backticks, which are flags here.
+const SETTINGS: [&str; 40] = [
+    "x",
+    "y",
+    "backlash",
+    "transient",
+    "window",
+    "steps_per_period",
+    "event_cap",
+    "x0",
+    "lyapunov",
+    "backend",
+    "precision",
+    "adapter",
+    "tile",
+    "shard",
+    "shards",
+    "attractor_tol",
+    "attractors",
+    "format",
+    "overwrite",
+    "out",
+    "t_end",
+    "rtol",
+    "atol",
+    "dt_out",
+    "plot_periods",
+    "param",
+    "ics",
+    "var",
+    "section",
+    "points",
+    "tol",
+    "reference",
+    "paper_points",
+    "cpu_only",
+    "gpu_only",
+    "warp",
+    "simt",
+    "quick",
+    "json",
+    "set",
+];
+
+/// A library message in the command line's words: each setting named in
+/// backticks (`steps_per_period`, `set fs`) becomes its flag
+/// (--steps-per-period, --set fs); other backticked text stays.
+pub fn flags(message: &str) -> String {
+    let mut out = String::new();
+    let mut rest = message;
+    while let Some(i) = rest.find('`') {
+        out.push_str(&rest[..i]);
+        let after = &rest[i + 1..];
+        let Some(j) = after.find('`') else {
+            out.push_str(&rest[i..]);
+            return out;
+        };
+        let name = &after[..j];
+        let setting = name.split(' ').next().unwrap_or_default();
+        if SETTINGS.contains(&setting) {
+            out.push_str(&format!("--{}", name.replacen('_', "-", usize::MAX)));
+            if setting == "set" {
+                // `set fs` names the parameter, which keeps its spelling.
+                out.truncate(out.len() - (name.len() - 3));
+                out.push_str(&name[3..]);
+            }
+        } else {
+            out.push_str(&rest[i..i + j + 2]);
+        }
+        rest = &after[j + 1..];
+    }
+    out.push_str(rest);
+    out
+}
+
 /// The kind of an error, for `--json`: `size` (work too large to run),
 /// `backend` (no adapter, no f64), `reference` (the reference integrator
 /// gave up), `output` (a file or folder could not be written), for a tiled
 /// folder `incomplete` (tiles missing), `corrupt` (a part of another
-/// configuration, or unreadable) or `config` (another configuration's
-/// folder), or `input`.
+/// configuration, forged or unreadable) or `config` (another
+/// configuration's folder), or `input`.
 pub fn error_kind(e: &anyhow::Error) -> &'static str {
     use slidemap::io::tiles::TileError;
-    for cause in e.chain() {
-        match cause.downcast_ref::<TileError>() {
-            Some(TileError::Missing { .. }) => return "incomplete",
-            Some(
-                TileError::OtherHash { .. }
-                | TileError::Corrupt { .. }
-                | TileError::NotAPart { .. }
-                | TileError::BadManifest { .. },
-            ) => return "corrupt",
-            Some(TileError::OtherConfig { .. }) => return "config",
-            Some(TileError::NoManifest { .. }) => return "input",
-            None => {}
-        }
-        if cause.is::<slidemap::core::size::SizeError>() {
-            return "size";
-        }
-        if cause.is::<slidemap::ensemble::BackendError>() {
-            return "backend";
-        }
-        if cause.is::<slidemap::reference::ReferenceError>() {
-            return "reference";
-        }
-        if cause.is::<std::io::Error>() || cause.is::<slidemap::io::output::OutputError>() {
-            return "output";
-        }
+    use slidemap::Error;
+    let Some(e) = e.chain().find_map(|c| c.downcast_ref::<Error>()) else {
+        return "input";
+    };
+    match e {
+        Error::Tile(TileError::Missing { .. }) => "incomplete",
+        Error::Tile(
+            TileError::OtherHash { .. }
+            | TileError::Corrupt { .. }
+            | TileError::NotAPart { .. }
+            | TileError::BadManifest { .. },
+        )
+        | Error::Disk(_)
+        | Error::Read { .. } => "corrupt",
+        Error::Tile(TileError::OtherConfig { .. }) => "config",
+        Error::Tile(TileError::Write(_)) | Error::Write(_) | Error::Output(_) => "output",
+        Error::Size(_) => "size",
+        Error::Backend(_) => "backend",
+        Error::Reference(_) | Error::ReferenceAt { .. } => "reference",
+        _ => "input",
     }
-    "input"
 }
 
 /// The exit status of an error of `kind`: 3 for a folder with tiles
@@ -143,18 +217,6 @@ pub fn exit_code(kind: &str) -> i32 {
         "corrupt" => 4,
         _ => 1,
     }
-}
-
-/// Refuses `--set` on a parameter that an axis sweeps, which would be ignored.
-pub fn not_swept(model: &ModelArgs, axes: &[&str]) -> Result<()> {
-    for s in &model.set {
-        if let Ok((name, _)) = parse::assignment(s) {
-            if axes.contains(&name.as_str()) {
-                bail!("--set {s}: {name} is swept by an axis, which gives its values; drop the --set or sweep another parameter");
-            }
-        }
-    }
-    Ok(())
 }
 
 /// Runs the parsed command line.
@@ -172,6 +234,65 @@ pub fn run(cli: Cli) -> Result<()> {
     }
 }
 
+/// Prints a study's report: as JSON with `--json`, else the human lines.
+pub fn report<S: serde::Serialize>(json: bool, summary: &S, human: impl FnOnce()) -> Result<()> {
+    if json {
+        println!("{}", serde_json::to_string_pretty(summary)?);
+    } else {
+        human();
+    }
+    Ok(())
+}
+
+/// The progress bar of a study on a terminal (hidden elsewhere), and its
+/// notes on stderr.
+#[derive(Default)]
+pub struct Bar {
+    bar: Mutex<Option<indicatif::ProgressBar>>,
+}
+
+impl Progress for Bar {
+    fn begin(&self, stage: &str, total: u64) {
+        let mut bar = self.bar.lock().expect("not poisoned");
+        if let Some(b) = bar.take() {
+            b.finish_and_clear();
+        }
+        if !std::io::stderr().is_terminal() || total == 0 {
+            return;
+        }
+        let b = indicatif::ProgressBar::new(total);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{msg} [{bar:40}] {percent}% {elapsed_precise} eta {eta}",
+            )
+            .expect("valid template")
+            .progress_chars("=> "),
+        );
+        b.set_message(stage.to_string());
+        *bar = Some(b);
+    }
+
+    fn advance(&self, done: u64) {
+        if let Some(b) = self.bar.lock().expect("not poisoned").as_ref() {
+            b.inc(done);
+        }
+    }
+
+    fn end(&self) {
+        if let Some(b) = self.bar.lock().expect("not poisoned").take() {
+            b.finish_and_clear();
+        }
+    }
+
+    fn note(&self, line: &str) {
+        let line = format!("slidemap: {}", flags(line));
+        match self.bar.lock().expect("not poisoned").as_ref() {
+            Some(b) => b.println(line),
+            None => eprintln!("{line}"),
+        }
+    }
+}
+
 /// The model: parameters and backlash law.
 #[derive(Debug, Clone, Args)]
 pub struct ModelArgs {
@@ -184,14 +305,16 @@ pub struct ModelArgs {
 }
 
 impl ModelArgs {
-    /// The paper's parameters with every `--set` applied and checked.
-    pub fn params(&self) -> Result<Params> {
-        let mut p = Params::default();
-        for s in &self.set {
-            let (name, value) = parse::assignment(s).with_context(|| format!("--set '{s}'"))?;
-            p.set(&name, value).with_context(|| format!("--set {s}"))?;
-        }
-        Ok(p)
+    pub fn model(&self) -> Result<Model> {
+        let set = self
+            .set
+            .iter()
+            .map(|s| parse::assignment(s).with_context(|| format!("--set '{s}'")))
+            .collect::<Result<_>>()?;
+        Ok(Model {
+            set,
+            backlash: self.backlash,
+        })
     }
 }
 
@@ -201,37 +324,8 @@ pub fn state_arg(text: &str, flag: &str) -> Result<[f64; 3]> {
 }
 
 /// Parses the axis given to `flag`.
-fn parse_axis(text: &str, flag: &str) -> Result<Axis> {
+pub fn axis_arg(text: &str, flag: &str) -> Result<Axis> {
     Axis::parse(text).with_context(|| format!("{flag} '{text}'"))
-}
-
-/// Parses the axis given to `flag` and checks its values around `base`.
-pub fn axis_arg(text: &str, flag: &str, base: &Params) -> Result<Axis> {
-    let axis = parse_axis(text, flag)?;
-    axis.check(base)
-        .with_context(|| format!("{flag} {}", axis.name))?;
-    Ok(axis)
-}
-
-/// The `--x` by `--y` grid around `base`, sized before anything is made.
-pub fn grid_arg(x: &str, y: &str, base: Params) -> Result<Grid> {
-    let axes = [parse_axis(x, "--x")?, parse_axis(y, "--y")?];
-    let count = slidemap::core::size::instances("--x by --y", &[axes[0].count, axes[1].count])?;
-    slidemap::core::size::results_fit(
-        "--x by --y",
-        count,
-        std::mem::size_of::<slidemap::core::observe::Observables>(),
-    )?;
-    let names = axes.clone().map(|a| a.name);
-    let [x, y] = axes;
-    Grid::new(x, y, base).map_err(|e| match e {
-        GridError::SameParameter(name) => {
-            anyhow::anyhow!("--x and --y both sweep '{name}'; choose two different parameters")
-        }
-        GridError::Value { axis, error } => {
-            anyhow::Error::new(error).context(format!("{} {}", ["--x", "--y"][axis], names[axis]))
-        }
-    })
 }
 
 /// The transient and the measuring window.
@@ -246,30 +340,11 @@ pub struct HorizonArgs {
 }
 
 impl HorizonArgs {
-    pub fn horizon(&self, params: &Params) -> Result<Horizon> {
-        let period = params.period();
-        if !(self.transient.is_finite() && self.transient >= 0.0) {
-            bail!(
-                "--transient {} must be a finite number >= 0",
-                self.transient
-            );
+    pub fn times(&self) -> Times {
+        Times {
+            transient: self.transient,
+            window: self.window,
         }
-        if !self.window.is_finite() {
-            bail!("--window {} must be a finite number", self.window);
-        }
-        if self.window < period * (1.0 - 1e-9) {
-            bail!(
-                "--window {} is shorter than one forcing period (T = {period:.6})",
-                self.window
-            );
-        }
-        let transient = slidemap::core::size::periods(self.transient, period, "--transient")?;
-        let window = slidemap::core::size::periods(self.window, period, "--window")?;
-        slidemap::core::size::horizon(transient, window)?;
-        Ok(Horizon {
-            transient_periods: transient as u32,
-            window_periods: (window as u32).max(1),
-        })
     }
 }
 
@@ -278,15 +353,15 @@ impl HorizonArgs {
 pub struct OutputArgs {
     /// Output folder (default: out/<command>).
     #[arg(long)]
-    pub out: Option<PathBuf>,
+    pub out: Option<std::path::PathBuf>,
     /// Print a machine-readable summary on stdout.
     #[arg(long)]
     pub json: bool,
 }
 
 impl OutputArgs {
-    pub fn dir(&self, default: &str) -> PathBuf {
-        self.out.clone().unwrap_or_else(|| PathBuf::from(default))
+    pub fn dir(&self, default: &str) -> std::path::PathBuf {
+        self.out.clone().unwrap_or_else(|| default.into())
     }
 }
 
@@ -301,37 +376,13 @@ pub struct EnsembleArgs {
     pub scheme: SchemeArgs,
 }
 
-/// [`EnsembleArgs`] checked: the base parameters, horizon and initial state.
-pub struct EnsembleSetup {
-    pub base: Params,
-    pub horizon: Horizon,
-    pub x0: [f64; 3],
-}
-
 impl EnsembleArgs {
-    pub fn setup(&self) -> Result<EnsembleSetup> {
-        let base = self.model.params()?;
-        let horizon = self.horizon.horizon(&base)?;
-        let x0 = self.scheme.validate()?;
-        Ok(EnsembleSetup { base, horizon, x0 })
-    }
-
-    /// A job over `instances` with these settings.
-    pub fn job(
-        &self,
-        setup: &EnsembleSetup,
-        instances: Vec<Params>,
-    ) -> Result<slidemap::ensemble::Job> {
-        let mut job = slidemap::ensemble::Job::new(
-            instances,
-            self.model.backlash,
-            setup.horizon,
-            self.scheme.steps_per_period,
-        )?;
-        job.x0 = setup.x0;
-        job.event_cap = self.scheme.event_cap;
-        job.lyapunov = self.scheme.lyapunov;
-        Ok(job)
+    pub fn ensemble(&self) -> Result<Ensemble> {
+        Ok(Ensemble {
+            model: self.model.model()?,
+            times: self.horizon.times(),
+            scheme: self.scheme.scheme()?,
+        })
     }
 }
 
@@ -339,36 +390,24 @@ impl EnsembleArgs {
 #[derive(Debug, Clone, Args)]
 pub struct BackendArgs {
     /// auto: a hardware GPU if present, else the native CPU backend.
-    #[arg(long, value_enum, default_value_t = slidemap::ensemble::BackendChoice::Auto)]
-    pub backend: slidemap::ensemble::BackendChoice,
+    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
+    pub backend: BackendChoice,
     /// Working precision of the ensemble backend.
-    #[arg(long, value_enum, default_value_t = slidemap::ensemble::Precision::F32)]
-    pub precision: slidemap::ensemble::Precision,
+    #[arg(long, value_enum, default_value_t = Precision::F32)]
+    pub precision: Precision,
     /// The GPU adapter: an index or part of a name from `slidemap devices`,
     /// or `local` for the one SLURM_LOCALID gives.
     #[arg(long, value_name = "INDEX|NAME|local")]
-    pub adapter: Option<slidemap::ensemble::gpu::AdapterChoice>,
+    pub adapter: Option<AdapterChoice>,
 }
 
 impl BackendArgs {
-    /// Opens the backend and says on stderr which one it is.
-    pub fn open(&self) -> Result<Box<dyn slidemap::ensemble::Backend>> {
-        let (backend, note) = self.open_quiet()?;
-        eprintln!("slidemap: {note}");
-        Ok(backend)
-    }
-
-    /// Opens the backend, and gives back the note that says which it is.
-    pub fn open_quiet(&self) -> Result<(Box<dyn slidemap::ensemble::Backend>, String)> {
-        let adapter = self.adapter.clone().unwrap_or_default();
-        slidemap::ensemble::select_backend(self.backend, self.precision, &adapter).with_context(
-            || match (self.backend, self.precision, &self.adapter) {
-                (_, _, Some(_)) => "--adapter",
-                (BackendChoice::Gpu, Precision::F64, _) => "--backend gpu --precision f64",
-                (BackendChoice::Gpu, _, _) => "--backend gpu",
-                _ => "--backend",
-            },
-        )
+    pub fn device(&self) -> Device {
+        Device {
+            backend: self.backend,
+            precision: self.precision,
+            adapter: self.adapter.clone().unwrap_or_default(),
+        }
     }
 }
 
@@ -396,19 +435,13 @@ pub struct SchemeArgs {
 }
 
 impl SchemeArgs {
-    pub fn validate(&self) -> Result<[f64; 3]> {
-        if self.steps_per_period < 4 {
-            bail!(
-                "--steps-per-period {} must be at least 4",
-                self.steps_per_period
-            );
-        }
-        if self.event_cap < 1 {
-            bail!("--event-cap {} must be at least 1", self.event_cap);
-        }
-        slidemap::core::size::steps(1, self.steps_per_period as u64)
-            .context("--steps-per-period")?;
-        state_arg(&self.x0, "--x0")
+    pub fn scheme(&self) -> Result<Scheme> {
+        Ok(Scheme {
+            steps_per_period: self.steps_per_period,
+            event_cap: self.event_cap,
+            x0: state_arg(&self.x0, "--x0")?,
+            lyapunov: self.lyapunov,
+        })
     }
 }
 
@@ -503,8 +536,6 @@ mod fuzz {
         "nope",
     ];
 
-    use slidemap::io::tiles::Shard;
-
     fn text() -> impl Strategy<Value = String> {
         prop::collection::vec(prop::sample::select(PIECES), 0..6).prop_map(|p| p.concat())
     }
@@ -522,30 +553,33 @@ mod fuzz {
             })
     }
 
-    /// Everything that checks a command line before any work starts.
+    /// Everything that checks a command line before any work starts:
+    /// its parsing into a study's settings, and the checks of those that
+    /// need no folder and no backend.
     fn check(cli: Cli) {
-        let ensemble = |e: &EnsembleArgs| e.setup().map(|s| s.base);
+        use slidemap::study::setup;
+        let ensemble = |e: &slidemap::study::setup::Ensemble| e.setup().map(|s| s.base);
+        fn grid(
+            x: &slidemap::core::grid::Axis,
+            y: &slidemap::core::grid::Axis,
+            e: &slidemap::study::setup::Ensemble,
+        ) -> slidemap::Result<()> {
+            slidemap::study::setup::grid(x, y, e.setup()?.base).map(|_| ())
+        }
         let _ = match cli.command {
-            Command::Sweep(a) => ensemble(&a.ensemble).and_then(|base| {
-                grid_arg(&a.x, &a.y, base)?;
-                a.tile.as_deref().map(sweep::tile_arg).transpose()?;
-                a.shard.as_deref().map(Shard::parse).transpose()?;
-                Ok(())
+            Command::Sweep(a) => a.config().map(|c| grid(&c.x, &c.y, &c.ensemble)),
+            Command::Bench(a) => a.config().map(|c| grid(&c.x, &c.y, &c.ensemble)),
+            Command::Validate(a) => a.config().map(|c| grid(&c.x, &c.y, &c.ensemble)),
+            Command::Bifurcation(a) => a.config().map(|c| {
+                let base = ensemble(&c.ensemble)?;
+                setup::axis(&c.param, "param", &base)
             }),
-            Command::Bench(a) => {
-                ensemble(&a.ensemble).and_then(|base| grid_arg(&a.x, &a.y, base).map(|_| ()))
-            }
-            Command::Validate(a) => {
-                ensemble(&a.ensemble).and_then(|base| grid_arg(&a.x, &a.y, base).map(|_| ()))
-            }
-            Command::Bifurcation(a) => ensemble(&a.ensemble)
-                .and_then(|base| axis_arg(&a.param, "--param", &base).map(|_| ())),
-            Command::Boundary(a) => ensemble(&a.ensemble).map(|_| ()),
-            Command::Trace(a) => a.model.params().and_then(|p| {
-                a.horizon.horizon(&p)?;
-                state_arg(&a.x0, "--x0").map(|_| ())
+            Command::Boundary(a) => a.config().map(|c| ensemble(&c.ensemble).map(|_| ())),
+            Command::Trace(a) => a.config().map(|c| {
+                let p = c.model.params()?;
+                c.times.horizon(&p).map(|_| ())
             }),
-            Command::Reproduce(_) | Command::Devices(_) | Command::Merge(_) => Ok(()),
+            Command::Reproduce(_) | Command::Devices(_) | Command::Merge(_) => Ok(Ok(())),
         };
     }
 
@@ -580,7 +614,7 @@ mod fuzz {
                     let _ = parse::state(&t);
                     let _ = parse::count(&t, "fs");
                     if let Ok(axis) = Axis::parse(&t) {
-                        let _ = axis.check(&Params::default());
+                        let _ = axis.check(&slidemap::core::model::Params::default());
                         let _ = slidemap::core::size::instances("axis", &[axis.count, axis.count]);
                     }
                 });

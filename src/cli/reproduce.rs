@@ -1,13 +1,11 @@
 //! `slidemap reproduce`: regenerates every figure of the paper (Figs. 6–12)
-//! and the default map into one folder with [`slidemap::study::paper::reproduce`],
-//! and writes index.md, boundaries.csv and run.json.
+//! and the default map into one folder, with index.md, boundaries.csv and
+//! run.json ([`slidemap::study::paper`]).
 
-use super::{BackendArgs, OutputArgs};
+use super::{report, BackendArgs, Bar, OutputArgs};
 use anyhow::Result;
 use clap::Args;
-use slidemap::io::export::write_bytes;
-use slidemap::io::output::{Command, OutDir, RunInfo};
-use std::time::Instant;
+use slidemap::study::paper::{self, ReproduceConfig};
 
 #[derive(Debug, Clone, Args)]
 pub struct ReproduceArgs {
@@ -21,26 +19,20 @@ pub struct ReproduceArgs {
 }
 
 pub fn run(a: ReproduceArgs) -> Result<()> {
-    let dir = a.output.dir("out/reproduce");
-    let out = OutDir::create(&dir, Command::Reproduce)?;
-    let work = out.path().to_path_buf();
-    let backend = a.device.open()?;
-    let started = Instant::now();
-    let done = slidemap::study::paper::reproduce(backend.as_ref(), &work, a.quick)?;
-    write_bytes(&work.join("index.md"), done.markdown.as_bytes())?;
-    let seconds = started.elapsed().as_secs_f64();
-    let agreeing = done.verdicts.iter().filter(|v| v.agrees).count();
-    RunInfo::on_backend(
-        serde_json::json!({ "quick": a.quick }),
-        backend.as_ref(),
-        seconds,
-    )
-    .finish(out, a.output.json, &done, || {
+    let config = ReproduceConfig {
+        quick: a.quick,
+        device: a.device.device(),
+        out: a.output.dir("out/reproduce"),
+    };
+    let started = std::time::Instant::now();
+    let done = paper::run(&config, &Bar::default())?;
+    report(a.output.json, &done, || {
+        let agreeing = done.verdicts.iter().filter(|v| v.agrees).count();
         println!(
             "reproduced the paper's figures in {:.1} s: {agreeing} of {} claims agree; see {}",
-            seconds,
+            started.elapsed().as_secs_f64(),
             done.verdicts.len(),
-            dir.join("index.md").display()
+            config.out.join("index.md").display()
         );
         for v in done.verdicts.iter().filter(|v| !v.agrees) {
             println!("  {} differs from the paper", v.figure);

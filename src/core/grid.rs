@@ -84,6 +84,20 @@ impl Axis {
     }
 }
 
+impl Axis {
+    /// The paper's plane, `count` values a side: fs over [0, 3] (x) and f0
+    /// over [2, 5] (y).
+    pub fn paper_plane(count: usize) -> (Axis, Axis) {
+        let axis = |name: &str, start, end| Axis {
+            name: name.into(),
+            start,
+            end,
+            count,
+        };
+        (axis("fs", 0.0, 3.0), axis("f0", 2.0, 5.0))
+    }
+}
+
 /// A 2-D grid over two distinct parameters around a base parameter set.
 #[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct Grid {

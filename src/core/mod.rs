@@ -9,6 +9,7 @@ pub mod grid;
 pub mod model;
 pub mod observe;
 pub mod parse;
+pub mod progress;
 pub mod real;
 pub mod size;
 pub mod spectrum;

@@ -169,9 +169,8 @@ impl Params {
 }
 
 /// The backlash law g(x1).
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, serde::Deserialize, clap::ValueEnum,
-)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum Backlash {
     /// The paper's cubic fit, g = 0.1538 x1^3 - 0.0566 x1.

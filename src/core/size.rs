@@ -85,7 +85,7 @@ pub fn periods(time: f64, period: f64, what: &str) -> Result<u64, SizeError> {
 pub fn horizon(transient: u64, window: u64) -> Result<u64, SizeError> {
     let total = transient.saturating_add(window);
     let value = format!("{transient} + {window} periods");
-    let what = "--transient and --window together";
+    let what = "`transient` and `window` together";
     within(
         what,
         value,
@@ -169,7 +169,7 @@ pub fn results_fit(what: &str, count: u64, bytes: usize) -> Result<(), SizeError
 pub fn samples(t_end: f64, dt_out: f64) -> Result<u64, SizeError> {
     let n = (t_end / dt_out).ceil() + 1.0;
     let why = "trace.csv would pass a terabyte";
-    within("--dt-out", shown(dt_out), n, "samples", MAX_SAMPLES, why)?;
+    within("`dt_out`", shown(dt_out), n, "samples", MAX_SAMPLES, why)?;
     Ok(n as u64)
 }
 
@@ -187,9 +187,9 @@ mod tests {
 
     #[test]
     fn sizes_and_their_limits() {
-        assert_eq!(periods(100.0, 0.5, "--window"), Ok(200));
-        assert!(periods(1e300, 0.6, "--transient").is_err());
-        assert!(periods(f64::INFINITY, 0.6, "--transient").is_err());
+        assert_eq!(periods(100.0, 0.5, "`window`"), Ok(200));
+        assert!(periods(1e300, 0.6, "`transient`").is_err());
+        assert!(periods(f64::INFINITY, 0.6, "`transient`").is_err());
         assert_eq!(steps(477, 64), Ok(30528));
         assert!(steps(1 << 30, 64).is_err());
         assert!(steps(10, 1 << 31).is_err());

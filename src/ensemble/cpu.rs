@@ -19,12 +19,13 @@ use super::scheme::{
     SwitchLanes,
 };
 use super::tangent::{lane_basis, segment_lanes, set_lane_basis, TangentSink};
-use super::{Backend, Job, Outcome, Precision, Progress, Tile};
+use super::BackendError;
+use super::{Backend, Job, Outcome, Precision, Tile};
 use crate::core::model::{Backlash, BacklashLaw, CoeffLanes, Coeffs, Cubic, Deadzone};
 use crate::core::observe::{Flags, PeriodDetector, Tally};
+use crate::core::progress::Progress;
 use crate::core::real::Real;
 use crate::core::spectrum::Tangent;
-use anyhow::Result;
 use rayon::prelude::*;
 
 /// Lanes per block where the block loop runs with AVX-512 in f32, without
@@ -63,7 +64,12 @@ impl Backend for CpuBackend {
         self.precision
     }
 
-    fn run_with(&self, job: &Job, record: bool, progress: Progress) -> Result<Vec<Outcome>> {
+    fn run_with(
+        &self,
+        job: &Job,
+        record: bool,
+        progress: &dyn Progress,
+    ) -> Result<Vec<Outcome>, BackendError> {
         // With the spectrum a block also carries its tangent bases, and 32
         // lanes of those spill (f32 with the spectrum ran 25 % slower).
         let wide = simd() == Simd::Avx512 && !job.lyapunov;
@@ -79,11 +85,9 @@ impl Backend for CpuBackend {
 fn run_in_tiles<R: Real, const L: usize>(
     job: &Job,
     record: bool,
-    progress: Progress,
-) -> Result<Vec<Outcome>> {
-    job.in_tiles(lane_tile(L), |job| {
-        Ok(run_typed::<R, L>(job, record, progress))
-    })
+    progress: &dyn Progress,
+) -> Result<Vec<Outcome>, BackendError> {
+    job.in_tiles(lane_tile(L), |job| run_typed::<R, L>(job, record, progress))
 }
 
 /// The instruction sets the block loop has a copy for.
@@ -187,8 +191,8 @@ pub fn simd_levels() -> Vec<&'static str> {
 pub fn run_typed<R: Real, const L: usize>(
     job: &Job,
     record: bool,
-    progress: Progress,
-) -> Vec<Outcome> {
+    progress: &dyn Progress,
+) -> Result<Vec<Outcome>, BackendError> {
     match job.backlash {
         Backlash::Cubic => run_law::<R, Cubic, L>(job, record, progress),
         Backlash::Deadzone => run_law::<R, Deadzone, L>(job, record, progress),
@@ -209,8 +213,8 @@ struct Shared<R> {
 fn run_law<R: Real, B: BacklashLaw, const L: usize>(
     job: &Job,
     record: bool,
-    progress: Progress,
-) -> Vec<Outcome> {
+    progress: &dyn Progress,
+) -> Result<Vec<Outcome>, BackendError> {
     if job.lyapunov {
         run_tangent::<R, B, true, L>(job, record, progress)
     } else {
@@ -222,8 +226,8 @@ fn run_law<R: Real, B: BacklashLaw, const L: usize>(
 fn run_tangent<R: Real, B: BacklashLaw, const LYAP: bool, const L: usize>(
     job: &Job,
     record: bool,
-    progress: Progress,
-) -> Vec<Outcome> {
+    progress: &dyn Progress,
+) -> Result<Vec<Outcome>, BackendError> {
     let shared = Shared {
         phases: PhaseTable::new(job.steps_per_period),
         n: job.steps_per_period as u64,
@@ -234,10 +238,15 @@ fn run_tangent<R: Real, B: BacklashLaw, const LYAP: bool, const L: usize>(
         event_cap: job.event_cap,
     };
     let steps = job.total_steps();
-    job.instances
+    let out: Vec<Outcome> = job
+        .instances
         .par_chunks(L)
         .enumerate()
         .flat_map_iter(|(b, chunk)| {
+            // A stop asked for: the blocks not yet begun are skipped.
+            if progress.cancelled() {
+                return Vec::new();
+            }
             let mut lanes = Lanes {
                 coeffs: [chunk[0].coeffs::<R>(); L],
                 h: [R::ONE; L],
@@ -257,7 +266,7 @@ fn run_tangent<R: Real, B: BacklashLaw, const LYAP: bool, const L: usize>(
             });
             let (tally, strobes, tangents) =
                 run_block_dispatch::<R, B, LYAP, L>(&shared, &lanes, records.as_mut());
-            progress(steps * chunk.len() as u64);
+            progress.advance(steps * chunk.len() as u64);
             (0..chunk.len())
                 .map(|l| {
                     let rec = records
@@ -271,7 +280,11 @@ fn run_tangent<R: Real, B: BacklashLaw, const LYAP: bool, const L: usize>(
                 })
                 .collect::<Vec<_>>()
         })
-        .collect()
+        .collect();
+    if out.len() < job.instances.len() {
+        return Err(BackendError::Cancelled);
+    }
+    Ok(out)
 }
 
 /// What differs between the lanes of a block.

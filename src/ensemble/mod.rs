@@ -12,9 +12,9 @@ pub mod tangent;
 
 use crate::core::model::{Backlash, Params};
 use crate::core::observe::{Horizon, Lyapunov, Observables, Tally};
+use crate::core::progress::Progress;
 use crate::core::real::Real;
 use crate::core::spectrum::Tangent;
-use anyhow::{bail, Result};
 use record::InstanceRecord;
 use serde::Serialize;
 
@@ -24,9 +24,8 @@ pub const DEFAULT_STEPS_PER_PERIOD: u32 = 64;
 pub const DEFAULT_EVENT_CAP: u32 = 8;
 
 /// The working precision of an ensemble backend.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, serde::Deserialize, clap::ValueEnum,
-)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum Precision {
     F32,
@@ -88,14 +87,14 @@ impl Job {
         backlash: Backlash,
         horizon: Horizon,
         steps_per_period: u32,
-    ) -> Result<Self> {
+    ) -> Result<Self, BackendError> {
         if steps_per_period < 4 {
-            bail!("{steps_per_period} steps per period are too few (at least 4)");
+            return Err(BackendError::TooFewSteps(steps_per_period));
         }
         let periods = horizon.transient_periods as u64 + horizon.window_periods as u64;
         crate::core::size::steps(periods, steps_per_period as u64)?;
         if instances.is_empty() {
-            bail!("the job has no instances");
+            return Err(BackendError::NoInstances);
         }
         Ok(Self {
             instances,
@@ -147,8 +146,8 @@ impl Job {
     pub fn in_tiles<T>(
         &self,
         tile: Tile,
-        run: impl FnOnce(&Job) -> Result<Vec<T>>,
-    ) -> Result<Vec<T>> {
+        run: impl FnOnce(&Job) -> Result<Vec<T>, BackendError>,
+    ) -> Result<Vec<T>, BackendError> {
         if self.grid.is_none() {
             return run(self);
         }
@@ -220,9 +219,6 @@ impl Job {
     }
 }
 
-/// Reports progress in instance-steps.
-pub type Progress<'a> = &'a (dyn Fn(u64) + Sync);
-
 /// An ensemble backend.
 pub trait Backend {
     /// A short label such as `cpu-f32` or `wgpu-f64`.
@@ -230,12 +226,18 @@ pub trait Backend {
     /// The device or CPU it runs on, for run.json.
     fn device(&self) -> String;
     fn precision(&self) -> Precision;
-    /// Integrates every instance of the job; with `record`, each instance
-    /// also returns its [`InstanceRecord`].
-    fn run_with(&self, job: &Job, record: bool, progress: Progress) -> Result<Vec<Outcome>>;
+    /// Integrates every instance of the job, telling `progress` the
+    /// instance-steps done and stopping when it asks; with `record`, each
+    /// instance also returns its [`InstanceRecord`].
+    fn run_with(
+        &self,
+        job: &Job,
+        record: bool,
+        progress: &dyn Progress,
+    ) -> Result<Vec<Outcome>, BackendError>;
 
     /// Integrates every instance of the job.
-    fn run(&self, job: &Job, progress: Progress) -> Result<Vec<Observables>> {
+    fn run(&self, job: &Job, progress: &dyn Progress) -> Result<Vec<Observables>, BackendError> {
         Ok(self
             .run_with(job, false, progress)?
             .into_iter()
@@ -247,8 +249,8 @@ pub trait Backend {
     fn run_recorded(
         &self,
         job: &Job,
-        progress: Progress,
-    ) -> Result<Vec<(Observables, InstanceRecord)>> {
+        progress: &dyn Progress,
+    ) -> Result<Vec<(Observables, InstanceRecord)>, BackendError> {
         Ok(self
             .run_with(job, true, progress)?
             .into_iter()
@@ -261,7 +263,8 @@ pub trait Backend {
 pub type Outcome = (Observables, Option<InstanceRecord>);
 
 /// Which backend the user asked for.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum BackendChoice {
     /// A hardware GPU if there is one, else the native CPU backend.
@@ -272,36 +275,54 @@ pub enum BackendChoice {
     Cpu,
 }
 
-/// Why the backend asked for cannot run.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+/// Why the backend asked for cannot run, or a run failed. Settings are
+/// named in backticks by their name in a study's configuration.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum BackendError {
     /// No wgpu adapter exists on this machine.
-    #[error("no GPU adapter found (install a Vulkan driver, e.g. mesa-vulkan-drivers, or run on the CPU)")]
+    #[error("`backend` gpu: no GPU adapter found (install a Vulkan driver, e.g. mesa-vulkan-drivers, or run on the CPU)")]
     NoAdapter,
     /// The adapter cannot run f64 shaders.
-    #[error("adapter {0} has no SHADER_F64 (run in f32, or on the CPU)")]
+    #[error("`precision` f64: adapter {0} has no SHADER_F64 (run in f32, or on the CPU)")]
     NoF64(String),
-    /// `--adapter` names none of the adapters there are.
-    #[error("no adapter '{asked}' here; there are: {available} (see slidemap devices)")]
-    UnknownAdapter { asked: String, available: String },
-    /// `--adapter local` outside a Slurm task.
+    /// The adapter asked for is none of those there are.
     #[error(
-        "--adapter local takes the adapter from SLURM_LOCALID, which is not set to a number here"
+        "`adapter` '{asked}': no such adapter here; there are: {available} (see slidemap devices)"
+    )]
+    UnknownAdapter { asked: String, available: String },
+    /// `adapter` local outside a Slurm task.
+    #[error(
+        "`adapter` local takes the adapter from SLURM_LOCALID, which is not set to a number here"
     )]
     NoLocalId,
     /// An adapter named for the CPU backend, which has none.
-    #[error("--adapter chooses a GPU adapter; it does nothing with --backend cpu")]
+    #[error("`adapter` chooses a GPU adapter; it does nothing with `backend` cpu")]
     AdapterWithCpu,
+    /// Fewer steps per period than the scheme needs.
+    #[error("{0} steps per period are too few (at least 4)")]
+    TooFewSteps(u32),
+    /// A job without instances.
+    #[error("the job has no instances")]
+    NoInstances,
+    /// A job too large to run.
+    #[error(transparent)]
+    Size(#[from] crate::core::size::SizeError),
+    /// The GPU failed at something.
+    #[error("{what}: {why}")]
+    Device { what: String, why: String },
+    /// The run's watcher asked it to stop.
+    #[error("stopped before the end, as asked")]
+    Cancelled,
 }
 
 /// The wgpu backend on `adapter`.
 fn gpu_backend(
     precision: Precision,
     adapter: &gpu::AdapterChoice,
-) -> Result<(Box<dyn Backend>, String)> {
+) -> Result<(Box<dyn Backend>, String), BackendError> {
     let ctx = gpu::GpuContext::open(adapter)?.ok_or(BackendError::NoAdapter)?;
     if precision == Precision::F64 && !ctx.supports_f64 {
-        return Err(BackendError::NoF64(ctx.describe()).into());
+        return Err(BackendError::NoF64(ctx.describe()));
     }
     let note = format!("wgpu on {}", ctx.describe());
     Ok((Box::new(gpu::GpuBackend::new(ctx, precision)), note))
@@ -315,11 +336,11 @@ pub fn select_backend(
     choice: BackendChoice,
     precision: Precision,
     adapter: &gpu::AdapterChoice,
-) -> Result<(Box<dyn Backend>, String)> {
+) -> Result<(Box<dyn Backend>, String), BackendError> {
     let cpu = || -> Box<dyn Backend> { Box::new(cpu::CpuBackend { precision }) };
     let named = *adapter != gpu::AdapterChoice::Best;
     match choice {
-        BackendChoice::Cpu if named => Err(BackendError::AdapterWithCpu.into()),
+        BackendChoice::Cpu if named => Err(BackendError::AdapterWithCpu),
         BackendChoice::Cpu => Ok((cpu(), "native CPU backend (asked for)".into())),
         // A named adapter is used as asked, software or not.
         BackendChoice::Gpu => gpu_backend(precision, adapter),

@@ -5,8 +5,7 @@
 //! when complete; and the reader that turns such a file back into cells.
 
 use crate::core::observe::{Cell, Kind};
-use crate::io::export::TempFile;
-use anyhow::{Context, Result};
+use crate::io::export::{TempFile, WriteError};
 use arrow_array::builder::{
     BooleanBuilder, Float64Builder, StringDictionaryBuilder, UInt32Builder,
 };
@@ -56,16 +55,16 @@ impl Builder {
 
     /// Appends a cell of the builder's kind (the table's rows are made
     /// from the same column list as its schema, so kinds always agree).
-    fn push(&mut self, cell: Cell<'_>) -> Result<()> {
+    fn push(&mut self, cell: Cell<'_>) -> Result<(), String> {
         match (self, cell) {
             (Builder::Real(b), Cell::Real(v)) => b.append_value(v),
             (Builder::Count(b), Cell::Count(v)) => b.append_value(v),
             (Builder::Flag(b), Cell::Flag(v)) => b.append_value(v),
             (Builder::Text(b), Cell::Text(v)) => {
                 b.append(v)
-                    .context("more than 127 distinct texts in one column")?;
+                    .map_err(|_| "more than 127 distinct texts in one column".to_string())?;
             }
-            (_, c) => anyhow::bail!("a {:?} cell in a column of another kind", c.kind()),
+            (_, c) => return Err(format!("a {:?} cell in a column of another kind", c.kind())),
         }
         Ok(())
     }
@@ -98,7 +97,7 @@ impl ParquetTable {
         target: &Path,
         columns: &[(&str, Kind)],
         metadata: &[(String, String)],
-    ) -> Result<Self> {
+    ) -> Result<Self, WriteError> {
         let schema: SchemaRef = Arc::new(Schema::new(
             columns
                 .iter()
@@ -116,7 +115,7 @@ impl ParquetTable {
             .build();
         let (file, f) = TempFile::create(target)?;
         let writer = ArrowWriter::try_new(f, schema.clone(), Some(props))
-            .with_context(|| format!("writing {}", target.display()))?;
+            .map_err(|e| WriteError::writing(target, e))?;
         Ok(Self {
             builders: columns.iter().map(|&(_, k)| Builder::new(k)).collect(),
             schema,
@@ -127,10 +126,10 @@ impl ParquetTable {
     }
 
     /// Appends one row, its cells in column order.
-    pub fn row(&mut self, cells: &[Cell<'_>]) -> Result<()> {
+    pub fn row(&mut self, cells: &[Cell<'_>]) -> Result<(), WriteError> {
         for (b, &c) in self.builders.iter_mut().zip(cells) {
             b.push(c)
-                .with_context(|| format!("writing {}", self.file.target().display()))?;
+                .map_err(|e| WriteError::writing(self.file.target(), e))?;
         }
         self.pending += 1;
         if self.pending == BATCH {
@@ -139,25 +138,26 @@ impl ParquetTable {
         Ok(())
     }
 
-    fn flush(&mut self) -> Result<()> {
+    fn flush(&mut self) -> Result<(), WriteError> {
         if self.pending == 0 {
             return Ok(());
         }
         let arrays = self.builders.iter_mut().map(Builder::finish).collect();
-        let batch = RecordBatch::try_new(self.schema.clone(), arrays)?;
+        let batch = RecordBatch::try_new(self.schema.clone(), arrays)
+            .map_err(|e| WriteError::writing(self.file.target(), e))?;
         self.pending = 0;
         self.writer
             .write(&batch)
-            .with_context(|| format!("writing {}", self.file.target().display()))
+            .map_err(|e| WriteError::writing(self.file.target(), e))
     }
 
     /// Writes the remaining rows and the footer, and moves the file into place.
-    pub fn save(mut self) -> Result<()> {
+    pub fn save(mut self) -> Result<(), WriteError> {
         self.flush()?;
         let f = self
             .writer
             .into_inner()
-            .with_context(|| format!("writing {}", self.file.target().display()))?;
+            .map_err(|e| WriteError::writing(self.file.target(), e))?;
         self.file.persist(f)
     }
 }

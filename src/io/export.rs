@@ -3,63 +3,68 @@
 //! into, and who owns them, are [`crate::io::output`]'s), and CSV tables
 //! streamed row by row.
 
-use anyhow::{Context, Result};
 use std::fs;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+/// A file or folder that could not be written: its path and why (the OS
+/// error, such as a full disk or a read-only folder).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("cannot {doing} {path}: {why}")]
+pub struct WriteError {
+    pub doing: &'static str,
+    pub path: String,
+    pub why: String,
+}
+
+impl WriteError {
+    /// An error at `path`, doing `doing` ("write", "create", "move into place").
+    pub fn at(doing: &'static str, path: &Path) -> impl FnOnce(std::io::Error) -> Self {
+        let path = path.display().to_string();
+        move |e| Self {
+            doing,
+            path,
+            why: e.to_string(),
+        }
+    }
+
+    /// An error of the writer of `path` (a Parquet or CSV library's).
+    pub fn writing(path: &Path, why: impl std::fmt::Display) -> Self {
+        Self {
+            doing: "write",
+            path: path.display().to_string(),
+            why: why.to_string(),
+        }
+    }
+}
+
 /// Creates a folder and proves it is writable, before any long work.
-pub fn prepare_out_dir(dir: &Path) -> Result<()> {
-    fs::create_dir_all(dir)
-        .with_context(|| format!("cannot create the output folder {}", dir.display()))?;
+pub fn prepare_out_dir(dir: &Path) -> Result<(), WriteError> {
+    fs::create_dir_all(dir).map_err(WriteError::at("create the folder", dir))?;
     let probe = dir.join(format!(".slidemap-probe-{}", std::process::id()));
-    fs::write(&probe, b"")
-        .with_context(|| format!("cannot write to the output folder {}", dir.display()))?;
+    fs::write(&probe, b"").map_err(WriteError::at("write into the folder", dir))?;
     let _ = fs::remove_file(probe);
     Ok(())
 }
 
-/// A temporary path beside `target`: hidden, and with an image's own
-/// extension (plotters picks the image format from it) or else `.partial`,
-/// so that no glob of the finished files (`*.parquet`, `*.csv`) matches a
+/// A temporary path beside `target`: hidden, and ending in `.partial`, so
+/// that no glob of the finished files (`*.parquet`, `*.csv`) matches a
 /// file still being written.
 pub fn temp_beside(target: &Path) -> PathBuf {
     let name = target
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let ext = target
-        .extension()
-        .and_then(|e| e.to_str())
-        .filter(|e| ["png", "svg"].contains(e))
-        .unwrap_or("partial");
-    target.with_file_name(format!(".{}.partial-{}.{ext}", name, std::process::id()))
+    target.with_file_name(format!(".{}.partial-{}.partial", name, std::process::id()))
 }
 
-/// Writes a file by letting `fill` produce it at a temporary path, then
-/// renaming it into place; on failure the temporary file is removed.
-pub fn write_via_temp(target: &Path, fill: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
-    let tmp = temp_beside(target);
-    match fill(&tmp).and_then(|()| {
-        fs::rename(&tmp, target)
-            .with_context(|| format!("cannot move {} into place", target.display()))
-    }) {
-        Ok(()) => Ok(()),
-        Err(e) => {
-            let _ = fs::remove_file(&tmp);
-            Err(e.context(format!("writing {}", target.display())))
-        }
-    }
-}
-
-/// Writes bytes atomically.
-pub fn write_bytes(target: &Path, bytes: &[u8]) -> Result<()> {
-    write_via_temp(target, |tmp| {
-        let mut f = fs::File::create(tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        Ok(())
-    })
+/// Writes bytes atomically: to a temporary file beside `target`, synced,
+/// then renamed into place.
+pub fn write_bytes(target: &Path, bytes: &[u8]) -> Result<(), WriteError> {
+    let (file, mut f) = TempFile::create(target)?;
+    f.write_all(bytes)
+        .map_err(WriteError::at("write", target))?;
+    file.persist(f)
 }
 
 /// A file being written at a temporary path beside its target (see
@@ -72,10 +77,9 @@ pub struct TempFile {
 }
 
 impl TempFile {
-    pub fn create(target: &Path) -> Result<(Self, fs::File)> {
+    pub fn create(target: &Path) -> Result<(Self, fs::File), WriteError> {
         let tmp = temp_beside(target);
-        let file =
-            fs::File::create(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
+        let file = fs::File::create(&tmp).map_err(WriteError::at("create", &tmp))?;
         let me = Self {
             tmp,
             target: target.to_path_buf(),
@@ -89,11 +93,11 @@ impl TempFile {
     }
 
     /// Syncs the written `file` and moves it into place.
-    pub fn persist(mut self, file: fs::File) -> Result<()> {
+    pub fn persist(mut self, file: fs::File) -> Result<(), WriteError> {
         file.sync_all()
-            .with_context(|| format!("writing {}", self.target.display()))?;
+            .map_err(WriteError::at("write", &self.target))?;
         fs::rename(&self.tmp, &self.target)
-            .with_context(|| format!("cannot move {} into place", self.target.display()))?;
+            .map_err(WriteError::at("move into place", &self.target))?;
         self.saved = true;
         Ok(())
     }
@@ -116,7 +120,7 @@ pub struct Table {
 }
 
 impl Table {
-    pub fn create(target: &Path, header: &[&str]) -> Result<Self> {
+    pub fn create(target: &Path, header: &[&str]) -> Result<Self, WriteError> {
         let (file, f) = TempFile::create(target)?;
         let mut table = Self {
             writer: csv::Writer::from_writer(std::io::BufWriter::new(f)),
@@ -126,25 +130,25 @@ impl Table {
         Ok(table)
     }
 
-    pub fn row<I, S>(&mut self, fields: I) -> Result<()>
+    pub fn row<I, S>(&mut self, fields: I) -> Result<(), WriteError>
     where
         I: IntoIterator<Item = S>,
         S: AsRef<[u8]>,
     {
         self.writer
             .write_record(fields)
-            .with_context(|| format!("writing {}", self.file.target().display()))
+            .map_err(|e| WriteError::writing(self.file.target(), e))
     }
 
     /// Flushes the rows and moves the file into place.
-    pub fn save(self) -> Result<()> {
-        let shown = self.file.target().display().to_string();
+    pub fn save(self) -> Result<(), WriteError> {
+        let target = self.file.target().to_path_buf();
         let f = self
             .writer
             .into_inner()
-            .map_err(|e| anyhow::anyhow!("writing {shown}: {e}"))?
+            .map_err(|e| WriteError::writing(&target, e.error()))?
             .into_inner()
-            .map_err(|e| anyhow::anyhow!("writing {shown}: {e}"))?;
+            .map_err(|e| WriteError::writing(&target, e.error()))?;
         self.file.persist(f)
     }
 }

@@ -14,7 +14,7 @@
 //! marker and its process is gone.
 
 use crate::io::disk::{self, Entry};
-use crate::io::export::{write_bytes, VERSION};
+use crate::io::export::{write_bytes, WriteError, VERSION};
 use crate::io::process::{alive, started};
 use crate::io::tiles::Manifest;
 use serde::Serialize;
@@ -138,6 +138,9 @@ pub enum OutputError {
         lock: String,
         what: String,
     },
+    /// A file of the result that could not be written.
+    #[error(transparent)]
+    Write(#[from] WriteError),
     #[error("cannot {doing} {path}: {source}")]
     Io {
         doing: &'static str,
@@ -925,32 +928,22 @@ impl<C: Serialize> RunInfo<C> {
         }
     }
 
-    /// Saves run.json into `out`, with `summary` as its `summary`, puts
-    /// the folder in place, then prints `summary` as JSON on stdout with
-    /// `json`, or the human report otherwise.
-    pub fn finish<S: Serialize>(
-        &self,
-        out: OutDir,
-        json: bool,
-        summary: &S,
-        human: impl FnOnce(),
-    ) -> anyhow::Result<()> {
-        let mut record = serde_json::to_value(self)?;
+    /// Saves run.json into `out`, with `summary` as its `summary`, and
+    /// puts the folder in place.
+    pub fn save<S: Serialize>(&self, out: OutDir, summary: &S) -> Result<(), OutputError> {
+        let record_path = out.path().join(RECORD);
+        let to_json = |e: serde_json::Error| WriteError::writing(&record_path, e);
+        let mut record = serde_json::to_value(self).map_err(to_json)?;
         record["format"] = RECORD_FORMAT.into();
         record["command"] = out.command().name().into();
-        record["files"] = out.files()?.into();
-        record["summary"] = serde_json::to_value(summary)?;
-        write_bytes(
-            &out.path().join(RECORD),
-            &serde_json::to_vec_pretty(&record)?,
-        )?;
-        out.commit()?;
-        if json {
-            println!("{}", serde_json::to_string_pretty(summary)?);
-        } else {
-            human();
-        }
-        Ok(())
+        record["files"] = out
+            .files()
+            .map_err(WriteError::at("list the files of", out.path()))?
+            .into();
+        record["summary"] = serde_json::to_value(summary).map_err(to_json)?;
+        let bytes = serde_json::to_vec_pretty(&record).map_err(to_json)?;
+        write_bytes(&record_path, &bytes)?;
+        out.commit()
     }
 }
 

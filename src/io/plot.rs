@@ -7,7 +7,7 @@
 //! in bounded time are never handed to it.
 
 use crate::io::export::write_bytes;
-use anyhow::{anyhow, Result};
+use crate::io::export::WriteError;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::colors::colormaps::ViridisRGB;
@@ -27,11 +27,23 @@ fn register_font() {
     });
 }
 
-/// A plotters error as an anyhow error.
-pub fn err<E: std::fmt::Display>(e: E) -> anyhow::Error {
-    // Display, not Debug: a full disk reads "No space left on device".
-    anyhow!("drawing failed: {e}")
+/// Why plotters could not draw a figure (the figure is then skipped).
+#[derive(Debug)]
+pub struct DrawError(pub String);
+
+impl std::fmt::Display for DrawError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "drawing failed: {}", self.0)
+    }
 }
+
+/// A plotters error as a [`DrawError`].
+pub fn err<E: std::fmt::Display>(e: E) -> DrawError {
+    DrawError(e.to_string())
+}
+
+/// What drawing a figure's panels gives.
+pub type Drawn = Result<(), DrawError>;
 
 /// How long one figure may take to draw: 30 s, or `SLIDEMAP_FIGURE_SECONDS`.
 /// The default map's figures take a fraction of a second each.
@@ -52,8 +64,8 @@ pub fn figure_budget() -> Duration {
 pub fn png(
     target: &Path,
     size: (u32, u32),
-    draw: impl FnOnce(&DrawingArea<BitMapBackend, Shift>) -> Result<()> + Send + 'static,
-) -> Result<bool> {
+    draw: impl FnOnce(&DrawingArea<BitMapBackend, Shift>) -> Drawn + Send + 'static,
+) -> Result<bool, WriteError> {
     register_font();
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::Builder::new()
@@ -68,7 +80,7 @@ pub fn png(
             })();
             let _ = tx.send(drawn.map(|()| pixels));
         })
-        .map_err(|e| anyhow!("cannot start drawing {}: {e}", target.display()))?;
+        .map_err(WriteError::at("start a thread to draw", target))?;
     let budget = figure_budget();
     let skipped = |why: String| {
         eprintln!(
@@ -103,7 +115,7 @@ pub fn png(
         writer.write_image_data(&pixels)?;
         writer.finish()
     })();
-    encoded.map_err(|e| anyhow!("encoding {}: {e}", target.display()))?;
+    encoded.map_err(|e| WriteError::writing(target, e))?;
     write_bytes(target, &bytes)?;
     Ok(true)
 }
@@ -168,7 +180,7 @@ pub fn time_history(
     t_range: (f64, f64),
     shaded: Vec<(f64, f64)>,
     panels: Vec<Panel>,
-) -> Result<bool> {
+) -> Result<bool, WriteError> {
     let height = 60 + 330 * panels.len() as u32;
     let t_range = if markable(t_range.0, t_range.1) {
         t_range
@@ -318,7 +330,7 @@ pub fn heatmap(
     values: Vec<f64>,
     scale: HeatScale,
     overlay: Vec<(f64, f64)>,
-) -> Result<bool> {
+) -> Result<bool, WriteError> {
     let bar = match &scale {
         HeatScale::Diverging { label, lo, hi } | HeatScale::Continuous { label, lo, hi } => {
             Some((label.clone(), *lo, *hi))

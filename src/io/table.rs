@@ -6,8 +6,7 @@ use crate::core::grid::{Grid, STATE_AXES};
 use crate::core::model::{Params, PARAM_NAMES};
 use crate::core::observe::{Cell, Kind, Observables};
 use crate::io::dataset::ParquetTable;
-use crate::io::export::{cell_text, Table};
-use anyhow::Result;
+use crate::io::export::{cell_text, Table, WriteError};
 use std::path::Path;
 
 /// The map table's columns, name and kind: indices, the parameters, the
@@ -43,7 +42,8 @@ pub fn map_cells<'a>(
 }
 
 /// The file format of a map's table.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum TableFormat {
     /// map.parquet: typed columns, the configuration in its metadata.
@@ -74,7 +74,7 @@ pub fn write_map_table(
     obs: &[Observables],
     attractors: Option<&[String]>,
     metadata: &[(String, String)],
-) -> Result<&'static str> {
+) -> Result<&'static str, WriteError> {
     let lyapunov = obs.first().is_some_and(|o| o.lyapunov.is_some());
     let columns = map_columns(lyapunov, attractors.is_some());
     let path = dir.join(format.file_name());

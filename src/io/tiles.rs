@@ -9,12 +9,12 @@
 use crate::core::grid::{Axis, Grid};
 use crate::core::model::Backlash;
 use crate::core::observe::{Cell, Horizon, Kind, Observables};
+use crate::core::progress::Progress;
 use crate::ensemble::Precision;
 use crate::io::dataset::{self, ParquetTable};
 use crate::io::disk::Entry;
-use crate::io::export::{prepare_out_dir, write_bytes, VERSION};
+use crate::io::export::{prepare_out_dir, write_bytes, WriteError, VERSION};
 use crate::io::table::{map_cells, map_columns};
-use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -310,8 +310,11 @@ pub enum TileError {
     /// manifest) goes, or it cannot be read.
     #[error("{what}; nothing was written")]
     NotAPart { what: String },
-    #[error("{dir} holds a sweep of another configuration ({diff}); rerun with --overwrite to replace it, or choose another --out")]
+    #[error("{dir} holds a sweep of another configuration ({diff}); rerun with `overwrite` to replace it, or choose another output folder")]
     OtherConfig { dir: String, diff: String },
+    /// A tile's part, the manifest or a folder that could not be written.
+    #[error(transparent)]
+    Write(#[from] WriteError),
     #[error("{dir} has no manifest.json, so it is not a tiled sweep's folder")]
     NoManifest { dir: String },
     /// A manifest that is not a true record of a sweep.
@@ -486,53 +489,44 @@ impl MapConfig {
         )
     }
 
-    /// Each setting as the command line gives it: the flag, and the value
-    /// as one would type it.
+    /// Each setting by its name in a sweep's configuration (`set NAME` for
+    /// a parameter), with its value as one would type it.
     fn settings(&self) -> Vec<(String, String)> {
         let short = crate::core::parse::short;
         let axis = |a: &Axis| format!("{}={}:{}:{}", a.name, short(a.start), short(a.end), a.count);
         let mut s = vec![
-            ("--x".to_string(), axis(&self.grid.x)),
-            ("--y".to_string(), axis(&self.grid.y)),
+            ("x".to_string(), axis(&self.grid.x)),
+            ("y".to_string(), axis(&self.grid.y)),
         ];
         for (name, value) in crate::core::model::PARAM_NAMES
             .iter()
             .zip(self.grid.base.to_array())
         {
-            s.push((format!("--set {name}"), short(value)));
+            s.push((format!("set {name}"), short(value)));
         }
         let periods = |n: u32| format!("{n} periods");
         let basin = self.basin.as_ref();
         s.extend([
-            ("--backlash".to_string(), self.backlash.to_string()),
+            ("backlash".to_string(), self.backlash.to_string()),
+            ("transient".into(), periods(self.horizon.transient_periods)),
+            ("window".into(), periods(self.horizon.window_periods)),
+            ("steps_per_period".into(), self.steps_per_period.to_string()),
+            ("event_cap".into(), self.event_cap.to_string()),
             (
-                "--transient".into(),
-                periods(self.horizon.transient_periods),
-            ),
-            ("--window".into(), periods(self.horizon.window_periods)),
-            (
-                "--steps-per-period".into(),
-                self.steps_per_period.to_string(),
-            ),
-            ("--event-cap".into(), self.event_cap.to_string()),
-            (
-                "--lyapunov".into(),
+                "lyapunov".into(),
                 if self.lyapunov { "on" } else { "off" }.into(),
             ),
-            ("--x0".into(), self.x0.map(|v| v.to_string()).join(",")),
-            ("--precision".into(), self.precision.name().into()),
-            ("--backend".into(), self.backend.clone()),
-            ("the slidemap version".into(), self.version.clone()),
+            ("x0".into(), self.x0.map(|v| v.to_string()).join(",")),
+            ("precision".into(), self.precision.name().into()),
+            ("backend".into(), self.backend.clone()),
+            ("version".into(), self.version.clone()),
+            ("tile".into(), format!("{}x{}", self.tile[0], self.tile[1])),
             (
-                "--tile".into(),
-                format!("{}x{}", self.tile[0], self.tile[1]),
-            ),
-            (
-                "--attractor-tol".into(),
+                "attractor_tol".into(),
                 basin.map_or("none".into(), |b| b.tol.to_string()),
             ),
             (
-                "--attractors".into(),
+                "attractors".into(),
                 basin.map_or("none".into(), |b| b.max.to_string()),
             ),
         ]);
@@ -540,20 +534,13 @@ impl MapConfig {
     }
 }
 
-/// Where two configurations differ, by flag: `--tile 128x128 there, 64x64
-/// here (the default)`, for the first few settings that differ; a value
-/// that was the command line's default says so.
+/// Where two configurations differ, setting by setting in backticks:
+/// `` `tile` 128x128 (the default) there, 64x64 here``, for the first few
+/// settings that differ; a value that was its front end's default says so.
 fn differences(there: &Manifest, here: &Manifest) -> String {
-    let mark = |m: &Manifest, flag: &str| {
-        let default = m
-            .defaults
-            .iter()
-            .any(|d| flag == d || flag.starts_with(&format!("{d} ")));
-        if default {
-            " (the default)"
-        } else {
-            ""
-        }
+    let mark = |m: &Manifest, name: &str| match m.defaults.iter().any(|d| d == name) {
+        true => " (the default)",
+        false => "",
     };
     let out: Vec<String> = there
         .config
@@ -561,11 +548,15 @@ fn differences(there: &Manifest, here: &Manifest) -> String {
         .into_iter()
         .zip(here.config.settings())
         .filter(|(a, b)| a.1 != b.1)
-        .map(|((flag, a), (_, b))| {
+        .map(|((name, a), (_, b))| {
+            let shown = match name.as_str() {
+                "version" => "the slidemap version".to_string(),
+                _ => format!("`{name}`"),
+            };
             format!(
-                "{flag} {a}{} there, {b}{} here",
-                mark(there, &flag),
-                mark(here, &flag)
+                "{shown} {a}{} there, {b}{} here",
+                mark(there, &name),
+                mark(here, &name)
             )
         })
         .collect();
@@ -625,7 +616,7 @@ impl TileStore {
         defaults: Vec<String>,
         found: Option<Manifest>,
         overwrite: bool,
-    ) -> Result<Self> {
+    ) -> Result<Self, TileError> {
         let shown = dir.display().to_string();
         let manifest = Manifest {
             slidemap: VERSION.to_string(),
@@ -644,7 +635,7 @@ impl TileStore {
             Some(m) if m.hash != store.manifest.hash => {
                 if !overwrite {
                     let diff = differences(&m, &store.manifest);
-                    return Err(TileError::OtherConfig { dir: shown, diff }.into());
+                    return Err(TileError::OtherConfig { dir: shown, diff });
                 }
                 store.remove_sweep(&m)?;
                 None
@@ -661,11 +652,10 @@ impl TileStore {
             other => {
                 return Err(TileError::NotAPart {
                     what: format!("{}/parts is {}, not a folder", shown, other.describe()),
-                }
-                .into())
+                })
             }
         }
-        prepare_out_dir(&dir.join("parts")).with_context(|| format!("--out {shown}"))?;
+        prepare_out_dir(&dir.join("parts"))?;
         Ok(store)
     }
 
@@ -673,7 +663,7 @@ impl TileStore {
     /// appeared first (shards start together), which must then agree. It
     /// is made beside the folder and linked in, so the folder never holds
     /// a partial one.
-    fn link_manifest(&mut self) -> Result<()> {
+    fn link_manifest(&mut self) -> Result<(), TileError> {
         let path = self.dir.join("manifest.json");
         let name = self
             .dir
@@ -683,7 +673,7 @@ impl TileStore {
         let tmp = self
             .dir
             .with_file_name(format!(".{name}.manifest.partial-{}", std::process::id()));
-        write_bytes(&tmp, &serde_json::to_vec_pretty(&self.manifest)?)?;
+        write_bytes(&tmp, &self.manifest_bytes())?;
         let linked = fs::hard_link(&tmp, &path);
         let _ = fs::remove_file(&tmp);
         match linked {
@@ -693,21 +683,19 @@ impl TileStore {
                 if written.hash != self.manifest.hash {
                     let diff = differences(&written, &self.manifest);
                     let dir = self.dir.display().to_string();
-                    return Err(TileError::OtherConfig { dir, diff }.into());
+                    return Err(TileError::OtherConfig { dir, diff });
                 }
                 self.manifest = written;
                 Ok(())
             }
-            Err(e) => {
-                Err(anyhow::Error::new(e).context(format!("cannot write {}", path.display())))
-            }
+            Err(e) => Err(WriteError::at("write", &path)(e).into()),
         }
     }
 
     /// Removes what the sweep of manifest `m` wrote into the folder: the
     /// files its manifest lists, its parts, its manifest; the user's own
     /// files stay.
-    fn remove_sweep(&self, m: &Manifest) -> Result<()> {
+    fn remove_sweep(&self, m: &Manifest) -> Result<(), TileError> {
         let parts = self.dir.join("parts");
         let tiling = m.config.tiling();
         let mut doomed: Vec<PathBuf> = (0..tiling.count())
@@ -724,8 +712,7 @@ impl TileStore {
             if !matches!(Entry::at(&p), Entry::File { .. }) {
                 continue;
             }
-            fs::remove_file(&p)
-                .with_context(|| format!("--overwrite: cannot remove {}", p.display()))?;
+            fs::remove_file(&p).map_err(WriteError::at("remove", &p))?;
         }
         self.clear_partials();
         // Only if nothing else is in it.
@@ -828,16 +815,13 @@ impl TileStore {
     }
 
     /// Adds `files` to what the manifest says finishing the map wrote.
-    pub fn note_files(&mut self, files: &[String]) -> Result<()> {
+    pub fn note_files(&mut self, files: &[String]) -> Result<(), TileError> {
         let mut all: Vec<String> = self.manifest.files.iter().chain(files).cloned().collect();
         all.sort();
         all.dedup();
         if all != self.manifest.files {
             self.manifest.files = all;
-            write_bytes(
-                &self.dir.join("manifest.json"),
-                &serde_json::to_vec_pretty(&self.manifest)?,
-            )?;
+            write_bytes(&self.dir.join("manifest.json"), &self.manifest_bytes())?;
         }
         Ok(())
     }
@@ -848,7 +832,7 @@ impl TileStore {
     }
 
     /// Writes tile `t`'s observables (in [`Tiling::cells`] order) as its part.
-    pub fn write(&self, t: usize, obs: &[Observables]) -> Result<()> {
+    pub fn write(&self, t: usize, obs: &[Observables]) -> Result<(), TileError> {
         let config = self.config();
         let mut meta = self.metadata();
         meta.push((TILE_KEY.into(), t.to_string()));
@@ -863,7 +847,12 @@ impl TileStore {
                 None,
             ))?;
         }
-        table.save()
+        Ok(table.save()?)
+    }
+
+    /// The manifest as written.
+    fn manifest_bytes(&self) -> Vec<u8> {
+        serde_json::to_vec_pretty(&self.manifest).expect("a manifest always serialises")
     }
 
     /// Reads tile `t`'s part back, trusting nothing in it: a regular file
@@ -944,7 +933,7 @@ impl TileStore {
     /// missing tile (naming them all), a part of another configuration, or
     /// a corrupt one, before anything is written. `progress` hears each
     /// tile's cells as it is read.
-    pub fn gather(&self, progress: &dyn Fn(u64)) -> Result<Vec<Observables>, TileError> {
+    pub fn gather(&self, progress: &dyn Progress) -> Result<Vec<Observables>, TileError> {
         let missing = self.missing()?;
         if !missing.is_empty() {
             return Err(TileError::Missing {
@@ -957,7 +946,7 @@ impl TileStore {
         let mut obs = vec![Observables::BLANK; self.tiling.nx * self.tiling.ny];
         for t in 0..self.tiling.count() {
             let cells = self.tiling.cells(t);
-            progress(cells.len() as u64);
+            progress.advance(cells.len() as u64);
             for (k, o) in cells.into_iter().zip(self.read(t)?) {
                 obs[k] = o;
             }

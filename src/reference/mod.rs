@@ -44,7 +44,8 @@ pub enum ReferenceError {
 }
 
 /// How the solver steps.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 #[serde(rename_all = "snake_case")]
 pub enum Method {
     /// Dormand–Prince 5(4) with Hairer's quartic dense output, for any field.

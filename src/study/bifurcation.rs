@@ -1,19 +1,155 @@
-//! 1-D sliding bifurcation diagrams: one ensemble instance per parameter
-//! value (and per initial condition), with each instance's record: stick
-//! phases, duty, stroboscopic points and Sigma-section points. Written as a
-//! long-format CSV and drawn as four stacked panels on one parameter axis
-//! (five with the Lyapunov spectrum: lambda1 along the axis).
+//! The bifurcation study: a 1-D sliding bifurcation diagram, one ensemble
+//! instance per parameter value (and per initial condition), with each
+//! instance's record: stick phases, duty, stroboscopic points and
+//! Sigma-section points. Written as a long-format CSV and drawn as four
+//! stacked panels on one parameter axis (five with the Lyapunov spectrum:
+//! lambda1 along the axis), with run.json.
 
 use crate::core::grid::Axis;
 use crate::core::model::Params;
 use crate::core::observe::{Observables, Regime};
+use crate::core::progress::Progress;
+use crate::core::size;
 use crate::ensemble::record::InstanceRecord;
-use crate::ensemble::{Backend, Job};
-use crate::io::export::{num, Table};
+use crate::ensemble::{Backend, Job, Precision};
+use crate::error::{Error, Result};
+use crate::io::export::{num, Table, WriteError};
+use crate::io::output::{Command, OutDir, RunInfo};
 use crate::io::plot::{err, png, FONT};
-use anyhow::{Context, Result};
+use crate::study::setup::{self, Device, Ensemble};
+use crate::study::summary::SpectrumSummary;
 use plotters::prelude::*;
-use std::path::Path;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// What a diagram is asked to do. [`BifurcationConfig::default`] is the
+/// paper's Figs. 6 and 7 (fs over [0, 3] at f0 = 3) into `out/bifurcation`.
+#[derive(Debug, Clone, Serialize)]
+pub struct BifurcationConfig {
+    /// The parameter axis.
+    pub param: Axis,
+    /// Initial states per parameter value (deterministic).
+    pub ics: usize,
+    /// What the third and fourth panels show.
+    pub panels: PanelChoice,
+    #[serde(flatten)]
+    pub ensemble: Ensemble,
+    #[serde(flatten)]
+    pub device: Device,
+    pub out: PathBuf,
+}
+
+impl Default for BifurcationConfig {
+    fn default() -> Self {
+        Self {
+            param: Axis {
+                name: "fs".into(),
+                start: 0.0,
+                end: 3.0,
+                count: 301,
+            },
+            ics: 1,
+            panels: PanelChoice::default(),
+            ensemble: Ensemble::default(),
+            device: Device::default(),
+            out: PathBuf::from("out/bifurcation"),
+        }
+    }
+}
+
+/// What a diagram found.
+#[derive(Debug, Serialize)]
+pub struct BifurcationReport {
+    pub instances: usize,
+    pub values: usize,
+    pub ics: usize,
+    /// Instances that stick at some time in the window.
+    pub sticking: usize,
+    pub lyapunov: Option<SpectrumSummary>,
+    pub backend: String,
+    pub seconds: f64,
+    pub out: String,
+}
+
+/// The diagram's configuration as run.json keeps it.
+#[derive(Debug, Serialize)]
+struct BifurcationRecord<'a> {
+    axis: &'a Axis,
+    base: Params,
+    ics: Vec<[f64; 3]>,
+    backlash: crate::core::model::Backlash,
+    horizon: crate::core::observe::Horizon,
+    steps_per_period: u32,
+    lyapunov: bool,
+    precision: Precision,
+}
+
+/// Runs a diagram: checks every setting and the output folder, runs every
+/// instance with its record, then writes the table, the figure and
+/// run.json.
+pub fn run(config: &BifurcationConfig, progress: &dyn Progress) -> Result<BifurcationReport> {
+    let ensemble = &config.ensemble;
+    let s = ensemble.setup()?;
+    let axis = &config.param;
+    setup::axis(axis, "param", &s.base)?;
+    ensemble.model.not_swept(&[&axis.name])?;
+    if config.ics == 0 {
+        return Err(Error::setting("ics", 0, "must be at least 1"));
+    }
+    if config.panels.strobe_var > 2 || config.panels.section_var > 1 {
+        return Err(Error::Conflict(
+            "the panels show x1, x2 or x3, and on Sigma x1 or x2".into(),
+        ));
+    }
+    let count = size::instances("`param` by `ics`", &[axis.count, config.ics])?;
+    // Each instance keeps its record too (about 1.2 KB in f64).
+    size::results_fit("`param` by `ics`", count, 1280)?;
+    let out = OutDir::create(&config.out, Command::Bifurcation)?;
+    let work = out.path().to_path_buf();
+    let backend = config.device.open(progress)?;
+    let ics = initial_conditions(config.ics, ensemble.scheme.x0, &s.base);
+    let started = Instant::now();
+    let job = ensemble.job(&s, vec![s.base])?;
+    progress.begin("bifurcation", count * ensemble.steps(&s));
+    let points = compute(backend.as_ref(), s.base, axis, &ics, job, progress);
+    progress.end();
+    let points = points?;
+    let seconds = started.elapsed().as_secs_f64();
+    write_csv(&work.join("bifurcation.csv"), &axis.name, &points)?;
+    let title = diagram_title(axis, &s.base, ensemble.model.backlash);
+    draw(
+        &work.join("bifurcation.png"),
+        &title,
+        axis,
+        s.base.period(),
+        &points,
+        config.panels,
+    )?;
+    let obs: Vec<_> = points.iter().map(|p| p.observables).collect();
+    let report = BifurcationReport {
+        instances: points.len(),
+        values: axis.count,
+        ics: ics.len(),
+        sticking: points.iter().filter(|p| p.observables.duty > 0.0).count(),
+        lyapunov: SpectrumSummary::of(&obs),
+        backend: backend.label(),
+        seconds,
+        out: config.out.display().to_string(),
+    };
+    let record = BifurcationRecord {
+        axis,
+        base: s.base,
+        ics,
+        backlash: ensemble.model.backlash,
+        horizon: s.horizon,
+        steps_per_period: ensemble.scheme.steps_per_period,
+        lyapunov: ensemble.scheme.lyapunov,
+        precision: config.device.precision,
+    };
+    RunInfo::on_backend(record, backend.as_ref(), seconds).save(out, &report)?;
+    Ok(report)
+}
 
 /// One instance of a diagram: its parameter value and initial condition.
 #[derive(Debug, Clone)]
@@ -60,14 +196,14 @@ pub fn compute(
     axis: &Axis,
     ics: &[[f64; 3]],
     mut job: Job,
+    progress: &dyn Progress,
 ) -> Result<Vec<Point>> {
     let values = axis.values();
     let mut instances = Vec::with_capacity(values.len() * ics.len());
     let mut x0s = Vec::with_capacity(instances.capacity());
     for &v in &values {
         let mut p = base;
-        p.set(&axis.name, v)
-            .with_context(|| format!("parameter {} = {v}", axis.name))?;
+        p.set(&axis.name, v)?;
         for &x0 in ics {
             instances.push(p);
             x0s.push(x0);
@@ -75,7 +211,7 @@ pub fn compute(
     }
     job.instances = instances;
     job.x0_each = Some(x0s);
-    let out = backend.run_recorded(&job, &|_| {})?;
+    let out = backend.run_recorded(&job, progress)?;
     Ok(out
         .into_iter()
         .enumerate()
@@ -90,7 +226,7 @@ pub fn compute(
 
 /// The long-format CSV: one row per duty value, stick interval,
 /// stroboscopic sample and Sigma hit.
-pub fn write_csv(path: &Path, name: &str, points: &[Point]) -> Result<()> {
+pub fn write_csv(path: &Path, name: &str, points: &[Point]) -> Result<(), WriteError> {
     let mut t = Table::create(path, &[name, "ic", "kind", "a", "b", "c", "regime"])?;
     for p in points {
         let head = |kind: &str| vec![num(p.value), p.ic.to_string(), kind.to_string()];
@@ -145,7 +281,7 @@ fn ic_colour(ic: usize) -> RGBColor {
 }
 
 /// What panels (c) and (d) show.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct PanelChoice {
     /// The state component of the stroboscopic points (0, 1, 2 = x1, x2, x3).
     pub strobe_var: usize,
@@ -163,7 +299,7 @@ pub fn draw(
     period: f64,
     points: &[Point],
     choice: PanelChoice,
-) -> Result<bool> {
+) -> Result<bool, WriteError> {
     let names = ["x1", "x2", "x3"];
     let (x0, x1) = crate::io::plot::pad_range(axis.start, axis.end, 0.01);
     let xr = x0..x1;

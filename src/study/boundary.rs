@@ -7,14 +7,21 @@
 //! grazing-sliding: the stick segment shrinks to nothing on an orbit that
 //! moves continuously) from a sudden change of attractor (the orbit jumps).
 
-use crate::core::grid::Grid;
+use crate::core::grid::{Axis, Grid};
 use crate::core::model::{Backlash, Params};
 use crate::core::observe::{strobe_close, Horizon, Observables, Regime};
+use crate::core::progress::Progress;
+use crate::error::{Error, Result};
 use crate::io::export::num;
+use crate::io::export::Table;
+use crate::io::output::{Command, OutDir, RunInfo};
 use crate::reference::{Method, Record, ReferenceError, Run, SolverConfig};
-use anyhow::{Context, Result};
+use crate::study::map::draw_regime;
+use crate::study::setup::{self, Device, Ensemble};
 use rayon::prelude::*;
 use serde::Serialize;
+use std::path::PathBuf;
+use std::time::Instant;
 
 /// What happens at a boundary.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -114,8 +121,10 @@ impl Refiner {
             ..Run::new(params, self.backlash, self.x0, self.horizon)
         };
         run.integrate()
-            .map_err(|e: ReferenceError| anyhow::anyhow!(e))
-            .with_context(|| format!("reference run at {name} = {value}"))
+            .map_err(|source: ReferenceError| Error::ReferenceAt {
+                at: format!("{name} = {value}"),
+                source,
+            })
     }
 
     /// Refines the bracket [a, b]; `None` if the reference sees the same
@@ -246,7 +255,7 @@ impl Refiner {
         &self,
         name: &str,
         brackets: &[(f64, f64, Regime)],
-        ensemble: &Ensemble,
+        ensemble: &Batch,
     ) -> Result<(Vec<Boundary>, usize)> {
         let open: Vec<Bracket> = brackets
             .iter()
@@ -259,7 +268,7 @@ impl Refiner {
 }
 
 /// Runs the ensemble backend on a batch of instances (one job).
-pub type Ensemble<'a> = dyn Fn(&[Params]) -> Result<Vec<Observables>> + 'a;
+pub type Batch<'a> = dyn Fn(&[Params]) -> Result<Vec<Observables>> + 'a;
 
 /// A regime change bracketed along one parameter, with the instance that
 /// fixes the others.
@@ -320,7 +329,7 @@ pub const ENSEMBLE_ROUNDS: usize = 60;
 /// reference does not confirm.
 pub fn refine_batched(
     mut brackets: Vec<Bracket>,
-    ensemble: &Ensemble,
+    ensemble: &Batch,
     refiner: &(dyn Fn(Params) -> Refiner + Sync),
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<Vec<Option<Boundary>>> {
@@ -424,7 +433,7 @@ pub fn boundary_row(b: &Boundary) -> Vec<String> {
 pub fn map_boundaries(
     grid: &Grid,
     obs: &[Observables],
-    ensemble: &Ensemble,
+    ensemble: &Batch,
     refiner: &(dyn Fn(Params) -> Refiner + Sync),
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<(Vec<CurvePoint>, usize, usize)> {
@@ -473,4 +482,218 @@ pub fn map_boundaries(
     let unconfirmed = refined.iter().filter(|c| c.is_none()).count();
     let found = refined.len();
     Ok((refined.into_iter().flatten().collect(), found, unconfirmed))
+}
+/// Where a boundary search looks: along one parameter, or across a map.
+#[derive(Debug, Clone, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Along {
+    /// The parameter axis (its count: the ensemble points along it).
+    Param(Axis),
+    /// Every row and column of the `x` by `y` map.
+    Map { x: Axis, y: Axis },
+}
+
+/// What a boundary search is asked to do.
+#[derive(Debug, Clone, Serialize)]
+pub struct BoundaryConfig {
+    pub along: Along,
+    /// Bracket width to bisect to (default 1e-6 along a parameter, 1e-4
+    /// on a map).
+    pub tol: Option<f64>,
+    /// The reference integrator's relative tolerance, and how it steps.
+    pub rtol: f64,
+    pub reference: Method,
+    #[serde(flatten)]
+    pub ensemble: Ensemble,
+    #[serde(flatten)]
+    pub device: Device,
+    pub out: PathBuf,
+}
+
+impl Default for BoundaryConfig {
+    fn default() -> Self {
+        Self {
+            along: Along::Param(Axis {
+                name: "fs".into(),
+                start: 0.0,
+                end: 3.0,
+                count: 64,
+            }),
+            tol: None,
+            rtol: 1e-10,
+            reference: Method::Taylor,
+            ensemble: Ensemble::default(),
+            device: Device::default(),
+            out: PathBuf::from("out/boundary"),
+        }
+    }
+}
+
+/// What a boundary search found.
+#[derive(Debug, Serialize)]
+pub struct BoundaryReport {
+    /// The refinement's settings.
+    pub refiner: Refiner,
+    pub brackets: usize,
+    pub confirmed: usize,
+    pub unconfirmed: usize,
+    /// Along a parameter, every boundary; on a map they are in boundary.csv.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub boundaries: Vec<Boundary>,
+    /// On a map, the reference runs that confirmed the boundaries.
+    pub reference_runs: usize,
+    pub seconds: f64,
+    pub out: String,
+}
+
+/// Runs a boundary search: ensemble brackets, refined in batched rounds
+/// and confirmed by the reference integrator; writes boundary.csv (and on
+/// a map boundary.png) and run.json.
+pub fn run(config: &BoundaryConfig, progress: &dyn Progress) -> Result<BoundaryReport> {
+    let ensemble = &config.ensemble;
+    let s = ensemble.setup()?;
+    if !(config.rtol.is_finite() && config.rtol > 0.0) {
+        return Err(Error::setting(
+            "rtol",
+            config.rtol,
+            "must be a finite number > 0",
+        ));
+    }
+    let on_map = matches!(config.along, Along::Map { .. });
+    let tol = config.tol.unwrap_or(if on_map { 1e-4 } else { 1e-6 });
+    if !(tol.is_finite() && tol > 0.0) {
+        return Err(Error::setting("tol", tol, "must be a finite number > 0"));
+    }
+    let grid = match &config.along {
+        Along::Param(axis) => {
+            setup::axis(axis, "param", &s.base)?;
+            ensemble.model.not_swept(&[&axis.name])?;
+            let results = std::mem::size_of::<Observables>();
+            crate::core::size::results_fit("`param`", axis.count as u64, results)?;
+            if axis.count < 2 {
+                return Err(Error::setting(
+                    "param",
+                    &axis.name,
+                    "needs at least 2 points for a boundary",
+                ));
+            }
+            None
+        }
+        Along::Map { x, y } => {
+            let grid = setup::grid(x, y, s.base)?;
+            ensemble.model.not_swept(&[&grid.x.name, &grid.y.name])?;
+            Some(grid)
+        }
+    };
+    let out = OutDir::create(&config.out, Command::Boundary)?;
+    let work = out.path().to_path_buf();
+    let backend = config.device.open(progress)?;
+    let refiner_for = |base| Refiner {
+        base,
+        backlash: ensemble.model.backlash,
+        x0: ensemble.scheme.x0,
+        horizon: s.horizon,
+        rtol: config.rtol,
+        method: config.reference,
+        tol,
+    };
+    let started = Instant::now();
+    let mut template = ensemble.job(&s, vec![s.base])?;
+    // The brackets come from the plain observables.
+    template.lyapunov = false;
+    let steps = ensemble.steps(&s);
+    let run_ensemble = |count: usize, instance: &dyn Fn(usize) -> Params, width: Option<usize>| {
+        progress.begin("ensemble", steps * count as u64);
+        let obs = setup::run_instances(
+            backend.as_ref(),
+            &template,
+            count,
+            instance,
+            &|_| ensemble.scheme.x0,
+            width,
+            progress,
+        );
+        progress.end();
+        obs
+    };
+    // One ensemble job per round of the batched refinement.
+    let batch = |instances: &[Params]| run_ensemble(instances.len(), &|k| instances[k], None);
+    let report =
+        |refiner, brackets, confirmed, unconfirmed, boundaries, reference_runs| BoundaryReport {
+            refiner,
+            brackets,
+            confirmed,
+            unconfirmed,
+            boundaries,
+            reference_runs,
+            seconds: started.elapsed().as_secs_f64(),
+            out: config.out.display().to_string(),
+        };
+    let report = match (&config.along, grid) {
+        (Along::Param(axis), _) => {
+            let values = axis.values();
+            let obs = run_ensemble(
+                values.len(),
+                &|k| {
+                    let mut p = s.base;
+                    let _ = p.set(&axis.name, values[k]);
+                    p
+                },
+                None,
+            )?;
+            let found = brackets(&values, &obs);
+            let refiner = refiner_for(s.base);
+            let (boundaries, unconfirmed) = refiner.refine_all(&axis.name, &found, &batch)?;
+            let mut table = Table::create(&work.join("boundary.csv"), &BOUNDARY_HEADER)?;
+            for b in &boundaries {
+                table.row(boundary_row(b))?;
+            }
+            table.save()?;
+            let runs = boundaries.iter().map(|b| b.reference_runs).sum();
+            report(
+                refiner,
+                found.len(),
+                boundaries.len(),
+                unconfirmed,
+                boundaries,
+                runs,
+            )
+        }
+        (Along::Map { .. }, Some(grid)) => {
+            let obs = run_ensemble(grid.len(), &|k| grid.instance(k).2, Some(grid.x.count))?;
+            progress.begin("refine", 0);
+            let found = map_boundaries(&grid, &obs, &batch, &refiner_for, &|_| progress.advance(1));
+            progress.end();
+            let (curve, brackets_found, unconfirmed) = found?;
+            let mut header = vec![grid.x.name.as_str(), grid.y.name.as_str()];
+            header.extend(BOUNDARY_HEADER);
+            let mut table = Table::create(&work.join("boundary.csv"), &header)?;
+            for c in &curve {
+                let mut row = vec![num(c.x), num(c.y)];
+                row.extend(boundary_row(&c.boundary));
+                table.row(row)?;
+            }
+            table.save()?;
+            let overlay: Vec<(f64, f64)> = curve.iter().map(|c| (c.x, c.y)).collect();
+            draw_regime(
+                &work.join("boundary.png"),
+                &grid,
+                &obs,
+                &format!("regime boundaries (black) refined to {tol:e}"),
+                &overlay,
+            )?;
+            let runs = curve.iter().map(|c| c.boundary.reference_runs).sum();
+            report(
+                refiner_for(s.base),
+                brackets_found,
+                curve.len(),
+                unconfirmed,
+                Vec::new(),
+                runs,
+            )
+        }
+        (Along::Map { .. }, None) => unreachable!("a map has its grid"),
+    };
+    RunInfo::on_backend(config, backend.as_ref(), report.seconds).save(out, &report)?;
+    Ok(report)
 }

@@ -6,9 +6,9 @@
 
 use crate::core::grid::{Axis, Grid};
 use crate::core::observe::{Observables, LAMBDA_ZERO};
+use crate::io::export::WriteError;
 use crate::io::plot::{heatmap, HeatAxis, HeatScale};
 use crate::io::tiles::MAX_ATTRACTORS;
-use anyhow::Result;
 use plotters::style::RGBColor;
 use std::path::Path;
 
@@ -117,7 +117,7 @@ pub fn draw_attractors(
     grid: &Grid,
     labels: &[Attractor],
     subtitle: &str,
-) -> Result<Option<String>> {
+) -> Result<Option<String>, WriteError> {
     let codes: Vec<f64> = labels
         .iter()
         .map(|a| match a {
@@ -145,7 +145,7 @@ fn grid_figure(
     grid: &Grid,
     values: Vec<f64>,
     scale: HeatScale,
-) -> Result<Option<String>> {
+) -> Result<Option<String>, WriteError> {
     let (x, y) = heat_axes(grid);
     let drawn = heatmap(&dir.join(name), title, x, y, values, scale, Vec::new())?;
     Ok(drawn.then(|| name.to_string()))
@@ -175,7 +175,7 @@ pub fn draw_regime(
     obs: &[Observables],
     subtitle: &str,
     overlay: &[(f64, f64)],
-) -> Result<bool> {
+) -> Result<bool, WriteError> {
     let (x, y) = heat_axes(grid);
     let regimes: Vec<f64> = obs.iter().map(|o| o.regime.code() as f64).collect();
     heatmap(
@@ -196,7 +196,7 @@ pub fn draw_maps(
     grid: &Grid,
     obs: &[Observables],
     subtitle: &str,
-) -> Result<Vec<String>> {
+) -> Result<Vec<String>, WriteError> {
     let max_of = |f: fn(&Observables) -> f64| {
         obs.iter()
             .map(f)
@@ -272,7 +272,7 @@ fn draw_lyapunov(
     grid: &Grid,
     obs: &[Observables],
     subtitle: &str,
-) -> Result<Vec<String>> {
+) -> Result<Vec<String>, WriteError> {
     let lambda1: Vec<f64> = obs.iter().map(|o| o.exponent(0)).collect();
     let (lo, hi) = lambda1
         .iter()

@@ -2,11 +2,12 @@
 //! what it writes. The top layer of the library; the front ends (the CLI,
 //! later Python) call it and add nothing of their own.
 
+pub mod bench;
 pub mod bifurcation;
 pub mod boundary;
 pub mod map;
 pub mod paper;
-pub mod run;
+pub mod setup;
 pub mod summary;
 pub mod sweep;
 pub mod trace;

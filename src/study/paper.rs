@@ -7,19 +7,23 @@
 use crate::core::grid::{Axis, Grid};
 use crate::core::model::{Backlash, Params};
 use crate::core::observe::{Horizon, Observables, Regime};
+use crate::core::progress::Progress;
 use crate::core::spectrum::{Dynamics, LAMBDA_ZERO};
 use crate::ensemble::{Backend, Job, DEFAULT_EVENT_CAP, DEFAULT_STEPS_PER_PERIOD};
+use crate::error::Result;
 use crate::io::export::{num, prepare_out_dir, Table};
+use crate::io::export::{write_bytes, VERSION};
+use crate::io::output::{Command, OutDir, RunInfo};
 use crate::reference::{Method, Run};
 use crate::study::bifurcation::{compute, diagram_title, draw, write_csv, PanelChoice, Point};
 use crate::study::boundary::{Boundary, Refiner};
 use crate::study::map::draw_maps;
-use crate::study::run::{progress_bar, run_instances};
+use crate::study::setup::{run_instances, Device};
 use crate::study::trace::draw_trace;
-use anyhow::{Context, Result};
 use serde::Serialize;
 use std::fmt::Write as _;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 /// One figure's verdict on the paper's claim.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize)]
@@ -62,9 +66,7 @@ fn trace_figure(dir: &Path, file: &str, p: Params) -> Result<Observables> {
         dt_out: Some(0.005),
         ..Run::new(p, Backlash::Cubic, [0.0; 3], h)
     };
-    let record = run
-        .integrate()
-        .with_context(|| format!("trace for {file}"))?;
+    let record = run.integrate()?;
     draw_trace(&dir.join(file), &run, &record, t_end, 5)?;
     Ok(record.observables)
 }
@@ -163,6 +165,7 @@ pub fn fig_12_agrees(obs: &[Observables], vanish: Option<f64>) -> bool {
 /// The document being written and the verdicts so far.
 struct Doc<'a> {
     backend: &'a dyn Backend,
+    progress: &'a dyn Progress,
     dir: &'a Path,
     n1: usize,
     nmap: usize,
@@ -187,7 +190,7 @@ impl Doc<'_> {
             horizon(&base),
             DEFAULT_STEPS_PER_PERIOD,
         )?;
-        let points = compute(self.backend, base, &axis, &[[0.0; 3]], job)?;
+        let points = compute(self.backend, base, &axis, &[[0.0; 3]], job, self.progress)?;
         write_csv(&self.dir.join(format!("{stem}.csv")), name, &points)?;
         draw(
             &self.dir.join(format!("{stem}.png")),
@@ -378,37 +381,30 @@ impl Doc<'_> {
 
     /// The default map, drawn; its regime counts go into index.md.
     fn default_map(&mut self) -> Result<()> {
-        // The default map.
-        let axis = |name: &str, start, end| Axis {
-            name: name.into(),
-            start,
-            end,
-            count: self.nmap,
-        };
-        let grid = Grid::new(
-            axis("fs", 0.0, 3.0),
-            axis("f0", 2.0, 5.0),
-            Params::default(),
-        )?;
+        let (x, y) = Axis::paper_plane(self.nmap);
+        let grid = Grid::new(x, y, Params::default())?;
         let h = horizon(&Params::default());
-        let pb = progress_bar(
-            grid.len() as u64 * h.total_periods() as u64 * DEFAULT_STEPS_PER_PERIOD as u64,
-            "map",
-        );
-        let obs = run_instances(
-            self.backend,
-            grid.len(),
-            |k| grid.instance(k).2,
-            &|_| [0.0; 3],
+        let mut template = Job::new(
+            vec![Params::default()],
             Backlash::Cubic,
             h,
             DEFAULT_STEPS_PER_PERIOD,
-            DEFAULT_EVENT_CAP,
-            true,
-            Some(grid.x.count),
-            &pb,
         )?;
-        pb.finish_and_clear();
+        template.event_cap = DEFAULT_EVENT_CAP;
+        template.lyapunov = true;
+        self.progress
+            .begin("map", grid.len() as u64 * template.total_steps());
+        let obs = run_instances(
+            self.backend,
+            &template,
+            grid.len(),
+            |k| grid.instance(k).2,
+            &|_| [0.0; 3],
+            Some(grid.x.count),
+            self.progress,
+        );
+        self.progress.end();
+        let obs = obs?;
         let map_dir = self.dir.join("map");
         prepare_out_dir(&map_dir)?;
         draw_maps(
@@ -493,9 +489,53 @@ impl Doc<'_> {
     }
 }
 
+/// What a reproduction is asked to do.
+#[derive(Debug, Clone, Serialize)]
+pub struct ReproduceConfig {
+    /// Reduced resolution (61-point diagrams, a 48 x 48 map).
+    pub quick: bool,
+    #[serde(flatten)]
+    pub device: Device,
+    pub out: PathBuf,
+}
+
+impl Default for ReproduceConfig {
+    fn default() -> Self {
+        Self {
+            quick: false,
+            device: Device::default(),
+            out: PathBuf::from("out/reproduce"),
+        }
+    }
+}
+
+/// Regenerates every figure of the paper into `config.out` with index.md,
+/// boundaries.csv and run.json, and judges each of the paper's claims.
+pub fn run(config: &ReproduceConfig, progress: &dyn Progress) -> Result<Reproduction> {
+    let out = OutDir::create(&config.out, Command::Reproduce)?;
+    let work = out.path().to_path_buf();
+    let backend = config.device.open(progress)?;
+    let started = Instant::now();
+    let done = reproduce(backend.as_ref(), &work, config.quick, progress)?;
+    write_bytes(&work.join("index.md"), done.markdown.as_bytes())?;
+    let seconds = started.elapsed().as_secs_f64();
+    RunInfo::on_backend(
+        serde_json::json!({ "quick": config.quick }),
+        backend.as_ref(),
+        seconds,
+    )
+    .save(out, &done)?;
+    Ok(done)
+}
+
 /// Regenerates every figure into `dir` and judges each of the paper's
 /// claims; `quick` lowers the resolution (61-point diagrams, a 48 x 48 map).
-pub fn reproduce(backend: &dyn Backend, dir: &Path, quick: bool) -> Result<Reproduction> {
+pub fn reproduce(
+    backend: &dyn Backend,
+    dir: &Path,
+    quick: bool,
+    progress: &dyn Progress,
+) -> Result<Reproduction> {
     let n1 = if quick { 61 } else { 301 };
     let nmap = if quick { 48 } else { 256 };
     let mut md = String::new();
@@ -505,7 +545,7 @@ pub fn reproduce(backend: &dyn Backend, dir: &Path, quick: bool) -> Result<Repro
          Parameters of eq. (21) unless named; transient 200 and window 100 (whole periods), \
          initial state (0, 0, 0), cubic backlash. Diagrams and the map: the {} ensemble backend at \
          {} steps per period; time histories and located boundaries: the f64 reference integrator.{}\n",
-        crate::io::export::VERSION,
+        VERSION,
         backend.label(),
         DEFAULT_STEPS_PER_PERIOD,
         if quick { " Reduced resolution (`--quick`)." } else { "" }
@@ -513,6 +553,7 @@ pub fn reproduce(backend: &dyn Backend, dir: &Path, quick: bool) -> Result<Repro
 
     let mut doc = Doc {
         backend,
+        progress,
         dir,
         n1,
         nmap,

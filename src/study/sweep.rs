@@ -1,14 +1,340 @@
-//! The sweep study: a map finished from its tiles (the table, the
-//! heatmaps and, for a basin map, the attractor labels), with what it
-//! holds for run.json and the reports.
+//! The sweep study: a 2-D map over any two parameters (or two components
+//! of the initial state, a basin map), computed tile by tile into its
+//! output folder (resumable, shardable), then finished from its parts as
+//! one table, one heatmap per observable and run.json; and merge, which
+//! finishes a sharded sweep's folder.
 
+use crate::core::grid::Axis;
 use crate::core::observe::Regime;
+use crate::core::progress::Progress;
+use crate::error::{Error, Result};
+use crate::io::export::VERSION;
+use crate::io::output::{Command, Found, OutDir, RunInfo};
 use crate::io::table::{write_map_table, TableFormat};
-use crate::io::tiles::TileStore;
+use crate::io::tiles::{
+    default_tile, Basin, MapConfig, Shard, TileError, TileStore, MAX_ATTRACTORS,
+};
 use crate::study::map::{attractor_labels, draw_attractors, draw_maps, subtitle, Attractor};
-use crate::study::run::progress_bar;
-use anyhow::Result;
+use crate::study::setup::{self, Device, Ensemble};
 use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// What a sweep is asked to do. [`SweepConfig::default`] is the paper's
+/// map into `out/sweep`.
+#[derive(Debug, Clone, Serialize)]
+pub struct SweepConfig {
+    pub x: Axis,
+    pub y: Axis,
+    #[serde(flatten)]
+    pub ensemble: Ensemble,
+    #[serde(flatten)]
+    pub device: Device,
+    /// Tile width and height (default: about 2^30 instance-steps a tile).
+    pub tile: Option<[usize; 2]>,
+    /// Run only this shard's tiles (the map is then made by [`merge`]).
+    pub shard: Option<Shard>,
+    /// Basin maps: two instances land on the same attractor when their
+    /// periods agree and their extrema agree to this relative tolerance.
+    pub attractor_tol: Option<f64>,
+    /// Basin maps: the most attractors labelled; later ones are `other`.
+    pub attractors: Option<usize>,
+    pub format: TableFormat,
+    /// Replace a sweep of another configuration in `out`.
+    pub overwrite: bool,
+    pub out: PathBuf,
+    /// The settings whose values were the front end's defaults, by name
+    /// (`x`, `tile`, `set fs`), for the error that compares two folders.
+    pub defaults: Vec<String>,
+}
+
+impl Default for SweepConfig {
+    fn default() -> Self {
+        let (x, y) = Axis::paper_plane(256);
+        Self {
+            x,
+            y,
+            ensemble: Ensemble::default(),
+            device: Device::default(),
+            tile: None,
+            shard: None,
+            attractor_tol: None,
+            attractors: None,
+            format: TableFormat::Parquet,
+            overwrite: false,
+            out: PathBuf::from("out/sweep"),
+            defaults: Vec::new(),
+        }
+    }
+}
+
+/// What a sweep did: the map (a whole-map run), and how this run went.
+#[derive(Debug, Serialize)]
+pub struct SweepReport {
+    /// What the run does, in one line (its first note).
+    pub plan: String,
+    #[serde(flatten)]
+    pub map: Option<MapSummary>,
+    pub backend: String,
+    pub device: String,
+    pub hash: String,
+    pub tile: [usize; 2],
+    /// The tiles this run computed, and those it found done.
+    pub computed: usize,
+    pub skipped: usize,
+    /// The map's tiles, all shards together.
+    pub tiles: usize,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub shard: Option<Shard>,
+    pub seconds: f64,
+    pub instance_steps_per_second: f64,
+    pub out: String,
+}
+
+impl SweepConfig {
+    /// The attractor labelling of a basin map, checked.
+    fn basin(&self, basin_map: bool) -> Result<Option<Basin>> {
+        if !basin_map {
+            if self.attractor_tol.is_some() || self.attractors.is_some() {
+                return Err(Error::Conflict(
+                    "`attractor_tol` and `attractors` label a basin map: sweep x1_0, x2_0 or x3_0 on an axis".into(),
+                ));
+            }
+            return Ok(None);
+        }
+        let tol = self.attractor_tol.unwrap_or(1e-2);
+        if !(tol.is_finite() && tol > 0.0) {
+            return Err(Error::setting(
+                "attractor_tol",
+                tol,
+                "must be a finite number > 0",
+            ));
+        }
+        let max = self.attractors.unwrap_or(MAX_ATTRACTORS);
+        if !(1..=MAX_ATTRACTORS).contains(&max) {
+            return Err(Error::setting(
+                "attractors",
+                max,
+                format!("must be 1 to {MAX_ATTRACTORS}"),
+            ));
+        }
+        Ok(Some(Basin { tol, max }))
+    }
+}
+
+/// Runs a sweep: checks every setting and the output folder before the
+/// backend opens, computes the tiles this run owns that are not done yet,
+/// and (a whole-map run) finishes the map. `progress` hears the plan, the
+/// backend, the instance-steps and the reading of the parts.
+pub fn run(config: &SweepConfig, progress: &dyn Progress) -> Result<SweepReport> {
+    let setup = config.ensemble.setup()?;
+    let grid = setup::grid(&config.x, &config.y, setup.base)?;
+    config
+        .ensemble
+        .model
+        .not_swept(&[&grid.x.name, &grid.y.name])?;
+    let basin = config.basin(grid.has_state_axis())?;
+    if config.tile.is_some_and(|t| t.contains(&0)) {
+        return Err(Error::setting(
+            "tile",
+            "0",
+            "must have sides of at least 1 cell",
+        ));
+    }
+    let shard = config.shard.filter(|s| s.count > 1);
+    // Before the backend opens (seconds on a software GPU).
+    OutDir::check(&config.out, Command::Sweep)?;
+    let (backend, backend_note) = config.device.open_quiet()?;
+    let kind = Device::kind(backend.as_ref());
+    let steps = config.ensemble.steps(&setup);
+    let scheme = &config.ensemble.scheme;
+    let tile = config.tile.unwrap_or(default_tile(
+        grid.x.count,
+        grid.y.count,
+        steps,
+        kind != "cpu",
+    ));
+    let map = MapConfig {
+        tile,
+        grid,
+        backlash: config.ensemble.model.backlash,
+        horizon: setup.horizon,
+        steps_per_period: scheme.steps_per_period,
+        event_cap: scheme.event_cap,
+        lyapunov: scheme.lyapunov,
+        x0: scheme.x0,
+        precision: config.device.precision,
+        backend: kind,
+        version: VERSION.into(),
+        basin,
+    };
+    let tiling = map.tiling();
+    let mut plan = map.plan(&backend.label());
+    if let Some(s) = shard {
+        let owned = (0..tiling.count()).filter(|&t| s.owns(t)).count();
+        plan += &format!("; shard {}/{} owns {owned} of the tiles", s.index, s.count);
+    }
+    progress.note(&plan);
+    progress.note(&backend_note);
+    let report = |computed, skipped, seconds: f64, cells: usize, map_summary, hash| SweepReport {
+        plan: plan.clone(),
+        map: map_summary,
+        backend: backend.label(),
+        device: backend.device(),
+        hash,
+        tile,
+        computed,
+        skipped,
+        tiles: tiling.count(),
+        shard,
+        seconds,
+        instance_steps_per_second: (steps * cells as u64) as f64 / seconds.max(1e-9),
+        out: config.out.display().to_string(),
+    };
+    if let Some(s) = shard.filter(|s| s.index >= tiling.count()) {
+        progress.note(&format!(
+            "shard {}/{} owns no tile of this map's {} (tile t belongs to shard t mod {}); nothing to do",
+            s.index,
+            s.count,
+            tiling.count(),
+            s.count
+        ));
+        return Ok(report(0, 0, 0.0, 0, None, map.hash()));
+    }
+    // Shards write one folder together: their tiles are disjoint and
+    // every file appears atomically, so only a whole-map run takes the lock.
+    let (mut out, found) = OutDir::in_place(&config.out, Command::Sweep, shard.is_none())?;
+    let manifest = match found {
+        Found::Own { manifest, .. } => manifest.map(|m| *m),
+        Found::Free => None,
+    };
+    let mut store = TileStore::open(
+        out.path(),
+        &map,
+        config.defaults.clone(),
+        manifest,
+        config.overwrite,
+    )?;
+    if shard.is_none() {
+        store.clear_partials();
+    }
+    let owned: Vec<usize> = (0..tiling.count())
+        .filter(|&t| shard.is_none_or(|s| s.owns(t)))
+        .collect();
+    let mut todo = Vec::new();
+    for &t in &owned {
+        if !store.is_done(t)? {
+            todo.push(t);
+        }
+    }
+    let cells: usize = todo.iter().map(|&t| tiling.cells(t).len()).sum();
+    let template = config.ensemble.job(&setup, vec![setup.base])?;
+    let started = Instant::now();
+    progress.begin("sweep", steps * cells as u64);
+    let computed = compute_tiles(&store, &todo, backend.as_ref(), &template, progress);
+    progress.end();
+    computed?;
+    let seconds = started.elapsed().as_secs_f64();
+    let summary = match shard {
+        None => Some(finish_map(&mut store, config.format, progress)?),
+        Some(_) => None,
+    };
+    let hash = store.manifest.hash.clone();
+    let report = report(
+        todo.len(),
+        owned.len() - todo.len(),
+        seconds,
+        cells,
+        summary,
+        hash,
+    );
+    if shard.is_none() {
+        // A shard's part of the map is its tiles; merge writes the rest.
+        if let Some(m) = &report.map {
+            out.wrote(m.files.iter().cloned());
+        }
+        RunInfo::on_backend(&map, backend.as_ref(), seconds).save(out, &report)?;
+    }
+    Ok(report)
+}
+
+/// Computes tiles `todo` of `store` and writes each as its part.
+fn compute_tiles(
+    store: &TileStore,
+    todo: &[usize],
+    backend: &dyn crate::ensemble::Backend,
+    template: &crate::ensemble::Job,
+    progress: &dyn Progress,
+) -> Result<()> {
+    let (config, tiling) = (store.config(), store.tiling());
+    let grid = &config.grid;
+    for &t in todo {
+        let (_, _, w, _) = tiling.rect(t);
+        let cells = tiling.cells(t);
+        let obs = setup::run_instances(
+            backend,
+            template,
+            cells.len(),
+            |i| grid.instance(cells[i]).2,
+            &|i| grid.x0_of(cells[i], config.x0),
+            Some(w),
+            progress,
+        )?;
+        store.write(t, &obs)?;
+    }
+    Ok(())
+}
+
+/// What a merge did.
+#[derive(Debug, Serialize)]
+pub struct MergeReport {
+    #[serde(flatten)]
+    pub map: MapSummary,
+    pub hash: String,
+    pub seconds: f64,
+    pub out: String,
+}
+
+/// Finishes a sharded sweep's folder `dir`: checks that every tile is
+/// there under one configuration (trusting nothing it reads), then writes
+/// the table, the figures and run.json; nothing is written before every
+/// check has passed.
+pub fn merge(dir: &Path, format: TableFormat, progress: &dyn Progress) -> Result<MergeReport> {
+    let started = Instant::now();
+    let mut store = match TileStore::load(dir) {
+        Ok(store) => store,
+        // Not a folder, or another command's: said as such.
+        Err(e @ TileError::NoManifest { .. }) => {
+            use crate::io::output::{survey, OutputError};
+            return Err(match survey(dir, Command::Merge) {
+                Err(o @ (OutputError::NotAFolder { .. } | OutputError::OtherCommand { .. })) => {
+                    o.into()
+                }
+                _ => e.into(),
+            });
+        }
+        Err(e) => return Err(e.into()),
+    };
+    let (mut out, _) = OutDir::in_place(dir, Command::Merge, true)?;
+    let map = finish_map(&mut store, format, progress)?;
+    out.wrote(map.files.iter().cloned());
+    let seconds = started.elapsed().as_secs_f64();
+    let report = MergeReport {
+        map,
+        hash: store.manifest.hash.clone(),
+        seconds,
+        out: dir.display().to_string(),
+    };
+    let info = RunInfo {
+        version: VERSION,
+        config: store.config(),
+        backend: store.config().backend.clone(),
+        adapter: None,
+        seconds,
+    };
+    info.save(out, &report)?;
+    Ok(report)
+}
 
 /// What a finished map holds, for run.json and the reports.
 #[derive(Debug, Serialize)]
@@ -30,12 +356,17 @@ pub struct MapSummary {
 /// table (with the configuration in a Parquet table's metadata), the
 /// heatmaps, and for a basin map the attractor labels. Refuses, before
 /// writing anything, a folder whose tiles are not all there and whole.
-/// A progress bar (on a terminal) follows the reading of the parts.
-pub fn finish_map(store: &mut TileStore, format: TableFormat) -> Result<MapSummary> {
+/// `progress` follows the reading of the parts.
+pub fn finish_map(
+    store: &mut TileStore,
+    format: TableFormat,
+    progress: &dyn Progress,
+) -> Result<MapSummary> {
     let tiling = store.tiling();
-    let pb = progress_bar((tiling.nx * tiling.ny) as u64, "reading tiles");
-    let obs = store.gather(&|n| pb.inc(n))?;
-    pb.finish_and_clear();
+    progress.begin("reading tiles", (tiling.nx * tiling.ny) as u64);
+    let obs = store.gather(progress);
+    progress.end();
+    let obs = obs?;
     store.clear_partials();
     // Listed before they are written, so that --overwrite finds them
     // whenever they exist.

@@ -2,13 +2,22 @@
 //! the same instances and summarises how far apart they are. The tolerances
 //! here were chosen from measurement (see README, "Validation").
 
+use crate::core::grid::Axis;
 use crate::core::model::{Backlash, Params};
 use crate::core::observe::Observables;
+use crate::core::progress::Progress;
+use crate::ensemble::gpu::AdapterChoice;
 use crate::ensemble::{cpu::CpuBackend, gpu::GpuBackend, gpu::GpuContext, Backend, Job, Precision};
+use crate::error::{Error, Result};
+use crate::io::export::{num, Table, WriteError, VERSION};
+use crate::io::output::{Command, OutDir, RunInfo};
 use crate::reference::{ReferenceError, Run, SolverConfig};
+use crate::study::setup::{self, Ensemble};
 use rayon::prelude::*;
 use serde::Serialize;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use std::time::Instant;
 
 /// The paper's points: fs in {1.2, 1.5, 1.8, 2.0, 2.5} at f0 = 3, and f0 in
 /// {3.5, 4, 4.5} at fs = 1.5.
@@ -245,4 +254,192 @@ pub fn available_backends(ctx: Option<Arc<GpuContext>>) -> Vec<Box<dyn Backend>>
         }
     }
     v
+}
+
+/// What a validation is asked to do.
+#[derive(Debug, Clone, Serialize)]
+pub struct ValidateConfig {
+    /// The grid's axes.
+    pub x: Axis,
+    pub y: Axis,
+    /// Also run the paper's eight points.
+    pub paper_points: bool,
+    /// The reference integrator's relative tolerance.
+    pub rtol: f64,
+    /// Skip the wgpu backends even if an adapter exists.
+    pub cpu_only: bool,
+    pub adapter: AdapterChoice,
+    #[serde(flatten)]
+    pub ensemble: Ensemble,
+    pub out: PathBuf,
+}
+
+impl Default for ValidateConfig {
+    fn default() -> Self {
+        let (x, y) = Axis::paper_plane(12);
+        Self {
+            x,
+            y,
+            paper_points: true,
+            rtol: 1e-10,
+            cpu_only: false,
+            adapter: AdapterChoice::Best,
+            ensemble: Ensemble::default(),
+            out: PathBuf::from("out/validate"),
+        }
+    }
+}
+
+/// What a validation found: each backend against the reference (and wgpu
+/// against the native backend), the tolerances, and whether all held.
+#[derive(Debug, Serialize)]
+pub struct ValidateReport {
+    pub comparisons: Vec<Comparison>,
+    pub tolerances: Vec<(String, Tolerance)>,
+    pub failures: Vec<String>,
+    pub passed: bool,
+    /// The grid's instances and the paper's points run.
+    pub instances: usize,
+    pub paper_points: usize,
+    pub reference_seconds: f64,
+    pub out: String,
+}
+
+/// Runs a validation: the reference and every available backend and
+/// precision on the grid plus the paper's points; writes validate.csv and
+/// run.json. A backend out of tolerance is reported (`passed` false), not
+/// an error.
+pub fn run(config: &ValidateConfig, progress: &dyn Progress) -> Result<ValidateReport> {
+    let ensemble = &config.ensemble;
+    let s = ensemble.setup()?;
+    let grid = setup::grid(&config.x, &config.y, s.base)?;
+    ensemble.model.not_swept(&[&grid.x.name, &grid.y.name])?;
+    // Checks the tolerance before any work.
+    SolverConfig::for_params(&s.base, config.rtol, config.rtol * 1e-2)?;
+    let out = OutDir::create(&config.out, Command::Validate)?;
+    let work = out.path().to_path_buf();
+    let mut instances: Vec<_> = (0..grid.len()).map(|k| grid.instance(k).2).collect();
+    let paper = if config.paper_points {
+        PAPER_POINTS.len()
+    } else {
+        0
+    };
+    for &(fs, f0) in PAPER_POINTS.iter().take(paper) {
+        let mut p = s.base;
+        p.set("fs", fs)?;
+        p.set("f0", f0)?;
+        instances.push(p);
+    }
+    let job = ensemble.job(&s, instances)?;
+    let started = Instant::now();
+    progress.begin("reference", 0);
+    let reference = reference_observables(&job, |p| {
+        SolverConfig::for_params(p, config.rtol, config.rtol * 1e-2).expect("checked above")
+    });
+    progress.end();
+    let reference = reference.map_err(|source| Error::ReferenceAt {
+        at: "one of the grid's instances".into(),
+        source,
+    })?;
+    let reference_seconds = started.elapsed().as_secs_f64();
+    let ctx = match config.cpu_only {
+        true => None,
+        false => GpuContext::open(&config.adapter)?,
+    };
+    let adapter = ctx.as_ref().map(|c| c.describe());
+    let backends = available_backends(ctx);
+    let mut results = Vec::new();
+    let (mut comparisons, mut tolerances, mut failures) = (Vec::new(), Vec::new(), Vec::new());
+    for b in &backends {
+        progress.begin(&b.label(), job.instance_steps());
+        let obs = b.run(&job, progress);
+        progress.end();
+        let obs = obs?;
+        let c = compare(&b.label(), "reference", &obs, &reference, paper);
+        let tol = Tolerance::for_precision(b.precision(), job.backlash);
+        failures.extend(c.failures(&tol));
+        tolerances.push((b.label(), tol));
+        comparisons.push(c);
+        results.push((b.label(), b.precision(), obs));
+    }
+    // wgpu against the native backend at the same precision: the same
+    // algorithm, so only rounding separates them.
+    for (label, prec, obs) in results.iter().filter(|r| r.0.starts_with("wgpu")) {
+        if let Some((cl, _, cpu)) = results
+            .iter()
+            .find(|r| r.0.starts_with("cpu") && r.1 == *prec)
+        {
+            comparisons.push(compare(label, cl, obs, cpu, paper));
+        }
+    }
+    write_table(&work.join("validate.csv"), &job, &reference, &results)?;
+    let labels: Vec<String> = results.iter().map(|r| r.0.clone()).collect();
+    let report = ValidateReport {
+        comparisons,
+        tolerances,
+        passed: failures.is_empty(),
+        failures,
+        instances: job.instances.len(),
+        paper_points: paper,
+        reference_seconds,
+        out: config.out.display().to_string(),
+    };
+    RunInfo {
+        version: VERSION,
+        config,
+        backend: labels.join(", "),
+        adapter,
+        seconds: started.elapsed().as_secs_f64(),
+    }
+    .save(out, &report)?;
+    Ok(report)
+}
+
+/// validate.csv: per instance, the reference's duty, regime and period and
+/// every backend's.
+fn write_table(
+    path: &Path,
+    job: &Job,
+    reference: &[Observables],
+    results: &[(String, Precision, Vec<Observables>)],
+) -> Result<(), WriteError> {
+    let mut header: Vec<String> = [
+        "instance",
+        "fs",
+        "f0",
+        "reference_duty",
+        "reference_regime",
+        "reference_period",
+    ]
+    .map(String::from)
+    .to_vec();
+    for (l, _, _) in results {
+        header.extend([
+            format!("{l}_duty"),
+            format!("{l}_regime"),
+            format!("{l}_period"),
+        ]);
+    }
+    let header: Vec<&str> = header.iter().map(|s| s.as_str()).collect();
+    let mut table = Table::create(path, &header)?;
+    for (i, p) in job.instances.iter().enumerate() {
+        let r = &reference[i];
+        let mut row = vec![
+            i.to_string(),
+            num(p.fs),
+            num(p.f0),
+            num(r.duty),
+            r.regime.name().into(),
+            r.period.to_string(),
+        ];
+        for (_, _, obs) in results {
+            row.extend([
+                num(obs[i].duty),
+                obs[i].regime.name().into(),
+                obs[i].period.to_string(),
+            ]);
+        }
+        table.row(row)?;
+    }
+    table.save()
 }

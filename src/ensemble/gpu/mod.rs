@@ -12,12 +12,12 @@ pub mod layout;
 use self::layout::{Config, Instance, Kernel, Lane, Layout, BINDINGS};
 use super::record::LaneRecord;
 use super::scheme::{initial_sign, PhaseTable};
-use super::{Backend, Job, Outcome, Precision, Progress, Tile};
+use super::{Backend, BackendError, Job, Outcome, Precision, Tile};
 use crate::core::fields::FieldMajor;
 use crate::core::model::{Backlash, BacklashLaw, Cubic, Deadzone};
+use crate::core::progress::Progress;
 use crate::core::real::Real;
 use crate::core::spectrum::Tangent;
-use anyhow::{anyhow, bail, Context, Result};
 use serde::Serialize;
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
@@ -62,6 +62,14 @@ pub enum AdapterChoice {
     Local,
 }
 
+/// A failure of the GPU at `what`.
+fn device_error(what: impl Into<String>, why: impl std::fmt::Display) -> BackendError {
+    BackendError::Device {
+        what: what.into(),
+        why: why.to_string(),
+    }
+}
+
 /// An adapter choice that names nothing (empty, or only blanks), which
 /// would match every adapter's name.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -90,7 +98,7 @@ impl std::str::FromStr for AdapterChoice {
 impl AdapterChoice {
     /// The index, among adapters named `names`, that this choice names.
     /// (`Best` is the first, where the caller has not asked wgpu for one.)
-    pub fn pick(&self, names: &[String]) -> Result<usize, super::BackendError> {
+    pub fn pick(&self, names: &[String]) -> Result<usize, BackendError> {
         let index = match self {
             AdapterChoice::Best => Some(0),
             AdapterChoice::Index(i) => Some(*i),
@@ -101,12 +109,12 @@ impl AdapterChoice {
                 std::env::var("SLURM_LOCALID")
                     .ok()
                     .and_then(|v| v.trim().parse().ok())
-                    .ok_or(super::BackendError::NoLocalId)?,
+                    .ok_or(BackendError::NoLocalId)?,
             ),
         };
         index
             .filter(|&i| i < names.len())
-            .ok_or_else(|| super::BackendError::UnknownAdapter {
+            .ok_or_else(|| BackendError::UnknownAdapter {
                 asked: match self {
                     AdapterChoice::Name(n) => n.clone(),
                     AdapterChoice::Index(i) => i.to_string(),
@@ -167,13 +175,13 @@ pub fn adapters() -> Vec<AdapterSummary> {
 
 impl GpuContext {
     /// Opens the best adapter; `Ok(None)` when the machine has none.
-    pub fn new() -> Result<Option<Arc<Self>>> {
+    pub fn new() -> Result<Option<Arc<Self>>, BackendError> {
         Self::open(&AdapterChoice::Best)
     }
 
     /// Opens the adapter `choice` names; `Ok(None)` when the machine has
     /// none at all, an error when it has some but not the one named.
-    pub fn open(choice: &AdapterChoice) -> Result<Option<Arc<Self>>> {
+    pub fn open(choice: &AdapterChoice) -> Result<Option<Arc<Self>>, BackendError> {
         let instance = instance();
         let adapter = match choice {
             AdapterChoice::Best => {
@@ -206,7 +214,7 @@ impl GpuContext {
             required_limits: limits.clone(),
             ..Default::default()
         }))
-        .with_context(|| format!("cannot open a device on adapter {}", info.name))?;
+        .map_err(|e| device_error(format!("opening a device on adapter {}", info.name), e))?;
         Ok(Some(Arc::new(Self {
             info,
             device,
@@ -228,14 +236,14 @@ impl GpuContext {
     }
 
     /// The compiled pipeline of a kernel (built on first use).
-    pub fn pipeline(&self, kernel: Kernel) -> Result<Arc<wgpu::ComputePipeline>> {
+    pub fn pipeline(&self, kernel: Kernel) -> Result<Arc<wgpu::ComputePipeline>, BackendError> {
         if kernel.precision == Precision::F64 && !self.supports_f64 {
-            return Err(super::BackendError::NoF64(self.info.name.clone()).into());
+            return Err(BackendError::NoF64(self.info.name.clone()));
         }
         let mut cache = self
             .pipelines
             .lock()
-            .map_err(|_| anyhow!("pipeline cache poisoned"))?;
+            .map_err(|_| device_error("the pipeline cache", "a thread panicked holding it"))?;
         if let Some(p) = cache.get(&kernel) {
             return Ok(p.clone());
         }
@@ -262,7 +270,8 @@ impl GpuContext {
         *self
             .pipeline_seconds
             .lock()
-            .map_err(|_| anyhow!("poisoned"))? += started.elapsed().as_secs_f64();
+            .map_err(|_| device_error("the pipeline timer", "a thread panicked holding it"))? +=
+            started.elapsed().as_secs_f64();
         cache.insert(kernel, pipeline.clone());
         Ok(pipeline)
     }
@@ -310,12 +319,15 @@ impl ErrorScopes {
         }
     }
 
-    fn check(self, what: &str) -> Result<()> {
+    fn check(self, what: &str) -> Result<(), BackendError> {
         if let Some(e) = pollster::block_on(self.out_of_memory.pop()) {
-            bail!("{what}: the GPU ran out of memory ({e})");
+            return Err(device_error(
+                what,
+                format!("the GPU ran out of memory ({e})"),
+            ));
         }
         if let Some(e) = pollster::block_on(self.validation.pop()) {
-            bail!("{what} failed on the GPU: {e}");
+            return Err(device_error(what, e));
         }
         Ok(())
     }
@@ -345,12 +357,20 @@ impl Backend for GpuBackend {
         self.precision
     }
 
-    fn run_with(&self, job: &Job, record: bool, progress: Progress) -> Result<Vec<Outcome>> {
+    fn run_with(
+        &self,
+        job: &Job,
+        record: bool,
+        progress: &dyn Progress,
+    ) -> Result<Vec<Outcome>, BackendError> {
         if job.total_steps() > u32::MAX as u64 {
-            bail!(
-                "{} steps per instance exceed the GPU kernel's u32 step counter",
-                job.total_steps()
-            );
+            return Err(device_error(
+                "the job",
+                format!(
+                    "{} steps per instance exceed the GPU kernel's u32 step counter",
+                    job.total_steps()
+                ),
+            ));
         }
         job.in_tiles(LANE_TILE, |job| match (self.precision, job.backlash) {
             (Precision::F32, Backlash::Cubic) => {
@@ -397,8 +417,8 @@ impl GpuBackend {
         &self,
         job: &Job,
         record: bool,
-        progress: Progress,
-    ) -> Result<Vec<Outcome>> {
+        progress: &dyn Progress,
+    ) -> Result<Vec<Outcome>, BackendError> {
         let pipeline = self.ctx.pipeline(Kernel {
             precision: self.precision,
             backlash: B::KIND,
@@ -416,7 +436,13 @@ impl GpuBackend {
             let start = ci * chunk;
             let outcomes = self
                 .run_chunk::<R, B>(job, &pipeline, start, part, record, progress)
-                .with_context(|| format!("GPU chunk at instance {start}"))?;
+                .map_err(|e| match e {
+                    BackendError::Device { what, why } => BackendError::Device {
+                        what: format!("the chunk at instance {start}: {what}"),
+                        why,
+                    },
+                    e => e,
+                })?;
             out.extend(outcomes);
         }
         Ok(out)
@@ -429,8 +455,8 @@ impl GpuBackend {
         offset: usize,
         part: &[crate::core::model::Params],
         record: bool,
-        progress: Progress,
-    ) -> Result<Vec<Outcome>> {
+        progress: &dyn Progress,
+    ) -> Result<Vec<Outcome>, BackendError> {
         let device = &self.ctx.device;
         let n = part.len();
         let n_steps = job.steps_per_period as usize;
@@ -565,7 +591,10 @@ impl GpuBackend {
             let steps_before = (done * STEPS_PER_DISPATCH).min(total) as u64;
             done += batch;
             let steps_after = (done * STEPS_PER_DISPATCH).min(total) as u64;
-            progress((steps_after - steps_before) * n as u64);
+            progress.advance((steps_after - steps_before) * n as u64);
+            if progress.cancelled() {
+                return Err(BackendError::Cancelled);
+            }
         }
 
         lanes.reals = self.read_back(buffer("state"))?;
@@ -579,10 +608,13 @@ impl GpuBackend {
             let mut lane = Lane::<R>::default();
             lanes.load(i, &mut lane, 0, layout.lane.start);
             if lane.step != total {
-                bail!(
-                    "instance {i} stopped at step {} of {total}: the device did not run every dispatch",
-                    lane.step
-                );
+                return Err(device_error(
+                    format!("instance {i}"),
+                    format!(
+                        "stopped at step {} of {total}: the device did not run every dispatch",
+                        lane.step
+                    ),
+                ));
             }
             let rec = record.then(|| {
                 let mut r = LaneRecord::<R>::new(false);
@@ -598,18 +630,18 @@ impl GpuBackend {
         Ok(out)
     }
 
-    fn wait(&self) -> Result<()> {
+    fn wait(&self) -> Result<(), BackendError> {
         self.ctx
             .device
             .poll(wgpu::PollType::Wait {
                 submission_index: None,
                 timeout: Some(Duration::from_secs(600)),
             })
-            .map_err(|e| anyhow!("waiting for the GPU failed: {e}"))?;
+            .map_err(|e| device_error("waiting for the GPU", e))?;
         Ok(())
     }
 
-    fn read_back<T: bytemuck::Pod>(&self, src: &wgpu::Buffer) -> Result<Vec<T>> {
+    fn read_back<T: bytemuck::Pod>(&self, src: &wgpu::Buffer) -> Result<Vec<T>, BackendError> {
         let device = &self.ctx.device;
         let staging = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("readback"),
@@ -626,11 +658,11 @@ impl GpuBackend {
         });
         self.wait()?;
         rx.recv()
-            .map_err(|_| anyhow!("the GPU never answered the read-back"))?
-            .map_err(|e| anyhow!("mapping the read-back buffer failed: {e}"))?;
+            .map_err(|_| device_error("the read-back", "the GPU never answered"))?
+            .map_err(|e| device_error("mapping the read-back buffer", e))?;
         let data = staging
             .get_mapped_range(..)
-            .map_err(|e| anyhow!("reading the mapped buffer failed: {e:?}"))?;
+            .map_err(|e| device_error("reading the mapped buffer", format!("{e:?}")))?;
         let out = bytemuck::cast_slice(&data).to_vec();
         drop(data);
         staging.unmap();

@@ -1,0 +1,287 @@
+//! The settings every ensemble study shares (the model, the horizon, the
+//! scheme, the backend) as plain data, and their checks into what the
+//! integrators take. A bad value is refused with the setting's name in
+//! backticks (`window`, `set fs`), before any work starts.
+
+use crate::core::grid::{Axis, Grid, GridError};
+use crate::core::model::{Backlash, Params};
+use crate::core::observe::{Horizon, Observables};
+use crate::core::progress::Progress;
+use crate::core::size;
+use crate::ensemble::gpu::AdapterChoice;
+use crate::ensemble::{
+    select_backend, Backend, BackendChoice, Job, Precision, DEFAULT_EVENT_CAP,
+    DEFAULT_STEPS_PER_PERIOD,
+};
+use crate::error::{Error, Result};
+use serde::Serialize;
+
+/// The model: parameter settings over the paper's defaults, and the
+/// backlash law.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Model {
+    /// (name, value) settings, applied in order over the paper's defaults.
+    pub set: Vec<(String, f64)>,
+    pub backlash: Backlash,
+}
+
+impl Model {
+    /// The paper's parameters with every setting applied and checked.
+    pub fn params(&self) -> Result<Params> {
+        let mut p = Params::default();
+        for (name, value) in &self.set {
+            p.set(name, *value)?;
+        }
+        Ok(p)
+    }
+
+    /// Refuses a setting of a parameter that an axis sweeps (the axis
+    /// gives its values, so the setting would do nothing).
+    pub fn not_swept(&self, axes: &[&str]) -> Result<()> {
+        match self.set.iter().find(|(n, _)| axes.contains(&n.as_str())) {
+            Some((name, value)) => Err(Error::Conflict(format!(
+                "`set {name}`={value}: {name} is swept by an axis, which gives its values; drop the setting or sweep another parameter"
+            ))),
+            None => Ok(()),
+        }
+    }
+}
+
+/// The transient and the measuring window, in time units.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Times {
+    pub transient: f64,
+    pub window: f64,
+}
+
+impl Default for Times {
+    fn default() -> Self {
+        Self {
+            transient: 200.0,
+            window: 100.0,
+        }
+    }
+}
+
+impl Times {
+    /// Whole forcing periods of `params`' period, sized and checked.
+    pub fn horizon(&self, params: &Params) -> Result<Horizon> {
+        let period = params.period();
+        if !(self.transient.is_finite() && self.transient >= 0.0) {
+            return Err(Error::setting(
+                "transient",
+                self.transient,
+                "must be a finite number >= 0",
+            ));
+        }
+        if !self.window.is_finite() {
+            return Err(Error::setting(
+                "window",
+                self.window,
+                "must be a finite number",
+            ));
+        }
+        if self.window < period * (1.0 - 1e-9) {
+            return Err(Error::setting(
+                "window",
+                self.window,
+                format!("is shorter than one forcing period (T = {period:.6})"),
+            ));
+        }
+        let transient = size::periods(self.transient, period, "`transient`")?;
+        let window = size::periods(self.window, period, "`window`")?;
+        size::horizon(transient, window)?;
+        Ok(Horizon {
+            transient_periods: transient as u32,
+            window_periods: (window as u32).max(1),
+        })
+    }
+}
+
+/// The fixed-step ensemble scheme's settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Scheme {
+    pub steps_per_period: u32,
+    pub event_cap: u32,
+    /// The initial state of every instance at t = 0.
+    pub x0: [f64; 3],
+    /// Also carry a tangent basis and report the Lyapunov spectrum.
+    pub lyapunov: bool,
+}
+
+impl Default for Scheme {
+    fn default() -> Self {
+        Self {
+            steps_per_period: DEFAULT_STEPS_PER_PERIOD,
+            event_cap: DEFAULT_EVENT_CAP,
+            x0: [0.0; 3],
+            lyapunov: false,
+        }
+    }
+}
+
+impl Scheme {
+    pub fn check(&self) -> Result<()> {
+        if self.steps_per_period < 4 {
+            return Err(Error::setting(
+                "steps_per_period",
+                self.steps_per_period,
+                "must be at least 4",
+            ));
+        }
+        if self.event_cap < 1 {
+            return Err(Error::setting(
+                "event_cap",
+                self.event_cap,
+                "must be at least 1",
+            ));
+        }
+        size::steps(1, self.steps_per_period as u64)?;
+        if let Some(v) = self.x0.iter().find(|v| !v.is_finite()) {
+            return Err(Error::setting("x0", v, "must be finite"));
+        }
+        Ok(())
+    }
+}
+
+/// Everything an ensemble run needs besides its instances.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Ensemble {
+    pub model: Model,
+    pub times: Times,
+    pub scheme: Scheme,
+}
+
+/// [`Ensemble`] checked: the base parameters and the horizon.
+#[derive(Debug, Clone, Copy)]
+pub struct Setup {
+    pub base: Params,
+    pub horizon: Horizon,
+}
+
+impl Ensemble {
+    pub fn setup(&self) -> Result<Setup> {
+        let base = self.model.params()?;
+        let horizon = self.times.horizon(&base)?;
+        self.scheme.check()?;
+        Ok(Setup { base, horizon })
+    }
+
+    /// A job over `instances` with these settings.
+    pub fn job(&self, setup: &Setup, instances: Vec<Params>) -> Result<Job> {
+        let mut job = Job::new(
+            instances,
+            self.model.backlash,
+            setup.horizon,
+            self.scheme.steps_per_period,
+        )?;
+        job.x0 = self.scheme.x0;
+        job.event_cap = self.scheme.event_cap;
+        job.lyapunov = self.scheme.lyapunov;
+        Ok(job)
+    }
+
+    /// Instance-steps of one instance.
+    pub fn steps(&self, setup: &Setup) -> u64 {
+        setup.horizon.total_periods() as u64 * self.scheme.steps_per_period as u64
+    }
+}
+
+/// Which ensemble backend runs, in which precision, on which adapter.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Device {
+    pub backend: BackendChoice,
+    pub precision: Precision,
+    pub adapter: AdapterChoice,
+}
+
+impl Default for Device {
+    fn default() -> Self {
+        Self {
+            backend: BackendChoice::Auto,
+            precision: Precision::F32,
+            adapter: AdapterChoice::Best,
+        }
+    }
+}
+
+impl Device {
+    /// Opens the backend; `progress` hears which one it is.
+    pub fn open(&self, progress: &dyn Progress) -> Result<Box<dyn Backend>> {
+        let (backend, note) = self.open_quiet()?;
+        progress.note(&note);
+        Ok(backend)
+    }
+
+    /// Opens the backend, and gives back the line that says which it is.
+    pub fn open_quiet(&self) -> Result<(Box<dyn Backend>, String)> {
+        Ok(select_backend(self.backend, self.precision, &self.adapter)?)
+    }
+
+    /// The kind of backend opened: `cpu` or `wgpu`.
+    pub fn kind(backend: &dyn Backend) -> String {
+        backend
+            .label()
+            .split('-')
+            .next()
+            .unwrap_or_default()
+            .to_string()
+    }
+}
+
+/// The `x` by `y` grid around `base`, sized before anything is made: the
+/// instances counted without overflow, their results within memory.
+pub fn grid(x: &Axis, y: &Axis, base: Params) -> Result<Grid> {
+    let count = size::instances("`x` by `y`", &[x.count, y.count])?;
+    size::results_fit("`x` by `y`", count, std::mem::size_of::<Observables>())?;
+    Grid::new(x.clone(), y.clone(), base).map_err(|e| match e {
+        GridError::SameParameter(name) => Error::Conflict(format!(
+            "`x` and `y` both sweep '{name}'; choose two different parameters"
+        )),
+        GridError::Value { axis, error } => Error::Conflict(format!(
+            "`{}` {}: {error}",
+            ["x", "y"][axis],
+            [&x.name, &y.name][axis]
+        )),
+    })
+}
+
+/// An axis whose values are checked as settings of `base`, named `setting`.
+pub fn axis(axis: &Axis, setting: &'static str, base: &Params) -> Result<()> {
+    axis.check(base)
+        .map_err(|e| Error::Conflict(format!("`{setting}` {}: {e}", axis.name)))
+}
+
+/// Runs `backend` over `count` instances (by index) in bounded chunks,
+/// each a job like `template` (its settings; its instances aside);
+/// `grid_width` says, for a grid stored row by row, how many cells a row
+/// has (the backends then run it in tiles). `progress` hears the
+/// instance-steps done, and can stop the run.
+pub fn run_instances(
+    backend: &dyn Backend,
+    template: &Job,
+    count: usize,
+    instance: impl Fn(usize) -> Params,
+    x0: &(dyn Fn(usize) -> [f64; 3] + Sync),
+    grid_width: Option<usize>,
+    progress: &dyn Progress,
+) -> Result<Vec<Observables>> {
+    let mut out = Vec::with_capacity(count);
+    let mut start = 0;
+    while start < count {
+        let end = (start + CHUNK).min(count);
+        let job = Job {
+            instances: (start..end).map(&instance).collect(),
+            x0_each: Some((start..end).map(x0).collect()),
+            grid: grid_width.map(|nx| crate::ensemble::GridRows { nx, first: start }),
+            ..template.clone()
+        };
+        out.extend(backend.run(&job, progress)?);
+        start = end;
+    }
+    Ok(out)
+}
+
+/// Instances per backend call: bounds the host memory of parameters and
+/// device buffers whatever the grid size.
+pub const CHUNK: usize = 1 << 18;

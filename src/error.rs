@@ -76,7 +76,11 @@ pub enum Error {
 
 impl Error {
     /// A setting whose value is refused.
-    pub fn setting(setting: &'static str, value: impl ToString, why: impl Into<String>) -> Self {
+    pub(crate) fn setting(
+        setting: &'static str,
+        value: impl ToString,
+        why: impl Into<String>,
+    ) -> Self {
         Error::Setting {
             setting,
             value: value.to_string(),

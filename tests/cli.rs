@@ -602,3 +602,29 @@ fn a_basin_map_labels_the_attractors_the_reference_confirms() {
     rejects(&["sweep", "--x", "x1_0=NaN:1:4"], "NaN");
     rejects(&["sweep", "--x", "x4_0=0:1:4"], "x4_0");
 }
+
+/// The library example (`examples/zoom.rs`, which `cargo test` builds)
+/// runs a zoomed sweep through the public API and finds the chaotic
+/// corner chaotic.
+#[test]
+fn the_library_example_sweeps_the_chaotic_corner() {
+    let deps = std::env::current_exe().unwrap();
+    let example = deps
+        .parent()
+        .unwrap()
+        .parent()
+        .unwrap()
+        .join("examples/zoom");
+    assert!(example.exists(), "cargo test builds {}", example.display());
+    let dir = tempfile::tempdir().unwrap();
+    let o = std::process::Command::new(&example)
+        .arg(dir.path().join("zoom"))
+        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(stdout.contains("fs from 2.4 to 3 (32 values)"), "{stdout}");
+    assert!(stdout.contains("\"chaotic\""), "{stdout}");
+    assert!(dir.path().join("zoom/lyapunov.png").is_file());
+}

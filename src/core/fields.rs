@@ -1,6 +1,6 @@
 //! The field table: per-instance records (model coefficients, lane state,
 //! tallies, detector and record rings) are declared once, and everything
-//! that needs their layout walks them through [`Fields::visit`]. The wgpu
+//! that needs their layout walks them through `Fields::visit`. The wgpu
 //! backend packs and unpacks its storage buffers with such walks, and
 //! `ensemble::layout` generates the WGSL structs and their load and store
 //! functions from the same walk, so no layout is ever written twice.
@@ -8,7 +8,7 @@
 use crate::core::real::Real;
 
 /// One visit per field, in table order.
-pub trait Visit<R> {
+pub(crate) trait Visit<R> {
     fn real(&mut self, name: &'static str, v: &mut R);
     fn count(&mut self, name: &'static str, v: &mut u32);
     fn flag(&mut self, name: &'static str, v: &mut bool);
@@ -20,7 +20,7 @@ pub trait Visit<R> {
 
 /// A record that can be walked field by field; `l` picks the lane of a
 /// block (0 for a single instance).
-pub trait Fields<R> {
+pub(crate) trait Fields<R> {
     fn visit(&mut self, l: usize, v: &mut impl Visit<R>);
 }
 
@@ -60,12 +60,12 @@ macro_rules! visit_field {
 macro_rules! lane_fields {
     (
         $(#[$meta:meta])*
-        pub struct $name:ident {
+        pub(crate) struct $name:ident {
             $( $(#[$fmeta:meta])* $field:ident : $kind:ident = $init:expr ),* $(,)?
         }
     ) => {
         $(#[$meta])*
-        pub struct $name<R: $crate::core::real::Real, const L: usize = 1> {
+        pub(crate) struct $name<R: $crate::core::real::Real, const L: usize = 1> {
             $( $(#[$fmeta])* pub $field: [$crate::lane_type!($kind, R); L], )*
         }
 
@@ -113,7 +113,7 @@ macro_rules! lane_fields {
 macro_rules! real_fields {
     (
         $(#[$meta:meta])*
-        pub struct $name:ident from $src:ident: $srcty:ty, lanes $lanes:ident {
+        pub(crate) struct $name:ident from $src:ident: $srcty:ty, lanes $lanes:ident {
             $( $(#[$fmeta:meta])* $field:ident = $formula:expr ),* $(,)?
         }
     ) => {
@@ -168,7 +168,7 @@ pub enum Kind {
 
 impl Kind {
     /// Words the field takes in its buffer (per instance).
-    pub fn words(self) -> usize {
+    pub(crate) fn words(self) -> usize {
         match self {
             Kind::Real | Kind::Count | Kind::Flag => 1,
             Kind::Vec3 => 3,
@@ -177,7 +177,7 @@ impl Kind {
     }
 
     /// Whether the field lives in the real-valued buffer (else the u32 one).
-    pub fn is_real(self) -> bool {
+    pub(crate) fn is_real(self) -> bool {
         !matches!(self, Kind::Count | Kind::Flag)
     }
 }
@@ -192,7 +192,7 @@ pub struct Field {
 
 /// The fields of a record, in visit order, with their buffer indices: reals
 /// and u32 words are numbered apart, each from its own start.
-pub fn table<R: Real, T: Fields<R>>(
+pub(crate) fn table<R: Real, T: Fields<R>>(
     mut value: T,
     real_start: usize,
     word_start: usize,
@@ -244,7 +244,7 @@ pub fn table<R: Real, T: Fields<R>>(
 }
 
 /// Words a table takes: (reals, u32 words).
-pub fn words(fields: &[Field]) -> (usize, usize) {
+pub(crate) fn words(fields: &[Field]) -> (usize, usize) {
     fields.iter().fold((0, 0), |(r, w), f| {
         if f.kind.is_real() {
             (r + f.kind.words(), w)
@@ -258,7 +258,7 @@ pub fn words(fields: &[Field]) -> (usize, usize) {
 /// instance `i` sits at `w * n + i`, so neighbouring GPU threads touch
 /// neighbouring words.
 #[derive(Debug, Clone)]
-pub struct FieldMajor<R> {
+pub(crate) struct FieldMajor<R> {
     pub n: usize,
     pub reals: Vec<R>,
     pub words: Vec<u32>,
@@ -275,7 +275,7 @@ impl<R: Real> FieldMajor<R> {
     }
 
     /// Writes lane `l` of `value` as instance `i`, from the given starts.
-    pub fn store<T: Fields<R>>(
+    pub(crate) fn store<T: Fields<R>>(
         &mut self,
         i: usize,
         value: &mut T,
@@ -294,7 +294,13 @@ impl<R: Real> FieldMajor<R> {
     }
 
     /// Reads instance `i` into lane `l` of `value`, from the given starts.
-    pub fn load<T: Fields<R>>(&mut self, i: usize, value: &mut T, l: usize, start: (usize, usize)) {
+    pub(crate) fn load<T: Fields<R>>(
+        &mut self,
+        i: usize,
+        value: &mut T,
+        l: usize,
+        start: (usize, usize),
+    ) {
         value.visit(
             l,
             &mut Walk::<R, false> {
@@ -362,7 +368,7 @@ impl<R: Real, const STORE: bool> Visit<R> for Walk<'_, R, STORE> {
 }
 
 /// The filled slots of a ring written `count` times, oldest first.
-pub fn ring_in_order<T: Copy>(ring: &[T], count: u32) -> impl Iterator<Item = T> + '_ {
+pub(crate) fn ring_in_order<T: Copy>(ring: &[T], count: u32) -> impl Iterator<Item = T> + '_ {
     let cap = ring.len();
     let n = (count as usize).min(cap);
     let first = count as usize - n;

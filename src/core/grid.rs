@@ -7,10 +7,10 @@ use crate::core::parse::{self, ParseError};
 use serde::Serialize;
 
 /// Axes over the initial state rather than a parameter (basin maps).
-pub const STATE_AXES: [&str; 3] = ["x1_0", "x2_0", "x3_0"];
+pub(crate) const STATE_AXES: [&str; 3] = ["x1_0", "x2_0", "x3_0"];
 
 /// Which component of the initial state an axis sweeps, if it is one.
-pub fn state_axis(name: &str) -> Option<usize> {
+pub(crate) fn state_axis(name: &str) -> Option<usize> {
     STATE_AXES.iter().position(|n| *n == name)
 }
 
@@ -63,7 +63,7 @@ impl Axis {
     }
 
     /// Value `i` of the axis.
-    pub fn value(&self, i: usize) -> f64 {
+    pub(crate) fn value(&self, i: usize) -> f64 {
         if self.count == 1 {
             return self.start;
         }
@@ -79,7 +79,7 @@ impl Axis {
     }
 
     /// The axis values, evenly spaced and including both ends.
-    pub fn values(&self) -> Vec<f64> {
+    pub(crate) fn values(&self) -> Vec<f64> {
         (0..self.count).map(|i| self.value(i)).collect()
     }
 }
@@ -87,7 +87,7 @@ impl Axis {
 impl Axis {
     /// The paper's plane, `count` values a side: fs over [0, 3] (x) and f0
     /// over [2, 5] (y).
-    pub fn paper_plane(count: usize) -> (Axis, Axis) {
+    pub(crate) fn paper_plane(count: usize) -> (Axis, Axis) {
         let axis = |name: &str, start, end| Axis {
             name: name.into(),
             start,
@@ -130,7 +130,7 @@ impl Grid {
         Ok(grid)
     }
 
-    pub fn len(&self) -> usize {
+    pub(crate) fn len(&self) -> usize {
         self.x.count * self.y.count
     }
 
@@ -139,7 +139,7 @@ impl Grid {
     }
 
     /// Instance `k`, in row-major order (x fastest): its indices and parameters.
-    pub fn instance(&self, k: usize) -> (usize, usize, Params) {
+    pub(crate) fn instance(&self, k: usize) -> (usize, usize, Params) {
         let (ix, iy) = (k % self.x.count, k / self.x.count);
         let mut p = self.base;
         for (a, i) in [(&self.x, ix), (&self.y, iy)] {
@@ -152,7 +152,7 @@ impl Grid {
     }
 
     /// Instance `k`'s initial state: `x0` with the state axes applied.
-    pub fn x0_of(&self, k: usize, mut x0: [f64; 3]) -> [f64; 3] {
+    pub(crate) fn x0_of(&self, k: usize, mut x0: [f64; 3]) -> [f64; 3] {
         let (ix, iy) = (k % self.x.count, k / self.x.count);
         for (a, i) in [(&self.x, ix), (&self.y, iy)] {
             if let Some(c) = state_axis(&a.name) {
@@ -163,7 +163,7 @@ impl Grid {
     }
 
     /// Whether an axis sweeps the initial state (a basin map).
-    pub fn has_state_axis(&self) -> bool {
+    pub(crate) fn has_state_axis(&self) -> bool {
         [&self.x, &self.y]
             .iter()
             .any(|a| state_axis(&a.name).is_some())

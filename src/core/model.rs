@@ -63,7 +63,7 @@ macro_rules! parameters {
 }
 
 /// How many parameters the model has.
-pub const PARAM_COUNT: usize = 15;
+pub(crate) const PARAM_COUNT: usize = 15;
 
 parameters! {
     alpha = 10.0,
@@ -85,19 +85,19 @@ parameters! {
 
 impl Params {
     /// The storage index of a parameter name.
-    pub fn index_of(name: &str) -> Result<usize, ModelError> {
+    pub(crate) fn index_of(name: &str) -> Result<usize, ModelError> {
         PARAM_NAMES
             .iter()
             .position(|n| *n == name)
             .ok_or_else(|| ModelError::UnknownParameter(name.to_string()))
     }
 
-    pub fn get(&self, name: &str) -> Result<f64, ModelError> {
+    pub(crate) fn get(&self, name: &str) -> Result<f64, ModelError> {
         Ok(self.to_array()[Self::index_of(name)?])
     }
 
     /// Sets one parameter by name; the value is checked by [`Params::validate`].
-    pub fn set(&mut self, name: &str, value: f64) -> Result<(), ModelError> {
+    pub(crate) fn set(&mut self, name: &str, value: f64) -> Result<(), ModelError> {
         let mut a = self.to_array();
         a[Self::index_of(name)?] = value;
         let candidate = Self::from_array(a);
@@ -108,7 +108,7 @@ impl Params {
 
     /// Checks that every parameter is finite and that fs >= 0, omega > 0 and
     /// rl > 0 (a negative fs would make the sliding region repelling).
-    pub fn validate(&self) -> Result<(), ModelError> {
+    pub(crate) fn validate(&self) -> Result<(), ModelError> {
         for (name, value) in PARAM_NAMES.iter().zip(self.to_array()) {
             if !value.is_finite() {
                 return Err(ModelError::NotFinite {
@@ -158,7 +158,7 @@ impl Params {
     }
 
     /// The load speed on Sigma, v / Rl.
-    pub fn sigma_speed(&self) -> f64 {
+    pub(crate) fn sigma_speed(&self) -> f64 {
         self.v / self.rl
     }
 
@@ -181,19 +181,10 @@ pub enum Backlash {
 }
 
 impl Backlash {
-    pub fn name(self) -> &'static str {
+    pub(crate) fn name(self) -> &'static str {
         match self {
             Backlash::Cubic => "cubic",
             Backlash::Deadzone => "deadzone",
-        }
-    }
-
-    /// g(x1) for this law.
-    #[inline(always)]
-    pub fn g<R: Real>(self, x1: R) -> R {
-        match self {
-            Backlash::Cubic => Cubic::g(x1),
-            Backlash::Deadzone => Deadzone::g(x1),
         }
     }
 }
@@ -205,8 +196,8 @@ impl fmt::Display for Backlash {
 }
 
 /// The cubic fit g = CUBIC_A x1^3 - CUBIC_B x1 (the shader gets these by name).
-pub const CUBIC_A: f64 = 0.1538;
-pub const CUBIC_B: f64 = 0.0566;
+pub(crate) const CUBIC_A: f64 = 0.1538;
+pub(crate) const CUBIC_B: f64 = 0.0566;
 
 /// A backlash law as a type, so that hot loops are monomorphised on it.
 pub trait BacklashLaw: Copy + Send + Sync + 'static {
@@ -223,7 +214,7 @@ pub trait BacklashLaw: Copy + Send + Sync + 'static {
 pub struct Cubic;
 /// The exact dead zone, written without branches so that lanes vectorise.
 #[derive(Clone, Copy)]
-pub struct Deadzone;
+pub(crate) struct Deadzone;
 
 impl BacklashLaw for Cubic {
     const KIND: Backlash = Backlash::Cubic;
@@ -258,7 +249,7 @@ impl BacklashLaw for Deadzone {
 crate::real_fields! {
     /// The model's coefficients in the working precision, with the sums the
     /// fields use precomputed; the shader's `Coeffs` is generated from it.
-    pub struct Coeffs from p: Params, lanes CoeffLanes {
+    pub(crate) struct Coeffs from p: Params, lanes CoeffLanes {
         alpha = p.alpha,
         k1 = p.k1,
         k2 = p.k2,
@@ -295,7 +286,7 @@ impl Mode {
     /// stick. The switched scheme stores the mode as this number, so that
     /// the field is branch-free arithmetic: x3' = s^2 h + s fs.
     #[inline(always)]
-    pub fn friction_sign<R: Real>(self) -> R {
+    pub(crate) fn friction_sign<R: Real>(self) -> R {
         match self {
             Mode::Omega1 => R::ONE,
             Mode::Omega2 => -R::ONE,
@@ -303,9 +294,9 @@ impl Mode {
         }
     }
 
-    /// The inverse of [`Mode::friction_sign`].
-    #[inline(always)]
-    pub fn from_friction_sign<R: Real>(s: R) -> Self {
+    /// The inverse of [`Mode::friction_sign`] (the tests read modes back).
+    #[cfg(test)]
+    pub(crate) fn from_friction_sign<R: Real>(s: R) -> Self {
         if s > R::HALF {
             Mode::Omega1
         } else if s < -R::HALF {
@@ -316,7 +307,7 @@ impl Mode {
     }
 
     /// The mode of a point off Sigma.
-    pub fn of_side(rl: f64, v: f64, x3: f64) -> Self {
+    pub(crate) fn of_side(rl: f64, v: f64, x3: f64) -> Self {
         if rl * x3 < v {
             Mode::Omega1
         } else {
@@ -324,7 +315,7 @@ impl Mode {
         }
     }
 
-    pub fn name(self) -> &'static str {
+    pub(crate) fn name(self) -> &'static str {
         match self {
             Mode::Omega1 => "omega1",
             Mode::Omega2 => "omega2",
@@ -335,14 +326,14 @@ impl Mode {
 
 /// The relative speed r = Rl x3 - v across the friction contact; Sigma is r = 0.
 #[inline(always)]
-pub fn slip<R: Real>(c: &Coeffs<R>, x3: R) -> R {
+pub(crate) fn slip<R: Real>(c: &Coeffs<R>, x3: R) -> R {
     c.rl * x3 - c.v
 }
 
 /// The x3-rate without the Coulomb term: k2 g + c3 x2 - (c3+c4) x3 + mu1 r - mu2 r^3.
 /// K1 = this + fs and K2 = this - fs.
 #[inline(always)]
-pub fn load_rate<R: Real>(c: &Coeffs<R>, gx: R, x2: R, x3: R) -> R {
+pub(crate) fn load_rate<R: Real>(c: &Coeffs<R>, gx: R, x2: R, x3: R) -> R {
     let r = slip(c, x3);
     c.k2 * gx + c.c3 * x2 - c.c34 * x3 + (c.mu1 - c.mu2 * r * r) * r
 }
@@ -350,7 +341,7 @@ pub fn load_rate<R: Real>(c: &Coeffs<R>, gx: R, x2: R, x3: R) -> R {
 /// K1 = n.F1 and K2 = n.F2, the x3-rates of the two fields (they are the
 /// paper's K-functions on Sigma; off Sigma they are still well defined).
 #[inline(always)]
-pub fn k_rates<R: Real, B: BacklashLaw>(c: &Coeffs<R>, x: [R; 3]) -> (R, R) {
+pub(crate) fn k_rates<R: Real, B: BacklashLaw>(c: &Coeffs<R>, x: [R; 3]) -> (R, R) {
     let h = load_rate(c, B::g(x[0]), x[1], x[2]);
     (h + c.fs, h - c.fs)
 }
@@ -358,13 +349,13 @@ pub fn k_rates<R: Real, B: BacklashLaw>(c: &Coeffs<R>, x: [R; 3]) -> (R, R) {
 /// The gradient of the load rate (so of K1 and K2) in x: how fast the
 /// K-rates change along a velocity, for events located on K1 or K2 = 0.
 #[inline(always)]
-pub fn load_rate_gradient<R: Real, B: BacklashLaw>(c: &Coeffs<R>, x: [R; 3]) -> [R; 3] {
+pub(crate) fn load_rate_gradient<R: Real, B: BacklashLaw>(c: &Coeffs<R>, x: [R; 3]) -> [R; 3] {
     load_rate_gradient_at(c, x, B::dg(x[0]))
 }
 
 /// [`load_rate_gradient`] given g'(x1) = `dg`.
 #[inline(always)]
-pub fn load_rate_gradient_at<R: Real>(c: &Coeffs<R>, x: [R; 3], dg: R) -> [R; 3] {
+pub(crate) fn load_rate_gradient_at<R: Real>(c: &Coeffs<R>, x: [R; 3], dg: R) -> [R; 3] {
     let r = slip(c, x[2]);
     [
         c.k2 * dg,
@@ -373,7 +364,7 @@ pub fn load_rate_gradient_at<R: Real>(c: &Coeffs<R>, x: [R; 3], dg: R) -> [R; 3]
     ]
 }
 
-/// The Jacobian of [`field`] in x, in the mode with friction sign `s` and
+/// The Jacobian of `field` in x, in the mode with friction sign `s` and
 /// given g'(x1) = `dg` (so that a caller on a kink of the dead zone picks
 /// the side it moves on), by the entries that vary: its rows are
 /// (0, alpha, -alpha), (-k1 g', -(c1 + c2), c1) and s^2 times the
@@ -400,23 +391,12 @@ impl<R: Real> Jacobian<R> {
 
     /// J w.
     #[inline(always)]
-    pub fn apply(&self, c: &Coeffs<R>, w: [R; 3]) -> [R; 3] {
+    pub(crate) fn apply(&self, c: &Coeffs<R>, w: [R; 3]) -> [R; 3] {
         [
             c.alpha * (w[1] - w[2]),
             -c.k1 * self.dg * w[0] - c.c12 * w[1] + c.c1 * w[2],
             self.s2 * (c.k2 * self.dg * w[0] + c.c3 * w[1] + self.j33 * w[2]),
         ]
-    }
-
-    /// The matrix, row by row.
-    pub fn matrix(&self, c: &Coeffs<R>) -> [[R; 3]; 3] {
-        let e = |i: usize| {
-            let mut w = [R::ZERO; 3];
-            w[i] = R::ONE;
-            self.apply(c, w)
-        };
-        let cols = [e(0), e(1), e(2)];
-        std::array::from_fn(|i| std::array::from_fn(|j| cols[j][i]))
     }
 
     /// Its trace, -(c1 + c2) + s^2 j33.
@@ -429,7 +409,12 @@ impl<R: Real> Jacobian<R> {
 /// [`Mode::friction_sign`]): F1 for s = 1, F2 for s = -1 and the sliding
 /// field Fs of eq. (14) for s = 0. `forcing_sin` is sin(omega t).
 #[inline(always)]
-pub fn field<R: Real, B: BacklashLaw>(c: &Coeffs<R>, x: [R; 3], s: R, forcing_sin: R) -> [R; 3] {
+pub(crate) fn field<R: Real, B: BacklashLaw>(
+    c: &Coeffs<R>,
+    x: [R; 3],
+    s: R,
+    forcing_sin: R,
+) -> [R; 3] {
     let gx = B::g(x[0]);
     let dx1 = c.alpha * (x[1] - x[2]);
     let dx2 = c.f1.mul_add(
@@ -441,7 +426,7 @@ pub fn field<R: Real, B: BacklashLaw>(c: &Coeffs<R>, x: [R; 3], s: R, forcing_si
 }
 
 /// [`field`] with the backlash law chosen at run time (for the reference).
-pub fn field_dyn(
+pub(crate) fn field_dyn(
     c: &Coeffs<f64>,
     backlash: Backlash,
     x: [f64; 3],
@@ -457,7 +442,7 @@ pub fn field_dyn(
 
 /// Whether the flow at x moves x1 away from 0 (x1 x1' > 0): at a kink of
 /// the dead zone, whether it moves onto the outer piece.
-pub fn moves_outward(alpha: f64, x: [f64; 3]) -> bool {
+pub(crate) fn moves_outward(alpha: f64, x: [f64; 3]) -> bool {
     x[0] * alpha * (x[1] - x[2]) > 0.0
 }
 
@@ -470,7 +455,7 @@ pub fn dg_dyn(backlash: Backlash, x1: f64) -> f64 {
 }
 
 /// K1 and K2 with the backlash law chosen at run time.
-pub fn k_rates_dyn(c: &Coeffs<f64>, backlash: Backlash, x: [f64; 3]) -> (f64, f64) {
+pub(crate) fn k_rates_dyn(c: &Coeffs<f64>, backlash: Backlash, x: [f64; 3]) -> (f64, f64) {
     match backlash {
         Backlash::Cubic => k_rates::<f64, Cubic>(c, x),
         Backlash::Deadzone => k_rates::<f64, Deadzone>(c, x),
@@ -480,7 +465,7 @@ pub fn k_rates_dyn(c: &Coeffs<f64>, backlash: Backlash, x: [f64; 3]) -> (f64, f6
 /// The sliding coefficient lambda = K1 / (K1 - K2) of eq. (13); Fs = lambda
 /// F2 + (1 - lambda) F1. With fs = 0 the two fields coincide and lambda is
 /// taken as 0.
-pub fn lambda(k1: f64, k2: f64) -> f64 {
+pub(crate) fn lambda(k1: f64, k2: f64) -> f64 {
     let d = k1 - k2;
     if d == 0.0 {
         0.0
@@ -498,7 +483,7 @@ pub fn lambda(k1: f64, k2: f64) -> f64 {
 /// `K1 < 0 < K2` cannot occur because K1 - K2 = 2 fs >= 0; with fs = 0 the
 /// system is smooth and the rule reduces to crossing by the sign of K1 = K2.
 #[inline(always)]
-pub fn sigma_rule<R: Real>(k1: R, k2: R) -> Mode {
+pub(crate) fn sigma_rule<R: Real>(k1: R, k2: R) -> Mode {
     if k1 > R::ZERO && k2 < R::ZERO {
         Mode::Stick
     } else if k1 <= R::ZERO {
@@ -512,7 +497,7 @@ pub fn sigma_rule<R: Real>(k1: R, k2: R) -> Mode {
 /// differ by a constant, so one derivative serves both; where K1 = 0 or
 /// K2 = 0 the sliding field equals F1 or F2, so along Fs this is also the
 /// derivative at a tangency.
-pub fn k_rate_derivative(
+pub(crate) fn k_rate_derivative(
     p: &Params,
     backlash: Backlash,
     x: [f64; 3],
@@ -541,7 +526,7 @@ pub fn k_rate_derivative(
 /// [`sigma_rule`] made explicit at tangencies: where |K1| or |K2| is below
 /// `tangency` (a grazing point, or the end of a stick located to rounding),
 /// its sign is taken from dK/dt, i.e. from where the flow goes next.
-pub fn sigma_rule_tangent(
+pub(crate) fn sigma_rule_tangent(
     p: &Params,
     backlash: Backlash,
     x: [f64; 3],

@@ -8,11 +8,11 @@ use serde::Serialize;
 use std::fmt;
 
 /// The largest period the stroboscopic detector can report.
-pub const PERIOD_MAX: usize = 16;
+pub(crate) const PERIOD_MAX: usize = 16;
 
 /// Relative tolerance for two stroboscopic samples to count as equal:
 /// |a - b| <= tol (1 + |b|) in every component.
-pub const PERIOD_TOL: f64 = 1e-4;
+pub(crate) const PERIOD_TOL: f64 = 1e-4;
 
 /// The transient and the measuring window, as whole forcing periods.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
@@ -55,7 +55,7 @@ pub enum Regime {
 }
 
 impl Regime {
-    pub const ALL: [Regime; 5] = [
+    pub(crate) const ALL: [Regime; 5] = [
         Regime::NoContact,
         Regime::Slip,
         Regime::StickSlip,
@@ -68,7 +68,7 @@ impl Regime {
     /// `ever_free`: some part of the window was spent off Sigma;
     /// `stick_time`: time spent sticking in the window;
     /// `sigma_arrivals`: arrivals at Sigma from Omega1 or Omega2 in the window.
-    pub fn classify(ever_free: bool, stick_time: f64, sigma_arrivals: u32) -> Self {
+    pub(crate) fn classify(ever_free: bool, stick_time: f64, sigma_arrivals: u32) -> Self {
         if !ever_free {
             Regime::Stick
         } else if stick_time > 0.0 {
@@ -91,7 +91,7 @@ impl Regime {
     }
 
     /// The index in [`Regime::ALL`] (the regime map's category).
-    pub fn code(self) -> u32 {
+    pub(crate) fn code(self) -> u32 {
         self as u32
     }
 }
@@ -112,18 +112,14 @@ pub struct Flags {
 }
 
 impl Flags {
-    pub const DIVERGED: u32 = 1;
-    pub const EVENT_CAP: u32 = 2;
+    pub(crate) const DIVERGED: u32 = 1;
+    pub(crate) const EVENT_CAP: u32 = 2;
 
-    pub fn from_bits(bits: u32) -> Self {
+    pub(crate) fn from_bits(bits: u32) -> Self {
         Self {
             diverged: bits & Self::DIVERGED != 0,
             event_cap: bits & Self::EVENT_CAP != 0,
         }
-    }
-
-    pub fn bits(self) -> u32 {
-        ((self.diverged as u32) * Self::DIVERGED) | ((self.event_cap as u32) * Self::EVENT_CAP)
     }
 
     pub fn any(self) -> bool {
@@ -132,10 +128,10 @@ impl Flags {
 }
 
 /// A state is taken as run away beyond this magnitude.
-pub const RUNAWAY: f64 = 1e6;
+pub(crate) const RUNAWAY: f64 = 1e6;
 
 /// The observables of one instance over the window. Its table of columns,
-/// [`Observables::COLUMNS`], is the one place that names them for map.csv,
+/// `Observables::COLUMNS`, is the one place that names them for map.csv,
 /// the JSON summaries and run.json.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Observables {
@@ -174,7 +170,7 @@ pub enum Kind {
 }
 
 impl Cell<'_> {
-    pub fn kind(&self) -> Kind {
+    pub(crate) fn kind(&self) -> Kind {
         match self {
             Cell::Real(_) => Kind::Real,
             Cell::Count(_) => Kind::Count,
@@ -208,7 +204,7 @@ impl Cell<'_> {
 /// A named column of [`Observables`]: how to read its cell, and how to put
 /// a cell read back from a table into place (`None`: the cell has the
 /// wrong kind or an unknown name).
-pub struct Column {
+pub(crate) struct Column {
     pub name: &'static str,
     pub get: fn(&Observables) -> Cell<'static>,
     pub set: fn(&mut Observables, Cell<'_>) -> Option<()>,
@@ -216,7 +212,7 @@ pub struct Column {
 
 impl Column {
     /// The kind of the column's values.
-    pub fn kind(&self) -> Kind {
+    pub(crate) fn kind(&self) -> Kind {
         (self.get)(&Observables::BLANK).kind()
     }
 }
@@ -256,7 +252,7 @@ fn spectrum_mut(o: &mut Observables) -> &mut Lyapunov {
 
 impl Observables {
     /// An instance with nothing measured (the start of one read back).
-    pub const BLANK: Observables = Observables {
+    pub(crate) const BLANK: Observables = Observables {
         duty: f64::NAN,
         stick_per_period: f64::NAN,
         cross_per_period: f64::NAN,
@@ -276,7 +272,7 @@ impl Observables {
     };
 
     /// The observable columns, in output order.
-    pub const COLUMNS: [Column; 13] = [
+    pub(crate) const COLUMNS: [Column; 13] = [
         real_column!("duty", duty),
         real_column!("stick_per_period", stick_per_period),
         real_column!("cross_per_period", cross_per_period),
@@ -325,7 +321,7 @@ impl Observables {
     /// where it was asked for (NaN where an instance has none). `dynamics`
     /// is derived from the period and lambda1, so reading it back only
     /// checks its name.
-    pub const LYAPUNOV_COLUMNS: [Column; 6] = [
+    pub(crate) const LYAPUNOV_COLUMNS: [Column; 6] = [
         exponent_column!("lyap1", 0),
         exponent_column!("lyap2", 1),
         exponent_column!("lyap3", 2),
@@ -370,18 +366,13 @@ impl Observables {
     }
 
     /// The columns of a set of instances: with the spectrum's if `lyapunov`.
-    pub fn columns(lyapunov: bool) -> impl Iterator<Item = &'static Column> {
+    pub(crate) fn columns(lyapunov: bool) -> impl Iterator<Item = &'static Column> {
         let extra: &'static [Column] = if lyapunov {
             &Self::LYAPUNOV_COLUMNS
         } else {
             &[]
         };
         Self::COLUMNS.iter().chain(extra)
-    }
-
-    /// The column names (with the spectrum's if `lyapunov`).
-    pub fn column_names(lyapunov: bool) -> impl Iterator<Item = &'static str> {
-        Self::columns(lyapunov).map(|c| c.name)
     }
 
     /// The values, in column order (with the spectrum's where there is one).
@@ -415,7 +406,7 @@ crate::lane_fields! {
     /// `Tally` of the shader) and the reference integrator (one lane) all
     /// keep these and turn them into [`Observables`] with
     /// [`Tally::observables`].
-    pub struct Tally {
+    pub(crate) struct Tally {
         /// Whole steps spent sticking (the ensemble's clock).
         stick_steps: count = 0,
         /// Stick time beyond whole steps, in the caller's clock: fractions
@@ -441,32 +432,32 @@ crate::lane_fields! {
 impl<R: Real, const L: usize> Tally<R, L> {
     /// Lane `l` spent a whole step in one mode (stuck or not).
     #[inline(always)]
-    pub fn whole_step(&mut self, l: usize, stuck: bool) {
+    pub(crate) fn whole_step(&mut self, l: usize, stuck: bool) {
         self.whole_step_if(l, true, stuck);
     }
 
     /// [`Tally::whole_step`] where `taken` (branch-free, for masked lanes).
     #[inline(always)]
-    pub fn whole_step_if(&mut self, l: usize, taken: bool, stuck: bool) {
+    pub(crate) fn whole_step_if(&mut self, l: usize, taken: bool, stuck: bool) {
         self.stick_steps[l] += (taken && stuck) as u32;
         self.ever_free[l] |= taken && !stuck;
     }
 
     /// Lane `l` spent `part` of its clock sticking.
     #[inline(always)]
-    pub fn stuck_for(&mut self, l: usize, part: R) {
+    pub(crate) fn stuck_for(&mut self, l: usize, part: R) {
         self.stick_time[l] += part;
     }
 
     /// Lane `l` spent some time off Sigma.
     #[inline(always)]
-    pub fn free(&mut self, l: usize) {
+    pub(crate) fn free(&mut self, l: usize) {
         self.ever_free[l] = true;
     }
 
     /// Lane `l` arrived at Sigma and stuck, crossed, or turned back.
     #[inline(always)]
-    pub fn arrival(&mut self, l: usize, stuck: bool, crossed: bool) {
+    pub(crate) fn arrival(&mut self, l: usize, stuck: bool, crossed: bool) {
         self.arrivals[l] += 1;
         self.stick_entries[l] += stuck as u32;
         self.crossings[l] += (crossed && !stuck) as u32;
@@ -474,13 +465,13 @@ impl<R: Real, const L: usize> Tally<R, L> {
 
     /// Sets [`Flags`] bits on lane `l`.
     #[inline(always)]
-    pub fn flag(&mut self, l: usize, bits: u32) {
+    pub(crate) fn flag(&mut self, l: usize, bits: u32) {
         self.flags[l] |= bits;
     }
 
     /// Widens lane `l`'s extrema to take in the state `x`.
     #[inline(always)]
-    pub fn extrema(&mut self, l: usize, x: [R; 3]) {
+    pub(crate) fn extrema(&mut self, l: usize, x: [R; 3]) {
         self.x1_min[l] = self.x1_min[l].min(x[0]);
         self.x1_max[l] = self.x1_max[l].max(x[0]);
         self.x2_min[l] = self.x2_min[l].min(x[1]);
@@ -491,7 +482,7 @@ impl<R: Real, const L: usize> Tally<R, L> {
 
     /// Lane `l`'s observables over a window of `window` clock units and
     /// `window_periods` periods, with the detected `period`.
-    pub fn observables(
+    pub(crate) fn observables(
         &self,
         l: usize,
         window: f64,
@@ -532,7 +523,7 @@ impl<R: Real, const L: usize> Tally<R, L> {
 /// last PERIOD_MAX samples and one mismatch bit per k, so memory is fixed.
 /// `strobe_push` in `shaders/sweep.wgsl` ports `push`.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct PeriodDetector<R> {
+pub(crate) struct PeriodDetector<R> {
     ring: [[R; 3]; PERIOD_MAX],
     count: u32,
     mismatch: u32,
@@ -550,13 +541,13 @@ impl<R: Real> Default for PeriodDetector<R> {
 
 /// Whether two stroboscopic samples agree to [`PERIOD_TOL`].
 #[inline(always)]
-pub fn strobe_close<R: Real>(a: [R; 3], b: [R; 3]) -> bool {
+pub(crate) fn strobe_close<R: Real>(a: [R; 3], b: [R; 3]) -> bool {
     let tol = R::from_f64(PERIOD_TOL);
     (0..3).all(|i| (a[i] - b[i]).abs() <= tol * (R::ONE + b[i].abs()))
 }
 
 impl<R: Real> PeriodDetector<R> {
-    pub fn push(&mut self, x: [R; 3]) {
+    pub(crate) fn push(&mut self, x: [R; 3]) {
         let n = self.count as usize;
         for k in 1..=PERIOD_MAX.min(n) {
             if !strobe_close(x, self.ring[(n - k) % PERIOD_MAX]) {
@@ -568,14 +559,14 @@ impl<R: Real> PeriodDetector<R> {
     }
 
     /// The last (up to PERIOD_MAX) samples, oldest first.
-    pub fn recent(&self) -> Vec<[f64; 3]> {
+    pub(crate) fn recent(&self) -> Vec<[f64; 3]> {
         crate::core::fields::ring_in_order(&self.ring, self.count)
             .map(|x| x.map(|v| v.to_f64()))
             .collect()
     }
 
     /// The detected period, 0 if none; a period k needs at least 2k samples.
-    pub fn period(&self) -> u32 {
+    pub(crate) fn period(&self) -> u32 {
         period_from_mismatch(self.mismatch, self.count)
     }
 }
@@ -589,7 +580,7 @@ impl<R: Real> crate::core::fields::Fields<R> for PeriodDetector<R> {
 }
 
 /// The period encoded by a mismatch mask after `count` samples.
-pub fn period_from_mismatch(mismatch: u32, count: u32) -> u32 {
+pub(crate) fn period_from_mismatch(mismatch: u32, count: u32) -> u32 {
     (1..=PERIOD_MAX as u32)
         .find(|&k| count >= 2 * k && mismatch & (1 << k) == 0)
         .unwrap_or(0)

@@ -32,7 +32,7 @@ pub enum ParseError {
 
 /// A number as a user reads it: as typed where that is short, else in
 /// scientific notation (1.7e308, not 309 digits).
-pub fn short(v: f64) -> String {
+pub(crate) fn short(v: f64) -> String {
     let plain = format!("{v}");
     if plain.len() <= 16 || !v.is_finite() {
         plain

@@ -26,8 +26,9 @@ pub trait Progress: Sync {
         let _ = line;
     }
     /// Whether the study should stop as soon as it can (the backends ask
-    /// between chunks of work; the study then fails with
-    /// [`crate::Error::Cancelled`] and leaves no half-written output).
+    /// between chunks of work; the study then fails with an error whose
+    /// [`crate::Error::cancelled`] is true, and leaves no half-written
+    /// output).
     fn cancelled(&self) -> bool {
         false
     }

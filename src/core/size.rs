@@ -6,13 +6,13 @@
 
 /// Periods of one run (transient and window together): the tallies and
 /// the GPU's counters are u32.
-pub const MAX_PERIODS: u64 = u32::MAX as u64;
+pub(crate) const MAX_PERIODS: u64 = u32::MAX as u64;
 /// Steps of one instance: the GPU's step counter is u32.
-pub const MAX_STEPS: u64 = u32::MAX as u64;
+pub(crate) const MAX_STEPS: u64 = u32::MAX as u64;
 /// Steps per forcing period: the phase table has two reals per step.
-pub const MAX_STEPS_PER_PERIOD: u64 = 1 << 20;
+pub(crate) const MAX_STEPS_PER_PERIOD: u64 = 1 << 20;
 /// Rows of trace.csv (about 100 bytes each: 1e10 is a terabyte).
-pub const MAX_SAMPLES: f64 = 1e10;
+pub(crate) const MAX_SAMPLES: f64 = 1e10;
 
 /// A number as a user reads it: whole numbers below 1e15 in full, others
 /// in scientific notation.
@@ -74,7 +74,7 @@ fn within(
 const PERIODS_WHY: &str = "periods are counted in 32 bits";
 
 /// Whole forcing periods in `time` (rounded), or an error naming `what`.
-pub fn periods(time: f64, period: f64, what: &str) -> Result<u64, SizeError> {
+pub(crate) fn periods(time: f64, period: f64, what: &str) -> Result<u64, SizeError> {
     let n = (time / period).round().max(0.0);
     let limit = MAX_PERIODS as f64;
     within(what, shown(time), n, "forcing periods", limit, PERIODS_WHY)?;
@@ -82,7 +82,7 @@ pub fn periods(time: f64, period: f64, what: &str) -> Result<u64, SizeError> {
 }
 
 /// A transient and a window of whole periods, together.
-pub fn horizon(transient: u64, window: u64) -> Result<u64, SizeError> {
+pub(crate) fn horizon(transient: u64, window: u64) -> Result<u64, SizeError> {
     let total = transient.saturating_add(window);
     let value = format!("{transient} + {window} periods");
     let what = "`transient` and `window` together";
@@ -98,7 +98,7 @@ pub fn horizon(transient: u64, window: u64) -> Result<u64, SizeError> {
 }
 
 /// Checks the steps of one instance: `periods` periods of `steps_per_period`.
-pub fn steps(periods: u64, steps_per_period: u64) -> Result<u64, SizeError> {
+pub(crate) fn steps(periods: u64, steps_per_period: u64) -> Result<u64, SizeError> {
     within(
         "steps per period",
         steps_per_period.to_string(),
@@ -150,7 +150,7 @@ pub fn instances(what: &str, factors: &[usize]) -> Result<u64, SizeError> {
 
 /// Checks that `count` results of `bytes` each fit in half the memory this
 /// machine has available (where it says; Linux's MemAvailable).
-pub fn results_fit(what: &str, count: u64, bytes: usize) -> Result<(), SizeError> {
+pub(crate) fn results_fit(what: &str, count: u64, bytes: usize) -> Result<(), SizeError> {
     let need = count as f64 * bytes as f64;
     let have = available_memory().unwrap_or(u64::MAX) as f64;
     if need > 0.5 * have {
@@ -166,7 +166,7 @@ pub fn results_fit(what: &str, count: u64, bytes: usize) -> Result<(), SizeError
 }
 
 /// Checks the rows a sampled time history would have.
-pub fn samples(t_end: f64, dt_out: f64) -> Result<u64, SizeError> {
+pub(crate) fn samples(t_end: f64, dt_out: f64) -> Result<u64, SizeError> {
     let n = (t_end / dt_out).ceil() + 1.0;
     let why = "trace.csv would pass a terabyte";
     within("`dt_out`", shown(dt_out), n, "samples", MAX_SAMPLES, why)?;
@@ -174,7 +174,7 @@ pub fn samples(t_end: f64, dt_out: f64) -> Result<u64, SizeError> {
 }
 
 /// Bytes of memory available, from /proc/meminfo.
-pub fn available_memory() -> Option<u64> {
+pub(crate) fn available_memory() -> Option<u64> {
     let text = std::fs::read_to_string("/proc/meminfo").ok()?;
     let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
     let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;

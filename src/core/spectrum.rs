@@ -17,7 +17,7 @@ use crate::core::real::Real;
 use serde::Serialize;
 
 /// Three deviation vectors, one per entry.
-pub type Basis<R> = [[R; 3]; 3];
+pub(crate) type Basis<R> = [[R; 3]; 3];
 
 /// The unit basis.
 pub fn identity<R: Real>() -> Basis<R> {
@@ -30,7 +30,7 @@ pub fn identity<R: Real>() -> Basis<R> {
 /// |f_b3| too small to divide by. A grazing crossing is taken as
 /// continuous (S = I).
 #[inline(always)]
-pub fn sigma_saltation<R: Real, B: BacklashLaw>(
+pub(crate) fn sigma_saltation<R: Real, B: BacklashLaw>(
     c: &Coeffs<R>,
     x: [R; 3],
     s: R,
@@ -58,7 +58,7 @@ pub fn sigma_saltation<R: Real, B: BacklashLaw>(
 }
 
 /// [`sigma_saltation`] with the backlash law chosen at run time.
-pub fn sigma_saltation_dyn(
+pub(crate) fn sigma_saltation_dyn(
     c: &Coeffs<f64>,
     backlash: Backlash,
     x: [f64; 3],
@@ -73,7 +73,7 @@ pub fn sigma_saltation_dyn(
 
 /// Below this many machine epsilons (relative to the rates at the event)
 /// n . f_b counts as zero.
-pub const GRAZING_ULPS: f64 = 64.0;
+pub(crate) const GRAZING_ULPS: f64 = 64.0;
 
 #[inline(always)]
 fn grazing_rate<R: Real>() -> R {
@@ -83,7 +83,7 @@ fn grazing_rate<R: Real>() -> R {
 /// A third vector whose part outside the span of the first two is below
 /// this many machine epsilons of its length has collapsed onto that plane:
 /// rounding left after a stick entry, never a growth over one period.
-pub const COLLAPSE_ULPS: f64 = 256.0;
+pub(crate) const COLLAPSE_ULPS: f64 = 256.0;
 
 #[inline(always)]
 fn collapse<R: Real>() -> R {
@@ -92,9 +92,9 @@ fn collapse<R: Real>() -> R {
 
 /// A factor of each kept growth is 2^OCTAVE; growths are kept in
 /// [2^-OCTAVE, 2^OCTAVE] by exact power-of-two rescaling.
-pub const OCTAVE: i32 = 32;
+pub(crate) const OCTAVE: i32 = 32;
 /// Rescalings tried per period (enough for any factor f32 or f64 can hold).
-pub const RESCALES: u32 = 4;
+pub(crate) const RESCALES: u32 = 4;
 
 /// One instance's tangent state: the basis, and per direction the product
 /// of its per-period growths over the window as a mantissa and a count of
@@ -103,7 +103,7 @@ pub const RESCALES: u32 = 4;
 /// rounding of the mantissa, so the sum of logs is as exact as a
 /// compensated sum in the same precision.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Tangent<R> {
+pub(crate) struct Tangent<R> {
     pub basis: Basis<R>,
     pub growth: [R; 3],
     pub octaves: [R; 3],
@@ -148,7 +148,7 @@ impl<R: Real> Tangent<R> {
     /// The tangent state at the start: the unit basis, without its
     /// Sigma-normal vector for a start in stick (which, where the window
     /// starts at once, counts as a collapse in the window).
-    pub fn start(in_stick: bool, window_starts: bool) -> Self {
+    pub(crate) fn start(in_stick: bool, window_starts: bool) -> Self {
         let mut t = Self::default();
         if in_stick {
             t.basis[2] = [R::ZERO; 3];
@@ -166,7 +166,7 @@ impl<R: Real> Tangent<R> {
     /// the transient does not decide lambda3) it is set to the normal of
     /// the other two instead.
     #[inline(always)]
-    pub fn reorthonormalise(&mut self, in_window: bool, reseed: bool) {
+    pub(crate) fn reorthonormalise(&mut self, in_window: bool, reseed: bool) {
         let [mut a, mut b, mut c] = self.basis;
         let na = dot(a, a).sqrt();
         a = a.map(|v| v / na);
@@ -229,7 +229,7 @@ impl<R: Real> Tangent<R> {
     /// The exponents over a window of `window_time`: lambda_k is the log
     /// of direction k's growth per unit time; lambda3 = -inf where the
     /// Sigma-normal direction collapsed in the window.
-    pub fn exponents(&self, window_time: f64) -> [f64; 3] {
+    pub(crate) fn exponents(&self, window_time: f64) -> [f64; 3] {
         let ln2 = std::f64::consts::LN_2;
         let mut l: [f64; 3] = std::array::from_fn(|k| {
             (self.growth[k].to_f64().ln() + self.octaves[k].to_f64() * OCTAVE as f64 * ln2)
@@ -278,9 +278,9 @@ pub const LAMBDA_ZERO: f64 = 0.01;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Dynamics {
-    /// A period k <= [`crate::core::observe::PERIOD_MAX`] found.
+    /// A period k <= `crate::core::observe::PERIOD_MAX` found.
     Periodic(u32),
-    /// No period up to [`crate::core::observe::PERIOD_MAX`], lambda1 < -[`LAMBDA_ZERO`]: an
+    /// No period up to `crate::core::observe::PERIOD_MAX`, lambda1 < -[`LAMBDA_ZERO`]: an
     /// attracting orbit of a longer period (or not yet settled).
     LongPeriod,
     /// No period, |lambda1| <= [`LAMBDA_ZERO`].
@@ -293,7 +293,7 @@ pub enum Dynamics {
 
 impl Dynamics {
     /// The categories of the dynamics map, in code order.
-    pub const NAMES: [&'static str; 5] = [
+    pub(crate) const NAMES: [&'static str; 5] = [
         "periodic",
         "long_period",
         "quasi_periodic",
@@ -304,7 +304,7 @@ impl Dynamics {
     /// The one classification rule: a positive lambda1 is chaos whatever
     /// the detector says (a sampled chaotic orbit can look periodic only
     /// to within its tolerance); otherwise a period found is periodic.
-    pub fn classify(period: u32, lambda1: f64, diverged: bool) -> Self {
+    pub(crate) fn classify(period: u32, lambda1: f64, diverged: bool) -> Self {
         if diverged || !lambda1.is_finite() {
             Dynamics::Diverged
         } else if lambda1 > LAMBDA_ZERO {
@@ -319,7 +319,7 @@ impl Dynamics {
     }
 
     /// The index in [`Dynamics::NAMES`].
-    pub fn code(self) -> u32 {
+    pub(crate) fn code(self) -> u32 {
         match self {
             Dynamics::Periodic(_) => 0,
             Dynamics::LongPeriod => 1,

@@ -8,7 +8,7 @@
 //! resolved together, masked, by [`switched_lanes`]. With the Lyapunov spectrum (a compile-time choice,
 //! so plain runs carry none of it) the block also keeps its lanes' tangent
 //! bases as structure-of-arrays, moved along the plain steps by
-//! [`segment_lanes`] and along the switched steps by a [`TangentSink`].
+//! `segment_lanes` and along the switched steps by a [`TangentSink`].
 //! Blocks run in parallel with rayon; on x86-64 the block loop is also
 //! compiled for AVX2 and for AVX-512, and the best copy is picked at run
 //! time (or the one `SLIDEMAP_SIMD` names, where the CPU has it).
@@ -32,12 +32,12 @@ use rayon::prelude::*;
 /// the spectrum: two vectors in each operation, so that a plain step's
 /// chain of dependent RK4 stages runs as two chains at once (one alone
 /// waits on latency).
-pub const WIDE_LANES: usize = 32;
+pub(crate) const WIDE_LANES: usize = 32;
 /// Lanes per block otherwise (more only spill registers).
-pub const LANES: usize = 16;
+pub(crate) const LANES: usize = 16;
 
 /// The tile of the grid a block of `lanes` runs: 4 rows (4 x 4, or 8 x 4).
-pub const fn lane_tile(lanes: usize) -> Tile {
+pub(crate) const fn lane_tile(lanes: usize) -> Tile {
     Tile { w: lanes / 4, h: 4 }
 }
 
@@ -149,7 +149,7 @@ fn simd() -> Simd {
 /// Whether this CPU has the FMA instructions that make `Real::mul_add` one
 /// instruction (in the AVX2 and AVX-512 copies, or any code compiled for
 /// them); elsewhere it calls libm's `fma`, which rounds the same.
-pub fn has_fma() -> bool {
+pub(crate) fn has_fma() -> bool {
     Simd::Avx2.available()
 }
 
@@ -173,7 +173,7 @@ pub fn with_fma<T>(f: impl FnOnce() -> T) -> T {
 }
 
 /// Which instruction set the block loop runs with.
-pub fn simd_level() -> &'static str {
+pub(crate) fn simd_level() -> &'static str {
     simd().name()
 }
 
@@ -188,7 +188,7 @@ pub fn simd_levels() -> Vec<&'static str> {
 }
 
 /// Every instance of a job in precision R, in blocks of L lanes.
-pub fn run_typed<R: Real, const L: usize>(
+pub(crate) fn run_typed<R: Real, const L: usize>(
     job: &Job,
     record: bool,
     progress: &dyn Progress,

@@ -1,7 +1,7 @@
 //! The ensemble engine: one fixed-step switched integration per parameter
 //! instance, on the native CPU backend (SIMD lanes + rayon) or on wgpu
 //! (one WGSL thread per instance). Both run the algorithm in [`scheme`] and
-//! keep the same [`Tally`], turned into [`Observables`] by [`Job::observables`].
+//! keep the same `Tally`, turned into [`Observables`] by `Job::observables`.
 
 pub mod cpu;
 pub mod gpu;
@@ -76,7 +76,7 @@ pub struct GridRows {
 /// one CPU block or one GPU warp come from one tile, so they have
 /// neighbouring parameters and tend to meet their events in the same steps.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Tile {
+pub(crate) struct Tile {
     pub w: usize,
     pub h: usize,
 }
@@ -112,7 +112,7 @@ impl Job {
     /// The order in which a backend with tiles `tile` gives the instances
     /// to its lanes: tile after tile along x then y, each tile row by row.
     /// Lane j runs instance `order[j]`. Without a grid, the job's order.
-    pub fn lane_order(&self, tile: Tile) -> Vec<usize> {
+    pub(crate) fn lane_order(&self, tile: Tile) -> Vec<usize> {
         let mut order: Vec<usize> = (0..self.instances.len()).collect();
         if let Some(g) = self.grid {
             order.sort_by_key(|&k| {
@@ -124,7 +124,7 @@ impl Job {
     }
 
     /// The job with its instances in `order` (see [`Job::lane_order`]).
-    pub fn reordered(&self, order: &[usize]) -> Job {
+    pub(crate) fn reordered(&self, order: &[usize]) -> Job {
         Job {
             instances: order.iter().map(|&k| self.instances[k]).collect(),
             x0: self.x0,
@@ -143,7 +143,7 @@ impl Job {
 
     /// Runs `run` on the job in tile order and gives its results back in
     /// the job's order.
-    pub fn in_tiles<T>(
+    pub(crate) fn in_tiles<T>(
         &self,
         tile: Tile,
         run: impl FnOnce(&Job) -> Result<Vec<T>, BackendError>,
@@ -162,7 +162,7 @@ impl Job {
     }
 
     /// The initial state of instance `i`.
-    pub fn x0_of(&self, i: usize) -> [f64; 3] {
+    pub(crate) fn x0_of(&self, i: usize) -> [f64; 3] {
         self.x0_each.as_ref().map_or(self.x0, |v| v[i])
     }
 
@@ -170,17 +170,17 @@ impl Job {
         self.horizon.total_periods() as u64 * self.steps_per_period as u64
     }
 
-    pub fn transient_steps(&self) -> u64 {
+    pub(crate) fn transient_steps(&self) -> u64 {
         self.horizon.transient_periods as u64 * self.steps_per_period as u64
     }
 
-    pub fn window_steps(&self) -> u64 {
+    pub(crate) fn window_steps(&self) -> u64 {
         self.horizon.window_periods as u64 * self.steps_per_period as u64
     }
 
     /// Lane `l`'s observables from its tally and detected period (the
     /// window is measured in steps).
-    pub fn observables<R: Real, const L: usize>(
+    pub(crate) fn observables<R: Real, const L: usize>(
         &self,
         tally: &Tally<R, L>,
         l: usize,
@@ -196,7 +196,7 @@ impl Job {
 
     /// [`Job::observables`] with the Lyapunov spectrum from the instance's
     /// tangent state, where the job measures one (`params` gives its period).
-    pub fn observables_with<R: Real, const L: usize>(
+    pub(crate) fn observables_with<R: Real, const L: usize>(
         &self,
         tally: &Tally<R, L>,
         l: usize,
@@ -332,7 +332,7 @@ fn gpu_backend(
 /// one exists; a software adapter (llvmpipe) runs our WGSL slower than the
 /// native CPU backend, so `auto` prefers the CPU there. The returned note
 /// says what was chosen and why.
-pub fn select_backend(
+pub(crate) fn select_backend(
     choice: BackendChoice,
     precision: Precision,
     adapter: &gpu::AdapterChoice,

@@ -2,8 +2,8 @@
 //! stays bounded: its last stroboscopic samples (the period detector's
 //! ring), its last arrivals on Sigma (x1, x2: the paper's section Pi) and its
 //! last stick intervals as entry and exit phases. The shader's `Record` and
-//! its ring accessors are generated from [`LaneRecord`]'s fields; its
-//! `record_*` functions port [`LaneSink`].
+//! its ring accessors are generated from `LaneRecord`'s fields; its
+//! `record_*` functions port `LaneSink`.
 
 use super::scheme::EventSink;
 use crate::core::fields::ring_in_order;
@@ -11,9 +11,9 @@ use crate::core::real::Real;
 use serde::Serialize;
 
 /// Arrivals on Sigma kept per instance.
-pub const SIGMA_HITS: usize = 32;
+pub(crate) const SIGMA_HITS: usize = 32;
 /// Stick intervals kept per instance.
-pub const STICK_INTERVALS: usize = 32;
+pub(crate) const STICK_INTERVALS: usize = 32;
 
 /// One instance's record, in time order, with phases in [0, T).
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
@@ -30,7 +30,7 @@ pub struct InstanceRecord {
 /// The rings of one lane (or thread) while it runs. Phases are kept as
 /// fractions of the period; a negative open entry means "not sticking".
 #[derive(Debug, Clone, Copy)]
-pub struct LaneRecord<R> {
+pub(crate) struct LaneRecord<R> {
     pub hits: [[R; 2]; SIGMA_HITS],
     pub hit_count: u32,
     pub sticks: [[R; 2]; STICK_INTERVALS],
@@ -51,7 +51,7 @@ impl<R: Real> LaneRecord<R> {
     }
 
     /// The record in time order, with phases scaled by the period.
-    pub fn finish(&self, strobe: Vec<[f64; 3]>, period: f64) -> InstanceRecord {
+    pub(crate) fn finish(&self, strobe: Vec<[f64; 3]>, period: f64) -> InstanceRecord {
         InstanceRecord {
             strobe,
             sigma_hits: ring_in_order(&self.hits, self.hit_count)
@@ -75,7 +75,7 @@ impl<R: Real> crate::core::fields::Fields<R> for LaneRecord<R> {
 }
 
 /// The [`EventSink`] of one lane during one step.
-pub struct LaneSink<'a, R> {
+pub(crate) struct LaneSink<'a, R> {
     pub record: &'a mut LaneRecord<R>,
     /// The step's index within its period, as a real.
     pub step_in_period: R,

@@ -25,7 +25,7 @@ use crate::core::real::Real;
 /// sin(a) and cos(a) by Taylor polynomials, for |a| <= pi/2 (a partial
 /// step's phase advance). Without libm, so the hot loop and WGSL f64 can use it.
 #[inline(always)]
-pub fn sin_cos_small<R: Real>(a: R) -> (R, R) {
+pub(crate) fn sin_cos_small<R: Real>(a: R) -> (R, R) {
     let r = R::from_f64;
     let a2 = a * a;
     let s = a
@@ -76,7 +76,7 @@ impl<R: Real> StepPhase<R> {
 
     /// sin(omega (t_k + u h)) for a fraction u in [0, 1] of the step.
     #[inline(always)]
-    pub fn forcing_sin(&self, u: R) -> R {
+    pub(crate) fn forcing_sin(&self, u: R) -> R {
         let (s, c) = sin_cos_small(u * self.dphi);
         self.sin_k * c + self.cos_k * s
     }
@@ -110,7 +110,7 @@ impl<R: Real> PhaseTable<R> {
     }
 
     /// Every step's phase, in order.
-    pub fn phases(&self) -> &[StepPhase<R>] {
+    pub(crate) fn phases(&self) -> &[StepPhase<R>] {
         &self.phases
     }
 }
@@ -179,7 +179,7 @@ pub fn rk4<R: Real, B: BacklashLaw>(
 
 /// RK4 over the part [u, u + du] of step k (fractions of the step h).
 #[inline(always)]
-pub fn rk4_partial<R: Real, B: BacklashLaw>(
+pub(crate) fn rk4_partial<R: Real, B: BacklashLaw>(
     c: &Coeffs<R>,
     phase: &StepPhase<R>,
     h: R,
@@ -197,7 +197,7 @@ pub fn rk4_partial<R: Real, B: BacklashLaw>(
 }
 
 /// Field evaluations of one RK4 step (the unit of the SIMT cost model).
-pub const RK4_EVALS: u32 = 4;
+pub(crate) const RK4_EVALS: u32 = 4;
 
 /// The dense output of one RK4 step: the cubic in `tau` in [0, 1] that
 /// runs from the step's start to its end, with the field there as its
@@ -219,7 +219,7 @@ pub struct Dense<R> {
 impl<R: Real> Dense<R> {
     /// Per component, the coefficients of 1, tau, tau^2 and tau^3.
     #[inline(always)]
-    pub fn coefficients(&self) -> [[R; 4]; 3] {
+    pub(crate) fn coefficients(&self) -> [[R; 4]; 3] {
         // Without closures, so that lane loops over it vectorise.
         let third2 = R::from_f64(2.0 / 3.0);
         let component = |i: usize| {
@@ -251,7 +251,7 @@ impl<R: Real> Dense<R> {
 
 /// Safeguarded Newton steps on the dense output that locate an event: the
 /// same number for every event and every lane.
-pub const DENSE_ITERATIONS: u32 = 4;
+pub(crate) const DENSE_ITERATIONS: u32 = 4;
 
 /// An event function in the form each of this model's takes on a sub-step,
 /// w . x + wg g(x1) + d: Sigma is Rl x3 - v, a kink x1 -+ 1, and K1 or K2
@@ -259,7 +259,7 @@ pub const DENSE_ITERATIONS: u32 = 4;
 /// Evaluating it needs no branch on the kind of event, so the lanes of a
 /// warp that meet different kinds still run one instruction stream.
 #[derive(Debug, Clone, Copy)]
-pub struct EventForm<R> {
+pub(crate) struct EventForm<R> {
     pub w: [R; 3],
     pub wg: R,
     pub d: R,
@@ -269,7 +269,7 @@ impl<R: Real> EventForm<R> {
     /// The form of `which` on a sub-step that starts at `x` (branch-free,
     /// so that lanes with different events vectorise).
     #[inline(always)]
-    pub fn of(c: &Coeffs<R>, which: EventFn, x: [R; 3]) -> Self {
+    pub(crate) fn of(c: &Coeffs<R>, which: EventFn, x: [R; 3]) -> Self {
         let is = |w: EventFn| if which == w { R::ONE } else { R::ZERO };
         let (sigma, hi, lo) = (is(EventFn::Sigma), is(EventFn::KinkHi), is(EventFn::KinkLo));
         let (k1, k2) = (is(EventFn::K1), is(EventFn::K2));
@@ -285,13 +285,13 @@ impl<R: Real> EventForm<R> {
 
     /// The event function at `x`.
     #[inline(always)]
-    pub fn value<B: BacklashLaw>(&self, x: [R; 3]) -> R {
+    pub(crate) fn value<B: BacklashLaw>(&self, x: [R; 3]) -> R {
         self.w[0] * x[0] + self.w[1] * x[1] + self.w[2] * x[2] + self.wg * B::g(x[0]) + self.d
     }
 
     /// Its rate of change at `x` along the velocity `v`.
     #[inline(always)]
-    pub fn slope<B: BacklashLaw>(&self, x: [R; 3], v: [R; 3]) -> R {
+    pub(crate) fn slope<B: BacklashLaw>(&self, x: [R; 3], v: [R; 3]) -> R {
         self.w[0] * v[0] + self.w[1] * v[1] + self.w[2] * v[2] + self.wg * B::dg(x[0]) * v[0]
     }
 }
@@ -311,7 +311,7 @@ fn horner<R: Real>(a: [R; 4], t: R) -> (R, R) {
 /// start, then [`DENSE_ITERATIONS`] Newton steps on the cubic, each kept
 /// inside the shrinking bracket.
 #[inline(always)]
-pub fn dense_root<R: Real, B: BacklashLaw>(
+pub(crate) fn dense_root<R: Real, B: BacklashLaw>(
     form: &EventForm<R>,
     dense: &Dense<R>,
     lo: R,
@@ -357,7 +357,7 @@ pub fn dense_root<R: Real, B: BacklashLaw>(
 /// Whether the state `y` still belongs to the mode with friction sign `s`:
 /// on its side of Sigma (or on it), or inside the sliding region.
 #[inline(always)]
-pub fn mode_holds<R: Real, B: BacklashLaw>(c: &Coeffs<R>, y: [R; 3], s: R) -> bool {
+pub(crate) fn mode_holds<R: Real, B: BacklashLaw>(c: &Coeffs<R>, y: [R; 3], s: R) -> bool {
     let (k1, k2) = model::k_rates::<R, B>(c, y);
     let off_sigma = s * model::slip(c, y[2]) <= R::ZERO;
     let sliding = k1 > R::ZERO && k2 < R::ZERO;
@@ -369,7 +369,7 @@ pub fn mode_holds<R: Real, B: BacklashLaw>(c: &Coeffs<R>, y: [R; 3], s: R) -> bo
 }
 
 /// The event functions a step can violate; the shader's `EV_*` codes are
-/// generated from [`EventFn::ALL`].
+/// generated from `EventFn::ALL`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum EventFn {
     /// r = Rl x3 - v, while in Omega1 or Omega2.
@@ -386,7 +386,7 @@ pub enum EventFn {
 
 impl EventFn {
     /// Every event function with its shader name, in code order.
-    pub const ALL: [(EventFn, &'static str); 5] = [
+    pub(crate) const ALL: [(EventFn, &'static str); 5] = [
         (EventFn::Sigma, "SIGMA"),
         (EventFn::K1, "K1"),
         (EventFn::K2, "K2"),
@@ -398,7 +398,7 @@ impl EventFn {
 /// The kink of the dead zone that a step from x1 = `x0` to `y0` crosses,
 /// if any (never for a smooth backlash law).
 #[inline(always)]
-pub fn kink_crossed<R: Real, B: BacklashLaw>(x0: R, y0: R) -> Option<EventFn> {
+pub(crate) fn kink_crossed<R: Real, B: BacklashLaw>(x0: R, y0: R) -> Option<EventFn> {
     if !B::KINKS {
         None
     } else if (x0 - R::ONE) * (y0 - R::ONE) < R::ZERO {
@@ -412,7 +412,7 @@ pub fn kink_crossed<R: Real, B: BacklashLaw>(x0: R, y0: R) -> Option<EventFn> {
 
 /// [`kink_crossed`] as a branch-free test for the lanes of a block.
 #[inline(always)]
-pub fn kink_free<R: Real, B: BacklashLaw>(x0: R, y0: R) -> bool {
+pub(crate) fn kink_free<R: Real, B: BacklashLaw>(x0: R, y0: R) -> bool {
     !B::KINKS
         || ((x0 - R::ONE) * (y0 - R::ONE) >= R::ZERO && (x0 + R::ONE) * (y0 + R::ONE) >= R::ZERO)
 }
@@ -435,7 +435,7 @@ pub struct StepOutcome<R> {
 impl<R: Real> StepOutcome<R> {
     /// Adds a step of the window to lane `l` of a tally.
     #[inline(always)]
-    pub fn tally<const L: usize>(&self, t: &mut Tally<R, L>, l: usize) {
+    pub(crate) fn tally<const L: usize>(&self, t: &mut Tally<R, L>, l: usize) {
         if self.stick_fraction == R::ONE {
             t.whole_step(l, true);
         } else {
@@ -452,9 +452,9 @@ impl<R: Real> StepOutcome<R> {
 
 /// Halvings tried, on the dense output, to find where a flow that starts
 /// on Sigma has left it.
-pub const DEPARTURE_PROBES: u32 = 12;
+pub(crate) const DEPARTURE_PROBES: u32 = 12;
 
-/// Where [`switched_step`] reports its events, for the 1-D diagrams, and
+/// Where `switched_step` reports its events, for the 1-D diagrams, and
 /// what it costs, for the SIMT cost model; sweeps pass [`NoSink`], which
 /// compiles away.
 pub trait EventSink<R> {
@@ -603,7 +603,7 @@ impl<R: Copy, S: EventSink<R>, T: EventSink<R>> EventSink<R> for (S, T) {
 /// caller has both already): [`switched_lanes`] on one lane.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-pub fn switched_step<R: Real, B: BacklashLaw>(
+pub(crate) fn switched_step<R: Real, B: BacklashLaw>(
     c: &Coeffs<R>,
     phase: &StepPhase<R>,
     h: R,
@@ -713,7 +713,7 @@ impl<R: Real, const L: usize> SwitchLanes<R, L> {
     }
 
     /// What lane `l`'s step did.
-    pub fn outcome(&self, l: usize) -> StepOutcome<R> {
+    pub(crate) fn outcome(&self, l: usize) -> StepOutcome<R> {
         StepOutcome {
             x: Self::lane(&self.x, l),
             s: self.s[l],
@@ -733,7 +733,7 @@ impl<R: Real, const L: usize> SwitchLanes<R, L> {
 /// event only waits.
 ///
 /// Every event costs the same: it is located on the sub-step's dense
-/// output by [`dense_root`], the state there is taken from it, and one
+/// output by `dense_root`, the state there is taken from it, and one
 /// partial RK4 step (4 field evaluations) goes on to the end of the step in
 /// the new mode. Where the sub-step crosses a kink of the dead zone, the
 /// state at the event comes from a partial RK4 step and a Newton correction
@@ -1022,7 +1022,7 @@ pub fn lane_step<R: Real, B: BacklashLaw>(
 /// Whether a state has run away (or is NaN): such an instance is flagged
 /// diverged at the end of the period and parked on its own start.
 #[inline(always)]
-pub fn runaway<R: Real>(x: [R; 3]) -> bool {
+pub(crate) fn runaway<R: Real>(x: [R; 3]) -> bool {
     let big = R::from_f64(RUNAWAY);
     // Comparisons are false for NaN, so this also catches it.
     !x.iter().all(|v| v.abs() < big)

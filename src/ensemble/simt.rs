@@ -49,7 +49,7 @@ impl WarpCost {
 
     /// Adds one step of one warp, given each of its real lanes' field
     /// evaluations and events (a warp's missing lanes idle at no cost).
-    pub fn add_step(&mut self, lanes: &[(u32, u32)]) {
+    pub(crate) fn add_step(&mut self, lanes: &[(u32, u32)]) {
         let most = lanes.iter().map(|l| l.0).max().unwrap_or(0);
         let least = lanes.iter().map(|l| l.0).min().unwrap_or(0);
         self.lane_steps += lanes.len() as u64;
@@ -72,28 +72,28 @@ impl WarpCost {
     }
 
     /// Mean field evaluations per lane-step (4 without events).
-    pub fn evals_per_lane_step(&self) -> f64 {
+    pub(crate) fn evals_per_lane_step(&self) -> f64 {
         self.evals as f64 / self.lane_steps as f64
     }
 
     /// Events per lane-step.
-    pub fn events_per_lane_step(&self) -> f64 {
+    pub(crate) fn events_per_lane_step(&self) -> f64 {
         self.events as f64 / self.lane_steps as f64
     }
 
     /// Field evaluations an event adds to its step.
-    pub fn evals_per_event(&self) -> f64 {
+    pub(crate) fn evals_per_event(&self) -> f64 {
         (self.evals - RK4_EVALS as u64 * self.lane_steps) as f64 / self.events.max(1) as f64
     }
 
     /// Useful lane-steps (one RK4 step each) over what the warps paid for:
     /// useful evaluations / (W x warp cost).
-    pub fn lane_efficiency(&self) -> f64 {
+    pub(crate) fn lane_efficiency(&self) -> f64 {
         (RK4_EVALS as u64 * self.lane_steps) as f64 / (self.warp as f64 * self.warp_cost as f64)
     }
 
     /// The share of warp-steps with a lane that does more than another.
-    pub fn divergent_share(&self) -> f64 {
+    pub(crate) fn divergent_share(&self) -> f64 {
         self.divergent_steps as f64 / self.warp_steps as f64
     }
 }

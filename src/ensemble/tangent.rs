@@ -14,7 +14,7 @@ use crate::core::spectrum::{sigma_saltation, Basis, Tangent};
 
 /// Three vectors of `L` lanes each, as structure-of-arrays: vector j,
 /// component i, lane l.
-pub type BasisLanes<R, const L: usize> = [[[R; L]; 3]; 3];
+pub(crate) type BasisLanes<R, const L: usize> = [[[R; L]; 3]; 3];
 
 /// Moves the bases of `L` lanes along one piece of each lane's step, in
 /// the mode with friction sign `s[l]`: through `xs` (start, middle from the
@@ -30,7 +30,7 @@ pub type BasisLanes<R, const L: usize> = [[[R; L]; 3]; 3];
 // Lanes are indexed explicitly: that is the structure-of-arrays layout.
 #[allow(clippy::needless_range_loop)]
 #[inline(always)]
-pub fn segment_lanes<R: Real, B: BacklashLaw, const L: usize>(
+pub(crate) fn segment_lanes<R: Real, B: BacklashLaw, const L: usize>(
     c: &CoeffLanes<R, L>,
     s: &[R; L],
     xs: &[[[R; L]; 3]; 3],
@@ -87,13 +87,17 @@ pub fn segment_lanes<R: Real, B: BacklashLaw, const L: usize>(
 
 /// Lane `l`'s vectors of a block's bases.
 #[inline(always)]
-pub fn lane_basis<R: Real, const L: usize>(b: &BasisLanes<R, L>, l: usize) -> Basis<R> {
+pub(crate) fn lane_basis<R: Real, const L: usize>(b: &BasisLanes<R, L>, l: usize) -> Basis<R> {
     std::array::from_fn(|j| std::array::from_fn(|i| b[j][i][l]))
 }
 
 /// Sets lane `l`'s vectors of a block's bases.
 #[inline(always)]
-pub fn set_lane_basis<R: Real, const L: usize>(b: &mut BasisLanes<R, L>, l: usize, v: &Basis<R>) {
+pub(crate) fn set_lane_basis<R: Real, const L: usize>(
+    b: &mut BasisLanes<R, L>,
+    l: usize,
+    v: &Basis<R>,
+) {
     for j in 0..3 {
         for i in 0..3 {
             b[j][i][l] = v[j][i];
@@ -103,7 +107,7 @@ pub fn set_lane_basis<R: Real, const L: usize>(b: &mut BasisLanes<R, L>, l: usiz
 
 /// [`segment_lanes`] for one instance.
 #[inline(always)]
-pub fn segment<R: Real, B: BacklashLaw>(
+pub(crate) fn segment<R: Real, B: BacklashLaw>(
     c: &Coeffs<R>,
     s: R,
     xs: [[R; 3]; 3],
@@ -144,7 +148,7 @@ impl<R: Real> TangentSink<R> {
     }
 
     /// Writes what the step did back into the lane's tangent state.
-    pub fn finish(&self, t: &mut Tangent<R>) {
+    pub(crate) fn finish(&self, t: &mut Tangent<R>) {
         t.basis = self.basis;
         t.collapses += self.collapses;
         t.grazings += self.grazings;

@@ -82,7 +82,7 @@ impl Builder {
 /// A Parquet table streamed to a temporary file beside its target and
 /// renamed into place by [`ParquetTable::save`]; dropped unsaved, it leaves
 /// nothing behind.
-pub struct ParquetTable {
+pub(crate) struct ParquetTable {
     schema: SchemaRef,
     builders: Vec<Builder>,
     pending: usize,
@@ -93,7 +93,7 @@ pub struct ParquetTable {
 impl ParquetTable {
     /// A table with `columns` (name and kind) and `metadata` as the file's
     /// key-value metadata.
-    pub fn create(
+    pub(crate) fn create(
         target: &Path,
         columns: &[(&str, Kind)],
         metadata: &[(String, String)],
@@ -126,7 +126,7 @@ impl ParquetTable {
     }
 
     /// Appends one row, its cells in column order.
-    pub fn row(&mut self, cells: &[Cell<'_>]) -> Result<(), WriteError> {
+    pub(crate) fn row(&mut self, cells: &[Cell<'_>]) -> Result<(), WriteError> {
         for (b, &c) in self.builders.iter_mut().zip(cells) {
             b.push(c)
                 .map_err(|e| WriteError::writing(self.file.target(), e))?;
@@ -152,7 +152,7 @@ impl ParquetTable {
     }
 
     /// Writes the remaining rows and the footer, and moves the file into place.
-    pub fn save(mut self) -> Result<(), WriteError> {
+    pub(crate) fn save(mut self) -> Result<(), WriteError> {
         self.flush()?;
         let f = self
             .writer
@@ -174,14 +174,14 @@ pub struct ReadTable {
     batches: Vec<RecordBatch>,
 }
 
-/// Reads a Parquet file written by [`ParquetTable`] (or any file whose
+/// Reads a Parquet file written by `ParquetTable` (or any file whose
 /// columns have the kinds it writes).
 pub fn read(path: &Path) -> Result<ReadTable, ReadError> {
     read_file(fs::File::open(path).map_err(|e| ReadError(e.to_string()))?)
 }
 
 /// Reads an opened Parquet file, as [`read`].
-pub fn read_file(file: fs::File) -> Result<ReadTable, ReadError> {
+pub(crate) fn read_file(file: fs::File) -> Result<ReadTable, ReadError> {
     let bad = |e: &dyn std::fmt::Display| ReadError(e.to_string());
     let builder = ParquetRecordBatchReaderBuilder::try_new(file).map_err(|e| bad(&e))?;
     let metadata = builder
@@ -254,7 +254,7 @@ impl ReadTable {
     /// Checks that the table has exactly `columns`, in order and with the
     /// types [`ParquetTable`] gives them, and no null anywhere (the writer
     /// never writes one).
-    pub fn exactly(&self, columns: &[(&str, Kind)]) -> Result<(), ReadError> {
+    pub(crate) fn exactly(&self, columns: &[(&str, Kind)]) -> Result<(), ReadError> {
         let names: Vec<&str> = self
             .schema
             .fields()

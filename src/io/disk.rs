@@ -17,7 +17,7 @@ const ELOOP: i32 = 40;
 
 /// What a path names, as `lstat` sees it.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub enum Entry {
+pub(crate) enum Entry {
     Missing,
     Folder,
     File {
@@ -38,7 +38,7 @@ pub enum Entry {
 }
 
 impl Entry {
-    pub fn at(path: &Path) -> Self {
+    pub(crate) fn at(path: &Path) -> Self {
         let meta = match fs::symlink_metadata(path) {
             Ok(m) => m,
             Err(e) if e.kind() == io::ErrorKind::NotFound => return Entry::Missing,
@@ -78,7 +78,7 @@ impl Entry {
     }
 
     /// What it is, as a phrase: "a regular file", "a symbolic link to x".
-    pub fn describe(&self) -> String {
+    pub(crate) fn describe(&self) -> String {
         match self {
             Entry::Missing => "missing".into(),
             Entry::Folder => "a folder".into(),
@@ -129,7 +129,7 @@ impl DiskError {
 /// bytes: a link (even to a regular file), a folder, a FIFO, a socket or
 /// a device is refused by name, and the open can neither follow a link
 /// swapped in meanwhile nor block on a FIFO.
-pub fn open_regular(path: &Path, cap: u64) -> Result<fs::File, DiskError> {
+pub(crate) fn open_regular(path: &Path, cap: u64) -> Result<fs::File, DiskError> {
     let shown = || path.display().to_string();
     match Entry::at(path) {
         Entry::File { .. } => {}
@@ -170,7 +170,7 @@ pub fn open_regular(path: &Path, cap: u64) -> Result<fs::File, DiskError> {
 }
 
 /// The bytes of a regular file of at most `cap` bytes (see [`open_regular`]).
-pub fn read_capped(path: &Path, cap: u64) -> Result<Vec<u8>, DiskError> {
+pub(crate) fn read_capped(path: &Path, cap: u64) -> Result<Vec<u8>, DiskError> {
     let file = open_regular(path, cap)?;
     let mut bytes = Vec::new();
     file.take(cap.saturating_add(1))

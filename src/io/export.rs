@@ -19,7 +19,7 @@ pub struct WriteError {
 
 impl WriteError {
     /// An error at `path`, doing `doing` ("write", "create", "move into place").
-    pub fn at(doing: &'static str, path: &Path) -> impl FnOnce(std::io::Error) -> Self {
+    pub(crate) fn at(doing: &'static str, path: &Path) -> impl FnOnce(std::io::Error) -> Self {
         let path = path.display().to_string();
         move |e| Self {
             doing,
@@ -29,7 +29,7 @@ impl WriteError {
     }
 
     /// An error of the writer of `path` (a Parquet or CSV library's).
-    pub fn writing(path: &Path, why: impl std::fmt::Display) -> Self {
+    pub(crate) fn writing(path: &Path, why: impl std::fmt::Display) -> Self {
         Self {
             doing: "write",
             path: path.display().to_string(),
@@ -39,7 +39,7 @@ impl WriteError {
 }
 
 /// Creates a folder and proves it is writable, before any long work.
-pub fn prepare_out_dir(dir: &Path) -> Result<(), WriteError> {
+pub(crate) fn prepare_out_dir(dir: &Path) -> Result<(), WriteError> {
     fs::create_dir_all(dir).map_err(WriteError::at("create the folder", dir))?;
     let probe = dir.join(format!(".slidemap-probe-{}", std::process::id()));
     fs::write(&probe, b"").map_err(WriteError::at("write into the folder", dir))?;
@@ -50,7 +50,7 @@ pub fn prepare_out_dir(dir: &Path) -> Result<(), WriteError> {
 /// A temporary path beside `target`: hidden, and ending in `.partial`, so
 /// that no glob of the finished files (`*.parquet`, `*.csv`) matches a
 /// file still being written.
-pub fn temp_beside(target: &Path) -> PathBuf {
+pub(crate) fn temp_beside(target: &Path) -> PathBuf {
     let name = target
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
@@ -60,7 +60,7 @@ pub fn temp_beside(target: &Path) -> PathBuf {
 
 /// Writes bytes atomically: to a temporary file beside `target`, synced,
 /// then renamed into place.
-pub fn write_bytes(target: &Path, bytes: &[u8]) -> Result<(), WriteError> {
+pub(crate) fn write_bytes(target: &Path, bytes: &[u8]) -> Result<(), WriteError> {
     let (file, mut f) = TempFile::create(target)?;
     f.write_all(bytes)
         .map_err(WriteError::at("write", target))?;
@@ -70,14 +70,14 @@ pub fn write_bytes(target: &Path, bytes: &[u8]) -> Result<(), WriteError> {
 /// A file being written at a temporary path beside its target (see
 /// [`temp_beside`]): [`TempFile::persist`] syncs it and renames it into
 /// place; dropped before that, it is removed.
-pub struct TempFile {
+pub(crate) struct TempFile {
     tmp: PathBuf,
     target: PathBuf,
     saved: bool,
 }
 
 impl TempFile {
-    pub fn create(target: &Path) -> Result<(Self, fs::File), WriteError> {
+    pub(crate) fn create(target: &Path) -> Result<(Self, fs::File), WriteError> {
         let tmp = temp_beside(target);
         let file = fs::File::create(&tmp).map_err(WriteError::at("create", &tmp))?;
         let me = Self {
@@ -88,12 +88,12 @@ impl TempFile {
         Ok((me, file))
     }
 
-    pub fn target(&self) -> &Path {
+    pub(crate) fn target(&self) -> &Path {
         &self.target
     }
 
     /// Syncs the written `file` and moves it into place.
-    pub fn persist(mut self, file: fs::File) -> Result<(), WriteError> {
+    pub(crate) fn persist(mut self, file: fs::File) -> Result<(), WriteError> {
         file.sync_all()
             .map_err(WriteError::at("write", &self.target))?;
         fs::rename(&self.tmp, &self.target)
@@ -114,13 +114,13 @@ impl Drop for TempFile {
 /// A CSV table streamed to a temporary file beside its target and renamed
 /// into place by [`Table::save`]; dropped unsaved, it leaves nothing behind.
 /// Memory stays constant however many rows a map has.
-pub struct Table {
+pub(crate) struct Table {
     writer: csv::Writer<std::io::BufWriter<fs::File>>,
     file: TempFile,
 }
 
 impl Table {
-    pub fn create(target: &Path, header: &[&str]) -> Result<Self, WriteError> {
+    pub(crate) fn create(target: &Path, header: &[&str]) -> Result<Self, WriteError> {
         let (file, f) = TempFile::create(target)?;
         let mut table = Self {
             writer: csv::Writer::from_writer(std::io::BufWriter::new(f)),
@@ -130,7 +130,7 @@ impl Table {
         Ok(table)
     }
 
-    pub fn row<I, S>(&mut self, fields: I) -> Result<(), WriteError>
+    pub(crate) fn row<I, S>(&mut self, fields: I) -> Result<(), WriteError>
     where
         I: IntoIterator<Item = S>,
         S: AsRef<[u8]>,
@@ -141,7 +141,7 @@ impl Table {
     }
 
     /// Flushes the rows and moves the file into place.
-    pub fn save(self) -> Result<(), WriteError> {
+    pub(crate) fn save(self) -> Result<(), WriteError> {
         let target = self.file.target().to_path_buf();
         let f = self
             .writer
@@ -154,7 +154,7 @@ impl Table {
 }
 
 /// One observable cell as CSV text.
-pub fn cell_text(c: crate::core::observe::Cell) -> String {
+pub(crate) fn cell_text(c: crate::core::observe::Cell) -> String {
     use crate::core::observe::Cell;
     match c {
         Cell::Real(v) => num(v),
@@ -165,11 +165,11 @@ pub fn cell_text(c: crate::core::observe::Cell) -> String {
 }
 
 /// Formats a float for CSV with full round-trip precision.
-pub fn num(v: f64) -> String {
+pub(crate) fn num(v: f64) -> String {
     format!("{v}")
 }
 
-pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+pub(crate) const VERSION: &str = env!("CARGO_PKG_VERSION");
 
 #[cfg(test)]
 mod tests {

@@ -27,7 +27,7 @@ use std::path::{Component, Path, PathBuf};
 /// The commands that write an output folder.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
-pub enum Command {
+pub(crate) enum Command {
     Sweep,
     Merge,
     Trace,
@@ -39,7 +39,7 @@ pub enum Command {
 }
 
 impl Command {
-    pub const ALL: [Command; 8] = [
+    pub(crate) const ALL: [Command; 8] = [
         Command::Sweep,
         Command::Merge,
         Command::Trace,
@@ -50,7 +50,7 @@ impl Command {
         Command::Bench,
     ];
 
-    pub fn name(self) -> &'static str {
+    pub(crate) fn name(self) -> &'static str {
         match self {
             Command::Sweep => "sweep",
             Command::Merge => "merge",
@@ -63,12 +63,12 @@ impl Command {
         }
     }
 
-    pub fn named(name: &str) -> Option<Self> {
+    pub(crate) fn named(name: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|c| c.name() == name)
     }
 
     /// The kind of folder the command writes: merge finishes a sweep's.
-    pub fn kind(self) -> Self {
+    pub(crate) fn kind(self) -> Self {
         match self {
             Command::Merge => Command::Sweep,
             c => c,
@@ -78,16 +78,16 @@ impl Command {
     /// Whether the command writes its files into the folder itself (a
     /// tiled sweep keeps its finished tiles across runs) rather than
     /// replacing the folder whole.
-    pub fn in_place(self) -> bool {
+    pub(crate) fn in_place(self) -> bool {
         self.kind() == Command::Sweep
     }
 }
 
 /// The record's file name, and a tiled sweep's manifest's.
-pub const RECORD: &str = "run.json";
-pub const MANIFEST: &str = "manifest.json";
+pub(crate) const RECORD: &str = "run.json";
+pub(crate) const MANIFEST: &str = "manifest.json";
 /// The format a record declares: a run.json without it is not ours.
-pub const RECORD_FORMAT: &str = "slidemap-run/1";
+pub(crate) const RECORD_FORMAT: &str = "slidemap-run/1";
 /// The largest run.json read back (the longest ones, bench and validate
 /// summaries, are a few kilobytes).
 const RECORD_CAP: u64 = 16 << 20;
@@ -161,7 +161,7 @@ fn io_error(doing: &'static str, path: &Path) -> impl FnOnce(io::Error) -> Outpu
 /// A run.json read back: which command wrote it, and the files it lists
 /// (relative to its folder; run.json itself aside).
 #[derive(Debug, Clone, PartialEq)]
-pub struct RunRecord {
+pub(crate) struct RunRecord {
     pub command: Command,
     pub version: String,
     pub files: Vec<PathBuf>,
@@ -221,7 +221,7 @@ impl RunRecord {
 
 /// What is at an output path, for the command that would write there.
 #[derive(Debug)]
-pub enum Found {
+pub(crate) enum Found {
     /// Nothing, or an empty folder.
     Free,
     /// A folder of the command's own kind: its record, a tiled sweep's
@@ -240,7 +240,7 @@ fn output_of(kind: Command, by: &str) -> String {
 
 /// Looks at what is at `target` for `command`, changing nothing: free, the
 /// command's own kind of output, or an error that says what is there.
-pub fn survey(target: &Path, command: Command) -> Result<Found, OutputError> {
+pub(crate) fn survey(target: &Path, command: Command) -> Result<Found, OutputError> {
     let dir = target.display().to_string();
     match Entry::at(target) {
         Entry::Missing => return Ok(Found::Free),
@@ -667,7 +667,7 @@ fn rename_new(from: &Path, to: &Path) -> io::Result<()> {
 /// atomically. Dropped uncommitted (an error), it removes its staging
 /// folder and leaves the old result as it was.
 #[derive(Debug)]
-pub struct OutDir {
+pub(crate) struct OutDir {
     command: Command,
     target: PathBuf,
     /// Where the files go: the staging folder, or the target in place.
@@ -684,7 +684,7 @@ impl OutDir {
     /// The folder of a command that replaces its output whole: refuses
     /// anything at `target` but nothing, an empty folder or the command's
     /// own earlier output (with no other files in it).
-    pub fn create(target: &Path, command: Command) -> Result<Self, OutputError> {
+    pub(crate) fn create(target: &Path, command: Command) -> Result<Self, OutputError> {
         assert!(!command.in_place(), "{} writes in place", command.name());
         let mut out = Self::open(target, command, true)?;
         let staging = beside(
@@ -708,7 +708,7 @@ impl OutDir {
     /// gives back what it found. With `lock`, under the lock against
     /// concurrent runs (shards write one folder together, each file
     /// appearing atomically, so they run without it).
-    pub fn in_place(
+    pub(crate) fn in_place(
         target: &Path,
         command: Command,
         lock: bool,
@@ -728,7 +728,7 @@ impl OutDir {
     /// Whether `command` may write at `target`, changing nothing: what
     /// [`OutDir::create`] and [`OutDir::in_place`] refuse, refused before
     /// any long work starts.
-    pub fn check(target: &Path, command: Command) -> Result<Found, OutputError> {
+    pub(crate) fn check(target: &Path, command: Command) -> Result<Found, OutputError> {
         place(target)?;
         match survey(target, command)? {
             Found::Own { extras, .. } if !extras.is_empty() => Err(OutputError::Extra {
@@ -807,23 +807,23 @@ impl OutDir {
     }
 
     /// Where the files go until [`OutDir::commit`].
-    pub fn path(&self) -> &Path {
+    pub(crate) fn path(&self) -> &Path {
         &self.work
     }
 
     /// The command writing the folder.
-    pub fn command(&self) -> Command {
+    pub(crate) fn command(&self) -> Command {
         self.command
     }
 
     /// Notes files written in place (relative to the folder), for the record.
-    pub fn wrote(&mut self, files: impl IntoIterator<Item = String>) {
+    pub(crate) fn wrote(&mut self, files: impl IntoIterator<Item = String>) {
         self.written.extend(files);
     }
 
     /// The files of the result, for its record: everything in the staging
     /// folder, or what [`OutDir::wrote`] noted.
-    pub fn files(&self) -> io::Result<Vec<String>> {
+    pub(crate) fn files(&self) -> io::Result<Vec<String>> {
         if self.command.in_place() {
             let mut files = self.written.clone();
             files.sort();
@@ -850,7 +850,7 @@ impl OutDir {
     /// what is at the target (nothing, an empty folder or the command's own
     /// earlier output, as checked under the lock), whose files are then
     /// removed.
-    pub fn commit(mut self) -> Result<(), OutputError> {
+    pub(crate) fn commit(mut self) -> Result<(), OutputError> {
         if self.command.in_place() {
             self.done = true;
             return Ok(());
@@ -908,7 +908,7 @@ impl Drop for OutDir {
 /// how long; [`RunInfo::finish`] adds the format, the command, the files
 /// and the summary.
 #[derive(Debug, Serialize)]
-pub struct RunInfo<C: Serialize> {
+pub(crate) struct RunInfo<C: Serialize> {
     pub version: &'static str,
     pub config: C,
     pub backend: String,
@@ -918,7 +918,11 @@ pub struct RunInfo<C: Serialize> {
 
 impl<C: Serialize> RunInfo<C> {
     /// The record of a command that ran on an ensemble backend.
-    pub fn on_backend(config: C, backend: &dyn crate::ensemble::Backend, seconds: f64) -> Self {
+    pub(crate) fn on_backend(
+        config: C,
+        backend: &dyn crate::ensemble::Backend,
+        seconds: f64,
+    ) -> Self {
         Self {
             version: VERSION,
             config,
@@ -930,7 +934,7 @@ impl<C: Serialize> RunInfo<C> {
 
     /// Saves run.json into `out`, with `summary` as its `summary`, and
     /// puts the folder in place.
-    pub fn save<S: Serialize>(&self, out: OutDir, summary: &S) -> Result<(), OutputError> {
+    pub(crate) fn save<S: Serialize>(&self, out: OutDir, summary: &S) -> Result<(), OutputError> {
         let record_path = out.path().join(RECORD);
         let to_json = |e: serde_json::Error| WriteError::writing(&record_path, e);
         let mut record = serde_json::to_value(self).map_err(to_json)?;

@@ -16,7 +16,7 @@ use std::sync::Once;
 use std::time::Duration;
 
 /// The family every figure uses (the embedded DejaVu Sans).
-pub const FONT: &str = "sans-serif";
+pub(crate) const FONT: &str = "sans-serif";
 
 fn register_font() {
     static ONCE: Once = Once::new();
@@ -29,7 +29,7 @@ fn register_font() {
 
 /// Why plotters could not draw a figure (the figure is then skipped).
 #[derive(Debug)]
-pub struct DrawError(pub String);
+pub(crate) struct DrawError(pub String);
 
 impl std::fmt::Display for DrawError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -38,16 +38,16 @@ impl std::fmt::Display for DrawError {
 }
 
 /// A plotters error as a [`DrawError`].
-pub fn err<E: std::fmt::Display>(e: E) -> DrawError {
+pub(crate) fn err<E: std::fmt::Display>(e: E) -> DrawError {
     DrawError(e.to_string())
 }
 
 /// What drawing a figure's panels gives.
-pub type Drawn = Result<(), DrawError>;
+pub(crate) type Drawn = Result<(), DrawError>;
 
 /// How long one figure may take to draw: 30 s, or `SLIDEMAP_FIGURE_SECONDS`.
 /// The default map's figures take a fraction of a second each.
-pub fn figure_budget() -> Duration {
+pub(crate) fn figure_budget() -> Duration {
     std::env::var("SLIDEMAP_FIGURE_SECONDS")
         .ok()
         .and_then(|s| s.trim().parse::<f64>().ok())
@@ -61,7 +61,7 @@ pub fn figure_budget() -> Duration {
 /// plotting library fails on, is skipped with a line on stderr (its thread
 /// is left to finish on its own; it touches no file). Only writing the
 /// file can fail the command.
-pub fn png(
+pub(crate) fn png(
     target: &Path,
     size: (u32, u32),
     draw: impl FnOnce(&DrawingArea<BitMapBackend, Shift>) -> Drawn + Send + 'static,
@@ -124,7 +124,7 @@ pub fn png(
 /// finite ends, and a finite width well above the ends' rounding (its tick
 /// search loops for ever on an infinite width, or on one that vanishes in
 /// the ends' last digits).
-pub fn markable(lo: f64, hi: f64) -> bool {
+pub(crate) fn markable(lo: f64, hi: f64) -> bool {
     let width = (hi - lo).abs();
     lo.is_finite()
         && hi.is_finite()
@@ -136,7 +136,7 @@ pub fn markable(lo: f64, hi: f64) -> bool {
 /// `lo..hi` widened by `frac` of its width on each side (at least a
 /// millionth of its size), always [`markable`]: ends beyond a quarter of
 /// the largest double are pulled in, so no width overflows.
-pub fn pad_range(lo: f64, hi: f64, frac: f64) -> (f64, f64) {
+pub(crate) fn pad_range(lo: f64, hi: f64, frac: f64) -> (f64, f64) {
     let limit = f64::MAX / 4.0;
     let (lo, hi) = (
         lo.min(hi).clamp(-limit, limit),
@@ -148,7 +148,7 @@ pub fn pad_range(lo: f64, hi: f64, frac: f64) -> (f64, f64) {
 
 /// The range of finite values, padded a little, never empty and always
 /// [`markable`].
-pub fn padded_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+pub(crate) fn padded_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for v in values.filter(|v| v.is_finite()) {
         lo = lo.min(v);
@@ -165,7 +165,7 @@ pub type Series = (String, RGBColor, Vec<(f64, f64)>);
 
 /// One panel of a time history: lines against t, optional shaded intervals
 /// and a horizontal reference level.
-pub struct Panel {
+pub(crate) struct Panel {
     pub y_label: String,
     pub series: Vec<Series>,
     pub level: Option<(String, f64)>,
@@ -174,7 +174,7 @@ pub struct Panel {
 /// Stacked time-history panels sharing the t axis, with `shaded` intervals
 /// (the stick phases) drawn behind every panel. Returns whether it was
 /// drawn within its budget (see [`png()`]).
-pub fn time_history(
+pub(crate) fn time_history(
     target: &Path,
     title: String,
     t_range: (f64, f64),
@@ -270,7 +270,7 @@ pub fn time_history(
 }
 
 /// How a heatmap maps values to colours.
-pub enum HeatScale {
+pub(crate) enum HeatScale {
     /// Viridis from `lo` to `hi`, with a colour bar labelled `label`.
     Continuous { label: String, lo: f64, hi: f64 },
     /// Blue below zero, white at zero, red above, saturating at `lo` < 0
@@ -286,7 +286,7 @@ pub enum HeatScale {
 const MISSING: RGBColor = RGBColor(200, 200, 200);
 
 /// One axis of a heatmap: its label and the first and last cell centres.
-pub struct HeatAxis {
+pub(crate) struct HeatAxis {
     pub label: String,
     pub start: f64,
     pub end: f64,
@@ -322,7 +322,7 @@ impl HeatAxis {
 /// bar or legend, and `overlay` points on top. Each pixel takes the colour
 /// of the cell under it, so any grid size renders crisply. Returns whether
 /// it was drawn within its budget (see [`png()`]).
-pub fn heatmap(
+pub(crate) fn heatmap(
     target: &Path,
     title: String,
     x: HeatAxis,

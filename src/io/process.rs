@@ -6,7 +6,7 @@ use std::fs;
 
 /// When process `pid` started (clock ticks since boot, /proc/PID/stat's
 /// 22nd field), which tells it from a later process given the same PID.
-pub fn started(pid: u32) -> Option<u64> {
+pub(crate) fn started(pid: u32) -> Option<u64> {
     let stat = fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
     // The fields after the command name, which is in parentheses; the
     // state is the first of them, the start time the 20th.
@@ -21,7 +21,7 @@ pub fn started(pid: u32) -> Option<u64> {
 /// Whether process `pid` is alive (Linux: it has a /proc entry and is not
 /// a zombie, as a killed process is until it is reaped; elsewhere every
 /// process is taken as alive, so nothing is removed by mistake).
-pub fn alive(pid: u32) -> bool {
+pub(crate) fn alive(pid: u32) -> bool {
     if !cfg!(target_os = "linux") {
         return true;
     }

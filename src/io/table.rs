@@ -24,7 +24,7 @@ pub fn map_columns(lyapunov: bool, attractors: bool) -> Vec<(&'static str, Kind)
 }
 
 /// One row of the map, in [`map_columns`] order.
-pub fn map_cells<'a>(
+pub(crate) fn map_cells<'a>(
     (ix, iy): (usize, usize),
     p: &Params,
     x0: [f64; 3],
@@ -54,7 +54,7 @@ pub enum TableFormat {
 }
 
 impl TableFormat {
-    pub fn file_name(self) -> &'static str {
+    pub(crate) fn file_name(self) -> &'static str {
         match self {
             TableFormat::Parquet => "map.parquet",
             TableFormat::Csv => "map.csv",

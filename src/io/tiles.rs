@@ -20,7 +20,7 @@ use std::fs;
 use std::path::{Path, PathBuf};
 
 /// The most labels an attractor map can draw.
-pub const MAX_ATTRACTORS: usize = 8;
+pub(crate) const MAX_ATTRACTORS: usize = 8;
 
 /// A basin map's attractor labelling: tolerance and most labels.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -64,7 +64,7 @@ impl MapConfig {
         format!("{h:016x}")
     }
 
-    pub fn tiling(&self) -> Tiling {
+    pub(crate) fn tiling(&self) -> Tiling {
         Tiling::new(
             self.grid.x.count,
             self.grid.y.count,
@@ -76,13 +76,13 @@ impl MapConfig {
 
 /// Instance-steps a default tile aims at: about three seconds of the CPU
 /// backend on two cores.
-pub const TILE_WORK: u64 = 1 << 30;
+pub(crate) const TILE_WORK: u64 = 1 << 30;
 
 /// The default tile of an `nx` by `ny` grid of instances of `steps` steps
 /// each: about [`TILE_WORK`] instance-steps (a side between 16 and 1024;
 /// on a GPU at least 512, as 2^18 instances fill a large GPU), evened out
 /// so that the tiles of each axis have the same size give or take one.
-pub fn default_tile(nx: usize, ny: usize, steps: u64, gpu: bool) -> [usize; 2] {
+pub(crate) fn default_tile(nx: usize, ny: usize, steps: u64, gpu: bool) -> [usize; 2] {
     let side = (((TILE_WORK / steps.max(1)) as f64).sqrt() as usize).clamp(16, 1024);
     let side = if gpu { side.max(512) } else { side };
     [nx, ny].map(|n| n.div_ceil(n.div_ceil(side).max(1)).max(1))
@@ -91,7 +91,7 @@ pub fn default_tile(nx: usize, ny: usize, steps: u64, gpu: bool) -> [usize; 2] {
 /// A grid of `nx` by `ny` cells cut into tiles of `w` by `h` cells (the
 /// last column and row of tiles may be narrower), numbered row by row.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Tiling {
+pub(crate) struct Tiling {
     pub nx: usize,
     pub ny: usize,
     pub w: usize,
@@ -117,13 +117,13 @@ impl Tiling {
     }
 
     /// Tile `t`'s first cell (x, y) and its width and height.
-    pub fn rect(&self, t: usize) -> (usize, usize, usize, usize) {
+    pub(crate) fn rect(&self, t: usize) -> (usize, usize, usize, usize) {
         let (x, y) = ((t % self.columns()) * self.w, (t / self.columns()) * self.h);
         (x, y, self.w.min(self.nx - x), self.h.min(self.ny - y))
     }
 
     /// The grid indices (row-major, x fastest) of tile `t`'s cells, row by row.
-    pub fn cells(&self, t: usize) -> Vec<usize> {
+    pub(crate) fn cells(&self, t: usize) -> Vec<usize> {
         let (x, y, w, h) = self.rect(t);
         (y..y + h)
             .flat_map(|iy| (x..x + w).map(move |ix| iy * self.nx + ix))
@@ -283,7 +283,7 @@ impl Shard {
         Ok(None)
     }
 
-    pub fn owns(&self, tile: usize) -> bool {
+    pub(crate) fn owns(&self, tile: usize) -> bool {
         tile % self.count == self.index
     }
 }
@@ -399,8 +399,8 @@ fn is_figure(name: &str) -> bool {
 }
 
 /// Key-value metadata keys of the parts and the map table.
-pub const HASH_KEY: &str = "slidemap.hash";
-pub const CONFIG_KEY: &str = "slidemap.config";
+pub(crate) const HASH_KEY: &str = "slidemap.hash";
+pub(crate) const CONFIG_KEY: &str = "slidemap.config";
 const TILE_KEY: &str = "slidemap.tile";
 
 /// What finishing a map writes beside its figures.
@@ -410,7 +410,7 @@ impl MapConfig {
     /// Checks a configuration read from disk as a command line's is
     /// checked: every size through [`crate::core::size`], every value as the
     /// model takes it. Says what is wrong.
-    pub fn check(&self) -> Result<(), String> {
+    pub(crate) fn check(&self) -> Result<(), String> {
         let grid = &self.grid;
         for a in [&grid.x, &grid.y] {
             Axis::parse(&format!("{}={}:{}:{}", a.name, a.start, a.end, a.count))
@@ -466,7 +466,7 @@ impl MapConfig {
     /// What a run of this configuration does, in one line: the axes with
     /// their ranges and counts, the instances, the tiles, and `backend`
     /// (its label, which names the precision).
-    pub fn plan(&self, backend: &str) -> String {
+    pub(crate) fn plan(&self, backend: &str) -> String {
         let short = crate::core::parse::short;
         let axis = |a: &Axis| {
             format!(
@@ -610,7 +610,7 @@ impl TileStore {
     /// checks that the one there has the same hash. A folder of another
     /// configuration is refused unless `overwrite`, which first removes
     /// what that sweep wrote, as its manifest lists it, and nothing else.
-    pub fn open(
+    pub(crate) fn open(
         dir: &Path,
         config: &MapConfig,
         defaults: Vec<String>,
@@ -735,23 +735,23 @@ impl TileStore {
         &self.manifest.config
     }
 
-    pub fn tiling(&self) -> Tiling {
+    pub(crate) fn tiling(&self) -> Tiling {
         self.tiling
     }
 
-    pub fn dir(&self) -> &Path {
+    pub(crate) fn dir(&self) -> &Path {
         &self.dir
     }
 
     /// Where tile `t`'s part is.
-    pub fn part(&self, t: usize) -> PathBuf {
+    pub(crate) fn part(&self, t: usize) -> PathBuf {
         self.dir.join("parts").join(format!("tile-{t:06}.parquet"))
     }
 
     /// Whether tile `t` is finished (parts appear only whole); anything
     /// but a regular file or nothing at its place is an error that says
     /// what is there.
-    pub fn is_done(&self, t: usize) -> Result<bool, TileError> {
+    pub(crate) fn is_done(&self, t: usize) -> Result<bool, TileError> {
         let parts = self.dir.join("parts");
         match Entry::at(&parts) {
             Entry::Folder => {}
@@ -778,7 +778,7 @@ impl TileStore {
     /// Removes the temporary files of parts that dead runs left (for a
     /// process that is the folder's only writer: the locked whole-map run,
     /// or merge once every tile is there); a live process's stay.
-    pub fn clear_partials(&self) {
+    pub(crate) fn clear_partials(&self) {
         let parts = self.dir.join("parts");
         for entry in fs::read_dir(parts).into_iter().flatten().flatten() {
             let name = entry.file_name().to_string_lossy().into_owned();
@@ -793,7 +793,7 @@ impl TileStore {
     }
 
     /// The tiles without a part.
-    pub fn missing(&self) -> Result<Vec<usize>, TileError> {
+    pub(crate) fn missing(&self) -> Result<Vec<usize>, TileError> {
         let mut missing = Vec::new();
         for t in 0..self.tiling.count() {
             if !self.is_done(t)? {
@@ -804,7 +804,7 @@ impl TileStore {
     }
 
     /// The metadata every part and the map table carry.
-    pub fn metadata(&self) -> Vec<(String, String)> {
+    pub(crate) fn metadata(&self) -> Vec<(String, String)> {
         vec![
             (HASH_KEY.into(), self.manifest.hash.clone()),
             (
@@ -815,7 +815,7 @@ impl TileStore {
     }
 
     /// Adds `files` to what the manifest says finishing the map wrote.
-    pub fn note_files(&mut self, files: &[String]) -> Result<(), TileError> {
+    pub(crate) fn note_files(&mut self, files: &[String]) -> Result<(), TileError> {
         let mut all: Vec<String> = self.manifest.files.iter().chain(files).cloned().collect();
         all.sort();
         all.dedup();
@@ -832,7 +832,7 @@ impl TileStore {
     }
 
     /// Writes tile `t`'s observables (in [`Tiling::cells`] order) as its part.
-    pub fn write(&self, t: usize, obs: &[Observables]) -> Result<(), TileError> {
+    pub(crate) fn write(&self, t: usize, obs: &[Observables]) -> Result<(), TileError> {
         let config = self.config();
         let mut meta = self.metadata();
         meta.push((TILE_KEY.into(), t.to_string()));
@@ -933,7 +933,7 @@ impl TileStore {
     /// missing tile (naming them all), a part of another configuration, or
     /// a corrupt one, before anything is written. `progress` hears each
     /// tile's cells as it is read.
-    pub fn gather(&self, progress: &dyn Progress) -> Result<Vec<Observables>, TileError> {
+    pub(crate) fn gather(&self, progress: &dyn Progress) -> Result<Vec<Observables>, TileError> {
         let missing = self.missing()?;
         if !missing.is_empty() {
             return Err(TileError::Missing {

@@ -17,7 +17,7 @@ pub type State = Vector3<f64>;
 
 /// A vector the solver integrates: the state, or the state followed by a
 /// tangent basis (`N` = 12) for the variational equations.
-pub type Vector<const N: usize> = SVector<f64, N>;
+pub(crate) type Vector<const N: usize> = SVector<f64, N>;
 
 /// Why the reference integrator could not go on.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -51,7 +51,7 @@ pub enum Method {
     /// Dormand–Prince 5(4) with Hairer's quartic dense output, for any field.
     #[default]
     Dopri5,
-    /// The Taylor series of the solution to order [`taylor::ORDER`], for
+    /// The Taylor series of the solution to order `taylor::ORDER`, for
     /// the model's state (not its variational equations); several times
     /// faster at the reference's tolerance.
     Taylor,
@@ -114,7 +114,7 @@ impl SolverConfig {
 
     /// [`SolverConfig::for_params`] stepping by `method`. A Taylor step's
     /// events are scanned to 1/4096 of the step whatever its length
-    /// ([`TAYLOR_EVENT_DEPTH`]), so its cap is an eighth of the period: it
+    /// (`TAYLOR_EVENT_DEPTH`), so its cap is an eighth of the period: it
     /// only bounds how far one series reaches (at rtol 1e-10 the series
     /// rarely reach further).
     pub fn for_method(
@@ -193,7 +193,7 @@ enum Interpolant<const N: usize> {
 
 impl<const N: usize> DenseStep<N> {
     /// The state at t0 + theta h.
-    pub fn at_theta(&self, theta: f64) -> Vector<N> {
+    pub(crate) fn at_theta(&self, theta: f64) -> Vector<N> {
         match &self.interpolant {
             Interpolant::Quartic(r) => {
                 let th1 = 1.0 - theta;
@@ -207,7 +207,7 @@ impl<const N: usize> DenseStep<N> {
     }
 
     /// The state at time t, inside the step.
-    pub fn at(&self, t: f64) -> Vector<N> {
+    pub(crate) fn at(&self, t: f64) -> Vector<N> {
         self.at_theta((t - self.t0) / self.h)
     }
 
@@ -217,7 +217,7 @@ impl<const N: usize> DenseStep<N> {
     /// turning points between them, where its rate changes sign between
     /// `TURNING_PARTS` + 1 points (two turning points closer than that, a
     /// bump that small, may go unseen).
-    pub fn extremes(&self, t1: f64, lo: f64, hi: f64, mut visit: impl FnMut(Vector<N>)) {
+    pub(crate) fn extremes(&self, t1: f64, lo: f64, hi: f64, mut visit: impl FnMut(Vector<N>)) {
         match &self.interpolant {
             Interpolant::Quartic(_) => {
                 for j in 0..=EVENT_SAMPLES {
@@ -298,7 +298,7 @@ pub struct EventSpec<'a, const N: usize = 3> {
     pub g: &'a dyn Fn(&Vector<N>) -> f64,
     pub direction: Direction,
     /// Which of the model's functions g is, where it is one: a Taylor step
-    /// then scans g's own series ([`TAYLOR_EVENT_DEPTH`]).
+    /// then scans g's own series (`TAYLOR_EVENT_DEPTH`).
     pub model: Option<taylor::ModelEvent>,
 }
 
@@ -373,7 +373,7 @@ pub struct Solver<const N: usize = 3> {
 
 /// Steps per forcing period a run may take: about 200 are usual, so a run
 /// that needs this many chatters on an event and would never end.
-pub const STEPS_PER_PERIOD_BUDGET: u64 = 100_000;
+pub(crate) const STEPS_PER_PERIOD_BUDGET: u64 = 100_000;
 
 /// Sub-samples of the dense output per step used to bracket events.
 const EVENT_SAMPLES: usize = 8;
@@ -383,7 +383,7 @@ const TURNING_PARTS: usize = 4;
 /// How often a Taylor step is halved, at most, to look for an event
 /// function's zero: down to 1/4096 of the step (about T / 65,000 at the
 /// step cap), where a free phase closing to nothing still shows.
-pub const TAYLOR_EVENT_DEPTH: u32 = 12;
+pub(crate) const TAYLOR_EVENT_DEPTH: u32 = 12;
 /// Most event functions watched at once (K1, K2 and the two kinks).
 const MAX_EVENTS: usize = 4;
 
@@ -409,12 +409,12 @@ impl<const N: usize> Solver<N> {
     }
 
     /// Caps the next step (to resolve a short excursion after an event).
-    pub fn limit_next_step(&mut self, h: f64) {
+    pub(crate) fn limit_next_step(&mut self, h: f64) {
         self.h = self.h.min(h);
     }
 
     /// Restarts from a new state (after an event changed the state or the field).
-    pub fn reset(&mut self, t: f64, x: Vector<N>) {
+    pub(crate) fn reset(&mut self, t: f64, x: Vector<N>) {
         self.t = t;
         self.x = x;
         self.k1 = None;
@@ -848,7 +848,7 @@ pub enum EventKind {
 }
 
 impl EventKind {
-    pub fn name(self) -> &'static str {
+    pub(crate) fn name(self) -> &'static str {
         match self {
             EventKind::Start => "start",
             EventKind::Cross => "cross",
@@ -1031,7 +1031,7 @@ impl Run {
     /// with every sample handed to `on_sample` as it is taken instead of
     /// kept in the record, so that a long time history streams in constant
     /// memory.
-    pub fn integrate_streaming(
+    pub(crate) fn integrate_streaming(
         &self,
         spectrum: bool,
         on_sample: &mut dyn FnMut(&Sample),

@@ -16,14 +16,14 @@ use crate::core::model::{moves_outward, Backlash, Coeffs, Mode, CUBIC_A, CUBIC_B
 /// the tolerance. Measured at rtol 1e-10 on the paper's system with the
 /// step cap at T/8: orders 12 and 14 run equally fast, 10 takes too many
 /// steps and 16 too costly ones.
-pub const ORDER: usize = 12;
+pub(crate) const ORDER: usize = 12;
 
 /// The solution's Taylor coefficients about a point: x(t0 + tau) =
 /// sum over k of `coef[k] tau^k`.
-pub type Coefficients = [[f64; 3]; ORDER + 1];
+pub(crate) type Coefficients = [[f64; 3]; ORDER + 1];
 
 /// The Taylor coefficients of one scalar along the solution.
-pub type Scalar = [f64; ORDER + 1];
+pub(crate) type Scalar = [f64; ORDER + 1];
 
 /// The series of one step: the state's, and those of the slip r = rl x3 -
 /// v and of the load rate (K1 - fs = K2 + fs), which the recurrence forms
@@ -52,7 +52,7 @@ pub enum ModelEvent {
 
 impl Series {
     /// The series of an event function along the step.
-    pub fn of(&self, event: ModelEvent) -> Scalar {
+    pub(crate) fn of(&self, event: ModelEvent) -> Scalar {
         let shifted = |u: &Scalar, by: f64| {
             let mut out = *u;
             out[0] += by;
@@ -133,7 +133,7 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// The Taylor coefficients of the solution from `x` in `mode` under
 /// `backlash`, with the forcing's phase sin and cos of omega t0 at the
 /// expansion point.
-pub fn series(
+pub(crate) fn series(
     c: &Coeffs<f64>,
     backlash: Backlash,
     mode: Mode,
@@ -202,7 +202,7 @@ pub fn series(
 
 /// The natural step of a series: the largest h at which each of its last
 /// two terms, |x_k| h^k, stays below `scale` in every component.
-pub fn natural_step(coef: &Coefficients, scale: [f64; 3]) -> f64 {
+pub(crate) fn natural_step(coef: &Coefficients, scale: [f64; 3]) -> f64 {
     // The smaller of size_k^(-1/k), taken in logarithms (one exp).
     [ORDER - 1, ORDER]
         .iter()
@@ -216,13 +216,13 @@ pub fn natural_step(coef: &Coefficients, scale: [f64; 3]) -> f64 {
 
 /// A scalar series at tau (Horner).
 #[inline]
-pub fn eval_scalar(coef: &Scalar, tau: f64) -> f64 {
+pub(crate) fn eval_scalar(coef: &Scalar, tau: f64) -> f64 {
     coef.iter().rev().fold(0.0, |acc, c| acc * tau + c)
 }
 
 /// A bound on |d/dtau| of a scalar series over tau in [0, h] (h >= 0): the
 /// sum of k |c_k| h^(k-1).
-pub fn slope_bound(coef: &Scalar, h: f64) -> f64 {
+pub(crate) fn slope_bound(coef: &Scalar, h: f64) -> f64 {
     let mut power = 1.0;
     let mut bound = 0.0;
     for (k, c) in coef.iter().enumerate().skip(1) {
@@ -234,7 +234,7 @@ pub fn slope_bound(coef: &Scalar, h: f64) -> f64 {
 
 /// The state's series at tau (Horner).
 #[inline]
-pub fn eval(coef: &Coefficients, tau: f64) -> [f64; 3] {
+pub(crate) fn eval(coef: &Coefficients, tau: f64) -> [f64; 3] {
     let mut out = coef[ORDER];
     for k in (0..ORDER).rev() {
         for i in 0..3 {

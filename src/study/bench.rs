@@ -19,7 +19,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 /// The widest warp the SIMT model takes (GPUs have 32 or 64 lanes).
-pub const MAX_WARP: usize = 1024;
+pub(crate) const MAX_WARP: usize = 1024;
 
 /// What a bench is asked to do. [`BenchConfig::default`] times the paper's
 /// map on every backend there is.

@@ -153,7 +153,7 @@ pub fn run(config: &BifurcationConfig, progress: &dyn Progress) -> Result<Bifurc
 
 /// One instance of a diagram: its parameter value and initial condition.
 #[derive(Debug, Clone)]
-pub struct Point {
+pub(crate) struct Point {
     pub value: f64,
     pub ic: usize,
     pub observables: Observables,
@@ -163,7 +163,7 @@ pub struct Point {
 /// `k` deterministic initial states: `base` first, then a Halton sequence
 /// over x1 in [-2, 2] and x2, x3 in [0, 2 v/Rl], to reveal coexisting
 /// attractors.
-pub fn initial_conditions(k: usize, base: [f64; 3], params: &Params) -> Vec<[f64; 3]> {
+pub(crate) fn initial_conditions(k: usize, base: [f64; 3], params: &Params) -> Vec<[f64; 3]> {
     fn halton(mut i: usize, b: usize) -> f64 {
         let (mut f, mut r) = (1.0, 0.0);
         while i > 0 {
@@ -190,7 +190,7 @@ pub fn initial_conditions(k: usize, base: [f64; 3], params: &Params) -> Vec<[f64
 }
 
 /// Runs the diagram's instances: every value of `axis` times every initial state.
-pub fn compute(
+pub(crate) fn compute(
     backend: &dyn Backend,
     base: Params,
     axis: &Axis,
@@ -226,7 +226,7 @@ pub fn compute(
 
 /// The long-format CSV: one row per duty value, stick interval,
 /// stroboscopic sample and Sigma hit.
-pub fn write_csv(path: &Path, name: &str, points: &[Point]) -> Result<(), WriteError> {
+pub(crate) fn write_csv(path: &Path, name: &str, points: &[Point]) -> Result<(), WriteError> {
     let mut t = Table::create(path, &[name, "ic", "kind", "a", "b", "c", "regime"])?;
     for p in points {
         let head = |kind: &str| vec![num(p.value), p.ic.to_string(), kind.to_string()];
@@ -292,7 +292,7 @@ pub struct PanelChoice {
 /// The four-panel figure: (a) stick phases, (b) duty, (c) stroboscopic
 /// points, (d) the Sigma section; with the Lyapunov spectrum, (e) lambda1.
 /// Returns whether it was drawn within its budget.
-pub fn draw(
+pub(crate) fn draw(
     path: &Path,
     title: &str,
     axis: &Axis,
@@ -464,7 +464,11 @@ pub fn draw(
 }
 
 /// The title naming the fixed parameters.
-pub fn diagram_title(axis: &Axis, base: &Params, backlash: crate::core::model::Backlash) -> String {
+pub(crate) fn diagram_title(
+    axis: &Axis,
+    base: &Params,
+    backlash: crate::core::model::Backlash,
+) -> String {
     let fixed: Vec<String> = ["fs", "f0", "f1", "omega"]
         .iter()
         .filter(|n| **n != axis.name)

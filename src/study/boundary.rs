@@ -76,7 +76,7 @@ pub struct Boundary {
 
 /// Adjacent pairs of `values` where the regime changes.
 /// Each comes low end first, with the regime seen there.
-pub fn brackets(values: &[f64], obs: &[Observables]) -> Vec<(f64, f64, Regime)> {
+pub(crate) fn brackets(values: &[f64], obs: &[Observables]) -> Vec<(f64, f64, Regime)> {
     values
         .windows(2)
         .zip(obs.windows(2))
@@ -112,7 +112,7 @@ const CONTINUOUS_ORBIT: f64 = 1e-2;
 
 impl Refiner {
     /// One reference run with `name` set to `value`.
-    pub fn evaluate(&self, name: &str, value: f64) -> Result<Record> {
+    pub(crate) fn evaluate(&self, name: &str, value: f64) -> Result<Record> {
         let mut params = self.base;
         params.set(name, value)?;
         let solver = SolverConfig::for_method(&params, self.rtol, self.rtol * 1e-2, self.method)?;
@@ -140,7 +140,7 @@ impl Refiner {
     /// `outer`, upward when that regime is `below` (the regime expected on
     /// the low side) and downward otherwise. Then it bisects to the
     /// tolerance. `None` if the walk reaches an end of `outer` first.
-    pub fn refine_within(
+    pub(crate) fn refine_within(
         &self,
         name: &str,
         inner: (f64, f64),
@@ -251,7 +251,7 @@ impl Refiner {
     /// Refines many brackets along `name` (see [`refine_batched`]);
     /// returns the located boundaries and the number of brackets the
     /// reference did not confirm.
-    pub fn refine_all(
+    pub(crate) fn refine_all(
         &self,
         name: &str,
         brackets: &[(f64, f64, Regime)],
@@ -268,7 +268,7 @@ impl Refiner {
 }
 
 /// Runs the ensemble backend on a batch of instances (one job).
-pub type Batch<'a> = dyn Fn(&[Params]) -> Result<Vec<Observables>> + 'a;
+pub(crate) type Batch<'a> = dyn Fn(&[Params]) -> Result<Vec<Observables>> + 'a;
 
 /// A regime change bracketed along one parameter, with the instance that
 /// fixes the others.
@@ -300,7 +300,7 @@ impl<'a> Bracket<'a> {
     }
 
     /// The bracket, with the ensemble's regime at its low end already known.
-    pub fn knowing_low(self, regime: Regime) -> Self {
+    pub(crate) fn knowing_low(self, regime: Regime) -> Self {
         Self {
             regime_lo: Some(regime),
             ..self
@@ -316,7 +316,7 @@ impl<'a> Bracket<'a> {
 }
 
 /// Most rounds of ensemble bisection (each halves every open bracket).
-pub const ENSEMBLE_ROUNDS: usize = 60;
+pub(crate) const ENSEMBLE_ROUNDS: usize = 60;
 
 /// Refines brackets in batched rounds: one ensemble job gives the regime
 /// at each bracket's low end where the caller does not know it, then each round runs the midpoints of all
@@ -324,7 +324,7 @@ pub const ENSEMBLE_ROUNDS: usize = 60;
 /// is no wider than the refiner's tolerance. The reference then confirms both sides of each
 /// final bracket, walks outward where it places the boundary elsewhere,
 /// and bisects further where the tolerance asks for more than the
-/// ensemble resolves ([`Refiner::refine_within`]). `progress` hears the
+/// ensemble resolves (`Refiner::refine_within`). `progress` hears the
 /// number of brackets once per confirmed one. `None` for a bracket the
 /// reference does not confirm.
 pub fn refine_batched(
@@ -386,14 +386,14 @@ pub fn refine_batched(
 /// A boundary found on a map, refined along x within a row or along y
 /// within a column; `x` and `y` are its place on the map.
 #[derive(Debug, Clone, Serialize)]
-pub struct CurvePoint {
+pub(crate) struct CurvePoint {
     pub x: f64,
     pub y: f64,
     pub boundary: Boundary,
 }
 
 /// The columns of boundary.csv.
-pub const BOUNDARY_HEADER: [&str; 11] = [
+pub(crate) const BOUNDARY_HEADER: [&str; 11] = [
     "param",
     "value",
     "lo",
@@ -408,7 +408,7 @@ pub const BOUNDARY_HEADER: [&str; 11] = [
 ];
 
 /// One row of boundary.csv.
-pub fn boundary_row(b: &Boundary) -> Vec<String> {
+pub(crate) fn boundary_row(b: &Boundary) -> Vec<String> {
     vec![
         b.param.clone(),
         num(b.value),
@@ -430,7 +430,7 @@ pub fn boundary_row(b: &Boundary) -> Vec<String> {
 /// ([`refine_batched`]). `progress` hears the total once per refined
 /// bracket. Returns the confirmed points, the number of
 /// brackets and how many the reference did not confirm.
-pub fn map_boundaries(
+pub(crate) fn map_boundaries(
     grid: &Grid,
     obs: &[Observables],
     ensemble: &Batch,

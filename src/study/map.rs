@@ -13,7 +13,7 @@ use plotters::style::RGBColor;
 use std::path::Path;
 
 /// The categorical palette of the period map: none found, 1 to 6, and 7 or more.
-pub const PERIOD_COLOURS: [(&str, RGBColor); 8] = [
+pub(crate) const PERIOD_COLOURS: [(&str, RGBColor); 8] = [
     ("none found", RGBColor(60, 60, 60)),
     ("period 1", RGBColor(190, 215, 235)),
     ("period 2", RGBColor(70, 130, 200)),
@@ -25,7 +25,7 @@ pub const PERIOD_COLOURS: [(&str, RGBColor); 8] = [
 ];
 
 /// The categorical palette of the regime map, in [`crate::core::observe::Regime::ALL`] order.
-pub const REGIME_COLOURS: [(&str, RGBColor); 5] = [
+pub(crate) const REGIME_COLOURS: [(&str, RGBColor); 5] = [
     ("no contact", RGBColor(190, 190, 190)),
     ("slip", RGBColor(70, 130, 200)),
     ("stick-slip", RGBColor(240, 150, 40)),
@@ -35,7 +35,7 @@ pub const REGIME_COLOURS: [(&str, RGBColor); 5] = [
 
 /// A map's subtitle: the parameters neither axis sweeps among fs, f0, f1
 /// and omega, and the backlash law.
-pub fn subtitle(grid: &Grid, backlash: crate::core::model::Backlash) -> String {
+pub(crate) fn subtitle(grid: &Grid, backlash: crate::core::model::Backlash) -> String {
     let fixed: Vec<String> = ["fs", "f0", "f1", "omega"]
         .iter()
         .filter(|n| **n != grid.x.name && **n != grid.y.name)
@@ -46,7 +46,7 @@ pub fn subtitle(grid: &Grid, backlash: crate::core::model::Backlash) -> String {
 
 /// The attractor an instance of a basin map lands on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Attractor {
+pub(crate) enum Attractor {
     /// The k-th distinct attractor, in the order the map first meets them.
     Label(u32),
     /// More distinct attractors than labels were asked for.
@@ -55,7 +55,7 @@ pub enum Attractor {
 }
 
 impl Attractor {
-    pub fn name(&self) -> String {
+    pub(crate) fn name(&self) -> String {
         match self {
             Attractor::Label(k) => k.to_string(),
             Attractor::Other => "other".into(),
@@ -71,7 +71,7 @@ impl Attractor {
 /// window starts: two instances land on the same attractor when their
 /// periods agree and every extremum agrees to `tol` (1 + |value|). At most
 /// `max` labels are handed out; later attractors are [`Attractor::Other`].
-pub fn attractor_labels(obs: &[Observables], tol: f64, max: usize) -> Vec<Attractor> {
+pub(crate) fn attractor_labels(obs: &[Observables], tol: f64, max: usize) -> Vec<Attractor> {
     let key = |o: &Observables| [o.x1_min, o.x1_max, o.x2_min, o.x2_max, o.x3_min, o.x3_max];
     let mut seen: Vec<(u32, [f64; 6])> = Vec::new();
     obs.iter()
@@ -97,7 +97,7 @@ pub fn attractor_labels(obs: &[Observables], tol: f64, max: usize) -> Vec<Attrac
 }
 
 /// The attractor map's palette: up to eight labels, then other and diverged.
-pub const ATTRACTOR_COLOURS: [(&str, RGBColor); 10] = [
+pub(crate) const ATTRACTOR_COLOURS: [(&str, RGBColor); 10] = [
     ("attractor 0", RGBColor(70, 130, 200)),
     ("attractor 1", RGBColor(240, 150, 40)),
     ("attractor 2", RGBColor(60, 170, 80)),
@@ -112,7 +112,7 @@ pub const ATTRACTOR_COLOURS: [(&str, RGBColor); 10] = [
 
 /// Draws attractor.png, the basin map's attractor labels; returns its
 /// name if it was drawn within its budget.
-pub fn draw_attractors(
+pub(crate) fn draw_attractors(
     dir: &Path,
     grid: &Grid,
     labels: &[Attractor],
@@ -169,7 +169,7 @@ fn heat_axes(grid: &Grid) -> (HeatAxis, HeatAxis) {
 
 /// The categorical regime map of a grid, with `overlay` points on top;
 /// whether it was drawn within its budget.
-pub fn draw_regime(
+pub(crate) fn draw_regime(
     path: &Path,
     grid: &Grid,
     obs: &[Observables],
@@ -191,7 +191,7 @@ pub fn draw_regime(
 
 /// Draws the five heatmaps of a map into `dir` (seven with the Lyapunov
 /// spectrum); returns the names of those drawn within their budget.
-pub fn draw_maps(
+pub(crate) fn draw_maps(
     dir: &Path,
     grid: &Grid,
     obs: &[Observables],
@@ -257,7 +257,7 @@ pub fn draw_maps(
 }
 
 /// The categorical palette of the dynamics map, in [`crate::core::spectrum::Dynamics::NAMES`] order.
-pub const DYNAMICS_COLOURS: [(&str, RGBColor); 5] = [
+pub(crate) const DYNAMICS_COLOURS: [(&str, RGBColor); 5] = [
     ("periodic (k <= 16)", RGBColor(70, 130, 200)),
     ("longer period", RGBColor(150, 200, 230)),
     ("quasi-periodic", RGBColor(60, 170, 80)),

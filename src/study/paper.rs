@@ -2,7 +2,7 @@
 //! per figure (Figs. 6–12 and the default map) computes what the figure
 //! shows, draws it into the output folder, judges the paper's claim with a
 //! stated rule and writes a section of index.md. `slidemap reproduce` is
-//! [`reproduce`] plus the report.
+//! `reproduce` plus the report.
 
 use crate::core::grid::{Axis, Grid};
 use crate::core::model::{Backlash, Params};
@@ -32,7 +32,7 @@ pub struct Verdict {
     pub agrees: bool,
 }
 
-/// What [`reproduce`] made: index.md's text, the verdicts in figure order
+/// What `reproduce` made: index.md's text, the verdicts in figure order
 /// and the two located boundaries (stick onset along fs, stick vanishing
 /// along f0).
 #[derive(Debug, Clone, Serialize)]
@@ -94,7 +94,7 @@ fn locate(name: &str, base: Params, lo: f64, hi: f64) -> Result<Option<Boundary>
 
 /// What Figs. 6 and 7 show along fs, and whether it is the paper's claim.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct FsTrend {
+pub(crate) struct FsTrend {
     pub agrees: bool,
     /// The first fs with stick, and the first with permanent stick.
     pub first_stick: Option<f64>,
@@ -108,7 +108,7 @@ pub struct FsTrend {
 /// The claim of Figs. 6 and 7 along fs: no stick at first, then stick
 /// that grows (duty non-decreasing over 95 % of the sticking steps), then
 /// permanent stick, with the onset confirmed by the reference.
-pub fn figs_6_7_agree(points: &[Point], onset_found: bool) -> FsTrend {
+pub(crate) fn figs_6_7_agree(points: &[Point], onset_found: bool) -> FsTrend {
     let first_stick = points
         .iter()
         .find(|p| p.observables.duty > 0.0)
@@ -140,7 +140,7 @@ pub fn figs_6_7_agree(points: &[Point], onset_found: bool) -> FsTrend {
 
 /// The claim of Fig. 8: no stick with periodic crossings at the first fs,
 /// then a duty that rises strictly with fs.
-pub fn fig_8_agrees(obs: &[Observables]) -> bool {
+pub(crate) fn fig_8_agrees(obs: &[Observables]) -> bool {
     let no_stick_low = obs
         .first()
         .is_some_and(|o| o.duty == 0.0 && o.cross_per_period >= 1.0);
@@ -149,13 +149,13 @@ pub fn fig_8_agrees(obs: &[Observables]) -> bool {
 
 /// The claim of Figs. 9 and 10 from the duty at f0 = 3, 3.5 and 4: the
 /// sliding region shrinks then grows, and stick vanishes below f0 = 4.6.
-pub fn figs_9_10_agree(duty: &[f64], vanish: Option<f64>) -> bool {
+pub(crate) fn figs_9_10_agree(duty: &[f64], vanish: Option<f64>) -> bool {
     duty[1] < duty[0] && duty[2] > duty[1] && vanish.is_some_and(|v| v < 4.6)
 }
 
 /// The claim of Fig. 12: stick at f0 = 4.52 and 4.531, none at 4.54, and
 /// the vanishing located within 0.01 of the paper's 4.532.
-pub fn fig_12_agrees(obs: &[Observables], vanish: Option<f64>) -> bool {
+pub(crate) fn fig_12_agrees(obs: &[Observables], vanish: Option<f64>) -> bool {
     obs[0].duty > 0.0
         && obs[1].duty > 0.0
         && obs[2].duty == 0.0
@@ -530,7 +530,7 @@ pub fn run(config: &ReproduceConfig, progress: &dyn Progress) -> Result<Reproduc
 
 /// Regenerates every figure into `dir` and judges each of the paper's
 /// claims; `quick` lowers the resolution (61-point diagrams, a 48 x 48 map).
-pub fn reproduce(
+pub(crate) fn reproduce(
     backend: &dyn Backend,
     dir: &Path,
     quick: bool,

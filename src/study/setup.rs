@@ -37,7 +37,7 @@ impl Model {
 
     /// Refuses a setting of a parameter that an axis sweeps (the axis
     /// gives its values, so the setting would do nothing).
-    pub fn not_swept(&self, axes: &[&str]) -> Result<()> {
+    pub(crate) fn not_swept(&self, axes: &[&str]) -> Result<()> {
         match self.set.iter().find(|(n, _)| axes.contains(&n.as_str())) {
             Some((name, value)) => Err(Error::Conflict(format!(
                 "`set {name}`={value}: {name} is swept by an axis, which gives its values; drop the setting or sweep another parameter"
@@ -121,7 +121,7 @@ impl Default for Scheme {
 }
 
 impl Scheme {
-    pub fn check(&self) -> Result<()> {
+    pub(crate) fn check(&self) -> Result<()> {
         if self.steps_per_period < 4 {
             return Err(Error::setting(
                 "steps_per_period",
@@ -168,7 +168,7 @@ impl Ensemble {
     }
 
     /// A job over `instances` with these settings.
-    pub fn job(&self, setup: &Setup, instances: Vec<Params>) -> Result<Job> {
+    pub(crate) fn job(&self, setup: &Setup, instances: Vec<Params>) -> Result<Job> {
         let mut job = Job::new(
             instances,
             self.model.backlash,
@@ -182,7 +182,7 @@ impl Ensemble {
     }
 
     /// Instance-steps of one instance.
-    pub fn steps(&self, setup: &Setup) -> u64 {
+    pub(crate) fn steps(&self, setup: &Setup) -> u64 {
         setup.horizon.total_periods() as u64 * self.scheme.steps_per_period as u64
     }
 }
@@ -207,19 +207,19 @@ impl Default for Device {
 
 impl Device {
     /// Opens the backend; `progress` hears which one it is.
-    pub fn open(&self, progress: &dyn Progress) -> Result<Box<dyn Backend>> {
+    pub(crate) fn open(&self, progress: &dyn Progress) -> Result<Box<dyn Backend>> {
         let (backend, note) = self.open_quiet()?;
         progress.note(&note);
         Ok(backend)
     }
 
     /// Opens the backend, and gives back the line that says which it is.
-    pub fn open_quiet(&self) -> Result<(Box<dyn Backend>, String)> {
+    pub(crate) fn open_quiet(&self) -> Result<(Box<dyn Backend>, String)> {
         Ok(select_backend(self.backend, self.precision, &self.adapter)?)
     }
 
     /// The kind of backend opened: `cpu` or `wgpu`.
-    pub fn kind(backend: &dyn Backend) -> String {
+    pub(crate) fn kind(backend: &dyn Backend) -> String {
         backend
             .label()
             .split('-')
@@ -257,7 +257,7 @@ pub fn axis(axis: &Axis, setting: &'static str, base: &Params) -> Result<()> {
 /// `grid_width` says, for a grid stored row by row, how many cells a row
 /// has (the backends then run it in tiles). `progress` hears the
 /// instance-steps done, and can stop the run.
-pub fn run_instances(
+pub(crate) fn run_instances(
     backend: &dyn Backend,
     template: &Job,
     count: usize,
@@ -284,4 +284,4 @@ pub fn run_instances(
 
 /// Instances per backend call: bounds the host memory of parameters and
 /// device buffers whatever the grid size.
-pub const CHUNK: usize = 1 << 18;
+pub(crate) const CHUNK: usize = 1 << 18;

@@ -18,7 +18,7 @@ pub struct SpectrumSummary {
 
 impl SpectrumSummary {
     /// The summary, or `None` where no instance has a spectrum.
-    pub fn of(obs: &[crate::core::observe::Observables]) -> Option<Self> {
+    pub(crate) fn of(obs: &[crate::core::observe::Observables]) -> Option<Self> {
         obs.first()?.lyapunov?;
         let mut dynamics = std::collections::BTreeMap::new();
         for name in Dynamics::NAMES {

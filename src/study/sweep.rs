@@ -357,7 +357,7 @@ pub struct MapSummary {
 /// heatmaps, and for a basin map the attractor labels. Refuses, before
 /// writing anything, a folder whose tiles are not all there and whole.
 /// `progress` follows the reading of the parts.
-pub fn finish_map(
+pub(crate) fn finish_map(
     store: &mut TileStore,
     format: TableFormat,
     progress: &dyn Progress,

@@ -185,7 +185,7 @@ pub fn run(config: &TraceConfig, progress: &dyn Progress) -> Result<TraceReport>
 /// The Fig. 8-style figure of a run: x3 against v/Rl and K1, K2 against 0
 /// over the last `plot_periods` periods before `t_end`, stick shaded;
 /// whether it was drawn within its budget.
-pub fn draw_trace(
+pub(crate) fn draw_trace(
     path: &Path,
     run: &Run,
     record: &Record,
@@ -228,7 +228,7 @@ pub fn draw_trace(
 /// The sampled time history as it streams from the reference: every
 /// sample goes to trace.csv at once, and only those the figure shows (from
 /// `shown_from` on) are kept.
-pub struct SampleStream {
+pub(crate) struct SampleStream {
     table: Table,
     shown_from: f64,
     pub shown: Vec<Sample>,
@@ -236,7 +236,7 @@ pub struct SampleStream {
 }
 
 impl SampleStream {
-    pub fn create(path: &Path, shown_from: f64) -> Result<Self, WriteError> {
+    pub(crate) fn create(path: &Path, shown_from: f64) -> Result<Self, WriteError> {
         Ok(Self {
             table: Table::create(path, &["t", "x1", "x2", "x3", "mode", "K1", "K2"])?,
             shown_from,
@@ -246,7 +246,7 @@ impl SampleStream {
     }
 
     /// Takes one sample (a write error is kept and reported by `save`).
-    pub fn push(&mut self, s: &Sample) {
+    pub(crate) fn push(&mut self, s: &Sample) {
         if self.error.is_some() {
             return;
         }
@@ -268,7 +268,7 @@ impl SampleStream {
     }
 
     /// Moves trace.csv into place, and gives back the samples shown.
-    pub fn save(self) -> Result<Vec<Sample>, WriteError> {
+    pub(crate) fn save(self) -> Result<Vec<Sample>, WriteError> {
         if let Some(e) = self.error {
             return Err(e);
         }
@@ -278,12 +278,12 @@ impl SampleStream {
 }
 
 /// The first time the figure of a run ending at `t_end` shows.
-pub fn shown_from(run: &Run, t_end: f64, plot_periods: u32) -> f64 {
+pub(crate) fn shown_from(run: &Run, t_end: f64, plot_periods: u32) -> f64 {
     (t_end - plot_periods.max(1) as f64 * run.params.period()).max(0.0)
 }
 
 /// Writes the event list (events.csv).
-pub fn write_events(path: &Path, record: &Record) -> Result<(), WriteError> {
+pub(crate) fn write_events(path: &Path, record: &Record) -> Result<(), WriteError> {
     let mut events = Table::create(
         path,
         &["t", "kind", "from", "to", "x1", "x2", "x3", "K1", "K2"],

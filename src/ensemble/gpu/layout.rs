@@ -1,6 +1,6 @@
 //! Everything the host and `shaders/sweep.wgsl` share, generated from one
 //! place: the uniform [`Config`], the bindings, the per-instance records of
-//! the field table ([`Coeffs`], [`Instance`], [`Lane`], [`LaneRecord`]) as
+//! the field table ([`Coeffs`], `Instance`, `Lane`, `LaneRecord`) as
 //! WGSL structs with load and store functions over field-major storage, and
 //! the constants. The shader file holds only the algorithm; this module
 //! writes the prelude it is compiled with.
@@ -56,7 +56,7 @@ uniform! {
 /// What an instance needs besides its coefficients: the step h = T / N and
 /// its initial state (a diverged instance restarts from it).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Instance<R> {
+pub(crate) struct Instance<R> {
     pub h: R,
     pub x0: [R; 3],
 }
@@ -71,7 +71,7 @@ impl<R: Real> Fields<R> for Instance<R> {
 /// The state a GPU thread keeps between dispatches (the tangent state is
 /// only touched by kernels built with the Lyapunov spectrum).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Lane<R: Real> {
+pub(crate) struct Lane<R: Real> {
     pub x: [R; 3],
     /// The mode as a friction sign.
     pub s: R,
@@ -169,13 +169,14 @@ impl Block {
     }
 
     /// Where the block ends in its buffers: (reals, u32 words).
-    pub fn end(&self) -> (usize, usize) {
+    pub(crate) fn end(&self) -> (usize, usize) {
         let (r, w) = fields::words(&self.fields);
         (self.start.0 + r, self.start.1 + w)
     }
 
-    /// The field named `name`.
-    pub fn field(&self, name: &str) -> Option<&Field> {
+    /// The field named `name` (the tests look fields up).
+    #[cfg(test)]
+    pub(crate) fn field(&self, name: &str) -> Option<&Field> {
         self.fields.iter().find(|f| f.name == name)
     }
 }
@@ -183,12 +184,12 @@ impl Block {
 /// The storage layout of every record kind.
 #[derive(Debug, Clone)]
 pub struct Layout {
-    /// The model coefficients, then [`Instance`], in `params`.
+    /// The model coefficients, then `Instance`, in `params`.
     pub coeffs: Block,
     pub instance: Block,
-    /// [`Lane`] in `state` and `counters`.
+    /// `Lane` in `state` and `counters`.
     pub lane: Block,
-    /// [`LaneRecord`] in `record` and `record_counts`.
+    /// `LaneRecord` in `record` and `record_counts`.
     pub record: Block,
 }
 
@@ -239,7 +240,7 @@ impl Layout {
     }
 
     /// Words per instance in each storage buffer, by binding name.
-    pub fn words_per_instance(&self, buffer: &str) -> usize {
+    pub(crate) fn words_per_instance(&self, buffer: &str) -> usize {
         self.blocks()
             .iter()
             .map(|b| {
@@ -325,12 +326,12 @@ pub const BINDINGS: [(&str, Space); 7] = [
 /// `TABLE_STEPS + k` step k's sin_k, cos_k and forcing at its middle and
 /// end (the forcing at its start is sin_k, to the bit). One row is what a
 /// step reads.
-pub const TABLE_DPHI: usize = 0;
-pub const TABLE_STEPS: usize = 1;
+pub(crate) const TABLE_DPHI: usize = 0;
+pub(crate) const TABLE_STEPS: usize = 1;
 
 /// A period's [`PhaseTable`] laid out as the kernel reads it (see
 /// [`TABLE_STEPS`]).
-pub fn phase_buffer<R: Real>(table: &PhaseTable<R>) -> Vec<[R; 4]> {
+pub(crate) fn phase_buffer<R: Real>(table: &PhaseTable<R>) -> Vec<[R; 4]> {
     let phases = table.phases();
     let mut rows = vec![[R::ZERO; 4]; TABLE_STEPS];
     rows[TABLE_DPHI][0] = phases[0].dphi;
@@ -519,7 +520,7 @@ fn write_block(out: &mut String, b: &Block) {
 }
 
 /// The generated prelude of one kernel.
-pub fn prelude(kernel: Kernel) -> String {
+pub(crate) fn prelude(kernel: Kernel) -> String {
     let real = match kernel.precision {
         Precision::F32 => f32::WGSL,
         Precision::F64 => f64::WGSL,

@@ -26,11 +26,11 @@ use wgpu::util::DeviceExt;
 
 /// Steps each thread takes per dispatch (well under llvmpipe's loop cap,
 /// counting the inner event and strobe loops too).
-pub const STEPS_PER_DISPATCH: u32 = 1024;
+pub(crate) const STEPS_PER_DISPATCH: u32 = 1024;
 const WORKGROUP: u32 = 64;
 /// The tile of the grid one workgroup runs: 8 x 8 cells, so each of its two
 /// 32-lane warps holds an 8 x 4 half (the shader's workgroup is 64 threads).
-pub const LANE_TILE: Tile = Tile { w: 8, h: 8 };
+pub(crate) const LANE_TILE: Tile = Tile { w: 8, h: 8 };
 /// Dispatches per submission; each submission ends with a progress report.
 const DISPATCHES_PER_SUBMIT: u32 = 8;
 
@@ -98,7 +98,7 @@ impl std::str::FromStr for AdapterChoice {
 impl AdapterChoice {
     /// The index, among adapters named `names`, that this choice names.
     /// (`Best` is the first, where the caller has not asked wgpu for one.)
-    pub fn pick(&self, names: &[String]) -> Result<usize, BackendError> {
+    pub(crate) fn pick(&self, names: &[String]) -> Result<usize, BackendError> {
         let index = match self {
             AdapterChoice::Best => Some(0),
             AdapterChoice::Index(i) => Some(*i),
@@ -181,7 +181,7 @@ impl GpuContext {
 
     /// Opens the adapter `choice` names; `Ok(None)` when the machine has
     /// none at all, an error when it has some but not the one named.
-    pub fn open(choice: &AdapterChoice) -> Result<Option<Arc<Self>>, BackendError> {
+    pub(crate) fn open(choice: &AdapterChoice) -> Result<Option<Arc<Self>>, BackendError> {
         let instance = instance();
         let adapter = match choice {
             AdapterChoice::Best => {
@@ -236,7 +236,10 @@ impl GpuContext {
     }
 
     /// The compiled pipeline of a kernel (built on first use).
-    pub fn pipeline(&self, kernel: Kernel) -> Result<Arc<wgpu::ComputePipeline>, BackendError> {
+    pub(crate) fn pipeline(
+        &self,
+        kernel: Kernel,
+    ) -> Result<Arc<wgpu::ComputePipeline>, BackendError> {
         if kernel.precision == Precision::F64 && !self.supports_f64 {
             return Err(BackendError::NoF64(self.info.name.clone()));
         }
@@ -278,7 +281,7 @@ impl GpuContext {
 
     /// The most instances one chunk may hold under the adapter's limits
     /// (the record buffer, when bound, is the widest).
-    pub fn max_chunk(&self, precision: Precision, record: bool) -> usize {
+    pub(crate) fn max_chunk(&self, precision: Precision, record: bool) -> usize {
         let word = match precision {
             Precision::F32 => 4,
             Precision::F64 => 8,

@@ -16,9 +16,9 @@
 use super::record::{LaneRecord, LaneSink};
 use super::scheme::{
     initial_sign, kink_free, mode_holds, rk4, runaway, switched_lanes, NoSink, PhaseTable,
-    SwitchLanes,
+    StepPhase, SwitchLanes,
 };
-use super::tangent::{lane_basis, segment_lanes, set_lane_basis, TangentSink};
+use super::tangent::{lane_basis, segment_lanes, set_lane_basis, BasisLanes, TangentSink};
 use super::BackendError;
 use super::{Backend, Job, Outcome, Precision, Tile};
 use crate::core::model::{Backlash, BacklashLaw, CoeffLanes, Coeffs, Cubic, Deadzone};
@@ -334,6 +334,27 @@ run_block_with!(
 );
 run_block_with!(run_block_avx2, "avx2,fma");
 
+/// A block's lanes as it steps them: their states and modes, what they
+/// tally, their stroboscopic detectors and their tangent bases.
+struct Block<R: Real, const L: usize> {
+    x: [[R; L]; 3],
+    s: [R; L],
+    tally: Tally<R, L>,
+    strobe: [PeriodDetector<R>; L],
+    tangent: [Tangent<R>; L],
+    /// The lanes' tangent bases as structure-of-arrays: vector j, component i.
+    basis: BasisLanes<R, L>,
+}
+
+/// Every lane's plain step: its end, its stages k1, k2 + k3 and k4 (for
+/// its dense output) and its middle (for its tangent basis). Written for
+/// every lane in every step, so made once.
+struct PlainSteps<R, const L: usize> {
+    y: [[R; L]; 3],
+    stages: [[[R; L]; 3]; 3],
+    mid: [[R; L]; 3],
+}
+
 // Lanes are indexed explicitly: that is the structure-of-arrays layout.
 #[allow(clippy::needless_range_loop)]
 #[inline(always)]
@@ -344,35 +365,12 @@ fn run_block<R: Real, B: BacklashLaw, const LYAP: bool, const L: usize>(
 ) -> BlockResult<R, L> {
     let c = CoeffLanes::new(&lanes.coeffs);
     let h = &lanes.h;
-    let mut x = [[R::ZERO; L]; 3];
-    let mut s = [R::ZERO; L];
-    for l in 0..L {
-        for i in 0..3 {
-            x[i][l] = lanes.x0[l][i];
-        }
-        s[l] = initial_sign::<R, B>(&lanes.coeffs[l], lanes.x0[l]);
-    }
-    let mut tally = Tally::<R, L>::default();
-    let mut strobe = [PeriodDetector::<R>::default(); L];
-    let tangent0 = |l: usize| Tangent::<R>::start(s[l] == R::ZERO, shared.transient_periods == 0);
-    let mut tangent: [Tangent<R>; L] = std::array::from_fn(tangent0);
-    // The lanes' tangent bases as structure-of-arrays: vector j, component i.
-    let mut basis = [[[R::ZERO; L]; 3]; 3];
-    for (l, t) in tangent.iter().enumerate() {
-        set_lane_basis(&mut basis, l, &t.basis);
-    }
-    if shared.transient_periods == 0 {
-        for (d, x0) in strobe.iter_mut().zip(&lanes.x0) {
-            d.push(*x0);
-        }
-    }
-
-    // Every lane's step end, its stages k1, k2 + k3 and k4 (for its dense
-    // output) and its middle (for its tangent basis): written for every
-    // lane in every step, so made once.
-    let mut y = [[R::ZERO; L]; 3];
-    let mut stages = [[[R::ZERO; L]; 3]; 3];
-    let mut mid = [[R::ZERO; L]; 3];
+    let mut b = Block::<R, L>::start::<B>(shared, lanes);
+    let mut plain = PlainSteps {
+        y: [[R::ZERO; L]; 3],
+        stages: [[[R::ZERO; L]; 3]; 3],
+        mid: [[R::ZERO; L]; 3],
+    };
     let mut kp = 0;
     for step in 0..shared.total_steps {
         let phase = shared.phases.phase(kp);
@@ -383,149 +381,232 @@ fn run_block<R: Real, B: BacklashLaw, const LYAP: bool, const L: usize>(
         let mut all_hold = true;
         for l in 0..L {
             let cl = c.lane(l);
-            let (yl, dl) = rk4::<R, B>(&cl, [x[0][l], x[1][l], x[2][l]], s[l], h[l], f);
+            let x = [b.x[0][l], b.x[1][l], b.x[2][l]];
+            let (yl, dl) = rk4::<R, B>(&cl, x, b.s[l], h[l], f);
             if LYAP {
                 let m = dl.state(R::HALF).0;
                 for i in 0..3 {
-                    mid[i][l] = m[i];
+                    plain.mid[i][l] = m[i];
                 }
             }
             for i in 0..3 {
-                y[i][l] = yl[i];
-                stages[0][i][l] = dl.k1[i];
-                stages[1][i][l] = dl.k23[i];
-                stages[2][i][l] = dl.k4[i];
+                plain.y[i][l] = yl[i];
+                plain.stages[0][i][l] = dl.k1[i];
+                plain.stages[1][i][l] = dl.k23[i];
+                plain.stages[2][i][l] = dl.k4[i];
             }
-            holds[l] = mode_holds::<R, B>(&cl, yl, s[l]) && kink_free::<R, B>(x[0][l], yl[0]);
+            holds[l] = mode_holds::<R, B>(&cl, yl, b.s[l]) && kink_free::<R, B>(x[0], yl[0]);
             all_hold &= holds[l];
         }
         if LYAP {
             // Every lane's basis along its plain step, where the step holds.
-            let xs = [x, mid, y];
-            segment_lanes::<R, B, L>(&c, &s, &xs, h, &mut basis, &holds);
+            let xs = [b.x, plain.mid, plain.y];
+            segment_lanes::<R, B, L>(&c, &b.s, &xs, h, &mut b.basis, &holds);
         }
         let in_window = step >= shared.transient_steps;
         if all_hold {
-            x = y;
+            b.x = plain.y;
             if in_window {
                 for l in 0..L {
-                    tally.whole_step(l, s[l] == R::ZERO);
+                    b.tally.whole_step(l, b.s[l] == R::ZERO);
                 }
             }
         } else {
-            // The lanes whose step holds take it together, masked; the
-            // others start their switched step from where they are.
-            for l in 0..L {
-                for i in 0..3 {
-                    x[i][l] = if holds[l] { y[i][l] } else { x[i][l] };
-                }
-            }
-            if in_window {
-                for l in 0..L {
-                    tally.whole_step_if(l, holds[l], s[l] == R::ZERO);
-                }
-            }
-            let mut sw = SwitchLanes {
-                x,
-                s,
-                y,
-                k1: stages[0],
-                k23: stages[1],
-                k4: stages[2],
-                dt: *h,
-                active: holds.map(|b| !b),
-                ..SwitchLanes::default()
+            let at = StepAt {
+                phase,
+                kp,
+                in_window,
             };
-            match records.as_deref_mut() {
-                None if !LYAP => switched_lanes::<R, B, L>(
-                    &c,
-                    &phase,
-                    h,
-                    &mut sw,
-                    shared.event_cap,
-                    &mut [NoSink; L],
-                ),
-                r => {
-                    let mut recs: [Option<LaneSink<R>>; L] = match r {
-                        Some(r) => r.each_mut().map(|record| {
-                            Some(LaneSink {
-                                record,
-                                step_in_period: R::from_f64(kp as f64),
-                                steps_per_period: R::from_f64(shared.n as f64),
-                                in_window,
-                            })
-                        }),
-                        None => std::array::from_fn(|_| None),
-                    };
-                    let mut sinks: [_; L] = std::array::from_fn(|l| {
-                        let b = lane_basis(&basis, l);
-                        let tangent = LYAP.then(|| TangentSink::new(b, in_window));
-                        (recs[l].take(), tangent)
-                    });
-                    switched_lanes::<R, B, L>(&c, &phase, h, &mut sw, shared.event_cap, &mut sinks);
-                    for l in (0..L).filter(|&l| !holds[l]) {
-                        if let Some(t) = &sinks[l].1 {
-                            t.finish(&mut tangent[l]);
-                            set_lane_basis(&mut basis, l, &t.basis);
-                        }
-                    }
-                }
-            }
-            for l in (0..L).filter(|&l| !holds[l]) {
-                let out = sw.outcome(l);
-                for i in 0..3 {
-                    x[i][l] = out.x[i];
-                }
-                s[l] = out.s;
-                if out.cap_hit {
-                    tally.flag(l, Flags::EVENT_CAP);
-                }
-                if in_window {
-                    out.tally(&mut tally, l);
-                }
-            }
+            let records = records.as_deref_mut();
+            b.switch::<B, LYAP>(shared, &c, h, &plain, &holds, at, records);
         }
-        for l in 0..L {
-            if runaway([x[0][l], x[1][l], x[2][l]]) {
-                // Park a diverged lane on its own start at once, so that a
-                // non-finite state never costs its block (or a GPU thread)
-                // an event cascade in every step.
-                tally.flag(l, Flags::DIVERGED);
-                for i in 0..3 {
-                    x[i][l] = lanes.x0[l][i];
-                }
-                s[l] = R::ONE;
-                if LYAP {
-                    tangent[l] = Tangent::default();
-                    set_lane_basis(&mut basis, l, &tangent[l].basis);
-                }
-            }
-        }
+        b.park_diverged::<LYAP>(lanes);
         if in_window {
             for l in 0..L {
-                tally.extrema(l, [x[0][l], x[1][l], x[2][l]]);
+                b.tally.extrema(l, [b.x[0][l], b.x[1][l], b.x[2][l]]);
             }
         }
         kp += 1;
         if kp == shared.n as usize {
             kp = 0;
-            let n = (step + 1) / shared.n;
+            b.at_strobe::<LYAP>(shared, (step + 1) / shared.n);
+        }
+    }
+    (b.tally, b.strobe, b.tangent)
+}
+
+/// Where in the run a block's step is.
+#[derive(Clone, Copy)]
+struct StepAt<R> {
+    phase: StepPhase<R>,
+    /// The step's index within its period.
+    kp: usize,
+    in_window: bool,
+}
+
+// Lanes are indexed explicitly: that is the structure-of-arrays layout.
+#[allow(clippy::needless_range_loop)]
+impl<R: Real, const L: usize> Block<R, L> {
+    /// The lanes at their starts, in the modes their sides give.
+    #[inline(always)]
+    fn start<B: BacklashLaw>(shared: &Shared<R>, lanes: &Lanes<R, L>) -> Self {
+        let mut x = [[R::ZERO; L]; 3];
+        let mut s = [R::ZERO; L];
+        for l in 0..L {
+            for i in 0..3 {
+                x[i][l] = lanes.x0[l][i];
+            }
+            s[l] = initial_sign::<R, B>(&lanes.coeffs[l], lanes.x0[l]);
+        }
+        let window_starts = shared.transient_periods == 0;
+        let tangent0 = |l: usize| Tangent::<R>::start(s[l] == R::ZERO, window_starts);
+        let tangent: [Tangent<R>; L] = std::array::from_fn(tangent0);
+        let mut basis = [[[R::ZERO; L]; 3]; 3];
+        for (l, t) in tangent.iter().enumerate() {
+            set_lane_basis(&mut basis, l, &t.basis);
+        }
+        let mut strobe = [PeriodDetector::<R>::default(); L];
+        if window_starts {
+            for (d, x0) in strobe.iter_mut().zip(&lanes.x0) {
+                d.push(*x0);
+            }
+        }
+        Self {
+            x,
+            s,
+            tally: Tally::default(),
+            strobe,
+            tangent,
+            basis,
+        }
+    }
+
+    /// A step in which some lanes' plain steps end in an event: the lanes
+    /// whose step holds take it together, masked; the others take their
+    /// switched step from where they are, with [`switched_lanes`].
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn switch<B: BacklashLaw, const LYAP: bool>(
+        &mut self,
+        shared: &Shared<R>,
+        c: &CoeffLanes<R, L>,
+        h: &[R; L],
+        plain: &PlainSteps<R, L>,
+        holds: &[bool; L],
+        at: StepAt<R>,
+        records: Option<&mut [LaneRecord<R>; L]>,
+    ) {
+        let in_window = at.in_window;
+        for l in 0..L {
+            for i in 0..3 {
+                self.x[i][l] = if holds[l] {
+                    plain.y[i][l]
+                } else {
+                    self.x[i][l]
+                };
+            }
+        }
+        if in_window {
             for l in 0..L {
-                let xl = [x[0][l], x[1][l], x[2][l]];
-                if n >= shared.transient_periods && n < shared.total_periods {
-                    strobe[l].push(xl);
+                self.tally.whole_step_if(l, holds[l], self.s[l] == R::ZERO);
+            }
+        }
+        let mut sw = SwitchLanes {
+            x: self.x,
+            s: self.s,
+            y: plain.y,
+            k1: plain.stages[0],
+            k23: plain.stages[1],
+            k4: plain.stages[2],
+            dt: *h,
+            active: holds.map(|b| !b),
+            ..SwitchLanes::default()
+        };
+        let cap = shared.event_cap;
+        match records {
+            None if !LYAP => {
+                switched_lanes::<R, B, L>(c, &at.phase, h, &mut sw, cap, &mut [NoSink; L])
+            }
+            r => {
+                let mut recs: [Option<LaneSink<R>>; L] = match r {
+                    Some(r) => r.each_mut().map(|record| {
+                        Some(LaneSink {
+                            record,
+                            step_in_period: R::from_f64(at.kp as f64),
+                            steps_per_period: R::from_f64(shared.n as f64),
+                            in_window,
+                        })
+                    }),
+                    None => std::array::from_fn(|_| None),
+                };
+                let mut sinks: [_; L] = std::array::from_fn(|l| {
+                    let b = lane_basis(&self.basis, l);
+                    let tangent = LYAP.then(|| TangentSink::new(b, in_window));
+                    (recs[l].take(), tangent)
+                });
+                switched_lanes::<R, B, L>(c, &at.phase, h, &mut sw, cap, &mut sinks);
+                for l in (0..L).filter(|&l| !holds[l]) {
+                    if let Some(t) = &sinks[l].1 {
+                        t.finish(&mut self.tangent[l]);
+                        set_lane_basis(&mut self.basis, l, &t.basis);
+                    }
                 }
+            }
+        }
+        for l in (0..L).filter(|&l| !holds[l]) {
+            let out = sw.outcome(l);
+            for i in 0..3 {
+                self.x[i][l] = out.x[i];
+            }
+            self.s[l] = out.s;
+            if out.cap_hit {
+                self.tally.flag(l, Flags::EVENT_CAP);
+            }
+            if in_window {
+                out.tally(&mut self.tally, l);
+            }
+        }
+    }
+
+    /// Parks a diverged lane on its own start at once, so that a non-finite
+    /// state never costs its block (or a GPU thread) an event cascade in
+    /// every step.
+    #[inline(always)]
+    fn park_diverged<const LYAP: bool>(&mut self, lanes: &Lanes<R, L>) {
+        for l in 0..L {
+            if runaway([self.x[0][l], self.x[1][l], self.x[2][l]]) {
+                self.tally.flag(l, Flags::DIVERGED);
+                for i in 0..3 {
+                    self.x[i][l] = lanes.x0[l][i];
+                }
+                self.s[l] = R::ONE;
                 if LYAP {
-                    let t = &mut tangent[l];
-                    t.basis = lane_basis(&basis, l);
-                    let starts = n == shared.transient_periods;
-                    t.reorthonormalise(n > shared.transient_periods, starts && s[l] != R::ZERO);
-                    set_lane_basis(&mut basis, l, &t.basis);
-                    // A window that starts in stick starts with a rank-2 basis.
-                    t.collapses += (starts && s[l] == R::ZERO) as u32;
+                    self.tangent[l] = Tangent::default();
+                    set_lane_basis(&mut self.basis, l, &self.tangent[l].basis);
                 }
             }
         }
     }
-    (tally, strobe, tangent)
+
+    /// At stroboscopic time n T: each lane's state to its detector (in the
+    /// window), and its tangent basis re-orthonormalised.
+    #[inline(always)]
+    fn at_strobe<const LYAP: bool>(&mut self, shared: &Shared<R>, n: u64) {
+        for l in 0..L {
+            let xl = [self.x[0][l], self.x[1][l], self.x[2][l]];
+            if n >= shared.transient_periods && n < shared.total_periods {
+                self.strobe[l].push(xl);
+            }
+            if LYAP {
+                let t = &mut self.tangent[l];
+                t.basis = lane_basis(&self.basis, l);
+                let starts = n == shared.transient_periods;
+                let stuck = self.s[l] == R::ZERO;
+                t.reorthonormalise(n > shared.transient_periods, starts && !stuck);
+                set_lane_basis(&mut self.basis, l, &t.basis);
+                // A window that starts in stick starts with a rank-2 basis.
+                t.collapses += (starts && stuck) as u32;
+            }
+        }
+    }
 }

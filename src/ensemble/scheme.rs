@@ -738,8 +738,6 @@ impl<R: Real, const L: usize> SwitchLanes<R, L> {
 /// the new mode. Where the sub-step crosses a kink of the dead zone, the
 /// state at the event comes from a partial RK4 step and a Newton correction
 /// instead (5 more).
-// Lanes are indexed explicitly: that is the structure-of-arrays layout.
-#[allow(clippy::needless_range_loop)]
 #[inline(always)]
 pub fn switched_lanes<R: Real, B: BacklashLaw, const L: usize>(
     c: &CoeffLanes<R, L>,
@@ -749,11 +747,51 @@ pub fn switched_lanes<R: Real, B: BacklashLaw, const L: usize>(
     event_cap: u32,
     sinks: &mut [impl EventSink<R>; L],
 ) {
-    let lane = SwitchLanes::<R, L>::lane;
-    let end = R::from_f64(4.0) * R::EPSILON;
     loop {
-        // Lanes whose sub-step holds its mode (or that hit the cap) end
-        // their step with it; the others meet an event.
+        let mut round = Round::<R, L>::end_calm_lanes::<B>(c, st, event_cap, sinks);
+        if !round.meets.iter().any(|&m| m) {
+            break;
+        }
+        round.locate::<B>(c, st);
+        round.reach::<B>(c, phase, h, st, sinks);
+        round.apply_rule::<B>(c, st, sinks);
+        restart_lanes::<R, B, L>(c, phase, h, st, sinks);
+    }
+}
+
+/// One round of [`switched_lanes`]: the event each lane meets in what is
+/// left of its step, where, and the state there.
+struct Round<R, const L: usize> {
+    /// The lane meets an event in this round.
+    meets: [bool; L],
+    /// Its sub-step's end keeps its mode.
+    holds: [bool; L],
+    /// The kink of the dead zone its sub-step crosses.
+    kink: [Option<EventFn>; L],
+    /// The event it meets first, and that event's form.
+    which: [EventFn; L],
+    form: [EventForm<R>; L],
+    /// Where the event is, on the sub-step's dense output (0 to 1).
+    tau: [R; L],
+    /// Where it is in the step (beyond the sub-step's start u), and the
+    /// state there.
+    theta: [R; L],
+    z: [[R; L]; 3],
+}
+
+// Lanes are indexed explicitly: that is the structure-of-arrays layout.
+#[allow(clippy::needless_range_loop)]
+impl<R: Real, const L: usize> Round<R, L> {
+    /// Ends the steps of the lanes whose sub-step holds its mode (or that
+    /// hit the cap) with it; the others meet an event.
+    #[inline(always)]
+    fn end_calm_lanes<B: BacklashLaw>(
+        c: &CoeffLanes<R, L>,
+        st: &mut SwitchLanes<R, L>,
+        event_cap: u32,
+        sinks: &mut [impl EventSink<R>; L],
+    ) -> Self {
+        let lane = SwitchLanes::<R, L>::lane;
         let mut meets = [false; L];
         let mut ends = [false; L];
         let mut holds = [false; L];
@@ -788,36 +826,58 @@ pub fn switched_lanes<R: Real, B: BacklashLaw, const L: usize>(
                 st.x[i][l] = if ends[l] { st.y[i][l] } else { st.x[i][l] };
             }
         }
-        if !meets.iter().any(|&m| m) {
-            break;
-        }
-        // The first event on each lane's dense output: its mode's, or a
-        // kink of the dead zone that comes before it.
-        let mut which = [EventFn::Sigma; L];
-        let mut form = [EventForm {
+        let zero = EventForm {
             w: [R::ZERO; 3],
             wg: R::ZERO,
             d: R::ZERO,
-        }; L];
+        };
+        Self {
+            meets,
+            holds,
+            kink,
+            which: [EventFn::Sigma; L],
+            form: [zero; L],
+            tau: [R::ONE; L],
+            theta: [R::ZERO; L],
+            z: [[R::ZERO; L]; 3],
+        }
+    }
+
+    /// Whether a lane that meets an event crosses a kink of the dead zone.
+    #[inline(always)]
+    fn crosses_kink<B: BacklashLaw>(&self) -> bool {
+        B::KINKS
+            && self
+                .kink
+                .iter()
+                .zip(&self.meets)
+                .any(|(k, &m)| m && k.is_some())
+    }
+
+    /// The first event on each lane's dense output: its mode's, or a kink
+    /// of the dead zone that comes before it.
+    #[inline(always)]
+    fn locate<B: BacklashLaw>(&mut self, c: &CoeffLanes<R, L>, st: &SwitchLanes<R, L>) {
+        let lane = SwitchLanes::<R, L>::lane;
         let mut lo = [R::ZERO; L];
         let mut glo = [R::ZERO; L];
         let mut departs = [false; L];
         for l in 0..L {
             let cl = c.lane(l);
             let (x, y, s) = (lane(&st.x, l), lane(&st.y, l), st.s[l]);
-            which[l] = if s != R::ZERO {
+            self.which[l] = if s != R::ZERO {
                 EventFn::Sigma
             } else if model::k_rates::<R, B>(&cl, y).0 <= R::ZERO {
                 EventFn::K1
             } else {
                 EventFn::K2
             };
-            form[l] = EventForm::of(&cl, which[l], x);
-            glo[l] = form[l].value::<B>(x);
+            self.form[l] = EventForm::of(&cl, self.which[l], x);
+            glo[l] = self.form[l].value::<B>(x);
             // A sub-step that starts on Sigma (just crossed or left it) and
             // ends back across it: the zero at its start is the departure,
             // not the event.
-            departs[l] = meets[l] && !holds[l] && s != R::ZERO && s * glo[l] >= R::ZERO;
+            departs[l] = self.meets[l] && !self.holds[l] && s != R::ZERO && s * glo[l] >= R::ZERO;
         }
         if departs.iter().any(|&d| d) {
             // Find where the flow is on its own side first.
@@ -825,7 +885,7 @@ pub fn switched_lanes<R: Real, B: BacklashLaw, const L: usize>(
             let mut found = [false; L];
             for _ in 0..DEPARTURE_PROBES {
                 for l in 0..L {
-                    let gp = form[l].value::<B>(st.dense(l).state(p).0);
+                    let gp = self.form[l].value::<B>(st.dense(l).state(p).0);
                     let here = departs[l] && !found[l] && st.s[l] * gp < R::ZERO;
                     lo[l] = if here { p } else { lo[l] };
                     glo[l] = if here { gp } else { glo[l] };
@@ -834,88 +894,110 @@ pub fn switched_lanes<R: Real, B: BacklashLaw, const L: usize>(
                 p = p * R::HALF;
             }
         }
-        let mut tau = [R::ONE; L];
         for l in 0..L {
-            let g1 = form[l].value::<B>(lane(&st.y, l));
-            let root = dense_root::<R, B>(&form[l], &st.dense(l), lo[l], glo[l], g1);
-            tau[l] = if holds[l] { R::ONE } else { root };
+            let g1 = self.form[l].value::<B>(lane(&st.y, l));
+            let root = dense_root::<R, B>(&self.form[l], &st.dense(l), lo[l], glo[l], g1);
+            self.tau[l] = if self.holds[l] { R::ONE } else { root };
         }
-        let crosses_kink = B::KINKS && kink.iter().zip(&meets).any(|(k, &m)| m && k.is_some());
-        if crosses_kink {
+        if self.crosses_kink::<B>() {
             for l in 0..L {
-                if let Some(k) = kink[l] {
+                if let Some(k) = self.kink[l] {
                     let (x, y) = (lane(&st.x, l), lane(&st.y, l));
                     let kf = EventForm::of(&c.lane(l), k, x);
                     let (gk0, gk1) = (kf.value::<B>(x), kf.value::<B>(y));
                     let tk = dense_root::<R, B>(&kf, &st.dense(l), R::ZERO, gk0, gk1);
-                    if holds[l] || tk < tau[l] {
-                        which[l] = k;
-                        form[l] = kf;
-                        tau[l] = tk;
+                    if self.holds[l] || tk < self.tau[l] {
+                        self.which[l] = k;
+                        self.form[l] = kf;
+                        self.tau[l] = tk;
                     }
                 }
             }
         }
-        let mut theta = [R::ZERO; L];
-        let mut z = [[R::ZERO; L]; 3];
+    }
+
+    /// The state at each lane's event, and the piece of its step up to it.
+    #[inline(always)]
+    fn reach<B: BacklashLaw>(
+        &mut self,
+        c: &CoeffLanes<R, L>,
+        phase: &StepPhase<R>,
+        h: &[R; L],
+        st: &SwitchLanes<R, L>,
+        sinks: &mut [impl EventSink<R>; L],
+    ) {
+        let lane = SwitchLanes::<R, L>::lane;
         for l in 0..L {
             let rem = R::ONE - st.u[l];
-            theta[l] = tau[l] * rem;
-            let p = st.dense(l).state(tau[l]).0;
+            self.theta[l] = self.tau[l] * rem;
+            let p = st.dense(l).state(self.tau[l]).0;
             for i in 0..3 {
-                z[i][l] = p[i];
+                self.z[i][l] = p[i];
             }
         }
-        if crosses_kink {
+        if self.crosses_kink::<B>() {
             // Across a kink of the dead zone the field is not smooth, and
             // the dense output is only second order: reach the event by a
             // partial RK4 step on its near side instead, then one Newton
             // step along the field there.
             for l in 0..L {
-                if meets[l] && kink[l].is_some() {
+                if self.meets[l] && self.kink[l].is_some() {
                     let cl = c.lane(l);
                     let (x, s, u) = (lane(&st.x, l), st.s[l], st.u[l]);
                     let rem = R::ONE - u;
-                    let mut zl = rk4_partial::<R, B>(&cl, phase, h[l], x, s, u, theta[l]).0;
-                    let fz = model::field::<R, B>(&cl, zl, s, phase.forcing_sin(u + theta[l]));
+                    let theta = self.theta[l];
+                    let mut zl = rk4_partial::<R, B>(&cl, phase, h[l], x, s, u, theta).0;
+                    let fz = model::field::<R, B>(&cl, zl, s, phase.forcing_sin(u + theta));
                     sinks[l].field_evals(RK4_EVALS + 1);
-                    let dt = -form[l].value::<B>(zl) / form[l].slope::<B>(zl, fz);
-                    let moved = (theta[l] + dt / h[l]).max(R::ZERO).min(rem);
+                    let dt = -self.form[l].value::<B>(zl) / self.form[l].slope::<B>(zl, fz);
+                    let moved = (theta + dt / h[l]).max(R::ZERO).min(rem);
                     if moved.abs() <= rem {
-                        let dt = (moved - theta[l]) * h[l];
+                        let dt = (moved - theta) * h[l];
                         for i in 0..3 {
                             zl[i] += dt * fz[i];
                         }
-                        theta[l] = moved;
+                        self.theta[l] = moved;
                     }
                     for i in 0..3 {
-                        z[i][l] = zl[i];
+                        self.z[i][l] = zl[i];
                     }
                 }
             }
         }
-        for l in (0..L).filter(|&l| meets[l]) {
+        for l in (0..L).filter(|&l| self.meets[l]) {
             // The piece up to the event.
             let d = st.dense(l);
-            let part = theta[l] / (R::ONE - st.u[l]);
-            let xs = [d.x, d.state(part * R::HALF).0, lane(&z, l)];
-            sinks[l].piece::<B>(&c.lane(l), st.s[l], xs, theta[l] * h[l]);
+            let part = self.theta[l] / (R::ONE - st.u[l]);
+            let xs = [d.x, d.state(part * R::HALF).0, lane(&self.z, l)];
+            sinks[l].piece::<B>(&c.lane(l), st.s[l], xs, self.theta[l] * h[l]);
         }
-        // The Filippov rule at the event, branch-free over the lanes: the
-        // lanes that met no event keep what they have.
+    }
+
+    /// The Filippov rule at the event, branch-free over the lanes: the
+    /// lanes that met no event keep what they have.
+    #[inline(always)]
+    fn apply_rule<B: BacklashLaw>(
+        &self,
+        c: &CoeffLanes<R, L>,
+        st: &mut SwitchLanes<R, L>,
+        sinks: &mut [impl EventSink<R>; L],
+    ) {
+        let lane = SwitchLanes::<R, L>::lane;
+        let end = R::from_f64(4.0) * R::EPSILON;
         let before = st.s;
         let mut arrives = [false; L];
         let mut on_kink = [false; L];
         for l in 0..L {
-            let m = meets[l];
+            let m = self.meets[l];
             let cl = c.lane(l);
             let s = st.s[l];
-            let mut x = lane(&z, l);
-            let u = st.u[l] + theta[l];
+            let mut x = lane(&self.z, l);
+            let u = st.u[l] + self.theta[l];
             let stuck = s == R::ZERO;
-            st.stick_fraction[l] += if m && stuck { theta[l] } else { R::ZERO };
+            st.stick_fraction[l] += if m && stuck { self.theta[l] } else { R::ZERO };
             st.free[l] |= m && !stuck;
-            let (hi, lo) = (which[l] == EventFn::KinkHi, which[l] == EventFn::KinkLo);
+            let which = self.which[l];
+            let (hi, lo) = (which == EventFn::KinkHi, which == EventFn::KinkLo);
             on_kink[l] = hi || lo;
             x[0] = if hi {
                 R::ONE
@@ -933,8 +1015,8 @@ pub fn switched_lanes<R: Real, B: BacklashLaw, const L: usize>(
             k1 = if s > R::ZERO { k1.max(R::EPSILON) } else { k1 };
             k2 = if s < R::ZERO { k2.min(-R::EPSILON) } else { k2 };
             let arrival_sign = model::sigma_rule(k1, k2).friction_sign::<R>();
-            arrives[l] = which[l] == EventFn::Sigma;
-            let exit_sign = if which[l] == EventFn::K1 {
+            arrives[l] = which == EventFn::Sigma;
+            let exit_sign = if which == EventFn::K1 {
                 R::ONE
             } else {
                 -R::ONE
@@ -958,29 +1040,44 @@ pub fn switched_lanes<R: Real, B: BacklashLaw, const L: usize>(
             st.events[l] += m as u32;
             st.active[l] = if m { R::ONE - u > end } else { st.active[l] };
         }
-        for l in (0..L).filter(|&l| meets[l]) {
+        for l in (0..L).filter(|&l| self.meets[l]) {
             sinks[l].event();
             let x = lane(&st.x, l);
-            sinks[l].jump::<B>(&c.lane(l), which[l], x, before[l], st.s[l]);
+            sinks[l].jump::<B>(&c.lane(l), self.which[l], x, before[l], st.s[l]);
             if arrives[l] {
                 sinks[l].arrival(st.u[l], x, st.s[l]);
             } else if !on_kink[l] {
                 sinks[l].stick_exit(st.u[l]);
             }
         }
-        for l in 0..L {
-            let (x, s, u) = (lane(&st.x, l), st.s[l], st.u[l]);
-            let (y, dense) = rk4_partial::<R, B>(&c.lane(l), phase, h[l], x, s, u, R::ONE - u);
-            for i in 0..3 {
-                st.y[i][l] = y[i];
-                st.k1[i][l] = dense.k1[i];
-                st.k23[i][l] = dense.k23[i];
-                st.k4[i][l] = dense.k4[i];
-            }
-            st.dt[l] = dense.dt;
-            if st.active[l] {
-                sinks[l].field_evals(RK4_EVALS);
-            }
+    }
+}
+
+/// The rest of every lane's step from where its event left it, in its new
+/// mode: one partial RK4 step, with its dense output.
+// Lanes are indexed explicitly: that is the structure-of-arrays layout.
+#[allow(clippy::needless_range_loop)]
+#[inline(always)]
+fn restart_lanes<R: Real, B: BacklashLaw, const L: usize>(
+    c: &CoeffLanes<R, L>,
+    phase: &StepPhase<R>,
+    h: &[R; L],
+    st: &mut SwitchLanes<R, L>,
+    sinks: &mut [impl EventSink<R>; L],
+) {
+    let lane = SwitchLanes::<R, L>::lane;
+    for l in 0..L {
+        let (x, s, u) = (lane(&st.x, l), st.s[l], st.u[l]);
+        let (y, dense) = rk4_partial::<R, B>(&c.lane(l), phase, h[l], x, s, u, R::ONE - u);
+        for i in 0..3 {
+            st.y[i][l] = y[i];
+            st.k1[i][l] = dense.k1[i];
+            st.k23[i][l] = dense.k23[i];
+            st.k4[i][l] = dense.k4[i];
+        }
+        st.dt[l] = dense.dt;
+        if st.active[l] {
+            sinks[l].field_evals(RK4_EVALS);
         }
     }
 }

@@ -318,34 +318,13 @@ impl HeatAxis {
     }
 }
 
-/// A heatmap of `values` (row-major, x fastest) with axes, title and a colour
-/// bar or legend, and `overlay` points on top. Each pixel takes the colour
-/// of the cell under it, so any grid size renders crisply. Returns whether
-/// it was drawn within its budget (see [`png()`]).
-pub(crate) fn heatmap(
-    target: &Path,
-    title: String,
-    x: HeatAxis,
-    y: HeatAxis,
-    values: Vec<f64>,
-    scale: HeatScale,
-    overlay: Vec<(f64, f64)>,
-) -> Result<bool, WriteError> {
-    let bar = match &scale {
-        HeatScale::Diverging { label, lo, hi } | HeatScale::Continuous { label, lo, hi } => {
-            Some((label.clone(), *lo, *hi))
-        }
-        HeatScale::Categories(_) => None,
-    };
-    let categories = match &scale {
-        HeatScale::Categories(c) => Some(*c),
-        _ => None,
-    };
-    let colour = move |v: f64| -> RGBColor {
+impl HeatScale {
+    /// The colour of `v`.
+    fn colour(&self, v: f64) -> RGBColor {
         if !v.is_finite() {
             return MISSING;
         }
-        match &scale {
+        match self {
             HeatScale::Continuous { lo, hi, .. } => {
                 let t = if hi > lo {
                     ((v - lo) / (hi - lo)).clamp(0.0, 1.0)
@@ -367,15 +346,78 @@ pub(crate) fn heatmap(
             }
             HeatScale::Categories(c) => c[(v.max(0.0) as usize).min(c.len() - 1)].1,
         }
-    };
+    }
+
+    /// Beside the map: the colour bar of a continuous or diverging scale
+    /// (over a range padded until its ends can be marked), or the legend
+    /// of categories.
+    fn key<DB: DrawingBackend>(&self, side: &DrawingArea<DB, Shift>) -> Drawn {
+        let (label, lo, hi) = match self {
+            HeatScale::Diverging { label, lo, hi } | HeatScale::Continuous { label, lo, hi } => {
+                (label, *lo, *hi)
+            }
+            HeatScale::Categories(cats) => {
+                let style = TextStyle::from((FONT, 18).into_font());
+                for (k, (name, c)) in cats.iter().enumerate() {
+                    let y = 80 + 40 * k as i32;
+                    side.draw(&Rectangle::new([(10, y), (34, y + 24)], c.filled()))
+                        .map_err(err)?;
+                    side.draw(&Text::new(name.to_string(), (42, y + 3), style.clone()))
+                        .map_err(err)?;
+                }
+                return Ok(());
+            }
+        };
+        let (lo, hi) = match (hi > lo, markable(lo, hi)) {
+            (true, true) => (lo, hi),
+            (true, false) => pad_range(lo, hi, 0.0),
+            (false, _) => pad_range(lo - 0.5, lo + 0.5, 0.0),
+        };
+        let mut bar = ChartBuilder::on(side)
+            .margin_top(40)
+            .margin_bottom(70)
+            .margin_right(20)
+            .y_label_area_size(70)
+            .caption(label, (FONT, 18))
+            .build_cartesian_2d(0.0..1.0, lo..hi)
+            .map_err(err)?;
+        bar.configure_mesh()
+            .disable_mesh()
+            .disable_x_axis()
+            .label_style((FONT, 15))
+            .draw()
+            .map_err(err)?;
+        let bands = 200;
+        bar.draw_series((0..bands).map(|b| {
+            let a = lo + (hi - lo) * b as f64 / bands as f64;
+            let c = lo + (hi - lo) * (b + 1) as f64 / bands as f64;
+            Rectangle::new([(0.0, a), (1.0, c)], self.colour(0.5 * (a + c)).filled())
+        }))
+        .map_err(err)?;
+        Ok(())
+    }
+}
+
+/// A heatmap of `values` (row-major, x fastest) with axes, title and a colour
+/// bar or legend, and `overlay` points on top. Each pixel takes the colour
+/// of the cell under it, so any grid size renders crisply. Returns whether
+/// it was drawn within its budget (see [`png()`]).
+pub(crate) fn heatmap(
+    target: &Path,
+    title: String,
+    x: HeatAxis,
+    y: HeatAxis,
+    values: Vec<f64>,
+    scale: HeatScale,
+    overlay: Vec<(f64, f64)>,
+) -> Result<bool, WriteError> {
     png(target, (1100, 900), move |root| {
         let root = root.titled(&title, (FONT, 22)).map_err(err)?;
         let (main, side) = root.split_horizontally(900);
         let ((x0, x1), x_label) = x.range();
         let ((y0, y1), y_label) = y.range();
-        // Overlaid points are in data coordinates: drawn only where the
-        // axes are.
-        // The overlaid points (located boundaries) are in data coordinates.
+        // The overlaid points (located boundaries) are in data
+        // coordinates: drawn only where the axes are.
         let overlay = if x_label == x.label && y_label == y.label {
             overlay
         } else {
@@ -408,51 +450,13 @@ pub(crate) fn heatmap(
             let iy = ((h - 1 - py) * y.count / h).min(y.count - 1);
             for px in 0..w {
                 let ix = (px * x.count / w).min(x.count - 1);
-                raw.draw_pixel((px as i32, py as i32), &colour(values[iy * x.count + ix]))
-                    .map_err(err)?;
+                let c = scale.colour(values[iy * x.count + ix]);
+                raw.draw_pixel((px as i32, py as i32), &c).map_err(err)?;
             }
         }
         chart
             .draw_series(overlay.iter().map(|&p| Circle::new(p, 2, BLACK.filled())))
             .map_err(err)?;
-        if let Some((label, lo, hi)) = bar {
-            let (lo, hi) = match (hi > lo, markable(lo, hi)) {
-                (true, true) => (lo, hi),
-                (true, false) => pad_range(lo, hi, 0.0),
-                (false, _) => pad_range(lo - 0.5, lo + 0.5, 0.0),
-            };
-            let mut bar = ChartBuilder::on(&side)
-                .margin_top(40)
-                .margin_bottom(70)
-                .margin_right(20)
-                .y_label_area_size(70)
-                .caption(label, (FONT, 18))
-                .build_cartesian_2d(0.0..1.0, lo..hi)
-                .map_err(err)?;
-            bar.configure_mesh()
-                .disable_mesh()
-                .disable_x_axis()
-                .label_style((FONT, 15))
-                .draw()
-                .map_err(err)?;
-            let bands = 200;
-            bar.draw_series((0..bands).map(|b| {
-                let a = lo + (hi - lo) * b as f64 / bands as f64;
-                let c = lo + (hi - lo) * (b + 1) as f64 / bands as f64;
-                Rectangle::new([(0.0, a), (1.0, c)], colour(0.5 * (a + c)).filled())
-            }))
-            .map_err(err)?;
-        }
-        if let Some(cats) = categories {
-            let style = TextStyle::from((FONT, 18).into_font());
-            for (k, (name, c)) in cats.iter().enumerate() {
-                let y = 80 + 40 * k as i32;
-                side.draw(&Rectangle::new([(10, y), (34, y + 24)], c.filled()))
-                    .map_err(err)?;
-                side.draw(&Text::new(name.to_string(), (42, y + 3), style.clone()))
-                    .map_err(err)?;
-            }
-        }
-        Ok(())
+        scale.key(&side)
     })
 }

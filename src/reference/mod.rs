@@ -4,11 +4,12 @@
 //! at every event. It is the ground truth every ensemble result is checked
 //! against.
 
+mod driver;
+mod filippov;
 pub mod taylor;
 
-use crate::core::model::{self, Backlash, Coeffs, Mode, Params};
-use crate::core::observe::{Flags, Horizon, Observables, PeriodDetector, Tally, RUNAWAY};
-use crate::core::spectrum::{sigma_saltation_dyn, Lyapunov, Tangent};
+use crate::core::model::{self, Backlash, Mode, Params};
+use crate::core::observe::{Horizon, Observables, RUNAWAY};
 use nalgebra::{SVector, Vector3};
 use serde::Serialize;
 
@@ -936,60 +937,6 @@ impl Record {
     }
 }
 
-/// The field of one mode, as the Filippov driver hands it to the solver:
-/// the state's, and with N = 12 the tangent basis moved by the mode's
-/// Jacobian; the state's Taylor series for [`Method::Taylor`].
-struct ModeField<'a> {
-    c: &'a Coeffs<f64>,
-    backlash: Backlash,
-    mode: Mode,
-    /// g' where x1 sits exactly on a kink of the dead zone.
-    kink_slope: f64,
-}
-
-impl<const N: usize> Field<N> for ModeField<'_> {
-    fn at(&self, _t: f64, forcing_sin: f64, v: &Vector<N>) -> Vector<N> {
-        let (c, bl) = (self.c, self.backlash);
-        let x = [v[0], v[1], v[2]];
-        let mut out = Vector::<N>::zeros();
-        let fx = model::field_dyn(c, bl, x, self.mode, forcing_sin);
-        for i in 0..3 {
-            out[i] = fx[i];
-        }
-        if N == 12 {
-            let dg = match bl {
-                Backlash::Deadzone if x[0].abs() == 1.0 => self.kink_slope,
-                _ => model::dg_dyn(bl, x[0]),
-            };
-            let jac = model::Jacobian::at(c, x, self.mode.friction_sign(), dg);
-            for j in 0..3 {
-                let w = [v[3 + 3 * j], v[4 + 3 * j], v[5 + 3 * j]];
-                let jw = jac.apply(c, w);
-                for i in 0..3 {
-                    out[3 + 3 * j + i] = jw[i];
-                }
-            }
-        }
-        out
-    }
-
-    fn series(&self, v: &Vector<N>, omega: f64, sin0: f64, cos0: f64) -> Option<taylor::Series> {
-        (N == 3).then(|| {
-            let x = [v[0], v[1], v[2]];
-            taylor::series(self.c, self.backlash, self.mode, x, sin0, cos0, omega)
-        })
-    }
-}
-
-/// |K| below this (relative to the friction scale) counts as a tangency:
-/// an excursion off Sigma that such a rate would start is shorter than
-/// about 1e-7 time units and shallower than x3 can resolve in f64.
-const TANGENCY: f64 = 1e-5;
-/// The step after a stick exit is at most h_max / this.
-const STICK_EXIT_STEPS: f64 = 8.0;
-/// More than this many events within one instant is a cascade.
-const CASCADE: u32 = 64;
-
 impl Run {
     /// A run of `params` under `backlash` from `x0` at t = 0 over `horizon`,
     /// with the paper's solver and no samples (set the other fields with
@@ -1044,328 +991,30 @@ impl Run {
 
     /// The driver, for the state alone (N = 3) or with a tangent basis
     /// (N = 12); samples go to `on_sample` where given, else to the record.
+    /// It integrates one mode's field up to its next event, stroboscopic
+    /// time or the end, and at each event applies the rules of
+    /// [`filippov`].
     fn integrate_n<const N: usize>(
         &self,
-        mut on_sample: Option<&mut dyn FnMut(&Sample)>,
+        on_sample: Option<&mut dyn FnMut(&Sample)>,
     ) -> Result<Record, ReferenceError> {
-        let spectrum = N == 12;
-        let p = self.params;
-        let c: Coeffs<f64> = p.coeffs();
-        let bl = self.backlash;
-        let period = p.period();
-        let t_w0 = self.horizon.transient_periods as f64 * period;
-        let t_w1 = self.horizon.total_periods() as f64 * period;
-        let t_end = self.t_end.max(t_w1);
-        let sigma = p.sigma_speed();
-        let tangency = TANGENCY * (1.0 + p.fs);
-        let forcing = |t: f64| (p.omega * t).sin();
-
-        let mut x = Vector::<N>::zeros();
-        for i in 0..3 {
-            x[i] = self.x0[i];
-        }
-        let mut mode = if p.rl * x[2] == p.v {
-            model::sigma_rule_tangent(&p, bl, self.x0, forcing(self.t0), tangency)
-        } else {
-            Mode::of_side(p.rl, p.v, x[2])
-        };
-        let window_starts = self.horizon.transient_periods == 0;
-        let mut tangent = Tangent::<f64>::start(mode == Mode::Stick, window_starts);
-        if spectrum {
-            for (j, b) in tangent.basis.iter().enumerate() {
-                for i in 0..3 {
-                    x[3 + 3 * j + i] = b[i];
-                }
-            }
-        }
-        // g' where x1 sits exactly on a kink of the dead zone (after a kink
-        // event): the slope of the side the flow moves into.
-        let mut kink_slope = 1.0;
+        let mut d = driver::Driver::<N>::start(self, on_sample);
+        let (p, c, bl) = (self.params, d.c, self.backlash);
         let k_at = |x: &Vector<N>| model::k_rates_dyn(&c, bl, [x[0], x[1], x[2]]);
-        let (k1, k2) = k_at(&x);
-        let mut events = vec![Event {
-            t: self.t0,
-            kind: EventKind::Start,
-            from: mode,
-            to: mode,
-            x: self.x0,
-            k1,
-            k2,
-        }];
-        let mut samples = Vec::new();
-        let mut strobe = Vec::new();
-        let mut detector = PeriodDetector::<f64>::default();
-        let mut tally = Tally::<f64>::default();
-        // The Taylor series covers the state, not its variational equations.
-        let mut cfg = self.solver;
-        if spectrum {
-            cfg.method = Method::Dopri5;
-        }
-        let mut solver = Solver::new(cfg, self.t0, x);
-        solver.omega = p.omega;
-        let periods = ((t_end - self.t0) / period).ceil().max(0.0) + 1.0;
-        solver.budget = (periods * STEPS_PER_PERIOD_BUDGET as f64).min(u64::MAX as f64) as u64;
-        let mut next_sample = self.dt_out.map_or(0, |dt| (self.t0 / dt).ceil() as usize);
-        let mut cascade = (f64::NEG_INFINITY, 0u32);
-
-        let sigma_fn = |x: &Vector<N>| p.rl * x[2] - p.v;
-        let k1_fn = |x: &Vector<N>| k_at(x).0;
-        let k2_fn = |x: &Vector<N>| k_at(x).1;
-        let kink_hi = |x: &Vector<N>| x[0] - 1.0;
-        let kink_lo = |x: &Vector<N>| x[0] + 1.0;
-
+        let surfaces = filippov::Surfaces {
+            slip: &|x: &Vector<N>| p.rl * x[2] - p.v,
+            k1: &|x: &Vector<N>| k_at(x).0,
+            k2: &|x: &Vector<N>| k_at(x).1,
+            kink_hi: &|x: &Vector<N>| x[0] - 1.0,
+            kink_lo: &|x: &Vector<N>| x[0] + 1.0,
+        };
         loop {
-            let mut specs: Vec<EventSpec<N>> = match mode {
-                Mode::Omega1 => vec![EventSpec {
-                    g: &sigma_fn,
-                    direction: Direction::Rising,
-                    model: Some(taylor::ModelEvent::Slip),
-                }],
-                Mode::Omega2 => vec![EventSpec {
-                    g: &sigma_fn,
-                    direction: Direction::Falling,
-                    model: Some(taylor::ModelEvent::Slip),
-                }],
-                Mode::Stick => vec![
-                    EventSpec {
-                        g: &k1_fn,
-                        direction: Direction::Falling,
-                        model: Some(taylor::ModelEvent::K1),
-                    },
-                    EventSpec {
-                        g: &k2_fn,
-                        direction: Direction::Rising,
-                        model: Some(taylor::ModelEvent::K2),
-                    },
-                ],
+            let specs = filippov::watched(d.mode, bl, &surfaces);
+            let Some(index) = d.until_event(&specs)? else {
+                break;
             };
-            if bl == Backlash::Deadzone {
-                specs.push(EventSpec {
-                    g: &kink_hi,
-                    direction: Direction::Either,
-                    model: Some(taylor::ModelEvent::KinkHi),
-                });
-                specs.push(EventSpec {
-                    g: &kink_lo,
-                    direction: Direction::Either,
-                    model: Some(taylor::ModelEvent::KinkLo),
-                });
-            }
-            let mut arming = Arming::new(&specs, &x);
-            let f = ModeField {
-                c: &c,
-                backlash: bl,
-                mode,
-                kink_slope,
-            };
-            let stop = loop {
-                // Land exactly on every stroboscopic time nT.
-                let n_next = (solver.t / period * (1.0 + 1e-14)).floor() as u64 + 1;
-                let t_stop = (n_next as f64 * period).min(t_end);
-                let on_step = |d: &DenseStep<N>, t1: f64| {
-                    let (a, b) = (d.t0.max(t_w0), t1.min(t_w1));
-                    if b > a {
-                        if mode == Mode::Stick {
-                            tally.stuck_for(0, b - a);
-                        } else {
-                            tally.free(0);
-                        }
-                        d.extremes(t1, t_w0, t_w1, |s| tally.extrema(0, [s[0], s[1], s[2]]));
-                    }
-                    if let Some(dt) = self.dt_out {
-                        loop {
-                            let ts = next_sample as f64 * dt;
-                            if ts >= t1 || ts > t_end {
-                                break;
-                            }
-                            let s = d.at(ts);
-                            let (k1, k2) = k_at(&s);
-                            let sample = Sample {
-                                t: ts,
-                                x: [s[0], s[1], s[2]],
-                                mode,
-                                k1,
-                                k2,
-                            };
-                            match on_sample.as_mut() {
-                                Some(f) => f(&sample),
-                                None => samples.push(sample),
-                            }
-                            next_sample += 1;
-                        }
-                    }
-                };
-                let advanced = match solver.advance(&f, t_stop, &specs, &mut arming, on_step) {
-                    // A run that diverges is flagged and ends there, as
-                    // an ensemble instance is.
-                    Err(ReferenceError::Diverged { .. }) => {
-                        tally.flag(0, Flags::DIVERGED);
-                        break None;
-                    }
-                    // A step that underflows where the state moves faster
-                    // than RUNAWAY per unit time is a blow-up in finite time.
-                    Err(ReferenceError::StepSizeTooSmall { .. })
-                        if solver
-                            .field_here(&f)
-                            .iter()
-                            .take(3)
-                            .any(|v| v.is_nan() || v.abs() >= RUNAWAY) =>
-                    {
-                        tally.flag(0, Flags::DIVERGED);
-                        break None;
-                    }
-                    other => other?,
-                };
-                match advanced {
-                    Stop::Reached => {
-                        let n = (solver.t / period).round();
-                        if (solver.t - n * period).abs() <= 1e-9 * period {
-                            let n = n as u32;
-                            if n >= self.horizon.transient_periods
-                                && n < self.horizon.total_periods()
-                            {
-                                let s = [solver.x[0], solver.x[1], solver.x[2]];
-                                strobe.push(s);
-                                detector.push(s);
-                            }
-                            if spectrum && n > 0 && n <= self.horizon.total_periods() {
-                                let starts = n == self.horizon.transient_periods;
-                                let stuck = mode == Mode::Stick;
-                                let v = &mut solver.x;
-                                tangent.basis = std::array::from_fn(|j| {
-                                    std::array::from_fn(|i| v[3 + 3 * j + i])
-                                });
-                                let in_window = n > self.horizon.transient_periods;
-                                tangent.reorthonormalise(in_window, starts && !stuck);
-                                tangent.collapses += (starts && stuck) as u32;
-                                // Past the window nothing is measured: a
-                                // basis left to grow or shrink for thousands
-                                // of periods would overflow, or underflow
-                                // into subnormals that cost every step
-                                // dearly. Zero, it stays zero (J 0 = 0) and
-                                // leaves the steps to the state.
-                                let ended = n == self.horizon.total_periods();
-                                for (j, b) in tangent.basis.iter().enumerate() {
-                                    for i in 0..3 {
-                                        v[3 + 3 * j + i] = if ended { 0.0 } else { b[i] };
-                                    }
-                                }
-                                let x = solver.x;
-                                solver.reset(solver.t, x);
-                            }
-                        }
-                        if solver.t >= t_end {
-                            break None;
-                        }
-                    }
-                    Stop::Event { index } => break Some(index),
-                }
-            };
-            let Some(index) = stop else { break };
-
-            // Apply the rules of the model at the event.
-            let t = solver.t;
-            x = solver.x;
-            let from = mode;
-            let in_window = t >= t_w0 && t < t_w1;
-            let kind = if index >= 2 || (index == 1 && mode != Mode::Stick) {
-                // The dead zone's kinks: land on them exactly, keep the mode.
-                x[0] = if x[0] > 0.0 { 1.0 } else { -1.0 };
-                let outward = model::moves_outward(p.alpha, [x[0], x[1], x[2]]);
-                kink_slope = if outward { 1.0 } else { 0.0 };
-                EventKind::Kink
-            } else if mode == Mode::Stick {
-                x[2] = sigma;
-                mode = if index == 0 {
-                    Mode::Omega1
-                } else {
-                    Mode::Omega2
-                };
-                EventKind::StickExit
-            } else {
-                x[2] = sigma;
-                mode = model::sigma_rule_tangent(&p, bl, [x[0], x[1], x[2]], forcing(t), tangency);
-                if in_window {
-                    tally.arrival(0, mode == Mode::Stick, mode != from);
-                }
-                match mode {
-                    Mode::Stick => EventKind::StickEntry,
-                    m if m == from => EventKind::Graze,
-                    _ => EventKind::Cross,
-                }
-            };
-            if spectrum && matches!(kind, EventKind::Cross | EventKind::StickEntry) {
-                let (s_from, s_to) = (from.friction_sign(), mode.friction_sign());
-                let (s33, grazes) = sigma_saltation_dyn(&c, bl, [x[0], x[1], x[2]], s_from, s_to);
-                for j in 0..3 {
-                    x[5 + 3 * j] *= s33;
-                }
-                if in_window {
-                    tangent.collapses += (mode == Mode::Stick) as u32;
-                    tangent.grazings += grazes as u32;
-                }
-            }
-            let (k1, k2) = k_at(&x);
-            events.push(Event {
-                t,
-                kind,
-                from,
-                to: mode,
-                x: [x[0], x[1], x[2]],
-                k1,
-                k2,
-            });
-            if t - cascade.0 <= 1e-12 * t.abs().max(1.0) {
-                cascade.1 += 1;
-                if cascade.1 > CASCADE {
-                    return Err(ReferenceError::EventCascade {
-                        t,
-                        count: cascade.1,
-                    });
-                }
-            } else {
-                cascade = (t, 0);
-            }
-            solver.reset(t, x);
-            if kind != EventKind::Kink && mode != Mode::Stick {
-                // Leaving Sigma with a rate that is already turning back: the
-                // excursion lasts about |K / K'|, so the next step must be
-                // short enough for its samples to see it and arm the return.
-                let k = if mode == Mode::Omega1 { k1 } else { k2 };
-                let dk = model::k_rate_derivative(&p, bl, [x[0], x[1], x[2]], forcing(t), mode);
-                if k.abs() > tangency && k * dk < 0.0 {
-                    solver.limit_next_step(0.5 * (k / dk).abs());
-                }
-                // A stick ends where its K is zero, and the free phase can
-                // close again within a small part of a long step (where
-                // stick-slip turns into permanent stick); the step after the
-                // exit is short, so that its samples see the return.
-                if kind == EventKind::StickExit {
-                    solver.limit_next_step(self.solver.h_max / STICK_EXIT_STEPS);
-                }
-            }
+            d.at_event(index)?;
         }
-        let mut observables = tally.observables(
-            0,
-            t_w1 - t_w0,
-            self.horizon.window_periods,
-            detector.period(),
-        );
-        if spectrum {
-            observables.lyapunov = Some(Lyapunov::new(
-                tangent.exponents(t_w1 - t_w0),
-                tangent.collapses,
-                tangent.grazings,
-            ));
-        }
-        Ok(Record {
-            events,
-            samples,
-            strobe,
-            observables,
-            end: [solver.x[0], solver.x[1], solver.x[2]],
-            accepted_steps: solver.accepted_steps,
-            rejected_steps: solver.rejected_steps,
-        })
+        Ok(d.finish())
     }
 }

@@ -15,9 +15,10 @@ use crate::ensemble::{Backend, Job, Precision};
 use crate::error::{Error, Result};
 use crate::io::export::{num, Table, WriteError};
 use crate::io::output::{Command, OutDir, RunInfo};
-use crate::io::plot::{err, png, FONT};
+use crate::io::plot::{err, png, Drawn, FONT};
 use crate::study::setup::{self, Device, Ensemble};
 use crate::study::summary::SpectrumSummary;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -361,106 +362,138 @@ pub(crate) fn draw(
                 .draw()
                 .map_err(err)?;
             match k {
-                0 => {
-                    let mut segments = Vec::new();
-                    for p in points {
-                        let c = ic_colour(p.ic);
-                        if p.observables.regime == Regime::Stick {
-                            segments.push(PathElement::new(
-                                vec![(p.value, 0.0), (p.value, period)],
-                                c.stroke_width(2),
-                            ));
-                        }
-                        for s in &p.record.stick {
-                            let (a, b) = (s[0], s[1]);
-                            if b >= a {
-                                segments.push(PathElement::new(
-                                    vec![(p.value, a), (p.value, b)],
-                                    c.stroke_width(2),
-                                ));
-                            } else {
-                                segments.push(PathElement::new(
-                                    vec![(p.value, a), (p.value, period)],
-                                    c.stroke_width(2),
-                                ));
-                                segments.push(PathElement::new(
-                                    vec![(p.value, 0.0), (p.value, b)],
-                                    c.stroke_width(2),
-                                ));
-                            }
-                        }
-                    }
-                    chart.draw_series(segments).map_err(err)?;
-                }
-                1 => {
-                    for ic in 0..ics {
-                        let c = ic_colour(ic);
-                        let series: Vec<(f64, f64)> = points
-                            .iter()
-                            .filter(|p| p.ic == ic && p.observables.duty.is_finite())
-                            .map(|p| (p.value, p.observables.duty))
-                            .collect();
-                        let s = chart
-                            .draw_series(series.iter().map(|&q| Circle::new(q, 2, c.filled())))
-                            .map_err(err)?;
-                        if ics > 1 {
-                            s.label(format!("initial state {ic}"))
-                                .legend(move |(x, y)| Circle::new((x + 8, y), 4, c.filled()));
-                        }
-                    }
-                    if ics > 1 {
-                        chart
-                            .configure_series_labels()
-                            .label_font((FONT, 14))
-                            .background_style(WHITE.mix(0.85))
-                            .border_style(BLACK)
-                            .draw()
-                            .map_err(err)?;
-                    }
-                }
-                2 => {
-                    chart
-                        .draw_series(points.iter().flat_map(|p| {
-                            let c = ic_colour(p.ic);
-                            p.record.strobe.iter().map(move |x| {
-                                Circle::new((p.value, x[choice.strobe_var]), 1, c.filled())
-                            })
-                        }))
-                        .map_err(err)?;
-                }
-                3 => {
-                    chart
-                        .draw_series(points.iter().flat_map(|p| {
-                            let c = ic_colour(p.ic);
-                            p.record.sigma_hits.iter().map(move |h| {
-                                Circle::new((p.value, h[choice.section_var]), 1, c.filled())
-                            })
-                        }))
-                        .map_err(err)?;
-                }
-                _ => {
-                    chart
-                        .draw_series(LineSeries::new(
-                            [(xr.start, 0.0), (xr.end, 0.0)],
-                            BLACK.mix(0.5),
-                        ))
-                        .map_err(err)?;
-                    chart
-                        .draw_series(
-                            points
-                                .iter()
-                                .filter(|p| p.observables.exponent(0).is_finite())
-                                .map(|p| {
-                                    let q = (p.value, p.observables.exponent(0));
-                                    Circle::new(q, 2, ic_colour(p.ic).filled())
-                                }),
-                        )
-                        .map_err(err)?;
-                }
+                0 => stick_panel(&mut chart, points, period)?,
+                1 => duty_panel(&mut chart, points, ics)?,
+                2 => dots(&mut chart, points, |p| {
+                    p.record
+                        .strobe
+                        .iter()
+                        .map(|x| x[choice.strobe_var])
+                        .collect()
+                })?,
+                3 => dots(&mut chart, points, |p| {
+                    p.record
+                        .sigma_hits
+                        .iter()
+                        .map(|h| h[choice.section_var])
+                        .collect()
+                })?,
+                _ => lambda_panel(&mut chart, points, &xr)?,
             }
         }
         Ok(())
     })
+}
+
+/// One panel of the diagram, over the parameter axis.
+type Panel<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// Panel (a): each value's stick phases within the period, as vertical
+/// segments (the whole period where the regime is permanent stick; a
+/// phase that wraps around t = T in two pieces).
+fn stick_panel<DB: DrawingBackend>(chart: &mut Panel<DB>, points: &[Point], period: f64) -> Drawn {
+    let mut segments = Vec::new();
+    for p in points {
+        let c = ic_colour(p.ic);
+        let mut segment = |a: f64, b: f64| {
+            segments.push(PathElement::new(
+                vec![(p.value, a), (p.value, b)],
+                c.stroke_width(2),
+            ))
+        };
+        if p.observables.regime == Regime::Stick {
+            segment(0.0, period);
+        }
+        for s in &p.record.stick {
+            let (a, b) = (s[0], s[1]);
+            if b >= a {
+                segment(a, b);
+            } else {
+                segment(a, period);
+                segment(0.0, b);
+            }
+        }
+    }
+    chart.draw_series(segments).map_err(err)?;
+    Ok(())
+}
+
+/// Panel (b): the duty along the axis, one colour per initial condition
+/// (with a legend where there are several).
+fn duty_panel<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Panel<'a, DB>,
+    points: &[Point],
+    ics: usize,
+) -> Drawn {
+    for ic in 0..ics {
+        let c = ic_colour(ic);
+        let series: Vec<(f64, f64)> = points
+            .iter()
+            .filter(|p| p.ic == ic && p.observables.duty.is_finite())
+            .map(|p| (p.value, p.observables.duty))
+            .collect();
+        let s = chart
+            .draw_series(series.iter().map(|&q| Circle::new(q, 2, c.filled())))
+            .map_err(err)?;
+        if ics > 1 {
+            s.label(format!("initial state {ic}"))
+                .legend(move |(x, y)| Circle::new((x + 8, y), 4, c.filled()));
+        }
+    }
+    if ics > 1 {
+        chart
+            .configure_series_labels()
+            .label_font((FONT, 14))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()
+            .map_err(err)?;
+    }
+    Ok(())
+}
+
+/// Panels (c) and (d): every value's `values` (its stroboscopic points or
+/// its Sigma-section points) as dots above it.
+fn dots<DB: DrawingBackend>(
+    chart: &mut Panel<DB>,
+    points: &[Point],
+    values: impl Fn(&Point) -> Vec<f64>,
+) -> Drawn {
+    chart
+        .draw_series(points.iter().flat_map(|p| {
+            let c = ic_colour(p.ic);
+            values(p)
+                .into_iter()
+                .map(move |v| Circle::new((p.value, v), 1, c.filled()))
+        }))
+        .map_err(err)?;
+    Ok(())
+}
+
+/// Panel (e): lambda1 along the axis, with the zero line.
+fn lambda_panel<DB: DrawingBackend>(
+    chart: &mut Panel<DB>,
+    points: &[Point],
+    xr: &std::ops::Range<f64>,
+) -> Drawn {
+    chart
+        .draw_series(LineSeries::new(
+            [(xr.start, 0.0), (xr.end, 0.0)],
+            BLACK.mix(0.5),
+        ))
+        .map_err(err)?;
+    chart
+        .draw_series(
+            points
+                .iter()
+                .filter(|p| p.observables.exponent(0).is_finite())
+                .map(|p| {
+                    let q = (p.value, p.observables.exponent(0));
+                    Circle::new(q, 2, ic_colour(p.ic).filled())
+                }),
+        )
+        .map_err(err)?;
+    Ok(())
 }
 
 /// The title naming the fixed parameters.

@@ -11,16 +11,16 @@ use crate::core::grid::{Axis, Grid};
 use crate::core::model::{Backlash, Params};
 use crate::core::observe::{strobe_close, Horizon, Observables, Regime};
 use crate::core::progress::Progress;
+use crate::ensemble::{Backend, Job};
 use crate::error::{Error, Result};
-use crate::io::export::num;
-use crate::io::export::Table;
+use crate::io::export::{num, Table};
 use crate::io::output::{Command, OutDir, RunInfo};
 use crate::reference::{Method, Record, ReferenceError, Run, SolverConfig};
 use crate::study::map::draw_regime;
-use crate::study::setup::{self, Device, Ensemble};
+use crate::study::setup::{self, Device, Ensemble, Setup};
 use rayon::prelude::*;
 use serde::Serialize;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// What happens at a boundary.
@@ -550,150 +550,220 @@ pub struct BoundaryReport {
 /// and confirmed by the reference integrator; writes boundary.csv (and on
 /// a map boundary.png) and run.json.
 pub fn run(config: &BoundaryConfig, progress: &dyn Progress) -> Result<BoundaryReport> {
-    let ensemble = &config.ensemble;
-    let s = ensemble.setup()?;
-    if !(config.rtol.is_finite() && config.rtol > 0.0) {
-        return Err(Error::setting(
-            "rtol",
-            config.rtol,
-            "must be a finite number > 0",
-        ));
-    }
-    let on_map = matches!(config.along, Along::Map { .. });
-    let tol = config.tol.unwrap_or(if on_map { 1e-4 } else { 1e-6 });
-    if !(tol.is_finite() && tol > 0.0) {
-        return Err(Error::setting("tol", tol, "must be a finite number > 0"));
-    }
-    let grid = match &config.along {
-        Along::Param(axis) => {
-            setup::axis(axis, "param", &s.base)?;
-            ensemble.model.not_swept(&[&axis.name])?;
-            let results = std::mem::size_of::<Observables>();
-            crate::core::size::results_fit("`param`", axis.count as u64, results)?;
-            if axis.count < 2 {
-                return Err(Error::setting(
-                    "param",
-                    &axis.name,
-                    "needs at least 2 points for a boundary",
-                ));
-            }
-            None
-        }
-        Along::Map { x, y } => {
-            let grid = setup::grid(x, y, s.base)?;
-            ensemble.model.not_swept(&[&grid.x.name, &grid.y.name])?;
-            Some(grid)
-        }
-    };
+    let s = config.ensemble.setup()?;
+    let (tol, grid) = config.checked(&s)?;
     let out = OutDir::create(&config.out, Command::Boundary)?;
-    let work = out.path().to_path_buf();
     let backend = config.device.open(progress)?;
-    let refiner_for = |base| Refiner {
-        base,
-        backlash: ensemble.model.backlash,
-        x0: ensemble.scheme.x0,
-        horizon: s.horizon,
-        rtol: config.rtol,
-        method: config.reference,
-        tol,
-    };
     let started = Instant::now();
-    let mut template = ensemble.job(&s, vec![s.base])?;
+    let mut template = config.ensemble.job(&s, vec![s.base])?;
     // The brackets come from the plain observables.
     template.lyapunov = false;
-    let steps = ensemble.steps(&s);
-    let run_ensemble = |count: usize, instance: &dyn Fn(usize) -> Params, width: Option<usize>| {
-        progress.begin("ensemble", steps * count as u64);
+    let search = Search {
+        config,
+        setup: &s,
+        tol,
+        backend: backend.as_ref(),
+        template,
+        progress,
+        work: out.path(),
+    };
+    let mut report = match (&config.along, grid) {
+        (Along::Param(axis), _) => search.along(axis)?,
+        (Along::Map { .. }, Some(grid)) => search.over_map(&grid)?,
+        (Along::Map { .. }, None) => unreachable!("a map has its grid"),
+    };
+    report.seconds = started.elapsed().as_secs_f64();
+    RunInfo::on_backend(config, backend.as_ref(), report.seconds).save(out, &report)?;
+    Ok(report)
+}
+
+impl BoundaryConfig {
+    /// The bracket width to refine to, and on a map its grid, once every
+    /// setting is checked.
+    fn checked(&self, s: &Setup) -> Result<(f64, Option<Grid>)> {
+        if !(self.rtol.is_finite() && self.rtol > 0.0) {
+            return Err(Error::setting(
+                "rtol",
+                self.rtol,
+                "must be a finite number > 0",
+            ));
+        }
+        let on_map = matches!(self.along, Along::Map { .. });
+        let tol = self.tol.unwrap_or(if on_map { 1e-4 } else { 1e-6 });
+        if !(tol.is_finite() && tol > 0.0) {
+            return Err(Error::setting("tol", tol, "must be a finite number > 0"));
+        }
+        let grid = match &self.along {
+            Along::Param(axis) => {
+                setup::axis(axis, "param", &s.base)?;
+                self.ensemble.model.not_swept(&[&axis.name])?;
+                let results = std::mem::size_of::<Observables>();
+                crate::core::size::results_fit("`param`", axis.count as u64, results)?;
+                if axis.count < 2 {
+                    return Err(Error::setting(
+                        "param",
+                        &axis.name,
+                        "needs at least 2 points for a boundary",
+                    ));
+                }
+                None
+            }
+            Along::Map { x, y } => {
+                let grid = setup::grid(x, y, s.base)?;
+                self.ensemble
+                    .model
+                    .not_swept(&[&grid.x.name, &grid.y.name])?;
+                Some(grid)
+            }
+        };
+        Ok((tol, grid))
+    }
+
+    /// The refinement around `base`, to `tol`.
+    fn refiner(&self, s: &Setup, tol: f64, base: Params) -> Refiner {
+        Refiner {
+            base,
+            backlash: self.ensemble.model.backlash,
+            x0: self.ensemble.scheme.x0,
+            horizon: s.horizon,
+            rtol: self.rtol,
+            method: self.reference,
+            tol,
+        }
+    }
+}
+
+/// A boundary search under way: its settings, its backend and the job its
+/// ensemble rounds copy.
+struct Search<'a> {
+    config: &'a BoundaryConfig,
+    setup: &'a Setup,
+    tol: f64,
+    backend: &'a dyn Backend,
+    template: Job,
+    progress: &'a dyn Progress,
+    /// The output's staging folder.
+    work: &'a Path,
+}
+
+impl Search<'_> {
+    /// One ensemble job of `count` instances (a grid's rows `width` wide).
+    fn ensemble(
+        &self,
+        count: usize,
+        instance: &dyn Fn(usize) -> Params,
+        width: Option<usize>,
+    ) -> Result<Vec<Observables>> {
+        let steps = self.config.ensemble.steps(self.setup);
+        self.progress.begin("ensemble", steps * count as u64);
+        let x0 = self.config.ensemble.scheme.x0;
         let obs = setup::run_instances(
-            backend.as_ref(),
-            &template,
+            self.backend,
+            &self.template,
             count,
             instance,
-            &|_| ensemble.scheme.x0,
+            &|_| x0,
             width,
-            progress,
+            self.progress,
         );
-        progress.end();
+        self.progress.end();
         obs
-    };
-    // One ensemble job per round of the batched refinement.
-    let batch = |instances: &[Params]| run_ensemble(instances.len(), &|k| instances[k], None);
-    let report =
-        |refiner, brackets, confirmed, unconfirmed, boundaries, reference_runs| BoundaryReport {
+    }
+
+    /// One round of the batched refinement.
+    fn batch(&self, instances: &[Params]) -> Result<Vec<Observables>> {
+        self.ensemble(instances.len(), &|k| instances[k], None)
+    }
+
+    /// The boundaries along one parameter, in boundary.csv.
+    fn along(&self, axis: &Axis) -> Result<BoundaryReport> {
+        let base = self.setup.base;
+        let values = axis.values();
+        let instance = |k| {
+            let mut p = base;
+            let _ = p.set(&axis.name, values[k]);
+            p
+        };
+        let obs = self.ensemble(values.len(), &instance, None)?;
+        let found = brackets(&values, &obs);
+        let refiner = self.config.refiner(self.setup, self.tol, base);
+        let (boundaries, unconfirmed) =
+            refiner.refine_all(&axis.name, &found, &|i| self.batch(i))?;
+        let mut table = Table::create(&self.work.join("boundary.csv"), &BOUNDARY_HEADER)?;
+        for b in &boundaries {
+            table.row(boundary_row(b))?;
+        }
+        table.save()?;
+        let reference_runs = boundaries.iter().map(|b| b.reference_runs).sum();
+        Ok(self.report(
+            refiner,
+            found.len(),
+            boundaries.len(),
+            unconfirmed,
+            boundaries,
+            reference_runs,
+        ))
+    }
+
+    /// The boundaries on a map, in boundary.csv and drawn over its regimes
+    /// in boundary.png.
+    fn over_map(&self, grid: &Grid) -> Result<BoundaryReport> {
+        let obs = self.ensemble(grid.len(), &|k| grid.instance(k).2, Some(grid.x.count))?;
+        let (config, s, tol) = (self.config, self.setup, self.tol);
+        let refiner = |base| config.refiner(s, tol, base);
+        self.progress.begin("refine", 0);
+        let advance = |_| self.progress.advance(1);
+        let found = map_boundaries(grid, &obs, &|i| self.batch(i), &refiner, &advance);
+        self.progress.end();
+        let (curve, brackets_found, unconfirmed) = found?;
+        let mut header = vec![grid.x.name.as_str(), grid.y.name.as_str()];
+        header.extend(BOUNDARY_HEADER);
+        let mut table = Table::create(&self.work.join("boundary.csv"), &header)?;
+        for c in &curve {
+            let mut row = vec![num(c.x), num(c.y)];
+            row.extend(boundary_row(&c.boundary));
+            table.row(row)?;
+        }
+        table.save()?;
+        let overlay: Vec<(f64, f64)> = curve.iter().map(|c| (c.x, c.y)).collect();
+        draw_regime(
+            &self.work.join("boundary.png"),
+            grid,
+            &obs,
+            &format!("regime boundaries (black) refined to {tol:e}"),
+            &overlay,
+        )?;
+        let reference_runs = curve.iter().map(|c| c.boundary.reference_runs).sum();
+        let refiner = refiner(s.base);
+        Ok(self.report(
+            refiner,
+            brackets_found,
+            curve.len(),
+            unconfirmed,
+            Vec::new(),
+            reference_runs,
+        ))
+    }
+
+    /// The report (its time is set when the search ends).
+    fn report(
+        &self,
+        refiner: Refiner,
+        brackets: usize,
+        confirmed: usize,
+        unconfirmed: usize,
+        boundaries: Vec<Boundary>,
+        reference_runs: usize,
+    ) -> BoundaryReport {
+        BoundaryReport {
             refiner,
             brackets,
             confirmed,
             unconfirmed,
             boundaries,
             reference_runs,
-            seconds: started.elapsed().as_secs_f64(),
-            out: config.out.display().to_string(),
-        };
-    let report = match (&config.along, grid) {
-        (Along::Param(axis), _) => {
-            let values = axis.values();
-            let obs = run_ensemble(
-                values.len(),
-                &|k| {
-                    let mut p = s.base;
-                    let _ = p.set(&axis.name, values[k]);
-                    p
-                },
-                None,
-            )?;
-            let found = brackets(&values, &obs);
-            let refiner = refiner_for(s.base);
-            let (boundaries, unconfirmed) = refiner.refine_all(&axis.name, &found, &batch)?;
-            let mut table = Table::create(&work.join("boundary.csv"), &BOUNDARY_HEADER)?;
-            for b in &boundaries {
-                table.row(boundary_row(b))?;
-            }
-            table.save()?;
-            let runs = boundaries.iter().map(|b| b.reference_runs).sum();
-            report(
-                refiner,
-                found.len(),
-                boundaries.len(),
-                unconfirmed,
-                boundaries,
-                runs,
-            )
+            seconds: 0.0,
+            out: self.config.out.display().to_string(),
         }
-        (Along::Map { .. }, Some(grid)) => {
-            let obs = run_ensemble(grid.len(), &|k| grid.instance(k).2, Some(grid.x.count))?;
-            progress.begin("refine", 0);
-            let found = map_boundaries(&grid, &obs, &batch, &refiner_for, &|_| progress.advance(1));
-            progress.end();
-            let (curve, brackets_found, unconfirmed) = found?;
-            let mut header = vec![grid.x.name.as_str(), grid.y.name.as_str()];
-            header.extend(BOUNDARY_HEADER);
-            let mut table = Table::create(&work.join("boundary.csv"), &header)?;
-            for c in &curve {
-                let mut row = vec![num(c.x), num(c.y)];
-                row.extend(boundary_row(&c.boundary));
-                table.row(row)?;
-            }
-            table.save()?;
-            let overlay: Vec<(f64, f64)> = curve.iter().map(|c| (c.x, c.y)).collect();
-            draw_regime(
-                &work.join("boundary.png"),
-                &grid,
-                &obs,
-                &format!("regime boundaries (black) refined to {tol:e}"),
-                &overlay,
-            )?;
-            let runs = curve.iter().map(|c| c.boundary.reference_runs).sum();
-            report(
-                refiner_for(s.base),
-                brackets_found,
-                curve.len(),
-                unconfirmed,
-                Vec::new(),
-                runs,
-            )
-        }
-        (Along::Map { .. }, None) => unreachable!("a map has its grid"),
-    };
-    RunInfo::on_backend(config, backend.as_ref(), report.seconds).save(out, &report)?;
-    Ok(report)
+    }
 }

@@ -4,7 +4,7 @@
 //! one table, one heatmap per observable and run.json; and merge, which
 //! finishes a sharded sweep's folder.
 
-use crate::core::grid::Axis;
+use crate::core::grid::{Axis, Grid};
 use crate::core::observe::Regime;
 use crate::core::progress::Progress;
 use crate::error::{Error, Result};
@@ -15,7 +15,7 @@ use crate::io::tiles::{
     default_tile, Basin, MapConfig, Shard, TileError, TileStore, MAX_ATTRACTORS,
 };
 use crate::study::map::{attractor_labels, draw_attractors, draw_maps, subtitle, Attractor};
-use crate::study::setup::{self, Device, Ensemble};
+use crate::study::setup::{self, Device, Ensemble, Setup};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -120,6 +120,55 @@ impl SweepConfig {
         }
         Ok(Some(Basin { tol, max }))
     }
+
+    /// The grid and the basin labelling, once every setting they depend
+    /// on is checked.
+    fn checked(&self, setup: &Setup) -> Result<(Grid, Option<Basin>)> {
+        let grid = setup::grid(&self.x, &self.y, setup.base)?;
+        self.ensemble
+            .model
+            .not_swept(&[&grid.x.name, &grid.y.name])?;
+        let basin = self.basin(grid.has_state_axis())?;
+        if self.tile.is_some_and(|t| t.contains(&0)) {
+            return Err(Error::setting(
+                "tile",
+                "0",
+                "must have sides of at least 1 cell",
+            ));
+        }
+        Ok((grid, basin))
+    }
+
+    /// What the map is, on a backend of `kind` (its tiles are larger on a
+    /// GPU) taking `steps` steps per instance.
+    fn map(
+        &self,
+        grid: Grid,
+        basin: Option<Basin>,
+        setup: &Setup,
+        kind: String,
+        steps: u64,
+    ) -> MapConfig {
+        let scheme = &self.ensemble.scheme;
+        let gpu = kind != "cpu";
+        let tile = self
+            .tile
+            .unwrap_or(default_tile(grid.x.count, grid.y.count, steps, gpu));
+        MapConfig {
+            tile,
+            grid,
+            backlash: self.ensemble.model.backlash,
+            horizon: setup.horizon,
+            steps_per_period: scheme.steps_per_period,
+            event_cap: scheme.event_cap,
+            lyapunov: scheme.lyapunov,
+            x0: scheme.x0,
+            precision: self.device.precision,
+            backend: kind,
+            version: VERSION.into(),
+            basin,
+        }
+    }
 }
 
 /// Runs a sweep: checks every setting and the output folder before the
@@ -128,46 +177,14 @@ impl SweepConfig {
 /// backend, the instance-steps and the reading of the parts.
 pub fn run(config: &SweepConfig, progress: &dyn Progress) -> Result<SweepReport> {
     let setup = config.ensemble.setup()?;
-    let grid = setup::grid(&config.x, &config.y, setup.base)?;
-    config
-        .ensemble
-        .model
-        .not_swept(&[&grid.x.name, &grid.y.name])?;
-    let basin = config.basin(grid.has_state_axis())?;
-    if config.tile.is_some_and(|t| t.contains(&0)) {
-        return Err(Error::setting(
-            "tile",
-            "0",
-            "must have sides of at least 1 cell",
-        ));
-    }
+    let (grid, basin) = config.checked(&setup)?;
     let shard = config.shard.filter(|s| s.count > 1);
     // Before the backend opens (seconds on a software GPU).
     OutDir::check(&config.out, Command::Sweep)?;
     let (backend, backend_note) = config.device.open_quiet()?;
-    let kind = Device::kind(backend.as_ref());
     let steps = config.ensemble.steps(&setup);
-    let scheme = &config.ensemble.scheme;
-    let tile = config.tile.unwrap_or(default_tile(
-        grid.x.count,
-        grid.y.count,
-        steps,
-        kind != "cpu",
-    ));
-    let map = MapConfig {
-        tile,
-        grid,
-        backlash: config.ensemble.model.backlash,
-        horizon: setup.horizon,
-        steps_per_period: scheme.steps_per_period,
-        event_cap: scheme.event_cap,
-        lyapunov: scheme.lyapunov,
-        x0: scheme.x0,
-        precision: config.device.precision,
-        backend: kind,
-        version: VERSION.into(),
-        basin,
-    };
+    let map = config.map(grid, basin, &setup, Device::kind(backend.as_ref()), steps);
+    let tile = map.tile;
     let tiling = map.tiling();
     let mut plan = map.plan(&backend.label());
     if let Some(s) = shard {

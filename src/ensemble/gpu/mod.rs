@@ -392,6 +392,105 @@ impl Backend for GpuBackend {
     }
 }
 
+/// A chunk's instances in the layout's field-major buffers: their
+/// parameters, their lanes (state and counters) and their record rings (a
+/// placeholder for the unused bindings when nothing is recorded).
+struct Packed<R> {
+    params: FieldMajor<R>,
+    lanes: FieldMajor<R>,
+    records: FieldMajor<R>,
+}
+
+impl<R: Real> Packed<R> {
+    /// Instances `offset..` of `job` (the parameters `part`), at their starts.
+    fn new<B: BacklashLaw>(
+        job: &Job,
+        offset: usize,
+        part: &[crate::core::model::Params],
+        record: bool,
+    ) -> Self {
+        let n = part.len();
+        let n_steps = job.steps_per_period as usize;
+        let layout = Layout::new();
+        let words = |name| layout.words_per_instance(name);
+        let mut params = FieldMajor::<R>::new(n, (words("params"), 0));
+        let mut lanes = FieldMajor::<R>::new(n, (words("state"), words("counters")));
+        let mut records = FieldMajor::<R>::new(
+            if record { n } else { 1 },
+            (words("record").max(1), words("record_counts").max(1)),
+        );
+        let window_starts = job.horizon.transient_periods == 0;
+        for (i, p) in part.iter().enumerate() {
+            let mut c = p.coeffs::<R>();
+            let x0 = job.x0_of(offset + i).map(R::from_f64);
+            let mut inst = Instance {
+                h: R::from_f64(p.period() / n_steps as f64),
+                x0,
+            };
+            params.store(i, &mut c, 0, layout.coeffs.start);
+            params.store(i, &mut inst, 0, layout.instance.start);
+            let s = initial_sign::<R, B>(&c, x0);
+            let mut lane = Lane::<R> {
+                x: x0,
+                s,
+                tangent: Tangent::start(s == R::ZERO, window_starts),
+                ..Default::default()
+            };
+            if window_starts {
+                // The start is the window's first stroboscopic sample.
+                lane.strobe.push(x0);
+            }
+            lanes.store(i, &mut lane, 0, layout.lane.start);
+            if record {
+                let mut r = LaneRecord::<R>::new(lane.s == R::ZERO);
+                records.store(i, &mut r, 0, layout.record.start);
+            }
+        }
+        Self {
+            params,
+            lanes,
+            records,
+        }
+    }
+
+    /// The outcomes in the buffers read back after `total` steps; an error
+    /// where an instance did not take them all.
+    fn outcomes(
+        &mut self,
+        job: &Job,
+        part: &[crate::core::model::Params],
+        record: bool,
+        total: u32,
+    ) -> Result<Vec<Outcome>, BackendError> {
+        let layout = Layout::new();
+        let mut out = Vec::with_capacity(part.len());
+        for (i, p) in part.iter().enumerate() {
+            let mut lane = Lane::<R>::default();
+            self.lanes.load(i, &mut lane, 0, layout.lane.start);
+            if lane.step != total {
+                return Err(device_error(
+                    format!("instance {i}"),
+                    format!(
+                        "stopped at step {} of {total}: the device did not run every dispatch",
+                        lane.step
+                    ),
+                ));
+            }
+            let rec = record.then(|| {
+                let mut r = LaneRecord::<R>::new(false);
+                self.records.load(i, &mut r, 0, layout.record.start);
+                r.finish(lane.strobe.recent(), p.period())
+            });
+            let period = lane.strobe.period();
+            out.push((
+                job.observables_with(&lane.tally, 0, period, &lane.tangent, p),
+                rec,
+            ));
+        }
+        Ok(out)
+    }
+}
+
 fn storage(device: &wgpu::Device, label: &str, contents: &[u8], writable: bool) -> wgpu::Buffer {
     let usage = if writable {
         wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC
@@ -462,53 +561,8 @@ impl GpuBackend {
     ) -> Result<Vec<Outcome>, BackendError> {
         let device = &self.ctx.device;
         let n = part.len();
-        let n_steps = job.steps_per_period as usize;
-        let layout = Layout::new();
-        let mut params = FieldMajor::<R>::new(n, (layout.words_per_instance("params"), 0));
-        let mut lanes = FieldMajor::<R>::new(
-            n,
-            (
-                layout.words_per_instance("state"),
-                layout.words_per_instance("counters"),
-            ),
-        );
-        // The record rings, or a placeholder for the unused bindings.
-        let mut records = FieldMajor::<R>::new(
-            if record { n } else { 1 },
-            (
-                layout.words_per_instance("record").max(1),
-                layout.words_per_instance("record_counts").max(1),
-            ),
-        );
-        for (i, p) in part.iter().enumerate() {
-            let mut c = p.coeffs::<R>();
-            let x0 = job.x0_of(offset + i).map(R::from_f64);
-            let mut inst = Instance {
-                h: R::from_f64(p.period() / n_steps as f64),
-                x0,
-            };
-            params.store(i, &mut c, 0, layout.coeffs.start);
-            params.store(i, &mut inst, 0, layout.instance.start);
-            let s = initial_sign::<R, B>(&c, x0);
-            let window_starts = job.horizon.transient_periods == 0;
-            let mut lane = Lane::<R> {
-                x: x0,
-                s,
-                tangent: Tangent::start(s == R::ZERO, window_starts),
-                ..Default::default()
-            };
-            if job.horizon.transient_periods == 0 {
-                // The start is the window's first stroboscopic sample.
-                lane.strobe.push(x0);
-            }
-            lanes.store(i, &mut lane, 0, layout.lane.start);
-            if record {
-                let mut r = LaneRecord::<R>::new(lane.s == R::ZERO);
-                records.store(i, &mut r, 0, layout.record.start);
-            }
-        }
+        let mut packed = Packed::<R>::new::<B>(job, offset, part, record);
         let table = layout::phase_buffer(&PhaseTable::<R>::new(job.steps_per_period));
-
         let total = job.total_steps() as u32;
         let config = Config {
             n_instances: n as u32,
@@ -527,27 +581,18 @@ impl GpuBackend {
             contents: bytemuck::bytes_of(&config),
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
         });
-        let dispatches = total.div_ceil(STEPS_PER_DISPATCH);
-        // Each dispatch's first step, copied into the config before it.
-        let first_steps: Vec<u32> = (0..dispatches).map(|d| d * STEPS_PER_DISPATCH).collect();
-        let first_steps_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("first steps"),
-            contents: bytemuck::cast_slice(&first_steps),
-            usage: wgpu::BufferUsages::COPY_SRC,
-        });
-        let first_step_at = std::mem::offset_of!(Config, first_step) as u64;
         let buffers: Vec<wgpu::Buffer> = BINDINGS
             .iter()
             .map(|&(name, space)| {
                 let writable = matches!(space, layout::Space::Storage { writable: true, .. });
                 let bytes: &[u8] = match name {
                     "cfg" => return config_buf.clone(),
-                    "params" => bytemuck::cast_slice(&params.reals),
-                    "state" => bytemuck::cast_slice(&lanes.reals),
-                    "counters" => bytemuck::cast_slice(&lanes.words),
+                    "params" => bytemuck::cast_slice(&packed.params.reals),
+                    "state" => bytemuck::cast_slice(&packed.lanes.reals),
+                    "counters" => bytemuck::cast_slice(&packed.lanes.words),
                     "table" => bytemuck::cast_slice(table.as_flattened()),
-                    "record" => bytemuck::cast_slice(&records.reals),
-                    "record_counts" => bytemuck::cast_slice(&records.words),
+                    "record" => bytemuck::cast_slice(&packed.records.reals),
+                    "record_counts" => bytemuck::cast_slice(&packed.records.words),
                     other => unreachable!("binding {other} has no buffer"),
                 };
                 storage(device, name, bytes, writable)
@@ -568,9 +613,39 @@ impl GpuBackend {
         });
         let buffer =
             |name: &str| &buffers[BINDINGS.iter().position(|b| b.0 == name).expect("bound")];
-
         scope.check(&format!("allocating the buffers of {n} instances"))?;
 
+        self.dispatch(pipeline, &bind, &config_buf, n, total, progress)?;
+        packed.lanes.reals = self.read_back(buffer("state"))?;
+        packed.lanes.words = self.read_back(buffer("counters"))?;
+        if record {
+            packed.records.reals = self.read_back(buffer("record"))?;
+            packed.records.words = self.read_back(buffer("record_counts"))?;
+        }
+        packed.outcomes(job, part, record, total)
+    }
+
+    /// Every dispatch of a chunk of `n` instances, `total` steps in all,
+    /// [`DISPATCHES_PER_SUBMIT`] to a submission (each with its first step
+    /// copied into the config before it), reporting after each submission.
+    fn dispatch(
+        &self,
+        pipeline: &wgpu::ComputePipeline,
+        bind: &wgpu::BindGroup,
+        config_buf: &wgpu::Buffer,
+        n: usize,
+        total: u32,
+        progress: &dyn Progress,
+    ) -> Result<(), BackendError> {
+        let device = &self.ctx.device;
+        let dispatches = total.div_ceil(STEPS_PER_DISPATCH);
+        let first_steps: Vec<u32> = (0..dispatches).map(|d| d * STEPS_PER_DISPATCH).collect();
+        let first_steps_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("first steps"),
+            contents: bytemuck::cast_slice(&first_steps),
+            usage: wgpu::BufferUsages::COPY_SRC,
+        });
+        let first_step_at = std::mem::offset_of!(Config, first_step) as u64;
         let groups = (n as u32).div_ceil(WORKGROUP);
         let mut done = 0u32;
         while done < dispatches {
@@ -580,13 +655,13 @@ impl GpuBackend {
                 encoder.copy_buffer_to_buffer(
                     &first_steps_buf,
                     4 * d as u64,
-                    &config_buf,
+                    config_buf,
                     first_step_at,
                     4,
                 );
                 let mut pass = encoder.begin_compute_pass(&Default::default());
                 pass.set_pipeline(pipeline);
-                pass.set_bind_group(0, &bind, &[]);
+                pass.set_bind_group(0, bind, &[]);
                 pass.dispatch_workgroups(groups, 1, 1);
             }
             self.ctx.queue.submit([encoder.finish()]);
@@ -599,38 +674,7 @@ impl GpuBackend {
                 return Err(BackendError::Cancelled);
             }
         }
-
-        lanes.reals = self.read_back(buffer("state"))?;
-        lanes.words = self.read_back(buffer("counters"))?;
-        if record {
-            records.reals = self.read_back(buffer("record"))?;
-            records.words = self.read_back(buffer("record_counts"))?;
-        }
-        let mut out = Vec::with_capacity(n);
-        for (i, p) in part.iter().enumerate() {
-            let mut lane = Lane::<R>::default();
-            lanes.load(i, &mut lane, 0, layout.lane.start);
-            if lane.step != total {
-                return Err(device_error(
-                    format!("instance {i}"),
-                    format!(
-                        "stopped at step {} of {total}: the device did not run every dispatch",
-                        lane.step
-                    ),
-                ));
-            }
-            let rec = record.then(|| {
-                let mut r = LaneRecord::<R>::new(false);
-                records.load(i, &mut r, 0, layout.record.start);
-                r.finish(lane.strobe.recent(), p.period())
-            });
-            let period = lane.strobe.period();
-            out.push((
-                job.observables_with(&lane.tally, 0, period, &lane.tangent, p),
-                rec,
-            ));
-        }
-        Ok(out)
+        Ok(())
     }
 
     fn wait(&self) -> Result<(), BackendError> {

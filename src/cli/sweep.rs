@@ -88,47 +88,6 @@ impl SweepArgs {
     /// The sweep these flags ask for, with the settings left at their defaults.
     pub fn config(&self) -> Result<SweepConfig> {
         let ensemble = self.ensemble.ensemble()?;
-        let e = &self.ensemble;
-        let defaulted = [
-            ("x", self.x == "fs=0:3:256"),
-            ("y", self.y == "f0=2:5:256"),
-            ("tile", self.tile.is_none()),
-            ("transient", e.horizon.transient == 200.0),
-            ("window", e.horizon.window == 100.0),
-            (
-                "steps_per_period",
-                e.scheme.steps_per_period == slidemap::ensemble::DEFAULT_STEPS_PER_PERIOD,
-            ),
-            (
-                "event_cap",
-                e.scheme.event_cap == slidemap::ensemble::DEFAULT_EVENT_CAP,
-            ),
-            ("x0", e.scheme.x0 == "0,0,0"),
-            ("lyapunov", !e.scheme.lyapunov),
-            ("backlash", e.model.backlash == Default::default()),
-            (
-                "precision",
-                self.device.precision == slidemap::ensemble::Precision::F32,
-            ),
-            (
-                "backend",
-                self.device.backend == slidemap::ensemble::BackendChoice::Auto,
-            ),
-            ("attractor_tol", self.attractor_tol.is_none()),
-            ("attractors", self.attractors.is_none()),
-        ];
-        let set: Vec<&str> = ensemble.model.set.iter().map(|s| s.0.as_str()).collect();
-        let mut defaults: Vec<String> = defaulted
-            .iter()
-            .filter(|d| d.1)
-            .map(|d| d.0.into())
-            .collect();
-        defaults.extend(
-            slidemap::core::model::PARAM_NAMES
-                .iter()
-                .filter(|n| !set.contains(n))
-                .map(|n| format!("set {n}")),
-        );
         Ok(SweepConfig {
             x: axis_arg(&self.x, "--x")?,
             y: axis_arg(&self.y, "--y")?,
@@ -141,7 +100,6 @@ impl SweepArgs {
             format: self.format,
             overwrite: self.overwrite,
             out: self.output.dir("out/sweep"),
-            defaults,
         })
     }
 }

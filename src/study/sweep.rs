@@ -5,6 +5,7 @@
 //! finishes a sharded sweep's folder.
 
 use crate::core::grid::{Axis, Grid};
+use crate::core::model::PARAM_NAMES;
 use crate::core::observe::Regime;
 use crate::core::progress::Progress;
 use crate::error::{Error, Result};
@@ -43,9 +44,6 @@ pub struct SweepConfig {
     /// Replace a sweep of another configuration in `out`.
     pub overwrite: bool,
     pub out: PathBuf,
-    /// The settings whose values were the front end's defaults, by name
-    /// (`x`, `tile`, `set fs`), for the error that compares two folders.
-    pub defaults: Vec<String>,
 }
 
 impl Default for SweepConfig {
@@ -63,7 +61,6 @@ impl Default for SweepConfig {
             format: TableFormat::Parquet,
             overwrite: false,
             out: PathBuf::from("out/sweep"),
-            defaults: Vec::new(),
         }
     }
 }
@@ -92,6 +89,42 @@ pub struct SweepReport {
 }
 
 impl SweepConfig {
+    /// The settings at their defaults, by name (`x`, `tile`, `set fs`):
+    /// the error that compares a folder's map with this one says which
+    /// values came from a default.
+    pub fn defaulted(&self) -> Vec<String> {
+        let d = Self::default();
+        let (e, de) = (&self.ensemble, &d.ensemble);
+        let same = [
+            ("x", self.x == d.x),
+            ("y", self.y == d.y),
+            ("tile", self.tile.is_none()),
+            ("transient", e.times.transient == de.times.transient),
+            ("window", e.times.window == de.times.window),
+            (
+                "steps_per_period",
+                e.scheme.steps_per_period == de.scheme.steps_per_period,
+            ),
+            ("event_cap", e.scheme.event_cap == de.scheme.event_cap),
+            ("x0", e.scheme.x0 == de.scheme.x0),
+            ("lyapunov", e.scheme.lyapunov == de.scheme.lyapunov),
+            ("backlash", e.model.backlash == de.model.backlash),
+            ("precision", self.device.precision == d.device.precision),
+            ("backend", self.device.backend == d.device.backend),
+            ("attractor_tol", self.attractor_tol.is_none()),
+            ("attractors", self.attractors.is_none()),
+        ];
+        let mut out: Vec<String> = same.iter().filter(|s| s.1).map(|s| s.0.into()).collect();
+        let set = |n: &str| e.model.set.iter().any(|s| s.0 == n);
+        out.extend(
+            PARAM_NAMES
+                .iter()
+                .filter(|n| !set(n))
+                .map(|n| format!("set {n}")),
+        );
+        out
+    }
+
     /// The attractor labelling of a basin map, checked.
     fn basin(&self, basin_map: bool) -> Result<Option<Basin>> {
         if !basin_map {
@@ -228,7 +261,7 @@ pub fn run(config: &SweepConfig, progress: &dyn Progress) -> Result<SweepReport>
     let mut store = TileStore::open(
         out.path(),
         &map,
-        config.defaults.clone(),
+        config.defaulted(),
         manifest,
         config.overwrite,
     )?;

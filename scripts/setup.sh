@@ -2,11 +2,22 @@
 # Installs what slidemap and its tests need beyond the Rust toolchain, on
 # Debian or Ubuntu: the Vulkan loader and Mesa's Vulkan drivers (they
 # include lavapipe, a software GPU with f64 and timestamp queries, for
-# machines without a GPU), and a Python environment in .venv with pandas,
-# pyarrow, polars and DuckDB, in which the tests run the book's data
-# recipes. Each part is skipped when it is already there.
+# machines without a GPU); with --tests also a Python environment in .venv
+# (about 700 MB) in which the tests build and test the Python package and
+# run the book's data recipes. Each part is skipped when it is already
+# there.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+tests=0
+for arg in "$@"; do
+    case "$arg" in
+    --tests) tests=1 ;;
+    *)
+        echo "setup: unknown option '$arg' (the only one is --tests)" >&2
+        exit 2
+        ;;
+    esac
+done
 have_vulkan() {
     ldconfig -p 2>/dev/null | grep -q 'libvulkan.so.1' &&
         ls /usr/share/vulkan/icd.d/*.json >/dev/null 2>&1
@@ -24,14 +35,19 @@ if ! have_vulkan; then
         echo "setup: no apt-get here; install a Vulkan driver by hand (the CPU backend works without one)" >&2
     fi
 fi
+# The tests' Python: the data recipes' readers, and what the Python
+# package is built (maturin), run (numpy, pandas, xarray, tqdm) and tested
+# (pytest, nbclient and a kernel for the notebook, matplotlib) with.
+PYTHON_PACKAGES="pandas pyarrow polars duckdb maturin numpy xarray tqdm pytest matplotlib nbclient nbformat ipykernel"
 python_ok() {
-    .venv/bin/python -c "import pandas, pyarrow, polars, duckdb" >/dev/null 2>&1
+    .venv/bin/python -c "import pandas, pyarrow, polars, duckdb, maturin, numpy, xarray, tqdm, pytest, matplotlib, nbclient, nbformat, ipykernel" >/dev/null 2>&1
 }
-if ! python_ok; then
+if [ "$tests" = 1 ] && ! python_ok; then
     if command -v python3 >/dev/null 2>&1 && python3 -m venv .venv 2>/dev/null; then
-        .venv/bin/python -m pip install -q --disable-pip-version-check pandas pyarrow polars duckdb &&
-            echo "setup: .venv with pandas, pyarrow, polars and duckdb"
+        # shellcheck disable=SC2086
+        .venv/bin/python -m pip install -q --disable-pip-version-check $PYTHON_PACKAGES &&
+            echo "setup: .venv with $PYTHON_PACKAGES"
     else
-        echo "setup: no python3 with venv here; the data recipes' test will say it skipped" >&2
+        echo "setup: no python3 with venv here; the Python tests will say they skipped" >&2
     fi
 fi

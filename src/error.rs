@@ -94,5 +94,45 @@ impl Error {
     }
 }
 
+/// `message` with each setting it names in backticks (`window`,
+/// `set fs`) spelt by `spell` the way a front end names it (a flag, a
+/// keyword); where `spell` gives `None` the backticked text stays.
+pub fn respell(message: &str, spell: impl Fn(&str) -> Option<String>) -> String {
+    let mut out = String::new();
+    let mut rest = message;
+    while let Some(i) = rest.find('`') {
+        out.push_str(&rest[..i]);
+        let after = &rest[i + 1..];
+        let Some(j) = after.find('`') else {
+            out.push_str(&rest[i..]);
+            return out;
+        };
+        match spell(&after[..j]) {
+            Some(name) => out.push_str(&name),
+            None => out.push_str(&rest[i..i + j + 2]),
+        }
+        rest = &after[j + 1..];
+    }
+    out.push_str(rest);
+    out
+}
+
 /// The library's results.
 pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+#[cfg(test)]
+mod tests {
+    use super::respell;
+
+    #[test]
+    fn respell_spells_each_backticked_setting_and_keeps_the_rest() {
+        let upper = |name: &str| (name != "keep").then(|| name.to_uppercase());
+        assert_eq!(
+            respell("`window` -1 and `set fs`=2", upper),
+            "WINDOW -1 and SET FS=2"
+        );
+        assert_eq!(respell("a `keep` b", upper), "a `keep` b");
+        assert_eq!(respell("an odd ` tick", upper), "an odd ` tick");
+        assert_eq!(respell("", upper), "");
+    }
+}

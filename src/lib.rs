@@ -60,11 +60,17 @@ pub use crate::core::progress::{Callback, Progress, Silent};
 pub use crate::ensemble::gpu::AdapterChoice;
 pub use crate::ensemble::{Backend, BackendChoice, Precision};
 pub use crate::error::{Error, Result};
+pub use crate::io::export::VERSION;
+pub use crate::io::table::{MapTable, Values};
+pub use crate::io::tiles::MapConfig;
 pub use crate::study::bench::{run as bench, BenchConfig, BenchReport};
 pub use crate::study::bifurcation::{run as bifurcation, BifurcationConfig, BifurcationReport};
 pub use crate::study::boundary::{run as boundary, Along, BoundaryConfig, BoundaryReport};
 pub use crate::study::paper::{run as reproduce, ReproduceConfig, Reproduction};
 pub use crate::study::setup::{Device, Ensemble, Model, Scheme, Times};
-pub use crate::study::sweep::{merge, run as sweep, MergeReport, SweepConfig, SweepReport};
+pub use crate::study::sweep::{
+    compute as sweep_in_memory, merge, open as open_map, run as sweep, ComputedMap, MergeReport,
+    SweepConfig, SweepReport,
+};
 pub use crate::study::trace::{run as trace, TraceConfig, TraceReport};
 pub use crate::study::validate::{run as validate, ValidateConfig, ValidateReport};

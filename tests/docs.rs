@@ -73,24 +73,9 @@ fn the_book_lists_every_page_and_the_readme_is_a_front_page() {
     assert!(lines <= 250, "README.md has {lines} lines");
 }
 
-/// The Python to run the recipes with: the virtual environment that
-/// `scripts/setup.sh` makes. Without it the test says it skipped, unless
-/// SLIDEMAP_REQUIRE_PYTHON is set (CI sets it).
+/// The Python to run the recipes with (see [`common::python`]).
 fn python() -> Option<PathBuf> {
-    let venv = root().join(".venv/bin/python");
-    let ok = venv.exists()
-        && std::process::Command::new(&venv)
-            .args(["-c", "import pandas, pyarrow, polars, duckdb"])
-            .status()
-            .is_ok_and(|s| s.success());
-    if ok {
-        return Some(venv);
-    }
-    if std::env::var_os("SLIDEMAP_REQUIRE_PYTHON").is_some() {
-        panic!("SLIDEMAP_REQUIRE_PYTHON is set but .venv has no pandas, pyarrow, polars and duckdb: run scripts/setup.sh");
-    }
-    common::skipped("the data page's recipes: no .venv with pandas, pyarrow, polars and duckdb (scripts/setup.sh makes it)");
-    None
+    common::python("pandas, pyarrow, polars, duckdb", "the data page's recipes")
 }
 
 /// The fenced Python blocks of a page.

@@ -15,6 +15,7 @@ mod lyapunov;
 mod matrix;
 mod outputs;
 mod parity;
+mod python;
 mod reference;
 mod shaders;
 mod simt;

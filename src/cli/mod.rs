@@ -150,31 +150,17 @@ const SETTINGS: [&str; 40] = [
 /// backticks (`steps_per_period`, `set fs`) becomes its flag
 /// (--steps-per-period, --set fs); other backticked text stays.
 pub fn flags(message: &str) -> String {
-    let mut out = String::new();
-    let mut rest = message;
-    while let Some(i) = rest.find('`') {
-        out.push_str(&rest[..i]);
-        let after = &rest[i + 1..];
-        let Some(j) = after.find('`') else {
-            out.push_str(&rest[i..]);
-            return out;
-        };
-        let name = &after[..j];
+    slidemap::error::respell(message, |name| {
         let setting = name.split(' ').next().unwrap_or_default();
-        if SETTINGS.contains(&setting) {
-            out.push_str(&format!("--{}", name.replacen('_', "-", usize::MAX)));
-            if setting == "set" {
-                // `set fs` names the parameter, which keeps its spelling.
-                out.truncate(out.len() - (name.len() - 3));
-                out.push_str(&name[3..]);
-            }
-        } else {
-            out.push_str(&rest[i..i + j + 2]);
+        if !SETTINGS.contains(&setting) {
+            return None;
         }
-        rest = &after[j + 1..];
-    }
-    out.push_str(rest);
-    out
+        Some(match name.strip_prefix("set ") {
+            // `set fs` names the parameter, which keeps its spelling.
+            Some(param) => format!("--set {param}"),
+            None => format!("--{}", name.replace('_', "-")),
+        })
+    })
 }
 
 /// The kind of an error, for `--json`: `size` (work too large to run),

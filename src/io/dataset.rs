@@ -92,17 +92,20 @@ pub(crate) struct ParquetTable {
 
 impl ParquetTable {
     /// A table with `columns` (name and kind) and `metadata` as the file's
-    /// key-value metadata.
+    /// key-value metadata and the Arrow schema's.
     pub(crate) fn create(
         target: &Path,
         columns: &[(&str, Kind)],
         metadata: &[(String, String)],
     ) -> Result<Self, WriteError> {
-        let schema: SchemaRef = Arc::new(Schema::new(
+        // The metadata goes into the Arrow schema too: readers that show
+        // the schema's (pyarrow, polars) see it without the footer's.
+        let schema: SchemaRef = Arc::new(Schema::new_with_metadata(
             columns
                 .iter()
                 .map(|&(name, kind)| Field::new(name, data_type(kind), false))
                 .collect::<Vec<_>>(),
+            metadata.iter().cloned().collect(),
         ));
         let props = WriterProperties::builder()
             .set_compression(Compression::SNAPPY)

@@ -169,7 +169,7 @@ pub(crate) fn num(v: f64) -> String {
     format!("{v}")
 }
 
-pub(crate) const VERSION: &str = env!("CARGO_PKG_VERSION");
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");
 
 #[cfg(test)]
 mod tests {

@@ -1,11 +1,13 @@
 //! A map's table: its columns (indices, the 15 parameters, the initial
-//! state, the observables), one row per instance, and writing it as
-//! Parquet or CSV.
+//! state, the observables), one row per instance, and their fixed category
+//! lists; writing it as Parquet or CSV, and holding it in memory column by
+//! column for a front end.
 
 use crate::core::grid::{Grid, STATE_AXES};
 use crate::core::model::{Params, PARAM_NAMES};
-use crate::core::observe::{Cell, Kind, Observables};
-use crate::io::dataset::ParquetTable;
+use crate::core::observe::{Cell, Kind, Observables, Regime};
+use crate::core::spectrum::Dynamics;
+use crate::io::dataset::{ParquetTable, ReadError, ReadTable};
 use crate::io::export::{cell_text, Table, WriteError};
 use std::path::Path;
 
@@ -101,4 +103,190 @@ pub fn write_map_table(
         }
     }
     Ok(format.file_name())
+}
+
+/// Every categorical column's full category list, in code order: the
+/// regimes, the dynamics classes and a basin map's attractor labels (`max`
+/// of them, then `other` and `diverged`). A table's categories are these
+/// whichever classes it holds, so that two maps' columns agree.
+pub fn map_categories(basin_max: Option<usize>) -> Vec<(&'static str, Vec<String>)> {
+    let names = |n: &[&str]| n.iter().map(|s| s.to_string()).collect();
+    let mut c = vec![
+        ("regime", names(&Regime::ALL.map(Regime::name)[..])),
+        ("dynamics", names(&Dynamics::NAMES)),
+    ];
+    if let Some(max) = basin_max {
+        let mut labels: Vec<String> = (0..max).map(|k| k.to_string()).collect();
+        labels.extend(["other".into(), "diverged".into()]);
+        c.push(("attractor", labels));
+    }
+    c
+}
+
+/// One column of a table held in memory.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Values {
+    Real(Vec<f64>),
+    Count(Vec<u32>),
+    Flag(Vec<bool>),
+    /// Codes into `categories`; a text outside the fixed list (a file of
+    /// another version) is added at the end.
+    Text {
+        codes: Vec<u16>,
+        categories: Vec<String>,
+    },
+}
+
+impl Values {
+    fn new(kind: Kind, categories: Vec<String>) -> Self {
+        match kind {
+            Kind::Real => Values::Real(Vec::new()),
+            Kind::Count => Values::Count(Vec::new()),
+            Kind::Flag => Values::Flag(Vec::new()),
+            Kind::Text => Values::Text {
+                codes: Vec::new(),
+                categories,
+            },
+        }
+    }
+
+    /// Appends a cell of the column's kind (the rows come from the same
+    /// column list, so kinds always agree).
+    fn push(&mut self, cell: Cell<'_>) {
+        match (self, cell) {
+            (Values::Real(v), Cell::Real(x)) => v.push(x),
+            (Values::Count(v), Cell::Count(x)) => v.push(x),
+            (Values::Flag(v), Cell::Flag(x)) => v.push(x),
+            (Values::Text { codes, categories }, Cell::Text(x)) => {
+                let code = match categories.iter().position(|c| c == x) {
+                    Some(k) => k,
+                    None => {
+                        categories.push(x.to_string());
+                        categories.len() - 1
+                    }
+                };
+                codes.push(code as u16);
+            }
+            (v, c) => unreachable!("a {:?} cell in a column of {v:?}", c.kind()),
+        }
+    }
+}
+
+/// A map's table in memory, column by column: what a front end (the
+/// Python package) hands on as arrays. The same rows as the table files,
+/// made by the same code.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MapTable {
+    pub columns: Vec<(&'static str, Values)>,
+    /// The Parquet table's key-value metadata.
+    pub metadata: Vec<(String, String)>,
+}
+
+impl MapTable {
+    /// An empty table of `columns`, the categorical ones with `categories`.
+    fn new(columns: &[(&'static str, Kind)], categories: &[(&str, Vec<String>)]) -> Self {
+        let fixed = |name: &str| {
+            categories
+                .iter()
+                .find(|c| c.0 == name)
+                .map_or(Vec::new(), |c| c.1.clone())
+        };
+        Self {
+            columns: columns
+                .iter()
+                .map(|&(name, kind)| (name, Values::new(kind, fixed(name))))
+                .collect(),
+            metadata: Vec::new(),
+        }
+    }
+
+    fn push(&mut self, row: &[Cell<'_>]) {
+        for ((_, v), &c) in self.columns.iter_mut().zip(row) {
+            v.push(c);
+        }
+    }
+
+    /// The table of a computed map over `grid` from the base initial state
+    /// `x0`, with a basin map's attractor labels (of at most `basin_max`),
+    /// as [`write_map_table`] would write it; its metadata is left empty.
+    pub fn of_map(
+        grid: &Grid,
+        x0: [f64; 3],
+        obs: &[Observables],
+        attractors: Option<&[String]>,
+        basin_max: Option<usize>,
+    ) -> Self {
+        let lyapunov = obs.first().is_some_and(|o| o.lyapunov.is_some());
+        let columns = map_columns(lyapunov, attractors.is_some());
+        let mut table = Self::new(&columns, &map_categories(basin_max));
+        for (k, o) in obs.iter().enumerate() {
+            let (ix, iy, p) = grid.instance(k);
+            let label = attractors.map(|n| n[k].as_str());
+            table.push(&map_cells((ix, iy), &p, grid.x0_of(k, x0), o, label));
+        }
+        table
+    }
+
+    /// The table of a map file read back, every column checked to be what
+    /// the writer writes, with the file's metadata.
+    pub fn of_file(file: ReadTable, basin_max: Option<usize>) -> Result<Self, ReadError> {
+        let columns = map_columns(file.has("lyap1"), file.has("attractor"));
+        file.exactly(&columns)?;
+        let mut table = Self::new(&columns, &map_categories(basin_max));
+        file.for_each_row(&columns, |row| {
+            table.push(row);
+            Ok(())
+        })?;
+        table.metadata = file.metadata.into_iter().collect();
+        Ok(table)
+    }
+
+    /// The number of rows.
+    pub fn rows(&self) -> usize {
+        self.columns.first().map_or(0, |(_, v)| match v {
+            Values::Real(v) => v.len(),
+            Values::Count(v) => v.len(),
+            Values::Flag(v) => v.len(),
+            Values::Text { codes, .. } => codes.len(),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn categories_are_in_code_order_and_a_table_codes_into_them() {
+        let cats = map_categories(Some(2));
+        let regimes = &cats.iter().find(|c| c.0 == "regime").unwrap().1;
+        for r in Regime::ALL {
+            assert_eq!(regimes[r.code() as usize], r.name());
+        }
+        let labels = &cats.iter().find(|c| c.0 == "attractor").unwrap().1;
+        assert_eq!(labels, &["0", "1", "other", "diverged"]);
+        assert!(map_categories(None).iter().all(|c| c.0 != "attractor"));
+
+        let grid = Grid::new(
+            crate::core::grid::Axis::parse("fs=1:2:3").unwrap(),
+            crate::core::grid::Axis::parse("f0=2:3:2").unwrap(),
+            Params::default(),
+        )
+        .unwrap();
+        let mut obs = vec![Observables::BLANK; 6];
+        obs[4].regime = Regime::Stick;
+        let table = MapTable::of_map(&grid, [0.0; 3], &obs, None, None);
+        assert_eq!(table.rows(), 6);
+        let names: Vec<&str> = table.columns.iter().map(|c| c.0).collect();
+        let wanted: Vec<&str> = map_columns(false, false).iter().map(|c| c.0).collect();
+        assert_eq!(names, wanted);
+        let (_, regime) = table.columns.iter().find(|c| c.0 == "regime").unwrap();
+        let Values::Text { codes, categories } = regime else {
+            panic!("regime is text")
+        };
+        assert_eq!(categories, regimes, "the full list, whatever occurs");
+        assert_eq!(categories[codes[4] as usize], "stick");
+        let (_, fs) = table.columns.iter().find(|c| c.0 == "fs").unwrap();
+        assert_eq!(fs, &Values::Real(vec![1.0, 1.5, 2.0, 1.0, 1.5, 2.0]));
+    }
 }

@@ -14,7 +14,7 @@ use crate::ensemble::Precision;
 use crate::io::dataset::{self, ParquetTable};
 use crate::io::disk::Entry;
 use crate::io::export::{prepare_out_dir, write_bytes, WriteError, VERSION};
-use crate::io::table::{map_cells, map_columns};
+use crate::io::table::{map_categories, map_cells, map_columns};
 use serde::{Deserialize, Serialize};
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -401,12 +401,47 @@ fn is_figure(name: &str) -> bool {
 /// Key-value metadata keys of the parts and the map table.
 pub(crate) const HASH_KEY: &str = "slidemap.hash";
 pub(crate) const CONFIG_KEY: &str = "slidemap.config";
+/// The map table's own keys: the parameter (or state component) of each
+/// axis, and the category lists of its categorical columns (JSON).
+const X_KEY: &str = "slidemap.x";
+const Y_KEY: &str = "slidemap.y";
+const CATEGORIES_KEY: &str = "slidemap.categories";
 const TILE_KEY: &str = "slidemap.tile";
 
 /// What finishing a map writes beside its figures.
 const RESULT_NAMES: [&str; 3] = ["run.json", "map.parquet", "map.csv"];
 
 impl MapConfig {
+    /// The key-value metadata of the parts: the hash and the configuration.
+    pub(crate) fn metadata(&self) -> Vec<(String, String)> {
+        vec![
+            (HASH_KEY.into(), self.hash()),
+            (
+                CONFIG_KEY.into(),
+                serde_json::to_string(self).expect("serialises"),
+            ),
+        ]
+    }
+
+    /// The map table's metadata: the parts' keys, each axis's name, and
+    /// every categorical column's full category list in code order.
+    pub fn table_metadata(&self) -> Vec<(String, String)> {
+        let mut m = self.metadata();
+        m.push((X_KEY.into(), self.grid.x.name.clone()));
+        m.push((Y_KEY.into(), self.grid.y.name.clone()));
+        let categories: serde_json::Map<String, serde_json::Value> =
+            map_categories(self.basin.map(|b| b.max))
+                .into_iter()
+                .filter(|(name, _)| *name != "dynamics" || self.lyapunov)
+                .map(|(name, list)| (name.to_string(), list.into()))
+                .collect();
+        m.push((
+            CATEGORIES_KEY.into(),
+            serde_json::Value::Object(categories).to_string(),
+        ));
+        m
+    }
+
     /// Checks a configuration read from disk as a command line's is
     /// checked: every size through [`crate::core::size`], every value as the
     /// model takes it. Says what is wrong.
@@ -805,13 +840,7 @@ impl TileStore {
 
     /// The metadata every part and the map table carry.
     pub(crate) fn metadata(&self) -> Vec<(String, String)> {
-        vec![
-            (HASH_KEY.into(), self.manifest.hash.clone()),
-            (
-                CONFIG_KEY.into(),
-                serde_json::to_string(&self.manifest.config).expect("serialises"),
-            ),
-        ]
+        self.config().metadata()
     }
 
     /// Adds `files` to what the manifest says finishing the map wrote.

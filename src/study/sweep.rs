@@ -1,19 +1,22 @@
 //! The sweep study: a 2-D map over any two parameters (or two components
 //! of the initial state, a basin map), computed tile by tile into its
 //! output folder (resumable, shardable), then finished from its parts as
-//! one table, one heatmap per observable and run.json; and merge, which
-//! finishes a sharded sweep's folder.
+//! one table, one heatmap per observable and run.json; merge, which
+//! finishes a sharded sweep's folder; and for a front end that holds maps
+//! in memory, the same sweep with nothing written, and a finished folder
+//! opened.
 
 use crate::core::grid::{Axis, Grid};
 use crate::core::model::PARAM_NAMES;
-use crate::core::observe::Regime;
+use crate::core::observe::{Observables, Regime};
 use crate::core::progress::Progress;
 use crate::error::{Error, Result};
+use crate::io::dataset::{self, ReadError};
 use crate::io::export::VERSION;
 use crate::io::output::{Command, Found, OutDir, RunInfo};
-use crate::io::table::{write_map_table, TableFormat};
+use crate::io::table::{write_map_table, MapTable, TableFormat};
 use crate::io::tiles::{
-    default_tile, Basin, MapConfig, Shard, TileError, TileStore, MAX_ATTRACTORS,
+    default_tile, Basin, MapConfig, Shard, TileError, TileStore, CONFIG_KEY, MAX_ATTRACTORS,
 };
 use crate::study::map::{attractor_labels, draw_attractors, draw_maps, subtitle, Attractor};
 use crate::study::setup::{self, Device, Ensemble, Setup};
@@ -281,7 +284,14 @@ pub fn run(config: &SweepConfig, progress: &dyn Progress) -> Result<SweepReport>
     let template = config.ensemble.job(&setup, vec![setup.base])?;
     let started = Instant::now();
     progress.begin("sweep", steps * cells as u64);
-    let computed = compute_tiles(&store, &todo, backend.as_ref(), &template, progress);
+    let computed = compute_tiles(
+        &map,
+        &todo,
+        backend.as_ref(),
+        &template,
+        progress,
+        |t, obs| Ok(store.write(t, &obs)?),
+    );
     progress.end();
     computed?;
     let seconds = started.elapsed().as_secs_f64();
@@ -308,16 +318,17 @@ pub fn run(config: &SweepConfig, progress: &dyn Progress) -> Result<SweepReport>
     Ok(report)
 }
 
-/// Computes tiles `todo` of `store` and writes each as its part.
+/// Computes tiles `todo` of `config`'s map and gives each (its
+/// observables in [`crate::io::tiles::Tiling::cells`] order) to `done`.
 fn compute_tiles(
-    store: &TileStore,
+    config: &MapConfig,
     todo: &[usize],
     backend: &dyn crate::ensemble::Backend,
     template: &crate::ensemble::Job,
     progress: &dyn Progress,
+    mut done: impl FnMut(usize, Vec<Observables>) -> Result<()>,
 ) -> Result<()> {
-    let (config, tiling) = (store.config(), store.tiling());
-    let grid = &config.grid;
+    let (grid, tiling) = (&config.grid, config.tiling());
     for &t in todo {
         let (_, _, w, _) = tiling.rect(t);
         let cells = tiling.cells(t);
@@ -330,9 +341,117 @@ fn compute_tiles(
             Some(w),
             progress,
         )?;
-        store.write(t, &obs)?;
+        done(t, obs)?;
     }
     Ok(())
+}
+
+/// A map computed in memory, for a front end that holds it (the Python
+/// package): its configuration, its table and how the run went.
+#[derive(Debug)]
+pub struct ComputedMap {
+    pub config: MapConfig,
+    pub table: MapTable,
+    pub backend: String,
+    pub device: String,
+    pub seconds: f64,
+}
+
+/// Runs a sweep in memory: the settings, checks, tiles and numbers of
+/// [`run`], with nothing written (`out`, `shard`, `format` and
+/// `overwrite` are not used). The table equals the one [`run`] writes.
+pub fn compute(config: &SweepConfig, progress: &dyn Progress) -> Result<ComputedMap> {
+    let setup = config.ensemble.setup()?;
+    let (grid, basin) = config.checked(&setup)?;
+    let (backend, backend_note) = config.device.open_quiet()?;
+    let steps = config.ensemble.steps(&setup);
+    let map = config.map(grid, basin, &setup, Device::kind(backend.as_ref()), steps);
+    progress.note(&map.plan(&backend.label()));
+    progress.note(&backend_note);
+    let template = config.ensemble.job(&setup, vec![setup.base])?;
+    let tiling = map.tiling();
+    let all: Vec<usize> = (0..tiling.count()).collect();
+    let mut obs = vec![Observables::BLANK; tiling.nx * tiling.ny];
+    let started = Instant::now();
+    progress.begin("sweep", steps * obs.len() as u64);
+    let computed = compute_tiles(
+        &map,
+        &all,
+        backend.as_ref(),
+        &template,
+        progress,
+        |t, part| {
+            for (k, o) in tiling.cells(t).into_iter().zip(part) {
+                obs[k] = o;
+            }
+            Ok(())
+        },
+    );
+    progress.end();
+    computed?;
+    let seconds = started.elapsed().as_secs_f64();
+    let names = attractor_names(&map, &obs).map(|(_, names)| names);
+    let mut table = MapTable::of_map(
+        &map.grid,
+        map.x0,
+        &obs,
+        names.as_deref(),
+        map.basin.map(|b| b.max),
+    );
+    table.metadata = map.table_metadata();
+    Ok(ComputedMap {
+        config: map,
+        table,
+        backend: backend.label(),
+        device: backend.device(),
+        seconds,
+    })
+}
+
+/// The finished map of folder `dir` (`map.parquet`, written by [`run`] or
+/// [`merge`]) with its configuration, trusting nothing it reads.
+pub fn open(dir: &Path) -> Result<(MapConfig, MapTable)> {
+    let path = dir.join(TableFormat::Parquet.file_name());
+    let read = |why: ReadError| Error::Read {
+        path: path.display().to_string(),
+        why,
+    };
+    if !path.is_file() {
+        return Err(read(ReadError(
+            "no such file (a map folder of `sweep` or `merge`, its table written as Parquet)"
+                .into(),
+        )));
+    }
+    let file = dataset::read(&path).map_err(read)?;
+    let config: MapConfig = file
+        .metadata
+        .get(CONFIG_KEY)
+        .and_then(|c| serde_json::from_str(c).ok())
+        .ok_or_else(|| {
+            read(ReadError(
+                "its metadata holds no slidemap configuration".into(),
+            ))
+        })?;
+    config.check().map_err(|e| read(ReadError(e)))?;
+    let cells = config.grid.x.count * config.grid.y.count;
+    let table = MapTable::of_file(file, config.basin.map(|b| b.max)).map_err(read)?;
+    if table.rows() != cells {
+        return Err(read(ReadError(format!(
+            "it has {} rows where its grid has {cells} cells",
+            table.rows()
+        ))));
+    }
+    Ok((config, table))
+}
+
+/// A basin map's attractor labels, and their names as the table holds them.
+fn attractor_names(
+    config: &MapConfig,
+    obs: &[Observables],
+) -> Option<(Vec<Attractor>, Vec<String>)> {
+    let labels = config.basin.map(|b| attractor_labels(obs, b.tol, b.max))?;
+    let names = labels.iter().map(Attractor::name).collect();
+    Some((labels, names))
 }
 
 /// What a merge did.
@@ -422,10 +541,7 @@ pub(crate) fn finish_map(
     // whenever they exist.
     store.note_files(&[format.file_name().into(), "run.json".into()])?;
     let config = store.config();
-    let labels = config.basin.map(|b| attractor_labels(&obs, b.tol, b.max));
-    let names: Option<Vec<String>> = labels
-        .as_ref()
-        .map(|l| l.iter().map(Attractor::name).collect());
+    let (labels, names) = attractor_names(config, &obs).unzip();
     let dir = store.dir();
     let mut files = vec![write_map_table(
         dir,
@@ -434,7 +550,7 @@ pub(crate) fn finish_map(
         config.x0,
         &obs,
         names.as_deref(),
-        &store.metadata(),
+        &config.table_metadata(),
     )?
     .to_string()];
     let subtitle = subtitle(&config.grid, config.backlash);

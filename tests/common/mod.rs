@@ -59,6 +59,29 @@ pub fn grid(n: usize) -> Vec<(f64, f64)> {
 /// Says on the terminal that a test part was skipped and why. It writes to
 /// the process's stderr directly, which the test harness does not capture,
 /// so a skip is seen even when the test passes.
+/// The Python of the virtual environment that `scripts/setup.sh --tests`
+/// makes, if it imports `modules`. Without it the test `what` says it
+/// skipped, unless SLIDEMAP_REQUIRE_PYTHON is set (CI sets it).
+pub fn python(modules: &str, what: &str) -> Option<std::path::PathBuf> {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let venv = root.join(".venv/bin/python");
+    let ok = venv.exists()
+        && std::process::Command::new(&venv)
+            .args(["-c", &format!("import {modules}")])
+            .status()
+            .is_ok_and(|s| s.success());
+    if ok {
+        return Some(venv);
+    }
+    if std::env::var_os("SLIDEMAP_REQUIRE_PYTHON").is_some() {
+        panic!("SLIDEMAP_REQUIRE_PYTHON is set but .venv cannot import {modules}: run scripts/setup.sh --tests");
+    }
+    skipped(&format!(
+        "{what}: no .venv that imports {modules} (scripts/setup.sh --tests makes it)"
+    ));
+    None
+}
+
 pub fn skipped(what: &str) {
     use std::io::Write;
     let _ = writeln!(std::io::stderr(), "SKIPPED: {what}");

@@ -31,8 +31,11 @@ const WORKGROUP: u32 = 64;
 /// The tile of the grid one workgroup runs: 8 x 8 cells, so each of its two
 /// 32-lane warps holds an 8 x 4 half (the shader's workgroup is 64 threads).
 pub(crate) const LANE_TILE: Tile = Tile { w: 8, h: 8 };
-/// Dispatches per submission; each submission ends with a progress report.
+/// The most dispatches per submission; each submission ends with a
+/// progress report and a look at whether to stop.
 const DISPATCHES_PER_SUBMIT: u32 = 8;
+/// The time a submission is sized to take, where one dispatch is shorter.
+const SUBMIT_SECONDS: f64 = 0.25;
 
 /// The adapter and device, with the pipelines compiled so far.
 pub struct GpuContext {
@@ -625,9 +628,10 @@ impl GpuBackend {
         packed.outcomes(job, part, record, total)
     }
 
-    /// Every dispatch of a chunk of `n` instances, `total` steps in all,
-    /// [`DISPATCHES_PER_SUBMIT`] to a submission (each with its first step
-    /// copied into the config before it), reporting after each submission.
+    /// Every dispatch of a chunk of `n` instances, `total` steps in all, up
+    /// to [`DISPATCHES_PER_SUBMIT`] to a submission (each with its first
+    /// step copied into the config before it), reporting after each
+    /// submission.
     fn dispatch(
         &self,
         pipeline: &wgpu::ComputePipeline,
@@ -648,8 +652,13 @@ impl GpuBackend {
         let first_step_at = std::mem::offset_of!(Config, first_step) as u64;
         let groups = (n as u32).div_ceil(WORKGROUP);
         let mut done = 0u32;
+        // Start with one dispatch, then size submissions to about
+        // SUBMIT_SECONDS each, so that progress moves and a cancellation
+        // is heard within about that time even on a slow (software) GPU.
+        let mut per_submit = 1u32;
         while done < dispatches {
-            let batch = DISPATCHES_PER_SUBMIT.min(dispatches - done);
+            let batch = per_submit.min(dispatches - done);
+            let started = std::time::Instant::now();
             let mut encoder = device.create_command_encoder(&Default::default());
             for d in done..done + batch {
                 encoder.copy_buffer_to_buffer(
@@ -673,6 +682,9 @@ impl GpuBackend {
             if progress.cancelled() {
                 return Err(BackendError::Cancelled);
             }
+            let seconds = started.elapsed().as_secs_f64().max(1e-6);
+            per_submit =
+                ((batch as f64 * SUBMIT_SECONDS / seconds) as u32).clamp(1, DISPATCHES_PER_SUBMIT);
         }
         Ok(())
     }

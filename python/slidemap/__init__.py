@@ -1,0 +1,315 @@
+"""slidemap from Python: dense sliding-bifurcation maps of a Filippov
+relative rotation system with backlash and dry friction.
+
+Each function runs one of the library's studies, the same code the
+``slidemap`` command line runs, with the GIL released; Ctrl-C stops it
+within a second and leaves nothing half-written. ::
+
+    import slidemap
+    m = slidemap.sweep()                    # the paper's map, 256 x 256
+    ds = m.to_xarray()                      # dims (f0, fs), one variable per observable
+    t = slidemap.trace(set={"fs": 2.5})     # one reference run
+    t.samples, t.events, t.summary
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any, Dict, Iterator, List, Mapping, Optional, Sequence, Tuple, Union
+
+from . import _slidemap
+from ._map import Map
+from ._progress import ProgressArg, watcher
+from .errors import BackendError, DataError, Error, IntegrationError, SettingError
+
+__all__ = [
+    "sweep",
+    "open_map",
+    "trace",
+    "bifurcation",
+    "boundary",
+    "validate",
+    "devices",
+    "Map",
+    "Trace",
+    "Error",
+    "SettingError",
+    "BackendError",
+    "IntegrationError",
+    "DataError",
+    "__version__",
+]
+
+__version__: str = _slidemap.version()
+
+#: An axis: the command line's ``NAME=START:END:COUNT`` text, or
+#: ``(name, start, end, count)``.
+AxisArg = Union[str, Tuple[str, float, float, int]]
+
+
+def _number(keyword: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise SettingError(f"{keyword} {value!r} must be a number")
+    return float(value)
+
+
+def _count(keyword: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise SettingError(f"{keyword} {value!r} must be an integer")
+    return value
+
+
+def _settings(set: Optional[Mapping[str, float]]) -> List[Tuple[str, float]]:
+    if set is None:
+        return []
+    if not isinstance(set, Mapping):
+        raise SettingError(f"set {set!r} must be a dict of parameter values, like {{'fs': 2.5}}")
+    out = []
+    for name, value in set.items():
+        if not isinstance(name, str):
+            raise SettingError(f"set key {name!r} must be a parameter's name")
+        out.append((name, _number(f"set['{name}']", value)))
+    return out
+
+
+def _state(x0: Sequence[float]) -> Tuple[float, float, float]:
+    try:
+        values = tuple(x0)
+    except TypeError:
+        values = ()
+    if len(values) != 3:
+        raise SettingError(f"x0 {x0!r} must be three numbers (x1, x2, x3)")
+    return tuple(_number(f"x0[{i}]", v) for i, v in enumerate(values))  # type: ignore[return-value]
+
+
+def _axis(keyword: str, value: Any) -> AxisArg:
+    if isinstance(value, str):
+        return value
+    if isinstance(value, (tuple, list)) and len(value) == 4:
+        name, start, end, count = value
+        if not isinstance(name, str):
+            raise SettingError(f"{keyword} name {name!r} must be a parameter's name")
+        return (name, _number(f"{keyword} start", start), _number(f"{keyword} end", end), _count(f"{keyword} count", count))
+    raise SettingError(f"{keyword} {value!r} must be 'NAME=START:END:COUNT' or (name, start, end, count)")
+
+
+def _common(backend, precision, transient, window, steps_per_period, set, lyapunov, x0) -> Dict[str, Any]:
+    """The keywords every ensemble study takes, checked, as the native module takes them."""
+    return dict(
+        backend=str(backend),
+        precision=str(precision),
+        transient=_number("transient", transient),
+        window=_number("window", window),
+        steps_per_period=_count("steps_per_period", steps_per_period),
+        set=_settings(set),
+        lyapunov=bool(lyapunov),
+        x0=_state(x0),
+    )
+
+
+@contextmanager
+def _watched(progress: ProgressArg) -> Iterator[Any]:
+    call, close = watcher(progress)
+    try:
+        yield call
+    finally:
+        close()
+
+
+def _study(native, tables: Sequence[str], out, progress, *args) -> Tuple[Dict[str, Any], List[Any]]:
+    """Runs ``native(*args, out=folder, progress=...)``, a study that writes
+    into a folder: ``out`` (kept) or a temporary one, removed afterwards.
+    Gives back its report and its ``tables`` as DataFrames."""
+    import pandas as pd
+
+    with contextlib.ExitStack() as stack:
+        if out is None:
+            folder = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="slidemap-"))) / "out"
+        else:
+            folder = Path(out)
+        call = stack.enter_context(_watched(progress))
+        report = json.loads(native(*args, out=folder, progress=call))
+        frames = [pd.read_csv(folder / table) for table in tables]
+        if out is None:
+            report.pop("out", None)
+        else:
+            report["files"] = sorted(p.name for p in folder.iterdir())
+    return report, frames
+
+
+def sweep(
+    x: AxisArg = "fs=0:3:256",
+    y: AxisArg = "f0=2:5:256",
+    *,
+    backend: str = "auto",
+    precision: str = "f32",
+    transient: float = 200.0,
+    window: float = 100.0,
+    steps_per_period: int = 64,
+    set: Optional[Mapping[str, float]] = None,
+    lyapunov: bool = False,
+    x0: Sequence[float] = (0.0, 0.0, 0.0),
+    progress: ProgressArg = True,
+) -> Map:
+    """A two-parameter map, computed in memory (``slidemap sweep``).
+
+    ``x`` and ``y`` are axes over two parameters (or x1_0, x2_0, x3_0 for a
+    basin map), as ``"fs=0:3:256"`` or ``("fs", 0.0, 3.0, 256)``. ``set``
+    sets other parameters, ``{"f1": 1.5}``. ``backend`` is ``"auto"`` (a
+    hardware GPU if there is one, else the CPU), ``"cpu"`` or ``"gpu"``;
+    ``precision`` ``"f32"`` or ``"f64"``. ``lyapunov`` also computes the
+    Lyapunov spectrum and the dynamics class. ``progress`` is True (a tqdm
+    bar where tqdm is installed), False, or a callable of
+    ``(stage, done, total)``.
+
+    The map's numbers equal those of ``slidemap sweep`` with the same
+    settings, cell for cell. Raises :class:`SettingError` for a bad value
+    and :class:`BackendError` where the backend cannot run.
+    """
+    common = _common(backend, precision, transient, window, steps_per_period, set, lyapunov, x0)
+    x, y = _axis("x", x), _axis("y", y)
+    with _watched(progress) as call:
+        raw = _slidemap.sweep(x, y, common, progress=call)
+    return Map(raw)
+
+
+def open_map(path: Union[str, Path]) -> Map:
+    """The map of a folder written by ``slidemap sweep`` or ``slidemap
+    merge`` (its ``map.parquet``), checked as the command line checks it."""
+    return Map(_slidemap.open_map(Path(path)))
+
+
+class Trace:
+    """One run of the reference integrator (``slidemap trace``)."""
+
+    def __init__(self, samples, events, summary: Dict[str, Any]):
+        #: The sampled time history: t, x1, x2, x3, mode, K1, K2.
+        self.samples = samples
+        #: Every event: t, kind, from, to, x1, x2, x3, K1, K2.
+        self.events = events
+        #: The observables of the window and the run's cost, as run.json has them.
+        self.summary = summary
+
+    def __repr__(self) -> str:
+        s = self.summary
+        return f"<slidemap.Trace {s.get('regime')}, duty {s.get('duty')}, {len(self.samples)} samples, {len(self.events)} events>"
+
+
+def trace(
+    *,
+    set: Optional[Mapping[str, float]] = None,
+    transient: float = 200.0,
+    window: float = 100.0,
+    t_end: Optional[float] = None,
+    dt_out: float = 0.01,
+    lyapunov: bool = False,
+    x0: Sequence[float] = (0.0, 0.0, 0.0),
+    out: Union[str, Path, None] = None,
+    progress: ProgressArg = True,
+) -> Trace:
+    """One instance by the event-located reference integrator
+    (``slidemap trace``): its samples every ``dt_out`` up to ``t_end``
+    (default transient + window), its events and its observables. With
+    ``out`` the command line's files (trace.csv, events.csv, trace.png,
+    run.json) are kept in that folder."""
+    # The reference integrator takes no backend, precision or steps.
+    common = _common("cpu", "f64", transient, window, 64, set, lyapunov, x0)
+    t_end = None if t_end is None else _number("t_end", t_end)
+    tables = ["trace.csv", "events.csv"]
+    summary, (samples, events) = _study(
+        _slidemap.trace, tables, out, progress, common, t_end, _number("dt_out", dt_out)
+    )
+    return Trace(samples, events, summary)
+
+
+def bifurcation(
+    param: AxisArg = "fs=0:3:200",
+    *,
+    ics: int = 1,
+    backend: str = "auto",
+    precision: str = "f32",
+    transient: float = 200.0,
+    window: float = 100.0,
+    steps_per_period: int = 64,
+    set: Optional[Mapping[str, float]] = None,
+    lyapunov: bool = False,
+    x0: Sequence[float] = (0.0, 0.0, 0.0),
+    out: Union[str, Path, None] = None,
+    progress: ProgressArg = True,
+):
+    """A one-parameter bifurcation diagram (``slidemap bifurcation``): the
+    rows of bifurcation.csv as a ``pandas.DataFrame``, the run's summary in
+    its ``attrs["summary"]``; ``ics`` initial states per value. With
+    ``out`` the command line's files are kept in that folder."""
+    common = _common(backend, precision, transient, window, steps_per_period, set, lyapunov, x0)
+    summary, (table,) = _study(
+        _slidemap.bifurcation, ["bifurcation.csv"], out, progress, _axis("param", param), _count("ics", ics), common
+    )
+    table.attrs["summary"] = summary
+    return table
+
+
+def boundary(
+    param: AxisArg = "fs=0:3:64",
+    *,
+    y: Optional[AxisArg] = None,
+    tol: Optional[float] = None,
+    backend: str = "auto",
+    precision: str = "f32",
+    transient: float = 200.0,
+    window: float = 100.0,
+    steps_per_period: int = 64,
+    set: Optional[Mapping[str, float]] = None,
+    x0: Sequence[float] = (0.0, 0.0, 0.0),
+    out: Union[str, Path, None] = None,
+    progress: ProgressArg = True,
+):
+    """Regime boundaries along ``param``, or on the ``param`` by ``y`` map
+    (``slidemap boundary``), each bracketed by the ensemble and confirmed
+    by the reference integrator: the rows of boundary.csv as a
+    ``pandas.DataFrame``, the run's summary in its ``attrs["summary"]``.
+    With ``out`` the command line's files are kept in that folder."""
+    common = _common(backend, precision, transient, window, steps_per_period, set, False, x0)
+    param = _axis("param", param)
+    y = None if y is None else _axis("y", y)
+    tol = None if tol is None else _number("tol", tol)
+    summary, (table,) = _study(_slidemap.boundary, ["boundary.csv"], out, progress, param, y, tol, common)
+    table.attrs["summary"] = summary
+    return table
+
+
+def validate(
+    x: AxisArg = "fs=0:3:12",
+    y: AxisArg = "f0=2:5:12",
+    *,
+    paper_points: bool = True,
+    cpu_only: bool = False,
+    transient: float = 200.0,
+    window: float = 100.0,
+    steps_per_period: int = 64,
+    set: Optional[Mapping[str, float]] = None,
+    x0: Sequence[float] = (0.0, 0.0, 0.0),
+    out: Union[str, Path, None] = None,
+    progress: ProgressArg = True,
+) -> Dict[str, Any]:
+    """Every ensemble backend against the reference integrator on a grid
+    (``slidemap validate``): the report as a dict (``passed``,
+    ``comparisons``, ``tolerances``, ``failures``), with the rows of
+    validate.csv as a ``pandas.DataFrame`` under ``"table"``. With ``out``
+    the command line's files are kept in that folder."""
+    common = _common("auto", "f32", transient, window, steps_per_period, set, False, x0)
+    x, y = _axis("x", x), _axis("y", y)
+    report, (table,) = _study(_slidemap.validate, ["validate.csv"], out, progress, x, y, bool(paper_points), bool(cpu_only), common)
+    report["table"] = table
+    return report
+
+
+def devices() -> List[Dict[str, Any]]:
+    """The GPU adapters wgpu sees (``slidemap devices``): index, name,
+    backend, type, driver and f64 support of each."""
+    return json.loads(_slidemap.devices())
+

@@ -1,0 +1,50 @@
+"""Progress of a long run: a tqdm bar where tqdm is installed, nothing
+otherwise, or a callable of the user's."""
+
+from __future__ import annotations
+
+from typing import Callable, Optional, Tuple, Union
+
+Watcher = Callable[[str, int, int], None]
+ProgressArg = Union[bool, Watcher, None]
+
+#: What each stage counts, for the bar's unit.
+_UNITS = {"sweep": "steps", "reading tiles": "cells"}
+
+
+def watcher(progress: ProgressArg) -> Tuple[Optional[Watcher], Callable[[], None]]:
+    """The callable the native module calls with ``(stage, done, total)``,
+    and what closes it. ``progress`` is True (a tqdm bar if tqdm is
+    installed), False or None (quiet), or a callable of that signature."""
+    if callable(progress):
+        return progress, lambda: None
+    if not progress:
+        return None, lambda: None
+    try:
+        from tqdm.auto import tqdm
+    except ImportError:
+        return None, lambda: None
+    bars: dict = {}
+
+    def show(stage: str, done: int, total: int) -> None:
+        bar = bars.get("bar")
+        if bar is None or bars.get("stage") != stage:
+            if bar is not None:
+                bar.close()
+            bar = tqdm(
+                total=total or None,
+                desc=stage,
+                unit=_UNITS.get(stage, "it"),
+                unit_scale=True,
+                leave=False,
+            )
+            bars.update(bar=bar, stage=stage)
+        bar.n = done
+        bar.refresh()
+
+    def close() -> None:
+        bar = bars.pop("bar", None)
+        if bar is not None:
+            bar.close()
+
+    return show, close

@@ -1,0 +1,48 @@
+"""Type stubs of the native module. Use the functions of :mod:`slidemap`,
+which check their arguments and make maps, Datasets and DataFrames of
+what these give back."""
+
+from pathlib import Path
+from typing import Any, Callable, Dict, Optional, Tuple, Union
+
+Axis = Union[str, Tuple[str, float, float, int]]
+Watcher = Optional[Callable[[str, int, int], None]]
+
+class RawMap(Dict[str, Any]):
+    """``columns``: [(name, 1-D array)] in table order (a categorical one
+    as uint16 codes); ``categories``: {name: [category]}; ``metadata``:
+    {key: value}; ``shape``: (ny, nx); ``axes``: (x, y); ``backend``,
+    ``device``, ``seconds``."""
+
+class Common(Dict[str, Any]):
+    """The keywords every ensemble study takes: ``backend``,
+    ``precision``, ``transient``, ``window``, ``steps_per_period``,
+    ``set`` ([(name, value)]), ``lyapunov`` and ``x0``."""
+
+def sweep(x: Axis, y: Axis, common: Common, progress: Watcher = None) -> RawMap:
+    """A 2-D sweep in memory."""
+
+def open_map(path: Path) -> RawMap:
+    """The finished map of a sweep's or merge's folder."""
+
+def trace(common: Common, t_end: Optional[float], dt_out: float, out: Path, progress: Watcher = None) -> str:
+    """One reference run into folder ``out``; the report as JSON."""
+
+def bifurcation(param: Axis, ics: int, common: Common, out: Path, progress: Watcher = None) -> str:
+    """A bifurcation diagram into folder ``out``; the report as JSON."""
+
+def boundary(
+    param: Axis, y: Optional[Axis], tol: Optional[float], common: Common, out: Path, progress: Watcher = None
+) -> str:
+    """A boundary search into folder ``out``; the report as JSON."""
+
+def validate(
+    x: Axis, y: Axis, paper_points: bool, cpu_only: bool, common: Common, out: Path, progress: Watcher = None
+) -> str:
+    """A validation into folder ``out``; the report as JSON."""
+
+def devices() -> str:
+    """The GPU adapters wgpu sees, as JSON."""
+
+def version() -> str:
+    """The library's version."""

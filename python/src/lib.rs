@@ -1,0 +1,494 @@
+//! `slidemap._slidemap`, the Python package's native module. Each function
+//! takes the Python keywords, fills in the library study's configuration,
+//! and runs the study on a worker thread with the GIL released, while the
+//! calling thread checks for Ctrl-C and shows progress. It gives back numpy
+//! arrays (moved, not copied, out of the library's columns) and plain
+//! values; the Python layer (`slidemap/`) makes maps, Datasets and
+//! DataFrames of them. No study logic lives here.
+
+use numpy::PyArray1;
+use pyo3::exceptions::PyRuntimeError;
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+use slidemap::core::progress::Progress;
+use slidemap::{
+    Axis, BackendChoice, BifurcationConfig, BoundaryConfig, Device, Ensemble, MapConfig, MapTable,
+    Precision, SweepConfig, TraceConfig, ValidateConfig, Values,
+};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::{self, RecvTimeoutError};
+use std::sync::Mutex;
+use std::time::Duration;
+
+/// How often the calling thread wakes to check for a signal and show progress.
+const POLL: Duration = Duration::from_millis(50);
+
+/// A study's watcher, shared by the worker that runs the study and the
+/// Python thread that shows how far it is and may ask it to stop.
+#[derive(Default)]
+struct Watch {
+    stop: AtomicBool,
+    stage: Mutex<(String, u64)>,
+    done: AtomicU64,
+}
+
+impl Progress for Watch {
+    fn begin(&self, stage: &str, total: u64) {
+        *self.stage.lock().expect("not poisoned") = (stage.to_string(), total);
+        self.done.store(0, Ordering::Relaxed);
+    }
+
+    fn advance(&self, done: u64) {
+        self.done.fetch_add(done, Ordering::Relaxed);
+    }
+
+    fn cancelled(&self) -> bool {
+        self.stop.load(Ordering::Relaxed)
+    }
+}
+
+impl Watch {
+    /// The stage, units done and total now.
+    fn now(&self) -> (String, u64, u64) {
+        let stage = self.stage.lock().expect("not poisoned").clone();
+        (stage.0, self.done.load(Ordering::Relaxed), stage.1)
+    }
+}
+
+/// Runs `study` on a worker thread with the GIL released. Every [`POLL`]
+/// the calling thread takes the GIL back for a moment: it runs Python's
+/// signal handlers (a Ctrl-C asks the study to stop, and its
+/// `KeyboardInterrupt` is raised once the study has stopped, which leaves
+/// no half-written output) and calls `progress(stage, done, total)` when
+/// the count has moved.
+fn run<T: Send>(
+    py: Python<'_>,
+    progress: Option<&Bound<'_, PyAny>>,
+    study: impl FnOnce(&Watch) -> slidemap::Result<T> + Send,
+) -> PyResult<T> {
+    let watch = Watch::default();
+    std::thread::scope(|s| {
+        let (tx, rx) = mpsc::channel();
+        let w = &watch;
+        s.spawn(move || {
+            let _ = tx.send(study(w));
+        });
+        let mut rx = Some(rx);
+        let mut shown = (String::new(), u64::MAX, 0);
+        loop {
+            let receiver = rx.take().expect("kept");
+            let (got, receiver) = py.detach(move || (receiver.recv_timeout(POLL), receiver));
+            rx = Some(receiver);
+            match got {
+                Ok(result) => {
+                    if result.is_ok() {
+                        tell(py, progress, &watch, &mut shown)?;
+                    }
+                    return result.map_err(|e| error(py, &e));
+                }
+                Err(RecvTimeoutError::Disconnected) => {
+                    return Err(PyRuntimeError::new_err(
+                        "slidemap: the study's thread panicked",
+                    ))
+                }
+                Err(RecvTimeoutError::Timeout) => {}
+            }
+            let heard = py
+                .check_signals()
+                .and_then(|()| tell(py, progress, &watch, &mut shown));
+            if let Err(e) = heard {
+                watch.stop.store(true, Ordering::Relaxed);
+                let receiver = rx.take().expect("kept");
+                let _ = py.detach(move || receiver.recv());
+                return Err(e);
+            }
+        }
+    })
+}
+
+/// Calls `progress` with the watcher's count, if it moved since `shown`.
+fn tell(
+    py: Python<'_>,
+    progress: Option<&Bound<'_, PyAny>>,
+    watch: &Watch,
+    shown: &mut (String, u64, u64),
+) -> PyResult<()> {
+    let Some(progress) = progress else {
+        return Ok(());
+    };
+    let now = watch.now();
+    if now != *shown && !now.0.is_empty() {
+        progress.call1((now.0.as_str(), now.1, now.2))?;
+        *shown = now;
+    }
+    let _ = py;
+    Ok(())
+}
+
+/// The library's error as one of `slidemap.errors`' classes, its message
+/// in Python's words.
+fn error(py: Python<'_>, e: &slidemap::Error) -> PyErr {
+    use slidemap::Error as E;
+    let class = match e {
+        E::Model(_)
+        | E::Parse(_)
+        | E::Size(_)
+        | E::Grid(_)
+        | E::Setting { .. }
+        | E::Conflict(_) => "SettingError",
+        E::Backend(_) => "BackendError",
+        E::Reference(_) | E::ReferenceAt { .. } => "IntegrationError",
+        _ => "DataError",
+    };
+    raise(py, class, &keywords(&e.to_string()))
+}
+
+/// An exception of class `class` of `slidemap.errors` with `message`.
+fn raise(py: Python<'_>, class: &str, message: &str) -> PyErr {
+    let made = py
+        .import("slidemap.errors")
+        .and_then(|m| m.getattr(class))
+        .and_then(|c| c.call1((message,)));
+    match made {
+        Ok(e) => PyErr::from_value(e),
+        Err(e) => e,
+    }
+}
+
+/// A library message in Python's words: each setting the library names in
+/// backticks (`window`, `set fs`) becomes the keyword (window, set['fs']).
+fn keywords(message: &str) -> String {
+    slidemap::error::respell(message, |name| {
+        Some(match name.strip_prefix("set ") {
+            Some(param) => format!("set['{param}']"),
+            None => name.to_string(),
+        })
+    })
+}
+
+/// A bad keyword value, refused before any study starts.
+fn bad(py: Python<'_>, message: String) -> PyErr {
+    raise(py, "SettingError", &message)
+}
+
+/// An axis from the CLI's text `NAME=START:END:COUNT` or a tuple
+/// `(name, start, end, count)`.
+fn axis(py: Python<'_>, keyword: &str, value: &Bound<'_, PyAny>) -> PyResult<Axis> {
+    let text = match value.extract::<String>() {
+        Ok(text) => text,
+        Err(_) => match value.extract::<(String, f64, f64, i64)>() {
+            // Rust's shortest round-trip form, which the parser reads back exactly.
+            Ok((name, start, end, count)) => format!("{name}={start:?}:{end:?}:{count}"),
+            Err(_) => {
+                return Err(bad(
+                    py,
+                    format!(
+                        "{keyword} {} must be 'NAME=START:END:COUNT' or (name, start, end, count)",
+                        value.repr()?
+                    ),
+                ))
+            }
+        },
+    };
+    Axis::parse(&text).map_err(|e| bad(py, format!("{keyword} '{text}': {e}")))
+}
+
+/// The `set` keyword's parameter settings, each name checked as the
+/// command line checks `--set NAME=VALUE` (the values are checked by the
+/// study, with the rest of the model).
+fn settings(py: Python<'_>, set: Vec<(String, f64)>) -> PyResult<Vec<(String, f64)>> {
+    for (name, value) in &set {
+        if let Err(e) = slidemap::core::parse::assignment(&format!("{name}=0")) {
+            return Err(bad(py, format!("set['{name}']={value}: {e}")));
+        }
+    }
+    Ok(set)
+}
+
+fn backend_choice(py: Python<'_>, name: &str) -> PyResult<BackendChoice> {
+    match name {
+        "auto" => Ok(BackendChoice::Auto),
+        "cpu" => Ok(BackendChoice::Cpu),
+        "gpu" | "wgpu" => Ok(BackendChoice::Gpu),
+        _ => Err(bad(
+            py,
+            format!("backend '{name}' is not one of 'auto', 'cpu', 'gpu'"),
+        )),
+    }
+}
+
+fn precision(py: Python<'_>, name: &str) -> PyResult<Precision> {
+    match name {
+        "f32" => Ok(Precision::F32),
+        "f64" => Ok(Precision::F64),
+        _ => Err(bad(
+            py,
+            format!("precision '{name}' is not one of 'f32', 'f64'"),
+        )),
+    }
+}
+
+/// The keywords every ensemble study takes, as the Python layer passes
+/// them (a dict).
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct Common {
+    backend: String,
+    precision: String,
+    transient: f64,
+    window: f64,
+    steps_per_period: i64,
+    set: Vec<(String, f64)>,
+    lyapunov: bool,
+    x0: [f64; 3],
+}
+
+impl Common {
+    /// The ensemble settings.
+    fn ensemble(&self, py: Python<'_>) -> PyResult<Ensemble> {
+        let mut e = Ensemble::default();
+        e.model.set = settings(py, self.set.clone())?;
+        e.times.transient = self.transient;
+        e.times.window = self.window;
+        e.scheme.steps_per_period = u32::try_from(self.steps_per_period).map_err(|_| {
+            bad(
+                py,
+                format!(
+                    "steps_per_period {} must be 4 to {}",
+                    self.steps_per_period,
+                    u32::MAX
+                ),
+            )
+        })?;
+        e.scheme.lyapunov = self.lyapunov;
+        e.scheme.x0 = self.x0;
+        Ok(e)
+    }
+
+    /// The backend and precision.
+    fn device(&self, py: Python<'_>) -> PyResult<Device> {
+        Ok(Device {
+            backend: backend_choice(py, &self.backend)?,
+            precision: precision(py, &self.precision)?,
+            ..Default::default()
+        })
+    }
+}
+
+/// A study's report, as JSON for the Python layer.
+fn json(report: &impl serde::Serialize) -> String {
+    serde_json::to_string(report).expect("a report serialises")
+}
+
+/// A map's table for Python: its columns as numpy arrays (in table
+/// order), each categorical column's categories, and the metadata.
+fn map_dict<'py>(
+    py: Python<'py>,
+    config: &MapConfig,
+    table: MapTable,
+) -> PyResult<Bound<'py, PyDict>> {
+    let out = PyDict::new(py);
+    let columns = PyList::empty(py);
+    let categories = PyDict::new(py);
+    for (name, values) in table.columns {
+        let array = match values {
+            Values::Real(v) => PyArray1::from_vec(py, v).into_any(),
+            Values::Count(v) => PyArray1::from_vec(py, v).into_any(),
+            Values::Flag(v) => PyArray1::from_vec(py, v).into_any(),
+            Values::Text {
+                codes,
+                categories: c,
+            } => {
+                categories.set_item(name, c)?;
+                PyArray1::from_vec(py, codes).into_any()
+            }
+        };
+        columns.append((name, array))?;
+    }
+    out.set_item("columns", columns)?;
+    out.set_item("categories", categories)?;
+    let metadata = PyDict::new(py);
+    for (k, v) in table.metadata {
+        metadata.set_item(k, v)?;
+    }
+    out.set_item("metadata", metadata)?;
+    out.set_item("shape", (config.grid.y.count, config.grid.x.count))?;
+    out.set_item(
+        "axes",
+        (config.grid.x.name.as_str(), config.grid.y.name.as_str()),
+    )?;
+    Ok(out)
+}
+
+/// A 2-D sweep in memory (`slidemap.sweep`).
+#[pyfunction]
+#[pyo3(signature = (x, y, common, progress=None))]
+fn sweep<'py>(
+    py: Python<'py>,
+    x: &Bound<'py, PyAny>,
+    y: &Bound<'py, PyAny>,
+    common: Common,
+    progress: Option<Bound<'py, PyAny>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let config = SweepConfig {
+        x: axis(py, "x", x)?,
+        y: axis(py, "y", y)?,
+        ensemble: common.ensemble(py)?,
+        device: common.device(py)?,
+        ..Default::default()
+    };
+    let computed = run(py, progress.as_ref(), |w| {
+        slidemap::sweep_in_memory(&config, w)
+    })?;
+    let out = map_dict(py, &computed.config, computed.table)?;
+    out.set_item("backend", computed.backend)?;
+    out.set_item("device", computed.device)?;
+    out.set_item("seconds", computed.seconds)?;
+    Ok(out)
+}
+
+/// The finished map of a folder written by the CLI (`slidemap.open_map`).
+#[pyfunction]
+fn open_map<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyDict>> {
+    let (config, table) = run(py, None, |_| slidemap::open_map(&path))?;
+    let out = map_dict(py, &config, table)?;
+    out.set_item("backend", config.backend.as_str())?;
+    out.set_item("device", py.None())?;
+    out.set_item("seconds", py.None())?;
+    Ok(out)
+}
+
+/// One reference run into folder `out` (`slidemap.trace`); its report as
+/// JSON. Of `common` it takes the model, the times, the spectrum and x0.
+#[pyfunction]
+#[pyo3(signature = (common, t_end, dt_out, out, progress=None))]
+fn trace(
+    py: Python<'_>,
+    common: Common,
+    t_end: Option<f64>,
+    dt_out: f64,
+    out: PathBuf,
+    progress: Option<Bound<'_, PyAny>>,
+) -> PyResult<String> {
+    let ensemble = common.ensemble(py)?;
+    let config = TraceConfig {
+        model: ensemble.model,
+        times: ensemble.times,
+        t_end,
+        dt_out,
+        lyapunov: common.lyapunov,
+        x0: common.x0,
+        out,
+        ..Default::default()
+    };
+    run(py, progress.as_ref(), |w| slidemap::trace(&config, w)).map(|r| json(&r))
+}
+
+/// A one-parameter bifurcation diagram into folder `out`
+/// (`slidemap.bifurcation`); its report as JSON.
+#[pyfunction]
+#[pyo3(signature = (param, ics, common, out, progress=None))]
+fn bifurcation(
+    py: Python<'_>,
+    param: &Bound<'_, PyAny>,
+    ics: usize,
+    common: Common,
+    out: PathBuf,
+    progress: Option<Bound<'_, PyAny>>,
+) -> PyResult<String> {
+    let config = BifurcationConfig {
+        param: axis(py, "param", param)?,
+        ics,
+        ensemble: common.ensemble(py)?,
+        device: common.device(py)?,
+        out,
+        ..Default::default()
+    };
+    run(py, progress.as_ref(), |w| slidemap::bifurcation(&config, w)).map(|r| json(&r))
+}
+
+/// Regime boundaries along a parameter, or on a map when `y` is given,
+/// into folder `out` (`slidemap.boundary`); its report as JSON.
+#[pyfunction]
+#[pyo3(signature = (param, y, tol, common, out, progress=None))]
+fn boundary(
+    py: Python<'_>,
+    param: &Bound<'_, PyAny>,
+    y: Option<Bound<'_, PyAny>>,
+    tol: Option<f64>,
+    common: Common,
+    out: PathBuf,
+    progress: Option<Bound<'_, PyAny>>,
+) -> PyResult<String> {
+    let param = axis(py, "param", param)?;
+    let along = match y {
+        None => slidemap::Along::Param(param),
+        Some(y) => slidemap::Along::Map {
+            x: param,
+            y: axis(py, "y", &y)?,
+        },
+    };
+    let config = BoundaryConfig {
+        along,
+        tol,
+        ensemble: common.ensemble(py)?,
+        device: common.device(py)?,
+        out,
+        ..Default::default()
+    };
+    run(py, progress.as_ref(), |w| slidemap::boundary(&config, w)).map(|r| json(&r))
+}
+
+/// The ensemble backends against the reference on a grid, into folder
+/// `out` (`slidemap.validate`); its report as JSON.
+#[pyfunction]
+#[pyo3(signature = (x, y, paper_points, cpu_only, common, out, progress=None))]
+#[allow(clippy::too_many_arguments)] // The Python signature's, with `py`.
+fn validate(
+    py: Python<'_>,
+    x: &Bound<'_, PyAny>,
+    y: &Bound<'_, PyAny>,
+    paper_points: bool,
+    cpu_only: bool,
+    common: Common,
+    out: PathBuf,
+    progress: Option<Bound<'_, PyAny>>,
+) -> PyResult<String> {
+    let config = ValidateConfig {
+        x: axis(py, "x", x)?,
+        y: axis(py, "y", y)?,
+        paper_points,
+        cpu_only,
+        ensemble: common.ensemble(py)?,
+        out,
+        ..Default::default()
+    };
+    run(py, progress.as_ref(), |w| slidemap::validate(&config, w)).map(|r| json(&r))
+}
+
+/// The GPU adapters wgpu sees (`slidemap.devices`), as JSON.
+#[pyfunction]
+fn devices(py: Python<'_>) -> PyResult<String> {
+    let list = py.detach(slidemap::ensemble::gpu::adapters);
+    Ok(serde_json::to_string(&list).expect("a list serialises"))
+}
+
+/// The library's version.
+#[pyfunction]
+fn version() -> &'static str {
+    slidemap::VERSION
+}
+
+#[pymodule]
+fn _slidemap(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(sweep, m)?)?;
+    m.add_function(wrap_pyfunction!(open_map, m)?)?;
+    m.add_function(wrap_pyfunction!(trace, m)?)?;
+    m.add_function(wrap_pyfunction!(bifurcation, m)?)?;
+    m.add_function(wrap_pyfunction!(boundary, m)?)?;
+    m.add_function(wrap_pyfunction!(validate, m)?)?;
+    m.add_function(wrap_pyfunction!(devices, m)?)?;
+    m.add_function(wrap_pyfunction!(version, m)?)?;
+    Ok(())
+}

@@ -64,8 +64,11 @@ def test_a_folder_without_a_map_raises_a_data_error(tmp_path):
     assert isinstance(slidemap.DataError("x"), OSError)
 
 
+# Python's own SIGINT handler, as an interactive session has it (a process
+# started in the background of a shell inherits SIGINT ignored).
 CTRL_C = """
 import os, signal, threading, time, slidemap
+signal.signal(signal.SIGINT, signal.default_int_handler)
 def interrupt():
     time.sleep(1.5)
     global sent
@@ -86,6 +89,36 @@ def test_ctrl_c_stops_a_512_squared_sweep_within_a_second():
     word, *rest = done.stdout.split()
     assert word == "interrupted", done.stdout
     assert float(rest[0]) < 1.0, f"KeyboardInterrupt came {rest[0]} s after SIGINT"
+
+
+FOLDER_CTRL_C = """
+import os, signal, sys, threading, time, slidemap
+signal.signal(signal.SIGINT, signal.default_int_handler)
+def interrupt():
+    time.sleep(1.5)
+    os.kill(os.getpid(), signal.SIGINT)
+threading.Thread(target=interrupt).start()
+try:
+    slidemap.bifurcation("fs=0:3:20000", backend="cpu", out=sys.argv[1], progress=False)
+    print("finished")
+except KeyboardInterrupt:
+    print("interrupted")
+"""
+
+
+def test_ctrl_c_leaves_no_half_written_folder(tmp_path):
+    out = tmp_path / "bifurcation"
+    done = subprocess.run([sys.executable, "-c", FOLDER_CTRL_C, str(out)], capture_output=True,
+                          text=True, timeout=300)
+    assert done.stdout.split() == ["interrupted"], done.stdout + done.stderr
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_progress_is_quiet_without_tqdm():
+    code = "import sys; sys.modules['tqdm'] = None; import slidemap; " \
+           "slidemap.sweep('fs=1:2:2', 'f0=2:3:2', backend='cpu', transient=6.0, window=3.0)"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0 and done.stdout == "" and done.stderr == "", done.stderr
 
 
 def test_a_sweep_releases_the_gil():

@@ -61,6 +61,7 @@ pub use crate::ensemble::gpu::AdapterChoice;
 pub use crate::ensemble::{Backend, BackendChoice, Precision};
 pub use crate::error::{Error, Result};
 pub use crate::io::export::VERSION;
+pub use crate::io::style::{FigureFormat, FigureStyle};
 pub use crate::io::table::{MapTable, Values};
 pub use crate::io::tiles::MapConfig;
 pub use crate::study::bench::{run as bench, BenchConfig, BenchReport};

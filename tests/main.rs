@@ -19,4 +19,5 @@ mod python;
 mod reference;
 mod shaders;
 mod simt;
+mod style;
 mod tiles;

@@ -26,7 +26,7 @@ def test_trace_equals_the_cli_trace(cli, tmp_path):
 def test_a_trace_kept_in_a_folder_has_the_cli_files(tmp_path):
     out = tmp_path / "kept"
     t = slidemap.trace(set={"fs": 2.5}, transient=6.0, window=3.0, out=out, progress=False)
-    assert sorted(p.name for p in out.iterdir()) == ["events.csv", "run.json", "trace.csv", "trace.png"]
+    assert sorted(p.name for p in out.iterdir()) == ["events.csv", "phase.png", "run.json", "trace.csv", "trace.png"]
     assert len(t.samples) == len(pd.read_csv(out / "trace.csv"))
 
 

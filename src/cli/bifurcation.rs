@@ -3,7 +3,7 @@
 //! backend, written as a long-format CSV, a four-panel PNG (five with
 //! `--lyapunov`) and run.json ([`slidemap::study::bifurcation`]).
 
-use super::{axis_arg, report, BackendArgs, Bar, EnsembleArgs, OutputArgs};
+use super::{axis_arg, report, BackendArgs, Bar, EnsembleArgs, FigureArgs, OutputArgs};
 use anyhow::Result;
 use clap::{Args, ValueEnum};
 use slidemap::study::bifurcation::{self, BifurcationConfig, PanelChoice};
@@ -43,12 +43,15 @@ pub struct BifurcationArgs {
     #[command(flatten)]
     pub device: BackendArgs,
     #[command(flatten)]
+    pub figures: FigureArgs,
+    #[command(flatten)]
     pub output: OutputArgs,
 }
 
 impl BifurcationArgs {
     pub fn config(&self) -> Result<BifurcationConfig> {
         Ok(BifurcationConfig {
+            figures: self.figures.style(),
             param: axis_arg(&self.param, "--param")?,
             ics: self.ics,
             panels: PanelChoice {

@@ -3,7 +3,7 @@
 //! ensemble sweep, bisected with the reference integrator
 //! ([`slidemap::study::boundary`]).
 
-use super::{axis_arg, report, BackendArgs, Bar, EnsembleArgs, OutputArgs};
+use super::{axis_arg, report, BackendArgs, Bar, EnsembleArgs, FigureArgs, OutputArgs};
 use anyhow::{bail, Result};
 use clap::Args;
 use slidemap::reference::Method;
@@ -39,6 +39,8 @@ pub struct BoundaryArgs {
     #[command(flatten)]
     pub device: BackendArgs,
     #[command(flatten)]
+    pub figures: FigureArgs,
+    #[command(flatten)]
     pub output: OutputArgs,
 }
 
@@ -65,6 +67,7 @@ impl BoundaryArgs {
             _ => bail!("give either --param NAME=START:END, or --x and --y"),
         };
         Ok(BoundaryConfig {
+            figures: self.figures.style(),
             along,
             tol: self.tol,
             rtol: self.rtol,

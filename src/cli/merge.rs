@@ -3,7 +3,7 @@
 //! figures from the parts (what a sharded run's last step does;
 //! [`slidemap::study::sweep::merge`]).
 
-use super::{report, Bar};
+use super::{report, Bar, FigureArgs};
 use anyhow::Result;
 use clap::Args;
 use slidemap::io::table::TableFormat;
@@ -16,13 +16,15 @@ pub struct MergeArgs {
     /// The map's table: map.parquet or map.csv.
     #[arg(long, value_enum, default_value_t = TableFormat::Parquet)]
     pub format: TableFormat,
+    #[command(flatten)]
+    pub figures: FigureArgs,
     /// Print a machine-readable summary on stdout.
     #[arg(long)]
     pub json: bool,
 }
 
 pub fn run(a: MergeArgs) -> Result<()> {
-    let r = slidemap::study::sweep::merge(&a.dir, a.format, &Bar::default())?;
+    let r = slidemap::study::sweep::merge(&a.dir, a.format, &a.figures.style(), &Bar::default())?;
     report(a.json, &r, || {
         println!(
             "merged {} tiles ({} instances) in {:.2} s; regimes {:?}; wrote {}",

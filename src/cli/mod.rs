@@ -25,6 +25,7 @@ use slidemap::core::progress::Progress;
 use slidemap::ensemble::gpu::AdapterChoice;
 use slidemap::ensemble::{BackendChoice, Precision};
 use slidemap::study::setup::{Device, Ensemble, Model, Scheme, Times};
+use slidemap::{FigureFormat, FigureStyle};
 use std::io::IsTerminal;
 use std::sync::Mutex;
 
@@ -351,6 +352,32 @@ impl OutputArgs {
     }
 }
 
+/// How figures are written.
+#[derive(Debug, Clone, Args)]
+pub struct FigureArgs {
+    /// Figure format: png, or svg (its text stays text).
+    #[arg(long, value_enum, default_value_t = FigureFormat::Png)]
+    pub figure_format: FigureFormat,
+    /// Figure width: inches in print (3.5in, a journal column) or pixels
+    /// (1050px); type is sized for print at 300 pixels an inch, so tick
+    /// labels are 8 pt whatever the width.
+    #[arg(long, default_value = "3.5in", value_parser = width_arg)]
+    pub figure_width: u32,
+}
+
+fn width_arg(text: &str) -> std::result::Result<u32, String> {
+    FigureStyle::parse_width(text).map_err(|e| e.to_string())
+}
+
+impl FigureArgs {
+    pub fn style(&self) -> FigureStyle {
+        FigureStyle {
+            format: self.figure_format,
+            width_px: self.figure_width,
+        }
+    }
+}
+
 /// Everything an ensemble run needs besides its instances.
 #[derive(Debug, Clone, Args)]
 pub struct EnsembleArgs {
@@ -503,7 +530,7 @@ mod fuzz {
         "--cpu-only",
         "--gpu-only",
         "--no-simt",
-        "--plot-periods",
+        "--periods",
         "--tile",
         "--shard",
         "--shards",

@@ -2,7 +2,7 @@
 //! and the default map into one folder, with index.md, boundaries.csv and
 //! run.json ([`slidemap::study::paper`]).
 
-use super::{report, BackendArgs, Bar, OutputArgs};
+use super::{report, BackendArgs, Bar, FigureArgs, OutputArgs};
 use anyhow::Result;
 use clap::Args;
 use slidemap::study::paper::{self, ReproduceConfig};
@@ -15,6 +15,8 @@ pub struct ReproduceArgs {
     #[command(flatten)]
     pub device: BackendArgs,
     #[command(flatten)]
+    pub figures: FigureArgs,
+    #[command(flatten)]
     pub output: OutputArgs,
 }
 
@@ -22,6 +24,7 @@ pub fn run(a: ReproduceArgs) -> Result<()> {
     let config = ReproduceConfig {
         quick: a.quick,
         device: a.device.device(),
+        figures: a.figures.style(),
         out: a.output.dir("out/reproduce"),
     };
     let started = std::time::Instant::now();

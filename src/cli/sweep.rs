@@ -3,7 +3,7 @@
 //! table (Parquet or CSV), one heatmap per observable and run.json
 //! ([`slidemap::study::sweep`]).
 
-use super::{axis_arg, report, BackendArgs, Bar, EnsembleArgs, OutputArgs};
+use super::{axis_arg, report, BackendArgs, Bar, EnsembleArgs, FigureArgs, OutputArgs};
 use anyhow::{bail, Result};
 use clap::Args;
 use slidemap::io::table::TableFormat;
@@ -51,6 +51,8 @@ pub struct SweepArgs {
     #[command(flatten)]
     pub device: BackendArgs,
     #[command(flatten)]
+    pub figures: FigureArgs,
+    #[command(flatten)]
     pub output: OutputArgs,
 }
 
@@ -89,6 +91,7 @@ impl SweepArgs {
     pub fn config(&self) -> Result<SweepConfig> {
         let ensemble = self.ensemble.ensemble()?;
         Ok(SweepConfig {
+            figures: self.figures.style(),
             x: axis_arg(&self.x, "--x")?,
             y: axis_arg(&self.y, "--y")?,
             ensemble,

@@ -3,7 +3,7 @@
 //! written as a sampled time history, an event list, a Fig. 8-style
 //! figure and run.json ([`slidemap::study::trace`]).
 
-use super::{report, state_arg, Bar, HorizonArgs, ModelArgs, OutputArgs};
+use super::{report, state_arg, Bar, FigureArgs, HorizonArgs, ModelArgs, OutputArgs};
 use anyhow::Result;
 use clap::Args;
 use slidemap::study::trace::{self, TraceConfig};
@@ -35,13 +35,16 @@ pub struct TraceArgs {
     /// Sampling interval of trace.csv.
     #[arg(long, default_value_t = 0.01)]
     pub dt_out: f64,
-    /// Periods shown at the end of trace.png.
-    #[arg(long, default_value_t = 5)]
+    /// Forcing periods the time history (trace.png) and the phase portrait
+    /// show, at the end of the run.
+    #[arg(long = "periods", alias = "plot-periods", default_value_t = 5)]
     pub plot_periods: u32,
     /// Also integrate the variational equations through every event and
     /// report the Lyapunov spectrum (about 1.4 times the work).
     #[arg(long)]
     pub lyapunov: bool,
+    #[command(flatten)]
+    pub figures: FigureArgs,
     #[command(flatten)]
     pub output: OutputArgs,
 }
@@ -49,6 +52,7 @@ pub struct TraceArgs {
 impl TraceArgs {
     pub fn config(&self) -> Result<TraceConfig> {
         Ok(TraceConfig {
+            figures: self.figures.style(),
             model: self.model.model()?,
             times: self.horizon.times(),
             t_end: self.t_end,

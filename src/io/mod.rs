@@ -9,5 +9,6 @@ pub mod export;
 pub mod output;
 pub(crate) mod plot;
 pub(crate) mod process;
+pub mod style;
 pub mod table;
 pub mod tiles;

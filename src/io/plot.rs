@@ -8,9 +8,12 @@
 
 use crate::io::export::write_bytes;
 use crate::io::export::WriteError;
+use crate::io::style::{diverging, label, share, symbol, tick};
+pub(crate) use crate::io::style::{FigureFormat, FigureStyle};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::colors::colormaps::ViridisRGB;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::path::Path;
 use std::sync::Once;
 use std::time::Duration;
@@ -55,42 +58,106 @@ pub(crate) fn figure_budget() -> Duration {
         .map_or(Duration::from_secs(30), Duration::from_secs_f64)
 }
 
-/// Draws a PNG of `size` pixels with `draw`, in memory on a worker thread,
-/// and writes it atomically if it finished within [`figure_budget`].
-/// Returns whether it was written: a figure over its budget, or one the
-/// plotting library fails on, is skipped with a line on stderr (its thread
-/// is left to finish on its own; it touches no file). Only writing the
-/// file can fail the command.
-pub(crate) fn png(
-    target: &Path,
-    size: (u32, u32),
-    draw: impl FnOnce(&DrawingArea<BitMapBackend, Shift>) -> Drawn + Send + 'static,
-) -> Result<bool, WriteError> {
+/// A figure that draws itself on any plotters backend: a bitmap for PNG,
+/// text and paths for SVG.
+pub(crate) trait Figure: Send + 'static {
+    /// Width and height, in pixels, in `style`.
+    fn size(&self, style: &FigureStyle) -> (u32, u32);
+    /// Draws the figure on `root` (filled white), its pixel blocks through
+    /// `raster`.
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+        style: &FigureStyle,
+        raster: &mut Raster,
+    ) -> Drawn;
+}
+
+/// The pixel blocks of a figure (a heatmap's cells): drawn pixel by pixel
+/// on a bitmap, and kept as one image each for a vector figure, which
+/// embeds them as PNG (as matplotlib does), its text staying text.
+pub(crate) struct Raster {
+    vector: bool,
+    /// Position and size in the figure's pixels, and the RGB pixels.
+    images: Vec<(i32, i32, usize, usize, Vec<u8>)>,
+}
+
+impl Raster {
+    /// Paints all of `area`, its pixel (column, row) from the top left in
+    /// `colour(column, row, width, height)`.
+    pub(crate) fn paint<DB: DrawingBackend>(
+        &mut self,
+        area: &DrawingArea<DB, Shift>,
+        colour: impl Fn(usize, usize, usize, usize) -> RGBColor,
+    ) -> Drawn {
+        let (xr, yr) = area.get_pixel_range();
+        let (w, h) = (
+            (xr.end - xr.start).max(1) as usize,
+            (yr.end - yr.start).max(1) as usize,
+        );
+        if self.vector {
+            let mut rgb = Vec::with_capacity(w * h * 3);
+            for py in 0..h {
+                for px in 0..w {
+                    let c = colour(px, py, w, h);
+                    rgb.extend([c.0, c.1, c.2]);
+                }
+            }
+            self.images.push((xr.start, yr.start, w, h, rgb));
+            return Ok(());
+        }
+        for py in 0..h {
+            for px in 0..w {
+                area.draw_pixel((px as i32, py as i32), &colour(px, py, w, h))
+                    .map_err(err)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A drawn figure, before it is encoded.
+enum Drawing {
+    Pixels(Vec<u8>),
+    Svg(String),
+}
+
+/// Draws `figure` in `style`, in memory on a worker thread, and writes it
+/// atomically as `stem` with the format's extension if it finished within
+/// [`figure_budget`]. Returns the file's name if it was written: a figure
+/// over its budget, or one the plotting library fails on, is skipped with
+/// a line on stderr (its thread is left to finish on its own; it touches
+/// no file). Only writing the file can fail the command.
+pub(crate) fn save<F: Figure>(
+    stem: &Path,
+    style: &FigureStyle,
+    figure: F,
+) -> Result<Option<String>, WriteError> {
     register_font();
+    // Appended, not set: a stem may hold a dot (fig8_fs_1.5).
+    let mut name = stem.as_os_str().to_owned();
+    name.push(".");
+    name.push(style.format.extension());
+    let target = std::path::PathBuf::from(name);
+    let size = figure.size(style);
     let (tx, rx) = std::sync::mpsc::channel();
+    let style_in = *style;
     std::thread::Builder::new()
         .name("figure".into())
         .spawn(move || {
-            let mut pixels = vec![0u8; size.0 as usize * size.1 as usize * 3];
-            let drawn = (|| {
-                let root = BitMapBackend::with_buffer(&mut pixels, size).into_drawing_area();
-                root.fill(&WHITE).map_err(err)?;
-                draw(&root)?;
-                root.present().map_err(err)
-            })();
-            let _ = tx.send(drawn.map(|()| pixels));
+            let _ = tx.send(render(&figure, &style_in, size));
         })
-        .map_err(WriteError::at("start a thread to draw", target))?;
+        .map_err(WriteError::at("start a thread to draw", &target))?;
     let budget = figure_budget();
     let skipped = |why: String| {
         eprintln!(
             "slidemap: skipped {}: {why}; the data is written",
             target.display()
         );
-        Ok(false)
+        Ok(None)
     };
-    let pixels = match rx.recv_timeout(budget) {
-        Ok(Ok(pixels)) => pixels,
+    let drawing = match rx.recv_timeout(budget) {
+        Ok(Ok(drawing)) => drawing,
         Ok(Err(e)) => return skipped(e.to_string()),
         Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
             return skipped(format!(
@@ -102,22 +169,97 @@ pub(crate) fn png(
             return skipped("the plotting library failed".into())
         }
     };
+    let bytes = match drawing {
+        Drawing::Pixels(pixels) => encode_png(&pixels, size.0 as usize, size.1 as usize)
+            .map_err(|e| WriteError::writing(&target, e))?,
+        Drawing::Svg(text) => text.into_bytes(),
+    };
+    write_bytes(&target, &bytes)?;
+    Ok(target.file_name().map(|n| n.to_string_lossy().into_owned()))
+}
+
+/// Draws `figure` on the backend of `style`'s format.
+fn render<F: Figure>(
+    figure: &F,
+    style: &FigureStyle,
+    size: (u32, u32),
+) -> Result<Drawing, DrawError> {
+    let vector = style.format == FigureFormat::Svg;
+    let mut raster = Raster {
+        vector,
+        images: Vec::new(),
+    };
+    if !vector {
+        let mut pixels = vec![0u8; size.0 as usize * size.1 as usize * 3];
+        {
+            let root = BitMapBackend::with_buffer(&mut pixels, size).into_drawing_area();
+            root.fill(&WHITE).map_err(err)?;
+            figure.draw(&root, style, &mut raster)?;
+            root.present().map_err(err)?;
+        }
+        return Ok(Drawing::Pixels(pixels));
+    }
+    let mut text = String::new();
+    {
+        let root = SVGBackend::with_string(&mut text, size).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        figure.draw(&root, style, &mut raster)?;
+        root.present().map_err(err)?;
+    }
+    // The pixel blocks go under everything else, right after the
+    // background (the first element).
+    let at = text
+        .find("<svg")
+        .and_then(|i| text[i..].find("/>").map(|j| i + j + 2))
+        .ok_or_else(|| DrawError("the SVG has no background".into()))?;
+    let mut images = String::new();
+    for (x, y, w, h, rgb) in &raster.images {
+        let png = encode_png(rgb, *w, *h).map_err(err)?;
+        images.push_str(&format!(
+            "\n<image x=\"{x}\" y=\"{y}\" width=\"{w}\" height=\"{h}\" preserveAspectRatio=\"none\" style=\"image-rendering:pixelated\" href=\"data:image/png;base64,{}\"/>",
+            base64(&png)
+        ));
+    }
+    text.insert_str(at, &images);
+    Ok(Drawing::Svg(text))
+}
+
+/// RGB pixels as PNG bytes, with the settings of plotters' own encoder
+/// (the image crate's).
+fn encode_png(pixels: &[u8], w: usize, h: usize) -> Result<Vec<u8>, png::EncodingError> {
     let mut bytes = Vec::new();
-    // The settings of plotters' own encoder (the image crate's).
-    let mut encoder = png::Encoder::new(&mut bytes, size.0, size.1);
+    let mut encoder = png::Encoder::new(&mut bytes, w as u32, h as u32);
     encoder.set_color(png::ColorType::Rgb);
     encoder.set_depth(png::BitDepth::Eight);
     encoder.set_compression(png::Compression::Fast);
     encoder.set_filter(png::FilterType::Sub);
     encoder.set_adaptive_filter(png::AdaptiveFilterType::Adaptive);
-    let encoded = (|| {
-        let mut writer = encoder.write_header()?;
-        writer.write_image_data(&pixels)?;
-        writer.finish()
-    })();
-    encoded.map_err(|e| WriteError::writing(target, e))?;
-    write_bytes(target, &bytes)?;
-    Ok(true)
+    let mut writer = encoder.write_header()?;
+    writer.write_image_data(pixels)?;
+    writer.finish()?;
+    Ok(bytes)
+}
+
+/// Standard base64 (RFC 4648, padded).
+fn base64(bytes: &[u8]) -> String {
+    const ABC: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    let mut out = String::with_capacity(bytes.len().div_ceil(3) * 4);
+    for chunk in bytes.chunks(3) {
+        let b = [
+            chunk[0],
+            *chunk.get(1).unwrap_or(&0),
+            *chunk.get(2).unwrap_or(&0),
+        ];
+        let n = (b[0] as u32) << 16 | (b[1] as u32) << 8 | b[2] as u32;
+        for k in 0..4 {
+            if k <= chunk.len() {
+                out.push(ABC[(n >> (18 - 6 * k) & 63) as usize] as char);
+            } else {
+                out.push('=');
+            }
+        }
+    }
+    out
 }
 
 /// Whether plotters can put ticks on the range `lo..hi` in bounded time:
@@ -157,7 +299,45 @@ pub(crate) fn padded_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     if !lo.is_finite() {
         return (0.0, 1.0);
     }
+    // A flat series (a stuck speed) gets a range its ticks can label in a
+    // few digits.
+    let least = 1e-3 * (1.0 + lo.abs().max(hi.abs()));
+    if hi - lo < least {
+        let mid = 0.5 * (lo + hi);
+        return pad_range(mid - least, mid + least, 0.05);
+    }
     pad_range(lo, hi, 0.05)
+}
+
+/// A chart over f64 by f64.
+pub(crate) type Chart<'a, DB> = ChartContext<
+    'a,
+    DB,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// Draws a chart's axes in the figure style: no grid, ticks as [`tick`]
+/// writes them at 8 pt, labels at 9 pt; `x_label` only where given (one
+/// shared label under stacked panels).
+pub(crate) fn axes<DB: DrawingBackend>(
+    chart: &mut Chart<'_, DB>,
+    style: &FigureStyle,
+    (x_label, y_label): (Option<&str>, &str),
+    (x_ticks, y_ticks): (usize, usize),
+) -> Drawn {
+    let mut mesh = chart.configure_mesh();
+    mesh.disable_mesh()
+        .y_desc(y_label)
+        .x_labels(x_ticks)
+        .y_labels(y_ticks)
+        .x_label_formatter(&|v| tick(*v))
+        .y_label_formatter(&|v| tick(*v))
+        .label_style((FONT, style.pt(8.0)))
+        .axis_desc_style((FONT, style.pt(9.0)));
+    if let Some(x) = x_label {
+        mesh.x_desc(x);
+    }
+    mesh.draw().map_err(err)
 }
 
 /// A named, coloured line of (t, value) points.
@@ -172,25 +352,39 @@ pub(crate) struct Panel {
 }
 
 /// Stacked time-history panels sharing the t axis, with `shaded` intervals
-/// (the stick phases) drawn behind every panel. Returns whether it was
-/// drawn within its budget (see [`png()`]).
-pub(crate) fn time_history(
-    target: &Path,
-    title: String,
-    t_range: (f64, f64),
-    shaded: Vec<(f64, f64)>,
-    panels: Vec<Panel>,
-) -> Result<bool, WriteError> {
-    let height = 60 + 330 * panels.len() as u32;
-    let t_range = if markable(t_range.0, t_range.1) {
-        t_range
-    } else {
-        pad_range(t_range.0, t_range.1, 0.0)
-    };
-    png(target, (1200, height), move |root| {
-        let root = root.titled(&title, (FONT, 24)).map_err(err)?;
-        let areas = root.split_evenly((panels.len(), 1));
-        for (area, panel) in areas.iter().zip(&panels) {
+/// (the stick phases) drawn behind every panel.
+pub(crate) struct TimeHistory {
+    pub title: String,
+    pub subtitle: String,
+    pub t_range: (f64, f64),
+    pub shaded: Vec<(f64, f64)>,
+    pub panels: Vec<Panel>,
+}
+
+impl Figure for TimeHistory {
+    fn size(&self, style: &FigureStyle) -> (u32, u32) {
+        let w = style.width_px;
+        (
+            w,
+            style.pt(40.0) + (w as f64 * 0.36) as u32 * self.panels.len() as u32,
+        )
+    }
+
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+        style: &FigureStyle,
+        _raster: &mut Raster,
+    ) -> Drawn {
+        let t_range = if markable(self.t_range.0, self.t_range.1) {
+            self.t_range
+        } else {
+            pad_range(self.t_range.0, self.t_range.1, 0.0)
+        };
+        let root = titles(root, style, &self.title, &self.subtitle)?;
+        let areas = root.split_evenly((self.panels.len(), 1));
+        let last = self.panels.len() - 1;
+        for (k, (area, panel)) in areas.iter().zip(&self.panels).enumerate() {
             let all_y = panel
                 .series
                 .iter()
@@ -198,23 +392,17 @@ pub(crate) fn time_history(
                 .chain(panel.level.as_ref().map(|l| l.1));
             let (y0, y1) = padded_range(all_y);
             let mut chart = ChartBuilder::on(area)
-                .margin(12)
-                .x_label_area_size(45)
-                .y_label_area_size(80)
+                .margin(style.pt(4.0))
+                .x_label_area_size(style.pt(if k == last { 22.0 } else { 10.0 }))
+                .y_label_area_size(style.pt(30.0))
                 .build_cartesian_2d(t_range.0..t_range.1, y0..y1)
                 .map_err(err)?;
-            chart
-                .configure_mesh()
-                .x_desc("t")
-                .y_desc(panel.y_label.as_str())
-                .label_style((FONT, 16))
-                .axis_desc_style((FONT, 18))
-                .light_line_style(RGBColor(235, 235, 235))
-                .draw()
-                .map_err(err)?;
+            let t = label("t");
+            let x_label = (k == last).then_some(t.as_str());
+            axes(&mut chart, style, (x_label, &panel.y_label), (6, 5))?;
             let shade = RGBColor(255, 200, 120).mix(0.45);
             let mut first = true;
-            for &(a, b) in &shaded {
+            for &(a, b) in &self.shaded {
                 let (a, b) = (a.max(t_range.0), b.min(t_range.1));
                 if b <= a {
                     continue;
@@ -232,33 +420,37 @@ pub(crate) fn time_history(
                     first = false;
                 }
             }
+            let line = style.pt(0.6);
             if let Some((name, level)) = &panel.level {
                 let level = *level;
                 chart
                     .draw_series(LineSeries::new(
                         [(t_range.0, level), (t_range.1, level)],
-                        BLACK.stroke_width(1),
-                    ))
-                    .map_err(err)?
-                    .label(name.as_str())
-                    .legend(|(x, y)| PathElement::new([(x, y), (x + 16, y)], BLACK));
-            }
-            for (name, color, points) in &panel.series {
-                let color = *color;
-                chart
-                    .draw_series(LineSeries::new(
-                        points.iter().copied(),
-                        color.stroke_width(2),
+                        BLACK.stroke_width(line),
                     ))
                     .map_err(err)?
                     .label(name.as_str())
                     .legend(move |(x, y)| {
-                        PathElement::new([(x, y), (x + 16, y)], color.stroke_width(2))
+                        PathElement::new([(x, y), (x + 16, y)], BLACK.stroke_width(line))
+                    });
+            }
+            for (name, color, points) in &panel.series {
+                let color = *color;
+                let width = style.pt(0.9);
+                chart
+                    .draw_series(LineSeries::new(
+                        points.iter().copied(),
+                        color.stroke_width(width),
+                    ))
+                    .map_err(err)?
+                    .label(name.as_str())
+                    .legend(move |(x, y)| {
+                        PathElement::new([(x, y), (x + 16, y)], color.stroke_width(width))
                     });
             }
             chart
                 .configure_series_labels()
-                .label_font((FONT, 16))
+                .label_font((FONT, style.pt(8.0)))
                 .background_style(WHITE.mix(0.85))
                 .border_style(BLACK)
                 .position(SeriesLabelPosition::UpperRight)
@@ -266,28 +458,59 @@ pub(crate) fn time_history(
                 .map_err(err)?;
         }
         Ok(())
-    })
+    }
 }
 
 /// How a heatmap maps values to colours.
 pub(crate) enum HeatScale {
     /// Viridis from `lo` to `hi`, with a colour bar labelled `label`.
     Continuous { label: String, lo: f64, hi: f64 },
-    /// Blue below zero, white at zero, red above, saturating at `lo` < 0
-    /// and `hi` > 0, each side on its own scale (for signed quantities such
-    /// as lambda1, whose positive values are much smaller than its negative
-    /// ones).
-    Diverging { label: String, lo: f64, hi: f64 },
-    /// Value k (an integer) is drawn in `categories[k].1`, with a legend.
-    Categories(&'static [(&'static str, RGBColor)]),
+    /// Moreland's cool-to-warm map over the symmetric range [-`limit`,
+    /// `limit`], light at zero, with a colour bar labelled `label` that
+    /// gives the range: equal colours are equal magnitudes on both sides.
+    Diverging { label: String, limit: f64 },
+    /// Value k (an integer code) is drawn in the colour of its class, and
+    /// the legend lists the classes given (those that occur, with their
+    /// shares).
+    Categories(Vec<Class>),
+}
+
+/// A class of a categorical heatmap: its code, its legend text, its colour.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Class {
+    pub code: usize,
+    pub name: String,
+    pub colour: RGBColor,
+}
+
+/// The classes of `palette` (code k is `palette[k]`) that occur among
+/// `codes`, each named with its share of the finite codes. NaN codes (no
+/// class) are not counted.
+pub(crate) fn present(codes: &[f64], palette: &[(String, RGBColor)]) -> Vec<Class> {
+    let mut counts = vec![0usize; palette.len()];
+    for &c in codes.iter().filter(|c| c.is_finite()) {
+        counts[(c.max(0.0) as usize).min(palette.len() - 1)] += 1;
+    }
+    let total = counts.iter().sum();
+    palette
+        .iter()
+        .enumerate()
+        .filter(|(k, _)| counts[*k] > 0)
+        .map(|(k, (name, colour))| Class {
+            code: k,
+            name: format!("{name} ({})", share(counts[k], total)),
+            colour: *colour,
+        })
+        .collect()
 }
 
 /// Colour for values that are NaN (diverged instances).
 const MISSING: RGBColor = RGBColor(200, 200, 200);
 
-/// One axis of a heatmap: its label and the first and last cell centres.
+/// One axis of a heatmap: the name of what it sweeps, and the first and
+/// last cell centres.
 pub(crate) struct HeatAxis {
-    pub label: String,
+    pub name: String,
     pub start: f64,
     pub end: f64,
     pub count: usize,
@@ -298,7 +521,7 @@ impl HeatAxis {
     /// and the axis label. A range that cannot be marked (its width
     /// overflows, or is lost in its ends' rounding) is drawn in cell
     /// indices, and the label says so.
-    fn range(&self) -> ((f64, f64), String) {
+    fn range(&self) -> ((f64, f64), String, bool) {
         let half = if self.count > 1 {
             0.5 * (self.end - self.start) / (self.count - 1) as f64
         } else {
@@ -306,15 +529,15 @@ impl HeatAxis {
         };
         let (lo, hi) = (self.start - half, self.end + half);
         if markable(lo, hi) {
-            return ((lo, hi), self.label.clone());
+            return ((lo, hi), label(&self.name), true);
         }
-        let label = format!(
+        let text = format!(
             "{}: cell index ({} to {} cannot be marked)",
-            self.label,
+            symbol(&self.name),
             crate::core::parse::short(self.start),
             crate::core::parse::short(self.end)
         );
-        ((-0.5, self.count as f64 - 0.5), label)
+        ((-0.5, self.count as f64 - 0.5), text, false)
     }
 }
 
@@ -333,37 +556,79 @@ impl HeatScale {
                 };
                 ViridisRGB::get_color(t)
             }
-            HeatScale::Diverging { lo, hi, .. } => {
-                let side = if v < 0.0 { -lo } else { *hi };
-                let t = (v / side.max(f64::MIN_POSITIVE)).clamp(-1.0, 1.0);
-                let (end, a) = if t < 0.0 {
-                    ((33.0, 102.0, 172.0), -t)
-                } else {
-                    ((178.0, 24.0, 43.0), t)
-                };
-                let mix = |e: f64| (255.0 + (e - 255.0) * a).round() as u8;
-                RGBColor(mix(end.0), mix(end.1), mix(end.2))
+            HeatScale::Diverging { limit, .. } => diverging(v / limit.max(f64::MIN_POSITIVE)),
+            HeatScale::Categories(classes) => {
+                let code = v.max(0.0) as usize;
+                classes
+                    .iter()
+                    .find(|c| c.code == code)
+                    .map_or(MISSING, |c| c.colour)
             }
-            HeatScale::Categories(c) => c[(v.max(0.0) as usize).min(c.len() - 1)].1,
         }
     }
 
+    /// The width the key needs beside the map: a colour bar's, or the
+    /// widest legend entry's, so that no entry is clipped.
+    fn width<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+        style: &FigureStyle,
+    ) -> Result<u32, DrawError> {
+        let HeatScale::Categories(classes) = self else {
+            return Ok(style.pt(80.0));
+        };
+        let text = TextStyle::from((FONT, style.pt(8.0)).into_font());
+        let mut widest = 0;
+        for class in classes {
+            widest = widest.max(root.estimate_text_size(&class.name, &text).map_err(err)?.0);
+        }
+        Ok(widest + style.pt(8.0 * 1.5 + 14.0))
+    }
+
     /// Beside the map: the colour bar of a continuous or diverging scale
-    /// (over a range padded until its ends can be marked), or the legend
-    /// of categories.
-    fn key<DB: DrawingBackend>(&self, side: &DrawingArea<DB, Shift>) -> Drawn {
+    /// (over a range padded until its ends can be marked), painted pixel
+    /// by pixel, or the legend of the classes.
+    fn key<DB: DrawingBackend>(
+        &self,
+        side: &DrawingArea<DB, Shift>,
+        style: &FigureStyle,
+        raster: &mut Raster,
+    ) -> Drawn {
+        let text = TextStyle::from((FONT, style.pt(8.0)).into_font());
         let (label, lo, hi) = match self {
-            HeatScale::Diverging { label, lo, hi } | HeatScale::Continuous { label, lo, hi } => {
-                (label, *lo, *hi)
-            }
-            HeatScale::Categories(cats) => {
-                let style = TextStyle::from((FONT, 18).into_font());
-                for (k, (name, c)) in cats.iter().enumerate() {
-                    let y = 80 + 40 * k as i32;
-                    side.draw(&Rectangle::new([(10, y), (34, y + 24)], c.filled()))
+            HeatScale::Continuous { label, lo, hi } => (label, *lo, *hi),
+            HeatScale::Diverging { label, limit } => (label, -limit, *limit),
+            HeatScale::Categories(classes) => {
+                let line = style.pt(10.0) as i32;
+                let swatch = style.pt(8.0) as i32;
+                let room = side.dim_in_pixel().0 as i32 - swatch * 3 / 2;
+                let mut y = style.pt(16.0) as i32;
+                for class in classes {
+                    side.draw(&Rectangle::new(
+                        [(0, y), (swatch, y + swatch)],
+                        class.colour.filled(),
+                    ))
+                    .map_err(err)?;
+                    side.draw(&Rectangle::new([(0, y), (swatch, y + swatch)], BLACK))
                         .map_err(err)?;
-                    side.draw(&Text::new(name.to_string(), (42, y + 3), style.clone()))
+                    // An entry too wide for the key goes on two lines, its
+                    // share on the second.
+                    let wide =
+                        side.estimate_text_size(&class.name, &text).map_err(err)?.0 as i32 > room;
+                    let lines: Vec<&str> = match class.name.rfind(" (") {
+                        Some(at) if wide => vec![&class.name[..at], &class.name[at + 1..]],
+                        _ => vec![class.name.as_str()],
+                    };
+                    for l in lines {
+                        side.draw(&Text::new(
+                            l.to_string(),
+                            (swatch + swatch / 2, y),
+                            text.clone(),
+                        ))
                         .map_err(err)?;
+                        y += line;
+                    }
+                    y += line / 3;
                 }
                 return Ok(());
             }
@@ -374,89 +639,130 @@ impl HeatScale {
             (false, _) => pad_range(lo - 0.5, lo + 0.5, 0.0),
         };
         let mut bar = ChartBuilder::on(side)
-            .margin_top(40)
-            .margin_bottom(70)
-            .margin_right(20)
-            .y_label_area_size(70)
-            .caption(label, (FONT, 18))
+            .margin_top(style.pt(16.0))
+            .margin_bottom(style.pt(24.0))
+            .margin_right(style.pt(40.0))
+            .y_label_area_size(style.pt(30.0))
             .build_cartesian_2d(0.0..1.0, lo..hi)
             .map_err(err)?;
         bar.configure_mesh()
             .disable_mesh()
             .disable_x_axis()
-            .label_style((FONT, 15))
+            .y_desc(label.as_str())
+            .axis_desc_style((FONT, style.pt(9.0)))
+            .label_style((FONT, style.pt(8.0)))
+            .y_label_formatter(&|v| tick(*v))
+            .y_labels(6)
             .draw()
             .map_err(err)?;
-        let bands = 200;
-        bar.draw_series((0..bands).map(|b| {
-            let a = lo + (hi - lo) * b as f64 / bands as f64;
-            let c = lo + (hi - lo) * (b + 1) as f64 / bands as f64;
-            Rectangle::new([(0.0, a), (1.0, c)], self.colour(0.5 * (a + c)).filled())
-        }))
-        .map_err(err)?;
+        let area = bar.plotting_area().strip_coord_spec();
+        raster.paint(&area, |_, py, _, h| {
+            let t = 1.0 - (py as f64 + 0.5) / h as f64;
+            self.colour(lo + (hi - lo) * t)
+        })?;
+        bar.plotting_area()
+            .draw(&Rectangle::new([(0.0, lo), (1.0, hi)], BLACK))
+            .map_err(err)?;
         Ok(())
     }
 }
 
-/// A heatmap of `values` (row-major, x fastest) with axes, title and a colour
-/// bar or legend, and `overlay` points on top. Each pixel takes the colour
-/// of the cell under it, so any grid size renders crisply. Returns whether
-/// it was drawn within its budget (see [`png()`]).
-pub(crate) fn heatmap(
-    target: &Path,
-    title: String,
-    x: HeatAxis,
-    y: HeatAxis,
-    values: Vec<f64>,
-    scale: HeatScale,
-    overlay: Vec<(f64, f64)>,
-) -> Result<bool, WriteError> {
-    png(target, (1100, 900), move |root| {
-        let root = root.titled(&title, (FONT, 22)).map_err(err)?;
-        let (main, side) = root.split_horizontally(900);
-        let ((x0, x1), x_label) = x.range();
-        let ((y0, y1), y_label) = y.range();
-        // The overlaid points (located boundaries) are in data
-        // coordinates: drawn only where the axes are.
-        let overlay = if x_label == x.label && y_label == y.label {
-            overlay
-        } else {
-            Vec::new()
-        };
+/// A heatmap of `values` (row-major, x fastest) with axes, a title and
+/// subtitle, a colour bar or legend, and `overlay` points on top. Each
+/// pixel takes the colour of the cell under it, so any grid size renders
+/// crisply.
+pub(crate) struct Heatmap {
+    pub title: String,
+    pub subtitle: String,
+    pub x: HeatAxis,
+    pub y: HeatAxis,
+    pub values: Vec<f64>,
+    pub scale: HeatScale,
+    pub overlay: Vec<(f64, f64)>,
+}
+
+impl Figure for Heatmap {
+    fn size(&self, style: &FigureStyle) -> (u32, u32) {
+        (style.width_px, (style.width_px as f64 * 0.78) as u32)
+    }
+
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+        style: &FigureStyle,
+        raster: &mut Raster,
+    ) -> Drawn {
+        let root = titles(root, style, &self.title, &self.subtitle)?;
+        let width = root.dim_in_pixel().0;
+        let key = self.scale.width(&root, style)?.clamp(width / 5, width / 2);
+        let (main, side) = root.split_horizontally(width - key);
+        let ((x0, x1), x_label, x_ok) = self.x.range();
+        let ((y0, y1), y_label, y_ok) = self.y.range();
         let mut chart = ChartBuilder::on(&main)
-            .margin(15)
-            .x_label_area_size(55)
-            .y_label_area_size(75)
+            .margin(style.pt(6.0))
+            .x_label_area_size(style.pt(22.0))
+            .y_label_area_size(style.pt(30.0))
             .build_cartesian_2d(x0..x1, y0..y1)
             .map_err(err)?;
-        chart
-            .configure_mesh()
-            .disable_mesh()
-            .x_desc(x_label)
-            .y_desc(y_label)
-            .label_style((FONT, 16))
-            .axis_desc_style((FONT, 20))
-            .draw()
-            .map_err(err)?;
-        let area = chart.plotting_area();
-        let (xr, yr) = area.get_pixel_range();
-        let (w, h) = (
-            (xr.end - xr.start).max(1) as usize,
-            (yr.end - yr.start).max(1) as usize,
-        );
-        let raw = area.strip_coord_spec();
-        for py in 0..h {
+        axes(&mut chart, style, (Some(&x_label), &y_label), (5, 5))?;
+        let (nx, ny) = (self.x.count, self.y.count);
+        let area = chart.plotting_area().strip_coord_spec();
+        raster.paint(&area, |px, py, w, h| {
             // Pixel rows run top-down; y grows upward.
-            let iy = ((h - 1 - py) * y.count / h).min(y.count - 1);
-            for px in 0..w {
-                let ix = (px * x.count / w).min(x.count - 1);
-                let c = scale.colour(values[iy * x.count + ix]);
-                raw.draw_pixel((px as i32, py as i32), &c).map_err(err)?;
-            }
+            let iy = ((h - 1 - py) * ny / h).min(ny - 1);
+            let ix = (px * nx / w).min(nx - 1);
+            self.scale.colour(self.values[iy * nx + ix])
+        })?;
+        // The overlaid points (located boundaries) are in data
+        // coordinates: drawn only where the axes are.
+        if x_ok && y_ok {
+            let r = style.pt(1.2);
+            chart
+                .draw_series(
+                    self.overlay
+                        .iter()
+                        .map(|&p| Circle::new(p, r, BLACK.filled())),
+                )
+                .map_err(err)?;
         }
-        chart
-            .draw_series(overlay.iter().map(|&p| Circle::new(p, 2, BLACK.filled())))
+        let side = side.margin(style.pt(6.0), 0, style.pt(4.0), 0);
+        self.scale.key(&side, style, raster)
+    }
+}
+
+/// Draws a figure's title and subtitle (each shrunk until it fits the
+/// width, so no margin clips them) and gives back the area below.
+pub(crate) fn titles<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    style: &FigureStyle,
+    title: &str,
+    subtitle: &str,
+) -> Result<DrawingArea<DB, Shift>, DrawError> {
+    let width = root.dim_in_pixel().0 as f64 * 0.96;
+    let fitted = |text: &str, points: f64| -> Result<TextStyle<'static>, DrawError> {
+        let mut size = style.pt(points) as f64;
+        loop {
+            let font =
+                TextStyle::from((FONT, size).into_font()).pos(Pos::new(HPos::Center, VPos::Top));
+            let (w, _) = root.estimate_text_size(text, &font).map_err(err)?;
+            if (w as f64) <= width || size <= 8.0 {
+                return Ok(font);
+            }
+            size *= 0.92;
+        }
+    };
+    let gap = style.pt(3.0) as i32;
+    let mid = root.dim_in_pixel().0 as i32 / 2;
+    let mut y = gap;
+    for (text, points) in [(title, 9.0), (subtitle, 8.0)] {
+        if text.is_empty() {
+            continue;
+        }
+        let font = fitted(text, points)?;
+        let (_, h) = root.estimate_text_size(text, &font).map_err(err)?;
+        root.draw(&Text::new(text.to_string(), (mid, y), font))
             .map_err(err)?;
-        scale.key(&side)
-    })
+        y += h as i32 + gap;
+    }
+    Ok(root.split_vertically(y + gap).1)
 }

@@ -15,10 +15,12 @@ use crate::ensemble::{Backend, Job, Precision};
 use crate::error::{Error, Result};
 use crate::io::export::{num, Table, WriteError};
 use crate::io::output::{Command, OutDir, RunInfo};
-use crate::io::plot::{err, png, Drawn, FONT};
+use crate::io::plot::{axes, err, save, titles, Drawn, Figure, Raster, FONT};
+use crate::io::style::{label, palette, symbol, tick, FigureStyle};
 use crate::study::setup::{self, Device, Ensemble};
 use crate::study::summary::SpectrumSummary;
 use plotters::coord::types::RangedCoordf64;
+use plotters::coord::Shift;
 use plotters::prelude::*;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -38,6 +40,8 @@ pub struct BifurcationConfig {
     pub ensemble: Ensemble,
     #[serde(flatten)]
     pub device: Device,
+    /// The figure's format and width.
+    pub figures: FigureStyle,
     pub out: PathBuf,
 }
 
@@ -54,6 +58,7 @@ impl Default for BifurcationConfig {
             panels: PanelChoice::default(),
             ensemble: Ensemble::default(),
             device: Device::default(),
+            figures: FigureStyle::default(),
             out: PathBuf::from("out/bifurcation"),
         }
     }
@@ -118,14 +123,15 @@ pub fn run(config: &BifurcationConfig, progress: &dyn Progress) -> Result<Bifurc
     let points = points?;
     let seconds = started.elapsed().as_secs_f64();
     write_csv(&work.join("bifurcation.csv"), &axis.name, &points)?;
-    let title = diagram_title(axis, &s.base, ensemble.model.backlash);
+    let (title, subtitle) = diagram_title(axis, &s.base, ensemble.model.backlash);
     draw(
-        &work.join("bifurcation.png"),
-        &title,
+        &work.join("bifurcation"),
+        (&title, &subtitle),
         axis,
         s.base.period(),
         &points,
         config.panels,
+        &config.figures,
     )?;
     let obs: Vec<_> = points.iter().map(|p| p.observables).collect();
     let report = BifurcationReport {
@@ -267,14 +273,14 @@ pub(crate) fn write_csv(path: &Path, name: &str, points: &[Point]) -> Result<(),
 
 /// Colours for up to eight initial conditions.
 const IC_COLOURS: [RGBColor; 8] = [
-    RGBColor(20, 60, 160),
-    RGBColor(220, 90, 20),
-    RGBColor(30, 150, 60),
-    RGBColor(170, 30, 140),
-    RGBColor(120, 120, 20),
-    RGBColor(20, 150, 170),
-    RGBColor(200, 40, 40),
-    RGBColor(90, 90, 90),
+    palette::BLUE,
+    palette::ORANGE,
+    palette::GREEN,
+    palette::VERMILION,
+    palette::PURPLE,
+    palette::SKY_BLUE,
+    palette::YELLOW,
+    palette::BLACK,
 ];
 
 fn ic_colour(ic: usize) -> RGBColor {
@@ -290,26 +296,73 @@ pub struct PanelChoice {
     pub section_var: usize,
 }
 
-/// The four-panel figure: (a) stick phases, (b) duty, (c) stroboscopic
-/// points, (d) the Sigma section; with the Lyapunov spectrum, (e) lambda1.
-/// Returns whether it was drawn within its budget.
+/// The four-panel figure as `stem`: (a) stick phases, (b) duty, (c)
+/// stroboscopic points, (d) the Σ section; with the Lyapunov spectrum, (e)
+/// λ₁. Returns the file's name if it was drawn within its budget.
 pub(crate) fn draw(
-    path: &Path,
-    title: &str,
+    stem: &Path,
+    (title, subtitle): (&str, &str),
     axis: &Axis,
     period: f64,
     points: &[Point],
     choice: PanelChoice,
-) -> Result<bool, WriteError> {
-    let names = ["x1", "x2", "x3"];
-    let (x0, x1) = crate::io::plot::pad_range(axis.start, axis.end, 0.01);
-    let xr = x0..x1;
-    let ics = points.iter().map(|p| p.ic + 1).max().unwrap_or(1);
-    let lyapunov = points.iter().any(|p| p.observables.lyapunov.is_some());
-    let rows = 4 + lyapunov as usize;
-    let (title, axis, points) = (title.to_string(), axis.clone(), points.to_vec());
-    png(path, (1200, 315 * rows as u32), move |root| {
-        let root = root.titled(&title, (FONT, 22)).map_err(err)?;
+    style: &FigureStyle,
+) -> Result<Option<String>, WriteError> {
+    let figure = Diagram {
+        title: title.to_string(),
+        subtitle: subtitle.to_string(),
+        axis: axis.clone(),
+        period,
+        points: points.to_vec(),
+        choice,
+    };
+    save(stem, style, figure)
+}
+
+/// The bifurcation diagram's figure.
+struct Diagram {
+    title: String,
+    subtitle: String,
+    axis: Axis,
+    period: f64,
+    points: Vec<Point>,
+    choice: PanelChoice,
+}
+
+impl Diagram {
+    fn rows(&self) -> usize {
+        4 + self.points.iter().any(|p| p.observables.lyapunov.is_some()) as usize
+    }
+}
+
+impl Figure for Diagram {
+    fn size(&self, style: &FigureStyle) -> (u32, u32) {
+        let w = style.width_px;
+        (
+            w,
+            style.pt(30.0) + (w as f64 * 0.27) as u32 * self.rows() as u32,
+        )
+    }
+
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+        style: &FigureStyle,
+        _raster: &mut Raster,
+    ) -> Drawn {
+        let (axis, period, choice) = (&self.axis, self.period, self.choice);
+        let names = ["x1", "x2", "x3"];
+        let (x0, x1) = crate::io::plot::pad_range(axis.start, axis.end, 0.01);
+        let xr = x0..x1;
+        let ics = self.points.iter().map(|p| p.ic + 1).max().unwrap_or(1);
+        let rows = self.rows();
+        let points = &self.points;
+        let mut root = titles(root, style, &self.title, &self.subtitle)?;
+        if ics > 1 {
+            let (legend, rest) = root.split_vertically(style.pt(12.0));
+            ic_legend(&legend, style, ics)?;
+            root = rest;
+        }
         let panels = root.split_evenly((rows, 1));
         let range_of = |vals: &mut dyn Iterator<Item = f64>| crate::io::plot::padded_range(vals);
         let strobe_range = range_of(
@@ -332,184 +385,168 @@ pub(crate) fn draw(
         let specs: [(&str, (f64, f64)); 5] = [
             ("(a) stick phase in [0, T)", (0.0, period)),
             ("(b) duty", (-0.02, 1.02)),
-            ("(c) stroboscopic", strobe_range),
-            ("(d) Sigma section", section_range),
+            ("(c) stroboscopic points", strobe_range),
+            ("(d) the Σ section", section_range),
             ("(e) largest Lyapunov exponent", lambda_range),
         ];
         let y_labels = [
-            "phase (t mod T)".to_string(),
+            "t mod T (s)".to_string(),
             "duty".to_string(),
-            format!("{}(nT)", names[choice.strobe_var]),
-            format!("{} on Sigma", names[choice.section_var]),
-            "λ1 (1/time)".to_string(),
+            format!("{}(nT)", symbol(names[choice.strobe_var])),
+            format!("{} on Σ", symbol(names[choice.section_var])),
+            label("lambda1"),
         ];
-        let points = &points;
         for (k, (area, (caption, yr))) in panels.iter().zip(specs).enumerate() {
+            // One shared x label, under the last panel.
+            let last = k + 1 == rows;
             let mut chart = ChartBuilder::on(area)
-                .margin(10)
-                .caption(caption, (FONT, 18))
-                .x_label_area_size(40)
-                .y_label_area_size(80)
+                .margin(style.pt(3.0))
+                .caption(caption, (FONT, style.pt(8.0)))
+                .x_label_area_size(style.pt(if last { 22.0 } else { 10.0 }))
+                .y_label_area_size(style.pt(30.0))
                 .build_cartesian_2d(xr.clone(), yr.0..yr.1)
                 .map_err(err)?;
-            chart
-                .configure_mesh()
-                .x_desc(axis.name.as_str())
-                .y_desc(y_labels[k].as_str())
-                .label_style((FONT, 15))
-                .axis_desc_style((FONT, 16))
-                .light_line_style(RGBColor(235, 235, 235))
-                .draw()
-                .map_err(err)?;
+            let x_label = label(&axis.name);
+            let x_label = last.then_some(x_label.as_str());
+            axes(&mut chart, style, (x_label, &y_labels[k]), (6, 4))?;
+            let radius = style.pt(if k == 1 || k == 4 { 0.8 } else { 0.55 });
             match k {
-                0 => stick_panel(&mut chart, points, period)?,
-                1 => duty_panel(&mut chart, points, ics)?,
-                2 => dots(&mut chart, points, |p| {
+                0 => {
+                    let half = 0.5 * (axis.end - axis.start) / (axis.count.max(2) - 1) as f64;
+                    let alpha = if ics > 1 { 0.55 } else { 1.0 };
+                    stick_panel(&mut chart, points, (period, half.abs(), alpha))?
+                }
+                1 => dots(&mut chart, points, radius, |p| vec![p.observables.duty])?,
+                2 => dots(&mut chart, points, radius, |p| {
                     p.record
                         .strobe
                         .iter()
                         .map(|x| x[choice.strobe_var])
                         .collect()
                 })?,
-                3 => dots(&mut chart, points, |p| {
+                3 => dots(&mut chart, points, radius, |p| {
                     p.record
                         .sigma_hits
                         .iter()
                         .map(|h| h[choice.section_var])
                         .collect()
                 })?,
-                _ => lambda_panel(&mut chart, points, &xr)?,
+                _ => {
+                    zero_line(&mut chart, &xr)?;
+                    dots(&mut chart, points, radius, |p| {
+                        vec![p.observables.exponent(0)]
+                    })?
+                }
             }
         }
         Ok(())
-    })
+    }
 }
 
 /// One panel of the diagram, over the parameter axis.
 type Panel<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
-/// Panel (a): each value's stick phases within the period, as vertical
-/// segments (the whole period where the regime is permanent stick; a
-/// phase that wraps around t = T in two pieces).
-fn stick_panel<DB: DrawingBackend>(chart: &mut Panel<DB>, points: &[Point], period: f64) -> Drawn {
-    let mut segments = Vec::new();
+/// Panel (a): each value's stick phases within the period, as a band
+/// one value wide (the whole period where the regime is permanent stick; a
+/// phase that wraps around t = T in two pieces), translucent where there
+/// are several initial states, so none hides another.
+fn stick_panel<DB: DrawingBackend>(
+    chart: &mut Panel<DB>,
+    points: &[Point],
+    (period, half, alpha): (f64, f64, f64),
+) -> Drawn {
+    let mut bands = Vec::new();
     for p in points {
-        let c = ic_colour(p.ic);
-        let mut segment = |a: f64, b: f64| {
-            segments.push(PathElement::new(
-                vec![(p.value, a), (p.value, b)],
-                c.stroke_width(2),
+        let c = ic_colour(p.ic).mix(alpha);
+        let mut band = |a: f64, b: f64| {
+            bands.push(Rectangle::new(
+                [(p.value - half, a), (p.value + half, b)],
+                c.filled(),
             ))
         };
         if p.observables.regime == Regime::Stick {
-            segment(0.0, period);
+            band(0.0, period);
         }
         for s in &p.record.stick {
             let (a, b) = (s[0], s[1]);
             if b >= a {
-                segment(a, b);
+                band(a, b);
             } else {
-                segment(a, period);
-                segment(0.0, b);
+                band(a, period);
+                band(0.0, b);
             }
         }
     }
-    chart.draw_series(segments).map_err(err)?;
+    chart.draw_series(bands).map_err(err)?;
     Ok(())
 }
 
-/// Panel (b): the duty along the axis, one colour per initial condition
-/// (with a legend where there are several).
-fn duty_panel<'a, DB: DrawingBackend + 'a>(
-    chart: &mut Panel<'a, DB>,
-    points: &[Point],
-    ics: usize,
-) -> Drawn {
-    for ic in 0..ics {
-        let c = ic_colour(ic);
-        let series: Vec<(f64, f64)> = points
-            .iter()
-            .filter(|p| p.ic == ic && p.observables.duty.is_finite())
-            .map(|p| (p.value, p.observables.duty))
-            .collect();
-        let s = chart
-            .draw_series(series.iter().map(|&q| Circle::new(q, 2, c.filled())))
-            .map_err(err)?;
-        if ics > 1 {
-            s.label(format!("initial state {ic}"))
-                .legend(move |(x, y)| Circle::new((x + 8, y), 4, c.filled()));
-        }
-    }
-    if ics > 1 {
-        chart
-            .configure_series_labels()
-            .label_font((FONT, 14))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()
-            .map_err(err)?;
-    }
-    Ok(())
-}
-
-/// Panels (c) and (d): every value's `values` (its stroboscopic points or
-/// its Sigma-section points) as dots above it.
+/// Panels (b) to (e): a value per point (its duty, its λ₁) or several (its
+/// stroboscopic or Σ-section points), as translucent dots above it.
 fn dots<DB: DrawingBackend>(
     chart: &mut Panel<DB>,
     points: &[Point],
+    radius: u32,
     values: impl Fn(&Point) -> Vec<f64>,
 ) -> Drawn {
     chart
         .draw_series(points.iter().flat_map(|p| {
-            let c = ic_colour(p.ic);
+            let c = ic_colour(p.ic).mix(0.55);
             values(p)
                 .into_iter()
-                .map(move |v| Circle::new((p.value, v), 1, c.filled()))
+                .filter(|v| v.is_finite())
+                .map(move |v| Circle::new((p.value, v), radius, c.filled()))
         }))
         .map_err(err)?;
     Ok(())
 }
 
-/// Panel (e): lambda1 along the axis, with the zero line.
-fn lambda_panel<DB: DrawingBackend>(
-    chart: &mut Panel<DB>,
-    points: &[Point],
-    xr: &std::ops::Range<f64>,
+/// The legend of the initial states, one row under the titles.
+fn ic_legend<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    style: &FigureStyle,
+    ics: usize,
 ) -> Drawn {
+    let text = TextStyle::from((FONT, style.pt(8.0)).into_font());
+    let r = style.pt(2.5) as i32;
+    let mut x = style.pt(40.0) as i32;
+    for ic in 0..ics {
+        let name = format!("initial state {ic}");
+        area.draw(&Circle::new((x, r * 2), r as u32, ic_colour(ic).filled()))
+            .map_err(err)?;
+        area.draw(&Text::new(name.clone(), (x + 2 * r, r / 2), text.clone()))
+            .map_err(err)?;
+        x += 3 * r
+            + area.estimate_text_size(&name, &text).map_err(err)?.0 as i32
+            + style.pt(8.0) as i32;
+    }
+    Ok(())
+}
+
+/// The line at λ₁ = 0 of panel (e).
+fn zero_line<DB: DrawingBackend>(chart: &mut Panel<DB>, xr: &std::ops::Range<f64>) -> Drawn {
     chart
         .draw_series(LineSeries::new(
             [(xr.start, 0.0), (xr.end, 0.0)],
             BLACK.mix(0.5),
         ))
         .map_err(err)?;
-    chart
-        .draw_series(
-            points
-                .iter()
-                .filter(|p| p.observables.exponent(0).is_finite())
-                .map(|p| {
-                    let q = (p.value, p.observables.exponent(0));
-                    Circle::new(q, 2, ic_colour(p.ic).filled())
-                }),
-        )
-        .map_err(err)?;
     Ok(())
 }
 
-/// The title naming the fixed parameters.
+/// The title and subtitle: the swept parameter, and the fixed ones.
 pub(crate) fn diagram_title(
     axis: &Axis,
     base: &Params,
     backlash: crate::core::model::Backlash,
-) -> String {
+) -> (String, String) {
     let fixed: Vec<String> = ["fs", "f0", "f1", "omega"]
         .iter()
         .filter(|n| **n != axis.name)
-        .map(|n| format!("{n} = {}", base.get(n).unwrap_or(f64::NAN)))
+        .map(|n| format!("{} = {}", symbol(n), tick(base.get(n).unwrap_or(f64::NAN))))
         .collect();
-    format!(
-        "sliding bifurcation along {} — {} ({backlash} backlash)",
-        axis.name,
-        fixed.join(", ")
+    (
+        format!("sliding bifurcation along {}", symbol(&axis.name)),
+        format!("{}; {backlash} backlash", fixed.join(", ")),
     )
 }

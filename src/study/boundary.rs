@@ -15,6 +15,7 @@ use crate::ensemble::{Backend, Job};
 use crate::error::{Error, Result};
 use crate::io::export::{num, Table};
 use crate::io::output::{Command, OutDir, RunInfo};
+use crate::io::style::{tick, FigureStyle};
 use crate::reference::{Method, Record, ReferenceError, Run, SolverConfig};
 use crate::study::map::draw_regime;
 use crate::study::setup::{self, Device, Ensemble, Setup};
@@ -507,6 +508,8 @@ pub struct BoundaryConfig {
     pub ensemble: Ensemble,
     #[serde(flatten)]
     pub device: Device,
+    /// The figure's format and width.
+    pub figures: FigureStyle,
     pub out: PathBuf,
 }
 
@@ -524,6 +527,7 @@ impl Default for BoundaryConfig {
             reference: Method::Taylor,
             ensemble: Ensemble::default(),
             device: Device::default(),
+            figures: FigureStyle::default(),
             out: PathBuf::from("out/boundary"),
         }
     }
@@ -727,11 +731,15 @@ impl Search<'_> {
         table.save()?;
         let overlay: Vec<(f64, f64)> = curve.iter().map(|c| (c.x, c.y)).collect();
         draw_regime(
-            &self.work.join("boundary.png"),
+            &self.work.join("boundary"),
             grid,
             &obs,
-            &format!("regime boundaries (black) refined to {tol:e}"),
+            (
+                "regime, with its boundaries (black dots)",
+                &format!("each boundary refined to {} by the reference", tick(tol)),
+            ),
             &overlay,
+            &config.figures,
         )?;
         let reference_runs = curve.iter().map(|c| c.boundary.reference_runs).sum();
         let refiner = refiner(s.base);

@@ -5,43 +5,56 @@
 //! the attractor labels).
 
 use crate::core::grid::{Axis, Grid};
-use crate::core::observe::{Observables, LAMBDA_ZERO};
+use crate::core::observe::{Observables, Regime, LAMBDA_ZERO};
 use crate::io::export::WriteError;
-use crate::io::plot::{heatmap, HeatAxis, HeatScale};
+use crate::io::plot::{present, save, FigureStyle, HeatAxis, HeatScale, Heatmap};
+use crate::io::style::{palette, share, significant, symbol, tick};
 use crate::io::tiles::MAX_ATTRACTORS;
+use plotters::style::colors::colormaps::ViridisRGB;
 use plotters::style::RGBColor;
 use std::path::Path;
 
-/// The categorical palette of the period map: none found, 1 to 6, and 7 or more.
+/// A palette as the legend names its classes, code k first.
+fn named(palette: &[(&str, RGBColor)]) -> Vec<(String, RGBColor)> {
+    palette.iter().map(|(n, c)| (n.to_string(), *c)).collect()
+}
+
+/// The period map's classes: none found, 1 to 6, and 7 or more.
 pub(crate) const PERIOD_COLOURS: [(&str, RGBColor); 8] = [
-    ("none found", RGBColor(60, 60, 60)),
-    ("period 1", RGBColor(190, 215, 235)),
-    ("period 2", RGBColor(70, 130, 200)),
-    ("period 3", RGBColor(240, 150, 40)),
-    ("period 4", RGBColor(60, 170, 80)),
-    ("period 5", RGBColor(150, 90, 190)),
-    ("period 6", RGBColor(200, 40, 40)),
-    ("period 7-16", RGBColor(240, 220, 60)),
+    ("none found", palette::BLACK),
+    ("period 1", palette::SKY_BLUE),
+    ("period 2", palette::BLUE),
+    ("period 3", palette::ORANGE),
+    ("period 4", palette::GREEN),
+    ("period 5", palette::PURPLE),
+    ("period 6", palette::VERMILION),
+    ("period 7–16", palette::YELLOW),
 ];
 
-/// The categorical palette of the regime map, in [`crate::core::observe::Regime::ALL`] order.
+/// The regime map's classes, in [`crate::core::observe::Regime::ALL`] order.
 pub(crate) const REGIME_COLOURS: [(&str, RGBColor); 5] = [
-    ("no contact", RGBColor(190, 190, 190)),
-    ("slip", RGBColor(70, 130, 200)),
-    ("stick-slip", RGBColor(240, 150, 40)),
-    ("stick", RGBColor(200, 40, 40)),
-    ("diverged", RGBColor(30, 30, 30)),
+    ("no contact", palette::GREY),
+    ("slip", palette::BLUE),
+    ("stick-slip", palette::ORANGE),
+    ("stick", palette::VERMILION),
+    ("diverged", palette::BLACK),
 ];
 
 /// A map's subtitle: the parameters neither axis sweeps among fs, f0, f1
-/// and omega, and the backlash law.
+/// and omega, in the paper's symbols, and the backlash law.
 pub(crate) fn subtitle(grid: &Grid, backlash: crate::core::model::Backlash) -> String {
     let fixed: Vec<String> = ["fs", "f0", "f1", "omega"]
         .iter()
         .filter(|n| **n != grid.x.name && **n != grid.y.name)
-        .map(|n| format!("{n} = {}", grid.base.get(n).unwrap_or(f64::NAN)))
+        .map(|n| {
+            format!(
+                "{} = {}",
+                symbol(n),
+                tick(grid.base.get(n).unwrap_or(f64::NAN))
+            )
+        })
         .collect();
-    format!("{} ({backlash} backlash)", fixed.join(", "))
+    format!("{}; {backlash} backlash", fixed.join(", "))
 }
 
 /// The attractor an instance of a basin map lands on.
@@ -96,69 +109,121 @@ pub(crate) fn attractor_labels(obs: &[Observables], tol: f64, max: usize) -> Vec
         .collect()
 }
 
-/// The attractor map's palette: up to eight labels, then other and diverged.
+/// The attractor map's palette: up to eight labels, then other and
+/// diverged (the legend names each by what it is).
 pub(crate) const ATTRACTOR_COLOURS: [(&str, RGBColor); 10] = [
-    ("attractor 0", RGBColor(70, 130, 200)),
-    ("attractor 1", RGBColor(240, 150, 40)),
-    ("attractor 2", RGBColor(60, 170, 80)),
-    ("attractor 3", RGBColor(200, 40, 40)),
-    ("attractor 4", RGBColor(150, 90, 190)),
-    ("attractor 5", RGBColor(140, 90, 60)),
-    ("attractor 6", RGBColor(230, 120, 190)),
-    ("attractor 7", RGBColor(240, 220, 60)),
-    ("other", RGBColor(190, 190, 190)),
-    ("diverged", RGBColor(30, 30, 30)),
+    ("0", palette::BLUE),
+    ("1", palette::ORANGE),
+    ("2", palette::GREEN),
+    ("3", palette::VERMILION),
+    ("4", palette::PURPLE),
+    ("5", palette::SKY_BLUE),
+    ("6", palette::YELLOW),
+    ("7", RGBColor(140, 90, 60)),
+    ("other", palette::GREY),
+    ("diverged", palette::BLACK),
 ];
 
-/// Draws attractor.png, the basin map's attractor labels; returns its
-/// name if it was drawn within its budget.
+/// What each attractor of a basin map is: its label as the table has
+/// it, the regime and period of its first instance, and its share of the
+/// map, as the legend and run.json say it ("0: permanent stick, period 1
+/// (15 %)").
+pub(crate) fn describe_attractors(labels: &[Attractor], obs: &[Observables]) -> Vec<String> {
+    let mut first: Vec<(Attractor, usize, usize)> = Vec::new();
+    for (k, a) in labels.iter().enumerate() {
+        match first.iter_mut().find(|f| f.0 == *a) {
+            Some(f) => f.2 += 1,
+            None => first.push((*a, k, 1)),
+        }
+    }
+    first.sort_by_key(|f| attractor_code(&f.0));
+    first
+        .iter()
+        .map(|&(a, k, n)| {
+            let o = &obs[k];
+            let what = match (a, o.regime) {
+                (Attractor::Diverged, _) => "diverged".to_string(),
+                (Attractor::Other, _) => "other attractors".to_string(),
+                (_, Regime::Stick) => "permanent stick".to_string(),
+                (_, r) => r.name().replace('_', "-"),
+            };
+            let period = match (a, o.period) {
+                (Attractor::Label(_), 0) => ", no period found".to_string(),
+                (Attractor::Label(_), p) => format!(", period {p}"),
+                _ => String::new(),
+            };
+            format!("{}: {what}{period} ({})", a.name(), share(n, labels.len()))
+        })
+        .collect()
+}
+
+/// The code of an attractor in the attractor map.
+fn attractor_code(a: &Attractor) -> usize {
+    match a {
+        Attractor::Label(k) => *k as usize,
+        Attractor::Other => MAX_ATTRACTORS,
+        Attractor::Diverged => MAX_ATTRACTORS + 1,
+    }
+}
+
+/// Draws attractor.png, the basin map's attractor labels, each named in
+/// the legend by what it is; returns its name if it was drawn within its
+/// budget.
 pub(crate) fn draw_attractors(
     dir: &Path,
     grid: &Grid,
     labels: &[Attractor],
+    obs: &[Observables],
     subtitle: &str,
+    style: &FigureStyle,
 ) -> Result<Option<String>, WriteError> {
-    let codes: Vec<f64> = labels
-        .iter()
-        .map(|a| match a {
-            Attractor::Label(k) => *k as f64,
-            Attractor::Other => MAX_ATTRACTORS as f64,
-            Attractor::Diverged => MAX_ATTRACTORS as f64 + 1.0,
-        })
-        .collect();
+    let codes: Vec<f64> = labels.iter().map(|a| attractor_code(a) as f64).collect();
+    let names = describe_attractors(labels, obs);
+    let mut classes = present(&codes, &named(&ATTRACTOR_COLOURS));
+    for (class, name) in classes.iter_mut().zip(names) {
+        class.name = name;
+    }
     grid_figure(
         dir,
-        "attractor.png",
-        format!("attractors — {subtitle}"),
+        "attractor",
+        ("attractors of the basin map", subtitle),
         grid,
         codes,
-        HeatScale::Categories(&ATTRACTOR_COLOURS),
+        HeatScale::Categories(classes),
+        style,
     )
 }
 
-/// Draws `values` over `grid` as `dir/name` with `title` and `scale`;
-/// the name if it was drawn within its budget.
+/// Draws `values` over `grid` as `dir/stem` (the format's extension
+/// added) with a title and subtitle and `scale`; the file's name if it
+/// was drawn within its budget.
 fn grid_figure(
     dir: &Path,
-    name: &str,
-    title: String,
+    stem: &str,
+    (title, subtitle): (&str, &str),
     grid: &Grid,
     values: Vec<f64>,
     scale: HeatScale,
+    style: &FigureStyle,
 ) -> Result<Option<String>, WriteError> {
     let (x, y) = heat_axes(grid);
-    let drawn = heatmap(&dir.join(name), title, x, y, values, scale, Vec::new())?;
-    Ok(drawn.then(|| name.to_string()))
+    let figure = Heatmap {
+        title: title.to_string(),
+        subtitle: subtitle.to_string(),
+        x,
+        y,
+        values,
+        scale,
+        overlay: Vec::new(),
+    };
+    save(&dir.join(stem), style, figure)
 }
-
-/// A continuous heatmap: file stem, colour-bar label, observable, upper end.
-type MapSpec = (&'static str, &'static str, fn(&Observables) -> f64, f64);
 
 /// The heatmap axes of a grid.
 fn heat_axes(grid: &Grid) -> (HeatAxis, HeatAxis) {
     fn axis(a: &Axis) -> HeatAxis {
         HeatAxis {
-            label: a.name.clone(),
+            name: a.name.clone(),
             start: a.start,
             end: a.end,
             count: a.count,
@@ -167,26 +232,67 @@ fn heat_axes(grid: &Grid) -> (HeatAxis, HeatAxis) {
     (axis(&grid.x), axis(&grid.y))
 }
 
-/// The categorical regime map of a grid, with `overlay` points on top;
-/// whether it was drawn within its budget.
+/// The regime map of a grid as `stem`, with `overlay` points on top; the
+/// file's name if it was drawn within its budget.
 pub(crate) fn draw_regime(
-    path: &Path,
+    stem: &Path,
     grid: &Grid,
     obs: &[Observables],
-    subtitle: &str,
+    (title, subtitle): (&str, &str),
     overlay: &[(f64, f64)],
-) -> Result<bool, WriteError> {
+    style: &FigureStyle,
+) -> Result<Option<String>, WriteError> {
     let (x, y) = heat_axes(grid);
     let regimes: Vec<f64> = obs.iter().map(|o| o.regime.code() as f64).collect();
-    heatmap(
-        path,
-        format!("regime — {subtitle}"),
+    let classes = present(&regimes, &named(&REGIME_COLOURS));
+    let figure = Heatmap {
+        title: title.to_string(),
+        subtitle: subtitle.to_string(),
         x,
         y,
-        regimes,
-        HeatScale::Categories(&REGIME_COLOURS),
-        overlay.to_vec(),
-    )
+        values: regimes,
+        scale: HeatScale::Categories(classes),
+        overlay: overlay.to_vec(),
+    };
+    save(stem, style, figure)
+}
+
+/// The classes of a count per period (stick entries, crossings): the
+/// whole numbers, and the spans between them, up to `top` and beyond;
+/// the class of each value. A count per period is mostly 0, 1 or 2, so a
+/// stepped legend tells them apart where a continuous bar would not.
+fn per_period_classes(values: &[f64]) -> (Vec<f64>, Vec<(String, RGBColor)>) {
+    const TOP: usize = 4;
+    let class = |v: f64| -> f64 {
+        if !v.is_finite() {
+            return f64::NAN;
+        }
+        let whole = v.round();
+        if (v - whole).abs() < 1e-9 {
+            (2.0 * whole).min(2.0 * TOP as f64 + 1.0)
+        } else {
+            (2.0 * v.floor() + 1.0).min(2.0 * TOP as f64 + 1.0)
+        }
+    };
+    let names: Vec<String> = (0..=2 * TOP + 1)
+        .map(|k| match k {
+            k if k == 2 * TOP + 1 => format!("over {TOP}"),
+            k if k % 2 == 0 => tick((k / 2) as f64),
+            k => format!("{} to {}", k / 2, k / 2 + 1),
+        })
+        .collect();
+    let codes: Vec<f64> = values.iter().map(|&v| class(v)).collect();
+    // Viridis spread over the classes up to the highest that occurs.
+    let top = codes
+        .iter()
+        .filter(|c| c.is_finite())
+        .fold(1.0, |m: f64, &c| m.max(c));
+    let palette = names
+        .into_iter()
+        .enumerate()
+        .map(|(k, name)| (name, ViridisRGB::get_color((k as f64 / top).min(1.0))))
+        .collect();
+    (codes, palette)
 }
 
 /// Draws the five heatmaps of a map into `dir` (seven with the Lyapunov
@@ -196,42 +302,48 @@ pub(crate) fn draw_maps(
     grid: &Grid,
     obs: &[Observables],
     subtitle: &str,
+    style: &FigureStyle,
 ) -> Result<Vec<String>, WriteError> {
-    let max_of = |f: fn(&Observables) -> f64| {
-        obs.iter()
-            .map(f)
-            .filter(|v| v.is_finite())
-            .fold(0.0, f64::max)
-    };
-    let maps: [MapSpec; 3] = [
-        ("duty", "duty (fraction of time sticking)", |o| o.duty, 1.0),
+    let mut files = Vec::new();
+    let duty: Vec<f64> = obs.iter().map(|o| o.duty).collect();
+    files.extend(grid_figure(
+        dir,
+        "duty",
+        ("duty: the share of the window in stick", subtitle),
+        grid,
+        duty,
+        HeatScale::Continuous {
+            label: "duty".into(),
+            lo: 0.0,
+            hi: 1.0,
+        },
+        style,
+    )?);
+    type PerPeriod = (&'static str, &'static str, fn(&Observables) -> f64);
+    let counts: [PerPeriod; 2] = [
         (
             "stick_per_period",
-            "stick entries per period",
+            "stick entries per forcing period",
             |o| o.stick_per_period,
-            max_of(|o| o.stick_per_period).max(1.0),
         ),
         (
             "cross_per_period",
-            "crossings of Sigma per period",
+            "crossings of Σ per forcing period",
             |o| o.cross_per_period,
-            max_of(|o| o.cross_per_period).max(1.0),
         ),
     ];
-    let mut files = Vec::new();
-    for (name, label, f, hi) in maps {
+    for (stem, title, f) in counts {
         let values: Vec<f64> = obs.iter().map(f).collect();
+        let (codes, palette) = per_period_classes(&values);
+        let classes = present(&codes, &palette);
         files.extend(grid_figure(
             dir,
-            &format!("{name}.png"),
-            format!("{label} — {subtitle}"),
+            stem,
+            (title, subtitle),
             grid,
-            values,
-            HeatScale::Continuous {
-                label: name.into(),
-                lo: 0.0,
-                hi,
-            },
+            codes,
+            HeatScale::Categories(classes),
+            style,
         )?);
     }
     // Periods are categories: a continuous scale would hide 0 next to 1.
@@ -239,58 +351,83 @@ pub(crate) fn draw_maps(
         .iter()
         .map(|o| (o.period as usize).min(PERIOD_COLOURS.len() - 1) as f64)
         .collect();
+    let classes = present(&periods, &named(&PERIOD_COLOURS));
     files.extend(grid_figure(
         dir,
-        "period.png",
-        format!("stroboscopic period — {subtitle}"),
+        "period",
+        ("stroboscopic period (k ≤ 16)", subtitle),
         grid,
         periods,
-        HeatScale::Categories(&PERIOD_COLOURS),
+        HeatScale::Categories(classes),
+        style,
     )?);
-    if draw_regime(&dir.join("regime.png"), grid, obs, subtitle, &[])? {
-        files.push("regime.png".into());
-    }
+    files.extend(draw_regime(
+        &dir.join("regime"),
+        grid,
+        obs,
+        ("regime", subtitle),
+        &[],
+        style,
+    )?);
     if obs.first().is_some_and(|o| o.lyapunov.is_some()) {
-        files.extend(draw_lyapunov(dir, grid, obs, subtitle)?);
+        files.extend(draw_lyapunov(dir, grid, obs, subtitle, style)?);
     }
     Ok(files)
 }
 
-/// The categorical palette of the dynamics map, in [`crate::core::spectrum::Dynamics::NAMES`] order.
+/// The dynamics map's classes, in [`crate::core::spectrum::Dynamics::NAMES`] order.
 pub(crate) const DYNAMICS_COLOURS: [(&str, RGBColor); 5] = [
-    ("periodic (k <= 16)", RGBColor(70, 130, 200)),
-    ("longer period", RGBColor(150, 200, 230)),
-    ("quasi-periodic", RGBColor(60, 170, 80)),
-    ("chaotic", RGBColor(200, 40, 40)),
-    ("diverged", RGBColor(60, 60, 60)),
+    ("periodic (k ≤ 16)", palette::BLUE),
+    ("longer period", palette::ORANGE),
+    ("quasi-periodic", palette::GREEN),
+    ("chaotic", palette::VERMILION),
+    ("diverged", palette::BLACK),
 ];
 
-/// The lambda1 map (diverging palette centred at 0, each side saturating
-/// at the map's extreme) and the dynamics map; the names of those drawn.
+/// The λ₁ map, on one symmetric diverging scale over the largest finite
+/// |λ₁| (so equal colours are equal magnitudes), and the dynamics map;
+/// the names of those drawn.
 fn draw_lyapunov(
     dir: &Path,
     grid: &Grid,
     obs: &[Observables],
     subtitle: &str,
+    style: &FigureStyle,
 ) -> Result<Vec<String>, WriteError> {
     let lambda1: Vec<f64> = obs.iter().map(|o| o.exponent(0)).collect();
-    let (lo, hi) = lambda1
+    // One symmetric range, over the 99th percentile of |λ₁| (a few
+    // strongly attracting cells would wash out the rest); the cells beyond
+    // it take the ends' colours, and the legend says how many there are.
+    let mut sizes: Vec<f64> = lambda1
         .iter()
         .filter(|v| v.is_finite())
-        .fold((-LAMBDA_ZERO, LAMBDA_ZERO), |(a, b): (f64, f64), &v| {
-            (a.min(v), b.max(v))
-        });
+        .map(|v| v.abs())
+        .collect();
+    sizes.sort_by(f64::total_cmp);
+    let limit = sizes
+        .get((sizes.len() as f64 * 0.99) as usize)
+        .or(sizes.last())
+        .map_or(LAMBDA_ZERO, |&v| v.max(LAMBDA_ZERO));
+    let beyond = sizes.iter().filter(|&&v| v > limit).count();
+    let range = match beyond {
+        0 => format!("λ₁ (1/s), ±{}", significant(limit, 3)),
+        n => format!(
+            "λ₁ (1/s), ±{}; {} beyond",
+            significant(limit, 3),
+            share(n, sizes.len())
+        ),
+    };
     let mut files: Vec<String> = grid_figure(
         dir,
-        "lyapunov.png",
-        format!("largest Lyapunov exponent λ1 (1/time) — {subtitle}"),
+        "lyapunov",
+        ("largest Lyapunov exponent λ₁", subtitle),
         grid,
         lambda1,
         HeatScale::Diverging {
-            label: "lambda1".into(),
-            lo,
-            hi,
+            label: range,
+            limit,
         },
+        style,
     )?
     .into_iter()
     .collect();
@@ -298,13 +435,15 @@ fn draw_lyapunov(
         .iter()
         .map(|o| o.dynamics().map_or(f64::NAN, |d| d.code() as f64))
         .collect();
+    let classes = present(&kinds, &named(&DYNAMICS_COLOURS));
     files.extend(grid_figure(
         dir,
-        "dynamics.png",
-        format!("dynamics (period detector and λ1) — {subtitle}"),
+        "dynamics",
+        ("dynamics, from the period detector and λ₁", subtitle),
         grid,
         kinds,
-        HeatScale::Categories(&DYNAMICS_COLOURS),
+        HeatScale::Categories(classes),
+        style,
     )?);
     Ok(files)
 }
@@ -312,7 +451,7 @@ fn draw_lyapunov(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::core::observe::{Flags, Regime};
+    use crate::core::observe::Flags;
 
     fn orbit(period: u32, x1_max: f64) -> Observables {
         Observables {

@@ -14,10 +14,11 @@ use crate::error::Result;
 use crate::io::export::{num, prepare_out_dir, Table};
 use crate::io::export::{write_bytes, VERSION};
 use crate::io::output::{Command, OutDir, RunInfo};
+use crate::io::style::FigureStyle;
 use crate::reference::{Method, Run};
 use crate::study::bifurcation::{compute, diagram_title, draw, write_csv, PanelChoice, Point};
 use crate::study::boundary::{Boundary, Refiner};
-use crate::study::map::draw_maps;
+use crate::study::map::{draw_maps, subtitle};
 use crate::study::setup::{run_instances, Device};
 use crate::study::trace::draw_trace;
 use serde::Serialize;
@@ -58,7 +59,7 @@ fn paper(fs: f64, f0: f64) -> Params {
 }
 
 /// A reference trace figure; returns its observables.
-fn trace_figure(dir: &Path, file: &str, p: Params) -> Result<Observables> {
+fn trace_figure(dir: &Path, stem: &str, p: Params, style: &FigureStyle) -> Result<Observables> {
     let h = horizon(&p);
     let t_end = h.total_periods() as f64 * p.period();
     let run = Run {
@@ -67,7 +68,7 @@ fn trace_figure(dir: &Path, file: &str, p: Params) -> Result<Observables> {
         ..Run::new(p, Backlash::Cubic, [0.0; 3], h)
     };
     let record = run.integrate()?;
-    draw_trace(&dir.join(file), &run, &record, t_end, 5)?;
+    draw_trace(&dir.join(stem), &run, &record, t_end, 5, style)?;
     Ok(record.observables)
 }
 
@@ -169,6 +170,7 @@ struct Doc<'a> {
     dir: &'a Path,
     n1: usize,
     nmap: usize,
+    figures: FigureStyle,
     md: String,
     verdicts: Vec<Verdict>,
 }
@@ -192,9 +194,10 @@ impl Doc<'_> {
         )?;
         let points = compute(self.backend, base, &axis, &[[0.0; 3]], job, self.progress)?;
         write_csv(&self.dir.join(format!("{stem}.csv")), name, &points)?;
+        let (title, subtitle) = diagram_title(&axis, &base, Backlash::Cubic);
         draw(
-            &self.dir.join(format!("{stem}.png")),
-            &diagram_title(&axis, &base, Backlash::Cubic),
+            &self.dir.join(stem),
+            (&title, &subtitle),
             &axis,
             base.period(),
             &points,
@@ -202,6 +205,7 @@ impl Doc<'_> {
                 strobe_var: 0,
                 section_var: 0,
             },
+            &self.figures,
         )?;
         Ok(points)
     }
@@ -255,8 +259,9 @@ impl Doc<'_> {
         // Fig. 8: time histories for fs = 1.2 .. 2.5.
         let mut fig8 = Vec::new();
         for fs in [1.2, 1.5, 1.8, 2.0, 2.5] {
-            let file = format!("fig8_fs_{fs}.png");
-            fig8.push((fs, trace_figure(self.dir, &file, paper(fs, 3.0))?, file));
+            let stem = format!("fig8_fs_{fs}");
+            let o = trace_figure(self.dir, &stem, paper(fs, 3.0), &self.figures)?;
+            fig8.push((fs, o, format!("{stem}.png")));
         }
         let obs: Vec<Observables> = fig8.iter().map(|f| f.1).collect();
         let no_stick_low = obs[0].duty == 0.0 && obs[0].cross_per_period >= 1.0;
@@ -328,8 +333,9 @@ impl Doc<'_> {
         let _ = writeln!(self.md, "## {title}\n");
         let mut out = Vec::new();
         for &f0 in values {
-            let file = format!("{fig}_f0_{f0}.png");
-            let o = trace_figure(self.dir, &file, paper(1.5, f0))?;
+            let stem = format!("{fig}_f0_{f0}");
+            let o = trace_figure(self.dir, &stem, paper(1.5, f0), &self.figures)?;
+            let file = format!("{stem}.png");
             let _ = writeln!(
                 self.md,
                 "![f0 = {f0}]({file})\n\nf0 = {f0}: {}, duty {:.4}.\n",
@@ -411,7 +417,8 @@ impl Doc<'_> {
             &map_dir,
             &grid,
             &obs,
-            "f1 = 1.5, omega = 10 (cubic backlash)",
+            &subtitle(&grid, Backlash::Cubic),
+            &self.figures,
         )?;
         let count = |r: Regime| obs.iter().filter(|o| o.regime == r).count();
         let _ = writeln!(
@@ -496,6 +503,8 @@ pub struct ReproduceConfig {
     pub quick: bool,
     #[serde(flatten)]
     pub device: Device,
+    /// The figures' format and width.
+    pub figures: FigureStyle,
     pub out: PathBuf,
 }
 
@@ -504,6 +513,7 @@ impl Default for ReproduceConfig {
         Self {
             quick: false,
             device: Device::default(),
+            figures: FigureStyle::default(),
             out: PathBuf::from("out/reproduce"),
         }
     }
@@ -516,7 +526,13 @@ pub fn run(config: &ReproduceConfig, progress: &dyn Progress) -> Result<Reproduc
     let work = out.path().to_path_buf();
     let backend = config.device.open(progress)?;
     let started = Instant::now();
-    let done = reproduce(backend.as_ref(), &work, config.quick, progress)?;
+    let done = reproduce(
+        backend.as_ref(),
+        &work,
+        config.quick,
+        &config.figures,
+        progress,
+    )?;
     write_bytes(&work.join("index.md"), done.markdown.as_bytes())?;
     let seconds = started.elapsed().as_secs_f64();
     RunInfo::on_backend(
@@ -534,6 +550,7 @@ pub(crate) fn reproduce(
     backend: &dyn Backend,
     dir: &Path,
     quick: bool,
+    figures: &FigureStyle,
     progress: &dyn Progress,
 ) -> Result<Reproduction> {
     let n1 = if quick { 61 } else { 301 };
@@ -557,6 +574,7 @@ pub(crate) fn reproduce(
         dir,
         n1,
         nmap,
+        figures: *figures,
         md,
         verdicts: Vec::new(),
     };
@@ -595,7 +613,10 @@ pub(crate) fn reproduce(
     }
     table.save()?;
     Ok(Reproduction {
-        markdown: doc.md,
+        // The text names each figure as a PNG; an SVG run links its SVGs.
+        markdown: doc
+            .md
+            .replace(".png)", &format!(".{})", figures.format.extension())),
         verdicts: doc.verdicts,
         onset,
         vanish,

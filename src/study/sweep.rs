@@ -14,11 +14,14 @@ use crate::error::{Error, Result};
 use crate::io::dataset::{self, ReadError};
 use crate::io::export::VERSION;
 use crate::io::output::{Command, Found, OutDir, RunInfo};
+use crate::io::style::FigureStyle;
 use crate::io::table::{write_map_table, MapTable, TableFormat};
 use crate::io::tiles::{
     default_tile, Basin, MapConfig, Shard, TileError, TileStore, CONFIG_KEY, MAX_ATTRACTORS,
 };
-use crate::study::map::{attractor_labels, draw_attractors, draw_maps, subtitle, Attractor};
+use crate::study::map::{
+    attractor_labels, describe_attractors, draw_attractors, draw_maps, subtitle, Attractor,
+};
 use crate::study::setup::{self, Device, Ensemble, Setup};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -44,6 +47,8 @@ pub struct SweepConfig {
     /// Basin maps: the most attractors labelled; later ones are `other`.
     pub attractors: Option<usize>,
     pub format: TableFormat,
+    /// The figures' format and width.
+    pub figures: FigureStyle,
     /// Replace a sweep of another configuration in `out`.
     pub overwrite: bool,
     pub out: PathBuf,
@@ -62,6 +67,7 @@ impl Default for SweepConfig {
             attractor_tol: None,
             attractors: None,
             format: TableFormat::Parquet,
+            figures: FigureStyle::default(),
             overwrite: false,
             out: PathBuf::from("out/sweep"),
         }
@@ -296,7 +302,12 @@ pub fn run(config: &SweepConfig, progress: &dyn Progress) -> Result<SweepReport>
     computed?;
     let seconds = started.elapsed().as_secs_f64();
     let summary = match shard {
-        None => Some(finish_map(&mut store, config.format, progress)?),
+        None => Some(finish_map(
+            &mut store,
+            config.format,
+            &config.figures,
+            progress,
+        )?),
         Some(_) => None,
     };
     let hash = store.manifest.hash.clone();
@@ -468,7 +479,12 @@ pub struct MergeReport {
 /// there under one configuration (trusting nothing it reads), then writes
 /// the table, the figures and run.json; nothing is written before every
 /// check has passed.
-pub fn merge(dir: &Path, format: TableFormat, progress: &dyn Progress) -> Result<MergeReport> {
+pub fn merge(
+    dir: &Path,
+    format: TableFormat,
+    figures: &FigureStyle,
+    progress: &dyn Progress,
+) -> Result<MergeReport> {
     let started = Instant::now();
     let mut store = match TileStore::load(dir) {
         Ok(store) => store,
@@ -485,7 +501,7 @@ pub fn merge(dir: &Path, format: TableFormat, progress: &dyn Progress) -> Result
         Err(e) => return Err(e.into()),
     };
     let (mut out, _) = OutDir::in_place(dir, Command::Merge, true)?;
-    let map = finish_map(&mut store, format, progress)?;
+    let map = finish_map(&mut store, format, figures, progress)?;
     out.wrote(map.files.iter().cloned());
     let seconds = started.elapsed().as_secs_f64();
     let report = MergeReport {
@@ -517,6 +533,10 @@ pub struct MapSummary {
     /// A basin map's distinct attractors (labelled ones; "other" not counted).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub attractors: Option<usize>,
+    /// What each of a basin map's attractors is, as its legend says it
+    /// ("0: permanent stick, period 1 (15 %)").
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub attractor_names: Option<Vec<String>>,
     /// The table's file and the figures, in the folder.
     pub files: Vec<String>,
 }
@@ -529,6 +549,7 @@ pub struct MapSummary {
 pub(crate) fn finish_map(
     store: &mut TileStore,
     format: TableFormat,
+    figures: &FigureStyle,
     progress: &dyn Progress,
 ) -> Result<MapSummary> {
     let tiling = store.tiling();
@@ -554,9 +575,16 @@ pub(crate) fn finish_map(
     )?
     .to_string()];
     let subtitle = subtitle(&config.grid, config.backlash);
-    files.extend(draw_maps(dir, &config.grid, &obs, &subtitle)?);
+    files.extend(draw_maps(dir, &config.grid, &obs, &subtitle, figures)?);
     if let Some(labels) = &labels {
-        files.extend(draw_attractors(dir, &config.grid, labels, &subtitle)?);
+        files.extend(draw_attractors(
+            dir,
+            &config.grid,
+            labels,
+            &obs,
+            &subtitle,
+            figures,
+        )?);
     }
     let attractors = labels.as_ref().map(|l| {
         l.iter()
@@ -579,6 +607,7 @@ pub(crate) fn finish_map(
         flagged: obs.iter().filter(|o| o.flags.any()).count(),
         lyapunov: crate::study::summary::SpectrumSummary::of(&obs),
         attractors,
+        attractor_names: labels.as_ref().map(|l| describe_attractors(l, &obs)),
         files,
     })
 }

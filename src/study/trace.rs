@@ -1,18 +1,25 @@
 //! The trace study: one run of the reference integrator (with its
 //! variational equations for the Lyapunov spectrum, if asked), written as
 //! a sampled time history (trace.csv, streamed as the run goes), an event
-//! list (events.csv), the Fig. 8-style figure and run.json.
+//! list (events.csv), the Fig. 8-style figure, the phase portrait with the
+//! stroboscopic section, and run.json.
 
+use crate::core::model::Mode;
 use crate::core::observe::Observables;
 use crate::core::progress::Progress;
 use crate::core::size;
 use crate::error::{Error, Result};
 use crate::io::export::{num, Table, WriteError, VERSION};
 use crate::io::output::{Command, OutDir, RunInfo};
-use crate::io::plot::{time_history, Panel};
+use crate::io::plot::{
+    axes, err, padded_range, save, titles, Chart, DrawError, Drawn, Figure, Panel, Raster,
+    TimeHistory, FONT,
+};
+use crate::io::style::{label, palette, significant, symbol, tick, FigureStyle};
 use crate::reference::{Record, Run, Sample, SolverConfig};
 use crate::study::setup::{Model, Times};
-use plotters::style::{RGBColor, BLUE, RED};
+use plotters::coord::Shift;
+use plotters::prelude::*;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -38,6 +45,8 @@ pub struct TraceConfig {
     pub plot_periods: u32,
     /// Also integrate the variational equations: the Lyapunov spectrum.
     pub lyapunov: bool,
+    /// The figure's format and width.
+    pub figures: FigureStyle,
     pub out: PathBuf,
 }
 
@@ -53,6 +62,7 @@ impl Default for TraceConfig {
             dt_out: 0.01,
             plot_periods: 5,
             lyapunov: false,
+            figures: FigureStyle::default(),
             out: PathBuf::from("out/trace"),
         }
     }
@@ -143,12 +153,14 @@ pub fn run(config: &TraceConfig, progress: &dyn Progress) -> Result<TraceReport>
     let seconds = started.elapsed().as_secs_f64();
     write_events(&work.join("events.csv"), &record)?;
     draw_trace(
-        &work.join("trace.png"),
+        &work.join("trace"),
         &run,
         &record,
         t_end,
         config.plot_periods,
+        &config.figures,
     )?;
+    draw_phase(&work.join("phase"), &run, &record, &config.figures)?;
     let report = TraceReport {
         observables: record.observables,
         spectrum: if config.lyapunov {
@@ -182,47 +194,193 @@ pub fn run(config: &TraceConfig, progress: &dyn Progress) -> Result<TraceReport>
     Ok(report)
 }
 
-/// The Fig. 8-style figure of a run: x3 against v/Rl and K1, K2 against 0
-/// over the last `plot_periods` periods before `t_end`, stick shaded;
-/// whether it was drawn within its budget.
+/// The Fig. 8-style figure of a run as `stem`: x₃ against v/Rₗ and K₁,
+/// K₂ against 0 over the last `plot_periods` periods before `t_end`, stick
+/// shaded; the file's name if it was drawn within its budget.
 pub(crate) fn draw_trace(
-    path: &Path,
+    stem: &Path,
     run: &Run,
     record: &Record,
     t_end: f64,
     plot_periods: u32,
-) -> Result<bool, WriteError> {
+    style: &FigureStyle,
+) -> Result<Option<String>, WriteError> {
     let params = run.params;
     let o = record.observables;
     let t0 = shown_from(run, t_end, plot_periods);
     let shown: Vec<_> = record.samples.iter().filter(|s| s.t >= t0).collect();
     let line =
         |f: fn(&Sample) -> f64| -> Vec<(f64, f64)> { shown.iter().map(|s| (s.t, f(s))).collect() };
-    let title = format!(
-        "fs = {}, f0 = {}, f1 = {}, omega = {} ({} backlash): {}, duty {:.4}",
-        params.fs, params.f0, params.f1, params.omega, run.backlash, o.regime, o.duty
-    );
-    time_history(
-        path,
-        title,
-        (t0, t_end),
-        record.stick_intervals(t_end),
-        vec![
+    let fixed: Vec<String> = ["fs", "f0", "f1", "omega"]
+        .iter()
+        .map(|n| {
+            format!(
+                "{} = {}",
+                symbol(n),
+                tick(params.get(n).unwrap_or(f64::NAN))
+            )
+        })
+        .collect();
+    let figure = TimeHistory {
+        title: format!(
+            "{}, duty {}: the last {} periods",
+            o.regime.name().replace('_', "-"),
+            tick((o.duty * 1e4).round() / 1e4),
+            plot_periods.max(1)
+        ),
+        subtitle: format!("{}; {} backlash", fixed.join(", "), run.backlash),
+        t_range: (t0, t_end),
+        shaded: record.stick_intervals(t_end),
+        panels: vec![
             Panel {
-                y_label: "x3 (load speed)".into(),
-                series: vec![("x3".into(), BLUE, line(|s| s.x[2]))],
-                level: Some(("v / Rl (Sigma)".into(), params.sigma_speed())),
+                y_label: label("x3"),
+                series: vec![("x₃, load speed".into(), palette::BLUE, line(|s| s.x[2]))],
+                level: Some(("v/Rₗ (Σ)".into(), params.sigma_speed())),
             },
             Panel {
-                y_label: "K1, K2".into(),
+                y_label: "K₁, K₂".into(),
                 series: vec![
-                    ("K1 = n.F1".into(), RGBColor(0, 110, 190), line(|s| s.k1)),
-                    ("K2 = n.F2".into(), RED, line(|s| s.k2)),
+                    ("K₁ = n·F₁".into(), palette::SKY_BLUE, line(|s| s.k1)),
+                    ("K₂ = n·F₂".into(), palette::VERMILION, line(|s| s.k2)),
                 ],
                 level: Some(("0".into(), 0.0)),
             },
         ],
-    )
+    };
+    save(stem, style, figure)
+}
+
+/// The phase figure of a run as `stem`: (a) the phase portrait in
+/// (x₂, x₃) over the samples the time history shows, Σ (x₃ = v/Rₗ) marked
+/// and the stick segments in their own colour; (b) the stroboscopic
+/// Poincaré section (x₁(nT), x₂(nT)) of the window, under a title that
+/// names the dynamics class and λ₁. The file's name if it was drawn.
+pub(crate) fn draw_phase(
+    stem: &Path,
+    run: &Run,
+    record: &Record,
+    style: &FigureStyle,
+) -> Result<Option<String>, WriteError> {
+    let o = record.observables;
+    let class = match (o.dynamics(), o.period) {
+        (Some(d), _) => format!(
+            "{}, λ₁ = {} (1/s)",
+            d.name().replace('_', "-"),
+            significant(o.exponent(0), 3)
+        ),
+        (None, 0) => "no period found (λ₁ with --lyapunov)".into(),
+        (None, k) => format!("period {k} (λ₁ with --lyapunov)"),
+    };
+    let figure = PhaseFigure {
+        title: format!("phase portrait and stroboscopic section: {class}"),
+        sigma: run.params.sigma_speed(),
+        orbit: record
+            .samples
+            .iter()
+            .map(|s| (s.x, s.mode == Mode::Stick))
+            .collect(),
+        section: record.strobe.iter().map(|x| (x[0], x[1])).collect(),
+    };
+    save(stem, style, figure)
+}
+
+/// The phase portrait and the stroboscopic section of a run.
+struct PhaseFigure {
+    title: String,
+    /// x₃ on Σ.
+    sigma: f64,
+    /// The states shown, and whether each is in stick.
+    orbit: Vec<([f64; 3], bool)>,
+    section: Vec<(f64, f64)>,
+}
+
+impl Figure for PhaseFigure {
+    fn size(&self, style: &FigureStyle) -> (u32, u32) {
+        (style.width_px, (style.width_px as f64 * 0.55) as u32)
+    }
+
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+        style: &FigureStyle,
+        _raster: &mut Raster,
+    ) -> Drawn {
+        let root = titles(root, style, &self.title, "")?;
+        let (left, right) = root.split_horizontally(root.dim_in_pixel().0 / 2);
+        let x2 = padded_range(self.orbit.iter().map(|p| p.0[1]));
+        let x3 = padded_range(self.orbit.iter().map(|p| p.0[2]).chain([self.sigma]));
+        let mut phase = panel(&left, style, "(a) phase portrait", x2, x3)?;
+        axes(
+            &mut phase,
+            style,
+            (Some(&label("x2")), &label("x3")),
+            (5, 5),
+        )?;
+        let thin = style.pt(0.5);
+        phase
+            .draw_series(LineSeries::new(
+                [(x2.0, self.sigma), (x2.1, self.sigma)],
+                BLACK.stroke_width(thin),
+            ))
+            .map_err(err)?;
+        phase
+            .draw_series(std::iter::once(Text::new(
+                "Σ",
+                (x2.0 + 0.02 * (x2.1 - x2.0), self.sigma),
+                (FONT, style.pt(8.0)).into_font(),
+            )))
+            .map_err(err)?;
+        // The orbit in runs of one kind: free flight in blue, stick in vermilion.
+        let line = style.pt(0.8);
+        for run in self.orbit.chunk_by(|a, b| a.1 == b.1) {
+            let colour = if run[0].1 {
+                palette::VERMILION
+            } else {
+                palette::BLUE
+            };
+            phase
+                .draw_series(LineSeries::new(
+                    run.iter().map(|p| (p.0[1], p.0[2])),
+                    colour.stroke_width(line),
+                ))
+                .map_err(err)?;
+        }
+        let x1n = padded_range(self.section.iter().map(|p| p.0));
+        let x2n = padded_range(self.section.iter().map(|p| p.1));
+        let mut section = panel(&right, style, "(b) stroboscopic section", x1n, x2n)?;
+        axes(
+            &mut section,
+            style,
+            (Some("x₁(nT) (rad)"), "x₂(nT) (rad/s)"),
+            (4, 5),
+        )?;
+        let r = style.pt(1.2);
+        section
+            .draw_series(
+                self.section
+                    .iter()
+                    .map(|&p| Circle::new(p, r, palette::BLUE.mix(0.6).filled())),
+            )
+            .map_err(err)?;
+        Ok(())
+    }
+}
+
+/// A square-ish panel over `x` by `y` with a caption.
+fn panel<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    style: &FigureStyle,
+    caption: &str,
+    x: (f64, f64),
+    y: (f64, f64),
+) -> Result<Chart<'a, DB>, DrawError> {
+    ChartBuilder::on(area)
+        .margin(style.pt(4.0))
+        .caption(caption, (FONT, style.pt(8.0)))
+        .x_label_area_size(style.pt(22.0))
+        .y_label_area_size(style.pt(30.0))
+        .build_cartesian_2d(x.0..x.1, y.0..y.1)
+        .map_err(err)
 }
 
 /// The sampled time history as it streams from the reference: every

@@ -1,0 +1,384 @@
+//! The one figure style every figure is drawn in: the paper's symbols and
+//! units for the names a figure shows, type sizes for a journal column, a
+//! colour-blind-safe palette, tick text, and the diverging colour scale.
+
+use crate::core::parse::ParseError;
+use plotters::style::RGBColor;
+use serde::Serialize;
+
+/// What a figure is written as.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
+#[serde(rename_all = "lowercase")]
+pub enum FigureFormat {
+    /// A bitmap.
+    #[default]
+    Png,
+    /// A vector figure whose text stays text (editable, searchable); a
+    /// heatmap's cells are embedded in it as one image.
+    Svg,
+}
+
+impl FigureFormat {
+    pub(crate) fn extension(self) -> &'static str {
+        match self {
+            FigureFormat::Png => "png",
+            FigureFormat::Svg => "svg",
+        }
+    }
+}
+
+/// How figures are drawn: their format and their width. A figure is
+/// laid out for printing at [`FigureStyle::DPI`], so its type has the same
+/// size in print whatever the width: tick labels are 8 pt, axis labels 9.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct FigureStyle {
+    pub format: FigureFormat,
+    /// The width in pixels (3.5 in, a journal column, by default).
+    pub width_px: u32,
+}
+
+impl Default for FigureStyle {
+    fn default() -> Self {
+        Self {
+            format: FigureFormat::Png,
+            width_px: 1050,
+        }
+    }
+}
+
+impl FigureStyle {
+    /// Pixels per inch in print.
+    pub const DPI: f64 = 300.0;
+    /// The narrowest and widest figures, in pixels (1 in and 40 in).
+    pub const WIDTHS: (u32, u32) = (300, 12_000);
+
+    /// `points` (1/72 in) in pixels.
+    pub(crate) fn pt(&self, points: f64) -> u32 {
+        (points * Self::DPI / 72.0).round() as u32
+    }
+
+    /// A width as `3.5in` (inches in print) or `1050px` (or a bare number
+    /// of pixels), within [`FigureStyle::WIDTHS`].
+    pub fn parse_width(text: &str) -> Result<u32, ParseError> {
+        let t = text.trim();
+        let bad = || ParseError::Form {
+            text: text.to_string(),
+            form: "a width like 3.5in or 1050px",
+        };
+        let px = if let Some(inches) = t.strip_suffix("in") {
+            inches.trim().parse::<f64>().map_err(|_| bad())? * Self::DPI
+        } else {
+            let n = t.strip_suffix("px").unwrap_or(t).trim();
+            n.parse::<f64>().map_err(|_| bad())?
+        };
+        let (lo, hi) = Self::WIDTHS;
+        if !(px.is_finite() && px >= lo as f64 && px <= hi as f64) {
+            return Err(ParseError::Form {
+                text: text.to_string(),
+                form: "a width of 1in to 40in (300px to 12000px)",
+            });
+        }
+        Ok(px.round() as u32)
+    }
+}
+
+/// The paper's symbol of a parameter, state component, observable or
+/// function named as the code names it (`fs` is fₛ, `x1_0` is x₁(0),
+/// `lyap1` is λ₁); a name without one is returned as it is.
+pub(crate) fn symbol(name: &str) -> String {
+    let fixed = match name {
+        "alpha" => "α",
+        "omega" => "ω",
+        "mu1" => "μ₁",
+        "mu2" => "μ₂",
+        "rl" => "Rₗ",
+        "fs" => "fₛ",
+        "K1" => "K₁",
+        "K2" => "K₂",
+        "lyap1" | "lambda1" => "λ₁",
+        "lyap2" => "λ₂",
+        "lyap3" => "λ₃",
+        _ => "",
+    };
+    if !fixed.is_empty() {
+        return fixed.to_string();
+    }
+    // x1_0: a state component at t = 0; f0, k1, c3, x2: a letter and a digit.
+    if let Some(component) = name.strip_suffix("_0") {
+        if component.len() == 2 && component.starts_with('x') {
+            return format!("{}(0)", symbol(component));
+        }
+    }
+    let mut chars = name.chars();
+    match (chars.next(), chars.next(), chars.next()) {
+        (Some(letter @ ('f' | 'k' | 'c' | 'x')), Some(d), None) if d.is_ascii_digit() => {
+            format!("{letter}{}", subscript(d))
+        }
+        _ => name.to_string(),
+    }
+}
+
+/// The subscript form of a digit.
+fn subscript(d: char) -> char {
+    char::from_u32('₀' as u32 + d.to_digit(10).unwrap_or(0)).unwrap_or(d)
+}
+
+/// The unit of a parameter (the model's dimensions; the time unit is the
+/// model's, so 1/s here is per unit time), or of a state component.
+pub(crate) fn unit(name: &str) -> Option<&'static str> {
+    Some(match name {
+        "alpha" => "1/rad",
+        "k1" | "k2" | "f0" | "f1" | "fs" => "1/s²",
+        "c1" | "c2" | "c3" | "c4" => "1/s",
+        "mu1" => "rad/(m·s)",
+        "mu2" => "rad·s/m³",
+        "rl" => "m",
+        "v" => "m/s",
+        "omega" | "x2" | "x3" | "x2_0" | "x3_0" => "rad/s",
+        "x1" | "x1_0" => "rad",
+        "lyap1" | "lyap2" | "lyap3" | "lambda1" => "1/s",
+        "t" => "s",
+        _ => return None,
+    })
+}
+
+/// An axis label: the symbol, with the unit in parentheses where there is one.
+pub(crate) fn label(name: &str) -> String {
+    match unit(name) {
+        Some(u) => format!("{} ({u})", symbol(name)),
+        None => symbol(name),
+    }
+}
+
+/// A tick's text: the shortest that tells ticks 10⁻⁹ of the range apart,
+/// with a true minus sign, and never "-0".
+pub(crate) fn tick(v: f64) -> String {
+    if v == 0.0 || v.abs() < 1e-12 {
+        return "0".into();
+    }
+    let text = if v.abs() >= 1e5 || v.abs() < 1e-3 {
+        let s = format!("{v:.3e}");
+        let (m, e) = s.split_once('e').unwrap_or((&s, "0"));
+        let m = m.trim_end_matches('0').trim_end_matches('.');
+        format!("{m}e{e}")
+    } else {
+        let s = format!("{v:.6}");
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    };
+    text.replace('-', "−")
+}
+
+/// `v` to `digits` significant digits, as [`tick`] writes it.
+pub(crate) fn significant(v: f64, digits: i32) -> String {
+    if v == 0.0 || !v.is_finite() {
+        return tick(v);
+    }
+    let scale = 10f64.powi(digits - 1 - v.abs().log10().floor() as i32);
+    tick((v * scale).round() / scale)
+}
+
+/// A share as a percentage, to two significant figures at least.
+pub(crate) fn share(count: usize, total: usize) -> String {
+    let p = 100.0 * count as f64 / total.max(1) as f64;
+    if p >= 9.95 || p == 0.0 {
+        format!("{p:.0} %")
+    } else if p >= 0.095 {
+        format!("{p:.1} %")
+    } else {
+        "< 0.1 %".into()
+    }
+}
+
+/// The qualitative palette (Okabe and Ito's, safe for every common colour
+/// vision deficiency): black, orange, sky blue, bluish green, yellow,
+/// blue, vermilion, reddish purple, and a grey.
+pub(crate) mod palette {
+    use plotters::style::RGBColor;
+    pub(crate) const BLACK: RGBColor = RGBColor(0, 0, 0);
+    pub(crate) const ORANGE: RGBColor = RGBColor(230, 159, 0);
+    pub(crate) const SKY_BLUE: RGBColor = RGBColor(86, 180, 233);
+    pub(crate) const GREEN: RGBColor = RGBColor(0, 158, 115);
+    pub(crate) const YELLOW: RGBColor = RGBColor(240, 228, 66);
+    pub(crate) const BLUE: RGBColor = RGBColor(0, 114, 178);
+    pub(crate) const VERMILION: RGBColor = RGBColor(213, 94, 0);
+    pub(crate) const PURPLE: RGBColor = RGBColor(204, 121, 167);
+    pub(crate) const GREY: RGBColor = RGBColor(187, 187, 187);
+}
+
+/// Moreland's cool-to-warm diverging map at `t` in [-1, 1]: blue at -1,
+/// a light grey at 0, red at 1, interpolated in the Msh space (polar
+/// CIELAB) so that the lightness changes evenly from each end to the middle.
+pub(crate) fn diverging(t: f64) -> RGBColor {
+    // The ends, as Moreland gives them, and the white point in Msh.
+    const COOL: [f64; 3] = [80.0154, 1.0797, -1.1002];
+    const WARM: [f64; 3] = [80.0154, 1.0798, 0.5000];
+    const MID_M: f64 = 88.0;
+    let t = t.clamp(-1.0, 1.0);
+    let (end, s) = if t < 0.0 { (COOL, -t) } else { (WARM, t) };
+    let mid = [MID_M, 0.0, end[2]];
+    let msh = [
+        mid[0] + (end[0] - mid[0]) * s,
+        mid[1] + (end[1] - mid[1]) * s,
+        end[2],
+    ];
+    let (l, a, b) = (
+        msh[0] * msh[1].cos(),
+        msh[0] * msh[1].sin() * msh[2].cos(),
+        msh[0] * msh[1].sin() * msh[2].sin(),
+    );
+    lab_to_srgb(l, a, b)
+}
+
+/// CIELAB (D65) to sRGB, clipped to the gamut.
+fn lab_to_srgb(l: f64, a: f64, b: f64) -> RGBColor {
+    let f = |t: f64| {
+        if t > 6.0 / 29.0 {
+            t * t * t
+        } else {
+            3.0 * (6.0f64 / 29.0).powi(2) * (t - 4.0 / 29.0)
+        }
+    };
+    let fy = (l + 16.0) / 116.0;
+    let (x, y, z) = (
+        0.950_47 * f(fy + a / 500.0),
+        f(fy),
+        1.088_83 * f(fy - b / 200.0),
+    );
+    let linear = [
+        3.240_6 * x - 1.537_2 * y - 0.498_6 * z,
+        -0.968_9 * x + 1.875_8 * y + 0.041_5 * z,
+        0.055_7 * x - 0.204_0 * y + 1.057_0 * z,
+    ];
+    let gamma = |c: f64| {
+        let c = c.clamp(0.0, 1.0);
+        let v = if c <= 0.003_130_8 {
+            12.92 * c
+        } else {
+            1.055 * c.powf(1.0 / 2.4) - 0.055
+        };
+        (v * 255.0).round() as u8
+    };
+    RGBColor(gamma(linear[0]), gamma(linear[1]), gamma(linear[2]))
+}
+
+/// An sRGB colour in CIELAB (D65).
+#[cfg(test)]
+fn srgb_to_lab(c: RGBColor) -> [f64; 3] {
+    let lin = |v: u8| {
+        let v = v as f64 / 255.0;
+        if v <= 0.040_45 {
+            v / 12.92
+        } else {
+            ((v + 0.055) / 1.055).powf(2.4)
+        }
+    };
+    let (r, g, b) = (lin(c.0), lin(c.1), lin(c.2));
+    let x = (0.412_4 * r + 0.357_6 * g + 0.180_5 * b) / 0.950_47;
+    let y = 0.212_6 * r + 0.715_2 * g + 0.072_2 * b;
+    let z = (0.019_3 * r + 0.119_2 * g + 0.950_5 * b) / 1.088_83;
+    let f = |t: f64| {
+        if t > (6.0f64 / 29.0).powi(3) {
+            t.cbrt()
+        } else {
+            t / (3.0 * (6.0f64 / 29.0).powi(2)) + 4.0 / 29.0
+        }
+    };
+    [
+        116.0 * f(y) - 16.0,
+        500.0 * (f(x) - f(y)),
+        200.0 * (f(y) - f(z)),
+    ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_become_the_papers_symbols() {
+        let cases = [
+            ("fs", "fₛ"),
+            ("f0", "f₀"),
+            ("f1", "f₁"),
+            ("omega", "ω"),
+            ("x1", "x₁"),
+            ("x2_0", "x₂(0)"),
+            ("lyap1", "λ₁"),
+            ("K1", "K₁"),
+            ("c4", "c₄"),
+            ("v", "v"),
+            ("duty", "duty"),
+        ];
+        for (name, s) in cases {
+            assert_eq!(symbol(name), s, "{name}");
+        }
+        assert_eq!(label("fs"), "fₛ (1/s²)");
+        assert_eq!(label("duty"), "duty");
+    }
+
+    #[test]
+    fn ticks_never_read_minus_zero() {
+        for v in [0.0, -0.0, -1e-15, 1e-13] {
+            assert_eq!(tick(v), "0");
+        }
+        assert_eq!(tick(-0.5), "−0.5");
+        assert_eq!(tick(2.0), "2");
+        assert_eq!(tick(0.125), "0.125");
+        assert_eq!(tick(-1.5e-4), "−1.5e−4");
+        assert_eq!(tick(2.5e6), "2.5e6");
+        assert_eq!(significant(3.808169, 3), "3.81");
+        assert_eq!(significant(-0.0123456, 2), "−0.012");
+    }
+
+    #[test]
+    fn the_diverging_map_is_symmetric_and_perceptually_even() {
+        let lab: Vec<[f64; 3]> = (-20..=20)
+            .map(|k| srgb_to_lab(diverging(k as f64 / 20.0)))
+            .collect();
+        for k in 0..20 {
+            // Lightness rises strictly from each end to the middle ...
+            assert!(lab[k][0] < lab[k + 1][0] && lab[40 - k][0] < lab[39 - k][0]);
+            // ... and the two sides match, to a unit of L*.
+            assert!((lab[k][0] - lab[40 - k][0]).abs() < 1.0, "{k}");
+        }
+        // Equal steps of the value are near-equal colour differences
+        // (CIE76 ΔE), on each side.
+        let steps: Vec<f64> = lab
+            .windows(2)
+            .map(|w| {
+                (0..3)
+                    .map(|i| (w[1][i] - w[0][i]).powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+            })
+            .collect();
+        let (lo, hi) = steps
+            .iter()
+            .fold((f64::MAX, 0.0f64), |(a, b), &s| (a.min(s), b.max(s)));
+        assert!(hi < 1.6 * lo, "uneven colour steps {steps:?}");
+        // The ends are blue and red, the middle a light neutral.
+        let (cool, mid, warm) = (diverging(-1.0), diverging(0.0), diverging(1.0));
+        assert!(cool.2 > cool.0 && warm.0 > warm.2);
+        let m = srgb_to_lab(mid);
+        assert!(m[0] > 85.0 && m[1].hypot(m[2]) < 3.0, "{m:?}");
+    }
+
+    #[test]
+    fn widths_are_inches_or_pixels() {
+        assert_eq!(FigureStyle::parse_width("3.5in"), Ok(1050));
+        assert_eq!(FigureStyle::parse_width("1100px"), Ok(1100));
+        assert_eq!(FigureStyle::parse_width("800"), Ok(800));
+        for bad in ["wide", "0.5in", "20000px", "nan", ""] {
+            assert!(FigureStyle::parse_width(bad).is_err(), "{bad}");
+        }
+        assert_eq!(FigureStyle::default().pt(8.0), 33);
+    }
+
+    #[test]
+    fn shares_read_as_percentages() {
+        assert_eq!(share(15, 100), "15 %");
+        assert_eq!(share(1, 300), "0.3 %");
+        assert_eq!(share(1, 100_000), "< 0.1 %");
+    }
+}

@@ -1,0 +1,312 @@
+//! The figure style, read back from the figures as SVG: every SVG parses
+//! as XML with its labels as text, legends list exactly the classes that
+//! occur (with their shares, counted here from the table), the λ₁ scale is
+//! symmetric, no tick reads "-0", and a basin map's legend says what each
+//! attractor is.
+
+use crate::common;
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
+
+/// Runs slidemap with `args`, SVG figures, into `out`.
+fn svg_run(args: &[&str], out: &Path) {
+    let o = common::slidemap()
+        .args(args)
+        .args(["--figure-format", "svg", "--out"])
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// Every text of an SVG, in document order; panics unless it parses as XML.
+fn texts(path: &Path) -> Vec<String> {
+    let svg = std::fs::read_to_string(path).unwrap();
+    let doc = roxmltree::Document::parse(&svg)
+        .unwrap_or_else(|e| panic!("{} is not XML: {e}", path.display()));
+    assert_eq!(doc.root_element().tag_name().name(), "svg");
+    doc.descendants()
+        .filter(|n| n.tag_name().name() == "text")
+        .map(|n| n.text().unwrap_or_default().trim().to_string())
+        .collect()
+}
+
+/// The SVG figures of a folder.
+fn svgs(dir: &Path) -> Vec<std::path::PathBuf> {
+    let mut found: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "svg"))
+        .collect();
+    found.sort();
+    found
+}
+
+/// Counts of `column`'s values in a map.csv.
+fn counts(csv: &Path, column: &str) -> (BTreeMap<String, usize>, usize) {
+    let mut r = csv::Reader::from_path(csv).unwrap();
+    let k = r
+        .headers()
+        .unwrap()
+        .iter()
+        .position(|h| h == column)
+        .unwrap();
+    let mut out = BTreeMap::new();
+    let mut total = 0;
+    for row in r.records() {
+        *out.entry(row.unwrap()[k].to_string()).or_insert(0) += 1;
+        total += 1;
+    }
+    (out, total)
+}
+
+/// A share as the legends write it, computed here.
+fn share(n: usize, total: usize) -> String {
+    let p = 100.0 * n as f64 / total as f64;
+    if p >= 9.95 {
+        format!("{p:.0} %")
+    } else if p >= 0.095 {
+        format!("{p:.1} %")
+    } else {
+        "< 0.1 %".into()
+    }
+}
+
+/// Whether a text is a tick that reads minus zero.
+fn minus_zero(t: &str) -> bool {
+    let t = t.trim();
+    (t.starts_with('-') || t.starts_with('−'))
+        && t[t.char_indices().nth(1).map_or(t.len(), |c| c.0)..]
+            .chars()
+            .all(|c| c == '0' || c == '.')
+        && t.chars().count() > 1
+}
+
+#[test]
+fn map_figures_as_svg_are_text_and_honest() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("map");
+    svg_run(
+        &[
+            "sweep",
+            "--x",
+            "fs=1.5:3:24",
+            "--y",
+            "f0=2:3.5:16",
+            "--lyapunov",
+            "--transient",
+            "40",
+            "--window",
+            "20",
+            "--format",
+            "csv",
+            "--backend",
+            "cpu",
+        ],
+        &out,
+    );
+    let files = svgs(&out);
+    let names: Vec<String> = files
+        .iter()
+        .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+        .collect();
+    for want in [
+        "cross_per_period.svg",
+        "duty.svg",
+        "dynamics.svg",
+        "lyapunov.svg",
+        "period.svg",
+        "regime.svg",
+        "stick_per_period.svg",
+    ] {
+        assert!(names.iter().any(|n| n == want), "no {want} in {names:?}");
+    }
+    for f in &files {
+        let t = texts(f);
+        // The axes in the paper's symbols, with units, as text.
+        assert!(t.iter().any(|s| s == "fₛ (1/s²)"), "{}: {t:?}", f.display());
+        assert!(t.iter().any(|s| s == "f₀ (1/s²)"), "{}: {t:?}", f.display());
+        assert!(!t.iter().any(|s| minus_zero(s)), "{}: {t:?}", f.display());
+    }
+    // The regime legend: exactly the regimes of the table, with their shares.
+    let (regimes, total) = counts(&out.join("map.csv"), "regime");
+    let label = |r: &str| match r {
+        "no_contact" => "no contact".to_string(),
+        "stick_slip" => "stick-slip".to_string(),
+        r => r.to_string(),
+    };
+    let want: BTreeSet<String> = regimes
+        .iter()
+        .map(|(r, &n)| format!("{} ({})", label(r), share(n, total)))
+        .collect();
+    let legend: BTreeSet<String> = texts(&out.join("regime.svg"))
+        .into_iter()
+        .filter(|s| s.ends_with("%)"))
+        .collect();
+    assert_eq!(legend, want);
+    assert!(!regimes.contains_key("diverged"));
+    assert!(!texts(&out.join("regime.svg"))
+        .iter()
+        .any(|s| s.contains("diverged")));
+    // λ₁ on one symmetric scale: ±(the 99th percentile of |λ₁|), computed here.
+    let mut r = csv::Reader::from_path(out.join("map.csv")).unwrap();
+    let k = r
+        .headers()
+        .unwrap()
+        .iter()
+        .position(|h| h == "lyap1")
+        .unwrap();
+    let mut sizes: Vec<f64> = r
+        .records()
+        .map(|row| row.unwrap()[k].parse::<f64>().unwrap())
+        .filter(|v| v.is_finite())
+        .map(f64::abs)
+        .collect();
+    sizes.sort_by(f64::total_cmp);
+    let limit = sizes[(sizes.len() as f64 * 0.99) as usize];
+    let bar = texts(&out.join("lyapunov.svg"))
+        .into_iter()
+        .find(|s| s.starts_with("λ₁ (1/s), ±"))
+        .expect("the λ₁ scale says its range");
+    let said: f64 = bar["λ₁ (1/s), ±".len()..]
+        .split(';')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!((said - limit).abs() <= 0.005 * limit, "{bar} vs {limit}");
+    // Its ticks come in pairs ±v around a 0 that reads 0.
+    let ticks: Vec<f64> = texts(&out.join("lyapunov.svg"))
+        .iter()
+        .filter_map(|s| s.replace('−', "-").parse::<f64>().ok())
+        .collect();
+    let negative: Vec<f64> = ticks.iter().filter(|v| **v < 0.0).map(|v| -v).collect();
+    assert!(!negative.is_empty());
+    for v in negative {
+        assert!(ticks.contains(&v), "−{v} has no {v} in {ticks:?}");
+    }
+}
+
+#[test]
+fn a_basin_maps_legend_says_what_each_attractor_is() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("basin");
+    svg_run(
+        &[
+            "sweep",
+            "--x",
+            "x2_0=-5:15:12",
+            "--y",
+            "x3_0=-5:15:8",
+            "--set",
+            "fs=2.55",
+            "--set",
+            "f0=2",
+            "--transient",
+            "40",
+            "--window",
+            "20",
+            "--format",
+            "csv",
+            "--backend",
+            "cpu",
+            "--json",
+        ],
+        &out,
+    );
+    let run: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
+    let named: Vec<String> = run["summary"]["attractor_names"]
+        .as_array()
+        .expect("run.json names the attractors")
+        .iter()
+        .map(|v| v.as_str().unwrap().to_string())
+        .collect();
+    // The legend holds each name, on one line or (too wide for the key)
+    // with its share on a second.
+    let all = texts(&out.join("attractor.svg")).join("\n");
+    for name in &named {
+        let at = name.rfind(" (").unwrap();
+        let wrapped = format!("{}\n{}", &name[..at], &name[at + 1..]);
+        assert!(
+            all.contains(name.as_str()) || all.contains(&wrapped),
+            "{name} not in {all}"
+        );
+    }
+    // Each names its label, regime and period, and its share of the table.
+    let (labels, total) = counts(&out.join("map.csv"), "attractor");
+    for (label, n) in &labels {
+        let entry = named
+            .iter()
+            .find(|s| s.starts_with(&format!("{label}: ")))
+            .unwrap_or_else(|| panic!("attractor {label} unnamed in {named:?}"));
+        assert!(
+            entry.ends_with(&format!("({})", share(*n, total))),
+            "{entry}"
+        );
+        if label.parse::<u32>().is_ok() {
+            assert!(
+                entry.contains("period")
+                    && ["stick", "slip", "no-contact"]
+                        .iter()
+                        .any(|r| entry.contains(r)),
+                "{entry}"
+            );
+        }
+    }
+}
+
+#[test]
+fn trace_and_bifurcation_figures_as_svg_are_text() {
+    let dir = tempfile::tempdir().unwrap();
+    svg_run(
+        &[
+            "trace",
+            "--set",
+            "fs=2.55",
+            "--set",
+            "f0=2",
+            "--lyapunov",
+            "--transient",
+            "40",
+            "--window",
+            "20",
+        ],
+        &dir.path().join("trace"),
+    );
+    let trace = texts(&dir.path().join("trace/trace.svg"));
+    assert!(trace.iter().any(|s| s == "K₁ = n·F₁"), "{trace:?}");
+    let phase = texts(&dir.path().join("trace/phase.svg"));
+    assert!(
+        phase.iter().any(
+            |s| s.starts_with("phase portrait and stroboscopic section: ") && s.contains("λ₁ = ")
+        ),
+        "{phase:?}"
+    );
+    assert!(phase.iter().any(|s| s == "Σ"));
+    svg_run(
+        &[
+            "bifurcation",
+            "--param",
+            "fs=0:3:31",
+            "--lyapunov",
+            "--transient",
+            "20",
+            "--window",
+            "10",
+            "--backend",
+            "cpu",
+        ],
+        &dir.path().join("bif"),
+    );
+    let bif = texts(&dir.path().join("bif/bifurcation.svg"));
+    // One shared x label.
+    assert_eq!(
+        bif.iter().filter(|s| *s == "fₛ (1/s²)").count(),
+        1,
+        "{bif:?}"
+    );
+    for t in trace.iter().chain(&phase).chain(&bif) {
+        assert!(!minus_zero(t), "{t}");
+    }
+}

@@ -310,3 +310,36 @@ fn trace_and_bifurcation_figures_as_svg_are_text() {
         assert!(!minus_zero(t), "{t}");
     }
 }
+
+#[test]
+fn a_map_drawn_in_both_formats_merges_again() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("map");
+    let run = |args: &[&str]| {
+        let o = common::slidemap().args(args).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    let o = out.to_str().unwrap();
+    run(&[
+        "sweep",
+        "--x",
+        "fs=1:2:8",
+        "--y",
+        "f0=2:3:6",
+        "--tile",
+        "4",
+        "--transient",
+        "6",
+        "--window",
+        "3",
+        "--backend",
+        "cpu",
+        "--out",
+        o,
+    ]);
+    run(&["merge", o, "--figure-format", "svg"]);
+    run(&["merge", o]);
+    for name in ["regime.png", "regime.svg", "duty.png", "duty.svg"] {
+        assert!(out.join(name).is_file(), "{name}");
+    }
+}

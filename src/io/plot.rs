@@ -384,7 +384,11 @@ impl Figure for TimeHistory {
         let root = titles(root, style, &self.title, &self.subtitle)?;
         let areas = root.split_evenly((self.panels.len(), 1));
         let last = self.panels.len() - 1;
-        for (k, (area, panel)) in areas.iter().zip(&self.panels).enumerate() {
+        for (k, (whole, panel)) in areas.iter().zip(&self.panels).enumerate() {
+            // The legend beside the panel, where it covers no line.
+            let key_width = (whole.dim_in_pixel().0 as f64 * 0.24) as u32;
+            let (area, key) = whole.split_horizontally(whole.dim_in_pixel().0 - key_width);
+            let area = &area;
             let all_y = panel
                 .series
                 .iter()
@@ -401,64 +405,79 @@ impl Figure for TimeHistory {
             let x_label = (k == last).then_some(t.as_str());
             axes(&mut chart, style, (x_label, &panel.y_label), (6, 5))?;
             let shade = RGBColor(255, 200, 120).mix(0.45);
-            let mut first = true;
-            for &(a, b) in &self.shaded {
-                let (a, b) = (a.max(t_range.0), b.min(t_range.1));
-                if b <= a {
-                    continue;
-                }
-                let s = chart
-                    .draw_series(std::iter::once(Rectangle::new(
-                        [(a, y0), (b, y1)],
-                        shade.filled(),
-                    )))
-                    .map_err(err)?;
-                if first {
-                    s.label("stick").legend(move |(x, y)| {
-                        Rectangle::new([(x, y - 6), (x + 16, y + 6)], shade.filled())
-                    });
-                    first = false;
-                }
-            }
-            let line = style.pt(0.6);
-            if let Some((name, level)) = &panel.level {
-                let level = *level;
+            chart
+                .draw_series(self.shaded.iter().filter_map(|&(a, b)| {
+                    let (a, b) = (a.max(t_range.0), b.min(t_range.1));
+                    (b > a).then(|| Rectangle::new([(a, y0), (b, y1)], shade.filled()))
+                }))
+                .map_err(err)?;
+            if let Some((_, level)) = &panel.level {
                 chart
                     .draw_series(LineSeries::new(
-                        [(t_range.0, level), (t_range.1, level)],
-                        BLACK.stroke_width(line),
+                        [(t_range.0, *level), (t_range.1, *level)],
+                        BLACK.stroke_width(style.pt(0.6)),
                     ))
-                    .map_err(err)?
-                    .label(name.as_str())
-                    .legend(move |(x, y)| {
-                        PathElement::new([(x, y), (x + 16, y)], BLACK.stroke_width(line))
-                    });
+                    .map_err(err)?;
             }
-            for (name, color, points) in &panel.series {
-                let color = *color;
-                let width = style.pt(0.9);
+            for (_, color, points) in &panel.series {
                 chart
                     .draw_series(LineSeries::new(
                         points.iter().copied(),
-                        color.stroke_width(width),
+                        color.stroke_width(style.pt(0.9)),
                     ))
-                    .map_err(err)?
-                    .label(name.as_str())
-                    .legend(move |(x, y)| {
-                        PathElement::new([(x, y), (x + 16, y)], color.stroke_width(width))
-                    });
+                    .map_err(err)?;
             }
-            chart
-                .configure_series_labels()
-                .label_font((FONT, style.pt(8.0)))
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .position(SeriesLabelPosition::UpperRight)
-                .draw()
-                .map_err(err)?;
+            let mut entries: Vec<(String, RGBColor, bool)> = Vec::new();
+            if self
+                .shaded
+                .iter()
+                .any(|&(a, b)| b > t_range.0 && a < t_range.1)
+            {
+                entries.push(("stick".into(), RGBColor(255, 200, 120), true));
+            }
+            if let Some((name, _)) = &panel.level {
+                entries.push((name.clone(), BLACK, false));
+            }
+            entries.extend(panel.series.iter().map(|(n, c, _)| (n.clone(), *c, false)));
+            line_key(&key, style, &entries)?;
         }
         Ok(())
     }
+}
+
+/// A legend of lines (or, where `filled`, shaded boxes) in `area`.
+fn line_key<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    style: &FigureStyle,
+    entries: &[(String, RGBColor, bool)],
+) -> Drawn {
+    let text = TextStyle::from((FONT, style.pt(8.0)).into_font());
+    let (step, swatch) = (style.pt(11.0) as i32, style.pt(10.0) as i32);
+    let x = style.pt(4.0) as i32;
+    for (k, (name, colour, filled)) in entries.iter().enumerate() {
+        let y = style.pt(8.0) as i32 + step * k as i32;
+        let mid = y + style.pt(4.0) as i32;
+        if *filled {
+            area.draw(&Rectangle::new(
+                [(x, y), (x + swatch, mid * 2 - y)],
+                colour.mix(0.45).filled(),
+            ))
+            .map_err(err)?;
+        } else {
+            area.draw(&PathElement::new(
+                [(x, mid), (x + swatch, mid)],
+                colour.stroke_width(style.pt(0.9)),
+            ))
+            .map_err(err)?;
+        }
+        area.draw(&Text::new(
+            name.clone(),
+            (x + swatch * 3 / 2, y),
+            text.clone(),
+        ))
+        .map_err(err)?;
+    }
+    Ok(())
 }
 
 /// How a heatmap maps values to colours.

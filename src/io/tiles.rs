@@ -391,9 +391,13 @@ impl Manifest {
     }
 }
 
-/// Whether a name is one of a sweep's figures (a plain `NAME.png`).
+/// Whether a name is one of a sweep's figures (a plain `NAME.png` or
+/// `NAME.svg`).
 fn is_figure(name: &str) -> bool {
-    name.strip_suffix(".png").is_some_and(|stem| {
+    let stem = name
+        .strip_suffix(".png")
+        .or_else(|| name.strip_suffix(".svg"));
+    stem.is_some_and(|stem| {
         !stem.is_empty() && stem.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
     })
 }

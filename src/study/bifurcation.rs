@@ -16,7 +16,7 @@ use crate::error::{Error, Result};
 use crate::io::export::{num, Table, WriteError};
 use crate::io::output::{Command, OutDir, RunInfo};
 use crate::io::plot::{axes, err, save, titles, Drawn, Figure, Raster, FONT};
-use crate::io::style::{label, palette, symbol, tick, FigureStyle};
+use crate::io::style::{label, palette, symbol, tick, unit, FigureStyle};
 use crate::study::setup::{self, Device, Ensemble};
 use crate::study::summary::SpectrumSummary;
 use plotters::coord::types::RangedCoordf64;
@@ -392,8 +392,16 @@ impl Figure for Diagram {
         let y_labels = [
             "t mod T (s)".to_string(),
             "duty".to_string(),
-            format!("{}(nT)", symbol(names[choice.strobe_var])),
-            format!("{} on Σ", symbol(names[choice.section_var])),
+            format!(
+                "{}(nT){}",
+                symbol(names[choice.strobe_var]),
+                in_unit(names[choice.strobe_var])
+            ),
+            format!(
+                "{} on Σ{}",
+                symbol(names[choice.section_var]),
+                in_unit(names[choice.section_var])
+            ),
             label("lambda1"),
         ];
         for (k, (area, (caption, yr))) in panels.iter().zip(specs).enumerate() {
@@ -532,6 +540,11 @@ fn zero_line<DB: DrawingBackend>(chart: &mut Panel<DB>, xr: &std::ops::Range<f64
         ))
         .map_err(err)?;
     Ok(())
+}
+
+/// " (unit)" of a state component, for a label.
+fn in_unit(name: &str) -> String {
+    unit(name).map_or(String::new(), |u| format!(" ({u})"))
 }
 
 /// The title and subtitle: the swept parameter, and the fixed ones.

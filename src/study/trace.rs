@@ -234,7 +234,7 @@ pub(crate) fn draw_trace(
         panels: vec![
             Panel {
                 y_label: label("x3"),
-                series: vec![("x₃, load speed".into(), palette::BLUE, line(|s| s.x[2]))],
+                series: vec![("x₃".into(), palette::BLUE, line(|s| s.x[2]))],
                 level: Some(("v/Rₗ (Σ)".into(), params.sigma_speed())),
             },
             Panel {

@@ -735,7 +735,7 @@ impl Figure for Heatmap {
         // The overlaid points (located boundaries) are in data
         // coordinates: drawn only where the axes are.
         if x_ok && y_ok {
-            let r = style.pt(1.2);
+            let r = style.pt(0.5);
             chart
                 .draw_series(
                     self.overlay

@@ -9,7 +9,7 @@ use std::process::Command;
 #[test]
 fn the_python_package_passes_its_tests() {
     let Some(python) = common::python(
-        "maturin, pytest, numpy, pandas, pyarrow, xarray, tqdm, nbclient, matplotlib",
+        "maturin, pytest, numpy, pandas, pyarrow, xarray, tqdm, nbclient, matplotlib, ruff",
         "the Python package's tests",
     ) else {
         return;
@@ -48,4 +48,18 @@ fn the_python_package_passes_its_tests() {
         "pytest failed:\n{out}\n{}",
         String::from_utf8_lossy(&o.stderr)
     );
+    // The package's code as ruff has it (python/pyproject.toml's rules).
+    for check in [&["check", "python"][..], &["format", "--check", "python"]] {
+        let o = Command::new(&python)
+            .args(["-m", "ruff"])
+            .args(check)
+            .current_dir(root)
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "ruff {check:?}:\n{}",
+            String::from_utf8_lossy(&o.stdout)
+        );
+    }
 }

@@ -93,7 +93,12 @@ def _axis(keyword: str, value: Any) -> AxisArg:
         name, start, end, count = value
         if not isinstance(name, str):
             raise SettingError(f"{keyword} name {name!r} must be a parameter's name")
-        return (name, _number(f"{keyword} start", start), _number(f"{keyword} end", end), _count(f"{keyword} count", count))
+        return (
+            name,
+            _number(f"{keyword} start", start),
+            _number(f"{keyword} end", end),
+            _count(f"{keyword} count", count),
+        )
     raise SettingError(f"{keyword} {value!r} must be 'NAME=START:END:COUNT' or (name, start, end, count)")
 
 
@@ -195,8 +200,8 @@ class Trace:
         self.summary = summary
 
     def __repr__(self) -> str:
-        s = self.summary
-        return f"<slidemap.Trace {s.get('regime')}, duty {s.get('duty')}, {len(self.samples)} samples, {len(self.events)} events>"
+        s, n, e = self.summary, len(self.samples), len(self.events)
+        return f"<slidemap.Trace {s.get('regime')}, duty {s.get('duty')}, {n} samples, {e} events>"
 
 
 def trace(
@@ -247,7 +252,13 @@ def bifurcation(
     ``out`` the command line's files are kept in that folder."""
     common = _common(backend, precision, transient, window, steps_per_period, set, lyapunov, x0)
     summary, (table,) = _study(
-        _slidemap.bifurcation, ["bifurcation.csv"], out, progress, _axis("param", param), _count("ics", ics), common
+        _slidemap.bifurcation,
+        ["bifurcation.csv"],
+        out,
+        progress,
+        _axis("param", param),
+        _count("ics", ics),
+        common,
     )
     table.attrs["summary"] = summary
     return table
@@ -303,7 +314,9 @@ def validate(
     the command line's files are kept in that folder."""
     common = _common("auto", "f32", transient, window, steps_per_period, set, False, x0)
     x, y = _axis("x", x), _axis("y", y)
-    report, (table,) = _study(_slidemap.validate, ["validate.csv"], out, progress, x, y, bool(paper_points), bool(cpu_only), common)
+    report, (table,) = _study(
+        _slidemap.validate, ["validate.csv"], out, progress, x, y, bool(paper_points), bool(cpu_only), common
+    )
     report["table"] = table
     return report
 
@@ -312,4 +325,3 @@ def devices() -> List[Dict[str, Any]]:
     """The GPU adapters wgpu sees (``slidemap devices``): index, name,
     backend, type, driver and f64 support of each."""
     return json.loads(_slidemap.devices())
-

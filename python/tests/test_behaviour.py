@@ -10,9 +10,9 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import ROOT, SMALL
 
 import slidemap
-from conftest import ROOT, SMALL
 
 
 @pytest.mark.parametrize(
@@ -22,16 +22,25 @@ from conftest import ROOT, SMALL
         (dict(x="fs=0:3"), ["--x", "fs=0:3"], slidemap.SettingError),
         (dict(set={"zz": 1.5}), ["--set", "zz=1.5"], slidemap.SettingError),
         (dict(set={"fs": 1.5}), ["--set", "fs=1.5"], slidemap.SettingError),
-        (dict(set={"f0": -1.5}, x="fs=0:3:4"), ["--set", "f0=-1.5", "--x", "fs=0:3:4"], slidemap.SettingError),
-        (dict(x="fs=0:3:100000", y="f0=2:5:100000"), ["--x", "fs=0:3:100000", "--y", "f0=2:5:100000"],
-         slidemap.SettingError),
+        (
+            dict(set={"f0": -1.5}, x="fs=0:3:4"),
+            ["--set", "f0=-1.5", "--x", "fs=0:3:4"],
+            slidemap.SettingError,
+        ),
+        (
+            dict(x="fs=0:3:100000", y="f0=2:5:100000"),
+            ["--x", "fs=0:3:100000", "--y", "f0=2:5:100000"],
+            slidemap.SettingError,
+        ),
         (dict(steps_per_period=2), ["--steps-per-period", "2"], slidemap.SettingError),
         (dict(x="omega=0:3:4"), ["--x", "omega=0:3:4"], slidemap.SettingError),
     ],
 )
 def test_bad_input_raises_the_cli_message(cli, tmp_path, kwargs, flags, cls):
     with pytest.raises(cls) as raised:
-        slidemap.sweep(backend="cpu", **{**(SMALL if "window" not in kwargs else {"progress": False}), **kwargs})
+        slidemap.sweep(
+            backend="cpu", **{**(SMALL if "window" not in kwargs else {"progress": False}), **kwargs}
+        )
     assert isinstance(raised.value, ValueError) and isinstance(raised.value, slidemap.Error)
     short = [] if "--window" in flags else ["--transient", 6, "--window", 3]
     done = cli("sweep", "--backend", "cpu", *short, *flags, "--out", tmp_path / "never", check=False)
@@ -40,8 +49,12 @@ def test_bad_input_raises_the_cli_message(cli, tmp_path, kwargs, flags, cls):
     # The same line, with each flag spelt as its keyword.
     line = re.sub(r"--set '(\w+)=([^']*)'", r"set['\1']=\2", line)
     line = re.sub(r"--set (\w+)=", r"set['\1']=", line)
-    for flag, keyword in [("--window", "window"), ("--x", "x"), ("--y", "y"),
-                          ("--steps-per-period", "steps_per_period")]:
+    for flag, keyword in [
+        ("--window", "window"),
+        ("--x", "x"),
+        ("--y", "y"),
+        ("--steps-per-period", "steps_per_period"),
+    ]:
         line = line.replace(flag, keyword)
     assert str(raised.value) == line
     assert not (tmp_path / "never").exists()
@@ -108,15 +121,18 @@ except KeyboardInterrupt:
 
 def test_ctrl_c_leaves_no_half_written_folder(tmp_path):
     out = tmp_path / "bifurcation"
-    done = subprocess.run([sys.executable, "-c", FOLDER_CTRL_C, str(out)], capture_output=True,
-                          text=True, timeout=300)
+    done = subprocess.run(
+        [sys.executable, "-c", FOLDER_CTRL_C, str(out)], capture_output=True, text=True, timeout=300
+    )
     assert done.stdout.split() == ["interrupted"], done.stdout + done.stderr
     assert not out.exists() and list(tmp_path.iterdir()) == []
 
 
 def test_progress_is_quiet_without_tqdm():
-    code = "import sys; sys.modules['tqdm'] = None; import slidemap; " \
-           "slidemap.sweep('fs=1:2:2', 'f0=2:3:2', backend='cpu', transient=6.0, window=3.0)"
+    code = (
+        "import sys; sys.modules['tqdm'] = None; import slidemap; "
+        "slidemap.sweep('fs=1:2:2', 'f0=2:3:2', backend='cpu', transient=6.0, window=3.0)"
+    )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert done.returncode == 0 and done.stdout == "" and done.stderr == "", done.stderr
 
@@ -155,8 +171,9 @@ def test_the_notebook_runs():
     book = nbformat.read(path, as_version=4)
     os.environ["SLIDEMAP_NOTEBOOK_SMALL"] = "1"
     try:
-        NotebookClient(book, timeout=600, kernel_name="python3",
-                       resources={"metadata": {"path": str(path.parent)}}).execute()
+        NotebookClient(
+            book, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}
+        ).execute()
     finally:
         del os.environ["SLIDEMAP_NOTEBOOK_SMALL"]
     outputs = [o for cell in book.cells if cell.cell_type == "code" for o in cell.outputs]

@@ -8,8 +8,21 @@ from conftest import ROOT
 
 
 def test_the_python_page_runs_as_written(cli, tmp_path):
-    cli("sweep", "--x", "fs=1:2:6", "--y", "f0=2:3:5", "--backend", "cpu", "--transient", 6,
-        "--window", 3, "--out", tmp_path / "out" / "sweep")
+    cli(
+        "sweep",
+        "--x",
+        "fs=1:2:6",
+        "--y",
+        "f0=2:3:5",
+        "--backend",
+        "cpu",
+        "--transient",
+        6,
+        "--window",
+        3,
+        "--out",
+        tmp_path / "out" / "sweep",
+    )
     page = (ROOT / "docs" / "guide" / "python.md").read_text()
     blocks = re.findall(r"^```python\n(.*?)^```$", page, flags=re.S | re.M)
     assert len(blocks) >= 4

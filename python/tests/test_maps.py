@@ -7,9 +7,9 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
+from conftest import SMALL
 
 import slidemap
-from conftest import SMALL
 
 
 def same_values(a: np.ndarray, b: np.ndarray) -> bool:
@@ -54,10 +54,28 @@ def test_sweep_equals_the_cli_map(cli, tmp_path, precision, lyapunov, backend):
 
 def test_a_basin_map_equals_the_cli_map(cli, tmp_path):
     out = tmp_path / "basin"
-    cli("sweep", "--x", "x2_0=-5:15:6", "--y", "x3_0=-5:15:4", "--set", "fs=2.55", "--set", "f0=2",
-        "--backend", "cpu", "--transient", 6, "--window", 3, "--out", out)
-    m = slidemap.sweep("x2_0=-5:15:6", ("x3_0", -5.0, 15.0, 4), set={"fs": 2.55, "f0": 2.0},
-                       backend="cpu", **SMALL)
+    cli(
+        "sweep",
+        "--x",
+        "x2_0=-5:15:6",
+        "--y",
+        "x3_0=-5:15:4",
+        "--set",
+        "fs=2.55",
+        "--set",
+        "f0=2",
+        "--backend",
+        "cpu",
+        "--transient",
+        6,
+        "--window",
+        3,
+        "--out",
+        out,
+    )
+    m = slidemap.sweep(
+        "x2_0=-5:15:6", ("x3_0", -5.0, 15.0, 4), set={"fs": 2.55, "f0": 2.0}, backend="cpu", **SMALL
+    )
     assert_equals_table(m, out / "map.parquet")
     assert m.categories["attractor"][-2:] == ["other", "diverged"]
 
@@ -94,8 +112,22 @@ def test_categories_are_fixed_and_maps_concatenate():
 
 def test_open_map_of_a_merged_four_shard_folder_equals_an_in_process_sweep(cli, tmp_path):
     out = tmp_path / "sharded"
-    args = ["--x", "fs=0:3:9", "--y", "f0=2:5:7", "--tile", 3, "--backend", "cpu",
-            "--transient", 6, "--window", 3, "--out", out]
+    args = [
+        "--x",
+        "fs=0:3:9",
+        "--y",
+        "f0=2:5:7",
+        "--tile",
+        3,
+        "--backend",
+        "cpu",
+        "--transient",
+        6,
+        "--window",
+        3,
+        "--out",
+        out,
+    ]
     for shard in range(4):
         cli("sweep", *args, "--shard", f"{shard}/4")
     cli("merge", out)
@@ -103,8 +135,11 @@ def test_open_map_of_a_merged_four_shard_folder_equals_an_in_process_sweep(cli, 
     computed = slidemap.sweep("fs=0:3:9", "f0=2:5:7", backend="cpu", **SMALL)
     assert opened.columns == computed.columns and opened.shape == computed.shape == (7, 9)
     for name in opened.columns:
-        assert same_values(opened[name], computed[name]) if name not in opened.categories else \
-            np.array_equal(opened[name], computed[name]), name
+        assert (
+            same_values(opened[name], computed[name])
+            if name not in opened.categories
+            else np.array_equal(opened[name], computed[name])
+        ), name
     # The same map; only the tiling (which does not change a number) differs.
     assert {**opened.config, "tile": None} == {**computed.config, "tile": None}
     assert opened.to_xarray().equals(computed.to_xarray())
@@ -112,8 +147,21 @@ def test_open_map_of_a_merged_four_shard_folder_equals_an_in_process_sweep(cli, 
 
 def test_every_reader_sees_the_metadata(cli, tmp_path):
     out = tmp_path / "map"
-    cli("sweep", "--x", "fs=1:2:3", "--y", "f0=2:3:2", "--backend", "cpu",
-        "--transient", 6, "--window", 3, "--out", out)
+    cli(
+        "sweep",
+        "--x",
+        "fs=1:2:3",
+        "--y",
+        "f0=2:3:2",
+        "--backend",
+        "cpu",
+        "--transient",
+        6,
+        "--window",
+        3,
+        "--out",
+        out,
+    )
     meta = pq.read_schema(out / "map.parquet").metadata
     assert meta[b"slidemap.x"] == b"fs" and meta[b"slidemap.y"] == b"f0"
     assert json.loads(meta[b"slidemap.config"])["grid"]["y"]["name"] == "f0"
@@ -123,8 +171,14 @@ def test_every_reader_sees_the_metadata(cli, tmp_path):
 
 def test_progress_counts_up_to_the_total():
     heard = []
-    slidemap.sweep("fs=1:2:4", "f0=2:3:4", backend="cpu", transient=6.0, window=3.0,
-                   progress=lambda stage, done, total: heard.append((stage, done, total)))
+    slidemap.sweep(
+        "fs=1:2:4",
+        "f0=2:3:4",
+        backend="cpu",
+        transient=6.0,
+        window=3.0,
+        progress=lambda stage, done, total: heard.append((stage, done, total)),
+    )
     assert heard and heard[-1][0] == "sweep" and heard[-1][1] == heard[-1][2] > 0
     assert all(a[1] <= b[1] for a, b in zip(heard, heard[1:]))
     # A tqdm bar, where tqdm is installed, draws without a word on stdout.

@@ -83,7 +83,7 @@ fn run<T: Send>(
             match got {
                 Ok(result) => {
                     if result.is_ok() {
-                        tell(py, progress, &watch, &mut shown)?;
+                        tell(progress, &watch, &mut shown)?;
                     }
                     return result.map_err(|e| error(py, &e));
                 }
@@ -96,7 +96,7 @@ fn run<T: Send>(
             }
             let heard = py
                 .check_signals()
-                .and_then(|()| tell(py, progress, &watch, &mut shown));
+                .and_then(|()| tell(progress, &watch, &mut shown));
             if let Err(e) = heard {
                 watch.stop.store(true, Ordering::Relaxed);
                 let receiver = rx.take().expect("kept");
@@ -109,7 +109,6 @@ fn run<T: Send>(
 
 /// Calls `progress` with the watcher's count, if it moved since `shown`.
 fn tell(
-    py: Python<'_>,
     progress: Option<&Bound<'_, PyAny>>,
     watch: &Watch,
     shown: &mut (String, u64, u64),
@@ -122,7 +121,6 @@ fn tell(
         progress.call1((now.0.as_str(), now.1, now.2))?;
         *shown = now;
     }
-    let _ = py;
     Ok(())
 }
 

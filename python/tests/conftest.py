@@ -11,6 +11,8 @@ ROOT = Path(__file__).resolve().parents[2]
 
 #: A small, short map every test can afford on two cores.
 SMALL = dict(transient=6.0, window=3.0, progress=False)
+#: The same settings on the command line, on the CPU backend.
+SHORT_CLI = ("--backend", "cpu", "--transient", 6, "--window", 3)
 
 
 def cli_path() -> str:

@@ -4,7 +4,7 @@ import re
 import subprocess
 import sys
 
-from conftest import ROOT
+from conftest import ROOT, SHORT_CLI
 
 
 def test_the_python_page_runs_as_written(cli, tmp_path):
@@ -14,12 +14,7 @@ def test_the_python_page_runs_as_written(cli, tmp_path):
         "fs=1:2:6",
         "--y",
         "f0=2:3:5",
-        "--backend",
-        "cpu",
-        "--transient",
-        6,
-        "--window",
-        3,
+        *SHORT_CLI,
         "--out",
         tmp_path / "out" / "sweep",
     )

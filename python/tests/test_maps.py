@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
-from conftest import SMALL
+from conftest import SHORT_CLI, SMALL
 
 import slidemap
 
@@ -64,12 +64,7 @@ def test_a_basin_map_equals_the_cli_map(cli, tmp_path):
         "fs=2.55",
         "--set",
         "f0=2",
-        "--backend",
-        "cpu",
-        "--transient",
-        6,
-        "--window",
-        3,
+        *SHORT_CLI,
         "--out",
         out,
     )
@@ -119,12 +114,7 @@ def test_open_map_of_a_merged_four_shard_folder_equals_an_in_process_sweep(cli, 
         "f0=2:5:7",
         "--tile",
         3,
-        "--backend",
-        "cpu",
-        "--transient",
-        6,
-        "--window",
-        3,
+        *SHORT_CLI,
         "--out",
         out,
     ]
@@ -153,12 +143,7 @@ def test_every_reader_sees_the_metadata(cli, tmp_path):
         "fs=1:2:3",
         "--y",
         "f0=2:3:2",
-        "--backend",
-        "cpu",
-        "--transient",
-        6,
-        "--window",
-        3,
+        *SHORT_CLI,
         "--out",
         out,
     )

@@ -4,6 +4,7 @@ equal the command line's files."""
 import json
 
 import pandas as pd
+from conftest import SHORT_CLI
 from pandas.testing import assert_frame_equal
 
 import slidemap
@@ -57,12 +58,7 @@ def test_bifurcation_equals_the_cli_table(cli, tmp_path):
         "bifurcation",
         "--param",
         "fs=0:3:12",
-        "--backend",
-        "cpu",
-        "--transient",
-        6,
-        "--window",
-        3,
+        *SHORT_CLI,
         "--out",
         out,
     )

@@ -16,7 +16,8 @@ use crate::error::{Error, Result};
 use crate::io::export::{num, Table, WriteError};
 use crate::io::output::{Command, OutDir, RunInfo};
 use crate::io::plot::{axes, err, save, titles, Drawn, Figure, Raster, FONT};
-use crate::io::style::{label, palette, symbol, tick, unit, FigureStyle};
+use crate::io::style::{label, palette, symbol, unit, FigureStyle};
+use crate::study::map::fixed_parameters;
 use crate::study::setup::{self, Device, Ensemble};
 use crate::study::summary::SpectrumSummary;
 use plotters::coord::types::RangedCoordf64;
@@ -553,13 +554,8 @@ pub(crate) fn diagram_title(
     base: &Params,
     backlash: crate::core::model::Backlash,
 ) -> (String, String) {
-    let fixed: Vec<String> = ["fs", "f0", "f1", "omega"]
-        .iter()
-        .filter(|n| **n != axis.name)
-        .map(|n| format!("{} = {}", symbol(n), tick(base.get(n).unwrap_or(f64::NAN))))
-        .collect();
     (
         format!("sliding bifurcation along {}", symbol(&axis.name)),
-        format!("{}; {backlash} backlash", fixed.join(", ")),
+        fixed_parameters(base, &[&axis.name], backlash),
     )
 }

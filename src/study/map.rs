@@ -5,6 +5,7 @@
 //! the attractor labels).
 
 use crate::core::grid::{Axis, Grid};
+use crate::core::model::Params;
 use crate::core::observe::{Observables, Regime, LAMBDA_ZERO};
 use crate::io::export::WriteError;
 use crate::io::plot::{present, save, FigureStyle, HeatAxis, HeatScale, Heatmap};
@@ -40,21 +41,24 @@ pub(crate) const REGIME_COLOURS: [(&str, RGBColor); 5] = [
     ("diverged", palette::BLACK),
 ];
 
-/// A map's subtitle: the parameters neither axis sweeps among fs, f0, f1
-/// and omega, in the paper's symbols, and the backlash law.
-pub(crate) fn subtitle(grid: &Grid, backlash: crate::core::model::Backlash) -> String {
+/// A figure's subtitle: fs, f0, f1 and omega of `base` in the paper's
+/// symbols, those in `swept` aside, and the backlash law.
+pub(crate) fn fixed_parameters(
+    base: &Params,
+    swept: &[&str],
+    backlash: crate::core::model::Backlash,
+) -> String {
     let fixed: Vec<String> = ["fs", "f0", "f1", "omega"]
         .iter()
-        .filter(|n| **n != grid.x.name && **n != grid.y.name)
-        .map(|n| {
-            format!(
-                "{} = {}",
-                symbol(n),
-                tick(grid.base.get(n).unwrap_or(f64::NAN))
-            )
-        })
+        .filter(|n| !swept.contains(n))
+        .map(|n| format!("{} = {}", symbol(n), tick(base.get(n).unwrap_or(f64::NAN))))
         .collect();
     format!("{}; {backlash} backlash", fixed.join(", "))
+}
+
+/// A map's subtitle: the parameters neither axis sweeps, and the backlash law.
+pub(crate) fn subtitle(grid: &Grid, backlash: crate::core::model::Backlash) -> String {
+    fixed_parameters(&grid.base, &[&grid.x.name, &grid.y.name], backlash)
 }
 
 /// The attractor an instance of a basin map lands on.

@@ -177,7 +177,7 @@ struct Doc<'a> {
 
 impl Doc<'_> {
     /// The diagram along `name` from `start` to `end` around the paper's
-    /// point (fs, f0) = (1.5, 3), written as `stem`.csv and `stem`.png.
+    /// point (fs, f0) = (1.5, 3), written as `stem`.csv and the figure `stem`.
     fn diagram(&self, stem: &str, name: &str, start: f64, end: f64) -> Result<Vec<Point>> {
         let base = paper(1.5, 3.0);
         let axis = Axis {
@@ -210,6 +210,11 @@ impl Doc<'_> {
         Ok(points)
     }
 
+    /// The extension of the figures' format, for the index's links.
+    fn ext(&self) -> &'static str {
+        self.figures.format.extension()
+    }
+
     fn verdict(&mut self, figure: &'static str, agrees: bool) -> &'static str {
         self.verdicts.push(Verdict { figure, agrees });
         if agrees {
@@ -232,10 +237,11 @@ impl Doc<'_> {
             steps,
         } = figs_6_7_agree(&fs_points, onset.is_some());
         let verdict = self.verdict(FIGURE, agrees);
+        let ext = self.ext();
         let _ = writeln!(
         self.md,
         "## Figs. 6 and 7: sliding bifurcation and duty cycle against fs (f0 = 3)\n\n\
-         ![sliding bifurcation along fs](fig6_7_fs.png)\n\n\
+         ![sliding bifurcation along fs](fig6_7_fs.{ext})\n\n\
          Panel (a) is the sliding time bifurcation diagram (Fig. 6): for each fs, the phases within \
          the forcing period at which the flow sticks. Panel (b) is the duty cycle (Fig. 7). Panels (c) \
          and (d) add the stroboscopic x1(nT) and the Sigma section (x1 at each arrival on Sigma).\n\n\
@@ -261,7 +267,7 @@ impl Doc<'_> {
         for fs in [1.2, 1.5, 1.8, 2.0, 2.5] {
             let stem = format!("fig8_fs_{fs}");
             let o = trace_figure(self.dir, &stem, paper(fs, 3.0), &self.figures)?;
-            fig8.push((fs, o, format!("{stem}.png")));
+            fig8.push((fs, o, format!("{stem}.{}", self.ext())));
         }
         let obs: Vec<Observables> = fig8.iter().map(|f| f.1).collect();
         let no_stick_low = obs[0].duty == 0.0 && obs[0].cross_per_period >= 1.0;
@@ -304,10 +310,11 @@ impl Doc<'_> {
             FIGURE,
             figs_9_10_agree(&d, vanish.as_ref().map(|b| b.value)),
         );
+        let ext = self.ext();
         let _ = writeln!(
         self.md,
         "## Figs. 9 and 10: sliding bifurcation and duty cycle against f0 (fs = 1.5)\n\n\
-         ![sliding bifurcation along f0](fig9_10_f0.png)\n\n\
+         ![sliding bifurcation along f0](fig9_10_f0.{ext})\n\n\
          Paper: the sliding region first shrinks as f0 grows, then grows, and at last disappears \
          through a grazing-sliding bifurcation. Here: duty {:.3} at f0 = 3, {:.3} at 3.5, {:.3} at 4 \
          and {:.3} at 4.5, and stick vanishes at f0 = {}. {}\n",
@@ -335,7 +342,7 @@ impl Doc<'_> {
         for &f0 in values {
             let stem = format!("{fig}_f0_{f0}");
             let o = trace_figure(self.dir, &stem, paper(1.5, f0), &self.figures)?;
-            let file = format!("{stem}.png");
+            let file = format!("{stem}.{}", self.ext());
             let _ = writeln!(
                 self.md,
                 "![f0 = {f0}]({file})\n\nf0 = {f0}: {}, duty {:.4}.\n",
@@ -421,10 +428,11 @@ impl Doc<'_> {
             &self.figures,
         )?;
         let count = |r: Regime| obs.iter().filter(|o| o.regime == r).count();
+        let ext = self.ext();
         let _ = writeln!(
             self.md,
             "## The default map: regime and duty over fs × f0\n\n\
-         ![regime map](map/regime.png)\n\n![duty map](map/duty.png)\n\n\
+         ![regime map](map/regime.{ext})\n\n![duty map](map/duty.{ext})\n\n\
          {n} × {n} instances: {} no contact, {} slip, {} stick-slip, {} stick. The paper's \
          two diagrams are the lines f0 = 3 and fs = 1.5 of this map.\n",
             count(Regime::NoContact),
@@ -476,10 +484,11 @@ impl Doc<'_> {
             "Most of them do not have a positive largest exponent: they are long periods or \
              quasi-periodic motion rather than chaos."
         };
+        let ext = self.ext();
         let _ = writeln!(
             self.md,
             "## The largest Lyapunov exponent over the same plane\n\n\
-         ![lambda1 map](map/lyapunov.png)\n\n![dynamics map](map/dynamics.png)\n\n\
+         ![lambda1 map](map/lyapunov.{ext})\n\n![dynamics map](map/dynamics.{ext})\n\n\
          The tangent basis goes through every crossing and stick entry with its saltation \
          matrix. Of the {} instances where the stroboscopic detector finds no period up to {}, \
          all with fs in [{:.3}, {:.3}] and f0 in [{:.3}, {:.3}], {chaotic} have \
@@ -613,10 +622,7 @@ pub(crate) fn reproduce(
     }
     table.save()?;
     Ok(Reproduction {
-        // The text names each figure as a PNG; an SVG run links its SVGs.
-        markdown: doc
-            .md
-            .replace(".png)", &format!(".{})", figures.format.extension())),
+        markdown: doc.md,
         verdicts: doc.verdicts,
         onset,
         vanish,

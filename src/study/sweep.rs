@@ -213,19 +213,55 @@ impl SweepConfig {
     }
 }
 
+/// A sweep ready to compute: its checked settings, its map and its backend.
+struct Opened {
+    setup: Setup,
+    map: MapConfig,
+    backend: Box<dyn crate::ensemble::Backend>,
+    /// The line that says which backend it is.
+    backend_note: String,
+    /// Instance-steps of one instance.
+    steps: u64,
+}
+
+impl SweepConfig {
+    /// Checks every setting, runs `before_backend` (the output folder's
+    /// check: the backend takes seconds to open on a software GPU), then
+    /// opens the backend and makes the map's configuration for it.
+    fn open(&self, before_backend: impl FnOnce() -> Result<()>) -> Result<Opened> {
+        let setup = self.ensemble.setup()?;
+        let (grid, basin) = self.checked(&setup)?;
+        before_backend()?;
+        let (backend, backend_note) = self.device.open_quiet()?;
+        let steps = self.ensemble.steps(&setup);
+        let map = self.map(grid, basin, &setup, Device::kind(backend.as_ref()), steps);
+        Ok(Opened {
+            setup,
+            map,
+            backend,
+            backend_note,
+            steps,
+        })
+    }
+}
+
 /// Runs a sweep: checks every setting and the output folder before the
 /// backend opens, computes the tiles this run owns that are not done yet,
 /// and (a whole-map run) finishes the map. `progress` hears the plan, the
 /// backend, the instance-steps and the reading of the parts.
 pub fn run(config: &SweepConfig, progress: &dyn Progress) -> Result<SweepReport> {
-    let setup = config.ensemble.setup()?;
-    let (grid, basin) = config.checked(&setup)?;
     let shard = config.shard.filter(|s| s.count > 1);
-    // Before the backend opens (seconds on a software GPU).
-    OutDir::check(&config.out, Command::Sweep)?;
-    let (backend, backend_note) = config.device.open_quiet()?;
-    let steps = config.ensemble.steps(&setup);
-    let map = config.map(grid, basin, &setup, Device::kind(backend.as_ref()), steps);
+    let Opened {
+        setup,
+        map,
+        backend,
+        backend_note,
+        steps,
+    } = config.open(|| {
+        OutDir::check(&config.out, Command::Sweep)
+            .map(drop)
+            .map_err(Into::into)
+    })?;
     let tile = map.tile;
     let tiling = map.tiling();
     let mut plan = map.plan(&backend.label());
@@ -372,11 +408,13 @@ pub struct ComputedMap {
 /// [`run`], with nothing written (`out`, `shard`, `format` and
 /// `overwrite` are not used). The table equals the one [`run`] writes.
 pub fn compute(config: &SweepConfig, progress: &dyn Progress) -> Result<ComputedMap> {
-    let setup = config.ensemble.setup()?;
-    let (grid, basin) = config.checked(&setup)?;
-    let (backend, backend_note) = config.device.open_quiet()?;
-    let steps = config.ensemble.steps(&setup);
-    let map = config.map(grid, basin, &setup, Device::kind(backend.as_ref()), steps);
+    let Opened {
+        setup,
+        map,
+        backend,
+        backend_note,
+        steps,
+    } = config.open(|| Ok(()))?;
     progress.note(&map.plan(&backend.label()));
     progress.note(&backend_note);
     let template = config.ensemble.job(&setup, vec![setup.base])?;

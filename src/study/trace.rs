@@ -15,8 +15,9 @@ use crate::io::plot::{
     axes, err, padded_range, save, titles, Chart, DrawError, Drawn, Figure, Panel, Raster,
     TimeHistory, FONT,
 };
-use crate::io::style::{label, palette, significant, symbol, tick, FigureStyle};
+use crate::io::style::{label, palette, significant, tick, FigureStyle};
 use crate::reference::{Record, Run, Sample, SolverConfig};
+use crate::study::map::fixed_parameters;
 use crate::study::setup::{Model, Times};
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -211,16 +212,6 @@ pub(crate) fn draw_trace(
     let shown: Vec<_> = record.samples.iter().filter(|s| s.t >= t0).collect();
     let line =
         |f: fn(&Sample) -> f64| -> Vec<(f64, f64)> { shown.iter().map(|s| (s.t, f(s))).collect() };
-    let fixed: Vec<String> = ["fs", "f0", "f1", "omega"]
-        .iter()
-        .map(|n| {
-            format!(
-                "{} = {}",
-                symbol(n),
-                tick(params.get(n).unwrap_or(f64::NAN))
-            )
-        })
-        .collect();
     let figure = TimeHistory {
         title: format!(
             "{}, duty {}: the last {} periods",
@@ -228,7 +219,7 @@ pub(crate) fn draw_trace(
             tick((o.duty * 1e4).round() / 1e4),
             plot_periods.max(1)
         ),
-        subtitle: format!("{}; {} backlash", fixed.join(", "), run.backlash),
+        subtitle: fixed_parameters(&params, &[], run.backlash),
         t_range: (t0, t_end),
         shaded: record.stick_intervals(t_end),
         panels: vec![

@@ -49,6 +49,8 @@
 pub mod core;
 pub mod ensemble;
 pub mod error;
+#[cfg(feature = "explore")]
+pub mod explore;
 pub mod io;
 pub mod reference;
 pub mod study;

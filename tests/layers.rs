@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 /// The layers, lowest first, with the layers each may name. The crate's
 /// one error type gathers every layer's errors, and only the studies (and
 /// the front ends) name it.
-const LAYERS: [(&str, &[&str]); 6] = [
+const LAYERS: [(&str, &[&str]); 7] = [
     ("core", &["core"]),
     ("reference", &["core", "reference"]),
     ("ensemble", &["core", "ensemble"]),
@@ -20,6 +20,19 @@ const LAYERS: [(&str, &[&str]); 6] = [
         &["core", "reference", "ensemble", "io", "study", "error"],
     ),
     ("error", &["core", "reference", "ensemble", "io", "error"]),
+    // The explore page's server: a front end in the library, over the studies.
+    (
+        "explore",
+        &[
+            "core",
+            "reference",
+            "ensemble",
+            "io",
+            "study",
+            "error",
+            "explore",
+        ],
+    ),
 ];
 
 fn src() -> PathBuf {

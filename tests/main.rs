@@ -7,6 +7,7 @@ mod common;
 mod boundary;
 mod cli;
 mod docs;
+mod explore;
 mod figures;
 mod hardening;
 mod layers;

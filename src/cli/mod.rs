@@ -10,6 +10,7 @@ mod bench;
 mod bifurcation;
 mod boundary;
 mod devices;
+mod explore;
 mod merge;
 mod reproduce;
 mod sweep;
@@ -61,6 +62,8 @@ pub enum Command {
     Devices(devices::DevicesArgs),
     /// Gathers a sharded sweep's tiles into its map, once every tile is there.
     Merge(merge::MergeArgs),
+    /// A map on a local web page: hover, click for a trace, drag to zoom.
+    Explore(explore::ExploreArgs),
 }
 
 /// clap's whole message on one line: every line before its usage block,
@@ -104,7 +107,7 @@ pub fn not_text(args: &[std::ffi::OsString]) -> String {
 }
 
 /// The settings the library names in backticks, which are flags here.
-const SETTINGS: [&str; 40] = [
+const SETTINGS: [&str; 41] = [
     "x",
     "y",
     "backlash",
@@ -145,6 +148,7 @@ const SETTINGS: [&str; 40] = [
     "quick",
     "json",
     "set",
+    "port",
 ];
 
 /// A library message in the command line's words: each setting named in
@@ -218,6 +222,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Reproduce(a) => reproduce::run(a),
         Command::Devices(a) => devices::run(a),
         Command::Merge(a) => merge::run(a),
+        Command::Explore(a) => explore::run(a),
     }
 }
 
@@ -592,7 +597,10 @@ mod fuzz {
                 let p = c.model.params()?;
                 c.times.horizon(&p).map(|_| ())
             }),
-            Command::Reproduce(_) | Command::Devices(_) | Command::Merge(_) => Ok(Ok(())),
+            Command::Reproduce(_)
+            | Command::Devices(_)
+            | Command::Merge(_)
+            | Command::Explore(_) => Ok(Ok(())),
         };
     }
 
@@ -639,6 +647,110 @@ mod fuzz {
             slowest.get() < Duration::from_millis(200),
             "{:?}",
             slowest.get()
+        );
+    }
+}
+
+/// The command lines the library writes (the explore page shows them for
+/// a zoom and a trace) parse back into the settings they were made from.
+#[cfg(test)]
+mod commands {
+    use super::*;
+    use slidemap::core::model::Backlash;
+    use slidemap::{SweepConfig, TraceConfig};
+
+    /// The command a command line is.
+    fn parsed(text: &str) -> Command {
+        Cli::try_parse_from(text.split_whitespace())
+            .unwrap_or_else(|e| panic!("{text}: {e}"))
+            .command
+    }
+
+    fn model() -> Model {
+        Model {
+            set: vec![("fs".into(), 1.75), ("mu2".into(), 0.001)],
+            backlash: Backlash::Deadzone,
+        }
+    }
+
+    #[test]
+    fn a_sweeps_command_line_parses_back_into_its_settings() {
+        let mut c = SweepConfig {
+            x: Axis::parse("omega=5:12.5:33").unwrap(),
+            y: Axis::parse("f0=2.25:4:17").unwrap(),
+            ..SweepConfig::default()
+        };
+        c.ensemble = Ensemble {
+            model: model(),
+            times: Times {
+                transient: 150.0,
+                window: 40.5,
+            },
+            scheme: Scheme {
+                steps_per_period: 96,
+                event_cap: 9,
+                x0: [0.5, -1.0, 0.0],
+                lyapunov: true,
+            },
+        };
+        c.device.backend = BackendChoice::Cpu;
+        c.device.precision = Precision::F64;
+        let text = c.command();
+        let Command::Sweep(a) = parsed(&text) else {
+            panic!("not a sweep: {text}")
+        };
+        let back = a.config().unwrap();
+        assert_eq!((&back.x, &back.y), (&c.x, &c.y));
+        assert_eq!(back.ensemble, c.ensemble);
+        assert_eq!(
+            (back.device.backend, back.device.precision),
+            (BackendChoice::Cpu, Precision::F64)
+        );
+
+        // A basin map's labelling too; the defaults are left out.
+        c.x = Axis::parse("x1_0=-1:1:9").unwrap();
+        c.attractor_tol = Some(0.005);
+        c.attractors = Some(3);
+        c.ensemble = Ensemble::default();
+        let text = c.command();
+        assert!(
+            !text.contains("--transient") && !text.contains("--set"),
+            "{text}"
+        );
+        let Command::Sweep(a) = parsed(&text) else {
+            panic!("not a sweep: {text}")
+        };
+        let back = a.config().unwrap();
+        assert_eq!(
+            (back.attractor_tol, back.attractors),
+            (Some(0.005), Some(3))
+        );
+        assert_eq!(back.ensemble, c.ensemble);
+    }
+
+    #[test]
+    fn a_traces_command_line_parses_back_into_its_settings() {
+        let c = TraceConfig {
+            model: model(),
+            times: Times {
+                transient: 20.0,
+                window: 10.0,
+            },
+            t_end: Some(45.5),
+            x0: [0.25, 0.0, -2.0],
+            lyapunov: true,
+            ..TraceConfig::default()
+        };
+        let text = c.command();
+        let Command::Trace(a) = parsed(&text) else {
+            panic!("not a trace: {text}")
+        };
+        let back = a.config().unwrap();
+        assert_eq!(back.model, c.model);
+        assert_eq!(back.times, c.times);
+        assert_eq!(
+            (back.t_end, back.x0, back.lyapunov),
+            (c.t_end, c.x0, c.lyapunov)
         );
     }
 }

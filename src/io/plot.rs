@@ -133,12 +133,30 @@ pub(crate) fn save<F: Figure>(
     style: &FigureStyle,
     figure: F,
 ) -> Result<Option<String>, WriteError> {
-    register_font();
     // Appended, not set: a stem may hold a dot (fig8_fs_1.5).
     let mut name = stem.as_os_str().to_owned();
     name.push(".");
     name.push(style.format.extension());
     let target = std::path::PathBuf::from(name);
+    let bytes = match encode(style, figure) {
+        Ok(bytes) => bytes,
+        Err(why) => {
+            eprintln!(
+                "slidemap: skipped {}: {why}; the data is written",
+                target.display()
+            );
+            return Ok(None);
+        }
+    };
+    write_bytes(&target, &bytes)?;
+    Ok(target.file_name().map(|n| n.to_string_lossy().into_owned()))
+}
+
+/// Draws `figure` in `style` on a worker thread, and gives back the file's
+/// bytes (PNG or SVG) if it finished within [`figure_budget`]; else why
+/// not (its thread is left to finish on its own).
+pub(crate) fn encode<F: Figure>(style: &FigureStyle, figure: F) -> Result<Vec<u8>, String> {
+    register_font();
     let size = figure.size(style);
     let (tx, rx) = std::sync::mpsc::channel();
     let style_in = *style;
@@ -147,35 +165,26 @@ pub(crate) fn save<F: Figure>(
         .spawn(move || {
             let _ = tx.send(render(&figure, &style_in, size));
         })
-        .map_err(WriteError::at("start a thread to draw", &target))?;
+        .map_err(|e| format!("no thread to draw it on: {e}"))?;
     let budget = figure_budget();
-    let skipped = |why: String| {
-        eprintln!(
-            "slidemap: skipped {}: {why}; the data is written",
-            target.display()
-        );
-        Ok(None)
-    };
     let drawing = match rx.recv_timeout(budget) {
         Ok(Ok(drawing)) => drawing,
-        Ok(Err(e)) => return skipped(e.to_string()),
+        Ok(Err(e)) => return Err(e.to_string()),
         Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
-            return skipped(format!(
+            return Err(format!(
                 "drawing it took more than {:.1} s (SLIDEMAP_FIGURE_SECONDS)",
                 budget.as_secs_f64()
             ))
         }
         Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
-            return skipped("the plotting library failed".into())
+            return Err("the plotting library failed".into())
         }
     };
-    let bytes = match drawing {
+    match drawing {
         Drawing::Pixels(pixels) => encode_png(&pixels, size.0 as usize, size.1 as usize)
-            .map_err(|e| WriteError::writing(&target, e))?,
-        Drawing::Svg(text) => text.into_bytes(),
-    };
-    write_bytes(&target, &bytes)?;
-    Ok(target.file_name().map(|n| n.to_string_lossy().into_owned()))
+            .map_err(|e| format!("encoding it as PNG failed: {e}")),
+        Drawing::Svg(text) => Ok(text.into_bytes()),
+    }
 }
 
 /// Draws `figure` on the backend of `style`'s format.
@@ -226,7 +235,7 @@ fn render<F: Figure>(
 
 /// RGB pixels as PNG bytes, with the settings of plotters' own encoder
 /// (the image crate's).
-fn encode_png(pixels: &[u8], w: usize, h: usize) -> Result<Vec<u8>, png::EncodingError> {
+pub(crate) fn encode_png(pixels: &[u8], w: usize, h: usize) -> Result<Vec<u8>, png::EncodingError> {
     let mut bytes = Vec::new();
     let mut encoder = png::Encoder::new(&mut bytes, w as u32, h as u32);
     encoder.set_color(png::ColorType::Rgb);
@@ -241,7 +250,7 @@ fn encode_png(pixels: &[u8], w: usize, h: usize) -> Result<Vec<u8>, png::Encodin
 }
 
 /// Standard base64 (RFC 4648, padded).
-fn base64(bytes: &[u8]) -> String {
+pub(crate) fn base64(bytes: &[u8]) -> String {
     const ABC: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
     let mut out = String::with_capacity(bytes.len().div_ceil(3) * 4);
     for chunk in bytes.chunks(3) {
@@ -523,9 +532,6 @@ pub(crate) fn present(codes: &[f64], palette: &[(String, RGBColor)]) -> Vec<Clas
         .collect()
 }
 
-/// Colour for values that are NaN (diverged instances).
-const MISSING: RGBColor = RGBColor(200, 200, 200);
-
 /// One axis of a heatmap: the name of what it sweeps, and the first and
 /// last cell centres.
 pub(crate) struct HeatAxis {
@@ -561,10 +567,13 @@ impl HeatAxis {
 }
 
 impl HeatScale {
+    /// Colour for values that are NaN (diverged instances).
+    pub(crate) const MISSING: RGBColor = RGBColor(200, 200, 200);
+
     /// The colour of `v`.
-    fn colour(&self, v: f64) -> RGBColor {
+    pub(crate) fn colour(&self, v: f64) -> RGBColor {
         if !v.is_finite() {
-            return MISSING;
+            return Self::MISSING;
         }
         match self {
             HeatScale::Continuous { lo, hi, .. } => {
@@ -581,8 +590,18 @@ impl HeatScale {
                 classes
                     .iter()
                     .find(|c| c.code == code)
-                    .map_or(MISSING, |c| c.colour)
+                    .map_or(Self::MISSING, |c| c.colour)
             }
+        }
+    }
+
+    /// A colour bar's label and the range it spans (classes have none:
+    /// their label is empty, their range 0 to 1).
+    pub(crate) fn range(&self) -> (&str, f64, f64) {
+        match self {
+            HeatScale::Continuous { label, lo, hi } => (label, *lo, *hi),
+            HeatScale::Diverging { label, limit } => (label, -limit, *limit),
+            HeatScale::Categories(_) => ("", 0.0, 1.0),
         }
     }
 
@@ -615,8 +634,6 @@ impl HeatScale {
     ) -> Drawn {
         let text = TextStyle::from((FONT, style.pt(8.0)).into_font());
         let (label, lo, hi) = match self {
-            HeatScale::Continuous { label, lo, hi } => (label, *lo, *hi),
-            HeatScale::Diverging { label, limit } => (label, -limit, *limit),
             HeatScale::Categories(classes) => {
                 let line = style.pt(10.0) as i32;
                 let swatch = style.pt(8.0) as i32;
@@ -651,6 +668,7 @@ impl HeatScale {
                 }
                 return Ok(());
             }
+            scale => scale.range(),
         };
         let (lo, hi) = match (hi > lo, markable(lo, hi)) {
             (true, true) => (lo, hi),
@@ -667,7 +685,7 @@ impl HeatScale {
         bar.configure_mesh()
             .disable_mesh()
             .disable_x_axis()
-            .y_desc(label.as_str())
+            .y_desc(label)
             .axis_desc_style((FONT, style.pt(9.0)))
             .label_style((FONT, style.pt(8.0)))
             .y_label_formatter(&|v| tick(*v))

@@ -138,6 +138,16 @@ pub enum Values {
 }
 
 impl Values {
+    /// Row `k`'s value as a cell.
+    pub fn cell(&self, k: usize) -> Cell<'_> {
+        match self {
+            Values::Real(v) => Cell::Real(v[k]),
+            Values::Count(v) => Cell::Count(v[k]),
+            Values::Flag(v) => Cell::Flag(v[k]),
+            Values::Text { codes, categories } => Cell::Text(&categories[codes[k] as usize]),
+        }
+    }
+
     fn new(kind: Kind, categories: Vec<String>) -> Self {
         match kind {
             Kind::Real => Values::Real(Vec::new()),
@@ -241,6 +251,25 @@ impl MapTable {
         Ok(table)
     }
 
+    /// Each row's observables, as the integrators gave them (the table's
+    /// observable columns read back).
+    pub fn observables(&self) -> Vec<Observables> {
+        let lyapunov = self.columns.iter().any(|c| c.0 == "lyap1");
+        let columns: Vec<_> = Observables::columns(lyapunov)
+            .filter_map(|c| Some((c, &self.columns.iter().find(|t| t.0 == c.name)?.1)))
+            .collect();
+        (0..self.rows())
+            .map(|k| {
+                let mut o = Observables::BLANK;
+                for (column, values) in &columns {
+                    // Kinds agree: the table was made from these columns.
+                    let _ = (column.set)(&mut o, values.cell(k));
+                }
+                o
+            })
+            .collect()
+    }
+
     /// The number of rows.
     pub fn rows(&self) -> usize {
         self.columns.first().map_or(0, |(_, v)| match v {
@@ -288,5 +317,30 @@ mod tests {
         assert_eq!(categories[codes[4] as usize], "stick");
         let (_, fs) = table.columns.iter().find(|c| c.0 == "fs").unwrap();
         assert_eq!(fs, &Values::Real(vec![1.0, 1.5, 2.0, 1.0, 1.5, 2.0]));
+    }
+
+    #[test]
+    fn a_tables_observables_are_the_ones_it_was_made_of() {
+        let grid = Grid::new(
+            crate::core::grid::Axis::parse("fs=1:2:2").unwrap(),
+            crate::core::grid::Axis::parse("f0=2:3:2").unwrap(),
+            Params::default(),
+        )
+        .unwrap();
+        let mut obs = vec![Observables::BLANK; 4];
+        for (k, o) in obs.iter_mut().enumerate() {
+            o.duty = 0.25 * k as f64;
+            o.period = k as u32;
+            o.x3_max = -1.5 * k as f64;
+            o.flags.event_cap = k == 2;
+        }
+        obs[3].regime = Regime::Stick;
+        let text = |o: &[Observables]| -> Vec<Vec<String>> {
+            o.iter()
+                .map(|o| o.cells().map(cell_text).collect())
+                .collect()
+        };
+        let table = MapTable::of_map(&grid, [0.0; 3], &obs, None, None);
+        assert_eq!(text(&table.observables()), text(&obs));
     }
 }

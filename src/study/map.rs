@@ -170,6 +170,23 @@ fn attractor_code(a: &Attractor) -> usize {
     }
 }
 
+/// The attractor view of a basin map: its labels, each named in the
+/// legend by what it is.
+fn attractor_view(labels: &[Attractor], obs: &[Observables]) -> MapView {
+    let codes: Vec<f64> = labels.iter().map(|a| attractor_code(a) as f64).collect();
+    let names = describe_attractors(labels, obs);
+    let mut classes = present(&codes, &named(&ATTRACTOR_COLOURS));
+    for (class, name) in classes.iter_mut().zip(names) {
+        class.name = name;
+    }
+    MapView {
+        stem: "attractor",
+        title: "attractors of the basin map".into(),
+        values: codes,
+        scale: HeatScale::Categories(classes),
+    }
+}
+
 /// Draws attractor.png, the basin map's attractor labels, each named in
 /// the legend by what it is; returns its name if it was drawn within its
 /// budget.
@@ -181,46 +198,46 @@ pub(crate) fn draw_attractors(
     subtitle: &str,
     style: &FigureStyle,
 ) -> Result<Option<String>, WriteError> {
-    let codes: Vec<f64> = labels.iter().map(|a| attractor_code(a) as f64).collect();
-    let names = describe_attractors(labels, obs);
-    let mut classes = present(&codes, &named(&ATTRACTOR_COLOURS));
-    for (class, name) in classes.iter_mut().zip(names) {
-        class.name = name;
-    }
-    grid_figure(
-        dir,
-        "attractor",
-        ("attractors of the basin map", subtitle),
-        grid,
-        codes,
-        HeatScale::Categories(classes),
-        style,
-    )
+    grid_figure(dir, grid, attractor_view(labels, obs), subtitle, style)
 }
 
-/// Draws `values` over `grid` as `dir/stem` (the format's extension
-/// added) with a title and subtitle and `scale`; the file's name if it
-/// was drawn within its budget.
+/// One observable of a map as its figure draws it: the figure's file stem
+/// (the observable's column, or the figure's own name), its title, a value
+/// or class code per cell (row-major, x fastest), and its colour scale.
+pub(crate) struct MapView {
+    pub stem: &'static str,
+    pub title: String,
+    pub values: Vec<f64>,
+    pub scale: HeatScale,
+}
+
+impl MapView {
+    /// The heatmap of the view over `grid`, under `subtitle`.
+    pub(crate) fn heatmap(self, grid: &Grid, subtitle: &str) -> Heatmap {
+        let (x, y) = heat_axes(grid);
+        Heatmap {
+            title: self.title,
+            subtitle: subtitle.to_string(),
+            x,
+            y,
+            values: self.values,
+            scale: self.scale,
+            overlay: Vec::new(),
+        }
+    }
+}
+
+/// Draws `view` over `grid` as `dir/stem` (the format's extension
+/// added) under `subtitle`; the file's name if it was drawn within its
+/// budget.
 fn grid_figure(
     dir: &Path,
-    stem: &str,
-    (title, subtitle): (&str, &str),
     grid: &Grid,
-    values: Vec<f64>,
-    scale: HeatScale,
+    view: MapView,
+    subtitle: &str,
     style: &FigureStyle,
 ) -> Result<Option<String>, WriteError> {
-    let (x, y) = heat_axes(grid);
-    let figure = Heatmap {
-        title: title.to_string(),
-        subtitle: subtitle.to_string(),
-        x,
-        y,
-        values,
-        scale,
-        overlay: Vec::new(),
-    };
-    save(&dir.join(stem), style, figure)
+    save(&dir.join(view.stem), style, view.heatmap(grid, subtitle))
 }
 
 /// The heatmap axes of a grid.
@@ -236,6 +253,18 @@ fn heat_axes(grid: &Grid) -> (HeatAxis, HeatAxis) {
     (axis(&grid.x), axis(&grid.y))
 }
 
+/// The regime view of a map.
+fn regime_view(obs: &[Observables]) -> MapView {
+    let regimes: Vec<f64> = obs.iter().map(|o| o.regime.code() as f64).collect();
+    let classes = present(&regimes, &named(&REGIME_COLOURS));
+    MapView {
+        stem: "regime",
+        title: "regime".into(),
+        values: regimes,
+        scale: HeatScale::Categories(classes),
+    }
+}
+
 /// The regime map of a grid as `stem`, with `overlay` points on top; the
 /// file's name if it was drawn within its budget.
 pub(crate) fn draw_regime(
@@ -246,17 +275,13 @@ pub(crate) fn draw_regime(
     overlay: &[(f64, f64)],
     style: &FigureStyle,
 ) -> Result<Option<String>, WriteError> {
-    let (x, y) = heat_axes(grid);
-    let regimes: Vec<f64> = obs.iter().map(|o| o.regime.code() as f64).collect();
-    let classes = present(&regimes, &named(&REGIME_COLOURS));
-    let figure = Heatmap {
+    let view = MapView {
         title: title.to_string(),
-        subtitle: subtitle.to_string(),
-        x,
-        y,
-        values: regimes,
-        scale: HeatScale::Categories(classes),
+        ..regime_view(obs)
+    };
+    let figure = Heatmap {
         overlay: overlay.to_vec(),
+        ..view.heatmap(grid, subtitle)
     };
     save(stem, style, figure)
 }
@@ -299,30 +324,21 @@ fn per_period_classes(values: &[f64]) -> (Vec<f64>, Vec<(String, RGBColor)>) {
     (codes, palette)
 }
 
-/// Draws the five heatmaps of a map into `dir` (seven with the Lyapunov
-/// spectrum); returns the names of those drawn within their budget.
-pub(crate) fn draw_maps(
-    dir: &Path,
-    grid: &Grid,
-    obs: &[Observables],
-    subtitle: &str,
-    style: &FigureStyle,
-) -> Result<Vec<String>, WriteError> {
-    let mut files = Vec::new();
-    let duty: Vec<f64> = obs.iter().map(|o| o.duty).collect();
-    files.extend(grid_figure(
-        dir,
-        "duty",
-        ("duty: the share of the window in stick", subtitle),
-        grid,
-        duty,
-        HeatScale::Continuous {
+/// The views of a map's figures, in drawing order: duty, the stick
+/// entries and crossings per period, the period and the regime; with the
+/// Lyapunov spectrum λ₁ and the dynamics; for a basin map (its `labels`)
+/// the attractors.
+pub(crate) fn figure_views(obs: &[Observables], labels: Option<&[Attractor]>) -> Vec<MapView> {
+    let mut views = vec![MapView {
+        stem: "duty",
+        title: "duty: the share of the window in stick".into(),
+        values: obs.iter().map(|o| o.duty).collect(),
+        scale: HeatScale::Continuous {
             label: "duty".into(),
             lo: 0.0,
             hi: 1.0,
         },
-        style,
-    )?);
+    }];
     type PerPeriod = (&'static str, &'static str, fn(&Observables) -> f64);
     let counts: [PerPeriod; 2] = [
         (
@@ -340,15 +356,12 @@ pub(crate) fn draw_maps(
         let values: Vec<f64> = obs.iter().map(f).collect();
         let (codes, palette) = per_period_classes(&values);
         let classes = present(&codes, &palette);
-        files.extend(grid_figure(
-            dir,
+        views.push(MapView {
             stem,
-            (title, subtitle),
-            grid,
-            codes,
-            HeatScale::Categories(classes),
-            style,
-        )?);
+            title: title.into(),
+            values: codes,
+            scale: HeatScale::Categories(classes),
+        });
     }
     // Periods are categories: a continuous scale would hide 0 next to 1.
     let periods: Vec<f64> = obs
@@ -356,25 +369,51 @@ pub(crate) fn draw_maps(
         .map(|o| (o.period as usize).min(PERIOD_COLOURS.len() - 1) as f64)
         .collect();
     let classes = present(&periods, &named(&PERIOD_COLOURS));
-    files.extend(grid_figure(
-        dir,
-        "period",
-        ("stroboscopic period (k ≤ 16)", subtitle),
-        grid,
-        periods,
-        HeatScale::Categories(classes),
-        style,
-    )?);
-    files.extend(draw_regime(
-        &dir.join("regime"),
-        grid,
-        obs,
-        ("regime", subtitle),
-        &[],
-        style,
-    )?);
+    views.push(MapView {
+        stem: "period",
+        title: "stroboscopic period (k ≤ 16)".into(),
+        values: periods,
+        scale: HeatScale::Categories(classes),
+    });
+    views.push(regime_view(obs));
     if obs.first().is_some_and(|o| o.lyapunov.is_some()) {
-        files.extend(draw_lyapunov(dir, grid, obs, subtitle, style)?);
+        views.extend(lyapunov_views(obs));
+    }
+    views.extend(labels.map(|l| attractor_view(l, obs)));
+    views
+}
+
+/// The view of a column no figure draws (`x1_max`, `lyap2`): Viridis
+/// over the range of its finite values.
+pub(crate) fn column_view(stem: &'static str, values: Vec<f64>) -> MapView {
+    let finite = values.iter().filter(|v| v.is_finite());
+    let lo = finite.clone().fold(f64::INFINITY, |m, &v| m.min(v));
+    let hi = finite.fold(f64::NEG_INFINITY, |m, &v| m.max(v));
+    let (lo, hi) = if lo <= hi { (lo, hi) } else { (0.0, 1.0) };
+    MapView {
+        stem,
+        title: stem.replace('_', " "),
+        values,
+        scale: HeatScale::Continuous {
+            label: stem.into(),
+            lo,
+            hi,
+        },
+    }
+}
+
+/// Draws the five heatmaps of a map into `dir` (seven with the Lyapunov
+/// spectrum); returns the names of those drawn within their budget.
+pub(crate) fn draw_maps(
+    dir: &Path,
+    grid: &Grid,
+    obs: &[Observables],
+    subtitle: &str,
+    style: &FigureStyle,
+) -> Result<Vec<String>, WriteError> {
+    let mut files = Vec::new();
+    for view in figure_views(obs, None) {
+        files.extend(grid_figure(dir, grid, view, subtitle, style)?);
     }
     Ok(files)
 }
@@ -388,16 +427,9 @@ pub(crate) const DYNAMICS_COLOURS: [(&str, RGBColor); 5] = [
     ("diverged", palette::BLACK),
 ];
 
-/// The λ₁ map, on one symmetric diverging scale over the largest finite
-/// |λ₁| (so equal colours are equal magnitudes), and the dynamics map;
-/// the names of those drawn.
-fn draw_lyapunov(
-    dir: &Path,
-    grid: &Grid,
-    obs: &[Observables],
-    subtitle: &str,
-    style: &FigureStyle,
-) -> Result<Vec<String>, WriteError> {
+/// The λ₁ view, on one symmetric diverging scale over the largest finite
+/// |λ₁| (so equal colours are equal magnitudes), and the dynamics view.
+fn lyapunov_views(obs: &[Observables]) -> [MapView; 2] {
     let lambda1: Vec<f64> = obs.iter().map(|o| o.exponent(0)).collect();
     // One symmetric range, over the 99th percentile of |λ₁| (a few
     // strongly attracting cells would wash out the rest); the cells beyond
@@ -421,35 +453,28 @@ fn draw_lyapunov(
             share(n, sizes.len())
         ),
     };
-    let mut files: Vec<String> = grid_figure(
-        dir,
-        "lyapunov",
-        ("largest Lyapunov exponent λ₁", subtitle),
-        grid,
-        lambda1,
-        HeatScale::Diverging {
-            label: range,
-            limit,
-        },
-        style,
-    )?
-    .into_iter()
-    .collect();
     let kinds: Vec<f64> = obs
         .iter()
         .map(|o| o.dynamics().map_or(f64::NAN, |d| d.code() as f64))
         .collect();
     let classes = present(&kinds, &named(&DYNAMICS_COLOURS));
-    files.extend(grid_figure(
-        dir,
-        "dynamics",
-        ("dynamics, from the period detector and λ₁", subtitle),
-        grid,
-        kinds,
-        HeatScale::Categories(classes),
-        style,
-    )?);
-    Ok(files)
+    [
+        MapView {
+            stem: "lyapunov",
+            title: "largest Lyapunov exponent λ₁".into(),
+            values: lambda1,
+            scale: HeatScale::Diverging {
+                label: range,
+                limit,
+            },
+        },
+        MapView {
+            stem: "dynamics",
+            title: "dynamics, from the period detector and λ₁".into(),
+            values: kinds,
+            scale: HeatScale::Categories(classes),
+        },
+    ]
 }
 
 #[cfg(test)]

@@ -4,7 +4,7 @@
 //! backticks (`window`, `set fs`), before any work starts.
 
 use crate::core::grid::{Axis, Grid, GridError};
-use crate::core::model::{Backlash, Params};
+use crate::core::model::{Backlash, Params, PARAM_NAMES};
 use crate::core::observe::{Horizon, Observables};
 use crate::core::progress::Progress;
 use crate::core::size;
@@ -33,6 +33,34 @@ impl Model {
             p.set(name, *value)?;
         }
         Ok(p)
+    }
+
+    /// The settings that give `params` over the paper's defaults (those of
+    /// the parameters in `swept` left out), under `backlash`.
+    pub fn of_params(params: &Params, swept: &[&str], backlash: Backlash) -> Self {
+        let paper = Params::default();
+        let set = PARAM_NAMES
+            .iter()
+            .filter(|n| !swept.contains(n))
+            .filter_map(|&n| {
+                let v = params.get(n).ok()?;
+                (paper.get(n).ok()? != v).then(|| (n.to_string(), v))
+            })
+            .collect();
+        Self { set, backlash }
+    }
+
+    /// The command-line words of these settings (`--set fs=2.5`,
+    /// `--backlash deadzone`), the defaults left out.
+    pub fn words(&self) -> Vec<String> {
+        let mut w = Vec::new();
+        for (name, value) in &self.set {
+            w.extend(["--set".into(), format!("{name}={value}")]);
+        }
+        if self.backlash != Backlash::default() {
+            w.extend(["--backlash".into(), self.backlash.to_string()]);
+        }
+        w
     }
 
     /// Refuses a setting of a parameter that an axis sweeps (the axis
@@ -64,6 +92,45 @@ impl Default for Times {
 }
 
 impl Times {
+    /// Times that give `horizon` for `params`' period: the defaults where
+    /// they do, else whole periods.
+    pub fn of_horizon(horizon: Horizon, params: &Params) -> Self {
+        if Self::default().horizon(params).ok() == Some(horizon) {
+            return Self::default();
+        }
+        let period = params.period();
+        // The shortest decimal that rounds to `n` periods (20, not
+        // 20.106192982974676).
+        let time = |n: u32| {
+            (1..=17)
+                .map(|digits| {
+                    let t: f64 = format!("{:.*e}", digits - 1, n as f64 * period)
+                        .parse()
+                        .unwrap_or(n as f64 * period);
+                    t
+                })
+                .find(|t| (t / period).round() == n as f64)
+                .unwrap_or(n as f64 * period)
+        };
+        Self {
+            transient: time(horizon.transient_periods),
+            window: time(horizon.window_periods),
+        }
+    }
+
+    /// The command-line words of these times, the defaults left out.
+    pub fn words(&self) -> Vec<String> {
+        let d = Self::default();
+        let mut w = Vec::new();
+        if self.transient != d.transient {
+            w.extend(["--transient".into(), self.transient.to_string()]);
+        }
+        if self.window != d.window {
+            w.extend(["--window".into(), self.window.to_string()]);
+        }
+        w
+    }
+
     /// Whole forcing periods of `params`' period, sized and checked.
     pub fn horizon(&self, params: &Params) -> Result<Horizon> {
         let period = params.period();
@@ -120,7 +187,34 @@ impl Default for Scheme {
     }
 }
 
+/// An initial state as the command line writes it (`0,0.5,0`).
+pub fn state_words(x: [f64; 3]) -> String {
+    x.map(|v| v.to_string()).join(",")
+}
+
 impl Scheme {
+    /// The command-line words of this scheme, the defaults left out.
+    pub fn words(&self) -> Vec<String> {
+        let d = Self::default();
+        let mut w = Vec::new();
+        if self.steps_per_period != d.steps_per_period {
+            w.extend([
+                "--steps-per-period".into(),
+                self.steps_per_period.to_string(),
+            ]);
+        }
+        if self.event_cap != d.event_cap {
+            w.extend(["--event-cap".into(), self.event_cap.to_string()]);
+        }
+        if self.x0 != d.x0 {
+            w.extend(["--x0".into(), state_words(self.x0)]);
+        }
+        if self.lyapunov {
+            w.push("--lyapunov".into());
+        }
+        w
+    }
+
     pub(crate) fn check(&self) -> Result<()> {
         if self.steps_per_period < 4 {
             return Err(Error::setting(
@@ -285,3 +379,50 @@ pub(crate) fn run_instances(
 /// Instances per backend call: bounds the host memory of parameters and
 /// device buffers whatever the grid size.
 pub(crate) const CHUNK: usize = 1 << 18;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn times_of_a_horizon_are_its_shortest_decimals() {
+        let params = Params::default();
+        let default = Times::default();
+        let horizon = default.horizon(&params).unwrap();
+        assert_eq!(Times::of_horizon(horizon, &params), default);
+        // 20 time units are 32 periods of 2π/10; 32 periods give back 20.
+        let short = Times {
+            transient: 20.0,
+            window: 10.0,
+        };
+        let h = short.horizon(&params).unwrap();
+        assert_eq!(h.transient_periods, 32);
+        let back = Times::of_horizon(h, &params);
+        assert_eq!(back, short);
+        assert_eq!(back.horizon(&params).unwrap(), h);
+        let odd = Horizon {
+            transient_periods: 7,
+            window_periods: 3,
+        };
+        assert_eq!(
+            Times::of_horizon(odd, &params).horizon(&params).unwrap(),
+            odd
+        );
+    }
+
+    #[test]
+    fn a_model_of_parameters_sets_only_what_differs_from_the_paper() {
+        let mut p = Params::default();
+        p.set("fs", 2.5).unwrap();
+        p.set("mu2", 0.002).unwrap();
+        let m = Model::of_params(&p, &["fs"], Backlash::Deadzone);
+        assert_eq!(m.set, vec![("mu2".to_string(), 0.002)]);
+        assert_eq!(m.words(), ["--set", "mu2=0.002", "--backlash", "deadzone"]);
+        let all = Model::of_params(&p, &[], Backlash::Cubic);
+        let mut back = all.params().unwrap();
+        assert_eq!(back.get("fs").unwrap(), 2.5);
+        back.set("mu2", 0.002).unwrap();
+        assert_eq!(back, p);
+        assert!(all.words().iter().all(|w| w != "--backlash"));
+    }
+}

@@ -10,6 +10,7 @@ use crate::core::grid::{Axis, Grid};
 use crate::core::model::PARAM_NAMES;
 use crate::core::observe::{Observables, Regime};
 use crate::core::progress::Progress;
+use crate::ensemble::BackendChoice;
 use crate::error::{Error, Result};
 use crate::io::dataset::{self, ReadError};
 use crate::io::export::VERSION;
@@ -22,7 +23,7 @@ use crate::io::tiles::{
 use crate::study::map::{
     attractor_labels, describe_attractors, draw_attractors, draw_maps, subtitle, Attractor,
 };
-use crate::study::setup::{self, Device, Ensemble, Setup};
+use crate::study::setup::{self, Device, Ensemble, Model, Scheme, Setup, Times};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -98,6 +99,78 @@ pub struct SweepReport {
 }
 
 impl SweepConfig {
+    /// The sweep that computes map `map` again over `x` by `y` (a zoom):
+    /// the same model, horizon, scheme, backend kind and precision, into
+    /// the default folder with the default tiles.
+    pub fn of_map(map: &MapConfig, x: Axis, y: Axis) -> Self {
+        let base = &map.grid.base;
+        let swept = [x.name.as_str(), y.name.as_str()];
+        Self {
+            ensemble: Ensemble {
+                model: Model::of_params(base, &swept, map.backlash),
+                times: Times::of_horizon(map.horizon, base),
+                scheme: Scheme {
+                    steps_per_period: map.steps_per_period,
+                    event_cap: map.event_cap,
+                    x0: map.x0,
+                    lyapunov: map.lyapunov,
+                },
+            },
+            device: Device {
+                backend: match map.backend.as_str() {
+                    "cpu" => BackendChoice::Cpu,
+                    _ => BackendChoice::Gpu,
+                },
+                precision: map.precision,
+                ..Device::default()
+            },
+            attractor_tol: map.basin.map(|b| b.tol),
+            attractors: map.basin.map(|b| b.max),
+            x,
+            y,
+            ..Self::default()
+        }
+    }
+
+    /// The command line of this sweep's numbers (`slidemap sweep --x … --y
+    /// …`): every setting that changes a value, the defaults left out, and
+    /// the backend and precision always.
+    pub fn command(&self) -> String {
+        let axis = |a: &Axis| format!("{}={}:{}:{}", a.name, a.start, a.end, a.count);
+        let mut w: Vec<String> = vec![
+            "slidemap".into(),
+            "sweep".into(),
+            "--x".into(),
+            axis(&self.x),
+            "--y".into(),
+            axis(&self.y),
+        ];
+        w.extend(self.ensemble.model.words());
+        w.extend(self.ensemble.times.words());
+        w.extend(self.ensemble.scheme.words());
+        if let Some(tol) = self.attractor_tol {
+            w.extend(["--attractor-tol".into(), tol.to_string()]);
+        }
+        if let Some(max) = self.attractors {
+            w.extend(["--attractors".into(), max.to_string()]);
+        }
+        let backend = match self.device.backend {
+            BackendChoice::Auto => "auto",
+            BackendChoice::Gpu => "gpu",
+            BackendChoice::Cpu => "cpu",
+        };
+        w.extend(["--backend".into(), backend.into()]);
+        w.extend(["--precision".into(), self.device.precision.name().into()]);
+        w.join(" ")
+    }
+
+    /// Checks every setting, as [`run`] and [`compute`] do before they open
+    /// the backend.
+    pub fn check(&self) -> Result<()> {
+        let setup = self.ensemble.setup()?;
+        self.checked(&setup).map(|_| ())
+    }
+
     /// The settings at their defaults, by name (`x`, `tile`, `set fs`):
     /// the error that compares a folder's map with this one says which
     /// values came from a default.

@@ -16,9 +16,10 @@ use crate::io::plot::{
     TimeHistory, FONT,
 };
 use crate::io::style::{label, palette, significant, tick, FigureStyle};
+use crate::io::tiles::MapConfig;
 use crate::reference::{Record, Run, Sample, SolverConfig};
 use crate::study::map::fixed_parameters;
-use crate::study::setup::{Model, Times};
+use crate::study::setup::{state_words, Model, Times};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use serde::Serialize;
@@ -96,52 +97,152 @@ struct TraceRecord {
     lyapunov: bool,
 }
 
+impl TraceConfig {
+    /// The trace of instance `k` of map `map`: its parameters, its initial
+    /// state, the map's backlash law and horizon.
+    pub fn of_cell(map: &MapConfig, k: usize) -> Self {
+        let (_, _, params) = map.grid.instance(k);
+        Self {
+            model: Model::of_params(&params, &[], map.backlash),
+            times: Times::of_horizon(map.horizon, &params),
+            x0: map.grid.x0_of(k, map.x0),
+            ..Self::default()
+        }
+    }
+
+    /// The command line of this trace's numbers (`slidemap trace --set …`),
+    /// the defaults left out.
+    pub fn command(&self) -> String {
+        let mut w: Vec<String> = vec!["slidemap".into(), "trace".into()];
+        w.extend(self.model.words());
+        w.extend(self.times.words());
+        let d = Self::default();
+        if self.x0 != d.x0 {
+            w.extend(["--x0".into(), state_words(self.x0)]);
+        }
+        if let Some(t) = self.t_end {
+            w.extend(["--t-end".into(), t.to_string()]);
+        }
+        if self.lyapunov {
+            w.push("--lyapunov".into());
+        }
+        w.join(" ")
+    }
+
+    /// The run this configuration asks for, every setting checked, and
+    /// its end time.
+    fn checked(&self) -> Result<(Run, f64)> {
+        let params = self.model.params()?;
+        let horizon = self.times.horizon(&params)?;
+        let period = params.period();
+        let t_end = match self.t_end {
+            Some(t) => {
+                if !(t.is_finite() && t > self.times.transient) {
+                    return Err(Error::setting(
+                        "t_end",
+                        t,
+                        format!("must be greater than `transient` {}", self.times.transient),
+                    ));
+                }
+                size::periods(t, period, "`t_end`")?;
+                t
+            }
+            None => horizon.total_periods() as f64 * period,
+        };
+        if let Some(v) = self.x0.iter().find(|v| !v.is_finite()) {
+            return Err(Error::setting("x0", v, "must be finite"));
+        }
+        if !(self.dt_out.is_finite() && self.dt_out > 0.0) {
+            return Err(Error::setting(
+                "dt_out",
+                self.dt_out,
+                "must be a finite number > 0",
+            ));
+        }
+        size::samples(t_end, self.dt_out)?;
+        let solver = SolverConfig::for_params(&params, self.rtol, self.atol)?;
+        let run = Run {
+            solver,
+            t_end,
+            dt_out: Some(self.dt_out),
+            ..Run::new(params, self.model.backlash, self.x0, horizon)
+        };
+        Ok((run, t_end))
+    }
+
+    /// The report of a traced run of this configuration.
+    fn report(&self, record: &Record, seconds: f64) -> TraceReport {
+        TraceReport {
+            observables: record.observables,
+            spectrum: if self.lyapunov {
+                "computed"
+            } else {
+                "not computed"
+            },
+            events: record.events.len(),
+            accepted_steps: record.accepted_steps,
+            rejected_steps: record.rejected_steps,
+            seconds,
+            out: self.out.display().to_string(),
+        }
+    }
+}
+
+/// A trace run in memory, for a front end that shows it: the run, what it
+/// recorded (the samples its figures show), its end time and its report.
+pub(crate) struct Traced {
+    pub run: Run,
+    pub record: Record,
+    pub t_end: f64,
+    pub report: TraceReport,
+}
+
+impl Traced {
+    /// The time history and K-functions figure (trace.png's).
+    pub(crate) fn time_history(&self, plot_periods: u32) -> TimeHistory {
+        trace_figure(&self.run, &self.record, self.t_end, plot_periods)
+    }
+
+    /// The phase portrait and stroboscopic section figure (phase.png's).
+    pub(crate) fn phase(&self) -> impl Figure {
+        phase_figure(&self.run, &self.record)
+    }
+}
+
+/// Runs a trace with nothing written (`out` is not used): the numbers of
+/// [`run`], the samples before the figure's window left out.
+pub(crate) fn compute(config: &TraceConfig, progress: &dyn Progress) -> Result<Traced> {
+    let (run, t_end) = config.checked()?;
+    let from = shown_from(&run, t_end, config.plot_periods);
+    let started = Instant::now();
+    let mut shown = Vec::new();
+    progress.begin("trace", 0);
+    let integrated = run.integrate_streaming(config.lyapunov, &mut |s| {
+        if s.t >= from {
+            shown.push(*s)
+        }
+    });
+    progress.end();
+    let mut record = integrated?;
+    record.samples = shown;
+    let report = config.report(&record, started.elapsed().as_secs_f64());
+    Ok(Traced {
+        run,
+        record,
+        t_end,
+        report,
+    })
+}
+
 /// Runs a trace: checks every setting and the output folder, integrates
 /// with the samples streamed into trace.csv, then writes the events, the
 /// figure and run.json.
 pub fn run(config: &TraceConfig, progress: &dyn Progress) -> Result<TraceReport> {
-    let params = config.model.params()?;
-    let horizon = config.times.horizon(&params)?;
-    let period = params.period();
-    let t_end = match config.t_end {
-        Some(t) => {
-            if !(t.is_finite() && t > config.times.transient) {
-                return Err(Error::setting(
-                    "t_end",
-                    t,
-                    format!(
-                        "must be greater than `transient` {}",
-                        config.times.transient
-                    ),
-                ));
-            }
-            size::periods(t, period, "`t_end`")?;
-            t
-        }
-        None => horizon.total_periods() as f64 * period,
-    };
-    if let Some(v) = config.x0.iter().find(|v| !v.is_finite()) {
-        return Err(Error::setting("x0", v, "must be finite"));
-    }
-    if !(config.dt_out.is_finite() && config.dt_out > 0.0) {
-        return Err(Error::setting(
-            "dt_out",
-            config.dt_out,
-            "must be a finite number > 0",
-        ));
-    }
-    size::samples(t_end, config.dt_out)?;
-    let solver = SolverConfig::for_params(&params, config.rtol, config.atol)?;
+    let (run, t_end) = config.checked()?;
     let out = OutDir::create(&config.out, Command::Trace)?;
     let work = out.path().to_path_buf();
 
     let started = Instant::now();
-    let run = Run {
-        solver,
-        t_end,
-        dt_out: Some(config.dt_out),
-        ..Run::new(params, config.model.backlash, config.x0, horizon)
-    };
     let mut stream = SampleStream::create(
         &work.join("trace.csv"),
         shown_from(&run, t_end, config.plot_periods),
@@ -162,28 +263,16 @@ pub fn run(config: &TraceConfig, progress: &dyn Progress) -> Result<TraceReport>
         &config.figures,
     )?;
     draw_phase(&work.join("phase"), &run, &record, &config.figures)?;
-    let report = TraceReport {
-        observables: record.observables,
-        spectrum: if config.lyapunov {
-            "computed"
-        } else {
-            "not computed"
-        },
-        events: record.events.len(),
-        accepted_steps: record.accepted_steps,
-        rejected_steps: record.rejected_steps,
-        seconds,
-        out: config.out.display().to_string(),
-    };
+    let report = config.report(&record, seconds);
     RunInfo {
         version: VERSION,
         config: TraceRecord {
-            params,
+            params: run.params,
             backlash: config.model.backlash,
             x0: config.x0,
-            horizon,
+            horizon: run.horizon,
             t_end,
-            solver,
+            solver: run.solver,
             dt_out: config.dt_out,
             lyapunov: config.lyapunov,
         },
@@ -206,13 +295,18 @@ pub(crate) fn draw_trace(
     plot_periods: u32,
     style: &FigureStyle,
 ) -> Result<Option<String>, WriteError> {
+    save(stem, style, trace_figure(run, record, t_end, plot_periods))
+}
+
+/// The Fig. 8-style figure of a run (see [`draw_trace`]).
+fn trace_figure(run: &Run, record: &Record, t_end: f64, plot_periods: u32) -> TimeHistory {
     let params = run.params;
     let o = record.observables;
     let t0 = shown_from(run, t_end, plot_periods);
     let shown: Vec<_> = record.samples.iter().filter(|s| s.t >= t0).collect();
     let line =
         |f: fn(&Sample) -> f64| -> Vec<(f64, f64)> { shown.iter().map(|s| (s.t, f(s))).collect() };
-    let figure = TimeHistory {
+    TimeHistory {
         title: format!(
             "{}, duty {}: the last {} periods",
             o.regime.name().replace('_', "-"),
@@ -237,8 +331,7 @@ pub(crate) fn draw_trace(
                 level: Some(("0".into(), 0.0)),
             },
         ],
-    };
-    save(stem, style, figure)
+    }
 }
 
 /// The phase figure of a run as `stem`: (a) the phase portrait in
@@ -252,6 +345,11 @@ pub(crate) fn draw_phase(
     record: &Record,
     style: &FigureStyle,
 ) -> Result<Option<String>, WriteError> {
+    save(stem, style, phase_figure(run, record))
+}
+
+/// The phase figure of a run (see [`draw_phase`]).
+fn phase_figure(run: &Run, record: &Record) -> PhaseFigure {
     let o = record.observables;
     let class = match (o.dynamics(), o.period) {
         (Some(d), _) => format!(
@@ -262,7 +360,7 @@ pub(crate) fn draw_phase(
         (None, 0) => "no period found (λ₁ with --lyapunov)".into(),
         (None, k) => format!("period {k} (λ₁ with --lyapunov)"),
     };
-    let figure = PhaseFigure {
+    PhaseFigure {
         title: format!("phase portrait and stroboscopic section: {class}"),
         sigma: run.params.sigma_speed(),
         orbit: record
@@ -271,8 +369,7 @@ pub(crate) fn draw_phase(
             .map(|s| (s.x, s.mode == Mode::Stick))
             .collect(),
         section: record.strobe.iter().map(|x| (x[0], x[1])).collect(),
-    };
-    save(stem, style, figure)
+    }
 }
 
 /// The phase portrait and the stroboscopic section of a run.

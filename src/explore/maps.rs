@@ -1,0 +1,326 @@
+//! The maps a page browses, held in memory: the one it opened and each
+//! zoom into it, with what the page asks of them: the list of observables,
+//! one observable's cells as a picture in the figures' colours with its
+//! legend, one cell's parameters and values, a cell's trace, and the
+//! exports (the figure, the table as Parquet, the command line).
+
+use crate::core::grid::{Axis, Grid};
+use crate::core::model::PARAM_NAMES;
+use crate::core::observe::Observables;
+use crate::error::{Error, Result};
+use crate::io::export::cell_text;
+use crate::io::plot::{encode, encode_png, HeatScale};
+use crate::io::style::{label, significant, symbol, FigureFormat, FigureStyle};
+use crate::io::table::{write_map_table, MapTable, TableFormat, Values};
+use crate::io::tiles::MapConfig;
+use crate::study::map::{
+    attractor_labels, column_view, figure_views, subtitle, Attractor, MapView,
+};
+use crate::study::sweep::{ComputedMap, SweepConfig};
+use crate::study::trace::{compute as trace, TraceConfig};
+use serde_json::{json, Value};
+use std::path::Path;
+
+/// A map in memory: its configuration, its table, each instance's
+/// observables, a basin map's attractor labels, and the sweep that
+/// computes it again.
+pub(crate) struct Held {
+    pub config: MapConfig,
+    pub table: MapTable,
+    obs: Vec<Observables>,
+    labels: Option<Vec<Attractor>>,
+    pub sweep: SweepConfig,
+    /// The map it was zoomed from.
+    pub parent: Option<usize>,
+    pub backend: String,
+}
+
+impl Held {
+    /// A map read from a folder or computed, as the page holds it.
+    pub(crate) fn new(config: MapConfig, table: MapTable, parent: Option<usize>) -> Self {
+        let obs = table.observables();
+        let labels = config.basin.map(|b| attractor_labels(&obs, b.tol, b.max));
+        let sweep = SweepConfig::of_map(&config, config.grid.x.clone(), config.grid.y.clone());
+        let backend = format!("{}-{}", config.backend, config.precision.name());
+        Self {
+            config,
+            table,
+            obs,
+            labels,
+            sweep,
+            parent,
+            backend,
+        }
+    }
+
+    /// A map computed by a zoom.
+    pub(crate) fn computed(map: ComputedMap, parent: usize) -> Self {
+        let mut held = Self::new(map.config, map.table, Some(parent));
+        held.backend = map.backend;
+        held
+    }
+
+    fn grid(&self) -> &Grid {
+        &self.config.grid
+    }
+
+    /// The observables a page can show: the figures' own (their colour
+    /// scales and legends as `sweep` draws them), then every other numeric
+    /// column of the table, each on a continuous scale over its values.
+    fn views(&self) -> Vec<MapView> {
+        let mut views = figure_views(&self.obs, self.labels.as_deref());
+        let shown: Vec<&str> = views.iter().map(|v| v.stem).collect();
+        let observed: Vec<&'static str> = self
+            .table
+            .columns
+            .iter()
+            .skip(2 + PARAM_NAMES.len() + 3)
+            .map(|c| c.0)
+            .filter(|n| !shown.contains(n) && *n != "lyap1")
+            .collect();
+        for name in observed {
+            if let Some(values) = self.numbers(name) {
+                views.push(column_view(name, values));
+            }
+        }
+        views
+    }
+
+    /// A column's values as numbers (flags as 0 and 1); none for text.
+    fn numbers(&self, name: &str) -> Option<Vec<f64>> {
+        let (_, values) = self.table.columns.iter().find(|c| c.0 == name)?;
+        Some(match values {
+            Values::Real(v) => v.clone(),
+            Values::Count(v) => v.iter().map(|&c| c as f64).collect(),
+            Values::Flag(v) => v.iter().map(|&f| f as u8 as f64).collect(),
+            Values::Text { .. } => return None,
+        })
+    }
+
+    fn view(&self, stem: &str) -> Result<MapView> {
+        self.views()
+            .into_iter()
+            .find(|v| v.stem == stem)
+            .ok_or_else(|| Error::Conflict(format!("this map has no observable '{stem}'")))
+    }
+
+    /// What the page says of the map: its axes, its observables, its
+    /// subtitle, the command that computes it, and the boundary points
+    /// within it.
+    pub(crate) fn describe(&self, id: usize, boundary: &[(f64, f64)]) -> Value {
+        let axis = |a: &Axis| {
+            json!({
+                "name": a.name,
+                "symbol": symbol(&a.name),
+                "label": label(&a.name),
+                "start": a.start,
+                "end": a.end,
+                "count": a.count,
+            })
+        };
+        let (x, y) = (&self.grid().x, &self.grid().y);
+        let within = |v: f64, a: &Axis| {
+            let half = 0.5 * (a.end - a.start) / (a.count.max(2) - 1) as f64;
+            v >= a.start.min(a.end) - half.abs() && v <= a.start.max(a.end) + half.abs()
+        };
+        let points: Vec<[f64; 2]> = boundary
+            .iter()
+            .filter(|p| within(p.0, x) && within(p.1, y))
+            .map(|p| [p.0, p.1])
+            .collect();
+        let observables: Vec<Value> = self
+            .views()
+            .iter()
+            .map(|v| json!({"name": v.stem, "title": v.title}))
+            .collect();
+        json!({
+            "id": id,
+            "parent": self.parent,
+            "x": axis(x),
+            "y": axis(y),
+            "subtitle": subtitle(self.grid(), self.config.backlash),
+            "observables": observables,
+            "instances": self.obs.len(),
+            "backend": self.backend,
+            "command": self.sweep.command(),
+            "boundary": points,
+        })
+    }
+
+    /// One observable's cells as a PNG of one pixel a cell (the top row is
+    /// the highest y), in the colours its figure gives them, with its title
+    /// and legend.
+    pub(crate) fn picture(&self, stem: &str) -> Result<Value> {
+        let view = self.view(stem)?;
+        let (nx, ny) = (self.grid().x.count, self.grid().y.count);
+        let mut rgb = Vec::with_capacity(nx * ny * 3);
+        for row in (0..ny).rev() {
+            for v in &view.values[row * nx..(row + 1) * nx] {
+                let c = view.scale.colour(*v);
+                rgb.extend([c.0, c.1, c.2]);
+            }
+        }
+        let png = encode_png(&rgb, nx, ny)
+            .map_err(|e| Error::Conflict(format!("the picture could not be encoded: {e}")))?;
+        let hex = |c: plotters::style::RGBColor| format!("#{:02x}{:02x}{:02x}", c.0, c.1, c.2);
+        let legend = match &view.scale {
+            HeatScale::Categories(classes) => json!({
+                "kind": "classes",
+                "classes": classes.iter().map(|c| json!({"name": c.name, "colour": hex(c.colour)})).collect::<Vec<_>>(),
+            }),
+            scale => {
+                let (name, lo, hi) = scale.range();
+                let stops: Vec<String> = (0..=64)
+                    .map(|k| hex(scale.colour(lo + (hi - lo) * k as f64 / 64.0)))
+                    .collect();
+                json!({"kind": "bar", "label": name, "lo": lo, "hi": hi, "stops": stops})
+            }
+        };
+        Ok(json!({
+            "name": view.stem,
+            "title": view.title,
+            "legend": legend,
+            "missing": hex(HeatScale::MISSING),
+            "png": crate::io::plot::base64(&png),
+        }))
+    }
+
+    /// Cell (`ix`, `iy`): its parameters (the swept ones first) and every
+    /// value of its row.
+    pub(crate) fn cell(&self, ix: usize, iy: usize) -> Result<Value> {
+        let k = self.index(ix, iy)?;
+        let grid = self.grid();
+        let swept = [grid.x.name.as_str(), grid.y.name.as_str()];
+        let row: Vec<(&str, String)> = self
+            .table
+            .columns
+            .iter()
+            .map(|(name, values)| (*name, cell_text(values.cell(k))))
+            .collect();
+        let value = |n: &str| row.iter().find(|r| r.0 == n).map(|r| r.1.clone());
+        let mut params: Vec<Value> = swept
+            .iter()
+            .map(|n| json!({"name": n, "symbol": symbol(n), "value": value(n)}))
+            .collect();
+        params.extend(
+            PARAM_NAMES
+                .iter()
+                .filter(|n| !swept.contains(n))
+                .map(|n| json!({"name": n, "symbol": symbol(n), "value": value(n)})),
+        );
+        let values: Vec<Value> = row
+            .iter()
+            .skip(2 + PARAM_NAMES.len())
+            .map(|(n, v)| json!({"name": n, "value": v}))
+            .collect();
+        Ok(json!({"ix": ix, "iy": iy, "params": params, "values": values}))
+    }
+
+    fn index(&self, ix: usize, iy: usize) -> Result<usize> {
+        let (nx, ny) = (self.grid().x.count, self.grid().y.count);
+        if ix >= nx || iy >= ny {
+            return Err(Error::Conflict(format!(
+                "cell ({ix}, {iy}) is outside the {nx} by {ny} map"
+            )));
+        }
+        Ok(iy * nx + ix)
+    }
+
+    /// The reference trace of cell (`ix`, `iy`): its summary, its figures
+    /// (time history and K-functions; phase portrait and section) as SVG,
+    /// its events, and the `slidemap trace` command that gives it.
+    pub(crate) fn trace(&self, ix: usize, iy: usize, style: &FigureStyle) -> Result<Value> {
+        let k = self.index(ix, iy)?;
+        let config = TraceConfig::of_cell(&self.config, k);
+        let traced = trace(&config, &crate::core::progress::Silent)?;
+        let svg = FigureStyle {
+            format: FigureFormat::Svg,
+            ..*style
+        };
+        let figure = |bytes: std::result::Result<Vec<u8>, String>| match bytes {
+            Ok(b) => json!({"svg": String::from_utf8_lossy(&b)}),
+            Err(why) => json!({"skipped": why}),
+        };
+        let o = &traced.report.observables;
+        const SHOWN: usize = 200;
+        let events: Vec<Value> = traced
+            .record
+            .events
+            .iter()
+            .take(SHOWN)
+            .map(|e| {
+                json!({"t": e.t, "kind": e.kind.name(), "from": e.from.name(), "to": e.to.name()})
+            })
+            .collect();
+        let summary = vec![
+            ("regime", o.regime.name().to_string()),
+            ("duty", o.duty.to_string()),
+            ("period", o.period.to_string()),
+            ("stick entries per period", o.stick_per_period.to_string()),
+            ("crossings of Σ per period", o.cross_per_period.to_string()),
+            (
+                "x₁ range",
+                format!(
+                    "{} to {}",
+                    significant(o.x1_min, 6),
+                    significant(o.x1_max, 6)
+                ),
+            ),
+            ("events", traced.report.events.to_string()),
+            (
+                "steps accepted, rejected",
+                format!(
+                    "{}, {}",
+                    traced.report.accepted_steps, traced.report.rejected_steps
+                ),
+            ),
+            ("seconds", significant(traced.report.seconds, 3)),
+        ];
+        Ok(json!({
+            "ix": ix,
+            "iy": iy,
+            "duty": o.duty,
+            "summary": summary.iter().map(|(n, v)| json!({"name": n, "value": v})).collect::<Vec<_>>(),
+            "events": events,
+            "events_total": traced.record.events.len(),
+            "time_history": figure(encode(&svg, traced.time_history(config.plot_periods))),
+            "phase": figure(encode(&svg, traced.phase())),
+            "command": config.command(),
+        }))
+    }
+
+    /// Observable `stem`'s figure as `sweep` draws it, in `style`.
+    pub(crate) fn figure(&self, stem: &str, style: &FigureStyle) -> Result<Vec<u8>> {
+        let view = self.view(stem)?;
+        let sub = subtitle(self.grid(), self.config.backlash);
+        encode(style, view.heatmap(self.grid(), &sub))
+            .map_err(|why| Error::Conflict(format!("the figure was not drawn: {why}")))
+    }
+
+    /// The map's table as `sweep` writes it (map.parquet, with its
+    /// configuration in the metadata), written in `scratch` and read back.
+    pub(crate) fn parquet(&self, scratch: &Path) -> Result<Vec<u8>> {
+        let names: Option<Vec<String>> = self
+            .labels
+            .as_ref()
+            .map(|l| l.iter().map(Attractor::name).collect());
+        let name = write_map_table(
+            scratch,
+            TableFormat::Parquet,
+            self.grid(),
+            self.config.x0,
+            &self.obs,
+            names.as_deref(),
+            &self.table.metadata,
+        )?;
+        let path = scratch.join(name);
+        let bytes = std::fs::read(&path).map_err(|e| {
+            Error::Conflict(format!(
+                "the table written in {} could not be read: {e}",
+                path.display()
+            ))
+        });
+        let _ = std::fs::remove_file(&path);
+        bytes
+    }
+}

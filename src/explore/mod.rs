@@ -1,0 +1,683 @@
+//! A map on a local web page (`slidemap explore`): the map of any
+//! observable in the figures' colours, every cell's parameters and values
+//! on hover, a reference trace of a cell on click, and a zoom (a sweep of
+//! the dragged rectangle) with its progress streamed, cancellable. The
+//! page calls the library's studies and holds every map in memory, so it
+//! writes nothing but its exports, which the browser downloads.
+//!
+//! Safe by default: the server listens on 127.0.0.1, every request must
+//! carry the random token printed in its URL (else 403), it serves no
+//! file outside its map folder, a bad request gets a 4xx with a message,
+//! and one zoom runs at a time.
+
+mod maps;
+mod runs;
+
+use crate::core::progress::Progress;
+use crate::error::{Error, Result};
+use crate::io::style::FigureStyle;
+use crate::study::sweep::{compute, open as open_map, SweepConfig};
+use maps::Held;
+use runs::Runs;
+use serde_json::{json, Value};
+use std::net::{IpAddr, Ipv4Addr, SocketAddr};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+use tiny_http::{Header, Method, Request, Response};
+
+/// The page: its HTML, with its style and script put in when served.
+const PAGE: &str = include_str!("page/index.html");
+const STYLE: &str = include_str!("page/explore.css");
+const SCRIPT: &str = include_str!("page/explore.js");
+
+/// The ports tried in turn when none is asked for.
+const PORTS: std::ops::RangeInclusive<u16> = 8750..=8759;
+
+/// The most maps a server holds (the first, and the latest zooms).
+const MAX_MAPS: usize = 64;
+
+/// The most cells a side of a zoom that the page draws.
+pub const MAX_ZOOM_SIDE: usize = 4096;
+
+/// What `slidemap explore` is asked to do.
+#[derive(Debug, Clone)]
+pub struct ExploreConfig {
+    /// A map folder written by `sweep` or `merge`; without one, `sweep`
+    /// is computed first.
+    pub dir: Option<PathBuf>,
+    /// The map computed without `dir` (by default the paper's).
+    pub sweep: SweepConfig,
+    /// A `boundary` result (its folder or its boundary.csv) whose points
+    /// are drawn over the maps.
+    pub boundary: Option<PathBuf>,
+    /// The address to listen on.
+    pub host: IpAddr,
+    /// The port; none tries 8750 to 8759, 0 takes any free one.
+    pub port: Option<u16>,
+    /// The exported figures' width.
+    pub figures: FigureStyle,
+}
+
+impl Default for ExploreConfig {
+    fn default() -> Self {
+        Self {
+            dir: None,
+            sweep: SweepConfig::default(),
+            boundary: None,
+            host: IpAddr::V4(Ipv4Addr::LOCALHOST),
+            port: None,
+            figures: FigureStyle::default(),
+        }
+    }
+}
+
+/// A served page.
+pub struct Explorer {
+    server: Arc<tiny_http::Server>,
+    state: Arc<State>,
+    url: String,
+}
+
+/// What every request of a server shares.
+struct State {
+    token: String,
+    /// The map folder, as the file system names it.
+    folder: Option<PathBuf>,
+    /// Map `id` is entry `id` (none once it has been let go).
+    maps: Mutex<Vec<Option<Arc<Held>>>>,
+    boundary: Vec<(f64, f64)>,
+    runs: Runs,
+    /// Traces run one after another.
+    traces: Mutex<()>,
+    figures: FigureStyle,
+    exports: AtomicU64,
+}
+
+impl Explorer {
+    /// Opens the map (or computes it, `progress` watching), reads the
+    /// boundary points, and listens.
+    pub fn open(config: &ExploreConfig, progress: &dyn Progress) -> Result<Self> {
+        let (held, folder) = match &config.dir {
+            Some(dir) => {
+                let (map, table) = open_map(dir)?;
+                let folder = dir.canonicalize().map_err(|e| {
+                    Error::Conflict(format!("the folder {} cannot be read: {e}", dir.display()))
+                })?;
+                (Held::new(map, table, None), Some(folder))
+            }
+            None => {
+                let computed = compute(&config.sweep, progress)?;
+                let mut held = Held::new(computed.config, computed.table, None);
+                held.backend = computed.backend;
+                (held, None)
+            }
+        };
+        let grid = &held.config.grid;
+        let boundary = match &config.boundary {
+            Some(path) => read_boundary(path, (&grid.x.name, &grid.y.name))?,
+            None => Vec::new(),
+        };
+        let server = listen(config.host, config.port)?;
+        let token = token()?;
+        let addr = server
+            .server_addr()
+            .to_ip()
+            .ok_or_else(|| Error::Conflict("the server has no IP address".into()))?;
+        let url = format!("http://{addr}/?token={token}");
+        Ok(Self {
+            server: Arc::new(server),
+            state: Arc::new(State {
+                token,
+                folder,
+                maps: Mutex::new(vec![Some(Arc::new(held))]),
+                boundary,
+                runs: Runs::default(),
+                traces: Mutex::new(()),
+                figures: config.figures,
+                exports: AtomicU64::new(0),
+            }),
+            url,
+        })
+    }
+
+    /// The page's address, with its token.
+    pub fn url(&self) -> &str {
+        &self.url
+    }
+
+    /// Answers requests, on `workers` threads, until `stop` is set.
+    pub fn serve(&self, workers: usize, stop: &AtomicBool) {
+        std::thread::scope(|scope| {
+            for _ in 0..workers.max(2) {
+                scope.spawn(|| {
+                    while !stop.load(Ordering::Relaxed) {
+                        match self.server.recv_timeout(Duration::from_millis(200)) {
+                            Ok(Some(request)) => {
+                                let state = &self.state;
+                                // A panic loses its request (answered 500),
+                                // never the server.
+                                let _ =
+                                    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                                        answer(state, request)
+                                    }));
+                            }
+                            Ok(None) => {}
+                            Err(_) => std::thread::sleep(Duration::from_millis(50)),
+                        }
+                    }
+                });
+            }
+        });
+    }
+}
+
+/// Listens on `host` at `port`, or the first free of [`PORTS`].
+fn listen(host: IpAddr, port: Option<u16>) -> Result<tiny_http::Server> {
+    let ports: Vec<u16> = match port {
+        Some(p) => vec![p],
+        None => PORTS.collect(),
+    };
+    let mut last = String::new();
+    for p in &ports {
+        match tiny_http::Server::http(SocketAddr::new(host, *p)) {
+            Ok(server) => return Ok(server),
+            Err(e) => last = e.to_string(),
+        }
+    }
+    let tried = match port {
+        Some(p) => format!("port {p}"),
+        None => format!(
+            "ports {} to {} (ask for another with `port`, or 0 for any free one)",
+            PORTS.start(),
+            PORTS.end()
+        ),
+    };
+    Err(Error::Conflict(format!(
+        "cannot listen on {host} at {tried}: {last}"
+    )))
+}
+
+/// 128 random bits as hex, from the operating system.
+fn token() -> Result<String> {
+    let mut bytes = [0u8; 16];
+    getrandom::fill(&mut bytes)
+        .map_err(|e| Error::Conflict(format!("no random token could be made: {e}")))?;
+    Ok(bytes.iter().map(|b| format!("{b:02x}")).collect())
+}
+
+/// A library message as the page shows it: settings named plainly.
+pub(crate) fn plain(message: &str) -> String {
+    crate::error::respell(message, |name| Some(format!("'{name}'")))
+}
+
+/// The boundary points of a `boundary` result over a map: its
+/// boundary.csv's columns named after the map's two axes.
+fn read_boundary(path: &Path, (x, y): (&str, &str)) -> Result<Vec<(f64, f64)>> {
+    let file = if path.is_dir() {
+        path.join("boundary.csv")
+    } else {
+        path.to_path_buf()
+    };
+    let bad = |why: String| Error::Conflict(format!("boundary {}: {why}", file.display()));
+    let mut reader = csv::Reader::from_path(&file).map_err(|e| bad(e.to_string()))?;
+    let headers = reader.headers().map_err(|e| bad(e.to_string()))?.clone();
+    let column = |name: &str| {
+        headers.iter().position(|h| h == name).ok_or_else(|| {
+            bad(format!(
+                "it has no column '{name}' (its columns: {}); the map sweeps {x} and {y}",
+                headers.iter().collect::<Vec<_>>().join(", ")
+            ))
+        })
+    };
+    let (cx, cy) = (column(x)?, column(y)?);
+    let mut points = Vec::new();
+    for (line, row) in reader.records().enumerate() {
+        let row = row.map_err(|e| bad(e.to_string()))?;
+        let number = |c: usize| {
+            row.get(c)
+                .and_then(|v| v.parse::<f64>().ok())
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| bad(format!("row {} has no number in column {c}", line + 1)))
+        };
+        points.push((number(cx)?, number(cy)?));
+    }
+    Ok(points)
+}
+
+/// What a request gets back.
+enum Reply {
+    Json(Value),
+    Html(String),
+    File {
+        bytes: Vec<u8>,
+        kind: &'static str,
+        /// The name a download is saved under; none for a file shown.
+        download: Option<String>,
+    },
+}
+
+/// A refused request: its status and the message it gets.
+struct Refusal(u16, String);
+
+impl From<Error> for Refusal {
+    fn from(e: Error) -> Self {
+        Refusal(400, plain(&e.to_string()))
+    }
+}
+
+fn refuse<T>(status: u16, message: impl Into<String>) -> std::result::Result<T, Refusal> {
+    Err(Refusal(status, message.into()))
+}
+
+/// Answers one request (the progress stream takes the connection itself).
+fn answer(state: &Arc<State>, request: Request) {
+    let (path, query) = split_url(request.url());
+    if !state.token_in(&query) {
+        let message = "403 forbidden: this server answers only requests that carry the token of the URL `slidemap explore` printed (…/?token=…)";
+        let _ = request.respond(text_response(403, message));
+        return;
+    }
+    if request.method() == &Method::Get && path == "/api/progress" {
+        match number(&query, "run").map(|id| state.runs.get(id)) {
+            Ok(Some(run)) => runs::stream(&run, &mut request.into_writer()),
+            Ok(None) => respond(
+                request,
+                refuse(404, "no such zoom (only the latest is kept)"),
+            ),
+            Err(refusal) => respond(request, Err(refusal)),
+        }
+        return;
+    }
+    let reply = route(state, request.method(), &path, &query);
+    respond(request, reply);
+}
+
+fn respond(request: Request, reply: std::result::Result<Reply, Refusal>) {
+    let no_store = header("Cache-Control", "no-store");
+    let response = match reply {
+        Ok(Reply::Json(v)) => Response::from_data(v.to_string())
+            .with_header(header("Content-Type", "application/json"))
+            .with_header(no_store),
+        Ok(Reply::Html(page)) => Response::from_data(page)
+            .with_header(header("Content-Type", "text/html; charset=utf-8"))
+            .with_header(header(
+                "Content-Security-Policy",
+                "default-src 'none'; script-src 'unsafe-inline'; style-src 'unsafe-inline'; img-src data: blob:; connect-src 'self'",
+            ))
+            .with_header(no_store),
+        Ok(Reply::File {
+            bytes,
+            kind,
+            download,
+        }) => {
+            let mut r = Response::from_data(bytes)
+                .with_header(header("Content-Type", kind))
+                .with_header(header("X-Content-Type-Options", "nosniff"))
+                // A file of the folder is shown, never run in the page's origin.
+                .with_header(header("Content-Security-Policy", "sandbox"))
+                .with_header(no_store);
+            if let Some(name) = download {
+                r = r.with_header(header(
+                    "Content-Disposition",
+                    &format!("attachment; filename=\"{name}\""),
+                ));
+            }
+            r
+        }
+        Err(Refusal(status, message)) => {
+            let _ = request.respond(
+                Response::from_data(json!({ "error": message }).to_string())
+                    .with_status_code(status)
+                    .with_header(header("Content-Type", "application/json"))
+                    .with_header(no_store),
+            );
+            return;
+        }
+    };
+    let _ = request.respond(response);
+}
+
+fn text_response(status: u16, message: &str) -> Response<std::io::Cursor<Vec<u8>>> {
+    Response::from_data(message.as_bytes().to_vec())
+        .with_status_code(status)
+        .with_header(header("Content-Type", "text/plain; charset=utf-8"))
+}
+
+fn header(name: &str, value: &str) -> Header {
+    Header::from_bytes(name.as_bytes(), value.as_bytes()).expect("a valid header")
+}
+
+/// The routes of the page and its API.
+fn route(
+    state: &Arc<State>,
+    method: &Method,
+    path: &str,
+    q: &[(String, String)],
+) -> std::result::Result<Reply, Refusal> {
+    match (method, path) {
+        (Method::Get, "/") => Ok(Reply::Html(
+            PAGE.replace("/*STYLE*/", STYLE)
+                .replace("/*SCRIPT*/", SCRIPT),
+        )),
+        (Method::Get, "/api/map") => {
+            let id = number(q, "id")?;
+            Ok(Reply::Json(state.map(id)?.describe(id, &state.boundary)))
+        }
+        (Method::Get, "/api/view") => Ok(Reply::Json(
+            state.map(number(q, "id")?)?.picture(text(q, "obs")?)?,
+        )),
+        (Method::Get, "/api/cell") => Ok(Reply::Json(
+            state
+                .map(number(q, "id")?)?
+                .cell(number(q, "ix")?, number(q, "iy")?)?,
+        )),
+        (Method::Get, "/api/trace") => {
+            let map = state.map(number(q, "id")?)?;
+            let (ix, iy) = (number(q, "ix")?, number(q, "iy")?);
+            let _one = state.traces.lock().unwrap_or_else(|e| e.into_inner());
+            Ok(Reply::Json(map.trace(ix, iy, &state.figures)?))
+        }
+        (Method::Post, "/api/zoom") => state.zoom(q),
+        (Method::Post, "/api/cancel") => {
+            let id = number(q, "run")?;
+            match state.runs.get(id) {
+                Some(run) => {
+                    run.cancel();
+                    Ok(Reply::Json(
+                        json!({"run": id, "cancelled": run.outcome().is_none()}),
+                    ))
+                }
+                None => refuse(404, format!("no zoom {id} (only the latest is kept)")),
+            }
+        }
+        (Method::Get, "/api/status") => Ok(Reply::Json(json!({
+            "running": state.runs.busy(),
+            "maps": state.maps.lock().expect("not poisoned").iter().flatten().count(),
+        }))),
+        (Method::Get, "/api/export") => state.export(q),
+        (Method::Get, p) if p.starts_with("/files/") => state.file(&p["/files/".len()..]),
+        (Method::Get | Method::Post, _) => refuse(404, format!("no such page: {path}")),
+        (m, _) => refuse(405, format!("{m} is not a method this server takes")),
+    }
+}
+
+impl State {
+    /// Whether the query carries the token (compared in constant time).
+    fn token_in(&self, q: &[(String, String)]) -> bool {
+        q.iter().any(|(k, v)| {
+            k == "token"
+                && v.len() == self.token.len()
+                && v.bytes()
+                    .zip(self.token.bytes())
+                    .fold(0u8, |d, (a, b)| d | (a ^ b))
+                    == 0
+        })
+    }
+
+    fn map(&self, id: usize) -> std::result::Result<Arc<Held>, Refusal> {
+        let maps = self.maps.lock().expect("not poisoned");
+        match maps.get(id) {
+            Some(Some(map)) => Ok(map.clone()),
+            Some(None) => refuse(
+                410,
+                format!("map {id} is no longer held (the page keeps the latest {MAX_MAPS})"),
+            ),
+            None => refuse(
+                404,
+                format!(
+                    "no map {id}: this page has made maps 0 to {}",
+                    maps.len() - 1
+                ),
+            ),
+        }
+    }
+
+    /// Keeps a new map, letting the oldest zoom go past [`MAX_MAPS`]; its id.
+    fn keep(&self, map: Held) -> usize {
+        let mut maps = self.maps.lock().expect("not poisoned");
+        maps.push(Some(Arc::new(map)));
+        let held: Vec<usize> = (1..maps.len()).filter(|&k| maps[k].is_some()).collect();
+        if held.len() + 1 > MAX_MAPS {
+            maps[held[0]] = None;
+        }
+        maps.len() - 1
+    }
+
+    /// Starts a zoom of map `id` over x0..x1 by y0..y1 at nx by ny: the
+    /// map's sweep with new axes, checked as `sweep` checks it.
+    fn zoom(self: &Arc<Self>, q: &[(String, String)]) -> std::result::Result<Reply, Refusal> {
+        let id = number(q, "id")?;
+        let map = self.map(id)?;
+        let grid = &map.config.grid;
+        let mut axes = Vec::new();
+        for (a, (lo, hi, n)) in [(&grid.x, ("x0", "x1", "nx")), (&grid.y, ("y0", "y1", "ny"))] {
+            let count = text(q, n)?;
+            let axis = crate::core::grid::Axis::parse(&format!(
+                "{}={}:{}:{count}",
+                a.name,
+                text(q, lo)?,
+                text(q, hi)?
+            ))
+            .map_err(|e| Refusal(400, format!("the zoom's {n}: {e}")))?;
+            if axis.count > MAX_ZOOM_SIDE {
+                return refuse(
+                    400,
+                    format!(
+                        "{n} {} is more cells a side than the page draws ({MAX_ZOOM_SIDE}); sweep it with `slidemap sweep`",
+                        axis.count
+                    ),
+                );
+            }
+            axes.push(axis);
+        }
+        let y = axes.pop().expect("two axes");
+        let x = axes.pop().expect("two axes");
+        let config = SweepConfig {
+            figures: self.figures,
+            ..SweepConfig::of_map(&map.config, x, y)
+        };
+        config.check()?;
+        let command = config.command();
+        let state = self.clone();
+        let run = self
+            .runs
+            .start(config, move |computed| {
+                state.keep(Held::computed(computed, id))
+            })
+            .or_else(|busy| refuse(409, busy))?;
+        Ok(Reply::Json(json!({"run": run.id, "command": command})))
+    }
+
+    /// A download of map `id`: its figure of `obs` (`png` or `svg`), its
+    /// table (`parquet`) or its command line (`command`).
+    fn export(&self, q: &[(String, String)]) -> std::result::Result<Reply, Refusal> {
+        let id = number(q, "id")?;
+        let map = self.map(id)?;
+        let format = text(q, "format")?;
+        let stem = format!("slidemap-map{id}");
+        let (bytes, kind, name) = match format {
+            "png" | "svg" => {
+                let obs = text(q, "obs")?;
+                let style = FigureStyle {
+                    format: if format == "png" {
+                        crate::io::style::FigureFormat::Png
+                    } else {
+                        crate::io::style::FigureFormat::Svg
+                    },
+                    ..self.figures
+                };
+                let kind = if format == "png" {
+                    "image/png"
+                } else {
+                    "image/svg+xml"
+                };
+                (
+                    map.figure(obs, &style)?,
+                    kind,
+                    format!("{stem}-{obs}.{format}"),
+                )
+            }
+            "parquet" => {
+                let n = self.exports.fetch_add(1, Ordering::Relaxed);
+                let scratch = std::env::temp_dir()
+                    .join(format!("slidemap-explore-{}-{n}", std::process::id()));
+                std::fs::create_dir_all(&scratch).map_err(|e| {
+                    Refusal(500, format!("no scratch folder {}: {e}", scratch.display()))
+                })?;
+                let bytes = map.parquet(&scratch);
+                let _ = std::fs::remove_dir_all(&scratch);
+                (
+                    bytes?,
+                    "application/vnd.apache.parquet",
+                    format!("{stem}.parquet"),
+                )
+            }
+            "command" => (
+                format!("{}\n", map.sweep.command()).into_bytes(),
+                "text/plain; charset=utf-8",
+                format!("{stem}.sh"),
+            ),
+            other => {
+                return refuse(
+                    400,
+                    format!("format '{other}' is not one of png, svg, parquet, command"),
+                )
+            }
+        };
+        Ok(Reply::File {
+            bytes,
+            kind,
+            download: Some(name),
+        })
+    }
+
+    /// A file of the map folder (its figures, run.json), and nothing
+    /// outside it: no `..`, no absolute path, no link that leads out.
+    fn file(&self, raw: &str) -> std::result::Result<Reply, Refusal> {
+        let Some(folder) = &self.folder else {
+            return refuse(404, "this page computed its map and has no folder");
+        };
+        let rel = decode(raw).ok_or_else(|| Refusal(400, "the path is not valid UTF-8".into()))?;
+        let path = Path::new(&rel);
+        let plain = path
+            .components()
+            .all(|c| matches!(c, std::path::Component::Normal(_)));
+        if rel.is_empty() || !plain || rel.contains('\\') || rel.contains('\0') {
+            return refuse(403, format!("'{rel}' is not a path inside the map folder"));
+        }
+        let found = folder
+            .join(path)
+            .canonicalize()
+            .map_err(|_| Refusal(404, format!("no file '{rel}' in the map folder")))?;
+        if !found.starts_with(folder) {
+            return refuse(403, format!("'{rel}' leads outside the map folder"));
+        }
+        if !found.is_file() {
+            return refuse(404, format!("'{rel}' is not a file"));
+        }
+        let bytes = std::fs::read(&found)
+            .map_err(|e| Refusal(500, format!("'{rel}' could not be read: {e}")))?;
+        let kind = match found.extension().and_then(|e| e.to_str()) {
+            Some("png") => "image/png",
+            Some("svg") => "image/svg+xml",
+            Some("json") => "application/json",
+            Some("csv") => "text/csv; charset=utf-8",
+            Some("txt" | "md") => "text/plain; charset=utf-8",
+            _ => "application/octet-stream",
+        };
+        Ok(Reply::File {
+            bytes,
+            kind,
+            download: None,
+        })
+    }
+}
+
+/// A URL's path and its query's (name, value) pairs, decoded.
+fn split_url(url: &str) -> (String, Vec<(String, String)>) {
+    let (path, query) = url.split_once('?').unwrap_or((url, ""));
+    let pairs = query
+        .split('&')
+        .filter(|p| !p.is_empty())
+        .map(|p| {
+            let (k, v) = p.split_once('=').unwrap_or((p, ""));
+            let d = |s: &str| decode(&s.replace('+', " ")).unwrap_or_default();
+            (d(k), d(v))
+        })
+        .collect();
+    (path.to_string(), pairs)
+}
+
+/// Percent-decoding; none where the bytes are not UTF-8.
+fn decode(text: &str) -> Option<String> {
+    let b = text.as_bytes();
+    let mut out = Vec::with_capacity(b.len());
+    let mut i = 0;
+    while i < b.len() {
+        let hex = |c: u8| (c as char).to_digit(16);
+        match (
+            b[i],
+            b.get(i + 1).and_then(|&c| hex(c)),
+            b.get(i + 2).and_then(|&c| hex(c)),
+        ) {
+            (b'%', Some(h), Some(l)) => {
+                out.push((h * 16 + l) as u8);
+                i += 3;
+            }
+            (c, _, _) => {
+                out.push(c);
+                i += 1;
+            }
+        }
+    }
+    String::from_utf8(out).ok()
+}
+
+fn text<'a>(q: &'a [(String, String)], name: &str) -> std::result::Result<&'a str, Refusal> {
+    q.iter()
+        .find(|(k, _)| k == name)
+        .map(|(_, v)| v.as_str())
+        .ok_or_else(|| Refusal(400, format!("the request has no '{name}'")))
+}
+
+fn number<T: std::str::FromStr>(
+    q: &[(String, String)],
+    name: &str,
+) -> std::result::Result<T, Refusal> {
+    let v = text(q, name)?;
+    v.parse()
+        .map_err(|_| Refusal(400, format!("'{name}' is '{v}', not a whole number ≥ 0")))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn urls_are_split_and_decoded() {
+        let (path, q) = split_url("/files/a%20b.png?token=ab&x=1%2B2&y=a+b&flag");
+        assert_eq!(path, "/files/a%20b.png");
+        assert_eq!(
+            q,
+            [
+                ("token".into(), "ab".into()),
+                ("x".into(), "1+2".into()),
+                ("y".into(), "a b".into()),
+                ("flag".into(), String::new())
+            ]
+        );
+        assert_eq!(decode("%2e%2E/x").as_deref(), Some("../x"));
+        assert_eq!(decode("%zz%4").as_deref(), Some("%zz%4"));
+        assert_eq!(decode("%ff"), None);
+    }
+
+    #[test]
+    fn a_token_is_128_random_bits_in_hex() {
+        let (a, b) = (token().unwrap(), token().unwrap());
+        assert_eq!(a.len(), 32);
+        assert!(a.bytes().all(|c| c.is_ascii_hexdigit()));
+        assert_ne!(a, b);
+    }
+}

@@ -1,0 +1,876 @@
+//! `slidemap explore`: its server's guards over plain HTTP, and its page in
+//! a real headless Chromium driven through WebDriver (chromedriver). The
+//! page's pixels are checked against the map's values through the
+//! documented palettes, its hover against the map's parameters, its trace
+//! against `slidemap trace` and its zoom against `slidemap sweep`, value
+//! for value. Without Chromium and chromedriver the browser test says
+//! SKIPPED (SLIDEMAP_REQUIRE_BROWSER=1 makes that a failure).
+//!
+//! By hand: SLIDEMAP_EXPLORE_MAP=DIR runs the browser test on a map folder
+//! of one's own (the book's latencies are of the default 256² map),
+//! SLIDEMAP_EXPLORE_BOUNDARY=DIR overlays a `boundary` result of its plane,
+//! SLIDEMAP_EXPLORE_ZOOM=N zooms at N cells a side, and
+//! SLIDEMAP_EXPLORE_SHOTS=DIR saves screenshots there.
+
+use crate::common;
+use serde_json::{json, Value};
+use slidemap::{MapTable, Values};
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::TcpStream;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn agent() -> ureq::Agent {
+    ureq::Agent::config_builder()
+        .http_status_as_error(false)
+        .timeout_global(Some(Duration::from_secs(120)))
+        .build()
+        .new_agent()
+}
+
+/// A small map, quick to zoom into on two cores.
+fn small_map(dir: &Path) -> PathBuf {
+    let out = dir.join("map");
+    common::slidemap()
+        .args(["sweep", "--x", "fs=0:3:24", "--y", "f0=2:5:20"])
+        .args(["--transient", "20", "--window", "10", "--backend", "cpu"])
+        .arg("--out")
+        .arg(&out)
+        .assert()
+        .success();
+    out
+}
+
+/// A running `slidemap explore`, stopped when dropped.
+struct Served {
+    child: Child,
+    /// http://127.0.0.1:PORT
+    base: String,
+    token: String,
+}
+
+impl Served {
+    fn start(dir: &Path, extra: &[&std::ffi::OsStr]) -> Self {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_slidemap"))
+            .arg("explore")
+            .arg(dir)
+            .args(["--port", "0", "--no-open"])
+            .args(extra)
+            .env("XDG_RUNTIME_DIR", std::env::temp_dir())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .unwrap();
+        let mut line = String::new();
+        BufReader::new(child.stdout.take().unwrap())
+            .read_line(&mut line)
+            .unwrap();
+        let url = line.trim();
+        let (base, token) = url.split_once("/?token=").expect("the URL on stdout");
+        Self {
+            base: base.to_string(),
+            token: token.to_string(),
+            child,
+        }
+    }
+
+    fn url(&self, path: &str, query: &str) -> String {
+        format!("{}{path}?token={}&{query}", self.base, self.token)
+    }
+
+    /// GET `path` with the token: the status and the body.
+    fn get(&self, path: &str, query: &str) -> (u16, String) {
+        let mut r = agent().get(&self.url(path, query)).call().unwrap();
+        let status = r.status().as_u16();
+        (status, r.body_mut().read_to_string().unwrap_or_default())
+    }
+
+    /// GET `path` with the token: the body's bytes, of a 200.
+    fn bytes(&self, path: &str, query: &str) -> Vec<u8> {
+        let mut r = agent().get(&self.url(path, query)).call().unwrap();
+        assert_eq!(r.status().as_u16(), 200, "{path}?{query}");
+        r.body_mut()
+            .with_config()
+            .limit(1 << 30)
+            .read_to_vec()
+            .unwrap()
+    }
+
+    fn json(&self, path: &str, query: &str) -> Value {
+        let (status, body) = self.get(path, query);
+        assert_eq!(status, 200, "{path}?{query}: {body}");
+        serde_json::from_str(&body).unwrap()
+    }
+
+    /// The status line and body of `target` sent as it is (no client
+    /// tidies its dots away).
+    fn raw(&self, method: &str, target: &str) -> (u16, String) {
+        let host = self.base.trim_start_matches("http://");
+        let mut s = TcpStream::connect(host).unwrap();
+        write!(
+            s,
+            "{method} {target} HTTP/1.1\r\nHost: {host}\r\nConnection: close\r\n\r\n"
+        )
+        .unwrap();
+        let mut text = String::new();
+        s.read_to_string(&mut text).unwrap();
+        let status = text[9..12].parse().unwrap();
+        let body = text.split_once("\r\n\r\n").map_or("", |b| b.1).to_string();
+        (status, body)
+    }
+}
+
+impl Drop for Served {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+#[test]
+fn the_server_answers_only_its_token_and_only_its_folder() {
+    let tmp = tempfile::tempdir().unwrap();
+    let map = small_map(tmp.path());
+    std::os::unix::fs::symlink("/etc/passwd", map.join("leak")).unwrap();
+    let served = Served::start(&map, &[]);
+    let plain = |target: &str| served.raw("GET", target);
+
+    // No token, a wrong one, one a character short: 403, whatever the path.
+    for target in [
+        "/".to_string(),
+        "/api/map?id=0".into(),
+        format!("/api/map?id=0&token={}", "0".repeat(32)),
+        format!("/api/map?id=0&token={}", &served.token[1..]),
+        "/files/run.json".into(),
+    ] {
+        let (status, body) = plain(&target);
+        assert_eq!(status, 403, "{target}: {body}");
+        assert!(body.contains("token"), "{body}");
+    }
+    // With it, the page and its map.
+    let (status, page) = served.get("/", "");
+    assert_eq!(status, 200);
+    assert!(page.contains("<canvas id=\"map\"") && !page.contains("/*SCRIPT*/"));
+    // Everything it needs is in it: it works offline.
+    for outside in ["http:", "https:", "src=\"//", "@import"] {
+        assert!(!page.contains(outside), "the page names {outside}");
+    }
+    assert_eq!(served.json("/api/map", "id=0")["instances"], 480);
+
+    // The folder's files, and nothing outside it.
+    let t = &served.token;
+    assert_eq!(plain(&format!("/files/run.json?token={t}")).0, 200);
+    for (target, refused) in [
+        (format!("/files/../../../../etc/passwd?token={t}"), 403),
+        (
+            format!("/files/%2e%2e/%2e%2e/%2e%2e/etc/passwd?token={t}"),
+            403,
+        ),
+        (format!("/files/%2Fetc%2Fpasswd?token={t}"), 403),
+        (format!("/files//etc/passwd?token={t}"), 403),
+        (format!("/files/leak?token={t}"), 403),
+        (format!("/files/missing.png?token={t}"), 404),
+    ] {
+        let (status, body) = plain(&target);
+        assert_eq!(status, refused, "{target}: {body}");
+        assert!(!body.contains("root:"), "{target} leaked {body}");
+    }
+
+    // Bad requests get a 4xx with a message, and the server goes on.
+    for (method, query, status) in [
+        ("GET", "/api/map?id=7", 404),
+        ("GET", "/api/map?id=x", 400),
+        ("GET", "/api/view?id=0&obs=nonsense", 400),
+        ("GET", "/api/cell?id=0&ix=24&iy=0", 400),
+        ("GET", "/api/export?id=0&format=exe", 400),
+        ("GET", "/api/nowhere?x=1", 404),
+        ("DELETE", "/api/map?id=0", 405),
+        (
+            "POST",
+            "/api/zoom?id=0&x0=1&x1=2&y0=3&y1=4&nx=abc&ny=8",
+            400,
+        ),
+        ("POST", "/api/zoom?id=0&x0=-1&x1=2&y0=3&y1=4&nx=8&ny=8", 400),
+        (
+            "POST",
+            "/api/zoom?id=0&x0=1&x1=2&y0=3&y1=4&nx=5000&ny=8",
+            400,
+        ),
+        // More instances than any machine holds: refused by sweep's limits.
+        (
+            "POST",
+            "/api/zoom?id=0&x0=1&x1=2&y0=3&y1=4&nx=4096&ny=4096000",
+            400,
+        ),
+    ] {
+        let target = format!("{query}&token={t}");
+        let (got, body) = served.raw(method, &target);
+        assert_eq!(got, status, "{method} {query}: {body}");
+        let message: Value = serde_json::from_str(&body).unwrap();
+        assert!(
+            message["error"].as_str().is_some_and(|m| m.len() > 10),
+            "{body}"
+        );
+    }
+    assert_eq!(served.json("/api/status", "")["running"], Value::Null);
+
+    // Its exports: the figure as `sweep` drew it, the command.
+    let png = served.bytes("/api/export", "id=0&format=png&obs=duty");
+    assert_eq!(png, std::fs::read(map.join("duty.png")).unwrap());
+    let (status, command) = served.get("/api/export", "id=0&format=command");
+    assert_eq!(status, 200);
+    assert!(
+        command
+            .starts_with("slidemap sweep --x fs=0:3:24 --y f0=2:5:20 --transient 20 --window 10 "),
+        "{command}"
+    );
+}
+
+#[test]
+fn explore_refuses_a_folder_without_a_map_in_one_line() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = common::slidemap()
+        .arg("explore")
+        .arg(tmp.path())
+        .args(["--port", "0", "--no-open"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    common::one_error(&String::from_utf8_lossy(&o.stderr), &["map.parquet"]);
+
+    // A boundary result of another plane.
+    let map = small_map(tmp.path());
+    let other = tmp.path().join("boundary.csv");
+    std::fs::write(&other, "omega,f0,param\n10,3,omega\n").unwrap();
+    let o = common::slidemap()
+        .arg("explore")
+        .arg(&map)
+        .arg("--boundary")
+        .arg(&other)
+        .args(["--port", "0", "--no-open"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    common::one_error(&String::from_utf8_lossy(&o.stderr), &["'fs'", "omega, f0"]);
+}
+
+/// A chromedriver with one headless Chromium session.
+struct Browser {
+    driver: Child,
+    base: String,
+    session: String,
+}
+
+fn on_path(names: &[&str]) -> Option<PathBuf> {
+    let path = std::env::var_os("PATH")?;
+    std::env::split_paths(&path)
+        .flat_map(|d| names.iter().map(move |n| d.join(n)))
+        .find(|p| p.is_file())
+}
+
+impl Browser {
+    /// Starts one, or says SKIPPED (a failure with SLIDEMAP_REQUIRE_BROWSER).
+    fn start() -> Option<Self> {
+        let chromium = on_path(&["chromium", "chromium-browser", "google-chrome"]);
+        let driver = on_path(&["chromedriver"]);
+        let (Some(chromium), Some(driver)) = (chromium, driver) else {
+            let what = "the explore page in Chromium: no chromium and chromedriver on PATH (scripts/setup.sh --tests installs them)";
+            if std::env::var_os("SLIDEMAP_REQUIRE_BROWSER").is_some() {
+                panic!("SLIDEMAP_REQUIRE_BROWSER is set, but {what}");
+            }
+            common::skipped(what);
+            return None;
+        };
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port();
+        let child = Command::new(driver)
+            .arg(format!("--port={port}"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let base = format!("http://127.0.0.1:{port}");
+        let profile = tempfile::tempdir().unwrap().keep();
+        let started = Instant::now();
+        let capabilities = json!({"capabilities": {"alwaysMatch": {
+            "browserName": "chrome",
+            "goog:chromeOptions": {
+                "binary": chromium,
+                "args": ["--headless", "--no-sandbox", "--disable-gpu",
+                         "--disable-background-networking", "--disable-component-update",
+                         "--disable-sync", "--no-first-run", "--window-size=1400,1100",
+                         format!("--user-data-dir={}", profile.display())],
+            },
+            "goog:loggingPrefs": {"browser": "ALL"},
+        }}});
+        let session = loop {
+            let answer = agent()
+                .post(&format!("{base}/session"))
+                .header("Content-Type", "application/json")
+                .send(capabilities.to_string());
+            if let Ok(mut r) = answer {
+                let v: Value =
+                    serde_json::from_str(&r.body_mut().read_to_string().unwrap()).unwrap();
+                match v["value"]["sessionId"].as_str() {
+                    Some(id) => break id.to_string(),
+                    None => panic!("chromedriver made no session: {v}"),
+                }
+            }
+            assert!(
+                started.elapsed() < Duration::from_secs(30),
+                "no chromedriver"
+            );
+            std::thread::sleep(Duration::from_millis(100));
+        };
+        Some(Self {
+            driver: child,
+            base,
+            session,
+        })
+    }
+
+    /// A WebDriver command: its value.
+    fn call(&self, method: &str, path: &str, body: Value) -> Value {
+        let url = format!("{}/session/{}{path}", self.base, self.session);
+        let a = agent();
+        let mut r = match method {
+            "GET" => a.get(&url).call(),
+            "DELETE" => a.delete(&url).call(),
+            _ => a
+                .post(&url)
+                .header("Content-Type", "application/json")
+                .send(body.to_string()),
+        }
+        .unwrap();
+        let text = r
+            .body_mut()
+            .with_config()
+            .limit(64 << 20)
+            .read_to_string()
+            .unwrap();
+        let v: Value = serde_json::from_str(&text).unwrap();
+        assert!(
+            v["value"].get("error").is_none(),
+            "WebDriver {path}: {}",
+            v["value"]
+        );
+        v["value"].clone()
+    }
+
+    fn go(&self, url: &str) {
+        self.call("POST", "/url", json!({ "url": url }));
+    }
+
+    fn script(&self, js: &str) -> Value {
+        self.call("POST", "/execute/sync", json!({"script": js, "args": []}))
+    }
+
+    /// Waits until `js` (an expression) is truthy; its value.
+    fn wait(&self, js: &str, seconds: u64) -> Value {
+        let started = Instant::now();
+        loop {
+            let v = self.script(&format!("return {js};"));
+            if !(v.is_null() || v == false || v == "" || v == 0) {
+                return v;
+            }
+            assert!(
+                started.elapsed() < Duration::from_secs(seconds),
+                "waited {seconds} s for {js}; the page says: {}",
+                self.script("return document.getElementById('status').textContent")
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    fn pointer(&self, moves: Vec<Value>) {
+        self.call(
+            "POST",
+            "/actions",
+            json!({"actions": [{"type": "pointer", "id": "mouse",
+                "parameters": {"pointerType": "mouse"}, "actions": moves}]}),
+        );
+        self.call("DELETE", "/actions", Value::Null);
+    }
+
+    fn console(&self) -> Vec<Value> {
+        self.call("POST", "/se/log", json!({"type": "browser"}))
+            .as_array()
+            .cloned()
+            .unwrap_or_default()
+    }
+
+    fn screenshot(&self, path: &Path) {
+        let v = self.call("GET", "/screenshot", Value::Null);
+        let bytes = decode_base64(v.as_str().unwrap());
+        std::fs::write(path, bytes).unwrap();
+    }
+}
+
+impl Drop for Browser {
+    fn drop(&mut self) {
+        let url = format!("{}/session/{}", self.base, self.session);
+        let _ = agent().delete(&url).call();
+        let _ = self.driver.kill();
+        let _ = self.driver.wait();
+    }
+}
+
+fn decode_base64(text: &str) -> Vec<u8> {
+    let value = |c: u8| match c {
+        b'A'..=b'Z' => c - b'A',
+        b'a'..=b'z' => c - b'a' + 26,
+        b'0'..=b'9' => c - b'0' + 52,
+        b'+' => 62,
+        _ => 63,
+    };
+    let clean: Vec<u8> = text.bytes().filter(|&c| c != b'=' && c != b'\n').collect();
+    let mut out = Vec::with_capacity(clean.len() * 3 / 4);
+    for chunk in clean.chunks(4) {
+        let n = chunk
+            .iter()
+            .enumerate()
+            .fold(0u32, |n, (i, &c)| n | (value(c) as u32) << (18 - 6 * i));
+        out.extend(&n.to_be_bytes()[1..chunk.len()]);
+    }
+    out
+}
+
+fn column<'a>(table: &'a MapTable, name: &str) -> &'a Values {
+    &table.columns.iter().find(|c| c.0 == name).unwrap().1
+}
+
+fn real(table: &MapTable, name: &str, k: usize) -> f64 {
+    match column(table, name) {
+        Values::Real(v) => v[k],
+        other => panic!("{name} is {other:?}"),
+    }
+}
+
+fn text_of(table: &MapTable, name: &str, k: usize) -> String {
+    match column(table, name) {
+        Values::Text { codes, categories } => categories[codes[k] as usize].clone(),
+        other => panic!("{name} is {other:?}"),
+    }
+}
+
+/// Two tables with the same columns and the same values, bit for bit.
+fn same_values(a: &MapTable, b: &MapTable) {
+    assert_eq!(a.rows(), b.rows());
+    let names: Vec<&str> = a.columns.iter().map(|c| c.0).collect();
+    assert_eq!(names, b.columns.iter().map(|c| c.0).collect::<Vec<_>>());
+    for ((name, x), (_, y)) in a.columns.iter().zip(&b.columns) {
+        match (x, y) {
+            (Values::Real(x), Values::Real(y)) => {
+                let bits = |v: &Vec<f64>| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(x), bits(y), "column {name}");
+            }
+            _ => assert_eq!(x, y, "column {name}"),
+        }
+    }
+}
+
+/// The regime colours the book documents (the Okabe–Ito palette).
+fn regime_colour(regime: &str) -> [u8; 3] {
+    match regime {
+        "no_contact" => [187, 187, 187],
+        "slip" => [0, 114, 178],
+        "stick_slip" => [230, 159, 0],
+        "stick" => [213, 94, 0],
+        "diverged" => [0, 0, 0],
+        other => panic!("regime {other}"),
+    }
+}
+
+/// Runs `command` (a `slidemap …` line the page shows) with `extra`
+/// arguments; its stdout.
+fn run_shown(command: &str, extra: &[&str]) -> String {
+    let words: Vec<&str> = command.split_whitespace().collect();
+    assert_eq!(words[0], "slidemap", "{command}");
+    let o = common::slidemap()
+        .args(&words[1..])
+        .args(extra)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "{command}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8(o.stdout).unwrap()
+}
+
+const CELL_CENTRE: &str = "(function (ix, iy) {
+    const c = document.getElementById('map');
+    const p = JSON.parse(c.dataset.plot);
+    const r = document.getElementById('overlay').getBoundingClientRect();
+    return [Math.round(r.left + p.left + (ix + 0.5) * p.width / p.nx),
+            Math.round(r.top + p.top + (p.ny - 1 - iy + 0.5) * p.height / p.ny)];
+})";
+
+#[test]
+fn the_page_in_chromium_draws_hovers_traces_and_zooms() {
+    let Some(browser) = Browser::start() else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let map_dir = match std::env::var_os("SLIDEMAP_EXPLORE_MAP") {
+        Some(dir) => PathBuf::from(dir),
+        None => small_map(tmp.path()),
+    };
+    let zoom_side: usize = std::env::var("SLIDEMAP_EXPLORE_ZOOM")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(32);
+    let shots = std::env::var_os("SLIDEMAP_EXPLORE_SHOTS").map(PathBuf::from);
+    let (config, table) = slidemap::open_map(&map_dir).unwrap();
+    let (nx, ny) = (config.grid.x.count, config.grid.y.count);
+    // Boundaries located on a coarser grid of the same plane.
+    let given = std::env::var_os("SLIDEMAP_EXPLORE_BOUNDARY").map(PathBuf::from);
+    let boundary = given.clone().unwrap_or(tmp.path().join("boundary"));
+    if given.is_none() {
+        common::slidemap()
+            .args(["boundary", "--x"])
+            .arg(format!(
+                "{}={}:{}:12",
+                config.grid.x.name, config.grid.x.start, config.grid.x.end
+            ))
+            .arg("--y")
+            .arg(format!(
+                "{}={}:{}:10",
+                config.grid.y.name, config.grid.y.start, config.grid.y.end
+            ))
+            .args([
+                "--transient",
+                "20",
+                "--window",
+                "10",
+                "--tol",
+                "1e-3",
+                "--backend",
+                "cpu",
+                "--out",
+            ])
+            .arg(&boundary)
+            .assert()
+            .success();
+    }
+    let served = Served::start(&map_dir, &["--boundary".as_ref(), boundary.as_os_str()]);
+
+    // Loads, with no console errors.
+    browser.go(&format!("{}/?token={}", served.base, served.token));
+    browser.wait("document.body.dataset.ready", 120);
+    let first_paint = browser.script("return window.slidemap.times.firstPaint");
+    let errors: Vec<Value> = browser
+        .console()
+        .into_iter()
+        .filter(|e| e["level"] == "SEVERE")
+        .collect();
+    assert!(errors.is_empty(), "console errors: {errors:?}");
+
+    // The boundary points are drawn over the map, and can be hidden.
+    let points: Vec<(f64, f64)> = {
+        let mut r = csv::Reader::from_path(boundary.join("boundary.csv")).unwrap();
+        r.records()
+            .map(|row| {
+                let row = row.unwrap();
+                (row[0].parse().unwrap(), row[1].parse().unwrap())
+            })
+            .collect()
+    };
+    assert!(points.len() > 5, "{} boundary points", points.len());
+    let dots = |points: &[(f64, f64)]| -> Vec<u64> {
+        let at: Vec<[f64; 2]> = points.iter().map(|p| [p.0, p.1]).collect();
+        let (x, y) = (&config.grid.x, &config.grid.y);
+        let v = browser.script(&format!(
+            "const c = document.getElementById('overlay');
+             const p = JSON.parse(document.getElementById('map').dataset.plot);
+             const d = window.devicePixelRatio, h = c.getContext('2d');
+             const hx = 0.5 * ({x1} - {x0}) / ({nx} - 1), hy = 0.5 * ({y1} - {y0}) / ({ny} - 1);
+             return {at:?}.map(([u, v]) => {{
+               const px = p.left + (u - ({x0} - hx)) / ({x1} - {x0} + 2 * hx) * p.width;
+               const py = p.top + p.height - (v - ({y0} - hy)) / ({y1} - {y0} + 2 * hy) * p.height;
+               return h.getImageData(Math.floor(px * d), Math.floor(py * d), 1, 1).data[3];
+             }});",
+            x0 = x.start,
+            x1 = x.end,
+            y0 = y.start,
+            y1 = y.end,
+            nx = x.count,
+            ny = y.count
+        ));
+        v.as_array()
+            .unwrap()
+            .iter()
+            .map(|a| a.as_u64().unwrap())
+            .collect()
+    };
+    assert!(
+        dots(&points).iter().all(|&alpha| alpha > 200),
+        "{:?}",
+        dots(&points)
+    );
+    browser.script("document.getElementById('boundary').click()");
+    assert!(dots(&points).iter().all(|&alpha| alpha == 0));
+    browser.script("document.getElementById('boundary').click()");
+
+    // The canvas's pixels are the colours of the cells' values.
+    let cells: Vec<(usize, usize)> = {
+        let mut c = vec![(0, 0), (nx - 1, 0), (0, ny - 1), (nx - 1, ny - 1)];
+        for regime in ["no_contact", "slip", "stick_slip", "stick"] {
+            if let Some(k) = (0..nx * ny).find(|&k| text_of(&table, "regime", k) == regime) {
+                c.push((k % nx, k / nx));
+            }
+        }
+        c
+    };
+    let pixel = |(ix, iy): (usize, usize)| -> [u8; 3] {
+        let v = browser.script(&format!(
+            "const c = document.getElementById('map'); const p = JSON.parse(c.dataset.plot);
+             const d = window.devicePixelRatio;
+             const x = Math.floor((p.left + ({ix} + 0.5) * p.width / p.nx) * d);
+             const y = Math.floor((p.top + (p.ny - 1 - {iy} + 0.5) * p.height / p.ny) * d);
+             return Array.from(c.getContext('2d').getImageData(x, y, 1, 1).data);"
+        ));
+        let v: Vec<u8> = v
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_u64().unwrap() as u8)
+            .collect();
+        [v[0], v[1], v[2]]
+    };
+    let choose = |obs: &str| {
+        browser.script(&format!(
+            "const s = document.getElementById('observable'); s.value = '{obs}';
+             s.dispatchEvent(new Event('change'));"
+        ));
+        browser.wait(&format!("document.body.dataset.drawn === '0:{obs}'"), 30);
+    };
+    choose("regime");
+    for &(ix, iy) in &cells {
+        let regime = text_of(&table, "regime", iy * nx + ix);
+        assert_eq!(
+            pixel((ix, iy)),
+            regime_colour(&regime),
+            "cell ({ix}, {iy}), {regime}"
+        );
+    }
+    choose("duty");
+    for &(ix, iy) in &cells {
+        let duty = real(&table, "duty", iy * nx + ix);
+        let c = plotters::style::colors::colormaps::ViridisRGB::get_color(duty.clamp(0.0, 1.0));
+        assert_eq!(
+            pixel((ix, iy)),
+            [c.0, c.1, c.2],
+            "cell ({ix}, {iy}), duty {duty}"
+        );
+    }
+
+    // Hovering a cell shows its parameters.
+    let centre = |(ix, iy): (usize, usize)| -> (i64, i64) {
+        let v = browser.script(&format!("return {CELL_CENTRE}({ix}, {iy});"));
+        (v[0].as_i64().unwrap(), v[1].as_i64().unwrap())
+    };
+    let stick_slip = (0..nx * ny)
+        .find(|&k| text_of(&table, "regime", k) == "stick_slip")
+        .expect("a stick-slip cell");
+    let cell = (stick_slip % nx, stick_slip / nx);
+    let (x, y) = centre(cell);
+    browser.pointer(vec![
+        json!({"type": "pointerMove", "duration": 0, "origin": "viewport", "x": x, "y": y}),
+    ]);
+    browser.wait(
+        &format!(
+            "document.getElementById('hover').dataset.cell === '{},{}'",
+            cell.0, cell.1
+        ),
+        30,
+    );
+    let shown: Value = browser.script(
+        "return Array.from(document.querySelectorAll('#hover-params tr'))
+                .map(r => [r.cells[0].textContent, r.cells[1].textContent]);",
+    );
+    for (k, axis) in [&config.grid.x.name, &config.grid.y.name]
+        .iter()
+        .enumerate()
+    {
+        let row = &shown[k];
+        assert!(
+            row[0].as_str().unwrap().contains(&format!("({axis})")),
+            "{row}"
+        );
+        let value: f64 = row[1].as_str().unwrap().parse().unwrap();
+        assert_eq!(value, real(&table, axis, stick_slip), "{axis} of {cell:?}");
+    }
+    if let Some(dir) = &shots {
+        std::fs::create_dir_all(dir).unwrap();
+        browser.screenshot(&dir.join("explore-map.png"));
+    }
+
+    // Clicking it gives the trace `slidemap trace` gives at its parameters.
+    browser.pointer(vec![
+        json!({"type": "pointerMove", "duration": 0, "origin": "viewport", "x": x, "y": y}),
+        json!({"type": "pointerDown", "button": 0}),
+        json!({"type": "pointerUp", "button": 0}),
+    ]);
+    browser.wait(
+        &format!(
+            "document.getElementById('trace').dataset.cell === '{},{}'",
+            cell.0, cell.1
+        ),
+        120,
+    );
+    let page_duty: f64 = browser
+        .script("return document.getElementById('trace-summary').dataset.duty")
+        .as_str()
+        .unwrap()
+        .parse()
+        .unwrap();
+    let command = browser.script("return document.getElementById('trace-command').textContent");
+    let out = tmp.path().join("trace");
+    let report: Value = serde_json::from_str(&run_shown(
+        command.as_str().unwrap(),
+        &["--json", "--out", out.to_str().unwrap()],
+    ))
+    .unwrap();
+    assert_eq!(page_duty, report["duty"].as_f64().unwrap(), "{command}");
+    assert!(
+        page_duty > 0.0 && page_duty < 1.0,
+        "a stick-slip duty: {page_duty}"
+    );
+    let trace_ms = browser.script("return window.slidemap.times.trace");
+    if let Some(dir) = &shots {
+        browser.script("document.getElementById('trace').scrollIntoView()");
+        browser.screenshot(&dir.join("explore-trace.png"));
+        browser.script("window.scrollTo(0, 0)");
+    }
+
+    // Dragging a rectangle sweeps it again, as `slidemap sweep` would.
+    let drag = |from: (usize, usize), to: (usize, usize), side: usize| {
+        browser.script(&format!(
+            "document.getElementById('resolution').innerHTML = '<option>{side}</option>';"
+        ));
+        let (a, b) = (centre(from), centre(to));
+        browser.pointer(vec![
+            json!({"type": "pointerMove", "duration": 0, "origin": "viewport", "x": a.0, "y": a.1}),
+            json!({"type": "pointerDown", "button": 0}),
+            json!({"type": "pointerMove", "duration": 200, "origin": "viewport", "x": b.0, "y": b.1}),
+            json!({"type": "pointerUp", "button": 0}),
+        ]);
+    };
+    let (from, to) = ((nx / 5, ny / 5), (nx * 3 / 5, ny * 3 / 5));
+    drag(from, to, zoom_side);
+    browser.wait("document.body.dataset.drawn === '1:duty'", 300);
+    let zoom_ms = browser.script("return window.slidemap.times.zoom");
+    let zoomed = served.json("/api/map", "id=1");
+    assert_eq!(zoomed["parent"], 0);
+    assert_eq!(zoomed["x"]["count"], zoom_side);
+    // Its edges are where the pointer went down and up (the dragged
+    // cells' centres, to a pixel), to 4 significant digits of the span.
+    let plot: Value = serde_json::from_str(
+        browser
+            .script("return document.getElementById('map').dataset.plot")
+            .as_str()
+            .unwrap(),
+    )
+    .unwrap();
+    for (axis, parent, (a, b), pixels) in [
+        (
+            "x",
+            &config.grid.x,
+            (from.0, to.0),
+            plot["width"].as_f64().unwrap(),
+        ),
+        (
+            "y",
+            &config.grid.y,
+            (from.1, to.1),
+            plot["height"].as_f64().unwrap(),
+        ),
+    ] {
+        let cells = parent.count as f64;
+        let pixel = (parent.end - parent.start) / (cells - 1.0) * cells / pixels;
+        let value = |i: usize| {
+            parent.start + (parent.end - parent.start) * i as f64 / (parent.count - 1) as f64
+        };
+        let span = value(b) - value(a);
+        for (end, i) in [("start", a), ("end", b)] {
+            let got = zoomed[axis][end].as_f64().unwrap();
+            assert!(
+                (got - value(i)).abs() <= pixel + 1e-3 * span,
+                "{axis} {end} {got}, the cell's {}",
+                value(i)
+            );
+        }
+    }
+    let exported = {
+        let bytes = served.bytes("/api/export", "id=1&format=parquet");
+        let dir = tmp.path().join("exported");
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("map.parquet"), bytes).unwrap();
+        slidemap::open_map(&dir).unwrap()
+    };
+    let swept = tmp.path().join("swept");
+    run_shown(
+        zoomed["command"].as_str().unwrap(),
+        &["--out", swept.to_str().unwrap()],
+    );
+    let (swept_config, swept_table) = slidemap::open_map(&swept).unwrap();
+    assert_eq!(swept_config.grid, exported.0.grid);
+    same_values(&exported.1, &swept_table);
+
+    // The trail goes back to the map and forward to the zoom again.
+    browser.script("document.getElementById('back').click()");
+    browser.wait("document.body.dataset.drawn === '0:duty'", 30);
+    browser.script("document.getElementById('forward').click()");
+    browser.wait("document.body.dataset.drawn === '1:duty'", 30);
+    let crumbs = browser.script("return document.querySelectorAll('#crumbs button').length");
+    assert_eq!(crumbs, 2);
+    browser.script("document.getElementById('back').click()");
+    browser.wait("document.body.dataset.drawn === '0:duty'", 30);
+
+    // A zoom can be cancelled; a second one is refused while it runs; and
+    // closing the page cancels its zoom.
+    let (big_from, big_to) = ((1, 1), (nx - 2, ny - 2));
+    drag(big_from, big_to, 1024);
+    browser.wait("document.body.dataset.running", 60);
+    browser.wait("document.getElementById('run-progress').value > 0", 120);
+    if let Some(dir) = &shots {
+        browser.wait("document.getElementById('run-progress').value > 0.2", 300);
+        browser.screenshot(&dir.join("explore-zoom.png"));
+    }
+    browser.script("document.getElementById('cancel').click()");
+    browser.wait("!document.body.dataset.running", 60);
+    let status = browser.script("return document.getElementById('status').textContent");
+    assert!(status.as_str().unwrap().contains("cancelled"), "{status}");
+    assert_eq!(served.json("/api/status", "")["running"], Value::Null);
+
+    drag(big_from, big_to, 1024);
+    let run = browser.wait("document.body.dataset.running", 60);
+    let second = served.raw(
+        "POST",
+        &format!(
+            "/api/zoom?id=0&x0=1&x1=2&y0=3&y1=4&nx=8&ny=8&token={}",
+            served.token
+        ),
+    );
+    assert_eq!(second.0, 409, "{}", second.1);
+    assert!(second.1.contains("still running"), "{}", second.1);
+    let closed = Instant::now();
+    browser.go("about:blank");
+    while served.json("/api/status", "")["running"] != Value::Null {
+        assert!(
+            closed.elapsed() < Duration::from_secs(20),
+            "zoom {run} still runs after its page closed"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let cancelled_after = closed.elapsed().as_secs_f64();
+    eprintln!(
+        "explore latency ({nx}x{ny} map): first paint {first_paint} ms, click to trace {trace_ms} ms, {zoom_side}x{zoom_side} zoom {zoom_ms} ms; closing the page cancelled its zoom in {cancelled_after:.2} s"
+    );
+}

@@ -197,10 +197,11 @@ fn the_server_answers_only_its_token_and_only_its_folder() {
             "/api/zoom?id=0&x0=1&x1=2&y0=3&y1=4&nx=5000&ny=8",
             400,
         ),
-        // More instances than any machine holds: refused by sweep's limits.
+        // More instances than any machine holds: refused by sweep's own
+        // size limits, before the page's.
         (
             "POST",
-            "/api/zoom?id=0&x0=1&x1=2&y0=3&y1=4&nx=4096&ny=4096000",
+            "/api/zoom?id=0&x0=1&x1=2&y0=3&y1=4&nx=100000&ny=100000",
             400,
         ),
     ] {
@@ -208,10 +209,11 @@ fn the_server_answers_only_its_token_and_only_its_folder() {
         let (got, body) = served.raw(method, &target);
         assert_eq!(got, status, "{method} {query}: {body}");
         let message: Value = serde_json::from_str(&body).unwrap();
-        assert!(
-            message["error"].as_str().is_some_and(|m| m.len() > 10),
-            "{body}"
-        );
+        let message = message["error"].as_str().unwrap_or_default().to_string();
+        assert!(message.len() > 10, "{body}");
+        if query.contains("nx=100000") {
+            assert!(message.contains("GiB"), "not sweep's limit: {message}");
+        }
     }
     assert_eq!(served.json("/api/status", "")["running"], Value::Null);
 

@@ -268,6 +268,19 @@ impl Held {
             ),
             ("events", traced.report.events.to_string()),
             (
+                "Lyapunov spectrum (1/s)",
+                match (o.lyapunov, o.dynamics()) {
+                    (Some(_), Some(d)) => format!(
+                        "{}, {}, {}: {}",
+                        significant(o.exponent(0), 4),
+                        significant(o.exponent(1), 4),
+                        significant(o.exponent(2), 4),
+                        d.name().replace('_', " ")
+                    ),
+                    _ => "not computed (the map has none)".into(),
+                },
+            ),
+            (
                 "steps accepted, rejected",
                 format!(
                     "{}, {}",

@@ -35,8 +35,11 @@ const SCRIPT: &str = include_str!("page/explore.js");
 /// The ports tried in turn when none is asked for.
 const PORTS: std::ops::RangeInclusive<u16> = 8750..=8759;
 
-/// The most maps a server holds (the first, and the latest zooms).
+/// The most maps a server holds (the first, and the latest zooms), and
+/// the most cells of zooms (about 5 GB): past either, the oldest zooms
+/// are let go (the latest is always held).
 const MAX_MAPS: usize = 64;
+const MAX_ZOOM_CELLS: usize = 16 << 20;
 
 /// The most cells a side of a zoom that the page draws.
 pub const MAX_ZOOM_SIDE: usize = 4096;
@@ -422,7 +425,10 @@ impl State {
             Some(Some(map)) => Ok(map.clone()),
             Some(None) => refuse(
                 410,
-                format!("map {id} is no longer held (the page keeps the latest {MAX_MAPS})"),
+                format!(
+                    "map {id} was let go (the page keeps the latest {MAX_MAPS} zooms, of at most {} cells together); zoom again",
+                    MAX_ZOOM_CELLS
+                ),
             ),
             None => refuse(
                 404,
@@ -434,13 +440,18 @@ impl State {
         }
     }
 
-    /// Keeps a new map, letting the oldest zoom go past [`MAX_MAPS`]; its id.
+    /// Keeps a new map, letting the oldest zooms go past [`MAX_MAPS`] or
+    /// [`MAX_ZOOM_CELLS`]; its id.
     fn keep(&self, map: Held) -> usize {
         let mut maps = self.maps.lock().expect("not poisoned");
         maps.push(Some(Arc::new(map)));
-        let held: Vec<usize> = (1..maps.len()).filter(|&k| maps[k].is_some()).collect();
-        if held.len() + 1 > MAX_MAPS {
-            maps[held[0]] = None;
+        let cells = |m: &Option<Arc<Held>>| m.as_ref().map_or(0, |m| m.table.rows());
+        let mut held: Vec<usize> = (1..maps.len()).filter(|&k| maps[k].is_some()).collect();
+        while held.len() > 1
+            && (held.len() + 1 > MAX_MAPS
+                || held.iter().map(|&k| cells(&maps[k])).sum::<usize>() > MAX_ZOOM_CELLS)
+        {
+            maps[held.remove(0)] = None;
         }
         maps.len() - 1
     }
@@ -461,15 +472,6 @@ impl State {
                 text(q, hi)?
             ))
             .map_err(|e| Refusal(400, format!("the zoom's {n}: {e}")))?;
-            if axis.count > MAX_ZOOM_SIDE {
-                return refuse(
-                    400,
-                    format!(
-                        "{n} {} is more cells a side than the page draws ({MAX_ZOOM_SIDE}); sweep it with `slidemap sweep`",
-                        axis.count
-                    ),
-                );
-            }
             axes.push(axis);
         }
         let y = axes.pop().expect("two axes");
@@ -478,7 +480,20 @@ impl State {
             figures: self.figures,
             ..SweepConfig::of_map(&map.config, x, y)
         };
+        // The checks and size limits of `slidemap sweep` first, then what
+        // the page draws.
         config.check()?;
+        for (n, a) in [("nx", &config.x), ("ny", &config.y)] {
+            if a.count > MAX_ZOOM_SIDE {
+                return refuse(
+                    400,
+                    format!(
+                        "{n} {} is more cells a side than the page draws ({MAX_ZOOM_SIDE}); sweep it with `slidemap sweep`",
+                        a.count
+                    ),
+                );
+            }
+        }
         let command = config.command();
         let state = self.clone();
         let run = self

@@ -99,13 +99,15 @@ struct TraceRecord {
 
 impl TraceConfig {
     /// The trace of instance `k` of map `map`: its parameters, its initial
-    /// state, the map's backlash law and horizon.
+    /// state, the map's backlash law and horizon, and its spectrum if the
+    /// map has one.
     pub fn of_cell(map: &MapConfig, k: usize) -> Self {
         let (_, _, params) = map.grid.instance(k);
         Self {
             model: Model::of_params(&params, &[], map.backlash),
             times: Times::of_horizon(map.horizon, &params),
             x0: map.grid.x0_of(k, map.x0),
+            lyapunov: map.lyapunov,
             ..Self::default()
         }
     }

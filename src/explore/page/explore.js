@@ -203,7 +203,14 @@ function drawLegend() {
   const canvas = $("legend");
   const dpr = window.devicePixelRatio || 1;
   const height = state.plot.top + state.plot.height + MARGIN.bottom;
-  const width = legend.kind === "bar" ? 110 : 280;
+  const font = "12px 'DejaVu Sans', sans-serif";
+  // A class legend as wide as its widest entry, so none is clipped.
+  const measure = canvas.getContext("2d");
+  measure.font = font;
+  const width =
+    legend.kind === "bar"
+      ? 110
+      : Math.ceil(Math.max(...legend.classes.map((k) => measure.measureText(k.name).width), 100)) + 28;
   canvas.width = Math.round(width * dpr);
   canvas.height = Math.round(height * dpr);
   canvas.style.width = `${width}px`;
@@ -212,7 +219,7 @@ function drawLegend() {
   c.setTransform(dpr, 0, 0, dpr, 0, 0);
   c.fillStyle = "#fff";
   c.fillRect(0, 0, width, height);
-  c.font = "12px 'DejaVu Sans', sans-serif";
+  c.font = font;
   c.fillStyle = "#000";
   if (legend.kind === "classes") {
     let y = state.plot.top;

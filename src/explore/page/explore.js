@@ -82,6 +82,7 @@ async function loadMap(id) {
 
 async function show(pos) {
   state.pos = pos;
+  state.hovered = null;
   const map = currentMap();
   const select = $("observable");
   select.replaceChildren(

@@ -9,7 +9,7 @@ use crate::core::model::PARAM_NAMES;
 use crate::core::observe::Observables;
 use crate::error::{Error, Result};
 use crate::io::export::cell_text;
-use crate::io::plot::{encode, encode_png, HeatScale};
+use crate::io::plot::{encode, encode_png, HeatAxis, HeatScale};
 use crate::io::style::{label, significant, symbol, FigureFormat, FigureStyle};
 use crate::io::table::{write_map_table, MapTable, TableFormat, Values};
 use crate::io::tiles::MapConfig;
@@ -108,7 +108,19 @@ impl Held {
     /// subtitle, the command that computes it, and the boundary points
     /// within it.
     pub(crate) fn describe(&self, id: usize, boundary: &[(f64, f64)]) -> Value {
+        // The plotted range, half a cell beyond the first and last
+        // centres, as the figures have it.
+        let plotted = |a: &Axis| {
+            let heat = HeatAxis {
+                name: a.name.clone(),
+                start: a.start,
+                end: a.end,
+                count: a.count,
+            };
+            heat.range().0
+        };
         let axis = |a: &Axis| {
+            let (lo, hi) = plotted(a);
             json!({
                 "name": a.name,
                 "symbol": symbol(&a.name),
@@ -116,12 +128,14 @@ impl Held {
                 "start": a.start,
                 "end": a.end,
                 "count": a.count,
+                "lo": lo,
+                "hi": hi,
             })
         };
         let (x, y) = (&self.grid().x, &self.grid().y);
         let within = |v: f64, a: &Axis| {
-            let half = 0.5 * (a.end - a.start) / (a.count.max(2) - 1) as f64;
-            v >= a.start.min(a.end) - half.abs() && v <= a.start.max(a.end) + half.abs()
+            let (lo, hi) = plotted(a);
+            v >= lo.min(hi) && v <= lo.max(hi)
         };
         let points: Vec<[f64; 2]> = boundary
             .iter()

@@ -546,7 +546,7 @@ impl HeatAxis {
     /// and the axis label. A range that cannot be marked (its width
     /// overflows, or is lost in its ends' rounding) is drawn in cell
     /// indices, and the label says so.
-    fn range(&self) -> ((f64, f64), String, bool) {
+    pub(crate) fn range(&self) -> ((f64, f64), String, bool) {
         let half = if self.count > 1 {
             0.5 * (self.end - self.start) / (self.count - 1) as f64
         } else {

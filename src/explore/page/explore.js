@@ -63,10 +63,10 @@ function ticks(lo, hi, n) {
   return out;
 }
 
-// An axis's plotted range: half a cell beyond the first and last centres.
+// An axis's plotted range (the server's: half a cell beyond the first and
+// last centres).
 function range(axis) {
-  const half = axis.count > 1 ? (0.5 * (axis.end - axis.start)) / (axis.count - 1) : 0.5;
-  return [axis.start - half, axis.end + half];
+  return [axis.lo, axis.hi];
 }
 
 function currentMap() {

@@ -752,11 +752,13 @@ fn the_page_in_chromium_draws_hovers_traces_and_zooms() {
     }
 
     // Dragging a rectangle sweeps it again, as `slidemap sweep` would.
-    let drag = |from: (usize, usize), to: (usize, usize), side: usize| {
+    // A drag from cell `from` (or `beyond` pixels past it) to cell `to`.
+    let drag_beyond = |from: (usize, usize), beyond: i64, to: (usize, usize), side: usize| {
         browser.script(&format!(
             "document.getElementById('resolution').innerHTML = '<option>{side}</option>';"
         ));
         let (a, b) = (centre(from), centre(to));
+        let a = (a.0 - beyond, a.1 + beyond);
         browser.pointer(vec![
             json!({"type": "pointerMove", "duration": 0, "origin": "viewport", "x": a.0, "y": a.1}),
             json!({"type": "pointerDown", "button": 0}),
@@ -764,6 +766,7 @@ fn the_page_in_chromium_draws_hovers_traces_and_zooms() {
             json!({"type": "pointerUp", "button": 0}),
         ]);
     };
+    let drag = |from, to, side| drag_beyond(from, 0, to, side);
     let (from, to) = ((nx / 5, ny / 5), (nx * 3 / 5, ny * 3 / 5));
     drag(from, to, zoom_side);
     browser.wait("document.body.dataset.drawn === '1:duty'", 300);
@@ -851,8 +854,18 @@ fn the_page_in_chromium_draws_hovers_traces_and_zooms() {
     assert!(status.as_str().unwrap().contains("cancelled"), "{status}");
     assert_eq!(served.json("/api/status", "")["running"], Value::Null);
 
-    drag(big_from, big_to, 1024);
+    // From beyond the map's corner: the zoom starts at its first cells.
+    drag_beyond((0, 0), 40, big_to, 1024);
     let run = browser.wait("document.body.dataset.running", 60);
+    let region = browser.script("return window.slidemap.run.region");
+    for (end, axis) in [("x0", &config.grid.x), ("y0", &config.grid.y)] {
+        let got = region[end].as_f64().unwrap();
+        assert!(
+            (got - axis.start).abs() <= 1e-3 * (axis.end - axis.start).abs(),
+            "{end} {got}, the map's first cell {}",
+            axis.start
+        );
+    }
     let second = served.raw(
         "POST",
         &format!(

@@ -443,8 +443,13 @@ async function zoom(a, b) {
     return;
   }
   const map = currentMap();
-  const [xa, ya] = valueAt(a[0], a[1]);
-  const [xb, yb] = valueAt(b[0], b[1]);
+  // Within the map's first and last cell centres (its edges are half a
+  // cell beyond, where a parameter may be out of the model's range).
+  const inside = (v, axis) =>
+    Math.min(Math.max(v, Math.min(axis.start, axis.end)), Math.max(axis.start, axis.end));
+  const [xa, ya, xb, yb] = [...valueAt(a[0], a[1]), ...valueAt(b[0], b[1])].map((v, k) =>
+    inside(v, k % 2 ? map.y : map.x),
+  );
   const n = $("resolution").value;
   const xs = Math.abs(xb - xa);
   const ys = Math.abs(yb - ya);

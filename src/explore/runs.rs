@@ -106,14 +106,23 @@ impl Runs {
         std::thread::Builder::new()
             .name(format!("zoom {}", run.id))
             .spawn(move || {
-                let outcome = match compute(&config, worker.as_ref()) {
-                    Ok(map) => Outcome::Done {
-                        map: finish(map),
-                        seconds: worker.started.elapsed().as_secs_f64(),
-                    },
-                    Err(e) if e.cancelled() => Outcome::Cancelled,
-                    Err(e) => Outcome::Failed(crate::explore::plain(&e.to_string())),
-                };
+                // A panic ends the run with a message, never holds the slot.
+                let ran =
+                    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                        match compute(&config, worker.as_ref()) {
+                            Ok(map) => Outcome::Done {
+                                map: finish(map),
+                                seconds: worker.started.elapsed().as_secs_f64(),
+                            },
+                            Err(e) if e.cancelled() => Outcome::Cancelled,
+                            Err(e) => Outcome::Failed(crate::explore::plain(&e.to_string())),
+                        }
+                    }));
+                let outcome = ran.unwrap_or_else(|_| {
+                    Outcome::Failed(
+                        "the zoom failed inside slidemap (a bug: please report it)".into(),
+                    )
+                });
                 *worker.outcome.lock().expect("not poisoned") = Some(outcome);
             })
             .map_err(|e| format!("no thread to run the zoom on: {e}"))?;

@@ -15,6 +15,7 @@ within a second and leaves nothing half-written. ::
 from __future__ import annotations
 
 import contextlib
+import html
 import json
 import tempfile
 from contextlib import contextmanager
@@ -34,6 +35,8 @@ __all__ = [
     "boundary",
     "validate",
     "devices",
+    "explore",
+    "Explorer",
     "Map",
     "Trace",
     "Error",
@@ -325,3 +328,72 @@ def devices() -> List[Dict[str, Any]]:
     """The GPU adapters wgpu sees (``slidemap devices``): index, name,
     backend, type, driver and f64 support of each."""
     return json.loads(_slidemap.devices())
+
+
+class Explorer:
+    """A map on a local web page (``slidemap explore``), served by this
+    process until :meth:`stop` (or the end of a ``with`` block). Open
+    :attr:`url` in a browser; in a notebook the object shows the page
+    inline."""
+
+    def __init__(self, served: Any):
+        self._served = served
+
+    @property
+    def url(self) -> str:
+        """The page's address, with its token: keep it to yourself."""
+        return self._served.url
+
+    @property
+    def running(self) -> bool:
+        """Whether the server still answers."""
+        return self._served.running
+
+    def stop(self) -> None:
+        """Stops the server (a zoom it runs is cancelled with it)."""
+        self._served.stop()
+
+    def __enter__(self) -> "Explorer":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.stop()
+
+    def __repr__(self) -> str:
+        state = "serving" if self.running else "stopped"
+        return f"<slidemap.Explorer {state} {self.url}>"
+
+    def _repr_html_(self) -> str:
+        url = html.escape(self.url, quote=True)
+        return f'<iframe src="{url}" width="100%" height="900" style="border: 0"></iframe>'
+
+
+def explore(
+    path: Union[str, Path, None] = None,
+    *,
+    boundary: Union[str, Path, None] = None,
+    host: str = "127.0.0.1",
+    port: Optional[int] = None,
+    backend: str = "auto",
+    precision: str = "f32",
+    progress: ProgressArg = True,
+) -> Explorer:
+    """Serves a map folder written by ``slidemap sweep`` or ``merge`` on a
+    local web page, as ``slidemap explore`` does: hover for a cell's
+    values, click for its reference trace, drag a rectangle to sweep it
+    again. Without ``path`` the paper's map is computed first (on
+    ``backend`` in ``precision``). ``boundary`` draws a ``boundary``
+    result's points over the maps; ``port`` None takes the first free of
+    8750 to 8759, 0 any free one. Every request must carry the token in
+    :attr:`Explorer.url`."""
+    if port is not None:
+        port = _count("port", port)
+        if not 0 <= port <= 65535:
+            raise SettingError(f"port {port} must be 0 to 65535")
+    path = None if path is None else Path(path)
+    boundary = None if boundary is None else Path(boundary)
+    with _watched(progress) as call:
+        served = _slidemap.explore(
+            path, boundary, str(host), port, str(backend), str(precision), progress=call
+        )
+    return Explorer(served)

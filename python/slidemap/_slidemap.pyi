@@ -44,5 +44,23 @@ def validate(
 def devices() -> str:
     """The GPU adapters wgpu sees, as JSON."""
 
+class Served:
+    """A served explore page: ``url``, ``running`` and ``stop()``."""
+
+    url: str
+    running: bool
+    def stop(self) -> None: ...
+
+def explore(
+    path: Optional[Path],
+    boundary: Optional[Path],
+    host: str,
+    port: Optional[int],
+    backend: str,
+    precision: str,
+    progress: Watcher = None,
+) -> Served:
+    """Serves a map folder (or the paper's map, computed first) on a local web page."""
+
 def version() -> str:
     """The library's version."""

@@ -18,7 +18,7 @@ use slidemap::{
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{self, RecvTimeoutError};
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 /// How often the calling thread wakes to check for a signal and show progress.
@@ -473,6 +473,93 @@ fn devices(py: Python<'_>) -> PyResult<String> {
 }
 
 /// The library's version.
+/// A map on a local web page, served from this process until `stop`
+/// (`slidemap.explore`).
+#[pyclass(module = "slidemap._slidemap")]
+struct Served {
+    url: String,
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+#[pymethods]
+impl Served {
+    #[getter]
+    fn url(&self) -> &str {
+        &self.url
+    }
+
+    #[getter]
+    fn running(&self) -> bool {
+        self.thread.as_ref().is_some_and(|t| !t.is_finished())
+    }
+
+    /// Stops the server; its workers finish the requests they hold.
+    fn stop(&mut self, py: Python<'_>) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(thread) = self.thread.take() {
+            py.detach(move || {
+                let _ = thread.join();
+            });
+        }
+    }
+}
+
+impl Drop for Served {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+    }
+}
+
+/// Serves a map folder (or, without one, the paper's map, computed first)
+/// on a local web page (`slidemap.explore`).
+#[pyfunction]
+#[pyo3(signature = (path, boundary, host, port, backend, precision, progress=None))]
+#[allow(clippy::too_many_arguments)]
+fn explore(
+    py: Python<'_>,
+    path: Option<PathBuf>,
+    boundary: Option<PathBuf>,
+    host: String,
+    port: Option<u16>,
+    backend: String,
+    precision: String,
+    progress: Option<Bound<'_, PyAny>>,
+) -> PyResult<Served> {
+    use slidemap::explore::{ExploreConfig, Explorer};
+    let host = host
+        .parse()
+        .map_err(|_| bad(py, format!("host {host:?} is not an IP address")))?;
+    let config = ExploreConfig {
+        dir: path,
+        boundary,
+        host,
+        port,
+        sweep: SweepConfig {
+            device: Device {
+                backend: backend_choice(py, &backend)?,
+                precision: self::precision(py, &precision)?,
+                ..Device::default()
+            },
+            ..SweepConfig::default()
+        },
+        ..ExploreConfig::default()
+    };
+    let explorer = run(py, progress.as_ref(), |w| Explorer::open(&config, w))?;
+    let url = explorer.url().to_string();
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    let thread = std::thread::Builder::new()
+        .name("slidemap explore".into())
+        .spawn(move || explorer.serve(4, &flag))
+        .map_err(|e| PyRuntimeError::new_err(format!("slidemap: no thread to serve on: {e}")))?;
+    Ok(Served {
+        url,
+        stop,
+        thread: Some(thread),
+    })
+}
+
 #[pyfunction]
 fn version() -> &'static str {
     slidemap::VERSION
@@ -487,6 +574,8 @@ fn _slidemap(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(boundary, m)?)?;
     m.add_function(wrap_pyfunction!(validate, m)?)?;
     m.add_function(wrap_pyfunction!(devices, m)?)?;
+    m.add_function(wrap_pyfunction!(explore, m)?)?;
+    m.add_class::<Served>()?;
     m.add_function(wrap_pyfunction!(version, m)?)?;
     Ok(())
 }

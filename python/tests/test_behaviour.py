@@ -190,4 +190,4 @@ def test_every_public_name_has_a_docstring_and_the_stubs_cover_the_native_module
             assert (getattr(slidemap.Map, name).__doc__ or "").strip(), f"Map.{name}"
     stubs = (Path(slidemap.__file__).parent / "_slidemap.pyi").read_text()
     native = [n for n in dir(slidemap._slidemap) if not n.startswith("_")]
-    assert native and all(f"def {n}(" in stubs for n in native), native
+    assert native and all(f"def {n}(" in stubs or f"class {n}:" in stubs for n in native), native

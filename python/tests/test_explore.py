@@ -1,0 +1,45 @@
+"""``slidemap.explore``: the page served from Python, behind its token,
+stopped by ``stop`` (the page itself is tested in Chromium by the Rust
+tests, tests/explore.rs)."""
+
+import json
+import urllib.error
+import urllib.request
+
+import pytest
+from conftest import SHORT_CLI
+
+import slidemap
+
+
+def get(url):
+    with urllib.request.urlopen(url, timeout=30) as r:
+        return r.status, r.read()
+
+
+def test_explore_serves_a_folder_behind_its_token_until_stopped(cli, tmp_path):
+    out = tmp_path / "map"
+    cli("sweep", "--x", "fs=0:3:6", "--y", "f0=2:5:5", *SHORT_CLI, "--out", out)
+    with slidemap.explore(out, port=0, progress=False) as page:
+        assert page.running and "serving" in repr(page)
+        base, token = page.url.split("/?token=")
+        status, body = get(page.url)
+        assert status == 200 and b'<canvas id="map"' in body
+        described = json.loads(get(f"{base}/api/map?id=0&token={token}")[1])
+        assert described["instances"] == 30 == len(slidemap.open_map(out).to_pandas())
+        with pytest.raises(urllib.error.HTTPError) as refused:
+            get(f"{base}/api/map?id=0")
+        assert refused.value.code == 403
+        assert page.url in page._repr_html_()
+    assert not page.running
+    with pytest.raises(urllib.error.URLError):
+        get(page.url)
+
+
+def test_explore_refuses_bad_input_by_name(tmp_path):
+    with pytest.raises(slidemap.DataError, match="map.parquet"):
+        slidemap.explore(tmp_path, port=0, progress=False)
+    with pytest.raises(slidemap.SettingError, match="host"):
+        slidemap.explore(tmp_path, host="nowhere", progress=False)
+    with pytest.raises(slidemap.SettingError, match="port"):
+        slidemap.explore(tmp_path, port=70000, progress=False)

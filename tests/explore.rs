@@ -835,8 +835,10 @@ fn the_page_in_chromium_draws_hovers_traces_and_zooms() {
     browser.wait("document.body.dataset.drawn === '1:duty'", 30);
     let crumbs = browser.script("return document.querySelectorAll('#crumbs button').length");
     assert_eq!(crumbs, 2);
-    browser.script("document.getElementById('back').click()");
+    // The browser's own back stays on the page and shows the map.
+    browser.call("POST", "/back", json!({}));
     browser.wait("document.body.dataset.drawn === '0:duty'", 30);
+    assert_eq!(browser.script("return document.body.dataset.ready"), "1");
 
     // A zoom can be cancelled; a second one is refused while it runs; and
     // closing the page cancels its zoom.

@@ -105,6 +105,13 @@ async function show(pos) {
   await drawObservable();
 }
 
+// Moves to place `pos` of the trail through the browser's history.
+function go(pos) {
+  if (pos >= 0 && pos < state.trail.length && pos !== state.pos) {
+    history.go(pos - state.pos);
+  }
+}
+
 function drawTrail() {
   const crumbs = state.trail.map((id, k) => {
     const map = state.maps.get(id);
@@ -114,7 +121,7 @@ function drawTrail() {
         ? `map (${map.x.count}\u00b2)`
         : `zoom ${k}: ${map.x.symbol} ${num(map.x.start)}\u2013${num(map.x.end)}, ${map.y.symbol} ${num(map.y.start)}\u2013${num(map.y.end)}`;
     b.className = k === state.pos ? "here" : "";
-    b.onclick = () => show(k);
+    b.onclick = () => go(k);
     return b;
   });
   $("crumbs").replaceChildren(...crumbs);
@@ -497,6 +504,7 @@ async function zoom(a, b) {
     await loadMap(done.map);
     state.trail = state.trail.slice(0, state.pos + 1).concat([done.map]);
     await show(state.trail.length - 1);
+    history.pushState({ pos: state.pos }, "");
     state.times.zoom = performance.now() - started;
     state.times.zoomServer = done.seconds * 1000;
   });
@@ -569,8 +577,16 @@ function listen() {
     drawObservable().catch((e) => say(e.message));
   });
   $("boundary").addEventListener("change", () => drawOverlay());
-  $("back").addEventListener("click", () => show(state.pos - 1));
-  $("forward").addEventListener("click", () => show(state.pos + 1));
+  $("back").addEventListener("click", () => go(state.pos - 1));
+  $("forward").addEventListener("click", () => go(state.pos + 1));
+  // The browser's own back and forward move along the trail too (one
+  // history entry a map), rather than leave the page.
+  window.addEventListener("popstate", (event) => {
+    const pos = event.state && event.state.pos;
+    if (Number.isInteger(pos) && pos >= 0 && pos < state.trail.length) {
+      show(pos).catch((e) => say(e.message));
+    }
+  });
   $("cancel").addEventListener("click", cancel);
   for (const b of document.querySelectorAll("#exports button")) {
     b.addEventListener("click", () => exportAs(b.dataset.format));
@@ -587,6 +603,7 @@ async function main() {
   try {
     await loadMap(0);
     state.trail = [0];
+    history.replaceState({ pos: 0 }, "");
     await show(0);
     state.times.firstPaint = performance.now();
     document.body.dataset.ready = "1";

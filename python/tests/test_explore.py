@@ -32,7 +32,9 @@ def test_explore_serves_a_folder_behind_its_token_until_stopped(cli, tmp_path):
         assert refused.value.code == 403
         assert page.url in page._repr_html_()
     assert not page.running
-    with pytest.raises(urllib.error.URLError):
+    # Nothing answers any more: the connection is refused, or reset while
+    # the listener closes.
+    with pytest.raises(OSError):
         get(page.url)
 
 

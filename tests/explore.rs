@@ -52,12 +52,18 @@ struct Served {
 
 impl Served {
     fn start(dir: &Path, extra: &[&std::ffi::OsStr]) -> Self {
+        Self::start_with_tmp(dir, extra, &std::env::temp_dir())
+    }
+
+    /// Started with `tmp` as its temporary folder (TMPDIR).
+    fn start_with_tmp(dir: &Path, extra: &[&std::ffi::OsStr], tmp: &Path) -> Self {
         let mut child = Command::new(env!("CARGO_BIN_EXE_slidemap"))
             .arg("explore")
             .arg(dir)
             .args(["--port", "0", "--no-open"])
             .args(extra)
             .env("XDG_RUNTIME_DIR", std::env::temp_dir())
+            .env("TMPDIR", tmp)
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
             .spawn()
@@ -226,6 +232,52 @@ fn the_server_answers_only_its_token_and_only_its_folder() {
         command
             .starts_with("slidemap sweep --x fs=0:3:24 --y f0=2:5:20 --transient 20 --window 10 "),
         "{command}"
+    );
+}
+
+#[test]
+fn explore_writes_nothing_but_its_own_scratch_and_removes_that() {
+    let tmp = tempfile::tempdir().unwrap();
+    let map = small_map(tmp.path());
+    // A temporary folder with what others left there, some of it named as
+    // explore names its scratch folders.
+    let scratch = tmp.path().join("tmp");
+    std::fs::create_dir_all(scratch.join("slidemap-explore-0")).unwrap();
+    std::fs::write(scratch.join("slidemap-explore-0/theirs.txt"), b"theirs").unwrap();
+    std::fs::write(scratch.join("slidemap-explore-1"), b"a file").unwrap();
+    std::os::unix::fs::symlink(&map, scratch.join("slidemap-explore-2")).unwrap();
+    let before = (common::hash_tree(&map), common::hash_tree(&scratch));
+    {
+        let served = Served::start_with_tmp(&map, &[], &scratch);
+        for query in [
+            "id=0&format=parquet",
+            "id=0&format=png&obs=duty",
+            "id=0&format=svg&obs=regime",
+            "id=0&format=command",
+            "id=0&format=parquet",
+        ] {
+            assert!(!served.bytes("/api/export", query).is_empty(), "{query}");
+        }
+        served.json("/api/trace", "id=0&ix=3&iy=4");
+        let (status, _) = served.raw(
+            "POST",
+            &format!(
+                "/api/zoom?id=0&x0=1&x1=2&y0=3&y1=4&nx=6&ny=5&token={}",
+                served.token
+            ),
+        );
+        assert_eq!(status, 200);
+        let started = Instant::now();
+        while served.json("/api/status", "")["maps"] != 2 {
+            assert!(started.elapsed() < Duration::from_secs(60), "no zoom");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        served.bytes("/api/export", "id=1&format=parquet");
+    }
+    assert_eq!(
+        (common::hash_tree(&map), common::hash_tree(&scratch)),
+        before,
+        "explore changed a file it did not write"
     );
 }
 

@@ -6,7 +6,7 @@
 
 use crate::core::grid::{Axis, Grid};
 use crate::core::model::PARAM_NAMES;
-use crate::core::observe::Observables;
+use crate::core::observe::{Kind, Observables};
 use crate::error::{Error, Result};
 use crate::io::export::cell_text;
 use crate::io::plot::{encode, encode_png, HeatAxis, HeatScale};
@@ -14,25 +14,24 @@ use crate::io::style::{label, significant, symbol, FigureFormat, FigureStyle};
 use crate::io::table::{write_map_table, MapTable, TableFormat, Values};
 use crate::io::tiles::MapConfig;
 use crate::study::map::{
-    attractor_labels, column_view, figure_views, subtitle, Attractor, MapView,
+    attractor_labels, column_title, column_view, figure_views, subtitle, Attractor, MapView,
 };
-use crate::study::sweep::{ComputedMap, SweepConfig};
+use crate::study::sweep::SweepConfig;
 use crate::study::trace::{compute as trace, TraceConfig};
 use serde_json::{json, Value};
 use std::path::Path;
 
 /// A map in memory: its configuration, its table, each instance's
-/// observables, a basin map's attractor labels, and the sweep that
-/// computes it again.
+/// observables and a basin map's attractor labels.
 pub(crate) struct Held {
     pub config: MapConfig,
     pub table: MapTable,
     obs: Vec<Observables>,
     labels: Option<Vec<Attractor>>,
-    pub sweep: SweepConfig,
+    /// The observables the page can show, and their titles.
+    shown: Vec<(&'static str, String)>,
     /// The map it was zoomed from.
     pub parent: Option<usize>,
-    pub backend: String,
 }
 
 impl Held {
@@ -40,23 +39,19 @@ impl Held {
     pub(crate) fn new(config: MapConfig, table: MapTable, parent: Option<usize>) -> Self {
         let obs = table.observables();
         let labels = config.basin.map(|b| attractor_labels(&obs, b.tol, b.max));
-        let sweep = SweepConfig::of_map(&config, config.grid.x.clone(), config.grid.y.clone());
-        let backend = format!("{}-{}", config.backend, config.precision.name());
-        Self {
+        let mut held = Self {
             config,
             table,
             obs,
             labels,
-            sweep,
+            shown: Vec::new(),
             parent,
-            backend,
-        }
-    }
-
-    /// A map computed by a zoom.
-    pub(crate) fn computed(map: ComputedMap, parent: usize) -> Self {
-        let mut held = Self::new(map.config, map.table, Some(parent));
-        held.backend = map.backend;
+        };
+        let figures = held.figures();
+        held.shown = figures.iter().map(|v| (v.stem, v.title.clone())).collect();
+        let others: Vec<&'static str> = held.other_columns(&figures).collect();
+        held.shown
+            .extend(others.into_iter().map(|n| (n, column_title(n))));
         held
     }
 
@@ -64,26 +59,25 @@ impl Held {
         &self.config.grid
     }
 
-    /// The observables a page can show: the figures' own (their colour
-    /// scales and legends as `sweep` draws them), then every other numeric
-    /// column of the table, each on a continuous scale over its values.
-    fn views(&self) -> Vec<MapView> {
-        let mut views = figure_views(&self.obs, self.labels.as_deref());
-        let shown: Vec<&str> = views.iter().map(|v| v.stem).collect();
-        let observed: Vec<&'static str> = self
-            .table
-            .columns
-            .iter()
-            .skip(2 + PARAM_NAMES.len() + 3)
-            .map(|c| c.0)
-            .filter(|n| !shown.contains(n) && *n != "lyap1")
-            .collect();
-        for name in observed {
-            if let Some(values) = self.numbers(name) {
-                views.push(column_view(name, values));
-            }
-        }
-        views
+    /// The sweep that computes the map again.
+    pub(crate) fn sweep(&self) -> SweepConfig {
+        let grid = self.grid();
+        SweepConfig::of_map(&self.config, grid.x.clone(), grid.y.clone())
+    }
+
+    /// The figures' own views (their colour scales and legends as `sweep`
+    /// draws them).
+    fn figures(&self) -> Vec<MapView> {
+        figure_views(&self.obs, self.labels.as_deref())
+    }
+
+    /// The numeric observable columns of the table that no figure draws
+    /// (λ₁ is the lyapunov figure's).
+    fn other_columns<'a>(&self, figures: &'a [MapView]) -> impl Iterator<Item = &'static str> + 'a {
+        Observables::columns(self.config.lyapunov)
+            .filter(|c| c.kind() != Kind::Text)
+            .map(|c| c.name)
+            .filter(move |n| *n != "lyap1" && figures.iter().all(|v| v.stem != *n))
     }
 
     /// A column's values as numbers (flags as 0 and 1); none for text.
@@ -97,11 +91,20 @@ impl Held {
         })
     }
 
+    /// The view of observable `stem`: its figure's, or a column's on a
+    /// continuous scale over its values.
     fn view(&self, stem: &str) -> Result<MapView> {
-        self.views()
-            .into_iter()
-            .find(|v| v.stem == stem)
-            .ok_or_else(|| Error::Conflict(format!("this map has no observable '{stem}'")))
+        let missing = || Error::Conflict(format!("this map has no observable '{stem}'"));
+        let (name, _) = self
+            .shown
+            .iter()
+            .find(|s| s.0 == stem)
+            .ok_or_else(missing)?;
+        if let Some(view) = self.figures().into_iter().find(|v| v.stem == stem) {
+            return Ok(view);
+        }
+        let values = self.numbers(name).ok_or_else(missing)?;
+        Ok(column_view(name, values))
     }
 
     /// What the page says of the map: its axes, its observables, its
@@ -143,9 +146,9 @@ impl Held {
             .map(|p| [p.0, p.1])
             .collect();
         let observables: Vec<Value> = self
-            .views()
+            .shown
             .iter()
-            .map(|v| json!({"name": v.stem, "title": v.title}))
+            .map(|(name, title)| json!({"name": name, "title": title}))
             .collect();
         json!({
             "id": id,
@@ -155,8 +158,8 @@ impl Held {
             "subtitle": subtitle(self.grid(), self.config.backlash),
             "observables": observables,
             "instances": self.obs.len(),
-            "backend": self.backend,
-            "command": self.sweep.command(),
+            "backend": format!("{}-{}", self.config.backend, self.config.precision.name()),
+            "command": self.sweep().command(),
             "boundary": points,
         })
     }
@@ -306,6 +309,7 @@ impl Held {
         Ok(json!({
             "ix": ix,
             "iy": iy,
+            "params": self.cell(ix, iy)?["params"],
             "duty": o.duty,
             "summary": summary.iter().map(|(n, v)| json!({"name": n, "value": v})).collect::<Vec<_>>(),
             "events": events,
@@ -325,7 +329,8 @@ impl Held {
     }
 
     /// The map's table as `sweep` writes it (map.parquet, with its
-    /// configuration in the metadata), written in `scratch` and read back.
+    /// configuration in the metadata), written in the folder `scratch`
+    /// and read back (the caller removes the folder).
     pub(crate) fn parquet(&self, scratch: &Path) -> Result<Vec<u8>> {
         let names: Option<Vec<String>> = self
             .labels
@@ -341,13 +346,11 @@ impl Held {
             &self.table.metadata,
         )?;
         let path = scratch.join(name);
-        let bytes = std::fs::read(&path).map_err(|e| {
+        std::fs::read(&path).map_err(|e| {
             Error::Conflict(format!(
                 "the table written in {} could not be read: {e}",
                 path.display()
             ))
-        });
-        let _ = std::fs::remove_file(&path);
-        bytes
+        })
     }
 }

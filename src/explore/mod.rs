@@ -15,14 +15,14 @@ mod runs;
 
 use crate::core::progress::Progress;
 use crate::error::{Error, Result};
-use crate::io::style::FigureStyle;
+use crate::io::style::{FigureFormat, FigureStyle};
 use crate::study::sweep::{compute, open as open_map, SweepConfig};
 use maps::Held;
 use runs::Runs;
 use serde_json::{json, Value};
 use std::net::{IpAddr, Ipv4Addr, SocketAddr};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 use tiny_http::{Header, Method, Request, Response};
@@ -95,7 +95,6 @@ struct State {
     /// Traces run one after another.
     traces: Mutex<()>,
     figures: FigureStyle,
-    exports: AtomicU64,
 }
 
 impl Explorer {
@@ -112,9 +111,7 @@ impl Explorer {
             }
             None => {
                 let computed = compute(&config.sweep, progress)?;
-                let mut held = Held::new(computed.config, computed.table, None);
-                held.backend = computed.backend;
-                (held, None)
+                (Held::new(computed.config, computed.table, None), None)
             }
         };
         let grid = &held.config.grid;
@@ -139,7 +136,6 @@ impl Explorer {
                 runs: Runs::default(),
                 traces: Mutex::new(()),
                 figures: config.figures,
-                exports: AtomicU64::new(0),
             }),
             url,
         })
@@ -461,25 +457,25 @@ impl State {
     fn zoom(self: &Arc<Self>, q: &[(String, String)]) -> std::result::Result<Reply, Refusal> {
         let id = number(q, "id")?;
         let map = self.map(id)?;
-        let grid = &map.config.grid;
-        let mut axes = Vec::new();
-        for (a, (lo, hi, n)) in [(&grid.x, ("x0", "x1", "nx")), (&grid.y, ("y0", "y1", "ny"))] {
-            let count = text(q, n)?;
-            let axis = crate::core::grid::Axis::parse(&format!(
-                "{}={}:{}:{count}",
+        // An axis as the command line's text, so a bad one is refused as
+        // `sweep` refuses it.
+        let axis = |a: &crate::core::grid::Axis, (lo, hi, n): (&str, &str, &str)| {
+            let text = format!(
+                "{}={}:{}:{}",
                 a.name,
                 text(q, lo)?,
-                text(q, hi)?
-            ))
-            .map_err(|e| Refusal(400, format!("the zoom's {n}: {e}")))?;
-            axes.push(axis);
-        }
-        let y = axes.pop().expect("two axes");
-        let x = axes.pop().expect("two axes");
-        let config = SweepConfig {
-            figures: self.figures,
-            ..SweepConfig::of_map(&map.config, x, y)
+                text(q, hi)?,
+                text(q, n)?
+            );
+            crate::core::grid::Axis::parse(&text)
+                .map_err(|e| Refusal(400, format!("the zoom's {n}: {e}")))
         };
+        let grid = &map.config.grid;
+        let config = SweepConfig::of_map(
+            &map.config,
+            axis(&grid.x, ("x0", "x1", "nx"))?,
+            axis(&grid.y, ("y0", "y1", "ny"))?,
+        );
         // The checks and size limits of `slidemap sweep` first, then what
         // the page draws.
         config.check()?;
@@ -499,7 +495,7 @@ impl State {
         let run = self
             .runs
             .start(config, move |computed| {
-                state.keep(Held::computed(computed, id))
+                state.keep(Held::new(computed.config, computed.table, Some(id)))
             })
             .or_else(|busy| refuse(409, busy))?;
         Ok(Reply::Json(json!({"run": run.id, "command": command})))
@@ -515,18 +511,13 @@ impl State {
         let (bytes, kind, name) = match format {
             "png" | "svg" => {
                 let obs = text(q, "obs")?;
-                let style = FigureStyle {
-                    format: if format == "png" {
-                        crate::io::style::FigureFormat::Png
-                    } else {
-                        crate::io::style::FigureFormat::Svg
-                    },
-                    ..self.figures
+                let (figure, kind) = match format {
+                    "png" => (FigureFormat::Png, "image/png"),
+                    _ => (FigureFormat::Svg, "image/svg+xml"),
                 };
-                let kind = if format == "png" {
-                    "image/png"
-                } else {
-                    "image/svg+xml"
+                let style = FigureStyle {
+                    format: figure,
+                    ..self.figures
                 };
                 (
                     map.figure(obs, &style)?,
@@ -535,10 +526,10 @@ impl State {
                 )
             }
             "parquet" => {
-                let n = self.exports.fetch_add(1, Ordering::Relaxed);
-                let scratch = std::env::temp_dir()
-                    .join(format!("slidemap-explore-{}-{n}", std::process::id()));
-                std::fs::create_dir_all(&scratch).map_err(|e| {
+                // A folder of its own, made here and removed whole: nothing
+                // that was there before is touched.
+                let scratch = std::env::temp_dir().join(format!("slidemap-explore-{}", token()?));
+                std::fs::create_dir(&scratch).map_err(|e| {
                     Refusal(500, format!("no scratch folder {}: {e}", scratch.display()))
                 })?;
                 let bytes = map.parquet(&scratch);
@@ -550,7 +541,7 @@ impl State {
                 )
             }
             "command" => (
-                format!("{}\n", map.sweep.command()).into_bytes(),
+                format!("{}\n", map.sweep().command()).into_bytes(),
                 "text/plain; charset=utf-8",
                 format!("{stem}.sh"),
             ),

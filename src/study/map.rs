@@ -383,6 +383,11 @@ pub(crate) fn figure_views(obs: &[Observables], labels: Option<&[Attractor]>) ->
     views
 }
 
+/// The title of a column's view: its name in words.
+pub(crate) fn column_title(stem: &str) -> String {
+    stem.replace('_', " ")
+}
+
 /// The view of a column no figure draws (`x1_max`, `lyap2`): Viridis
 /// over the range of its finite values.
 pub(crate) fn column_view(stem: &'static str, values: Vec<f64>) -> MapView {
@@ -392,7 +397,7 @@ pub(crate) fn column_view(stem: &'static str, values: Vec<f64>) -> MapView {
     let (lo, hi) = if lo <= hi { (lo, hi) } else { (0.0, 1.0) };
     MapView {
         stem,
-        title: stem.replace('_', " "),
+        title: column_title(stem),
         values,
         scale: HeatScale::Continuous {
             label: stem.into(),

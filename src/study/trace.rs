@@ -172,6 +172,20 @@ impl TraceConfig {
         Ok((run, t_end))
     }
 
+    /// Integrates `run` (with the spectrum if asked), each sample handed
+    /// to `sample` as it comes.
+    fn integrate(
+        &self,
+        run: &Run,
+        progress: &dyn Progress,
+        sample: &mut dyn FnMut(&Sample),
+    ) -> Result<Record> {
+        progress.begin("trace", 0);
+        let integrated = run.integrate_streaming(self.lyapunov, sample);
+        progress.end();
+        Ok(integrated?)
+    }
+
     /// The report of a traced run of this configuration.
     fn report(&self, record: &Record, seconds: f64) -> TraceReport {
         TraceReport {
@@ -218,14 +232,11 @@ pub(crate) fn compute(config: &TraceConfig, progress: &dyn Progress) -> Result<T
     let from = shown_from(&run, t_end, config.plot_periods);
     let started = Instant::now();
     let mut shown = Vec::new();
-    progress.begin("trace", 0);
-    let integrated = run.integrate_streaming(config.lyapunov, &mut |s| {
+    let mut record = config.integrate(&run, progress, &mut |s| {
         if s.t >= from {
             shown.push(*s)
         }
-    });
-    progress.end();
-    let mut record = integrated?;
+    })?;
     record.samples = shown;
     let report = config.report(&record, started.elapsed().as_secs_f64());
     Ok(Traced {
@@ -249,10 +260,7 @@ pub fn run(config: &TraceConfig, progress: &dyn Progress) -> Result<TraceReport>
         &work.join("trace.csv"),
         shown_from(&run, t_end, config.plot_periods),
     )?;
-    progress.begin("trace", 0);
-    let integrated = run.integrate_streaming(config.lyapunov, &mut |s| stream.push(s));
-    progress.end();
-    let mut record = integrated?;
+    let mut record = config.integrate(&run, progress, &mut |s| stream.push(s))?;
     record.samples = stream.save()?;
     let seconds = started.elapsed().as_secs_f64();
     write_events(&work.join("events.csv"), &record)?;

@@ -395,8 +395,7 @@ async function trace(cell) {
     const t = await getJson("/api/trace", { id: map.id, ix: cell[0], iy: cell[1] });
     const section = $("trace");
     section.hidden = false;
-    const here = (await getJson("/api/cell", { id: map.id, ix: cell[0], iy: cell[1] })).params;
-    $("trace-title").textContent = `reference trace of cell (${t.ix}, ${t.iy}): ${here
+    $("trace-title").textContent = `reference trace of cell (${t.ix}, ${t.iy}): ${t.params
       .slice(0, 2)
       .map((p) => `${p.symbol} = ${p.value}`)
       .join(", ")}`;

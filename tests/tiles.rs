@@ -658,40 +658,108 @@ fn the_kubernetes_example_runs_commands_that_parse_with_its_shard_count() {
     assert!(stderr(&o).contains("no manifest.json"), "{}", stderr(&o));
 }
 
-/// Rewrites tile `t`'s part with `edit` applied to its columns (name and
-/// array), keeping its metadata: a part as a forger would make it.
-fn forge_part(
-    out: &Path,
-    t: usize,
-    edit: impl Fn(Vec<(String, arrow_array::ArrayRef)>) -> Vec<(String, arrow_array::ArrayRef)>,
-) {
-    use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+/// A part's column as a forger edits it: its name, and its values (`None`
+/// a null).
+type Forged = (String, Vec<Option<parquet::record::Field>>);
+
+/// Rewrites tile `t`'s part with `edit` applied to its columns, keeping its
+/// metadata: a part as a forger would make it, with the parquet crate's own
+/// row reader and column writers, every column nullable.
+fn forge_part(out: &Path, t: usize, edit: impl Fn(Vec<Forged>) -> Vec<Forged>) {
+    use parquet::basic::{LogicalType, Repetition, Type as Physical};
+    use parquet::column::writer::ColumnWriter;
+    use parquet::data_type::ByteArray;
+    use parquet::file::reader::{FileReader, SerializedFileReader};
+    use parquet::record::Field;
+    use parquet::schema::types::Type;
+    use std::sync::Arc;
     let path = out.join(format!("parts/tile-{t:06}.parquet"));
-    let builder =
-        ParquetRecordBatchReaderBuilder::try_new(std::fs::File::open(&path).unwrap()).unwrap();
-    let meta = builder
-        .metadata()
-        .file_metadata()
-        .key_value_metadata()
-        .cloned();
-    let batch = builder.build().unwrap().next().unwrap().unwrap();
-    let columns = batch
-        .schema()
-        .fields()
+    let reader = SerializedFileReader::new(std::fs::File::open(&path).unwrap()).unwrap();
+    let meta = reader.metadata().file_metadata();
+    let kv = meta.key_value_metadata().cloned();
+    let mut columns: Vec<Forged> = meta
+        .schema_descr()
+        .columns()
         .iter()
-        .zip(batch.columns())
-        .map(|(f, c)| (f.name().clone(), c.clone()))
+        .map(|c| (c.name().to_string(), Vec::new()))
         .collect();
-    let edited = arrow_array::RecordBatch::try_from_iter_with_nullable(
-        edit(columns).into_iter().map(|(n, c)| (n, c, true)),
-    )
-    .unwrap();
+    for row in reader.get_row_iter(None).unwrap() {
+        for (c, (_, value)) in columns.iter_mut().zip(row.unwrap().get_column_iter()) {
+            c.1.push(Some(value.clone()));
+        }
+    }
+    let columns = edit(columns);
+    let fields = columns
+        .iter()
+        .map(|(name, values)| {
+            let (physical, logical) = match values.iter().flatten().next().unwrap() {
+                Field::Double(_) => (Physical::DOUBLE, None),
+                Field::UInt(_) => (Physical::INT32, Some(LogicalType::integer(32, false))),
+                Field::Bool(_) => (Physical::BOOLEAN, None),
+                Field::Str(_) => (Physical::BYTE_ARRAY, Some(LogicalType::String)),
+                other => panic!("a part holds {other:?}"),
+            };
+            let t = Type::primitive_type_builder(name, physical)
+                .with_logical_type(logical)
+                .with_repetition(Repetition::OPTIONAL)
+                .build();
+            Arc::new(t.unwrap())
+        })
+        .collect();
+    let root = Type::group_type_builder("forged")
+        .with_fields(fields)
+        .build()
+        .unwrap();
     let props = parquet::file::properties::WriterProperties::builder()
-        .set_key_value_metadata(meta)
+        .set_key_value_metadata(kv)
         .build();
     let file = std::fs::File::create(&path).unwrap();
-    let mut w = parquet::arrow::ArrowWriter::try_new(file, edited.schema(), Some(props)).unwrap();
-    w.write(&edited).unwrap();
+    let mut w =
+        parquet::file::writer::SerializedFileWriter::new(file, Arc::new(root), Arc::new(props))
+            .unwrap();
+    let mut group = w.next_row_group().unwrap();
+    for (_, values) in &columns {
+        let mut column = group.next_column().unwrap().unwrap();
+        let def: Vec<i16> = values.iter().map(|v| v.is_some() as i16).collect();
+        let present = values.iter().flatten();
+        let written = match column.untyped() {
+            ColumnWriter::DoubleColumnWriter(c) => {
+                let v: Vec<f64> = present
+                    .map(|f| match f {
+                        Field::Double(x) => *x,
+                        other => panic!("{other:?}"),
+                    })
+                    .collect();
+                c.write_batch(&v, Some(&def), None)
+            }
+            ColumnWriter::Int32ColumnWriter(c) => {
+                let v: Vec<i32> = present
+                    .map(|f| match f {
+                        Field::UInt(x) => *x as i32,
+                        other => panic!("{other:?}"),
+                    })
+                    .collect();
+                c.write_batch(&v, Some(&def), None)
+            }
+            ColumnWriter::BoolColumnWriter(c) => {
+                let v: Vec<bool> = present.map(|f| matches!(f, Field::Bool(true))).collect();
+                c.write_batch(&v, Some(&def), None)
+            }
+            ColumnWriter::ByteArrayColumnWriter(c) => {
+                let v: Vec<ByteArray> = present
+                    .map(|f| match f {
+                        Field::Str(s) => ByteArray::from(s.as_str()),
+                        other => panic!("{other:?}"),
+                    })
+                    .collect();
+                c.write_batch(&v, Some(&def), None)
+            }
+            _ => unreachable!(),
+        };
+        written.unwrap();
+        column.close().unwrap();
+    }
+    group.close().unwrap();
     w.close().unwrap();
 }
 
@@ -703,8 +771,6 @@ fn forge_part(
 /// nothing is written before every check has passed.
 #[test]
 fn merge_trusts_nothing_it_reads() {
-    use arrow_array::{Array, ArrayRef, Float64Array};
-    use std::sync::Arc;
     let root = tempfile::tempdir().unwrap();
     let good = root.path().join("good");
     assert!(sweep(&good, &[]).status.success());
@@ -826,18 +892,11 @@ fn merge_trusts_nothing_it_reads() {
             Box::new(|d: &Path| {
                 forge_part(d, 2, |cols| {
                     cols.into_iter()
-                        .map(|(n, c)| {
-                            if n != "duty" {
-                                return (n, c);
+                        .map(|(n, mut v)| {
+                            if n == "duty" {
+                                v[0] = None;
                             }
-                            let mut v: Vec<Option<f64>> = c
-                                .as_any()
-                                .downcast_ref::<Float64Array>()
-                                .unwrap()
-                                .iter()
-                                .collect();
-                            v[0] = None;
-                            (n, Arc::new(Float64Array::from(v)) as ArrayRef)
+                            (n, v)
                         })
                         .collect()
                 })

@@ -152,6 +152,17 @@ def test_every_reader_sees_the_metadata(cli, tmp_path):
     assert json.loads(meta[b"slidemap.config"])["grid"]["y"]["name"] == "f0"
     assert json.loads(meta[b"slidemap.categories"])["regime"][0] == "no_contact"
     assert pq.read_table(out / "map.parquet").schema.metadata[b"slidemap.x"] == b"fs"
+    # The Arrow schema (ARROW:schema) gives Arrow readers the types the
+    # Parquet ones alone do not, and the same metadata as the footer's.
+    schema = pq.read_schema(out / "map.parquet")
+    assert str(schema.field("ix").type) == "uint32"
+    assert str(schema.field("period").type) == "uint32"
+    assert str(schema.field("duty").type) == "double"
+    assert str(schema.field("diverged").type) == "bool"
+    assert str(schema.field("regime").type) == "dictionary<values=string, indices=int8, ordered=0>"
+    assert not any(f.nullable for f in schema)
+    footer = pq.ParquetFile(out / "map.parquet").metadata.metadata
+    assert {k: v for k, v in footer.items() if k != b"ARROW:schema"} == dict(meta)
 
 
 def test_progress_counts_up_to_the_total():

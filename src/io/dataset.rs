@@ -1,80 +1,187 @@
-//! Tables as Parquet files through arrow-rs: typed columns (unsigned
-//! integers for indices and counters, doubles, booleans, and a dictionary
-//! for text such as the regime), key-value metadata for the configuration,
-//! written to a temporary name beside the target and renamed into place
-//! when complete; and the reader that turns such a file back into cells.
+//! Tables as Parquet files: typed columns (unsigned integers for indices
+//! and counters, doubles, booleans, and dictionary-encoded text such as the
+//! regime), key-value metadata for the configuration, and the Arrow schema
+//! Arrow readers look for; written to a temporary name beside the target
+//! and renamed into place when complete; and the reader that turns such a
+//! file back into cells.
+//!
+//! It uses the parquet crate's column writers and readers directly, with
+//! the writer settings, row groups and column chunks of arrow-rs's
+//! `ArrowWriter`, so that a file has the same bytes as when it was written
+//! through arrow-rs (whose Arrow arrays cost minutes of build and nothing
+//! here needs).
 
 use crate::core::observe::{Cell, Kind};
+use crate::io::arrow_schema;
 use crate::io::export::{TempFile, WriteError};
-use arrow_array::builder::{
-    BooleanBuilder, Float64Builder, StringDictionaryBuilder, UInt32Builder,
+use parquet::basic::{
+    Compression, ConvertedType, IntType, LogicalType, Repetition, Type as Physical,
 };
-use arrow_array::cast::AsArray;
-use arrow_array::types::{Float64Type, Int8Type, UInt32Type};
-use arrow_array::{Array, ArrayRef, RecordBatch};
-use arrow_schema::{DataType, Field, Schema, SchemaRef};
-use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
-use parquet::arrow::ArrowWriter;
-use parquet::basic::Compression;
+use parquet::column::page::{CompressedPage, PageWriteSpec, PageWriter};
+use parquet::column::reader::{get_typed_column_reader, ColumnReaderImpl};
+use parquet::column::writer::{get_column_writer, get_typed_column_writer_mut, ColumnWriter};
+use parquet::data_type::{BoolType, ByteArray, ByteArrayType, DataType, DoubleType, Int32Type};
+use parquet::errors::ParquetError;
 use parquet::file::metadata::KeyValue;
-use parquet::file::properties::WriterProperties;
-use std::collections::BTreeMap;
+use parquet::file::properties::{WriterProperties, WriterPropertiesPtr};
+use parquet::file::reader::{FileReader, SerializedFileReader};
+use parquet::file::writer::{SerializedFileWriter, SerializedPageWriter, TrackedWrite};
+use parquet::schema::types::{ColumnDescriptor, SchemaDescriptor, Type};
+use std::collections::{BTreeMap, HashMap};
 use std::fs;
 use std::path::Path;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
-/// Rows per record batch: bounds the writer's memory whatever the table's size.
+/// Rows gathered before they go to the column writers: bounds the
+/// writer's memory whatever the table's size.
 const BATCH: usize = 1 << 16;
 
-/// The Arrow type of a column kind.
-fn data_type(kind: Kind) -> DataType {
+/// Rows per row group: arrow-rs's default, a whole number of batches.
+const ROW_GROUP: usize = 1 << 20;
+
+/// Distinct texts a column may hold: its dictionary keys are `int8`.
+const TEXTS: usize = 128;
+
+/// The Parquet type of a column: doubles, unsigned 32-bit integers,
+/// booleans, or UTF-8 text; never null.
+fn parquet_type(name: &str, kind: Kind) -> Result<Type, ParquetError> {
+    let (physical, logical) = match kind {
+        Kind::Real => (Physical::DOUBLE, None),
+        Kind::Count => (Physical::INT32, Some(LogicalType::integer(32, false))),
+        Kind::Flag => (Physical::BOOLEAN, None),
+        Kind::Text => (Physical::BYTE_ARRAY, Some(LogicalType::String)),
+    };
+    Type::primitive_type_builder(name, physical)
+        .with_logical_type(logical)
+        .with_repetition(Repetition::REQUIRED)
+        .build()
+}
+
+/// The Arrow name of a column kind's type, as messages give it.
+fn kind_name(kind: Kind) -> &'static str {
     match kind {
-        Kind::Real => DataType::Float64,
-        Kind::Count => DataType::UInt32,
-        Kind::Flag => DataType::Boolean,
-        Kind::Text => DataType::Dictionary(Box::new(DataType::Int8), Box::new(DataType::Utf8)),
+        Kind::Real => "Float64",
+        Kind::Count => "UInt32",
+        Kind::Flag => "Boolean",
+        Kind::Text => "Utf8",
     }
 }
 
-enum Builder {
-    Real(Float64Builder),
-    Count(UInt32Builder),
-    Text(StringDictionaryBuilder<Int8Type>),
-    Flag(BooleanBuilder),
+/// The column kind a Parquet column holds, or the name of its type when
+/// it is none of them.
+fn kind_of(column: &ColumnDescriptor) -> Result<Kind, String> {
+    let unsigned_32 = matches!(
+        column.logical_type_ref(),
+        Some(LogicalType::Integer(IntType {
+            bit_width: 32,
+            is_signed: false
+        }))
+    ) || column.converted_type() == ConvertedType::UINT_32;
+    let text = matches!(column.logical_type_ref(), Some(LogicalType::String))
+        || column.converted_type() == ConvertedType::UTF8;
+    match column.physical_type() {
+        _ if column.max_rep_level() > 0 => Err("a repeated column".into()),
+        Physical::DOUBLE => Ok(Kind::Real),
+        Physical::INT32 if unsigned_32 => Ok(Kind::Count),
+        Physical::BOOLEAN => Ok(Kind::Flag),
+        Physical::BYTE_ARRAY if text => Ok(Kind::Text),
+        Physical::INT32 => Err(match column.logical_type_ref() {
+            Some(LogicalType::Integer(IntType {
+                bit_width,
+                is_signed,
+            })) => format!("{}Int{bit_width}", if *is_signed { "" } else { "U" }),
+            _ => "Int32".into(),
+        }),
+        Physical::INT64 => Err("Int64".into()),
+        Physical::FLOAT => Err("Float32".into()),
+        Physical::BYTE_ARRAY => Err("Binary".into()),
+        other => Err(format!("{other}")),
+    }
 }
 
-impl Builder {
+/// A page writer that keeps a column chunk's pages in memory until its row
+/// group is written, as arrow-rs's writer does; the chunk stays shared
+/// with the table, which takes it when the column closes.
+struct MemoryPages(Arc<Mutex<TrackedWrite<Vec<u8>>>>);
+
+impl PageWriter for MemoryPages {
+    fn write_page(&mut self, page: CompressedPage) -> Result<PageWriteSpec, ParquetError> {
+        let mut chunk = self.0.lock().expect("a page writer panicked");
+        SerializedPageWriter::new(&mut chunk).write_page(page)
+    }
+
+    fn close(&mut self) -> Result<(), ParquetError> {
+        Ok(())
+    }
+}
+
+/// One column's writer in the row group being written, and its pages.
+struct Chunk {
+    writer: ColumnWriter<'static>,
+    pages: Arc<Mutex<TrackedWrite<Vec<u8>>>>,
+}
+
+/// Rows gathered for one column.
+enum Gathered {
+    Real(Vec<f64>),
+    Count(Vec<i32>),
+    Flag(Vec<bool>),
+    /// The texts as byte arrays (cheap clones of the column's distinct ones).
+    Text(Vec<ByteArray>, Vec<(String, ByteArray)>),
+}
+
+impl Gathered {
     fn new(kind: Kind) -> Self {
         match kind {
-            Kind::Real => Builder::Real(Float64Builder::with_capacity(BATCH)),
-            Kind::Count => Builder::Count(UInt32Builder::with_capacity(BATCH)),
-            Kind::Text => Builder::Text(StringDictionaryBuilder::new()),
-            Kind::Flag => Builder::Flag(BooleanBuilder::with_capacity(BATCH)),
+            Kind::Real => Gathered::Real(Vec::with_capacity(BATCH)),
+            Kind::Count => Gathered::Count(Vec::with_capacity(BATCH)),
+            Kind::Flag => Gathered::Flag(Vec::with_capacity(BATCH)),
+            Kind::Text => Gathered::Text(Vec::with_capacity(BATCH), Vec::new()),
         }
     }
 
-    /// Appends a cell of the builder's kind (the table's rows are made
-    /// from the same column list as its schema, so kinds always agree).
+    /// Appends a cell of the column's kind (the table's rows are made from
+    /// the same column list as its schema, so kinds always agree).
     fn push(&mut self, cell: Cell<'_>) -> Result<(), String> {
         match (self, cell) {
-            (Builder::Real(b), Cell::Real(v)) => b.append_value(v),
-            (Builder::Count(b), Cell::Count(v)) => b.append_value(v),
-            (Builder::Flag(b), Cell::Flag(v)) => b.append_value(v),
-            (Builder::Text(b), Cell::Text(v)) => {
-                b.append(v)
-                    .map_err(|_| "more than 127 distinct texts in one column".to_string())?;
+            (Gathered::Real(v), Cell::Real(x)) => v.push(x),
+            // The Parquet type is signed; the logical type reads it back unsigned.
+            (Gathered::Count(v), Cell::Count(x)) => v.push(x as i32),
+            (Gathered::Flag(v), Cell::Flag(x)) => v.push(x),
+            (Gathered::Text(v, distinct), Cell::Text(x)) => {
+                let bytes = match distinct.iter().find(|(t, _)| t == x) {
+                    Some((_, b)) => b.clone(),
+                    None if distinct.len() == TEXTS => {
+                        return Err(format!("more than {TEXTS} distinct texts in one column"))
+                    }
+                    None => {
+                        let b = ByteArray::from(x.as_bytes().to_vec());
+                        distinct.push((x.to_string(), b.clone()));
+                        b
+                    }
+                };
+                v.push(bytes);
             }
             (_, c) => return Err(format!("a {:?} cell in a column of another kind", c.kind())),
         }
         Ok(())
     }
 
-    fn finish(&mut self) -> ArrayRef {
+    /// Hands the gathered rows to the column's writer and empties them.
+    fn write(&mut self, writer: &mut ColumnWriter<'static>) -> Result<(), ParquetError> {
+        fn put<T: DataType>(
+            writer: &mut ColumnWriter<'static>,
+            values: &mut Vec<T::T>,
+        ) -> Result<(), ParquetError> {
+            get_typed_column_writer_mut::<T>(writer).write_batch(values, None, None)?;
+            values.clear();
+            Ok(())
+        }
         match self {
-            Builder::Real(b) => Arc::new(b.finish()),
-            Builder::Count(b) => Arc::new(b.finish()),
-            Builder::Text(b) => Arc::new(b.finish()),
-            Builder::Flag(b) => Arc::new(b.finish()),
+            Gathered::Real(v) => put::<DoubleType>(writer, v),
+            Gathered::Count(v) => put::<Int32Type>(writer, v),
+            Gathered::Flag(v) => put::<BoolType>(writer, v),
+            Gathered::Text(v, _) => put::<ByteArrayType>(writer, v),
         }
     }
 }
@@ -83,10 +190,14 @@ impl Builder {
 /// renamed into place by [`ParquetTable::save`]; dropped unsaved, it leaves
 /// nothing behind.
 pub(crate) struct ParquetTable {
-    schema: SchemaRef,
-    builders: Vec<Builder>,
+    columns: Vec<Gathered>,
     pending: usize,
-    writer: ArrowWriter<fs::File>,
+    /// The row group being written, and its rows so far.
+    group: Vec<Chunk>,
+    group_rows: usize,
+    schema: Arc<SchemaDescriptor>,
+    props: WriterPropertiesPtr,
+    writer: SerializedFileWriter<fs::File>,
     file: TempFile,
 }
 
@@ -98,31 +209,43 @@ impl ParquetTable {
         columns: &[(&str, Kind)],
         metadata: &[(String, String)],
     ) -> Result<Self, WriteError> {
+        let fail = |e: ParquetError| WriteError::writing(target, e);
+        let fields = columns
+            .iter()
+            .map(|&(name, kind)| parquet_type(name, kind).map(Arc::new))
+            .collect::<Result<_, _>>()
+            .map_err(fail)?;
+        let root = Type::group_type_builder("arrow_schema")
+            .with_fields(fields)
+            .build()
+            .map_err(fail)?;
+        let schema = Arc::new(SchemaDescriptor::new(Arc::new(root)));
         // The metadata goes into the Arrow schema too: readers that show
         // the schema's (pyarrow, polars) see it without the footer's.
-        let schema: SchemaRef = Arc::new(Schema::new_with_metadata(
-            columns
-                .iter()
-                .map(|&(name, kind)| Field::new(name, data_type(kind), false))
-                .collect::<Vec<_>>(),
-            metadata.iter().cloned().collect(),
+        let mut pairs: Vec<KeyValue> = metadata
+            .iter()
+            .map(|(k, v)| KeyValue::new(k.clone(), v.clone()))
+            .collect();
+        pairs.push(KeyValue::new(
+            arrow_schema::KEY.to_string(),
+            arrow_schema::encode(columns, metadata),
         ));
-        let props = WriterProperties::builder()
-            .set_compression(Compression::SNAPPY)
-            .set_key_value_metadata(Some(
-                metadata
-                    .iter()
-                    .map(|(k, v)| KeyValue::new(k.clone(), v.clone()))
-                    .collect(),
-            ))
-            .build();
+        let props = Arc::new(
+            WriterProperties::builder()
+                .set_compression(Compression::SNAPPY)
+                .set_key_value_metadata(Some(pairs))
+                .build(),
+        );
         let (file, f) = TempFile::create(target)?;
-        let writer = ArrowWriter::try_new(f, schema.clone(), Some(props))
-            .map_err(|e| WriteError::writing(target, e))?;
+        let writer =
+            SerializedFileWriter::new(f, schema.root_schema_ptr(), props.clone()).map_err(fail)?;
         Ok(Self {
-            builders: columns.iter().map(|&(_, k)| Builder::new(k)).collect(),
-            schema,
+            columns: columns.iter().map(|&(_, k)| Gathered::new(k)).collect(),
             pending: 0,
+            group: Vec::new(),
+            group_rows: 0,
+            schema,
+            props,
             writer,
             file,
         })
@@ -130,8 +253,8 @@ impl ParquetTable {
 
     /// Appends one row, its cells in column order.
     pub(crate) fn row(&mut self, cells: &[Cell<'_>]) -> Result<(), WriteError> {
-        for (b, &c) in self.builders.iter_mut().zip(cells) {
-            b.push(c)
+        for (c, &cell) in self.columns.iter_mut().zip(cells) {
+            c.push(cell)
                 .map_err(|e| WriteError::writing(self.file.target(), e))?;
         }
         self.pending += 1;
@@ -141,22 +264,72 @@ impl ParquetTable {
         Ok(())
     }
 
+    /// Hands the gathered rows to the row group's column writers, and
+    /// writes the row group when it is full.
     fn flush(&mut self) -> Result<(), WriteError> {
         if self.pending == 0 {
             return Ok(());
         }
-        let arrays = self.builders.iter_mut().map(Builder::finish).collect();
-        let batch = RecordBatch::try_new(self.schema.clone(), arrays)
-            .map_err(|e| WriteError::writing(self.file.target(), e))?;
+        let target = self.file.target().to_path_buf();
+        let fail = |e: ParquetError| WriteError::writing(&target, e);
+        if self.group.is_empty() {
+            self.group = self
+                .schema
+                .columns()
+                .iter()
+                .map(|descr| {
+                    let pages = Arc::new(Mutex::new(TrackedWrite::new(Vec::new())));
+                    let writer = get_column_writer(
+                        descr.clone(),
+                        self.props.clone(),
+                        Box::new(MemoryPages(pages.clone())),
+                    );
+                    Chunk { writer, pages }
+                })
+                .collect();
+        }
+        for (c, chunk) in self.columns.iter_mut().zip(&mut self.group) {
+            c.write(&mut chunk.writer).map_err(fail)?;
+        }
+        self.group_rows += self.pending;
         self.pending = 0;
-        self.writer
-            .write(&batch)
-            .map_err(|e| WriteError::writing(self.file.target(), e))
+        if self.group_rows >= ROW_GROUP {
+            self.write_group()?;
+        }
+        Ok(())
+    }
+
+    /// Writes the row group's column chunks, one after another.
+    fn write_group(&mut self) -> Result<(), WriteError> {
+        let fail = |e: ParquetError| WriteError::writing(self.file.target(), e);
+        let mut group = self.writer.next_row_group().map_err(fail)?;
+        for chunk in std::mem::take(&mut self.group) {
+            let close = chunk.writer.close().map_err(fail)?;
+            let pages = Arc::try_unwrap(chunk.pages)
+                .map_err(|_| {
+                    fail(ParquetError::General(
+                        "a column's pages are still shared".into(),
+                    ))
+                })?
+                .into_inner()
+                .map_err(|_| fail(ParquetError::General("a page writer panicked".into())))?
+                .into_inner()
+                .map_err(fail)?;
+            group
+                .append_column(&bytes::Bytes::from(pages), close)
+                .map_err(fail)?;
+        }
+        group.close().map_err(fail)?;
+        self.group_rows = 0;
+        Ok(())
     }
 
     /// Writes the remaining rows and the footer, and moves the file into place.
     pub(crate) fn save(mut self) -> Result<(), WriteError> {
         self.flush()?;
+        if !self.group.is_empty() {
+            self.write_group()?;
+        }
         let f = self
             .writer
             .into_inner()
@@ -170,11 +343,45 @@ impl ParquetTable {
 #[error("{0}")]
 pub struct ReadError(pub String);
 
+/// A column read back whole, or why it cannot be one of the kinds.
+enum Column {
+    Real(Vec<f64>),
+    Count(Vec<u32>),
+    Flag(Vec<bool>),
+    /// Each row's index into the column's distinct texts.
+    Text(Vec<u32>, Vec<String>),
+    /// A column of another type, named as messages give it.
+    Other(String),
+}
+
+impl Column {
+    fn kind(&self) -> Result<Kind, &str> {
+        match self {
+            Column::Real(_) => Ok(Kind::Real),
+            Column::Count(_) => Ok(Kind::Count),
+            Column::Flag(_) => Ok(Kind::Flag),
+            Column::Text(..) => Ok(Kind::Text),
+            Column::Other(name) => Err(name),
+        }
+    }
+
+    fn cell(&self, i: usize) -> Cell<'_> {
+        match self {
+            Column::Real(v) => Cell::Real(v[i]),
+            Column::Count(v) => Cell::Count(v[i]),
+            Column::Flag(v) => Cell::Flag(v[i]),
+            Column::Text(keys, texts) => Cell::Text(&texts[keys[i] as usize]),
+            Column::Other(_) => unreachable!("cells are read only from columns of a kind"),
+        }
+    }
+}
+
 /// A Parquet table read back whole.
 pub struct ReadTable {
     pub metadata: BTreeMap<String, String>,
-    schema: SchemaRef,
-    batches: Vec<RecordBatch>,
+    rows: usize,
+    /// Every column's name, values and null count, in file order.
+    columns: Vec<(String, Column, usize)>,
 }
 
 /// Reads a Parquet file written by `ParquetTable` (or any file whose
@@ -185,85 +392,130 @@ pub fn read(path: &Path) -> Result<ReadTable, ReadError> {
 
 /// Reads an opened Parquet file, as [`read`].
 pub(crate) fn read_file(file: fs::File) -> Result<ReadTable, ReadError> {
-    let bad = |e: &dyn std::fmt::Display| ReadError(e.to_string());
-    let builder = ParquetRecordBatchReaderBuilder::try_new(file).map_err(|e| bad(&e))?;
-    let metadata = builder
-        .metadata()
+    let bad = |e: ParquetError| ReadError(e.to_string());
+    let reader = SerializedFileReader::new(file).map_err(bad)?;
+    let meta = reader.metadata();
+    let metadata = meta
         .file_metadata()
         .key_value_metadata()
         .into_iter()
         .flatten()
         .map(|kv| (kv.key.clone(), kv.value.clone().unwrap_or_default()))
         .collect();
-    let schema = builder.schema().clone();
-    let batches = builder
-        .build()
-        .map_err(|e| bad(&e))?
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| bad(&e))?;
+    let mut rows = 0;
+    let descriptors = meta.file_metadata().schema_descr().columns();
+    let mut columns: Vec<(String, Column, usize)> = descriptors
+        .iter()
+        .map(|d| {
+            let column = match kind_of(d) {
+                Ok(Kind::Real) => Column::Real(Vec::new()),
+                Ok(Kind::Count) => Column::Count(Vec::new()),
+                Ok(Kind::Flag) => Column::Flag(Vec::new()),
+                Ok(Kind::Text) => Column::Text(Vec::new(), Vec::new()),
+                Err(other) => Column::Other(other),
+            };
+            (d.path().string(), column, 0)
+        })
+        .collect();
+    for g in 0..reader.num_row_groups() {
+        let group = reader.get_row_group(g).map_err(bad)?;
+        let group_rows = usize::try_from(group.metadata().num_rows()).map_err(|_| {
+            ReadError(format!(
+                "its row group {g} counts a negative number of rows"
+            ))
+        })?;
+        rows += group_rows;
+        for (i, (_, column, nulls)) in columns.iter_mut().enumerate() {
+            if matches!(column, Column::Other(_)) {
+                continue;
+            }
+            let max_def = descriptors[i].max_def_level();
+            let reader = group.get_column_reader(i).map_err(bad)?;
+            *nulls += match column {
+                Column::Real(v) => read_values::<DoubleType>(reader, group_rows, max_def, v)?,
+                Column::Flag(v) => read_values::<BoolType>(reader, group_rows, max_def, v)?,
+                Column::Count(v) => {
+                    let mut signed = Vec::new();
+                    let n = read_values::<Int32Type>(reader, group_rows, max_def, &mut signed)?;
+                    v.extend(signed.into_iter().map(|x| x as u32));
+                    n
+                }
+                Column::Text(keys, texts) => {
+                    let mut values = Vec::new();
+                    let n = read_values::<ByteArrayType>(reader, group_rows, max_def, &mut values)?;
+                    let mut index: HashMap<String, u32> =
+                        texts.iter().zip(0..).map(|(t, k)| (t.clone(), k)).collect();
+                    for b in values {
+                        let s = std::str::from_utf8(b.data())
+                            .map_err(|_| ReadError("a text that is not UTF-8".into()))?;
+                        let key = match index.get(s) {
+                            Some(&k) => k,
+                            None => {
+                                let k = texts.len() as u32;
+                                texts.push(s.to_string());
+                                index.insert(s.to_string(), k);
+                                k
+                            }
+                        };
+                        keys.push(key);
+                    }
+                    n
+                }
+                Column::Other(_) => unreachable!(),
+            };
+        }
+    }
     Ok(ReadTable {
         metadata,
-        schema,
-        batches,
+        rows,
+        columns,
     })
 }
 
-/// A column of a batch, typed by kind.
-enum Values<'a> {
-    Real(&'a arrow_array::Float64Array),
-    Count(&'a arrow_array::UInt32Array),
-    Text(
-        &'a arrow_array::Int8DictionaryArray,
-        &'a arrow_array::StringArray,
-    ),
-    Flag(&'a arrow_array::BooleanArray),
-}
-
-impl<'a> Values<'a> {
-    fn of(array: &'a ArrayRef, kind: Kind) -> Option<Self> {
-        Some(match kind {
-            Kind::Real => Values::Real(array.as_primitive_opt::<Float64Type>()?),
-            Kind::Count => Values::Count(array.as_primitive_opt::<UInt32Type>()?),
-            Kind::Flag => Values::Flag(array.as_boolean_opt()?),
-            Kind::Text => {
-                let d = array.as_dictionary_opt::<Int8Type>()?;
-                Values::Text(d, d.values().as_string_opt::<i32>()?)
-            }
-        })
-    }
-
-    fn cell(&self, i: usize) -> Cell<'a> {
-        match self {
-            Values::Real(a) => Cell::Real(a.value(i)),
-            Values::Count(a) => Cell::Count(a.value(i)),
-            Values::Flag(a) => Cell::Flag(a.value(i)),
-            Values::Text(d, v) => {
-                let key = d.keys().value(i);
-                Cell::Text(if key >= 0 && (key as usize) < v.len() {
-                    v.value(key as usize)
-                } else {
-                    ""
-                })
-            }
+/// Reads a row group's `rows` values of one column onto `values` (nulls
+/// skipped) and returns how many of them were null.
+fn read_values<T: DataType>(
+    reader: parquet::column::reader::ColumnReader,
+    rows: usize,
+    max_def: i16,
+    values: &mut Vec<T::T>,
+) -> Result<usize, ReadError> {
+    let bad = |e: ParquetError| ReadError(e.to_string());
+    let mut reader: ColumnReaderImpl<T> = get_typed_column_reader(reader);
+    let mut levels = Vec::new();
+    let mut nulls = 0;
+    let mut read = 0;
+    while read < rows {
+        levels.clear();
+        let (records, _, _) = reader
+            .read_records(
+                rows - read,
+                (max_def > 0).then_some(&mut levels),
+                None,
+                values,
+            )
+            .map_err(bad)?;
+        if records == 0 {
+            return Err(ReadError(format!(
+                "a column ends after {read} of its row group's {rows} rows"
+            )));
         }
+        nulls += levels.iter().filter(|&&l| l < max_def).count();
+        read += records;
     }
+    Ok(nulls)
 }
 
 impl ReadTable {
     pub fn rows(&self) -> usize {
-        self.batches.iter().map(|b| b.num_rows()).sum()
+        self.rows
     }
 
     /// Checks that the table has exactly `columns`, in order and with the
     /// types [`ParquetTable`] gives them, and no null anywhere (the writer
     /// never writes one).
     pub(crate) fn exactly(&self, columns: &[(&str, Kind)]) -> Result<(), ReadError> {
-        let names: Vec<&str> = self
-            .schema
-            .fields()
-            .iter()
-            .map(|f| f.name().as_str())
-            .collect();
+        let names: Vec<&str> = self.columns.iter().map(|c| c.0.as_str()).collect();
         let wanted: Vec<&str> = columns.iter().map(|c| c.0).collect();
         if let Some(c) = wanted.iter().find(|c| !names.contains(c)) {
             return Err(ReadError(format!("it has no column {c}")));
@@ -274,28 +526,31 @@ impl ReadTable {
         if names != wanted {
             return Err(ReadError("its columns are out of order".into()));
         }
-        for (field, &(name, kind)) in self.schema.fields().iter().zip(columns) {
-            if *field.data_type() != data_type(kind) {
-                return Err(ReadError(format!(
-                    "its column {name} is {}, not {}",
-                    field.data_type(),
-                    data_type(kind)
-                )));
-            }
+        for ((_, column, _), &(name, kind)) in self.columns.iter().zip(columns) {
+            self.check(name, column, kind)?;
         }
-        for batch in &self.batches {
-            for (array, &(name, _)) in batch.columns().iter().zip(columns) {
-                if array.null_count() > 0 {
-                    return Err(ReadError(format!("its column {name} has nulls")));
-                }
-            }
+        Ok(())
+    }
+
+    /// Checks that a column is of `kind` and has no nulls.
+    fn check(&self, name: &str, column: &Column, kind: Kind) -> Result<(), ReadError> {
+        let found = column.kind();
+        if found != Ok(kind) {
+            let found = found.map(kind_name).unwrap_or_else(|other| other);
+            return Err(ReadError(format!(
+                "its column {name} is {found}, not {}",
+                kind_name(kind)
+            )));
+        }
+        if self.columns.iter().any(|c| c.0 == name && c.2 > 0) {
+            return Err(ReadError(format!("its column {name} has nulls")));
         }
         Ok(())
     }
 
     /// Whether the table has a column of this name.
     pub fn has(&self, name: &str) -> bool {
-        self.schema.index_of(name).is_ok()
+        self.columns.iter().any(|c| c.0 == name)
     }
 
     /// Calls `each` with every row's cells of `columns` (name and kind), in order.
@@ -304,34 +559,23 @@ impl ReadTable {
         columns: &[(&str, Kind)],
         mut each: impl FnMut(&[Cell<'_>]) -> Result<(), ReadError>,
     ) -> Result<(), ReadError> {
-        let index: Vec<usize> = columns
+        let chosen: Vec<&Column> = columns
             .iter()
-            .map(|(name, _)| {
-                self.schema
-                    .index_of(name)
-                    .map_err(|_| ReadError(format!("it has no column {name}")))
+            .map(|&(name, kind)| {
+                let (_, column, _) = self
+                    .columns
+                    .iter()
+                    .find(|c| c.0 == name)
+                    .ok_or_else(|| ReadError(format!("it has no column {name}")))?;
+                self.check(name, column, kind)?;
+                Ok(column)
             })
-            .collect::<Result<_, _>>()?;
+            .collect::<Result<_, ReadError>>()?;
         let mut row = Vec::with_capacity(columns.len());
-        for batch in &self.batches {
-            let values: Vec<Values<'_>> = index
-                .iter()
-                .zip(columns)
-                .map(|(&i, &(name, kind))| {
-                    Values::of(batch.column(i), kind).ok_or_else(|| {
-                        ReadError(format!(
-                            "its column {name} is {}, not {}",
-                            batch.column(i).data_type(),
-                            data_type(kind)
-                        ))
-                    })
-                })
-                .collect::<Result<_, _>>()?;
-            for r in 0..batch.num_rows() {
-                row.clear();
-                row.extend(values.iter().map(|v| v.cell(r)));
-                each(&row)?;
-            }
+        for r in 0..self.rows {
+            row.clear();
+            row.extend(chosen.iter().map(|c| c.cell(r)));
+            each(&row)?;
         }
         Ok(())
     }

@@ -3,6 +3,7 @@
 //! tiles of a sweep on disk. Above the integrators (a record names its
 //! backend), below the studies.
 
+pub(crate) mod arrow_schema;
 pub mod dataset;
 pub mod disk;
 pub mod export;

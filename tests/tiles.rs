@@ -904,6 +904,25 @@ fn merge_trusts_nothing_it_reads() {
             &["tile-000002.parquet", "column duty has nulls"],
         ),
         (
+            "duty as text",
+            Box::new(|d: &Path| {
+                forge_part(d, 3, |cols| {
+                    cols.into_iter()
+                        .map(|(n, v)| {
+                            if n != "duty" {
+                                return (n, v);
+                            }
+                            let text = |f: Option<parquet::record::Field>| {
+                                f.map(|f| parquet::record::Field::Str(f.to_string()))
+                            };
+                            (n, v.into_iter().map(text).collect())
+                        })
+                        .collect()
+                })
+            }),
+            &["tile-000003.parquet", "column duty is Utf8, not Float64"],
+        ),
+        (
             "alpha dropped",
             Box::new(|d: &Path| {
                 forge_part(d, 1, |cols| {

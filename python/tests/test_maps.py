@@ -135,6 +135,30 @@ def test_open_map_of_a_merged_four_shard_folder_equals_an_in_process_sweep(cli, 
     assert opened.to_xarray().equals(computed.to_xarray())
 
 
+def test_a_map_pyarrow_rewrote_opens_as_the_original(cli, tmp_path):
+    """The library's Parquet reader against another writer: pyarrow's, with
+    small row groups, data pages v2, plain and dictionary encodings."""
+    out = tmp_path / "map"
+    cli("sweep", "--x", "fs=1:2.5:6", "--y", "f0=2:4:5", *SHORT_CLI, "--out", out)
+    original = slidemap.open_map(out)
+    table = pq.read_table(out / "map.parquet")
+    for options in [
+        dict(row_group_size=7, data_page_version="2.0", use_dictionary=["regime"]),
+        dict(row_group_size=1000, use_dictionary=False, compression="none"),
+    ]:
+        copy = tmp_path / "copy"
+        copy.mkdir(exist_ok=True)
+        pq.write_table(table, copy / "map.parquet", **options)
+        opened = slidemap.open_map(copy)
+        assert opened.columns == original.columns, options
+        for name in opened.columns:
+            assert (
+                same_values(opened[name], original[name])
+                if name not in opened.categories
+                else np.array_equal(opened[name], original[name])
+            ), (name, options)
+
+
 def test_every_reader_sees_the_metadata(cli, tmp_path):
     out = tmp_path / "map"
     cli(

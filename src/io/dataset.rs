@@ -580,3 +580,104 @@ impl ReadTable {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const COLUMNS: [(&str, Kind); 4] = [
+        ("k", Kind::Count),
+        ("x", Kind::Real),
+        ("regime", Kind::Text),
+        ("flag", Kind::Flag),
+    ];
+
+    fn write(path: &Path, rows: usize, cell: impl Fn(usize) -> [Cell<'static>; 4]) {
+        let meta = [("m".to_string(), "v".to_string())];
+        let mut t = ParquetTable::create(path, &COLUMNS, &meta).unwrap();
+        for r in 0..rows {
+            t.row(&cell(r)).unwrap();
+        }
+        t.save().unwrap();
+    }
+
+    const TEXT: [&str; 3] = ["slip", "stick", "stick_slip"];
+
+    fn cells(r: usize) -> [Cell<'static>; 4] {
+        [
+            Cell::Count(u32::MAX - r as u32),
+            Cell::Real(if r == 1 {
+                f64::NEG_INFINITY
+            } else {
+                r as f64 * 0.1
+            }),
+            Cell::Text(TEXT[r % 3]),
+            Cell::Flag(r % 2 == 0),
+        ]
+    }
+
+    /// What is written reads back cell for cell, across a row group
+    /// boundary (2^20 + 3 rows: two row groups, every double distinct, so
+    /// the dictionary falls back to plain), with its metadata and the
+    /// Arrow schema beside it.
+    #[test]
+    fn a_table_reads_back_cell_for_cell_across_row_groups() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.parquet");
+        let rows = ROW_GROUP + 3;
+        write(&path, rows, cells);
+        let t = read(&path).unwrap();
+        assert_eq!(t.rows(), rows);
+        t.exactly(&COLUMNS).unwrap();
+        assert_eq!(t.metadata["m"], "v");
+        assert!(t.metadata[arrow_schema::KEY].starts_with("/////"));
+        let mut r = 0;
+        t.for_each_row(&COLUMNS, |row| {
+            assert_eq!(row, cells(r));
+            r += 1;
+            Ok(())
+        })
+        .unwrap();
+        assert_eq!(r, rows);
+        let groups = SerializedFileReader::new(fs::File::open(&path).unwrap())
+            .unwrap()
+            .num_row_groups();
+        assert_eq!(groups, 2);
+    }
+
+    /// Text columns hold at most 128 distinct values (their Arrow keys are
+    /// `int8`); the 129th is refused and nothing is left behind.
+    #[test]
+    fn a_129th_distinct_text_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.parquet");
+        let mut t = ParquetTable::create(&path, &[("s", Kind::Text)], &[]).unwrap();
+        let texts: Vec<String> = (0..=TEXTS).map(|i| format!("t{i}")).collect();
+        for s in &texts[..TEXTS] {
+            t.row(&[Cell::Text(s)]).unwrap();
+        }
+        let e = t.row(&[Cell::Text(&texts[TEXTS])]).unwrap_err();
+        assert!(
+            e.to_string().contains("more than 128 distinct texts"),
+            "{e}"
+        );
+        drop(t);
+        assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 0);
+    }
+
+    /// Reading asks for kinds: a column of another kind is named with both.
+    #[test]
+    fn a_column_of_another_kind_is_named() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.parquet");
+        write(&path, 4, cells);
+        let t = read(&path).unwrap();
+        let wrong = [COLUMNS[1], COLUMNS[0], COLUMNS[2], COLUMNS[3]];
+        let e = t.exactly(&wrong).unwrap_err();
+        assert_eq!(e.0, "its columns are out of order");
+        let e = t
+            .for_each_row(&[("x", Kind::Count)], |_| Ok(()))
+            .unwrap_err();
+        assert_eq!(e.0, "its column x is Float64, not UInt32");
+    }
+}

@@ -612,7 +612,7 @@ mod tests {
                 r as f64 * 0.1
             }),
             Cell::Text(TEXT[r % 3]),
-            Cell::Flag(r % 2 == 0),
+            Cell::Flag(r.is_multiple_of(2)),
         ]
     }
 

@@ -905,7 +905,7 @@ impl Drop for OutDir {
 }
 
 /// The `run.json` record: what ran, with which configuration, where and
-/// how long; [`RunInfo::finish`] adds the format, the command, the files
+/// how long; [`RunInfo::save`] adds the format, the command, the files
 /// and the summary.
 #[derive(Debug, Serialize)]
 pub(crate) struct RunInfo<C: Serialize> {

@@ -124,7 +124,7 @@ fn square(u: &[f64; ORDER + 1], k: usize) -> f64 {
     2.0 * rest + middle
 }
 
-/// The sum of a[j] b[n - 1 - j] (b read backwards).
+/// The sum of a\[j\] b\[n - 1 - j\] (b read backwards).
 #[inline(always)]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b.iter().rev()).map(|(x, y)| x * y).sum()

@@ -2,11 +2,11 @@
 //! and bad input (a one-line error naming the value, a non-zero exit, and
 //! no output files).
 
-use assert_cmd::Command;
+use crate::common::Command;
 use std::path::Path;
 
 fn slidemap() -> Command {
-    let mut c = Command::cargo_bin("slidemap").unwrap();
+    let mut c = Command::new(env!("CARGO_BIN_EXE_slidemap"));
     c.env("XDG_RUNTIME_DIR", std::env::temp_dir());
     c
 }

@@ -21,12 +21,79 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-fn agent() -> ureq::Agent {
-    ureq::Agent::config_builder()
-        .http_status_as_error(false)
-        .timeout_global(Some(Duration::from_secs(120)))
-        .build()
-        .new_agent()
+/// One HTTP/1.1 request on a connection of its own: the status and the
+/// body (by its length, a chunked one decoded, or else up to the close).
+/// The page's API and chromedriver both answer with whole bodies, so this
+/// is all the client the tests need.
+fn http(method: &str, url: &str, body: &str) -> std::io::Result<(u16, Vec<u8>)> {
+    let bad = |what: &str| std::io::Error::other(format!("{url}: {what}"));
+    let rest = url.strip_prefix("http://").ok_or_else(|| bad("not http"))?;
+    let (host, target) = rest.split_at(rest.find('/').unwrap_or(rest.len()));
+    let target = if target.is_empty() { "/" } else { target };
+    let mut s = TcpStream::connect(host)?;
+    s.set_read_timeout(Some(Duration::from_secs(120)))?;
+    write!(
+        s,
+        "{method} {target} HTTP/1.1\r\nHost: {host}\r\nConnection: close\r\n\
+         Content-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
+        body.len()
+    )?;
+    let mut answer = Vec::new();
+    let mut buf = [0u8; 1 << 16];
+    loop {
+        let n = s.read(&mut buf)?;
+        answer.extend_from_slice(&buf[..n]);
+        let Some(end) = answer.windows(4).position(|w| w == b"\r\n\r\n") else {
+            if n == 0 {
+                return Err(bad("no end of the headers"));
+            }
+            continue;
+        };
+        let head = String::from_utf8_lossy(&answer[..end]).to_ascii_lowercase();
+        let status = head
+            .get(9..12)
+            .and_then(|c| c.parse().ok())
+            .ok_or_else(|| bad("no status"))?;
+        let payload = &answer[end + 4..];
+        let length = head
+            .lines()
+            .find_map(|l| l.strip_prefix("content-length:"))
+            .and_then(|v| v.trim().parse::<usize>().ok());
+        if let Some(length) = length {
+            if payload.len() >= length {
+                return Ok((status, payload[..length].to_vec()));
+            }
+        } else if head.contains("transfer-encoding: chunked") {
+            if let Some(body) = dechunk(payload) {
+                return Ok((status, body));
+            }
+        } else if n == 0 {
+            return Ok((status, payload.to_vec()));
+        }
+        if n == 0 {
+            return Err(bad("the answer was cut short"));
+        }
+    }
+}
+
+/// A chunked body decoded, or `None` while its last chunk has not come.
+fn dechunk(mut rest: &[u8]) -> Option<Vec<u8>> {
+    let mut body = Vec::new();
+    loop {
+        let line = rest.windows(2).position(|w| w == b"\r\n")?;
+        let size = std::str::from_utf8(&rest[..line]).ok()?;
+        let size = usize::from_str_radix(size.split(';').next()?.trim(), 16).ok()?;
+        if size == 0 {
+            return Some(body);
+        }
+        body.extend_from_slice(rest.get(line + 2..line + 2 + size)?);
+        rest = rest.get(line + 4 + size..)?;
+    }
+}
+
+/// The body as text.
+fn text(body: Vec<u8>) -> String {
+    String::from_utf8(body).expect("a UTF-8 body")
 }
 
 /// A small map, quick to zoom into on two cores.
@@ -87,20 +154,15 @@ impl Served {
 
     /// GET `path` with the token: the status and the body.
     fn get(&self, path: &str, query: &str) -> (u16, String) {
-        let mut r = agent().get(&self.url(path, query)).call().unwrap();
-        let status = r.status().as_u16();
-        (status, r.body_mut().read_to_string().unwrap_or_default())
+        let (status, body) = http("GET", &self.url(path, query), "").unwrap();
+        (status, String::from_utf8_lossy(&body).into_owned())
     }
 
     /// GET `path` with the token: the body's bytes, of a 200.
     fn bytes(&self, path: &str, query: &str) -> Vec<u8> {
-        let mut r = agent().get(&self.url(path, query)).call().unwrap();
-        assert_eq!(r.status().as_u16(), 200, "{path}?{query}");
-        r.body_mut()
-            .with_config()
-            .limit(1 << 30)
-            .read_to_vec()
-            .unwrap()
+        let (status, body) = http("GET", &self.url(path, query), "").unwrap();
+        assert_eq!(status, 200, "{path}?{query}");
+        body
     }
 
     fn json(&self, path: &str, query: &str) -> Value {
@@ -362,13 +424,13 @@ impl Browser {
             "goog:loggingPrefs": {"browser": "ALL"},
         }}});
         let session = loop {
-            let answer = agent()
-                .post(&format!("{base}/session"))
-                .header("Content-Type", "application/json")
-                .send(capabilities.to_string());
-            if let Ok(mut r) = answer {
-                let v: Value =
-                    serde_json::from_str(&r.body_mut().read_to_string().unwrap()).unwrap();
+            let answer = http(
+                "POST",
+                &format!("{base}/session"),
+                &capabilities.to_string(),
+            );
+            if let Ok((_, body)) = answer {
+                let v: Value = serde_json::from_str(&text(body)).unwrap();
                 match v["value"]["sessionId"].as_str() {
                     Some(id) => break id.to_string(),
                     None => panic!("chromedriver made no session: {v}"),
@@ -390,23 +452,13 @@ impl Browser {
     /// A WebDriver command: its value.
     fn call(&self, method: &str, path: &str, body: Value) -> Value {
         let url = format!("{}/session/{}{path}", self.base, self.session);
-        let a = agent();
-        let mut r = match method {
-            "GET" => a.get(&url).call(),
-            "DELETE" => a.delete(&url).call(),
-            _ => a
-                .post(&url)
-                .header("Content-Type", "application/json")
-                .send(body.to_string()),
-        }
-        .unwrap();
-        let text = r
-            .body_mut()
-            .with_config()
-            .limit(64 << 20)
-            .read_to_string()
-            .unwrap();
-        let v: Value = serde_json::from_str(&text).unwrap();
+        let body = if method == "POST" {
+            body.to_string()
+        } else {
+            String::new()
+        };
+        let (_, answer) = http(method, &url, &body).unwrap();
+        let v: Value = serde_json::from_str(&text(answer)).unwrap();
         assert!(
             v["value"].get("error").is_none(),
             "WebDriver {path}: {}",
@@ -467,7 +519,7 @@ impl Browser {
 impl Drop for Browser {
     fn drop(&mut self) {
         let url = format!("{}/session/{}", self.base, self.session);
-        let _ = agent().delete(&url).call();
+        let _ = http("DELETE", &url, "");
         let _ = self.driver.kill();
         let _ = self.driver.wait();
     }

@@ -3,7 +3,7 @@
 //! orderings, boundaries confirmed by the reference on both sides, and a
 //! complete `reproduce --quick`.
 
-use assert_cmd::Command;
+use crate::common::Command;
 use serde_json::Value;
 use slidemap::core::model::Backlash;
 use slidemap::ensemble::Precision;
@@ -12,7 +12,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 fn slidemap() -> Command {
-    let mut c = Command::cargo_bin("slidemap").unwrap();
+    let mut c = Command::new(env!("CARGO_BIN_EXE_slidemap"));
     c.env("XDG_RUNTIME_DIR", std::env::temp_dir());
     c
 }

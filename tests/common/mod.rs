@@ -148,8 +148,8 @@ pub fn hash_tree(root: &std::path::Path) -> std::collections::BTreeMap<std::path
 
 /// The binary, with a temporary XDG_RUNTIME_DIR and none of the job
 /// arrays' variables (which would make a sweep a shard), under a time limit.
-pub fn slidemap() -> assert_cmd::Command {
-    let mut c = assert_cmd::Command::cargo_bin("slidemap").unwrap();
+pub fn slidemap() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_slidemap"));
     c.env("XDG_RUNTIME_DIR", std::env::temp_dir());
     for var in [
         "SLURM_ARRAY_TASK_ID",
@@ -164,6 +164,142 @@ pub fn slidemap() -> assert_cmd::Command {
     }
     c.timeout(std::time::Duration::from_secs(300));
     c
+}
+
+/// A command to run with its output captured, under a time limit (past
+/// it the run is killed and `output` is an error), and with assertions on
+/// how it exited. Its stdin is empty.
+pub struct Command {
+    inner: std::process::Command,
+    limit: Option<std::time::Duration>,
+}
+
+impl Command {
+    pub fn new(program: impl AsRef<std::ffi::OsStr>) -> Self {
+        Self {
+            inner: std::process::Command::new(program),
+            limit: None,
+        }
+    }
+
+    pub fn arg(&mut self, arg: impl AsRef<std::ffi::OsStr>) -> &mut Self {
+        self.inner.arg(arg);
+        self
+    }
+
+    pub fn args<S: AsRef<std::ffi::OsStr>>(
+        &mut self,
+        args: impl IntoIterator<Item = S>,
+    ) -> &mut Self {
+        self.inner.args(args);
+        self
+    }
+
+    pub fn env(
+        &mut self,
+        key: impl AsRef<std::ffi::OsStr>,
+        value: impl AsRef<std::ffi::OsStr>,
+    ) -> &mut Self {
+        self.inner.env(key, value);
+        self
+    }
+
+    pub fn env_remove(&mut self, key: impl AsRef<std::ffi::OsStr>) -> &mut Self {
+        self.inner.env_remove(key);
+        self
+    }
+
+    pub fn current_dir(&mut self, dir: impl AsRef<std::path::Path>) -> &mut Self {
+        self.inner.current_dir(dir);
+        self
+    }
+
+    pub fn timeout(&mut self, limit: std::time::Duration) -> &mut Self {
+        self.limit = Some(limit);
+        self
+    }
+
+    /// Runs it to the end, or kills it at the time limit (an error).
+    pub fn output(&mut self) -> std::io::Result<std::process::Output> {
+        use std::io::Read;
+        use std::process::Stdio;
+        let mut child = self
+            .inner
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()?;
+        let drain = |mut pipe: Box<dyn Read + Send>| {
+            std::thread::spawn(move || {
+                let mut bytes = Vec::new();
+                let _ = pipe.read_to_end(&mut bytes);
+                bytes
+            })
+        };
+        let stdout = drain(Box::new(child.stdout.take().unwrap()));
+        let stderr = drain(Box::new(child.stderr.take().unwrap()));
+        let started = std::time::Instant::now();
+        let status = loop {
+            if let Some(status) = child.try_wait()? {
+                break status;
+            }
+            if self.limit.is_some_and(|l| started.elapsed() > l) {
+                let _ = child.kill();
+                let _ = child.wait();
+                return Err(std::io::Error::new(
+                    std::io::ErrorKind::TimedOut,
+                    format!("{:?} ran past {:?}", self.inner, self.limit.unwrap()),
+                ));
+            }
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        };
+        Ok(std::process::Output {
+            status,
+            stdout: stdout.join().unwrap(),
+            stderr: stderr.join().unwrap(),
+        })
+    }
+
+    /// Runs it, for assertions on how it exited.
+    pub fn assert(&mut self) -> Assert {
+        Assert(self.output().expect("the command could not run"))
+    }
+}
+
+/// How a command exited, asserted.
+pub struct Assert(std::process::Output);
+
+impl Assert {
+    pub fn success(self) -> Self {
+        assert!(
+            self.0.status.success(),
+            "expected success:\n{}",
+            self.describe()
+        );
+        self
+    }
+
+    pub fn failure(self) -> Self {
+        assert!(
+            !self.0.status.success(),
+            "expected failure:\n{}",
+            self.describe()
+        );
+        self
+    }
+
+    pub fn get_output(&self) -> &std::process::Output {
+        &self.0
+    }
+
+    fn describe(&self) -> String {
+        format!(
+            "{}\nstdout: {}\nstderr: {}",
+            self.0.status,
+            String::from_utf8_lossy(&self.0.stdout),
+            String::from_utf8_lossy(&self.0.stderr)
+        )
+    }
 }
 
 /// Asserts that `text` (a run's stderr) holds exactly one error line, and

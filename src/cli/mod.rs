@@ -468,8 +468,6 @@ impl SchemeArgs {
 #[cfg(test)]
 mod fuzz {
     use super::*;
-    use proptest::prelude::*;
-    use proptest::test_runner::{Config, TestRunner};
     use std::time::{Duration, Instant};
 
     /// Pieces that hostile input is made of.
@@ -554,21 +552,59 @@ mod fuzz {
         "nope",
     ];
 
-    fn text() -> impl Strategy<Value = String> {
-        prop::collection::vec(prop::sample::select(PIECES), 0..6).prop_map(|p| p.concat())
+    /// Cases drawn from a fixed seed (SplitMix64), the same every run.
+    struct Cases(u64);
+
+    impl Cases {
+        fn below(&mut self, n: usize) -> usize {
+            self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            ((z ^ (z >> 31)) % n as u64) as usize
+        }
+
+        fn pick<'a>(&mut self, from: &[&'a str]) -> &'a str {
+            from[self.below(from.len())]
+        }
+
+        /// Up to five pieces.
+        fn text(&mut self) -> String {
+            (0..self.below(6)).map(|_| self.pick(PIECES)).collect()
+        }
+
+        /// A command and up to seven flags and texts.
+        fn argv(&mut self) -> Vec<String> {
+            let mut v = vec!["slidemap".to_string(), self.pick(COMMANDS).to_string()];
+            for _ in 0..self.below(8) {
+                let token = match self.below(2) {
+                    0 => self.pick(FLAGS).to_string(),
+                    _ => self.text(),
+                };
+                v.push(token);
+            }
+            v
+        }
     }
 
-    fn argv() -> impl Strategy<Value = Vec<String>> {
-        let token = prop_oneof![prop::sample::select(FLAGS).prop_map(str::to_string), text(),];
-        (
-            prop::sample::select(COMMANDS),
-            prop::collection::vec(token, 0..8),
-        )
-            .prop_map(|(c, rest)| {
-                let mut v = vec!["slidemap".to_string(), c.to_string()];
-                v.extend(rest);
-                v
-            })
+    /// Runs `each` on `n` cases, naming the case that panics, and checks
+    /// that none took long (a run would).
+    fn never_panic_or_hang<T: std::fmt::Debug>(
+        n: usize,
+        seed: u64,
+        make: impl Fn(&mut Cases) -> T,
+        each: impl Fn(&T),
+    ) {
+        let mut cases = Cases(seed);
+        let mut slowest = Duration::ZERO;
+        for _ in 0..n {
+            let case = make(&mut cases);
+            let t = Instant::now();
+            let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| each(&case)));
+            slowest = slowest.max(t.elapsed());
+            assert!(outcome.is_ok(), "{case:?} panicked");
+        }
+        assert!(slowest < Duration::from_millis(200), "{slowest:?}");
     }
 
     /// Everything that checks a command line before any work starts:
@@ -604,50 +640,38 @@ mod fuzz {
         };
     }
 
+    /// `n` generated command lines from `seed`, parsed and checked.
+    fn command_lines(n: usize, seed: u64) {
+        never_panic_or_hang(n, seed, Cases::argv, |args| {
+            if let Ok(cli) = Cli::try_parse_from(args) {
+                check(cli);
+            }
+        });
+    }
+
+    // 60,000 command lines, in two tests that the two test threads share.
     #[test]
-    fn generated_command_lines_and_texts_never_panic_or_hang() {
-        let slowest = std::cell::Cell::new(Duration::ZERO);
-        let timed = |f: &mut dyn FnMut()| {
-            let t = Instant::now();
-            f();
-            slowest.set(slowest.get().max(t.elapsed()));
-        };
-        let cases = |n: u32| Config {
-            cases: n,
-            failure_persistence: None,
-            ..Config::default()
-        };
-        TestRunner::new(cases(60_000))
-            .run(&argv(), |args| {
-                timed(&mut || {
-                    if let Ok(cli) = Cli::try_parse_from(&args) {
-                        check(cli);
-                    }
-                });
-                Ok(())
-            })
-            .unwrap();
-        TestRunner::new(cases(40_000))
-            .run(&text(), |t| {
-                timed(&mut || {
-                    let _ = parse::number(&t);
-                    let _ = parse::assignment(&t);
-                    let _ = parse::state(&t);
-                    let _ = parse::count(&t, "fs");
-                    if let Ok(axis) = Axis::parse(&t) {
-                        let _ = axis.check(&slidemap::core::model::Params::default());
-                        let _ = slidemap::core::size::instances("axis", &[axis.count, axis.count]);
-                    }
-                });
-                Ok(())
-            })
-            .unwrap();
-        // 100,000 inputs in all; none may take long (a run would).
-        assert!(
-            slowest.get() < Duration::from_millis(200),
-            "{:?}",
-            slowest.get()
-        );
+    fn generated_command_lines_never_panic_or_hang() {
+        command_lines(30_000, 1);
+    }
+
+    #[test]
+    fn more_generated_command_lines_never_panic_or_hang() {
+        command_lines(30_000, 3);
+    }
+
+    #[test]
+    fn generated_texts_never_panic_or_hang() {
+        never_panic_or_hang(40_000, 2, Cases::text, |t| {
+            let _ = parse::number(t);
+            let _ = parse::assignment(t);
+            let _ = parse::state(t);
+            let _ = parse::count(t, "fs");
+            if let Ok(axis) = Axis::parse(t) {
+                let _ = axis.check(&slidemap::core::model::Params::default());
+                let _ = slidemap::core::size::instances("axis", &[axis.count, axis.count]);
+            }
+        });
     }
 }
 

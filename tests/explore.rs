@@ -171,21 +171,11 @@ impl Served {
         serde_json::from_str(&body).unwrap()
     }
 
-    /// The status line and body of `target` sent as it is (no client
-    /// tidies its dots away).
+    /// The status and body of `target` sent as it is (the client here
+    /// tidies no dots away).
     fn raw(&self, method: &str, target: &str) -> (u16, String) {
-        let host = self.base.trim_start_matches("http://");
-        let mut s = TcpStream::connect(host).unwrap();
-        write!(
-            s,
-            "{method} {target} HTTP/1.1\r\nHost: {host}\r\nConnection: close\r\n\r\n"
-        )
-        .unwrap();
-        let mut text = String::new();
-        s.read_to_string(&mut text).unwrap();
-        let status = text[9..12].parse().unwrap();
-        let body = text.split_once("\r\n\r\n").map_or("", |b| b.1).to_string();
-        (status, body)
+        let (status, body) = http(method, &format!("{}{target}", self.base), "").unwrap();
+        (status, String::from_utf8_lossy(&body).into_owned())
     }
 }
 

@@ -426,23 +426,23 @@ pub(crate) fn read_file(file: fs::File) -> Result<ReadTable, ReadError> {
         })?;
         rows += group_rows;
         for (i, (_, column, nulls)) in columns.iter_mut().enumerate() {
-            if matches!(column, Column::Other(_)) {
-                continue;
-            }
             let max_def = descriptors[i].max_def_level();
-            let reader = group.get_column_reader(i).map_err(bad)?;
+            let reader = || group.get_column_reader(i).map_err(bad);
             *nulls += match column {
-                Column::Real(v) => read_values::<DoubleType>(reader, group_rows, max_def, v)?,
-                Column::Flag(v) => read_values::<BoolType>(reader, group_rows, max_def, v)?,
+                // Not read: asking for it is refused by its type.
+                Column::Other(_) => continue,
+                Column::Real(v) => read_values::<DoubleType>(reader()?, group_rows, max_def, v)?,
+                Column::Flag(v) => read_values::<BoolType>(reader()?, group_rows, max_def, v)?,
                 Column::Count(v) => {
                     let mut signed = Vec::new();
-                    let n = read_values::<Int32Type>(reader, group_rows, max_def, &mut signed)?;
+                    let n = read_values::<Int32Type>(reader()?, group_rows, max_def, &mut signed)?;
                     v.extend(signed.into_iter().map(|x| x as u32));
                     n
                 }
                 Column::Text(keys, texts) => {
                     let mut values = Vec::new();
-                    let n = read_values::<ByteArrayType>(reader, group_rows, max_def, &mut values)?;
+                    let n =
+                        read_values::<ByteArrayType>(reader()?, group_rows, max_def, &mut values)?;
                     let mut index: HashMap<String, u32> =
                         texts.iter().zip(0..).map(|(t, k)| (t.clone(), k)).collect();
                     for b in values {
@@ -461,7 +461,6 @@ pub(crate) fn read_file(file: fs::File) -> Result<ReadTable, ReadError> {
                     }
                     n
                 }
-                Column::Other(_) => unreachable!(),
             };
         }
     }
@@ -506,6 +505,22 @@ fn read_values<T: DataType>(
     Ok(nulls)
 }
 
+/// Checks that a column read back is of `kind` and has no nulls.
+fn check(name: &str, column: &Column, nulls: usize, kind: Kind) -> Result<(), ReadError> {
+    let found = column.kind();
+    if found != Ok(kind) {
+        let found = found.map(kind_name).unwrap_or_else(|other| other);
+        return Err(ReadError(format!(
+            "its column {name} is {found}, not {}",
+            kind_name(kind)
+        )));
+    }
+    if nulls > 0 {
+        return Err(ReadError(format!("its column {name} has nulls")));
+    }
+    Ok(())
+}
+
 impl ReadTable {
     pub fn rows(&self) -> usize {
         self.rows
@@ -526,24 +541,8 @@ impl ReadTable {
         if names != wanted {
             return Err(ReadError("its columns are out of order".into()));
         }
-        for ((_, column, _), &(name, kind)) in self.columns.iter().zip(columns) {
-            self.check(name, column, kind)?;
-        }
-        Ok(())
-    }
-
-    /// Checks that a column is of `kind` and has no nulls.
-    fn check(&self, name: &str, column: &Column, kind: Kind) -> Result<(), ReadError> {
-        let found = column.kind();
-        if found != Ok(kind) {
-            let found = found.map(kind_name).unwrap_or_else(|other| other);
-            return Err(ReadError(format!(
-                "its column {name} is {found}, not {}",
-                kind_name(kind)
-            )));
-        }
-        if self.columns.iter().any(|c| c.0 == name && c.2 > 0) {
-            return Err(ReadError(format!("its column {name} has nulls")));
+        for ((_, column, nulls), &(name, kind)) in self.columns.iter().zip(columns) {
+            check(name, column, *nulls, kind)?;
         }
         Ok(())
     }
@@ -562,12 +561,12 @@ impl ReadTable {
         let chosen: Vec<&Column> = columns
             .iter()
             .map(|&(name, kind)| {
-                let (_, column, _) = self
+                let (_, column, nulls) = self
                     .columns
                     .iter()
                     .find(|c| c.0 == name)
                     .ok_or_else(|| ReadError(format!("it has no column {name}")))?;
-                self.check(name, column, kind)?;
+                check(name, column, *nulls, kind)?;
                 Ok(column)
             })
             .collect::<Result<_, ReadError>>()?;

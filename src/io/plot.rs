@@ -803,3 +803,25 @@ pub(crate) fn titles<DB: DrawingBackend>(
     }
     Ok(root.split_vertically(y + gap).1)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// RFC 4648's test vectors.
+    #[test]
+    fn base64_is_rfc_4648s() {
+        let cases = [
+            ("", ""),
+            ("f", "Zg=="),
+            ("fo", "Zm8="),
+            ("foo", "Zm9v"),
+            ("foob", "Zm9vYg=="),
+            ("fooba", "Zm9vYmE="),
+            ("foobar", "Zm9vYmFy"),
+        ];
+        for (plain, coded) in cases {
+            assert_eq!(base64(plain.as_bytes()), coded);
+        }
+    }
+}

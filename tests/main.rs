@@ -4,6 +4,11 @@
 
 mod common;
 
+// libtest starts tests in name order, and this one, which builds the
+// Python package (a second compile of the library), is the longest by far:
+// named to start first. As `python`, started two thirds in, the tests took
+// 122 s instead of 115 s on 2 cores.
+mod bindings;
 mod boundary;
 mod cli;
 mod docs;
@@ -16,7 +21,6 @@ mod lyapunov;
 mod matrix;
 mod outputs;
 mod parity;
-mod python;
 mod reference;
 mod shaders;
 mod simt;

@@ -2,14 +2,8 @@
 //! and bad input (a one-line error naming the value, a non-zero exit, and
 //! no output files).
 
-use crate::common::Command;
+use crate::common::slidemap;
 use std::path::Path;
-
-fn slidemap() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_slidemap"));
-    c.env("XDG_RUNTIME_DIR", std::env::temp_dir());
-    c
-}
 
 fn files_in(dir: &Path) -> Vec<String> {
     match std::fs::read_dir(dir) {

@@ -3,19 +3,13 @@
 //! orderings, boundaries confirmed by the reference on both sides, and a
 //! complete `reproduce --quick`.
 
-use crate::common::Command;
+use crate::common::slidemap;
 use serde_json::Value;
 use slidemap::core::model::Backlash;
 use slidemap::ensemble::Precision;
 use slidemap::study::validate::Tolerance;
 use std::collections::BTreeMap;
 use std::path::Path;
-
-fn slidemap() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_slidemap"));
-    c.env("XDG_RUNTIME_DIR", std::env::temp_dir());
-    c
-}
 
 fn json(args: &[&str]) -> Value {
     let out = slidemap().args(args).arg("--json").assert().success();

@@ -9,9 +9,9 @@ use crate::common::Command;
 use std::path::Path;
 use std::time::Duration;
 
+/// The tests' binary, with a shorter time limit: nothing here runs long.
 fn slidemap() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_slidemap"));
-    c.env("XDG_RUNTIME_DIR", std::env::temp_dir());
+    let mut c = common::slidemap();
     c.timeout(Duration::from_secs(120));
     c
 }
@@ -452,7 +452,7 @@ fn a_killed_run_leaves_the_old_result_and_the_next_run_takes_over() {
     };
     assert!(diagram(&[]).status.success());
     let old = std::fs::read(out.join("bifurcation.csv")).unwrap();
-    let bin = std::path::PathBuf::from(env!("CARGO_BIN_EXE_slidemap"));
+    let bin = env!("CARGO_BIN_EXE_slidemap");
     let mut long = std::process::Command::new(bin)
         .args(["bifurcation", "--param", "fs=0:3:20000", "--backend", "cpu"])
         .args(["--lyapunov", "--transient", "2000", "--out"])

@@ -81,7 +81,7 @@ fn a_killed_sweep_resumes_and_equals_an_uninterrupted_run() {
     let done = sweep(&whole, &long);
     assert!(done.status.success(), "{}", stderr(&done));
 
-    let bin = std::path::PathBuf::from(env!("CARGO_BIN_EXE_slidemap"));
+    let bin = env!("CARGO_BIN_EXE_slidemap");
     let mut run = std::process::Command::new(bin)
         .args(sweep_args(&long))
         .arg("--out")
@@ -158,11 +158,11 @@ fn shards_from_slurm_and_kubernetes_merge_into_the_single_process_map() {
     assert!(sweep(&single, &[]).status.success());
     let out = root.path().join("sharded");
     // A Slurm array --array=1-4, run as four processes at once.
-    let bin = std::path::PathBuf::from(env!("CARGO_BIN_EXE_slidemap"));
+    let bin = env!("CARGO_BIN_EXE_slidemap");
     let mut children: Vec<_> = Vec::new();
     for id in 1..=4 {
         children.push(
-            std::process::Command::new(&bin)
+            std::process::Command::new(bin)
                 .args(sweep_args(&["--json"]))
                 .arg("--out")
                 .arg(&out)
@@ -491,11 +491,7 @@ fn the_slurm_example_submits_an_array_and_a_merge_that_make_the_map() {
     let root = tempfile::tempdir().unwrap();
     let bin = root.path().join("bin");
     std::fs::create_dir(&bin).unwrap();
-    std::os::unix::fs::symlink(
-        std::path::PathBuf::from(env!("CARGO_BIN_EXE_slidemap")),
-        bin.join("slidemap"),
-    )
-    .unwrap();
+    std::os::unix::fs::symlink(env!("CARGO_BIN_EXE_slidemap"), bin.join("slidemap")).unwrap();
     let log = root.path().join("sbatch.log");
     std::fs::write(
         bin.join("sbatch"),
@@ -1021,7 +1017,7 @@ fn an_unreadable_part_is_named_as_one() {
     }
     let part = out.join("parts/tile-000003.parquet");
     std::fs::set_permissions(&part, std::fs::Permissions::from_mode(0o000)).unwrap();
-    let bin = std::path::PathBuf::from(env!("CARGO_BIN_EXE_slidemap"));
+    let bin = env!("CARGO_BIN_EXE_slidemap");
     let is_root = std::fs::read_to_string("/proc/self/status").is_ok_and(|s| {
         s.lines()
             .any(|l| l.starts_with("Uid:") && l.split_whitespace().nth(1) == Some("0"))
@@ -1029,10 +1025,10 @@ fn an_unreadable_part_is_named_as_one() {
     let mut c = if is_root {
         let mut c = std::process::Command::new("setpriv");
         c.args(["--reuid=65534", "--regid=65534", "--clear-groups"])
-            .arg(&bin);
+            .arg(bin);
         c
     } else {
-        std::process::Command::new(&bin)
+        std::process::Command::new(bin)
     };
     c.arg("merge").arg(&out).env("XDG_RUNTIME_DIR", root.path());
     let o = c.output().unwrap();

@@ -16,7 +16,11 @@ from __future__ import annotations
 
 import contextlib
 import html
+import ipaddress
 import json
+import numbers
+import sys
+import warnings
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
@@ -54,16 +58,55 @@ __version__: str = _slidemap.version()
 AxisArg = Union[str, Tuple[str, float, float, int]]
 
 
-def _number(keyword: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise SettingError(f"{keyword} {value!r} must be a number")
-    return float(value)
+def _shown(value: Any) -> str:
+    """A value as a message shows it: a huge integer in scientific notation."""
+    if isinstance(value, numbers.Integral) and abs(int(value)) >= 10**16:
+        return f"{float(value):.4g}" if abs(int(value)) < 10**308 else f"an integer of {len(str(abs(int(value))))} digits"
+    return repr(value)
 
 
-def _count(keyword: str, value: Any) -> int:
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise SettingError(f"{keyword} {value!r} must be an integer")
+def _scalar(value: Any) -> Any:
+    """A numpy scalar or 0-d array as the Python number it holds; anything else as it is."""
+    if getattr(value, "ndim", None) == 0 and hasattr(value, "item"):
+        return value.item()
     return value
+
+
+def _is_bool(value: Any) -> bool:
+    return isinstance(value, bool) or type(value).__name__ == "bool_" or getattr(getattr(value, "dtype", None), "kind", None) == "b"
+
+
+def _number(keyword: str, value: Any) -> float:
+    """Any real number (Python's, numpy's scalars and 0-d arrays) as a float."""
+    if _is_bool(value):
+        raise SettingError(f"{keyword} {value!r} must be a number, not a boolean")
+    plain = _scalar(value)
+    if isinstance(plain, bool) or not isinstance(plain, numbers.Real):
+        raise SettingError(f"{keyword} {value!r} must be a number")
+    try:
+        return float(plain)
+    except OverflowError:
+        raise SettingError(f"{keyword} {_shown(plain)} is beyond the largest float (about 1.8e308)") from None
+
+
+def _count(keyword: str, value: Any, low: int = 0, high: int = 2**63 - 1) -> int:
+    """Any whole number (Python's, numpy's integer scalars and 0-d arrays) from ``low`` to ``high``."""
+    if _is_bool(value):
+        raise SettingError(f"{keyword} {value!r} must be an integer, not a boolean")
+    plain = _scalar(value)
+    if isinstance(plain, bool) or not isinstance(plain, numbers.Integral):
+        raise SettingError(f"{keyword} {value!r} must be an integer")
+    plain = int(plain)
+    if not low <= plain <= high:
+        raise SettingError(f"{keyword} {_shown(plain)} must be an integer from {low} to {high}")
+    return plain
+
+
+def _flag(keyword: str, value: Any) -> bool:
+    """True or False (Python's or numpy's); nothing else, not even "no"."""
+    if _is_bool(value) and getattr(value, "ndim", 0) == 0:
+        return bool(value)
+    raise SettingError(f"{keyword} {value!r} must be True or False")
 
 
 def _settings(set: Optional[Mapping[str, float]]) -> List[Tuple[str, float]]:
@@ -100,7 +143,7 @@ def _axis(keyword: str, value: Any) -> AxisArg:
             name,
             _number(f"{keyword} start", start),
             _number(f"{keyword} end", end),
-            _count(f"{keyword} count", count),
+            _count(f"{keyword} count", count, 1),
         )
     raise SettingError(f"{keyword} {value!r} must be 'NAME=START:END:COUNT' or (name, start, end, count)")
 
@@ -112,9 +155,9 @@ def _common(backend, precision, transient, window, steps_per_period, set, lyapun
         precision=str(precision),
         transient=_number("transient", transient),
         window=_number("window", window),
-        steps_per_period=_count("steps_per_period", steps_per_period),
+        steps_per_period=_count("steps_per_period", steps_per_period, 0, 2**32 - 1),
         set=_settings(set),
-        lyapunov=bool(lyapunov),
+        lyapunov=_flag("lyapunov", lyapunov),
         x0=_state(x0),
     )
 
@@ -260,7 +303,7 @@ def bifurcation(
         out,
         progress,
         _axis("param", param),
-        _count("ics", ics),
+        _count("ics", ics, 1, 2**32 - 1),
         common,
     )
     table.attrs["summary"] = summary
@@ -318,7 +361,7 @@ def validate(
     common = _common("auto", "f32", transient, window, steps_per_period, set, False, x0)
     x, y = _axis("x", x), _axis("y", y)
     report, (table,) = _study(
-        _slidemap.validate, ["validate.csv"], out, progress, x, y, bool(paper_points), bool(cpu_only), common
+        _slidemap.validate, ["validate.csv"], out, progress, x, y, _flag("paper_points", paper_points), _flag("cpu_only", cpu_only), common
     )
     report["table"] = table
     return report
@@ -387,9 +430,16 @@ def explore(
     8750 to 8759, 0 any free one. Every request must carry the token in
     :attr:`Explorer.url`."""
     if port is not None:
-        port = _count("port", port)
-        if not 0 <= port <= 65535:
-            raise SettingError(f"port {port} must be 0 to 65535")
+        port = _count("port", port, 0, 65535)
+    try:
+        loopback = ipaddress.ip_address(str(host)).is_loopback
+    except ValueError:
+        raise SettingError(f"host {host!r} is not an IP address") from None
+    if not loopback:
+        # As the command line says it: the page then serves every network.
+        message = f"slidemap: listening on {host}: any machine that can reach it and knows the token can drive it"
+        warnings.warn(message, UserWarning, stacklevel=2)
+        print(message, file=sys.stderr)
     path = None if path is None else Path(path)
     boundary = None if boundary is None else Path(boundary)
     with _watched(progress) as call:

@@ -112,7 +112,7 @@ def interrupt():
     os.kill(os.getpid(), signal.SIGINT)
 threading.Thread(target=interrupt).start()
 try:
-    slidemap.bifurcation("fs=0:3:20000", backend="cpu", out=sys.argv[1], progress=False)
+    slidemap.bifurcation("fs=0:3:200000", backend="cpu", out=sys.argv[1], progress=False)
     print("finished")
 except KeyboardInterrupt:
     print("interrupted")

@@ -31,6 +31,12 @@ pub struct ExploreArgs {
     /// Print the page's address, and open no browser.
     #[arg(long)]
     pub no_open: bool,
+    /// The memory the page's maps may take, zooms and what their answers
+    /// are built in together (4G, 512M; default: 4G, or half of what the
+    /// machine has available if that is less); a zoom past it is refused,
+    /// and older zooms are let go to make room.
+    #[arg(long, value_name = "SIZE", value_parser = memory_arg)]
+    pub memory: Option<u64>,
     /// Width of the figures the page exports (3.5in, 1050px).
     #[arg(long, default_value = "3.5in", value_parser = width_arg)]
     pub figure_width: u32,
@@ -52,6 +58,7 @@ pub fn run(a: ExploreArgs) -> Result<()> {
             width_px: a.figure_width,
             ..FigureStyle::default()
         },
+        memory: a.memory,
     };
     if a.dir.is_none() {
         eprintln!(
@@ -72,6 +79,38 @@ pub fn run(a: ExploreArgs) -> Result<()> {
     }
     explorer.serve(8, &AtomicBool::new(false));
     Ok(())
+}
+
+/// A size in bytes as `4G`, `512M`, `64K` (powers of 1024) or bytes.
+fn memory_arg(text: &str) -> std::result::Result<u64, String> {
+    let t = text.trim();
+    let (number, unit) = match t.char_indices().find(|(_, c)| c.is_ascii_alphabetic()) {
+        Some((i, _)) => t.split_at(i),
+        None => (t, ""),
+    };
+    let scale: u64 = match unit
+        .to_ascii_uppercase()
+        .trim_end_matches("IB")
+        .trim_end_matches('B')
+    {
+        "" => 1,
+        "K" => 1 << 10,
+        "M" => 1 << 20,
+        "G" => 1 << 30,
+        "T" => 1 << 40,
+        _ => return Err(format!("'{text}' must look like 4G, 512M or 64K")),
+    };
+    match number.trim().parse::<f64>() {
+        Ok(v)
+            if v.is_finite()
+                && v * scale as f64 >= (16 << 20) as f64
+                && v * (scale as f64) < 1e18 =>
+        {
+            Ok((v * scale as f64) as u64)
+        }
+        Ok(_) => Err(format!("'{text}' must be at least 16M")),
+        Err(_) => Err(format!("'{text}' must look like 4G, 512M or 64K")),
+    }
 }
 
 /// Opens `url` in the desktop's browser, where there is a desktop.

@@ -16,6 +16,15 @@ pub enum ParseError {
     /// Not of the named form.
     #[error("'{text}' must look like {form}")]
     Form { text: String, form: &'static str },
+    /// A figure width that cannot be laid out, or is too wide.
+    #[error("'{text}' is not a width a figure can be drawn at: from {lo_in:.2}in ({lo}px), the narrowest whose map and colour bar fit beside its type, to {hi_in}in ({hi}px)")]
+    Width {
+        text: String,
+        lo_in: f64,
+        lo: u32,
+        hi_in: f64,
+        hi: u32,
+    },
     /// A count that is not a whole number.
     #[error("count '{0}' is not a whole number")]
     NotACount(String),

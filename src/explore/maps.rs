@@ -11,7 +11,7 @@ use crate::error::{Error, Result};
 use crate::io::export::cell_text;
 use crate::io::plot::{encode, encode_png, HeatAxis, HeatScale};
 use crate::io::style::{label, significant, symbol, FigureFormat, FigureStyle};
-use crate::io::table::{write_map_table, MapTable, TableFormat, Values};
+use crate::io::table::{map_columns, write_map_table, MapTable, TableFormat, Values};
 use crate::io::tiles::MapConfig;
 use crate::study::map::{
     attractor_labels, column_title, column_view, figure_views, subtitle, Attractor, MapView,
@@ -57,6 +57,58 @@ impl Held {
 
     fn grid(&self) -> &Grid {
         &self.config.grid
+    }
+
+    /// The bytes it holds: its table's columns, its observables and its
+    /// attractor labels, as allocated.
+    pub(crate) fn bytes(&self) -> u64 {
+        let table: usize = self.table.columns.iter().map(|(_, v)| v.bytes()).sum();
+        let obs = self.obs.capacity() * std::mem::size_of::<Observables>();
+        let labels = self
+            .labels
+            .as_ref()
+            .map_or(0, |l| l.capacity() * std::mem::size_of::<Attractor>());
+        (table + obs + labels) as u64
+    }
+
+    /// The bytes a map of `cells` cells takes at its peak while it is
+    /// computed and then held: the integrators' observables, the table
+    /// made of them, the observables read back from it, and a basin
+    /// map's labels and their names.
+    pub(crate) fn need(cells: usize, lyapunov: bool, basin: bool) -> u64 {
+        let row: usize = map_columns(lyapunov, basin)
+            .iter()
+            .map(|(_, k)| Values::cell_bytes(*k))
+            .sum();
+        let obs = 2 * std::mem::size_of::<Observables>();
+        let labels = match basin {
+            // A label, and its name as a String of a few bytes.
+            true => std::mem::size_of::<Attractor>() + std::mem::size_of::<String>() + 16,
+            false => 0,
+        };
+        (cells as u64).saturating_mul((row + obs + labels) as u64)
+    }
+
+    /// The bytes the answers about a map of `cells` cells may take at
+    /// once: a picture in each of `workers` (its colours, its PNG, the
+    /// PNG in base64 and the JSON text around it: at most 32 bytes a
+    /// cell) and one Parquet export (its file, and the file read back).
+    pub(crate) fn answer_bytes(cells: usize, lyapunov: bool, basin: bool, workers: usize) -> u64 {
+        let row: usize = map_columns(lyapunov, basin)
+            .iter()
+            .map(|(_, k)| Values::cell_bytes(*k))
+            .sum();
+        (cells as u64).saturating_mul((32 * workers + 2 * row) as u64)
+    }
+
+    /// [`Held::answer_bytes`] of this map.
+    pub(crate) fn reply_bytes(&self, workers: usize) -> u64 {
+        Self::answer_bytes(
+            self.obs.len(),
+            self.config.lyapunov,
+            self.labels.is_some(),
+            workers,
+        )
     }
 
     /// The sweep that computes the map again.

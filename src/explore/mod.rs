@@ -6,26 +6,30 @@
 //! writes nothing but its exports, which the browser downloads.
 //!
 //! Safe by default: the server listens on 127.0.0.1, every request must
-//! carry the random token printed in its URL (else 403), it serves no
-//! file outside its map folder, a bad request gets a 4xx with a message,
-//! and one zoom runs at a time.
+//! carry the random token printed in its URL (else 403, before any body
+//! is read), no client can hold what another needs ([`http`]'s limits),
+//! it serves no file outside its map folder, a bad request gets a 4xx
+//! with a message, one zoom runs at a time, and the maps it holds stay
+//! within a memory budget that counts what they really take.
 
+mod http;
 mod maps;
 mod runs;
 
 use crate::core::progress::Progress;
 use crate::error::{Error, Result};
+use crate::io::disk;
 use crate::io::style::{FigureFormat, FigureStyle};
 use crate::study::sweep::{compute, open as open_map, SweepConfig};
+use http::{Connections, Gate, Request, Response};
 use maps::Held;
 use runs::Runs;
 use serde_json::{json, Value};
-use std::net::{IpAddr, Ipv4Addr, SocketAddr};
+use std::net::{IpAddr, Ipv4Addr, SocketAddr, TcpListener};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
-use tiny_http::{Header, Method, Request, Response};
 
 /// The page: its HTML, with its style and script put in when served.
 const PAGE: &str = include_str!("page/index.html");
@@ -35,11 +39,18 @@ const SCRIPT: &str = include_str!("page/explore.js");
 /// The ports tried in turn when none is asked for.
 const PORTS: std::ops::RangeInclusive<u16> = 8750..=8759;
 
-/// The most maps a server holds (the first, and the latest zooms), and
-/// the most cells of zooms (about 5 GB): past either, the oldest zooms
-/// are let go (the latest is always held).
+/// The most maps a server holds (the first, and the latest zooms): past
+/// it, or past the memory budget, the oldest zooms are let go (the latest
+/// is always held).
 const MAX_MAPS: usize = 64;
-const MAX_ZOOM_CELLS: usize = 16 << 20;
+
+/// The largest file of the map folder the page serves (its figures and
+/// run.json are far smaller).
+const MAX_FILE: u64 = 64 << 20;
+
+/// The memory budget of a server's maps when none is asked for: 4 GiB,
+/// or half of what the machine has available if that is less.
+pub const DEFAULT_MEMORY: u64 = 4 << 30;
 
 /// The most cells a side of a zoom that the page draws.
 pub const MAX_ZOOM_SIDE: usize = 4096;
@@ -61,6 +72,9 @@ pub struct ExploreConfig {
     pub port: Option<u16>,
     /// The exported figures' width.
     pub figures: FigureStyle,
+    /// The bytes the maps the page holds may take, zooms and what their
+    /// answers are built in together; none: [`DEFAULT_MEMORY`].
+    pub memory: Option<u64>,
 }
 
 impl Default for ExploreConfig {
@@ -72,13 +86,15 @@ impl Default for ExploreConfig {
             host: IpAddr::V4(Ipv4Addr::LOCALHOST),
             port: None,
             figures: FigureStyle::default(),
+            memory: None,
         }
     }
 }
 
 /// A served page.
 pub struct Explorer {
-    server: Arc<tiny_http::Server>,
+    listener: TcpListener,
+    connections: Connections,
     state: Arc<State>,
     url: String,
 }
@@ -86,15 +102,20 @@ pub struct Explorer {
 /// What every request of a server shares.
 struct State {
     token: String,
-    /// The map folder, as the file system names it.
-    folder: Option<PathBuf>,
+    /// The map folder, held open: its files are opened beneath it.
+    folder: Option<std::fs::File>,
     /// Map `id` is entry `id` (none once it has been let go).
     maps: Mutex<Vec<Option<Arc<Held>>>>,
     boundary: Vec<(f64, f64)>,
     runs: Runs,
-    /// Traces run one after another.
+    /// Traces run one after another, and so do Parquet exports.
     traces: Mutex<()>,
+    exports: Mutex<()>,
     figures: FigureStyle,
+    /// The bytes the maps may take (see [`State::room`]).
+    memory: u64,
+    /// The requests answered at once ([`Explorer::serve`]'s workers).
+    workers: std::sync::atomic::AtomicUsize,
 }
 
 impl Explorer {
@@ -104,7 +125,7 @@ impl Explorer {
         let (held, folder) = match &config.dir {
             Some(dir) => {
                 let (map, table) = open_map(dir)?;
-                let folder = dir.canonicalize().map_err(|e| {
+                let folder = std::fs::File::open(dir).map_err(|e| {
                     Error::Conflict(format!("the folder {} cannot be read: {e}", dir.display()))
                 })?;
                 (Held::new(map, table, None), Some(folder))
@@ -119,15 +140,20 @@ impl Explorer {
             Some(path) => read_boundary(path, (&grid.x.name, &grid.y.name))?,
             None => Vec::new(),
         };
-        let server = listen(config.host, config.port)?;
+        let memory = match config.memory {
+            Some(bytes) => bytes,
+            None => crate::core::size::available_memory()
+                .map_or(DEFAULT_MEMORY, |a| DEFAULT_MEMORY.min(a / 2)),
+        };
+        let listener = listen(config.host, config.port)?;
         let token = token()?;
-        let addr = server
-            .server_addr()
-            .to_ip()
-            .ok_or_else(|| Error::Conflict("the server has no IP address".into()))?;
+        let addr = listener
+            .local_addr()
+            .map_err(|e| Error::Conflict(format!("the server has no address: {e}")))?;
         let url = format!("http://{addr}/?token={token}");
         Ok(Self {
-            server: Arc::new(server),
+            listener,
+            connections: Connections::default(),
             state: Arc::new(State {
                 token,
                 folder,
@@ -135,7 +161,10 @@ impl Explorer {
                 boundary,
                 runs: Runs::default(),
                 traces: Mutex::new(()),
+                exports: Mutex::new(()),
                 figures: config.figures,
+                memory,
+                workers: std::sync::atomic::AtomicUsize::new(2),
             }),
             url,
         })
@@ -146,42 +175,67 @@ impl Explorer {
         &self.url
     }
 
-    /// Answers requests, on `workers` threads, until `stop` is set.
+    /// Answers requests until `stop` is set: each connection is read on
+    /// a thread of its own under [`http`]'s limits, and at most `workers`
+    /// requests are answered at once (a progress stream, which mostly
+    /// waits, takes no worker).
     pub fn serve(&self, workers: usize, stop: &AtomicBool) {
+        let workers = workers.max(2);
+        self.state.workers.store(workers, Ordering::Relaxed);
+        let gate = Gate::new(workers);
         std::thread::scope(|scope| {
-            for _ in 0..workers.max(2) {
-                scope.spawn(|| {
-                    while !stop.load(Ordering::Relaxed) {
-                        match self.server.recv_timeout(Duration::from_millis(200)) {
-                            Ok(Some(request)) => {
-                                let state = &self.state;
-                                // A panic loses its request (answered 500),
-                                // never the server.
-                                let _ =
-                                    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                                        answer(state, request)
-                                    }));
-                            }
-                            Ok(None) => {}
-                            Err(_) => std::thread::sleep(Duration::from_millis(50)),
+            while !stop.load(Ordering::Relaxed) {
+                if !http::ready(&self.listener, Duration::from_millis(100)) {
+                    continue;
+                }
+                let Ok((stream, _)) = self.listener.accept() else {
+                    continue;
+                };
+                let _ = stream.set_nonblocking(false);
+                let Some(place) = self.connections.admit(&stream) else {
+                    // Every open connection has shown the token.
+                    http::busy(stream);
+                    continue;
+                };
+                let (state, gate) = (&self.state, &gate);
+                let _ = std::thread::Builder::new()
+                    .name("explore connection".into())
+                    .spawn_scoped(scope, move || {
+                        let trusted = |target: &str| state.token_in(&split_url(target).1);
+                        if let Some(request) = http::read(stream, &place, trusted) {
+                            // A panic loses its request, never the server.
+                            let _ = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                                answer(state, gate, request)
+                            }));
                         }
-                    }
-                });
+                        drop(place);
+                    });
             }
+            self.connections.close_all();
         });
+    }
+
+    /// The connections open now (for the tests of its limits).
+    pub fn connections(&self) -> usize {
+        self.connections.len()
     }
 }
 
 /// Listens on `host` at `port`, or the first free of [`PORTS`].
-fn listen(host: IpAddr, port: Option<u16>) -> Result<tiny_http::Server> {
+fn listen(host: IpAddr, port: Option<u16>) -> Result<TcpListener> {
     let ports: Vec<u16> = match port {
         Some(p) => vec![p],
         None => PORTS.collect(),
     };
     let mut last = String::new();
     for p in &ports {
-        match tiny_http::Server::http(SocketAddr::new(host, *p)) {
-            Ok(server) => return Ok(server),
+        match TcpListener::bind(SocketAddr::new(host, *p)) {
+            Ok(listener) => {
+                listener.set_nonblocking(true).map_err(|e| {
+                    Error::Conflict(format!("cannot listen on {host} at port {p}: {e}"))
+                })?;
+                return Ok(listener);
+            }
             Err(e) => last = e.to_string(),
         }
     }
@@ -245,6 +299,18 @@ fn read_boundary(path: &Path, (x, y): (&str, &str)) -> Result<Vec<(f64, f64)>> {
     Ok(points)
 }
 
+/// What a page's memory holds, in bytes, against its budget.
+#[derive(Debug, Clone, Copy, serde::Serialize)]
+struct Memory {
+    budget: u64,
+    /// The maps held.
+    held: u64,
+    /// The zoom under way, at its peak.
+    running: u64,
+    /// What answers being built at once may take.
+    answers: u64,
+}
+
 /// What a request gets back.
 enum Reply {
     Json(Value),
@@ -270,17 +336,13 @@ fn refuse<T>(status: u16, message: impl Into<String>) -> std::result::Result<T, 
     Err(Refusal(status, message.into()))
 }
 
-/// Answers one request (the progress stream takes the connection itself).
-fn answer(state: &Arc<State>, request: Request) {
-    let (path, query) = split_url(request.url());
-    if !state.token_in(&query) {
-        let message = "403 forbidden: this server answers only requests that carry the token of the URL `slidemap explore` printed (…/?token=…)";
-        let _ = request.respond(text_response(403, message));
-        return;
-    }
-    if request.method() == &Method::Get && path == "/api/progress" {
+/// Answers one request whose token was checked (the progress stream
+/// takes the connection itself); at most `gate`'s workers at once.
+fn answer(state: &Arc<State>, gate: &Gate, request: Request) {
+    let (path, query) = split_url(&request.target);
+    if request.method == "GET" && path == "/api/progress" {
         match number(&query, "run").map(|id| state.runs.get(id)) {
-            Ok(Some(run)) => runs::stream(&run, &mut request.into_writer()),
+            Ok(Some(run)) => runs::stream(&run, &mut request.into_stream()),
             Ok(None) => respond(
                 request,
                 refuse(404, "no such zoom (only the latest is kept)"),
@@ -289,97 +351,80 @@ fn answer(state: &Arc<State>, request: Request) {
         }
         return;
     }
-    let reply = route(state, request.method(), &path, &query);
+    let reply = {
+        // A trace waits for the one before it without holding a worker.
+        let _one =
+            (path == "/api/trace").then(|| state.traces.lock().unwrap_or_else(|e| e.into_inner()));
+        let _worker = gate.enter();
+        route(state, &request.method, &path, &query)
+    };
     respond(request, reply);
 }
 
 fn respond(request: Request, reply: std::result::Result<Reply, Refusal>) {
-    let no_store = header("Cache-Control", "no-store");
     let response = match reply {
-        Ok(Reply::Json(v)) => Response::from_data(v.to_string())
-            .with_header(header("Content-Type", "application/json"))
-            .with_header(no_store),
-        Ok(Reply::Html(page)) => Response::from_data(page)
-            .with_header(header("Content-Type", "text/html; charset=utf-8"))
-            .with_header(header(
-                "Content-Security-Policy",
-                "default-src 'none'; script-src 'unsafe-inline'; style-src 'unsafe-inline'; img-src data: blob:; connect-src 'self'",
-            ))
-            .with_header(no_store),
+        Ok(Reply::Json(v)) => Response::new(200, "application/json", v.to_string()),
+        Ok(Reply::Html(page)) => Response::new(200, "text/html; charset=utf-8", page).with(
+            "Content-Security-Policy",
+            "default-src 'none'; script-src 'unsafe-inline'; style-src 'unsafe-inline'; img-src data: blob:; connect-src 'self'",
+        ),
         Ok(Reply::File {
             bytes,
             kind,
             download,
         }) => {
-            let mut r = Response::from_data(bytes)
-                .with_header(header("Content-Type", kind))
-                .with_header(header("X-Content-Type-Options", "nosniff"))
+            let mut r = Response::new(200, kind, bytes)
+                .with("X-Content-Type-Options", "nosniff")
                 // A file of the folder is shown, never run in the page's origin.
-                .with_header(header("Content-Security-Policy", "sandbox"))
-                .with_header(no_store);
+                .with("Content-Security-Policy", "sandbox");
             if let Some(name) = download {
-                r = r.with_header(header(
+                r = r.with(
                     "Content-Disposition",
-                    &format!("attachment; filename=\"{name}\""),
-                ));
+                    format!("attachment; filename=\"{name}\""),
+                );
             }
             r
         }
-        Err(Refusal(status, message)) => {
-            let _ = request.respond(
-                Response::from_data(json!({ "error": message }).to_string())
-                    .with_status_code(status)
-                    .with_header(header("Content-Type", "application/json"))
-                    .with_header(no_store),
-            );
-            return;
-        }
+        Err(Refusal(status, message)) => Response::new(
+            status,
+            "application/json",
+            json!({ "error": message }).to_string(),
+        ),
     };
-    let _ = request.respond(response);
-}
-
-fn text_response(status: u16, message: &str) -> Response<std::io::Cursor<Vec<u8>>> {
-    Response::from_data(message.as_bytes().to_vec())
-        .with_status_code(status)
-        .with_header(header("Content-Type", "text/plain; charset=utf-8"))
-}
-
-fn header(name: &str, value: &str) -> Header {
-    Header::from_bytes(name.as_bytes(), value.as_bytes()).expect("a valid header")
+    request.respond(response.with("Cache-Control", "no-store"));
 }
 
 /// The routes of the page and its API.
 fn route(
     state: &Arc<State>,
-    method: &Method,
+    method: &str,
     path: &str,
     q: &[(String, String)],
 ) -> std::result::Result<Reply, Refusal> {
     match (method, path) {
-        (Method::Get, "/") => Ok(Reply::Html(
+        ("GET", "/") => Ok(Reply::Html(
             PAGE.replace("/*STYLE*/", STYLE)
                 .replace("/*SCRIPT*/", SCRIPT),
         )),
-        (Method::Get, "/api/map") => {
+        ("GET", "/api/map") => {
             let id = number(q, "id")?;
             Ok(Reply::Json(state.map(id)?.describe(id, &state.boundary)))
         }
-        (Method::Get, "/api/view") => Ok(Reply::Json(
+        ("GET", "/api/view") => Ok(Reply::Json(
             state.map(number(q, "id")?)?.picture(text(q, "obs")?)?,
         )),
-        (Method::Get, "/api/cell") => Ok(Reply::Json(
+        ("GET", "/api/cell") => Ok(Reply::Json(
             state
                 .map(number(q, "id")?)?
                 .cell(number(q, "ix")?, number(q, "iy")?)?,
         )),
-        (Method::Get, "/api/trace") => {
+        ("GET", "/api/trace") => {
             let map = state.map(number(q, "id")?)?;
             let (ix, iy) = (number(q, "ix")?, number(q, "iy")?);
-            let _one = state.traces.lock().unwrap_or_else(|e| e.into_inner());
             Ok(Reply::Json(map.trace(ix, iy, &state.figures)?))
         }
-        (Method::Post, "/api/zoom") => state.zoom(q),
-        (Method::Post, "/api/cancel") => {
+        ("POST", "/api/zoom") => state.zoom(q),
+        ("POST", "/api/cancel") => {
             let id = number(q, "run")?;
             match state.runs.get(id) {
                 Some(run) => {
@@ -391,13 +436,14 @@ fn route(
                 None => refuse(404, format!("no zoom {id} (only the latest is kept)")),
             }
         }
-        (Method::Get, "/api/status") => Ok(Reply::Json(json!({
+        ("GET", "/api/status") => Ok(Reply::Json(json!({
             "running": state.runs.busy(),
             "maps": state.maps.lock().expect("not poisoned").iter().flatten().count(),
+            "memory": state.memory(),
         }))),
-        (Method::Get, "/api/export") => state.export(q),
-        (Method::Get, p) if p.starts_with("/files/") => state.file(&p["/files/".len()..]),
-        (Method::Get | Method::Post, _) => refuse(404, format!("no such page: {path}")),
+        ("GET", "/api/export") => state.export(q),
+        ("GET", p) if p.starts_with("/files/") => state.file(&p["/files/".len()..]),
+        ("GET" | "POST", _) => refuse(404, format!("no such page: {path}")),
         (m, _) => refuse(405, format!("{m} is not a method this server takes")),
     }
 }
@@ -422,8 +468,8 @@ impl State {
             Some(None) => refuse(
                 410,
                 format!(
-                    "map {id} was let go (the page keeps the latest {MAX_MAPS} zooms, of at most {} cells together); zoom again",
-                    MAX_ZOOM_CELLS
+                    "map {id} was let go (the page keeps the latest {MAX_MAPS} zooms, within its memory budget of {:.0} MB); zoom again",
+                    self.memory as f64 / 1e6
                 ),
             ),
             None => refuse(
@@ -436,20 +482,78 @@ impl State {
         }
     }
 
-    /// Keeps a new map, letting the oldest zooms go past [`MAX_MAPS`] or
-    /// [`MAX_ZOOM_CELLS`]; its id.
+    /// Keeps a new map, letting the oldest zooms go past [`MAX_MAPS`];
+    /// its id. (Room for it was made when its zoom started.)
     fn keep(&self, map: Held) -> usize {
         let mut maps = self.maps.lock().expect("not poisoned");
         maps.push(Some(Arc::new(map)));
-        let cells = |m: &Option<Arc<Held>>| m.as_ref().map_or(0, |m| m.table.rows());
         let mut held: Vec<usize> = (1..maps.len()).filter(|&k| maps[k].is_some()).collect();
-        while held.len() > 1
-            && (held.len() + 1 > MAX_MAPS
-                || held.iter().map(|&k| cells(&maps[k])).sum::<usize>() > MAX_ZOOM_CELLS)
-        {
+        while held.len() > 1 && held.len() + 1 > MAX_MAPS {
             maps[held.remove(0)] = None;
         }
         maps.len() - 1
+    }
+
+    /// What the page's memory holds now, in bytes: its maps, the zoom
+    /// under way (what it takes at its peak), and what the answers being
+    /// built may take at once (a picture in every worker, one Parquet
+    /// export) for the largest of them.
+    fn memory(&self) -> Memory {
+        let maps = self.maps.lock().expect("not poisoned");
+        let held = maps.iter().flatten().map(|m| m.bytes()).sum();
+        let running = self.runs.bytes();
+        let largest = maps
+            .iter()
+            .flatten()
+            .map(|m| m.reply_bytes(self.workers()))
+            .max();
+        Memory {
+            budget: self.memory,
+            held,
+            running,
+            answers: largest.unwrap_or(0).max(self.runs.answer_bytes()),
+        }
+    }
+
+    fn workers(&self) -> usize {
+        self.workers.load(Ordering::Relaxed)
+    }
+
+    /// Makes room for a zoom that takes `need` bytes at its peak and
+    /// whose answers take `answers`: the oldest zooms are let go until it
+    /// fits the budget with the first map and the rest; refused where it
+    /// cannot fit even alone.
+    fn room(&self, need: u64, answers: u64) -> std::result::Result<(), Refusal> {
+        let mut maps = self.maps.lock().expect("not poisoned");
+        let bytes = |m: &Option<Arc<Held>>| m.as_ref().map_or(0, |m| m.bytes());
+        let first = bytes(&maps[0]);
+        let answers = answers.max(
+            maps[0]
+                .as_ref()
+                .map_or(0, |m| m.reply_bytes(self.workers())),
+        );
+        let fixed = first.saturating_add(answers);
+        let mb = |b: u64| format!("{:.0} MB", b as f64 / 1e6);
+        if fixed.saturating_add(need) > self.memory {
+            return refuse(
+                413,
+                format!(
+                    "the zoom needs {} of memory and its answers {}, and the page has {} of its {} budget left beside its first map ({}); zoom into fewer cells, or start the page with a larger --memory",
+                    mb(need),
+                    mb(answers),
+                    mb(self.memory.saturating_sub(first)),
+                    mb(self.memory),
+                    mb(first)
+                ),
+            );
+        }
+        let mut held: Vec<usize> = (1..maps.len()).filter(|&k| maps[k].is_some()).collect();
+        while !held.is_empty()
+            && fixed + need + held.iter().map(|&k| bytes(&maps[k])).sum::<u64>() > self.memory
+        {
+            maps[held.remove(0)] = None;
+        }
+        Ok(())
     }
 
     /// Starts a zoom of map `id` over x0..x1 by y0..y1 at nx by ny: the
@@ -491,10 +595,25 @@ impl State {
             }
         }
         let command = config.command();
+        let cells = config.x.count * config.y.count;
+        let need = Held::need(cells, map.config.lyapunov, map.config.basin.is_some());
+        let answers = Held::answer_bytes(
+            cells,
+            map.config.lyapunov,
+            map.config.basin.is_some(),
+            self.workers(),
+        );
+        if let Some(running) = self.runs.busy() {
+            return refuse(
+                409,
+                format!("zoom {running} is still running; cancel it or wait for it"),
+            );
+        }
+        self.room(need, answers)?;
         let state = self.clone();
         let run = self
             .runs
-            .start(config, move |computed| {
+            .start(config, (need, answers), move |computed| {
                 state.keep(Held::new(computed.config, computed.table, Some(id)))
             })
             .or_else(|busy| refuse(409, busy))?;
@@ -526,6 +645,7 @@ impl State {
                 )
             }
             "parquet" => {
+                let _one = self.exports.lock().unwrap_or_else(|e| e.into_inner());
                 // A folder of its own, made here and removed whole: nothing
                 // that was there before is touched.
                 let scratch = std::env::temp_dir().join(format!("slidemap-explore-{}", token()?));
@@ -560,7 +680,10 @@ impl State {
     }
 
     /// A file of the map folder (its figures, run.json), and nothing
-    /// outside it: no `..`, no absolute path, no link that leads out.
+    /// outside it: no `..`, no absolute path, and no link, each name
+    /// opened beneath the folder's own handle ([`disk::open_beneath`]),
+    /// what was opened checked to be a regular file of at most
+    /// [`MAX_FILE`] bytes.
     fn file(&self, raw: &str) -> std::result::Result<Reply, Refusal> {
         let Some(folder) = &self.folder else {
             return refuse(404, "this page computed its map and has no folder");
@@ -573,19 +696,37 @@ impl State {
         if rel.is_empty() || !plain || rel.contains('\\') || rel.contains('\0') {
             return refuse(403, format!("'{rel}' is not a path inside the map folder"));
         }
-        let found = folder
-            .join(path)
-            .canonicalize()
-            .map_err(|_| Refusal(404, format!("no file '{rel}' in the map folder")))?;
-        if !found.starts_with(folder) {
-            return refuse(403, format!("'{rel}' leads outside the map folder"));
-        }
-        if !found.is_file() {
+        let file = disk::open_beneath(folder, path).map_err(|e| match e.raw_os_error() {
+            Some(libc::ELOOP | libc::ENOTDIR) => {
+                Refusal(403, format!("'{rel}' is a link, or leads through one; only the folder's own files are served"))
+            }
+            _ => Refusal(404, format!("no file '{rel}' in the map folder")),
+        })?;
+        let meta = file
+            .metadata()
+            .map_err(|e| Refusal(500, format!("'{rel}' could not be read: {e}")))?;
+        if !meta.is_file() {
             return refuse(404, format!("'{rel}' is not a file"));
         }
-        let bytes = std::fs::read(&found)
+        if meta.len() > MAX_FILE {
+            return refuse(
+                413,
+                format!(
+                    "'{rel}' has {} bytes, more than the page serves ({MAX_FILE})",
+                    meta.len()
+                ),
+            );
+        }
+        let mut bytes = Vec::with_capacity(meta.len() as usize);
+        std::io::Read::read_to_end(&mut std::io::Read::take(&file, MAX_FILE + 1), &mut bytes)
             .map_err(|e| Refusal(500, format!("'{rel}' could not be read: {e}")))?;
-        let kind = match found.extension().and_then(|e| e.to_str()) {
+        if bytes.len() as u64 > MAX_FILE {
+            return refuse(
+                413,
+                format!("'{rel}' grew past what the page serves ({MAX_FILE} bytes)"),
+            );
+        }
+        let kind = match path.extension().and_then(|e| e.to_str()) {
             Some("png") => "image/png",
             Some("svg") => "image/svg+xml",
             Some("json") => "application/json",

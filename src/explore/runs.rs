@@ -29,6 +29,8 @@ pub(crate) struct Run {
     total: AtomicU64,
     outcome: Mutex<Option<Outcome>>,
     started: Instant,
+    /// The bytes it takes at its peak, and its answers once held.
+    bytes: (u64, u64),
 }
 
 impl Progress for Run {
@@ -83,6 +85,7 @@ impl Runs {
     pub(crate) fn start(
         &self,
         config: SweepConfig,
+        bytes: (u64, u64),
         finish: impl FnOnce(crate::study::sweep::ComputedMap) -> usize + Send + 'static,
     ) -> Result<Arc<Run>, String> {
         let mut latest = self.latest.lock().expect("not poisoned");
@@ -101,6 +104,7 @@ impl Runs {
             total: AtomicU64::new(0),
             outcome: Mutex::new(None),
             started: Instant::now(),
+            bytes,
         });
         let worker = run.clone();
         std::thread::Builder::new()
@@ -139,13 +143,24 @@ impl Runs {
             .filter(|r| r.id == id)
     }
 
+    /// The bytes the run under way takes at its peak (0 when none is).
+    pub(crate) fn bytes(&self) -> u64 {
+        self.going().map_or(0, |r| r.bytes.0)
+    }
+
+    /// The bytes the answers of the map under way will take.
+    pub(crate) fn answer_bytes(&self) -> u64 {
+        self.going().map_or(0, |r| r.bytes.1)
+    }
+
+    fn going(&self) -> Option<Arc<Run>> {
+        let latest = self.latest.lock().expect("not poisoned");
+        latest.as_ref().filter(|r| r.outcome().is_none()).cloned()
+    }
+
     /// Whether a run is going.
     pub(crate) fn busy(&self) -> Option<u64> {
-        let latest = self.latest.lock().expect("not poisoned");
-        latest
-            .as_ref()
-            .filter(|r| r.outcome().is_none())
-            .map(|r| r.id)
+        self.going().map(|r| r.id)
     }
 }
 

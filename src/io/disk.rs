@@ -129,6 +129,47 @@ impl DiskError {
 /// bytes: a link (even to a regular file), a folder, a FIFO, a socket or
 /// a device is refused by name, and the open can neither follow a link
 /// swapped in meanwhile nor block on a FIFO.
+/// Opens `rel` (plain names only) beneath the folder `dir` is open on,
+/// one name at a time relative to the folder handle before it and none
+/// of them a link (`openat` with `O_NOFOLLOW`), so that no swap of a
+/// name for a link, however timed, leads outside. What was opened is the
+/// caller's to check (`fstat`, through the file's metadata).
+#[cfg(unix)]
+pub(crate) fn open_beneath(dir: &fs::File, rel: &Path) -> io::Result<fs::File> {
+    use std::os::fd::{AsRawFd, FromRawFd};
+    use std::os::unix::ffi::OsStrExt;
+    let names: Vec<&std::ffi::OsStr> = rel
+        .components()
+        .map(|c| match c {
+            std::path::Component::Normal(n) => Ok(n),
+            _ => Err(io::Error::new(
+                io::ErrorKind::InvalidInput,
+                "not a plain relative path",
+            )),
+        })
+        .collect::<io::Result<_>>()?;
+    let mut at: Option<fs::File> = None;
+    for (i, name) in names.iter().enumerate() {
+        let name = std::ffi::CString::new(name.as_bytes())
+            .map_err(|_| io::Error::new(io::ErrorKind::InvalidInput, "a NUL in the path"))?;
+        let last = i + 1 == names.len();
+        let flags = libc::O_RDONLY
+            | libc::O_NOFOLLOW
+            | libc::O_CLOEXEC
+            | libc::O_NONBLOCK
+            | if last { 0 } else { libc::O_DIRECTORY };
+        let base = at.as_ref().unwrap_or(dir).as_raw_fd();
+        // SAFETY: a NUL-terminated name and a descriptor that lives across the call.
+        let fd = unsafe { libc::openat(base, name.as_ptr(), flags) };
+        if fd < 0 {
+            return Err(io::Error::last_os_error());
+        }
+        // SAFETY: a descriptor just opened, owned by nothing else.
+        at = Some(unsafe { fs::File::from_raw_fd(fd) });
+    }
+    at.ok_or_else(|| io::Error::new(io::ErrorKind::InvalidInput, "an empty path"))
+}
+
 pub(crate) fn open_regular(path: &Path, cap: u64) -> Result<fs::File, DiskError> {
     let shown = || path.display().to_string();
     match Entry::at(path) {

@@ -24,7 +24,7 @@ impl WriteError {
         move |e| Self {
             doing,
             path,
-            why: e.to_string(),
+            why: io_why(&e),
         }
     }
 
@@ -35,6 +35,31 @@ impl WriteError {
             path: path.display().to_string(),
             why: why.to_string(),
         }
+    }
+
+    /// An error of the CSV writer of `path`: a full disk said plainly.
+    pub(crate) fn csv(path: &Path, e: csv::Error) -> Self {
+        match e.kind() {
+            csv::ErrorKind::Io(io) => {
+                Self::at("write", path)(std::io::Error::new(io.kind(), io.to_string()))
+            }
+            _ => Self::writing(path, e),
+        }
+    }
+
+    /// The error with what was kept of the work said after it.
+    pub(crate) fn kept(mut self, what: &str) -> Self {
+        self.why = format!("{}; {what}", self.why);
+        self
+    }
+}
+
+/// An OS error as a message says it, a full disk plainly.
+fn io_why(e: &std::io::Error) -> String {
+    match e.kind() {
+        std::io::ErrorKind::StorageFull => "no space left on the device".into(),
+        std::io::ErrorKind::QuotaExceeded => "the disk quota is used up".into(),
+        _ => e.to_string(),
     }
 }
 
@@ -137,7 +162,7 @@ impl Table {
     {
         self.writer
             .write_record(fields)
-            .map_err(|e| WriteError::writing(self.file.target(), e))
+            .map_err(|e| WriteError::csv(self.file.target(), e))
     }
 
     /// Flushes the rows and moves the file into place.
@@ -146,9 +171,9 @@ impl Table {
         let f = self
             .writer
             .into_inner()
-            .map_err(|e| WriteError::writing(&target, e.error()))?
+            .map_err(|e| WriteError::writing(&target, io_why(e.error())))?
             .into_inner()
-            .map_err(|e| WriteError::writing(&target, e.error()))?;
+            .map_err(|e| WriteError::writing(&target, io_why(e.error())))?;
         self.file.persist(f)
     }
 }

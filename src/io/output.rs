@@ -373,6 +373,14 @@ fn place(target: &Path) -> Result<(PathBuf, OsString), OutputError> {
     Ok((parent, name.to_os_string()))
 }
 
+/// Whether `target` is the current folder or a folder above it.
+fn holds_current_folder(target: &Path) -> bool {
+    let (Ok(target), Ok(here)) = (fs::canonicalize(target), std::env::current_dir()) else {
+        return false;
+    };
+    here.canonicalize().unwrap_or(here).starts_with(target)
+}
+
 /// A name beside the target: `.NAME.<what>`.
 fn beside(parent: &Path, name: &OsString, what: &str) -> PathBuf {
     let mut n = OsString::from(".");
@@ -730,6 +738,12 @@ impl OutDir {
     /// any long work starts.
     pub(crate) fn check(target: &Path, command: Command) -> Result<Found, OutputError> {
         place(target)?;
+        if !command.in_place() && holds_current_folder(target) {
+            return Err(OutputError::Unusable {
+                path: target.display().to_string(),
+                why: "it is the current folder (or holds it), which a result cannot replace: a result takes its folder's place whole; give a new folder inside it instead, such as ./out",
+            });
+        }
         match survey(target, command)? {
             Found::Own { extras, .. } if !extras.is_empty() => Err(OutputError::Extra {
                 dir: target.display().to_string(),

@@ -731,7 +731,7 @@ impl Figure for Heatmap {
     ) -> Drawn {
         let root = titles(root, style, &self.title, &self.subtitle)?;
         let width = root.dim_in_pixel().0;
-        let key = self.scale.width(&root, style)?.clamp(width / 5, width / 2);
+        let key = crate::io::style::key_width(width, self.scale.width(&root, style)?);
         let (main, side) = root.split_horizontally(width - key);
         let ((x0, x1), x_label, x_ok) = self.x.range();
         let ((y0, y1), y_label, y_ok) = self.y.range();

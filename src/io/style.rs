@@ -50,7 +50,8 @@ impl Default for FigureStyle {
 impl FigureStyle {
     /// Pixels per inch in print.
     pub const DPI: f64 = 300.0;
-    /// The narrowest and widest figures, in pixels (1 in and 40 in).
+    /// The widths searched for the narrowest figure that lays out (1 in),
+    /// and the widest figure (40 in), in pixels.
     pub const WIDTHS: (u32, u32) = (300, 12_000);
 
     /// `points` (1/72 in) in pixels.
@@ -58,29 +59,77 @@ impl FigureStyle {
         (points * Self::DPI / 72.0).round() as u32
     }
 
-    /// A width as `3.5in` (inches in print) or `1050px` (or a bare number
-    /// of pixels), within [`FigureStyle::WIDTHS`].
+    /// A width as `3.5in` (inches in print) or `1050px`, from the
+    /// narrowest a figure can be laid out in ([`narrowest`])
+    /// to the widest of [`FigureStyle::WIDTHS`].
     pub fn parse_width(text: &str) -> Result<u32, ParseError> {
         let t = text.trim();
-        let bad = || ParseError::Form {
+        let bad = |form| ParseError::Form {
             text: text.to_string(),
-            form: "a width like 3.5in or 1050px",
+            form,
         };
         let px = if let Some(inches) = t.strip_suffix("in") {
-            inches.trim().parse::<f64>().map_err(|_| bad())? * Self::DPI
+            inches
+                .trim()
+                .parse::<f64>()
+                .map_err(|_| bad("a width like 3.5in or 1050px"))?
+                * Self::DPI
+        } else if let Some(pixels) = t.strip_suffix("px") {
+            pixels
+                .trim()
+                .parse::<f64>()
+                .map_err(|_| bad("a width like 3.5in or 1050px"))?
+        } else if t.parse::<f64>().is_ok() {
+            return Err(bad(
+                "a width with its unit: inches in print (3.5in) or pixels (1050px)",
+            ));
         } else {
-            let n = t.strip_suffix("px").unwrap_or(t).trim();
-            n.parse::<f64>().map_err(|_| bad())?
+            return Err(bad("a width like 3.5in or 1050px"));
         };
-        let (lo, hi) = Self::WIDTHS;
-        if !(px.is_finite() && px >= lo as f64 && px <= hi as f64) {
-            return Err(ParseError::Form {
+        let (lo, hi) = (narrowest(), Self::WIDTHS.1);
+        if !(px.is_finite() && px.round() >= lo as f64 && px <= hi as f64) {
+            return Err(ParseError::Width {
                 text: text.to_string(),
-                form: "a width of 1in to 40in (300px to 12000px)",
+                lo_in: lo as f64 / Self::DPI,
+                lo,
+                hi_in: hi as f64 / Self::DPI,
+                hi,
             });
         }
         Ok(px.round() as u32)
     }
+}
+
+/// The key's share of a heat map `width` wide whose key wants `wanted`.
+pub(crate) fn key_width(width: u32, wanted: u32) -> u32 {
+    wanted.clamp(width / 5, width / 2)
+}
+
+/// The widths, in pixels, of a heat map's cells and of its colour bar in
+/// a figure `style.width_px` wide, as [`crate::io::plot::Heatmap`] lays them out.
+pub(crate) fn heat_layout(style: &FigureStyle) -> (u32, u32) {
+    let width = style.width_px;
+    let key = key_width(width, style.pt(80.0));
+    let map = (width - key).saturating_sub(2 * style.pt(6.0) + style.pt(30.0));
+    let bar = key.saturating_sub(style.pt(40.0) + style.pt(30.0));
+    (map, bar)
+}
+
+/// The narrowest figure, in pixels, whose heat map is at least an inch
+/// wide in print and whose colour bar at least 8 pt: narrower, the type
+/// (the same size in print at every width) leaves the data no room.
+pub(crate) fn narrowest() -> u32 {
+    let (lo, hi) = FigureStyle::WIDTHS;
+    (lo..=hi)
+        .find(|&w| {
+            let style = FigureStyle {
+                width_px: w,
+                ..FigureStyle::default()
+            };
+            let (map, bar) = heat_layout(&style);
+            map as f64 >= FigureStyle::DPI && bar >= style.pt(8.0)
+        })
+        .unwrap_or(hi)
 }
 
 /// The paper's symbol of a parameter, state component, observable or
@@ -368,10 +417,29 @@ mod tests {
     fn widths_are_inches_or_pixels() {
         assert_eq!(FigureStyle::parse_width("3.5in"), Ok(1050));
         assert_eq!(FigureStyle::parse_width("1100px"), Ok(1100));
-        assert_eq!(FigureStyle::parse_width("800"), Ok(800));
-        for bad in ["wide", "0.5in", "20000px", "nan", ""] {
+        // A bare number names no unit, and says so.
+        let bare = FigureStyle::parse_width("3.5").unwrap_err().to_string();
+        assert!(bare.contains("with its unit"), "{bare}");
+        for bad in ["wide", "0.5in", "2in", "300px", "20000px", "nan", "", "800"] {
             assert!(FigureStyle::parse_width(bad).is_err(), "{bad}");
         }
+        // The narrowest width is the first whose map is an inch wide in
+        // print and whose colour bar is 8 pt, as the heat map lays them out.
+        let lo = narrowest();
+        let at = |w: u32| {
+            let style = FigureStyle {
+                width_px: w,
+                ..FigureStyle::default()
+            };
+            let (map, bar) = heat_layout(&style);
+            map >= 300 && bar >= style.pt(8.0)
+        };
+        assert!(at(lo) && !at(lo - 1), "{lo}");
+        assert_eq!(FigureStyle::parse_width(&format!("{lo}px")), Ok(lo));
+        let narrow = FigureStyle::parse_width(&format!("{}px", lo - 1))
+            .unwrap_err()
+            .to_string();
+        assert!(narrow.contains(&format!("({lo}px)")), "{narrow}");
         assert_eq!(FigureStyle::default().pt(8.0), 33);
     }
 

@@ -43,6 +43,46 @@ pub(crate) fn map_cells<'a>(
     r
 }
 
+/// The columns that place a row: the indices, the parameters and the
+/// initial state (the first of [`map_columns`]).
+pub(crate) const COORDINATES: usize = 2 + PARAM_NAMES.len() + STATE_AXES.len();
+
+/// Whether `found`, a row's first [`COORDINATES`] cells, are those of cell
+/// `k` of `grid` from `x0` (reals to 1e-12 relative, which no rounding of
+/// ours reaches and any change of a value does); why not, naming the
+/// column.
+pub(crate) fn coordinates_agree(
+    grid: &Grid,
+    k: usize,
+    x0: [f64; 3],
+    found: &[Cell],
+) -> Result<(), String> {
+    let (ix, iy, p) = grid.instance(k);
+    let expected = map_cells((ix, iy), &p, grid.x0_of(k, x0), &Observables::BLANK, None);
+    let names = map_columns(false, false);
+    for ((name, _), (f, e)) in names
+        .iter()
+        .zip(found.iter().zip(&expected))
+        .take(COORDINATES)
+    {
+        let same = match (f, e) {
+            (Cell::Real(a), Cell::Real(b)) => {
+                (a - b).abs() <= 1e-12 * a.abs().max(b.abs()).max(1.0)
+            }
+            (a, b) => a == b,
+        };
+        if !same {
+            let shown = |c: &Cell| cell_text(*c);
+            return Err(format!(
+                "its {name} is {}, where cell ({ix}, {iy}) of the configuration's grid has {}",
+                shown(f),
+                shown(e)
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// The file format of a map's table.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
 #[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
@@ -148,15 +188,51 @@ impl Values {
         }
     }
 
-    fn new(kind: Kind, categories: Vec<String>) -> Self {
+    /// A column of `kind` with room for `rows` values.
+    fn new(kind: Kind, categories: Vec<String>, rows: usize) -> Self {
         match kind {
-            Kind::Real => Values::Real(Vec::new()),
-            Kind::Count => Values::Count(Vec::new()),
-            Kind::Flag => Values::Flag(Vec::new()),
+            Kind::Real => Values::Real(Vec::with_capacity(rows)),
+            Kind::Count => Values::Count(Vec::with_capacity(rows)),
+            Kind::Flag => Values::Flag(Vec::with_capacity(rows)),
             Kind::Text => Values::Text {
-                codes: Vec::new(),
+                codes: Vec::with_capacity(rows),
                 categories,
             },
+        }
+    }
+
+    /// The values in the order `rows` gives (value k is row `rows[k]`'s).
+    fn permute(&mut self, rows: &[usize]) {
+        fn pick<T: Copy>(v: &mut Vec<T>, rows: &[usize]) {
+            *v = rows.iter().map(|&r| v[r]).collect();
+        }
+        match self {
+            Values::Real(v) => pick(v, rows),
+            Values::Count(v) => pick(v, rows),
+            Values::Flag(v) => pick(v, rows),
+            Values::Text { codes, .. } => pick(codes, rows),
+        }
+    }
+
+    /// The bytes one value of a column of `kind` takes in memory.
+    pub fn cell_bytes(kind: Kind) -> usize {
+        match kind {
+            Kind::Real => 8,
+            Kind::Count => 4,
+            Kind::Flag => 1,
+            Kind::Text => 2,
+        }
+    }
+
+    /// The bytes the column's values take, as allocated.
+    pub fn bytes(&self) -> usize {
+        match self {
+            Values::Real(v) => v.capacity() * 8,
+            Values::Count(v) => v.capacity() * 4,
+            Values::Flag(v) => v.capacity(),
+            Values::Text { codes, categories } => {
+                codes.capacity() * 2 + categories.iter().map(|c| c.capacity()).sum::<usize>()
+            }
         }
     }
 
@@ -194,7 +270,11 @@ pub struct MapTable {
 
 impl MapTable {
     /// An empty table of `columns`, the categorical ones with `categories`.
-    fn new(columns: &[(&'static str, Kind)], categories: &[(&str, Vec<String>)]) -> Self {
+    fn new(
+        columns: &[(&'static str, Kind)],
+        categories: &[(&str, Vec<String>)],
+        rows: usize,
+    ) -> Self {
         let fixed = |name: &str| {
             categories
                 .iter()
@@ -204,7 +284,7 @@ impl MapTable {
         Self {
             columns: columns
                 .iter()
-                .map(|&(name, kind)| (name, Values::new(kind, fixed(name))))
+                .map(|&(name, kind)| (name, Values::new(kind, fixed(name), rows)))
                 .collect(),
             metadata: Vec::new(),
         }
@@ -228,7 +308,7 @@ impl MapTable {
     ) -> Self {
         let lyapunov = obs.first().is_some_and(|o| o.lyapunov.is_some());
         let columns = map_columns(lyapunov, attractors.is_some());
-        let mut table = Self::new(&columns, &map_categories(basin_max));
+        let mut table = Self::new(&columns, &map_categories(basin_max), obs.len());
         for (k, o) in obs.iter().enumerate() {
             let (ix, iy, p) = grid.instance(k);
             let label = attractors.map(|n| n[k].as_str());
@@ -242,13 +322,66 @@ impl MapTable {
     pub fn of_file(file: ReadTable, basin_max: Option<usize>) -> Result<Self, ReadError> {
         let columns = map_columns(file.has("lyap1"), file.has("attractor"));
         file.exactly(&columns)?;
-        let mut table = Self::new(&columns, &map_categories(basin_max));
+        let mut table = Self::new(&columns, &map_categories(basin_max), file.rows());
         file.for_each_row(&columns, |row| {
             table.push(row);
             Ok(())
         })?;
         table.metadata = file.metadata.into_iter().collect();
         Ok(table)
+    }
+
+    /// The table with every row in its cell's place (row iy·nx + ix of
+    /// `grid`), whatever order the file had them in: refused where a cell
+    /// is outside the grid, twice or missing, or where a row's parameters
+    /// or initial state are not its cell's on `grid` from `x0`.
+    pub fn placed(mut self, grid: &Grid, x0: [f64; 3]) -> Result<Self, ReadError> {
+        let (nx, ny) = (grid.x.count, grid.y.count);
+        let cells = nx * ny;
+        let rows = self.rows();
+        if rows != cells {
+            return Err(ReadError(format!(
+                "it has {rows} rows where its grid has {cells} cells ({nx} by {ny})"
+            )));
+        }
+        let index = |name: &str| match self.columns.iter().find(|c| c.0 == name) {
+            Some((_, Values::Count(v))) => Ok(v),
+            _ => Err(ReadError(format!(
+                "it has no column {name} of cell indices"
+            ))),
+        };
+        let (ix, iy) = (index("ix")?, index("iy")?);
+        // The row of each cell.
+        let mut row_of = vec![usize::MAX; cells];
+        for r in 0..rows {
+            let (x, y) = (ix[r] as usize, iy[r] as usize);
+            if x >= nx || y >= ny {
+                return Err(ReadError(format!(
+                    "row {r} is cell ({x}, {y}), outside its {nx} by {ny} grid"
+                )));
+            }
+            let k = y * nx + x;
+            if row_of[k] != usize::MAX {
+                return Err(ReadError(format!(
+                    "rows {} and {r} are both cell ({x}, {y}) (and so a cell is missing)",
+                    row_of[k]
+                )));
+            }
+            row_of[k] = r;
+        }
+        // As many rows as cells, none twice: every cell is there.
+        for (k, &r) in row_of.iter().enumerate() {
+            let found: Vec<Cell> = self.columns[..COORDINATES]
+                .iter()
+                .map(|(_, v)| v.cell(r))
+                .collect();
+            coordinates_agree(grid, k, x0, &found)
+                .map_err(|why| ReadError(format!("row {r}: {why}")))?;
+        }
+        for (_, values) in &mut self.columns {
+            values.permute(&row_of);
+        }
+        Ok(self)
     }
 
     /// Each row's observables, as the integrators gave them (the table's

@@ -8,13 +8,13 @@
 
 use crate::core::grid::{Axis, Grid};
 use crate::core::model::Backlash;
-use crate::core::observe::{Cell, Horizon, Kind, Observables};
+use crate::core::observe::{Horizon, Kind, Observables};
 use crate::core::progress::Progress;
 use crate::ensemble::Precision;
 use crate::io::dataset::{self, ParquetTable};
 use crate::io::disk::Entry;
 use crate::io::export::{prepare_out_dir, write_bytes, WriteError, VERSION};
-use crate::io::table::{map_categories, map_cells, map_columns};
+use crate::io::table::{coordinates_agree, map_categories, map_cells, map_columns, COORDINATES};
 use serde::{Deserialize, Serialize};
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -932,25 +932,18 @@ impl TileStore {
                 cells.len()
             )));
         }
-        let lyapunov = self.config().lyapunov;
-        let observed: Vec<_> = Observables::columns(lyapunov).collect();
-        let mut wanted = vec![("ix", Kind::Count), ("iy", Kind::Count)];
+        let config = self.config();
+        let observed: Vec<_> = Observables::columns(config.lyapunov).collect();
+        let mut wanted = columns[..COORDINATES].to_vec();
         wanted.extend(observed.iter().map(|c| (c.name, c.kind())));
-        let nx = self.tiling.nx;
         let mut out = Vec::with_capacity(cells.len());
         table
             .for_each_row(&wanted, |row| {
                 let k = cells[out.len()];
-                if row[..2] != [Cell::Count((k % nx) as u32), Cell::Count((k / nx) as u32)] {
-                    return Err(dataset::ReadError(format!(
-                        "row {} is not cell ({}, {})",
-                        out.len(),
-                        k % nx,
-                        k / nx
-                    )));
-                }
+                coordinates_agree(&config.grid, k, config.x0, &row[..COORDINATES])
+                    .map_err(|why| dataset::ReadError(format!("row {}: {why}", out.len())))?;
                 let mut o = Observables::BLANK;
-                for (c, &cell) in observed.iter().zip(&row[2..]) {
+                for (c, &cell) in observed.iter().zip(&row[COORDINATES..]) {
                     (c.set)(&mut o, cell).ok_or_else(|| {
                         dataset::ReadError(format!("column {} holds {cell:?}", c.name))
                     })?;

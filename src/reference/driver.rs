@@ -13,6 +13,9 @@ use crate::core::model::{self, Backlash, Coeffs, Mode};
 use crate::core::observe::{Flags, PeriodDetector, Tally, RUNAWAY};
 use crate::core::spectrum::{Lyapunov, Tangent};
 
+/// How many samples are taken between two looks at whether to stop.
+const HALT_EVERY: usize = 4096;
+
 /// The field of one mode, as the Filippov driver hands it to the solver:
 /// the state's, and with N = 12 the tangent basis moved by the mode's
 /// Jacobian; the state's Taylor series for [`Method::Taylor`].
@@ -78,8 +81,14 @@ pub(super) struct Driver<'r, 's, const N: usize> {
     solver: Solver<N>,
     events: Vec<Event>,
     samples: Vec<Sample>,
-    /// Where samples go as they are taken (else to `samples`).
-    on_sample: Option<&'s mut dyn FnMut(&Sample)>,
+    /// Where samples go as they are taken (else to `samples`); it says
+    /// whether to go on.
+    on_sample: Option<&'s mut dyn FnMut(&Sample) -> bool>,
+    /// Whether the run is to stop (asked between periods, and every
+    /// [`HALT_EVERY`] samples).
+    halt: &'s dyn Fn() -> bool,
+    /// A sample's taker said stop, or `halt` did.
+    stopped: bool,
     next_sample: usize,
     strobe: Vec<[f64; 3]>,
     detector: PeriodDetector<f64>,
@@ -92,7 +101,11 @@ impl<'r, 's, const N: usize> Driver<'r, 's, N> {
 
     /// The run at its start: on Sigma in the mode the rule gives, else on
     /// its side, with the tangent basis (N = 12) at the identity.
-    pub fn start(run: &'r Run, on_sample: Option<&'s mut dyn FnMut(&Sample)>) -> Self {
+    pub fn start(
+        run: &'r Run,
+        on_sample: Option<&'s mut dyn FnMut(&Sample) -> bool>,
+        halt: &'s dyn Fn() -> bool,
+    ) -> Self {
         let p = run.params;
         let c: Coeffs<f64> = p.coeffs();
         let period = p.period();
@@ -143,6 +156,8 @@ impl<'r, 's, const N: usize> Driver<'r, 's, N> {
             events: Vec::new(),
             samples: Vec::new(),
             on_sample,
+            halt,
+            stopped: false,
             next_sample: run.dt_out.map_or(0, |dt| (run.t0 / dt).ceil() as usize),
             strobe: Vec::new(),
             detector: PeriodDetector::default(),
@@ -192,6 +207,7 @@ impl<'r, 's, const N: usize> Driver<'r, 's, N> {
             let tally = &mut self.tally;
             let next_sample = &mut self.next_sample;
             let (samples, on_sample) = (&mut self.samples, &mut self.on_sample);
+            let (halt, stopped) = (self.halt, &mut self.stopped);
             let on_step = |d: &DenseStep<N>, t1: f64| {
                 let (a, b) = (d.t0.max(t_w0), t1.min(t_w1));
                 if b > a {
@@ -203,7 +219,7 @@ impl<'r, 's, const N: usize> Driver<'r, 's, N> {
                     d.extremes(t1, t_w0, t_w1, |s| tally.extrema(0, [s[0], s[1], s[2]]));
                 }
                 let Some(dt) = dt_out else { return };
-                loop {
+                while !*stopped {
                     let ts = *next_sample as f64 * dt;
                     if ts >= t1 || ts > t_end {
                         break;
@@ -218,10 +234,13 @@ impl<'r, 's, const N: usize> Driver<'r, 's, N> {
                         k2,
                     };
                     match on_sample.as_mut() {
-                        Some(f) => f(&sample),
+                        Some(f) => *stopped |= !f(&sample),
                         None => samples.push(sample),
                     }
                     *next_sample += 1;
+                    if (*next_sample).is_multiple_of(HALT_EVERY) {
+                        *stopped |= halt();
+                    }
                 }
             };
             let solver = &mut self.solver;
@@ -245,6 +264,10 @@ impl<'r, 's, const N: usize> Driver<'r, 's, N> {
                     return Ok(None);
                 }
                 Err(e) => return Err(e),
+            }
+            self.stopped |= (self.halt)();
+            if self.stopped {
+                return Err(ReferenceError::Stopped { t: self.solver.t });
             }
             self.at_strobe();
             if self.solver.t >= t_end {

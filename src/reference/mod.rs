@@ -35,6 +35,10 @@ pub enum ReferenceError {
     /// Events kept firing at one instant (a Zeno-like cascade).
     #[error("{count} events at one instant near t = {t}")]
     EventCascade { t: f64, count: u32 },
+    /// Whoever watched the run asked it to stop, or could take no more
+    /// of its samples.
+    #[error("the run was stopped at t = {t}")]
+    Stopped { t: f64 },
     /// A tolerance or option that makes no sense.
     #[error("{name} = {value} is invalid: {why}")]
     InvalidOption {
@@ -961,7 +965,16 @@ impl Run {
     }
 
     pub fn integrate(&self) -> Result<Record, ReferenceError> {
-        self.integrate_n::<3>(None)
+        self.integrate_n::<3>(None, &|| false)
+    }
+
+    /// [`Run::integrate`], stopped with [`ReferenceError::Stopped`] as
+    /// soon as `halt` says so (it is asked once a forcing period).
+    pub(crate) fn integrate_until(
+        &self,
+        halt: &dyn Fn() -> bool,
+    ) -> Result<Record, ReferenceError> {
+        self.integrate_n::<3>(None, halt)
     }
 
     /// [`Run::integrate`] with the variational equations integrated beside
@@ -971,21 +984,23 @@ impl Run {
     /// re-orthonormalised at every stroboscopic time: the record's
     /// observables then carry the Lyapunov spectrum.
     pub fn integrate_with_spectrum(&self) -> Result<Record, ReferenceError> {
-        self.integrate_n::<12>(None)
+        self.integrate_n::<12>(None, &|| false)
     }
 
     /// [`Run::integrate`], or with `spectrum` [`Run::integrate_with_spectrum`],
     /// with every sample handed to `on_sample` as it is taken instead of
     /// kept in the record, so that a long time history streams in constant
-    /// memory.
-    pub(crate) fn integrate_streaming(
+    /// memory. The run stops ([`ReferenceError::Stopped`]) when
+    /// `on_sample` gives false or `halt` gives true.
+    pub(crate) fn integrate_streaming<'s>(
         &self,
         spectrum: bool,
-        on_sample: &mut dyn FnMut(&Sample),
+        on_sample: &'s mut dyn FnMut(&Sample) -> bool,
+        halt: &'s dyn Fn() -> bool,
     ) -> Result<Record, ReferenceError> {
         match spectrum {
-            true => self.integrate_n::<12>(Some(on_sample)),
-            false => self.integrate_n::<3>(Some(on_sample)),
+            true => self.integrate_n::<12>(Some(on_sample), halt),
+            false => self.integrate_n::<3>(Some(on_sample), halt),
         }
     }
 
@@ -994,11 +1009,12 @@ impl Run {
     /// It integrates one mode's field up to its next event, stroboscopic
     /// time or the end, and at each event applies the rules of
     /// [`filippov`].
-    fn integrate_n<const N: usize>(
+    fn integrate_n<'s, const N: usize>(
         &self,
-        on_sample: Option<&mut dyn FnMut(&Sample)>,
+        on_sample: Option<&'s mut dyn FnMut(&Sample) -> bool>,
+        halt: &'s dyn Fn() -> bool,
     ) -> Result<Record, ReferenceError> {
-        let mut d = driver::Driver::<N>::start(self, on_sample);
+        let mut d = driver::Driver::<N>::start(self, on_sample, halt);
         let (p, c, bl) = (self.params, d.c, self.backlash);
         let k_at = |x: &Vector<N>| model::k_rates_dyn(&c, bl, [x[0], x[1], x[2]]);
         let surfaces = filippov::Surfaces {

@@ -91,6 +91,16 @@ impl Default for Times {
     }
 }
 
+/// Whether `time` is shorter than `least` (a whole number of periods),
+/// by more than the rounding of 2π and its multiples can account for:
+/// one tolerance wherever whole periods are compared.
+pub(crate) fn shorter(time: f64, least: f64) -> bool {
+    time < least * (1.0 - PERIOD_TOL)
+}
+
+/// The relative tolerance of [`shorter`].
+pub(crate) const PERIOD_TOL: f64 = 1e-9;
+
 impl Times {
     /// Times that give `horizon` for `params`' period: the defaults where
     /// they do, else whole periods.
@@ -99,9 +109,11 @@ impl Times {
             return Self::default();
         }
         let period = params.period();
-        // The shortest decimal that rounds to `n` periods (20, not
-        // 20.106192982974676).
-        let time = |n: u32| {
+        // The shortest decimal that is `n` periods to `horizon` (20, not
+        // 20.106192982974676): it rounds to n, and a window of one period
+        // is not shorter than one (0.6 rounds to one period of 2π/10 but
+        // is shorter; 0.6283185307 is not).
+        let time = |n: u32, least: f64| {
             (1..=17)
                 .map(|digits| {
                     let t: f64 = format!("{:.*e}", digits - 1, n as f64 * period)
@@ -109,12 +121,12 @@ impl Times {
                         .unwrap_or(n as f64 * period);
                     t
                 })
-                .find(|t| (t / period).round() == n as f64)
+                .find(|&t| (t / period).round() == n as f64 && !shorter(t, least))
                 .unwrap_or(n as f64 * period)
         };
         Self {
-            transient: time(horizon.transient_periods),
-            window: time(horizon.window_periods),
+            transient: time(horizon.transient_periods, 0.0),
+            window: time(horizon.window_periods, period),
         }
     }
 
@@ -148,7 +160,7 @@ impl Times {
                 "must be a finite number",
             ));
         }
-        if self.window < period * (1.0 - 1e-9) {
+        if shorter(self.window, period) {
             return Err(Error::setting(
                 "window",
                 self.window,

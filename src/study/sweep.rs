@@ -555,14 +555,9 @@ pub fn open(dir: &Path) -> Result<(MapConfig, MapTable)> {
             ))
         })?;
     config.check().map_err(|e| read(ReadError(e)))?;
-    let cells = config.grid.x.count * config.grid.y.count;
-    let table = MapTable::of_file(file, config.basin.map(|b| b.max)).map_err(read)?;
-    if table.rows() != cells {
-        return Err(read(ReadError(format!(
-            "it has {} rows where its grid has {cells} cells",
-            table.rows()
-        ))));
-    }
+    let table = MapTable::of_file(file, config.basin.map(|b| b.max))
+        .and_then(|t| t.placed(&config.grid, config.x0))
+        .map_err(read)?;
     Ok((config, table))
 }
 

@@ -8,6 +8,7 @@ use crate::core::model::Mode;
 use crate::core::observe::Observables;
 use crate::core::progress::Progress;
 use crate::core::size;
+use crate::ensemble::BackendError;
 use crate::error::{Error, Result};
 use crate::io::export::{num, Table, WriteError, VERSION};
 use crate::io::output::{Command, OutDir, RunInfo};
@@ -17,6 +18,7 @@ use crate::io::plot::{
 };
 use crate::io::style::{label, palette, significant, tick, FigureStyle};
 use crate::io::tiles::MapConfig;
+use crate::reference::ReferenceError;
 use crate::reference::{Record, Run, Sample, SolverConfig};
 use crate::study::map::fixed_parameters;
 use crate::study::setup::{state_words, Model, Times};
@@ -134,6 +136,13 @@ impl TraceConfig {
     /// The run this configuration asks for, every setting checked, and
     /// its end time.
     fn checked(&self) -> Result<(Run, f64)> {
+        if self.plot_periods < 1 {
+            return Err(Error::setting(
+                "plot_periods",
+                self.plot_periods,
+                "must be at least 1 (the figures show the last periods of the run)",
+            ));
+        }
         let params = self.model.params()?;
         let horizon = self.times.horizon(&params)?;
         let period = params.period();
@@ -174,16 +183,25 @@ impl TraceConfig {
 
     /// Integrates `run` (with the spectrum if asked), each sample handed
     /// to `sample` as it comes.
+    /// Integrates `run` (with the spectrum if asked), each sample handed
+    /// to `sample` as it comes, until `sample` says stop (its own error is
+    /// the caller's to report) or the watcher asks (cancelled).
     fn integrate(
         &self,
         run: &Run,
         progress: &dyn Progress,
-        sample: &mut dyn FnMut(&Sample),
+        sample: &mut dyn FnMut(&Sample) -> bool,
     ) -> Result<Record> {
         progress.begin("trace", 0);
-        let integrated = run.integrate_streaming(self.lyapunov, sample);
+        let halt = || progress.cancelled();
+        let integrated = run.integrate_streaming(self.lyapunov, sample, &halt);
         progress.end();
-        Ok(integrated?)
+        match integrated {
+            Err(ReferenceError::Stopped { .. }) if progress.cancelled() => {
+                Err(Error::Backend(BackendError::Cancelled))
+            }
+            other => Ok(other?),
+        }
     }
 
     /// The report of a traced run of this configuration.
@@ -236,6 +254,7 @@ pub(crate) fn compute(config: &TraceConfig, progress: &dyn Progress) -> Result<T
         if s.t >= from {
             shown.push(*s)
         }
+        true
     })?;
     record.samples = shown;
     let report = config.report(&record, started.elapsed().as_secs_f64());
@@ -260,8 +279,16 @@ pub fn run(config: &TraceConfig, progress: &dyn Progress) -> Result<TraceReport>
         &work.join("trace.csv"),
         shown_from(&run, t_end, config.plot_periods),
     )?;
-    let mut record = config.integrate(&run, progress, &mut |s| stream.push(s))?;
-    record.samples = stream.save()?;
+    let integrated = config.integrate(&run, progress, &mut |s| stream.push(s));
+    let kept = format!(
+        "the trace stopped there, and nothing of it was kept ({} is as it was)",
+        config.out.display()
+    );
+    if let Some(e) = stream.error.take() {
+        return Err(e.kept(&kept).into());
+    }
+    let mut record = integrated?;
+    record.samples = stream.save().map_err(|e| e.kept(&kept))?;
     let seconds = started.elapsed().as_secs_f64();
     write_events(&work.join("events.csv"), &record)?;
     draw_trace(
@@ -321,7 +348,7 @@ fn trace_figure(run: &Run, record: &Record, t_end: f64, plot_periods: u32) -> Ti
             "{}, duty {}: the last {} periods",
             o.regime.name().replace('_', "-"),
             tick((o.duty * 1e4).round() / 1e4),
-            plot_periods.max(1)
+            shown_periods(run, t_end, plot_periods)
         ),
         subtitle: fixed_parameters(&params, &[], run.backlash),
         t_range: (t0, t_end),
@@ -488,7 +515,7 @@ pub(crate) struct SampleStream {
     table: Table,
     shown_from: f64,
     pub shown: Vec<Sample>,
-    error: Option<WriteError>,
+    pub error: Option<WriteError>,
 }
 
 impl SampleStream {
@@ -501,10 +528,11 @@ impl SampleStream {
         })
     }
 
-    /// Takes one sample (a write error is kept and reported by `save`).
-    pub(crate) fn push(&mut self, s: &Sample) {
+    /// Takes one sample; false once a write has failed (the error is
+    /// kept, and the caller stops).
+    pub(crate) fn push(&mut self, s: &Sample) -> bool {
         if self.error.is_some() {
-            return;
+            return false;
         }
         if s.t >= self.shown_from {
             self.shown.push(*s);
@@ -521,6 +549,7 @@ impl SampleStream {
         if let Err(e) = self.table.row(row) {
             self.error = Some(e);
         }
+        self.error.is_none()
     }
 
     /// Moves trace.csv into place, and gives back the samples shown.
@@ -531,6 +560,15 @@ impl SampleStream {
         self.table.save()?;
         Ok(self.shown)
     }
+}
+
+/// The periods the figure of a run ending at `t_end` really shows: at
+/// most `plot_periods`, and no more than the run has (its whole length
+/// in periods, the last one perhaps partial, rounded up).
+pub(crate) fn shown_periods(run: &Run, t_end: f64, plot_periods: u32) -> u32 {
+    let run_periods =
+        (t_end / run.params.period() * (1.0 - crate::study::setup::PERIOD_TOL)).ceil();
+    (plot_periods.max(1) as f64).min(run_periods.max(1.0)) as u32
 }
 
 /// The first time the figure of a run ending at `t_end` shows.

@@ -223,6 +223,16 @@ pub fn reference_observables(
     job: &Job,
     solver: impl Fn(&Params) -> SolverConfig + Sync,
 ) -> Result<Vec<Observables>, ReferenceError> {
+    reference_observables_until(job, solver, &|| false)
+}
+
+/// [`reference_observables`], every run stopped as soon as `halt` says so
+/// ([`ReferenceError::Stopped`]).
+pub(crate) fn reference_observables_until(
+    job: &Job,
+    solver: impl Fn(&Params) -> SolverConfig + Sync,
+    halt: &(dyn Fn() -> bool + Sync),
+) -> Result<Vec<Observables>, ReferenceError> {
     job.instances
         .par_iter()
         .map(|p| {
@@ -230,7 +240,7 @@ pub fn reference_observables(
                 solver: solver(p),
                 ..Run::new(*p, job.backlash, job.x0, job.horizon)
             }
-            .integrate()
+            .integrate_until(halt)
             .map(|r| r.observables)
         })
         .collect()
@@ -333,13 +343,19 @@ pub fn run(config: &ValidateConfig, progress: &dyn Progress) -> Result<ValidateR
     let job = ensemble.job(&s, instances)?;
     let started = Instant::now();
     progress.begin("reference", 0);
-    let reference = reference_observables(&job, |p| {
-        SolverConfig::for_params(p, config.rtol, config.rtol * 1e-2).expect("checked above")
-    });
+    let halt = || progress.cancelled();
+    let reference = reference_observables_until(
+        &job,
+        |p| SolverConfig::for_params(p, config.rtol, config.rtol * 1e-2).expect("checked above"),
+        &halt,
+    );
     progress.end();
-    let reference = reference.map_err(|source| Error::ReferenceAt {
-        at: "one of the grid's instances".into(),
-        source,
+    let reference = reference.map_err(|source| match source {
+        ReferenceError::Stopped { .. } => Error::Backend(crate::ensemble::BackendError::Cancelled),
+        source => Error::ReferenceAt {
+            at: "one of the grid's instances".into(),
+            source,
+        },
     })?;
     let reference_seconds = started.elapsed().as_secs_f64();
     let ctx = match config.cpu_only {

@@ -25,7 +25,7 @@ use std::time::{Duration, Instant};
 /// body (by its length, a chunked one decoded, or else up to the close).
 /// The page's API and chromedriver both answer with whole bodies, so this
 /// is all the client the tests need.
-fn http(method: &str, url: &str, body: &str) -> std::io::Result<(u16, Vec<u8>)> {
+pub(crate) fn http(method: &str, url: &str, body: &str) -> std::io::Result<(u16, Vec<u8>)> {
     let bad = |what: &str| std::io::Error::other(format!("{url}: {what}"));
     let rest = url.strip_prefix("http://").ok_or_else(|| bad("not http"))?;
     let (host, target) = rest.split_at(rest.find('/').unwrap_or(rest.len()));
@@ -110,15 +110,15 @@ fn small_map(dir: &Path) -> PathBuf {
 }
 
 /// A running `slidemap explore`, stopped when dropped.
-struct Served {
-    child: Child,
+pub(crate) struct Served {
+    pub(crate) child: Child,
     /// http://127.0.0.1:PORT
-    base: String,
-    token: String,
+    pub(crate) base: String,
+    pub(crate) token: String,
 }
 
 impl Served {
-    fn start(dir: &Path, extra: &[&std::ffi::OsStr]) -> Self {
+    pub(crate) fn start(dir: &Path, extra: &[&std::ffi::OsStr]) -> Self {
         Self::start_with_tmp(dir, extra, &std::env::temp_dir())
     }
 
@@ -148,12 +148,12 @@ impl Served {
         }
     }
 
-    fn url(&self, path: &str, query: &str) -> String {
+    pub(crate) fn url(&self, path: &str, query: &str) -> String {
         format!("{}{path}?token={}&{query}", self.base, self.token)
     }
 
     /// GET `path` with the token: the status and the body.
-    fn get(&self, path: &str, query: &str) -> (u16, String) {
+    pub(crate) fn get(&self, path: &str, query: &str) -> (u16, String) {
         let (status, body) = http("GET", &self.url(path, query), "").unwrap();
         (status, String::from_utf8_lossy(&body).into_owned())
     }
@@ -165,7 +165,7 @@ impl Served {
         body
     }
 
-    fn json(&self, path: &str, query: &str) -> Value {
+    pub(crate) fn json(&self, path: &str, query: &str) -> Value {
         let (status, body) = self.get(path, query);
         assert_eq!(status, 200, "{path}?{query}: {body}");
         serde_json::from_str(&body).unwrap()

@@ -22,6 +22,7 @@ mod matrix;
 mod outputs;
 mod parity;
 mod reference;
+mod server;
 mod shaders;
 mod simt;
 mod style;

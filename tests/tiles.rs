@@ -654,6 +654,130 @@ fn the_kubernetes_example_runs_commands_that_parse_with_its_shard_count() {
     assert!(stderr(&o).contains("no manifest.json"), "{}", stderr(&o));
 }
 
+/// `cols` with column `name` multiplied by 10.
+fn times_ten(cols: Vec<Forged>, name: &str) -> Vec<Forged> {
+    use parquet::record::Field;
+    cols.into_iter()
+        .map(|(n, v)| {
+            let v = match n == name {
+                true => v
+                    .into_iter()
+                    .map(|f| match f {
+                        Some(Field::Double(x)) => Some(Field::Double(10.0 * x)),
+                        other => other,
+                    })
+                    .collect(),
+                false => v,
+            };
+            (n, v)
+        })
+        .collect()
+}
+
+/// `cols` with their rows in the order `order` gives (row k is row
+/// `order[k]` of before).
+fn reordered(cols: Vec<Forged>, order: &[usize]) -> Vec<Forged> {
+    cols.into_iter()
+        .map(|(n, v)| (n, order.iter().map(|&r| v[r].clone()).collect()))
+        .collect()
+}
+
+/// A map read back (`open_map`, which explore and Python's open_map use)
+/// places every row by its own cell (ix, iy), whatever order another tool
+/// rewrote the rows in, and refuses a file with a cell twice (so one
+/// missing), a cell outside its grid, or a row whose parameters are not
+/// its cell's, each saying which.
+#[test]
+fn a_map_read_back_places_its_rows_by_their_cells() {
+    use parquet::record::Field;
+    let root = tempfile::tempdir().unwrap();
+    let good = root.path().join("good");
+    let o = slidemap()
+        .args([
+            "sweep",
+            "--x",
+            "fs=0:3:8",
+            "--y",
+            "f0=2:5:8",
+            "--backend",
+            "cpu",
+        ])
+        .args(["--transient", "20", "--window", "10", "--out"])
+        .arg(&good)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (_, original) = slidemap::open_map(&good).unwrap();
+    let duty: Vec<f64> = match &original.columns.iter().find(|c| c.0 == "duty").unwrap().1 {
+        slidemap::Values::Real(v) => v.clone(),
+        other => panic!("{other:?}"),
+    };
+    let mut by_duty: Vec<usize> = (0..64).collect();
+    by_duty.sort_by(|&a, &b| duty[a].total_cmp(&duty[b]).then(b.cmp(&a)));
+    let shuffled: Vec<usize> = (0..64).map(|k| (k * 37 + 11) % 64).collect();
+    let reversed: Vec<usize> = (0..64).rev().collect();
+    let file = |dir: &Path| dir.join("map.parquet");
+    for (what, order) in [
+        ("sorted by duty", by_duty),
+        ("shuffled", shuffled),
+        ("reversed", reversed),
+    ] {
+        let dir = root.path().join("reordered");
+        let _ = std::fs::remove_dir_all(&dir);
+        copy_dir(&good, &dir);
+        forge(&file(&dir), |cols| reordered(cols, &order));
+        let (_, read) = slidemap::open_map(&dir).unwrap();
+        assert_eq!(read.columns, original.columns, "{what}: cells moved");
+    }
+    let twice: Vec<usize> = (0..64).map(|k| if k == 9 { 5 } else { k }).collect();
+    let outside = |cols: Vec<Forged>| -> Vec<Forged> {
+        cols.into_iter()
+            .map(|(n, mut v)| {
+                if n == "ix" {
+                    v[3] = Some(Field::UInt(99));
+                }
+                (n, v)
+            })
+            .collect()
+    };
+    let bad: [(&str, Box<dyn Fn(Vec<Forged>) -> Vec<Forged>>, &[&str]); 3] = [
+        (
+            "a cell twice",
+            Box::new(move |c| reordered(c, &twice)),
+            &["rows 5 and 9 are both cell (5, 0)", "missing"],
+        ),
+        (
+            "a cell outside",
+            Box::new(outside),
+            &["row 3 is cell (99, 0), outside its 8 by 8 grid"],
+        ),
+        (
+            "fs ten times larger",
+            Box::new(|c| times_ten(c, "fs")),
+            &["its fs is", "where cell", "has"],
+        ),
+    ];
+    for (what, edit, needles) in bad {
+        let dir = root.path().join("bad");
+        let _ = std::fs::remove_dir_all(&dir);
+        copy_dir(&good, &dir);
+        forge(&file(&dir), edit);
+        let message = slidemap::open_map(&dir).unwrap_err().to_string();
+        for n in needles {
+            assert!(message.contains(n), "{what}: '{n}' not in {message}");
+        }
+        // explore refuses it in one line, the same way.
+        let o = slidemap()
+            .arg("explore")
+            .arg(&dir)
+            .args(["--no-open", "--port", "0"])
+            .output()
+            .unwrap();
+        assert!(!o.status.success(), "{what}");
+        assert!(stderr(&o).contains(needles[0]), "{what}: {}", stderr(&o));
+    }
+}
+
 /// A part's column as a forger edits it: its name, and its values (`None`
 /// a null).
 type Forged = (String, Vec<Option<parquet::record::Field>>);
@@ -662,6 +786,12 @@ type Forged = (String, Vec<Option<parquet::record::Field>>);
 /// metadata: a part as a forger would make it, with the parquet crate's own
 /// row reader and column writers, every column nullable.
 fn forge_part(out: &Path, t: usize, edit: impl Fn(Vec<Forged>) -> Vec<Forged>) {
+    forge(&out.join(format!("parts/tile-{t:06}.parquet")), edit)
+}
+
+/// Rewrites the Parquet table at `path` with `edit` applied to its
+/// columns, keeping its metadata (see [`forge_part`]).
+fn forge(path: &Path, edit: impl Fn(Vec<Forged>) -> Vec<Forged>) {
     use parquet::basic::{LogicalType, Repetition, Type as Physical};
     use parquet::column::writer::ColumnWriter;
     use parquet::data_type::ByteArray;
@@ -669,8 +799,7 @@ fn forge_part(out: &Path, t: usize, edit: impl Fn(Vec<Forged>) -> Vec<Forged>) {
     use parquet::record::Field;
     use parquet::schema::types::Type;
     use std::sync::Arc;
-    let path = out.join(format!("parts/tile-{t:06}.parquet"));
-    let reader = SerializedFileReader::new(std::fs::File::open(&path).unwrap()).unwrap();
+    let reader = SerializedFileReader::new(std::fs::File::open(path).unwrap()).unwrap();
     let meta = reader.metadata().file_metadata();
     let kv = meta.key_value_metadata().cloned();
     let mut columns: Vec<Forged> = meta
@@ -709,7 +838,7 @@ fn forge_part(out: &Path, t: usize, edit: impl Fn(Vec<Forged>) -> Vec<Forged>) {
     let props = parquet::file::properties::WriterProperties::builder()
         .set_key_value_metadata(kv)
         .build();
-    let file = std::fs::File::create(&path).unwrap();
+    let file = std::fs::File::create(path).unwrap();
     let mut w =
         parquet::file::writer::SerializedFileWriter::new(file, Arc::new(root), Arc::new(props))
             .unwrap();
@@ -917,6 +1046,11 @@ fn merge_trusts_nothing_it_reads() {
                 })
             }),
             &["tile-000003.parquet", "column duty is Utf8, not Float64"],
+        ),
+        (
+            "fs ten times larger",
+            Box::new(|d: &Path| forge_part(d, 2, |cols| times_ten(cols, "fs"))),
+            &["tile-000002.parquet", "its fs is", "where cell"],
         ),
         (
             "alpha dropped",

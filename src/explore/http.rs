@@ -191,12 +191,13 @@ pub(crate) fn read(
     let mut head = Vec::with_capacity(1024);
     let mut buf = [0u8; 4096];
     let end = loop {
-        if let Some(end) = head.windows(4).position(|w| w == b"\r\n\r\n") {
-            break end;
-        }
-        if head.len() > MAX_HEAD {
+        let end = head.windows(4).position(|w| w == b"\r\n\r\n");
+        if end.unwrap_or(head.len()) > MAX_HEAD {
             let why = format!("the request's head is over {MAX_HEAD} bytes");
             return refuse(stream, 431, &why);
+        }
+        if let Some(end) = end {
+            break end;
         }
         match read_before(&mut stream, &mut buf, deadline) {
             Ok(0) => return None,

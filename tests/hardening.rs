@@ -1086,3 +1086,150 @@ fn a_replay_of_every_bad_input_class_is_clean() {
         classes.len()
     );
 }
+
+/// A full disk stops a writer at its first failed write, saying so and
+/// what was kept. The disk is a 2 MB tmpfs in a mount namespace of the
+/// test's own (`unshare`, which needs no root where user namespaces are
+/// allowed); where it cannot be made, the test says it skipped.
+#[test]
+fn a_full_disk_stops_the_run_at_once_and_keeps_nothing_half_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let disk = dir.path().join("disk");
+    std::fs::create_dir(&disk).unwrap();
+    let can = std::process::Command::new("unshare")
+        .args(["-Urm", "sh", "-c"])
+        .arg(format!("mount -t tmpfs -o size=2m none {}", disk.display()))
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !can {
+        common::skipped("a full disk (no unshare -Urm with a tmpfs here)");
+        return;
+    }
+    let started = std::time::Instant::now();
+    let script = format!(
+        "mount -t tmpfs -o size=2m none {d} && {bin} trace --transient 20 --window 10 --dt-out 1e-6 --out {d}/trace; echo status=$?; ls -A {d}",
+        d = disk.display(),
+        bin = env!("CARGO_BIN_EXE_slidemap"),
+    );
+    let o = std::process::Command::new("unshare")
+        .args(["-Urm", "sh", "-c", &script])
+        .output()
+        .unwrap();
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr),
+    );
+    assert!(
+        started.elapsed() < Duration::from_secs(20),
+        "{:?}",
+        started.elapsed()
+    );
+    assert!(stdout.contains("status=1"), "{stdout} {stderr}");
+    assert!(stderr.contains("no space left on the device"), "{stderr}");
+    assert!(stderr.contains("nothing of it was kept"), "{stderr}");
+    // Nothing is left on the disk: no result, no staging folder.
+    assert_eq!(
+        stdout.lines().filter(|l| !l.starts_with("status=")).count(),
+        0,
+        "{stdout}"
+    );
+}
+
+/// `--out .` (and `''`, which Python makes `.`) in the current folder:
+/// refused in one line that says why and what to give instead, and the
+/// folder left as it was.
+#[test]
+fn the_current_folder_is_refused_as_an_output_folder_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases: [&[&str]; 3] = [
+        &["trace", "--transient", "20", "--window", "10"],
+        &[
+            "bifurcation",
+            "--param",
+            "fs=0:3:3",
+            "--transient",
+            "20",
+            "--window",
+            "10",
+        ],
+        &["reproduce", "--quick"],
+    ];
+    for args in cases {
+        for out in [".", "..", ""] {
+            let o = slidemap()
+                .args(args)
+                .args(["--out", out])
+                .current_dir(dir.path())
+                .output()
+                .unwrap();
+            let stderr = String::from_utf8_lossy(&o.stderr);
+            assert!(!o.status.success(), "{args:?} --out '{out}'");
+            if !out.is_empty() {
+                assert!(
+                    stderr.contains("is the current folder (or holds it)"),
+                    "{stderr}"
+                );
+                assert!(stderr.contains("such as ./out"), "{stderr}");
+            }
+            assert_eq!(
+                std::fs::read_dir(dir.path()).unwrap().count(),
+                0,
+                "{args:?}"
+            );
+        }
+    }
+}
+
+/// Figure widths too narrow to lay out are refused with the narrowest
+/// that can be, a width without its unit with a word on the unit; and the
+/// trace's --periods is checked, its title saying the periods it shows.
+#[test]
+fn figure_widths_and_trace_periods_are_what_can_be_drawn() {
+    for (width, needle) in [
+        ("2in", "the narrowest whose map and colour bar fit"),
+        ("300px", "(808px)"),
+        ("3.5", "with its unit"),
+    ] {
+        let o = slidemap()
+            .args([
+                "sweep",
+                "--x",
+                "fs=1:2:2",
+                "--y",
+                "f0=2:3:2",
+                "--figure-width",
+                width,
+            ])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&o.stderr);
+        // A flag's value refused as the command line is read (exit 2).
+        assert_eq!(o.status.code(), Some(2), "{width}: {stderr}");
+        common::one_error(&stderr, &[width, needle]);
+    }
+    refused(&["trace", "--periods", "0"], &["--periods 0", "at least 1"]);
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("t");
+    slidemap()
+        .args([
+            "trace",
+            "--transient",
+            "6",
+            "--window",
+            "3",
+            "--periods",
+            "1000000",
+        ])
+        .args(["--figure-format", "svg", "--out"])
+        .arg(&out)
+        .assert()
+        .success();
+    let svg = std::fs::read_to_string(out.join("trace.svg")).unwrap();
+    // 6 + 3 time units of a 2π/10 period: 15 periods (the last partial).
+    assert!(
+        svg.contains("the last 15 periods"),
+        "{}",
+        &svg[..svg.len().min(4000)]
+    );
+    assert!(!svg.contains("1000000"));
+}

@@ -163,6 +163,8 @@ pub fn flags(message: &str) -> String {
         Some(match name.strip_prefix("set ") {
             // `set fs` names the parameter, which keeps its spelling.
             Some(param) => format!("--set {param}"),
+            // The trace's flag is shorter than its setting.
+            None if name == "plot_periods" => "--periods".into(),
             None => format!("--{}", name.replace('_', "-")),
         })
     })

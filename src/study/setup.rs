@@ -420,6 +420,22 @@ mod tests {
             Times::of_horizon(odd, &params).horizon(&params).unwrap(),
             odd
         );
+        // A window of one period (2π/10 to the last bit, as a user types
+        // it) gives times that give it back, on every period tried: the
+        // shortest decimal that rounds to one period (0.6) is shorter
+        // than one, and is passed over.
+        for omega in [10.0, 3.0, 1.0, 7.3, 0.25] {
+            let mut p = params;
+            p.set("omega", omega).unwrap();
+            let one = Times {
+                transient: 6.0,
+                window: p.period(),
+            };
+            let h = one.horizon(&p).unwrap();
+            assert_eq!(h.window_periods, 1);
+            let back = Times::of_horizon(h, &p);
+            assert_eq!(back.horizon(&p).unwrap(), h, "omega {omega}: {back:?}");
+        }
     }
 
     #[test]

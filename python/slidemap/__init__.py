@@ -20,8 +20,8 @@ import ipaddress
 import json
 import numbers
 import sys
-import warnings
 import tempfile
+import warnings
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Dict, Iterator, List, Mapping, Optional, Sequence, Tuple, Union
@@ -61,7 +61,11 @@ AxisArg = Union[str, Tuple[str, float, float, int]]
 def _shown(value: Any) -> str:
     """A value as a message shows it: a huge integer in scientific notation."""
     if isinstance(value, numbers.Integral) and abs(int(value)) >= 10**16:
-        return f"{float(value):.4g}" if abs(int(value)) < 10**308 else f"an integer of {len(str(abs(int(value))))} digits"
+        return (
+            f"{float(value):.4g}"
+            if abs(int(value)) < 10**308
+            else f"an integer of {len(str(abs(int(value))))} digits"
+        )
     return repr(value)
 
 
@@ -73,16 +77,20 @@ def _scalar(value: Any) -> Any:
 
 
 def _is_bool(value: Any) -> bool:
-    return isinstance(value, bool) or type(value).__name__ == "bool_" or getattr(getattr(value, "dtype", None), "kind", None) == "b"
+    return (
+        isinstance(value, bool)
+        or type(value).__name__ == "bool_"
+        or getattr(getattr(value, "dtype", None), "kind", None) == "b"
+    )
 
 
 def _number(keyword: str, value: Any) -> float:
     """Any real number (Python's, numpy's scalars and 0-d arrays) as a float."""
-    if _is_bool(value):
-        raise SettingError(f"{keyword} {value!r} must be a number, not a boolean")
     plain = _scalar(value)
+    if _is_bool(value):
+        raise SettingError(f"{keyword} {_shown(plain)} must be a number, not a boolean")
     if isinstance(plain, bool) or not isinstance(plain, numbers.Real):
-        raise SettingError(f"{keyword} {value!r} must be a number")
+        raise SettingError(f"{keyword} {_shown(plain)} must be a number")
     try:
         return float(plain)
     except OverflowError:
@@ -91,11 +99,11 @@ def _number(keyword: str, value: Any) -> float:
 
 def _count(keyword: str, value: Any, low: int = 0, high: int = 2**63 - 1) -> int:
     """Any whole number (Python's, numpy's integer scalars and 0-d arrays) from ``low`` to ``high``."""
-    if _is_bool(value):
-        raise SettingError(f"{keyword} {value!r} must be an integer, not a boolean")
     plain = _scalar(value)
+    if _is_bool(value):
+        raise SettingError(f"{keyword} {_shown(plain)} must be an integer, not a boolean")
     if isinstance(plain, bool) or not isinstance(plain, numbers.Integral):
-        raise SettingError(f"{keyword} {value!r} must be an integer")
+        raise SettingError(f"{keyword} {_shown(plain)} must be an integer")
     plain = int(plain)
     if not low <= plain <= high:
         raise SettingError(f"{keyword} {_shown(plain)} must be an integer from {low} to {high}")
@@ -106,7 +114,7 @@ def _flag(keyword: str, value: Any) -> bool:
     """True or False (Python's or numpy's); nothing else, not even "no"."""
     if _is_bool(value) and getattr(value, "ndim", 0) == 0:
         return bool(value)
-    raise SettingError(f"{keyword} {value!r} must be True or False")
+    raise SettingError(f"{keyword} {_shown(_scalar(value))} must be True or False")
 
 
 def _settings(set: Optional[Mapping[str, float]]) -> List[Tuple[str, float]]:
@@ -361,7 +369,15 @@ def validate(
     common = _common("auto", "f32", transient, window, steps_per_period, set, False, x0)
     x, y = _axis("x", x), _axis("y", y)
     report, (table,) = _study(
-        _slidemap.validate, ["validate.csv"], out, progress, x, y, _flag("paper_points", paper_points), _flag("cpu_only", cpu_only), common
+        _slidemap.validate,
+        ["validate.csv"],
+        out,
+        progress,
+        x,
+        y,
+        _flag("paper_points", paper_points),
+        _flag("cpu_only", cpu_only),
+        common,
     )
     report["table"] = table
     return report
@@ -437,7 +453,9 @@ def explore(
         raise SettingError(f"host {host!r} is not an IP address") from None
     if not loopback:
         # As the command line says it: the page then serves every network.
-        message = f"slidemap: listening on {host}: any machine that can reach it and knows the token can drive it"
+        message = (
+            f"slidemap: listening on {host}: any machine that can reach it and knows the token can drive it"
+        )
         warnings.warn(message, UserWarning, stacklevel=2)
         print(message, file=sys.stderr)
     path = None if path is None else Path(path)

@@ -21,7 +21,9 @@ def watcher(progress: ProgressArg) -> Tuple[Optional[Watcher], Callable[[], None
     if progress is not None and not isinstance(progress, bool) and type(progress).__name__ != "bool_":
         from .errors import SettingError
 
-        raise SettingError(f"progress {progress!r} must be True, False, None or a callable of (stage, done, total)")
+        raise SettingError(
+            f"progress {progress!r} must be True, False, None or a callable of (stage, done, total)"
+        )
     if not progress:
         return None, lambda: None
     try:

@@ -740,7 +740,8 @@ fn a_map_read_back_places_its_rows_by_their_cells() {
             })
             .collect()
     };
-    let bad: [(&str, Box<dyn Fn(Vec<Forged>) -> Vec<Forged>>, &[&str]); 3] = [
+    type Edit = Box<dyn Fn(Vec<Forged>) -> Vec<Forged>>;
+    let bad: [(&str, Edit, &[&str]); 3] = [
         (
             "a cell twice",
             Box::new(move |c| reordered(c, &twice)),

@@ -30,10 +30,18 @@ impl WriteError {
 
     /// An error of the writer of `path` (a Parquet or CSV library's).
     pub(crate) fn writing(path: &Path, why: impl std::fmt::Display) -> Self {
+        // A library's wrapping of the OS's words for a full disk
+        // ("External: No space left on device (os error 28)").
+        let why = why.to_string();
+        let full = why.contains("(os error 28)") || why.contains("No space left on device");
         Self {
             doing: "write",
             path: path.display().to_string(),
-            why: why.to_string(),
+            why: if full {
+                "no space left on the device".into()
+            } else {
+                why
+            },
         }
     }
 

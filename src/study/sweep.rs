@@ -405,7 +405,15 @@ pub fn run(config: &SweepConfig, progress: &dyn Progress) -> Result<SweepReport>
         backend.as_ref(),
         &template,
         progress,
-        |t, obs| Ok(store.write(t, &obs)?),
+        |t, obs| {
+            store.write(t, &obs).map_err(|e| match e {
+                TileError::Write(w) => TileError::Write(w.kept(
+                    "the tiles finished before it are kept, and the same command resumes from them once there is room",
+                )),
+                e => e,
+            })?;
+            Ok(())
+        },
     );
     progress.end();
     computed?;

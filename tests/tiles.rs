@@ -455,7 +455,10 @@ fn a_full_or_read_only_disk_is_one_line_and_loses_no_finished_tile() {
     assert_eq!(full.status.code(), Some(1), "{text}");
     let last = text.trim().lines().last().unwrap();
     assert!(last.contains("no space left on the device"), "{text}");
-    assert!(last.contains("the tiles finished before it are kept"), "{text}");
+    assert!(
+        last.contains("the tiles finished before it are kept"),
+        "{text}"
+    );
     assert!(!kept.is_empty() && kept.len() < 16, "{kept:?}");
     assert!(
         kept.iter()

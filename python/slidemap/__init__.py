@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import contextlib
 import html
-import ipaddress
 import json
 import numbers
 import sys
@@ -28,7 +27,7 @@ from typing import Any, Dict, Iterator, List, Mapping, Optional, Sequence, Tuple
 
 from . import _slidemap
 from ._map import Map
-from ._progress import ProgressArg, watcher
+from ._progress import ProgressArg, is_bool, watcher
 from .errors import BackendError, DataError, Error, IntegrationError, SettingError
 
 __all__ = [
@@ -76,20 +75,12 @@ def _scalar(value: Any) -> Any:
     return value
 
 
-def _is_bool(value: Any) -> bool:
-    return (
-        isinstance(value, bool)
-        or type(value).__name__ == "bool_"
-        or getattr(getattr(value, "dtype", None), "kind", None) == "b"
-    )
-
-
 def _number(keyword: str, value: Any) -> float:
     """Any real number (Python's, numpy's scalars and 0-d arrays) as a float."""
     plain = _scalar(value)
-    if _is_bool(value):
+    if is_bool(value):
         raise SettingError(f"{keyword} {_shown(plain)} must be a number, not a boolean")
-    if isinstance(plain, bool) or not isinstance(plain, numbers.Real):
+    if not isinstance(plain, numbers.Real):
         raise SettingError(f"{keyword} {_shown(plain)} must be a number")
     try:
         return float(plain)
@@ -100,9 +91,9 @@ def _number(keyword: str, value: Any) -> float:
 def _count(keyword: str, value: Any, low: int = 0, high: int = 2**63 - 1) -> int:
     """Any whole number (Python's, numpy's integer scalars and 0-d arrays) from ``low`` to ``high``."""
     plain = _scalar(value)
-    if _is_bool(value):
+    if is_bool(value):
         raise SettingError(f"{keyword} {_shown(plain)} must be an integer, not a boolean")
-    if isinstance(plain, bool) or not isinstance(plain, numbers.Integral):
+    if not isinstance(plain, numbers.Integral):
         raise SettingError(f"{keyword} {_shown(plain)} must be an integer")
     plain = int(plain)
     if not low <= plain <= high:
@@ -112,7 +103,7 @@ def _count(keyword: str, value: Any, low: int = 0, high: int = 2**63 - 1) -> int
 
 def _flag(keyword: str, value: Any) -> bool:
     """True or False (Python's or numpy's); nothing else, not even "no"."""
-    if _is_bool(value) and getattr(value, "ndim", 0) == 0:
+    if is_bool(value) and getattr(value, "ndim", 0) == 0:
         return bool(value)
     raise SettingError(f"{keyword} {_shown(_scalar(value))} must be True or False")
 
@@ -447,21 +438,15 @@ def explore(
     :attr:`Explorer.url`."""
     if port is not None:
         port = _count("port", port, 0, 65535)
-    try:
-        loopback = ipaddress.ip_address(str(host)).is_loopback
-    except ValueError:
-        raise SettingError(f"host {host!r} is not an IP address") from None
-    if not loopback:
-        # As the command line says it: the page then serves every network.
-        message = (
-            f"slidemap: listening on {host}: any machine that can reach it and knows the token can drive it"
-        )
-        warnings.warn(message, UserWarning, stacklevel=2)
-        print(message, file=sys.stderr)
     path = None if path is None else Path(path)
     boundary = None if boundary is None else Path(boundary)
     with _watched(progress) as call:
         served = _slidemap.explore(
             path, boundary, str(host), port, str(backend), str(precision), progress=call
         )
+    if served.exposure:
+        # As the command line warns of it: the page serves every network.
+        message = f"slidemap: {served.exposure}"
+        warnings.warn(message, UserWarning, stacklevel=2)
+        print(message, file=sys.stderr)
     return Explorer(served)

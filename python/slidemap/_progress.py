@@ -12,13 +12,22 @@ ProgressArg = Union[bool, Watcher, None]
 _UNITS = {"sweep": "steps", "reading tiles": "cells"}
 
 
+def is_bool(value: object) -> bool:
+    """Whether ``value`` is a boolean: Python's, numpy's, or a numpy array of them."""
+    return (
+        isinstance(value, bool)
+        or type(value).__name__ == "bool_"
+        or getattr(getattr(value, "dtype", None), "kind", None) == "b"
+    )
+
+
 def watcher(progress: ProgressArg) -> Tuple[Optional[Watcher], Callable[[], None]]:
     """The callable the native module calls with ``(stage, done, total)``,
     and what closes it. ``progress`` is True (a tqdm bar if tqdm is
     installed), False or None (quiet), or a callable of that signature."""
     if callable(progress):
         return progress, lambda: None
-    if progress is not None and not isinstance(progress, bool) and type(progress).__name__ != "bool_":
+    if progress is not None and not is_bool(progress):
         from .errors import SettingError
 
         raise SettingError(

@@ -48,6 +48,7 @@ class Served:
     """A served explore page: ``url``, ``running`` and ``stop()``."""
 
     url: str
+    exposure: Optional[str]
     running: bool
     def stop(self) -> None: ...
 

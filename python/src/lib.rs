@@ -478,6 +478,8 @@ fn devices(py: Python<'_>) -> PyResult<String> {
 #[pyclass(module = "slidemap._slidemap")]
 struct Served {
     url: String,
+    /// What to warn of: the page listens beyond this machine.
+    exposure: Option<String>,
     stop: Arc<AtomicBool>,
     thread: Option<std::thread::JoinHandle<()>>,
 }
@@ -487,6 +489,11 @@ impl Served {
     #[getter]
     fn url(&self) -> &str {
         &self.url
+    }
+
+    #[getter]
+    fn exposure(&self) -> Option<&str> {
+        self.exposure.as_deref()
     }
 
     #[getter]
@@ -529,7 +536,7 @@ fn explore(
     use slidemap::explore::{ExploreConfig, Explorer};
     let host = host
         .parse()
-        .map_err(|_| bad(py, format!("host {host:?} is not an IP address")))?;
+        .map_err(|_| bad(py, format!("host '{host}' is not an IP address")))?;
     let config = ExploreConfig {
         dir: path,
         boundary,
@@ -547,6 +554,7 @@ fn explore(
     };
     let explorer = run(py, progress.as_ref(), |w| Explorer::open(&config, w))?;
     let url = explorer.url().to_string();
+    let exposure = explorer.exposure();
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
     let thread = std::thread::Builder::new()
@@ -555,6 +563,7 @@ fn explore(
         .map_err(|e| PyRuntimeError::new_err(format!("slidemap: no thread to serve on: {e}")))?;
     Ok(Served {
         url,
+        exposure,
         stop,
         thread: Some(thread),
     })

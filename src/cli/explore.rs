@@ -71,8 +71,8 @@ pub fn run(a: ExploreArgs) -> Result<()> {
     println!("{url}");
     std::io::stdout().flush()?;
     eprintln!("slidemap: serving the page at {url} (Ctrl-C stops it)");
-    if !a.host.is_loopback() {
-        eprintln!("slidemap: listening on {}: any machine that can reach it and knows the token can drive it", a.host);
+    if let Some(warning) = explorer.exposure() {
+        eprintln!("slidemap: {warning}");
     }
     if !a.no_open {
         open_browser(&url);

@@ -159,11 +159,6 @@ impl Connections {
             let _ = o.stream.shutdown(Shutdown::Both);
         }
     }
-
-    /// How many are open.
-    pub(crate) fn len(&self) -> usize {
-        self.open.lock().unwrap_or_else(|e| e.into_inner()).len()
-    }
 }
 
 impl Drop for Place<'_> {

@@ -21,6 +21,14 @@ use crate::study::trace::{compute as trace, TraceConfig};
 use serde_json::{json, Value};
 use std::path::Path;
 
+/// The bytes of one row of a map's table in memory.
+fn row_bytes(lyapunov: bool, basin: bool) -> usize {
+    map_columns(lyapunov, basin)
+        .iter()
+        .map(|(_, k)| Values::cell_bytes(*k))
+        .sum()
+}
+
 /// A map in memory: its configuration, its table, each instance's
 /// observables and a basin map's attractor labels.
 pub(crate) struct Held {
@@ -76,10 +84,7 @@ impl Held {
     /// made of them, the observables read back from it, and a basin
     /// map's labels and their names.
     pub(crate) fn need(cells: usize, lyapunov: bool, basin: bool) -> u64 {
-        let row: usize = map_columns(lyapunov, basin)
-            .iter()
-            .map(|(_, k)| Values::cell_bytes(*k))
-            .sum();
+        let row = row_bytes(lyapunov, basin);
         let obs = 2 * std::mem::size_of::<Observables>();
         let labels = match basin {
             // A label, and its name as a String of a few bytes.
@@ -94,10 +99,7 @@ impl Held {
     /// PNG in base64 and the JSON text around it: at most 32 bytes a
     /// cell) and one Parquet export (its file, and the file read back).
     pub(crate) fn answer_bytes(cells: usize, lyapunov: bool, basin: bool, workers: usize) -> u64 {
-        let row: usize = map_columns(lyapunov, basin)
-            .iter()
-            .map(|(_, k)| Values::cell_bytes(*k))
-            .sum();
+        let row = row_bytes(lyapunov, basin);
         (cells as u64).saturating_mul((32 * workers + 2 * row) as u64)
     }
 

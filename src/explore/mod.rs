@@ -175,6 +175,17 @@ impl Explorer {
         &self.url
     }
 
+    /// What a front end warns of when the page listens beyond this
+    /// machine (not on a loopback address); none when it does not.
+    pub fn exposure(&self) -> Option<String> {
+        let ip = self.listener.local_addr().ok()?.ip();
+        (!ip.is_loopback()).then(|| {
+            format!(
+                "listening on {ip}: any machine that can reach it and knows the token can drive it"
+            )
+        })
+    }
+
     /// Answers requests until `stop` is set: each connection is read on
     /// a thread of its own under [`http`]'s limits, and at most `workers`
     /// requests are answered at once (a progress stream, which mostly
@@ -213,11 +224,6 @@ impl Explorer {
             }
             self.connections.close_all();
         });
-    }
-
-    /// The connections open now (for the tests of its limits).
-    pub fn connections(&self) -> usize {
-        self.connections.len()
     }
 }
 
@@ -500,19 +506,22 @@ impl State {
     /// export) for the largest of them.
     fn memory(&self) -> Memory {
         let maps = self.maps.lock().expect("not poisoned");
-        let held = maps.iter().flatten().map(|m| m.bytes()).sum();
-        let running = self.runs.bytes();
-        let largest = maps
-            .iter()
-            .flatten()
-            .map(|m| m.reply_bytes(self.workers()))
-            .max();
         Memory {
             budget: self.memory,
-            held,
-            running,
-            answers: largest.unwrap_or(0).max(self.runs.answer_bytes()),
+            held: maps.iter().flatten().map(|m| m.bytes()).sum(),
+            running: self.runs.bytes(),
+            answers: self.answers(&maps).max(self.runs.answer_bytes()),
         }
+    }
+
+    /// What the answers about the largest of `maps` may take at once.
+    fn answers(&self, maps: &[Option<Arc<Held>>]) -> u64 {
+        let workers = self.workers();
+        maps.iter()
+            .flatten()
+            .map(|m| m.reply_bytes(workers))
+            .max()
+            .unwrap_or(0)
     }
 
     fn workers(&self) -> usize {
@@ -527,11 +536,7 @@ impl State {
         let mut maps = self.maps.lock().expect("not poisoned");
         let bytes = |m: &Option<Arc<Held>>| m.as_ref().map_or(0, |m| m.bytes());
         let first = bytes(&maps[0]);
-        let answers = answers.max(
-            maps[0]
-                .as_ref()
-                .map_or(0, |m| m.reply_bytes(self.workers())),
-        );
+        let answers = answers.max(self.answers(&maps));
         let fixed = first.saturating_add(answers);
         let mb = |b: u64| format!("{:.0} MB", b as f64 / 1e6);
         if fixed.saturating_add(need) > self.memory {
@@ -603,11 +608,9 @@ impl State {
             map.config.basin.is_some(),
             self.workers(),
         );
-        if let Some(running) = self.runs.busy() {
-            return refuse(
-                409,
-                format!("zoom {running} is still running; cancel it or wait for it"),
-            );
+        // Refused before room is made for it, so no zoom is let go in vain.
+        if let Some(why) = self.runs.refusal() {
+            return refuse(409, why);
         }
         self.room(need, answers)?;
         let state = self.clone();

@@ -58,6 +58,17 @@ impl Run {
         self.outcome.lock().expect("not poisoned").clone()
     }
 
+    /// Why no other run may start while this one goes; none once it ended.
+    fn refusal(&self) -> Option<String> {
+        self.outcome().is_none().then(|| {
+            format!(
+                "zoom {} is still running ({:.0} s so far); cancel it or wait for it",
+                self.id,
+                self.started.elapsed().as_secs_f64()
+            )
+        })
+    }
+
     /// The run's progress as one event's data.
     fn progress(&self) -> String {
         json!({
@@ -89,12 +100,8 @@ impl Runs {
         finish: impl FnOnce(crate::study::sweep::ComputedMap) -> usize + Send + 'static,
     ) -> Result<Arc<Run>, String> {
         let mut latest = self.latest.lock().expect("not poisoned");
-        if let Some(run) = latest.as_ref().filter(|r| r.outcome().is_none()) {
-            return Err(format!(
-                "zoom {} is still running ({:.0} s so far); cancel it or wait for it",
-                run.id,
-                run.started.elapsed().as_secs_f64()
-            ));
+        if let Some(why) = latest.as_ref().and_then(|r| r.refusal()) {
+            return Err(why);
         }
         let run = Arc::new(Run {
             id: self.count.fetch_add(1, Ordering::Relaxed) + 1,
@@ -156,6 +163,11 @@ impl Runs {
     fn going(&self) -> Option<Arc<Run>> {
         let latest = self.latest.lock().expect("not poisoned");
         latest.as_ref().filter(|r| r.outcome().is_none()).cloned()
+    }
+
+    /// Why no zoom can start now: the one still going.
+    pub(crate) fn refusal(&self) -> Option<String> {
+        self.going().and_then(|r| r.refusal())
     }
 
     /// Whether a run is going.

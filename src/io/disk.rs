@@ -125,10 +125,6 @@ impl DiskError {
     }
 }
 
-/// Opens `path` for reading if it is a regular file of at most `cap`
-/// bytes: a link (even to a regular file), a folder, a FIFO, a socket or
-/// a device is refused by name, and the open can neither follow a link
-/// swapped in meanwhile nor block on a FIFO.
 /// Opens `rel` (plain names only) beneath the folder `dir` is open on,
 /// one name at a time relative to the folder handle before it and none
 /// of them a link (`openat` with `O_NOFOLLOW`), so that no swap of a
@@ -170,6 +166,10 @@ pub(crate) fn open_beneath(dir: &fs::File, rel: &Path) -> io::Result<fs::File> {
     at.ok_or_else(|| io::Error::new(io::ErrorKind::InvalidInput, "an empty path"))
 }
 
+/// Opens `path` for reading if it is a regular file of at most `cap`
+/// bytes: a link (even to a regular file), a folder, a FIFO, a socket or
+/// a device is refused by name, and the open can neither follow a link
+/// swapped in meanwhile nor block on a FIFO.
 pub(crate) fn open_regular(path: &Path, cap: u64) -> Result<fs::File, DiskError> {
     let shown = || path.display().to_string();
     match Entry::at(path) {

@@ -48,9 +48,7 @@ impl WriteError {
     /// An error of the CSV writer of `path`: a full disk said plainly.
     pub(crate) fn csv(path: &Path, e: csv::Error) -> Self {
         match e.kind() {
-            csv::ErrorKind::Io(io) => {
-                Self::at("write", path)(std::io::Error::new(io.kind(), io.to_string()))
-            }
+            csv::ErrorKind::Io(io) => Self::writing(path, io_why(io)),
             _ => Self::writing(path, e),
         }
     }

@@ -33,14 +33,25 @@ pub(crate) fn map_cells<'a>(
     o: &Observables,
     attractor: Option<&'a str>,
 ) -> Vec<Cell<'a>> {
-    let mut r = vec![Cell::Count(ix as u32), Cell::Count(iy as u32)];
-    r.extend(p.to_array().iter().map(|&v| Cell::Real(v)));
-    r.extend(x0.iter().map(|&v| Cell::Real(v)));
+    let mut r: Vec<Cell<'a>> = coordinate_cells((ix, iy), p, x0).collect();
     for c in o.cells() {
         r.push(c);
     }
     r.extend(attractor.map(Cell::Text));
     r
+}
+
+/// The first [`COORDINATES`] cells of a row: its cell's indices, its
+/// parameters and its initial state.
+fn coordinate_cells<'a>(
+    (ix, iy): (usize, usize),
+    p: &Params,
+    x0: [f64; 3],
+) -> impl Iterator<Item = Cell<'a>> {
+    [Cell::Count(ix as u32), Cell::Count(iy as u32)]
+        .into_iter()
+        .chain(p.to_array().into_iter().map(Cell::Real))
+        .chain(x0.into_iter().map(Cell::Real))
 }
 
 /// The columns that place a row: the indices, the parameters and the
@@ -58,25 +69,20 @@ pub(crate) fn coordinates_agree(
     found: &[Cell],
 ) -> Result<(), String> {
     let (ix, iy, p) = grid.instance(k);
-    let expected = map_cells((ix, iy), &p, grid.x0_of(k, x0), &Observables::BLANK, None);
-    let names = map_columns(false, false);
-    for ((name, _), (f, e)) in names
-        .iter()
-        .zip(found.iter().zip(&expected))
-        .take(COORDINATES)
-    {
-        let same = match (f, e) {
+    let expected = coordinate_cells((ix, iy), &p, grid.x0_of(k, x0));
+    for (column, (f, e)) in found.iter().zip(expected).enumerate() {
+        let same = match (f, &e) {
             (Cell::Real(a), Cell::Real(b)) => {
                 (a - b).abs() <= 1e-12 * a.abs().max(b.abs()).max(1.0)
             }
             (a, b) => a == b,
         };
         if !same {
-            let shown = |c: &Cell| cell_text(*c);
+            let (name, _) = map_columns(false, false)[column];
             return Err(format!(
                 "its {name} is {}, where cell ({ix}, {iy}) of the configuration's grid has {}",
-                shown(f),
-                shown(e)
+                cell_text(*f),
+                cell_text(e)
             ));
         }
     }

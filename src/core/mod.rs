@@ -13,3 +13,4 @@ pub mod progress;
 pub mod real;
 pub mod size;
 pub mod spectrum;
+pub mod system;

@@ -58,10 +58,7 @@ impl MapConfig {
     /// tells configurations apart; it is not meant to resist forgery.
     pub fn hash(&self) -> String {
         let text = serde_json::to_string(self).expect("a config always serialises");
-        let h = text.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-            (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
-        });
-        format!("{h:016x}")
+        crate::core::system::fnv_hex(text.as_bytes())
     }
 
     pub(crate) fn tiling(&self) -> Tiling {

@@ -1,0 +1,590 @@
+//! The expression graph of a model: every node made once (hash-consed), so
+//! that common subexpressions are shared, with symbolic derivatives taken on
+//! the graph itself, and a [`Tape`] that evaluates chosen roots in one pass
+//! over any [`Scalar`] (f64, or dual numbers in the tests).
+
+use std::collections::HashMap;
+
+/// A node's index in its [`Graph`]. Children always have smaller indices
+/// than their parents, so the nodes are in a topological order.
+pub type Id = u32;
+
+/// What the derivative is taken with respect to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Var {
+    State(u16),
+    Param(u16),
+    Time,
+}
+
+/// The comparison of a piecewise `if(a < b, …)` (`>` and `>=` are written
+/// with the operands swapped).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Cmp {
+    Lt,
+    Le,
+}
+
+impl Cmp {
+    /// Whether `a cmp b`.
+    pub fn holds(self, a: f64, b: f64) -> bool {
+        match self {
+            Cmp::Lt => a < b,
+            Cmp::Le => a <= b,
+        }
+    }
+}
+
+/// One node of the graph.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Op {
+    /// A constant, by its bits (so that nodes hash).
+    Const(u64),
+    Var(Var),
+    Neg(Id),
+    Add(Id, Id),
+    Sub(Id, Id),
+    Mul(Id, Id),
+    Div(Id, Id),
+    /// An integer power.
+    Powi(Id, i32),
+    Abs(Id),
+    Sign(Id),
+    Sqrt(Id),
+    Exp(Id),
+    Sin(Id),
+    Cos(Id),
+    Min(Id, Id),
+    Max(Id, Id),
+    /// `if(a cmp b, then, otherwise)`.
+    Select {
+        cmp: Cmp,
+        a: Id,
+        b: Id,
+        then: Id,
+        otherwise: Id,
+    },
+}
+
+impl Op {
+    /// The node's children, in order.
+    pub fn children(&self) -> impl Iterator<Item = Id> {
+        let (n, c) = match *self {
+            Op::Const(_) | Op::Var(_) => (0, [0; 4]),
+            Op::Neg(a)
+            | Op::Powi(a, _)
+            | Op::Abs(a)
+            | Op::Sign(a)
+            | Op::Sqrt(a)
+            | Op::Exp(a)
+            | Op::Sin(a)
+            | Op::Cos(a) => (1, [a, 0, 0, 0]),
+            Op::Add(a, b)
+            | Op::Sub(a, b)
+            | Op::Mul(a, b)
+            | Op::Div(a, b)
+            | Op::Min(a, b)
+            | Op::Max(a, b) => (2, [a, b, 0, 0]),
+            Op::Select {
+                a,
+                b,
+                then,
+                otherwise,
+                ..
+            } => (4, [a, b, then, otherwise]),
+        };
+        c.into_iter().take(n)
+    }
+}
+
+/// The arithmetic a [`Tape`] needs of its numbers.
+pub trait Scalar: Copy {
+    fn constant(v: f64) -> Self;
+    fn add(self, o: Self) -> Self;
+    fn sub(self, o: Self) -> Self;
+    fn mul(self, o: Self) -> Self;
+    fn div(self, o: Self) -> Self;
+    fn neg(self) -> Self;
+    fn powi(self, n: i32) -> Self;
+    fn abs(self) -> Self;
+    fn sign(self) -> Self;
+    fn sqrt(self) -> Self;
+    fn exp(self) -> Self;
+    fn sin(self) -> Self;
+    fn cos(self) -> Self;
+    fn min(self, o: Self) -> Self;
+    fn max(self, o: Self) -> Self;
+    /// `then` where `self cmp o`, else `otherwise`.
+    fn select(self, cmp: Cmp, o: Self, then: Self, otherwise: Self) -> Self;
+}
+
+/// The sign function of the model language: -1, 0 or 1 (0 at 0, unlike
+/// Rust's `signum`).
+pub fn sign(v: f64) -> f64 {
+    if v > 0.0 {
+        1.0
+    } else if v < 0.0 {
+        -1.0
+    } else {
+        0.0
+    }
+}
+
+impl Scalar for f64 {
+    fn constant(v: f64) -> Self {
+        v
+    }
+    fn add(self, o: Self) -> Self {
+        self + o
+    }
+    fn sub(self, o: Self) -> Self {
+        self - o
+    }
+    fn mul(self, o: Self) -> Self {
+        self * o
+    }
+    fn div(self, o: Self) -> Self {
+        self / o
+    }
+    fn neg(self) -> Self {
+        -self
+    }
+    fn powi(self, n: i32) -> Self {
+        f64::powi(self, n)
+    }
+    fn abs(self) -> Self {
+        f64::abs(self)
+    }
+    fn sign(self) -> Self {
+        sign(self)
+    }
+    fn sqrt(self) -> Self {
+        f64::sqrt(self)
+    }
+    fn exp(self) -> Self {
+        f64::exp(self)
+    }
+    fn sin(self) -> Self {
+        f64::sin(self)
+    }
+    fn cos(self) -> Self {
+        f64::cos(self)
+    }
+    fn min(self, o: Self) -> Self {
+        f64::min(self, o)
+    }
+    fn max(self, o: Self) -> Self {
+        f64::max(self, o)
+    }
+    fn select(self, cmp: Cmp, o: Self, then: Self, otherwise: Self) -> Self {
+        if cmp.holds(self, o) {
+            then
+        } else {
+            otherwise
+        }
+    }
+}
+
+/// The graph: nodes in creation order, each made once.
+#[derive(Debug, Clone, Default)]
+pub struct Graph {
+    nodes: Vec<Op>,
+    made: HashMap<Op, Id>,
+}
+
+impl Graph {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    pub fn op(&self, id: Id) -> Op {
+        self.nodes[id as usize]
+    }
+
+    pub fn len(&self) -> usize {
+        self.nodes.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.nodes.is_empty()
+    }
+
+    /// The constant a node is, if it is one.
+    pub fn value(&self, id: Id) -> Option<f64> {
+        match self.op(id) {
+            Op::Const(bits) => Some(f64::from_bits(bits)),
+            _ => None,
+        }
+    }
+
+    fn intern(&mut self, op: Op) -> Id {
+        if let Some(&id) = self.made.get(&op) {
+            return id;
+        }
+        let id = self.nodes.len() as Id;
+        self.nodes.push(op);
+        self.made.insert(op, id);
+        id
+    }
+
+    /// A node, with constants folded and the identities x + 0, x * 1,
+    /// x * 0, x / 1, --x applied (so that derivatives stay small).
+    pub fn make(&mut self, op: Op) -> Id {
+        let all_const = op.children().all(|c| self.value(c).is_some());
+        if all_const && !matches!(op, Op::Const(_) | Op::Var(_)) {
+            let v = self.fold(op);
+            return self.constant(v);
+        }
+        let is = |g: &Graph, id: Id, v: f64| g.value(id) == Some(v);
+        match op {
+            Op::Add(a, b) if is(self, b, 0.0) => a,
+            Op::Add(a, b) if is(self, a, 0.0) => b,
+            Op::Sub(a, b) if is(self, b, 0.0) => a,
+            Op::Sub(a, b) if is(self, a, 0.0) => self.make(Op::Neg(b)),
+            Op::Mul(a, b) if is(self, a, 0.0) || is(self, b, 0.0) => self.constant(0.0),
+            Op::Mul(a, b) if is(self, b, 1.0) => a,
+            Op::Mul(a, b) if is(self, a, 1.0) => b,
+            Op::Mul(a, b) if is(self, a, -1.0) => self.make(Op::Neg(b)),
+            Op::Div(a, b) if is(self, b, 1.0) => a,
+            Op::Div(a, _) if is(self, a, 0.0) => a,
+            Op::Neg(a) => match self.op(a) {
+                Op::Neg(inner) => inner,
+                _ => self.intern(op),
+            },
+            Op::Powi(a, 1) => a,
+            Op::Powi(_, 0) => self.constant(1.0),
+            Op::Select {
+                then, otherwise, ..
+            } if then == otherwise => then,
+            _ => self.intern(op),
+        }
+    }
+
+    /// The value of an operation on constant children.
+    fn fold(&self, op: Op) -> f64 {
+        let v = |id: Id| self.value(id).expect("folded nodes have constant children");
+        eval_op(op, v, |_| unreachable!("a constant node has no variables"))
+    }
+
+    pub fn constant(&mut self, v: f64) -> Id {
+        // -0 and 0 are one constant: the derivative rules compare with 0.
+        let v = if v == 0.0 { 0.0 } else { v };
+        self.intern(Op::Const(v.to_bits()))
+    }
+
+    pub fn var(&mut self, v: Var) -> Id {
+        self.intern(Op::Var(v))
+    }
+
+    pub fn add(&mut self, a: Id, b: Id) -> Id {
+        self.make(Op::Add(a, b))
+    }
+    pub fn sub(&mut self, a: Id, b: Id) -> Id {
+        self.make(Op::Sub(a, b))
+    }
+    pub fn mul(&mut self, a: Id, b: Id) -> Id {
+        self.make(Op::Mul(a, b))
+    }
+    pub fn div(&mut self, a: Id, b: Id) -> Id {
+        self.make(Op::Div(a, b))
+    }
+    pub fn neg(&mut self, a: Id) -> Id {
+        self.make(Op::Neg(a))
+    }
+
+    /// The sum of a list (0 for none).
+    pub fn sum(&mut self, terms: impl IntoIterator<Item = Id>) -> Id {
+        let zero = self.constant(0.0);
+        terms.into_iter().fold(zero, |acc, t| self.add(acc, t))
+    }
+
+    /// The derivative of `root` with respect to `var`, as a node of the
+    /// same graph. At the kinks of `abs`, `min`, `max` and `if` it is the
+    /// derivative of the piece the expression itself takes there.
+    pub fn derivative(&mut self, root: Id, var: Var) -> Id {
+        let mut memo = HashMap::new();
+        self.derive(root, var, &mut memo)
+    }
+
+    fn derive(&mut self, id: Id, var: Var, memo: &mut HashMap<Id, Id>) -> Id {
+        if let Some(&d) = memo.get(&id) {
+            return d;
+        }
+        // The graph is a DAG in topological order: derive the children
+        // first, iteratively, so that deep expressions cannot overflow the
+        // stack.
+        let mut order = Vec::new();
+        let mut stack = vec![id];
+        let mut seen = std::collections::HashSet::new();
+        while let Some(n) = stack.pop() {
+            if memo.contains_key(&n) || !seen.insert(n) {
+                continue;
+            }
+            order.push(n);
+            stack.extend(self.op(n).children());
+        }
+        order.sort_unstable();
+        for n in order {
+            let d = self.derive_node(n, var, memo);
+            memo.insert(n, d);
+        }
+        memo[&id]
+    }
+
+    fn derive_node(&mut self, id: Id, var: Var, memo: &HashMap<Id, Id>) -> Id {
+        let d = |c: Id| memo[&c];
+        let zero = self.constant(0.0);
+        match self.op(id) {
+            Op::Const(_) => zero,
+            Op::Var(v) => self.constant(if v == var { 1.0 } else { 0.0 }),
+            Op::Neg(a) => self.neg(d(a)),
+            Op::Add(a, b) => self.add(d(a), d(b)),
+            Op::Sub(a, b) => self.sub(d(a), d(b)),
+            Op::Mul(a, b) => {
+                let l = self.mul(d(a), b);
+                let r = self.mul(a, d(b));
+                self.add(l, r)
+            }
+            Op::Div(a, b) => {
+                // (a' b - a b') / b^2, written as a'/b - (a/b) b'/b.
+                let q = self.div(d(a), b);
+                let ab = self.div(id, b);
+                let r = self.mul(ab, d(b));
+                self.sub(q, r)
+            }
+            Op::Powi(a, n) => {
+                let lower = self.make(Op::Powi(a, n - 1));
+                let nn = self.constant(n as f64);
+                let f = self.mul(nn, lower);
+                self.mul(f, d(a))
+            }
+            Op::Abs(a) => {
+                let s = self.make(Op::Sign(a));
+                self.mul(s, d(a))
+            }
+            Op::Sign(_) => zero,
+            Op::Sqrt(a) => {
+                let two = self.constant(2.0);
+                let den = self.mul(two, id);
+                self.div(d(a), den)
+            }
+            Op::Exp(a) => self.mul(id, d(a)),
+            Op::Sin(a) => {
+                let c = self.make(Op::Cos(a));
+                self.mul(c, d(a))
+            }
+            Op::Cos(a) => {
+                let s = self.make(Op::Sin(a));
+                let m = self.mul(s, d(a));
+                self.neg(m)
+            }
+            Op::Min(a, b) => self.make(Op::Select {
+                cmp: Cmp::Le,
+                a,
+                b,
+                then: d(a),
+                otherwise: d(b),
+            }),
+            Op::Max(a, b) => self.make(Op::Select {
+                cmp: Cmp::Le,
+                a: b,
+                b: a,
+                then: d(a),
+                otherwise: d(b),
+            }),
+            Op::Select {
+                cmp,
+                a,
+                b,
+                then,
+                otherwise,
+            } => self.make(Op::Select {
+                cmp,
+                a,
+                b,
+                then: d(then),
+                otherwise: d(otherwise),
+            }),
+        }
+    }
+
+    /// Whether `root` depends on `var`.
+    pub fn depends_on(&self, root: Id, var: Var) -> bool {
+        self.reachable(&[root])
+            .iter()
+            .any(|&n| self.op(n) == Op::Var(var))
+    }
+
+    /// The nodes the roots need, in topological order.
+    pub fn reachable(&self, roots: &[Id]) -> Vec<Id> {
+        let mut keep = vec![false; self.nodes.len()];
+        let mut stack: Vec<Id> = roots.to_vec();
+        while let Some(n) = stack.pop() {
+            if !std::mem::replace(&mut keep[n as usize], true) {
+                stack.extend(self.op(n).children());
+            }
+        }
+        (0..self.nodes.len() as Id)
+            .filter(|&n| keep[n as usize])
+            .collect()
+    }
+
+    /// A tape that evaluates `roots`.
+    pub fn tape(&self, roots: &[Id]) -> Tape {
+        let nodes = self.reachable(roots);
+        let mut slot = HashMap::with_capacity(nodes.len());
+        let mut ops = Vec::with_capacity(nodes.len());
+        for (k, &n) in nodes.iter().enumerate() {
+            slot.insert(n, k as Id);
+            ops.push(remap(self.op(n), |c| slot[&c]));
+        }
+        Tape {
+            outputs: roots.iter().map(|r| slot[r]).collect(),
+            ops,
+        }
+    }
+}
+
+/// An operation with its children renamed.
+fn remap(op: Op, f: impl Fn(Id) -> Id) -> Op {
+    match op {
+        Op::Const(_) | Op::Var(_) => op,
+        Op::Neg(a) => Op::Neg(f(a)),
+        Op::Add(a, b) => Op::Add(f(a), f(b)),
+        Op::Sub(a, b) => Op::Sub(f(a), f(b)),
+        Op::Mul(a, b) => Op::Mul(f(a), f(b)),
+        Op::Div(a, b) => Op::Div(f(a), f(b)),
+        Op::Powi(a, n) => Op::Powi(f(a), n),
+        Op::Abs(a) => Op::Abs(f(a)),
+        Op::Sign(a) => Op::Sign(f(a)),
+        Op::Sqrt(a) => Op::Sqrt(f(a)),
+        Op::Exp(a) => Op::Exp(f(a)),
+        Op::Sin(a) => Op::Sin(f(a)),
+        Op::Cos(a) => Op::Cos(f(a)),
+        Op::Min(a, b) => Op::Min(f(a), f(b)),
+        Op::Max(a, b) => Op::Max(f(a), f(b)),
+        Op::Select {
+            cmp,
+            a,
+            b,
+            then,
+            otherwise,
+        } => Op::Select {
+            cmp,
+            a: f(a),
+            b: f(b),
+            then: f(then),
+            otherwise: f(otherwise),
+        },
+    }
+}
+
+/// One operation on scalar values: the one definition of what each node
+/// computes, shared by constant folding and the tape.
+#[inline(always)]
+fn eval_op<T: Scalar>(op: Op, v: impl Fn(Id) -> T, var: impl Fn(Var) -> T) -> T {
+    match op {
+        Op::Const(bits) => T::constant(f64::from_bits(bits)),
+        Op::Var(x) => var(x),
+        Op::Neg(a) => v(a).neg(),
+        Op::Add(a, b) => v(a).add(v(b)),
+        Op::Sub(a, b) => v(a).sub(v(b)),
+        Op::Mul(a, b) => v(a).mul(v(b)),
+        Op::Div(a, b) => v(a).div(v(b)),
+        Op::Powi(a, n) => v(a).powi(n),
+        Op::Abs(a) => v(a).abs(),
+        Op::Sign(a) => v(a).sign(),
+        Op::Sqrt(a) => v(a).sqrt(),
+        Op::Exp(a) => v(a).exp(),
+        Op::Sin(a) => v(a).sin(),
+        Op::Cos(a) => v(a).cos(),
+        Op::Min(a, b) => v(a).min(v(b)),
+        Op::Max(a, b) => v(a).max(v(b)),
+        Op::Select {
+            cmp,
+            a,
+            b,
+            then,
+            otherwise,
+        } => v(a).select(cmp, v(b), v(then), v(otherwise)),
+    }
+}
+
+/// A straight-line program for some roots of a graph: one slot a node.
+#[derive(Debug, Clone)]
+pub struct Tape {
+    ops: Vec<Op>,
+    outputs: Vec<Id>,
+}
+
+impl Tape {
+    /// How many values it gives.
+    pub fn outputs(&self) -> usize {
+        self.outputs.len()
+    }
+
+    /// How many operations it runs.
+    pub fn len(&self) -> usize {
+        self.ops.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.ops.is_empty()
+    }
+
+    /// Evaluates the roots at (t, x, p) into `out`, with `slots` as scratch.
+    pub fn eval<T: Scalar>(&self, t: T, x: &[T], p: &[T], slots: &mut Vec<T>, out: &mut [T]) {
+        slots.clear();
+        for &op in &self.ops {
+            let value = eval_op(
+                op,
+                |c| slots[c as usize],
+                |var| match var {
+                    Var::State(i) => x[i as usize],
+                    Var::Param(i) => p[i as usize],
+                    Var::Time => t,
+                },
+            );
+            slots.push(value);
+        }
+        for (o, &k) in out.iter_mut().zip(&self.outputs) {
+            *o = slots[k as usize];
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nodes_are_shared_and_constants_fold() {
+        let mut g = Graph::new();
+        let x = g.var(Var::State(0));
+        let two = g.constant(2.0);
+        let a = g.mul(two, x);
+        let b = g.mul(two, x);
+        assert_eq!(a, b);
+        let three = g.constant(3.0);
+        let six = g.mul(two, three);
+        assert_eq!(g.value(six), Some(6.0));
+        let zero = g.constant(0.0);
+        assert_eq!(g.add(x, zero), x);
+        assert_eq!(g.value(g.clone().mul(x, zero)), Some(0.0));
+    }
+
+    #[test]
+    fn derivatives_of_a_product_and_a_quotient() {
+        let mut g = Graph::new();
+        let x = g.var(Var::State(0));
+        let y = g.var(Var::State(1));
+        let xy = g.mul(x, y);
+        let q = g.div(xy, y);
+        let s = g.make(Op::Sin(q));
+        let d = g.derivative(s, Var::State(0));
+        let tape = g.tape(&[d]);
+        let mut out = [0.0];
+        tape.eval(0.0, &[0.7, 1.9], &[], &mut Vec::new(), &mut out);
+        assert!((out[0] - 0.7f64.cos()).abs() < 1e-15, "{}", out[0]);
+    }
+}

@@ -19,6 +19,7 @@ mod layers;
 mod layout;
 mod lyapunov;
 mod matrix;
+mod models;
 mod outputs;
 mod parity;
 mod reference;

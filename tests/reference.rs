@@ -19,7 +19,7 @@ fn oscillator(_t: f64, _forcing: f64, x: &State) -> State {
 
 fn oscillator_error(cfg: SolverConfig, t_end: f64) -> f64 {
     let mut s = Solver::new(cfg, 0.0, State::new(1.0, 0.0, 0.0));
-    let mut arming = Arming::new(&[], &s.x);
+    let mut arming = Arming::new(&[], s.t, &s.x);
     assert_eq!(
         s.advance(&oscillator, t_end, &[], &mut arming, |_, _| {})
             .unwrap(),
@@ -62,7 +62,7 @@ fn adaptive_error_tracks_the_tolerance() {
 fn events_are_located_to_1e_10_with_direction_filter() {
     let cfg = SolverConfig::new(1e-12, 1e-14, 0.5).unwrap();
     let mut s = Solver::new(cfg, 0.0, State::new(1.0, 0.0, 0.0));
-    let g = |x: &State| x[0];
+    let g = |_: f64, x: &State| x[0];
     let specs = [EventSpec {
         g: &g,
         direction: Direction::Falling,
@@ -70,7 +70,7 @@ fn events_are_located_to_1e_10_with_direction_filter() {
     }];
     // x1 = cos t falls through 0 at pi/2 and 5pi/2; the rising zero at
     // 3pi/2 must be skipped, and restarting on the zero must not re-fire.
-    let mut arming = Arming::new(&specs, &s.x);
+    let mut arming = Arming::new(&specs, s.t, &s.x);
     for expected in [PI / 2.0, 5.0 * PI / 2.0] {
         let stop = s
             .advance(&oscillator, 20.0, &specs, &mut arming, |_, _| {})

@@ -189,7 +189,7 @@ impl<'r, 's, const N: usize> Driver<'r, 's, N> {
     /// the run diverges, which is flagged and ends it, as an ensemble
     /// instance does).
     pub fn until_event(&mut self, specs: &[EventSpec<N>]) -> Result<Option<usize>, ReferenceError> {
-        let mut arming = Arming::new(specs, &self.solver.x);
+        let mut arming = Arming::new(specs, self.solver.t, &self.solver.x);
         let coeffs = self.c;
         let f = ModeField {
             c: &coeffs,

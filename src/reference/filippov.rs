@@ -56,11 +56,11 @@ impl Cascade {
 /// R_l x3 − v (Sigma), K1 and K2 (a stick's ends), and x1 ∓ 1 (the dead
 /// zone's kinks).
 pub(crate) struct Surfaces<'a, const N: usize> {
-    pub slip: &'a dyn Fn(&Vector<N>) -> f64,
-    pub k1: &'a dyn Fn(&Vector<N>) -> f64,
-    pub k2: &'a dyn Fn(&Vector<N>) -> f64,
-    pub kink_hi: &'a dyn Fn(&Vector<N>) -> f64,
-    pub kink_lo: &'a dyn Fn(&Vector<N>) -> f64,
+    pub slip: &'a dyn Fn(f64, &Vector<N>) -> f64,
+    pub k1: &'a dyn Fn(f64, &Vector<N>) -> f64,
+    pub k2: &'a dyn Fn(f64, &Vector<N>) -> f64,
+    pub kink_hi: &'a dyn Fn(f64, &Vector<N>) -> f64,
+    pub kink_lo: &'a dyn Fn(f64, &Vector<N>) -> f64,
 }
 
 /// The events a run in `mode` watches, in the order their indices count:
@@ -244,11 +244,11 @@ mod tests {
 
     fn surfaces_test(mode: Mode, backlash: Backlash) -> Vec<(Direction, Option<ModelEvent>)> {
         let (a, b, c, d, e) = (
-            |_: &Vector<3>| 0.0,
-            |_: &Vector<3>| 1.0,
-            |_: &Vector<3>| 2.0,
-            |_: &Vector<3>| 3.0,
-            |_: &Vector<3>| 4.0,
+            |_: f64, _: &Vector<3>| 0.0,
+            |_: f64, _: &Vector<3>| 1.0,
+            |_: f64, _: &Vector<3>| 2.0,
+            |_: f64, _: &Vector<3>| 3.0,
+            |_: f64, _: &Vector<3>| 4.0,
         );
         let s = Surfaces {
             slip: &a,

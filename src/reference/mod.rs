@@ -6,6 +6,7 @@
 
 mod driver;
 mod filippov;
+pub mod system;
 pub mod taylor;
 
 use crate::core::model::{self, Backlash, Mode, Params};
@@ -300,7 +301,8 @@ impl<F: Fn(f64, f64, &Vector<N>) -> Vector<N>, const N: usize> Field<N> for F {
 
 /// An event function g(x) and its direction filter.
 pub struct EventSpec<'a, const N: usize = 3> {
-    pub g: &'a dyn Fn(&Vector<N>) -> f64,
+    /// g(t, x).
+    pub g: &'a dyn Fn(f64, &Vector<N>) -> f64,
     pub direction: Direction,
     /// Which of the model's functions g is, where it is one: a Taylor step
     /// then scans g's own series (`TAYLOR_EVENT_DEPTH`).
@@ -317,12 +319,12 @@ pub struct Arming {
 }
 
 impl Arming {
-    pub fn new<const N: usize>(events: &[EventSpec<N>], x: &Vector<N>) -> Self {
+    pub fn new<const N: usize>(events: &[EventSpec<N>], t: f64, x: &Vector<N>) -> Self {
         let mut a = Self {
             side: vec![0.0; events.len()],
         };
         for (i, e) in events.iter().enumerate() {
-            a.update(i, e.direction, (e.g)(x));
+            a.update(i, e.direction, (e.g)(t, x));
         }
         a
     }
@@ -374,6 +376,9 @@ pub struct Solver<const N: usize = 3> {
     pub rejected_steps: u64,
     /// Steps (accepted and rejected) it may take before giving up.
     pub budget: u64,
+    /// How many leading components are the state (the rest, a tangent
+    /// basis, is only checked to be finite).
+    pub(crate) state_len: usize,
 }
 
 /// Steps per forcing period a run may take: about 200 are usual, so a run
@@ -410,6 +415,7 @@ impl<const N: usize> Solver<N> {
             accepted_steps: 0,
             rejected_steps: 0,
             budget: u64::MAX,
+            state_len: 3,
         }
     }
 
@@ -501,7 +507,9 @@ impl<const N: usize> Solver<N> {
             };
             let Some(step) = step else { continue };
             // The state runs away; a tangent basis is only finite.
-            let runs_away = |(i, v): (usize, &f64)| !v.is_finite() || (i < 3 && v.abs() >= RUNAWAY);
+            let state_len = self.state_len;
+            let runs_away =
+                |(i, v): (usize, &f64)| !v.is_finite() || (i < state_len && v.abs() >= RUNAWAY);
             if step.y.iter().enumerate().any(runs_away) {
                 return Err(ReferenceError::Diverged { t: self.t + step.h });
             }
@@ -650,11 +658,14 @@ impl<const N: usize> Solver<N> {
             let thetas = (1..=EVENT_SAMPLES).map(|j| j as f64 / EVENT_SAMPLES as f64);
             let sample = |theta: f64, g: &mut [f64; MAX_EVENTS]| {
                 let x = dense.at_theta(theta);
+                let t = dense.t0 + theta * dense.h;
                 for (gi, e) in g.iter_mut().zip(events) {
-                    *gi = (e.g)(&x);
+                    *gi = (e.g)(t, &x);
                 }
             };
-            let value = |i: usize, theta: f64| (events[i].g)(&dense.at_theta(theta));
+            let value = |i: usize, theta: f64| {
+                (events[i].g)(dense.t0 + theta * dense.h, &dense.at_theta(theta))
+            };
             first_firing(events, arming, &mut 0.0, thetas, sample, value)
         };
         let (theta_ev, index) = found?;
@@ -1018,11 +1029,11 @@ impl Run {
         let (p, c, bl) = (self.params, d.c, self.backlash);
         let k_at = |x: &Vector<N>| model::k_rates_dyn(&c, bl, [x[0], x[1], x[2]]);
         let surfaces = filippov::Surfaces {
-            slip: &|x: &Vector<N>| p.rl * x[2] - p.v,
-            k1: &|x: &Vector<N>| k_at(x).0,
-            k2: &|x: &Vector<N>| k_at(x).1,
-            kink_hi: &|x: &Vector<N>| x[0] - 1.0,
-            kink_lo: &|x: &Vector<N>| x[0] + 1.0,
+            slip: &|_, x: &Vector<N>| p.rl * x[2] - p.v,
+            k1: &|_, x: &Vector<N>| k_at(x).0,
+            k2: &|_, x: &Vector<N>| k_at(x).1,
+            kink_hi: &|_, x: &Vector<N>| x[0] - 1.0,
+            kink_lo: &|_, x: &Vector<N>| x[0] + 1.0,
         };
         loop {
             let specs = filippov::watched(d.mode, bl, &surfaces);

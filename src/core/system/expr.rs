@@ -408,6 +408,64 @@ impl Graph {
         }
     }
 
+    /// `root` as it is on the side of Σ where h (the node `h`) has the sign
+    /// of `side`: every `abs(±h)`, `sign(±h)` and `if(h cmp 0, …)` (or
+    /// `0 cmp h`) replaced by its value there. A field written with the
+    /// sign of the switching function then is smooth up to Σ and beyond,
+    /// as a Filippov field must be for its events and saltation.
+    pub fn on_side(&mut self, root: Id, h: Id, side: f64) -> Id {
+        let mut map: HashMap<Id, Id> = HashMap::new();
+        let neg_h = self.made.get(&Op::Neg(h)).copied();
+        let sign_of = |g: &Graph, a: Id| {
+            if a == h {
+                Some(side)
+            } else if Some(a) == neg_h {
+                Some(-side)
+            } else {
+                let _ = g;
+                None
+            }
+        };
+        for n in self.reachable(&[root]) {
+            let op = remap(self.op(n), |c| map[&c]);
+            let new = match op {
+                Op::Abs(a) if sign_of(self, a).is_some() => {
+                    let s = sign_of(self, a).expect("checked");
+                    if s > 0.0 {
+                        a
+                    } else {
+                        self.neg(a)
+                    }
+                }
+                Op::Sign(a) if sign_of(self, a).is_some() => {
+                    self.constant(sign_of(self, a).expect("checked"))
+                }
+                Op::Select {
+                    cmp,
+                    a,
+                    b,
+                    then,
+                    otherwise,
+                } if (sign_of(self, a).is_some() && self.value(b) == Some(0.0))
+                    || (self.value(a) == Some(0.0) && sign_of(self, b).is_some()) =>
+                {
+                    let (va, vb) = (
+                        sign_of(self, a).unwrap_or(0.0),
+                        sign_of(self, b).unwrap_or(0.0),
+                    );
+                    if cmp.holds(va, vb) {
+                        then
+                    } else {
+                        otherwise
+                    }
+                }
+                _ => self.make(op),
+            };
+            map.insert(n, new);
+        }
+        map[&root]
+    }
+
     /// Whether `root` depends on `var`.
     pub fn depends_on(&self, root: Id, var: Var) -> bool {
         self.reachable(&[root])

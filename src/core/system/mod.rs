@@ -18,6 +18,10 @@ use std::path::Path;
 
 pub use file::MAX_TEXT;
 
+/// The most states a model may have (the reference integrator is
+/// compiled for each size up to it).
+pub const MAX_STATES: usize = 6;
+
 /// The model files that ship with slidemap, by name: the paper's system
 /// first (what runs when no model is given), then the three of the book's
 /// "Your own system" pages.
@@ -422,6 +426,15 @@ fn build(place: &Place, raw: Raw) -> Result<System, ModelFileError> {
             "the model declares no state ([[state]] with a name)",
         ));
     }
+    if states.get_ref().len() > MAX_STATES {
+        return Err(place.error(
+            states.span().start,
+            format!(
+                "the model has {} states; slidemap integrates models of 1 to {MAX_STATES} states",
+                states.get_ref().len()
+            ),
+        ));
+    }
     // Every name once, and none of them reserved.
     let mut kinds: HashMap<String, &'static str> = HashMap::new();
     let mut claim = |place: &Place, n: &toml::Spanned<String>, kind: &'static str| {
@@ -708,9 +721,12 @@ fn aux_order(
     Ok(order)
 }
 
-/// Everything derived from h, f₋ and f₊, as nodes of the graph.
+/// Everything derived from h, f₋ and f₊, as nodes of the graph. Each
+/// field is first taken as it is on its own side (see [`Graph::on_side`]).
 fn derive(graph: &mut Graph, h: Id, f_minus: Vec<Id>, f_plus: Vec<Id>) -> Derived {
     let n = f_minus.len();
+    let f_minus: Vec<Id> = f_minus.iter().map(|&f| graph.on_side(f, h, -1.0)).collect();
+    let f_plus: Vec<Id> = f_plus.iter().map(|&f| graph.on_side(f, h, 1.0)).collect();
     let grad_h: Vec<Id> = (0..n)
         .map(|i| graph.derivative(h, Var::State(i as u16)))
         .collect();

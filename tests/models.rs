@@ -1,0 +1,171 @@
+//! The model files on the reference integrator: exact solutions of the
+//! shipped models' sliding segments, Den Hartog's closed form for the
+//! Coulomb oscillator, and the tangent basis through crossings and
+//! sliding against finite differences of the flow.
+
+use slidemap::core::system::{Side, System};
+use slidemap::reference::system::{SystemRecord, SystemRun};
+
+fn run(sys: &System, x0: &[f64], t_end: f64, lyapunov: bool) -> SystemRecord {
+    let mut r = SystemRun::new(sys, sys.defaults(), 0.0, t_end).unwrap();
+    r.x0 = x0.to_vec();
+    r.lyapunov = lyapunov;
+    r.solver.rtol = 1e-12;
+    r.solver.atol = 1e-14;
+    r.integrate().unwrap()
+}
+
+/// The first root of `f` in [a, b], by bisection, given a sign change.
+fn root(f: impl Fn(f64) -> f64, mut a: f64, mut b: f64) -> f64 {
+    let fa = f(a);
+    assert!(fa * f(b) < 0.0);
+    for _ in 0..200 {
+        let m = 0.5 * (a + b);
+        if f(m) * fa > 0.0 {
+            a = m
+        } else {
+            b = m
+        }
+    }
+    0.5 * (a + b)
+}
+
+/// The relay system slides from its start: on x1 = 0 the sliding field is
+/// x2' = x3 + 2σ x2, x3' = −x2, whose solution for σ = 1 is
+/// e^t (I + t (A − I)) x0; the slide ends where x2 reaches −1 (K₋ = 0).
+#[test]
+fn the_relay_system_slides_as_its_exact_solution() {
+    let sys = System::shipped("relay_feedback").unwrap();
+    let rec = run(&sys, &sys.start.clone(), 4.0, false);
+    let (x2, x3) = (-0.001f64, -0.02f64);
+    let s = x2 + x3;
+    let exact = |t: f64| [0.0, t.exp() * (x2 + t * s), t.exp() * (x3 - t * s)];
+    let t_exit = root(|t| exact(t)[1] + 1.0, 0.0, 4.0);
+    let first = &rec.switches[0];
+    assert_eq!((first.from, first.to), (Side::Sliding, Side::Minus));
+    assert!((first.t - t_exit).abs() < 1e-9, "{} vs {t_exit}", first.t);
+    for (got, want) in first.x.iter().zip(exact(t_exit)) {
+        assert!(
+            (got - want).abs() < 1e-8,
+            "{:?} vs {:?}",
+            first.x,
+            exact(t_exit)
+        );
+    }
+}
+
+/// The Stribeck oscillator sticks to the belt from x = (0, v_s): x1 = v_s t
+/// until K₋ = −c v_s − k x1 + A(α + λ) + ε cos ωt falls to zero.
+#[test]
+fn the_stribeck_oscillator_sticks_until_its_static_friction_is_spent() {
+    let sys = System::shipped("stribeck_belt").unwrap();
+    let p = |name: &str| sys.defaults()[sys.param_index(name).unwrap()];
+    let rec = run(&sys, &[0.0, p("v_s")], 8.0, false);
+    let k_minus = |t: f64| {
+        -p("c") * p("v_s") - p("k") * p("v_s") * t
+            + p("A") * (p("alpha") + p("lambda"))
+            + p("epsilon") * (p("omega") * t).cos()
+    };
+    let t_exit = root(k_minus, 0.0, 8.0);
+    let first = &rec.switches[0];
+    assert_eq!((first.from, first.to), (Side::Sliding, Side::Minus));
+    assert!((first.t - t_exit).abs() < 1e-9, "{} vs {t_exit}", first.t);
+    assert!((first.x[0] - p("v_s") * t_exit).abs() < 1e-9);
+    assert!(rec.shares[Side::Sliding as usize] > 0.3);
+}
+
+/// Den Hartog's steady motion without stops of ẍ + x = a cos ωt − F sign ẋ
+/// (ζ = 0, v_b = 0): a symmetric oscillation at the forcing period, of
+/// amplitude X = a sqrt(V² − (F/a)² U²) with V = 1/(1 − ω²) and
+/// U = sin(π/ω) / (ω (1 + cos(π/ω))).
+#[test]
+fn the_coulomb_oscillator_keeps_den_hartogs_amplitude() {
+    let sys = System::shipped("coulomb_oscillator").unwrap();
+    let defaults = sys.defaults();
+    let (a, omega, f) = (defaults[1], defaults[2], defaults[3]);
+    let v = 1.0 / (1.0 - omega * omega);
+    let u = (std::f64::consts::PI / omega).sin()
+        / (omega * (1.0 + (std::f64::consts::PI / omega).cos()));
+    let amplitude = a * (v * v - (f / a).powi(2) * u * u).sqrt();
+    let period = std::f64::consts::TAU / omega;
+    let mut r = SystemRun::new(&sys, defaults.clone(), 380.0 * period, 400.0 * period).unwrap();
+    r.solver.rtol = 1e-12;
+    r.solver.atol = 1e-14;
+    let rec = r.integrate().unwrap();
+    // The velocity's zeros are the switches: there x1 = ±X, twice a period.
+    let turns: Vec<_> = rec.switches.iter().filter(|s| s.t >= r.t_window).collect();
+    assert_eq!(turns.len(), 40, "two turns a period, no stops");
+    for s in &turns {
+        assert!(s.to != Side::Sliding);
+        assert!(
+            (s.x[0].abs() - amplitude).abs() < 1e-8,
+            "{} vs {amplitude}",
+            s.x[0]
+        );
+    }
+    for pair in turns.windows(2) {
+        assert!((pair[1].t - pair[0].t - period / 2.0).abs() < 1e-8);
+    }
+    assert_eq!(rec.shares[Side::Sliding as usize], 0.0);
+    // The stroboscopic points repeat: the motion has the forcing's period.
+    let s = &rec.sections;
+    let (last, before) = (&s[s.len() - 1], &s[s.len() - 2]);
+    for (a, b) in last.x.iter().zip(&before.x) {
+        assert!((a - b).abs() < 1e-9, "{:?} vs {:?}", last.x, before.x);
+    }
+}
+
+/// The tangent basis carried through the derived Jacobians and saltation
+/// matrices equals the flow map's Jacobian by central differences, over
+/// runs that cross Σ, enter sliding and leave it.
+fn tangent_matches_differences(name: &str, x0: &[f64], t_end: f64, want: &[(Side, Side)]) {
+    let sys = System::shipped(name).unwrap();
+    let n = sys.dimension();
+    let rec = run(&sys, x0, t_end, true);
+    let seen: Vec<(Side, Side)> = rec.switches.iter().map(|s| (s.from, s.to)).collect();
+    let times: Vec<f64> = rec.switches.iter().map(|s| s.t).collect();
+    assert_eq!(seen, want, "{name}: the run's switches at {times:?}");
+    let tangent = rec.tangent.unwrap();
+    let eps = 1e-6;
+    for j in 0..n {
+        let shifted = |d: f64| {
+            let mut x = x0.to_vec();
+            x[j] += d;
+            run(&sys, &x, t_end, false).end.x
+        };
+        let (up, down) = (shifted(eps), shifted(-eps));
+        for i in 0..n {
+            let fd = (up[i] - down[i]) / (2.0 * eps);
+            let got = tangent[j * n + i];
+            assert!(
+                (got - fd).abs() < 1e-5 * (1.0 + fd.abs()),
+                "{name}: ∂x{i}/∂x{j}(0) = {got} by the tangent, {fd} by differences"
+            );
+        }
+    }
+}
+
+#[test]
+fn saltation_through_a_crossing_matches_differences() {
+    use Side::*;
+    tangent_matches_differences("coulomb_oscillator", &[1.5, 0.2], 1.0, &[(Plus, Minus)]);
+    tangent_matches_differences("stribeck_belt", &[5.0, 1.3], 0.5, &[(Plus, Minus)]);
+    tangent_matches_differences(
+        "relative_rotation",
+        &[0.3, 10.0, 9.7],
+        0.5,
+        &[(Minus, Plus)],
+    );
+}
+
+#[test]
+fn saltation_through_sliding_matches_differences() {
+    use Side::*;
+    tangent_matches_differences("coulomb_oscillator", &[1.0, 0.05], 0.8, &[(Plus, Sliding)]);
+    tangent_matches_differences(
+        "relay_feedback",
+        &[-0.01, 0.5, 0.0],
+        0.5,
+        &[(Minus, Sliding), (Sliding, Plus)],
+    );
+}

@@ -169,3 +169,117 @@ fn saltation_through_sliding_matches_differences() {
         &[(Minus, Sliding), (Sliding, Plus)],
     );
 }
+
+/// The CPU ensemble against the reference, instance by instance: the
+/// share of the window on each side and the stroboscopic period.
+fn ensemble_matches_reference(
+    name: &str,
+    vary: &str,
+    values: &[f64],
+    steps: u64,
+    transient: f64,
+    window: f64,
+    tol: f64,
+) {
+    use slidemap::ensemble::model::ModelJob;
+    use slidemap::Precision;
+    let sys = System::shipped(name).unwrap();
+    let k = sys.param_index(vary).unwrap();
+    let params: Vec<Vec<f64>> = values
+        .iter()
+        .map(|&v| {
+            let mut p = sys.defaults();
+            p[k] = v;
+            p
+        })
+        .collect();
+    let mut s = Vec::new();
+    let periods: Vec<Option<f64>> = params.iter().map(|p| sys.period(p, &mut s)).collect();
+    let (dt, transient_steps, window_steps, strobe): (Vec<f64>, u64, u64, u64) = match periods[0] {
+        Some(_) => (
+            periods.iter().map(|t| t.unwrap() / steps as f64).collect(),
+            (transient * steps as f64) as u64,
+            (window * steps as f64) as u64,
+            steps,
+        ),
+        None => (
+            vec![1.0 / steps as f64; params.len()],
+            (transient * steps as f64) as u64,
+            (window * steps as f64) as u64,
+            0,
+        ),
+    };
+    for precision in [Precision::F64, Precision::F32] {
+        let job = ModelJob {
+            system: &sys,
+            params: params.clone(),
+            x0: vec![sys.start.clone()],
+            steps: dt.clone(),
+            transient_steps,
+            window_steps,
+            strobe_every: strobe,
+            event_cap: 8,
+            precision,
+        };
+        let got = job.run(&slidemap::Silent).unwrap();
+        for (i, p) in params.iter().enumerate() {
+            let span = |t: f64| periods[i].map_or(t, |period| t * period);
+            let r =
+                SystemRun::new(&sys, p.clone(), span(transient), span(transient + window)).unwrap();
+            let rec = r.integrate().unwrap();
+            let far = got[i]
+                .shares
+                .iter()
+                .zip(&rec.shares)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            assert!(
+                far <= tol,
+                "{name} {vary} = {}: {precision:?} shares {:?}, reference {:?}",
+                values[i],
+                got[i].shares,
+                rec.shares
+            );
+        }
+    }
+}
+
+#[test]
+fn models_on_the_cpu_ensemble_match_the_reference() {
+    ensemble_matches_reference(
+        "coulomb_oscillator",
+        "F",
+        &[0.05, 0.2, 0.5, 0.8, 1.2],
+        128,
+        40.0,
+        10.0,
+        1e-3,
+    );
+    ensemble_matches_reference(
+        "stribeck_belt",
+        "epsilon",
+        &[0.2, 1.0, 2.0, 3.0],
+        128,
+        40.0,
+        10.0,
+        1e-3,
+    );
+    ensemble_matches_reference(
+        "relay_feedback",
+        "sigma",
+        &[0.5, 1.0, 1.5],
+        4000,
+        3.0,
+        3.0,
+        1e-3,
+    );
+    ensemble_matches_reference(
+        "relative_rotation",
+        "fs",
+        &[1.0, 1.5, 2.5],
+        64,
+        40.0,
+        10.0,
+        1e-3,
+    );
+}

@@ -172,6 +172,33 @@ pub fn with_fma<T>(f: impl FnOnce() -> T) -> T {
     f()
 }
 
+/// Runs `f` compiled for the instruction set the block loop runs with
+/// (AVX-512 or AVX2 and FMA where the CPU has them): code inlined into
+/// `f`, such as a model's tape over a block of lanes, then vectorises as
+/// wide as the built-in model's blocks do.
+#[inline(always)]
+pub(crate) fn with_simd<T>(f: impl FnOnce() -> T) -> T {
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx2,fma")]
+    unsafe fn avx512<T>(f: impl FnOnce() -> T) -> T {
+        f()
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn avx2<T>(f: impl FnOnce() -> T) -> T {
+        f()
+    }
+    // SAFETY: each copy runs only where the CPU has the features it is
+    // compiled for.
+    match simd() {
+        #[cfg(target_arch = "x86_64")]
+        Simd::Avx512 => unsafe { avx512(f) },
+        #[cfg(target_arch = "x86_64")]
+        Simd::Avx2 => unsafe { avx2(f) },
+        _ => f(),
+    }
+}
+
 /// Which instruction set the block loop runs with.
 pub(crate) fn simd_level() -> &'static str {
     simd().name()

@@ -5,6 +5,7 @@
 
 pub mod cpu;
 pub mod gpu;
+pub mod model;
 pub mod record;
 pub mod scheme;
 pub mod simt;

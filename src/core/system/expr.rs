@@ -112,6 +112,14 @@ pub trait Scalar: Copy {
     fn exp(self) -> Self;
     fn sin(self) -> Self;
     fn cos(self) -> Self;
+    /// sin and cos as a block of lanes takes them: without a call per lane
+    /// (the same to a few units in the last place).
+    fn sin_lanes(self) -> Self {
+        self.sin()
+    }
+    fn cos_lanes(self) -> Self {
+        self.cos()
+    }
     fn min(self, o: Self) -> Self;
     fn max(self, o: Self) -> Self;
     /// `then` where `self cmp o`, else `otherwise`.
@@ -130,58 +138,210 @@ pub fn sign(v: f64) -> f64 {
     }
 }
 
-impl Scalar for f64 {
-    fn constant(v: f64) -> Self {
-        v
+/// sin x and cos x without branches on the lanes: x = k π/2 + r with π/2
+/// in three parts (Cody and Waite), then the Taylor series of sin r and
+/// cos r on |r| ≤ π/4 (the terms the WGSL prelude also takes), and the
+/// quadrant of k.
+#[inline(always)]
+pub fn sin_cos(x: f64) -> (f64, f64) {
+    // Round to nearest by the 1.5 * 2^52 shift: no call to libm's round.
+    const SHIFT: f64 = 6_755_399_441_055_744.0;
+    let k = (x * std::f64::consts::FRAC_2_PI + SHIFT) - SHIFT;
+    let r = ((x - k * 1.570_796_326_734_125_6) - k * 6.077_100_506_303_966e-11)
+        - k * 2.022_266_248_795_950_6e-21;
+    let z = r * r;
+    let s = r + r
+        * z
+        * (-1.0 / 6.0
+            + z * (1.0 / 120.0
+                + z * (-1.0 / 5040.0
+                    + z * (1.0 / 362_880.0
+                        + z * (-1.0 / 39_916_800.0
+                            + z * (1.0 / 6_227_020_800.0 - z / 1_307_674_368_000.0))))));
+    let c = 1.0
+        + z * (-0.5
+            + z * (1.0 / 24.0
+                + z * (-1.0 / 720.0
+                    + z * (1.0 / 40_320.0
+                        + z * (-1.0 / 3_628_800.0
+                            + z * (1.0 / 479_001_600.0
+                                + z * (-1.0 / 87_178_291_200.0 + z / 20_922_789_888_000.0)))))));
+    let q = (k as i64) & 3;
+    let (sin, cos) = if q & 1 == 1 { (c, -s) } else { (s, c) };
+    if q & 2 == 2 {
+        (-sin, -cos)
+    } else {
+        (sin, cos)
     }
-    fn add(self, o: Self) -> Self {
-        self + o
-    }
-    fn sub(self, o: Self) -> Self {
-        self - o
-    }
-    fn mul(self, o: Self) -> Self {
-        self * o
-    }
-    fn div(self, o: Self) -> Self {
-        self / o
-    }
-    fn neg(self) -> Self {
-        -self
-    }
-    fn powi(self, n: i32) -> Self {
-        f64::powi(self, n)
-    }
-    fn abs(self) -> Self {
-        f64::abs(self)
-    }
-    fn sign(self) -> Self {
-        sign(self)
-    }
-    fn sqrt(self) -> Self {
-        f64::sqrt(self)
-    }
-    fn exp(self) -> Self {
-        f64::exp(self)
-    }
-    fn sin(self) -> Self {
-        f64::sin(self)
-    }
-    fn cos(self) -> Self {
-        f64::cos(self)
-    }
-    fn min(self, o: Self) -> Self {
-        f64::min(self, o)
-    }
-    fn max(self, o: Self) -> Self {
-        f64::max(self, o)
-    }
-    fn select(self, cmp: Cmp, o: Self, then: Self, otherwise: Self) -> Self {
-        if cmp.holds(self, o) {
-            then
-        } else {
-            otherwise
+}
+
+/// The model language on a machine float.
+macro_rules! float_scalar {
+    ($t:ty) => {
+        impl Scalar for $t {
+            #[inline(always)]
+            fn constant(v: f64) -> Self {
+                v as $t
+            }
+            #[inline(always)]
+            fn add(self, o: Self) -> Self {
+                self + o
+            }
+            #[inline(always)]
+            fn sub(self, o: Self) -> Self {
+                self - o
+            }
+            #[inline(always)]
+            fn mul(self, o: Self) -> Self {
+                self * o
+            }
+            #[inline(always)]
+            fn div(self, o: Self) -> Self {
+                self / o
+            }
+            #[inline(always)]
+            fn neg(self) -> Self {
+                -self
+            }
+            #[inline(always)]
+            fn powi(self, n: i32) -> Self {
+                // By squaring, inline (a call to the runtime's powi per lane
+                // costs more than the multiplications).
+                let (mut acc, mut base, mut m) = (1.0, self, n.unsigned_abs());
+                while m > 0 {
+                    if m & 1 == 1 {
+                        acc *= base;
+                    }
+                    base *= base;
+                    m >>= 1;
+                }
+                if n < 0 {
+                    1.0 / acc
+                } else {
+                    acc
+                }
+            }
+            #[inline(always)]
+            fn abs(self) -> Self {
+                <$t>::abs(self)
+            }
+            #[inline(always)]
+            fn sign(self) -> Self {
+                sign(self as f64) as $t
+            }
+            #[inline(always)]
+            fn sqrt(self) -> Self {
+                <$t>::sqrt(self)
+            }
+            #[inline(always)]
+            fn exp(self) -> Self {
+                <$t>::exp(self)
+            }
+            #[inline(always)]
+            fn sin(self) -> Self {
+                <$t>::sin(self)
+            }
+            #[inline(always)]
+            fn cos(self) -> Self {
+                <$t>::cos(self)
+            }
+            #[inline(always)]
+            fn sin_lanes(self) -> Self {
+                sin_cos(self as f64).0 as $t
+            }
+            #[inline(always)]
+            fn cos_lanes(self) -> Self {
+                sin_cos(self as f64).1 as $t
+            }
+            #[inline(always)]
+            fn min(self, o: Self) -> Self {
+                <$t>::min(self, o)
+            }
+            #[inline(always)]
+            fn max(self, o: Self) -> Self {
+                <$t>::max(self, o)
+            }
+            #[inline(always)]
+            fn select(self, cmp: Cmp, o: Self, then: Self, otherwise: Self) -> Self {
+                if cmp.holds(self as f64, o as f64) {
+                    then
+                } else {
+                    otherwise
+                }
+            }
         }
+    };
+}
+float_scalar!(f32);
+float_scalar!(f64);
+
+/// A block of lanes, each operation applied lane by lane: a tape run on
+/// blocks pays its dispatch once for all of them, and each operation's
+/// loop vectorises.
+impl<T: Scalar, const L: usize> Scalar for [T; L] {
+    #[inline(always)]
+    fn constant(v: f64) -> Self {
+        [T::constant(v); L]
+    }
+    #[inline(always)]
+    fn add(self, o: Self) -> Self {
+        std::array::from_fn(|l| self[l].add(o[l]))
+    }
+    #[inline(always)]
+    fn sub(self, o: Self) -> Self {
+        std::array::from_fn(|l| self[l].sub(o[l]))
+    }
+    #[inline(always)]
+    fn mul(self, o: Self) -> Self {
+        std::array::from_fn(|l| self[l].mul(o[l]))
+    }
+    #[inline(always)]
+    fn div(self, o: Self) -> Self {
+        std::array::from_fn(|l| self[l].div(o[l]))
+    }
+    #[inline(always)]
+    fn neg(self) -> Self {
+        std::array::from_fn(|l| self[l].neg())
+    }
+    #[inline(always)]
+    fn powi(self, n: i32) -> Self {
+        std::array::from_fn(|l| self[l].powi(n))
+    }
+    #[inline(always)]
+    fn abs(self) -> Self {
+        std::array::from_fn(|l| self[l].abs())
+    }
+    #[inline(always)]
+    fn sign(self) -> Self {
+        std::array::from_fn(|l| self[l].sign())
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        std::array::from_fn(|l| self[l].sqrt())
+    }
+    #[inline(always)]
+    fn exp(self) -> Self {
+        std::array::from_fn(|l| self[l].exp())
+    }
+    #[inline(always)]
+    fn sin(self) -> Self {
+        std::array::from_fn(|l| self[l].sin_lanes())
+    }
+    #[inline(always)]
+    fn cos(self) -> Self {
+        std::array::from_fn(|l| self[l].cos_lanes())
+    }
+    #[inline(always)]
+    fn min(self, o: Self) -> Self {
+        std::array::from_fn(|l| self[l].min(o[l]))
+    }
+    #[inline(always)]
+    fn max(self, o: Self) -> Self {
+        std::array::from_fn(|l| self[l].max(o[l]))
+    }
+    #[inline(always)]
+    fn select(self, cmp: Cmp, o: Self, then: Self, otherwise: Self) -> Self {
+        std::array::from_fn(|l| self[l].select(cmp, o[l], then[l], otherwise[l]))
     }
 }
 
@@ -487,18 +647,28 @@ impl Graph {
             .collect()
     }
 
-    /// A tape that evaluates `roots`.
+    /// A tape that evaluates `roots`: first the nodes that depend on the
+    /// parameters alone (a run evaluates them once, with
+    /// [`Tape::eval_fixed`]), then those that move with t and x.
     pub fn tape(&self, roots: &[Id]) -> Tape {
         let nodes = self.reachable(roots);
+        let mut moves = vec![false; self.nodes.len()];
+        for &n in &nodes {
+            let op = self.op(n);
+            moves[n as usize] = matches!(op, Op::Var(Var::State(_) | Var::Time))
+                || op.children().any(|c| moves[c as usize]);
+        }
+        let (fixed, moving): (Vec<Id>, Vec<Id>) = nodes.iter().partition(|&&n| !moves[n as usize]);
         let mut slot = HashMap::with_capacity(nodes.len());
         let mut ops = Vec::with_capacity(nodes.len());
-        for (k, &n) in nodes.iter().enumerate() {
+        for (k, &n) in fixed.iter().chain(&moving).enumerate() {
             slot.insert(n, k as Id);
             ops.push(remap(self.op(n), |c| slot[&c]));
         }
         Tape {
             outputs: roots.iter().map(|r| slot[r]).collect(),
             ops,
+            split: fixed.len(),
         }
     }
 }
@@ -568,11 +738,14 @@ fn eval_op<T: Scalar>(op: Op, v: impl Fn(Id) -> T, var: impl Fn(Var) -> T) -> T 
     }
 }
 
-/// A straight-line program for some roots of a graph: one slot a node.
+/// A straight-line program for some roots of a graph: one slot a node,
+/// the nodes that depend on the parameters alone first.
 #[derive(Debug, Clone)]
 pub struct Tape {
     ops: Vec<Op>,
     outputs: Vec<Id>,
+    /// Where the nodes that move with t or x begin.
+    split: usize,
 }
 
 impl Tape {
@@ -581,21 +754,31 @@ impl Tape {
         self.outputs.len()
     }
 
-    /// How many operations it runs.
+    /// How many operations it runs, and how many of them move with t or x.
     pub fn len(&self) -> usize {
         self.ops.len()
+    }
+
+    pub fn moving(&self) -> usize {
+        self.ops.len() - self.split
     }
 
     pub fn is_empty(&self) -> bool {
         self.ops.is_empty()
     }
 
-    /// Evaluates the roots at (t, x, p) into `out`, with `slots` as scratch.
-    pub fn eval<T: Scalar>(&self, t: T, x: &[T], p: &[T], slots: &mut Vec<T>, out: &mut [T]) {
-        slots.clear();
-        for &op in &self.ops {
+    #[inline(always)]
+    fn run<T: Scalar>(
+        &self,
+        range: std::ops::Range<usize>,
+        t: T,
+        x: &[T],
+        p: &[T],
+        slots: &mut [T],
+    ) {
+        for k in range {
             let value = eval_op(
-                op,
+                self.ops[k],
                 |c| slots[c as usize],
                 |var| match var {
                     Var::State(i) => x[i as usize],
@@ -603,17 +786,53 @@ impl Tape {
                     Var::Time => t,
                 },
             );
-            slots.push(value);
+            slots[k] = value;
         }
+    }
+
+    /// Evaluates the nodes that depend on the parameters alone into
+    /// `slots`, for [`Tape::eval_moving`] to reuse.
+    pub fn eval_fixed<T: Scalar>(&self, p: &[T], slots: &mut Vec<T>) {
+        slots.clear();
+        slots.resize(self.ops.len(), T::constant(0.0));
+        let none = T::constant(0.0);
+        self.run(0..self.split, none, &[], p, slots);
+    }
+
+    /// Evaluates the roots at (t, x), given `slots` from
+    /// [`Tape::eval_fixed`] at the same parameters.
+    #[inline(always)]
+    pub fn eval_moving<T: Scalar>(&self, t: T, x: &[T], slots: &mut [T], out: &mut [T]) {
+        self.run(self.split..self.ops.len(), t, x, &[], slots);
         for (o, &k) in out.iter_mut().zip(&self.outputs) {
             *o = slots[k as usize];
         }
+    }
+
+    /// Evaluates the roots at (t, x, p) into `out`, with `slots` as scratch.
+    pub fn eval<T: Scalar>(&self, t: T, x: &[T], p: &[T], slots: &mut Vec<T>, out: &mut [T]) {
+        self.eval_fixed(p, slots);
+        self.eval_moving(t, x, slots, out);
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn lane_sin_and_cos_match_the_library() {
+        for k in -4000..4000 {
+            let x = k as f64 * 0.0137 + 1e-3;
+            let (s, c) = sin_cos(x);
+            assert!(
+                (s - x.sin()).abs() < 4e-16 && (c - x.cos()).abs() < 4e-16,
+                "{x}: {s} {c}"
+            );
+        }
+        let big = 2.0e5 + 0.3;
+        assert!((sin_cos(big).0 - big.sin()).abs() < 1e-13);
+    }
 
     #[test]
     fn nodes_are_shared_and_constants_fold() {

@@ -205,6 +205,8 @@ struct Tapes {
     gradient: Tape,
     /// The period (forced) or the section (autonomous).
     clock: Tape,
+    /// What one stage of a fixed step needs: f₋, f₊, h, K₋, K₊.
+    stage: Tape,
 }
 
 /// Scratch space for evaluating a system's tapes.
@@ -369,6 +371,36 @@ impl System {
         self.tapes.gradient.eval(t, x, p, s, &mut out);
         grad.copy_from_slice(&out[..n]);
         out[n]
+    }
+
+    /// What a fixed step needs at one stage, on any [`Scalar`] (a block of
+    /// lanes included), in two parts: f₋ and f₊ (n values each), then h,
+    /// K₋ and K₊. First what depends on the parameters alone, once per run ...
+    pub fn stage_fixed<T: expr::Scalar>(&self, p: &[T], slots: &mut Vec<T>) {
+        self.tapes.stage.eval_fixed(p, slots);
+    }
+
+    /// ... and the rest at each (t, x), with the slots of [`System::stage_fixed`].
+    #[inline(always)]
+    pub fn stage_moving<T: expr::Scalar>(&self, t: T, x: &[T], slots: &mut [T], out: &mut [T]) {
+        self.tapes.stage.eval_moving(t, x, slots, out);
+    }
+
+    /// The operations of one stage, and how many of them move with t or x.
+    pub fn stage_size(&self) -> (usize, usize) {
+        (self.tapes.stage.len(), self.tapes.stage.moving())
+    }
+
+    /// ∇h then ∂h/∂t (n + 1 values), on any [`Scalar`].
+    pub fn gradient_in<T: expr::Scalar>(
+        &self,
+        t: T,
+        x: &[T],
+        p: &[T],
+        slots: &mut Vec<T>,
+        out: &mut [T],
+    ) {
+        self.tapes.gradient.eval(t, x, p, slots, out);
     }
 
     /// The saltation matrix (n², row by row) of a switch at (t, x) on Σ from
@@ -777,6 +809,14 @@ fn tapes(graph: &Graph, d: &Derived, clock: Clock) -> Tapes {
         fields: std::array::from_fn(|s| graph.tape(&d.fields[s])),
         jacobians: std::array::from_fn(|s| graph.tape(&d.jacobians[s])),
         switching: graph.tape(&[d.h, d.k_minus, d.k_plus]),
+        stage: graph.tape(
+            &[
+                &d.fields[0][..],
+                &d.fields[1][..],
+                &[d.h, d.k_minus, d.k_plus][..],
+            ]
+            .concat(),
+        ),
         gradient: graph.tape(&gradient),
         clock: graph.tape(&[match clock {
             Clock::Forced { period } => period,

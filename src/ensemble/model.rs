@@ -1,0 +1,507 @@
+//! The fixed-step switched scheme for a model file, on the CPU: blocks of
+//! lanes step together with RK4, each stage one pass of the model's stage
+//! tape over the whole block (f₋, f₊, h, K₋ and K₊ with their common
+//! subexpressions shared), the field of each lane's side blended from
+//! them without branches. A lane whose step ends on the wrong side of its
+//! rule (h changed sign, or K₋ or K₊ while sliding) takes that step again
+//! alone: the event is located on the step's cubic Hermite output, the
+//! rule applied there (a sliding entry lands on Σ), and the rest of the
+//! step integrated on the new side, up to an event cap.
+
+use super::{BackendError, Precision};
+use crate::core::observe::{PERIOD_MAX, PERIOD_TOL, RUNAWAY};
+use crate::core::progress::Progress;
+use crate::core::real::Real;
+use crate::core::system::expr::Scalar;
+use crate::core::system::{sigma_rule, Side, System};
+use rayon::prelude::*;
+
+/// Lanes a block steps together.
+pub const LANES: usize = 8;
+
+/// A batch of instances of one model.
+#[derive(Debug, Clone)]
+pub struct ModelJob<'a> {
+    pub system: &'a System,
+    /// One parameter set per instance.
+    pub params: Vec<Vec<f64>>,
+    /// The initial state of every instance, or one per instance.
+    pub x0: Vec<Vec<f64>>,
+    /// Each instance's fixed step: its period over the steps per period
+    /// (forced), or the time step (autonomous).
+    pub steps: Vec<f64>,
+    /// Steps before the window, and in it.
+    pub transient_steps: u64,
+    pub window_steps: u64,
+    /// Steps between stroboscopic samples (a forced system's steps per
+    /// period; 0 for none).
+    pub strobe_every: u64,
+    pub event_cap: u32,
+    pub precision: Precision,
+}
+
+/// What one instance did over the window.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelOutcome {
+    /// The share of the window on each side, in [`Side`] order.
+    pub shares: [f64; 3],
+    /// Switches of side in the window.
+    pub switches: u32,
+    /// The stroboscopic period (1 to 16), or 0 for none found.
+    pub period: u32,
+    /// Whether the state ran away or stopped being finite.
+    pub diverged: bool,
+    /// The state at the end.
+    pub end: Vec<f64>,
+}
+
+impl ModelOutcome {
+    /// Which sides the window visited, as a bit set in [`Side`] order.
+    pub fn visited(&self) -> u8 {
+        self.shares
+            .iter()
+            .enumerate()
+            .filter(|(_, &s)| s > 0.0)
+            .fold(0, |m, (k, _)| m | 1 << k)
+    }
+}
+
+impl ModelJob<'_> {
+    /// Integrates every instance.
+    pub fn run(&self, progress: &dyn Progress) -> Result<Vec<ModelOutcome>, BackendError> {
+        if self.params.is_empty() {
+            return Err(BackendError::NoInstances);
+        }
+        match self.precision {
+            Precision::F32 => self.run_in::<f32>(progress),
+            Precision::F64 => self.run_in::<f64>(progress),
+        }
+    }
+
+    fn run_in<R: Real + Scalar>(
+        &self,
+        progress: &dyn Progress,
+    ) -> Result<Vec<ModelOutcome>, BackendError> {
+        let count = self.params.len();
+        let blocks: Vec<usize> = (0..count.div_ceil(LANES)).collect();
+        let steps = self.transient_steps + self.window_steps;
+        progress.begin("integrating", count as u64 * steps);
+        let out: Vec<Vec<ModelOutcome>> = blocks
+            .par_iter()
+            .map(|&b| {
+                if progress.cancelled() {
+                    return Vec::new();
+                }
+                let lanes: Vec<usize> = (b * LANES..((b + 1) * LANES).min(count)).collect();
+                let r = super::cpu::with_simd(|| self.block::<R>(&lanes));
+                progress.advance(lanes.len() as u64 * steps);
+                r
+            })
+            .collect();
+        progress.end();
+        if progress.cancelled() {
+            return Err(BackendError::Cancelled);
+        }
+        Ok(out.into_iter().flatten().collect())
+    }
+
+    /// One block: `lanes` are instance indices (the last block may be short;
+    /// its spare lanes repeat the last instance and are dropped).
+    #[inline(always)]
+    fn block<R: Real + Scalar>(&self, lanes: &[usize]) -> Vec<ModelOutcome> {
+        let sys = self.system;
+        let n = sys.dimension();
+        let np = sys.params.len();
+        let lane = |l: usize| lanes[l.min(lanes.len() - 1)];
+        let r = R::from_f64;
+        let p: Vec<[R; LANES]> = (0..np)
+            .map(|j| std::array::from_fn(|l| r(self.params[lane(l)][j])))
+            .collect();
+        let x0 = |l: usize| &self.x0[if self.x0.len() == 1 { 0 } else { lane(l) }];
+        let mut x: Vec<[R; LANES]> = (0..n)
+            .map(|i| std::array::from_fn(|l| r(x0(l)[i])))
+            .collect();
+        let h: [R; LANES] = std::array::from_fn(|l| r(self.steps[lane(l)]));
+        let width = 2 * n + 3;
+        let mut slots = Vec::new();
+        let mut stage = vec![[R::ZERO; LANES]; width];
+        // Each lane's side, from where it starts.
+        let t0 = [R::ZERO; LANES];
+        sys.stage_fixed(&p, &mut slots);
+        sys.stage_moving(t0, &x, &mut slots, &mut stage);
+        let mut side: [Side; LANES] = std::array::from_fn(|l| {
+            let (hv, km, kp) = (stage[2 * n][l], stage[2 * n + 1][l], stage[2 * n + 2][l]);
+            if hv == R::ZERO {
+                sigma_rule(km.to_f64(), kp.to_f64())
+            } else {
+                Side::of(hv.to_f64())
+            }
+        });
+        let mut tally: [Tally; LANES] = std::array::from_fn(|_| Tally::default());
+        let mut k1 = vec![[R::ZERO; LANES]; n];
+        blend(&stage, &side, n, &mut k1);
+        let total = self.transient_steps + self.window_steps;
+        let (mut k2, mut k3, mut k4) = (k1.clone(), k1.clone(), k1.clone());
+        let mut y = x.clone();
+        for step in 0..total {
+            let in_window = step >= self.transient_steps;
+            let t: [R; LANES] = std::array::from_fn(|l| r(step as f64 * self.steps[lane(l)]));
+            let half: [R; LANES] = std::array::from_fn(|l| h[l] * R::HALF);
+            // RK4, every stage over the block.
+            let mut at =
+                |k: &[[R; LANES]], c: &[R; LANES], dt: &[R; LANES], out: &mut Vec<[R; LANES]>| {
+                    for i in 0..n {
+                        y[i] = std::array::from_fn(|l| x[i][l] + c[l] * k[i][l]);
+                    }
+                    let ts: [R; LANES] = std::array::from_fn(|l| t[l] + dt[l]);
+                    sys.stage_moving(ts, &y, &mut slots, &mut stage);
+                    blend(&stage, &side, n, out);
+                };
+            at(&k1, &half, &half, &mut k2);
+            at(&k2, &half, &half, &mut k3);
+            at(&k3, &h, &h, &mut k4);
+            let sixth = R::from_f64(1.0 / 6.0);
+            for i in 0..n {
+                y[i] = std::array::from_fn(|l| {
+                    x[i][l] + h[l] * sixth * (k1[i][l] + R::TWO * (k2[i][l] + k3[i][l]) + k4[i][l])
+                });
+            }
+            let t1: [R; LANES] = std::array::from_fn(|l| t[l] + h[l]);
+            sys.stage_moving(t1, &y, &mut slots, &mut stage);
+            for l in 0..LANES {
+                if tally[l].diverged {
+                    continue;
+                }
+                let (hv, km, kp) = (stage[2 * n][l], stage[2 * n + 1][l], stage[2 * n + 2][l]);
+                let kept = match side[l] {
+                    Side::Minus => hv <= R::ZERO,
+                    Side::Plus => hv >= R::ZERO,
+                    Side::Sliding => km >= R::ZERO && kp <= R::ZERO,
+                };
+                if kept {
+                    if in_window {
+                        tally[l].shares[side[l] as usize] += h[l].to_f64();
+                    }
+                    for i in 0..n {
+                        x[i][l] = y[i][l];
+                    }
+                    continue;
+                }
+                // The lane alone, through its events.
+                let pl: Vec<R> = p.iter().map(|v| v[l]).collect();
+                let mut lane_slots = Vec::new();
+                let xl: Vec<R> = x.iter().map(|v| v[l]).collect();
+                let step_in = LaneStep {
+                    sys,
+                    p: &pl,
+                    cap: self.event_cap,
+                };
+                let (xe, to) = step_in.with_events(
+                    t[l],
+                    h[l],
+                    xl,
+                    side[l],
+                    &mut lane_slots,
+                    &mut tally[l],
+                    in_window,
+                );
+                for i in 0..n {
+                    x[i][l] = xe[i];
+                }
+                side[l] = to;
+            }
+            // Every lane's next first stage.
+            sys.stage_moving(t1, &x, &mut slots, &mut stage);
+            blend(&stage, &side, n, &mut k1);
+            for (l, tl) in tally.iter_mut().enumerate() {
+                let wild = x
+                    .iter()
+                    .any(|v| !v[l].is_finite() || Real::abs(v[l]).to_f64() >= RUNAWAY);
+                tl.diverged |= wild;
+                if self.strobe_every > 0 && in_window && (step + 1) % self.strobe_every == 0 {
+                    tl.strobe(x.iter().map(|v| v[l].to_f64()).collect());
+                }
+            }
+        }
+        let window: Vec<f64> = (0..LANES)
+            .map(|l| self.window_steps as f64 * self.steps[lane(l)])
+            .collect();
+        tally
+            .into_iter()
+            .enumerate()
+            .take(lanes.len())
+            .map(|(l, t)| ModelOutcome {
+                shares: t
+                    .shares
+                    .map(|s| if window[l] > 0.0 { s / window[l] } else { 0.0 }),
+                switches: t.switches,
+                period: t.period(),
+                diverged: t.diverged,
+                end: x.iter().map(|v| v[l].to_f64()).collect(),
+            })
+            .collect()
+    }
+}
+
+/// The field of each lane's side from a stage's outputs: f₋, f₊, or the
+/// sliding field (K₊ f₋ − K₋ f₊) / (K₊ − K₋), as weights on f₋ and f₊.
+#[inline(always)]
+fn blend<R: Real, const L: usize>(
+    stage: &[[R; L]],
+    side: &[Side; L],
+    n: usize,
+    out: &mut [[R; L]],
+) {
+    let (km, kp) = (&stage[2 * n + 1], &stage[2 * n + 2]);
+    let weights: [(R, R); L] = std::array::from_fn(|l| match side[l] {
+        Side::Minus => (R::ONE, R::ZERO),
+        Side::Plus => (R::ZERO, R::ONE),
+        Side::Sliding => {
+            let gap = kp[l] - km[l];
+            (kp[l] / gap, -km[l] / gap)
+        }
+    });
+    for i in 0..n {
+        out[i] =
+            std::array::from_fn(|l| weights[l].0 * stage[i][l] + weights[l].1 * stage[n + i][l]);
+    }
+}
+
+/// What one lane keeps over the window.
+#[derive(Debug, Clone, Default)]
+struct Tally {
+    shares: [f64; 3],
+    switches: u32,
+    diverged: bool,
+    /// The last PERIOD_MAX + 1 stroboscopic points.
+    strobes: Vec<Vec<f64>>,
+}
+
+impl Tally {
+    fn strobe(&mut self, x: Vec<f64>) {
+        if self.strobes.len() > PERIOD_MAX {
+            self.strobes.remove(0);
+        }
+        self.strobes.push(x);
+    }
+
+    /// The smallest m such that the last stroboscopic point repeats the
+    /// one m periods before it, to PERIOD_TOL relative.
+    fn period(&self) -> u32 {
+        let Some(last) = self.strobes.last() else {
+            return 0;
+        };
+        let k = self.strobes.len() - 1;
+        (1..=PERIOD_MAX.min(k))
+            .find(|&m| {
+                let other = &self.strobes[k - m];
+                last.iter()
+                    .zip(other)
+                    .all(|(a, b)| (a - b).abs() <= PERIOD_TOL * (1.0 + a.abs().max(b.abs())))
+            })
+            .map_or(0, |m| m as u32)
+    }
+}
+
+/// The first u in (0, 1] where `g` (≤ 0 at 0, `g1` > 0 at 1) turns
+/// positive, by the Illinois method: a bracket whose upper end is always
+/// on the positive side, so that the event is never placed before its
+/// breach.
+fn illinois<R: Real, S>(g: impl Fn(R, &mut S) -> R, g0: R, g1: R, scratch: &mut S) -> R {
+    let (mut lo, mut hi, mut glo, mut ghi) = (R::ZERO, R::ONE, g0.min(R::ZERO), g1);
+    let mut last = 0i8;
+    for _ in 0..48 {
+        let u = if ghi - glo > R::ZERO {
+            lo - glo * (hi - lo) / (ghi - glo)
+        } else {
+            (lo + hi) * R::HALF
+        };
+        let u = if u <= lo || u >= hi {
+            (lo + hi) * R::HALF
+        } else {
+            u
+        };
+        if u <= lo || u >= hi {
+            break;
+        }
+        let gu = g(u, scratch);
+        if gu > R::ZERO {
+            hi = u;
+            ghi = gu;
+            if last == 1 {
+                glo = glo * R::HALF;
+            }
+            last = 1;
+        } else {
+            lo = u;
+            glo = gu;
+            if last == -1 {
+                ghi = ghi * R::HALF;
+            }
+            last = -1;
+        }
+        if hi - lo <= R::EPSILON * R::from_f64(4.0) {
+            break;
+        }
+    }
+    hi
+}
+
+/// One lane's step through its events, in the working precision.
+struct LaneStep<'a, R> {
+    sys: &'a System,
+    p: &'a [R],
+    cap: u32,
+}
+
+impl<R: Real + Scalar> LaneStep<'_, R> {
+    /// f₋, f₊, h, K₋, K₊ at (t, x), given `slots` prepared by
+    /// [`System::stage_fixed`] at this lane's parameters.
+    fn stage(&self, t: R, x: &[R], slots: &mut [R]) -> Vec<R> {
+        let n = self.sys.dimension();
+        let mut out = vec![R::ZERO; 2 * n + 3];
+        self.sys.stage_moving(t, x, slots, &mut out);
+        out
+    }
+
+    /// The field of `side` from a stage's outputs.
+    fn field(&self, s: &[R], side: Side) -> Vec<R> {
+        let n = self.sys.dimension();
+        let col: Vec<[R; 1]> = s.iter().map(|&v| [v]).collect();
+        let mut out = vec![[R::ZERO]; n];
+        blend(&col, &[side], n, &mut out);
+        out.into_iter().map(|v| v[0]).collect()
+    }
+
+    /// An RK4 step of `dt` on `side`; the end state, and the slopes at
+    /// both ends (for the Hermite cubic).
+    fn rk4(
+        &self,
+        t: R,
+        dt: R,
+        x: &[R],
+        side: Side,
+        slots: &mut [R],
+    ) -> (Vec<R>, Vec<R>, Vec<R>) {
+        let n = x.len();
+        let shift = |k: &[R], c: R| -> Vec<R> { (0..n).map(|i| x[i] + c * k[i]).collect() };
+        let half = dt * R::HALF;
+        let k1 = self.field(&self.stage(t, x, slots), side);
+        let k2 = self.field(&self.stage(t + half, &shift(&k1, half), slots), side);
+        let k3 = self.field(&self.stage(t + half, &shift(&k2, half), slots), side);
+        let k4 = self.field(&self.stage(t + dt, &shift(&k3, dt), slots), side);
+        let sixth = R::from_f64(1.0 / 6.0);
+        let y: Vec<R> = (0..n)
+            .map(|i| x[i] + dt * sixth * (k1[i] + R::TWO * (k2[i] + k3[i]) + k4[i]))
+            .collect();
+        let k_end = self.field(&self.stage(t + dt, &y, slots), side);
+        (y, k1, k_end)
+    }
+
+    /// How far past its rule a stage is on `side`, as functions that are
+    /// negative while the rule holds: h on the minus side, −h on the plus
+    /// side; while sliding −K₋ (exit to the minus side) and K₊ (to plus).
+    fn breaches(&self, s: &[R], side: Side) -> [R; 2] {
+        let n = self.sys.dimension();
+        let (hv, km, kp) = (s[2 * n], s[2 * n + 1], s[2 * n + 2]);
+        match side {
+            Side::Minus => [hv, -R::ONE],
+            Side::Plus => [-hv, -R::ONE],
+            Side::Sliding => [-km, kp],
+        }
+    }
+
+    /// One step of `dt` from (t, x) on `side`, through up to `cap` events.
+    #[allow(clippy::too_many_arguments)]
+    fn with_events(
+        &self,
+        mut t: R,
+        dt: R,
+        mut x: Vec<R>,
+        mut side: Side,
+        slots: &mut Vec<R>,
+        tally: &mut Tally,
+        in_window: bool,
+    ) -> (Vec<R>, Side) {
+        let mut left = dt;
+        self.sys.stage_fixed(self.p, slots);
+        for events in 0..=self.cap {
+            let (y, k0, k1) = self.rk4(t, left, &x, side, slots);
+            let end = self.stage(t + left, &y, slots);
+            let breach = self.breaches(&end, side);
+            if events == self.cap || breach.iter().all(|&b| b <= R::ZERO) {
+                if in_window {
+                    tally.shares[side as usize] += left.to_f64();
+                }
+                return (y, side);
+            }
+            // The first breach on the Hermite cubic, by bisection.
+            let hermite = |u: R| -> Vec<R> {
+                let (u2, u3) = (u * u, u * u * u);
+                let two = R::TWO;
+                let three = R::from_f64(3.0);
+                let h00 = two * u3 - three * u2 + R::ONE;
+                let h10 = u3 - two * u2 + u;
+                let h01 = three * u2 - two * u3;
+                let h11 = u3 - u2;
+                (0..x.len())
+                    .map(|i| h00 * x[i] + h10 * left * k0[i] + h01 * y[i] + h11 * left * k1[i])
+                    .collect()
+            };
+            let mut first = (R::ONE, 0);
+            for (which, &b) in breach.iter().enumerate() {
+                if b <= R::ZERO {
+                    continue;
+                }
+                let at = |u: R, slots: &mut Vec<R>| {
+                    let s = self.stage(t + u * left, &hermite(u), slots);
+                    self.breaches(&s, side)[which]
+                };
+                let hi = illinois(
+                    at,
+                    self.breaches(&self.stage(t, &x, slots), side)[which],
+                    b,
+                    slots,
+                );
+                if hi < first.0 {
+                    first = (hi, which);
+                }
+            }
+            let (u, which) = first;
+            let part = u * left;
+            let (xe, _, _) = self.rk4(t, part, &x, side, slots);
+            let s = self.stage(t + part, &xe, slots);
+            let n = self.sys.dimension();
+            let to = match side {
+                Side::Sliding if which == 0 => Side::Minus,
+                Side::Sliding => Side::Plus,
+                _ => sigma_rule(s[2 * n + 1].to_f64(), s[2 * n + 2].to_f64()),
+            };
+            if in_window {
+                tally.shares[side as usize] += part.to_f64();
+                tally.switches += (to != side) as u32;
+            }
+            x = xe;
+            if to == Side::Sliding && side != Side::Sliding {
+                self.land_on_sigma(t + part, &mut x, s[2 * n]);
+            }
+            side = to;
+            t += part;
+            left -= part;
+        }
+        unreachable!("the loop returns at the event cap")
+    }
+
+    /// One Newton step along ∇h onto Σ.
+    fn land_on_sigma(&self, t: R, x: &mut [R], h: R) {
+        let n = x.len();
+        let mut g = vec![R::ZERO; n + 1];
+        self.sys.gradient_in(t, x, self.p, &mut Vec::new(), &mut g);
+        let norm2 = g[..n].iter().fold(R::ZERO, |a, &v| a + v * v);
+        if norm2 > R::ZERO {
+            for i in 0..n {
+                x[i] -= h * g[i] / norm2;
+            }
+        }
+    }
+}

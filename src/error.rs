@@ -8,6 +8,7 @@ use crate::core::grid::GridError;
 use crate::core::model::ModelError;
 use crate::core::parse::ParseError;
 use crate::core::size::SizeError;
+use crate::core::system::file::ModelFileError;
 use crate::ensemble::BackendError;
 use crate::io::dataset::ReadError;
 use crate::io::disk::DiskError;
@@ -22,6 +23,9 @@ pub enum Error {
     /// A parameter the model cannot take.
     #[error(transparent)]
     Model(#[from] ModelError),
+    /// A model file that cannot be read as a model.
+    #[error(transparent)]
+    ModelFile(#[from] ModelFileError),
     /// Text that is not of its form.
     #[error(transparent)]
     Parse(#[from] ParseError),

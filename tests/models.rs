@@ -126,7 +126,11 @@ fn tangent_matches_differences(name: &str, x0: &[f64], t_end: f64, want: &[(Side
     let times: Vec<f64> = rec.switches.iter().map(|s| s.t).collect();
     assert_eq!(seen, want, "{name}: the run's switches at {times:?}");
     let tangent = rec.tangent.unwrap();
-    let eps = 1e-6;
+    // Central differences err by about eps² in truncation and by the
+    // solver's error (1e-12 relative, more where a field has a kink at Σ
+    // such as the Stribeck law's |v_r|) over eps in noise: 1e-5 balances
+    // the two.
+    let eps = 1e-5;
     for j in 0..n {
         let shifted = |d: f64| {
             let mut x = x0.to_vec();
@@ -282,4 +286,98 @@ fn models_on_the_cpu_ensemble_match_the_reference() {
         10.0,
         1e-3,
     );
+}
+
+/// `slidemap sweep --model` writes a map named in the model's words: the
+/// table's columns after its axes and states, the regimes after its
+/// sides, run.json with the model's text and hash.
+#[test]
+fn a_model_map_is_named_after_its_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("map");
+    crate::common::slidemap()
+        .args([
+            "sweep",
+            "--model",
+            "coulomb_oscillator",
+            "--x",
+            "F=0:1.2:6",
+            "--y",
+            "omega=0.4:0.8:3",
+        ])
+        .args([
+            "--transient",
+            "60",
+            "--window",
+            "20",
+            "--precision",
+            "f64",
+            "--out",
+        ])
+        .arg(&out)
+        .assert()
+        .success();
+    let table = std::fs::read_to_string(out.join("map.csv")).unwrap();
+    let mut lines = table.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "F,omega,ix,iy,share_minus,share_plus,share_sliding,switches,period,diverged,regime,x1_end,x2_end"
+    );
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 18);
+    // F = 0: no friction, so never stuck; F = 1.2 > a = 1: stuck throughout.
+    let regime = |f: &str| rows.iter().find(|r| r[0] == f && r[3] == "1").unwrap()[10].to_string();
+    assert_eq!(regime("0"), "slip backward + slip forward");
+    assert_eq!(regime("1.2"), "stick");
+    let record: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
+    let model = &record["config"]["model"];
+    let shipped = System::shipped("coulomb_oscillator").unwrap();
+    assert_eq!(model["text"], shipped.text.as_str());
+    assert_eq!(model["hash"], shipped.hash.as_str());
+    assert_eq!(record["command"], "model-sweep");
+    for file in ["regime.png", "sliding.png"] {
+        assert!(out.join(file).is_file(), "{file}");
+    }
+}
+
+/// A bad model file is refused before any work, in one line that names
+/// the file, the line and the column; a trace of a good one writes its
+/// samples under the states' names.
+#[test]
+fn model_files_are_refused_by_line_and_column_and_traced_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "name = \"b\"\nswitching = \"x - q\"\n[[state]]\nname = \"x\"\n[field]\nminus = [\"1\"]\nplus = [\"-1\"]\n").unwrap();
+    let assert = crate::common::slidemap()
+        .arg("model")
+        .arg(&bad)
+        .assert()
+        .failure();
+    let stderr = String::from_utf8_lossy(&assert.get_output().stderr).to_string();
+    assert!(
+        stderr.contains("bad.toml:2:18: unknown symbol 'q'"),
+        "{stderr}"
+    );
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    let out = dir.path().join("trace");
+    crate::common::slidemap()
+        .args([
+            "trace",
+            "--model",
+            "relay_feedback",
+            "--t-end",
+            "2",
+            "--out",
+        ])
+        .arg(&out)
+        .assert()
+        .success();
+    let trace = std::fs::read_to_string(out.join("trace.csv")).unwrap();
+    assert!(trace.starts_with("t,x1,x2,x3,side\n"), "{}", &trace[..40]);
+    let switches = std::fs::read_to_string(out.join("switches.csv")).unwrap();
+    // The relay system slides from its start until x2 reaches -1 (see the
+    // exact solution above, at t ≈ 2.8), so its first row is later than 2.
+    assert_eq!(switches.lines().count(), 1, "{switches}");
+    assert!(out.join("trace.png").is_file());
 }

@@ -12,6 +12,7 @@ mod boundary;
 mod devices;
 mod explore;
 mod merge;
+mod model;
 mod reproduce;
 mod sweep;
 mod trace;
@@ -64,6 +65,8 @@ pub enum Command {
     Merge(merge::MergeArgs),
     /// A map on a local web page: hover, click for a trace, drag to zoom.
     Explore(explore::ExploreArgs),
+    /// Reads a model file: what it declares and derives, or where it is wrong.
+    Model(model::ModelFileArgs),
 }
 
 /// clap's whole message on one line: every line before its usage block,
@@ -107,7 +110,7 @@ pub fn not_text(args: &[std::ffi::OsString]) -> String {
 }
 
 /// The settings the library names in backticks, which are flags here.
-const SETTINGS: [&str; 41] = [
+const SETTINGS: [&str; 43] = [
     "x",
     "y",
     "backlash",
@@ -149,6 +152,8 @@ const SETTINGS: [&str; 41] = [
     "json",
     "set",
     "port",
+    "dt",
+    "model",
 ];
 
 /// A library message in the command line's words: each setting named in
@@ -221,6 +226,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Trace(a) => trace::run(a),
         Command::Validate(a) => validate::run(a),
         Command::Bench(a) => bench::run(a),
+        Command::Model(a) => model::check(a),
         Command::Reproduce(a) => reproduce::run(a),
         Command::Devices(a) => devices::run(a),
         Command::Merge(a) => merge::run(a),
@@ -440,14 +446,10 @@ pub struct SchemeArgs {
     /// Most events resolved inside one step (hitting it sets a flag).
     #[arg(long, default_value_t = slidemap::ensemble::DEFAULT_EVENT_CAP)]
     pub event_cap: u32,
-    /// Initial state x1,x2,x3 of every instance at t = 0.
-    #[arg(
-        long,
-        default_value = "0,0,0",
-        value_name = "X1,X2,X3",
-        allow_hyphen_values = true
-    )]
-    pub x0: String,
+    /// Initial state x1,x2,x3 of every instance at t = 0 (default 0,0,0;
+    /// with --model, the model's start, one value a state).
+    #[arg(long, value_name = "X1,X2,X3", allow_hyphen_values = true)]
+    pub x0: Option<String>,
     /// Also carry a tangent basis through every step and event (saltation
     /// matrices) and report the Lyapunov spectrum; about twice the work.
     #[arg(long)]
@@ -459,7 +461,7 @@ impl SchemeArgs {
         Ok(Scheme {
             steps_per_period: self.steps_per_period,
             event_cap: self.event_cap,
-            x0: state_arg(&self.x0, "--x0")?,
+            x0: state_arg(self.x0.as_deref().unwrap_or("0,0,0"), "--x0")?,
             lyapunov: self.lyapunov,
         })
     }
@@ -635,6 +637,9 @@ mod fuzz {
                 let p = c.model.params()?;
                 c.times.horizon(&p).map(|_| ())
             }),
+            Command::Model(a) => Ok(model::model_arg(&a.model)
+                .map(|_| ())
+                .map_err(|_| slidemap::Error::Conflict("no such model".into()))),
             Command::Reproduce(_)
             | Command::Devices(_)
             | Command::Merge(_)

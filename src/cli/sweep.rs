@@ -13,12 +13,20 @@ use slidemap::study::sweep::{self, SweepConfig};
 #[derive(Debug, Clone, Args)]
 #[command(allow_negative_numbers = true)]
 pub struct SweepArgs {
-    /// The x axis, NAME=START:END:COUNT.
-    #[arg(long, default_value = "fs=0:3:256")]
-    pub x: String,
-    /// The y axis, NAME=START:END:COUNT.
-    #[arg(long, default_value = "f0=2:5:256")]
-    pub y: String,
+    /// The x axis, NAME=START:END:COUNT (default fs=0:3:256; with --model,
+    /// a parameter of the model or a state's start such as x1_0).
+    #[arg(long)]
+    pub x: Option<String>,
+    /// The y axis, NAME=START:END:COUNT (default f0=2:5:256).
+    #[arg(long)]
+    pub y: Option<String>,
+    /// A model file (or the name of a shipped model) to map instead of the
+    /// paper's system.
+    #[arg(long = "model", value_name = "FILE|NAME")]
+    pub model_file: Option<String>,
+    /// An autonomous model's fixed step, in its time units (default 1e-3).
+    #[arg(long)]
+    pub dt: Option<f64>,
     /// Basin maps (an initial-state axis): two instances land on the same
     /// attractor when their periods agree and their orbits' extrema agree
     /// to this (relative) tolerance.
@@ -92,8 +100,8 @@ impl SweepArgs {
         let ensemble = self.ensemble.ensemble()?;
         Ok(SweepConfig {
             figures: self.figures.style(),
-            x: axis_arg(&self.x, "--x")?,
-            y: axis_arg(&self.y, "--y")?,
+            x: axis_arg(self.x.as_deref().unwrap_or("fs=0:3:256"), "--x")?,
+            y: axis_arg(self.y.as_deref().unwrap_or("f0=2:5:256"), "--y")?,
             ensemble,
             device: self.device.device(),
             tile: self.tile.as_deref().map(tile_arg).transpose()?,
@@ -108,6 +116,12 @@ impl SweepArgs {
 }
 
 pub fn run(a: SweepArgs) -> Result<()> {
+    if let Some(model) = &a.model_file {
+        return super::model::sweep(&a, model);
+    }
+    if a.dt.is_some() {
+        bail!("--dt sets an autonomous model's step; it needs --model");
+    }
     let config = a.config()?;
     let r = sweep::run(&config, &Bar::default())?;
     report(a.output.json, &r, || {

@@ -24,14 +24,14 @@ pub struct TraceArgs {
     /// Absolute tolerance of the reference integrator.
     #[arg(long, default_value_t = 1e-12)]
     pub atol: f64,
-    /// Initial state x1,x2,x3 at t = 0.
-    #[arg(
-        long,
-        default_value = "0,0,0",
-        value_name = "X1,X2,X3",
-        allow_hyphen_values = true
-    )]
-    pub x0: String,
+    /// Initial state x1,x2,x3 at t = 0 (default 0,0,0; with --model, the
+    /// model's start, one value a state).
+    #[arg(long, value_name = "X1,X2,X3", allow_hyphen_values = true)]
+    pub x0: Option<String>,
+    /// A model file (or the name of a shipped model) to trace instead of
+    /// the paper's system.
+    #[arg(long = "model", value_name = "FILE|NAME")]
+    pub model_file: Option<String>,
     /// Sampling interval of trace.csv.
     #[arg(long, default_value_t = 0.01)]
     pub dt_out: f64,
@@ -58,7 +58,7 @@ impl TraceArgs {
             t_end: self.t_end,
             rtol: self.rtol,
             atol: self.atol,
-            x0: state_arg(&self.x0, "--x0")?,
+            x0: state_arg(self.x0.as_deref().unwrap_or("0,0,0"), "--x0")?,
             dt_out: self.dt_out,
             plot_periods: self.plot_periods,
             lyapunov: self.lyapunov,
@@ -68,6 +68,9 @@ impl TraceArgs {
 }
 
 pub fn run(a: TraceArgs) -> Result<()> {
+    if let Some(model) = &a.model_file {
+        return super::model::trace(&a, model);
+    }
     let r = trace::run(&a.config()?, &Bar::default())?;
     report(a.output.json, &r, || {
         let o = &r.observables;

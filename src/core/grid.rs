@@ -26,14 +26,22 @@ pub struct Axis {
 impl Axis {
     /// Parses `NAME=START:END:COUNT`.
     pub fn parse(text: &str) -> Result<Self, ParseError> {
+        Self::parse_with(text, |name| {
+            state_axis(name).is_some() || Params::index_of(name).is_ok()
+        })
+    }
+
+    /// Parses `NAME=START:END:COUNT` where `known` says which names an
+    /// axis may sweep (a model file's parameters and initial states).
+    pub fn parse_with(text: &str, known: impl Fn(&str) -> bool) -> Result<Self, ParseError> {
         let form = || ParseError::Form {
             text: text.to_string(),
             form: "NAME=START:END:COUNT",
         };
         let (name, range) = text.split_once('=').ok_or_else(form)?;
         let name = name.trim().to_string();
-        if state_axis(&name).is_none() {
-            Params::index_of(&name).map_err(|_| ParseError::UnknownAxis(name.clone()))?;
+        if !known(&name) {
+            return Err(ParseError::UnknownAxis(name));
         }
         let parts: Vec<&str> = range.split(':').collect();
         let [start, end, count] = parts[..] else {

@@ -64,6 +64,14 @@ pub fn number(text: &str) -> Result<f64, ParseError> {
 
 /// `NAME=VALUE`, with a parameter name and a finite value.
 pub fn assignment(s: &str) -> Result<(String, f64), ParseError> {
+    let (name, value) = any_assignment(s)?;
+    Params::index_of(&name)?;
+    Ok((name, value))
+}
+
+/// `NAME=VALUE` with any name (a model file's parameters, checked by the
+/// model).
+pub fn any_assignment(s: &str) -> Result<(String, f64), ParseError> {
     let Some((name, value)) = s.split_once('=') else {
         return Err(ParseError::Form {
             text: s.to_string(),
@@ -71,7 +79,6 @@ pub fn assignment(s: &str) -> Result<(String, f64), ParseError> {
         });
     };
     let name = name.trim().to_string();
-    Params::index_of(&name)?;
     Ok((name, number(value)?))
 }
 

@@ -244,7 +244,9 @@ impl ModelJob<'_> {
 }
 
 /// The field of each lane's side from a stage's outputs: f₋, f₊, or the
-/// sliding field (K₊ f₋ − K₋ f₊) / (K₊ − K₋), as weights on f₋ and f₊.
+/// sliding field (K₊ f₋ − K₋ f₊) / (K₊ − K₋). A side's field is taken as
+/// it is, not weighted: the other side's, evaluated beside it, may be
+/// infinite where that side's expression has a pole beyond Σ.
 #[inline(always)]
 fn blend<R: Real, const L: usize>(
     stage: &[[R; L]],
@@ -253,17 +255,17 @@ fn blend<R: Real, const L: usize>(
     out: &mut [[R; L]],
 ) {
     let (km, kp) = (&stage[2 * n + 1], &stage[2 * n + 2]);
-    let weights: [(R, R); L] = std::array::from_fn(|l| match side[l] {
-        Side::Minus => (R::ONE, R::ZERO),
-        Side::Plus => (R::ZERO, R::ONE),
-        Side::Sliding => {
-            let gap = kp[l] - km[l];
-            (kp[l] / gap, -km[l] / gap)
-        }
-    });
     for i in 0..n {
-        out[i] =
-            std::array::from_fn(|l| weights[l].0 * stage[i][l] + weights[l].1 * stage[n + i][l]);
+        out[i] = std::array::from_fn(|l| {
+            let (minus, plus) = (stage[i][l], stage[n + i][l]);
+            let gap = kp[l] - km[l];
+            let sliding = (kp[l] * minus - km[l] * plus) / gap;
+            match side[l] {
+                Side::Minus => minus,
+                Side::Plus => plus,
+                Side::Sliding => sliding,
+            }
+        });
     }
 }
 
@@ -375,14 +377,7 @@ impl<R: Real + Scalar> LaneStep<'_, R> {
 
     /// An RK4 step of `dt` on `side`; the end state, and the slopes at
     /// both ends (for the Hermite cubic).
-    fn rk4(
-        &self,
-        t: R,
-        dt: R,
-        x: &[R],
-        side: Side,
-        slots: &mut [R],
-    ) -> (Vec<R>, Vec<R>, Vec<R>) {
+    fn rk4(&self, t: R, dt: R, x: &[R], side: Side, slots: &mut [R]) -> (Vec<R>, Vec<R>, Vec<R>) {
         let n = x.len();
         let shift = |k: &[R], c: R| -> Vec<R> { (0..n).map(|i| x[i] + c * k[i]).collect() };
         let half = dt * R::HALF;
@@ -412,6 +407,9 @@ impl<R: Real + Scalar> LaneStep<'_, R> {
     }
 
     /// One step of `dt` from (t, x) on `side`, through up to `cap` events.
+    /// A piece that leaves the finite numbers (its stages ran past Σ into
+    /// a pole of its side's expression) is taken in halves, down to 1/1024
+    /// of the step.
     #[allow(clippy::too_many_arguments)]
     fn with_events(
         &self,
@@ -423,55 +421,70 @@ impl<R: Real + Scalar> LaneStep<'_, R> {
         tally: &mut Tally,
         in_window: bool,
     ) -> (Vec<R>, Side) {
-        let mut left = dt;
         self.sys.stage_fixed(self.p, slots);
-        for events in 0..=self.cap {
-            let (y, k0, k1) = self.rk4(t, left, &x, side, slots);
-            let end = self.stage(t + left, &y, slots);
+        let n = self.sys.dimension();
+        let smallest = dt * R::from_f64(1.0 / 1024.0);
+        let (mut remaining, mut piece, mut events) = (dt, dt, 0);
+        while remaining > R::ZERO {
+            let (y, k0, k1) = self.rk4(t, piece, &x, side, slots);
+            if y.iter().any(|v| !v.is_finite()) && piece > smallest {
+                piece = piece * R::HALF;
+                continue;
+            }
+            let end = self.stage(t + piece, &y, slots);
             let breach = self.breaches(&end, side);
             if events == self.cap || breach.iter().all(|&b| b <= R::ZERO) {
                 if in_window {
-                    tally.shares[side as usize] += left.to_f64();
+                    tally.shares[side as usize] += piece.to_f64();
                 }
-                return (y, side);
+                (t, x, remaining) = (t + piece, y, remaining - piece);
+                piece = remaining;
+                continue;
             }
-            // The first breach on the Hermite cubic, by bisection.
+            events += 1;
+            // The first breach on the piece's Hermite cubic.
             let hermite = |u: R| -> Vec<R> {
                 let (u2, u3) = (u * u, u * u * u);
-                let two = R::TWO;
-                let three = R::from_f64(3.0);
+                let (two, three) = (R::TWO, R::from_f64(3.0));
                 let h00 = two * u3 - three * u2 + R::ONE;
                 let h10 = u3 - two * u2 + u;
                 let h01 = three * u2 - two * u3;
                 let h11 = u3 - u2;
-                (0..x.len())
-                    .map(|i| h00 * x[i] + h10 * left * k0[i] + h01 * y[i] + h11 * left * k1[i])
+                (0..n)
+                    .map(|i| h00 * x[i] + h10 * piece * k0[i] + h01 * y[i] + h11 * piece * k1[i])
                     .collect()
             };
+            let at_start = self.breaches(&self.stage(t, &x, slots), side);
             let mut first = (R::ONE, 0);
             for (which, &b) in breach.iter().enumerate() {
                 if b <= R::ZERO {
                     continue;
                 }
                 let at = |u: R, slots: &mut Vec<R>| {
-                    let s = self.stage(t + u * left, &hermite(u), slots);
+                    let s = self.stage(t + u * piece, &hermite(u), slots);
                     self.breaches(&s, side)[which]
                 };
-                let hi = illinois(
-                    at,
-                    self.breaches(&self.stage(t, &x, slots), side)[which],
-                    b,
-                    slots,
-                );
-                if hi < first.0 {
-                    first = (hi, which);
+                let u = illinois(at, at_start[which], b, slots);
+                if u < first.0 {
+                    first = (u, which);
                 }
             }
             let (u, which) = first;
-            let part = u * left;
+            let part = u * piece;
             let (xe, _, _) = self.rk4(t, part, &x, side, slots);
             let s = self.stage(t + part, &xe, slots);
-            let n = self.sys.dimension();
+            // A piece whose cubic put the event far from where the partial
+            // step lands (its stages ran far past Σ, where the side's
+            // expression need not mean anything) is taken in halves.
+            let landed = self.breaches(&s, side)[which];
+            let near =
+                R::from_f64(0.01) * Real::abs(at_start[which]) + R::EPSILON * R::from_f64(64.0);
+            let far = Real::abs(landed) > near || !landed.is_finite();
+            if far && piece > smallest {
+                piece = piece * R::HALF;
+                events -= 1;
+                continue;
+            }
             let to = match side {
                 Side::Sliding if which == 0 => Side::Minus,
                 Side::Sliding => Side::Plus,
@@ -486,10 +499,10 @@ impl<R: Real + Scalar> LaneStep<'_, R> {
                 self.land_on_sigma(t + part, &mut x, s[2 * n]);
             }
             side = to;
-            t += part;
-            left -= part;
+            (t, remaining) = (t + part, remaining - part);
+            piece = remaining;
         }
-        unreachable!("the loop returns at the event cap")
+        (x, side)
     }
 
     /// One Newton step along ∇h onto Σ.

@@ -173,6 +173,7 @@ impl Held {
                 start: a.start,
                 end: a.end,
                 count: a.count,
+                label: None,
             };
             heat.range().0
         };

@@ -36,10 +36,14 @@ pub(crate) enum Command {
     Validate,
     Reproduce,
     Bench,
+    /// A map of a model file.
+    ModelSweep,
+    /// A reference run of a model file.
+    ModelTrace,
 }
 
 impl Command {
-    pub(crate) const ALL: [Command; 8] = [
+    pub(crate) const ALL: [Command; 10] = [
         Command::Sweep,
         Command::Merge,
         Command::Trace,
@@ -48,6 +52,8 @@ impl Command {
         Command::Validate,
         Command::Reproduce,
         Command::Bench,
+        Command::ModelSweep,
+        Command::ModelTrace,
     ];
 
     pub(crate) fn name(self) -> &'static str {
@@ -60,6 +66,8 @@ impl Command {
             Command::Validate => "validate",
             Command::Reproduce => "reproduce",
             Command::Bench => "bench",
+            Command::ModelSweep => "model-sweep",
+            Command::ModelTrace => "model-trace",
         }
     }
 

@@ -539,6 +539,9 @@ pub(crate) struct HeatAxis {
     pub start: f64,
     pub end: f64,
     pub count: usize,
+    /// The label, where it is not the paper's for `name` (a model file's
+    /// symbol and unit).
+    pub label: Option<String>,
 }
 
 impl HeatAxis {
@@ -554,7 +557,8 @@ impl HeatAxis {
         };
         let (lo, hi) = (self.start - half, self.end + half);
         if markable(lo, hi) {
-            return ((lo, hi), label(&self.name), true);
+            let text = self.label.clone().unwrap_or_else(|| label(&self.name));
+            return ((lo, hi), text, true);
         }
         let text = format!(
             "{}: cell index ({} to {} cannot be marked)",
@@ -648,20 +652,39 @@ impl HeatScale {
                     side.draw(&Rectangle::new([(0, y), (swatch, y + swatch)], BLACK))
                         .map_err(err)?;
                     // An entry too wide for the key goes on two lines, its
-                    // share on the second.
-                    let wide =
-                        side.estimate_text_size(&class.name, &text).map_err(err)?.0 as i32 > room;
-                    let lines: Vec<&str> = match class.name.rfind(" (") {
-                        Some(at) if wide => vec![&class.name[..at], &class.name[at + 1..]],
-                        _ => vec![class.name.as_str()],
+                    // share on the second, and its name is wrapped at its
+                    // spaces where even that is too wide (a model's long
+                    // regime names).
+                    let fits = |t: &str| -> Result<bool, DrawError> {
+                        Ok(side.estimate_text_size(t, &text).map_err(err)?.0 as i32 <= room)
                     };
+                    let mut lines: Vec<String> = Vec::new();
+                    if fits(&class.name)? {
+                        lines.push(class.name.clone());
+                    } else {
+                        let (name, share) = match class.name.rfind(" (") {
+                            Some(at) => (&class.name[..at], Some(&class.name[at + 1..])),
+                            None => (class.name.as_str(), None),
+                        };
+                        let mut current = String::new();
+                        for word in name.split(' ') {
+                            let longer = if current.is_empty() {
+                                word.to_string()
+                            } else {
+                                format!("{current} {word}")
+                            };
+                            if !current.is_empty() && !fits(&longer)? {
+                                lines.push(std::mem::replace(&mut current, word.to_string()));
+                            } else {
+                                current = longer;
+                            }
+                        }
+                        lines.push(current);
+                        lines.extend(share.map(str::to_string));
+                    }
                     for l in lines {
-                        side.draw(&Text::new(
-                            l.to_string(),
-                            (swatch + swatch / 2, y),
-                            text.clone(),
-                        ))
-                        .map_err(err)?;
+                        side.draw(&Text::new(l, (swatch + swatch / 2, y), text.clone()))
+                            .map_err(err)?;
                         y += line;
                     }
                     y += line / 3;

@@ -248,6 +248,7 @@ fn heat_axes(grid: &Grid) -> (HeatAxis, HeatAxis) {
             start: a.start,
             end: a.end,
             count: a.count,
+            label: None,
         }
     }
     (axis(&grid.x), axis(&grid.y))

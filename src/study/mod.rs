@@ -6,6 +6,7 @@ pub mod bench;
 pub mod bifurcation;
 pub mod boundary;
 pub mod map;
+pub mod model;
 pub mod paper;
 pub mod setup;
 pub mod summary;

@@ -569,10 +569,13 @@ impl Graph {
     }
 
     /// `root` as it is on the side of Σ where h (the node `h`) has the sign
-    /// of `side`: every `abs(±h)`, `sign(±h)` and `if(h cmp 0, …)` (or
-    /// `0 cmp h`) replaced by its value there. A field written with the
-    /// sign of the switching function then is smooth up to Σ and beyond,
-    /// as a Filippov field must be for its events and saltation.
+    /// of `side`: every `sign(±h)` and `if(h cmp 0, …)` (or `0 cmp h`)
+    /// replaced by its value there, so that a field written with the sign
+    /// of the switching function, such as a friction law, is its side's
+    /// own up to Σ itself, where K₋ and K₊ are measured. `abs(h)` is left
+    /// as it is: it is continuous at Σ, and a side's smooth extension
+    /// beyond Σ (|v| as v) may have poles there (α/(1 + γ|v|)) that a
+    /// step's stages could meet.
     pub fn on_side(&mut self, root: Id, h: Id, side: f64) -> Id {
         let mut map: HashMap<Id, Id> = HashMap::new();
         let neg_h = self.made.get(&Op::Neg(h)).copied();
@@ -589,14 +592,6 @@ impl Graph {
         for n in self.reachable(&[root]) {
             let op = remap(self.op(n), |c| map[&c]);
             let new = match op {
-                Op::Abs(a) if sign_of(self, a).is_some() => {
-                    let s = sign_of(self, a).expect("checked");
-                    if s > 0.0 {
-                        a
-                    } else {
-                        self.neg(a)
-                    }
-                }
                 Op::Sign(a) if sign_of(self, a).is_some() => {
                     self.constant(sign_of(self, a).expect("checked"))
                 }

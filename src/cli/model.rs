@@ -1,0 +1,261 @@
+//! `slidemap model FILE`, and the `--model` forms of `sweep` and `trace`:
+//! a model file (or a shipped model by name) read, checked and described,
+//! mapped on the CPU ensemble, or traced with the reference integrator
+//! ([`slidemap::study::model`]).
+
+use super::sweep::SweepArgs;
+use super::trace::TraceArgs;
+use super::{report, Bar};
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use slidemap::core::parse;
+use slidemap::core::system::{wgsl, Clock, Side, System, SHIPPED};
+use slidemap::ensemble::BackendChoice;
+use slidemap::study::model::{self, ModelMapConfig, ModelSetup, ModelTraceConfig, DEFAULT_DT};
+use std::path::Path;
+use std::sync::Arc;
+
+#[derive(Debug, Clone, Args)]
+pub struct ModelFileArgs {
+    /// The model file, or the name of a shipped model.
+    #[arg(value_name = "FILE|NAME")]
+    pub model: String,
+    /// Print the WGSL generated from the model (f64 with --precision f64).
+    #[arg(long)]
+    pub wgsl: bool,
+    /// With --wgsl: the precision of the generated code.
+    #[arg(long, value_enum, default_value_t = slidemap::Precision::F32)]
+    pub precision: slidemap::Precision,
+    /// Print what the model declares as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The model a `--model` names: a file if there is one at that path, else
+/// a shipped model of that name.
+pub fn model_arg(text: &str) -> Result<System> {
+    let path = Path::new(text);
+    if path.exists() {
+        return Ok(System::from_file(path)?);
+    }
+    if let Some(sys) = System::shipped(text) {
+        return Ok(sys);
+    }
+    let names: Vec<&str> = SHIPPED.iter().map(|(n, _)| *n).collect();
+    bail!(
+        "--model '{text}': no such file, and no shipped model of that name (the shipped models: {})",
+        names.join(", ")
+    )
+}
+
+/// `slidemap model FILE`.
+pub fn check(a: ModelFileArgs) -> Result<()> {
+    let sys = model_arg(&a.model)?;
+    if a.wgsl {
+        print!(
+            "{}",
+            wgsl::source(&sys, a.precision == slidemap::Precision::F64)
+        );
+        return Ok(());
+    }
+    #[derive(serde::Serialize)]
+    struct Described<'a> {
+        id: &'a str,
+        name: &'a str,
+        source: &'a str,
+        hash: &'a str,
+        states: &'a [slidemap::core::system::Quantity],
+        start: &'a [f64],
+        parameters: &'a [slidemap::core::system::Parameter],
+        period: Option<f64>,
+        regimes: &'a slidemap::core::system::Regimes,
+        graph_nodes: usize,
+        stage_operations: usize,
+    }
+    let mut scratch = Vec::new();
+    let period = sys.period(&sys.defaults(), &mut scratch);
+    let d = Described {
+        id: &sys.id,
+        name: &sys.name,
+        source: &sys.source,
+        hash: &sys.hash,
+        states: &sys.states,
+        start: &sys.start,
+        parameters: &sys.params,
+        period,
+        regimes: &sys.regimes,
+        graph_nodes: sys.graph.len(),
+        stage_operations: sys.stage_size().0,
+    };
+    report(a.json, &d, || {
+        println!("{} ({}, hash {})", sys.name, sys.id, sys.hash);
+        if !sys.source.is_empty() {
+            println!("source: {}", sys.source);
+        }
+        let states: Vec<String> = sys
+            .states
+            .iter()
+            .map(|q| quantity(&q.name, &q.symbol, &q.unit))
+            .collect();
+        println!(
+            "{} states: {}; start {:?}",
+            sys.dimension(),
+            states.join(", "),
+            sys.start
+        );
+        let params: Vec<String> = sys
+            .params
+            .iter()
+            .map(|p| {
+                format!(
+                    "{} = {}",
+                    quantity(&p.quantity.name, &p.quantity.symbol, &p.quantity.unit),
+                    p.default
+                )
+            })
+            .collect();
+        println!("{} parameters: {}", sys.params.len(), params.join(", "));
+        match (sys.clock, period) {
+            (Clock::Forced { .. }, Some(t)) => {
+                println!("forced: period {t} at the defaults (stroboscopic map)")
+            }
+            _ => println!("autonomous: Poincaré section where its function crosses zero upwards"),
+        }
+        println!(
+            "regimes: {} (h < 0), {} (h > 0), {} (on Σ)",
+            sys.regimes.of(Side::Minus),
+            sys.regimes.of(Side::Plus),
+            sys.regimes.of(Side::Sliding)
+        );
+        let (ops, moving) = sys.stage_size();
+        println!(
+            "derived: ∇h, ∂h/∂t, K₋, K₊, the sliding field and three Jacobians, in a graph of {} nodes; a stage evaluates {ops} ({moving} of them move with t and x)",
+            sys.graph.len()
+        );
+    })
+}
+
+fn quantity(name: &str, symbol: &str, unit: &str) -> String {
+    let shown = if symbol == name {
+        name.to_string()
+    } else {
+        format!("{name} ({symbol})")
+    };
+    if unit.is_empty() {
+        shown
+    } else {
+        format!("{shown} [{unit}]")
+    }
+}
+
+fn setup(model: &str, set: &[String]) -> Result<ModelSetup> {
+    let system = Arc::new(model_arg(model)?);
+    let set = set
+        .iter()
+        .map(|s| parse::any_assignment(s).with_context(|| format!("--set '{s}'")))
+        .collect::<Result<_>>()?;
+    Ok(ModelSetup { system, set })
+}
+
+/// A state given as comma-separated numbers, one a state of the model.
+fn start_arg(text: &str) -> Result<Vec<f64>> {
+    text.split(',')
+        .map(|v| parse::number(v).map_err(anyhow::Error::from))
+        .collect::<Result<Vec<f64>>>()
+        .with_context(|| format!("--x0 '{text}'"))
+}
+
+/// What the paper's map has and a model's map has not yet, refused by name.
+fn refuse(flags: &[(bool, &str)]) -> Result<()> {
+    for (given, flag) in flags {
+        if *given {
+            bail!("{flag} is not available with --model yet (a model's map runs whole, on the CPU ensemble, into map.csv)");
+        }
+    }
+    Ok(())
+}
+
+/// `slidemap sweep --model FILE`.
+pub fn sweep(a: &SweepArgs, model: &str) -> Result<()> {
+    let setup = setup(model, &a.ensemble.model.set)?;
+    let s = &a.ensemble.scheme;
+    refuse(&[
+        (a.tile.is_some(), "--tile"),
+        (a.shard.is_some() || a.shards.is_some(), "--shard"),
+        (
+            a.attractor_tol.is_some() || a.attractors.is_some(),
+            "--attractor-tol/--attractors",
+        ),
+        (s.lyapunov, "--lyapunov"),
+        (a.device.backend == BackendChoice::Gpu, "--backend gpu"),
+        (a.device.adapter.is_some(), "--adapter"),
+    ])?;
+    if a.ensemble.model.backlash != slidemap::Backlash::Cubic {
+        bail!("--backlash chooses the paper's backlash law; a model file writes its own (the dead zone ships as --model relative_rotation_deadzone)");
+    }
+    let forced = matches!(setup.system.clock, Clock::Forced { .. });
+    if forced && a.dt.is_some() {
+        bail!("--dt sets an autonomous model's step; the model '{}' is forced, so its step is its period over --steps-per-period", setup.system.id);
+    }
+    let (Some(x), Some(y)) = (&a.x, &a.y) else {
+        let names: Vec<&str> = setup
+            .system
+            .params
+            .iter()
+            .map(|p| p.quantity.name.as_str())
+            .collect();
+        bail!(
+            "--model needs --x and --y, NAME=START:END:COUNT over two of its parameters ({}) or initial states",
+            names.join(", ")
+        );
+    };
+    let config = ModelMapConfig {
+        x: setup.axis(x).with_context(|| format!("--x '{x}'"))?,
+        y: setup.axis(y).with_context(|| format!("--y '{y}'"))?,
+        x0: s.x0.as_deref().map(start_arg).transpose()?,
+        times: a.ensemble.horizon.times(),
+        steps_per_period: s.steps_per_period,
+        dt: a.dt.unwrap_or(DEFAULT_DT),
+        event_cap: s.event_cap,
+        precision: a.device.precision,
+        figures: a.figures.style(),
+        out: a.output.dir("out/sweep"),
+        model: setup,
+    };
+    let r = model::map(&config, &Bar::default())?;
+    report(a.output.json, &r, || {
+        println!(
+            "{} instances on {} in {:.2} s ({:.3e} instance-steps/s); regimes {:?}; {} diverged; wrote {}",
+            r.instances, r.backend, r.seconds, r.instance_steps_per_second, r.regimes, r.diverged, r.out
+        );
+    })
+}
+
+/// `slidemap trace --model FILE`.
+pub fn trace(a: &TraceArgs, model: &str) -> Result<()> {
+    let setup = setup(model, &a.model.set)?;
+    refuse(&[(a.lyapunov, "--lyapunov")])?;
+    let mut scratch = Vec::new();
+    let period = setup.system.period(&setup.params()?, &mut scratch);
+    let times = a.horizon.times();
+    let t_end = a.t_end.unwrap_or(times.transient + times.window);
+    let config = ModelTraceConfig {
+        x0: a.x0.as_deref().map(start_arg).transpose()?,
+        t_end,
+        // The figure's periods, or as many time units for an autonomous model.
+        shown: period.unwrap_or(1.0) * a.plot_periods as f64,
+        samples: 1.0 / a.dt_out,
+        rtol: a.rtol,
+        atol: a.atol,
+        figures: a.figures.style(),
+        out: a.output.dir("out/trace"),
+        model: setup,
+    };
+    let r = model::trace(&config, &Bar::default())?;
+    report(a.output.json, &r, || {
+        println!(
+            "{} switches; shares {:?}; end state {:?}; {:.3} s; wrote {}",
+            r.switches, r.shares, r.end, r.seconds, r.out
+        );
+    })
+}

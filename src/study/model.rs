@@ -1,0 +1,698 @@
+//! The studies of a model file: a 2-D map over any two of its parameters
+//! or initial states on the CPU ensemble (a table named after the model's
+//! quantities, a regime map in its own words, a map of the sliding share,
+//! and run.json with the model's text and hash), and a reference trace of
+//! one instance (its samples, its switches and a time history).
+
+use crate::core::grid::Axis;
+use crate::core::progress::Progress;
+use crate::core::system::{Clock, Scratch, Side, System};
+use crate::ensemble::model::{ModelJob, ModelOutcome};
+use crate::ensemble::Precision;
+use crate::error::{Error, Result};
+use crate::io::export::{num, Table, VERSION};
+use crate::io::output::{Command, OutDir, RunInfo};
+use crate::io::plot::{self, HeatAxis, HeatScale, Heatmap, Panel, TimeHistory};
+use crate::io::style::{self, FigureStyle};
+use crate::reference::system::{SystemRecord, SystemRun};
+use crate::study::setup::Times;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Default time step of an autonomous model's ensemble, in its time units.
+pub const DEFAULT_DT: f64 = 1e-3;
+
+/// What a model file and its settings say, as records keep it.
+#[derive(Debug, Clone, Serialize)]
+pub struct ModelRecord {
+    pub id: String,
+    pub name: String,
+    pub hash: String,
+    pub text: String,
+    /// Every parameter's value, in the model's order.
+    pub params: BTreeMap<String, f64>,
+}
+
+/// A model with its settings applied and checked.
+#[derive(Debug, Clone)]
+pub struct ModelSetup {
+    pub system: Arc<System>,
+    /// (name, value) settings over the model's defaults.
+    pub set: Vec<(String, f64)>,
+}
+
+impl ModelSetup {
+    /// The model's defaults with every setting applied and checked.
+    pub fn params(&self) -> Result<Vec<f64>> {
+        let sys = &self.system;
+        let mut p = sys.defaults();
+        for (name, value) in &self.set {
+            let Some(k) = sys.param_index(name) else {
+                return Err(Error::Conflict(format!(
+                    "`set {name}`: the model '{}' has no parameter '{name}' (its parameters: {})",
+                    sys.id,
+                    self.names()
+                )));
+            };
+            sys.check(k, *value).map_err(Error::Conflict)?;
+            p[k] = *value;
+        }
+        Ok(p)
+    }
+
+    fn names(&self) -> String {
+        let names: Vec<&str> = self
+            .system
+            .params
+            .iter()
+            .map(|p| p.quantity.name.as_str())
+            .collect();
+        names.join(", ")
+    }
+
+    /// What an axis may sweep: a parameter, or a state's start (`x1_0`).
+    pub fn axis(&self, text: &str) -> Result<Axis> {
+        let sys = &self.system;
+        Axis::parse_with(text, |n| self.target(n).is_some()).map_err(|e| match e {
+            crate::core::parse::ParseError::UnknownAxis(name) => {
+                let states: Vec<String> = sys.states.iter().map(|q| format!("{}_0", q.name)).collect();
+                Error::Conflict(format!(
+                    "unknown axis '{name}' of the model '{}' (expected a parameter, {}, or an initial state, {})",
+                    sys.id,
+                    self.names(),
+                    states.join(", ")
+                ))
+            }
+            e => e.into(),
+        })
+    }
+
+    /// Where an axis name points: a parameter, or a state's start.
+    fn target(&self, name: &str) -> Option<Target> {
+        if let Some(k) = self.system.param_index(name) {
+            return Some(Target::Param(k));
+        }
+        let state = name.strip_suffix("_0")?;
+        self.system.state_index(state).map(Target::Start)
+    }
+
+    fn record(&self, params: &[f64]) -> ModelRecord {
+        let sys = &self.system;
+        ModelRecord {
+            id: sys.id.clone(),
+            name: sys.name.clone(),
+            hash: sys.hash.clone(),
+            text: sys.text.clone(),
+            params: sys
+                .params
+                .iter()
+                .map(|p| p.quantity.name.clone())
+                .zip(params.iter().copied())
+                .collect(),
+        }
+    }
+
+    /// The axis label of a quantity: its symbol, and its unit in
+    /// parentheses where it has one.
+    fn label(&self, name: &str) -> String {
+        let sys = &self.system;
+        let (q, start) = match self.target(name) {
+            Some(Target::Param(k)) => (&sys.params[k].quantity, false),
+            Some(Target::Start(i)) => (&sys.states[i], true),
+            None => return name.to_string(),
+        };
+        let symbol = if start {
+            format!("{}(0)", q.symbol)
+        } else {
+            q.symbol.clone()
+        };
+        if q.unit.is_empty() {
+            symbol
+        } else {
+            format!("{symbol} ({})", q.unit)
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+enum Target {
+    Param(usize),
+    Start(usize),
+}
+
+/// What a map of a model file is asked to do.
+#[derive(Debug, Clone)]
+pub struct ModelMapConfig {
+    pub model: ModelSetup,
+    pub x: Axis,
+    pub y: Axis,
+    /// The initial state, unless an axis sweeps it (the model's start if
+    /// `None`).
+    pub x0: Option<Vec<f64>>,
+    /// The transient and the window, in time units.
+    pub times: Times,
+    /// A forced model's fixed steps per period.
+    pub steps_per_period: u32,
+    /// An autonomous model's fixed step, in its time units.
+    pub dt: f64,
+    pub event_cap: u32,
+    pub precision: Precision,
+    pub figures: FigureStyle,
+    pub out: PathBuf,
+}
+
+/// What a model map did.
+#[derive(Debug, Clone, Serialize)]
+pub struct ModelMapReport {
+    pub out: String,
+    pub instances: usize,
+    /// How many cells each regime (the sides visited in the window) has.
+    pub regimes: BTreeMap<String, usize>,
+    pub diverged: usize,
+    pub backend: String,
+    pub seconds: f64,
+    pub instance_steps_per_second: f64,
+}
+
+/// The regime of a cell: which sides its window visited, in the model's
+/// words ("slip forward + stick"), or "diverged".
+fn regime_name(system: &System, visited: u8) -> String {
+    let words: Vec<&str> = Side::ALL
+        .iter()
+        .filter(|s| visited & (1 << (**s as usize)) != 0)
+        .map(|&s| system.regimes.of(s))
+        .collect();
+    if words.is_empty() {
+        "none".into()
+    } else {
+        words.join(" + ")
+    }
+}
+
+/// The colours of the seven regimes (bit sets of sides) and of "diverged".
+fn regime_palette(system: &System) -> Vec<(String, plotters::style::RGBColor)> {
+    use style::palette::{BLACK, BLUE, GREEN, GREY, ORANGE, PURPLE, SKY_BLUE, VERMILION, YELLOW};
+    let colours = [
+        GREY, SKY_BLUE, ORANGE, GREEN, BLUE, PURPLE, YELLOW, VERMILION,
+    ];
+    let mut palette: Vec<(String, plotters::style::RGBColor)> = (0..8u8)
+        .map(|v| (regime_name(system, v), colours[v as usize]))
+        .collect();
+    palette[0].0 = "none".into();
+    palette.push(("diverged".into(), BLACK));
+    palette
+}
+
+/// Runs a model map.
+pub fn map(config: &ModelMapConfig, progress: &dyn Progress) -> Result<ModelMapReport> {
+    let sys = config.model.system.clone();
+    let base = config.model.params()?;
+    let targets: Vec<Target> = [&config.x, &config.y]
+        .iter()
+        .map(|a| {
+            config
+                .model
+                .target(&a.name)
+                .expect("the axes were parsed for this model")
+        })
+        .collect();
+    if config.x.name == config.y.name {
+        return Err(Error::Conflict(format!(
+            "--x and --y both sweep '{}'",
+            config.x.name
+        )));
+    }
+    for (axis, target) in [&config.x, &config.y].iter().zip(&targets) {
+        if let Target::Param(k) = target {
+            for v in [axis.start, axis.end] {
+                sys.check(*k, v).map_err(Error::Conflict)?;
+            }
+        }
+    }
+    let x0 = config.x0.clone().unwrap_or_else(|| sys.start.clone());
+    if x0.len() != sys.dimension() {
+        return Err(Error::setting(
+            "x0",
+            format!("{x0:?}"),
+            format!(
+                "has {} values; the model has {} states",
+                x0.len(),
+                sys.dimension()
+            ),
+        ));
+    }
+    OutDir::check(&config.out, Command::ModelSweep)?;
+    let (xs, ys) = (config.x.values(), config.y.values());
+    let mut params = Vec::with_capacity(xs.len() * ys.len());
+    let mut starts = Vec::with_capacity(xs.len() * ys.len());
+    for &yv in &ys {
+        for &xv in &xs {
+            let (mut p, mut s) = (base.clone(), x0.clone());
+            for (target, v) in targets.iter().zip([xv, yv]) {
+                match *target {
+                    Target::Param(k) => p[k] = v,
+                    Target::Start(i) => s[i] = v,
+                }
+            }
+            params.push(p);
+            starts.push(s);
+        }
+    }
+    let mut scratch = Scratch::new();
+    let (steps, transient_steps, window_steps, strobe_every) = match sys.clock {
+        Clock::Forced { .. } => {
+            if config.steps_per_period < 4 {
+                return Err(Error::setting(
+                    "steps_per_period",
+                    config.steps_per_period,
+                    "must be at least 4",
+                ));
+            }
+            // Every instance runs the same whole number of periods: those
+            // of the base parameters' period (as the paper's maps do).
+            let period = sys.period(&base, &mut scratch).unwrap_or(1.0);
+            let periods = |t: f64| (t / period).round().max(0.0) as u64;
+            let n = config.steps_per_period as u64;
+            let steps: Vec<f64> = params
+                .iter()
+                .map(|p| sys.period(p, &mut scratch).unwrap_or(period) / n as f64)
+                .collect();
+            (
+                steps,
+                periods(config.times.transient) * n,
+                periods(config.times.window).max(1) * n,
+                n,
+            )
+        }
+        Clock::Autonomous { .. } => {
+            if !(config.dt.is_finite() && config.dt > 0.0) {
+                return Err(Error::setting("dt", config.dt, "must be a number > 0"));
+            }
+            let count = |t: f64| (t / config.dt).round().max(0.0) as u64;
+            (
+                vec![config.dt; params.len()],
+                count(config.times.transient),
+                count(config.times.window).max(1),
+                0,
+            )
+        }
+    };
+    for (i, s) in steps.iter().enumerate() {
+        if !(s.is_finite() && *s > 0.0) {
+            return Err(Error::Conflict(format!(
+                "the period of the model '{}' is {} at cell {i}; it must be a number > 0",
+                sys.id,
+                s * config.steps_per_period as f64
+            )));
+        }
+    }
+    crate::core::size::steps(transient_steps + window_steps, params.len() as u64)?;
+    let job = ModelJob {
+        system: &sys,
+        params,
+        x0: starts,
+        steps,
+        transient_steps,
+        window_steps,
+        strobe_every,
+        event_cap: config.event_cap,
+        precision: config.precision,
+    };
+    let started = Instant::now();
+    let outcomes = job.run(progress)?;
+    let seconds = started.elapsed().as_secs_f64();
+
+    let out = OutDir::create(&config.out, Command::ModelSweep)?;
+    let work = out.path().to_path_buf();
+    write_table(&work.join("map.csv"), &sys, config, &outcomes)?;
+    let codes: Vec<f64> = outcomes
+        .iter()
+        .map(|o| if o.diverged { 8.0 } else { o.visited() as f64 })
+        .collect();
+    let palette = regime_palette(&sys);
+    let axis = |a: &Axis| HeatAxis {
+        name: a.name.clone(),
+        start: a.start,
+        end: a.end,
+        count: a.count,
+        label: Some(config.model.label(&a.name)),
+    };
+    let subtitle = format!("{}; {}", sys.name, config.precision.name());
+    let regime = Heatmap {
+        title: "Regime: the sides visited in the window".into(),
+        subtitle: subtitle.clone(),
+        x: axis(&config.x),
+        y: axis(&config.y),
+        values: codes.clone(),
+        scale: HeatScale::Categories(plot::present(&codes, &palette)),
+        overlay: Vec::new(),
+    };
+    plot::save(&work.join("regime"), &config.figures, regime)?;
+    let sliding: Vec<f64> = outcomes
+        .iter()
+        .map(|o| {
+            if o.diverged {
+                f64::NAN
+            } else {
+                o.shares[Side::Sliding as usize]
+            }
+        })
+        .collect();
+    let share = Heatmap {
+        title: format!("Share of the window in {}", sys.regimes.sliding),
+        subtitle,
+        x: axis(&config.x),
+        y: axis(&config.y),
+        values: sliding,
+        scale: HeatScale::Continuous {
+            label: format!("share in {}", sys.regimes.sliding),
+            lo: 0.0,
+            hi: 1.0,
+        },
+        overlay: Vec::new(),
+    };
+    plot::save(&work.join("sliding"), &config.figures, share)?;
+    let mut regimes = BTreeMap::new();
+    for &c in &codes {
+        let name = palette[c as usize].0.clone();
+        *regimes.entry(name).or_insert(0) += 1;
+    }
+    let instances = outcomes.len();
+    let report = ModelMapReport {
+        out: config.out.display().to_string(),
+        instances,
+        regimes,
+        diverged: outcomes.iter().filter(|o| o.diverged).count(),
+        backend: format!("cpu-{}", config.precision.name()),
+        seconds,
+        instance_steps_per_second: instances as f64 * (transient_steps + window_steps) as f64
+            / seconds.max(1e-9),
+    };
+    #[derive(Serialize)]
+    struct MapRecord<'a> {
+        model: ModelRecord,
+        x: &'a Axis,
+        y: &'a Axis,
+        x0: Vec<f64>,
+        times: Times,
+        steps_per_period: Option<u32>,
+        dt: Option<f64>,
+        event_cap: u32,
+        precision: Precision,
+    }
+    let forced = matches!(sys.clock, Clock::Forced { .. });
+    RunInfo {
+        version: VERSION,
+        config: MapRecord {
+            model: config.model.record(&base),
+            x: &config.x,
+            y: &config.y,
+            x0,
+            times: config.times,
+            steps_per_period: forced.then_some(config.steps_per_period),
+            dt: (!forced).then_some(config.dt),
+            event_cap: config.event_cap,
+            precision: config.precision,
+        },
+        backend: report.backend.clone(),
+        adapter: None,
+        seconds,
+    }
+    .save(out, &report)?;
+    Ok(report)
+}
+
+/// The map's table: the two axes, then per cell the share of the window on
+/// each side, the switches, the stroboscopic period, whether it diverged,
+/// the regime, and the state at the end (columns named after the model's
+/// states).
+fn write_table(
+    path: &std::path::Path,
+    sys: &System,
+    config: &ModelMapConfig,
+    outcomes: &[ModelOutcome],
+) -> Result<()> {
+    let mut header: Vec<String> = vec![
+        config.x.name.clone(),
+        config.y.name.clone(),
+        "ix".into(),
+        "iy".into(),
+        "share_minus".into(),
+        "share_plus".into(),
+        "share_sliding".into(),
+        "switches".into(),
+        "period".into(),
+        "diverged".into(),
+        "regime".into(),
+    ];
+    header.extend(sys.states.iter().map(|q| format!("{}_end", q.name)));
+    let refs: Vec<&str> = header.iter().map(String::as_str).collect();
+    let mut table = Table::create(path, &refs)?;
+    let nx = config.x.count;
+    let (xs, ys) = (config.x.values(), config.y.values());
+    for (k, o) in outcomes.iter().enumerate() {
+        let (ix, iy) = (k % nx, k / nx);
+        let mut row = vec![
+            num(xs[ix]),
+            num(ys[iy]),
+            ix.to_string(),
+            iy.to_string(),
+            num(o.shares[0]),
+            num(o.shares[1]),
+            num(o.shares[2]),
+            o.switches.to_string(),
+            o.period.to_string(),
+            (o.diverged as u8).to_string(),
+            if o.diverged {
+                "diverged".into()
+            } else {
+                regime_name(sys, o.visited())
+            },
+        ];
+        row.extend(o.end.iter().map(|v| num(*v)));
+        table.row(&row)?;
+    }
+    table.save()?;
+    Ok(())
+}
+
+/// What a reference trace of a model file is asked to do.
+#[derive(Debug, Clone)]
+pub struct ModelTraceConfig {
+    pub model: ModelSetup,
+    pub x0: Option<Vec<f64>>,
+    /// The run's length, in time units; the figure shows its last `shown`.
+    pub t_end: f64,
+    pub shown: f64,
+    /// Samples per time unit in trace.csv.
+    pub samples: f64,
+    pub rtol: f64,
+    pub atol: f64,
+    pub figures: FigureStyle,
+    pub out: PathBuf,
+}
+
+/// What a model trace did.
+#[derive(Debug, Clone, Serialize)]
+pub struct ModelTraceReport {
+    pub out: String,
+    pub switches: usize,
+    /// The share of the run on each side, by the model's words.
+    pub shares: BTreeMap<String, f64>,
+    pub end: Vec<f64>,
+    pub seconds: f64,
+}
+
+/// Runs a model's reference trace.
+pub fn trace(config: &ModelTraceConfig, progress: &dyn Progress) -> Result<ModelTraceReport> {
+    let sys = config.model.system.clone();
+    let params = config.model.params()?;
+    if !(config.t_end.is_finite() && config.t_end > 0.0) {
+        return Err(Error::setting(
+            "t_end",
+            config.t_end,
+            "must be a number > 0",
+        ));
+    }
+    if !(config.samples.is_finite() && config.samples > 0.0) {
+        return Err(Error::setting(
+            "samples",
+            config.samples,
+            "must be a number > 0",
+        ));
+    }
+    OutDir::check(&config.out, Command::ModelTrace)?;
+    let mut run = SystemRun::new(&sys, params.clone(), 0.0, config.t_end)?;
+    if let Some(x0) = &config.x0 {
+        if x0.len() != sys.dimension() {
+            return Err(Error::setting(
+                "x0",
+                format!("{x0:?}"),
+                format!(
+                    "has {} values; the model has {} states",
+                    x0.len(),
+                    sys.dimension()
+                ),
+            ));
+        }
+        run.x0 = x0.clone();
+    }
+    run.solver.rtol = config.rtol;
+    run.solver.atol = config.atol;
+    run.dt_out = Some(1.0 / config.samples);
+    crate::core::size::steps((config.t_end * config.samples) as u64, 1)?;
+    progress.begin("reference", 1);
+    let started = Instant::now();
+    let record = run.integrate()?;
+    let seconds = started.elapsed().as_secs_f64();
+    progress.advance(1);
+    progress.end();
+    let out = OutDir::create(&config.out, Command::ModelTrace)?;
+    let work = out.path().to_path_buf();
+    write_samples(&work.join("trace.csv"), &sys, &record)?;
+    write_switches(&work.join("switches.csv"), &sys, &record)?;
+    let from = (config.t_end - config.shown).max(0.0);
+    let shown: Vec<_> = record.samples.iter().filter(|s| s.t >= from).collect();
+    let colours = [
+        style::palette::BLUE,
+        style::palette::VERMILION,
+        style::palette::GREEN,
+        style::palette::ORANGE,
+        style::palette::PURPLE,
+        style::palette::SKY_BLUE,
+    ];
+    let mut panels: Vec<Panel> = sys
+        .states
+        .iter()
+        .enumerate()
+        .map(|(i, q)| Panel {
+            y_label: if q.unit.is_empty() {
+                q.symbol.clone()
+            } else {
+                format!("{} ({})", q.symbol, q.unit)
+            },
+            series: vec![(
+                q.symbol.clone(),
+                colours[i % colours.len()],
+                shown.iter().map(|s| (s.t, s.x[i])).collect(),
+            )],
+            level: None,
+        })
+        .collect();
+    let mut scratch = Scratch::new();
+    panels.push(Panel {
+        y_label: "h".into(),
+        series: vec![(
+            "h (Σ at 0)".into(),
+            style::palette::VERMILION,
+            shown
+                .iter()
+                .map(|s| (s.t, sys.switching(s.t, &s.x, &params, &mut scratch)[0]))
+                .collect(),
+        )],
+        level: Some(("Σ".into(), 0.0)),
+    });
+    let mut shaded = Vec::new();
+    let mut entered =
+        (record.end.side == Side::Sliding && record.switches.is_empty()).then_some(0.0);
+    for s in &record.switches {
+        if s.to == Side::Sliding {
+            entered = Some(s.t);
+        } else if s.from == Side::Sliding {
+            shaded.push((entered.take().unwrap_or(0.0).max(from), s.t));
+        }
+    }
+    if let Some(t) = entered {
+        shaded.push((t.max(from), config.t_end));
+    }
+    shaded.retain(|(a, b)| b > a);
+    let figure = TimeHistory {
+        title: format!(
+            "{}: the last {} time units",
+            sys.name,
+            style::tick(config.t_end - from)
+        ),
+        subtitle: format!(
+            "reference (rtol {:e}); shaded: {}",
+            config.rtol, sys.regimes.sliding
+        ),
+        t_range: (from, config.t_end),
+        shaded,
+        panels,
+    };
+    plot::save(&work.join("trace"), &config.figures, figure)?;
+    let report = ModelTraceReport {
+        out: config.out.display().to_string(),
+        switches: record.switches.len(),
+        shares: Side::ALL
+            .iter()
+            .map(|&s| (sys.regimes.of(s).to_string(), record.shares[s as usize]))
+            .collect(),
+        end: record.end.x.clone(),
+        seconds,
+    };
+    #[derive(Serialize)]
+    struct TraceRecord {
+        model: ModelRecord,
+        x0: Vec<f64>,
+        t_end: f64,
+        rtol: f64,
+        atol: f64,
+    }
+    RunInfo {
+        version: VERSION,
+        config: TraceRecord {
+            model: config.model.record(&params),
+            x0: run.x0.clone(),
+            t_end: config.t_end,
+            rtol: config.rtol,
+            atol: config.atol,
+        },
+        backend: "reference".into(),
+        adapter: None,
+        seconds,
+    }
+    .save(out, &report)?;
+    Ok(report)
+}
+
+fn side_name(s: Side) -> &'static str {
+    match s {
+        Side::Minus => "minus",
+        Side::Plus => "plus",
+        Side::Sliding => "sliding",
+    }
+}
+
+fn write_samples(path: &std::path::Path, sys: &System, record: &SystemRecord) -> Result<()> {
+    let mut header = vec!["t".to_string()];
+    header.extend(sys.states.iter().map(|q| q.name.clone()));
+    header.push("side".into());
+    let refs: Vec<&str> = header.iter().map(String::as_str).collect();
+    let mut table = Table::create(path, &refs)?;
+    for s in &record.samples {
+        let mut row = vec![num(s.t)];
+        row.extend(s.x.iter().map(|v| num(*v)));
+        row.push(side_name(s.side).into());
+        table.row(&row)?;
+    }
+    table.save()?;
+    Ok(())
+}
+
+fn write_switches(path: &std::path::Path, sys: &System, record: &SystemRecord) -> Result<()> {
+    let mut header = vec!["t".to_string(), "from".into(), "to".into()];
+    header.extend(sys.states.iter().map(|q| q.name.clone()));
+    let refs: Vec<&str> = header.iter().map(String::as_str).collect();
+    let mut table = Table::create(path, &refs)?;
+    for s in &record.switches {
+        let mut row = vec![num(s.t), side_name(s.from).into(), side_name(s.to).into()];
+        row.extend(s.x.iter().map(|v| num(*v)));
+        table.row(&row)?;
+    }
+    table.save()?;
+    Ok(())
+}

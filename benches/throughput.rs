@@ -16,6 +16,11 @@
 //!   steps, Dormand–Prince and the Taylor series: the cost `boundary` pays
 //!   per bracket end.
 //!
+//! - `model_files`: the paper's map on the built-in CPU backend next to
+//!   the same map through its model file (`models/relative_rotation.toml`,
+//!   read at run time, on the model files' CPU ensemble), and the three
+//!   other shipped models on that ensemble.
+//!
 //! Horizons are short (20 periods of 64 steps) to keep a bench run to minutes.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
@@ -261,9 +266,149 @@ fn reference(c: &mut Criterion) {
     group.finish();
 }
 
+/// The paper's default-map job through a model file: the same parameters,
+/// by name, in the model's order.
+fn model_job<'a>(
+    sys: &'a slidemap::core::system::System,
+    job: &Job,
+    precision: slidemap::Precision,
+) -> slidemap::ensemble::model::ModelJob<'a> {
+    use slidemap::core::model::PARAM_NAMES;
+    let params = job
+        .instances
+        .iter()
+        .map(|p| {
+            let a = p.to_array();
+            sys.params
+                .iter()
+                .map(|q| {
+                    a[PARAM_NAMES
+                        .iter()
+                        .position(|n| *n == q.quantity.name)
+                        .expect("the paper's names")]
+                })
+                .collect()
+        })
+        .collect();
+    let steps = job.steps_per_period as u64;
+    slidemap::ensemble::model::ModelJob {
+        system: sys,
+        params,
+        x0: vec![vec![0.0; 3]],
+        steps: job
+            .instances
+            .iter()
+            .map(|p| p.period() / steps as f64)
+            .collect(),
+        transient_steps: job.horizon.transient_periods as u64 * steps,
+        window_steps: job.horizon.window_periods as u64 * steps,
+        strobe_every: steps,
+        event_cap: job.event_cap,
+        precision,
+    }
+}
+
+/// A model's job over two of its parameters, `n` x `n`, at its defaults
+/// otherwise: 20 periods of 64 steps (or 20 time units of 1e-3).
+fn shipped_job<'a>(
+    sys: &'a slidemap::core::system::System,
+    x: (&str, f64, f64),
+    y: (&str, f64, f64),
+    n: usize,
+) -> slidemap::ensemble::model::ModelJob<'a> {
+    let (kx, ky) = (sys.param_index(x.0).unwrap(), sys.param_index(y.0).unwrap());
+    let mut params = Vec::new();
+    for j in 0..n {
+        for i in 0..n {
+            let mut p = sys.defaults();
+            p[kx] = x.1 + (x.2 - x.1) * i as f64 / (n - 1) as f64;
+            p[ky] = y.1 + (y.2 - y.1) * j as f64 / (n - 1) as f64;
+            params.push(p);
+        }
+    }
+    let mut scratch = Vec::new();
+    let (steps, count) = match sys.period(&params[0], &mut scratch) {
+        Some(_) => (
+            params
+                .iter()
+                .map(|p| sys.period(p, &mut scratch).unwrap() / 64.0)
+                .collect(),
+            20 * 64,
+        ),
+        None => (vec![1e-3; params.len()], 20_000),
+    };
+    slidemap::ensemble::model::ModelJob {
+        system: sys,
+        params,
+        x0: vec![sys.start.clone()],
+        steps,
+        transient_steps: count / 2,
+        window_steps: count / 2,
+        strobe_every: 0,
+        event_cap: 8,
+        precision: slidemap::Precision::F32,
+    }
+}
+
+fn model_files(c: &mut Criterion) {
+    use slidemap::core::system::System;
+    use slidemap::ensemble::cpu::CpuBackend;
+    use slidemap::ensemble::Backend;
+    use slidemap::Precision;
+    let mut group = c.benchmark_group("model_files");
+    group
+        .sample_size(10)
+        .measurement_time(Duration::from_secs(5))
+        .warm_up_time(Duration::from_secs(1));
+    let job = grid_job(64);
+    let text = std::fs::read(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/models/relative_rotation.toml"
+    ))
+    .unwrap();
+    let paper = System::parse("paper_copy", "paper_copy.toml", &text).unwrap();
+    group.throughput(Throughput::Elements(job.instance_steps()));
+    for precision in [Precision::F32, Precision::F64] {
+        let cpu = CpuBackend { precision };
+        group.bench_function(BenchmarkId::new("built-in", cpu.label()), |bench| {
+            bench.iter(|| cpu.run(&job, &|_| {}).expect("run"))
+        });
+        let mj = model_job(&paper, &job, precision);
+        group.bench_function(BenchmarkId::new("model-file", cpu.label()), |bench| {
+            bench.iter(|| mj.run(&|_| {}).expect("run"))
+        });
+    }
+    let coulomb = System::shipped("coulomb_oscillator").unwrap();
+    let stribeck = System::shipped("stribeck_belt").unwrap();
+    let relay = System::shipped("relay_feedback").unwrap();
+    for (name, mj) in [
+        (
+            "coulomb_oscillator",
+            shipped_job(&coulomb, ("omega", 0.3, 2.0), ("F", 0.0, 1.2), 64),
+        ),
+        (
+            "stribeck_belt",
+            shipped_job(&stribeck, ("epsilon", 0.0, 3.0), ("omega", 0.5, 2.0), 64),
+        ),
+        (
+            "relay_feedback",
+            shipped_job(&relay, ("sigma", 0.5, 1.5), ("zeta", 0.02, 0.1), 16),
+        ),
+    ] {
+        let steps = mj.params.len() as u64 * (mj.transient_steps + mj.window_steps);
+        group.throughput(Throughput::Elements(steps));
+        group.bench_function(
+            BenchmarkId::new("model-file", format!("{name}-cpu-f32")),
+            |bench| bench.iter(|| mj.run(&|_| {}).expect("run")),
+        );
+    }
+    group.finish();
+}
+
 criterion_group!(
     benches,
     throughput,
+    model_files,
     regions,
     step_cost,
     block_event_pass,

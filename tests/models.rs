@@ -381,3 +381,34 @@ fn model_files_are_refused_by_line_and_column_and_traced_by_name() {
     assert_eq!(switches.lines().count(), 1, "{switches}");
     assert!(out.join("trace.png").is_file());
 }
+
+/// `slidemap validate --model` runs the model's CPU ensemble in both
+/// precisions against its reference and passes within its limits.
+#[test]
+fn a_model_validates_against_its_reference() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("validate");
+    let assert = crate::common::slidemap()
+        .args([
+            "validate",
+            "--model",
+            "coulomb_oscillator",
+            "--x",
+            "omega=0.4:1.6:4",
+            "--y",
+            "F=0:1.2:3",
+            "--json",
+            "--out",
+        ])
+        .arg(&out)
+        .assert()
+        .success();
+    let report: serde_json::Value = serde_json::from_slice(&assert.get_output().stdout).unwrap();
+    assert_eq!(report["passed"], true);
+    assert_eq!(report["comparisons"].as_array().unwrap().len(), 2);
+    let table = std::fs::read_to_string(out.join("instances.csv")).unwrap();
+    assert_eq!(table.lines().count(), 13);
+    assert!(
+        table.starts_with("omega,F,reference_minus,reference_plus,reference_sliding,cpu_f32_minus")
+    );
+}

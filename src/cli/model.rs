@@ -5,6 +5,7 @@
 
 use super::sweep::SweepArgs;
 use super::trace::TraceArgs;
+use super::validate::ValidateArgs;
 use super::{report, Bar};
 use anyhow::{bail, Context, Result};
 use clap::Args;
@@ -193,11 +194,31 @@ pub fn sweep(a: &SweepArgs, model: &str) -> Result<()> {
     if a.ensemble.model.backlash != slidemap::Backlash::Cubic {
         bail!("--backlash chooses the paper's backlash law; a model file writes its own (the dead zone ships as --model relative_rotation_deadzone)");
     }
-    let forced = matches!(setup.system.clock, Clock::Forced { .. });
-    if forced && a.dt.is_some() {
-        bail!("--dt sets an autonomous model's step; the model '{}' is forced, so its step is its period over --steps-per-period", setup.system.id);
-    }
-    let (Some(x), Some(y)) = (&a.x, &a.y) else {
+    let config = map_config(
+        setup,
+        (&a.x, &a.y),
+        &a.ensemble,
+        a.dt,
+        a.device.precision,
+        a.figures.style(),
+        a.output.dir("out/sweep"),
+    )?;
+    let r = model::map(&config, &Bar::default())?;
+    report(a.output.json, &r, || {
+        println!(
+            "{} instances on {} in {:.2} s ({:.3e} instance-steps/s); regimes {:?}; {} diverged; wrote {}",
+            r.instances, r.backend, r.seconds, r.instance_steps_per_second, r.regimes, r.diverged, r.out
+        );
+    })
+}
+
+/// The axes a model's command needs, parsed for the model.
+fn axes(
+    setup: &ModelSetup,
+    x: &Option<String>,
+    y: &Option<String>,
+) -> Result<(slidemap::Axis, slidemap::Axis)> {
+    let (Some(x), Some(y)) = (x, y) else {
         let names: Vec<&str> = setup
             .system
             .params
@@ -209,26 +230,82 @@ pub fn sweep(a: &SweepArgs, model: &str) -> Result<()> {
             names.join(", ")
         );
     };
-    let config = ModelMapConfig {
-        x: setup.axis(x).with_context(|| format!("--x '{x}'"))?,
-        y: setup.axis(y).with_context(|| format!("--y '{y}'"))?,
+    Ok((
+        setup.axis(x).with_context(|| format!("--x '{x}'"))?,
+        setup.axis(y).with_context(|| format!("--y '{y}'"))?,
+    ))
+}
+
+/// A model map's settings from the flags a map and a validation share.
+fn map_config(
+    setup: ModelSetup,
+    (x, y): (&Option<String>, &Option<String>),
+    ensemble: &super::EnsembleArgs,
+    dt: Option<f64>,
+    precision: slidemap::Precision,
+    figures: slidemap::FigureStyle,
+    out: std::path::PathBuf,
+) -> Result<ModelMapConfig> {
+    if matches!(setup.system.clock, Clock::Forced { .. }) && dt.is_some() {
+        bail!("--dt sets an autonomous model's step; the model '{}' is forced, so its step is its period over --steps-per-period", setup.system.id);
+    }
+    let s = &ensemble.scheme;
+    let (x, y) = axes(&setup, x, y)?;
+    Ok(ModelMapConfig {
+        x,
+        y,
         x0: s.x0.as_deref().map(start_arg).transpose()?,
-        times: a.ensemble.horizon.times(),
+        times: ensemble.horizon.times(),
         steps_per_period: s.steps_per_period,
-        dt: a.dt.unwrap_or(DEFAULT_DT),
+        dt: dt.unwrap_or(DEFAULT_DT),
         event_cap: s.event_cap,
-        precision: a.device.precision,
-        figures: a.figures.style(),
-        out: a.output.dir("out/sweep"),
+        precision,
+        figures,
+        out,
         model: setup,
-    };
-    let r = model::map(&config, &Bar::default())?;
+    })
+}
+
+/// `slidemap validate --model FILE`.
+pub fn validate(a: &ValidateArgs, model: &str) -> Result<()> {
+    let setup = setup(model, &a.ensemble.model.set)?;
+    let s = &a.ensemble.scheme;
+    refuse(&[
+        (s.lyapunov, "--lyapunov"),
+        (a.adapter.is_some(), "--adapter"),
+    ])?;
+    // The precision is not used: a validation runs both.
+    let config = map_config(
+        setup,
+        (&a.x, &a.y),
+        &a.ensemble,
+        a.dt,
+        slidemap::Precision::F64,
+        slidemap::FigureStyle::default(),
+        a.output.dir("out/validate"),
+    )?;
+    let r = model::validate(&config, a.rtol, &Bar::default())?;
     report(a.output.json, &r, || {
         println!(
-            "{} instances on {} in {:.2} s ({:.3e} instance-steps/s); regimes {:?}; {} diverged; wrote {}",
-            r.instances, r.backend, r.seconds, r.instance_steps_per_second, r.regimes, r.diverged, r.out
+            "{} instances, reference in {:.2} s",
+            r.instances, r.reference_seconds
         );
-    })
+        println!(
+            "{:<10} {:>13} {:>13} {:>13} {:>8}",
+            "backend", "median|dshare|", "p95|dshare|", "max|dshare|", "regime"
+        );
+        for c in &r.comparisons {
+            println!(
+                "{:<10} {:>13.3e} {:>13.3e} {:>13.3e} {:>7.1}%",
+                c.label,
+                c.median_share,
+                c.p95_share,
+                c.max_share,
+                100.0 * c.regime_agreement
+            );
+        }
+    })?;
+    super::validate::verdict(r.passed, &r.failures, a.output.json)
 }
 
 /// `slidemap trace --model FILE`.

@@ -11,12 +11,19 @@ use slidemap::study::validate::{self, ValidateConfig};
 #[derive(Debug, Clone, Args)]
 #[command(allow_negative_numbers = true)]
 pub struct ValidateArgs {
-    /// The x axis of the grid, NAME=START:END:COUNT.
-    #[arg(long, default_value = "fs=0:3:12")]
-    pub x: String,
-    /// The y axis of the grid, NAME=START:END:COUNT.
-    #[arg(long, default_value = "f0=2:5:12")]
-    pub y: String,
+    /// The x axis of the grid, NAME=START:END:COUNT (default fs=0:3:12).
+    #[arg(long)]
+    pub x: Option<String>,
+    /// The y axis of the grid, NAME=START:END:COUNT (default f0=2:5:12).
+    #[arg(long)]
+    pub y: Option<String>,
+    /// A model file (or the name of a shipped model) to validate instead
+    /// of the paper's system: its CPU ensemble against its reference.
+    #[arg(long = "model", value_name = "FILE|NAME")]
+    pub model_file: Option<String>,
+    /// An autonomous model's fixed step, in its time units (default 1e-3).
+    #[arg(long, requires = "model_file")]
+    pub dt: Option<f64>,
     /// Leave out the paper's eight points.
     #[arg(long)]
     pub no_paper_points: bool,
@@ -39,8 +46,8 @@ pub struct ValidateArgs {
 impl ValidateArgs {
     pub fn config(&self) -> Result<ValidateConfig> {
         Ok(ValidateConfig {
-            x: axis_arg(&self.x, "--x")?,
-            y: axis_arg(&self.y, "--y")?,
+            x: axis_arg(self.x.as_deref().unwrap_or("fs=0:3:12"), "--x")?,
+            y: axis_arg(self.y.as_deref().unwrap_or("f0=2:5:12"), "--y")?,
             paper_points: !self.no_paper_points,
             rtol: self.rtol,
             cpu_only: self.cpu_only,
@@ -52,6 +59,9 @@ impl ValidateArgs {
 }
 
 pub fn run(a: ValidateArgs) -> Result<()> {
+    if let Some(model) = &a.model_file {
+        return super::model::validate(&a, model);
+    }
     let r = validate::run(&a.config()?, &Bar::default())?;
     report(a.output.json, &r, || {
         println!(
@@ -86,10 +96,16 @@ pub fn run(a: ValidateArgs) -> Result<()> {
             );
         }
     })?;
-    if !r.passed {
-        bail!("validation failed: {}", r.failures.join("; "));
+    verdict(r.passed, &r.failures, a.output.json)
+}
+
+/// A validation's exit: an error that lists what failed, or a line that
+/// says every backend held.
+pub fn verdict(passed: bool, failures: &[String], json: bool) -> Result<()> {
+    if !passed {
+        bail!("validation failed: {}", failures.join("; "));
     }
-    if !a.output.json {
+    if !json {
         println!("all backends within tolerance");
     }
     Ok(())

@@ -40,10 +40,12 @@ pub(crate) enum Command {
     ModelSweep,
     /// A reference run of a model file.
     ModelTrace,
+    /// A model file's ensemble against its reference.
+    ModelValidate,
 }
 
 impl Command {
-    pub(crate) const ALL: [Command; 10] = [
+    pub(crate) const ALL: [Command; 11] = [
         Command::Sweep,
         Command::Merge,
         Command::Trace,
@@ -54,6 +56,7 @@ impl Command {
         Command::Bench,
         Command::ModelSweep,
         Command::ModelTrace,
+        Command::ModelValidate,
     ];
 
     pub(crate) fn name(self) -> &'static str {
@@ -68,6 +71,7 @@ impl Command {
             Command::Bench => "bench",
             Command::ModelSweep => "model-sweep",
             Command::ModelTrace => "model-trace",
+            Command::ModelValidate => "model-validate",
         }
     }
 

@@ -652,35 +652,34 @@ impl HeatScale {
                     side.draw(&Rectangle::new([(0, y), (swatch, y + swatch)], BLACK))
                         .map_err(err)?;
                     // An entry too wide for the key goes on two lines, its
-                    // share on the second, and its name is wrapped at its
-                    // spaces where even that is too wide (a model's long
-                    // regime names).
+                    // share on the second; a name made of parts joined by
+                    // " + " (a model's regimes, visited together) that is
+                    // still too wide breaks after its "+"s.
                     let fits = |t: &str| -> Result<bool, DrawError> {
                         Ok(side.estimate_text_size(t, &text).map_err(err)?.0 as i32 <= room)
                     };
                     let mut lines: Vec<String> = Vec::new();
-                    if fits(&class.name)? {
-                        lines.push(class.name.clone());
-                    } else {
-                        let (name, share) = match class.name.rfind(" (") {
-                            Some(at) => (&class.name[..at], Some(&class.name[at + 1..])),
-                            None => (class.name.as_str(), None),
-                        };
-                        let mut current = String::new();
-                        for word in name.split(' ') {
-                            let longer = if current.is_empty() {
-                                word.to_string()
-                            } else {
-                                format!("{current} {word}")
-                            };
-                            if !current.is_empty() && !fits(&longer)? {
-                                lines.push(std::mem::replace(&mut current, word.to_string()));
-                            } else {
-                                current = longer;
+                    match class.name.rfind(" (") {
+                        Some(at) if !fits(&class.name)? => {
+                            let (name, share) = (&class.name[..at], &class.name[at + 1..]);
+                            let mut current = String::new();
+                            for part in name.split(" + ") {
+                                let longer = if current.is_empty() {
+                                    part.to_string()
+                                } else {
+                                    format!("{current} + {part}")
+                                };
+                                if !current.is_empty() && !fits(&longer)? {
+                                    lines.push(format!("{current} +"));
+                                    current = part.to_string();
+                                } else {
+                                    current = longer;
+                                }
                             }
+                            lines.push(current);
+                            lines.push(share.to_string());
                         }
-                        lines.push(current);
-                        lines.extend(share.map(str::to_string));
+                        _ => lines.push(class.name.clone()),
                     }
                     for l in lines {
                         side.draw(&Text::new(l, (swatch + swatch / 2, y), text.clone()))

@@ -207,8 +207,14 @@ fn regime_palette(system: &System) -> Vec<(String, plotters::style::RGBColor)> {
 }
 
 /// Runs a model map.
-pub fn map(config: &ModelMapConfig, progress: &dyn Progress) -> Result<ModelMapReport> {
-    let sys = config.model.system.clone();
+/// A map's instances, steps and horizon, checked, before any work.
+struct Plan<'a> {
+    job: ModelJob<'a>,
+    base: Vec<f64>,
+    x0: Vec<f64>,
+}
+
+fn plan<'a>(config: &ModelMapConfig, sys: &'a System) -> Result<Plan<'a>> {
     let base = config.model.params()?;
     let targets: Vec<Target> = [&config.x, &config.y]
         .iter()
@@ -244,7 +250,6 @@ pub fn map(config: &ModelMapConfig, progress: &dyn Progress) -> Result<ModelMapR
             ),
         ));
     }
-    OutDir::check(&config.out, Command::ModelSweep)?;
     let (xs, ys) = (config.x.values(), config.y.values());
     let mut params = Vec::with_capacity(xs.len() * ys.len());
     let mut starts = Vec::with_capacity(xs.len() * ys.len());
@@ -311,7 +316,7 @@ pub fn map(config: &ModelMapConfig, progress: &dyn Progress) -> Result<ModelMapR
     }
     crate::core::size::steps(transient_steps + window_steps, params.len() as u64)?;
     let job = ModelJob {
-        system: &sys,
+        system: sys,
         params,
         x0: starts,
         steps,
@@ -321,6 +326,14 @@ pub fn map(config: &ModelMapConfig, progress: &dyn Progress) -> Result<ModelMapR
         event_cap: config.event_cap,
         precision: config.precision,
     };
+    Ok(Plan { job, base, x0 })
+}
+
+pub fn map(config: &ModelMapConfig, progress: &dyn Progress) -> Result<ModelMapReport> {
+    let sys = config.model.system.clone();
+    OutDir::check(&config.out, Command::ModelSweep)?;
+    let Plan { job, base, x0 } = plan(config, &sys)?;
+    let (transient_steps, window_steps) = (job.transient_steps, job.window_steps);
     let started = Instant::now();
     let outcomes = job.run(progress)?;
     let seconds = started.elapsed().as_secs_f64();
@@ -477,6 +490,209 @@ fn write_table(
     }
     table.save()?;
     Ok(())
+}
+
+/// The limits a model file's CPU ensemble must keep against its reference,
+/// on the largest difference of a cell's three side shares. Set from what
+/// the ensemble measured on the four shipped models at their tests' grids
+/// (at most 1.1e-4 in f32, 4.8e-5 in f64), with a margin for models and
+/// grids the tests do not see.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ModelTolerance {
+    pub median_share: f64,
+    pub p95_share: f64,
+    /// The least fraction of cells whose regime (the sides visited) agrees.
+    pub regime_agreement: f64,
+}
+
+pub const MODEL_TOLERANCE: ModelTolerance = ModelTolerance {
+    median_share: 1e-3,
+    p95_share: 1e-2,
+    regime_agreement: 0.9,
+};
+
+/// One precision of the ensemble against the reference.
+#[derive(Debug, Clone, Serialize)]
+pub struct ModelComparison {
+    pub label: String,
+    pub median_share: f64,
+    pub p95_share: f64,
+    pub max_share: f64,
+    pub regime_agreement: f64,
+}
+
+/// What a model's validation found.
+#[derive(Debug, Clone, Serialize)]
+pub struct ModelValidateReport {
+    pub out: String,
+    pub instances: usize,
+    pub comparisons: Vec<ModelComparison>,
+    pub tolerance: ModelTolerance,
+    pub passed: bool,
+    pub failures: Vec<String>,
+    pub reference_seconds: f64,
+}
+
+/// The CPU ensemble in f32 and f64 against the reference integrator (at
+/// `rtol`), cell by cell over the grid of `config` (its precision is not
+/// used), with `instances.csv` and run.json in its folder.
+pub fn validate(
+    config: &ModelMapConfig,
+    rtol: f64,
+    progress: &dyn Progress,
+) -> Result<ModelValidateReport> {
+    use rayon::prelude::*;
+    let sys = config.model.system.clone();
+    OutDir::check(&config.out, Command::ModelValidate)?;
+    let Plan { job, base, x0 } = plan(config, &sys)?;
+    let count = job.params.len();
+    let started = Instant::now();
+    progress.begin("reference", count as u64);
+    let reference: Vec<SystemRecord> = (0..count)
+        .into_par_iter()
+        .map(|i| {
+            let step = job.steps[i];
+            let t_window = job.transient_steps as f64 * step;
+            let t_end = (job.transient_steps + job.window_steps) as f64 * step;
+            let mut run = SystemRun::new(&sys, job.params[i].clone(), t_window, t_end)?;
+            run.x0 = job.x0[i].clone();
+            run.solver.rtol = rtol;
+            let r = run.integrate().map_err(|source| Error::ReferenceAt {
+                at: format!(
+                    "cell {i} ({}, {})",
+                    config.x.value(i % config.x.count),
+                    config.y.value(i / config.x.count)
+                ),
+                source,
+            });
+            progress.advance(1);
+            r
+        })
+        .collect::<Result<_>>()?;
+    progress.end();
+    let reference_seconds = started.elapsed().as_secs_f64();
+    let visited = |shares: &[f64; 3]| {
+        shares
+            .iter()
+            .enumerate()
+            .filter(|(_, &s)| s > 0.0)
+            .fold(0u8, |m, (k, _)| m | 1 << k)
+    };
+    let mut comparisons = Vec::new();
+    let mut failures = Vec::new();
+    let mut columns: Vec<Vec<ModelOutcome>> = Vec::new();
+    for precision in [Precision::F32, Precision::F64] {
+        let mut j = job.clone();
+        j.precision = precision;
+        let got = j.run(progress)?;
+        let mut far: Vec<f64> = got
+            .iter()
+            .zip(&reference)
+            .map(|(g, r)| {
+                g.shares
+                    .iter()
+                    .zip(&r.shares)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max)
+            })
+            .collect();
+        let agree = got
+            .iter()
+            .zip(&reference)
+            .filter(|(g, r)| !g.diverged && g.visited() == visited(&r.shares))
+            .count() as f64
+            / count as f64;
+        far.sort_by(f64::total_cmp);
+        let at = |q: f64| far[((far.len() - 1) as f64 * q).round() as usize];
+        let c = ModelComparison {
+            label: format!("cpu-{}", precision.name()),
+            median_share: at(0.5),
+            p95_share: at(0.95),
+            max_share: *far.last().expect("a grid has cells"),
+            regime_agreement: agree,
+        };
+        let t = MODEL_TOLERANCE;
+        for (what, value, limit, above) in [
+            (
+                "median share difference",
+                c.median_share,
+                t.median_share,
+                false,
+            ),
+            ("p95 share difference", c.p95_share, t.p95_share, false),
+            (
+                "regime agreement",
+                c.regime_agreement,
+                t.regime_agreement,
+                true,
+            ),
+        ] {
+            let bad = if above { value < limit } else { value > limit };
+            if bad {
+                failures.push(format!(
+                    "{}: {what} {value:.3e} (limit {limit:.1e})",
+                    c.label
+                ));
+            }
+        }
+        comparisons.push(c);
+        columns.push(got);
+    }
+    let out = OutDir::create(&config.out, Command::ModelValidate)?;
+    let mut header: Vec<String> = vec![config.x.name.clone(), config.y.name.clone()];
+    for who in ["reference", "cpu_f32", "cpu_f64"] {
+        for side in ["minus", "plus", "sliding"] {
+            header.push(format!("{who}_{side}"));
+        }
+    }
+    let refs: Vec<&str> = header.iter().map(String::as_str).collect();
+    let mut table = Table::create(&out.path().join("instances.csv"), &refs)?;
+    for i in 0..count {
+        let mut row = vec![
+            num(config.x.value(i % config.x.count)),
+            num(config.y.value(i / config.x.count)),
+        ];
+        row.extend(reference[i].shares.iter().map(|v| num(*v)));
+        for col in &columns {
+            row.extend(col[i].shares.iter().map(|v| num(*v)));
+        }
+        table.row(&row)?;
+    }
+    table.save()?;
+    let report = ModelValidateReport {
+        out: config.out.display().to_string(),
+        instances: count,
+        comparisons,
+        tolerance: MODEL_TOLERANCE,
+        passed: failures.is_empty(),
+        failures,
+        reference_seconds,
+    };
+    #[derive(Serialize)]
+    struct ValidateRecord {
+        model: ModelRecord,
+        x: Axis,
+        y: Axis,
+        x0: Vec<f64>,
+        times: Times,
+        rtol: f64,
+    }
+    RunInfo {
+        version: VERSION,
+        config: ValidateRecord {
+            model: config.model.record(&base),
+            x: config.x.clone(),
+            y: config.y.clone(),
+            x0,
+            times: config.times,
+            rtol,
+        },
+        backend: "cpu".into(),
+        adapter: None,
+        seconds: started.elapsed().as_secs_f64(),
+    }
+    .save(out, &report)?;
+    Ok(report)
 }
 
 /// What a reference trace of a model file is asked to do.

@@ -174,8 +174,9 @@ fn saltation_through_sliding_matches_differences() {
     );
 }
 
-/// The CPU ensemble against the reference, instance by instance: the
-/// share of the window on each side and the stroboscopic period.
+/// The CPU ensemble, and the wgpu backend where there is an adapter
+/// (lavapipe in CI), against the reference, instance by instance: the
+/// share of the window on each side.
 fn ensemble_matches_reference(
     name: &str,
     vary: &str,
@@ -213,7 +214,15 @@ fn ensemble_matches_reference(
             0,
         ),
     };
-    for precision in [Precision::F64, Precision::F32] {
+    let gpu = crate::common::gpu();
+    let backends: Vec<(&str, Precision)> = [("cpu", Precision::F64), ("cpu", Precision::F32)]
+        .into_iter()
+        .chain(gpu.iter().flat_map(|g| {
+            let f64 = g.supports_f64.then_some(("wgpu", Precision::F64));
+            std::iter::once(("wgpu", Precision::F32)).chain(f64)
+        }))
+        .collect();
+    for (backend, precision) in backends {
         let job = ModelJob {
             system: &sys,
             params: params.clone(),
@@ -225,7 +234,14 @@ fn ensemble_matches_reference(
             event_cap: 8,
             precision,
         };
-        let got = job.run(&slidemap::Silent).unwrap();
+        let got = match backend {
+            "cpu" => job.run(&slidemap::Silent).unwrap(),
+            _ => gpu
+                .as_ref()
+                .unwrap()
+                .run_model(&job, &slidemap::Silent)
+                .unwrap(),
+        };
         for (i, p) in params.iter().enumerate() {
             let span = |t: f64| periods[i].map_or(t, |period| t * period);
             let r =
@@ -239,7 +255,7 @@ fn ensemble_matches_reference(
                 .fold(0.0, f64::max);
             assert!(
                 far <= tol,
-                "{name} {vary} = {}: {precision:?} shares {:?}, reference {:?}",
+                "{name} {vary} = {}: {backend} {precision:?} shares {:?}, reference {:?}",
                 values[i],
                 got[i].shares,
                 rec.shares
@@ -249,7 +265,7 @@ fn ensemble_matches_reference(
 }
 
 #[test]
-fn models_on_the_cpu_ensemble_match_the_reference() {
+fn models_on_every_backend_match_the_reference() {
     ensemble_matches_reference(
         "coulomb_oscillator",
         "F",

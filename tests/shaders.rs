@@ -22,6 +22,41 @@ fn every_shader_variant_validates() {
     }
 }
 
+/// The model kernel (the generated WGSL and shaders/model.wgsl) validates
+/// for every shipped model in f32 and f64.
+#[test]
+fn every_model_kernel_validates() {
+    use slidemap::core::system::{System, SHIPPED};
+    use slidemap::ensemble::gpu::model::kernel_source;
+    use slidemap::ensemble::model::ModelJob;
+    for (name, _) in SHIPPED {
+        let sys = System::shipped(name).unwrap();
+        for precision in [slidemap::Precision::F32, slidemap::Precision::F64] {
+            let job = ModelJob {
+                system: &sys,
+                params: vec![sys.defaults()],
+                x0: vec![sys.start.clone()],
+                steps: vec![0.1],
+                transient_steps: 1,
+                window_steps: 1,
+                strobe_every: 0,
+                event_cap: 8,
+                precision,
+            };
+            let src = kernel_source(&job, precision);
+            let module = naga::front::wgsl::parse_str(&src)
+                .unwrap_or_else(|e| panic!("{name} {precision:?}: {}", e.emit_to_string(&src)));
+            let mut validator = naga::valid::Validator::new(
+                naga::valid::ValidationFlags::all(),
+                naga::valid::Capabilities::FLOAT64,
+            );
+            if let Err(e) = validator.validate(&module) {
+                panic!("{name} {precision:?}: {}", e.emit_to_string(&src));
+            }
+        }
+    }
+}
+
 /// The WGSL generated from every shipped model validates in f32 and f64,
 /// with an entry point that calls each of its functions.
 #[test]

@@ -27,6 +27,7 @@ from typing import Any, Dict, Iterator, List, Mapping, Optional, Sequence, Tuple
 
 from . import _slidemap
 from ._map import Map
+from ._model import Model, ModelMap
 from ._progress import ProgressArg, is_bool, watcher
 from .errors import BackendError, DataError, Error, IntegrationError, SettingError
 
@@ -41,6 +42,8 @@ __all__ = [
     "explore",
     "Explorer",
     "Map",
+    "Model",
+    "ModelMap",
     "Trace",
     "Error",
     "SettingError",
@@ -192,8 +195,8 @@ def _study(native, tables: Sequence[str], out, progress, *args) -> Tuple[Dict[st
 
 
 def sweep(
-    x: AxisArg = "fs=0:3:256",
-    y: AxisArg = "f0=2:5:256",
+    x: Optional[AxisArg] = None,
+    y: Optional[AxisArg] = None,
     *,
     backend: str = "auto",
     precision: str = "f32",
@@ -202,29 +205,120 @@ def sweep(
     steps_per_period: int = 64,
     set: Optional[Mapping[str, float]] = None,
     lyapunov: bool = False,
-    x0: Sequence[float] = (0.0, 0.0, 0.0),
+    x0: Optional[Sequence[float]] = None,
+    model: Optional[Model] = None,
+    dt: float = 1e-3,
+    out: Union[str, Path, None] = None,
     progress: ProgressArg = True,
-) -> Map:
+) -> Union[Map, ModelMap]:
     """A two-parameter map, computed in memory (``slidemap sweep``).
 
     ``x`` and ``y`` are axes over two parameters (or x1_0, x2_0, x3_0 for a
-    basin map), as ``"fs=0:3:256"`` or ``("fs", 0.0, 3.0, 256)``. ``set``
-    sets other parameters, ``{"f1": 1.5}``. ``backend`` is ``"auto"`` (a
-    hardware GPU if there is one, else the CPU), ``"cpu"`` or ``"gpu"``;
-    ``precision`` ``"f32"`` or ``"f64"``. ``lyapunov`` also computes the
-    Lyapunov spectrum and the dynamics class. ``progress`` is True (a tqdm
-    bar where tqdm is installed), False, or a callable of
-    ``(stage, done, total)``.
+    basin map), as ``"fs=0:3:256"`` or ``("fs", 0.0, 3.0, 256)``; the
+    paper's plane by default. ``set`` sets other parameters,
+    ``{"f1": 1.5}``. ``backend`` is ``"auto"`` (a hardware GPU if there is
+    one, else the CPU), ``"cpu"`` or ``"gpu"``; ``precision`` ``"f32"`` or
+    ``"f64"``. ``lyapunov`` also computes the Lyapunov spectrum and the
+    dynamics class. ``progress`` is True (a tqdm bar where tqdm is
+    installed), False, or a callable of ``(stage, done, total)``.
+
+    With ``model`` (a :class:`Model`), the map is of your own system: ``x``
+    and ``y`` (required) sweep two of its parameters or starts (``x1_0``),
+    ``set`` its parameters, ``x0`` its start, ``dt`` an autonomous model's
+    step; it runs on the CPU ensemble (``backend="gpu"``: on wgpu) into
+    ``out`` (kept) or a temporary folder, and gives a :class:`ModelMap`.
 
     The map's numbers equal those of ``slidemap sweep`` with the same
     settings, cell for cell. Raises :class:`SettingError` for a bad value
     and :class:`BackendError` where the backend cannot run.
     """
-    common = _common(backend, precision, transient, window, steps_per_period, set, lyapunov, x0)
+    if model is not None:
+        return _model_sweep(
+            model,
+            x,
+            y,
+            backend,
+            precision,
+            transient,
+            window,
+            steps_per_period,
+            set,
+            lyapunov,
+            x0,
+            dt,
+            out,
+            progress,
+        )
+    if out is not None:
+        raise SettingError(
+            "out keeps a model's map folder; the paper's map is computed in memory "
+            "(slidemap.sweep(...).to_xarray())"
+        )
+    x = "fs=0:3:256" if x is None else x
+    y = "f0=2:5:256" if y is None else y
+    common = _common(
+        backend,
+        precision,
+        transient,
+        window,
+        steps_per_period,
+        set,
+        lyapunov,
+        (0.0, 0.0, 0.0) if x0 is None else x0,
+    )
     x, y = _axis("x", x), _axis("y", y)
     with _watched(progress) as call:
         raw = _slidemap.sweep(x, y, common, progress=call)
     return Map(raw)
+
+
+def _model_of(model: Any) -> Model:
+    if not isinstance(model, Model):
+        raise SettingError(f"model {model!r} must be a slidemap.Model (slidemap.Model('file.toml'))")
+    return model
+
+
+def _start(x0: Optional[Sequence[float]]) -> Optional[List[float]]:
+    if x0 is None:
+        return None
+    try:
+        values = list(x0)
+    except TypeError:
+        raise SettingError(f"x0 {x0!r} must be a sequence of numbers, one a state") from None
+    return [_number(f"x0[{i}]", v) for i, v in enumerate(values)]
+
+
+def _model_sweep(
+    model, x, y, backend, precision, transient, window, steps_per_period, set, lyapunov, x0, dt, out, progress
+) -> ModelMap:
+    model = _model_of(model)
+    if x is None or y is None:
+        names = ", ".join(p["name"] for p in model.parameters)
+        raise SettingError(f"a model's map needs x and y, over two of its parameters ({names}) or starts")
+    if _flag("lyapunov", lyapunov):
+        raise SettingError(
+            "lyapunov is not available for a model's map yet; slidemap.trace(model=...) runs the reference"
+        )
+    common = dict(
+        backend=str(backend),
+        precision=str(precision),
+        transient=_number("transient", transient),
+        window=_number("window", window),
+        steps_per_period=_count("steps_per_period", steps_per_period, 0, 2**32 - 1),
+        set=_settings(set),
+        x0=_start(x0),
+    )
+    x, y = _axis("x", x), _axis("y", y)
+    with contextlib.ExitStack() as stack:
+        if out is None:
+            folder = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="slidemap-"))) / "out"
+        else:
+            folder = Path(out)
+        call = stack.enter_context(_watched(progress))
+        report = json.loads(
+            _slidemap.model_sweep(model._native, x, y, common, _number("dt", dt), out=folder, progress=call)
+        )
+        return ModelMap(folder, model, report)
 
 
 def open_map(path: Union[str, Path]) -> Map:
@@ -257,7 +351,8 @@ def trace(
     t_end: Optional[float] = None,
     dt_out: float = 0.01,
     lyapunov: bool = False,
-    x0: Sequence[float] = (0.0, 0.0, 0.0),
+    x0: Optional[Sequence[float]] = None,
+    model: Optional[Model] = None,
     out: Union[str, Path, None] = None,
     progress: ProgressArg = True,
 ) -> Trace:
@@ -265,9 +360,34 @@ def trace(
     (``slidemap trace``): its samples every ``dt_out`` up to ``t_end``
     (default transient + window), its events and its observables. With
     ``out`` the command line's files (trace.csv, events.csv, trace.png,
-    run.json) are kept in that folder."""
+    run.json) are kept in that folder. With ``model`` (a :class:`Model`),
+    the run is of your own system: its samples (t, its states, the side)
+    and its switches between sides."""
+    if model is not None:
+        model = _model_of(model)
+        if _flag("lyapunov", lyapunov):
+            raise SettingError("lyapunov is not available for a model's trace yet")
+        end = (
+            _number("transient", transient) + _number("window", window)
+            if t_end is None
+            else _number("t_end", t_end)
+        )
+        summary, (samples, events) = _study(
+            _slidemap.model_trace,
+            ["trace.csv", "switches.csv"],
+            out,
+            progress,
+            model._native,
+            _settings(set),
+            end,
+            _number("dt_out", dt_out),
+            _start(x0),
+        )
+        return Trace(samples, events, summary)
     # The reference integrator takes no backend, precision or steps.
-    common = _common("cpu", "f64", transient, window, 64, set, lyapunov, x0)
+    common = _common(
+        "cpu", "f64", transient, window, 64, set, lyapunov, (0.0, 0.0, 0.0) if x0 is None else x0
+    )
     t_end = None if t_end is None else _number("t_end", t_end)
     tables = ["trace.csv", "events.csv"]
     summary, (samples, events) = _study(

@@ -41,6 +41,39 @@ def validate(
 ) -> str:
     """A validation into folder ``out``; the report as JSON."""
 
+class NativeModel:
+    """A model file, read and checked."""
+
+    @staticmethod
+    def parse(text: str, name: str) -> "NativeModel": ...
+    @staticmethod
+    def read(path: Path) -> "NativeModel": ...
+    @staticmethod
+    def shipped(name: str) -> Optional["NativeModel"]: ...
+    def describe(self) -> str: ...
+
+def model_sweep(
+    model: NativeModel,
+    x: Axis,
+    y: Axis,
+    common: Dict[str, Any],
+    dt: float,
+    out: Path,
+    progress: Watcher = None,
+) -> str:
+    """A model's map into folder ``out``; the report as JSON."""
+
+def model_trace(
+    model: NativeModel,
+    set: Any,
+    t_end: float,
+    dt_out: float,
+    x0: Optional[Any],
+    out: Path,
+    progress: Watcher = None,
+) -> str:
+    """A model's reference run into folder ``out``; the report as JSON."""
+
 def devices() -> str:
     """The GPU adapters wgpu sees, as JSON."""
 

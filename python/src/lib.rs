@@ -11,6 +11,8 @@ use pyo3::exceptions::PyRuntimeError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use slidemap::core::progress::Progress;
+use slidemap::core::system::System;
+use slidemap::study::model::{self, ModelMapConfig, ModelSetup, ModelTraceConfig};
 use slidemap::{
     Axis, BackendChoice, BifurcationConfig, BoundaryConfig, Device, Ensemble, MapConfig, MapTable,
     Precision, SweepConfig, TraceConfig, ValidateConfig, Values,
@@ -130,6 +132,7 @@ fn error(py: Python<'_>, e: &slidemap::Error) -> PyErr {
     use slidemap::Error as E;
     let class = match e {
         E::Model(_)
+        | E::ModelFile(_)
         | E::Parse(_)
         | E::Size(_)
         | E::Grid(_)
@@ -569,6 +572,204 @@ fn explore(
     })
 }
 
+/// A model file, read and checked (`slidemap.Model`).
+#[pyclass(frozen)]
+struct NativeModel {
+    system: Arc<System>,
+}
+
+#[pymethods]
+impl NativeModel {
+    /// A model from its text; `name` names it in errors and records.
+    #[staticmethod]
+    fn parse(py: Python<'_>, text: &str, name: &str) -> PyResult<Self> {
+        System::parse(name, &format!("<{name}>"), text.as_bytes())
+            .map(|s| Self {
+                system: Arc::new(s),
+            })
+            .map_err(|e| error(py, &e.into()))
+    }
+
+    /// A model file.
+    #[staticmethod]
+    fn read(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
+        System::from_file(&path)
+            .map(|s| Self {
+                system: Arc::new(s),
+            })
+            .map_err(|e| error(py, &e.into()))
+    }
+
+    /// A shipped model by name, or None.
+    #[staticmethod]
+    fn shipped(name: &str) -> Option<Self> {
+        System::shipped(name).map(|s| Self {
+            system: Arc::new(s),
+        })
+    }
+
+    /// What the model declares, as JSON.
+    fn describe(&self) -> String {
+        let s = &self.system;
+        let mut scratch = Vec::new();
+        serde_json::json!({
+            "id": s.id,
+            "name": s.name,
+            "source": s.source,
+            "hash": s.hash,
+            "text": s.text,
+            "states": s.states,
+            "start": s.start,
+            "parameters": s.params,
+            "regimes": s.regimes,
+            "period": s.period(&s.defaults(), &mut scratch),
+        })
+        .to_string()
+    }
+}
+
+/// A model's axis from the text `NAME=START:END:COUNT` or a tuple.
+fn model_axis(
+    py: Python<'_>,
+    setup: &ModelSetup,
+    keyword: &str,
+    value: &Bound<'_, PyAny>,
+) -> PyResult<Axis> {
+    let text = match value.extract::<String>() {
+        Ok(t) => t,
+        Err(_) => {
+            let (name, start, end, count): (String, f64, f64, u64) =
+                value.extract().map_err(|_| {
+                    bad(
+                        py,
+                        format!(
+                            "{keyword} must be 'NAME=START:END:COUNT' or (name, start, end, count)"
+                        ),
+                    )
+                })?;
+            format!("{name}={start:?}:{end:?}:{count}")
+        }
+    };
+    setup.axis(&text).map_err(|e| {
+        bad(
+            py,
+            format!("{keyword} '{text}': {}", keywords(&e.to_string())),
+        )
+    })
+}
+
+/// A model's map into folder `out` (`slidemap.sweep(model=...)`); its
+/// report as JSON.
+#[pyfunction]
+#[pyo3(signature = (model, x, y, common, dt, out, progress=None))]
+#[allow(clippy::too_many_arguments)] // The Python signature's, with `py`.
+fn model_sweep(
+    py: Python<'_>,
+    model: &NativeModel,
+    x: &Bound<'_, PyAny>,
+    y: &Bound<'_, PyAny>,
+    common: ModelCommon,
+    dt: f64,
+    out: PathBuf,
+    progress: Option<Bound<'_, PyAny>>,
+) -> PyResult<String> {
+    let setup = ModelSetup {
+        system: model.system.clone(),
+        set: common.set.clone(),
+    };
+    let gpu = match backend_choice(py, &common.backend)? {
+        BackendChoice::Gpu => {
+            let opened =
+                slidemap::ensemble::gpu::GpuContext::new().map_err(|e| error(py, &e.into()))?;
+            Some(opened.ok_or_else(|| {
+                raise(
+                    py,
+                    "BackendError",
+                    "backend 'gpu': this machine has no GPU adapter",
+                )
+            })?)
+        }
+        _ => None,
+    };
+    let config = ModelMapConfig {
+        x: model_axis(py, &setup, "x", x)?,
+        y: model_axis(py, &setup, "y", y)?,
+        x0: common.x0.clone(),
+        times: slidemap::Times {
+            transient: common.transient,
+            window: common.window,
+        },
+        steps_per_period: u32::try_from(common.steps_per_period).map_err(|_| {
+            bad(
+                py,
+                format!(
+                    "steps_per_period {} must be from 4 to 4294967295",
+                    common.steps_per_period
+                ),
+            )
+        })?,
+        dt,
+        event_cap: slidemap::ensemble::DEFAULT_EVENT_CAP,
+        precision: precision(py, &common.precision)?,
+        gpu,
+        figures: Default::default(),
+        out,
+        model: setup,
+    };
+    run(py, progress.as_ref(), |w| model::map(&config, w)).map(|r| json(&r))
+}
+
+/// A model's reference run into folder `out` (`slidemap.trace(model=...)`);
+/// its report as JSON.
+#[pyfunction]
+#[pyo3(signature = (model, set, t_end, dt_out, x0, out, progress=None))]
+#[allow(clippy::too_many_arguments)] // The Python signature's, with `py`.
+fn model_trace(
+    py: Python<'_>,
+    model: &NativeModel,
+    set: Vec<(String, f64)>,
+    t_end: f64,
+    dt_out: f64,
+    x0: Option<Vec<f64>>,
+    out: PathBuf,
+    progress: Option<Bound<'_, PyAny>>,
+) -> PyResult<String> {
+    let setup = ModelSetup {
+        system: model.system.clone(),
+        set,
+    };
+    let mut scratch = Vec::new();
+    let period = setup
+        .params()
+        .map(|p| model.system.period(&p, &mut scratch))
+        .map_err(|e| error(py, &e))?;
+    let config = ModelTraceConfig {
+        model: setup,
+        x0,
+        t_end,
+        shown: period.unwrap_or(1.0) * 5.0,
+        samples: 1.0 / dt_out,
+        rtol: 1e-10,
+        atol: 1e-12,
+        figures: Default::default(),
+        out,
+    };
+    run(py, progress.as_ref(), |w| model::trace(&config, w)).map(|r| json(&r))
+}
+
+/// The settings a model's map takes from Python (a dict).
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct ModelCommon {
+    backend: String,
+    precision: String,
+    transient: f64,
+    window: f64,
+    steps_per_period: i64,
+    set: Vec<(String, f64)>,
+    x0: Option<Vec<f64>>,
+}
+
 #[pyfunction]
 fn version() -> &'static str {
     slidemap::VERSION
@@ -585,6 +786,9 @@ fn _slidemap(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(devices, m)?)?;
     m.add_function(wrap_pyfunction!(explore, m)?)?;
     m.add_class::<Served>()?;
+    m.add_class::<NativeModel>()?;
+    m.add_function(wrap_pyfunction!(model_sweep, m)?)?;
+    m.add_function(wrap_pyfunction!(model_trace, m)?)?;
     m.add_function(wrap_pyfunction!(version, m)?)?;
     Ok(())
 }

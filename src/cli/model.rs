@@ -188,13 +188,11 @@ pub fn sweep(a: &SweepArgs, model: &str) -> Result<()> {
             "--attractor-tol/--attractors",
         ),
         (s.lyapunov, "--lyapunov"),
-        (a.device.backend == BackendChoice::Gpu, "--backend gpu"),
-        (a.device.adapter.is_some(), "--adapter"),
     ])?;
     if a.ensemble.model.backlash != slidemap::Backlash::Cubic {
         bail!("--backlash chooses the paper's backlash law; a model file writes its own (the dead zone ships as --model relative_rotation_deadzone)");
     }
-    let config = map_config(
+    let mut config = map_config(
         setup,
         (&a.x, &a.y),
         &a.ensemble,
@@ -203,6 +201,17 @@ pub fn sweep(a: &SweepArgs, model: &str) -> Result<()> {
         a.figures.style(),
         a.output.dir("out/sweep"),
     )?;
+    // `auto` keeps to the CPU ensemble: a model's kernel has not been
+    // measured on a hardware GPU yet, and on a software one it is slower.
+    if a.device.backend == BackendChoice::Gpu {
+        let choice = a.device.adapter.clone().unwrap_or_default();
+        let Some(gpu) = slidemap::ensemble::gpu::GpuContext::open_choice(&choice)? else {
+            bail!("--backend gpu: this machine has no GPU adapter (slidemap devices lists them)");
+        };
+        config.gpu = Some(gpu);
+    } else if a.device.adapter.is_some() {
+        bail!("--adapter chooses a GPU; with --model it needs --backend gpu");
+    }
     let r = model::map(&config, &Bar::default())?;
     report(a.output.json, &r, || {
         println!(
@@ -260,6 +269,7 @@ fn map_config(
         dt: dt.unwrap_or(DEFAULT_DT),
         event_cap: s.event_cap,
         precision,
+        gpu: None,
         figures,
         out,
         model: setup,

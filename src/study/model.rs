@@ -7,6 +7,7 @@
 use crate::core::grid::Axis;
 use crate::core::progress::Progress;
 use crate::core::system::{Clock, Scratch, Side, System};
+use crate::ensemble::gpu::GpuContext;
 use crate::ensemble::model::{ModelJob, ModelOutcome};
 use crate::ensemble::Precision;
 use crate::error::{Error, Result};
@@ -144,7 +145,7 @@ enum Target {
 }
 
 /// What a map of a model file is asked to do.
-#[derive(Debug, Clone)]
+#[derive(Clone)]
 pub struct ModelMapConfig {
     pub model: ModelSetup,
     pub x: Axis,
@@ -160,6 +161,8 @@ pub struct ModelMapConfig {
     pub dt: f64,
     pub event_cap: u32,
     pub precision: Precision,
+    /// The GPU to run on, or the CPU ensemble if `None`.
+    pub gpu: Option<Arc<GpuContext>>,
     pub figures: FigureStyle,
     pub out: PathBuf,
 }
@@ -335,7 +338,16 @@ pub fn map(config: &ModelMapConfig, progress: &dyn Progress) -> Result<ModelMapR
     let Plan { job, base, x0 } = plan(config, &sys)?;
     let (transient_steps, window_steps) = (job.transient_steps, job.window_steps);
     let started = Instant::now();
-    let outcomes = job.run(progress)?;
+    let (outcomes, backend) = match &config.gpu {
+        Some(g) => (
+            g.run_model(&job, progress)?,
+            format!("wgpu-{}", config.precision.name()),
+        ),
+        None => (
+            job.run(progress)?,
+            format!("cpu-{}", config.precision.name()),
+        ),
+    };
     let seconds = started.elapsed().as_secs_f64();
 
     let out = OutDir::create(&config.out, Command::ModelSweep)?;
@@ -399,7 +411,7 @@ pub fn map(config: &ModelMapConfig, progress: &dyn Progress) -> Result<ModelMapR
         instances,
         regimes,
         diverged: outcomes.iter().filter(|o| o.diverged).count(),
-        backend: format!("cpu-{}", config.precision.name()),
+        backend,
         seconds,
         instance_steps_per_second: instances as f64 * (transient_steps + window_steps) as f64
             / seconds.max(1e-9),
@@ -431,7 +443,7 @@ pub fn map(config: &ModelMapConfig, progress: &dyn Progress) -> Result<ModelMapR
             precision: config.precision,
         },
         backend: report.backend.clone(),
-        adapter: None,
+        adapter: config.gpu.as_ref().map(|g| g.describe()),
         seconds,
     }
     .save(out, &report)?;

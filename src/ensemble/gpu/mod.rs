@@ -8,6 +8,7 @@
 //! the tallies back.
 
 pub mod layout;
+pub mod model;
 
 use self::layout::{Config, Instance, Kernel, Lane, Layout, BINDINGS};
 use super::record::LaneRecord;
@@ -47,6 +48,8 @@ pub struct GpuContext {
     /// The device has subgroup operations (and they are enabled).
     pub subgroups: bool,
     pipelines: Mutex<HashMap<Kernel, Arc<wgpu::ComputePipeline>>>,
+    /// The kernels of model files, by the model's hash and precision.
+    model_pipelines: Mutex<HashMap<(String, Precision), Arc<wgpu::ComputePipeline>>>,
     /// Total time spent creating pipelines (reported apart from throughput).
     pub pipeline_seconds: Mutex<f64>,
 }
@@ -182,6 +185,11 @@ impl GpuContext {
         Self::open(&AdapterChoice::Best)
     }
 
+    /// [`GpuContext::open`], for the front ends.
+    pub fn open_choice(choice: &AdapterChoice) -> Result<Option<Arc<Self>>, BackendError> {
+        Self::open(choice)
+    }
+
     /// Opens the adapter `choice` names; `Ok(None)` when the machine has
     /// none at all, an error when it has some but not the one named.
     pub(crate) fn open(choice: &AdapterChoice) -> Result<Option<Arc<Self>>, BackendError> {
@@ -226,6 +234,7 @@ impl GpuContext {
             supports_f64,
             subgroups,
             pipelines: Mutex::new(HashMap::new()),
+            model_pipelines: Mutex::new(HashMap::new()),
             pipeline_seconds: Mutex::new(0.0),
         })))
     }
@@ -690,8 +699,18 @@ impl GpuBackend {
     }
 
     fn wait(&self) -> Result<(), BackendError> {
-        self.ctx
-            .device
+        self.ctx.wait()
+    }
+
+    fn read_back<T: bytemuck::Pod>(&self, src: &wgpu::Buffer) -> Result<Vec<T>, BackendError> {
+        self.ctx.read_back(src)
+    }
+}
+
+impl GpuContext {
+    /// Waits for every submission.
+    pub(crate) fn wait(&self) -> Result<(), BackendError> {
+        self.device
             .poll(wgpu::PollType::Wait {
                 submission_index: None,
                 timeout: Some(Duration::from_secs(600)),
@@ -700,8 +719,12 @@ impl GpuBackend {
         Ok(())
     }
 
-    fn read_back<T: bytemuck::Pod>(&self, src: &wgpu::Buffer) -> Result<Vec<T>, BackendError> {
-        let device = &self.ctx.device;
+    /// A storage buffer's contents, copied back.
+    pub(crate) fn read_back<T: bytemuck::Pod>(
+        &self,
+        src: &wgpu::Buffer,
+    ) -> Result<Vec<T>, BackendError> {
+        let device = &self.device;
         let staging = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("readback"),
             size: src.size(),
@@ -710,7 +733,7 @@ impl GpuBackend {
         });
         let mut encoder = device.create_command_encoder(&Default::default());
         encoder.copy_buffer_to_buffer(src, 0, &staging, 0, src.size());
-        self.ctx.queue.submit([encoder.finish()]);
+        self.queue.submit([encoder.finish()]);
         let (tx, rx) = std::sync::mpsc::channel();
         staging.map_async(wgpu::MapMode::Read, .., move |r| {
             let _ = tx.send(r);

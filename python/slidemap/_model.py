@@ -1,0 +1,184 @@
+"""Your own Filippov system from Python: a model file (or its text) read
+and checked as :class:`Model`, and the map of a model as :class:`ModelMap`,
+its table's columns as numpy arrays, an xarray Dataset or a DataFrame."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any, Dict, List, Tuple, Union
+
+import numpy as np
+
+from . import _slidemap
+
+
+class Model:
+    """A Filippov system read from a model file, or from the same TOML
+    text: its states, parameters, switching function and two fields, with
+    everything else derived. ``Model(source)`` takes a path to a file, the
+    name of a shipped model (``"stribeck_belt"``) or the text itself. A bad
+    model raises :class:`SettingError` with its line and column. ::
+
+        m = slidemap.Model('''
+        name = "relay"
+        switching = "x"
+        [[state]]
+        name = "x"
+        [field]
+        minus = ["1"]
+        plus = ["-1"]
+        ''')
+    """
+
+    def __init__(self, source: Union[str, Path], *, name: str = "model"):
+        if isinstance(source, Path) or ("\n" not in str(source) and Path(str(source)).is_file()):
+            native = _slidemap.NativeModel.read(Path(source))
+        elif "\n" not in str(source) and _slidemap.NativeModel.shipped(str(source)) is not None:
+            native = _slidemap.NativeModel.shipped(str(source))
+        else:
+            native = _slidemap.NativeModel.parse(str(source), name)
+        self._native = native
+        info: Dict[str, Any] = json.loads(native.describe())
+        #: The short name (a file's stem, a shipped model's name, or ``name``).
+        self.id: str = info["id"]
+        #: The model's title, and where it comes from.
+        self.name: str = info["name"]
+        self.source: str = info["source"]
+        #: The model file's text, and its hash (records keep both).
+        self.text: str = info["text"]
+        self.hash: str = info["hash"]
+        #: Each state's name, symbol and unit; the start state.
+        self.states: List[Dict[str, str]] = info["states"]
+        self.start: List[float] = info["start"]
+        #: Each parameter's name, symbol, unit, default and bounds.
+        self.parameters: List[Dict[str, Any]] = info["parameters"]
+        #: The words for the minus side, the plus side and sliding.
+        self.regimes: Dict[str, str] = info["regimes"]
+        #: The forcing period at the defaults, or None (autonomous).
+        self.period = info["period"]
+
+    @classmethod
+    def shipped(cls, name: str) -> "Model":
+        """A model that ships with slidemap: ``relative_rotation``,
+        ``relative_rotation_deadzone``, ``coulomb_oscillator``,
+        ``stribeck_belt`` or ``relay_feedback``."""
+        if _slidemap.NativeModel.shipped(name) is None:
+            from .errors import SettingError
+
+            raise SettingError(f"model {name!r} is not a shipped model")
+        return cls(name)
+
+    @property
+    def defaults(self) -> Dict[str, float]:
+        """Every parameter's default."""
+        return {p["name"]: p["default"] for p in self.parameters}
+
+    def __repr__(self) -> str:
+        states = ", ".join(s["name"] for s in self.states)
+        return f"<slidemap.Model {self.id}: {self.name}; states {states}; {len(self.parameters)} parameters>"
+
+
+class ModelMap:
+    """A finished map of a model over two of its parameters (or initial
+    states), one cell per instance, read from its ``map.csv``.
+
+    ``map[name]`` is the 2-D array of a column, rows along ``y`` and
+    columns along ``x``; :meth:`to_xarray` and :meth:`to_pandas` give the
+    whole map.
+    """
+
+    def __init__(self, folder: Path, model: Model, report: Dict[str, Any]):
+        import pandas as pd
+
+        table = pd.read_csv(folder / "map.csv", keep_default_na=False, na_values=["NaN"])
+        # Shares and states are real numbers even where a map's are all 0.
+        for name in table.columns:
+            if name.startswith("share_") or name.endswith("_end"):
+                table[name] = table[name].astype(np.float64)
+        self._table = table
+        self.model = model
+        #: What ran, as run.json's summary has it.
+        self.report = report
+        names = list(table.columns)
+        #: The parameter (or start) along each axis.
+        self.x: str = names[0]
+        self.y: str = names[1]
+        nx = int(table["ix"].max()) + 1
+        ny = int(table["iy"].max()) + 1
+        #: (rows, columns): the counts along y and x.
+        self.shape: Tuple[int, int] = (ny, nx)
+        self.backend: str = report.get("backend", "")
+
+    @property
+    def columns(self) -> List[str]:
+        """Every column of the table, in its order."""
+        return list(self._table.columns)
+
+    @property
+    def observables(self) -> List[str]:
+        """The columns after the axes and the cell indices."""
+        return self.columns[4:]
+
+    @property
+    def x_values(self) -> np.ndarray:
+        return self._table[self.x].to_numpy()[: self.shape[1]]
+
+    @property
+    def y_values(self) -> np.ndarray:
+        return self._table[self.y].to_numpy()[:: self.shape[1]]
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name not in self._table.columns:
+            raise KeyError(f"{name!r} is not a column of this map (it has {', '.join(self.columns)})")
+        return self._table[name].to_numpy().reshape(self.shape)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._table.columns
+
+    def __repr__(self) -> str:
+        ny, nx = self.shape
+        return (
+            f"<slidemap.ModelMap of {self.model.id}: {self.x} x {self.y}, {nx} x {ny} cells, {self.backend}>"
+        )
+
+    def _attrs(self) -> Dict[str, Any]:
+        return {
+            "x": self.x,
+            "y": self.y,
+            "model": self.model.id,
+            "model_name": self.model.name,
+            "model_hash": self.model.hash,
+            "model_text": self.model.text,
+            "regime_minus": self.model.regimes["minus"],
+            "regime_plus": self.model.regimes["plus"],
+            "regime_sliding": self.model.regimes["sliding"],
+            "backend": self.backend,
+        }
+
+    def to_xarray(self):
+        """The map as an ``xarray.Dataset``: dimensions named after the
+        axes with their values as coordinates, one data variable per
+        observable (the regime as its words), with each variable's unit
+        where the model gives one, and the model's name, hash and text in
+        ``attrs``."""
+        import xarray as xr
+
+        dims = (self.y, self.x)
+        units = {f"{s['name']}_end": s["unit"] for s in self.model.states if s["unit"]}
+        data = {}
+        for name in self.observables:
+            values = self[name]
+            if values.dtype == object:
+                values = values.astype(str)
+            attrs = {"units": units[name]} if name in units else {}
+            data[name] = (dims, values, attrs)
+        coords = {self.x: self.x_values.copy(), self.y: self.y_values.copy()}
+        return xr.Dataset(data, coords=coords, attrs=self._attrs())
+
+    def to_pandas(self):
+        """The map's table as a ``pandas.DataFrame``, with the attributes of
+        :meth:`to_xarray` in ``attrs``."""
+        df = self._table.copy()
+        df.attrs.update(self._attrs())
+        return df

@@ -1,0 +1,106 @@
+"""Your own system from Python: a model written as a string, swept, opened
+as xarray, traced, and refused with its line and column, equal to the
+command line's files."""
+
+import numpy as np
+import pandas as pd
+import pytest
+from pandas.testing import assert_frame_equal
+
+import slidemap
+
+#: A forced oscillator with dry friction (the shipped Coulomb model, cut
+#: down), written here as text.
+COULOMB = """
+name = "Coulomb, from a string"
+switching = "x2"
+
+[time]
+period = "2*pi/omega"
+
+[[state]]
+name = "x1"
+unit = "m"
+
+[[state]]
+name = "x2"
+unit = "m/s"
+
+[[parameter]]
+name = "omega"
+default = 0.6
+min = 0.0
+positive = true
+
+[[parameter]]
+name = "F"
+default = 0.2
+
+[field]
+minus = ["x2", "-x1 + cos(omega*t) + F"]
+plus = ["x2", "-x1 + cos(omega*t) - F"]
+
+[regimes]
+minus = "back"
+plus = "forth"
+sliding = "stuck"
+"""
+
+
+def test_a_model_from_a_string_maps_and_opens_as_xarray(cli, tmp_path):
+    model = slidemap.Model(COULOMB, name="coulomb")
+    assert [s["name"] for s in model.states] == ["x1", "x2"]
+    assert model.defaults == {"omega": 0.6, "F": 0.2}
+    assert model.period == pytest.approx(2 * np.pi / 0.6)
+    m = slidemap.sweep(
+        ("F", 0.0, 1.2, 4),
+        "omega=0.5:1.5:3",
+        model=model,
+        transient=60.0,
+        window=20.0,
+        progress=False,
+    )
+    ds = m.to_xarray()
+    assert dict(ds.sizes) == {"omega": 3, "F": 4}
+    assert ds.attrs["model_hash"] == model.hash and ds.attrs["model_text"] == model.text
+    assert ds["x1_end"].attrs["units"] == "m"
+    # Friction above the forcing's amplitude holds the mass from the start
+    # (the shares are sums of f32 steps); without friction it never stops.
+    assert np.allclose(ds["share_sliding"].sel(F=1.2), 1.0, rtol=1e-6)
+    assert (ds["regime"].sel(F=1.2) == "stuck").all()
+    assert (ds["share_sliding"].sel(F=0.0) == 0.0).all()
+    assert (ds["regime"].sel(F=0.0) == "back + forth").all()
+    # The command line's map of the same file is the same table.
+    path = tmp_path / "coulomb.toml"
+    path.write_text(COULOMB)
+    out = tmp_path / "map"
+    cli("sweep", "--model", path, "--x", "F=0:1.2:4", "--y", "omega=0.5:1.5:3",
+        "--transient", 60, "--window", 20, "--out", out)  # fmt: skip
+    assert_frame_equal(m.to_pandas(), pd.read_csv(out / "map.csv"), check_exact=True, check_dtype=False)
+
+
+def test_a_model_trace_gives_its_states_and_switches():
+    t = slidemap.trace(model=slidemap.Model("relay_feedback"), t_end=4.0, progress=False)
+    assert list(t.samples.columns) == ["t", "x1", "x2", "x3", "side"]
+    assert t.samples["side"].iloc[0] == "sliding"
+    first = t.events.iloc[0]
+    assert (first["from"], first["to"]) == ("sliding", "minus")
+    assert first["x2"] == pytest.approx(-1.0, abs=1e-9)
+    assert set(t.summary["shares"]) == {"u = +1", "u = −1", "sliding"}
+
+
+def test_bad_models_are_refused_with_their_place():
+    with pytest.raises(slidemap.SettingError, match=r"<model>:2:18: unknown symbol 'q'"):
+        slidemap.Model(
+            'name = "b"\nswitching = "x - q"\n[[state]]\nname = "x"\n[field]\nminus = ["1"]\nplus = ["-1"]\n'
+        )
+    with pytest.raises(slidemap.SettingError, match="must be a slidemap.Model"):
+        slidemap.sweep("k=0:1:2", "k=0:1:2", model="not a model", progress=False)
+    with pytest.raises(slidemap.SettingError, match="needs x and y"):
+        slidemap.sweep(model=slidemap.Model(COULOMB), progress=False)
+    with pytest.raises(slidemap.SettingError, match="unknown axis 'fs' of the model"):
+        slidemap.sweep("fs=0:1:2", "F=0:1:2", model=slidemap.Model(COULOMB), progress=False)
+    with pytest.raises(slidemap.SettingError, match="no parameter 'zeta'"):
+        slidemap.sweep(
+            "F=0:1:2", "omega=0.5:1:2", set={"zeta": 1.0}, model=slidemap.Model(COULOMB), progress=False
+        )

@@ -1,0 +1,300 @@
+// The fixed-step switched scheme for a model file, one thread per
+// instance: the WGSL port of `LaneStep::with_events` in
+// src/ensemble/model.rs (same steps, same names; keep them in sync). The
+// model's functions (`m_stage`, `m_gradient`, the constants M_STATES and
+// M_PARAMS, the alias `real`) are generated before this text by
+// src/core/system/wgsl.rs.
+
+struct Control {
+    count: u32,
+    // The first step of this dispatch, and how many it takes.
+    first: u32,
+    steps: u32,
+    // Steps before the window.
+    transient: u32,
+    // A forced model's steps per period (t is taken modulo its period, so
+    // that f32 keeps the forcing's phase); 0 for an autonomous one.
+    period_steps: u32,
+    event_cap: u32,
+    pad0: u32,
+    pad1: u32,
+}
+
+// One value a state per instance, one a parameter, one step each, and a
+// tally of TALLY values: the window's time on each side, the switches,
+// the side now (0 minus, 1 plus, 2 sliding) and whether it diverged.
+@group(0) @binding(0) var<storage, read_write> xs: array<real>;
+@group(0) @binding(1) var<storage, read> ps: array<real>;
+@group(0) @binding(2) var<storage, read> dts: array<real>;
+@group(0) @binding(3) var<storage, read_write> tally: array<real>;
+@group(0) @binding(4) var<uniform> ctl: Control;
+
+const TALLY: u32 = 6u;
+const WIDTH: u32 = 2u * M_STATES + 3u;
+const RUNAWAY: f32 = 1e6;
+
+alias State = array<real, M_STATES>;
+alias Params = array<real, M_PARAMS>;
+
+struct Rk {
+    y: State,
+    k0: State,
+    k1: State,
+}
+
+// The field of `side` from a stage's outputs (`blend`).
+fn field_of(stage: array<real, WIDTH>, side: u32) -> State {
+    var s = stage;
+    var out: State;
+    let km = s[2u * M_STATES + 1u];
+    let kp = s[2u * M_STATES + 2u];
+    for (var i = 0u; i < M_STATES; i++) {
+        let minus = s[i];
+        let plus = s[M_STATES + i];
+        let sliding = (kp * minus - km * plus) / (kp - km);
+        out[i] = select(select(sliding, plus, side == 1u), minus, side == 0u);
+    }
+    return out;
+}
+
+fn shifted(x: State, k: State, c: real) -> State {
+    var out: State;
+    for (var i = 0u; i < M_STATES; i++) {
+        out[i] = x[i] + c * k[i];
+    }
+    return out;
+}
+
+fn rk4(t: real, dt: real, x: State, side: u32, p: Params) -> Rk {
+    let half = dt * real(0.5);
+    let k1 = field_of(m_stage(t, x, p), side);
+    let k2 = field_of(m_stage(t + half, shifted(x, k1, half), p), side);
+    let k3 = field_of(m_stage(t + half, shifted(x, k2, half), p), side);
+    let k4 = field_of(m_stage(t + dt, shifted(x, k3, dt), p), side);
+    var y: State;
+    for (var i = 0u; i < M_STATES; i++) {
+        y[i] = x[i] + dt * real(1.0 / 6.0) * (k1[i] + real(2.0) * (k2[i] + k3[i]) + k4[i]);
+    }
+    let k_end = field_of(m_stage(t + dt, y, p), side);
+    return Rk(y, k1, k_end);
+}
+
+// How far past its rule a stage is on `side` (`breaches`).
+fn breaches(stage: array<real, WIDTH>, side: u32) -> vec2<real> {
+    var s = stage;
+    let h = s[2u * M_STATES];
+    let km = s[2u * M_STATES + 1u];
+    let kp = s[2u * M_STATES + 2u];
+    if side == 0u {
+        return vec2<real>(h, real(-1.0));
+    }
+    if side == 1u {
+        return vec2<real>(-h, real(-1.0));
+    }
+    return vec2<real>(-km, kp);
+}
+
+fn hermite(x: State, y: State, k0: State, k1: State, piece: real, u: real) -> State {
+    let u2 = u * u;
+    let u3 = u2 * u;
+    let h00 = real(2.0) * u3 - real(3.0) * u2 + real(1.0);
+    let h10 = u3 - real(2.0) * u2 + u;
+    let h01 = real(3.0) * u2 - real(2.0) * u3;
+    let h11 = u3 - u2;
+    var out: State;
+    for (var i = 0u; i < M_STATES; i++) {
+        out[i] = h00 * x[i] + h10 * piece * k0[i] + h01 * y[i] + h11 * piece * k1[i];
+    }
+    return out;
+}
+
+fn breach_at(t: real, piece: real, u: real, x: State, r: Rk, side: u32, which: u32, p: Params) -> real {
+    let b = breaches(m_stage(t + u * piece, hermite(x, r.y, r.k0, r.k1, piece, u), p), side);
+    return select(b.x, b.y, which == 1u);
+}
+
+// The first u in (0, 1] where the breach turns positive (`illinois`).
+fn illinois(t: real, piece: real, x: State, r: Rk, side: u32, which: u32, p: Params, g0: real, g1: real) -> real {
+    var lo = real(0.0);
+    var hi = real(1.0);
+    var glo = min(g0, real(0.0));
+    var ghi = g1;
+    var last = 0;
+    for (var k = 0; k < 48; k++) {
+        var u = (lo + hi) * real(0.5);
+        if ghi - glo > real(0.0) {
+            u = lo - glo * (hi - lo) / (ghi - glo);
+        }
+        if u <= lo || u >= hi {
+            u = (lo + hi) * real(0.5);
+        }
+        if u <= lo || u >= hi {
+            break;
+        }
+        let gu = breach_at(t, piece, u, x, r, side, which, p);
+        if gu > real(0.0) {
+            hi = u;
+            ghi = gu;
+            if last == 1 {
+                glo = glo * real(0.5);
+            }
+            last = 1;
+        } else {
+            lo = u;
+            glo = gu;
+            if last == -1 {
+                ghi = ghi * real(0.5);
+            }
+            last = -1;
+        }
+        if hi - lo <= real(4.0) * EPSILON {
+            break;
+        }
+    }
+    return hi;
+}
+
+// The Filippov rule on Σ (`sigma_rule`).
+fn sigma_rule(km: real, kp: real) -> u32 {
+    if km > real(0.0) && kp < real(0.0) {
+        return 2u;
+    }
+    if km <= real(0.0) && kp <= real(0.0) {
+        return 0u;
+    }
+    if kp >= -km {
+        return 1u;
+    }
+    return 0u;
+}
+
+fn finite(v: real) -> bool {
+    return v == v && abs(v) <= real(RUNAWAY) * real(1e30);
+}
+
+@compute @workgroup_size(64)
+fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    if i >= ctl.count {
+        return;
+    }
+    var x: State;
+    for (var k = 0u; k < M_STATES; k++) {
+        x[k] = xs[i * M_STATES + k];
+    }
+    var p: Params;
+    for (var k = 0u; k < M_PARAMS; k++) {
+        p[k] = ps[i * M_PARAMS + k];
+    }
+    let dt = dts[i];
+    let base = i * TALLY;
+    var side = u32(tally[base + 4u]);
+    var diverged = tally[base + 5u] > real(0.5);
+    var shares = vec3<real>(tally[base], tally[base + 1u], tally[base + 2u]);
+    var switches = tally[base + 3u];
+    let smallest = dt * real(1.0 / 1024.0);
+    for (var s = 0u; s < ctl.steps; s++) {
+        if diverged {
+            break;
+        }
+        let step = ctl.first + s;
+        let in_window = step >= ctl.transient;
+        var phase = step;
+        if ctl.period_steps > 0u {
+            phase = step % ctl.period_steps;
+        }
+        // One step through its events (`with_events`).
+        var t = real(phase) * dt;
+        var remaining = dt;
+        var piece = dt;
+        var events = 0u;
+        for (var guard = 0u; guard < 256u && remaining > real(0.0); guard++) {
+            let r = rk4(t, piece, x, side, p);
+            var bad = false;
+            for (var k = 0u; k < M_STATES; k++) {
+                bad = bad || !finite(r.y[k]);
+            }
+            if bad && piece > smallest {
+                piece = piece * real(0.5);
+                continue;
+            }
+            let breach = breaches(m_stage(t + piece, r.y, p), side);
+            if events == ctl.event_cap || (breach.x <= real(0.0) && breach.y <= real(0.0)) {
+                if in_window {
+                    shares[side] += piece;
+                }
+                t += piece;
+                x = r.y;
+                remaining -= piece;
+                piece = remaining;
+                continue;
+            }
+            events += 1u;
+            let at_start = breaches(m_stage(t, x, p), side);
+            var u = real(1.0);
+            var which = 0u;
+            if breach.x > real(0.0) {
+                u = illinois(t, piece, x, r, side, 0u, p, at_start.x, breach.x);
+            }
+            if breach.y > real(0.0) {
+                let v = illinois(t, piece, x, r, side, 1u, p, at_start.y, breach.y);
+                if v < u {
+                    u = v;
+                    which = 1u;
+                }
+            }
+            let part = u * piece;
+            let e = rk4(t, part, x, side, p);
+            var st = m_stage(t + part, e.y, p);
+            let landed = select(breaches(st, side).x, breaches(st, side).y, which == 1u);
+            let start_of = select(at_start.x, at_start.y, which == 1u);
+            let near = real(0.01) * abs(start_of) + EPSILON * real(64.0);
+            if (abs(landed) > near || !finite(landed)) && piece > smallest {
+                piece = piece * real(0.5);
+                events -= 1u;
+                continue;
+            }
+            var to = sigma_rule(st[2u * M_STATES + 1u], st[2u * M_STATES + 2u]);
+            if side == 2u {
+                to = select(1u, 0u, which == 0u);
+            }
+            if in_window {
+                shares[side] += part;
+                if to != side {
+                    switches += real(1.0);
+                }
+            }
+            x = e.y;
+            if to == 2u && side != 2u {
+                // One Newton step along the gradient of h onto Σ.
+                var g = m_gradient(t + part, x, p);
+                var norm2 = real(0.0);
+                for (var k = 0u; k < M_STATES; k++) {
+                    norm2 += g[k] * g[k];
+                }
+                let h = st[2u * M_STATES];
+                if norm2 > real(0.0) {
+                    for (var k = 0u; k < M_STATES; k++) {
+                        x[k] -= h * g[k] / norm2;
+                    }
+                }
+            }
+            side = to;
+            t += part;
+            remaining -= part;
+            piece = remaining;
+        }
+        for (var k = 0u; k < M_STATES; k++) {
+            diverged = diverged || !(abs(x[k]) < real(RUNAWAY));
+        }
+    }
+    for (var k = 0u; k < M_STATES; k++) {
+        xs[i * M_STATES + k] = x[k];
+    }
+    tally[base] = shares.x;
+    tally[base + 1u] = shares.y;
+    tally[base + 2u] = shares.z;
+    tally[base + 3u] = switches;
+    tally[base + 4u] = real(side);
+    tally[base + 5u] = select(real(0.0), real(1.0), diverged);
+}

@@ -428,3 +428,45 @@ fn a_model_validates_against_its_reference() {
         table.starts_with("omega,F,reference_minus,reference_plus,reference_sliding,cpu_f32_minus")
     );
 }
+
+/// `slidemap bifurcation --model` plots each value's section points: for
+/// the Coulomb oscillator, Den Hartog's motion without stops is of the
+/// forcing's period (its stroboscopic points repeat), and past F = a the
+/// mass is stuck with x2 = 0.
+#[test]
+fn a_model_bifurcation_diagram_has_its_section_points() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("bif");
+    crate::common::slidemap()
+        .args([
+            "bifurcation",
+            "--model",
+            "coulomb_oscillator",
+            "--param",
+            "F=0.2:1.2:3",
+        ])
+        .args(["--transient", "400", "--window", "60", "--out"])
+        .arg(&out)
+        .assert()
+        .success();
+    let table = std::fs::read_to_string(out.join("bifurcation.csv")).unwrap();
+    let mut lines = table.lines();
+    assert_eq!(lines.next().unwrap(), "F,t,x1,x2,side");
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').take(4).map(|v| v.parse().unwrap()).collect())
+        .collect();
+    for f in [0.2, 1.2] {
+        let points: Vec<&Vec<f64>> = rows.iter().filter(|r| r[0] == f).collect();
+        assert!(points.len() >= 5, "F = {f}: {} points", points.len());
+        for p in &points {
+            assert!(
+                (p[2] - points[0][2]).abs() < 1e-6 && (p[3] - points[0][3]).abs() < 1e-6,
+                "F = {f}: {p:?}"
+            );
+        }
+        if f > 1.0 {
+            assert!(points[0][3].abs() < 1e-12, "stuck: x2 = {}", points[0][3]);
+        }
+    }
+    assert!(out.join("bifurcation.png").is_file());
+}

@@ -11,12 +11,19 @@ use slidemap::study::bench::{self, BenchConfig};
 #[derive(Debug, Clone, Args)]
 #[command(allow_negative_numbers = true)]
 pub struct BenchArgs {
-    /// The x axis of the workload, NAME=START:END:COUNT.
-    #[arg(long, default_value = "fs=0:3:256")]
-    pub x: String,
-    /// The y axis of the workload, NAME=START:END:COUNT.
-    #[arg(long, default_value = "f0=2:5:256")]
-    pub y: String,
+    /// The x axis of the workload, NAME=START:END:COUNT (default fs=0:3:256).
+    #[arg(long)]
+    pub x: Option<String>,
+    /// The y axis of the workload, NAME=START:END:COUNT (default f0=2:5:256).
+    #[arg(long)]
+    pub y: Option<String>,
+    /// A model file (or the name of a shipped model) to time instead of
+    /// the paper's system, on its CPU ensemble and its wgpu kernel.
+    #[arg(long = "model", value_name = "FILE|NAME")]
+    pub model_file: Option<String>,
+    /// An autonomous model's fixed step, in its time units (default 1e-3).
+    #[arg(long, requires = "model_file")]
+    pub dt: Option<f64>,
     /// Skip the wgpu backends even if an adapter exists.
     #[arg(long, conflicts_with = "gpu_only")]
     pub cpu_only: bool,
@@ -42,8 +49,8 @@ pub struct BenchArgs {
 impl BenchArgs {
     pub fn config(&self) -> Result<BenchConfig> {
         Ok(BenchConfig {
-            x: axis_arg(&self.x, "--x")?,
-            y: axis_arg(&self.y, "--y")?,
+            x: axis_arg(self.x.as_deref().unwrap_or("fs=0:3:256"), "--x")?,
+            y: axis_arg(self.y.as_deref().unwrap_or("f0=2:5:256"), "--y")?,
             cpu_only: self.cpu_only,
             gpu_only: self.gpu_only,
             adapter: self.adapter.clone().unwrap_or_default(),
@@ -56,6 +63,9 @@ impl BenchArgs {
 }
 
 pub fn run(a: BenchArgs) -> Result<()> {
+    if let Some(model) = &a.model_file {
+        return super::model::bench(&a, model);
+    }
     let r = bench::run(&a.config()?, &Bar::default())?;
     report(a.output.json, &r, || {
         println!(

@@ -38,6 +38,11 @@ pub struct BifurcationArgs {
     /// Component of the Sigma-section panel (on Sigma x3 is v/Rl).
     #[arg(long, value_enum, default_value_t = SectionVar::X1)]
     pub section: SectionVar,
+    /// A model file (or the name of a shipped model) whose diagram to draw
+    /// instead of the paper's: the reference at each value, its section
+    /// points against the parameter, one panel a state.
+    #[arg(long = "model", value_name = "FILE|NAME")]
+    pub model_file: Option<String>,
     #[command(flatten)]
     pub ensemble: EnsembleArgs,
     #[command(flatten)]
@@ -66,6 +71,9 @@ impl BifurcationArgs {
 }
 
 pub fn run(a: BifurcationArgs) -> Result<()> {
+    if let Some(model) = &a.model_file {
+        return super::model::bifurcation(&a, model);
+    }
     let r = bifurcation::run(&a.config()?, &Bar::default())?;
     report(a.output.json, &r, || {
         println!(

@@ -3,6 +3,8 @@
 //! mapped on the CPU ensemble, or traced with the reference integrator
 //! ([`slidemap::study::model`]).
 
+use super::bench::BenchArgs;
+use super::bifurcation::{BifurcationArgs, SectionVar, Var};
 use super::sweep::SweepArgs;
 use super::trace::TraceArgs;
 use super::validate::ValidateArgs;
@@ -12,7 +14,9 @@ use clap::Args;
 use slidemap::core::parse;
 use slidemap::core::system::{wgsl, Clock, Side, System, SHIPPED};
 use slidemap::ensemble::BackendChoice;
-use slidemap::study::model::{self, ModelMapConfig, ModelSetup, ModelTraceConfig, DEFAULT_DT};
+use slidemap::study::model::{
+    self, ModelBifurcationConfig, ModelMapConfig, ModelSetup, ModelTraceConfig, DEFAULT_DT,
+};
 use std::path::Path;
 use std::sync::Arc;
 
@@ -316,6 +320,82 @@ pub fn validate(a: &ValidateArgs, model: &str) -> Result<()> {
         }
     })?;
     super::validate::verdict(r.passed, &r.failures, a.output.json)
+}
+
+/// `slidemap bench --model FILE`.
+pub fn bench(a: &BenchArgs, model: &str) -> Result<()> {
+    let setup = setup(model, &a.ensemble.model.set)?;
+    refuse(&[(a.ensemble.scheme.lyapunov, "--lyapunov")])?;
+    let mut config = map_config(
+        setup,
+        (&a.x, &a.y),
+        &a.ensemble,
+        a.dt,
+        slidemap::Precision::F32,
+        slidemap::FigureStyle::default(),
+        a.output.dir("out/bench"),
+    )?;
+    if !a.cpu_only {
+        let choice = a.adapter.clone().unwrap_or_default();
+        config.gpu = slidemap::ensemble::gpu::GpuContext::open_choice(&choice)?;
+    }
+    let r = model::bench(&config, !a.gpu_only, &Bar::default())?;
+    report(a.output.json, &r, || {
+        println!(
+            "{} instances, {:.3e} instance-steps",
+            r.instances, r.instance_steps
+        );
+        println!(
+            "{:<10} {:>10} {:>10} {:>16}  device",
+            "backend", "pipeline", "seconds", "instance-steps/s"
+        );
+        for row in &r.rows {
+            println!(
+                "{:<10} {:>10.3} {:>10.3} {:>16.3e}  {}",
+                row.backend,
+                row.pipeline_seconds,
+                row.seconds,
+                row.instance_steps_per_second,
+                row.device
+            );
+        }
+    })
+}
+
+/// `slidemap bifurcation --model FILE`.
+pub fn bifurcation(a: &BifurcationArgs, model: &str) -> Result<()> {
+    let setup = setup(model, &a.ensemble.model.set)?;
+    refuse(&[
+        (a.ics != 1, "--ics"),
+        (
+            a.var != Var::X1 || a.section != SectionVar::X1,
+            "--var/--section (every state has its panel)",
+        ),
+        (a.ensemble.scheme.lyapunov, "--lyapunov"),
+        (
+            a.device.backend == BackendChoice::Gpu,
+            "--backend gpu (the diagram runs the reference)",
+        ),
+    ])?;
+    let param = setup
+        .axis(&a.param)
+        .with_context(|| format!("--param '{}'", a.param))?;
+    let config = ModelBifurcationConfig {
+        param,
+        x0: a.ensemble.scheme.x0.as_deref().map(start_arg).transpose()?,
+        times: a.ensemble.horizon.times(),
+        rtol: 1e-10,
+        figures: a.figures.style(),
+        out: a.output.dir("out/bifurcation"),
+        model: setup,
+    };
+    let r = model::bifurcation(&config, &Bar::default())?;
+    report(a.output.json, &r, || {
+        println!(
+            "{} values, {} section points in {:.2} s; wrote {}",
+            r.values, r.points, r.seconds, r.out
+        );
+    })
 }
 
 /// `slidemap trace --model FILE`.

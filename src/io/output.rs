@@ -42,10 +42,14 @@ pub(crate) enum Command {
     ModelTrace,
     /// A model file's ensemble against its reference.
     ModelValidate,
+    /// A model file's bifurcation diagram.
+    ModelBifurcation,
+    /// A model file's bench.
+    ModelBench,
 }
 
 impl Command {
-    pub(crate) const ALL: [Command; 11] = [
+    pub(crate) const ALL: [Command; 13] = [
         Command::Sweep,
         Command::Merge,
         Command::Trace,
@@ -57,6 +61,8 @@ impl Command {
         Command::ModelSweep,
         Command::ModelTrace,
         Command::ModelValidate,
+        Command::ModelBifurcation,
+        Command::ModelBench,
     ];
 
     pub(crate) fn name(self) -> &'static str {
@@ -72,6 +78,8 @@ impl Command {
             Command::ModelSweep => "model-sweep",
             Command::ModelTrace => "model-trace",
             Command::ModelValidate => "model-validate",
+            Command::ModelBifurcation => "model-bifurcation",
+            Command::ModelBench => "model-bench",
         }
     }
 

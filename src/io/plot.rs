@@ -358,6 +358,8 @@ pub(crate) struct Panel {
     pub y_label: String,
     pub series: Vec<Series>,
     pub level: Option<(String, f64)>,
+    /// Points rather than lines (a bifurcation diagram's section points).
+    pub dots: bool,
 }
 
 /// Stacked time-history panels sharing the t axis, with `shaded` intervals
@@ -366,7 +368,11 @@ pub(crate) struct TimeHistory {
     pub title: String,
     pub subtitle: String,
     pub t_range: (f64, f64),
+    /// The shared axis's label (t with its unit, or a parameter's).
+    pub t_label: String,
     pub shaded: Vec<(f64, f64)>,
+    /// What the shaded intervals are, in the legend.
+    pub shaded_name: String,
     pub panels: Vec<Panel>,
 }
 
@@ -410,8 +416,7 @@ impl Figure for TimeHistory {
                 .y_label_area_size(style.pt(30.0))
                 .build_cartesian_2d(t_range.0..t_range.1, y0..y1)
                 .map_err(err)?;
-            let t = label("t");
-            let x_label = (k == last).then_some(t.as_str());
+            let x_label = (k == last).then_some(self.t_label.as_str());
             axes(&mut chart, style, (x_label, &panel.y_label), (6, 5))?;
             let shade = RGBColor(255, 200, 120).mix(0.45);
             chart
@@ -429,12 +434,19 @@ impl Figure for TimeHistory {
                     .map_err(err)?;
             }
             for (_, color, points) in &panel.series {
-                chart
-                    .draw_series(LineSeries::new(
-                        points.iter().copied(),
-                        color.stroke_width(style.pt(0.9)),
-                    ))
-                    .map_err(err)?;
+                if panel.dots {
+                    let size = style.pt(0.8).max(1);
+                    chart
+                        .draw_series(points.iter().map(|&p| Circle::new(p, size, color.filled())))
+                        .map_err(err)?;
+                } else {
+                    chart
+                        .draw_series(LineSeries::new(
+                            points.iter().copied(),
+                            color.stroke_width(style.pt(0.9)),
+                        ))
+                        .map_err(err)?;
+                }
             }
             let mut entries: Vec<(String, RGBColor, bool)> = Vec::new();
             if self
@@ -442,7 +454,7 @@ impl Figure for TimeHistory {
                 .iter()
                 .any(|&(a, b)| b > t_range.0 && a < t_range.1)
             {
-                entries.push(("stick".into(), RGBColor(255, 200, 120), true));
+                entries.push((self.shaded_name.clone(), RGBColor(255, 200, 120), true));
             }
             if let Some((name, _)) = &panel.level {
                 entries.push((name.clone(), BLACK, false));

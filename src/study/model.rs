@@ -6,7 +6,7 @@
 
 use crate::core::grid::Axis;
 use crate::core::progress::Progress;
-use crate::core::system::{Clock, Scratch, Side, System};
+use crate::core::system::{Clock, Quantity, Scratch, Side, System};
 use crate::ensemble::gpu::GpuContext;
 use crate::ensemble::model::{ModelJob, ModelOutcome};
 use crate::ensemble::Precision;
@@ -91,6 +91,27 @@ impl ModelSetup {
         })
     }
 
+    /// The start state: `x0` checked to have one value a state, or the
+    /// model's own.
+    pub fn start(&self, x0: Option<&[f64]>) -> Result<Vec<f64>> {
+        let sys = &self.system;
+        let Some(x0) = x0 else {
+            return Ok(sys.start.clone());
+        };
+        if x0.len() != sys.dimension() {
+            return Err(Error::setting(
+                "x0",
+                format!("{x0:?}"),
+                format!(
+                    "has {} values; the model has {} states",
+                    x0.len(),
+                    sys.dimension()
+                ),
+            ));
+        }
+        Ok(x0.to_vec())
+    }
+
     /// Where an axis name points: a parameter, or a state's start.
     fn target(&self, name: &str) -> Option<Target> {
         if let Some(k) = self.system.param_index(name) {
@@ -125,15 +146,14 @@ impl ModelSetup {
             Some(Target::Start(i)) => (&sys.states[i], true),
             None => return name.to_string(),
         };
-        let symbol = if start {
-            format!("{}(0)", q.symbol)
+        if start {
+            Quantity {
+                symbol: format!("{}(0)", q.symbol),
+                ..q.clone()
+            }
+            .label()
         } else {
-            q.symbol.clone()
-        };
-        if q.unit.is_empty() {
-            symbol
-        } else {
-            format!("{symbol} ({})", q.unit)
+            q.label()
         }
     }
 }
@@ -241,18 +261,7 @@ fn plan<'a>(config: &ModelMapConfig, sys: &'a System) -> Result<Plan<'a>> {
             }
         }
     }
-    let x0 = config.x0.clone().unwrap_or_else(|| sys.start.clone());
-    if x0.len() != sys.dimension() {
-        return Err(Error::setting(
-            "x0",
-            format!("{x0:?}"),
-            format!(
-                "has {} values; the model has {} states",
-                x0.len(),
-                sys.dimension()
-            ),
-        ));
-    }
+    let x0 = config.model.start(config.x0.as_deref())?;
     let (xs, ys) = (config.x.values(), config.y.values());
     let mut params = Vec::with_capacity(xs.len() * ys.len());
     let mut starts = Vec::with_capacity(xs.len() * ys.len());
@@ -707,6 +716,291 @@ pub fn validate(
     Ok(report)
 }
 
+/// One backend's time on a model's workload.
+#[derive(Debug, Clone, Serialize)]
+pub struct ModelBenchRow {
+    pub backend: String,
+    pub device: String,
+    /// The kernel's compilation (wgpu), timed apart.
+    pub pipeline_seconds: f64,
+    pub seconds: f64,
+    pub instance_steps_per_second: f64,
+}
+
+/// What a model's bench measured.
+#[derive(Debug, Clone, Serialize)]
+pub struct ModelBenchReport {
+    pub out: String,
+    pub instances: usize,
+    pub instance_steps: u64,
+    pub rows: Vec<ModelBenchRow>,
+}
+
+/// Times a model's map (the grid of `config`, its precision not used) on
+/// the CPU ensemble in f32 and f64, and on `gpu` in both precisions where
+/// it has them, one after the other; run.json keeps the table.
+pub fn bench(
+    config: &ModelMapConfig,
+    cpu: bool,
+    progress: &dyn Progress,
+) -> Result<ModelBenchReport> {
+    let sys = config.model.system.clone();
+    OutDir::check(&config.out, Command::ModelBench)?;
+    let Plan { job, base, .. } = plan(config, &sys)?;
+    let steps = job.params.len() as u64 * (job.transient_steps + job.window_steps);
+    let mut rows = Vec::new();
+    let mut time = |backend: String,
+                    device: String,
+                    run: &dyn Fn(&ModelJob) -> Result<f64>,
+                    precision: Precision|
+     -> Result<()> {
+        let mut j = job.clone();
+        j.precision = precision;
+        let started = Instant::now();
+        let pipeline_seconds = run(&j)?;
+        let seconds = started.elapsed().as_secs_f64() - pipeline_seconds;
+        rows.push(ModelBenchRow {
+            backend,
+            device,
+            pipeline_seconds,
+            seconds,
+            instance_steps_per_second: steps as f64 / seconds.max(1e-9),
+        });
+        Ok(())
+    };
+    for precision in [Precision::F32, Precision::F64] {
+        if cpu {
+            let device = format!("native CPU, {} threads", rayon::current_num_threads());
+            time(
+                format!("cpu-{}", precision.name()),
+                device,
+                &|j| j.run(progress).map(|_| 0.0).map_err(Error::from),
+                precision,
+            )?;
+        }
+        if let Some(g) = &config.gpu {
+            if precision == Precision::F64 && !g.supports_f64 {
+                continue;
+            }
+            let run = |j: &ModelJob| -> Result<f64> {
+                let before = g.pipeline_seconds.lock().map(|s| *s).unwrap_or(0.0);
+                g.run_model(j, progress)?;
+                let after = g.pipeline_seconds.lock().map(|s| *s).unwrap_or(0.0);
+                Ok(after - before)
+            };
+            time(
+                format!("wgpu-{}", precision.name()),
+                g.describe(),
+                &run,
+                precision,
+            )?;
+        }
+    }
+    let out = OutDir::create(&config.out, Command::ModelBench)?;
+    let report = ModelBenchReport {
+        out: config.out.display().to_string(),
+        instances: job.params.len(),
+        instance_steps: steps,
+        rows,
+    };
+    #[derive(Serialize)]
+    struct BenchRecord<'a> {
+        model: ModelRecord,
+        x: &'a Axis,
+        y: &'a Axis,
+        times: Times,
+    }
+    RunInfo {
+        version: VERSION,
+        config: BenchRecord {
+            model: config.model.record(&base),
+            x: &config.x,
+            y: &config.y,
+            times: config.times,
+        },
+        backend: "all".into(),
+        adapter: config.gpu.as_ref().map(|g| g.describe()),
+        seconds: report
+            .rows
+            .iter()
+            .map(|r| r.seconds + r.pipeline_seconds)
+            .sum(),
+    }
+    .save(out, &report)?;
+    Ok(report)
+}
+
+/// What a model's bifurcation diagram is asked to do: the reference run
+/// at each value of one parameter, its section points over the window
+/// (x(kT) of a forced model, the upward crossings of an autonomous one's
+/// section) plotted against the parameter.
+#[derive(Debug, Clone)]
+pub struct ModelBifurcationConfig {
+    pub model: ModelSetup,
+    pub param: Axis,
+    pub x0: Option<Vec<f64>>,
+    /// The transient and the window, in time units (a forced model's
+    /// rounded to whole periods).
+    pub times: Times,
+    pub rtol: f64,
+    pub figures: FigureStyle,
+    pub out: PathBuf,
+}
+
+/// What a model's bifurcation diagram did.
+#[derive(Debug, Clone, Serialize)]
+pub struct ModelBifurcationReport {
+    pub out: String,
+    pub values: usize,
+    pub points: usize,
+    pub seconds: f64,
+}
+
+/// Runs a model's bifurcation diagram: bifurcation.csv (the parameter,
+/// then each section point's t, states and side), bifurcation.png (one
+/// panel a state) and run.json.
+pub fn bifurcation(
+    config: &ModelBifurcationConfig,
+    progress: &dyn Progress,
+) -> Result<ModelBifurcationReport> {
+    use rayon::prelude::*;
+    let sys = config.model.system.clone();
+    let base = config.model.params()?;
+    let Some(Target::Param(k)) = config.model.target(&config.param.name) else {
+        return Err(Error::Conflict(format!(
+            "`param` '{}' must be a parameter of the model '{}'",
+            config.param.name, sys.id
+        )));
+    };
+    for v in [config.param.start, config.param.end] {
+        sys.check(k, v).map_err(Error::Conflict)?;
+    }
+    let x0 = config.model.start(config.x0.as_deref())?;
+    OutDir::check(&config.out, Command::ModelBifurcation)?;
+    let values = config.param.values();
+    let started = Instant::now();
+    progress.begin("reference", values.len() as u64);
+    let records: Vec<SystemRecord> = values
+        .par_iter()
+        .map(|&v| {
+            let mut p = base.clone();
+            p[k] = v;
+            let mut scratch = Scratch::new();
+            let (t_window, t_end) = match sys.period(&p, &mut scratch) {
+                Some(period) => {
+                    let whole = |t: f64| (t / period).round().max(0.0) * period;
+                    (
+                        whole(config.times.transient),
+                        whole(config.times.transient) + whole(config.times.window).max(period),
+                    )
+                }
+                None => (
+                    config.times.transient,
+                    config.times.transient + config.times.window,
+                ),
+            };
+            let mut run = SystemRun::new(&sys, p, t_window, t_end)?;
+            run.x0 = x0.clone();
+            run.solver.rtol = config.rtol;
+            let r = run.integrate().map_err(|source| Error::ReferenceAt {
+                at: format!("{} = {v}", config.param.name),
+                source,
+            });
+            progress.advance(1);
+            r
+        })
+        .collect::<Result<_>>()?;
+    progress.end();
+    let seconds = started.elapsed().as_secs_f64();
+    let out = OutDir::create(&config.out, Command::ModelBifurcation)?;
+    let work = out.path().to_path_buf();
+    let mut header = vec![config.param.name.clone(), "t".into()];
+    header.extend(sys.states.iter().map(|q| q.name.clone()));
+    header.push("side".into());
+    let refs: Vec<&str> = header.iter().map(String::as_str).collect();
+    let mut table = Table::create(&work.join("bifurcation.csv"), &refs)?;
+    let mut points = 0;
+    for (v, r) in values.iter().zip(&records) {
+        for pt in &r.sections {
+            let mut row = vec![num(*v), num(pt.t)];
+            row.extend(pt.x.iter().map(|x| num(*x)));
+            row.push(side_name(pt.side).into());
+            table.row(&row)?;
+            points += 1;
+        }
+    }
+    table.save()?;
+    let panels: Vec<Panel> = sys
+        .states
+        .iter()
+        .enumerate()
+        .map(|(i, q)| Panel {
+            y_label: q.label(),
+            series: vec![(
+                q.symbol.clone(),
+                style::palette::BLUE,
+                values
+                    .iter()
+                    .zip(&records)
+                    .flat_map(|(v, r)| r.sections.iter().map(move |pt| (*v, pt.x[i])))
+                    .collect(),
+            )],
+            level: None,
+            dots: true,
+        })
+        .collect();
+    let section = match sys.clock {
+        Clock::Forced { .. } => "stroboscopic points x(kT)",
+        Clock::Autonomous { .. } => "Poincaré section points",
+    };
+    let figure = TimeHistory {
+        title: format!("{}: {section} over the window", sys.name),
+        subtitle: format!(
+            "reference (rtol {:e}), {} values",
+            config.rtol,
+            values.len()
+        ),
+        t_range: (
+            config.param.start.min(config.param.end),
+            config.param.start.max(config.param.end),
+        ),
+        t_label: config.model.label(&config.param.name),
+        shaded: Vec::new(),
+        shaded_name: String::new(),
+        panels,
+    };
+    plot::save(&work.join("bifurcation"), &config.figures, figure)?;
+    let report = ModelBifurcationReport {
+        out: config.out.display().to_string(),
+        values: values.len(),
+        points,
+        seconds,
+    };
+    #[derive(Serialize)]
+    struct BifurcationRecord {
+        model: ModelRecord,
+        param: Axis,
+        x0: Vec<f64>,
+        times: Times,
+        rtol: f64,
+    }
+    RunInfo {
+        version: VERSION,
+        config: BifurcationRecord {
+            model: config.model.record(&base),
+            param: config.param.clone(),
+            x0,
+            times: config.times,
+            rtol: config.rtol,
+        },
+        backend: "reference".into(),
+        adapter: None,
+        seconds,
+    }
+    .save(out, &report)?;
+    Ok(report)
+}
+
 /// What a reference trace of a model file is asked to do.
 #[derive(Debug, Clone)]
 pub struct ModelTraceConfig {
@@ -754,20 +1048,7 @@ pub fn trace(config: &ModelTraceConfig, progress: &dyn Progress) -> Result<Model
     }
     OutDir::check(&config.out, Command::ModelTrace)?;
     let mut run = SystemRun::new(&sys, params.clone(), 0.0, config.t_end)?;
-    if let Some(x0) = &config.x0 {
-        if x0.len() != sys.dimension() {
-            return Err(Error::setting(
-                "x0",
-                format!("{x0:?}"),
-                format!(
-                    "has {} values; the model has {} states",
-                    x0.len(),
-                    sys.dimension()
-                ),
-            ));
-        }
-        run.x0 = x0.clone();
-    }
+    run.x0 = config.model.start(config.x0.as_deref())?;
     run.solver.rtol = config.rtol;
     run.solver.atol = config.atol;
     run.dt_out = Some(1.0 / config.samples);
@@ -797,17 +1078,14 @@ pub fn trace(config: &ModelTraceConfig, progress: &dyn Progress) -> Result<Model
         .iter()
         .enumerate()
         .map(|(i, q)| Panel {
-            y_label: if q.unit.is_empty() {
-                q.symbol.clone()
-            } else {
-                format!("{} ({})", q.symbol, q.unit)
-            },
+            y_label: q.label(),
             series: vec![(
                 q.symbol.clone(),
                 colours[i % colours.len()],
                 shown.iter().map(|s| (s.t, s.x[i])).collect(),
             )],
             level: None,
+            dots: false,
         })
         .collect();
     let mut scratch = Scratch::new();
@@ -822,6 +1100,7 @@ pub fn trace(config: &ModelTraceConfig, progress: &dyn Progress) -> Result<Model
                 .collect(),
         )],
         level: Some(("Σ".into(), 0.0)),
+        dots: false,
     });
     let mut shaded = Vec::new();
     let mut entered =
@@ -848,7 +1127,9 @@ pub fn trace(config: &ModelTraceConfig, progress: &dyn Progress) -> Result<Model
             config.rtol, sys.regimes.sliding
         ),
         t_range: (from, config.t_end),
+        t_label: "t".into(),
         shaded,
+        shaded_name: sys.regimes.sliding.clone(),
         panels,
     };
     plot::save(&work.join("trace"), &config.figures, figure)?;

@@ -352,12 +352,15 @@ fn trace_figure(run: &Run, record: &Record, t_end: f64, plot_periods: u32) -> Ti
         ),
         subtitle: fixed_parameters(&params, &[], run.backlash),
         t_range: (t0, t_end),
+        t_label: label("t"),
         shaded: record.stick_intervals(t_end),
+        shaded_name: "stick".into(),
         panels: vec![
             Panel {
                 y_label: label("x3"),
                 series: vec![("x₃".into(), palette::BLUE, line(|s| s.x[2]))],
                 level: Some(("v/Rₗ (Σ)".into(), params.sigma_speed())),
+                dots: false,
             },
             Panel {
                 y_label: "K₁, K₂".into(),
@@ -366,6 +369,7 @@ fn trace_figure(run: &Run, record: &Record, t_end: f64, plot_periods: u32) -> Ti
                     ("K₂ = n·F₂".into(), palette::VERMILION, line(|s| s.k2)),
                 ],
                 level: Some(("0".into(), 0.0)),
+                dots: false,
             },
         ],
     }

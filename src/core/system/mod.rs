@@ -66,6 +66,18 @@ pub struct Quantity {
     pub unit: String,
 }
 
+impl Quantity {
+    /// An axis label: the symbol, and the unit in parentheses where there
+    /// is one.
+    pub fn label(&self) -> String {
+        if self.unit.is_empty() {
+            self.symbol.clone()
+        } else {
+            format!("{} ({})", self.symbol, self.unit)
+        }
+    }
+}
+
 /// A parameter, with its default and the bounds it must keep.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Parameter {

@@ -13,11 +13,11 @@ use crate::core::observe::{PERIOD_MAX, PERIOD_TOL, RUNAWAY};
 use crate::core::progress::Progress;
 use crate::core::real::Real;
 use crate::core::system::expr::Scalar;
-use crate::core::system::{sigma_rule, Side, System};
+use crate::core::system::{sigma_rule, Side, System, MAX_STATES};
 use rayon::prelude::*;
 
 /// Lanes a block steps together.
-pub const LANES: usize = 8;
+pub const LANES: usize = 16;
 
 /// A batch of instances of one model.
 #[derive(Debug, Clone)]
@@ -190,7 +190,10 @@ impl ModelJob<'_> {
                 // The lane alone, through its events.
                 let pl: Vec<R> = p.iter().map(|v| v[l]).collect();
                 let mut lane_slots = Vec::new();
-                let xl: Vec<R> = x.iter().map(|v| v[l]).collect();
+                let mut xl = [R::ZERO; MAX_STATES];
+                for i in 0..n {
+                    xl[i] = x[i][l];
+                }
                 let step_in = LaneStep {
                     sys,
                     p: &pl,
@@ -257,17 +260,26 @@ fn blend<R: Real, const L: usize>(
     let (km, kp) = (&stage[2 * n + 1], &stage[2 * n + 2]);
     for i in 0..n {
         out[i] = std::array::from_fn(|l| {
-            let (minus, plus) = (stage[i][l], stage[n + i][l]);
-            let gap = kp[l] - km[l];
-            let sliding = (kp[l] * minus - km[l] * plus) / gap;
-            match side[l] {
-                Side::Minus => minus,
-                Side::Plus => plus,
-                Side::Sliding => sliding,
-            }
+            side_field(stage[i][l], stage[n + i][l], km[l], kp[l], side[l])
         });
     }
 }
+
+/// One component of the field of `side`, from f₋'s and f₊'s and K₋, K₊.
+#[inline(always)]
+fn side_field<R: Real>(minus: R, plus: R, km: R, kp: R, side: Side) -> R {
+    let sliding = (kp * minus - km * plus) / (kp - km);
+    match side {
+        Side::Minus => minus,
+        Side::Plus => plus,
+        Side::Sliding => sliding,
+    }
+}
+
+/// A lane's state, and one stage's outputs, in fixed arrays (a model has
+/// at most `MAX_STATES` states): the event path allocates nothing.
+type LaneState<R> = [R; MAX_STATES];
+type LaneStage<R> = [R; 2 * MAX_STATES + 3];
 
 /// What one lane keeps over the window.
 #[derive(Debug, Clone, Default)]
@@ -359,36 +371,52 @@ struct LaneStep<'a, R> {
 impl<R: Real + Scalar> LaneStep<'_, R> {
     /// f₋, f₊, h, K₋, K₊ at (t, x), given `slots` prepared by
     /// [`System::stage_fixed`] at this lane's parameters.
-    fn stage(&self, t: R, x: &[R], slots: &mut [R]) -> Vec<R> {
+    fn stage(&self, t: R, x: &LaneState<R>, slots: &mut [R]) -> LaneStage<R> {
         let n = self.sys.dimension();
-        let mut out = vec![R::ZERO; 2 * n + 3];
-        self.sys.stage_moving(t, x, slots, &mut out);
+        let mut out = [R::ZERO; 2 * MAX_STATES + 3];
+        self.sys
+            .stage_moving(t, &x[..n], slots, &mut out[..2 * n + 3]);
         out
     }
 
     /// The field of `side` from a stage's outputs.
-    fn field(&self, s: &[R], side: Side) -> Vec<R> {
+    fn field(&self, s: &LaneStage<R>, side: Side) -> LaneState<R> {
         let n = self.sys.dimension();
-        let col: Vec<[R; 1]> = s.iter().map(|&v| [v]).collect();
-        let mut out = vec![[R::ZERO]; n];
-        blend(&col, &[side], n, &mut out);
-        out.into_iter().map(|v| v[0]).collect()
+        let mut out = [R::ZERO; MAX_STATES];
+        for i in 0..n {
+            out[i] = side_field(s[i], s[n + i], s[2 * n + 1], s[2 * n + 2], side);
+        }
+        out
     }
 
     /// An RK4 step of `dt` on `side`; the end state, and the slopes at
     /// both ends (for the Hermite cubic).
-    fn rk4(&self, t: R, dt: R, x: &[R], side: Side, slots: &mut [R]) -> (Vec<R>, Vec<R>, Vec<R>) {
-        let n = x.len();
-        let shift = |k: &[R], c: R| -> Vec<R> { (0..n).map(|i| x[i] + c * k[i]).collect() };
+    fn rk4(
+        &self,
+        t: R,
+        dt: R,
+        x: &LaneState<R>,
+        side: Side,
+        slots: &mut [R],
+    ) -> (LaneState<R>, LaneState<R>, LaneState<R>) {
+        let n = self.sys.dimension();
+        let shift = |k: &LaneState<R>, c: R| -> LaneState<R> {
+            let mut y = *x;
+            for i in 0..n {
+                y[i] = x[i] + c * k[i];
+            }
+            y
+        };
         let half = dt * R::HALF;
         let k1 = self.field(&self.stage(t, x, slots), side);
         let k2 = self.field(&self.stage(t + half, &shift(&k1, half), slots), side);
         let k3 = self.field(&self.stage(t + half, &shift(&k2, half), slots), side);
         let k4 = self.field(&self.stage(t + dt, &shift(&k3, dt), slots), side);
         let sixth = R::from_f64(1.0 / 6.0);
-        let y: Vec<R> = (0..n)
-            .map(|i| x[i] + dt * sixth * (k1[i] + R::TWO * (k2[i] + k3[i]) + k4[i]))
-            .collect();
+        let mut y = *x;
+        for i in 0..n {
+            y[i] = x[i] + dt * sixth * (k1[i] + R::TWO * (k2[i] + k3[i]) + k4[i]);
+        }
         let k_end = self.field(&self.stage(t + dt, &y, slots), side);
         (y, k1, k_end)
     }
@@ -396,7 +424,7 @@ impl<R: Real + Scalar> LaneStep<'_, R> {
     /// How far past its rule a stage is on `side`, as functions that are
     /// negative while the rule holds: h on the minus side, −h on the plus
     /// side; while sliding −K₋ (exit to the minus side) and K₊ (to plus).
-    fn breaches(&self, s: &[R], side: Side) -> [R; 2] {
+    fn breaches(&self, s: &LaneStage<R>, side: Side) -> [R; 2] {
         let n = self.sys.dimension();
         let (hv, km, kp) = (s[2 * n], s[2 * n + 1], s[2 * n + 2]);
         match side {
@@ -415,19 +443,19 @@ impl<R: Real + Scalar> LaneStep<'_, R> {
         &self,
         mut t: R,
         dt: R,
-        mut x: Vec<R>,
+        mut x: LaneState<R>,
         mut side: Side,
         slots: &mut Vec<R>,
         tally: &mut Tally,
         in_window: bool,
-    ) -> (Vec<R>, Side) {
+    ) -> (LaneState<R>, Side) {
         self.sys.stage_fixed(self.p, slots);
         let n = self.sys.dimension();
         let smallest = dt * R::from_f64(1.0 / 1024.0);
         let (mut remaining, mut piece, mut events) = (dt, dt, 0);
         while remaining > R::ZERO {
             let (y, k0, k1) = self.rk4(t, piece, &x, side, slots);
-            if y.iter().any(|v| !v.is_finite()) && piece > smallest {
+            if y[..n].iter().any(|v| !v.is_finite()) && piece > smallest {
                 piece = piece * R::HALF;
                 continue;
             }
@@ -443,16 +471,18 @@ impl<R: Real + Scalar> LaneStep<'_, R> {
             }
             events += 1;
             // The first breach on the piece's Hermite cubic.
-            let hermite = |u: R| -> Vec<R> {
+            let hermite = |u: R| -> LaneState<R> {
                 let (u2, u3) = (u * u, u * u * u);
                 let (two, three) = (R::TWO, R::from_f64(3.0));
                 let h00 = two * u3 - three * u2 + R::ONE;
                 let h10 = u3 - two * u2 + u;
                 let h01 = three * u2 - two * u3;
                 let h11 = u3 - u2;
-                (0..n)
-                    .map(|i| h00 * x[i] + h10 * piece * k0[i] + h01 * y[i] + h11 * piece * k1[i])
-                    .collect()
+                let mut out = x;
+                for i in 0..n {
+                    out[i] = h00 * x[i] + h10 * piece * k0[i] + h01 * y[i] + h11 * piece * k1[i];
+                }
+                out
             };
             let at_start = self.breaches(&self.stage(t, &x, slots), side);
             let mut first = (R::ONE, 0);
@@ -506,10 +536,11 @@ impl<R: Real + Scalar> LaneStep<'_, R> {
     }
 
     /// One Newton step along ∇h onto Σ.
-    fn land_on_sigma(&self, t: R, x: &mut [R], h: R) {
-        let n = x.len();
+    fn land_on_sigma(&self, t: R, x: &mut LaneState<R>, h: R) {
+        let n = self.sys.dimension();
         let mut g = vec![R::ZERO; n + 1];
-        self.sys.gradient_in(t, x, self.p, &mut Vec::new(), &mut g);
+        self.sys
+            .gradient_in(t, &x[..n], self.p, &mut Vec::new(), &mut g);
         let norm2 = g[..n].iter().fold(R::ZERO, |a, &v| a + v * v);
         if norm2 > R::ZERO {
             for i in 0..n {

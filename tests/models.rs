@@ -470,3 +470,41 @@ fn a_model_bifurcation_diagram_has_its_section_points() {
     }
     assert!(out.join("bifurcation.png").is_file());
 }
+
+/// The reference's Lyapunov spectrum of a model, n exponents for n states:
+/// without friction the Coulomb oscillator with damping ζ is linear, and
+/// both exponents are −ζ (its eigenvalues are −ζ ± i√(1 − ζ²)). Over a
+/// finite window each exponent of a rotating pair is off by the log of a
+/// bounded ratio over the window's length, while their sum is the
+/// Jacobian's trace, −2ζ, exactly (Liouville); with
+/// friction above the forcing the mass sticks for ever, the sliding
+/// entry removes the direction across Σ (−∞) and x1 stays where it stuck
+/// (0).
+#[test]
+fn the_reference_spectrum_of_a_model_has_its_exact_values() {
+    let sys = System::shipped("coulomb_oscillator").unwrap();
+    let at = |name: &str| sys.param_index(name).unwrap();
+    let mut p = sys.defaults();
+    p[at("zeta")] = 0.1;
+    p[at("F")] = 0.0;
+    let period = std::f64::consts::TAU / p[at("omega")];
+    let mut r = SystemRun::new(&sys, p.clone(), 20.0 * period, 120.0 * period).unwrap();
+    r.x0 = vec![0.3, 0.0];
+    r.lyapunov = true;
+    let l = r.integrate().unwrap().exponents.unwrap();
+    assert_eq!(l.len(), 2);
+    assert!((l[0] + l[1] + 0.2).abs() < 1e-9, "{l:?}");
+    let window = 100.0 * period;
+    for v in &l {
+        assert!((v + 0.1).abs() < 1.0 / window, "{l:?}");
+    }
+    p[at("zeta")] = 0.0;
+    p[at("F")] = 1.2;
+    let mut r = SystemRun::new(&sys, p, 5.0 * period, 25.0 * period).unwrap();
+    r.x0 = vec![0.1, 0.0];
+    r.lyapunov = true;
+    let rec = r.integrate().unwrap();
+    let l = rec.exponents.unwrap();
+    assert!((rec.shares[Side::Sliding as usize] - 1.0).abs() < 1e-12);
+    assert!(l[0].abs() < 1e-9 && l[1] == f64::NEG_INFINITY, "{l:?}");
+}

@@ -362,11 +362,10 @@ def trace(
     ``out`` the command line's files (trace.csv, events.csv, trace.png,
     run.json) are kept in that folder. With ``model`` (a :class:`Model`),
     the run is of your own system: its samples (t, its states, the side)
-    and its switches between sides."""
+    and its switches between sides, and with ``lyapunov`` its spectrum
+    (``summary["exponents"]``, one a state)."""
     if model is not None:
         model = _model_of(model)
-        if _flag("lyapunov", lyapunov):
-            raise SettingError("lyapunov is not available for a model's trace yet")
         end = (
             _number("transient", transient) + _number("window", window)
             if t_end is None
@@ -382,6 +381,7 @@ def trace(
             end,
             _number("dt_out", dt_out),
             _start(x0),
+            _flag("lyapunov", lyapunov),
         )
         return Trace(samples, events, summary)
     # The reference integrator takes no backend, precision or steps.

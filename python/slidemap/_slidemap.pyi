@@ -69,6 +69,7 @@ def model_trace(
     t_end: float,
     dt_out: float,
     x0: Optional[Any],
+    lyapunov: bool,
     out: Path,
     progress: Watcher = None,
 ) -> str:

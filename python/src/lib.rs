@@ -722,7 +722,7 @@ fn model_sweep(
 /// A model's reference run into folder `out` (`slidemap.trace(model=...)`);
 /// its report as JSON.
 #[pyfunction]
-#[pyo3(signature = (model, set, t_end, dt_out, x0, out, progress=None))]
+#[pyo3(signature = (model, set, t_end, dt_out, x0, lyapunov, out, progress=None))]
 #[allow(clippy::too_many_arguments)] // The Python signature's, with `py`.
 fn model_trace(
     py: Python<'_>,
@@ -731,6 +731,7 @@ fn model_trace(
     t_end: f64,
     dt_out: f64,
     x0: Option<Vec<f64>>,
+    lyapunov: bool,
     out: PathBuf,
     progress: Option<Bound<'_, PyAny>>,
 ) -> PyResult<String> {
@@ -751,6 +752,7 @@ fn model_trace(
         samples: 1.0 / dt_out,
         rtol: 1e-10,
         atol: 1e-12,
+        lyapunov,
         figures: Default::default(),
         out,
     };

@@ -87,6 +87,18 @@ def test_a_model_trace_gives_its_states_and_switches():
     assert (first["from"], first["to"]) == ("sliding", "minus")
     assert first["x2"] == pytest.approx(-1.0, abs=1e-9)
     assert set(t.summary["shares"]) == {"u = +1", "u = −1", "sliding"}
+    # A model stuck for ever: the direction across Σ is removed (-inf in
+    # JSON is null), the stuck position is neutral.
+    stuck = slidemap.trace(
+        model=slidemap.Model(COULOMB),
+        set={"F": 1.2},
+        t_end=100.0,
+        x0=[0.1, 0.0],
+        lyapunov=True,
+        progress=False,
+    )
+    assert stuck.summary["exponents"][0] == pytest.approx(0.0, abs=1e-9)
+    assert stuck.summary["exponents"][1] is None
 
 
 def test_bad_models_are_refused_with_their_place():

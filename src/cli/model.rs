@@ -401,7 +401,6 @@ pub fn bifurcation(a: &BifurcationArgs, model: &str) -> Result<()> {
 /// `slidemap trace --model FILE`.
 pub fn trace(a: &TraceArgs, model: &str) -> Result<()> {
     let setup = setup(model, &a.model.set)?;
-    refuse(&[(a.lyapunov, "--lyapunov")])?;
     let mut scratch = Vec::new();
     let period = setup.system.period(&setup.params()?, &mut scratch);
     let times = a.horizon.times();
@@ -414,6 +413,7 @@ pub fn trace(a: &TraceArgs, model: &str) -> Result<()> {
         samples: 1.0 / a.dt_out,
         rtol: a.rtol,
         atol: a.atol,
+        lyapunov: a.lyapunov,
         figures: a.figures.style(),
         out: a.output.dir("out/trace"),
         model: setup,
@@ -424,5 +424,8 @@ pub fn trace(a: &TraceArgs, model: &str) -> Result<()> {
             "{} switches; shares {:?}; end state {:?}; {:.3} s; wrote {}",
             r.switches, r.shares, r.end, r.seconds, r.out
         );
+        if let Some(l) = &r.exponents {
+            println!("Lyapunov spectrum {l:?} (1/time)");
+        }
     })
 }

@@ -1013,6 +1013,8 @@ pub struct ModelTraceConfig {
     pub samples: f64,
     pub rtol: f64,
     pub atol: f64,
+    /// Whether to carry the tangent basis and give the Lyapunov spectrum.
+    pub lyapunov: bool,
     pub figures: FigureStyle,
     pub out: PathBuf,
 }
@@ -1025,6 +1027,9 @@ pub struct ModelTraceReport {
     /// The share of the run on each side, by the model's words.
     pub shares: BTreeMap<String, f64>,
     pub end: Vec<f64>,
+    /// The Lyapunov exponents over the run, largest first (with
+    /// `lyapunov`); −∞ for a direction a sliding entry removed.
+    pub exponents: Option<Vec<f64>>,
     pub seconds: f64,
 }
 
@@ -1051,6 +1056,7 @@ pub fn trace(config: &ModelTraceConfig, progress: &dyn Progress) -> Result<Model
     run.x0 = config.model.start(config.x0.as_deref())?;
     run.solver.rtol = config.rtol;
     run.solver.atol = config.atol;
+    run.lyapunov = config.lyapunov;
     run.dt_out = Some(1.0 / config.samples);
     crate::core::size::steps((config.t_end * config.samples) as u64, 1)?;
     progress.begin("reference", 1);
@@ -1141,6 +1147,7 @@ pub fn trace(config: &ModelTraceConfig, progress: &dyn Progress) -> Result<Model
             .map(|&s| (sys.regimes.of(s).to_string(), record.shares[s as usize]))
             .collect(),
         end: record.end.x.clone(),
+        exponents: record.exponents.clone(),
         seconds,
     };
     #[derive(Serialize)]
@@ -1150,6 +1157,7 @@ pub fn trace(config: &ModelTraceConfig, progress: &dyn Progress) -> Result<Model
         t_end: f64,
         rtol: f64,
         atol: f64,
+        lyapunov: bool,
     }
     RunInfo {
         version: VERSION,
@@ -1159,6 +1167,7 @@ pub fn trace(config: &ModelTraceConfig, progress: &dyn Progress) -> Result<Model
             t_end: config.t_end,
             rtol: config.rtol,
             atol: config.atol,
+            lyapunov: config.lyapunov,
         },
         backend: "reference".into(),
         adapter: None,

@@ -20,17 +20,22 @@ struct Control {
     pad1: u32,
 }
 
-// One value a state per instance, one a parameter, one step each, and a
-// tally of TALLY values: the window's time on each side, the switches,
-// the side now (0 minus, 1 plus, 2 sliding) and whether it diverged.
+// One value a state per instance, one a parameter, one step each, a
+// tally of TALLY values (the window's time on each side, the switches,
+// the side now (0 minus, 1 plus, 2 sliding), whether it diverged, and how
+// many section points it has kept), and a ring of the last RING section
+// points: x(kT) of a forced model, the section's upward crossings of an
+// autonomous one.
 @group(0) @binding(0) var<storage, read_write> xs: array<real>;
 @group(0) @binding(1) var<storage, read> ps: array<real>;
 @group(0) @binding(2) var<storage, read> dts: array<real>;
 @group(0) @binding(3) var<storage, read_write> tally: array<real>;
 @group(0) @binding(4) var<uniform> ctl: Control;
+@group(0) @binding(5) var<storage, read_write> ring: array<real>;
 
-const TALLY: u32 = 6u;
-const WIDTH: u32 = 2u * M_STATES + 3u;
+const TALLY: u32 = 7u;
+// f₋, f₊, then h, K₋, K₊ and the section (`STAGE_EXTRA`).
+const WIDTH: u32 = 2u * M_STATES + 4u;
 const RUNAWAY: f32 = 1e6;
 
 alias State = array<real, M_STATES>;
@@ -192,6 +197,8 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
     var diverged = tally[base + 5u] > real(0.5);
     var shares = vec3<real>(tally[base], tally[base + 1u], tally[base + 2u]);
     var switches = tally[base + 3u];
+    var kept = u32(tally[base + 6u]);
+    var before = m_stage(real(0.0), x, p)[2u * M_STATES + 3u];
     let smallest = dt * real(1.0 / 1024.0);
     for (var s = 0u; s < ctl.steps; s++) {
         if diverged {
@@ -204,6 +211,7 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
             phase = step % ctl.period_steps;
         }
         // One step through its events (`with_events`).
+        let start = x;
         var t = real(phase) * dt;
         var remaining = dt;
         var piece = dt;
@@ -287,6 +295,27 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
         for (var k = 0u; k < M_STATES; k++) {
             diverged = diverged || !(abs(x[k]) < real(RUNAWAY));
         }
+        // The section point of this step, if it has one.
+        let after = m_stage(t, x, p)[2u * M_STATES + 3u];
+        var point = x;
+        var has_point = false;
+        if ctl.period_steps > 0u {
+            has_point = (step + 1u) % ctl.period_steps == 0u;
+        } else if before <= real(0.0) && after > real(0.0) {
+            let u = before / (before - after);
+            for (var k = 0u; k < M_STATES; k++) {
+                point[k] = start[k] + u * (x[k] - start[k]);
+            }
+            has_point = true;
+        }
+        before = after;
+        if has_point && in_window {
+            let slot = (i * RING + kept % RING) * M_STATES;
+            for (var k = 0u; k < M_STATES; k++) {
+                ring[slot + k] = point[k];
+            }
+            kept += 1u;
+        }
     }
     for (var k = 0u; k < M_STATES; k++) {
         xs[i * M_STATES + k] = x[k];
@@ -297,4 +326,5 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
     tally[base + 3u] = switches;
     tally[base + 4u] = real(side);
     tally[base + 5u] = select(real(0.0), real(1.0), diverged);
+    tally[base + 6u] = real(kept);
 }

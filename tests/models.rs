@@ -345,6 +345,13 @@ fn a_model_map_is_named_after_its_model() {
     let regime = |f: &str| rows.iter().find(|r| r[0] == f && r[3] == "1").unwrap()[10].to_string();
     assert_eq!(regime("0"), "slip backward + slip forward");
     assert_eq!(regime("1.2"), "stick");
+    // Den Hartog's motion without stops (F = 0.48 at ω = 0.6) has the
+    // forcing's period: its stroboscopic points repeat after one.
+    let cell = rows
+        .iter()
+        .find(|r| r[0] == "0.48" && r[1].starts_with("0.6"))
+        .unwrap();
+    assert_eq!((cell[8], cell[10]), ("1", "slip backward + slip forward"));
     let record: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
     let model = &record["config"]["model"];

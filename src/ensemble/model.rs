@@ -13,7 +13,7 @@ use crate::core::observe::{PERIOD_MAX, PERIOD_TOL, RUNAWAY};
 use crate::core::progress::Progress;
 use crate::core::real::Real;
 use crate::core::system::expr::Scalar;
-use crate::core::system::{sigma_rule, Side, System, MAX_STATES};
+use crate::core::system::{sigma_rule, Side, System, MAX_STATES, STAGE_EXTRA};
 use rayon::prelude::*;
 
 /// Lanes a block steps together.
@@ -33,8 +33,9 @@ pub struct ModelJob<'a> {
     /// Steps before the window, and in it.
     pub transient_steps: u64,
     pub window_steps: u64,
-    /// Steps between stroboscopic samples (a forced system's steps per
-    /// period; 0 for none).
+    /// A forced system's steps per period: its stroboscopic samples, and
+    /// the period its time is taken modulo. 0 for an autonomous system,
+    /// whose samples are its section's upward crossings.
     pub strobe_every: u64,
     pub event_cap: u32,
     pub precision: Precision,
@@ -47,7 +48,8 @@ pub struct ModelOutcome {
     pub shares: [f64; 3],
     /// Switches of side in the window.
     pub switches: u32,
-    /// The stroboscopic period (1 to 16), or 0 for none found.
+    /// The period of the section points, stroboscopic (forced) or
+    /// Poincaré (autonomous): 1 to 16, or 0 for none found.
     pub period: u32,
     /// Whether the state ran away or stopped being finite.
     pub diverged: bool,
@@ -122,7 +124,7 @@ impl ModelJob<'_> {
             .map(|i| std::array::from_fn(|l| r(x0(l)[i])))
             .collect();
         let h: [R; LANES] = std::array::from_fn(|l| r(self.steps[lane(l)]));
-        let width = 2 * n + 3;
+        let width = 2 * n + STAGE_EXTRA;
         let mut slots = Vec::new();
         let mut stage = vec![[R::ZERO; LANES]; width];
         // Each lane's side, from where it starts.
@@ -143,9 +145,20 @@ impl ModelJob<'_> {
         let total = self.transient_steps + self.window_steps;
         let (mut k2, mut k3, mut k4) = (k1.clone(), k1.clone(), k1.clone());
         let mut y = x.clone();
+        // An autonomous model's section at each lane's step start.
+        let autonomous = self.strobe_every == 0;
+        let mut section: [R; LANES] = stage[2 * n + 3];
         for step in 0..total {
             let in_window = step >= self.transient_steps;
-            let t: [R; LANES] = std::array::from_fn(|l| r(step as f64 * self.steps[lane(l)]));
+            // A forced model's time within its period (its fields have the
+            // period), so that f32 keeps the forcing's phase.
+            let phase = if autonomous {
+                step
+            } else {
+                step % self.strobe_every
+            };
+            let t: [R; LANES] = std::array::from_fn(|l| r(phase as f64 * self.steps[lane(l)]));
+            let start = x.clone();
             let half: [R; LANES] = std::array::from_fn(|l| h[l] * R::HALF);
             // RK4, every stage over the block.
             let mut at =
@@ -221,10 +234,24 @@ impl ModelJob<'_> {
                     .iter()
                     .any(|v| !v[l].is_finite() || Real::abs(v[l]).to_f64() >= RUNAWAY);
                 tl.diverged |= wild;
-                if self.strobe_every > 0 && in_window && (step + 1) % self.strobe_every == 0 {
+                if !autonomous && in_window && (step + 1) % self.strobe_every == 0 {
                     tl.strobe(x.iter().map(|v| v[l].to_f64()).collect());
                 }
+                // An upward crossing of the section, placed on the step's
+                // chord.
+                let (before, after) = (section[l].to_f64(), stage[2 * n + 3][l].to_f64());
+                if autonomous && in_window && before <= 0.0 && after > 0.0 {
+                    let u = before / (before - after);
+                    tl.strobe(
+                        (0..n)
+                            .map(|i| {
+                                start[i][l].to_f64() + u * (x[i][l].to_f64() - start[i][l].to_f64())
+                            })
+                            .collect(),
+                    );
+                }
             }
+            section = stage[2 * n + 3];
         }
         let window: Vec<f64> = (0..LANES)
             .map(|l| self.window_steps as f64 * self.steps[lane(l)])
@@ -279,7 +306,7 @@ fn side_field<R: Real>(minus: R, plus: R, km: R, kp: R, side: Side) -> R {
 /// A lane's state, and one stage's outputs, in fixed arrays (a model has
 /// at most `MAX_STATES` states): the event path allocates nothing.
 type LaneState<R> = [R; MAX_STATES];
-type LaneStage<R> = [R; 2 * MAX_STATES + 3];
+type LaneStage<R> = [R; 2 * MAX_STATES + STAGE_EXTRA];
 
 /// What one lane keeps over the window.
 #[derive(Debug, Clone, Default)]
@@ -299,22 +326,27 @@ impl Tally {
         self.strobes.push(x);
     }
 
-    /// The smallest m such that the last stroboscopic point repeats the
-    /// one m periods before it, to PERIOD_TOL relative.
     fn period(&self) -> u32 {
-        let Some(last) = self.strobes.last() else {
-            return 0;
-        };
-        let k = self.strobes.len() - 1;
-        (1..=PERIOD_MAX.min(k))
-            .find(|&m| {
-                let other = &self.strobes[k - m];
-                last.iter()
-                    .zip(other)
-                    .all(|(a, b)| (a - b).abs() <= PERIOD_TOL * (1.0 + a.abs().max(b.abs())))
-            })
-            .map_or(0, |m| m as u32)
+        period_of(&self.strobes)
     }
+}
+
+/// The smallest m such that the last of a window's section points (in
+/// time order) repeats the one m points before it, to PERIOD_TOL
+/// relative; 0 for none up to PERIOD_MAX.
+pub(crate) fn period_of(points: &[Vec<f64>]) -> u32 {
+    let Some(last) = points.last() else {
+        return 0;
+    };
+    let k = points.len() - 1;
+    (1..=PERIOD_MAX.min(k))
+        .find(|&m| {
+            let other = &points[k - m];
+            last.iter()
+                .zip(other)
+                .all(|(a, b)| (a - b).abs() <= PERIOD_TOL * (1.0 + a.abs().max(b.abs())))
+        })
+        .map_or(0, |m| m as u32)
 }
 
 /// The first u in (0, 1] where `g` (≤ 0 at 0, `g1` > 0 at 1) turns
@@ -373,9 +405,9 @@ impl<R: Real + Scalar> LaneStep<'_, R> {
     /// [`System::stage_fixed`] at this lane's parameters.
     fn stage(&self, t: R, x: &LaneState<R>, slots: &mut [R]) -> LaneStage<R> {
         let n = self.sys.dimension();
-        let mut out = [R::ZERO; 2 * MAX_STATES + 3];
+        let mut out = [R::ZERO; 2 * MAX_STATES + STAGE_EXTRA];
         self.sys
-            .stage_moving(t, &x[..n], slots, &mut out[..2 * n + 3]);
+            .stage_moving(t, &x[..n], slots, &mut out[..2 * n + STAGE_EXTRA]);
         out
     }
 

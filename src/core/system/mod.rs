@@ -180,7 +180,25 @@ pub struct Derived {
     pub k_plus: Id,
     /// The Jacobians ∂f/∂x of the three fields, row by row.
     pub jacobians: [Vec<Id>; 3],
+    /// An autonomous system's section function, or 0 for a forced one.
+    pub section: Id,
 }
+
+impl Derived {
+    /// What one stage of a fixed step evaluates: f₋, f₊ (n values each),
+    /// then h, K₋, K₊ and the section function ([`STAGE_EXTRA`] values).
+    pub fn stage_roots(&self) -> Vec<Id> {
+        [
+            &self.fields[0][..],
+            &self.fields[1][..],
+            &[self.h, self.k_minus, self.k_plus, self.section][..],
+        ]
+        .concat()
+    }
+}
+
+/// The values of a stage after the two fields: h, K₋, K₊, the section.
+pub const STAGE_EXTRA: usize = 4;
 
 /// A Filippov system read from a model file, with its derived quantities
 /// and the tapes that evaluate them.
@@ -387,7 +405,8 @@ impl System {
 
     /// What a fixed step needs at one stage, on any [`Scalar`] (a block of
     /// lanes included), in two parts: f₋ and f₊ (n values each), then h,
-    /// K₋ and K₊. First what depends on the parameters alone, once per run ...
+    /// K₋, K₊ and the section ([`Derived::stage_roots`]). First what
+    /// depends on the parameters alone, once per run ...
     pub fn stage_fixed<T: expr::Scalar>(&self, p: &[T], slots: &mut Vec<T>) {
         self.tapes.stage.eval_fixed(p, slots);
     }
@@ -643,7 +662,11 @@ fn build(place: &Place, raw: Raw) -> Result<System, ModelFileError> {
         }
     }
 
-    let derived = derive(&mut graph, h, f_minus, f_plus);
+    let section = match clock {
+        Clock::Forced { .. } => graph.constant(0.0),
+        Clock::Autonomous { section } => section,
+    };
+    let derived = derive(&mut graph, h, f_minus, f_plus, section);
     let tapes = tapes(&graph, &derived, clock);
     let regimes = regimes.unwrap_or(file::RawRegimes {
         minus: None,
@@ -767,7 +790,7 @@ fn aux_order(
 
 /// Everything derived from h, f₋ and f₊, as nodes of the graph. Each
 /// field is first taken as it is on its own side (see [`Graph::on_side`]).
-fn derive(graph: &mut Graph, h: Id, f_minus: Vec<Id>, f_plus: Vec<Id>) -> Derived {
+fn derive(graph: &mut Graph, h: Id, f_minus: Vec<Id>, f_plus: Vec<Id>, section: Id) -> Derived {
     let n = f_minus.len();
     let f_minus: Vec<Id> = f_minus.iter().map(|&f| graph.on_side(f, h, -1.0)).collect();
     let f_plus: Vec<Id> = f_plus.iter().map(|&f| graph.on_side(f, h, 1.0)).collect();
@@ -811,6 +834,7 @@ fn derive(graph: &mut Graph, h: Id, f_minus: Vec<Id>, f_plus: Vec<Id>) -> Derive
         k_minus,
         k_plus,
         jacobians,
+        section,
     }
 }
 
@@ -821,14 +845,7 @@ fn tapes(graph: &Graph, d: &Derived, clock: Clock) -> Tapes {
         fields: std::array::from_fn(|s| graph.tape(&d.fields[s])),
         jacobians: std::array::from_fn(|s| graph.tape(&d.jacobians[s])),
         switching: graph.tape(&[d.h, d.k_minus, d.k_plus]),
-        stage: graph.tape(
-            &[
-                &d.fields[0][..],
-                &d.fields[1][..],
-                &[d.h, d.k_minus, d.k_plus][..],
-            ]
-            .concat(),
-        ),
+        stage: graph.tape(&d.stage_roots()),
         gradient: graph.tape(&gradient),
         clock: graph.tape(&[match clock {
             Clock::Forced { period } => period,

@@ -205,8 +205,8 @@ fn function(out: &mut String, graph: &Graph, name: &str, roots: &[Id], n: usize,
 /// The WGSL of a model, in f64 or f32: `alias real`, the prelude, and the
 /// functions `m_field_minus`, `m_field_plus`, `m_field_sliding`,
 /// `m_jacobian_minus` (and `_plus`, `_sliding`), `m_switching`, which
-/// gives (h, K₋, K₊), `m_stage` (f₋, f₊, h, K₋, K₊, what a fixed step
-/// needs at each stage) and `m_gradient` (∇h, ∂h/∂t). The constants `M_STATES` and `M_PARAMS` size the
+/// gives (h, K₋, K₊), `m_stage` (f₋, f₊, h, K₋, K₊ and the section,
+/// what a fixed step needs at each stage) and `m_gradient` (∇h, ∂h/∂t). The constants `M_STATES` and `M_PARAMS` size the
 /// arrays.
 pub fn source(system: &System, f64: bool) -> String {
     let n = system.dimension();
@@ -252,13 +252,7 @@ pub fn source(system: &System, f64: bool) -> String {
         n,
         np,
     );
-    let stage = [
-        &d.fields[0][..],
-        &d.fields[1][..],
-        &[d.h, d.k_minus, d.k_plus][..],
-    ]
-    .concat();
-    function(&mut out, &system.graph, "m_stage", &stage, n, np);
+    function(&mut out, &system.graph, "m_stage", &d.stage_roots(), n, np);
     let mut gradient = d.grad_h.clone();
     gradient.push(d.h_t);
     function(&mut out, &system.graph, "m_gradient", &gradient, n, np);

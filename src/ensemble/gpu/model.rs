@@ -5,10 +5,11 @@
 //! 65,535 iterations). Pipelines are cached by the model's hash.
 
 use super::{device_error, storage, ErrorScopes, GpuContext, WORKGROUP};
+use crate::core::observe::PERIOD_MAX;
 use crate::core::progress::Progress;
 use crate::core::real::Real;
 use crate::core::system::{sigma_rule, wgsl, Scratch, Side};
-use crate::ensemble::model::{ModelJob, ModelOutcome};
+use crate::ensemble::model::{period_of, ModelJob, ModelOutcome};
 use crate::ensemble::{BackendError, Precision};
 use std::sync::Arc;
 use std::time::Instant;
@@ -17,7 +18,10 @@ use wgpu::util::DeviceExt;
 /// Steps one dispatch takes (each with up to 256 pieces and events).
 pub const STEPS_PER_DISPATCH: u32 = 128;
 /// Values a tally holds per instance (`TALLY` in the kernel).
-const TALLY: usize = 6;
+const TALLY: usize = 7;
+/// Section points kept per instance (`RING` in the kernel): enough to
+/// find a period up to PERIOD_MAX.
+const RING: usize = PERIOD_MAX + 1;
 
 /// The kernel's control block (`Control` in `shaders/model.wgsl`; keep in
 /// sync).
@@ -42,7 +46,7 @@ pub fn kernel_source(job: &ModelJob, precision: Precision) -> String {
         f32::EPSILON as f64
     };
     format!(
-        "{}const EPSILON: real = real({epsilon:e});\n{}",
+        "{}const EPSILON: real = real({epsilon:e});\nconst RING: u32 = {RING}u;\n{}",
         wgsl::source(job.system, f64),
         include_str!("../../../shaders/model.wgsl")
     )
@@ -159,6 +163,8 @@ impl GpuContext {
         let ps_buf = storage(device, "parameters", bytemuck::cast_slice(&ps), false);
         let dts_buf = storage(device, "steps", bytemuck::cast_slice(&dts), false);
         let tally_buf = storage(device, "tally", bytemuck::cast_slice(&tally), true);
+        let ring = vec![R::ZERO; count * RING * n];
+        let ring_buf = storage(device, "section points", bytemuck::cast_slice(&ring), true);
         let total = job.transient_steps + job.window_steps;
         let mut control = Control {
             count: count as u32,
@@ -198,6 +204,10 @@ impl GpuContext {
                     binding: 4,
                     resource: ctl_buf.as_entire_binding(),
                 },
+                wgpu::BindGroupEntry {
+                    binding: 5,
+                    resource: ring_buf.as_entire_binding(),
+                },
             ],
         });
         scope.check("uploading a model's instances")?;
@@ -228,6 +238,7 @@ impl GpuContext {
         progress.end();
         let xs: Vec<R> = self.read_back(&xs_buf)?;
         let tally: Vec<R> = self.read_back(&tally_buf)?;
+        let ring: Vec<R> = self.read_back(&ring_buf)?;
         Ok((0..count)
             .map(|i| {
                 let t = &tally[i * TALLY..(i + 1) * TALLY];
@@ -235,7 +246,18 @@ impl GpuContext {
                 ModelOutcome {
                     shares: [0, 1, 2].map(|k| t[k].to_f64() / window),
                     switches: t[3].to_f64() as u32,
-                    period: 0,
+                    period: {
+                        // The ring's points in time order: the oldest is
+                        // the next slot to be written.
+                        let kept = t[6].to_f64() as usize;
+                        let points: Vec<Vec<f64>> = (kept.saturating_sub(RING)..kept)
+                            .map(|k| {
+                                let slot = (i * RING + k % RING) * n;
+                                ring[slot..slot + n].iter().map(|v| v.to_f64()).collect()
+                            })
+                            .collect();
+                        period_of(&points)
+                    },
                     diverged: t[5].to_f64() > 0.5,
                     end: xs[i * n..(i + 1) * n].iter().map(|v| v.to_f64()).collect(),
                 }

@@ -304,6 +304,7 @@ fn model_job<'a>(
         window_steps: job.horizon.window_periods as u64 * steps,
         strobe_every: steps,
         event_cap: job.event_cap,
+        period_max: 16,
         precision,
     }
 }
@@ -346,6 +347,7 @@ fn shipped_job<'a>(
         window_steps: count / 2,
         strobe_every: 0,
         event_cap: 8,
+        period_max: 16,
         precision: slidemap::Precision::F32,
     }
 }

@@ -16,15 +16,16 @@ struct Control {
     // that f32 keeps the forcing's phase); 0 for an autonomous one.
     period_steps: u32,
     event_cap: u32,
-    pad0: u32,
-    pad1: u32,
+    // Section points kept per instance, in `ring`.
+    ring: u32,
+    pad: u32,
 }
 
 // One value a state per instance, one a parameter, one step each, a
 // tally of TALLY values (the window's time on each side, the switches,
 // the side now (0 minus, 1 plus, 2 sliding), whether it diverged, and how
-// many section points it has kept), and a ring of the last RING section
-// points: x(kT) of a forced model, the section's upward crossings of an
+// many section points it has kept), and a ring of the last `ctl.ring`
+// section points: x(kT) of a forced model, the section's upward crossings of an
 // autonomous one.
 @group(0) @binding(0) var<storage, read_write> xs: array<real>;
 @group(0) @binding(1) var<storage, read> ps: array<real>;
@@ -310,7 +311,7 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
         }
         before = after;
         if has_point && in_window {
-            let slot = (i * RING + kept % RING) * M_STATES;
+            let slot = (i * ctl.ring + kept % ctl.ring) * M_STATES;
             for (var k = 0u; k < M_STATES; k++) {
                 ring[slot + k] = point[k];
             }

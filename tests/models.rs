@@ -232,6 +232,7 @@ fn ensemble_matches_reference(
             window_steps,
             strobe_every: strobe,
             event_cap: 8,
+            period_max: 16,
             precision,
         };
         let got = match backend {
@@ -514,4 +515,44 @@ fn the_reference_spectrum_of_a_model_has_its_exact_values() {
     let l = rec.exponents.unwrap();
     assert!((rec.shares[Side::Sliding as usize] - 1.0).abs() < 1e-12);
     assert!(l[0].abs() < 1e-9 && l[1] == f64::NEG_INFINITY, "{l:?}");
+}
+
+/// The period search limit is a setting: a search up to 3 finds the same
+/// periods as one up to 16 where those are at most 3, and none elsewhere.
+#[test]
+fn the_period_search_stops_at_its_limit() {
+    use slidemap::ensemble::model::ModelJob;
+    let sys = System::shipped("relay_feedback").unwrap();
+    let k = sys.param_index("sigma").unwrap();
+    let params: Vec<Vec<f64>> = (0..8)
+        .map(|i| {
+            let mut p = sys.defaults();
+            p[k] = 0.5 + 0.15 * i as f64;
+            p
+        })
+        .collect();
+    let periods = |period_max: u32| -> Vec<u32> {
+        let job = ModelJob {
+            system: &sys,
+            params: params.clone(),
+            x0: vec![sys.start.clone()],
+            steps: vec![1e-3; params.len()],
+            transient_steps: 10_000,
+            window_steps: 10_000,
+            strobe_every: 0,
+            event_cap: 8,
+            period_max,
+            precision: slidemap::Precision::F64,
+        };
+        job.run(&slidemap::Silent)
+            .unwrap()
+            .iter()
+            .map(|o| o.period)
+            .collect()
+    };
+    let (wide, narrow) = (periods(16), periods(3));
+    assert!(wide.iter().any(|&p| p > 3), "{wide:?}");
+    for (w, n) in wide.iter().zip(&narrow) {
+        assert_eq!(*n, if *w <= 3 { *w } else { 0 }, "{wide:?} / {narrow:?}");
+    }
 }

@@ -41,6 +41,7 @@ fn every_model_kernel_validates() {
                 window_steps: 1,
                 strobe_every: 0,
                 event_cap: 8,
+                period_max: 16,
                 precision,
             };
             let src = kernel_source(&job, precision);

@@ -208,6 +208,7 @@ def sweep(
     x0: Optional[Sequence[float]] = None,
     model: Optional[Model] = None,
     dt: float = 1e-3,
+    period_max: int = 16,
     out: Union[str, Path, None] = None,
     progress: ProgressArg = True,
 ) -> Union[Map, ModelMap]:
@@ -225,8 +226,9 @@ def sweep(
     With ``model`` (a :class:`Model`), the map is of your own system: ``x``
     and ``y`` (required) sweep two of its parameters or starts (``x1_0``),
     ``set`` its parameters, ``x0`` its start, ``dt`` an autonomous model's
-    step; it runs on the CPU ensemble (``backend="gpu"``: on wgpu) into
-    ``out`` (kept) or a temporary folder, and gives a :class:`ModelMap`.
+    step, ``period_max`` the longest period looked for; it runs on the CPU
+    ensemble (``backend="gpu"``: on wgpu) into ``out`` (kept) or a
+    temporary folder, and gives a :class:`ModelMap`.
 
     The map's numbers equal those of ``slidemap sweep`` with the same
     settings, cell for cell. Raises :class:`SettingError` for a bad value
@@ -246,6 +248,7 @@ def sweep(
             lyapunov,
             x0,
             dt,
+            period_max,
             out,
             progress,
         )
@@ -289,7 +292,21 @@ def _start(x0: Optional[Sequence[float]]) -> Optional[List[float]]:
 
 
 def _model_sweep(
-    model, x, y, backend, precision, transient, window, steps_per_period, set, lyapunov, x0, dt, out, progress
+    model,
+    x,
+    y,
+    backend,
+    precision,
+    transient,
+    window,
+    steps_per_period,
+    set,
+    lyapunov,
+    x0,
+    dt,
+    period_max,
+    out,
+    progress,
 ) -> ModelMap:
     model = _model_of(model)
     if x is None or y is None:
@@ -307,6 +324,7 @@ def _model_sweep(
         steps_per_period=_count("steps_per_period", steps_per_period, 0, 2**32 - 1),
         set=_settings(set),
         x0=_start(x0),
+        period_max=_count("period_max", period_max, 1, 1024),
     )
     x, y = _axis("x", x), _axis("y", y)
     with contextlib.ExitStack() as stack:

@@ -710,6 +710,12 @@ fn model_sweep(
         })?,
         dt,
         event_cap: slidemap::ensemble::DEFAULT_EVENT_CAP,
+        period_max: u32::try_from(common.period_max).map_err(|_| {
+            bad(
+                py,
+                format!("period_max {} must be from 1 to 1024", common.period_max),
+            )
+        })?,
         precision: precision(py, &common.precision)?,
         gpu,
         figures: Default::default(),
@@ -770,6 +776,7 @@ struct ModelCommon {
     steps_per_period: i64,
     set: Vec<(String, f64)>,
     x0: Option<Vec<f64>>,
+    period_max: i64,
 }
 
 #[pyfunction]

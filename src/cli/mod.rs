@@ -110,7 +110,7 @@ pub fn not_text(args: &[std::ffi::OsString]) -> String {
 }
 
 /// The settings the library names in backticks, which are flags here.
-const SETTINGS: [&str; 43] = [
+const SETTINGS: [&str; 44] = [
     "x",
     "y",
     "backlash",
@@ -154,6 +154,7 @@ const SETTINGS: [&str; 43] = [
     "port",
     "dt",
     "model",
+    "period_max",
 ];
 
 /// A library message in the command line's words: each setting named in

@@ -24,8 +24,12 @@ pub struct SweepArgs {
     /// paper's system.
     #[arg(long = "model", value_name = "FILE|NAME")]
     pub model_file: Option<String>,
+    /// With --model: the longest period looked for among the section
+    /// points (1 to 1024; default 16).
+    #[arg(long, requires = "model_file")]
+    pub period_max: Option<u32>,
     /// An autonomous model's fixed step, in its time units (default 1e-3).
-    #[arg(long)]
+    #[arg(long, requires = "model_file")]
     pub dt: Option<f64>,
     /// Basin maps (an initial-state axis): two instances land on the same
     /// attractor when their periods agree and their orbits' extrema agree
@@ -118,9 +122,6 @@ impl SweepArgs {
 pub fn run(a: SweepArgs) -> Result<()> {
     if let Some(model) = &a.model_file {
         return super::model::sweep(&a, model);
-    }
-    if a.dt.is_some() {
-        bail!("--dt sets an autonomous model's step; it needs --model");
     }
     let config = a.config()?;
     let r = sweep::run(&config, &Bar::default())?;

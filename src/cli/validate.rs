@@ -21,6 +21,10 @@ pub struct ValidateArgs {
     /// of the paper's system: its CPU ensemble against its reference.
     #[arg(long = "model", value_name = "FILE|NAME")]
     pub model_file: Option<String>,
+    /// With --model: the longest period looked for among the section
+    /// points (1 to 1024; default 16).
+    #[arg(long, requires = "model_file")]
+    pub period_max: Option<u32>,
     /// An autonomous model's fixed step, in its time units (default 1e-3).
     #[arg(long, requires = "model_file")]
     pub dt: Option<f64>,

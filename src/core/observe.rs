@@ -8,7 +8,7 @@ use serde::Serialize;
 use std::fmt;
 
 /// The largest period the stroboscopic detector can report.
-pub(crate) const PERIOD_MAX: usize = 16;
+pub const PERIOD_MAX: usize = 16;
 
 /// Relative tolerance for two stroboscopic samples to count as equal:
 /// |a - b| <= tol (1 + |b|) in every component.

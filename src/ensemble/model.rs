@@ -9,7 +9,7 @@
 //! step integrated on the new side, up to an event cap.
 
 use super::{BackendError, Precision};
-use crate::core::observe::{PERIOD_MAX, PERIOD_TOL, RUNAWAY};
+use crate::core::observe::{PERIOD_TOL, RUNAWAY};
 use crate::core::progress::Progress;
 use crate::core::real::Real;
 use crate::core::system::expr::Scalar;
@@ -38,8 +38,13 @@ pub struct ModelJob<'a> {
     /// whose samples are its section's upward crossings.
     pub strobe_every: u64,
     pub event_cap: u32,
+    /// The longest period looked for among the section points.
+    pub period_max: u32,
     pub precision: Precision,
 }
+
+/// The longest period a model's map may look for.
+pub const PERIOD_SEARCH_MAX: u32 = 1024;
 
 /// What one instance did over the window.
 #[derive(Debug, Clone, PartialEq)]
@@ -49,7 +54,8 @@ pub struct ModelOutcome {
     /// Switches of side in the window.
     pub switches: u32,
     /// The period of the section points, stroboscopic (forced) or
-    /// Poincaré (autonomous): 1 to 16, or 0 for none found.
+    /// Poincaré (autonomous): 1 to the job's `period_max`, or 0 for none
+    /// found.
     pub period: u32,
     /// Whether the state ran away or stopped being finite.
     pub diverged: bool,
@@ -235,7 +241,7 @@ impl ModelJob<'_> {
                     .any(|v| !v[l].is_finite() || Real::abs(v[l]).to_f64() >= RUNAWAY);
                 tl.diverged |= wild;
                 if !autonomous && in_window && (step + 1) % self.strobe_every == 0 {
-                    tl.strobe(x.iter().map(|v| v[l].to_f64()).collect());
+                    tl.strobe(x.iter().map(|v| v[l].to_f64()).collect(), self.period_max);
                 }
                 // An upward crossing of the section, placed on the step's
                 // chord.
@@ -248,6 +254,7 @@ impl ModelJob<'_> {
                                 start[i][l].to_f64() + u * (x[i][l].to_f64() - start[i][l].to_f64())
                             })
                             .collect(),
+                        self.period_max,
                     );
                 }
             }
@@ -260,12 +267,12 @@ impl ModelJob<'_> {
             .into_iter()
             .enumerate()
             .take(lanes.len())
-            .map(|(l, t)| ModelOutcome {
+            .map(|(l, mut t)| ModelOutcome {
                 shares: t
                     .shares
                     .map(|s| if window[l] > 0.0 { s / window[l] } else { 0.0 }),
                 switches: t.switches,
-                period: t.period(),
+                period: t.period(self.period_max),
                 diverged: t.diverged,
                 end: x.iter().map(|v| v[l].to_f64()).collect(),
             })
@@ -314,32 +321,32 @@ struct Tally {
     shares: [f64; 3],
     switches: u32,
     diverged: bool,
-    /// The last PERIOD_MAX + 1 stroboscopic points.
-    strobes: Vec<Vec<f64>>,
+    /// The last `period_max` + 1 section points.
+    strobes: std::collections::VecDeque<Vec<f64>>,
 }
 
 impl Tally {
-    fn strobe(&mut self, x: Vec<f64>) {
-        if self.strobes.len() > PERIOD_MAX {
-            self.strobes.remove(0);
+    fn strobe(&mut self, x: Vec<f64>, period_max: u32) {
+        if self.strobes.len() > period_max as usize {
+            self.strobes.pop_front();
         }
-        self.strobes.push(x);
+        self.strobes.push_back(x);
     }
 
-    fn period(&self) -> u32 {
-        period_of(&self.strobes)
+    fn period(&mut self, period_max: u32) -> u32 {
+        period_of(self.strobes.make_contiguous(), period_max)
     }
 }
 
 /// The smallest m such that the last of a window's section points (in
 /// time order) repeats the one m points before it, to PERIOD_TOL
-/// relative; 0 for none up to PERIOD_MAX.
-pub(crate) fn period_of(points: &[Vec<f64>]) -> u32 {
+/// relative; 0 for none up to `period_max`.
+pub(crate) fn period_of(points: &[Vec<f64>], period_max: u32) -> u32 {
     let Some(last) = points.last() else {
         return 0;
     };
     let k = points.len() - 1;
-    (1..=PERIOD_MAX.min(k))
+    (1..=(period_max as usize).min(k))
         .find(|&m| {
             let other = &points[k - m];
             last.iter()

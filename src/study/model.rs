@@ -8,7 +8,7 @@ use crate::core::grid::Axis;
 use crate::core::progress::Progress;
 use crate::core::system::{Clock, Quantity, Scratch, Side, System};
 use crate::ensemble::gpu::GpuContext;
-use crate::ensemble::model::{ModelJob, ModelOutcome};
+use crate::ensemble::model::{ModelJob, ModelOutcome, PERIOD_SEARCH_MAX};
 use crate::ensemble::Precision;
 use crate::error::{Error, Result};
 use crate::io::export::{num, Table, VERSION};
@@ -180,6 +180,8 @@ pub struct ModelMapConfig {
     /// An autonomous model's fixed step, in its time units.
     pub dt: f64,
     pub event_cap: u32,
+    /// The longest period looked for among the section points.
+    pub period_max: u32,
     pub precision: Precision,
     /// The GPU to run on, or the CPU ensemble if `None`.
     pub gpu: Option<Arc<GpuContext>>,
@@ -327,6 +329,13 @@ fn plan<'a>(config: &ModelMapConfig, sys: &'a System) -> Result<Plan<'a>> {
         }
     }
     crate::core::size::steps(transient_steps + window_steps, params.len() as u64)?;
+    if !(1..=PERIOD_SEARCH_MAX).contains(&config.period_max) {
+        return Err(Error::setting(
+            "period_max",
+            config.period_max,
+            format!("must be from 1 to {PERIOD_SEARCH_MAX}"),
+        ));
+    }
     let job = ModelJob {
         system: sys,
         params,
@@ -336,6 +345,7 @@ fn plan<'a>(config: &ModelMapConfig, sys: &'a System) -> Result<Plan<'a>> {
         window_steps,
         strobe_every,
         event_cap: config.event_cap,
+        period_max: config.period_max,
         precision: config.precision,
     };
     Ok(Plan { job, base, x0 })

@@ -5,7 +5,6 @@
 //! 65,535 iterations). Pipelines are cached by the model's hash.
 
 use super::{device_error, storage, ErrorScopes, GpuContext, WORKGROUP};
-use crate::core::observe::PERIOD_MAX;
 use crate::core::progress::Progress;
 use crate::core::real::Real;
 use crate::core::system::{sigma_rule, wgsl, Scratch, Side};
@@ -19,9 +18,6 @@ use wgpu::util::DeviceExt;
 pub const STEPS_PER_DISPATCH: u32 = 128;
 /// Values a tally holds per instance (`TALLY` in the kernel).
 const TALLY: usize = 7;
-/// Section points kept per instance (`RING` in the kernel): enough to
-/// find a period up to PERIOD_MAX.
-const RING: usize = PERIOD_MAX + 1;
 
 /// The kernel's control block (`Control` in `shaders/model.wgsl`; keep in
 /// sync).
@@ -34,7 +30,10 @@ struct Control {
     transient: u32,
     period_steps: u32,
     event_cap: u32,
-    pad: [u32; 2],
+    /// Section points kept per instance: enough to find a period up to
+    /// the job's `period_max`.
+    ring: u32,
+    pad: u32,
 }
 
 /// The whole kernel's source for a model in a precision.
@@ -46,7 +45,7 @@ pub fn kernel_source(job: &ModelJob, precision: Precision) -> String {
         f32::EPSILON as f64
     };
     format!(
-        "{}const EPSILON: real = real({epsilon:e});\nconst RING: u32 = {RING}u;\n{}",
+        "{}const EPSILON: real = real({epsilon:e});\n{}",
         wgsl::source(job.system, f64),
         include_str!("../../../shaders/model.wgsl")
     )
@@ -163,7 +162,8 @@ impl GpuContext {
         let ps_buf = storage(device, "parameters", bytemuck::cast_slice(&ps), false);
         let dts_buf = storage(device, "steps", bytemuck::cast_slice(&dts), false);
         let tally_buf = storage(device, "tally", bytemuck::cast_slice(&tally), true);
-        let ring = vec![R::ZERO; count * RING * n];
+        let ring_len = job.period_max as usize + 1;
+        let ring = vec![R::ZERO; count * ring_len * n];
         let ring_buf = storage(device, "section points", bytemuck::cast_slice(&ring), true);
         let total = job.transient_steps + job.window_steps;
         let mut control = Control {
@@ -173,7 +173,8 @@ impl GpuContext {
             transient: job.transient_steps.min(u32::MAX as u64) as u32,
             period_steps: job.strobe_every.min(u32::MAX as u64) as u32,
             event_cap: job.event_cap,
-            pad: [0; 2],
+            ring: ring_len as u32,
+            pad: 0,
         };
         let ctl_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("control"),
@@ -250,13 +251,13 @@ impl GpuContext {
                         // The ring's points in time order: the oldest is
                         // the next slot to be written.
                         let kept = t[6].to_f64() as usize;
-                        let points: Vec<Vec<f64>> = (kept.saturating_sub(RING)..kept)
+                        let points: Vec<Vec<f64>> = (kept.saturating_sub(ring_len)..kept)
                             .map(|k| {
-                                let slot = (i * RING + k % RING) * n;
+                                let slot = (i * ring_len + k % ring_len) * n;
                                 ring[slot..slot + n].iter().map(|v| v.to_f64()).collect()
                             })
                             .collect();
-                        period_of(&points)
+                        period_of(&points, job.period_max)
                     },
                     diverged: t[5].to_f64() > 0.5,
                     end: xs[i * n..(i + 1) * n].iter().map(|v| v.to_f64()).collect(),
@@ -285,6 +286,7 @@ mod tests {
             window_steps: 1,
             strobe_every: 0,
             event_cap: 8,
+            period_max: 16,
             precision: Precision::F32,
         };
         let module =
@@ -308,8 +310,8 @@ mod tests {
                 "transient",
                 "period_steps",
                 "event_cap",
-                "pad0",
-                "pad1"
+                "ring",
+                "pad"
             ]
         );
     }

@@ -363,6 +363,14 @@ fn a_model_map_is_named_after_its_model() {
     for file in ["regime.png", "sliding.png"] {
         assert!(out.join(file).is_file(), "{file}");
     }
+    // The explore page does not show a model's map yet, and says so.
+    let assert = crate::common::slidemap()
+        .args(["explore", "--port", "0"])
+        .arg(&out)
+        .assert()
+        .failure();
+    let stderr = String::from_utf8_lossy(&assert.get_output().stderr).to_string();
+    assert!(stderr.contains("holds a model file's map"), "{stderr}");
 }
 
 /// A bad model file is refused before any work, in one line that names

@@ -547,10 +547,16 @@ pub fn open(dir: &Path) -> Result<(MapConfig, MapTable)> {
         why,
     };
     if !path.is_file() {
-        return Err(read(ReadError(
+        let model = crate::io::output::RunRecord::read(dir)
+            .ok()
+            .flatten()
+            .is_some_and(|r| r.command == Command::ModelSweep);
+        let why = if model {
+            "no such file: this folder holds a model file's map (`sweep --model`), whose table is map.csv, which the explore page and open_map do not read yet"
+        } else {
             "no such file (a map folder of `sweep` or `merge`, its table written as Parquet)"
-                .into(),
-        )));
+        };
+        return Err(read(ReadError(why.into())));
     }
     let file = dataset::read(&path).map_err(read)?;
     let config: MapConfig = file

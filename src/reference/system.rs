@@ -10,6 +10,7 @@ use super::{
     Arming, DenseStep, Direction, EventSpec, ReferenceError, Solver, SolverConfig, Stop, Vector,
     STEPS_PER_PERIOD_BUDGET,
 };
+use crate::core::system::basis::TangentBasis;
 use crate::core::system::{sigma_rule, Clock, Scratch, Side, System, MAX_STATES};
 use std::cell::RefCell;
 
@@ -18,10 +19,6 @@ use std::cell::RefCell;
 pub const AUTONOMOUS_INTERVAL: f64 = 1.0;
 /// Largest step of an autonomous system, in its time units, unless set.
 pub const AUTONOMOUS_H_MAX: f64 = 1.0 / 64.0;
-/// A direction whose norm falls below this many units in the last place of
-/// its norm before re-orthonormalisation has collapsed (onto Σ's tangent
-/// plane after a sliding entry).
-const COLLAPSE_ULPS: f64 = 256.0;
 /// Switches at one instant before the run is stopped as a cascade.
 const CASCADE: u32 = 64;
 
@@ -160,7 +157,7 @@ impl<'a> SystemRun<'a> {
             Clock::Forced { .. } => (false, false),
             Clock::Autonomous { section } => (section != sys.derived.h, true),
         };
-        let mut tan = Basis::new(n, tangent);
+        let mut tan = TangentBasis::new(n, tangent);
         if tangent && side == Side::Sliding {
             let s = sys.saltation(
                 Side::Minus,
@@ -170,7 +167,7 @@ impl<'a> SystemRun<'a> {
                 p,
                 &mut scratch.borrow_mut(),
             );
-            tan.apply(&s, &mut x);
+            tan.apply(&s, &mut x.as_mut_slice()[n..]);
         }
         let mut solver = Solver::new(self.solver, self.t0, x);
         solver.state_len = n;
@@ -272,7 +269,12 @@ impl<'a> SystemRun<'a> {
                     }
                     if tangent && at_boundary {
                         let mut x = solver.x;
-                        tan.reorthonormalise(&mut x, t, t_w0, side == Side::Sliding);
+                        tan.reorthonormalise(
+                            &mut x.as_mut_slice()[n..],
+                            t,
+                            t_w0,
+                            side == Side::Sliding,
+                        );
                         solver.reset(t, x);
                     }
                 }
@@ -316,7 +318,7 @@ impl<'a> SystemRun<'a> {
                             p,
                             &mut scratch.borrow_mut(),
                         );
-                        tan.apply(&s, &mut x);
+                        tan.apply(&s, &mut x.as_mut_slice()[n..]);
                     }
                     if to == Side::Sliding {
                         land_on_sigma(
@@ -386,139 +388,5 @@ fn land_on_sigma(sys: &System, t: f64, x: &mut [f64], p: &[f64], s: &mut Scratch
         for (xi, g) in x.iter_mut().zip(&grad) {
             *xi -= h * g / norm2;
         }
-    }
-}
-
-/// The tangent basis's bookkeeping: each direction's log-growth over the
-/// window, and which directions a sliding entry removed.
-struct Basis {
-    n: usize,
-    on: bool,
-    logs: Vec<f64>,
-    collapsed: Vec<bool>,
-    window_started: bool,
-}
-
-impl Basis {
-    fn new(n: usize, on: bool) -> Self {
-        Self {
-            n,
-            on,
-            logs: vec![0.0; n],
-            collapsed: vec![false; n],
-            window_started: false,
-        }
-    }
-
-    fn column<const N: usize>(&self, x: &Vector<N>, k: usize) -> Vec<f64> {
-        x.as_slice()[self.n + k * self.n..self.n + (k + 1) * self.n].to_vec()
-    }
-
-    fn set_column<const N: usize>(&self, x: &mut Vector<N>, k: usize, c: &[f64]) {
-        x.as_mut_slice()[self.n + k * self.n..self.n + (k + 1) * self.n].copy_from_slice(c);
-    }
-
-    /// Every column times the matrix `s` (n², row by row).
-    fn apply<const N: usize>(&self, s: &[f64], x: &mut Vector<N>) {
-        let n = self.n;
-        for k in 0..n {
-            let c = self.column(x, k);
-            let out: Vec<f64> = (0..n)
-                .map(|i| (0..n).map(|j| s[i * n + j] * c[j]).sum())
-                .collect();
-            self.set_column(x, k, &out);
-        }
-    }
-
-    /// Modified Gram–Schmidt at time t. A direction that collapsed onto the
-    /// others is set to zero and stays zero; at the window's start (t at or
-    /// past `t_w0` for the first time) the growths restart, and zero
-    /// directions are reseeded unless the state is sliding.
-    fn reorthonormalise<const N: usize>(
-        &mut self,
-        x: &mut Vector<N>,
-        t: f64,
-        t_w0: f64,
-        sliding: bool,
-    ) {
-        if !self.on {
-            return;
-        }
-        let n = self.n;
-        let starting = !self.window_started && t >= t_w0 * (1.0 - 1e-14);
-        let in_window = self.window_started;
-        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(u, v)| u * v).sum::<f64>();
-        let mut done: Vec<Vec<f64>> = Vec::with_capacity(n);
-        for k in 0..n {
-            let mut c = self.column(x, k);
-            let before = dot(&c, &c).sqrt();
-            for q in &done {
-                let d = dot(q, &c);
-                c.iter_mut().zip(q).for_each(|(ci, qi)| *ci -= d * qi);
-            }
-            let norm = dot(&c, &c).sqrt();
-            let collapsed = before == 0.0 || norm <= COLLAPSE_ULPS * f64::EPSILON * before;
-            if collapsed {
-                c = vec![0.0; n];
-                if in_window || (starting && sliding) {
-                    self.collapsed[k] = true;
-                }
-            } else {
-                c.iter_mut().for_each(|v| *v /= norm);
-                if in_window {
-                    self.logs[k] += norm.ln();
-                }
-                done.push(c.clone());
-            }
-            self.set_column(x, k, &c);
-        }
-        if starting {
-            self.window_started = true;
-            self.logs.iter_mut().for_each(|l| *l = 0.0);
-            if !sliding {
-                self.reseed(x, &mut done);
-            }
-        }
-    }
-
-    /// Fills zero columns with unit vectors orthogonal to the others.
-    fn reseed<const N: usize>(&self, x: &mut Vector<N>, done: &mut Vec<Vec<f64>>) {
-        let n = self.n;
-        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(u, v)| u * v).sum::<f64>();
-        for k in 0..n {
-            if self.column(x, k).iter().any(|&v| v != 0.0) {
-                continue;
-            }
-            for e in 0..n {
-                let mut c = vec![0.0; n];
-                c[e] = 1.0;
-                for q in done.iter() {
-                    let d = dot(q, &c);
-                    c.iter_mut().zip(q).for_each(|(ci, qi)| *ci -= d * qi);
-                }
-                let norm = dot(&c, &c).sqrt();
-                if norm > 1e-3 {
-                    c.iter_mut().for_each(|v| *v /= norm);
-                    self.set_column(x, k, &c);
-                    done.push(c);
-                    break;
-                }
-            }
-        }
-    }
-
-    /// The exponents over a window of `window` time units, largest first.
-    fn exponents(&self, window: f64) -> Vec<f64> {
-        let mut l: Vec<f64> = (0..self.n)
-            .map(|k| {
-                if self.collapsed[k] {
-                    f64::NEG_INFINITY
-                } else {
-                    self.logs[k] / window
-                }
-            })
-            .collect();
-        l.sort_by(|a, b| b.total_cmp(a));
-        l
     }
 }

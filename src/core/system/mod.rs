@@ -6,6 +6,7 @@
 //! across Σ, the sliding field, the Jacobians of the three fields, and the
 //! saltation matrices of crossing and sliding.
 
+pub mod basis;
 pub mod expr;
 pub mod file;
 pub mod parse;

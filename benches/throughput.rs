@@ -305,6 +305,7 @@ fn model_job<'a>(
         strobe_every: steps,
         event_cap: job.event_cap,
         period_max: 16,
+        lyapunov: false,
         precision,
     }
 }
@@ -348,6 +349,7 @@ fn shipped_job<'a>(
         strobe_every: 0,
         event_cap: 8,
         period_max: 16,
+        lyapunov: false,
         precision: slidemap::Precision::F32,
     }
 }

@@ -233,6 +233,7 @@ fn ensemble_matches_reference(
             strobe_every: strobe,
             event_cap: 8,
             period_max: 16,
+            lyapunov: false,
             precision,
         };
         let got = match backend {
@@ -550,6 +551,7 @@ fn the_period_search_stops_at_its_limit() {
             strobe_every: 0,
             event_cap: 8,
             period_max,
+            lyapunov: false,
             precision: slidemap::Precision::F64,
         };
         job.run(&slidemap::Silent)
@@ -562,5 +564,64 @@ fn the_period_search_stops_at_its_limit() {
     assert!(wide.iter().any(|&p| p > 3), "{wide:?}");
     for (w, n) in wide.iter().zip(&narrow) {
         assert_eq!(*n, if *w <= 3 { *w } else { 0 }, "{wide:?} / {narrow:?}");
+    }
+}
+
+/// The CPU ensemble's Lyapunov spectrum of a model against the
+/// reference's, cell by cell: the same exponents (to 1e-3 per unit time)
+/// and the same directions removed by sliding (−∞).
+#[test]
+fn the_ensembles_spectrum_of_a_model_matches_the_reference() {
+    use slidemap::ensemble::model::ModelJob;
+    let sys = System::shipped("coulomb_oscillator").unwrap();
+    let (kf, kz) = (
+        sys.param_index("F").unwrap(),
+        sys.param_index("zeta").unwrap(),
+    );
+    let cells = [
+        (0.0, 0.1),
+        (0.24, 0.0),
+        (0.48, 0.1),
+        (0.72, 0.0),
+        (1.2, 0.1),
+    ];
+    let params: Vec<Vec<f64>> = cells
+        .iter()
+        .map(|&(f, z)| {
+            let mut p = sys.defaults();
+            p[kf] = f;
+            p[kz] = z;
+            p
+        })
+        .collect();
+    let period = std::f64::consts::TAU / sys.defaults()[sys.param_index("omega").unwrap()];
+    let job = ModelJob {
+        system: &sys,
+        params: params.clone(),
+        x0: vec![vec![0.1, 0.0]],
+        steps: vec![period / 128.0; params.len()],
+        transient_steps: 10 * 128,
+        window_steps: 10 * 128,
+        strobe_every: 128,
+        event_cap: 8,
+        period_max: 16,
+        lyapunov: true,
+        precision: slidemap::Precision::F64,
+    };
+    let got = job.run(&slidemap::Silent).unwrap();
+    for (i, p) in params.iter().enumerate() {
+        let mut r = SystemRun::new(&sys, p.clone(), 10.0 * period, 20.0 * period).unwrap();
+        r.x0 = vec![0.1, 0.0];
+        r.lyapunov = true;
+        let want = r.integrate().unwrap().exponents.unwrap();
+        let have = got[i].exponents.clone().unwrap();
+        for (a, b) in have.iter().zip(&want) {
+            let same = (a.is_infinite() && a == b) || (a - b).abs() < 1e-3;
+            assert!(
+                same,
+                "{:?}: ensemble {have:?}, reference {want:?}",
+                cells[i]
+            );
+        }
     }
 }

@@ -42,6 +42,7 @@ fn every_model_kernel_validates() {
                 strobe_every: 0,
                 event_cap: 8,
                 period_max: 16,
+                lyapunov: false,
                 precision,
             };
             let src = kernel_source(&job, precision);

@@ -312,10 +312,6 @@ def _model_sweep(
     if x is None or y is None:
         names = ", ".join(p["name"] for p in model.parameters)
         raise SettingError(f"a model's map needs x and y, over two of its parameters ({names}) or starts")
-    if _flag("lyapunov", lyapunov):
-        raise SettingError(
-            "lyapunov is not available for a model's map yet; slidemap.trace(model=...) runs the reference"
-        )
     common = dict(
         backend=str(backend),
         precision=str(precision),
@@ -325,6 +321,7 @@ def _model_sweep(
         set=_settings(set),
         x0=_start(x0),
         period_max=_count("period_max", period_max, 1, 1024),
+        lyapunov=_flag("lyapunov", lyapunov),
     )
     x, y = _axis("x", x), _axis("y", y)
     with contextlib.ExitStack() as stack:

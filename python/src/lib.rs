@@ -716,6 +716,7 @@ fn model_sweep(
                 format!("period_max {} must be from 1 to 1024", common.period_max),
             )
         })?,
+        lyapunov: common.lyapunov,
         precision: precision(py, &common.precision)?,
         gpu,
         figures: Default::default(),
@@ -777,6 +778,7 @@ struct ModelCommon {
     set: Vec<(String, f64)>,
     x0: Option<Vec<f64>>,
     period_max: i64,
+    lyapunov: bool,
 }
 
 #[pyfunction]

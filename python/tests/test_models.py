@@ -116,3 +116,23 @@ def test_bad_models_are_refused_with_their_place():
         slidemap.sweep(
             "F=0:1:2", "omega=0.5:1:2", set={"zeta": 1.0}, model=slidemap.Model(COULOMB), progress=False
         )
+
+
+def test_a_models_map_has_its_lyapunov_spectrum():
+    ds = slidemap.sweep(
+        ("F", 0.0, 1.2, 3),
+        ("zeta", 0.1, 0.1, 1),
+        model=slidemap.Model(
+            COULOMB.replace(
+                'name = "F"', 'name = "zeta"\ndefault = 0.0\n\n[[parameter]]\nname = "F"'
+            ).replace("-x1 +", "-2*zeta*x2 - x1 +")
+        ),
+        transient=100.0,
+        window=100.0,
+        lyapunov=True,
+        progress=False,
+    ).to_xarray()
+    # Without friction the damped oscillator's exponents are both -zeta;
+    # stuck for ever, the direction across Σ is removed.
+    assert np.allclose(ds["lyap1"].sel(F=0.0), -0.1, atol=1e-3)
+    assert np.isneginf(ds["lyap2"].sel(F=1.2)).all()

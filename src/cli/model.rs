@@ -191,7 +191,10 @@ pub fn sweep(a: &SweepArgs, model: &str) -> Result<()> {
             a.attractor_tol.is_some() || a.attractors.is_some(),
             "--attractor-tol/--attractors",
         ),
-        (s.lyapunov, "--lyapunov"),
+        (
+            s.lyapunov && a.device.backend == BackendChoice::Gpu,
+            "--lyapunov with --backend gpu",
+        ),
     ])?;
     if a.ensemble.model.backlash != slidemap::Backlash::Cubic {
         bail!("--backlash chooses the paper's backlash law; a model file writes its own (the dead zone ships as --model relative_rotation_deadzone)");
@@ -273,6 +276,7 @@ fn map_config(
         dt: dt.unwrap_or(DEFAULT_DT),
         event_cap: s.event_cap,
         period_max: period_max.unwrap_or(slidemap::core::observe::PERIOD_MAX as u32),
+        lyapunov: s.lyapunov,
         precision,
         gpu: None,
         figures,

@@ -12,8 +12,9 @@ use super::{BackendError, Precision};
 use crate::core::observe::{PERIOD_TOL, RUNAWAY};
 use crate::core::progress::Progress;
 use crate::core::real::Real;
+use crate::core::system::basis::TangentBasis;
 use crate::core::system::expr::Scalar;
-use crate::core::system::{sigma_rule, Side, System, MAX_STATES, STAGE_EXTRA};
+use crate::core::system::{sigma_rule, Scratch, Side, System, MAX_STATES, STAGE_EXTRA};
 use rayon::prelude::*;
 
 /// Lanes a block steps together.
@@ -40,6 +41,9 @@ pub struct ModelJob<'a> {
     pub event_cap: u32,
     /// The longest period looked for among the section points.
     pub period_max: u32,
+    /// Whether to carry each instance's tangent basis and give its Lyapunov
+    /// spectrum (every lane then steps alone, its tangent in f64).
+    pub lyapunov: bool,
     pub precision: Precision,
 }
 
@@ -61,6 +65,9 @@ pub struct ModelOutcome {
     pub diverged: bool,
     /// The state at the end.
     pub end: Vec<f64>,
+    /// The Lyapunov exponents over the window, largest first (with
+    /// `lyapunov`); −∞ for a direction a sliding entry removed.
+    pub exponents: Option<Vec<f64>>,
 }
 
 impl ModelOutcome {
@@ -146,13 +153,44 @@ impl ModelJob<'_> {
             }
         });
         let mut tally: [Tally; LANES] = std::array::from_fn(|_| Tally::default());
+        // Each lane's tangent basis, the identity at the start, its
+        // direction across Σ removed where the lane starts sliding.
+        let mut tangents: Vec<(LaneTangent, TangentBasis)> = Vec::new();
+        if self.lyapunov {
+            for l in 0..LANES {
+                let mut w = [0.0; MAX_STATES * MAX_STATES];
+                for k in 0..n {
+                    w[k * n + k] = 1.0;
+                }
+                if side[l] == Side::Sliding {
+                    let at: Vec<f64> = x.iter().map(|v| v[l].to_f64()).collect();
+                    let s = sys.saltation(
+                        Side::Minus,
+                        Side::Sliding,
+                        0.0,
+                        &at,
+                        &self.params[lane(l)],
+                        &mut Scratch::new(),
+                    );
+                    salt(&s, n, &mut w);
+                }
+                tangents.push((w, TangentBasis::new(n, true)));
+            }
+        }
+        // A tangent basis is re-orthonormalised every period (forced) or
+        // every unit of time (autonomous).
+        let renormalise_every = if autonomous_of(self) {
+            (1.0 / self.steps[lane(0)]).round().max(1.0) as u64
+        } else {
+            self.strobe_every
+        };
         let mut k1 = vec![[R::ZERO; LANES]; n];
         blend(&stage, &side, n, &mut k1);
         let total = self.transient_steps + self.window_steps;
         let (mut k2, mut k3, mut k4) = (k1.clone(), k1.clone(), k1.clone());
         let mut y = x.clone();
         // An autonomous model's section at each lane's step start.
-        let autonomous = self.strobe_every == 0;
+        let autonomous = autonomous_of(self);
         let mut section: [R; LANES] = stage[2 * n + 3];
         for step in 0..total {
             let in_window = step >= self.transient_steps;
@@ -192,11 +230,12 @@ impl ModelJob<'_> {
                     continue;
                 }
                 let (hv, km, kp) = (stage[2 * n][l], stage[2 * n + 1][l], stage[2 * n + 2][l]);
-                let kept = match side[l] {
-                    Side::Minus => hv <= R::ZERO,
-                    Side::Plus => hv >= R::ZERO,
-                    Side::Sliding => km >= R::ZERO && kp <= R::ZERO,
-                };
+                let kept = !self.lyapunov
+                    && match side[l] {
+                        Side::Minus => hv <= R::ZERO,
+                        Side::Plus => hv >= R::ZERO,
+                        Side::Sliding => km >= R::ZERO && kp <= R::ZERO,
+                    };
                 if kept {
                     if in_window {
                         tally[l].shares[side[l] as usize] += h[l].to_f64();
@@ -217,6 +256,7 @@ impl ModelJob<'_> {
                     sys,
                     p: &pl,
                     cap: self.event_cap,
+                    p64: &self.params[lane(l)],
                 };
                 let (xe, to) = step_in.with_events(
                     t[l],
@@ -226,11 +266,24 @@ impl ModelJob<'_> {
                     &mut lane_slots,
                     &mut tally[l],
                     in_window,
+                    tangents.get_mut(l).map(|(w, _)| w),
                 );
                 for i in 0..n {
                     x[i][l] = xe[i];
                 }
                 side[l] = to;
+                if let Some((w, basis)) = tangents.get_mut(l) {
+                    if (step + 1) % renormalise_every == 0 {
+                        let dt = self.steps[lane(l)];
+                        let t_w0 = self.transient_steps as f64 * dt;
+                        basis.reorthonormalise(
+                            &mut w[..n * n],
+                            (step + 1) as f64 * dt,
+                            t_w0,
+                            to == Side::Sliding,
+                        );
+                    }
+                }
             }
             // Every lane's next first stage.
             sys.stage_moving(t1, &x, &mut slots, &mut stage);
@@ -275,9 +328,15 @@ impl ModelJob<'_> {
                 period: t.period(self.period_max),
                 diverged: t.diverged,
                 end: x.iter().map(|v| v[l].to_f64()).collect(),
+                exponents: tangents.get(l).map(|(_, b)| b.exponents(window[l])),
             })
             .collect()
     }
+}
+
+/// Whether a job's model is autonomous (it has no steps per period).
+fn autonomous_of(job: &ModelJob) -> bool {
+    job.strobe_every == 0
 }
 
 /// The field of each lane's side from a stage's outputs: f₋, f₊, or the
@@ -307,6 +366,19 @@ fn side_field<R: Real>(minus: R, plus: R, km: R, kp: R, side: Side) -> R {
         Side::Minus => minus,
         Side::Plus => plus,
         Side::Sliding => sliding,
+    }
+}
+
+/// A lane's tangent basis, column by column, in f64.
+type LaneTangent = [f64; MAX_STATES * MAX_STATES];
+
+/// Every column of a tangent basis times the matrix `s` (n², row by row).
+fn salt(s: &[f64], n: usize, w: &mut LaneTangent) {
+    for k in 0..n {
+        let c: Vec<f64> = w[k * n..(k + 1) * n].to_vec();
+        for i in 0..n {
+            w[k * n + i] = (0..n).map(|j| s[i * n + j] * c[j]).sum();
+        }
     }
 }
 
@@ -405,6 +477,9 @@ struct LaneStep<'a, R> {
     sys: &'a System,
     p: &'a [R],
     cap: u32,
+    /// With a tangent basis: the lane's parameters in f64, where the
+    /// tangent is integrated.
+    p64: &'a [f64],
 }
 
 impl<R: Real + Scalar> LaneStep<'_, R> {
@@ -487,6 +562,7 @@ impl<R: Real + Scalar> LaneStep<'_, R> {
         slots: &mut Vec<R>,
         tally: &mut Tally,
         in_window: bool,
+        mut tangent: Option<&mut LaneTangent>,
     ) -> (LaneState<R>, Side) {
         self.sys.stage_fixed(self.p, slots);
         let n = self.sys.dimension();
@@ -503,6 +579,9 @@ impl<R: Real + Scalar> LaneStep<'_, R> {
             if events == self.cap || breach.iter().all(|&b| b <= R::ZERO) {
                 if in_window {
                     tally.shares[side as usize] += piece.to_f64();
+                }
+                if let Some(w) = tangent.as_deref_mut() {
+                    self.tangent_step(t, piece, &x, side, w);
                 }
                 (t, x, remaining) = (t + piece, y, remaining - piece);
                 piece = remaining;
@@ -563,6 +642,19 @@ impl<R: Real + Scalar> LaneStep<'_, R> {
                 tally.shares[side as usize] += part.to_f64();
                 tally.switches += (to != side) as u32;
             }
+            if let Some(w) = tangent.as_deref_mut() {
+                self.tangent_step(t, part, &x, side, w);
+                let at: Vec<f64> = xe[..n].iter().map(|v| v.to_f64()).collect();
+                let s = self.sys.saltation(
+                    side,
+                    to,
+                    (t + part).to_f64(),
+                    &at,
+                    self.p64,
+                    &mut Vec::new(),
+                );
+                salt(&s, n, w);
+            }
             x = xe;
             if to == Side::Sliding && side != Side::Sliding {
                 self.land_on_sigma(t + part, &mut x, s[2 * n]);
@@ -572,6 +664,50 @@ impl<R: Real + Scalar> LaneStep<'_, R> {
             piece = remaining;
         }
         (x, side)
+    }
+
+    /// The tangent basis over a step of `dt` from (t, x) on `side`: RK4 on
+    /// the state and its variational equations together, in f64.
+    fn tangent_step(&self, t: R, dt: R, x: &LaneState<R>, side: Side, w: &mut LaneTangent) {
+        let sys = self.sys;
+        let n = sys.dimension();
+        let (t, dt) = (t.to_f64(), dt.to_f64());
+        let x: Vec<f64> = x[..n].iter().map(|v| v.to_f64()).collect();
+        let p = self.p64;
+        let mut s = Scratch::new();
+        let mut jac = vec![0.0; n * n];
+        // (f, J w) at (t, y, v).
+        let mut rate = |t: f64, y: &[f64], v: &[f64]| -> (Vec<f64>, Vec<f64>) {
+            let mut f = vec![0.0; n];
+            sys.field(side, t, y, p, &mut s, &mut f);
+            sys.jacobian(side, t, y, p, &mut s, &mut jac);
+            let mut jw = vec![0.0; n * n];
+            for k in 0..n {
+                for i in 0..n {
+                    jw[k * n + i] = (0..n).map(|j| jac[i * n + j] * v[k * n + j]).sum();
+                }
+            }
+            (f, jw)
+        };
+        let w0: Vec<f64> = w[..n * n].to_vec();
+        let ahead = |a: &[f64], k: &[f64], c: f64| -> Vec<f64> {
+            a.iter().zip(k).map(|(a, k)| a + c * k).collect()
+        };
+        let (f1, g1) = rate(t, &x, &w0);
+        let (f2, g2) = rate(
+            t + dt / 2.0,
+            &ahead(&x, &f1, dt / 2.0),
+            &ahead(&w0, &g1, dt / 2.0),
+        );
+        let (f3, g3) = rate(
+            t + dt / 2.0,
+            &ahead(&x, &f2, dt / 2.0),
+            &ahead(&w0, &g2, dt / 2.0),
+        );
+        let (_, g4) = rate(t + dt, &ahead(&x, &f3, dt), &ahead(&w0, &g3, dt));
+        for q in 0..n * n {
+            w[q] = w0[q] + dt / 6.0 * (g1[q] + 2.0 * (g2[q] + g3[q]) + g4[q]);
+        }
     }
 
     /// One Newton step along ∇h onto Σ.

@@ -182,6 +182,8 @@ pub struct ModelMapConfig {
     pub event_cap: u32,
     /// The longest period looked for among the section points.
     pub period_max: u32,
+    /// Whether to measure each cell's Lyapunov spectrum (the CPU ensemble).
+    pub lyapunov: bool,
     pub precision: Precision,
     /// The GPU to run on, or the CPU ensemble if `None`.
     pub gpu: Option<Arc<GpuContext>>,
@@ -346,6 +348,7 @@ fn plan<'a>(config: &ModelMapConfig, sys: &'a System) -> Result<Plan<'a>> {
         strobe_every,
         event_cap: config.event_cap,
         period_max: config.period_max,
+        lyapunov: config.lyapunov,
         precision: config.precision,
     };
     Ok(Plan { job, base, x0 })
@@ -419,6 +422,30 @@ pub fn map(config: &ModelMapConfig, progress: &dyn Progress) -> Result<ModelMapR
         overlay: Vec::new(),
     };
     plot::save(&work.join("sliding"), &config.figures, share)?;
+    if config.lyapunov {
+        let lambda1: Vec<f64> = outcomes
+            .iter()
+            .map(|o| o.exponents.as_ref().map_or(f64::NAN, |l| l[0]))
+            .map(|v| if v.is_finite() { v } else { f64::NAN })
+            .collect();
+        let limit = lambda1
+            .iter()
+            .filter(|v| v.is_finite())
+            .fold(0.0f64, |m, v| m.max(v.abs()));
+        let map = Heatmap {
+            title: "The largest Lyapunov exponent λ₁".into(),
+            subtitle: format!("{}; {}", sys.name, config.precision.name()),
+            x: axis(&config.x),
+            y: axis(&config.y),
+            values: lambda1,
+            scale: HeatScale::Diverging {
+                label: "λ₁ (1/time)".into(),
+                limit: if limit > 0.0 { limit } else { 1.0 },
+            },
+            overlay: Vec::new(),
+        };
+        plot::save(&work.join("lyap1"), &config.figures, map)?;
+    }
     let mut regimes = BTreeMap::new();
     for &c in &codes {
         let name = palette[c as usize].0.clone();
@@ -445,6 +472,8 @@ pub fn map(config: &ModelMapConfig, progress: &dyn Progress) -> Result<ModelMapR
         steps_per_period: Option<u32>,
         dt: Option<f64>,
         event_cap: u32,
+        period_max: u32,
+        lyapunov: bool,
         precision: Precision,
     }
     let forced = matches!(sys.clock, Clock::Forced { .. });
@@ -459,6 +488,8 @@ pub fn map(config: &ModelMapConfig, progress: &dyn Progress) -> Result<ModelMapR
             steps_per_period: forced.then_some(config.steps_per_period),
             dt: (!forced).then_some(config.dt),
             event_cap: config.event_cap,
+            period_max: config.period_max,
+            lyapunov: config.lyapunov,
             precision: config.precision,
         },
         backend: report.backend.clone(),
@@ -493,6 +524,9 @@ fn write_table(
         "regime".into(),
     ];
     header.extend(sys.states.iter().map(|q| format!("{}_end", q.name)));
+    if config.lyapunov {
+        header.extend((1..=sys.dimension()).map(|k| format!("lyap{k}")));
+    }
     let refs: Vec<&str> = header.iter().map(String::as_str).collect();
     let mut table = Table::create(path, &refs)?;
     let nx = config.x.count;
@@ -517,6 +551,7 @@ fn write_table(
             },
         ];
         row.extend(o.end.iter().map(|v| num(*v)));
+        row.extend(o.exponents.iter().flatten().map(|v| num(*v)));
         table.row(&row)?;
     }
     table.save()?;

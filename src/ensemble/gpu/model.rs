@@ -119,6 +119,12 @@ impl GpuContext {
         if count == 0 {
             return Err(BackendError::NoInstances);
         }
+        if job.lyapunov {
+            return Err(device_error(
+                "a model's Lyapunov spectrum",
+                "the wgpu kernel for model files carries no tangent basis yet; the CPU ensemble (--backend cpu) does",
+            ));
+        }
         let most = self.limits.max_compute_workgroups_per_dimension as usize * WORKGROUP as usize;
         if count > most {
             return Err(device_error(
@@ -260,6 +266,7 @@ impl GpuContext {
                         period_of(&points, job.period_max)
                     },
                     diverged: t[5].to_f64() > 0.5,
+                    exponents: None,
                     end: xs[i * n..(i + 1) * n].iter().map(|v| v.to_f64()).collect(),
                 }
             })
@@ -287,6 +294,7 @@ mod tests {
             strobe_every: 0,
             event_cap: 8,
             period_max: 16,
+            lyapunov: false,
             precision: Precision::F32,
         };
         let module =

@@ -625,3 +625,26 @@ fn the_ensembles_spectrum_of_a_model_matches_the_reference() {
         }
     }
 }
+
+/// The book's first model file reads, and the mistake it shows is refused
+/// as the book says.
+#[test]
+fn the_books_model_file_reads_and_its_mistake_is_refused_as_shown() {
+    let page =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/guide/models.md"))
+            .unwrap();
+    let start = page.find("```toml\n").unwrap() + "```toml\n".len();
+    let text = &page[start..start + page[start..].find("```").unwrap()];
+    let sys = System::parse("oscillator", "oscillator.toml", text.as_bytes()).unwrap();
+    assert_eq!(sys.dimension(), 2);
+    let typo = text.replace("\"-x1 + cos(omega*t) + F\"", "\"-x1 + cos(omgea*t) + F\"");
+    let err = System::parse("oscillator", "oscillator.toml", typo.as_bytes())
+        .unwrap_err()
+        .to_string();
+    let shown = page
+        .lines()
+        .find(|l| l.contains("error: oscillator.toml:"))
+        .unwrap()
+        .trim();
+    assert_eq!(format!("error: {err}"), shown);
+}

@@ -1,7 +1,10 @@
 //! slidemap: dense sliding-bifurcation maps of a Filippov relative rotation
 //! system with backlash and dry friction, integrated as one GPU thread (or
 //! one CPU SIMD lane) per parameter instance, and checked against an
-//! adaptive, event-located reference integrator.
+//! adaptive, event-located reference integrator. Any other Filippov system
+//! with one switching surface runs from a model file
+//! ([`core::system::System`]), its derivatives and saltation matrices
+//! derived from it.
 //!
 //! The library is in layers, each knowing only those below it: [`core`]
 //! (the model and what every integrator shares), [`reference`](mod@reference) (the

@@ -36,7 +36,7 @@ use std::sync::Mutex;
     name = "slidemap",
     version,
     arg_required_else_help = true,
-    about = "Sliding-bifurcation maps of a Filippov relative rotation system with backlash and dry friction"
+    about = "Sliding-bifurcation maps of a Filippov relative rotation system with backlash and dry friction, or of your own Filippov system (--model FILE)"
 )]
 pub struct Cli {
     #[command(subcommand)]

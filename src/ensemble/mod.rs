@@ -2,6 +2,8 @@
 //! instance, on the native CPU backend (SIMD lanes + rayon) or on wgpu
 //! (one WGSL thread per instance). Both run the algorithm in [`scheme`] and
 //! keep the same `Tally`, turned into [`Observables`] by `Job::observables`.
+//! A model file's instances run on their own scheme ([`model`] on the CPU,
+//! `gpu::model` on wgpu), the same algorithm over the model's tapes.
 
 pub mod cpu;
 pub mod gpu;

@@ -1,6 +1,6 @@
 //! The studies, one per command: what runs, on which integrator, and
 //! what it writes. The top layer of the library; the front ends (the CLI,
-//! later Python) call it and add nothing of their own.
+//! Python) call it and add nothing of their own.
 
 pub mod bench;
 pub mod bifurcation;

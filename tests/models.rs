@@ -648,3 +648,44 @@ fn the_books_model_file_reads_and_its_mistake_is_refused_as_shown() {
         .trim();
     assert_eq!(format!("error: {err}"), shown);
 }
+
+/// `slidemap boundary --model` bisects the changes of regime with the
+/// reference: from rest at x = 0 the Coulomb oscillator sticks for ever
+/// exactly where its friction F reaches the forcing's amplitude a = 1.
+#[test]
+fn a_models_boundary_lands_on_its_exact_value() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("boundary");
+    let assert = crate::common::slidemap()
+        .args([
+            "boundary",
+            "--model",
+            "coulomb_oscillator",
+            "--param",
+            "F=0.8:1.2:5",
+        ])
+        .args([
+            "--transient",
+            "300",
+            "--window",
+            "60",
+            "--tol",
+            "1e-7",
+            "--json",
+            "--out",
+        ])
+        .arg(&out)
+        .assert()
+        .success();
+    let report: serde_json::Value = serde_json::from_slice(&assert.get_output().stdout).unwrap();
+    let last = report["boundaries"]
+        .as_array()
+        .unwrap()
+        .last()
+        .unwrap()
+        .clone();
+    assert_eq!(last["to"], "stick");
+    let (lo, hi) = (last["lo"].as_f64().unwrap(), last["hi"].as_f64().unwrap());
+    assert!(lo <= 1.0 && 1.0 <= hi && hi - lo <= 1e-7, "{lo} {hi}");
+    assert!(out.join("boundary.csv").is_file());
+}

@@ -34,6 +34,10 @@ pub struct BoundaryArgs {
     /// Dormand–Prince 5(4) (several times slower at --rtol 1e-10).
     #[arg(long, value_enum, default_value_t = Method::Taylor)]
     pub reference: Method,
+    /// A model file (or the name of a shipped model) whose regime changes
+    /// to locate along --param, with its reference integrator.
+    #[arg(long = "model", value_name = "FILE|NAME", conflicts_with_all = ["x", "y"])]
+    pub model_file: Option<String>,
     #[command(flatten)]
     pub ensemble: EnsembleArgs,
     #[command(flatten)]
@@ -80,6 +84,9 @@ impl BoundaryArgs {
 }
 
 pub fn run(a: BoundaryArgs) -> Result<()> {
+    if let Some(model) = &a.model_file {
+        return super::model::boundary(&a, model);
+    }
     let config = a.config()?;
     let r = boundary::run(&config, &Bar::default())?;
     report(a.output.json, &r, || {

@@ -5,6 +5,7 @@
 
 use super::bench::BenchArgs;
 use super::bifurcation::{BifurcationArgs, SectionVar, Var};
+use super::boundary::BoundaryArgs;
 use super::sweep::SweepArgs;
 use super::trace::TraceArgs;
 use super::validate::ValidateArgs;
@@ -15,7 +16,8 @@ use slidemap::core::parse;
 use slidemap::core::system::{wgsl, Clock, Side, System, SHIPPED};
 use slidemap::ensemble::BackendChoice;
 use slidemap::study::model::{
-    self, ModelBifurcationConfig, ModelMapConfig, ModelSetup, ModelTraceConfig, DEFAULT_DT,
+    self, ModelBifurcationConfig, ModelBoundaryConfig, ModelMapConfig, ModelSetup,
+    ModelTraceConfig, DEFAULT_DT,
 };
 use std::path::Path;
 use std::sync::Arc;
@@ -364,6 +366,49 @@ pub fn bench(a: &BenchArgs, model: &str) -> Result<()> {
                 row.device
             );
         }
+    })
+}
+
+/// `slidemap boundary --model FILE --param ...`.
+pub fn boundary(a: &BoundaryArgs, model: &str) -> Result<()> {
+    let setup = setup(model, &a.ensemble.model.set)?;
+    let Some(param) = &a.param else {
+        bail!("--model needs --param NAME=START:END(:COUNT) along one of its parameters; a model's boundaries are 1-D for now");
+    };
+    let ranged = param
+        .split_once('=')
+        .is_some_and(|(_, r)| r.split(':').count() == 2);
+    if ranged && a.points < 2 {
+        bail!("--points {} must be at least 2", a.points);
+    }
+    let text = if ranged {
+        format!("{param}:{}", a.points)
+    } else {
+        param.clone()
+    };
+    let config = ModelBoundaryConfig {
+        param: setup
+            .axis(&text)
+            .with_context(|| format!("--param '{param}'"))?,
+        x0: a.ensemble.scheme.x0.as_deref().map(start_arg).transpose()?,
+        times: a.ensemble.horizon.times(),
+        rtol: a.rtol,
+        tol: a.tol.unwrap_or(1e-6),
+        out: a.output.dir("out/boundary"),
+        model: setup,
+    };
+    let r = model::boundary(&config, &Bar::default())?;
+    report(a.output.json, &r, || {
+        for b in &r.boundaries {
+            println!("{} → {} between {} and {}", b.from, b.to, b.lo, b.hi);
+        }
+        println!(
+            "{} boundaries, {} reference runs in {:.2} s; wrote {}",
+            r.boundaries.len(),
+            r.reference_runs,
+            r.seconds,
+            r.out
+        );
     })
 }
 

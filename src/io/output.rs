@@ -46,10 +46,12 @@ pub(crate) enum Command {
     ModelBifurcation,
     /// A model file's bench.
     ModelBench,
+    /// A model file's boundary search.
+    ModelBoundary,
 }
 
 impl Command {
-    pub(crate) const ALL: [Command; 13] = [
+    pub(crate) const ALL: [Command; 14] = [
         Command::Sweep,
         Command::Merge,
         Command::Trace,
@@ -63,6 +65,7 @@ impl Command {
         Command::ModelValidate,
         Command::ModelBifurcation,
         Command::ModelBench,
+        Command::ModelBoundary,
     ];
 
     pub(crate) fn name(self) -> &'static str {
@@ -80,6 +83,7 @@ impl Command {
             Command::ModelValidate => "model-validate",
             Command::ModelBifurcation => "model-bifurcation",
             Command::ModelBench => "model-bench",
+            Command::ModelBoundary => "model-boundary",
         }
     }
 

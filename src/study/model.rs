@@ -112,6 +112,55 @@ impl ModelSetup {
         Ok(x0.to_vec())
     }
 
+    /// The index of the parameter a 1-D study's axis sweeps, its ends
+    /// checked.
+    pub fn param_axis(&self, axis: &Axis) -> Result<usize> {
+        let sys = &self.system;
+        let Some(Target::Param(k)) = self.target(&axis.name) else {
+            return Err(Error::Conflict(format!(
+                "`param` '{}' must be a parameter of the model '{}'",
+                axis.name, sys.id
+            )));
+        };
+        for v in [axis.start, axis.end] {
+            sys.check(k, v).map_err(Error::Conflict)?;
+        }
+        Ok(k)
+    }
+
+    /// The reference run of a 1-D study at parameter `k` = `v`: a forced
+    /// model's transient and window rounded to whole periods (the window at
+    /// least one), an autonomous one's as given.
+    fn reference_at(
+        &self,
+        base: &[f64],
+        (k, v): (usize, f64),
+        x0: &[f64],
+        times: Times,
+        rtol: f64,
+        name: &str,
+    ) -> Result<SystemRecord> {
+        let sys = &self.system;
+        let mut p = base.to_vec();
+        p[k] = v;
+        let mut scratch = Scratch::new();
+        let (t_window, t_end) = match sys.period(&p, &mut scratch) {
+            Some(period) => {
+                let whole = |t: f64| (t / period).round().max(0.0) * period;
+                let w = whole(times.transient);
+                (w, w + whole(times.window).max(period))
+            }
+            None => (times.transient, times.transient + times.window),
+        };
+        let mut run = SystemRun::new(sys, p, t_window, t_end)?;
+        run.x0 = x0.to_vec();
+        run.solver.rtol = rtol;
+        run.integrate().map_err(|source| Error::ReferenceAt {
+            at: format!("{name} = {v}"),
+            source,
+        })
+    }
+
     /// Where an axis name points: a parameter, or a state's start.
     fn target(&self, name: &str) -> Option<Target> {
         if let Some(k) = self.system.param_index(name) {
@@ -875,6 +924,158 @@ pub fn bench(
     Ok(report)
 }
 
+/// What a model's boundary search is asked to do: along one parameter,
+/// the reference at each value of `param`, then every pair of neighbours
+/// whose regimes (the sides visited in the window) differ bisected with
+/// the reference until it is at most `tol` wide.
+#[derive(Debug, Clone)]
+pub struct ModelBoundaryConfig {
+    pub model: ModelSetup,
+    pub param: Axis,
+    pub x0: Option<Vec<f64>>,
+    pub times: Times,
+    pub rtol: f64,
+    pub tol: f64,
+    pub out: PathBuf,
+}
+
+/// One located change of regime.
+#[derive(Debug, Clone, Serialize)]
+pub struct ModelBoundary {
+    /// The bracket: below `lo` the regime is `from`, above `hi` it is `to`.
+    pub lo: f64,
+    pub hi: f64,
+    pub from: String,
+    pub to: String,
+}
+
+/// What a model's boundary search found.
+#[derive(Debug, Clone, Serialize)]
+pub struct ModelBoundaryReport {
+    pub out: String,
+    pub boundaries: Vec<ModelBoundary>,
+    pub reference_runs: usize,
+    pub seconds: f64,
+}
+
+/// Runs a model's boundary search: boundary.csv (lo, hi, from, to) and
+/// run.json.
+pub fn boundary(
+    config: &ModelBoundaryConfig,
+    progress: &dyn Progress,
+) -> Result<ModelBoundaryReport> {
+    use rayon::prelude::*;
+    let sys = config.model.system.clone();
+    let base = config.model.params()?;
+    let k = config.model.param_axis(&config.param)?;
+    if !(config.tol.is_finite() && config.tol > 0.0) {
+        return Err(Error::setting("tol", config.tol, "must be a number > 0"));
+    }
+    let x0 = config.model.start(config.x0.as_deref())?;
+    OutDir::check(&config.out, Command::ModelBoundary)?;
+    let started = Instant::now();
+    let runs = std::sync::atomic::AtomicUsize::new(0);
+    // The regime at one value: the sides the reference's window visits.
+    let regime = |v: f64| -> Result<u8> {
+        let r = config.model.reference_at(
+            &base,
+            (k, v),
+            &x0,
+            config.times,
+            config.rtol,
+            &config.param.name,
+        )?;
+        runs.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        Ok(r.shares
+            .iter()
+            .enumerate()
+            .filter(|(_, &s)| s > 0.0)
+            .fold(0u8, |m, (i, _)| m | 1 << i))
+    };
+    let values = config.param.values();
+    progress.begin("reference", values.len() as u64);
+    let coarse: Vec<u8> = values
+        .par_iter()
+        .map(|&v| {
+            let r = regime(v);
+            progress.advance(1);
+            r
+        })
+        .collect::<Result<_>>()?;
+    progress.end();
+    let brackets: Vec<usize> = (1..values.len())
+        .filter(|&i| coarse[i] != coarse[i - 1])
+        .collect();
+    progress.begin("bisecting", brackets.len() as u64);
+    let boundaries: Vec<ModelBoundary> = brackets
+        .par_iter()
+        .map(|&i| {
+            let (mut lo, mut hi) = (values[i - 1], values[i]);
+            let (from, to) = (coarse[i - 1], coarse[i]);
+            while (hi - lo).abs() > config.tol {
+                let mid = 0.5 * (lo + hi);
+                if mid == lo || mid == hi {
+                    break;
+                }
+                if regime(mid)? == from {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            progress.advance(1);
+            Ok(ModelBoundary {
+                lo,
+                hi,
+                from: regime_name(&sys, from),
+                to: regime_name(&sys, to),
+            })
+        })
+        .collect::<Result<_>>()?;
+    progress.end();
+    let seconds = started.elapsed().as_secs_f64();
+    let out = OutDir::create(&config.out, Command::ModelBoundary)?;
+    let mut table = Table::create(
+        &out.path().join("boundary.csv"),
+        &["lo", "hi", "from", "to"],
+    )?;
+    for b in &boundaries {
+        table.row([num(b.lo), num(b.hi), b.from.clone(), b.to.clone()])?;
+    }
+    table.save()?;
+    let report = ModelBoundaryReport {
+        out: config.out.display().to_string(),
+        boundaries,
+        reference_runs: runs.into_inner(),
+        seconds,
+    };
+    #[derive(Serialize)]
+    struct BoundaryRecord {
+        model: ModelRecord,
+        param: Axis,
+        x0: Vec<f64>,
+        times: Times,
+        rtol: f64,
+        tol: f64,
+    }
+    RunInfo {
+        version: VERSION,
+        config: BoundaryRecord {
+            model: config.model.record(&base),
+            param: config.param.clone(),
+            x0,
+            times: config.times,
+            rtol: config.rtol,
+            tol: config.tol,
+        },
+        backend: "reference".into(),
+        adapter: None,
+        seconds,
+    }
+    .save(out, &report)?;
+    Ok(report)
+}
+
 /// What a model's bifurcation diagram is asked to do: the reference run
 /// at each value of one parameter, its section points over the window
 /// (x(kT) of a forced model, the upward crossings of an autonomous one's
@@ -911,15 +1112,7 @@ pub fn bifurcation(
     use rayon::prelude::*;
     let sys = config.model.system.clone();
     let base = config.model.params()?;
-    let Some(Target::Param(k)) = config.model.target(&config.param.name) else {
-        return Err(Error::Conflict(format!(
-            "`param` '{}' must be a parameter of the model '{}'",
-            config.param.name, sys.id
-        )));
-    };
-    for v in [config.param.start, config.param.end] {
-        sys.check(k, v).map_err(Error::Conflict)?;
-    }
+    let k = config.model.param_axis(&config.param)?;
     let x0 = config.model.start(config.x0.as_deref())?;
     OutDir::check(&config.out, Command::ModelBifurcation)?;
     let values = config.param.values();
@@ -928,29 +1121,14 @@ pub fn bifurcation(
     let records: Vec<SystemRecord> = values
         .par_iter()
         .map(|&v| {
-            let mut p = base.clone();
-            p[k] = v;
-            let mut scratch = Scratch::new();
-            let (t_window, t_end) = match sys.period(&p, &mut scratch) {
-                Some(period) => {
-                    let whole = |t: f64| (t / period).round().max(0.0) * period;
-                    (
-                        whole(config.times.transient),
-                        whole(config.times.transient) + whole(config.times.window).max(period),
-                    )
-                }
-                None => (
-                    config.times.transient,
-                    config.times.transient + config.times.window,
-                ),
-            };
-            let mut run = SystemRun::new(&sys, p, t_window, t_end)?;
-            run.x0 = x0.clone();
-            run.solver.rtol = config.rtol;
-            let r = run.integrate().map_err(|source| Error::ReferenceAt {
-                at: format!("{} = {v}", config.param.name),
-                source,
-            });
+            let r = config.model.reference_at(
+                &base,
+                (k, v),
+                &x0,
+                config.times,
+                config.rtol,
+                &config.param.name,
+            );
             progress.advance(1);
             r
         })

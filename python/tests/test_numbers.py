@@ -155,7 +155,10 @@ except KeyboardInterrupt:
     [
         "slidemap.trace(t_end=1e6, lyapunov=True, progress=False)",
         "slidemap.trace(t_end=2e4, dt_out=1e-4, progress=False)",
-        "slidemap.validate('fs=0:3:12', 'f0=2:5:12', cpu_only=True, progress=False)",
+        # Long enough (about 6 s on two cores) that the interrupt at 1.5 s
+        # always lands inside it: the 12 x 12 grid took 1.6 s, and a faster
+        # machine finished it first.
+        "slidemap.validate('fs=0:3:24', 'f0=2:5:24', cpu_only=True, progress=False)",
     ],
 )
 def test_ctrl_c_stops_the_reference_within_a_second_and_leaves_no_folder(study, tmp_path):

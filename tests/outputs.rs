@@ -22,6 +22,7 @@ const SHORT: [&str; 4] = ["--transient", "3", "--window", "1.3"];
 /// Every command that writes a folder, with a small run of it.
 fn commands() -> Vec<(&'static str, Vec<&'static str>)> {
     let grid = ["--x", "fs=1:2:2", "--y", "f0=2:3:2"];
+    let model_grid = ["--x", "F=0:1:2", "--y", "omega=0.5:1:2"];
     let with = |first: &[&'static str], more: &[&'static str]| -> Vec<&'static str> {
         let mut v = first.to_vec();
         v.extend(more);
@@ -63,6 +64,55 @@ fn commands() -> Vec<(&'static str, Vec<&'static str>)> {
             vec!["reproduce", "--quick", "--backend", "cpu"],
         ),
         ("merge", vec!["merge"]),
+        // A model file's folders (each command's own kind of folder).
+        (
+            "model-sweep",
+            with(&["sweep", "--model", "coulomb_oscillator"], &model_grid),
+        ),
+        (
+            "model-trace",
+            with(
+                &["trace", "--model", "coulomb_oscillator", "--dt-out", "0.1"],
+                &[],
+            ),
+        ),
+        (
+            "model-validate",
+            with(&["validate", "--model", "coulomb_oscillator"], &model_grid),
+        ),
+        (
+            "model-bench",
+            with(
+                &["bench", "--model", "coulomb_oscillator", "--cpu-only"],
+                &model_grid,
+            ),
+        ),
+        (
+            "model-bifurcation",
+            with(
+                &[
+                    "bifurcation",
+                    "--model",
+                    "coulomb_oscillator",
+                    "--param",
+                    "F=0:1:3",
+                ],
+                &[],
+            ),
+        ),
+        (
+            "model-boundary",
+            with(
+                &[
+                    "boundary",
+                    "--model",
+                    "coulomb_oscillator",
+                    "--param",
+                    "F=0.8:1.2:3",
+                ],
+                &[],
+            ),
+        ),
     ]
 }
 

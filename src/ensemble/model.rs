@@ -82,6 +82,25 @@ impl ModelOutcome {
 }
 
 impl ModelJob<'_> {
+    /// The initial state of instance `i`.
+    pub(crate) fn start(&self, i: usize) -> &[f64] {
+        &self.x0[if self.x0.len() == 1 { 0 } else { i }]
+    }
+
+    /// The side instance `i` starts on: that of h, or on Σ the rule with
+    /// a tangency decided a millionth of a period (or time unit) ahead,
+    /// as the reference decides it.
+    pub(crate) fn start_side(&self, i: usize) -> Side {
+        let mut s = Scratch::new();
+        let (x, p) = (self.start(i), &self.params[i]);
+        let [h, _, _] = self.system.switching(0.0, x, p, &mut s);
+        if h != 0.0 {
+            return Side::of(h);
+        }
+        let probe = 1e-6 * self.steps[i] * self.strobe_every.max(1) as f64;
+        self.system.rule_at(0.0, x, p, probe, &mut s)
+    }
+
     /// Integrates every instance.
     pub fn run(&self, progress: &dyn Progress) -> Result<Vec<ModelOutcome>, BackendError> {
         if self.params.is_empty() {
@@ -132,7 +151,7 @@ impl ModelJob<'_> {
         let p: Vec<[R; LANES]> = (0..np)
             .map(|j| std::array::from_fn(|l| r(self.params[lane(l)][j])))
             .collect();
-        let x0 = |l: usize| &self.x0[if self.x0.len() == 1 { 0 } else { lane(l) }];
+        let x0 = |l: usize| self.start(lane(l));
         let mut x: Vec<[R; LANES]> = (0..n)
             .map(|i| std::array::from_fn(|l| r(x0(l)[i])))
             .collect();
@@ -144,14 +163,7 @@ impl ModelJob<'_> {
         let t0 = [R::ZERO; LANES];
         sys.stage_fixed(&p, &mut slots);
         sys.stage_moving(t0, &x, &mut slots, &mut stage);
-        let mut side: [Side; LANES] = std::array::from_fn(|l| {
-            let (hv, km, kp) = (stage[2 * n][l], stage[2 * n + 1][l], stage[2 * n + 2][l]);
-            if hv == R::ZERO {
-                sigma_rule(km.to_f64(), kp.to_f64())
-            } else {
-                Side::of(hv.to_f64())
-            }
-        });
+        let mut side: [Side; LANES] = std::array::from_fn(|l| self.start_side(lane(l)));
         let mut tally: [Tally; LANES] = std::array::from_fn(|_| Tally::default());
         // Each lane's tangent basis, the identity at the start, its
         // direction across Σ removed where the lane starts sliding.

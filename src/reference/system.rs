@@ -11,7 +11,7 @@ use super::{
     STEPS_PER_PERIOD_BUDGET,
 };
 use crate::core::system::basis::TangentBasis;
-use crate::core::system::{sigma_rule, Clock, Scratch, Side, System, MAX_STATES};
+use crate::core::system::{Clock, Scratch, Side, System, MAX_STATES};
 use std::cell::RefCell;
 
 /// How often an autonomous system's tangent basis is re-orthonormalised,
@@ -143,13 +143,17 @@ impl<'a> SystemRun<'a> {
             }
         }
         let switching = |t: f64, y: &[f64]| sys.switching(t, &y[..n], p, &mut scratch.borrow_mut());
-        let [h0, km0, kp0] = switching(self.t0, x.as_slice());
+        let period = sys.period(p, &mut scratch.borrow_mut());
+        // A tangency on Σ is decided a millionth of a period (or of a time
+        // unit) ahead.
+        let probe = 1e-6 * period.unwrap_or(1.0);
+        let rule = |t: f64, y: &[f64]| sys.rule_at(t, &y[..n], p, probe, &mut scratch.borrow_mut());
+        let [h0, _, _] = switching(self.t0, x.as_slice());
         let mut side = if h0 == 0.0 {
-            sigma_rule(km0, kp0)
+            rule(self.t0, x.as_slice())
         } else {
             Side::of(h0)
         };
-        let period = sys.period(p, &mut scratch.borrow_mut());
         let interval = period.unwrap_or(AUTONOMOUS_INTERVAL);
         // An autonomous system whose section is Σ itself has its points at
         // the switches that leave the minus side.
@@ -287,13 +291,11 @@ impl<'a> SystemRun<'a> {
                         });
                     }
                 }
-                Stop::Event { index } => {
-                    let [_, km, kp] = switching(t, solver.x.as_slice());
-                    let to = match side {
-                        Side::Sliding if index == 0 => Side::Minus,
-                        Side::Sliding => Side::Plus,
-                        _ => sigma_rule(km, kp),
-                    };
+                Stop::Event { .. } => {
+                    // The rule decides every switch, a slide's end too: a
+                    // K that only touches zero (a mass at rest at its
+                    // forcing's peak) keeps the slide.
+                    let to = rule(t, solver.x.as_slice());
                     if to == side {
                         continue;
                     }

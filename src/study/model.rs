@@ -1007,31 +1007,46 @@ pub fn boundary(
         .filter(|&i| coarse[i] != coarse[i - 1])
         .collect();
     progress.begin("bisecting", brackets.len() as u64);
-    let boundaries: Vec<ModelBoundary> = brackets
+    // Each bracket is bisected to its first change; where the regime found
+    // there is not the bracket's far end, the rest of the bracket is
+    // searched again, so that a regime narrower than the coarse grid
+    // between two others is found too.
+    let boundaries: Vec<Vec<ModelBoundary>> = brackets
         .par_iter()
         .map(|&i| {
-            let (mut lo, mut hi) = (values[i - 1], values[i]);
-            let (from, to) = (coarse[i - 1], coarse[i]);
-            while (hi - lo).abs() > config.tol {
-                let mid = 0.5 * (lo + hi);
-                if mid == lo || mid == hi {
+            let mut found = Vec::new();
+            let (mut start, mut from) = (values[i - 1], coarse[i - 1]);
+            let (end, last) = (values[i], coarse[i]);
+            loop {
+                let (mut lo, mut hi, mut to) = (start, end, last);
+                while (hi - lo).abs() > config.tol {
+                    let mid = 0.5 * (lo + hi);
+                    if mid == lo || mid == hi {
+                        break;
+                    }
+                    let r = regime(mid)?;
+                    if r == from {
+                        lo = mid;
+                    } else {
+                        (hi, to) = (mid, r);
+                    }
+                }
+                found.push(ModelBoundary {
+                    lo,
+                    hi,
+                    from: regime_name(&sys, from),
+                    to: regime_name(&sys, to),
+                });
+                if to == last || hi == end {
                     break;
                 }
-                if regime(mid)? == from {
-                    lo = mid;
-                } else {
-                    hi = mid;
-                }
+                (start, from) = (hi, to);
             }
             progress.advance(1);
-            Ok(ModelBoundary {
-                lo,
-                hi,
-                from: regime_name(&sys, from),
-                to: regime_name(&sys, to),
-            })
+            Ok(found)
         })
         .collect::<Result<_>>()?;
+    let boundaries: Vec<ModelBoundary> = boundaries.into_iter().flatten().collect();
     progress.end();
     let seconds = started.elapsed().as_secs_f64();
     let out = OutDir::create(&config.out, Command::ModelBoundary)?;

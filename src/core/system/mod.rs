@@ -435,6 +435,27 @@ impl System {
         self.tapes.gradient.eval(t, x, p, slots, out);
     }
 
+    /// The Filippov rule at a point (t, x) on Σ, with a tangency decided by
+    /// where the flow goes: where K₋ or K₊ is zero to rounding (a grazing
+    /// start, or one whose rate vanishes to second order, as a forced mass
+    /// at rest at its forcing's peak), the rates are taken again a moment
+    /// `probe` later, along the field the plain rule chose, and the rule
+    /// applied there. Otherwise it is [`sigma_rule`].
+    pub fn rule_at(&self, t: f64, x: &[f64], p: &[f64], probe: f64, s: &mut Scratch) -> Side {
+        let [_, km, kp] = self.switching(t, x, p, s);
+        let side = sigma_rule(km, kp);
+        let tiny = 1e-12 * (1.0 + km.abs().max(kp.abs()));
+        if km.abs() > tiny && kp.abs() > tiny {
+            return side;
+        }
+        let n = self.dimension();
+        let mut f = vec![0.0; n];
+        self.field(side, t, x, p, s, &mut f);
+        let ahead: Vec<f64> = x.iter().zip(&f).map(|(xi, fi)| xi + probe * fi).collect();
+        let [_, km, kp] = self.switching(t + probe, &ahead, p, s);
+        sigma_rule(km, kp)
+    }
+
     /// The saltation matrix (n², row by row) of a switch at (t, x) on Σ from
     /// the field of `before` to that of `after`:
     /// S = I + (f_after − f_before) ∇hᵀ / (∇h·f_before + ∂h/∂t).

@@ -7,7 +7,7 @@
 use super::{device_error, storage, ErrorScopes, GpuContext, WORKGROUP};
 use crate::core::progress::Progress;
 use crate::core::real::Real;
-use crate::core::system::{sigma_rule, wgsl, Scratch, Side};
+use crate::core::system::wgsl;
 use crate::ensemble::model::{period_of, ModelJob, ModelOutcome};
 use crate::ensemble::{BackendError, Precision};
 use std::sync::Arc;
@@ -136,7 +136,7 @@ impl GpuContext {
         let sys = job.system;
         let (n, np) = (sys.dimension(), sys.params.len().max(1));
         let r = |v: f64| R::from_f64(v);
-        let x0 = |i: usize| &job.x0[if job.x0.len() == 1 { 0 } else { i }];
+        let x0 = |i: usize| job.start(i);
         let xs: Vec<R> = (0..count)
             .flat_map(|i| x0(i).iter().map(|&v| r(v)).collect::<Vec<_>>())
             .collect();
@@ -148,15 +148,9 @@ impl GpuContext {
             })
             .collect();
         let dts: Vec<R> = job.steps.iter().map(|&v| r(v)).collect();
-        let mut scratch = Scratch::new();
         let tally: Vec<R> = (0..count)
             .flat_map(|i| {
-                let [h, km, kp] = sys.switching(0.0, x0(i), &job.params[i], &mut scratch);
-                let side = if h == 0.0 {
-                    sigma_rule(km, kp)
-                } else {
-                    Side::of(h)
-                };
+                let side = job.start_side(i);
                 let mut t = vec![R::ZERO; TALLY];
                 t[4] = r(side as usize as f64);
                 t

@@ -217,6 +217,10 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
         var remaining = dt;
         var piece = dt;
         var events = 0u;
+        // The section at the step's end, where its last piece's end stage
+        // gives it.
+        var after = before;
+        var after_known = false;
         for (var guard = 0u; guard < 256u && remaining > real(0.0); guard++) {
             let r = rk4(t, piece, x, side, p);
             var bad = false;
@@ -227,11 +231,14 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
                 piece = piece * real(0.5);
                 continue;
             }
-            let breach = breaches(m_stage(t + piece, r.y, p), side);
+            var end = m_stage(t + piece, r.y, p);
+            let breach = breaches(end, side);
             if events == ctl.event_cap || (breach.x <= real(0.0) && breach.y <= real(0.0)) {
                 if in_window {
                     shares[side] += piece;
                 }
+                after = end[2u * M_STATES + 3u];
+                after_known = true;
                 t += piece;
                 x = r.y;
                 remaining -= piece;
@@ -292,12 +299,15 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
             t += part;
             remaining -= part;
             piece = remaining;
+            after_known = false;
         }
         for (var k = 0u; k < M_STATES; k++) {
             diverged = diverged || !(abs(x[k]) < real(RUNAWAY));
         }
         // The section point of this step, if it has one.
-        let after = m_stage(t, x, p)[2u * M_STATES + 3u];
+        if !after_known {
+            after = m_stage(t, x, p)[2u * M_STATES + 3u];
+        }
         var point = x;
         var has_point = false;
         if ctl.period_steps > 0u {

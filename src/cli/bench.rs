@@ -17,17 +17,8 @@ pub struct BenchArgs {
     /// The y axis of the workload, NAME=START:END:COUNT (default f0=2:5:256).
     #[arg(long)]
     pub y: Option<String>,
-    /// A model file (or the name of a shipped model) to time instead of
-    /// the paper's system, on its CPU ensemble and its wgpu kernel.
-    #[arg(long = "model", value_name = "FILE|NAME")]
-    pub model_file: Option<String>,
-    /// With --model: the longest period looked for among the section
-    /// points (1 to 1024; default 16).
-    #[arg(long, requires = "model_file")]
-    pub period_max: Option<u32>,
-    /// An autonomous model's fixed step, in its time units (default 1e-3).
-    #[arg(long, requires = "model_file")]
-    pub dt: Option<f64>,
+    #[command(flatten)]
+    pub model: super::model::ModelMapArgs,
     /// Skip the wgpu backends even if an adapter exists.
     #[arg(long, conflicts_with = "gpu_only")]
     pub cpu_only: bool,
@@ -67,7 +58,7 @@ impl BenchArgs {
 }
 
 pub fn run(a: BenchArgs) -> Result<()> {
-    if let Some(model) = &a.model_file {
+    if let Some(model) = &a.model.file {
         return super::model::bench(&a, model);
     }
     let r = bench::run(&a.config()?, &Bar::default())?;

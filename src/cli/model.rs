@@ -38,6 +38,22 @@ pub struct ModelFileArgs {
     pub json: bool,
 }
 
+/// The flags of a model's map that `sweep`, `validate` and `bench` share.
+#[derive(Debug, Clone, Args)]
+pub struct ModelMapArgs {
+    /// A model file (or the name of a shipped model) to run instead of the
+    /// paper's system.
+    #[arg(long = "model", value_name = "FILE|NAME")]
+    pub file: Option<String>,
+    /// With --model: the longest period looked for among the section
+    /// points (1 to 1024; default 16).
+    #[arg(long, requires = "file")]
+    pub period_max: Option<u32>,
+    /// An autonomous model's fixed step, in its time units (default 1e-3).
+    #[arg(long, requires = "file")]
+    pub dt: Option<f64>,
+}
+
 /// The model a `--model` names: a file if there is one at that path, else
 /// a shipped model of that name.
 pub fn model_arg(text: &str) -> Result<System> {
@@ -205,7 +221,7 @@ pub fn sweep(a: &SweepArgs, model: &str) -> Result<()> {
         setup,
         (&a.x, &a.y),
         &a.ensemble,
-        (a.dt, a.period_max),
+        (a.model.dt, a.model.period_max),
         a.device.precision,
         a.figures.style(),
         a.output.dir("out/sweep"),
@@ -237,15 +253,9 @@ fn axes(
     y: &Option<String>,
 ) -> Result<(slidemap::Axis, slidemap::Axis)> {
     let (Some(x), Some(y)) = (x, y) else {
-        let names: Vec<&str> = setup
-            .system
-            .params
-            .iter()
-            .map(|p| p.quantity.name.as_str())
-            .collect();
         bail!(
             "--model needs --x and --y, NAME=START:END:COUNT over two of its parameters ({}) or initial states",
-            names.join(", ")
+            setup.names()
         );
     };
     Ok((
@@ -300,7 +310,7 @@ pub fn validate(a: &ValidateArgs, model: &str) -> Result<()> {
         setup,
         (&a.x, &a.y),
         &a.ensemble,
-        (a.dt, a.period_max),
+        (a.model.dt, a.model.period_max),
         slidemap::Precision::F64,
         slidemap::FigureStyle::default(),
         a.output.dir("out/validate"),
@@ -337,7 +347,7 @@ pub fn bench(a: &BenchArgs, model: &str) -> Result<()> {
         setup,
         (&a.x, &a.y),
         &a.ensemble,
-        (a.dt, a.period_max),
+        (a.model.dt, a.model.period_max),
         slidemap::Precision::F32,
         slidemap::FigureStyle::default(),
         a.output.dir("out/bench"),

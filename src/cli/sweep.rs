@@ -20,17 +20,8 @@ pub struct SweepArgs {
     /// The y axis, NAME=START:END:COUNT (default f0=2:5:256).
     #[arg(long)]
     pub y: Option<String>,
-    /// A model file (or the name of a shipped model) to map instead of the
-    /// paper's system.
-    #[arg(long = "model", value_name = "FILE|NAME")]
-    pub model_file: Option<String>,
-    /// With --model: the longest period looked for among the section
-    /// points (1 to 1024; default 16).
-    #[arg(long, requires = "model_file")]
-    pub period_max: Option<u32>,
-    /// An autonomous model's fixed step, in its time units (default 1e-3).
-    #[arg(long, requires = "model_file")]
-    pub dt: Option<f64>,
+    #[command(flatten)]
+    pub model: super::model::ModelMapArgs,
     /// Basin maps (an initial-state axis): two instances land on the same
     /// attractor when their periods agree and their orbits' extrema agree
     /// to this (relative) tolerance.
@@ -120,7 +111,7 @@ impl SweepArgs {
 }
 
 pub fn run(a: SweepArgs) -> Result<()> {
-    if let Some(model) = &a.model_file {
+    if let Some(model) = &a.model.file {
         return super::model::sweep(&a, model);
     }
     let config = a.config()?;

@@ -17,17 +17,8 @@ pub struct ValidateArgs {
     /// The y axis of the grid, NAME=START:END:COUNT (default f0=2:5:12).
     #[arg(long)]
     pub y: Option<String>,
-    /// A model file (or the name of a shipped model) to validate instead
-    /// of the paper's system: its CPU ensemble against its reference.
-    #[arg(long = "model", value_name = "FILE|NAME")]
-    pub model_file: Option<String>,
-    /// With --model: the longest period looked for among the section
-    /// points (1 to 1024; default 16).
-    #[arg(long, requires = "model_file")]
-    pub period_max: Option<u32>,
-    /// An autonomous model's fixed step, in its time units (default 1e-3).
-    #[arg(long, requires = "model_file")]
-    pub dt: Option<f64>,
+    #[command(flatten)]
+    pub model: super::model::ModelMapArgs,
     /// Leave out the paper's eight points.
     #[arg(long)]
     pub no_paper_points: bool,
@@ -63,7 +54,7 @@ impl ValidateArgs {
 }
 
 pub fn run(a: ValidateArgs) -> Result<()> {
-    if let Some(model) = &a.model_file {
+    if let Some(model) = &a.model.file {
         return super::model::validate(&a, model);
     }
     let r = validate::run(&a.config()?, &Bar::default())?;

@@ -204,6 +204,7 @@ impl ModelJob<'_> {
         // An autonomous model's section at each lane's step start.
         let autonomous = autonomous_of(self);
         let mut section: [R; LANES] = stage[2 * n + 3];
+        let mut start = x.clone();
         for step in 0..total {
             let in_window = step >= self.transient_steps;
             // A forced model's time within its period (its fields have the
@@ -214,7 +215,10 @@ impl ModelJob<'_> {
                 step % self.strobe_every
             };
             let t: [R; LANES] = std::array::from_fn(|l| r(phase as f64 * self.steps[lane(l)]));
-            let start = x.clone();
+            // An autonomous model's step start, for its section crossings.
+            if autonomous {
+                start.clone_from(&x);
+            }
             let half: [R; LANES] = std::array::from_fn(|l| h[l] * R::HALF);
             // RK4, every stage over the block.
             let mut at =

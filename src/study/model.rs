@@ -64,7 +64,8 @@ impl ModelSetup {
         Ok(p)
     }
 
-    fn names(&self) -> String {
+    /// The model's parameters' names, as messages list them.
+    pub fn names(&self) -> String {
         let names: Vec<&str> = self
             .system
             .params

@@ -14,6 +14,7 @@ mod cli;
 mod docs;
 mod explore;
 mod figures;
+mod golden;
 mod hardening;
 mod layers;
 mod layout;

@@ -689,3 +689,62 @@ fn a_models_boundary_lands_on_its_exact_value() {
     assert!(lo <= 1.0 && 1.0 <= hi && hi - lo <= 1e-7, "{lo} {hi}");
     assert!(out.join("boundary.csv").is_file());
 }
+
+/// Which path a `--model` takes: the paper's file unchanged runs compiled
+/// (a `sweep` folder, as without `--model`; `tests/golden.rs` checks its
+/// bytes), a copy with one comment more and the paper's file with a flag
+/// only the run-time path has run there (a `model-sweep` folder), and
+/// `--backlash` beside a model file is refused.
+#[test]
+fn the_papers_file_runs_compiled_and_any_other_text_at_run_time() {
+    let dir = tempfile::tempdir().unwrap();
+    let copy = dir.path().join("mine.toml");
+    let paper = System::paper();
+    std::fs::write(&copy, format!("{}\n# my copy\n", paper.text)).unwrap();
+    let command = |model: &std::ffi::OsStr, extra: &[&str], out: &std::path::Path| {
+        crate::common::slidemap()
+            .arg("sweep")
+            .arg("--model")
+            .arg(model)
+            .args(["--x", "fs=0:3:4", "--y", "f0=2:5:3"])
+            .args([
+                "--transient",
+                "3.141592653589793",
+                "--window",
+                "3.141592653589793",
+            ])
+            .args(["--backend", "cpu", "--format", "csv"])
+            .args(extra)
+            .arg("--out")
+            .arg(out)
+            .assert()
+            .success();
+        let record: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
+        record["command"].as_str().unwrap().to_string()
+    };
+    let named = std::ffi::OsStr::new("relative_rotation");
+    assert_eq!(command(named, &[], &dir.path().join("a")), "sweep");
+    assert_eq!(
+        command(copy.as_os_str(), &[], &dir.path().join("b")),
+        "model-sweep"
+    );
+    assert_eq!(
+        command(named, &["--period-max", "16"], &dir.path().join("c")),
+        "model-sweep"
+    );
+    let assert = crate::common::slidemap()
+        .args([
+            "sweep",
+            "--model",
+            "relative_rotation",
+            "--backlash",
+            "deadzone",
+        ])
+        .assert()
+        .failure();
+    crate::common::one_error(
+        &String::from_utf8_lossy(&assert.get_output().stderr),
+        &["--backlash", "relative_rotation_deadzone"],
+    );
+}

@@ -150,9 +150,12 @@ def _axis(keyword: str, value: Any) -> AxisArg:
     raise SettingError(f"{keyword} {value!r} must be 'NAME=START:END:COUNT' or (name, start, end, count)")
 
 
-def _common(backend, precision, transient, window, steps_per_period, set, lyapunov, x0) -> Dict[str, Any]:
+def _common(
+    backend, precision, transient, window, steps_per_period, set, lyapunov, x0, backlash="cubic"
+) -> Dict[str, Any]:
     """The keywords every ensemble study takes, checked, as the native module takes them."""
     return dict(
+        backlash=backlash,
         backend=str(backend),
         precision=str(precision),
         transient=_number("transient", transient),
@@ -208,7 +211,7 @@ def sweep(
     x0: Optional[Sequence[float]] = None,
     model: Optional[Model] = None,
     dt: float = 1e-3,
-    period_max: int = 16,
+    period_max: Optional[int] = None,
     out: Union[str, Path, None] = None,
     progress: ProgressArg = True,
 ) -> Union[Map, ModelMap]:
@@ -234,28 +237,32 @@ def sweep(
     settings, cell for cell. Raises :class:`SettingError` for a bad value
     and :class:`BackendError` where the backend cannot run.
     """
+    backlash = "cubic"
     if model is not None:
-        return _model_sweep(
-            model,
-            x,
-            y,
-            backend,
-            precision,
-            transient,
-            window,
-            steps_per_period,
-            set,
-            lyapunov,
-            x0,
-            dt,
-            period_max,
-            out,
-            progress,
-        )
+        model = _model_of(model)
+        if _run_time(model, period_max=period_max):
+            x, y = _model_plane(model, x, y)
+            common = _model_common(
+                backend, precision, transient, window, steps_per_period, set, lyapunov, x0, period_max
+            )
+            with contextlib.ExitStack() as stack:
+                if out is None:
+                    folder = (
+                        Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="slidemap-"))) / "out"
+                    )
+                else:
+                    folder = Path(out)
+                call = stack.enter_context(_watched(progress))
+                native = _slidemap.model_sweep(
+                    model._native, x, y, common, _number("dt", dt), out=folder, progress=call
+                )
+                return ModelMap(folder, model, json.loads(native))
+        backlash = model.compiled
     if out is not None:
         raise SettingError(
             "out keeps a model's map folder; the paper's map is computed in memory "
-            "(slidemap.sweep(...).to_xarray())"
+            "(slidemap.sweep(...).to_xarray()), and so is that of its model files, which run compiled "
+            "(give period_max to run one on the run-time path)"
         )
     x = "fs=0:3:256" if x is None else x
     y = "f0=2:5:256" if y is None else y
@@ -268,6 +275,7 @@ def sweep(
         set,
         lyapunov,
         (0.0, 0.0, 0.0) if x0 is None else x0,
+        backlash,
     )
     x, y = _axis("x", x), _axis("y", y)
     with _watched(progress) as call:
@@ -281,6 +289,49 @@ def _model_of(model: Any) -> Model:
     return model
 
 
+def _model_plane(model: Model, x, y) -> Tuple[Any, Any]:
+    """A model map's two axes, checked: both are needed."""
+    if x is None or y is None:
+        names = ", ".join(p["name"] for p in model.parameters)
+        raise SettingError(f"a model's map needs x and y, over two of its parameters ({names}) or starts")
+    return _axis("x", x), _axis("y", y)
+
+
+def _model_common(
+    backend, precision, transient, window, steps_per_period, set, lyapunov, x0, period_max
+) -> Dict[str, Any]:
+    """The keywords a model's map takes, checked, as the native module takes them."""
+    return dict(
+        backend=str(backend),
+        precision=str(precision),
+        transient=_number("transient", transient),
+        window=_number("window", window),
+        steps_per_period=_count("steps_per_period", steps_per_period, 0, 2**32 - 1),
+        set=_settings(set),
+        x0=_start(x0),
+        period_max=_count("period_max", 16 if period_max is None else period_max, 1, 1024),
+        lyapunov=_flag("lyapunov", lyapunov),
+    )
+
+
+def _model_line(transient, window, set, x0) -> Dict[str, Any]:
+    """The keywords a model's one-parameter study takes, checked."""
+    return dict(
+        set=_settings(set),
+        x0=_start(x0),
+        transient=_number("transient", transient),
+        window=_number("window", window),
+    )
+
+
+def _run_time(model: Model, period_max: Optional[int] = None) -> bool:
+    """Whether ``model`` runs on the run-time path: any model but the
+    paper's two files unchanged, which run compiled on the built-in engine
+    (as the command line runs them), unless a setting only the run-time
+    path has (``period_max``) is given."""
+    return model.compiled is None or period_max is not None
+
+
 def _start(x0: Optional[Sequence[float]]) -> Optional[List[float]]:
     if x0 is None:
         return None
@@ -289,51 +340,6 @@ def _start(x0: Optional[Sequence[float]]) -> Optional[List[float]]:
     except TypeError:
         raise SettingError(f"x0 {x0!r} must be a sequence of numbers, one a state") from None
     return [_number(f"x0[{i}]", v) for i, v in enumerate(values)]
-
-
-def _model_sweep(
-    model,
-    x,
-    y,
-    backend,
-    precision,
-    transient,
-    window,
-    steps_per_period,
-    set,
-    lyapunov,
-    x0,
-    dt,
-    period_max,
-    out,
-    progress,
-) -> ModelMap:
-    model = _model_of(model)
-    if x is None or y is None:
-        names = ", ".join(p["name"] for p in model.parameters)
-        raise SettingError(f"a model's map needs x and y, over two of its parameters ({names}) or starts")
-    common = dict(
-        backend=str(backend),
-        precision=str(precision),
-        transient=_number("transient", transient),
-        window=_number("window", window),
-        steps_per_period=_count("steps_per_period", steps_per_period, 0, 2**32 - 1),
-        set=_settings(set),
-        x0=_start(x0),
-        period_max=_count("period_max", period_max, 1, 1024),
-        lyapunov=_flag("lyapunov", lyapunov),
-    )
-    x, y = _axis("x", x), _axis("y", y)
-    with contextlib.ExitStack() as stack:
-        if out is None:
-            folder = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="slidemap-"))) / "out"
-        else:
-            folder = Path(out)
-        call = stack.enter_context(_watched(progress))
-        report = json.loads(
-            _slidemap.model_sweep(model._native, x, y, common, _number("dt", dt), out=folder, progress=call)
-        )
-        return ModelMap(folder, model, report)
 
 
 def open_map(path: Union[str, Path]) -> Map:
@@ -378,8 +384,12 @@ def trace(
     run.json) are kept in that folder. With ``model`` (a :class:`Model`),
     the run is of your own system: its samples (t, its states, the side)
     and its switches between sides, and with ``lyapunov`` its spectrum
-    (``summary["exponents"]``, one a state)."""
-    if model is not None:
+    (``summary["exponents"]``, one a state). The paper's model files run
+    as without ``model``, on the built-in engine."""
+    backlash = "cubic"
+    if model is not None and not _run_time(_model_of(model)):
+        backlash = model.compiled
+    elif model is not None:
         model = _model_of(model)
         end = (
             _number("transient", transient) + _number("window", window)
@@ -401,7 +411,7 @@ def trace(
         return Trace(samples, events, summary)
     # The reference integrator takes no backend, precision or steps.
     common = _common(
-        "cpu", "f64", transient, window, 64, set, lyapunov, (0.0, 0.0, 0.0) if x0 is None else x0
+        "cpu", "f64", transient, window, 64, set, lyapunov, (0.0, 0.0, 0.0) if x0 is None else x0, backlash
     )
     t_end = None if t_end is None else _number("t_end", t_end)
     tables = ["trace.csv", "events.csv"]
@@ -422,15 +432,42 @@ def bifurcation(
     steps_per_period: int = 64,
     set: Optional[Mapping[str, float]] = None,
     lyapunov: bool = False,
-    x0: Sequence[float] = (0.0, 0.0, 0.0),
+    x0: Optional[Sequence[float]] = None,
+    model: Optional[Model] = None,
     out: Union[str, Path, None] = None,
     progress: ProgressArg = True,
 ):
     """A one-parameter bifurcation diagram (``slidemap bifurcation``): the
     rows of bifurcation.csv as a ``pandas.DataFrame``, the run's summary in
     its ``attrs["summary"]``; ``ics`` initial states per value. With
-    ``out`` the command line's files are kept in that folder."""
-    common = _common(backend, precision, transient, window, steps_per_period, set, lyapunov, x0)
+    ``out`` the command line's files are kept in that folder.
+
+    With ``model`` (a :class:`Model`), the diagram is of your own system,
+    by its reference integrator: each state at the stroboscopic (or
+    section) points along ``param``, one of its parameters; ``x0`` is its
+    start (the model's by default), and ``ics``, ``lyapunov`` and the
+    ensemble's settings do not apply."""
+    backlash = "cubic"
+    if model is not None and _run_time(_model_of(model)):
+        for name, given in (("ics", ics != 1), ("lyapunov", lyapunov)):
+            if given:
+                raise SettingError(f"{name} is not available with a model's bifurcation diagram yet")
+        table_name = "bifurcation.csv"
+        summary, (table,) = _study(
+            _slidemap.model_bifurcation,
+            [table_name],
+            out,
+            progress,
+            model._native,
+            _axis("param", param),
+            _model_line(transient, window, set, x0),
+        )
+        table.attrs["summary"] = summary
+        return table
+    if model is not None:
+        backlash = model.compiled
+    x0 = (0.0, 0.0, 0.0) if x0 is None else x0
+    common = _common(backend, precision, transient, window, steps_per_period, set, lyapunov, x0, backlash)
     summary, (table,) = _study(
         _slidemap.bifurcation,
         ["bifurcation.csv"],
@@ -455,7 +492,8 @@ def boundary(
     window: float = 100.0,
     steps_per_period: int = 64,
     set: Optional[Mapping[str, float]] = None,
-    x0: Sequence[float] = (0.0, 0.0, 0.0),
+    x0: Optional[Sequence[float]] = None,
+    model: Optional[Model] = None,
     out: Union[str, Path, None] = None,
     progress: ProgressArg = True,
 ):
@@ -463,8 +501,32 @@ def boundary(
     (``slidemap boundary``), each bracketed by the ensemble and confirmed
     by the reference integrator: the rows of boundary.csv as a
     ``pandas.DataFrame``, the run's summary in its ``attrs["summary"]``.
-    With ``out`` the command line's files are kept in that folder."""
-    common = _common(backend, precision, transient, window, steps_per_period, set, False, x0)
+    With ``out`` the command line's files are kept in that folder.
+
+    With ``model`` (a :class:`Model`), the boundaries are your own
+    system's, along ``param`` (one of its parameters, NAME=START:END:COUNT):
+    its reference at each value, then each change of regime (the sides
+    its window visits) bisected to ``tol`` (default 1e-6)."""
+    backlash = "cubic"
+    if model is not None and _run_time(_model_of(model)):
+        if y is not None:
+            raise SettingError("y: a model's boundaries are along one parameter for now")
+        summary, (table,) = _study(
+            _slidemap.model_boundary,
+            ["boundary.csv"],
+            out,
+            progress,
+            model._native,
+            _axis("param", param),
+            _model_line(transient, window, set, x0),
+            1e-6 if tol is None else _number("tol", tol),
+        )
+        table.attrs["summary"] = summary
+        return table
+    if model is not None:
+        backlash = model.compiled
+    x0 = (0.0, 0.0, 0.0) if x0 is None else x0
+    common = _common(backend, precision, transient, window, steps_per_period, set, False, x0, backlash)
     param = _axis("param", param)
     y = None if y is None else _axis("y", y)
     tol = None if tol is None else _number("tol", tol)
@@ -474,8 +536,8 @@ def boundary(
 
 
 def validate(
-    x: AxisArg = "fs=0:3:12",
-    y: AxisArg = "f0=2:5:12",
+    x: Optional[AxisArg] = None,
+    y: Optional[AxisArg] = None,
     *,
     paper_points: bool = True,
     cpu_only: bool = False,
@@ -483,16 +545,50 @@ def validate(
     window: float = 100.0,
     steps_per_period: int = 64,
     set: Optional[Mapping[str, float]] = None,
-    x0: Sequence[float] = (0.0, 0.0, 0.0),
+    x0: Optional[Sequence[float]] = None,
+    model: Optional[Model] = None,
+    rtol: Optional[float] = None,
+    period_max: Optional[int] = None,
     out: Union[str, Path, None] = None,
     progress: ProgressArg = True,
 ) -> Dict[str, Any]:
     """Every ensemble backend against the reference integrator on a grid
-    (``slidemap validate``): the report as a dict (``passed``,
-    ``comparisons``, ``tolerances``, ``failures``), with the rows of
-    validate.csv as a ``pandas.DataFrame`` under ``"table"``. With ``out``
-    the command line's files are kept in that folder."""
-    common = _common("auto", "f32", transient, window, steps_per_period, set, False, x0)
+    (``slidemap validate``; by default fs=0:3:12 by f0=2:5:12): the report
+    as a dict (``passed``, ``comparisons``, ``tolerances``, ``failures``),
+    with the rows of validate.csv as a ``pandas.DataFrame`` under
+    ``"table"``. With ``out`` the command line's files are kept in that
+    folder.
+
+    With ``model`` (a :class:`Model`), the check is of your own system: the
+    CPU ensemble in f32 and f64 against its reference (to ``rtol``) on the
+    ``x`` by ``y`` grid (required), with the instances.csv rows under
+    ``"table"``; ``paper_points`` and ``cpu_only`` do not apply."""
+    backlash = "cubic"
+    if model is not None and _run_time(_model_of(model), period_max=period_max):
+        x, y = _model_plane(model, x, y)
+        common = _model_common("cpu", "f64", transient, window, steps_per_period, set, False, x0, period_max)
+        report, (table,) = _study(
+            _slidemap.model_validate,
+            ["instances.csv"],
+            out,
+            progress,
+            model._native,
+            x,
+            y,
+            common,
+            1e-3,
+            1e-10 if rtol is None else _number("rtol", rtol),
+        )
+        report["table"] = table
+        return report
+    if model is not None:
+        backlash = model.compiled
+    if rtol is not None:
+        raise SettingError("rtol sets a model's reference tolerance; the paper's validation keeps its own")
+    x0 = (0.0, 0.0, 0.0) if x0 is None else x0
+    common = _common("auto", "f32", transient, window, steps_per_period, set, False, x0, backlash)
+    x = "fs=0:3:12" if x is None else x
+    y = "f0=2:5:12" if y is None else y
     x, y = _axis("x", x), _axis("y", y)
     report, (table,) = _study(
         _slidemap.validate,

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any, Dict, List, Tuple, Union
+from typing import Any, Dict, List, Optional, Tuple, Union
 
 import numpy as np
 
@@ -57,6 +57,10 @@ class Model:
         self.regimes: Dict[str, str] = info["regimes"]
         #: The forcing period at the defaults, or None (autonomous).
         self.period = info["period"]
+        #: For the paper's two files, unchanged: the backlash law ("cubic"
+        #: or "deadzone") of the built-in engine they run on, compiled;
+        #: None for any other model, which runs on the run-time path.
+        self.compiled: Optional[str] = info["compiled"]
 
     @classmethod
     def shipped(cls, name: str) -> "Model":

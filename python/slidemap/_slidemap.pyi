@@ -75,6 +75,37 @@ def model_trace(
 ) -> str:
     """A model's reference run into folder ``out``; the report as JSON."""
 
+def model_validate(
+    model: NativeModel,
+    x: Axis,
+    y: Axis,
+    common: Dict[str, Any],
+    dt: float,
+    rtol: float,
+    out: Path,
+    progress: Watcher = None,
+) -> str:
+    """A model's ensembles against its reference into folder ``out``; the report as JSON."""
+
+def model_bifurcation(
+    model: NativeModel,
+    param: Axis,
+    line: Dict[str, Any],
+    out: Path,
+    progress: Watcher = None,
+) -> str:
+    """A model's bifurcation diagram into folder ``out``; the report as JSON."""
+
+def model_boundary(
+    model: NativeModel,
+    param: Axis,
+    line: Dict[str, Any],
+    tol: float,
+    out: Path,
+    progress: Watcher = None,
+) -> str:
+    """A model's changes of regime along one parameter into folder ``out``; the report as JSON."""
+
 def devices() -> str:
     """The GPU adapters wgpu sees, as JSON."""
 

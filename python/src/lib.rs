@@ -12,7 +12,9 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use slidemap::core::progress::Progress;
 use slidemap::core::system::System;
-use slidemap::study::model::{self, ModelMapConfig, ModelSetup, ModelTraceConfig};
+use slidemap::study::model::{
+    self, ModelBifurcationConfig, ModelBoundaryConfig, ModelMapConfig, ModelSetup, ModelTraceConfig,
+};
 use slidemap::{
     Axis, BackendChoice, BifurcationConfig, BoundaryConfig, Device, Ensemble, MapConfig, MapTable,
     Precision, SweepConfig, TraceConfig, ValidateConfig, Values,
@@ -243,6 +245,8 @@ struct Common {
     set: Vec<(String, f64)>,
     lyapunov: bool,
     x0: [f64; 3],
+    /// The paper's backlash law, "cubic" or "deadzone".
+    backlash: String,
 }
 
 impl Common {
@@ -250,6 +254,16 @@ impl Common {
     fn ensemble(&self, py: Python<'_>) -> PyResult<Ensemble> {
         let mut e = Ensemble::default();
         e.model.set = settings(py, self.set.clone())?;
+        e.model.backlash = match self.backlash.as_str() {
+            "cubic" => slidemap::Backlash::Cubic,
+            "deadzone" => slidemap::Backlash::Deadzone,
+            other => {
+                return Err(bad(
+                    py,
+                    format!("backlash '{other}' is not one of 'cubic', 'deadzone'"),
+                ))
+            }
+        };
         e.times.transient = self.transient;
         e.times.window = self.window;
         e.scheme.steps_per_period = u32::try_from(self.steps_per_period).map_err(|_| {
@@ -623,6 +637,7 @@ impl NativeModel {
             "parameters": s.params,
             "regimes": s.regimes,
             "period": s.period(&s.defaults(), &mut scratch),
+            "compiled": s.compiled().map(|b| b.to_string()),
         })
         .to_string()
     }
@@ -658,21 +673,16 @@ fn model_axis(
     })
 }
 
-/// A model's map into folder `out` (`slidemap.sweep(model=...)`); its
-/// report as JSON.
-#[pyfunction]
-#[pyo3(signature = (model, x, y, common, dt, out, progress=None))]
-#[allow(clippy::too_many_arguments)] // The Python signature's, with `py`.
-fn model_sweep(
+/// A model's map settings from what `slidemap.sweep(model=...)` and
+/// `slidemap.validate(model=...)` pass.
+fn model_map_config(
     py: Python<'_>,
     model: &NativeModel,
-    x: &Bound<'_, PyAny>,
-    y: &Bound<'_, PyAny>,
+    (x, y): (&Bound<'_, PyAny>, &Bound<'_, PyAny>),
     common: ModelCommon,
     dt: f64,
     out: PathBuf,
-    progress: Option<Bound<'_, PyAny>>,
-) -> PyResult<String> {
+) -> PyResult<ModelMapConfig> {
     let setup = ModelSetup {
         system: model.system.clone(),
         set: common.set.clone(),
@@ -691,7 +701,7 @@ fn model_sweep(
         }
         _ => None,
     };
-    let config = ModelMapConfig {
+    Ok(ModelMapConfig {
         x: model_axis(py, &setup, "x", x)?,
         y: model_axis(py, &setup, "y", y)?,
         x0: common.x0.clone(),
@@ -722,8 +732,123 @@ fn model_sweep(
         figures: Default::default(),
         out,
         model: setup,
-    };
+    })
+}
+
+/// A model's map into folder `out` (`slidemap.sweep(model=...)`); its
+/// report as JSON.
+#[pyfunction]
+#[pyo3(signature = (model, x, y, common, dt, out, progress=None))]
+#[allow(clippy::too_many_arguments)] // The Python signature's, with `py`.
+fn model_sweep(
+    py: Python<'_>,
+    model: &NativeModel,
+    x: &Bound<'_, PyAny>,
+    y: &Bound<'_, PyAny>,
+    common: ModelCommon,
+    dt: f64,
+    out: PathBuf,
+    progress: Option<Bound<'_, PyAny>>,
+) -> PyResult<String> {
+    let config = model_map_config(py, model, (x, y), common, dt, out)?;
     run(py, progress.as_ref(), |w| model::map(&config, w)).map(|r| json(&r))
+}
+
+/// A model's ensembles against its reference into folder `out`
+/// (`slidemap.validate(model=...)`); its report as JSON.
+#[pyfunction]
+#[pyo3(signature = (model, x, y, common, dt, rtol, out, progress=None))]
+#[allow(clippy::too_many_arguments)] // The Python signature's, with `py`.
+fn model_validate(
+    py: Python<'_>,
+    model: &NativeModel,
+    x: &Bound<'_, PyAny>,
+    y: &Bound<'_, PyAny>,
+    common: ModelCommon,
+    dt: f64,
+    rtol: f64,
+    out: PathBuf,
+    progress: Option<Bound<'_, PyAny>>,
+) -> PyResult<String> {
+    let config = model_map_config(py, model, (x, y), common, dt, out)?;
+    run(py, progress.as_ref(), |w| model::validate(&config, rtol, w)).map(|r| json(&r))
+}
+
+/// The settings a model's 1-D study takes from Python (a dict).
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct ModelLine {
+    set: Vec<(String, f64)>,
+    x0: Option<Vec<f64>>,
+    transient: f64,
+    window: f64,
+}
+
+impl ModelLine {
+    fn setup(&self, model: &NativeModel) -> ModelSetup {
+        ModelSetup {
+            system: model.system.clone(),
+            set: self.set.clone(),
+        }
+    }
+
+    fn times(&self) -> slidemap::Times {
+        slidemap::Times {
+            transient: self.transient,
+            window: self.window,
+        }
+    }
+}
+
+/// A model's bifurcation diagram by its reference into folder `out`
+/// (`slidemap.bifurcation(model=...)`); its report as JSON.
+#[pyfunction]
+#[pyo3(signature = (model, param, line, out, progress=None))]
+fn model_bifurcation(
+    py: Python<'_>,
+    model: &NativeModel,
+    param: &Bound<'_, PyAny>,
+    line: ModelLine,
+    out: PathBuf,
+    progress: Option<Bound<'_, PyAny>>,
+) -> PyResult<String> {
+    let setup = line.setup(model);
+    let config = ModelBifurcationConfig {
+        param: model_axis(py, &setup, "param", param)?,
+        x0: line.x0.clone(),
+        times: line.times(),
+        rtol: 1e-10,
+        figures: Default::default(),
+        out,
+        model: setup,
+    };
+    run(py, progress.as_ref(), |w| model::bifurcation(&config, w)).map(|r| json(&r))
+}
+
+/// A model's changes of regime along one parameter into folder `out`
+/// (`slidemap.boundary(model=...)`); its report as JSON.
+#[pyfunction]
+#[pyo3(signature = (model, param, line, tol, out, progress=None))]
+fn model_boundary(
+    py: Python<'_>,
+    model: &NativeModel,
+    param: &Bound<'_, PyAny>,
+    line: ModelLine,
+    tol: f64,
+    out: PathBuf,
+    progress: Option<Bound<'_, PyAny>>,
+) -> PyResult<String> {
+    let setup = line.setup(model);
+    let config = ModelBoundaryConfig {
+        param: model_axis(py, &setup, "param", param)?,
+        x0: line.x0.clone(),
+        times: line.times(),
+        rtol: 1e-10,
+        tol,
+        out,
+        model: setup,
+    };
+    run(py, progress.as_ref(), |w| model::boundary(&config, w)).map(|r| json(&r))
 }
 
 /// A model's reference run into folder `out` (`slidemap.trace(model=...)`);
@@ -798,6 +923,9 @@ fn _slidemap(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(explore, m)?)?;
     m.add_class::<Served>()?;
     m.add_class::<NativeModel>()?;
+    m.add_function(wrap_pyfunction!(model_validate, m)?)?;
+    m.add_function(wrap_pyfunction!(model_bifurcation, m)?)?;
+    m.add_function(wrap_pyfunction!(model_boundary, m)?)?;
     m.add_function(wrap_pyfunction!(model_sweep, m)?)?;
     m.add_function(wrap_pyfunction!(model_trace, m)?)?;
     m.add_function(wrap_pyfunction!(version, m)?)?;

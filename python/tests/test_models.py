@@ -136,3 +136,47 @@ def test_a_models_map_has_its_lyapunov_spectrum():
     # stuck for ever, the direction across Σ is removed.
     assert np.allclose(ds["lyap1"].sel(F=0.0), -0.1, atol=1e-3)
     assert np.isneginf(ds["lyap2"].sel(F=1.2)).all()
+
+
+def test_the_papers_model_files_run_compiled_like_the_papers_map():
+    short = dict(transient=6.283185307179586, window=3.141592653589793, backend="cpu", progress=False)
+    paper = slidemap.Model("relative_rotation")
+    assert paper.compiled == "cubic"
+    assert slidemap.Model("relative_rotation_deadzone").compiled == "deadzone"
+    # One character more and the text runs at run time.
+    assert slidemap.Model(paper.text + "\n# mine\n").compiled is None
+    plain = slidemap.sweep("fs=0:3:6", "f0=2:5:4", **short).to_xarray()
+    ran = slidemap.sweep("fs=0:3:6", "f0=2:5:4", model=paper, **short)
+    assert isinstance(ran, slidemap.Map)
+    for name in plain.data_vars:
+        assert np.array_equal(ran.to_xarray()[name].values, plain[name].values), name
+    with pytest.raises(slidemap.SettingError, match="run compiled"):
+        slidemap.sweep("fs=0:3:6", "f0=2:5:4", model=paper, out="somewhere", **short)
+    # A setting only the run-time path has takes it there.
+    assert isinstance(
+        slidemap.sweep("fs=0:3:6", "f0=2:5:4", model=paper, period_max=8, **short), slidemap.ModelMap
+    )
+
+
+def test_every_study_takes_a_model():
+    belt = slidemap.Model("stribeck_belt")
+    diagram = slidemap.bifurcation("omega=0.9:1.1:3", model=belt, transient=30.0, window=30.0, progress=False)
+    assert list(diagram.columns) == ["omega", "t", "x1", "x2", "side"]
+    assert sorted(diagram["omega"].unique()) == pytest.approx([0.9, 1.0, 1.1])
+    # The Coulomb oscillator from rest sticks for good once F exceeds the
+    # forcing's amplitude a = 1.
+    found = slidemap.boundary(
+        "F=0.5:1.5:6", model=slidemap.Model("coulomb_oscillator"), transient=30.0, window=30.0, progress=False
+    )
+    last = found.iloc[-1]
+    assert last["to"] == "stick"
+    assert last["lo"] <= 1.0 <= last["hi"]
+    report = slidemap.validate(
+        "epsilon=0.1:0.3:2", "omega=1:1.1:2", model=belt, transient=30.0, window=30.0, progress=False
+    )
+    assert report["passed"], report["failures"]
+    assert len(report["table"]) == 4
+    with pytest.raises(slidemap.SettingError, match="one parameter"):
+        slidemap.boundary(
+            "F=0:1:3", y="omega=0.5:1:2", model=slidemap.Model("coulomb_oscillator"), progress=False
+        )

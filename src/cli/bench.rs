@@ -57,9 +57,12 @@ impl BenchArgs {
     }
 }
 
-pub fn run(a: BenchArgs) -> Result<()> {
+pub fn run(mut a: BenchArgs) -> Result<()> {
     if let Some(model) = &a.model.file {
-        return super::model::bench(&a, model);
+        let backlash = &mut a.ensemble.model.backlash;
+        if let Some(model) = super::model::engine(model, backlash, a.model.run_time())? {
+            return super::model::bench(&a, model);
+        }
     }
     let r = bench::run(&a.config()?, &Bar::default())?;
     report(a.output.json, &r, || {

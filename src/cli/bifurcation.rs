@@ -70,9 +70,12 @@ impl BifurcationArgs {
     }
 }
 
-pub fn run(a: BifurcationArgs) -> Result<()> {
+pub fn run(mut a: BifurcationArgs) -> Result<()> {
     if let Some(model) = &a.model_file {
-        return super::model::bifurcation(&a, model);
+        let backlash = &mut a.ensemble.model.backlash;
+        if let Some(model) = super::model::engine(model, backlash, false)? {
+            return super::model::bifurcation(&a, model);
+        }
     }
     let r = bifurcation::run(&a.config()?, &Bar::default())?;
     report(a.output.json, &r, || {

@@ -83,9 +83,12 @@ impl BoundaryArgs {
     }
 }
 
-pub fn run(a: BoundaryArgs) -> Result<()> {
+pub fn run(mut a: BoundaryArgs) -> Result<()> {
     if let Some(model) = &a.model_file {
-        return super::model::boundary(&a, model);
+        let backlash = &mut a.ensemble.model.backlash;
+        if let Some(model) = super::model::engine(model, backlash, false)? {
+            return super::model::boundary(&a, model);
+        }
     }
     let config = a.config()?;
     let r = boundary::run(&config, &Bar::default())?;

@@ -19,6 +19,7 @@ use slidemap::study::model::{
     self, ModelBifurcationConfig, ModelBoundaryConfig, ModelMapConfig, ModelSetup,
     ModelTraceConfig, DEFAULT_DT,
 };
+use slidemap::Backlash;
 use std::path::Path;
 use std::sync::Arc;
 
@@ -54,6 +55,13 @@ pub struct ModelMapArgs {
     pub dt: Option<f64>,
 }
 
+impl ModelMapArgs {
+    /// Whether a flag only the run-time path has was given.
+    pub fn run_time(&self) -> bool {
+        self.period_max.is_some() || self.dt.is_some()
+    }
+}
+
 /// The model a `--model` names: a file if there is one at that path, else
 /// a shipped model of that name.
 pub fn model_arg(text: &str) -> Result<System> {
@@ -69,6 +77,27 @@ pub fn model_arg(text: &str) -> Result<System> {
         "--model '{text}': no such file, and no shipped model of that name (the shipped models: {})",
         names.join(", ")
     )
+}
+
+/// Where a `--model` runs. One of the paper's two files, unchanged, runs on
+/// the built-in engine that is its compiled form ([`System::compiled`]):
+/// this sets `backlash` to its law and returns `None`, and the command goes
+/// on as without `--model`. Any other model, or the paper's when
+/// `run_time` (a flag only the run-time path has was given), comes back to
+/// run on the run-time path. `backlash` must be the default: a model file
+/// writes its own law.
+pub fn engine(text: &str, backlash: &mut Backlash, run_time: bool) -> Result<Option<System>> {
+    if *backlash != Backlash::Cubic {
+        bail!("--backlash chooses the paper's backlash law; a model file writes its own (the dead zone ships as --model relative_rotation_deadzone)");
+    }
+    let system = model_arg(text)?;
+    match system.compiled() {
+        Some(law) if !run_time => {
+            *backlash = law;
+            Ok(None)
+        }
+        _ => Ok(Some(system)),
+    }
 }
 
 /// `slidemap model FILE`.
@@ -171,8 +200,8 @@ fn quantity(name: &str, symbol: &str, unit: &str) -> String {
     }
 }
 
-fn setup(model: &str, set: &[String]) -> Result<ModelSetup> {
-    let system = Arc::new(model_arg(model)?);
+fn setup(system: System, set: &[String]) -> Result<ModelSetup> {
+    let system = Arc::new(system);
     let set = set
         .iter()
         .map(|s| parse::any_assignment(s).with_context(|| format!("--set '{s}'")))
@@ -199,7 +228,7 @@ fn refuse(flags: &[(bool, &str)]) -> Result<()> {
 }
 
 /// `slidemap sweep --model FILE`.
-pub fn sweep(a: &SweepArgs, model: &str) -> Result<()> {
+pub fn sweep(a: &SweepArgs, model: System) -> Result<()> {
     let setup = setup(model, &a.ensemble.model.set)?;
     let s = &a.ensemble.scheme;
     refuse(&[
@@ -214,9 +243,6 @@ pub fn sweep(a: &SweepArgs, model: &str) -> Result<()> {
             "--lyapunov with --backend gpu",
         ),
     ])?;
-    if a.ensemble.model.backlash != slidemap::Backlash::Cubic {
-        bail!("--backlash chooses the paper's backlash law; a model file writes its own (the dead zone ships as --model relative_rotation_deadzone)");
-    }
     let mut config = map_config(
         setup,
         (&a.x, &a.y),
@@ -298,7 +324,7 @@ fn map_config(
 }
 
 /// `slidemap validate --model FILE`.
-pub fn validate(a: &ValidateArgs, model: &str) -> Result<()> {
+pub fn validate(a: &ValidateArgs, model: System) -> Result<()> {
     let setup = setup(model, &a.ensemble.model.set)?;
     let s = &a.ensemble.scheme;
     refuse(&[
@@ -340,7 +366,7 @@ pub fn validate(a: &ValidateArgs, model: &str) -> Result<()> {
 }
 
 /// `slidemap bench --model FILE`.
-pub fn bench(a: &BenchArgs, model: &str) -> Result<()> {
+pub fn bench(a: &BenchArgs, model: System) -> Result<()> {
     let setup = setup(model, &a.ensemble.model.set)?;
     refuse(&[(a.ensemble.scheme.lyapunov, "--lyapunov")])?;
     let mut config = map_config(
@@ -380,7 +406,7 @@ pub fn bench(a: &BenchArgs, model: &str) -> Result<()> {
 }
 
 /// `slidemap boundary --model FILE --param ...`.
-pub fn boundary(a: &BoundaryArgs, model: &str) -> Result<()> {
+pub fn boundary(a: &BoundaryArgs, model: System) -> Result<()> {
     let setup = setup(model, &a.ensemble.model.set)?;
     let Some(param) = &a.param else {
         bail!("--model needs --param NAME=START:END(:COUNT) along one of its parameters; a model's boundaries are 1-D for now");
@@ -423,7 +449,7 @@ pub fn boundary(a: &BoundaryArgs, model: &str) -> Result<()> {
 }
 
 /// `slidemap bifurcation --model FILE`.
-pub fn bifurcation(a: &BifurcationArgs, model: &str) -> Result<()> {
+pub fn bifurcation(a: &BifurcationArgs, model: System) -> Result<()> {
     let setup = setup(model, &a.ensemble.model.set)?;
     refuse(&[
         (a.ics != 1, "--ics"),
@@ -459,7 +485,7 @@ pub fn bifurcation(a: &BifurcationArgs, model: &str) -> Result<()> {
 }
 
 /// `slidemap trace --model FILE`.
-pub fn trace(a: &TraceArgs, model: &str) -> Result<()> {
+pub fn trace(a: &TraceArgs, model: System) -> Result<()> {
     let setup = setup(model, &a.model.set)?;
     let mut scratch = Vec::new();
     let period = setup.system.period(&setup.params()?, &mut scratch);

@@ -110,9 +110,12 @@ impl SweepArgs {
     }
 }
 
-pub fn run(a: SweepArgs) -> Result<()> {
+pub fn run(mut a: SweepArgs) -> Result<()> {
     if let Some(model) = &a.model.file {
-        return super::model::sweep(&a, model);
+        let backlash = &mut a.ensemble.model.backlash;
+        if let Some(model) = super::model::engine(model, backlash, a.model.run_time())? {
+            return super::model::sweep(&a, model);
+        }
     }
     let config = a.config()?;
     let r = sweep::run(&config, &Bar::default())?;

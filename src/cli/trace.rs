@@ -67,9 +67,11 @@ impl TraceArgs {
     }
 }
 
-pub fn run(a: TraceArgs) -> Result<()> {
+pub fn run(mut a: TraceArgs) -> Result<()> {
     if let Some(model) = &a.model_file {
-        return super::model::trace(&a, model);
+        if let Some(model) = super::model::engine(model, &mut a.model.backlash, false)? {
+            return super::model::trace(&a, model);
+        }
     }
     let r = trace::run(&a.config()?, &Bar::default())?;
     report(a.output.json, &r, || {

@@ -53,9 +53,12 @@ impl ValidateArgs {
     }
 }
 
-pub fn run(a: ValidateArgs) -> Result<()> {
+pub fn run(mut a: ValidateArgs) -> Result<()> {
     if let Some(model) = &a.model.file {
-        return super::model::validate(&a, model);
+        let backlash = &mut a.ensemble.model.backlash;
+        if let Some(model) = super::model::engine(model, backlash, a.model.run_time())? {
+            return super::model::validate(&a, model);
+        }
     }
     let r = validate::run(&a.config()?, &Bar::default())?;
     report(a.output.json, &r, || {

@@ -12,6 +12,7 @@ pub mod file;
 pub mod parse;
 pub mod wgsl;
 
+use crate::core::model::Backlash;
 use expr::{Graph, Id, Tape, Var};
 use file::{check_name, ModelFileError, Place, Raw, Written};
 use std::collections::{BTreeMap, HashMap};
@@ -280,6 +281,21 @@ impl System {
     /// The paper's system, the model that runs when none is given.
     pub fn paper() -> System {
         Self::shipped(SHIPPED[0].0).expect("the paper's model ships")
+    }
+
+    /// The built-in engine's backlash law when this model is one of the
+    /// paper's two shipped files, unchanged: slidemap carries those two
+    /// compiled (the built-in engine, its Taylor reference and its shader),
+    /// and the front ends run them there, so that the paper's map keeps its
+    /// bits and its speed. Any other text, a copy with one comment more
+    /// included, runs on the run-time path. The unit tests check that the
+    /// built-in fields, rates and Jacobians are these files'.
+    pub fn compiled(&self) -> Option<Backlash> {
+        [Backlash::Cubic, Backlash::Deadzone]
+            .into_iter()
+            .zip(&SHIPPED)
+            .find(|(_, (_, text))| self.text == *text)
+            .map(|(backlash, _)| backlash)
     }
 
     /// Reads a model from its text; `origin` names it in errors.
@@ -990,6 +1006,77 @@ mod tests {
         let mut s = Scratch::new();
         let period = paper.period(&paper.defaults(), &mut s).unwrap();
         close(period, std::f64::consts::TAU / 10.0, "period");
+    }
+
+    /// The paper's two files are what the built-in engine computes: at
+    /// points on both sides, and for the dead zone inside and outside its
+    /// kinks, the files' fields, rates and Jacobians equal the built-in
+    /// model's (its K-rates are the x3-rates, K of the file over Rl), and
+    /// only those two texts are taken as compiled.
+    #[test]
+    fn the_paper_files_are_the_built_in_model() {
+        use crate::core::model::{self as builtin, Jacobian, Mode, Params};
+        for (name, text) in &SHIPPED[..2] {
+            let sys = System::shipped(name).unwrap();
+            let backlash = sys.compiled().expect("a paper file is compiled");
+            let mut s = Scratch::new();
+            let mut points = points(&sys);
+            points.push((0.1, vec![0.4, -0.3, 9.7], sys.defaults()));
+            points.push((2.0, vec![-1.6, 0.8, 10.4], sys.defaults()));
+            for (t, x, p) in points {
+                let params = Params::from_array(p.clone().try_into().unwrap());
+                let c = params.coeffs::<f64>();
+                let x3 = [x[0], x[1], x[2]];
+                let forcing = (params.omega * t).sin();
+                for (side, mode) in [
+                    (Side::Minus, Mode::Omega1),
+                    (Side::Plus, Mode::Omega2),
+                    (Side::Sliding, Mode::Stick),
+                ] {
+                    let mut f = vec![0.0; 3];
+                    sys.field(side, t, &x, &p, &mut s, &mut f);
+                    let b = builtin::field_dyn(&c, backlash, x3, mode, forcing);
+                    for i in 0..3 {
+                        close(f[i], b[i], &format!("{name} {side:?} f[{i}]"));
+                    }
+                    let mut jac = vec![0.0; 9];
+                    sys.jacobian(side, t, &x, &p, &mut s, &mut jac);
+                    let sign = mode.friction_sign::<f64>();
+                    let j = Jacobian::at(&c, x3, sign, builtin::dg_dyn(backlash, x[0]));
+                    for col in 0..3 {
+                        let mut e = [0.0; 3];
+                        e[col] = 1.0;
+                        let b = j.apply(&c, e);
+                        for row in 0..3 {
+                            close(
+                                jac[row * 3 + col],
+                                b[row],
+                                &format!("{name} {side:?} J[{row}][{col}]"),
+                            );
+                        }
+                    }
+                }
+                let [h, k_minus, k_plus] = sys.switching(t, &x, &p, &mut s);
+                let (k1, k2) = builtin::k_rates_dyn(&c, backlash, x3);
+                close(h, builtin::slip(&c, x[2]), &format!("{name} h"));
+                close(k_minus, params.rl * k1, &format!("{name} K-"));
+                close(k_plus, params.rl * k2, &format!("{name} K+"));
+            }
+            let copy = System::parse(
+                "copy",
+                "copy.toml",
+                format!("{text}\n# a copy\n").as_bytes(),
+            )
+            .unwrap();
+            assert_eq!(
+                copy.compiled(),
+                None,
+                "{name}: a changed text runs at run time"
+            );
+        }
+        for (name, _) in &SHIPPED[2..] {
+            assert_eq!(System::shipped(name).unwrap().compiled(), None, "{name}");
+        }
     }
 
     /// The symbolic Jacobians, ∇h, ∂h/∂t and K± against dual numbers, at

@@ -499,6 +499,92 @@ impl Browser {
             .unwrap_or_default()
     }
 
+    /// The colour drawn at cell (`ix`, `iy`) of the map's canvas.
+    fn pixel(&self, (ix, iy): (usize, usize)) -> [u8; 3] {
+        let v = self.script(&format!(
+            "const c = document.getElementById('map'); const p = JSON.parse(c.dataset.plot);
+             const d = window.devicePixelRatio;
+             const x = Math.floor((p.left + ({ix} + 0.5) * p.width / p.nx) * d);
+             const y = Math.floor((p.top + (p.ny - 1 - {iy} + 0.5) * p.height / p.ny) * d);
+             return Array.from(c.getContext('2d').getImageData(x, y, 1, 1).data);"
+        ));
+        let v: Vec<u8> = v
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_u64().unwrap() as u8)
+            .collect();
+        [v[0], v[1], v[2]]
+    }
+
+    /// Shows observable `obs` of map `id`, and waits until it is drawn.
+    fn choose(&self, id: usize, obs: &str) {
+        self.script(&format!(
+            "const s = document.getElementById('observable'); s.value = '{obs}';
+             s.dispatchEvent(new Event('change'));"
+        ));
+        self.wait(&format!("document.body.dataset.drawn === '{id}:{obs}'"), 30);
+    }
+
+    /// Cell (`ix`, `iy`)'s centre on the page, in viewport pixels.
+    fn centre(&self, (ix, iy): (usize, usize)) -> (i64, i64) {
+        let v = self.script(&format!("return {CELL_CENTRE}({ix}, {iy});"));
+        (v[0].as_i64().unwrap(), v[1].as_i64().unwrap())
+    }
+
+    /// A drag from cell `from` (or `beyond` pixels past it) to cell `to`,
+    /// zooming at `side` cells a side.
+    fn drag(&self, from: (usize, usize), beyond: i64, to: (usize, usize), side: usize) {
+        self.script(&format!(
+            "document.getElementById('resolution').innerHTML = '<option>{side}</option>';"
+        ));
+        let (a, b) = (self.centre(from), self.centre(to));
+        let a = (a.0 - beyond, a.1 + beyond);
+        self.pointer(vec![
+            json!({"type": "pointerMove", "duration": 0, "origin": "viewport", "x": a.0, "y": a.1}),
+            json!({"type": "pointerDown", "button": 0}),
+            json!({"type": "pointerMove", "duration": 200, "origin": "viewport", "x": b.0, "y": b.1}),
+            json!({"type": "pointerUp", "button": 0}),
+        ]);
+    }
+
+    /// Points at cell `cell` and, with `click`, clicks it.
+    fn point(&self, (x, y): (i64, i64), click: bool) {
+        let mut moves = vec![
+            json!({"type": "pointerMove", "duration": 0, "origin": "viewport", "x": x, "y": y}),
+        ];
+        if click {
+            moves.push(json!({"type": "pointerDown", "button": 0}));
+            moves.push(json!({"type": "pointerUp", "button": 0}));
+        }
+        self.pointer(moves);
+    }
+
+    /// Hovers cell `cell`, waits for its values, and gives the rows of
+    /// the hover's tables that `rows` selects, as [label, value].
+    fn hover(&self, cell: (usize, usize), rows: &str) -> Value {
+        self.point(self.centre(cell), false);
+        self.wait(
+            &format!(
+                "document.getElementById('hover').dataset.cell === '{},{}'",
+                cell.0, cell.1
+            ),
+            30,
+        );
+        self.script(&format!(
+            "return Array.from(document.querySelectorAll('{rows}'))
+                    .map(r => [r.cells[0].textContent, r.cells[1].textContent]);"
+        ))
+    }
+
+    /// Console errors since the last look.
+    fn errors(&self) -> Vec<Value> {
+        self.console()
+            .into_iter()
+            .filter(|e| e["level"] == "SEVERE")
+            .collect()
+    }
+
     fn screenshot(&self, path: &Path) {
         let v = self.call("GET", "/screenshot", Value::Null);
         let bytes = decode_base64(v.as_str().unwrap());
@@ -660,11 +746,7 @@ fn the_page_in_chromium_draws_hovers_traces_and_zooms() {
     browser.go(&format!("{}/?token={}", served.base, served.token));
     browser.wait("document.body.dataset.ready", 120);
     let first_paint = browser.script("return window.slidemap.times.firstPaint");
-    let errors: Vec<Value> = browser
-        .console()
-        .into_iter()
-        .filter(|e| e["level"] == "SEVERE")
-        .collect();
+    let errors = browser.errors();
     assert!(errors.is_empty(), "console errors: {errors:?}");
 
     // The boundary points are drawn over the map, and can be hidden.
@@ -723,29 +805,8 @@ fn the_page_in_chromium_draws_hovers_traces_and_zooms() {
         }
         c
     };
-    let pixel = |(ix, iy): (usize, usize)| -> [u8; 3] {
-        let v = browser.script(&format!(
-            "const c = document.getElementById('map'); const p = JSON.parse(c.dataset.plot);
-             const d = window.devicePixelRatio;
-             const x = Math.floor((p.left + ({ix} + 0.5) * p.width / p.nx) * d);
-             const y = Math.floor((p.top + (p.ny - 1 - {iy} + 0.5) * p.height / p.ny) * d);
-             return Array.from(c.getContext('2d').getImageData(x, y, 1, 1).data);"
-        ));
-        let v: Vec<u8> = v
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|x| x.as_u64().unwrap() as u8)
-            .collect();
-        [v[0], v[1], v[2]]
-    };
-    let choose = |obs: &str| {
-        browser.script(&format!(
-            "const s = document.getElementById('observable'); s.value = '{obs}';
-             s.dispatchEvent(new Event('change'));"
-        ));
-        browser.wait(&format!("document.body.dataset.drawn === '0:{obs}'"), 30);
-    };
+    let pixel = |cell| browser.pixel(cell);
+    let choose = |obs: &str| browser.choose(0, obs);
     choose("regime");
     for &(ix, iy) in &cells {
         let regime = text_of(&table, "regime", iy * nx + ix);
@@ -767,29 +828,13 @@ fn the_page_in_chromium_draws_hovers_traces_and_zooms() {
     }
 
     // Hovering a cell shows its parameters.
-    let centre = |(ix, iy): (usize, usize)| -> (i64, i64) {
-        let v = browser.script(&format!("return {CELL_CENTRE}({ix}, {iy});"));
-        (v[0].as_i64().unwrap(), v[1].as_i64().unwrap())
-    };
+    let centre = |cell| browser.centre(cell);
     let stick_slip = (0..nx * ny)
         .find(|&k| text_of(&table, "regime", k) == "stick_slip")
         .expect("a stick-slip cell");
     let cell = (stick_slip % nx, stick_slip / nx);
     let (x, y) = centre(cell);
-    browser.pointer(vec![
-        json!({"type": "pointerMove", "duration": 0, "origin": "viewport", "x": x, "y": y}),
-    ]);
-    browser.wait(
-        &format!(
-            "document.getElementById('hover').dataset.cell === '{},{}'",
-            cell.0, cell.1
-        ),
-        30,
-    );
-    let shown: Value = browser.script(
-        "return Array.from(document.querySelectorAll('#hover-params tr'))
-                .map(r => [r.cells[0].textContent, r.cells[1].textContent]);",
-    );
+    let shown = browser.hover(cell, "#hover-params tr");
     for (k, axis) in [&config.grid.x.name, &config.grid.y.name]
         .iter()
         .enumerate()
@@ -808,11 +853,7 @@ fn the_page_in_chromium_draws_hovers_traces_and_zooms() {
     }
 
     // Clicking it gives the trace `slidemap trace` gives at its parameters.
-    browser.pointer(vec![
-        json!({"type": "pointerMove", "duration": 0, "origin": "viewport", "x": x, "y": y}),
-        json!({"type": "pointerDown", "button": 0}),
-        json!({"type": "pointerUp", "button": 0}),
-    ]);
+    browser.point((x, y), true);
     browser.wait(
         &format!(
             "document.getElementById('trace').dataset.cell === '{},{}'",
@@ -847,19 +888,7 @@ fn the_page_in_chromium_draws_hovers_traces_and_zooms() {
 
     // Dragging a rectangle sweeps it again, as `slidemap sweep` would.
     // A drag from cell `from` (or `beyond` pixels past it) to cell `to`.
-    let drag_beyond = |from: (usize, usize), beyond: i64, to: (usize, usize), side: usize| {
-        browser.script(&format!(
-            "document.getElementById('resolution').innerHTML = '<option>{side}</option>';"
-        ));
-        let (a, b) = (centre(from), centre(to));
-        let a = (a.0 - beyond, a.1 + beyond);
-        browser.pointer(vec![
-            json!({"type": "pointerMove", "duration": 0, "origin": "viewport", "x": a.0, "y": a.1}),
-            json!({"type": "pointerDown", "button": 0}),
-            json!({"type": "pointerMove", "duration": 200, "origin": "viewport", "x": b.0, "y": b.1}),
-            json!({"type": "pointerUp", "button": 0}),
-        ]);
-    };
+    let drag_beyond = |from, beyond, to, side| browser.drag(from, beyond, to, side);
     let drag = |from, to, side| drag_beyond(from, 0, to, side);
     let (from, to) = ((nx / 5, ny / 5), (nx * 3 / 5, ny * 3 / 5));
     drag(from, to, zoom_side);
@@ -984,4 +1013,210 @@ fn the_page_in_chromium_draws_hovers_traces_and_zooms() {
     eprintln!(
         "explore latency ({nx}x{ny} map): first paint {first_paint} ms, click to trace {trace_ms} ms, {zoom_side}x{zoom_side} zoom {zoom_ms} ms; closing the page cancelled its zoom in {cancelled_after:.2} s"
     );
+}
+
+/// The page on a model file's map, the Stribeck belt (model B): each
+/// cell drawn in its regime's colour of the model's words, a hover that
+/// shows the model's symbols and the cell's values, a click whose trace
+/// `slidemap trace --model` gives again, and a zoom that `slidemap sweep
+/// --model` computes again, cell for cell.
+#[test]
+fn the_page_in_chromium_browses_a_model_files_map() {
+    let Some(browser) = Browser::start() else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let map_dir = tmp.path().join("belt");
+    common::slidemap()
+        .args([
+            "sweep",
+            "--model",
+            "stribeck_belt",
+            "--x",
+            "A=1:20:24",
+            "--y",
+            "v_s=0.1:2:20",
+        ])
+        .args([
+            "--transient",
+            "30",
+            "--window",
+            "20",
+            "--backend",
+            "cpu",
+            "--out",
+        ])
+        .arg(&map_dir)
+        .assert()
+        .success();
+    let map = slidemap::study::model_map::open(&map_dir).unwrap();
+    let (nx, ny) = (24, 20);
+    let columns = map.columns();
+    let column = |name: &str| &columns.iter().find(|c| c.0 == name).unwrap().1;
+    let regime = |k: usize| slidemap::io::export::cell_text(column("regime").cell(k));
+    let served = Served::start(&map_dir, &[]);
+    browser.go(&format!("{}/?token={}", served.base, served.token));
+    browser.wait("document.body.dataset.ready", 120);
+    let errors = browser.errors();
+    assert!(errors.is_empty(), "console errors: {errors:?}");
+    let described = served.json("/api/map", "id=0");
+    assert_eq!(described["x"]["label"], "A");
+    assert_eq!(described["y"]["label"], "vₛ (m/s)");
+
+    // Each regime's cells in the colour its legend gives it, in the
+    // model's words: three regimes on this plane.
+    browser.choose(0, "regime");
+    let legend = served.json("/api/view", "id=0&obs=regime")["legend"]["classes"].clone();
+    let colour = |name: &str| -> [u8; 3] {
+        let hex = legend
+            .as_array()
+            .unwrap()
+            .iter()
+            // Named with the share of cells: "stick (4.0 %)".
+            .find(|c| {
+                c["name"]
+                    .as_str()
+                    .unwrap()
+                    .starts_with(&format!("{name} ("))
+            })
+            .unwrap_or_else(|| panic!("no legend entry {name}: {legend}"))["colour"]
+            .as_str()
+            .unwrap()
+            .to_string();
+        let byte = |i: usize| u8::from_str_radix(&hex[1 + 2 * i..3 + 2 * i], 16).unwrap();
+        [byte(0), byte(1), byte(2)]
+    };
+    let mut seen = std::collections::BTreeSet::new();
+    for k in (0..nx * ny).step_by(7) {
+        let name = regime(k);
+        assert_eq!(
+            browser.pixel((k % nx, k / nx)),
+            colour(&name),
+            "cell {k}, {name}"
+        );
+        seen.insert(name);
+    }
+    assert_eq!(
+        seen.into_iter().collect::<Vec<_>>(),
+        ["slow slip", "slow slip + stick", "stick"]
+    );
+
+    // Hovering a cell that sticks for part of the window shows its
+    // parameters by the model's symbols, and its values.
+    let k = (0..nx * ny)
+        .find(|&k| regime(k) == "slow slip + stick")
+        .unwrap();
+    let cell = (k % nx, k / nx);
+    let at = browser.centre(cell);
+    let shown = browser.hover(cell, "#hover-params tr, #hover-values tr");
+    let row = |label: &str| -> String {
+        shown
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|r| r[0] == label)
+            .unwrap_or_else(|| panic!("no row {label}: {shown}"))[1]
+            .as_str()
+            .unwrap()
+            .to_string()
+    };
+    let real = |name: &str| match column(name) {
+        slidemap::Values::Real(v) => v[k],
+        _ => unreachable!(),
+    };
+    assert_eq!(row("A (A)").parse::<f64>().unwrap(), real("A"));
+    assert_eq!(row("vₛ (v_s)").parse::<f64>().unwrap(), real("v_s"));
+    assert_eq!(row("γ (gamma)"), "3");
+    assert_eq!(row("regime"), "slow slip + stick");
+    assert_eq!(
+        row("share_sliding").parse::<f64>().unwrap(),
+        real("share_sliding")
+    );
+
+    // Clicking it traces it by the reference; `slidemap trace --model`
+    // at the command the page shows gives the same share of stick.
+    browser.point(at, true);
+    browser.wait(
+        &format!(
+            "document.getElementById('trace').dataset.cell === '{},{}'",
+            cell.0, cell.1
+        ),
+        120,
+    );
+    let page_share: f64 = browser
+        .script("return document.getElementById('trace-summary').dataset.duty")
+        .as_str()
+        .unwrap()
+        .parse()
+        .unwrap();
+    let command = browser.script("return document.getElementById('trace-command').textContent");
+    let report: Value = serde_json::from_str(&run_shown(
+        command.as_str().unwrap(),
+        &[
+            "--json",
+            "--out",
+            tmp.path().join("trace").to_str().unwrap(),
+        ],
+    ))
+    .unwrap();
+    assert_eq!(
+        page_share,
+        report["shares"]["stick"].as_f64().unwrap(),
+        "{command}"
+    );
+    // The ensemble's f32 share of the window agrees with it.
+    assert!(
+        (page_share - real("share_sliding")).abs() < 1e-2,
+        "{page_share}"
+    );
+    let svg = browser.script("return document.getElementById('trace-history').src");
+    assert!(svg.as_str().unwrap().starts_with("blob:"), "{svg}");
+
+    // A zoom is the map `slidemap sweep --model` computes at its command.
+    browser.drag((nx / 5, ny / 5), 0, (nx * 3 / 5, ny * 3 / 5), 12);
+    browser.wait("document.body.dataset.drawn === '1:regime'", 300);
+    let zoomed = served.json("/api/map", "id=1");
+    assert_eq!(zoomed["parent"], 0);
+    assert_eq!(zoomed["x"]["count"], 12);
+    let exported = tmp.path().join("exported.parquet");
+    std::fs::write(
+        &exported,
+        served.bytes("/api/export", "id=1&format=parquet"),
+    )
+    .unwrap();
+    let swept = tmp.path().join("swept");
+    run_shown(
+        zoomed["command"].as_str().unwrap(),
+        &["--out", swept.to_str().unwrap()],
+    );
+    let rows = |path: &Path| {
+        let t = slidemap::io::dataset::read(path).unwrap();
+        let names: Vec<(String, slidemap::core::observe::Kind)> =
+            slidemap::study::model_map::open(&swept)
+                .unwrap()
+                .columns()
+                .iter()
+                .map(|(n, v)| (n.clone(), v.kind()))
+                .collect();
+        let kinds: Vec<(&str, slidemap::core::observe::Kind)> =
+            names.iter().map(|(n, k)| (n.as_str(), *k)).collect();
+        let mut out = Vec::new();
+        t.for_each_row(&kinds, |cells| {
+            out.push(
+                cells
+                    .iter()
+                    .map(|c| slidemap::io::export::cell_text(*c))
+                    .collect::<Vec<_>>(),
+            );
+            Ok(())
+        })
+        .unwrap();
+        (t.metadata.get("model_hash").cloned(), out)
+    };
+    let (hash, got) = rows(&exported);
+    assert_eq!(hash.as_deref(), Some(map.system().hash.as_str()));
+    assert_eq!(got.len(), 12 * 12);
+    assert_eq!(got, rows(&swept.join("map.parquet")).1);
+    let errors = browser.errors();
+    assert!(errors.is_empty(), "console errors: {errors:?}");
 }

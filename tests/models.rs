@@ -330,6 +330,8 @@ fn a_model_map_is_named_after_its_model() {
             "20",
             "--precision",
             "f64",
+            "--format",
+            "csv",
             "--out",
         ])
         .arg(&out)
@@ -364,14 +366,19 @@ fn a_model_map_is_named_after_its_model() {
     for file in ["regime.png", "sliding.png"] {
         assert!(out.join(file).is_file(), "{file}");
     }
-    // The explore page does not show a model's map yet, and says so.
-    let assert = crate::common::slidemap()
-        .args(["explore", "--port", "0"])
-        .arg(&out)
-        .assert()
-        .failure();
-    let stderr = String::from_utf8_lossy(&assert.get_output().stderr).to_string();
-    assert!(stderr.contains("holds a model file's map"), "{stderr}");
+    // The paper's reader refuses the folder, naming the one that reads
+    // it; that one reads every cell back as it was written.
+    let refused = slidemap::open_map(&out).unwrap_err().to_string();
+    assert!(refused.contains("holds a model file's map"), "{refused}");
+    let opened = slidemap::study::model_map::open(&out).unwrap();
+    let written: Vec<String> = table.lines().skip(1).map(String::from).collect();
+    let again = dir.path().join("again");
+    std::fs::create_dir(&again).unwrap();
+    opened
+        .write_table(&again, slidemap::io::table::TableFormat::Csv)
+        .unwrap();
+    let read_back = std::fs::read_to_string(again.join("map.csv")).unwrap();
+    assert_eq!(read_back.lines().skip(1).collect::<Vec<_>>(), written);
 }
 
 /// A bad model file is refused before any work, in one line that names
@@ -746,5 +753,68 @@ fn the_papers_file_runs_compiled_and_any_other_text_at_run_time() {
     crate::common::one_error(
         &String::from_utf8_lossy(&assert.get_output().stderr),
         &["--backlash", "relative_rotation_deadzone"],
+    );
+}
+
+/// The model map reader trusts no row order: rows shuffled read back to
+/// the same map, and a row of a cell outside the grid, a cell twice, or
+/// a row whose axis value is not its cell's is refused, naming the row.
+#[test]
+fn a_model_maps_reader_places_every_row_and_refuses_a_misplaced_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("map");
+    crate::common::slidemap()
+        .args(["sweep", "--model", "coulomb_oscillator", "--x", "F=0:1.2:4"])
+        .args([
+            "--y",
+            "omega=0.4:0.8:3",
+            "--transient",
+            "30",
+            "--window",
+            "10",
+        ])
+        .args(["--format", "csv", "--out"])
+        .arg(&out)
+        .assert()
+        .success();
+    let csv = out.join("map.csv");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let (header, rows) = text.split_once('\n').unwrap();
+    let rows: Vec<&str> = rows.lines().collect();
+    let original = slidemap::study::model_map::open(&out).unwrap().outcomes;
+    let write = |rows: &[String]| {
+        std::fs::write(&csv, format!("{header}\n{}\n", rows.join("\n"))).unwrap();
+    };
+    let mut shuffled: Vec<String> = rows.iter().rev().map(|r| r.to_string()).collect();
+    shuffled.swap(0, 5);
+    write(&shuffled);
+    assert_eq!(
+        slidemap::study::model_map::open(&out).unwrap().outcomes,
+        original
+    );
+    let refused = |rows: Vec<String>, needle: &str| {
+        write(&rows);
+        let e = slidemap::study::model_map::open(&out)
+            .err()
+            .expect("refused")
+            .to_string();
+        assert!(e.contains(needle), "{e}");
+    };
+    let mut twice: Vec<String> = rows.iter().map(|r| r.to_string()).collect();
+    twice[1] = twice[0].clone();
+    refused(twice, "row 2 is a second row of cell (0, 0)");
+    let mut outside: Vec<String> = rows.iter().map(|r| r.to_string()).collect();
+    let mut fields: Vec<&str> = outside[0].split(',').collect();
+    fields[2] = "9";
+    outside[0] = fields.join(",");
+    refused(outside, "row 1 names cell (9, 0), outside the 4 by 3 grid");
+    let mut moved: Vec<String> = rows.iter().map(|r| r.to_string()).collect();
+    let mut fields: Vec<&str> = moved[0].split(',').collect();
+    fields[0] = "0.5";
+    moved[0] = fields.join(",");
+    refused(moved, "row 1 has F = 0.5");
+    refused(
+        rows[1..].iter().map(|r| r.to_string()).collect(),
+        "cell (0, 0) has no row",
     );
 }

@@ -256,7 +256,7 @@ def sweep(
                 native = _slidemap.model_sweep(
                     model._native, x, y, common, _number("dt", dt), out=folder, progress=call
                 )
-                return ModelMap(folder, model, json.loads(native))
+                return ModelMap(_slidemap.open_model_map(folder), model, json.loads(native))
         backlash = model.compiled
     if out is not None:
         raise SettingError(
@@ -324,6 +324,12 @@ def _model_line(transient, window, set, x0) -> Dict[str, Any]:
     )
 
 
+def _window_start(transient: float, end: float) -> float:
+    """Where a model trace's window starts: at the transient, or at 0 for
+    a run that ends before it."""
+    return transient if transient < end else 0.0
+
+
 def _run_time(model: Model, period_max: Optional[int] = None) -> bool:
     """Whether ``model`` runs on the run-time path: any model but the
     paper's two files unchanged, which run compiled on the built-in engine
@@ -342,10 +348,21 @@ def _start(x0: Optional[Sequence[float]]) -> Optional[List[float]]:
     return [_number(f"x0[{i}]", v) for i, v in enumerate(values)]
 
 
-def open_map(path: Union[str, Path]) -> Map:
+def open_map(path: Union[str, Path]) -> Union[Map, ModelMap]:
     """The map of a folder written by ``slidemap sweep`` or ``slidemap
-    merge`` (its ``map.parquet``), checked as the command line checks it."""
-    return Map(_slidemap.open_map(Path(path)))
+    merge`` (its ``map.parquet``), checked as the command line checks it;
+    a :class:`ModelMap` for a folder of ``slidemap sweep --model``, its
+    model the text kept in its run.json."""
+    path = Path(path)
+    try:
+        command = json.loads((path / "run.json").read_text()).get("command")
+    except (OSError, ValueError, AttributeError):
+        command = None
+    if command == "model-sweep":
+        raw = _slidemap.open_model_map(path)
+        model = Model(raw["text"], name=raw["id"])
+        return ModelMap(raw, model, {"backend": raw["backend"], "seconds": raw["seconds"]})
+    return Map(_slidemap.open_map(path))
 
 
 class Trace:
@@ -383,8 +400,10 @@ def trace(
     ``out`` the command line's files (trace.csv, events.csv, trace.png,
     run.json) are kept in that folder. With ``model`` (a :class:`Model`),
     the run is of your own system: its samples (t, its states, the side)
-    and its switches between sides, and with ``lyapunov`` its spectrum
-    (``summary["exponents"]``, one a state). The paper's model files run
+    and its switches between sides, its share of the window (from
+    ``transient`` on, or the whole run if it ends sooner) on each side (``summary["shares"]``), and with
+    ``lyapunov`` its spectrum (``summary["exponents"]``, one a state),
+    measured over the window too. The paper's model files run
     as without ``model``, on the built-in engine."""
     backlash = "cubic"
     if model is not None and not _run_time(_model_of(model)):
@@ -404,6 +423,7 @@ def trace(
             model._native,
             _settings(set),
             end,
+            _window_start(_number("transient", transient), end),
             _number("dt_out", dt_out),
             _start(x0),
             _flag("lyapunov", lyapunov),

@@ -85,21 +85,26 @@ class Model:
 
 class ModelMap:
     """A finished map of a model over two of its parameters (or initial
-    states), one cell per instance, read from its ``map.csv``.
+    states), one cell per instance, every row at the cell its indices
+    name (as read from its folder by the native reader, which refuses a
+    row outside the grid, a cell twice, or axis values not its cell's).
 
     ``map[name]`` is the 2-D array of a column, rows along ``y`` and
     columns along ``x``; :meth:`to_xarray` and :meth:`to_pandas` give the
     whole map.
     """
 
-    def __init__(self, folder: Path, model: Model, report: Dict[str, Any]):
+    def __init__(self, raw: Dict[str, Any], model: Model, report: Dict[str, Any]):
         import pandas as pd
 
-        table = pd.read_csv(folder / "map.csv", keep_default_na=False, na_values=["NaN"])
-        # Shares and states are real numbers even where a map's are all 0.
-        for name in table.columns:
-            if name.startswith("share_") or name.endswith("_end"):
-                table[name] = table[name].astype(np.float64)
+        columns = {}
+        for name, values in raw["columns"]:
+            if name in raw["categories"]:
+                values = np.array(raw["categories"][name], dtype=object)[values]
+            elif values.dtype == np.bool_:
+                values = values.astype(np.int64)
+            columns[name] = values
+        table = pd.DataFrame(columns)
         self._table = table
         self.model = model
         #: What ran, as run.json's summary has it.
@@ -108,10 +113,8 @@ class ModelMap:
         #: The parameter (or start) along each axis.
         self.x: str = names[0]
         self.y: str = names[1]
-        nx = int(table["ix"].max()) + 1
-        ny = int(table["iy"].max()) + 1
         #: (rows, columns): the counts along y and x.
-        self.shape: Tuple[int, int] = (ny, nx)
+        self.shape: Tuple[int, int] = tuple(raw["shape"])
         self.backend: str = report.get("backend", "")
 
     @property

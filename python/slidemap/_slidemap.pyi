@@ -67,6 +67,7 @@ def model_trace(
     model: NativeModel,
     set: Any,
     t_end: float,
+    t_window: float,
     dt_out: float,
     x0: Optional[Any],
     lyapunov: bool,
@@ -105,6 +106,9 @@ def model_boundary(
     progress: Watcher = None,
 ) -> str:
     """A model's changes of regime along one parameter into folder ``out``; the report as JSON."""
+
+def open_model_map(path: Path) -> Dict[str, Any]:
+    """A model map folder's placed columns, its model's text, and how it ran."""
 
 def devices() -> str:
     """The GPU adapters wgpu sees, as JSON."""

@@ -296,17 +296,17 @@ fn json(report: &impl serde::Serialize) -> String {
     serde_json::to_string(report).expect("a report serialises")
 }
 
-/// A map's table for Python: its columns as numpy arrays (in table
-/// order), each categorical column's categories, and the metadata.
-fn map_dict<'py>(
+/// Columns as numpy arrays into `out` (`columns`, in table order, and
+/// each categorical column's `categories`).
+fn columns_into<'py, N: AsRef<str>>(
     py: Python<'py>,
-    config: &MapConfig,
-    table: MapTable,
-) -> PyResult<Bound<'py, PyDict>> {
-    let out = PyDict::new(py);
+    out: &Bound<'py, PyDict>,
+    table: Vec<(N, Values)>,
+) -> PyResult<()> {
     let columns = PyList::empty(py);
     let categories = PyDict::new(py);
-    for (name, values) in table.columns {
+    for (name, values) in table {
+        let name = name.as_ref();
         let array = match values {
             Values::Real(v) => PyArray1::from_vec(py, v).into_any(),
             Values::Count(v) => PyArray1::from_vec(py, v).into_any(),
@@ -323,6 +323,18 @@ fn map_dict<'py>(
     }
     out.set_item("columns", columns)?;
     out.set_item("categories", categories)?;
+    Ok(())
+}
+
+/// A map's table for Python: its columns as numpy arrays (in table
+/// order), each categorical column's categories, and the metadata.
+fn map_dict<'py>(
+    py: Python<'py>,
+    config: &MapConfig,
+    table: MapTable,
+) -> PyResult<Bound<'py, PyDict>> {
+    let out = PyDict::new(py);
+    columns_into(py, &out, table.columns)?;
     let metadata = PyDict::new(py);
     for (k, v) in table.metadata {
         metadata.set_item(k, v)?;
@@ -371,6 +383,23 @@ fn open_map<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyDict>>
     out.set_item("backend", config.backend.as_str())?;
     out.set_item("device", py.None())?;
     out.set_item("seconds", py.None())?;
+    Ok(out)
+}
+
+/// The map of a folder written by `sweep --model` (`slidemap.open_map`,
+/// and `slidemap.sweep(model=...)` after it ran): its columns with every
+/// row at its cell, the model's text, and how it ran.
+#[pyfunction]
+fn open_model_map<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyDict>> {
+    let map = run(py, None, |_| slidemap::study::model_map::open(&path))?;
+    let out = PyDict::new(py);
+    columns_into(py, &out, map.columns())?;
+    let sys = map.system();
+    out.set_item("text", sys.text.as_str())?;
+    out.set_item("id", sys.id.as_str())?;
+    out.set_item("shape", (map.config.y.count, map.config.x.count))?;
+    out.set_item("backend", map.backend.as_str())?;
+    out.set_item("seconds", map.seconds)?;
     Ok(out)
 }
 
@@ -730,6 +759,8 @@ fn model_map_config(
         precision: precision(py, &common.precision)?,
         gpu,
         figures: Default::default(),
+        // Python's ModelMap reads map.csv.
+        format: slidemap::io::table::TableFormat::Csv,
         out,
         model: setup,
     })
@@ -751,7 +782,10 @@ fn model_sweep(
     progress: Option<Bound<'_, PyAny>>,
 ) -> PyResult<String> {
     let config = model_map_config(py, model, (x, y), common, dt, out)?;
-    run(py, progress.as_ref(), |w| model::map(&config, w)).map(|r| json(&r))
+    run(py, progress.as_ref(), |w| {
+        slidemap::study::model_map::map(&config, w)
+    })
+    .map(|r| json(&r))
 }
 
 /// A model's ensembles against its reference into folder `out`
@@ -854,13 +888,14 @@ fn model_boundary(
 /// A model's reference run into folder `out` (`slidemap.trace(model=...)`);
 /// its report as JSON.
 #[pyfunction]
-#[pyo3(signature = (model, set, t_end, dt_out, x0, lyapunov, out, progress=None))]
+#[pyo3(signature = (model, set, t_end, t_window, dt_out, x0, lyapunov, out, progress=None))]
 #[allow(clippy::too_many_arguments)] // The Python signature's, with `py`.
 fn model_trace(
     py: Python<'_>,
     model: &NativeModel,
     set: Vec<(String, f64)>,
     t_end: f64,
+    t_window: f64,
     dt_out: f64,
     x0: Option<Vec<f64>>,
     lyapunov: bool,
@@ -880,6 +915,7 @@ fn model_trace(
         model: setup,
         x0,
         t_end,
+        t_window,
         shown: period.unwrap_or(1.0) * 5.0,
         samples: 1.0 / dt_out,
         rtol: 1e-10,
@@ -924,6 +960,7 @@ fn _slidemap(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Served>()?;
     m.add_class::<NativeModel>()?;
     m.add_function(wrap_pyfunction!(model_validate, m)?)?;
+    m.add_function(wrap_pyfunction!(open_model_map, m)?)?;
     m.add_function(wrap_pyfunction!(model_bifurcation, m)?)?;
     m.add_function(wrap_pyfunction!(model_boundary, m)?)?;
     m.add_function(wrap_pyfunction!(model_sweep, m)?)?;

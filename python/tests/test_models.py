@@ -75,8 +75,17 @@ def test_a_model_from_a_string_maps_and_opens_as_xarray(cli, tmp_path):
     path.write_text(COULOMB)
     out = tmp_path / "map"
     cli("sweep", "--model", path, "--x", "F=0:1.2:4", "--y", "omega=0.5:1.5:3",
-        "--transient", 60, "--window", 20, "--out", out)  # fmt: skip
+        "--transient", 60, "--window", 20, "--format", "csv", "--out", out)  # fmt: skip
     assert_frame_equal(m.to_pandas(), pd.read_csv(out / "map.csv"), check_exact=True, check_dtype=False)
+    # open_map reads a model's folder back, CSV or Parquet (the default),
+    # with its model from the text its run.json keeps.
+    parquet = tmp_path / "parquet"
+    cli("sweep", "--model", path, "--x", "F=0:1.2:4", "--y", "omega=0.5:1.5:3",
+        "--transient", 60, "--window", 20, "--out", parquet)  # fmt: skip
+    for folder in (out, parquet):
+        opened = slidemap.open_map(folder)
+        assert isinstance(opened, slidemap.ModelMap) and opened.model.hash == model.hash
+        assert_frame_equal(opened.to_pandas(), m.to_pandas(), check_exact=True, check_dtype=False)
 
 
 def test_a_model_trace_gives_its_states_and_switches():

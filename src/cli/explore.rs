@@ -1,8 +1,8 @@
-//! `slidemap explore`: a map folder (or, without one, the paper's map,
-//! computed first) on a local web page, served until Ctrl-C
-//! ([`slidemap::explore`]).
+//! `slidemap explore`: a map folder (or, without one, the paper's map or
+//! a model file's, computed first) on a local web page, served until
+//! Ctrl-C ([`slidemap::explore`]).
 
-use super::{width_arg, BackendArgs, Bar};
+use super::{axis_arg, width_arg, BackendArgs, Bar, EnsembleArgs};
 use anyhow::Result;
 use clap::Args;
 use slidemap::explore::{ExploreConfig, Explorer};
@@ -14,9 +14,21 @@ use std::sync::atomic::AtomicBool;
 
 #[derive(Debug, Clone, Args)]
 pub struct ExploreArgs {
-    /// A map folder written by `slidemap sweep` or `merge` (default: the
-    /// paper's map, computed first, in memory).
+    /// A map folder written by `slidemap sweep` (`--model` included) or
+    /// `merge` (default: the paper's map, or with --model a model file's,
+    /// computed first, in memory).
     pub dir: Option<PathBuf>,
+    /// Without a folder: the map's x axis, NAME=START:END:COUNT (default
+    /// fs=0:3:256; with --model, required).
+    #[arg(long, conflicts_with = "dir")]
+    pub x: Option<String>,
+    /// Without a folder: the map's y axis (default f0=2:5:256).
+    #[arg(long, conflicts_with = "dir")]
+    pub y: Option<String>,
+    #[command(flatten)]
+    pub model: super::model::ModelMapArgs,
+    #[command(flatten)]
+    pub ensemble: EnsembleArgs,
     /// Draw the boundary points of a `slidemap boundary` result over the
     /// maps (its folder, or its boundary.csv).
     #[arg(long, value_name = "DIR")]
@@ -44,13 +56,27 @@ pub struct ExploreArgs {
     pub backend: BackendArgs,
 }
 
-pub fn run(a: ExploreArgs) -> Result<()> {
+pub fn run(mut a: ExploreArgs) -> Result<()> {
+    let mut model = None;
+    if let Some(text) = &a.model.file {
+        if a.dir.is_some() {
+            anyhow::bail!("--model computes a map; a folder is a map already (its model is the one kept in its run.json)");
+        }
+        let backlash = &mut a.ensemble.model.backlash;
+        if let Some(system) = super::model::engine(text, backlash, a.model.run_time())? {
+            model = Some(super::model::explore_config(&a, system)?);
+        }
+    }
     let config = ExploreConfig {
         dir: a.dir.clone(),
         sweep: SweepConfig {
+            x: axis_arg(a.x.as_deref().unwrap_or("fs=0:3:256"), "--x")?,
+            y: axis_arg(a.y.as_deref().unwrap_or("f0=2:5:256"), "--y")?,
+            ensemble: a.ensemble.ensemble()?,
             device: a.backend.device(),
             ..SweepConfig::default()
         },
+        model,
         boundary: a.boundary.clone(),
         host: a.host,
         port: a.port,
@@ -60,10 +86,16 @@ pub fn run(a: ExploreArgs) -> Result<()> {
         },
         memory: a.memory,
     };
-    if a.dir.is_none() {
-        eprintln!(
-            "slidemap: no map folder given: computing the paper's map (fs x f0, 256 x 256) first"
-        );
+    match (&a.dir, &config.model) {
+        (Some(_), _) => {}
+        (None, Some(m)) => eprintln!(
+            "slidemap: computing the map of the model '{}' ({} x {}) first",
+            m.model.system.id, m.x.name, m.y.name
+        ),
+        (None, None) => eprintln!(
+            "slidemap: no map folder given: computing the paper's map ({} x {}, {} x {}) first",
+            config.sweep.x.name, config.sweep.y.name, config.sweep.x.count, config.sweep.y.count
+        ),
     }
     let explorer = Explorer::open(&config, &Bar::default())?;
     let url = explorer.url().to_string();

@@ -6,6 +6,7 @@
 use super::bench::BenchArgs;
 use super::bifurcation::{BifurcationArgs, SectionVar, Var};
 use super::boundary::BoundaryArgs;
+use super::explore::ExploreArgs;
 use super::sweep::SweepArgs;
 use super::trace::TraceArgs;
 use super::validate::ValidateArgs;
@@ -252,24 +253,32 @@ pub fn sweep(a: &SweepArgs, model: System) -> Result<()> {
         a.figures.style(),
         a.output.dir("out/sweep"),
     )?;
-    // `auto` keeps to the CPU ensemble: a model's kernel has not been
-    // measured on a hardware GPU yet, and on a software one it is slower.
-    if a.device.backend == BackendChoice::Gpu {
-        let choice = a.device.adapter.clone().unwrap_or_default();
-        let Some(gpu) = slidemap::ensemble::gpu::GpuContext::open_choice(&choice)? else {
-            bail!("--backend gpu: this machine has no GPU adapter (slidemap devices lists them)");
-        };
-        config.gpu = Some(gpu);
-    } else if a.device.adapter.is_some() {
-        bail!("--adapter chooses a GPU; with --model it needs --backend gpu");
-    }
-    let r = model::map(&config, &Bar::default())?;
+    config.gpu = model_gpu(&a.device)?;
+    config.format = a.format;
+    let r = slidemap::study::model_map::map(&config, &Bar::default())?;
     report(a.output.json, &r, || {
         println!(
             "{} instances on {} in {:.2} s ({:.3e} instance-steps/s); regimes {:?}; {} diverged; wrote {}",
             r.instances, r.backend, r.seconds, r.instance_steps_per_second, r.regimes, r.diverged, r.out
         );
     })
+}
+
+/// The GPU a model's map runs on: with `--backend gpu` only. `auto` keeps
+/// to the CPU ensemble: a model's kernel has not been measured on a
+/// hardware GPU yet, and on a software one it is slower.
+fn model_gpu(b: &super::BackendArgs) -> Result<Option<Arc<slidemap::ensemble::gpu::GpuContext>>> {
+    if b.backend == BackendChoice::Gpu {
+        let choice = b.adapter.clone().unwrap_or_default();
+        let Some(gpu) = slidemap::ensemble::gpu::GpuContext::open_choice(&choice)? else {
+            bail!("--backend gpu: this machine has no GPU adapter (slidemap devices lists them)");
+        };
+        return Ok(Some(gpu));
+    }
+    if b.adapter.is_some() {
+        bail!("--adapter chooses a GPU; with --model it needs --backend gpu");
+    }
+    Ok(None)
 }
 
 /// The axes a model's command needs, parsed for the model.
@@ -318,9 +327,26 @@ fn map_config(
         precision,
         gpu: None,
         figures,
+        format: slidemap::io::table::TableFormat::Csv,
         out,
         model: setup,
     })
+}
+
+/// The model map `slidemap explore --model FILE` computes first.
+pub fn explore_config(a: &ExploreArgs, model: System) -> Result<ModelMapConfig> {
+    let setup = setup(model, &a.ensemble.model.set)?;
+    let mut config = map_config(
+        setup,
+        (&a.x, &a.y),
+        &a.ensemble,
+        (a.model.dt, a.model.period_max),
+        a.backend.precision,
+        slidemap::FigureStyle::default(),
+        std::path::PathBuf::new(),
+    )?;
+    config.gpu = model_gpu(&a.backend)?;
+    Ok(config)
 }
 
 /// `slidemap validate --model FILE`.
@@ -494,6 +520,13 @@ pub fn trace(a: &TraceArgs, model: System) -> Result<()> {
     let config = ModelTraceConfig {
         x0: a.x0.as_deref().map(start_arg).transpose()?,
         t_end,
+        // The window starts after the transient, or at 0 for a run that
+        // ends before it.
+        t_window: if times.transient < t_end {
+            times.transient
+        } else {
+            0.0
+        },
         // The figure's periods, or as many time units for an autonomous model.
         shown: period.unwrap_or(1.0) * a.plot_periods as f64,
         samples: 1.0 / a.dt_out,

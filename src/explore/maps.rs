@@ -1,12 +1,15 @@
 //! The maps a page browses, held in memory: the one it opened and each
-//! zoom into it, with what the page asks of them: the list of observables,
-//! one observable's cells as a picture in the figures' colours with its
-//! legend, one cell's parameters and values, a cell's trace, and the
-//! exports (the figure, the table as Parquet, the command line).
+//! zoom into it, with what the page asks of them ([`Browsed`]): the list
+//! of observables, one observable's cells as a picture in the figures'
+//! colours with its legend, one cell's parameters and values, a cell's
+//! trace, the exports (the figure, the table as Parquet, the command
+//! line) and a zoom. [`Held`] is a map of the paper's system; a model
+//! file's map is `super::model`'s.
 
 use crate::core::grid::{Axis, Grid};
 use crate::core::model::PARAM_NAMES;
 use crate::core::observe::{Kind, Observables};
+use crate::core::progress::Progress;
 use crate::error::{Error, Result};
 use crate::io::export::cell_text;
 use crate::io::plot::{encode, encode_png, HeatAxis, HeatScale};
@@ -20,6 +23,146 @@ use crate::study::sweep::SweepConfig;
 use crate::study::trace::{compute as trace, TraceConfig};
 use serde_json::{json, Value};
 use std::path::Path;
+
+/// What the page asks of a map it holds, of the paper's system or of a
+/// model file.
+pub(crate) trait Browsed: Send + Sync {
+    /// Its x and y axes.
+    fn axes(&self) -> (&Axis, &Axis);
+    /// The bytes it holds, as allocated.
+    fn bytes(&self) -> u64;
+    /// The bytes the answers about it may take at once with `workers`
+    /// answering.
+    fn reply_bytes(&self, workers: usize) -> u64;
+    /// What the page says of it: its axes, its observables, its subtitle,
+    /// the command that computes it, and the boundary points within it.
+    fn describe(&self, id: usize, boundary: &[(f64, f64)]) -> Value;
+    /// One observable's cells as a picture ([`picture`]).
+    fn picture(&self, stem: &str) -> Result<Value>;
+    /// Cell (`ix`, `iy`): its parameters (the swept ones first) and its values.
+    fn cell(&self, ix: usize, iy: usize) -> Result<Value>;
+    /// The reference trace of a cell: its summary, figures as SVG, events
+    /// and command.
+    fn trace(&self, ix: usize, iy: usize, style: &FigureStyle) -> Result<Value>;
+    /// An observable's figure as `sweep` draws it, in `style`.
+    fn figure(&self, stem: &str, style: &FigureStyle) -> Result<Vec<u8>>;
+    /// Its table as Parquet, written in the folder `scratch` and read back.
+    fn parquet(&self, scratch: &Path) -> Result<Vec<u8>>;
+    /// The command line that computes it.
+    fn command(&self) -> String;
+    /// A zoom of it over `x` by `y` (its axes' names, new ranges), checked
+    /// as the command line checks a sweep; `id` is this map's.
+    fn zoom(&self, x: Axis, y: Axis, id: usize, workers: usize) -> Result<Zoom>;
+}
+
+/// A zoom, checked and sized, not yet run.
+pub(crate) struct Zoom {
+    pub command: String,
+    /// The bytes it takes at its peak, and its answers.
+    pub bytes: (u64, u64),
+    pub work: Work,
+}
+
+/// What a zoom runs: the new map, computed under `progress`.
+pub(crate) type Work = Box<dyn FnOnce(&dyn Progress) -> Result<Box<dyn Browsed>> + Send>;
+
+/// An axis as the page describes it: its name, symbol and label, its
+/// range, and the plotted range half a cell beyond its first and last
+/// centres (as the figures have it).
+pub(crate) fn axis_json(a: &Axis, symbol: &str, label: &str) -> Value {
+    let (lo, hi) = plotted(a);
+    json!({
+        "name": a.name,
+        "symbol": symbol,
+        "label": label,
+        "start": a.start,
+        "end": a.end,
+        "count": a.count,
+        "lo": lo,
+        "hi": hi,
+    })
+}
+
+fn plotted(a: &Axis) -> (f64, f64) {
+    HeatAxis::of(a, None).range().0
+}
+
+/// The boundary points within the plotted ranges of `x` and `y`.
+pub(crate) fn points_within(boundary: &[(f64, f64)], (x, y): (&Axis, &Axis)) -> Vec<[f64; 2]> {
+    let within = |v: f64, a: &Axis| {
+        let (lo, hi) = plotted(a);
+        v >= lo.min(hi) && v <= lo.max(hi)
+    };
+    boundary
+        .iter()
+        .filter(|p| within(p.0, x) && within(p.1, y))
+        .map(|p| [p.0, p.1])
+        .collect()
+}
+
+/// Cells `values` (row by row from the lowest y, `nx` a row) as a PNG of
+/// one pixel a cell (the top row is the highest y), in the colours of
+/// `scale`, with `title` and the legend, as the page takes a picture.
+pub(crate) fn picture(
+    stem: &str,
+    title: &str,
+    values: &[f64],
+    scale: &HeatScale,
+    nx: usize,
+) -> Result<Value> {
+    let ny = values.len() / nx.max(1);
+    let mut rgb = Vec::with_capacity(nx * ny * 3);
+    for row in (0..ny).rev() {
+        for v in &values[row * nx..(row + 1) * nx] {
+            let c = scale.colour(*v);
+            rgb.extend([c.0, c.1, c.2]);
+        }
+    }
+    let png = encode_png(&rgb, nx, ny)
+        .map_err(|e| Error::Conflict(format!("the picture could not be encoded: {e}")))?;
+    let hex = |c: plotters::style::RGBColor| format!("#{:02x}{:02x}{:02x}", c.0, c.1, c.2);
+    let legend = match scale {
+        HeatScale::Categories(classes) => json!({
+            "kind": "classes",
+            "classes": classes.iter().map(|c| json!({"name": c.name, "colour": hex(c.colour)})).collect::<Vec<_>>(),
+        }),
+        scale => {
+            let (name, lo, hi) = scale.range();
+            let stops: Vec<String> = (0..=64)
+                .map(|k| hex(scale.colour(lo + (hi - lo) * k as f64 / 64.0)))
+                .collect();
+            json!({"kind": "bar", "label": name, "lo": lo, "hi": hi, "stops": stops})
+        }
+    };
+    Ok(json!({
+        "name": stem,
+        "title": title,
+        "legend": legend,
+        "missing": hex(HeatScale::MISSING),
+        "png": crate::io::plot::base64(&png),
+    }))
+}
+
+/// A trace's figure as the page shows it: its SVG, or why it was not drawn.
+pub(crate) fn figure_json(bytes: std::result::Result<Vec<u8>, String>) -> Value {
+    match bytes {
+        Ok(b) => json!({"svg": String::from_utf8_lossy(&b)}),
+        Err(why) => json!({"skipped": why}),
+    }
+}
+
+/// How many of a trace's events the page lists.
+pub(crate) const EVENTS_SHOWN: usize = 200;
+
+/// Cell `k` of a grid `nx` wide and `ny` high, or why it is outside.
+pub(crate) fn cell_index((nx, ny): (usize, usize), ix: usize, iy: usize) -> Result<usize> {
+    if ix >= nx || iy >= ny {
+        return Err(Error::Conflict(format!(
+            "cell ({ix}, {iy}) is outside the {nx} by {ny} map"
+        )));
+    }
+    Ok(iy * nx + ix)
+}
 
 /// The bytes of one row of a map's table in memory.
 fn row_bytes(lyapunov: bool, basin: bool) -> usize {
@@ -161,105 +304,9 @@ impl Held {
         Ok(column_view(name, values))
     }
 
-    /// What the page says of the map: its axes, its observables, its
-    /// subtitle, the command that computes it, and the boundary points
-    /// within it.
-    pub(crate) fn describe(&self, id: usize, boundary: &[(f64, f64)]) -> Value {
-        // The plotted range, half a cell beyond the first and last
-        // centres, as the figures have it.
-        let plotted = |a: &Axis| {
-            let heat = HeatAxis {
-                name: a.name.clone(),
-                start: a.start,
-                end: a.end,
-                count: a.count,
-                label: None,
-            };
-            heat.range().0
-        };
-        let axis = |a: &Axis| {
-            let (lo, hi) = plotted(a);
-            json!({
-                "name": a.name,
-                "symbol": symbol(&a.name),
-                "label": label(&a.name),
-                "start": a.start,
-                "end": a.end,
-                "count": a.count,
-                "lo": lo,
-                "hi": hi,
-            })
-        };
-        let (x, y) = (&self.grid().x, &self.grid().y);
-        let within = |v: f64, a: &Axis| {
-            let (lo, hi) = plotted(a);
-            v >= lo.min(hi) && v <= lo.max(hi)
-        };
-        let points: Vec<[f64; 2]> = boundary
-            .iter()
-            .filter(|p| within(p.0, x) && within(p.1, y))
-            .map(|p| [p.0, p.1])
-            .collect();
-        let observables: Vec<Value> = self
-            .shown
-            .iter()
-            .map(|(name, title)| json!({"name": name, "title": title}))
-            .collect();
-        json!({
-            "id": id,
-            "parent": self.parent,
-            "x": axis(x),
-            "y": axis(y),
-            "subtitle": subtitle(self.grid(), self.config.backlash),
-            "observables": observables,
-            "instances": self.obs.len(),
-            "backend": format!("{}-{}", self.config.backend, self.config.precision.name()),
-            "command": self.sweep().command(),
-            "boundary": points,
-        })
-    }
-
-    /// One observable's cells as a PNG of one pixel a cell (the top row is
-    /// the highest y), in the colours its figure gives them, with its title
-    /// and legend.
-    pub(crate) fn picture(&self, stem: &str) -> Result<Value> {
-        let view = self.view(stem)?;
-        let (nx, ny) = (self.grid().x.count, self.grid().y.count);
-        let mut rgb = Vec::with_capacity(nx * ny * 3);
-        for row in (0..ny).rev() {
-            for v in &view.values[row * nx..(row + 1) * nx] {
-                let c = view.scale.colour(*v);
-                rgb.extend([c.0, c.1, c.2]);
-            }
-        }
-        let png = encode_png(&rgb, nx, ny)
-            .map_err(|e| Error::Conflict(format!("the picture could not be encoded: {e}")))?;
-        let hex = |c: plotters::style::RGBColor| format!("#{:02x}{:02x}{:02x}", c.0, c.1, c.2);
-        let legend = match &view.scale {
-            HeatScale::Categories(classes) => json!({
-                "kind": "classes",
-                "classes": classes.iter().map(|c| json!({"name": c.name, "colour": hex(c.colour)})).collect::<Vec<_>>(),
-            }),
-            scale => {
-                let (name, lo, hi) = scale.range();
-                let stops: Vec<String> = (0..=64)
-                    .map(|k| hex(scale.colour(lo + (hi - lo) * k as f64 / 64.0)))
-                    .collect();
-                json!({"kind": "bar", "label": name, "lo": lo, "hi": hi, "stops": stops})
-            }
-        };
-        Ok(json!({
-            "name": view.stem,
-            "title": view.title,
-            "legend": legend,
-            "missing": hex(HeatScale::MISSING),
-            "png": crate::io::plot::base64(&png),
-        }))
-    }
-
     /// Cell (`ix`, `iy`): its parameters (the swept ones first) and every
     /// value of its row.
-    pub(crate) fn cell(&self, ix: usize, iy: usize) -> Result<Value> {
+    fn cell_of(&self, ix: usize, iy: usize) -> Result<Value> {
         let k = self.index(ix, iy)?;
         let grid = self.grid();
         let swept = [grid.x.name.as_str(), grid.y.name.as_str()];
@@ -289,19 +336,13 @@ impl Held {
     }
 
     fn index(&self, ix: usize, iy: usize) -> Result<usize> {
-        let (nx, ny) = (self.grid().x.count, self.grid().y.count);
-        if ix >= nx || iy >= ny {
-            return Err(Error::Conflict(format!(
-                "cell ({ix}, {iy}) is outside the {nx} by {ny} map"
-            )));
-        }
-        Ok(iy * nx + ix)
+        cell_index((self.grid().x.count, self.grid().y.count), ix, iy)
     }
 
     /// The reference trace of cell (`ix`, `iy`): its summary, its figures
     /// (time history and K-functions; phase portrait and section) as SVG,
     /// its events, and the `slidemap trace` command that gives it.
-    pub(crate) fn trace(&self, ix: usize, iy: usize, style: &FigureStyle) -> Result<Value> {
+    fn trace_of(&self, ix: usize, iy: usize, style: &FigureStyle) -> Result<Value> {
         let k = self.index(ix, iy)?;
         let config = TraceConfig::of_cell(&self.config, k);
         let traced = trace(&config, &crate::core::progress::Silent)?;
@@ -309,17 +350,13 @@ impl Held {
             format: FigureFormat::Svg,
             ..*style
         };
-        let figure = |bytes: std::result::Result<Vec<u8>, String>| match bytes {
-            Ok(b) => json!({"svg": String::from_utf8_lossy(&b)}),
-            Err(why) => json!({"skipped": why}),
-        };
+        let figure = figure_json;
         let o = &traced.report.observables;
-        const SHOWN: usize = 200;
         let events: Vec<Value> = traced
             .record
             .events
             .iter()
-            .take(SHOWN)
+            .take(EVENTS_SHOWN)
             .map(|e| {
                 json!({"t": e.t, "kind": e.kind.name(), "from": e.from.name(), "to": e.to.name()})
             })
@@ -364,7 +401,7 @@ impl Held {
         Ok(json!({
             "ix": ix,
             "iy": iy,
-            "params": self.cell(ix, iy)?["params"],
+            "params": self.cell_of(ix, iy)?["params"],
             "duty": o.duty,
             "summary": summary.iter().map(|(n, v)| json!({"name": n, "value": v})).collect::<Vec<_>>(),
             "events": events,
@@ -376,7 +413,7 @@ impl Held {
     }
 
     /// Observable `stem`'s figure as `sweep` draws it, in `style`.
-    pub(crate) fn figure(&self, stem: &str, style: &FigureStyle) -> Result<Vec<u8>> {
+    fn figure_of(&self, stem: &str, style: &FigureStyle) -> Result<Vec<u8>> {
         let view = self.view(stem)?;
         let sub = subtitle(self.grid(), self.config.backlash);
         encode(style, view.heatmap(self.grid(), &sub))
@@ -386,7 +423,7 @@ impl Held {
     /// The map's table as `sweep` writes it (map.parquet, with its
     /// configuration in the metadata), written in the folder `scratch`
     /// and read back (the caller removes the folder).
-    pub(crate) fn parquet(&self, scratch: &Path) -> Result<Vec<u8>> {
+    fn parquet_of(&self, scratch: &Path) -> Result<Vec<u8>> {
         let names: Option<Vec<String>> = self
             .labels
             .as_ref()
@@ -406,6 +443,95 @@ impl Held {
                 "the table written in {} could not be read: {e}",
                 path.display()
             ))
+        })
+    }
+}
+
+impl Browsed for Held {
+    fn axes(&self) -> (&Axis, &Axis) {
+        (&self.grid().x, &self.grid().y)
+    }
+
+    fn bytes(&self) -> u64 {
+        Held::bytes(self)
+    }
+
+    fn reply_bytes(&self, workers: usize) -> u64 {
+        Held::reply_bytes(self, workers)
+    }
+
+    fn describe(&self, id: usize, boundary: &[(f64, f64)]) -> Value {
+        let axis = |a: &Axis| axis_json(a, &symbol(&a.name), &label(&a.name));
+        let (x, y) = (&self.grid().x, &self.grid().y);
+        let observables: Vec<Value> = self
+            .shown
+            .iter()
+            .map(|(name, title)| json!({"name": name, "title": title}))
+            .collect();
+        json!({
+            "id": id,
+            "parent": self.parent,
+            "x": axis(x),
+            "y": axis(y),
+            "subtitle": subtitle(self.grid(), self.config.backlash),
+            "observables": observables,
+            "instances": self.obs.len(),
+            "backend": format!("{}-{}", self.config.backend, self.config.precision.name()),
+            "command": self.sweep().command(),
+            "boundary": points_within(boundary, (x, y)),
+        })
+    }
+
+    fn picture(&self, stem: &str) -> Result<Value> {
+        let view = self.view(stem)?;
+        picture(
+            view.stem,
+            &view.title,
+            &view.values,
+            &view.scale,
+            self.grid().x.count,
+        )
+    }
+
+    fn cell(&self, ix: usize, iy: usize) -> Result<Value> {
+        self.cell_of(ix, iy)
+    }
+
+    fn trace(&self, ix: usize, iy: usize, style: &FigureStyle) -> Result<Value> {
+        self.trace_of(ix, iy, style)
+    }
+
+    fn figure(&self, stem: &str, style: &FigureStyle) -> Result<Vec<u8>> {
+        self.figure_of(stem, style)
+    }
+
+    fn parquet(&self, scratch: &Path) -> Result<Vec<u8>> {
+        self.parquet_of(scratch)
+    }
+
+    fn command(&self) -> String {
+        self.sweep().command()
+    }
+
+    fn zoom(&self, x: Axis, y: Axis, id: usize, workers: usize) -> Result<Zoom> {
+        let config = SweepConfig::of_map(&self.config, x, y);
+        // The checks and size limits of `slidemap sweep`.
+        config.check()?;
+        let cells = config.x.count * config.y.count;
+        let (lyapunov, basin) = (self.config.lyapunov, self.config.basin.is_some());
+        Ok(Zoom {
+            command: config.command(),
+            bytes: (
+                Held::need(cells, lyapunov, basin),
+                Held::answer_bytes(cells, lyapunov, basin, workers),
+            ),
+            work: Box::new(move |progress| {
+                let computed = crate::study::sweep::compute(&config, progress)?;
+                Ok(
+                    Box::new(Held::new(computed.config, computed.table, Some(id)))
+                        as Box<dyn Browsed>,
+                )
+            }),
         })
     }
 }

@@ -14,15 +14,17 @@
 
 mod http;
 mod maps;
+mod model;
 mod runs;
 
 use crate::core::progress::Progress;
 use crate::error::{Error, Result};
 use crate::io::disk;
 use crate::io::style::{FigureFormat, FigureStyle};
+use crate::study::model::ModelMapConfig;
 use crate::study::sweep::{compute, open as open_map, SweepConfig};
 use http::{Connections, Gate, Request, Response};
-use maps::Held;
+use maps::{Browsed, Held};
 use runs::Runs;
 use serde_json::{json, Value};
 use std::net::{IpAddr, Ipv4Addr, SocketAddr, TcpListener};
@@ -58,11 +60,13 @@ pub const MAX_ZOOM_SIDE: usize = 4096;
 /// What `slidemap explore` is asked to do.
 #[derive(Debug, Clone)]
 pub struct ExploreConfig {
-    /// A map folder written by `sweep` or `merge`; without one, `sweep`
-    /// is computed first.
+    /// A map folder written by `sweep` (a model file's included) or
+    /// `merge`; without one, `model` or `sweep` is computed first.
     pub dir: Option<PathBuf>,
     /// The map computed without `dir` (by default the paper's).
     pub sweep: SweepConfig,
+    /// A model file's map, computed without `dir` in place of `sweep`.
+    pub model: Option<ModelMapConfig>,
     /// A `boundary` result (its folder or its boundary.csv) whose points
     /// are drawn over the maps.
     pub boundary: Option<PathBuf>,
@@ -81,6 +85,7 @@ impl Default for ExploreConfig {
     fn default() -> Self {
         Self {
             dir: None,
+            model: None,
             sweep: SweepConfig::default(),
             boundary: None,
             host: IpAddr::V4(Ipv4Addr::LOCALHOST),
@@ -105,7 +110,7 @@ struct State {
     /// The map folder, held open: its files are opened beneath it.
     folder: Option<std::fs::File>,
     /// Map `id` is entry `id` (none once it has been let go).
-    maps: Mutex<Vec<Option<Arc<Held>>>>,
+    maps: Mutex<Vec<Option<Arc<dyn Browsed>>>>,
     boundary: Vec<(f64, f64)>,
     runs: Runs,
     /// Traces run one after another, and so do Parquet exports.
@@ -122,22 +127,44 @@ impl Explorer {
     /// Opens the map (or computes it, `progress` watching), reads the
     /// boundary points, and listens.
     pub fn open(config: &ExploreConfig, progress: &dyn Progress) -> Result<Self> {
-        let (held, folder) = match &config.dir {
+        let (held, folder): (Arc<dyn Browsed>, _) = match &config.dir {
             Some(dir) => {
-                let (map, table) = open_map(dir)?;
                 let folder = std::fs::File::open(dir).map_err(|e| {
                     Error::Conflict(format!("the folder {} cannot be read: {e}", dir.display()))
                 })?;
-                (Held::new(map, table, None), Some(folder))
+                let record = crate::io::output::RunRecord::read(dir).ok().flatten();
+                let held: Arc<dyn Browsed> = match record.map(|r| r.command) {
+                    Some(crate::io::output::Command::ModelSweep) => Arc::new(
+                        model::ModelHeld::new(crate::study::model_map::open(dir)?, None),
+                    ),
+                    _ => {
+                        let (map, table) = open_map(dir)?;
+                        Arc::new(Held::new(map, table, None))
+                    }
+                };
+                (held, Some(folder))
             }
-            None => {
-                let computed = compute(&config.sweep, progress)?;
-                (Held::new(computed.config, computed.table, None), None)
-            }
+            None => match &config.model {
+                Some(model) => {
+                    let computed = crate::study::model_map::compute(model, progress)?;
+                    (
+                        Arc::new(model::ModelHeld::new(computed, None)) as Arc<dyn Browsed>,
+                        None,
+                    )
+                }
+                None => {
+                    let computed = compute(&config.sweep, progress)?;
+                    (
+                        Arc::new(Held::new(computed.config, computed.table, None))
+                            as Arc<dyn Browsed>,
+                        None,
+                    )
+                }
+            },
         };
-        let grid = &held.config.grid;
+        let (x, y) = held.axes();
         let boundary = match &config.boundary {
-            Some(path) => read_boundary(path, (&grid.x.name, &grid.y.name))?,
+            Some(path) => read_boundary(path, (&x.name, &y.name))?,
             None => Vec::new(),
         };
         let memory = match config.memory {
@@ -157,7 +184,7 @@ impl Explorer {
             state: Arc::new(State {
                 token,
                 folder,
-                maps: Mutex::new(vec![Some(Arc::new(held))]),
+                maps: Mutex::new(vec![Some(held)]),
                 boundary,
                 runs: Runs::default(),
                 traces: Mutex::new(()),
@@ -467,7 +494,7 @@ impl State {
         })
     }
 
-    fn map(&self, id: usize) -> std::result::Result<Arc<Held>, Refusal> {
+    fn map(&self, id: usize) -> std::result::Result<Arc<dyn Browsed>, Refusal> {
         let maps = self.maps.lock().expect("not poisoned");
         match maps.get(id) {
             Some(Some(map)) => Ok(map.clone()),
@@ -490,9 +517,9 @@ impl State {
 
     /// Keeps a new map, letting the oldest zooms go past [`MAX_MAPS`];
     /// its id. (Room for it was made when its zoom started.)
-    fn keep(&self, map: Held) -> usize {
+    fn keep(&self, map: Box<dyn Browsed>) -> usize {
         let mut maps = self.maps.lock().expect("not poisoned");
-        maps.push(Some(Arc::new(map)));
+        maps.push(Some(Arc::from(map)));
         let mut held: Vec<usize> = (1..maps.len()).filter(|&k| maps[k].is_some()).collect();
         while held.len() > 1 && held.len() + 1 > MAX_MAPS {
             maps[held.remove(0)] = None;
@@ -515,7 +542,7 @@ impl State {
     }
 
     /// What the answers about the largest of `maps` may take at once.
-    fn answers(&self, maps: &[Option<Arc<Held>>]) -> u64 {
+    fn answers(&self, maps: &[Option<Arc<dyn Browsed>>]) -> u64 {
         let workers = self.workers();
         maps.iter()
             .flatten()
@@ -534,7 +561,7 @@ impl State {
     /// cannot fit even alone.
     fn room(&self, need: u64, answers: u64) -> std::result::Result<(), Refusal> {
         let mut maps = self.maps.lock().expect("not poisoned");
-        let bytes = |m: &Option<Arc<Held>>| m.as_ref().map_or(0, |m| m.bytes());
+        let bytes = |m: &Option<Arc<dyn Browsed>>| m.as_ref().map_or(0, |m| m.bytes());
         let first = bytes(&maps[0]);
         let answers = answers.max(self.answers(&maps));
         let fixed = first.saturating_add(answers);
@@ -576,49 +603,36 @@ impl State {
                 text(q, hi)?,
                 text(q, n)?
             );
-            crate::core::grid::Axis::parse(&text)
+            // The name is the map's own; the map checks the rest.
+            crate::core::grid::Axis::parse_with(&text, |_| true)
                 .map_err(|e| Refusal(400, format!("the zoom's {n}: {e}")))
         };
-        let grid = &map.config.grid;
-        let config = SweepConfig::of_map(
-            &map.config,
-            axis(&grid.x, ("x0", "x1", "nx"))?,
-            axis(&grid.y, ("y0", "y1", "ny"))?,
-        );
+        let (x, y) = map.axes();
+        let (x, y) = (axis(x, ("x0", "x1", "nx"))?, axis(y, ("y0", "y1", "ny"))?);
         // The checks and size limits of `slidemap sweep` first, then what
         // the page draws.
-        config.check()?;
-        for (n, a) in [("nx", &config.x), ("ny", &config.y)] {
-            if a.count > MAX_ZOOM_SIDE {
+        let zoom = map.zoom(x, y, id, self.workers())?;
+        let (x, y) = (number::<usize>(q, "nx")?, number::<usize>(q, "ny")?);
+        for (n, count) in [("nx", x), ("ny", y)] {
+            if count > MAX_ZOOM_SIDE {
                 return refuse(
                     400,
                     format!(
-                        "{n} {} is more cells a side than the page draws ({MAX_ZOOM_SIDE}); sweep it with `slidemap sweep`",
-                        a.count
+                        "{n} {count} is more cells a side than the page draws ({MAX_ZOOM_SIDE}); sweep it with `slidemap sweep`"
                     ),
                 );
             }
         }
-        let command = config.command();
-        let cells = config.x.count * config.y.count;
-        let need = Held::need(cells, map.config.lyapunov, map.config.basin.is_some());
-        let answers = Held::answer_bytes(
-            cells,
-            map.config.lyapunov,
-            map.config.basin.is_some(),
-            self.workers(),
-        );
+        let command = zoom.command.clone();
         // Refused before room is made for it, so no zoom is let go in vain.
         if let Some(why) = self.runs.refusal() {
             return refuse(409, why);
         }
-        self.room(need, answers)?;
+        self.room(zoom.bytes.0, zoom.bytes.1)?;
         let state = self.clone();
         let run = self
             .runs
-            .start(config, (need, answers), move |computed| {
-                state.keep(Held::new(computed.config, computed.table, Some(id)))
-            })
+            .start(zoom.work, zoom.bytes, move |map| state.keep(map))
             .or_else(|busy| refuse(409, busy))?;
         Ok(Reply::Json(json!({"run": run.id, "command": command})))
     }
@@ -664,7 +678,7 @@ impl State {
                 )
             }
             "command" => (
-                format!("{}\n", map.sweep().command()).into_bytes(),
+                format!("{}\n", map.command()).into_bytes(),
                 "text/plain; charset=utf-8",
                 format!("{stem}.sh"),
             ),

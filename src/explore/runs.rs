@@ -4,8 +4,8 @@
 //! run stops when the page asks, or when the page that watches it goes
 //! away.
 
+use super::maps::{Browsed, Work};
 use crate::core::progress::Progress;
-use crate::study::sweep::{compute, SweepConfig};
 use serde_json::json;
 use std::io::Write;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -95,9 +95,9 @@ impl Runs {
     /// that refuses it.
     pub(crate) fn start(
         &self,
-        config: SweepConfig,
+        work: Work,
         bytes: (u64, u64),
-        finish: impl FnOnce(crate::study::sweep::ComputedMap) -> usize + Send + 'static,
+        finish: impl FnOnce(Box<dyn Browsed>) -> usize + Send + 'static,
     ) -> Result<Arc<Run>, String> {
         let mut latest = self.latest.lock().expect("not poisoned");
         if let Some(why) = latest.as_ref().and_then(|r| r.refusal()) {
@@ -118,17 +118,16 @@ impl Runs {
             .name(format!("zoom {}", run.id))
             .spawn(move || {
                 // A panic ends the run with a message, never holds the slot.
-                let ran =
-                    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                        match compute(&config, worker.as_ref()) {
-                            Ok(map) => Outcome::Done {
-                                map: finish(map),
-                                seconds: worker.started.elapsed().as_secs_f64(),
-                            },
-                            Err(e) if e.cancelled() => Outcome::Cancelled,
-                            Err(e) => Outcome::Failed(crate::explore::plain(&e.to_string())),
-                        }
-                    }));
+                let ran = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    match work(worker.as_ref()) {
+                        Ok(map) => Outcome::Done {
+                            map: finish(map),
+                            seconds: worker.started.elapsed().as_secs_f64(),
+                        },
+                        Err(e) if e.cancelled() => Outcome::Cancelled,
+                        Err(e) => Outcome::Failed(crate::explore::plain(&e.to_string())),
+                    }
+                }));
                 let outcome = ran.unwrap_or_else(|_| {
                     Outcome::Failed(
                         "the zoom failed inside slidemap (a bug: please report it)".into(),

@@ -185,7 +185,7 @@ impl Table {
 }
 
 /// One observable cell as CSV text.
-pub(crate) fn cell_text(c: crate::core::observe::Cell) -> String {
+pub fn cell_text(c: crate::core::observe::Cell) -> String {
     use crate::core::observe::Cell;
     match c {
         Cell::Real(v) => num(v),

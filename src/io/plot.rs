@@ -557,6 +557,18 @@ pub(crate) struct HeatAxis {
 }
 
 impl HeatAxis {
+    /// The heatmap axis of a grid's axis, with `label` where it is not
+    /// the paper's.
+    pub(crate) fn of(a: &crate::core::grid::Axis, label: Option<String>) -> Self {
+        Self {
+            name: a.name.clone(),
+            start: a.start,
+            end: a.end,
+            count: a.count,
+            label,
+        }
+    }
+
     /// The plotted range, half a cell beyond the first and last centres,
     /// and the axis label. A range that cannot be marked (its width
     /// overflows, or is lost in its ends' rounding) is drawn in cell

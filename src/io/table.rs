@@ -151,6 +151,39 @@ pub fn write_map_table(
     Ok(format.file_name())
 }
 
+/// Writes `columns`, held in memory, as the table `path` in `format`, row
+/// by row; a Parquet table carries `metadata`.
+pub(crate) fn write_columns(
+    path: &Path,
+    format: TableFormat,
+    columns: &[(String, Values)],
+    metadata: &[(String, String)],
+) -> Result<(), WriteError> {
+    let rows = columns.first().map_or(0, |c| c.1.len());
+    let row = |k: usize| -> Vec<Cell<'_>> { columns.iter().map(|(_, v)| v.cell(k)).collect() };
+    match format {
+        TableFormat::Csv => {
+            let header: Vec<&str> = columns.iter().map(|c| c.0.as_str()).collect();
+            let mut table = Table::create(path, &header)?;
+            for k in 0..rows {
+                table.row(row(k).into_iter().map(cell_text))?;
+            }
+            table.save()
+        }
+        TableFormat::Parquet => {
+            let kinds: Vec<(&str, Kind)> = columns
+                .iter()
+                .map(|(n, v)| (n.as_str(), v.kind()))
+                .collect();
+            let mut table = ParquetTable::create(path, &kinds, metadata)?;
+            for k in 0..rows {
+                table.row(&row(k))?;
+            }
+            table.save()
+        }
+    }
+}
+
 /// Every categorical column's full category list, in code order: the
 /// regimes, the dynamics classes and a basin map's attractor labels (`max`
 /// of them, then `other` and `diverged`). A table's categories are these
@@ -217,6 +250,31 @@ impl Values {
             Values::Count(v) => pick(v, rows),
             Values::Flag(v) => pick(v, rows),
             Values::Text { codes, .. } => pick(codes, rows),
+        }
+    }
+
+    /// How many values it holds.
+    pub fn len(&self) -> usize {
+        match self {
+            Values::Real(v) => v.len(),
+            Values::Count(v) => v.len(),
+            Values::Flag(v) => v.len(),
+            Values::Text { codes, .. } => codes.len(),
+        }
+    }
+
+    /// Whether it holds no value.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The kind of its values.
+    pub fn kind(&self) -> Kind {
+        match self {
+            Values::Real(_) => Kind::Real,
+            Values::Count(_) => Kind::Count,
+            Values::Flag(_) => Kind::Flag,
+            Values::Text { .. } => Kind::Text,
         }
     }
 

@@ -4,7 +4,7 @@
 //! Lyapunov spectrum the lambda1 and dynamics maps, and for a basin map
 //! the attractor labels).
 
-use crate::core::grid::{Axis, Grid};
+use crate::core::grid::Grid;
 use crate::core::model::Params;
 use crate::core::observe::{Observables, Regime, LAMBDA_ZERO};
 use crate::io::export::WriteError;
@@ -242,16 +242,7 @@ fn grid_figure(
 
 /// The heatmap axes of a grid.
 fn heat_axes(grid: &Grid) -> (HeatAxis, HeatAxis) {
-    fn axis(a: &Axis) -> HeatAxis {
-        HeatAxis {
-            name: a.name.clone(),
-            start: a.start,
-            end: a.end,
-            count: a.count,
-            label: None,
-        }
-    }
-    (axis(&grid.x), axis(&grid.y))
+    (HeatAxis::of(&grid.x, None), HeatAxis::of(&grid.y, None))
 }
 
 /// The regime view of a map.

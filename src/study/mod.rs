@@ -7,6 +7,7 @@ pub mod bifurcation;
 pub mod boundary;
 pub mod map;
 pub mod model;
+pub mod model_map;
 pub mod paper;
 pub mod setup;
 pub mod summary;

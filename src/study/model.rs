@@ -13,7 +13,7 @@ use crate::ensemble::Precision;
 use crate::error::{Error, Result};
 use crate::io::export::{num, Table, VERSION};
 use crate::io::output::{Command, OutDir, RunInfo};
-use crate::io::plot::{self, HeatAxis, HeatScale, Heatmap, Panel, TimeHistory};
+use crate::io::plot::{self, Panel, TimeHistory};
 use crate::io::style::{self, FigureStyle};
 use crate::reference::system::{SystemRecord, SystemRun};
 use crate::study::setup::Times;
@@ -27,7 +27,7 @@ use std::time::Instant;
 pub const DEFAULT_DT: f64 = 1e-3;
 
 /// What a model file and its settings say, as records keep it.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
 pub struct ModelRecord {
     pub id: String,
     pub name: String,
@@ -171,7 +171,7 @@ impl ModelSetup {
         self.system.state_index(state).map(Target::Start)
     }
 
-    fn record(&self, params: &[f64]) -> ModelRecord {
+    pub(super) fn record(&self, params: &[f64]) -> ModelRecord {
         let sys = &self.system;
         ModelRecord {
             id: sys.id.clone(),
@@ -189,7 +189,7 @@ impl ModelSetup {
 
     /// The axis label of a quantity: its symbol, and its unit in
     /// parentheses where it has one.
-    fn label(&self, name: &str) -> String {
+    pub(crate) fn label(&self, name: &str) -> String {
         let sys = &self.system;
         let (q, start) = match self.target(name) {
             Some(Target::Param(k)) => (&sys.params[k].quantity, false),
@@ -208,8 +208,9 @@ impl ModelSetup {
     }
 }
 
+/// Where an axis points: a parameter, or a state's start, by index.
 #[derive(Debug, Clone, Copy)]
-enum Target {
+pub enum Target {
     Param(usize),
     Start(usize),
 }
@@ -238,7 +239,24 @@ pub struct ModelMapConfig {
     /// The GPU to run on, or the CPU ensemble if `None`.
     pub gpu: Option<Arc<GpuContext>>,
     pub figures: FigureStyle,
+    /// The table's format (map.parquet or map.csv).
+    pub format: crate::io::table::TableFormat,
     pub out: PathBuf,
+}
+
+impl std::fmt::Debug for ModelMapConfig {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ModelMapConfig")
+            .field("model", &self.model.system.id)
+            .field("set", &self.model.set)
+            .field("x", &self.x)
+            .field("y", &self.y)
+            .field("times", &self.times)
+            .field("lyapunov", &self.lyapunov)
+            .field("precision", &self.precision)
+            .field("gpu", &self.gpu.as_ref().map(|g| g.describe()))
+            .finish_non_exhaustive()
+    }
 }
 
 /// What a model map did.
@@ -256,7 +274,7 @@ pub struct ModelMapReport {
 
 /// The regime of a cell: which sides its window visited, in the model's
 /// words ("slip forward + stick"), or "diverged".
-fn regime_name(system: &System, visited: u8) -> String {
+pub(super) fn regime_name(system: &System, visited: u8) -> String {
     let words: Vec<&str> = Side::ALL
         .iter()
         .filter(|s| visited & (1 << (**s as usize)) != 0)
@@ -270,7 +288,7 @@ fn regime_name(system: &System, visited: u8) -> String {
 }
 
 /// The colours of the seven regimes (bit sets of sides) and of "diverged".
-fn regime_palette(system: &System) -> Vec<(String, plotters::style::RGBColor)> {
+pub(super) fn regime_palette(system: &System) -> Vec<(String, plotters::style::RGBColor)> {
     use style::palette::{BLACK, BLUE, GREEN, GREY, ORANGE, PURPLE, SKY_BLUE, VERMILION, YELLOW};
     let colours = [
         GREY, SKY_BLUE, ORANGE, GREEN, BLUE, PURPLE, YELLOW, VERMILION,
@@ -283,38 +301,47 @@ fn regime_palette(system: &System) -> Vec<(String, plotters::style::RGBColor)> {
     palette
 }
 
-/// Runs a model map.
 /// A map's instances, steps and horizon, checked, before any work.
-struct Plan<'a> {
-    job: ModelJob<'a>,
-    base: Vec<f64>,
-    x0: Vec<f64>,
+pub(super) struct Plan<'a> {
+    pub job: ModelJob<'a>,
+    pub base: Vec<f64>,
+    pub x0: Vec<f64>,
 }
 
-fn plan<'a>(config: &ModelMapConfig, sys: &'a System) -> Result<Plan<'a>> {
-    let base = config.model.params()?;
-    let targets: Vec<Target> = [&config.x, &config.y]
-        .iter()
-        .map(|a| {
-            config
-                .model
-                .target(&a.name)
-                .expect("the axes were parsed for this model")
-        })
-        .collect();
-    if config.x.name == config.y.name {
-        return Err(Error::Conflict(format!(
-            "--x and --y both sweep '{}'",
-            config.x.name
-        )));
-    }
-    for (axis, target) in [&config.x, &config.y].iter().zip(&targets) {
-        if let Target::Param(k) = target {
-            for v in [axis.start, axis.end] {
-                sys.check(*k, v).map_err(Error::Conflict)?;
+impl ModelMapConfig {
+    /// What the two axes sweep, checked: two different names of the
+    /// model, each parameter's ends within its bounds.
+    pub fn check_axes(&self) -> Result<[Target; 2]> {
+        let sys = &self.model.system;
+        let target = |a: &Axis| {
+            self.model.target(&a.name).ok_or_else(|| {
+                Error::Conflict(format!(
+                    "unknown axis '{}' of the model '{}'",
+                    a.name, sys.id
+                ))
+            })
+        };
+        let targets = [target(&self.x)?, target(&self.y)?];
+        if self.x.name == self.y.name {
+            return Err(Error::Conflict(format!(
+                "--x and --y both sweep '{}'",
+                self.x.name
+            )));
+        }
+        for (axis, target) in [&self.x, &self.y].iter().zip(&targets) {
+            if let Target::Param(k) = target {
+                for v in [axis.start, axis.end] {
+                    sys.check(*k, v).map_err(Error::Conflict)?;
+                }
             }
         }
+        Ok(targets)
     }
+}
+
+pub(super) fn plan<'a>(config: &ModelMapConfig, sys: &'a System) -> Result<Plan<'a>> {
+    let base = config.model.params()?;
+    let targets = config.check_axes()?;
     let x0 = config.model.start(config.x0.as_deref())?;
     let (xs, ys) = (config.x.values(), config.y.values());
     let mut params = Vec::with_capacity(xs.len() * ys.len());
@@ -402,210 +429,6 @@ fn plan<'a>(config: &ModelMapConfig, sys: &'a System) -> Result<Plan<'a>> {
         precision: config.precision,
     };
     Ok(Plan { job, base, x0 })
-}
-
-pub fn map(config: &ModelMapConfig, progress: &dyn Progress) -> Result<ModelMapReport> {
-    let sys = config.model.system.clone();
-    OutDir::check(&config.out, Command::ModelSweep)?;
-    let Plan { job, base, x0 } = plan(config, &sys)?;
-    let (transient_steps, window_steps) = (job.transient_steps, job.window_steps);
-    let started = Instant::now();
-    let (outcomes, backend) = match &config.gpu {
-        Some(g) => (
-            g.run_model(&job, progress)?,
-            format!("wgpu-{}", config.precision.name()),
-        ),
-        None => (
-            job.run(progress)?,
-            format!("cpu-{}", config.precision.name()),
-        ),
-    };
-    let seconds = started.elapsed().as_secs_f64();
-
-    let out = OutDir::create(&config.out, Command::ModelSweep)?;
-    let work = out.path().to_path_buf();
-    write_table(&work.join("map.csv"), &sys, config, &outcomes)?;
-    let codes: Vec<f64> = outcomes
-        .iter()
-        .map(|o| if o.diverged { 8.0 } else { o.visited() as f64 })
-        .collect();
-    let palette = regime_palette(&sys);
-    let axis = |a: &Axis| HeatAxis {
-        name: a.name.clone(),
-        start: a.start,
-        end: a.end,
-        count: a.count,
-        label: Some(config.model.label(&a.name)),
-    };
-    let subtitle = format!("{}; {}", sys.name, config.precision.name());
-    let regime = Heatmap {
-        title: "Regime: the sides visited in the window".into(),
-        subtitle: subtitle.clone(),
-        x: axis(&config.x),
-        y: axis(&config.y),
-        values: codes.clone(),
-        scale: HeatScale::Categories(plot::present(&codes, &palette)),
-        overlay: Vec::new(),
-    };
-    plot::save(&work.join("regime"), &config.figures, regime)?;
-    let sliding: Vec<f64> = outcomes
-        .iter()
-        .map(|o| {
-            if o.diverged {
-                f64::NAN
-            } else {
-                o.shares[Side::Sliding as usize]
-            }
-        })
-        .collect();
-    let share = Heatmap {
-        title: format!("Share of the window in {}", sys.regimes.sliding),
-        subtitle,
-        x: axis(&config.x),
-        y: axis(&config.y),
-        values: sliding,
-        scale: HeatScale::Continuous {
-            label: format!("share in {}", sys.regimes.sliding),
-            lo: 0.0,
-            hi: 1.0,
-        },
-        overlay: Vec::new(),
-    };
-    plot::save(&work.join("sliding"), &config.figures, share)?;
-    if config.lyapunov {
-        let lambda1: Vec<f64> = outcomes
-            .iter()
-            .map(|o| o.exponents.as_ref().map_or(f64::NAN, |l| l[0]))
-            .map(|v| if v.is_finite() { v } else { f64::NAN })
-            .collect();
-        let limit = lambda1
-            .iter()
-            .filter(|v| v.is_finite())
-            .fold(0.0f64, |m, v| m.max(v.abs()));
-        let map = Heatmap {
-            title: "The largest Lyapunov exponent λ₁".into(),
-            subtitle: format!("{}; {}", sys.name, config.precision.name()),
-            x: axis(&config.x),
-            y: axis(&config.y),
-            values: lambda1,
-            scale: HeatScale::Diverging {
-                label: "λ₁ (1/time)".into(),
-                limit: if limit > 0.0 { limit } else { 1.0 },
-            },
-            overlay: Vec::new(),
-        };
-        plot::save(&work.join("lyap1"), &config.figures, map)?;
-    }
-    let mut regimes = BTreeMap::new();
-    for &c in &codes {
-        let name = palette[c as usize].0.clone();
-        *regimes.entry(name).or_insert(0) += 1;
-    }
-    let instances = outcomes.len();
-    let report = ModelMapReport {
-        out: config.out.display().to_string(),
-        instances,
-        regimes,
-        diverged: outcomes.iter().filter(|o| o.diverged).count(),
-        backend,
-        seconds,
-        instance_steps_per_second: instances as f64 * (transient_steps + window_steps) as f64
-            / seconds.max(1e-9),
-    };
-    #[derive(Serialize)]
-    struct MapRecord<'a> {
-        model: ModelRecord,
-        x: &'a Axis,
-        y: &'a Axis,
-        x0: Vec<f64>,
-        times: Times,
-        steps_per_period: Option<u32>,
-        dt: Option<f64>,
-        event_cap: u32,
-        period_max: u32,
-        lyapunov: bool,
-        precision: Precision,
-    }
-    let forced = matches!(sys.clock, Clock::Forced { .. });
-    RunInfo {
-        version: VERSION,
-        config: MapRecord {
-            model: config.model.record(&base),
-            x: &config.x,
-            y: &config.y,
-            x0,
-            times: config.times,
-            steps_per_period: forced.then_some(config.steps_per_period),
-            dt: (!forced).then_some(config.dt),
-            event_cap: config.event_cap,
-            period_max: config.period_max,
-            lyapunov: config.lyapunov,
-            precision: config.precision,
-        },
-        backend: report.backend.clone(),
-        adapter: config.gpu.as_ref().map(|g| g.describe()),
-        seconds,
-    }
-    .save(out, &report)?;
-    Ok(report)
-}
-
-/// The map's table: the two axes, then per cell the share of the window on
-/// each side, the switches, the stroboscopic period, whether it diverged,
-/// the regime, and the state at the end (columns named after the model's
-/// states).
-fn write_table(
-    path: &std::path::Path,
-    sys: &System,
-    config: &ModelMapConfig,
-    outcomes: &[ModelOutcome],
-) -> Result<()> {
-    let mut header: Vec<String> = vec![
-        config.x.name.clone(),
-        config.y.name.clone(),
-        "ix".into(),
-        "iy".into(),
-        "share_minus".into(),
-        "share_plus".into(),
-        "share_sliding".into(),
-        "switches".into(),
-        "period".into(),
-        "diverged".into(),
-        "regime".into(),
-    ];
-    header.extend(sys.states.iter().map(|q| format!("{}_end", q.name)));
-    if config.lyapunov {
-        header.extend((1..=sys.dimension()).map(|k| format!("lyap{k}")));
-    }
-    let refs: Vec<&str> = header.iter().map(String::as_str).collect();
-    let mut table = Table::create(path, &refs)?;
-    let nx = config.x.count;
-    let (xs, ys) = (config.x.values(), config.y.values());
-    for (k, o) in outcomes.iter().enumerate() {
-        let (ix, iy) = (k % nx, k / nx);
-        let mut row = vec![
-            num(xs[ix]),
-            num(ys[iy]),
-            ix.to_string(),
-            iy.to_string(),
-            num(o.shares[0]),
-            num(o.shares[1]),
-            num(o.shares[2]),
-            o.switches.to_string(),
-            o.period.to_string(),
-            (o.diverged as u8).to_string(),
-            if o.diverged {
-                "diverged".into()
-            } else {
-                regime_name(sys, o.visited())
-            },
-        ];
-        row.extend(o.end.iter().map(|v| num(*v)));
-        row.extend(o.exponents.iter().flatten().map(|v| num(*v)));
-        table.row(&row)?;
-    }
-    table.save()?;
-    Ok(())
 }
 
 /// The limits a model file's CPU ensemble must keep against its reference,
@@ -1247,6 +1070,9 @@ pub struct ModelTraceConfig {
     pub x0: Option<Vec<f64>>,
     /// The run's length, in time units; the figure shows its last `shown`.
     pub t_end: f64,
+    /// Where its window starts: the shares and exponents are measured
+    /// from here to `t_end`.
+    pub t_window: f64,
     pub shown: f64,
     /// Samples per time unit in trace.csv.
     pub samples: f64,
@@ -1263,7 +1089,7 @@ pub struct ModelTraceConfig {
 pub struct ModelTraceReport {
     pub out: String,
     pub switches: usize,
-    /// The share of the run on each side, by the model's words.
+    /// The share of the window on each side, by the model's words.
     pub shares: BTreeMap<String, f64>,
     pub end: Vec<f64>,
     /// The Lyapunov exponents over the run, largest first (with
@@ -1291,7 +1117,17 @@ pub fn trace(config: &ModelTraceConfig, progress: &dyn Progress) -> Result<Model
         ));
     }
     OutDir::check(&config.out, Command::ModelTrace)?;
-    let mut run = SystemRun::new(&sys, params.clone(), 0.0, config.t_end)?;
+    if !(config.t_window >= 0.0 && config.t_window < config.t_end) {
+        return Err(Error::setting(
+            "transient",
+            config.t_window,
+            format!(
+                "must be at least 0 and less than the run's end {}",
+                config.t_end
+            ),
+        ));
+    }
+    let mut run = SystemRun::new(&sys, params.clone(), config.t_window, config.t_end)?;
     run.x0 = config.model.start(config.x0.as_deref())?;
     run.solver.rtol = config.rtol;
     run.solver.atol = config.atol;
@@ -1309,6 +1145,57 @@ pub fn trace(config: &ModelTraceConfig, progress: &dyn Progress) -> Result<Model
     write_samples(&work.join("trace.csv"), &sys, &record)?;
     write_switches(&work.join("switches.csv"), &sys, &record)?;
     let from = (config.t_end - config.shown).max(0.0);
+    let figure = time_history(&sys, &params, &record, (from, config.t_end), config.rtol);
+    plot::save(&work.join("trace"), &config.figures, figure)?;
+    let report = ModelTraceReport {
+        out: config.out.display().to_string(),
+        switches: record.switches.len(),
+        shares: Side::ALL
+            .iter()
+            .map(|&s| (sys.regimes.of(s).to_string(), record.shares[s as usize]))
+            .collect(),
+        end: record.end.x.clone(),
+        exponents: record.exponents.clone(),
+        seconds,
+    };
+    #[derive(Serialize)]
+    struct TraceRecord {
+        model: ModelRecord,
+        x0: Vec<f64>,
+        t_window: f64,
+        t_end: f64,
+        rtol: f64,
+        atol: f64,
+        lyapunov: bool,
+    }
+    RunInfo {
+        version: VERSION,
+        config: TraceRecord {
+            model: config.model.record(&params),
+            x0: run.x0.clone(),
+            t_window: config.t_window,
+            t_end: config.t_end,
+            rtol: config.rtol,
+            atol: config.atol,
+            lyapunov: config.lyapunov,
+        },
+        backend: "reference".into(),
+        adapter: None,
+        seconds,
+    }
+    .save(out, &report)?;
+    Ok(report)
+}
+
+/// A reference run's time history: each state, and h with Σ at zero, over
+/// `from` to `t_end`, the slides shaded.
+pub(crate) fn time_history(
+    sys: &System,
+    params: &[f64],
+    record: &SystemRecord,
+    (from, t_end): (f64, f64),
+    rtol: f64,
+) -> TimeHistory {
     let shown: Vec<_> = record.samples.iter().filter(|s| s.t >= from).collect();
     let colours = [
         style::palette::BLUE,
@@ -1341,7 +1228,7 @@ pub fn trace(config: &ModelTraceConfig, progress: &dyn Progress) -> Result<Model
             style::palette::VERMILION,
             shown
                 .iter()
-                .map(|s| (s.t, sys.switching(s.t, &s.x, &params, &mut scratch)[0]))
+                .map(|s| (s.t, sys.switching(s.t, &s.x, params, &mut scratch)[0]))
                 .collect(),
         )],
         level: Some(("Σ".into(), 0.0)),
@@ -1358,65 +1245,29 @@ pub fn trace(config: &ModelTraceConfig, progress: &dyn Progress) -> Result<Model
         }
     }
     if let Some(t) = entered {
-        shaded.push((t.max(from), config.t_end));
+        shaded.push((t.max(from), t_end));
     }
     shaded.retain(|(a, b)| b > a);
     let figure = TimeHistory {
         title: format!(
             "{}: the last {} time units",
             sys.name,
-            style::tick(config.t_end - from)
+            style::tick(t_end - from)
         ),
         subtitle: format!(
             "reference (rtol {:e}); shaded: {}",
-            config.rtol, sys.regimes.sliding
+            rtol, sys.regimes.sliding
         ),
-        t_range: (from, config.t_end),
+        t_range: (from, t_end),
         t_label: "t".into(),
         shaded,
         shaded_name: sys.regimes.sliding.clone(),
         panels,
     };
-    plot::save(&work.join("trace"), &config.figures, figure)?;
-    let report = ModelTraceReport {
-        out: config.out.display().to_string(),
-        switches: record.switches.len(),
-        shares: Side::ALL
-            .iter()
-            .map(|&s| (sys.regimes.of(s).to_string(), record.shares[s as usize]))
-            .collect(),
-        end: record.end.x.clone(),
-        exponents: record.exponents.clone(),
-        seconds,
-    };
-    #[derive(Serialize)]
-    struct TraceRecord {
-        model: ModelRecord,
-        x0: Vec<f64>,
-        t_end: f64,
-        rtol: f64,
-        atol: f64,
-        lyapunov: bool,
-    }
-    RunInfo {
-        version: VERSION,
-        config: TraceRecord {
-            model: config.model.record(&params),
-            x0: run.x0.clone(),
-            t_end: config.t_end,
-            rtol: config.rtol,
-            atol: config.atol,
-            lyapunov: config.lyapunov,
-        },
-        backend: "reference".into(),
-        adapter: None,
-        seconds,
-    }
-    .save(out, &report)?;
-    Ok(report)
+    figure
 }
 
-fn side_name(s: Side) -> &'static str {
+pub(crate) fn side_name(s: Side) -> &'static str {
     match s {
         Side::Minus => "minus",
         Side::Plus => "plus",

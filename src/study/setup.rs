@@ -76,7 +76,7 @@ impl Model {
 }
 
 /// The transient and the measuring window, in time units.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 pub struct Times {
     pub transient: f64,
     pub window: f64,

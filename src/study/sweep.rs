@@ -552,7 +552,7 @@ pub fn open(dir: &Path) -> Result<(MapConfig, MapTable)> {
             .flatten()
             .is_some_and(|r| r.command == Command::ModelSweep);
         let why = if model {
-            "no such file: this folder holds a model file's map (`sweep --model`), whose table is map.csv, which the explore page and open_map do not read yet"
+            "no such file: this folder holds a model file's map (`sweep --model`), which study::model_map::open reads (`slidemap explore` and Python's slidemap.open_map do)"
         } else {
             "no such file (a map folder of `sweep` or `merge`, its table written as Parquet)"
         };

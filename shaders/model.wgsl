@@ -18,7 +18,9 @@ struct Control {
     event_cap: u32,
     // Section points kept per instance, in `ring`.
     ring: u32,
-    pad: u32,
+    // With the Lyapunov spectrum: the steps between re-orthonormalisations
+    // of the tangent basis (a period, or about one time unit); 0 without.
+    renormalise: u32,
 }
 
 // One value a state per instance, one a parameter, one step each, a
@@ -33,6 +35,12 @@ struct Control {
 @group(0) @binding(3) var<storage, read_write> tally: array<real>;
 @group(0) @binding(4) var<uniform> ctl: Control;
 @group(0) @binding(5) var<storage, read_write> ring: array<real>;
+// With `ctl.renormalise`: each instance's tangent state, TANGENT values:
+// its basis (column k at k * M_STATES), each direction's log-growth in the
+// window, a mask of the directions a sliding entry removed, and whether
+// the window has started (`TangentBasis` in src/core/system/basis.rs;
+// keep in sync).
+@group(0) @binding(6) var<storage, read_write> tangents: array<real>;
 
 const TALLY: u32 = 7u;
 // f₋, f₊, then h, K₋, K₊ and the section (`STAGE_EXTRA`).
@@ -41,6 +49,12 @@ const RUNAWAY: f32 = 1e6;
 
 alias State = array<real, M_STATES>;
 alias Params = array<real, M_PARAMS>;
+const BASIS: u32 = M_STATES * M_STATES;
+const TANGENT: u32 = BASIS + M_STATES + 2u;
+alias Basis = array<real, BASIS>;
+// A direction whose norm falls below this many units in the last place of
+// its norm before re-orthonormalisation has collapsed.
+const COLLAPSE_ULPS: f32 = 256.0;
 
 struct Rk {
     y: State,
@@ -174,6 +188,193 @@ fn sigma_rule(km: real, kp: real) -> u32 {
     return 0u;
 }
 
+fn jacobian_of(t: real, x: State, p: Params, side: u32) -> Basis {
+    if side == 0u {
+        return m_jacobian_minus(t, x, p);
+    }
+    if side == 1u {
+        return m_jacobian_plus(t, x, p);
+    }
+    return m_jacobian_sliding(t, x, p);
+}
+
+// J times every column of w (J row by row).
+fn times(j: Basis, w: Basis) -> Basis {
+    var a = j;
+    var b = w;
+    var out: Basis;
+    for (var k = 0u; k < M_STATES; k++) {
+        for (var i = 0u; i < M_STATES; i++) {
+            var sum = real(0.0);
+            for (var q = 0u; q < M_STATES; q++) {
+                sum += a[i * M_STATES + q] * b[k * M_STATES + q];
+            }
+            out[k * M_STATES + i] = sum;
+        }
+    }
+    return out;
+}
+
+fn along(w: Basis, g: Basis, c: real) -> Basis {
+    var out: Basis;
+    for (var q = 0u; q < BASIS; q++) {
+        out[q] = w[q] + c * g[q];
+    }
+    return out;
+}
+
+// The basis over a step of dt from (t, x) on `side`: RK4 on the state and
+// its variational equations together (`tangent_step`).
+fn tangent_step(t: real, dt: real, x: State, side: u32, p: Params, w: Basis) -> Basis {
+    let half = dt * real(0.5);
+    let f1 = field_of(m_stage(t, x, p), side);
+    let g1 = times(jacobian_of(t, x, p, side), w);
+    let x2 = shifted(x, f1, half);
+    let f2 = field_of(m_stage(t + half, x2, p), side);
+    let g2 = times(jacobian_of(t + half, x2, p, side), along(w, g1, half));
+    let x3 = shifted(x, f2, half);
+    let f3 = field_of(m_stage(t + half, x3, p), side);
+    let g3 = times(jacobian_of(t + half, x3, p, side), along(w, g2, half));
+    let g4 = times(jacobian_of(t + dt, shifted(x, f3, dt), p, side), along(w, g3, dt));
+    var out: Basis;
+    for (var q = 0u; q < BASIS; q++) {
+        out[q] = w[q] + dt * real(1.0 / 6.0) * (g1[q] + real(2.0) * (g2[q] + g3[q]) + g4[q]);
+    }
+    return out;
+}
+
+// Every column of w through the saltation matrix of a switch at (t, x)
+// from `before` to `after`: S = I + (f_after − f_before) ∇hᵀ / (∇h·f_before
+// + ∂h/∂t), the identity out of sliding (`System::saltation`).
+fn saltation(before: u32, after: u32, t: real, x: State, p: Params, w: Basis) -> Basis {
+    if before == 2u || before == after {
+        return w;
+    }
+    let stage = m_stage(t, x, p);
+    var fb = field_of(stage, before);
+    var fa = field_of(stage, after);
+    var g = m_gradient(t, x, p);
+    var rate = g[M_STATES];
+    for (var i = 0u; i < M_STATES; i++) {
+        rate += g[i] * fb[i];
+    }
+    var out = w;
+    for (var k = 0u; k < M_STATES; k++) {
+        var d = real(0.0);
+        for (var j = 0u; j < M_STATES; j++) {
+            d += g[j] * out[k * M_STATES + j];
+        }
+        for (var i = 0u; i < M_STATES; i++) {
+            out[k * M_STATES + i] += (fa[i] - fb[i]) * d / rate;
+        }
+    }
+    return out;
+}
+
+// A tangent basis with its bookkeeping (`TangentBasis`).
+struct Growth {
+    w: Basis,
+    logs: State,
+    collapsed: u32,
+    started: bool,
+}
+
+// c less its projections on the columns of w that `done` marks.
+fn orthogonal(w: Basis, done: u32, c: State) -> State {
+    var m = w;
+    var v = c;
+    for (var q = 0u; q < M_STATES; q++) {
+        if (done & (1u << q)) != 0u {
+            var d = real(0.0);
+            for (var i = 0u; i < M_STATES; i++) {
+                d += m[q * M_STATES + i] * v[i];
+            }
+            for (var i = 0u; i < M_STATES; i++) {
+                v[i] -= d * m[q * M_STATES + i];
+            }
+        }
+    }
+    return v;
+}
+
+fn norm_of(c: State) -> real {
+    var v = c;
+    var sum = real(0.0);
+    for (var i = 0u; i < M_STATES; i++) {
+        sum += v[i] * v[i];
+    }
+    return sqrt(sum);
+}
+
+// Modified Gram–Schmidt (`TangentBasis::reorthonormalise`): a direction
+// that collapsed onto the others is set to zero and stays zero; at the
+// window's start the growths restart, and zero directions are reseeded
+// unless the state is sliding. `at_window`: the step is at or past the
+// window's start.
+fn reorthonormalise(g: Growth, at_window: bool, sliding: bool) -> Growth {
+    var out = g;
+    let starting = !g.started && at_window;
+    let in_window = g.started;
+    var done = 0u;
+    for (var k = 0u; k < M_STATES; k++) {
+        var c: State;
+        for (var i = 0u; i < M_STATES; i++) {
+            c[i] = out.w[k * M_STATES + i];
+        }
+        let before = norm_of(c);
+        c = orthogonal(out.w, done, c);
+        let norm = norm_of(c);
+        if before == real(0.0) || norm <= real(COLLAPSE_ULPS) * EPSILON * before {
+            for (var i = 0u; i < M_STATES; i++) {
+                c[i] = real(0.0);
+            }
+            if in_window || (starting && sliding) {
+                out.collapsed |= 1u << k;
+            }
+        } else {
+            for (var i = 0u; i < M_STATES; i++) {
+                c[i] = c[i] / norm;
+            }
+            if in_window {
+                // WGSL has no f64 log; an f32 one errs by 1e-7 of it.
+                out.logs[k] += real(log(f32(norm)));
+            }
+            done |= 1u << k;
+        }
+        for (var i = 0u; i < M_STATES; i++) {
+            out.w[k * M_STATES + i] = c[i];
+        }
+    }
+    if starting {
+        out.started = true;
+        for (var k = 0u; k < M_STATES; k++) {
+            out.logs[k] = real(0.0);
+        }
+        if !sliding {
+            // Zero columns reseeded with unit vectors orthogonal to the rest.
+            for (var k = 0u; k < M_STATES; k++) {
+                if (done & (1u << k)) != 0u {
+                    continue;
+                }
+                for (var e = 0u; e < M_STATES; e++) {
+                    var c: State;
+                    c[e] = real(1.0);
+                    c = orthogonal(out.w, done, c);
+                    let norm = norm_of(c);
+                    if norm > real(1e-3) {
+                        for (var i = 0u; i < M_STATES; i++) {
+                            out.w[k * M_STATES + i] = c[i] / norm;
+                        }
+                        done |= 1u << k;
+                        break;
+                    }
+                }
+            }
+        }
+    }
+    return out;
+}
+
 fn finite(v: real) -> bool {
     return v == v && abs(v) <= real(RUNAWAY) * real(1e30);
 }
@@ -200,6 +401,19 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
     var switches = tally[base + 3u];
     var kept = u32(tally[base + 6u]);
     var before = m_stage(real(0.0), x, p)[2u * M_STATES + 3u];
+    let lyapunov = ctl.renormalise > 0u;
+    var growth: Growth;
+    if lyapunov {
+        let at = i * TANGENT;
+        for (var q = 0u; q < BASIS; q++) {
+            growth.w[q] = tangents[at + q];
+        }
+        for (var k = 0u; k < M_STATES; k++) {
+            growth.logs[k] = tangents[at + BASIS + k];
+        }
+        growth.collapsed = u32(tangents[at + BASIS + M_STATES]);
+        growth.started = tangents[at + BASIS + M_STATES + 1u] > real(0.5);
+    }
     let smallest = dt * real(1.0 / 1024.0);
     for (var s = 0u; s < ctl.steps; s++) {
         if diverged {
@@ -239,6 +453,9 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
                 }
                 after = end[2u * M_STATES + 3u];
                 after_known = true;
+                if lyapunov {
+                    growth.w = tangent_step(t, piece, x, side, p, growth.w);
+                }
                 t += piece;
                 x = r.y;
                 remaining -= piece;
@@ -280,6 +497,10 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
                     switches += real(1.0);
                 }
             }
+            if lyapunov {
+                growth.w = tangent_step(t, part, x, side, p, growth.w);
+                growth.w = saltation(side, to, t + part, e.y, p, growth.w);
+            }
             x = e.y;
             if to == 2u && side != 2u {
                 // One Newton step along the gradient of h onto Σ.
@@ -300,6 +521,9 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
             remaining -= part;
             piece = remaining;
             after_known = false;
+        }
+        if lyapunov && (step + 1u) % ctl.renormalise == 0u {
+            growth = reorthonormalise(growth, step + 1u >= ctl.transient, side == 2u);
         }
         for (var k = 0u; k < M_STATES; k++) {
             diverged = diverged || !(abs(x[k]) < real(RUNAWAY));
@@ -338,4 +562,15 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
     tally[base + 4u] = real(side);
     tally[base + 5u] = select(real(0.0), real(1.0), diverged);
     tally[base + 6u] = real(kept);
+    if lyapunov {
+        let at = i * TANGENT;
+        for (var q = 0u; q < BASIS; q++) {
+            tangents[at + q] = growth.w[q];
+        }
+        for (var k = 0u; k < M_STATES; k++) {
+            tangents[at + BASIS + k] = growth.logs[k];
+        }
+        tangents[at + BASIS + M_STATES] = real(growth.collapsed);
+        tangents[at + BASIS + M_STATES + 1u] = select(real(0.0), real(1.0), growth.started);
+    }
 }

@@ -615,21 +615,59 @@ fn the_ensembles_spectrum_of_a_model_matches_the_reference() {
         lyapunov: true,
         precision: slidemap::Precision::F64,
     };
-    let got = job.run(&slidemap::Silent).unwrap();
-    for (i, p) in params.iter().enumerate() {
-        let mut r = SystemRun::new(&sys, p.clone(), 10.0 * period, 20.0 * period).unwrap();
-        r.x0 = vec![0.1, 0.0];
-        r.lyapunov = true;
-        let want = r.integrate().unwrap().exponents.unwrap();
-        let have = got[i].exponents.clone().unwrap();
-        for (a, b) in have.iter().zip(&want) {
-            let same = (a.is_infinite() && a == b) || (a - b).abs() < 1e-3;
-            assert!(
-                same,
-                "{:?}: ensemble {have:?}, reference {want:?}",
-                cells[i]
-            );
+    let want: Vec<Vec<f64>> = params
+        .iter()
+        .map(|p| {
+            let mut r = SystemRun::new(&sys, p.clone(), 10.0 * period, 20.0 * period).unwrap();
+            r.x0 = vec![0.1, 0.0];
+            r.lyapunov = true;
+            r.integrate().unwrap().exponents.unwrap()
+        })
+        .collect();
+    // The CPU ensemble carries its tangents in f64 whatever its precision;
+    // the wgpu kernel carries them in its own.
+    let mut runs = vec![("cpu-f64", 1e-3, job.run(&slidemap::Silent).unwrap())];
+    match crate::common::gpu() {
+        Some(gpu) => {
+            for (precision, limit) in [
+                (slidemap::Precision::F64, 1e-3),
+                (slidemap::Precision::F32, 1e-3),
+            ] {
+                if precision == slidemap::Precision::F64 && !gpu.supports_f64 {
+                    crate::common::skipped("wgpu-f64 spectrum of a model: no SHADER_F64");
+                    continue;
+                }
+                let j = ModelJob {
+                    precision,
+                    ..job.clone()
+                };
+                let label = if precision == slidemap::Precision::F64 {
+                    "wgpu-f64"
+                } else {
+                    "wgpu-f32"
+                };
+                runs.push((label, limit, gpu.run_model(&j, &slidemap::Silent).unwrap()));
+            }
         }
+        None => crate::common::skipped("the wgpu spectrum of a model: no adapter"),
+    }
+    for (label, limit, got) in runs {
+        let mut far = 0.0f64;
+        for (i, want) in want.iter().enumerate() {
+            let have = got[i].exponents.clone().unwrap();
+            for (a, b) in have.iter().zip(want) {
+                let same = (a.is_infinite() && a == b) || (a - b).abs() < limit;
+                if a.is_finite() {
+                    far = far.max((a - b).abs());
+                }
+                assert!(
+                    same,
+                    "{label} {:?}: ensemble {have:?}, reference {want:?}",
+                    cells[i]
+                );
+            }
+        }
+        eprintln!("{label}: the spectrum within {far:.2e} of the reference's");
     }
 }
 
@@ -817,4 +855,89 @@ fn a_model_maps_reader_places_every_row_and_refuses_a_misplaced_one() {
         rows[1..].iter().map(|r| r.to_string()).collect(),
         "cell (0, 0) has no row",
     );
+}
+
+/// The wgpu kernel's spectrum of a three-state model agrees with the CPU
+/// ensemble's, cell for cell: the paper's file (forced, sticking cells
+/// among them, whose direction across Σ is removed) and the relay system
+/// (autonomous, re-orthonormalised every time unit).
+#[test]
+fn the_wgpu_spectrum_of_a_model_matches_the_cpu_ensembles() {
+    use slidemap::ensemble::model::ModelJob;
+    let Some(gpu) = crate::common::gpu() else {
+        return;
+    };
+    for (name, axis, values, steps, strobe, (transient, window)) in [
+        (
+            "relative_rotation",
+            "fs",
+            vec![0.5, 1.5, 2.5, 3.0],
+            std::f64::consts::TAU / 10.0 / 64.0,
+            64,
+            (20 * 64, 20 * 64),
+        ),
+        (
+            "relay_feedback",
+            "sigma",
+            vec![0.8, 1.0, 1.2],
+            1e-3,
+            0,
+            (2000, 4000),
+        ),
+    ] {
+        let sys = System::shipped(name).unwrap();
+        let k = sys.param_index(axis).unwrap();
+        let params: Vec<Vec<f64>> = values
+            .iter()
+            .map(|&v| {
+                let mut p = sys.defaults();
+                p[k] = v;
+                p
+            })
+            .collect();
+        let job = ModelJob {
+            system: &sys,
+            params: params.clone(),
+            x0: vec![sys.start.clone()],
+            steps: vec![steps; params.len()],
+            transient_steps: transient,
+            window_steps: window,
+            strobe_every: strobe,
+            event_cap: 8,
+            period_max: 16,
+            lyapunov: true,
+            precision: slidemap::Precision::F64,
+        };
+        let cpu = job.run(&slidemap::Silent).unwrap();
+        let mut precisions = vec![slidemap::Precision::F32];
+        if gpu.supports_f64 {
+            precisions.insert(0, slidemap::Precision::F64);
+        }
+        for precision in precisions {
+            let j = ModelJob {
+                precision,
+                ..job.clone()
+            };
+            let got = gpu.run_model(&j, &slidemap::Silent).unwrap();
+            let mut far = 0.0f64;
+            for (i, (g, c)) in got.iter().zip(&cpu).enumerate() {
+                let (g, c) = (g.exponents.clone().unwrap(), c.exponents.clone().unwrap());
+                for (a, b) in g.iter().zip(&c) {
+                    assert!(
+                        (a.is_infinite() && a == b) || (a - b).abs() < 1e-3,
+                        "{name} {axis} = {}, wgpu-{}: {g:?}, cpu-f64 {c:?}",
+                        values[i],
+                        precision.name()
+                    );
+                    if a.is_finite() {
+                        far = far.max((a - b).abs());
+                    }
+                }
+            }
+            eprintln!(
+                "{name} on wgpu-{}: within {far:.2e} of the CPU ensemble",
+                precision.name()
+            );
+        }
+    }
 }

@@ -231,17 +231,12 @@ fn refuse(flags: &[(bool, &str)]) -> Result<()> {
 /// `slidemap sweep --model FILE`.
 pub fn sweep(a: &SweepArgs, model: System) -> Result<()> {
     let setup = setup(model, &a.ensemble.model.set)?;
-    let s = &a.ensemble.scheme;
     refuse(&[
         (a.tile.is_some(), "--tile"),
         (a.shard.is_some() || a.shards.is_some(), "--shard"),
         (
             a.attractor_tol.is_some() || a.attractors.is_some(),
             "--attractor-tol/--attractors",
-        ),
-        (
-            s.lyapunov && a.device.backend == BackendChoice::Gpu,
-            "--lyapunov with --backend gpu",
         ),
     ])?;
     let mut config = map_config(

@@ -171,31 +171,11 @@ impl ModelJob<'_> {
         if self.lyapunov {
             for l in 0..LANES {
                 let mut w = [0.0; MAX_STATES * MAX_STATES];
-                for k in 0..n {
-                    w[k * n + k] = 1.0;
-                }
-                if side[l] == Side::Sliding {
-                    let at: Vec<f64> = x.iter().map(|v| v[l].to_f64()).collect();
-                    let s = sys.saltation(
-                        Side::Minus,
-                        Side::Sliding,
-                        0.0,
-                        &at,
-                        &self.params[lane(l)],
-                        &mut Scratch::new(),
-                    );
-                    salt(&s, n, &mut w);
-                }
+                w[..n * n].copy_from_slice(&self.initial_tangent(lane(l)));
                 tangents.push((w, TangentBasis::new(n, true)));
             }
         }
-        // A tangent basis is re-orthonormalised every period (forced) or
-        // every unit of time (autonomous).
-        let renormalise_every = if autonomous_of(self) {
-            (1.0 / self.steps[lane(0)]).round().max(1.0) as u64
-        } else {
-            self.strobe_every
-        };
+        let renormalise_every = self.renormalise_every();
         let mut k1 = vec![[R::ZERO; LANES]; n];
         blend(&stage, &side, n, &mut k1);
         let total = self.transient_steps + self.window_steps;
@@ -350,6 +330,39 @@ impl ModelJob<'_> {
     }
 }
 
+impl ModelJob<'_> {
+    /// Instance `i`'s tangent basis at the start, column by column: the
+    /// identity, its direction across Σ removed where it starts sliding.
+    pub fn initial_tangent(&self, i: usize) -> Vec<f64> {
+        let n = self.system.dimension();
+        let mut w: Vec<f64> = (0..n * n)
+            .map(|k| if k % (n + 1) == 0 { 1.0 } else { 0.0 })
+            .collect();
+        if self.start_side(i) == Side::Sliding {
+            let s = self.system.saltation(
+                Side::Minus,
+                Side::Sliding,
+                0.0,
+                self.start(i),
+                &self.params[i],
+                &mut Scratch::new(),
+            );
+            salt(&s, n, &mut w);
+        }
+        w
+    }
+
+    /// The steps between re-orthonormalisations of a tangent basis: a
+    /// period (forced), or about one unit of time (autonomous).
+    pub fn renormalise_every(&self) -> u64 {
+        if autonomous_of(self) {
+            (1.0 / self.steps[0]).round().max(1.0) as u64
+        } else {
+            self.strobe_every
+        }
+    }
+}
+
 /// Whether a job's model is autonomous (it has no steps per period).
 fn autonomous_of(job: &ModelJob) -> bool {
     job.strobe_every == 0
@@ -389,7 +402,7 @@ fn side_field<R: Real>(minus: R, plus: R, km: R, kp: R, side: Side) -> R {
 type LaneTangent = [f64; MAX_STATES * MAX_STATES];
 
 /// Every column of a tangent basis times the matrix `s` (n², row by row).
-fn salt(s: &[f64], n: usize, w: &mut LaneTangent) {
+fn salt(s: &[f64], n: usize, w: &mut [f64]) {
     for k in 0..n {
         let c: Vec<f64> = w[k * n..(k + 1) * n].to_vec();
         for i in 0..n {

@@ -123,16 +123,21 @@ impl TangentBasis {
 
     /// The exponents over a window of `window` time units, largest first.
     pub fn exponents(&self, window: f64) -> Vec<f64> {
-        let mut l: Vec<f64> = (0..self.n)
-            .map(|k| {
-                if self.collapsed[k] {
-                    f64::NEG_INFINITY
-                } else {
-                    self.logs[k] / window
-                }
-            })
-            .collect();
-        l.sort_by(|a, b| b.total_cmp(a));
-        l
+        exponents_of(&self.logs, &self.collapsed, window)
     }
 }
+
+/// The exponents of directions whose log-growths over a window of
+/// `window` time units are `logs`, largest first; −∞ for a direction that
+/// `collapsed` (a basis kept elsewhere, as by the wgpu kernel, included).
+pub fn exponents_of(logs: &[f64], collapsed: &[bool], window: f64) -> Vec<f64> {
+    let mut l: Vec<f64> = logs
+        .iter()
+        .zip(collapsed)
+        .map(|(log, &c)| if c { f64::NEG_INFINITY } else { log / window })
+        .collect();
+    l.sort_by(|a, b| b.total_cmp(a));
+    l
+}
+
+impl TangentBasis {}

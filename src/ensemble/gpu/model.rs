@@ -7,6 +7,7 @@
 use super::{device_error, storage, ErrorScopes, GpuContext, WORKGROUP};
 use crate::core::progress::Progress;
 use crate::core::real::Real;
+use crate::core::system::basis::exponents_of;
 use crate::core::system::wgsl;
 use crate::ensemble::model::{period_of, ModelJob, ModelOutcome};
 use crate::ensemble::{BackendError, Precision};
@@ -33,7 +34,9 @@ struct Control {
     /// Section points kept per instance: enough to find a period up to
     /// the job's `period_max`.
     ring: u32,
-    pad: u32,
+    /// With the spectrum, the steps between re-orthonormalisations; 0
+    /// without.
+    renormalise: u32,
 }
 
 /// The whole kernel's source for a model in a precision.
@@ -119,12 +122,6 @@ impl GpuContext {
         if count == 0 {
             return Err(BackendError::NoInstances);
         }
-        if job.lyapunov {
-            return Err(device_error(
-                "a model's Lyapunov spectrum",
-                "the wgpu kernel for model files carries no tangent basis yet; the CPU ensemble (--backend cpu) does",
-            ));
-        }
         let most = self.limits.max_compute_workgroups_per_dimension as usize * WORKGROUP as usize;
         if count > most {
             return Err(device_error(
@@ -165,6 +162,22 @@ impl GpuContext {
         let ring_len = job.period_max as usize + 1;
         let ring = vec![R::ZERO; count * ring_len * n];
         let ring_buf = storage(device, "section points", bytemuck::cast_slice(&ring), true);
+        // Each instance's tangent state (`tangents` in the kernel): its
+        // basis, its log-growths, its collapsed directions and whether its
+        // window has started; one unused value without the spectrum.
+        let tangent = n * n + n + 2;
+        let tangents: Vec<R> = if job.lyapunov {
+            (0..count)
+                .flat_map(|i| {
+                    let mut v: Vec<R> = job.initial_tangent(i).into_iter().map(r).collect();
+                    v.resize(tangent, R::ZERO);
+                    v
+                })
+                .collect()
+        } else {
+            vec![R::ZERO]
+        };
+        let tangents_buf = storage(device, "tangents", bytemuck::cast_slice(&tangents), true);
         let total = job.transient_steps + job.window_steps;
         let mut control = Control {
             count: count as u32,
@@ -174,7 +187,11 @@ impl GpuContext {
             period_steps: job.strobe_every.min(u32::MAX as u64) as u32,
             event_cap: job.event_cap,
             ring: ring_len as u32,
-            pad: 0,
+            renormalise: if job.lyapunov {
+                job.renormalise_every().min(u32::MAX as u64) as u32
+            } else {
+                0
+            },
         };
         let ctl_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("control"),
@@ -209,6 +226,10 @@ impl GpuContext {
                     binding: 5,
                     resource: ring_buf.as_entire_binding(),
                 },
+                wgpu::BindGroupEntry {
+                    binding: 6,
+                    resource: tangents_buf.as_entire_binding(),
+                },
             ],
         });
         scope.check("uploading a model's instances")?;
@@ -240,6 +261,11 @@ impl GpuContext {
         let xs: Vec<R> = self.read_back(&xs_buf)?;
         let tally: Vec<R> = self.read_back(&tally_buf)?;
         let ring: Vec<R> = self.read_back(&ring_buf)?;
+        let tangents: Vec<R> = if job.lyapunov {
+            self.read_back(&tangents_buf)?
+        } else {
+            Vec::new()
+        };
         Ok((0..count)
             .map(|i| {
                 let t = &tally[i * TALLY..(i + 1) * TALLY];
@@ -260,7 +286,14 @@ impl GpuContext {
                         period_of(&points, job.period_max)
                     },
                     diverged: t[5].to_f64() > 0.5,
-                    exponents: None,
+                    exponents: job.lyapunov.then(|| {
+                        let at = &tangents[i * tangent..(i + 1) * tangent];
+                        let logs: Vec<f64> =
+                            at[n * n..n * n + n].iter().map(|v| v.to_f64()).collect();
+                        let mask = at[n * n + n].to_f64() as u32;
+                        let collapsed: Vec<bool> = (0..n).map(|k| mask & (1 << k) != 0).collect();
+                        exponents_of(&logs, &collapsed, window)
+                    }),
                     end: xs[i * n..(i + 1) * n].iter().map(|v| v.to_f64()).collect(),
                 }
             })
@@ -313,7 +346,7 @@ mod tests {
                 "period_steps",
                 "event_cap",
                 "ring",
-                "pad"
+                "renormalise"
             ]
         );
     }

@@ -941,3 +941,50 @@ fn the_wgpu_spectrum_of_a_model_matches_the_cpu_ensembles() {
         }
     }
 }
+
+/// A model map's folder is not replaced by the map of another model or of
+/// other settings (a rerun of its own settings replaces it), unless
+/// `--overwrite` is given; the refusal names what differs.
+#[test]
+fn a_model_map_of_another_model_is_not_replaced_without_overwrite() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("map");
+    let sweep = |model: &str, x: &str, extra: &[&str]| {
+        let mut c = crate::common::slidemap();
+        c.args(["sweep", "--model", model, "--x", x, "--y", "omega=0.9:1:3"])
+            .args(["--transient", "10", "--window", "10", "--out"])
+            .arg(&out)
+            .args(extra);
+        c.assert()
+    };
+    sweep("coulomb_oscillator", "F=0:1:4", &[]).success();
+    let before = crate::common::hash_tree(&out);
+    sweep("coulomb_oscillator", "F=0:1:4", &[]).success();
+    for (model, x, why) in [
+        (
+            "stribeck_belt",
+            "A=1:10:4",
+            "holds the map of the model 'coulomb_oscillator'",
+        ),
+        ("coulomb_oscillator", "F=0:1:5", "other settings (x)"),
+    ] {
+        let refused = sweep(model, x, &[]).failure();
+        crate::common::one_error(
+            &String::from_utf8_lossy(&refused.get_output().stderr),
+            &[why, "--overwrite"],
+        );
+        let after = crate::common::hash_tree(&out);
+        assert_eq!(
+            after.keys().collect::<Vec<_>>(),
+            before.keys().collect::<Vec<_>>()
+        );
+        assert_eq!(
+            after.get(std::path::Path::new("map.parquet")),
+            before.get(std::path::Path::new("map.parquet"))
+        );
+    }
+    sweep("stribeck_belt", "A=1:10:4", &["--overwrite"]).success();
+    let record: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
+    assert_eq!(record["config"]["model"]["id"], "stribeck_belt");
+}

@@ -761,6 +761,7 @@ fn model_map_config(
         figures: Default::default(),
         // Python's ModelMap reads map.csv.
         format: slidemap::io::table::TableFormat::Csv,
+        overwrite: false,
         out,
         model: setup,
     })

@@ -250,6 +250,7 @@ pub fn sweep(a: &SweepArgs, model: System) -> Result<()> {
     )?;
     config.gpu = model_gpu(&a.device)?;
     config.format = a.format;
+    config.overwrite = a.overwrite;
     let r = slidemap::study::model_map::map(&config, &Bar::default())?;
     report(a.output.json, &r, || {
         println!(
@@ -323,6 +324,7 @@ fn map_config(
         gpu: None,
         figures,
         format: slidemap::io::table::TableFormat::Csv,
+        overwrite: false,
         out,
         model: setup,
     })

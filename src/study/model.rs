@@ -241,6 +241,8 @@ pub struct ModelMapConfig {
     pub figures: FigureStyle,
     /// The table's format (map.parquet or map.csv).
     pub format: crate::io::table::TableFormat,
+    /// Whether to replace a map of another model or other settings in `out`.
+    pub overwrite: bool,
     pub out: PathBuf,
 }
 

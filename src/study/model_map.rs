@@ -453,6 +453,9 @@ impl ModelMapped {
 /// figures (λ₁ with the spectrum) and run.json.
 pub fn map(config: &ModelMapConfig, progress: &dyn Progress) -> Result<ModelMapReport> {
     OutDir::check(&config.out, Command::ModelSweep)?;
+    if !config.overwrite {
+        keeps_another(config)?;
+    }
     let m = compute(config, progress)?;
     let out = OutDir::create(&config.out, Command::ModelSweep)?;
     let work = out.path().to_path_buf();
@@ -479,6 +482,72 @@ pub fn map(config: &ModelMapConfig, progress: &dyn Progress) -> Result<ModelMapR
     }
     .save(out, &report)?;
     Ok(report)
+}
+
+/// Refuses to replace the map of another model, or of other settings, in
+/// the output folder: its run.json's settings must be this map's (a
+/// rerun replaces a map of its own settings; `overwrite` any).
+fn keeps_another(config: &ModelMapConfig) -> Result<()> {
+    let path = config.out.join(RECORD);
+    let Ok(text) = crate::io::disk::read_capped(&path, 16 << 20) else {
+        return Ok(());
+    };
+    let Ok(found) = serde_json::from_slice::<serde_json::Value>(&text) else {
+        return Ok(());
+    };
+    if found["command"] != "model-sweep" {
+        // Another command's folder: `OutDir::create` refuses it.
+        return Ok(());
+    }
+    let wanted = ModelMapped {
+        config: config.clone(),
+        outcomes: Vec::new(),
+        base: config.model.params()?,
+        x0: config.model.start(config.x0.as_deref())?,
+        backend: String::new(),
+        seconds: 0.0,
+        rate: 0.0,
+    }
+    .record();
+    let wanted = serde_json::to_value(&wanted).expect("a record serialises");
+    if found["config"] == wanted {
+        return Ok(());
+    }
+    let model = &found["config"]["model"];
+    let why = if model["hash"] != wanted["model"]["hash"] {
+        format!(
+            "the map of the model '{}' (hash {}), not of '{}' (hash {})",
+            model["id"].as_str().unwrap_or("?"),
+            model["hash"].as_str().unwrap_or("?"),
+            config.model.system.id,
+            config.model.system.hash
+        )
+    } else {
+        let differ: Vec<&str> = [
+            "model",
+            "x",
+            "y",
+            "x0",
+            "times",
+            "steps_per_period",
+            "dt",
+            "event_cap",
+            "period_max",
+            "lyapunov",
+            "precision",
+        ]
+        .into_iter()
+        .filter(|k| found["config"][*k] != wanted[*k])
+        .collect();
+        format!(
+            "a map of this model with other settings ({})",
+            differ.join(", ")
+        )
+    };
+    Err(Error::Conflict(format!(
+        "{} holds {why}; nothing in it was changed: give another --out, or --overwrite to replace it",
+        config.out.display()
+    )))
 }
 
 /// The map of a folder written by `sweep --model`: its settings from
@@ -553,6 +622,7 @@ pub fn open(dir: &Path) -> Result<ModelMapped> {
         gpu: None,
         figures: Default::default(),
         format,
+        overwrite: false,
         out: dir.to_path_buf(),
         model,
     };

@@ -1169,8 +1169,13 @@ fn the_page_in_chromium_browses_a_model_files_map() {
         (page_share - real("share_sliding")).abs() < 1e-2,
         "{page_share}"
     );
-    let svg = browser.script("return document.getElementById('trace-history').src");
-    assert!(svg.as_str().unwrap().starts_with("blob:"), "{svg}");
+    for figure in ["trace-history", "trace-phase"] {
+        let svg = browser.script(&format!("return document.getElementById('{figure}').src"));
+        assert!(
+            svg.as_str().unwrap().starts_with("blob:"),
+            "{figure}: {svg}"
+        );
+    }
 
     // A zoom is the map `slidemap sweep --model` computes at its command.
     browser.drag((nx / 5, ny / 5), 0, (nx * 3 / 5, ny * 3 / 5), 12);

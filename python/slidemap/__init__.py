@@ -679,8 +679,9 @@ def explore(
     precision: str = "f32",
     progress: ProgressArg = True,
 ) -> Explorer:
-    """Serves a map folder written by ``slidemap sweep`` or ``merge`` on a
-    local web page, as ``slidemap explore`` does: hover for a cell's
+    """Serves a map folder written by ``slidemap sweep`` or ``merge`` (a
+    model's map included, such as a ``sweep(model=..., out=...)`` folder)
+    on a local web page, as ``slidemap explore`` does: hover for a cell's
     values, click for its reference trace, drag a rectangle to sweep it
     again. Without ``path`` the paper's map is computed first (on
     ``backend`` in ``precision``). ``boundary`` draws a ``boundary``

@@ -45,3 +45,18 @@ def test_explore_refuses_bad_input_by_name(tmp_path):
         slidemap.explore(tmp_path, host="nowhere", progress=False)
     with pytest.raises(slidemap.SettingError, match="port"):
         slidemap.explore(tmp_path, port=70000, progress=False)
+
+
+def test_explore_serves_a_models_map_kept_from_python(tmp_path):
+    belt = slidemap.Model("stribeck_belt")
+    kept = tmp_path / "belt"
+    slidemap.sweep(
+        "A=1:20:6", "v_s=0.1:2:5", model=belt, transient=30.0, window=20.0, out=kept, progress=False
+    )
+    with slidemap.explore(kept, port=0, progress=False) as page:
+        base, token = page.url.split("/?token=")
+        described = json.loads(get(f"{base}/api/map?id=0&token={token}")[1])
+        assert described["model"]["hash"] == belt.hash
+        assert described["instances"] == 30
+        cell = json.loads(get(f"{base}/api/cell?id=0&ix=2&iy=3&token={token}")[1])
+        assert [p["name"] for p in cell["params"][:2]] == ["A", "v_s"]

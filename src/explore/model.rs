@@ -14,7 +14,7 @@ use crate::io::plot::encode;
 use crate::io::style::{significant, FigureFormat, FigureStyle};
 use crate::io::table::{TableFormat, Values};
 use crate::reference::system::SystemRun;
-use crate::study::model::{side_name, time_history};
+use crate::study::model::{phase_portrait, side_name, time_history};
 use crate::study::model_map::{compute, ModelMapped, ModelView};
 use serde_json::{json, Value};
 use std::path::Path;
@@ -300,7 +300,10 @@ impl Browsed for ModelHeld {
             "events_total": record.switches.len(),
             "sides": Side::ALL.iter().map(|&s| side_name(s)).collect::<Vec<_>>(),
             "time_history": figure_json(encode(&svg, figure)),
-            "phase": {"skipped": "a model's trace draws its time history (its states and h) only"},
+            "phase": match phase_portrait(sys, &record, (t_end - shown).max(0.0)) {
+                Some(figure) => figure_json(encode(&svg, figure)),
+                None => json!({"skipped": "a model of one state has no phase portrait"}),
+            },
             "command": command,
         }))
     }

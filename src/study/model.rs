@@ -1149,6 +1149,9 @@ pub fn trace(config: &ModelTraceConfig, progress: &dyn Progress) -> Result<Model
     let from = (config.t_end - config.shown).max(0.0);
     let figure = time_history(&sys, &params, &record, (from, config.t_end), config.rtol);
     plot::save(&work.join("trace"), &config.figures, figure)?;
+    if let Some(phase) = phase_portrait(&sys, &record, from) {
+        plot::save(&work.join("phase"), &config.figures, phase)?;
+    }
     let report = ModelTraceReport {
         out: config.out.display().to_string(),
         switches: record.switches.len(),
@@ -1305,4 +1308,107 @@ fn write_switches(path: &std::path::Path, sys: &System, record: &SystemRecord) -
     }
     table.save()?;
     Ok(())
+}
+
+/// A model run's phase portrait in its first two states: the orbit from
+/// `from` on, in runs of one side in that side's colour, and its section
+/// points (x(kT) of a forced model, the section's upward crossings of an
+/// autonomous one). None for a model of one state.
+pub(crate) fn phase_portrait(
+    sys: &System,
+    record: &SystemRecord,
+    from: f64,
+) -> Option<PhasePortrait> {
+    if sys.dimension() < 2 {
+        return None;
+    }
+    let sides = [Side::Minus, Side::Plus, Side::Sliding];
+    let colours = [
+        style::palette::BLUE,
+        style::palette::ORANGE,
+        style::palette::VERMILION,
+    ];
+    let names = ["blue", "orange", "vermilion"];
+    let words: Vec<String> = sides
+        .iter()
+        .zip(names)
+        .map(|(&s, c)| format!("{c}: {}", sys.regimes.of(s)))
+        .collect();
+    Some(PhasePortrait {
+        title: format!("{}: phase portrait and section points", sys.name),
+        subtitle: format!(
+            "{}; dots: the section points of the window",
+            words.join(", ")
+        ),
+        labels: (sys.states[0].label(), sys.states[1].label()),
+        orbit: record
+            .samples
+            .iter()
+            .filter(|s| s.t >= from)
+            .map(|s| (s.x[0], s.x[1], colours[s.side as usize]))
+            .collect(),
+        section: record
+            .sections
+            .iter()
+            .filter(|p| p.t >= from)
+            .map(|p| (p.x[0], p.x[1]))
+            .collect(),
+    })
+}
+
+/// See [`phase_portrait`].
+pub(crate) struct PhasePortrait {
+    title: String,
+    subtitle: String,
+    labels: (String, String),
+    orbit: Vec<(f64, f64, plotters::style::RGBColor)>,
+    section: Vec<(f64, f64)>,
+}
+
+impl plot::Figure for PhasePortrait {
+    fn size(&self, style: &FigureStyle) -> (u32, u32) {
+        (style.width_px, (style.width_px as f64 * 0.75) as u32)
+    }
+
+    fn draw<DB: plotters::prelude::DrawingBackend>(
+        &self,
+        root: &plotters::prelude::DrawingArea<DB, plotters::coord::Shift>,
+        style: &FigureStyle,
+        _raster: &mut plot::Raster,
+    ) -> plot::Drawn {
+        use plotters::prelude::*;
+        let root = plot::titles(root, style, &self.title, &self.subtitle)?;
+        let points = self
+            .orbit
+            .iter()
+            .map(|p| (p.0, p.1))
+            .chain(self.section.iter().copied());
+        let x = plot::padded_range(points.clone().map(|p| p.0));
+        let y = plot::padded_range(points.map(|p| p.1));
+        let mut chart = crate::study::trace::panel(&root, style, "", x, y)?;
+        plot::axes(
+            &mut chart,
+            style,
+            (Some(&self.labels.0), &self.labels.1),
+            (5, 5),
+        )?;
+        let line = style.pt(0.8);
+        for run in self.orbit.chunk_by(|a, b| a.2 == b.2) {
+            chart
+                .draw_series(LineSeries::new(
+                    run.iter().map(|p| (p.0, p.1)),
+                    run[0].2.stroke_width(line),
+                ))
+                .map_err(plot::err)?;
+        }
+        let r = style.pt(1.4);
+        chart
+            .draw_series(
+                self.section
+                    .iter()
+                    .map(|&p| Circle::new(p, r, BLACK.mix(0.7).filled())),
+            )
+            .map_err(plot::err)?;
+        Ok(())
+    }
 }

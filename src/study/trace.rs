@@ -496,7 +496,7 @@ impl Figure for PhaseFigure {
 }
 
 /// A square-ish panel over `x` by `y` with a caption.
-fn panel<'a, DB: DrawingBackend>(
+pub(crate) fn panel<'a, DB: DrawingBackend>(
     area: &'a DrawingArea<DB, Shift>,
     style: &FigureStyle,
     caption: &str,

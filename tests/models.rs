@@ -6,6 +6,18 @@
 use slidemap::core::system::{Side, System};
 use slidemap::reference::system::{SystemRecord, SystemRun};
 
+/// `slidemap` with the words of `line` and `--out out`, which succeeds;
+/// its stdout.
+fn ran(line: &str, out: &std::path::Path) -> Vec<u8> {
+    let assert = crate::common::slidemap()
+        .args(line.split_whitespace())
+        .arg("--out")
+        .arg(out)
+        .assert()
+        .success();
+    assert.get_output().stdout.clone()
+}
+
 fn run(sys: &System, x0: &[f64], t_end: f64, lyapunov: bool) -> SystemRecord {
     let mut r = SystemRun::new(sys, sys.defaults(), 0.0, t_end).unwrap();
     r.x0 = x0.to_vec();
@@ -461,18 +473,10 @@ fn a_model_validates_against_its_reference() {
 fn a_model_bifurcation_diagram_has_its_section_points() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("bif");
-    crate::common::slidemap()
-        .args([
-            "bifurcation",
-            "--model",
-            "coulomb_oscillator",
-            "--param",
-            "F=0.2:1.2:3",
-        ])
-        .args(["--transient", "400", "--window", "60", "--out"])
-        .arg(&out)
-        .assert()
-        .success();
+    ran(
+        "bifurcation --model coulomb_oscillator --param F=0.2:1.2:3 --transient 400 --window 60",
+        &out,
+    );
     let table = std::fs::read_to_string(out.join("bifurcation.csv")).unwrap();
     let mut lines = table.lines();
     assert_eq!(lines.next().unwrap(), "F,t,x1,x2,side");
@@ -987,4 +991,48 @@ fn a_model_map_of_another_model_is_not_replaced_without_overwrite() {
     let record: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
     assert_eq!(record["config"]["model"]["id"], "stribeck_belt");
+}
+
+/// Over a map of two parameters, a model's boundary search finds the
+/// Coulomb oscillator's permanent stick from rest at F = a = 1 in every
+/// row, whatever the forcing's frequency, and the explore page draws its
+/// points over a model map of the same plane.
+#[test]
+fn a_models_boundary_on_a_map_finds_the_stick_in_every_row() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("boundary");
+    let stdout = ran(
+        "boundary --model coulomb_oscillator --x F=0.6:1.4:5 --y omega=0.4:1:4 --transient 100 --window 40 --tol 1e-6 --json",
+        &out,
+    );
+    let report: serde_json::Value = serde_json::from_slice(&stdout).unwrap();
+    let boundaries = report["boundaries"].as_array().unwrap();
+    let stick: Vec<&serde_json::Value> = boundaries
+        .iter()
+        .filter(|b| b["to"] == "stick" && b["along"] == "F")
+        .collect();
+    let rows: Vec<f64> = stick.iter().map(|b| b["at"].as_f64().unwrap()).collect();
+    assert_eq!(rows, [0.4, 0.6, 0.8, 1.0], "{boundaries:?}");
+    for b in &stick {
+        let (lo, hi) = (b["lo"].as_f64().unwrap(), b["hi"].as_f64().unwrap());
+        assert!(lo <= 1.0 && 1.0 <= hi && hi - lo <= 1e-6, "{b}");
+    }
+    let table = std::fs::read_to_string(out.join("boundary.csv")).unwrap();
+    assert!(
+        table.starts_with("F,omega,along,lo,hi,from,to\n"),
+        "{table}"
+    );
+    assert_eq!(table.lines().count(), boundaries.len() + 1);
+    // The page over a model map of the plane takes the points.
+    let map = dir.path().join("map");
+    ran(
+        "sweep --model coulomb_oscillator --x F=0.6:1.4:9 --y omega=0.4:1:4 --transient 30 --window 10",
+        &map,
+    );
+    let served = crate::explore::Served::start(&map, &["--boundary".as_ref(), out.as_os_str()]);
+    let drawn = served.json("/api/map", "id=0")["boundary"]
+        .as_array()
+        .unwrap()
+        .len();
+    assert_eq!(drawn, boundaries.len());
 }

@@ -526,11 +526,11 @@ def boundary(
     With ``model`` (a :class:`Model`), the boundaries are your own
     system's, along ``param`` (one of its parameters, NAME=START:END:COUNT):
     its reference at each value, then each change of regime (the sides
-    its window visits) bisected to ``tol`` (default 1e-6)."""
+    its window visits) bisected to ``tol`` (default 1e-6); with ``y`` over
+    the map of two parameters, every row searched along ``param`` and
+    every column along ``y``."""
     backlash = "cubic"
     if model is not None and _run_time(_model_of(model)):
-        if y is not None:
-            raise SettingError("y: a model's boundaries are along one parameter for now")
         summary, (table,) = _study(
             _slidemap.model_boundary,
             ["boundary.csv"],
@@ -538,6 +538,7 @@ def boundary(
             progress,
             model._native,
             _axis("param", param),
+            None if y is None else _axis("y", y),
             _model_line(transient, window, set, x0),
             1e-6 if tol is None else _number("tol", tol),
         )

@@ -100,6 +100,7 @@ def model_bifurcation(
 def model_boundary(
     model: NativeModel,
     param: Axis,
+    y: Optional[Axis],
     line: Dict[str, Any],
     tol: float,
     out: Path,

@@ -863,11 +863,13 @@ fn model_bifurcation(
 /// A model's changes of regime along one parameter into folder `out`
 /// (`slidemap.boundary(model=...)`); its report as JSON.
 #[pyfunction]
-#[pyo3(signature = (model, param, line, tol, out, progress=None))]
+#[pyo3(signature = (model, param, y, line, tol, out, progress=None))]
+#[allow(clippy::too_many_arguments)] // The Python signature's, with `py`.
 fn model_boundary(
     py: Python<'_>,
     model: &NativeModel,
     param: &Bound<'_, PyAny>,
+    y: Option<Bound<'_, PyAny>>,
     line: ModelLine,
     tol: f64,
     out: PathBuf,
@@ -876,6 +878,7 @@ fn model_boundary(
     let setup = line.setup(model);
     let config = ModelBoundaryConfig {
         param: model_axis(py, &setup, "param", param)?,
+        y: y.map(|y| model_axis(py, &setup, "y", &y)).transpose()?,
         x0: line.x0.clone(),
         times: line.times(),
         rtol: 1e-10,

@@ -185,7 +185,11 @@ def test_every_study_takes_a_model():
     )
     assert report["passed"], report["failures"]
     assert len(report["table"]) == 4
-    with pytest.raises(slidemap.SettingError, match="one parameter"):
-        slidemap.boundary(
-            "F=0:1:3", y="omega=0.5:1:2", model=slidemap.Model("coulomb_oscillator"), progress=False
-        )
+    # Over a map: every row's stick at F = a = 1, whatever omega.
+    plane = slidemap.boundary(
+        "F=0.6:1.4:5", y="omega=0.5:1:2", model=slidemap.Model("coulomb_oscillator"), progress=False
+    )
+    assert list(plane.columns) == ["F", "omega", "along", "lo", "hi", "from", "to"]
+    stick = plane[(plane["to"] == "stick") & (plane["along"] == "F")]
+    assert sorted(stick["omega"]) == [0.5, 1.0]
+    assert ((stick["lo"] <= 1.0) & (stick["hi"] >= 1.0)).all()

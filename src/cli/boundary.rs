@@ -35,8 +35,9 @@ pub struct BoundaryArgs {
     #[arg(long, value_enum, default_value_t = Method::Taylor)]
     pub reference: Method,
     /// A model file (or the name of a shipped model) whose regime changes
-    /// to locate along --param, with its reference integrator.
-    #[arg(long = "model", value_name = "FILE|NAME", conflicts_with_all = ["x", "y"])]
+    /// to locate along --param or over --x and --y, with its reference
+    /// integrator.
+    #[arg(long = "model", value_name = "FILE|NAME")]
     pub model_file: Option<String>,
     #[command(flatten)]
     pub ensemble: EnsembleArgs,

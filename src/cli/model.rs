@@ -431,24 +431,34 @@ pub fn bench(a: &BenchArgs, model: System) -> Result<()> {
 /// `slidemap boundary --model FILE --param ...`.
 pub fn boundary(a: &BoundaryArgs, model: System) -> Result<()> {
     let setup = setup(model, &a.ensemble.model.set)?;
-    let Some(param) = &a.param else {
-        bail!("--model needs --param NAME=START:END(:COUNT) along one of its parameters; a model's boundaries are 1-D for now");
-    };
-    let ranged = param
-        .split_once('=')
-        .is_some_and(|(_, r)| r.split(':').count() == 2);
-    if ranged && a.points < 2 {
-        bail!("--points {} must be at least 2", a.points);
-    }
-    let text = if ranged {
-        format!("{param}:{}", a.points)
-    } else {
-        param.clone()
+    let (param, y) = match (&a.param, &a.x, &a.y) {
+        (Some(param), None, None) => {
+            let ranged = param
+                .split_once('=')
+                .is_some_and(|(_, r)| r.split(':').count() == 2);
+            if ranged && a.points < 2 {
+                bail!("--points {} must be at least 2", a.points);
+            }
+            let text = if ranged {
+                format!("{param}:{}", a.points)
+            } else {
+                param.clone()
+            };
+            let axis = setup.axis(&text).with_context(|| format!("--param '{param}'"))?;
+            (axis, None)
+        }
+        (None, Some(x), Some(y)) => (
+            setup.axis(x).with_context(|| format!("--x '{x}'"))?,
+            Some(setup.axis(y).with_context(|| format!("--y '{y}'"))?),
+        ),
+        _ => bail!(
+            "--model needs --param NAME=START:END(:COUNT) along one of its parameters, or --x and --y NAME=START:END:COUNT over two ({})",
+            setup.names()
+        ),
     };
     let config = ModelBoundaryConfig {
-        param: setup
-            .axis(&text)
-            .with_context(|| format!("--param '{param}'"))?,
+        param,
+        y,
         x0: a.ensemble.scheme.x0.as_deref().map(start_arg).transpose()?,
         times: a.ensemble.horizon.times(),
         rtol: a.rtol,
@@ -459,7 +469,13 @@ pub fn boundary(a: &BoundaryArgs, model: System) -> Result<()> {
     let r = model::boundary(&config, &Bar::default())?;
     report(a.output.json, &r, || {
         for b in &r.boundaries {
-            println!("{} → {} between {} and {}", b.from, b.to, b.lo, b.hi);
+            match (&b.along, b.at) {
+                (Some(along), Some(at)) => println!(
+                    "{} → {} along {along} between {} and {} (the other at {at})",
+                    b.from, b.to, b.lo, b.hi
+                ),
+                _ => println!("{} → {} between {} and {}", b.from, b.to, b.lo, b.hi),
+            }
         }
         println!(
             "{} boundaries, {} reference runs in {:.2} s; wrote {}",

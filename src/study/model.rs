@@ -751,13 +751,15 @@ pub fn bench(
 }
 
 /// What a model's boundary search is asked to do: along one parameter,
-/// the reference at each value of `param`, then every pair of neighbours
-/// whose regimes (the sides visited in the window) differ bisected with
-/// the reference until it is at most `tol` wide.
+/// or over a map of two.
 #[derive(Debug, Clone)]
 pub struct ModelBoundaryConfig {
     pub model: ModelSetup,
+    /// The parameter searched along (x on a map).
     pub param: Axis,
+    /// On a map, the second parameter (y): every row is searched along
+    /// `param` and every column along it.
+    pub y: Option<Axis>,
     pub x0: Option<Vec<f64>>,
     pub times: Times,
     pub rtol: f64,
@@ -773,6 +775,12 @@ pub struct ModelBoundary {
     pub hi: f64,
     pub from: String,
     pub to: String,
+    /// On a map: the parameter the bracket runs along, and the other's
+    /// value there.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub along: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub at: Option<f64>,
 }
 
 /// What a model's boundary search found.
@@ -784,8 +792,61 @@ pub struct ModelBoundaryReport {
     pub seconds: f64,
 }
 
-/// Runs a model's boundary search: boundary.csv (lo, hi, from, to) and
-/// run.json.
+/// The sides a reference run's window visited, as a bit set.
+fn visited_by(r: &SystemRecord) -> u8 {
+    r.shares
+        .iter()
+        .enumerate()
+        .filter(|(_, &s)| s > 0.0)
+        .fold(0u8, |m, (i, _)| m | 1 << i)
+}
+
+/// Every change of regime along a line, from its `coarse` regimes at
+/// `values`: each bracket bisected with `regime` to its first change down
+/// to `tol`; where the regime found there is not the bracket's far end,
+/// the rest of the bracket is searched again, so that a regime narrower
+/// than the coarse grid between two others is found too. As (lo, hi,
+/// from, to).
+fn bisect_line(
+    values: &[f64],
+    coarse: &[u8],
+    tol: f64,
+    regime: &(dyn Fn(f64) -> Result<u8> + Sync),
+) -> Result<Vec<(f64, f64, u8, u8)>> {
+    let mut found = Vec::new();
+    for i in (1..values.len()).filter(|&i| coarse[i] != coarse[i - 1]) {
+        let (mut start, mut from) = (values[i - 1], coarse[i - 1]);
+        let (end, last) = (values[i], coarse[i]);
+        loop {
+            let (mut lo, mut hi, mut to) = (start, end, last);
+            while (hi - lo).abs() > tol {
+                let mid = 0.5 * (lo + hi);
+                if mid == lo || mid == hi {
+                    break;
+                }
+                let r = regime(mid)?;
+                if r == from {
+                    lo = mid;
+                } else {
+                    (hi, to) = (mid, r);
+                }
+            }
+            found.push((lo, hi, from, to));
+            if to == last || hi == end {
+                break;
+            }
+            (start, from) = (hi, to);
+        }
+    }
+    Ok(found)
+}
+
+/// Runs a model's boundary search: along one parameter, the reference at
+/// each value, then every change of regime bisected; on a map (`y`), the
+/// reference at every cell, then every row searched along x and every
+/// column along y. Writes boundary.csv (lo, hi, from, to; on a map the two
+/// parameters at the bracket's middle first, and the one it runs along)
+/// and run.json.
 pub fn boundary(
     config: &ModelBoundaryConfig,
     progress: &dyn Progress,
@@ -793,7 +854,18 @@ pub fn boundary(
     use rayon::prelude::*;
     let sys = config.model.system.clone();
     let base = config.model.params()?;
-    let k = config.model.param_axis(&config.param)?;
+    let kx = config.model.param_axis(&config.param)?;
+    let ky = config
+        .y
+        .as_ref()
+        .map(|y| config.model.param_axis(y))
+        .transpose()?;
+    if ky == Some(kx) {
+        return Err(Error::Conflict(format!(
+            "--param and --y both sweep '{}'",
+            config.param.name
+        )));
+    }
     if !(config.tol.is_finite() && config.tol > 0.0) {
         return Err(Error::setting("tol", config.tol, "must be a number > 0"));
     }
@@ -801,89 +873,126 @@ pub fn boundary(
     OutDir::check(&config.out, Command::ModelBoundary)?;
     let started = Instant::now();
     let runs = std::sync::atomic::AtomicUsize::new(0);
-    // The regime at one value: the sides the reference's window visits.
-    let regime = |v: f64| -> Result<u8> {
-        let r = config.model.reference_at(
-            &base,
-            (k, v),
-            &x0,
-            config.times,
-            config.rtol,
-            &config.param.name,
-        )?;
+    // The regime at parameter k = v from `base`: the sides the reference's
+    // window visits.
+    let regime = |base: &[f64], k: usize, name: &str, v: f64| -> Result<u8> {
+        let r = config
+            .model
+            .reference_at(base, (k, v), &x0, config.times, config.rtol, name)?;
         runs.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        Ok(r.shares
-            .iter()
-            .enumerate()
-            .filter(|(_, &s)| s > 0.0)
-            .fold(0u8, |m, (i, _)| m | 1 << i))
+        Ok(visited_by(&r))
     };
-    let values = config.param.values();
-    progress.begin("reference", values.len() as u64);
-    let coarse: Vec<u8> = values
+    let xs = config.param.values();
+    let ys = config.y.as_ref().map_or(vec![f64::NAN], |y| y.values());
+    // The base of row j: y's parameter set to its value.
+    let row_base = |j: usize| -> Vec<f64> {
+        let mut b = base.clone();
+        if let Some(ky) = ky {
+            b[ky] = ys[j];
+        }
+        b
+    };
+    let cells: Vec<(usize, usize)> = (0..ys.len())
+        .flat_map(|j| (0..xs.len()).map(move |i| (i, j)))
+        .collect();
+    progress.begin("reference", cells.len() as u64);
+    let coarse: Vec<u8> = cells
         .par_iter()
-        .map(|&v| {
-            let r = regime(v);
+        .map(|&(i, j)| {
+            let r = regime(&row_base(j), kx, &config.param.name, xs[i]);
             progress.advance(1);
             r
         })
         .collect::<Result<_>>()?;
     progress.end();
-    let brackets: Vec<usize> = (1..values.len())
-        .filter(|&i| coarse[i] != coarse[i - 1])
-        .collect();
-    progress.begin("bisecting", brackets.len() as u64);
-    // Each bracket is bisected to its first change; where the regime found
-    // there is not the bracket's far end, the rest of the bracket is
-    // searched again, so that a regime narrower than the coarse grid
-    // between two others is found too.
-    let boundaries: Vec<Vec<ModelBoundary>> = brackets
+    let at = |i: usize, j: usize| coarse[j * xs.len() + i];
+    // Each line: (along x or y, its index, its values and coarse regimes).
+    let mut lines: Vec<(bool, usize)> = (0..ys.len()).map(|j| (true, j)).collect();
+    if ky.is_some() {
+        lines.extend((0..xs.len()).map(|i| (false, i)));
+    }
+    progress.begin("bisecting", lines.len() as u64);
+    let found: Vec<Vec<ModelBoundary>> = lines
         .par_iter()
-        .map(|&i| {
-            let mut found = Vec::new();
-            let (mut start, mut from) = (values[i - 1], coarse[i - 1]);
-            let (end, last) = (values[i], coarse[i]);
-            loop {
-                let (mut lo, mut hi, mut to) = (start, end, last);
-                while (hi - lo).abs() > config.tol {
-                    let mid = 0.5 * (lo + hi);
-                    if mid == lo || mid == hi {
-                        break;
-                    }
-                    let r = regime(mid)?;
-                    if r == from {
-                        lo = mid;
-                    } else {
-                        (hi, to) = (mid, r);
-                    }
-                }
-                found.push(ModelBoundary {
+        .map(|&(along_x, index)| {
+            let (values, line, k, name, other) = if along_x {
+                let line: Vec<u8> = (0..xs.len()).map(|i| at(i, index)).collect();
+                (&xs, line, kx, &config.param.name, ys[index])
+            } else {
+                let y = config.y.as_ref().expect("a map has y");
+                let line: Vec<u8> = (0..ys.len()).map(|j| at(index, j)).collect();
+                (&ys, line, ky.expect("a map has y"), &y.name, xs[index])
+            };
+            let mut b = base.clone();
+            match (along_x, ky) {
+                (true, Some(ky)) => b[ky] = other,
+                (false, _) => b[kx] = other,
+                _ => {}
+            }
+            let search = |v: f64| regime(&b, k, name, v);
+            let found = bisect_line(values, &line, config.tol, &search)?;
+            progress.advance(1);
+            Ok(found
+                .into_iter()
+                .map(|(lo, hi, from, to)| ModelBoundary {
                     lo,
                     hi,
                     from: regime_name(&sys, from),
                     to: regime_name(&sys, to),
-                });
-                if to == last || hi == end {
-                    break;
-                }
-                (start, from) = (hi, to);
-            }
-            progress.advance(1);
-            Ok(found)
+                    along: ky.map(|_| name.clone()),
+                    at: ky.map(|_| other),
+                })
+                .collect())
         })
         .collect::<Result<_>>()?;
-    let boundaries: Vec<ModelBoundary> = boundaries.into_iter().flatten().collect();
+    let boundaries: Vec<ModelBoundary> = found.into_iter().flatten().collect();
     progress.end();
     let seconds = started.elapsed().as_secs_f64();
     let out = OutDir::create(&config.out, Command::ModelBoundary)?;
-    let mut table = Table::create(
-        &out.path().join("boundary.csv"),
-        &["lo", "hi", "from", "to"],
-    )?;
-    for b in &boundaries {
-        table.row([num(b.lo), num(b.hi), b.from.clone(), b.to.clone()])?;
+    let path = out.path().join("boundary.csv");
+    match &config.y {
+        None => {
+            let mut table = Table::create(&path, &["lo", "hi", "from", "to"])?;
+            for b in &boundaries {
+                table.row([num(b.lo), num(b.hi), b.from.clone(), b.to.clone()])?;
+            }
+            table.save()?;
+        }
+        Some(y) => {
+            // The two parameters at the bracket's middle, so that the
+            // explore page draws the points over a map of this plane.
+            let header = [
+                config.param.name.as_str(),
+                y.name.as_str(),
+                "along",
+                "lo",
+                "hi",
+                "from",
+                "to",
+            ];
+            let mut table = Table::create(&path, &header)?;
+            for b in &boundaries {
+                let mid = 0.5 * (b.lo + b.hi);
+                let along = b.along.clone().unwrap_or_default();
+                let other = b.at.unwrap_or(f64::NAN);
+                let (xv, yv) = if along == config.param.name {
+                    (mid, other)
+                } else {
+                    (other, mid)
+                };
+                table.row([
+                    num(xv),
+                    num(yv),
+                    along,
+                    num(b.lo),
+                    num(b.hi),
+                    b.from.clone(),
+                    b.to.clone(),
+                ])?;
+            }
+            table.save()?;
+        }
     }
-    table.save()?;
     let report = ModelBoundaryReport {
         out: config.out.display().to_string(),
         boundaries,
@@ -891,9 +1000,11 @@ pub fn boundary(
         seconds,
     };
     #[derive(Serialize)]
-    struct BoundaryRecord {
+    struct BoundaryRecord<'a> {
         model: ModelRecord,
-        param: Axis,
+        param: &'a Axis,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        y: Option<&'a Axis>,
         x0: Vec<f64>,
         times: Times,
         rtol: f64,
@@ -903,7 +1014,8 @@ pub fn boundary(
         version: VERSION,
         config: BoundaryRecord {
             model: config.model.record(&base),
-            param: config.param.clone(),
+            param: &config.param,
+            y: config.y.as_ref(),
             x0,
             times: config.times,
             rtol: config.rtol,

@@ -1036,3 +1036,58 @@ fn a_models_boundary_on_a_map_finds_the_stick_in_every_row() {
         .len();
     assert_eq!(drawn, boundaries.len());
 }
+
+/// The paper's files shard and merge as the built-in engine's maps do: a
+/// shard of the dead zone is refused in a folder of the cubic fit's
+/// parts, `merge --model` refuses parts of the other law and any model
+/// file's (whose maps have no parts), and merges its own.
+#[test]
+fn the_papers_files_shard_and_merge_and_refuse_another_models_parts() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("sharded");
+    let shard = |model: &str, k: usize| {
+        let mut c = crate::common::slidemap();
+        c.args([
+            "sweep", "--model", model, "--x", "fs=0:3:8", "--y", "f0=2:5:8",
+        ])
+        .args([
+            "--transient",
+            "6.283185307179586",
+            "--window",
+            "3.141592653589793",
+        ])
+        .args(["--tile", "4", "--shard", &format!("{k}/2"), "--out"])
+        .arg(&out);
+        c.assert()
+    };
+    shard("relative_rotation", 0).success();
+    let refused = shard("relative_rotation_deadzone", 1).failure();
+    crate::common::one_error(
+        &String::from_utf8_lossy(&refused.get_output().stderr),
+        &["another configuration", "deadzone"],
+    );
+    shard("relative_rotation", 1).success();
+    let merge = |model: &str| {
+        let mut c = crate::common::slidemap();
+        c.args(["merge", "--model", model]).arg(&out);
+        c.assert()
+    };
+    for (model, why) in [
+        (
+            "relative_rotation_deadzone",
+            "the cubic backlash law, not of --model",
+        ),
+        ("stribeck_belt", "no parts to merge"),
+    ] {
+        let refused = merge(model).failure();
+        crate::common::one_error(
+            &String::from_utf8_lossy(&refused.get_output().stderr),
+            &[why],
+        );
+        assert!(!out.join("map.parquet").exists());
+    }
+    merge("relative_rotation").success();
+    let (config, table) = slidemap::open_map(&out).unwrap();
+    assert_eq!(config.backlash, slidemap::Backlash::Cubic);
+    assert_eq!(table.rows(), 64);
+}

@@ -21,9 +21,30 @@ pub struct MergeArgs {
     /// Print a machine-readable summary on stdout.
     #[arg(long)]
     pub json: bool,
+    /// The model the parts must be of (a file, or a shipped model's
+    /// name): parts of another are refused.
+    #[arg(long = "model", value_name = "FILE|NAME")]
+    pub model: Option<String>,
 }
 
 pub fn run(a: MergeArgs) -> Result<()> {
+    if let Some(text) = &a.model {
+        let mut law = slidemap::Backlash::Cubic;
+        if let Some(system) = super::model::engine(text, &mut law, false)? {
+            anyhow::bail!("--model '{}': a model file's map is written whole, without tiles or shards yet, so it has no parts to merge", system.id);
+        }
+        // The paper's files are compiled: their parts are the built-in
+        // engine's, of one backlash law.
+        let found = slidemap::io::tiles::TileStore::load(&a.dir)?
+            .config()
+            .backlash;
+        if found != law {
+            anyhow::bail!(
+                "{}: its parts are of the paper's system with the {found} backlash law, not of --model '{text}' (the {law} law); nothing was merged",
+                a.dir.display()
+            );
+        }
+    }
     let r = slidemap::study::sweep::merge(&a.dir, a.format, &a.figures.style(), &Bar::default())?;
     report(a.json, &r, || {
         println!(

@@ -124,9 +124,18 @@ impl Served {
 
     /// Started with `tmp` as its temporary folder (TMPDIR).
     fn start_with_tmp(dir: &Path, extra: &[&std::ffi::OsStr], tmp: &Path) -> Self {
+        Self::spawn(&[dir.as_os_str()], extra, tmp)
+    }
+
+    /// Started without a folder: the map `extra` asks for, computed first.
+    pub(crate) fn computing(extra: &[&std::ffi::OsStr]) -> Self {
+        Self::spawn(&[], extra, &std::env::temp_dir())
+    }
+
+    fn spawn(dir: &[&std::ffi::OsStr], extra: &[&std::ffi::OsStr], tmp: &Path) -> Self {
         let mut child = Command::new(env!("CARGO_BIN_EXE_slidemap"))
             .arg("explore")
-            .arg(dir)
+            .args(dir)
             .args(["--port", "0", "--no-open"])
             .args(extra)
             .env("XDG_RUNTIME_DIR", std::env::temp_dir())

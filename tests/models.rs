@@ -1035,6 +1035,21 @@ fn a_models_boundary_on_a_map_finds_the_stick_in_every_row() {
         .unwrap()
         .len();
     assert_eq!(drawn, boundaries.len());
+    // And over the same map computed by `explore --model` itself.
+    let words = "--model coulomb_oscillator --x F=0.6:1.4:9 --y omega=0.4:1:4 --transient 30 --window 10 --boundary";
+    let mut args: Vec<&std::ffi::OsStr> = words.split(' ').map(std::ffi::OsStr::new).collect();
+    args.push(out.as_os_str());
+    let computed = crate::explore::Served::computing(&args);
+    let described = computed.json("/api/map", "id=0");
+    assert_eq!(described["model"]["id"], "coulomb_oscillator");
+    assert_eq!(
+        described["boundary"].as_array().unwrap().len(),
+        boundaries.len()
+    );
+    assert_eq!(
+        computed.json("/api/view", "id=0&obs=regime")["png"],
+        served.json("/api/view", "id=0&obs=regime")["png"]
+    );
 }
 
 /// The paper's files shard and merge as the built-in engine's maps do: a

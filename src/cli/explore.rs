@@ -67,15 +67,20 @@ pub fn run(mut a: ExploreArgs) -> Result<()> {
             model = Some(super::model::explore_config(&a, system)?);
         }
     }
-    let config = ExploreConfig {
-        dir: a.dir.clone(),
-        sweep: SweepConfig {
+    // The paper's map, unless a model's is computed instead.
+    let sweep = match &model {
+        Some(_) => SweepConfig::default(),
+        None => SweepConfig {
             x: axis_arg(a.x.as_deref().unwrap_or("fs=0:3:256"), "--x")?,
             y: axis_arg(a.y.as_deref().unwrap_or("f0=2:5:256"), "--y")?,
             ensemble: a.ensemble.ensemble()?,
             device: a.backend.device(),
             ..SweepConfig::default()
         },
+    };
+    let config = ExploreConfig {
+        dir: a.dir.clone(),
+        sweep,
         model,
         boundary: a.boundary.clone(),
         host: a.host,

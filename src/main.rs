@@ -6,10 +6,6 @@ use clap::Parser;
 mod cli;
 
 fn main() {
-    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
-        // wgpu's loaders warn without it; a temporary folder silences that.
-        std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
-    }
     // Arguments need not be UTF-8 (paths): clap names a bad one.
     let json = std::env::args_os().skip(1).any(|a| a == "--json");
     let cli = match cli::Cli::try_parse() {

@@ -17,6 +17,7 @@ from __future__ import annotations
 import contextlib
 import html
 import json
+import math
 import numbers
 import sys
 import tempfile
@@ -176,6 +177,23 @@ def _watched(progress: ProgressArg) -> Iterator[Any]:
         close()
 
 
+#: How run.json writes the floats JSON has no number for.
+_NON_FINITE = {"inf": math.inf, "-inf": -math.inf, "nan": math.nan}
+
+
+def _floats(value: Any, key: str = "") -> Any:
+    """A report with the texts run.json writes for non-finite floats
+    ("-inf" for a direction a sliding entry removed) as floats, and a
+    spectrum's nulls (JSON's -inf) as -inf."""
+    if isinstance(value, dict):
+        return {k: _floats(v, k) for k, v in value.items()}
+    if isinstance(value, list):
+        return [-math.inf if v is None and key == "exponents" else _floats(v, key) for v in value]
+    if isinstance(value, str) and value in _NON_FINITE:
+        return _NON_FINITE[value]
+    return value
+
+
 def _study(native, tables: Sequence[str], out, progress, *args) -> Tuple[Dict[str, Any], List[Any]]:
     """Runs ``native(*args, out=folder, progress=...)``, a study that writes
     into a folder: ``out`` (kept) or a temporary one, removed afterwards.
@@ -188,7 +206,7 @@ def _study(native, tables: Sequence[str], out, progress, *args) -> Tuple[Dict[st
         else:
             folder = Path(out)
         call = stack.enter_context(_watched(progress))
-        report = json.loads(native(*args, out=folder, progress=call))
+        report = _floats(json.loads(native(*args, out=folder, progress=call)))
         frames = [pd.read_csv(folder / table) for table in tables]
         if out is None:
             report.pop("out", None)

@@ -191,3 +191,32 @@ def test_every_public_name_has_a_docstring_and_the_stubs_cover_the_native_module
     stubs = (Path(slidemap.__file__).parent / "_slidemap.pyi").read_text()
     native = [n for n in dir(slidemap._slidemap) if not n.startswith("_")]
     assert native and all(f"def {n}(" in stubs or f"class {n}:" in stubs for n in native), native
+
+
+def test_a_sweep_prints_nothing_behind_the_callers_back(tmp_path):
+    """Without XDG_RUNTIME_DIR (a notebook's kernel often has none),
+    Mesa's Vulkan loader printed an error line for every GPU probe; the
+    library now gives the process a temporary one first."""
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != "XDG_RUNTIME_DIR"}
+    script = (
+        "import slidemap; slidemap.sweep('fs=0:3:4', 'f0=2:5:4', transient=6.3, window=3.2, progress=False)"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stderr == "" and done.stdout == "", (done.stdout, done.stderr)
+
+
+def test_a_traces_removed_direction_is_the_float_minus_infinity():
+    """A sticking cell's spectrum has a direction the sliding entry
+    removed: run.json writes it as the text "-inf", which the summary
+    must give back as a float."""
+    t = slidemap.trace(set={"fs": 1.5, "f0": 3.0}, transient=20.0, window=10.0, lyapunov=True, progress=False)
+    assert t.summary["lyap3"] == float("-inf")
+    assert isinstance(t.summary["lyap1"], float) and t.summary["lyap1"] < 0.0
+    assert t.summary["regime"] == "stick_slip"

@@ -107,7 +107,7 @@ def test_a_model_trace_gives_its_states_and_switches():
         progress=False,
     )
     assert stuck.summary["exponents"][0] == pytest.approx(0.0, abs=1e-9)
-    assert stuck.summary["exponents"][1] is None
+    assert stuck.summary["exponents"][1] == float("-inf")
 
 
 def test_bad_models_are_refused_with_their_place():

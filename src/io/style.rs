@@ -203,6 +203,13 @@ pub(crate) fn label(name: &str) -> String {
 /// A tick's text: the shortest that tells ticks 10⁻⁹ of the range apart,
 /// with a true minus sign, and never "-0".
 pub(crate) fn tick(v: f64) -> String {
+    if v.is_nan() {
+        return "NaN".into();
+    }
+    if v.is_infinite() {
+        // A direction a sliding entry removed: −∞, not "-infe0".
+        return if v > 0.0 { "∞" } else { "−∞" }.into();
+    }
     if v == 0.0 || v.abs() < 1e-12 {
         return "0".into();
     }
@@ -378,6 +385,15 @@ mod tests {
         assert_eq!(tick(2.5e6), "2.5e6");
         assert_eq!(significant(3.808169, 3), "3.81");
         assert_eq!(significant(-0.0123456, 2), "−0.012");
+    }
+
+    /// A spectrum's removed direction reads −∞ on the page and in
+    /// figures, not "−infe0".
+    #[test]
+    fn non_finite_values_read_as_their_symbols() {
+        assert_eq!(significant(f64::NEG_INFINITY, 4), "−∞");
+        assert_eq!(tick(f64::INFINITY), "∞");
+        assert_eq!(significant(f64::NAN, 3), "NaN");
     }
 
     #[test]

@@ -147,12 +147,26 @@ pub struct AdapterSummary {
     pub driver: String,
 }
 
+/// Without XDG_RUNTIME_DIR, Mesa's Vulkan loader prints "error:
+/// XDG_RUNTIME_DIR is invalid or not set" on stderr for every instance,
+/// behind the caller's back (a notebook's cells included). Before the
+/// first instance, a process without one gets the temporary folder.
+fn quiet_loaders() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+            std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
+        }
+    });
+}
+
 /// The wgpu backends to look on (`WGPU_BACKEND` narrows them).
 fn backends() -> wgpu::Backends {
     wgpu::Backends::from_env().unwrap_or(wgpu::Backends::all())
 }
 
 fn instance() -> wgpu::Instance {
+    quiet_loaders();
     let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
     desc.backends = backends();
     wgpu::Instance::new(desc)

@@ -6,6 +6,7 @@ use clap::Parser;
 mod cli;
 
 fn main() {
+    cli::catch_interrupts();
     // Arguments need not be UTF-8 (paths): clap names a bad one.
     let json = std::env::args_os().skip(1).any(|a| a == "--json");
     let cli = match cli::Cli::try_parse() {
@@ -31,7 +32,10 @@ fn main() {
         }
         let kind = cli::error_kind(&e);
         // The library names settings in backticks; here they are flags.
-        let message = cli::flags(&format!("error: {}", chain.join(": ")));
+        let message = match kind {
+            "interrupted" => cli::interrupted_message(&e),
+            _ => cli::flags(&format!("error: {}", chain.join(": "))),
+        };
         fail(json, kind, &message, cli::exit_code(kind));
     }
 }

@@ -1233,3 +1233,87 @@ fn figure_widths_and_trace_periods_are_what_can_be_drawn() {
     );
     assert!(!svg.contains("1000000"));
 }
+
+/// Ctrl-C (SIGINT) on a sweep stops it at its next check: it says it was
+/// interrupted, how many finished tiles it kept and that the same command
+/// resumes, and exits 130; the same command then resumes from them. A
+/// command that writes its output whole says that nothing half-written
+/// was left.
+#[test]
+fn ctrl_c_says_what_was_kept_and_exits_130() {
+    use std::time::{Duration, Instant};
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("map");
+    let sweep = |out: &std::path::Path| {
+        let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_slidemap"));
+        c.args([
+            "sweep",
+            "--x",
+            "fs=0:3:128",
+            "--y",
+            "f0=2:5:128",
+            "--tile",
+            "8",
+        ])
+        .args(["--backend", "cpu", "--window", "200", "--out"])
+        .arg(out)
+        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped());
+        c
+    };
+    let interrupt = |mut child: std::process::Child, ready: &dyn Fn() -> bool| {
+        let started = Instant::now();
+        while !ready() {
+            assert!(
+                started.elapsed() < Duration::from_secs(120),
+                "it never got going"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) };
+        let mut stderr = String::new();
+        std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut stderr).unwrap();
+        (child.wait().unwrap(), stderr)
+    };
+    let parts =
+        |out: &std::path::Path| std::fs::read_dir(out.join("parts")).map_or(0, |d| d.count());
+    let (status, stderr) = interrupt(sweep(&out).spawn().unwrap(), &|| parts(&out) >= 2);
+    assert_eq!(status.code(), Some(130), "{stderr}");
+    let line = stderr.lines().last().unwrap();
+    assert!(
+        line.starts_with("slidemap: interrupted (Ctrl-C): ")
+            && line.contains("finished tiles are kept in")
+            && line.contains("the same command resumes"),
+        "{stderr}"
+    );
+    let kept: usize = line["slidemap: interrupted (Ctrl-C): ".len()..]
+        .split(' ')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!((2..256).contains(&kept), "{line}");
+    let resumed = sweep(&out).output().unwrap();
+    let said = String::from_utf8_lossy(&resumed.stderr);
+    assert!(resumed.status.success(), "{said}");
+    // A validation writes its folder whole: nothing of it is left.
+    let checked = dir.path().join("validate");
+    let mut validate = std::process::Command::new(env!("CARGO_BIN_EXE_slidemap"));
+    validate
+        .args(["validate", "--x", "fs=0:3:48", "--y", "f0=2:5:48", "--out"])
+        .arg(&checked)
+        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped());
+    let started = Instant::now();
+    let (status, stderr) = interrupt(validate.spawn().unwrap(), &|| {
+        started.elapsed() > Duration::from_millis(800)
+    });
+    assert_eq!(status.code(), Some(130), "{stderr}");
+    assert!(
+        stderr.trim_end().ends_with("nothing half-written was left"),
+        "{stderr}"
+    );
+    assert!(!checked.exists());
+}

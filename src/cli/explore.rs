@@ -10,7 +10,6 @@ use slidemap::{FigureStyle, SweepConfig};
 use std::io::Write;
 use std::net::IpAddr;
 use std::path::PathBuf;
-use std::sync::atomic::AtomicBool;
 
 #[derive(Debug, Clone, Args)]
 pub struct ExploreArgs {
@@ -114,7 +113,9 @@ pub fn run(mut a: ExploreArgs) -> Result<()> {
     if !a.no_open {
         open_browser(&url);
     }
-    explorer.serve(8, &AtomicBool::new(false));
+    // Ctrl-C stops the server.
+    explorer.serve(8, super::interrupt_flag());
+    eprintln!("slidemap: the page was stopped (Ctrl-C)");
     Ok(())
 }
 

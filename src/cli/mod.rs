@@ -189,6 +189,7 @@ pub fn error_kind(e: &anyhow::Error) -> &'static str {
         return "input";
     };
     match e {
+        e if e.cancelled() && interrupted() => "interrupted",
         Error::Tile(TileError::Missing { .. }) => "incomplete",
         Error::Tile(
             TileError::OtherHash { .. }
@@ -214,6 +215,8 @@ pub fn exit_code(kind: &str) -> i32 {
     match kind {
         "incomplete" => 3,
         "corrupt" => 4,
+        // The shell's convention for a run stopped by SIGINT.
+        "interrupted" => 130,
         _ => 1,
     }
 }
@@ -252,6 +255,69 @@ pub struct Bar {
     bar: Mutex<Option<indicatif::ProgressBar>>,
 }
 
+/// Set by the first Ctrl-C (SIGINT): every study watching a [`Bar`] stops
+/// at its next check, leaving what it finished (a sweep's tiles) and no
+/// half-written output.
+static INTERRUPTED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Whether Ctrl-C was pressed.
+pub fn interrupted() -> bool {
+    INTERRUPTED.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+/// The flag Ctrl-C sets, for a loop that stops on it (the explore server).
+pub fn interrupt_flag() -> &'static std::sync::atomic::AtomicBool {
+    &INTERRUPTED
+}
+
+/// An interrupted sweep's folder and the finished tiles it keeps, said
+/// with the interruption.
+#[derive(Debug)]
+pub struct Resumable {
+    pub dir: std::path::PathBuf,
+    pub tiles: usize,
+}
+
+impl std::fmt::Display for Resumable {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} finished tiles are kept in {}, and the same command resumes from them",
+            self.tiles,
+            self.dir.display()
+        )
+    }
+}
+
+/// What an interrupted run says: how much it kept and how to go on.
+pub fn interrupted_message(e: &anyhow::Error) -> String {
+    match e.downcast_ref::<Resumable>() {
+        Some(r) => format!("slidemap: interrupted (Ctrl-C): {r}"),
+        None => "slidemap: interrupted (Ctrl-C); nothing half-written was left".into(),
+    }
+}
+
+/// Catches Ctrl-C: the first asks the running study to stop (see
+/// [`INTERRUPTED`]), a second ends the process at once.
+pub fn catch_interrupts() {
+    extern "C" fn on_sigint(_: libc::c_int) {
+        // Only async-signal-safe calls here: an atomic, write and _exit.
+        if INTERRUPTED.swap(true, std::sync::atomic::Ordering::Relaxed) {
+            unsafe { libc::_exit(130) };
+        }
+        const SAID: &[u8] = b"\nslidemap: stopping at the next check (Ctrl-C again stops at once)\n";
+        unsafe { libc::write(2, SAID.as_ptr().cast(), SAID.len()) };
+    }
+    // SAFETY: the handler touches only an atomic and calls `write` and
+    // `_exit`, all async-signal-safe.
+    unsafe {
+        libc::signal(
+            libc::SIGINT,
+            on_sigint as extern "C" fn(libc::c_int) as libc::sighandler_t,
+        );
+    }
+}
+
 impl Progress for Bar {
     fn begin(&self, stage: &str, total: u64) {
         let mut bar = self.bar.lock().expect("not poisoned");
@@ -283,6 +349,10 @@ impl Progress for Bar {
         if let Some(b) = self.bar.lock().expect("not poisoned").take() {
             b.finish_and_clear();
         }
+    }
+
+    fn cancelled(&self) -> bool {
+        interrupted()
     }
 
     fn note(&self, line: &str) {

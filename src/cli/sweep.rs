@@ -118,7 +118,23 @@ pub fn run(mut a: SweepArgs) -> Result<()> {
         }
     }
     let config = a.config()?;
-    let r = sweep::run(&config, &Bar::default())?;
+    let r = sweep::run(&config, &Bar::default()).map_err(|e| {
+        let e = anyhow::Error::from(e);
+        if !super::interrupted() {
+            return e;
+        }
+        // The tiles written before the interruption stay in parts/.
+        let tiles = std::fs::read_dir(config.out.join("parts")).map_or(0, |d| {
+            d.flatten()
+                .filter(|f| {
+                    let name = f.file_name().to_string_lossy().into_owned();
+                    name.starts_with("tile-") && name.ends_with(".parquet")
+                })
+                .count()
+        });
+        let dir = config.out.clone();
+        e.context(super::Resumable { dir, tiles })
+    })?;
     report(a.output.json, &r, || {
         println!(
             "{} tiles of {}x{} computed, {} already done, on {} in {:.2} s ({:.3e} instance-steps/s)",

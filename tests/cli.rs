@@ -622,3 +622,62 @@ fn the_library_example_sweeps_the_chaotic_corner() {
     assert!(stdout.contains("\"chaotic\""), "{stdout}");
     assert!(dir.path().join("zoom/lyapunov.png").is_file());
 }
+
+/// The README's paragraph on the common flags says which commands take
+/// `--set`, `--out` and `--json`; every command's `--help` agrees with it.
+#[test]
+fn the_readmes_common_flags_are_every_commands() {
+    let readme =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
+    let paragraph = readme
+        .split("\n\n")
+        .find(|p| p.contains("take `--set NAME=VALUE`"))
+        .expect("the README's paragraph on the common flags")
+        .replace('\n', " ");
+    let commands = [
+        "sweep",
+        "bifurcation",
+        "trace",
+        "boundary",
+        "validate",
+        "bench",
+        "reproduce",
+        "devices",
+        "merge",
+        "explore",
+        "model",
+    ];
+    let set = [
+        "sweep",
+        "bifurcation",
+        "trace",
+        "boundary",
+        "validate",
+        "bench",
+        "explore",
+    ];
+    let out = [
+        "sweep",
+        "bifurcation",
+        "trace",
+        "boundary",
+        "validate",
+        "bench",
+        "reproduce",
+    ];
+    for c in set {
+        assert!(paragraph.contains(&format!("`{c}`")), "{c} in: {paragraph}");
+    }
+    assert!(
+        paragraph.contains("every command but `explore` prints"),
+        "{paragraph}"
+    );
+    for c in commands {
+        let help = crate::common::slidemap().args([c, "--help"]).output().unwrap();
+        let help = String::from_utf8_lossy(&help.stdout).to_string();
+        let has = |flag: &str| help.contains(&format!("{flag} "));
+        assert_eq!(has("--set"), set.contains(&c), "{c} --set");
+        assert_eq!(has("--out"), out.contains(&c), "{c} --out");
+        assert_eq!(help.contains("--json"), c != "explore", "{c} --json");
+    }
+}

@@ -305,7 +305,8 @@ pub fn catch_interrupts() {
         if INTERRUPTED.swap(true, std::sync::atomic::Ordering::Relaxed) {
             unsafe { libc::_exit(130) };
         }
-        const SAID: &[u8] = b"\nslidemap: stopping at the next check (Ctrl-C again stops at once)\n";
+        const SAID: &[u8] =
+            b"\nslidemap: stopping at the next check (Ctrl-C again stops at once)\n";
         unsafe { libc::write(2, SAID.as_ptr().cast(), SAID.len()) };
     }
     // SAFETY: the handler touches only an atomic and calls `write` and

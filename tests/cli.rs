@@ -673,7 +673,10 @@ fn the_readmes_common_flags_are_every_commands() {
         "{paragraph}"
     );
     for c in commands {
-        let help = crate::common::slidemap().args([c, "--help"]).output().unwrap();
+        let help = crate::common::slidemap()
+            .args([c, "--help"])
+            .output()
+            .unwrap();
         let help = String::from_utf8_lossy(&help.stdout).to_string();
         let has = |flag: &str| help.contains(&format!("{flag} "));
         assert_eq!(has("--set"), set.contains(&c), "{c} --set");

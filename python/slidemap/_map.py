@@ -31,6 +31,8 @@ class Map:
         self.categories: Dict[str, List[str]] = dict(raw["categories"])
         #: The table's key-value metadata, as map.parquet holds it.
         self.metadata: Dict[str, str] = dict(raw["metadata"])
+        #: Each column's CF-style long_name and units.
+        self._column_attrs: Dict[str, Dict[str, str]] = dict(raw.get("attrs", {}))
         #: The configuration that determines the map's numbers.
         self.config: Dict[str, Any] = json.loads(self.metadata["slidemap.config"])
         x, y = raw["axes"]
@@ -106,7 +108,9 @@ class Map:
     def to_xarray(self):
         """The map as an ``xarray.Dataset``: dimensions named after the
         axes with their values as coordinates, one data variable per
-        observable. A categorical variable holds codes, with its full
+        observable. Every variable and coordinate has the CF attributes
+        ``long_name`` (its symbol, or in words what it is) and ``units``
+        where it has one. A categorical variable holds codes, with its full
         category list in the CF attributes ``flag_values`` and
         ``flag_meanings``; the configuration, version and backend are in
         ``attrs``."""
@@ -115,17 +119,21 @@ class Map:
         dims = (self.y, self.x)
         data = {}
         for name in self.observables:
+            attrs = dict(self._column_attrs.get(name, {}))
             if name in self.categories:
                 cats = self.categories[name]
-                attrs = {
-                    "flag_values": np.arange(len(cats), dtype=np.int16),
-                    "flag_meanings": " ".join(cats),
-                    "categories": list(cats),
-                }
+                attrs.update(
+                    flag_values=np.arange(len(cats), dtype=np.int16),
+                    flag_meanings=" ".join(cats),
+                    categories=list(cats),
+                )
                 data[name] = (dims, self.codes(name).astype(np.int16), attrs)
             else:
-                data[name] = (dims, self._columns[name].reshape(self.shape))
-        coords = {self.x: self.x_values.copy(), self.y: self.y_values.copy()}
+                data[name] = (dims, self._columns[name].reshape(self.shape), attrs)
+        coords = {
+            axis: (axis, values.copy(), dict(self._column_attrs.get(axis, {})))
+            for axis, values in ((self.x, self.x_values), (self.y, self.y_values))
+        }
         return xr.Dataset(data, coords=coords, attrs=self._attrs())
 
     def to_pandas(self):

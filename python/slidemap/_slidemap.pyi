@@ -11,13 +11,13 @@ Watcher = Optional[Callable[[str, int, int], None]]
 class RawMap(Dict[str, Any]):
     """``columns``: [(name, 1-D array)] in table order (a categorical one
     as uint16 codes); ``categories``: {name: [category]}; ``metadata``:
-    {key: value}; ``shape``: (ny, nx); ``axes``: (x, y); ``backend``,
-    ``device``, ``seconds``."""
+    {key: value}; ``shape``: (ny, nx); ``axes``: (x, y); ``attrs``:
+    {name: {long_name, units}}; ``backend``, ``device``, ``seconds``."""
 
 class Common(Dict[str, Any]):
     """The keywords every ensemble study takes: ``backend``,
     ``precision``, ``transient``, ``window``, ``steps_per_period``,
-    ``set`` ([(name, value)]), ``lyapunov`` and ``x0``."""
+    ``set`` ([(name, value)]), ``lyapunov``, ``x0`` and ``backlash``."""
 
 def sweep(x: Axis, y: Axis, common: Common, progress: Watcher = None) -> RawMap:
     """A 2-D sweep in memory."""

@@ -326,6 +326,21 @@ fn columns_into<'py, N: AsRef<str>>(
     Ok(())
 }
 
+/// The names of a map's columns and of its axes.
+fn config_columns(config: &MapConfig) -> Vec<String> {
+    let mut names: Vec<String> =
+        slidemap::io::table::map_columns(config.lyapunov, config.basin.is_some())
+            .into_iter()
+            .map(|(n, _)| n.to_string())
+            .collect();
+    for axis in [&config.grid.x.name, &config.grid.y.name] {
+        if !names.contains(axis) {
+            names.push(axis.clone());
+        }
+    }
+    names
+}
+
 /// A map's table for Python: its columns as numpy arrays (in table
 /// order), each categorical column's categories, and the metadata.
 fn map_dict<'py>(
@@ -341,6 +356,17 @@ fn map_dict<'py>(
     }
     out.set_item("metadata", metadata)?;
     out.set_item("shape", (config.grid.y.count, config.grid.x.count))?;
+    let attrs = PyDict::new(py);
+    for name in &config_columns(config) {
+        let (long_name, units) = slidemap::io::style::column_attrs(name);
+        let a = PyDict::new(py);
+        a.set_item("long_name", long_name)?;
+        if let Some(u) = units {
+            a.set_item("units", u)?;
+        }
+        attrs.set_item(name, a)?;
+    }
+    out.set_item("attrs", attrs)?;
     out.set_item(
         "axes",
         (config.grid.x.name.as_str(), config.grid.y.name.as_str()),

@@ -203,3 +203,16 @@ def test_progress_counts_up_to_the_total():
     assert all(a[1] <= b[1] for a, b in zip(heard, heard[1:]))
     # A tqdm bar, where tqdm is installed, draws without a word on stdout.
     slidemap.sweep("fs=1:2:2", "f0=2:3:2", backend="cpu", transient=6.0, window=3.0, progress=True)
+
+
+def test_the_datasets_variables_and_coordinates_carry_cf_names_and_units():
+    ds = slidemap.sweep(
+        "fs=0:3:4", "f0=2:5:3", transient=6.3, window=3.2, backend="cpu", progress=False
+    ).to_xarray()
+    assert ds["fs"].attrs == {"long_name": "fₛ", "units": "1/s²"}
+    assert ds["f0"].attrs["units"] == "1/s²"
+    assert ds["duty"].attrs["long_name"] == "share of the window in stick"
+    assert "units" not in ds["duty"].attrs
+    assert ds["x1_max"].attrs == {"long_name": "largest of x₁ over the window", "units": "rad"}
+    assert ds["regime"].attrs["long_name"] == "regime over the window"
+    assert ds["regime"].attrs["flag_meanings"].split() == ds["regime"].attrs["categories"]

@@ -193,6 +193,40 @@ pub(crate) fn unit(name: &str) -> Option<&'static str> {
 }
 
 /// An axis label: the symbol, with the unit in parentheses where there is one.
+/// A column's CF-style attributes: its `long_name` (its symbol, and in
+/// words what it is where its name does not say) and its `units` where
+/// it has one (an extremum or start of a state has the state's).
+pub fn column_attrs(name: &str) -> (String, Option<&'static str>) {
+    let state = name
+        .strip_suffix("_max")
+        .or_else(|| name.strip_suffix("_min"))
+        .unwrap_or(name);
+    let words = match name {
+        "duty" => Some("share of the window in stick"),
+        "stick_per_period" => Some("stick entries per period"),
+        "cross_per_period" => Some("crossings of Σ per period"),
+        "period" => Some("period of the stroboscopic map (0: none found)"),
+        "regime" => Some("regime over the window"),
+        "dynamics" => Some("dynamics class of the Lyapunov spectrum"),
+        "attractor" => Some("attractor label of the basin map"),
+        _ => None,
+    };
+    let long = match words {
+        Some(w) => w.to_string(),
+        None if state != name => format!(
+            "{} of {} over the window",
+            if name.ends_with("_max") {
+                "largest"
+            } else {
+                "smallest"
+            },
+            symbol(state)
+        ),
+        None => symbol(name),
+    };
+    (long, unit(state))
+}
+
 pub(crate) fn label(name: &str) -> String {
     match unit(name) {
         Some(u) => format!("{} ({u})", symbol(name)),

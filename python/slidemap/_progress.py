@@ -21,6 +21,23 @@ def is_bool(value: object) -> bool:
     )
 
 
+def _tqdm():
+    """tqdm's notebook bar where ipywidgets can draw it, its text bar
+    elsewhere (tqdm.auto without ipywidgets warns "IProgress not found"
+    in a notebook), or None without tqdm."""
+    try:
+        import tqdm
+    except ImportError:
+        return None
+    try:
+        import ipywidgets  # noqa: F401
+    except ImportError:
+        return tqdm.tqdm
+    from tqdm.auto import tqdm as auto
+
+    return auto
+
+
 def watcher(progress: ProgressArg) -> Tuple[Optional[Watcher], Callable[[], None]]:
     """The callable the native module calls with ``(stage, done, total)``,
     and what closes it. ``progress`` is True (a tqdm bar if tqdm is
@@ -35,13 +52,16 @@ def watcher(progress: ProgressArg) -> Tuple[Optional[Watcher], Callable[[], None
         )
     if not progress:
         return None, lambda: None
-    try:
-        from tqdm.auto import tqdm
-    except ImportError:
+    tqdm = _tqdm()
+    if tqdm is None:
         return None, lambda: None
     bars: dict = {}
 
     def show(stage: str, done: int, total: int) -> None:
+        if total <= 1:
+            # One step (a trace's single reference run): a bar would only
+            # read "0.00it".
+            return
         bar = bars.get("bar")
         if bar is None or bars.get("stage") != stage:
             if bar is not None:

@@ -220,3 +220,21 @@ def test_a_traces_removed_direction_is_the_float_minus_infinity():
     assert t.summary["lyap3"] == float("-inf")
     assert isinstance(t.summary["lyap1"], float) and t.summary["lyap1"] < 0.0
     assert t.summary["regime"] == "stick_slip"
+
+
+def test_a_trace_shows_no_empty_bar_and_bars_need_no_widgets(capfd):
+    """A trace is one reference run: its bar only ever read "0.00it". And
+    without ipywidgets the text bar is used, where tqdm.auto warned
+    "IProgress not found" in a notebook."""
+    pytest.importorskip("tqdm")
+    import importlib.util
+
+    from slidemap import _progress
+
+    slidemap.trace(set={"fs": 1.5}, transient=6.3, window=3.2, progress=True)
+    err = capfd.readouterr().err
+    assert "it/s" not in err and "0.00it" not in err, err
+    if importlib.util.find_spec("ipywidgets") is None:
+        import tqdm
+
+        assert _progress._tqdm() is tqdm.tqdm

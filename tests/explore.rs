@@ -889,6 +889,7 @@ fn the_page_in_chromium_draws_hovers_traces_and_zooms() {
         "a stick-slip duty: {page_duty}"
     );
     let trace_ms = browser.script("return window.slidemap.times.trace");
+    browser.script("window.scrollTo(0, 0)");
     if let Some(dir) = &shots {
         browser.script("document.getElementById('trace').scrollIntoView()");
         browser.screenshot(&dir.join("explore-trace.png"));
@@ -1137,10 +1138,12 @@ fn the_page_in_chromium_browses_a_model_files_map() {
     assert_eq!(row("vₛ (v_s)").parse::<f64>().unwrap(), real("v_s"));
     assert_eq!(row("γ (gamma)"), "3");
     assert_eq!(row("regime"), "slow slip + stick");
+    // Values to the digits of the map's f32 ensemble, flags in words.
     assert_eq!(
-        row("share_sliding").parse::<f64>().unwrap(),
-        real("share_sliding")
+        row("share_sliding").parse::<f32>().unwrap(),
+        real("share_sliding") as f32
     );
+    assert_eq!(row("diverged"), "no");
 
     // Clicking it traces it by the reference; `slidemap trace --model`
     // at the command the page shows gives the same share of stick.
@@ -1178,6 +1181,20 @@ fn the_page_in_chromium_browses_a_model_files_map() {
         (page_share - real("share_sliding")).abs() < 1e-2,
         "{page_share}"
     );
+    // The trace is brought into view, with the word on why it may differ
+    // from the map.
+    let top = browser.script("return document.getElementById('trace').getBoundingClientRect().top");
+    let height = browser.script("return window.innerHeight");
+    assert!(
+        top.as_f64().unwrap() < height.as_f64().unwrap(),
+        "{top} {height}"
+    );
+    let note = browser.script("return document.getElementById('trace-note').textContent");
+    assert!(
+        note.as_str().unwrap().contains("Near a bifurcation"),
+        "{note}"
+    );
+    browser.script("window.scrollTo(0, 0)");
     for figure in ["trace-history", "trace-phase"] {
         let svg = browser.script(&format!("return document.getElementById('{figure}').src"));
         assert!(

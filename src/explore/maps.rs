@@ -151,6 +151,24 @@ pub(crate) fn figure_json(bytes: std::result::Result<Vec<u8>, String>) -> Value 
     }
 }
 
+/// A value of a map's row as the page shows it: a number to the digits
+/// its working precision holds (the shortest text of the f32 nearest it
+/// from an f32 ensemble, every digit from an f64 one), a flag as yes or
+/// no.
+pub(crate) fn shown(
+    cell: crate::core::observe::Cell<'_>,
+    precision: crate::ensemble::Precision,
+) -> String {
+    use crate::core::observe::Cell;
+    match (cell, precision) {
+        (Cell::Real(v), crate::ensemble::Precision::F32) if v.is_finite() => {
+            format!("{}", v as f32)
+        }
+        (Cell::Flag(f), _) => if f { "yes" } else { "no" }.into(),
+        (cell, _) => crate::io::style::tick_or_text(cell),
+    }
+}
+
 /// How many of a trace's events the page lists.
 pub(crate) const EVENTS_SHOWN: usize = 200;
 
@@ -327,10 +345,12 @@ impl Held {
                 .filter(|n| !swept.contains(n))
                 .map(|n| json!({"name": n, "symbol": symbol(n), "value": value(n)})),
         );
-        let values: Vec<Value> = row
+        let values: Vec<Value> = self
+            .table
+            .columns
             .iter()
             .skip(2 + PARAM_NAMES.len())
-            .map(|(n, v)| json!({"name": n, "value": v}))
+            .map(|(n, v)| json!({"name": n, "value": shown(v.cell(k), self.config.precision)}))
             .collect();
         Ok(json!({"ix": ix, "iy": iy, "params": params, "values": values}))
     }

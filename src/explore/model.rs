@@ -4,7 +4,7 @@
 //! computed by the model's own studies.
 
 use super::maps::{
-    axis_json, cell_index, figure_json, picture, points_within, Browsed, Zoom, EVENTS_SHOWN,
+    axis_json, cell_index, figure_json, picture, points_within, shown, Browsed, Zoom, EVENTS_SHOWN,
 };
 use crate::core::grid::Axis;
 use crate::core::system::{Clock, Scratch, Side};
@@ -198,7 +198,7 @@ impl Browsed for ModelHeld {
         let values: Vec<Value> = columns
             .iter()
             .skip(4)
-            .map(|(n, v)| json!({"name": n, "value": text(v)}))
+            .map(|(n, v)| json!({"name": n, "value": shown(v.cell(k), c.precision)}))
             .collect();
         Ok(json!({"ix": ix, "iy": iy, "params": params, "values": values}))
     }

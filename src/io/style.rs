@@ -259,6 +259,15 @@ pub(crate) fn tick(v: f64) -> String {
     text.replace('-', "−")
 }
 
+/// A table's cell as text: a real in full (−∞ and NaN as symbols), any
+/// other as CSV writes it.
+pub(crate) fn tick_or_text(cell: crate::core::observe::Cell<'_>) -> String {
+    match cell {
+        crate::core::observe::Cell::Real(v) if !v.is_finite() => tick(v),
+        cell => crate::io::export::cell_text(cell),
+    }
+}
+
 /// `v` to `digits` significant digits, as [`tick`] writes it.
 pub(crate) fn significant(v: f64, digits: i32) -> String {
     if v == 0.0 || !v.is_finite() {

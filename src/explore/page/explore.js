@@ -429,6 +429,8 @@ async function trace(cell) {
       [$("trace-history"), $("trace-phase")].map((img) => (img.src ? img.decode().catch(() => {}) : null)),
     );
     state.times.trace = performance.now() - started;
+    // The panel opens below the map: bring it into view.
+    section.scrollIntoView({ block: "start" });
     section.dataset.cell = `${t.ix},${t.iy}`;
     say("");
   } catch (e) {

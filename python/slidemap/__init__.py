@@ -152,11 +152,25 @@ def _axis(keyword: str, value: Any) -> AxisArg:
 
 
 def _common(
-    backend, precision, transient, window, steps_per_period, set, lyapunov, x0, backlash="cubic"
+    backend,
+    precision,
+    transient,
+    window,
+    steps_per_period,
+    set,
+    lyapunov,
+    x0,
+    backlash="cubic",
+    event_cap=8,
+    rtol=1e-10,
+    atol=1e-12,
 ) -> Dict[str, Any]:
     """The keywords every ensemble study takes, checked, as the native module takes them."""
     return dict(
-        backlash=backlash,
+        backlash=str(backlash),
+        event_cap=_count("event_cap", event_cap, 1, 2**32 - 1),
+        rtol=_number("rtol", rtol),
+        atol=_number("atol", atol),
         backend=str(backend),
         precision=str(precision),
         transient=_number("transient", transient),
@@ -227,6 +241,10 @@ def sweep(
     set: Optional[Mapping[str, float]] = None,
     lyapunov: bool = False,
     x0: Optional[Sequence[float]] = None,
+    backlash: str = "cubic",
+    event_cap: int = 8,
+    attractor_tol: Optional[float] = None,
+    attractors: Optional[int] = None,
     model: Optional[Model] = None,
     dt: float = 1e-3,
     period_max: Optional[int] = None,
@@ -241,8 +259,12 @@ def sweep(
     ``{"f1": 1.5}``. ``backend`` is ``"auto"`` (a hardware GPU if there is
     one, else the CPU), ``"cpu"`` or ``"gpu"``; ``precision`` ``"f32"`` or
     ``"f64"``. ``lyapunov`` also computes the Lyapunov spectrum and the
-    dynamics class. ``progress`` is True (a tqdm bar where tqdm is
-    installed), False, or a callable of ``(stage, done, total)``.
+    dynamics class. ``backlash`` is the paper's law (``"cubic"`` or
+    ``"deadzone"``), ``event_cap`` the most events a step resolves, and
+    ``attractor_tol``/``attractors`` label a basin map's attractors, as the
+    command line's flags of those names do. ``progress`` is True (a tqdm
+    bar where tqdm is installed), False, or a callable of ``(stage, done,
+    total)``.
 
     With ``model`` (a :class:`Model`), the map is of your own system: ``x``
     and ``y`` (required) sweep two of its parameters or starts (``x1_0``),
@@ -255,13 +277,22 @@ def sweep(
     settings, cell for cell. Raises :class:`SettingError` for a bad value
     and :class:`BackendError` where the backend cannot run.
     """
-    backlash = "cubic"
     if model is not None:
         model = _model_of(model)
+        law = _law(backlash, model)
         if _run_time(model, period_max=period_max):
             x, y = _model_plane(model, x, y)
             common = _model_common(
-                backend, precision, transient, window, steps_per_period, set, lyapunov, x0, period_max
+                backend,
+                precision,
+                transient,
+                window,
+                steps_per_period,
+                set,
+                lyapunov,
+                x0,
+                period_max,
+                event_cap,
             )
             with contextlib.ExitStack() as stack:
                 if out is None:
@@ -275,7 +306,7 @@ def sweep(
                     model._native, x, y, common, _number("dt", dt), out=folder, progress=call
                 )
                 return ModelMap(_slidemap.open_model_map(folder), model, json.loads(native))
-        backlash = model.compiled
+        backlash = law
     if out is not None:
         raise SettingError(
             "out keeps a model's map folder; the paper's map is computed in memory "
@@ -294,11 +325,28 @@ def sweep(
         lyapunov,
         (0.0, 0.0, 0.0) if x0 is None else x0,
         backlash,
+        event_cap,
     )
     x, y = _axis("x", x), _axis("y", y)
+    tol = None if attractor_tol is None else _number("attractor_tol", attractor_tol)
+    most = None if attractors is None else _count("attractors", attractors, 1, 8)
     with _watched(progress) as call:
-        raw = _slidemap.sweep(x, y, common, progress=call)
+        raw = _slidemap.sweep(x, y, common, tol, most, progress=call)
     return Map(raw)
+
+
+def _law(backlash: Any, model: Optional[Model]) -> str:
+    """The paper's backlash law a study runs: ``backlash``, or a paper
+    model file's own (a model file writes its law; ``backlash`` beside one
+    is refused, as the command line refuses it)."""
+    if model is None:
+        return str(backlash)
+    if backlash != "cubic":
+        raise SettingError(
+            f"backlash {backlash!r} chooses the paper's backlash law; a model file writes its own "
+            "(the dead zone ships as slidemap.Model('relative_rotation_deadzone'))"
+        )
+    return model.compiled
 
 
 def _model_of(model: Any) -> Model:
@@ -316,7 +364,7 @@ def _model_plane(model: Model, x, y) -> Tuple[Any, Any]:
 
 
 def _model_common(
-    backend, precision, transient, window, steps_per_period, set, lyapunov, x0, period_max
+    backend, precision, transient, window, steps_per_period, set, lyapunov, x0, period_max, event_cap=8
 ) -> Dict[str, Any]:
     """The keywords a model's map takes, checked, as the native module takes them."""
     return dict(
@@ -329,6 +377,7 @@ def _model_common(
         x0=_start(x0),
         period_max=_count("period_max", 16 if period_max is None else period_max, 1, 1024),
         lyapunov=_flag("lyapunov", lyapunov),
+        event_cap=_count("event_cap", event_cap, 1, 2**32 - 1),
     )
 
 
@@ -408,6 +457,10 @@ def trace(
     dt_out: float = 0.01,
     lyapunov: bool = False,
     x0: Optional[Sequence[float]] = None,
+    backlash: str = "cubic",
+    rtol: float = 1e-10,
+    atol: float = 1e-12,
+    periods: int = 5,
     model: Optional[Model] = None,
     out: Union[str, Path, None] = None,
     progress: ProgressArg = True,
@@ -422,11 +475,13 @@ def trace(
     ``transient`` on, or the whole run if it ends sooner) on each side (``summary["shares"]``), and with
     ``lyapunov`` its spectrum (``summary["exponents"]``, one a state),
     measured over the window too. The paper's model files run
-    as without ``model``, on the built-in engine."""
-    backlash = "cubic"
+    as without ``model``, on the built-in engine. ``rtol`` and ``atol`` are
+    the reference's tolerances, ``periods`` the periods trace.png shows,
+    and ``backlash`` the paper's law, as the command line's flags."""
     if model is not None and not _run_time(_model_of(model)):
-        backlash = model.compiled
+        backlash = _law(backlash, model)
     elif model is not None:
+        _law(backlash, model)
         model = _model_of(model)
         end = (
             _number("transient", transient) + _number("window", window)
@@ -445,24 +500,29 @@ def trace(
             _number("dt_out", dt_out),
             _start(x0),
             _flag("lyapunov", lyapunov),
+            (_number("rtol", rtol), _number("atol", atol)),
         )
         return Trace(samples, events, summary)
     # The reference integrator takes no backend, precision or steps.
-    common = _common(
-        "cpu", "f64", transient, window, 64, set, lyapunov, (0.0, 0.0, 0.0) if x0 is None else x0, backlash
-    )
+    x0 = (0.0, 0.0, 0.0) if x0 is None else x0
+    common = _common("cpu", "f64", transient, window, 64, set, lyapunov, x0, backlash, 8, rtol, atol)
     t_end = None if t_end is None else _number("t_end", t_end)
     tables = ["trace.csv", "events.csv"]
+    shown = _count("periods", periods, 1, 2**32 - 1)
     summary, (samples, events) = _study(
-        _slidemap.trace, tables, out, progress, common, t_end, _number("dt_out", dt_out)
+        _slidemap.trace, tables, out, progress, common, t_end, _number("dt_out", dt_out), shown
     )
     return Trace(samples, events, summary)
 
 
 def bifurcation(
-    param: AxisArg = "fs=0:3:200",
+    param: AxisArg = "fs=0:3:301",
     *,
     ics: int = 1,
+    var: str = "x1",
+    section: str = "x1",
+    backlash: str = "cubic",
+    event_cap: int = 8,
     backend: str = "auto",
     precision: str = "f32",
     transient: float = 200.0,
@@ -477,17 +537,22 @@ def bifurcation(
 ):
     """A one-parameter bifurcation diagram (``slidemap bifurcation``): the
     rows of bifurcation.csv as a ``pandas.DataFrame``, the run's summary in
-    its ``attrs["summary"]``; ``ics`` initial states per value. With
-    ``out`` the command line's files are kept in that folder.
+    its ``attrs["summary"]``; ``ics`` initial states per value, ``var``
+    the state of the stroboscopic panel and ``section`` that of the Σ
+    panel. With ``out`` the command line's files are kept in that folder.
 
     With ``model`` (a :class:`Model`), the diagram is of your own system,
     by its reference integrator: each state at the stroboscopic (or
     section) points along ``param``, one of its parameters; ``x0`` is its
     start (the model's by default), and ``ics``, ``lyapunov`` and the
     ensemble's settings do not apply."""
-    backlash = "cubic"
-    if model is not None and _run_time(_model_of(model)):
-        for name, given in (("ics", ics != 1), ("lyapunov", lyapunov)):
+    law = _law(backlash, None if model is None else _model_of(model))
+    if model is not None and _run_time(model):
+        for name, given in (
+            ("ics", ics != 1),
+            ("lyapunov", lyapunov),
+            ("var/section", (var, section) != ("x1", "x1")),
+        ):
             if given:
                 raise SettingError(f"{name} is not available with a model's bifurcation diagram yet")
         table_name = "bifurcation.csv"
@@ -502,10 +567,10 @@ def bifurcation(
         )
         table.attrs["summary"] = summary
         return table
-    if model is not None:
-        backlash = model.compiled
     x0 = (0.0, 0.0, 0.0) if x0 is None else x0
-    common = _common(backend, precision, transient, window, steps_per_period, set, lyapunov, x0, backlash)
+    common = _common(
+        backend, precision, transient, window, steps_per_period, set, lyapunov, x0, law, event_cap
+    )
     summary, (table,) = _study(
         _slidemap.bifurcation,
         ["bifurcation.csv"],
@@ -513,6 +578,7 @@ def bifurcation(
         progress,
         _axis("param", param),
         _count("ics", ics, 1, 2**32 - 1),
+        (str(var), str(section)),
         common,
     )
     table.attrs["summary"] = summary
@@ -531,6 +597,10 @@ def boundary(
     steps_per_period: int = 64,
     set: Optional[Mapping[str, float]] = None,
     x0: Optional[Sequence[float]] = None,
+    backlash: str = "cubic",
+    event_cap: int = 8,
+    rtol: float = 1e-10,
+    reference: str = "taylor",
     model: Optional[Model] = None,
     out: Union[str, Path, None] = None,
     progress: ProgressArg = True,
@@ -540,6 +610,8 @@ def boundary(
     by the reference integrator: the rows of boundary.csv as a
     ``pandas.DataFrame``, the run's summary in its ``attrs["summary"]``.
     With ``out`` the command line's files are kept in that folder.
+    ``rtol`` and ``reference`` (``"taylor"`` or ``"dopri5"``) choose the
+    reference integrator, as the command line's flags do.
 
     With ``model`` (a :class:`Model`), the boundaries are your own
     system's, along ``param`` (one of its parameters, NAME=START:END:COUNT):
@@ -547,8 +619,8 @@ def boundary(
     its window visits) bisected to ``tol`` (default 1e-6); with ``y`` over
     the map of two parameters, every row searched along ``param`` and
     every column along ``y``."""
-    backlash = "cubic"
-    if model is not None and _run_time(_model_of(model)):
+    law = _law(backlash, None if model is None else _model_of(model))
+    if model is not None and _run_time(model):
         summary, (table,) = _study(
             _slidemap.model_boundary,
             ["boundary.csv"],
@@ -562,14 +634,16 @@ def boundary(
         )
         table.attrs["summary"] = summary
         return table
-    if model is not None:
-        backlash = model.compiled
     x0 = (0.0, 0.0, 0.0) if x0 is None else x0
-    common = _common(backend, precision, transient, window, steps_per_period, set, False, x0, backlash)
+    common = _common(
+        backend, precision, transient, window, steps_per_period, set, False, x0, law, event_cap, rtol
+    )
     param = _axis("param", param)
     y = None if y is None else _axis("y", y)
     tol = None if tol is None else _number("tol", tol)
-    summary, (table,) = _study(_slidemap.boundary, ["boundary.csv"], out, progress, param, y, tol, common)
+    summary, (table,) = _study(
+        _slidemap.boundary, ["boundary.csv"], out, progress, param, y, tol, str(reference), common
+    )
     table.attrs["summary"] = summary
     return table
 
@@ -585,8 +659,11 @@ def validate(
     steps_per_period: int = 64,
     set: Optional[Mapping[str, float]] = None,
     x0: Optional[Sequence[float]] = None,
+    backlash: str = "cubic",
+    event_cap: int = 8,
+    rtol: float = 1e-10,
     model: Optional[Model] = None,
-    rtol: Optional[float] = None,
+    dt: float = 1e-3,
     period_max: Optional[int] = None,
     out: Union[str, Path, None] = None,
     progress: ProgressArg = True,
@@ -601,11 +678,14 @@ def validate(
     With ``model`` (a :class:`Model`), the check is of your own system: the
     CPU ensemble in f32 and f64 against its reference (to ``rtol``) on the
     ``x`` by ``y`` grid (required), with the instances.csv rows under
-    ``"table"``; ``paper_points`` and ``cpu_only`` do not apply."""
-    backlash = "cubic"
-    if model is not None and _run_time(_model_of(model), period_max=period_max):
+    ``"table"``; ``paper_points`` and ``cpu_only`` do not apply. ``rtol``
+    is the reference's tolerance."""
+    law = _law(backlash, None if model is None else _model_of(model))
+    if model is not None and _run_time(model, period_max=period_max):
         x, y = _model_plane(model, x, y)
-        common = _model_common("cpu", "f64", transient, window, steps_per_period, set, False, x0, period_max)
+        common = _model_common(
+            "cpu", "f64", transient, window, steps_per_period, set, False, x0, period_max, event_cap
+        )
         report, (table,) = _study(
             _slidemap.model_validate,
             ["instances.csv"],
@@ -615,17 +695,13 @@ def validate(
             x,
             y,
             common,
-            1e-3,
-            1e-10 if rtol is None else _number("rtol", rtol),
+            _number("dt", dt),
+            _number("rtol", rtol),
         )
         report["table"] = table
         return report
-    if model is not None:
-        backlash = model.compiled
-    if rtol is not None:
-        raise SettingError("rtol sets a model's reference tolerance; the paper's validation keeps its own")
     x0 = (0.0, 0.0, 0.0) if x0 is None else x0
-    common = _common("auto", "f32", transient, window, steps_per_period, set, False, x0, backlash)
+    common = _common("auto", "f32", transient, window, steps_per_period, set, False, x0, law, event_cap, rtol)
     x = "fs=0:3:12" if x is None else x
     y = "f0=2:5:12" if y is None else y
     x, y = _axis("x", x), _axis("y", y)

@@ -19,20 +19,37 @@ class Common(Dict[str, Any]):
     ``precision``, ``transient``, ``window``, ``steps_per_period``,
     ``set`` ([(name, value)]), ``lyapunov``, ``x0`` and ``backlash``."""
 
-def sweep(x: Axis, y: Axis, common: Common, progress: Watcher = None) -> RawMap:
+def sweep(
+    x: Axis,
+    y: Axis,
+    common: Common,
+    attractor_tol: Optional[float] = None,
+    attractors: Optional[int] = None,
+    progress: Watcher = None,
+) -> RawMap:
     """A 2-D sweep in memory."""
 
 def open_map(path: Path) -> RawMap:
     """The finished map of a sweep's or merge's folder."""
 
-def trace(common: Common, t_end: Optional[float], dt_out: float, out: Path, progress: Watcher = None) -> str:
+def trace(
+    common: Common, t_end: Optional[float], dt_out: float, periods: int, out: Path, progress: Watcher = None
+) -> str:
     """One reference run into folder ``out``; the report as JSON."""
 
-def bifurcation(param: Axis, ics: int, common: Common, out: Path, progress: Watcher = None) -> str:
+def bifurcation(
+    param: Axis, ics: int, panels: Tuple[str, str], common: Common, out: Path, progress: Watcher = None
+) -> str:
     """A bifurcation diagram into folder ``out``; the report as JSON."""
 
 def boundary(
-    param: Axis, y: Optional[Axis], tol: Optional[float], common: Common, out: Path, progress: Watcher = None
+    param: Axis,
+    y: Optional[Axis],
+    tol: Optional[float],
+    reference: str,
+    common: Common,
+    out: Path,
+    progress: Watcher = None,
 ) -> str:
     """A boundary search into folder ``out``; the report as JSON."""
 
@@ -71,6 +88,7 @@ def model_trace(
     dt_out: float,
     x0: Optional[Any],
     lyapunov: bool,
+    tolerances: Tuple[float, float],
     out: Path,
     progress: Watcher = None,
 ) -> str:

@@ -247,6 +247,11 @@ struct Common {
     x0: [f64; 3],
     /// The paper's backlash law, "cubic" or "deadzone".
     backlash: String,
+    /// Most events resolved inside one step.
+    event_cap: i64,
+    /// The reference integrator's tolerances (trace, boundary, validate).
+    rtol: f64,
+    atol: f64,
 }
 
 impl Common {
@@ -276,6 +281,10 @@ impl Common {
                 ),
             )
         })?;
+        e.scheme.event_cap = u32::try_from(self.event_cap)
+            .ok()
+            .filter(|&c| c > 0)
+            .ok_or_else(|| bad(py, format!("event_cap {} must be 1 to {}", self.event_cap, u32::MAX)))?;
         e.scheme.lyapunov = self.lyapunov;
         e.scheme.x0 = self.x0;
         Ok(e)
@@ -376,12 +385,14 @@ fn map_dict<'py>(
 
 /// A 2-D sweep in memory (`slidemap.sweep`).
 #[pyfunction]
-#[pyo3(signature = (x, y, common, progress=None))]
+#[pyo3(signature = (x, y, common, attractor_tol=None, attractors=None, progress=None))]
 fn sweep<'py>(
     py: Python<'py>,
     x: &Bound<'py, PyAny>,
     y: &Bound<'py, PyAny>,
     common: Common,
+    attractor_tol: Option<f64>,
+    attractors: Option<usize>,
     progress: Option<Bound<'py, PyAny>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let config = SweepConfig {
@@ -389,6 +400,8 @@ fn sweep<'py>(
         y: axis(py, "y", y)?,
         ensemble: common.ensemble(py)?,
         device: common.device(py)?,
+        attractor_tol,
+        attractors,
         ..Default::default()
     };
     let computed = run(py, progress.as_ref(), |w| {
@@ -432,12 +445,14 @@ fn open_model_map<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, Py
 /// One reference run into folder `out` (`slidemap.trace`); its report as
 /// JSON. Of `common` it takes the model, the times, the spectrum and x0.
 #[pyfunction]
-#[pyo3(signature = (common, t_end, dt_out, out, progress=None))]
+#[pyo3(signature = (common, t_end, dt_out, periods, out, progress=None))]
+#[allow(clippy::too_many_arguments)] // The Python signature's, with `py`.
 fn trace(
     py: Python<'_>,
     common: Common,
     t_end: Option<f64>,
     dt_out: f64,
+    periods: u32,
     out: PathBuf,
     progress: Option<Bound<'_, PyAny>>,
 ) -> PyResult<String> {
@@ -447,6 +462,9 @@ fn trace(
         times: ensemble.times,
         t_end,
         dt_out,
+        rtol: common.rtol,
+        atol: common.atol,
+        plot_periods: periods,
         lyapunov: common.lyapunov,
         x0: common.x0,
         out,
@@ -458,18 +476,28 @@ fn trace(
 /// A one-parameter bifurcation diagram into folder `out`
 /// (`slidemap.bifurcation`); its report as JSON.
 #[pyfunction]
-#[pyo3(signature = (param, ics, common, out, progress=None))]
+#[pyo3(signature = (param, ics, panels, common, out, progress=None))]
 fn bifurcation(
     py: Python<'_>,
     param: &Bound<'_, PyAny>,
     ics: usize,
+    panels: (String, String),
     common: Common,
     out: PathBuf,
     progress: Option<Bound<'_, PyAny>>,
 ) -> PyResult<String> {
+    let component = |keyword: &str, name: &str, of: &[&str]| {
+        of.iter().position(|c| *c == name).ok_or_else(|| {
+            bad(py, format!("{keyword} '{name}' is not one of {}", of.join(", ")))
+        })
+    };
     let config = BifurcationConfig {
         param: axis(py, "param", param)?,
         ics,
+        panels: slidemap::study::bifurcation::PanelChoice {
+            strobe_var: component("var", &panels.0, &["x1", "x2", "x3"])?,
+            section_var: component("section", &panels.1, &["x1", "x2"])?,
+        },
         ensemble: common.ensemble(py)?,
         device: common.device(py)?,
         out,
@@ -481,12 +509,14 @@ fn bifurcation(
 /// Regime boundaries along a parameter, or on a map when `y` is given,
 /// into folder `out` (`slidemap.boundary`); its report as JSON.
 #[pyfunction]
-#[pyo3(signature = (param, y, tol, common, out, progress=None))]
+#[pyo3(signature = (param, y, tol, reference, common, out, progress=None))]
+#[allow(clippy::too_many_arguments)] // The Python signature's, with `py`.
 fn boundary(
     py: Python<'_>,
     param: &Bound<'_, PyAny>,
     y: Option<Bound<'_, PyAny>>,
     tol: Option<f64>,
+    reference: String,
     common: Common,
     out: PathBuf,
     progress: Option<Bound<'_, PyAny>>,
@@ -502,6 +532,17 @@ fn boundary(
     let config = BoundaryConfig {
         along,
         tol,
+        rtol: common.rtol,
+        reference: match reference.as_str() {
+            "taylor" => slidemap::reference::Method::Taylor,
+            "dopri5" => slidemap::reference::Method::Dopri5,
+            other => {
+                return Err(bad(
+                    py,
+                    format!("reference '{other}' is not one of 'taylor', 'dopri5'"),
+                ))
+            }
+        },
         ensemble: common.ensemble(py)?,
         device: common.device(py)?,
         out,
@@ -530,6 +571,7 @@ fn validate(
         y: axis(py, "y", y)?,
         paper_points,
         cpu_only,
+        rtol: common.rtol,
         ensemble: common.ensemble(py)?,
         out,
         ..Default::default()
@@ -774,7 +816,12 @@ fn model_map_config(
             )
         })?,
         dt,
-        event_cap: slidemap::ensemble::DEFAULT_EVENT_CAP,
+        event_cap: u32::try_from(common.event_cap).map_err(|_| {
+            bad(
+                py,
+                format!("event_cap {} must be from 1 to 4294967295", common.event_cap),
+            )
+        })?,
         period_max: u32::try_from(common.period_max).map_err(|_| {
             bad(
                 py,
@@ -918,7 +965,7 @@ fn model_boundary(
 /// A model's reference run into folder `out` (`slidemap.trace(model=...)`);
 /// its report as JSON.
 #[pyfunction]
-#[pyo3(signature = (model, set, t_end, t_window, dt_out, x0, lyapunov, out, progress=None))]
+#[pyo3(signature = (model, set, t_end, t_window, dt_out, x0, lyapunov, tolerances, out, progress=None))]
 #[allow(clippy::too_many_arguments)] // The Python signature's, with `py`.
 fn model_trace(
     py: Python<'_>,
@@ -929,6 +976,7 @@ fn model_trace(
     dt_out: f64,
     x0: Option<Vec<f64>>,
     lyapunov: bool,
+    tolerances: (f64, f64),
     out: PathBuf,
     progress: Option<Bound<'_, PyAny>>,
 ) -> PyResult<String> {
@@ -948,8 +996,8 @@ fn model_trace(
         t_window,
         shown: period.unwrap_or(1.0) * 5.0,
         samples: 1.0 / dt_out,
-        rtol: 1e-10,
-        atol: 1e-12,
+        rtol: tolerances.0,
+        atol: tolerances.1,
         lyapunov,
         figures: Default::default(),
         out,
@@ -970,6 +1018,7 @@ struct ModelCommon {
     x0: Option<Vec<f64>>,
     period_max: i64,
     lyapunov: bool,
+    event_cap: i64,
 }
 
 #[pyfunction]

@@ -9,6 +9,7 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from conftest import ROOT, SMALL
 
@@ -238,3 +239,85 @@ def test_a_trace_shows_no_empty_bar_and_bars_need_no_widgets(capfd):
         import tqdm
 
         assert _progress._tqdm() is tqdm.tqdm
+
+
+#: The command line's flags that no Python keyword stands for, and why.
+CLI_ONLY = {
+    "help": "clap's",
+    "json": "a function returns its report",
+    "out": "named `out` where a folder is kept; the in-memory map has none",
+    "figure_width": "figures are drawn by the command line",
+    "figure_format": "figures are drawn by the command line",
+    "figure_ratio": "figures are drawn by the command line",
+    "adapter": "the GPU is chosen by backend= from Python",
+    "tile": "the in-memory map runs whole",
+    "shard": "the in-memory map runs whole",
+    "shards": "the in-memory map runs whole",
+    "overwrite": "the in-memory map writes no folder",
+    "format": "the in-memory map writes no table",
+    "x": "boundary over a map is param= and y= from Python",
+    "points": "a Python axis always has its count",
+    "no_paper_points": "paper_points= (True by default) from Python",
+}
+
+#: Flags a command takes from the shared ensemble flags but does not use.
+UNUSED = {("boundary", "lyapunov"), ("validate", "lyapunov")}
+
+
+def test_every_command_line_setting_has_its_keyword_with_the_same_default(cli):
+    """Every flag of sweep, trace, bifurcation, boundary and validate is a
+    keyword of the function of that name, with the default `--help`
+    gives, unless CLI_ONLY says why not."""
+    import inspect
+    import re
+    import subprocess
+
+    from conftest import cli_path
+
+    for command in ("sweep", "trace", "bifurcation", "boundary", "validate"):
+        text = subprocess.run([cli_path(), command, "--help"], capture_output=True, text=True).stdout
+        flags, current = {}, None
+        for line in text.splitlines():
+            m = re.match(r"\s+(?:-\w, )?--([a-z0-9-]+)", line)
+            if m:
+                current = m.group(1).replace("-", "_")
+                flags[current] = None
+            d = re.search(r"\[default: ([^\]]+)\]", line)
+            if d and current:
+                flags[current] = d.group(1)
+        keywords = inspect.signature(getattr(slidemap, command)).parameters
+        for flag, default in flags.items():
+            if flag in CLI_ONLY or (command, flag) in UNUSED:
+                continue
+            assert flag in keywords, f"slidemap.{command} has no keyword {flag} (--{flag.replace('_', '-')})"
+            if default is None:
+                continue
+            given = keywords[flag].default
+            try:
+                same = float(default) == float(given)
+            except (TypeError, ValueError):
+                same = str(default) == str(given)
+            assert same, f"slidemap.{command}({flag}={given!r}), where --{flag} defaults to {default}"
+
+
+def test_the_new_keywords_do_what_their_flags_do(cli, tmp_path):
+    """backlash=, event_cap= and the basin keywords give the command
+    line's map; a model file refuses backlash= as the command line
+    refuses --backlash."""
+    short = dict(transient=6.283185307179586, window=3.141592653589793, backend="cpu", progress=False)
+    dead = slidemap.sweep("fs=0:3:5", "f0=2:5:4", backlash="deadzone", event_cap=4, **short)
+    out = tmp_path / "dead"
+    horizon = ("--transient", short["transient"], "--window", short["window"])
+    cli("sweep", "--x", "fs=0:3:5", "--y", "f0=2:5:4", "--backlash", "deadzone", "--event-cap", 4,
+        *horizon, "--backend", "cpu", "--out", out)  # fmt: skip
+    opened = slidemap.open_map(out).to_xarray()
+    for name in ("duty", "period", "x1_max"):
+        assert np.array_equal(dead.to_xarray()[name].values, opened[name].values), name
+    basin = slidemap.sweep("x1_0=-2:2:4", "x3_0=8:12:3", set={"fs": 2.55, "f0": 2.0}, attractors=2, **short)
+    labels = set(basin.to_pandas()["attractor"].astype(str))
+    # At most two labels; later attractors are "other".
+    assert labels <= {"0", "1", "other", "diverged"}, labels
+    with pytest.raises(slidemap.SettingError, match="backlash"):
+        slidemap.sweep(
+            "F=0:1:2", "omega=0.5:1:2", model=slidemap.Model("coulomb_oscillator"), backlash="deadzone"
+        )

@@ -19,6 +19,7 @@ import html
 import json
 import math
 import numbers
+import os
 import sys
 import tempfile
 import warnings
@@ -732,13 +733,30 @@ class Explorer:
     :attr:`url` in a browser; in a notebook the object shows the page
     inline."""
 
-    def __init__(self, served: Any):
+    def __init__(self, served: Any, base_url: Optional[str] = None):
         self._served = served
+        self._base_url = base_url
 
     @property
     def url(self) -> str:
         """The page's address, with its token: keep it to yourself."""
         return self._served.url
+
+    @property
+    def page_url(self) -> str:
+        """Where a browser reaches the page from a notebook: ``base_url``
+        if one was given; on a JupyterHub (``JUPYTERHUB_SERVICE_PREFIX``
+        set) its jupyter-server-proxy address, PREFIX/proxy/PORT/; else
+        :attr:`url`. Always with the token."""
+        token = self.url.split("?token=", 1)[1]
+        base = self._base_url
+        prefix = os.environ.get("JUPYTERHUB_SERVICE_PREFIX")
+        if base is None and prefix:
+            port = self.url.split("://", 1)[1].split("/", 1)[0].rsplit(":", 1)[1]
+            base = f"{prefix.rstrip('/')}/proxy/{port}/"
+        if base is None:
+            return self.url
+        return f"{base.rstrip('/')}/?token={token}"
 
     @property
     def running(self) -> bool:
@@ -760,8 +778,15 @@ class Explorer:
         return f"<slidemap.Explorer {state} {self.url}>"
 
     def _repr_html_(self) -> str:
-        url = html.escape(self.url, quote=True)
-        return f'<iframe src="{url}" width="100%" height="900" style="border: 0"></iframe>'
+        src = html.escape(self.page_url, quote=True)
+        local = html.escape(self.url)
+        hint = (
+            f"<p>The page is served at {local}. If it stays blank here, the notebook runs on another "
+            "machine: on a JupyterHub with jupyter-server-proxy it is shown through PREFIX/proxy/PORT/, "
+            "and elsewhere <code>slidemap.explore(..., base_url=...)</code> names the address your "
+            "browser reaches it at (an ssh tunnel: <code>ssh -L PORT:127.0.0.1:PORT host</code>).</p>"
+        )
+        return f'<iframe src="{src}" width="100%" height="900" style="border: 0"></iframe>{hint}'
 
 
 def explore(
@@ -772,6 +797,7 @@ def explore(
     port: Optional[int] = None,
     backend: str = "auto",
     precision: str = "f32",
+    base_url: Optional[str] = None,
     progress: ProgressArg = True,
 ) -> Explorer:
     """Serves a map folder written by ``slidemap sweep`` or ``merge`` (a
@@ -782,7 +808,11 @@ def explore(
     ``backend`` in ``precision``). ``boundary`` draws a ``boundary``
     result's points over the maps; ``port`` None takes the first free of
     8750 to 8759, 0 any free one. Every request must carry the token in
-    :attr:`Explorer.url`."""
+    :attr:`Explorer.url`. In a notebook on another machine (a JupyterHub)
+    the page is shown at :attr:`Explorer.page_url`: through
+    jupyter-server-proxy where ``JUPYTERHUB_SERVICE_PREFIX`` is set, or
+    at ``base_url``, the address (without the token) at which your
+    browser reaches the server, such as a proxy's or a tunnel's."""
     if port is not None:
         port = _count("port", port, 0, 65535)
     path = None if path is None else Path(path)
@@ -796,4 +826,4 @@ def explore(
         message = f"slidemap: {served.exposure}"
         warnings.warn(message, UserWarning, stacklevel=2)
         print(message, file=sys.stderr)
-    return Explorer(served)
+    return Explorer(served, None if base_url is None else str(base_url))

@@ -60,3 +60,24 @@ def test_explore_serves_a_models_map_kept_from_python(tmp_path):
         assert described["instances"] == 30
         cell = json.loads(get(f"{base}/api/cell?id=0&ix=2&iy=3&token={token}")[1])
         assert [p["name"] for p in cell["params"][:2]] == ["A", "v_s"]
+
+
+def test_a_notebook_on_a_hub_shows_the_page_through_its_proxy(cli, tmp_path, monkeypatch):
+    """On a JupyterHub the iframe to 127.0.0.1 stayed blank: the page is
+    shown through jupyter-server-proxy's PREFIX/proxy/PORT/, or at a given
+    base_url, and says what to do if it stays blank. The page asks its API
+    by addresses relative to itself, so it works under such a prefix."""
+    out = tmp_path / "map"
+    cli("sweep", "--x", "fs=0:3:4", "--y", "f0=2:5:3", *SHORT_CLI, "--out", out)
+    monkeypatch.setenv("JUPYTERHUB_SERVICE_PREFIX", "/user/ada/")
+    with slidemap.explore(out, port=0, progress=False) as page:
+        port = page.url.split("://")[1].split("/")[0].rsplit(":", 1)[1]
+        token = page.url.split("?token=")[1]
+        assert page.page_url == f"/user/ada/proxy/{port}/?token={token}"
+        shown = page._repr_html_()
+        assert f'src="/user/ada/proxy/{port}/?token={token}"' in shown and "ssh -L" in shown
+        body = get(page.url)[1].decode()
+        assert "path.replace(/^\\/" in body
+    monkeypatch.delenv("JUPYTERHUB_SERVICE_PREFIX")
+    with slidemap.explore(out, port=0, base_url="https://hub.example/tunnel/", progress=False) as page:
+        assert page.page_url.startswith("https://hub.example/tunnel/?token=")

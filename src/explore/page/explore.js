@@ -24,9 +24,12 @@ const state = {
 };
 window.slidemap = state;
 
+// An API address relative to the page ("/api/map" as "api/map"), so that
+// the page also works behind a proxy that serves it under a prefix
+// (jupyter-server-proxy's /user/NAME/proxy/PORT/).
 function api(path, params = {}) {
   const q = new URLSearchParams({ token: TOKEN, ...params });
-  return `${path}?${q}`;
+  return `${path.replace(/^\//, "")}?${q}`;
 }
 
 async function getJson(path, params, options) {

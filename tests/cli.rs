@@ -623,6 +623,14 @@ fn the_library_example_sweeps_the_chaotic_corner() {
     assert!(dir.path().join("zoom/lyapunov.png").is_file());
 }
 
+/// `--lyapunov`, which validate and boundary take with the other ensemble
+/// flags but do not use, is refused by name rather than ignored.
+#[test]
+fn validate_and_boundary_refuse_a_spectrum_they_would_not_compute() {
+    rejects(&["validate", "--lyapunov"], "--lyapunov: validate compares");
+    rejects(&["boundary", "--param", "fs=0:3", "--lyapunov"], "--lyapunov: a boundary search");
+}
+
 /// The README's paragraph on the common flags says which commands take
 /// `--set`, `--out` and `--json`; every command's `--help` agrees with it.
 #[test]

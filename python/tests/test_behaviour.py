@@ -260,7 +260,8 @@ CLI_ONLY = {
     "no_paper_points": "paper_points= (True by default) from Python",
 }
 
-#: Flags a command takes from the shared ensemble flags but does not use.
+#: Flags a command takes with the shared ensemble flags, and refuses (it
+#: computes no spectrum).
 UNUSED = {("boundary", "lyapunov"), ("validate", "lyapunov")}
 
 

@@ -85,6 +85,9 @@ impl BoundaryArgs {
 }
 
 pub fn run(mut a: BoundaryArgs) -> Result<()> {
+    if a.ensemble.scheme.lyapunov {
+        anyhow::bail!("--lyapunov: a boundary search brackets changes of regime and carries no spectrum (`sweep --lyapunov` maps it)");
+    }
     if let Some(model) = &a.model_file {
         let backlash = &mut a.ensemble.model.backlash;
         if let Some(model) = super::model::engine(model, backlash, false)? {

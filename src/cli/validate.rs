@@ -54,6 +54,9 @@ impl ValidateArgs {
 }
 
 pub fn run(mut a: ValidateArgs) -> Result<()> {
+    if a.ensemble.scheme.lyapunov {
+        anyhow::bail!("--lyapunov: validate compares the ensemble's observables with the reference's, not the spectrum (`sweep --lyapunov` maps it, and tests/lyapunov.rs checks it against the reference)");
+    }
     if let Some(model) = &a.model.file {
         let backlash = &mut a.ensemble.model.backlash;
         if let Some(model) = super::model::engine(model, backlash, a.model.run_time())? {

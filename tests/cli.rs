@@ -628,7 +628,10 @@ fn the_library_example_sweeps_the_chaotic_corner() {
 #[test]
 fn validate_and_boundary_refuse_a_spectrum_they_would_not_compute() {
     rejects(&["validate", "--lyapunov"], "--lyapunov: validate compares");
-    rejects(&["boundary", "--param", "fs=0:3", "--lyapunov"], "--lyapunov: a boundary search");
+    rejects(
+        &["boundary", "--param", "fs=0:3", "--lyapunov"],
+        "--lyapunov: a boundary search",
+    );
 }
 
 /// The README's paragraph on the common flags says which commands take

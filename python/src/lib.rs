@@ -284,7 +284,12 @@ impl Common {
         e.scheme.event_cap = u32::try_from(self.event_cap)
             .ok()
             .filter(|&c| c > 0)
-            .ok_or_else(|| bad(py, format!("event_cap {} must be 1 to {}", self.event_cap, u32::MAX)))?;
+            .ok_or_else(|| {
+                bad(
+                    py,
+                    format!("event_cap {} must be 1 to {}", self.event_cap, u32::MAX),
+                )
+            })?;
         e.scheme.lyapunov = self.lyapunov;
         e.scheme.x0 = self.x0;
         Ok(e)
@@ -488,7 +493,10 @@ fn bifurcation(
 ) -> PyResult<String> {
     let component = |keyword: &str, name: &str, of: &[&str]| {
         of.iter().position(|c| *c == name).ok_or_else(|| {
-            bad(py, format!("{keyword} '{name}' is not one of {}", of.join(", ")))
+            bad(
+                py,
+                format!("{keyword} '{name}' is not one of {}", of.join(", ")),
+            )
         })
     };
     let config = BifurcationConfig {
@@ -819,7 +827,10 @@ fn model_map_config(
         event_cap: u32::try_from(common.event_cap).map_err(|_| {
             bad(
                 py,
-                format!("event_cap {} must be from 1 to 4294967295", common.event_cap),
+                format!(
+                    "event_cap {} must be from 1 to 4294967295",
+                    common.event_cap
+                ),
             )
         })?,
         period_max: u32::try_from(common.period_max).map_err(|_| {

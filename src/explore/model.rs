@@ -12,7 +12,7 @@ use crate::ensemble::model::ModelOutcome;
 use crate::error::{Error, Result};
 use crate::io::plot::encode;
 use crate::io::style::{significant, FigureFormat, FigureStyle};
-use crate::io::table::{TableFormat, Values};
+use crate::io::table::TableFormat;
 use crate::reference::system::SystemRun;
 use crate::study::model::{phase_portrait, side_name, time_history};
 use crate::study::model_map::{compute, ModelMapped, ModelView};
@@ -36,16 +36,12 @@ impl ModelHeld {
         Self { map, parent }
     }
 
-    fn views(&self) -> Vec<ModelView> {
-        let mut v = self.map.figures();
-        v.extend(self.map.other_views());
-        v
-    }
-
+    /// Observable `stem` alone (a request computes only what it shows).
     fn view(&self, stem: &str) -> Result<ModelView> {
-        self.views()
-            .into_iter()
-            .find(|v| v.stem == stem)
+        let shown = self.map.view_names().iter().any(|(name, _)| name == stem);
+        shown
+            .then(|| self.map.view(stem))
+            .flatten()
             .ok_or_else(|| Error::Conflict(format!("this map has no observable '{stem}'")))
     }
 
@@ -146,9 +142,10 @@ impl Browsed for ModelHeld {
         let c = &self.map.config;
         let axis = |a: &Axis| axis_json(a, &self.symbol(&a.name), &c.model.label(&a.name));
         let observables: Vec<Value> = self
-            .views()
+            .map
+            .view_names()
             .iter()
-            .map(|v| json!({"name": v.stem, "title": v.title}))
+            .map(|(name, title)| json!({"name": name, "title": title}))
             .collect();
         json!({
             "id": id,
@@ -182,11 +179,15 @@ impl Browsed for ModelHeld {
         let sys = self.map.system();
         let (p, _) = self.cell_setup(k);
         let param = |name: &str, value: String| json!({"name": name, "symbol": self.symbol(name), "value": value});
-        let columns = self.map.columns();
-        let text = |v: &Values| crate::io::export::cell_text(v.cell(k));
+        // This cell's row alone.
+        let palette = crate::study::model::regime_palette(sys);
+        let mut row = Vec::new();
+        self.map.row_into(k, &palette, &mut row);
+        let names = self.map.column_names();
+        let text = crate::io::export::cell_text;
         let mut params = vec![
-            param(&c.x.name, text(&columns[0].1)),
-            param(&c.y.name, text(&columns[1].1)),
+            param(&c.x.name, text(row[0])),
+            param(&c.y.name, text(row[1])),
         ];
         params.extend(
             sys.params
@@ -195,10 +196,11 @@ impl Browsed for ModelHeld {
                 .filter(|(q, _)| q.quantity.name != c.x.name && q.quantity.name != c.y.name)
                 .map(|(q, v)| param(&q.quantity.name, crate::io::export::num(*v))),
         );
-        let values: Vec<Value> = columns
+        let values: Vec<Value> = names
             .iter()
+            .zip(&row)
             .skip(4)
-            .map(|(n, v)| json!({"name": n, "value": shown(v.cell(k), c.precision)}))
+            .map(|(n, &cell)| json!({"name": n, "value": shown(cell, c.precision)}))
             .collect();
         Ok(json!({"ix": ix, "iy": iy, "params": params, "values": values}))
     }
@@ -336,12 +338,7 @@ impl Browsed for ModelHeld {
         config.check_axes()?;
         let cells = config.x.count * config.y.count;
         crate::core::size::steps(1, cells as u64)?;
-        let mapped = ModelMapped {
-            outcomes: Vec::new(),
-            config: config.clone(),
-            ..self.map.clone()
-        };
-        let command = mapped.command();
+        let command = config.command(&self.map.x0);
         let bytes = (
             need_bytes(&self.map, cells),
             answer_bytes(&self.map, cells, workers),

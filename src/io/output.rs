@@ -970,6 +970,17 @@ impl<C: Serialize> RunInfo<C> {
         }
     }
 
+    /// The record of a command that ran the reference integrator alone.
+    pub(crate) fn of_reference(config: C, seconds: f64) -> Self {
+        Self {
+            version: VERSION,
+            config,
+            backend: "reference".into(),
+            adapter: None,
+            seconds,
+        }
+    }
+
     /// Saves run.json into `out`, with `summary` as its `summary`, and
     /// puts the folder in place.
     pub(crate) fn save<S: Serialize>(&self, out: OutDir, summary: &S) -> Result<(), OutputError> {

@@ -290,7 +290,7 @@ pub(super) fn regime_name(system: &System, visited: u8) -> String {
 }
 
 /// The colours of the seven regimes (bit sets of sides) and of "diverged".
-pub(super) fn regime_palette(system: &System) -> Vec<(String, plotters::style::RGBColor)> {
+pub(crate) fn regime_palette(system: &System) -> Vec<(String, plotters::style::RGBColor)> {
     use style::palette::{BLACK, BLUE, GREEN, GREY, ORANGE, PURPLE, SKY_BLUE, VERMILION, YELLOW};
     let colours = [
         GREY, SKY_BLUE, ORANGE, GREEN, BLUE, PURPLE, YELLOW, VERMILION,
@@ -1010,9 +1010,8 @@ pub fn boundary(
         rtol: f64,
         tol: f64,
     }
-    RunInfo {
-        version: VERSION,
-        config: BoundaryRecord {
+    RunInfo::of_reference(
+        BoundaryRecord {
             model: config.model.record(&base),
             param: &config.param,
             y: config.y.as_ref(),
@@ -1021,10 +1020,8 @@ pub fn boundary(
             rtol: config.rtol,
             tol: config.tol,
         },
-        backend: "reference".into(),
-        adapter: None,
         seconds,
-    }
+    )
     .save(out, &report)?;
     Ok(report)
 }
@@ -1160,19 +1157,16 @@ pub fn bifurcation(
         times: Times,
         rtol: f64,
     }
-    RunInfo {
-        version: VERSION,
-        config: BifurcationRecord {
+    RunInfo::of_reference(
+        BifurcationRecord {
             model: config.model.record(&base),
             param: config.param.clone(),
             x0,
             times: config.times,
             rtol: config.rtol,
         },
-        backend: "reference".into(),
-        adapter: None,
         seconds,
-    }
+    )
     .save(out, &report)?;
     Ok(report)
 }
@@ -1285,9 +1279,8 @@ pub fn trace(config: &ModelTraceConfig, progress: &dyn Progress) -> Result<Model
         atol: f64,
         lyapunov: bool,
     }
-    RunInfo {
-        version: VERSION,
-        config: TraceRecord {
+    RunInfo::of_reference(
+        TraceRecord {
             model: config.model.record(&params),
             x0: run.x0.clone(),
             t_window: config.t_window,
@@ -1296,10 +1289,8 @@ pub fn trace(config: &ModelTraceConfig, progress: &dyn Progress) -> Result<Model
             atol: config.atol,
             lyapunov: config.lyapunov,
         },
-        backend: "reference".into(),
-        adapter: None,
         seconds,
-    }
+    )
     .save(out, &report)?;
     Ok(report)
 }

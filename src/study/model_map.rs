@@ -149,150 +149,189 @@ impl ModelMapped {
         regimes
     }
 
-    /// The map's table in memory, in its columns' order: the two axes,
-    /// each cell's indices, its share of the window on each side, its
-    /// switches, its period, whether it diverged, its regime, the state at
-    /// the end (named after the model's states) and its spectrum.
-    pub fn columns(&self) -> Vec<(String, Values)> {
-        let sys = self.system();
+    /// Cell `k`'s row of the table into `out`, in its columns' order: the
+    /// two axes, the cell's indices, its share of the window on each side,
+    /// its switches, its period, whether it diverged, its regime (named in
+    /// `palette`, [`regime_palette`]), the state at the end (named after
+    /// the model's states) and its spectrum. The one definition of the
+    /// table's rows: [`ModelMapped::columns`] and the explore page's
+    /// cells read it.
+    pub(crate) fn row_into<'a>(
+        &self,
+        k: usize,
+        palette: &'a [(String, plotters::style::RGBColor)],
+        out: &mut Vec<Cell<'a>>,
+    ) {
         let c = &self.config;
-        let nx = c.x.count;
-        let (xs, ys) = (c.x.values(), c.y.values());
-        let n = self.outcomes.len();
-        let real = |f: &dyn Fn(usize, &ModelOutcome) -> f64| {
-            Values::Real(
-                self.outcomes
-                    .iter()
-                    .enumerate()
-                    .map(|(k, o)| f(k, o))
-                    .collect(),
-            )
-        };
-        let count = |f: &dyn Fn(usize, &ModelOutcome) -> u32| {
-            Values::Count(
-                self.outcomes
-                    .iter()
-                    .enumerate()
-                    .map(|(k, o)| f(k, o))
-                    .collect(),
-            )
-        };
-        let palette = regime_palette(sys);
-        let mut values = vec![
-            real(&|k, _| xs[k % nx]),
-            real(&|k, _| ys[k / nx]),
-            count(&|k, _| (k % nx) as u32),
-            count(&|k, _| (k / nx) as u32),
-            real(&|_, o| o.shares[0]),
-            real(&|_, o| o.shares[1]),
-            real(&|_, o| o.shares[2]),
-            count(&|_, o| o.switches),
-            count(&|_, o| o.period),
-            Values::Flag(self.outcomes.iter().map(|o| o.diverged).collect()),
-            Values::Text {
-                codes: self.regime_codes().iter().map(|&c| c as u16).collect(),
-                categories: palette.iter().map(|p| p.0.clone()).collect(),
-            },
-        ];
-        for i in 0..sys.dimension() {
-            values.push(real(&|_, o| o.end[i]));
-        }
+        let o = &self.outcomes[k];
+        let (ix, iy) = (k % c.x.count, k / c.x.count);
+        let code = if o.diverged { 8 } else { o.visited() as usize };
+        out.clear();
+        out.extend([
+            Cell::Real(c.x.value(ix)),
+            Cell::Real(c.y.value(iy)),
+            Cell::Count(ix as u32),
+            Cell::Count(iy as u32),
+            Cell::Real(o.shares[0]),
+            Cell::Real(o.shares[1]),
+            Cell::Real(o.shares[2]),
+            Cell::Count(o.switches),
+            Cell::Count(o.period),
+            Cell::Flag(o.diverged),
+            Cell::Text(&palette[code].0),
+        ]);
+        out.extend(o.end.iter().map(|&v| Cell::Real(v)));
         if c.lyapunov {
-            for i in 0..sys.dimension() {
-                values.push(real(&|_, o| {
-                    o.exponents.as_ref().map_or(f64::NAN, |l| l[i])
-                }));
-            }
+            let n = self.system().dimension();
+            out.extend((0..n).map(|i| Cell::Real(o.exponents.as_ref().map_or(f64::NAN, |l| l[i]))));
         }
-        debug_assert!(values.iter().all(|v| v.len() == n));
-        table_columns(sys, (&c.x.name, &c.y.name), c.lyapunov)
+    }
+
+    /// The table's column names, in order.
+    pub(crate) fn column_names(&self) -> Vec<String> {
+        let c = &self.config;
+        table_columns(self.system(), (&c.x.name, &c.y.name), c.lyapunov)
             .into_iter()
             .map(|(name, _)| name)
-            .zip(values)
             .collect()
+    }
+
+    /// The map's table in memory, column by column, from its rows
+    /// ([`ModelMapped::row_into`]); the regime's categories are every
+    /// regime of [`regime_palette`].
+    pub fn columns(&self) -> Vec<(String, Values)> {
+        let c = &self.config;
+        let palette = regime_palette(self.system());
+        let n = self.outcomes.len();
+        let mut values: Vec<Values> =
+            table_columns(self.system(), (&c.x.name, &c.y.name), c.lyapunov)
+                .iter()
+                .map(|(_, kind)| match kind {
+                    Kind::Real => Values::Real(Vec::with_capacity(n)),
+                    Kind::Count => Values::Count(Vec::with_capacity(n)),
+                    Kind::Flag => Values::Flag(Vec::with_capacity(n)),
+                    Kind::Text => Values::Text {
+                        codes: Vec::with_capacity(n),
+                        categories: palette.iter().map(|p| p.0.clone()).collect(),
+                    },
+                })
+                .collect();
+        let mut row = Vec::new();
+        for k in 0..n {
+            self.row_into(k, &palette, &mut row);
+            for (column, cell) in values.iter_mut().zip(&row) {
+                match (column, *cell) {
+                    (Values::Real(v), Cell::Real(x)) => v.push(x),
+                    (Values::Count(v), Cell::Count(x)) => v.push(x),
+                    (Values::Flag(v), Cell::Flag(x)) => v.push(x),
+                    (Values::Text { codes, categories }, Cell::Text(t)) => {
+                        let code = categories.iter().position(|c| c == t);
+                        codes.push(code.expect("a regime of the palette") as u16)
+                    }
+                    _ => unreachable!("a row's cells have their columns' kinds"),
+                }
+            }
+        }
+        self.column_names().into_iter().zip(values).collect()
     }
 
     /// The observables drawn as figures: the regime, the share of the
     /// window in sliding, and λ₁ with the spectrum.
+    const FIGURES: [&'static str; 3] = ["regime", "sliding", "lyap1"];
+
+    /// The observables the page can show, and their titles: the figures'
+    /// first, then every numeric column no figure draws (the shares of the
+    /// two sides, the switches, the period, the end state, the other
+    /// exponents).
+    pub(crate) fn view_names(&self) -> Vec<(String, String)> {
+        let figures = Self::FIGURES
+            .iter()
+            .filter(|&&stem| stem != "lyap1" || self.config.lyapunov)
+            .map(|stem| stem.to_string());
+        let skip = ["ix", "iy", "share_sliding", "diverged", "regime", "lyap1"];
+        let others = self
+            .column_names()
+            .into_iter()
+            .skip(2)
+            .filter(|name| !skip.contains(&name.as_str()));
+        figures
+            .chain(others)
+            .map(|stem| {
+                let title = self.column_title(&stem);
+                (stem, title)
+            })
+            .collect()
+    }
+
+    /// The figures `sweep --model` draws.
     pub(crate) fn figures(&self) -> Vec<ModelView> {
+        Self::FIGURES
+            .iter()
+            .filter_map(|stem| self.view(stem))
+            .collect()
+    }
+
+    /// Observable `stem` on its colour scale, computed alone: a figure's
+    /// ([`ModelMapped::FIGURES`]), or a numeric column's on a continuous
+    /// scale over its finite values; none for anything else.
+    pub(crate) fn view(&self, stem: &str) -> Option<ModelView> {
         let sys = self.system();
-        let palette = regime_palette(sys);
-        let codes = self.regime_codes();
-        let mut views = vec![
-            ModelView {
-                stem: "regime".into(),
-                title: "Regime: the sides visited in the window".into(),
-                scale: HeatScale::Categories(plot::present(&codes, &palette)),
-                values: codes,
-            },
-            ModelView {
-                stem: "sliding".into(),
-                title: format!("Share of the window in {}", sys.regimes.sliding),
-                values: self
-                    .outcomes
-                    .iter()
-                    .map(|o| {
-                        if o.diverged {
-                            f64::NAN
-                        } else {
-                            o.shares[Side::Sliding as usize]
-                        }
-                    })
-                    .collect(),
-                scale: HeatScale::Continuous {
+        let title = self.column_title(stem);
+        let each = |f: &dyn Fn(&ModelOutcome) -> f64| -> Vec<f64> {
+            self.outcomes.iter().map(f).collect()
+        };
+        let (values, scale) = match stem {
+            "regime" => {
+                let codes = each(&|o| if o.diverged { 8.0 } else { o.visited() as f64 });
+                let scale = HeatScale::Categories(plot::present(&codes, &regime_palette(sys)));
+                (codes, scale)
+            }
+            "sliding" => (
+                each(&|o| {
+                    if o.diverged {
+                        f64::NAN
+                    } else {
+                        o.shares[Side::Sliding as usize]
+                    }
+                }),
+                HeatScale::Continuous {
                     label: format!("share in {}", sys.regimes.sliding),
                     lo: 0.0,
                     hi: 1.0,
                 },
-            },
-        ];
-        if self.config.lyapunov {
-            let lambda1: Vec<f64> = self
-                .outcomes
-                .iter()
-                .map(|o| o.exponents.as_ref().map_or(f64::NAN, |l| l[0]))
-                .map(|v| if v.is_finite() { v } else { f64::NAN })
-                .collect();
-            let limit = lambda1
-                .iter()
-                .filter(|v| v.is_finite())
-                .fold(0.0f64, |m, v| m.max(v.abs()));
-            views.push(ModelView {
-                stem: "lyap1".into(),
-                title: "The largest Lyapunov exponent λ₁".into(),
-                values: lambda1,
-                scale: HeatScale::Diverging {
+            ),
+            "lyap1" if self.config.lyapunov => {
+                let lambda1 = each(&|o| {
+                    let v = o.exponents.as_ref().map_or(f64::NAN, |l| l[0]);
+                    if v.is_finite() {
+                        v
+                    } else {
+                        f64::NAN
+                    }
+                });
+                let limit = lambda1
+                    .iter()
+                    .filter(|v| v.is_finite())
+                    .fold(0.0f64, |m, v| m.max(v.abs()));
+                let scale = HeatScale::Diverging {
                     label: "λ₁ (1/time)".into(),
                     limit: if limit > 0.0 { limit } else { 1.0 },
-                },
-            });
-        }
-        views
-    }
-
-    /// Every numeric column no figure draws (the shares of the two sides,
-    /// the switches, the period, the end state, the other exponents), on
-    /// a continuous scale over its finite values.
-    pub(crate) fn other_views(&self) -> Vec<ModelView> {
-        let skip = [
-            self.config.x.name.as_str(),
-            self.config.y.name.as_str(),
-            "ix",
-            "iy",
-            "share_sliding",
-            "diverged",
-            "regime",
-            "lyap1",
-        ];
-        self.columns()
-            .into_iter()
-            .filter(|(name, _)| !skip.contains(&name.as_str()))
-            .filter_map(|(name, v)| {
-                let values: Vec<f64> = match v {
-                    Values::Real(v) => v,
-                    Values::Count(v) => v.into_iter().map(f64::from).collect(),
-                    _ => return None,
                 };
+                (lambda1, scale)
+            }
+            _ => {
+                let (names, palette) = (self.column_names(), regime_palette(sys));
+                let at = names.iter().position(|n| n == stem)?;
+                let mut row = Vec::new();
+                let mut values = Vec::with_capacity(self.outcomes.len());
+                for k in 0..self.outcomes.len() {
+                    self.row_into(k, &palette, &mut row);
+                    values.push(match row[at] {
+                        Cell::Real(v) => v,
+                        Cell::Count(v) => f64::from(v),
+                        _ => return None,
+                    });
+                }
                 let finite = values.iter().filter(|v| v.is_finite());
                 let lo = finite.clone().fold(f64::INFINITY, |a, &b| a.min(b));
                 let hi = finite.fold(f64::NEG_INFINITY, |a, &b| a.max(b));
@@ -301,18 +340,20 @@ impl ModelMapped {
                     (true, false) => (lo - 0.5, lo + 0.5),
                     _ => (0.0, 1.0),
                 };
-                Some(ModelView {
-                    title: self.column_title(&name),
-                    scale: HeatScale::Continuous {
-                        label: name.clone(),
-                        lo,
-                        hi,
-                    },
-                    stem: name,
-                    values,
-                })
-            })
-            .collect()
+                let scale = HeatScale::Continuous {
+                    label: stem.to_string(),
+                    lo,
+                    hi,
+                };
+                (values, scale)
+            }
+        };
+        Some(ModelView {
+            stem: stem.to_string(),
+            title,
+            values,
+            scale,
+        })
     }
 
     /// What a column of the table holds, in the model's words.
@@ -323,6 +364,9 @@ impl ModelMapped {
             .and_then(|s| sys.state_index(s))
             .map(|i| &sys.states[i].symbol);
         match (name, state) {
+            ("regime", _) => "Regime: the sides visited in the window".into(),
+            ("sliding", _) => format!("Share of the window in {}", sys.regimes.sliding),
+            ("lyap1", _) => "The largest Lyapunov exponent λ₁".into(),
             ("share_minus", _) => format!("Share of the window in {}", sys.regimes.minus),
             ("share_plus", _) => format!("Share of the window in {}", sys.regimes.plus),
             ("switches", _) => "Switches of side in the window".into(),
@@ -356,73 +400,18 @@ impl ModelMapped {
         format!("{}; {}", self.system().name, self.config.precision.name())
     }
 
-    /// The `slidemap sweep` command line that computes this map again
-    /// (the model by its shipped name, or as a file named after its id).
+    /// The `slidemap sweep` command line that computes this map again.
     pub fn command(&self) -> String {
-        let c = &self.config;
-        let sys = self.system();
-        let model = self.model_arg();
-        let axis = |a: &Axis| format!("{}={}:{}:{}", a.name, a.start, a.end, a.count);
-        let mut line = format!(
-            "slidemap sweep --model {model} --x {} --y {} --transient {} --window {}",
-            axis(&c.x),
-            axis(&c.y),
-            c.times.transient,
-            c.times.window
-        );
-        for (name, value) in &c.model.set {
-            line.push_str(&format!(" --set {name}={value}"));
-        }
-        if c.x0.is_some() {
-            let x0: Vec<String> = self.x0.iter().map(|v| v.to_string()).collect();
-            line.push_str(&format!(" --x0 {}", x0.join(",")));
-        }
-        match sys.clock {
-            Clock::Forced { .. } => {
-                line.push_str(&format!(" --steps-per-period {}", c.steps_per_period))
-            }
-            Clock::Autonomous { .. } => line.push_str(&format!(" --dt {}", c.dt)),
-        }
-        line.push_str(&format!(
-            " --period-max {} --precision {}",
-            c.period_max,
-            c.precision.name()
-        ));
-        if c.lyapunov {
-            line.push_str(" --lyapunov");
-        }
-        if c.gpu.is_some() {
-            line.push_str(" --backend gpu");
-        }
-        line
+        self.config.command(&self.x0)
     }
 
-    /// How a command line names the model: a shipped model by its name,
-    /// any other as a file named after its id.
+    /// How a command line names the model ([`ModelMapConfig::model_arg`]).
     pub fn model_arg(&self) -> String {
-        let sys = self.system();
-        match System::shipped(&sys.id) {
-            Some(s) if s.text == sys.text => sys.id.clone(),
-            _ => format!("{}.toml", sys.id),
-        }
+        self.config.model_arg()
     }
 
     fn record(&self) -> MapRecord {
-        let c = &self.config;
-        let forced = matches!(self.system().clock, Clock::Forced { .. });
-        MapRecord {
-            model: c.model.record(&self.base),
-            x: c.x.clone(),
-            y: c.y.clone(),
-            x0: self.x0.clone(),
-            times: c.times,
-            steps_per_period: forced.then_some(c.steps_per_period),
-            dt: (!forced).then_some(c.dt),
-            event_cap: c.event_cap,
-            period_max: c.period_max,
-            lyapunov: c.lyapunov,
-            precision: c.precision,
-        }
+        self.config.record(&self.base, &self.x0)
     }
 
     /// A Parquet table's metadata: the model's id, hash and text, and the
@@ -446,6 +435,78 @@ impl ModelMapped {
         let name = format.file_name();
         write_columns(&dir.join(name), format, &self.columns(), &self.metadata())?;
         Ok(name)
+    }
+}
+
+impl ModelMapConfig {
+    /// The `slidemap sweep` command line that computes this map from the
+    /// start `x0` (the model by its shipped name, or as a file named after
+    /// its id).
+    pub fn command(&self, x0: &[f64]) -> String {
+        let sys = &self.model.system;
+        let axis = |a: &Axis| format!("{}={}:{}:{}", a.name, a.start, a.end, a.count);
+        let mut line = format!(
+            "slidemap sweep --model {} --x {} --y {} --transient {} --window {}",
+            self.model_arg(),
+            axis(&self.x),
+            axis(&self.y),
+            self.times.transient,
+            self.times.window
+        );
+        for (name, value) in &self.model.set {
+            line.push_str(&format!(" --set {name}={value}"));
+        }
+        if self.x0.is_some() {
+            let x0: Vec<String> = x0.iter().map(|v| v.to_string()).collect();
+            line.push_str(&format!(" --x0 {}", x0.join(",")));
+        }
+        match sys.clock {
+            Clock::Forced { .. } => {
+                line.push_str(&format!(" --steps-per-period {}", self.steps_per_period))
+            }
+            Clock::Autonomous { .. } => line.push_str(&format!(" --dt {}", self.dt)),
+        }
+        line.push_str(&format!(
+            " --period-max {} --precision {}",
+            self.period_max,
+            self.precision.name()
+        ));
+        if self.lyapunov {
+            line.push_str(" --lyapunov");
+        }
+        if self.gpu.is_some() {
+            line.push_str(" --backend gpu");
+        }
+        line
+    }
+
+    /// How a command line names the model: a shipped model by its name,
+    /// any other as a file named after its id.
+    pub fn model_arg(&self) -> String {
+        let sys = &self.model.system;
+        match System::shipped(&sys.id) {
+            Some(s) if s.text == sys.text => sys.id.clone(),
+            _ => format!("{}.toml", sys.id),
+        }
+    }
+
+    /// What run.json keeps of these settings, from the parameters `base`
+    /// and the start `x0`.
+    fn record(&self, base: &[f64], x0: &[f64]) -> MapRecord {
+        let forced = matches!(self.model.system.clock, Clock::Forced { .. });
+        MapRecord {
+            model: self.model.record(base),
+            x: self.x.clone(),
+            y: self.y.clone(),
+            x0: x0.to_vec(),
+            times: self.times,
+            steps_per_period: forced.then_some(self.steps_per_period),
+            dt: (!forced).then_some(self.dt),
+            event_cap: self.event_cap,
+            period_max: self.period_max,
+            lyapunov: self.lyapunov,
+            precision: self.precision,
+        }
     }
 }
 
@@ -499,16 +560,10 @@ fn keeps_another(config: &ModelMapConfig) -> Result<()> {
         // Another command's folder: `OutDir::create` refuses it.
         return Ok(());
     }
-    let wanted = ModelMapped {
-        config: config.clone(),
-        outcomes: Vec::new(),
-        base: config.model.params()?,
-        x0: config.model.start(config.x0.as_deref())?,
-        backend: String::new(),
-        seconds: 0.0,
-        rate: 0.0,
-    }
-    .record();
+    let wanted = config.record(
+        &config.model.params()?,
+        &config.model.start(config.x0.as_deref())?,
+    );
     let wanted = serde_json::to_value(&wanted).expect("a record serialises");
     if found["config"] == wanted {
         return Ok(());

@@ -3,10 +3,11 @@
 //! tape over the whole block (f₋, f₊, h, K₋ and K₊ with their common
 //! subexpressions shared), the field of each lane's side blended from
 //! them without branches. A lane whose step ends on the wrong side of its
-//! rule (h changed sign, or K₋ or K₊ while sliding) takes that step again
-//! alone: the event is located on the step's cubic Hermite output, the
-//! rule applied there (a sliding entry lands on Σ), and the rest of the
-//! step integrated on the new side, up to an event cap.
+//! rule (h changed sign, or K₋ or K₊ while sliding) goes on alone from the
+//! block's step: the event is located on the step's cubic Hermite output
+//! (with h alone, or h, K₋ and K₊ while sliding, evaluated there), the rule
+//! applied there (a sliding entry lands on Σ), and the rest of the step
+//! integrated on the new side, up to an event cap.
 
 use super::{BackendError, Precision};
 use crate::core::observe::{PERIOD_TOL, RUNAWAY};
@@ -18,7 +19,7 @@ use crate::core::system::{sigma_rule, Scratch, Side, System, MAX_STATES, STAGE_E
 use rayon::prelude::*;
 
 /// Lanes a block steps together.
-pub const LANES: usize = 16;
+pub const LANES: usize = 64;
 
 /// A batch of instances of one model.
 #[derive(Debug, Clone)]
@@ -127,7 +128,10 @@ impl ModelJob<'_> {
                     return Vec::new();
                 }
                 let lanes: Vec<usize> = (b * LANES..((b + 1) * LANES).min(count)).collect();
-                let r = super::cpu::with_simd(|| self.block::<R>(&lanes));
+                let r = super::cpu::with_simd(
+                    #[inline(always)]
+                    || self.block::<R>(&lanes),
+                );
                 progress.advance(lanes.len() as u64 * steps);
                 r
             })
@@ -185,6 +189,7 @@ impl ModelJob<'_> {
         let autonomous = autonomous_of(self);
         let mut section: [R; LANES] = stage[2 * n + 3];
         let mut start = x.clone();
+        let mut begin = stage.clone();
         for step in 0..total {
             let in_window = step >= self.transient_steps;
             // A forced model's time within its period (its fields have the
@@ -200,19 +205,21 @@ impl ModelJob<'_> {
                 start.clone_from(&x);
             }
             let half: [R; LANES] = std::array::from_fn(|l| h[l] * R::HALF);
+            // The stage at the step's start, for a lane that goes alone.
+            begin.clone_from_slice(&stage);
             // RK4, every stage over the block.
-            let mut at =
-                |k: &[[R; LANES]], c: &[R; LANES], dt: &[R; LANES], out: &mut Vec<[R; LANES]>| {
-                    for i in 0..n {
-                        y[i] = std::array::from_fn(|l| x[i][l] + c[l] * k[i][l]);
-                    }
-                    let ts: [R; LANES] = std::array::from_fn(|l| t[l] + dt[l]);
-                    sys.stage_moving(ts, &y, &mut slots, &mut stage);
-                    blend(&stage, &side, n, out);
-                };
-            at(&k1, &half, &half, &mut k2);
-            at(&k2, &half, &half, &mut k3);
-            at(&k3, &h, &h, &mut k4);
+            let mut block = Block {
+                sys,
+                x: &x,
+                t: &t,
+                side: &side,
+                y: &mut y,
+                slots: &mut slots,
+                stage: &mut stage,
+            };
+            block.at(&k1, &half, &half, &mut k2);
+            block.at(&k2, &half, &half, &mut k3);
+            block.at(&k3, &h, &h, &mut k4);
             let sixth = R::from_f64(1.0 / 6.0);
             for i in 0..n {
                 y[i] = std::array::from_fn(|l| {
@@ -221,6 +228,9 @@ impl ModelJob<'_> {
             }
             let t1: [R; LANES] = std::array::from_fn(|l| t[l] + h[l]);
             sys.stage_moving(t1, &y, &mut slots, &mut stage);
+            // Whether a lane went alone (else every live lane's state is y,
+            // whose stage is the next first stage).
+            let mut alone = false;
             for l in 0..LANES {
                 if tally[l].diverged {
                     continue;
@@ -242,6 +252,7 @@ impl ModelJob<'_> {
                     continue;
                 }
                 // The lane alone, through its events.
+                alone = true;
                 let pl: Vec<R> = p.iter().map(|v| v[l]).collect();
                 let mut lane_slots = Vec::new();
                 let mut xl = [R::ZERO; MAX_STATES];
@@ -254,11 +265,33 @@ impl ModelJob<'_> {
                     cap: self.event_cap,
                     p64: &self.params[lane(l)],
                 };
+                // The whole step on the lane's side, and the stage at its
+                // start, as the block took them.
+                let column = |stage: &[[R; LANES]]| -> LaneStage<R> {
+                    let mut c = [R::ZERO; 2 * MAX_STATES + STAGE_EXTRA];
+                    for (v, s) in c.iter_mut().zip(stage) {
+                        *v = s[l];
+                    }
+                    c
+                };
+                let end = column(&stage);
+                let mut whole = Piece {
+                    y: xl,
+                    k_start: xl,
+                    k_end: step_in.field(&end, side[l]),
+                    end,
+                };
+                for i in 0..n {
+                    whole.y[i] = y[i][l];
+                    whole.k_start[i] = k1[i][l];
+                }
                 let (xe, to) = step_in.with_events(
                     t[l],
                     h[l],
                     xl,
                     side[l],
+                    Some(whole),
+                    Some(column(&begin)),
                     &mut lane_slots,
                     &mut tally[l],
                     in_window,
@@ -281,8 +314,11 @@ impl ModelJob<'_> {
                     }
                 }
             }
-            // Every lane's next first stage.
-            sys.stage_moving(t1, &x, &mut slots, &mut stage);
+            // Every lane's next first stage (a diverged lane's, which
+            // stays where it diverged, is not read).
+            if alone {
+                sys.stage_moving(t1, &x, &mut slots, &mut stage);
+            }
             blend(&stage, &side, n, &mut k1);
             for (l, tl) in tally.iter_mut().enumerate() {
                 let wild = x
@@ -368,6 +404,36 @@ fn autonomous_of(job: &ModelJob) -> bool {
     job.strobe_every == 0
 }
 
+/// What an RK4 stage over a block reads and writes.
+struct Block<'a, R> {
+    sys: &'a System,
+    x: &'a [[R; LANES]],
+    t: &'a [R; LANES],
+    side: &'a [Side; LANES],
+    y: &'a mut [[R; LANES]],
+    slots: &'a mut Vec<[R; LANES]>,
+    stage: &'a mut [[R; LANES]],
+}
+
+impl<R: Real + Scalar> Block<'_, R> {
+    /// The field of each lane's side at x + c k, at t + dt, into `out`.
+    #[inline(always)]
+    fn at(&mut self, k: &[[R; LANES]], c: &[R; LANES], dt: &[R; LANES], out: &mut [[R; LANES]]) {
+        let n = self.x.len();
+        for ((y, x), k) in self.y.iter_mut().zip(self.x).zip(k) {
+            for l in 0..LANES {
+                y[l] = x[l] + c[l] * k[l];
+            }
+        }
+        let mut ts = *self.t;
+        for l in 0..LANES {
+            ts[l] += dt[l];
+        }
+        self.sys.stage_moving(ts, self.y, self.slots, self.stage);
+        blend(self.stage, self.side, n, out);
+    }
+}
+
 /// The field of each lane's side from a stage's outputs: f₋, f₊, or the
 /// sliding field (K₊ f₋ − K₋ f₊) / (K₊ − K₋). A side's field is taken as
 /// it is, not weighted: the other side's, evaluated beside it, may be
@@ -415,6 +481,15 @@ fn salt(s: &[f64], n: usize, w: &mut [f64]) {
 /// at most `MAX_STATES` states): the event path allocates nothing.
 type LaneState<R> = [R; MAX_STATES];
 type LaneStage<R> = [R; 2 * MAX_STATES + STAGE_EXTRA];
+
+/// An RK4 step of one lane: its end state, the slopes at both ends (for
+/// the Hermite cubic), and the stage at its end.
+struct Piece<R> {
+    y: LaneState<R>,
+    k_start: LaneState<R>,
+    k_end: LaneState<R>,
+    end: LaneStage<R>,
+}
 
 /// What one lane keeps over the window.
 #[derive(Debug, Clone, Default)]
@@ -532,16 +607,8 @@ impl<R: Real + Scalar> LaneStep<'_, R> {
         out
     }
 
-    /// An RK4 step of `dt` on `side`; the end state, and the slopes at
-    /// both ends (for the Hermite cubic).
-    fn rk4(
-        &self,
-        t: R,
-        dt: R,
-        x: &LaneState<R>,
-        side: Side,
-        slots: &mut [R],
-    ) -> (LaneState<R>, LaneState<R>, LaneState<R>) {
+    /// An RK4 step of `dt` on `side`.
+    fn rk4(&self, t: R, dt: R, x: &LaneState<R>, side: Side, slots: &mut [R]) -> Piece<R> {
         let n = self.sys.dimension();
         let shift = |k: &LaneState<R>, c: R| -> LaneState<R> {
             let mut y = *x;
@@ -560,8 +627,13 @@ impl<R: Real + Scalar> LaneStep<'_, R> {
         for i in 0..n {
             y[i] = x[i] + dt * sixth * (k1[i] + R::TWO * (k2[i] + k3[i]) + k4[i]);
         }
-        let k_end = self.field(&self.stage(t + dt, &y, slots), side);
-        (y, k1, k_end)
+        let end = self.stage(t + dt, &y, slots);
+        Piece {
+            y,
+            k_start: k1,
+            k_end: self.field(&end, side),
+            end,
+        }
     }
 
     /// How far past its rule a stage is on `side`, as functions that are
@@ -578,9 +650,10 @@ impl<R: Real + Scalar> LaneStep<'_, R> {
     }
 
     /// One step of `dt` from (t, x) on `side`, through up to `cap` events.
-    /// A piece that leaves the finite numbers (its stages ran past Σ into
-    /// a pole of its side's expression) is taken in halves, down to 1/1024
-    /// of the step.
+    /// `first` is the whole step on `side` and `start` the stage at (t, x)
+    /// where the block already has them. A piece that leaves the finite
+    /// numbers (its stages ran past Σ into a pole of its side's
+    /// expression) is taken in halves, down to 1/1024 of the step.
     #[allow(clippy::too_many_arguments)]
     fn with_events(
         &self,
@@ -588,22 +661,35 @@ impl<R: Real + Scalar> LaneStep<'_, R> {
         dt: R,
         mut x: LaneState<R>,
         mut side: Side,
+        mut first: Option<Piece<R>>,
+        mut start: Option<LaneStage<R>>,
         slots: &mut Vec<R>,
         tally: &mut Tally,
         in_window: bool,
         mut tangent: Option<&mut LaneTangent>,
     ) -> (LaneState<R>, Side) {
         self.sys.stage_fixed(self.p, slots);
+        let mut rule = [Vec::new(), Vec::new()];
+        for (sliding, slots) in rule.iter_mut().enumerate() {
+            self.sys.rule_fixed(sliding == 1, self.p, slots);
+        }
         let n = self.sys.dimension();
         let smallest = dt * R::from_f64(1.0 / 1024.0);
         let (mut remaining, mut piece, mut events) = (dt, dt, 0);
         while remaining > R::ZERO {
-            let (y, k0, k1) = self.rk4(t, piece, &x, side, slots);
+            let Piece {
+                y,
+                k_start: k0,
+                k_end: k1,
+                end,
+            } = match first.take() {
+                Some(whole) => whole,
+                None => self.rk4(t, piece, &x, side, slots),
+            };
             if y[..n].iter().any(|v| !v.is_finite()) && piece > smallest {
                 piece = piece * R::HALF;
                 continue;
             }
-            let end = self.stage(t + piece, &y, slots);
             let breach = self.breaches(&end, side);
             if events == self.cap || breach.iter().all(|&b| b <= R::ZERO) {
                 if in_window {
@@ -631,25 +717,36 @@ impl<R: Real + Scalar> LaneStep<'_, R> {
                 }
                 out
             };
-            let at_start = self.breaches(&self.stage(t, &x, slots), side);
+            let at_start = match start.take() {
+                Some(s) => self.breaches(&s, side),
+                None => self.breaches(&self.stage(t, &x, slots), side),
+            };
             let mut first = (R::ONE, 0);
             for (which, &b) in breach.iter().enumerate() {
                 if b <= R::ZERO {
                     continue;
                 }
-                let at = |u: R, slots: &mut Vec<R>| {
-                    let s = self.stage(t + u * piece, &hermite(u), slots);
+                // Only h, or while sliding (h, K₋, K₊), on the cubic.
+                let sliding = side == Side::Sliding;
+                let at = |u: R, rule: &mut [Vec<R>; 2]| {
+                    let mut s = [R::ZERO; 2 * MAX_STATES + STAGE_EXTRA];
+                    self.sys.rule_moving(
+                        sliding,
+                        t + u * piece,
+                        &hermite(u)[..n],
+                        &mut rule[sliding as usize],
+                        &mut s[2 * n..2 * n + 3],
+                    );
                     self.breaches(&s, side)[which]
                 };
-                let u = illinois(at, at_start[which], b, slots);
+                let u = illinois(at, at_start[which], b, &mut rule);
                 if u < first.0 {
                     first = (u, which);
                 }
             }
             let (u, which) = first;
             let part = u * piece;
-            let (xe, _, _) = self.rk4(t, part, &x, side, slots);
-            let s = self.stage(t + part, &xe, slots);
+            let Piece { y: xe, end: s, .. } = self.rk4(t, part, &x, side, slots);
             // A piece whose cubic put the event far from where the partial
             // step lands (its stages ran far past Σ, where the side's
             // expression need not mean anything) is taken in halves.

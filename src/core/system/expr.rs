@@ -278,6 +278,25 @@ float_scalar!(f64);
 /// A block of lanes, each operation applied lane by lane: a tape run on
 /// blocks pays its dispatch once for all of them, and each operation's
 /// loop vectorises.
+/// `f` on every lane of a block, in place (a plain loop, which
+/// vectorises where `std::array::from_fn` need not).
+#[inline(always)]
+fn lanes<T: Copy, const L: usize>(mut a: [T; L], f: impl Fn(T) -> T) -> [T; L] {
+    for v in a.iter_mut() {
+        *v = f(*v);
+    }
+    a
+}
+
+/// `f` on every pair of lanes of two blocks, in place.
+#[inline(always)]
+fn lanes2<T: Copy, const L: usize>(mut a: [T; L], b: [T; L], f: impl Fn(T, T) -> T) -> [T; L] {
+    for (v, w) in a.iter_mut().zip(b) {
+        *v = f(*v, w);
+    }
+    a
+}
+
 impl<T: Scalar, const L: usize> Scalar for [T; L] {
     #[inline(always)]
     fn constant(v: f64) -> Self {
@@ -285,63 +304,83 @@ impl<T: Scalar, const L: usize> Scalar for [T; L] {
     }
     #[inline(always)]
     fn add(self, o: Self) -> Self {
-        std::array::from_fn(|l| self[l].add(o[l]))
+        lanes2(self, o, |a, b| a.add(b))
     }
     #[inline(always)]
     fn sub(self, o: Self) -> Self {
-        std::array::from_fn(|l| self[l].sub(o[l]))
+        lanes2(self, o, |a, b| a.sub(b))
     }
     #[inline(always)]
     fn mul(self, o: Self) -> Self {
-        std::array::from_fn(|l| self[l].mul(o[l]))
+        lanes2(self, o, |a, b| a.mul(b))
     }
     #[inline(always)]
     fn div(self, o: Self) -> Self {
-        std::array::from_fn(|l| self[l].div(o[l]))
+        lanes2(self, o, |a, b| a.div(b))
     }
     #[inline(always)]
     fn neg(self) -> Self {
-        std::array::from_fn(|l| self[l].neg())
+        lanes(self, |a| a.neg())
     }
     #[inline(always)]
     fn powi(self, n: i32) -> Self {
-        std::array::from_fn(|l| self[l].powi(n))
+        // By squaring on the whole block, the same multiplications in the
+        // same order as one lane's `powi`.
+        let (mut acc, mut base, mut m) = (Self::constant(1.0), self, n.unsigned_abs());
+        while m > 0 {
+            if m & 1 == 1 {
+                acc = acc.mul(base);
+            }
+            base = base.mul(base);
+            m >>= 1;
+        }
+        if n < 0 {
+            Self::constant(1.0).div(acc)
+        } else {
+            acc
+        }
     }
     #[inline(always)]
     fn abs(self) -> Self {
-        std::array::from_fn(|l| self[l].abs())
+        lanes(self, |a| a.abs())
     }
     #[inline(always)]
     fn sign(self) -> Self {
-        std::array::from_fn(|l| self[l].sign())
+        lanes(self, |a| a.sign())
     }
     #[inline(always)]
     fn sqrt(self) -> Self {
-        std::array::from_fn(|l| self[l].sqrt())
+        lanes(self, |a| a.sqrt())
     }
     #[inline(always)]
     fn exp(self) -> Self {
-        std::array::from_fn(|l| self[l].exp())
+        lanes(self, |a| a.exp())
     }
     #[inline(always)]
     fn sin(self) -> Self {
-        std::array::from_fn(|l| self[l].sin_lanes())
+        lanes(self, |a| a.sin_lanes())
     }
     #[inline(always)]
     fn cos(self) -> Self {
-        std::array::from_fn(|l| self[l].cos_lanes())
+        lanes(self, |a| a.cos_lanes())
     }
     #[inline(always)]
     fn min(self, o: Self) -> Self {
-        std::array::from_fn(|l| self[l].min(o[l]))
+        lanes2(self, o, |a, b| a.min(b))
     }
     #[inline(always)]
     fn max(self, o: Self) -> Self {
-        std::array::from_fn(|l| self[l].max(o[l]))
+        lanes2(self, o, |a, b| a.max(b))
     }
     #[inline(always)]
     fn select(self, cmp: Cmp, o: Self, then: Self, otherwise: Self) -> Self {
-        std::array::from_fn(|l| self[l].select(cmp, o[l], then[l], otherwise[l]))
+        {
+            let mut out = otherwise;
+            for l in 0..L {
+                out[l] = self[l].select(cmp, o[l], then[l], otherwise[l]);
+            }
+            out
+        }
     }
 }
 

@@ -233,6 +233,8 @@ struct Tapes {
     jacobians: [Tape; 3],
     /// (h, K₋, K₊).
     switching: Tape,
+    /// h alone.
+    level: Tape,
     /// (∇h, ∂h/∂t).
     gradient: Tape,
     /// The period (forced) or the section (autonomous).
@@ -409,6 +411,34 @@ impl System {
         let mut out = [0.0; 3];
         self.tapes.switching.eval(t, x, p, s, &mut out);
         out
+    }
+
+    /// What the rule of a side reads, on any [`Scalar`]: h alone off Σ,
+    /// (h, K₋, K₊) while sliding. First what depends on the parameters
+    /// alone ...
+    pub fn rule_fixed<T: expr::Scalar>(&self, sliding: bool, p: &[T], slots: &mut Vec<T>) {
+        self.rule_tape(sliding).eval_fixed(p, slots);
+    }
+
+    /// ... then the values at (t, x) into `out` (1 or 3 of them), with the
+    /// slots of [`System::rule_fixed`].
+    pub fn rule_moving<T: expr::Scalar>(
+        &self,
+        sliding: bool,
+        t: T,
+        x: &[T],
+        slots: &mut [T],
+        out: &mut [T],
+    ) {
+        self.rule_tape(sliding).eval_moving(t, x, slots, out);
+    }
+
+    fn rule_tape(&self, sliding: bool) -> &Tape {
+        if sliding {
+            &self.tapes.switching
+        } else {
+            &self.tapes.level
+        }
     }
 
     /// ∇h into `grad` (n values), and ∂h/∂t as the result.
@@ -883,6 +913,7 @@ fn tapes(graph: &Graph, d: &Derived, clock: Clock) -> Tapes {
         fields: std::array::from_fn(|s| graph.tape(&d.fields[s])),
         jacobians: std::array::from_fn(|s| graph.tape(&d.jacobians[s])),
         switching: graph.tape(&[d.h, d.k_minus, d.k_plus]),
+        level: graph.tape(&[d.h]),
         stage: graph.tape(&d.stage_roots()),
         gradient: graph.tape(&gradient),
         clock: graph.tape(&[match clock {

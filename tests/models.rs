@@ -970,7 +970,11 @@ fn a_model_map_of_another_model_is_not_replaced_without_overwrite() {
             "A=1:10:4",
             "holds the map of the model 'coulomb_oscillator'",
         ),
-        ("coulomb_oscillator", "F=0:1:5", "other settings (x)"),
+        (
+            "coulomb_oscillator",
+            "F=0:1:5",
+            "another configuration (--x F=0:1:4 there, F=0:1:5 here",
+        ),
     ] {
         let refused = sweep(model, x, &[]).failure();
         crate::common::one_error(
@@ -1092,7 +1096,10 @@ fn the_papers_files_shard_and_merge_and_refuse_another_models_parts() {
             "relative_rotation_deadzone",
             "the cubic backlash law, not of --model",
         ),
-        ("stribeck_belt", "no parts to merge"),
+        (
+            "stribeck_belt",
+            "its parts are of the paper's system, not of --model 'stribeck_belt'",
+        ),
     ] {
         let refused = merge(model).failure();
         crate::common::one_error(
@@ -1105,4 +1112,119 @@ fn the_papers_files_shard_and_merge_and_refuse_another_models_parts() {
     let (config, table) = slidemap::open_map(&out).unwrap();
     assert_eq!(config.backlash, slidemap::Backlash::Cubic);
     assert_eq!(table.rows(), 64);
+}
+
+/// A model file's map in tiles: three shards and a merge write the very
+/// table and figures of the whole-map run; a rerun resumes, computing only
+/// the tile that is gone; a resume or a shard of another model, a merge
+/// with a part of another model, and a merge under another `--model` are
+/// refused, each saying so, with nothing written.
+#[test]
+fn a_model_files_map_shards_resumes_and_merges_and_refuses_another_models_tiles() {
+    let dir = tempfile::tempdir().unwrap();
+    let (whole, sharded, other) = (
+        dir.path().join("whole"),
+        dir.path().join("sharded"),
+        dir.path().join("other"),
+    );
+    let sweep = |model: &str, out: &std::path::Path, extra: &[&str]| {
+        let mut c = crate::common::slidemap();
+        c.args(["sweep", "--model", model, "--x", "omega=0.5:2:9"])
+            .args(["--y", "F=0:0.6:7", "--transient", "10", "--window", "10"])
+            .args(["--tile", "4x3", "--out"])
+            .arg(out)
+            .args(extra);
+        c.assert()
+    };
+    let stdout =
+        |a: &crate::common::Assert| String::from_utf8_lossy(&a.get_output().stdout).into_owned();
+    let stderr =
+        |a: &crate::common::Assert| String::from_utf8_lossy(&a.get_output().stderr).into_owned();
+    let done = sweep("coulomb_oscillator", &whole, &[]).success();
+    assert!(
+        stdout(&done).contains("in 9 tiles (9 computed, 0 already done)"),
+        "{}",
+        stdout(&done)
+    );
+    for k in 0..3 {
+        let shard = format!("{k}/3");
+        let ran = sweep("coulomb_oscillator", &sharded, &["--shard", &shard]).success();
+        assert!(
+            stdout(&ran).contains(&format!("shard {k}/3 of 9 tiles done")),
+            "{}",
+            stdout(&ran)
+        );
+        assert!(!sharded.join("map.parquet").exists());
+    }
+    // A shard of another model is refused, and so is a merge with a part
+    // of another model's map in it.
+    let copy = dir.path().join("copy.toml");
+    let text = std::fs::read_to_string("models/coulomb_oscillator.toml").unwrap();
+    std::fs::write(&copy, format!("# a copy\n{text}")).unwrap();
+    let refused = sweep(copy.to_str().unwrap(), &sharded, &["--shard", "1/3"]).failure();
+    crate::common::one_error(
+        &stderr(&refused),
+        &[
+            "holds the map of the model 'coulomb_oscillator'",
+            "not of 'copy'",
+        ],
+    );
+    sweep(copy.to_str().unwrap(), &other, &["--shard", "1/3"]).success();
+    let part = |d: &std::path::Path| d.join("parts").join("tile-000004.parquet");
+    let ours = std::fs::read(part(&sharded)).unwrap();
+    std::fs::copy(part(&other), part(&sharded)).unwrap();
+    let merge = |extra: &[&str]| {
+        let mut c = crate::common::slidemap();
+        c.arg("merge").arg(&sharded).args(extra);
+        c.assert()
+    };
+    let refused = merge(&[]).failure();
+    crate::common::one_error(
+        &stderr(&refused),
+        &[
+            "tile-000004.parquet is a tile of the model 'copy'",
+            "not of this map's model 'coulomb_oscillator'",
+        ],
+    );
+    assert!(!sharded.join("map.parquet").exists());
+    std::fs::write(part(&sharded), ours).unwrap();
+    let refused = merge(&["--model", "stribeck_belt"]).failure();
+    crate::common::one_error(
+        &stderr(&refused),
+        &[
+            "its parts are of the model 'coulomb_oscillator'",
+            "not of --model 'stribeck_belt'",
+        ],
+    );
+    merge(&["--model", "coulomb_oscillator"]).success();
+    for file in ["map.parquet", "regime.png", "sliding.png"] {
+        assert_eq!(
+            std::fs::read(sharded.join(file)).unwrap(),
+            std::fs::read(whole.join(file)).unwrap(),
+            "{file}"
+        );
+    }
+    let merged = slidemap::study::model_map::open(&sharded).unwrap();
+    assert_eq!(
+        merged.outcomes,
+        slidemap::study::model_map::open(&whole).unwrap().outcomes
+    );
+    // A resume computes only the tile that is gone, to the same table; one
+    // of another model is refused.
+    let table = std::fs::read(whole.join("map.parquet")).unwrap();
+    std::fs::remove_file(part(&whole)).unwrap();
+    let resumed = sweep("coulomb_oscillator", &whole, &[]).success();
+    assert!(
+        stdout(&resumed).contains("(1 computed, 8 already done)"),
+        "{}",
+        stdout(&resumed)
+    );
+    assert_eq!(std::fs::read(whole.join("map.parquet")).unwrap(), table);
+    let before = crate::common::hash_tree(&whole);
+    let refused = sweep(copy.to_str().unwrap(), &whole, &[]).failure();
+    crate::common::one_error(
+        &stderr(&refused),
+        &["holds the map of the model 'coulomb_oscillator'", "'copy'"],
+    );
+    assert_eq!(crate::common::hash_tree(&whole), before);
 }

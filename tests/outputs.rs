@@ -346,9 +346,12 @@ fn build(
             );
         }
         Kind::OtherCommandsOutput => {
+            // A merge finishes a model file's tiled map too (its own test
+            // in models.rs), so that is not another command's output to it.
             let others: Vec<&&str> = fixtures()
                 .keys()
                 .filter(|k| kind_of(k) != kind_of(name))
+                .filter(|k| !(name == "merge" && **k == "model-sweep"))
                 .collect();
             copy_tree(&fixtures()[*rng.pick(&others)], out);
         }
@@ -403,8 +406,9 @@ fn written(name: &str, kind: Kind) -> bool {
     match kind {
         Kind::Nothing | Kind::EmptyFolder => name != "merge",
         Kind::OwnOutput => true,
-        // A tiled sweep writes into its folder, and leaves the rest.
-        Kind::OwnOutputWithUserFiles => kind_of(name) == "sweep",
+        // A tiled sweep (the paper's or a model file's) writes into its
+        // folder, and leaves the rest.
+        Kind::OwnOutputWithUserFiles => ["sweep", "model-sweep"].contains(&kind_of(name)),
         _ => false,
     }
 }

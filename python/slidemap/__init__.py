@@ -419,14 +419,15 @@ def _start(x0: Optional[Sequence[float]]) -> Optional[List[float]]:
 def open_map(path: Union[str, Path]) -> Union[Map, ModelMap]:
     """The map of a folder written by ``slidemap sweep`` or ``slidemap
     merge`` (its ``map.parquet``), checked as the command line checks it;
-    a :class:`ModelMap` for a folder of ``slidemap sweep --model``, its
-    model the text kept in its run.json."""
+    a :class:`ModelMap` for a folder of ``slidemap sweep --model`` (or of
+    ``slidemap merge`` of its shards), its model the text kept in its
+    run.json."""
     path = Path(path)
     try:
         command = json.loads((path / "run.json").read_text()).get("command")
     except (OSError, ValueError, AttributeError):
         command = None
-    if command == "model-sweep":
+    if command in ("model-sweep", "model-merge"):
         raw = _slidemap.open_model_map(path)
         model = Model(raw["text"], name=raw["id"])
         return ModelMap(raw, model, {"backend": raw["backend"], "seconds": raw["seconds"]})

@@ -846,6 +846,8 @@ fn model_map_config(
         // Python's ModelMap reads map.csv.
         format: slidemap::io::table::TableFormat::Csv,
         overwrite: false,
+        tile: None,
+        shard: None,
         out,
         model: setup,
     })

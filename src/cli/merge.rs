@@ -1,7 +1,8 @@
 //! `slidemap merge DIR`: checks that every tile of a tiled sweep's folder
 //! is there under one configuration hash, then writes the map's table and
 //! figures from the parts (what a sharded run's last step does;
-//! [`slidemap::study::sweep::merge`]).
+//! [`slidemap::study::sweep::merge`], or for a model file's map
+//! [`slidemap::study::model_map::merge`]).
 
 use super::{report, Bar, FigureArgs};
 use anyhow::Result;
@@ -28,11 +29,43 @@ pub struct MergeArgs {
 }
 
 pub fn run(a: MergeArgs) -> Result<()> {
-    if let Some(text) = &a.model {
-        let mut law = slidemap::Backlash::Cubic;
-        if let Some(system) = super::model::engine(text, &mut law, false)? {
-            anyhow::bail!("--model '{}': a model file's map is written whole, without tiles or shards yet, so it has no parts to merge", system.id);
+    let model_map = matches!(
+        slidemap::io::tiles::AnyManifest::read(&a.dir),
+        Ok(slidemap::io::tiles::AnyManifest::Model(_))
+    );
+    let mut law = slidemap::Backlash::Cubic;
+    let system = match &a.model {
+        Some(text) => super::model::engine(text, &mut law, false)?,
+        None => None,
+    };
+    if let (Some(system), false) = (&system, model_map) {
+        if let Ok(slidemap::io::tiles::AnyManifest::Paper(_)) =
+            slidemap::io::tiles::AnyManifest::read(&a.dir)
+        {
+            anyhow::bail!(
+                "{}: its parts are of the paper's system, not of --model '{}' (hash {}); nothing was merged",
+                a.dir.display(),
+                system.id,
+                system.hash
+            );
         }
+    }
+    if model_map || system.is_some() {
+        let r = slidemap::study::model_map::merge(
+            &a.dir,
+            system.as_ref(),
+            a.format,
+            &a.figures.style(),
+            &Bar::default(),
+        )?;
+        return report(a.json, &r, || {
+            println!(
+                "merged {} tiles ({} instances) in {:.2} s; regimes {:?}; {} diverged; wrote {}",
+                r.tiles, r.instances, r.seconds, r.regimes, r.diverged, r.out
+            );
+        });
+    }
+    if let Some(text) = &a.model {
         // The paper's files are compiled: their parts are the built-in
         // engine's, of one backlash law.
         let found = slidemap::io::tiles::TileStore::load(&a.dir)?

@@ -231,14 +231,10 @@ fn refuse(flags: &[(bool, &str)]) -> Result<()> {
 /// `slidemap sweep --model FILE`.
 pub fn sweep(a: &SweepArgs, model: System) -> Result<()> {
     let setup = setup(model, &a.ensemble.model.set)?;
-    refuse(&[
-        (a.tile.is_some(), "--tile"),
-        (a.shard.is_some() || a.shards.is_some(), "--shard"),
-        (
-            a.attractor_tol.is_some() || a.attractors.is_some(),
-            "--attractor-tol/--attractors",
-        ),
-    ])?;
+    refuse(&[(
+        a.attractor_tol.is_some() || a.attractors.is_some(),
+        "--attractor-tol/--attractors",
+    )])?;
     let mut config = map_config(
         setup,
         (&a.x, &a.y),
@@ -251,11 +247,21 @@ pub fn sweep(a: &SweepArgs, model: System) -> Result<()> {
     config.gpu = model_gpu(&a.device)?;
     config.format = a.format;
     config.overwrite = a.overwrite;
-    let r = slidemap::study::model_map::map(&config, &Bar::default())?;
+    config.tile = a.tile.as_deref().map(super::sweep::tile_arg).transpose()?;
+    config.shard = super::sweep::shard_arg(a)?;
+    let r = slidemap::study::model_map::map(&config, &Bar::default())
+        .map_err(|e| super::sweep::resumable(e.into(), &config.out))?;
     report(a.output.json, &r, || {
+        if let Some(s) = r.shard {
+            println!(
+                "{} tiles computed, {} already done, on {} in {:.2} s ({:.3e} instance-steps/s); shard {}/{} of {} tiles done; when every shard is, run: slidemap merge {}",
+                r.computed, r.skipped, r.backend, r.seconds, r.instance_steps_per_second, s.index, s.count, r.tiles, r.out
+            );
+            return;
+        }
         println!(
-            "{} instances on {} in {:.2} s ({:.3e} instance-steps/s); regimes {:?}; {} diverged; wrote {}",
-            r.instances, r.backend, r.seconds, r.instance_steps_per_second, r.regimes, r.diverged, r.out
+            "{} instances in {} tiles ({} computed, {} already done) on {} in {:.2} s ({:.3e} instance-steps/s); regimes {:?}; {} diverged; wrote {}",
+            r.instances, r.tiles, r.computed, r.skipped, r.backend, r.seconds, r.instance_steps_per_second, r.regimes, r.diverged, r.out
         );
     })
 }
@@ -325,6 +331,8 @@ fn map_config(
         figures,
         format: slidemap::io::table::TableFormat::Csv,
         overwrite: false,
+        tile: None,
+        shard: None,
         out,
         model: setup,
     })

@@ -59,6 +59,24 @@ pub struct SweepArgs {
     pub output: OutputArgs,
 }
 
+/// A sweep's error; after an interruption, with how to resume it (the
+/// tiles written before it stay in parts/).
+pub(super) fn resumable(e: anyhow::Error, out: &std::path::Path) -> anyhow::Error {
+    if !super::interrupted() {
+        return e;
+    }
+    let tiles = std::fs::read_dir(out.join("parts")).map_or(0, |d| {
+        d.flatten()
+            .filter(|f| {
+                let name = f.file_name().to_string_lossy().into_owned();
+                name.starts_with("tile-") && name.ends_with(".parquet")
+            })
+            .count()
+    });
+    let dir = out.to_path_buf();
+    e.context(super::Resumable { dir, tiles })
+}
+
 /// Parses `--tile N` or `--tile WxH`.
 pub fn tile_arg(text: &str) -> Result<[usize; 2]> {
     let side = |t: &str| -> Option<usize> { t.trim().parse().ok().filter(|&n| n > 0) };
@@ -74,7 +92,7 @@ pub fn tile_arg(text: &str) -> Result<[usize; 2]> {
 }
 
 /// The shard this process runs: `--shard`, else the job array's environment.
-fn shard_arg(a: &SweepArgs) -> Result<Option<Shard>> {
+pub(super) fn shard_arg(a: &SweepArgs) -> Result<Option<Shard>> {
     if let Some(text) = &a.shard {
         return Ok(Some(Shard::parse(text)?));
     }
@@ -118,23 +136,7 @@ pub fn run(mut a: SweepArgs) -> Result<()> {
         }
     }
     let config = a.config()?;
-    let r = sweep::run(&config, &Bar::default()).map_err(|e| {
-        let e = anyhow::Error::from(e);
-        if !super::interrupted() {
-            return e;
-        }
-        // The tiles written before the interruption stay in parts/.
-        let tiles = std::fs::read_dir(config.out.join("parts")).map_or(0, |d| {
-            d.flatten()
-                .filter(|f| {
-                    let name = f.file_name().to_string_lossy().into_owned();
-                    name.starts_with("tile-") && name.ends_with(".parquet")
-                })
-                .count()
-        });
-        let dir = config.out.clone();
-        e.context(super::Resumable { dir, tiles })
-    })?;
+    let r = sweep::run(&config, &Bar::default()).map_err(|e| resumable(e.into(), &config.out))?;
     report(a.output.json, &r, || {
         println!(
             "{} tiles of {}x{} computed, {} already done, on {} in {:.2} s ({:.3e} instance-steps/s)",

@@ -83,6 +83,17 @@ impl ModelOutcome {
 }
 
 impl ModelJob<'_> {
+    /// The job of instances `cells` alone, in that order.
+    pub fn subset(&self, cells: &[usize]) -> Self {
+        let mut job = self.clone();
+        job.params = cells.iter().map(|&k| self.params[k].clone()).collect();
+        job.steps = cells.iter().map(|&k| self.steps[k]).collect();
+        if self.x0.len() > 1 {
+            job.x0 = cells.iter().map(|&k| self.x0[k].clone()).collect();
+        }
+        job
+    }
+
     /// The initial state of instance `i`.
     pub(crate) fn start(&self, i: usize) -> &[f64] {
         &self.x0[if self.x0.len() == 1 { 0 } else { i }]

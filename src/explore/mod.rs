@@ -134,7 +134,7 @@ impl Explorer {
                 })?;
                 let record = crate::io::output::RunRecord::read(dir).ok().flatten();
                 let held: Arc<dyn Browsed> = match record.map(|r| r.command) {
-                    Some(crate::io::output::Command::ModelSweep) => Arc::new(
+                    Some(c) if c.kind() == crate::io::output::Command::ModelSweep => Arc::new(
                         model::ModelHeld::new(crate::study::model_map::open(dir)?, None),
                     ),
                     _ => {

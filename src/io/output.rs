@@ -16,7 +16,7 @@
 use crate::io::disk::{self, Entry};
 use crate::io::export::{write_bytes, WriteError, VERSION};
 use crate::io::process::{alive, started};
-use crate::io::tiles::Manifest;
+use crate::io::tiles::AnyManifest;
 use serde::Serialize;
 use std::collections::BTreeSet;
 use std::ffi::OsString;
@@ -38,6 +38,8 @@ pub(crate) enum Command {
     Bench,
     /// A map of a model file.
     ModelSweep,
+    /// A model file's sharded map finished from its tiles.
+    ModelMerge,
     /// A reference run of a model file.
     ModelTrace,
     /// A model file's ensemble against its reference.
@@ -51,7 +53,7 @@ pub(crate) enum Command {
 }
 
 impl Command {
-    pub(crate) const ALL: [Command; 14] = [
+    pub(crate) const ALL: [Command; 15] = [
         Command::Sweep,
         Command::Merge,
         Command::Trace,
@@ -61,6 +63,7 @@ impl Command {
         Command::Reproduce,
         Command::Bench,
         Command::ModelSweep,
+        Command::ModelMerge,
         Command::ModelTrace,
         Command::ModelValidate,
         Command::ModelBifurcation,
@@ -79,6 +82,7 @@ impl Command {
             Command::Reproduce => "reproduce",
             Command::Bench => "bench",
             Command::ModelSweep => "model-sweep",
+            Command::ModelMerge => "model-merge",
             Command::ModelTrace => "model-trace",
             Command::ModelValidate => "model-validate",
             Command::ModelBifurcation => "model-bifurcation",
@@ -95,6 +99,7 @@ impl Command {
     pub(crate) fn kind(self) -> Self {
         match self {
             Command::Merge => Command::Sweep,
+            Command::ModelMerge => Command::ModelSweep,
             c => c,
         }
     }
@@ -103,7 +108,7 @@ impl Command {
     /// tiled sweep keeps its finished tiles across runs) rather than
     /// replacing the folder whole.
     pub(crate) fn in_place(self) -> bool {
-        self.kind() == Command::Sweep
+        matches!(self.kind(), Command::Sweep | Command::ModelSweep)
     }
 }
 
@@ -252,9 +257,17 @@ pub(crate) enum Found {
     /// manifest, and what it holds besides the files they list.
     Own {
         record: Option<RunRecord>,
-        manifest: Option<Box<Manifest>>,
+        manifest: Option<Box<AnyManifest>>,
         extras: Vec<String>,
     },
+}
+
+/// The kind of folder a tiled map's manifest claims.
+fn manifest_kind(m: &AnyManifest) -> Command {
+    match m {
+        AnyManifest::Paper(_) => Command::Sweep,
+        AnyManifest::Model(_) => Command::ModelSweep,
+    }
 }
 
 /// How other commands' output is named in errors.
@@ -286,7 +299,7 @@ pub(crate) fn survey(target: &Path, command: Command) -> Result<Found, OutputErr
     }
     names.sort();
     let manifest = (Entry::at(&target.join(MANIFEST)) != Entry::Missing)
-        .then(|| Manifest::read(target).map_err(|e| e.to_string()));
+        .then(|| AnyManifest::read(target).map_err(|e| e.to_string()));
     let record = RunRecord::read(target);
     let not_ours = |why: String| OutputError::NotOurs {
         dir: dir.clone(),
@@ -299,13 +312,14 @@ pub(crate) fn survey(target: &Path, command: Command) -> Result<Found, OutputErr
             )))
         }
         // A tiled sweep's manifest claims the folder from its first moment.
-        (Some(Ok(_)), Ok(Some(r))) if r.command.kind() != Command::Sweep => {
+        (Some(Ok(m)), Ok(Some(r))) if r.command.kind() != manifest_kind(m) => {
             return Err(not_ours(format!(
-                "its manifest.json is a sweep's, its run.json {}'s",
+                "its manifest.json is a {}'s, its run.json {}'s",
+                manifest_kind(m).name(),
                 r.command.name()
             )))
         }
-        (Some(Ok(_)), _) => (Command::Sweep, MANIFEST),
+        (Some(Ok(m)), _) => (manifest_kind(m), MANIFEST),
         (None, Err(why)) => return Err(not_ours(why.clone())),
         (None, Ok(Some(r))) => (r.command.kind(), RECORD),
         (None, Ok(None)) => return Err(not_ours("it holds no run.json".into())),

@@ -7,6 +7,7 @@ use crate::core::grid::{Grid, STATE_AXES};
 use crate::core::model::{Params, PARAM_NAMES};
 use crate::core::observe::{Cell, Kind, Observables, Regime};
 use crate::core::spectrum::Dynamics;
+use crate::core::system::System;
 use crate::io::dataset::{ParquetTable, ReadError, ReadTable};
 use crate::io::export::{cell_text, Table, WriteError};
 use std::path::Path;
@@ -21,6 +22,39 @@ pub fn map_columns(lyapunov: bool, attractors: bool) -> Vec<(&'static str, Kind)
     c.extend(Observables::columns(lyapunov).map(|col| (col.name, col.kind())));
     if attractors {
         c.push(("attractor", Kind::Text));
+    }
+    c
+}
+
+/// The columns of a model map's table, name and kind, for a model with
+/// its states, swept over `x` and `y`, with `lyapunov` its spectrum's.
+pub fn model_map_columns(
+    sys: &System,
+    (x, y): (&str, &str),
+    lyapunov: bool,
+) -> Vec<(String, Kind)> {
+    let mut c: Vec<(String, Kind)> = vec![(x.into(), Kind::Real), (y.into(), Kind::Real)];
+    c.extend(
+        [
+            ("ix", Kind::Count),
+            ("iy", Kind::Count),
+            ("share_minus", Kind::Real),
+            ("share_plus", Kind::Real),
+            ("share_sliding", Kind::Real),
+            ("switches", Kind::Count),
+            ("period", Kind::Count),
+            ("diverged", Kind::Flag),
+            ("regime", Kind::Text),
+        ]
+        .map(|(n, k)| (n.to_string(), k)),
+    );
+    c.extend(
+        sys.states
+            .iter()
+            .map(|q| (format!("{}_end", q.name), Kind::Real)),
+    );
+    if lyapunov {
+        c.extend((1..=sys.dimension()).map(|k| (format!("lyap{k}"), Kind::Real)));
     }
     c
 }

@@ -4,7 +4,9 @@
 //! Built on them: resume (a rerun skips the finished tiles), shards (a
 //! deterministic subset of the tiles, from `--shard` or a Slurm job array's
 //! or Kubernetes Indexed Job's environment) and merge (every tile present
-//! under one hash, gathered into the map in grid order).
+//! under one hash, gathered into the map in grid order). The paper's
+//! sweeps ([`MapConfig`]) and a model file's maps ([`ModelTileConfig`])
+//! share it through [`TileConfig`].
 
 use crate::core::grid::{Axis, Grid};
 use crate::core::model::Backlash;
@@ -52,13 +54,40 @@ pub struct MapConfig {
     pub basin: Option<Basin>,
 }
 
-impl MapConfig {
+/// What a tiled folder's manifest holds: everything that determines a
+/// map's numbers, for the paper's system ([`MapConfig`]) or a model file
+/// ([`ModelTileConfig`]).
+pub trait TileConfig: Clone + Serialize + serde::de::DeserializeOwned {
+    /// The manifest's `kind`: none for the paper's sweeps (whose manifests
+    /// predate it), `model-map` for a model file's.
+    const KIND: Option<&'static str>;
+
     /// The hash of the configuration: 64-bit FNV-1a of its JSON (fields in
     /// declaration order, floats in shortest round-trip form), as hex. It
     /// tells configurations apart; it is not meant to resist forgery.
-    pub fn hash(&self) -> String {
+    fn hash(&self) -> String {
         let text = serde_json::to_string(self).expect("a config always serialises");
         crate::core::system::fnv_hex(text.as_bytes())
+    }
+
+    fn tiling(&self) -> Tiling;
+
+    /// Checks a configuration read from disk as a command line's is
+    /// checked; says what is wrong.
+    fn check(&self) -> Result<(), String>;
+
+    /// Each setting by its name, with its value as one would type it, for
+    /// the error that compares two configurations.
+    fn settings(&self) -> Vec<(String, String)>;
+
+    /// The columns of a tile's part.
+    fn part_columns(&self) -> Vec<(String, Kind)>;
+}
+
+impl MapConfig {
+    /// The hash of the configuration ([`TileConfig::hash`]).
+    pub fn hash(&self) -> String {
+        TileConfig::hash(self)
     }
 
     pub(crate) fn tiling(&self) -> Tiling {
@@ -68,6 +97,163 @@ impl MapConfig {
             self.tile[0],
             self.tile[1],
         )
+    }
+}
+
+impl TileConfig for MapConfig {
+    const KIND: Option<&'static str> = None;
+
+    fn tiling(&self) -> Tiling {
+        MapConfig::tiling(self)
+    }
+
+    fn check(&self) -> Result<(), String> {
+        MapConfig::check(self)
+    }
+
+    fn settings(&self) -> Vec<(String, String)> {
+        MapConfig::settings(self)
+    }
+
+    fn part_columns(&self) -> Vec<(String, Kind)> {
+        map_columns(self.lyapunov, false)
+            .into_iter()
+            .map(|(n, k)| (n.to_string(), k))
+            .collect()
+    }
+}
+
+/// A model file's tiled map: the map's settings as its run.json keeps
+/// them (the model's id, hash, text and parameters, the axes, the times,
+/// the scheme), the backend kind, the slidemap version and the tile. The
+/// model is read from the text kept here and checked against its hash.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelTileConfig {
+    pub record: serde_json::Value,
+    /// `cpu` or `wgpu`.
+    pub backend: String,
+    pub version: String,
+    pub tile: [usize; 2],
+}
+
+impl ModelTileConfig {
+    /// The model the record keeps, read from its text and checked
+    /// against the hash beside it.
+    pub fn system(&self) -> Result<crate::core::system::System, String> {
+        let model = &self.record["model"];
+        let (id, text, hash) = (
+            model["id"].as_str().ok_or("it names no model id")?,
+            model["text"].as_str().ok_or("it keeps no model text")?,
+            model["hash"].as_str().ok_or("it keeps no model hash")?,
+        );
+        let sys = crate::core::system::System::parse(
+            id,
+            "the model kept in manifest.json",
+            text.as_bytes(),
+        )
+        .map_err(|e| e.to_string())?;
+        if sys.hash != hash {
+            return Err(format!(
+                "the model text kept in it has hash {}, not the {hash} recorded beside it",
+                sys.hash
+            ));
+        }
+        Ok(sys)
+    }
+
+    /// Axis `which` ("x" or "y") of the record, over a parameter of `sys`
+    /// or the start of one of its states (`x1_0`).
+    pub fn axis(&self, which: &str, sys: &crate::core::system::System) -> Result<Axis, String> {
+        let a: Axis = serde_json::from_value(self.record[which].clone())
+            .map_err(|e| format!("its axis {which}: {e}"))?;
+        let known = |name: &str| {
+            sys.param_index(name).is_some()
+                || name
+                    .strip_suffix("_0")
+                    .is_some_and(|s| sys.state_index(s).is_some())
+        };
+        Axis::parse_with(
+            &format!("{}={}:{}:{}", a.name, a.start, a.end, a.count),
+            known,
+        )
+        .map_err(|e| format!("its axis {which}: {e}"))?;
+        Ok(a)
+    }
+
+    /// Whether the map measures each cell's Lyapunov spectrum.
+    pub fn lyapunov(&self) -> bool {
+        self.record["lyapunov"].as_bool() == Some(true)
+    }
+
+    fn counts(&self) -> [usize; 2] {
+        ["x", "y"].map(|w| self.record[w]["count"].as_u64().unwrap_or(0) as usize)
+    }
+}
+
+impl TileConfig for ModelTileConfig {
+    const KIND: Option<&'static str> = Some("model-map");
+
+    fn tiling(&self) -> Tiling {
+        let [nx, ny] = self.counts();
+        Tiling::new(nx, ny, self.tile[0], self.tile[1])
+    }
+
+    fn check(&self) -> Result<(), String> {
+        let sys = self.system()?;
+        let (x, y) = (self.axis("x", &sys)?, self.axis("y", &sys)?);
+        crate::core::size::instances("the grid", &[x.count, y.count]).map_err(|e| e.to_string())?;
+        if self.tile.contains(&0) {
+            return Err("a tile side of 0".into());
+        }
+        if !["cpu", "wgpu"].contains(&self.backend.as_str()) {
+            return Err(format!("a backend '{}'", self.backend));
+        }
+        Ok(())
+    }
+
+    fn settings(&self) -> Vec<(String, String)> {
+        let model = &self.record["model"];
+        let short = crate::core::parse::short;
+        let text = |v: &serde_json::Value| match v {
+            serde_json::Value::String(s) => s.clone(),
+            serde_json::Value::Number(n) => n.as_f64().map_or(n.to_string(), short),
+            v => match serde_json::from_value::<Axis>(v.clone()) {
+                Ok(a) => format!("{}={}:{}:{}", a.name, short(a.start), short(a.end), a.count),
+                Err(_) => v.to_string(),
+            },
+        };
+        let mut s = vec![(
+            "model".to_string(),
+            format!("'{}' (hash {})", text(&model["id"]), text(&model["hash"])),
+        )];
+        if let Some(params) = model["params"].as_object() {
+            s.extend(params.iter().map(|(k, v)| (format!("set {k}"), text(v))));
+        }
+        if let Some(record) = self.record.as_object() {
+            s.extend(
+                record
+                    .iter()
+                    .filter(|(k, _)| *k != "model")
+                    .map(|(k, v)| (k.clone(), text(v))),
+            );
+        }
+        s.extend([
+            ("backend".into(), self.backend.clone()),
+            ("version".into(), self.version.clone()),
+            ("tile".into(), format!("{}x{}", self.tile[0], self.tile[1])),
+        ]);
+        s
+    }
+
+    fn part_columns(&self) -> Vec<(String, Kind)> {
+        let Ok(sys) = self.system() else {
+            return Vec::new();
+        };
+        let (Ok(x), Ok(y)) = (self.axis("x", &sys), self.axis("y", &sys)) else {
+            return Vec::new();
+        };
+        crate::io::table::model_map_columns(&sys, (&x.name, &y.name), self.lyapunov())
     }
 }
 
@@ -88,7 +274,7 @@ pub(crate) fn default_tile(nx: usize, ny: usize, steps: u64, gpu: bool) -> [usiz
 /// A grid of `nx` by `ny` cells cut into tiles of `w` by `h` cells (the
 /// last column and row of tiles may be narrower), numbered row by row.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) struct Tiling {
+pub struct Tiling {
     pub nx: usize,
     pub ny: usize,
     pub w: usize,
@@ -301,6 +487,9 @@ pub enum TileError {
         found: String,
         expected: String,
     },
+    /// A part of a map of another model (or other settings of it).
+    #[error("{part} is {why}; remove it and rerun the shard that owns it with this map's model")]
+    OtherModel { part: String, why: String },
     #[error("{part} is corrupt or truncated ({why}); remove it and rerun the shard that owns it")]
     Corrupt { part: String, why: String },
     /// Something other than a part is where a part (or parts/, or the
@@ -324,12 +513,15 @@ pub enum TileError {
 /// wrote beside the parts; and which of this configuration's settings
 /// were the command line's defaults, for the error that compares two.
 #[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Manifest {
+#[serde(deny_unknown_fields, bound = "C: TileConfig")]
+pub struct Manifest<C = MapConfig> {
     pub slidemap: String,
+    /// What the folder maps ([`TileConfig::KIND`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kind: Option<String>,
     pub hash: String,
     pub tiles: usize,
-    pub config: MapConfig,
+    pub config: C,
     #[serde(default)]
     pub files: Vec<String>,
     #[serde(default)]
@@ -339,29 +531,78 @@ pub struct Manifest {
 /// The largest manifest read back (a real one is about 2 KB).
 const MANIFEST_CAP: u64 = 1 << 20;
 
-impl Manifest {
+/// A tiled folder's manifest, of either kind.
+#[derive(Debug, Clone)]
+pub enum AnyManifest {
+    Paper(Box<Manifest>),
+    Model(Box<Manifest<ModelTileConfig>>),
+}
+
+impl AnyManifest {
+    /// The manifest in `dir` of the kind it names, read as
+    /// [`Manifest::read`] reads it.
+    pub fn read(dir: &Path) -> Result<Self, TileError> {
+        let bytes = read_manifest(dir)?;
+        let kind: Option<String> = serde_json::from_slice::<serde_json::Value>(&bytes)
+            .ok()
+            .and_then(|v| v["kind"].as_str().map(String::from));
+        match kind.as_deref() {
+            Some(k) if Some(k) == ModelTileConfig::KIND => {
+                Manifest::of(dir, &bytes).map(|m| Self::Model(Box::new(m)))
+            }
+            _ => Manifest::of(dir, &bytes).map(|m| Self::Paper(Box::new(m))),
+        }
+    }
+
+    /// Whether it is a model file's map's.
+    pub fn is_model(&self) -> bool {
+        matches!(self, Self::Model(_))
+    }
+}
+
+/// The bytes of the manifest in `dir`: a regular file of at most
+/// `MANIFEST_CAP` bytes.
+fn read_manifest(dir: &Path) -> Result<Vec<u8>, TileError> {
+    let path = dir.join("manifest.json");
+    match crate::io::disk::read_capped(&path, MANIFEST_CAP) {
+        Err(crate::io::disk::DiskError::Missing { .. }) => Err(TileError::NoManifest {
+            dir: dir.display().to_string(),
+        }),
+        other => other.map_err(|e| TileError::NotAPart {
+            what: e.to_string(),
+        }),
+    }
+}
+
+impl<C: TileConfig> Manifest<C> {
     /// The manifest in `dir`, trusted for nothing: a regular file of at
     /// most `MANIFEST_CAP` bytes, of exactly this form, whose hash is its
     /// configuration's and whose configuration passes every check a
     /// command line's does.
     pub fn read(dir: &Path) -> Result<Self, TileError> {
-        let path = dir.join("manifest.json");
-        let shown = path.display().to_string();
-        let bytes = match crate::io::disk::read_capped(&path, MANIFEST_CAP) {
-            Err(crate::io::disk::DiskError::Missing { .. }) => {
-                return Err(TileError::NoManifest {
-                    dir: dir.display().to_string(),
-                })
-            }
-            other => other.map_err(|e| TileError::NotAPart {
-                what: e.to_string(),
-            })?,
-        };
+        Self::of(dir, &read_manifest(dir)?)
+    }
+
+    /// The manifest of `dir` from its bytes, checked as [`Manifest::read`]
+    /// says.
+    fn of(dir: &Path, bytes: &[u8]) -> Result<Self, TileError> {
+        let shown = dir.join("manifest.json").display().to_string();
         let bad = |why: String| TileError::BadManifest {
             path: shown.clone(),
             why,
         };
-        let m: Self = serde_json::from_slice(&bytes).map_err(|e| bad(e.to_string()))?;
+        let m: Self = serde_json::from_slice(bytes).map_err(|e| bad(e.to_string()))?;
+        if m.kind.as_deref() != C::KIND {
+            let what = |k: Option<&str>| match k {
+                None => "the paper's system's sweep".to_string(),
+                Some(k) => format!("a {k}"),
+            };
+            return Err(bad(format!(
+                "it is {}'s, not {}'s",
+                what(m.kind.as_deref()),
+                what(C::KIND)
+            )));
+        }
         if m.config.hash() != m.hash {
             return Err(bad(format!(
                 "its hash {} is not its configuration's ({})",
@@ -573,8 +814,8 @@ impl MapConfig {
 /// Where two configurations differ, setting by setting in backticks:
 /// `` `tile` 128x128 (the default) there, 64x64 here``, for the first few
 /// settings that differ; a value that was its front end's default says so.
-fn differences(there: &Manifest, here: &Manifest) -> String {
-    let mark = |m: &Manifest, name: &str| match m.defaults.iter().any(|d| d == name) {
+fn differences<C: TileConfig>(there: &Manifest<C>, here: &Manifest<C>) -> String {
+    let mark = |m: &Manifest<C>, name: &str| match m.defaults.iter().any(|d| d == name) {
         true => " (the default)",
         false => "",
     };
@@ -632,13 +873,13 @@ fn partial_pid(name: &str) -> Option<u32> {
 
 /// A tiled output folder: manifest.json and the parts of finished tiles.
 #[derive(Debug)]
-pub struct TileStore {
+pub struct TileStore<C: TileConfig = MapConfig> {
     dir: PathBuf,
-    pub manifest: Manifest,
+    pub manifest: Manifest<C>,
     tiling: Tiling,
 }
 
-impl TileStore {
+impl<C: TileConfig> TileStore<C> {
     /// Opens `dir` for `config` (with `defaults`, the settings that were
     /// the command line's defaults), given the manifest found there (see
     /// [`crate::io::output::OutDir::in_place`]): writes the manifest if there
@@ -648,14 +889,15 @@ impl TileStore {
     /// what that sweep wrote, as its manifest lists it, and nothing else.
     pub(crate) fn open(
         dir: &Path,
-        config: &MapConfig,
+        config: &C,
         defaults: Vec<String>,
-        found: Option<Manifest>,
+        found: Option<Manifest<C>>,
         overwrite: bool,
     ) -> Result<Self, TileError> {
         let shown = dir.display().to_string();
         let manifest = Manifest {
             slidemap: VERSION.to_string(),
+            kind: C::KIND.map(String::from),
             hash: config.hash(),
             tiles: config.tiling().count(),
             config: config.clone(),
@@ -731,7 +973,7 @@ impl TileStore {
     /// Removes what the sweep of manifest `m` wrote into the folder: the
     /// files its manifest lists, its parts, its manifest; the user's own
     /// files stay.
-    fn remove_sweep(&self, m: &Manifest) -> Result<(), TileError> {
+    fn remove_sweep(&self, m: &Manifest<C>) -> Result<(), TileError> {
         let parts = self.dir.join("parts");
         let tiling = m.config.tiling();
         let mut doomed: Vec<PathBuf> = (0..tiling.count())
@@ -757,9 +999,10 @@ impl TileStore {
     }
 
     /// Opens a tiled folder as it is, for merging: its manifest must pass
-    /// every check of [`Manifest::read`].
-    pub fn load(dir: &Path) -> Result<Self, TileError> {
-        let manifest = Manifest::read(dir)?;
+    /// every check of [`Manifest::read`] ([`TileStore::load`] for the
+    /// paper's sweeps).
+    pub fn load_as(dir: &Path) -> Result<Self, TileError> {
+        let manifest = Manifest::<C>::read(dir)?;
         Ok(Self {
             dir: dir.to_path_buf(),
             tiling: manifest.config.tiling(),
@@ -767,7 +1010,7 @@ impl TileStore {
         })
     }
 
-    pub fn config(&self) -> &MapConfig {
+    pub fn config(&self) -> &C {
         &self.manifest.config
     }
 
@@ -839,9 +1082,15 @@ impl TileStore {
         Ok(missing)
     }
 
-    /// The metadata every part and the map table carry.
+    /// The metadata every part carries: the hash and the configuration.
     pub(crate) fn metadata(&self) -> Vec<(String, String)> {
-        self.config().metadata()
+        vec![
+            (HASH_KEY.into(), self.manifest.hash.clone()),
+            (
+                CONFIG_KEY.into(),
+                serde_json::to_string(self.config()).expect("serialises"),
+            ),
+        ]
     }
 
     /// Adds `files` to what the manifest says finishing the map wrote.
@@ -856,26 +1105,24 @@ impl TileStore {
         Ok(())
     }
 
-    /// The columns of tile `t`'s part.
-    fn part_columns(&self) -> Vec<(&'static str, Kind)> {
-        map_columns(self.config().lyapunov, false)
-    }
-
-    /// Writes tile `t`'s observables (in [`Tiling::cells`] order) as its part.
-    pub(crate) fn write(&self, t: usize, obs: &[Observables]) -> Result<(), TileError> {
-        let config = self.config();
+    /// Writes tile `t`'s part: the row of each of its cells (in
+    /// [`Tiling::cells`] order), which `row` gives for the cell's grid
+    /// index and its place in the tile.
+    pub(crate) fn write_rows<'a>(
+        &self,
+        t: usize,
+        mut row: impl FnMut(usize, usize, &mut Vec<crate::core::observe::Cell<'a>>),
+    ) -> Result<(), TileError> {
         let mut meta = self.metadata();
         meta.push((TILE_KEY.into(), t.to_string()));
-        let mut table = ParquetTable::create(&self.part(t), &self.part_columns(), &meta)?;
-        for (&k, o) in self.tiling.cells(t).iter().zip(obs) {
-            let (ix, iy, p) = config.grid.instance(k);
-            table.row(&map_cells(
-                (ix, iy),
-                &p,
-                config.grid.x0_of(k, config.x0),
-                o,
-                None,
-            ))?;
+        let columns = self.config().part_columns();
+        let kinds: Vec<(&str, Kind)> = columns.iter().map(|(n, k)| (n.as_str(), *k)).collect();
+        let mut table = ParquetTable::create(&self.part(t), &kinds, &meta)?;
+        let mut cells = Vec::new();
+        for (i, &k) in self.tiling.cells(t).iter().enumerate() {
+            cells.clear();
+            row(k, i, &mut cells);
+            table.row(&cells)?;
         }
         Ok(table.save()?)
     }
@@ -888,8 +1135,16 @@ impl TileStore {
     /// Reads tile `t`'s part back, trusting nothing in it: a regular file
     /// of a size a part of its cells can have, its hash and tile number,
     /// exactly the columns the writer writes with their types and no
-    /// nulls, and its cells in order.
-    pub fn read(&self, t: usize) -> Result<Vec<Observables>, TileError> {
+    /// nulls, and its rows, each given to `row` with its cell's grid index
+    /// (the rows of `wanted`'s columns, all of them if `None`). `other`
+    /// says what a part of another configuration is, from its metadata.
+    pub(crate) fn read_rows(
+        &self,
+        t: usize,
+        wanted: Option<&[(&str, Kind)]>,
+        other: impl Fn(&std::collections::BTreeMap<String, String>) -> Option<String>,
+        mut row: impl FnMut(usize, &[crate::core::observe::Cell]) -> Result<(), String>,
+    ) -> Result<(), TileError> {
         let path = self.part(t);
         let part = path.display().to_string();
         let corrupt = |why: String| TileError::Corrupt {
@@ -897,7 +1152,8 @@ impl TileStore {
             why,
         };
         let cells = self.tiling.cells(t);
-        let columns = self.part_columns();
+        let columns = self.config().part_columns();
+        let kinds: Vec<(&str, Kind)> = columns.iter().map(|(n, k)| (n.as_str(), *k)).collect();
         // Every value at most 8 bytes, and room for the footer.
         let cap = (cells.len() * columns.len() * 16 + (1 << 20)) as u64;
         let file = crate::io::disk::open_regular(&path, cap).map_err(|e| match e {
@@ -909,6 +1165,9 @@ impl TileStore {
         let table = dataset::read_file(file).map_err(|e| corrupt(e.0))?;
         let found = table.metadata.get(HASH_KEY).cloned().unwrap_or_default();
         if found != self.manifest.hash {
+            if let Some(why) = other(&table.metadata) {
+                return Err(TileError::OtherModel { part, why });
+            }
             return Err(TileError::OtherHash {
                 part,
                 found,
@@ -921,7 +1180,7 @@ impl TileStore {
                 table.metadata.get(TILE_KEY)
             )));
         }
-        table.exactly(&columns).map_err(|e| corrupt(e.0))?;
+        table.exactly(&kinds).map_err(|e| corrupt(e.0))?;
         if table.rows() != cells.len() {
             return Err(corrupt(format!(
                 "{} rows, the tile has {} cells",
@@ -929,34 +1188,39 @@ impl TileStore {
                 cells.len()
             )));
         }
-        let config = self.config();
-        let observed: Vec<_> = Observables::columns(config.lyapunov).collect();
-        let mut wanted = columns[..COORDINATES].to_vec();
-        wanted.extend(observed.iter().map(|c| (c.name, c.kind())));
-        let mut out = Vec::with_capacity(cells.len());
+        let mut i = 0;
         table
-            .for_each_row(&wanted, |row| {
-                let k = cells[out.len()];
-                coordinates_agree(&config.grid, k, config.x0, &row[..COORDINATES])
-                    .map_err(|why| dataset::ReadError(format!("row {}: {why}", out.len())))?;
-                let mut o = Observables::BLANK;
-                for (c, &cell) in observed.iter().zip(&row[COORDINATES..]) {
-                    (c.set)(&mut o, cell).ok_or_else(|| {
-                        dataset::ReadError(format!("column {} holds {cell:?}", c.name))
-                    })?;
-                }
-                out.push(o);
+            .for_each_row(wanted.unwrap_or(&kinds), |cells_of_row| {
+                let k = cells[i];
+                row(k, cells_of_row)
+                    .map_err(|why| dataset::ReadError(format!("row {i}: {why}")))?;
+                i += 1;
                 Ok(())
             })
             .map_err(|e| corrupt(e.0))?;
-        Ok(out)
+        Ok(())
     }
 
-    /// Every tile's observables, in grid order: refuses a folder with a
-    /// missing tile (naming them all), a part of another configuration, or
-    /// a corrupt one, before anything is written. `progress` hears each
-    /// tile's cells as it is read.
-    pub(crate) fn gather(&self, progress: &dyn Progress) -> Result<Vec<Observables>, TileError> {
+    /// The tiles a run of `shard` (all of them without one) owns, and
+    /// those of them not done yet.
+    pub(crate) fn owned(
+        &self,
+        shard: Option<Shard>,
+    ) -> Result<(Vec<usize>, Vec<usize>), TileError> {
+        let owned: Vec<usize> = (0..self.tiling.count())
+            .filter(|&t| shard.is_none_or(|s| s.owns(t)))
+            .collect();
+        let mut todo = Vec::new();
+        for &t in &owned {
+            if !self.is_done(t)? {
+                todo.push(t);
+            }
+        }
+        Ok((owned, todo))
+    }
+
+    /// Refuses a folder with a missing tile, naming them all.
+    pub(crate) fn all_there(&self) -> Result<(), TileError> {
         let missing = self.missing()?;
         if !missing.is_empty() {
             return Err(TileError::Missing {
@@ -966,6 +1230,77 @@ impl TileStore {
                 list: ranges(&missing),
             });
         }
+        Ok(())
+    }
+}
+
+impl TileError {
+    /// A tile's write error that says the finished tiles are kept and how
+    /// to resume from them.
+    pub(crate) fn resumable(self) -> Self {
+        match self {
+            TileError::Write(w) => TileError::Write(w.kept(
+                "the tiles finished before it are kept, and the same command resumes from them once there is room",
+            )),
+            e => e,
+        }
+    }
+}
+
+impl TileStore<MapConfig> {
+    /// Opens a sweep's tiled folder as it is ([`TileStore::load_as`]).
+    pub fn load(dir: &Path) -> Result<Self, TileError> {
+        Self::load_as(dir)
+    }
+
+    /// Writes tile `t`'s observables (in [`Tiling::cells`] order) as its part.
+    pub(crate) fn write(&self, t: usize, obs: &[Observables]) -> Result<(), TileError> {
+        let config = self.config().clone();
+        self.write_rows(t, |k, i, out| {
+            let (ix, iy, p) = config.grid.instance(k);
+            out.extend(map_cells(
+                (ix, iy),
+                &p,
+                config.grid.x0_of(k, config.x0),
+                &obs[i],
+                None,
+            ));
+        })
+    }
+
+    /// Reads tile `t`'s part back ([`TileStore::read_rows`]), its cells'
+    /// coordinates checked against the grid.
+    pub fn read(&self, t: usize) -> Result<Vec<Observables>, TileError> {
+        let config = self.config();
+        let columns = map_columns(config.lyapunov, false);
+        let observed: Vec<_> = Observables::columns(config.lyapunov).collect();
+        let mut wanted = columns[..COORDINATES].to_vec();
+        wanted.extend(observed.iter().map(|c| (c.name, c.kind())));
+        let mut out = Vec::new();
+        self.read_rows(
+            t,
+            Some(&wanted),
+            |_| None,
+            |k, row| {
+                coordinates_agree(&config.grid, k, config.x0, &row[..COORDINATES])?;
+                let mut o = Observables::BLANK;
+                for (c, &cell) in observed.iter().zip(&row[COORDINATES..]) {
+                    (c.set)(&mut o, cell)
+                        .ok_or_else(|| format!("column {} holds {cell:?}", c.name))?;
+                }
+                out.push(o);
+                Ok(())
+            },
+        )?;
+        Ok(out)
+    }
+
+    /// Every tile's observables, in grid order: refuses a folder with a
+    /// missing tile (naming them all), a part of another configuration, or
+    /// a corrupt one, before anything is written. `progress` hears each
+    /// tile's cells as it is read.
+    pub(crate) fn gather(&self, progress: &dyn Progress) -> Result<Vec<Observables>, TileError> {
+        self.all_there()?;
         let mut obs = vec![Observables::BLANK; self.tiling.nx * self.tiling.ny];
         for t in 0..self.tiling.count() {
             let cells = self.tiling.cells(t);

@@ -243,6 +243,10 @@ pub struct ModelMapConfig {
     pub format: crate::io::table::TableFormat,
     /// Whether to replace a map of another model or other settings in `out`.
     pub overwrite: bool,
+    /// Tile width and height (default: about 2^30 instance-steps a tile).
+    pub tile: Option<[usize; 2]>,
+    /// Run only this shard's tiles (the map is then made by `merge`).
+    pub shard: Option<crate::io::tiles::Shard>,
     pub out: PathBuf,
 }
 
@@ -272,6 +276,12 @@ pub struct ModelMapReport {
     pub backend: String,
     pub seconds: f64,
     pub instance_steps_per_second: f64,
+    /// The map's tiles, those this run computed, and those already done.
+    pub tiles: usize,
+    pub computed: usize,
+    pub skipped: usize,
+    /// The shard this run was, if one.
+    pub shard: Option<crate::io::tiles::Shard>,
 }
 
 /// The regime of a cell: which sides its window visited, in the model's

@@ -1,6 +1,8 @@
 //! A model file's map: computed into memory ([`compute`]), written as
-//! `sweep --model` writes it ([`map`]: its table as Parquet or CSV, its
-//! figures and run.json), and read back from such a folder trusting
+//! `sweep --model` writes it ([`map`]: tile by tile under a manifest that
+//! keeps the model, so that it resumes and shards; then its table as
+//! Parquet or CSV, its figures and run.json), finished from a sharded
+//! run's tiles ([`merge`]), and read back from such a folder trusting
 //! nothing it reads ([`open`]), for the explore page.
 
 use super::model::{
@@ -15,13 +17,16 @@ use crate::ensemble::Precision;
 use crate::error::{Error, Result};
 use crate::io::dataset;
 use crate::io::export::VERSION;
-use crate::io::output::{Command, OutDir, RunInfo, RECORD};
+use crate::io::output::{Command, Found, OutDir, RunInfo, RECORD};
 use crate::io::plot::{self, HeatAxis, HeatScale, Heatmap};
 use crate::io::table::{write_columns, TableFormat, Values};
+use crate::io::tiles::{
+    default_tile, AnyManifest, ModelTileConfig, TileError, TileStore, CONFIG_KEY,
+};
 use crate::study::setup::Times;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -52,33 +57,92 @@ pub(crate) struct ModelView {
     pub scale: HeatScale,
 }
 
-/// The columns of a model map's table, name and kind, for a model with
-/// `states`, swept over `x` and `y`, with `lyapunov` its spectrum's.
-fn table_columns(sys: &System, (x, y): (&str, &str), lyapunov: bool) -> Vec<(String, Kind)> {
-    let mut c: Vec<(String, Kind)> = vec![(x.into(), Kind::Real), (y.into(), Kind::Real)];
-    c.extend(
-        [
-            ("ix", Kind::Count),
-            ("iy", Kind::Count),
-            ("share_minus", Kind::Real),
-            ("share_plus", Kind::Real),
-            ("share_sliding", Kind::Real),
-            ("switches", Kind::Count),
-            ("period", Kind::Count),
-            ("diverged", Kind::Flag),
-            ("regime", Kind::Text),
-        ]
-        .map(|(n, k)| (n.to_string(), k)),
-    );
-    c.extend(
-        sys.states
-            .iter()
-            .map(|q| (format!("{}_end", q.name), Kind::Real)),
-    );
-    if lyapunov {
-        c.extend((1..=sys.dimension()).map(|k| (format!("lyap{k}"), Kind::Real)));
+/// Cell `k`'s row of a model map's table, outcome `o`, appended to `out`
+/// ([`ModelMapped::row_into`] says what it holds).
+fn row_of<'a>(
+    c: &ModelMapConfig,
+    k: usize,
+    o: &ModelOutcome,
+    palette: &'a [(String, plotters::style::RGBColor)],
+    out: &mut Vec<Cell<'a>>,
+) {
+    let (ix, iy) = (k % c.x.count, k / c.x.count);
+    let code = if o.diverged { 8 } else { o.visited() as usize };
+    out.extend([
+        Cell::Real(c.x.value(ix)),
+        Cell::Real(c.y.value(iy)),
+        Cell::Count(ix as u32),
+        Cell::Count(iy as u32),
+        Cell::Real(o.shares[0]),
+        Cell::Real(o.shares[1]),
+        Cell::Real(o.shares[2]),
+        Cell::Count(o.switches),
+        Cell::Count(o.period),
+        Cell::Flag(o.diverged),
+        Cell::Text(&palette[code].0),
+    ]);
+    out.extend(o.end.iter().map(|&v| Cell::Real(v)));
+    if c.lyapunov {
+        let n = c.model.system.dimension();
+        out.extend((0..n).map(|i| Cell::Real(o.exponents.as_ref().map_or(f64::NAN, |l| l[i]))));
     }
-    c
+}
+
+/// The cell a row of a model map's table names, checked: inside the grid,
+/// and its axis values those of that cell.
+fn cell_of(config: &ModelMapConfig, cells: &[Cell]) -> std::result::Result<usize, String> {
+    let real = |i: usize| match cells[i] {
+        Cell::Real(v) => v,
+        _ => f64::NAN,
+    };
+    let count = |i: usize| match cells[i] {
+        Cell::Count(v) => v as usize,
+        _ => usize::MAX,
+    };
+    let (nx, ny) = (config.x.count, config.y.count);
+    let (ix, iy) = (count(2), count(3));
+    if ix >= nx || iy >= ny {
+        return Err(format!(
+            "names cell ({ix}, {iy}), outside the {nx} by {ny} grid"
+        ));
+    }
+    let near = |a: f64, b: f64| (a - b).abs() <= 1e-12 * a.abs().max(b.abs()).max(1.0);
+    let (xv, yv) = (config.x.value(ix), config.y.value(iy));
+    if !near(real(0), xv) || !near(real(1), yv) {
+        return Err(format!(
+            "has {} = {} and {} = {}, where cell ({ix}, {iy}) of the grid has {xv} and {yv}",
+            config.x.name,
+            real(0),
+            config.y.name,
+            real(1),
+        ));
+    }
+    Ok(iy * nx + ix)
+}
+
+/// The outcome a row of a model map's table holds (its cell checked by
+/// [`cell_of`]).
+fn outcome_of(config: &ModelMapConfig, cells: &[Cell]) -> ModelOutcome {
+    let n = config.model.system.dimension();
+    let real = |i: usize| match cells[i] {
+        Cell::Real(v) => v,
+        _ => f64::NAN,
+    };
+    let count = |i: usize| match cells[i] {
+        Cell::Count(v) => v,
+        _ => 0,
+    };
+    let at = 11;
+    ModelOutcome {
+        shares: [real(4), real(5), real(6)],
+        switches: count(7),
+        period: count(8),
+        diverged: matches!(cells[9], Cell::Flag(true)),
+        end: (0..n).map(|i| real(at + i)).collect(),
+        exponents: config
+            .lyapunov
+            .then(|| (0..n).map(|i| real(at + n + i)).collect()),
+    }
 }
 
 /// Runs a model map into memory.
@@ -162,35 +226,14 @@ impl ModelMapped {
         palette: &'a [(String, plotters::style::RGBColor)],
         out: &mut Vec<Cell<'a>>,
     ) {
-        let c = &self.config;
-        let o = &self.outcomes[k];
-        let (ix, iy) = (k % c.x.count, k / c.x.count);
-        let code = if o.diverged { 8 } else { o.visited() as usize };
         out.clear();
-        out.extend([
-            Cell::Real(c.x.value(ix)),
-            Cell::Real(c.y.value(iy)),
-            Cell::Count(ix as u32),
-            Cell::Count(iy as u32),
-            Cell::Real(o.shares[0]),
-            Cell::Real(o.shares[1]),
-            Cell::Real(o.shares[2]),
-            Cell::Count(o.switches),
-            Cell::Count(o.period),
-            Cell::Flag(o.diverged),
-            Cell::Text(&palette[code].0),
-        ]);
-        out.extend(o.end.iter().map(|&v| Cell::Real(v)));
-        if c.lyapunov {
-            let n = self.system().dimension();
-            out.extend((0..n).map(|i| Cell::Real(o.exponents.as_ref().map_or(f64::NAN, |l| l[i]))));
-        }
+        row_of(&self.config, k, &self.outcomes[k], palette, out);
     }
 
     /// The table's column names, in order.
     pub(crate) fn column_names(&self) -> Vec<String> {
         let c = &self.config;
-        table_columns(self.system(), (&c.x.name, &c.y.name), c.lyapunov)
+        crate::io::table::model_map_columns(self.system(), (&c.x.name, &c.y.name), c.lyapunov)
             .into_iter()
             .map(|(name, _)| name)
             .collect()
@@ -204,7 +247,7 @@ impl ModelMapped {
         let palette = regime_palette(self.system());
         let n = self.outcomes.len();
         let mut values: Vec<Values> =
-            table_columns(self.system(), (&c.x.name, &c.y.name), c.lyapunov)
+            crate::io::table::model_map_columns(self.system(), (&c.x.name, &c.y.name), c.lyapunov)
                 .iter()
                 .map(|(_, kind)| match kind {
                     Kind::Real => Values::Real(Vec::with_capacity(n)),
@@ -510,36 +553,297 @@ impl ModelMapConfig {
     }
 }
 
-/// Runs a model map and writes it: its table, the regime and sliding
-/// figures (λ₁ with the spectrum) and run.json.
+/// Runs a model map and writes it, tile by tile into its output folder as
+/// the paper's sweep does: a manifest that holds everything that
+/// determines the numbers (the model's text and hash among them), then
+/// each finished tile as a part, so that a rerun resumes and shards share
+/// one folder; a whole-map run (no shard) then writes the table, the
+/// regime and sliding figures (λ₁ with the spectrum) and run.json. A
+/// folder of another model, or of other settings, is refused by name
+/// unless `overwrite`.
 pub fn map(config: &ModelMapConfig, progress: &dyn Progress) -> Result<ModelMapReport> {
-    OutDir::check(&config.out, Command::ModelSweep)?;
-    if !config.overwrite {
-        keeps_another(config)?;
-    }
-    let m = compute(config, progress)?;
-    let out = OutDir::create(&config.out, Command::ModelSweep)?;
-    let work = out.path().to_path_buf();
-    m.write_table(&work, config.format)?;
-    for view in m.figures() {
-        let stem = work.join(&view.stem);
-        plot::save(&stem, &config.figures, m.heatmap(view))?;
-    }
-    let report = ModelMapReport {
-        out: config.out.display().to_string(),
-        instances: m.outcomes.len(),
-        regimes: m.regimes(),
-        diverged: m.outcomes.iter().filter(|o| o.diverged).count(),
-        backend: m.backend.clone(),
-        seconds: m.seconds,
-        instance_steps_per_second: m.rate,
+    let shard = config.shard.filter(|s| s.count > 1);
+    let found = OutDir::check(&config.out, Command::ModelSweep)?;
+    let sys = config.model.system.clone();
+    let Plan { job, base, x0 } = plan(config, &sys)?;
+    let steps = job.transient_steps + job.window_steps;
+    let tiles = ModelTileConfig {
+        record: serde_json::to_value(config.record(&base, &x0)).expect("a record serialises"),
+        backend: if config.gpu.is_some() { "wgpu" } else { "cpu" }.into(),
+        version: VERSION.into(),
+        tile: config.tile.unwrap_or_else(|| {
+            default_tile(config.x.count, config.y.count, steps, config.gpu.is_some())
+        }),
     };
+    // A map written whole, before model maps had tiles: replaced as
+    // before (its own settings, or `overwrite`).
+    if let Found::Own {
+        record: Some(r),
+        manifest: None,
+        ..
+    } = &found
+    {
+        if !config.overwrite {
+            keeps_another(config)?;
+        }
+        for f in r
+            .files
+            .iter()
+            .map(PathBuf::from)
+            .chain([PathBuf::from(RECORD)])
+        {
+            let path = config.out.join(f);
+            if path.is_file() {
+                std::fs::remove_file(&path).map_err(|e| {
+                    Error::Conflict(format!("{} cannot be removed: {e}", path.display()))
+                })?;
+            }
+        }
+    }
+    let (mut out, found) = OutDir::in_place(&config.out, Command::ModelSweep, shard.is_none())?;
+    let manifest = match found {
+        Found::Own {
+            manifest: Some(m), ..
+        } => match *m {
+            AnyManifest::Model(m) => Some(*m),
+            AnyManifest::Paper(_) => None,
+        },
+        _ => None,
+    };
+    if let Some(m) = manifest.as_ref().filter(|_| !config.overwrite) {
+        let theirs = &m.config.record["model"];
+        if theirs["hash"] != tiles.record["model"]["hash"] {
+            return Err(Error::Conflict(format!(
+                "{} holds the map of the model '{}' (hash {}), not of '{}' (hash {}); nothing in it was changed: a resume or a shard must be of the folder's model; give another --out, or --overwrite to replace it",
+                config.out.display(),
+                theirs["id"].as_str().unwrap_or("?"),
+                theirs["hash"].as_str().unwrap_or("?"),
+                sys.id,
+                sys.hash
+            )));
+        }
+    }
+    let mut store = TileStore::open(out.path(), &tiles, Vec::new(), manifest, config.overwrite)?;
+    if shard.is_none() {
+        store.clear_partials();
+    }
+    let tiling = store.tiling();
+    let (owned, todo) = store.owned(shard)?;
+    let cells: usize = todo.iter().map(|&t| tiling.cells(t).len()).sum();
+    let palette = regime_palette(&sys);
+    let started = Instant::now();
+    progress.begin("integrating", steps * cells as u64);
+    let backend = match &config.gpu {
+        Some(_) => format!("wgpu-{}", config.precision.name()),
+        None => format!("cpu-{}", config.precision.name()),
+    };
+    let computed = (|| -> Result<()> {
+        for &t in &todo {
+            let part = job.subset(&tiling.cells(t));
+            let within = Within(progress);
+            let outcomes = match &config.gpu {
+                Some(g) => g.run_model(&part, &within)?,
+                None => part.run(&within)?,
+            };
+            store
+                .write_rows(t, |k, i, row| {
+                    row_of(config, k, &outcomes[i], &palette, row)
+                })
+                .map_err(TileError::resumable)?;
+        }
+        Ok(())
+    })();
+    progress.end();
+    computed?;
+    let seconds = started.elapsed().as_secs_f64();
+    let rate = (steps * cells as u64) as f64 / seconds.max(1e-9);
+    let mut report = ModelMapReport {
+        out: config.out.display().to_string(),
+        instances: cells,
+        regimes: BTreeMap::new(),
+        diverged: 0,
+        backend: backend.clone(),
+        seconds,
+        instance_steps_per_second: rate,
+        tiles: tiling.count(),
+        computed: todo.len(),
+        skipped: owned.len() - todo.len(),
+        shard,
+    };
+    if shard.is_some() {
+        // A shard's part of the map is its tiles; merge writes the rest.
+        return Ok(report);
+    }
+    let outcomes = gather(&store, config, progress)?;
+    let m = ModelMapped {
+        config: config.clone(),
+        outcomes,
+        base,
+        x0,
+        backend,
+        seconds,
+        rate,
+    };
+    let files = m.finish(&mut store)?;
+    out.wrote(files);
+    report.instances = m.outcomes.len();
+    report.regimes = m.regimes();
+    report.diverged = m.outcomes.iter().filter(|o| o.diverged).count();
     RunInfo {
         version: VERSION,
         config: m.record(),
         backend: m.backend.clone(),
         adapter: config.gpu.as_ref().map(|g| g.describe()),
         seconds: m.seconds,
+    }
+    .save(out, &report)?;
+    Ok(report)
+}
+
+/// A progress that hears a tile's instance-steps as part of the whole
+/// map's stage (the ensemble begins and ends a stage per run).
+struct Within<'a>(&'a dyn Progress);
+
+impl Progress for Within<'_> {
+    fn advance(&self, done: u64) {
+        self.0.advance(done)
+    }
+    fn note(&self, line: &str) {
+        self.0.note(line)
+    }
+    fn cancelled(&self) -> bool {
+        self.0.cancelled()
+    }
+}
+
+impl ModelMapped {
+    /// Writes the finished map into its tiled folder: the table and the
+    /// figures, each listed in the manifest before it is written (so that
+    /// `overwrite` finds it); the files' names.
+    fn finish(&self, store: &mut TileStore<ModelTileConfig>) -> Result<Vec<String>> {
+        let format = self.config.format;
+        store.note_files(&[format.file_name().into(), RECORD.into()])?;
+        let dir = store.dir().to_path_buf();
+        let mut files = vec![self.write_table(&dir, format)?.to_string()];
+        for view in self.figures() {
+            let stem = dir.join(&view.stem);
+            files.extend(plot::save(&stem, &self.config.figures, self.heatmap(view))?);
+        }
+        store.note_files(&files)?;
+        Ok(files)
+    }
+}
+
+/// Every tile's outcomes of a model map's folder, in grid order: refuses a
+/// folder with a missing tile (naming them all), a part of another model
+/// or settings (saying which), or a corrupt one, before anything is written.
+fn gather(
+    store: &TileStore<ModelTileConfig>,
+    config: &ModelMapConfig,
+    progress: &dyn Progress,
+) -> Result<Vec<ModelOutcome>> {
+    store.all_there()?;
+    let tiling = store.tiling();
+    progress.begin("reading tiles", (tiling.nx * tiling.ny) as u64);
+    let sys = &config.model.system;
+    let other = |meta: &BTreeMap<String, String>| -> Option<String> {
+        let theirs: ModelTileConfig = serde_json::from_str(meta.get(CONFIG_KEY)?).ok()?;
+        let model = &theirs.record["model"];
+        let (id, hash) = (model["id"].as_str()?, model["hash"].as_str()?);
+        Some(if hash != sys.hash {
+            format!(
+                "a tile of the model '{id}' (hash {hash}), not of this map's model '{}' (hash {})",
+                sys.id, sys.hash
+            )
+        } else {
+            "a tile of this model with other settings".to_string()
+        })
+    };
+    let mut outcomes: Vec<Option<ModelOutcome>> = vec![None; tiling.nx * tiling.ny];
+    for t in 0..tiling.count() {
+        store.read_rows(t, None, other, |k, cells| {
+            if cell_of(config, cells)? != k {
+                return Err(format!(
+                    "it is not of the cell ({}, {}) its place in the tile is",
+                    k % tiling.nx,
+                    k / tiling.nx
+                ));
+            }
+            outcomes[k] = Some(outcome_of(config, cells));
+            Ok(())
+        })?;
+        progress.advance(tiling.cells(t).len() as u64);
+    }
+    progress.end();
+    Ok(outcomes.into_iter().flatten().collect())
+}
+
+/// Finishes a sharded model map's folder `dir`: checks that every tile is
+/// there under one configuration, of one model, trusting nothing it reads,
+/// then writes the table, the figures and run.json. `model`, where given,
+/// must be the model the parts are of.
+pub fn merge(
+    dir: &Path,
+    model: Option<&System>,
+    format: TableFormat,
+    figures: &crate::io::style::FigureStyle,
+    progress: &dyn Progress,
+) -> Result<ModelMapReport> {
+    let started = Instant::now();
+    let mut store = TileStore::<ModelTileConfig>::load_as(dir)?;
+    let tiles = store.config().clone();
+    let r: MapRecord = serde_json::from_value(tiles.record.clone())
+        .map_err(|e| Error::Conflict(format!("{}: its manifest's record: {e}", dir.display())))?;
+    if let Some(m) = model {
+        if m.hash != r.model.hash {
+            return Err(Error::Conflict(format!(
+                "{}: its parts are of the model '{}' (hash {}), not of --model '{}' (hash {}); nothing was merged",
+                dir.display(),
+                r.model.id,
+                r.model.hash,
+                m.id,
+                m.hash
+            )));
+        }
+    }
+    let origin = format!("{} (the model kept in manifest.json)", dir.display());
+    let mut config = config_of(r, dir, &origin, format)?;
+    config.figures = *figures;
+    let (mut out, _) = OutDir::in_place(dir, Command::ModelMerge, true)?;
+    let outcomes = gather(&store, &config, progress)?;
+    let base = config.model.params()?;
+    let x0 = config.x0.clone().unwrap_or_default();
+    let seconds = started.elapsed().as_secs_f64();
+    let m = ModelMapped {
+        config,
+        outcomes,
+        base,
+        x0,
+        backend: tiles.backend.clone(),
+        seconds,
+        rate: f64::NAN,
+    };
+    let files = m.finish(&mut store)?;
+    out.wrote(files);
+    let report = ModelMapReport {
+        out: dir.display().to_string(),
+        instances: m.outcomes.len(),
+        regimes: m.regimes(),
+        diverged: m.outcomes.iter().filter(|o| o.diverged).count(),
+        backend: m.backend.clone(),
+        seconds,
+        instance_steps_per_second: f64::NAN,
+        tiles: store.tiling().count(),
+        computed: 0,
+        skipped: store.tiling().count(),
+        shard: None,
+    };
+    RunInfo {
+        version: VERSION,
+        config: m.record(),
+        backend: m.backend.clone(),
+        adapter: None,
+        seconds,
     }
     .save(out, &report)?;
     Ok(report)
@@ -617,7 +921,7 @@ pub fn open(dir: &Path) -> Result<ModelMapped> {
         .map_err(|e| bad(format!("its run.json cannot be read: {e}")))?;
     let value: serde_json::Value =
         serde_json::from_slice(&text).map_err(|e| bad(format!("its run.json is not JSON: {e}")))?;
-    if value["command"] != "model-sweep" {
+    if value["command"] != "model-sweep" && value["command"] != "model-merge" {
         return Err(bad(format!(
             "it holds no model map (its run.json is of command {})",
             value["command"]
@@ -626,10 +930,42 @@ pub fn open(dir: &Path) -> Result<ModelMapped> {
     let r: MapRecord = serde_json::from_value(value["config"].clone())
         .map_err(|e| bad(format!("its run.json's config is not a model map's: {e}")))?;
     let origin = format!("{} (the model kept in run.json)", record_path.display());
-    let system = System::parse(&r.model.id, &origin, r.model.text.as_bytes())?;
+    let format = if dir.join(TableFormat::Parquet.file_name()).is_file() {
+        TableFormat::Parquet
+    } else {
+        TableFormat::Csv
+    };
+    let x0 = r.x0.clone();
+    let config = config_of(r, dir, &origin, format)?;
+    let base = config.model.params()?;
+    let outcomes = read_outcomes(dir, &config)?;
+    Ok(ModelMapped {
+        config,
+        outcomes,
+        base,
+        x0,
+        backend: value["backend"].as_str().unwrap_or("unknown").to_string(),
+        seconds: value["seconds"].as_f64().unwrap_or(f64::NAN),
+        rate: value["summary"]["instance_steps_per_second"]
+            .as_f64()
+            .unwrap_or(f64::NAN),
+    })
+}
+
+/// A model map's settings from what its run.json (or manifest) keeps: the
+/// model from the text kept there (`origin` says where), checked against
+/// its hash, its parameters and axes checked as a command line's.
+fn config_of(
+    r: MapRecord,
+    dir: &Path,
+    origin: &str,
+    format: TableFormat,
+) -> Result<ModelMapConfig> {
+    let bad = |why: String| Error::Conflict(format!("{}: {why}", dir.display()));
+    let system = System::parse(&r.model.id, origin, r.model.text.as_bytes())?;
     if system.hash != r.model.hash {
         return Err(bad(format!(
-            "the model text kept in run.json has hash {}, not the {} recorded beside it",
+            "the model text kept in {origin} has hash {}, not the {} recorded beside it",
             system.hash, r.model.hash
         )));
     }
@@ -640,18 +976,9 @@ pub fn open(dir: &Path) -> Result<ModelMapped> {
         match r.model.params.get(name) {
             Some(v) if v != default => set.push((name.clone(), *v)),
             Some(_) => {}
-            None => {
-                return Err(bad(format!(
-                    "its run.json gives no value of parameter {name}"
-                )))
-            }
+            None => return Err(bad(format!("{origin} gives no value of parameter {name}"))),
         }
     }
-    let format = if dir.join(TableFormat::Parquet.file_name()).is_file() {
-        TableFormat::Parquet
-    } else {
-        TableFormat::Csv
-    };
     let model = ModelSetup {
         system: Arc::new(system),
         set,
@@ -661,10 +988,10 @@ pub fn open(dir: &Path) -> Result<ModelMapped> {
             .axis(&format!("{}={}:{}:{}", a.name, a.start, a.end, a.count))
             .map_err(|e| bad(format!("its axis {}: {e}", a.name)))?;
     }
-    let config = ModelMapConfig {
+    Ok(ModelMapConfig {
         x: r.x,
         y: r.y,
-        x0: Some(r.x0.clone()),
+        x0: Some(r.x0),
         times: r.times,
         steps_per_period: r
             .steps_per_period
@@ -678,80 +1005,34 @@ pub fn open(dir: &Path) -> Result<ModelMapped> {
         figures: Default::default(),
         format,
         overwrite: false,
+        tile: None,
+        shard: None,
         out: dir.to_path_buf(),
         model,
-    };
-    let base = config.model.params()?;
-    let outcomes = read_outcomes(dir, &config)?;
-    Ok(ModelMapped {
-        config,
-        outcomes,
-        base,
-        x0: r.x0,
-        backend: value["backend"].as_str().unwrap_or("unknown").to_string(),
-        seconds: value["seconds"].as_f64().unwrap_or(f64::NAN),
-        rate: value["summary"]["instance_steps_per_second"]
-            .as_f64()
-            .unwrap_or(f64::NAN),
     })
 }
 
 /// The outcomes of a model map's table, each at the cell its indices name.
 fn read_outcomes(dir: &Path, config: &ModelMapConfig) -> Result<Vec<ModelOutcome>> {
     let sys = &config.model.system;
-    let n = sys.dimension();
-    let columns = table_columns(sys, (&config.x.name, &config.y.name), config.lyapunov);
+    let columns =
+        crate::io::table::model_map_columns(sys, (&config.x.name, &config.y.name), config.lyapunov);
     let path = dir.join(config.format.file_name());
     let bad = |why: String| Error::Conflict(format!("{}: {why}", path.display()));
     let (nx, ny) = (config.x.count, config.y.count);
-    let (xs, ys) = (config.x.values(), config.y.values());
     let mut placed: Vec<Option<ModelOutcome>> = vec![None; nx * ny];
     let mut row_number = 0usize;
     let mut place = |cells: &[Cell]| -> std::result::Result<(), String> {
         row_number += 1;
-        let real = |i: usize| match cells[i] {
-            Cell::Real(v) => v,
-            _ => f64::NAN,
-        };
-        let count = |i: usize| match cells[i] {
-            Cell::Count(v) => v,
-            _ => 0,
-        };
-        let (ix, iy) = (count(2) as usize, count(3) as usize);
-        if ix >= nx || iy >= ny {
-            return Err(format!(
-                "row {row_number} names cell ({ix}, {iy}), outside the {nx} by {ny} grid"
-            ));
-        }
-        let near = |a: f64, b: f64| (a - b).abs() <= 1e-12 * a.abs().max(b.abs()).max(1.0);
-        if !near(real(0), xs[ix]) || !near(real(1), ys[iy]) {
-            return Err(format!(
-                "row {row_number} has {} = {} and {} = {}, where cell ({ix}, {iy}) of its run.json's grid has {} and {}",
-                config.x.name,
-                real(0),
-                config.y.name,
-                real(1),
-                xs[ix],
-                ys[iy]
-            ));
-        }
-        let k = iy * nx + ix;
+        let k = cell_of(config, cells).map_err(|why| format!("row {row_number} {why}"))?;
         if placed[k].is_some() {
             return Err(format!(
-                "row {row_number} is a second row of cell ({ix}, {iy}), so another cell has none"
+                "row {row_number} is a second row of cell ({}, {}), so another cell has none",
+                k % nx,
+                k / nx
             ));
         }
-        let at = 11;
-        placed[k] = Some(ModelOutcome {
-            shares: [real(4), real(5), real(6)],
-            switches: count(7),
-            period: count(8),
-            diverged: matches!(cells[9], Cell::Flag(true)),
-            end: (0..n).map(|i| real(at + i)).collect(),
-            exponents: config
-                .lyapunov
-                .then(|| (0..n).map(|i| real(at + n + i)).collect()),
-        });
+        placed[k] = Some(outcome_of(config, cells));
         Ok(())
     };
     match config.format {

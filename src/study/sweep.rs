@@ -373,7 +373,11 @@ pub fn run(config: &SweepConfig, progress: &dyn Progress) -> Result<SweepReport>
     // every file appears atomically, so only a whole-map run takes the lock.
     let (mut out, found) = OutDir::in_place(&config.out, Command::Sweep, shard.is_none())?;
     let manifest = match found {
-        Found::Own { manifest, .. } => manifest.map(|m| *m),
+        // `check` found a sweep's manifest, if any.
+        Found::Own { manifest, .. } => manifest.and_then(|m| match *m {
+            crate::io::tiles::AnyManifest::Paper(m) => Some(*m),
+            crate::io::tiles::AnyManifest::Model(_) => None,
+        }),
         Found::Free => None,
     };
     let mut store = TileStore::open(
@@ -386,15 +390,7 @@ pub fn run(config: &SweepConfig, progress: &dyn Progress) -> Result<SweepReport>
     if shard.is_none() {
         store.clear_partials();
     }
-    let owned: Vec<usize> = (0..tiling.count())
-        .filter(|&t| shard.is_none_or(|s| s.owns(t)))
-        .collect();
-    let mut todo = Vec::new();
-    for &t in &owned {
-        if !store.is_done(t)? {
-            todo.push(t);
-        }
-    }
+    let (owned, todo) = store.owned(shard)?;
     let cells: usize = todo.iter().map(|&t| tiling.cells(t).len()).sum();
     let template = config.ensemble.job(&setup, vec![setup.base])?;
     let started = Instant::now();
@@ -406,12 +402,7 @@ pub fn run(config: &SweepConfig, progress: &dyn Progress) -> Result<SweepReport>
         &template,
         progress,
         |t, obs| {
-            store.write(t, &obs).map_err(|e| match e {
-                TileError::Write(w) => TileError::Write(w.kept(
-                    "the tiles finished before it are kept, and the same command resumes from them once there is room",
-                )),
-                e => e,
-            })?;
+            store.write(t, &obs).map_err(TileError::resumable)?;
             Ok(())
         },
     );

@@ -1227,4 +1227,21 @@ fn a_model_files_map_shards_resumes_and_merges_and_refuses_another_models_tiles(
         &["holds the map of the model 'coulomb_oscillator'", "'copy'"],
     );
     assert_eq!(crate::common::hash_tree(&whole), before);
+    // A map an earlier build wrote whole (its run.json and the files it
+    // lists, no manifest): replaced by a rerun of its settings, unless the
+    // folder holds files it does not list.
+    std::fs::remove_file(whole.join("manifest.json")).unwrap();
+    std::fs::remove_dir_all(whole.join("parts")).unwrap();
+    std::fs::write(whole.join("mine.txt"), "notes").unwrap();
+    let before = crate::common::hash_tree(&whole);
+    let refused = sweep("coulomb_oscillator", &whole, &[]).failure();
+    crate::common::one_error(
+        &stderr(&refused),
+        &["written whole by an earlier slidemap", "(mine.txt)"],
+    );
+    assert_eq!(crate::common::hash_tree(&whole), before);
+    std::fs::remove_file(whole.join("mine.txt")).unwrap();
+    sweep("coulomb_oscillator", &whole, &[]).success();
+    assert!(whole.join("manifest.json").is_file());
+    assert_eq!(std::fs::read(whole.join("map.parquet")).unwrap(), table);
 }

@@ -586,12 +586,22 @@ pub fn map(config: &ModelMapConfig, progress: &dyn Progress) -> Result<ModelMapR
         if !config.overwrite {
             keeps_another(config)?;
         }
-        for f in r
-            .files
-            .iter()
-            .map(PathBuf::from)
-            .chain([PathBuf::from(RECORD)])
-        {
+        let listed: Vec<PathBuf> = r.files.iter().map(PathBuf::from).collect();
+        let others: Vec<String> = std::fs::read_dir(&config.out)
+            .map_err(|e| Error::Conflict(format!("{} cannot be read: {e}", config.out.display())))?
+            .flatten()
+            .map(|e| PathBuf::from(e.file_name()))
+            .filter(|name| name != Path::new(RECORD) && !listed.contains(name))
+            .map(|name| name.display().to_string())
+            .collect();
+        if !others.is_empty() {
+            return Err(Error::Conflict(format!(
+                "{} holds a model map written whole by an earlier slidemap, and files its run.json does not list ({}); nothing in it was changed: move them out, or choose another output folder",
+                config.out.display(),
+                others.join(", ")
+            )));
+        }
+        for f in listed.into_iter().chain([PathBuf::from(RECORD)]) {
             let path = config.out.join(f);
             if path.is_file() {
                 std::fs::remove_file(&path).map_err(|e| {

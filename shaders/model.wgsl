@@ -401,7 +401,8 @@ fn sweep(@builtin(global_invocation_id) gid: vec3<u32>) {
     var switches = tally[base + 3u];
     var kept = u32(tally[base + 6u]);
     var before = m_stage(real(0.0), x, p)[2u * M_STATES + 3u];
-    let lyapunov = ctl.renormalise > 0u;
+    // A constant: without tangent bases the kernel holds none of their code.
+    let lyapunov = LYAPUNOV && ctl.renormalise > 0u;
     var growth: Growth;
     if lyapunov {
         let at = i * TANGENT;

@@ -222,7 +222,7 @@ fn start_arg(text: &str) -> Result<Vec<f64>> {
 fn refuse(flags: &[(bool, &str)]) -> Result<()> {
     for (given, flag) in flags {
         if *given {
-            bail!("{flag} is not available with --model yet (a model's map runs whole, on the CPU ensemble, into map.csv)");
+            bail!("{flag} is not available with --model yet");
         }
     }
     Ok(())
@@ -399,7 +399,6 @@ pub fn validate(a: &ValidateArgs, model: System) -> Result<()> {
 /// `slidemap bench --model FILE`.
 pub fn bench(a: &BenchArgs, model: System) -> Result<()> {
     let setup = setup(model, &a.ensemble.model.set)?;
-    refuse(&[(a.ensemble.scheme.lyapunov, "--lyapunov")])?;
     let mut config = map_config(
         setup,
         (&a.x, &a.y),
@@ -420,12 +419,12 @@ pub fn bench(a: &BenchArgs, model: System) -> Result<()> {
             r.instances, r.instance_steps
         );
         println!(
-            "{:<10} {:>10} {:>10} {:>16}  device",
+            "{:<14} {:>10} {:>10} {:>16}  device",
             "backend", "pipeline", "seconds", "instance-steps/s"
         );
         for row in &r.rows {
             println!(
-                "{:<10} {:>10.3} {:>10.3} {:>16.3e}  {}",
+                "{:<14} {:>10.3} {:>10.3} {:>16.3e}  {}",
                 row.backend,
                 row.pipeline_seconds,
                 row.seconds,

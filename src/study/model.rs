@@ -690,7 +690,11 @@ pub fn bench(
         let pipeline_seconds = run(&j)?;
         let seconds = started.elapsed().as_secs_f64() - pipeline_seconds;
         rows.push(ModelBenchRow {
-            backend,
+            backend: if job.lyapunov {
+                format!("{backend}+lyap")
+            } else {
+                backend
+            },
             device,
             pipeline_seconds,
             seconds,

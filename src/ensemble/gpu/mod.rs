@@ -48,8 +48,9 @@ pub struct GpuContext {
     /// The device has subgroup operations (and they are enabled).
     pub subgroups: bool,
     pipelines: Mutex<HashMap<Kernel, Arc<wgpu::ComputePipeline>>>,
-    /// The kernels of model files, by the model's hash and precision.
-    model_pipelines: Mutex<HashMap<(String, Precision), Arc<wgpu::ComputePipeline>>>,
+    /// The kernels of model files, by the model's hash, the precision and
+    /// whether the kernel carries tangent bases.
+    model_pipelines: Mutex<HashMap<(String, Precision, bool), Arc<wgpu::ComputePipeline>>>,
     /// Total time spent creating pipelines (reported apart from throughput).
     pub pipeline_seconds: Mutex<f64>,
 }

@@ -39,7 +39,9 @@ struct Control {
     renormalise: u32,
 }
 
-/// The whole kernel's source for a model in a precision.
+/// The whole kernel's source for a model in a precision, with its
+/// tangent code where the job carries tangent bases (`LYAPUNOV`, a
+/// constant, so that a map without them compiles none of it).
 pub fn kernel_source(job: &ModelJob, precision: Precision) -> String {
     let f64 = precision == Precision::F64;
     let epsilon = if f64 {
@@ -48,8 +50,9 @@ pub fn kernel_source(job: &ModelJob, precision: Precision) -> String {
         f32::EPSILON as f64
     };
     format!(
-        "{}const EPSILON: real = real({epsilon:e});\n{}",
+        "{}const EPSILON: real = real({epsilon:e});\nconst LYAPUNOV: bool = {};\n{}",
         wgsl::source(job.system, f64),
+        job.lyapunov,
         include_str!("../../../shaders/model.wgsl")
     )
 }
@@ -64,7 +67,7 @@ impl GpuContext {
         if precision == Precision::F64 && !self.supports_f64 {
             return Err(BackendError::NoF64(self.info.name.clone()));
         }
-        let key = (job.system.hash.clone(), precision);
+        let key = (job.system.hash.clone(), precision, job.lyapunov);
         let mut cache = self
             .model_pipelines
             .lock()

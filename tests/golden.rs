@@ -9,6 +9,12 @@
 //! To record the sums again from another binary (for instance 719475d's,
 //! built in a worktree): `SLIDEMAP_GOLDEN_BIN=path/to/slidemap cargo test
 //! --release --test main golden -- --ignored`.
+//!
+//! A figure redrawn on purpose since 719475d (CHANGELOG.md says which and
+//! why) is listed in `tests/golden/redrawn.sha256` with the sum this
+//! build writes; every table, part and manifest still has 719475d's bytes.
+//! `SLIDEMAP_GOLDEN_REDRAWN=lyapunov.png,... cargo test --release --test
+//! main golden -- --ignored` records those figures' sums from this build.
 
 use crate::common::{skipped, slidemap};
 use sha2::{Digest, Sha256};
@@ -17,6 +23,9 @@ use std::path::{Path, PathBuf};
 
 /// The recorded sums, relative to the repository root.
 const SUMS: &str = "tests/golden/719475d.sha256";
+
+/// The sums of the figures redrawn since 719475d, from this build.
+const REDRAWN: &str = "tests/golden/redrawn.sha256";
 
 /// Twenty periods of transient and ten of window, at the default omega = 10.
 const HORIZON: [&str; 4] = [
@@ -93,9 +102,26 @@ fn run(program: &Path, case: &Case, named: Named, out: &Path) -> BTreeMap<String
     sums
 }
 
-/// The recorded sums, by `case/path`.
+/// The recorded sums, by `case/path`: 719475d's, where a redrawn figure
+/// has its own.
 fn recorded() -> BTreeMap<String, String> {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(SUMS);
+    let mut sums = read_sums(SUMS);
+    for (path, sum) in read_sums(REDRAWN) {
+        assert!(
+            path.ends_with(".png") || path.ends_with(".svg"),
+            "{REDRAWN} lists {path}, which is not a figure: only figures are redrawn"
+        );
+        assert!(
+            sums.insert(path.clone(), sum).is_some(),
+            "{REDRAWN} lists {path}, which 719475d did not write"
+        );
+    }
+    sums
+}
+
+/// The sums of a file of `SUM  PATH` lines, by path.
+fn read_sums(file: &str) -> BTreeMap<String, String> {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(file);
     let text = std::fs::read_to_string(&path).unwrap();
     text.lines()
         .filter(|l| !l.trim().is_empty())
@@ -136,7 +162,7 @@ fn the_paper_model_file_keeps_719475d_outputs_byte_for_byte() {
                 .collect();
             assert!(
                 differ.is_empty(),
-                "{name} ({named:?}): these files differ from 719475d's (or are missing on one side): {differ:?}"
+                "{name} ({named:?}): these files differ from 719475d's (or, for a figure listed in {REDRAWN}, from its redrawn sum), or are missing on one side: {differ:?}"
             );
             checked += got.len();
         }
@@ -144,11 +170,38 @@ fn the_paper_model_file_keeps_719475d_outputs_byte_for_byte() {
     eprintln!("golden: {checked} files equal 719475d's byte for byte");
 }
 
-/// Records the sums from `SLIDEMAP_GOLDEN_BIN` (run on purpose, see the
-/// module's docs).
+/// Records the sums from `SLIDEMAP_GOLDEN_BIN`, or with
+/// `SLIDEMAP_GOLDEN_REDRAWN` the redrawn figures' from this build (run on
+/// purpose, see the module's docs).
 #[test]
 #[ignore = "records tests/golden/719475d.sha256 from SLIDEMAP_GOLDEN_BIN"]
 fn record_golden_sums() {
+    if let Some(names) = std::env::var_os("SLIDEMAP_GOLDEN_REDRAWN") {
+        let names: Vec<String> = names
+            .to_string_lossy()
+            .split(',')
+            .map(String::from)
+            .collect();
+        let program = PathBuf::from(env!("CARGO_BIN_EXE_slidemap"));
+        let dir = tempfile::tempdir().unwrap();
+        let before = read_sums(SUMS);
+        let mut lines = String::new();
+        for case in CASES {
+            let out = dir.path().join(case.0);
+            for (path, sum) in run(&program, case, Named::Default, &out) {
+                let figure = path.rsplit('/').next().unwrap_or_default().to_string();
+                if names.contains(&figure) && before.get(&path) != Some(&sum) {
+                    lines.push_str(&format!("{sum}  {path}\n"));
+                }
+            }
+        }
+        std::fs::write(
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(REDRAWN),
+            lines,
+        )
+        .unwrap();
+        return;
+    }
     let Some(program) = std::env::var_os("SLIDEMAP_GOLDEN_BIN") else {
         panic!("set SLIDEMAP_GOLDEN_BIN to the binary whose outputs to record");
     };

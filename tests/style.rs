@@ -148,7 +148,8 @@ fn map_figures_as_svg_are_text_and_honest() {
     assert!(!texts(&out.join("regime.svg"))
         .iter()
         .any(|s| s.contains("diverged")));
-    // λ₁ on one symmetric scale: ±(the 99th percentile of |λ₁|), computed here.
+    // λ₁ on a scale of its sign, both ends computed here: the 99th
+    // percentile of the negative values' sizes, and the largest value.
     let mut r = csv::Reader::from_path(out.join("map.csv")).unwrap();
     let k = r
         .headers()
@@ -156,35 +157,37 @@ fn map_figures_as_svg_are_text_and_honest() {
         .iter()
         .position(|h| h == "lyap1")
         .unwrap();
-    let mut sizes: Vec<f64> = r
+    let values: Vec<f64> = r
         .records()
         .map(|row| row.unwrap()[k].parse::<f64>().unwrap())
         .filter(|v| v.is_finite())
-        .map(f64::abs)
         .collect();
+    let mut sizes: Vec<f64> = values.iter().filter(|v| **v < 0.0).map(|v| -v).collect();
     sizes.sort_by(f64::total_cmp);
     let limit = sizes[(sizes.len() as f64 * 0.99) as usize];
+    let top = values
+        .iter()
+        .fold(slidemap::core::spectrum::LAMBDA_ZERO, |m, &v| m.max(v));
     let bar = texts(&out.join("lyapunov.svg"))
         .into_iter()
-        .find(|s| s.starts_with("λ₁ (1/s), ±"))
+        .find(|s| s.starts_with("λ₁ (1/s), −"))
         .expect("the λ₁ scale says its range");
-    let said: f64 = bar["λ₁ (1/s), ±".len()..]
+    let ends: Vec<f64> = bar["λ₁ (1/s), −".len()..]
         .split(';')
         .next()
         .unwrap()
-        .parse()
-        .unwrap();
-    assert!((said - limit).abs() <= 0.005 * limit, "{bar} vs {limit}");
-    // Its ticks come in pairs ±v around a 0 that reads 0.
+        .split(" to +")
+        .map(|v| v.parse().unwrap())
+        .collect();
+    assert!((ends[0] - limit).abs() <= 0.005 * limit, "{bar} vs {limit}");
+    assert!((ends[1] - top).abs() <= 0.005 * top, "{bar} vs {top}");
+    // Its ticks read 0 at the zero it marks.
     let ticks: Vec<f64> = texts(&out.join("lyapunov.svg"))
         .iter()
         .filter_map(|s| s.replace('−', "-").parse::<f64>().ok())
         .collect();
-    let negative: Vec<f64> = ticks.iter().filter(|v| **v < 0.0).map(|v| -v).collect();
-    assert!(!negative.is_empty());
-    for v in negative {
-        assert!(ticks.contains(&v), "−{v} has no {v} in {ticks:?}");
-    }
+    assert!(ticks.contains(&0.0), "{ticks:?}");
+    assert!(ticks.iter().any(|v| *v < 0.0), "{ticks:?}");
 }
 
 #[test]

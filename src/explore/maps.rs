@@ -131,7 +131,8 @@ pub(crate) fn picture(
             let stops: Vec<String> = (0..=64)
                 .map(|k| hex(scale.colour(lo + (hi - lo) * k as f64 / 64.0)))
                 .collect();
-            json!({"kind": "bar", "label": name, "lo": lo, "hi": hi, "stops": stops})
+            let zero = matches!(scale, HeatScale::Signed { .. });
+            json!({"kind": "bar", "label": name, "lo": lo, "hi": hi, "stops": stops, "zero": zero})
         }
     };
     Ok(json!({

@@ -505,10 +505,14 @@ fn line_key<DB: DrawingBackend>(
 pub(crate) enum HeatScale {
     /// Viridis from `lo` to `hi`, with a colour bar labelled `label`.
     Continuous { label: String, lo: f64, hi: f64 },
-    /// Moreland's cool-to-warm map over the symmetric range [-`limit`,
-    /// `limit`], light at zero, with a colour bar labelled `label` that
-    /// gives the range: equal colours are equal magnitudes on both sides.
-    Diverging { label: String, limit: f64 },
+    /// The sign of a value first (a Lyapunov exponent's): Moreland's
+    /// cool-to-warm map with each side sized by its own values, the cool
+    /// side from `lo` (< 0) up to the light grey at zero, the warm side
+    /// from a clear warm tint just above zero ([`SIGNED_FLOOR`] of the way)
+    /// to the full warm colour at `hi` (> 0), so that any positive value
+    /// stands out however small it is beside the negative ones; its colour
+    /// bar, labelled `label`, marks the zero level.
+    Signed { label: String, lo: f64, hi: f64 },
     /// Value k (an integer code) is drawn in the colour of its class, and
     /// the legend lists the classes given (those that occur, with their
     /// shares).
@@ -594,6 +598,10 @@ impl HeatAxis {
     }
 }
 
+/// How far along the warm side of a [`HeatScale::Signed`] the smallest
+/// positive value is drawn.
+pub(crate) const SIGNED_FLOOR: f64 = 0.35;
+
 impl HeatScale {
     /// Colour for values that are NaN (diverged instances).
     pub(crate) const MISSING: RGBColor = RGBColor(200, 200, 200);
@@ -612,7 +620,13 @@ impl HeatScale {
                 };
                 ViridisRGB::get_color(t)
             }
-            HeatScale::Diverging { limit, .. } => diverging(v / limit.max(f64::MIN_POSITIVE)),
+            HeatScale::Signed { lo, hi, .. } => match v {
+                v if v > 0.0 => {
+                    diverging(SIGNED_FLOOR + (1.0 - SIGNED_FLOOR) * v / hi.max(f64::MIN_POSITIVE))
+                }
+                v if v < 0.0 => diverging(-v / lo.min(-f64::MIN_POSITIVE)),
+                _ => diverging(0.0),
+            },
             HeatScale::Categories(classes) => {
                 let code = v.max(0.0) as usize;
                 classes
@@ -628,7 +642,7 @@ impl HeatScale {
     pub(crate) fn range(&self) -> (&str, f64, f64) {
         match self {
             HeatScale::Continuous { label, lo, hi } => (label, *lo, *hi),
-            HeatScale::Diverging { label, limit } => (label, -limit, *limit),
+            HeatScale::Signed { label, lo, hi } => (label, *lo, *hi),
             HeatScale::Categories(_) => ("", 0.0, 1.0),
         }
     }
@@ -746,6 +760,15 @@ impl HeatScale {
         bar.plotting_area()
             .draw(&Rectangle::new([(0.0, lo), (1.0, hi)], BLACK))
             .map_err(err)?;
+        if matches!(self, HeatScale::Signed { .. }) && lo < 0.0 && hi > 0.0 {
+            // The zero level, where the sign changes.
+            bar.plotting_area()
+                .draw(&PathElement::new(
+                    vec![(0.0, 0.0), (1.0, 0.0)],
+                    BLACK.stroke_width(style.pt(1.0)),
+                ))
+                .map_err(err)?;
+        }
         Ok(())
     }
 }

@@ -424,32 +424,45 @@ pub(crate) const DYNAMICS_COLOURS: [(&str, RGBColor); 5] = [
     ("diverged", palette::BLACK),
 ];
 
-/// The λ₁ view, on one symmetric diverging scale over the largest finite
-/// |λ₁| (so equal colours are equal magnitudes), and the dynamics view.
-fn lyapunov_views(obs: &[Observables]) -> [MapView; 2] {
-    let lambda1: Vec<f64> = obs.iter().map(|o| o.exponent(0)).collect();
-    // One symmetric range, over the 99th percentile of |λ₁| (a few
-    // strongly attracting cells would wash out the rest); the cells beyond
-    // it take the ends' colours, and the legend says how many there are.
-    let mut sizes: Vec<f64> = lambda1
-        .iter()
-        .filter(|v| v.is_finite())
-        .map(|v| v.abs())
-        .collect();
+/// The colour scale of a λ₁ map in `unit`: its sign first
+/// ([`HeatScale::Signed`]). The negative side reaches to the 99th
+/// percentile of the negative values' sizes (a few strongly attracting
+/// cells would wash out the rest; those beyond take the end's colour, and
+/// the label says how many there are); the positive side to the largest
+/// positive value, so that the chaotic cells take the whole warm side.
+pub(crate) fn lyapunov_scale(lambda1: &[f64], unit: &str) -> HeatScale {
+    let finite: Vec<f64> = lambda1.iter().copied().filter(|v| v.is_finite()).collect();
+    let mut sizes: Vec<f64> = finite.iter().filter(|&&v| v < 0.0).map(|v| -v).collect();
     sizes.sort_by(f64::total_cmp);
     let limit = sizes
         .get((sizes.len() as f64 * 0.99) as usize)
         .or(sizes.last())
         .map_or(LAMBDA_ZERO, |&v| v.max(LAMBDA_ZERO));
+    let hi = finite
+        .iter()
+        .fold(0.0f64, |m, &v| m.max(v))
+        .max(LAMBDA_ZERO);
     let beyond = sizes.iter().filter(|&&v| v > limit).count();
-    let range = match beyond {
-        0 => format!("λ₁ (1/s), ±{}", significant(limit, 3)),
-        n => format!(
-            "λ₁ (1/s), ±{}; {} beyond",
-            significant(limit, 3),
-            share(n, sizes.len())
-        ),
-    };
+    let mut label = format!(
+        "λ₁ ({unit}), −{} to +{}",
+        significant(limit, 3),
+        significant(hi, 3)
+    );
+    if beyond > 0 {
+        label += &format!("; {} below", share(beyond, finite.len()));
+    }
+    HeatScale::Signed {
+        label,
+        lo: -limit,
+        hi,
+    }
+}
+
+/// The λ₁ view, on a scale of its sign ([`lyapunov_scale`]), and the
+/// dynamics view.
+pub(crate) fn lyapunov_views(obs: &[Observables]) -> [MapView; 2] {
+    let lambda1: Vec<f64> = obs.iter().map(|o| o.exponent(0)).collect();
+    let scale = lyapunov_scale(&lambda1, "1/s");
     let kinds: Vec<f64> = obs
         .iter()
         .map(|o| o.dynamics().map_or(f64::NAN, |d| d.code() as f64))
@@ -460,10 +473,7 @@ fn lyapunov_views(obs: &[Observables]) -> [MapView; 2] {
             stem: "lyapunov",
             title: "largest Lyapunov exponent λ₁".into(),
             values: lambda1,
-            scale: HeatScale::Diverging {
-                label: range,
-                limit,
-            },
+            scale,
         },
         MapView {
             stem: "dynamics",

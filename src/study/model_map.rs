@@ -352,14 +352,7 @@ impl ModelMapped {
                         f64::NAN
                     }
                 });
-                let limit = lambda1
-                    .iter()
-                    .filter(|v| v.is_finite())
-                    .fold(0.0f64, |m, v| m.max(v.abs()));
-                let scale = HeatScale::Diverging {
-                    label: "λ₁ (1/time)".into(),
-                    limit: if limit > 0.0 { limit } else { 1.0 },
-                };
+                let scale = crate::study::map::lyapunov_scale(&lambda1, "1/time");
                 (lambda1, scale)
             }
             _ => {

@@ -722,3 +722,56 @@ pub(crate) fn finish_map(
         files,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// On the default λ₁ map (its plane, at 64 × 64), every chaotic cell's
+    /// colour is far from every periodic cell's: the sign of λ₁ shows at
+    /// any magnitude, though the negative side reaches to −2 and beyond.
+    #[test]
+    fn chaotic_cells_stand_out_on_the_lyapunov_map() {
+        let (x, y) = crate::core::grid::Axis::paper_plane(64);
+        let mut config = SweepConfig {
+            x,
+            y,
+            ..Default::default()
+        };
+        config.ensemble.scheme.lyapunov = true;
+        config.device.backend = crate::ensemble::BackendChoice::Cpu;
+        config.device.precision = crate::ensemble::Precision::F64;
+        let map = compute(&config, &crate::core::progress::Silent).unwrap();
+        let obs = map.table.observables();
+        let [view, _] = crate::study::map::lyapunov_views(&obs);
+        let colour = |v: f64| {
+            let c = view.scale.colour(v);
+            [c.0, c.1, c.2].map(f64::from)
+        };
+        let (mut chaotic, mut periodic) = (Vec::new(), Vec::new());
+        for (o, &l) in obs.iter().zip(&view.values) {
+            match o.dynamics() {
+                Some(crate::core::observe::Dynamics::Chaotic) => chaotic.push(l),
+                Some(crate::core::observe::Dynamics::Periodic(_)) => periodic.push(l),
+                _ => {}
+            }
+        }
+        assert!(!chaotic.is_empty() && !periodic.is_empty());
+        let lowest = view.values.iter().copied().fold(f64::INFINITY, f64::min);
+        assert!(lowest < -2.0, "the negative tail reaches {lowest}");
+        let mut nearest = f64::INFINITY;
+        for &c in &chaotic {
+            for &p in &periodic {
+                let (a, b) = (colour(c), colour(p));
+                let d = (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt();
+                nearest = nearest.min(d);
+            }
+        }
+        // Moreland's light grey at zero and red at 1 are 190 apart in RGB;
+        // a sixth of that is told apart at a glance.
+        assert!(
+            nearest > 32.0,
+            "a chaotic and a periodic cell {nearest:.1} apart in RGB"
+        );
+    }
+}

@@ -259,6 +259,11 @@ function drawLegend() {
   c.textBaseline = "middle";
   c.textAlign = "left";
   const [lo, hi] = [legend.lo, legend.hi];
+  if (legend.zero && lo < 0 && hi > 0) {
+    // A scale of the sign: the zero level, across the bar.
+    const y = top + h - ((0 - lo) / (hi - lo)) * h;
+    c.fillRect(0, y - 1, 18, 2);
+  }
   for (const v of ticks(lo, hi, 5)) {
     const y = top + h - ((v - lo) / (hi - lo || 1)) * h;
     c.fillRect(18, y - 0.5, 4, 1);

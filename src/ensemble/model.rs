@@ -182,12 +182,16 @@ impl ModelJob<'_> {
         let mut tally: [Tally; LANES] = std::array::from_fn(|_| Tally::default());
         // Each lane's tangent basis, the identity at the start, its
         // direction across Σ removed where the lane starts sliding.
-        let mut tangents: Vec<(LaneTangent, TangentBasis)> = Vec::new();
+        let mut tangents: Vec<(LaneTangent, TangentBasis, Variational)> = Vec::new();
         if self.lyapunov {
             for l in 0..LANES {
                 let mut w = [0.0; MAX_STATES * MAX_STATES];
                 w[..n * n].copy_from_slice(&self.initial_tangent(lane(l)));
-                tangents.push((w, TangentBasis::new(n, true)));
+                let mut slots: Variational = Default::default();
+                for (side, slots) in Side::ALL.into_iter().zip(&mut slots) {
+                    sys.variational_fixed(side, &self.params[lane(l)], slots);
+                }
+                tangents.push((w, TangentBasis::new(n, true), slots));
             }
         }
         let renormalise_every = self.renormalise_every();
@@ -306,13 +310,13 @@ impl ModelJob<'_> {
                     &mut lane_slots,
                     &mut tally[l],
                     in_window,
-                    tangents.get_mut(l).map(|(w, _)| w),
+                    tangents.get_mut(l).map(|(w, _, v)| Tangent { w, slots: v }),
                 );
                 for i in 0..n {
                     x[i][l] = xe[i];
                 }
                 side[l] = to;
-                if let Some((w, basis)) = tangents.get_mut(l) {
+                if let Some((w, basis, _)) = tangents.get_mut(l) {
                     if (step + 1) % renormalise_every == 0 {
                         let dt = self.steps[lane(l)];
                         let t_w0 = self.transient_steps as f64 * dt;
@@ -371,7 +375,7 @@ impl ModelJob<'_> {
                 period: t.period(self.period_max),
                 diverged: t.diverged,
                 end: x.iter().map(|v| v[l].to_f64()).collect(),
-                exponents: tangents.get(l).map(|(_, b)| b.exponents(window[l])),
+                exponents: tangents.get(l).map(|(_, b, _)| b.exponents(window[l])),
             })
             .collect()
     }
@@ -477,6 +481,18 @@ fn side_field<R: Real>(minus: R, plus: R, km: R, kp: R, side: Side) -> R {
 
 /// A lane's tangent basis, column by column, in f64.
 type LaneTangent = [f64; MAX_STATES * MAX_STATES];
+
+/// A lane's slots of each side's variational tape, their parameters' part
+/// taken once ([`System::variational_fixed`]): the moving part writes
+/// only beyond it, so they serve every step.
+type Variational = [Vec<f64>; 3];
+
+/// What a lane's step carries of its tangent basis: the basis and the
+/// slots of its variational tapes.
+struct Tangent<'a> {
+    w: &'a mut LaneTangent,
+    slots: &'a mut Variational,
+}
 
 /// Every column of a tangent basis times the matrix `s` (n², row by row).
 fn salt(s: &[f64], n: usize, w: &mut [f64]) {
@@ -677,7 +693,7 @@ impl<R: Real + Scalar> LaneStep<'_, R> {
         slots: &mut Vec<R>,
         tally: &mut Tally,
         in_window: bool,
-        mut tangent: Option<&mut LaneTangent>,
+        mut tangent: Option<Tangent>,
     ) -> (LaneState<R>, Side) {
         self.sys.stage_fixed(self.p, slots);
         let mut rule = [Vec::new(), Vec::new()];
@@ -706,7 +722,7 @@ impl<R: Real + Scalar> LaneStep<'_, R> {
                 if in_window {
                     tally.shares[side as usize] += piece.to_f64();
                 }
-                if let Some(w) = tangent.as_deref_mut() {
+                if let Some(w) = tangent.as_mut() {
                     self.tangent_step(t, piece, &x, side, w);
                 }
                 (t, x, remaining) = (t + piece, y, remaining - piece);
@@ -779,7 +795,7 @@ impl<R: Real + Scalar> LaneStep<'_, R> {
                 tally.shares[side as usize] += part.to_f64();
                 tally.switches += (to != side) as u32;
             }
-            if let Some(w) = tangent.as_deref_mut() {
+            if let Some(w) = tangent.as_mut() {
                 self.tangent_step(t, part, &x, side, w);
                 let at: Vec<f64> = xe[..n].iter().map(|v| v.to_f64()).collect();
                 let s = self.sys.saltation(
@@ -790,7 +806,7 @@ impl<R: Real + Scalar> LaneStep<'_, R> {
                     self.p64,
                     &mut Vec::new(),
                 );
-                salt(&s, n, w);
+                salt(&s, n, w.w);
             }
             x = xe;
             if to == Side::Sliding && side != Side::Sliding {
@@ -804,44 +820,51 @@ impl<R: Real + Scalar> LaneStep<'_, R> {
     }
 
     /// The tangent basis over a step of `dt` from (t, x) on `side`: RK4 on
-    /// the state and its variational equations together, in f64.
-    fn tangent_step(&self, t: R, dt: R, x: &LaneState<R>, side: Side, w: &mut LaneTangent) {
+    /// the state and its variational equations together, in f64, the
+    /// field and its Jacobian from one tape (its parameters' part taken
+    /// once), in fixed arrays.
+    fn tangent_step(&self, t: R, dt: R, x: &LaneState<R>, side: Side, tangent: &mut Tangent) {
+        const N2: usize = MAX_STATES * MAX_STATES;
         let sys = self.sys;
         let n = sys.dimension();
         let (t, dt) = (t.to_f64(), dt.to_f64());
-        let x: Vec<f64> = x[..n].iter().map(|v| v.to_f64()).collect();
-        let p = self.p64;
-        let mut s = Scratch::new();
-        let mut jac = vec![0.0; n * n];
+        let mut x0 = [0.0; MAX_STATES];
+        for i in 0..n {
+            x0[i] = x[i].to_f64();
+        }
+        let Tangent { w, slots } = tangent;
+        let slots = &mut slots[side as usize];
+        let mut fj = [0.0; MAX_STATES + N2];
         // (f, J w) at (t, y, v).
-        let mut rate = |t: f64, y: &[f64], v: &[f64]| -> (Vec<f64>, Vec<f64>) {
-            let mut f = vec![0.0; n];
-            sys.field(side, t, y, p, &mut s, &mut f);
-            sys.jacobian(side, t, y, p, &mut s, &mut jac);
-            let mut jw = vec![0.0; n * n];
+        let mut rate = |t: f64, y: &[f64; MAX_STATES], v: &[f64; N2]| {
+            sys.variational_moving(side, t, &y[..n], slots, &mut fj[..n + n * n]);
+            let (f, jac) = fj.split_at(n);
+            let mut out = ([0.0; MAX_STATES], [0.0; N2]);
+            out.0[..n].copy_from_slice(f);
             for k in 0..n {
                 for i in 0..n {
-                    jw[k * n + i] = (0..n).map(|j| jac[i * n + j] * v[k * n + j]).sum();
+                    out.1[k * n + i] = (0..n).map(|j| jac[i * n + j] * v[k * n + j]).sum();
                 }
             }
-            (f, jw)
+            out
         };
-        let w0: Vec<f64> = w[..n * n].to_vec();
-        let ahead = |a: &[f64], k: &[f64], c: f64| -> Vec<f64> {
-            a.iter().zip(k).map(|(a, k)| a + c * k).collect()
-        };
-        let (f1, g1) = rate(t, &x, &w0);
+        let mut w0 = [0.0; N2];
+        w0[..n * n].copy_from_slice(&w[..n * n]);
+        fn ahead<const L: usize>(a: &[f64; L], k: &[f64; L], c: f64) -> [f64; L] {
+            std::array::from_fn(|i| a[i] + c * k[i])
+        }
+        let (f1, g1) = rate(t, &x0, &w0);
         let (f2, g2) = rate(
             t + dt / 2.0,
-            &ahead(&x, &f1, dt / 2.0),
+            &ahead(&x0, &f1, dt / 2.0),
             &ahead(&w0, &g1, dt / 2.0),
         );
         let (f3, g3) = rate(
             t + dt / 2.0,
-            &ahead(&x, &f2, dt / 2.0),
+            &ahead(&x0, &f2, dt / 2.0),
             &ahead(&w0, &g2, dt / 2.0),
         );
-        let (_, g4) = rate(t + dt, &ahead(&x, &f3, dt), &ahead(&w0, &g3, dt));
+        let (_, g4) = rate(t + dt, &ahead(&x0, &f3, dt), &ahead(&w0, &g3, dt));
         for q in 0..n * n {
             w[q] = w0[q] + dt / 6.0 * (g1[q] + 2.0 * (g2[q] + g3[q]) + g4[q]);
         }

@@ -231,6 +231,9 @@ pub struct System {
 struct Tapes {
     fields: [Tape; 3],
     jacobians: [Tape; 3],
+    /// Each side's field then its Jacobian (n + n² values), for the
+    /// variational equations.
+    variational: [Tape; 3],
     /// (h, K₋, K₊).
     switching: Tape,
     /// h alone.
@@ -411,6 +414,26 @@ impl System {
         let mut out = [0.0; 3];
         self.tapes.switching.eval(t, x, p, s, &mut out);
         out
+    }
+
+    /// What the variational equations of `side` read, on any [`Scalar`]:
+    /// its field then its Jacobian, row by row (n + n² values). First what
+    /// depends on the parameters alone ...
+    pub fn variational_fixed<T: expr::Scalar>(&self, side: Side, p: &[T], slots: &mut Vec<T>) {
+        self.tapes.variational[side.index()].eval_fixed(p, slots);
+    }
+
+    /// ... then the values at (t, x) into `out`, with the slots of
+    /// [`System::variational_fixed`].
+    pub fn variational_moving<T: expr::Scalar>(
+        &self,
+        side: Side,
+        t: T,
+        x: &[T],
+        slots: &mut [T],
+        out: &mut [T],
+    ) {
+        self.tapes.variational[side.index()].eval_moving(t, x, slots, out);
     }
 
     /// What the rule of a side reads, on any [`Scalar`]: h alone off Σ,
@@ -912,6 +935,9 @@ fn tapes(graph: &Graph, d: &Derived, clock: Clock) -> Tapes {
     Tapes {
         fields: std::array::from_fn(|s| graph.tape(&d.fields[s])),
         jacobians: std::array::from_fn(|s| graph.tape(&d.jacobians[s])),
+        variational: std::array::from_fn(|s| {
+            graph.tape(&[&d.fields[s][..], &d.jacobians[s][..]].concat())
+        }),
         switching: graph.tape(&[d.h, d.k_minus, d.k_plus]),
         level: graph.tape(&[d.h]),
         stage: graph.tape(&d.stage_roots()),

@@ -1,7 +1,8 @@
 //! The manual: every relative link and image in the README, the changelog
 //! and the book (`docs/`) resolves, the book's `SUMMARY.md` lists every
-//! page, the README stays a front page, and the data page's recipes run
-//! as written with pandas, pyarrow, polars and DuckDB.
+//! page, the README stays a front page, the data page's recipes run as
+//! written with pandas, pyarrow, polars and DuckDB, and the Lyapunov
+//! page's numbers are those of today's maps.
 
 use crate::common;
 use std::path::PathBuf;
@@ -130,4 +131,156 @@ fn the_data_recipes_run_as_written() {
             String::from_utf8_lossy(&o.stderr)
         );
     }
+}
+
+/// One cell of a λ₁ map's table, as the book's numbers read it.
+struct Cell {
+    fs: f64,
+    f0: f64,
+    period: u32,
+    regime: String,
+    lambda: [f64; 2],
+    dynamics: String,
+}
+
+/// The default λ₁ map (`sweep --lyapunov`, the CPU backend) in `precision`.
+fn default_lyapunov_map(precision: &str, out: &std::path::Path) -> Vec<Cell> {
+    common::slidemap()
+        .args(["sweep", "--lyapunov", "--backend", "cpu", "--format", "csv"])
+        .args(["--precision", precision, "--out"])
+        .arg(out)
+        .assert()
+        .success();
+    let mut r = csv::Reader::from_path(out.join("map.csv")).unwrap();
+    let header: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
+    let at = |name: &str| header.iter().position(|h| h == name).unwrap();
+    let (fs, f0, period, regime) = (at("fs"), at("f0"), at("period"), at("regime"));
+    let (l1, l2, dynamics) = (at("lyap1"), at("lyap2"), at("dynamics"));
+    r.records()
+        .map(|row| {
+            let row = row.unwrap();
+            let real = |k: usize| row[k].parse::<f64>().unwrap_or(f64::NAN);
+            Cell {
+                fs: real(fs),
+                f0: real(f0),
+                period: row[period].parse().unwrap(),
+                regime: row[regime].to_string(),
+                lambda: [real(l1), real(l2)],
+                dynamics: row[dynamics].to_string(),
+            }
+        })
+        .collect()
+}
+
+/// `v` to two significant digits, with a true minus sign (`−0.0065`).
+fn two_digits(v: f64) -> String {
+    let digits = (1 - v.abs().log10().floor() as i32).max(0) as usize;
+    format!("{v:.digits$}").replace('-', "−")
+}
+
+/// A count with thousands separated (`8,171`).
+fn counted(n: usize) -> String {
+    let s = n.to_string();
+    let mut out = String::new();
+    for (i, c) in s.chars().enumerate() {
+        if i > 0 && (s.len() - i).is_multiple_of(3) {
+            out.push(',');
+        }
+        out.push(c);
+    }
+    out
+}
+
+/// The numbers the Lyapunov page quotes are today's: its paragraph on the
+/// default λ₁ map is made again here from the two maps (cpu-f32 and
+/// cpu-f64) and must stand in the page word for word. Where it does not,
+/// the message gives the paragraph as it now reads.
+#[test]
+fn the_lyapunov_pages_numbers_are_those_of_todays_maps() {
+    let dir = tempfile::tempdir().unwrap();
+    let f32_map = default_lyapunov_map("f32", &dir.path().join("f32"));
+    let f64_map = default_lyapunov_map("f64", &dir.path().join("f64"));
+    let count = |m: &[Cell], d: &str| m.iter().filter(|c| c.dynamics == d).count();
+    let unperiodic: Vec<&Cell> = f32_map
+        .iter()
+        .filter(|c| ["chaotic", "quasi_periodic", "long_period"].contains(&c.dynamics.as_str()))
+        .collect();
+    let fs_min = unperiodic
+        .iter()
+        .map(|c| c.fs)
+        .fold(f64::INFINITY, f64::min);
+    let f0_max = unperiodic
+        .iter()
+        .map(|c| c.f0)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let corner = unperiodic
+        .iter()
+        .filter(|c| c.fs > 2.0 && c.f0 < 2.2)
+        .count();
+    let top = f32_map
+        .iter()
+        .map(|c| c.lambda[0])
+        .filter(|v| v.is_finite())
+        .fold(f64::NEG_INFINITY, f64::max);
+    let periodic = |m: &[Cell]| -> Vec<(f64, u32, f64, f64)> {
+        m.iter()
+            .filter(|c| c.dynamics == "periodic")
+            .map(|c| (c.lambda[0], c.period, c.fs, c.f0))
+            .collect()
+    };
+    let p64 = periodic(&f64_map);
+    let low64 = p64.iter().map(|p| p.0).fold(f64::INFINITY, f64::min);
+    let high64 = p64.iter().map(|p| p.0).fold(f64::NEG_INFINITY, f64::max);
+    let high32 = periodic(&f32_map)
+        .into_iter()
+        .max_by(|a, b| a.0.total_cmp(&b.0))
+        .unwrap();
+    // Permanent stick: λ1 + λ2 = −(c1 + c2) exactly.
+    let rule = |m: &[Cell]| {
+        m.iter()
+            .filter(|c| c.regime == "stick")
+            .map(|c| (c.lambda[0] + c.lambda[1] + 0.3).abs())
+            .fold(0.0f64, f64::max)
+    };
+    let stick = f32_map.iter().filter(|c| c.regime == "stick").count();
+    let paragraph = format!(
+        "The λ1 map (`sweep --lyapunov`, cpu-f32) says what the instances without \
+a period are. Of the {} (all at fs ≥ {:.2} and f0 ≤ {:.1}, and {} of them at \
+fs > 2 and f0 < 2.2), {} have λ1 > 0.01, up to {}: chaotic stick-slip. {} have \
+|λ1| ≤ 0.01 (quasi-periodic at this window) and {} have λ1 < −0.01 (an \
+attracting orbit of a longer period, or a transient not yet over). In f64 the \
+counts are {}, {} and {} of {}. The periodic instances have λ1 from {} up to {} \
+in f64 (up to {} in f32, at a period-{} orbit at ({:.2}, {:.2})). All {} \
+instances in permanent stick obey the exact rule λ1 + λ2 = −(c1 + c2), to \
+{:.1e} in f32 and {:.1e} in f64.",
+        unperiodic.len(),
+        fs_min,
+        f0_max,
+        corner,
+        count(&f32_map, "chaotic"),
+        two_digits(top),
+        count(&f32_map, "quasi_periodic"),
+        count(&f32_map, "long_period"),
+        count(&f64_map, "chaotic"),
+        count(&f64_map, "quasi_periodic"),
+        count(&f64_map, "long_period"),
+        count(&f64_map, "chaotic")
+            + count(&f64_map, "quasi_periodic")
+            + count(&f64_map, "long_period"),
+        two_digits(low64),
+        two_digits(high64),
+        two_digits(high32.0),
+        high32.1,
+        high32.2,
+        high32.3,
+        counted(stick),
+        rule(&f32_map),
+        rule(&f64_map),
+    );
+    let page = std::fs::read_to_string(root().join("docs/guide/lyapunov-maps.md")).unwrap();
+    let flat = page.split_whitespace().collect::<Vec<_>>().join(" ");
+    assert!(
+        flat.contains(&paragraph),
+        "docs/guide/lyapunov-maps.md must say, of today's maps:\n{paragraph}"
+    );
 }

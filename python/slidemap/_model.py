@@ -106,6 +106,8 @@ class ModelMap:
             columns[name] = values
         table = pd.DataFrame(columns)
         self._table = table
+        #: Each categorical column's full category list, in code order.
+        self.categories: Dict[str, List[str]] = {k: list(v) for k, v in raw["categories"].items()}
         self.model = model
         #: What ran, as run.json's summary has it.
         self.report = report
@@ -163,24 +165,69 @@ class ModelMap:
             "backend": self.backend,
         }
 
+    def _column_attrs(self, name: str) -> Dict[str, Any]:
+        """A column's CF-style ``long_name`` (in the model's symbols and
+        words) and ``units`` where the model gives one."""
+        states = {s["name"]: s for s in self.model.states}
+        params = {p["name"]: p for p in self.model.parameters}
+        words = self.model.regimes
+
+        def with_unit(long_name: str, unit: str) -> Dict[str, Any]:
+            return {"long_name": long_name, **({"units": unit} if unit else {})}
+
+        if name in params:
+            return with_unit(params[name]["symbol"], params[name]["unit"])
+        if name.endswith("_0") and name[:-2] in states:
+            s = states[name[:-2]]
+            return with_unit(f"{s['symbol']}(0)", s["unit"])
+        if name.endswith("_end") and name[:-4] in states:
+            s = states[name[:-4]]
+            return with_unit(f"{s['symbol']} at the end of the window", s["unit"])
+        side = {"share_minus": "minus", "share_plus": "plus", "share_sliding": "sliding"}
+        if name in side:
+            return {"long_name": f"share of the window in {words[side[name]]}", "units": "1"}
+        if name.startswith("lyap") and name[4:].isdigit():
+            return {"long_name": f"Lyapunov exponent λ{name[4:]}", "units": "1/time"}
+        described = {
+            "switches": "switches of side in the window",
+            "period": "period of the section points (0: none found)",
+            "diverged": "whether the state ran away",
+            "regime": "the sides the window visited",
+        }
+        return {"long_name": described.get(name, name)}
+
     def to_xarray(self):
         """The map as an ``xarray.Dataset``: dimensions named after the
         axes with their values as coordinates, one data variable per
-        observable (the regime as its words), with each variable's unit
-        where the model gives one, and the model's name, hash and text in
-        ``attrs``."""
+        observable. Every variable and coordinate has the CF attributes
+        ``long_name`` (in the model's symbols and words) and ``units``
+        where the model gives one. The regime holds codes, with its full
+        category list in the CF attributes ``flag_values`` and
+        ``flag_meanings`` (and ``categories``, the names as they are); the
+        model's name, hash and text are in ``attrs``."""
         import xarray as xr
 
         dims = (self.y, self.x)
-        units = {f"{s['name']}_end": s["unit"] for s in self.model.states if s["unit"]}
         data = {}
         for name in self.observables:
-            values = self[name]
-            if values.dtype == object:
-                values = values.astype(str)
-            attrs = {"units": units[name]} if name in units else {}
-            data[name] = (dims, values, attrs)
-        coords = {self.x: self.x_values.copy(), self.y: self.y_values.copy()}
+            attrs = self._column_attrs(name)
+            if name in self.categories:
+                cats = self.categories[name]
+                codes = {c: k for k, c in enumerate(cats)}
+                values = np.vectorize(codes.__getitem__, otypes=[np.int16])(self[name])
+                attrs.update(
+                    flag_values=np.arange(len(cats), dtype=np.int16),
+                    # CF's flag_meanings are words without blanks.
+                    flag_meanings=" ".join(c.replace(" ", "_") for c in cats),
+                    categories=list(cats),
+                )
+                data[name] = (dims, values, attrs)
+            else:
+                data[name] = (dims, self[name], attrs)
+        coords = {
+            axis: (axis, values.copy(), self._column_attrs(axis))
+            for axis, values in ((self.x, self.x_values), (self.y, self.y_values))
+        }
         return xr.Dataset(data, coords=coords, attrs=self._attrs())
 
     def to_pandas(self):

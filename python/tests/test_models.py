@@ -64,12 +64,27 @@ def test_a_model_from_a_string_maps_and_opens_as_xarray(cli, tmp_path):
     assert dict(ds.sizes) == {"omega": 3, "F": 4}
     assert ds.attrs["model_hash"] == model.hash and ds.attrs["model_text"] == model.text
     assert ds["x1_end"].attrs["units"] == "m"
+    # CF attributes from the model: its symbols, units and words; the
+    # regime as codes of its full category list, which plots as classes.
+    assert (
+        ds["F"].attrs["long_name"] == "F"
+        and ds["share_sliding"].attrs["long_name"] == "share of the window in stuck"
+    )
+    assert all("long_name" in ds[v].attrs for v in [*ds.data_vars, *ds.coords])
+    regime = ds["regime"]
+    cats = regime.attrs["categories"]
+    assert list(regime.attrs["flag_values"]) == list(range(len(cats)))
+    assert regime.attrs["flag_meanings"].split() == [c.replace(" ", "_") for c in cats]
     # Friction above the forcing's amplitude holds the mass from the start
     # (the shares are sums of f32 steps); without friction it never stops.
     assert np.allclose(ds["share_sliding"].sel(F=1.2), 1.0, rtol=1e-6)
-    assert (ds["regime"].sel(F=1.2) == "stuck").all()
+    assert (regime.sel(F=1.2) == cats.index("stuck")).all()
     assert (ds["share_sliding"].sel(F=0.0) == 0.0).all()
-    assert (ds["regime"].sel(F=0.0) == "back + forth").all()
+    assert (regime.sel(F=0.0) == cats.index("back + forth")).all()
+    import matplotlib
+
+    matplotlib.use("Agg")
+    regime.plot()
     # The command line's map of the same file is the same table.
     path = tmp_path / "coulomb.toml"
     path.write_text(COULOMB)

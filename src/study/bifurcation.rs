@@ -17,7 +17,7 @@ use crate::io::export::{num, Table, WriteError};
 use crate::io::output::{Command, OutDir, RunInfo};
 use crate::io::plot::{axes, err, save, titles, Drawn, Figure, Raster, FONT};
 use crate::io::style::{label, palette, symbol, unit, FigureStyle};
-use crate::study::map::fixed_parameters;
+use crate::study::map::{attractor_labels, fixed_parameters, Attractor, ATTRACTOR_TOL};
 use crate::study::setup::{self, Device, Ensemble};
 use crate::study::summary::SpectrumSummary;
 use plotters::coord::types::RangedCoordf64;
@@ -288,6 +288,81 @@ fn ic_colour(ic: usize) -> RGBColor {
     IC_COLOURS[ic % IC_COLOURS.len()]
 }
 
+/// Where a point of a diagram with several initial states lands, among
+/// the attractors its value's initial states reach (told apart as a basin
+/// map tells them, by period and extrema).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Landing {
+    /// Every initial state of its value lands on this one attractor.
+    Shared,
+    /// The k-th (from 0, in the order of the initial states) of several
+    /// attractors that coexist at its value.
+    Among(u32),
+    /// It diverged, or its attractor is one more than can be labelled.
+    Apart,
+}
+
+/// The colour of [`Landing::Shared`]; each of several attractors takes
+/// one of the first [`AMONG`] initial-state colours (none of them black).
+const SHARED_COLOUR: RGBColor = palette::BLACK;
+const AMONG: usize = 6;
+
+fn among_colour(k: usize) -> RGBColor {
+    IC_COLOURS[k % AMONG]
+}
+
+/// Each point's landing, and whether it is the first point of its
+/// attractor at its value: the one drawn, so that initial states that
+/// land together are drawn once and none paints over another.
+pub(crate) fn landings(points: &[Point]) -> Vec<(Landing, bool)> {
+    let mut out = vec![(Landing::Apart, true); points.len()];
+    let mut start = 0;
+    while start < points.len() {
+        let value = points[start].value;
+        let end = (start..points.len())
+            .find(|&k| points[k].value != value)
+            .unwrap_or(points.len());
+        let obs: Vec<Observables> = points[start..end].iter().map(|p| p.observables).collect();
+        let labels = attractor_labels(&obs, ATTRACTOR_TOL, AMONG);
+        let distinct = {
+            let mut names: Vec<String> = labels.iter().map(Attractor::name).collect();
+            names.sort();
+            names.dedup();
+            names.len()
+        };
+        let mut seen = Vec::new();
+        for (i, a) in labels.iter().enumerate() {
+            let first = !seen.contains(a);
+            seen.push(*a);
+            out[start + i] = match a {
+                Attractor::Label(_) if distinct == 1 => (Landing::Shared, first),
+                Attractor::Label(k) => (Landing::Among(*k), first),
+                _ => (Landing::Apart, true),
+            };
+        }
+        start = end;
+    }
+    out
+}
+
+/// The colour each point is drawn in, or `None` for a point that lands
+/// where an earlier initial state of its value already did: with one
+/// initial state its own colour; with several its [`Landing`]'s.
+fn shades(points: &[Point], ics: usize) -> Vec<Option<RGBColor>> {
+    if ics <= 1 {
+        return points.iter().map(|p| Some(ic_colour(p.ic))).collect();
+    }
+    landings(points)
+        .into_iter()
+        .map(|(landing, first)| match landing {
+            _ if !first => None,
+            Landing::Shared => Some(SHARED_COLOUR),
+            Landing::Among(k) => Some(among_colour(k as usize)),
+            Landing::Apart => Some(palette::GREY),
+        })
+        .collect()
+}
+
 /// What panels (c) and (d) show.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct PanelChoice {
@@ -359,9 +434,18 @@ impl Figure for Diagram {
         let rows = self.rows();
         let points = &self.points;
         let mut root = titles(root, style, &self.title, &self.subtitle)?;
+        let shades = shades(points, ics);
         if ics > 1 {
             let (legend, rest) = root.split_vertically(style.pt(12.0));
-            ic_legend(&legend, style, ics)?;
+            let among = landings(points)
+                .iter()
+                .filter_map(|(l, _)| match l {
+                    Landing::Among(k) => Some(*k as usize + 1),
+                    _ => None,
+                })
+                .max()
+                .unwrap_or(0);
+            landing_legend(&legend, style, ics, among)?;
             root = rest;
         }
         let panels = root.split_evenly((rows, 1));
@@ -422,18 +506,19 @@ impl Figure for Diagram {
             match k {
                 0 => {
                     let half = 0.5 * (axis.end - axis.start) / (axis.count.max(2) - 1) as f64;
-                    let alpha = if ics > 1 { 0.55 } else { 1.0 };
-                    stick_panel(&mut chart, points, (period, half.abs(), alpha))?
+                    stick_panel(&mut chart, points, &shades, (period, half.abs()))?
                 }
-                1 => dots(&mut chart, points, radius, |p| vec![p.observables.duty])?,
-                2 => dots(&mut chart, points, radius, |p| {
+                1 => dots(&mut chart, points, &shades, radius, |p| {
+                    vec![p.observables.duty]
+                })?,
+                2 => dots(&mut chart, points, &shades, radius, |p| {
                     p.record
                         .strobe
                         .iter()
                         .map(|x| x[choice.strobe_var])
                         .collect()
                 })?,
-                3 => dots(&mut chart, points, radius, |p| {
+                3 => dots(&mut chart, points, &shades, radius, |p| {
                     p.record
                         .sigma_hits
                         .iter()
@@ -442,7 +527,7 @@ impl Figure for Diagram {
                 })?,
                 _ => {
                     zero_line(&mut chart, &xr)?;
-                    dots(&mut chart, points, radius, |p| {
+                    dots(&mut chart, points, &shades, radius, |p| {
                         vec![p.observables.exponent(0)]
                     })?
                 }
@@ -457,16 +542,18 @@ type Panel<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoor
 
 /// Panel (a): each value's stick phases within the period, as a band
 /// one value wide (the whole period where the regime is permanent stick; a
-/// phase that wraps around t = T in two pieces), translucent where there
-/// are several initial states, so none hides another.
+/// phase that wraps around t = T in two pieces), in each point's shade
+/// ([`shades`]: initial states that land together are drawn once).
 fn stick_panel<DB: DrawingBackend>(
     chart: &mut Panel<DB>,
     points: &[Point],
-    (period, half, alpha): (f64, f64, f64),
+    shades: &[Option<RGBColor>],
+    (period, half): (f64, f64),
 ) -> Drawn {
     let mut bands = Vec::new();
-    for p in points {
-        let c = ic_colour(p.ic).mix(alpha);
+    for (p, shade) in points.iter().zip(shades) {
+        let Some(c) = shade else { continue };
+        let c = c.mix(1.0);
         let mut band = |a: f64, b: f64| {
             bands.push(Rectangle::new(
                 [(p.value - half, a), (p.value + half, b)],
@@ -491,17 +578,25 @@ fn stick_panel<DB: DrawingBackend>(
 }
 
 /// Panels (b) to (e): a value per point (its duty, its λ₁) or several (its
-/// stroboscopic or Σ-section points), as translucent dots above it.
+/// stroboscopic or Σ-section points), as translucent dots above it in its
+/// shade; a point whose attractor an earlier initial state drew is not
+/// drawn again.
 fn dots<DB: DrawingBackend>(
     chart: &mut Panel<DB>,
     points: &[Point],
+    shades: &[Option<RGBColor>],
     radius: u32,
     values: impl Fn(&Point) -> Vec<f64>,
 ) -> Drawn {
     chart
-        .draw_series(points.iter().flat_map(|p| {
-            let c = ic_colour(p.ic).mix(0.55);
-            values(p)
+        .draw_series(points.iter().zip(shades).flat_map(|(p, shade)| {
+            let c = shade.unwrap_or(palette::GREY).mix(0.55);
+            let values = if shade.is_some() {
+                values(p)
+            } else {
+                Vec::new()
+            };
+            values
                 .into_iter()
                 .filter(|v| v.is_finite())
                 .map(move |v| Circle::new((p.value, v), radius, c.filled()))
@@ -510,18 +605,30 @@ fn dots<DB: DrawingBackend>(
     Ok(())
 }
 
-/// The legend of the initial states, one row under the titles.
-fn ic_legend<DB: DrawingBackend>(
+/// The legend of where the initial states land, one row under the
+/// titles: one attractor that all `ics` reach, then each of the `among`
+/// attractors that coexist where several do.
+fn landing_legend<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     style: &FigureStyle,
     ics: usize,
+    among: usize,
 ) -> Drawn {
     let text = TextStyle::from((FONT, style.pt(8.0)).into_font());
     let r = style.pt(2.5) as i32;
     let mut x = style.pt(40.0) as i32;
-    for ic in 0..ics {
-        let name = format!("initial state {ic}");
-        area.draw(&Circle::new((x, r * 2), r as u32, ic_colour(ic).filled()))
+    let mut entries = vec![(format!("all {ics} initial states agree"), SHARED_COLOUR)];
+    for k in 0..among.min(AMONG) {
+        let name = match k {
+            0 => "coexisting: 1st".to_string(),
+            1 => "2nd".to_string(),
+            2 => "3rd".to_string(),
+            k => format!("{}th", k + 1),
+        };
+        entries.push((name, among_colour(k)));
+    }
+    for (name, colour) in entries {
+        area.draw(&Circle::new((x, r * 2), r as u32, colour.filled()))
             .map_err(err)?;
         area.draw(&Text::new(name.clone(), (x + 2 * r, r / 2), text.clone()))
             .map_err(err)?;
@@ -558,4 +665,59 @@ pub(crate) fn diagram_title(
         format!("sliding bifurcation along {}", symbol(&axis.name)),
         fixed_parameters(base, &[&axis.name], backlash),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A point at `value` of initial state `ic`, on the orbit of `period`
+    /// whose x1 peaks at `x1_max`.
+    fn point(value: f64, ic: usize, period: u32, x1_max: f64) -> Point {
+        Point {
+            value,
+            ic,
+            observables: crate::study::map::orbit(period, x1_max),
+            record: InstanceRecord::default(),
+        }
+    }
+
+    /// Where every initial state of a value agrees, its points are one
+    /// attractor, drawn once; where they split, each attractor has its own
+    /// colour, drawn once, so that "all agree" and "only one lands here"
+    /// differ on the page.
+    #[test]
+    fn initial_states_are_coloured_by_where_they_land() {
+        let points = [
+            point(1.0, 0, 1, 1.0),
+            point(1.0, 1, 1, 1.0 + 1e-4),
+            point(1.0, 2, 1, 1.0),
+            point(2.0, 0, 1, 1.0),
+            point(2.0, 1, 2, 1.0),
+            point(2.0, 2, 1, 1.0),
+        ];
+        use Landing::*;
+        assert_eq!(
+            landings(&points),
+            [
+                (Shared, true),
+                (Shared, false),
+                (Shared, false),
+                (Among(0), true),
+                (Among(1), true),
+                (Among(0), false),
+            ]
+        );
+        let drawn = shades(&points, 3);
+        assert_eq!(drawn[0], Some(SHARED_COLOUR));
+        assert_eq!(drawn[1..3], [None, None]);
+        assert_eq!(
+            drawn[3..],
+            [Some(among_colour(0)), Some(among_colour(1)), None]
+        );
+        assert!((0..AMONG).all(|k| among_colour(k) != SHARED_COLOUR));
+        // One initial state: every point drawn, in its initial state's colour.
+        let single = shades(&points[..1], 1);
+        assert_eq!(single, [Some(ic_colour(0))]);
+    }
 }

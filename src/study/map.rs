@@ -61,6 +61,10 @@ pub(crate) fn subtitle(grid: &Grid, backlash: crate::core::model::Backlash) -> S
     fixed_parameters(&grid.base, &[&grid.x.name, &grid.y.name], backlash)
 }
 
+/// Two instances land on the same attractor when their periods agree and
+/// their extrema agree to this relative tolerance (by default).
+pub(crate) const ATTRACTOR_TOL: f64 = 1e-2;
+
 /// The attractor an instance of a basin map lands on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Attractor {
@@ -484,28 +488,30 @@ pub(crate) fn lyapunov_views(obs: &[Observables]) -> [MapView; 2] {
     ]
 }
 
+/// An orbit of `period` whose x1 peaks at `x1_max`, for the tests that
+/// tell attractors apart.
+#[cfg(test)]
+pub(crate) fn orbit(period: u32, x1_max: f64) -> Observables {
+    Observables {
+        duty: 0.5,
+        stick_per_period: 1.0,
+        cross_per_period: 0.0,
+        period,
+        regime: Regime::StickSlip,
+        x1_min: -1.0,
+        x1_max,
+        x2_min: 9.0,
+        x2_max: 10.0,
+        x3_min: 8.0,
+        x3_max: 10.0,
+        flags: crate::core::observe::Flags::default(),
+        lyapunov: None,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::core::observe::Flags;
-
-    fn orbit(period: u32, x1_max: f64) -> Observables {
-        Observables {
-            duty: 0.5,
-            stick_per_period: 1.0,
-            cross_per_period: 0.0,
-            period,
-            regime: Regime::StickSlip,
-            x1_min: -1.0,
-            x1_max,
-            x2_min: 9.0,
-            x2_max: 10.0,
-            x3_min: 8.0,
-            x3_max: 10.0,
-            flags: Flags::default(),
-            lyapunov: None,
-        }
-    }
 
     #[test]
     fn attractors_are_told_by_period_and_extrema() {

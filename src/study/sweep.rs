@@ -217,7 +217,9 @@ impl SweepConfig {
             }
             return Ok(None);
         }
-        let tol = self.attractor_tol.unwrap_or(1e-2);
+        let tol = self
+            .attractor_tol
+            .unwrap_or(crate::study::map::ATTRACTOR_TOL);
         if !(tol.is_finite() && tol > 0.0) {
             return Err(Error::setting(
                 "attractor_tol",

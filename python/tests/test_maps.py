@@ -213,6 +213,7 @@ def test_the_datasets_variables_and_coordinates_carry_cf_names_and_units():
     assert ds["f0"].attrs["units"] == "1/s²"
     assert ds["duty"].attrs["long_name"] == "share of the window in stick"
     assert "units" not in ds["duty"].attrs
-    assert ds["x1_max"].attrs == {"long_name": "largest of x₁ over the window", "units": "rad"}
+    # x₁ is the relative angle in units of the half backlash: no unit.
+    assert ds["x1_max"].attrs == {"long_name": "largest of x₁ over the window"}
     assert ds["regime"].attrs["long_name"] == "regime over the window"
     assert ds["regime"].attrs["flag_meanings"].split() == ds["regime"].attrs["categories"]

@@ -173,8 +173,10 @@ fn subscript(d: char) -> char {
     char::from_u32('₀' as u32 + d.to_digit(10).unwrap_or(0)).unwrap_or(d)
 }
 
-/// The unit of a parameter (the model's dimensions; the time unit is the
-/// model's, so 1/s here is per unit time), or of a state component.
+/// The unit of a parameter (the model's dimensions, as the book's model
+/// page gives them; the time unit is the model's, so 1/s here is per unit
+/// time), or of a state component: x₁, the relative angle in units of the
+/// half backlash, has none.
 pub(crate) fn unit(name: &str) -> Option<&'static str> {
     Some(match name {
         "alpha" => "1/rad",
@@ -185,7 +187,6 @@ pub(crate) fn unit(name: &str) -> Option<&'static str> {
         "rl" => "m",
         "v" => "m/s",
         "omega" | "x2" | "x3" | "x2_0" | "x3_0" => "rad/s",
-        "x1" | "x1_0" => "rad",
         "lyap1" | "lyap2" | "lyap3" | "lambda1" => "1/s",
         "t" => "s",
         _ => return None,
@@ -414,6 +415,29 @@ mod tests {
         }
         assert_eq!(label("fs"), "fₛ (1/s²)");
         assert_eq!(label("duty"), "duty");
+    }
+
+    /// Every unit a figure writes is the one the book's model page gives:
+    /// each parameter's dimension in its table, and the states' in its
+    /// text (x₁ dimensionless, x₂ and x₃ angular speeds).
+    #[test]
+    fn units_are_the_model_pages() {
+        let page = include_str!("../../docs/model.md");
+        let mut rows = 0;
+        for line in page.lines().filter(|l| l.starts_with("| `")) {
+            let cells: Vec<&str> = line.split('|').map(str::trim).collect();
+            let (name, dimension) = (cells[1].trim_matches('`'), cells[4]);
+            assert_eq!(unit(name), Some(dimension), "{name}");
+            rows += 1;
+        }
+        assert_eq!(rows, 15, "the model page's parameter table");
+        assert!(page.contains("x₁ is dimensionless, x₂ and x₃ are angular"));
+        assert_eq!(unit("x1"), None);
+        assert_eq!(unit("x1_0"), None);
+        assert_eq!(label("x1"), "x₁");
+        for x in ["x2", "x3", "x2_0", "x3_0"] {
+            assert_eq!(unit(x), Some("rad/s"), "{x}");
+        }
     }
 
     #[test]

@@ -735,16 +735,20 @@ impl HeatScale {
             (true, false) => pad_range(lo, hi, 0.0),
             (false, _) => pad_range(lo - 0.5, lo + 0.5, 0.0),
         };
+        // The bar, then its ticks and its title to its right: nothing
+        // stands between the map and the bar, and no tick touches it.
         let mut bar = ChartBuilder::on(side)
             .margin_top(style.pt(16.0))
             .margin_bottom(style.pt(24.0))
-            .margin_right(style.pt(40.0))
-            .y_label_area_size(style.pt(30.0))
+            .margin_left(style.pt(16.0))
+            .margin_right(style.pt(4.0))
+            .right_y_label_area_size(style.pt(40.0))
             .build_cartesian_2d(0.0..1.0, lo..hi)
             .map_err(err)?;
         bar.configure_mesh()
             .disable_mesh()
             .disable_x_axis()
+            .set_tick_mark_size(LabelAreaPosition::Right, style.pt(3.0) as i32)
             .y_desc(label)
             .axis_desc_style((FONT, style.pt(9.0)))
             .label_style((FONT, style.pt(8.0)))

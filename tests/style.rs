@@ -346,3 +346,80 @@ fn a_map_drawn_in_both_formats_merges_again() {
         assert!(out.join(name).is_file(), "{name}");
     }
 }
+
+/// A colour bar stands clear of its map: nothing is written between the
+/// map and the bar, its ticks stand to its right with a gap for their
+/// marks, its title to the right of its ticks, and no text leaves the
+/// figure.
+#[test]
+fn a_colour_bars_ticks_and_title_stand_to_its_right() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("map");
+    svg_run(
+        &[
+            "sweep",
+            "--x",
+            "fs=0:3:12",
+            "--y",
+            "f0=2:5:8",
+            "--transient",
+            "6",
+            "--window",
+            "3",
+        ],
+        &out,
+    );
+    let svg = std::fs::read_to_string(out.join("duty.svg")).unwrap();
+    let doc = roxmltree::Document::parse(&svg).unwrap();
+    let number = |n: roxmltree::Node, a: &str| n.attribute(a).unwrap().parse::<f64>().unwrap();
+    let width = number(doc.root_element(), "width");
+    // The map's raster, then the bar's: the two images, left to right.
+    let mut images: Vec<(f64, f64)> = doc
+        .descendants()
+        .filter(|n| n.tag_name().name() == "image")
+        .map(|n| (number(n, "x"), number(n, "x") + number(n, "width")))
+        .collect();
+    images.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let [map, bar] = images[..] else {
+        panic!("duty.svg has {} images, not a map and a bar", images.len());
+    };
+    let texts: Vec<(f64, String)> = doc
+        .descendants()
+        .filter(|n| n.tag_name().name() == "text")
+        .map(|n| {
+            (
+                number(n, "x"),
+                n.text().unwrap_or_default().trim().to_string(),
+            )
+        })
+        .collect();
+    for (x, t) in &texts {
+        assert!(
+            !(*x > map.1 && *x < bar.0),
+            "'{t}' at x = {x} stands between the map (to {}) and its bar (from {})",
+            map.1,
+            bar.0
+        );
+        assert!(
+            *x < width,
+            "'{t}' at x = {x} is outside the figure ({width} wide)"
+        );
+    }
+    let ticks: Vec<f64> = texts
+        .iter()
+        .filter(|(x, t)| *x > bar.1 && t.replace('−', "-").parse::<f64>().is_ok())
+        .map(|(x, _)| *x)
+        .collect();
+    assert!(ticks.len() >= 3, "the bar's ticks: {texts:?}");
+    let gap = ticks.iter().fold(f64::INFINITY, |m, &x| m.min(x - bar.1));
+    assert!(gap >= 8.0, "a tick label {gap} px from the bar");
+    let title = texts
+        .iter()
+        .find(|(_, t)| t == "duty")
+        .expect("the bar's title");
+    assert!(
+        ticks.iter().all(|&x| x < title.0),
+        "the title at {} before a tick",
+        title.0
+    );
+}

@@ -423,3 +423,31 @@ fn a_colour_bars_ticks_and_title_stand_to_its_right() {
         title.0
     );
 }
+
+/// No legend entry nests parentheses: a class's name and its share read
+/// "periodic, k ≤ 16 (100 %)", not "periodic (k ≤ 16) (100 %)".
+#[test]
+fn legend_entries_hold_one_parenthesis() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("map");
+    svg_run(
+        &[
+            "sweep",
+            "--lyapunov",
+            "--x",
+            "fs=0:3:6",
+            "--y",
+            "f0=2:5:4",
+            "--transient",
+            "6",
+            "--window",
+            "3",
+        ],
+        &out,
+    );
+    for svg in svgs(&out) {
+        for t in texts(&svg) {
+            assert!(!t.contains(") ("), "{}: '{t}'", svg.display());
+        }
+    }
+}

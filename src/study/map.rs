@@ -421,7 +421,7 @@ pub(crate) fn draw_maps(
 
 /// The dynamics map's classes, in [`crate::core::spectrum::Dynamics::NAMES`] order.
 pub(crate) const DYNAMICS_COLOURS: [(&str, RGBColor); 5] = [
-    ("periodic (k ≤ 16)", palette::BLUE),
+    ("periodic, k ≤ 16", palette::BLUE),
     ("longer period", palette::ORANGE),
     ("quasi-periodic", palette::GREEN),
     ("chaotic", palette::VERMILION),

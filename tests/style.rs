@@ -372,7 +372,16 @@ fn a_colour_bars_ticks_and_title_stand_to_its_right() {
     let svg = std::fs::read_to_string(out.join("duty.svg")).unwrap();
     let doc = roxmltree::Document::parse(&svg).unwrap();
     let number = |n: roxmltree::Node, a: &str| n.attribute(a).unwrap().parse::<f64>().unwrap();
-    let width = number(doc.root_element(), "width");
+    // In pixels: the viewBox (the width itself is in inches).
+    let width: f64 = doc
+        .root_element()
+        .attribute("viewBox")
+        .unwrap()
+        .split(' ')
+        .nth(2)
+        .unwrap()
+        .parse()
+        .unwrap();
     // The map's raster, then the bar's: the two images, left to right.
     let mut images: Vec<(f64, f64)> = doc
         .descendants()
@@ -449,5 +458,56 @@ fn legend_entries_hold_one_parenthesis() {
         for t in texts(&svg) {
             assert!(!t.contains(") ("), "{}: '{t}'", svg.display());
         }
+    }
+}
+
+/// An SVG is sized in print units: its width in inches at 300 dpi (3.5 in,
+/// a journal column, by default), its viewBox in pixels.
+#[test]
+fn svgs_are_sized_in_inches() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("map");
+    svg_run(
+        &[
+            "sweep",
+            "--x",
+            "fs=0:3:6",
+            "--y",
+            "f0=2:5:4",
+            "--transient",
+            "6",
+            "--window",
+            "3",
+        ],
+        &out,
+    );
+    let figures = svgs(&out);
+    assert!(!figures.is_empty());
+    for svg in figures {
+        let text = std::fs::read_to_string(&svg).unwrap();
+        let doc = roxmltree::Document::parse(&text).unwrap();
+        let root = doc.root_element();
+        let (width, height) = (
+            root.attribute("width").unwrap(),
+            root.attribute("height").unwrap(),
+        );
+        let view: Vec<f64> = root
+            .attribute("viewBox")
+            .unwrap()
+            .split(' ')
+            .map(|v| v.parse().unwrap())
+            .collect();
+        assert_eq!(width, "3.5in", "{}", svg.display());
+        let inches: f64 = height
+            .strip_suffix("in")
+            .expect("a height in inches")
+            .parse()
+            .unwrap();
+        assert!(
+            (inches * 300.0 - view[3]).abs() < 0.5,
+            "{height} for {} px",
+            view[3]
+        );
+        assert_eq!(view[2], 1050.0);
     }
 }

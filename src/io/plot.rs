@@ -230,7 +230,23 @@ fn render<F: Figure>(
         ));
     }
     text.insert_str(at, &images);
-    Ok(Drawing::Svg(text))
+    Ok(Drawing::Svg(physical_size(&text, size)))
+}
+
+/// An SVG's `width` and `height` in inches at [`FigureStyle::DPI`] (its
+/// `viewBox` stays in pixels), so that a journal's tools place it at its
+/// print size: `width="3.5in"` for a 1050-pixel column.
+fn physical_size(svg: &str, (w, h): (u32, u32)) -> String {
+    let inches = |px: u32| {
+        let text = format!("{:.3}", px as f64 / FigureStyle::DPI);
+        let text = text.trim_end_matches('0').trim_end_matches('.');
+        format!("{text}in")
+    };
+    svg.replacen(
+        &format!("<svg width=\"{w}\" height=\"{h}\""),
+        &format!("<svg width=\"{}\" height=\"{}\"", inches(w), inches(h)),
+        1,
+    )
 }
 
 /// RGB pixels as PNG bytes, with the settings of plotters' own encoder

@@ -433,27 +433,23 @@ fn a_colour_bars_ticks_and_title_stand_to_its_right() {
     );
 }
 
+/// A 6 × 4 map over a short horizon, its figures as SVG, with `extra`
+/// flags; its folder (which lives as long as the first value).
+fn tiny_svg_map(extra: &[&str]) -> (tempfile::TempDir, std::path::PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("map");
+    let mut args = vec!["sweep", "--x", "fs=0:3:6", "--y", "f0=2:5:4"];
+    args.extend(["--transient", "6", "--window", "3"]);
+    args.extend(extra);
+    svg_run(&args, &out);
+    (dir, out)
+}
+
 /// No legend entry nests parentheses: a class's name and its share read
 /// "periodic, k ≤ 16 (100 %)", not "periodic (k ≤ 16) (100 %)".
 #[test]
 fn legend_entries_hold_one_parenthesis() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("map");
-    svg_run(
-        &[
-            "sweep",
-            "--lyapunov",
-            "--x",
-            "fs=0:3:6",
-            "--y",
-            "f0=2:5:4",
-            "--transient",
-            "6",
-            "--window",
-            "3",
-        ],
-        &out,
-    );
+    let (_dir, out) = tiny_svg_map(&["--lyapunov"]);
     for svg in svgs(&out) {
         for t in texts(&svg) {
             assert!(!t.contains(") ("), "{}: '{t}'", svg.display());
@@ -465,22 +461,7 @@ fn legend_entries_hold_one_parenthesis() {
 /// a journal column, by default), its viewBox in pixels.
 #[test]
 fn svgs_are_sized_in_inches() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("map");
-    svg_run(
-        &[
-            "sweep",
-            "--x",
-            "fs=0:3:6",
-            "--y",
-            "f0=2:5:4",
-            "--transient",
-            "6",
-            "--window",
-            "3",
-        ],
-        &out,
-    );
+    let (_dir, out) = tiny_svg_map(&[]);
     let figures = svgs(&out);
     assert!(!figures.is_empty());
     for svg in figures {

@@ -492,3 +492,31 @@ fn svgs_are_sized_in_inches() {
         assert_eq!(view[2], 1050.0);
     }
 }
+
+/// The phase portrait names its free flight and its stick in a legend, and
+/// its section labels x₁(nT) without a unit (x₁ has none).
+#[test]
+fn the_phase_portrait_has_its_legend_and_units() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("trace");
+    svg_run(
+        &[
+            "trace",
+            "--t-end",
+            "12.566370614359172",
+            "--transient",
+            "6.283185307179586",
+        ],
+        &out,
+    );
+    let texts = texts(&out.join("phase.svg"));
+    for want in ["stick", "free flight", "x₁(nT)", "x₂(nT) (rad/s)"] {
+        assert!(texts.iter().any(|t| t == want), "no '{want}' in {texts:?}");
+    }
+    assert!(
+        !texts
+            .iter()
+            .any(|t| t.starts_with("x₁") && t.contains("rad")),
+        "{texts:?}"
+    );
+}

@@ -459,28 +459,44 @@ impl Figure for PhaseFigure {
                 (FONT, style.pt(8.0)).into_font(),
             )))
             .map_err(err)?;
-        // The orbit in runs of one kind: free flight in blue, stick in vermilion.
+        // The orbit in runs of one kind: free flight in blue, stick in
+        // vermilion, each named once in the legend.
         let line = style.pt(0.8);
+        let mut named = [false; 2];
         for run in self.orbit.chunk_by(|a, b| a.1 == b.1) {
-            let colour = if run[0].1 {
-                palette::VERMILION
+            let (colour, name) = if run[0].1 {
+                (palette::VERMILION, "stick")
             } else {
-                palette::BLUE
+                (palette::BLUE, "free flight")
             };
-            phase
+            let series = phase
                 .draw_series(LineSeries::new(
                     run.iter().map(|p| (p.0[1], p.0[2])),
                     colour.stroke_width(line),
                 ))
                 .map_err(err)?;
+            if !std::mem::replace(&mut named[run[0].1 as usize], true) {
+                let w = style.pt(5.0) as i32;
+                series.label(name).legend(move |(x, y)| {
+                    PathElement::new([(x, y), (x + w, y)], colour.stroke_width(line))
+                });
+            }
         }
+        phase
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .label_font((FONT, style.pt(7.0)))
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK.mix(0.3))
+            .draw()
+            .map_err(err)?;
         let x1n = padded_range(self.section.iter().map(|p| p.0));
         let x2n = padded_range(self.section.iter().map(|p| p.1));
         let mut section = panel(&right, style, "(b) stroboscopic section", x1n, x2n)?;
         axes(
             &mut section,
             style,
-            (Some("x₁(nT) (rad)"), "x₂(nT) (rad/s)"),
+            (Some(&strobe_label("x1")), &strobe_label("x2")),
             (4, 5),
         )?;
         let r = style.pt(1.2);
@@ -492,6 +508,16 @@ impl Figure for PhaseFigure {
             )
             .map_err(err)?;
         Ok(())
+    }
+}
+
+/// The axis label of a stroboscopic point's component, `x₁(nT)`, with
+/// the component's unit where it has one (`x₂(nT) (rad/s)`).
+fn strobe_label(name: &str) -> String {
+    let strobed = format!("{}(nT)", crate::io::style::symbol(name));
+    match crate::io::style::unit(name) {
+        Some(u) => format!("{strobed} ({u})"),
+        None => strobed,
     }
 }
 

@@ -877,6 +877,9 @@ pub struct TileStore<C: TileConfig = MapConfig> {
     dir: PathBuf,
     pub manifest: Manifest<C>,
     tiling: Tiling,
+    /// The columns of every part ([`TileConfig::part_columns`], taken
+    /// once: a model's are read from its text).
+    columns: Vec<(String, Kind)>,
 }
 
 impl<C: TileConfig> TileStore<C> {
@@ -907,6 +910,7 @@ impl<C: TileConfig> TileStore<C> {
         let mut store = Self {
             dir: dir.to_path_buf(),
             tiling: config.tiling(),
+            columns: config.part_columns(),
             manifest,
         };
         let found = match found {
@@ -1006,6 +1010,7 @@ impl<C: TileConfig> TileStore<C> {
         Ok(Self {
             dir: dir.to_path_buf(),
             tiling: manifest.config.tiling(),
+            columns: manifest.config.part_columns(),
             manifest,
         })
     }
@@ -1115,7 +1120,7 @@ impl<C: TileConfig> TileStore<C> {
     ) -> Result<(), TileError> {
         let mut meta = self.metadata();
         meta.push((TILE_KEY.into(), t.to_string()));
-        let columns = self.config().part_columns();
+        let columns = &self.columns;
         let kinds: Vec<(&str, Kind)> = columns.iter().map(|(n, k)| (n.as_str(), *k)).collect();
         let mut table = ParquetTable::create(&self.part(t), &kinds, &meta)?;
         let mut cells = Vec::new();
@@ -1152,7 +1157,7 @@ impl<C: TileConfig> TileStore<C> {
             why,
         };
         let cells = self.tiling.cells(t);
-        let columns = self.config().part_columns();
+        let columns = &self.columns;
         let kinds: Vec<(&str, Kind)> = columns.iter().map(|(n, k)| (n.as_str(), *k)).collect();
         // Every value at most 8 bytes, and room for the footer.
         let cap = (cells.len() * columns.len() * 16 + (1 << 20)) as u64;
@@ -1255,7 +1260,7 @@ impl TileStore<MapConfig> {
 
     /// Writes tile `t`'s observables (in [`Tiling::cells`] order) as its part.
     pub(crate) fn write(&self, t: usize, obs: &[Observables]) -> Result<(), TileError> {
-        let config = self.config().clone();
+        let config = self.config();
         self.write_rows(t, |k, i, out| {
             let (ix, iy, p) = config.grid.instance(k);
             out.extend(map_cells(

@@ -579,24 +579,35 @@ pub fn map(config: &ModelMapConfig, progress: &dyn Progress) -> Result<ModelMapR
         if !config.overwrite {
             keeps_another(config)?;
         }
+        // Only regular files its run.json lists go; anything else (another
+        // file, a link, a folder where a listed file was) is the user's.
         let listed: Vec<PathBuf> = r.files.iter().map(PathBuf::from).collect();
         let others: Vec<String> = std::fs::read_dir(&config.out)
             .map_err(|e| Error::Conflict(format!("{} cannot be read: {e}", config.out.display())))?
             .flatten()
             .map(|e| PathBuf::from(e.file_name()))
-            .filter(|name| name != Path::new(RECORD) && !listed.contains(name))
+            .filter(|name| {
+                let regular = matches!(
+                    crate::io::disk::Entry::at(&config.out.join(name)),
+                    crate::io::disk::Entry::File { .. }
+                );
+                !regular || (name != Path::new(RECORD) && !listed.contains(name))
+            })
             .map(|name| name.display().to_string())
             .collect();
         if !others.is_empty() {
             return Err(Error::Conflict(format!(
-                "{} holds a model map written whole by an earlier slidemap, and files its run.json does not list ({}); nothing in it was changed: move them out, or choose another output folder",
+                "{} holds a model map written whole by an earlier slidemap, and entries that are not the regular files its run.json lists ({}); nothing in it was changed: move them out, or choose another output folder",
                 config.out.display(),
                 others.join(", ")
             )));
         }
         for f in listed.into_iter().chain([PathBuf::from(RECORD)]) {
             let path = config.out.join(f);
-            if path.is_file() {
+            if matches!(
+                crate::io::disk::Entry::at(&path),
+                crate::io::disk::Entry::File { .. }
+            ) {
                 std::fs::remove_file(&path).map_err(|e| {
                     Error::Conflict(format!("{} cannot be removed: {e}", path.display()))
                 })?;

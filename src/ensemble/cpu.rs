@@ -200,6 +200,16 @@ pub(crate) fn with_simd<T>(f: impl FnOnce() -> T) -> T {
 }
 
 /// Which instruction set the block loop runs with.
+/// The target features of the copy the block loop runs (as rustc's
+/// `-C target-feature` takes them), for a model's compiled tapes to match.
+pub(crate) fn simd_features() -> &'static str {
+    match simd() {
+        Simd::Avx512 => "avx512f,avx512vl,avx512dq,avx512bw,avx2,fma",
+        Simd::Avx2 => "avx2,fma",
+        Simd::Baseline => "",
+    }
+}
+
 pub(crate) fn simd_level() -> &'static str {
     simd().name()
 }

@@ -118,6 +118,9 @@ impl ModelJob<'_> {
         if self.params.is_empty() {
             return Err(BackendError::NoInstances);
         }
+        // The model's hot tapes as machine code where this machine can
+        // compile them (else they are interpreted, to the same results).
+        let _ = self.system.compile(super::cpu::simd_features());
         match self.precision {
             Precision::F32 => self.run_in::<f32>(progress),
             Precision::F64 => self.run_in::<f64>(progress),
@@ -170,7 +173,8 @@ impl ModelJob<'_> {
         let mut x: Vec<[R; LANES]> = (0..n)
             .map(|i| std::array::from_fn(|l| r(x0(l)[i])))
             .collect();
-        let h: [R; LANES] = std::array::from_fn(|l| r(self.steps[lane(l)]));
+        let dt64: [f64; LANES] = std::array::from_fn(|l| self.steps[lane(l)]);
+        let h: [R; LANES] = dt64.map(r);
         let width = 2 * n + STAGE_EXTRA;
         let mut slots = Vec::new();
         let mut stage = vec![[R::ZERO; LANES]; width];
@@ -180,6 +184,8 @@ impl ModelJob<'_> {
         sys.stage_moving(t0, &x, &mut slots, &mut stage);
         let mut side: [Side; LANES] = std::array::from_fn(|l| self.start_side(lane(l)));
         let mut tally: [Tally; LANES] = std::array::from_fn(|_| Tally::default());
+        // Each lane's fixed slots, made when it first goes alone.
+        let mut fixed: [Option<LaneFixed<R>>; LANES] = std::array::from_fn(|_| None);
         // Each lane's tangent basis, the identity at the start, its
         // direction across Σ removed where the lane starts sliding.
         let mut tangents: Vec<(LaneTangent, TangentBasis, Variational)> = Vec::new();
@@ -214,7 +220,10 @@ impl ModelJob<'_> {
             } else {
                 step % self.strobe_every
             };
-            let t: [R; LANES] = std::array::from_fn(|l| r(phase as f64 * self.steps[lane(l)]));
+            let mut t = [R::ZERO; LANES];
+            for l in 0..LANES {
+                t[l] = r(phase as f64 * dt64[l]);
+            }
             // An autonomous model's step start, for its section crossings.
             if autonomous {
                 start.clone_from(&x);
@@ -246,38 +255,38 @@ impl ModelJob<'_> {
             // Whether a lane went alone (else every live lane's state is y,
             // whose stage is the next first stage).
             let mut alone = false;
+            // Which lanes kept their side's rule over the step, without
+            // branches over the block.
+            let mut kept = [!self.lyapunov; LANES];
+            for (l, k) in kept.iter_mut().enumerate() {
+                let (hv, km, kp) = (stage[2 * n][l], stage[2 * n + 1][l], stage[2 * n + 2][l]);
+                let minus = (side[l] == Side::Minus) & (hv <= R::ZERO);
+                let plus = (side[l] == Side::Plus) & (hv >= R::ZERO);
+                let sliding = (side[l] == Side::Sliding) & (km >= R::ZERO) & (kp <= R::ZERO);
+                *k &= minus | plus | sliding;
+            }
             for l in 0..LANES {
                 if tally[l].diverged {
+                    kept[l] = false;
                     continue;
                 }
-                let (hv, km, kp) = (stage[2 * n][l], stage[2 * n + 1][l], stage[2 * n + 2][l]);
-                let kept = !self.lyapunov
-                    && match side[l] {
-                        Side::Minus => hv <= R::ZERO,
-                        Side::Plus => hv >= R::ZERO,
-                        Side::Sliding => km >= R::ZERO && kp <= R::ZERO,
-                    };
-                if kept {
+                if kept[l] {
                     if in_window {
                         tally[l].shares[side[l] as usize] += h[l].to_f64();
-                    }
-                    for i in 0..n {
-                        x[i][l] = y[i][l];
                     }
                     continue;
                 }
                 // The lane alone, through its events.
                 alone = true;
-                let pl: Vec<R> = p.iter().map(|v| v[l]).collect();
-                let mut lane_slots = Vec::new();
+                let fixed = fixed[l].get_or_insert_with(|| LaneFixed::new(sys, &p, l));
                 let mut xl = [R::ZERO; MAX_STATES];
                 for i in 0..n {
                     xl[i] = x[i][l];
                 }
                 let step_in = LaneStep {
                     sys,
-                    p: &pl,
                     cap: self.event_cap,
+                    real: std::marker::PhantomData,
                     p64: &self.params[lane(l)],
                 };
                 // The whole step on the lane's side, and the stage at its
@@ -307,7 +316,7 @@ impl ModelJob<'_> {
                     side[l],
                     Some(whole),
                     Some(column(&begin)),
-                    &mut lane_slots,
+                    fixed,
                     &mut tally[l],
                     in_window,
                     tangents.get_mut(l).map(|(w, _, v)| Tangent { w, slots: v }),
@@ -329,17 +338,26 @@ impl ModelJob<'_> {
                     }
                 }
             }
+            // The lanes that kept their rule are at the block's step's end.
+            for (xi, yi) in x.iter_mut().zip(&y) {
+                for l in 0..LANES {
+                    xi[l] = if kept[l] { yi[l] } else { xi[l] };
+                }
+            }
             // Every lane's next first stage (a diverged lane's, which
             // stays where it diverged, is not read).
             if alone {
                 sys.stage_moving(t1, &x, &mut slots, &mut stage);
             }
             blend(&stage, &side, n, &mut k1);
+            let mut wild = [false; LANES];
+            for v in &x {
+                for l in 0..LANES {
+                    wild[l] |= !v[l].is_finite() | (Real::abs(v[l]).to_f64() >= RUNAWAY);
+                }
+            }
             for (l, tl) in tally.iter_mut().enumerate() {
-                let wild = x
-                    .iter()
-                    .any(|v| !v[l].is_finite() || Real::abs(v[l]).to_f64() >= RUNAWAY);
-                tl.diverged |= wild;
+                tl.diverged |= wild[l];
                 if !autonomous && in_window && (step + 1) % self.strobe_every == 0 {
                     tl.strobe(x.iter().map(|v| v[l].to_f64()).collect(), self.period_max);
                 }
@@ -472,10 +490,13 @@ fn blend<R: Real, const L: usize>(
 #[inline(always)]
 fn side_field<R: Real>(minus: R, plus: R, km: R, kp: R, side: Side) -> R {
     let sliding = (kp * minus - km * plus) / (kp - km);
-    match side {
-        Side::Minus => minus,
-        Side::Plus => plus,
-        Side::Sliding => sliding,
+    // Selects, not a match, so that a block's loop over its lanes
+    // vectorises.
+    let off = if side == Side::Plus { plus } else { minus };
+    if side == Side::Sliding {
+        sliding
+    } else {
+        off
     }
 }
 
@@ -606,11 +627,35 @@ fn illinois<R: Real, S>(g: impl Fn(R, &mut S) -> R, g0: R, g1: R, scratch: &mut 
 /// One lane's step through its events, in the working precision.
 struct LaneStep<'a, R> {
     sys: &'a System,
-    p: &'a [R],
     cap: u32,
+    real: std::marker::PhantomData<R>,
     /// With a tangent basis: the lane's parameters in f64, where the
     /// tangent is integrated.
     p64: &'a [f64],
+}
+
+/// A lane's slots of the stage and rule tapes, their parameters' part
+/// taken once: the moving parts write only beyond it, so they serve every
+/// step of the lane.
+struct LaneFixed<R> {
+    /// The lane's parameters.
+    p: Vec<R>,
+    stage: Vec<R>,
+    /// Off Σ (h alone), and while sliding (h, K₋, K₊).
+    rule: [Vec<R>; 2],
+}
+
+impl<R: Real + Scalar> LaneFixed<R> {
+    fn new(sys: &System, p: &[[R; LANES]], l: usize) -> Self {
+        let pl: Vec<R> = p.iter().map(|v| v[l]).collect();
+        let mut stage = Vec::new();
+        sys.stage_fixed(&pl, &mut stage);
+        let mut rule = [Vec::new(), Vec::new()];
+        for (sliding, slots) in rule.iter_mut().enumerate() {
+            sys.rule_fixed(sliding == 1, &pl, slots);
+        }
+        LaneFixed { p: pl, stage, rule }
+    }
 }
 
 impl<R: Real + Scalar> LaneStep<'_, R> {
@@ -690,16 +735,16 @@ impl<R: Real + Scalar> LaneStep<'_, R> {
         mut side: Side,
         mut first: Option<Piece<R>>,
         mut start: Option<LaneStage<R>>,
-        slots: &mut Vec<R>,
+        fixed: &mut LaneFixed<R>,
         tally: &mut Tally,
         in_window: bool,
         mut tangent: Option<Tangent>,
     ) -> (LaneState<R>, Side) {
-        self.sys.stage_fixed(self.p, slots);
-        let mut rule = [Vec::new(), Vec::new()];
-        for (sliding, slots) in rule.iter_mut().enumerate() {
-            self.sys.rule_fixed(sliding == 1, self.p, slots);
-        }
+        let LaneFixed {
+            p,
+            stage: slots,
+            rule,
+        } = fixed;
         let n = self.sys.dimension();
         let smallest = dt * R::from_f64(1.0 / 1024.0);
         let (mut remaining, mut piece, mut events) = (dt, dt, 0);
@@ -766,7 +811,7 @@ impl<R: Real + Scalar> LaneStep<'_, R> {
                     );
                     self.breaches(&s, side)[which]
                 };
-                let u = illinois(at, at_start[which], b, &mut rule);
+                let u = illinois(at, at_start[which], b, rule);
                 if u < first.0 {
                     first = (u, which);
                 }
@@ -810,7 +855,7 @@ impl<R: Real + Scalar> LaneStep<'_, R> {
             }
             x = xe;
             if to == Side::Sliding && side != Side::Sliding {
-                self.land_on_sigma(t + part, &mut x, s[2 * n]);
+                self.land_on_sigma(t + part, &mut x, s[2 * n], p);
             }
             side = to;
             (t, remaining) = (t + part, remaining - part);
@@ -871,11 +916,10 @@ impl<R: Real + Scalar> LaneStep<'_, R> {
     }
 
     /// One Newton step along ∇h onto Σ.
-    fn land_on_sigma(&self, t: R, x: &mut LaneState<R>, h: R) {
+    fn land_on_sigma(&self, t: R, x: &mut LaneState<R>, h: R, p: &[R]) {
         let n = self.sys.dimension();
         let mut g = vec![R::ZERO; n + 1];
-        self.sys
-            .gradient_in(t, &x[..n], self.p, &mut Vec::new(), &mut g);
+        self.sys.gradient_in(t, &x[..n], p, &mut Vec::new(), &mut g);
         let norm2 = g[..n].iter().fold(R::ZERO, |a, &v| a + v * v);
         if norm2 > R::ZERO {
             for i in 0..n {

@@ -3,6 +3,7 @@
 //! the graph itself, and a [`Tape`] that evaluates chosen roots in one pass
 //! over any [`Scalar`] (f64, or dual numbers in the tests).
 
+use super::native::{Flavour, BLOCK};
 use std::collections::HashMap;
 
 /// A node's index in its [`Graph`]. Children always have smaller indices
@@ -99,6 +100,9 @@ impl Op {
 
 /// The arithmetic a [`Tape`] needs of its numbers.
 pub trait Scalar: Copy {
+    /// Which compiled code evaluates a tape on this number, if any
+    /// (machine floats, and blocks of [`BLOCK`] of them).
+    const FLAVOUR: Option<Flavour> = None;
     fn constant(v: f64) -> Self;
     fn add(self, o: Self) -> Self;
     fn sub(self, o: Self) -> Self;
@@ -126,59 +130,14 @@ pub trait Scalar: Copy {
     fn select(self, cmp: Cmp, o: Self, then: Self, otherwise: Self) -> Self;
 }
 
-/// The sign function of the model language: -1, 0 or 1 (0 at 0, unlike
-/// Rust's `signum`).
-pub fn sign(v: f64) -> f64 {
-    if v > 0.0 {
-        1.0
-    } else if v < 0.0 {
-        -1.0
-    } else {
-        0.0
-    }
-}
-
-/// sin x and cos x without branches on the lanes: x = k π/2 + r with π/2
-/// in three parts (Cody and Waite), then the Taylor series of sin r and
-/// cos r on |r| ≤ π/4 (the terms the WGSL prelude also takes), and the
-/// quadrant of k.
-#[inline(always)]
-pub fn sin_cos(x: f64) -> (f64, f64) {
-    // Round to nearest by the 1.5 * 2^52 shift: no call to libm's round.
-    const SHIFT: f64 = 6_755_399_441_055_744.0;
-    let k = (x * std::f64::consts::FRAC_2_PI + SHIFT) - SHIFT;
-    let r = ((x - k * 1.570_796_326_734_125_6) - k * 6.077_100_506_303_966e-11)
-        - k * 2.022_266_248_795_950_6e-21;
-    let z = r * r;
-    let s = r + r
-        * z
-        * (-1.0 / 6.0
-            + z * (1.0 / 120.0
-                + z * (-1.0 / 5040.0
-                    + z * (1.0 / 362_880.0
-                        + z * (-1.0 / 39_916_800.0
-                            + z * (1.0 / 6_227_020_800.0 - z / 1_307_674_368_000.0))))));
-    let c = 1.0
-        + z * (-0.5
-            + z * (1.0 / 24.0
-                + z * (-1.0 / 720.0
-                    + z * (1.0 / 40_320.0
-                        + z * (-1.0 / 3_628_800.0
-                            + z * (1.0 / 479_001_600.0
-                                + z * (-1.0 / 87_178_291_200.0 + z / 20_922_789_888_000.0)))))));
-    let q = (k as i64) & 3;
-    let (sin, cos) = if q & 1 == 1 { (c, -s) } else { (s, c) };
-    if q & 2 == 2 {
-        (-sin, -cos)
-    } else {
-        (sin, cos)
-    }
-}
+use super::lane_math::powi;
+pub use super::lane_math::{sign, sin_cos};
 
 /// The model language on a machine float.
 macro_rules! float_scalar {
-    ($t:ty) => {
+    ($t:ty, $lane:expr) => {
         impl Scalar for $t {
+            const FLAVOUR: Option<Flavour> = Some($lane);
             #[inline(always)]
             fn constant(v: f64) -> Self {
                 v as $t
@@ -205,21 +164,7 @@ macro_rules! float_scalar {
             }
             #[inline(always)]
             fn powi(self, n: i32) -> Self {
-                // By squaring, inline (a call to the runtime's powi per lane
-                // costs more than the multiplications).
-                let (mut acc, mut base, mut m) = (1.0, self, n.unsigned_abs());
-                while m > 0 {
-                    if m & 1 == 1 {
-                        acc *= base;
-                    }
-                    base *= base;
-                    m >>= 1;
-                }
-                if n < 0 {
-                    1.0 / acc
-                } else {
-                    acc
-                }
+                powi(self, n, 1.0)
             }
             #[inline(always)]
             fn abs(self) -> Self {
@@ -272,8 +217,8 @@ macro_rules! float_scalar {
         }
     };
 }
-float_scalar!(f32);
-float_scalar!(f64);
+float_scalar!(f32, Flavour::Lane32);
+float_scalar!(f64, Flavour::Lane64);
 
 /// A block of lanes, each operation applied lane by lane: a tape run on
 /// blocks pays its dispatch once for all of them, and each operation's
@@ -298,6 +243,11 @@ fn lanes2<T: Copy, const L: usize>(mut a: [T; L], b: [T; L], f: impl Fn(T, T) ->
 }
 
 impl<T: Scalar, const L: usize> Scalar for [T; L] {
+    const FLAVOUR: Option<Flavour> = match T::FLAVOUR {
+        Some(Flavour::Lane32) if L == BLOCK => Some(Flavour::Block32),
+        Some(Flavour::Lane64) if L == BLOCK => Some(Flavour::Block64),
+        _ => None,
+    };
     #[inline(always)]
     fn constant(v: f64) -> Self {
         [T::constant(v); L]
@@ -795,6 +745,21 @@ impl Tape {
 
     pub fn moving(&self) -> usize {
         self.ops.len() - self.split
+    }
+
+    /// The operations, slot by slot (each reads earlier slots).
+    pub(crate) fn ops(&self) -> &[Op] {
+        &self.ops
+    }
+
+    /// The slots of the values it gives.
+    pub(crate) fn output_slots(&self) -> &[Id] {
+        &self.outputs
+    }
+
+    /// Where the slots that move with t or x begin.
+    pub(crate) fn split(&self) -> usize {
+        self.split
     }
 
     pub fn is_empty(&self) -> bool {

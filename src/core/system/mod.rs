@@ -9,6 +9,8 @@
 pub mod basis;
 pub mod expr;
 pub mod file;
+mod lane_math;
+pub mod native;
 pub mod parse;
 pub mod wgsl;
 
@@ -17,6 +19,7 @@ use expr::{Graph, Id, Tape, Var};
 use file::{check_name, ModelFileError, Place, Raw, Written};
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
+use std::sync::{Arc, OnceLock};
 
 pub use file::MAX_TEXT;
 
@@ -244,7 +247,15 @@ struct Tapes {
     clock: Tape,
     /// What one stage of a fixed step needs: f₋, f₊, h, K₋, K₊.
     stage: Tape,
+    /// The hot tapes compiled ([`System::compile`]), once asked for.
+    native: OnceLock<Result<Arc<native::Library>, String>>,
 }
+
+/// The compiled tapes' places in a [`native::Library`].
+const HOT_STAGE: usize = 0;
+const HOT_LEVEL: usize = 1;
+const HOT_SWITCHING: usize = 2;
+const HOT_VARIATIONAL: usize = 3;
 
 /// Scratch space for evaluating a system's tapes.
 pub type Scratch = Vec<f64>;
@@ -433,6 +444,11 @@ impl System {
         slots: &mut [T],
         out: &mut [T],
     ) {
+        if let Some(Ok(lib)) = self.tapes.native.get() {
+            if lib.run(HOT_VARIATIONAL + side.index(), t, x, slots, out) {
+                return;
+            }
+        }
         self.tapes.variational[side.index()].eval_moving(t, x, slots, out);
     }
 
@@ -453,6 +469,17 @@ impl System {
         slots: &mut [T],
         out: &mut [T],
     ) {
+        if let Some(Ok(lib)) = self.tapes.native.get() {
+            if lib.run(
+                if sliding { HOT_SWITCHING } else { HOT_LEVEL },
+                t,
+                x,
+                slots,
+                out,
+            ) {
+                return;
+            }
+        }
         self.rule_tape(sliding).eval_moving(t, x, slots, out);
     }
 
@@ -484,7 +511,62 @@ impl System {
     /// ... and the rest at each (t, x), with the slots of [`System::stage_fixed`].
     #[inline(always)]
     pub fn stage_moving<T: expr::Scalar>(&self, t: T, x: &[T], slots: &mut [T], out: &mut [T]) {
+        if let Some(Ok(lib)) = self.tapes.native.get() {
+            if lib.run(HOT_STAGE, t, x, slots, out) {
+                return;
+            }
+        }
         self.tapes.stage.eval_moving(t, x, slots, out);
+    }
+
+    /// The hot tapes (the stage, the rules and the variational equations)
+    /// compiled to machine code for the CPU features `features`, once: from
+    /// then on [`System::stage_moving`], [`System::rule_moving`] and
+    /// [`System::variational_moving`] run the compiled code, with the same
+    /// results bit for bit. An error (no rustc) says why the tapes stay
+    /// interpreted.
+    pub fn compile(&self, features: &str) -> Result<&native::Library, &str> {
+        use native::{Flavour, Hot};
+        let lanes = [Flavour::Lane32, Flavour::Lane64];
+        self.tapes
+            .native
+            .get_or_init(|| {
+                if native::turned_off() {
+                    return Err("SLIDEMAP_NATIVE=off".into());
+                }
+                let t = &self.tapes;
+                let mut hot = vec![
+                    Hot {
+                        name: "stage",
+                        tape: &t.stage,
+                        flavours: &Flavour::ALL,
+                    },
+                    Hot {
+                        name: "level",
+                        tape: &t.level,
+                        flavours: &lanes,
+                    },
+                    Hot {
+                        name: "switching",
+                        tape: &t.switching,
+                        flavours: &lanes,
+                    },
+                ];
+                for (tape, name) in
+                    t.variational
+                        .iter()
+                        .zip(["var_minus", "var_plus", "var_sliding"])
+                {
+                    hot.push(Hot {
+                        name,
+                        tape,
+                        flavours: &[Flavour::Lane64],
+                    });
+                }
+                native::build(self.dimension(), &hot, features)
+            })
+            .as_deref()
+            .map_err(|e| e.as_str())
     }
 
     /// The operations of one stage, and how many of them move with t or x.
@@ -946,6 +1028,7 @@ fn tapes(graph: &Graph, d: &Derived, clock: Clock) -> Tapes {
             Clock::Forced { period } => period,
             Clock::Autonomous { section } => section,
         }]),
+        native: OnceLock::new(),
     }
 }
 

@@ -1,0 +1,78 @@
+//! The arithmetic of the model language that is more than one machine
+//! operation (sign, integer powers, sin and cos on lanes), in plain Rust
+//! with nothing outside `std`: the tapes' interpreter uses it, and the
+//! compiled path (`native`) puts this very text into the code it compiles,
+//! so that both compute each value with the same operations.
+
+/// The sign function of the model language: -1, 0 or 1 (0 at 0, unlike
+/// Rust's `signum`).
+pub fn sign(v: f64) -> f64 {
+    if v > 0.0 {
+        1.0
+    } else if v < 0.0 {
+        -1.0
+    } else {
+        0.0
+    }
+}
+
+/// sin x and cos x without branches on the lanes: x = k π/2 + r with π/2
+/// in three parts (Cody and Waite), then the Taylor series of sin r and
+/// cos r on |r| ≤ π/4 (the terms the WGSL prelude also takes), and the
+/// quadrant of k.
+#[inline(always)]
+pub fn sin_cos(x: f64) -> (f64, f64) {
+    // Round to nearest by the 1.5 * 2^52 shift: no call to libm's round.
+    const SHIFT: f64 = 6_755_399_441_055_744.0;
+    let k = (x * std::f64::consts::FRAC_2_PI + SHIFT) - SHIFT;
+    let r = ((x - k * 1.570_796_326_734_125_6) - k * 6.077_100_506_303_966e-11)
+        - k * 2.022_266_248_795_950_6e-21;
+    let z = r * r;
+    let s = r + r
+        * z
+        * (-1.0 / 6.0
+            + z * (1.0 / 120.0
+                + z * (-1.0 / 5040.0
+                    + z * (1.0 / 362_880.0
+                        + z * (-1.0 / 39_916_800.0
+                            + z * (1.0 / 6_227_020_800.0 - z / 1_307_674_368_000.0))))));
+    let c = 1.0
+        + z * (-0.5
+            + z * (1.0 / 24.0
+                + z * (-1.0 / 720.0
+                    + z * (1.0 / 40_320.0
+                        + z * (-1.0 / 3_628_800.0
+                            + z * (1.0 / 479_001_600.0
+                                + z * (-1.0 / 87_178_291_200.0 + z / 20_922_789_888_000.0)))))));
+    let q = (k as i64) & 3;
+    let (sin, cos) = if q & 1 == 1 { (c, -s) } else { (s, c) };
+    if q & 2 == 2 {
+        (-sin, -cos)
+    } else {
+        (sin, cos)
+    }
+}
+
+/// x^n by squaring, inline (a call to the runtime's powi per lane costs
+/// more than the multiplications): the multiplications in one order, the
+/// same on a lane and on a block of lanes.
+#[inline(always)]
+pub fn powi<T: Copy + std::ops::Mul<Output = T> + std::ops::Div<Output = T>>(
+    x: T,
+    n: i32,
+    one: T,
+) -> T {
+    let (mut acc, mut base, mut m) = (one, x, n.unsigned_abs());
+    while m > 0 {
+        if m & 1 == 1 {
+            acc = acc * base;
+        }
+        base = base * base;
+        m >>= 1;
+    }
+    if n < 0 {
+        one / acc
+    } else {
+        acc
+    }
+}

@@ -1,0 +1,439 @@
+//! A model's hot tapes as machine code, compiled at run time: the stage of
+//! a fixed step, the rules of the sides and the variational equations are
+//! written out as Rust (one function per tape and number kind, each slot of
+//! the tape one `let`, in the tape's order, with the operations of
+//! `lane_math` as the interpreter takes them), compiled by this machine's
+//! `rustc` into a shared library kept in a cache folder, and loaded. Each
+//! value is computed by the same operations in the same order as on the
+//! tapes' interpreter, so the results are the same bit for bit; where no
+//! `rustc` is found, or it fails, the interpreter runs and says why.
+//!
+//! The cache key is the code, the compiler's version and the instruction
+//! set it is compiled for, so that a library is never loaded on a machine
+//! or with a model it was not made for. `SLIDEMAP_NATIVE=off` keeps the
+//! interpreter; `SLIDEMAP_CACHE` names the cache folder.
+
+use super::expr::{Cmp, Op, Scalar, Tape, Var};
+use std::collections::HashMap;
+use std::ffi::{c_void, CString};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex, OnceLock};
+use std::time::Instant;
+
+/// The lanes of a block of the compiled code (the CPU kernel's blocks).
+pub const BLOCK: usize = 64;
+
+/// The numbers a compiled tape runs on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Flavour {
+    Lane32,
+    Lane64,
+    Block32,
+    Block64,
+}
+
+impl Flavour {
+    pub const ALL: [Flavour; 4] = [
+        Flavour::Lane32,
+        Flavour::Lane64,
+        Flavour::Block32,
+        Flavour::Block64,
+    ];
+
+    fn index(self) -> usize {
+        self as usize
+    }
+
+    fn real(self) -> &'static str {
+        match self {
+            Flavour::Lane32 | Flavour::Block32 => "f32",
+            Flavour::Lane64 | Flavour::Block64 => "f64",
+        }
+    }
+
+    fn width(self) -> usize {
+        match self {
+            Flavour::Lane32 | Flavour::Lane64 => 1,
+            Flavour::Block32 | Flavour::Block64 => BLOCK,
+        }
+    }
+
+    fn tag(self) -> &'static str {
+        match self {
+            Flavour::Lane32 => "lane_f32",
+            Flavour::Lane64 => "lane_f64",
+            Flavour::Block32 => "block_f32",
+            Flavour::Block64 => "block_f64",
+        }
+    }
+}
+
+/// One compiled tape's entry: (t, x, slots, out), each an array of the
+/// flavour's numbers.
+type Entry = unsafe extern "C" fn(*const c_void, *const c_void, *const c_void, *mut c_void);
+
+/// A compiled tape's entries, one per flavour it has, and its shape.
+type Compiled = ([Option<Entry>; 4], Shape);
+
+/// What a compiled tape reads and writes, checked before every call.
+#[derive(Debug, Clone, Copy)]
+struct Shape {
+    states: usize,
+    split: usize,
+    outputs: usize,
+}
+
+/// A tape to compile: its name in the library and the flavours it runs on.
+pub struct Hot<'a> {
+    pub name: &'static str,
+    pub tape: &'a Tape,
+    pub flavours: &'a [Flavour],
+}
+
+/// A loaded library of compiled tapes.
+pub struct Library {
+    entries: Vec<Compiled>,
+    /// The library file.
+    pub path: PathBuf,
+    /// What it took to have it ready: the compile, or only the load of a
+    /// cached one.
+    pub seconds: f64,
+    pub cached: bool,
+}
+
+impl std::fmt::Debug for Library {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.debug_struct("Library")
+            .field("path", &self.path)
+            .field("tapes", &self.entries.len())
+            .finish()
+    }
+}
+
+impl Library {
+    /// Runs compiled tape `k` where it has code for `T`; false where it has
+    /// none (the caller then interprets the tape).
+    #[inline(always)]
+    pub fn run<T: Scalar>(&self, k: usize, t: T, x: &[T], slots: &[T], out: &mut [T]) -> bool {
+        let Some(flavour) = T::FLAVOUR else {
+            return false;
+        };
+        let (entries, shape) = &self.entries[k];
+        let Some(entry) = entries[flavour.index()] else {
+            return false;
+        };
+        assert!(
+            x.len() >= shape.states && slots.len() >= shape.split && out.len() >= shape.outputs,
+            "a compiled tape called with arrays shorter than its own"
+        );
+        // SAFETY: `T::FLAVOUR` says T is the entry's number (a machine
+        // float, or an array of BLOCK of them), and the lengths were
+        // checked against what the entry reads and writes.
+        unsafe {
+            entry(
+                (&t as *const T).cast(),
+                x.as_ptr().cast(),
+                slots.as_ptr().cast(),
+                out.as_mut_ptr().cast(),
+            );
+        }
+        true
+    }
+}
+
+/// The Rust text of the tapes, with the shared arithmetic in front.
+pub fn source(states: usize, hot: &[Hot]) -> String {
+    let mut s = String::from(
+        "#![allow(warnings)]\n// Compiled by slidemap from a model's tapes.\n\
+         use std::ffi::c_void;\n",
+    );
+    s.push_str(
+        &include_str!("lane_math.rs")
+            .lines()
+            .filter(|l| !l.starts_with("//!"))
+            .collect::<Vec<_>>()
+            .join("\n"),
+    );
+    s.push('\n');
+    for h in hot {
+        for &f in h.flavours {
+            emit(&mut s, h.name, h.tape, states, f);
+        }
+    }
+    s
+}
+
+/// One tape in one flavour, as a function named `<name>_<flavour>`.
+fn emit(s: &mut String, name: &str, tape: &Tape, states: usize, f: Flavour) {
+    let (r, w) = (f.real(), f.width());
+    let ops = tape.ops();
+    let split = tape.split();
+    let outs = tape.output_slots();
+    // The fixed slots the moving part or the outputs read.
+    let mut read = vec![false; split];
+    for op in &ops[split..] {
+        for c in op.children() {
+            if (c as usize) < split {
+                read[c as usize] = true;
+            }
+        }
+    }
+    for &o in outs {
+        if (o as usize) < split {
+            read[o as usize] = true;
+        }
+    }
+    let _ = writeln!(
+        s,
+        "#[no_mangle]\npub unsafe extern \"C\" fn {name}_{tag}(t: *const c_void, x: *const c_void, \
+         s: *const c_void, out: *mut c_void) {{\n\
+         let t = &*(t as *const [{r}; {w}]);\n\
+         let x = &*(x as *const [[{r}; {w}]; {states}]);\n\
+         let s = &*(s as *const [[{r}; {w}]; {split}]);\n\
+         let out = &mut *(out as *mut [[{r}; {w}]; {n}]);\n\
+         for l in 0..{w} {{",
+        tag = f.tag(),
+        n = outs.len(),
+    );
+    for (k, _) in read.iter().enumerate().filter(|(_, &r)| r) {
+        let _ = writeln!(s, "let v{k}: {r} = s[{k}][l];");
+    }
+    let v = |c: u32| format!("v{c}");
+    for (k, &op) in ops.iter().enumerate().skip(split) {
+        let e = match op {
+            Op::Const(bits) => format!("f64::from_bits({bits:#x}) as {r}"),
+            Op::Var(Var::State(i)) => format!("x[{i}][l]"),
+            Op::Var(Var::Time) => "t[l]".into(),
+            // Parameters never move: their nodes are all fixed slots.
+            Op::Var(Var::Param(_)) => unreachable!("a parameter among a tape's moving slots"),
+            Op::Neg(a) => format!("-{}", v(a)),
+            Op::Add(a, b) => format!("{} + {}", v(a), v(b)),
+            Op::Sub(a, b) => format!("{} - {}", v(a), v(b)),
+            Op::Mul(a, b) => format!("{} * {}", v(a), v(b)),
+            Op::Div(a, b) => format!("{} / {}", v(a), v(b)),
+            Op::Powi(a, n) => format!("powi({}, {n}, 1.0)", v(a)),
+            Op::Abs(a) => format!("{}.abs()", v(a)),
+            Op::Sign(a) => format!("sign({} as f64) as {r}", v(a)),
+            Op::Sqrt(a) => format!("{}.sqrt()", v(a)),
+            Op::Exp(a) => format!("{}.exp()", v(a)),
+            // A lane takes the library's sin and cos, a block the lanes'
+            // own (as the interpreter's `Scalar` impls do).
+            Op::Sin(a) if w == 1 => format!("{}.sin()", v(a)),
+            Op::Cos(a) if w == 1 => format!("{}.cos()", v(a)),
+            Op::Sin(a) => format!("sin_cos({} as f64).0 as {r}", v(a)),
+            Op::Cos(a) => format!("sin_cos({} as f64).1 as {r}", v(a)),
+            Op::Min(a, b) => format!("{}.min({})", v(a), v(b)),
+            Op::Max(a, b) => format!("{}.max({})", v(a), v(b)),
+            Op::Select {
+                cmp,
+                a,
+                b,
+                then,
+                otherwise,
+            } => format!(
+                "if ({} as f64) {} ({} as f64) {{ {} }} else {{ {} }}",
+                v(a),
+                match cmp {
+                    Cmp::Lt => "<",
+                    Cmp::Le => "<=",
+                },
+                v(b),
+                v(then),
+                v(otherwise)
+            ),
+        };
+        let _ = writeln!(s, "let v{k}: {r} = {e};");
+    }
+    for (o, &slot) in outs.iter().enumerate() {
+        let _ = writeln!(s, "out[{o}][l] = v{slot};");
+    }
+    s.push_str("}\n}\n");
+}
+
+/// Whether the run-time compiled path is turned off (`SLIDEMAP_NATIVE=off`).
+pub fn turned_off() -> bool {
+    std::env::var("SLIDEMAP_NATIVE").is_ok_and(|v| v == "off" || v == "0")
+}
+
+/// The compiler: `$RUSTC`, `rustc` on the PATH, or rustup's.
+fn rustc() -> Option<PathBuf> {
+    if let Some(p) = std::env::var_os("RUSTC").filter(|p| !p.is_empty()) {
+        return Some(PathBuf::from(p));
+    }
+    let on_path = std::env::var_os("PATH")
+        .map(|p| {
+            std::env::split_paths(&p)
+                .map(|d| d.join("rustc"))
+                .collect::<Vec<_>>()
+        })
+        .unwrap_or_default();
+    let cargo_home = std::env::var_os("CARGO_HOME")
+        .map(PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").map(|h| Path::new(&h).join(".cargo")));
+    on_path
+        .into_iter()
+        .chain(cargo_home.map(|c| c.join("bin").join("rustc")))
+        .find(|p| p.is_file())
+}
+
+/// The compiler's own description (`rustc -vV`), once per process.
+fn rustc_version(rustc: &Path) -> Result<String, String> {
+    static SEEN: OnceLock<Mutex<HashMap<PathBuf, Result<String, String>>>> = OnceLock::new();
+    let mut seen = SEEN.get_or_init(Default::default).lock().unwrap();
+    seen.entry(rustc.to_path_buf())
+        .or_insert_with(|| {
+            let out = std::process::Command::new(rustc)
+                .arg("-vV")
+                .output()
+                .map_err(|e| format!("{} could not be run: {e}", rustc.display()))?;
+            if !out.status.success() {
+                return Err(format!("{} -vV failed", rustc.display()));
+            }
+            Ok(String::from_utf8_lossy(&out.stdout).into_owned())
+        })
+        .clone()
+}
+
+/// The cache folder: `$SLIDEMAP_CACHE`, `$XDG_CACHE_HOME/slidemap`,
+/// `~/.cache/slidemap`, or one in the temporary folder.
+fn cache_dir() -> PathBuf {
+    let var = |k: &str| {
+        std::env::var_os(k)
+            .filter(|v| !v.is_empty())
+            .map(PathBuf::from)
+    };
+    var("SLIDEMAP_CACHE")
+        .or_else(|| var("XDG_CACHE_HOME").map(|d| d.join("slidemap")))
+        .or_else(|| var("HOME").map(|d| d.join(".cache").join("slidemap")))
+        .unwrap_or_else(|| std::env::temp_dir().join("slidemap-cache"))
+}
+
+/// The libraries loaded by this process, by file: each is loaded once and
+/// stays loaded (its functions are called for as long as the process
+/// runs).
+fn loaded() -> &'static Mutex<HashMap<PathBuf, Arc<Library>>> {
+    static LOADED: OnceLock<Mutex<HashMap<PathBuf, Arc<Library>>>> = OnceLock::new();
+    LOADED.get_or_init(Default::default)
+}
+
+/// Compiles (or finds in the cache) and loads the library of `hot`, whose
+/// code is built for the CPU features `features` (rustc's
+/// `-C target-feature` list, empty for the baseline).
+pub fn build(states: usize, hot: &[Hot], features: &str) -> Result<Arc<Library>, String> {
+    let began = Instant::now();
+    let rustc = rustc().ok_or("no rustc was found (on the PATH, $RUSTC or ~/.cargo/bin)")?;
+    let version = rustc_version(&rustc)?;
+    // The code with what else it was built from: the key hashes it, and a
+    // cached library is taken only where the text kept beside it is this.
+    let code = format!(
+        "{}\n/* {}\ntarget features: {features} */\n",
+        source(states, hot),
+        version.trim()
+    );
+    let key = super::fnv_hex(code.as_bytes());
+    let dir = cache_dir();
+    let path = dir.join(format!("native-{key}.{}", std::env::consts::DLL_EXTENSION));
+    if let Some(lib) = loaded().lock().unwrap().get(&path) {
+        return Ok(lib.clone());
+    }
+    let kept = path.with_extension("rs");
+    let cached = path.is_file() && std::fs::read_to_string(&kept).is_ok_and(|k| k == code);
+    if !cached {
+        std::fs::create_dir_all(&dir)
+            .map_err(|e| format!("the cache folder {} could not be made: {e}", dir.display()))?;
+        // Written under names of this process's own, then renamed, so that
+        // two processes compiling the same model do not meet half-way.
+        let own = format!("{}-{:?}", std::process::id(), std::thread::current().id());
+        let own: String = own.chars().filter(|c| c.is_ascii_alphanumeric()).collect();
+        let src = dir.join(format!("native-{key}-{own}.rs"));
+        let tmp = dir.join(format!("native-{key}-{own}.tmp"));
+        std::fs::write(&src, &code)
+            .map_err(|e| format!("{} could not be written: {e}", src.display()))?;
+        let mut cmd = std::process::Command::new(&rustc);
+        cmd.args([
+            "--edition",
+            "2021",
+            "--crate-type",
+            "cdylib",
+            "-C",
+            "opt-level=3",
+        ])
+        .args([
+            "-C",
+            "panic=abort",
+            "-C",
+            "debuginfo=0",
+            "-C",
+            "codegen-units=1",
+        ]);
+        if !features.is_empty() {
+            let list: Vec<String> = features.split(',').map(|f| format!("+{f}")).collect();
+            cmd.arg("-C")
+                .arg(format!("target-feature={}", list.join(",")));
+        }
+        let out = cmd
+            .arg("-o")
+            .arg(&tmp)
+            .arg(&src)
+            .output()
+            .map_err(|e| format!("{} could not be run: {e}", rustc.display()))?;
+        let _ = std::fs::remove_file(&src);
+        if !out.status.success() {
+            let _ = std::fs::remove_file(&tmp);
+            let why = String::from_utf8_lossy(&out.stderr);
+            let first = why
+                .lines()
+                .find(|l| l.contains("error"))
+                .unwrap_or("no message");
+            return Err(format!("rustc failed on the model's code: {first}"));
+        }
+        std::fs::rename(&tmp, &path)
+            .map_err(|e| format!("{} could not be kept: {e}", path.display()))?;
+        // The source beside it, for a reader who wants to see the code.
+        let _ = std::fs::write(&kept, &code);
+    }
+    let entries = load(&path, states, hot)?;
+    let lib = Arc::new(Library {
+        entries,
+        path: path.clone(),
+        seconds: began.elapsed().as_secs_f64(),
+        cached,
+    });
+    loaded().lock().unwrap().insert(path, lib.clone());
+    Ok(lib)
+}
+
+/// Opens the library and finds each tape's functions.
+fn load(path: &Path, states: usize, hot: &[Hot]) -> Result<Vec<Compiled>, String> {
+    let name = CString::new(path.as_os_str().as_encoded_bytes())
+        .map_err(|_| format!("{} has a NUL in its name", path.display()))?;
+    // SAFETY: dlopen on a library this module compiled from its own text;
+    // it is never closed, so the functions found in it stay valid.
+    let handle = unsafe { libc::dlopen(name.as_ptr(), libc::RTLD_NOW | libc::RTLD_LOCAL) };
+    if handle.is_null() {
+        return Err(format!("{} could not be loaded", path.display()));
+    }
+    hot.iter()
+        .map(|h| {
+            let mut entries = [None; 4];
+            for &f in h.flavours {
+                let symbol = CString::new(format!("{}_{}", h.name, f.tag())).unwrap();
+                // SAFETY: the symbol, if there, is a function this module
+                // emitted with the `Entry` signature.
+                let found = unsafe { libc::dlsym(handle, symbol.as_ptr()) };
+                if found.is_null() {
+                    return Err(format!("{} lacks {symbol:?}", path.display()));
+                }
+                entries[f.index()] =
+                    Some(unsafe { std::mem::transmute::<*mut c_void, Entry>(found) });
+            }
+            let shape = Shape {
+                states,
+                split: h.tape.split(),
+                outputs: h.tape.output_slots().len(),
+            };
+            Ok((entries, shape))
+        })
+        .collect()
+}

@@ -1245,3 +1245,153 @@ fn a_model_files_map_shards_resumes_and_merges_and_refuses_another_models_tiles(
     assert!(whole.join("manifest.json").is_file());
     assert_eq!(std::fs::read(whole.join("map.parquet")).unwrap(), table);
 }
+
+/// A model loaded at run time steps on its tapes compiled to machine code
+/// (`core::system::native`), with the interpreter's results exactly: every
+/// outcome of a map of each shipped model (and of a copy of the paper's
+/// file) in f32 and f64, with and without the Lyapunov spectrum, over more
+/// lanes than a block has.
+#[test]
+fn a_run_time_models_compiled_tapes_map_as_its_interpreted_tapes() {
+    use slidemap::ensemble::model::ModelJob;
+    use slidemap::Precision;
+    let paper = System::paper();
+    let copy = System::parse(
+        "copy",
+        "copy.toml",
+        format!("{}\n# a copy\n", paper.text).as_bytes(),
+    )
+    .unwrap();
+    let cases = [
+        (copy, "fs", 0.0, 3.0),
+        (
+            System::shipped("coulomb_oscillator").unwrap(),
+            "F",
+            0.0,
+            1.0,
+        ),
+        (
+            System::shipped("stribeck_belt").unwrap(),
+            "epsilon",
+            0.0,
+            1.0,
+        ),
+        (
+            System::shipped("relay_feedback").unwrap(),
+            "sigma",
+            0.5,
+            1.5,
+        ),
+    ];
+    for (sys, vary, lo, hi) in cases {
+        let k = sys.param_index(vary).unwrap();
+        let count = 70;
+        let params: Vec<Vec<f64>> = (0..count)
+            .map(|i| {
+                let mut p = sys.defaults();
+                p[k] = lo + (hi - lo) * i as f64 / (count - 1) as f64;
+                p
+            })
+            .collect();
+        let mut s = Vec::new();
+        let (steps, strobe) = match sys.period(&params[0], &mut s) {
+            Some(_) => (
+                params
+                    .iter()
+                    .map(|p| sys.period(p, &mut s).unwrap() / 64.0)
+                    .collect(),
+                64,
+            ),
+            None => (vec![1.0 / 256.0; count], 0),
+        };
+        let interpreted = sys.clone();
+        interpreted.keep_interpreted();
+        for lyapunov in [false, true] {
+            for precision in [Precision::F32, Precision::F64] {
+                let job = |system| ModelJob {
+                    system,
+                    params: params.clone(),
+                    x0: vec![sys.start.clone()],
+                    steps: steps.clone(),
+                    transient_steps: 640,
+                    window_steps: if lyapunov { 320 } else { 1280 },
+                    strobe_every: strobe,
+                    event_cap: 8,
+                    period_max: 16,
+                    lyapunov,
+                    precision,
+                };
+                let compiled = job(&sys);
+                assert!(
+                    compiled.compile().starts_with("compiled"),
+                    "{}: {}",
+                    sys.id,
+                    compiled.compile()
+                );
+                let a = compiled.run(&slidemap::Silent).unwrap();
+                let b = job(&interpreted).run(&slidemap::Silent).unwrap();
+                assert!(job(&interpreted).compile().starts_with("interpreted"));
+                assert_eq!(a, b, "{} ({precision:?}, lyapunov {lyapunov})", sys.id);
+                // The map does something: more than one outcome.
+                assert!(a.windows(2).any(|w| w[0] != w[1]), "{}", sys.id);
+            }
+        }
+    }
+}
+
+/// The compiled tapes are cached, and where no compiler is found the
+/// model runs on its interpreted tapes to the same map; `bench` says which.
+#[test]
+fn a_models_compiled_tapes_are_cached_and_without_rustc_it_is_interpreted() {
+    let dir = tempfile::tempdir().unwrap();
+    let cache = dir.path().join("cache");
+    // The binary with the test's cache, and the compiler `rustc` names
+    // (None: the one it finds).
+    let command = |rustc: Option<&str>| {
+        let mut c = crate::common::slidemap();
+        c.env("SLIDEMAP_CACHE", &cache)
+            .env_remove("SLIDEMAP_NATIVE");
+        match rustc {
+            Some(r) => c.env("RUSTC", r),
+            None => c.env_remove("RUSTC"),
+        };
+        c
+    };
+    let bench = |rustc: Option<&str>, out: &str| -> String {
+        let assert = command(rustc)
+            .args([
+                "bench",
+                "--model",
+                "stribeck_belt",
+                "--cpu-only",
+                "--no-simt",
+            ])
+            .args(["--x", "omega=0.8:1.2:4", "--y", "epsilon=0:1:3"])
+            .arg("--out")
+            .arg(dir.path().join(out))
+            .assert()
+            .success();
+        String::from_utf8_lossy(&assert.get_output().stdout).into_owned()
+    };
+    let first = bench(None, "a");
+    assert!(first.contains("compiled tapes ("), "{first}");
+    assert!(!first.contains("cached"), "{first}");
+    let again = bench(None, "b");
+    assert!(again.contains("compiled tapes (cached)"), "{again}");
+    let without = bench(Some("/nonexistent/rustc"), "c");
+    assert!(
+        without.contains("interpreted tapes (/nonexistent/rustc could not be run"),
+        "{without}"
+    );
+    let sweep = |rustc: Option<&str>, out: &str| -> Vec<u8> {
+        command(rustc)
+            .args(["sweep", "--model", "stribeck_belt", "--backend", "cpu"])
+            .args(["--x", "omega=0.8:1.2:5", "--y", "epsilon=0:1:4"])
+            .arg("--out")
+            .arg(dir.path().join(out))
+            .assert()
+            .success();
+        std::fs::read(dir.path().join(out).join("map.parquet")).unwrap()
+    };
+    assert_eq!(sweep(None, "d"), sweep(Some("/nonexistent/rustc"), "e"));
+}

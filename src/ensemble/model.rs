@@ -118,12 +118,22 @@ impl ModelJob<'_> {
         if self.params.is_empty() {
             return Err(BackendError::NoInstances);
         }
-        // The model's hot tapes as machine code where this machine can
-        // compile them (else they are interpreted, to the same results).
-        let _ = self.system.compile(super::cpu::simd_features());
+        self.compile();
         match self.precision {
             Precision::F32 => self.run_in::<f32>(progress),
             Precision::F64 => self.run_in::<f64>(progress),
+        }
+    }
+
+    /// The model's hot tapes as machine code for this CPU's SIMD copy,
+    /// where this machine can compile them (once per model and machine:
+    /// the library is cached), else interpreted, to the same results: which
+    /// of the two, in words.
+    pub fn compile(&self) -> String {
+        match self.system.compile(super::cpu::simd_features()) {
+            Ok(lib) if lib.cached => "compiled tapes (cached)".into(),
+            Ok(lib) => format!("compiled tapes ({:.2} s)", lib.seconds),
+            Err(why) => format!("interpreted tapes ({why})"),
         }
     }
 

@@ -679,6 +679,7 @@ pub fn bench(
     let Plan { job, base, .. } = plan(config, &sys)?;
     let steps = job.params.len() as u64 * (job.transient_steps + job.window_steps);
     let mut rows = Vec::new();
+    let mut compiles = Vec::new();
     let mut time = |backend: String,
                     device: String,
                     run: &dyn Fn(&ModelJob) -> Result<f64>,
@@ -704,13 +705,22 @@ pub fn bench(
     };
     for precision in [Precision::F32, Precision::F64] {
         if cpu {
-            let device = format!("native CPU, {} threads", rayon::current_num_threads());
+            // The compile (or the cached library's load) timed apart, as a
+            // GPU's pipeline is.
+            let began = Instant::now();
+            let tapes = job.compile();
+            let compile = began.elapsed().as_secs_f64();
+            let device = format!(
+                "native CPU, {} threads, {tapes}",
+                rayon::current_num_threads()
+            );
             time(
                 format!("cpu-{}", precision.name()),
                 device,
                 &|j| j.run(progress).map(|_| 0.0).map_err(Error::from),
                 precision,
             )?;
+            compiles.push((format!("cpu-{}", precision.name()), compile));
         }
         if let Some(g) = &config.gpu {
             if precision == Precision::F64 && !g.supports_f64 {
@@ -728,6 +738,11 @@ pub fn bench(
                 &run,
                 precision,
             )?;
+        }
+    }
+    for (backend, compile) in compiles {
+        if let Some(row) = rows.iter_mut().find(|r| r.backend.starts_with(&backend)) {
+            row.pipeline_seconds = compile;
         }
     }
     let out = OutDir::create(&config.out, Command::ModelBench)?;

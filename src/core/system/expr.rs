@@ -834,6 +834,29 @@ mod tests {
     }
 
     #[test]
+    fn the_quadrant_from_the_mantissa_is_the_rounded_multiples() {
+        // sin_cos reads k mod 4 from the shifted sum's bits: the same as
+        // rounding x 2/π to an integer and taking it mod 4, on both signs
+        // and up to |x| = 1e15.
+        let mut x = 1e-3f64;
+        while x < 1e15 {
+            for v in [x, -x, x * 1.000_001, -x * 0.999_999] {
+                let k = (v * std::f64::consts::FRAC_2_PI).round_ties_even() as i64;
+                let (s, c) = sin_cos(v);
+                let (sk, ck) = [(0.0, 1.0), (1.0, 0.0), (0.0, -1.0), (-1.0, 0.0)][(k & 3) as usize];
+                // The quadrant's signs: sin and cos near the quadrant's
+                // centre have the sign of its axis.
+                if sk != 0.0 {
+                    assert_eq!(s.signum(), sk, "{v}");
+                } else {
+                    assert_eq!(c.signum(), ck, "{v}");
+                }
+            }
+            x *= 1.37;
+        }
+    }
+
+    #[test]
     fn nodes_are_shared_and_constants_fold() {
         let mut g = Graph::new();
         let x = g.var(Var::State(0));

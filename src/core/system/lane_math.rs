@@ -24,7 +24,8 @@ pub fn sign(v: f64) -> f64 {
 pub fn sin_cos(x: f64) -> (f64, f64) {
     // Round to nearest by the 1.5 * 2^52 shift: no call to libm's round.
     const SHIFT: f64 = 6_755_399_441_055_744.0;
-    let k = (x * std::f64::consts::FRAC_2_PI + SHIFT) - SHIFT;
+    let shifted = x * std::f64::consts::FRAC_2_PI + SHIFT;
+    let k = shifted - SHIFT;
     let r = ((x - k * 1.570_796_326_734_125_6) - k * 6.077_100_506_303_966e-11)
         - k * 2.022_266_248_795_950_6e-21;
     let z = r * r;
@@ -44,7 +45,11 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
                         + z * (-1.0 / 3_628_800.0
                             + z * (1.0 / 479_001_600.0
                                 + z * (-1.0 / 87_178_291_200.0 + z / 20_922_789_888_000.0)))))));
-    let q = (k as i64) & 3;
+    // The quadrant, k mod 4, from the shifted sum's last mantissa bits
+    // (2^51 + k there, for |k| < 2^51): no float-to-integer conversion,
+    // which does not vectorise. Beyond |x| ≈ 3.5e15 the argument has no
+    // fraction left, and no value of sin means anything.
+    let q = shifted.to_bits() & 3;
     let (sin, cos) = if q & 1 == 1 { (c, -s) } else { (s, c) };
     if q & 2 == 2 {
         (-sin, -cos)

@@ -569,6 +569,15 @@ impl System {
             .map_err(|e| e.as_str())
     }
 
+    /// Keeps the tapes interpreted: a later [`System::compile`] compiles
+    /// nothing (for a comparison of the two).
+    pub fn keep_interpreted(&self) {
+        let _ = self
+            .tapes
+            .native
+            .set(Err("kept interpreted by the caller".into()));
+    }
+
     /// The operations of one stage, and how many of them move with t or x.
     pub fn stage_size(&self) -> (usize, usize) {
         (self.tapes.stage.len(), self.tapes.stage.moving())

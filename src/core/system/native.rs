@@ -437,3 +437,97 @@ fn load(path: &Path, states: usize, hot: &[Hot]) -> Result<Vec<Compiled>, String
         })
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::expr::Scalar;
+    use super::super::{Side, System, SHIPPED};
+    use super::BLOCK;
+
+    /// A uniform number in [lo, hi) from a 64-bit LCG.
+    fn uniform(seed: &mut u64, lo: f64, hi: f64) -> f64 {
+        *seed = seed
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        lo + (hi - lo) * ((*seed >> 11) as f64 / (1u64 << 53) as f64)
+    }
+
+    /// Every compiled tape of every shipped model gives the interpreter's
+    /// values bit for bit (Debug prints the shortest text that reads back
+    /// to the same bits), on lanes and blocks, in f32 and f64.
+    #[test]
+    fn compiled_tapes_give_the_interpreters_bits() {
+        fn same<T: Scalar + std::fmt::Debug>(
+            a: &System,
+            b: &System,
+            t: T,
+            x: &[T],
+            p: &[T],
+            what: &str,
+        ) {
+            let n = a.dimension();
+            let width = 2 * n + super::super::STAGE_EXTRA;
+            let (mut sa, mut sb) = (Vec::new(), Vec::new());
+            a.stage_fixed(p, &mut sa);
+            b.stage_fixed(p, &mut sb);
+            let (mut oa, mut ob) = (vec![t; width], vec![t; width]);
+            a.stage_moving(t, x, &mut sa, &mut oa);
+            b.stage_moving(t, x, &mut sb, &mut ob);
+            assert_eq!(format!("{oa:?}"), format!("{ob:?}"), "{what}: stage");
+            for sliding in [false, true] {
+                let (mut ra, mut rb) = (Vec::new(), Vec::new());
+                a.rule_fixed(sliding, p, &mut ra);
+                b.rule_fixed(sliding, p, &mut rb);
+                let (mut oa, mut ob) = (vec![t; 3], vec![t; 3]);
+                let k = if sliding { 3 } else { 1 };
+                a.rule_moving(sliding, t, x, &mut ra, &mut oa[..k]);
+                b.rule_moving(sliding, t, x, &mut rb, &mut ob[..k]);
+                assert_eq!(format!("{oa:?}"), format!("{ob:?}"), "{what}: rule");
+            }
+            for side in Side::ALL {
+                let (mut va, mut vb) = (Vec::new(), Vec::new());
+                a.variational_fixed(side, p, &mut va);
+                b.variational_fixed(side, p, &mut vb);
+                let (mut oa, mut ob) = (vec![t; n + n * n], vec![t; n + n * n]);
+                a.variational_moving(side, t, x, &mut va, &mut oa);
+                b.variational_moving(side, t, x, &mut vb, &mut ob);
+                assert_eq!(format!("{oa:?}"), format!("{ob:?}"), "{what}: {side:?}");
+            }
+        }
+        let mut seed = 7u64;
+        for (name, _) in SHIPPED {
+            let interpreted = System::shipped(name).unwrap();
+            let compiled = interpreted.clone();
+            interpreted.keep_interpreted();
+            compiled
+                .compile(crate::ensemble::cpu::simd_features())
+                .unwrap_or_else(|why| panic!("{name}'s tapes did not compile: {why}"));
+            let n = compiled.dimension();
+            for round in 0..20 {
+                let what = format!("{name}, point {round}");
+                let t = uniform(&mut seed, 0.0, 10.0);
+                let x: Vec<f64> = (0..n).map(|_| uniform(&mut seed, -3.0, 3.0)).collect();
+                let p: Vec<f64> = compiled
+                    .params
+                    .iter()
+                    .map(|q| q.default * uniform(&mut seed, 0.5, 1.5))
+                    .collect();
+                same(&compiled, &interpreted, t, &x, &p, &what);
+                let f = |v: &[f64]| v.iter().map(|&v| v as f32).collect::<Vec<f32>>();
+                same(&compiled, &interpreted, t as f32, &f(&x), &f(&p), &what);
+                // A block: every lane its own point.
+                let lanes = |v: f64, spread: f64, seed: &mut u64| -> [f64; BLOCK] {
+                    std::array::from_fn(|_| v + uniform(seed, -spread, spread))
+                };
+                let tb = lanes(t, 1.0, &mut seed);
+                let xb: Vec<[f64; BLOCK]> = x.iter().map(|&v| lanes(v, 0.5, &mut seed)).collect();
+                let pb: Vec<[f64; BLOCK]> = p.iter().map(|&v| [v; BLOCK]).collect();
+                same(&compiled, &interpreted, tb, &xb, &pb, &what);
+                let g = |b: &[f64; BLOCK]| b.map(|v| v as f32);
+                let xf: Vec<[f32; BLOCK]> = xb.iter().map(g).collect();
+                let pf: Vec<[f32; BLOCK]> = pb.iter().map(g).collect();
+                same(&compiled, &interpreted, g(&tb), &xf, &pf, &what);
+            }
+        }
+    }
+}

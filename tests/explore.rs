@@ -907,6 +907,12 @@ fn the_page_in_chromium_draws_hovers_traces_and_zooms() {
     let zoomed = served.json("/api/map", "id=1");
     assert_eq!(zoomed["parent"], 0);
     assert_eq!(zoomed["x"]["count"], zoom_side);
+    // The opened map's boundary points are not drawn over the zoom.
+    assert_eq!(zoomed["boundary"], serde_json::json!([]));
+    assert_eq!(
+        browser.script("return document.getElementById('boundary-toggle').hidden"),
+        true
+    );
     // Its edges are where the pointer went down and up (the dragged
     // cells' centres, to a pixel), to 4 significant digits of the span.
     let plot: Value = serde_json::from_str(

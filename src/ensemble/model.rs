@@ -19,7 +19,7 @@ use crate::core::system::{sigma_rule, Scratch, Side, System, MAX_STATES, STAGE_E
 use rayon::prelude::*;
 
 /// Lanes a block steps together.
-pub const LANES: usize = 64;
+pub const LANES: usize = crate::core::system::expr::BLOCK;
 
 /// A batch of instances of one model.
 #[derive(Debug, Clone)]

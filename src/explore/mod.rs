@@ -441,7 +441,11 @@ fn route(
         )),
         ("GET", "/api/map") => {
             let id = number(q, "id")?;
-            Ok(Reply::Json(state.map(id)?.describe(id, &state.boundary)))
+            // The boundary points were located over the opened map's
+            // plane on their own grid: a zoom, finer, is not drawn with
+            // them (the page hides the overlay's toggle there).
+            let boundary: &[(f64, f64)] = if id == 0 { &state.boundary } else { &[] };
+            Ok(Reply::Json(state.map(id)?.describe(id, boundary)))
         }
         ("GET", "/api/view") => Ok(Reply::Json(
             state.map(number(q, "id")?)?.picture(text(q, "obs")?)?,

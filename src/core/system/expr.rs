@@ -3,7 +3,6 @@
 //! the graph itself, and a [`Tape`] that evaluates chosen roots in one pass
 //! over any [`Scalar`] (f64, or dual numbers in the tests).
 
-use super::native::{Flavour, BLOCK};
 use std::collections::HashMap;
 
 /// A node's index in its [`Graph`]. Children always have smaller indices
@@ -95,6 +94,55 @@ impl Op {
             } => (4, [a, b, then, otherwise]),
         };
         c.into_iter().take(n)
+    }
+}
+
+/// The lanes of a block that a tape's compiled code runs on (the CPU
+/// kernel's blocks; `native` compiles for lanes and these blocks).
+pub const BLOCK: usize = 64;
+
+/// The numbers a compiled tape runs on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Flavour {
+    Lane32,
+    Lane64,
+    Block32,
+    Block64,
+}
+
+impl Flavour {
+    pub const ALL: [Flavour; 4] = [
+        Flavour::Lane32,
+        Flavour::Lane64,
+        Flavour::Block32,
+        Flavour::Block64,
+    ];
+
+    pub(crate) fn index(self) -> usize {
+        self as usize
+    }
+
+    pub(crate) fn real(self) -> &'static str {
+        match self {
+            Flavour::Lane32 | Flavour::Block32 => "f32",
+            Flavour::Lane64 | Flavour::Block64 => "f64",
+        }
+    }
+
+    pub(crate) fn width(self) -> usize {
+        match self {
+            Flavour::Lane32 | Flavour::Lane64 => 1,
+            Flavour::Block32 | Flavour::Block64 => BLOCK,
+        }
+    }
+
+    pub(crate) fn tag(self) -> &'static str {
+        match self {
+            Flavour::Lane32 => "lane_f32",
+            Flavour::Lane64 => "lane_f64",
+            Flavour::Block32 => "block_f32",
+            Flavour::Block64 => "block_f64",
+        }
     }
 }
 

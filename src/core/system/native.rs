@@ -14,60 +14,13 @@
 //! interpreter; `SLIDEMAP_CACHE` names the cache folder.
 
 use super::expr::{Cmp, Op, Scalar, Tape, Var};
+pub use super::expr::{Flavour, BLOCK};
 use std::collections::HashMap;
 use std::ffi::{c_void, CString};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, OnceLock};
 use std::time::Instant;
-
-/// The lanes of a block of the compiled code (the CPU kernel's blocks).
-pub const BLOCK: usize = 64;
-
-/// The numbers a compiled tape runs on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Flavour {
-    Lane32,
-    Lane64,
-    Block32,
-    Block64,
-}
-
-impl Flavour {
-    pub const ALL: [Flavour; 4] = [
-        Flavour::Lane32,
-        Flavour::Lane64,
-        Flavour::Block32,
-        Flavour::Block64,
-    ];
-
-    fn index(self) -> usize {
-        self as usize
-    }
-
-    fn real(self) -> &'static str {
-        match self {
-            Flavour::Lane32 | Flavour::Block32 => "f32",
-            Flavour::Lane64 | Flavour::Block64 => "f64",
-        }
-    }
-
-    fn width(self) -> usize {
-        match self {
-            Flavour::Lane32 | Flavour::Lane64 => 1,
-            Flavour::Block32 | Flavour::Block64 => BLOCK,
-        }
-    }
-
-    fn tag(self) -> &'static str {
-        match self {
-            Flavour::Lane32 => "lane_f32",
-            Flavour::Lane64 => "lane_f64",
-            Flavour::Block32 => "block_f32",
-            Flavour::Block64 => "block_f64",
-        }
-    }
-}
 
 /// One compiled tape's entry: (t, x, slots, out), each an array of the
 /// flavour's numbers.
@@ -454,7 +407,8 @@ mod tests {
 
     /// Every compiled tape of every shipped model gives the interpreter's
     /// values bit for bit (Debug prints the shortest text that reads back
-    /// to the same bits), on lanes and blocks, in f32 and f64.
+    /// to the same bits), on lanes and blocks, in f32 and f64, compiled for
+    /// the baseline instruction set (the maps' test takes this CPU's).
     #[test]
     fn compiled_tapes_give_the_interpreters_bits() {
         fn same<T: Scalar + std::fmt::Debug>(
@@ -500,7 +454,7 @@ mod tests {
             let compiled = interpreted.clone();
             interpreted.keep_interpreted();
             compiled
-                .compile(crate::ensemble::cpu::simd_features())
+                .compile("")
                 .unwrap_or_else(|why| panic!("{name}'s tapes did not compile: {why}"));
             let n = compiled.dimension();
             for round in 0..20 {

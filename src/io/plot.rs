@@ -8,7 +8,7 @@
 
 use crate::io::export::write_bytes;
 use crate::io::export::WriteError;
-use crate::io::style::{diverging, label, share, symbol, tick};
+use crate::io::style::{diverging, label, share, symbol, tick, STICK_SHADE};
 pub(crate) use crate::io::style::{FigureFormat, FigureStyle};
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -434,7 +434,7 @@ impl Figure for TimeHistory {
                 .map_err(err)?;
             let x_label = (k == last).then_some(self.t_label.as_str());
             axes(&mut chart, style, (x_label, &panel.y_label), (6, 5))?;
-            let shade = RGBColor(255, 200, 120).mix(0.45);
+            let shade = STICK_SHADE.0.mix(STICK_SHADE.1);
             chart
                 .draw_series(self.shaded.iter().filter_map(|&(a, b)| {
                     let (a, b) = (a.max(t_range.0), b.min(t_range.1));
@@ -470,7 +470,7 @@ impl Figure for TimeHistory {
                 .iter()
                 .any(|&(a, b)| b > t_range.0 && a < t_range.1)
             {
-                entries.push((self.shaded_name.clone(), RGBColor(255, 200, 120), true));
+                entries.push((self.shaded_name.clone(), STICK_SHADE.0, true));
             }
             if let Some((name, _)) = &panel.level {
                 entries.push((name.clone(), BLACK, false));
@@ -497,7 +497,7 @@ fn line_key<DB: DrawingBackend>(
         if *filled {
             area.draw(&Rectangle::new(
                 [(x, y), (x + swatch, mid * 2 - y)],
-                colour.mix(0.45).filled(),
+                colour.mix(STICK_SHADE.1).filled(),
             ))
             .map_err(err)?;
         } else {

@@ -306,6 +306,11 @@ pub(crate) mod palette {
     pub(crate) const GREY: RGBColor = RGBColor(187, 187, 187);
 }
 
+/// The shading of stick (sliding) intervals on a time history and in its
+/// legend: the palette's orange at this opacity over the page, which
+/// tells it from the page at a glance and keeps the lines over it legible.
+pub(crate) const STICK_SHADE: (RGBColor, f64) = (palette::ORANGE, 0.4);
+
 /// Moreland's cool-to-warm diverging map at `t` in [-1, 1]: blue at -1,
 /// a light grey at 0, red at 1, interpolated in the Msh space (polar
 /// CIELAB) so that the lightness changes evenly from each end to the middle.
@@ -394,6 +399,29 @@ fn srgb_to_lab(c: RGBColor) -> [f64; 3] {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_stick_shading_stands_out_from_the_page() {
+        // The shading over white, as the figures paint it: far enough from
+        // the page to be seen at a glance (the old light orange at 0.45
+        // was 66 from white in RGB), and far from every line colour
+        // drawn over it.
+        let (c, a) = STICK_SHADE;
+        let over_white = |v: u8| 255.0 - a * (255.0 - v as f64);
+        let shade = [over_white(c.0), over_white(c.1), over_white(c.2)];
+        let distance = |p: [f64; 3], q: [f64; 3]| {
+            p.iter()
+                .zip(q)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        };
+        assert!(distance(shade, [255.0; 3]) > 90.0, "{shade:?}");
+        for line in [palette::BLUE, palette::BLACK, palette::VERMILION] {
+            let l = [line.0 as f64, line.1 as f64, line.2 as f64];
+            assert!(distance(shade, l) > 90.0, "{shade:?} against {l:?}");
+        }
+    }
 
     #[test]
     fn names_become_the_papers_symbols() {

@@ -444,12 +444,8 @@ impl System {
         slots: &mut [T],
         out: &mut [T],
     ) {
-        if let Some(Ok(lib)) = self.tapes.native.get() {
-            if lib.run(HOT_VARIATIONAL + side.index(), t, x, slots, out) {
-                return;
-            }
-        }
-        self.tapes.variational[side.index()].eval_moving(t, x, slots, out);
+        let k = HOT_VARIATIONAL + side.index();
+        self.moving(k, &self.tapes.variational[side.index()], t, x, slots, out);
     }
 
     /// What the rule of a side reads, on any [`Scalar`]: h alone off Σ,
@@ -469,18 +465,8 @@ impl System {
         slots: &mut [T],
         out: &mut [T],
     ) {
-        if let Some(Ok(lib)) = self.tapes.native.get() {
-            if lib.run(
-                if sliding { HOT_SWITCHING } else { HOT_LEVEL },
-                t,
-                x,
-                slots,
-                out,
-            ) {
-                return;
-            }
-        }
-        self.rule_tape(sliding).eval_moving(t, x, slots, out);
+        let k = if sliding { HOT_SWITCHING } else { HOT_LEVEL };
+        self.moving(k, self.rule_tape(sliding), t, x, slots, out);
     }
 
     fn rule_tape(&self, sliding: bool) -> &Tape {
@@ -511,12 +497,25 @@ impl System {
     /// ... and the rest at each (t, x), with the slots of [`System::stage_fixed`].
     #[inline(always)]
     pub fn stage_moving<T: expr::Scalar>(&self, t: T, x: &[T], slots: &mut [T], out: &mut [T]) {
-        if let Some(Ok(lib)) = self.tapes.native.get() {
-            if lib.run(HOT_STAGE, t, x, slots, out) {
-                return;
-            }
+        self.moving(HOT_STAGE, &self.tapes.stage, t, x, slots, out);
+    }
+
+    /// The moving part of `tape` (compiled tape `k` of the library, where
+    /// [`System::compile`] made one with code for `T`; else interpreted).
+    #[inline(always)]
+    fn moving<T: expr::Scalar>(
+        &self,
+        k: usize,
+        tape: &Tape,
+        t: T,
+        x: &[T],
+        slots: &mut [T],
+        out: &mut [T],
+    ) {
+        let compiled = self.tapes.native.get().and_then(|lib| lib.as_ref().ok());
+        if !compiled.is_some_and(|lib| lib.run(k, t, x, slots, out)) {
+            tape.eval_moving(t, x, slots, out);
         }
-        self.tapes.stage.eval_moving(t, x, slots, out);
     }
 
     /// The hot tapes (the stage, the rules and the variational equations)

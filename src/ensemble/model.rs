@@ -15,6 +15,7 @@ use crate::core::progress::Progress;
 use crate::core::real::Real;
 use crate::core::system::basis::TangentBasis;
 use crate::core::system::expr::Scalar;
+use crate::core::system::lane_math::side_field;
 use crate::core::system::{sigma_rule, Scratch, Side, System, MAX_STATES, STAGE_EXTRA};
 use rayon::prelude::*;
 
@@ -187,13 +188,21 @@ impl ModelJob<'_> {
         let h: [R; LANES] = dt64.map(r);
         let width = 2 * n + STAGE_EXTRA;
         let mut slots = Vec::new();
+        // The stage at each lane's step start, and at its end.
         let mut stage = vec![[R::ZERO; LANES]; width];
+        let mut next = stage.clone();
         // Each lane's side, from where it starts.
         let t0 = [R::ZERO; LANES];
         sys.stage_fixed(&p, &mut slots);
         sys.stage_moving(t0, &x, &mut slots, &mut stage);
         let mut side: [Side; LANES] = std::array::from_fn(|l| self.start_side(lane(l)));
-        let mut tally: [Tally; LANES] = std::array::from_fn(|_| Tally::default());
+        // Each lane's tally, lane by lane in arrays (a kept step adds to
+        // them without branches).
+        let mut shares = [[0.0f64; LANES]; 3];
+        let mut switches = [0u32; LANES];
+        let mut diverged = [false; LANES];
+        let mut strobes: [Strobes; LANES] = std::array::from_fn(|_| Strobes::default());
+        let h64: [f64; LANES] = h.map(|v| v.to_f64());
         // Each lane's fixed slots, made when it first goes alone.
         let mut fixed: [Option<LaneFixed<R>>; LANES] = std::array::from_fn(|_| None);
         // Each lane's tangent basis, the identity at the start, its
@@ -214,13 +223,12 @@ impl ModelJob<'_> {
         let mut k1 = vec![[R::ZERO; LANES]; n];
         blend(&stage, &side, n, &mut k1);
         let total = self.transient_steps + self.window_steps;
-        let (mut k2, mut k3, mut k4) = (k1.clone(), k1.clone(), k1.clone());
+        let mut scratch = [k1.clone(), k1.clone(), k1.clone()];
         let mut y = x.clone();
         // An autonomous model's section at each lane's step start.
         let autonomous = autonomous_of(self);
         let mut section: [R; LANES] = stage[2 * n + 3];
         let mut start = x.clone();
-        let mut begin = stage.clone();
         for step in 0..total {
             let in_window = step >= self.transient_steps;
             // A forced model's time within its period (its fields have the
@@ -238,56 +246,45 @@ impl ModelJob<'_> {
             if autonomous {
                 start.clone_from(&x);
             }
-            let half: [R; LANES] = std::array::from_fn(|l| h[l] * R::HALF);
-            // The stage at the step's start, for a lane that goes alone.
-            begin.clone_from_slice(&stage);
-            // RK4, every stage over the block.
-            let mut block = Block {
-                sys,
-                x: &x,
-                t: &t,
-                side: &side,
-                y: &mut y,
-                slots: &mut slots,
-                stage: &mut stage,
-            };
-            block.at(&k1, &half, &half, &mut k2);
-            block.at(&k2, &half, &half, &mut k3);
-            block.at(&k3, &h, &h, &mut k4);
-            let sixth = R::from_f64(1.0 / 6.0);
-            for i in 0..n {
-                y[i] = std::array::from_fn(|l| {
-                    x[i][l] + h[l] * sixth * (k1[i][l] + R::TWO * (k2[i][l] + k3[i][l]) + k4[i][l])
-                });
-            }
             let t1: [R; LANES] = std::array::from_fn(|l| t[l] + h[l]);
-            sys.stage_moving(t1, &y, &mut slots, &mut stage);
-            // Whether a lane went alone (else every live lane's state is y,
-            // whose stage is the next first stage).
-            let mut alone = false;
+            block_rk4(
+                sys,
+                &mut slots,
+                &mut scratch,
+                &t,
+                &h,
+                &side,
+                &x,
+                &k1,
+                &mut y,
+                &mut next,
+            );
             // Which lanes kept their side's rule over the step, without
             // branches over the block.
             let mut kept = [!self.lyapunov; LANES];
             for (l, k) in kept.iter_mut().enumerate() {
-                let (hv, km, kp) = (stage[2 * n][l], stage[2 * n + 1][l], stage[2 * n + 2][l]);
+                let (hv, km, kp) = (next[2 * n][l], next[2 * n + 1][l], next[2 * n + 2][l]);
                 let minus = (side[l] == Side::Minus) & (hv <= R::ZERO);
                 let plus = (side[l] == Side::Plus) & (hv >= R::ZERO);
                 let sliding = (side[l] == Side::Sliding) & (km >= R::ZERO) & (kp <= R::ZERO);
                 *k &= minus | plus | sliding;
             }
             for l in 0..LANES {
-                if tally[l].diverged {
-                    kept[l] = false;
-                    continue;
-                }
-                if kept[l] {
-                    if in_window {
-                        tally[l].shares[side[l] as usize] += h[l].to_f64();
+                kept[l] &= !diverged[l];
+            }
+            if in_window {
+                for (k, share) in shares.iter_mut().enumerate() {
+                    for l in 0..LANES {
+                        let on = kept[l] & (side[l] as usize == k);
+                        share[l] += if on { h64[l] } else { 0.0 };
                     }
+                }
+            }
+            for l in 0..LANES {
+                if kept[l] | diverged[l] {
                     continue;
                 }
                 // The lane alone, through its events.
-                alone = true;
                 let fixed = fixed[l].get_or_insert_with(|| LaneFixed::new(sys, &p, l));
                 let mut xl = [R::ZERO; MAX_STATES];
                 for i in 0..n {
@@ -308,7 +305,7 @@ impl ModelJob<'_> {
                     }
                     c
                 };
-                let end = column(&stage);
+                let end = column(&next);
                 let mut whole = Piece {
                     y: xl,
                     k_start: xl,
@@ -319,20 +316,37 @@ impl ModelJob<'_> {
                     whole.y[i] = y[i][l];
                     whole.k_start[i] = k1[i][l];
                 }
+                let mut count = Count {
+                    shares: [shares[0][l], shares[1][l], shares[2][l]],
+                    switches: switches[l],
+                };
                 let (xe, to) = step_in.with_events(
                     t[l],
                     h[l],
                     xl,
                     side[l],
                     Some(whole),
-                    Some(column(&begin)),
+                    Some(column(&stage)),
                     fixed,
-                    &mut tally[l],
+                    &mut count,
                     in_window,
                     tangents.get_mut(l).map(|(w, _, v)| Tangent { w, slots: v }),
                 );
+                for (k, share) in shares.iter_mut().enumerate() {
+                    share[l] = count.shares[k];
+                }
+                switches[l] = count.switches;
+                // Its next first stage, as the block would have made it,
+                // where the lane did not simply take the block's step.
+                let same = |i: usize| xe[i].to_f64().to_bits() == y[i][l].to_f64().to_bits();
+                if to != side[l] || !(0..n).all(same) {
+                    let s = step_in.stage(t1[l], &xe, &mut fixed.stage);
+                    for (v, s) in next.iter_mut().zip(s) {
+                        v[l] = s;
+                    }
+                }
                 for i in 0..n {
-                    x[i][l] = xe[i];
+                    y[i][l] = xe[i];
                 }
                 side[l] = to;
                 if let Some((w, basis, _)) = tangents.get_mut(l) {
@@ -348,35 +362,45 @@ impl ModelJob<'_> {
                     }
                 }
             }
-            // The lanes that kept their rule are at the block's step's end.
-            for (xi, yi) in x.iter_mut().zip(&y) {
-                for l in 0..LANES {
-                    xi[l] = if kept[l] { yi[l] } else { xi[l] };
+            // Every lane is at its step's end in y (the lanes that went
+            // alone put theirs there), but a diverged lane stays where it
+            // diverged.
+            if diverged.iter().any(|&d| d) {
+                for (xi, yi) in x.iter().zip(&mut y) {
+                    for l in 0..LANES {
+                        yi[l] = if diverged[l] { xi[l] } else { yi[l] };
+                    }
                 }
             }
-            // Every lane's next first stage (a diverged lane's, which
-            // stays where it diverged, is not read).
-            if alone {
-                sys.stage_moving(t1, &x, &mut slots, &mut stage);
-            }
-            blend(&stage, &side, n, &mut k1);
+            std::mem::swap(&mut x, &mut y);
+            // Every lane's next first slopes (a diverged lane's, which
+            // stays where it diverged, are not read).
+            blend(&next, &side, n, &mut k1);
             let mut wild = [false; LANES];
             for v in &x {
                 for l in 0..LANES {
                     wild[l] |= !v[l].is_finite() | (Real::abs(v[l]).to_f64() >= RUNAWAY);
                 }
             }
-            for (l, tl) in tally.iter_mut().enumerate() {
-                tl.diverged |= wild[l];
-                if !autonomous && in_window && (step + 1) % self.strobe_every == 0 {
-                    tl.strobe(x.iter().map(|v| v[l].to_f64()).collect(), self.period_max);
+            for l in 0..LANES {
+                diverged[l] |= wild[l];
+            }
+            if !autonomous && in_window && (step + 1) % self.strobe_every == 0 {
+                for (l, points) in strobes.iter_mut().enumerate() {
+                    points.strobe(x.iter().map(|v| v[l].to_f64()).collect(), self.period_max);
                 }
+            }
+            for (l, points) in strobes
+                .iter_mut()
+                .enumerate()
+                .filter(|_| autonomous && in_window)
+            {
                 // An upward crossing of the section, placed on the step's
                 // chord.
-                let (before, after) = (section[l].to_f64(), stage[2 * n + 3][l].to_f64());
-                if autonomous && in_window && before <= 0.0 && after > 0.0 {
+                let (before, after) = (section[l].to_f64(), next[2 * n + 3][l].to_f64());
+                if before <= 0.0 && after > 0.0 {
                     let u = before / (before - after);
-                    tl.strobe(
+                    points.strobe(
                         (0..n)
                             .map(|i| {
                                 start[i][l].to_f64() + u * (x[i][l].to_f64() - start[i][l].to_f64())
@@ -386,22 +410,27 @@ impl ModelJob<'_> {
                     );
                 }
             }
-            section = stage[2 * n + 3];
+            section = next[2 * n + 3];
+            std::mem::swap(&mut stage, &mut next);
         }
         let window: Vec<f64> = (0..LANES)
             .map(|l| self.window_steps as f64 * self.steps[lane(l)])
             .collect();
-        tally
+        strobes
             .into_iter()
             .enumerate()
             .take(lanes.len())
-            .map(|(l, mut t)| ModelOutcome {
-                shares: t
-                    .shares
-                    .map(|s| if window[l] > 0.0 { s / window[l] } else { 0.0 }),
-                switches: t.switches,
-                period: t.period(self.period_max),
-                diverged: t.diverged,
+            .map(|(l, mut points)| ModelOutcome {
+                shares: std::array::from_fn(|k| {
+                    if window[l] > 0.0 {
+                        shares[k][l] / window[l]
+                    } else {
+                        0.0
+                    }
+                }),
+                switches: switches[l],
+                period: points.period(self.period_max),
+                diverged: diverged[l],
                 end: x.iter().map(|v| v[l].to_f64()).collect(),
                 exponents: tangents.get(l).map(|(_, b, _)| b.exponents(window[l])),
             })
@@ -447,6 +476,53 @@ fn autonomous_of(job: &ModelJob) -> bool {
     job.strobe_every == 0
 }
 
+/// An RK4 step of each lane of a block from (t, x) on its side, given the
+/// slopes `k1` there: the end state into `y`, the stage there into `end`.
+/// Compiled as one step where the tapes are, else stage by stage with the
+/// same operations (`scratch` holds k2, k3 and k4).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn block_rk4<R: Real + Scalar>(
+    sys: &System,
+    slots: &mut Vec<[R; LANES]>,
+    scratch: &mut [Vec<[R; LANES]>; 3],
+    t: &[R; LANES],
+    h: &[R; LANES],
+    side: &[Side; LANES],
+    x: &[[R; LANES]],
+    k1: &[[R; LANES]],
+    y: &mut [[R; LANES]],
+    end: &mut [[R; LANES]],
+) {
+    let codes = side.map(|s| s as u8);
+    if sys.stage_rk4(*t, *h, &codes, x, k1, slots, y, end) {
+        return;
+    }
+    let n = x.len();
+    let [k2, k3, k4] = scratch;
+    let half: [R; LANES] = std::array::from_fn(|l| h[l] * R::HALF);
+    let mut block = Block {
+        sys,
+        x,
+        t,
+        side,
+        y,
+        slots,
+        stage: end,
+    };
+    block.at(k1, &half, &half, k2);
+    block.at(k2, &half, &half, k3);
+    block.at(k3, h, h, k4);
+    let sixth = R::from_f64(1.0 / 6.0);
+    for i in 0..n {
+        y[i] = std::array::from_fn(|l| {
+            x[i][l] + h[l] * sixth * (k1[i][l] + R::TWO * (k2[i][l] + k3[i][l]) + k4[i][l])
+        });
+    }
+    let t1: [R; LANES] = std::array::from_fn(|l| t[l] + h[l]);
+    sys.stage_moving(t1, y, slots, end);
+}
+
 /// What an RK4 stage over a block reads and writes.
 struct Block<'a, R> {
     sys: &'a System,
@@ -477,10 +553,7 @@ impl<R: Real + Scalar> Block<'_, R> {
     }
 }
 
-/// The field of each lane's side from a stage's outputs: f₋, f₊, or the
-/// sliding field (K₊ f₋ − K₋ f₊) / (K₊ − K₋). A side's field is taken as
-/// it is, not weighted: the other side's, evaluated beside it, may be
-/// infinite where that side's expression has a pole beyond Σ.
+/// The field of each lane's side from a stage's outputs ([`side_field`]).
 #[inline(always)]
 fn blend<R: Real, const L: usize>(
     stage: &[[R; L]],
@@ -491,22 +564,8 @@ fn blend<R: Real, const L: usize>(
     let (km, kp) = (&stage[2 * n + 1], &stage[2 * n + 2]);
     for i in 0..n {
         out[i] = std::array::from_fn(|l| {
-            side_field(stage[i][l], stage[n + i][l], km[l], kp[l], side[l])
+            side_field(stage[i][l], stage[n + i][l], km[l], kp[l], side[l] as u8)
         });
-    }
-}
-
-/// One component of the field of `side`, from f₋'s and f₊'s and K₋, K₊.
-#[inline(always)]
-fn side_field<R: Real>(minus: R, plus: R, km: R, kp: R, side: Side) -> R {
-    let sliding = (kp * minus - km * plus) / (kp - km);
-    // Selects, not a match, so that a block's loop over its lanes
-    // vectorises.
-    let off = if side == Side::Plus { plus } else { minus };
-    if side == Side::Sliding {
-        sliding
-    } else {
-        off
     }
 }
 
@@ -549,26 +608,28 @@ struct Piece<R> {
     end: LaneStage<R>,
 }
 
-/// What one lane keeps over the window.
-#[derive(Debug, Clone, Default)]
-struct Tally {
+/// What a lane's step through its events adds to its tally over the
+/// window: time on each side, and switches of side.
+#[derive(Debug, Clone, Copy, Default)]
+struct Count {
     shares: [f64; 3],
     switches: u32,
-    diverged: bool,
-    /// The last `period_max` + 1 section points.
-    strobes: std::collections::VecDeque<Vec<f64>>,
 }
 
-impl Tally {
+/// A lane's last `period_max` + 1 section points.
+#[derive(Debug, Clone, Default)]
+struct Strobes(std::collections::VecDeque<Vec<f64>>);
+
+impl Strobes {
     fn strobe(&mut self, x: Vec<f64>, period_max: u32) {
-        if self.strobes.len() > period_max as usize {
-            self.strobes.pop_front();
+        if self.0.len() > period_max as usize {
+            self.0.pop_front();
         }
-        self.strobes.push_back(x);
+        self.0.push_back(x);
     }
 
     fn period(&mut self, period_max: u32) -> u32 {
-        period_of(self.strobes.make_contiguous(), period_max)
+        period_of(self.0.make_contiguous(), period_max)
     }
 }
 
@@ -684,32 +745,48 @@ impl<R: Real + Scalar> LaneStep<'_, R> {
         let n = self.sys.dimension();
         let mut out = [R::ZERO; MAX_STATES];
         for i in 0..n {
-            out[i] = side_field(s[i], s[n + i], s[2 * n + 1], s[2 * n + 2], side);
+            out[i] = side_field(s[i], s[n + i], s[2 * n + 1], s[2 * n + 2], side as u8);
         }
         out
     }
 
     /// An RK4 step of `dt` on `side`.
+    /// (Compiled as one step where the tapes are, else stage by stage with
+    /// the same operations, as a block takes its step.)
     fn rk4(&self, t: R, dt: R, x: &LaneState<R>, side: Side, slots: &mut [R]) -> Piece<R> {
         let n = self.sys.dimension();
-        let shift = |k: &LaneState<R>, c: R| -> LaneState<R> {
-            let mut y = *x;
-            for i in 0..n {
-                y[i] = x[i] + c * k[i];
-            }
-            y
-        };
-        let half = dt * R::HALF;
         let k1 = self.field(&self.stage(t, x, slots), side);
-        let k2 = self.field(&self.stage(t + half, &shift(&k1, half), slots), side);
-        let k3 = self.field(&self.stage(t + half, &shift(&k2, half), slots), side);
-        let k4 = self.field(&self.stage(t + dt, &shift(&k3, dt), slots), side);
-        let sixth = R::from_f64(1.0 / 6.0);
         let mut y = *x;
-        for i in 0..n {
-            y[i] = x[i] + dt * sixth * (k1[i] + R::TWO * (k2[i] + k3[i]) + k4[i]);
+        let mut end = [R::ZERO; 2 * MAX_STATES + STAGE_EXTRA];
+        let width = 2 * n + STAGE_EXTRA;
+        let compiled = self.sys.stage_rk4(
+            t,
+            dt,
+            &[side as u8],
+            &x[..n],
+            &k1[..n],
+            slots,
+            &mut y[..n],
+            &mut end[..width],
+        );
+        if !compiled {
+            let shift = |k: &LaneState<R>, c: R| -> LaneState<R> {
+                let mut y = *x;
+                for i in 0..n {
+                    y[i] = x[i] + c * k[i];
+                }
+                y
+            };
+            let half = dt * R::HALF;
+            let k2 = self.field(&self.stage(t + half, &shift(&k1, half), slots), side);
+            let k3 = self.field(&self.stage(t + half, &shift(&k2, half), slots), side);
+            let k4 = self.field(&self.stage(t + dt, &shift(&k3, dt), slots), side);
+            let sixth = R::from_f64(1.0 / 6.0);
+            for i in 0..n {
+                y[i] = x[i] + dt * sixth * (k1[i] + R::TWO * (k2[i] + k3[i]) + k4[i]);
+            }
+            end = self.stage(t + dt, &y, slots);
         }
-        let end = self.stage(t + dt, &y, slots);
         Piece {
             y,
             k_start: k1,
@@ -746,7 +823,7 @@ impl<R: Real + Scalar> LaneStep<'_, R> {
         mut first: Option<Piece<R>>,
         mut start: Option<LaneStage<R>>,
         fixed: &mut LaneFixed<R>,
-        tally: &mut Tally,
+        tally: &mut Count,
         in_window: bool,
         mut tangent: Option<Tangent>,
     ) -> (LaneState<R>, Side) {
@@ -935,6 +1012,89 @@ impl<R: Real + Scalar> LaneStep<'_, R> {
             for i in 0..n {
                 x[i] -= h * g[i] / norm2;
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::system::SHIPPED;
+
+    /// The compiled RK4 step gives the bits of the step taken stage by
+    /// stage through the interpreted tapes, on a block and on a lone lane,
+    /// in f32 and f64, for every shipped model, every lane on its own
+    /// point and side.
+    #[test]
+    fn the_compiled_step_is_the_interpreted_step_bit_for_bit() {
+        fn check<R: Real + Scalar + std::fmt::Debug>(compiled: &System, interpreted: &System) {
+            let n = compiled.dimension();
+            let width = 2 * n + STAGE_EXTRA;
+            let mut seed = 11u64;
+            let mut next = || {
+                seed = seed
+                    .wrapping_mul(6_364_136_223_846_793_005)
+                    .wrapping_add(1_442_695_040_888_963_407);
+                (seed >> 11) as f64 / (1u64 << 53) as f64
+            };
+            let p: Vec<[R; LANES]> = compiled
+                .params
+                .iter()
+                .map(|q| std::array::from_fn(|_| R::from_f64(q.default * (0.5 + next()))))
+                .collect();
+            let x: Vec<[R; LANES]> = (0..n)
+                .map(|_| std::array::from_fn(|_| R::from_f64(6.0 * next() - 3.0)))
+                .collect();
+            let k1: Vec<[R; LANES]> = (0..n)
+                .map(|_| std::array::from_fn(|_| R::from_f64(2.0 * next() - 1.0)))
+                .collect();
+            let t: [R; LANES] = std::array::from_fn(|_| R::from_f64(10.0 * next()));
+            let h: [R; LANES] = std::array::from_fn(|_| R::from_f64(0.05 * next()));
+            let side: [Side; LANES] = std::array::from_fn(|l| Side::ALL[l % 3]);
+            let mut outs = Vec::new();
+            for sys in [compiled, interpreted] {
+                let mut slots = Vec::new();
+                sys.stage_fixed(&p, &mut slots);
+                let mut scratch = [k1.clone(), k1.clone(), k1.clone()];
+                let (mut y, mut end) = (x.clone(), vec![[R::ZERO; LANES]; width]);
+                block_rk4(
+                    sys,
+                    &mut slots,
+                    &mut scratch,
+                    &t,
+                    &h,
+                    &side,
+                    &x,
+                    &k1,
+                    &mut y,
+                    &mut end,
+                );
+                // Lane 5 alone.
+                let lane = LaneStep::<R> {
+                    sys,
+                    cap: 1,
+                    real: std::marker::PhantomData,
+                    p64: &[],
+                };
+                let mut fixed = LaneFixed::new(sys, &p, 5);
+                let mut xl = [R::ZERO; MAX_STATES];
+                for i in 0..n {
+                    xl[i] = x[i][5];
+                }
+                let piece = lane.rk4(t[5], h[5], &xl, side[5], &mut fixed.stage);
+                outs.push(format!("{y:?} {end:?} {:?} {:?}", piece.y, piece.end));
+            }
+            assert_eq!(outs[0], outs[1], "{}", compiled.id);
+        }
+        for (name, _) in SHIPPED {
+            let interpreted = System::shipped(name).unwrap();
+            let compiled = interpreted.clone();
+            interpreted.keep_interpreted();
+            compiled
+                .compile(crate::ensemble::cpu::simd_features())
+                .unwrap_or_else(|why| panic!("{name}'s tapes did not compile: {why}"));
+            check::<f32>(&compiled, &interpreted);
+            check::<f64>(&compiled, &interpreted);
         }
     }
 }

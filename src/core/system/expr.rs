@@ -460,7 +460,7 @@ impl Graph {
     /// The value of an operation on constant children.
     fn fold(&self, op: Op) -> f64 {
         let v = |id: Id| self.value(id).expect("folded nodes have constant children");
-        eval_op(op, v, |_| unreachable!("a constant node has no variables"))
+        eval_op::<f64, false>(op, v, |_| unreachable!("a constant node has no variables"))
     }
 
     pub fn constant(&mut self, v: f64) -> Id {
@@ -740,9 +740,11 @@ fn remap(op: Op, f: impl Fn(Id) -> Id) -> Op {
 }
 
 /// One operation on scalar values: the one definition of what each node
-/// computes, shared by constant folding and the tape.
+/// computes, shared by constant folding and the tape. With `LANES`, sin
+/// and cos are taken as a block of lanes takes them, on every number (a
+/// lone lane included).
 #[inline(always)]
-fn eval_op<T: Scalar>(op: Op, v: impl Fn(Id) -> T, var: impl Fn(Var) -> T) -> T {
+fn eval_op<T: Scalar, const LANES: bool>(op: Op, v: impl Fn(Id) -> T, var: impl Fn(Var) -> T) -> T {
     match op {
         Op::Const(bits) => T::constant(f64::from_bits(bits)),
         Op::Var(x) => var(x),
@@ -756,6 +758,8 @@ fn eval_op<T: Scalar>(op: Op, v: impl Fn(Id) -> T, var: impl Fn(Var) -> T) -> T 
         Op::Sign(a) => v(a).sign(),
         Op::Sqrt(a) => v(a).sqrt(),
         Op::Exp(a) => v(a).exp(),
+        Op::Sin(a) if LANES => v(a).sin_lanes(),
+        Op::Cos(a) if LANES => v(a).cos_lanes(),
         Op::Sin(a) => v(a).sin(),
         Op::Cos(a) => v(a).cos(),
         Op::Min(a, b) => v(a).min(v(b)),
@@ -815,7 +819,7 @@ impl Tape {
     }
 
     #[inline(always)]
-    fn run<T: Scalar>(
+    fn run<T: Scalar, const LANES: bool>(
         &self,
         range: std::ops::Range<usize>,
         t: T,
@@ -824,7 +828,7 @@ impl Tape {
         slots: &mut [T],
     ) {
         for k in range {
-            let value = eval_op(
+            let value = eval_op::<T, LANES>(
                 self.ops[k],
                 |c| slots[c as usize],
                 |var| match var {
@@ -840,20 +844,48 @@ impl Tape {
     /// Evaluates the nodes that depend on the parameters alone into
     /// `slots`, for [`Tape::eval_moving`] to reuse.
     pub fn eval_fixed<T: Scalar>(&self, p: &[T], slots: &mut Vec<T>) {
+        self.fixed_in::<T, false>(p, slots);
+    }
+
+    fn fixed_in<T: Scalar, const LANES: bool>(&self, p: &[T], slots: &mut Vec<T>) {
         slots.clear();
         slots.resize(self.ops.len(), T::constant(0.0));
         let none = T::constant(0.0);
-        self.run(0..self.split, none, &[], p, slots);
+        self.run::<T, LANES>(0..self.split, none, &[], p, slots);
     }
 
     /// Evaluates the roots at (t, x), given `slots` from
     /// [`Tape::eval_fixed`] at the same parameters.
     #[inline(always)]
     pub fn eval_moving<T: Scalar>(&self, t: T, x: &[T], slots: &mut [T], out: &mut [T]) {
-        self.run(self.split..self.ops.len(), t, x, &[], slots);
+        self.moving_in::<T, false>(t, x, slots, out);
+    }
+
+    #[inline(always)]
+    fn moving_in<T: Scalar, const LANES: bool>(
+        &self,
+        t: T,
+        x: &[T],
+        slots: &mut [T],
+        out: &mut [T],
+    ) {
+        self.run::<T, LANES>(self.split..self.ops.len(), t, x, &[], slots);
         for (o, &k) in out.iter_mut().zip(&self.outputs) {
             *o = slots[k as usize];
         }
+    }
+
+    /// [`Tape::eval_fixed`] and [`Tape::eval_moving`] as the ensemble takes
+    /// them: sin and cos as on a block of lanes ([`Scalar::sin_lanes`]) on
+    /// every number, so that a lane stepped alone computes what it would
+    /// have computed in its block, bit for bit.
+    pub fn eval_fixed_lanes<T: Scalar>(&self, p: &[T], slots: &mut Vec<T>) {
+        self.fixed_in::<T, true>(p, slots);
+    }
+
+    #[inline(always)]
+    pub fn eval_moving_lanes<T: Scalar>(&self, t: T, x: &[T], slots: &mut [T], out: &mut [T]) {
+        self.moving_in::<T, true>(t, x, slots, out);
     }
 
     /// Evaluates the roots at (t, x, p) into `out`, with `slots` as scratch.

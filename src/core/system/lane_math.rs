@@ -1,5 +1,6 @@
 //! The arithmetic of the model language that is more than one machine
-//! operation (sign, integer powers, sin and cos on lanes), in plain Rust
+//! operation (sign, integer powers, sin and cos on lanes), and the field
+//! of a lane's side, in plain Rust
 //! with nothing outside `std`: the tapes' interpreter uses it, and the
 //! compiled path (`native`) puts this very text into the code it compiles,
 //! so that both compute each value with the same operations.
@@ -79,5 +80,25 @@ pub fn powi<T: Copy + std::ops::Mul<Output = T> + std::ops::Div<Output = T>>(
         one / acc
     } else {
         acc
+    }
+}
+
+/// One component of the field of side `side` (0: minus, 1: plus, 2:
+/// sliding, as `Side` is numbered) from f₋'s and f₊'s and K₋, K₊: f₋, f₊,
+/// or the sliding field (K₊ f₋ − K₋ f₊) / (K₊ − K₋). A side's field is
+/// taken as it is, not weighted: the other side's, evaluated beside it,
+/// may be infinite where that side's expression has a pole beyond Σ.
+/// Selects, not a match, so that a loop over a block's lanes vectorises.
+#[inline(always)]
+pub fn side_field<T>(minus: T, plus: T, km: T, kp: T, side: u8) -> T
+where
+    T: Copy + std::ops::Mul<Output = T> + std::ops::Sub<Output = T> + std::ops::Div<Output = T>,
+{
+    let sliding = (kp * minus - km * plus) / (kp - km);
+    let off = if side == 1 { plus } else { minus };
+    if side == 2 {
+        sliding
+    } else {
+        off
     }
 }

@@ -9,7 +9,7 @@
 pub mod basis;
 pub mod expr;
 pub mod file;
-mod lane_math;
+pub mod lane_math;
 pub mod native;
 pub mod parse;
 pub mod wgsl;
@@ -431,7 +431,7 @@ impl System {
     /// its field then its Jacobian, row by row (n + n² values). First what
     /// depends on the parameters alone ...
     pub fn variational_fixed<T: expr::Scalar>(&self, side: Side, p: &[T], slots: &mut Vec<T>) {
-        self.tapes.variational[side.index()].eval_fixed(p, slots);
+        self.tapes.variational[side.index()].eval_fixed_lanes(p, slots);
     }
 
     /// ... then the values at (t, x) into `out`, with the slots of
@@ -452,7 +452,7 @@ impl System {
     /// (h, K₋, K₊) while sliding. First what depends on the parameters
     /// alone ...
     pub fn rule_fixed<T: expr::Scalar>(&self, sliding: bool, p: &[T], slots: &mut Vec<T>) {
-        self.rule_tape(sliding).eval_fixed(p, slots);
+        self.rule_tape(sliding).eval_fixed_lanes(p, slots);
     }
 
     /// ... then the values at (t, x) into `out` (1 or 3 of them), with the
@@ -491,7 +491,7 @@ impl System {
     /// K₋, K₊ and the section ([`Derived::stage_roots`]). First what
     /// depends on the parameters alone, once per run ...
     pub fn stage_fixed<T: expr::Scalar>(&self, p: &[T], slots: &mut Vec<T>) {
-        self.tapes.stage.eval_fixed(p, slots);
+        self.tapes.stage.eval_fixed_lanes(p, slots);
     }
 
     /// ... and the rest at each (t, x), with the slots of [`System::stage_fixed`].
@@ -500,8 +500,32 @@ impl System {
         self.moving(HOT_STAGE, &self.tapes.stage, t, x, slots, out);
     }
 
+    /// An RK4 step of `dt` from (t, x) on each lane's side (`side`, as
+    /// `Side as u8`), given the slopes `k1` at the start and the slots of
+    /// [`System::stage_fixed`]: the end state into `y` and the stage there
+    /// into `end`, where the compiled tapes have the step for `T`; false
+    /// (nothing written) where they have not, and the caller takes the
+    /// step stage by stage, with the same operations.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    pub fn stage_rk4<T: expr::Scalar>(
+        &self,
+        t: T,
+        dt: T,
+        side: &[u8],
+        x: &[T],
+        k1: &[T],
+        slots: &[T],
+        y: &mut [T],
+        end: &mut [T],
+    ) -> bool {
+        let compiled = self.tapes.native.get().and_then(|lib| lib.as_ref().ok());
+        compiled.is_some_and(|lib| lib.rk4(HOT_STAGE, t, dt, side, x, k1, slots, y, end))
+    }
+
     /// The moving part of `tape` (compiled tape `k` of the library, where
-    /// [`System::compile`] made one with code for `T`; else interpreted).
+    /// [`System::compile`] made one with code for `T`; else interpreted),
+    /// with sin and cos as on a block of lanes on every number.
     #[inline(always)]
     fn moving<T: expr::Scalar>(
         &self,
@@ -514,7 +538,7 @@ impl System {
     ) {
         let compiled = self.tapes.native.get().and_then(|lib| lib.as_ref().ok());
         if !compiled.is_some_and(|lib| lib.run(k, t, x, slots, out)) {
-            tape.eval_moving(t, x, slots, out);
+            tape.eval_moving_lanes(t, x, slots, out);
         }
     }
 
@@ -539,16 +563,19 @@ impl System {
                         name: "stage",
                         tape: &t.stage,
                         flavours: &Flavour::ALL,
+                        rk4: true,
                     },
                     Hot {
                         name: "level",
                         tape: &t.level,
                         flavours: &lanes,
+                        rk4: false,
                     },
                     Hot {
                         name: "switching",
                         tape: &t.switching,
                         flavours: &lanes,
+                        rk4: false,
                     },
                 ];
                 for (tape, name) in
@@ -560,6 +587,7 @@ impl System {
                         name,
                         tape,
                         flavours: &[Flavour::Lane64],
+                        rk4: false,
                     });
                 }
                 native::build(self.dimension(), &hot, features)

@@ -26,8 +26,25 @@ use std::time::Instant;
 /// flavour's numbers.
 type Entry = unsafe extern "C" fn(*const c_void, *const c_void, *const c_void, *mut c_void);
 
-/// A compiled tape's entries, one per flavour it has, and its shape.
-type Compiled = ([Option<Entry>; 4], Shape);
+/// A compiled RK4 step's entry: (t, dt, side, x, k1, slots, y, end).
+type StepEntry = unsafe extern "C" fn(
+    *const c_void,
+    *const c_void,
+    *const u8,
+    *const c_void,
+    *const c_void,
+    *const c_void,
+    *mut c_void,
+    *mut c_void,
+);
+
+/// A compiled tape's entries, one per flavour it has, its RK4 step's where
+/// it is a stage tape, and its shape.
+struct Compiled {
+    entries: [Option<Entry>; 4],
+    steps: [Option<StepEntry>; 4],
+    shape: Shape,
+}
 
 /// What a compiled tape reads and writes, checked before every call.
 #[derive(Debug, Clone, Copy)]
@@ -42,6 +59,9 @@ pub struct Hot<'a> {
     pub name: &'static str,
     pub tape: &'a Tape,
     pub flavours: &'a [Flavour],
+    /// Whether it is a stage tape (f₋, f₊, h, K₋, K₊, ...) whose RK4 step
+    /// is compiled too.
+    pub rk4: bool,
 }
 
 /// A loaded library of compiled tapes.
@@ -72,7 +92,7 @@ impl Library {
         let Some(flavour) = T::FLAVOUR else {
             return false;
         };
-        let (entries, shape) = &self.entries[k];
+        let Compiled { entries, shape, .. } = &self.entries[k];
         let Some(entry) = entries[flavour.index()] else {
             return false;
         };
@@ -89,6 +109,57 @@ impl Library {
                 x.as_ptr().cast(),
                 slots.as_ptr().cast(),
                 out.as_mut_ptr().cast(),
+            );
+        }
+        true
+    }
+
+    /// Runs the compiled RK4 step of stage tape `k` where it has one for
+    /// `T` (see `emit_rk4` for what it reads and writes); false where it
+    /// has none.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    pub fn rk4<T: Scalar>(
+        &self,
+        k: usize,
+        t: T,
+        dt: T,
+        side: &[u8],
+        x: &[T],
+        k1: &[T],
+        slots: &[T],
+        y: &mut [T],
+        end: &mut [T],
+    ) -> bool {
+        let Some(flavour) = T::FLAVOUR else {
+            return false;
+        };
+        let Compiled { steps, shape, .. } = &self.entries[k];
+        let Some(step) = steps[flavour.index()] else {
+            return false;
+        };
+        let n = shape.states;
+        assert!(
+            side.len() >= flavour.width()
+                && x.len() >= n
+                && k1.len() >= n
+                && y.len() >= n
+                && slots.len() >= shape.split
+                && end.len() >= shape.outputs,
+            "a compiled step called with arrays shorter than its own"
+        );
+        // SAFETY: as in `run`: T is the entry's number, and every array is
+        // at least as long as what the entry reads or writes.
+        unsafe {
+            step(
+                (&t as *const T).cast(),
+                (&dt as *const T).cast(),
+                side.as_ptr(),
+                x.as_ptr().cast(),
+                k1.as_ptr().cast(),
+                slots.as_ptr().cast(),
+                y.as_mut_ptr().cast(),
+                end.as_mut_ptr().cast(),
             );
         }
         true
@@ -112,6 +183,9 @@ pub fn source(states: usize, hot: &[Hot]) -> String {
     for h in hot {
         for &f in h.flavours {
             emit(&mut s, h.name, h.tape, states, f);
+            if h.rk4 {
+                emit_rk4(&mut s, h.name, h.tape, states, f);
+            }
         }
     }
     s
@@ -120,23 +194,7 @@ pub fn source(states: usize, hot: &[Hot]) -> String {
 /// One tape in one flavour, as a function named `<name>_<flavour>`.
 fn emit(s: &mut String, name: &str, tape: &Tape, states: usize, f: Flavour) {
     let (r, w) = (f.real(), f.width());
-    let ops = tape.ops();
     let split = tape.split();
-    let outs = tape.output_slots();
-    // The fixed slots the moving part or the outputs read.
-    let mut read = vec![false; split];
-    for op in &ops[split..] {
-        for c in op.children() {
-            if (c as usize) < split {
-                read[c as usize] = true;
-            }
-        }
-    }
-    for &o in outs {
-        if (o as usize) < split {
-            read[o as usize] = true;
-        }
-    }
     let _ = writeln!(
         s,
         "#[no_mangle]\npub unsafe extern \"C\" fn {name}_{tag}(t: *const c_void, x: *const c_void, \
@@ -147,17 +205,142 @@ fn emit(s: &mut String, name: &str, tape: &Tape, states: usize, f: Flavour) {
          let out = &mut *(out as *mut [[{r}; {w}]; {n}]);\n\
          for l in 0..{w} {{",
         tag = f.tag(),
-        n = outs.len(),
+        n = tape.output_slots().len(),
     );
+    load_fixed(s, tape, r);
+    let outs = body(s, tape, r, "v", &|i| format!("x[{i}][l]"), "t[l]");
+    for (o, v) in outs.iter().enumerate() {
+        let _ = writeln!(s, "out[{o}][l] = {v};");
+    }
+    s.push_str("}\n}\n");
+}
+
+/// The RK4 step of a stage tape in one flavour, as `<name>_rk4_<flavour>`:
+/// each lane's step of dt[l] from (t[l], x) on its side (given the slopes
+/// k1 at the start), its end state into y and the stage there into end,
+/// with the operations, in their order, of the ensemble's RK4 on the
+/// interpreted stage (`ensemble::model`): x + c k, the stage at t + c, the
+/// field of the lane's side, x + dt/6 (k1 + 2 (k2 + k3) + k4).
+fn emit_rk4(s: &mut String, name: &str, tape: &Tape, n: usize, f: Flavour) {
+    let (r, w) = (f.real(), f.width());
+    let split = tape.split();
+    let width = tape.output_slots().len();
+    let _ = writeln!(
+        s,
+        "#[no_mangle]\npub unsafe extern \"C\" fn {name}_rk4_{tag}(t: *const c_void, dt: *const c_void, \
+         side: *const u8, x: *const c_void, k1: *const c_void, s: *const c_void, y: *mut c_void, \
+         end: *mut c_void) {{\n\
+         let t = &*(t as *const [{r}; {w}]);\n\
+         let dt = &*(dt as *const [{r}; {w}]);\n\
+         let side = &*(side as *const [u8; {w}]);\n\
+         let x = &*(x as *const [[{r}; {w}]; {n}]);\n\
+         let k1 = &*(k1 as *const [[{r}; {w}]; {n}]);\n\
+         let s = &*(s as *const [[{r}; {w}]; {split}]);\n\
+         let y = &mut *(y as *mut [[{r}; {w}]; {n}]);\n\
+         let end = &mut *(end as *mut [[{r}; {w}]; {width}]);\n\
+         for l in 0..{w} {{\n\
+         let side = side[l];\n\
+         let ts = t[l];\n\
+         let h = dt[l];\n\
+         let half = h * 0.5;",
+        tag = f.tag(),
+    );
+    load_fixed(s, tape, r);
+    for i in 0..n {
+        let _ = writeln!(s, "let x_{i} = x[{i}][l];\nlet k1_{i} = k1[{i}][l];");
+    }
+    // The field of the lane's side from a stage's outputs.
+    let field = |s: &mut String, outs: &[String], k: &str| {
+        let (km, kp) = (&outs[2 * n + 1], &outs[2 * n + 2]);
+        for i in 0..n {
+            let _ = writeln!(
+                s,
+                "let {k}_{i}: {r} = side_field({}, {}, {km}, {kp}, side);",
+                outs[i],
+                outs[n + i]
+            );
+        }
+    };
+    for (stage, (c, from)) in [("half", "k1"), ("half", "k2"), ("h", "k3")]
+        .iter()
+        .enumerate()
+    {
+        for i in 0..n {
+            let _ = writeln!(s, "let y{stage}_{i}: {r} = x_{i} + {c} * {from}_{i};");
+        }
+        let _ = writeln!(s, "let t{stage}: {r} = ts + {c};");
+        let outs = body(
+            s,
+            tape,
+            r,
+            &format!("a{stage}_"),
+            &|i| format!("y{stage}_{i}"),
+            &format!("t{stage}"),
+        );
+        field(s, &outs, &format!("k{}", stage + 2));
+    }
+    let _ = writeln!(s, "let sixth = (1.0f64 / 6.0) as {r};");
+    for i in 0..n {
+        let _ = writeln!(
+            s,
+            "let ye_{i}: {r} = x_{i} + h * sixth * (k1_{i} + 2.0 * (k2_{i} + k3_{i}) + k4_{i});\n\
+             y[{i}][l] = ye_{i};"
+        );
+    }
+    let _ = writeln!(s, "let te: {r} = ts + h;");
+    let outs = body(s, tape, r, "e_", &|i| format!("ye_{i}"), "te");
+    for (o, v) in outs.iter().enumerate() {
+        let _ = writeln!(s, "end[{o}][l] = {v};");
+    }
+    s.push_str("}\n}\n");
+}
+
+/// The fixed slots a tape's moving part or outputs read, each as `v<slot>`
+/// from `s`.
+fn load_fixed(s: &mut String, tape: &Tape, r: &str) {
+    let split = tape.split();
+    let mut read = vec![false; split];
+    for op in &tape.ops()[split..] {
+        for c in op.children() {
+            if (c as usize) < split {
+                read[c as usize] = true;
+            }
+        }
+    }
+    for &o in tape.output_slots() {
+        if (o as usize) < split {
+            read[o as usize] = true;
+        }
+    }
     for (k, _) in read.iter().enumerate().filter(|(_, &r)| r) {
         let _ = writeln!(s, "let v{k}: {r} = s[{k}][l];");
     }
-    let v = |c: u32| format!("v{c}");
-    for (k, &op) in ops.iter().enumerate().skip(split) {
+}
+
+/// A tape's moving slots as one `let` each, named `<prefix><slot>` (a
+/// fixed slot is `v<slot>`), state i read as `state(i)` and the time as
+/// `time`: the names of its outputs.
+fn body(
+    s: &mut String,
+    tape: &Tape,
+    r: &str,
+    prefix: &str,
+    state: &dyn Fn(usize) -> String,
+    time: &str,
+) -> Vec<String> {
+    let split = tape.split();
+    let v = |c: u32| {
+        if (c as usize) < split {
+            format!("v{c}")
+        } else {
+            format!("{prefix}{c}")
+        }
+    };
+    for (k, &op) in tape.ops().iter().enumerate().skip(split) {
         let e = match op {
             Op::Const(bits) => format!("f64::from_bits({bits:#x}) as {r}"),
-            Op::Var(Var::State(i)) => format!("x[{i}][l]"),
-            Op::Var(Var::Time) => "t[l]".into(),
+            Op::Var(Var::State(i)) => state(i as usize),
+            Op::Var(Var::Time) => time.into(),
             // Parameters never move: their nodes are all fixed slots.
             Op::Var(Var::Param(_)) => unreachable!("a parameter among a tape's moving slots"),
             Op::Neg(a) => format!("-{}", v(a)),
@@ -170,10 +353,8 @@ fn emit(s: &mut String, name: &str, tape: &Tape, states: usize, f: Flavour) {
             Op::Sign(a) => format!("sign({} as f64) as {r}", v(a)),
             Op::Sqrt(a) => format!("{}.sqrt()", v(a)),
             Op::Exp(a) => format!("{}.exp()", v(a)),
-            // A lane takes the library's sin and cos, a block the lanes'
-            // own (as the interpreter's `Scalar` impls do).
-            Op::Sin(a) if w == 1 => format!("{}.sin()", v(a)),
-            Op::Cos(a) if w == 1 => format!("{}.cos()", v(a)),
+            // The lanes' own sin and cos, on a lone lane too, as the
+            // interpreter takes them for the ensemble.
             Op::Sin(a) => format!("sin_cos({} as f64).0 as {r}", v(a)),
             Op::Cos(a) => format!("sin_cos({} as f64).1 as {r}", v(a)),
             Op::Min(a, b) => format!("{}.min({})", v(a), v(b)),
@@ -196,12 +377,9 @@ fn emit(s: &mut String, name: &str, tape: &Tape, states: usize, f: Flavour) {
                 v(otherwise)
             ),
         };
-        let _ = writeln!(s, "let v{k}: {r} = {e};");
+        let _ = writeln!(s, "let {}: {r} = {e};", v(k as u32));
     }
-    for (o, &slot) in outs.iter().enumerate() {
-        let _ = writeln!(s, "out[{o}][l] = v{slot};");
-    }
-    s.push_str("}\n}\n");
+    tape.output_slots().iter().map(|&o| v(o)).collect()
 }
 
 /// Whether the run-time compiled path is turned off (`SLIDEMAP_NATIVE=off`).
@@ -367,26 +545,41 @@ fn load(path: &Path, states: usize, hot: &[Hot]) -> Result<Vec<Compiled>, String
     if handle.is_null() {
         return Err(format!("{} could not be loaded", path.display()));
     }
+    let find = |symbol: String| {
+        let symbol = CString::new(symbol).unwrap();
+        let found = unsafe { libc::dlsym(handle, symbol.as_ptr()) };
+        if found.is_null() {
+            Err(format!("{} lacks {symbol:?}", path.display()))
+        } else {
+            Ok(found)
+        }
+    };
     hot.iter()
         .map(|h| {
-            let mut entries = [None; 4];
+            let (mut entries, mut steps) = ([None; 4], [None; 4]);
             for &f in h.flavours {
-                let symbol = CString::new(format!("{}_{}", h.name, f.tag())).unwrap();
-                // SAFETY: the symbol, if there, is a function this module
-                // emitted with the `Entry` signature.
-                let found = unsafe { libc::dlsym(handle, symbol.as_ptr()) };
-                if found.is_null() {
-                    return Err(format!("{} lacks {symbol:?}", path.display()));
-                }
+                let found = find(format!("{}_{}", h.name, f.tag()))?;
+                // SAFETY: the symbol is a function this module emitted
+                // with the `Entry` signature.
                 entries[f.index()] =
                     Some(unsafe { std::mem::transmute::<*mut c_void, Entry>(found) });
+                if h.rk4 {
+                    let found = find(format!("{}_rk4_{}", h.name, f.tag()))?;
+                    // SAFETY: emitted with the `StepEntry` signature.
+                    steps[f.index()] =
+                        Some(unsafe { std::mem::transmute::<*mut c_void, StepEntry>(found) });
+                }
             }
             let shape = Shape {
                 states,
                 split: h.tape.split(),
                 outputs: h.tape.output_slots().len(),
             };
-            Ok((entries, shape))
+            Ok(Compiled {
+                entries,
+                steps,
+                shape,
+            })
         })
         .collect()
 }

@@ -207,18 +207,45 @@ impl ModelJob<'_> {
         let mut fixed: [Option<LaneFixed<R>>; LANES] = std::array::from_fn(|_| None);
         // Each lane's tangent basis, the identity at the start, its
         // direction across Σ removed where the lane starts sliding.
-        let mut tangents: Vec<(LaneTangent, TangentBasis, Variational)> = Vec::new();
+        // The bases are kept direction by direction in lane arrays (n² of
+        // them, column by column); a lane alone takes its own out and puts
+        // it back.
+        let mut w = vec![[0.0; LANES]; n * n];
+        let mut tangents: Vec<(TangentBasis, Variational)> = Vec::new();
         if self.lyapunov {
-            for l in 0..LANES {
-                let mut w = [0.0; MAX_STATES * MAX_STATES];
-                w[..n * n].copy_from_slice(&self.initial_tangent(lane(l)));
+            for (l, row) in (0..LANES).map(|l| (l, self.initial_tangent(lane(l)))) {
+                for (v, r) in w.iter_mut().zip(row) {
+                    v[l] = r;
+                }
                 let mut slots: Variational = Default::default();
                 for (side, slots) in Side::ALL.into_iter().zip(&mut slots) {
                     sys.variational_fixed(side, &self.params[lane(l)], slots);
                 }
-                tangents.push((w, TangentBasis::new(n, true), slots));
+                tangents.push((TangentBasis::new(n, true), slots));
             }
         }
+        let basis_of = |w: &[[f64; LANES]], l: usize| -> LaneTangent {
+            let mut c = [0.0; MAX_STATES * MAX_STATES];
+            for (c, v) in c.iter_mut().zip(w) {
+                *c = v[l];
+            }
+            c
+        };
+        let put_basis = |w: &mut [[f64; LANES]], l: usize, c: &LaneTangent| {
+            for (v, c) in w.iter_mut().zip(c) {
+                v[l] = *c;
+            }
+        };
+        let mut x64 = vec![[0.0; LANES]; n];
+        // The variational tapes' slots over the block, for the lanes that
+        // keep their rule over a step (their parameters in f64, where the
+        // tangent is integrated).
+        let mut block_tangent = self.lyapunov.then(|| {
+            let p64: Vec<[f64; LANES]> = (0..np)
+                .map(|j| std::array::from_fn(|l| self.params[lane(l)][j]))
+                .collect();
+            BlockTangent::new(sys, &p64)
+        });
         let renormalise_every = self.renormalise_every();
         let mut k1 = vec![[R::ZERO; LANES]; n];
         blend(&stage, &side, n, &mut k1);
@@ -261,7 +288,7 @@ impl ModelJob<'_> {
             );
             // Which lanes kept their side's rule over the step, without
             // branches over the block.
-            let mut kept = [!self.lyapunov; LANES];
+            let mut kept = [true; LANES];
             for (l, k) in kept.iter_mut().enumerate() {
                 let (hv, km, kp) = (next[2 * n][l], next[2 * n + 1][l], next[2 * n + 2][l]);
                 let minus = (side[l] == Side::Minus) & (hv <= R::ZERO);
@@ -279,6 +306,13 @@ impl ModelJob<'_> {
                         share[l] += if on { h64[l] } else { 0.0 };
                     }
                 }
+            }
+            if let Some(tangent) = block_tangent.as_mut() {
+                for (a, b) in x64.iter_mut().zip(&x) {
+                    *a = b.map(|v| v.to_f64());
+                }
+                let t64 = t.map(|v| v.to_f64());
+                tangent.step(sys, &t64, &h64, &x64, &side, &kept, &mut w);
             }
             for l in 0..LANES {
                 if kept[l] | diverged[l] {
@@ -320,6 +354,7 @@ impl ModelJob<'_> {
                     shares: [shares[0][l], shares[1][l], shares[2][l]],
                     switches: switches[l],
                 };
+                let mut lane_w = tangents.get(l).map(|_| basis_of(&w, l));
                 let (xe, to) = step_in.with_events(
                     t[l],
                     h[l],
@@ -330,8 +365,14 @@ impl ModelJob<'_> {
                     fixed,
                     &mut count,
                     in_window,
-                    tangents.get_mut(l).map(|(w, _, v)| Tangent { w, slots: v }),
+                    tangents
+                        .get_mut(l)
+                        .zip(lane_w.as_mut())
+                        .map(|((_, v), w)| Tangent { w, slots: v }),
                 );
+                if let Some(c) = &lane_w {
+                    put_basis(&mut w, l, c);
+                }
                 for (k, share) in shares.iter_mut().enumerate() {
                     share[l] = count.shares[k];
                 }
@@ -349,17 +390,22 @@ impl ModelJob<'_> {
                     y[i][l] = xe[i];
                 }
                 side[l] = to;
-                if let Some((w, basis, _)) = tangents.get_mut(l) {
-                    if (step + 1) % renormalise_every == 0 {
-                        let dt = self.steps[lane(l)];
-                        let t_w0 = self.transient_steps as f64 * dt;
-                        basis.reorthonormalise(
-                            &mut w[..n * n],
-                            (step + 1) as f64 * dt,
-                            t_w0,
-                            to == Side::Sliding,
-                        );
+            }
+            if (step + 1) % renormalise_every == 0 {
+                for (l, (basis, _)) in tangents.iter_mut().enumerate() {
+                    if diverged[l] {
+                        continue;
                     }
+                    let dt = self.steps[lane(l)];
+                    let t_w0 = self.transient_steps as f64 * dt;
+                    let mut c = basis_of(&w, l);
+                    basis.reorthonormalise(
+                        &mut c[..n * n],
+                        (step + 1) as f64 * dt,
+                        t_w0,
+                        side[l] == Side::Sliding,
+                    );
+                    put_basis(&mut w, l, &c);
                 }
             }
             // Every lane is at its step's end in y (the lanes that went
@@ -432,7 +478,7 @@ impl ModelJob<'_> {
                 period: points.period(self.period_max),
                 diverged: diverged[l],
                 end: x.iter().map(|v| v[l].to_f64()).collect(),
-                exponents: tangents.get(l).map(|(_, b, _)| b.exponents(window[l])),
+                exponents: tangents.get(l).map(|(b, _)| b.exponents(window[l])),
             })
             .collect()
     }
@@ -572,10 +618,158 @@ fn blend<R: Real, const L: usize>(
 /// A lane's tangent basis, column by column, in f64.
 type LaneTangent = [f64; MAX_STATES * MAX_STATES];
 
-/// A lane's slots of each side's variational tape, their parameters' part
-/// taken once ([`System::variational_fixed`]): the moving part writes
-/// only beyond it, so they serve every step.
-type Variational = [Vec<f64>; 3];
+/// A lane's (or a block's) slots of each side's variational tape, their
+/// parameters' part taken once ([`System::variational_fixed`]): the moving
+/// part writes only beyond it, so they serve every step.
+type Variational<T = f64> = [Vec<T>; 3];
+
+/// The tangent bases `w` (n² lane arrays, column by column) of the lanes
+/// `on` over a step of `dt` from (t, x) on each lane's side: RK4 on the
+/// state and its variational equations together, in f64, each side's
+/// tape run over the block where a lane is on it, with the operations of
+/// [`LaneStep::tangent_step`] lane by lane, so that a lane's basis is the
+/// same whether its block or the lane alone moved it.
+struct BlockTangent {
+    /// Each side's slots over the block.
+    slots: Variational<[f64; LANES]>,
+    /// The field and Jacobian of each lane's side, and one side's.
+    fj: Vec<[f64; LANES]>,
+    out: Vec<[f64; LANES]>,
+    /// The stages' fields (3 of n) and J v (4 of n²), and a stage's point.
+    f: Vec<[f64; LANES]>,
+    g: Vec<[f64; LANES]>,
+    ya: Vec<[f64; LANES]>,
+    va: Vec<[f64; LANES]>,
+    w0: Vec<[f64; LANES]>,
+}
+
+impl BlockTangent {
+    fn new(sys: &System, p64: &[[f64; LANES]]) -> Self {
+        let n = sys.dimension();
+        let mut slots: Variational<[f64; LANES]> = Default::default();
+        for (side, slots) in Side::ALL.into_iter().zip(&mut slots) {
+            sys.variational_fixed(side, p64, slots);
+        }
+        let z = |k: usize| vec![[0.0; LANES]; k];
+        BlockTangent {
+            slots,
+            fj: z(n + n * n),
+            out: z(n + n * n),
+            f: z(4 * n),
+            g: z(4 * n * n),
+            ya: z(n),
+            va: z(n * n),
+            w0: z(n * n),
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn step(
+        &mut self,
+        sys: &System,
+        t: &[f64; LANES],
+        dt: &[f64; LANES],
+        x: &[[f64; LANES]],
+        side: &[Side; LANES],
+        on: &[bool; LANES],
+        w: &mut [[f64; LANES]],
+    ) {
+        let n = x.len();
+        let nn = n * n;
+        let BlockTangent {
+            slots,
+            fj,
+            out,
+            f,
+            g,
+            ya,
+            va,
+            w0,
+        } = self;
+        w0.copy_from_slice(w);
+        let half: [f64; LANES] = std::array::from_fn(|l| dt[l] / 2.0);
+        let at_half: [f64; LANES] = std::array::from_fn(|l| t[l] + half[l]);
+        let at_end: [f64; LANES] = std::array::from_fn(|l| t[l] + dt[l]);
+        for stage in 0..4 {
+            // The stage's point: x + c f and w0 + c g of the stage before.
+            let (at, y, v) = if stage == 0 {
+                (t, x, &w0[..])
+            } else {
+                let c = if stage == 3 { dt } else { &half };
+                let (fp, gp) = (
+                    &f[(stage - 1) * n..stage * n],
+                    &g[(stage - 1) * nn..stage * nn],
+                );
+                ahead(x, fp, c, ya);
+                ahead(w0, gp, c, va);
+                (
+                    if stage == 3 { &at_end } else { &at_half },
+                    &ya[..],
+                    &va[..],
+                )
+            };
+            for s in Side::ALL {
+                let mask = lane_mask(|l| on[l] & (side[l] == s));
+                if mask.iter().all(|&m| m == 0) {
+                    continue;
+                }
+                sys.variational_moving(s, *at, y, &mut slots[s as usize], out);
+                for (a, b) in fj.iter_mut().zip(out.iter()) {
+                    pick(&mask, b, a);
+                }
+            }
+            let (fy, jac) = fj.split_at(n);
+            f[stage * n..(stage + 1) * n].copy_from_slice(fy);
+            let gs = &mut g[stage * nn..(stage + 1) * nn];
+            for k in 0..n {
+                for i in 0..n {
+                    let acc = &mut gs[k * n + i];
+                    *acc = std::array::from_fn(|l| jac[i * n][l] * v[k * n][l]);
+                    for j in 1..n {
+                        for l in 0..LANES {
+                            acc[l] += jac[i * n + j][l] * v[k * n + j][l];
+                        }
+                    }
+                }
+            }
+        }
+        let g = |k: usize, q: usize| &g[k * nn + q];
+        let mask = lane_mask(|l| on[l]);
+        for q in 0..nn {
+            let (g1, g2, g3, g4) = (g(0, q), g(1, q), g(2, q), g(3, q));
+            let moved: [f64; LANES] = std::array::from_fn(|l| {
+                w0[q][l] + dt[l] / 6.0 * (g1[l] + 2.0 * (g2[l] + g3[l]) + g4[l])
+            });
+            pick(&mask, &moved, &mut w[q]);
+        }
+    }
+}
+
+/// A lane mask of all ones where `on` holds, else zeros.
+#[inline(always)]
+fn lane_mask(on: impl Fn(usize) -> bool) -> [u64; LANES] {
+    std::array::from_fn(|l| if on(l) { u64::MAX } else { 0 })
+}
+
+/// `from` into `to` on the lanes of `mask`, by their bits (a select the
+/// compiler vectorises, which it does not do for one on an enum's lanes).
+#[inline(always)]
+fn pick(mask: &[u64; LANES], from: &[f64; LANES], to: &mut [f64; LANES]) {
+    for l in 0..LANES {
+        to[l] = f64::from_bits((from[l].to_bits() & mask[l]) | (to[l].to_bits() & !mask[l]));
+    }
+}
+
+/// a + c k over a block, into out.
+#[inline(always)]
+fn ahead(a: &[[f64; LANES]], k: &[[f64; LANES]], c: &[f64; LANES], out: &mut [[f64; LANES]]) {
+    for ((o, a), k) in out.iter_mut().zip(a).zip(k) {
+        for l in 0..LANES {
+            o[l] = a[l] + c[l] * k[l];
+        }
+    }
+}
 
 /// What a lane's step carries of its tangent basis: the basis and the
 /// slots of its variational tapes.
@@ -966,39 +1160,49 @@ impl<R: Real + Scalar> LaneStep<'_, R> {
         }
         let Tangent { w, slots } = tangent;
         let slots = &mut slots[side as usize];
+        let nn = n * n;
         let mut fj = [0.0; MAX_STATES + N2];
-        // (f, J w) at (t, y, v).
-        let mut rate = |t: f64, y: &[f64; MAX_STATES], v: &[f64; N2]| {
-            sys.variational_moving(side, t, &y[..n], slots, &mut fj[..n + n * n]);
-            let (f, jac) = fj.split_at(n);
-            let mut out = ([0.0; MAX_STATES], [0.0; N2]);
-            out.0[..n].copy_from_slice(f);
+        // (f, J v) at (t, y, v), into f and g.
+        let mut rate = |t: f64, y: &[f64], v: &[f64], f: &mut [f64], g: &mut [f64]| {
+            sys.variational_moving(side, t, y, slots, &mut fj[..n + nn]);
+            let (fy, jac) = fj.split_at(n);
+            f[..n].copy_from_slice(fy);
+            // The sums in the order the block takes them.
             for k in 0..n {
                 for i in 0..n {
-                    out.1[k * n + i] = (0..n).map(|j| jac[i * n + j] * v[k * n + j]).sum();
+                    let mut acc = jac[i * n] * v[k * n];
+                    for j in 1..n {
+                        acc += jac[i * n + j] * v[k * n + j];
+                    }
+                    g[k * n + i] = acc;
                 }
             }
-            out
         };
-        let mut w0 = [0.0; N2];
-        w0[..n * n].copy_from_slice(&w[..n * n]);
-        fn ahead<const L: usize>(a: &[f64; L], k: &[f64; L], c: f64) -> [f64; L] {
-            std::array::from_fn(|i| a[i] + c * k[i])
+        // a + c k, into out.
+        fn ahead(a: &[f64], k: &[f64], c: f64, out: &mut [f64]) {
+            for ((o, &a), &k) in out.iter_mut().zip(a).zip(k) {
+                *o = a + c * k;
+            }
         }
-        let (f1, g1) = rate(t, &x0, &w0);
-        let (f2, g2) = rate(
-            t + dt / 2.0,
-            &ahead(&x0, &f1, dt / 2.0),
-            &ahead(&w0, &g1, dt / 2.0),
-        );
-        let (f3, g3) = rate(
-            t + dt / 2.0,
-            &ahead(&x0, &f2, dt / 2.0),
-            &ahead(&w0, &g2, dt / 2.0),
-        );
-        let (_, g4) = rate(t + dt, &ahead(&x0, &f3, dt), &ahead(&w0, &g3, dt));
-        for q in 0..n * n {
-            w[q] = w0[q] + dt / 6.0 * (g1[q] + 2.0 * (g2[q] + g3[q]) + g4[q]);
+        let w0 = &mut [0.0; N2][..nn];
+        w0.copy_from_slice(&w[..nn]);
+        let x0 = &x0[..n];
+        let (mut f, mut g) = ([[0.0; MAX_STATES]; 3], [[0.0; N2]; 4]);
+        let (mut ya, mut va) = ([0.0; MAX_STATES], [0.0; N2]);
+        let half = dt / 2.0;
+        rate(t, x0, w0, &mut f[0], &mut g[0]);
+        ahead(x0, &f[0][..n], half, &mut ya[..n]);
+        ahead(w0, &g[0][..nn], half, &mut va[..nn]);
+        rate(t + half, &ya[..n], &va[..nn], &mut f[1], &mut g[1]);
+        ahead(x0, &f[1][..n], half, &mut ya[..n]);
+        ahead(w0, &g[1][..nn], half, &mut va[..nn]);
+        rate(t + half, &ya[..n], &va[..nn], &mut f[2], &mut g[2]);
+        ahead(x0, &f[2][..n], dt, &mut ya[..n]);
+        ahead(w0, &g[2][..nn], dt, &mut va[..nn]);
+        let mut unused = [0.0; MAX_STATES];
+        rate(t + dt, &ya[..n], &va[..nn], &mut unused, &mut g[3]);
+        for q in 0..nn {
+            w[q] = w0[q] + dt / 6.0 * (g[0][q] + 2.0 * (g[1][q] + g[2][q]) + g[3][q]);
         }
     }
 
@@ -1021,6 +1225,14 @@ mod tests {
     use super::*;
     use crate::core::system::SHIPPED;
 
+    /// A uniform number in [0, 1) from a 64-bit LCG.
+    fn uniform(seed: &mut u64) -> f64 {
+        *seed = seed
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        (*seed >> 11) as f64 / (1u64 << 53) as f64
+    }
+
     /// The compiled RK4 step gives the bits of the step taken stage by
     /// stage through the interpreted tapes, on a block and on a lone lane,
     /// in f32 and f64, for every shipped model, every lane on its own
@@ -1031,12 +1243,7 @@ mod tests {
             let n = compiled.dimension();
             let width = 2 * n + STAGE_EXTRA;
             let mut seed = 11u64;
-            let mut next = || {
-                seed = seed
-                    .wrapping_mul(6_364_136_223_846_793_005)
-                    .wrapping_add(1_442_695_040_888_963_407);
-                (seed >> 11) as f64 / (1u64 << 53) as f64
-            };
+            let mut next = || uniform(&mut seed);
             let p: Vec<[R; LANES]> = compiled
                 .params
                 .iter()
@@ -1095,6 +1302,80 @@ mod tests {
                 .unwrap_or_else(|why| panic!("{name}'s tapes did not compile: {why}"));
             check::<f32>(&compiled, &interpreted);
             check::<f64>(&compiled, &interpreted);
+        }
+    }
+
+    /// A block's tangent step moves each lane's basis to the bits the
+    /// lane's own step gives it, on every side, compiled and interpreted,
+    /// and leaves the lanes it is not given alone.
+    #[test]
+    fn a_blocks_tangent_step_is_each_lanes_own() {
+        let mut seed = 5u64;
+        let mut next = || uniform(&mut seed);
+        for (name, _) in SHIPPED {
+            let compiled = System::shipped(name).unwrap();
+            let interpreted = compiled.clone();
+            interpreted.keep_interpreted();
+            compiled
+                .compile(crate::ensemble::cpu::simd_features())
+                .unwrap();
+            let n = compiled.dimension();
+            let p: Vec<Vec<f64>> = (0..LANES)
+                .map(|_| {
+                    compiled
+                        .params
+                        .iter()
+                        .map(|q| q.default * (0.5 + next()))
+                        .collect()
+                })
+                .collect();
+            let p64: Vec<[f64; LANES]> = (0..p[0].len())
+                .map(|j| std::array::from_fn(|l| p[l][j]))
+                .collect();
+            let x: Vec<[f64; LANES]> = (0..n)
+                .map(|_| std::array::from_fn(|_| 4.0 * next() - 2.0))
+                .collect();
+            let w0: Vec<[f64; LANES]> = (0..n * n)
+                .map(|_| std::array::from_fn(|_| 2.0 * next() - 1.0))
+                .collect();
+            let t: [f64; LANES] = std::array::from_fn(|_| 10.0 * next());
+            let dt: [f64; LANES] = std::array::from_fn(|_| 0.02 * next());
+            let side: [Side; LANES] = std::array::from_fn(|l| Side::ALL[l % 3]);
+            let on: [bool; LANES] = std::array::from_fn(|l| l % 7 != 3);
+            for sys in [&compiled, &interpreted] {
+                let mut w = w0.clone();
+                BlockTangent::new(sys, &p64).step(sys, &t, &dt, &x, &side, &on, &mut w);
+                let lane = LaneStep::<f64> {
+                    sys,
+                    cap: 1,
+                    real: std::marker::PhantomData,
+                    p64: &[],
+                };
+                for l in 0..LANES {
+                    let mut own = [0.0; MAX_STATES * MAX_STATES];
+                    for q in 0..n * n {
+                        own[q] = w0[q][l];
+                    }
+                    if on[l] {
+                        let mut slots: Variational = Default::default();
+                        for (s, slots) in Side::ALL.into_iter().zip(&mut slots) {
+                            sys.variational_fixed(s, &p[l], slots);
+                        }
+                        let mut xl = [0.0; MAX_STATES];
+                        for i in 0..n {
+                            xl[i] = x[i][l];
+                        }
+                        let tangent = Tangent {
+                            w: &mut own,
+                            slots: &mut slots,
+                        };
+                        lane.tangent_step(t[l], dt[l], &xl, side[l], &mut { tangent });
+                    }
+                    for q in 0..n * n {
+                        assert_eq!(w[q][l].to_bits(), own[q].to_bits(), "{name}, lane {l}, {q}");
+                    }
+                }
+            }
         }
     }
 }

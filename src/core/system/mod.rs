@@ -586,7 +586,7 @@ impl System {
                     hot.push(Hot {
                         name,
                         tape,
-                        flavours: &[Flavour::Lane64],
+                        flavours: &[Flavour::Lane64, Flavour::Block64],
                         rk4: false,
                     });
                 }

@@ -49,6 +49,10 @@ pub struct ModelJob<'a> {
     pub precision: Precision,
 }
 
+/// The most steps per period for which a block keeps a table of its
+/// phases (beyond, the table would outgrow the caches it is for).
+const TABLE_PHASES: u64 = 1024;
+
 /// The longest period a model's map may look for.
 pub const PERIOD_SEARCH_MAX: u32 = 1024;
 
@@ -250,6 +254,18 @@ impl ModelJob<'_> {
         let mut k1 = vec![[R::ZERO; LANES]; n];
         blend(&stage, &side, n, &mut k1);
         let total = self.transient_steps + self.window_steps;
+        // A forced model's table of phases: what its stage computes from t
+        // alone (its forcing), at every phase a step starts from, made once
+        // for the block where the run is long against its period.
+        let table = (!autonomous_of(self)
+            && self.strobe_every <= TABLE_PHASES
+            && total >= 2 * self.strobe_every)
+            .then(|| {
+                let starts = (0..self.strobe_every)
+                    .map(|phase| std::array::from_fn(|l| r(phase as f64 * dt64[l])));
+                sys.stage_table(starts, h, &slots)
+            })
+            .flatten();
         let mut scratch = [k1.clone(), k1.clone(), k1.clone()];
         let mut y = x.clone();
         // An autonomous model's section at each lane's step start.
@@ -274,6 +290,10 @@ impl ModelJob<'_> {
                 start.clone_from(&x);
             }
             let t1: [R; LANES] = std::array::from_fn(|l| t[l] + h[l]);
+            let row = table.as_ref().map(|(w, tab)| {
+                let at = phase as usize * 2 * w;
+                &tab[at..at + 2 * w]
+            });
             block_rk4(
                 sys,
                 &mut slots,
@@ -285,6 +305,7 @@ impl ModelJob<'_> {
                 &k1,
                 &mut y,
                 &mut next,
+                row,
             );
             // Which lanes kept their side's rule over the step, without
             // branches over the block.
@@ -524,8 +545,10 @@ fn autonomous_of(job: &ModelJob) -> bool {
 
 /// An RK4 step of each lane of a block from (t, x) on its side, given the
 /// slopes `k1` there: the end state into `y`, the stage there into `end`.
-/// Compiled as one step where the tapes are, else stage by stage with the
-/// same operations (`scratch` holds k2, k3 and k4).
+/// Compiled as one step where the tapes are (reading what moves with t
+/// alone from `row` of the block's table of phases, where it has one),
+/// else stage by stage with the same operations (`scratch` holds k2, k3
+/// and k4).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn block_rk4<R: Real + Scalar>(
@@ -539,9 +562,10 @@ fn block_rk4<R: Real + Scalar>(
     k1: &[[R; LANES]],
     y: &mut [[R; LANES]],
     end: &mut [[R; LANES]],
+    row: Option<&[[R; LANES]]>,
 ) {
     let codes = side.map(|s| s as u8);
-    if sys.stage_rk4(*t, *h, &codes, x, k1, slots, y, end) {
+    if sys.stage_rk4(*t, *h, &codes, x, k1, slots, y, end, row) {
         return;
     }
     let n = x.len();
@@ -962,6 +986,7 @@ impl<R: Real + Scalar> LaneStep<'_, R> {
             slots,
             &mut y[..n],
             &mut end[..width],
+            None,
         );
         if !compiled {
             let shift = |k: &LaneState<R>, c: R| -> LaneState<R> {
@@ -1234,9 +1259,9 @@ mod tests {
     }
 
     /// The compiled RK4 step gives the bits of the step taken stage by
-    /// stage through the interpreted tapes, on a block and on a lone lane,
-    /// in f32 and f64, for every shipped model, every lane on its own
-    /// point and side.
+    /// stage through the interpreted tapes, on a block (with the forcing
+    /// from a table of phases, and without) and on a lone lane, in f32 and
+    /// f64, for every shipped model, every lane on its own point and side.
     #[test]
     fn the_compiled_step_is_the_interpreted_step_bit_for_bit() {
         fn check<R: Real + Scalar + std::fmt::Debug>(compiled: &System, interpreted: &System) {
@@ -1259,9 +1284,17 @@ mod tests {
             let h: [R; LANES] = std::array::from_fn(|_| R::from_f64(0.05 * next()));
             let side: [Side; LANES] = std::array::from_fn(|l| Side::ALL[l % 3]);
             let mut outs = Vec::new();
-            for sys in [compiled, interpreted] {
+            // The compiled step with its forcing from a table of phases (of
+            // one phase: this t), without one, and the interpreted step.
+            for (sys, tabled) in [(compiled, true), (compiled, false), (interpreted, false)] {
                 let mut slots = Vec::new();
                 sys.stage_fixed(&p, &mut slots);
+                let table = sys
+                    .stage_table(std::iter::once(t), h, &slots)
+                    .filter(|_| tabled);
+                if tabled && matches!(compiled.clock, crate::core::system::Clock::Forced { .. }) {
+                    assert!(table.is_some(), "{}: no table of phases", compiled.id);
+                }
                 let mut scratch = [k1.clone(), k1.clone(), k1.clone()];
                 let (mut y, mut end) = (x.clone(), vec![[R::ZERO; LANES]; width]);
                 block_rk4(
@@ -1275,6 +1308,7 @@ mod tests {
                     &k1,
                     &mut y,
                     &mut end,
+                    table.as_ref().map(|(_, row)| &row[..]),
                 );
                 // Lane 5 alone.
                 let lane = LaneStep::<R> {
@@ -1291,7 +1325,8 @@ mod tests {
                 let piece = lane.rk4(t[5], h[5], &xl, side[5], &mut fixed.stage);
                 outs.push(format!("{y:?} {end:?} {:?} {:?}", piece.y, piece.end));
             }
-            assert_eq!(outs[0], outs[1], "{}", compiled.id);
+            assert_eq!(outs[0], outs[2], "{}, tabled", compiled.id);
+            assert_eq!(outs[1], outs[2], "{}", compiled.id);
         }
         for (name, _) in SHIPPED {
             let interpreted = System::shipped(name).unwrap();

@@ -505,7 +505,9 @@ impl System {
     /// [`System::stage_fixed`]: the end state into `y` and the stage there
     /// into `end`, where the compiled tapes have the step for `T`; false
     /// (nothing written) where they have not, and the caller takes the
-    /// step stage by stage, with the same operations.
+    /// step stage by stage, with the same operations. With `row` (the
+    /// step's phase in [`System::stage_table`]) the values that move with
+    /// t alone are read from it.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     pub fn stage_rk4<T: expr::Scalar>(
@@ -518,9 +520,38 @@ impl System {
         slots: &[T],
         y: &mut [T],
         end: &mut [T],
+        row: Option<&[T]>,
     ) -> bool {
-        let compiled = self.tapes.native.get().and_then(|lib| lib.as_ref().ok());
-        compiled.is_some_and(|lib| lib.rk4(HOT_STAGE, t, dt, side, x, k1, slots, y, end))
+        self.library()
+            .is_some_and(|lib| lib.rk4(HOT_STAGE, t, dt, side, x, k1, slots, y, end, row))
+    }
+
+    /// The compiled tapes, where [`System::compile`] made them.
+    fn library(&self) -> Option<&native::Library> {
+        self.tapes.native.get().and_then(|lib| lib.as_deref().ok())
+    }
+
+    /// A forced model's table of phases for a block's steps: the values of
+    /// the stage that move with t alone, at each step start t of
+    /// `starts` with its step dt, at t + dt/2 and t + dt (2 w values a
+    /// phase, w the width this gives back), for [`System::stage_rk4`] to
+    /// read instead of computing them; None where the compiled tapes have
+    /// no such code for `T`, or the stage has no such values.
+    pub fn stage_table<T: expr::Scalar>(
+        &self,
+        starts: impl Iterator<Item = T>,
+        dt: T,
+        slots: &[T],
+    ) -> Option<(usize, Vec<T>)> {
+        let lib = self.library()?;
+        let w = lib.timed::<T>(HOT_STAGE).filter(|&w| w > 0)?;
+        let mut table = Vec::new();
+        for t in starts {
+            let at = table.len();
+            table.resize(at + 2 * w, dt);
+            lib.times(HOT_STAGE, t, dt, slots, &mut table[at..]);
+        }
+        Some((w, table))
     }
 
     /// The moving part of `tape` (compiled tape `k` of the library, where
@@ -536,8 +567,10 @@ impl System {
         slots: &mut [T],
         out: &mut [T],
     ) {
-        let compiled = self.tapes.native.get().and_then(|lib| lib.as_ref().ok());
-        if !compiled.is_some_and(|lib| lib.run(k, t, x, slots, out)) {
+        if !self
+            .library()
+            .is_some_and(|lib| lib.run(k, t, x, slots, out))
+        {
             tape.eval_moving_lanes(t, x, slots, out);
         }
     }

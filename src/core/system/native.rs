@@ -38,11 +38,29 @@ type StepEntry = unsafe extern "C" fn(
     *mut c_void,
 );
 
-/// A compiled tape's entries, one per flavour it has, its RK4 step's where
-/// it is a stage tape, and its shape.
+/// A compiled RK4 step that reads a forced model's table of phases: the
+/// arguments of [`StepEntry`], then the table's row for the step's phase.
+type TabledEntry = unsafe extern "C" fn(
+    *const c_void,
+    *const c_void,
+    *const u8,
+    *const c_void,
+    *const c_void,
+    *const c_void,
+    *mut c_void,
+    *mut c_void,
+    *const c_void,
+);
+
+/// A compiled tape's entries, one per flavour it has; where it is a stage
+/// tape, its RK4 step's, and on blocks the step that reads a table of
+/// phases and the function that makes the table's rows (an [`Entry`] of
+/// (t, dt, slots, row)); and its shape.
 struct Compiled {
     entries: [Option<Entry>; 4],
     steps: [Option<StepEntry>; 4],
+    tabled: [Option<TabledEntry>; 4],
+    times: [Option<Entry>; 4],
     shape: Shape,
 }
 
@@ -52,6 +70,8 @@ struct Shape {
     states: usize,
     split: usize,
     outputs: usize,
+    /// The values per phase and offset of a table of phases.
+    timed: usize,
 }
 
 /// A tape to compile: its name in the library and the flavours it runs on.
@@ -115,8 +135,9 @@ impl Library {
     }
 
     /// Runs the compiled RK4 step of stage tape `k` where it has one for
-    /// `T` (see `emit_rk4` for what it reads and writes); false where it
-    /// has none.
+    /// `T` (see `emit_rk4` for what it reads and writes), with the values
+    /// that move with t alone from `row` of its table of phases where one
+    /// is given; false where it has none.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     pub fn rk4<T: Scalar>(
@@ -130,14 +151,18 @@ impl Library {
         slots: &[T],
         y: &mut [T],
         end: &mut [T],
+        row: Option<&[T]>,
     ) -> bool {
         let Some(flavour) = T::FLAVOUR else {
             return false;
         };
-        let Compiled { steps, shape, .. } = &self.entries[k];
-        let Some(step) = steps[flavour.index()] else {
-            return false;
-        };
+        let Compiled {
+            steps,
+            tabled,
+            shape,
+            ..
+        } = &self.entries[k];
+        let f = flavour.index();
         let n = shape.states;
         assert!(
             side.len() >= flavour.width()
@@ -145,21 +170,74 @@ impl Library {
                 && k1.len() >= n
                 && y.len() >= n
                 && slots.len() >= shape.split
-                && end.len() >= shape.outputs,
+                && end.len() >= shape.outputs
+                && row.is_none_or(|r| r.len() >= 2 * shape.timed),
             "a compiled step called with arrays shorter than its own"
+        );
+        let args = (
+            (&t as *const T).cast(),
+            (&dt as *const T).cast(),
+            side.as_ptr(),
+            x.as_ptr().cast(),
+            k1.as_ptr().cast(),
+            slots.as_ptr().cast(),
+            y.as_mut_ptr().cast(),
+            end.as_mut_ptr().cast(),
         );
         // SAFETY: as in `run`: T is the entry's number, and every array is
         // at least as long as what the entry reads or writes.
+        match (row, steps[f], tabled[f]) {
+            (None, Some(step), _) => unsafe {
+                step(
+                    args.0, args.1, args.2, args.3, args.4, args.5, args.6, args.7,
+                )
+            },
+            (Some(row), _, Some(step)) => unsafe {
+                step(
+                    args.0,
+                    args.1,
+                    args.2,
+                    args.3,
+                    args.4,
+                    args.5,
+                    args.6,
+                    args.7,
+                    row.as_ptr().cast(),
+                )
+            },
+            _ => return false,
+        }
+        true
+    }
+
+    /// The values per phase and offset of stage tape `k`'s table of
+    /// phases, where it has code to make one for `T` (else None).
+    pub fn timed<T: Scalar>(&self, k: usize) -> Option<usize> {
+        let c = &self.entries[k];
+        T::FLAVOUR
+            .filter(|f| c.times[f.index()].is_some())
+            .map(|_| c.shape.timed)
+    }
+
+    /// Stage tape `k`'s table row at step start `t` with step `dt`: its
+    /// values that move with t alone at t + dt/2, then at t + dt; false
+    /// where it has no code for `T`.
+    pub fn times<T: Scalar>(&self, k: usize, t: T, dt: T, slots: &[T], row: &mut [T]) -> bool {
+        let Some(flavour) = T::FLAVOUR else {
+            return false;
+        };
+        let c = &self.entries[k];
+        let Some(entry) = c.times[flavour.index()] else {
+            return false;
+        };
+        assert!(slots.len() >= c.shape.split && row.len() >= 2 * c.shape.timed);
+        // SAFETY: as in `run`; the entry reads dt where others read x.
         unsafe {
-            step(
+            entry(
                 (&t as *const T).cast(),
                 (&dt as *const T).cast(),
-                side.as_ptr(),
-                x.as_ptr().cast(),
-                k1.as_ptr().cast(),
                 slots.as_ptr().cast(),
-                y.as_mut_ptr().cast(),
-                end.as_mut_ptr().cast(),
+                row.as_mut_ptr().cast(),
             );
         }
         true
@@ -184,7 +262,11 @@ pub fn source(states: usize, hot: &[Hot]) -> String {
         for &f in h.flavours {
             emit(&mut s, h.name, h.tape, states, f);
             if h.rk4 {
-                emit_rk4(&mut s, h.name, h.tape, states, f);
+                emit_rk4(&mut s, h.name, h.tape, states, f, false);
+                if f.width() > 1 {
+                    emit_rk4(&mut s, h.name, h.tape, states, f, true);
+                    emit_times(&mut s, h.name, h.tape, f);
+                }
             }
         }
     }
@@ -208,7 +290,9 @@ fn emit(s: &mut String, name: &str, tape: &Tape, states: usize, f: Flavour) {
         n = tape.output_slots().len(),
     );
     load_fixed(s, tape, r);
-    let outs = body(s, tape, r, "v", &|i| format!("x[{i}][l]"), "t[l]");
+    let outs = body(s, tape, r, "v", &|i| format!("x[{i}][l]"), "t[l]", &|_| {
+        Given::No
+    });
     for (o, v) in outs.iter().enumerate() {
         let _ = writeln!(s, "out[{o}][l] = {v};");
     }
@@ -221,15 +305,22 @@ fn emit(s: &mut String, name: &str, tape: &Tape, states: usize, f: Flavour) {
 /// with the operations, in their order, of the ensemble's RK4 on the
 /// interpreted stage (`ensemble::model`): x + c k, the stage at t + c, the
 /// field of the lane's side, x + dt/6 (k1 + 2 (k2 + k3) + k4).
-fn emit_rk4(s: &mut String, name: &str, tape: &Tape, n: usize, f: Flavour) {
+fn emit_rk4(s: &mut String, name: &str, tape: &Tape, n: usize, f: Flavour, tabled: bool) {
     let (r, w) = (f.real(), f.width());
     let split = tape.split();
     let width = tape.output_slots().len();
+    let timed = Timed::of(tape);
+    let count = timed.frontier.len();
+    let (kind, extra) = if tabled {
+        ("rk4t", ", tab: *const c_void")
+    } else {
+        ("rk4", "")
+    };
     let _ = writeln!(
         s,
-        "#[no_mangle]\npub unsafe extern \"C\" fn {name}_rk4_{tag}(t: *const c_void, dt: *const c_void, \
+        "#[no_mangle]\npub unsafe extern \"C\" fn {name}_{kind}_{tag}(t: *const c_void, dt: *const c_void, \
          side: *const u8, x: *const c_void, k1: *const c_void, s: *const c_void, y: *mut c_void, \
-         end: *mut c_void) {{\n\
+         end: *mut c_void{extra}) {{\n\
          let t = &*(t as *const [{r}; {w}]);\n\
          let dt = &*(dt as *const [{r}; {w}]);\n\
          let side = &*(side as *const [u8; {w}]);\n\
@@ -245,6 +336,25 @@ fn emit_rk4(s: &mut String, name: &str, tape: &Tape, n: usize, f: Flavour) {
          let half = h * 0.5;",
         tag = f.tag(),
     );
+    if tabled {
+        let _ = writeln!(
+            s,
+            "let tab = &*(tab as *const [[{r}; {w}]; {}]);",
+            2 * count
+        );
+    }
+    // With a table, the slots that move with t alone are read from it: at
+    // t + dt/2 (the second and third stages) and at t + dt (the fourth and
+    // the end).
+    let given = |offset: usize| {
+        let timed = &timed;
+        move |k: usize| match timed.frontier.iter().position(|&f| f == k) {
+            _ if !tabled => Given::No,
+            Some(j) => Given::From(format!("tab[{}][l]", offset * count + j)),
+            None if timed.only[k] => Given::Unused,
+            None => Given::No,
+        }
+    };
     load_fixed(s, tape, r);
     for i in 0..n {
         let _ = writeln!(s, "let x_{i} = x[{i}][l];\nlet k1_{i} = k1[{i}][l];");
@@ -276,6 +386,7 @@ fn emit_rk4(s: &mut String, name: &str, tape: &Tape, n: usize, f: Flavour) {
             &format!("a{stage}_"),
             &|i| format!("y{stage}_{i}"),
             &format!("t{stage}"),
+            &given(stage / 2),
         );
         field(s, &outs, &format!("k{}", stage + 2));
     }
@@ -288,9 +399,104 @@ fn emit_rk4(s: &mut String, name: &str, tape: &Tape, n: usize, f: Flavour) {
         );
     }
     let _ = writeln!(s, "let te: {r} = ts + h;");
-    let outs = body(s, tape, r, "e_", &|i| format!("ye_{i}"), "te");
+    let outs = body(s, tape, r, "e_", &|i| format!("ye_{i}"), "te", &given(1));
     for (o, v) in outs.iter().enumerate() {
         let _ = writeln!(s, "end[{o}][l] = {v};");
+    }
+    s.push_str("}\n}\n");
+}
+
+/// The slots of a tape that move with t alone (not with x): a forced
+/// model's forcing, which a block's steps can take from a table of its
+/// phases.
+struct Timed {
+    /// Whether each slot moves with t alone.
+    only: Vec<bool>,
+    /// Those of them that a slot moving with x, or an output, reads.
+    frontier: Vec<usize>,
+}
+
+impl Timed {
+    fn of(tape: &Tape) -> Timed {
+        let (ops, split) = (tape.ops(), tape.split());
+        let mut only = vec![false; ops.len()];
+        for (k, op) in ops.iter().enumerate().skip(split) {
+            only[k] = match op {
+                Op::Var(Var::Time) => true,
+                Op::Var(_) => false,
+                op => op
+                    .children()
+                    .all(|c| (c as usize) < split || only[c as usize]),
+            };
+        }
+        let mut read = vec![false; ops.len()];
+        for (k, op) in ops.iter().enumerate().skip(split) {
+            if !only[k] {
+                for c in op.children() {
+                    read[c as usize] = true;
+                }
+            }
+        }
+        for &o in tape.output_slots() {
+            read[o as usize] = true;
+        }
+        let frontier = (split..ops.len()).filter(|&k| only[k] && read[k]).collect();
+        Timed { only, frontier }
+    }
+}
+
+/// How many values a stage tape's table of phases holds per phase and
+/// offset: its slots that move with t alone and that the rest reads.
+pub fn timed_width(tape: &Tape) -> usize {
+    Timed::of(tape).frontier.len()
+}
+
+/// A stage tape's table row, as `<name>_times_<flavour>(t, dt, s, out)`:
+/// each lane's slots that move with t alone, at t + dt/2 and at t + dt,
+/// with the operations of the step (`emit_rk4`).
+fn emit_times(s: &mut String, name: &str, tape: &Tape, f: Flavour) {
+    let (r, w) = (f.real(), f.width());
+    let split = tape.split();
+    let timed = Timed::of(tape);
+    let count = timed.frontier.len();
+    let _ = writeln!(
+        s,
+        "#[no_mangle]\npub unsafe extern \"C\" fn {name}_times_{tag}(t: *const c_void, dt: *const c_void, \
+         s: *const c_void, out: *mut c_void) {{\n\
+         let t = &*(t as *const [{r}; {w}]);\n\
+         let dt = &*(dt as *const [{r}; {w}]);\n\
+         let s = &*(s as *const [[{r}; {w}]; {split}]);\n\
+         let out = &mut *(out as *mut [[{r}; {w}]; {n}]);\n\
+         for l in 0..{w} {{\n\
+         let ts = t[l];\n\
+         let h = dt[l];\n\
+         let half = h * 0.5;",
+        tag = f.tag(),
+        n = 2 * count,
+    );
+    load_fixed(s, tape, r);
+    let only = |k: usize| {
+        if timed.only[k] {
+            Given::No
+        } else {
+            Given::Unused
+        }
+    };
+    for (offset, c) in ["half", "h"].iter().enumerate() {
+        let _ = writeln!(s, "let tt{offset}: {r} = ts + {c};");
+        let prefix = format!("b{offset}_");
+        body(
+            s,
+            tape,
+            r,
+            &prefix,
+            &|_| unreachable!("a slot that moves with t alone reads no state"),
+            &format!("tt{offset}"),
+            &only,
+        );
+        for (j, &k) in timed.frontier.iter().enumerate() {
+            let _ = writeln!(s, "out[{}][l] = {prefix}{k};", offset * count + j);
+        }
     }
     s.push_str("}\n}\n");
 }
@@ -317,9 +523,20 @@ fn load_fixed(s: &mut String, tape: &Tape, r: &str) {
     }
 }
 
+/// What [`body`] does with a moving slot.
+enum Given {
+    /// Computes it.
+    No,
+    /// Takes it from this expression.
+    From(String),
+    /// Leaves it out (nothing the code emitted reads it).
+    Unused,
+}
+
 /// A tape's moving slots as one `let` each, named `<prefix><slot>` (a
 /// fixed slot is `v<slot>`), state i read as `state(i)` and the time as
-/// `time`: the names of its outputs.
+/// `time`, except those `given` computes otherwise: the names of its
+/// outputs.
 fn body(
     s: &mut String,
     tape: &Tape,
@@ -327,6 +544,7 @@ fn body(
     prefix: &str,
     state: &dyn Fn(usize) -> String,
     time: &str,
+    given: &dyn Fn(usize) -> Given,
 ) -> Vec<String> {
     let split = tape.split();
     let v = |c: u32| {
@@ -337,6 +555,14 @@ fn body(
         }
     };
     for (k, &op) in tape.ops().iter().enumerate().skip(split) {
+        match given(k) {
+            Given::No => {}
+            Given::From(e) => {
+                let _ = writeln!(s, "let {}: {r} = {e};", v(k as u32));
+                continue;
+            }
+            Given::Unused => continue,
+        }
         let e = match op {
             Op::Const(bits) => format!("f64::from_bits({bits:#x}) as {r}"),
             Op::Var(Var::State(i)) => state(i as usize),
@@ -556,7 +782,8 @@ fn load(path: &Path, states: usize, hot: &[Hot]) -> Result<Vec<Compiled>, String
     };
     hot.iter()
         .map(|h| {
-            let (mut entries, mut steps) = ([None; 4], [None; 4]);
+            let (mut entries, mut steps, mut tabled, mut times) =
+                ([None; 4], [None; 4], [None; 4], [None; 4]);
             for &f in h.flavours {
                 let found = find(format!("{}_{}", h.name, f.tag()))?;
                 // SAFETY: the symbol is a function this module emitted
@@ -569,15 +796,28 @@ fn load(path: &Path, states: usize, hot: &[Hot]) -> Result<Vec<Compiled>, String
                     steps[f.index()] =
                         Some(unsafe { std::mem::transmute::<*mut c_void, StepEntry>(found) });
                 }
+                if h.rk4 && f.width() > 1 {
+                    let found = find(format!("{}_rk4t_{}", h.name, f.tag()))?;
+                    // SAFETY: emitted with the `TabledEntry` signature.
+                    tabled[f.index()] =
+                        Some(unsafe { std::mem::transmute::<*mut c_void, TabledEntry>(found) });
+                    let found = find(format!("{}_times_{}", h.name, f.tag()))?;
+                    // SAFETY: emitted with the `Entry` signature.
+                    times[f.index()] =
+                        Some(unsafe { std::mem::transmute::<*mut c_void, Entry>(found) });
+                }
             }
             let shape = Shape {
                 states,
                 split: h.tape.split(),
                 outputs: h.tape.output_slots().len(),
+                timed: if h.rk4 { timed_width(h.tape) } else { 0 },
             };
             Ok(Compiled {
                 entries,
                 steps,
+                tabled,
+                times,
                 shape,
             })
         })

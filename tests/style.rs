@@ -287,6 +287,7 @@ fn trace_and_bifurcation_figures_as_svg_are_text() {
         "{phase:?}"
     );
     assert!(phase.iter().any(|s| s == "Σ"));
+    sigma_name_clears_its_line(&dir.path().join("trace/phase.svg"));
     svg_run(
         &[
             "bifurcation",
@@ -312,6 +313,59 @@ fn trace_and_bifurcation_figures_as_svg_are_text() {
     for t in trace.iter().chain(&phase).chain(&bif) {
         assert!(!minus_zero(t), "{t}");
     }
+}
+
+/// The phase portrait's "Σ" sits wholly above its line (the line through
+/// its panel nearest to it), not struck through by it: the glyph's
+/// baseline (its anchor y plus its shift dy, in em or ex of its size) is
+/// above the line, and Σ has no descender.
+fn sigma_name_clears_its_line(path: &Path) {
+    let svg = std::fs::read_to_string(path).unwrap();
+    let doc = roxmltree::Document::parse(&svg).unwrap();
+    let number = |n: roxmltree::Node, k: &str| n.attribute(k).unwrap().parse::<f64>().unwrap();
+    let sigma = doc
+        .descendants()
+        .find(|n| n.tag_name().name() == "text" && n.text().map(str::trim) == Some("Σ"))
+        .expect("a Σ");
+    let (x, y, size) = (
+        number(sigma, "x"),
+        number(sigma, "y"),
+        number(sigma, "font-size"),
+    );
+    let dy = sigma.attribute("dy").unwrap_or("0");
+    let shift = if let Some(em) = dy.strip_suffix("em") {
+        em.parse::<f64>().unwrap() * size
+    } else if let Some(ex) = dy.strip_suffix("ex") {
+        ex.parse::<f64>().unwrap() * size * 0.5
+    } else {
+        dy.parse::<f64>().unwrap()
+    };
+    // Horizontal two-point lines across the text's x: (y, length).
+    let lines: Vec<(f64, f64)> = doc
+        .descendants()
+        .filter(|n| n.tag_name().name() == "polyline")
+        .filter_map(|n| {
+            let p: Vec<f64> = n
+                .attribute("points")?
+                .split([' ', ','])
+                .filter(|v| !v.is_empty())
+                .map(|v| v.parse().unwrap())
+                .collect();
+            (p.len() == 4 && p[1] == p[3] && p[0].min(p[2]) <= x && x <= p[0].max(p[2]))
+                .then(|| (p[1], (p[2] - p[0]).abs()))
+        })
+        .filter(|&(_, length)| length > 10.0 * size)
+        .collect();
+    let line = lines
+        .iter()
+        .map(|l| l.0)
+        .min_by(|a, b| (a - y).abs().total_cmp(&(b - y).abs()))
+        .expect("the Σ line");
+    assert!(
+        y + shift < line,
+        "Σ's baseline at {} is not above its line at {line}",
+        y + shift
+    );
 }
 
 #[test]

@@ -24,6 +24,7 @@ use crate::study::map::fixed_parameters;
 use crate::study::setup::{state_words, Model, Times};
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -452,11 +453,16 @@ impl Figure for PhaseFigure {
                 BLACK.stroke_width(thin),
             ))
             .map_err(err)?;
+        // Σ's name just above its line, anchored at its foot, so that the
+        // line does not strike it through.
+        let above = 0.015 * (x3.1 - x3.0);
+        let name = TextStyle::from((FONT, style.pt(8.0)).into_font())
+            .pos(Pos::new(HPos::Left, VPos::Bottom));
         phase
             .draw_series(std::iter::once(Text::new(
                 "Σ",
-                (x2.0 + 0.02 * (x2.1 - x2.0), self.sigma),
-                (FONT, style.pt(8.0)).into_font(),
+                (x2.0 + 0.02 * (x2.1 - x2.0), self.sigma + above),
+                name,
             )))
             .map_err(err)?;
         // The orbit in runs of one kind: free flight in blue, stick in

@@ -15,7 +15,7 @@ use crate::core::progress::Progress;
 use crate::core::real::Real;
 use crate::core::system::basis::TangentBasis;
 use crate::core::system::expr::Scalar;
-use crate::core::system::lane_math::side_field;
+use crate::core::system::lane_math::{self, hermite, side_field, Lane};
 use crate::core::system::{sigma_rule, Scratch, Side, System, MAX_STATES, STAGE_EXTRA};
 use rayon::prelude::*;
 
@@ -142,7 +142,7 @@ impl ModelJob<'_> {
         }
     }
 
-    fn run_in<R: Real + Scalar>(
+    fn run_in<R: Real + Scalar + Lane>(
         &self,
         progress: &dyn Progress,
     ) -> Result<Vec<ModelOutcome>, BackendError> {
@@ -175,7 +175,7 @@ impl ModelJob<'_> {
     /// One block: `lanes` are instance indices (the last block may be short;
     /// its spare lanes repeat the last instance and are dropped).
     #[inline(always)]
-    fn block<R: Real + Scalar>(&self, lanes: &[usize]) -> Vec<ModelOutcome> {
+    fn block<R: Real + Scalar + Lane>(&self, lanes: &[usize]) -> Vec<ModelOutcome> {
         let sys = self.system;
         let n = sys.dimension();
         let np = sys.params.len();
@@ -869,50 +869,6 @@ pub(crate) fn period_of(points: &[Vec<f64>], period_max: u32) -> u32 {
         .map_or(0, |m| m as u32)
 }
 
-/// The first u in (0, 1] where `g` (≤ 0 at 0, `g1` > 0 at 1) turns
-/// positive, by the Illinois method: a bracket whose upper end is always
-/// on the positive side, so that the event is never placed before its
-/// breach.
-fn illinois<R: Real, S>(g: impl Fn(R, &mut S) -> R, g0: R, g1: R, scratch: &mut S) -> R {
-    let (mut lo, mut hi, mut glo, mut ghi) = (R::ZERO, R::ONE, g0.min(R::ZERO), g1);
-    let mut last = 0i8;
-    for _ in 0..48 {
-        let u = if ghi - glo > R::ZERO {
-            lo - glo * (hi - lo) / (ghi - glo)
-        } else {
-            (lo + hi) * R::HALF
-        };
-        let u = if u <= lo || u >= hi {
-            (lo + hi) * R::HALF
-        } else {
-            u
-        };
-        if u <= lo || u >= hi {
-            break;
-        }
-        let gu = g(u, scratch);
-        if gu > R::ZERO {
-            hi = u;
-            ghi = gu;
-            if last == 1 {
-                glo = glo * R::HALF;
-            }
-            last = 1;
-        } else {
-            lo = u;
-            glo = gu;
-            if last == -1 {
-                ghi = ghi * R::HALF;
-            }
-            last = -1;
-        }
-        if hi - lo <= R::EPSILON * R::from_f64(4.0) {
-            break;
-        }
-    }
-    hi
-}
-
 /// One lane's step through its events, in the working precision.
 struct LaneStep<'a, R> {
     sys: &'a System,
@@ -947,7 +903,7 @@ impl<R: Real + Scalar> LaneFixed<R> {
     }
 }
 
-impl<R: Real + Scalar> LaneStep<'_, R> {
+impl<R: Real + Scalar + Lane> LaneStep<'_, R> {
     /// f₋, f₊, h, K₋, K₊ at (t, x), given `slots` prepared by
     /// [`System::stage_fixed`] at this lane's parameters.
     fn stage(&self, t: R, x: &LaneState<R>, slots: &mut [R]) -> LaneStage<R> {
@@ -1081,43 +1037,42 @@ impl<R: Real + Scalar> LaneStep<'_, R> {
                 continue;
             }
             events += 1;
-            // The first breach on the piece's Hermite cubic.
-            let hermite = |u: R| -> LaneState<R> {
-                let (u2, u3) = (u * u, u * u * u);
-                let (two, three) = (R::TWO, R::from_f64(3.0));
-                let h00 = two * u3 - three * u2 + R::ONE;
-                let h10 = u3 - two * u2 + u;
-                let h01 = three * u2 - two * u3;
-                let h11 = u3 - u2;
-                let mut out = x;
-                for i in 0..n {
-                    out[i] = h00 * x[i] + h10 * piece * k0[i] + h01 * y[i] + h11 * piece * k1[i];
-                }
-                out
-            };
+            // The first breach on the piece's Hermite cubic: compiled,
+            // or with the same operations here.
             let at_start = match start.take() {
                 Some(s) => self.breaches(&s, side),
                 None => self.breaches(&self.stage(t, &x, slots), side),
             };
+            let sliding = side == Side::Sliding;
+            let mut args = [R::ZERO; 4 + 4 * MAX_STATES];
+            (args[0], args[1]) = (t, piece);
+            for (k, v) in [&x, &k0, &y, &k1].into_iter().enumerate() {
+                args[4 + k * n..4 + (k + 1) * n].copy_from_slice(&v[..n]);
+            }
             let mut first = (R::ONE, 0);
             for (which, &b) in breach.iter().enumerate() {
                 if b <= R::ZERO {
                     continue;
                 }
-                // Only h, or while sliding (h, K₋, K₊), on the cubic.
-                let sliding = side == Side::Sliding;
-                let at = |u: R, rule: &mut [Vec<R>; 2]| {
-                    let mut s = [R::ZERO; 2 * MAX_STATES + STAGE_EXTRA];
-                    self.sys.rule_moving(
-                        sliding,
-                        t + u * piece,
-                        &hermite(u)[..n],
-                        &mut rule[sliding as usize],
-                        &mut s[2 * n..2 * n + 3],
-                    );
-                    self.breaches(&s, side)[which]
+                (args[2], args[3]) = (at_start[which], b);
+                let slots = &mut rule[sliding as usize];
+                let u = match self.sys.rule_locate(side, which as u8, &args, slots) {
+                    Some(u) => u,
+                    None => {
+                        // Only h, or while sliding (h, K₋, K₊), on the cubic.
+                        let at = |u: R| {
+                            let mut xh = [R::ZERO; MAX_STATES];
+                            hermite(u, piece, &x[..n], &k0[..n], &y[..n], &k1[..n], &mut xh[..n]);
+                            let mut s = [R::ZERO; 3];
+                            let k = if sliding { 3 } else { 1 };
+                            let tt = t + u * piece;
+                            self.sys
+                                .rule_moving(sliding, tt, &xh[..n], slots, &mut s[..k]);
+                            lane_math::breach(side as u8, which as u8, s[0], s[1], s[2])
+                        };
+                        lane_math::illinois(at, at_start[which], b)
+                    }
                 };
-                let u = illinois(at, at_start[which], b, rule);
                 if u < first.0 {
                     first = (u, which);
                 }
@@ -1250,6 +1205,23 @@ mod tests {
     use super::*;
     use crate::core::system::SHIPPED;
 
+    /// Every shipped model twice: its tapes compiled for this CPU, and
+    /// kept interpreted.
+    fn shipped_pairs() -> Vec<(System, System)> {
+        SHIPPED
+            .iter()
+            .map(|(name, _)| {
+                let interpreted = System::shipped(name).unwrap();
+                let compiled = interpreted.clone();
+                interpreted.keep_interpreted();
+                compiled
+                    .compile(crate::ensemble::cpu::simd_features())
+                    .unwrap_or_else(|why| panic!("{name}'s tapes did not compile: {why}"));
+                (compiled, interpreted)
+            })
+            .collect()
+    }
+
     /// A uniform number in [0, 1) from a 64-bit LCG.
     fn uniform(seed: &mut u64) -> f64 {
         *seed = seed
@@ -1264,7 +1236,10 @@ mod tests {
     /// f64, for every shipped model, every lane on its own point and side.
     #[test]
     fn the_compiled_step_is_the_interpreted_step_bit_for_bit() {
-        fn check<R: Real + Scalar + std::fmt::Debug>(compiled: &System, interpreted: &System) {
+        fn check<R: Real + Scalar + Lane + std::fmt::Debug>(
+            compiled: &System,
+            interpreted: &System,
+        ) {
             let n = compiled.dimension();
             let width = 2 * n + STAGE_EXTRA;
             let mut seed = 11u64;
@@ -1328,15 +1303,88 @@ mod tests {
             assert_eq!(outs[0], outs[2], "{}, tabled", compiled.id);
             assert_eq!(outs[1], outs[2], "{}", compiled.id);
         }
-        for (name, _) in SHIPPED {
-            let interpreted = System::shipped(name).unwrap();
-            let compiled = interpreted.clone();
-            interpreted.keep_interpreted();
-            compiled
-                .compile(crate::ensemble::cpu::simd_features())
-                .unwrap_or_else(|why| panic!("{name}'s tapes did not compile: {why}"));
+        for (compiled, interpreted) in shipped_pairs() {
             check::<f32>(&compiled, &interpreted);
             check::<f64>(&compiled, &interpreted);
+        }
+    }
+
+    /// The compiled location of an event on a piece's Hermite cubic gives
+    /// the u that the Illinois method finds through the interpreted rule
+    /// tapes, bit for bit, off Σ and while sliding, in f32 and f64, for
+    /// every shipped model.
+    #[test]
+    fn the_compiled_location_is_the_interpreted_one_bit_for_bit() {
+        fn check<R: Real + Scalar + Lane>(compiled: &System, interpreted: &System, seed: &mut u64) {
+            let n = compiled.dimension();
+            let p: Vec<R> = compiled
+                .params
+                .iter()
+                .map(|q| R::from_f64(q.default * (0.5 + uniform(seed))))
+                .collect();
+            let mut located = 0;
+            for _ in 0..2000 {
+                let mut args = vec![R::ZERO; 4 + 4 * n];
+                args[0] = R::from_f64(10.0 * uniform(seed));
+                args[1] = R::from_f64(0.1 * uniform(seed));
+                // x, k0, y and k1 wide enough that Σ of every model lies
+                // between some of them (the paper's at x₃ = 10).
+                for v in &mut args[4..] {
+                    *v = R::from_f64(24.0 * uniform(seed) - 12.0);
+                }
+                let round = uniform(seed);
+                let side = Side::ALL[(round * 3.0) as usize];
+                let which = (uniform(seed) < 0.5) as u8 * (side == Side::Sliding) as u8;
+                let sliding = side == Side::Sliding;
+                let mut slots = Vec::new();
+                interpreted.rule_fixed(sliding, &p, &mut slots);
+                let (t, piece) = (args[0], args[1]);
+                let a = args.clone();
+                let mut g = |u: R| {
+                    let mut xh = vec![R::ZERO; n];
+                    hermite(
+                        u,
+                        piece,
+                        &a[4..4 + n],
+                        &a[4 + n..4 + 2 * n],
+                        &a[4 + 2 * n..4 + 3 * n],
+                        &a[4 + 3 * n..],
+                        &mut xh,
+                    );
+                    let mut s = [R::ZERO; 3];
+                    let k = if sliding { 3 } else { 1 };
+                    interpreted.rule_moving(sliding, t + u * piece, &xh, &mut slots, &mut s[..k]);
+                    lane_math::breach(side as u8, which, s[0], s[1], s[2])
+                };
+                let (g0, g1) = (g(R::ZERO), g(R::ONE));
+                if !(g0 <= R::ZERO && g1 > R::ZERO) {
+                    continue;
+                }
+                (args[2], args[3]) = (g0, g1);
+                let by_hand = lane_math::illinois(g, g0, g1);
+                let mut slots = Vec::new();
+                compiled.rule_fixed(sliding, &p, &mut slots);
+                let u = compiled
+                    .rule_locate(side, which, &args, &slots)
+                    .expect("a compiled location");
+                assert_eq!(
+                    u.to_f64().to_bits(),
+                    by_hand.to_f64().to_bits(),
+                    "{}",
+                    compiled.id
+                );
+                located += 1;
+            }
+            assert!(
+                located >= 20,
+                "{}: only {located} pieces crossed",
+                compiled.id
+            );
+        }
+        let mut seed = 3u64;
+        for (compiled, interpreted) in shipped_pairs() {
+            check::<f32>(&compiled, &interpreted, &mut seed);
+            check::<f64>(&compiled, &interpreted, &mut seed);
         }
     }
 
@@ -1347,13 +1395,8 @@ mod tests {
     fn a_blocks_tangent_step_is_each_lanes_own() {
         let mut seed = 5u64;
         let mut next = || uniform(&mut seed);
-        for (name, _) in SHIPPED {
-            let compiled = System::shipped(name).unwrap();
-            let interpreted = compiled.clone();
-            interpreted.keep_interpreted();
-            compiled
-                .compile(crate::ensemble::cpu::simd_features())
-                .unwrap();
+        for (compiled, interpreted) in shipped_pairs() {
+            let name = &compiled.id;
             let n = compiled.dimension();
             let p: Vec<Vec<f64>> = (0..LANES)
                 .map(|_| {

@@ -102,3 +102,116 @@ where
         off
     }
 }
+
+/// What the location of an event needs of a lane's number: f32 or f64.
+pub trait Lane:
+    Copy
+    + PartialOrd
+    + std::ops::Add<Output = Self>
+    + std::ops::Sub<Output = Self>
+    + std::ops::Mul<Output = Self>
+    + std::ops::Div<Output = Self>
+    + std::ops::Neg<Output = Self>
+{
+    /// The number nearest to v.
+    fn of(v: f64) -> Self;
+    /// The machine epsilon.
+    fn epsilon() -> Self;
+}
+
+impl Lane for f32 {
+    #[inline(always)]
+    fn of(v: f64) -> Self {
+        v as f32
+    }
+    #[inline(always)]
+    fn epsilon() -> Self {
+        f32::EPSILON
+    }
+}
+
+impl Lane for f64 {
+    #[inline(always)]
+    fn of(v: f64) -> Self {
+        v
+    }
+    #[inline(always)]
+    fn epsilon() -> Self {
+        f64::EPSILON
+    }
+}
+
+/// The state at u ∈ [0, 1] of a piece of `piece` from x (slopes k0) to y
+/// (slopes k1) on its cubic Hermite output, into `out`.
+#[inline(always)]
+pub fn hermite<T: Lane>(u: T, piece: T, x: &[T], k0: &[T], y: &[T], k1: &[T], out: &mut [T]) {
+    let (u2, u3) = (u * u, u * u * u);
+    let (two, three) = (T::of(2.0), T::of(3.0));
+    let h00 = two * u3 - three * u2 + T::of(1.0);
+    let h10 = u3 - two * u2 + u;
+    let h01 = three * u2 - two * u3;
+    let h11 = u3 - u2;
+    for i in 0..out.len() {
+        out[i] = h00 * x[i] + h10 * piece * k0[i] + h01 * y[i] + h11 * piece * k1[i];
+    }
+}
+
+/// How far past its rule a lane on side `side` (0: minus, 1: plus, 2:
+/// sliding) is, from h, K₋ and K₊, as a function negative while the rule
+/// holds: h on the minus side, −h on the plus side; while sliding −K₋
+/// (`which` 0, the exit to the minus side) or K₊ (1, to the plus side).
+#[inline(always)]
+pub fn breach<T: Lane>(side: u8, which: u8, h: T, km: T, kp: T) -> T {
+    match (side, which) {
+        (0, _) => h,
+        (1, _) => -h,
+        (_, 0) => -km,
+        _ => kp,
+    }
+}
+
+/// The first u in (0, 1] where `g` (≤ 0 at 0, `g1` > 0 at 1) turns
+/// positive, by the Illinois method: a bracket whose upper end is always
+/// on the positive side, so that the event is never placed before its
+/// breach.
+#[inline(always)]
+pub fn illinois<T: Lane>(mut g: impl FnMut(T) -> T, g0: T, g1: T) -> T {
+    let least = |a: T, b: T| if b < a { b } else { a };
+    let (mut lo, mut hi, mut glo, mut ghi) = (T::of(0.0), T::of(1.0), least(g0, T::of(0.0)), g1);
+    let mut last = 0i8;
+    for _ in 0..48 {
+        let u = if ghi - glo > T::of(0.0) {
+            lo - glo * (hi - lo) / (ghi - glo)
+        } else {
+            (lo + hi) * T::of(0.5)
+        };
+        let u = if u <= lo || u >= hi {
+            (lo + hi) * T::of(0.5)
+        } else {
+            u
+        };
+        if u <= lo || u >= hi {
+            break;
+        }
+        let gu = g(u);
+        if gu > T::of(0.0) {
+            hi = u;
+            ghi = gu;
+            if last == 1 {
+                glo = glo * T::of(0.5);
+            }
+            last = 1;
+        } else {
+            lo = u;
+            glo = gu;
+            if last == -1 {
+                ghi = ghi * T::of(0.5);
+            }
+            last = -1;
+        }
+        if hi - lo <= T::epsilon() * T::of(4.0) {
+            break;
+        }
+    }
+    hi
+}

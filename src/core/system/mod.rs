@@ -469,6 +469,26 @@ impl System {
         self.moving(k, self.rule_tape(sliding), t, x, slots, out);
     }
 
+    /// The first u in (0, 1] where rule `which` of `side` is breached on a
+    /// piece's Hermite cubic (see [`native::Library::locate`] for `args`),
+    /// with the slots of [`System::rule_fixed`], where the compiled tapes
+    /// have the location for `T`; None where they have not, and the caller
+    /// locates it with the same operations.
+    pub fn rule_locate<T: expr::Scalar>(
+        &self,
+        side: Side,
+        which: u8,
+        args: &[T],
+        slots: &[T],
+    ) -> Option<T> {
+        let k = if side == Side::Sliding {
+            HOT_SWITCHING
+        } else {
+            HOT_LEVEL
+        };
+        self.library()?.locate(k, args, [side as u8, which], slots)
+    }
+
     fn rule_tape(&self, sliding: bool) -> &Tape {
         if sliding {
             &self.tapes.switching
@@ -597,18 +617,21 @@ impl System {
                         tape: &t.stage,
                         flavours: &Flavour::ALL,
                         rk4: true,
+                        locate: false,
                     },
                     Hot {
                         name: "level",
                         tape: &t.level,
                         flavours: &lanes,
                         rk4: false,
+                        locate: true,
                     },
                     Hot {
                         name: "switching",
                         tape: &t.switching,
                         flavours: &lanes,
                         rk4: false,
+                        locate: true,
                     },
                 ];
                 for (tape, name) in
@@ -621,6 +644,7 @@ impl System {
                         tape,
                         flavours: &[Flavour::Lane64, Flavour::Block64],
                         rk4: false,
+                        locate: false,
                     });
                 }
                 native::build(self.dimension(), &hot, features)

@@ -58,6 +58,10 @@ type TabledEntry = unsafe extern "C" fn(
 /// (t, dt, slots, row)); and its shape.
 struct Compiled {
     entries: [Option<Entry>; 4],
+    /// A rule tape's event location on a lane, an [`Entry`] of (the
+    /// numbers t, piece, g0, g1 and the piece's x, k0, y, k1; the side and
+    /// the rule's number as bytes; slots; u).
+    locates: [Option<Entry>; 4],
     steps: [Option<StepEntry>; 4],
     tabled: [Option<TabledEntry>; 4],
     times: [Option<Entry>; 4],
@@ -82,6 +86,9 @@ pub struct Hot<'a> {
     /// Whether it is a stage tape (f₋, f₊, h, K₋, K₊, ...) whose RK4 step
     /// is compiled too.
     pub rk4: bool,
+    /// Whether it is a rule tape (h, or h, K₋, K₊) whose event location
+    /// on a lane is compiled too.
+    pub locate: bool,
 }
 
 /// A loaded library of compiled tapes.
@@ -210,6 +217,39 @@ impl Library {
         true
     }
 
+    /// The first u in (0, 1] where rule `which` of side `side` (as
+    /// `lane_math::breach` numbers them) is breached on a piece's Hermite
+    /// cubic, by `lane_math::illinois` on rule tape `k` compiled with it:
+    /// `args` holds t, the piece, the breach at its start and end, then its
+    /// x, k0, y and k1. None where the tape has no such code for `T`.
+    pub fn locate<T: Scalar>(
+        &self,
+        k: usize,
+        args: &[T],
+        codes: [u8; 2],
+        slots: &[T],
+    ) -> Option<T> {
+        let flavour = T::FLAVOUR?;
+        let c = &self.entries[k];
+        let entry = c.locates[flavour.index()]?;
+        assert!(
+            args.len() >= 4 + 4 * c.shape.states && slots.len() >= c.shape.split,
+            "a compiled location called with arrays shorter than its own"
+        );
+        let mut u = [args[0]];
+        // SAFETY: as in `run`: T is the entry's number, and every array is
+        // at least as long as what the entry reads or writes.
+        unsafe {
+            entry(
+                args.as_ptr().cast(),
+                codes.as_ptr().cast(),
+                slots.as_ptr().cast(),
+                u.as_mut_ptr().cast(),
+            );
+        }
+        Some(u[0])
+    }
+
     /// The values per phase and offset of stage tape `k`'s table of
     /// phases, where it has code to make one for `T` (else None).
     pub fn timed<T: Scalar>(&self, k: usize) -> Option<usize> {
@@ -261,6 +301,9 @@ pub fn source(states: usize, hot: &[Hot]) -> String {
     for h in hot {
         for &f in h.flavours {
             emit(&mut s, h.name, h.tape, states, f);
+            if h.locate && f.width() == 1 {
+                emit_locate(&mut s, h.name, h.tape, states, f);
+            }
             if h.rk4 {
                 emit_rk4(&mut s, h.name, h.tape, states, f, false);
                 if f.width() > 1 {
@@ -404,6 +447,53 @@ fn emit_rk4(s: &mut String, name: &str, tape: &Tape, n: usize, f: Flavour, table
         let _ = writeln!(s, "end[{o}][l] = {v};");
     }
     s.push_str("}\n}\n");
+}
+
+/// A rule tape's event location on a lane, as `<name>_locate_<flavour>`:
+/// `lane_math::illinois` on the breach of the rule (`lane_math::breach`)
+/// along the piece's Hermite cubic (`lane_math::hermite`), the tape
+/// written out inside, with the operations the ensemble takes them in.
+fn emit_locate(s: &mut String, name: &str, tape: &Tape, n: usize, f: Flavour) {
+    let r = f.real();
+    let split = tape.split();
+    let _ = writeln!(
+        s,
+        "#[no_mangle]\npub unsafe extern \"C\" fn {name}_locate_{tag}(a: *const c_void, c: *const c_void, \
+         s: *const c_void, out: *mut c_void) {{\n\
+         let a = &*(a as *const [{r}; {args}]);\n\
+         let c = &*(c as *const [u8; 2]);\n\
+         let s = &*(s as *const [[{r}; 1]; {split}]);\n\
+         let out = &mut *(out as *mut [{r}; 1]);\n\
+         let l = 0;",
+        tag = f.tag(),
+        args = 4 + 4 * n,
+    );
+    load_fixed(s, tape, r);
+    let _ = writeln!(
+        s,
+        "let (t, piece, g0, g1) = (a[0], a[1], a[2], a[3]);\n\
+         let (x, k0, y, k1) = (&a[4..{n1}], &a[{n1}..{n2}], &a[{n2}..{n3}], &a[{n3}..{n4}]);\n\
+         let g = |u: {r}| -> {r} {{\n\
+         let mut xh = [0.0 as {r}; {n}];\n\
+         hermite(u, piece, x, k0, y, k1, &mut xh);\n\
+         let tt = t + u * piece;",
+        n1 = 4 + n,
+        n2 = 4 + 2 * n,
+        n3 = 4 + 3 * n,
+        n4 = 4 + 4 * n,
+    );
+    let outs = body(s, tape, r, "v", &|i| format!("xh[{i}]"), "tt", &|_| {
+        Given::No
+    });
+    let (h, km, kp) = match &outs[..] {
+        [h, km, kp] => (h, km, kp),
+        [h] => (h, h, h),
+        _ => unreachable!("a rule tape gives h, or h, K₋ and K₊"),
+    };
+    let _ = writeln!(
+        s,
+        "breach(c[0], c[1], {h}, {km}, {kp})\n}};\nout[0] = illinois(g, g0, g1);\n}}"
+    );
 }
 
 /// The slots of a tape that move with t alone (not with x): a forced
@@ -782,8 +872,8 @@ fn load(path: &Path, states: usize, hot: &[Hot]) -> Result<Vec<Compiled>, String
     };
     hot.iter()
         .map(|h| {
-            let (mut entries, mut steps, mut tabled, mut times) =
-                ([None; 4], [None; 4], [None; 4], [None; 4]);
+            let (mut entries, mut steps, mut tabled, mut times, mut locates) =
+                ([None; 4], [None; 4], [None; 4], [None; 4], [None; 4]);
             for &f in h.flavours {
                 let found = find(format!("{}_{}", h.name, f.tag()))?;
                 // SAFETY: the symbol is a function this module emitted
@@ -795,6 +885,12 @@ fn load(path: &Path, states: usize, hot: &[Hot]) -> Result<Vec<Compiled>, String
                     // SAFETY: emitted with the `StepEntry` signature.
                     steps[f.index()] =
                         Some(unsafe { std::mem::transmute::<*mut c_void, StepEntry>(found) });
+                }
+                if h.locate && f.width() == 1 {
+                    let found = find(format!("{}_locate_{}", h.name, f.tag()))?;
+                    // SAFETY: emitted with the `Entry` signature.
+                    locates[f.index()] =
+                        Some(unsafe { std::mem::transmute::<*mut c_void, Entry>(found) });
                 }
                 if h.rk4 && f.width() > 1 {
                     let found = find(format!("{}_rk4t_{}", h.name, f.tag()))?;
@@ -815,6 +911,7 @@ fn load(path: &Path, states: usize, hot: &[Hot]) -> Result<Vec<Compiled>, String
             };
             Ok(Compiled {
                 entries,
+                locates,
                 steps,
                 tabled,
                 times,

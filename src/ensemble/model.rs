@@ -16,6 +16,7 @@ use crate::core::real::Real;
 use crate::core::system::basis::TangentBasis;
 use crate::core::system::expr::Scalar;
 use crate::core::system::lane_math::{self, hermite, side_field, Lane};
+use crate::core::system::native::StepIn;
 use crate::core::system::{sigma_rule, Scratch, Side, System, MAX_STATES, STAGE_EXTRA};
 use rayon::prelude::*;
 
@@ -565,7 +566,16 @@ fn block_rk4<R: Real + Scalar>(
     row: Option<&[[R; LANES]]>,
 ) {
     let codes = side.map(|s| s as u8);
-    if sys.stage_rk4(*t, *h, &codes, x, k1, slots, y, end, row) {
+    let step = StepIn {
+        t: *t,
+        dt: *h,
+        side: &codes,
+        x,
+        k1,
+        slots,
+        row,
+    };
+    if sys.stage_rk4(step, y, end) {
         return;
     }
     let n = x.len();
@@ -933,17 +943,16 @@ impl<R: Real + Scalar + Lane> LaneStep<'_, R> {
         let mut y = *x;
         let mut end = [R::ZERO; 2 * MAX_STATES + STAGE_EXTRA];
         let width = 2 * n + STAGE_EXTRA;
-        let compiled = self.sys.stage_rk4(
+        let step = StepIn {
             t,
             dt,
-            &[side as u8],
-            &x[..n],
-            &k1[..n],
+            side: &[side as u8],
+            x: &x[..n],
+            k1: &k1[..n],
             slots,
-            &mut y[..n],
-            &mut end[..width],
-            None,
-        );
+            row: None,
+        };
+        let compiled = self.sys.stage_rk4(step, &mut y[..n], &mut end[..width]);
         if !compiled {
             let shift = |k: &LaneState<R>, c: R| -> LaneState<R> {
                 let mut y = *x;

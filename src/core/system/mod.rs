@@ -520,30 +520,21 @@ impl System {
         self.moving(HOT_STAGE, &self.tapes.stage, t, x, slots, out);
     }
 
-    /// An RK4 step of `dt` from (t, x) on each lane's side (`side`, as
-    /// `Side as u8`), given the slopes `k1` at the start and the slots of
-    /// [`System::stage_fixed`]: the end state into `y` and the stage there
+    /// An RK4 step ([`native::StepIn`]), given the slots of
+    /// [`System::stage_fixed`] and, where there is one, the step's row of
+    /// [`System::stage_table`]: the end state into `y` and the stage there
     /// into `end`, where the compiled tapes have the step for `T`; false
     /// (nothing written) where they have not, and the caller takes the
-    /// step stage by stage, with the same operations. With `row` (the
-    /// step's phase in [`System::stage_table`]) the values that move with
-    /// t alone are read from it.
-    #[allow(clippy::too_many_arguments)]
+    /// step stage by stage, with the same operations.
     #[inline(always)]
     pub fn stage_rk4<T: expr::Scalar>(
         &self,
-        t: T,
-        dt: T,
-        side: &[u8],
-        x: &[T],
-        k1: &[T],
-        slots: &[T],
+        step: native::StepIn<T>,
         y: &mut [T],
         end: &mut [T],
-        row: Option<&[T]>,
     ) -> bool {
         self.library()
-            .is_some_and(|lib| lib.rk4(HOT_STAGE, t, dt, side, x, k1, slots, y, end, row))
+            .is_some_and(|lib| lib.rk4(HOT_STAGE, step, y, end))
     }
 
     /// The compiled tapes, where [`System::compile`] made them.

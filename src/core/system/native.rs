@@ -26,7 +26,9 @@ use std::time::Instant;
 /// flavour's numbers.
 type Entry = unsafe extern "C" fn(*const c_void, *const c_void, *const c_void, *mut c_void);
 
-/// A compiled RK4 step's entry: (t, dt, side, x, k1, slots, y, end).
+/// A compiled RK4 step's entry: (t, dt, side, x, k1, slots, y, end, row),
+/// row the step's phase in a forced model's table of phases (read by the
+/// step that takes its forcing from the table, null for the other).
 type StepEntry = unsafe extern "C" fn(
     *const c_void,
     *const c_void,
@@ -36,21 +38,23 @@ type StepEntry = unsafe extern "C" fn(
     *const c_void,
     *mut c_void,
     *mut c_void,
+    *const c_void,
 );
 
-/// A compiled RK4 step that reads a forced model's table of phases: the
-/// arguments of [`StepEntry`], then the table's row for the step's phase.
-type TabledEntry = unsafe extern "C" fn(
-    *const c_void,
-    *const c_void,
-    *const u8,
-    *const c_void,
-    *const c_void,
-    *const c_void,
-    *mut c_void,
-    *mut c_void,
-    *const c_void,
-);
+/// What a compiled RK4 step reads: each lane's step of `dt` from (t, x)
+/// on its side (`side`, as `Side as u8`), given the slopes `k1` at the
+/// start and the stage tape's fixed slots; with `row` (the step's phase in
+/// a table of phases) the values that move with t alone are read from it.
+#[derive(Clone, Copy)]
+pub struct StepIn<'a, T> {
+    pub t: T,
+    pub dt: T,
+    pub side: &'a [u8],
+    pub x: &'a [T],
+    pub k1: &'a [T],
+    pub slots: &'a [T],
+    pub row: Option<&'a [T]>,
+}
 
 /// A compiled tape's entries, one per flavour it has; where it is a stage
 /// tape, its RK4 step's, and on blocks the step that reads a table of
@@ -63,7 +67,7 @@ struct Compiled {
     /// the rule's number as bytes; slots; u).
     locates: [Option<Entry>; 4],
     steps: [Option<StepEntry>; 4],
-    tabled: [Option<TabledEntry>; 4],
+    tabled: [Option<StepEntry>; 4],
     times: [Option<Entry>; 4],
     shape: Shape,
 }
@@ -142,24 +146,10 @@ impl Library {
     }
 
     /// Runs the compiled RK4 step of stage tape `k` where it has one for
-    /// `T` (see `emit_rk4` for what it reads and writes), with the values
-    /// that move with t alone from `row` of its table of phases where one
-    /// is given; false where it has none.
-    #[allow(clippy::too_many_arguments)]
+    /// `T` (see `emit_rk4` for what it reads and writes): the end state
+    /// into `y` and the stage there into `end`; false where it has none.
     #[inline(always)]
-    pub fn rk4<T: Scalar>(
-        &self,
-        k: usize,
-        t: T,
-        dt: T,
-        side: &[u8],
-        x: &[T],
-        k1: &[T],
-        slots: &[T],
-        y: &mut [T],
-        end: &mut [T],
-        row: Option<&[T]>,
-    ) -> bool {
+    pub fn rk4<T: Scalar>(&self, k: usize, step: StepIn<T>, y: &mut [T], end: &mut [T]) -> bool {
         let Some(flavour) = T::FLAVOUR else {
             return false;
         };
@@ -169,8 +159,16 @@ impl Library {
             shape,
             ..
         } = &self.entries[k];
-        let f = flavour.index();
         let n = shape.states;
+        let StepIn {
+            t,
+            dt,
+            side,
+            x,
+            k1,
+            slots,
+            row,
+        } = step;
         assert!(
             side.len() >= flavour.width()
                 && x.len() >= n
@@ -181,38 +179,25 @@ impl Library {
                 && row.is_none_or(|r| r.len() >= 2 * shape.timed),
             "a compiled step called with arrays shorter than its own"
         );
-        let args = (
-            (&t as *const T).cast(),
-            (&dt as *const T).cast(),
-            side.as_ptr(),
-            x.as_ptr().cast(),
-            k1.as_ptr().cast(),
-            slots.as_ptr().cast(),
-            y.as_mut_ptr().cast(),
-            end.as_mut_ptr().cast(),
-        );
+        let entries = if row.is_some() { tabled } else { steps };
+        let Some(entry) = entries[flavour.index()] else {
+            return false;
+        };
         // SAFETY: as in `run`: T is the entry's number, and every array is
-        // at least as long as what the entry reads or writes.
-        match (row, steps[f], tabled[f]) {
-            (None, Some(step), _) => unsafe {
-                step(
-                    args.0, args.1, args.2, args.3, args.4, args.5, args.6, args.7,
-                )
-            },
-            (Some(row), _, Some(step)) => unsafe {
-                step(
-                    args.0,
-                    args.1,
-                    args.2,
-                    args.3,
-                    args.4,
-                    args.5,
-                    args.6,
-                    args.7,
-                    row.as_ptr().cast(),
-                )
-            },
-            _ => return false,
+        // at least as long as what the entry reads or writes (the step
+        // without a table does not read its row).
+        unsafe {
+            entry(
+                (&t as *const T).cast(),
+                (&dt as *const T).cast(),
+                side.as_ptr(),
+                x.as_ptr().cast(),
+                k1.as_ptr().cast(),
+                slots.as_ptr().cast(),
+                y.as_mut_ptr().cast(),
+                end.as_mut_ptr().cast(),
+                row.map_or(std::ptr::null(), |r| r.as_ptr().cast()),
+            );
         }
         true
     }
@@ -354,16 +339,12 @@ fn emit_rk4(s: &mut String, name: &str, tape: &Tape, n: usize, f: Flavour, table
     let width = tape.output_slots().len();
     let timed = Timed::of(tape);
     let count = timed.frontier.len();
-    let (kind, extra) = if tabled {
-        ("rk4t", ", tab: *const c_void")
-    } else {
-        ("rk4", "")
-    };
+    let kind = if tabled { "rk4t" } else { "rk4" };
     let _ = writeln!(
         s,
         "#[no_mangle]\npub unsafe extern \"C\" fn {name}_{kind}_{tag}(t: *const c_void, dt: *const c_void, \
          side: *const u8, x: *const c_void, k1: *const c_void, s: *const c_void, y: *mut c_void, \
-         end: *mut c_void{extra}) {{\n\
+         end: *mut c_void, tab: *const c_void) {{\n\
          let t = &*(t as *const [{r}; {w}]);\n\
          let dt = &*(dt as *const [{r}; {w}]);\n\
          let side = &*(side as *const [u8; {w}]);\n\
@@ -825,8 +806,8 @@ pub fn build(states: usize, hot: &[Hot], features: &str) -> Result<Arc<Library>,
             .arg(&src)
             .output()
             .map_err(|e| format!("{} could not be run: {e}", rustc.display()))?;
-        let _ = std::fs::remove_file(&src);
         if !out.status.success() {
+            let _ = std::fs::remove_file(&src);
             let _ = std::fs::remove_file(&tmp);
             let why = String::from_utf8_lossy(&out.stderr);
             let first = why
@@ -837,8 +818,12 @@ pub fn build(states: usize, hot: &[Hot], features: &str) -> Result<Arc<Library>,
         }
         std::fs::rename(&tmp, &path)
             .map_err(|e| format!("{} could not be kept: {e}", path.display()))?;
-        // The source beside it, for a reader who wants to see the code.
-        let _ = std::fs::write(&kept, &code);
+        // The source beside it, for a reader who wants to see the code:
+        // renamed into place as the library is (a rename replaces a link
+        // there; it never writes through it).
+        if std::fs::rename(&src, &kept).is_err() {
+            let _ = std::fs::remove_file(&src);
+        }
     }
     let entries = load(&path, states, hot)?;
     let lib = Arc::new(Library {
@@ -894,9 +879,9 @@ fn load(path: &Path, states: usize, hot: &[Hot]) -> Result<Vec<Compiled>, String
                 }
                 if h.rk4 && f.width() > 1 {
                     let found = find(format!("{}_rk4t_{}", h.name, f.tag()))?;
-                    // SAFETY: emitted with the `TabledEntry` signature.
+                    // SAFETY: emitted with the `StepEntry` signature.
                     tabled[f.index()] =
-                        Some(unsafe { std::mem::transmute::<*mut c_void, TabledEntry>(found) });
+                        Some(unsafe { std::mem::transmute::<*mut c_void, StepEntry>(found) });
                     let found = find(format!("{}_times_{}", h.name, f.tag()))?;
                     // SAFETY: emitted with the `Entry` signature.
                     times[f.index()] =

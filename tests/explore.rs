@@ -264,6 +264,40 @@ fn the_server_answers_only_its_token_and_only_its_folder() {
             "/api/zoom?id=0&x0=1&x1=2&y0=3&y1=4&nx=5000&ny=8",
             400,
         ),
+        // A fixed parameter set on an axis, or to a value the model
+        // refuses, or not a parameter at all.
+        (
+            "POST",
+            "/api/zoom?id=0&x0=1&x1=2&y0=3&y1=4&nx=8&ny=8&set=fs%3D1",
+            400,
+        ),
+        (
+            "POST",
+            "/api/zoom?id=0&x0=1&x1=2&y0=3&y1=4&nx=8&ny=8&set=rl%3D0",
+            400,
+        ),
+        (
+            "POST",
+            "/api/zoom?id=0&x0=1&x1=2&y0=3&y1=4&nx=8&ny=8&set=zeta%3D1",
+            400,
+        ),
+        (
+            "POST",
+            "/api/zoom?id=0&x0=1&x1=2&y0=3&y1=4&nx=8&ny=8&set=f1",
+            400,
+        ),
+        // Lines: too few or too many points, no number, out of the model's
+        // range, a state it has not.
+        ("GET", "/api/line?id=0&x0=1&y0=3&x1=2&y1=4&n=1&var=0", 400),
+        (
+            "GET",
+            "/api/line?id=0&x0=1&y0=3&x1=2&y1=4&n=9999&var=0",
+            400,
+        ),
+        ("GET", "/api/line?id=0&x0=NaN&y0=3&x1=2&y1=4&n=8&var=0", 400),
+        ("GET", "/api/line?id=0&x0=-1&y0=3&x1=2&y1=4&n=8&var=0", 400),
+        ("GET", "/api/line?id=0&x0=1&y0=3&x1=2&y1=4&n=8&var=3", 400),
+        ("GET", "/api/line?id=0&x0=1&y0=3&x1=2&y1=4&n=8", 400),
         // More instances than any machine holds: refused by sweep's own
         // size limits, before the page's.
         (
@@ -1254,6 +1288,338 @@ fn the_page_in_chromium_browses_a_model_files_map() {
     assert_eq!(hash.as_deref(), Some(map.system().hash.as_str()));
     assert_eq!(got.len(), 12 * 12);
     assert_eq!(got, rows(&swept.join("map.parquet")).1);
+
+    // A line's orbit diagram on a model's map: the section points that
+    // `slidemap bifurcation --model` gives over the same range, bit for bit.
+    let v_s = 0.1 + 1.9 * 10.0 / 19.0;
+    let answer = served.json(
+        "/api/line",
+        &format!("id=0&x0=5&y0={v_s}&x1=15&y1={v_s}&n=6&var=0"),
+    );
+    assert!(
+        answer["method"].as_str().unwrap().contains("reference"),
+        "{answer}"
+    );
+    let out = tmp.path().join("bifurcation");
+    run_shown(
+        &format!(
+            "slidemap bifurcation --model stribeck_belt --param A=5:15:6 --set v_s={v_s} --transient 30 --window 20 --out {}",
+            out.display()
+        ),
+        &[],
+    );
+    let mut sections: Vec<(f64, f64)> = Vec::new();
+    let mut r = csv::Reader::from_path(out.join("bifurcation.csv")).unwrap();
+    for row in r.records() {
+        let row = row.unwrap();
+        sections.push((row[0].parse().unwrap(), row[2].parse().unwrap()));
+    }
+    let numbers = |v: &Value| -> Vec<f64> {
+        v.as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect()
+    };
+    let page: Vec<(f64, f64)> = numbers(&answer["s"])
+        .iter()
+        .zip(numbers(&answer["v"]))
+        .map(|(s, v)| (5.0 + 10.0 * (s * 5.0).round() / 5.0, v))
+        .collect();
+    assert!(!page.is_empty());
+    assert_eq!(page, sections);
+
+    // A fixed parameter moved in its number box: the map again, in the
+    // model's words, with the setting in its command.
+    browser.script(
+        "window.scrollTo(0, 0);
+         const b = document.querySelector('#fixed input[type=number][data-name=gamma]');
+         b.value = '2'; b.dispatchEvent(new Event('change'));",
+    );
+    browser.wait("document.body.dataset.drawn === '2:regime'", 300);
+    let moved = served.json("/api/map", "id=2");
+    let gamma = moved["fixed"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|f| f["name"] == "gamma")
+        .unwrap()
+        .clone();
+    assert_eq!(gamma["value"], 2.0);
+    assert_eq!(gamma["symbol"], "γ");
+    let command = moved["command"].as_str().unwrap();
+    assert!(command.contains("--set gamma=2"), "{command}");
     let errors = browser.errors();
     assert!(errors.is_empty(), "console errors: {errors:?}");
+}
+
+/// The page's sliders and its orbit diagram on the paper's map: a line
+/// dragged along the map's fₛ axis gives the stroboscopic points that
+/// `slidemap bifurcation` gives over the same range, number for number;
+/// a drag across the diagram computes it again over that part of the
+/// line, and "whole line" goes back; a fixed parameter's slider sweeps
+/// the map again at its new value, the map `slidemap sweep` computes at
+/// the command the page shows, cell for cell.
+#[test]
+fn the_page_in_chromium_moves_a_fixed_parameter_and_draws_an_orbit_diagram() {
+    let Some(browser) = Browser::start() else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let map_dir = small_map(tmp.path());
+    let (config, _) = slidemap::open_map(&map_dir).unwrap();
+    let (nx, ny) = (config.grid.x.count, config.grid.y.count);
+    let shots = std::env::var_os("SLIDEMAP_EXPLORE_SHOTS").map(PathBuf::from);
+    let served = Served::start(&map_dir, &[]);
+    browser.go(&format!("{}/?token={}", served.base, served.token));
+    browser.wait("document.body.dataset.ready", 120);
+
+    // A line along one row of cells, at 25 points.
+    browser.script(
+        "document.getElementById('orbit-count').innerHTML = '<option>25</option>';
+         document.getElementById('drag').value = 'line';",
+    );
+    let row = ny / 2;
+    let (a, b) = (browser.centre((1, row)), browser.centre((nx - 2, row)));
+    browser.pointer(vec![
+        json!({"type": "pointerMove", "duration": 0, "origin": "viewport", "x": a.0, "y": a.1}),
+        json!({"type": "pointerDown", "button": 0}),
+        json!({"type": "pointerMove", "duration": 200, "origin": "viewport", "x": b.0, "y": b.1}),
+        json!({"type": "pointerUp", "button": 0}),
+    ]);
+    browser.wait("document.getElementById('orbit').dataset.drawn", 120);
+    let line = browser.script("return window.slidemap.line.data");
+    let (from, to) = (&line["from"], &line["to"]);
+    let end = |p: &Value, i: usize| p[i].as_f64().unwrap();
+    // The line's ends are the dragged cells' centres, to a pixel; one row
+    // of cells keeps f0.
+    let cell_width = (config.grid.x.end - config.grid.x.start) / (nx - 1) as f64;
+    let centre = |i: usize| config.grid.x.start + cell_width * i as f64;
+    assert!(
+        (end(from, 0) - centre(1)).abs() < 0.2 * cell_width,
+        "{line}"
+    );
+    assert!(
+        (end(to, 0) - centre(nx - 2)).abs() < 0.2 * cell_width,
+        "{line}"
+    );
+    assert_eq!(end(from, 1), end(to, 1));
+    let f0 = end(from, 1);
+    assert_eq!(line["count"], 25);
+    assert!(
+        line["method"].as_str().unwrap().contains("ensemble"),
+        "{line}"
+    );
+    // The server's answer at those ends (the page's numbers come through
+    // WebDriver, which prints them to 16 digits) is what the page drew.
+    let (xa, xb) = (end(from, 0), end(to, 0));
+    let answer = served.json(
+        "/api/line",
+        &format!("id=0&x0={xa}&y0={f0}&x1={xb}&y1={f0}&n=25&var=0"),
+    );
+    let numbers = |v: &Value| -> Vec<f64> {
+        v.as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap_or(f64::NAN))
+            .collect()
+    };
+    let (drawn, served_v) = (numbers(&line["v"]), numbers(&answer["v"]));
+    assert_eq!(drawn.len(), served_v.len());
+    for (a, b) in drawn.iter().zip(&served_v) {
+        assert!((a - b).abs() <= 1e-12 * b.abs().max(1.0), "{a} {b}");
+    }
+    // `slidemap bifurcation` over the same range, at the map's settings,
+    // gives the same stroboscopic points, bit for bit.
+    let out = tmp.path().join("bifurcation");
+    common::slidemap()
+        .args(["bifurcation", "--param"])
+        .arg(format!("fs={xa}:{xb}:25"))
+        .args(["--set", &format!("f0={f0}")])
+        .args(["--transient", "20", "--window", "10", "--backend", "cpu"])
+        .args(["--precision", "f32", "--out"])
+        .arg(&out)
+        .assert()
+        .success();
+    let mut strobes: Vec<(f64, f64)> = Vec::new();
+    let mut values: Vec<f64> = Vec::new();
+    let mut r = csv::Reader::from_path(out.join("bifurcation.csv")).unwrap();
+    for row in r.records() {
+        let row = row.unwrap();
+        let fs: f64 = row[0].parse().unwrap();
+        if values.last() != Some(&fs) {
+            values.push(fs);
+        }
+        if &row[2] == "strobe" {
+            strobes.push((fs, row[3].parse().unwrap()));
+        }
+    }
+    assert_eq!(values.len(), 25);
+    let page: Vec<(f64, f64)> = numbers(&answer["s"])
+        .iter()
+        .zip(&served_v)
+        .map(|(s, v)| (values[(s * 24.0).round() as usize], *v))
+        .collect();
+    assert!(page.len() >= 25, "{} points", page.len());
+    assert_eq!(page.len(), strobes.len());
+    if let Some(k) = (0..page.len()).find(|&k| page[k] != strobes[k]) {
+        panic!(
+            "point {k}: the page's {:?}, bifurcation's {:?}",
+            page[k], strobes[k]
+        );
+    }
+    let v = &drawn;
+    // Every finite point is drawn, and the line over the map.
+    let plot: Value = serde_json::from_str(
+        browser
+            .script("return document.getElementById('orbit-canvas').dataset.plot")
+            .as_str()
+            .unwrap(),
+    )
+    .unwrap();
+    let finite = v.iter().filter(|x| x.is_finite()).count();
+    assert_eq!(plot["drawn"], finite);
+    // (The diagram was scrolled into view: the cells' centres now.)
+    let (a, b) = (browser.centre((1, row)), browser.centre((nx - 2, row)));
+    let alpha = browser.script(&format!(
+        "const c = document.getElementById('overlay'), d = window.devicePixelRatio;
+         const r = c.getBoundingClientRect();
+         return c.getContext('2d').getImageData(Math.floor(({x} - r.left) * d), Math.floor(({y} - r.top) * d), 1, 1).data[3];",
+        x = (a.0 + b.0) / 2,
+        y = a.1
+    ));
+    assert!(
+        alpha.as_u64().unwrap() > 200,
+        "the line over the map: {alpha}"
+    );
+    if let Some(dir) = &shots {
+        std::fs::create_dir_all(dir).unwrap();
+        browser.screenshot(&dir.join("explore-orbit.png"));
+    }
+
+    // A drag across the middle half of the diagram: that part of the line.
+    let rect = browser.script(
+        "const c = document.getElementById('orbit-canvas'); const r = c.getBoundingClientRect();
+         const p = JSON.parse(c.dataset.plot); return [r.left + p.left, r.top + p.top, p.width, p.height, p.pad];",
+    );
+    let px = |i: usize| rect[i].as_f64().unwrap();
+    let (left, top, width, pad) = (px(0), px(1) + px(3) / 2.0, px(2), px(4));
+    // Place s along the line is drawn at this pixel.
+    let at = |s: f64| (left + (s + pad) / (1.0 + 2.0 * pad) * width).round() as i64;
+    let first = browser.script("return document.getElementById('orbit').dataset.drawn");
+    browser.pointer(vec![
+        json!({"type": "pointerMove", "duration": 0, "origin": "viewport", "x": at(0.25), "y": top as i64}),
+        json!({"type": "pointerDown", "button": 0}),
+        json!({"type": "pointerMove", "duration": 200, "origin": "viewport", "x": at(0.75), "y": top as i64}),
+        json!({"type": "pointerUp", "button": 0}),
+    ]);
+    browser.wait(
+        &format!("document.getElementById('orbit').dataset.drawn !== {first}"),
+        120,
+    );
+    let part = browser.script("return window.slidemap.line.data");
+    let span = end(to, 0) - end(from, 0);
+    for (at, place) in [("from", 0.25), ("to", 0.75)] {
+        let got = end(&part[at], 0);
+        let want = end(from, 0) + place * span;
+        assert!(
+            (got - want).abs() < 2.0 / width * span,
+            "{at} {got}, {want}"
+        );
+        assert_eq!(end(&part[at], 1), f0);
+    }
+    assert_eq!(
+        browser.script("return document.getElementById('orbit-whole').disabled"),
+        false
+    );
+    browser.script("document.getElementById('orbit-whole').click()");
+    browser.wait(
+        &format!("document.getElementById('orbit').dataset.drawn === {first}"),
+        120,
+    );
+    assert_eq!(
+        browser.script("return window.slidemap.line.data.from"),
+        *from
+    );
+
+    // A fixed parameter's slider: f₁ moved to a value on the slider's scale.
+    let fixed = served.json("/api/map", "id=0")["fixed"].clone();
+    let f1 = fixed
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|f| f["name"] == "f1")
+        .unwrap()
+        .clone();
+    assert_eq!(f1["value"].as_f64(), Some(slidemap::Params::default().f1));
+    let moved = 0.6 * f1["hi"].as_f64().unwrap();
+    browser.script(&format!(
+        "window.scrollTo(0, 0);
+         const s = document.querySelector('#fixed input[type=range][data-name=f1]');
+         s.value = '{moved}'; s.dispatchEvent(new Event('input')); s.dispatchEvent(new Event('change'));"
+    ));
+    browser.wait("document.body.dataset.drawn === '1:duty'", 300);
+    let resweep = served.json("/api/map", "id=1");
+    let now = resweep["fixed"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|f| f["name"] == "f1")
+        .unwrap()["value"]
+        .as_f64()
+        .unwrap();
+    let shown: f64 = browser
+        .script("return document.querySelector('#fixed input[type=number][data-name=f1]').value")
+        .as_str()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert_eq!(now, shown);
+    assert!(
+        (now - moved).abs() <= 1e-3 * f1["hi"].as_f64().unwrap(),
+        "{now}"
+    );
+    assert_eq!(resweep["x"], served.json("/api/map", "id=0")["x"]);
+    let command = resweep["command"].as_str().unwrap();
+    assert!(command.contains(&format!("--set f1={now}")), "{command}");
+    let crumb = browser.script("return document.querySelector('#crumbs button.here').textContent");
+    assert!(
+        crumb.as_str().unwrap().contains(&format!("f₁ = {now}")),
+        "{crumb}"
+    );
+    let exported = tmp.path().join("exported");
+    std::fs::create_dir_all(&exported).unwrap();
+    std::fs::write(
+        exported.join("map.parquet"),
+        served.bytes("/api/export", "id=1&format=parquet"),
+    )
+    .unwrap();
+    let swept = tmp.path().join("swept");
+    run_shown(command, &["--out", swept.to_str().unwrap()]);
+    same_values(
+        &slidemap::open_map(&exported).unwrap().1,
+        &slidemap::open_map(&swept).unwrap().1,
+    );
+    let errors = browser.errors();
+    assert!(errors.is_empty(), "console errors: {errors:?}");
+    // A value the model refuses is said in words, and no map is made
+    // (the refusal is the console's one error).
+    browser.script(
+        "const b = document.querySelector('#fixed input[type=number][data-name=omega]');
+         b.value = '-1'; b.dispatchEvent(new Event('change'));",
+    );
+    let status = browser.wait(
+        "document.getElementById('status').textContent.includes('omega')",
+        60,
+    );
+    assert_eq!(status, true);
+    assert_eq!(served.json("/api/status", "")["maps"], 2);
+    if let Some(dir) = &shots {
+        browser.screenshot(&dir.join("explore-slider.png"));
+    }
+    let errors = browser.errors();
+    assert!(
+        errors.len() == 1 && errors[0]["message"].as_str().unwrap().contains("400"),
+        "console errors: {errors:?}"
+    );
 }

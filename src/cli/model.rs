@@ -516,7 +516,7 @@ pub fn bifurcation(a: &BifurcationArgs, model: System) -> Result<()> {
         param,
         x0: a.ensemble.scheme.x0.as_deref().map(start_arg).transpose()?,
         times: a.ensemble.horizon.times(),
-        rtol: 1e-10,
+        rtol: model::BIFURCATION_RTOL,
         figures: a.figures.style(),
         out: a.output.dir("out/bifurcation"),
         model: setup,

@@ -6,8 +6,8 @@
 //! line) and a zoom. [`Held`] is a map of the paper's system; a model
 //! file's map is `super::model`'s.
 
-use crate::core::grid::{Axis, Grid};
-use crate::core::model::PARAM_NAMES;
+use crate::core::grid::{state_axis, Axis, Grid};
+use crate::core::model::{Params, PARAM_NAMES};
 use crate::core::observe::{Kind, Observables};
 use crate::core::progress::Progress;
 use crate::error::{Error, Result};
@@ -20,7 +20,7 @@ use crate::study::map::{
     attractor_labels, column_title, column_view, figure_views, subtitle, Attractor, MapView,
 };
 use crate::study::sweep::SweepConfig;
-use crate::study::trace::{compute as trace, TraceConfig};
+use crate::study::trace::{compute as trace, strobe_label, TraceConfig};
 use serde_json::{json, Value};
 use std::path::Path;
 
@@ -50,9 +50,126 @@ pub(crate) trait Browsed: Send + Sync {
     fn parquet(&self, scratch: &Path) -> Result<Vec<u8>>;
     /// The command line that computes it.
     fn command(&self) -> String;
-    /// A zoom of it over `x` by `y` (its axes' names, new ranges), checked
-    /// as the command line checks a sweep; `id` is this map's.
-    fn zoom(&self, x: Axis, y: Axis, id: usize, workers: usize) -> Result<Zoom>;
+    /// A zoom of it over `x` by `y` (its axes' names, new ranges), with
+    /// the fixed parameters of `set` at new values (the page's sliders),
+    /// checked as the command line checks a sweep; `id` is this map's.
+    fn zoom(
+        &self,
+        x: Axis,
+        y: Axis,
+        set: &[(String, f64)],
+        id: usize,
+        workers: usize,
+    ) -> Result<Zoom>;
+    /// The 1-D orbit diagram along `line` ([`line_json`]), computed as
+    /// `slidemap bifurcation` computes one.
+    fn line(&self, line: &Line) -> Result<Value>;
+}
+
+/// A segment across a map, in its axes' values, along which the page
+/// draws a 1-D orbit diagram of `count` points: the section points of
+/// state `var` at each.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Line {
+    pub from: [f64; 2],
+    pub to: [f64; 2],
+    pub count: usize,
+    pub var: usize,
+}
+
+/// The most points of a line the page computes.
+pub(crate) const MAX_LINE: usize = 2001;
+
+/// The most section points of one point of a line the page draws (the
+/// last of its window).
+pub(crate) const LINE_SAMPLES: usize = 256;
+
+impl Line {
+    /// Each point's place along it, from 0 to 1, and its axes' values:
+    /// each axis's as an axis from its start to its end takes them, so
+    /// that a line along one axis gives the values of `slidemap
+    /// bifurcation` over the same range.
+    pub(crate) fn points(&self) -> impl Iterator<Item = (f64, [f64; 2])> + '_ {
+        let axis = |i: usize| Axis {
+            name: String::new(),
+            start: self.from[i],
+            end: self.to[i],
+            count: self.count,
+        };
+        let (x, y) = (axis(0), axis(1));
+        let last = self.count.max(2) - 1;
+        (0..self.count).map(move |k| (k as f64 / last as f64, [x.value(k), y.value(k)]))
+    }
+
+    /// Refused where a state it plots is not among `states`.
+    pub(crate) fn check(&self, states: usize) -> Result<()> {
+        if self.var >= states {
+            return Err(Error::Conflict(format!(
+                "'var' {} is not a state of the model (it has {states}, from 0)",
+                self.var
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// A line's diagram as the page draws it: its ends, its axes and the
+/// state it plots, each point's place along it (`along`) and, for each
+/// section point drawn, its point's place (`s`) and value (`v`).
+/// `sections` holds each point's place and its section points' values of
+/// the state plotted; at most [`LINE_SAMPLES`] of each, the last, are
+/// kept.
+pub(crate) fn line_json(
+    line: &Line,
+    (x, y): (Value, Value),
+    state: Value,
+    sections: &[(f64, Vec<f64>)],
+    method: String,
+) -> Value {
+    let (mut s, mut v) = (Vec::new(), Vec::new());
+    for (at, values) in sections {
+        let kept = &values[values.len().saturating_sub(LINE_SAMPLES)..];
+        s.extend(std::iter::repeat_n(*at, kept.len()));
+        v.extend(kept.iter().copied());
+    }
+    json!({
+        "from": line.from,
+        "to": line.to,
+        "count": line.count,
+        "x": x,
+        "y": y,
+        "state": state,
+        "along": sections.iter().map(|p| p.0).collect::<Vec<_>>(),
+        "s": s,
+        "v": v,
+        "method": method,
+    })
+}
+
+/// `settings` (a map's `--set`s) with those of `set` in place of any of
+/// the same name.
+pub(crate) fn settle(settings: &mut Vec<(String, f64)>, set: &[(String, f64)]) {
+    for (name, value) in set {
+        settings.retain(|(n, _)| n != name);
+        settings.push((name.clone(), *value));
+    }
+}
+
+/// A parameter the map holds fixed, as the page's slider shows it: its
+/// name, symbol, label and value, and the slider's ends (0 to twice its
+/// value, or −1 to 1 about a value of 0; the number beside it takes any).
+pub(crate) fn fixed_json(name: &str, symbol: &str, label: &str, value: f64) -> Value {
+    let (lo, hi) = match value {
+        v if v > 0.0 => (0.0, 2.0 * v),
+        v if v < 0.0 => (2.0 * v, 0.0),
+        _ => (-1.0, 1.0),
+    };
+    json!({"name": name, "symbol": symbol, "label": label, "value": value, "lo": lo, "hi": hi})
+}
+
+/// A state as the page offers it for a line's diagram.
+pub(crate) fn state_json(name: &str, label: &str) -> Value {
+    json!({"name": name, "label": label})
 }
 
 /// A zoom, checked and sized, not yet run.
@@ -190,6 +307,9 @@ fn row_bytes(lyapunov: bool, basin: bool) -> usize {
         .map(|(_, k)| Values::cell_bytes(*k))
         .sum()
 }
+
+/// The paper's states, as its tables name them.
+const STATES: [&str; 3] = ["x1", "x2", "x3"];
 
 /// A map in memory: its configuration, its table, each instance's
 /// observables and a basin map's attractor labels.
@@ -433,6 +553,74 @@ impl Held {
         }))
     }
 
+    /// The parameters the map holds fixed, as the page's sliders show them.
+    fn fixed(&self) -> Vec<Value> {
+        let grid = self.grid();
+        let swept = [grid.x.name.as_str(), grid.y.name.as_str()];
+        PARAM_NAMES
+            .iter()
+            .zip(grid.base.to_array())
+            .filter(|(n, _)| !swept.contains(n))
+            .map(|(n, v)| fixed_json(n, &symbol(n), &label(n), v))
+            .collect()
+    }
+
+    /// The parameters and initial state at point (`xv`, `yv`) of its plane.
+    fn at(&self, [xv, yv]: [f64; 2]) -> Result<(Params, [f64; 3])> {
+        let grid = self.grid();
+        let (mut p, mut x0) = (grid.base, self.config.x0);
+        for (a, v) in [(&grid.x, xv), (&grid.y, yv)] {
+            match state_axis(&a.name) {
+                Some(c) => x0[c] = v,
+                None => p.set(&a.name, v)?,
+            }
+        }
+        Ok((p, x0))
+    }
+
+    /// The orbit diagram along `line`: one instance of the map's ensemble
+    /// at each of its points, as `slidemap bifurcation` runs them, and
+    /// their stroboscopic points.
+    fn line_of(&self, line: &Line) -> Result<Value> {
+        line.check(3)?;
+        let sweep = self.sweep();
+        let setup = sweep.ensemble.setup()?;
+        let points = line
+            .points()
+            .map(|(s, v)| self.at(v).map(|(p, x0)| (s, 0, p, x0)))
+            .collect::<Result<Vec<_>>>()?;
+        let backend = sweep.device.open(&crate::core::progress::Silent)?;
+        let job = sweep.ensemble.job(&setup, vec![setup.base])?;
+        let run = crate::study::bifurcation::run_points(
+            backend.as_ref(),
+            &points,
+            job,
+            &crate::core::progress::Silent,
+        )?;
+        let sections: Vec<(f64, Vec<f64>)> = run
+            .iter()
+            .map(|p| {
+                (
+                    p.value,
+                    p.record.strobe.iter().map(|x| x[line.var]).collect(),
+                )
+            })
+            .collect();
+        let axis =
+            |a: &Axis| json!({"name": a.name, "symbol": symbol(&a.name), "label": label(&a.name)});
+        let name = STATES[line.var];
+        Ok(line_json(
+            line,
+            (axis(&self.grid().x), axis(&self.grid().y)),
+            state_json(name, &strobe_label(name)),
+            &sections,
+            format!(
+                "the map's fixed-step ensemble on {}, as slidemap bifurcation runs it",
+                backend.label()
+            ),
+        ))
+    }
+
     /// Observable `stem`'s figure as `sweep` draws it, in `style`.
     fn figure_of(&self, stem: &str, style: &FigureStyle) -> Result<Vec<u8>> {
         let view = self.view(stem)?;
@@ -500,6 +688,8 @@ impl Browsed for Held {
             "backend": format!("{}-{}", self.config.backend, self.config.precision.name()),
             "command": self.sweep().command(),
             "boundary": points_within(boundary, (x, y)),
+            "fixed": self.fixed(),
+            "states": STATES.map(|n| state_json(n, &strobe_label(n))),
         })
     }
 
@@ -534,8 +724,29 @@ impl Browsed for Held {
         self.sweep().command()
     }
 
-    fn zoom(&self, x: Axis, y: Axis, id: usize, workers: usize) -> Result<Zoom> {
-        let config = SweepConfig::of_map(&self.config, x, y);
+    fn line(&self, line: &Line) -> Result<Value> {
+        self.line_of(line)
+    }
+
+    fn zoom(
+        &self,
+        x: Axis,
+        y: Axis,
+        set: &[(String, f64)],
+        id: usize,
+        workers: usize,
+    ) -> Result<Zoom> {
+        let mut config = SweepConfig::of_map(&self.config, x, y);
+        for (name, _) in set {
+            if !PARAM_NAMES.contains(&name.as_str()) {
+                return Err(Error::Conflict(format!(
+                    "'{name}' is not a parameter of the paper's model (its parameters: {})",
+                    PARAM_NAMES.join(", ")
+                )));
+            }
+        }
+        settle(&mut config.ensemble.model.set, set);
+
         // The checks and size limits of `slidemap sweep`.
         config.check()?;
         let cells = config.x.count * config.y.count;

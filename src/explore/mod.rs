@@ -385,9 +385,10 @@ fn answer(state: &Arc<State>, gate: &Gate, request: Request) {
         return;
     }
     let reply = {
-        // A trace waits for the one before it without holding a worker.
-        let _one =
-            (path == "/api/trace").then(|| state.traces.lock().unwrap_or_else(|e| e.into_inner()));
+        // A trace waits for the one before it without holding a worker,
+        // and so does a line's diagram.
+        let _one = (path == "/api/trace" || path == "/api/line")
+            .then(|| state.traces.lock().unwrap_or_else(|e| e.into_inner()));
         let _worker = gate.enter();
         route(state, &request.method, &path, &query)
     };
@@ -461,6 +462,7 @@ fn route(
             Ok(Reply::Json(map.trace(ix, iy, &state.figures)?))
         }
         ("POST", "/api/zoom") => state.zoom(q),
+        ("GET", "/api/line") => state.line(q),
         ("POST", "/api/cancel") => {
             let id = number(q, "run")?;
             match state.runs.get(id) {
@@ -613,9 +615,10 @@ impl State {
         };
         let (x, y) = map.axes();
         let (x, y) = (axis(x, ("x0", "x1", "nx"))?, axis(y, ("y0", "y1", "ny"))?);
+        let set = settings(q, (&x.name, &y.name))?;
         // The checks and size limits of `slidemap sweep` first, then what
         // the page draws.
-        let zoom = map.zoom(x, y, id, self.workers())?;
+        let zoom = map.zoom(x, y, &set, id, self.workers())?;
         let (x, y) = (number::<usize>(q, "nx")?, number::<usize>(q, "ny")?);
         for (n, count) in [("nx", x), ("ny", y)] {
             if count > MAX_ZOOM_SIDE {
@@ -639,6 +642,36 @@ impl State {
             .start(zoom.work, zoom.bytes, move |map| state.keep(map))
             .or_else(|busy| refuse(409, busy))?;
         Ok(Reply::Json(json!({"run": run.id, "command": command})))
+    }
+
+    /// The orbit diagram of map `id` along the segment from (x0, y0) to
+    /// (x1, y1), in its axes' values, at `n` points, of state `var`.
+    fn line(&self, q: &[(String, String)]) -> std::result::Result<Reply, Refusal> {
+        let map = self.map(number(q, "id")?)?;
+        let value = |name: &str| -> std::result::Result<f64, Refusal> {
+            let v = text(q, name)?;
+            crate::core::parse::number(v)
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| Refusal(400, format!("'{name}' is '{v}', not a finite number")))
+        };
+        let count: usize = number(q, "n")?;
+        if !(2..=maps::MAX_LINE).contains(&count) {
+            return refuse(
+                400,
+                format!(
+                    "'n' {count} is not between 2 and {} points a line; run a longer diagram with `slidemap bifurcation`",
+                    maps::MAX_LINE
+                ),
+            );
+        }
+        let line = maps::Line {
+            from: [value("x0")?, value("y0")?],
+            to: [value("x1")?, value("y1")?],
+            count,
+            var: number(q, "var")?,
+        };
+        Ok(Reply::Json(map.line(&line)?))
     }
 
     /// A download of map `id`: its figure of `obs` (`png` or `svg`), its
@@ -761,6 +794,28 @@ impl State {
             download: None,
         })
     }
+}
+
+/// The fixed parameters a zoom sets (each `set` of the query, as
+/// `NAME=VALUE`), none of them on the map's axes `swept`.
+fn settings(
+    q: &[(String, String)],
+    swept: (&str, &str),
+) -> std::result::Result<Vec<(String, f64)>, Refusal> {
+    q.iter()
+        .filter(|(k, _)| k == "set")
+        .map(|(_, v)| {
+            let (name, value) = crate::core::parse::any_assignment(v)
+                .map_err(|e| Refusal(400, format!("'set' {v}: {e}")))?;
+            if name == swept.0 || name == swept.1 {
+                return refuse(
+                    400,
+                    format!("'set' {v}: {name} is on the map's axes, which give its values"),
+                );
+            }
+            Ok((name, value))
+        })
+        .collect()
 }
 
 /// A URL's path and its query's (name, value) pairs, decoded.

@@ -4,7 +4,8 @@
 //! computed by the model's own studies.
 
 use super::maps::{
-    axis_json, cell_index, figure_json, picture, points_within, shown, Browsed, Zoom, EVENTS_SHOWN,
+    axis_json, cell_index, figure_json, fixed_json, line_json, picture, points_within, settle,
+    shown, state_json, Browsed, Line, Zoom, EVENTS_SHOWN,
 };
 use crate::core::grid::Axis;
 use crate::core::system::{Clock, Scratch, Side};
@@ -14,7 +15,7 @@ use crate::io::plot::encode;
 use crate::io::style::{significant, FigureFormat, FigureStyle};
 use crate::io::table::TableFormat;
 use crate::reference::system::SystemRun;
-use crate::study::model::{phase_portrait, side_name, time_history};
+use crate::study::model::{phase_portrait, side_name, time_history, BIFURCATION_RTOL};
 use crate::study::model_map::{compute, ModelMapped, ModelView};
 use serde_json::{json, Value};
 use std::path::Path;
@@ -67,10 +68,16 @@ impl ModelHeld {
     /// Cell `k`'s parameters and start: the map's, with its axes' values.
     fn cell_setup(&self, k: usize) -> (Vec<f64>, Vec<f64>) {
         let c = &self.map.config;
+        let (ix, iy) = (k % c.x.count, k / c.x.count);
+        self.setup_at([c.x.values()[ix], c.y.values()[iy]])
+    }
+
+    /// The parameters and start at point (`xv`, `yv`) of the map's plane.
+    fn setup_at(&self, [xv, yv]: [f64; 2]) -> (Vec<f64>, Vec<f64>) {
+        let c = &self.map.config;
         let sys = self.map.system();
         let (mut p, mut x0) = (self.map.base.clone(), self.map.x0.clone());
-        let (ix, iy) = (k % c.x.count, k / c.x.count);
-        for (a, v) in [(&c.x, c.x.values()[ix]), (&c.y, c.y.values()[iy])] {
+        for (a, v) in [(&c.x, xv), (&c.y, yv)] {
             if let Some(j) = sys.param_index(&a.name) {
                 p[j] = v;
             } else if let Some(i) = a.name.strip_suffix("_0").and_then(|s| sys.state_index(s)) {
@@ -78,6 +85,21 @@ impl ModelHeld {
             }
         }
         (p, x0)
+    }
+
+    /// The parameters the map holds fixed, as the page's sliders show them.
+    fn fixed(&self) -> Vec<Value> {
+        let c = &self.map.config;
+        let sys = self.map.system();
+        sys.params
+            .iter()
+            .zip(&self.map.base)
+            .filter(|(q, _)| q.quantity.name != c.x.name && q.quantity.name != c.y.name)
+            .map(|(q, v)| {
+                let q = &q.quantity;
+                fixed_json(&q.name, &q.symbol, &q.label(), *v)
+            })
+            .collect()
     }
 
     /// Cell `k`'s transient and end, in time units, as its map ran it: a
@@ -159,6 +181,8 @@ impl Browsed for ModelHeld {
             "command": self.map.command(),
             "boundary": points_within(boundary, (&c.x, &c.y)),
             "model": {"id": self.map.system().id, "hash": self.map.system().hash},
+            "fixed": self.fixed(),
+            "states": self.map.system().states.iter().map(|q| state_json(&q.name, &q.label())).collect::<Vec<_>>(),
         })
     }
 
@@ -331,10 +355,65 @@ impl Browsed for ModelHeld {
         self.map.command()
     }
 
-    fn zoom(&self, x: Axis, y: Axis, id: usize, workers: usize) -> Result<Zoom> {
+    fn line(&self, line: &Line) -> Result<Value> {
+        use rayon::prelude::*;
+        let sys = self.map.system();
+        line.check(sys.dimension())?;
+        let c = &self.map.config;
+        let points: Vec<(f64, [f64; 2])> = line.points().collect();
+        for (_, v) in &points {
+            for (a, v) in [(&c.x, v[0]), (&c.y, v[1])] {
+                if let Some(k) = sys.param_index(&a.name) {
+                    sys.check(k, v).map_err(Error::Conflict)?;
+                }
+            }
+        }
+        let sections = points
+            .par_iter()
+            .map(|&(s, v)| {
+                let (p, x0) = self.setup_at(v);
+                let at = || format!("{} = {}, {} = {}", c.x.name, v[0], c.y.name, v[1]);
+                let r = c
+                    .model
+                    .reference_with(p, &x0, c.times, BIFURCATION_RTOL, at)?;
+                Ok((s, r.sections.iter().map(|pt| pt.x[line.var]).collect()))
+            })
+            .collect::<Result<Vec<(f64, Vec<f64>)>>>()?;
+        let axis = |a: &Axis| json!({"name": a.name, "symbol": self.symbol(&a.name), "label": c.model.label(&a.name)});
+        let q = &sys.states[line.var];
+        let section = match sys.clock {
+            Clock::Forced { .. } => format!("{}(kT)", q.symbol),
+            Clock::Autonomous { .. } => format!("{} on the section", q.symbol),
+        };
+        let label = match q.unit.as_str() {
+            "" => section,
+            u => format!("{section} ({u})"),
+        };
+        Ok(line_json(
+            line,
+            (axis(&c.x), axis(&c.y)),
+            state_json(&q.name, &label),
+            &sections,
+            format!(
+                "the reference integrator (rtol {BIFURCATION_RTOL:e}), as slidemap bifurcation --model runs it"
+            ),
+        ))
+    }
+
+    fn zoom(
+        &self,
+        x: Axis,
+        y: Axis,
+        set: &[(String, f64)],
+        id: usize,
+        workers: usize,
+    ) -> Result<Zoom> {
         let mut config = self.map.config.clone();
         config.x = x;
         config.y = y;
+        settle(&mut config.model.set, set);
+        // Unknown names and bad values refused as `--set` refuses them.
+        config.model.params()?;
         config.check_axes()?;
         let cells = config.x.count * config.y.count;
         crate::core::size::steps(1, cells as u64)?;

@@ -203,29 +203,36 @@ pub(crate) fn compute(
     base: Params,
     axis: &Axis,
     ics: &[[f64; 3]],
+    job: Job,
+    progress: &dyn Progress,
+) -> Result<Vec<Point>> {
+    let mut points = Vec::with_capacity(axis.count * ics.len());
+    for v in axis.values() {
+        let mut p = base;
+        p.set(&axis.name, v)?;
+        points.extend(ics.iter().enumerate().map(|(ic, &x0)| (v, ic, p, x0)));
+    }
+    run_points(backend, &points, job, progress)
+}
+
+/// Runs one instance, with its record, for each (value, initial state's
+/// place among its value's, parameters, initial state) of `points`: the
+/// points of a diagram along any line of parameters or initial states.
+pub(crate) fn run_points(
+    backend: &dyn Backend,
+    points: &[(f64, usize, Params, [f64; 3])],
     mut job: Job,
     progress: &dyn Progress,
 ) -> Result<Vec<Point>> {
-    let values = axis.values();
-    let mut instances = Vec::with_capacity(values.len() * ics.len());
-    let mut x0s = Vec::with_capacity(instances.capacity());
-    for &v in &values {
-        let mut p = base;
-        p.set(&axis.name, v)?;
-        for &x0 in ics {
-            instances.push(p);
-            x0s.push(x0);
-        }
-    }
-    job.instances = instances;
-    job.x0_each = Some(x0s);
+    job.instances = points.iter().map(|p| p.2).collect();
+    job.x0_each = Some(points.iter().map(|p| p.3).collect());
     let out = backend.run_recorded(&job, progress)?;
     Ok(out
         .into_iter()
-        .enumerate()
-        .map(|(k, (observables, record))| Point {
-            value: values[k / ics.len()],
-            ic: k % ics.len(),
+        .zip(points)
+        .map(|((observables, record), &(value, ic, _, _))| Point {
+            value,
+            ic,
             observables,
             record,
         })

@@ -26,6 +26,9 @@ use std::time::Instant;
 /// Default time step of an autonomous model's ensemble, in its time units.
 pub const DEFAULT_DT: f64 = 1e-3;
 
+/// The reference's relative tolerance in a model's bifurcation diagram.
+pub const BIFURCATION_RTOL: f64 = 1e-10;
+
 /// What a model file and its settings say, as records keep it.
 #[derive(Debug, Clone, Serialize, serde::Deserialize)]
 pub struct ModelRecord {
@@ -129,9 +132,8 @@ impl ModelSetup {
         Ok(k)
     }
 
-    /// The reference run of a 1-D study at parameter `k` = `v`: a forced
-    /// model's transient and window rounded to whole periods (the window at
-    /// least one), an autonomous one's as given.
+    /// The reference run of a 1-D study at parameter `k` = `v`
+    /// ([`ModelSetup::reference_with`]).
     fn reference_at(
         &self,
         base: &[f64],
@@ -141,9 +143,24 @@ impl ModelSetup {
         rtol: f64,
         name: &str,
     ) -> Result<SystemRecord> {
-        let sys = &self.system;
         let mut p = base.to_vec();
         p[k] = v;
+        self.reference_with(p, x0, times, rtol, || format!("{name} = {v}"))
+    }
+
+    /// The reference run of a 1-D study's point at parameters `p` from
+    /// `x0`: a forced model's transient and window rounded to whole
+    /// periods (the window at least one), an autonomous one's as given;
+    /// `at` names the point in a failure.
+    pub(crate) fn reference_with(
+        &self,
+        p: Vec<f64>,
+        x0: &[f64],
+        times: Times,
+        rtol: f64,
+        at: impl Fn() -> String,
+    ) -> Result<SystemRecord> {
+        let sys = &self.system;
         let mut scratch = Scratch::new();
         let (t_window, t_end) = match sys.period(&p, &mut scratch) {
             Some(period) => {
@@ -156,10 +173,8 @@ impl ModelSetup {
         let mut run = SystemRun::new(sys, p, t_window, t_end)?;
         run.x0 = x0.to_vec();
         run.solver.rtol = rtol;
-        run.integrate().map_err(|source| Error::ReferenceAt {
-            at: format!("{name} = {v}"),
-            source,
-        })
+        run.integrate()
+            .map_err(|source| Error::ReferenceAt { at: at(), source })
     }
 
     /// Where an axis name points: a parameter, or a state's start.

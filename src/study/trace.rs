@@ -519,7 +519,7 @@ impl Figure for PhaseFigure {
 
 /// The axis label of a stroboscopic point's component, `x₁(nT)`, with
 /// the component's unit where it has one (`x₂(nT) (rad/s)`).
-fn strobe_label(name: &str) -> String {
+pub(crate) fn strobe_label(name: &str) -> String {
     let strobed = format!("{}(nT)", crate::io::style::symbol(name));
     match crate::io::style::unit(name) {
         Some(u) => format!("{strobed} ({u})"),

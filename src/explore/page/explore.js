@@ -1,7 +1,8 @@
 // slidemap explore: the page. It asks the server for each map, each
 // observable's cells (a picture in the figures' colours, with its legend),
-// a cell's values, a cell's reference trace and zooms, and draws them; it
-// computes nothing of the model itself.
+// a cell's values, a cell's reference trace, zooms, the map again at a new
+// value of a fixed parameter, and the orbit diagram along a line, and
+// draws them; it computes nothing of the model itself.
 "use strict";
 
 const TOKEN = new URLSearchParams(location.search).get("token") || "";
@@ -20,6 +21,7 @@ const state = {
   plot: null, // { left, top, width, height, nx, ny } in CSS pixels
   hovered: null,
   run: null, // the zoom going: { id, source, map, region }
+  line: null, // the orbit diagram shown: { from, to, whole, data }
   times: {}, // latencies, in milliseconds, for the tests and the book
 };
 window.slidemap = state;
@@ -86,6 +88,11 @@ async function loadMap(id) {
 async function show(pos) {
   state.pos = pos;
   state.hovered = null;
+  // The last hover was of another map: its values go with it.
+  $("hover-empty").hidden = false;
+  $("hover-params").replaceChildren();
+  $("hover-values").replaceChildren();
+  delete $("hover").dataset.cell;
   const map = currentMap();
   const select = $("observable");
   select.replaceChildren(
@@ -104,6 +111,18 @@ async function show(pos) {
   $("subtitle").textContent = `${map.subtitle}; ${map.x.count} \u00d7 ${map.y.count} instances on ${map.backend}`;
   $("map-command").textContent = map.command;
   $("boundary-toggle").hidden = map.boundary.length === 0;
+  drawFixed();
+  const states = $("orbit-state");
+  const chosen = states.value || "0";
+  states.replaceChildren(
+    ...map.states.map((q, k) => {
+      const option = document.createElement("option");
+      option.value = String(k);
+      option.textContent = q.label;
+      return option;
+    }),
+  );
+  states.value = Number(chosen) < map.states.length ? chosen : "0";
   drawTrail();
   await drawObservable();
 }
@@ -119,10 +138,15 @@ function drawTrail() {
   const crumbs = state.trail.map((id, k) => {
     const map = state.maps.get(id);
     const b = document.createElement("button");
+    const first = state.maps.get(state.trail[0]);
+    const moved = map.fixed
+      .filter((f) => first.fixed.some((g) => g.name === f.name && g.value !== f.value))
+      .map((f) => `, ${f.symbol} = ${num(f.value)}`)
+      .join("");
     b.textContent =
       k === 0
         ? `map (${map.x.count}\u00b2)`
-        : `zoom ${k}: ${map.x.symbol} ${num(map.x.start)}\u2013${num(map.x.end)}, ${map.y.symbol} ${num(map.y.start)}\u2013${num(map.y.end)}`;
+        : `${k}: ${map.x.symbol} ${num(map.x.start)}\u2013${num(map.x.end)}, ${map.y.symbol} ${num(map.y.start)}\u2013${num(map.y.end)}${moved}`;
     b.className = k === state.pos ? "here" : "";
     b.onclick = () => go(k);
     return b;
@@ -149,6 +173,31 @@ async function drawObservable() {
   document.body.dataset.drawn = `${map.id}:${picture.name}`;
 }
 
+// `text` written upwards, centred at (x, y): an axis's or a bar's title.
+function upright(c, x, y, text) {
+  c.save();
+  c.translate(x, y);
+  c.rotate(-Math.PI / 2);
+  c.textAlign = "center";
+  c.fillText(text, 0, 0);
+  c.restore();
+}
+
+// Sizes `canvas` to `width` by `height` CSS pixels at the screen's
+// resolution, white; its context, drawing in CSS pixels.
+function sized(canvas, width, height) {
+  const dpr = window.devicePixelRatio || 1;
+  canvas.width = Math.round(width * dpr);
+  canvas.height = Math.round(height * dpr);
+  canvas.style.width = `${width}px`;
+  canvas.style.height = `${height}px`;
+  const c = canvas.getContext("2d");
+  c.setTransform(dpr, 0, 0, dpr, 0, 0);
+  c.fillStyle = "#fff";
+  c.fillRect(0, 0, width, height);
+  return c;
+}
+
 function drawMap() {
   const map = currentMap();
   const [nx, ny] = [map.x.count, map.y.count];
@@ -165,17 +214,9 @@ function drawMap() {
   state.plot = plot;
   const width = plot.left + plot.width + MARGIN.right;
   const height = plot.top + plot.height + MARGIN.bottom;
-  const dpr = window.devicePixelRatio || 1;
-  for (const canvas of [$("map"), $("overlay")]) {
-    canvas.width = Math.round(width * dpr);
-    canvas.height = Math.round(height * dpr);
-    canvas.style.width = `${width}px`;
-    canvas.style.height = `${height}px`;
-  }
-  const c = $("map").getContext("2d");
-  c.setTransform(dpr, 0, 0, dpr, 0, 0);
-  c.fillStyle = "#fff";
-  c.fillRect(0, 0, width, height);
+  // The overlay over it, transparent.
+  sized($("overlay"), width, height).clearRect(0, 0, width, height);
+  const c = sized($("map"), width, height);
   c.imageSmoothingEnabled = false;
   c.drawImage(state.image, plot.left, plot.top, plot.width, plot.height);
   c.strokeStyle = "#000";
@@ -200,19 +241,13 @@ function drawMap() {
     c.fillRect(plot.left - 5, py - 0.5, 5, 1);
     c.fillText(num(v), plot.left - 7, py);
   }
-  c.save();
-  c.translate(16, plot.top + plot.height / 2);
-  c.rotate(-Math.PI / 2);
-  c.textAlign = "center";
-  c.fillText(map.y.label, 0, 0);
-  c.restore();
+  upright(c, 16, plot.top + plot.height / 2, map.y.label);
   $("map").dataset.plot = JSON.stringify(plot);
 }
 
 function drawLegend() {
   const legend = state.picture.legend;
   const canvas = $("legend");
-  const dpr = window.devicePixelRatio || 1;
   const height = state.plot.top + state.plot.height + MARGIN.bottom;
   const font = "12px 'DejaVu Sans', sans-serif";
   // A class legend as wide as its widest entry, so none is clipped.
@@ -222,14 +257,7 @@ function drawLegend() {
     legend.kind === "bar"
       ? 110
       : Math.ceil(Math.max(...legend.classes.map((k) => measure.measureText(k.name).width), 100)) + 28;
-  canvas.width = Math.round(width * dpr);
-  canvas.height = Math.round(height * dpr);
-  canvas.style.width = `${width}px`;
-  canvas.style.height = `${height}px`;
-  const c = canvas.getContext("2d");
-  c.setTransform(dpr, 0, 0, dpr, 0, 0);
-  c.fillStyle = "#fff";
-  c.fillRect(0, 0, width, height);
+  const c = sized(canvas, width, height);
   c.font = font;
   c.fillStyle = "#000";
   if (legend.kind === "classes") {
@@ -269,12 +297,7 @@ function drawLegend() {
     c.fillRect(18, y - 0.5, 4, 1);
     c.fillText(num(v), 25, y);
   }
-  c.save();
-  c.translate(92, top + h / 2);
-  c.rotate(-Math.PI / 2);
-  c.textAlign = "center";
-  c.fillText(legend.label, 0, 0);
-  c.restore();
+  upright(c, 92, top + h / 2, legend.label);
 }
 
 // The overlay: boundary points, the hovered cell, the dragged rectangle.
@@ -289,13 +312,13 @@ function drawOverlay(drag) {
   if (!p) return;
   const [x0, x1] = range(map.x);
   const [y0, y1] = range(map.y);
+  const px = (x) => p.left + ((x - x0) / (x1 - x0)) * p.width;
+  const py = (y) => p.top + p.height - ((y - y0) / (y1 - y0)) * p.height;
   if ($("boundary").checked && !$("boundary-toggle").hidden) {
     c.fillStyle = "#000";
     for (const [x, y] of map.boundary) {
-      const px = p.left + ((x - x0) / (x1 - x0)) * p.width;
-      const py = p.top + p.height - ((y - y0) / (y1 - y0)) * p.height;
       c.beginPath();
-      c.arc(px, py, 1.6, 0, 2 * Math.PI);
+      c.arc(px(x), py(y), 1.6, 0, 2 * Math.PI);
       c.fill();
     }
   }
@@ -313,11 +336,38 @@ function drawOverlay(drag) {
   // The region a zoom of this map is sweeping.
   if (!drag && state.run && state.run.map === map.id) {
     const r = state.run.region;
-    const px = (x) => p.left + ((x - x0) / (x1 - x0)) * p.width;
-    const py = (y) => p.top + p.height - ((y - y0) / (y1 - y0)) * p.height;
     drag = { x: px(r.x0), y: py(r.y1), w: px(r.x1) - px(r.x0), h: py(r.y0) - py(r.y1) };
   }
-  if (drag) {
+  // The line whose orbit diagram is shown (or is being drawn).
+  const shown = state.line && state.line.map === map.id;
+  const segment = drag && drag.line ? drag.line : shown && [
+    [px(state.line.from[0]), py(state.line.from[1])],
+    [px(state.line.to[0]), py(state.line.to[1])],
+  ];
+  if (segment) {
+    c.save();
+    c.beginPath();
+    c.rect(p.left, p.top, p.width, p.height);
+    c.clip();
+    for (const [colour, width] of [["#fff", 4], ["#000", 1.5]]) {
+      c.strokeStyle = colour;
+      c.lineWidth = width;
+      c.setLineDash(drag && drag.line ? [5, 3] : []);
+      c.beginPath();
+      c.moveTo(...segment[0]);
+      c.lineTo(...segment[1]);
+      c.stroke();
+    }
+    c.setLineDash([]);
+    c.fillStyle = "#000";
+    for (const end of segment) {
+      c.beginPath();
+      c.arc(end[0], end[1], 3, 0, 2 * Math.PI);
+      c.fill();
+    }
+    c.restore();
+  }
+  if (drag && !drag.line) {
     c.strokeStyle = "#000";
     c.setLineDash([4, 3]);
     c.strokeRect(drag.x, drag.y, drag.w, drag.h);
@@ -350,6 +400,17 @@ function valueAt(x, y) {
     x0 + ((cx - p.left) / p.width) * (x1 - x0),
     y0 + ((p.top + p.height - cy) / p.height) * (y1 - y0),
   ];
+}
+
+// The parameter values at CSS pixel `at`, within the map's first and last
+// cell centres (its edges are half a cell beyond, where a parameter may be
+// out of the model's range).
+function insideAt(at) {
+  const map = currentMap();
+  const inside = (v, axis) =>
+    Math.min(Math.max(v, Math.min(axis.start, axis.end)), Math.max(axis.start, axis.end));
+  const [x, y] = valueAt(at[0], at[1]);
+  return [inside(x, map.x), inside(y, map.y)];
 }
 
 let hoverRequest = 0;
@@ -459,17 +520,11 @@ async function zoom(a, b) {
     return;
   }
   const map = currentMap();
-  // Within the map's first and last cell centres (its edges are half a
-  // cell beyond, where a parameter may be out of the model's range).
-  const inside = (v, axis) =>
-    Math.min(Math.max(v, Math.min(axis.start, axis.end)), Math.max(axis.start, axis.end));
-  const [xa, ya, xb, yb] = [...valueAt(a[0], a[1]), ...valueAt(b[0], b[1])].map((v, k) =>
-    inside(v, k % 2 ? map.y : map.x),
-  );
+  const [xa, ya, xb, yb] = [...insideAt(a), ...insideAt(b)];
   const n = $("resolution").value;
   const xs = Math.abs(xb - xa);
   const ys = Math.abs(yb - ya);
-  const params = {
+  await run({
     id: map.id,
     x0: snap(Math.min(xa, xb), xs),
     x1: snap(Math.max(xa, xb), xs),
@@ -477,13 +532,41 @@ async function zoom(a, b) {
     y1: snap(Math.max(ya, yb), ys),
     nx: n,
     ny: n,
-  };
+  });
+}
+
+// The shown map swept again with fixed parameter `name` at `value` (its
+// own axes and cells).
+async function resweep(name, value) {
+  if (state.run) {
+    say(`zoom ${state.run.id} is still running; cancel it or wait for it`);
+    drawFixed();
+    return;
+  }
+  const map = currentMap();
+  await run({
+    id: map.id,
+    x0: map.x.start,
+    x1: map.x.end,
+    y0: map.y.start,
+    y1: map.y.end,
+    nx: map.x.count,
+    ny: map.y.count,
+    set: `${name}=${value}`,
+  });
+}
+
+// Starts a new map of the shown one (`params`: the zoom's query) and
+// follows its progress until it is shown.
+async function run(params) {
+  const map = currentMap();
   const started = performance.now();
   let run;
   try {
     run = await getJson("/api/zoom", params, { method: "POST" });
   } catch (e) {
     say(e.message);
+    drawFixed();
     return;
   }
   say("");
@@ -518,13 +601,200 @@ async function zoom(a, b) {
     state.times.zoomServer = done.seconds * 1000;
   });
   for (const ending of ["failed", "cancelled"]) {
-    source.addEventListener(ending, (event) => finish(JSON.parse(event.data).message));
+    source.addEventListener(ending, (event) => {
+      finish(JSON.parse(event.data).message);
+      drawFixed();
+    });
   }
   source.onerror = () => {
     if (state.run && source.readyState === EventSource.CLOSED) {
       finish("the server stopped answering");
     }
   };
+}
+
+// The sliders of the parameters the shown map holds fixed, each with the
+// number beside it; either, changed, sweeps the map again at its value.
+function drawFixed() {
+  const map = currentMap();
+  const rows = [];
+  for (const f of map.fixed) {
+    const name = document.createElement("label");
+    name.textContent = `${f.symbol} (${f.name})`;
+    name.title = f.label;
+    const slider = document.createElement("input");
+    slider.type = "range";
+    slider.min = String(f.lo);
+    slider.max = String(f.hi);
+    slider.step = String((f.hi - f.lo) / 200);
+    slider.value = String(f.value);
+    slider.dataset.name = f.name;
+    slider.setAttribute("aria-label", f.name);
+    const box = document.createElement("input");
+    box.type = "number";
+    box.step = "any";
+    box.value = String(f.value);
+    box.dataset.name = f.name;
+    box.setAttribute("aria-label", `${f.name} value`);
+    slider.addEventListener("input", () => {
+      box.value = String(snap(Number(slider.value), f.hi - f.lo));
+    });
+    const changed = (v) => {
+      if (isFinite(v) && v !== f.value) resweep(f.name, v);
+    };
+    slider.addEventListener("change", () => changed(snap(Number(slider.value), f.hi - f.lo)));
+    box.addEventListener("change", () => changed(Number(box.value)));
+    rows.push(name, slider, box);
+  }
+  $("fixed").replaceChildren(...rows);
+  $("fixed-panel").hidden = map.fixed.length === 0;
+}
+
+// The orbit diagram of the shown map along the segment `from`, `to` (in
+// its axes' values); `whole` is the line first drawn on the map, which a
+// drag across the diagram narrows.
+async function orbit(from, to, whole) {
+  const map = currentMap();
+  const started = performance.now();
+  say("computing the orbit diagram along the line\u2026");
+  try {
+    const d = await getJson("/api/line", {
+      id: map.id,
+      x0: from[0],
+      y0: from[1],
+      x1: to[0],
+      y1: to[1],
+      n: $("orbit-count").value,
+      var: $("orbit-state").value || "0",
+    });
+    whole = whole || { from: d.from, to: d.to };
+    state.line = { from: d.from, to: d.to, whole, data: d, map: map.id };
+    drawOrbit();
+    drawOverlay();
+    const same = (p, q) => p.every((v, i) => v === q[i]);
+    $("orbit-whole").disabled = same(d.from, whole.from) && same(d.to, whole.to);
+    const section = $("orbit");
+    section.scrollIntoView({ block: "start" });
+    state.times.orbit = performance.now() - started;
+    section.dataset.drawn = `${map.id}:${d.from.join(",")}:${d.to.join(",")}:${d.count}`;
+    say("");
+  } catch (e) {
+    say(e.message);
+  }
+}
+
+// Where the orbit diagram's plot sits in its canvas, in CSS pixels, and
+// the margin of its line's places beyond 0 and 1, so that no end's points
+// are cut by the frame.
+const ORBIT = { left: 74, right: 16, top: 12, bottom: 62, width: 640, height: 320, pad: 0.02 };
+
+// Where place `s` along the line is drawn, and the place drawn at `x`.
+const orbitX = (s) => ORBIT.left + ((s + ORBIT.pad) / (1 + 2 * ORBIT.pad)) * ORBIT.width;
+const orbitPlace = (x) =>
+  Math.min(Math.max(((x - ORBIT.left) / ORBIT.width) * (1 + 2 * ORBIT.pad) - ORBIT.pad, 0), 1);
+
+function drawOrbit() {
+  const d = state.line.data;
+  const section = $("orbit");
+  section.hidden = false;
+  const moving = [
+    [d.x, 0],
+    [d.y, 1],
+  ].filter(([, i]) => d.from[i] !== d.to[i]);
+  const held = [
+    [d.x, 0],
+    [d.y, 1],
+  ].filter(([, i]) => d.from[i] === d.to[i]);
+  $("orbit-title").textContent = `orbit diagram of map ${state.line.map}: ${d.state.label} along ${moving
+    .map(([a, i]) => `${a.symbol} ${num(d.from[i])}\u2192${num(d.to[i])}`)
+    .join(", ")}${held.map(([a, i]) => `, ${a.symbol} = ${num(d.from[i])}`).join("")}`;
+  $("orbit-note").textContent = `${d.count} points, each computed by ${d.method}; up to 256 section points of each are drawn, the last of its window.`;
+  const canvas = $("orbit-canvas");
+  const o = ORBIT;
+  const width = o.left + o.width + o.right;
+  const height = o.top + o.height + o.bottom;
+  const c = sized(canvas, width, height);
+  const finite = d.v.filter((v) => isFinite(v));
+  let [lo, hi] = finite.length ? [Math.min(...finite), Math.max(...finite)] : [0, 1];
+  if (!(hi > lo)) [lo, hi] = [lo - 0.5, hi + 0.5];
+  const pad = 0.04 * (hi - lo);
+  [lo, hi] = [lo - pad, hi + pad];
+  const sx = orbitX;
+  const sy = (v) => o.top + o.height - ((v - lo) / (hi - lo)) * o.height;
+  // Points drawn translucent, so that where many land the diagram darkens.
+  c.fillStyle = "rgba(0, 114, 178, 0.55)";
+  let drawn = 0;
+  for (let k = 0; k < d.s.length; k++) {
+    if (!isFinite(d.v[k])) continue;
+    c.fillRect(sx(d.s[k]) - 1, sy(d.v[k]) - 1, 2, 2);
+    drawn++;
+  }
+  c.strokeStyle = "#000";
+  c.lineWidth = 1;
+  c.strokeRect(o.left - 0.5, o.top - 0.5, o.width + 1, o.height + 1);
+  c.fillStyle = "#000";
+  c.font = "12px 'DejaVu Sans', sans-serif";
+  c.textAlign = "center";
+  c.textBaseline = "top";
+  // Each tick along the line names the value of every axis that moves.
+  for (const s of [0, 0.25, 0.5, 0.75, 1]) {
+    c.fillRect(sx(s) - 0.5, o.top + o.height, 1, 5);
+    moving.forEach(([, i], row) => {
+      const v = d.from[i] + s * (d.to[i] - d.from[i]);
+      c.fillText(num(Number(v.toPrecision(4))), sx(s), o.top + o.height + 7 + 14 * row);
+    });
+  }
+  c.fillText(
+    moving.map(([a]) => a.label).join(" / "),
+    o.left + o.width / 2,
+    o.top + o.height + 9 + 14 * moving.length,
+  );
+  c.textAlign = "right";
+  c.textBaseline = "middle";
+  for (const v of ticks(lo, hi, 5)) {
+    c.fillRect(o.left - 5, sy(v) - 0.5, 5, 1);
+    c.fillText(num(v), o.left - 7, sy(v));
+  }
+  upright(c, 16, o.top + o.height / 2, d.state.label);
+  canvas.dataset.plot = JSON.stringify({ left: o.left, top: o.top, width: o.width, height: o.height, pad: o.pad, drawn });
+}
+
+// A drag across the orbit diagram: the part of its line between.
+function listenOrbit() {
+  const canvas = $("orbit-canvas");
+  let down = null;
+  const at = (event) => event.clientX - canvas.getBoundingClientRect().left;
+  canvas.addEventListener("mousedown", (event) => {
+    down = at(event);
+  });
+  canvas.addEventListener("mousemove", (event) => {
+    if (down === null || !state.line) return;
+    drawOrbit();
+    const c = canvas.getContext("2d");
+    const here = at(event);
+    c.fillStyle = "rgba(0, 0, 0, 0.12)";
+    c.fillRect(Math.min(down, here), ORBIT.top, Math.abs(here - down), ORBIT.height);
+  });
+  window.addEventListener("mouseup", (event) => {
+    if (down === null) return;
+    const [a, b] = [orbitPlace(down), orbitPlace(at(event))].sort((p, q) => p - q);
+    down = null;
+    if (!state.line || b - a < 0.01) {
+      if (state.line) drawOrbit();
+      return;
+    }
+    const { from, to, whole } = state.line;
+    const along = (s) => from.map((f, i) => f + s * (to[i] - f));
+    orbit(along(a), along(b), whole);
+  });
+  $("orbit-whole").addEventListener("click", () => {
+    if (state.line) orbit(state.line.whole.from, state.line.whole.to);
+  });
+  for (const id of ["orbit-state", "orbit-count"]) {
+    $(id).addEventListener("change", () => {
+      if (state.line) orbit(state.line.from, state.line.to, state.line.whole);
+    });
+  }
 }
 
 function cancel() {
@@ -549,12 +819,18 @@ function listen() {
     const r = overlay.getBoundingClientRect();
     return [event.clientX - r.left, event.clientY - r.top];
   };
+  let line = false;
   overlay.addEventListener("mousedown", (event) => {
     down = at(event);
+    line = event.shiftKey || $("drag").value === "line";
   });
   overlay.addEventListener("mousemove", (event) => {
     const here = at(event);
     if (down && Math.hypot(here[0] - down[0], here[1] - down[1]) > 4) {
+      if (line) {
+        drawOverlay({ line: [down, here] });
+        return;
+      }
       drawOverlay({
         x: Math.min(down[0], here[0]),
         y: Math.min(down[1], here[1]),
@@ -575,7 +851,11 @@ function listen() {
     const end = at(event);
     drawOverlay();
     if (Math.hypot(end[0] - start[0], end[1] - start[1]) > 4) {
-      zoom(start, end);
+      if (line) {
+        orbit(insideAt(start), insideAt(end));
+      } else {
+        zoom(start, end);
+      }
     } else {
       const cell = cellAt(end[0], end[1]);
       if (cell) trace(cell);
@@ -609,6 +889,7 @@ function listen() {
 
 async function main() {
   listen();
+  listenOrbit();
   try {
     await loadMap(0);
     state.trail = [0];

@@ -29,6 +29,8 @@ class Map:
         self._order: List[str] = [name for name, _ in raw["columns"]]
         #: Each categorical column's full category list, in code order.
         self.categories: Dict[str, List[str]] = dict(raw["categories"])
+        #: The colour its figure gives each category, as ``#rrggbb``.
+        self.colours: Dict[str, List[str]] = dict(raw.get("colours", {}))
         #: The table's key-value metadata, as map.parquet holds it.
         self.metadata: Dict[str, str] = dict(raw["metadata"])
         #: Each column's CF-style long_name and units.
@@ -112,9 +114,12 @@ class Map:
         ``long_name`` (its symbol, or in words what it is) and ``units``
         where it has one. A categorical variable holds codes, with its full
         category list in the CF attributes ``flag_values`` and
-        ``flag_meanings``; the configuration, version and backend are in
-        ``attrs``."""
+        ``flag_meanings``, and its figure's colours in ``flag_colors``, so
+        that ``ds["regime"].slidemap.plot()`` draws the named classes; the
+        configuration, version and backend are in ``attrs``."""
         import xarray as xr
+
+        from . import _plot  # noqa: F401  (the .slidemap accessor)
 
         dims = (self.y, self.x)
         data = {}
@@ -127,6 +132,8 @@ class Map:
                     flag_meanings=" ".join(cats),
                     categories=list(cats),
                 )
+                if name in self.colours:
+                    attrs["flag_colors"] = " ".join(self.colours[name])
                 data[name] = (dims, self.codes(name).astype(np.int16), attrs)
             else:
                 data[name] = (dims, self._columns[name].reshape(self.shape), attrs)

@@ -108,6 +108,8 @@ class ModelMap:
         self._table = table
         #: Each categorical column's full category list, in code order.
         self.categories: Dict[str, List[str]] = {k: list(v) for k, v in raw["categories"].items()}
+        #: The colour the regime figure gives each category, as ``#rrggbb``.
+        self.colours: Dict[str, List[str]] = {k: list(v) for k, v in raw.get("colours", {}).items()}
         self.model = model
         #: What ran, as run.json's summary has it.
         self.report = report
@@ -203,9 +205,13 @@ class ModelMap:
         ``long_name`` (in the model's symbols and words) and ``units``
         where the model gives one. The regime holds codes, with its full
         category list in the CF attributes ``flag_values`` and
-        ``flag_meanings`` (and ``categories``, the names as they are); the
+        ``flag_meanings`` (and ``categories``, the names as they are, and
+        ``flag_colors``, the regime figure's colours, so that
+        ``ds["regime"].slidemap.plot()`` draws the named classes); the
         model's name, hash and text are in ``attrs``."""
         import xarray as xr
+
+        from . import _plot  # noqa: F401  (the .slidemap accessor)
 
         dims = (self.y, self.x)
         data = {}
@@ -221,6 +227,8 @@ class ModelMap:
                     flag_meanings=" ".join(c.replace(" ", "_") for c in cats),
                     categories=list(cats),
                 )
+                if name in self.colours:
+                    attrs["flag_colors"] = " ".join(self.colours[name])
                 data[name] = (dims, values, attrs)
             else:
                 data[name] = (dims, self[name], attrs)

@@ -310,15 +310,18 @@ fn json(report: &impl serde::Serialize) -> String {
     serde_json::to_string(report).expect("a report serialises")
 }
 
-/// Columns as numpy arrays into `out` (`columns`, in table order, and
-/// each categorical column's `categories`).
+/// Columns as numpy arrays into `out` (`columns`, in table order, each
+/// categorical column's `categories`, and the `colours` its figure gives
+/// them, where `colours` knows them).
 fn columns_into<'py, N: AsRef<str>>(
     py: Python<'py>,
     out: &Bound<'py, PyDict>,
     table: Vec<(N, Values)>,
+    colours: impl Fn(&str, &[String]) -> Option<Vec<String>>,
 ) -> PyResult<()> {
     let columns = PyList::empty(py);
     let categories = PyDict::new(py);
+    let shades = PyDict::new(py);
     for (name, values) in table {
         let name = name.as_ref();
         let array = match values {
@@ -329,6 +332,9 @@ fn columns_into<'py, N: AsRef<str>>(
                 codes,
                 categories: c,
             } => {
+                if let Some(hex) = colours(name, &c) {
+                    shades.set_item(name, hex)?;
+                }
                 categories.set_item(name, c)?;
                 PyArray1::from_vec(py, codes).into_any()
             }
@@ -337,6 +343,7 @@ fn columns_into<'py, N: AsRef<str>>(
     }
     out.set_item("columns", columns)?;
     out.set_item("categories", categories)?;
+    out.set_item("colours", shades)?;
     Ok(())
 }
 
@@ -363,7 +370,7 @@ fn map_dict<'py>(
     table: MapTable,
 ) -> PyResult<Bound<'py, PyDict>> {
     let out = PyDict::new(py);
-    columns_into(py, &out, table.columns)?;
+    columns_into(py, &out, table.columns, slidemap::study::map::class_colours)?;
     let metadata = PyDict::new(py);
     for (k, v) in table.metadata {
         metadata.set_item(k, v)?;
@@ -437,8 +444,12 @@ fn open_map<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyDict>>
 fn open_model_map<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyDict>> {
     let map = run(py, None, |_| slidemap::study::model_map::open(&path))?;
     let out = PyDict::new(py);
-    columns_into(py, &out, map.columns())?;
     let sys = map.system();
+    columns_into(py, &out, map.columns(), |name, categories| {
+        (name == "regime")
+            .then(|| slidemap::study::model::regime_colours(sys, categories))
+            .flatten()
+    })?;
     out.set_item("text", sys.text.as_str())?;
     out.set_item("id", sys.id.as_str())?;
     out.set_item("shape", (map.config.y.count, map.config.x.count))?;

@@ -217,3 +217,43 @@ def test_the_datasets_variables_and_coordinates_carry_cf_names_and_units():
     assert ds["x1_max"].attrs == {"long_name": "largest of x₁ over the window"}
     assert ds["regime"].attrs["long_name"] == "regime over the window"
     assert ds["regime"].attrs["flag_meanings"].split() == ds["regime"].attrs["categories"]
+
+
+def test_the_regime_plots_as_named_classes_in_its_figures_colours():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ds = slidemap.sweep(
+        "fs=0:3:6", "f0=2:5:5", transient=6.3, window=3.2, backend="cpu", progress=False
+    ).to_xarray()
+    regime = ds["regime"]
+    # The book's regime colours (the Okabe–Ito palette), by name.
+    book = {
+        "no_contact": "#bbbbbb",
+        "slip": "#0072b2",
+        "stick_slip": "#e69f00",
+        "stick": "#d55e00",
+        "diverged": "#000000",
+    }
+    names = regime.attrs["categories"]
+    assert regime.attrs["flag_colors"].split() == [book[n] for n in names]
+    fig, ax = plt.subplots()
+    artist = regime.slidemap.plot(ax=ax)
+    fig.canvas.draw()
+    labels = [t.get_text() for t in artist.colorbar.ax.get_yticklabels()]
+    assert labels == names
+    # Each cell is drawn in its own regime's colour (the mesh's cells are
+    # the array's, rows along y).
+    drawn = artist.get_facecolors()
+    codes = regime.values.ravel()
+    assert len(drawn) == codes.size
+    hexes = [matplotlib.colors.to_hex(c) for c in drawn]
+    assert hexes == [book[names[k]] for k in codes]
+    assert len(set(codes)) >= 2, "a map of one regime shows nothing"
+    plt.close(fig)
+    # A variable without classes is drawn as xarray draws it.
+    fig, ax = plt.subplots()
+    assert ds["duty"].slidemap.plot(ax=ax).colorbar.ax.get_ylabel() == ds["duty"].attrs["long_name"]
+    plt.close(fig)

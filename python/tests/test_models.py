@@ -75,6 +75,20 @@ def test_a_model_from_a_string_maps_and_opens_as_xarray(cli, tmp_path):
     cats = regime.attrs["categories"]
     assert list(regime.attrs["flag_values"]) == list(range(len(cats)))
     assert regime.attrs["flag_meanings"].split() == [c.replace(" ", "_") for c in cats]
+    # Each regime has a colour of its own, and the accessor names the
+    # classes in the model's words.
+    colours = regime.attrs["flag_colors"].split()
+    assert len(colours) == len(cats) == len(set(colours))
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots()
+    artist = regime.slidemap.plot(ax=ax)
+    fig.canvas.draw()
+    assert [t.get_text() for t in artist.colorbar.ax.get_yticklabels()] == cats
+    plt.close(fig)
     # Friction above the forcing's amplitude holds the mass from the start
     # (the shares are sums of f32 steps); without friction it never stops.
     assert np.allclose(ds["share_sliding"].sel(F=1.2), 1.0, rtol=1e-6)

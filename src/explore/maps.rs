@@ -237,7 +237,7 @@ pub(crate) fn picture(
     }
     let png = encode_png(&rgb, nx, ny)
         .map_err(|e| Error::Conflict(format!("the picture could not be encoded: {e}")))?;
-    let hex = |c: plotters::style::RGBColor| format!("#{:02x}{:02x}{:02x}", c.0, c.1, c.2);
+    let hex = crate::io::style::hex;
     let legend = match scale {
         HeatScale::Categories(classes) => json!({
             "kind": "classes",

@@ -293,6 +293,11 @@ pub(crate) fn share(count: usize, total: usize) -> String {
 /// The qualitative palette (Okabe and Ito's, safe for every common colour
 /// vision deficiency): black, orange, sky blue, bluish green, yellow,
 /// blue, vermilion, reddish purple, and a grey.
+/// A colour as CSS and matplotlib write it: `#rrggbb`.
+pub fn hex(c: plotters::style::RGBColor) -> String {
+    format!("#{:02x}{:02x}{:02x}", c.0, c.1, c.2)
+}
+
 pub(crate) mod palette {
     use plotters::style::RGBColor;
     pub(crate) const BLACK: RGBColor = RGBColor(0, 0, 0);

@@ -41,6 +41,39 @@ pub(crate) const REGIME_COLOURS: [(&str, RGBColor); 5] = [
     ("diverged", palette::BLACK),
 ];
 
+/// The colour its figure gives each of a categorical column's
+/// `categories` (the table's full list, in code order: [`crate::io::table::map_categories`]),
+/// as `#rrggbb`; none for a column no figure draws in classes. An
+/// attractor label past the palette's eight takes the colour of its
+/// remainder.
+pub fn class_colours(column: &str, categories: &[String]) -> Option<Vec<String>> {
+    let by_code = |palette: &[(&str, RGBColor)]| {
+        (categories.len() == palette.len()).then(|| {
+            palette
+                .iter()
+                .map(|(_, c)| crate::io::style::hex(*c))
+                .collect()
+        })
+    };
+    match column {
+        "regime" => by_code(&REGIME_COLOURS),
+        "dynamics" => by_code(&DYNAMICS_COLOURS),
+        "attractor" => {
+            let labels = &ATTRACTOR_COLOURS[..8];
+            let colour = |name: &str| match name {
+                "other" => Some(ATTRACTOR_COLOURS[8].1),
+                "diverged" => Some(ATTRACTOR_COLOURS[9].1),
+                label => Some(labels[label.parse::<usize>().ok()? % labels.len()].1),
+            };
+            categories
+                .iter()
+                .map(|c| Some(crate::io::style::hex(colour(c)?)))
+                .collect()
+        }
+        _ => None,
+    }
+}
+
 /// A figure's subtitle: fs, f0, f1 and omega of `base` in the paper's
 /// symbols, those in `swept` aside, and the backlash law.
 pub(crate) fn fixed_parameters(

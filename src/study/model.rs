@@ -328,6 +328,19 @@ pub(crate) fn regime_palette(system: &System) -> Vec<(String, plotters::style::R
     palette
 }
 
+/// The colour the regime figure gives each of `categories` (regime
+/// names of `system`), as `#rrggbb`; none where one is not a regime.
+pub fn regime_colours(system: &System, categories: &[String]) -> Option<Vec<String>> {
+    let palette = regime_palette(system);
+    categories
+        .iter()
+        .map(|c| {
+            let (_, colour) = palette.iter().find(|(n, _)| n == c)?;
+            Some(style::hex(*colour))
+        })
+        .collect()
+}
+
 /// A map's instances, steps and horizon, checked, before any work.
 pub(super) struct Plan<'a> {
     pub job: ModelJob<'a>,

@@ -190,33 +190,17 @@ fn map_figures_as_svg_are_text_and_honest() {
     assert!(ticks.iter().any(|v| *v < 0.0), "{ticks:?}");
 }
 
+/// A small basin map at fs = 2.55, f0 = 2, its figures as SVG, into `out`.
+fn basin_map(out: &Path) {
+    let args = "sweep --x x2_0=-5:15:12 --y x3_0=-5:15:8 --set fs=2.55 --set f0=2 --transient 40 --window 20 --format csv --backend cpu --json";
+    svg_run(&args.split(' ').collect::<Vec<_>>(), out);
+}
+
 #[test]
 fn a_basin_maps_legend_says_what_each_attractor_is() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("basin");
-    svg_run(
-        &[
-            "sweep",
-            "--x",
-            "x2_0=-5:15:12",
-            "--y",
-            "x3_0=-5:15:8",
-            "--set",
-            "fs=2.55",
-            "--set",
-            "f0=2",
-            "--transient",
-            "40",
-            "--window",
-            "20",
-            "--format",
-            "csv",
-            "--backend",
-            "cpu",
-            "--json",
-        ],
-        &out,
-    );
+    basin_map(&out);
     let run: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
     let named: Vec<String> = run["summary"]["attractor_names"]
@@ -226,13 +210,15 @@ fn a_basin_maps_legend_says_what_each_attractor_is() {
         .map(|v| v.as_str().unwrap().to_string())
         .collect();
     // The legend holds each name, on one line or (too wide for the key)
-    // with its share on a second.
+    // wrapped between its words, its share on a line of its own.
     let all = texts(&out.join("attractor.svg")).join("\n");
     for name in &named {
         let at = name.rfind(" (").unwrap();
-        let wrapped = format!("{}\n{}", &name[..at], &name[at + 1..]);
+        let (words, share) = (&name[..at], &name[at + 1..]);
+        let wrapped = all.contains(&format!("\n{share}"))
+            && all.replace('\n', " ").contains(&format!("{words} {share}"));
         assert!(
-            all.contains(name.as_str()) || all.contains(&wrapped),
+            all.contains(name.as_str()) || wrapped,
             "{name} not in {all}"
         );
     }
@@ -572,5 +558,80 @@ fn the_phase_portrait_has_its_legend_and_units() {
             .iter()
             .any(|t| t.starts_with("x₁") && t.contains("rad")),
         "{texts:?}"
+    );
+}
+
+/// The cells' picture of an SVG heat map: its first image's x, y, width
+/// and height.
+fn plot_area(path: &Path) -> [f64; 4] {
+    let svg = std::fs::read_to_string(path).unwrap();
+    let doc = roxmltree::Document::parse(&svg).unwrap();
+    let image = doc
+        .descendants()
+        .find(|n| n.tag_name().name() == "image")
+        .unwrap_or_else(|| panic!("{} has no image", path.display()));
+    ["x", "y", "width", "height"].map(|a| image.attribute(a).unwrap().parse().unwrap())
+}
+
+/// Every heat map of one basin map, whatever its legend (the attractors'
+/// long names, a colour bar), has its cells in the same place and size:
+/// the figures of a map line up side by side in a paper.
+#[test]
+fn the_heat_maps_of_one_map_share_their_plot_area() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("basin");
+    basin_map(&out);
+    let figures = svgs(&out);
+    let names: Vec<String> = figures
+        .iter()
+        .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+        .collect();
+    assert!(
+        names.contains(&"attractor.svg".into()) && names.contains(&"duty.svg".into()),
+        "{names:?}"
+    );
+    let first = plot_area(&figures[0]);
+    for path in &figures {
+        assert_eq!(
+            plot_area(path),
+            first,
+            "{} against {}",
+            path.display(),
+            names[0]
+        );
+    }
+}
+
+/// boundary.png tells the boundary kinds apart, each by its mark named in
+/// the key (free phase closes: triangles, one for each of its points and
+/// one in the key, each drawn black over white), and names the fixed
+/// parameters in its subtitle.
+#[test]
+fn a_boundary_map_marks_each_kind_and_names_its_fixed_parameters() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("boundary");
+    let args =
+        "boundary --x fs=0:3:24 --y f0=2:5:20 --transient 20 --window 10 --tol 1e-3 --backend cpu";
+    svg_run(&args.split(' ').collect::<Vec<_>>(), &out);
+    let (kinds, _) = counts(&out.join("boundary.csv"), "kind");
+    assert!(kinds.len() >= 3, "{kinds:?}");
+    let all = texts(&out.join("boundary.svg"));
+    for kind in kinds.keys() {
+        let name = kind.replace('_', " ");
+        assert!(all.contains(&name), "{name} not in {all:?}");
+    }
+    assert!(
+        all.iter()
+            .any(|t| t.starts_with("f₁ = 1.5, ω = 10; cubic backlash")),
+        "{all:?}"
+    );
+    let svg = std::fs::read_to_string(out.join("boundary.svg")).unwrap();
+    let triangles = svg.matches("<polygon").count();
+    let free = kinds.get("free_phase_closes").copied().unwrap_or(0);
+    assert!(free > 0, "{kinds:?}");
+    assert_eq!(
+        triangles,
+        2 * (free + 1),
+        "{free} points of free phase closes"
     );
 }

@@ -12,7 +12,7 @@ use crate::core::observe::{Kind, Observables};
 use crate::core::progress::Progress;
 use crate::error::{Error, Result};
 use crate::io::export::cell_text;
-use crate::io::plot::{encode, encode_png, HeatAxis, HeatScale};
+use crate::io::plot::{encode, encode_png, legend_names, HeatAxis, HeatScale};
 use crate::io::style::{label, significant, symbol, FigureFormat, FigureStyle};
 use crate::io::table::{map_columns, write_map_table, MapTable, TableFormat, Values};
 use crate::io::tiles::MapConfig;
@@ -625,7 +625,13 @@ impl Held {
     fn figure_of(&self, stem: &str, style: &FigureStyle) -> Result<Vec<u8>> {
         let view = self.view(stem)?;
         let sub = subtitle(self.grid(), self.config.backlash);
-        encode(style, view.heatmap(self.grid(), &sub))
+        // Its key as wide as `sweep` made it, beside the map's other figures.
+        let siblings = legend_names(self.figures().iter().map(|v| &v.scale));
+        let figure = crate::io::plot::Heatmap {
+            siblings,
+            ..view.heatmap(self.grid(), &sub)
+        };
+        encode(style, figure)
             .map_err(|why| Error::Conflict(format!("the figure was not drawn: {why}")))
     }
 

@@ -336,7 +336,7 @@ impl Browsed for ModelHeld {
 
     fn figure(&self, stem: &str, style: &FigureStyle) -> Result<Vec<u8>> {
         let view = self.view(stem)?;
-        encode(style, self.map.heatmap(view))
+        encode(style, self.map.heatmap(view, &self.map.legend_names()))
             .map_err(|why| Error::Conflict(format!("the figure was not drawn: {why}")))
     }
 

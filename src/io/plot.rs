@@ -653,6 +653,26 @@ impl HeatScale {
         }
     }
 
+    /// The width the key wants beside the map: a colour bar's, or the
+    /// widest legend entry's of its classes and of `siblings` if wider.
+    fn key_wanted<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+        style: &FigureStyle,
+        siblings: &[String],
+    ) -> Result<u32, DrawError> {
+        let own = match self {
+            HeatScale::Categories(classes) => classes.iter().map(|c| c.name.as_str()).collect(),
+            _ => Vec::new(),
+        };
+        let text = TextStyle::from((FONT, style.pt(8.0)).into_font());
+        let mut widest = 0;
+        for name in own.into_iter().chain(siblings.iter().map(String::as_str)) {
+            widest = widest.max(root.estimate_text_size(name, &text).map_err(err)?.0);
+        }
+        Ok(style.pt(80.0).max(widest + style.pt(8.0 * 1.5 + 14.0)))
+    }
+
     /// A colour bar's label and the range it spans (classes have none:
     /// their label is empty, their range 0 to 1).
     pub(crate) fn range(&self) -> (&str, f64, f64) {
@@ -663,24 +683,6 @@ impl HeatScale {
         }
     }
 
-    /// The width the key needs beside the map: a colour bar's, or the
-    /// widest legend entry's, so that no entry is clipped.
-    fn width<DB: DrawingBackend>(
-        &self,
-        root: &DrawingArea<DB, Shift>,
-        style: &FigureStyle,
-    ) -> Result<u32, DrawError> {
-        let HeatScale::Categories(classes) = self else {
-            return Ok(style.pt(80.0));
-        };
-        let text = TextStyle::from((FONT, style.pt(8.0)).into_font());
-        let mut widest = 0;
-        for class in classes {
-            widest = widest.max(root.estimate_text_size(&class.name, &text).map_err(err)?.0);
-        }
-        Ok(widest + style.pt(8.0 * 1.5 + 14.0))
-    }
-
     /// Beside the map: the colour bar of a continuous or diverging scale
     /// (over a range padded until its ends can be marked), painted pixel
     /// by pixel, or the legend of the classes.
@@ -689,51 +691,48 @@ impl HeatScale {
         side: &DrawingArea<DB, Shift>,
         style: &FigureStyle,
         raster: &mut Raster,
+        marks: &[Marked],
     ) -> Drawn {
-        let text = TextStyle::from((FONT, style.pt(8.0)).into_font());
         let (label, lo, hi) = match self {
             HeatScale::Categories(classes) => {
-                let line = style.pt(10.0) as i32;
+                let entries: Vec<(Option<RGBColor>, Option<Mark>, &str)> = classes
+                    .iter()
+                    .map(|c| (Some(c.colour), None, c.name.as_str()))
+                    .chain(marks.iter().map(|m| (None, Some(m.mark), m.name.as_str())))
+                    .collect();
+                // The type 8 pt, or smaller (to 5 pt) where the entries,
+                // wrapped, would run past the key's foot.
+                let room_below = side.dim_in_pixel().1 as i32 - style.pt(16.0) as i32;
+                let mut points = 8.0;
+                let layout = loop {
+                    let laid = legend_lines(side, style, points, &entries)?;
+                    let gap = (!marks.is_empty() as i32) * style.pt(points * 0.6) as i32;
+                    if laid.1 + gap <= room_below || points <= 5.0 {
+                        break laid.0;
+                    }
+                    points -= 0.5;
+                };
+                let text = TextStyle::from((FONT, style.pt(points)).into_font());
+                let line = style.pt(points * 1.25) as i32;
                 let swatch = style.pt(8.0) as i32;
-                let room = side.dim_in_pixel().0 as i32 - swatch * 3 / 2;
                 let mut y = style.pt(16.0) as i32;
-                for class in classes {
-                    side.draw(&Rectangle::new(
-                        [(0, y), (swatch, y + swatch)],
-                        class.colour.filled(),
-                    ))
-                    .map_err(err)?;
-                    side.draw(&Rectangle::new([(0, y), (swatch, y + swatch)], BLACK))
-                        .map_err(err)?;
-                    // An entry too wide for the key goes on two lines, its
-                    // share on the second; a name made of parts joined by
-                    // " + " (a model's regimes, visited together) that is
-                    // still too wide breaks after its "+"s.
-                    let fits = |t: &str| -> Result<bool, DrawError> {
-                        Ok(side.estimate_text_size(t, &text).map_err(err)?.0 as i32 <= room)
-                    };
-                    let mut lines: Vec<String> = Vec::new();
-                    match class.name.rfind(" (") {
-                        Some(at) if !fits(&class.name)? => {
-                            let (name, share) = (&class.name[..at], &class.name[at + 1..]);
-                            let mut current = String::new();
-                            for part in name.split(" + ") {
-                                let longer = if current.is_empty() {
-                                    part.to_string()
-                                } else {
-                                    format!("{current} + {part}")
-                                };
-                                if !current.is_empty() && !fits(&longer)? {
-                                    lines.push(format!("{current} +"));
-                                    current = part.to_string();
-                                } else {
-                                    current = longer;
-                                }
-                            }
-                            lines.push(current);
-                            lines.push(share.to_string());
+                for (k, ((colour, shape, _), lines)) in entries.iter().zip(layout).enumerate() {
+                    if k == classes.len() {
+                        // The overlaid kinds after the classes, a gap between.
+                        y += line / 2;
+                    }
+                    match (colour, shape) {
+                        (Some(colour), _) => {
+                            let square = [(0, y), (swatch, y + swatch)];
+                            side.draw(&Rectangle::new(square, colour.filled()))
+                                .map_err(err)?;
+                            side.draw(&Rectangle::new(square, BLACK)).map_err(err)?;
                         }
-                        _ => lines.push(class.name.clone()),
+                        (None, Some(shape)) => {
+                            let r = mark_radius(style);
+                            mark(side, (swatch / 2, y + swatch / 2), *shape, r)?;
+                        }
+                        (None, None) => {}
                     }
                     for l in lines {
                         side.draw(&Text::new(l, (swatch + swatch / 2, y), text.clone()))
@@ -752,7 +751,10 @@ impl HeatScale {
             (false, _) => pad_range(lo - 0.5, lo + 0.5, 0.0),
         };
         // The bar, then its ticks and its title to its right: nothing
-        // stands between the map and the bar, and no tick touches it.
+        // stands between the map and the bar, and no tick touches it. A
+        // key made wider for its siblings' legends keeps a bar's width.
+        let wide = side.dim_in_pixel().0;
+        let side = &side.split_horizontally(wide.min(style.pt(80.0))).0;
         let mut bar = ChartBuilder::on(side)
             .margin_top(style.pt(16.0))
             .margin_bottom(style.pt(24.0))
@@ -793,10 +795,157 @@ impl HeatScale {
     }
 }
 
+/// How a kind of overlaid point is drawn: each shape black with a white
+/// edge (a ring white with a black one), so that it shows on every class's
+/// colour and the kinds tell apart in print without colour.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Mark {
+    Dot,
+    Ring,
+    Triangle,
+    Cross,
+}
+
+/// Overlaid points of one kind, named in the key under its classes.
+#[derive(Debug, Clone)]
+pub(crate) struct Marked {
+    pub name: String,
+    pub mark: Mark,
+    pub points: Vec<(f64, f64)>,
+}
+
+/// Draws `mark` of radius `r` centred at pixel `(x, y)` of `area`.
+fn mark<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    (x, y): (i32, i32),
+    mark: Mark,
+    r: i32,
+) -> Drawn {
+    let edge = |grow: i32| -> Vec<(i32, i32)> {
+        let r = r + grow;
+        vec![
+            (x, y - r - grow),
+            (x - r, y + r * 2 / 3),
+            (x + r, y + r * 2 / 3),
+        ]
+    };
+    match mark {
+        Mark::Dot => {
+            area.draw(&Circle::new((x, y), r + 1, WHITE.filled()))
+                .map_err(err)?;
+            area.draw(&Circle::new((x, y), r, BLACK.filled()))
+                .map_err(err)
+        }
+        Mark::Ring => {
+            area.draw(&Circle::new((x, y), r + 1, BLACK.filled()))
+                .map_err(err)?;
+            area.draw(&Circle::new((x, y), (r - 1).max(1), WHITE.filled()))
+                .map_err(err)
+        }
+        Mark::Triangle => {
+            area.draw(&Polygon::new(edge(1), WHITE.filled()))
+                .map_err(err)?;
+            area.draw(&Polygon::new(edge(0), BLACK.filled()))
+                .map_err(err)
+        }
+        Mark::Cross => {
+            for (colour, width) in [(WHITE, 4), (BLACK, 2)] {
+                for (a, b) in [
+                    ((x - r, y - r), (x + r, y + r)),
+                    ((x - r, y + r), (x + r, y - r)),
+                ] {
+                    area.draw(&PathElement::new(vec![a, b], colour.stroke_width(width)))
+                        .map_err(err)?;
+                }
+            }
+            Ok(())
+        }
+    }
+}
+
+/// A key entry's lines: `name` whole where it `fits`; else its share (a
+/// last " (…)") on a line of its own, a name of parts joined by " + " (a
+/// model's regimes, visited together) broken after its "+"s, and a part
+/// still too wide broken between its words.
+fn wrapped(
+    name: &str,
+    fits: &dyn Fn(&str) -> Result<bool, DrawError>,
+) -> Result<Vec<String>, DrawError> {
+    if fits(name)? {
+        return Ok(vec![name.to_string()]);
+    }
+    let (name, share) = match name.rfind(" (") {
+        Some(at) => (&name[..at], Some(&name[at + 1..])),
+        None => (name, None),
+    };
+    // Greedy: each word joins the line while the line fits.
+    let mut lines: Vec<String> = Vec::new();
+    let mut fill = |words: Vec<String>, joint: &str| -> Result<(), DrawError> {
+        let mut current = String::new();
+        for word in words {
+            let longer = if current.is_empty() {
+                word.clone()
+            } else {
+                format!("{current}{joint}{word}")
+            };
+            if !current.is_empty() && !fits(&longer)? {
+                lines.push(std::mem::replace(&mut current, word));
+            } else {
+                current = longer;
+            }
+        }
+        lines.push(current);
+        Ok(())
+    };
+    let parts: Vec<&str> = name.split(" + ").collect();
+    let last = parts.len() - 1;
+    for (k, part) in parts.iter().enumerate() {
+        let part = if k < last {
+            format!("{part} +")
+        } else {
+            part.to_string()
+        };
+        fill(part.split(' ').map(str::to_string).collect(), " ")?;
+    }
+    lines.extend(share.map(str::to_string));
+    Ok(lines)
+}
+
+/// A legend's entries wrapped to the width of `side` in type of `points`
+/// (each entry's lines), and the height they take.
+fn legend_lines<DB: DrawingBackend>(
+    side: &DrawingArea<DB, Shift>,
+    style: &FigureStyle,
+    points: f64,
+    entries: &[(Option<RGBColor>, Option<Mark>, &str)],
+) -> Result<(Vec<Vec<String>>, i32), DrawError> {
+    let text = TextStyle::from((FONT, style.pt(points)).into_font());
+    let swatch = style.pt(8.0) as i32;
+    let room = side.dim_in_pixel().0 as i32 - swatch * 3 / 2;
+    let line = style.pt(points * 1.25) as i32;
+    let fits = |t: &str| -> Result<bool, DrawError> {
+        Ok(side.estimate_text_size(t, &text).map_err(err)?.0 as i32 <= room)
+    };
+    let mut height = 0;
+    let mut out = Vec::with_capacity(entries.len());
+    for (_, _, name) in entries {
+        let lines = wrapped(name, &fits)?;
+        height += line * lines.len() as i32 + line / 3;
+        out.push(lines);
+    }
+    Ok((out, height))
+}
+
+/// The radius of an overlaid mark in `style`.
+fn mark_radius(style: &FigureStyle) -> i32 {
+    style.pt(1.2) as i32
+}
+
 /// A heatmap of `values` (row-major, x fastest) with axes, a title and
-/// subtitle, a colour bar or legend, and `overlay` points on top. Each
-/// pixel takes the colour of the cell under it, so any grid size renders
-/// crisply.
+/// subtitle, a colour bar or legend, and `overlay` points on top, each
+/// kind in its own mark (named in the key under a legend of classes).
+/// Each pixel takes the colour of the cell under it, so any grid size
+/// renders crisply.
 pub(crate) struct Heatmap {
     pub title: String,
     pub subtitle: String,
@@ -804,7 +953,22 @@ pub(crate) struct Heatmap {
     pub y: HeatAxis,
     pub values: Vec<f64>,
     pub scale: HeatScale,
-    pub overlay: Vec<(f64, f64)>,
+    pub overlay: Vec<Marked>,
+    /// The legend entries of the other figures of its map
+    /// ([`legend_names`]), which its key is as wide as.
+    pub siblings: Vec<String>,
+}
+
+/// Every legend entry of `scales` (their classes' names): what the key of
+/// each of a map's figures makes room for.
+pub(crate) fn legend_names<'a>(scales: impl IntoIterator<Item = &'a HeatScale>) -> Vec<String> {
+    scales
+        .into_iter()
+        .flat_map(|s| match s {
+            HeatScale::Categories(classes) => classes.iter().map(|c| c.name.clone()).collect(),
+            _ => Vec::new(),
+        })
+        .collect()
 }
 
 impl Figure for Heatmap {
@@ -820,7 +984,11 @@ impl Figure for Heatmap {
     ) -> Drawn {
         let root = titles(root, style, &self.title, &self.subtitle)?;
         let width = root.dim_in_pixel().0;
-        let key = crate::io::style::key_width(width, self.scale.width(&root, style)?);
+        // The key as wide as the widest legend entry of this map and of
+        // its siblings, at least a colour bar's: the figures of one map
+        // line up.
+        let wanted = self.scale.key_wanted(&root, style, &self.siblings)?;
+        let key = crate::io::style::key_width(width, wanted);
         let (main, side) = root.split_horizontally(width - key);
         let ((x0, x1), x_label, x_ok) = self.x.range();
         let ((y0, y1), y_label, y_ok) = self.y.range();
@@ -842,17 +1010,21 @@ impl Figure for Heatmap {
         // The overlaid points (located boundaries) are in data
         // coordinates: drawn only where the axes are.
         if x_ok && y_ok {
-            let r = style.pt(0.5);
-            chart
-                .draw_series(
-                    self.overlay
-                        .iter()
-                        .map(|&p| Circle::new(p, r, BLACK.filled())),
-                )
-                .map_err(err)?;
+            let base = area.get_base_pixel();
+            for kind in &self.overlay {
+                for p in &kind.points {
+                    let (px, py) = chart.plotting_area().map_coordinate(p);
+                    mark(
+                        &area,
+                        (px - base.0, py - base.1),
+                        kind.mark,
+                        mark_radius(style),
+                    )?;
+                }
+            }
         }
         let side = side.margin(style.pt(6.0), 0, style.pt(4.0), 0);
-        self.scale.key(&side, style, raster)
+        self.scale.key(&side, style, raster, &self.overlay)
     }
 }
 

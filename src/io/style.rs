@@ -100,7 +100,9 @@ impl FigureStyle {
     }
 }
 
-/// The key's share of a heat map `width` wide whose key wants `wanted`.
+/// The key's share of a heat map `width` wide whose key wants `wanted`:
+/// within a fifth and a half of the width (a legend entry too long for it
+/// wraps).
 pub(crate) fn key_width(width: u32, wanted: u32) -> u32 {
     wanted.clamp(width / 5, width / 2)
 }

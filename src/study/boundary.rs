@@ -15,9 +15,10 @@ use crate::ensemble::{Backend, Job};
 use crate::error::{Error, Result};
 use crate::io::export::{num, Table};
 use crate::io::output::{Command, OutDir, RunInfo};
+use crate::io::plot::{Mark, Marked};
 use crate::io::style::{tick, FigureStyle};
 use crate::reference::{Method, Record, ReferenceError, Run, SolverConfig};
-use crate::study::map::draw_regime;
+use crate::study::map::{draw_regime, subtitle};
 use crate::study::setup::{self, Device, Ensemble, Setup};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -393,6 +394,32 @@ pub(crate) struct CurvePoint {
     pub boundary: Boundary,
 }
 
+/// The located points of a map's boundaries, kind by kind, each kind by
+/// its own mark (the kinds a map has, in [`BoundaryKind`]'s order).
+pub(crate) fn marked(curve: &[CurvePoint]) -> Vec<Marked> {
+    use BoundaryKind::*;
+    [
+        (GrazingSliding, Mark::Dot),
+        (GrazingContact, Mark::Ring),
+        (FreePhaseCloses, Mark::Triangle),
+        (AttractorChange, Mark::Cross),
+    ]
+    .into_iter()
+    .filter_map(|(kind, mark)| {
+        let points: Vec<(f64, f64)> = curve
+            .iter()
+            .filter(|c| c.boundary.kind == kind)
+            .map(|c| (c.x, c.y))
+            .collect();
+        (!points.is_empty()).then(|| Marked {
+            name: kind.name().replace('_', " "),
+            mark,
+            points,
+        })
+    })
+    .collect()
+}
+
 /// The columns of boundary.csv.
 pub(crate) const BOUNDARY_HEADER: [&str; 11] = [
     "param",
@@ -729,16 +756,19 @@ impl Search<'_> {
             table.row(row)?;
         }
         table.save()?;
-        let overlay: Vec<(f64, f64)> = curve.iter().map(|c| (c.x, c.y)).collect();
         draw_regime(
             &self.work.join("boundary"),
             grid,
             &obs,
             (
-                "regime, with its boundaries (black dots)",
-                &format!("each boundary refined to {} by the reference", tick(tol)),
+                "regime, with its located boundaries by kind",
+                &format!(
+                    "{}; each boundary refined to {} by the reference",
+                    subtitle(grid, config.ensemble.model.backlash),
+                    tick(tol)
+                ),
             ),
-            &overlay,
+            &marked(&curve),
             &config.figures,
         )?;
         let reference_runs = curve.iter().map(|c| c.boundary.reference_runs).sum();

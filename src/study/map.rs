@@ -8,7 +8,9 @@ use crate::core::grid::Grid;
 use crate::core::model::Params;
 use crate::core::observe::{Observables, Regime, LAMBDA_ZERO};
 use crate::io::export::WriteError;
-use crate::io::plot::{present, save, FigureStyle, HeatAxis, HeatScale, Heatmap};
+use crate::io::plot::{
+    legend_names, present, save, FigureStyle, HeatAxis, HeatScale, Heatmap, Marked,
+};
 use crate::io::style::{palette, share, significant, symbol, tick};
 use crate::io::tiles::MAX_ATTRACTORS;
 use plotters::style::colors::colormaps::ViridisRGB;
@@ -224,20 +226,6 @@ fn attractor_view(labels: &[Attractor], obs: &[Observables]) -> MapView {
     }
 }
 
-/// Draws attractor.png, the basin map's attractor labels, each named in
-/// the legend by what it is; returns its name if it was drawn within its
-/// budget.
-pub(crate) fn draw_attractors(
-    dir: &Path,
-    grid: &Grid,
-    labels: &[Attractor],
-    obs: &[Observables],
-    subtitle: &str,
-    style: &FigureStyle,
-) -> Result<Option<String>, WriteError> {
-    grid_figure(dir, grid, attractor_view(labels, obs), subtitle, style)
-}
-
 /// One observable of a map as its figure draws it: the figure's file stem
 /// (the observable's column, or the figure's own name), its title, a value
 /// or class code per cell (row-major, x fastest), and its colour scale.
@@ -260,21 +248,9 @@ impl MapView {
             values: self.values,
             scale: self.scale,
             overlay: Vec::new(),
+            siblings: Vec::new(),
         }
     }
-}
-
-/// Draws `view` over `grid` as `dir/stem` (the format's extension
-/// added) under `subtitle`; the file's name if it was drawn within its
-/// budget.
-fn grid_figure(
-    dir: &Path,
-    grid: &Grid,
-    view: MapView,
-    subtitle: &str,
-    style: &FigureStyle,
-) -> Result<Option<String>, WriteError> {
-    save(&dir.join(view.stem), style, view.heatmap(grid, subtitle))
 }
 
 /// The heatmap axes of a grid.
@@ -294,14 +270,15 @@ fn regime_view(obs: &[Observables]) -> MapView {
     }
 }
 
-/// The regime map of a grid as `stem`, with `overlay` points on top; the
+/// The regime map of a grid as `stem`, with `overlay`'s points on top, each
+/// kind by its mark; the
 /// file's name if it was drawn within its budget.
 pub(crate) fn draw_regime(
     stem: &Path,
     grid: &Grid,
     obs: &[Observables],
     (title, subtitle): (&str, &str),
-    overlay: &[(f64, f64)],
+    overlay: &[Marked],
     style: &FigureStyle,
 ) -> Result<Option<String>, WriteError> {
     let view = MapView {
@@ -437,17 +414,27 @@ pub(crate) fn column_view(stem: &'static str, values: Vec<f64>) -> MapView {
 }
 
 /// Draws the five heatmaps of a map into `dir` (seven with the Lyapunov
-/// spectrum); returns the names of those drawn within their budget.
+/// spectrum, six more with a basin map's attractor `labels`), each key as
+/// wide as the widest legend among them, so that their maps line up;
+/// returns the names of those drawn within their budget.
 pub(crate) fn draw_maps(
     dir: &Path,
     grid: &Grid,
     obs: &[Observables],
+    labels: Option<&[Attractor]>,
     subtitle: &str,
     style: &FigureStyle,
 ) -> Result<Vec<String>, WriteError> {
+    let views = figure_views(obs, labels);
+    let siblings = legend_names(views.iter().map(|v| &v.scale));
     let mut files = Vec::new();
-    for view in figure_views(obs, None) {
-        files.extend(grid_figure(dir, grid, view, subtitle, style)?);
+    for view in views {
+        let stem = dir.join(view.stem);
+        let figure = Heatmap {
+            siblings: siblings.clone(),
+            ..view.heatmap(grid, subtitle)
+        };
+        files.extend(save(&stem, style, figure)?);
     }
     Ok(files)
 }

@@ -416,8 +416,9 @@ impl ModelMapped {
     }
 
     /// A view's figure: its heatmap over the map's axes, labelled with
-    /// the model's symbols and units.
-    pub(crate) fn heatmap(&self, view: ModelView) -> Heatmap {
+    /// the model's symbols and units, its key as wide as `siblings` (the
+    /// legends of the map's figures, [`ModelMapped::legend_names`]) need.
+    pub(crate) fn heatmap(&self, view: ModelView, siblings: &[String]) -> Heatmap {
         let c = &self.config;
         let axis = |a: &Axis| HeatAxis::of(a, Some(c.model.label(&a.name)));
         Heatmap {
@@ -428,7 +429,13 @@ impl ModelMapped {
             values: view.values,
             scale: view.scale,
             overlay: Vec::new(),
+            siblings: siblings.to_vec(),
         }
+    }
+
+    /// Every legend entry of the map's figures.
+    pub(crate) fn legend_names(&self) -> Vec<String> {
+        plot::legend_names(self.figures().iter().map(|v| &v.scale))
     }
 
     /// The figures' subtitle: the model and the precision.
@@ -739,9 +746,12 @@ impl ModelMapped {
         store.note_files(&[format.file_name().into(), RECORD.into()])?;
         let dir = store.dir().to_path_buf();
         let mut files = vec![self.write_table(&dir, format)?.to_string()];
-        for view in self.figures() {
+        let views = self.figures();
+        let siblings = plot::legend_names(views.iter().map(|v| &v.scale));
+        for view in views {
             let stem = dir.join(&view.stem);
-            files.extend(plot::save(&stem, &self.config.figures, self.heatmap(view))?);
+            let figure = self.heatmap(view, &siblings);
+            files.extend(plot::save(&stem, &self.config.figures, figure)?);
         }
         store.note_files(&files)?;
         Ok(files)

@@ -424,6 +424,7 @@ impl Doc<'_> {
             &map_dir,
             &grid,
             &obs,
+            None,
             &subtitle(&grid, Backlash::Cubic),
             &self.figures,
         )?;

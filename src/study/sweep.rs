@@ -20,9 +20,7 @@ use crate::io::table::{write_map_table, MapTable, TableFormat};
 use crate::io::tiles::{
     default_tile, Basin, MapConfig, Shard, TileError, TileStore, CONFIG_KEY, MAX_ATTRACTORS,
 };
-use crate::study::map::{
-    attractor_labels, describe_attractors, draw_attractors, draw_maps, subtitle, Attractor,
-};
+use crate::study::map::{attractor_labels, describe_attractors, draw_maps, subtitle, Attractor};
 use crate::study::setup::{self, Device, Ensemble, Model, Scheme, Setup, Times};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -688,17 +686,14 @@ pub(crate) fn finish_map(
     )?
     .to_string()];
     let subtitle = subtitle(&config.grid, config.backlash);
-    files.extend(draw_maps(dir, &config.grid, &obs, &subtitle, figures)?);
-    if let Some(labels) = &labels {
-        files.extend(draw_attractors(
-            dir,
-            &config.grid,
-            labels,
-            &obs,
-            &subtitle,
-            figures,
-        )?);
-    }
+    files.extend(draw_maps(
+        dir,
+        &config.grid,
+        &obs,
+        labels.as_deref(),
+        &subtitle,
+        figures,
+    )?);
     let attractors = labels.as_ref().map(|l| {
         l.iter()
             .filter_map(|a| match a {

@@ -284,3 +284,135 @@ instances in permanent stick obey the exact rule λ1 + λ2 = −(c1 + c2), to \
         "docs/guide/lyapunov-maps.md must say, of today's maps:\n{paragraph}"
     );
 }
+
+/// A basin map at (`fs`, `f0`), `n` × `n` starts over the page's plane
+/// (x₁(0) in [−2, 2], x₂(0) in [0, 20]): its attractors' names (with
+/// their shares, as the legend gives them) and its share of starts in
+/// permanent stick.
+fn basin(fs: f64, f0: f64, n: usize, out: &std::path::Path) -> (Vec<String>, f64) {
+    common::slidemap()
+        .args(["sweep", "--x", &format!("x1_0=-2:2:{n}")])
+        .args(["--y", &format!("x2_0=0:20:{n}")])
+        .args(["--set", &format!("fs={fs}"), "--set", &format!("f0={f0}")])
+        .args(["--backend", "cpu", "--format", "csv", "--out"])
+        .arg(out)
+        .assert()
+        .success();
+    let run: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
+    let names = run["summary"]["attractor_names"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap().to_string())
+        .collect();
+    let mut r = csv::Reader::from_path(out.join("map.csv")).unwrap();
+    let at = r
+        .headers()
+        .unwrap()
+        .iter()
+        .position(|h| h == "regime")
+        .unwrap();
+    let regimes: Vec<String> = r
+        .records()
+        .map(|row| row.unwrap()[at].to_string())
+        .collect();
+    let stick = regimes.iter().filter(|r| *r == "stick").count();
+    (names, stick as f64 / regimes.len() as f64)
+}
+
+/// The numbers the basin page quotes are today's: the attractors at the
+/// checkerboard's four points and outside it (48 × 48 starts each), the
+/// share of permanent stick among them, and the legend of the 96 × 96
+/// figure, made again from the runs and found in the page word for word.
+#[test]
+fn the_basin_pages_numbers_are_those_of_todays_maps() {
+    let page = std::fs::read_to_string(root().join("docs/guide/basins.md")).unwrap();
+    let flat = page.split_whitespace().collect::<Vec<_>>().join(" ");
+    let dir = tempfile::tempdir().unwrap();
+    let mut found = Vec::new();
+    let mut stick: Vec<f64> = Vec::new();
+    let mut last = Vec::new();
+    for (k, (fs, f0)) in [(2.0, 2.077), (2.5, 2.05), (2.6, 2.1), (2.8, 2.0)]
+        .iter()
+        .enumerate()
+    {
+        let (names, share) = basin(*fs, *f0, 48, &dir.path().join(format!("c{k}")));
+        found.push(names.len());
+        stick.push(share);
+        last = names;
+    }
+    // At (2.8, 2.0) the chaotic orbit's labels, by their shares.
+    let mut chaotic: Vec<(f64, String)> = last
+        .iter()
+        .filter(|n| n.contains("stick-slip, no period found"))
+        .map(|n| {
+            let share = n.rsplit_once(" (").unwrap().1.trim_end_matches(')');
+            (
+                share.trim_end_matches(" %").parse().unwrap(),
+                share.to_string(),
+            )
+        })
+        .collect();
+    chaotic.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let shares: Vec<String> = chaotic.into_iter().map(|c| c.1).collect();
+    let labels = format!(
+        "its starts fall into {} labels ({})",
+        ["", "one", "two", "three", "four"][shares.len()],
+        match shares.len() {
+            1 => shares[0].clone(),
+            n => format!("{} and {}", shares[..n - 1].join(", "), shares[n - 1]),
+        }
+    );
+    assert!(flat.contains(&labels), "the page should say: {labels}");
+    let low = stick.iter().copied().fold(f64::INFINITY, f64::min);
+    let high = stick.iter().copied().fold(0.0, f64::max);
+    let checkerboard = format!(
+        "At (fs, f0) = (2.0, 2.077), (2.5, 2.05), (2.6, 2.1) and (2.8, 2.0), the {} starts find {}, {}, {} and {} attractors",
+        counted(48 * 48),
+        found[0],
+        found[1],
+        found[2],
+        found[3]
+    );
+    let share = format!(
+        "Permanent stick takes {:.0} % to {:.0} % of the starts",
+        100.0 * low,
+        100.0 * high
+    );
+    assert!(flat.contains(&share), "the page should say: {share}");
+    assert!(
+        flat.contains(&checkerboard),
+        "the page should say: {checkerboard}"
+    );
+    for (k, (fs, f0)) in [(1.2, 3.0), (1.5, 3.0), (2.5, 3.0)].iter().enumerate() {
+        let (names, _) = basin(*fs, *f0, 48, &dir.path().join(format!("o{k}")));
+        assert_eq!(names.len(), 1, "({fs}, {f0}): {names:?}");
+    }
+    assert!(flat.contains(
+        "Outside the checkerboard, at (1.2, 3), (1.5, 3) and (2.5, 3), every start finds the same attractor."
+    ));
+    let (names, _) = basin(2.55, 2.0, 96, &dir.path().join("figure"));
+    let share = |name: &str| {
+        name.rsplit_once(" (")
+            .unwrap()
+            .1
+            .trim_end_matches(')')
+            .to_string()
+    };
+    assert_eq!(names.len(), 2, "{names:?}");
+    assert!(
+        names[0].starts_with("0: stick-slip, no period found"),
+        "{names:?}"
+    );
+    assert!(
+        names[1].starts_with("1: permanent stick, period 1"),
+        "{names:?}"
+    );
+    let legend = format!(
+        "the chaotic stick-slip orbit, no period found, in blue on {}, permanent stick of period 1 in orange on {}",
+        share(&names[0]),
+        share(&names[1])
+    );
+    assert!(flat.contains(&legend), "the page should say: {legend}");
+}

@@ -292,8 +292,19 @@ fn bench_reports_throughput_per_backend() {
     let v = json_of(&BENCH_SMALL, dir.path());
     let rows = v["rows"].as_array().unwrap();
     assert_eq!(rows.len(), 2);
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get()) as f64;
     for r in rows {
         assert!(r["instance_steps_per_second"].as_f64().unwrap() > 0.0);
+        // The CPU time is the rate's divisor, and no more than every core
+        // busy for the wall time (with the clock's tick to spare).
+        let (cpu, wall) = (
+            r["cpu_seconds"].as_f64().unwrap(),
+            r["seconds"].as_f64().unwrap(),
+        );
+        let steps = r["instance_steps"].as_f64().unwrap();
+        assert!(cpu > 0.0 && cpu <= cores * wall + 0.02, "{r}");
+        let rate = r["instance_steps_per_cpu_second"].as_f64().unwrap();
+        assert!((rate * cpu / steps - 1.0).abs() < 1e-9, "{r}");
     }
 }
 

@@ -71,8 +71,8 @@ pub fn run(mut a: BenchArgs) -> Result<()> {
             r.instances, r.steps, r.periods, r.steps_per_period
         );
         println!(
-            "{:<15} {:>10} {:>16}  device",
-            "backend", "seconds", "inst-steps/s"
+            "{:<15} {:>10} {:>16} {:>18}  device",
+            "backend", "seconds", "inst-steps/s", "inst-steps/CPU-s"
         );
         for row in &r.rows {
             let plain = r
@@ -87,8 +87,12 @@ pub fn run(mut a: BenchArgs) -> Result<()> {
             };
             let label = format!("{}{}", row.backend, if row.lyapunov { "+lyap" } else { "" });
             println!(
-                "{:<15} {:>10.3} {:>16.3e}  {}{cost}",
-                label, row.seconds, row.instance_steps_per_second, row.device
+                "{:<15} {:>10.3} {:>16.3e} {:>18.3e}  {}{cost}",
+                label,
+                row.seconds,
+                row.instance_steps_per_second,
+                row.instance_steps_per_cpu_second,
+                row.device
             );
         }
         if let Some(s) = r.pipeline_seconds {

@@ -419,16 +419,17 @@ pub fn bench(a: &BenchArgs, model: System) -> Result<()> {
             r.instances, r.instance_steps
         );
         println!(
-            "{:<14} {:>10} {:>10} {:>16}  device",
-            "backend", "pipeline", "seconds", "instance-steps/s"
+            "{:<14} {:>10} {:>10} {:>16} {:>18}  device",
+            "backend", "pipeline", "seconds", "instance-steps/s", "inst-steps/CPU-s"
         );
         for row in &r.rows {
             println!(
-                "{:<14} {:>10.3} {:>10.3} {:>16.3e}  {}",
+                "{:<14} {:>10.3} {:>10.3} {:>16.3e} {:>18.3e}  {}",
                 row.backend,
                 row.pipeline_seconds,
                 row.seconds,
                 row.instance_steps_per_second,
+                row.instance_steps_per_cpu_second,
                 row.device
             );
         }

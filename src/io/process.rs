@@ -1,6 +1,7 @@
 //! Whether a process is alive, and when it started (which tells it from a
 //! later process given the same PID): what decides whether a lock or a
-//! leftover belongs to a run that is gone.
+//! leftover belongs to a run that is gone. And this process's CPU time,
+//! which a benchmark divides by beside the wall time.
 
 use std::fs;
 
@@ -33,4 +34,81 @@ pub(crate) fn alive(pid: u32) -> bool {
         .next()
         .and_then(|r| r.split_whitespace().next());
     !matches!(state, Some("Z") | Some("X"))
+}
+
+/// The CPU time this process has used, user and system, of all its
+/// threads (a software GPU's too, which run in it), in seconds.
+pub(crate) fn cpu_seconds() -> f64 {
+    cpu_seconds_of(libc::RUSAGE_SELF)
+}
+
+/// The CPU time, user and system, of `who` (`RUSAGE_SELF`: the process;
+/// `RUSAGE_THREAD`: the calling thread), in seconds.
+fn cpu_seconds_of(who: libc::c_int) -> f64 {
+    let mut usage = std::mem::MaybeUninit::<libc::rusage>::zeroed();
+    // SAFETY: getrusage writes a whole rusage into the pointer it is
+    // given, which points at one; on failure it writes nothing, and the
+    // zeroed value reads as 0 s.
+    let usage = unsafe {
+        libc::getrusage(who, usage.as_mut_ptr());
+        usage.assume_init()
+    };
+    let time = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    time(usage.ru_utime) + time(usage.ru_stime)
+}
+
+/// A run's wall and CPU time from its start.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Stopwatch {
+    wall: std::time::Instant,
+    cpu: f64,
+}
+
+impl Stopwatch {
+    pub(crate) fn start() -> Self {
+        Self {
+            wall: std::time::Instant::now(),
+            cpu: cpu_seconds(),
+        }
+    }
+
+    /// The wall seconds and the CPU seconds (all threads) since the start.
+    pub(crate) fn elapsed(&self) -> (f64, f64) {
+        (
+            self.wall.elapsed().as_secs_f64(),
+            (cpu_seconds() - self.cpu).max(0.0),
+        )
+    }
+}
+
+#[cfg(test)]
+mod clock_tests {
+    use super::*;
+
+    /// A thread that spins for 0.2 s of wall time uses about 0.2 s of its
+    /// own CPU, one that sleeps next to none; the process has used at
+    /// least what the thread has (the other tests' threads run beside it,
+    /// so the process's own time is only bounded below here).
+    #[test]
+    fn cpu_time_counts_work_and_not_sleep() {
+        let thread = || cpu_seconds_of(libc::RUSAGE_THREAD);
+        let (watch, before) = (Stopwatch::start(), thread());
+        let mut x = 0u64;
+        while watch.elapsed().0 < 0.2 {
+            x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+        }
+        let ((wall, process), spun) = (watch.elapsed(), thread() - before);
+        assert!(
+            spun > 0.5 * wall && spun < wall + 0.05,
+            "{spun} s of CPU in {wall} s"
+        );
+        assert!(
+            process >= spun - 0.01,
+            "the process {process} s, its thread {spun} s"
+        );
+        let before = thread();
+        std::thread::sleep(std::time::Duration::from_millis(200));
+        let slept = thread() - before;
+        assert!(slept < 0.05, "{slept} s of CPU asleep");
+    }
 }

@@ -12,11 +12,11 @@ use crate::ensemble::{GridRows, Job, Precision};
 use crate::error::{Error, Result};
 use crate::io::export::VERSION;
 use crate::io::output::{Command, OutDir, RunInfo};
+use crate::io::process::Stopwatch;
 use crate::study::setup::{self, Ensemble};
 use crate::study::validate::available_backends;
 use serde::Serialize;
 use std::path::PathBuf;
-use std::time::Instant;
 
 /// The widest warp the SIMT model takes (GPUs have 32 or 64 lanes).
 pub(crate) const MAX_WARP: usize = 1024;
@@ -70,6 +70,11 @@ pub struct BenchRow {
     pub instance_steps: u64,
     pub seconds: f64,
     pub instance_steps_per_second: f64,
+    /// The CPU time the run took, all threads (a software GPU's too).
+    pub cpu_seconds: f64,
+    /// Instance-steps per CPU-second: what compares on a shared machine,
+    /// whose wall rates move with the other jobs.
+    pub instance_steps_per_cpu_second: f64,
 }
 
 /// What a bench measured.
@@ -154,12 +159,12 @@ pub fn run(config: &BenchConfig, progress: &dyn Progress) -> Result<BenchReport>
             };
             let what = if lyapunov { " with the spectrum" } else { "" };
             progress.note(&format!("bench: {} on {}{what} ...", b.label(), b.device()));
-            let started = Instant::now();
+            let started = Stopwatch::start();
             progress.begin(&b.label(), job.instance_steps());
             let ran = b.run(&job, progress);
             progress.end();
             ran?;
-            let seconds = started.elapsed().as_secs_f64();
+            let (seconds, cpu_seconds) = started.elapsed();
             rows.push(BenchRow {
                 backend: b.label(),
                 lyapunov,
@@ -168,6 +173,8 @@ pub fn run(config: &BenchConfig, progress: &dyn Progress) -> Result<BenchReport>
                 instance_steps: job.instance_steps(),
                 seconds,
                 instance_steps_per_second: job.instance_steps() as f64 / seconds,
+                cpu_seconds,
+                instance_steps_per_cpu_second: job.instance_steps() as f64 / cpu_seconds.max(1e-9),
             });
         }
     }

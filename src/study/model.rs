@@ -683,6 +683,10 @@ pub struct ModelBenchRow {
     pub pipeline_seconds: f64,
     pub seconds: f64,
     pub instance_steps_per_second: f64,
+    /// The CPU time of the run, all threads, and the rate per CPU-second
+    /// (a GPU's kernel compile, inside the run, is in it).
+    pub cpu_seconds: f64,
+    pub instance_steps_per_cpu_second: f64,
 }
 
 /// What a model's bench measured.
@@ -715,9 +719,10 @@ pub fn bench(
      -> Result<()> {
         let mut j = job.clone();
         j.precision = precision;
-        let started = Instant::now();
+        let started = crate::io::process::Stopwatch::start();
         let pipeline_seconds = run(&j)?;
-        let seconds = started.elapsed().as_secs_f64() - pipeline_seconds;
+        let (wall, cpu_seconds) = started.elapsed();
+        let seconds = wall - pipeline_seconds;
         rows.push(ModelBenchRow {
             backend: if job.lyapunov {
                 format!("{backend}+lyap")
@@ -728,6 +733,8 @@ pub fn bench(
             pipeline_seconds,
             seconds,
             instance_steps_per_second: steps as f64 / seconds.max(1e-9),
+            cpu_seconds,
+            instance_steps_per_cpu_second: steps as f64 / cpu_seconds.max(1e-9),
         });
         Ok(())
     };

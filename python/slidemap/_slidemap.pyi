@@ -151,5 +151,8 @@ def explore(
 ) -> Served:
     """Serves a map folder (or the paper's map, computed first) on a local web page."""
 
+def defaults() -> Dict[str, Any]:
+    """The defaults the command line's flags and the keywords share, by keyword."""
+
 def version() -> str:
     """The library's version."""

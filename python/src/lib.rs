@@ -1050,6 +1050,22 @@ fn version() -> &'static str {
     slidemap::VERSION
 }
 
+/// The defaults of the settings the command line's flags and the Python
+/// keywords share, by keyword (`slidemap._slidemap.defaults()`).
+#[pyfunction]
+fn defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    use slidemap::study::defaults::{table, Given};
+    let out = PyDict::new(py);
+    for (name, given) in table() {
+        match given {
+            Given::Real(v) => out.set_item(name, v)?,
+            Given::Count(n) => out.set_item(name, n)?,
+            Given::Text(t) => out.set_item(name, t)?,
+        }
+    }
+    Ok(out)
+}
+
 #[pymodule]
 fn _slidemap(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(sweep, m)?)?;
@@ -1069,5 +1085,6 @@ fn _slidemap(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(model_sweep, m)?)?;
     m.add_function(wrap_pyfunction!(model_trace, m)?)?;
     m.add_function(wrap_pyfunction!(version, m)?)?;
+    m.add_function(wrap_pyfunction!(defaults, m)?)?;
     Ok(())
 }

@@ -301,6 +301,22 @@ def test_every_command_line_setting_has_its_keyword_with_the_same_default(cli):
             assert same, f"slidemap.{command}({flag}={given!r}), where --{flag} defaults to {default}"
 
 
+def test_the_keywords_defaults_come_from_the_librarys_table():
+    """The keywords' defaults are the library's one table of them, the
+    table the command line's flags read too."""
+    import inspect
+
+    table = slidemap._slidemap.defaults()
+    assert {"transient", "window", "rtol", "backend", "param", "points"} <= set(table)
+    seen = 0
+    for command in ("sweep", "trace", "bifurcation", "boundary", "validate", "explore"):
+        for name, keyword in inspect.signature(getattr(slidemap, command)).parameters.items():
+            if name in table and not (command == "boundary" and name == "param"):
+                assert keyword.default == table[name], f"slidemap.{command}({name}=...)"
+                seen += 1
+    assert seen >= 30
+
+
 def test_the_new_keywords_do_what_their_flags_do(cli, tmp_path):
     """backlash=, event_cap= and the basin keywords give the command
     line's map; a model file refuses backlash= as the command line

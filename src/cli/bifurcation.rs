@@ -27,16 +27,16 @@ pub enum SectionVar {
 #[command(allow_negative_numbers = true)]
 pub struct BifurcationArgs {
     /// The parameter axis, NAME=START:END:COUNT.
-    #[arg(long, default_value = "fs=0:3:301")]
+    #[arg(long, default_value = slidemap::study::defaults::BIFURCATION_PARAM)]
     pub param: String,
     /// Initial states per parameter value (deterministic), to reveal coexisting attractors.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = slidemap::study::defaults::ICS)]
     pub ics: usize,
     /// State component of the stroboscopic panel.
-    #[arg(long, value_enum, default_value_t = Var::X1)]
+    #[arg(long, value_enum, default_value = slidemap::study::defaults::STROBE_VAR)]
     pub var: Var,
     /// Component of the Sigma-section panel (on Sigma x3 is v/Rl).
-    #[arg(long, value_enum, default_value_t = SectionVar::X1)]
+    #[arg(long, value_enum, default_value = slidemap::study::defaults::SECTION_VAR)]
     pub section: SectionVar,
     /// A model file (or the name of a shipped model) whose diagram to draw
     /// instead of the paper's: the reference at each value, its section

@@ -22,17 +22,17 @@ pub struct BoundaryArgs {
     #[arg(long, requires = "x")]
     pub y: Option<String>,
     /// 1-D: ensemble points along the range, when --param gives no count.
-    #[arg(long, default_value_t = 64)]
+    #[arg(long, default_value_t = slidemap::study::defaults::BOUNDARY_POINTS)]
     pub points: usize,
     /// Bracket width to bisect to (default 1e-6 along --param, 1e-4 on a map).
     #[arg(long)]
     pub tol: Option<f64>,
     /// Relative tolerance of the reference integrator.
-    #[arg(long, default_value_t = 1e-10)]
+    #[arg(long, default_value_t = slidemap::study::defaults::RTOL)]
     pub rtol: f64,
     /// How the reference integrator steps: the solution's Taylor series, or
     /// Dormand–Prince 5(4) (several times slower at --rtol 1e-10).
-    #[arg(long, value_enum, default_value_t = Method::Taylor)]
+    #[arg(long, value_enum, default_value = slidemap::study::defaults::REFERENCE)]
     pub reference: Method,
     /// A model file (or the name of a shipped model) whose regime changes
     /// to locate along --param or over --x and --y, with its reference

@@ -34,7 +34,7 @@ pub struct ExploreArgs {
     pub boundary: Option<PathBuf>,
     /// The address to listen on; other machines reach the page only if
     /// this is not a loopback address (the token is then its only guard).
-    #[arg(long, default_value = "127.0.0.1")]
+    #[arg(long, default_value = slidemap::study::defaults::HOST)]
     pub host: IpAddr,
     /// The port (default: the first free of 8750 to 8759; 0: any free one).
     #[arg(long)]

@@ -372,7 +372,7 @@ pub struct ModelArgs {
     #[arg(long = "set", value_name = "NAME=VALUE")]
     pub set: Vec<String>,
     /// The backlash law g(x1).
-    #[arg(long, value_enum, default_value_t = Backlash::Cubic)]
+    #[arg(long, value_enum, default_value = slidemap::study::defaults::BACKLASH)]
     pub backlash: Backlash,
 }
 
@@ -404,10 +404,10 @@ pub fn axis_arg(text: &str, flag: &str) -> Result<Axis> {
 #[derive(Debug, Clone, Args)]
 pub struct HorizonArgs {
     /// Transient time discarded before measuring (rounded to whole periods).
-    #[arg(long, default_value_t = 200.0)]
+    #[arg(long, default_value_t = slidemap::study::defaults::TRANSIENT)]
     pub transient: f64,
     /// Measuring window (rounded to whole periods; at least one period long).
-    #[arg(long, default_value_t = 100.0)]
+    #[arg(long, default_value_t = slidemap::study::defaults::WINDOW)]
     pub window: f64,
 }
 
@@ -488,10 +488,10 @@ impl EnsembleArgs {
 #[derive(Debug, Clone, Args)]
 pub struct BackendArgs {
     /// auto: a hardware GPU if present, else the native CPU backend.
-    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
+    #[arg(long, value_enum, default_value = slidemap::study::defaults::BACKEND)]
     pub backend: BackendChoice,
     /// Working precision of the ensemble backend.
-    #[arg(long, value_enum, default_value_t = Precision::F32)]
+    #[arg(long, value_enum, default_value = slidemap::study::defaults::PRECISION)]
     pub precision: Precision,
     /// The GPU adapter: an index or part of a name from `slidemap devices`,
     /// or `local` for the one SLURM_LOCALID gives.
@@ -513,10 +513,10 @@ impl BackendArgs {
 #[derive(Debug, Clone, Args)]
 pub struct SchemeArgs {
     /// Fixed steps per forcing period (at least 4).
-    #[arg(long, default_value_t = slidemap::ensemble::DEFAULT_STEPS_PER_PERIOD)]
+    #[arg(long, default_value_t = slidemap::study::defaults::STEPS_PER_PERIOD)]
     pub steps_per_period: u32,
     /// Most events resolved inside one step (hitting it sets a flag).
-    #[arg(long, default_value_t = slidemap::ensemble::DEFAULT_EVENT_CAP)]
+    #[arg(long, default_value_t = slidemap::study::defaults::EVENT_CAP)]
     pub event_cap: u32,
     /// Initial state x1,x2,x3 of every instance at t = 0 (default 0,0,0;
     /// with --model, the model's start, one value a state).

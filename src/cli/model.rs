@@ -33,7 +33,7 @@ pub struct ModelFileArgs {
     #[arg(long)]
     pub wgsl: bool,
     /// With --wgsl: the precision of the generated code.
-    #[arg(long, value_enum, default_value_t = slidemap::Precision::F32)]
+    #[arg(long, value_enum, default_value = slidemap::study::defaults::PRECISION)]
     pub precision: slidemap::Precision,
     /// Print what the model declares as JSON.
     #[arg(long)]

@@ -19,10 +19,10 @@ pub struct TraceArgs {
     #[arg(long)]
     pub t_end: Option<f64>,
     /// Relative tolerance of the reference integrator.
-    #[arg(long, default_value_t = 1e-10)]
+    #[arg(long, default_value_t = slidemap::study::defaults::RTOL)]
     pub rtol: f64,
     /// Absolute tolerance of the reference integrator.
-    #[arg(long, default_value_t = 1e-12)]
+    #[arg(long, default_value_t = slidemap::study::defaults::ATOL)]
     pub atol: f64,
     /// Initial state x1,x2,x3 at t = 0 (default 0,0,0; with --model, the
     /// model's start, one value a state).
@@ -33,11 +33,11 @@ pub struct TraceArgs {
     #[arg(long = "model", value_name = "FILE|NAME")]
     pub model_file: Option<String>,
     /// Sampling interval of trace.csv.
-    #[arg(long, default_value_t = 0.01)]
+    #[arg(long, default_value_t = slidemap::study::defaults::DT_OUT)]
     pub dt_out: f64,
     /// Forcing periods the time history (trace.png) and the phase portrait
     /// show, at the end of the run.
-    #[arg(long = "periods", alias = "plot-periods", default_value_t = 5)]
+    #[arg(long = "periods", alias = "plot-periods", default_value_t = slidemap::study::defaults::PERIODS)]
     pub plot_periods: u32,
     /// Also integrate the variational equations through every event and
     /// report the Lyapunov spectrum (about 1.4 times the work).

@@ -23,7 +23,7 @@ pub struct ValidateArgs {
     #[arg(long)]
     pub no_paper_points: bool,
     /// Relative tolerance of the reference integrator.
-    #[arg(long, default_value_t = 1e-10)]
+    #[arg(long, default_value_t = slidemap::study::defaults::RTOL)]
     pub rtol: f64,
     /// Skip the wgpu backends even if an adapter exists.
     #[arg(long)]

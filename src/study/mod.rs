@@ -5,6 +5,7 @@
 pub mod bench;
 pub mod bifurcation;
 pub mod boundary;
+pub mod defaults;
 pub mod map;
 pub mod model;
 pub mod model_map;

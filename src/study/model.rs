@@ -27,7 +27,7 @@ use std::time::Instant;
 pub const DEFAULT_DT: f64 = 1e-3;
 
 /// The reference's relative tolerance in a model's bifurcation diagram.
-pub const BIFURCATION_RTOL: f64 = 1e-10;
+pub const BIFURCATION_RTOL: f64 = crate::study::defaults::RTOL;
 
 /// What a model file and its settings say, as records keep it.
 #[derive(Debug, Clone, Serialize, serde::Deserialize)]

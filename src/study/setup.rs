@@ -85,8 +85,8 @@ pub struct Times {
 impl Default for Times {
     fn default() -> Self {
         Self {
-            transient: 200.0,
-            window: 100.0,
+            transient: crate::study::defaults::TRANSIENT,
+            window: crate::study::defaults::WINDOW,
         }
     }
 }

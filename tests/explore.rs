@@ -286,6 +286,22 @@ fn the_server_answers_only_its_token_and_only_its_folder() {
             "/api/zoom?id=0&x0=1&x1=2&y0=3&y1=4&nx=8&ny=8&set=f1",
             400,
         ),
+        // A horizon without its window, or negative; a start of two states.
+        (
+            "POST",
+            "/api/zoom?id=0&x0=1&x1=2&y0=3&y1=4&nx=8&ny=8&transient=5",
+            400,
+        ),
+        (
+            "POST",
+            "/api/zoom?id=0&x0=1&x1=2&y0=3&y1=4&nx=8&ny=8&transient=-1&window=5",
+            400,
+        ),
+        (
+            "POST",
+            "/api/zoom?id=0&x0=1&x1=2&y0=3&y1=4&nx=8&ny=8&start=1,2",
+            400,
+        ),
         // Lines: too few or too many points, no number, out of the model's
         // range, a state it has not.
         ("GET", "/api/line?id=0&x0=1&y0=3&x1=2&y1=4&n=1&var=0", 400),
@@ -1353,6 +1369,25 @@ fn the_page_in_chromium_browses_a_model_files_map() {
     assert!(errors.is_empty(), "console errors: {errors:?}");
 }
 
+/// Map `id` of `served`, exported as Parquet, holds the values that
+/// `command` (the `slidemap sweep …` the page shows for it) computes, bit
+/// for bit; `dir` holds both.
+fn is_its_command(served: &Served, id: usize, command: &str, dir: &Path) {
+    let exported = dir.join("exported");
+    std::fs::create_dir_all(&exported).unwrap();
+    std::fs::write(
+        exported.join("map.parquet"),
+        served.bytes("/api/export", &format!("id={id}&format=parquet")),
+    )
+    .unwrap();
+    let swept = dir.join("swept");
+    run_shown(command, &["--out", swept.to_str().unwrap()]);
+    same_values(
+        &slidemap::open_map(&exported).unwrap().1,
+        &slidemap::open_map(&swept).unwrap().1,
+    );
+}
+
 /// The page's sliders and its orbit diagram on the paper's map: a line
 /// dragged along the map's fₛ axis gives the stroboscopic points that
 /// `slidemap bifurcation` gives over the same range, number for number;
@@ -1587,19 +1622,25 @@ fn the_page_in_chromium_moves_a_fixed_parameter_and_draws_an_orbit_diagram() {
         crumb.as_str().unwrap().contains(&format!("f₁ = {now}")),
         "{crumb}"
     );
-    let exported = tmp.path().join("exported");
-    std::fs::create_dir_all(&exported).unwrap();
-    std::fs::write(
-        exported.join("map.parquet"),
-        served.bytes("/api/export", "id=1&format=parquet"),
-    )
-    .unwrap();
-    let swept = tmp.path().join("swept");
-    run_shown(command, &["--out", swept.to_str().unwrap()]);
-    same_values(
-        &slidemap::open_map(&exported).unwrap().1,
-        &slidemap::open_map(&swept).unwrap().1,
+    is_its_command(&served, 1, command, &tmp.path().join("resweep"));
+    // The horizon and the start, changed in their boxes: the map again,
+    // as `slidemap sweep` computes it at the command the page shows.
+    browser.script(
+        "document.getElementById('transient').value = '10';
+         document.getElementById('window').value = '5';
+         document.getElementById('x0').value = '0.5, 1, 0';
+         document.getElementById('again').click();",
     );
+    browser.wait("document.body.dataset.drawn === '2:duty'", 300);
+    let again = served.json("/api/map", "id=2");
+    assert_eq!(again["times"], json!({"transient": 10.0, "window": 5.0}));
+    assert_eq!(again["x0"], json!([0.5, 1.0, 0.0]));
+    let command = again["command"].as_str().unwrap();
+    assert!(
+        command.contains("--transient 10 --window 5") && command.contains("--x0 0.5,1,0"),
+        "{command}"
+    );
+    is_its_command(&served, 2, command, &tmp.path().join("again"));
     let errors = browser.errors();
     assert!(errors.is_empty(), "console errors: {errors:?}");
     // A value the model refuses is said in words, and no map is made
@@ -1613,7 +1654,7 @@ fn the_page_in_chromium_moves_a_fixed_parameter_and_draws_an_orbit_diagram() {
         60,
     );
     assert_eq!(status, true);
-    assert_eq!(served.json("/api/status", "")["maps"], 2);
+    assert_eq!(served.json("/api/status", "")["maps"], 3);
     if let Some(dir) = &shots {
         browser.screenshot(&dir.join("explore-slider.png"));
     }

@@ -51,16 +51,10 @@ pub(crate) trait Browsed: Send + Sync {
     /// The command line that computes it.
     fn command(&self) -> String;
     /// A zoom of it over `x` by `y` (its axes' names, new ranges), with
-    /// the fixed parameters of `set` at new values (the page's sliders),
-    /// checked as the command line checks a sweep; `id` is this map's.
-    fn zoom(
-        &self,
-        x: Axis,
-        y: Axis,
-        set: &[(String, f64)],
-        id: usize,
-        workers: usize,
-    ) -> Result<Zoom>;
+    /// the settings of `again` changed (the page's sliders, its horizon
+    /// and start), checked as the command line checks a sweep; `id` is
+    /// this map's.
+    fn zoom(&self, x: Axis, y: Axis, again: &Again, id: usize, workers: usize) -> Result<Zoom>;
     /// The 1-D orbit diagram along `line` ([`line_json`]), computed as
     /// `slidemap bifurcation` computes one.
     fn line(&self, line: &Line) -> Result<Value>;
@@ -75,6 +69,15 @@ pub(crate) struct Line {
     pub to: [f64; 2],
     pub count: usize,
     pub var: usize,
+}
+
+/// What a zoom changes beside its axes: fixed parameters (`set`), the
+/// transient and window in time units, and the initial state.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub(crate) struct Again {
+    pub set: Vec<(String, f64)>,
+    pub times: Option<crate::study::setup::Times>,
+    pub x0: Option<Vec<f64>>,
 }
 
 /// The most points of a line the page computes.
@@ -696,6 +699,8 @@ impl Browsed for Held {
             "boundary": points_within(boundary, (x, y)),
             "fixed": self.fixed(),
             "states": STATES.map(|n| state_json(n, &strobe_label(n))),
+            "times": self.sweep().ensemble.times,
+            "x0": self.config.x0,
         })
     }
 
@@ -734,15 +739,9 @@ impl Browsed for Held {
         self.line_of(line)
     }
 
-    fn zoom(
-        &self,
-        x: Axis,
-        y: Axis,
-        set: &[(String, f64)],
-        id: usize,
-        workers: usize,
-    ) -> Result<Zoom> {
+    fn zoom(&self, x: Axis, y: Axis, again: &Again, id: usize, workers: usize) -> Result<Zoom> {
         let mut config = SweepConfig::of_map(&self.config, x, y);
+        let set = &again.set;
         for (name, _) in set {
             if !PARAM_NAMES.contains(&name.as_str()) {
                 return Err(Error::Conflict(format!(
@@ -752,6 +751,18 @@ impl Browsed for Held {
             }
         }
         settle(&mut config.ensemble.model.set, set);
+        if let Some(times) = again.times {
+            config.ensemble.times = times;
+        }
+        if let Some(x0) = &again.x0 {
+            config.ensemble.scheme.x0 = <[f64; 3]>::try_from(x0.as_slice()).map_err(|_| {
+                Error::setting(
+                    "x0",
+                    format!("{x0:?}"),
+                    "has 3 values, one a state (x1, x2, x3)",
+                )
+            })?;
+        }
 
         // The checks and size limits of `slidemap sweep`.
         config.check()?;

@@ -615,10 +615,14 @@ impl State {
         };
         let (x, y) = map.axes();
         let (x, y) = (axis(x, ("x0", "x1", "nx"))?, axis(y, ("y0", "y1", "ny"))?);
-        let set = settings(q, (&x.name, &y.name))?;
+        let again = maps::Again {
+            set: settings(q, (&x.name, &y.name))?,
+            times: horizon(q)?,
+            x0: start(q)?,
+        };
         // The checks and size limits of `slidemap sweep` first, then what
         // the page draws.
-        let zoom = map.zoom(x, y, &set, id, self.workers())?;
+        let zoom = map.zoom(x, y, &again, id, self.workers())?;
         let (x, y) = (number::<usize>(q, "nx")?, number::<usize>(q, "ny")?);
         for (n, count) in [("nx", x), ("ny", y)] {
             if count > MAX_ZOOM_SIDE {
@@ -816,6 +820,39 @@ fn settings(
             Ok((name, value))
         })
         .collect()
+}
+
+/// A zoom's new transient and window, in time units (`transient` and
+/// `window`, both or neither).
+fn horizon(
+    q: &[(String, String)],
+) -> std::result::Result<Option<crate::study::setup::Times>, Refusal> {
+    let has = |n: &str| q.iter().any(|(k, _)| k == n);
+    if !has("transient") && !has("window") {
+        return Ok(None);
+    }
+    let value = |name: &str| -> std::result::Result<f64, Refusal> {
+        let v = text(q, name)?;
+        crate::core::parse::number(v).map_err(|e| Refusal(400, format!("'{name}' {v}: {e}")))
+    };
+    Ok(Some(crate::study::setup::Times {
+        transient: value("transient")?,
+        window: value("window")?,
+    }))
+}
+
+/// A zoom's new initial state (`start`, its values joined by commas; `x0`
+/// is the zoom's first x).
+fn start(q: &[(String, String)]) -> std::result::Result<Option<Vec<f64>>, Refusal> {
+    let Some((_, v)) = q.iter().find(|(k, _)| k == "start") else {
+        return Ok(None);
+    };
+    v.split(',')
+        .map(|part| {
+            crate::core::parse::number(part).map_err(|e| Refusal(400, format!("'start' {v}: {e}")))
+        })
+        .collect::<std::result::Result<Vec<f64>, Refusal>>()
+        .map(Some)
 }
 
 /// A URL's path and its query's (name, value) pairs, decoded.

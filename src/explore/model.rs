@@ -5,7 +5,7 @@
 
 use super::maps::{
     axis_json, cell_index, figure_json, fixed_json, line_json, picture, points_within, settle,
-    shown, state_json, Browsed, Line, Zoom, EVENTS_SHOWN,
+    shown, state_json, Again, Browsed, Line, Zoom, EVENTS_SHOWN,
 };
 use crate::core::grid::Axis;
 use crate::core::system::{Clock, Scratch, Side};
@@ -182,6 +182,8 @@ impl Browsed for ModelHeld {
             "boundary": points_within(boundary, (&c.x, &c.y)),
             "model": {"id": self.map.system().id, "hash": self.map.system().hash},
             "fixed": self.fixed(),
+            "times": c.times,
+            "x0": self.map.x0,
             "states": self.map.system().states.iter().map(|q| state_json(&q.name, &q.label())).collect::<Vec<_>>(),
         })
     }
@@ -400,18 +402,17 @@ impl Browsed for ModelHeld {
         ))
     }
 
-    fn zoom(
-        &self,
-        x: Axis,
-        y: Axis,
-        set: &[(String, f64)],
-        id: usize,
-        workers: usize,
-    ) -> Result<Zoom> {
+    fn zoom(&self, x: Axis, y: Axis, again: &Again, id: usize, workers: usize) -> Result<Zoom> {
         let mut config = self.map.config.clone();
         config.x = x;
         config.y = y;
-        settle(&mut config.model.set, set);
+        settle(&mut config.model.set, &again.set);
+        if let Some(times) = again.times {
+            config.times = times;
+        }
+        if let Some(x0) = &again.x0 {
+            config.x0 = Some(config.model.start(Some(x0))?);
+        }
         // Unknown names and bad values refused as `--set` refuses them.
         config.model.params()?;
         config.check_axes()?;

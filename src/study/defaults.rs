@@ -16,7 +16,7 @@ pub const EVENT_CAP: u32 = crate::ensemble::DEFAULT_EVENT_CAP;
 /// `--backlash`: the paper's cubic fit.
 pub const BACKLASH: &str = "cubic";
 /// `--dt`: an autonomous model's fixed step.
-pub const DT: f64 = crate::study::model::DEFAULT_DT;
+pub const DT: f64 = 1e-3;
 /// `--rtol` and `--atol` of the reference integrator.
 pub const RTOL: f64 = 1e-10;
 pub const ATOL: f64 = 1e-12;

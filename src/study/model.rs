@@ -24,7 +24,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 /// Default time step of an autonomous model's ensemble, in its time units.
-pub const DEFAULT_DT: f64 = 1e-3;
+pub const DEFAULT_DT: f64 = crate::study::defaults::DT;
 
 /// The reference's relative tolerance in a model's bifurcation diagram.
 pub const BIFURCATION_RTOL: f64 = crate::study::defaults::RTOL;

@@ -535,9 +535,10 @@ async function zoom(a, b) {
   });
 }
 
-// The shown map swept again with fixed parameter `name` at `value` (its
-// own axes and cells).
-async function resweep(name, value) {
+// The shown map swept again (its own axes and cells) with the settings of
+// `changed`: a fixed parameter (`set: "NAME=VALUE"`), the transient and
+// window, or the initial state (`start`).
+async function resweep(changed) {
   if (state.run) {
     say(`zoom ${state.run.id} is still running; cancel it or wait for it`);
     drawFixed();
@@ -552,7 +553,7 @@ async function resweep(name, value) {
     y1: map.y.end,
     nx: map.x.count,
     ny: map.y.count,
-    set: `${name}=${value}`,
+    ...changed,
   });
 }
 
@@ -640,14 +641,26 @@ function drawFixed() {
       box.value = String(snap(Number(slider.value), f.hi - f.lo));
     });
     const changed = (v) => {
-      if (isFinite(v) && v !== f.value) resweep(f.name, v);
+      if (isFinite(v) && v !== f.value) resweep({ set: `${f.name}=${v}` });
     };
     slider.addEventListener("change", () => changed(snap(Number(slider.value), f.hi - f.lo)));
     box.addEventListener("change", () => changed(Number(box.value)));
     rows.push(name, slider, box);
   }
   $("fixed").replaceChildren(...rows);
-  $("fixed-panel").hidden = map.fixed.length === 0;
+  // The horizon and the start, swept again together.
+  $("transient").value = String(map.times.transient);
+  $("window").value = String(map.times.window);
+  $("x0").value = map.x0.join(",");
+}
+
+// The map again at the horizon and start the page's boxes give.
+function resweepHorizon() {
+  resweep({
+    transient: $("transient").value.trim(),
+    window: $("window").value.trim(),
+    start: $("x0").value.replace(/\s+/g, ""),
+  });
 }
 
 // The orbit diagram of the shown map along the segment `from`, `to` (in
@@ -877,6 +890,7 @@ function listen() {
     }
   });
   $("cancel").addEventListener("click", cancel);
+  $("again").addEventListener("click", resweepHorizon);
   for (const b of document.querySelectorAll("#exports button")) {
     b.addEventListener("click", () => exportAs(b.dataset.format));
   }

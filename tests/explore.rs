@@ -1641,6 +1641,14 @@ fn the_page_in_chromium_moves_a_fixed_parameter_and_draws_an_orbit_diagram() {
         "{command}"
     );
     is_its_command(&served, 2, command, &tmp.path().join("again"));
+    let crumb = browser.script("return document.querySelector('#crumbs button.here').textContent");
+    assert!(
+        crumb
+            .as_str()
+            .unwrap()
+            .ends_with("transient 10, window 5, x(0) = 0.5,1,0"),
+        "{crumb}"
+    );
     let errors = browser.errors();
     assert!(errors.is_empty(), "console errors: {errors:?}");
     // A value the model refuses is said in words, and no map is made

@@ -143,10 +143,15 @@ function drawTrail() {
       .filter((f) => first.fixed.some((g) => g.name === f.name && g.value !== f.value))
       .map((f) => `, ${f.symbol} = ${num(f.value)}`)
       .join("");
+    const horizon = ["transient", "window"]
+      .filter((n) => map.times[n] !== first.times[n])
+      .map((n) => `, ${n} ${num(map.times[n])}`)
+      .join("");
+    const start = map.x0.some((v, i) => v !== first.x0[i]) ? `, x(0) = ${map.x0.map(num).join(",")}` : "";
     b.textContent =
       k === 0
         ? `map (${map.x.count}\u00b2)`
-        : `${k}: ${map.x.symbol} ${num(map.x.start)}\u2013${num(map.x.end)}, ${map.y.symbol} ${num(map.y.start)}\u2013${num(map.y.end)}${moved}`;
+        : `${k}: ${map.x.symbol} ${num(map.x.start)}\u2013${num(map.x.end)}, ${map.y.symbol} ${num(map.y.start)}\u2013${num(map.y.end)}${moved}${horizon}${start}`;
     b.className = k === state.pos ? "here" : "";
     b.onclick = () => go(k);
     return b;

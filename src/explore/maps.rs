@@ -73,7 +73,7 @@ pub(crate) struct Line {
 
 /// What a zoom changes beside its axes: fixed parameters (`set`), the
 /// transient and window in time units, and the initial state.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone)]
 pub(crate) struct Again {
     pub set: Vec<(String, f64)>,
     pub times: Option<crate::study::setup::Times>,
@@ -433,13 +433,18 @@ impl Held {
     /// The view of observable `stem`: its figure's, or a column's on a
     /// continuous scale over its values.
     fn view(&self, stem: &str) -> Result<MapView> {
+        self.view_among(stem, self.figures())
+    }
+
+    /// [`Held::view`], the map's `figures` given.
+    fn view_among(&self, stem: &str, figures: Vec<MapView>) -> Result<MapView> {
         let missing = || Error::Conflict(format!("this map has no observable '{stem}'"));
         let (name, _) = self
             .shown
             .iter()
             .find(|s| s.0 == stem)
             .ok_or_else(missing)?;
-        if let Some(view) = self.figures().into_iter().find(|v| v.stem == stem) {
+        if let Some(view) = figures.into_iter().find(|v| v.stem == stem) {
             return Ok(view);
         }
         let values = self.numbers(name).ok_or_else(missing)?;
@@ -626,10 +631,11 @@ impl Held {
 
     /// Observable `stem`'s figure as `sweep` draws it, in `style`.
     fn figure_of(&self, stem: &str, style: &FigureStyle) -> Result<Vec<u8>> {
-        let view = self.view(stem)?;
         let sub = subtitle(self.grid(), self.config.backlash);
         // Its key as wide as `sweep` made it, beside the map's other figures.
-        let siblings = legend_names(self.figures().iter().map(|v| &v.scale));
+        let figures = self.figures();
+        let siblings = legend_names(figures.iter().map(|v| &v.scale));
+        let view = self.view_among(stem, figures)?;
         let figure = crate::io::plot::Heatmap {
             siblings,
             ..view.heatmap(self.grid(), &sub)

@@ -337,8 +337,14 @@ impl Browsed for ModelHeld {
     }
 
     fn figure(&self, stem: &str, style: &FigureStyle) -> Result<Vec<u8>> {
-        let view = self.view(stem)?;
-        encode(style, self.map.heatmap(view, &self.map.legend_names()))
+        // Its key as wide as `sweep` made it, beside the map's other figures.
+        let figures = self.map.figures();
+        let siblings = crate::io::plot::legend_names(figures.iter().map(|v| &v.scale));
+        let view = match figures.into_iter().find(|v| v.stem == stem) {
+            Some(view) => view,
+            None => self.view(stem)?,
+        };
+        encode(style, self.map.heatmap(view, &siblings))
             .map_err(|why| Error::Conflict(format!("the figure was not drawn: {why}")))
     }
 

@@ -695,10 +695,14 @@ impl HeatScale {
     ) -> Drawn {
         let (label, lo, hi) = match self {
             HeatScale::Categories(classes) => {
-                let entries: Vec<(Option<RGBColor>, Option<Mark>, &str)> = classes
+                let entries: Vec<(Swatch, &str)> = classes
                     .iter()
-                    .map(|c| (Some(c.colour), None, c.name.as_str()))
-                    .chain(marks.iter().map(|m| (None, Some(m.mark), m.name.as_str())))
+                    .map(|c| (Swatch::Colour(c.colour), c.name.as_str()))
+                    .chain(
+                        marks
+                            .iter()
+                            .map(|m| (Swatch::Mark(m.mark), m.name.as_str())),
+                    )
                     .collect();
                 // The type 8 pt, or smaller (to 5 pt) where the entries,
                 // wrapped, would run past the key's foot.
@@ -714,29 +718,32 @@ impl HeatScale {
                 };
                 let text = TextStyle::from((FONT, style.pt(points)).into_font());
                 let line = style.pt(points * 1.25) as i32;
-                let swatch = style.pt(8.0) as i32;
+                let swatch_side = style.pt(8.0) as i32;
                 let mut y = style.pt(16.0) as i32;
-                for (k, ((colour, shape, _), lines)) in entries.iter().zip(layout).enumerate() {
+                for (k, ((swatch, _), lines)) in entries.iter().zip(layout).enumerate() {
                     if k == classes.len() {
                         // The overlaid kinds after the classes, a gap between.
                         y += line / 2;
                     }
-                    match (colour, shape) {
-                        (Some(colour), _) => {
-                            let square = [(0, y), (swatch, y + swatch)];
+                    match swatch {
+                        Swatch::Colour(colour) => {
+                            let square = [(0, y), (swatch_side, y + swatch_side)];
                             side.draw(&Rectangle::new(square, colour.filled()))
                                 .map_err(err)?;
                             side.draw(&Rectangle::new(square, BLACK)).map_err(err)?;
                         }
-                        (None, Some(shape)) => {
+                        Swatch::Mark(shape) => {
                             let r = mark_radius(style);
-                            mark(side, (swatch / 2, y + swatch / 2), *shape, r)?;
+                            mark(side, (swatch_side / 2, y + swatch_side / 2), *shape, r)?;
                         }
-                        (None, None) => {}
                     }
                     for l in lines {
-                        side.draw(&Text::new(l, (swatch + swatch / 2, y), text.clone()))
-                            .map_err(err)?;
+                        side.draw(&Text::new(
+                            l,
+                            (swatch_side + swatch_side / 2, y),
+                            text.clone(),
+                        ))
+                        .map_err(err)?;
                         y += line;
                     }
                     y += line / 3;
@@ -804,6 +811,14 @@ pub(crate) enum Mark {
     Ring,
     Triangle,
     Cross,
+}
+
+/// What stands before a legend entry: a class's colour, or an overlaid
+/// kind's mark.
+#[derive(Debug, Clone, Copy)]
+enum Swatch {
+    Colour(RGBColor),
+    Mark(Mark),
 }
 
 /// Overlaid points of one kind, named in the key under its classes.
@@ -917,7 +932,7 @@ fn legend_lines<DB: DrawingBackend>(
     side: &DrawingArea<DB, Shift>,
     style: &FigureStyle,
     points: f64,
-    entries: &[(Option<RGBColor>, Option<Mark>, &str)],
+    entries: &[(Swatch, &str)],
 ) -> Result<(Vec<Vec<String>>, i32), DrawError> {
     let text = TextStyle::from((FONT, style.pt(points)).into_font());
     let swatch = style.pt(8.0) as i32;
@@ -928,7 +943,7 @@ fn legend_lines<DB: DrawingBackend>(
     };
     let mut height = 0;
     let mut out = Vec::with_capacity(entries.len());
-    for (_, _, name) in entries {
+    for (_, name) in entries {
         let lines = wrapped(name, &fits)?;
         height += line * lines.len() as i32 + line / 3;
         out.push(lines);

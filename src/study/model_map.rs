@@ -417,7 +417,7 @@ impl ModelMapped {
 
     /// A view's figure: its heatmap over the map's axes, labelled with
     /// the model's symbols and units, its key as wide as `siblings` (the
-    /// legends of the map's figures, [`ModelMapped::legend_names`]) need.
+    /// legends of the map's figures, [`plot::legend_names`]) need.
     pub(crate) fn heatmap(&self, view: ModelView, siblings: &[String]) -> Heatmap {
         let c = &self.config;
         let axis = |a: &Axis| HeatAxis::of(a, Some(c.model.label(&a.name)));
@@ -431,11 +431,6 @@ impl ModelMapped {
             overlay: Vec::new(),
             siblings: siblings.to_vec(),
         }
-    }
-
-    /// Every legend entry of the map's figures.
-    pub(crate) fn legend_names(&self) -> Vec<String> {
-        plot::legend_names(self.figures().iter().map(|v| &v.scale))
     }
 
     /// The figures' subtitle: the model and the precision.

@@ -598,7 +598,11 @@ impl Browser {
             "document.getElementById('resolution').innerHTML = '<option>{side}</option>';"
         ));
         let (a, b) = (self.centre(from), self.centre(to));
-        let a = (a.0 - beyond, a.1 + beyond);
+        self.press_drag((a.0 - beyond, a.1 + beyond), b);
+    }
+
+    /// The pointer pressed at viewport pixel `a`, moved to `b` and let go.
+    fn press_drag(&self, a: (i64, i64), b: (i64, i64)) {
         self.pointer(vec![
             json!({"type": "pointerMove", "duration": 0, "origin": "viewport", "x": a.0, "y": a.1}),
             json!({"type": "pointerDown", "button": 0}),
@@ -1354,19 +1358,24 @@ fn the_page_in_chromium_browses_a_model_files_map() {
     );
     browser.wait("document.body.dataset.drawn === '2:regime'", 300);
     let moved = served.json("/api/map", "id=2");
-    let gamma = moved["fixed"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|f| f["name"] == "gamma")
-        .unwrap()
-        .clone();
+    let gamma = fixed(&moved, "gamma");
     assert_eq!(gamma["value"], 2.0);
     assert_eq!(gamma["symbol"], "γ");
     let command = moved["command"].as_str().unwrap();
     assert!(command.contains("--set gamma=2"), "{command}");
     let errors = browser.errors();
     assert!(errors.is_empty(), "console errors: {errors:?}");
+}
+
+/// The fixed parameter `name` of a map's description, as its slider has it.
+fn fixed(map: &Value, name: &str) -> Value {
+    map["fixed"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|f| f["name"] == name)
+        .unwrap_or_else(|| panic!("no fixed {name}: {map}"))
+        .clone()
 }
 
 /// Map `id` of `served`, exported as Parquet, holds the values that
@@ -1416,12 +1425,7 @@ fn the_page_in_chromium_moves_a_fixed_parameter_and_draws_an_orbit_diagram() {
     );
     let row = ny / 2;
     let (a, b) = (browser.centre((1, row)), browser.centre((nx - 2, row)));
-    browser.pointer(vec![
-        json!({"type": "pointerMove", "duration": 0, "origin": "viewport", "x": a.0, "y": a.1}),
-        json!({"type": "pointerDown", "button": 0}),
-        json!({"type": "pointerMove", "duration": 200, "origin": "viewport", "x": b.0, "y": b.1}),
-        json!({"type": "pointerUp", "button": 0}),
-    ]);
+    browser.press_drag(a, b);
     browser.wait("document.getElementById('orbit').dataset.drawn", 120);
     let line = browser.script("return window.slidemap.line.data");
     let (from, to) = (&line["from"], &line["to"]);
@@ -1542,12 +1546,7 @@ fn the_page_in_chromium_moves_a_fixed_parameter_and_draws_an_orbit_diagram() {
     // Place s along the line is drawn at this pixel.
     let at = |s: f64| (left + (s + pad) / (1.0 + 2.0 * pad) * width).round() as i64;
     let first = browser.script("return document.getElementById('orbit').dataset.drawn");
-    browser.pointer(vec![
-        json!({"type": "pointerMove", "duration": 0, "origin": "viewport", "x": at(0.25), "y": top as i64}),
-        json!({"type": "pointerDown", "button": 0}),
-        json!({"type": "pointerMove", "duration": 200, "origin": "viewport", "x": at(0.75), "y": top as i64}),
-        json!({"type": "pointerUp", "button": 0}),
-    ]);
+    browser.press_drag((at(0.25), top as i64), (at(0.75), top as i64));
     browser.wait(
         &format!("document.getElementById('orbit').dataset.drawn !== {first}"),
         120,
@@ -1578,14 +1577,7 @@ fn the_page_in_chromium_moves_a_fixed_parameter_and_draws_an_orbit_diagram() {
     );
 
     // A fixed parameter's slider: f₁ moved to a value on the slider's scale.
-    let fixed = served.json("/api/map", "id=0")["fixed"].clone();
-    let f1 = fixed
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|f| f["name"] == "f1")
-        .unwrap()
-        .clone();
+    let f1 = fixed(&served.json("/api/map", "id=0"), "f1");
     assert_eq!(f1["value"].as_f64(), Some(slidemap::Params::default().f1));
     let moved = 0.6 * f1["hi"].as_f64().unwrap();
     browser.script(&format!(
@@ -1595,14 +1587,7 @@ fn the_page_in_chromium_moves_a_fixed_parameter_and_draws_an_orbit_diagram() {
     ));
     browser.wait("document.body.dataset.drawn === '1:duty'", 300);
     let resweep = served.json("/api/map", "id=1");
-    let now = resweep["fixed"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|f| f["name"] == "f1")
-        .unwrap()["value"]
-        .as_f64()
-        .unwrap();
+    let now = fixed(&resweep, "f1")["value"].as_f64().unwrap();
     let shown: f64 = browser
         .script("return document.querySelector('#fixed input[type=number][data-name=f1]').value")
         .as_str()

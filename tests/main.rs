@@ -11,6 +11,7 @@ mod common;
 mod bindings;
 mod boundary;
 mod cli;
+mod disassembly;
 mod docs;
 mod explore;
 mod figures;

@@ -7,6 +7,7 @@
 
 pub mod fields;
 pub mod grid;
+pub(crate) mod lanes;
 pub mod model;
 pub mod observe;
 pub mod parse;

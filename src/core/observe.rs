@@ -2,6 +2,7 @@
 //! to measure them: the transient/window horizon, the one tally, the
 //! stroboscopic period detector and the regime classification.
 
+use crate::core::lanes::update_lanes;
 use crate::core::real::Real;
 pub use crate::core::spectrum::{Dynamics, Lyapunov, LAMBDA_ZERO};
 use serde::Serialize;
@@ -433,14 +434,8 @@ impl<R: Real, const L: usize> Tally<R, L> {
     /// Lane `l` spent a whole step in one mode (stuck or not).
     #[inline(always)]
     pub(crate) fn whole_step(&mut self, l: usize, stuck: bool) {
-        self.whole_step_if(l, true, stuck);
-    }
-
-    /// [`Tally::whole_step`] where `taken` (branch-free, for masked lanes).
-    #[inline(always)]
-    pub(crate) fn whole_step_if(&mut self, l: usize, taken: bool, stuck: bool) {
-        self.stick_steps[l] += (taken && stuck) as u32;
-        self.ever_free[l] |= taken && !stuck;
+        self.stick_steps[l] += stuck as u32;
+        self.ever_free[l] |= !stuck;
     }
 
     /// Lane `l` spent `part` of its clock sticking.
@@ -467,6 +462,33 @@ impl<R: Real, const L: usize> Tally<R, L> {
     #[inline(always)]
     pub(crate) fn flag(&mut self, l: usize, bits: u32) {
         self.flags[l] |= bits;
+    }
+
+    /// [`Tally::whole_step`] on the lanes `taken` marks, as whole vectors.
+    #[inline(always)]
+    pub(crate) fn whole_steps_if(&mut self, taken: &[bool; L], stuck: &[bool; L]) {
+        update_lanes(&mut self.stick_steps, |l, n| {
+            n + (taken[l] && stuck[l]) as u32
+        });
+        update_lanes(&mut self.ever_free, |l, f| f | (taken[l] && !stuck[l]));
+    }
+
+    /// Sets [`Flags`] bits on the lanes `on` marks.
+    #[inline(always)]
+    pub(crate) fn flag_lanes(&mut self, on: &[bool; L], bits: u32) {
+        update_lanes(&mut self.flags, |l, f| if on[l] { f | bits } else { f });
+    }
+
+    /// Widens every lane's extrema to take in its state, with `x` the
+    /// states as structure-of-arrays.
+    #[inline(always)]
+    pub(crate) fn extrema_lanes(&mut self, x: &[[R; L]; 3]) {
+        update_lanes(&mut self.x1_min, |l, m| m.min(x[0][l]));
+        update_lanes(&mut self.x1_max, |l, m| m.max(x[0][l]));
+        update_lanes(&mut self.x2_min, |l, m| m.min(x[1][l]));
+        update_lanes(&mut self.x2_max, |l, m| m.max(x[1][l]));
+        update_lanes(&mut self.x3_min, |l, m| m.min(x[2][l]));
+        update_lanes(&mut self.x3_max, |l, m| m.max(x[2][l]));
     }
 
     /// Widens lane `l`'s extrema to take in the state `x`.

@@ -15,12 +15,13 @@
 
 use super::record::{LaneRecord, LaneSink};
 use super::scheme::{
-    initial_sign, kink_free, mode_holds, rk4, runaway, switched_lanes, NoSink, PhaseTable,
-    StepPhase, SwitchLanes,
+    initial_sign, kink_free, mode_holds, rk4_lanes, runaway, switched_lanes, Dense, NoSink,
+    PhaseTable, StepPhase, SwitchLanes,
 };
 use super::tangent::{lane_basis, segment_lanes, set_lane_basis, BasisLanes, TangentSink};
 use super::BackendError;
 use super::{Backend, Job, Outcome, Precision, Tile};
+use crate::core::lanes::{blend_lanes, update_lanes};
 use crate::core::model::{Backlash, BacklashLaw, CoeffLanes, Coeffs, Cubic, Deadzone};
 use crate::core::observe::{Flags, PeriodDetector, Tally};
 use crate::core::progress::Progress;
@@ -392,6 +393,21 @@ struct PlainSteps<R, const L: usize> {
     mid: [[R; L]; 3],
 }
 
+impl<R: Real, const L: usize> PlainSteps<R, L> {
+    /// Lane `l`'s dense output, of its step of length `h[l]` from `x`.
+    #[inline(always)]
+    fn dense(&self, x: &[[R; L]; 3], h: &[R; L], l: usize) -> Dense<R> {
+        let lane = |a: &[[R; L]; 3]| [a[0][l], a[1][l], a[2][l]];
+        Dense {
+            x: lane(x),
+            k1: lane(&self.stages[0]),
+            k23: lane(&self.stages[1]),
+            k4: lane(&self.stages[2]),
+            dt: h[l],
+        }
+    }
+}
+
 // Lanes are indexed explicitly: that is the structure-of-arrays layout.
 #[allow(clippy::needless_range_loop)]
 #[inline(always)]
@@ -416,23 +432,17 @@ fn run_block<R: Real, B: BacklashLaw, const LYAP: bool, const L: usize>(
         // Whether every lane's step holds, reduced in the lane loop (a
         // reduction over the bool array after it costs a store and reloads).
         let mut all_hold = true;
+        rk4_lanes::<R, B, L>(&c, &b.x, &b.s, h, f, &mut plain.y, &mut plain.stages);
         for l in 0..L {
-            let cl = c.lane(l);
-            let x = [b.x[0][l], b.x[1][l], b.x[2][l]];
-            let (yl, dl) = rk4::<R, B>(&cl, x, b.s[l], h[l], f);
+            let yl = [plain.y[0][l], plain.y[1][l], plain.y[2][l]];
             if LYAP {
-                let m = dl.state(R::HALF).0;
+                let m = plain.dense(&b.x, h, l).state(R::HALF).0;
                 for i in 0..3 {
                     plain.mid[i][l] = m[i];
                 }
             }
-            for i in 0..3 {
-                plain.y[i][l] = yl[i];
-                plain.stages[0][i][l] = dl.k1[i];
-                plain.stages[1][i][l] = dl.k23[i];
-                plain.stages[2][i][l] = dl.k4[i];
-            }
-            holds[l] = mode_holds::<R, B>(&cl, yl, b.s[l]) && kink_free::<R, B>(x[0], yl[0]);
+            holds[l] =
+                mode_holds::<R, B>(&c.lane(l), yl, b.s[l]) & kink_free::<R, B>(b.x[0][l], yl[0]);
             all_hold &= holds[l];
         }
         if LYAP {
@@ -459,9 +469,7 @@ fn run_block<R: Real, B: BacklashLaw, const LYAP: bool, const L: usize>(
         }
         b.park_diverged::<LYAP>(lanes);
         if in_window {
-            for l in 0..L {
-                b.tally.extrema(l, [b.x[0][l], b.x[1][l], b.x[2][l]]);
-            }
+            b.tally.extrema_lanes(&b.x);
         }
         kp += 1;
         if kp == shared.n as usize {
@@ -534,19 +542,12 @@ impl<R: Real, const L: usize> Block<R, L> {
         records: Option<&mut [LaneRecord<R>; L]>,
     ) {
         let in_window = at.in_window;
-        for l in 0..L {
-            for i in 0..3 {
-                self.x[i][l] = if holds[l] {
-                    plain.y[i][l]
-                } else {
-                    self.x[i][l]
-                };
-            }
+        for i in 0..3 {
+            blend_lanes(&mut self.x[i], holds, &plain.y[i]);
         }
         if in_window {
-            for l in 0..L {
-                self.tally.whole_step_if(l, holds[l], self.s[l] == R::ZERO);
-            }
+            let stuck = self.s.map(|s| s == R::ZERO);
+            self.tally.whole_steps_if(holds, &stuck);
         }
         let mut sw = SwitchLanes {
             x: self.x,
@@ -610,17 +611,27 @@ impl<R: Real, const L: usize> Block<R, L> {
     /// every step.
     #[inline(always)]
     fn park_diverged<const LYAP: bool>(&mut self, lanes: &Lanes<R, L>) {
+        let mut ran = [false; L];
+        let mut any = false;
         for l in 0..L {
-            if runaway([self.x[0][l], self.x[1][l], self.x[2][l]]) {
-                self.tally.flag(l, Flags::DIVERGED);
-                for i in 0..3 {
-                    self.x[i][l] = lanes.x0[l][i];
-                }
-                self.s[l] = R::ONE;
-                if LYAP {
-                    self.tangent[l] = Tangent::default();
-                    set_lane_basis(&mut self.basis, l, &self.tangent[l].basis);
-                }
+            ran[l] = runaway([self.x[0][l], self.x[1][l], self.x[2][l]]);
+            any |= ran[l];
+        }
+        if !any {
+            return;
+        }
+        self.tally.flag_lanes(&ran, Flags::DIVERGED);
+        for i in 0..3 {
+            update_lanes(
+                &mut self.x[i],
+                |l, x| if ran[l] { lanes.x0[l][i] } else { x },
+            );
+        }
+        update_lanes(&mut self.s, |l, s| if ran[l] { R::ONE } else { s });
+        if LYAP {
+            for l in (0..L).filter(|&l| ran[l]) {
+                self.tangent[l] = Tangent::default();
+                set_lane_basis(&mut self.basis, l, &self.tangent[l].basis);
             }
         }
     }

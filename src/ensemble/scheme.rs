@@ -18,6 +18,7 @@
 //! instead of two, and one instruction on CPUs with FMA. Slips and event
 //! functions, whose signs decide modes on Sigma, keep a product and a sum.
 
+use crate::core::lanes::{blend_lanes, snapshot};
 use crate::core::model::{self, BacklashLaw, CoeffLanes, Coeffs, Mode};
 use crate::core::observe::{Tally, RUNAWAY};
 use crate::core::real::Real;
@@ -128,36 +129,27 @@ pub fn rk4<R: Real, B: BacklashLaw>(
 ) -> ([R; 3], Dense<R>) {
     let hh = h * R::HALF;
     let k1 = model::field::<R, B>(c, x, s, f[0]);
-    let k2 = model::field::<R, B>(
-        c,
-        [
-            hh.mul_add(k1[0], x[0]),
-            hh.mul_add(k1[1], x[1]),
-            hh.mul_add(k1[2], x[2]),
-        ],
-        s,
-        f[1],
-    );
-    let k3 = model::field::<R, B>(
-        c,
-        [
-            hh.mul_add(k2[0], x[0]),
-            hh.mul_add(k2[1], x[1]),
-            hh.mul_add(k2[2], x[2]),
-        ],
-        s,
-        f[1],
-    );
-    let k4 = model::field::<R, B>(
-        c,
-        [
-            h.mul_add(k3[0], x[0]),
-            h.mul_add(k3[1], x[1]),
-            h.mul_add(k3[2], x[2]),
-        ],
-        s,
-        f[2],
-    );
+    let k2 = model::field::<R, B>(c, stage_point(hh, k1, x), s, f[1]);
+    let k3 = model::field::<R, B>(c, stage_point(hh, k2, x), s, f[1]);
+    let k4 = model::field::<R, B>(c, stage_point(h, k3, x), s, f[2]);
+    rk4_end(x, h, [k1, k2, k3, k4])
+}
+
+/// Where an RK4 stage takes the field: x + a k, one fused multiply-add a
+/// component.
+#[inline(always)]
+fn stage_point<R: Real>(a: R, k: [R; 3], x: [R; 3]) -> [R; 3] {
+    [
+        a.mul_add(k[0], x[0]),
+        a.mul_add(k[1], x[1]),
+        a.mul_add(k[2], x[2]),
+    ]
+}
+
+/// The end of an RK4 step of length h from x, and its dense output, from
+/// its four stages.
+#[inline(always)]
+fn rk4_end<R: Real>(x: [R; 3], h: R, [k1, k2, k3, k4]: [[R; 3]; 4]) -> ([R; 3], Dense<R>) {
     let h6 = h / R::from_f64(6.0);
     let mut y = x;
     let mut k23 = k2;
@@ -175,6 +167,55 @@ pub fn rk4<R: Real, B: BacklashLaw>(
             dt: h,
         },
     )
+}
+
+/// [`rk4`] on every lane of a block (states `x` and modes `s` as
+/// structure-of-arrays), stage by stage: each stage is one loop over the
+/// lanes, so that the block's vectors run their chains of dependent
+/// operations side by side, where one vector's chain alone waits on
+/// latency. Each lane gets the bits of its own [`rk4`]: its end `y`, and
+/// its stages k1, k2 + k3 and k4 (for its dense output) in `stages`.
+// Lanes are indexed explicitly: that is the structure-of-arrays layout.
+#[allow(clippy::needless_range_loop)]
+#[inline(always)]
+pub(crate) fn rk4_lanes<R: Real, B: BacklashLaw, const L: usize>(
+    c: &CoeffLanes<R, L>,
+    x: &[[R; L]; 3],
+    s: &[R; L],
+    h: &[R; L],
+    f: [R; 3],
+    y: &mut [[R; L]; 3],
+    stages: &mut [[[R; L]; 3]; 3],
+) {
+    let lane = SwitchLanes::<R, L>::lane;
+    let mut k = [[[R::ZERO; L]; 3]; 4];
+    for l in 0..L {
+        let kl = model::field::<R, B>(&c.lane(l), lane(x, l), s[l], f[0]);
+        for i in 0..3 {
+            k[0][i][l] = kl[i];
+        }
+    }
+    // Stages 2 to 4: from x + h/2 k1, x + h/2 k2 and x + h k3.
+    for stage in 1..4 {
+        for l in 0..L {
+            let a = if stage == 3 { h[l] } else { h[l] * R::HALF };
+            let p = stage_point(a, lane(&k[stage - 1], l), lane(x, l));
+            let kl = model::field::<R, B>(&c.lane(l), p, s[l], f[stage.div_ceil(2)]);
+            for i in 0..3 {
+                k[stage][i][l] = kl[i];
+            }
+        }
+    }
+    for l in 0..L {
+        let ks = [0, 1, 2, 3].map(|j| lane(&k[j], l));
+        let (yl, d) = rk4_end(lane(x, l), h[l], ks);
+        for i in 0..3 {
+            y[i][l] = yl[i];
+            stages[0][i][l] = d.k1[i];
+            stages[1][i][l] = d.k23[i];
+            stages[2][i][l] = d.k4[i];
+        }
+    }
 }
 
 /// RK4 over the part [u, u + du] of step k (fractions of the step h).
@@ -796,6 +837,8 @@ impl<R: Real, const L: usize> Round<R, L> {
         let mut ends = [false; L];
         let mut holds = [false; L];
         let mut kink = [None; L];
+        // A snapshot, for plain stores (see `apply_rule`).
+        let (cap_hit, stick_fraction, free) = snapshot((st.cap_hit, st.stick_fraction, st.free));
         for l in 0..L {
             let cl = c.lane(l);
             let (x, y, s) = (lane(&st.x, l), lane(&st.y, l), st.s[l]);
@@ -804,27 +847,26 @@ impl<R: Real, const L: usize> Round<R, L> {
             let calm = holds[l] && kink[l].is_none();
             let done = st.active[l] && (calm || st.events[l] >= event_cap);
             ends[l] = done;
-            st.cap_hit[l] |= done && !calm;
+            st.cap_hit[l] = cap_hit[l] | (done && !calm);
             let stuck = s == R::ZERO;
-            st.stick_fraction[l] += if done && stuck {
-                R::ONE - st.u[l]
-            } else {
-                R::ZERO
-            };
-            st.free[l] |= done && !stuck;
+            st.stick_fraction[l] = stick_fraction[l]
+                + if done && stuck {
+                    R::ONE - st.u[l]
+                } else {
+                    R::ZERO
+                };
+            st.free[l] = free[l] | (done && !stuck);
             meets[l] = st.active[l] && !done;
-            st.active[l] = meets[l];
         }
+        st.active = meets;
         for l in (0..L).filter(|&l| ends[l]) {
             // The last piece of the step: the whole sub-step.
             let d = st.dense(l);
             let xs = [d.x, d.state(R::HALF).0, lane(&st.y, l)];
             sinks[l].piece::<B>(&c.lane(l), st.s[l], xs, d.dt);
         }
-        for l in 0..L {
-            for i in 0..3 {
-                st.x[i][l] = if ends[l] { st.y[i][l] } else { st.x[i][l] };
-            }
+        for i in 0..3 {
+            blend_lanes(&mut st.x[i], &ends, &st.y[i]);
         }
         let zero = EventForm {
             w: [R::ZERO; 3],
@@ -884,12 +926,14 @@ impl<R: Real, const L: usize> Round<R, L> {
             let mut p = R::HALF;
             let mut found = [false; L];
             for _ in 0..DEPARTURE_PROBES {
+                // A snapshot, for plain stores (see `apply_rule`).
+                let (lo0, glo0, found0) = snapshot((lo, glo, found));
                 for l in 0..L {
                     let gp = self.form[l].value::<B>(st.dense(l).state(p).0);
-                    let here = departs[l] && !found[l] && st.s[l] * gp < R::ZERO;
-                    lo[l] = if here { p } else { lo[l] };
-                    glo[l] = if here { gp } else { glo[l] };
-                    found[l] |= here;
+                    let here = departs[l] & !found0[l] & (st.s[l] * gp < R::ZERO);
+                    lo[l] = if here { p } else { lo0[l] };
+                    glo[l] = if here { gp } else { glo0[l] };
+                    found[l] = found0[l] | here;
                 }
                 p = p * R::HALF;
             }
@@ -984,18 +1028,25 @@ impl<R: Real, const L: usize> Round<R, L> {
     ) {
         let lane = SwitchLanes::<R, L>::lane;
         let end = R::from_f64(4.0) * R::EPSILON;
-        let before = st.s;
+        // The values lanes without an event keep, read as a snapshot: a
+        // lane loop that writes back what it read makes masked stores (see
+        // `core::lanes`).
+        let (before, x0, u0, active) = snapshot((st.s, st.x, st.u, st.active));
+        let (stick_fraction, free, events) = snapshot((st.stick_fraction, st.free, st.events));
+        let (arrivals, stick_entries, crossings) =
+            snapshot((st.arrivals, st.stick_entries, st.crossings));
         let mut arrives = [false; L];
         let mut on_kink = [false; L];
         for l in 0..L {
             let m = self.meets[l];
             let cl = c.lane(l);
-            let s = st.s[l];
+            let s = before[l];
             let mut x = lane(&self.z, l);
-            let u = st.u[l] + self.theta[l];
+            let u = u0[l] + self.theta[l];
             let stuck = s == R::ZERO;
-            st.stick_fraction[l] += if m && stuck { self.theta[l] } else { R::ZERO };
-            st.free[l] |= m && !stuck;
+            st.stick_fraction[l] =
+                stick_fraction[l] + if m && stuck { self.theta[l] } else { R::ZERO };
+            st.free[l] = free[l] | (m && !stuck);
             let which = self.which[l];
             let (hi, lo) = (which == EventFn::KinkHi, which == EventFn::KinkLo);
             on_kink[l] = hi || lo;
@@ -1028,17 +1079,17 @@ impl<R: Real, const L: usize> Round<R, L> {
             } else {
                 exit_sign
             };
-            let arrived = m && arrives[l];
-            st.arrivals[l] += arrived as u32;
-            st.stick_entries[l] += (arrived && next == R::ZERO) as u32;
-            st.crossings[l] += (arrived && next != R::ZERO && next != s) as u32;
+            let arrived = m & arrives[l];
+            st.arrivals[l] = arrivals[l] + arrived as u32;
+            st.stick_entries[l] = stick_entries[l] + (arrived & (next == R::ZERO)) as u32;
+            st.crossings[l] = crossings[l] + (arrived & (next != R::ZERO) & (next != s)) as u32;
             for i in 0..3 {
-                st.x[i][l] = if m { x[i] } else { st.x[i][l] };
+                st.x[i][l] = if m { x[i] } else { x0[i][l] };
             }
             st.s[l] = if m { next } else { s };
-            st.u[l] = if m { u } else { st.u[l] };
-            st.events[l] += m as u32;
-            st.active[l] = if m { R::ONE - u > end } else { st.active[l] };
+            st.u[l] = if m { u } else { u0[l] };
+            st.events[l] = events[l] + m as u32;
+            st.active[l] = if m { R::ONE - u > end } else { active[l] };
         }
         for l in (0..L).filter(|&l| self.meets[l]) {
             sinks[l].event();

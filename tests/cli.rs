@@ -305,6 +305,21 @@ fn bench_reports_throughput_per_backend() {
         assert!(cpu > 0.0 && cpu <= cores * wall + 0.02, "{r}");
         let rate = r["instance_steps_per_cpu_second"].as_f64().unwrap();
         assert!((rate * cpu / steps - 1.0).abs() < 1e-9, "{r}");
+        // The share of the FMA peak is the rate times the step's flops over
+        // the peak, which is its pipes' flops a cycle at a measured clock.
+        let flops = r["flops_per_instance_step"].as_f64().unwrap();
+        let peak = &r["fma_peak"];
+        let (per_cycle, mhz) = (
+            peak["flops_per_cycle"].as_f64().unwrap(),
+            peak["mhz"].as_f64().unwrap(),
+        );
+        assert!((200.0..10_000.0).contains(&mhz), "{r}");
+        let share = r["fma_peak_share"].as_f64().unwrap();
+        assert!(
+            (share * per_cycle * mhz * 1e6 / (rate * flops) - 1.0).abs() < 1e-9,
+            "{r}"
+        );
+        assert!(share > 0.0 && share < 1.0, "{r}");
     }
 }
 

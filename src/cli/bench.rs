@@ -71,8 +71,8 @@ pub fn run(mut a: BenchArgs) -> Result<()> {
             r.instances, r.steps, r.periods, r.steps_per_period
         );
         println!(
-            "{:<15} {:>10} {:>16} {:>18}  device",
-            "backend", "seconds", "inst-steps/s", "inst-steps/CPU-s"
+            "{:<15} {:>10} {:>16} {:>18} {:>9}  device",
+            "backend", "seconds", "inst-steps/s", "inst-steps/CPU-s", "FMA peak"
         );
         for row in &r.rows {
             let plain = r
@@ -87,14 +87,16 @@ pub fn run(mut a: BenchArgs) -> Result<()> {
             };
             let label = format!("{}{}", row.backend, if row.lyapunov { "+lyap" } else { "" });
             println!(
-                "{:<15} {:>10.3} {:>16.3e} {:>18.3e}  {}{cost}",
+                "{:<15} {:>10.3} {:>16.3e} {:>18.3e} {:>9}  {}{cost}",
                 label,
                 row.seconds,
                 row.instance_steps_per_second,
                 row.instance_steps_per_cpu_second,
+                super::model::peak_column(row.peak.as_ref()),
                 row.device
             );
         }
+        super::model::peak_note(r.rows.iter().filter_map(|r| r.peak.as_ref()));
         if let Some(s) = r.pipeline_seconds {
             println!("pipeline creation (excluded above): {s:.3} s");
         }

@@ -16,6 +16,7 @@ use clap::Args;
 use slidemap::core::parse;
 use slidemap::core::system::{wgsl, Clock, Side, System, SHIPPED};
 use slidemap::ensemble::BackendChoice;
+use slidemap::study::bench::PeakShare;
 use slidemap::study::model::{
     self, ModelBifurcationConfig, ModelBoundaryConfig, ModelMapConfig, ModelSetup,
     ModelTraceConfig, DEFAULT_DT,
@@ -419,21 +420,44 @@ pub fn bench(a: &BenchArgs, model: System) -> Result<()> {
             r.instances, r.instance_steps
         );
         println!(
-            "{:<14} {:>10} {:>10} {:>16} {:>18}  device",
-            "backend", "pipeline", "seconds", "instance-steps/s", "inst-steps/CPU-s"
+            "{:<14} {:>10} {:>10} {:>16} {:>18} {:>9}  device",
+            "backend", "pipeline", "seconds", "instance-steps/s", "inst-steps/CPU-s", "FMA peak"
         );
         for row in &r.rows {
             println!(
-                "{:<14} {:>10.3} {:>10.3} {:>16.3e} {:>18.3e}  {}",
+                "{:<14} {:>10.3} {:>10.3} {:>16.3e} {:>18.3e} {:>9}  {}",
                 row.backend,
                 row.pipeline_seconds,
                 row.seconds,
                 row.instance_steps_per_second,
                 row.instance_steps_per_cpu_second,
+                peak_column(row.peak.as_ref()),
                 row.device
             );
         }
+        peak_note(r.rows.iter().filter_map(|r| r.peak.as_ref()));
     })
+}
+
+/// A bench row's share of the FMA peak as a table column ("-" where none).
+pub(super) fn peak_column(peak: Option<&PeakShare>) -> String {
+    peak.map_or("-".into(), |p| format!("{:.1} %", 100.0 * p.fma_peak_share))
+}
+
+/// What the FMA-peak column counted, once per precision it has.
+pub(super) fn peak_note<'a>(peaks: impl Iterator<Item = &'a PeakShare>) {
+    let mut said = Vec::new();
+    for p in peaks {
+        if !said.contains(&p.fma_peak.basis) {
+            println!(
+                "FMA peak: {} flops a plain step (an FMA two), of one core's {:.1} GFLOP/s ({})",
+                p.flops_per_instance_step,
+                p.fma_peak.flops() * 1e-9,
+                p.fma_peak.basis
+            );
+            said.push(p.fma_peak.basis.clone());
+        }
+    }
 }
 
 /// `slidemap boundary --model FILE --param ...`.

@@ -215,6 +215,107 @@ pub(crate) fn simd_level() -> &'static str {
     simd().name()
 }
 
+/// One core's FMA peak for the copy the block loop runs, and what it
+/// assumes.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct FmaPeak {
+    /// Floating-point operations a cycle (an FMA two).
+    pub flops_per_cycle: f64,
+    /// The clock: measured on x86-64 ([`measured_mhz`]), elsewhere
+    /// /proc/cpuinfo's "cpu MHz".
+    pub mhz: f64,
+    /// How the peak was made, in words.
+    pub basis: String,
+}
+
+impl FmaPeak {
+    /// The peak in operations a second.
+    pub fn flops(&self) -> f64 {
+        self.flops_per_cycle * self.mhz * 1e6
+    }
+}
+
+/// This CPU's [`FmaPeak`] for one core in `precision`, as the copy the
+/// block loop runs uses it: two FMA pipes a core, each as wide as the
+/// copy's vectors (AVX-512 512 bits, AVX2 256), except that AMD's Zen 4
+/// (family 0x19) runs AVX-512 on 256-bit pipes; the baseline copy has no
+/// FMA (SSE2, a multiply and an add pipe of 128 bits). None where the
+/// clock is not known.
+pub fn fma_peak(precision: Precision) -> Option<FmaPeak> {
+    let info = std::fs::read_to_string("/proc/cpuinfo").ok()?;
+    let field = |key: &str| {
+        info.lines()
+            .find(|l| l.split(':').next().is_some_and(|k| k.trim() == key))
+            .and_then(|l| l.split(':').nth(1))
+            .map(|v| v.trim().to_string())
+    };
+    let mhz = match measured_mhz() {
+        Some(m) => m,
+        None => field("cpu MHz")?.parse().ok()?,
+    };
+    let amd = field("vendor_id").is_some_and(|v| v == "AuthenticAMD");
+    let family: u32 = field("cpu family")
+        .and_then(|f| f.parse().ok())
+        .unwrap_or(0);
+    let (bits, fma, isa) = match simd() {
+        Simd::Avx512 if amd && family < 0x1A => (256, 2, "AVX-512 on 256-bit pipes (Zen 4)"),
+        Simd::Avx512 => (512, 2, "AVX-512"),
+        Simd::Avx2 => (256, 2, "AVX2 + FMA"),
+        Simd::Baseline => (128, 1, "SSE2, no FMA"),
+    };
+    let width = match precision {
+        Precision::F32 => 32,
+        Precision::F64 => 64,
+    };
+    let lanes = bits / width;
+    Some(FmaPeak {
+        flops_per_cycle: (2 * lanes * fma) as f64,
+        mhz,
+        basis: format!(
+            "{isa}: 2 pipes x {lanes} {} lanes x {fma} at {mhz:.0} MHz, one core",
+            precision.name()
+        ),
+    })
+}
+
+/// This core's clock while it runs, in MHz: the time of a chain of
+/// dependent integer additions, one a cycle on every x86-64 core, the best
+/// of five runs of about 5 ms (a virtual machine's /proc/cpuinfo gives a
+/// nominal clock, which a boosting core beats). None off x86-64.
+pub fn measured_mhz() -> Option<f64> {
+    #[cfg(target_arch = "x86_64")]
+    {
+        const ROUNDS: u64 = 1 << 20;
+        let mut best = f64::INFINITY;
+        for _ in 0..5 {
+            let started = std::time::Instant::now();
+            let mut x: u64 = 0;
+            // SAFETY: the loop only adds to and counts down registers.
+            unsafe {
+                std::arch::asm!(
+                    "2:",
+                    "add {x}, 1", "add {x}, 1", "add {x}, 1", "add {x}, 1",
+                    "add {x}, 1", "add {x}, 1", "add {x}, 1", "add {x}, 1",
+                    "add {x}, 1", "add {x}, 1", "add {x}, 1", "add {x}, 1",
+                    "add {x}, 1", "add {x}, 1", "add {x}, 1", "add {x}, 1",
+                    "dec {n}",
+                    "jnz 2b",
+                    x = inout(reg) x,
+                    n = inout(reg) ROUNDS => _,
+                    options(nomem, nostack),
+                );
+            }
+            std::hint::black_box(x);
+            best = best.min(started.elapsed().as_secs_f64());
+        }
+        Some((16 * ROUNDS) as f64 / best * 1e-6)
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        None
+    }
+}
+
 /// The copies this CPU can run, best first (each can be forced with
 /// `SLIDEMAP_SIMD`).
 pub fn simd_levels() -> Vec<&'static str> {

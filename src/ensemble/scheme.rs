@@ -135,6 +135,14 @@ pub fn rk4<R: Real, B: BacklashLaw>(
     rk4_end(x, h, [k1, k2, k3, k4])
 }
 
+/// The floating-point operations of one plain step of [`rk4`] in `n`
+/// states whose field takes `field` (an FMA two): the four fields, three
+/// stage points of n FMAs ([`stage_point`]), the end's n sums k2 + k3, n
+/// FMAs, n sums and n FMAs ([`rk4_end`]), and h/2 and h/6.
+pub fn rk4_flops(field: u64, n: u64) -> u64 {
+    4 * field + 3 * 2 * n + (1 + 2 + 1 + 2) * n + 2
+}
+
 /// Where an RK4 stage takes the field: x + a k, one fused multiply-add a
 /// component.
 #[inline(always)]

@@ -6,7 +6,10 @@
 use crate::core::grid::Axis;
 use crate::core::observe::Horizon;
 use crate::core::progress::Progress;
+use crate::core::system::System;
+use crate::ensemble::cpu::FmaPeak;
 use crate::ensemble::gpu::{AdapterChoice, GpuContext};
+use crate::ensemble::scheme::rk4_flops;
 use crate::ensemble::simt::{self, SimtReport, DEFAULT_WARP};
 use crate::ensemble::{GridRows, Job, Precision};
 use crate::error::{Error, Result};
@@ -75,6 +78,38 @@ pub struct BenchRow {
     /// Instance-steps per CPU-second: what compares on a shared machine,
     /// whose wall rates move with the other jobs.
     pub instance_steps_per_cpu_second: f64,
+    /// On the CPU without the spectrum: one plain step's floating-point
+    /// operations, and the share of one core's FMA peak that the rate per
+    /// CPU-second makes of them ([`PeakShare`]).
+    #[serde(flatten)]
+    pub peak: Option<PeakShare>,
+}
+
+/// What share of this CPU's FMA peak a rate makes: one plain step's
+/// floating-point operations (an FMA two), its field's counted on the
+/// model's generated stage tape (`System::field_flops`, the side that
+/// takes fewer) and the scheme's own by `scheme::rk4_flops`, times the
+/// instance-steps per CPU-second, over one core's peak. The events' extra
+/// work is not counted, so the share is of useful work.
+#[derive(Debug, Clone, Serialize)]
+pub struct PeakShare {
+    pub flops_per_instance_step: u64,
+    pub fma_peak_share: f64,
+    pub fma_peak: FmaPeak,
+}
+
+impl PeakShare {
+    /// The share for `system` at `per_cpu_second` instance-steps per
+    /// CPU-second in `precision`; None where the peak is not known.
+    pub fn of(system: &System, precision: Precision, per_cpu_second: f64) -> Option<Self> {
+        let fma_peak = crate::ensemble::cpu::fma_peak(precision)?;
+        let flops = rk4_flops(system.field_flops().arithmetic, system.dimension() as u64);
+        Some(Self {
+            flops_per_instance_step: flops,
+            fma_peak_share: per_cpu_second * flops as f64 / fma_peak.flops(),
+            fma_peak,
+        })
+    }
 }
 
 /// What a bench measured.
@@ -165,6 +200,9 @@ pub fn run(config: &BenchConfig, progress: &dyn Progress) -> Result<BenchReport>
             progress.end();
             ran?;
             let (seconds, cpu_seconds) = started.elapsed();
+            let per_cpu_second = job.instance_steps() as f64 / cpu_seconds.max(1e-9);
+            let cpu = !b.label().starts_with("wgpu") && !lyapunov;
+            let system = System::built_in(job.backlash);
             rows.push(BenchRow {
                 backend: b.label(),
                 lyapunov,
@@ -174,7 +212,10 @@ pub fn run(config: &BenchConfig, progress: &dyn Progress) -> Result<BenchReport>
                 seconds,
                 instance_steps_per_second: job.instance_steps() as f64 / seconds,
                 cpu_seconds,
-                instance_steps_per_cpu_second: job.instance_steps() as f64 / cpu_seconds.max(1e-9),
+                instance_steps_per_cpu_second: per_cpu_second,
+                peak: cpu
+                    .then(|| PeakShare::of(&system, b.precision(), per_cpu_second))
+                    .flatten(),
             });
         }
     }

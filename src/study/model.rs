@@ -16,6 +16,7 @@ use crate::io::output::{Command, OutDir, RunInfo};
 use crate::io::plot::{self, Panel, TimeHistory};
 use crate::io::style::{self, FigureStyle};
 use crate::reference::system::{SystemRecord, SystemRun};
+use crate::study::bench::PeakShare;
 use crate::study::setup::Times;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -687,6 +688,9 @@ pub struct ModelBenchRow {
     /// (a GPU's kernel compile, inside the run, is in it).
     pub cpu_seconds: f64,
     pub instance_steps_per_cpu_second: f64,
+    /// On the CPU without the spectrum: the share of one core's FMA peak.
+    #[serde(flatten)]
+    pub peak: Option<PeakShare>,
 }
 
 /// What a model's bench measured.
@@ -723,6 +727,10 @@ pub fn bench(
         let pipeline_seconds = run(&j)?;
         let (wall, cpu_seconds) = started.elapsed();
         let seconds = wall - pipeline_seconds;
+        let per_cpu_second = steps as f64 / cpu_seconds.max(1e-9);
+        let peak = (backend.starts_with("cpu") && !job.lyapunov)
+            .then(|| PeakShare::of(&sys, precision, per_cpu_second))
+            .flatten();
         rows.push(ModelBenchRow {
             backend: if job.lyapunov {
                 format!("{backend}+lyap")
@@ -734,7 +742,8 @@ pub fn bench(
             seconds,
             instance_steps_per_second: steps as f64 / seconds.max(1e-9),
             cpu_seconds,
-            instance_steps_per_cpu_second: steps as f64 / cpu_seconds.max(1e-9),
+            instance_steps_per_cpu_second: per_cpu_second,
+            peak,
         });
         Ok(())
     };

@@ -774,6 +774,15 @@ fn eval_op<T: Scalar, const LANES: bool>(op: Op, v: impl Fn(Id) -> T, var: impl 
     }
 }
 
+/// What [`Tape::flops`] counts.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Flops {
+    /// Additions, subtractions, multiplications and divisions.
+    pub arithmetic: u64,
+    /// Square roots, exponentials, sines and cosines.
+    pub special: u64,
+}
+
 /// A straight-line program for some roots of a graph: one slot a node,
 /// the nodes that depend on the parameters alone first.
 #[derive(Debug, Clone)]
@@ -807,6 +816,40 @@ impl Tape {
     /// The slots of the values it gives.
     pub(crate) fn output_slots(&self) -> &[Id] {
         &self.outputs
+    }
+
+    /// The floating-point operations that computing the outputs `roots`
+    /// (indices into the outputs) takes once the fixed slots are known:
+    /// the moving operations they depend on, an addition, subtraction,
+    /// multiplication or division one each, an integer power its
+    /// multiplications (and a division where negative). Negation, `abs`,
+    /// `sign`, `min`, `max` and `if` are not counted; square roots,
+    /// exponentials and sines are counted apart, in `special`.
+    pub fn flops(&self, roots: impl IntoIterator<Item = usize>) -> Flops {
+        let mut needed = vec![false; self.ops.len()];
+        for r in roots {
+            needed[self.outputs[r] as usize] = true;
+        }
+        let mut count = Flops::default();
+        for k in (self.split..self.ops.len()).rev() {
+            if !needed[k] {
+                continue;
+            }
+            let op = &self.ops[k];
+            for c in op.children() {
+                needed[c as usize] = true;
+            }
+            match *op {
+                Op::Add(..) | Op::Sub(..) | Op::Mul(..) | Op::Div(..) => count.arithmetic += 1,
+                Op::Powi(_, n) => {
+                    count.arithmetic +=
+                        u64::from(n.unsigned_abs().saturating_sub(1)) + u64::from(n < 0)
+                }
+                Op::Sqrt(_) | Op::Exp(_) | Op::Sin(_) | Op::Cos(_) => count.special += 1,
+                _ => {}
+            }
+        }
+        count
     }
 
     /// Where the slots that move with t or x begin.

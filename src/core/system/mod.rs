@@ -314,6 +314,16 @@ impl System {
             .map(|(backlash, _)| backlash)
     }
 
+    /// The shipped file of the built-in engine's backlash law `b` (the
+    /// inverse of [`System::compiled`]).
+    pub fn built_in(b: Backlash) -> System {
+        let k = match b {
+            Backlash::Cubic => 0,
+            Backlash::Deadzone => 1,
+        };
+        Self::shipped(SHIPPED[k].0).expect("the paper's files ship")
+    }
+
     /// Reads a model from its text; `origin` names it in errors.
     pub fn parse(id: &str, origin: &str, bytes: &[u8]) -> Result<System, ModelFileError> {
         let (text, raw) = file::read(origin, bytes)?;
@@ -332,6 +342,21 @@ impl System {
 
     pub fn dimension(&self) -> usize {
         self.states.len()
+    }
+
+    /// The floating-point operations of one evaluation of one side's
+    /// field, counted on the stage tape the WGSL and the CPU code are
+    /// generated from ([`expr::Tape::flops`]): the side that takes fewer,
+    /// so that a share of peak made from it is not overstated.
+    pub fn field_flops(&self) -> expr::Flops {
+        let n = self.dimension();
+        let side = |j: usize| self.tapes.stage.flops(j * n..(j + 1) * n);
+        let (minus, plus) = (side(0), side(1));
+        if minus.arithmetic <= plus.arithmetic {
+            minus
+        } else {
+            plus
+        }
     }
 
     /// The parameters' defaults, in order.
@@ -1237,6 +1262,22 @@ mod tests {
     /// kinks, the files' fields, rates and Jacobians equal the built-in
     /// model's (its K-rates are the x3-rates, K of the file over Rl), and
     /// only those two texts are taken as compiled.
+    #[test]
+    fn a_fields_flops_are_counted_on_its_moving_operations() {
+        // Model A's f₊: (x2, -2 zeta x2 - x1 + a cos(omega t) - F). With
+        // -2 zeta fixed, one side's moving work is (-2 zeta) x2, - x1,
+        // omega t, cos, a cos(..), + and - F: 6 operations and one cosine
+        // (the first component reads a state and does nothing).
+        let a = System::shipped("coulomb_oscillator").unwrap();
+        let flops = a.field_flops();
+        assert_eq!((flops.arithmetic, flops.special), (6, 1), "{flops:?}");
+        // Both sides share all but the friction term: as many each.
+        let n = a.dimension();
+        assert_eq!(a.tapes.stage.flops(0..n), a.tapes.stage.flops(n..2 * n));
+        // Both together share all of it but the last operation.
+        assert_eq!(a.tapes.stage.flops(0..2 * n).arithmetic, 7);
+    }
+
     #[test]
     fn the_paper_files_are_the_built_in_model() {
         use crate::core::model::{self as builtin, Jacobian, Mode, Params};

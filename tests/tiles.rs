@@ -8,7 +8,7 @@
 use crate::common;
 
 use common::slidemap;
-use slidemap::core::observe::{Cell, Observables};
+use slidemap::core::observe::{Cell, Kind, Observables};
 use slidemap::ensemble::{cpu::CpuBackend, Backend, Job, Precision};
 use slidemap::io::dataset;
 use slidemap::io::table::{map_columns, write_map_table, TableFormat};
@@ -1179,4 +1179,69 @@ fn an_unreadable_part_is_named_as_one() {
     assert_eq!(o.status.code(), Some(4), "{text}");
     common::one_error(&text, &["tile 3", "permission denied"]);
     assert!(!out.join("map.parquet").exists() || std::fs::read(out.join("map.parquet")).is_ok());
+}
+
+/// A shard of a map whose results far exceed this machine's memory (1e10
+/// cells, over a terabyte) runs: it checks and holds only its own tiles,
+/// and its part holds exactly its tile's cells. A shard too large itself is
+/// refused with its own need and the whole map's; the whole map unsharded
+/// still is, with its need.
+#[test]
+fn a_shard_of_a_map_larger_than_memory_holds_only_its_own_tiles() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("map");
+    let huge = ["--x", "fs=0:3:100000", "--y", "f0=2:5:100000"];
+    let run = |extra: &[&str], out: &Path| {
+        slidemap()
+            .arg("sweep")
+            .args(huge)
+            .args(["--transient", "1", "--window", "1", "--backend", "cpu"])
+            .args(extra)
+            .arg("--out")
+            .arg(out)
+            .output()
+            .unwrap()
+    };
+    // Tile 7 of 1000 x 1000 tiles of 100 x 100: x cells 700 to 799 of row 0.
+    let shard = run(&["--tile", "100x100", "--shard", "7/1000000"], &out);
+    assert!(shard.status.success(), "{}", stderr(&shard));
+    let parts: Vec<_> = std::fs::read_dir(out.join("parts"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    assert_eq!(parts, ["tile-000007.parquet"]);
+    let table = dataset::read(&out.join("parts").join(&parts[0])).unwrap();
+    let mut cells = Vec::new();
+    let index = [("ix", Kind::Count), ("iy", Kind::Count)];
+    table
+        .for_each_row(&index, |r| {
+            if let [Cell::Count(x), Cell::Count(y)] = r {
+                cells.push((*x, *y));
+            }
+            Ok(())
+        })
+        .unwrap();
+    let tile: Vec<(u32, u32)> = (0..100)
+        .flat_map(|y| (700..800).map(move |x| (x, y)))
+        .collect();
+    assert_eq!(cells, tile);
+    // A shard of half of it needs more than any machine has.
+    let half = run(
+        &["--tile", "1000x1000", "--shard", "0/2"],
+        &dir.path().join("half"),
+    );
+    assert!(!half.status.success());
+    common::one_error(
+        &stderr(&half),
+        &[
+            "shard 0/2",
+            "5000000000 instances",
+            "the whole map's 10000000000",
+            "GiB",
+        ],
+    );
+    assert!(!dir.path().join("half").exists());
+    let whole = run(&[], &dir.path().join("whole"));
+    assert!(!whole.status.success());
+    common::one_error(&stderr(&whole), &["10000000000 instances", "GiB"]);
 }

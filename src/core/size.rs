@@ -45,6 +45,16 @@ pub enum SizeError {
         need: f64,
         have: f64,
     },
+    /// A shard's results that would not fit in memory.
+    #[error("shard {shard}: its {count} instances need {need:.1} GiB for their results (the whole map's {whole} need {whole_need:.1} GiB), and this machine has {have:.1} GiB available")]
+    ShardMemory {
+        shard: String,
+        count: u64,
+        need: f64,
+        whole: u64,
+        whole_need: f64,
+        have: f64,
+    },
 }
 
 /// `size` against `limit`, as a [`SizeError::TooMany`] when it exceeds it
@@ -163,6 +173,27 @@ pub(crate) fn results_fit(what: &str, count: u64, bytes: usize) -> Result<(), Si
         });
     }
     Ok(())
+}
+
+/// [`results_fit`] for shard `shard` of a map (`K/N`), which holds only
+/// its own `count` results; the whole map's `whole` are named beside them.
+pub(crate) fn shard_results_fit(
+    shard: &str,
+    count: u64,
+    whole: u64,
+    bytes: usize,
+) -> Result<(), SizeError> {
+    match results_fit(shard, count, bytes) {
+        Err(SizeError::Memory { need, have, .. }) => Err(SizeError::ShardMemory {
+            shard: shard.to_string(),
+            count,
+            need,
+            whole,
+            whole_need: whole as f64 * bytes as f64 / (1u64 << 30) as f64,
+            have,
+        }),
+        r => r,
+    }
 }
 
 /// Checks the rows a sampled time history would have.

@@ -685,8 +685,9 @@ impl MapConfig {
     }
 
     /// Checks a configuration read from disk as a command line's is
-    /// checked: every size through [`crate::core::size`], every value as the
-    /// model takes it. Says what is wrong.
+    /// checked: every size through [`crate::core::size`] (but the whole
+    /// map's results against memory, which only what holds them all
+    /// checks), every value as the model takes it. Says what is wrong.
     pub(crate) fn check(&self) -> Result<(), String> {
         let grid = &self.grid;
         for a in [&grid.x, &grid.y] {
@@ -695,9 +696,9 @@ impl MapConfig {
         }
         grid.base.validate().map_err(|e| e.to_string())?;
         Grid::new(grid.x.clone(), grid.y.clone(), grid.base).map_err(|e| e.to_string())?;
-        let count = crate::core::size::instances("the grid", &[grid.x.count, grid.y.count])
-            .map_err(|e| e.to_string())?;
-        crate::core::size::results_fit("the grid", count, std::mem::size_of::<Observables>())
+        // The whole map's results are checked against memory by what holds
+        // them all (a merge, a map read whole); a shard holds its own.
+        crate::core::size::instances("the grid", &[grid.x.count, grid.y.count])
             .map_err(|e| e.to_string())?;
         let h = self.horizon;
         let total = crate::core::size::horizon(h.transient_periods as u64, h.window_periods as u64)

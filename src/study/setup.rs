@@ -338,8 +338,17 @@ impl Device {
 /// The `x` by `y` grid around `base`, sized before anything is made: the
 /// instances counted without overflow, their results within memory.
 pub fn grid(x: &Axis, y: &Axis, base: Params) -> Result<Grid> {
-    let count = size::instances("`x` by `y`", &[x.count, y.count])?;
+    let grid = grid_of_shards(x, y, base)?;
+    let count = grid.len() as u64;
     size::results_fit("`x` by `y`", count, std::mem::size_of::<Observables>())?;
+    Ok(grid)
+}
+
+/// [`grid`] for a map made in shards: the instances counted without
+/// overflow, but the whole map's results not held, since a shard holds only
+/// its own tiles' (which the sweep checks).
+pub fn grid_of_shards(x: &Axis, y: &Axis, base: Params) -> Result<Grid> {
+    size::instances("`x` by `y`", &[x.count, y.count])?;
     Grid::new(x.clone(), y.clone(), base).map_err(|e| match e {
         GridError::SameParameter(name) => Error::Conflict(format!(
             "`x` and `y` both sweep '{name}'; choose two different parameters"

@@ -239,7 +239,10 @@ impl SweepConfig {
     /// The grid and the basin labelling, once every setting they depend
     /// on is checked.
     fn checked(&self, setup: &Setup) -> Result<(Grid, Option<Basin>)> {
-        let grid = setup::grid(&self.x, &self.y, setup.base)?;
+        let grid = match self.shard.filter(|s| s.count > 1) {
+            Some(_) => setup::grid_of_shards(&self.x, &self.y, setup.base)?,
+            None => setup::grid(&self.x, &self.y, setup.base)?,
+        };
         self.ensemble
             .model
             .not_swept(&[&grid.x.name, &grid.y.name])?;
@@ -339,7 +342,18 @@ pub fn run(config: &SweepConfig, progress: &dyn Progress) -> Result<SweepReport>
     let tiling = map.tiling();
     let mut plan = map.plan(&backend.label());
     if let Some(s) = shard {
-        let owned = (0..tiling.count()).filter(|&t| s.owns(t)).count();
+        let owned: Vec<usize> = (0..tiling.count()).filter(|&t| s.owns(t)).collect();
+        let cells = owned
+            .iter()
+            .map(|&t| tiling.rect(t))
+            .map(|(_, _, w, h)| w * h);
+        crate::core::size::shard_results_fit(
+            &format!("{}/{}", s.index, s.count),
+            cells.sum::<usize>() as u64,
+            map.grid.len() as u64,
+            std::mem::size_of::<Observables>(),
+        )?;
+        let owned = owned.len();
         plan += &format!("; shard {}/{} owns {owned} of the tiles", s.index, s.count);
     }
     progress.note(&plan);
@@ -560,6 +574,9 @@ pub fn open(dir: &Path) -> Result<(MapConfig, MapTable)> {
             ))
         })?;
     config.check().map_err(|e| read(ReadError(e)))?;
+    let count = config.grid.len() as u64;
+    crate::core::size::results_fit("the map", count, std::mem::size_of::<Observables>())
+        .map_err(|e| read(ReadError(e.to_string())))?;
     let table = MapTable::of_file(file, config.basin.map(|b| b.max))
         .and_then(|t| t.placed(&config.grid, config.x0))
         .map_err(read)?;
@@ -611,6 +628,13 @@ pub fn merge(
         }
         Err(e) => return Err(e.into()),
     };
+    // The merged map is held whole.
+    let grid = &store.config().grid;
+    crate::core::size::results_fit(
+        "the map",
+        grid.len() as u64,
+        std::mem::size_of::<Observables>(),
+    )?;
     let (mut out, _) = OutDir::in_place(dir, Command::Merge, true)?;
     let map = finish_map(&mut store, format, figures, progress)?;
     out.wrote(map.files.iter().cloned());

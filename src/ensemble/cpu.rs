@@ -279,15 +279,17 @@ pub fn fma_peak(precision: Precision) -> Option<FmaPeak> {
 }
 
 /// This core's clock while it runs, in MHz: the time of a chain of
-/// dependent integer additions, one a cycle on every x86-64 core, the best
-/// of five runs of about 5 ms (a virtual machine's /proc/cpuinfo gives a
-/// nominal clock, which a boosting core beats). None off x86-64.
+/// dependent integer additions, one a cycle on every x86-64 core, the
+/// fastest of 20 runs of about a millisecond (one that another job
+/// interrupts is slower, so the fastest is the clock; a virtual machine's
+/// /proc/cpuinfo gives a nominal clock, which a boosting core beats). None
+/// off x86-64.
 pub fn measured_mhz() -> Option<f64> {
     #[cfg(target_arch = "x86_64")]
     {
-        const ROUNDS: u64 = 1 << 20;
+        const ROUNDS: u64 = 1 << 18;
         let mut best = f64::INFINITY;
-        for _ in 0..5 {
+        for _ in 0..20 {
             let started = std::time::Instant::now();
             let mut x: u64 = 0;
             // SAFETY: the loop only adds to and counts down registers.
@@ -553,7 +555,9 @@ fn run_block<R: Real, B: BacklashLaw, const LYAP: bool, const L: usize>(
         }
         let in_window = step >= shared.transient_steps;
         if all_hold {
-            b.x = plain.y;
+            // The plain ends become the states; the old states' buffer
+            // takes the next step's ends.
+            std::mem::swap(&mut b.x, &mut plain.y);
             if in_window {
                 for l in 0..L {
                     b.tally.whole_step(l, b.s[l] == R::ZERO);

@@ -1182,15 +1182,26 @@ fn an_unreadable_part_is_named_as_one() {
 }
 
 /// A shard of a map whose results far exceed this machine's memory (1e10
-/// cells, over a terabyte) runs: it checks and holds only its own tiles,
-/// and its part holds exactly its tile's cells. A shard too large itself is
-/// refused with its own need and the whole map's; the whole map unsharded
-/// still is, with its need.
+/// cells, over a terabyte) runs, the paper's system's and a model file's:
+/// it checks and holds only its own tiles, and its part holds exactly its
+/// tile's cells. A shard too large itself is refused with its own need and
+/// the whole map's; the whole map unsharded still is, with its need.
 #[test]
 fn a_shard_of_a_map_larger_than_memory_holds_only_its_own_tiles() {
+    a_huge_maps_shard(&["--x", "fs=0:3:100000", "--y", "f0=2:5:100000"]);
+    a_huge_maps_shard(&[
+        "--model",
+        "coulomb_oscillator",
+        "--x",
+        "omega=0.2:2:100000",
+        "--y",
+        "F=0:1:100000",
+    ]);
+}
+
+fn a_huge_maps_shard(huge: &[&str]) {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("map");
-    let huge = ["--x", "fs=0:3:100000", "--y", "f0=2:5:100000"];
     let run = |extra: &[&str], out: &Path| {
         slidemap()
             .arg("sweep")

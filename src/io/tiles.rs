@@ -469,6 +469,28 @@ impl Shard {
     pub(crate) fn owns(&self, tile: usize) -> bool {
         tile % self.count == self.index
     }
+
+    /// How many tiles of `tiling` this shard owns, once their cells'
+    /// results (`bytes` each) are known to fit in memory: a shard holds
+    /// only its own ([`crate::core::size::shard_results_fit`]).
+    pub(crate) fn fits(
+        &self,
+        tiling: &Tiling,
+        bytes: usize,
+    ) -> Result<usize, crate::core::size::SizeError> {
+        let owned: Vec<usize> = (0..tiling.count()).filter(|&t| self.owns(t)).collect();
+        let cells = owned
+            .iter()
+            .map(|&t| tiling.rect(t))
+            .map(|(_, _, w, h)| w * h);
+        crate::core::size::shard_results_fit(
+            &format!("{}/{}", self.index, self.count),
+            cells.sum::<usize>() as u64,
+            (tiling.nx * tiling.ny) as u64,
+            bytes,
+        )?;
+        Ok(owned.len())
+    }
 }
 
 /// Why a tiled folder cannot be used or merged.

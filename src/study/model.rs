@@ -380,25 +380,47 @@ impl ModelMapConfig {
     }
 }
 
+/// The job of every cell of the map (x fastest), with the base parameters
+/// and the initial state.
 pub(super) fn plan<'a>(config: &ModelMapConfig, sys: &'a System) -> Result<Plan<'a>> {
+    let cells = crate::core::size::instances("`x` by `y`", &[config.x.count, config.y.count])?;
+    plan_cells(config, sys, &(0..cells as usize).collect::<Vec<_>>())
+}
+
+/// The bytes a planned cell takes (its parameters and start) and its
+/// outcome, for the memory checks of a map or a shard of one.
+pub(super) fn cell_bytes(sys: &System) -> usize {
+    let real = std::mem::size_of::<f64>();
+    let row = std::mem::size_of::<Vec<f64>>();
+    std::mem::size_of::<crate::ensemble::model::ModelOutcome>()
+        + 3 * row
+        + (sys.params.len() + 2 * sys.dimension() + 1) * real
+}
+
+/// [`plan`] for the cells `cells` alone (grid indices, x fastest), in that
+/// order: what a shard plans, which holds only its own tiles.
+pub(super) fn plan_cells<'a>(
+    config: &ModelMapConfig,
+    sys: &'a System,
+    cells: &[usize],
+) -> Result<Plan<'a>> {
     let base = config.model.params()?;
     let targets = config.check_axes()?;
     let x0 = config.model.start(config.x0.as_deref())?;
     let (xs, ys) = (config.x.values(), config.y.values());
-    let mut params = Vec::with_capacity(xs.len() * ys.len());
-    let mut starts = Vec::with_capacity(xs.len() * ys.len());
-    for &yv in &ys {
-        for &xv in &xs {
-            let (mut p, mut s) = (base.clone(), x0.clone());
-            for (target, v) in targets.iter().zip([xv, yv]) {
-                match *target {
-                    Target::Param(k) => p[k] = v,
-                    Target::Start(i) => s[i] = v,
-                }
+    let mut params = Vec::with_capacity(cells.len());
+    let mut starts = Vec::with_capacity(cells.len());
+    for &k in cells {
+        let (xv, yv) = (xs[k % xs.len()], ys[k / xs.len()]);
+        let (mut p, mut s) = (base.clone(), x0.clone());
+        for (target, v) in targets.iter().zip([xv, yv]) {
+            match *target {
+                Target::Param(k) => p[k] = v,
+                Target::Start(i) => s[i] = v,
             }
-            params.push(p);
-            starts.push(s);
         }
+        params.push(p);
+        starts.push(s);
     }
     let mut scratch = Scratch::new();
     let (steps, transient_steps, window_steps, strobe_every) = match sys.clock {
@@ -439,7 +461,7 @@ pub(super) fn plan<'a>(config: &ModelMapConfig, sys: &'a System) -> Result<Plan<
             )
         }
     };
-    for (i, s) in steps.iter().enumerate() {
+    for (&i, s) in cells.iter().zip(&steps) {
         if !(s.is_finite() && *s > 0.0) {
             return Err(Error::Conflict(format!(
                 "the period of the model '{}' is {} at cell {i}; it must be a number > 0",

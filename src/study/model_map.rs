@@ -6,7 +6,8 @@
 //! nothing it reads ([`open`]), for the explore page.
 
 use super::model::{
-    plan, regime_palette, ModelMapConfig, ModelMapReport, ModelRecord, ModelSetup, Plan, DEFAULT_DT,
+    cell_bytes, plan, plan_cells, regime_palette, ModelMapConfig, ModelMapReport, ModelRecord,
+    ModelSetup, Plan, DEFAULT_DT,
 };
 use crate::core::grid::Axis;
 use crate::core::observe::{Cell, Kind};
@@ -21,7 +22,7 @@ use crate::io::output::{Command, Found, OutDir, RunInfo, RECORD};
 use crate::io::plot::{self, HeatAxis, HeatScale, Heatmap};
 use crate::io::table::{write_columns, TableFormat, Values};
 use crate::io::tiles::{
-    default_tile, AnyManifest, ModelTileConfig, TileError, TileStore, CONFIG_KEY,
+    default_tile, AnyManifest, ModelTileConfig, TileConfig, TileError, TileStore, CONFIG_KEY,
 };
 use crate::study::setup::Times;
 use serde::{Deserialize, Serialize};
@@ -560,7 +561,16 @@ pub fn map(config: &ModelMapConfig, progress: &dyn Progress) -> Result<ModelMapR
     let shard = config.shard.filter(|s| s.count > 1);
     let found = OutDir::check(&config.out, Command::ModelSweep)?;
     let sys = config.model.system.clone();
-    let Plan { job, base, x0 } = plan(config, &sys)?;
+    // A whole map is planned, and held, whole; a shard plans only its own
+    // tiles' cells (below), so that a map larger than memory runs in shards.
+    let whole = crate::core::size::instances("`x` by `y`", &[config.x.count, config.y.count])?;
+    let Plan { job, base, x0 } = match shard {
+        None => {
+            crate::core::size::results_fit("`x` by `y`", whole, cell_bytes(&sys))?;
+            plan(config, &sys)?
+        }
+        Some(_) => plan_cells(config, &sys, &[])?,
+    };
     let steps = job.transient_steps + job.window_steps;
     let tiles = ModelTileConfig {
         record: serde_json::to_value(config.record(&base, &x0)).expect("a record serialises"),
@@ -570,6 +580,9 @@ pub fn map(config: &ModelMapConfig, progress: &dyn Progress) -> Result<ModelMapR
             default_tile(config.x.count, config.y.count, steps, config.gpu.is_some())
         }),
     };
+    if let Some(s) = shard {
+        s.fits(&tiles.tiling(), cell_bytes(&sys))?;
+    }
     // A map written whole, before model maps had tiles: replaced as
     // before (its own settings, or `overwrite`).
     if let Found::Own {
@@ -646,6 +659,14 @@ pub fn map(config: &ModelMapConfig, progress: &dyn Progress) -> Result<ModelMapR
     let tiling = store.tiling();
     let (owned, todo) = store.owned(shard)?;
     let cells: usize = todo.iter().map(|&t| tiling.cells(t).len()).sum();
+    // A shard's job: the cells of the tiles it has to do, tile after tile.
+    let (job, mut first) = match shard {
+        None => (job, None),
+        Some(_) => {
+            let mine: Vec<usize> = todo.iter().flat_map(|&t| tiling.cells(t)).collect();
+            (plan_cells(config, &sys, &mine)?.job, Some(0))
+        }
+    };
     let palette = regime_palette(&sys);
     let started = Instant::now();
     progress.begin("integrating", steps * cells as u64);
@@ -655,7 +676,15 @@ pub fn map(config: &ModelMapConfig, progress: &dyn Progress) -> Result<ModelMapR
     };
     let computed = (|| -> Result<()> {
         for &t in &todo {
-            let part = job.subset(&tiling.cells(t));
+            let here = tiling.cells(t);
+            let part = match first.as_mut() {
+                // The shard's job holds this tile's cells next.
+                Some(at) => {
+                    *at += here.len();
+                    job.subset(&(*at - here.len()..*at).collect::<Vec<_>>())
+                }
+                None => job.subset(&here),
+            };
             let within = Within(progress);
             let outcomes = match &config.gpu {
                 Some(g) => g.run_model(&part, &within)?,

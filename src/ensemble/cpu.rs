@@ -11,7 +11,9 @@
 //! `segment_lanes` and along the switched steps by a [`TangentSink`].
 //! Blocks run in parallel with rayon; on x86-64 the block loop is also
 //! compiled for AVX2 and for AVX-512, and the best copy is picked at run
-//! time (or the one `SLIDEMAP_SIMD` names, where the CPU has it).
+//! time (or the one `SLIDEMAP_SIMD` names, where the CPU has it). It also
+//! says what one core's FMA peak is for the copy that runs, at a measured
+//! clock ([`fma_peak`]), for the share of peak that `slidemap bench` gives.
 
 use super::record::{LaneRecord, LaneSink};
 use super::scheme::{

@@ -468,9 +468,9 @@ impl<R: Real, const L: usize> Tally<R, L> {
     #[inline(always)]
     pub(crate) fn whole_steps_if(&mut self, taken: &[bool; L], stuck: &[bool; L]) {
         update_lanes(&mut self.stick_steps, |l, n| {
-            n + (taken[l] && stuck[l]) as u32
+            n + (taken[l] & stuck[l]) as u32
         });
-        update_lanes(&mut self.ever_free, |l, f| f | (taken[l] && !stuck[l]));
+        update_lanes(&mut self.ever_free, |l, f| f | (taken[l] & !stuck[l]));
     }
 
     /// Sets [`Flags`] bits on the lanes `on` marks.

@@ -502,12 +502,12 @@ impl<R: Real, const L: usize> PlainSteps<R, L> {
     /// Lane `l`'s dense output, of its step of length `h[l]` from `x`.
     #[inline(always)]
     fn dense(&self, x: &[[R; L]; 3], h: &[R; L], l: usize) -> Dense<R> {
-        let lane = |a: &[[R; L]; 3]| [a[0][l], a[1][l], a[2][l]];
+        let lane = SwitchLanes::<R, L>::lane;
         Dense {
-            x: lane(x),
-            k1: lane(&self.stages[0]),
-            k23: lane(&self.stages[1]),
-            k4: lane(&self.stages[2]),
+            x: lane(x, l),
+            k1: lane(&self.stages[0], l),
+            k23: lane(&self.stages[1], l),
+            k4: lane(&self.stages[2], l),
             dt: h[l],
         }
     }

@@ -745,7 +745,7 @@ impl<R: Real, const L: usize> SwitchLanes<R, L> {
     }
 
     #[inline(always)]
-    fn lane(a: &[[R; L]; 3], l: usize) -> [R; 3] {
+    pub(crate) fn lane(a: &[[R; L]; 3], l: usize) -> [R; 3] {
         [a[0][l], a[1][l], a[2][l]]
     }
 
@@ -852,19 +852,19 @@ impl<R: Real, const L: usize> Round<R, L> {
             let (x, y, s) = (lane(&st.x, l), lane(&st.y, l), st.s[l]);
             holds[l] = mode_holds::<R, B>(&cl, y, s);
             kink[l] = kink_crossed::<R, B>(x[0], y[0]);
-            let calm = holds[l] && kink[l].is_none();
-            let done = st.active[l] && (calm || st.events[l] >= event_cap);
+            let calm = holds[l] & kink[l].is_none();
+            let done = st.active[l] & (calm | (st.events[l] >= event_cap));
             ends[l] = done;
-            st.cap_hit[l] = cap_hit[l] | (done && !calm);
+            st.cap_hit[l] = cap_hit[l] | (done & !calm);
             let stuck = s == R::ZERO;
             st.stick_fraction[l] = stick_fraction[l]
-                + if done && stuck {
+                + if done & stuck {
                     R::ONE - st.u[l]
                 } else {
                     R::ZERO
                 };
-            st.free[l] = free[l] | (done && !stuck);
-            meets[l] = st.active[l] && !done;
+            st.free[l] = free[l] | (done & !stuck);
+            meets[l] = st.active[l] & !done;
         }
         st.active = meets;
         for l in (0..L).filter(|&l| ends[l]) {
@@ -1053,8 +1053,8 @@ impl<R: Real, const L: usize> Round<R, L> {
             let u = u0[l] + self.theta[l];
             let stuck = s == R::ZERO;
             st.stick_fraction[l] =
-                stick_fraction[l] + if m && stuck { self.theta[l] } else { R::ZERO };
-            st.free[l] = free[l] | (m && !stuck);
+                stick_fraction[l] + if m & stuck { self.theta[l] } else { R::ZERO };
+            st.free[l] = free[l] | (m & !stuck);
             let which = self.which[l];
             let (hi, lo) = (which == EventFn::KinkHi, which == EventFn::KinkLo);
             on_kink[l] = hi || lo;

@@ -478,18 +478,18 @@ impl Shard {
         tiling: &Tiling,
         bytes: usize,
     ) -> Result<usize, crate::core::size::SizeError> {
-        let owned: Vec<usize> = (0..tiling.count()).filter(|&t| self.owns(t)).collect();
-        let cells = owned
-            .iter()
-            .map(|&t| tiling.rect(t))
-            .map(|(_, _, w, h)| w * h);
+        let (mut tiles, mut cells) = (0, 0);
+        for t in (self.index..tiling.count()).step_by(self.count) {
+            let (_, _, w, h) = tiling.rect(t);
+            (tiles, cells) = (tiles + 1, cells + w * h);
+        }
         crate::core::size::shard_results_fit(
             &format!("{}/{}", self.index, self.count),
-            cells.sum::<usize>() as u64,
+            cells as u64,
             (tiling.nx * tiling.ny) as u64,
             bytes,
         )?;
-        Ok(owned.len())
+        Ok(tiles)
     }
 }
 
@@ -704,6 +704,14 @@ impl MapConfig {
             serde_json::Value::Object(categories).to_string(),
         ));
         m
+    }
+
+    /// Whether the whole map's results fit in memory, for what holds them
+    /// all (a merge, a map read back); a shard checks its own
+    /// ([`Shard::fits`]).
+    pub(crate) fn fits_whole(&self) -> Result<(), crate::core::size::SizeError> {
+        let count = self.grid.len() as u64;
+        crate::core::size::results_fit("the map", count, std::mem::size_of::<Observables>())
     }
 
     /// Checks a configuration read from disk as a command line's is

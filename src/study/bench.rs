@@ -186,6 +186,9 @@ pub fn run(config: &BenchConfig, progress: &dyn Progress) -> Result<BenchReport>
         .as_ref()
         .map(|c| *c.pipeline_seconds.lock().expect("lock"));
     let mut rows = Vec::new();
+    // The model file of the built-in engine's law, whose flops the share
+    // of the FMA peak counts.
+    let system = System::built_in(job.backlash);
     for b in &backends {
         for &lyapunov in spectra {
             let job = Job {
@@ -202,7 +205,6 @@ pub fn run(config: &BenchConfig, progress: &dyn Progress) -> Result<BenchReport>
             let (seconds, cpu_seconds) = started.elapsed();
             let per_cpu_second = job.instance_steps() as f64 / cpu_seconds.max(1e-9);
             let cpu = !b.label().starts_with("wgpu") && !lyapunov;
-            let system = System::built_in(job.backlash);
             rows.push(BenchRow {
                 backend: b.label(),
                 lyapunov,

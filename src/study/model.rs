@@ -384,7 +384,7 @@ impl ModelMapConfig {
 /// and the initial state.
 pub(super) fn plan<'a>(config: &ModelMapConfig, sys: &'a System) -> Result<Plan<'a>> {
     let cells = crate::core::size::instances("`x` by `y`", &[config.x.count, config.y.count])?;
-    plan_cells(config, sys, &(0..cells as usize).collect::<Vec<_>>())
+    plan_cells(config, sys, cells as usize, |i| i)
 }
 
 /// The bytes a planned cell takes (its parameters and start) and its
@@ -397,20 +397,21 @@ pub(super) fn cell_bytes(sys: &System) -> usize {
         + (sys.params.len() + 2 * sys.dimension() + 1) * real
 }
 
-/// [`plan`] for the cells `cells` alone (grid indices, x fastest), in that
-/// order: what a shard plans, which holds only its own tiles.
+/// [`plan`] for `count` cells alone, the i-th of them grid cell `cell(i)`
+/// (x fastest): what a shard plans, which holds only its own tiles.
 pub(super) fn plan_cells<'a>(
     config: &ModelMapConfig,
     sys: &'a System,
-    cells: &[usize],
+    count: usize,
+    cell: impl Fn(usize) -> usize,
 ) -> Result<Plan<'a>> {
     let base = config.model.params()?;
     let targets = config.check_axes()?;
     let x0 = config.model.start(config.x0.as_deref())?;
     let (xs, ys) = (config.x.values(), config.y.values());
-    let mut params = Vec::with_capacity(cells.len());
-    let mut starts = Vec::with_capacity(cells.len());
-    for &k in cells {
+    let mut params = Vec::with_capacity(count);
+    let mut starts = Vec::with_capacity(count);
+    for k in (0..count).map(&cell) {
         let (xv, yv) = (xs[k % xs.len()], ys[k / xs.len()]);
         let (mut p, mut s) = (base.clone(), x0.clone());
         for (target, v) in targets.iter().zip([xv, yv]) {
@@ -461,8 +462,9 @@ pub(super) fn plan_cells<'a>(
             )
         }
     };
-    for (&i, s) in cells.iter().zip(&steps) {
+    for (i, s) in steps.iter().enumerate() {
         if !(s.is_finite() && *s > 0.0) {
+            let i = cell(i);
             return Err(Error::Conflict(format!(
                 "the period of the model '{}' is {} at cell {i}; it must be a number > 0",
                 sys.id,

@@ -569,7 +569,7 @@ pub fn map(config: &ModelMapConfig, progress: &dyn Progress) -> Result<ModelMapR
             crate::core::size::results_fit("`x` by `y`", whole, cell_bytes(&sys))?;
             plan(config, &sys)?
         }
-        Some(_) => plan_cells(config, &sys, &[])?,
+        Some(_) => plan_cells(config, &sys, 0, |i| i)?,
     };
     let steps = job.transient_steps + job.window_steps;
     let tiles = ModelTileConfig {
@@ -660,11 +660,12 @@ pub fn map(config: &ModelMapConfig, progress: &dyn Progress) -> Result<ModelMapR
     let (owned, todo) = store.owned(shard)?;
     let cells: usize = todo.iter().map(|&t| tiling.cells(t).len()).sum();
     // A shard's job: the cells of the tiles it has to do, tile after tile.
-    let (job, mut first) = match shard {
-        None => (job, None),
+    // A shard's job: the cells of the tiles it has to do, tile after tile.
+    let job = match shard {
+        None => job,
         Some(_) => {
             let mine: Vec<usize> = todo.iter().flat_map(|&t| tiling.cells(t)).collect();
-            (plan_cells(config, &sys, &mine)?.job, Some(0))
+            plan_cells(config, &sys, mine.len(), |i| mine[i])?.job
         }
     };
     let palette = regime_palette(&sys);
@@ -675,16 +676,16 @@ pub fn map(config: &ModelMapConfig, progress: &dyn Progress) -> Result<ModelMapR
         None => format!("cpu-{}", config.precision.name()),
     };
     let computed = (|| -> Result<()> {
+        // Where the tile's cells are in the job: the next ones of a
+        // shard's, the tile's own in a whole map's.
+        let mut next = 0;
         for &t in &todo {
-            let here = tiling.cells(t);
-            let part = match first.as_mut() {
-                // The shard's job holds this tile's cells next.
-                Some(at) => {
-                    *at += here.len();
-                    job.subset(&(*at - here.len()..*at).collect::<Vec<_>>())
-                }
-                None => job.subset(&here),
-            };
+            let mut here = tiling.cells(t);
+            if shard.is_some() {
+                here = (next..next + here.len()).collect();
+                next += here.len();
+            }
+            let part = job.subset(&here);
             let within = Within(progress);
             let outcomes = match &config.gpu {
                 Some(g) => g.run_model(&part, &within)?,

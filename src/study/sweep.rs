@@ -342,18 +342,7 @@ pub fn run(config: &SweepConfig, progress: &dyn Progress) -> Result<SweepReport>
     let tiling = map.tiling();
     let mut plan = map.plan(&backend.label());
     if let Some(s) = shard {
-        let owned: Vec<usize> = (0..tiling.count()).filter(|&t| s.owns(t)).collect();
-        let cells = owned
-            .iter()
-            .map(|&t| tiling.rect(t))
-            .map(|(_, _, w, h)| w * h);
-        crate::core::size::shard_results_fit(
-            &format!("{}/{}", s.index, s.count),
-            cells.sum::<usize>() as u64,
-            map.grid.len() as u64,
-            std::mem::size_of::<Observables>(),
-        )?;
-        let owned = owned.len();
+        let owned = s.fits(&tiling, std::mem::size_of::<Observables>())?;
         plan += &format!("; shard {}/{} owns {owned} of the tiles", s.index, s.count);
     }
     progress.note(&plan);
@@ -574,8 +563,8 @@ pub fn open(dir: &Path) -> Result<(MapConfig, MapTable)> {
             ))
         })?;
     config.check().map_err(|e| read(ReadError(e)))?;
-    let count = config.grid.len() as u64;
-    crate::core::size::results_fit("the map", count, std::mem::size_of::<Observables>())
+    config
+        .fits_whole()
         .map_err(|e| read(ReadError(e.to_string())))?;
     let table = MapTable::of_file(file, config.basin.map(|b| b.max))
         .and_then(|t| t.placed(&config.grid, config.x0))
@@ -629,12 +618,7 @@ pub fn merge(
         Err(e) => return Err(e.into()),
     };
     // The merged map is held whole.
-    let grid = &store.config().grid;
-    crate::core::size::results_fit(
-        "the map",
-        grid.len() as u64,
-        std::mem::size_of::<Observables>(),
-    )?;
+    store.config().fits_whole()?;
     let (mut out, _) = OutDir::in_place(dir, Command::Merge, true)?;
     let map = finish_map(&mut store, format, figures, progress)?;
     out.wrote(map.files.iter().cloned());

@@ -71,7 +71,7 @@ fn field_of(stage: array<real, WIDTH>, side: u32) -> State {
     for (var i = 0u; i < M_STATES; i++) {
         let minus = s[i];
         let plus = s[M_STATES + i];
-        let sliding = (kp * minus - km * plus) / (kp - km);
+        let sliding = minus + km / (km - kp) * (plus - minus);
         out[i] = select(select(sliding, plus, side == 1u), minus, side == 0u);
     }
     return out;

@@ -377,7 +377,7 @@ impl ModelJob<'_> {
                     switches: switches[l],
                 };
                 let mut lane_w = tangents.get(l).map(|_| basis_of(&w, l));
-                let (xe, to) = step_in.with_events(
+                let (xe, to, at_end) = step_in.with_events(
                     t[l],
                     h[l],
                     xl,
@@ -403,7 +403,10 @@ impl ModelJob<'_> {
                 // where the lane did not simply take the block's step.
                 let same = |i: usize| xe[i].to_f64().to_bits() == y[i][l].to_f64().to_bits();
                 if to != side[l] || !(0..n).all(same) {
-                    let s = step_in.stage(t1[l], &xe, &mut fixed.stage);
+                    let s = match at_end {
+                        Some((te, s)) if te.to_f64().to_bits() == t1[l].to_f64().to_bits() => s,
+                        _ => step_in.stage(t1[l], &xe, &mut fixed.stage),
+                    };
                     for (v, s) in next.iter_mut().zip(s) {
                         v[l] = s;
                     }
@@ -880,6 +883,23 @@ pub(crate) fn period_of(points: &[Vec<f64>], period_max: u32) -> u32 {
 }
 
 /// One lane's step through its events, in the working precision.
+/// The first u in (0, 1] where the breach of an affine h (see
+/// [`System::level_is_affine`]) turns positive on a piece of length
+/// `piece`, from its values g0 ≤ 0 < g1 and rates r0, r1 (per unit time)
+/// at the piece's ends: h along the piece's Hermite cubic is the cubic of
+/// these four, so no tape is evaluated.
+fn affine_locate<R: Lane>(piece: R, g0: R, r0: R, g1: R, r1: R) -> R {
+    let at = |u: R| {
+        let mut g = [R::of(0.0)];
+        hermite(u, piece, &[g0], &[r0], &[g1], &[r1], &mut g);
+        g[0]
+    };
+    lane_math::illinois(at, g0, g1)
+}
+
+/// A stage known at a time: a piece's end computed it there.
+type Known<R> = (R, LaneStage<R>);
+
 struct LaneStep<'a, R> {
     sys: &'a System,
     cap: u32,
@@ -898,6 +918,8 @@ struct LaneFixed<R> {
     stage: Vec<R>,
     /// Off Σ (h alone), and while sliding (h, K₋, K₊).
     rule: [Vec<R>; 2],
+    /// The slots of ∇h's tape, for a landing on Σ.
+    gradient: Vec<R>,
 }
 
 impl<R: Real + Scalar> LaneFixed<R> {
@@ -909,7 +931,12 @@ impl<R: Real + Scalar> LaneFixed<R> {
         for (sliding, slots) in rule.iter_mut().enumerate() {
             sys.rule_fixed(sliding == 1, &pl, slots);
         }
-        LaneFixed { p: pl, stage, rule }
+        LaneFixed {
+            p: pl,
+            stage,
+            rule,
+            gradient: Vec::new(),
+        }
     }
 }
 
@@ -937,9 +964,21 @@ impl<R: Real + Scalar + Lane> LaneStep<'_, R> {
     /// An RK4 step of `dt` on `side`.
     /// (Compiled as one step where the tapes are, else stage by stage with
     /// the same operations, as a block takes its step.)
-    fn rk4(&self, t: R, dt: R, x: &LaneState<R>, side: Side, slots: &mut [R]) -> Piece<R> {
+    /// `at` is the stage at (t, x) where it is known.
+    fn rk4(
+        &self,
+        t: R,
+        dt: R,
+        x: &LaneState<R>,
+        side: Side,
+        at: Option<&LaneStage<R>>,
+        slots: &mut [R],
+    ) -> Piece<R> {
         let n = self.sys.dimension();
-        let k1 = self.field(&self.stage(t, x, slots), side);
+        let k1 = match at {
+            Some(s) => self.field(s, side),
+            None => self.field(&self.stage(t, x, slots), side),
+        };
         let mut y = *x;
         let mut end = [R::ZERO; 2 * MAX_STATES + STAGE_EXTRA];
         let width = 2 * n + STAGE_EXTRA;
@@ -992,11 +1031,24 @@ impl<R: Real + Scalar + Lane> LaneStep<'_, R> {
         }
     }
 
+    /// The rate of the breach off Σ (h on the minus side, −h on the plus
+    /// side) along the side's field, from a stage: K₋, or −K₊.
+    fn rate(&self, s: &LaneStage<R>, side: Side) -> R {
+        let n = self.sys.dimension();
+        match side {
+            Side::Minus => s[2 * n + 1],
+            _ => -s[2 * n + 2],
+        }
+    }
+
     /// One step of `dt` from (t, x) on `side`, through up to `cap` events.
     /// `first` is the whole step on `side` and `start` the stage at (t, x)
     /// where the block already has them. A piece that leaves the finite
     /// numbers (its stages ran past Σ into a pole of its side's
     /// expression) is taken in halves, down to 1/1024 of the step.
+    /// Gives the state and side at the step's end, and the time and stage
+    /// there where a piece's end computed it (a stage is taken once at a
+    /// point, where a piece's end has it).
     #[allow(clippy::too_many_arguments)]
     fn with_events(
         &self,
@@ -1010,15 +1062,21 @@ impl<R: Real + Scalar + Lane> LaneStep<'_, R> {
         tally: &mut Count,
         in_window: bool,
         mut tangent: Option<Tangent>,
-    ) -> (LaneState<R>, Side) {
+    ) -> (LaneState<R>, Side, Option<Known<R>>) {
         let LaneFixed {
             p,
             stage: slots,
             rule,
+            gradient,
         } = fixed;
         let n = self.sys.dimension();
         let smallest = dt * R::from_f64(1.0 / 1024.0);
         let (mut remaining, mut piece, mut events) = (dt, dt, 0);
+        // The stage at (t, x), where a piece's end computed it. (The
+        // block's stage at the step's start is at the end of its last
+        // step, whose time may differ from t in the last place: it serves
+        // the breach at the start alone.)
+        let mut known: Option<LaneStage<R>> = None;
         while remaining > R::ZERO {
             let Piece {
                 y,
@@ -1027,7 +1085,7 @@ impl<R: Real + Scalar + Lane> LaneStep<'_, R> {
                 end,
             } = match first.take() {
                 Some(whole) => whole,
-                None => self.rk4(t, piece, &x, side, slots),
+                None => self.rk4(t, piece, &x, side, known.as_ref(), slots),
             };
             if y[..n].iter().any(|v| !v.is_finite()) && piece > smallest {
                 piece = piece * R::HALF;
@@ -1042,16 +1100,18 @@ impl<R: Real + Scalar + Lane> LaneStep<'_, R> {
                     self.tangent_step(t, piece, &x, side, w);
                 }
                 (t, x, remaining) = (t + piece, y, remaining - piece);
+                known = Some(end);
                 piece = remaining;
                 continue;
             }
             events += 1;
             // The first breach on the piece's Hermite cubic: compiled,
             // or with the same operations here.
-            let at_start = match start.take() {
-                Some(s) => self.breaches(&s, side),
-                None => self.breaches(&self.stage(t, &x, slots), side),
+            let s0 = match start.take() {
+                Some(s) => s,
+                None => *known.get_or_insert_with(|| self.stage(t, &x, slots)),
             };
+            let at_start = self.breaches(&s0, side);
             let sliding = side == Side::Sliding;
             let mut args = [R::ZERO; 4 + 4 * MAX_STATES];
             (args[0], args[1]) = (t, piece);
@@ -1065,7 +1125,14 @@ impl<R: Real + Scalar + Lane> LaneStep<'_, R> {
                 }
                 (args[2], args[3]) = (at_start[which], b);
                 let slots = &mut rule[sliding as usize];
-                let u = match self.sys.rule_locate(side, which as u8, &args, slots) {
+                let affine = !sliding && self.sys.level_is_affine();
+                let located = if affine {
+                    let (r0, r1) = (self.rate(&s0, side), self.rate(&end, side));
+                    Some(affine_locate(piece, at_start[0], r0, b, r1))
+                } else {
+                    self.sys.rule_locate(side, which as u8, &args, slots)
+                };
+                let u = match located {
                     Some(u) => u,
                     None => {
                         // Only h, or while sliding (h, K₋, K₊), on the cubic.
@@ -1088,7 +1155,7 @@ impl<R: Real + Scalar + Lane> LaneStep<'_, R> {
             }
             let (u, which) = first;
             let part = u * piece;
-            let Piece { y: xe, end: s, .. } = self.rk4(t, part, &x, side, slots);
+            let Piece { y: xe, end: s, .. } = self.rk4(t, part, &x, side, known.as_ref(), slots);
             // A piece whose cubic put the event far from where the partial
             // step lands (its stages ran far past Σ, where the side's
             // expression need not mean anything) is taken in halves.
@@ -1124,14 +1191,16 @@ impl<R: Real + Scalar + Lane> LaneStep<'_, R> {
                 salt(&s, n, w.w);
             }
             x = xe;
+            known = Some(s);
             if to == Side::Sliding && side != Side::Sliding {
-                self.land_on_sigma(t + part, &mut x, s[2 * n], p);
+                self.land_on_sigma(t + part, &mut x, s[2 * n], p, gradient);
+                known = None;
             }
             side = to;
             (t, remaining) = (t + part, remaining - part);
             piece = remaining;
         }
-        (x, side)
+        (x, side, known.map(|s| (t, s)))
     }
 
     /// The tangent basis over a step of `dt` from (t, x) on `side`: RK4 on
@@ -1196,10 +1265,10 @@ impl<R: Real + Scalar + Lane> LaneStep<'_, R> {
     }
 
     /// One Newton step along ∇h onto Σ.
-    fn land_on_sigma(&self, t: R, x: &mut LaneState<R>, h: R, p: &[R]) {
+    fn land_on_sigma(&self, t: R, x: &mut LaneState<R>, h: R, p: &[R], slots: &mut Vec<R>) {
         let n = self.sys.dimension();
-        let mut g = vec![R::ZERO; n + 1];
-        self.sys.gradient_in(t, &x[..n], p, &mut Vec::new(), &mut g);
+        let mut g = [R::ZERO; MAX_STATES + 1];
+        self.sys.gradient_in(t, &x[..n], p, slots, &mut g[..n + 1]);
         let norm2 = g[..n].iter().fold(R::ZERO, |a, &v| a + v * v);
         if norm2 > R::ZERO {
             for i in 0..n {
@@ -1229,6 +1298,88 @@ mod tests {
                 (compiled, interpreted)
             })
             .collect()
+    }
+
+    /// Where h is affine in t and x, its breach located on the cubic of
+    /// its own values and rates is the breach located by evaluating h's
+    /// tape along the piece's Hermite state (the shipped models' h are
+    /// all affine; x² − 1 is not).
+    #[test]
+    fn an_affine_switching_function_is_located_on_its_own_cubic() {
+        let curved = System::parse(
+            "curved",
+            "curved.toml",
+            "name = \"c\"\nswitching = \"x*x - 1\"\n[[state]]\nname = \"x\"\n\
+             [field]\nminus = [\"1\"]\nplus = [\"-1\"]\n"
+                .as_bytes(),
+        )
+        .unwrap();
+        assert!(!curved.level_is_affine());
+        let mut seed = 5u64;
+        let mut next = || uniform(&mut seed);
+        for (name, _) in SHIPPED {
+            let sys = System::shipped(name).unwrap();
+            assert!(sys.level_is_affine(), "{name}");
+            let n = sys.dimension();
+            let p: Vec<f64> = sys.params.iter().map(|q| q.default).collect();
+            let mut slots = Vec::new();
+            sys.rule_fixed(false, &p, &mut slots);
+            let (mut grad, mut scratch) = (vec![0.0; n], Vec::new());
+            let mut checked = 0;
+            while checked < 20 {
+                let draw = |next: &mut dyn FnMut() -> f64| -> Vec<f64> {
+                    (0..n).map(|_| 4.0 * next() - 2.0).collect()
+                };
+                let (mut x, k0, mut y, k1) = (
+                    draw(&mut next),
+                    draw(&mut next),
+                    draw(&mut next),
+                    draw(&mut next),
+                );
+                let (t, piece) = (3.0 * next(), 0.05 + 0.1 * next());
+                let h = |t: f64, x: &[f64], slots: &mut Vec<f64>| {
+                    let mut out = [0.0];
+                    sys.rule_moving(false, t, x, slots, &mut out);
+                    out[0]
+                };
+                // The ends moved along ∇h to h = −a and h = b: a piece
+                // that crosses Σ.
+                let (a, b) = (next(), next());
+                for (z, tz, target) in [(&mut x, t, -a), (&mut y, t + piece, b)] {
+                    let gap = target - h(tz, z, &mut slots);
+                    sys.gradient(tz, z, &p, &mut scratch, &mut grad);
+                    let norm2: f64 = grad.iter().map(|g| g * g).sum();
+                    for (zi, gi) in z.iter_mut().zip(&grad) {
+                        *zi += gap * gi / norm2;
+                    }
+                }
+                let (g0, g1) = (h(t, &x, &mut slots), h(t + piece, &y, &mut slots));
+                if !(g0 <= 0.0 && g1 > 0.0) {
+                    continue;
+                }
+                // The rates along k0 and k1: ∇h·k + ∂h/∂t.
+                let mut rate = |t: f64, x: &[f64], k: &[f64]| {
+                    let h_t = sys.gradient(t, x, &p, &mut scratch, &mut grad);
+                    grad.iter().zip(k).map(|(g, k)| g * k).sum::<f64>() + h_t
+                };
+                let (r0, r1) = (rate(t, &x, &k0), rate(t + piece, &y, &k1));
+                let cubic = affine_locate(piece, g0, r0, g1, r1);
+                let on_tape = lane_math::illinois(
+                    |u: f64| {
+                        let mut xh = vec![0.0; n];
+                        hermite(u, piece, &x, &k0, &y, &k1, &mut xh);
+                        h(t + u * piece, &xh, &mut slots)
+                    },
+                    g0,
+                    g1,
+                );
+                assert!(
+                    (cubic - on_tape).abs() <= 1e-12,
+                    "{name}: {cubic} on the cubic, {on_tape} on the tape"
+                );
+                checked += 1;
+            }
+        }
     }
 
     /// A uniform number in [0, 1) from a 64-bit LCG.
@@ -1306,7 +1457,7 @@ mod tests {
                 for i in 0..n {
                     xl[i] = x[i][5];
                 }
-                let piece = lane.rk4(t[5], h[5], &xl, side[5], &mut fixed.stage);
+                let piece = lane.rk4(t[5], h[5], &xl, side[5], None, &mut fixed.stage);
                 outs.push(format!("{y:?} {end:?} {:?} {:?}", piece.y, piece.end));
             }
             assert_eq!(outs[0], outs[2], "{}, tabled", compiled.id);

@@ -56,6 +56,16 @@ pub enum Op {
     Cos(Id),
     Min(Id, Id),
     Max(Id, Id),
+    /// (±a) b + (±c) with one rounding: a product and the sum or
+    /// difference that is its only use, fused when a [`Tape`] is made
+    /// (the model's own expressions never hold one).
+    MulAdd {
+        a: Id,
+        b: Id,
+        c: Id,
+        neg_product: bool,
+        neg_addend: bool,
+    },
     /// `if(a cmp b, then, otherwise)`.
     Select {
         cmp: Cmp,
@@ -85,6 +95,7 @@ impl Op {
             | Op::Div(a, b)
             | Op::Min(a, b)
             | Op::Max(a, b) => (2, [a, b, 0, 0]),
+            Op::MulAdd { a, b, c, .. } => (3, [a, b, c, 0]),
             Op::Select {
                 a,
                 b,
@@ -156,6 +167,8 @@ pub trait Scalar: Copy {
     fn sub(self, o: Self) -> Self;
     fn mul(self, o: Self) -> Self;
     fn div(self, o: Self) -> Self;
+    /// self b + c with one rounding.
+    fn mul_add(self, b: Self, c: Self) -> Self;
     fn neg(self) -> Self;
     fn powi(self, n: i32) -> Self;
     fn abs(self) -> Self;
@@ -205,6 +218,10 @@ macro_rules! float_scalar {
             #[inline(always)]
             fn div(self, o: Self) -> Self {
                 self / o
+            }
+            #[inline(always)]
+            fn mul_add(self, b: Self, c: Self) -> Self {
+                <$t>::mul_add(self, b, c)
             }
             #[inline(always)]
             fn neg(self) -> Self {
@@ -315,6 +332,13 @@ impl<T: Scalar, const L: usize> Scalar for [T; L] {
     #[inline(always)]
     fn div(self, o: Self) -> Self {
         lanes2(self, o, |a, b| a.div(b))
+    }
+    #[inline(always)]
+    fn mul_add(mut self, b: Self, c: Self) -> Self {
+        for ((v, b), c) in self.iter_mut().zip(b).zip(c) {
+            *v = v.mul_add(b, c);
+        }
+        self
     }
     #[inline(always)]
     fn neg(self) -> Self {
@@ -542,6 +566,24 @@ impl Graph {
                 let r = self.mul(a, d(b));
                 self.add(l, r)
             }
+            Op::MulAdd {
+                a,
+                b,
+                c,
+                neg_product,
+                neg_addend,
+            } => {
+                let l = self.mul(d(a), b);
+                let r = self.mul(a, d(b));
+                let product = self.add(l, r);
+                let product = if neg_product {
+                    self.neg(product)
+                } else {
+                    product
+                };
+                let addend = if neg_addend { self.neg(d(c)) } else { d(c) };
+                self.add(product, addend)
+            }
             Op::Div(a, b) => {
                 // (a' b - a b') / b^2, written as a'/b - (a/b) b'/b.
                 let q = self.div(d(a), b);
@@ -682,20 +724,70 @@ impl Graph {
     /// A tape that evaluates `roots`: first the nodes that depend on the
     /// parameters alone (a run evaluates them once, with
     /// [`Tape::eval_fixed`]), then those that move with t and x.
+    ///
+    /// A product whose only use is a sum or difference computed with it
+    /// (both fixed, or both moving) is fused into it, [`Op::MulAdd`]: one
+    /// rounding instead of two, and one instruction on CPUs with FMA.
     pub fn tape(&self, roots: &[Id]) -> Tape {
         let nodes = self.reachable(roots);
         let mut moves = vec![false; self.nodes.len()];
+        let mut uses = vec![0u32; self.nodes.len()];
         for &n in &nodes {
             let op = self.op(n);
             moves[n as usize] = matches!(op, Op::Var(Var::State(_) | Var::Time))
                 || op.children().any(|c| moves[c as usize]);
+            for c in op.children() {
+                uses[c as usize] += 1;
+            }
         }
-        let (fixed, moving): (Vec<Id>, Vec<Id>) = nodes.iter().partition(|&&n| !moves[n as usize]);
+        for &r in roots {
+            uses[r as usize] += 1;
+        }
+        // The fused sums, and the products they took in.
+        let mut fused: HashMap<Id, Op> = HashMap::new();
+        let mut taken = vec![false; self.nodes.len()];
+        for &n in &nodes {
+            let product = |m: Id| match self.op(m) {
+                Op::Mul(a, b)
+                    if uses[m as usize] == 1 && moves[m as usize] == moves[n as usize] =>
+                {
+                    Some((a, b))
+                }
+                _ => None,
+            };
+            let (m, (a, b), c, neg_product, neg_addend) = match self.op(n) {
+                Op::Add(x, y) => match (product(x), product(y)) {
+                    (Some(ab), _) => (x, ab, y, false, false),
+                    (None, Some(ab)) => (y, ab, x, false, false),
+                    _ => continue,
+                },
+                Op::Sub(x, y) => match (product(x), product(y)) {
+                    (Some(ab), _) => (x, ab, y, false, true),
+                    (None, Some(ab)) => (y, ab, x, true, false),
+                    _ => continue,
+                },
+                _ => continue,
+            };
+            taken[m as usize] = true;
+            let op = Op::MulAdd {
+                a,
+                b,
+                c,
+                neg_product,
+                neg_addend,
+            };
+            fused.insert(n, op);
+        }
+        let (fixed, moving): (Vec<Id>, Vec<Id>) = nodes
+            .iter()
+            .filter(|&&n| !taken[n as usize])
+            .partition(|&&n| !moves[n as usize]);
         let mut slot = HashMap::with_capacity(nodes.len());
         let mut ops = Vec::with_capacity(nodes.len());
         for (k, &n) in fixed.iter().chain(&moving).enumerate() {
             slot.insert(n, k as Id);
-            ops.push(remap(self.op(n), |c| slot[&c]));
+            let op = fused.get(&n).copied().unwrap_or(self.op(n));
+            ops.push(remap(op, |c| slot[&c]));
         }
         Tape {
             outputs: roots.iter().map(|r| slot[r]).collect(),
@@ -723,6 +815,19 @@ fn remap(op: Op, f: impl Fn(Id) -> Id) -> Op {
         Op::Cos(a) => Op::Cos(f(a)),
         Op::Min(a, b) => Op::Min(f(a), f(b)),
         Op::Max(a, b) => Op::Max(f(a), f(b)),
+        Op::MulAdd {
+            a,
+            b,
+            c,
+            neg_product,
+            neg_addend,
+        } => Op::MulAdd {
+            a: f(a),
+            b: f(b),
+            c: f(c),
+            neg_product,
+            neg_addend,
+        },
         Op::Select {
             cmp,
             a,
@@ -764,6 +869,17 @@ fn eval_op<T: Scalar, const LANES: bool>(op: Op, v: impl Fn(Id) -> T, var: impl 
         Op::Cos(a) => v(a).cos(),
         Op::Min(a, b) => v(a).min(v(b)),
         Op::Max(a, b) => v(a).max(v(b)),
+        Op::MulAdd {
+            a,
+            b,
+            c,
+            neg_product,
+            neg_addend,
+        } => {
+            let a = if neg_product { v(a).neg() } else { v(a) };
+            let c = if neg_addend { v(c).neg() } else { v(c) };
+            a.mul_add(v(b), c)
+        }
         Op::Select {
             cmp,
             a,
@@ -841,6 +957,7 @@ impl Tape {
             }
             match *op {
                 Op::Add(..) | Op::Sub(..) | Op::Mul(..) | Op::Div(..) => count.arithmetic += 1,
+                Op::MulAdd { .. } => count.arithmetic += 2,
                 Op::Powi(_, n) => {
                     count.arithmetic +=
                         u64::from(n.unsigned_abs().saturating_sub(1)) + u64::from(n < 0)
@@ -993,6 +1110,47 @@ mod tests {
         let zero = g.constant(0.0);
         assert_eq!(g.add(x, zero), x);
         assert_eq!(g.value(g.clone().mul(x, zero)), Some(0.0));
+    }
+
+    /// A product whose only use is a sum or a difference becomes one fused
+    /// operation, rounded once (the value of `f64::mul_add`, with the
+    /// signs of `a b − c` and `c − a b`); a product used twice, or one
+    /// of the parameters alone under a sum that moves, is kept.
+    #[test]
+    fn a_tape_fuses_a_product_into_its_only_sum() {
+        let mut g = Graph::new();
+        let x = g.var(Var::State(0));
+        let y = g.var(Var::State(1));
+        let k = g.var(Var::Param(0));
+        let xy = g.mul(x, y);
+        let sum = g.add(xy, k);
+        let yx = g.mul(y, y);
+        let diff = g.sub(yx, x);
+        let xk = g.mul(x, k);
+        let back = g.sub(y, xk);
+        let kk = g.mul(k, k);
+        let fixed_product = g.add(kk, x);
+        let roots = [sum, diff, back, fixed_product, xy];
+        let tape = g.tape(&roots[..4]);
+        let fused = |t: &Tape| {
+            t.ops()
+                .iter()
+                .filter(|op| matches!(op, Op::MulAdd { .. }))
+                .count()
+        };
+        assert_eq!(fused(&tape), 3, "{:?}", tape.ops());
+        // 1 + 2^-30 squared: the fused sum keeps the 2^-60 the unfused one rounds away.
+        let (xv, yv, kv) = (1.0 + 2f64.powi(-30), 1.0 + 2f64.powi(-30), -1.0);
+        let mut out = [0.0; 4];
+        tape.eval(0.0, &[xv, yv], &[kv], &mut Vec::new(), &mut out);
+        assert_eq!(out[0], xv.mul_add(yv, kv));
+        assert_ne!(out[0], xv * yv + kv);
+        assert_eq!(out[1], yv.mul_add(yv, -xv));
+        assert_eq!(out[2], (-xv).mul_add(kv, yv));
+        assert_eq!(out[3], kv * kv + xv);
+        // The product is an output itself: it is kept, and nothing fuses it.
+        let both = g.tape(&[sum, xy]);
+        assert_eq!(fused(&both), 0);
     }
 
     #[test]

@@ -85,21 +85,40 @@ pub fn powi<T: Copy + std::ops::Mul<Output = T> + std::ops::Div<Output = T>>(
 
 /// One component of the field of side `side` (0: minus, 1: plus, 2:
 /// sliding, as `Side` is numbered) from f₋'s and f₊'s and K₋, K₊: f₋, f₊,
-/// or the sliding field (K₊ f₋ − K₋ f₊) / (K₊ − K₋). A side's field is
+/// or the sliding field f₋ + λ (f₊ − f₋) with λ = K₋ / (K₋ − K₊), the
+/// Filippov convex combination (λ is the same for every component, and a
+/// compiler takes its one division once). A side's field is
 /// taken as it is, not weighted: the other side's, evaluated beside it,
 /// may be infinite where that side's expression has a pole beyond Σ.
 /// Selects, not a match, so that a loop over a block's lanes vectorises.
 #[inline(always)]
 pub fn side_field<T>(minus: T, plus: T, km: T, kp: T, side: u8) -> T
 where
-    T: Copy + std::ops::Mul<Output = T> + std::ops::Sub<Output = T> + std::ops::Div<Output = T>,
+    T: Copy
+        + std::ops::Add<Output = T>
+        + std::ops::Mul<Output = T>
+        + std::ops::Sub<Output = T>
+        + std::ops::Div<Output = T>,
 {
-    let sliding = (kp * minus - km * plus) / (kp - km);
-    let off = if side == 1 { plus } else { minus };
+    let lambda = km / (km - kp);
+    let sliding = minus + lambda * (plus - minus);
+    let off = off_field(minus, plus, side);
     if side == 2 {
         sliding
     } else {
         off
+    }
+}
+
+/// One component of the field of side `side` where it is not sliding:
+/// [`side_field`] for sides 0 and 1, without the sliding field's division
+/// (a block none of whose lanes slides takes this one).
+#[inline(always)]
+pub fn off_field<T: Copy>(minus: T, plus: T, side: u8) -> T {
+    if side == 1 {
+        plus
+    } else {
+        minus
     }
 }
 

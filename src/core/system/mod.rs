@@ -179,7 +179,7 @@ pub struct Derived {
     /// ∇h, one entry a state.
     pub grad_h: Vec<Id>,
     /// The fields, in [`Side`] order: f₋, f₊ and the sliding field
-    /// f_s = (K₊ f₋ − K₋ f₊) / (K₊ − K₋).
+    /// f_s = f₋ + λ (f₊ − f₋), λ = K₋ / (K₋ − K₊).
     pub fields: [Vec<Id>; 3],
     pub k_minus: Id,
     pub k_plus: Id,
@@ -241,6 +241,10 @@ struct Tapes {
     switching: Tape,
     /// h alone.
     level: Tape,
+    /// Whether h is affine in t and x jointly (∇h and ∂h/∂t depend on the
+    /// parameters alone): then h along a piece's Hermite cubic is the
+    /// cubic of h's own values and rates at the piece's ends.
+    level_affine: bool,
     /// (∇h, ∂h/∂t).
     gradient: Tape,
     /// The period (forced) or the section (autonomous).
@@ -512,6 +516,14 @@ impl System {
             HOT_LEVEL
         };
         self.library()?.locate(k, args, [side as u8, which], slots)
+    }
+
+    /// Whether h is affine in t and x jointly, so that its value along a
+    /// piece's Hermite cubic is the cubic through its values and rates (K
+    /// of the piece's side) at the piece's ends: the cubic interpolates
+    /// every polynomial of degree 3 or less exactly.
+    pub fn level_is_affine(&self) -> bool {
+        self.tapes.level_affine
     }
 
     fn rule_tape(&self, sliding: bool) -> &Tape {
@@ -1091,13 +1103,18 @@ fn derive(graph: &mut Graph, h: Id, f_minus: Vec<Id>, f_plus: Vec<Id>, section: 
     };
     let k_minus = rate(graph, &f_minus);
     let k_plus = rate(graph, &f_plus);
-    let gap = graph.sub(k_plus, k_minus);
+    // The Filippov convex combination f₋ + λ (f₊ − f₋), λ = K₋ / (K₋ − K₊):
+    // a component the two sides share is that component itself.
+    let gap = graph.sub(k_minus, k_plus);
+    let lambda = graph.div(k_minus, gap);
     let sliding: Vec<Id> = (0..n)
         .map(|i| {
-            let a = graph.mul(k_plus, f_minus[i]);
-            let b = graph.mul(k_minus, f_plus[i]);
-            let num = graph.sub(a, b);
-            graph.div(num, gap)
+            if f_minus[i] == f_plus[i] {
+                return f_minus[i];
+            }
+            let jump = graph.sub(f_plus[i], f_minus[i]);
+            let towards = graph.mul(lambda, jump);
+            graph.add(f_minus[i], towards)
         })
         .collect();
     let fields = [f_minus, f_plus, sliding];
@@ -1131,6 +1148,10 @@ fn tapes(graph: &Graph, d: &Derived, clock: Clock) -> Tapes {
         }),
         switching: graph.tape(&[d.h, d.k_minus, d.k_plus]),
         level: graph.tape(&[d.h]),
+        level_affine: gradient.iter().all(|&g| {
+            let moves = |v| graph.depends_on(g, v);
+            !moves(Var::Time) && !(0..d.grad_h.len()).any(|i| moves(Var::State(i as u16)))
+        }),
         stage: graph.tape(&d.stage_roots()),
         gradient: graph.tape(&gradient),
         clock: graph.tape(&[match clock {
@@ -1167,6 +1188,9 @@ mod tests {
         }
         fn div(self, o: Self) -> Self {
             Dual(self.0 / o.0, (self.1 * o.0 - self.0 * o.1) / (o.0 * o.0))
+        }
+        fn mul_add(self, b: Self, c: Self) -> Self {
+            self.mul(b).add(c)
         }
         fn neg(self) -> Self {
             Dual(-self.0, -self.1)

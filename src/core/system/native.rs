@@ -352,12 +352,7 @@ fn emit_rk4(s: &mut String, name: &str, tape: &Tape, n: usize, f: Flavour, table
          let k1 = &*(k1 as *const [[{r}; {w}]; {n}]);\n\
          let s = &*(s as *const [[{r}; {w}]; {split}]);\n\
          let y = &mut *(y as *mut [[{r}; {w}]; {n}]);\n\
-         let end = &mut *(end as *mut [[{r}; {w}]; {width}]);\n\
-         for l in 0..{w} {{\n\
-         let side = side[l];\n\
-         let ts = t[l];\n\
-         let h = dt[l];\n\
-         let half = h * 0.5;",
+         let end = &mut *(end as *mut [[{r}; {w}]; {width}]);",
         tag = f.tag(),
     );
     if tabled {
@@ -379,54 +374,71 @@ fn emit_rk4(s: &mut String, name: &str, tape: &Tape, n: usize, f: Flavour, table
             None => Given::No,
         }
     };
-    load_fixed(s, tape, r);
-    for i in 0..n {
-        let _ = writeln!(s, "let x_{i} = x[{i}][l];\nlet k1_{i} = k1[{i}][l];");
-    }
-    // The field of the lane's side from a stage's outputs.
-    let field = |s: &mut String, outs: &[String], k: &str| {
-        let (km, kp) = (&outs[2 * n + 1], &outs[2 * n + 2]);
+    // The loop over the lanes, with the sliding field where a lane of the
+    // block slides, or without it (`off_field`: the same values on the
+    // other sides, without the sliding field's division).
+    let lanes = |s: &mut String, sliding: bool| {
+        let _ = writeln!(
+            s,
+            "for l in 0..{w} {{\nlet side = side[l];\nlet ts = t[l];\nlet h = dt[l];\nlet half = h * 0.5;"
+        );
+        load_fixed(s, tape, r);
+        for i in 0..n {
+            let _ = writeln!(s, "let x_{i} = x[{i}][l];\nlet k1_{i} = k1[{i}][l];");
+        }
+        // The field of the lane's side from a stage's outputs.
+        let field = |s: &mut String, outs: &[String], k: &str| {
+            let (km, kp) = (&outs[2 * n + 1], &outs[2 * n + 2]);
+            for i in 0..n {
+                let (minus, plus) = (&outs[i], &outs[n + i]);
+                let _ = if sliding {
+                    writeln!(
+                        s,
+                        "let {k}_{i}: {r} = side_field({minus}, {plus}, {km}, {kp}, side);"
+                    )
+                } else {
+                    writeln!(s, "let {k}_{i}: {r} = off_field({minus}, {plus}, side);")
+                };
+            }
+        };
+        for (stage, (c, from)) in [("half", "k1"), ("half", "k2"), ("h", "k3")]
+            .iter()
+            .enumerate()
+        {
+            for i in 0..n {
+                let _ = writeln!(s, "let y{stage}_{i}: {r} = x_{i} + {c} * {from}_{i};");
+            }
+            let _ = writeln!(s, "let t{stage}: {r} = ts + {c};");
+            let outs = body(
+                s,
+                tape,
+                r,
+                &format!("a{stage}_"),
+                &|i| format!("y{stage}_{i}"),
+                &format!("t{stage}"),
+                &given(stage / 2),
+            );
+            field(s, &outs, &format!("k{}", stage + 2));
+        }
+        let _ = writeln!(s, "let sixth = (1.0f64 / 6.0) as {r};");
         for i in 0..n {
             let _ = writeln!(
                 s,
-                "let {k}_{i}: {r} = side_field({}, {}, {km}, {kp}, side);",
-                outs[i],
-                outs[n + i]
+                "let ye_{i}: {r} = x_{i} + h * sixth * (k1_{i} + 2.0 * (k2_{i} + k3_{i}) + k4_{i});\n\
+                 y[{i}][l] = ye_{i};"
             );
         }
-    };
-    for (stage, (c, from)) in [("half", "k1"), ("half", "k2"), ("h", "k3")]
-        .iter()
-        .enumerate()
-    {
-        for i in 0..n {
-            let _ = writeln!(s, "let y{stage}_{i}: {r} = x_{i} + {c} * {from}_{i};");
+        let _ = writeln!(s, "let te: {r} = ts + h;");
+        let outs = body(s, tape, r, "e_", &|i| format!("ye_{i}"), "te", &given(1));
+        for (o, v) in outs.iter().enumerate() {
+            let _ = writeln!(s, "end[{o}][l] = {v};");
         }
-        let _ = writeln!(s, "let t{stage}: {r} = ts + {c};");
-        let outs = body(
-            s,
-            tape,
-            r,
-            &format!("a{stage}_"),
-            &|i| format!("y{stage}_{i}"),
-            &format!("t{stage}"),
-            &given(stage / 2),
-        );
-        field(s, &outs, &format!("k{}", stage + 2));
-    }
-    let _ = writeln!(s, "let sixth = (1.0f64 / 6.0) as {r};");
-    for i in 0..n {
-        let _ = writeln!(
-            s,
-            "let ye_{i}: {r} = x_{i} + h * sixth * (k1_{i} + 2.0 * (k2_{i} + k3_{i}) + k4_{i});\n\
-             y[{i}][l] = ye_{i};"
-        );
-    }
-    let _ = writeln!(s, "let te: {r} = ts + h;");
-    let outs = body(s, tape, r, "e_", &|i| format!("ye_{i}"), "te", &given(1));
-    for (o, v) in outs.iter().enumerate() {
-        let _ = writeln!(s, "end[{o}][l] = {v};");
-    }
+        s.push_str("}\n");
+    };
+    s.push_str("if side.iter().any(|&s| s == 2) {\n");
+    lanes(s, true);
+    s.push_str("} else {\n");
+    lanes(s, false);
     s.push_str("}\n}\n");
 }
 
@@ -656,6 +668,20 @@ fn body(
             Op::Cos(a) => format!("sin_cos({} as f64).1 as {r}", v(a)),
             Op::Min(a, b) => format!("{}.min({})", v(a), v(b)),
             Op::Max(a, b) => format!("{}.max({})", v(a), v(b)),
+            Op::MulAdd {
+                a,
+                b,
+                c,
+                neg_product,
+                neg_addend,
+            } => format!(
+                "({}{}).mul_add({}, {}{})",
+                if neg_product { "-" } else { "" },
+                v(a),
+                v(b),
+                if neg_addend { "-" } else { "" },
+                v(c)
+            ),
             Op::Select {
                 cmp,
                 a,

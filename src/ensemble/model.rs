@@ -1393,7 +1393,8 @@ mod tests {
     /// The compiled RK4 step gives the bits of the step taken stage by
     /// stage through the interpreted tapes, on a block (with the forcing
     /// from a table of phases, and without) and on a lone lane, in f32 and
-    /// f64, for every shipped model, every lane on its own point and side.
+    /// f64, for every shipped model, every lane on its own point and side,
+    /// on a block with sliding lanes and on one without.
     #[test]
     fn the_compiled_step_is_the_interpreted_step_bit_for_bit() {
         fn check<R: Real + Scalar + Lane + std::fmt::Debug>(
@@ -1417,51 +1418,56 @@ mod tests {
                 .collect();
             let t: [R; LANES] = std::array::from_fn(|_| R::from_f64(10.0 * next()));
             let h: [R; LANES] = std::array::from_fn(|_| R::from_f64(0.05 * next()));
-            let side: [Side; LANES] = std::array::from_fn(|l| Side::ALL[l % 3]);
-            let mut outs = Vec::new();
-            // The compiled step with its forcing from a table of phases (of
-            // one phase: this t), without one, and the interpreted step.
-            for (sys, tabled) in [(compiled, true), (compiled, false), (interpreted, false)] {
-                let mut slots = Vec::new();
-                sys.stage_fixed(&p, &mut slots);
-                let table = sys
-                    .stage_table(std::iter::once(t), h, &slots)
-                    .filter(|_| tabled);
-                if tabled && matches!(compiled.clock, crate::core::system::Clock::Forced { .. }) {
-                    assert!(table.is_some(), "{}: no table of phases", compiled.id);
+            // Blocks with sliding lanes, and without (the compiled step's
+            // loop without the sliding field).
+            for sides in [3, 2] {
+                let side: [Side; LANES] = std::array::from_fn(|l| Side::ALL[l % sides]);
+                let mut outs = Vec::new();
+                // The compiled step with its forcing from a table of phases (of
+                // one phase: this t), without one, and the interpreted step.
+                for (sys, tabled) in [(compiled, true), (compiled, false), (interpreted, false)] {
+                    let mut slots = Vec::new();
+                    sys.stage_fixed(&p, &mut slots);
+                    let table = sys
+                        .stage_table(std::iter::once(t), h, &slots)
+                        .filter(|_| tabled);
+                    if tabled && matches!(compiled.clock, crate::core::system::Clock::Forced { .. })
+                    {
+                        assert!(table.is_some(), "{}: no table of phases", compiled.id);
+                    }
+                    let mut scratch = [k1.clone(), k1.clone(), k1.clone()];
+                    let (mut y, mut end) = (x.clone(), vec![[R::ZERO; LANES]; width]);
+                    block_rk4(
+                        sys,
+                        &mut slots,
+                        &mut scratch,
+                        &t,
+                        &h,
+                        &side,
+                        &x,
+                        &k1,
+                        &mut y,
+                        &mut end,
+                        table.as_ref().map(|(_, row)| &row[..]),
+                    );
+                    // Lane 5 alone.
+                    let lane = LaneStep::<R> {
+                        sys,
+                        cap: 1,
+                        real: std::marker::PhantomData,
+                        p64: &[],
+                    };
+                    let mut fixed = LaneFixed::new(sys, &p, 5);
+                    let mut xl = [R::ZERO; MAX_STATES];
+                    for i in 0..n {
+                        xl[i] = x[i][5];
+                    }
+                    let piece = lane.rk4(t[5], h[5], &xl, side[5], None, &mut fixed.stage);
+                    outs.push(format!("{y:?} {end:?} {:?} {:?}", piece.y, piece.end));
                 }
-                let mut scratch = [k1.clone(), k1.clone(), k1.clone()];
-                let (mut y, mut end) = (x.clone(), vec![[R::ZERO; LANES]; width]);
-                block_rk4(
-                    sys,
-                    &mut slots,
-                    &mut scratch,
-                    &t,
-                    &h,
-                    &side,
-                    &x,
-                    &k1,
-                    &mut y,
-                    &mut end,
-                    table.as_ref().map(|(_, row)| &row[..]),
-                );
-                // Lane 5 alone.
-                let lane = LaneStep::<R> {
-                    sys,
-                    cap: 1,
-                    real: std::marker::PhantomData,
-                    p64: &[],
-                };
-                let mut fixed = LaneFixed::new(sys, &p, 5);
-                let mut xl = [R::ZERO; MAX_STATES];
-                for i in 0..n {
-                    xl[i] = x[i][5];
-                }
-                let piece = lane.rk4(t[5], h[5], &xl, side[5], None, &mut fixed.stage);
-                outs.push(format!("{y:?} {end:?} {:?} {:?}", piece.y, piece.end));
+                assert_eq!(outs[0], outs[2], "{}, tabled, {sides} sides", compiled.id);
+                assert_eq!(outs[1], outs[2], "{}, {sides} sides", compiled.id);
             }
-            assert_eq!(outs[0], outs[2], "{}, tabled", compiled.id);
-            assert_eq!(outs[1], outs[2], "{}", compiled.id);
         }
         for (compiled, interpreted) in shipped_pairs() {
             check::<f32>(&compiled, &interpreted);

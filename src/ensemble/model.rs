@@ -15,7 +15,7 @@ use crate::core::progress::Progress;
 use crate::core::real::Real;
 use crate::core::system::basis::TangentBasis;
 use crate::core::system::expr::Scalar;
-use crate::core::system::lane_math::{self, hermite, side_field, Lane};
+use crate::core::system::lane_math::{self, hermite, off_field, side_field, Lane};
 use crate::core::system::native::StepIn;
 use crate::core::system::{sigma_rule, Scratch, Side, System, MAX_STATES, STAGE_EXTRA};
 use rayon::prelude::*;
@@ -636,7 +636,9 @@ impl<R: Real + Scalar> Block<'_, R> {
     }
 }
 
-/// The field of each lane's side from a stage's outputs ([`side_field`]).
+/// The field of each lane's side from a stage's outputs ([`side_field`];
+/// [`off_field`], without the sliding field's division, where no lane of
+/// the block slides, as the compiled step takes it).
 #[inline(always)]
 fn blend<R: Real, const L: usize>(
     stage: &[[R; L]],
@@ -645,9 +647,15 @@ fn blend<R: Real, const L: usize>(
     out: &mut [[R; L]],
 ) {
     let (km, kp) = (&stage[2 * n + 1], &stage[2 * n + 2]);
+    let sliding = side.contains(&Side::Sliding);
     for i in 0..n {
         out[i] = std::array::from_fn(|l| {
-            side_field(stage[i][l], stage[n + i][l], km[l], kp[l], side[l] as u8)
+            let (minus, plus, code) = (stage[i][l], stage[n + i][l], side[l] as u8);
+            if sliding {
+                side_field(minus, plus, km[l], kp[l], code)
+            } else {
+                off_field(minus, plus, code)
+            }
         });
     }
 }
@@ -882,7 +890,6 @@ pub(crate) fn period_of(points: &[Vec<f64>], period_max: u32) -> u32 {
         .map_or(0, |m| m as u32)
 }
 
-/// One lane's step through its events, in the working precision.
 /// The first u in (0, 1] where the breach of an affine h (see
 /// [`System::level_is_affine`]) turns positive on a piece of length
 /// `piece`, from its values g0 ≤ 0 < g1 and rates r0, r1 (per unit time)
@@ -900,6 +907,7 @@ fn affine_locate<R: Lane>(piece: R, g0: R, r0: R, g1: R, r1: R) -> R {
 /// A stage known at a time: a piece's end computed it there.
 type Known<R> = (R, LaneStage<R>);
 
+/// One lane's step through its events, in the working precision.
 struct LaneStep<'a, R> {
     sys: &'a System,
     cap: u32,
@@ -956,7 +964,10 @@ impl<R: Real + Scalar + Lane> LaneStep<'_, R> {
         let n = self.sys.dimension();
         let mut out = [R::ZERO; MAX_STATES];
         for i in 0..n {
-            out[i] = side_field(s[i], s[n + i], s[2 * n + 1], s[2 * n + 2], side as u8);
+            out[i] = match side {
+                Side::Sliding => side_field(s[i], s[n + i], s[2 * n + 1], s[2 * n + 2], 2),
+                _ => off_field(s[i], s[n + i], side as u8),
+            };
         }
         out
     }

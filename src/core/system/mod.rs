@@ -15,7 +15,7 @@ pub mod parse;
 pub mod wgsl;
 
 use crate::core::model::Backlash;
-use expr::{Graph, Id, Tape, Var};
+use expr::{Graph, Id, Op, Tape, Var};
 use file::{check_name, ModelFileError, Place, Raw, Written};
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
@@ -1148,10 +1148,10 @@ fn tapes(graph: &Graph, d: &Derived, clock: Clock) -> Tapes {
         }),
         switching: graph.tape(&[d.h, d.k_minus, d.k_plus]),
         level: graph.tape(&[d.h]),
-        level_affine: gradient.iter().all(|&g| {
-            let moves = |v| graph.depends_on(g, v);
-            !moves(Var::Time) && !(0..d.grad_h.len()).any(|i| moves(Var::State(i as u16)))
-        }),
+        level_affine: !graph
+            .reachable(&gradient)
+            .iter()
+            .any(|&g| matches!(graph.op(g), Op::Var(Var::State(_) | Var::Time))),
         stage: graph.tape(&d.stage_roots()),
         gradient: graph.tape(&gradient),
         clock: graph.tape(&[match clock {

@@ -986,10 +986,10 @@ impl<R: Real + Scalar + Lane> LaneStep<'_, R> {
         slots: &mut [R],
     ) -> Piece<R> {
         let n = self.sys.dimension();
-        let k1 = match at {
-            Some(s) => self.field(s, side),
-            None => self.field(&self.stage(t, x, slots), side),
-        };
+        let k1 = self.field(
+            &at.copied().unwrap_or_else(|| self.stage(t, x, slots)),
+            side,
+        );
         let mut y = *x;
         let mut end = [R::ZERO; 2 * MAX_STATES + STAGE_EXTRA];
         let width = 2 * n + STAGE_EXTRA;

@@ -479,7 +479,7 @@ impl Shard {
         bytes: usize,
     ) -> Result<usize, crate::core::size::SizeError> {
         let (mut tiles, mut cells) = (0, 0);
-        for t in (self.index..tiling.count()).step_by(self.count) {
+        for t in (0..tiling.count()).filter(|&t| self.owns(t)) {
             let (_, _, w, h) = tiling.rect(t);
             (tiles, cells) = (tiles + 1, cells + w * h);
         }

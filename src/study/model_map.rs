@@ -660,7 +660,6 @@ pub fn map(config: &ModelMapConfig, progress: &dyn Progress) -> Result<ModelMapR
     let (owned, todo) = store.owned(shard)?;
     let cells: usize = todo.iter().map(|&t| tiling.cells(t).len()).sum();
     // A shard's job: the cells of the tiles it has to do, tile after tile.
-    // A shard's job: the cells of the tiles it has to do, tile after tile.
     let job = match shard {
         None => job,
         Some(_) => {

@@ -566,24 +566,7 @@ impl Graph {
                 let r = self.mul(a, d(b));
                 self.add(l, r)
             }
-            Op::MulAdd {
-                a,
-                b,
-                c,
-                neg_product,
-                neg_addend,
-            } => {
-                let l = self.mul(d(a), b);
-                let r = self.mul(a, d(b));
-                let product = self.add(l, r);
-                let product = if neg_product {
-                    self.neg(product)
-                } else {
-                    product
-                };
-                let addend = if neg_addend { self.neg(d(c)) } else { d(c) };
-                self.add(product, addend)
-            }
+            Op::MulAdd { .. } => unreachable!("a graph holds no fused node: only its tapes do"),
             Op::Div(a, b) => {
                 // (a' b - a b') / b^2, written as a'/b - (a/b) b'/b.
                 let q = self.div(d(a), b);

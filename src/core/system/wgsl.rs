@@ -161,20 +161,8 @@ fn node(op: Op) -> String {
         Op::Cos(a) => format!("m_cos({})", v(a)),
         Op::Min(a, b) => format!("min({}, {})", v(a), v(b)),
         Op::Max(a, b) => format!("max({}, {})", v(a), v(b)),
-        Op::MulAdd {
-            a,
-            b,
-            c,
-            neg_product,
-            neg_addend,
-        } => format!(
-            "fma({}{}, {}, {}{})",
-            if neg_product { "-" } else { "" },
-            v(a),
-            v(b),
-            if neg_addend { "-" } else { "" },
-            v(c)
-        ),
+        // The WGSL is written from the graph, which fuses nothing.
+        Op::MulAdd { .. } => unreachable!("a graph holds no fused node: only its tapes do"),
         Op::Select {
             cmp,
             a,

@@ -1256,3 +1256,71 @@ fn a_huge_maps_shard(huge: &[&str]) {
     assert!(!whole.status.success());
     common::one_error(&stderr(&whole), &["10000000000 instances", "GiB"]);
 }
+
+/// A merge holds one row of tiles and the cells its figures are drawn
+/// from, not the map: under an address-space limit below what the whole
+/// map's results take in memory, the merge of a 12288 x 256 map's shards
+/// writes the table of the map run whole, byte for byte, and its figures
+/// (drawn from 1024 of the 12288 columns) are there.
+#[test]
+fn a_merge_holds_a_row_of_tiles_not_the_map() {
+    let dir = tempfile::tempdir().unwrap();
+    let map = [
+        "--x",
+        "fs=0:3:12288",
+        "--y",
+        "f0=2:5:256",
+        "--transient",
+        "1",
+        "--window",
+        "1",
+        "--steps-per-period",
+        "16",
+        "--tile",
+        "512x32",
+        "--backend",
+        "cpu",
+    ];
+    let run = |extra: &[&str], out: &Path| {
+        let o = slidemap()
+            .arg("sweep")
+            .args(map)
+            .args(extra)
+            .arg("--out")
+            .arg(out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+    };
+    let (whole, sharded) = (dir.path().join("whole"), dir.path().join("sharded"));
+    run(&[], &whole);
+    for k in ["0/2", "1/2"] {
+        run(&["--shard", k], &sharded);
+    }
+    let cells = 12288 * 256;
+    let results = cells * std::mem::size_of::<Observables>();
+    let limit_kib = results / 1024;
+    // glibc's one arena per thread would reserve address space the merge
+    // never uses.
+    let merged = common::Command::new("sh")
+        .arg("-c")
+        .arg(format!("ulimit -v {limit_kib} && exec \"$0\" merge \"$1\""))
+        .arg(env!("CARGO_BIN_EXE_slidemap"))
+        .arg(&sharded)
+        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
+        .env("MALLOC_ARENA_MAX", "1")
+        .output()
+        .unwrap();
+    assert!(
+        merged.status.success(),
+        "the merge under {} MiB of address space (the whole map's results take {} MiB): {}",
+        limit_kib / 1024,
+        results >> 20,
+        stderr(&merged)
+    );
+    let table = |d: &Path| std::fs::read(d.join("map.parquet")).unwrap();
+    assert!(table(&sharded) == table(&whole), "the merged table differs");
+    for figure in ["regime.png", "duty.png", "period.png"] {
+        assert!(sharded.join(figure).is_file(), "{figure} not drawn");
+    }
+}

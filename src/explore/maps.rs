@@ -17,7 +17,8 @@ use crate::io::style::{label, significant, symbol, FigureFormat, FigureStyle};
 use crate::io::table::{map_columns, write_map_table, MapTable, TableFormat, Values};
 use crate::io::tiles::MapConfig;
 use crate::study::map::{
-    attractor_labels, column_title, column_view, figure_views, subtitle, Attractor, MapView,
+    attractor_labels, column_title, column_view, figure_views, subtitle, Attractor, AttractorTally,
+    MapView,
 };
 use crate::study::sweep::SweepConfig;
 use crate::study::trace::{compute as trace, strobe_label, TraceConfig};
@@ -407,7 +408,15 @@ impl Held {
     /// The figures' own views (their colour scales and legends as `sweep`
     /// draws them).
     fn figures(&self) -> Vec<MapView> {
-        figure_views(&self.obs, self.labels.as_deref())
+        let tally = self.labels.as_ref().map(|l| {
+            let mut tally = AttractorTally::default();
+            for (a, o) in l.iter().zip(&self.obs) {
+                tally.add(*a, o);
+            }
+            tally
+        });
+        let labels = self.labels.as_deref().zip(tally.as_ref());
+        figure_views(&self.obs, labels)
     }
 
     /// The numeric observable columns of the table that no figure draws

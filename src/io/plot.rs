@@ -574,6 +574,79 @@ pub(crate) struct HeatAxis {
     /// The label, where it is not the paper's for `name` (a model file's
     /// symbol and unit).
     pub label: Option<String>,
+    /// The cells the values hold, in order, where they hold only some
+    /// ([`picks`]); empty where they hold every cell.
+    pub picks: Vec<usize>,
+}
+
+/// The most cells a side of a map's figures draws from: a map wider or
+/// taller is drawn from `FIGURE_CELLS` of its cells a side, spread evenly
+/// ([`picks`]), or from as many as its heat map has pixels where that is
+/// more ([`crate::io::style::heat_layout`]).
+pub(crate) const FIGURE_CELLS: usize = 1024;
+
+/// The cells a side of `count` cells is drawn from in figures `style`
+/// draws: every one up to [`FIGURE_CELLS`] (and up to the heat map's
+/// width in pixels, where that is more); else that many, evenly spread,
+/// cell ⌊(j + ½)·count/most⌋ for the j-th. Empty where every cell is.
+pub(crate) fn picks(count: usize, style: &FigureStyle) -> Vec<usize> {
+    let most = FIGURE_CELLS.max(crate::io::style::heat_layout(style).0 as usize);
+    if count <= most {
+        return Vec::new();
+    }
+    (0..most)
+        .map(|j| ((2 * j + 1) as u128 * count as u128 / (2 * most) as u128) as usize)
+        .collect()
+}
+
+/// The cells of an `nx` by `ny` map (row-major, x fastest) that its
+/// figures are drawn from ([`picks`] of each side), so that a map larger
+/// than memory draws from as many cells as its figures have pixels.
+#[derive(Debug, Clone)]
+pub(crate) struct Picked {
+    nx: usize,
+    xs: Vec<usize>,
+    ys: Vec<usize>,
+}
+
+impl Picked {
+    pub(crate) fn new(nx: usize, ny: usize, style: &FigureStyle) -> Self {
+        Self {
+            nx,
+            xs: picks(nx, style),
+            ys: picks(ny, style),
+        }
+    }
+
+    /// Every cell of a map.
+    pub(crate) fn all() -> Self {
+        Self {
+            nx: 1,
+            xs: Vec::new(),
+            ys: Vec::new(),
+        }
+    }
+
+    /// How many cells are drawn from, of a map `ny` tall.
+    pub(crate) fn len(&self, ny: usize) -> usize {
+        let side = |p: &[usize], n: usize| if p.is_empty() { n } else { p.len() };
+        side(&self.xs, self.nx) * side(&self.ys, ny)
+    }
+
+    /// Whether cell `k` is drawn from.
+    pub(crate) fn holds(&self, k: usize) -> bool {
+        let held = |picks: &[usize], i: usize| picks.is_empty() || picks.binary_search(&i).is_ok();
+        held(&self.xs, k % self.nx) && held(&self.ys, k / self.nx)
+    }
+
+    /// `figure`, its values those of the cells drawn from, in order.
+    pub(crate) fn heatmap(&self, figure: Heatmap) -> Heatmap {
+        Heatmap {
+            x: figure.x.picked(self.xs.clone()),
+            y: figure.y.picked(self.ys.clone()),
+            ..figure
+        }
+    }
 }
 
 impl HeatAxis {
@@ -586,6 +659,34 @@ impl HeatAxis {
             end: a.end,
             count: a.count,
             label,
+            picks: Vec::new(),
+        }
+    }
+
+    /// The axis, its values held for the cells `picks` ([`picks`]) only.
+    pub(crate) fn picked(self, picks: Vec<usize>) -> Self {
+        Self { picks, ..self }
+    }
+
+    /// How many values a row (or column) of the heatmap holds.
+    fn held(&self) -> usize {
+        if self.picks.is_empty() {
+            self.count
+        } else {
+            self.picks.len()
+        }
+    }
+
+    /// The value index of cell `i` of the axis: the nearest cell held.
+    fn held_index(&self, i: usize) -> usize {
+        if self.picks.is_empty() {
+            return i;
+        }
+        let j = self.picks.partition_point(|&p| p < i);
+        match (j.checked_sub(1), self.picks.get(j)) {
+            (Some(below), Some(&above)) if i - self.picks[below] <= above - i => below,
+            (_, Some(_)) => j,
+            (below, None) => below.unwrap_or(0),
         }
     }
 
@@ -1018,9 +1119,9 @@ impl Figure for Heatmap {
         let area = chart.plotting_area().strip_coord_spec();
         raster.paint(&area, |px, py, w, h| {
             // Pixel rows run top-down; y grows upward.
-            let iy = ((h - 1 - py) * ny / h).min(ny - 1);
-            let ix = (px * nx / w).min(nx - 1);
-            self.scale.colour(self.values[iy * nx + ix])
+            let iy = self.y.held_index(((h - 1 - py) * ny / h).min(ny - 1));
+            let ix = self.x.held_index((px * nx / w).min(nx - 1));
+            self.scale.colour(self.values[iy * self.x.held() + ix])
         })?;
         // The overlaid points (located boundaries) are in data
         // coordinates: drawn only where the axes are.
@@ -1083,6 +1184,50 @@ pub(crate) fn titles<DB: DrawingBackend>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A map up to [`FIGURE_CELLS`] a side is drawn from every cell; a
+    /// larger one from that many a side, evenly spread and in order, and
+    /// each of its cells is drawn as the nearest cell held.
+    #[test]
+    fn a_large_map_is_drawn_from_evenly_spread_cells() {
+        let style = FigureStyle::default();
+        assert!(picks(FIGURE_CELLS, &style).is_empty());
+        for count in [FIGURE_CELLS + 1, 3000, 20_000, 1 << 40] {
+            let p = picks(count, &style);
+            assert_eq!(p.len(), FIGURE_CELLS);
+            assert!(p.windows(2).all(|w| w[0] < w[1]) && p[FIGURE_CELLS - 1] < count);
+            let spacing = count as f64 / FIGURE_CELLS as f64;
+            for (j, &c) in p.iter().enumerate() {
+                assert!(
+                    (c as f64 - (j as f64 + 0.5) * spacing).abs() <= 1.0,
+                    "{count}: {j}"
+                );
+            }
+            if count > 100_000 {
+                continue;
+            }
+            let axis = HeatAxis {
+                name: "fs".into(),
+                start: 0.0,
+                end: 1.0,
+                count,
+                label: None,
+                picks: p.clone(),
+            };
+            for i in 0..count {
+                let nearest = p.iter().map(|&c| c.abs_diff(i)).min().unwrap();
+                assert_eq!(
+                    p[axis.held_index(i)].abs_diff(i),
+                    nearest,
+                    "cell {i} of {count}"
+                );
+            }
+        }
+        let map = Picked::new(3000, 10, &style);
+        assert_eq!(map.len(10), FIGURE_CELLS * 10);
+        let held = (0..30_000).filter(|&k| map.holds(k)).count();
+        assert_eq!(held, FIGURE_CELLS * 10);
+    }
 
     /// RFC 4648's test vectors.
     #[test]

@@ -144,6 +144,92 @@ impl TableFormat {
     }
 }
 
+/// A table streamed row by row to a temporary file beside `path` and
+/// renamed into place by [`TableWriter::save`]: CSV text, or Parquet with
+/// `metadata`. Dropped unsaved, it leaves nothing behind.
+pub(crate) enum TableWriter {
+    Csv(Table),
+    Parquet(ParquetTable),
+}
+
+impl TableWriter {
+    pub(crate) fn create(
+        path: &Path,
+        format: TableFormat,
+        columns: &[(&str, Kind)],
+        metadata: &[(String, String)],
+    ) -> Result<Self, WriteError> {
+        Ok(match format {
+            TableFormat::Csv => {
+                let header: Vec<&str> = columns.iter().map(|c| c.0).collect();
+                TableWriter::Csv(Table::create(path, &header)?)
+            }
+            TableFormat::Parquet => {
+                TableWriter::Parquet(ParquetTable::create(path, columns, metadata)?)
+            }
+        })
+    }
+
+    pub(crate) fn row(&mut self, cells: &[Cell<'_>]) -> Result<(), WriteError> {
+        match self {
+            TableWriter::Csv(t) => t.row(cells.iter().copied().map(cell_text)),
+            TableWriter::Parquet(t) => t.row(cells),
+        }
+    }
+
+    pub(crate) fn save(self) -> Result<(), WriteError> {
+        match self {
+            TableWriter::Csv(t) => t.save(),
+            TableWriter::Parquet(t) => t.save(),
+        }
+    }
+}
+
+/// The map's table in `dir` (map.parquet or map.csv), written row by row
+/// in instance order as the cells come ([`MapTableWriter::push`]).
+pub(crate) struct MapTableWriter<'g> {
+    table: TableWriter,
+    grid: &'g Grid,
+    x0: [f64; 3],
+}
+
+impl<'g> MapTableWriter<'g> {
+    /// The table of `grid`'s cells from the base initial state `x0`, with
+    /// the Lyapunov spectrum's columns if `lyapunov` and a basin map's
+    /// attractor column if `basin`; a Parquet table carries `metadata`.
+    pub(crate) fn create(
+        dir: &Path,
+        format: TableFormat,
+        (grid, x0): (&'g Grid, [f64; 3]),
+        (lyapunov, basin): (bool, bool),
+        metadata: &[(String, String)],
+    ) -> Result<Self, WriteError> {
+        let columns = map_columns(lyapunov, basin);
+        Ok(Self {
+            table: TableWriter::create(&dir.join(format.file_name()), format, &columns, metadata)?,
+            grid,
+            x0,
+        })
+    }
+
+    /// Cell `k`'s row (the next in instance order): its observables `o`
+    /// and a basin map's attractor `label`.
+    pub(crate) fn push(
+        &mut self,
+        k: usize,
+        o: &Observables,
+        label: Option<&str>,
+    ) -> Result<(), WriteError> {
+        let (ix, iy, p) = self.grid.instance(k);
+        let row = map_cells((ix, iy), &p, self.grid.x0_of(k, self.x0), o, label);
+        self.table.row(&row)
+    }
+
+    pub(crate) fn save(self) -> Result<(), WriteError> {
+        self.table.save()
+    }
+}
+
 /// Writes the map's table into `dir` (map.parquet or map.csv), row by
 /// row in instance order, from the base initial state `x0`, with the
 /// attractor labels of a basin map; a Parquet table carries `metadata`.
@@ -158,30 +244,17 @@ pub fn write_map_table(
     metadata: &[(String, String)],
 ) -> Result<&'static str, WriteError> {
     let lyapunov = obs.first().is_some_and(|o| o.lyapunov.is_some());
-    let columns = map_columns(lyapunov, attractors.is_some());
-    let path = dir.join(format.file_name());
-    let rows = obs.iter().enumerate().map(|(k, o)| {
-        let (ix, iy, p) = grid.instance(k);
-        let label = attractors.map(|n| n[k].as_str());
-        map_cells((ix, iy), &p, grid.x0_of(k, x0), o, label)
-    });
-    match format {
-        TableFormat::Csv => {
-            let header: Vec<&str> = columns.iter().map(|c| c.0).collect();
-            let mut table = Table::create(&path, &header)?;
-            for row in rows {
-                table.row(row.into_iter().map(cell_text))?;
-            }
-            table.save()?;
-        }
-        TableFormat::Parquet => {
-            let mut table = ParquetTable::create(&path, &columns, metadata)?;
-            for row in rows {
-                table.row(&row)?;
-            }
-            table.save()?;
-        }
+    let mut table = MapTableWriter::create(
+        dir,
+        format,
+        (grid, x0),
+        (lyapunov, attractors.is_some()),
+        metadata,
+    )?;
+    for (k, o) in obs.iter().enumerate() {
+        table.push(k, o, attractors.map(|n| n[k].as_str()))?;
     }
+    table.save()?;
     Ok(format.file_name())
 }
 
@@ -194,28 +267,18 @@ pub(crate) fn write_columns(
     metadata: &[(String, String)],
 ) -> Result<(), WriteError> {
     let rows = columns.first().map_or(0, |c| c.1.len());
-    let row = |k: usize| -> Vec<Cell<'_>> { columns.iter().map(|(_, v)| v.cell(k)).collect() };
-    match format {
-        TableFormat::Csv => {
-            let header: Vec<&str> = columns.iter().map(|c| c.0.as_str()).collect();
-            let mut table = Table::create(path, &header)?;
-            for k in 0..rows {
-                table.row(row(k).into_iter().map(cell_text))?;
-            }
-            table.save()
-        }
-        TableFormat::Parquet => {
-            let kinds: Vec<(&str, Kind)> = columns
-                .iter()
-                .map(|(n, v)| (n.as_str(), v.kind()))
-                .collect();
-            let mut table = ParquetTable::create(path, &kinds, metadata)?;
-            for k in 0..rows {
-                table.row(&row(k))?;
-            }
-            table.save()
-        }
+    let kinds: Vec<(&str, Kind)> = columns
+        .iter()
+        .map(|(n, v)| (n.as_str(), v.kind()))
+        .collect();
+    let mut table = TableWriter::create(path, format, &kinds, metadata)?;
+    let mut row = Vec::with_capacity(columns.len());
+    for k in 0..rows {
+        row.clear();
+        row.extend(columns.iter().map(|(_, v)| v.cell(k)));
+        table.row(&row)?;
     }
+    table.save()
 }
 
 /// Every categorical column's full category list, in code order: the

@@ -305,6 +305,18 @@ impl Tiling {
         (x, y, self.w.min(self.nx - x), self.h.min(self.ny - y))
     }
 
+    /// The rows of tiles, from the lowest: each band's first grid row and
+    /// its height, and its tiles.
+    pub(crate) fn bands(
+        &self,
+    ) -> impl Iterator<Item = (usize, usize, std::ops::Range<usize>)> + '_ {
+        let columns = self.columns();
+        (0..self.ny.div_ceil(self.h)).map(move |b| {
+            let y = b * self.h;
+            (y, self.h.min(self.ny - y), b * columns..(b + 1) * columns)
+        })
+    }
+
     /// The grid indices (row-major, x fastest) of tile `t`'s cells, row by row.
     pub(crate) fn cells(&self, t: usize) -> Vec<usize> {
         let (x, y, w, h) = self.rect(t);
@@ -1255,6 +1267,61 @@ impl<C: TileConfig> TileStore<C> {
         Ok((owned, todo))
     }
 
+    /// Every cell's value in grid order (row-major, x fastest), one band
+    /// of tiles ([`Tiling::bands`]) in memory at a time: `read` gives a
+    /// tile's values in [`Tiling::cells`] order, `each` hears every cell's
+    /// grid index and value, and `progress` each tile's cells as they are
+    /// read. Refuses a folder with a missing tile, naming them all, before
+    /// reading any.
+    pub(crate) fn in_grid_order<T: Clone, E: From<TileError>>(
+        &self,
+        blank: T,
+        progress: &dyn Progress,
+        mut read: impl FnMut(usize) -> Result<Vec<T>, E>,
+        mut each: impl FnMut(usize, &T) -> Result<(), E>,
+    ) -> Result<(), E> {
+        self.all_there()?;
+        let nx = self.tiling.nx;
+        let mut band = Vec::new();
+        for (y, h, tiles) in self.tiling.bands() {
+            band.clear();
+            band.resize(nx * h, blank.clone());
+            let first = y * nx;
+            for t in tiles {
+                let cells = self.tiling.cells(t);
+                let values = read(t)?;
+                debug_assert_eq!(values.len(), cells.len());
+                progress.advance(cells.len() as u64);
+                for (k, v) in cells.into_iter().zip(values) {
+                    band[k - first] = v;
+                }
+            }
+            for (i, v) in band.iter().enumerate() {
+                each(first + i, v)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Whether finishing the map fits in memory at `bytes` a cell: it
+    /// holds one band of tiles ([`TileStore::in_grid_order`]) and the
+    /// cells its figures (drawn in `style`) are drawn from
+    /// ([`crate::io::plot::picks`]), whatever the whole map's size.
+    pub(crate) fn finish_fits(
+        &self,
+        bytes: usize,
+        style: &crate::io::style::FigureStyle,
+    ) -> Result<(), crate::core::size::SizeError> {
+        let t = self.tiling;
+        let drawn = crate::io::plot::Picked::new(t.nx, t.ny, style).len(t.ny);
+        let cells = t.nx * t.h + drawn;
+        crate::core::size::results_fit(
+            "finishing the map (one row of tiles and the cells its figures draw)",
+            cells as u64,
+            bytes,
+        )
+    }
+
     /// Refuses a folder with a missing tile, naming them all.
     pub(crate) fn all_there(&self) -> Result<(), TileError> {
         let missing = self.missing()?;
@@ -1329,23 +1396,6 @@ impl TileStore<MapConfig> {
             },
         )?;
         Ok(out)
-    }
-
-    /// Every tile's observables, in grid order: refuses a folder with a
-    /// missing tile (naming them all), a part of another configuration, or
-    /// a corrupt one, before anything is written. `progress` hears each
-    /// tile's cells as it is read.
-    pub(crate) fn gather(&self, progress: &dyn Progress) -> Result<Vec<Observables>, TileError> {
-        self.all_there()?;
-        let mut obs = vec![Observables::BLANK; self.tiling.nx * self.tiling.ny];
-        for t in 0..self.tiling.count() {
-            let cells = self.tiling.cells(t);
-            progress.advance(cells.len() as u64);
-            for (k, o) in cells.into_iter().zip(self.read(t)?) {
-                obs[k] = o;
-            }
-        }
-        Ok(obs)
     }
 }
 

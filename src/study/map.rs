@@ -9,7 +9,7 @@ use crate::core::model::Params;
 use crate::core::observe::{Observables, Regime, LAMBDA_ZERO};
 use crate::io::export::WriteError;
 use crate::io::plot::{
-    legend_names, present, save, FigureStyle, HeatAxis, HeatScale, Heatmap, Marked,
+    legend_names, present, save, FigureStyle, HeatAxis, HeatScale, Heatmap, Marked, Picked,
 };
 use crate::io::style::{palette, share, significant, symbol, tick};
 use crate::io::tiles::MAX_ATTRACTORS;
@@ -128,28 +128,46 @@ impl Attractor {
 /// periods agree and every extremum agrees to `tol` (1 + |value|). At most
 /// `max` labels are handed out; later attractors are [`Attractor::Other`].
 pub(crate) fn attractor_labels(obs: &[Observables], tol: f64, max: usize) -> Vec<Attractor> {
-    let key = |o: &Observables| [o.x1_min, o.x1_max, o.x2_min, o.x2_max, o.x3_min, o.x3_max];
-    let mut seen: Vec<(u32, [f64; 6])> = Vec::new();
-    obs.iter()
-        .map(|o| {
-            if o.flags.diverged {
-                return Attractor::Diverged;
+    let mut labeller = Labeller::new(tol, max);
+    obs.iter().map(|o| labeller.label(o)).collect()
+}
+
+/// The labelling of [`attractor_labels`], one instance at a time in the
+/// map's order: the attractors met so far.
+pub(crate) struct Labeller {
+    tol: f64,
+    max: usize,
+    seen: Vec<(u32, [f64; 6])>,
+}
+
+impl Labeller {
+    pub(crate) fn new(tol: f64, max: usize) -> Self {
+        Self {
+            tol,
+            max,
+            seen: Vec::new(),
+        }
+    }
+
+    /// The attractor of the next instance, `o`.
+    pub(crate) fn label(&mut self, o: &Observables) -> Attractor {
+        if o.flags.diverged {
+            return Attractor::Diverged;
+        }
+        let k = [o.x1_min, o.x1_max, o.x2_min, o.x2_max, o.x3_min, o.x3_max];
+        let same = |(period, b): &(u32, [f64; 6])| {
+            *period == o.period
+                && (0..6).all(|i| (k[i] - b[i]).abs() <= self.tol * (1.0 + b[i].abs()))
+        };
+        match self.seen.iter().position(same) {
+            Some(i) => Attractor::Label(i as u32),
+            None if self.seen.len() < self.max => {
+                self.seen.push((o.period, k));
+                Attractor::Label(self.seen.len() as u32 - 1)
             }
-            let k = key(o);
-            let same = |(period, b): &(u32, [f64; 6])| {
-                *period == o.period
-                    && (0..6).all(|i| (k[i] - b[i]).abs() <= tol * (1.0 + b[i].abs()))
-            };
-            match seen.iter().position(same) {
-                Some(i) => Attractor::Label(i as u32),
-                None if seen.len() < max => {
-                    seen.push((o.period, k));
-                    Attractor::Label(seen.len() as u32 - 1)
-                }
-                None => Attractor::Other,
-            }
-        })
-        .collect()
+            None => Attractor::Other,
+        }
+    }
 }
 
 /// The attractor map's palette: up to eight labels, then other and
@@ -167,37 +185,55 @@ pub(crate) const ATTRACTOR_COLOURS: [(&str, RGBColor); 10] = [
     ("diverged", palette::BLACK),
 ];
 
-/// What each attractor of a basin map is: its label as the table has
-/// it, the regime and period of its first instance, and its share of the
-/// map, as the legend and run.json say it ("0: permanent stick, period 1
-/// (15 %)").
-pub(crate) fn describe_attractors(labels: &[Attractor], obs: &[Observables]) -> Vec<String> {
-    let mut first: Vec<(Attractor, usize, usize)> = Vec::new();
-    for (k, a) in labels.iter().enumerate() {
-        match first.iter_mut().find(|f| f.0 == *a) {
+/// What each attractor of a basin map is, gathered one instance at a
+/// time in the map's order: each attractor's first instance and how many
+/// land on it, for the legend that names it by what it is.
+#[derive(Default)]
+pub(crate) struct AttractorTally {
+    first: Vec<(Attractor, Observables, usize)>,
+    total: usize,
+}
+
+impl AttractorTally {
+    pub(crate) fn add(&mut self, a: Attractor, o: &Observables) {
+        self.total += 1;
+        match self.first.iter_mut().find(|f| f.0 == a) {
             Some(f) => f.2 += 1,
-            None => first.push((*a, k, 1)),
+            None => self.first.push((a, *o, 1)),
         }
     }
-    first.sort_by_key(|f| attractor_code(&f.0));
-    first
-        .iter()
-        .map(|&(a, k, n)| {
-            let o = &obs[k];
-            let what = match (a, o.regime) {
-                (Attractor::Diverged, _) => "diverged".to_string(),
-                (Attractor::Other, _) => "other attractors".to_string(),
-                (_, Regime::Stick) => "permanent stick".to_string(),
-                (_, r) => r.name().replace('_', "-"),
-            };
-            let period = match (a, o.period) {
-                (Attractor::Label(_), 0) => ", no period found".to_string(),
-                (Attractor::Label(_), p) => format!(", period {p}"),
-                _ => String::new(),
-            };
-            format!("{}: {what}{period} ({})", a.name(), share(n, labels.len()))
-        })
-        .collect()
+
+    /// Each attractor as its legend and run.json name it, in code order:
+    /// its label, the regime and period of its first instance, and its
+    /// share of the map ("0: permanent stick, period 1 (15 %)").
+    pub(crate) fn names(&self) -> Vec<String> {
+        self.named().into_iter().map(|(_, name)| name).collect()
+    }
+
+    /// Each attractor's code in the attractor map and its legend's name,
+    /// in code order.
+    pub(crate) fn named(&self) -> Vec<(usize, String)> {
+        let mut first: Vec<&(Attractor, Observables, usize)> = self.first.iter().collect();
+        first.sort_by_key(|f| attractor_code(&f.0));
+        first
+            .iter()
+            .map(|&&(a, ref o, n)| {
+                let what = match (a, o.regime) {
+                    (Attractor::Diverged, _) => "diverged".to_string(),
+                    (Attractor::Other, _) => "other attractors".to_string(),
+                    (_, Regime::Stick) => "permanent stick".to_string(),
+                    (_, r) => r.name().replace('_', "-"),
+                };
+                let period = match (a, o.period) {
+                    (Attractor::Label(_), 0) => ", no period found".to_string(),
+                    (Attractor::Label(_), p) => format!(", period {p}"),
+                    _ => String::new(),
+                };
+                let name = format!("{}: {what}{period} ({})", a.name(), share(n, self.total));
+                (attractor_code(&a), name)
+            })
+            .collect()
+    }
 }
 
 /// The code of an attractor in the attractor map.
@@ -211,12 +247,14 @@ fn attractor_code(a: &Attractor) -> usize {
 
 /// The attractor view of a basin map: its labels, each named in the
 /// legend by what it is.
-fn attractor_view(labels: &[Attractor], obs: &[Observables]) -> MapView {
+fn attractor_view(labels: &[Attractor], tally: &AttractorTally) -> MapView {
     let codes: Vec<f64> = labels.iter().map(|a| attractor_code(a) as f64).collect();
-    let names = describe_attractors(labels, obs);
     let mut classes = present(&codes, &named(&ATTRACTOR_COLOURS));
-    for (class, name) in classes.iter_mut().zip(names) {
-        class.name = name;
+    let names = tally.named();
+    for class in &mut classes {
+        if let Some((_, name)) = names.iter().find(|(code, _)| *code == class.code) {
+            class.name = name.clone();
+        }
     }
     MapView {
         stem: "attractor",
@@ -334,7 +372,10 @@ fn per_period_classes(values: &[f64]) -> (Vec<f64>, Vec<(String, RGBColor)>) {
 /// entries and crossings per period, the period and the regime; with the
 /// Lyapunov spectrum λ₁ and the dynamics; for a basin map (its `labels`)
 /// the attractors.
-pub(crate) fn figure_views(obs: &[Observables], labels: Option<&[Attractor]>) -> Vec<MapView> {
+pub(crate) fn figure_views(
+    obs: &[Observables],
+    labels: Option<(&[Attractor], &AttractorTally)>,
+) -> Vec<MapView> {
     let mut views = vec![MapView {
         stem: "duty",
         title: "duty: the share of the window in stick".into(),
@@ -385,7 +426,7 @@ pub(crate) fn figure_views(obs: &[Observables], labels: Option<&[Attractor]>) ->
     if obs.first().is_some_and(|o| o.lyapunov.is_some()) {
         views.extend(lyapunov_views(obs));
     }
-    views.extend(labels.map(|l| attractor_view(l, obs)));
+    views.extend(labels.map(|(l, tally)| attractor_view(l, tally)));
     views
 }
 
@@ -420,23 +461,83 @@ pub(crate) fn column_view(stem: &'static str, values: Vec<f64>) -> MapView {
 pub(crate) fn draw_maps(
     dir: &Path,
     grid: &Grid,
-    obs: &[Observables],
-    labels: Option<&[Attractor]>,
+    drawn: &Drawn,
     subtitle: &str,
     style: &FigureStyle,
 ) -> Result<Vec<String>, WriteError> {
-    let views = figure_views(obs, labels);
+    let labels = drawn.labels.as_deref().map(|l| (l, &drawn.tally));
+    let views = figure_views(&drawn.obs, labels);
     let siblings = legend_names(views.iter().map(|v| &v.scale));
     let mut files = Vec::new();
     for view in views {
         let stem = dir.join(view.stem);
         let figure = Heatmap {
             siblings: siblings.clone(),
-            ..view.heatmap(grid, subtitle)
+            ..drawn.picked(view.heatmap(grid, subtitle))
         };
         files.extend(save(&stem, style, figure)?);
     }
     Ok(files)
+}
+
+/// The cells of a map its figures are drawn from, gathered one instance
+/// at a time in the map's order: every cell of a map up to
+/// [`crate::io::plot::FIGURE_CELLS`] a side, else that many a side evenly
+/// spread ([`crate::io::plot::picks`]), so that a map larger than memory
+/// draws from as many cells as its figures have pixels. A basin map's
+/// labels are those of the cells drawn, its legend's names (and shares)
+/// the whole map's.
+pub(crate) struct Drawn {
+    picked: Picked,
+    pub(crate) obs: Vec<Observables>,
+    pub(crate) labels: Option<Vec<Attractor>>,
+    pub(crate) tally: AttractorTally,
+}
+
+impl Drawn {
+    /// For a map of `grid`'s cells in figures `style` draws, a basin map
+    /// if `basin`.
+    pub(crate) fn new(grid: &Grid, style: &FigureStyle, basin: bool) -> Self {
+        Self {
+            picked: Picked::new(grid.x.count, grid.y.count, style),
+            obs: Vec::new(),
+            labels: basin.then(Vec::new),
+            tally: AttractorTally::default(),
+        }
+    }
+
+    /// Every cell of the map, its attractor labels `labels`.
+    pub(crate) fn whole(obs: Vec<Observables>, labels: Option<Vec<Attractor>>) -> Self {
+        let mut tally = AttractorTally::default();
+        for (a, o) in labels.iter().flatten().zip(&obs) {
+            tally.add(*a, o);
+        }
+        Self {
+            picked: Picked::all(),
+            obs,
+            labels,
+            tally,
+        }
+    }
+
+    /// Hears cell `k` (the next in the map's order), on attractor `label`
+    /// of a basin map.
+    pub(crate) fn add(&mut self, k: usize, o: &Observables, label: Option<Attractor>) {
+        if let Some(a) = label {
+            self.tally.add(a, o);
+        }
+        if self.picked.holds(k) {
+            self.obs.push(*o);
+            if let (Some(labels), Some(a)) = (self.labels.as_mut(), label) {
+                labels.push(a);
+            }
+        }
+    }
+
+    /// `figure` drawn from the cells held.
+    pub(crate) fn picked(&self, figure: Heatmap) -> Heatmap {
+        self.picked.heatmap(figure)
+    }
 }
 
 /// The dynamics map's classes, in [`crate::core::spectrum::Dynamics::NAMES`] order.

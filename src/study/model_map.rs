@@ -20,7 +20,7 @@ use crate::io::dataset;
 use crate::io::export::VERSION;
 use crate::io::output::{Command, Found, OutDir, RunInfo, RECORD};
 use crate::io::plot::{self, HeatAxis, HeatScale, Heatmap};
-use crate::io::table::{write_columns, TableFormat, Values};
+use crate::io::table::{write_columns, TableFormat, TableWriter, Values};
 use crate::io::tiles::{
     default_tile, AnyManifest, ModelTileConfig, TileConfig, TileError, TileStore, CONFIG_KEY,
 };
@@ -58,6 +58,16 @@ pub(crate) struct ModelView {
     pub scale: HeatScale,
 }
 
+/// The regime code of an outcome: its visited sides as a bit set, or 8
+/// where it diverged (the indices of [`regime_palette`]).
+fn regime_code(o: &ModelOutcome) -> usize {
+    if o.diverged {
+        8
+    } else {
+        o.visited() as usize
+    }
+}
+
 /// Cell `k`'s row of a model map's table, outcome `o`, appended to `out`
 /// ([`ModelMapped::row_into`] says what it holds).
 fn row_of<'a>(
@@ -68,7 +78,7 @@ fn row_of<'a>(
     out: &mut Vec<Cell<'a>>,
 ) {
     let (ix, iy) = (k % c.x.count, k / c.x.count);
-    let code = if o.diverged { 8 } else { o.visited() as usize };
+    let code = regime_code(o);
     out.extend([
         Cell::Real(c.x.value(ix)),
         Cell::Real(c.y.value(iy)),
@@ -195,12 +205,11 @@ impl ModelMapped {
         &self.config.model.system
     }
 
-    /// The regime code of each cell: its visited sides as a bit set, or 8
-    /// where it diverged (the indices of [`regime_palette`]).
+    /// The regime code of each cell ([`regime_code`]).
     fn regime_codes(&self) -> Vec<f64> {
         self.outcomes
             .iter()
-            .map(|o| if o.diverged { 8.0 } else { o.visited() as f64 })
+            .map(|o| regime_code(o) as f64)
             .collect()
     }
 
@@ -326,7 +335,7 @@ impl ModelMapped {
         };
         let (values, scale) = match stem {
             "regime" => {
-                let codes = each(&|o| if o.diverged { 8.0 } else { o.visited() as f64 });
+                let codes = each(&|o| regime_code(o) as f64);
                 let scale = HeatScale::Categories(plot::present(&codes, &regime_palette(sys)));
                 (codes, scale)
             }
@@ -719,21 +728,20 @@ pub fn map(config: &ModelMapConfig, progress: &dyn Progress) -> Result<ModelMapR
         // A shard's part of the map is its tiles; merge writes the rest.
         return Ok(report);
     }
-    let outcomes = gather(&store, config, progress)?;
     let m = ModelMapped {
         config: config.clone(),
-        outcomes,
+        outcomes: Vec::new(),
         base,
         x0,
         backend,
         seconds,
         rate,
     };
-    let files = m.finish(&mut store)?;
-    out.wrote(files);
-    report.instances = m.outcomes.len();
-    report.regimes = m.regimes();
-    report.diverged = m.outcomes.iter().filter(|o| o.diverged).count();
+    let done = m.finish(&mut store, progress)?;
+    out.wrote(done.files);
+    report.instances = done.instances;
+    report.regimes = done.regimes;
+    report.diverged = done.diverged;
     RunInfo {
         version: VERSION,
         config: m.record(),
@@ -761,38 +769,112 @@ impl Progress for Within<'_> {
     }
 }
 
+/// What finishing a model map's folder wrote and counted.
+struct Finished {
+    files: Vec<String>,
+    instances: usize,
+    regimes: BTreeMap<String, usize>,
+    diverged: usize,
+}
+
 impl ModelMapped {
-    /// Writes the finished map into its tiled folder: the table and the
-    /// figures, each listed in the manifest before it is written (so that
-    /// `overwrite` finds it); the files' names.
-    fn finish(&self, store: &mut TileStore<ModelTileConfig>) -> Result<Vec<String>> {
-        let format = self.config.format;
-        store.note_files(&[format.file_name().into(), RECORD.into()])?;
+    /// Writes the finished map into its tiled folder from its parts, one
+    /// band of tiles in memory at a time ([`TileStore::in_grid_order`]):
+    /// the table, then the figures, drawn from at most as many cells as
+    /// they have pixels ([`plot::Picked`]); each file listed in the
+    /// manifest before it is written (so that `overwrite` finds it).
+    /// Refuses a folder with a missing tile before reading any, and leaves
+    /// the folder as it was where a part turns out corrupt or of another
+    /// model (the manifest lists the table, and the table is renamed into
+    /// place, once every part is read). `self`
+    /// holds the map's settings; the outcomes it holds are not read.
+    fn finish(
+        &self,
+        store: &mut TileStore<ModelTileConfig>,
+        progress: &dyn Progress,
+    ) -> Result<Finished> {
+        let c = &self.config;
+        let format = c.format;
+        store.all_there()?;
         let dir = store.dir().to_path_buf();
-        let mut files = vec![self.write_table(&dir, format)?.to_string()];
-        let views = self.figures();
+        let sys = self.system();
+        let palette = regime_palette(sys);
+        let columns = crate::io::table::model_map_columns(sys, (&c.x.name, &c.y.name), c.lyapunov);
+        let kinds: Vec<(&str, Kind)> = columns.iter().map(|(n, k)| (n.as_str(), *k)).collect();
+        let mut table = TableWriter::create(
+            &dir.join(format.file_name()),
+            format,
+            &kinds,
+            &self.metadata(),
+        )?;
+        let picked = plot::Picked::new(c.x.count, c.y.count, &c.figures);
+        let mut drawn = ModelMapped {
+            outcomes: Vec::new(),
+            ..self.clone()
+        };
+        let mut done = Finished {
+            files: vec![format.file_name().to_string()],
+            instances: 0,
+            regimes: BTreeMap::new(),
+            diverged: 0,
+        };
+        let mut row = Vec::new();
+        let blank = ModelOutcome {
+            shares: [0.0; 3],
+            switches: 0,
+            period: 0,
+            diverged: false,
+            end: Vec::new(),
+            exponents: None,
+        };
+        let tiling = store.tiling();
+        progress.begin("reading tiles", (tiling.nx * tiling.ny) as u64);
+        let read = store.in_grid_order(
+            blank,
+            progress,
+            |t| read_tile(store, c, t),
+            |k, o| {
+                row.clear();
+                row_of(c, k, o, &palette, &mut row);
+                table.row(&row)?;
+                done.instances += 1;
+                done.diverged += usize::from(o.diverged);
+                *done
+                    .regimes
+                    .entry(palette[regime_code(o)].0.clone())
+                    .or_insert(0) += 1;
+                if picked.holds(k) {
+                    drawn.outcomes.push(o.clone());
+                }
+                Ok(())
+            },
+        );
+        progress.end();
+        read?;
+        // Every part was read: the folder is changed only now.
+        store.note_files(&[format.file_name().into(), RECORD.into()])?;
+        table.save()?;
+        let views = drawn.figures();
         let siblings = plot::legend_names(views.iter().map(|v| &v.scale));
         for view in views {
             let stem = dir.join(&view.stem);
-            let figure = self.heatmap(view, &siblings);
-            files.extend(plot::save(&stem, &self.config.figures, figure)?);
+            let figure = picked.heatmap(drawn.heatmap(view, &siblings));
+            done.files.extend(plot::save(&stem, &c.figures, figure)?);
         }
-        store.note_files(&files)?;
-        Ok(files)
+        store.note_files(&done.files)?;
+        Ok(done)
     }
 }
 
-/// Every tile's outcomes of a model map's folder, in grid order: refuses a
-/// folder with a missing tile (naming them all), a part of another model
-/// or settings (saying which), or a corrupt one, before anything is written.
-fn gather(
+/// Tile `t`'s outcomes, in its cells' order, trusting nothing in its part:
+/// a part of another model or settings is refused, saying which, and so
+/// is a row that is not of the cell its place in the tile is.
+fn read_tile(
     store: &TileStore<ModelTileConfig>,
     config: &ModelMapConfig,
-    progress: &dyn Progress,
+    t: usize,
 ) -> Result<Vec<ModelOutcome>> {
-    store.all_there()?;
     let tiling = store.tiling();
-    progress.begin("reading tiles", (tiling.nx * tiling.ny) as u64);
     let sys = &config.model.system;
     let other = |meta: &BTreeMap<String, String>| -> Option<String> {
         let theirs: ModelTileConfig = serde_json::from_str(meta.get(CONFIG_KEY)?).ok()?;
@@ -807,23 +889,19 @@ fn gather(
             "a tile of this model with other settings".to_string()
         })
     };
-    let mut outcomes: Vec<Option<ModelOutcome>> = vec![None; tiling.nx * tiling.ny];
-    for t in 0..tiling.count() {
-        store.read_rows(t, None, other, |k, cells| {
-            if cell_of(config, cells)? != k {
-                return Err(format!(
-                    "it is not of the cell ({}, {}) its place in the tile is",
-                    k % tiling.nx,
-                    k / tiling.nx
-                ));
-            }
-            outcomes[k] = Some(outcome_of(config, cells));
-            Ok(())
-        })?;
-        progress.advance(tiling.cells(t).len() as u64);
-    }
-    progress.end();
-    Ok(outcomes.into_iter().flatten().collect())
+    let mut outcomes = Vec::new();
+    store.read_rows(t, None, other, |k, cells| {
+        if cell_of(config, cells)? != k {
+            return Err(format!(
+                "it is not of the cell ({}, {}) its place in the tile is",
+                k % tiling.nx,
+                k / tiling.nx
+            ));
+        }
+        outcomes.push(outcome_of(config, cells));
+        Ok(())
+    })?;
+    Ok(outcomes)
 }
 
 /// Finishes a sharded model map's folder `dir`: checks that every tile is
@@ -858,26 +936,26 @@ pub fn merge(
     let mut config = config_of(r, dir, &origin, format)?;
     config.figures = *figures;
     let (mut out, _) = OutDir::in_place(dir, Command::ModelMerge, true)?;
-    let outcomes = gather(&store, &config, progress)?;
     let base = config.model.params()?;
     let x0 = config.x0.clone().unwrap_or_default();
-    let seconds = started.elapsed().as_secs_f64();
-    let m = ModelMapped {
+    let mut m = ModelMapped {
         config,
-        outcomes,
+        outcomes: Vec::new(),
         base,
         x0,
         backend: tiles.backend.clone(),
-        seconds,
+        seconds: 0.0,
         rate: f64::NAN,
     };
-    let files = m.finish(&mut store)?;
-    out.wrote(files);
+    let done = m.finish(&mut store, progress)?;
+    let seconds = started.elapsed().as_secs_f64();
+    m.seconds = seconds;
+    out.wrote(done.files);
     let report = ModelMapReport {
         out: dir.display().to_string(),
-        instances: m.outcomes.len(),
-        regimes: m.regimes(),
-        diverged: m.outcomes.iter().filter(|o| o.diverged).count(),
+        instances: done.instances,
+        regimes: done.regimes,
+        diverged: done.diverged,
         backend: m.backend.clone(),
         seconds,
         instance_steps_per_second: f64::NAN,

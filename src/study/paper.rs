@@ -18,7 +18,7 @@ use crate::io::style::FigureStyle;
 use crate::reference::{Method, Run};
 use crate::study::bifurcation::{compute, diagram_title, draw, write_csv, PanelChoice, Point};
 use crate::study::boundary::{Boundary, Refiner};
-use crate::study::map::{draw_maps, subtitle};
+use crate::study::map::{draw_maps, subtitle, Drawn};
 use crate::study::setup::{run_instances, Device};
 use crate::study::trace::draw_trace;
 use serde::Serialize;
@@ -423,8 +423,7 @@ impl Doc<'_> {
         draw_maps(
             &map_dir,
             &grid,
-            &obs,
-            None,
+            &Drawn::whole(obs.clone(), None),
             &subtitle(&grid, Backlash::Cubic),
             &self.figures,
         )?;

@@ -17,27 +17,41 @@ pub struct SpectrumSummary {
 }
 
 impl SpectrumSummary {
-    /// The summary, or `None` where no instance has a spectrum.
+    /// The summary, or `None` where no instance has a spectrum (the first
+    /// has none).
     pub(crate) fn of(obs: &[crate::core::observe::Observables]) -> Option<Self> {
         obs.first()?.lyapunov?;
-        let mut dynamics = std::collections::BTreeMap::new();
-        for name in Dynamics::NAMES {
-            dynamics.insert(name, 0);
+        let mut s = Self::empty();
+        for o in obs {
+            s.add(o);
         }
-        for d in obs.iter().filter_map(|o| o.dynamics()) {
-            *dynamics.entry(d.name()).or_default() += 1;
+        Some(s)
+    }
+
+    /// The summary of no instance.
+    pub(crate) fn empty() -> Self {
+        Self {
+            dynamics: Dynamics::NAMES.iter().map(|&name| (name, 0)).collect(),
+            lambda1_min: f64::INFINITY,
+            lambda1_max: f64::NEG_INFINITY,
+            stuck_direction: 0,
+            grazings: 0,
         }
-        let l1 = obs.iter().map(|o| o.exponent(0)).filter(|v| v.is_finite());
-        let (lo, hi) = l1.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-            (a.min(v), b.max(v))
-        });
-        let spectra = obs.iter().filter_map(|o| o.lyapunov);
-        Some(Self {
-            dynamics,
-            lambda1_min: lo,
-            lambda1_max: hi,
-            stuck_direction: spectra.clone().filter(|l| l.stuck_direction > 0).count(),
-            grazings: spectra.map(|l| l.grazings as u64).sum(),
-        })
+    }
+
+    /// Counts one instance more.
+    pub(crate) fn add(&mut self, o: &crate::core::observe::Observables) {
+        if let Some(d) = o.dynamics() {
+            *self.dynamics.entry(d.name()).or_default() += 1;
+        }
+        let l1 = o.exponent(0);
+        if l1.is_finite() {
+            self.lambda1_min = self.lambda1_min.min(l1);
+            self.lambda1_max = self.lambda1_max.max(l1);
+        }
+        if let Some(l) = o.lyapunov {
+            self.stuck_direction += usize::from(l.stuck_direction > 0);
+            self.grazings += l.grazings as u64;
+        }
     }
 }

@@ -16,11 +16,11 @@ use crate::io::dataset::{self, ReadError};
 use crate::io::export::VERSION;
 use crate::io::output::{Command, Found, OutDir, RunInfo};
 use crate::io::style::FigureStyle;
-use crate::io::table::{write_map_table, MapTable, TableFormat};
+use crate::io::table::{MapTable, MapTableWriter, TableFormat};
 use crate::io::tiles::{
     default_tile, Basin, MapConfig, Shard, TileError, TileStore, CONFIG_KEY, MAX_ATTRACTORS,
 };
-use crate::study::map::{attractor_labels, describe_attractors, draw_maps, subtitle, Attractor};
+use crate::study::map::{attractor_labels, draw_maps, subtitle, Attractor, Drawn, Labeller};
 use crate::study::setup::{self, Device, Ensemble, Model, Scheme, Setup, Times};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -514,7 +514,7 @@ pub fn compute(config: &SweepConfig, progress: &dyn Progress) -> Result<Computed
     progress.end();
     computed?;
     let seconds = started.elapsed().as_secs_f64();
-    let names = attractor_names(&map, &obs).map(|(_, names)| names);
+    let names = attractor_names(&map, &obs);
     let mut table = MapTable::of_map(
         &map.grid,
         map.x0,
@@ -572,14 +572,10 @@ pub fn open(dir: &Path) -> Result<(MapConfig, MapTable)> {
     Ok((config, table))
 }
 
-/// A basin map's attractor labels, and their names as the table holds them.
-fn attractor_names(
-    config: &MapConfig,
-    obs: &[Observables],
-) -> Option<(Vec<Attractor>, Vec<String>)> {
+/// A basin map's attractor names as the table holds them.
+fn attractor_names(config: &MapConfig, obs: &[Observables]) -> Option<Vec<String>> {
     let labels = config.basin.map(|b| attractor_labels(obs, b.tol, b.max))?;
-    let names = labels.iter().map(Attractor::name).collect();
-    Some((labels, names))
+    Some(labels.iter().map(Attractor::name).collect())
 }
 
 /// What a merge did.
@@ -617,8 +613,7 @@ pub fn merge(
         }
         Err(e) => return Err(e.into()),
     };
-    // The merged map is held whole.
-    store.config().fits_whole()?;
+    store.finish_fits(std::mem::size_of::<Observables>(), figures)?;
     let (mut out, _) = OutDir::in_place(dir, Command::Merge, true)?;
     let map = finish_map(&mut store, format, figures, progress)?;
     out.wrote(map.files.iter().cloned());
@@ -660,72 +655,106 @@ pub struct MapSummary {
     pub files: Vec<String>,
 }
 
-/// Writes the finished map into the store's folder from its parts: the
-/// table (with the configuration in a Parquet table's metadata), the
-/// heatmaps, and for a basin map the attractor labels. Refuses, before
-/// writing anything, a folder whose tiles are not all there and whole.
-/// `progress` follows the reading of the parts.
+/// Writes the finished map into the store's folder from its parts, one
+/// band of tiles in memory at a time: the table (with the configuration
+/// in a Parquet table's metadata), the heatmaps (from at most as many
+/// cells as they have pixels, [`Drawn`]), and for a basin map the
+/// attractor labels. Refuses a folder whose tiles are not all there
+/// before reading any, and leaves the folder as it was where a part turns
+/// out corrupt: the table is renamed into place (and the manifest lists
+/// it) only once every part has been read, and the figures come after. `progress` follows the
+/// reading of the parts.
 pub(crate) fn finish_map(
     store: &mut TileStore,
     format: TableFormat,
     figures: &FigureStyle,
     progress: &dyn Progress,
 ) -> Result<MapSummary> {
+    store.all_there()?;
+    let config = store.config().clone();
+    let dir = store.dir().to_path_buf();
+    let mut table = MapTableWriter::create(
+        &dir,
+        format,
+        (&config.grid, config.x0),
+        (config.lyapunov, config.basin.is_some()),
+        &config.table_metadata(),
+    )?;
+    let mut labeller = config.basin.map(|b| Labeller::new(b.tol, b.max));
+    let mut drawn = Drawn::new(&config.grid, figures, config.basin.is_some());
+    let mut tally = Tally::default();
     let tiling = store.tiling();
     progress.begin("reading tiles", (tiling.nx * tiling.ny) as u64);
-    let obs = store.gather(progress);
+    let read = store.in_grid_order(
+        Observables::BLANK,
+        progress,
+        |t| store.read(t).map_err(Error::from),
+        |k, o| {
+            let label = labeller.as_mut().map(|l| l.label(o));
+            table.push(k, o, label.map(|a| a.name()).as_deref())?;
+            drawn.add(k, o, label);
+            tally.add(o);
+            Ok(())
+        },
+    );
     progress.end();
-    let obs = obs?;
-    store.clear_partials();
-    // Listed before they are written, so that --overwrite finds them
+    read?;
+    // Every part was read: the folder is changed only now. The files are
+    // listed before they are written, so that --overwrite finds them
     // whenever they exist.
+    store.clear_partials();
     store.note_files(&[format.file_name().into(), "run.json".into()])?;
-    let config = store.config();
-    let (labels, names) = attractor_names(config, &obs).unzip();
-    let dir = store.dir();
-    let mut files = vec![write_map_table(
-        dir,
-        format,
-        &config.grid,
-        config.x0,
-        &obs,
-        names.as_deref(),
-        &config.table_metadata(),
-    )?
-    .to_string()];
+    table.save()?;
+    let mut files = vec![format.file_name().to_string()];
     let subtitle = subtitle(&config.grid, config.backlash);
-    files.extend(draw_maps(
-        dir,
-        &config.grid,
-        &obs,
-        labels.as_deref(),
-        &subtitle,
-        figures,
-    )?);
-    let attractors = labels.as_ref().map(|l| {
-        l.iter()
-            .filter_map(|a| match a {
-                Attractor::Label(k) => Some(*k as usize + 1),
-                _ => None,
-            })
-            .max()
-            .unwrap_or(0)
+    files.extend(draw_maps(&dir, &config.grid, &drawn, &subtitle, figures)?);
+    let attractors = labeller.as_ref().map(|_| {
+        drawn
+            .tally
+            .named()
+            .iter()
+            .filter(|(code, _)| *code < crate::io::tiles::MAX_ATTRACTORS)
+            .count()
     });
     store.note_files(&files)?;
-    let mut regimes = std::collections::BTreeMap::new();
-    for r in Regime::ALL {
-        regimes.insert(r.name(), obs.iter().filter(|o| o.regime == r).count());
-    }
     Ok(MapSummary {
-        instances: obs.len(),
-        tiles: store.tiling().count(),
-        regimes,
-        flagged: obs.iter().filter(|o| o.flags.any()).count(),
-        lyapunov: crate::study::summary::SpectrumSummary::of(&obs),
+        instances: tally.instances,
+        tiles: tiling.count(),
+        regimes: tally.regimes,
+        flagged: tally.flagged,
+        lyapunov: tally.spectrum,
         attractors,
-        attractor_names: labels.as_ref().map(|l| describe_attractors(l, &obs)),
+        attractor_names: labeller.map(|_| drawn.tally.names()),
         files,
     })
+}
+
+/// What a map's summary counts, one instance at a time.
+#[derive(Default)]
+struct Tally {
+    instances: usize,
+    regimes: std::collections::BTreeMap<&'static str, usize>,
+    flagged: usize,
+    spectrum: Option<crate::study::summary::SpectrumSummary>,
+}
+
+impl Tally {
+    fn add(&mut self, o: &Observables) {
+        if self.instances == 0 {
+            for r in Regime::ALL {
+                self.regimes.insert(r.name(), 0);
+            }
+        }
+        if self.instances == 0 && o.lyapunov.is_some() {
+            self.spectrum = Some(crate::study::summary::SpectrumSummary::empty());
+        }
+        self.instances += 1;
+        *self.regimes.entry(o.regime.name()).or_default() += 1;
+        self.flagged += usize::from(o.flags.any());
+        if let Some(s) = &mut self.spectrum {
+            s.add(o);
+        }
+    }
 }
 
 #[cfg(test)]

@@ -41,12 +41,13 @@ if ! have_vulkan; then
     fi
 fi
 # The tests' Python: the data recipes' readers, and what the Python
-# package is built (maturin), run (numpy, pandas, xarray, tqdm) and tested
+# package is built (maturin), run (numpy, pandas, xarray, tqdm; dask for
+# the lazy maps) and tested
 # (pytest, nbclient and a kernel for the notebook, matplotlib) and linted
 # (ruff) with.
-PYTHON_PACKAGES="pandas pyarrow polars duckdb maturin numpy xarray tqdm pytest matplotlib nbclient nbformat ipykernel ruff"
+PYTHON_PACKAGES="pandas pyarrow polars duckdb maturin numpy xarray dask tqdm pytest matplotlib nbclient nbformat ipykernel ruff"
 python_ok() {
-    .venv/bin/python -c "import pandas, pyarrow, polars, duckdb, maturin, numpy, xarray, tqdm, pytest, matplotlib, nbclient, nbformat, ipykernel, ruff" >/dev/null 2>&1
+    .venv/bin/python -c "import pandas, pyarrow, polars, duckdb, maturin, numpy, xarray, dask, tqdm, pytest, matplotlib, nbclient, nbformat, ipykernel, ruff" >/dev/null 2>&1
 }
 if [ "$tests" = 1 ] && ! python_ok; then
     if command -v python3 >/dev/null 2>&1 && python3 -m venv .venv 2>/dev/null; then

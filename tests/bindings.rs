@@ -9,7 +9,7 @@ use std::process::Command;
 #[test]
 fn the_python_package_passes_its_tests() {
     let Some(python) = common::python(
-        "maturin, pytest, numpy, pandas, pyarrow, xarray, tqdm, nbclient, matplotlib, ruff",
+        "maturin, pytest, numpy, pandas, pyarrow, xarray, dask, tqdm, nbclient, matplotlib, ruff",
         "the Python package's tests",
     ) else {
         return;

@@ -51,6 +51,19 @@ fn sweep(out: &Path, extra: &[&str]) -> Output {
         .unwrap()
 }
 
+/// Runs slidemap with `args`, then `extra` and `--out out`, which must
+/// succeed.
+fn run_ok<S: AsRef<std::ffi::OsStr>>(args: &[S], extra: &[&str], out: &Path) {
+    let o = slidemap()
+        .args(args)
+        .args(extra)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
@@ -1281,17 +1294,8 @@ fn a_merge_holds_a_row_of_tiles_not_the_map() {
         "--backend",
         "cpu",
     ];
-    let run = |extra: &[&str], out: &Path| {
-        let o = slidemap()
-            .arg("sweep")
-            .args(map)
-            .args(extra)
-            .arg("--out")
-            .arg(out)
-            .output()
-            .unwrap();
-        assert!(o.status.success(), "{}", stderr(&o));
-    };
+    let map: Vec<&str> = ["sweep"].iter().chain(&map).copied().collect();
+    let run = |extra: &[&str], out: &Path| run_ok(&map, extra, out);
     let (whole, sharded) = (dir.path().join("whole"), dir.path().join("sharded"));
     run(&[], &whole);
     for k in ["0/2", "1/2"] {
@@ -1322,5 +1326,110 @@ fn a_merge_holds_a_row_of_tiles_not_the_map() {
     assert!(table(&sharded) == table(&whole), "the merged table differs");
     for figure in ["regime.png", "duty.png", "period.png"] {
         assert!(sharded.join(figure).is_file(), "{figure} not drawn");
+    }
+}
+
+/// A map with more rows than `merge --file-rows` is written as a Parquet
+/// dataset, a folder map.parquet/ of part files, whose rows are the
+/// one-file table's in order; the eager reader sends the user to a lazy
+/// one; a merge with room for the rows puts one file back in its place,
+/// and `--overwrite` removes the dataset with the rest of the map.
+#[test]
+fn a_map_longer_than_a_file_is_written_as_a_parquet_dataset() {
+    let dir = tempfile::tempdir().unwrap();
+    let model: Vec<String> = [
+        "sweep",
+        "--model",
+        "coulomb_oscillator",
+        "--x",
+        "omega=0.2:2:22",
+        "--y",
+        "F=0:1:20",
+        "--backend",
+        "cpu",
+        "--tile",
+        "6",
+    ]
+    .map(String::from)
+    .to_vec();
+    for (m, map) in [sweep_args(&[]), model].iter().enumerate() {
+        let run = |out: &Path, extra: &[&str]| run_ok(map, extra, out);
+        let merge = |out: &Path, extra: &[&str]| {
+            let o = slidemap()
+                .arg("merge")
+                .arg(out)
+                .args(extra)
+                .output()
+                .unwrap();
+            assert!(o.status.success(), "{}", stderr(&o));
+            String::from_utf8_lossy(&o.stdout).into_owned()
+        };
+        let (parted, whole) = (
+            dir.path().join(format!("p{m}")),
+            dir.path().join(format!("w{m}")),
+        );
+        for k in ["0/2", "1/2"] {
+            for out in [&parted, &whole] {
+                run(out, &["--shard", k]);
+            }
+        }
+        let said = merge(&parted, &["--file-rows", "100"]);
+        assert!(
+            said.contains("a folder of 5 part files of at most 100 rows each"),
+            "{said}"
+        );
+        merge(&whole, &[]);
+        let table = parted.join("map.parquet");
+        assert!(table.is_dir());
+        let mut names: Vec<String> = std::fs::read_dir(&table)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .collect();
+        names.sort();
+        let expected: Vec<String> = (0..5).map(|k| format!("part-{k:05}.parquet")).collect();
+        assert_eq!(names, expected);
+        let rows = |path: &Path| {
+            let t = dataset::read(path).unwrap();
+            let mut rows = Vec::new();
+            t.for_each_row(&t.kinds(), |r| {
+                rows.push(format!("{r:?}"));
+                Ok(())
+            })
+            .unwrap();
+            (t.metadata.clone(), rows)
+        };
+        let (meta, all) = rows(&whole.join("map.parquet"));
+        let mut joined = Vec::new();
+        for name in &names {
+            let (m, part) = rows(&table.join(name));
+            assert_eq!(m, meta, "{name}'s metadata");
+            assert!(part.len() <= 100);
+            joined.extend(part);
+        }
+        assert_eq!(joined, all);
+        let eager = if m == 0 {
+            slidemap::study::sweep::open(&parted)
+                .map(|_| ())
+                .unwrap_err()
+        } else {
+            slidemap::study::model_map::open(&parted)
+                .map(|_| ())
+                .unwrap_err()
+        };
+        let eager = eager.to_string();
+        assert!(
+            eager.contains("it is a Parquet dataset") && eager.contains("chunks="),
+            "{eager}"
+        );
+        merge(&parted, &[]);
+        let bytes = |d: &Path| std::fs::read(d.join("map.parquet")).unwrap();
+        assert!(
+            bytes(&parted) == bytes(&whole),
+            "the one-file table differs"
+        );
+        merge(&parted, &["--file-rows", "300"]);
+        // Another map in its place: the dataset goes with the rest.
+        run(&parted, &["--overwrite", "--steps-per-period", "48"]);
+        assert!(parted.join("map.parquet").is_file());
     }
 }

@@ -420,18 +420,38 @@ def _start(x0: Optional[Sequence[float]]) -> Optional[List[float]]:
     return [_number(f"x0[{i}]", v) for i, v in enumerate(values)]
 
 
-def open_map(path: Union[str, Path]) -> Union[Map, ModelMap]:
+def open_map(path: Union[str, Path], chunks=None):
     """The map of a folder written by ``slidemap sweep`` or ``slidemap
     merge`` (its ``map.parquet``), checked as the command line checks it;
     a :class:`ModelMap` for a folder of ``slidemap sweep --model`` (or of
     ``slidemap merge`` of its shards), its model the text kept in its
-    run.json."""
+    run.json.
+
+    With ``chunks`` (a number of rows along y, ``"auto"`` for about 2**20
+    cells a chunk, or ``{y: rows}``), the map opens lazily, as the
+    ``xarray.Dataset`` of ``to_xarray()`` whose variables are dask arrays:
+    only the configuration and the table's footer are read now, and each
+    chunk's rows when a computation needs them (each checked to be of the
+    cells its place in the table says), so a map larger than memory can
+    be reduced (``ds.duty.mean()``) or sliced (``ds.sel(...)``). It needs
+    dask and pyarrow (``pip install 'slidemap[lazy]'``)."""
     path = Path(path)
     try:
         command = json.loads((path / "run.json").read_text()).get("command")
     except (OSError, ValueError, AttributeError):
         command = None
-    if command in ("model-sweep", "model-merge"):
+    model = command in ("model-sweep", "model-merge")
+    if chunks is not None:
+        from ._lazy import open_dataset
+
+        if model:
+            raw = _slidemap.open_model_map_layout(path)
+            m = ModelMap(raw, Model(raw["text"], name=raw["id"]), {"backend": raw["backend"]})
+        else:
+            raw = _slidemap.open_map_layout(path)
+            m = Map(raw)
+        return open_dataset(path / "map.parquet", chunks, m, raw["x_values"], raw["y_values"])
+    if model:
         raw = _slidemap.open_model_map(path)
         model = Model(raw["text"], name=raw["id"])
         return ModelMap(raw, model, {"backend": raw["backend"], "seconds": raw["seconds"]})

@@ -117,6 +117,22 @@ class Map:
         ``flag_meanings``, and its figure's colours in ``flag_colors``, so
         that ``ds["regime"].slidemap.plot()`` draws the named classes; the
         configuration, version and backend are in ``attrs``."""
+        return self._dataset(self._values, self.x_values, self.y_values)
+
+    def _values(self, name: str) -> np.ndarray:
+        """Observable ``name`` as the Dataset holds it: a categorical one's
+        codes as int16, any other as its column."""
+        if name in self.categories:
+            return self.codes(name).astype(np.int16)
+        return self._columns[name].reshape(self.shape)
+
+    def _dtype(self, name: str) -> np.dtype:
+        """The type of observable ``name``'s values in the Dataset."""
+        return np.dtype(np.int16) if name in self.categories else self._columns[name].dtype
+
+    def _dataset(self, values, x_values: np.ndarray, y_values: np.ndarray):
+        """The Dataset of :meth:`to_xarray`, each observable's 2-D values
+        from ``values(name)`` (numpy, or dask for a lazy map)."""
         import xarray as xr
 
         from . import _plot  # noqa: F401  (the .slidemap accessor)
@@ -134,12 +150,10 @@ class Map:
                 )
                 if name in self.colours:
                     attrs["flag_colors"] = " ".join(self.colours[name])
-                data[name] = (dims, self.codes(name).astype(np.int16), attrs)
-            else:
-                data[name] = (dims, self._columns[name].reshape(self.shape), attrs)
+            data[name] = (dims, values(name), attrs)
         coords = {
             axis: (axis, values.copy(), dict(self._column_attrs.get(axis, {})))
-            for axis, values in ((self.x, self.x_values), (self.y, self.y_values))
+            for axis, values in ((self.x, x_values), (self.y, y_values))
         }
         return xr.Dataset(data, coords=coords, attrs=self._attrs())
 

@@ -209,6 +209,23 @@ class ModelMap:
         ``flag_colors``, the regime figure's colours, so that
         ``ds["regime"].slidemap.plot()`` draws the named classes); the
         model's name, hash and text are in ``attrs``."""
+        return self._dataset(self._values, self.x_values, self.y_values)
+
+    def _values(self, name: str) -> np.ndarray:
+        """Observable ``name`` as the Dataset holds it: the regime's codes
+        into its categories as int16, any other as its column."""
+        if name in self.categories:
+            codes = {c: k for k, c in enumerate(self.categories[name])}
+            return np.vectorize(codes.__getitem__, otypes=[np.int16])(self[name])
+        return self[name]
+
+    def _dtype(self, name: str) -> np.dtype:
+        """The type of observable ``name``'s values in the Dataset."""
+        return np.dtype(np.int16) if name in self.categories else self._table[name].dtype
+
+    def _dataset(self, values, x_values: np.ndarray, y_values: np.ndarray):
+        """The Dataset of :meth:`to_xarray`, each observable's 2-D values
+        from ``values(name)`` (numpy, or dask for a lazy map)."""
         import xarray as xr
 
         from . import _plot  # noqa: F401  (the .slidemap accessor)
@@ -219,8 +236,6 @@ class ModelMap:
             attrs = self._column_attrs(name)
             if name in self.categories:
                 cats = self.categories[name]
-                codes = {c: k for k, c in enumerate(cats)}
-                values = np.vectorize(codes.__getitem__, otypes=[np.int16])(self[name])
                 attrs.update(
                     flag_values=np.arange(len(cats), dtype=np.int16),
                     # CF's flag_meanings are words without blanks.
@@ -229,12 +244,10 @@ class ModelMap:
                 )
                 if name in self.colours:
                     attrs["flag_colors"] = " ".join(self.colours[name])
-                data[name] = (dims, values, attrs)
-            else:
-                data[name] = (dims, self[name], attrs)
+            data[name] = (dims, values(name), attrs)
         coords = {
             axis: (axis, values.copy(), self._column_attrs(axis))
-            for axis, values in ((self.x, self.x_values), (self.y, self.y_values))
+            for axis, values in ((self.x, x_values), (self.y, y_values))
         }
         return xr.Dataset(data, coords=coords, attrs=self._attrs())
 

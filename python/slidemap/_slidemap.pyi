@@ -32,6 +32,10 @@ def sweep(
 def open_map(path: Path) -> RawMap:
     """The finished map of a sweep's or merge's folder."""
 
+def open_map_layout(path: Path) -> Dict[str, Any]:
+    """A sweep's or merge's map as ``open_map`` gives it, its columns without a row, and
+    ``x_values`` and ``y_values``."""
+
 def trace(
     common: Common, t_end: Optional[float], dt_out: float, periods: int, out: Path, progress: Watcher = None
 ) -> str:
@@ -128,6 +132,10 @@ def model_boundary(
 
 def open_model_map(path: Path) -> Dict[str, Any]:
     """A model map folder's placed columns, its model's text, and how it ran."""
+
+def open_model_map_layout(path: Path) -> Dict[str, Any]:
+    """A model map as ``open_model_map`` gives it, its columns without a row, and
+    ``x_values`` and ``y_values``."""
 
 def devices() -> str:
     """The GPU adapters wgpu sees, as JSON."""

@@ -437,12 +437,58 @@ fn open_map<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyDict>>
     Ok(out)
 }
 
+/// The layout of a folder's map (`slidemap.open_map(path, chunks=...)`):
+/// what [`open_map`] gives, its columns without a row, and the values
+/// along each axis; Python reads the rows a part at a time.
+#[pyfunction]
+fn open_map_layout<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyDict>> {
+    let (config, metadata) = run(py, None, |_| slidemap::study::sweep::open_layout(&path))?;
+    let mut table = MapTable::layout(config.lyapunov, config.basin.map(|b| b.max));
+    table.metadata = metadata;
+    let out = map_dict(py, &config, table)?;
+    out.set_item("backend", config.backend.as_str())?;
+    out.set_item("device", py.None())?;
+    out.set_item("seconds", py.None())?;
+    axis_values_into(py, &out, &config.grid.x, &config.grid.y)?;
+    Ok(out)
+}
+
+/// The values along each axis, as `x_values` and `y_values`.
+fn axis_values_into<'py>(
+    py: Python<'py>,
+    out: &Bound<'py, PyDict>,
+    x: &slidemap::Axis,
+    y: &slidemap::Axis,
+) -> PyResult<()> {
+    out.set_item("x_values", PyArray1::from_vec(py, x.values()))?;
+    out.set_item("y_values", PyArray1::from_vec(py, y.values()))
+}
+
 /// The map of a folder written by `sweep --model` (`slidemap.open_map`,
 /// and `slidemap.sweep(model=...)` after it ran): its columns with every
 /// row at its cell, the model's text, and how it ran.
 #[pyfunction]
 fn open_model_map<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyDict>> {
     let map = run(py, None, |_| slidemap::study::model_map::open(&path))?;
+    model_map_dict(py, &map)
+}
+
+/// The layout of a folder's model map (`slidemap.open_map(path,
+/// chunks=...)`): what [`open_model_map`] gives, its columns without a
+/// row, and the values along each axis.
+#[pyfunction]
+fn open_model_map_layout<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyDict>> {
+    let map = run(py, None, |_| slidemap::study::model_map::open_layout(&path))?;
+    let out = model_map_dict(py, &map)?;
+    axis_values_into(py, &out, &map.config.x, &map.config.y)?;
+    Ok(out)
+}
+
+/// A model map as Python's `ModelMap` takes it.
+fn model_map_dict<'py>(
+    py: Python<'py>,
+    map: &slidemap::study::model_map::ModelMapped,
+) -> PyResult<Bound<'py, PyDict>> {
     let out = PyDict::new(py);
     let sys = map.system();
     columns_into(py, &out, map.columns(), |name, categories| {
@@ -1070,6 +1116,8 @@ fn defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
 fn _slidemap(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(sweep, m)?)?;
     m.add_function(wrap_pyfunction!(open_map, m)?)?;
+    m.add_function(wrap_pyfunction!(open_map_layout, m)?)?;
+    m.add_function(wrap_pyfunction!(open_model_map_layout, m)?)?;
     m.add_function(wrap_pyfunction!(trace, m)?)?;
     m.add_function(wrap_pyfunction!(bifurcation, m)?)?;
     m.add_function(wrap_pyfunction!(boundary, m)?)?;

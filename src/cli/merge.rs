@@ -17,6 +17,12 @@ pub struct MergeArgs {
     /// The map's table: map.parquet or map.csv.
     #[arg(long, value_enum, default_value_t = TableFormat::Parquet)]
     pub format: TableFormat,
+    /// The most rows map.parquet holds in one file: a map with more is
+    /// written as a Parquet dataset, a folder map.parquet/ of part files
+    /// of at most this many rows each, which pyarrow, pandas, polars and
+    /// DuckDB read as one table.
+    #[arg(long, value_name = "N", default_value_t = slidemap::io::table::FILE_ROWS, value_parser = clap::value_parser!(u64).range(1..))]
+    pub file_rows: u64,
     #[command(flatten)]
     pub figures: FigureArgs,
     /// Print a machine-readable summary on stdout.
@@ -54,14 +60,20 @@ pub fn run(a: MergeArgs) -> Result<()> {
         let r = slidemap::study::model_map::merge(
             &a.dir,
             system.as_ref(),
-            a.format,
+            (a.format, a.file_rows),
             &a.figures.style(),
             &Bar::default(),
         )?;
         return report(a.json, &r, || {
             println!(
-                "merged {} tiles ({} instances) in {:.2} s; regimes {:?}; {} diverged; wrote {}",
-                r.tiles, r.instances, r.seconds, r.regimes, r.diverged, r.out
+                "merged {} tiles ({} instances) in {:.2} s; regimes {:?}; {} diverged; wrote {}{}",
+                r.tiles,
+                r.instances,
+                r.seconds,
+                r.regimes,
+                r.diverged,
+                r.out,
+                dataset_words(r.table_files, a.file_rows)
             );
         });
     }
@@ -78,11 +90,31 @@ pub fn run(a: MergeArgs) -> Result<()> {
             );
         }
     }
-    let r = slidemap::study::sweep::merge(&a.dir, a.format, &a.figures.style(), &Bar::default())?;
+    let r = slidemap::study::sweep::merge(
+        &a.dir,
+        (a.format, a.file_rows),
+        &a.figures.style(),
+        &Bar::default(),
+    )?;
     report(a.json, &r, || {
         println!(
-            "merged {} tiles ({} instances) in {:.2} s; regimes {:?}; wrote {}",
-            r.map.tiles, r.map.instances, r.seconds, r.map.regimes, r.out
+            "merged {} tiles ({} instances) in {:.2} s; regimes {:?}; wrote {}{}",
+            r.map.tiles,
+            r.map.instances,
+            r.seconds,
+            r.map.regimes,
+            r.out,
+            dataset_words(r.map.table_files, a.file_rows)
         );
     })
+}
+
+/// What the summary line says of a table written as a Parquet dataset of
+/// `files` part files; nothing for one file.
+fn dataset_words(files: usize, file_rows: u64) -> String {
+    if files > 1 {
+        format!(" (map.parquet is a Parquet dataset: a folder of {files} part files of at most {file_rows} rows each)")
+    } else {
+        String::new()
+    }
 }

@@ -87,7 +87,7 @@ impl Axis {
     }
 
     /// The axis values, evenly spaced and including both ends.
-    pub(crate) fn values(&self) -> Vec<f64> {
+    pub fn values(&self) -> Vec<f64> {
         (0..self.count).map(|i| self.value(i)).collect()
     }
 }

@@ -2,8 +2,9 @@
 //! and counters, doubles, booleans, and dictionary-encoded text such as the
 //! regime), key-value metadata for the configuration, and the Arrow schema
 //! Arrow readers look for; written to a temporary name beside the target
-//! and renamed into place when complete; and the reader that turns such a
-//! file back into cells.
+//! and renamed into place when complete; the reader that turns such a
+//! file back into cells; and the footer and part files of a Parquet
+//! dataset, a folder of such files that holds one long table.
 //!
 //! It uses the parquet crate's column writers and readers directly, with
 //! the writer settings, row groups and column chunks of arrow-rs's
@@ -29,7 +30,7 @@ use parquet::file::writer::{SerializedFileWriter, SerializedPageWriter, TrackedW
 use parquet::schema::types::{ColumnDescriptor, SchemaDescriptor, Type};
 use std::collections::{BTreeMap, HashMap};
 use std::fs;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
 /// Rows gathered before they go to the column writers: bounds the
@@ -390,18 +391,99 @@ pub fn read(path: &Path) -> Result<ReadTable, ReadError> {
     read_file(fs::File::open(path).map_err(|e| ReadError(e.to_string()))?)
 }
 
+/// A part file's name in a Parquet dataset's folder.
+pub(crate) fn part_name(k: usize) -> String {
+    format!("part-{k:05}.parquet")
+}
+
+/// Whether `name` is a part file's of a dataset's folder.
+pub(crate) fn is_part_name(name: &str) -> bool {
+    name.strip_prefix("part-")
+        .and_then(|n| n.strip_suffix(".parquet"))
+        .is_some_and(|n| n.len() == 5 && n.bytes().all(|b| b.is_ascii_digit()))
+}
+
+/// The part files of the Parquet dataset at `path` (a folder), in order;
+/// refuses a folder with anything else in it but hidden partial files.
+pub(crate) fn dataset_parts(path: &Path) -> Result<Vec<PathBuf>, String> {
+    let mut parts = Vec::new();
+    let entries = fs::read_dir(path).map_err(|e| format!("it cannot be listed: {e}"))?;
+    for entry in entries {
+        let entry = entry.map_err(|e| format!("it cannot be listed: {e}"))?;
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if is_part_name(&name) {
+            parts.push(entry.path());
+        } else if !(name.starts_with('.') && name.ends_with(".partial")) {
+            return Err(format!(
+                "it holds {name}, which is not a part file of a slidemap table (part-NNNNN.parquet)"
+            ));
+        }
+    }
+    parts.sort();
+    Ok(parts)
+}
+
+/// A Parquet file's key-value metadata.
+fn key_values(meta: &parquet::file::metadata::ParquetMetaData) -> BTreeMap<String, String> {
+    meta.file_metadata()
+        .key_value_metadata()
+        .into_iter()
+        .flatten()
+        .map(|kv| (kv.key.clone(), kv.value.clone().unwrap_or_default()))
+        .collect()
+}
+
+/// A Parquet file's key-value metadata and its row count, read from its
+/// footer alone, for a reader that reads the rows itself; of a Parquet
+/// dataset (a folder of part files, as a table too long for one file is
+/// written), its first part's metadata, which every part must have, and
+/// the rows of all its parts.
+pub fn footer(path: &Path) -> Result<(BTreeMap<String, String>, u64), ReadError> {
+    if !matches!(
+        crate::io::disk::Entry::at(path),
+        crate::io::disk::Entry::Folder
+    ) {
+        return file_footer(path);
+    }
+    let parts = dataset_parts(path).map_err(ReadError)?;
+    let mut found: Option<BTreeMap<String, String>> = None;
+    let mut rows = 0;
+    for part in &parts {
+        let name = part.file_name().unwrap_or_default().to_string_lossy();
+        let (metadata, n) =
+            file_footer(part).map_err(|e| ReadError(format!("its part {name}: {}", e.0)))?;
+        match &found {
+            Some(first) if *first != metadata => {
+                return Err(ReadError(format!(
+                "its part {name} has other metadata than its first part: the parts are of two maps"
+            )))
+            }
+            Some(_) => {}
+            None => found = Some(metadata),
+        }
+        rows += n;
+    }
+    let metadata = found.ok_or_else(|| ReadError("it is a folder with no part file".into()))?;
+    Ok((metadata, rows))
+}
+
+/// [`footer`] of one file.
+fn file_footer(path: &Path) -> Result<(BTreeMap<String, String>, u64), ReadError> {
+    let bad = |e: ParquetError| ReadError(e.to_string());
+    let file = fs::File::open(path).map_err(|e| ReadError(e.to_string()))?;
+    let reader = SerializedFileReader::new(file).map_err(bad)?;
+    let rows = reader.metadata().file_metadata().num_rows();
+    let rows =
+        u64::try_from(rows).map_err(|_| ReadError(format!("its footer counts {rows} rows")))?;
+    Ok((key_values(reader.metadata()), rows))
+}
+
 /// Reads an opened Parquet file, as [`read`].
 pub(crate) fn read_file(file: fs::File) -> Result<ReadTable, ReadError> {
     let bad = |e: ParquetError| ReadError(e.to_string());
     let reader = SerializedFileReader::new(file).map_err(bad)?;
     let meta = reader.metadata();
-    let metadata = meta
-        .file_metadata()
-        .key_value_metadata()
-        .into_iter()
-        .flatten()
-        .map(|kv| (kv.key.clone(), kv.value.clone().unwrap_or_default()))
-        .collect();
+    let metadata = key_values(meta);
     let mut rows = 0;
     let descriptors = meta.file_metadata().schema_descr().columns();
     let mut columns: Vec<(String, Column, usize)> = descriptors
@@ -545,6 +627,24 @@ impl ReadTable {
             check(name, column, *nulls, kind)?;
         }
         Ok(())
+    }
+
+    /// Every column's name and kind, in file order; a column of a type
+    /// the writer never writes is left out.
+    pub fn kinds(&self) -> Vec<(&str, Kind)> {
+        self.columns
+            .iter()
+            .filter_map(|(name, c, _)| {
+                let kind = match c {
+                    Column::Real(_) => Kind::Real,
+                    Column::Count(_) => Kind::Count,
+                    Column::Flag(_) => Kind::Flag,
+                    Column::Text(..) => Kind::Text,
+                    Column::Other(_) => return None,
+                };
+                Some((name.as_str(), kind))
+            })
+            .collect()
     }
 
     /// Whether the table has a column of this name.

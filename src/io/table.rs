@@ -1,7 +1,8 @@
 //! A map's table: its columns (indices, the 15 parameters, the initial
 //! state, the observables), one row per instance, and their fixed category
-//! lists; writing it as Parquet or CSV, and holding it in memory column by
-//! column for a front end.
+//! lists; writing it row by row as Parquet (one file, or a Parquet
+//! dataset of part files for a map too long for one) or CSV, and holding
+//! it in memory column by column for a front end.
 
 use crate::core::grid::{Grid, STATE_AXES};
 use crate::core::model::{Params, PARAM_NAMES};
@@ -10,7 +11,8 @@ use crate::core::spectrum::Dynamics;
 use crate::core::system::System;
 use crate::io::dataset::{ParquetTable, ReadError, ReadTable};
 use crate::io::export::{cell_text, Table, WriteError};
-use std::path::Path;
+use std::fs;
+use std::path::{Path, PathBuf};
 
 /// The map table's columns, name and kind: indices, the parameters, the
 /// initial state, the observable columns (with the Lyapunov spectrum's if
@@ -144,43 +146,183 @@ impl TableFormat {
     }
 }
 
+/// The most rows a map's Parquet table holds in one file: a map with more
+/// is written as a Parquet dataset, a folder of part files of at most
+/// this many rows each ([`PartedTable`]; about 5 GB a file).
+pub const FILE_ROWS: u64 = 1 << 27;
+
+/// A table's columns (name and kind) and its Parquet key-value metadata.
+pub(crate) type Schema<'a> = (&'a [(&'a str, Kind)], &'a [(String, String)]);
+
 /// A table streamed row by row to a temporary file beside `path` and
-/// renamed into place by [`TableWriter::save`]: CSV text, or Parquet with
-/// `metadata`. Dropped unsaved, it leaves nothing behind.
+/// renamed into place by [`TableWriter::save`]: CSV text, Parquet with
+/// `metadata`, or a Parquet dataset ([`PartedTable`]). Dropped unsaved,
+/// it leaves nothing behind.
 pub(crate) enum TableWriter {
-    Csv(Table),
-    Parquet(ParquetTable),
+    Csv(Table, PathBuf),
+    Parquet(ParquetTable, PathBuf),
+    Parted(PartedTable),
 }
 
 impl TableWriter {
+    /// The table `path` of `rows` rows: in a Parquet dataset of part
+    /// files of at most `file_rows` rows each where it has more.
     pub(crate) fn create(
         path: &Path,
         format: TableFormat,
-        columns: &[(&str, Kind)],
-        metadata: &[(String, String)],
+        (columns, metadata): Schema<'_>,
+        rows: u64,
+        file_rows: u64,
     ) -> Result<Self, WriteError> {
         Ok(match format {
             TableFormat::Csv => {
                 let header: Vec<&str> = columns.iter().map(|c| c.0).collect();
-                TableWriter::Csv(Table::create(path, &header)?)
+                TableWriter::Csv(Table::create(path, &header)?, path.to_path_buf())
             }
-            TableFormat::Parquet => {
-                TableWriter::Parquet(ParquetTable::create(path, columns, metadata)?)
+            TableFormat::Parquet if rows > file_rows => {
+                TableWriter::Parted(PartedTable::create(path, columns, metadata, file_rows)?)
             }
+            TableFormat::Parquet => TableWriter::Parquet(
+                ParquetTable::create(path, columns, metadata)?,
+                path.to_path_buf(),
+            ),
         })
     }
 
     pub(crate) fn row(&mut self, cells: &[Cell<'_>]) -> Result<(), WriteError> {
         match self {
-            TableWriter::Csv(t) => t.row(cells.iter().copied().map(cell_text)),
-            TableWriter::Parquet(t) => t.row(cells),
+            TableWriter::Csv(t, _) => t.row(cells.iter().copied().map(cell_text)),
+            TableWriter::Parquet(t, _) => t.row(cells),
+            TableWriter::Parted(t) => t.row(cells),
         }
     }
 
-    pub(crate) fn save(self) -> Result<(), WriteError> {
+    /// Moves the table into place, in place of an earlier map's (a file,
+    /// or a dataset's folder); how many files it is.
+    pub(crate) fn save(self) -> Result<usize, WriteError> {
         match self {
-            TableWriter::Csv(t) => t.save(),
-            TableWriter::Parquet(t) => t.save(),
+            TableWriter::Csv(t, path) => {
+                remove_dataset(&path)?;
+                t.save().map(|()| 1)
+            }
+            TableWriter::Parquet(t, path) => {
+                remove_dataset(&path)?;
+                t.save().map(|()| 1)
+            }
+            TableWriter::Parted(t) => t.save(),
+        }
+    }
+}
+
+/// Why the eager readers refuse the table `path` where it is a Parquet
+/// dataset (a folder of part files, written for a map of more than
+/// [`FILE_ROWS`] cells, larger than they hold): what reads it instead.
+pub(crate) fn dataset_refusal(path: &Path) -> Option<String> {
+    matches!(crate::io::disk::Entry::at(path), crate::io::disk::Entry::Folder).then(|| {
+        format!(
+            "it is a Parquet dataset, a folder of part files, as merge writes a map of more rows than a file holds ({FILE_ROWS} unless --file-rows says); open it lazily with Python's slidemap.open_map(path, chunks=...), or read it with pyarrow, polars or DuckDB"
+        )
+    })
+}
+
+/// Removes the Parquet dataset at `path` (a folder of part files) if there
+/// is one, so that a table can take its place; a folder that holds other
+/// files is refused, and anything else left alone.
+pub(crate) fn remove_dataset(path: &Path) -> Result<(), WriteError> {
+    if !matches!(
+        crate::io::disk::Entry::at(path),
+        crate::io::disk::Entry::Folder
+    ) {
+        return Ok(());
+    }
+    let parts = crate::io::dataset::dataset_parts(path).map_err(|why| WriteError {
+        doing: "replace",
+        path: path.display().to_string(),
+        why,
+    })?;
+    for p in parts {
+        fs::remove_file(&p).map_err(WriteError::at("remove", &p))?;
+    }
+    fs::remove_dir_all(path).map_err(WriteError::at("remove", path))
+}
+
+/// A Parquet dataset: a table too long for one file, written as a folder
+/// of part files (`part-00000.parquet`, …) of at most `file_rows` rows
+/// each, every one with the table's columns and metadata, so that pyarrow,
+/// pandas, polars and DuckDB read the folder as one table. It is written
+/// in a hidden folder beside its path and renamed into place whole by
+/// [`PartedTable::save`]; dropped unsaved, it leaves nothing behind.
+pub(crate) struct PartedTable {
+    tmp: PathBuf,
+    target: PathBuf,
+    columns: Vec<(String, Kind)>,
+    metadata: Vec<(String, String)>,
+    file_rows: u64,
+    part: Option<(ParquetTable, u64)>,
+    parts: usize,
+    saved: bool,
+}
+
+impl PartedTable {
+    fn create(
+        target: &Path,
+        columns: &[(&str, Kind)],
+        metadata: &[(String, String)],
+        file_rows: u64,
+    ) -> Result<Self, WriteError> {
+        let tmp = crate::io::export::temp_beside(target);
+        fs::create_dir(&tmp).map_err(WriteError::at("create the folder", &tmp))?;
+        Ok(Self {
+            tmp,
+            target: target.to_path_buf(),
+            columns: columns.iter().map(|&(n, k)| (n.to_string(), k)).collect(),
+            metadata: metadata.to_vec(),
+            file_rows: file_rows.max(1),
+            part: None,
+            parts: 0,
+            saved: false,
+        })
+    }
+
+    fn row(&mut self, cells: &[Cell<'_>]) -> Result<(), WriteError> {
+        if self.part.as_ref().is_none_or(|(_, n)| *n == self.file_rows) {
+            if let Some((full, _)) = self.part.take() {
+                full.save()?;
+            }
+            let kinds: Vec<(&str, Kind)> =
+                self.columns.iter().map(|(n, k)| (n.as_str(), *k)).collect();
+            let path = self.tmp.join(crate::io::dataset::part_name(self.parts));
+            self.part = Some((ParquetTable::create(&path, &kinds, &self.metadata)?, 0));
+            self.parts += 1;
+        }
+        let (table, n) = self.part.as_mut().expect("a part is open");
+        *n += 1;
+        table.row(cells)
+    }
+
+    fn save(mut self) -> Result<usize, WriteError> {
+        if let Some((last, _)) = self.part.take() {
+            last.save()?;
+        }
+        remove_dataset(&self.target)?;
+        if matches!(
+            crate::io::disk::Entry::at(&self.target),
+            crate::io::disk::Entry::File { .. }
+        ) {
+            fs::remove_file(&self.target).map_err(WriteError::at("remove", &self.target))?;
+        }
+        fs::rename(&self.tmp, &self.target)
+            .map_err(WriteError::at("move into place", &self.target))?;
+        self.saved = true;
+        Ok(self.parts)
+    }
+}
+
+impl Drop for PartedTable {
+    fn drop(&mut self) {
+        if !self.saved {
+            self.part = None;
+            let _ = fs::remove_dir_all(&self.tmp);
         }
     }
 }
@@ -197,16 +339,20 @@ impl<'g> MapTableWriter<'g> {
     /// The table of `grid`'s cells from the base initial state `x0`, with
     /// the Lyapunov spectrum's columns if `lyapunov` and a basin map's
     /// attractor column if `basin`; a Parquet table carries `metadata`.
+    /// In a Parquet dataset of part files of at most `file_rows` rows
+    /// where the grid has more cells.
     pub(crate) fn create(
         dir: &Path,
-        format: TableFormat,
+        (format, file_rows): (TableFormat, u64),
         (grid, x0): (&'g Grid, [f64; 3]),
         (lyapunov, basin): (bool, bool),
         metadata: &[(String, String)],
     ) -> Result<Self, WriteError> {
         let columns = map_columns(lyapunov, basin);
+        let path = dir.join(format.file_name());
+        let rows = grid.len() as u64;
         Ok(Self {
-            table: TableWriter::create(&dir.join(format.file_name()), format, &columns, metadata)?,
+            table: TableWriter::create(&path, format, (&columns, metadata), rows, file_rows)?,
             grid,
             x0,
         })
@@ -225,7 +371,8 @@ impl<'g> MapTableWriter<'g> {
         self.table.row(&row)
     }
 
-    pub(crate) fn save(self) -> Result<(), WriteError> {
+    /// Moves the table into place; how many files it is.
+    pub(crate) fn save(self) -> Result<usize, WriteError> {
         self.table.save()
     }
 }
@@ -246,7 +393,7 @@ pub fn write_map_table(
     let lyapunov = obs.first().is_some_and(|o| o.lyapunov.is_some());
     let mut table = MapTableWriter::create(
         dir,
-        format,
+        (format, FILE_ROWS),
         (grid, x0),
         (lyapunov, attractors.is_some()),
         metadata,
@@ -271,14 +418,14 @@ pub(crate) fn write_columns(
         .iter()
         .map(|(n, v)| (n.as_str(), v.kind()))
         .collect();
-    let mut table = TableWriter::create(path, format, &kinds, metadata)?;
+    let mut table = TableWriter::create(path, format, (&kinds, metadata), rows as u64, FILE_ROWS)?;
     let mut row = Vec::with_capacity(columns.len());
     for k in 0..rows {
         row.clear();
         row.extend(columns.iter().map(|(_, v)| v.cell(k)));
         table.row(&row)?;
     }
-    table.save()
+    table.save().map(|_| ())
 }
 
 /// Every categorical column's full category list, in code order: the
@@ -449,6 +596,15 @@ impl MapTable {
                 .collect(),
             metadata: Vec::new(),
         }
+    }
+
+    /// The table of a map with no row, with the spectrum's columns if
+    /// `lyapunov` and, for a basin map of at most `basin_max` attractors,
+    /// their column: its columns, their kinds and categories, for a
+    /// reader that reads the rows itself.
+    pub fn layout(lyapunov: bool, basin_max: Option<usize>) -> Self {
+        let columns = map_columns(lyapunov, basin_max.is_some());
+        Self::new(&columns, &map_categories(basin_max), 0)
     }
 
     fn push(&mut self, row: &[Cell<'_>]) {

@@ -1034,6 +1034,11 @@ impl<C: TileConfig> TileStore<C> {
         );
         doomed.push(self.dir.join("manifest.json"));
         for p in doomed {
+            if matches!(Entry::at(&p), Entry::Folder) && m.files.iter().any(|f| p.ends_with(f)) {
+                // A table written as a Parquet dataset: its part files.
+                crate::io::table::remove_dataset(&p)?;
+                continue;
+            }
             if !matches!(Entry::at(&p), Entry::File { .. }) {
                 continue;
             }

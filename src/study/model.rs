@@ -298,6 +298,10 @@ pub struct ModelMapReport {
     pub skipped: usize,
     /// The shard this run was, if one.
     pub shard: Option<crate::io::tiles::Shard>,
+    /// How many files the table is: more than one where it is a Parquet
+    /// dataset's part files; unsaid where it is one (or not written).
+    #[serde(skip_serializing_if = "crate::study::sweep::is_one")]
+    pub table_files: usize,
 }
 
 /// The regime of a cell: which sides its window visited, in the model's

@@ -723,6 +723,7 @@ pub fn map(config: &ModelMapConfig, progress: &dyn Progress) -> Result<ModelMapR
         computed: todo.len(),
         skipped: owned.len() - todo.len(),
         shard,
+        table_files: 1,
     };
     if shard.is_some() {
         // A shard's part of the map is its tiles; merge writes the rest.
@@ -737,8 +738,9 @@ pub fn map(config: &ModelMapConfig, progress: &dyn Progress) -> Result<ModelMapR
         seconds,
         rate,
     };
-    let done = m.finish(&mut store, progress)?;
+    let done = m.finish(&mut store, crate::io::table::FILE_ROWS, progress)?;
     out.wrote(done.files);
+    report.table_files = done.table_files;
     report.instances = done.instances;
     report.regimes = done.regimes;
     report.diverged = done.diverged;
@@ -772,6 +774,7 @@ impl Progress for Within<'_> {
 /// What finishing a model map's folder wrote and counted.
 struct Finished {
     files: Vec<String>,
+    table_files: usize,
     instances: usize,
     regimes: BTreeMap<String, usize>,
     diverged: usize,
@@ -791,6 +794,7 @@ impl ModelMapped {
     fn finish(
         &self,
         store: &mut TileStore<ModelTileConfig>,
+        file_rows: u64,
         progress: &dyn Progress,
     ) -> Result<Finished> {
         let c = &self.config;
@@ -801,11 +805,13 @@ impl ModelMapped {
         let palette = regime_palette(sys);
         let columns = crate::io::table::model_map_columns(sys, (&c.x.name, &c.y.name), c.lyapunov);
         let kinds: Vec<(&str, Kind)> = columns.iter().map(|(n, k)| (n.as_str(), *k)).collect();
+        let cells = (c.x.count * c.y.count) as u64;
         let mut table = TableWriter::create(
             &dir.join(format.file_name()),
             format,
-            &kinds,
-            &self.metadata(),
+            (&kinds, &self.metadata()),
+            cells,
+            file_rows,
         )?;
         let picked = plot::Picked::new(c.x.count, c.y.count, &c.figures);
         let mut drawn = ModelMapped {
@@ -814,6 +820,7 @@ impl ModelMapped {
         };
         let mut done = Finished {
             files: vec![format.file_name().to_string()],
+            table_files: 1,
             instances: 0,
             regimes: BTreeMap::new(),
             diverged: 0,
@@ -853,7 +860,7 @@ impl ModelMapped {
         read?;
         // Every part was read: the folder is changed only now.
         store.note_files(&[format.file_name().into(), RECORD.into()])?;
-        table.save()?;
+        done.table_files = table.save()?;
         let views = drawn.figures();
         let siblings = plot::legend_names(views.iter().map(|v| &v.scale));
         for view in views {
@@ -911,7 +918,7 @@ fn read_tile(
 pub fn merge(
     dir: &Path,
     model: Option<&System>,
-    format: TableFormat,
+    (format, file_rows): (TableFormat, u64),
     figures: &crate::io::style::FigureStyle,
     progress: &dyn Progress,
 ) -> Result<ModelMapReport> {
@@ -938,22 +945,25 @@ pub fn merge(
     let (mut out, _) = OutDir::in_place(dir, Command::ModelMerge, true)?;
     let base = config.model.params()?;
     let x0 = config.x0.clone().unwrap_or_default();
+    // As the run whole names it (`cpu-f32`, `wgpu-f64`).
+    let backend = format!("{}-{}", tiles.backend, config.precision.name());
     let mut m = ModelMapped {
         config,
         outcomes: Vec::new(),
         base,
         x0,
-        backend: tiles.backend.clone(),
+        backend,
         seconds: 0.0,
         rate: f64::NAN,
     };
-    let done = m.finish(&mut store, progress)?;
+    let done = m.finish(&mut store, file_rows, progress)?;
     let seconds = started.elapsed().as_secs_f64();
     m.seconds = seconds;
     out.wrote(done.files);
     let report = ModelMapReport {
         out: dir.display().to_string(),
         instances: done.instances,
+        table_files: done.table_files,
         regimes: done.regimes,
         diverged: done.diverged,
         backend: m.backend.clone(),
@@ -1041,6 +1051,37 @@ fn keeps_another(config: &ModelMapConfig) -> Result<()> {
 /// cell its indices name, and refused, naming the row, where a cell is
 /// outside the grid or twice, or a row's axis values are not its cell's.
 pub fn open(dir: &Path) -> Result<ModelMapped> {
+    let mut map = settings(dir)?;
+    map.outcomes = read_outcomes(dir, &map.config)?;
+    Ok(map)
+}
+
+/// The settings of folder `dir`'s model map, read as [`open`] reads them,
+/// without its outcomes: for a reader that reads the rows itself, a part
+/// at a time, and checks that each is of its cell (Python's
+/// `open_map(path, chunks=...)`). Its map.parquet's footer must count as
+/// many rows as the grid has cells.
+pub fn open_layout(dir: &Path) -> Result<ModelMapped> {
+    let map = settings(dir)?;
+    let path = dir.join(TableFormat::Parquet.file_name());
+    let (_, rows) = dataset::footer(&path).map_err(|why| Error::Read {
+        path: path.display().to_string(),
+        why,
+    })?;
+    let (nx, ny) = (map.config.x.count, map.config.y.count);
+    let cells = nx as u64 * ny as u64;
+    if rows != cells {
+        return Err(Error::Conflict(format!(
+            "{}: {rows} rows, where its {nx} by {ny} grid has {cells} cells",
+            path.display()
+        )));
+    }
+    Ok(map)
+}
+
+/// The settings of folder `dir`'s model map, from its run.json, and the
+/// table's format ([`open`]).
+fn settings(dir: &Path) -> Result<ModelMapped> {
     let bad = |why: String| Error::Conflict(format!("{}: {why}", dir.display()));
     let record_path = dir.join(RECORD);
     let text = crate::io::disk::read_capped(&record_path, 16 << 20)
@@ -1056,7 +1097,7 @@ pub fn open(dir: &Path) -> Result<ModelMapped> {
     let r: MapRecord = serde_json::from_value(value["config"].clone())
         .map_err(|e| bad(format!("its run.json's config is not a model map's: {e}")))?;
     let origin = format!("{} (the model kept in run.json)", record_path.display());
-    let format = if dir.join(TableFormat::Parquet.file_name()).is_file() {
+    let format = if dir.join(TableFormat::Parquet.file_name()).exists() {
         TableFormat::Parquet
     } else {
         TableFormat::Csv
@@ -1064,10 +1105,9 @@ pub fn open(dir: &Path) -> Result<ModelMapped> {
     let x0 = r.x0.clone();
     let config = config_of(r, dir, &origin, format)?;
     let base = config.model.params()?;
-    let outcomes = read_outcomes(dir, &config)?;
     Ok(ModelMapped {
         config,
-        outcomes,
+        outcomes: Vec::new(),
         base,
         x0,
         backend: value["backend"].as_str().unwrap_or("unknown").to_string(),
@@ -1161,6 +1201,9 @@ fn read_outcomes(dir: &Path, config: &ModelMapConfig) -> Result<Vec<ModelOutcome
         placed[k] = Some(outcome_of(config, cells));
         Ok(())
     };
+    if let Some(why) = crate::io::table::dataset_refusal(&path) {
+        return Err(bad(why));
+    }
     match config.format {
         TableFormat::Parquet => {
             let table = dataset::read(&path).map_err(|e| bad(e.0))?;

@@ -415,7 +415,7 @@ pub fn run(config: &SweepConfig, progress: &dyn Progress) -> Result<SweepReport>
     let summary = match shard {
         None => Some(finish_map(
             &mut store,
-            config.format,
+            (config.format, crate::io::table::FILE_ROWS),
             &config.figures,
             progress,
         )?),
@@ -535,34 +535,16 @@ pub fn compute(config: &SweepConfig, progress: &dyn Progress) -> Result<Computed
 /// The finished map of folder `dir` (`map.parquet`, written by [`run`] or
 /// [`merge`]) with its configuration, trusting nothing it reads.
 pub fn open(dir: &Path) -> Result<(MapConfig, MapTable)> {
-    let path = dir.join(TableFormat::Parquet.file_name());
+    let path = table_path(dir)?;
     let read = |why: ReadError| Error::Read {
         path: path.display().to_string(),
         why,
     };
-    if !path.is_file() {
-        let model = crate::io::output::RunRecord::read(dir)
-            .ok()
-            .flatten()
-            .is_some_and(|r| r.command == Command::ModelSweep);
-        let why = if model {
-            "no such file: this folder holds a model file's map (`sweep --model`), which study::model_map::open reads (`slidemap explore` and Python's slidemap.open_map do)"
-        } else {
-            "no such file (a map folder of `sweep` or `merge`, its table written as Parquet)"
-        };
-        return Err(read(ReadError(why.into())));
+    if let Some(why) = crate::io::table::dataset_refusal(&path) {
+        return Err(read(ReadError(why)));
     }
     let file = dataset::read(&path).map_err(read)?;
-    let config: MapConfig = file
-        .metadata
-        .get(CONFIG_KEY)
-        .and_then(|c| serde_json::from_str(c).ok())
-        .ok_or_else(|| {
-            read(ReadError(
-                "its metadata holds no slidemap configuration".into(),
-            ))
-        })?;
-    config.check().map_err(|e| read(ReadError(e)))?;
+    let config = config_of(&file.metadata).map_err(read)?;
     config
         .fits_whole()
         .map_err(|e| read(ReadError(e.to_string())))?;
@@ -570,6 +552,65 @@ pub fn open(dir: &Path) -> Result<(MapConfig, MapTable)> {
         .and_then(|t| t.placed(&config.grid, config.x0))
         .map_err(read)?;
     Ok((config, table))
+}
+
+/// The configuration of folder `dir`'s finished map and its table's
+/// metadata, from the table's footer alone (its rows unread), checked as
+/// [`open`] checks them, with as many rows as the grid has cells: for a
+/// reader that reads the rows itself, a part at a time, and checks that
+/// each is of its cell (Python's `open_map(path, chunks=...)`).
+pub fn open_layout(dir: &Path) -> Result<(MapConfig, Vec<(String, String)>)> {
+    let path = table_path(dir)?;
+    let read = |why: ReadError| Error::Read {
+        path: path.display().to_string(),
+        why,
+    };
+    let (metadata, rows) = dataset::footer(&path).map_err(read)?;
+    let config = config_of(&metadata).map_err(read)?;
+    if rows != config.grid.len() as u64 {
+        return Err(read(ReadError(format!(
+            "{rows} rows, where its {} by {} grid has {} cells",
+            config.grid.x.count,
+            config.grid.y.count,
+            config.grid.len()
+        ))));
+    }
+    Ok((config, metadata.into_iter().collect()))
+}
+
+/// Folder `dir`'s map.parquet (a file, or a Parquet dataset's folder),
+/// where there is one.
+fn table_path(dir: &Path) -> Result<PathBuf> {
+    let path = dir.join(TableFormat::Parquet.file_name());
+    if path.exists() {
+        return Ok(path);
+    }
+    let model = crate::io::output::RunRecord::read(dir)
+        .ok()
+        .flatten()
+        .is_some_and(|r| r.command == Command::ModelSweep);
+    let why = if model {
+        "no such file: this folder holds a model file's map (`sweep --model`), which study::model_map::open reads (`slidemap explore` and Python's slidemap.open_map do)"
+    } else {
+        "no such file (a map folder of `sweep` or `merge`, its table written as Parquet)"
+    };
+    Err(Error::Read {
+        path: path.display().to_string(),
+        why: ReadError(why.into()),
+    })
+}
+
+/// A map's configuration from its table's metadata, checked as a command
+/// line's is.
+fn config_of(
+    metadata: &std::collections::BTreeMap<String, String>,
+) -> Result<MapConfig, ReadError> {
+    let config: MapConfig = metadata
+        .get(CONFIG_KEY)
+        .and_then(|c| serde_json::from_str(c).ok())
+        .ok_or_else(|| ReadError("its metadata holds no slidemap configuration".into()))?;
+    config.check().map_err(ReadError)?;
+    Ok(config)
 }
 
 /// A basin map's attractor names as the table holds them.
@@ -594,7 +635,7 @@ pub struct MergeReport {
 /// check has passed.
 pub fn merge(
     dir: &Path,
-    format: TableFormat,
+    (format, file_rows): (TableFormat, u64),
     figures: &FigureStyle,
     progress: &dyn Progress,
 ) -> Result<MergeReport> {
@@ -615,7 +656,7 @@ pub fn merge(
     };
     store.finish_fits(std::mem::size_of::<Observables>(), figures)?;
     let (mut out, _) = OutDir::in_place(dir, Command::Merge, true)?;
-    let map = finish_map(&mut store, format, figures, progress)?;
+    let map = finish_map(&mut store, (format, file_rows), figures, progress)?;
     out.wrote(map.files.iter().cloned());
     let seconds = started.elapsed().as_secs_f64();
     let report = MergeReport {
@@ -653,6 +694,16 @@ pub struct MapSummary {
     pub attractor_names: Option<Vec<String>>,
     /// The table's file and the figures, in the folder.
     pub files: Vec<String>,
+    /// How many files the table is: more than one where it is a Parquet
+    /// dataset's part files (a map of more rows than a file holds);
+    /// unsaid where it is one.
+    #[serde(skip_serializing_if = "is_one")]
+    pub table_files: usize,
+}
+
+/// Whether `n` is 1 (a table in one file, which the reports leave unsaid).
+pub(crate) fn is_one(n: &usize) -> bool {
+    *n == 1
 }
 
 /// Writes the finished map into the store's folder from its parts, one
@@ -666,7 +717,7 @@ pub struct MapSummary {
 /// reading of the parts.
 pub(crate) fn finish_map(
     store: &mut TileStore,
-    format: TableFormat,
+    (format, file_rows): (TableFormat, u64),
     figures: &FigureStyle,
     progress: &dyn Progress,
 ) -> Result<MapSummary> {
@@ -675,7 +726,7 @@ pub(crate) fn finish_map(
     let dir = store.dir().to_path_buf();
     let mut table = MapTableWriter::create(
         &dir,
-        format,
+        (format, file_rows),
         (&config.grid, config.x0),
         (config.lyapunov, config.basin.is_some()),
         &config.table_metadata(),
@@ -704,7 +755,7 @@ pub(crate) fn finish_map(
     // whenever they exist.
     store.clear_partials();
     store.note_files(&[format.file_name().into(), "run.json".into()])?;
-    table.save()?;
+    let table_files = table.save()?;
     let mut files = vec![format.file_name().to_string()];
     let subtitle = subtitle(&config.grid, config.backlash);
     files.extend(draw_maps(&dir, &config.grid, &drawn, &subtitle, figures)?);
@@ -726,6 +777,7 @@ pub(crate) fn finish_map(
         attractors,
         attractor_names: labeller.map(|_| drawn.tally.names()),
         files,
+        table_files,
     })
 }
 

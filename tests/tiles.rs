@@ -1433,3 +1433,40 @@ fn a_map_longer_than_a_file_is_written_as_a_parquet_dataset() {
         assert!(parted.join("map.parquet").is_file());
     }
 }
+
+/// A model map of more than 2^20 cells runs: its planning once checked
+/// the count of cells against the steps a period may have, and refused
+/// every such map with "steps per period = 1100000".
+#[test]
+fn a_model_map_of_more_than_a_million_cells_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("map");
+    let args = [
+        "sweep",
+        "--model",
+        "coulomb_oscillator",
+        "--x",
+        "omega=0.2:2:1100",
+        "--y",
+        "F=0:1:1000",
+        "--transient",
+        "0",
+        "--window",
+        "1",
+        "--steps-per-period",
+        "8",
+        "--backend",
+        "cpu",
+        "--json",
+    ];
+    let o = slidemap()
+        .args(args)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(json(&o)["instances"], 1_100_000);
+    let (_, rows) = dataset::footer(&out.join("map.parquet")).unwrap();
+    assert_eq!(rows, 1_100_000);
+}

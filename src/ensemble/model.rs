@@ -89,15 +89,27 @@ impl ModelOutcome {
 }
 
 impl ModelJob<'_> {
-    /// The job of instances `cells` alone, in that order.
+    /// The job of instances `cells` alone, in that order: it copies their
+    /// own values only (a map's tiles are each a subset of its job).
     pub fn subset(&self, cells: &[usize]) -> Self {
-        let mut job = self.clone();
-        job.params = cells.iter().map(|&k| self.params[k].clone()).collect();
-        job.steps = cells.iter().map(|&k| self.steps[k]).collect();
-        if self.x0.len() > 1 {
-            job.x0 = cells.iter().map(|&k| self.x0[k].clone()).collect();
+        let x0 = if self.x0.len() > 1 {
+            cells.iter().map(|&k| self.x0[k].clone()).collect()
+        } else {
+            self.x0.clone()
+        };
+        Self {
+            system: self.system,
+            params: cells.iter().map(|&k| self.params[k].clone()).collect(),
+            x0,
+            steps: cells.iter().map(|&k| self.steps[k]).collect(),
+            transient_steps: self.transient_steps,
+            window_steps: self.window_steps,
+            strobe_every: self.strobe_every,
+            event_cap: self.event_cap,
+            period_max: self.period_max,
+            lyapunov: self.lyapunov,
+            precision: self.precision,
         }
-        job
     }
 
     /// The initial state of instance `i`.

@@ -423,7 +423,7 @@ impl Browsed for ModelHeld {
         config.model.params()?;
         config.check_axes()?;
         let cells = config.x.count * config.y.count;
-        crate::core::size::steps(1, cells as u64)?;
+        crate::core::size::instances("the zoomed map", &[config.x.count, config.y.count])?;
         let command = config.command(&self.map.x0);
         let bytes = (
             need_bytes(&self.map, cells),

@@ -85,21 +85,27 @@ impl Stopwatch {
 mod clock_tests {
     use super::*;
 
-    /// A thread that spins for 0.2 s of wall time uses about 0.2 s of its
-    /// own CPU, one that sleeps next to none; the process has used at
-    /// least what the thread has (the other tests' threads run beside it,
-    /// so the process's own time is only bounded below here).
+    /// A thread that spins counts its CPU time as it goes: it reaches
+    /// 0.1 s of its own CPU, never more than the wall time it took, and
+    /// one that sleeps uses next to none; the process has used at least
+    /// what the thread has (the other tests' threads run beside it, so the
+    /// process's own time is only bounded below here). The spin runs
+    /// until its CPU time is there (within 10 s of wall time), so that a
+    /// loaded machine, which gives the thread less than a core, slows it
+    /// without failing it.
     #[test]
     fn cpu_time_counts_work_and_not_sleep() {
         let thread = || cpu_seconds_of(libc::RUSAGE_THREAD);
         let (watch, before) = (Stopwatch::start(), thread());
         let mut x = 0u64;
-        while watch.elapsed().0 < 0.2 {
-            x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+        while thread() - before < 0.1 && watch.elapsed().0 < 10.0 {
+            for _ in 0..10_000 {
+                x = std::hint::black_box(x.wrapping_mul(6364136223846793005).wrapping_add(1));
+            }
         }
         let ((wall, process), spun) = (watch.elapsed(), thread() - before);
         assert!(
-            spun > 0.5 * wall && spun < wall + 0.05,
+            spun >= 0.1 && spun < wall + 0.01,
             "{spun} s of CPU in {wall} s"
         );
         assert!(

@@ -476,7 +476,9 @@ pub(super) fn plan_cells<'a>(
             )));
         }
     }
-    crate::core::size::steps(transient_steps + window_steps, params.len() as u64)?;
+    // Each instance's steps, counted in 32 bits; how many instances there
+    // are is the grid's to check (against memory, by the map's size checks).
+    crate::core::size::steps(transient_steps + window_steps, 1)?;
     if !(1..=PERIOD_SEARCH_MAX).contains(&config.period_max) {
         return Err(Error::setting(
             "period_max",

@@ -1470,3 +1470,60 @@ fn a_model_map_of_more_than_a_million_cells_runs() {
     let (_, rows) = dataset::footer(&out.join("map.parquet")).unwrap();
     assert_eq!(rows, 1_100_000);
 }
+
+/// Where map.parquet is something merge did not write, a merge that
+/// would put a table in its place leaves it as it is: a folder with a
+/// file that is not a part, one whose part is not a slidemap table's, or a
+/// symbolic link to a folder; the merge says so in one line.
+#[test]
+fn a_merge_replaces_no_map_parquet_it_did_not_write() {
+    let dir = tempfile::tempdir().unwrap();
+    let mine = dir.path().join("mine");
+    std::fs::create_dir(&mine).unwrap();
+    std::fs::write(mine.join("part-00000.parquet"), b"my own bytes").unwrap();
+    type Plant = fn(&Path, &Path);
+    let cases: [(&str, Plant, &str); 3] = [
+        (
+            "notes",
+            |table, _| {
+                std::fs::create_dir(table).unwrap();
+                std::fs::write(table.join("notes.txt"), b"keep me").unwrap();
+            },
+            "it holds notes.txt",
+        ),
+        (
+            "foreign part",
+            |table, _| {
+                std::fs::create_dir(table).unwrap();
+                std::fs::write(table.join("part-00000.parquet"), b"not parquet").unwrap();
+            },
+            "part-00000.parquet",
+        ),
+        (
+            "link",
+            |table, mine| std::os::unix::fs::symlink(mine, table).unwrap(),
+            "map.parquet",
+        ),
+    ];
+    for (k, (what, plant, needle)) in cases.into_iter().enumerate() {
+        let out = dir.path().join(format!("map{k}"));
+        for s in ["0/2", "1/2"] {
+            let o = sweep(&out, &["--shard", s]);
+            assert!(o.status.success(), "{}", stderr(&o));
+        }
+        let table = out.join("map.parquet");
+        plant(&table, &mine);
+        let before = (common::hash_tree(&table), common::hash_tree(&mine));
+        let o = slidemap()
+            .arg("merge")
+            .arg(&out)
+            .args(["--file-rows", "100"])
+            .output()
+            .unwrap();
+        assert!(!o.status.success(), "{what}: the merge went ahead");
+        common::one_error(&stderr(&o), &[needle]);
+        let after = (common::hash_tree(&table), common::hash_tree(&mine));
+        assert_eq!(before, after, "{what}: changed");
+        assert!(std::fs::symlink_metadata(&table).is_ok(), "{what}: removed");
+    }
+}

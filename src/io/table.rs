@@ -226,8 +226,11 @@ pub(crate) fn dataset_refusal(path: &Path) -> Option<String> {
 }
 
 /// Removes the Parquet dataset at `path` (a folder of part files) if there
-/// is one, so that a table can take its place; a folder that holds other
-/// files is refused, and anything else left alone.
+/// is one, so that a table can take its place. Only a slidemap table's
+/// dataset is removed: a folder that holds anything but part files, or
+/// parts that are not all of one slidemap table (their footers' metadata
+/// the same, and a slidemap table's), is refused and left as it is; a
+/// symbolic link or anything else at `path` is left alone.
 pub(crate) fn remove_dataset(path: &Path) -> Result<(), WriteError> {
     if !matches!(
         crate::io::disk::Entry::at(path),
@@ -235,11 +238,18 @@ pub(crate) fn remove_dataset(path: &Path) -> Result<(), WriteError> {
     ) {
         return Ok(());
     }
-    let parts = crate::io::dataset::dataset_parts(path).map_err(|why| WriteError {
+    let refused = |why: String| WriteError {
         doing: "replace",
         path: path.display().to_string(),
-        why,
-    })?;
+        why: format!("{why}; it was left as it is"),
+    };
+    let parts = crate::io::dataset::dataset_parts(path).map_err(refused)?;
+    let (metadata, _) = crate::io::dataset::footer(path).map_err(|e| refused(e.0))?;
+    if !metadata.keys().any(|k| k.starts_with("slidemap")) {
+        return Err(refused(
+            "its parts are not a slidemap table's (their metadata names no slidemap)".into(),
+        ));
+    }
     for p in parts {
         fs::remove_file(&p).map_err(WriteError::at("remove", &p))?;
     }
